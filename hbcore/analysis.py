@@ -1,0 +1,313 @@
+"""The facade users call: ``solve`` one frequency, ``frequency_response`` over many.
+
+It wires the stages together: ``System`` + ``FourierBasis`` -> :class:`~hbcore.residual.HBProblem`
+-> :func:`~hbcore.newton.newton` -> :mod:`hbcore.results`.  The sweep needs no continuation:
+friction and other damping-like laws do not fold the curve (Section 3 of the paper), so it
+marches Ω with a warm start and a secant predictor, and retries a failed point before it reports
+it as failed (never as an answer):
+
+1. secant prediction from the last two converged points (or the last point alone);
+2. restart from the last converged solution without the predictor;
+3. sub-steps: the interval to the last converged frequency is split into 2, then 4 pieces;
+4. regularisation homotopy: the elements' regularisation (``Element.homotopy``) is enlarged
+   100× and 10× and brought back, each stage warm-starting the next.
+
+Curves that do fold need :mod:`hbcore.continuation`.
+"""
+
+import logging
+import time
+
+import numpy as np
+
+from . import _validate
+from ._progress import ProgressBar
+from .errors import ConvergenceError
+from .fourier import FourierBasis
+from .newton import Newton, newton as _newton
+from .residual import HBProblem
+from .results import FrequencyResponse, Solution
+from .system import System
+
+__all__ = ["solve", "frequency_response", "resample_coefficients"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_N_HARMONICS = 10
+
+
+def _basis(basis):
+    if basis is None:
+        return FourierBasis(DEFAULT_N_HARMONICS)
+    if not isinstance(basis, FourierBasis):
+        raise TypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+    return basis
+
+
+def _check_system(system):
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+
+
+def resample_coefficients(coefficients, source, target):
+    """Map coefficients from basis ``source`` to ``target`` (truncate or zero-pad harmonics).
+
+    Both bases must have the same sub-harmonic index, or ``target``'s must be a multiple of
+    ``source``'s (a response of period ``2πν/Ω`` is also ``2πmν/Ω``-periodic).
+    """
+    c = np.atleast_2d(np.asarray(coefficients, dtype=float))
+    if target.subharmonic % source.subharmonic:
+        raise ValueError(
+            f"cannot map a ν={source.subharmonic} solution onto a ν={target.subharmonic} basis."
+        )
+    m = target.subharmonic // source.subharmonic
+    out = np.zeros((c.shape[0], target.n_coef))
+    out[:, 0] = c[:, 0]
+    n_src = source.n_freq
+    for k in range(1, n_src + 1):
+        kt = k * m
+        if kt <= target.n_freq:
+            out[:, 2 * kt - 1] = c[:, 2 * k - 1]
+            out[:, 2 * kt] = c[:, 2 * k]
+    return out
+
+
+def _initial(problem, omega, x0):
+    if x0 is None:
+        return problem.linear_solution(omega)
+    if isinstance(x0, Solution):
+        return resample_coefficients(x0.coefficients, x0.basis, problem.basis).ravel()
+    arr = _validate.finite_array("x0", x0)
+    if arr.size != problem.n_unknowns:
+        raise ValueError(
+            f"`x0` must have {problem.n_unknowns} entries (n_dof={problem.n_dof} × n_coef={problem.n_coef}), got shape {arr.shape}."
+        )
+    return arr.ravel()
+
+
+def _newton_at(problem, omega, x0, options):
+    scale = problem.residual_scale
+
+    def fun(a):
+        return problem.residual(a, omega) / scale
+
+    def jac(a):
+        return problem.jacobian(a, omega) / scale
+
+    return _newton(fun, x0, jac=jac, options=options)
+
+
+class _Solver:
+    """Point solver with the fall-back ladder of the module docstring (shared by solve and sweeps)."""
+
+    def __init__(self, problem, options):
+        self.problem = problem
+        self.options = options
+        self._homotopy = {}
+
+    def _homotopy_problem(self, factor):
+        if factor not in self._homotopy:
+            new = [e.homotopy(factor) for e in self.problem.elements]
+            if all(n is None for n in new):
+                self._homotopy[factor] = None
+            else:
+                els = [n if n is not None else e for n, e in zip(new, self.problem.elements)]
+                self._homotopy[factor] = self.problem.with_elements(els)
+        return self._homotopy[factor]
+
+    def point(self, omega, guesses, fallback_omega=None, fallback_x=None):
+        """Solve at ``omega`` trying ``guesses`` then the ladder; returns (NewtonResult, n_iter, retries)."""
+        total = 0
+        best = None
+        tries = 0
+        for g in guesses:
+            res = _newton_at(self.problem, omega, g, self.options)
+            total += res.n_iter
+            if res.success:
+                return res, total, tries
+            best = res if best is None or res.residual_norm < best.residual_norm else best
+            tries += 1
+        if fallback_x is not None and fallback_omega is not None and fallback_omega != omega:
+            for n_sub in (2, 4):
+                x = fallback_x
+                ok = True
+                for om in np.linspace(fallback_omega, omega, n_sub + 1)[1:]:
+                    res = _newton_at(self.problem, om, x, self.options)
+                    total += res.n_iter
+                    if not res.success:
+                        ok = False
+                        break
+                    x = res.x
+                tries += 1
+                if ok:
+                    return res, total, tries
+                best = res if res.residual_norm < best.residual_norm else best
+        start = fallback_x if fallback_x is not None else guesses[0]
+        if self._homotopy_problem(100.0) is not None:
+            x = start
+            ok = True
+            for factor in (100.0, 10.0, 3.0):
+                hp = self._homotopy_problem(factor)
+                res = _newton_at(hp, omega, x, self.options)
+                total += res.n_iter
+                if res.success:
+                    x = res.x
+            res = _newton_at(self.problem, omega, x, self.options)
+            total += res.n_iter
+            tries += 1
+            if res.success:
+                return res, total, tries
+            best = res if res.residual_norm < best.residual_norm else best
+        return best, total, tries
+
+
+def _to_solution(problem, omega, res, n_iter, elapsed):
+    return Solution(
+        omega=float(omega),
+        coefficients=problem.unpack(res.x).copy(),
+        basis=problem.basis,
+        success=bool(res.success),
+        status=res.status.name,
+        message=res.message,
+        n_iter=int(n_iter),
+        n_fev=res.n_fev,
+        n_jev=res.n_jev,
+        residual_norms=res.residual_norms,
+        time=elapsed,
+        problem=problem,
+    )
+
+
+def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
+    """Periodic steady state of ``system`` at one excitation frequency by harmonic balance.
+
+    Parameters
+    ----------
+    system : System
+    omega : float
+        Excitation frequency ``Ω > 0``.
+    basis : FourierBasis, optional
+        Default ``FourierBasis(10)``.
+    x0 : array_like, shape (n_dof, n_coef), or Solution, optional
+        Start; default the linear response.  A Solution on another basis is resampled.
+    newton : Newton, optional
+        Solver options; the residual is measured relative to the forcing amplitude.
+    throw : bool
+        Raise :class:`~hbcore.ConvergenceError` when the solve fails.
+
+    Returns
+    -------
+    Solution
+        Check ``success``: an unconverged result is returned as such, with its status,
+        message and residual history.
+
+    Examples
+    --------
+    >>> import hbcore
+    >>> sys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 1.0}})
+    >>> sol = hbcore.solve(sys, 1.0, hbcore.FourierBasis(3))
+    >>> round(sol.amplitudes[1], 12)
+    10.0
+    """
+    _check_system(system)
+    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    basis = _basis(basis)
+    opts = newton if newton is not None else Newton()
+    if not isinstance(opts, Newton):
+        raise TypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
+    t0 = time.perf_counter()
+    problem = HBProblem(system, basis)
+    start = _initial(problem, omega, x0)
+    solver = _Solver(problem, opts)
+    res, n_iter, _ = solver.point(omega, [start])
+    sol = _to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
+    if throw and not sol.success:
+        raise ConvergenceError(f"harmonic balance did not converge at Ω={omega}: {sol.message}", sol)
+    return sol
+
+
+def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, predictor="secant",
+                       throw=False, progress=False, callback=None):
+    """Frequency response by a warm-started sweep over ``omegas`` (no continuation).
+
+    Parameters
+    ----------
+    system : System
+    omegas : array_like, shape (m,)
+        Frequencies, in the order they are swept (increasing, decreasing or any order; the
+        warm start follows it).
+    basis : FourierBasis, optional
+    x0 : array_like or Solution, optional
+        Start of the first point.
+    newton : Newton, optional
+    predictor : {'secant', 'none'}
+        Secant extrapolation from the last two converged points, or the last point as is.
+    throw : bool
+        Raise :class:`~hbcore.ConvergenceError` if any point fails.
+    progress : bool, None or callable
+        A progress bar on stderr (``None``: only on a terminal), or ``progress(done, total)``.
+    callback : callable ``callback(i, solution)``, optional
+
+    Returns
+    -------
+    FrequencyResponse
+    """
+    _check_system(system)
+    omegas = _validate.finite_array("omegas", omegas, ndim=1)
+    if omegas.size == 0:
+        raise ValueError("`omegas` must contain at least one frequency.")
+    if np.any(omegas <= 0):
+        raise ValueError(f"`omegas` must be > 0, got min {omegas.min()}.")
+    _validate.one_of("predictor", predictor, {"secant", "none"})
+    basis = _basis(basis)
+    opts = newton if newton is not None else Newton()
+    problem = HBProblem(system, basis)
+    solver = _Solver(problem, opts)
+    m = omegas.size
+    coefs = np.zeros((m, problem.n_dof, problem.n_coef))
+    conv = np.zeros(m, dtype=bool)
+    iters = np.zeros(m, dtype=int)
+    resid = np.zeros(m)
+    times = np.zeros(m)
+    retries = np.zeros(m, dtype=int)
+    status = []
+    history = []  # (omega, x) of converged points
+    with ProgressBar(m, progress, label="frequency_response") as bar:
+        for i, om in enumerate(omegas):
+            t0 = time.perf_counter()
+            guesses = []
+            if not history:
+                guesses.append(_initial(problem, om, x0))
+            else:
+                w1, x1 = history[-1]
+                if predictor == "secant" and len(history) >= 2:
+                    w0, xa = history[-2]
+                    if w1 != w0:
+                        guesses.append(x1 + (x1 - xa) * (om - w1) / (w1 - w0))
+                guesses.append(x1)
+            fb_om, fb_x = history[-1] if history else (None, None)
+            res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
+            times[i] = time.perf_counter() - t0
+            coefs[i] = problem.unpack(res.x)
+            conv[i] = res.success
+            iters[i] = n_it
+            resid[i] = res.residual_norm
+            retries[i] = n_retry
+            status.append(res.status.name)
+            if res.success:
+                history.append((om, res.x.copy()))
+                history = history[-2:]
+            else:
+                logger.warning("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
+            if callback is not None:
+                callback(i, _to_solution(problem, om, res, n_it, times[i]))
+            bar.update()
+    n_fail = int(m - conv.sum())
+    message = "all points converged" if n_fail == 0 else f"{n_fail} of {m} points did not converge (see `converged`, `status`)"
+    fr = FrequencyResponse(
+        omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
+        residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
+    )
+    if throw and n_fail:
+        raise ConvergenceError(f"frequency_response: {message}", fr)
+    return fr

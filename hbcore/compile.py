@@ -1,0 +1,106 @@
+"""Stage 3 of the data flow: compile a symbolic element law to vectorised numpy, once.
+
+``compile_law(f, params)`` differentiates ``f(x, v, phi, omega; params)`` with sympy, checks that
+every derivative is printable (no unevaluated ``Derivative``, ``Subs`` or ``DiracDelta``), and
+lambdifies the tuple ``(f, ∂f/∂x, ∂f/∂v, ∂f/∂Ω)`` in one function with common-subexpression
+elimination.  Outputs are broadcast to the sample shape, since sympy returns scalars for
+constant entries.  Compiled laws are cached by expression, so copies of a law (``with_params``,
+homotopy steps) share the same code.
+"""
+
+import functools
+
+import numpy as np
+import sympy
+
+from .errors import DeclarationError
+
+__all__ = ["CompiledLaw", "compile_law"]
+
+_X, _V, _PHI, _OMEGA = sympy.symbols("x v phi omega", real=True)
+
+
+def _check_printable(label, expr):
+    bad = expr.atoms(sympy.Derivative, sympy.Subs, sympy.DiracDelta)
+    if bad:
+        raise DeclarationError(
+            f"{label} of the law contains {sorted(map(str, bad))}, which cannot be evaluated "
+            "numerically; regularise the law (e.g. `regularize='tanh'`) or supply an Element "
+            "subclass with its own derivatives."
+        )
+
+
+class CompiledLaw:
+    """A compiled law: ``law(x, v, phi, omega, param_values) -> (f, f_x, f_v, f_omega)``.
+
+    Each output has the broadcast shape of ``x``, ``v`` and ``phi``.  Attributes: ``expression``,
+    ``derivatives`` (the sympy expressions), ``param_symbols``, ``uses_phase``, ``uses_omega``,
+    ``degree`` (total polynomial degree in ``x, v`` or ``None``).
+    """
+
+    def __init__(self, expr, param_symbols):
+        self.expression = expr
+        self.param_symbols = tuple(param_symbols)
+        derivs = (sympy.diff(expr, _X), sympy.diff(expr, _V), sympy.diff(expr, _OMEGA))
+        for label, d in zip(("∂f/∂x", "∂f/∂v", "∂f/∂omega"), derivs):
+            _check_printable(label, d)
+        self.derivatives = derivs
+        #: Which of the partials vanish identically (lets the residual skip their FFTs).
+        self.zero = tuple(d == 0 for d in derivs)
+        self.uses_phase = expr.has(_PHI)
+        self.uses_omega = expr.has(_OMEGA)
+        poly = expr.as_poly(_X, _V) if expr.has(_X) or expr.has(_V) else None
+        if poly is None and not (expr.has(_X) or expr.has(_V)):
+            self.degree = 0
+        elif poly is not None and not any(
+            c.has(_X) or c.has(_V) for c in poly.coeffs()
+        ):
+            self.degree = poly.total_degree()
+        else:
+            self.degree = None
+        self._args = (_X, _V, _PHI, _OMEGA) + self.param_symbols
+        self._fn = sympy.lambdify(self._args, (expr,) + derivs, modules="numpy", cse=True)
+        self._dparam = {}
+
+    def __call__(self, x, v, phi, omega, param_values):
+        out = self._fn(x, v, phi, omega, *param_values)
+        shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
+        return tuple(np.broadcast_to(np.asarray(o, dtype=float), shape) for o in out)
+
+    def dparam(self, name, x, v, phi, omega, param_values):
+        """``∂f/∂p`` for the parameter called ``name``, broadcast like ``x``."""
+        fn = self._dparam.get(name)
+        if fn is None:
+            sym = next((s for s in self.param_symbols if s.name == name), None)
+            if sym is None:
+                raise DeclarationError(f"the law has no parameter {name!r}.")
+            d = sympy.diff(self.expression, sym)
+            _check_printable(f"∂f/∂{name}", d)
+            fn = sympy.lambdify(self._args, d, modules="numpy", cse=True)
+            self._dparam[name] = fn
+        shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
+        return np.broadcast_to(np.asarray(fn(x, v, phi, omega, *param_values), dtype=float), shape)
+
+    def __repr__(self):
+        return f"CompiledLaw({self.expression}; args={[str(a) for a in self._args]})"
+
+
+@functools.lru_cache(maxsize=256)
+def compile_law(expr, param_symbols=()):
+    """Compile ``expr`` (a sympy expression in x, v, phi, omega and ``param_symbols``) once.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+    param_symbols : tuple of sympy.Symbol
+
+    Returns
+    -------
+    CompiledLaw
+
+    Raises
+    ------
+    DeclarationError
+        If a derivative cannot be evaluated numerically.
+    """
+    return CompiledLaw(expr, param_symbols)

@@ -1,0 +1,424 @@
+"""Stage 1 of the data flow: the nonlinear element laws and their extension contract.
+
+An *element* is a force law ``f(x, x', τ)`` acting on one local coordinate ``x = wᵀq`` of the
+system (``w`` its direction vector; for one degree of freedom ``w = [1]``), returning its force
+along ``w``.  Two kinds exist:
+
+* :class:`Nonlinearity` — declared symbolically (sympy or strings), for example the paper's
+  product form ``u(x)·v(x')·q(φ)``; sympy derives the partial derivatives and everything is compiled
+  once to vectorised numpy (see :mod:`hbcore.compile`).
+* any subclass of :class:`Element` — a law evaluated numerically at the AFT samples, for laws
+  that are not products of smooth factors (exact set-valued Coulomb friction, say).
+
+Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedomain`.
+"""
+
+import abc
+import inspect
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+import sympy
+
+from . import _validate
+from .errors import DeclarationError
+
+__all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity"]
+
+
+@dataclass(frozen=True)
+class SampleGrid:
+    """Times at which an element is evaluated.
+
+    Attributes
+    ----------
+    tau : ndarray, shape (K,)
+        Sample times.
+    omega : float
+        Excitation frequency ``Ω``.
+    subharmonic : int
+        Response index ``ν`` (the response period is ``2πν/Ω``).
+    key : tuple or None
+        For the AFT grid of a basis ``(n_samples, subharmonic)``: the phases of the samples then
+        depend on nothing else, so an element may cache its load samples under this key.
+        ``None`` for arbitrary (time-domain) grids.
+    """
+
+    tau: np.ndarray
+    omega: float
+    subharmonic: int = 1
+    key: tuple = None
+
+    def load_phase(self, kappa=1):
+        """Load phase ``φ = Ωτ/κ`` (mod 2π) of an element whose time dependence has period ``2πκ/Ω``."""
+        if self.key is not None:
+            n_samples, nu = self.key
+            j = np.arange(n_samples)
+            # Exact rational phases of the AFT grid: independent of Ω and free of round-off drift.
+            return 2.0 * np.pi * np.mod(j * nu, n_samples * kappa) / (n_samples * kappa)
+        return np.mod(self.omega * np.asarray(self.tau, dtype=float) / kappa, 2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class ElementForces:
+    """Force of an element and its partial derivatives at the samples, each of shape (K,).
+
+    ``None`` means identically zero.  ``d_balance`` is used only by elements with
+    ``uses_balance_force = True`` (see :class:`Element`).
+    """
+
+    force: np.ndarray
+    d_x: np.ndarray = None
+    d_v: np.ndarray = None
+    d_omega: np.ndarray = None
+    d_balance: np.ndarray = None
+
+
+class Element(abc.ABC):
+    """Base class of a nonlinear element law evaluated at sample times.
+
+    Contract for implementers:
+
+    1. Implement :meth:`evaluate` ``(x, v, grid, balance=None) -> ElementForces``; ``x`` and ``v``
+       are the local displacement and velocity samples, shape (K,), and ``grid`` a
+       :class:`SampleGrid`.  Return the force and its partials ``∂f/∂x``, ``∂f/∂x'``, ``∂f/∂Ω``
+       (``None`` where zero).  Vectorise over the samples; never loop in Python.
+    2. Set ``kappa`` (class or instance attribute, default 1) to the index of the element's explicit
+       time dependence: its period is ``2πκ/Ω``.  The response index ``ν`` must be a multiple of it.
+    3. Set ``direction`` to the force direction ``w`` (shape (n_dof,)) for multi-DOF systems; ``None``
+       means ``w = [1]``.
+    4. Optionally set ``uses_balance_force = True``: :meth:`evaluate` then also receives ``balance``,
+       the samples of the force the rest of the system exerts along ``w`` at the current iterate
+       (forcing minus linear and other element forces, divided by ``wᵀw``), and may return its
+       derivative ``d_balance``.  This is how a dynamic-Lagrangian (DLFT) law enforces a
+       set-valued constraint exactly.  Such elements cannot be integrated in time by
+       :func:`hbcore.simulate` unless they also accept ``balance=None``.
+    5. Optionally override :meth:`required_samples` (exact-AFT sample bound; ``None`` if unknown),
+       :meth:`homotopy` (a copy with a regularisation scaled by a factor, used by sweeps to
+       retry hard points) and :meth:`time_domain` (a law usable by time integrators).
+    """
+
+    kappa = 1
+    direction = None
+    uses_balance_force = False
+    name = None
+
+    @abc.abstractmethod
+    def evaluate(self, x, v, grid, balance=None):
+        """Force and partial derivatives at the samples; see the class contract."""
+
+    def required_samples(self, basis):
+        """Smallest AFT sample count for which this law is transformed exactly, or ``None``."""
+        return None
+
+    def homotopy(self, factor):
+        """A copy whose regularisation is ``factor`` times larger, or ``None`` if it has none."""
+        return None
+
+    def time_domain(self):
+        """The law to use for time integration (default: the element itself)."""
+        return self
+
+    def __repr__(self):
+        label = self.name or type(self).__name__
+        return f"<{type(self).__name__} {label!r} kappa={self.kappa}>"
+
+
+# --------------------------------------------------------------------------------------------
+# Symbolic declaration
+# --------------------------------------------------------------------------------------------
+
+#: Symbols of the declaration language: displacement, velocity, load phase, frequency.
+X, V, PHI, OMEGA = sympy.symbols("x v phi omega", real=True)
+_RESERVED = {"x": X, "v": V, "phi": PHI, "omega": OMEGA}
+_NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Heaviside)
+
+
+def _regularizers(kind, eps):
+    if kind == "tanh":
+        return {
+            sympy.sign: lambda z: sympy.tanh(z / eps),
+            sympy.Abs: lambda z: z * sympy.tanh(z / eps),
+            sympy.Heaviside: lambda z, *rest: (1 + sympy.tanh(z / eps)) / 2,
+        }
+    if kind == "sqrt":
+        return {
+            sympy.sign: lambda z: z / sympy.sqrt(z**2 + eps**2),
+            sympy.Abs: lambda z: sympy.sqrt(z**2 + eps**2),
+            sympy.Heaviside: lambda z, *rest: (1 + z / sympy.sqrt(z**2 + eps**2)) / 2,
+        }
+    raise ValueError(f"`regularize` must be one of ['sqrt', 'tanh'] or None, got {kind!r}.")
+
+
+def _parse(name, expr, symbols):
+    if isinstance(expr, sympy.Basic):
+        out = expr
+    elif isinstance(expr, (int, float)) and not isinstance(expr, bool):
+        out = sympy.Float(expr) if isinstance(expr, float) else sympy.Integer(expr)
+    elif isinstance(expr, str):
+        try:
+            out = sympy.parse_expr(expr, local_dict=dict(symbols))
+        except Exception as exc:  # sympy raises many types for bad syntax
+            raise DeclarationError(f"`{name}` = {expr!r} is not a valid expression: {exc}") from None
+    else:
+        raise DeclarationError(
+            f"`{name}` must be a sympy expression, a string or a number, got {type(expr).__name__}."
+        )
+    # Rebind user symbols by name so that `sympy.Symbol('x')` and our real `x` are the same.
+    subs = {s: symbols[s.name] for s in out.free_symbols if s.name in symbols and s != symbols[s.name]}
+    out = out.xreplace(subs) if subs else out
+    unknown = sorted(s.name for s in out.free_symbols if s.name not in symbols)
+    if unknown:
+        allowed = sorted(symbols)
+        raise DeclarationError(
+            f"`{name}` = {expr!r} uses unknown symbol(s) {unknown}; allowed are {allowed} "
+            "(declare parameters in `params`)."
+        )
+    return out
+
+
+class Nonlinearity(Element):
+    """A symbolically declared element law ``f(x, v, φ; params)``, optionally times a sampled load.
+
+    Symbols: ``x`` the local displacement, ``v`` its velocity ``x'``, ``phi`` the load phase
+    ``φ = Ωτ/κ``, ``omega`` the frequency ``Ω``, plus the names in ``params``.  Construct directly
+    from a full expression or, as in the paper, with :meth:`product` ``u(x)·v(x')·q(φ)``.
+
+    Parameters
+    ----------
+    expression : str or sympy.Expr
+        The force law.
+    params : dict, optional
+        Named parameters and their (finite) values.
+    q : str, sympy.Expr, array_like or callable, optional
+        A time factor multiplying the law: an expression of ``phi``; Fourier coefficients in the
+        layout of Eq. (3a), ``[q0, q1 (sin φ), q2 (cos φ), q3 (sin 2φ), ...]``; or a vectorised
+        periodic callable ``q(phi)`` (period 2π) that is sampled.
+    kappa : int, optional
+        Load index: ``q`` has period ``2πκ/Ω``.  The response index must be a multiple of it.
+    direction : array_like, shape (n_dof,), optional
+        Force direction ``w`` for multi-DOF systems.
+    regularize : {'tanh', 'sqrt'}, optional
+        How to replace non-differentiable ``sign``, ``Abs`` and ``Heaviside`` terms:
+        ``sign(z) -> tanh(z/eps)`` or ``z/sqrt(z² + eps²)``.  Required when such terms occur.
+    eps : float, optional
+        The regularisation scale (required with ``regularize``).
+    name : str, optional
+
+    Raises
+    ------
+    DeclarationError
+        For unknown symbols, non-finite parameters, a non-differentiable law without
+        ``regularize``, or derivatives that cannot be compiled.
+    """
+
+    def __init__(self, expression, *, params=None, q=None, kappa=1, direction=None,
+                 regularize=None, eps=None, name=None, _homotopy_params=None):
+        self.kappa = _validate.positive_int("kappa", kappa)
+        self.name = name
+        params = dict(params or {})
+        for key, value in params.items():
+            if not isinstance(key, str) or not key.isidentifier():
+                raise DeclarationError(f"parameter names must be identifiers, got {key!r} in `params`.")
+            if key in _RESERVED:
+                raise DeclarationError(
+                    f"parameter name {key!r} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
+                )
+            try:
+                params[key] = _validate.finite_float(f"params[{key!r}]", value)
+            except (TypeError, ValueError) as exc:
+                raise DeclarationError(str(exc)) from None
+        symbols = dict(_RESERVED)
+        symbols.update({k: sympy.Symbol(k, real=True) for k in params})
+        expr = _parse("expression", expression, symbols)
+        homotopy = list(_homotopy_params or [])
+        q_numeric = None
+        if q is not None:
+            if isinstance(q, (str, sympy.Basic)) or (isinstance(q, (int, float)) and not isinstance(q, bool)):
+                expr = expr * _parse("q", q, symbols)
+            elif callable(q):
+                q_numeric = ("callable", q)
+            else:
+                coef = _validate.finite_array("q", q, ndim=1)
+                if coef.size % 2 != 1:
+                    raise DeclarationError(
+                        f"`q` Fourier coefficients must have odd length 1 + 2n (layout [q0, sin1, cos1, ...]), got {coef.size}."
+                    )
+                q_numeric = ("fourier", coef)
+        if any(expr.has(f) for f in _NONSMOOTH):
+            if regularize is None:
+                found = sorted({type(a).__name__ for a in expr.atoms(*_NONSMOOTH)})
+                raise DeclarationError(
+                    f"`expression` contains the non-differentiable function(s) {found}; harmonic balance "
+                    "needs a derivative. Pass `regularize='tanh'` or `'sqrt'` with an `eps`, write a smooth "
+                    "law (e.g. tanh(v/eps)), or use an Element subclass with its own derivatives "
+                    "(e.g. an exact friction element from a plugin)."
+                )
+            eps_name = "eps" if "eps" not in params else "eps_reg"
+            params[eps_name] = _validate.finite_float("eps", eps, minimum=0.0, strict_minimum=True) if eps is not None else None
+            if params[eps_name] is None:
+                raise DeclarationError("`eps` is required with `regularize`, e.g. eps=1e-3.")
+            eps_sym = sympy.Symbol(eps_name, real=True, positive=True)
+            symbols[eps_name] = eps_sym
+            for func, repl in _regularizers(regularize, eps_sym).items():
+                expr = expr.replace(func, repl)
+            expr = expr.xreplace({sympy.Symbol(eps_name, real=True): eps_sym})
+            homotopy.append(eps_name)
+        elif regularize is not None:
+            raise DeclarationError(
+                f"`regularize`={regularize!r} was given but the expression has no sign/Abs/Heaviside term."
+            )
+        if not homotopy and "eps" in params:
+            homotopy.append("eps")
+        self.expression = expr
+        self.params = params
+        self.param_names = tuple(params)
+        self._symbols = symbols
+        self._q_numeric = q_numeric
+        self._homotopy_params = tuple(homotopy)
+        self.direction = None if direction is None else _validate.finite_array("direction", direction, ndim=1)
+        if self.direction is not None and not np.any(self.direction):
+            raise DeclarationError("`direction` must not be the zero vector.")
+        from .compile import compile_law  # compile once, at declaration
+
+        self._compiled = compile_law(self.expression, tuple(symbols[k] for k in self.param_names))
+        self._load_cache = {}
+        self._required = None
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def product(cls, u="1", v="1", q="1", *, params=None, kappa=1, direction=None,
+                regularize=None, eps=None, name=None):
+        """The paper's product form ``u(x)·v(x')·q(φ)`` (Section 3).
+
+        ``u`` may use ``x``, ``v`` may use ``v`` (the velocity), and ``q`` is an expression of
+        ``phi``, Fourier coefficients with index ``kappa`` (Eq. (3a)) or a callable ``q(phi)``.
+
+        Examples
+        --------
+        >>> import hbcore
+        >>> fric = hbcore.Nonlinearity.product(u="1", v="tanh(v/eps)", q="0.6 + 0.2*sin(phi)",
+        ...                                    params={"eps": 1e-3})
+        >>> fric.expression
+        (0.2*sin(phi) + 0.6)*tanh(v/eps)
+        """
+        params = dict(params or {})
+        symbols = dict(_RESERVED)
+        symbols.update({k: sympy.Symbol(k, real=True) for k in params})
+        ue = _parse("u", u, symbols)
+        ve = _parse("v", v, symbols)
+        if ue.has(V) or ue.has(PHI):
+            raise DeclarationError(f"`u` must depend on `x` (and parameters) only, got {u!r}.")
+        if ve.has(X) or ve.has(PHI):
+            raise DeclarationError(f"`v` must depend on the velocity `v` (and parameters) only, got {v!r}.")
+        symbolic_q = isinstance(q, (str, sympy.Basic)) or (isinstance(q, (int, float)) and not isinstance(q, bool))
+        if symbolic_q:
+            qe = _parse("q", q, symbols)
+            if qe.has(X) or qe.has(V):
+                raise DeclarationError(f"`q` must depend on the load phase `phi` only, got {q!r}.")
+            return cls(ue * ve * qe, params=params, kappa=kappa, direction=direction,
+                       regularize=regularize, eps=eps, name=name)
+        return cls(ue * ve, params=params, q=q, kappa=kappa, direction=direction,
+                   regularize=regularize, eps=eps, name=name)
+
+    def with_params(self, **values):
+        """A copy with some parameter values changed (the compiled code is shared)."""
+        unknown = sorted(set(values) - set(self.params))
+        if unknown:
+            raise DeclarationError(f"unknown parameter(s) {unknown}; this law has {sorted(self.params)}.")
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.params = dict(self.params)
+        for k, val in values.items():
+            new.params[k] = _validate.finite_float(k, val)
+        return new
+
+    def homotopy(self, factor):
+        if not self._homotopy_params:
+            return None
+        return self.with_params(**{k: self.params[k] * factor for k in self._homotopy_params})
+
+    # ---------------------------------------------------------------- evaluation
+    def _load_samples(self, grid):
+        if self._q_numeric is None:
+            return None
+        if grid.key is not None and grid.key in self._load_cache:
+            return self._load_cache[grid.key]
+        kind, data = self._q_numeric
+        phi = grid.load_phase(self.kappa)
+        if kind == "callable":
+            qs = np.broadcast_to(np.asarray(data(phi), dtype=float), phi.shape).copy()
+            if not np.all(np.isfinite(qs)):
+                raise DeclarationError("the callable `q` returned non-finite values.")
+        else:
+            qs = _fourier_eval(data, phi)
+        if grid.key is not None:
+            self._load_cache[grid.key] = qs
+        return qs
+
+    def evaluate(self, x, v, grid, balance=None):
+        phi = grid.load_phase(self.kappa) if self._compiled.uses_phase else 0.0
+        f, fx, fv, fo = self._compiled(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
+        qs = self._load_samples(grid)
+        if qs is not None:
+            f, fx, fv, fo = f * qs, fx * qs, fv * qs, fo * qs
+        zx, zv, zo = self._compiled.zero
+        return ElementForces(f, None if zx else fx, None if zv else fv, None if zo else fo)
+
+    def parameter_derivative(self, name, x, v, grid):
+        """``∂f/∂p`` for the parameter ``name`` at the samples, shape (K,)."""
+        if name not in self.params:
+            raise DeclarationError(f"unknown parameter {name!r}; this law has {sorted(self.params)}.")
+        phi = grid.load_phase(self.kappa)
+        out = self._compiled.dparam(name, x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
+        qs = self._load_samples(grid)
+        return out * qs if qs is not None else out
+
+    def required_samples(self, basis):
+        """Exact-AFT bound ``(p + 1)H + H_q + 1`` for a law polynomial in ``x, v`` (else ``None``)."""
+        degree = self._compiled.degree
+        if degree is None:
+            return None
+        load_h = self._load_bandwidth()
+        if load_h is None:
+            return None
+        # A load harmonic m (of Ω/κ) is harmonic m·ν/κ of the response basis.
+        return basis.required_samples(degree, load_h * basis.subharmonic // self.kappa)
+
+    def _load_bandwidth(self):
+        if self._required is not None:
+            return self._required
+        n = 4096
+        phi = 2 * np.pi * np.arange(n) / n
+        vals = np.ones(n)
+        if self._compiled.uses_phase:
+            rng = np.random.default_rng(1)
+            x0, v0 = rng.uniform(0.3, 0.9, 2)
+            f, *_ = self._compiled(np.full(n, x0), np.full(n, v0), phi, 1.0,
+                                   [self.params[k] for k in self.param_names])
+            vals = vals * f
+        if self._q_numeric is not None:
+            kind, data = self._q_numeric
+            vals = vals * (np.asarray(data(phi), float) if kind == "callable" else _fourier_eval(data, phi))
+        spec = np.abs(np.fft.rfft(vals)) / n
+        significant = np.nonzero(spec > 1e-12 * max(spec.max(), 1e-300))[0]
+        top = int(significant.max()) if significant.size else 0
+        # Not band-limited within the probe: the law has no finite exact-AFT bound.
+        self._required = None if top > n // 4 else top
+        return self._required
+
+    def __repr__(self):
+        label = f" {self.name!r}" if self.name else ""
+        extra = ""
+        if self._q_numeric is not None:
+            extra = f" × q[{self._q_numeric[0]}]"
+        return f"<Nonlinearity{label}: {self.expression}{extra}, params={self.params}, kappa={self.kappa}>"
+
+
+def _fourier_eval(coef, phi):
+    """Evaluate coefficients in the layout [c0, sin1, cos1, sin2, ...] at phases ``phi``."""
+    n = (coef.size - 1) // 2
+    k = np.arange(1, n + 1)
+    arg = np.multiply.outer(phi, k)
+    return coef[0] + np.sin(arg) @ coef[1::2] + np.cos(arg) @ coef[2::2]

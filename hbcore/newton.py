@@ -1,0 +1,223 @@
+"""Stage 6 of the data flow: a generic damped Newton solver.
+
+It sees a residual function, its Jacobian and a starting point, nothing else: it knows nothing
+about harmonic balance (an architecture test enforces that this module imports no HB module).
+
+Convergence is declared only when the residual norm is below ``ftol``; a step that becomes
+tiny while the residual is still large is reported as stagnation, never as success.
+"""
+
+import enum
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+
+from . import _validate
+from .errors import ConvergenceError
+
+__all__ = ["Newton", "NewtonResult", "NewtonStatus", "newton"]
+
+logger = logging.getLogger(__name__)
+
+
+class NewtonStatus(enum.Enum):
+    """Termination reasons; each value is the message shown to the user."""
+
+    CONVERGED = "The residual norm is below `ftol`."
+    MAX_ITER = "The iteration cap `max_iter` was reached before the residual fell below `ftol`; try a better start, a finer sweep step or a larger `max_iter`."
+    STAGNATED = "The Newton step fell below `xtol` while the residual is still above `ftol`; the problem may be non-smooth or ill-conditioned at this point."
+    SINGULAR = "The Jacobian is singular (or not finite) at the current iterate."
+    NONFINITE = "The residual became non-finite (NaN or inf)."
+    LINE_SEARCH = "The line search found no decrease of the residual after `max_backtracks` halvings."
+
+    @property
+    def success(self):
+        return self is NewtonStatus.CONVERGED
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    """Outcome of one Newton solve.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n,)
+        Last iterate (the solution when ``success``).
+    success : bool
+    status : NewtonStatus
+    message : str
+    n_iter : int
+        Newton steps taken (Jacobian factorisations).
+    n_fev, n_jev : int
+        Residual and Jacobian evaluations.
+    residual_norms : ndarray, shape (n_iter + 1,)
+        ``‖R‖∞`` at every accepted iterate, starting with ``x0``: the history that shows
+        quadratic (or merely linear) convergence.
+    step_norms : ndarray, shape (n_iter,)
+    """
+
+    x: np.ndarray
+    success: bool
+    status: NewtonStatus
+    message: str
+    n_iter: int
+    n_fev: int
+    n_jev: int
+    residual_norms: np.ndarray = field(repr=False)
+    step_norms: np.ndarray = field(repr=False)
+
+    @property
+    def residual_norm(self):
+        return float(self.residual_norms[-1])
+
+
+@dataclass(frozen=True)
+class Newton:
+    """Options of the damped Newton method (frozen: change them with ``dataclasses.replace``).
+
+    Parameters
+    ----------
+    ftol : float
+        Convergence when ``‖R(x)‖∞ <= ftol``.
+    xtol : float
+        Stagnation when ``‖dx‖∞ <= xtol·(1 + ‖x‖∞)`` while the residual is above ``ftol``.
+    max_iter : int
+        Cap on Newton steps.
+    line_search : bool
+        Backtrack (halve the step) until ``‖R‖`` decreases (Armijo on ``‖R‖₂``).
+    max_backtracks : int
+        Halvings allowed per step; when none decreases the residual the full step is taken
+        once more only if ``accept_uphill`` (useful for non-smooth laws), else the solve stops.
+    accept_uphill : bool
+        Take the undamped step when the line search fails instead of stopping.
+    """
+
+    ftol: float = 1e-10
+    xtol: float = 1e-14
+    max_iter: int = 50
+    line_search: bool = True
+    max_backtracks: int = 8
+    accept_uphill: bool = True
+
+    def __post_init__(self):
+        _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
+        _validate.finite_float("xtol", self.xtol, minimum=0.0)
+        _validate.positive_int("max_iter", self.max_iter)
+        _validate.positive_int("max_backtracks", self.max_backtracks, minimum=0)
+
+    def solve(self, fun, x0, *, jac, throw=False, callback=None):
+        """Solve ``fun(x) = 0``; see :func:`newton`."""
+        return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback)
+
+
+def _linear_solve(J, r):
+    if scipy.sparse.issparse(J):
+        dx = scipy.sparse.linalg.spsolve(J.tocsc(), r)
+    else:
+        dx = scipy.linalg.solve(J, r, check_finite=False)
+    return dx
+
+
+def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
+    """Solve ``fun(x) = 0`` by damped Newton iteration.
+
+    Parameters
+    ----------
+    fun : callable ``fun(x) -> ndarray, shape (n,)``
+    x0 : array_like, shape (n,)
+    jac : callable ``jac(x) -> ndarray or sparse matrix, shape (n, n)``
+        Called after ``fun`` at the same ``x``, so an implementation may cache shared work.
+    options : Newton, optional
+    throw : bool
+        Raise :class:`~hbcore.ConvergenceError` instead of returning an unconverged result.
+    callback : callable ``callback(k, x, residual_norm)``, optional
+
+    Returns
+    -------
+    NewtonResult
+    """
+    opt = options if options is not None else Newton()
+    x = np.array(x0, dtype=float, copy=True)
+    r = np.asarray(fun(x), dtype=float)
+    n_fev, n_jev = 1, 0
+    rn = float(np.max(np.abs(r))) if r.size else 0.0
+    norms = [rn]
+    steps = []
+    status = None
+    n_iter = 0
+    while True:
+        if not np.isfinite(rn):
+            status = NewtonStatus.NONFINITE
+            break
+        if rn <= opt.ftol:
+            status = NewtonStatus.CONVERGED
+            break
+        if n_iter >= opt.max_iter:
+            status = NewtonStatus.MAX_ITER
+            break
+        J = jac(x)
+        n_jev += 1
+        try:
+            dx = -_linear_solve(J, r)
+        except (np.linalg.LinAlgError, ValueError, RuntimeError):
+            status = NewtonStatus.SINGULAR
+            break
+        if not np.all(np.isfinite(dx)):
+            status = NewtonStatus.SINGULAR
+            break
+        n_iter += 1
+        step = 1.0
+        r2 = float(np.dot(r, r))
+        x_new = x + dx
+        r_new = np.asarray(fun(x_new), dtype=float)
+        n_fev += 1
+        if opt.line_search:
+            accepted = np.all(np.isfinite(r_new)) and np.dot(r_new, r_new) <= (1 - 1e-4 * step) * r2
+            k = 0
+            while not accepted and k < opt.max_backtracks:
+                step *= 0.5
+                x_try = x + step * dx
+                r_try = np.asarray(fun(x_try), dtype=float)
+                n_fev += 1
+                k += 1
+                if np.all(np.isfinite(r_try)) and np.dot(r_try, r_try) <= (1 - 1e-4 * step) * r2:
+                    accepted = True
+                    x_new, r_new = x_try, r_try
+            if not accepted:
+                if not opt.accept_uphill:
+                    status = NewtonStatus.LINE_SEARCH
+                    break
+                step = 1.0
+                x_new = x + dx
+                r_new = np.asarray(fun(x_new), dtype=float)
+                n_fev += 1
+        sn = float(np.max(np.abs(step * dx)))
+        steps.append(sn)
+        x, r = x_new, r_new
+        rn = float(np.max(np.abs(r))) if r.size else 0.0
+        norms.append(rn)
+        if callback is not None:
+            callback(n_iter, x, rn)
+        if sn <= opt.xtol * (1.0 + float(np.max(np.abs(x)))) and rn > opt.ftol:
+            status = NewtonStatus.STAGNATED
+            break
+    result = NewtonResult(
+        x=x,
+        success=status.success,
+        status=status,
+        message=status.value,
+        n_iter=n_iter,
+        n_fev=n_fev,
+        n_jev=n_jev,
+        residual_norms=np.asarray(norms),
+        step_norms=np.asarray(steps),
+    )
+    logger.debug("newton: %s after %d steps, |R| = %.3e", status.name, n_iter, rn)
+    if throw and not result.success:
+        raise ConvergenceError(f"Newton did not converge: {result.message} (|R| = {rn:.3e})", result)
+    return result

@@ -1,0 +1,285 @@
+"""Stage 4 of the data flow: the harmonic-balance residual and its analytic Jacobian.
+
+For unknowns ``A`` (shape (n_dof, n_coef), layout of :mod:`hbcore.fourier`) the residual of
+Eq. (6b), generalised to matrices and any number of elements, is
+
+    R(A, Ω) = K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ + Σ_e w_e ⊗ b_e(A, Ω) − P,
+
+with ``b_e = AFT[f_e(x_e, x_e', τ)]``, ``x_e = wᵀA`` sampled by an inverse FFT.  Its Jacobian is
+Eq. (7)-(8): the linear dynamic stiffness ``kron(K, I) + Ω kron(C, D) + Ω² kron(M, D²)`` plus, per
+element, ``kron(w wᵀ, P(∂f/∂x) + P(∂f/∂x') Ω D)`` where ``P(g)`` is the Toeplitz-plus-Hankel
+product matrix of the sampled partial ``g`` (:meth:`FourierBasis.product_matrix`, one FFT).
+``∂R/∂Ω`` is Eq. (9).  This is the only module that joins the basis and the element laws.
+"""
+
+import logging
+import warnings
+
+import numpy as np
+
+from .elements import SampleGrid
+from .errors import AliasingWarning, DeclarationError
+from .fourier import FourierBasis
+
+__all__ = ["HBProblem"]
+
+logger = logging.getLogger(__name__)
+
+
+def _times_D(P, orders, scale):
+    """``P @ (scale·D)`` by column operations (D only couples the sin/cos pair of one harmonic)."""
+    out = np.zeros_like(P)
+    out[..., 1::2] = P[..., 2::2] * (orders * scale)
+    out[..., 2::2] = -P[..., 1::2] * (orders * scale)
+    return out
+
+
+class HBProblem:
+    """Residual, Jacobian and ``∂R/∂Ω`` of one system on one Fourier basis.
+
+    Parameters
+    ----------
+    system : System
+    basis : FourierBasis
+        If its sample count was chosen automatically and a polynomial law needs more samples to
+        be transformed exactly, it is enlarged; if the caller set it, an
+        :class:`~hbcore.AliasingWarning` says how many samples are needed.
+
+    Notes
+    -----
+    Unknown vectors are flat, shape ``(n_dof * n_coef,)``, dof-major.  ``residual`` caches the
+    element evaluations of the last point so that ``jacobian`` and ``domega`` at the same point
+    reuse them (the Newton protocol calls them in that order).
+    """
+
+    def __init__(self, system, basis):
+        if not isinstance(basis, FourierBasis):
+            raise TypeError(f"`basis` must be an hbcore.FourierBasis, got {type(basis).__name__}.")
+        nu = basis.subharmonic
+        for i, e in enumerate(system.nonlinearities):
+            kappa = int(getattr(e, "kappa", 1))
+            if nu % kappa:
+                raise DeclarationError(
+                    f"`subharmonic` = {nu} must be a multiple of the load index kappa = {kappa} of "
+                    f"nonlinearities[{i}] ({e!r}): the response period must contain whole load periods."
+                )
+        for kind in ("sin", "cos"):
+            for order in system.forcing[kind]:
+                n = order * nu
+                if n.denominator != 1 or n > basis.n_freq:
+                    raise DeclarationError(
+                        f"forcing {kind} at {order}·Ω is not among the harmonics n/{nu}·Ω, n = 1..{basis.n_freq}, "
+                        "of the basis; raise `subharmonic` or `n_harmonics`."
+                    )
+        required = [e.required_samples(basis) for e in system.nonlinearities]
+        required = max((r for r in required if r is not None), default=0)
+        if required > basis.n_samples:
+            if basis.auto_samples:
+                k = int(2 ** int(np.ceil(np.log2(required))))
+                logger.info("enlarging n_samples from %d to %d for exact AFT", basis.n_samples, k)
+                basis = FourierBasis(basis.n_harmonics, basis.subharmonic, k, auto_samples=True)
+            else:
+                warnings.warn(
+                    f"`n_samples` = {basis.n_samples} is below the aliasing bound {required} of the "
+                    "declared polynomial nonlinearity: AFT will alias harmonics into the residual. "
+                    f"Use n_samples >= {required} (or leave it unset).",
+                    AliasingWarning,
+                    stacklevel=3,
+                )
+        self.system = system
+        self.basis = basis
+        self.n_dof = system.n_dof
+        self.n_coef = basis.n_coef
+        self.n_unknowns = self.n_dof * self.n_coef
+        self.elements = tuple(system.nonlinearities)
+        nc = self.n_coef
+        eye = np.eye(nc)
+        D = basis.derivative_matrix()
+        self._D = D
+        self._orders = basis.orders
+        self._JK = np.kron(system.stiffness, eye)
+        self._JC = np.kron(system.damping, D)
+        self._JM = np.kron(system.mass, D @ D)
+        P = np.zeros((self.n_dof, nc))
+        P[:, 0] = system.forcing["const"]
+        for kind, offset in (("sin", -1), ("cos", 0)):
+            for order, amp in system.forcing[kind].items():
+                n = int(order * nu)
+                P[:, 2 * n + offset] += amp
+        self.forcing = P
+        self.residual_scale = float(np.max(np.abs(P))) or 1.0
+        W = []
+        for e in self.elements:
+            W.append(np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float))
+        self._W = W
+        self._wtw = [float(w @ w) for w in W]
+        self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
+        self._cache_key = None
+        self._cache = None
+
+    # ------------------------------------------------------------------ helpers
+    def unpack(self, a):
+        """Flat unknowns (n_dof·n_coef,) -> (n_dof, n_coef)."""
+        return np.asarray(a, dtype=float).reshape(self.n_dof, self.n_coef)
+
+    def grid(self, omega):
+        """The AFT :class:`SampleGrid` at ``omega``."""
+        b = self.basis
+        return SampleGrid(b.time_samples(omega), float(omega), b.subharmonic, (b.n_samples, b.subharmonic))
+
+    def linear_force(self, A, omega):
+        """``K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ``, shape (n_dof, n_coef)."""
+        b = self.basis
+        dA = b.differentiate(A)
+        ddA = b.differentiate(dA)
+        s = self.system
+        return s.stiffness @ A + omega * (s.damping @ dA) + omega**2 * (s.mass @ ddA)
+
+    def linear_jacobian(self, omega):
+        """``∂R_lin/∂a``, shape (n, n)."""
+        return self._JK + omega * self._JC + omega**2 * self._JM
+
+    def with_elements(self, elements):
+        """A problem on the same basis with other element laws (for homotopies)."""
+        return HBProblem(self.system.replace(nonlinearities=tuple(elements)), self.basis)
+
+    def _evaluate(self, a, omega):
+        key = (np.asarray(a, dtype=float).tobytes(), float(omega))
+        if self._cache_key == key:
+            return self._cache
+        A = self.unpack(a)
+        b = self.basis
+        grid = self.grid(omega)
+        Rlin = self.linear_force(A, omega)
+        R = Rlin - self.forcing
+        nonbal = np.zeros_like(R)
+        per = [None] * len(self.elements)
+        for i in self._order:
+            e = self.elements[i]
+            w = self._W[i]
+            a_loc = w @ A
+            xv = b.to_time(np.stack([a_loc, omega * b.differentiate(a_loc)]))
+            balance = None
+            if e.uses_balance_force:
+                bal_coef = -(w @ (R - nonbal)) / self._wtw[i]
+                balance = b.to_time(bal_coef)
+                forces = e.evaluate(xv[0], xv[1], grid, balance=balance)
+            else:
+                forces = e.evaluate(xv[0], xv[1], grid)
+            f = np.asarray(forces.force, dtype=float)
+            if f.shape != xv[0].shape or not np.all(np.isfinite(f)):
+                raise FloatingPointError(
+                    f"element {e!r} returned a force of shape {f.shape} (expected {xv[0].shape}) or non-finite values."
+                )
+            bcoef = b.to_frequency(f)
+            contrib = np.outer(w, bcoef)
+            if not e.uses_balance_force:
+                nonbal += contrib
+            per[i] = (a_loc, xv, forces, bcoef, balance)
+        R = R + sum((np.outer(self._W[i], per[i][3]) for i in range(len(per))), np.zeros_like(R))
+        self._cache_key = key
+        self._cache = (A, R, per, grid, Rlin)
+        return self._cache
+
+    # ------------------------------------------------------------------ protocol
+    def residual(self, a, omega):
+        """``R(a, Ω)``, flat shape (n_dof·n_coef,)."""
+        return self._evaluate(a, omega)[1].ravel()
+
+    def element_coefficients(self, a, omega):
+        """Force coefficients ``b_e`` of every element, list of arrays (n_coef,)."""
+        return [p[3] for p in self._evaluate(a, omega)[2]]
+
+    def element_samples(self, a, omega):
+        """Per element: ``(x, v, ElementForces)`` at the AFT samples."""
+        return [(p[1][0], p[1][1], p[2]) for p in self._evaluate(a, omega)[2]]
+
+    def _local_jacobian(self, forces, omega):
+        """``P(∂f/∂x) + P(∂f/∂x') Ω D`` (n_coef, n_coef) or None."""
+        b = self.basis
+        parts = [g for g in (forces.d_x, forces.d_v) if g is not None]
+        if not parts:
+            return None
+        Ps = b.product_matrix(np.stack(parts))
+        J = np.zeros((self.n_coef, self.n_coef))
+        k = 0
+        if forces.d_x is not None:
+            J += Ps[k]
+            k += 1
+        if forces.d_v is not None:
+            J += _times_D(Ps[k], self._orders, omega)
+        return J
+
+    def _add_block(self, J, w, w_right, block):
+        nc = self.n_coef
+        if self.n_dof == 1:
+            J += (w[0] * w_right[0]) * block
+            return
+        for i in np.nonzero(w)[0]:
+            for j in np.nonzero(w_right)[0]:
+                J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += (w[i] * w_right[j]) * block
+
+    def jacobian(self, a, omega):
+        """``∂R/∂a`` (Eqs. (7)-(8)), dense, shape (n, n)."""
+        A, R, per, grid, _ = self._evaluate(a, omega)
+        J = self.linear_jacobian(omega)
+        nc = self.n_coef
+        for i in self._order:
+            e = self.elements[i]
+            w = self._W[i]
+            forces = per[i][2]
+            Jl = self._local_jacobian(forces, omega)
+            if not e.uses_balance_force:
+                if Jl is not None:
+                    self._add_block(J, w, w, Jl)
+                continue
+            # DLFT-type element: its force depends on the balance force of the rest of the system,
+            # B = -(wᵀ ⊗ I)(R_lin − P + Σ non-balance)/wᵀw, so it couples to every unknown.
+            rows = np.zeros((nc, self.n_unknowns))
+            if forces.d_balance is not None:
+                wJ = sum(w[d] * J[d * nc:(d + 1) * nc, :] for d in np.nonzero(w)[0])
+                rows -= self.basis.product_matrix(forces.d_balance) @ wJ / self._wtw[i]
+            if Jl is not None:
+                for d in np.nonzero(w)[0]:
+                    rows[:, d * nc:(d + 1) * nc] += w[d] * Jl
+            for d in np.nonzero(w)[0]:
+                J[d * nc:(d + 1) * nc, :] += w[d] * rows
+        return J
+
+    def domega(self, a, omega):
+        """``∂R/∂Ω`` (Eq. (9)), flat shape (n,)."""
+        A, R, per, grid, _ = self._evaluate(a, omega)
+        b = self.basis
+        s = self.system
+        dA = b.differentiate(A)
+        dR_lin = s.damping @ dA + 2.0 * omega * (s.mass @ b.differentiate(dA))
+        nonbal = np.zeros_like(dR_lin)
+        bal = np.zeros_like(dR_lin)
+        for i in self._order:  # non-balance elements first: balance ones need their sum
+            e = self.elements[i]
+            w = self._W[i]
+            a_loc, xv, forces, _, _ = per[i]
+            g = np.zeros(b.n_samples)
+            if forces.d_v is not None:
+                # ∂x'/∂Ω at fixed coefficients is the velocity of unit frequency.
+                g = g + forces.d_v * b.to_time(b.differentiate(a_loc))
+            if forces.d_omega is not None:
+                g = g + forces.d_omega
+            if e.uses_balance_force and forces.d_balance is not None:
+                dB = -(w @ (dR_lin + nonbal)) / self._wtw[i]
+                g = g + forces.d_balance * b.to_time(dB)
+            target = bal if e.uses_balance_force else nonbal
+            target += np.outer(w, b.to_frequency(g))
+        return (dR_lin + nonbal + bal).ravel()
+
+    def linear_solution(self, omega):
+        """Solution of the linear part alone (elements removed), flat (n,): a start for Newton."""
+        J = self.linear_jacobian(omega)
+        rhs = self.forcing.ravel()
+        try:
+            return np.linalg.solve(J, rhs)
+        except np.linalg.LinAlgError:
+            return np.linalg.lstsq(J, rhs, rcond=None)[0]
+
+    def __repr__(self):
+        return f"<HBProblem: {self.system!r} on {self.basis!r}, {self.n_unknowns} unknowns>"

@@ -1,0 +1,313 @@
+"""Stage 9 of the data flow: result objects.
+
+All results are frozen dataclasses with a status, a message and work counters.  Measures of a
+1-DOF system are scalars (or arrays over the frequency points); for ``n_dof > 1`` they gain a
+trailing dof axis.  Coefficients always keep the dof axis: shape ``(n_dof, n_coef)`` per point
+(layout of :mod:`hbcore.fourier`).
+
+RMS convention: ``rms`` is taken over one full response period ``2πν/Ω`` *with* the mean
+(``sqrt(a0² + ½Σ(a_s² + a_c²))``); ``rms_ac`` removes the mean.  Both come from the
+coefficients by Parseval, so they are exact for the truncated series.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Solution", "FrequencyResponse", "TimeSolution"]
+
+
+@dataclass(frozen=True)
+class Solution:
+    """A periodic steady state found by harmonic balance.
+
+    Attributes
+    ----------
+    omega : float
+    coefficients : ndarray, shape (n_dof, n_coef)
+    basis : FourierBasis
+    success : bool
+        ``True`` only when Newton met its residual tolerance.  Alias: ``converged``.
+    status : str
+        Name of the :class:`~hbcore.NewtonStatus` (or ``'NOT_RUN'``).
+    message : str
+    n_iter : int
+        Newton steps.
+    residual_norms : ndarray
+        ``‖R‖∞/scale`` after every Newton step (scale = the forcing amplitude, or 1).
+    time : float
+        Wall time of the solve in seconds.
+    """
+
+    omega: float
+    coefficients: np.ndarray
+    basis: object
+    success: bool
+    status: str
+    message: str
+    n_iter: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
+    residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    time: float = 0.0
+    problem: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def converged(self):
+        return self.success
+
+    @property
+    def residual_norm(self):
+        return float(self.residual_norms[-1]) if len(self.residual_norms) else float("nan")
+
+    @property
+    def n_dof(self):
+        return self.coefficients.shape[0]
+
+    @property
+    def period(self):
+        """Response period ``2πν/Ω``."""
+        return self.basis.period(self.omega)
+
+    @property
+    def rms(self):
+        """RMS over one response period, mean included; float for 1 DOF, (n_dof,) otherwise."""
+        return _as_measure(self.basis.rms(self.coefficients, include_mean=True))
+
+    @property
+    def rms_ac(self):
+        """RMS with the mean removed."""
+        return _as_measure(self.basis.rms(self.coefficients, include_mean=False))
+
+    @property
+    def mean(self):
+        return _as_measure(self.coefficients[:, 0])
+
+    @property
+    def amplitudes(self):
+        """Harmonic amplitudes ``[|a0|, |a_1|, ..., |a_H|]``, shape (H+1,) or (n_dof, H+1)."""
+        amp = self.basis.amplitudes(self.coefficients)
+        return amp[0] if amp.shape[0] == 1 else amp
+
+    def displacement(self, tau):
+        """``x(τ)`` at times ``tau``: shape (m,) for 1 DOF, (n_dof, m) otherwise."""
+        phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
+        out = self.basis.evaluate(self.coefficients, phase)
+        return out[0] if out.shape[0] == 1 else out
+
+    def velocity(self, tau):
+        """``x'(τ)`` at times ``tau`` (same shapes as :meth:`displacement`)."""
+        phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
+        out = self.omega * self.basis.evaluate(self.basis.differentiate(self.coefficients), phase)
+        return out[0] if out.shape[0] == 1 else out
+
+    def acceleration(self, tau):
+        phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
+        out = self.omega**2 * self.basis.evaluate(self.basis.differentiate(self.coefficients, 2), phase)
+        return out[0] if out.shape[0] == 1 else out
+
+    def time_series(self, n_points=512):
+        """``(tau, x, x')`` on ``n_points`` equally spaced times over one response period."""
+        tau = np.arange(n_points) * self.period / n_points
+        return tau, self.displacement(tau), self.velocity(tau)
+
+    def dissipated_energy(self, element=None):
+        """Energy dissipated per response period by the nonlinear elements, Eq. (13).
+
+        ``∫₀ᵀ f_e(τ) x_e'(τ) dτ`` evaluated with the element law at the AFT samples (the
+        rectangle rule is exact for the trigonometric polynomial ``x'`` against the sampled law).
+
+        Parameters
+        ----------
+        element : int, optional
+            Index of one element; default the sum over all.
+        """
+        if self.problem is None:
+            raise ValueError("this Solution carries no problem; re-solve it with hbcore.solve.")
+        samples = self.problem.element_samples(self.coefficients.ravel(), self.omega)
+        idx = range(len(samples)) if element is None else [element]
+        total = 0.0
+        for i in idx:
+            x, v, forces = samples[i]
+            total += float(np.mean(np.asarray(forces.force) * v)) * self.period
+        return total
+
+    def __repr__(self):
+        state = "converged" if self.success else f"NOT converged ({self.status})"
+        rms = np.atleast_1d(self.rms)
+        return (
+            f"<Solution Ω={self.omega:.6g}: {state} in {self.n_iter} Newton steps, "
+            f"|R|={self.residual_norm:.2e}, rms={np.array2string(rms, precision=6)}, "
+            f"Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
+        )
+
+
+def _as_measure(arr):
+    arr = np.asarray(arr, dtype=float)
+    return float(arr[0]) if arr.shape == (1,) else arr
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
+
+    Attributes
+    ----------
+    omega : ndarray, shape (m,)
+    coefficients : ndarray, shape (m, n_dof, n_coef)
+    converged : ndarray of bool, shape (m,)
+        Alias ``success`` per point; the whole sweep's ``success`` is ``converged.all()``.
+    iterations : ndarray of int, shape (m,)
+        Newton steps per point, retries included.
+    residual : ndarray, shape (m,)
+        Final scaled residual norm per point.
+    times : ndarray, shape (m,)
+        Wall time per point (s).
+    retries : ndarray of int, shape (m,)
+        How many fall-backs (restart, sub-steps, homotopy) each point needed.
+    status : tuple of str
+    message : str
+    """
+
+    omega: np.ndarray
+    coefficients: np.ndarray
+    basis: object
+    converged: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    times: np.ndarray
+    retries: np.ndarray
+    status: tuple
+    message: str
+    problem: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def success(self):
+        return bool(np.all(self.converged))
+
+    @property
+    def n_points(self):
+        return self.omega.size
+
+    def _measure(self, values):
+        return values[..., 0] if values.shape[-1] == 1 else values
+
+    @property
+    def rms(self):
+        """RMS (mean included) per point: (m,) for 1 DOF, (m, n_dof) otherwise."""
+        return self._measure(self.basis.rms(self.coefficients, include_mean=True))
+
+    @property
+    def rms_ac(self):
+        """RMS with the mean removed, per point."""
+        return self._measure(self.basis.rms(self.coefficients, include_mean=False))
+
+    @property
+    def mean(self):
+        return self._measure(self.coefficients[..., 0])
+
+    @property
+    def amplitudes(self):
+        """Harmonic amplitudes, shape (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
+        amp = self.basis.amplitudes(self.coefficients)
+        return amp[:, 0] if amp.shape[1] == 1 else amp
+
+    def solution(self, i):
+        """The :class:`Solution` of point ``i``."""
+        return Solution(
+            omega=float(self.omega[i]),
+            coefficients=self.coefficients[i],
+            basis=self.basis,
+            success=bool(self.converged[i]),
+            status=self.status[i],
+            message=self.message,
+            n_iter=int(self.iterations[i]),
+            residual_norms=np.array([self.residual[i]]),
+            time=float(self.times[i]),
+            problem=self.problem,
+        )
+
+    def __len__(self):
+        return self.omega.size
+
+    def __repr__(self):
+        n_ok = int(np.sum(self.converged))
+        return (
+            f"<FrequencyResponse: {self.omega.size} points in Ω=[{self.omega.min():.4g}, {self.omega.max():.4g}], "
+            f"{n_ok} converged, median {np.median(self.iterations) if self.omega.size else 0:.0f} Newton steps, "
+            f"{1e3 * np.median(self.times) if self.omega.size else 0:.3g} ms/point, Nh={self.basis.n_harmonics}>"
+        )
+
+
+@dataclass(frozen=True)
+class TimeSolution:
+    """A periodic steady state found by time integration (:func:`hbcore.simulate`).
+
+    The measures have the same meaning and shapes as in :class:`Solution`; ``coefficients``
+    are the Fourier coefficients of the integrated orbit on ``basis``.
+
+    Attributes
+    ----------
+    omega : float
+    tau, x, v : ndarray
+        Samples over the last period: ``tau`` (m,), ``x`` and ``v`` (n_dof, m).
+    state0 : ndarray, shape (2·n_dof,)
+        ``(q, q')`` at the start of the last period.
+    period_change : float
+        ``max|state(T) − state(0)|`` of the last period, the periodicity error.
+    n_periods : int
+        Periods integrated in total.
+    nfev : int
+    monodromy : ndarray, shape (2·n_dof, 2·n_dof) or None
+        The monodromy matrix when it was requested or used for shooting.
+    """
+
+    omega: float
+    coefficients: np.ndarray
+    basis: object
+    tau: np.ndarray = field(repr=False)
+    x: np.ndarray = field(repr=False)
+    v: np.ndarray = field(repr=False)
+    state0: np.ndarray = field(repr=False)
+    success: bool = False
+    status: str = ""
+    message: str = ""
+    period_change: float = float("nan")
+    n_periods: int = 0
+    nfev: int = 0
+    time: float = 0.0
+    method: str = ""
+    monodromy: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def converged(self):
+        return self.success
+
+    @property
+    def rms(self):
+        return _as_measure(np.sqrt(np.mean(self.x**2, axis=-1)))
+
+    @property
+    def rms_ac(self):
+        xm = self.x - self.x.mean(axis=-1, keepdims=True)
+        return _as_measure(np.sqrt(np.mean(xm**2, axis=-1)))
+
+    @property
+    def mean(self):
+        return _as_measure(self.x.mean(axis=-1))
+
+    @property
+    def amplitudes(self):
+        amp = self.basis.amplitudes(self.coefficients)
+        return amp[0] if amp.shape[0] == 1 else amp
+
+    @property
+    def max_displacement(self):
+        return _as_measure(np.max(np.abs(self.x), axis=-1))
+
+    def __repr__(self):
+        state = "periodic" if self.success else f"NOT periodic ({self.status})"
+        return (
+            f"<TimeSolution Ω={self.omega:.6g} ({self.method}): {state}, change/period={self.period_change:.2e}, "
+            f"rms={np.array2string(np.atleast_1d(self.rms), precision=6)}, {self.n_periods} periods>"
+        )

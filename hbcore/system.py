@@ -1,0 +1,155 @@
+"""Stage 1 of the data flow: the declaration of a system.
+
+``M q'' + C q' + K q + Σ_e w_e f_e(w_eᵀq, w_eᵀq', τ) = p(τ)``, with ``n_dof`` degrees of freedom,
+constant matrices, harmonic forcing ``p`` in multiples of ``Ω`` (sub-harmonics ``Ω/ν`` included)
+and any number of nonlinear elements (:mod:`hbcore.elements`).  A 1-DOF system takes scalars.
+"""
+
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+import numbers
+
+import numpy as np
+import scipy.sparse
+
+from . import _validate
+from .elements import Element
+from .errors import DeclarationError
+
+__all__ = ["System"]
+
+
+def _matrix(name, value, n=None):
+    if scipy.sparse.issparse(value):
+        value = value.toarray()
+    arr = _validate.finite_array(name, value)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+        raise DeclarationError(f"`{name}` must be a scalar or a square matrix, got shape {arr.shape}.")
+    if n is not None and arr.shape[0] != n:
+        raise DeclarationError(f"`{name}` must be {n}x{n} like `mass`, got shape {arr.shape}.")
+    return arr
+
+
+def _order(value):
+    """A forcing frequency in units of Ω as an exact fraction (0.5 -> 1/2)."""
+    if isinstance(value, bool):
+        raise TypeError
+    if isinstance(value, Fraction):
+        return value
+    if isinstance(value, numbers.Integral):
+        return Fraction(int(value))
+    if isinstance(value, str):
+        return Fraction(value)
+    if isinstance(value, numbers.Real) and np.isfinite(value):
+        return Fraction(value).limit_denominator(1000)
+    raise TypeError
+
+
+@dataclass(frozen=True)
+class System:
+    """A mechanical system ``M q'' + C q' + K q + Σ f_nl = p(τ)``.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : float or array_like, shape (n_dof, n_dof)
+        ``M``, ``C``, ``K``.  ``M`` must be invertible for time integration.
+    forcing : dict, optional
+        ``{"sin": {order: amplitude}, "cos": {order: amplitude}, "const": amplitude}``; ``order`` is
+        the frequency in units of ``Ω`` (``1`` for ``Ω``, ``0.5`` or ``Fraction(1, 2)`` for ``Ω/2``);
+        ``amplitude`` a float or a vector of shape (n_dof,).
+    nonlinearities : sequence of Element, optional
+    name : str, optional
+
+    Examples
+    --------
+    >>> import hbcore
+    >>> duffing = hbcore.System(mass=1.0, damping=0.05, stiffness=1.0,
+    ...                         forcing={"cos": {1: 0.18}},
+    ...                         nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    >>> duffing.n_dof
+    1
+    """
+
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    forcing: dict = field(default_factory=dict)
+    nonlinearities: tuple = ()
+    name: str = None
+
+    def __post_init__(self):
+        M = _matrix("mass", self.mass)
+        n = M.shape[0]
+        C = _matrix("damping", self.damping, n)
+        K = _matrix("stiffness", self.stiffness, n)
+        object.__setattr__(self, "mass", M)
+        object.__setattr__(self, "damping", C)
+        object.__setattr__(self, "stiffness", K)
+        object.__setattr__(self, "forcing", self._normalise_forcing(self.forcing, n))
+        nls = tuple(self.nonlinearities or ())
+        for i, e in enumerate(nls):
+            if not isinstance(e, Element):
+                raise DeclarationError(
+                    f"`nonlinearities[{i}]` must be an hbcore.Element (e.g. hbcore.Nonlinearity), got {type(e).__name__}."
+                )
+            w = e.direction
+            if w is None and n != 1:
+                raise DeclarationError(
+                    f"`nonlinearities[{i}]` has no `direction`; a {n}-DOF system needs one of shape ({n},)."
+                )
+            if w is not None and np.shape(w) != (n,):
+                raise DeclarationError(
+                    f"`nonlinearities[{i}].direction` must have shape ({n},), got {np.shape(w)}."
+                )
+        object.__setattr__(self, "nonlinearities", nls)
+
+    @staticmethod
+    def _normalise_forcing(forcing, n):
+        if forcing is None:
+            return {"sin": {}, "cos": {}, "const": np.zeros(n)}
+        if not isinstance(forcing, dict):
+            raise DeclarationError(f"`forcing` must be a dict with keys 'sin', 'cos', 'const', got {forcing!r}.")
+        unknown = sorted(set(forcing) - {"sin", "cos", "const"})
+        if unknown:
+            raise DeclarationError(f"`forcing` has unknown key(s) {unknown}; allowed are ['const', 'cos', 'sin'].")
+        out = {"sin": {}, "cos": {}}
+        for kind in ("sin", "cos"):
+            terms = forcing.get(kind, {}) or {}
+            if not isinstance(terms, dict):
+                raise DeclarationError(f"`forcing[{kind!r}]` must be a dict {{order: amplitude}}, got {terms!r}.")
+            for order, amp in terms.items():
+                try:
+                    k = _order(order)
+                except (TypeError, ValueError):
+                    raise DeclarationError(
+                        f"`forcing[{kind!r}]` order {order!r} must be a positive number (frequency in units of Ω)."
+                    ) from None
+                if k <= 0:
+                    raise DeclarationError(f"`forcing[{kind!r}]` order must be > 0, got {order!r}; use 'const' for a static load.")
+                vec = np.broadcast_to(_validate.finite_array(f"forcing[{kind!r}][{order!r}]", amp), (n,)).astype(float)
+                out[kind][k] = out[kind].get(k, 0.0) + vec
+        const = forcing.get("const", 0.0)
+        out["const"] = np.broadcast_to(_validate.finite_array("forcing['const']", const), (n,)).astype(float)
+        return out
+
+    @property
+    def n_dof(self):
+        return self.mass.shape[0]
+
+    def replace(self, **changes):
+        """A copy with some fields replaced (``dataclasses.replace``)."""
+        return replace(self, **changes)
+
+    def forcing_orders(self):
+        """All forcing frequencies in units of Ω, sorted."""
+        return sorted(set(self.forcing["sin"]) | set(self.forcing["cos"]))
+
+    def __repr__(self):
+        label = f" {self.name!r}" if self.name else ""
+        terms = [f"{kind} {str(k)}Ω" for kind in ("sin", "cos") for k in self.forcing[kind]]
+        return (
+            f"<System{label}: n_dof={self.n_dof}, {len(self.nonlinearities)} nonlinear element(s), "
+            f"forcing [{', '.join(terms) or 'none'}]>"
+        )
