@@ -1,0 +1,251 @@
+"""Time-domain validation: the same declared system integrated with ``scipy.integrate.solve_ivp``.
+
+``simulate`` integrates ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq', τ) = p(τ)`` until the state
+repeats after one response period ``T = 2πν/Ω``, and reports the same measures as a harmonic
+balance :class:`~hbcore.Solution` (rms with and without the mean, harmonics on a basis), so that
+any HBM result can be checked against Runge-Kutta as in the paper.
+
+Two ways to the steady state:
+
+* ``steady_state='shooting'`` (default): a few transient periods, then Newton on the period map
+  ``y0 -> y(T)`` with the exact monodromy matrix from the variational equations
+  ``Φ' = A(τ)Φ``; quadratic convergence, a handful of periods even for light damping.
+* ``steady_state='integrate'``: plain period-by-period integration until
+  ``max|y(T) − y(0)| <= tol`` (slow when damping is light; the classical approach).
+"""
+
+import logging
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import _validate
+from .elements import SampleGrid
+from .errors import DeclarationError
+from .fourier import FourierBasis
+from .results import TimeSolution
+from .system import System
+
+__all__ = ["simulate", "TimeDomainModel"]
+
+logger = logging.getLogger(__name__)
+
+
+class TimeDomainModel:
+    """First-order form ``y' = F(τ, y)`` of a system at one frequency, with its Jacobian.
+
+    Parameters
+    ----------
+    system : System
+    omega : float
+    subharmonic : int
+    """
+
+    def __init__(self, system, omega, subharmonic=1):
+        self.system = system
+        self.omega = float(omega)
+        self.subharmonic = int(subharmonic)
+        self.n = system.n_dof
+        self.Minv = np.linalg.inv(system.mass)
+        self.elements = []
+        for i, e in enumerate(system.nonlinearities):
+            law = e.time_domain()
+            if law is None or law.uses_balance_force:
+                raise DeclarationError(
+                    f"nonlinearities[{i}] ({e!r}) has no time-domain law (it needs the harmonic-balance "
+                    "balance force); use its regularised variant or the plugin's own reference integrator."
+                )
+            w = np.ones(1) if law.direction is None else np.asarray(law.direction, dtype=float)
+            self.elements.append((law, w))
+        f = system.forcing
+        self._sin = [(float(k), a) for k, a in f["sin"].items()]
+        self._cos = [(float(k), a) for k, a in f["cos"].items()]
+        self._const = f["const"]
+
+    @property
+    def period(self):
+        return 2.0 * np.pi * self.subharmonic / self.omega
+
+    def forcing(self, tau):
+        p = self._const.copy()
+        for k, a in self._sin:
+            p = p + a * np.sin(k * self.omega * tau)
+        for k, a in self._cos:
+            p = p + a * np.cos(k * self.omega * tau)
+        return p
+
+    def _forces(self, tau, q, qd, need_jac):
+        n = self.n
+        fsum = np.zeros(n)
+        kx = np.zeros((n, n)) if need_jac else None
+        kv = np.zeros((n, n)) if need_jac else None
+        grid = SampleGrid(np.array([tau]), self.omega, self.subharmonic, None)
+        for law, w in self.elements:
+            out = law.evaluate(np.array([w @ q]), np.array([w @ qd]), grid)
+            fsum += w * float(np.asarray(out.force).ravel()[0])
+            if need_jac:
+                ww = np.outer(w, w)
+                if out.d_x is not None:
+                    kx += ww * float(np.asarray(out.d_x).ravel()[0])
+                if out.d_v is not None:
+                    kv += ww * float(np.asarray(out.d_v).ravel()[0])
+        return fsum, kx, kv
+
+    def rhs(self, tau, y):
+        n = self.n
+        q, qd = y[:n], y[n:2 * n]
+        s = self.system
+        fnl, _, _ = self._forces(tau, q, qd, False)
+        qdd = self.Minv @ (self.forcing(tau) - s.damping @ qd - s.stiffness @ q - fnl)
+        return np.concatenate([qd, qdd])
+
+    def jac(self, tau, y):
+        """``∂F/∂y``, shape (2n, 2n)."""
+        n = self.n
+        q, qd = y[:n], y[n:2 * n]
+        s = self.system
+        _, kx, kv = self._forces(tau, q, qd, True)
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -self.Minv @ (s.stiffness + kx)
+        A[n:, n:] = -self.Minv @ (s.damping + kv)
+        return A
+
+    def rhs_variational(self, tau, z):
+        m = 2 * self.n
+        y = z[:m]
+        Phi = z[m:].reshape(m, m)
+        return np.concatenate([self.rhs(tau, y), (self.jac(tau, y) @ Phi).ravel()])
+
+
+def _one_period(model, y0, t0, method, rtol, atol, variational=False, dense=False):
+    T = model.period
+    m = 2 * model.n
+    if variational:
+        z0 = np.concatenate([y0, np.eye(m).ravel()])
+        sol = solve_ivp(model.rhs_variational, (t0, t0 + T), z0, method=method, rtol=rtol, atol=atol,
+                        dense_output=dense)
+    else:
+        kw = {"jac": model.jac} if method in ("Radau", "BDF", "LSODA") else {}
+        sol = solve_ivp(model.rhs, (t0, t0 + T), y0, method=method, rtol=rtol, atol=atol,
+                        dense_output=dense, **kw)
+    if not sol.success:
+        raise RuntimeError(f"solve_ivp failed: {sol.message}")
+    yT = sol.y[:m, -1]
+    Phi = sol.y[m:, -1].reshape(m, m) if variational else None
+    return yT, Phi, sol
+
+
+def simulate(system, omega, *, subharmonic=1, method="DOP853", rtol=1e-10, atol=1e-12, tol=1e-9,
+             steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
+             n_harmonics=50, n_points=None, monodromy=False):
+    """Periodic steady state by time integration (``scipy.integrate.solve_ivp``).
+
+    Parameters
+    ----------
+    system : System
+    omega : float
+    subharmonic : int
+        The response period is ``2π·subharmonic/Ω``.
+    method : {'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA'}
+    rtol, atol : float
+        Integrator tolerances.
+    tol : float
+        Periodicity tolerance on ``max|y(T) − y(0)|``.
+    steady_state : {'shooting', 'integrate'}
+        See the module docstring.
+    max_periods : int
+        Cap on integrated periods.
+    transient_periods : int
+        Plain periods before shooting starts.
+    x0 : array_like, shape (2·n_dof,), optional
+        Initial ``(q, q')``; default zero.
+    n_harmonics : int
+        Harmonics of the returned ``coefficients``.
+    n_points : int, optional
+        Samples of the last period (default ``max(2048, 8·n_harmonics·subharmonic)``).
+    monodromy : bool
+        Also return the monodromy matrix of the final orbit.
+
+    Returns
+    -------
+    TimeSolution
+    """
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    subharmonic = _validate.positive_int("subharmonic", subharmonic)
+    _validate.one_of("method", method, {"RK45", "DOP853", "Radau", "BDF", "LSODA"})
+    _validate.one_of("steady_state", steady_state, {"shooting", "integrate"})
+    max_periods = _validate.positive_int("max_periods", max_periods)
+    n_harmonics = _validate.positive_int("n_harmonics", n_harmonics)
+    if n_points is None:
+        n_points = max(2048, 8 * n_harmonics * subharmonic)
+    basis = FourierBasis(n_harmonics, subharmonic, _validate.positive_int("n_points", n_points))
+    t_start = time.perf_counter()
+    model = TimeDomainModel(system, omega, subharmonic)
+    m = 2 * model.n
+    y = np.zeros(m) if x0 is None else _validate.finite_array("x0", x0, shape=(m,)).copy()
+    n_periods = 0
+    nfev = 0
+    change = np.inf
+    status = "MAX_PERIODS"
+    Phi = None
+    if steady_state == "shooting":
+        for _ in range(min(transient_periods, max_periods)):
+            yT, _, sol = _one_period(model, y, 0.0, method, rtol, atol)
+            nfev += sol.nfev
+            n_periods += 1
+            change = float(np.max(np.abs(yT - y)))
+            y = yT
+        for _ in range(30):
+            if n_periods >= max_periods:
+                break
+            yT, Phi, sol = _one_period(model, y, 0.0, method, rtol, atol, variational=True)
+            nfev += sol.nfev
+            n_periods += 1
+            g = yT - y
+            change = float(np.max(np.abs(g)))
+            if change <= tol:
+                status = "PERIODIC"
+                break
+            try:
+                dy = np.linalg.solve(Phi - np.eye(m), -g)
+            except np.linalg.LinAlgError:
+                status = "SINGULAR"
+                break
+            # Damp huge steps: shooting from far away can overshoot on non-smooth laws.
+            scale = max(1.0, float(np.max(np.abs(dy))) / (1.0 + float(np.max(np.abs(y)))))
+            y = y + dy / scale
+        if status != "PERIODIC":
+            logger.info("simulate: shooting did not converge (%s); falling back to integration", status)
+    if status != "PERIODIC":
+        while n_periods < max_periods:
+            yT, _, sol = _one_period(model, y, 0.0, method, rtol, atol)
+            nfev += sol.nfev
+            n_periods += 1
+            change = float(np.max(np.abs(yT - y)))
+            y = yT
+            if change <= tol:
+                status = "PERIODIC"
+                break
+    yT, Phi_f, sol = _one_period(model, y, 0.0, method, rtol, atol, variational=monodromy, dense=True)
+    nfev += sol.nfev
+    final_change = float(np.max(np.abs(yT - y)))
+    tau = basis.time_samples(omega)
+    ys = sol.sol(tau)
+    x = ys[:model.n]
+    v = ys[model.n:2 * model.n]
+    success = status == "PERIODIC" and final_change <= 10 * tol
+    messages = {
+        True: "periodic steady state found (period-to-period change below `tol`)",
+        False: f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > tol={tol:g}); "
+               "the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).",
+    }
+    return TimeSolution(
+        omega=omega, coefficients=basis.to_frequency(x), basis=basis, tau=tau, x=x, v=v, state0=y.copy(),
+        success=success, status="PERIODIC" if success else status, message=messages[success],
+        period_change=final_change, n_periods=n_periods + 1, nfev=nfev, time=time.perf_counter() - t_start,
+        method=method, monodromy=Phi_f if monodromy else None,
+    )
