@@ -65,7 +65,12 @@ class CompiledLaw:
     def __call__(self, x, v, phi, omega, param_values):
         out = self._fn(x, v, phi, omega, *param_values)
         shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
-        return tuple(np.broadcast_to(np.asarray(o, dtype=float), shape) for o in out)
+        # sympy returns Python scalars for constant entries; broadcast only those.
+        return tuple(
+            o if isinstance(o, np.ndarray) and o.shape == shape and o.dtype == float
+            else np.broadcast_to(np.asarray(o, dtype=float), shape)
+            for o in out
+        )
 
     def dparam(self, name, x, v, phi, omega, param_values):
         """``∂f/∂p`` for the parameter called ``name``, broadcast like ``x``."""

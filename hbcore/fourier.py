@@ -109,6 +109,7 @@ class FourierBasis:
         H = n_freq
         n = np.arange(1, H + 1)
         object.__setattr__(self, "_k", n)
+        object.__setattr__(self, "_orders", n / nu)
         # Index tables of the Toeplitz (k - j) and Hankel (k + j) parts of a product matrix,
         # taken modulo K so that the assembled Jacobian is the exact derivative of the
         # discrete AFT (aliasing included), not of its continuous idealisation.
@@ -126,7 +127,7 @@ class FourierBasis:
 
     @property
     def orders(self):
-        return self._k / self.subharmonic
+        return self._orders
 
     @property
     def sin_index(self):
@@ -225,16 +226,15 @@ class FourierBasis:
 
     def differentiate(self, a, order=1):
         """Apply ``D**order`` to coefficients of shape (..., n_coef) without forming ``D``."""
-        a = np.asarray(a, dtype=float)
-        out = a.copy()
+        out = np.asarray(a, dtype=float)
         o = self.orders
         for _ in range(order):
-            s = out[..., 1::2].copy()
-            c = out[..., 2::2].copy()
+            prev = out
+            out = np.empty_like(prev)
             out[..., 0] = 0.0
-            out[..., 1::2] = -o * c
-            out[..., 2::2] = o * s
-        return out
+            out[..., 1::2] = -o * prev[..., 2::2]
+            out[..., 2::2] = o * prev[..., 1::2]
+        return out.copy() if order == 0 else out
 
     def product_matrix(self, g):
         """Matrix of ``a -> to_frequency(g * to_time(a))`` for sampled ``g``.

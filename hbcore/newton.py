@@ -119,7 +119,12 @@ def _linear_solve(J, r):
     if scipy.sparse.issparse(J):
         dx = scipy.sparse.linalg.spsolve(J.tocsc(), r)
     else:
-        dx = scipy.linalg.solve(J, r, check_finite=False)
+        # LU through scipy rather than numpy.linalg.solve: for the small dense systems of HB
+        # (n ~ 100) numpy's threaded gesv path can be 50x slower on a busy 2-core machine.
+        lu = scipy.linalg.lu_factor(J, check_finite=False)
+        if not np.all(np.isfinite(lu[0])) or np.any(np.diag(lu[0]) == 0):
+            raise np.linalg.LinAlgError("singular Jacobian")
+        dx = scipy.linalg.lu_solve(lu, r, check_finite=False)
     return dx
 
 

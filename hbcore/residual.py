@@ -116,6 +116,7 @@ class HBProblem:
         self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
         self._cache_key = None
         self._cache = None
+        self._grid = None
 
     # ------------------------------------------------------------------ helpers
     def unpack(self, a):
@@ -124,8 +125,11 @@ class HBProblem:
 
     def grid(self, omega):
         """The AFT :class:`SampleGrid` at ``omega``."""
-        b = self.basis
-        return SampleGrid(b.time_samples(omega), float(omega), b.subharmonic, (b.n_samples, b.subharmonic))
+        omega = float(omega)
+        if self._grid is None or self._grid.omega != omega:
+            b = self.basis
+            self._grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
+        return self._grid
 
     def linear_force(self, A, omega):
         """``K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ``, shape (n_dof, n_coef)."""
@@ -144,7 +148,8 @@ class HBProblem:
         return HBProblem(self.system.replace(nonlinearities=tuple(elements)), self.basis)
 
     def _evaluate(self, a, omega):
-        key = (np.asarray(a, dtype=float).tobytes(), float(omega))
+        a = np.asarray(a, dtype=float)
+        key = (a.tobytes(), float(omega))
         if self._cache_key == key:
             return self._cache
         A = self.unpack(a)
@@ -153,30 +158,35 @@ class HBProblem:
         Rlin = self.linear_force(A, omega)
         R = Rlin - self.forcing
         nonbal = np.zeros_like(R)
+        bal = np.zeros_like(R)
         per = [None] * len(self.elements)
-        for i in self._order:
+        one_dof = self.n_dof == 1
+        for i in self._order:  # elements without balance force first: the others need their sum
             e = self.elements[i]
             w = self._W[i]
-            a_loc = w @ A
+            a_loc = A[0] * w[0] if one_dof else w @ A
             xv = b.to_time(np.stack([a_loc, omega * b.differentiate(a_loc)]))
             balance = None
             if e.uses_balance_force:
-                bal_coef = -(w @ (R - nonbal)) / self._wtw[i]
-                balance = b.to_time(bal_coef)
+                # Force the rest of the system exerts along w: forcing − linear − other elements.
+                balance = b.to_time(-(w @ (R + nonbal)) / self._wtw[i])
                 forces = e.evaluate(xv[0], xv[1], grid, balance=balance)
             else:
                 forces = e.evaluate(xv[0], xv[1], grid)
             f = np.asarray(forces.force, dtype=float)
-            if f.shape != xv[0].shape or not np.all(np.isfinite(f)):
+            if f.shape != xv[0].shape or not np.isfinite(f).all():
                 raise FloatingPointError(
                     f"element {e!r} returned a force of shape {f.shape} (expected {xv[0].shape}) or non-finite values."
                 )
             bcoef = b.to_frequency(f)
-            contrib = np.outer(w, bcoef)
-            if not e.uses_balance_force:
-                nonbal += contrib
+            target = bal if e.uses_balance_force else nonbal
+            if one_dof:
+                target[0] += w[0] * bcoef
+            else:
+                target += np.outer(w, bcoef)
             per[i] = (a_loc, xv, forces, bcoef, balance)
-        R = R + sum((np.outer(self._W[i], per[i][3]) for i in range(len(per))), np.zeros_like(R))
+        R += nonbal
+        R += bal
         self._cache_key = key
         self._cache = (A, R, per, grid, Rlin)
         return self._cache
