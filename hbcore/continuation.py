@@ -68,7 +68,6 @@ accurate to roughly the corrector tolerance.  The same routine inserts exact poi
 branch crosses requested λ values (``lam_grid``) and where it leaves ``lam_bounds``.
 """
 
-import dataclasses
 import enum
 import logging
 import math
