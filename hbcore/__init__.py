@@ -5,13 +5,27 @@ The public API is the list below; everything else is private.  Data flow (one mo
 ``HBProblem`` (residual, Jacobian) -> ``newton`` -> ``Solution`` / ``FrequencyResponse``.
 """
 
+from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
+from .continuation import (
+    Branch,
+    Continuation,
+    ContinuationProblem,
+    ContinuationStatus,
+    PseudoArclength,
+    SpecialPoint,
+    continuation,
+    sweep_or_continue,
+)
 from .elements import Element, ElementForces, Nonlinearity, SampleGrid
 from .errors import AliasingWarning, ConvergenceError, DeclarationError, HBError, PluginError
 from .fourier import FourierBasis
+from .hookspecs import hookimpl
 from .newton import Newton, NewtonResult, NewtonStatus, newton
+from .plugins import get_plugin_manager, get_registry, make_plugin_manager
 from .residual import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
+from .scenes import Parameter, Scene, SceneOutput, SceneResult, response_map
 from .system import System
 from .timedomain import TimeDomainModel, simulate
 
@@ -19,6 +33,10 @@ __version__ = "0.1.0"
 
 __all__ = [
     "AliasingWarning",
+    "Branch",
+    "Continuation",
+    "ContinuationProblem",
+    "ContinuationStatus",
     "ConvergenceError",
     "DeclarationError",
     "Element",
@@ -31,15 +49,28 @@ __all__ = [
     "NewtonResult",
     "NewtonStatus",
     "Nonlinearity",
+    "Parameter",
     "PluginError",
+    "ProgressBar",
+    "PseudoArclength",
     "SampleGrid",
+    "Scene",
+    "SceneOutput",
+    "SceneResult",
     "Solution",
     "System",
     "TimeDomainModel",
     "TimeSolution",
+    "continuation",
     "frequency_response",
+    "get_plugin_manager",
+    "get_registry",
+    "hookimpl",
+    "make_plugin_manager",
     "newton",
     "resample_coefficients",
+    "response_map",
     "simulate",
     "solve",
+    "sweep_or_continue",
 ]

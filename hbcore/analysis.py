@@ -22,6 +22,7 @@ import numpy as np
 
 from . import _validate
 from ._progress import ProgressBar
+from ._threads import single_threaded_blas
 from .errors import ConvergenceError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
@@ -216,10 +217,11 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
     if not isinstance(opts, Newton):
         raise TypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
     t0 = time.perf_counter()
-    problem = HBProblem(system, basis)
-    start = _initial(problem, omega, x0)
-    solver = _Solver(problem, opts)
-    res, n_iter, _ = solver.point(omega, [start])
+    with single_threaded_blas():
+        problem = HBProblem(system, basis)
+        start = _initial(problem, omega, x0)
+        solver = _Solver(problem, opts)
+        res, n_iter, _ = solver.point(omega, [start])
     sol = _to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
     if throw and not sol.success:
         raise ConvergenceError(f"harmonic balance did not converge at Ω={omega}: {sol.message}", sol)
@@ -261,7 +263,8 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     _validate.one_of("predictor", predictor, {"secant", "none"})
     basis = _basis(basis)
     opts = newton if newton is not None else Newton()
-    problem = HBProblem(system, basis)
+    with single_threaded_blas():
+        problem = HBProblem(system, basis)
     solver = _Solver(problem, opts)
     m = omegas.size
     coefs = np.zeros((m, problem.n_dof, problem.n_coef))
@@ -272,7 +275,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     retries = np.zeros(m, dtype=int)
     status = []
     history = []  # (omega, x) of converged points
-    with ProgressBar(m, progress, label="frequency_response") as bar:
+    with ProgressBar(m, progress, label="frequency_response") as bar, single_threaded_blas():
         for i, om in enumerate(omegas):
             t0 = time.perf_counter()
             guesses = []

@@ -16,6 +16,7 @@ import logging
 import warnings
 
 import numpy as np
+import scipy.linalg
 
 from .elements import SampleGrid
 from .errors import AliasingWarning, DeclarationError
@@ -44,15 +45,32 @@ class HBProblem:
         If its sample count was chosen automatically and a polynomial law needs more samples to
         be transformed exactly, it is enlarged; if the caller set it, an
         :class:`~hbcore.AliasingWarning` says how many samples are needed.
+    sparse : bool or None, optional
+        Assemble the Jacobian as a ``scipy.sparse`` CSR matrix.  ``None`` (default): sparse when
+        the system matrices are sparse or there are more than
+        :attr:`SPARSE_THRESHOLD` unknowns with ``n_dof > 1``; a 1-DOF problem is always dense.
+        :meth:`jacobian` then returns CSR unless ``dense=True``.
 
     Notes
     -----
     Unknown vectors are flat, shape ``(n_dof * n_coef,)``, dof-major.  ``residual`` caches the
     element evaluations of the last point so that ``jacobian`` and ``domega`` at the same point
     reuse them (the Newton protocol calls them in that order).
+
+    The linear part is Kronecker-structured, ``kron(K, I) + Ω kron(C, D) + Ω² kron(M, D²)``;
+    in sparse mode it costs ``O(nnz(M, C, K)·n_coef)`` memory instead of ``(n_dof·n_coef)²``.
+    Each element adds ``s²`` dense ``(n_coef, n_coef)`` blocks, ``s`` the number of non-zeros
+    of its direction.  For large linear parts with few nonlinear coordinates use
+    :class:`hbcore.CondensedProblem` (exact per-harmonic condensation).
+
+    Several elements with ``uses_balance_force`` must have mutually orthogonal directions
+    (``w_eᵀw_f = 0``): each one's balance force excludes the others (checked).
     """
 
-    def __init__(self, system, basis):
+    #: Above this many unknowns (and ``n_dof > 1``) ``sparse=None`` selects sparse assembly.
+    SPARSE_THRESHOLD = 1500
+
+    def __init__(self, system, basis, *, sparse=None):
         if not isinstance(basis, FourierBasis):
             raise TypeError(f"`basis` must be an hbcore.FourierBasis, got {type(basis).__name__}.")
         nu = basis.subharmonic
@@ -93,13 +111,16 @@ class HBProblem:
         self.n_unknowns = self.n_dof * self.n_coef
         self.elements = tuple(system.nonlinearities)
         nc = self.n_coef
-        eye = np.eye(nc)
-        D = basis.derivative_matrix()
-        self._D = D
+        if sparse is None:
+            sparse = self.n_dof > 1 and (system.is_sparse or self.n_unknowns > self.SPARSE_THRESHOLD)
+        elif not isinstance(sparse, (bool, np.bool_)):
+            raise TypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
+        self.sparse = bool(sparse)
+        if not self.sparse and system.is_sparse:
+            system = system.dense()
+        self._D = basis.derivative_matrix()
         self._orders = basis.orders
-        self._JK = np.kron(system.stiffness, eye)
-        self._JC = np.kron(system.damping, D)
-        self._JM = np.kron(system.mass, D @ D)
+        self._setup_linear(system)
         P = np.zeros((self.n_dof, nc))
         P[:, 0] = system.forcing["const"]
         for kind, offset in (("sin", -1), ("cos", 0)):
@@ -111,12 +132,43 @@ class HBProblem:
         W = []
         for e in self.elements:
             W.append(np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float))
-        self._W = W
-        self._wtw = [float(w @ w) for w in W]
-        self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
+        self._set_directions(W)
         self._cache_key = None
         self._cache = None
         self._grid = None
+
+    def _set_directions(self, W):
+        self._W = list(W)
+        self._wtw = [float(w @ w) for w in self._W]
+        self._support = [np.nonzero(w)[0] for w in self._W]
+        self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
+        bal = [i for i in self._order if self.elements[i].uses_balance_force]
+        for x, i in enumerate(bal):
+            for j in bal[x + 1:]:
+                if abs(self._W[i] @ self._W[j]) > 1e-14 * np.sqrt(self._wtw[i] * self._wtw[j]):
+                    raise DeclarationError(
+                        f"nonlinearities[{i}] and nonlinearities[{j}] both use the balance force and have "
+                        "non-orthogonal directions; the balance force of one would ignore the other. "
+                        "Use orthogonal directions or a regularised law for one of them."
+                    )
+
+    def _setup_linear(self, system):
+        """Kronecker factors of the linear Jacobian (dense or CSR)."""
+        nc = self.n_coef
+        D = self._D
+        self.system = system
+        if self.sparse:
+            eye = scipy.sparse.identity(nc, format="csr")
+            Ds = scipy.sparse.csr_matrix(D)
+            kron = scipy.sparse.kron
+            self._JK = kron(scipy.sparse.csr_matrix(system.stiffness), eye, format="csr")
+            self._JC = kron(scipy.sparse.csr_matrix(system.damping), Ds, format="csr")
+            self._JM = kron(scipy.sparse.csr_matrix(system.mass), Ds @ Ds, format="csr")
+        else:
+            eye = np.eye(nc)
+            self._JK = np.kron(system.stiffness, eye)
+            self._JC = np.kron(system.damping, D)
+            self._JM = np.kron(system.mass, D @ D)
 
     # ------------------------------------------------------------------ helpers
     def unpack(self, a):
@@ -139,9 +191,23 @@ class HBProblem:
         s = self.system
         return s.stiffness @ A + omega * (s.damping @ dA) + omega**2 * (s.mass @ ddA)
 
-    def linear_jacobian(self, omega):
-        """``∂R_lin/∂a``, shape (n, n)."""
-        return self._JK + omega * self._JC + omega**2 * self._JM
+    def linear_jacobian(self, omega, *, dense=False):
+        """``∂R_lin/∂a``, shape (n, n): ndarray, or CSR in sparse mode unless ``dense``."""
+        J = self._JK + omega * self._JC + omega**2 * self._JM
+        if dense and scipy.sparse.issparse(J):
+            return J.toarray()
+        return J
+
+    def _linear_residual(self, A, omega):
+        """``R_lin(A, Ω) − P``, shape (n_dof, n_coef)."""
+        return self.linear_force(A, omega) - self.forcing
+
+    def _linear_residual_domega(self, A, omega):
+        """``∂(R_lin − P)/∂Ω`` at fixed ``A``, shape (n_dof, n_coef)."""
+        b = self.basis
+        s = self.system
+        dA = b.differentiate(A)
+        return s.damping @ dA + 2.0 * omega * (s.mass @ b.differentiate(dA))
 
     def with_elements(self, elements):
         """A problem on the same basis with other element laws (for homotopies)."""
@@ -155,8 +221,8 @@ class HBProblem:
         A = self.unpack(a)
         b = self.basis
         grid = self.grid(omega)
-        Rlin = self.linear_force(A, omega)
-        R = Rlin - self.forcing
+        R = self._linear_residual(A, omega)
+        Rlin = R
         nonbal = np.zeros_like(R)
         bal = np.zeros_like(R)
         per = [None] * len(self.elements)
@@ -287,8 +353,12 @@ class HBProblem:
         J = self.linear_jacobian(omega)
         rhs = self.forcing.ravel()
         try:
-            return np.linalg.solve(J, rhs)
-        except np.linalg.LinAlgError:
+            lu = scipy.linalg.lu_factor(J, check_finite=False)
+            if np.any(np.diag(lu[0]) == 0):
+                raise np.linalg.LinAlgError
+            return scipy.linalg.lu_solve(lu, rhs, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            # undamped resonance: the minimum-norm answer is still a usable start
             return np.linalg.lstsq(J, rhs, rcond=None)[0]
 
     def __repr__(self):

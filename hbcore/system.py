@@ -21,12 +21,21 @@ __all__ = ["System"]
 
 def _matrix(name, value, n=None):
     if scipy.sparse.issparse(value):
-        value = value.toarray()
-    arr = _validate.finite_array(name, value)
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
-        raise DeclarationError(f"`{name}` must be a scalar or a square matrix, got shape {arr.shape}.")
+        # Kept sparse (CSR): large FE matrices must not be densified; HBProblem assembles a
+        # sparse Jacobian and condensation factorises them per harmonic with sparse LU.
+        arr = scipy.sparse.csr_matrix(value, dtype=float)
+        if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+            raise DeclarationError(f"`{name}` must be a square matrix, got sparse shape {arr.shape}.")
+        if not np.all(np.isfinite(arr.data)):
+            raise DeclarationError(f"`{name}` must contain finite values only.")
+        arr.sum_duplicates()
+        arr.eliminate_zeros()
+    else:
+        arr = _validate.finite_array(name, value)
+        if arr.ndim == 0:
+            arr = arr.reshape(1, 1)
+        if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+            raise DeclarationError(f"`{name}` must be a scalar or a square matrix, got shape {arr.shape}.")
     if n is not None and arr.shape[0] != n:
         raise DeclarationError(f"`{name}` must be {n}x{n} like `mass`, got shape {arr.shape}.")
     return arr
@@ -53,8 +62,9 @@ class System:
 
     Parameters
     ----------
-    mass, damping, stiffness : float or array_like, shape (n_dof, n_dof)
-        ``M``, ``C``, ``K``.  ``M`` must be invertible for time integration.
+    mass, damping, stiffness : float, array_like or scipy.sparse matrix, shape (n_dof, n_dof)
+        ``M``, ``C``, ``K``.  ``M`` must be invertible for time integration.  Sparse input is
+        kept sparse (CSR; see :attr:`is_sparse`), dense input is stored as ``ndarray``.
     forcing : dict, optional
         ``{"sin": {order: amplitude}, "cos": {order: amplitude}, "const": amplitude}``; ``order`` is
         the frequency in units of ``Ω`` (``1`` for ``Ω``, ``0.5`` or ``Fraction(1, 2)`` for ``Ω/2``);
@@ -137,6 +147,32 @@ class System:
     @property
     def n_dof(self):
         return self.mass.shape[0]
+
+    @property
+    def is_sparse(self):
+        """``True`` if any of ``M``, ``C``, ``K`` is stored as a scipy.sparse matrix."""
+        return any(scipy.sparse.issparse(m) for m in (self.mass, self.damping, self.stiffness))
+
+    def dense(self):
+        """This system with dense ``ndarray`` matrices (itself if already dense)."""
+        if not self.is_sparse:
+            return self
+        def _d(m):
+            return m.toarray() if scipy.sparse.issparse(m) else m
+        return replace(self, mass=_d(self.mass), damping=_d(self.damping), stiffness=_d(self.stiffness))
+
+    def sparse(self):
+        """This system with CSR ``M``, ``C``, ``K`` (for large chains and FE models)."""
+        return replace(self, mass=scipy.sparse.csr_matrix(self.mass),
+                       damping=scipy.sparse.csr_matrix(self.damping),
+                       stiffness=scipy.sparse.csr_matrix(self.stiffness))
+
+    def nonlinear_directions(self):
+        """Directions ``w_e`` of the elements as columns, shape (n_dof, n_elements)."""
+        n = self.n_dof
+        cols = [np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+                for e in self.nonlinearities]
+        return np.stack(cols, axis=1) if cols else np.zeros((n, 0))
 
     def replace(self, **changes):
         """A copy with some fields replaced (``dataclasses.replace``)."""

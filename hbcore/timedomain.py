@@ -43,6 +43,8 @@ class TimeDomainModel:
     """
 
     def __init__(self, system, omega, subharmonic=1):
+        if getattr(system, "is_sparse", False):  # first-order form needs dense M⁻¹, C, K
+            system = system.dense()
         self.system = system
         self.omega = float(omega)
         self.subharmonic = int(subharmonic)

@@ -1,0 +1,616 @@
+"""Stage 8 of the data flow: Floquet stability of a periodic harmonic-balance solution.
+
+A periodic solution ``x*(τ)`` of ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq', τ) = p(τ)`` (period
+``T = 2πν/Ω``) is perturbed, ``q = x* + Δ``; to first order
+
+    M Δ'' + (C + Σ w wᵀ f_v(τ)) Δ' + (K + Σ w wᵀ f_x(τ)) Δ = 0,
+
+a linear ``T``-periodic system whose monodromy matrix ``Φ(T)`` has the Floquet multipliers ``μ``
+as eigenvalues.  The solution is (asymptotically) stable when every ``|μ| < 1``.  Two methods,
+selectable by name through :data:`STABILITY_METHODS` or as a :class:`StabilityMethod` subclass:
+
+``'hill'`` — :class:`Hill`
+    Floquet ansatz ``Δ = e^{sτ} p(τ)`` with ``p`` in the Fourier basis of the solution
+    (coefficients ``p̂``, layout of :mod:`hbcore.fourier`).  Since ``d/dτ = Ω D`` on the
+    coefficients (``D`` is :meth:`~hbcore.FourierBasis.derivative_matrix`, i.e. ``d/d(Ωτ)``),
+
+        [s² J₂ + s J₁ + J] p̂ = 0,
+        J₂ = kron(M, I),   J₁ = kron(C, I) + 2Ω kron(M, D) + Σ_e kron(w wᵀ, P(∂f_e/∂x')),
+
+    with ``J = ∂R/∂a`` the harmonic-balance Jacobian (:meth:`~hbcore.HBProblem.jacobian`) and
+    ``P`` the product matrix (:meth:`~hbcore.FourierBasis.product_matrix`).  The quadratic
+    eigenproblem is linearised in companion form ``[[0, I], [−J, −J₁]] z = s [[I, 0], [0, J₂]] z``,
+    ``z = (p̂, s p̂)``.  Every Floquet exponent appears ``2H + 1`` times, shifted by
+    ``i k Ω/ν`` (the shifted copy represents the *same* perturbation ``e^{sτ}p(τ)``), and the
+    truncation adds spurious eigenvalues at the edge.  **Selection rule** (documented in
+    ``docs/stability.md``):
+
+    1. Sort all eigenvalues by ``|c|``, the spectral centroid of their eigenvector
+       ``c = Σ n |P_n|² / Σ |P_n|²`` over the complex harmonics ``P_n``, ``n = −H..H`` (Lazarus &
+       Thomas 2010; SKHiPPR).  The best resolved copy of each exponent has the most centred
+       harmonic content and comes first; the truncation artefacts come last.
+    2. Walk down the list and accept an eigenvalue when the state it represents at ``τ = 0``,
+       ``(Δ(0), Δ'(0)) ∈ ℂ^{2 n_dof}``, is linearly independent of the accepted ones (relative
+       residual of the projection above ``independence_tol``).  A shifted copy represents the
+       same solution, hence the same state, and is rejected, whatever its centroid; this is what
+       keeps the two conjugate copies ``σ ± iΩ/(2ν)`` of a real negative multiplier (centroids
+       ``±½``, an exact tie) from being counted twice.
+    3. If fewer than ``2 n_dof`` are accepted (two multipliers about to collide make their
+       Floquet solutions nearly parallel), complete with the remaining candidates of largest
+       independence residual among those within one harmonic of the accepted centroids.
+
+    Multipliers are ``exp(s T)``; exponents are reported mapped into the strip
+    ``|Im s| <= Ω/(2ν)``.  For laws whose AFT is not exact (non-polynomial, sampled or
+    discontinuous loads) the partials are sampled on a finer grid (``oversample``).
+
+``'monodromy'`` — :class:`Monodromy`
+    Integrates the variational equation ``Φ' = A(τ)Φ``, ``Φ(0) = I``, over one period along the
+    harmonic-balance orbit itself (``x*(τ)`` evaluated from the coefficients, so the reference
+    is independent of any re-shooting).  Default integrator: the fourth-order commutator-free
+    Magnus method at the Gauss points, ``Φ_{k+1} = exp(h/2 (A₁ + A₂) + √3 h²/12 [A₂, A₁]) Φ_k``,
+    which preserves ``det Φ = exp(∫ tr A)`` exactly and keeps its order for coefficients that jump
+    at step boundaries; or ``scipy.integrate.solve_ivp``.
+
+:func:`floquet` returns a :class:`FloquetResult`; :func:`classify_crossing` names the loss of
+stability between two points (fold ``+1``, period doubling ``−1``, Neimark-Sacker: a complex
+pair); :func:`compare_methods` is the self-check that Hill and monodromy agree.
+
+References
+----------
+Lazarus, A. & Thomas, O. (2010). A harmonic-based method for computing the stability of periodic
+solutions of dynamical systems. C. R. Mécanique 338, 510-517.
+"""
+
+import abc
+import logging
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy.integrate import solve_ivp
+from scipy.optimize import linear_sum_assignment
+
+from . import _validate
+from .elements import SampleGrid
+from .errors import DeclarationError
+
+__all__ = [
+    "StabilityMethod",
+    "Hill",
+    "Monodromy",
+    "FloquetResult",
+    "STABILITY_METHODS",
+    "get_stability_method",
+    "floquet",
+    "classify_crossing",
+    "compare_methods",
+    "match_multipliers",
+]
+
+logger = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FloquetResult:
+    """Floquet multipliers of one periodic solution.
+
+    Attributes
+    ----------
+    multipliers : ndarray of complex, shape (2·n_dof,)
+        Sorted by decreasing modulus (ties by argument).
+    exponents : ndarray of complex, shape (2·n_dof,)
+        ``log(μ)/T`` with ``Im`` in ``(−Ω/(2ν), Ω/(2ν)]`` (same order).
+    period : float
+        ``T = 2πν/Ω``.
+    stable : bool
+        ``method.is_stable(multipliers)``.
+    n_unstable : int
+        Multipliers with ``|μ| > 1 + tol``.
+    method : str
+    centroids : ndarray, shape (2·n_dof,) or None
+        Hill only: spectral centroids of the selected eigenvectors (units of ``Ω/ν``);
+        a centroid far from 0 (near ``H``) means the basis resolves the mode poorly.
+    modes : ndarray of complex, shape (2·n_dof, n_dof, n_coef) or None
+        Hill only: the periodic factors ``p̂`` of the selected exponents (unit norm).
+    success : bool
+    message : str
+    """
+
+    multipliers: np.ndarray
+    exponents: np.ndarray
+    period: float
+    stable: bool
+    n_unstable: int
+    method: str
+    centroids: np.ndarray = field(default=None, repr=False)
+    modes: np.ndarray = field(default=None, repr=False)
+    success: bool = True
+    message: str = "multipliers computed"
+
+    @property
+    def critical(self):
+        """The multiplier of largest modulus."""
+        return self.multipliers[0]
+
+    @property
+    def max_modulus(self):
+        return float(np.abs(self.multipliers[0]))
+
+    def __repr__(self):
+        mu = ", ".join(f"{m.real:.4g}{m.imag:+.4g}j" for m in self.multipliers)
+        state = "stable" if self.stable else f"UNSTABLE ({self.n_unstable})"
+        return f"<FloquetResult ({self.method}) {state}: μ = [{mu}], T={self.period:.6g}>"
+
+
+def _sort_multipliers(mu):
+    mu = np.asarray(mu, dtype=complex)
+    order = np.lexsort((np.angle(mu), -np.round(np.abs(mu), 12)))
+    return order
+
+
+def _exponents(mu, period, omega, nu):
+    # log of the multiplier, imaginary part in (−π, π] -> Im s in (−Ω/(2ν), Ω/(2ν)].
+    with np.errstate(divide="ignore"):
+        return np.log(mu.astype(complex)) / period
+
+
+# --------------------------------------------------------------------------------------------
+# Extension point
+# --------------------------------------------------------------------------------------------
+
+
+class StabilityMethod(abc.ABC):
+    """Base class of a Floquet-stability method.
+
+    Contract for implementers:
+
+    1. Implement :meth:`multipliers` ``(problem, a, omega) -> ndarray of complex, shape (2·n_dof,)``
+       for an :class:`~hbcore.HBProblem`, flat coefficients ``a`` (n_dof·n_coef,) of a periodic
+       solution at frequency ``omega``; the period is ``problem.basis.period(omega)``.
+    2. Keep :meth:`is_stable` (``max|μ| <= 1 + tol``) or override it, e.g. for an autonomous
+       system whose trivial multiplier 1 must be ignored.
+    3. Be a frozen dataclass whose fields are the method's options, with a class attribute ``name``
+       (the registry key); register it in :data:`STABILITY_METHODS` or pass the class/instance.
+    4. Optionally override :meth:`analyse` to return diagnostics (centroids, modes) in the
+       :class:`FloquetResult`; the default wraps :meth:`multipliers`.
+    """
+
+    name = None
+    tol = 1e-6
+
+    @abc.abstractmethod
+    def multipliers(self, problem, a, omega):
+        """Floquet multipliers, shape (2·n_dof,), complex."""
+
+    def is_stable(self, multipliers):
+        """True when every ``|μ| <= 1 + tol``."""
+        return bool(np.all(np.abs(multipliers) <= 1.0 + self.tol))
+
+    def n_unstable(self, multipliers):
+        return int(np.sum(np.abs(multipliers) > 1.0 + self.tol))
+
+    def analyse(self, problem, a, omega):
+        """A :class:`FloquetResult` (default: from :meth:`multipliers`)."""
+        mu = np.asarray(self.multipliers(problem, a, omega), dtype=complex)
+        return self._result(problem, omega, mu)
+
+    def _result(self, problem, omega, mu, centroids=None, modes=None):
+        order = _sort_multipliers(mu)
+        mu = mu[order]
+        T = problem.basis.period(omega)
+        return FloquetResult(
+            multipliers=mu,
+            exponents=_exponents(mu, T, omega, problem.basis.subharmonic),
+            period=T,
+            stable=self.is_stable(mu),
+            n_unstable=self.n_unstable(mu),
+            method=self.name or type(self).__name__,
+            centroids=None if centroids is None else np.asarray(centroids)[order],
+            modes=None if modes is None else np.asarray(modes)[order],
+        )
+
+
+def _check_local(problem, method):
+    for i, e in enumerate(problem.elements):
+        if e.uses_balance_force:
+            raise DeclarationError(
+                f"`stability`={method!r} needs local element laws, but nonlinearities[{i}] ({e!r}) uses the "
+                "harmonic-balance balance force (DLFT); compute stability on its regularised variant."
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# Hill
+# --------------------------------------------------------------------------------------------
+
+# Finer problems for the partials, one per (problem, factor); weak keys so they die with it.
+_FINE = weakref.WeakKeyDictionary()
+
+
+def _fine_problem(problem, factor):
+    if factor == 1:
+        return problem
+    per = _FINE.setdefault(problem, {})
+    if factor not in per:
+        from .residual import HBProblem  # lazy: keeps the stability stage independent of assembly
+
+        b = problem.basis
+        per[factor] = HBProblem(problem.system, b.with_samples(factor * b.n_samples))
+    return per[factor]
+
+
+def _exact_aft(problem):
+    """True when every element reports an exact-AFT bound that the basis meets."""
+    for e in problem.elements:
+        r = e.required_samples(problem.basis)
+        if r is None or r > problem.basis.n_samples:
+            return False
+    return True
+
+
+def _complex_harmonics(p, basis):
+    """Complex harmonics ``P_n``, n = −H..H, of real-layout coefficients p (..., n_coef) (complex)."""
+    H = basis.n_freq
+    out = np.zeros(p.shape[:-1] + (2 * H + 1,), dtype=complex)
+    ps, pc = p[..., 1::2], p[..., 2::2]
+    out[..., H] = p[..., 0]
+    out[..., H + 1:] = 0.5 * (pc - 1j * ps)
+    out[..., :H] = (0.5 * (pc + 1j * ps))[..., ::-1]
+    return out
+
+
+@dataclass(frozen=True)
+class Hill(StabilityMethod):
+    """Floquet multipliers by Hill's method (module docstring: equations and selection rule).
+
+    Parameters
+    ----------
+    oversample : int or None
+        Sample the element partials on ``oversample·K`` points.  ``None`` (default): 1 when every
+        element's AFT is exact on the basis (polynomial laws, enough samples), else 4.
+    independence_tol : float
+        Step 2 of the selection rule: minimum relative residual for a new Floquet state.
+    tol : float
+        Stability tolerance on ``|μ|``.
+    """
+
+    oversample: int = None
+    independence_tol: float = 1e-2
+    tol: float = 1e-6
+    name = "hill"
+
+    def __post_init__(self):
+        if self.oversample is not None:
+            _validate.positive_int("oversample", self.oversample)
+        _validate.finite_float("independence_tol", self.independence_tol, minimum=0.0, maximum=1.0)
+        _validate.finite_float("tol", self.tol, minimum=0.0)
+
+    def matrices(self, problem, a, omega):
+        """``(J, J₁, J₂)`` of the quadratic eigenproblem, each (n, n)."""
+        _check_local(problem, "hill")
+        factor = self.oversample if self.oversample is not None else (1 if _exact_aft(problem) else 4)
+        fine = _fine_problem(problem, int(factor))
+        a = np.asarray(a, dtype=float).ravel()
+        J = fine.jacobian(a, omega)
+        b = problem.basis
+        nc = problem.n_coef
+        s = problem.system
+        eye = np.eye(nc)
+        D = b.derivative_matrix()
+        J1 = np.kron(s.damping, eye) + 2.0 * omega * np.kron(s.mass, D)
+        samples = fine.element_samples(a, omega)
+        for (x, v, forces), e in zip(samples, fine.elements):
+            if forces.d_v is None:
+                continue
+            w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+            J1 += np.kron(np.outer(w, w), b.product_matrix(forces.d_v))
+        J2 = np.kron(s.mass, eye)
+        return J, J1, J2
+
+    def eigen(self, problem, a, omega):
+        """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
+        J, J1, J2 = self.matrices(problem, a, omega)
+        n = J.shape[0]
+        Z = np.zeros((n, n))
+        I = np.eye(n)
+        try:
+            # M invertible (the usual case): a standard eigenproblem is faster and better scaled.
+            J2inv = np.linalg.inv(J2)
+            A = np.block([[Z, I], [-J2inv @ J, -J2inv @ J1]])
+            s, V = np.linalg.eig(A)
+        except np.linalg.LinAlgError:
+            A = np.block([[Z, I], [-J, -J1]])
+            B = np.block([[I, Z], [Z, J2]])
+            s, V = scipy.linalg.eig(A, B)
+            keep = np.isfinite(s)
+            s, V = s[keep], V[:, keep]
+        P = V[:n].T
+        norms = np.linalg.norm(P, axis=1)
+        P = P / np.where(norms > 0, norms, 1.0)[:, None]
+        return s, P
+
+    def analyse(self, problem, a, omega):
+        s, P = self.eigen(problem, a, omega)
+        b = problem.basis
+        n_dof = problem.n_dof
+        m = 2 * n_dof
+        H = b.n_freq
+        Pr = P.reshape(P.shape[0], n_dof, b.n_coef)
+        C = _complex_harmonics(Pr, b)  # (2n, n_dof, 2H+1)
+        w = np.sum(np.abs(C) ** 2, axis=1)
+        idx = np.arange(-H, H + 1)
+        cent = (w @ idx) / np.maximum(w.sum(axis=1), 1e-300)
+        # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0).
+        p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
+        dp0 = omega * (Pr[:, :, 1::2] @ b.orders)
+        states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
+        scale = np.linalg.norm(states, axis=1)
+        states = states / np.where(scale > 0, scale, 1.0)[:, None]
+        order = np.argsort(np.abs(cent), kind="stable")
+        chosen = []
+        Q = np.zeros((2 * n_dof, 0), dtype=complex)
+
+        def residual(j):
+            y = states[j]
+            return float(np.linalg.norm(y - Q @ (Q.conj().T @ y))) if Q.shape[1] else float(np.linalg.norm(y))
+
+        def accept(j):
+            nonlocal Q
+            chosen.append(j)
+            y = states[j] - Q @ (Q.conj().T @ states[j]) if Q.shape[1] else states[j]
+            ny = np.linalg.norm(y)
+            if ny > 1e-14:
+                Q = np.concatenate([Q, (y / ny)[:, None]], axis=1)
+
+        for j in order:
+            if len(chosen) == m:
+                break
+            if residual(j) > self.independence_tol:
+                accept(j)
+        if len(chosen) < m:
+            # Step 3: a near-collision; complete with the most independent central candidates.
+            limit = (np.max(np.abs(cent[chosen])) if chosen else 0.0) + 1.0
+            pool = [j for j in order if j not in chosen and abs(cent[j]) <= limit + 1e-9]
+            if len(pool) < m - len(chosen):
+                pool = [j for j in order if j not in chosen]
+            while len(chosen) < m and pool:
+                j = max(pool, key=residual)
+                pool.remove(j)
+                accept(j)
+            logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
+        chosen = np.asarray(chosen, dtype=int)
+        T = b.period(omega)
+        mu = np.exp(s[chosen] * T)
+        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen])
+
+    def multipliers(self, problem, a, omega):
+        return self.analyse(problem, a, omega).multipliers
+
+
+# --------------------------------------------------------------------------------------------
+# Monodromy
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Monodromy(StabilityMethod):
+    """Floquet multipliers from the monodromy matrix integrated along the HB orbit.
+
+    Parameters
+    ----------
+    n_steps : int or None
+        Magnus steps per response period; default ``max(1024, 64·H)`` rounded up to a multiple of
+        ``8·ν`` (so that steps end where piecewise-constant loads of period ``2π/Ω·κ`` usually jump:
+        at quarters, halves and eighths of the load period).
+    integrator : {'magnus', 'solve_ivp'}
+        Fourth-order Magnus (default) or adaptive ``scipy.integrate.solve_ivp``.
+    method, rtol, atol : str, float, float
+        Options of ``solve_ivp``.
+    tol : float
+        Stability tolerance on ``|μ|``.
+    """
+
+    n_steps: int = None
+    integrator: str = "magnus"
+    method: str = "DOP853"
+    rtol: float = 1e-11
+    atol: float = 1e-12
+    tol: float = 1e-6
+    name = "monodromy"
+
+    def __post_init__(self):
+        if self.n_steps is not None:
+            _validate.positive_int("n_steps", self.n_steps)
+        _validate.one_of("integrator", self.integrator, {"magnus", "solve_ivp"})
+
+    def _steps(self, basis):
+        if self.n_steps is not None:
+            return int(self.n_steps)
+        base = 8 * basis.subharmonic
+        n = max(1024, 64 * basis.n_freq)
+        return int(-(-n // base) * base)
+
+    def system_matrix(self, problem, a, omega, tau):
+        """``A(τ)`` of the variational equation at times ``tau`` (m,), shape (m, 2n_dof, 2n_dof)."""
+        b = problem.basis
+        s = problem.system
+        n = problem.n_dof
+        A_coef = problem.unpack(a)
+        tau = np.asarray(tau, dtype=float)
+        phase = omega * tau / b.subharmonic
+        q = b.evaluate(A_coef, phase)  # (n_dof, m)
+        qd = omega * b.evaluate(b.differentiate(A_coef), phase)
+        Kt = np.broadcast_to(s.stiffness, (tau.size, n, n)).copy()
+        Ct = np.broadcast_to(s.damping, (tau.size, n, n)).copy()
+        grid = SampleGrid(tau, float(omega), b.subharmonic, None)
+        for e in problem.elements:
+            w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+            forces = e.evaluate(w @ q, w @ qd, grid)
+            ww = np.outer(w, w)
+            if forces.d_x is not None:
+                Kt += np.asarray(forces.d_x, dtype=float)[:, None, None] * ww
+            if forces.d_v is not None:
+                Ct += np.asarray(forces.d_v, dtype=float)[:, None, None] * ww
+        Minv = np.linalg.inv(s.mass)
+        out = np.zeros((tau.size, 2 * n, 2 * n))
+        out[:, :n, n:] = np.eye(n)
+        out[:, n:, :n] = -Minv @ Kt
+        out[:, n:, n:] = -Minv @ Ct
+        return out
+
+    def matrix(self, problem, a, omega):
+        """The monodromy matrix ``Φ(T)``, shape (2n_dof, 2n_dof)."""
+        _check_local(problem, "monodromy")
+        a = np.asarray(a, dtype=float).ravel()
+        T = problem.basis.period(omega)
+        m = 2 * problem.n_dof
+        if self.integrator == "solve_ivp":
+            def rhs(t, y):
+                A = self.system_matrix(problem, a, omega, np.array([t]))[0]
+                return (A @ y.reshape(m, m)).ravel()
+
+            sol = solve_ivp(rhs, (0.0, T), np.eye(m).ravel(), method=self.method, rtol=self.rtol,
+                            atol=self.atol)
+            if not sol.success:
+                raise RuntimeError(f"monodromy: solve_ivp failed: {sol.message}")
+            return sol.y[:, -1].reshape(m, m)
+        N = self._steps(problem.basis)
+        h = T / N
+        c = np.array([0.5 - np.sqrt(3) / 6, 0.5 + np.sqrt(3) / 6])
+        t0 = np.arange(N) * h
+        A = self.system_matrix(problem, a, omega, (t0[:, None] + c * h).ravel()).reshape(N, 2, m, m)
+        A1, A2 = A[:, 0], A[:, 1]
+        Om = 0.5 * h * (A1 + A2) + (np.sqrt(3) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
+        E = scipy.linalg.expm(Om)
+        Phi = np.eye(m)
+        for k in range(N):
+            Phi = E[k] @ Phi
+        return Phi
+
+    def multipliers(self, problem, a, omega):
+        return np.linalg.eigvals(self.matrix(problem, a, omega))
+
+
+# --------------------------------------------------------------------------------------------
+# Registry and drivers
+# --------------------------------------------------------------------------------------------
+
+#: Stability methods by name; plugins may add entries (name -> StabilityMethod subclass).
+STABILITY_METHODS = {"hill": Hill, "monodromy": Monodromy}
+
+
+def get_stability_method(spec):
+    """A :class:`StabilityMethod` instance from a name, a subclass or an instance.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name or another type.
+    """
+    if isinstance(spec, StabilityMethod):
+        return spec
+    if isinstance(spec, type) and issubclass(spec, StabilityMethod):
+        return spec()
+    if isinstance(spec, str) and spec in STABILITY_METHODS:
+        return STABILITY_METHODS[spec]()
+    raise ValueError(
+        f"`stability` must be one of {sorted(STABILITY_METHODS)} or a StabilityMethod subclass/instance, "
+        f"got {spec!r}."
+    )
+
+
+def floquet(problem, a, omega, *, method="hill"):
+    """Floquet multipliers of the periodic solution ``a`` of ``problem`` at ``omega``.
+
+    Parameters
+    ----------
+    problem : HBProblem
+    a : array_like, shape (n_dof·n_coef,) or (n_dof, n_coef)
+        Coefficients of a (converged) periodic solution.
+    omega : float
+    method : str, StabilityMethod subclass or instance
+        ``'hill'`` (default) or ``'monodromy'`` (see the module docstring).
+
+    Returns
+    -------
+    FloquetResult
+
+    Examples
+    --------
+    >>> import hbcore
+    >>> sys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 1.0}})
+    >>> sol = hbcore.solve(sys, 0.8, hbcore.FourierBasis(3))
+    >>> fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega)
+    >>> bool(fl.stable), round(abs(fl.multipliers[0]), 10) == round(float(np.exp(-0.05 * fl.period)), 10)
+    (True, True)
+    """
+    m = get_stability_method(method)
+    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    a = np.asarray(a, dtype=float).ravel()
+    if a.size != problem.n_unknowns:
+        raise ValueError(f"`a` must have {problem.n_unknowns} entries, got {a.size}.")
+    return m.analyse(problem, a, omega)
+
+
+def match_multipliers(mu, ref):
+    """Pair two multiplier sets optimally (min total distance); returns ``(mu[i], ref[j])`` reordered."""
+    mu = np.asarray(mu, dtype=complex)
+    ref = np.asarray(ref, dtype=complex)
+    cost = np.abs(mu[:, None] - ref[None, :])
+    i, j = linear_sum_assignment(cost)
+    return mu[i], ref[j]
+
+
+def compare_methods(problem, a, omega, *, methods=("hill", "monodromy")):
+    """Self-check: the largest distance between the multipliers of two methods at one point.
+
+    Returns
+    -------
+    (float, FloquetResult, FloquetResult)
+        ``max|μ_hill − μ_monodromy|`` after optimal pairing, and both results.
+    """
+    r1 = floquet(problem, a, omega, method=methods[0])
+    r2 = floquet(problem, a, omega, method=methods[1])
+    m1, m2 = match_multipliers(r1.multipliers, r2.multipliers)
+    return float(np.max(np.abs(m1 - m2))), r1, r2
+
+
+def classify_crossing(mu_before, mu_after, *, tol=1e-6):
+    """Name the change of stability between two consecutive multiplier sets.
+
+    The number of multipliers outside the unit circle changes by an odd number when a real
+    multiplier crosses: ``'fold'`` when it crosses at ``+1`` (a saddle-node, or a branch point),
+    ``'period_doubling'`` at ``−1``.  An even change with a complex crossing multiplier is a
+    ``'neimark_sacker'`` (a complex pair crosses).  ``None`` when the count does not change.
+
+    Parameters
+    ----------
+    mu_before, mu_after : array_like of complex, shape (m,)
+
+    Returns
+    -------
+    (str or None, complex)
+        The kind and the crossing multiplier (the one of the more unstable set closest to the
+        unit circle from outside).
+    """
+    a = np.asarray(mu_before, dtype=complex)
+    b = np.asarray(mu_after, dtype=complex)
+    na = int(np.sum(np.abs(a) > 1 + tol))
+    nb = int(np.sum(np.abs(b) > 1 + tol))
+    if na == nb:
+        return None, complex("nan")
+    more = b if nb > na else a
+    out = more[np.abs(more) > 1 + tol]
+    mu = out[np.argmin(np.abs(out))]
+    diff = abs(nb - na)
+    if diff % 2 == 1 or abs(mu.imag) <= 1e-3 * abs(mu):
+        kind = "fold" if mu.real > 0 else "period_doubling"
+    else:
+        kind = "neimark_sacker"
+    return kind, complex(mu)
