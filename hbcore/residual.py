@@ -17,6 +17,8 @@ import warnings
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
 
 from .elements import SampleGrid
 from .errors import AliasingWarning, DeclarationError
@@ -121,7 +123,7 @@ class HBProblem:
         self._D = basis.derivative_matrix()
         self._orders = basis.orders
         self._setup_linear(system)
-        P = np.zeros((self.n_dof, nc))
+        P = np.zeros((system.n_dof, nc))
         P[:, 0] = system.forcing["const"]
         for kind, offset in (("sin", -1), ("cos", 0)):
             for order, amp in system.forcing[kind].items():
@@ -211,7 +213,11 @@ class HBProblem:
 
     def with_elements(self, elements):
         """A problem on the same basis with other element laws (for homotopies)."""
-        return HBProblem(self.system.replace(nonlinearities=tuple(elements)), self.basis)
+        return type(self)(self.system.replace(nonlinearities=tuple(elements)), self.basis,
+                          **self._init_options())
+
+    def _init_options(self):
+        return {"sparse": self.sparse}
 
     def _evaluate(self, a, omega):
         a = np.asarray(a, dtype=float)
@@ -222,7 +228,6 @@ class HBProblem:
         b = self.basis
         grid = self.grid(omega)
         R = self._linear_residual(A, omega)
-        Rlin = R
         nonbal = np.zeros_like(R)
         bal = np.zeros_like(R)
         per = [None] * len(self.elements)
@@ -254,7 +259,7 @@ class HBProblem:
         R += nonbal
         R += bal
         self._cache_key = key
-        self._cache = (A, R, per, grid, Rlin)
+        self._cache = (A, R, per, grid, None)
         return self._cache
 
     # ------------------------------------------------------------------ protocol
@@ -295,11 +300,19 @@ class HBProblem:
             for j in np.nonzero(w_right)[0]:
                 J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += (w[i] * w_right[j]) * block
 
-    def jacobian(self, a, omega):
-        """``∂R/∂a`` (Eqs. (7)-(8)), dense, shape (n, n)."""
+    def jacobian(self, a, omega, *, dense=False):
+        """``∂R/∂a`` (Eqs. (7)-(8)), shape (n, n).
+
+        Dense ``ndarray``; in sparse mode (see the class) a CSR matrix unless ``dense=True``
+        (Hill stability and other eigenvalue codes need the dense matrix).
+        """
+        if self.sparse:
+            J = self._sparse_jacobian(a, omega)
+            return J.toarray() if dense else J
         A, R, per, grid, _ = self._evaluate(a, omega)
         J = self.linear_jacobian(omega)
         nc = self.n_coef
+        base = None
         for i in self._order:
             e = self.elements[i]
             w = self._W[i]
@@ -310,25 +323,87 @@ class HBProblem:
                     self._add_block(J, w, w, Jl)
                 continue
             # DLFT-type element: its force depends on the balance force of the rest of the system,
-            # B = -(wᵀ ⊗ I)(R_lin − P + Σ non-balance)/wᵀw, so it couples to every unknown.
+            # B = -(wᵀ ⊗ I)(R_lin − P + Σ non-balance)/wᵀw, so it couples to every unknown.  B
+            # excludes the other balance elements, so their rows must not enter: use a snapshot.
+            if base is None:
+                n_bal = sum(1 for k in self._order if self.elements[k].uses_balance_force)
+                base = J.copy() if n_bal > 1 else J
+            sup = self._support[i]
             rows = np.zeros((nc, self.n_unknowns))
             if forces.d_balance is not None:
-                wJ = sum(w[d] * J[d * nc:(d + 1) * nc, :] for d in np.nonzero(w)[0])
+                wJ = sum(w[d] * base[d * nc:(d + 1) * nc, :] for d in sup)
                 rows -= self.basis.product_matrix(forces.d_balance) @ wJ / self._wtw[i]
             if Jl is not None:
-                for d in np.nonzero(w)[0]:
+                for d in sup:
                     rows[:, d * nc:(d + 1) * nc] += w[d] * Jl
-            for d in np.nonzero(w)[0]:
+            for d in sup:
                 J[d * nc:(d + 1) * nc, :] += w[d] * rows
         return J
+
+    def dense_jacobian(self, a, omega):
+        """``∂R/∂a`` as a dense ndarray, shape (n, n), whatever the assembly mode."""
+        return self.jacobian(a, omega, dense=True)
+
+    def _sparse_jacobian(self, a, omega):
+        """CSR assembly: linear Kronecker part plus the per-element dense blocks as COO triplets."""
+        A, R, per, grid, _ = self._evaluate(a, omega)
+        nc = self.n_coef
+        J = self.linear_jacobian(omega)
+        rr, cc, vv = [], [], []
+        loc = np.arange(nc)
+        bal = []
+        for i in self._order:
+            e = self.elements[i]
+            Jl = self._local_jacobian(per[i][2], omega)
+            if e.uses_balance_force:
+                bal.append((i, Jl))
+                continue
+            if Jl is None:
+                continue
+            w, sup = self._W[i], self._support[i]
+            for p in sup:
+                for q in sup:
+                    rr.append(np.repeat(p * nc + loc, nc))
+                    cc.append(np.tile(q * nc + loc, nc))
+                    vv.append((w[p] * w[q] * Jl).ravel())
+        if rr:
+            J = J + scipy.sparse.csr_matrix(
+                (np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=J.shape)
+        base = J
+        br, bc, bv = [], [], []
+        for i, Jl in bal:
+            w, sup = self._W[i], self._support[i]
+            forces = per[i][2]
+            # Rows of the linear + non-balance Jacobian along w (few non-zero columns: the DOFs
+            # coupled to the support of w), then the dense DLFT rows on those columns only.
+            wJ = None
+            for d in sup:
+                blk = w[d] * base[d * nc:(d + 1) * nc, :]
+                wJ = blk if wJ is None else wJ + blk
+            wJ = wJ.tocsc()
+            wJ.sort_indices()
+            cols = np.unique(np.concatenate([wJ.indices] + [d * nc + loc for d in sup]))
+            sub = wJ[:, cols].toarray()
+            rows = np.zeros((nc, cols.size))
+            if forces.d_balance is not None:
+                rows -= self.basis.product_matrix(forces.d_balance) @ sub / self._wtw[i]
+            if Jl is not None:
+                for d in sup:
+                    rows[:, np.searchsorted(cols, d * nc + loc)] += w[d] * Jl
+            for d in sup:
+                br.append(np.repeat(d * nc + loc, cols.size))
+                bc.append(np.tile(cols, nc))
+                bv.append((w[d] * rows).ravel())
+        if bal:
+            J = base + scipy.sparse.csr_matrix(
+                (np.concatenate(bv), (np.concatenate(br), np.concatenate(bc))), shape=J.shape)
+        return J.tocsr()
 
     def domega(self, a, omega):
         """``∂R/∂Ω`` (Eq. (9)), flat shape (n,)."""
         A, R, per, grid, _ = self._evaluate(a, omega)
         b = self.basis
-        s = self.system
-        dA = b.differentiate(A)
-        dR_lin = s.damping @ dA + 2.0 * omega * (s.mass @ b.differentiate(dA))
+        dR_lin = self._linear_residual_domega(A, omega)
         nonbal = np.zeros_like(dR_lin)
         bal = np.zeros_like(dR_lin)
         for i in self._order:  # non-balance elements first: balance ones need their sum
@@ -352,6 +427,12 @@ class HBProblem:
         """Solution of the linear part alone (elements removed), flat (n,): a start for Newton."""
         J = self.linear_jacobian(omega)
         rhs = self.forcing.ravel()
+        if scipy.sparse.issparse(J):
+            try:
+                lu = scipy.sparse.linalg.splu(J.tocsc())
+                return lu.solve(rhs)
+            except RuntimeError:  # exactly singular (undamped resonance)
+                return scipy.sparse.linalg.lsqr(J, rhs)[0]
         try:
             lu = scipy.linalg.lu_factor(J, check_finite=False)
             if np.any(np.diag(lu[0]) == 0):
@@ -362,4 +443,5 @@ class HBProblem:
             return np.linalg.lstsq(J, rhs, rcond=None)[0]
 
     def __repr__(self):
-        return f"<HBProblem: {self.system!r} on {self.basis!r}, {self.n_unknowns} unknowns>"
+        mode = ", sparse" if self.sparse else ""
+        return f"<{type(self).__name__}: {self.system!r} on {self.basis!r}, {self.n_unknowns} unknowns{mode}>"

@@ -264,12 +264,15 @@ class Scene(abc.ABC):
        resolved dict, ``progress`` is for :class:`hbcore._progress.ProgressBar` (``None``: on
        when stderr is a terminal; ``False``: off).  Put every parameter and output of a solved
        point in its table row, so that every reported number can be traced to a CSV row.
-    4. Optionally override :meth:`check` for cross-parameter validation.
+    4. Optionally override :meth:`check` for cross-parameter validation, and set
+       ``default_run = True`` to be part of ``hbcore run`` without a scene name.
     """
 
     name = None
     title = ""
     parameters = {}
+    #: Part of ``hbcore run`` without a scene name (the default job, e.g. a paper reproduction).
+    default_run = False
 
     def resolve(self, overrides=None):
         """Defaults updated by ``overrides`` (strings or values), parsed and validated."""

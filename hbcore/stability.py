@@ -276,12 +276,16 @@ class Hill(StabilityMethod):
         element's AFT is exact on the basis (polynomial laws, enough samples), else 4.
     independence_tol : float
         Step 2 of the selection rule: minimum relative residual for a new Floquet state.
+    window_margin : float
+        Candidates are first sought among centroids ``|c| <= 1/2 + window_margin``; the window
+        widens by one harmonic at a time only if it holds too few independent ones.
     tol : float
         Stability tolerance on ``|μ|``.
     """
 
     oversample: int = None
     independence_tol: float = 1e-2
+    window_margin: float = 0.25
     tol: float = 1e-6
     name = "hill"
 
@@ -368,22 +372,29 @@ class Hill(StabilityMethod):
             if ny > 1e-14:
                 Q = np.concatenate([Q, (y / ny)[:, None]], axis=1)
 
-        for j in order:
-            if len(chosen) == m:
-                break
-            if residual(j) > self.independence_tol:
-                accept(j)
-        if len(chosen) < m:
-            # Step 3: a near-collision; complete with the most independent central candidates.
-            limit = (np.max(np.abs(cent[chosen])) if chosen else 0.0) + 1.0
-            pool = [j for j in order if j not in chosen and abs(cent[j]) <= limit + 1e-9]
-            if len(pool) < m - len(chosen):
-                pool = [j for j in order if j not in chosen]
+        # Every exponent has a copy with |c| <= 1/2 (copies' centroids differ by integers), so the
+        # search starts in that window (plus a margin for truncation) and widens only if needed.
+        window = 0.5 + self.window_margin
+        greedy = True
+        while len(chosen) < m:
+            pool = [j for j in order if abs(cent[j]) <= window and j not in chosen]
+            if greedy:
+                for j in pool:
+                    if len(chosen) == m:
+                        break
+                    if residual(j) > self.independence_tol:
+                        accept(j)
+                pool = [j for j in pool if j not in chosen]
+                greedy = False
+            # Step 3: a near-collision; complete with the most independent candidates.
             while len(chosen) < m and pool:
                 j = max(pool, key=residual)
                 pool.remove(j)
                 accept(j)
-            logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
+                logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
+            if window > H + 1:
+                break
+            window += 1.0
         chosen = np.asarray(chosen, dtype=int)
         T = b.period(omega)
         mu = np.exp(s[chosen] * T)

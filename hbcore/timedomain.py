@@ -139,7 +139,7 @@ def _one_period(model, y0, t0, method, rtol, atol, variational=False, dense=Fals
     return yT, Phi, sol
 
 
-def simulate(system, omega, *, subharmonic=1, method="DOP853", rtol=1e-10, atol=1e-12, tol=1e-9,
+def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1e-12, tol=1e-9,
              steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
              n_harmonics=50, n_points=None, monodromy=False):
     """Periodic steady state by time integration (``scipy.integrate.solve_ivp``).
@@ -150,7 +150,10 @@ def simulate(system, omega, *, subharmonic=1, method="DOP853", rtol=1e-10, atol=
     omega : float
     subharmonic : int
         The response period is ``2π·subharmonic/Ω``.
-    method : {'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA'}
+    method : {'LSODA', 'RK45', 'DOP853', 'Radau', 'BDF'}
+        ``solve_ivp`` integrator.  The default LSODA switches between Adams and BDF by itself:
+        regularised friction (``tanh(v/ε)`` with small ε) is stiff near ``v = 0``, where the
+        explicit DOP853 needs ~10x more right-hand-side calls; for smooth laws all agree.
     rtol, atol : float
         Integrator tolerances.
     tol : float
