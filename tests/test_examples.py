@@ -1,0 +1,93 @@
+"""The examples run (fast mode, into tmp_path) and their numbers agree with the references.
+
+Each bound is set by the physics or numerics being checked, not by the value observed:
+round-off for exact agreements, the HB truncation error for regularised friction, O(ε) for
+the regularisation.
+"""
+
+import importlib.util
+import pathlib
+
+import numpy as np
+import pytest
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    cache = {}
+
+    def _run(name):
+        if name not in cache:
+            out = tmp_path_factory.mktemp(name)
+            cache[name] = (_load(name).main(out_dir=out, fast=True), out)
+        return cache[name]
+
+    return _run
+
+
+def test_duffing(run):
+    res, out = run("duffing")
+    assert (out / "duffing.png").stat().st_size > 10_000
+    assert res["all_converged"]
+    w_lo, w_hi = res["fold_omegas"]
+    # backbone Ω² = 1 + ¾αA² with A ≈ F/(cΩ) puts the upper fold near 1.27
+    assert 1.05 < w_lo < w_hi < 1.35
+    # Nh = 1 with an exact AFT is the one-term closed form: round-off only
+    assert res["nh1_vs_closed_form"] < 1e-8
+    # Nh = 9 adds the 3Ω harmonic: a small but real change of the first harmonic
+    assert 1e-5 < res["nh9_vs_closed_form"] < 0.05
+    # the one-term approximation is visibly worse than Nh = 9 against time integration
+    assert res["nh9_vs_simulate"] < 1e-7 < res["nh1_vs_simulate"]
+
+
+def test_mathieu_forced(run):
+    res, out = run("mathieu_forced")
+    assert (out / "mathieu_forced.png").stat().st_size > 10_000
+    assert res["all_converged"]
+    assert res["hbm_vs_simulate"] < 1e-7          # linear periodic system: exponential in Nh
+    assert res["rms_vs_simulate"] < 1e-7
+    assert res["max_multiplier"] < 1.0             # the compared orbits are attracting
+    assert res["nh_convergence"] < 1e-2
+    assert 0.9 < res["peak_omega"] < 1.1           # primary resonance, stiffness mean 1
+
+
+def test_coulomb_constant(run):
+    res, out = run("coulomb_constant")
+    assert (out / "coulomb_constant.png").stat().st_size > 10_000
+    assert res["all_converged"]
+    # the matrix-exponential construction reproduces Den Hartog's closed form for c = 0 ...
+    assert abs(res["reference"][0.0] - res["closed_form_c0"]) < 1e-10
+    assert abs(res["reference"][0.0] - 2.626105) < 1e-6
+    assert abs(res["reference"][0.1] - 2.346872) < 1e-6
+    for c, err in res["errors"].items():
+        # at the smallest ε, more harmonics reduce the error (algebraic convergence) ...
+        assert np.all(np.diff(np.abs(err[-1])) < 0), (c, err)
+        # ... to within 0.1 % of the exact peak
+        assert res["best_error"][c] < 1e-3 * res["reference"][c]
+        # at the largest Nh, the ε = 0.1 error is O(ε): of order ε/10, much more than at small ε
+        assert 0.02 < abs(err[0, -1]) / 0.1 < 0.2
+        assert abs(err[-1, -1]) < 0.5 * abs(err[0, -1])
+        assert -0.2 < res["eps_slope"][c] < -0.02
+        assert 0.5 < res["nh_order"][c] < 2.0
+
+
+def test_coulomb_time_varying(run):
+    res, out = run("coulomb_time_varying")
+    assert (out / "coulomb_time_varying.png").stat().st_size > 10_000
+    assert res["all_converged"] and res["simulate_periodic"]
+    # same regularised system in both: the difference is the HB truncation (Nh = 40)
+    assert res["rms_vs_simulate"] < 5e-3
+    # the time-varying load changes the response substantially (Fig. 2a)
+    assert res["ratio_at_0.5"] < 0.8
+    assert res["peak"]["varying"][1] < res["peak"]["constant"][1]
+    for omega_peak, _ in res["peak"].values():
+        assert 0.85 < omega_peak < 1.1             # friction does not shift the resonance much
