@@ -14,9 +14,7 @@ Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedom
 """
 
 import abc
-import inspect
-from dataclasses import dataclass, field
-from fractions import Fraction
+from dataclasses import dataclass
 
 import numpy as np
 import sympy
@@ -331,7 +329,11 @@ class Nonlinearity(Element):
         new.__dict__.update(self.__dict__)
         new.params = dict(self.params)
         for k, val in values.items():
-            new.params[k] = _validate.finite_float(k, val)
+            if k in self._homotopy_params:
+                # regularisation scales must stay positive, as in the constructor
+                new.params[k] = _validate.finite_float(k, val, minimum=0.0, strict_minimum=True)
+            else:
+                new.params[k] = _validate.finite_float(k, val)
         return new
 
     def homotopy(self, factor):

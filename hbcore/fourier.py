@@ -119,14 +119,17 @@ class FourierBasis:
     # ------------------------------------------------------------------ layout
     @property
     def n_freq(self):
+        """``H = Nh·ν``: the number of sine/cosine pairs."""
         return self.n_harmonics * self.subharmonic
 
     @property
     def n_coef(self):
+        """``2H + 1``: coefficients per degree of freedom."""
         return 2 * self.n_freq + 1
 
     @property
     def orders(self):
+        """Frequencies of the pairs in units of Ω, ``n/ν`` for n = 1..H, shape (H,)."""
         return self._orders
 
     @property

@@ -34,7 +34,8 @@ class Solution:
     n_iter : int
         Newton steps.
     residual_norms : ndarray
-        ``‖R‖∞/scale`` after every Newton step (scale = the forcing amplitude, or 1).
+        ``‖R‖∞/scale`` at the start and after every Newton step (scale = the forcing amplitude,
+        or 1), so ``residual_norms[0]`` is the residual of the initial guess.
     time : float
         Wall time of the solve in seconds.
     """
@@ -54,14 +55,17 @@ class Solution:
 
     @property
     def converged(self):
+        """Alias of ``success``."""
         return self.success
 
     @property
     def residual_norm(self):
+        """Final scaled residual norm ``residual_norms[-1]``."""
         return float(self.residual_norms[-1]) if len(self.residual_norms) else float("nan")
 
     @property
     def n_dof(self):
+        """Number of degrees of freedom."""
         return self.coefficients.shape[0]
 
     @property
@@ -81,6 +85,7 @@ class Solution:
 
     @property
     def mean(self):
+        """Mean value ``a0`` over one response period."""
         return _as_measure(self.coefficients[:, 0])
 
     @property
@@ -102,6 +107,7 @@ class Solution:
         return out[0] if out.shape[0] == 1 else out
 
     def acceleration(self, tau):
+        """``x''(τ)`` at times ``tau`` (same shapes as :meth:`displacement`)."""
         phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
         out = self.omega**2 * self.basis.evaluate(self.basis.differentiate(self.coefficients, 2), phase)
         return out[0] if out.shape[0] == 1 else out
@@ -183,10 +189,12 @@ class FrequencyResponse:
 
     @property
     def success(self):
+        """``True`` when every point converged."""
         return bool(np.all(self.converged))
 
     @property
     def n_points(self):
+        """Number of frequencies."""
         return self.omega.size
 
     def _measure(self, values):
@@ -204,6 +212,7 @@ class FrequencyResponse:
 
     @property
     def mean(self):
+        """Mean value per point."""
         return self._measure(self.coefficients[..., 0])
 
     @property
@@ -220,7 +229,7 @@ class FrequencyResponse:
             basis=self.basis,
             success=bool(self.converged[i]),
             status=self.status[i],
-            message=self.message,
+            message="converged" if self.converged[i] else f"point {i} did not converge ({self.status[i]})",
             n_iter=int(self.iterations[i]),
             residual_norms=np.array([self.residual[i]]),
             time=float(self.times[i]),
@@ -281,28 +290,34 @@ class TimeSolution:
 
     @property
     def converged(self):
+        """Alias of ``success``."""
         return self.success
 
     @property
     def rms(self):
+        """RMS over the last period, mean included (from the samples)."""
         return _as_measure(np.sqrt(np.mean(self.x**2, axis=-1)))
 
     @property
     def rms_ac(self):
+        """RMS over the last period with the mean removed."""
         xm = self.x - self.x.mean(axis=-1, keepdims=True)
         return _as_measure(np.sqrt(np.mean(xm**2, axis=-1)))
 
     @property
     def mean(self):
+        """Mean displacement over the last period."""
         return _as_measure(self.x.mean(axis=-1))
 
     @property
     def amplitudes(self):
+        """Harmonic amplitudes of the integrated orbit on ``basis``."""
         amp = self.basis.amplitudes(self.coefficients)
         return amp[0] if amp.shape[0] == 1 else amp
 
     @property
     def max_displacement(self):
+        """``max |x(τ)|`` over the last period."""
         return _as_measure(np.max(np.abs(self.x), axis=-1))
 
     def __repr__(self):

@@ -67,9 +67,11 @@ class TimeDomainModel:
 
     @property
     def period(self):
+        """Response period ``2πν/Ω``."""
         return 2.0 * np.pi * self.subharmonic / self.omega
 
     def forcing(self, tau):
+        """Forcing vector ``p(τ)``, shape (n_dof,)."""
         p = self._const.copy()
         for k, a in self._sin:
             p = p + a * np.sin(k * self.omega * tau)
@@ -95,6 +97,7 @@ class TimeDomainModel:
         return fsum, kx, kv
 
     def rhs(self, tau, y):
+        """``y' = F(τ, y)`` with ``y = (q, q')``, shape (2·n_dof,)."""
         n = self.n
         q, qd = y[:n], y[n:2 * n]
         s = self.system
@@ -115,6 +118,7 @@ class TimeDomainModel:
         return A
 
     def rhs_variational(self, tau, z):
+        """State and variational equations ``Φ' = (∂F/∂y) Φ`` stacked: z = (y, vec Φ)."""
         m = 2 * self.n
         y = z[:m]
         Phi = z[m:].reshape(m, m)
