@@ -7,6 +7,7 @@ The public API is the list below; everything else is private.  Data flow (one mo
 
 from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
+from .condensation import CondensedProblem, solve_condensed
 from .continuation import (
     Branch,
     Continuation,
@@ -27,6 +28,8 @@ from .residual import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
 from .scenes import Parameter, Scene, SceneOutput, SceneResult, response_map
 from .system import System
+from . import models
+from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
 
 __version__ = "0.1.0"
@@ -34,6 +37,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AliasingWarning",
     "Branch",
+    "CondensedProblem",
     "Continuation",
     "ContinuationProblem",
     "ContinuationStatus",
@@ -45,6 +49,7 @@ __all__ = [
     "FrequencyResponse",
     "HBError",
     "HBProblem",
+    "Model",
     "Newton",
     "NewtonResult",
     "NewtonStatus",
@@ -66,11 +71,14 @@ __all__ = [
     "get_plugin_manager",
     "get_registry",
     "hookimpl",
+    "load_model",
     "make_plugin_manager",
+    "models",
     "newton",
     "resample_coefficients",
     "response_map",
     "simulate",
     "solve",
+    "solve_condensed",
     "sweep_or_continue",
 ]

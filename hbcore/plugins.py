@@ -44,7 +44,7 @@ logger = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = hookspecs.PROJECT_NAME
 #: hbcore's own plugin modules, registered like any other plugin.
-BUILTIN_PLUGINS = ("hbcore.builtin",)
+BUILTIN_PLUGINS = ("hbcore.builtin", "hbcore.models")
 
 _LOCK = threading.Lock()
 _GLOBAL = None

@@ -380,8 +380,7 @@ class HBProblem:
             for d in sup:
                 blk = w[d] * base[d * nc:(d + 1) * nc, :]
                 wJ = blk if wJ is None else wJ + blk
-            wJ = wJ.tocsc()
-            wJ.sort_indices()
+            wJ = wJ.tocsr()  # CSR: `indices` are column indices
             cols = np.unique(np.concatenate([wJ.indices] + [d * nc + loc for d in sup]))
             sub = wJ[:, cols].toarray()
             rows = np.zeros((nc, cols.size))
