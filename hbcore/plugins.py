@@ -217,7 +217,7 @@ def _collect(kind, pm):
     caller = getattr(pm.hook, hook_name)
     found, origin = {}, {}
     # Call implementations one at a time so that every name keeps the plugin that gave it.
-    for impl in reversed(caller.get_hookimpls()):  # registration order
+    for impl in caller.get_hookimpls():  # registration order
         plugin_name = impl.plugin_name
         answer = impl.function()
         for name, obj in _items(answer, plugin_name, hook_name):

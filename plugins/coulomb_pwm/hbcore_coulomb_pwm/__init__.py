@@ -1,0 +1,42 @@
+"""Reference plugin of hbcore: Coulomb friction under a PWM normal load (the paper's system).
+
+This module holds the hook implementations only; the code lives in :mod:`.friction`,
+:mod:`.loads`, :mod:`.model`, :mod:`.reference` (exact time-domain oracle) and :mod:`.scenes`.
+It imports nothing but public ``hbcore`` names.
+"""
+
+import hbcore
+
+__version__ = "0.1.0"
+
+
+@hbcore.hookimpl
+def hbcore_register_elements():
+    from . import friction
+
+    return {"coulomb_exact": friction.ExactCoulomb, "coulomb_regularized": friction.regularized_coulomb}
+
+
+@hbcore.hookimpl
+def hbcore_register_loads():
+    from . import loads, model
+
+    return {
+        "pwm": loads.FourierLoad.pwm,
+        "pwm_exact": loads.RectangularPulse,
+        "fourier": loads.FourierLoad,
+    }
+
+
+@hbcore.hookimpl
+def hbcore_register_models():
+    from . import model
+
+    return {"torsional_coulomb": model.torsional_oscillator}
+
+
+@hbcore.hookimpl
+def hbcore_register_scenes():
+    from . import scenes
+
+    return {cls.name: cls for cls in scenes.SCENES}

@@ -1,0 +1,178 @@
+"""Coulomb friction ``T_f = r·μs·sgn(θ')·N(τ)`` (paper Eqs. (2)-(3b)) as hbcore elements.
+
+Two laws, both selectable by name (registry ``elements``):
+
+``exact`` — :class:`ExactCoulomb` (default)
+    The set-valued law, stick enforced, no ε: a velocity-level dynamic Lagrangian (DLFT)
+    projection.  At the AFT samples, with ``B(τ)`` the balance force of the rest of the system
+    (forcing minus inertia, damping and stiffness, supplied by the core because
+    ``uses_balance_force = True``)::
+
+        λ(τ) = clip(B(τ) + εp·θ'(τ), −F(τ), F(τ)),      F = r·μs·N₊(τ)
+
+    Where the prediction ``B + εp θ'`` lies inside the friction cone, the contact sticks and
+    ``λ`` transmits whatever is needed (``∂λ/∂B = 1``, ``∂λ/∂θ' = εp``); outside, it slips
+    at the limit (both derivatives 0).  At a converged HB solution the first ``Nh`` harmonics of
+    ``λ − B`` vanish, so ``εp θ'`` only survives in the truncated tail: εp is a numerical penalty
+    (a Newton metric), not a physical parameter.  Default ``εp = 10``: over εp = 1, 3, 10 the
+    converged θ_rms moves by less than the truncation error of the harmonic count, and 10 was
+    the most accurate against the exact reference on the paper's cases
+    (``docs/reference_plugin.md`` gives the numbers).
+``regularized`` — :func:`regularized_coulomb`
+    The smooth law ``r·μs·N(τ)·tanh(θ'/(ε·V))`` through the symbolic product path
+    :meth:`hbcore.Nonlinearity.product` (``u = 1``, ``v = tanh``, ``q = N``), with ε relative to the
+    velocity amplitude ``V(Ω) = Tp·Ω/|1 − Ω² + 2iζΩ|`` of the frictionless response (a closed-form,
+    smooth scale valid over the whole sweep).  Converges to the exact law as ε → 0 but
+    needs more Newton steps as ε shrinks.
+
+Normal loads (:mod:`hbcore_coulomb_pwm.loads`): a negative truncated series is clipped to
+``N₊ = max(N, 0)`` by default (loss of contact: no friction; see the loads module); the exact
+rectangular pulse is sampled by *cell averages* on the AFT grid (no Gibbs overshoot).
+"""
+
+import numpy as np
+
+import hbcore
+
+from . import loads as _loads
+
+__all__ = ["ExactCoulomb", "regularized_coulomb", "LoadSampler", "DEFAULT_PENALTY", "DEFAULT_EPS"]
+
+#: Default DLFT penalty εp (see the module docstring).
+DEFAULT_PENALTY = 10.0
+#: Default relative regularisation ε of the tanh law.
+DEFAULT_EPS = 1e-3
+
+_TWO_PI = 2.0 * np.pi
+
+
+class LoadSampler:
+    """Samples a normal load ``N(φ)`` at load phases, with an optional delay ``τg`` in time.
+
+    On a full uniform grid of ``K`` phases (the AFT grid) an exact pulse is cell-averaged over
+    cells of width ``2π/K``; anywhere else it is evaluated pointwise.  Fourier loads are
+    evaluated pointwise (clipped or raw as the load says).
+
+    Parameters
+    ----------
+    load : loads.FourierLoad, loads.RectangularPulse or float
+        A float is a constant load.
+    """
+
+    def __init__(self, load):
+        if isinstance(load, (int, float, np.integer, np.floating)) and not isinstance(load, bool):
+            if load < 0:
+                raise ValueError(f"a constant normal load must be >= 0, got {load!r}.")
+            load = _loads.FourierLoad([float(load)])
+        if not isinstance(load, (_loads.FourierLoad, _loads.RectangularPulse)):
+            raise TypeError(
+                f"`load` must be a loads.FourierLoad, loads.RectangularPulse or a float, got {type(load).__name__}."
+            )
+        self.load = load
+        self.kappa = int(getattr(load, "kappa", 1))
+
+    def __call__(self, phi):
+        phi = np.asarray(phi, dtype=float)
+        if isinstance(self.load, _loads.RectangularPulse):
+            k = phi.size
+            if phi.ndim == 1 and k >= 8:
+                expected = _TWO_PI * np.arange(k) / k
+                if np.allclose(np.mod(phi, _TWO_PI), expected, atol=1e-9):
+                    return self.load.cell_average(phi, _TWO_PI / k)
+            return self.load.value(phi)
+        return self.load.value(phi)
+
+    def __repr__(self):
+        return f"LoadSampler({self.load!r})"
+
+
+class ExactCoulomb(hbcore.Element):
+    """Set-valued Coulomb friction by a velocity-level DLFT projection (see module docstring).
+
+    Parameters
+    ----------
+    load : loads.FourierLoad, loads.RectangularPulse or float
+        Normal load ``N``.
+    r_mu : float
+        ``r·μs >= 0``.
+    penalty : float
+        DLFT penalty ``εp > 0`` (default :data:`DEFAULT_PENALTY`).
+    direction : array_like, optional
+        Force direction for multi-DOF systems.
+    """
+
+    uses_balance_force = True
+    name = "exact"
+
+    def __init__(self, load, *, r_mu=1.0, penalty=DEFAULT_PENALTY, direction=None):
+        self.sampler = LoadSampler(load)
+        self.kappa = self.sampler.kappa
+        r_mu = float(r_mu)
+        if not np.isfinite(r_mu) or r_mu < 0:
+            raise ValueError(f"`r_mu` must be a finite number >= 0, got {r_mu!r}.")
+        penalty = float(penalty)
+        if not np.isfinite(penalty) or penalty <= 0:
+            raise ValueError(f"`penalty` must be a finite number > 0, got {penalty!r}.")
+        self.r_mu = r_mu
+        self.penalty = penalty
+        self.direction = None if direction is None else np.asarray(direction, dtype=float)
+        self._cache = {}
+
+    def limit(self, grid):
+        """Friction limit ``F = r·μs·N₊`` at the samples of ``grid``, shape (K,)."""
+        if grid.key is not None and grid.key in self._cache:
+            return self._cache[grid.key]
+        F = self.r_mu * self.sampler(grid.load_phase(self.kappa))
+        if grid.key is not None:
+            self._cache[grid.key] = F
+        return F
+
+    def evaluate(self, x, v, grid, balance=None):
+        if balance is None:
+            raise hbcore.DeclarationError(
+                "ExactCoulomb needs the balance force (harmonic balance only); integrate in time with "
+                "hbcore_coulomb_pwm.reference.solve_periodic or use friction='regularized'."
+            )
+        F = self.limit(grid)
+        pred = balance + self.penalty * v
+        lam = np.clip(pred, -F, F)
+        inside = (np.abs(pred) < F).astype(float)
+        return hbcore.ElementForces(force=lam, d_v=self.penalty * inside, d_balance=inside)
+
+    def time_domain(self):
+        return None
+
+    def __repr__(self):
+        return f"<ExactCoulomb r_mu={self.r_mu} penalty={self.penalty} load={self.sampler.load!r}>"
+
+
+def velocity_scale_expression():
+    """The sympy string of ``V(Ω) = Tp·Ω/|1 − Ω² + 2iζΩ|`` (parameters ``Tp``, ``zeta``)."""
+    return "Tp*omega/sqrt((1 - omega**2)**2 + (2*zeta*omega)**2)"
+
+
+def regularized_coulomb(load, *, r_mu=1.0, eps=DEFAULT_EPS, zeta=0.07, Tp=1.0, direction=None):
+    """Regularised Coulomb friction ``r·μs·N(φ)·tanh(θ'/(ε·V(Ω)))`` (symbolic product path).
+
+    Parameters
+    ----------
+    load : loads.FourierLoad, loads.RectangularPulse or float
+    r_mu : float
+    eps : float
+        Relative regularisation ``ε > 0``: the velocity scale is ``ε·V(Ω)``.
+    zeta, Tp : float
+        Damping ratio and forcing amplitude of the oscillator (they set ``V(Ω)``).
+
+    Returns
+    -------
+    hbcore.Nonlinearity
+    """
+    eps = float(eps)
+    if not np.isfinite(eps) or eps <= 0:
+        raise ValueError(f"`eps` must be a finite number > 0, got {eps!r}.")
+    sampler = LoadSampler(load)
+    law = f"r_mu*tanh(v/(eps*{velocity_scale_expression()}))"
+    return hbcore.Nonlinearity.product(
+        u="1", v=law, q=sampler, kappa=sampler.kappa, direction=direction, name="regularized",
+        params={"r_mu": float(r_mu), "eps": eps, "zeta": float(zeta), "Tp": float(Tp)},
+    )

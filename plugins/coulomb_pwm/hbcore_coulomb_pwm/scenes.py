@@ -1,0 +1,766 @@
+"""Studies reproducing the paper (Sections 3-5, Figs. 2-6), plus a free frequency response.
+
+Every scene writes a tidy CSV (one row per solved point: all parameters and the outputs), a JSON
+of metadata and PNG figures (see :class:`hbcore.Scene`).  Method: harmonic balance with the
+friction law chosen by ``friction`` (default the exact DLFT law), warm-started sweeps (no
+continuation: friction does not fold the curves), validated against the exact event-driven
+stick-slip integrator :mod:`hbcore_coulomb_pwm.reference` (``method = time_domain`` rows).
+
+Load level: ``load = r·μs·Q/Tp`` as in the paper; ``Q = load·Tp/r_mu``.
+"""
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+import hbcore
+
+from . import loads as _loads
+from . import reference as _ref
+from .friction import DEFAULT_EPS, DEFAULT_PENALTY
+from .model import FRICTION_LAWS, LOAD_MODELS, make_load, torsional_oscillator
+
+__all__ = ["SCENES", "build_system", "hbm_sweep", "oracle_points", "Fig2", "Fig3", "Fig4", "Fig5",
+           "Fig6", "Claims", "Energy", "FRF"]
+
+P = hbcore.Parameter
+TWO_PI = 2.0 * math.pi
+
+
+def _common():
+    """Parameters shared by every scene (system, friction law, load model, basis)."""
+    return {
+        "zeta": P(0.07, "viscous damping ratio ζ (not printed in the paper)", minimum=0.0),
+        "Tp": P(1.0, "forcing amplitude Tp", minimum=0.0, strict_minimum=True),
+        "r_mu": P(1.0, "r·μs (effective arm times friction coefficient)", minimum=0.0, strict_minimum=True),
+        "friction": P("exact", "friction law", kind="str", choices=FRICTION_LAWS),
+        "eps": P(DEFAULT_EPS, "relative tanh regularisation (friction=regularized)", minimum=0.0, strict_minimum=True),
+        "penalty": P(DEFAULT_PENALTY, "DLFT penalty εp (friction=exact)", minimum=0.0, strict_minimum=True),
+        "n_harmonics": P(25, "harmonics Nh of the HB response", kind="int", minimum=1),
+        "load_model": P("pwm", "normal load: pwm (Eq. 10 series), pwm_exact (rectangular pulse)", kind="str",
+                        choices=("pwm", "pwm_exact")),
+        "load_harmonics": P(50, "harmonics of the pwm series", kind="int", minimum=1),
+    }
+
+
+def _omegas(params):
+    if params.get("omegas"):
+        return np.asarray(params["omegas"], dtype=float)
+    return np.linspace(params["omega_min"], params["omega_max"], params["n_omega"])
+
+
+def _omega_params(lo=0.1, hi=2.0, n=96):
+    return {
+        "omega_min": P(lo, "first frequency", minimum=0.0, strict_minimum=True),
+        "omega_max": P(hi, "last frequency", minimum=0.0, strict_minimum=True),
+        "n_omega": P(n, "number of frequencies", kind="int", minimum=1),
+        "omegas": P(None, "explicit frequencies (comma list; overrides omega_min/max/n)", kind="floats",
+                    minimum=0.0, strict_minimum=True),
+    }
+
+
+def _check_omegas(params):
+    if not params.get("omegas") and params["omega_max"] < params["omega_min"]:
+        raise ValueError(f"`omega_max` = {params['omega_max']} must be >= `omega_min` = {params['omega_min']}.")
+
+
+# --------------------------------------------------------------------------------------------
+# building blocks (module level: picklable for process executors)
+# --------------------------------------------------------------------------------------------
+def build_system(*, load=0.6, alpha=1.0, delay_phase=0.0, load_model="pwm", load_harmonics=50, d=None,
+                 kappa=1, zeta=0.07, Tp=1.0, r_mu=1.0, friction="exact", eps=DEFAULT_EPS,
+                 penalty=DEFAULT_PENALTY):
+    """The oscillator for one parameter set (``load = r·μs·Q/Tp``; ``d`` overrides it with ``fourier``)."""
+    if load_model == "fourier":
+        N = make_load("fourier", d=d, kappa=kappa)
+    else:
+        N = make_load(load_model, Q=load * Tp / r_mu, alpha=alpha, delay_phase=delay_phase,
+                      load_harmonics=load_harmonics)
+    return torsional_oscillator(N, zeta=zeta, Tp=Tp, r_mu=r_mu, friction=friction, eps=eps, penalty=penalty)
+
+
+def _system_kwargs(params, **extra):
+    keys = ("load_model", "load_harmonics", "zeta", "Tp", "r_mu", "friction", "eps", "penalty")
+    out = {k: params[k] for k in keys if k in params}
+    out.update(extra)
+    return out
+
+
+def _basis(params, kappa=1):
+    return hbcore.FourierBasis(params["n_harmonics"], params.get("subharmonic", 1) or kappa)
+
+
+def hbm_sweep(params, omegas, *, tau_g=0.0, **system):
+    """Warm-started HB sweep from a zero start (a full-stick start is singular for the DLFT law).
+
+    With a delay ``tau_g > 0`` the load phase ``Ω·τg`` changes with Ω, so the system is rebuilt
+    per point and each point warm-starts from the previous one.
+
+    Returns
+    -------
+    list of dict
+        Per point: omega, theta_rms, theta_rms_ac, theta_mean, converged, iterations, time_s,
+        energy (Eq. 13, per response period).
+    """
+    basis = _basis(params, system.get("kappa", 1))
+    rows = []
+    if tau_g == 0.0:
+        fr = hbcore.frequency_response(build_system(**system), omegas, basis, x0=np.zeros(basis.n_coef))
+        sols = [fr.solution(i) for i in range(len(fr))]
+    else:
+        sols, x0 = [], np.zeros(basis.n_coef)
+        for om in omegas:
+            s = hbcore.solve(build_system(delay_phase=math.fmod(om * tau_g, TWO_PI), **system), om, basis, x0=x0)
+            sols.append(s)
+            if s.success:
+                x0 = s
+    for s in sols:
+        rows.append(dict(omega=float(s.omega), theta_rms=float(s.rms), theta_rms_ac=float(s.rms_ac),
+                         theta_mean=float(s.mean), converged=bool(s.success), iterations=int(s.n_iter),
+                         time_s=float(s.time), energy=float(s.dissipated_energy()) if s.success else float("nan")))
+    return rows
+
+
+def _oracle_load(load, alpha, kind, params, d=None, kappa=1, delay_phase=0.0):
+    if d is not None:
+        return _loads.FourierLoad(d, kappa, True)
+    Q = load * params["Tp"] / params["r_mu"]
+    if kind == "exact":
+        return _loads.RectangularPulse(Q, alpha, delay_phase)
+    return _loads.FourierLoad.pwm(Q, alpha, delay_phase, params["load_harmonics"], clip=True)
+
+
+def oracle_points(params, omegas, *, load=0.6, alpha=1.0, kind="series", d=None, kappa=1):
+    """Exact time-domain steady states (event-driven stick-slip) over ``omegas``, warm-started.
+
+    ``kind``: ``'series'`` (the clipped Eq. (10) series with ``load_harmonics``, as the paper's
+    Runge-Kutta check) or ``'exact'`` (rectangular pulse).
+    """
+    N = _oracle_load(load, alpha, kind, params, d, kappa)
+    rows = []
+    res = _ref.sweep(omegas, N, zeta=params["zeta"], tp=params["Tp"], r_mu=params["r_mu"])
+    for r in res:
+        rows.append(dict(omega=float(r.omega), theta_rms=float(r.theta_rms), theta_rms_ac=float(r.theta_rms_ac),
+                         theta_mean=float(r.theta_mean), converged=bool(r.success), iterations=int(r.n_periods),
+                         time_s=float(r.time), energy=float(r.e_friction), stick_fraction=float(r.stick_fraction)))
+    return rows
+
+
+def _oracle_task(task):
+    params, omegas, kw = task
+    return oracle_points(params, omegas, **kw)
+
+
+def oracle_many(params, tasks, workers=1):
+    """Run several :func:`oracle_points` sweeps, ``tasks`` = list of (omegas, kwargs).
+
+    With ``workers > 1`` each sweep is cut into contiguous chunks spread over a process pool
+    (the exact integrator is the expensive part of the studies: ~1 s a point for a 50-harmonic
+    clipped series, ~0.05 s for the exact pulse).  Returns one row list per task.
+    """
+    if workers <= 1:
+        return [oracle_points(params, om, **kw) for om, kw in tasks]
+    chunks, owner = [], []
+    for t, (om, kw) in enumerate(tasks):
+        om = np.asarray(om, dtype=float)
+        for part in np.array_split(om, min(workers, len(om))):
+            if len(part):
+                chunks.append((params, part, kw))
+                owner.append(t)
+    out = [[] for _ in tasks]
+    with ProcessPoolExecutor(workers) as ex:
+        for t, rows in zip(owner, ex.map(_oracle_task, chunks)):
+            out[t].extend(rows)
+    return out
+
+
+def _subset(omegas, n):
+    """``n`` frequencies of the HB grid itself (so HB and the reference compare point by point)."""
+    if n <= 0:
+        return np.array([])
+    idx = np.unique(np.round(np.linspace(0, len(omegas) - 1, min(n, len(omegas)))).astype(int))
+    return np.asarray(omegas)[idx]
+
+
+def _tag(rows, **fields):
+    return [dict(fields, **r) for r in rows]
+
+
+def _base_fields(params, exclude=()):
+    return {k: v for k, v in params.items() if k not in exclude and not isinstance(v, list)}
+
+
+def _fig(nrows=1, ncols=1, size=(6.4, 4.2)):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size[0] * ncols, size[1] * nrows))
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, axes
+
+
+def _series(rows, key="theta_rms", **match):
+    sel = [r for r in rows if all(r.get(k) == v for k, v in match.items())]
+    return np.array([r["omega"] for r in sel]), np.array([r[key] for r in sel])
+
+
+def _rel_errors(hbm_rows, ref_rows):
+    """max and median relative θ_rms error of HB vs the reference at the reference frequencies."""
+    om_h, th_h = np.array([r["omega"] for r in hbm_rows]), np.array([r["theta_rms"] for r in hbm_rows])
+    errs = []
+    for r in ref_rows:
+        j = int(np.argmin(np.abs(om_h - r["omega"])))
+        if abs(om_h[j] - r["omega"]) < 1e-12 and r["converged"]:
+            errs.append(abs(th_h[j] - r["theta_rms"]) / r["theta_rms"])
+    errs = np.array(errs)
+    return (float(errs.max()), float(np.median(errs))) if errs.size else (float("nan"), float("nan"))
+
+
+class _PaperScene(hbcore.Scene):
+    default_run = True
+
+    def versions(self):
+        from . import __version__
+
+        out = super().versions()
+        out["hbcore-coulomb-pwm"] = __version__
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 2: time-varying vs time-invariant normal load
+# --------------------------------------------------------------------------------------------
+class Fig2(_PaperScene):
+    name = "fig2"
+    title = "Fig. 2: time-varying (d=[0.6 0.2 0.1 0.3 -0.4]) vs time-invariant (d=[0.6]) responses, HBM + time domain"
+    parameters = dict(_common(), **_omega_params(0.1, 2.0, 96), **{
+        "d": P([0.6, 0.2, 0.1, 0.3, -0.4], "Fourier coefficients of N (layout [N0 sin1 cos1 ...])", kind="floats"),
+        "kappa": P(1, "load index κ (period of N is 2πκ/Ω)", kind="int", minimum=1),
+        "n_validate": P(24, "time-domain validation points", kind="int", minimum=0),
+        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1),
+        "omega_load_plot": P(0.5, "Ω of the N(τ) panel", minimum=0.0, strict_minimum=True),
+    })
+
+    def check(self, params):
+        _check_omegas(params)
+        if len(params["d"]) % 2 != 1:
+            raise ValueError(f"`d` must have odd length 1 + 2n, got {len(params['d'])}.")
+
+    def compute(self, params, *, progress=None):
+        omegas = _omegas(params)
+        base = _base_fields(params, ("d", "omegas"))
+        cases = {"time_varying": params["d"], "time_invariant": [params["d"][0]]}
+        rows = []
+        kappa = params["kappa"]
+        val = _subset(omegas, params["n_validate"])
+        with hbcore.ProgressBar(4, progress, label=self.name) as bar:
+            for case, d in cases.items():
+                k = kappa if len(d) > 1 else 1
+                sysk = _system_kwargs(params, load_model="fourier", d=list(d), kappa=k)
+                rows += _tag(hbm_sweep(dict(params, subharmonic=k), omegas, **sysk), case=case, method="hbm",
+                             d=" ".join(map(str, d)), **base)
+                bar.update()
+                if len(val):
+                    ref = oracle_many(params, [(val, dict(d=list(d), kappa=k))], params["workers"])[0]
+                    rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)), **base)
+                bar.update()
+        err = _rel_errors([r for r in rows if r["case"] == "time_varying" and r["method"] == "hbm"],
+                          [r for r in rows if r["case"] == "time_varying" and r["method"] == "time_domain"])
+        # N(τ) over one load period at Ω = omega_load_plot
+        om = params["omega_load_plot"]
+        tau = np.linspace(0, TWO_PI * kappa / om, 801)
+        Nl = _loads.FourierLoad(params["d"], kappa, clip=True)
+        load_rows = [dict(omega=om, tau=float(t), N=float(Nl.raw(t * om / kappa)), N_clipped=float(Nl.at_time(t, om)))
+                     for t in tau]
+        fig, ax = _fig(1, 2)
+        for case, style in (("time_varying", "-"), ("time_invariant", "x")):
+            o, th = _series(rows, case=case, method="hbm")
+            ax[0, 0].plot(o, th, style, ms=4, label=f"{case.replace('_', '-')} (HBM)")
+        o, th = _series(rows, case="time_varying", method="time_domain")
+        ax[0, 0].plot(o, th, "o", mfc="none", label="time-varying (exact time domain)")
+        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title="(a) frequency responses")
+        ax[0, 0].legend()
+        ax[0, 1].plot(tau, [r["N"] for r in load_rows], label="N(τ) series")
+        ax[0, 1].plot(tau, [r["N_clipped"] for r in load_rows], "--", label="N₊ = max(N, 0) (used)")
+        ax[0, 1].set(xlabel="τ", ylabel="N(τ)", title=f"(b) normal load at Ω = {om}")
+        ax[0, 1].legend()
+        meta = {"method": f"HBM ({params['friction']} friction, Nh={params['n_harmonics']}) swept without continuation; "
+                          "validation: exact event-driven stick-slip integration",
+                "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
+                "load_min": float(min(r["N"] for r in load_rows))}
+        return hbcore.SceneOutput(tables={"fig2": rows, "fig2_load": load_rows}, figures={"fig2": fig}, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 3: PWM reconstruction
+# --------------------------------------------------------------------------------------------
+class Fig3(_PaperScene):
+    name = "fig3"
+    title = "Fig. 3: PWM normal load reconstructed from the Eq. (10) series (Gibbs overshoot, negative excursion)"
+    parameters = {
+        "Q": P(1.0, "pulse magnitude Q", minimum=0.0),
+        "alpha": P(0.8, "duty ratio α", minimum=0.0, maximum=1.0),
+        "tau_g": P(0.0, "delay τg in [0, P)", minimum=0.0),
+        "omega": P(0.5, "frequency Ω (P = 2π/Ω)", minimum=0.0, strict_minimum=True),
+        "load_harmonics": P(50, "harmonics of the series", kind="int", minimum=1),
+        "n_points": P(2001, "samples over one period", kind="int", minimum=16),
+    }
+
+    def check(self, params):
+        period = TWO_PI / params["omega"]
+        if params["tau_g"] >= period:
+            raise ValueError(f"`tau_g` must be in [0, P) = [0, {period:.6g}), got {params['tau_g']}.")
+
+    def compute(self, params, *, progress=None):
+        om, Q, a, nh = params["omega"], params["Q"], params["alpha"], params["load_harmonics"]
+        beta = om * params["tau_g"]
+        series = _loads.FourierLoad.pwm(Q, a, beta, nh, clip=False)
+        pulse = _loads.RectangularPulse(Q, a, beta)
+        tau = np.linspace(0, TWO_PI / om, params["n_points"])
+        rows = [dict(params, tau=float(t), N_series=float(series.raw(t * om)), N_clipped=float(max(series.raw(t * om), 0.0)),
+                     N_exact=float(pulse.at_time(t, om))) for t in tau]
+        g = _loads.gibbs_extremes(Q, a, beta, nh)
+        summary = [dict(params, quantity="overshoot_max_N_minus_Q", value=g.overshoot, relative_to_Q=g.relative_overshoot,
+                        phase=g.phase_max),
+                   dict(params, quantity="negative_excursion_min_N", value=g.undershoot, relative_to_Q=g.relative_undershoot,
+                        phase=g.phase_min),
+                   dict(params, quantity="mean_N", value=float(series.d[0]), relative_to_Q=float(series.d[0]) / Q if Q else 0.0,
+                        phase=float("nan"))]
+        fig, ax = _fig()
+        ax[0, 0].plot(tau, [r["N_exact"] for r in rows], "k-", lw=1, label="exact pulse")
+        ax[0, 0].plot(tau, [r["N_series"] for r in rows], "-", label=f"Eq. (10), {nh} harmonics")
+        ax[0, 0].axhline(0, color="grey", lw=0.5)
+        ax[0, 0].set(xlabel="τ", ylabel="N(τ)", title=f"PWM load at Ω={om}, α={a}: overshoot {g.overshoot:.4f}, min {g.undershoot:.4f}")
+        ax[0, 0].legend()
+        meta = {"method": "Eq. (10) truncated series vs the exact rectangular pulse",
+                "overshoot": g.overshoot, "negative_excursion": g.undershoot,
+                "relative_overshoot": g.relative_overshoot, "relative_negative_excursion": g.relative_undershoot}
+        return hbcore.SceneOutput(tables={"fig3": rows, "fig3_summary": summary}, figures={"fig3": fig}, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Fig. 4: effect of the duty ratio
+# --------------------------------------------------------------------------------------------
+class Fig4(_PaperScene):
+    name = "fig4"
+    title = "Fig. 4: θ_rms(Ω) for α = 0.4, 0.8, 1.0 (HBM) and α = 0.8 in the time domain"
+    parameters = dict(_common(), **_omega_params(0.1, 2.0, 96), **{
+        "load": P(0.6, "load level r·μs·Q/Tp", minimum=0.0),
+        "alphas": P([0.4, 0.8, 1.0], "duty ratios (HBM)", kind="floats", minimum=0.0, maximum=1.0),
+        "alpha_validate": P(0.8, "duty ratio validated in the time domain", minimum=0.0, maximum=1.0),
+        "n_validate": P(20, "time-domain validation points", kind="int", minimum=0),
+        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1),
+    })
+
+    def check(self, params):
+        _check_omegas(params)
+
+    def compute(self, params, *, progress=None):
+        omegas = _omegas(params)
+        base = _base_fields(params, ("omegas", "alphas"))
+        rows = []
+        with hbcore.ProgressBar(len(params["alphas"]) + 1, progress, label=self.name) as bar:
+            for a in params["alphas"]:
+                rows += _tag(hbm_sweep(params, omegas, **_system_kwargs(params, load=params["load"], alpha=a)),
+                             alpha=a, method="hbm", **base)
+                bar.update()
+            val = _subset(omegas, params["n_validate"])
+            kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+            if len(val):
+                ref = oracle_many(params, [(val, dict(load=params["load"], alpha=params["alpha_validate"], kind=kind))],
+                                  params["workers"])[0]
+                rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain", **base)
+            bar.update()
+        err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
+                          [r for r in rows if r["method"] == "time_domain"])
+        fig, ax = _fig()
+        for a, st in zip(params["alphas"], (":", "--", "-", "-.", "-")):
+            o, th = _series(rows, alpha=a, method="hbm")
+            ax[0, 0].plot(o, th, st, label=f"α = {a} (HBM)")
+        o, th = _series(rows, method="time_domain")
+        ax[0, 0].plot(o, th, "o", mfc="none", label=f"α = {params['alpha_validate']} (exact time domain)")
+        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"r·μs·Q/Tp = {params['load']}")
+        ax[0, 0].legend()
+        meta = {"method": f"HBM ({params['friction']}, Nh={params['n_harmonics']}, load {params['load_model']}) + exact time domain",
+                "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]}}
+        return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Figs. 5-6: maps θ_rms(α, Ω)
+# --------------------------------------------------------------------------------------------
+def _map_params(loads_default):
+    return dict(_common(), **_omega_params(0.1, 2.0, 96), **{
+        "loads": P(loads_default, "load levels r·μs·Q/Tp (one panel each)", kind="floats", minimum=0.0),
+        "alpha_min": P(0.1, "smallest duty ratio", minimum=0.0, maximum=1.0),
+        "alpha_max": P(1.0, "largest duty ratio", minimum=0.0, maximum=1.0),
+        "n_alpha": P(19, "duty-ratio rows", kind="int", minimum=1),
+        "tau_g": P(0.0, "delay τg (the paper's maps use 0)", minimum=0.0, maximum=0.0),
+        "workers": P(1, "processes for the rows (1: serial)", kind="int", minimum=1),
+    })
+
+
+def _map_rows(params, progress, label):
+    omegas = _omegas(params)
+    alphas = np.linspace(params["alpha_min"], params["alpha_max"], params["n_alpha"])
+    base = _base_fields(params, ("omegas", "loads"))
+    basis = _basis(params)
+    jobs = [dict(_system_kwargs(params, load=L, alpha=float(a))) for L in params["loads"] for a in alphas]
+    executor = ProcessPoolExecutor(params["workers"]) if params["workers"] > 1 else None
+    try:
+        results = response_map(jobs, omegas, basis, executor=executor, progress=progress)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    rows = []
+    for job, (fr, elapsed) in zip(jobs, results):
+        for i in range(len(fr)):
+            rows.append(dict(base, load=job["load"], alpha=job["alpha"], method="hbm", omega=float(fr.omega[i]),
+                             theta_rms=float(fr.rms[i]), theta_rms_ac=float(fr.rms_ac[i]), converged=bool(fr.converged[i]),
+                             iterations=int(fr.iterations[i]), time_s=float(fr.times[i])))
+    return rows, alphas, omegas
+
+
+def response_map(jobs, omegas, basis, *, executor=None, progress=None):
+    """Rows of warm-started sweeps (one per job dict of :func:`build_system` arguments).
+
+    A zero start is used for each row (see :func:`hbm_sweep`); ``executor`` spreads rows
+    over processes (``concurrent.futures``).
+    """
+    return hbcore.response_map(_zero_start_build, jobs, omegas, basis, executor=executor, progress=progress,
+                               newton=None)
+
+
+def _zero_start_build(**kwargs):
+    return build_system(**kwargs)
+
+
+def _contour(ax, rows, load, alphas, omegas, title):
+    Z = np.full((len(alphas), len(omegas)), np.nan)
+    ia = {round(float(a), 12): i for i, a in enumerate(alphas)}
+    io = {round(float(o), 12): j for j, o in enumerate(omegas)}
+    for r in rows:
+        if r["load"] == load and r["converged"]:
+            Z[ia[round(r["alpha"], 12)], io[round(r["omega"], 12)]] = r["theta_rms"]
+    cs = ax.contourf(omegas, alphas, Z, levels=20, cmap="viridis")
+    ax.contour(omegas, alphas, Z, levels=20, colors="k", linewidths=0.3)
+    ax.figure.colorbar(cs, ax=ax, label="θ_rms")
+    ax.set(xlabel="Ω", ylabel="α", title=title)
+
+
+class Fig5(_PaperScene):
+    name = "fig5"
+    title = "Fig. 5: maps θ_rms(α, Ω), τg = 0, light (0.1) and heavy (0.6) load"
+    parameters = _map_params([0.1, 0.6])
+
+    def check(self, params):
+        _check_omegas(params)
+
+    def compute(self, params, *, progress=None):
+        rows, alphas, omegas = _map_rows(params, progress, self.name)
+        n = len(params["loads"])
+        ncols = 2 if n > 1 else 1
+        nrows = int(math.ceil(n / ncols))
+        fig, ax = _fig(nrows, ncols, size=(6.0, 4.4))
+        for k, L in enumerate(params["loads"]):
+            _contour(ax[k // ncols, k % ncols], rows, L, alphas, omegas, f"({chr(97 + k)}) r·μs·Q/Tp = {L}")
+        for k in range(n, nrows * ncols):
+            ax[k // ncols, k % ncols].set_visible(False)
+        n_fail = sum(not r["converged"] for r in rows)
+        meta = {"method": f"HBM map: rows of α, each a warm-started sweep ({params['friction']}, Nh={params['n_harmonics']})",
+                "unconverged_points": n_fail, "points": len(rows)}
+        return hbcore.SceneOutput(tables={self.name: rows}, figures={self.name: fig}, metadata=meta)
+
+
+class Fig6(Fig5):
+    name = "fig6"
+    title = "Fig. 6: maps θ_rms(α, Ω), τg = 0, r·μs·Q/Tp = 0.2, 0.3, 0.4, 0.5"
+    parameters = _map_params([0.2, 0.3, 0.4, 0.5])
+
+
+# --------------------------------------------------------------------------------------------
+# claims table
+# --------------------------------------------------------------------------------------------
+def _bands(omegas, diff):
+    """Ω intervals where ``diff < 0`` with edges from linear interpolation of ``diff``."""
+    out = []
+    neg = diff < 0
+    i, n = 0, len(omegas)
+    while i < n:
+        if not neg[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and neg[j + 1]:
+            j += 1
+        lo = omegas[i] if i == 0 else omegas[i - 1] + (omegas[i] - omegas[i - 1]) * diff[i - 1] / (diff[i - 1] - diff[i])
+        hi = omegas[j] if j == n - 1 else omegas[j] + (omegas[j + 1] - omegas[j]) * diff[j] / (diff[j] - diff[j + 1])
+        out.append((float(lo), float(hi)))
+        i = j + 1
+    return out
+
+
+def _fmt_bands(b):
+    return "; ".join(f"{lo:.3f}-{hi:.3f}" for lo, hi in b) if b else "none"
+
+
+class Claims(_PaperScene):
+    name = "claims"
+    title = "The paper's quoted numbers beside ours (HBM and the exact time-domain reference)"
+    parameters = dict(_common(), **{
+        "load": P(0.6, "load level of Fig. 4 / Fig. 5b", minimum=0.0),
+        "band_omega_min": P(0.15, "band search: first Ω", minimum=0.0, strict_minimum=True),
+        "band_omega_max": P(0.85, "band search: last Ω", minimum=0.0, strict_minimum=True),
+        "band_n_omega": P(29, "band search: frequencies", kind="int", minimum=3),
+        "omega_ratio": P(0.45, "Ω of the quoted ratio θ(α=1)/θ(α=0.8)", minimum=0.0, strict_minimum=True),
+        "omega_quote": P(0.53, "Ω of the quoted θ_rms(α=0.8) under heavy load", minimum=0.0, strict_minimum=True),
+        "loads": P([0.1, 0.2, 0.3, 0.4, 0.5, 0.6], "loads of the optimal-α search", kind="floats", minimum=0.0),
+        "opt_omega_min": P(0.15, "optimal-α search: first Ω", minimum=0.0, strict_minimum=True),
+        "opt_omega_max": P(1.0, "optimal-α search: last Ω", minimum=0.0, strict_minimum=True),
+        "opt_n_omega": P(35, "optimal-α search: frequencies", kind="int", minimum=3),
+        "opt_n_alpha": P(19, "optimal-α search: HBM duty ratios in [0.1, 1]", kind="int", minimum=3),
+        "opt_n_alpha_ref": P(11, "optimal-α refinement in the time domain: α in [0.5, 1]", kind="int", minimum=3),
+        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1),
+        "references": P("exact,series", "time-domain loads: comma list of exact (pulse), series (clipped Eq. 10)",
+                        kind="str"),
+    })
+
+    def check(self, params):
+        refs = [r.strip() for r in params["references"].split(",") if r.strip()]
+        bad = sorted(set(refs) - {"exact", "series"})
+        if bad or not refs:
+            raise ValueError(f"`references` must be a comma list of ['exact', 'series'], got {params['references']!r}.")
+
+    def compute(self, params, *, progress=None):
+        refs = [r.strip() for r in params["references"].split(",") if r.strip()]
+        base = _base_fields(params, ("loads",))
+        L = params["load"]
+        band_om = np.linspace(params["band_omega_min"], params["band_omega_max"], params["band_n_omega"])
+        pts = []  # every solved point, with a row_id
+
+        def add(rows, **fields):
+            out = []
+            for r in rows:
+                r = dict(base, **fields, **r)
+                r["row_id"] = len(pts)
+                pts.append(r)
+                out.append(r)
+            return out
+
+        claims = []
+        methods = [("hbm", None)] + [("time_domain", k) for k in refs]
+        n_tasks = len(methods) * 3 + len(params["loads"]) * (1 + len(refs))
+        with hbcore.ProgressBar(n_tasks, progress, label=self.name) as bar:
+            # 1-3: bands, ratio, quoted value (all on one frequency grid + the two quoted Ω)
+            om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
+            res = {}
+            keys = [(m, k, a) for m, k in methods for a in (0.4, 0.8, 1.0)]
+            ref_keys = [key for key in keys if key[0] != "hbm"]
+            ref_rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=k)) for _, k, a in ref_keys],
+                                   params["workers"])
+            for key in keys:
+                method, kind, a = key
+                if method == "hbm":
+                    rows = hbm_sweep(params, om_all, **_system_kwargs(params, load=L, alpha=a))
+                else:
+                    rows = ref_rows[ref_keys.index(key)]
+                res[key] = add(rows, part="fig4_points", method=method,
+                               reference_load=kind or params["load_model"], load=L, alpha=a)
+                bar.update()
+            for method, kind in methods:
+                label = method if kind is None else f"{method}[{kind}]"
+                r1 = res[(method, kind, 1.0)]
+                th1 = np.array([r["theta_rms"] for r in r1])
+                om = np.array([r["omega"] for r in r1])
+                sel = (om >= params["band_omega_min"]) & (om <= params["band_omega_max"])
+                for a, paper in ((0.4, "0.31-0.52"), (0.8, "0.24-0.65")):
+                    th = np.array([r["theta_rms"] for r in res[(method, kind, a)]])
+                    b = _bands(om[sel], (th - th1)[sel])
+                    ids = [r["row_id"] for r in res[(method, kind, a)]]
+                    claims.append(dict(claim=f"Ω band where α={a} beats α=1 (load {L})", method=label, paper=paper,
+                                       ours=_fmt_bands(b), rows=f"claims_points.csv row_id {ids[0]}-{ids[-1]} vs "
+                                       f"{r1[0]['row_id']}-{r1[-1]['row_id']}"))
+                for quote_om, a_num, a_den in ((params["omega_ratio"], 1.0, 0.8),):
+                    i = int(np.argmin(np.abs(om - quote_om)))
+                    num, den = res[(method, kind, a_num)][i], res[(method, kind, a_den)][i]
+                    claims.append(dict(claim=f"θ_rms(α=1)/θ_rms(α=0.8) at Ω={quote_om}", method=label, paper="1.5",
+                                       ours=f"{num['theta_rms'] / den['theta_rms']:.3f}",
+                                       rows=f"claims_points.csv row_id {num['row_id']}, {den['row_id']}"))
+                i = int(np.argmin(np.abs(om - params["omega_quote"])))
+                r8, r10 = res[(method, kind, 0.8)][i], res[(method, kind, 1.0)][i]
+                claims.append(dict(claim=f"θ_rms(α=0.8) at Ω={params['omega_quote']}, load {L}", method=label, paper="0.591",
+                                   ours=f"{r8['theta_rms']:.3f}", rows=f"claims_points.csv row_id {r8['row_id']}"))
+                claims.append(dict(claim=f"reduction from α=1 at Ω={params['omega_quote']}", method=label, paper="35 %",
+                                   ours=f"{100 * (1 - r8['theta_rms'] / r10['theta_rms']):.1f} % (θ(α=1) = {r10['theta_rms']:.3f}; paper implies 0.909)",
+                                   rows=f"claims_points.csv row_id {r8['row_id']}, {r10['row_id']}"))
+            # 4: α of maximum attenuation per load
+            opt_om = np.linspace(params["opt_omega_min"], params["opt_omega_max"], params["opt_n_omega"])
+            alphas = np.linspace(0.1, 1.0, params["opt_n_alpha"])
+            alphas_ref = np.linspace(0.5, 1.0, params["opt_n_alpha_ref"])
+            for Lk in params["loads"]:
+                grid = {}
+                for a in alphas:
+                    grid[a] = add(hbm_sweep(params, opt_om, **_system_kwargs(params, load=Lk, alpha=float(a))),
+                                  part="optimal_alpha_hbm", method="hbm", reference_load=params["load_model"], load=Lk,
+                                  alpha=float(a))
+                th1 = np.array([r["theta_rms"] for r in grid[alphas[-1]]])
+                ratio = np.array([[r["theta_rms"] for r in grid[a]] for a in alphas]) / th1
+                ia, io = np.unravel_index(np.argmin(ratio), ratio.shape)
+                best = grid[alphas[ia]][io]
+                ref1 = grid[alphas[-1]][io]
+                claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method="hbm", paper="about 0.8",
+                                   ours=f"α={alphas[ia]:.3f} at Ω={opt_om[io]:.3f} (θ/θ(α=1) = {ratio[ia, io]:.3f}; α step {alphas[1] - alphas[0]:.3f})",
+                                   rows=f"claims_points.csv row_id {best['row_id']}, {ref1['row_id']}"))
+                bar.update()
+                om_star = float(opt_om[io])
+                for kind in refs:
+                    per_alpha = oracle_many(params, [([om_star], dict(load=Lk, alpha=float(a), kind=kind)) for a in alphas_ref],
+                                            params["workers"])
+                    rr = [dict(r[0], alpha=float(a)) for r, a in zip(per_alpha, alphas_ref)]
+                    rr = add(rr, part="optimal_alpha_time_domain", method="time_domain", reference_load=kind, load=Lk)
+                    th = np.array([r["theta_rms"] for r in rr])
+                    j = int(np.nanargmin(th))
+                    claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method=f"time_domain[{kind}]",
+                                       paper="about 0.8",
+                                       ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
+                                       rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
+                    bar.update()
+        fig, ax = _fig()
+        for (method, kind, a), rows in res.items():
+            if a == 1.0 and method != "hbm" and kind != refs[0]:
+                continue
+            o = [r["omega"] for r in rows]
+            st = "-" if method == "hbm" else "o"
+            ax[0, 0].plot(o, [r["theta_rms"] for r in rows], st, ms=3, mfc="none",
+                          label=f"α={a} {method}{'' if kind is None else '[' + kind + ']'}")
+        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"claims: load {L}")
+        ax[0, 0].legend(fontsize=7)
+        return hbcore.SceneOutput(tables={"claims": claims, "claims_points": pts}, figures={"claims": fig},
+                                  metadata={"method": "HBM sweeps and exact time-domain references; bands by linear "
+                                            "interpolation of θ(α) − θ(1) on the frequency grid", "claims": claims})
+
+
+# --------------------------------------------------------------------------------------------
+# energy, Eq. (13)
+# --------------------------------------------------------------------------------------------
+class Energy(_PaperScene):
+    name = "energy"
+    title = "Eq. (13): friction energy dissipated per period vs α (stick-slip argument)"
+    parameters = dict(_common(), **{
+        "load": P(0.6, "load level", minimum=0.0),
+        "omegas": P([0.3, 0.45, 0.53, 1.2], "frequencies", kind="floats", minimum=0.0, strict_minimum=True),
+        "n_alpha": P(10, "duty ratios in [0.1, 1]", kind="int", minimum=2),
+        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1),
+        "reference": P(True, "also solve in the exact time domain (pulse kind follows load_model)", kind="bool"),
+    })
+
+    def compute(self, params, *, progress=None):
+        base = _base_fields(params, ("omegas",))
+        alphas = np.linspace(0.1, 1.0, params["n_alpha"])
+        rows = []
+        kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+        with hbcore.ProgressBar(len(alphas), progress, label=self.name) as bar:
+            for a in alphas:
+                rows += _tag(hbm_sweep(params, params["omegas"], **_system_kwargs(params, load=params["load"], alpha=float(a))),
+                             alpha=float(a), method="hbm", **base)
+                bar.update()
+            if params["reference"]:
+                refs = oracle_many(params, [(params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind))
+                                            for a in alphas], params["workers"])
+                for a, ref in zip(alphas, refs):
+                    rows += _tag(ref, alpha=float(a), method="time_domain", **base)
+        fig, ax = _fig(1, 2)
+        for om in params["omegas"]:
+            sel = [r for r in rows if r["omega"] == om and r["method"] == "hbm"]
+            line, = ax[0, 0].plot([r["alpha"] for r in sel], [r["energy"] for r in sel], "-", label=f"Ω={om} HBM")
+            ax[0, 1].plot([r["alpha"] for r in sel], [r["theta_rms"] for r in sel], "-", color=line.get_color(), label=f"Ω={om}")
+            selr = [r for r in rows if r["omega"] == om and r["method"] == "time_domain"]
+            if selr:
+                ax[0, 0].plot([r["alpha"] for r in selr], [r["energy"] for r in selr], "o", mfc="none", color=line.get_color())
+        ax[0, 0].set(xlabel="α", ylabel="E_dissipate per period (Eq. 13)", title="friction dissipation (o: time domain)")
+        ax[0, 1].set(xlabel="α", ylabel="θ_rms", title="response")
+        ax[0, 0].legend(fontsize=7)
+        ax[0, 1].legend(fontsize=7)
+        return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig},
+                                  metadata={"method": "Solution.dissipated_energy (HBM) and the oracle's e_friction"})
+
+
+# --------------------------------------------------------------------------------------------
+# frf: one response, every parameter settable
+# --------------------------------------------------------------------------------------------
+class FRF(hbcore.Scene):
+    name = "frf"
+    title = "One frequency response of the Coulomb/PWM oscillator, every parameter settable"
+    default_run = False
+    parameters = dict(_common(), **_omega_params(0.1, 2.0, 96), **{
+        "load": P(0.6, "load level r·μs·Q/Tp", minimum=0.0),
+        "alpha": P(0.8, "duty ratio α", minimum=0.0, maximum=1.0),
+        "tau_g": P(0.0, "delay τg in [0, P) for every Ω (the pulse is on during [τg, τg + αP))", minimum=0.0),
+        "load_model": P("pwm", "normal load model", kind="str", choices=LOAD_MODELS),
+        "d": P([0.6], "Fourier coefficients of N for load_model=fourier", kind="floats"),
+        "kappa": P(1, "load index κ of load_model=fourier", kind="int", minimum=1),
+        "subharmonic": P(None, "response index ν (default κ)", kind="int", minimum=1),
+        "validate": P(0, "time-domain validation points (0: none)", kind="int", minimum=0),
+    })
+
+    def check(self, params):
+        _check_omegas(params)
+        om = _omegas(params)
+        if params["tau_g"] >= TWO_PI / om.max():
+            raise ValueError(f"`tau_g` must be in [0, P) for every Ω, i.e. < 2π/Ω_max = {TWO_PI / om.max():.6g}, got {params['tau_g']}.")
+        if len(params["d"]) % 2 != 1:
+            raise ValueError(f"`d` must have odd length 1 + 2n, got {len(params['d'])}.")
+        nu = params["subharmonic"] or params["kappa"]
+        if params["load_model"] == "fourier" and nu % params["kappa"]:
+            raise ValueError(f"`subharmonic` = {nu} must be a multiple of `kappa` = {params['kappa']}.")
+
+    def versions(self):
+        from . import __version__
+
+        return dict(super().versions(), **{"hbcore-coulomb-pwm": __version__})
+
+    def compute(self, params, *, progress=None):
+        omegas = _omegas(params)
+        base = _base_fields(params, ("omegas", "d"))
+        fourier = params["load_model"] == "fourier"
+        kw = _system_kwargs(params, load=params["load"], alpha=params["alpha"])
+        if fourier:
+            kw.update(d=params["d"], kappa=params["kappa"])
+        p = dict(params, subharmonic=params["subharmonic"] or params["kappa"])
+        t0 = time.perf_counter()
+        with hbcore.ProgressBar(2, progress, label=self.name) as bar:
+            rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], **kw), method="hbm", d=" ".join(map(str, params["d"])), **base)
+            bar.update()
+            t_hbm = time.perf_counter() - t0
+            if params["validate"]:
+                val = _subset(omegas, params["validate"])
+                if params["tau_g"] == 0.0:
+                    kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+                    ref = oracle_points(params, val, load=params["load"], alpha=params["alpha"], kind=kind,
+                                        d=params["d"] if fourier else None, kappa=params["kappa"])
+                else:
+                    ref = []
+                    for om in val:
+                        N = _oracle_load(params["load"], params["alpha"], "exact" if params["load_model"] == "pwm_exact" else "series",
+                                         params, delay_phase=math.fmod(om * params["tau_g"], TWO_PI))
+                        r = _ref.solve_periodic(om, N, zeta=params["zeta"], tp=params["Tp"], r_mu=params["r_mu"])
+                        ref.append(dict(omega=om, theta_rms=r.theta_rms, theta_rms_ac=r.theta_rms_ac, theta_mean=r.theta_mean,
+                                        converged=r.success, iterations=r.n_periods, time_s=r.time, energy=r.e_friction,
+                                        stick_fraction=r.stick_fraction))
+                rows += _tag(ref, method="time_domain", d=" ".join(map(str, params["d"])), **base)
+            bar.update()
+        fig, ax = _fig()
+        o, th = _series(rows, method="hbm")
+        ax[0, 0].plot(o, th, "-", label="HBM")
+        o, th = _series(rows, method="time_domain")
+        if len(o):
+            ax[0, 0].plot(o, th, "o", mfc="none", label="exact time domain")
+        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"{params['load_model']}, load {params['load']}, α {params['alpha']}")
+        ax[0, 0].legend()
+        meta = {"method": f"HBM sweep ({params['friction']}, Nh={params['n_harmonics']}), no continuation",
+                "hbm_time_s": t_hbm}
+        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta)
+
+
+SCENES = (Fig2, Fig3, Fig4, Fig5, Fig6, Claims, Energy, FRF)

@@ -1,0 +1,59 @@
+"""Scenes of the reference plugin on small grids: files, traceability of the claims table."""
+
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+
+from hbcore_coulomb_pwm import scenes as S
+
+
+def _read(path):
+    return list(csv.DictReader(open(path)))
+
+
+def test_fig3_reports_gibbs_numbers(tmp_path):
+    res = S.Fig3().run(tmp_path, {"n_points": "401"}, progress=False)
+    summ = {r["quantity"]: float(r["value"]) for r in _read(tmp_path / "fig3_summary.csv")}
+    assert 0.05 < summ["overshoot_max_N_minus_Q"] < 0.12        # Gibbs: ~9 % of the jump
+    assert -0.12 < summ["negative_excursion_min_N"] < -0.05
+    assert summ["mean_N"] == pytest.approx(0.8)
+    assert res.metadata["overshoot"] == pytest.approx(summ["overshoot_max_N_minus_Q"])
+
+
+def test_fig4_small_validates_against_the_oracle(tmp_path):
+    S.Fig4().run(tmp_path, {"n_omega": "5", "omega_min": "0.3", "omega_max": "1.5", "n_validate": "3",
+                            "workers": "1", "n_harmonics": "20"}, progress=False)
+    meta = json.load(open(tmp_path / "fig4.json"))
+    assert meta["hbm_vs_time_domain_rel_error"]["max"] < 0.05
+    rows = _read(tmp_path / "fig4.csv")
+    assert {r["alpha"] for r in rows if r["method"] == "hbm"} == {"0.4", "0.8", "1.0"}
+    assert all(r["converged"] == "True" for r in rows)
+
+
+def test_map_rows_and_executor_agree(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    params = S.Fig5().resolve({"n_omega": "4", "n_alpha": "2", "alpha_min": "0.8", "n_harmonics": "8"})
+    serial, _, _ = S._map_rows(params, False, "t")
+    jobs = [S._system_kwargs(params, load=L, alpha=a) for L in params["loads"] for a in (0.8, 1.0)]
+    with ThreadPoolExecutor(2) as ex:
+        par = S.response_map(jobs, np.linspace(0.1, 2.0, 4), S._basis(params), executor=ex)
+    assert np.allclose([r["theta_rms"] for r in serial], np.concatenate([fr.rms for fr, _ in par]))
+
+
+def test_claims_every_number_traceable(tmp_path):
+    S.Claims().run(tmp_path, {"band_n_omega": "8", "loads": "0.6", "opt_n_omega": "5", "opt_n_alpha": "4",
+                              "opt_n_alpha_ref": "3", "references": "exact", "workers": "1",
+                              "n_harmonics": "12"}, progress=False)
+    claims = _read(tmp_path / "claims.csv")
+    points = {r["row_id"]: r for r in _read(tmp_path / "claims_points.csv")}
+    assert len(claims) >= 9
+    for c in claims:
+        ids = re.findall(r"\d+", c["rows"].split("row_id", 1)[1])
+        assert ids and all(i in points for i in ids)
+    ratio = [c for c in claims if c["claim"].startswith("θ_rms(α=1)/θ_rms(α=0.8)") and c["method"] == "time_domain[exact]"][0]
+    a, b = re.findall(r"\d+", ratio["rows"].split("row_id", 1)[1])
+    assert float(ratio["ours"]) == pytest.approx(float(points[a]["theta_rms"]) / float(points[b]["theta_rms"]), abs=1e-3)
