@@ -25,10 +25,13 @@ selectable by name through :data:`STABILITY_METHODS` or as a :class:`StabilityMe
     truncation adds spurious eigenvalues at the edge.  **Selection rule** (documented in
     ``docs/stability.md``):
 
-    1. Sort all eigenvalues by ``|c|``, the spectral centroid of their eigenvector
-       ``c = Σ n |P_n|² / Σ |P_n|²`` over the complex harmonics ``P_n``, ``n = −H..H`` (Lazarus &
-       Thomas 2010; SKHiPPR).  The best resolved copy of each exponent has the most centred
-       harmonic content and comes first; the truncation artefacts come last.
+    1. Sort all eigenvalues by the RMS harmonic index of their eigenvector,
+       ``sqrt(Σ n² |P_n|² / Σ |P_n|²)`` over the complex harmonics ``P_n``, ``n = −H..H`` (ties by
+       ``|c|``, the spectral centroid ``c = Σ n |P_n|² / Σ |P_n|²`` of Lazarus & Thomas 2010;
+       SKHiPPR).  Among the copies of one exponent it is smallest for the copy with
+       ``|c| <= 1/2``, the best resolved one; wide-band truncation artefacts come last, even
+       real ones (every real eigenvector has ``c = 0`` exactly).  Candidates are first taken
+       from the window ``|c| <= 1/2 + window_margin``.
     2. Walk down the list and accept an eigenvalue when the state it represents at ``τ = 0``,
        ``(Δ(0), Δ'(0)) ∈ ℂ^{2 n_dof}``, is linearly independent of the accepted ones (relative
        residual of the projection above ``independence_tol``).  A shifted copy represents the
@@ -41,7 +44,7 @@ selectable by name through :data:`STABILITY_METHODS` or as a :class:`StabilityMe
 
     Multipliers are ``exp(s T)``; exponents are reported mapped into the strip
     ``|Im s| <= Ω/(2ν)``.  For laws whose AFT is not exact (non-polynomial, sampled or
-    discontinuous loads) the partials are sampled on a finer grid (``oversample``).
+    discontinuous loads) the partials can be sampled on a finer grid (``oversample``).
 
 ``'monodromy'`` — :class:`Monodromy`
     Integrates the variational equation ``Φ' = A(τ)Φ``, ``Φ(0) = I``, over one period along the
@@ -118,6 +121,9 @@ class FloquetResult:
         a centroid far from 0 (near ``H``) means the basis resolves the mode poorly.
     modes : ndarray of complex, shape (2·n_dof, n_dof, n_coef) or None
         Hill only: the periodic factors ``p̂`` of the selected exponents (unit norm).
+    raw_exponents : ndarray of complex, shape (2·n_dof,) or None
+        Hill only: the selected eigenvalues ``s`` themselves (not mapped into the strip), so that
+        ``e^{sτ} p(τ)`` with ``p`` from ``modes`` is the Floquet solution.
     success : bool
     message : str
     """
@@ -130,6 +136,7 @@ class FloquetResult:
     method: str
     centroids: np.ndarray = field(default=None, repr=False)
     modes: np.ndarray = field(default=None, repr=False)
+    raw_exponents: np.ndarray = field(default=None, repr=False)
     success: bool = True
     message: str = "multipliers computed"
 
@@ -200,7 +207,7 @@ class StabilityMethod(abc.ABC):
         mu = np.asarray(self.multipliers(problem, a, omega), dtype=complex)
         return self._result(problem, omega, mu)
 
-    def _result(self, problem, omega, mu, centroids=None, modes=None):
+    def _result(self, problem, omega, mu, centroids=None, modes=None, raw=None):
         order = _sort_multipliers(mu)
         mu = mu[order]
         T = problem.basis.period(omega)
@@ -213,6 +220,7 @@ class StabilityMethod(abc.ABC):
             method=self.name or type(self).__name__,
             centroids=None if centroids is None else np.asarray(centroids)[order],
             modes=None if modes is None else np.asarray(modes)[order],
+            raw_exponents=None if raw is None else np.asarray(raw)[order],
         )
 
 
@@ -272,8 +280,10 @@ class Hill(StabilityMethod):
     Parameters
     ----------
     oversample : int or None
-        Sample the element partials on ``oversample·K`` points.  ``None`` (default): 1 when every
-        element's AFT is exact on the basis (polynomial laws, enough samples), else 4.
+        Sample the element partials on ``oversample·K`` points (``None``: 1).  Raise it for
+        laws with a sampled, discontinuous time factor (Meissner: the DFT of the load then
+        converges to its Fourier series); it does *not* help stiff regularised laws such as
+        ``tanh(v/eps)``, whose HB orbit is accurate only at the ``K`` samples.
     independence_tol : float
         Step 2 of the selection rule: minimum relative residual for a new Floquet state.
     window_margin : float
@@ -298,7 +308,7 @@ class Hill(StabilityMethod):
     def matrices(self, problem, a, omega):
         """``(J, J₁, J₂)`` of the quadratic eigenproblem, each (n, n)."""
         _check_local(problem, "hill")
-        factor = self.oversample if self.oversample is not None else (1 if _exact_aft(problem) else 4)
+        factor = self.oversample if self.oversample is not None else 1
         fine = _fine_problem(problem, int(factor))
         a = np.asarray(a, dtype=float).ravel()
         J = fine.jacobian(a, omega)
@@ -349,14 +359,19 @@ class Hill(StabilityMethod):
         C = _complex_harmonics(Pr, b)  # (2n, n_dof, 2H+1)
         w = np.sum(np.abs(C) ** 2, axis=1)
         idx = np.arange(-H, H + 1)
-        cent = (w @ idx) / np.maximum(w.sum(axis=1), 1e-300)
+        wsum = np.maximum(w.sum(axis=1), 1e-300)
+        cent = (w @ idx) / wsum
+        # RMS harmonic index: among the copies of one exponent it is smallest for the copy with
+        # |c| <= 1/2 (E[(n-k)²] = E[n²] - 2kc + k²), and it ranks wide-band truncation artefacts
+        # last even when their centroid is 0 (every real eigenvector has c = 0 exactly).
+        spread = np.sqrt((w @ idx**2) / wsum)
         # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0).
         p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
         dp0 = omega * (Pr[:, :, 1::2] @ b.orders)
         states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
         scale = np.linalg.norm(states, axis=1)
         states = states / np.where(scale > 0, scale, 1.0)[:, None]
-        order = np.argsort(np.abs(cent), kind="stable")
+        order = np.lexsort((np.abs(cent), spread))
         chosen = []
         Q = np.zeros((2 * n_dof, 0), dtype=complex)
 
@@ -398,7 +413,7 @@ class Hill(StabilityMethod):
         chosen = np.asarray(chosen, dtype=int)
         T = b.period(omega)
         mu = np.exp(s[chosen] * T)
-        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen])
+        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
@@ -554,11 +569,11 @@ def floquet(problem, a, omega, *, method="hill"):
 
     Examples
     --------
-    >>> import hbcore
+    >>> import numpy as np, hbcore
     >>> sys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 1.0}})
     >>> sol = hbcore.solve(sys, 0.8, hbcore.FourierBasis(3))
     >>> fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega)
-    >>> bool(fl.stable), round(abs(fl.multipliers[0]), 10) == round(float(np.exp(-0.05 * fl.period)), 10)
+    >>> bool(fl.stable), bool(abs(abs(fl.multipliers[0]) - np.exp(-0.05 * fl.period)) < 1e-12)
     (True, True)
     """
     m = get_stability_method(method)

@@ -1,0 +1,652 @@
+"""Stages 7-8 for harmonic balance: response branches with stability and bifurcations.
+
+:func:`continue_response` turns a :class:`~hbcore.System` and a continuation parameter into the
+generic problem protocol of :mod:`hbcore.continuation` (``residual``, ``jacobian``, ``dlam`` of
+``R(a, λ) = 0``), runs pseudo-arclength continuation (or the sweep that switches to arclength only
+at folds), and records per point the rms, the Floquet multipliers and the stability.  Changes
+of stability are found by three test functions of the multipliers whose zeros are exactly the
+codimension-one bifurcations of periodic orbits (no fold-vs-pitchfork guesswork from a stability
+flag):
+
+* ``Π (μ_j − 1) = det(Φ − I)``: a real multiplier crosses ``+1`` — a ``'fold'`` when the curve
+  also turns back in λ (the continuation's own fold test fires in the same interval), else a
+  ``'branch_point'`` (pitchfork or transcritical);
+* ``Π (μ_j + 1) = det(Φ + I)``: a real multiplier crosses ``−1`` — ``'period_doubling'``;
+* ``Π_{i<j} (μ_i μ_j − 1)`` (only for ``n_dof > 1``): a complex pair crosses the unit circle —
+  ``'neimark_sacker'`` (zeros with a real reciprocal pair, neutral saddles, are dropped).
+
+The zeros are located by the continuation (Brent's method on the arclength), so a special point
+lies inside its bracketing interval by construction.  :func:`switch_branch` starts the
+period-doubled branch (basis index ``2ν``) from a period-doubling point.
+
+Parameters that can be continued: ``'omega'`` (default), any named parameter of the
+nonlinearities (``Nonlinearity.params``; ``∂R/∂p`` from the symbolic ``∂f/∂p``), ``'forcing_scale'``
+(every forcing amplitude times λ), ``'damping_scale'`` (the damping matrix times λ), or a callable
+family ``λ -> System`` (``∂R/∂λ`` by central differences).
+"""
+
+import logging
+import time
+import types
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate
+from .analysis import resample_coefficients
+from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
+from .elements import Nonlinearity
+from .errors import ConvergenceError, DeclarationError
+from .fourier import FourierBasis
+from .newton import Newton, newton as _newton
+from .residual import HBProblem
+from .stability import Hill, get_stability_method
+from .system import System
+
+__all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switch_branch"]
+
+logger = logging.getLogger(__name__)
+
+_BUILTIN = ("omega", "forcing_scale", "damping_scale")
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ResponseSpecialPoint:
+    """A bifurcation (or user test-function zero) on a :class:`ResponseBranch`.
+
+    Attributes
+    ----------
+    kind : str
+        ``'fold'``, ``'branch_point'``, ``'period_doubling'``, ``'neimark_sacker'``.
+    index : int
+        The point lies between branch points ``index`` and ``index + 1``.
+    value : float
+        Parameter value λ.
+    omega : float
+    coefficients : ndarray, shape (n_dof, n_coef)
+    multiplier : complex or None
+        The critical Floquet multiplier at the located point (``None`` without stability).
+    stability_change : bool or None
+        Whether ``stable`` differs between the two bracketing points.
+    located : bool
+        False when the location solve failed (then the point is an interpolation).
+    """
+
+    kind: str
+    index: int
+    value: float
+    omega: float
+    coefficients: np.ndarray = field(repr=False)
+    multiplier: complex = None
+    stability_change: bool = None
+    located: bool = True
+
+    @property
+    def bracket(self):
+        return (self.index, self.index + 1)
+
+
+@dataclass(frozen=True)
+class ResponseBranch:
+    """A response curve as a struct of arrays (``m`` points).
+
+    Attributes
+    ----------
+    parameter : str
+        Name of the continued parameter (``'family'`` for a callable family).
+    values : ndarray, shape (m,)
+        Parameter value λ per point.
+    omega : ndarray, shape (m,)
+        Excitation frequency per point (``values`` when ``parameter == 'omega'``).
+    coefficients : ndarray, shape (m, n_dof, n_coef)
+        Layout of :mod:`hbcore.fourier`.
+    basis : FourierBasis
+    rms, rms_ac : ndarray, shape (m,) or (m, n_dof)
+        RMS with and without the mean (convention of :mod:`hbcore.results`).
+    stable : ndarray of bool, shape (m,), or None
+        ``None`` when stability was not requested.
+    multipliers : ndarray of complex, shape (m, 2·n_dof), or None
+        Sorted by decreasing modulus per point.
+    special_points : tuple of ResponseSpecialPoint
+    newton_iterations : ndarray of int, shape (m,)
+    step_kind : ndarray of str, shape (m,)
+        ``'start'``, ``'arclength'``, ``'natural'`` or ``'located'`` (see :class:`~hbcore.Branch`).
+    status, message, success
+        From the continuation (``success`` only when it finished normally).
+    stability_method : str or None
+    n_fev, n_jev, n_steps, n_failed_steps : int
+    time : float
+        Wall time (s).
+    branch : Branch
+        The generic continuation result (tangents, arclength steps, raw special points).
+    """
+
+    parameter: str
+    values: np.ndarray
+    omega: np.ndarray
+    coefficients: np.ndarray = field(repr=False)
+    basis: object = field(repr=False)
+    rms: np.ndarray = field(repr=False)
+    rms_ac: np.ndarray = field(repr=False)
+    stable: np.ndarray = field(repr=False)
+    multipliers: np.ndarray = field(repr=False)
+    special_points: tuple
+    newton_iterations: np.ndarray = field(repr=False)
+    step_kind: np.ndarray = field(repr=False)
+    status: str
+    message: str
+    success: bool
+    stability_method: str = None
+    n_fev: int = 0
+    n_jev: int = 0
+    n_steps: int = 0
+    n_failed_steps: int = 0
+    time: float = 0.0
+    branch: object = field(default=None, repr=False, compare=False)
+    context: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def n_points(self):
+        return int(self.values.size)
+
+    def __len__(self):
+        return self.n_points
+
+    @property
+    def folds(self):
+        return tuple(p for p in self.special_points if p.kind == "fold")
+
+    def points(self, kind):
+        """Special points of one kind."""
+        return tuple(p for p in self.special_points if p.kind == kind)
+
+    @property
+    def n_unstable(self):
+        """Multipliers outside the unit circle per point, shape (m,) (needs stability)."""
+        if self.multipliers is None:
+            raise ValueError("this branch has no multipliers; pass `stability='hill'` or 'monodromy'.")
+        method = get_stability_method(self.stability_method)
+        return np.array([method.n_unstable(mu) for mu in self.multipliers], dtype=int)
+
+    def problem(self, i):
+        """The :class:`~hbcore.HBProblem` of point ``i`` (for recomputing residuals, stability)."""
+        return self.context.problem_at(float(self.values[i]))
+
+    def solution_vector(self, i):
+        """Flat coefficients of point ``i``, shape (n_dof·n_coef,)."""
+        return self.coefficients[i].ravel().copy()
+
+    def __repr__(self):
+        kinds = {}
+        for p in self.special_points:
+            kinds.setdefault(p.kind, []).append(f"{p.value:.6g}")
+        sp = "; ".join(f"{k} at {', '.join(v)}" for k, v in kinds.items()) or "none"
+        stab = ""
+        if self.stable is not None:
+            stab = f", {int(np.sum(~self.stable))} unstable points ({self.stability_method})"
+        span = f"[{self.values.min():.6g}, {self.values.max():.6g}]" if self.n_points else "[]"
+        return (
+            f"<ResponseBranch {self.parameter} in {span}: {self.n_points} points, status={self.status!r}"
+            f"{stab}; special points: {sp}; Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# The problem protocol for one system family
+# --------------------------------------------------------------------------------------------
+
+
+class _Family:
+    """``R(a, λ)`` of a system family on one basis: the continuation problem protocol.
+
+    Residuals are divided by the forcing scale of the base problem (as in :func:`hbcore.solve`).
+    """
+
+    def __init__(self, system, basis, parameter, omega):
+        self.system = system
+        self.parameter = parameter
+        self.omega_fixed = omega
+        self._cache = OrderedDict()
+        if callable(parameter) and not isinstance(parameter, str):
+            self.kind = "family"
+            self.family = parameter
+            self.name = "family"
+            base_system = None
+        else:
+            self.kind = parameter if parameter in _BUILTIN else "element"
+            self.name = parameter
+            base_system = system
+        if self.kind == "element":
+            owners = [i for i, e in enumerate(system.nonlinearities)
+                      if isinstance(e, Nonlinearity) and parameter in e.params]
+            if not owners:
+                names = sorted({k for e in system.nonlinearities if isinstance(e, Nonlinearity) for k in e.params})
+                raise ValueError(
+                    f"`parameter` must be one of {list(_BUILTIN)}, a parameter of the nonlinearities "
+                    f"{names} or a callable λ -> System, got {parameter!r}."
+                )
+            self.owners = owners
+        self.base = HBProblem(base_system if base_system is not None else system, basis)
+        self.basis = self.base.basis
+        self.scale = self.base.residual_scale
+        if self.kind == "damping_scale":
+            D = self.basis.derivative_matrix()
+            self._CD = np.kron(system.damping, D)
+
+    # -- the system at λ ------------------------------------------------------------------
+    def omega(self, lam):
+        return float(lam) if self.kind == "omega" else float(self.omega_fixed)
+
+    def problem_at(self, lam):
+        """An :class:`HBProblem` of the system at λ (the base problem when λ does not change J)."""
+        if self.kind in ("omega", "forcing_scale"):
+            return self.base
+        key = float(lam)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        if self.kind == "damping_scale":
+            sysl = self.system.replace(damping=key * self.system.damping)
+        elif self.kind == "element":
+            els = list(self.system.nonlinearities)
+            for i in self.owners:
+                els[i] = els[i].with_params(**{self.name: key})
+            sysl = self.system.replace(nonlinearities=tuple(els))
+        else:
+            sysl = self.family(key)
+            if not isinstance(sysl, System):
+                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
+        p = HBProblem(sysl, self.basis)
+        self._cache[key] = p
+        if len(self._cache) > 8:
+            self._cache.popitem(last=False)
+        return p
+
+    # -- protocol -------------------------------------------------------------------------
+    def residual(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "damping_scale":
+            r = self.base.residual(x, om) + (lam - 1.0) * om * (self._CD @ x)
+        elif self.kind == "forcing_scale":
+            r = self.base.residual(x, om) + (1.0 - lam) * self.base.forcing.ravel()
+        else:
+            r = self.problem_at(lam).residual(x, om)
+        return r / self.scale
+
+    def jacobian(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "damping_scale":
+            return (self.base.jacobian(x, om) + (lam - 1.0) * om * self._CD) / self.scale
+        if self.kind == "forcing_scale":
+            return self.base.jacobian(x, om) / self.scale
+        return self.problem_at(lam).jacobian(x, om) / self.scale
+
+    def dlam(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "omega":
+            return self.base.domega(x, om) / self.scale
+        if self.kind == "forcing_scale":
+            return -self.base.forcing.ravel() / self.scale
+        if self.kind == "damping_scale":
+            return om * (self._CD @ x) / self.scale
+        if self.kind == "element":
+            p = self.problem_at(lam)
+            grid = p.grid(om)
+            samples = p.element_samples(x, om)
+            out = np.zeros((p.n_dof, p.n_coef))
+            for i in self.owners:
+                e = p.elements[i]
+                xs, vs, _ = samples[i]
+                g = e.parameter_derivative(self.name, xs, vs, grid)
+                w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+                out += np.outer(w, p.basis.to_frequency(g))
+            return out.ravel() / self.scale
+        # Callable family: central difference, step relative to λ.
+        h = 1e-6 * max(1.0, abs(lam))
+        rp = self.problem_at(lam + h).residual(x, om)
+        rm = self.problem_at(lam - h).residual(x, om)
+        return (rp - rm) / (2.0 * h) / self.scale
+
+
+class _Context:
+    """What :func:`switch_branch` and the branch invariants need to rebuild the computation."""
+
+    def __init__(self, system, family, stability, options, newton, parameter, omega, mode):
+        self.system = system
+        self.family = family
+        self.stability = stability
+        self.options = options
+        self.newton = newton
+        self.parameter = parameter
+        self.omega_fixed = omega
+        self.mode = mode
+
+    def problem_at(self, lam):
+        return self.family.problem_at(lam)
+
+
+class _StabilityTests:
+    """Multipliers per point (cached: record and test functions share one computation)."""
+
+    def __init__(self, family, method):
+        self.family = family
+        self.method = method
+        self._key = None
+        self._value = None
+
+    def result(self, x, lam):
+        key = (np.asarray(x, dtype=float).tobytes(), float(lam))
+        if key != self._key:
+            self._value = self.method.analyse(self.family.problem_at(lam), np.asarray(x, dtype=float),
+                                              self.family.omega(lam))
+            self._key = key
+        return self._value
+
+    def record(self, x, lam):
+        return {"multipliers": self.result(x, lam).multipliers}
+
+    def functions(self, n_dof):
+        def plus(x, lam, tangent, J):
+            return float(np.prod(self.result(x, lam).multipliers - 1.0).real)
+
+        def minus(x, lam, tangent, J):
+            return float(np.prod(self.result(x, lam).multipliers + 1.0).real)
+
+        def ns(x, lam, tangent, J):
+            mu = self.result(x, lam).multipliers
+            i, j = np.triu_indices(mu.size, 1)
+            return float(np.prod(mu[i] * mu[j] - 1.0).real)
+
+        tests = {"_mult_plus_one": plus, "_mult_minus_one": minus}
+        if n_dof > 1:
+            tests["_mult_unit_pair"] = ns
+        return tests
+
+
+# --------------------------------------------------------------------------------------------
+# Drivers
+# --------------------------------------------------------------------------------------------
+
+
+def _span(span):
+    arr = _validate.finite_array("span", span, ndim=1)
+    if arr.size < 2:
+        raise ValueError(f"`span` must be (start, stop) or a monotone array of values, got {span!r}.")
+    if arr[0] == arr[-1]:
+        raise ValueError(f"`span` must have different start and stop, got {span!r}.")
+    return arr
+
+
+def continue_response(system, span, basis=None, *, parameter="omega", omega=None, x0=None,
+                      stability=None, mode="arclength", options=None, newton=None, n_grid=101,
+                      max_points=500, callback=None, throw=False):
+    """Follow the periodic response of ``system`` in one parameter, folds included.
+
+    Parameters
+    ----------
+    system : System
+    span : (float, float) or array_like, shape (k,)
+        Start and stop of the parameter; the branch starts at ``span[0]``, moves towards
+        ``span[-1]`` and stops where it leaves ``[min(span), max(span)]``.  With ``mode='auto'``
+        an array is the sweep grid (two values: ``n_grid`` equidistant values).
+    basis : FourierBasis, optional
+        Default ``FourierBasis(10)``.
+    parameter : str or callable
+        ``'omega'``; a parameter name of the nonlinearities; ``'forcing_scale'``;
+        ``'damping_scale'``; or a callable ``λ -> System`` (``∂R/∂λ`` by central differences).
+    omega : float, optional
+        The fixed excitation frequency, required unless ``parameter == 'omega'``.
+    x0 : array_like, shape (n_dof, n_coef) or (n_dof·n_coef,), optional
+        Start guess at ``span[0]``; default the linear response.
+    stability : None, 'hill', 'monodromy' or a StabilityMethod
+        Compute multipliers at every point and locate bifurcations (module docstring).
+    mode : {'arclength', 'auto'}
+        Pseudo-arclength throughout, or :func:`~hbcore.sweep_or_continue` (a warm-started sweep
+        that switches to arclength only near folds; its docstring states the rule).
+    options : PseudoArclength, optional
+        Step control of the arclength part.
+    newton : Newton, optional
+        Options of the start correction and of the sweep steps.
+    n_grid : int
+        Sweep values when ``mode='auto'`` and ``span`` has two entries.
+    max_points : int
+    callback : callable ``callback(index, x, lam) -> bool or None``, optional
+    throw : bool
+        Raise :class:`~hbcore.ConvergenceError` (with the branch as ``.result``) on failure.
+
+    Returns
+    -------
+    ResponseBranch
+
+    Examples
+    --------
+    >>> import hbcore
+    >>> duffing = hbcore.System(mass=1.0, damping=0.05, stiffness=1.0, forcing={"cos": {1: 0.18}},
+    ...                         nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    >>> br = hbcore.continue_response(duffing, (0.5, 2.5), hbcore.FourierBasis(5), stability="hill")
+    >>> [p.kind for p in br.special_points]
+    ['fold', 'fold']
+    """
+    t0 = time.perf_counter()
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+    span = _span(span)
+    _validate.one_of("mode", mode, {"arclength", "auto"})
+    if basis is None:
+        basis = FourierBasis(10)
+    if not isinstance(basis, FourierBasis):
+        raise TypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+    if parameter != "omega":
+        if omega is None:
+            raise ValueError(f"`omega` (the fixed excitation frequency) is required when `parameter`={parameter!r}.")
+        omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    elif np.any(span <= 0):
+        raise ValueError(f"`span` of `parameter`='omega' must be > 0, got {span!r}.")
+    if not (isinstance(parameter, str) or callable(parameter)):
+        raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
+    method = None if stability is None else get_stability_method(stability)
+    options = options if options is not None else PseudoArclength()
+    if not isinstance(options, PseudoArclength):
+        raise TypeError(f"`options` must be an hbcore.PseudoArclength, got {type(options).__name__}.")
+    newton = newton if newton is not None else Newton()
+    family = _Family(system, basis, parameter, omega)
+    if x0 is None:
+        x0 = family.problem_at(span[0]).linear_solution(family.omega(span[0]))
+        if family.kind == "forcing_scale":
+            x0 = x0 * span[0]
+    x0 = _validate.finite_array("x0", x0).ravel()
+    if x0.size != family.base.n_unknowns:
+        raise ValueError(f"`x0` must have {family.base.n_unknowns} entries, got {x0.size}.")
+    context = _Context(system, family, method, options, newton, parameter, omega, mode)
+    return _run(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points, callback=callback,
+                throw=throw, t0=t0)
+
+
+def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
+    family, method = context.family, context.stability
+    tests = record = None
+    stab = None
+    if method is not None:
+        stab = _StabilityTests(family, method)
+        tests = stab.functions(family.base.n_dof)
+        record = stab.record
+    lo, hi = float(span.min()), float(span.max())
+    if start is not None:
+        cont = Continuation(family, start["x"], start["lam"], options=context.options, lam_bounds=(lo, hi),
+                            max_points=max_points, callback=callback, test_functions=tests, record=record,
+                            tangent=start["tangent"], correct_start=False)
+        while cont.status == ContinuationStatus.RUNNING:
+            cont.step()
+        br = cont.branch()
+    elif mode == "auto":
+        lams = span if span.size > 2 else np.linspace(span[0], span[-1], _validate.positive_int("n_grid", n_grid, minimum=2))
+        br = sweep_or_continue(family, x0, lams, newton=context.newton, arclength=context.options,
+                               max_points=max_points, callback=callback, test_functions=tests, record=record)
+    else:
+        direction = 1 if span[-1] > span[0] else -1
+        br = continuation(family, x0, float(span[0]), options=context.options, direction=direction,
+                          lam_bounds=(lo, hi), max_points=max_points, callback=callback,
+                          test_functions=tests, record=record)
+    out = _to_response(context, br, stab, time.perf_counter() - t0)
+    if throw and not out.success:
+        raise ConvergenceError(f"continue_response failed: {out.message}", out)
+    return out
+
+
+def _to_response(context, br, stab, elapsed):
+    family, method = context.family, context.stability
+    basis = family.basis
+    m = br.n_points
+    n_dof, nc = family.base.n_dof, family.base.n_coef
+    coefs = br.x.reshape(m, n_dof, nc)
+    omega = br.lam.copy() if family.kind == "omega" else np.full(m, family.omega_fixed)
+    rms = basis.rms(coefs, include_mean=True)
+    rms_ac = basis.rms(coefs, include_mean=False)
+    if n_dof == 1:
+        rms, rms_ac = rms[:, 0], rms_ac[:, 0]
+    mult = stable = None
+    if method is not None and m:
+        mult = np.asarray(br.record["multipliers"], dtype=complex)
+        stable = np.array([method.is_stable(mu) for mu in mult], dtype=bool)
+    specials = _special_points(br, family, stab, stable, coefs)
+    for arr in (coefs, omega, rms, rms_ac) + ((mult, stable) if mult is not None else ()):
+        arr.setflags(write=False)
+    return ResponseBranch(
+        parameter=family.name, values=br.lam, omega=omega, coefficients=coefs, basis=basis, rms=rms,
+        rms_ac=rms_ac, stable=stable, multipliers=mult, special_points=specials,
+        newton_iterations=br.newton_iterations, step_kind=br.step_kind, status=str(br.status),
+        message=br.message, success=br.success,
+        stability_method=None if method is None else (method.name or type(method).__name__),
+        n_fev=br.n_fev, n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, time=elapsed,
+        branch=br, context=context,
+    )
+
+
+def _special_points(br, family, stab, stable, coefs):
+    n_dof, nc = family.base.n_dof, family.base.n_coef
+    fold_idx = {p.index for p in br.special_points if p.kind == "fold"}
+    out = []
+    for p in br.special_points:
+        kind = p.kind
+        mu = None
+        if stab is not None and p.located:
+            res = stab.result(p.x, p.lam)
+            mu_all = res.multipliers
+        if kind == "_mult_plus_one":
+            # Merge with the continuation's fold in the same (or an adjacent) interval.
+            if fold_idx & {p.index - 1, p.index, p.index + 1}:
+                continue
+            kind = "branch_point"
+        elif kind == "_mult_minus_one":
+            kind = "period_doubling"
+        elif kind == "_mult_unit_pair":
+            if not p.located:
+                continue
+            cand = mu_all[np.abs(mu_all.imag) > 1e-6 * np.abs(mu_all)]
+            if cand.size == 0 or np.min(np.abs(np.abs(cand) - 1.0)) > 1e-3:
+                continue  # a neutral saddle (μ_i μ_j = 1 with real μ), not a bifurcation
+            kind = "neimark_sacker"
+        if stab is not None and p.located:
+            target = {"fold": 1.0, "branch_point": 1.0, "period_doubling": -1.0}.get(kind)
+            if target is not None:
+                mu = complex(mu_all[np.argmin(np.abs(mu_all - target))])
+            else:
+                mu = complex(mu_all[np.argmin(np.abs(np.abs(mu_all) - 1.0))])
+        change = None
+        if stable is not None and p.index + 1 < stable.size:
+            change = bool(stable[p.index] != stable[p.index + 1])
+        out.append(ResponseSpecialPoint(
+            kind=kind, index=int(p.index), value=float(p.lam), omega=family.omega(p.lam),
+            coefficients=np.asarray(p.x, dtype=float).reshape(n_dof, nc).copy(), multiplier=mu,
+            stability_change=change, located=p.located,
+        ))
+    out.sort(key=lambda s: (s.index, s.value))
+    return tuple(out)
+
+
+def switch_branch(branch, point, span=None, *, perturbation=1e-2, stability="same", options=None,
+                  max_points=500, callback=None, throw=False):
+    """Start the period-doubled branch (basis index ``2ν``) at a period-doubling point.
+
+    The critical Hill mode ``e^{sτ}p(τ)`` with ``s ≈ iΩ/(2ν)`` is a ``2T``-periodic real
+    perturbation ``δ`` on the doubled basis; on that basis the old solution is still a solution
+    (it has only even harmonics) and the Jacobian is singular along ``δ`` (a pitchfork).  The first
+    point of the new branch solves ``R(a, λ) = 0`` with ``⟨δ, a − a*⟩ = perturbation`` (λ free),
+    which excludes the old branch; the continuation then proceeds along ``+δ``.
+
+    Parameters
+    ----------
+    branch : ResponseBranch
+    point : ResponseSpecialPoint
+        Of kind ``'period_doubling'``.
+    span : (float, float), optional
+        Parameter bounds of the new branch; default those of ``branch``.
+    perturbation : float
+        Distance along ``δ`` (unit norm in coefficient space) of the first point.
+    stability : 'same', None or a method
+    options, max_points, callback, throw
+        As for :func:`continue_response`.
+
+    Returns
+    -------
+    ResponseBranch
+        On the basis ``FourierBasis(n_harmonics, 2ν)``.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(point, ResponseSpecialPoint) or point.kind != "period_doubling":
+        raise ValueError(f"`point` must be a ResponseSpecialPoint of kind 'period_doubling', got {point!r}.")
+    ctx = branch.context
+    fam = ctx.family
+    b1 = fam.basis
+    b2 = FourierBasis(b1.n_harmonics, 2 * b1.subharmonic)
+    lam = point.value
+    om = fam.omega(lam)
+    a1 = point.coefficients.ravel()
+    # Critical mode from Hill (whatever method the branch used): the copy closest to -1.
+    hill = Hill()
+    res = hill.analyse(fam.problem_at(lam), a1, om)
+    j = int(np.argmin(np.abs(res.multipliers + 1.0)))
+    mode = res.modes[j]
+    s_im = float(res.raw_exponents[j].imag)
+    half = om / (2 * b1.subharmonic)
+    s_im = half * (2 * np.round((s_im / half - 1) / 2) + 1)  # nearest odd multiple of Ω/(2ν)
+    tau = b2.time_samples(om)
+    phase1 = om * tau / b1.subharmonic
+    z = (b1.evaluate(mode.real, phase1) + 1j * b1.evaluate(mode.imag, phase1)) * np.exp(1j * s_im * tau)
+    rot = np.exp(-0.5j * np.angle(np.sum(z * z)))  # phase that makes the real part largest
+    delta = b2.to_frequency((rot * z).real).ravel()
+    delta /= np.linalg.norm(delta)
+    if span is None:
+        span = (float(np.min(branch.values)), float(np.max(branch.values)))
+    span = _span(span)
+    method = ctx.stability if stability == "same" else (None if stability is None else get_stability_method(stability))
+    # The same parameter family on the doubled basis.
+    param = fam.family if fam.kind == "family" else fam.parameter
+    fam2 = _Family(ctx.system, b2, param, fam.omega_fixed)
+    a_star = resample_coefficients(point.coefficients, b1, fam2.basis).ravel()
+    n = a_star.size
+
+    def fun(z):
+        return np.append(fam2.residual(z[:n], z[n]), delta @ (z[:n] - a_star) - perturbation)
+
+    def jac(z):
+        J = fam2.jacobian(z[:n], z[n])
+        top = np.column_stack([J, fam2.dlam(z[:n], z[n])])
+        return np.vstack([top, np.append(delta, 0.0)])
+
+    z0 = np.append(a_star + perturbation * delta, lam)
+    sol = _newton(fun, z0, jac=jac, options=ctx.newton)
+    if not sol.success:
+        raise ConvergenceError(f"switch_branch: the first point of the ν={b2.subharmonic} branch did not converge "
+                               f"({sol.message}); try a smaller `perturbation`.", sol)
+    ctx2 = _Context(ctx.system, fam2, method, options if options is not None else ctx.options, ctx.newton,
+                    ctx.parameter, ctx.omega_fixed, "arclength")
+    start = {"x": sol.x[:n], "lam": float(sol.x[n]), "tangent": np.append(delta, 0.0)}
+    return _run(ctx2, start["x"], span, mode="arclength", n_grid=2, max_points=max_points, callback=callback,
+                throw=throw, t0=t0, start=start)

@@ -1,0 +1,173 @@
+"""Floquet stability: Hill against monodromy, closed forms (Mathieu, Meissner, damping)."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import mathieu_a, mathieu_b
+
+import hbcore
+from hbcore.stability import Hill, Monodromy, classify_crossing, compare_methods, floquet, get_stability_method
+
+C_DUFF = 0.05
+
+
+def duffing():
+    return hbcore.System(mass=1.0, damping=C_DUFF, stiffness=1.0, forcing={"cos": {1: 0.18}},
+                         nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+
+
+MATHIEU = hbcore.Nonlinearity("-2*q*cos(phi)*x", params={"q": 1.0})
+
+
+def mathieu_problem(a, q, c=0.0, nu=1, nh=12):
+    """y'' + c y' + (a − 2q cos 2t) y = 0 declared at Ω = 2, so that φ = Ωτ = 2t."""
+    s = hbcore.System(mass=1.0, damping=c, stiffness=a, forcing=None, nonlinearities=[MATHIEU.with_params(q=q)])
+    return hbcore.HBProblem(s, hbcore.FourierBasis(nh, nu))
+
+
+def mathieu_floquet(a, q, c=0.0, nu=1, method="hill", nh=None):
+    nh = nh or (12 if nu == 1 else 7)  # the same highest frequency 12·Ω for both
+    p = mathieu_problem(a, q, c, nu, nh)
+    return floquet(p, np.zeros(p.n_unknowns), 2.0, method=method)
+
+
+@pytest.mark.parametrize("omega", [0.8, 1.2, 1.5, 1.7])
+def test_duffing_hill_matches_monodromy_and_liouville(omega):
+    sol = hbcore.solve(duffing(), omega, hbcore.FourierBasis(7))
+    assert sol.success
+    dev, fh, fm = compare_methods(sol.problem, sol.coefficients, omega)
+    assert dev < 1e-8
+    fi = floquet(sol.problem, sol.coefficients, omega, method=Monodromy(integrator="solve_ivp"))
+    assert np.max(np.abs(np.sort_complex(fi.multipliers) - np.sort_complex(fh.multipliers))) < 1e-7
+    # Liouville: det Φ(T) = exp(∫ tr A) = exp(−c T) for a force independent of the velocity.
+    T = 2 * np.pi / omega
+    assert abs(np.prod(fh.multipliers) - np.exp(-C_DUFF * T)) < 1e-10
+    assert abs(np.prod(fm.multipliers) - np.exp(-C_DUFF * T)) < 1e-12
+
+
+def _transition(q, n, kind, nu):
+    """Root of the stability boundary function from the Hill multipliers near a_n or b_n."""
+    an, bn = mathieu_a(n, q), mathieu_b(n, q)
+    mid, half = 0.5 * (an + bn), 0.5 * (an - bn) + 0.1
+    # At Ω = 2 with ν = 1 the period is π: tongues of odd n have multiplier −1; with ν = 2 (period
+    # 2π) every transition curve has a multiplier +1.  (μ1 + μ2)/2 = tr(Φ)/2 crosses ±1 there.
+    target = (-1.0) ** n if nu == 1 else 1.0
+
+    def g(a):
+        return float(np.sum(mathieu_floquet(a, q, nu=nu).multipliers).real / 2) - target
+
+    lo, hi = (mid, mid + half) if kind == "a" else (mid - half, mid)
+    return brentq(g, lo, hi, xtol=1e-13)
+
+
+@pytest.mark.parametrize("nu", [1, 2])
+@pytest.mark.parametrize("q", [0.5, 1.0, 2.0])
+def test_mathieu_transition_curves_match_characteristic_values(q, nu):
+    for n in (1, 2, 3):
+        assert abs(_transition(q, n, "a", nu) - mathieu_a(n, q)) < 1e-6
+        assert abs(_transition(q, n, "b", nu) - mathieu_b(n, q)) < 1e-6
+
+
+@pytest.mark.parametrize("a, q, nu", [(0.0, 1.0, 1), (1.0, 1.0, 1), (2.0, 1.0, 1), (4.0, 1.0, 1),
+                                      (-1.0, 1.0, 2), (1.0, 1.0, 2), (9.0, 1.0, 2), (-0.11, 1.0, 1)])
+def test_mathieu_hill_matches_monodromy(a, q, nu):
+    fh = mathieu_floquet(a, q, nu=nu)
+    fm = mathieu_floquet(a, q, nu=nu, method="monodromy")
+    m1, m2 = hbcore.stability.match_multipliers(fh.multipliers, fm.multipliers)
+    assert np.max(np.abs(m1 - m2)) < 1e-6 * max(1.0, np.abs(m2).max())
+
+
+@pytest.mark.parametrize("a, q", [(1.0, 0.3), (2.5, 1.0), (4.1, 0.8)])
+def test_damped_mathieu_reduces_to_undamped(a, q):
+    # y = e^{−ct/2} z turns y'' + c y' + (a − 2q cos 2t)y = 0 into the undamped equation with
+    # a − c²/4: the multipliers scale by e^{−cT/2} exactly (T = π).
+    c = 0.2
+    damped = mathieu_floquet(a, q, c=c).multipliers
+    undamped = mathieu_floquet(a - c**2 / 4, q).multipliers
+    m1, m2 = hbcore.stability.match_multipliers(damped, np.exp(-c * np.pi / 2) * undamped)
+    assert np.max(np.abs(m1 - m2)) < 1e-9
+
+
+def test_damped_first_tongue_width_small_q():
+    # First-order HB of y'' + c y' + (a − 2q cos 2t) y with y = A cos t + B sin t gives
+    # (a − 1)² = q² − c²: the tongue is 2·sqrt(q² − c²) wide (both edges carry the same −q²/8
+    # shift, so the width is accurate to O(q³)).
+    q, c = 0.1, 0.05
+
+    def g(a):  # det(Φ + I) = Π(μ + 1) vanishes where a multiplier crosses −1
+        return float(np.prod(mathieu_floquet(a, q, c=c).multipliers + 1.0).real)
+
+    upper = brentq(g, 1.0, 1.2, xtol=1e-13)
+    lower = brentq(g, 0.8, 1.0, xtol=1e-13)
+    width = upper - lower
+    assert abs(width - 2 * np.sqrt(q**2 - c**2)) < 2 * q**3
+    assert abs(0.5 * (upper + lower) - (1 - q**2 / 8 + c**2 / 4)) < 2 * q**3
+
+
+def meissner_trace(w1, w2):
+    return (np.cos(np.pi * w1) * np.cos(np.pi * w2)
+            - (w1**2 + w2**2) / (2 * w1 * w2) * np.sin(np.pi * w1) * np.sin(np.pi * w2))
+
+
+def meissner_problem(w1, w2, nh, n_samples=None):
+    def q(phi):
+        # Discontinuous at 0 and π: the midpoint there, as the Fourier series converges to it.
+        out = np.where(phi < np.pi, w1**2, w2**2)
+        out = np.where(np.isclose(phi, 0.0) | np.isclose(phi, np.pi), 0.5 * (w1**2 + w2**2), out)
+        return out
+
+    s = hbcore.System(mass=1.0, damping=0.0, stiffness=0.0, forcing=None,
+                      nonlinearities=[hbcore.Nonlinearity("x", q=q)])
+    b = hbcore.FourierBasis(nh) if n_samples is None else hbcore.FourierBasis(nh, n_samples=n_samples)
+    return hbcore.HBProblem(s, b)
+
+
+@pytest.mark.parametrize("w1, w2", [(0.7, 1.3), (1.1, 0.4), (0.5, 1.9)])
+def test_meissner_monodromy_is_exact(w1, w2):
+    p = meissner_problem(w1, w2, 4)
+    fm = floquet(p, np.zeros(p.n_unknowns), 1.0, method="monodromy")
+    assert abs(np.sum(fm.multipliers).real / 2 - meissner_trace(w1, w2)) < 1e-10
+
+
+def test_meissner_hill_converges_algebraically():
+    w1, w2 = 0.7, 1.3
+    ref = meissner_trace(w1, w2)
+    hs = np.array([8, 16, 32, 64])
+    err = []
+    for nh in hs:
+        p = meissner_problem(w1, w2, nh, n_samples=16 * (2 * nh + 1))
+        fh = floquet(p, np.zeros(p.n_unknowns), 1.0, method=Hill())
+        err.append(abs(np.sum(fh.multipliers).real / 2 - ref))
+    order = -np.polyfit(np.log(hs), np.log(err), 1)[0]
+    # Fourier coefficients of a jump decay like 1/n: Hill converges algebraically, order ≈ 1-2.
+    assert order > 0.9
+    assert err[-1] < 2e-3
+
+
+def test_registry_and_errors():
+    assert isinstance(get_stability_method("hill"), Hill)
+    assert isinstance(get_stability_method(Monodromy), Monodromy)
+    m = Hill(independence_tol=0.05)
+    assert get_stability_method(m) is m
+    with pytest.raises(ValueError, match="`stability` must be one of"):
+        get_stability_method("shooting")
+    with pytest.raises(ValueError, match="`integrator`"):
+        Monodromy(integrator="euler")
+
+    class Scaled(hbcore.StabilityMethod):
+        name = "scaled"
+
+        def multipliers(self, problem, a, omega):
+            return 0.5 * Hill().multipliers(problem, a, omega)
+
+    sol = hbcore.solve(duffing(), 1.0, hbcore.FourierBasis(5))
+    r = floquet(sol.problem, sol.coefficients, 1.0, method=Scaled)
+    ref = floquet(sol.problem, sol.coefficients, 1.0)
+    assert np.allclose(r.multipliers, 0.5 * ref.multipliers) and r.method == "scaled" and r.stable
+
+
+def test_classify_crossing():
+    assert classify_crossing([0.9, 0.2], [1.1, 0.2])[0] == "fold"
+    assert classify_crossing([-0.9, 0.2], [-1.1, 0.2])[0] == "period_doubling"
+    assert classify_crossing([0.3 + 0.9j, 0.3 - 0.9j], [0.3 + 1.0j, 0.3 - 1.0j])[0] == "neimark_sacker"
+    assert classify_crossing([1.2, 0.2], [1.3, 0.1])[0] is None
