@@ -570,8 +570,8 @@ def _special_points(br, family, stab, stable, coefs):
     return tuple(out)
 
 
-def switch_branch(branch, point, span=None, *, perturbation=1e-2, stability="same", options=None,
-                  max_points=500, callback=None, throw=False):
+def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e-2, stability="same",
+                  options=None, max_points=500, callback=None, throw=False):
     """Start the period-doubled branch (basis index ``2ν``) at a period-doubling point.
 
     The critical Hill mode ``e^{sτ}p(τ)`` with ``s ≈ iΩ/(2ν)`` is a ``2T``-periodic real
@@ -587,6 +587,8 @@ def switch_branch(branch, point, span=None, *, perturbation=1e-2, stability="sam
         Of kind ``'period_doubling'``.
     span : (float, float), optional
         Parameter bounds of the new branch; default those of ``branch``.
+    n_harmonics : int, optional
+        ``Nh`` of the doubled basis; default that of ``branch``.
     perturbation : float
         Distance along ``δ`` (unit norm in coefficient space) of the first point.
     stability : 'same', None or a method
@@ -604,7 +606,8 @@ def switch_branch(branch, point, span=None, *, perturbation=1e-2, stability="sam
     ctx = branch.context
     fam = ctx.family
     b1 = fam.basis
-    b2 = FourierBasis(b1.n_harmonics, 2 * b1.subharmonic)
+    nh = b1.n_harmonics if n_harmonics is None else _validate.positive_int("n_harmonics", n_harmonics)
+    b2 = FourierBasis(nh, 2 * b1.subharmonic)
     lam = point.value
     om = fam.omega(lam)
     a1 = point.coefficients.ravel()
