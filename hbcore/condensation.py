@@ -145,7 +145,18 @@ class CondensedProblem(HBProblem):
         V = np.empty((nh, n, m + 1), dtype=complex) if need_derivative else None
         rhs = np.empty((n, m + 1), dtype=complex)
         rhs[:, :m] = W
-        for k in range(nh):
+        if not self._sparse_system and n <= 64:
+            # Small dense systems: one batched LAPACK call over the harmonics beats a Python loop.
+            wk = kk * omega
+            Z = (self._K[None] - (wk**2)[:, None, None] * self._M[None]
+                 + 1j * wk[:, None, None] * self._C[None])
+            R = np.broadcast_to(rhs, (nh, n, m + 1)).copy()
+            R[:, :, m] = self._P_complex.T
+            U = np.linalg.solve(Z, R)
+            if need_derivative:
+                dZ = kk[:, None, None] * (-2.0 * wk[:, None, None] * self._M[None] + 1j * self._C[None])
+                V = np.linalg.solve(Z, dZ @ U)
+        for k in (range(nh) if self._sparse_system or n > 64 else ()):
             wk = kk[k] * omega
             rhs[:, m] = self._P_complex[:, k]
             if self._sparse_system:

@@ -118,8 +118,6 @@ class HBProblem:
         elif not isinstance(sparse, (bool, np.bool_)):
             raise TypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
         self.sparse = bool(sparse)
-        if not self.sparse and system.is_sparse:
-            system = system.dense()
         self._D = basis.derivative_matrix()
         self._orders = basis.orders
         self._setup_linear(system)
@@ -158,6 +156,8 @@ class HBProblem:
         """Kronecker factors of the linear Jacobian (dense or CSR)."""
         nc = self.n_coef
         D = self._D
+        if not self.sparse and system.is_sparse:
+            system = system.dense()
         self.system = system
         if self.sparse:
             eye = scipy.sparse.identity(nc, format="csr")
