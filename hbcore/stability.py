@@ -312,9 +312,13 @@ class Hill(StabilityMethod):
         fine = _fine_problem(problem, int(factor))
         a = np.asarray(a, dtype=float).ravel()
         J = fine.jacobian(a, omega)
+        if not isinstance(J, np.ndarray):  # sparse-mode HBProblem: Hill needs the dense matrix
+            J = J.toarray()
         b = problem.basis
         nc = problem.n_coef
         s = problem.system
+        if getattr(s, "is_sparse", False):
+            s = s.dense()
         eye = np.eye(nc)
         D = b.derivative_matrix()
         J1 = np.kron(s.damping, eye) + 2.0 * omega * np.kron(s.mass, D)
