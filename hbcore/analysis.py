@@ -73,12 +73,30 @@ def resample_coefficients(coefficients, source, target):
     return out
 
 
+def _make_problem(system, basis, condense):
+    if condense:
+        from .condensation import CondensedProblem
+
+        return CondensedProblem(system, basis)
+    return HBProblem(system, basis)
+
+
+def _full(problem, x, omega):
+    """Coefficients on all DOFs, shape (n_dof, n_coef), from the solver's unknowns."""
+    if hasattr(problem, "recover"):
+        return problem.recover(x, omega)
+    return problem.unpack(x).copy()
+
+
 def _initial(problem, omega, x0):
     if x0 is None:
         return problem.linear_solution(omega)
     if isinstance(x0, Solution):
-        return resample_coefficients(x0.coefficients, x0.basis, problem.basis).ravel()
+        x0 = resample_coefficients(x0.coefficients, x0.basis, problem.basis)
     arr = _validate.finite_array("x0", x0)
+    if hasattr(problem, "reduce") and arr.size == problem.system.n_dof * problem.n_coef:
+        # full coefficients given to a condensed problem: keep the nonlinear coordinates
+        return np.asarray(problem.reduce(arr.reshape(problem.system.n_dof, problem.n_coef)), dtype=float).ravel()
     if arr.size != problem.n_unknowns:
         raise ValueError(
             f"`x0` must have {problem.n_unknowns} entries (n_dof={problem.n_dof} × n_coef={problem.n_coef}), got shape {arr.shape}."
@@ -165,7 +183,7 @@ class _Solver:
 def _to_solution(problem, omega, res, n_iter, elapsed):
     return Solution(
         omega=float(omega),
-        coefficients=problem.unpack(res.x).copy(),
+        coefficients=_full(problem, res.x, omega),
         basis=problem.basis,
         success=bool(res.success),
         status=res.status.name,
@@ -179,7 +197,7 @@ def _to_solution(problem, omega, res, n_iter, elapsed):
     )
 
 
-def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
+def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, throw=False):
     """Periodic steady state of ``system`` at one excitation frequency by harmonic balance.
 
     Parameters
@@ -193,6 +211,9 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
         Start; default the linear response.  A Solution on another basis is resampled.
     newton : Newton, optional
         Solver options; the residual is measured relative to the forcing amplitude.
+    condense : bool
+        Solve on the nonlinear coordinates only (:class:`~hbcore.CondensedProblem`: the linear
+        DOFs eliminated per harmonic) and recover all DOFs; pays off for large linear parts.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` when the solve fails.
 
@@ -218,7 +239,7 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
         raise TypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
     t0 = time.perf_counter()
     with single_threaded_blas():
-        problem = HBProblem(system, basis)
+        problem = _make_problem(system, basis, condense)
         start = _initial(problem, omega, x0)
         solver = _Solver(problem, opts)
         res, n_iter, _ = solver.point(omega, [start])
@@ -229,7 +250,7 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, throw=False):
 
 
 def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, predictor="secant",
-                       throw=False, progress=False, callback=None):
+                       condense=False, throw=False, progress=False, callback=None):
     """Frequency response by a warm-started sweep over ``omegas`` (no continuation).
 
     Parameters
@@ -244,6 +265,8 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     newton : Newton, optional
     predictor : {'secant', 'none'}
         Secant extrapolation from the last two converged points, or the last point as is.
+    condense : bool
+        Sweep the condensed problem (nonlinear coordinates only), see :func:`solve`.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` if any point fails.
     progress : bool, None or callable
@@ -264,10 +287,10 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     basis = _basis(basis)
     opts = newton if newton is not None else Newton()
     with single_threaded_blas():
-        problem = HBProblem(system, basis)
+        problem = _make_problem(system, basis, condense)
     solver = _Solver(problem, opts)
     m = omegas.size
-    coefs = np.zeros((m, problem.n_dof, problem.n_coef))
+    coefs = np.zeros((m, system.n_dof, problem.n_coef))
     conv = np.zeros(m, dtype=bool)
     iters = np.zeros(m, dtype=int)
     resid = np.zeros(m)
@@ -291,7 +314,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
             fb_om, fb_x = history[-1] if history else (None, None)
             res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
             times[i] = time.perf_counter() - t0
-            coefs[i] = problem.unpack(res.x)
+            coefs[i] = _full(problem, res.x, om)
             conv[i] = res.success
             iters[i] = n_it
             resid[i] = res.residual_norm

@@ -172,3 +172,17 @@ def test_readme_example_runs():
     exec(block.group(1), ns)
     assert ns["sol"].success and ns["fr"].success and ns["sim"].success
     assert ns["sol"].rms == pytest.approx(ns["sim"].rms, rel=2e-2)
+
+
+def test_condensed_sweep_equals_full_sweep():
+    chain = hbcore.models.duffing_chain(n_dof=12, cubic_springs=[11])
+    basis = hbcore.FourierBasis(5)
+    omegas = np.linspace(0.3, 1.2, 10)
+    tight = hbcore.Newton(ftol=1e-13)
+    full = hbcore.frequency_response(chain, omegas, basis, newton=tight)
+    cond = hbcore.frequency_response(chain, omegas, basis, newton=tight, condense=True)
+    assert full.success and cond.success
+    assert cond.coefficients.shape == full.coefficients.shape == (10, 12, basis.n_coef)
+    np.testing.assert_allclose(cond.coefficients, full.coefficients, atol=1e-11)
+    one = hbcore.solve(chain, 0.7, basis, condense=True, x0=full.solution(4), newton=tight)
+    np.testing.assert_allclose(one.coefficients, full.coefficients[4], atol=1e-11)
