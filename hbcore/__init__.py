@@ -35,6 +35,8 @@ from .timedomain import TimeDomainModel, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "plot_response",
+    "plot_multipliers",
     "AliasingWarning",
     "Branch",
     "CondensedProblem",

@@ -163,7 +163,7 @@ def _sort_multipliers(mu):
 
 def _exponents(mu, period, omega, nu):
     # log of the multiplier, imaginary part in (−π, π] -> Im s in (−Ω/(2ν), Ω/(2ν)].
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         return np.log(mu.astype(complex)) / period
 
 
