@@ -31,10 +31,34 @@ from .system import System
 from . import models
 from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
+from .stability import (
+    STABILITY_METHODS,
+    FloquetResult,
+    Hill,
+    Monodromy,
+    StabilityMethod,
+    classify_crossing,
+    compare_methods,
+    floquet,
+)
+from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
+from .plot import plot_multipliers, plot_response
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "switch_branch",
+    "floquet",
+    "continue_response",
+    "compare_methods",
+    "classify_crossing",
+    "StabilityMethod",
+    "STABILITY_METHODS",
+    "ResponseSpecialPoint",
+    "ResponseBranch",
+    "Monodromy",
+    "Hill",
+    "FloquetResult",
     "plot_response",
     "plot_multipliers",
     "AliasingWarning",
