@@ -89,12 +89,16 @@ class ExplicitDeltaProblem:
         return J + self.pinv @ inner
 
 
-def sweep(problem, omegas, options):
-    """Warm-started secant sweep shared by both formulations; returns (iterations, converged)."""
+def sweep(problem, omegas, options, return_x=False):
+    """Warm-started secant sweep shared by both formulations; returns (iterations, converged).
+
+    With ``return_x`` also the list of final iterates (one flat coefficient vector per point).
+    """
     scale = problem.residual_scale
     hist = []
     iters = []
     ok = []
+    xs = []
     x = problem.hb.linear_solution(omegas[0]) if hasattr(problem, "hb") else problem.linear_solution(omegas[0])
     for om in omegas:
         if len(hist) >= 2:
@@ -113,9 +117,12 @@ def sweep(problem, omegas, options):
             res2_iters = res.n_iter
         iters.append(res2_iters)
         ok.append(res.success)
+        xs.append(res.x)
         if res.success:
             hist.append((om, res.x.copy()))
             hist = hist[-2:]
+    if return_x:
+        return np.array(iters), np.array(ok), xs
     return np.array(iters), np.array(ok)
 
 

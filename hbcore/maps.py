@@ -1,0 +1,264 @@
+"""Two-parameter response maps: rows of warm-started sweeps, run serially, in processes or on a cluster.
+
+A map ``θ_rms(row, Ω)`` (duty ratio × frequency, load × frequency, ...) is a set of independent
+rows; each row is one warm-started :func:`~hbcore.frequency_response` sweep over the same
+frequencies.  Rows are the unit of parallel work: they share nothing, and a warm start inside a
+row is what makes a point cheap, so a row is never split.  :func:`response_map` runs them
+
+* in this process (``executor=None``, the default);
+* in a local process pool (``executor='process'``, ``max_workers`` processes);
+* through any :class:`concurrent.futures.Executor` the caller owns, e.g. a Dask cluster's
+  ``client.get_executor()`` (see ``docs/benchmarks.md``, "Maps on a cluster").
+
+Every row runs the same deterministic code on the same inputs wherever it runs, so a parallel
+map is bit-for-bit identical to the serial one (tested).
+
+Picklability
+------------
+With processes or a cluster, the row task crosses a process boundary: ``build`` must be a
+module-level function (or another picklable callable) and each row value picklable.  A
+:class:`~hbcore.System` holding sympy-compiled laws may not pickle, so pass the *recipe*
+(``build`` plus a small row value such as a float or a dict of floats), never the built system.
+Results come back without their compiled problem (``FrequencyResponse.problem`` is ``None``),
+in the serial run too, so that both runs return the same thing.
+"""
+
+import logging
+import os
+import pickle
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import _validate
+from ._progress import ProgressBar
+
+__all__ = ["ResponseMap", "response_map"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ResponseMap:
+    """A map of frequency responses: one warm-started sweep per row value.
+
+    Attributes
+    ----------
+    rows : tuple
+        The row values, in the order given (floats, dicts, ...).
+    omega : ndarray, shape (n_omega,)
+    rms, rms_ac : ndarray, shape (n_rows, n_omega) (1 DOF) or (n_rows, n_omega, n_dof)
+        RMS with and without the mean; ``nan`` where the point did not converge.
+    converged : ndarray of bool, shape (n_rows, n_omega)
+    iterations : ndarray of int, shape (n_rows, n_omega)
+        Newton steps per point (retries included).
+    times : ndarray, shape (n_rows, n_omega)
+        Wall time per point in seconds, measured where the row ran.
+    row_times : ndarray, shape (n_rows,)
+        Wall time per row (system build included).
+    responses : tuple of FrequencyResponse
+        The full sweeps (coefficients, status per point); ``problem`` is ``None``.
+    status : str
+        ``'CONVERGED'`` (every point), ``'PARTIAL'`` (some points failed) or ``'FAILED'``
+        (no point converged).
+    message : str
+    wall_time : float
+        Wall time of the whole map (s).
+    n_workers : int
+        Worker processes used (1 when serial; the executor's size when known, else 0).
+
+    Notes
+    -----
+    Iterating over a map yields ``(FrequencyResponse, row_time)`` per row (the form the
+    scene helpers consume); ``len(map)`` is the number of rows.
+    """
+
+    rows: tuple
+    omega: np.ndarray
+    rms: np.ndarray
+    rms_ac: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+    times: np.ndarray
+    row_times: np.ndarray
+    responses: tuple = field(repr=False)
+    status: str = "CONVERGED"
+    message: str = ""
+    wall_time: float = 0.0
+    n_workers: int = 1
+
+    @property
+    def success(self):
+        return self.status == "CONVERGED"
+
+    @property
+    def shape(self):
+        """``(n_rows, n_omega)``."""
+        return self.converged.shape
+
+    @property
+    def time_per_point(self):
+        """Wall time of the map divided by the number of points (s)."""
+        return self.wall_time / max(self.converged.size, 1)
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __iter__(self):
+        return iter(zip(self.responses, self.row_times))
+
+    def __getitem__(self, i):
+        return self.responses[i], self.row_times[i]
+
+    def __repr__(self):
+        n_ok = int(self.converged.sum())
+        return (
+            f"<ResponseMap {self.shape[0]} rows × {self.shape[1]} Ω: {n_ok}/{self.converged.size} converged, "
+            f"{self.wall_time:.3g} s ({1e3 * self.time_per_point:.3g} ms/point, {self.n_workers} workers)>"
+        )
+
+
+def _run_row(build, row, omegas, basis, newton, x0):
+    """One row: build the system and sweep it (module level so that it pickles)."""
+    from .analysis import frequency_response
+
+    t0 = time.perf_counter()
+    system = build(**row) if isinstance(row, dict) else build(row)
+    fr = frequency_response(system, omegas, basis, newton=newton, x0=x0)
+    # The compiled problem (sympy lambdas) does not pickle; drop it here, serial runs included,
+    # so that serial and parallel maps return identical objects.
+    return replace(fr, problem=None), time.perf_counter() - t0
+
+
+def _check_picklable(name, obj):
+    try:
+        pickle.dumps(obj)
+    except Exception as exc:  # pickling raises many types (PicklingError, AttributeError, TypeError)
+        raise TypeError(
+            f"`{name}` must be picklable to run rows in other processes ({type(exc).__name__}: {exc}). "
+            "Use a module-level function and plain row values (floats, dicts), not a built System "
+            "or a lambda; or run serially with executor=None."
+        ) from None
+
+
+def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=None, newton=None,
+                 x0=None, progress=None):
+    """Frequency responses over a second parameter: one warm-started sweep per row.
+
+    Parameters
+    ----------
+    build : callable ``build(row) -> System``
+        Builds the system of one row.  A ``dict`` row is passed as keyword arguments
+        (``build(**row)``).  Must be picklable (a module-level function) unless ``executor``
+        is ``None``.
+    rows : sequence, length n_rows
+        Row values (e.g. duty ratios, load levels, or dicts of ``build`` arguments).
+    omegas : array_like, shape (n_omega,)
+        Frequencies, swept in this order inside every row (warm start and secant predictor).
+    basis : FourierBasis, optional
+        Default ``FourierBasis(DEFAULT_N_HARMONICS)``.
+    executor : None, 'process' or concurrent.futures.Executor
+        ``None``: rows run one after the other in this process.  ``'process'``: a
+        :class:`~concurrent.futures.ProcessPoolExecutor` of ``max_workers`` is created and shut
+        down here.  An executor instance (a process pool, a Dask ``client.get_executor()``, ...)
+        is used as is and left running.
+    max_workers : int, optional
+        Processes for ``executor='process'`` (default ``os.cpu_count()``, at most ``n_rows``).
+    newton : Newton, optional
+        Solver options of every point.
+    x0 : array_like or Solution, optional
+        Start of the first point of every row (default: the linear response).
+    progress : bool, None or callable
+        Progress over rows (:class:`hbcore.ProgressBar`).
+
+    Returns
+    -------
+    ResponseMap
+        Unconverged points are reported as such (``converged``, ``status``) with ``nan`` rms.
+
+    Examples
+    --------
+    >>> import numpy as np, hbcore
+    >>> def build(c):
+    ...     return hbcore.System(1.0, c, 1.0, forcing={"sin": {1: 1.0}})
+    >>> m = hbcore.response_map(build, [0.1, 0.2], np.linspace(0.5, 1.5, 3), hbcore.FourierBasis(1))
+    >>> m.rms.shape, bool(m.success)
+    ((2, 3), True)
+    """
+    if not callable(build):
+        raise TypeError(f"`build` must be callable build(row) -> System, got {type(build).__name__}.")
+    rows = tuple(rows)
+    if not rows:
+        raise ValueError("`rows` must contain at least one row value.")
+    omegas = _validate.finite_array("omegas", omegas, ndim=1)
+    if omegas.size == 0 or np.any(omegas <= 0):
+        raise ValueError("`omegas` must be a non-empty array of frequencies > 0.")
+    own = False
+    if executor is None:
+        n_workers = 1
+    elif isinstance(executor, str):
+        if executor != "process":
+            raise ValueError(f"`executor` must be None, 'process' or a concurrent.futures.Executor, got {executor!r}.")
+        if max_workers is None:
+            max_workers = os.cpu_count() or 1
+        max_workers = min(_validate.positive_int("max_workers", max_workers), len(rows))
+        n_workers = max_workers
+    elif isinstance(executor, Executor) or hasattr(executor, "submit"):
+        n_workers = int(getattr(executor, "_max_workers", 0) or 0)
+    else:
+        raise TypeError(
+            f"`executor` must be None, 'process' or a concurrent.futures.Executor, got {type(executor).__name__}."
+        )
+    if executor is not None:
+        _check_picklable("build", build)
+        for r in rows:
+            _check_picklable("rows", r)
+    t_start = time.perf_counter()
+    out = [None] * len(rows)
+    with ProgressBar(len(rows), progress, label="response_map") as bar:
+        if executor is None:
+            for i, row in enumerate(rows):
+                out[i] = _run_row(build, row, omegas, basis, newton, x0)
+                bar.update()
+        else:
+            if isinstance(executor, str):
+                executor = ProcessPoolExecutor(max_workers=max_workers)
+                own = True
+            try:
+                futures = {executor.submit(_run_row, build, row, omegas, basis, newton, x0): i
+                           for i, row in enumerate(rows)}
+                for fut in as_completed(futures):
+                    out[futures[fut]] = fut.result()
+                    bar.update()
+            finally:
+                if own:
+                    executor.shutdown()
+    return _assemble(rows, omegas, out, time.perf_counter() - t_start, n_workers)
+
+
+def _assemble(rows, omegas, out, wall, n_workers):
+    frs = tuple(fr for fr, _ in out)
+    conv = np.stack([fr.converged for fr in frs])
+    rms = np.stack([np.asarray(fr.rms, dtype=float) for fr in frs])
+    rms_ac = np.stack([np.asarray(fr.rms_ac, dtype=float) for fr in frs])
+    mask = ~conv if rms.ndim == 2 else ~conv[..., None].repeat(rms.shape[-1], axis=-1)
+    rms[mask] = np.nan
+    rms_ac[mask] = np.nan
+    n_fail = int(conv.size - conv.sum())
+    if n_fail == 0:
+        status, message = "CONVERGED", "all points converged"
+    elif n_fail == conv.size:
+        status, message = "FAILED", "no point converged (see `responses[i].status`)"
+    else:
+        status = "PARTIAL"
+        message = f"{n_fail} of {conv.size} points did not converge (rms is nan there; see `converged`)"
+    if n_fail:
+        logger.warning("response_map: %s", message)
+    return ResponseMap(
+        rows=rows, omega=omegas.copy(), rms=rms, rms_ac=rms_ac, converged=conv,
+        iterations=np.stack([fr.iterations for fr in frs]), times=np.stack([fr.times for fr in frs]),
+        row_times=np.array([t for _, t in out]), responses=frs, status=status, message=message,
+        wall_time=wall, n_workers=n_workers,
+    )

@@ -1,0 +1,114 @@
+"""hbcore.response_map: closed forms, serial == parallel (processes and Dask), clean errors."""
+
+import concurrent.futures
+import pickle
+
+import numpy as np
+import pytest
+
+import hbcore
+
+
+def linear_row(c):
+    """Linear oscillator x'' + c x' + x = sin Ωτ (module level: it is pickled to workers)."""
+    return hbcore.System(1.0, c, 1.0, forcing={"sin": {1: 1.0}})
+
+
+def duffing_row(c, k3=0.5):
+    cubic = hbcore.Nonlinearity("k3*x**3", params={"k3": k3})
+    return hbcore.System(1.0, c, 1.0, forcing={"sin": {1: 0.1}}, nonlinearities=[cubic])
+
+
+OMEGAS = np.linspace(0.5, 1.6, 12)
+
+
+def test_linear_map_matches_closed_form():
+    rows = [0.05, 0.1, 0.3]
+    m = hbcore.response_map(linear_row, rows, OMEGAS, hbcore.FourierBasis(2))
+    assert m.success and m.status == "CONVERGED" and m.shape == (3, OMEGAS.size)
+    c = np.array(rows)[:, None]
+    amp = 1.0 / np.abs(1 - OMEGAS**2 + 1j * c * OMEGAS)
+    np.testing.assert_allclose(m.rms, amp / np.sqrt(2), rtol=1e-10)
+    np.testing.assert_allclose(m.rms_ac, m.rms, rtol=1e-12)  # no mean
+    assert m.iterations.shape == m.times.shape == m.converged.shape
+    assert m.row_times.shape == (3,) and np.all(m.row_times > 0)
+    assert "3 rows" in repr(m)
+
+
+def test_rows_are_the_serial_sweeps():
+    """Each row equals hbcore.frequency_response of the built system (warm-started sweep)."""
+    basis = hbcore.FourierBasis(5)
+    m = hbcore.response_map(duffing_row, [0.1, 0.2], OMEGAS, basis)
+    for i, c in enumerate([0.1, 0.2]):
+        fr = hbcore.frequency_response(duffing_row(c), OMEGAS, basis)
+        np.testing.assert_array_equal(m.responses[i].coefficients, fr.coefficients)
+        np.testing.assert_array_equal(m.converged[i], fr.converged)
+        np.testing.assert_array_equal(m.rms[i], np.where(fr.converged, fr.rms, np.nan))
+    # the scene helpers iterate (FrequencyResponse, row time) pairs
+    pairs = list(m)
+    assert len(pairs) == len(m) == 2 and pairs[1][0] is m.responses[1]
+
+
+def test_dict_rows_are_keyword_arguments():
+    m = hbcore.response_map(duffing_row, [{"c": 0.1, "k3": 0.0}], OMEGAS, hbcore.FourierBasis(3))
+    amp = 0.1 / np.abs(1 - OMEGAS**2 + 0.1j * OMEGAS)
+    np.testing.assert_allclose(m.rms[0], amp / np.sqrt(2), rtol=1e-9)
+
+
+def test_process_pool_is_identical_to_serial():
+    basis = hbcore.FourierBasis(7)
+    rows = [0.05, 0.1, 0.2, 0.4]
+    serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)
+    par = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process", max_workers=2)
+    assert par.n_workers == 2
+    np.testing.assert_array_equal(par.rms, serial.rms)
+    np.testing.assert_array_equal(par.converged, serial.converged)
+    for a, b in zip(par.responses, serial.responses):
+        np.testing.assert_array_equal(a.coefficients, b.coefficients)
+    # a caller-owned executor is used as is and left open
+    with concurrent.futures.ProcessPoolExecutor(2) as ex:
+        own = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=ex)
+        assert ex.submit(abs, -1).result() == 1
+    np.testing.assert_array_equal(own.rms, serial.rms)
+
+
+def test_result_pickles():
+    m = hbcore.response_map(linear_row, [0.1], OMEGAS[:3], hbcore.FourierBasis(1))
+    back = pickle.loads(pickle.dumps(m))
+    np.testing.assert_array_equal(back.rms, m.rms)
+
+
+def test_unconverged_points_are_nan_and_reported():
+    # one Newton step and a linear start cannot solve a strongly nonlinear row
+    opts = hbcore.Newton(max_iter=1, ftol=1e-14)
+    m = hbcore.response_map(lambda c: duffing_row(c, k3=50.0), [0.1], OMEGAS, hbcore.FourierBasis(5), newton=opts)
+    assert not m.success and m.status in ("PARTIAL", "FAILED")
+    assert np.all(np.isnan(m.rms[~m.converged])) and (~m.converged).any()
+    assert "did not converge" in m.message or "no point" in m.message
+
+
+def test_bad_arguments_are_rejected():
+    with pytest.raises(TypeError, match="picklable"):
+        hbcore.response_map(lambda c: linear_row(c), [0.1], OMEGAS, executor="process")
+    with pytest.raises(ValueError, match="`executor`"):
+        hbcore.response_map(linear_row, [0.1], OMEGAS, executor="threads")
+    with pytest.raises(TypeError, match="`executor`"):
+        hbcore.response_map(linear_row, [0.1], OMEGAS, executor=3)
+    with pytest.raises(ValueError, match="`rows`"):
+        hbcore.response_map(linear_row, [], OMEGAS)
+    with pytest.raises(ValueError, match="`omegas`"):
+        hbcore.response_map(linear_row, [0.1], [-1.0, 1.0])
+    with pytest.raises(ValueError, match="max_workers"):
+        hbcore.response_map(linear_row, [0.1], OMEGAS, executor="process", max_workers=0)
+
+
+def test_dask_local_cluster_is_identical_to_serial():
+    distributed = pytest.importorskip("distributed")
+    basis = hbcore.FourierBasis(5)
+    rows = [0.1, 0.3]
+    serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=client.get_executor())
+    np.testing.assert_array_equal(m.rms, serial.rms)
+    np.testing.assert_array_equal(m.converged, serial.converged)

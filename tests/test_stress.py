@@ -1,0 +1,207 @@
+"""Numerical stress tests: each case converges to the reference or stops with a status saying why.
+
+The contract checked everywhere (:func:`check`): a result reported as converged is within the
+stated tolerance of an independent reference (the exact event-driven oracle or a closed form);
+otherwise its status is one of the named failure reasons with a message.  Where the outcome is
+known (measured when the test was written) it is asserted too, so a regression in either
+direction shows.
+"""
+
+import numpy as np
+import pytest
+
+import hbcore
+
+model = pytest.importorskip("hbcore_coulomb_pwm.model")
+from hbcore_coulomb_pwm import loads, reference  # noqa: E402
+
+pytestmark = pytest.mark.stress
+
+ZETA = 0.07
+FAILURES = {"MAX_ITER", "STAGNATED", "SINGULAR", "NONFINITE", "LINE_SEARCH"}
+
+
+def check(sol, exact, rtol):
+    """Converged within ``rtol`` of ``exact``, or a clean failure; returns ``sol.success``."""
+    if sol.success:
+        assert np.isfinite(sol.rms)
+        assert abs(sol.rms - exact) <= rtol * abs(exact), (sol, exact)
+    else:
+        assert sol.status in FAILURES and sol.message, sol
+    return sol.success
+
+
+def oracle(omega, load, **kw):
+    r = reference.solve_periodic(omega, load, **kw)
+    assert r.status == 0, r.message
+    return r.theta_rms
+
+
+def friction(load, law="exact", **kw):
+    return model.torsional_oscillator(load, zeta=kw.pop("zeta", ZETA), friction=law, **kw)
+
+
+# ------------------------------------------------------------------ regularisation ε -> 1e-6
+@pytest.mark.parametrize("eps, omega, converges", [(1e-6, 1.5, True), (1e-6, 0.4, False), (1e-5, 0.4, None)])
+def test_tiny_regularisation(eps, omega, converges):
+    sol = hbcore.solve(friction(0.6, "regularized", eps=eps), omega, hbcore.FourierBasis(50))
+    ok = check(sol, oracle(omega, 0.6), 2e-2)
+    if converges is not None:
+        assert ok is converges  # ε = 1e-6 in stick-slip: MAX_ITER (the tanh is a step at this grid)
+
+
+# ------------------------------------------------------------------ harmonic count up to 200
+def test_nh_200_stick_slip():
+    sol = hbcore.solve(friction(0.6), 0.4, hbcore.FourierBasis(200))
+    assert check(sol, oracle(0.4, 0.6), 1e-3)
+
+
+def test_nh_200_light_load():
+    sol = hbcore.solve(friction(0.1), 1.5, hbcore.FourierBasis(200))
+    assert check(sol, oracle(1.5, 0.1), 2e-4)
+
+
+# ------------------------------------------------------------------ light damping
+@pytest.mark.parametrize("omega", [0.4, 1.5])
+def test_zeta_1e_4_with_friction(omega):
+    sol = hbcore.solve(friction(0.3, zeta=1e-4), omega, hbcore.FourierBasis(50))
+    assert check(sol, oracle(omega, 0.3, zeta=1e-4), 5e-3)
+
+
+def test_zeta_1e_4_linear_resonance_closed_form():
+    system = hbcore.System(1.0, 2e-4, 1.0, forcing={"sin": {1: 1.0}})
+    sol = hbcore.solve(system, 1.0, hbcore.FourierBasis(3))
+    assert check(sol, 1.0 / (2e-4 * np.sqrt(2)), 1e-10)
+
+
+def test_zero_damping_at_resonance_fails_cleanly():
+    sol = hbcore.solve(hbcore.System(1.0, 0.0, 1.0, forcing={"sin": {1: 1.0}}), 1.0, hbcore.FourierBasis(5))
+    assert not sol.success and sol.status == "SINGULAR"
+
+
+# ------------------------------------------------------------------ full stick (load >= 1)
+@pytest.mark.parametrize("load", [1.0, 2.0])
+def test_full_stick_is_not_reported_as_a_wrong_answer(load):
+    """θ' ≡ 0 is the answer and θ0 is not unique: HB must not report a moving solution."""
+    sol = hbcore.solve(friction(load), 0.8, hbcore.FourierBasis(20))
+    if sol.success:
+        assert np.max(sol.amplitudes[1:]) < 1e-8
+    else:
+        assert sol.status == "SINGULAR"  # the mean θ0 is undetermined: singular Jacobian
+
+
+# ------------------------------------------------------------------ frequency range
+@pytest.mark.parametrize("omega, rtol", [(0.05, 1e-3), (5.0, 1e-2)])
+def test_frequency_extremes(omega, rtol):
+    sol = hbcore.solve(friction(0.3), omega, hbcore.FourierBasis(50))
+    assert check(sol, oracle(omega, 0.3), rtol)
+
+
+# ------------------------------------------------------------------ duty ratio 0 and 1 exactly
+def test_alpha_zero_is_the_linear_oscillator():
+    sol = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 0.0, 0.0, 50)), 0.8, hbcore.FourierBasis(20))
+    exact = 1.0 / (np.sqrt(2) * abs(1 - 0.64 + 2j * ZETA * 0.8))
+    assert check(sol, exact, 1e-12)
+
+
+def test_alpha_one_is_the_constant_load():
+    pwm = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 1.0, 0.0, 50)), 0.8, hbcore.FourierBasis(20))
+    const = hbcore.solve(friction(0.6), 0.8, hbcore.FourierBasis(20))
+    assert const.success and check(pwm, const.rms, 1e-12)
+
+
+# ------------------------------------------------------------------ delay τg at its limits
+def test_delay_limits():
+    base = loads.FourierLoad.pwm(0.6, 0.8, 0.0, 50)
+    exact = oracle(1.0, base)
+    for phase in (0.0, 2 * np.pi - 1e-9):
+        sol = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 0.8, phase, 50)), 1.0, hbcore.FourierBasis(50))
+        assert check(sol, exact, 1e-3)
+    with pytest.raises(ValueError, match="delay_phase"):
+        loads.FourierLoad.pwm(0.6, 0.8, 2 * np.pi, 50)
+
+
+# ------------------------------------------------------------------ normal load with negative parts
+@pytest.mark.parametrize("load, rtol", [
+    (loads.FourierLoad([0.2, 0.0, 0.5]), 2e-3),                       # clipped: loss of contact
+    (loads.FourierLoad.pwm(0.6, 0.8, 0.0, 50, clip=False), 1e-2),     # raw series: Gibbs undershoot
+])
+def test_negative_normal_load(load, rtol):
+    sol = hbcore.solve(friction(load), 0.7, hbcore.FourierBasis(50))
+    assert check(sol, oracle(0.7, load), rtol)
+
+
+# ------------------------------------------------------------------ sub-harmonic responses, κ = 2 load
+def test_kappa_2_load_nu_2():
+    load = loads.FourierLoad([0.3, 0.0, 0.2], kappa=2)
+    sol = hbcore.solve(friction(load), 1.0, hbcore.FourierBasis(30, subharmonic=2))
+    assert check(sol, oracle(1.0, load, nu=2), 1e-3)
+
+
+@pytest.mark.parametrize("nu", [1, 3])
+def test_kappa_2_load_incompatible_nu_is_rejected(nu):
+    load = loads.FourierLoad([0.3, 0.0, 0.2], kappa=2)
+    with pytest.raises(hbcore.DeclarationError, match="multiple of the load index"):
+        hbcore.solve(friction(load), 1.0, hbcore.FourierBasis(10, subharmonic=nu))
+
+
+# ------------------------------------------------------------------ ill-conditioned Jacobians
+def test_ill_conditioned_regularised_jacobian():
+    """tanh(v/ε) with ε = 1e-5 makes ∂f/∂v ~ 1e5 at v ≈ 0: cond(J) ~ 1e7."""
+    system = friction(0.3, "regularized", eps=1e-5)
+    sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(50))
+    cond = np.linalg.cond(sol.problem.jacobian(sol.coefficients.ravel(), 1.2))
+    assert cond > 1e5
+    assert check(sol, oracle(1.2, 0.3), 2e-3)
+
+
+# ------------------------------------------------------------------ cold starts
+@pytest.mark.parametrize("scale", [10.0, 1e3, 1e6])
+def test_cold_start_far_from_the_answer(scale):
+    system = friction(0.3)
+    warm = hbcore.solve(system, 1.2, hbcore.FourierBasis(50))
+    x0 = scale * np.random.default_rng(1).standard_normal((1, warm.basis.n_coef))
+    sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(50), x0=x0)
+    assert check(sol, warm.rms, 1e-9)
+
+
+def test_sweep_from_a_far_start_reports_every_point():
+    system = friction(0.6)
+    fr = hbcore.frequency_response(system, np.linspace(0.3, 1.6, 14), hbcore.FourierBasis(50),
+                                   x0=1e4 * np.ones((1, 101)))
+    assert fr.converged.all()
+    for i in (0, 7, 13):  # Nh = 50 truncation error at N = 0.6 is up to ~2.5% (slip, high Ω)
+        assert check(fr.solution(i), oracle(fr.omega[i], 0.6), 3e-2)
+
+
+def build_load_row(level):
+    """Row builder of the load × Ω map (module level, as response_map requires for processes)."""
+    return friction(float(level))
+
+
+def test_load_map_through_the_stick_threshold():
+    """load × Ω map through the stick threshold: every point converged or flagged, never wrong."""
+    omegas = np.linspace(0.3, 1.8, 16)
+    m = hbcore.response_map(build_load_row, [0.2, 0.6, 0.9, 1.2], omegas, hbcore.FourierBasis(20))
+    for j in (0, 8, 15):
+        for i, level in enumerate(m.rows[:3]):
+            if m.converged[i, j]:
+                # Nh = 20: truncation error up to ~6% at N = 0.6 in slip (docs/benchmarks.md)
+                assert abs(m.rms[i, j] - oracle(omegas[j], level)) <= 8e-2 * m.rms[i, j]
+    # above the threshold: θ' ≡ 0 everywhere; never a moving converged answer
+    fr = m.responses[3]
+    amps = fr.amplitudes[:, 1:].max(axis=1)
+    assert np.all(amps[fr.converged] < 1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("load", [0.1, 0.6])
+def test_wide_sweep_nh_100_against_oracle(load):
+    """Ω from 0.05 to 5 in one warm sweep at Nh = 100, checked against the oracle at 6 points."""
+    omegas = np.geomspace(0.05, 5.0, 60)
+    fr = hbcore.frequency_response(friction(load), omegas, hbcore.FourierBasis(100))
+    for i in np.linspace(0, omegas.size - 1, 6).astype(int):
+        check(fr.solution(i), oracle(omegas[i], load), 2e-2)
+    # measured: N = 0.6 loses the 3 lowest points (Ω < 0.066, long stick phases) at Nh = 100
+    assert fr.converged.mean() >= 0.9
+    assert {st for st, ok in zip(fr.status, fr.converged) if not ok} <= FAILURES
