@@ -26,11 +26,11 @@ from .newton import Newton, NewtonResult, NewtonStatus, newton
 from .plugins import get_plugin_manager, get_registry, make_plugin_manager
 from .residual import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
-from .scenes import Parameter, Scene, SceneOutput, SceneResult, response_map
+from .scenes import Parameter, Scene, SceneOutput, SceneResult
+from .maps import ResponseMap, response_map
+from .accuracy import AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error, estimate_errors, solve_adaptive
+from . import accuracy
 from .system import System
-from . import models
-from .models import Model, load_model
-from .timedomain import TimeDomainModel, simulate
 from .stability import (
     STABILITY_METHODS,
     FloquetResult,
@@ -43,10 +43,23 @@ from .stability import (
 )
 from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
 from .plot import plot_multipliers, plot_response
+from . import models
+from .models import Model, load_model
+from .timedomain import TimeDomainModel, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "plot_response",
+    "plot_multipliers",
+    "solve_adaptive",
+    "estimate_errors",
+    "estimate_error",
+    "adaptive_response",
+    "accuracy",
+    "ErrorEstimate",
+    "AdaptiveSolution",
+    "AdaptiveResponse",
     "switch_branch",
     "floquet",
     "continue_response",
@@ -59,8 +72,6 @@ __all__ = [
     "Monodromy",
     "Hill",
     "FloquetResult",
-    "plot_response",
-    "plot_multipliers",
     "AliasingWarning",
     "Branch",
     "CondensedProblem",
@@ -84,6 +95,7 @@ __all__ = [
     "PluginError",
     "ProgressBar",
     "PseudoArclength",
+    "ResponseMap",
     "SampleGrid",
     "Scene",
     "SceneOutput",

@@ -138,6 +138,12 @@ class Solution:
             total += float(np.mean(np.asarray(forces.force) * v)) * self.period
         return total
 
+    def error_estimate(self, **options):
+        """A-posteriori truncation-error estimate of ``rms`` (:func:`hbcore.accuracy.estimate_error`)."""
+        from .accuracy import estimate_error
+
+        return estimate_error(self, **options)
+
     def __repr__(self):
         state = "converged" if self.success else f"NOT converged ({self.status})"
         rms = np.atleast_1d(self.rms)
@@ -238,6 +244,12 @@ class FrequencyResponse:
 
     def __len__(self):
         return self.omega.size
+
+    def error_estimate(self, **options):
+        """Per-point truncation-error estimates of ``rms`` (:func:`hbcore.accuracy.estimate_errors`)."""
+        from .accuracy import estimate_errors
+
+        return estimate_errors(self, **options)
 
     def __repr__(self):
         n_ok = int(np.sum(self.converged))
