@@ -26,6 +26,15 @@ edges of the exact pulse, zeros of a clipped Fourier load).  On each piece
 * pieces with ``F == 0`` (pulse off, lost contact) are integrated as the
   free linear oscillator without events.
 
+A slip that starts from rest uses the event function ``s*theta'/(tau - tau0)``
+(same roots, positive start value), so a slip shorter than the first solver
+step is not mistaken for an event at its own start.
+
+Accuracy and cost (defaults): changing rtol/atol to 1e-13 and the stick
+bracketing density x4 changes theta_rms by < 1e-12.  One frequency point
+takes ~0.05 s (constant load, exact pulse) and ~0.5-0.8 s (50-harmonic
+series, whose high harmonics force small DOP853 steps) on one core.
+
 The periodic steady state is the fixed point of the period map
 ``(theta, theta')(0) -> (theta, theta')(T)`` with ``T = nu*2*pi/Omega``; it
 is found with a few plain iterations followed by Newton's method on the

@@ -110,6 +110,10 @@ def main(argv=None):
         results = list(ex.map(point, tasks, chunksize=8))
     print(f"{len(tasks)} grid points in {time.perf_counter() - t0:.1f} s wall ({a.jobs} jobs)")
     table = {(r["omega"], r["level"], r["duty"], r["kind"]): r for r in results}
+    bad = [r for r in results if r["status"] < 0]
+    print(f"  failed points: {len(bad)}" + "".join(
+        f"\n    {r['kind']} load={r['level']} alpha={r['duty']} omega={r['omega']}" for r in bad))
+    report["failed"] = bad
     for kind in ["const"] + a.kinds:
         ts = [r["time"] for r in results if r["kind"] == kind]
         if ts:
