@@ -255,22 +255,27 @@ class FourierBasis:
         ndarray, shape (..., n_coef, n_coef)
         """
         g = np.asarray(g, dtype=float)
-        G = np.fft.fft(g, axis=-1) / self.n_samples
+        K = self.n_samples
+        # Real FFT, then the full spectrum's real and imaginary parts by conjugate symmetry
+        # (G[K-j] = conj G[j]): real gathers are ~1.5x faster than complex ones (hot path).
+        G = np.fft.rfft(g, axis=-1) / K
+        tail = slice(1, K - G.shape[-1] + 1)
+        Gr = np.concatenate([G.real, G.real[..., tail][..., ::-1]], axis=-1)
+        Gi = np.concatenate([G.imag, -G.imag[..., tail][..., ::-1]], axis=-1)
         H = self.n_freq
-        Gm = G[..., self._idx_minus]
-        Gp = G[..., self._idx_plus]
+        Rm, Rp = Gr[..., self._idx_minus], Gr[..., self._idx_plus]
+        Im, Ip = Gi[..., self._idx_minus], Gi[..., self._idx_plus]
         out = np.empty(g.shape[:-1] + (self.n_coef, self.n_coef))
-        g0 = G[..., 0].real
-        gk = G[..., 1 : H + 1]
-        out[..., 0, 0] = g0
-        out[..., 0, 2::2] = gk.real
-        out[..., 0, 1::2] = -gk.imag
-        out[..., 2::2, 0] = 2.0 * gk.real
-        out[..., 1::2, 0] = -2.0 * gk.imag
-        out[..., 2::2, 2::2] = (Gm + Gp).real
-        out[..., 2::2, 1::2] = (Gm - Gp).imag
-        out[..., 1::2, 2::2] = -(Gm + Gp).imag
-        out[..., 1::2, 1::2] = (Gm - Gp).real
+        gr, gi = Gr[..., 1 : H + 1], Gi[..., 1 : H + 1]
+        out[..., 0, 0] = Gr[..., 0]
+        out[..., 0, 2::2] = gr
+        out[..., 0, 1::2] = -gi
+        out[..., 2::2, 0] = 2.0 * gr
+        out[..., 1::2, 0] = -2.0 * gi
+        out[..., 2::2, 2::2] = Rm + Rp
+        out[..., 2::2, 1::2] = Im - Ip
+        out[..., 1::2, 2::2] = -(Im + Ip)
+        out[..., 1::2, 1::2] = Rm - Rp
         return out
 
     def rms(self, a, *, include_mean=True):

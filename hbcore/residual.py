@@ -313,6 +313,7 @@ class HBProblem:
         J = self.linear_jacobian(omega)
         nc = self.n_coef
         base = None
+        linear_base = True  # is J still the bare linear Jacobian? (1-DOF fast path below)
         for i in self._order:
             e = self.elements[i]
             w = self._W[i]
@@ -321,6 +322,23 @@ class HBProblem:
             if not e.uses_balance_force:
                 if Jl is not None:
                     self._add_block(J, w, w, Jl)
+                    linear_base = False
+                continue
+            if self.n_dof == 1 and linear_base and forces.d_balance is not None:
+                # 1 DOF, nothing but the linear part in the balance force: P(∂λ/∂B) times the
+                # linear Jacobian k·I + Ωc·D + Ω²m·D² by column operations instead of a dense
+                # product (D couples sin/cos pairs, D² is diagonal) -- the maps' hot path.
+                Pb = self.basis.product_matrix(forces.d_balance)
+                s = self.system
+                k, c, m = float(s.stiffness[0, 0]), float(s.damping[0, 0]), float(s.mass[0, 0])
+                d2 = np.zeros(nc)
+                d2[1::2] = d2[2::2] = -self._orders**2
+                PJ = Pb * (k + omega**2 * m * d2) + _times_D(Pb, self._orders, omega * c)
+                rows = -(w[0] / self._wtw[i]) * PJ
+                if Jl is not None:
+                    rows += w[0] * Jl
+                J += w[0] * rows
+                linear_base = False
                 continue
             # DLFT-type element: its force depends on the balance force of the rest of the system,
             # B = -(wᵀ ⊗ I)(R_lin − P + Σ non-balance)/wᵀw, so it couples to every unknown.  B
