@@ -10,6 +10,7 @@ tiny while the residual is still large is reported as stagnation, never as succe
 import enum
 import logging
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -121,7 +122,10 @@ def _linear_solve(J, r):
     else:
         # LU through scipy rather than numpy.linalg.solve: for the small dense systems of HB
         # (n ~ 100) numpy's threaded gesv path can be 50x slower on a busy 2-core machine.
-        lu = scipy.linalg.lu_factor(J, check_finite=False)
+        with warnings.catch_warnings():
+            # a singular J is reported through the status (SINGULAR), not as a warning
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            lu = scipy.linalg.lu_factor(J, check_finite=False)
         if not np.all(np.isfinite(lu[0])) or np.any(np.diag(lu[0]) == 0):
             raise np.linalg.LinAlgError("singular Jacobian")
         dx = scipy.linalg.lu_solve(lu, r, check_finite=False)
