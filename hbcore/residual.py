@@ -451,7 +451,9 @@ class HBProblem:
             except RuntimeError:  # exactly singular (undamped resonance)
                 return scipy.sparse.linalg.lsqr(J, rhs)[0]
         try:
-            lu = scipy.linalg.lu_factor(J, check_finite=False)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+                lu = scipy.linalg.lu_factor(J, check_finite=False)
             if np.any(np.diag(lu[0]) == 0):
                 raise np.linalg.LinAlgError
             return scipy.linalg.lu_solve(lu, rhs, check_finite=False)
