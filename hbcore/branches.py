@@ -12,11 +12,16 @@ flag):
   also turns back in λ (the continuation's own fold test fires in the same interval), else a
   ``'branch_point'`` (pitchfork or transcritical);
 * ``Π (μ_j + 1) = det(Φ + I)``: a real multiplier crosses ``−1`` — ``'period_doubling'``;
-* ``Π_{i<j} (μ_i μ_j − 1)`` (only for ``n_dof > 1``): a complex pair crosses the unit circle —
-  ``'neimark_sacker'`` (zeros with a real reciprocal pair, neutral saddles, are dropped).
+* ``Π_{i<j} (μ_i μ_j − 1)``: a complex pair crosses the unit circle — ``'neimark_sacker'``
+  (``μ μ̄ = |μ|²``; also for one DOF, where the product is ``μ₁μ₂ − 1 = det Φ − 1``).  Zeros with
+  a real reciprocal pair (neutral saddles) are dropped, and so are zeros across which the count
+  of multipliers outside the unit circle does not change (a conservative system has
+  ``det Φ = 1`` identically, so the product is rounding noise there).
 
 The zeros are located by the continuation (Brent's method on the arclength), so a special point
-lies inside its bracketing interval by construction.  :func:`switch_branch` starts the
+lies inside its bracketing interval by construction.  User ``test_functions`` (name ->
+``f(x, λ, tangent, J)``, the protocol of :func:`hbcore.continuation`) are located alongside and
+reported as special points of their own name.  :func:`switch_branch` starts the
 period-doubled branch (basis index ``2ν``) from a period-doubling point.
 
 Parameters that can be continued: ``'omega'`` (default), any named parameter of the
@@ -34,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate
+from ._threads import single_threaded_blas
 from .analysis import resample_coefficients
 from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
 from .elements import Nonlinearity
@@ -41,7 +47,7 @@ from .errors import ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
-from .stability import Hill, get_stability_method
+from .stability import Hill, _check_local, get_stability_method
 from .system import System
 
 __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switch_branch"]
@@ -49,6 +55,8 @@ __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switc
 logger = logging.getLogger(__name__)
 
 _BUILTIN = ("omega", "forcing_scale", "damping_scale")
+#: Names of the internal stability test functions (reserved for user ``test_functions``).
+_RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair")
 
 
 # --------------------------------------------------------------------------------------------
@@ -63,7 +71,8 @@ class ResponseSpecialPoint:
     Attributes
     ----------
     kind : str
-        ``'fold'``, ``'branch_point'``, ``'period_doubling'``, ``'neimark_sacker'``.
+        ``'fold'``, ``'branch_point'``, ``'period_doubling'``, ``'neimark_sacker'``, or the name
+        of a user test function.
     index : int
         The point lies between branch points ``index`` and ``index + 1``.
     value : float
@@ -317,7 +326,8 @@ class _Family:
 class _Context:
     """What :func:`switch_branch` and the branch invariants need to rebuild the computation."""
 
-    def __init__(self, system, family, stability, options, newton, parameter, omega, mode):
+    def __init__(self, system, family, stability, options, newton, parameter, omega, mode, test_functions=None):
+        self.test_functions = dict(test_functions or {})
         self.system = system
         self.family = family
         self.stability = stability
@@ -351,7 +361,7 @@ class _StabilityTests:
     def record(self, x, lam):
         return {"multipliers": self.result(x, lam).multipliers}
 
-    def functions(self, n_dof):
+    def functions(self):
         def plus(x, lam, tangent, J):
             return float(np.prod(self.result(x, lam).multipliers - 1.0).real)
 
@@ -363,10 +373,10 @@ class _StabilityTests:
             i, j = np.triu_indices(mu.size, 1)
             return float(np.prod(mu[i] * mu[j] - 1.0).real)
 
-        tests = {"_mult_plus_one": plus, "_mult_minus_one": minus}
-        if n_dof > 1:
-            tests["_mult_unit_pair"] = ns
-        return tests
+        # μ_i μ_j − 1 over all pairs: a complex pair gives |μ|² − 1, so the product vanishes where
+        # it crosses the unit circle; with one DOF it is det Φ − 1 (valid too: the real
+        # reciprocal pairs it also catches are filtered in _special_points).
+        return {"_mult_plus_one": plus, "_mult_minus_one": minus, "_mult_unit_pair": ns}
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,7 +395,7 @@ def _span(span):
 
 def continue_response(system, span, basis=None, *, parameter="omega", omega=None, x0=None,
                       stability=None, mode="arclength", options=None, newton=None, n_grid=101,
-                      max_points=500, callback=None, throw=False):
+                      max_points=500, callback=None, test_functions=None, throw=False):
     """Follow the periodic response of ``system`` in one parameter, folds included.
 
     Parameters
@@ -417,6 +427,13 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         Sweep values when ``mode='auto'`` and ``span`` has two entries.
     max_points : int
     callback : callable ``callback(index, x, lam) -> bool or None``, optional
+    test_functions : dict of str to callable ``f(x, lam, tangent, J) -> float``, optional
+        User test functions of the generic continuation API (:func:`hbcore.continuation`): ``x``
+        the flat coefficients (n_dof·n_coef,), ``lam`` the parameter, ``tangent`` (n_dof·n_coef + 1,),
+        ``J`` the Jacobian of the residual divided by the forcing scale.  Every sign change is
+        located and reported as a :class:`ResponseSpecialPoint` of that name (``multiplier`` is the
+        one closest to the unit circle when stability is on).  Reserved names: ``'fold'`` and
+        the internal ``'_mult_*'`` tests.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` (with the branch as ``.result``) on failure.
 
@@ -451,10 +468,13 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     if not (isinstance(parameter, str) or callable(parameter)):
         raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
     method = None if stability is None else get_stability_method(stability)
+    if method is not None:  # fail before the continuation, not at its first point
+        _check_local(system, method.name or type(method).__name__)
     options = options if options is not None else PseudoArclength()
     if not isinstance(options, PseudoArclength):
         raise TypeError(f"`options` must be an hbcore.PseudoArclength, got {type(options).__name__}.")
     newton = newton if newton is not None else Newton()
+    test_functions = _user_tests(test_functions)
     family = _Family(system, basis, parameter, omega)
     if x0 is None:
         x0 = family.problem_at(span[0]).linear_solution(family.omega(span[0]))
@@ -463,18 +483,40 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     x0 = _validate.finite_array("x0", x0).ravel()
     if x0.size != family.base.n_unknowns:
         raise ValueError(f"`x0` must have {family.base.n_unknowns} entries, got {x0.size}.")
-    context = _Context(system, family, method, options, newton, parameter, omega, mode)
+    context = _Context(system, family, method, options, newton, parameter, omega, mode, test_functions)
     return _run(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points, callback=callback,
                 throw=throw, t0=t0)
 
 
+def _user_tests(test_functions):
+    if test_functions is None:
+        return {}
+    if not isinstance(test_functions, dict):
+        raise TypeError(f"`test_functions` must be a dict name -> f(x, lam, tangent, J), got {type(test_functions).__name__}.")
+    for name, f in test_functions.items():
+        if not isinstance(name, str) or name in _RESERVED_TESTS:
+            raise ValueError(f"`test_functions` keys must be strings other than {list(_RESERVED_TESTS)}, got {name!r}.")
+        if not callable(f):
+            raise TypeError(f"`test_functions[{name!r}]` must be callable, got {f!r}.")
+    return dict(test_functions)
+
+
 def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
+    # Every Newton step and eigenproblem below is a small dense LU/eig: single-threaded BLAS
+    # (lead's performance note in docs/_team_notes.md).
+    with single_threaded_blas():
+        return _run_inner(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points,
+                          callback=callback, throw=throw, t0=t0, start=start)
+
+
+def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
     family, method = context.family, context.stability
-    tests = record = None
+    tests = dict(context.test_functions) or None
+    record = None
     stab = None
     if method is not None:
         stab = _StabilityTests(family, method)
-        tests = stab.functions(family.base.n_dof)
+        tests = dict(stab.functions(), **(tests or {}))
         record = stab.record
     lo, hi = float(span.min()), float(span.max())
     if start is not None:
@@ -514,7 +556,8 @@ def _to_response(context, br, stab, elapsed):
     if method is not None and m:
         mult = np.asarray(br.record["multipliers"], dtype=complex)
         stable = np.array([method.is_stable(mu) for mu in mult], dtype=bool)
-    specials = _special_points(br, family, stab, stable, coefs)
+    n_uns = None if mult is None else np.array([method.n_unstable(mu) for mu in mult], dtype=int)
+    specials = _special_points(br, family, stab, stable, coefs, n_uns)
     for arr in (coefs, omega, rms, rms_ac) + ((mult, stable) if mult is not None else ()):
         arr.setflags(write=False)
     return ResponseBranch(
@@ -528,7 +571,7 @@ def _to_response(context, br, stab, elapsed):
     )
 
 
-def _special_points(br, family, stab, stable, coefs):
+def _special_points(br, family, stab, stable, coefs, n_unstable=None):
     n_dof, nc = family.base.n_dof, family.base.n_coef
     fold_idx = {p.index for p in br.special_points if p.kind == "fold"}
     out = []
@@ -551,6 +594,9 @@ def _special_points(br, family, stab, stable, coefs):
             cand = mu_all[np.abs(mu_all.imag) > 1e-6 * np.abs(mu_all)]
             if cand.size == 0 or np.min(np.abs(np.abs(cand) - 1.0)) > 1e-3:
                 continue  # a neutral saddle (μ_i μ_j = 1 with real μ), not a bifurcation
+            if n_unstable is not None and p.index + 1 < n_unstable.size \
+                    and n_unstable[p.index] == n_unstable[p.index + 1]:
+                continue  # no pair crossed: rounding noise of a product that is ≈ 0 throughout
             kind = "neimark_sacker"
         if stab is not None and p.located:
             target = {"fold": 1.0, "branch_point": 1.0, "period_doubling": -1.0}.get(kind)
@@ -649,7 +695,7 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
         raise ConvergenceError(f"switch_branch: the first point of the ν={b2.subharmonic} branch did not converge "
                                f"({sol.message}); try a smaller `perturbation`.", sol)
     ctx2 = _Context(ctx.system, fam2, method, options if options is not None else ctx.options, ctx.newton,
-                    ctx.parameter, ctx.omega_fixed, "arclength")
+                    ctx.parameter, ctx.omega_fixed, "arclength", ctx.test_functions)
     start = {"x": sol.x[:n], "lam": float(sol.x[n]), "tangent": np.append(delta, 0.0)}
     return _run(ctx2, start["x"], span, mode="arclength", n_grid=2, max_points=max_points, callback=callback,
                 throw=throw, t0=t0, start=start)

@@ -225,11 +225,16 @@ class StabilityMethod(abc.ABC):
 
 
 def _check_local(problem, method):
-    for i, e in enumerate(problem.elements):
+    """Raise for a DLFT element; ``problem`` is an HBProblem or a System."""
+    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
+    for i, e in enumerate(elements):
         if e.uses_balance_force:
             raise DeclarationError(
-                f"`stability`={method!r} needs local element laws, but nonlinearities[{i}] ({e!r}) uses the "
-                "harmonic-balance balance force (DLFT); compute stability on its regularised variant."
+                f"`stability`={method!r} needs local element laws f(x, x', τ), but nonlinearities[{i}] ({e!r}) "
+                "uses the harmonic-balance balance force (a DLFT law: its force depends on the rest of the "
+                "system, so the variational equation of the orbit is not defined by the element alone, and "
+                "the set-valued stick/slip law would need saltation matrices at the switches); compute "
+                "stability on its regularised variant (e.g. friction='regularized' in hbcore_coulomb_pwm)."
             )
 
 
@@ -327,7 +332,8 @@ class Hill(StabilityMethod):
             if forces.d_v is None:
                 continue
             w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
-            J1 += np.kron(np.outer(w, w), b.product_matrix(forces.d_v))
+            # The partials live on the fine grid: its basis normalises the FFT by the fine K.
+            J1 += np.kron(np.outer(w, w), fine.basis.product_matrix(forces.d_v))
         J2 = np.kron(s.mass, eye)
         return J, J1, J2
 
@@ -428,6 +434,40 @@ class Hill(StabilityMethod):
 # --------------------------------------------------------------------------------------------
 
 
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def _expm_batch(A):
+    """``expm`` of a stack of small matrices, shape (N, m, m), vectorised over the stack.
+
+    Scaling and squaring with the degree-13 Padé approximant (Higham 2005, the algorithm of
+    ``scipy.linalg.expm`` without its lower-degree shortcuts).  ``scipy.linalg.expm`` loops in
+    Python over a stack: for the 1024+ Magnus steps of a stiff law (large ``‖hA‖``) that loop
+    cost ~0.7 s per monodromy matrix, this costs a few ms.
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[-1]
+    norm = np.abs(A).sum(axis=-2).max(axis=-1)  # 1-norm per matrix
+    with np.errstate(divide="ignore"):
+        sq = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
+    A = A / (2.0 ** sq)[:, None, None]
+    b = _PADE13
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for k in range(int(sq.max(initial=0))):
+        sel = sq > k
+        E[sel] = E[sel] @ E[sel]
+    return E
+
+
 @dataclass(frozen=True)
 class Monodromy(StabilityMethod):
     """Floquet multipliers from the monodromy matrix integrated along the HB orbit.
@@ -517,7 +557,7 @@ class Monodromy(StabilityMethod):
         A = self.system_matrix(problem, a, omega, (t0[:, None] + c * h).ravel()).reshape(N, 2, m, m)
         A1, A2 = A[:, 0], A[:, 1]
         Om = 0.5 * h * (A1 + A2) + (np.sqrt(3) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
-        E = scipy.linalg.expm(Om)
+        E = _expm_batch(Om)
         Phi = np.eye(m)
         for k in range(N):
             Phi = E[k] @ Phi

@@ -167,3 +167,85 @@ def test_bad_arguments():
         hbcore.continue_response(duffing(), (0.1, 1.0), parameter="nope", omega=1.0)
     with pytest.raises(ValueError, match="`mode`"):
         hbcore.continue_response(duffing(), (0.5, 1.0), mode="fast")
+
+
+# --------------------------------------------------------------------------------------------
+# Neimark-Sacker (1 DOF): forced van der Pol
+# --------------------------------------------------------------------------------------------
+
+VDP_MU, VDP_F = 0.2, 1.0
+
+
+def van_der_pol():
+    """x'' − μ(1 − x²)x' + x = F cos Ωt: damping −μ plus the element μx²x'."""
+    return hbcore.System(mass=1.0, damping=-VDP_MU, stiffness=1.0, forcing={"cos": {1: VDP_F}},
+                         nonlinearities=[hbcore.Nonlinearity("m*x**2*v", params={"m": VDP_MU})])
+
+
+def test_forced_van_der_pol_loses_entrainment_by_neimark_sacker():
+    br = hbcore.continue_response(van_der_pol(), (0.5, 1.6), hbcore.FourierBasis(7), stability="hill")
+    assert br.success
+    ns = br.points("neimark_sacker")
+    assert len(ns) == 2 and [p.kind for p in br.special_points] == ["neimark_sacker"] * 2
+    changes = np.nonzero(br.stable[1:] != br.stable[:-1])[0]
+    assert len(changes) == 2
+    for p, k in zip(ns, changes):
+        assert p.located and p.index == k and p.stability_change
+        # Independent check by monodromy at the located point: a complex pair on the unit circle.
+        mono = floquet(br.problem(p.index), p.coefficients, p.omega, method="monodromy").multipliers
+        assert np.all(np.abs(np.abs(mono) - 1.0) < 1e-8)
+        assert np.all(np.abs(mono.imag) > 0.1) and abs(mono[0] - np.conj(mono[1])) < 1e-8
+        assert abs(abs(p.multiplier) - 1.0) < 1e-8
+        # Liouville: |μ|² = det Φ = exp(μ ∫(1 − x²) dτ) = 1  <=>  mean(x²) = rms² = 1 exactly.
+        assert abs(br.basis.rms(p.coefficients)[0] - 1.0) < 1e-8
+    # Entrained (stable) between the two points, quasi-periodic onset (unstable) outside.
+    i, j = ns[0].index, ns[1].index
+    assert np.all(br.stable[i + 1:j + 1]) and not np.any(br.stable[:i + 1]) and not np.any(br.stable[j + 1:])
+    check_invariants(br)
+
+
+def test_conservative_system_reports_no_neimark_sacker():
+    """det Φ ≡ 1 without damping: the pair test is rounding noise and must not fire."""
+    s = hbcore.System(mass=1.0, damping=0.0, stiffness=1.0, forcing={"cos": {1: 0.1}},
+                      nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    br = hbcore.continue_response(s, (0.3, 0.9), hbcore.FourierBasis(5), stability="hill")
+    assert br.success and not br.points("neimark_sacker")
+
+
+# --------------------------------------------------------------------------------------------
+# User test functions
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["arclength", "auto"])
+def test_user_test_functions_are_located_and_reported(mode):
+    basis = hbcore.FourierBasis(5)
+    level = 1.0
+    seen = []
+
+    def rms_level(x, lam, tangent, J):
+        seen.append((x.shape, tangent.shape, J.shape))
+        return float(basis.rms(x, include_mean=False)) - level
+
+    br = hbcore.continue_response(duffing(), (0.5, 2.5), basis, stability="hill", mode=mode,
+                                  test_functions={"rms_level": rms_level})
+    n = basis.n_coef
+    assert seen and all(s == ((n,), (n + 1,), (n, n)) for s in seen)
+    pts = br.points("rms_level")
+    crossings = int(np.sum(np.diff(np.sign(br.rms_ac - level)) != 0))
+    assert crossings >= 2 and len(pts) == crossings
+    for p in pts:
+        assert p.located and abs(basis.rms(p.coefficients, include_mean=False)[0] - level) < 1e-8
+        assert p.multiplier is not None
+    assert len(br.folds) == 2  # the stability tests still run alongside
+    check_invariants(br)
+    # Without stability the user tests still run.
+    br2 = hbcore.continue_response(duffing(), (0.5, 2.5), basis, mode=mode, test_functions={"rms_level": rms_level})
+    assert len(br2.points("rms_level")) == crossings
+
+
+def test_user_test_functions_are_validated():
+    for bad, err in (({"fold": lambda *a: 0.0}, ValueError), ({"_mult_plus_one": lambda *a: 0.0}, ValueError),
+                     ({"x": 1.0}, TypeError), ([lambda *a: 0.0], TypeError)):
+        with pytest.raises(err, match="test_functions"):
+            hbcore.continue_response(duffing(), (0.5, 2.5), hbcore.FourierBasis(3), test_functions=bad)

@@ -171,3 +171,88 @@ def test_classify_crossing():
     assert classify_crossing([-0.9, 0.2], [-1.1, 0.2])[0] == "period_doubling"
     assert classify_crossing([0.3 + 0.9j, 0.3 - 0.9j], [0.3 + 1.0j, 0.3 - 1.0j])[0] == "neimark_sacker"
     assert classify_crossing([1.2, 0.2], [1.3, 0.1])[0] is None
+
+
+# --------------------------------------------------------------------------------------------
+# Friction oscillator of the reference plugin (paper Fig. 4), regularised law
+# --------------------------------------------------------------------------------------------
+
+FRICTION_EPS = 0.05  # relative tanh regularisation: smooth enough for Nh ≈ 10 (docs/stability.md)
+
+
+def friction_system(alpha, eps=FRICTION_EPS, friction="regularized"):
+    from hbcore_coulomb_pwm.model import make_load, torsional_oscillator
+
+    return torsional_oscillator(make_load("pwm", Q=0.6, alpha=alpha), friction=friction, eps=eps)
+
+
+def friction_solution(alpha, omega, nh, eps=FRICTION_EPS):
+    b = hbcore.FourierBasis(nh)
+    return hbcore.solve(friction_system(alpha, eps), omega, b, x0=np.zeros(b.n_coef), throw=True)
+
+
+@pytest.fixture(scope="module")
+def friction_branches():
+    out = {}
+    for alpha in (0.4, 0.8, 1.0):
+        b = hbcore.FourierBasis(10)
+        s = friction_system(alpha)
+        x0 = hbcore.solve(s, 0.2, b, x0=np.zeros(b.n_coef), throw=True).coefficients
+        out[alpha] = hbcore.continue_response(s, (0.2, 2.0), b, x0=x0, stability="hill", throw=True,
+                                              options=hbcore.PseudoArclength(ds_max=1.0))
+    return out
+
+
+def test_friction_fig4_curves_are_stable_and_hill_matches_monodromy_in_slip(friction_branches):
+    for alpha, br in friction_branches.items():
+        assert br.success and br.values.min() == pytest.approx(0.2) and br.values.max() == pytest.approx(2.0)
+        mod = np.abs(br.multipliers).max(axis=1)
+        assert np.all(br.stable) and mod.max() < 1.0, alpha
+        # 1-DOF Liouville bound: det Φ = exp(−∫(2ζ + ∂f/∂θ') dτ) <= exp(−2ζT) since ∂f/∂θ' >= 0.
+        T = 2 * np.pi / br.omega
+        assert np.all(np.abs(np.prod(br.multipliers, axis=1)) <= np.exp(-0.14 * T) * (1 + 1e-6) + 1e-3)
+        dev_peak, dev_all = [], []
+        for i in range(0, br.n_points, 4):
+            mono = floquet(br.problem(i), br.coefficients[i], br.omega[i], method="monodromy").max_modulus
+            (dev_peak if 0.93 <= br.omega[i] <= 1.05 else dev_all).append(abs(mod[i] - mono))
+        # Around the resonance peak the two methods agree to 3e-3 at Nh = 10 (measured ≤ 1e-3).
+        assert max(dev_peak) < 3e-3, (alpha, max(dev_peak))
+        # Elsewhere (stick-slip below, partial sticking above) both carry truncation errors of a few
+        # 1e-2 at Nh = 10 (docs/stability.md: they converge to the time-domain value with Nh).
+        assert max(dev_all) < 0.1, (alpha, max(dev_all))
+
+
+@pytest.mark.parametrize("omega, nh_lo, nh_hi, tol", [(0.969, 6, 24, 1e-5), (0.4, 10, 40, 2e-4)])
+def test_friction_multipliers_converge_to_the_time_domain_monodromy(omega, nh_lo, nh_hi, tol):
+    """Hill and monodromy on the HB orbit both converge in Nh to the true orbit's monodromy."""
+    ts = hbcore.simulate(friction_system(1.0), omega, monodromy=True)
+    assert ts.success
+    true = np.max(np.abs(np.linalg.eigvals(ts.monodromy)))
+    errors = {}
+    for nh in (nh_lo, nh_hi):
+        sol = friction_solution(1.0, omega, nh)
+        for m in ("hill", "monodromy"):
+            errors[m, nh] = abs(floquet(sol.problem, sol.coefficients, omega, method=m).max_modulus - true)
+    for m in ("hill", "monodromy"):
+        assert errors[m, nh_hi] < tol, (m, errors)
+        assert errors[m, nh_hi] < errors[m, nh_lo], (m, errors)
+
+
+def test_hill_oversample_scales_velocity_partials():
+    """Regression: oversampled ∂f/∂x' was normalised by the coarse K (a factor `oversample` too big)."""
+    sol = friction_solution(1.0, 0.969, 24)
+    h1 = floquet(sol.problem, sol.coefficients, 0.969, method="hill").multipliers
+    h8 = floquet(sol.problem, sol.coefficients, 0.969, method=Hill(oversample=8)).multipliers
+    m1, m8 = hbcore.stability.match_multipliers(h1, h8)
+    assert np.max(np.abs(m1 - m8)) < 1e-4
+
+
+def test_exact_dlft_friction_is_rejected_with_a_clear_message():
+    s = friction_system(0.8, friction="exact")
+    b = hbcore.FourierBasis(5)
+    sol = hbcore.solve(s, 1.2, b, x0=np.zeros(b.n_coef))
+    for method in ("hill", "monodromy"):
+        with pytest.raises(hbcore.DeclarationError, match=r"balance force.*saltation.*regularised"):
+            floquet(sol.problem, sol.coefficients, 1.2, method=method)
+    with pytest.raises(hbcore.DeclarationError, match="nonlinearities\\[0\\]"):
+        hbcore.continue_response(s, (1.0, 1.5), b, stability="hill")
