@@ -18,6 +18,7 @@ Writes ``OUT_DIR/report.md``, ``OUT_DIR/pareto.png``, ``OUT_DIR/fig5_map.png`` a
 import argparse
 import io
 import json
+import logging
 import os
 import sys
 import time
@@ -46,6 +47,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--skip", default="", help="comma-separated benchmarks to skip: core,pareto,map")
     args = ap.parse_args(argv)
+    # failed points are counted in the tables; their per-point warnings would bury the output
+    logging.getLogger("hbcore").setLevel(logging.ERROR)
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     os.makedirs(args.out_dir, exist_ok=True)
     t_start = time.perf_counter()

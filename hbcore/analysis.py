@@ -34,7 +34,10 @@ __all__ = ["solve", "frequency_response", "resample_coefficients"]
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_N_HARMONICS = 10
+#: Default harmonic count: the knee of the run-time/error front of benchmarks/bench_pareto.py on
+#: the paper's stick-slip cases (exact friction: worst-case θ_rms error 7% -> 5%, median 8e-3 ->
+#: 2e-3 from Nh = 10 to 20 for +20% time per point; docs/benchmarks.md).
+DEFAULT_N_HARMONICS = 20
 
 
 def _basis(basis):
@@ -206,7 +209,7 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     omega : float
         Excitation frequency ``Ω > 0``.
     basis : FourierBasis, optional
-        Default ``FourierBasis(10)``.
+        Default ``FourierBasis(DEFAULT_N_HARMONICS)`` (20).
     x0 : array_like, shape (n_dof, n_coef), or Solution, optional
         Start; default the linear response.  A Solution on another basis is resampled.
     newton : Newton, optional

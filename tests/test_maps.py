@@ -2,6 +2,7 @@
 
 import concurrent.futures
 import pickle
+import sys
 
 import numpy as np
 import pytest
@@ -112,3 +113,17 @@ def test_dask_local_cluster_is_identical_to_serial():
         m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=client.get_executor())
     np.testing.assert_array_equal(m.rms, serial.rms)
     np.testing.assert_array_equal(m.converged, serial.converged)
+
+
+@pytest.mark.slow
+def test_parallel_map_example_runs(tmp_path):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "examples" / "parallel_map.py"
+    spec = importlib.util.spec_from_file_location("parallel_map_example", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # the row builder is pickled by module name (fork inherits it)
+    spec.loader.exec_module(mod)
+    m = mod.main(["--out", str(tmp_path / "map.png")])
+    assert m.shape == (21, 120) and m.converged.mean() > 0.99 and (tmp_path / "map.png").exists()
