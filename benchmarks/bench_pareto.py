@@ -299,14 +299,19 @@ def plot(S, path=None):
         pts = [s for s in sums if s["family"] == fam]
         if fam in ("HB exact", "peer harmonicbalance"):
             pts = sorted(pts, key=lambda s: s["ms"])
-        ax.plot([p["ms"] for p in pts], [p["max_err"] for p in pts], markers.get(fam, "o"), label=fam, ms=7)
+        line, = ax.plot([p["ms"] for p in pts], [p["max_err"] for p in pts], markers.get(fam, "o"), label=fam, ms=7)
+        bad = [p for p in pts if not p["ok"]]
+        if bad:  # settings with unconverged points: hollow white markers on top
+            ax.plot([p["ms"] for p in bad], [p["max_err"] for p in bad], markers.get(fam, "o")[0], ms=5,
+                    color="white", zorder=3)
         for p in pts:
             ax.annotate(p["label"].replace("exact ", "").replace("tanh ", "").replace("harmonicbalance ", "hb "),
                         (p["ms"], p["max_err"]), fontsize=6, xytext=(3, 3), textcoords="offset points")
     front = pareto(sums)
     ax.plot([sums[i]["ms"] for i in front], [sums[i]["max_err"] for i in front], "k--", lw=0.8, label="Pareto front")
     ax.set(xscale="log", yscale="log", xlabel="time per point (ms, median)",
-           ylabel="max relative error of θ_rms over the cases", title="Run time vs error (exact oracle)")
+           ylabel="max relative error of θ_rms over the cases",
+           title="Run time vs error (exact oracle); white centre: some points did not converge")
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=7)
     return fig

@@ -31,7 +31,9 @@ import _common as C  # noqa: E402
 def _atomic(path, data):
     from hbcore.scenes import atomic_write
 
-    return atomic_write(path, data)
+    path = atomic_write(path, data)
+    os.chmod(path, 0o644)  # mkstemp creates 0600; a report is meant to be read
+    return path
 
 
 def _figure(path, fig):
