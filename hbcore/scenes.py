@@ -337,57 +337,19 @@ class Scene(abc.ABC):
 # --------------------------------------------------------------------------------------------
 # maps
 # --------------------------------------------------------------------------------------------
-def _map_row(build, row, omegas, basis, newton, detach=False):
-    from dataclasses import replace
-
-    from .analysis import frequency_response
-
-    t0 = time.perf_counter()
-    fr = frequency_response(build(**row), omegas, basis, newton=newton)
-    if detach:  # compiled laws do not pickle; a result crossing processes drops its problem
-        fr = replace(fr, problem=None)
-    return fr, time.perf_counter() - t0
-
-
 def response_map(build, rows, omegas, basis=None, *, newton=None, executor=None, progress=None):
-    """Frequency responses for many parameter rows: ``θ(row, Ω)`` maps (e.g. Figs. 5-6).
+    """Frequency responses for many parameter rows, as ``(FrequencyResponse, seconds)`` pairs.
 
-    Parameters
-    ----------
-    build : callable ``build(**row) -> System``
-        Builds the system of one row.  Must be picklable (a module-level function) when an
-        ``executor`` with processes is used.
-    rows : sequence of dict
-        Keyword arguments of ``build``, one dict per row (e.g. ``{"alpha": 0.8, ...}``).
-    omegas : array_like, shape (m,)
-        Frequencies, swept in order with a warm start inside every row.
-    basis : FourierBasis, optional
-    newton : Newton, optional
-    executor : concurrent.futures.Executor, optional
-        Rows are independent: they are submitted to it when given, else run in order.
-    progress : bool, None or callable
-        Progress over rows (see :class:`hbcore._progress.ProgressBar`).
+    Kept for the scene helpers; it delegates to :func:`hbcore.maps.response_map` (the public
+    ``hbcore.response_map``, which returns a :class:`~hbcore.ResponseMap`).  ``rows`` are dicts
+    of ``build`` keyword arguments; ``executor`` an optional ``concurrent.futures.Executor``.
 
     Returns
     -------
     list of (FrequencyResponse, float)
         Per row, its sweep and wall time in seconds, in the order of ``rows``.
     """
-    from ._progress import ProgressBar
+    from .maps import response_map as _response_map
 
-    rows = list(rows)
-    omegas = np.asarray(omegas, dtype=float)
-    out = [None] * len(rows)
-    with ProgressBar(len(rows), progress, label="response_map") as bar:
-        if executor is None:
-            for i, row in enumerate(rows):
-                out[i] = _map_row(build, row, omegas, basis, newton)
-                bar.update()
-        else:
-            futures = {executor.submit(_map_row, build, row, omegas, basis, newton, True): i for i, row in enumerate(rows)}
-            from concurrent.futures import as_completed
-
-            for fut in as_completed(futures):
-                out[futures[fut]] = fut.result()
-                bar.update()
-    return out
+    return list(_response_map(build, list(rows), omegas, basis, executor=executor, newton=newton,
+                              progress=progress))
