@@ -8,6 +8,8 @@ Settings (one marker per setting on the plot; time = median ms per point, error 
 
 * HB, exact (DLFT) friction: Nh = 5 … 200 at the default sample count K; K = 128 … 1024 at Nh = 50;
 * HB, regularised tanh friction: ε = 1e-2 … 1e-6 at Nh = 50, and Nh = 20, 100, 200 at ε = 1e-3;
+* HB with the harmonic count chosen per point (``hbcore.adaptive_response``, exact friction,
+  rtol = 3e-2 and 1e-2, Nh ≤ 128);
 * the paper's explicit Δ⁺ formulation (regularised ε = 1e-3, Nh = 50; benchmarks/bench_core.py);
 * the peer ``harmonicbalance`` 0.2.0 (PyPI, optional extra ``benchmark``; scipy ``root`` with
   its central-difference Jacobian): regularised ε = 1e-2, 1e-3 with the same velocity scale,
@@ -79,6 +81,16 @@ def hb_setting(friction, n_harmonics, n_samples=None, **kw):
         basis = hbcore.FourierBasis(n_harmonics, n_samples=n_samples)
         fr = hbcore.frequency_response(system, _window(case), basis)
         return float(fr.rms[N_SWEEP // 2]), bool(fr.converged.all()), N_SWEEP
+    return run
+
+
+def adaptive_setting(rtol, n_max):
+    def run(case):
+        system = C.build_system(case, friction="exact")
+        A = hbcore.adaptive_response(system, _window(case), rtol=rtol, n_max=n_max)
+        # a point that hit n_max without meeting rtol is still an answer (flagged, not failed)
+        ok = all(st in ("CONVERGED", "TOLERANCE_NOT_MET") for st in A.status)
+        return float(A.rms[N_SWEEP // 2]), ok, N_SWEEP
     return run
 
 
@@ -162,6 +174,8 @@ def settings(quick=False):
         S.append(Setting("HB tanh", f"tanh eps={eps:g} Nh=50", hb_setting("regularized", 50, eps=eps)))
     for nh in ((20,) if quick else (20, 100, 200)):
         S.append(Setting("HB tanh", f"tanh eps=0.001 Nh={nh}", hb_setting("regularized", nh, eps=1e-3)))
+    for rtol in ((1e-2,) if quick else (3e-2, 1e-2)):
+        S.append(Setting("HB adaptive", f"adaptive exact rtol={rtol:g} Nh<=128", adaptive_setting(rtol, 128)))
     S.append(Setting("explicit Δ⁺", "explicit Δ⁺ tanh eps=0.001 Nh=50", explicit_setting(50, 1e-3)))
     if peer_available():
         for nh, eps in ([(10, 1e-2), (20, 1e-2), (20, 1e-3)] if quick else
@@ -289,7 +303,7 @@ def plot(S, path=None):
 
     sums = [s.summary() for s in S]
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
-    markers = {"HB exact": "o-", "HB exact, K": "s", "HB tanh": "^", "explicit Δ⁺": "D",
+    markers = {"HB exact": "o-", "HB exact, K": "s", "HB tanh": "^", "HB adaptive": "P", "explicit Δ⁺": "D",
                "peer harmonicbalance": "v-", "time domain": "*"}
     fams = []
     for s in sums:
