@@ -103,9 +103,9 @@ def main(argv=None):
 
     md += [f"End: {C.machine_line()}", "", f"Total benchmark time {time.perf_counter() - t_start:.0f} s.", ""]
     summary["machine_end"] = C.machine_line()
-    from hbcore.scenes import write_json
+    from hbcore.scenes import _jsonable
 
-    write_json(os.path.join(args.out_dir, "results.json"), summary)
+    _atomic(os.path.join(args.out_dir, "results.json"), json.dumps(_jsonable(summary), indent=2) + "\n")
     path = _atomic(os.path.join(args.out_dir, "report.md"), "\n".join(md))
     print(f"wrote {path}")
     return path
