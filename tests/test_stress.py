@@ -42,12 +42,12 @@ def friction(load, law="exact", **kw):
 
 
 # ------------------------------------------------------------------ regularisation ε -> 1e-6
-@pytest.mark.parametrize("eps, omega, converges", [(1e-6, 1.5, True), (1e-6, 0.4, False), (1e-5, 0.4, None)])
+@pytest.mark.parametrize("eps, omega, converges", [(1e-6, 1.5, True), (1e-6, 0.4, False), (1e-5, 0.4, False), (1e-4, 0.4, True)])
 def test_tiny_regularisation(eps, omega, converges):
     sol = hbcore.solve(friction(0.6, "regularized", eps=eps), omega, hbcore.FourierBasis(50))
     ok = check(sol, oracle(omega, 0.6), 2e-2)
     if converges is not None:
-        assert ok is converges  # ε = 1e-6 in stick-slip: MAX_ITER (the tanh is a step at this grid)
+        assert ok is converges  # ε <= 1e-5 in stick-slip: MAX_ITER (the tanh is a step on this grid)
 
 
 # ------------------------------------------------------------------ harmonic count up to 200
