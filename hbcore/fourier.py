@@ -32,6 +32,7 @@ exact iff ``K > (p + 1)H + H_q``.  ``K >= 2H + 1`` is needed to represent the ba
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.fft
 
 from . import _validate
 
@@ -166,12 +167,16 @@ class FourierBasis:
         return self.phases() * self.subharmonic / omega
 
     # ------------------------------------------------------------------ AFT
-    def _spectrum(self, a):
+    def _spectrum(self, a, scale=1.0):
+        """Half-spectrum ``X_k = (a_cos - i a_sin)/2`` (times ``scale``), shape (..., K//2 + 1)."""
         a = np.asarray(a, dtype=float)
         H = self.n_freq
         spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)
-        spec[..., 0] = a[..., 0]
-        spec[..., 1 : H + 1] = 0.5 * (a[..., 2::2] - 1j * a[..., 1::2])
+        # fill real and imaginary parts through a float view: no complex temporaries
+        view = spec.view(float)
+        view[..., 0] = scale * a[..., 0]
+        view[..., 2 : 2 * H + 2 : 2] = (0.5 * scale) * a[..., 2::2]
+        view[..., 3 : 2 * H + 3 : 2] = (-0.5 * scale) * a[..., 1::2]
         return spec
 
     def to_time(self, a):
@@ -180,7 +185,8 @@ class FourierBasis:
             raise ValueError(
                 f"`a` must have last dimension n_coef = {self.n_coef}, got shape {np.shape(a)}."
             )
-        return np.fft.irfft(self._spectrum(a), n=self.n_samples, axis=-1) * self.n_samples
+        # the factor K of numpy's normalised inverse is folded into the spectrum
+        return scipy.fft.irfft(self._spectrum(a, self.n_samples), n=self.n_samples, axis=-1)
 
     def to_frequency(self, x):
         """Forward AFT half: samples (..., K) -> coefficients (..., n_coef) of the first H harmonics."""
@@ -189,12 +195,13 @@ class FourierBasis:
             raise ValueError(
                 f"`x` must have last dimension n_samples = {self.n_samples}, got shape {x.shape}."
             )
-        spec = np.fft.rfft(x, axis=-1) / self.n_samples
+        view = scipy.fft.rfft(x, axis=-1).view(float)  # interleaved (re, im)
         H = self.n_freq
+        inv = 1.0 / self.n_samples
         out = np.empty(x.shape[:-1] + (self.n_coef,))
-        out[..., 0] = spec[..., 0].real
-        out[..., 1::2] = -2.0 * spec[..., 1 : H + 1].imag
-        out[..., 2::2] = 2.0 * spec[..., 1 : H + 1].real
+        out[..., 0] = inv * view[..., 0]
+        out[..., 1::2] = (-2.0 * inv) * view[..., 3 : 2 * H + 3 : 2]
+        out[..., 2::2] = (2.0 * inv) * view[..., 2 : 2 * H + 2 : 2]
         return out
 
     def evaluate(self, a, phase):

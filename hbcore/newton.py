@@ -187,6 +187,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
         n_fev += 1
         if opt.line_search:
             accepted = np.all(np.isfinite(r_new)) and np.dot(r_new, r_new) <= (1 - 1e-4 * step) * r2
+            full_x, full_r = x_new, r_new
             k = 0
             while not accepted and k < opt.max_backtracks:
                 step *= 0.5
@@ -201,10 +202,10 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
                 if not opt.accept_uphill:
                     status = NewtonStatus.LINE_SEARCH
                     break
+                # Non-smooth laws: an uphill full step often leaves a kink region the
+                # halving cannot see past; take it (already evaluated) and go on.
                 step = 1.0
-                x_new = x + dx
-                r_new = np.asarray(fun(x_new), dtype=float)
-                n_fev += 1
+                x_new, r_new = full_x, full_r
         sn = float(np.max(np.abs(step * dx)))
         steps.append(sn)
         x, r = x_new, r_new

@@ -136,6 +136,7 @@ class HBProblem:
         self._cache_key = None
         self._cache = None
         self._grid = None
+        self._lin_cache = None
 
     def _set_directions(self, W):
         self._W = list(W)
@@ -185,8 +186,21 @@ class HBProblem:
             self._grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
         return self._grid
 
+    def _dense_linear_jacobian(self, omega):
+        """The dense linear Jacobian at ``omega``, cached: Newton steps at one Ω share it.
+
+        Internal callers must not modify the returned array (copy first).
+        """
+        omega = float(omega)
+        if self._lin_cache is None or self._lin_cache[0] != omega:
+            self._lin_cache = (omega, self._JK + omega * self._JC + omega**2 * self._JM)
+        return self._lin_cache[1]
+
     def linear_force(self, A, omega):
         """``K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ``, shape (n_dof, n_coef)."""
+        if not self.sparse and self.n_unknowns <= 2000:
+            # one mat-vec with the cached linear Jacobian beats three derivative passes
+            return (self._dense_linear_jacobian(omega) @ np.ravel(A)).reshape(self.n_dof, self.n_coef)
         b = self.basis
         dA = b.differentiate(A)
         ddA = b.differentiate(dA)
@@ -195,6 +209,8 @@ class HBProblem:
 
     def linear_jacobian(self, omega, *, dense=False):
         """``∂R_lin/∂a``, shape (n, n): ndarray, or CSR in sparse mode unless ``dense``."""
+        if not self.sparse:
+            return self._dense_linear_jacobian(omega).copy()
         J = self._JK + omega * self._JC + omega**2 * self._JM
         if dense and scipy.sparse.issparse(J):
             return J.toarray()
