@@ -18,6 +18,7 @@ Every figure is the median over ``--repeats`` sweeps (spread = min..max printed)
 """
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -39,54 +40,78 @@ def pwm_coefficients(Q, alpha, n_harm, tau_g_phase=0.0):
 
 
 class ExplicitDeltaProblem:
-    """The paper's explicit formulation (Eqs. (5)-(8)) for one product-form element u=1, v(θ'), q(τ)."""
+    """The paper's explicit formulation (Eqs. (5)-(8)) for one element acting on θ (1 DOF).
 
-    def __init__(self, problem):
-        b = problem.basis
-        self.basis = b
+    ``b = Δ⁺ T_f`` with ``Δ⁺ = (ΔᵀΔ)⁻¹Δᵀ`` and ``∂b/∂a = Δ⁺[diag(∂T/∂θ)Δ + diag(∂T/∂θ')ΩΔD]``;
+    a balance-force (DLFT) element additionally gets ``B = Δ(p − Z a)`` and the term
+    ``Δ⁺ diag(∂λ/∂B) Δ (−Z)``.  With ``per_omega=True`` Δ and Δ⁺ are rebuilt whenever Ω changes,
+    as Eq. (5) reads (sample times τ_k of the current period); otherwise they are built once
+    (the phases of a uniform grid do not depend on Ω), a generous baseline.
+    """
+
+    def __init__(self, problem, per_omega=False):
+        self.basis = problem.basis
         self.hb = problem
-        psi = b.phases()
-        k = np.arange(1, b.n_freq + 1)
-        self.Delta = np.empty((b.n_samples, b.n_coef))
-        self.Delta[:, 0] = 1.0
-        self.Delta[:, 1::2] = np.sin(np.outer(psi, k))
-        self.Delta[:, 2::2] = np.cos(np.outer(psi, k))
-        self.pinv = np.linalg.solve(self.Delta.T @ self.Delta, self.Delta.T)
-        self.D = b.derivative_matrix()
-        self.DeltaD = self.Delta @ self.D
+        self.per_omega = per_omega
         self.element = problem.elements[0]
         s = problem.system
         self.m, self.c, self.k = float(s.mass[0, 0]), float(s.damping[0, 0]), float(s.stiffness[0, 0])
         self.p = problem.forcing[0]
         self.residual_scale = problem.residual_scale
+        self.D = self.basis.derivative_matrix()
+        self._omega = None
         self._cache = None
+        self._build(1.0)
+
+    def _build(self, omega):
+        b = self.basis
+        tau = b.time_samples(omega)
+        k = np.arange(1, b.n_freq + 1)
+        arg = np.outer(omega * tau / b.subharmonic, k)
+        Delta = np.empty((b.n_samples, b.n_coef))
+        Delta[:, 0] = 1.0
+        Delta[:, 1::2] = np.sin(arg)
+        Delta[:, 2::2] = np.cos(arg)
+        self.Delta = Delta
+        self.pinv = np.linalg.solve(Delta.T @ Delta, Delta.T)
+        self.DeltaD = Delta @ self.D
+        self._omega = omega
+
+    def _linear(self, omega):
+        D = self.D
+        return omega**2 * self.m * (D @ D) + omega * self.c * D + self.k * np.eye(D.shape[0])
 
     def _eval(self, a, omega):
+        if self.per_omega and omega != self._omega:
+            self._build(omega)
         key = (a.tobytes(), omega)
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
+        Z = self._linear(omega)
         theta = self.Delta @ a
         dtheta = omega * (self.DeltaD @ a)
-        out = self.element.evaluate(theta, dtheta, self.hb.grid(omega))
-        self._cache = (key, out)
-        return out
+        grid = self.hb.grid(omega)
+        if self.element.uses_balance_force:
+            out = self.element.evaluate(theta, dtheta, grid, balance=self.Delta @ (self.p - Z @ a))
+        else:
+            out = self.element.evaluate(theta, dtheta, grid)
+        self._cache = (key, (out, Z))
+        return out, Z
 
     def residual(self, a, omega):
-        out = self._eval(a, omega)
-        D = self.D
-        lin = omega**2 * self.m * (D @ (D @ a)) + omega * self.c * (D @ a) + self.k * a
-        return lin + self.pinv @ out.force - self.p
+        out, Z = self._eval(a, omega)
+        return Z @ a + self.pinv @ out.force - self.p
 
     def jacobian(self, a, omega):
-        out = self._eval(a, omega)
-        D = self.D
-        J = omega**2 * self.m * (D @ D) + omega * self.c * D + self.k * np.eye(D.shape[0])
+        out, Z = self._eval(a, omega)
         inner = np.zeros_like(self.Delta)
         if out.d_x is not None:
             inner += out.d_x[:, None] * self.Delta
         if out.d_v is not None:
             inner += out.d_v[:, None] * (omega * self.DeltaD)
-        return J + self.pinv @ inner
+        if out.d_balance is not None:
+            inner -= out.d_balance[:, None] * (self.Delta @ Z)
+        return Z + self.pinv @ inner
 
 
 def sweep(problem, omegas, options, return_x=False):
@@ -126,37 +151,53 @@ def sweep(problem, omegas, options, return_x=False):
     return np.array(iters), np.array(ok)
 
 
+def _systems():
+    """(label, law, system) for the benchmark cases; the exact law comes from the reference plugin."""
+    cases = []
+    for load_label, q, n_load in (("constant", 0.6, 0), ("pwm a=0.8", pwm_coefficients(0.6, 0.8, 50), 50)):
+        tanh = hbcore.Nonlinearity.product(v="tanh(v/eps)", q=q if n_load else str(q), params={"eps": 1e-3})
+        cases.append((load_label, "tanh 1e-3", n_load, hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}},
+                                                                   nonlinearities=[tanh])))
+        try:
+            from hbcore_coulomb_pwm import loads as _loads
+            from hbcore_coulomb_pwm.friction import ExactCoulomb
+        except ImportError:  # plugin not installed: tanh cases only
+            continue
+        load = _loads.FourierLoad(q if n_load else [q])
+        exact = ExactCoulomb(load)
+        cases.append((load_label, "exact", n_load, hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}},
+                                                               nonlinearities=[exact])))
+    return cases
+
+
 def run(nhs, repeats, n_omega=91):
     omegas = np.linspace(0.2, 2.0, n_omega)
     options = hbcore.Newton(ftol=1e-10, max_iter=60)
-    loads = {
-        "constant": "0.6",
-        "pwm a=0.8": pwm_coefficients(0.6, 0.8, 50),
-    }
     rows = []
-    for label, q in loads.items():
-        fric = hbcore.Nonlinearity.product(v="tanh(v/eps)", q=q, params={"eps": 1e-3})
-        system = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[fric])
+    for load_label, law, n_load, system in _systems():
         for nh in nhs:
             basis = hbcore.FourierBasis(nh)
-            if not isinstance(q, str):
+            if n_load:
                 # the PWM load has 50 harmonics: sample them all
                 basis = hbcore.FourierBasis(nh, n_samples=max(basis.n_samples, 256))
             hb = hbcore.HBProblem(system, basis)
-            ex = ExplicitDeltaProblem(hb)
-            times = {"fft": [], "explicit": []}
+            variants = {"fft": _HBAdapter(hb), "explicit": ExplicitDeltaProblem(hb),
+                        "explicit/Ω": ExplicitDeltaProblem(hb, per_omega=True)}
+            times = {k: [] for k in variants}
             stats = {}
             with single_threaded_blas():
                 for _ in range(repeats):
-                    for name, prob in (("fft", hb), ("explicit", ex)):
+                    for name, prob in variants.items():
                         t0 = time.perf_counter()
-                        it, ok = sweep(prob if name == "explicit" else _HBAdapter(hb), omegas, options)
+                        it, ok = sweep(prob, omegas, options)
                         times[name].append((time.perf_counter() - t0) / n_omega * 1e3)
                         stats[name] = (np.mean(it), ok.mean())
             med = {k: statistics.median(v) for k, v in times.items()}
-            rows.append((label, nh, basis.n_samples, med["fft"], min(times["fft"]), max(times["fft"]),
-                         stats["fft"][0], stats["fft"][1], med["explicit"], stats["explicit"][0],
-                         med["explicit"] / med["fft"]))
+            rows.append(dict(load=load_label, law=law, nh=nh, K=basis.n_samples, fft=med["fft"],
+                             fft_min=min(times["fft"]), fft_max=max(times["fft"]), it=stats["fft"][0],
+                             conv=stats["fft"][1], explicit=med["explicit"], explicit_it=stats["explicit"][0],
+                             explicit_omega=med["explicit/Ω"], ratio=med["explicit"] / med["fft"],
+                             ratio_omega=med["explicit/Ω"] / med["fft"]))
     return rows
 
 
@@ -180,15 +221,19 @@ def main(argv=None):
     nhs = [10, 50] if args.quick else [10, 50, 100]
     repeats = args.repeats or (3 if args.quick else 5)
     rows = run(nhs, repeats)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"hbcore {hbcore.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
-          f"{repeats} repeats, 91-point warm sweep, tanh friction eps=1e-3")
-    hdr = (f"{'load':<10} {'Nh':>4} {'K':>5} | {'fft ms/pt':>9} {'(min..max)':>13} {'it/pt':>6} {'conv':>5} | "
-           f"{'explicit ms/pt':>14} {'it/pt':>6} | {'ratio':>6}")
+          f"{repeats} repeats, 91-point warm sweep, load average {load:.2f}")
+    hdr = (f"{'load':<10} {'law':<9} {'Nh':>4} {'K':>4} | {'fft ms/pt':>9} {'(min..max)':>13} {'it/pt':>5} {'conv':>5} | "
+           f"{'Δ⁺ ms/pt':>8} {'ratio':>6} | {'Δ⁺(Ω) ms/pt':>11} {'ratio':>6}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r[0]:<10} {r[1]:>4} {r[2]:>5} | {r[3]:>9.3f} {f'({r[4]:.2f}..{r[5]:.2f})':>13} {r[6]:>6.1f} "
-              f"{100 * r[7]:>4.0f}% | {r[8]:>14.3f} {r[9]:>6.1f} | {r[10]:>5.1f}x")
+        spread = f"({r['fft_min']:.2f}..{r['fft_max']:.2f})"
+        print(f"{r['load']:<10} {r['law']:<9} {r['nh']:>4} {r['K']:>4} | {r['fft']:>9.3f} {spread:>13} {r['it']:>5.1f} "
+              f"{100 * r['conv']:>4.0f}% | {r['explicit']:>8.3f} {r['ratio']:>5.1f}x | {r['explicit_omega']:>11.3f} "
+              f"{r['ratio_omega']:>5.1f}x")
+    print("Δ⁺: Δ and its pseudo-inverse built once; Δ⁺(Ω): rebuilt for every Ω as Eq. (5) reads.")
     return rows
 
 

@@ -67,12 +67,15 @@ def main(argv=None):
         reps = args.repeats or (3 if args.quick else 5)
         rows = bench_core.run([10, 50] if args.quick else [10, 50, 100], reps)
         tab = C.markdown_table(
-            ["load", "Nh", "K", "fft ms/pt median (min..max)", "it/pt", "conv", "explicit Δ⁺ ms/pt", "explicit / fft"],
-            [[r[0], r[1], r[2], C.fmt_ms(r[3], r[4], r[5]), f"{r[6]:.1f}", f"{100 * r[7]:.0f}%", f"{r[8]:.3g}",
-              f"{r[10]:.1f}x"] for r in rows])
+            ["load", "law", "Nh", "K", "fft ms/pt median (min..max)", "it/pt", "conv", "Δ⁺ cached ms/pt",
+             "Δ⁺ / fft", "Δ⁺ per Ω ms/pt", "Δ⁺(Ω) / fft"],
+            [[r["load"], r["law"], r["nh"], r["K"], C.fmt_ms(r["fft"], r["fft_min"], r["fft_max"]), f"{r['it']:.1f}",
+              f"{100 * r['conv']:.0f}%", f"{r['explicit']:.3g}", f"{r['ratio']:.1f}x", f"{r['explicit_omega']:.3g}",
+              f"{r['ratio_omega']:.1f}x"] for r in rows])
         md += ["## 1. Assembly: FFT vs the paper's explicit Δ⁺ (bench_core)", "",
-               f"91-point warm sweep Ω ∈ [0.2, 2], tanh friction ε = 1e-3 (absolute), {reps} repeats.", "", tab, ""]
-        summary["core"] = [list(map(lambda v: v if isinstance(v, (str, int)) else float(v), r)) for r in rows]
+               f"91-point warm sweep Ω ∈ [0.2, 2], tanh friction ε = 1e-3 (absolute) and the exact DLFT law, "
+               f"{reps} repeats.", "", tab, ""]
+        summary["core"] = [{k: (v if isinstance(v, (str, int)) else float(v)) for k, v in r.items()} for r in rows]
 
     if "pareto" not in skip:
         import bench_pareto
