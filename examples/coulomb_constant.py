@@ -29,7 +29,6 @@ Run ``python examples/coulomb_constant.py [--out-dir DIR] [--fast]``.
 
 import argparse
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -98,17 +97,6 @@ def peak_displacement(sol, n_points=8192):
     return float(np.max(x))
 
 
-def _save(fig, path):
-    """Write the figure atomically (temp file in the same folder, then os.replace)."""
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
 
 def main(out_dir=None, fast=False):
     """Compute the (ε, Nh) error tables, save ``coulomb_constant.png``, return key numbers.
@@ -172,7 +160,7 @@ def main(out_dir=None, fast=False):
     axes[0].legend(fontsize=8)
     fig.suptitle("Coulomb friction r = 0.3, Ω = 0.8: regularisation O(ε) + truncation in Nh")
     fig.tight_layout()
-    _save(fig, os.path.join(out_dir, "coulomb_constant.png"))
+    hbcore.write_figure(os.path.join(out_dir, "coulomb_constant.png"), fig)
     plt.close(fig)
 
     return {

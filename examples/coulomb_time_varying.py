@@ -25,7 +25,6 @@ Run ``python examples/coulomb_time_varying.py [--out-dir DIR] [--fast]``.
 
 import argparse
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -54,17 +53,6 @@ def normal_load(d, phase):
         return np.full_like(phase, d[0], dtype=float)
     return basis.evaluate(np.asarray(d, dtype=float), phase)
 
-
-def _save(fig, path):
-    """Write the figure atomically (temp file in the same folder, then os.replace)."""
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def main(out_dir=None, fast=False):
@@ -125,7 +113,7 @@ def main(out_dir=None, fast=False):
     ax2.set_title(f"(b) one period at Ω = {omegas[i05]:.2f}")
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, os.path.join(out_dir, "coulomb_time_varying.png"))
+    hbcore.write_figure(os.path.join(out_dir, "coulomb_time_varying.png"), fig)
     plt.close(fig)
 
     peak = {}

@@ -31,7 +31,6 @@ Run ``python examples/duffing.py [--out-dir DIR] [--fast]``.
 
 import argparse
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -76,17 +75,6 @@ def fold_frequencies():
     idx = np.nonzero(np.diff(np.sign(disc)))[0]
     return tuple(brentq(_discriminant, grid[i], grid[i + 1], xtol=1e-13) for i in idx)
 
-
-def _save(fig, path):
-    """Write the figure atomically (temp file in the same folder, then os.replace)."""
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def main(out_dir=None, fast=False):
@@ -160,7 +148,7 @@ def main(out_dir=None, fast=False):
     ax.set_title("Duffing x'' + 0.05x' + x + 0.1x³ = 0.18 cos Ωt")
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    _save(fig, os.path.join(out_dir, "duffing.png"))
+    hbcore.write_figure(os.path.join(out_dir, "duffing.png"), fig)
     plt.close(fig)
 
     result = {

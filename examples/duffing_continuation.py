@@ -39,7 +39,7 @@ def main(out_dir=None, fast=False):
     a1.legend()
     hbcore.plot_multipliers(br.multipliers, a2)
     path = os.path.join(out_dir, "duffing_continuation.png")
-    fig.savefig(path, dpi=100)
+    hbcore.write_figure(path, fig, dpi=100)
     plt.close(fig)
     return {"folds": [p.value for p in br.folds], "fold_multipliers": [p.multiplier for p in br.folds],
             "liouville_error": liouville, "hill_vs_monodromy": dev, "n_points": br.n_points, "png": path}

@@ -133,9 +133,7 @@ def main(out_dir=None, fast=False):
     a2.legend(fontsize=8)
     fig.tight_layout()
     path = os.path.join(out_dir, "friction_stability.png")
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=100)
-    os.replace(tmp, path)
+    hbcore.write_figure(path, fig, dpi=100)
     plt.close(fig)
     out["png"] = path
     return out

@@ -23,7 +23,6 @@ Run ``python examples/mathieu_forced.py [--out-dir DIR] [--fast]``.
 
 import argparse
 import os
-import tempfile
 import time
 
 import numpy as np
@@ -41,17 +40,6 @@ def mathieu_system(eps=EPS):
     return hbcore.System(mass=1.0, damping=C, stiffness=1.0, forcing={"cos": {1: F}},
                          nonlinearities=[modulation], name="forced Mathieu")
 
-
-def _save(fig, path):
-    """Write the figure atomically (temp file in the same folder, then os.replace)."""
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def main(out_dir=None, fast=False):
@@ -105,7 +93,7 @@ def main(out_dir=None, fast=False):
     ax2.set_ylabel("harmonic amplitude")
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, os.path.join(out_dir, "mathieu_forced.png"))
+    hbcore.write_figure(os.path.join(out_dir, "mathieu_forced.png"), fig)
     plt.close(fig)
 
     return {

@@ -58,7 +58,7 @@ def main(out_dir=None, fast=False):
     ax.set_ylabel("a")
     ax.set_title("Mathieu: unstable tongues (grey), transition curves from Hill")
     path = os.path.join(out_dir, "mathieu_stability.png")
-    fig.savefig(path, dpi=100)
+    hbcore.write_figure(path, fig, dpi=100)
     plt.close(fig)
     mono = hbcore.stability.match_multipliers(multipliers(1.5, 1.0), multipliers(1.5, 1.0, method="monodromy"))
     return {"max_error_vs_scipy": float(max(errors)), "hill_vs_monodromy": float(np.max(np.abs(mono[0] - mono[1]))),

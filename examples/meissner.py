@@ -59,7 +59,7 @@ def main(out_dir=None, fast=False):
     ax.set_ylabel("|tr Φ/2 − exact|")
     ax.legend()
     path = os.path.join(out_dir, "meissner.png")
-    fig.savefig(path, dpi=100)
+    hbcore.write_figure(path, fig, dpi=100)
     plt.close(fig)
     return {"hill_errors": dict(zip(hs.tolist(), err.tolist())), "order": order, "monodromy_error": mono_err,
             "png": path}

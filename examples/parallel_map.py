@@ -54,7 +54,7 @@ def main(argv=None):
     fig.colorbar(cs, ax=ax, label="θ_rms")
     ax.set(xlabel="Ω", ylabel="α", title="θ_rms(α, Ω), load 0.6, exact friction, Nh = 50")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    fig.savefig(args.out, dpi=120, bbox_inches="tight")
+    hbcore.write_figure(args.out, fig, dpi=120)
     print(f"wrote {args.out}")
     return m
 

@@ -48,7 +48,7 @@ def main(out_dir=None, fast=False):
     a1.legend()
     hbcore.plot_multipliers(trivial.multipliers, a2)
     path = os.path.join(out_dir, "parametric_duffing.png")
-    fig.savefig(path, dpi=100)
+    hbcore.write_figure(path, fig, dpi=100)
     plt.close(fig)
     far = doubled.omega > pd[0].value + 0.02
     return {"pd_points": [p.value for p in pd], "first_order_edges": [2 - EPS / 2, 2 + EPS / 2],

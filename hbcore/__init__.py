@@ -26,7 +26,7 @@ from .newton import Newton, NewtonResult, NewtonStatus, newton
 from .plugins import get_plugin_manager, get_registry, make_plugin_manager
 from .residual import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
-from .scenes import Parameter, Scene, SceneOutput, SceneResult
+from .scenes import Parameter, Scene, SceneOutput, SceneResult, write_csv, write_figure, write_json
 from .maps import ResponseMap, response_map
 from .accuracy import AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error, estimate_errors, solve_adaptive
 from . import accuracy
@@ -100,6 +100,9 @@ __all__ = [
     "Scene",
     "SceneOutput",
     "SceneResult",
+    "write_csv",
+    "write_figure",
+    "write_json",
     "Solution",
     "System",
     "TimeDomainModel",

@@ -115,7 +115,7 @@ def write_json(path, obj):
 
 
 def write_figure(path, figure, dpi=130):
-    """Save a matplotlib figure as PNG atomically."""
+    """Save a matplotlib ``figure`` as a PNG at ``path`` atomically (temp file, then rename)."""
     buf = io.BytesIO()
     figure.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     return atomic_write(path, buf.getvalue())
