@@ -391,13 +391,16 @@ class Fig4(_PaperScene):
 # Figs. 5-6: maps θ_rms(α, Ω)
 # --------------------------------------------------------------------------------------------
 def _map_params(loads_default):
-    return dict(_common(), **_omega_params(0.1, 2.0, 96), **{
+    # The paper's map resolution (41 α × 200 Ω) at Nh = 50: the benchmarks measure ~1.4 ms per
+    # point serially and ~0.8 ms with two processes, so a panel costs ~6-12 s.
+    return dict(_common(), **_omega_params(0.1, 2.0, 200), **{
+        "n_harmonics": P(50, "harmonics Nh of the HB response", kind="int", minimum=1),
         "loads": P(loads_default, "load levels r·μs·Q/Tp (one panel each)", kind="floats", minimum=0.0),
-        "alpha_min": P(0.1, "smallest duty ratio", minimum=0.0, maximum=1.0),
+        "alpha_min": P(0.0, "smallest duty ratio", minimum=0.0, maximum=1.0),
         "alpha_max": P(1.0, "largest duty ratio", minimum=0.0, maximum=1.0),
-        "n_alpha": P(19, "duty-ratio rows", kind="int", minimum=1),
+        "n_alpha": P(41, "duty-ratio rows", kind="int", minimum=1),
         "tau_g": P(0.0, "delay τg (the paper's maps use 0)", minimum=0.0, maximum=0.0),
-        "workers": P(1, "processes for the rows (1: serial)", kind="int", minimum=1),
+        "workers": P(2, "processes for the rows (1: serial)", kind="int", minimum=1),
     })
 
 
