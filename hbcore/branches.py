@@ -503,7 +503,7 @@ def _user_tests(test_functions):
 
 def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
     # Every Newton step and eigenproblem below is a small dense LU/eig: single-threaded BLAS
-    # (lead's performance note in docs/_team_notes.md).
+    # (docs/contributing.md: small dense linear algebra runs single-threaded).
     with single_threaded_blas():
         return _run_inner(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points,
                           callback=callback, throw=throw, t0=t0, start=start)
