@@ -334,7 +334,20 @@ class HBProblem:
             e = self.elements[i]
             w = self._W[i]
             forces = per[i][2]
-            Jl = self._local_jacobian(forces, omega)
+            Pb = None
+            if (e.uses_balance_force and forces.d_x is None and forces.d_v is not None
+                    and forces.d_balance is not None):
+                # DLFT laws have ∂λ/∂x' = εp·∂λ/∂B: share one product matrix when proportional.
+                db = np.asarray(forces.d_balance, dtype=float)
+                j = int(np.argmax(np.abs(db)))
+                ratio = forces.d_v[j] / db[j] if db[j] != 0 else None
+                if ratio is not None and np.array_equal(forces.d_v, ratio * db):
+                    Pb = self.basis.product_matrix(db)
+                    Jl = _times_D(ratio * Pb, self._orders, omega)
+                else:
+                    Jl = self._local_jacobian(forces, omega)
+            else:
+                Jl = self._local_jacobian(forces, omega)
             if not e.uses_balance_force:
                 if Jl is not None:
                     self._add_block(J, w, w, Jl)
@@ -344,7 +357,8 @@ class HBProblem:
                 # 1 DOF, nothing but the linear part in the balance force: P(∂λ/∂B) times the
                 # linear Jacobian k·I + Ωc·D + Ω²m·D² by column operations instead of a dense
                 # product (D couples sin/cos pairs, D² is diagonal) -- the maps' hot path.
-                Pb = self.basis.product_matrix(forces.d_balance)
+                if Pb is None:
+                    Pb = self.basis.product_matrix(forces.d_balance)
                 s = self.system
                 k, c, m = float(s.stiffness[0, 0]), float(s.damping[0, 0]), float(s.mass[0, 0])
                 d2 = np.zeros(nc)
@@ -366,7 +380,9 @@ class HBProblem:
             rows = np.zeros((nc, self.n_unknowns))
             if forces.d_balance is not None:
                 wJ = sum(w[d] * base[d * nc:(d + 1) * nc, :] for d in sup)
-                rows -= self.basis.product_matrix(forces.d_balance) @ wJ / self._wtw[i]
+                if Pb is None:
+                    Pb = self.basis.product_matrix(forces.d_balance)
+                rows -= Pb @ wJ / self._wtw[i]
             if Jl is not None:
                 for d in sup:
                     rows[:, d * nc:(d + 1) * nc] += w[d] * Jl
