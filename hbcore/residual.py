@@ -335,6 +335,7 @@ class HBProblem:
             w = self._W[i]
             forces = per[i][2]
             Pb = None
+            ratio = None  # set when ∂λ/∂x' = ratio·∂λ/∂B (then Jl = ratio·Pb·ΩD)
             if (e.uses_balance_force and forces.d_x is None and forces.d_v is not None
                     and forces.d_balance is not None):
                 # DLFT laws have ∂λ/∂x' = εp·∂λ/∂B: share one product matrix when proportional.
@@ -343,8 +344,9 @@ class HBProblem:
                 ratio = forces.d_v[j] / db[j] if db[j] != 0 else None
                 if ratio is not None and np.array_equal(forces.d_v, ratio * db):
                     Pb = self.basis.product_matrix(db)
-                    Jl = _times_D(ratio * Pb, self._orders, omega)
+                    Jl = None if self.n_dof == 1 and linear_base else _times_D(ratio * Pb, self._orders, omega)
                 else:
+                    ratio = None
                     Jl = self._local_jacobian(forces, omega)
             else:
                 Jl = self._local_jacobian(forces, omega)
@@ -363,8 +365,11 @@ class HBProblem:
                 k, c, m = float(s.stiffness[0, 0]), float(s.damping[0, 0]), float(s.mass[0, 0])
                 d2 = np.zeros(nc)
                 d2[1::2] = d2[2::2] = -self._orders**2
-                PJ = Pb * (k + omega**2 * m * d2) + _times_D(Pb, self._orders, omega * c)
-                rows = -(w[0] / self._wtw[i]) * PJ
+                g = -(w[0] / self._wtw[i])
+                # _times_D is linear in its scale: the damping column of P·Z and the velocity
+                # term ratio·P·ΩD of a proportional law fold into one pass
+                scale_D = g * omega * c + (w[0] * ratio * omega if ratio is not None else 0.0)
+                rows = Pb * (g * (k + omega**2 * m * d2)) + _times_D(Pb, self._orders, scale_D)
                 if Jl is not None:
                     rows += w[0] * Jl
                 J += w[0] * rows
