@@ -167,7 +167,6 @@ class _Solver:
         start = fallback_x if fallback_x is not None else guesses[0]
         if self._homotopy_problem(100.0) is not None:
             x = start
-            ok = True
             for factor in (100.0, 10.0, 3.0):
                 hp = self._homotopy_problem(factor)
                 res = _newton_at(hp, omega, x, self.options)

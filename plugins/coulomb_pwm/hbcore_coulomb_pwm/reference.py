@@ -115,14 +115,8 @@ def pwm_load(level, duty, kind="exact", *, n_harmonics=50, delay_phase=0.0,
     raise ValueError(f"kind must be one of 'exact', 'series', 'series_raw', got {kind!r}")
 
 
-def _finite(name, v) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number, got {v!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be a finite real number, got {v!r}")
-    return x
+# the loads module's validator: same message, one implementation
+_finite = _loads._finite_scalar
 
 
 def _positive(name, v) -> float:
