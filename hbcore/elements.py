@@ -14,12 +14,15 @@ Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedom
 """
 
 import abc
+import keyword
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import sympy
 
 from . import _validate
+from ._parse import FUNCTIONS, check_law, parse_law
 from .errors import DeclarationError
 
 __all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity"]
@@ -151,14 +154,13 @@ def _regularizers(kind, eps):
 
 def _parse(name, expr, symbols):
     if isinstance(expr, sympy.Basic):
-        out = expr
+        out = check_law(name, expr)
     elif isinstance(expr, (int, float)) and not isinstance(expr, bool):
         out = sympy.Float(expr) if isinstance(expr, float) else sympy.Integer(expr)
+        out = check_law(name, out, expr)
     elif isinstance(expr, str):
-        try:
-            out = sympy.parse_expr(expr, local_dict=dict(symbols))
-        except Exception as exc:  # sympy raises many types for bad syntax
-            raise DeclarationError(f"`{name}` = {expr!r} is not a valid expression: {exc}") from None
+        # Never sympify/parse_expr: they eval the string.  See hbcore/_parse.py.
+        return parse_law(name, expr, symbols)
     else:
         raise DeclarationError(
             f"`{name}` must be a sympy expression, a string or a number, got {type(expr).__name__}."
@@ -174,6 +176,35 @@ def _parse(name, expr, symbols):
             "(declare parameters in `params`)."
         )
     return out
+
+
+def _declare_params(params):
+    """Validate ``params`` and return ``(values, symbols)``: a dict of floats and the symbol table."""
+    if params is None:
+        params = {}
+    if not isinstance(params, Mapping):
+        raise DeclarationError(f"`params` must be a dict {{name: value}}, got {type(params).__name__}.")
+    values = {}
+    for key, value in params.items():
+        if not isinstance(key, str) or not key.isidentifier() or keyword.iskeyword(key) or key.startswith("__"):
+            raise DeclarationError(
+                f"parameter names in `params` must be Python identifiers (not keywords, not dunder), got {key!r}."
+            )
+        if key in _RESERVED:
+            raise DeclarationError(
+                f"parameter name {key!r} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
+            )
+        if key in FUNCTIONS:
+            raise DeclarationError(
+                f"parameter name {key!r} in `params` is the name of a law function; choose another name."
+            )
+        try:
+            values[key] = _validate.finite_float(f"params[{key!r}]", value)
+        except (TypeError, ValueError) as exc:
+            raise DeclarationError(str(exc)) from None
+    symbols = dict(_RESERVED)
+    symbols.update({k: sympy.Symbol(k, real=True) for k in values})
+    return values, symbols
 
 
 class Nonlinearity(Element):
@@ -215,20 +246,7 @@ class Nonlinearity(Element):
                  regularize=None, eps=None, name=None, _homotopy_params=None):
         self.kappa = _validate.positive_int("kappa", kappa)
         self.name = name
-        params = dict(params or {})
-        for key, value in params.items():
-            if not isinstance(key, str) or not key.isidentifier():
-                raise DeclarationError(f"parameter names must be identifiers, got {key!r} in `params`.")
-            if key in _RESERVED:
-                raise DeclarationError(
-                    f"parameter name {key!r} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
-                )
-            try:
-                params[key] = _validate.finite_float(f"params[{key!r}]", value)
-            except (TypeError, ValueError) as exc:
-                raise DeclarationError(str(exc)) from None
-        symbols = dict(_RESERVED)
-        symbols.update({k: sympy.Symbol(k, real=True) for k in params})
+        params, symbols = _declare_params(params)
         expr = _parse("expression", expression, symbols)
         homotopy = list(_homotopy_params or [])
         q_numeric = None
@@ -301,9 +319,7 @@ class Nonlinearity(Element):
         >>> fric.expression
         (0.2*sin(phi) + 0.6)*tanh(v/eps)
         """
-        params = dict(params or {})
-        symbols = dict(_RESERVED)
-        symbols.update({k: sympy.Symbol(k, real=True) for k in params})
+        params, symbols = _declare_params(params)
         ue = _parse("u", u, symbols)
         ve = _parse("v", v, symbols)
         if ue.has(V) or ue.has(PHI):

@@ -1,4 +1,4 @@
-"""The ```python blocks of docs/index.md and docs/tutorial.md run, in order, in one namespace.
+"""The ```python blocks of docs/index.md, docs/tutorial.md and docs/laws.md run, in order, in one namespace.
 
 The pages are executed index first, then the tutorial, all blocks sharing one namespace, so a
 block may use names defined by any earlier block.  A failure names the page and the block's
@@ -13,7 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs"
-PAGES = ["index.md", "tutorial.md"]
+PAGES = ["index.md", "tutorial.md", "laws.md"]
 _BLOCK = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.S | re.M)
 
 

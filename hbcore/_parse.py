@@ -1,0 +1,320 @@
+"""Safe parsing of law strings: Python's parser, a whitelist walk, sympy built by constructors.
+
+A law string (``"0.1*x**3"``, ``"tanh(v/eps)"``) is parsed with :func:`ast.parse` in ``eval``
+mode, which only builds a syntax tree and runs nothing.  The tree is then walked, and every node
+must be one of a short list: numbers, declared names, ``+ - * / **``, and calls of the functions in
+:data:`FUNCTIONS`.  The sympy expression is built directly from those nodes (``sympy.Integer``,
+``sympy.Float``, the declared ``sympy.Symbol`` objects, sympy's arithmetic and function classes),
+so no user text ever reaches ``eval``, ``exec``, ``sympify`` or ``parse_expr``.  Anything else
+(attributes, indexing, lambdas, comprehensions, conditionals, ``and``/``or``/``not``,
+comparisons, keyword arguments, strings, ...) is refused with a :class:`~hbcore.DeclarationError`
+that names the argument, quotes the offending piece and says what is allowed.
+
+The grammar and the function list are documented in ``docs/api.md`` ("Law strings").
+"""
+
+import ast
+import math
+import warnings
+
+import sympy
+
+from .errors import DeclarationError
+
+__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "MAX_EXPONENT", "parse_law", "check_law"]
+
+#: Functions a law string may call: name -> (sympy function, number of arguments).
+FUNCTIONS = {
+    "sin": (sympy.sin, 1),
+    "cos": (sympy.cos, 1),
+    "tan": (sympy.tan, 1),
+    "asin": (sympy.asin, 1),
+    "acos": (sympy.acos, 1),
+    "atan": (sympy.atan, 1),
+    "atan2": (sympy.atan2, 2),
+    "sinh": (sympy.sinh, 1),
+    "cosh": (sympy.cosh, 1),
+    "tanh": (sympy.tanh, 1),
+    "asinh": (sympy.asinh, 1),
+    "acosh": (sympy.acosh, 1),
+    "atanh": (sympy.atanh, 1),
+    "exp": (sympy.exp, 1),
+    "log": (sympy.log, 1),
+    "sqrt": (sympy.sqrt, 1),
+    "Abs": (sympy.Abs, 1),
+    "abs": (sympy.Abs, 1),
+    "sign": (sympy.sign, 1),
+    "Heaviside": (sympy.Heaviside, 1),
+}
+
+#: Named constants (a declared symbol or parameter of the same name takes precedence).
+CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
+
+#: Longest law string accepted, in characters.
+MAX_LENGTH = 2000
+#: Deepest nesting accepted (parentheses, calls, powers, unary signs; a chain ``a + b + c ...``
+#: or ``a*b*c ...`` counts once).
+MAX_DEPTH = 40
+#: Largest magnitude of a numeric exponent (``x**1000`` is the limit; larger ones are not laws
+#: but denial-of-service payloads: sympy would expand them exactly).
+MAX_EXPONENT = 1000
+# Exact rational powers larger than this many bits are refused before sympy computes them.
+_MAX_POWER_BITS = 100_000
+
+_HINT_CONDITIONAL = (
+    "conditionals and logic are not part of the law grammar: write switches with "
+    "Heaviside(z) (a step) or sign(z), which `regularize=` smooths, or pass a sympy "
+    "Piecewise expression directly"
+)
+
+
+def _allowed(symbols):
+    names = sorted(symbols)
+    consts = sorted(set(CONSTANTS) - set(symbols))
+    return (
+        f"allowed are numbers, the names {names}"
+        + (f", the constants {consts}" if consts else "")
+        + ", + - * / ** and parentheses, and calls of "
+        + ", ".join(sorted(FUNCTIONS, key=str.lower))
+    )
+
+
+class _Builder:
+    """One parse: the source text, the symbol table, and the unknown names met so far."""
+
+    def __init__(self, name, text, symbols):
+        self.name = name
+        self.text = text
+        self.symbols = symbols
+        self.unknown = []
+
+    def fail(self, node, what, hint=None):
+        piece = ast.get_source_segment(self.text, node) if hasattr(node, "lineno") else None
+        piece = piece if piece else type(node).__name__
+        msg = f"`{self.name}` = {self.text!r}: {what} {piece!r} is not allowed"
+        msg += f"; {hint}." if hint else f"; {_allowed(self.symbols)}."
+        raise DeclarationError(msg)
+
+    # ------------------------------------------------------------------ nodes
+    def build(self, node, depth):
+        if depth > MAX_DEPTH:
+            raise DeclarationError(
+                f"`{self.name}` = {self.text!r} is nested more than {MAX_DEPTH} levels deep; "
+                "simplify the law or pass a sympy expression."
+            )
+        if isinstance(node, ast.Constant):
+            return self.constant(node)
+        if isinstance(node, ast.Name):
+            return self.name_(node)
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.UAdd):
+                return self.build(node.operand, depth + 1)
+            if isinstance(node.op, ast.USub):
+                return -self.build(node.operand, depth + 1)
+            if isinstance(node.op, ast.Not):
+                self.fail(node, "the boolean operator", _HINT_CONDITIONAL)
+            self.fail(node, "the operator", "allowed operators are + - * / ** (unary + and -)")
+        if isinstance(node, ast.BinOp):
+            return self.binop(node, depth)
+        if isinstance(node, ast.Call):
+            return self.call(node, depth)
+        if isinstance(node, ast.BoolOp):
+            self.fail(node, "the boolean expression", _HINT_CONDITIONAL)
+        if isinstance(node, ast.IfExp):
+            self.fail(node, "the conditional expression", _HINT_CONDITIONAL)
+        if isinstance(node, ast.Compare):
+            self.fail(node, "the comparison", _HINT_CONDITIONAL)
+        if isinstance(node, ast.Attribute):
+            self.fail(node, "the attribute access", None)
+        if isinstance(node, ast.Subscript):
+            self.fail(node, "the subscript", None)
+        if isinstance(node, (ast.JoinedStr, ast.FormattedValue)):
+            self.fail(node, "the string", None)
+        kinds = {
+            ast.Lambda: "the lambda", ast.ListComp: "the comprehension", ast.SetComp: "the comprehension",
+            ast.DictComp: "the comprehension", ast.GeneratorExp: "the generator expression",
+            ast.Tuple: "the tuple", ast.List: "the list", ast.Dict: "the dict", ast.Set: "the set",
+            ast.Starred: "the starred expression", ast.NamedExpr: "the assignment expression",
+            ast.Await: "await", ast.Yield: "yield", ast.YieldFrom: "yield", ast.Slice: "the slice",
+        }
+        self.fail(node, kinds.get(type(node), f"the construct ({type(node).__name__})"), None)
+
+    def constant(self, node):
+        value = node.value
+        if isinstance(value, bool) or value is None or value is Ellipsis:
+            self.fail(node, "the constant", None)
+        if isinstance(value, int):
+            return sympy.Integer(value)
+        if isinstance(value, float):
+            if not math.isfinite(value):
+                self.fail(node, "the number (not finite in double precision)",
+                          "numbers must be finite doubles (|value| < 1.8e308)")
+            return sympy.Float(value)
+        if isinstance(value, complex):
+            self.fail(node, "the complex number", "laws are real: use real numbers only")
+        self.fail(node, "the string" if isinstance(value, (str, bytes)) else "the constant", None)
+
+    def name_(self, node):
+        ident = node.id
+        if ident in self.symbols:
+            return self.symbols[ident]
+        if ident in CONSTANTS:
+            return CONSTANTS[ident]
+        if ident in FUNCTIONS:
+            self.fail(node, "the function name without a call", f"call it, e.g. {ident}(x)")
+        if ident.startswith("__"):
+            self.fail(node, "the name", None)
+        if ident not in self.unknown:
+            self.unknown.append(ident)
+        # Placeholder so the walk can go on and report every unknown name at once.
+        return sympy.Dummy(ident)
+
+    def binop(self, node, depth):
+        op = node.op
+        if isinstance(op, (ast.Add, ast.Sub)) or isinstance(op, (ast.Mult, ast.Div)):
+            # Walk a left-leaning chain a + b - c + ... iteratively: long sums are not deep.
+            group = (ast.Add, ast.Sub) if isinstance(op, (ast.Add, ast.Sub)) else (ast.Mult, ast.Div)
+            chain = []
+            left = node
+            while isinstance(left, ast.BinOp) and isinstance(left.op, group):
+                chain.append((left.op, left.right))
+                left = left.left
+            out = self.build(left, depth + 1)
+            for op_i, right in reversed(chain):
+                rhs = self.build(right, depth + 1)
+                if isinstance(op_i, ast.Add):
+                    out = out + rhs
+                elif isinstance(op_i, ast.Sub):
+                    out = out - rhs
+                elif isinstance(op_i, ast.Mult):
+                    out = out * rhs
+                else:
+                    out = out / rhs
+            return out
+        if isinstance(op, ast.Pow):
+            base = self.build(node.left, depth + 1)
+            exponent = self.build(node.right, depth + 1)
+            self.check_power(node, base, exponent)
+            return base**exponent
+        if isinstance(op, ast.BitXor):
+            self.fail(node, "the operator ^ in", "write powers with ** (x**2); ^ is not a power here")
+        symbol = {ast.FloorDiv: "//", ast.Mod: "%", ast.MatMult: "@", ast.LShift: "<<", ast.RShift: ">>",
+                  ast.BitOr: "|", ast.BitAnd: "&"}.get(type(op), type(op).__name__)
+        self.fail(node, f"the operator {symbol} in", "allowed operators are + - * / **")
+
+    def check_power(self, node, base, exponent):
+        if exponent.is_Number and abs(exponent) > MAX_EXPONENT:
+            self.fail(node, "the power", f"numeric exponents must not exceed {MAX_EXPONENT} in magnitude")
+        if base.is_Rational and exponent.is_Rational and abs(base) not in (0, 1):
+            bits = abs(exponent) * max(abs(base.p), abs(base.q)).bit_length()
+            if bits > _MAX_POWER_BITS:
+                self.fail(node, "the power", f"its exact value would have about {int(bits)} bits")
+
+    def call(self, node, depth):
+        func = node.func
+        names = ", ".join(sorted(FUNCTIONS, key=str.lower))
+        if not isinstance(func, ast.Name):
+            self.fail(node, "the call", f"only the law functions are callable, by name: {names}")
+        if func.id not in FUNCTIONS:
+            self.fail(node, "the call", f"{func.id!r} is not a law function; the law functions are {names}")
+        fn, arity = FUNCTIONS[func.id]
+        if node.keywords:
+            self.fail(node, "the call with keyword arguments", f"{func.id} takes {arity} positional argument(s)")
+        for arg in node.args:
+            if isinstance(arg, ast.Starred):
+                self.fail(arg, "the starred argument", f"{func.id} takes {arity} plain argument(s)")
+        if len(node.args) != arity:
+            self.fail(node, "the call", f"{func.id} takes exactly {arity} argument(s), got {len(node.args)}")
+        return fn(*(self.build(a, depth + 1) for a in node.args))
+
+
+def parse_law(name, text, symbols):
+    """Parse the law string ``text`` into a sympy expression without evaluating any code.
+
+    Parameters
+    ----------
+    name : str
+        The argument the string was given as (``'expression'``, ``'u'``, ``'v'``, ``'q'``, ...),
+        quoted in error messages.
+    text : str
+        The law, in the grammar of ``docs/api.md`` ("Law strings").
+    symbols : dict of str -> sympy.Symbol
+        The names the law may use (reserved symbols and declared parameters).
+
+    Returns
+    -------
+    sympy.Expr
+
+    Raises
+    ------
+    DeclarationError
+        For a syntax error, a construct outside the grammar, an unknown name, a string longer
+        than :data:`MAX_LENGTH` or nested deeper than :data:`MAX_DEPTH`, or a law whose value is
+        not a finite real expression (``1/0``, ``sqrt(-1)``, ...).
+    """
+    if not isinstance(text, str):
+        raise DeclarationError(f"`{name}` must be a string here, got {type(text).__name__}.")
+    if len(text) > MAX_LENGTH:
+        raise DeclarationError(
+            f"`{name}` is {len(text)} characters long; law strings are limited to {MAX_LENGTH} "
+            "(pass a sympy expression for longer laws)."
+        )
+    if not text.strip():
+        raise DeclarationError(f"`{name}` = {text!r} is empty; give an expression such as '1' or 'x**3'.")
+    try:
+        # Leading/trailing whitespace and line breaks are harmless; ast does the rest.
+        with warnings.catch_warnings():  # "invalid decimal literal" etc.: the error below says it
+            warnings.simplefilter("ignore", SyntaxWarning)
+            tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        where = f" (column {exc.offset})" if exc.offset else ""
+        raise DeclarationError(f"`{name}` = {text!r} is not a valid expression: {exc.msg}{where}.") from None
+    except (ValueError, RecursionError, MemoryError) as exc:  # null bytes, pathological nesting
+        raise DeclarationError(
+            f"`{name}` = {text!r} is not a valid expression ({type(exc).__name__}); "
+            f"law strings are plain arithmetic of at most {MAX_DEPTH} nested levels."
+        ) from None
+    builder = _Builder(name, text.strip(), symbols)
+    out = builder.build(tree.body, 0)
+    if builder.unknown:
+        raise DeclarationError(
+            f"`{name}` = {text!r} uses unknown symbol(s) {builder.unknown}; allowed are {sorted(symbols)} "
+            "(declare parameters in `params`)."
+        )
+    return check_law(name, out, text)
+
+
+def check_law(name, expr, shown=None):
+    """Refuse expressions that are not finite real laws (``zoo``, ``nan``, ``oo``, ``I``, huge numbers).
+
+    Applies to parsed strings and to sympy expressions passed directly.  ``shown`` is what the
+    message quotes (default: the expression).
+    """
+    shown = expr if shown is None else shown
+    if not isinstance(expr, sympy.Expr):
+        raise DeclarationError(
+            f"`{name}` = {shown!r} is a {type(expr).__name__}, not an arithmetic expression "
+            "(relations and logic are not laws; use Heaviside/sign or Piecewise)."
+        )
+    bad = [a for a in (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) if expr.has(a)]
+    if bad:
+        raise DeclarationError(
+            f"`{name}` = {shown!r} is not finite: it contains {', '.join(map(str, bad))} "
+            "(a division by zero, log(0), ...); laws must be finite expressions."
+        )
+    if expr.has(sympy.I):
+        raise DeclarationError(
+            f"`{name}` = {shown!r} is complex (it contains the imaginary unit after simplification, "
+            f"e.g. sqrt of a negative number): {expr}; laws must be real."
+        )
+    for number in expr.atoms(sympy.Number):
+        try:
+            ok = math.isfinite(float(number))
+        except (OverflowError, TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise DeclarationError(
+                f"`{name}` = {shown!r} contains the number {str(number)[:40]}, which does not fit in "
+                "double precision; use numbers of magnitude below 1.8e308."
+            )
+    return expr
