@@ -46,6 +46,17 @@ from .plot import plot_multipliers, plot_response
 from . import models
 from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
+from . import constraints
+from .limitcycle import (
+    CycleBranch,
+    CycleStability,
+    HopfPoint,
+    continue_limit_cycle,
+    cycle_stability,
+    find_hopf,
+    hopf_cycle,
+    limit_cycle,
+)
 
 __version__ = "0.1.0"
 
@@ -122,4 +133,13 @@ __all__ = [
     "solve",
     "solve_condensed",
     "sweep_or_continue",
+    "constraints",
+    "CycleBranch",
+    "CycleStability",
+    "HopfPoint",
+    "continue_limit_cycle",
+    "cycle_stability",
+    "find_hopf",
+    "hopf_cycle",
+    "limit_cycle",
 ]

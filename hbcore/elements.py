@@ -98,12 +98,16 @@ class Element(abc.ABC):
     5. Optionally override :meth:`required_samples` (exact-AFT sample bound; ``None`` if unknown),
        :meth:`homotopy` (a copy with a regularisation scaled by a factor, used by sweeps to
        retry hard points) and :meth:`time_domain` (a law usable by time integrators).
+    6. Set ``time_varying`` to ``False`` if the law does not depend explicitly on ``τ`` (no load
+       phase), ``True`` if it does.  :func:`hbcore.limit_cycle` (an autonomous system, the
+       frequency unknown) accepts only elements that declare ``False``; ``None`` means undeclared.
     """
 
     kappa = 1
     direction = None
     uses_balance_force = False
     name = None
+    time_varying = None
 
     @abc.abstractmethod
     def evaluate(self, x, v, grid, balance=None):
@@ -392,6 +396,11 @@ class Nonlinearity(Element):
         out = self._compiled.dparam(name, x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
         qs = self._load_samples(grid)
         return out * qs if qs is not None else out
+
+    @property
+    def time_varying(self):
+        """``True`` when the law depends on the load phase ``phi`` (expression or ``q``)."""
+        return bool(self._compiled.uses_phase or self._q_numeric is not None)
 
     def required_samples(self, basis):
         """Exact-AFT bound ``(p + 1)H + H_q + 1`` for a law polynomial in ``x, v`` (else ``None``)."""

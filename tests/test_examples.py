@@ -91,3 +91,15 @@ def test_coulomb_time_varying(run):
     assert res["peak"]["varying"][1] < res["peak"]["constant"][1]
     for omega_peak, _ in res["peak"].values():
         assert 0.85 < omega_peak < 1.1             # friction does not shift the resonance much
+
+
+def test_van_der_pol(run):
+    res, out = run("van_der_pol")
+    assert (out / "van_der_pol.png").stat().st_size > 10_000
+    for mu in (1.0, 2.0):
+        assert res["period_error"][mu] < 1e-8        # vs DOP853 at rtol 1e-13
+    err = np.asarray(res["errors"])
+    assert np.all(np.diff(np.log10(err)) < -0.5)     # geometric: > 3x per 5 harmonics
+    assert res["trivial_multiplier_error"] < 1e-8
+    assert res["liouville_error"] < 1e-10
+    assert abs(res["hopf_amplitude_ratio"] - 2.0) < 1e-3   # A = 2√μ near the Hopf point

@@ -1,0 +1,215 @@
+"""Extra equations composed onto a problem: phase conditions, fixed amplitudes, arclength.
+
+A *problem* here is the protocol of :mod:`hbcore.continuation`, with one relaxation: it may be
+rectangular (fewer equations than unknowns, which is what an unknown frequency or a freed
+parameter produces)::
+
+    residual(x, lam) -> ndarray, shape (m,)          R(x, λ)
+    jacobian(x, lam) -> ndarray or sparse, (m, n)    ∂R/∂x
+    dlam(x, lam)     -> ndarray, shape (m,)          ∂R/∂λ
+
+A *constraint* is the same protocol for a few more equations ``g(x, λ) = 0`` over the same
+unknowns.  :func:`extend` stacks them::
+
+    E(x, λ) = [ R(x, λ) ]        ∂E/∂x = [ ∂R/∂x ]        ∂E/∂λ = [ ∂R/∂λ ]
+              [ g(x, λ) ]                [ ∂g/∂x ]                [ ∂g/∂λ ]
+
+and the result is again a problem: :func:`hbcore.newton` solves it at fixed λ
+(:meth:`Extended.at`), :func:`hbcore.continuation` follows it in λ.  :func:`free_parameter`
+turns λ into the last unknown (``z = (x, λ)``), so that an equation *on* λ — a fixed amplitude,
+the arclength hyperplane — is composed the same way.  Neither Newton nor the continuation is
+modified; this module knows nothing about harmonic balance (it imports no HB module).
+
+Example: a limit cycle is ``extend(R(a, ω), phase)`` with ``x = (a, ω)``; its start from a Hopf
+point is ``extend(free_parameter(...), phase, amplitude)`` with ``z = (a, ω, λ)``.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse
+
+from . import _validate
+
+__all__ = ["Arclength", "Extended", "LinearConstraint", "extend", "free_parameter"]
+
+
+def _rows(J):
+    return J if scipy.sparse.issparse(J) else np.atleast_2d(np.asarray(J, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class LinearConstraint:
+    """``rowᵀ x − value = 0`` (optionally ``+ lam_coefficient·λ``).
+
+    Parameters
+    ----------
+    row : array_like, shape (n,)
+    value : float
+    lam_coefficient : float
+        Coefficient of ``λ`` in the equation (0: the constraint does not involve λ).
+    name : str
+    """
+
+    row: np.ndarray
+    value: float = 0.0
+    lam_coefficient: float = 0.0
+    name: str = "linear"
+
+    def __post_init__(self):
+        row = _validate.finite_array("row", self.row, ndim=1)
+        object.__setattr__(self, "row", row)
+        object.__setattr__(self, "value", _validate.finite_float("value", self.value))
+        object.__setattr__(self, "lam_coefficient", _validate.finite_float("lam_coefficient", self.lam_coefficient))
+
+    n_equations = 1
+
+    def residual(self, x, lam):
+        extra = self.lam_coefficient * lam if self.lam_coefficient else 0.0
+        return np.array([self.row @ x - self.value + extra])
+
+    def jacobian(self, x, lam):
+        return self.row[None, :]
+
+    def dlam(self, x, lam):
+        return np.array([self.lam_coefficient])
+
+
+@dataclass(frozen=True, eq=False)
+class Arclength:
+    """The pseudo-arclength hyperplane ``⟨t, z − z₀⟩_W − ds = 0`` over ``z = (x, λ)``.
+
+    To be composed onto :func:`free_parameter` of a problem (``z`` is then its unknown vector).
+    This is the corrector equation of :mod:`hbcore.continuation` written as a constraint.
+
+    Parameters
+    ----------
+    point : array_like, shape (n + 1,)
+        ``z₀``, the last accepted point.
+    tangent : array_like, shape (n + 1,)
+        ``t``, its unit tangent.
+    ds : float
+        The step.
+    weights : array_like, shape (n + 1,), optional
+        Diagonal of ``W`` (default ones).
+    """
+
+    point: np.ndarray
+    tangent: np.ndarray
+    ds: float
+    weights: np.ndarray = None
+    name: str = field(default="arclength")
+
+    n_equations = 1
+
+    def __post_init__(self):
+        z0 = _validate.finite_array("point", self.point, ndim=1)
+        t = _validate.finite_array("tangent", self.tangent, shape=z0.shape)
+        w = np.ones_like(z0) if self.weights is None else _validate.finite_array("weights", self.weights, shape=z0.shape)
+        object.__setattr__(self, "point", z0)
+        object.__setattr__(self, "tangent", t)
+        object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "ds", _validate.finite_float("ds", self.ds))
+
+    def residual(self, z, lam=None):
+        return np.array([np.dot(self.weights * self.tangent, z - self.point) - self.ds])
+
+    def jacobian(self, z, lam=None):
+        return (self.weights * self.tangent)[None, :]
+
+    def dlam(self, z, lam=None):
+        return np.zeros(1)
+
+
+class Extended:
+    """A problem with constraints stacked under its equations (see :func:`extend`).
+
+    Attributes
+    ----------
+    problem : object
+        The base problem.
+    constraints : tuple
+    """
+
+    def __init__(self, problem, constraints):
+        for name in ("residual", "jacobian", "dlam"):
+            if not callable(getattr(problem, name, None)):
+                raise TypeError(f"`problem` must have a callable `{name}(x, lam)`, got {problem!r}.")
+        for i, c in enumerate(constraints):
+            for name in ("residual", "jacobian", "dlam"):
+                if not callable(getattr(c, name, None)):
+                    raise TypeError(f"`constraints[{i}]` must have a callable `{name}(x, lam)`, got {c!r}.")
+        self.problem = problem
+        self.constraints = tuple(constraints)
+
+    def residual(self, x, lam):
+        """``E(x, λ)``, shape (m + Σ m_c,)."""
+        parts = [np.asarray(self.problem.residual(x, lam), dtype=float)]
+        parts += [np.asarray(c.residual(x, lam), dtype=float) for c in self.constraints]
+        return np.concatenate(parts)
+
+    def jacobian(self, x, lam):
+        """``∂E/∂x`` (dense, or CSR when the base Jacobian is sparse)."""
+        blocks = [_rows(self.problem.jacobian(x, lam))] + [_rows(c.jacobian(x, lam)) for c in self.constraints]
+        if any(scipy.sparse.issparse(b) for b in blocks):
+            return scipy.sparse.vstack(blocks, format="csr")
+        return np.vstack(blocks)
+
+    def dlam(self, x, lam):
+        """``∂E/∂λ``."""
+        parts = [np.asarray(self.problem.dlam(x, lam), dtype=float)]
+        parts += [np.asarray(c.dlam(x, lam), dtype=float) for c in self.constraints]
+        return np.concatenate(parts)
+
+    def at(self, lam):
+        """``(fun, jac)`` at fixed λ, the arguments of :func:`hbcore.newton`."""
+        return (lambda x: self.residual(x, lam)), (lambda x: self.jacobian(x, lam))
+
+    def __repr__(self):
+        names = ", ".join(getattr(c, "name", type(c).__name__) for c in self.constraints)
+        return f"<Extended {self.problem!r} + [{names}]>"
+
+
+def extend(problem, *constraints):
+    """Compose ``constraints`` onto ``problem``: the stacked system of the module docstring.
+
+    Parameters
+    ----------
+    problem : object
+        ``residual``, ``jacobian``, ``dlam`` (shapes (m,), (m, n), (m,)).
+    *constraints : objects of the same protocol, shapes (m_c,), (m_c, n), (m_c,)
+
+    Returns
+    -------
+    Extended
+    """
+    return Extended(problem, constraints)
+
+
+class _Freed:
+    """``problem`` with λ appended to the unknowns: ``z = (x, λ)``; its own λ is unused."""
+
+    def __init__(self, problem):
+        self.problem = problem
+
+    def residual(self, z, lam=None):
+        return np.asarray(self.problem.residual(z[:-1], z[-1]), dtype=float)
+
+    def jacobian(self, z, lam=None):
+        J = _rows(self.problem.jacobian(z[:-1], z[-1]))
+        col = np.asarray(self.problem.dlam(z[:-1], z[-1]), dtype=float)[:, None]
+        if scipy.sparse.issparse(J):
+            return scipy.sparse.hstack([J, scipy.sparse.csr_matrix(col)], format="csr")
+        return np.hstack([J, col])
+
+    def dlam(self, z, lam=None):
+        return np.zeros(np.asarray(self.residual(z)).shape)
+
+    def __repr__(self):
+        return f"<free_parameter {self.problem!r}>"
+
+
+def free_parameter(problem):
+    """``problem`` with λ as its last unknown: ``residual(z) = R(z[:-1], z[-1])``,
+    ``jacobian(z) = [∂R/∂x, ∂R/∂λ]`` (shape (m, n + 1)); the ``lam`` argument is ignored."""
+    return _Freed(problem)

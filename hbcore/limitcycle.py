@@ -1,0 +1,681 @@
+"""Limit cycles of autonomous systems: harmonic balance with the frequency as an unknown.
+
+For a system without harmonic forcing, ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq') = p₀``, a
+periodic solution of unknown frequency ``ω`` solves the harmonic-balance equations
+``R(a, ω) = 0`` of :class:`~hbcore.HBProblem` (n equations) in ``n + 1`` unknowns ``x = (a, ω)``.
+Any time shift of a cycle is a cycle too, so one more equation fixes the phase.  The default
+**phase condition** is
+
+    a_{d,1}^{sin} = 0:     the sine coefficient of the first harmonic of DOF ``d`` vanishes,
+
+i.e. the time origin is put where ``q_d``'s first harmonic peaks (``phase_dof = d``).  The
+**integral phase condition** ``∫₀^{2π} ⟨q_ref'(ψ), q(ψ)⟩ dψ = 0`` (minimal distance to the time
+shifts of a reference ``q_ref``) is ``(D a_ref)ᵀ a = 0`` on the coefficients
+(:func:`integral_phase`); continuation may use either.  The square system is composed with
+:func:`hbcore.constraints.extend`:
+
+    [ R(a, ω) ]          ∂/∂(a, ω) = [ ∂R/∂a   ∂R/∂ω ]
+    [ eᵀ a    ] = 0,                 [ eᵀ      0     ].
+
+The equilibrium (``a`` with only a mean) solves ``R = 0`` for *every* ω, so Newton may converge
+onto it from a poor guess; :func:`limit_cycle` reports that as status ``'EQUILIBRIUM'``, never as a
+cycle.  A system that depends explicitly on time (harmonic forcing, a load ``q(φ)``) is forced:
+it is solved by :func:`hbcore.solve` at a given Ω, and :func:`limit_cycle` refuses it.
+
+Floquet multipliers of a cycle (:func:`cycle_stability`) include the trivial multiplier ``1``
+(the perturbation along the orbit, ``q*'``); it is reported and left out of the verdict.
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate
+from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
+from .constraints import LinearConstraint, extend
+from .errors import DeclarationError
+from .fourier import FourierBasis
+from .newton import Newton, newton as _newton
+from .residual import HBProblem
+from .results import Solution
+from .system import System
+
+__all__ = [
+    "CycleBranch",
+    "CycleProblem",
+    "CycleStability",
+    "continue_limit_cycle",
+    "cycle_stability",
+    "find_hopf",
+    "HopfPoint",
+    "hopf_cycle",
+    "integral_phase",
+    "limit_cycle",
+    "sine_phase",
+]
+
+logger = logging.getLogger(__name__)
+
+
+def check_autonomous(system, caller="limit_cycle"):
+    """Raise when ``system`` depends explicitly on time (it is then a forced system)."""
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+    forced = [f"{kind} {k}·Ω" for kind in ("sin", "cos") for k, amp in system.forcing[kind].items() if np.any(amp)]
+    if forced:
+        raise DeclarationError(
+            f"`system` has harmonic forcing ({', '.join(map(str, forced))}): a forced system has the frequency "
+            f"of its forcing; solve it with hbcore.solve(system, omega). {caller} needs forcing=None "
+            "(a constant load 'const' is allowed)."
+        )
+    for i, e in enumerate(system.nonlinearities):
+        tv = getattr(e, "time_varying", None)
+        if tv is None or tv:
+            what = "depends on the load phase `phi`" if tv else "does not declare `time_varying = False`"
+            raise DeclarationError(
+                f"`nonlinearities[{i}]` ({e!r}) {what}: a time-varying coefficient makes the system forced "
+                f"at the load's frequency (solve it with hbcore.solve); {caller} needs autonomous laws."
+            )
+
+
+def _shift_phase(A, theta):
+    """Coefficients of ``q(ψ + nθ)`` per harmonic ``n``: the time shift by ``θ/ω``."""
+    A = np.array(A, dtype=float, copy=True)
+    H = (A.shape[-1] - 1) // 2
+    n = np.arange(1, H + 1)
+    c, s = np.cos(n * theta), np.sin(n * theta)
+    sn, cn = A[..., 1::2].copy(), A[..., 2::2].copy()
+    A[..., 1::2] = sn * c - cn * s
+    A[..., 2::2] = sn * s + cn * c
+    return A
+
+
+def _family(system, parameter):
+    """``λ -> System`` for ``parameter`` (None, a Nonlinearity parameter name or a callable)."""
+    if parameter is None:
+        return None
+    if callable(parameter) and not isinstance(parameter, str):
+        return parameter
+    owners = [i for i, e in enumerate(system.nonlinearities) if parameter in getattr(e, "params", {})]
+    if not owners:
+        names = sorted({k for e in system.nonlinearities for k in getattr(e, "params", {})})
+        raise ValueError(
+            f"`parameter` must be a parameter of the nonlinearities {names} or a callable λ -> System, "
+            f"got {parameter!r}."
+        )
+
+    def family(lam):
+        els = list(system.nonlinearities)
+        for i in owners:
+            els[i] = els[i].with_params(**{parameter: lam})
+        return system.replace(nonlinearities=tuple(els))
+
+    return family
+
+
+class CycleProblem:
+    """``R(a, ω; λ)`` over ``x = (a, ω)``: n equations, n + 1 unknowns (constraints protocol).
+
+    Parameters
+    ----------
+    system : System
+        The system (at the start value of λ when ``parameter`` is given).
+    basis : FourierBasis
+    parameter : None, str or callable, optional
+        What λ is: nothing (``None``), a parameter name of the nonlinearities, or a callable
+        ``λ -> System``.  ``∂R/∂λ`` is a central difference (step ``1e-6·max(1, |λ|)``).
+    """
+
+    def __init__(self, system, basis, parameter=None):
+        self.system = system
+        self.parameter = parameter
+        self._family = _family(system, parameter)
+        self.base = HBProblem(system, basis)
+        self.basis = self.base.basis
+        self.n_dof = self.base.n_dof
+        self.n_coef = self.base.n_coef
+        self.n_unknowns = self.base.n_unknowns + 1
+        self.scale = self.base.residual_scale
+        self._cache = {}
+
+    def problem_at(self, lam):
+        """The :class:`HBProblem` at λ (the base problem when there is no parameter)."""
+        if self._family is None or lam is None:
+            return self.base
+        key = float(lam)
+        if key not in self._cache:
+            sysl = self._family(key)
+            if not isinstance(sysl, System):
+                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
+            if len(self._cache) > 8:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = HBProblem(sysl, self.basis)
+        return self._cache[key]
+
+    def residual(self, x, lam):
+        return self.problem_at(lam).residual(x[:-1], x[-1]) / self.scale
+
+    def jacobian(self, x, lam):
+        p = self.problem_at(lam)
+        a, om = x[:-1], x[-1]
+        p.residual(a, om)  # the protocol: jacobian and domega reuse this evaluation
+        J = p.jacobian(a, om, dense=True)
+        return np.hstack([J, p.domega(a, om)[:, None]]) / self.scale
+
+    def dlam(self, x, lam):
+        if self._family is None:
+            return np.zeros(self.n_unknowns - 1)
+        h = 1e-6 * max(1.0, abs(lam))
+        return (self.residual(x, lam + h) - self.residual(x, lam - h)) / (2.0 * h)
+
+    def __repr__(self):
+        return f"<CycleProblem {self.system!r}, {self.n_unknowns} unknowns (a, ω)>"
+
+
+def sine_phase(problem, dof=0):
+    """The phase condition ``a_{dof,1}^{sin} = 0`` over ``x = (a, ω)`` of a :class:`CycleProblem`."""
+    dof = _validate.positive_int("phase_dof", dof, minimum=0)
+    if dof >= problem.n_dof:
+        raise ValueError(f"`phase_dof` must be < n_dof = {problem.n_dof}, got {dof}.")
+    row = np.zeros(problem.n_unknowns)
+    row[dof * problem.n_coef + 1] = 1.0
+    return LinearConstraint(row, name=f"phase: sin1 of dof {dof}")
+
+
+def integral_phase(problem, reference):
+    """The integral phase condition ``(D a_ref)ᵀ a = 0`` against coefficients ``reference``."""
+    ref = np.asarray(reference, dtype=float).reshape(problem.n_dof, problem.n_coef)
+    d = problem.basis.differentiate(ref)
+    nrm = float(np.linalg.norm(d))
+    if nrm == 0.0:
+        raise ValueError("`reference` of the integral phase condition has no harmonic content.")
+    return LinearConstraint(np.append(d.ravel() / nrm, 0.0), name="phase: integral")
+
+
+def _initial(problem, system, x0, amplitude, dof):
+    if x0 is None:
+        A = np.zeros((problem.n_dof, problem.n_coef))
+        const = system.forcing["const"]
+        if np.any(const):
+            A[:, 0] = np.linalg.lstsq(np.asarray(system.dense().stiffness), const, rcond=None)[0]
+        A[dof, 2] = amplitude
+        return A
+    if isinstance(x0, Solution):
+        return resample_coefficients(x0.coefficients, x0.basis, problem.basis)
+    arr = _validate.finite_array("x0", x0)
+    if arr.size != problem.n_unknowns - 1:
+        raise ValueError(
+            f"`x0` must have {problem.n_unknowns - 1} entries (n_dof={problem.n_dof} × n_coef={problem.n_coef}), "
+            f"got shape {arr.shape}."
+        )
+    return arr.reshape(problem.n_dof, problem.n_coef)
+
+
+def _ac_size(A):
+    return float(np.max(np.sqrt(0.5 * np.sum(np.asarray(A)[:, 1:] ** 2, axis=-1))))
+
+
+def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=0, newton=None,
+                zero_tol=1e-6):
+    """The limit cycle of an autonomous ``system`` near frequency ``omega``.
+
+    Parameters
+    ----------
+    system : System
+        Without harmonic forcing (``forcing=None``; a constant load is allowed) and with
+        time-invariant laws (see the module docstring).
+    omega : float
+        Guess of the cycle's angular frequency (``> 0``).
+    basis : FourierBasis, optional
+        ``subharmonic`` must be 1 (the unknown ω is the fundamental).  Default ``Nh = 20``.
+    x0 : Solution or array_like, shape (n_dof, n_coef), optional
+        Start coefficients; default ``amplitude·cos(ωτ)`` on ``phase_dof`` (plus the static
+        deflection under a constant load).  The start is shifted in time to satisfy the phase
+        condition.
+    amplitude : float
+        Amplitude of the default start.
+    phase_dof : int
+        DOF whose first-harmonic sine coefficient is fixed to zero (the phase condition).
+    newton : Newton, optional
+        Options of the corrector (default ``Newton(ftol=1e-12, max_iter=60)``).
+    zero_tol : float
+        A result whose largest AC rms is below this is the equilibrium, reported with status
+        ``'EQUILIBRIUM'`` and ``success=False``.
+
+    Returns
+    -------
+    Solution
+        ``omega`` is the frequency found; ``status`` the Newton status name, or
+        ``'EQUILIBRIUM'`` / ``'NEGATIVE_FREQUENCY'``; ``residual_norms`` the history of the
+        extended system (equations and phase condition).
+
+    Raises
+    ------
+    DeclarationError
+        ``system`` is forced (harmonic forcing or time-varying laws).
+
+    Examples
+    --------
+    >>> import hbcore
+    >>> vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+    ...                     nonlinearities=[hbcore.Nonlinearity("x**2*v")])
+    >>> sol = hbcore.limit_cycle(vdp, 1.0, hbcore.FourierBasis(25), amplitude=2.0)
+    >>> round(sol.period, 6)
+    6.663287
+    """
+    check_autonomous(system)
+    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    amplitude = _validate.finite_float("amplitude", amplitude, minimum=0.0, strict_minimum=True)
+    zero_tol = _validate.finite_float("zero_tol", zero_tol, minimum=0.0)
+    basis = FourierBasis(DEFAULT_N_HARMONICS) if basis is None else basis
+    if not isinstance(basis, FourierBasis):
+        raise TypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+    if basis.subharmonic != 1:
+        raise ValueError(
+            f"`basis.subharmonic` must be 1 for a limit cycle (the unknown ω is its fundamental), got {basis.subharmonic}."
+        )
+    opts = Newton(ftol=1e-12, max_iter=60) if newton is None else newton
+    if not isinstance(opts, Newton):
+        raise TypeError(f"`newton` must be an hbcore.Newton, got {opts!r}.")
+    t0 = time.perf_counter()
+    cp = CycleProblem(system, basis)
+    phase = sine_phase(cp, phase_dof)
+    A = _initial(cp, system, x0, amplitude, phase_dof)
+    s1, c1 = A[phase_dof, 1], A[phase_dof, 2]
+    if np.hypot(s1, c1) == 0.0:
+        raise ValueError(
+            f"`x0` has no first harmonic on `phase_dof` = {phase_dof}: the phase condition needs one "
+            "(choose another phase_dof)."
+        )
+    A = _shift_phase(A, np.arctan2(s1, c1))
+    ext = extend(cp, phase)
+    fun, jac = ext.at(None)
+    res = _newton(fun, np.append(A.ravel(), omega), jac=jac, options=opts)
+    a, om = res.x[:-1], float(res.x[-1])
+    coef = a.reshape(cp.n_dof, cp.n_coef)
+    status, message, success = res.status.name, res.message, res.success
+    size = _ac_size(coef)
+    if size <= zero_tol:
+        status, success = "EQUILIBRIUM", False
+        message = (
+            f"Newton reached the equilibrium (zero cycle: AC rms {size:.2e} <= zero_tol = {zero_tol:g}); "
+            "no limit cycle was found from this start. Try a larger `amplitude`, another `omega`, or a "
+            f"parameter where the equilibrium is unstable. (Newton: {res.message})"
+        )
+    elif success and om <= 0.0:
+        status, success = "NEGATIVE_FREQUENCY", False
+        message = f"Newton converged to ω = {om:.6g} <= 0; start from another `omega`."
+    elif not success:
+        message = f"No limit cycle found from this start: {res.message}"
+    logger.debug("limit_cycle: %s, ω = %.12g, |R| = %.2e", status, om, res.residual_norm)
+    return Solution(
+        omega=om if om != 0.0 else omega,
+        coefficients=coef,
+        basis=cp.basis,
+        success=bool(success),
+        status=status,
+        message=message,
+        n_iter=res.n_iter,
+        n_fev=res.n_fev,
+        n_jev=res.n_jev,
+        residual_norms=res.residual_norms,
+        time=time.perf_counter() - t0,
+        problem=cp.base,
+    )
+
+
+@dataclass(frozen=True)
+class CycleStability:
+    """Floquet multipliers of a limit cycle, the trivial one set apart.
+
+    Attributes
+    ----------
+    multipliers : ndarray of complex, shape (2·n_dof,)
+        All multipliers, as computed (largest modulus first).
+    trivial : complex
+        The multiplier nearest to 1: the perturbation along the orbit.
+    trivial_error : float
+        ``|trivial − 1|``, a check of the computation (small for a converged cycle).
+    nontrivial : ndarray of complex, shape (2·n_dof − 1,)
+    stable : bool
+        Every non-trivial ``|μ| <= 1 + tol``.
+    n_unstable : int
+    floquet : FloquetResult
+        The underlying result of :func:`hbcore.floquet`.
+    success : bool
+    message : str
+    """
+
+    multipliers: np.ndarray
+    trivial: complex
+    trivial_error: float
+    nontrivial: np.ndarray
+    stable: bool
+    n_unstable: int
+    floquet: object = field(repr=False)
+    success: bool = True
+    message: str = ""
+
+
+def cycle_stability(solution, *, method="hill", tol=1e-6):
+    """Floquet stability of a limit cycle from :func:`limit_cycle` (trivial multiplier excluded).
+
+    Parameters
+    ----------
+    solution : Solution
+        A converged limit cycle (its ``problem`` is used).
+    method : str or StabilityMethod
+        As in :func:`hbcore.floquet`.
+    tol : float
+        Unstable when a non-trivial ``|μ| > 1 + tol``.
+
+    Returns
+    -------
+    CycleStability
+    """
+    from .stability import floquet
+
+    if not isinstance(solution, Solution) or solution.problem is None:
+        raise TypeError("`solution` must be an hbcore.Solution from hbcore.limit_cycle (it carries its problem).")
+    if not solution.success:
+        raise ValueError(f"`solution` did not converge ({solution.status}); its multipliers mean nothing.")
+    tol = _validate.finite_float("tol", tol, minimum=0.0)
+    fl = floquet(solution.problem, solution.coefficients, solution.omega, method=method)
+    mu = np.asarray(fl.multipliers, dtype=complex)
+    k = int(np.argmin(np.abs(mu - 1.0)))
+    rest = np.delete(mu, k)
+    n_unst = int(np.sum(np.abs(rest) > 1.0 + tol))
+    err = float(abs(mu[k] - 1.0))
+    msg = f"trivial multiplier {mu[k]:.6g} (|μ−1| = {err:.1e}); {n_unst} unstable non-trivial multiplier(s)"
+    return CycleStability(multipliers=mu, trivial=complex(mu[k]), trivial_error=err, nontrivial=rest,
+                          stable=n_unst == 0, n_unstable=n_unst, floquet=fl, success=bool(fl.success),
+                          message=msg)
+
+
+# ----------------------------------------------------------------------------------------------
+# equilibria, Hopf points, continuation of cycles
+# ----------------------------------------------------------------------------------------------
+
+
+def _static(system, q):
+    """Static residual ``K q + Σ w f(wᵀq, 0) − p₀`` and the tangent matrices ``(K_t, C_t)``."""
+    from .elements import SampleGrid
+
+    s = system.dense()
+    K = np.asarray(s.stiffness, dtype=float)
+    C = np.asarray(s.damping, dtype=float)
+    r = K @ q - system.forcing["const"]
+    Kt, Ct = K.copy(), C.copy()
+    grid = SampleGrid(np.zeros(1), 1.0)
+    for e, w in zip(system.nonlinearities, system.nonlinear_directions().T):
+        f = e.evaluate(np.array([w @ q]), np.zeros(1), grid)
+        r = r + w * float(np.asarray(f.force)[0])
+        if f.d_x is not None:
+            Kt += np.outer(w, w) * float(np.asarray(f.d_x)[0])
+        if f.d_v is not None:
+            Ct += np.outer(w, w) * float(np.asarray(f.d_v)[0])
+    return r, Kt, Ct
+
+
+def _equilibrium(system, q0, opts):
+    def fun(q):
+        return _static(system, q)[0]
+
+    def jac(q):
+        return _static(system, q)[1]
+
+    return _newton(fun, q0, jac=jac, options=opts)
+
+
+def _linearisation(system, q):
+    _, Kt, Ct = _static(system, q)
+    M = np.asarray(system.dense().mass, dtype=float)
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kt, -Minv @ Ct]])
+
+
+def _critical(system, q):
+    """Largest real part among the complex eigenvalues of the linearisation, and the eigenpair."""
+    lam, vec = np.linalg.eig(_linearisation(system, q))
+    cplx = np.nonzero(np.abs(lam.imag) > 1e-9 * max(1.0, np.max(np.abs(lam))))[0]
+    if cplx.size == 0:
+        return -np.inf, None, None
+    k = cplx[np.argmax(lam[cplx].real)]
+    return float(lam[k].real), lam[k], vec[:, k]
+
+
+@dataclass(frozen=True)
+class HopfPoint:
+    """A Hopf point on a branch of equilibria.
+
+    Attributes
+    ----------
+    lam : float
+        Parameter value at which a complex pair of eigenvalues of the linearisation crosses the
+        imaginary axis.
+    omega : float
+        ``|Im|`` of that pair: the frequency of the cycle born there.
+    equilibrium : ndarray, shape (n_dof,)
+    eigenvector : ndarray of complex, shape (n_dof,)
+        Displacement part of the critical eigenvector, scaled so that its largest component is 1
+        (real): the cycle starts as ``q* + ε Re(v e^{iωτ})``.
+    direction : float
+        ``d Re(s)/dλ`` at the crossing (its sign says on which side the equilibrium is unstable).
+    """
+
+    lam: float
+    omega: float
+    equilibrium: np.ndarray
+    eigenvector: np.ndarray
+    direction: float
+
+
+def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
+    """Hopf points of the equilibria of ``system`` for λ in ``span``.
+
+    The equilibrium ``K q + Σ w f(wᵀq, 0) = p₀`` is followed on ``n_points`` values of λ
+    (Newton warm-started from the previous one); a sign change of the largest real part among the
+    complex eigenvalues of the linearisation ``[[0, I], [−M⁻¹K_t, −M⁻¹C_t]]`` brackets a Hopf point,
+    located by Brent's method.
+
+    Parameters
+    ----------
+    system : System
+        Autonomous (see :func:`limit_cycle`).
+    span : (float, float)
+    parameter : str or callable
+        A parameter name of the nonlinearities or a callable ``λ -> System``.
+    n_points : int
+    q0 : array_like, shape (n_dof,), optional
+        Guess of the equilibrium at ``span[0]`` (default zeros).
+    newton : Newton, optional
+
+    Returns
+    -------
+    tuple of HopfPoint
+    """
+    import scipy.optimize
+
+    check_autonomous(system, "find_hopf")
+    family = _family(system, parameter)
+    if family is None:
+        raise ValueError("`parameter` is required (a parameter name or a callable λ -> System).")
+    lo, hi = (_validate.finite_float("span[0]", span[0]), _validate.finite_float("span[1]", span[1]))
+    n_points = _validate.positive_int("n_points", n_points, minimum=2)
+    opts = Newton(ftol=1e-12) if newton is None else newton
+    q = np.zeros(system.n_dof) if q0 is None else _validate.finite_array("q0", q0, shape=(system.n_dof,))
+    lams = np.linspace(lo, hi, n_points)
+    eqs, gs = [], []
+    for lam in lams:
+        res = _equilibrium(family(lam), q, opts)
+        if not res.success:
+            raise RuntimeError(f"the equilibrium could not be followed at λ = {lam:.6g}: {res.message}")
+        q = res.x
+        eqs.append(q)
+        gs.append(_critical(family(lam), q)[0])
+    out = []
+    for k in range(n_points - 1):
+        if not (np.isfinite(gs[k]) and np.isfinite(gs[k + 1])) or gs[k] * gs[k + 1] > 0 or gs[k] == gs[k + 1]:
+            continue
+        if gs[k] == 0.0 and k > 0:  # a crossing exactly on a grid value: counted by interval k-1
+            continue
+
+        def g(lam, k=k):
+            sysl = family(lam)
+            return _critical(sysl, _equilibrium(sysl, eqs[k], opts).x)[0]
+
+        lam_h = scipy.optimize.brentq(g, lams[k], lams[k + 1], xtol=1e-13, rtol=1e-13)
+        sysl = family(lam_h)
+        qh = _equilibrium(sysl, eqs[k], opts).x
+        _, s, vec = _critical(sysl, qh)
+        v = vec[: system.n_dof]
+        v = v / v[np.argmax(np.abs(v))]
+        h = 1e-6 * max(1.0, abs(lam_h))
+        slope = (g(lam_h + h) - g(lam_h - h)) / (2 * h)
+        out.append(HopfPoint(lam=float(lam_h), omega=float(abs(s.imag)), equilibrium=qh,
+                             eigenvector=v if s.imag > 0 else np.conj(v), direction=float(slope)))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class CycleBranch:
+    """A branch of limit cycles followed in a parameter.
+
+    Attributes
+    ----------
+    lam : ndarray, shape (m,)
+    omega : ndarray, shape (m,)
+        Frequency of the cycle at each point.
+    coefficients : ndarray, shape (m, n_dof, n_coef)
+    basis : FourierBasis
+    success : bool
+    status : str
+        ``'finished'`` or ``'failed'`` (of the continuation).
+    message : str
+    branch : Branch
+        The generic continuation result (tangents, step sizes, special points, counters).
+    """
+
+    lam: np.ndarray
+    omega: np.ndarray
+    coefficients: np.ndarray
+    basis: object
+    success: bool
+    status: str
+    message: str
+    branch: object = field(repr=False)
+
+    @property
+    def period(self):
+        """``2π/ω`` per point."""
+        return 2.0 * np.pi / self.omega
+
+    @property
+    def rms_ac(self):
+        """AC rms per point, (m,) for 1 DOF, (m, n_dof) otherwise."""
+        r = self.basis.rms(self.coefficients, include_mean=False)
+        return r[:, 0] if r.shape[1] == 1 else r
+
+    @property
+    def amplitudes(self):
+        """Harmonic amplitudes per point, (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
+        a = self.basis.amplitudes(self.coefficients)
+        return a[:, 0] if a.shape[1] == 1 else a
+
+    def __len__(self):
+        return self.lam.size
+
+
+def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None, newton=None):
+    """The small cycle born at a Hopf point, at a given first-harmonic amplitude.
+
+    Solves, for ``z = (a, ω, λ)``, the cycle equations, the phase condition and the amplitude
+    condition ``a_{d,1}^{cos} = amplitude`` (composed with :func:`~hbcore.constraints.extend` on
+    :func:`~hbcore.constraints.free_parameter`), from ``q* + amplitude·Re(v e^{iωτ})`` at the Hopf
+    point: λ is found, not given, so the start works on either side of the bifurcation.
+
+    Returns
+    -------
+    (float, Solution)
+        λ of the cycle and the cycle.
+    """
+    from .constraints import free_parameter
+
+    if not isinstance(hopf, HopfPoint):
+        raise TypeError(f"`hopf` must be a HopfPoint from find_hopf, got {type(hopf).__name__}.")
+    amplitude = _validate.finite_float("amplitude", amplitude, minimum=0.0, strict_minimum=True)
+    basis = FourierBasis(DEFAULT_N_HARMONICS) if basis is None else basis
+    d = int(np.argmax(np.abs(hopf.eigenvector))) if phase_dof is None else phase_dof
+    family = _family(system, parameter)
+    cp = CycleProblem(family(hopf.lam), basis, parameter=family)
+    A = np.zeros((cp.n_dof, cp.n_coef))
+    A[:, 0] = hopf.equilibrium
+    v = hopf.eigenvector / hopf.eigenvector[d]
+    A[:, 2] = amplitude * v.real   # Re(v e^{iψ}) = Re v cos ψ − Im v sin ψ
+    A[:, 1] = -amplitude * v.imag
+    row = np.zeros(cp.n_unknowns + 1)
+    row[d * cp.n_coef + 2] = 1.0
+    amp = LinearConstraint(row, value=amplitude, name="amplitude")
+    phase = sine_phase(cp, d)
+    phase_z = LinearConstraint(np.append(phase.row, 0.0), name=phase.name)
+    ext = extend(free_parameter(cp), phase_z, amp)
+    fun, jac = ext.at(None)
+    opts = Newton(ftol=1e-12, max_iter=60) if newton is None else newton
+    res = _newton(fun, np.concatenate([A.ravel(), [hopf.omega, hopf.lam]]), jac=jac, options=opts)
+    lam = float(res.x[-1])
+    coef = res.x[:-2].reshape(cp.n_dof, cp.n_coef)
+    sol = Solution(omega=float(res.x[-2]), coefficients=coef, basis=cp.basis, success=res.success,
+                   status=res.status.name, message=res.message, n_iter=res.n_iter, n_fev=res.n_fev,
+                   n_jev=res.n_jev, residual_norms=res.residual_norms, problem=cp.problem_at(lam))
+    return lam, sol
+
+
+def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof=0, options=None,
+                         max_points=200):
+    """Follow a limit cycle in ``parameter`` with :func:`hbcore.continuation`.
+
+    The problem is ``extend(CycleProblem, sine_phase)`` over ``x = (a, ω)``; folds of the cycle
+    branch are located by the continuation as usual.
+
+    Parameters
+    ----------
+    system : System
+        The system at ``lam0``.
+    start : Solution
+        A converged cycle of ``system`` (from :func:`limit_cycle` or :func:`hopf_cycle`).
+    span : (float, float)
+        The branch runs from ``lam0`` towards ``span[1]`` and stops where it leaves ``span``.
+    parameter : str or callable
+        A parameter name of the nonlinearities or a callable ``λ -> System``.
+    lam0 : float, optional
+        Parameter value of ``start`` (default ``span[0]``).
+    phase_dof : int
+    options : PseudoArclength, optional
+    max_points : int
+
+    Returns
+    -------
+    CycleBranch
+    """
+    from .continuation import continuation
+
+    if not isinstance(start, Solution) or not start.success:
+        raise ValueError("`start` must be a converged hbcore.Solution of a limit cycle.")
+    lo, hi = _validate.finite_float("span[0]", span[0]), _validate.finite_float("span[1]", span[1])
+    lam0 = lo if lam0 is None else _validate.finite_float("lam0", lam0)
+    family = _family(system, parameter)
+    if family is None:
+        raise ValueError("`parameter` is required (a parameter name or a callable λ -> System).")
+    cp = CycleProblem(family(lam0), start.basis, parameter=family)
+    A = _shift_phase(start.coefficients, np.arctan2(start.coefficients[phase_dof, 1], start.coefficients[phase_dof, 2]))
+    ext = extend(cp, sine_phase(cp, phase_dof))
+    br = continuation(ext, np.append(A.ravel(), start.omega), lam0, options=options,
+                      direction=1 if hi >= lam0 else -1, lam_bounds=(min(lo, hi, lam0), max(lo, hi, lam0)),
+                      max_points=max_points)
+    x = np.asarray(br.x)
+    return CycleBranch(lam=np.asarray(br.lam), omega=x[:, -1],
+                       coefficients=x[:, :-1].reshape(-1, cp.n_dof, cp.n_coef), basis=cp.basis,
+                       success=bool(br.success), status=str(br.status), message=br.message, branch=br)

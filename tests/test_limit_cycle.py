@@ -1,0 +1,140 @@
+"""Limit cycles: van der Pol periods against tight time integration, convergence, bad input."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import hbcore
+from hbcore.constraints import Arclength, LinearConstraint, extend, free_parameter
+
+
+def vdp(mu):
+    """x'' − μ(1 − x²)x' + x = 0."""
+    return hbcore.System(mass=1.0, damping=-mu, stiffness=1.0,
+                         nonlinearities=[hbcore.Nonlinearity("mu*x**2*v", params={"mu": mu})])
+
+
+def _reference_period(mu):
+    """Period by DOP853 at rtol = atol = 1e-13: spacing of upward zero crossings after 100 time units
+    of transient (measured: it changes by < 2e-12 between rtol 1e-12 and 1e-13)."""
+    def f(t, y):
+        return [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]]
+
+    def ev(t, y):
+        return y[0]
+
+    ev.direction = 1
+    s = solve_ivp(f, (0, 100), [2.0, 0.0], method="DOP853", rtol=1e-13, atol=1e-13, events=ev)
+    d = np.diff(s.t_events[0])
+    assert np.ptp(d[-3:]) < 1e-11  # the transient has died out
+    return float(d[-1])
+
+
+@pytest.fixture(scope="module")
+def periods():
+    return {mu: _reference_period(mu) for mu in (1.0, 2.0)}
+
+
+@pytest.mark.parametrize("mu,nh", [(1.0, 25), (2.0, 40)])
+def test_van_der_pol_period_matches_time_integration(periods, mu, nh):
+    sol = hbcore.limit_cycle(vdp(mu), 1.0, hbcore.FourierBasis(nh), amplitude=2.0)
+    assert sol.success and sol.status == "CONVERGED", sol.message
+    assert abs(sol.period - periods[mu]) < 1e-8
+    # the phase condition holds: sin coefficient of the first harmonic is zero
+    assert abs(sol.coefficients[0, 1]) < 1e-12
+    # and the orbit itself: x(0) = a0 + Σ cos coefficients reaches the time-domain maximum ≈ 2.0
+    assert 2.0 < sol.displacement(np.linspace(0, sol.period, 400)).max() < 2.03
+
+
+def test_van_der_pol_converges_geometrically(periods):
+    """Smooth law: the period error falls by a constant factor per added harmonic (measured:
+    μ = 2 errors 7.7e-5, 7.4e-7, 3.2e-8, 3.2e-10, 1.7e-11 at Nh = 10, 15, 20, 25, 30)."""
+    nhs = np.array([10, 15, 20, 25, 30])
+    err = np.array([abs(hbcore.limit_cycle(vdp(2.0), 1.0, hbcore.FourierBasis(n), amplitude=2.0).period
+                        - periods[2.0]) for n in nhs])
+    slope, _ = np.polyfit(nhs, np.log10(err), 1)
+    assert slope < -0.3  # at least a factor 2 per harmonic: geometric, not algebraic
+    assert np.all(np.diff(np.log10(err)) < 0)
+
+
+def test_trivial_multiplier_and_liouville():
+    """Multipliers: one is 1 (along the orbit); their product is exp(∮ tr A dτ) = exp(∮ μ(1 − x²) dτ),
+    so the non-trivial one is exp(μ T (1 − rms²)) -- a closed form from the cycle itself."""
+    mu = 1.0
+    sol = hbcore.limit_cycle(vdp(mu), 1.0, hbcore.FourierBasis(30), amplitude=2.0)
+    expected = np.exp(mu * sol.period * (1.0 - sol.rms ** 2))
+    for method in ("hill", "monodromy"):
+        st = hbcore.cycle_stability(sol, method=method)
+        assert st.trivial_error < 1e-8
+        assert st.nontrivial.shape == (1,)
+        assert abs(st.nontrivial[0] - expected) < 1e-8 * max(1.0, expected) + 1e-10
+        assert st.stable and st.n_unstable == 0
+    # the unstable cycle of the time-reversed oscillator: same orbit, multiplier 1/expected
+    sol_u = hbcore.limit_cycle(vdp(-mu), 1.0, hbcore.FourierBasis(30), amplitude=2.0)
+    st_u = hbcore.cycle_stability(sol_u)
+    assert abs(sol_u.period - sol.period) < 1e-10
+    assert not st_u.stable and abs(st_u.nontrivial[0] - 1.0 / expected) < 1e-6 / expected
+
+
+def test_forced_system_is_refused():
+    forced = vdp(1.0).replace(forcing={"cos": {1: 0.1}})
+    with pytest.raises(hbcore.DeclarationError, match="hbcore.solve"):
+        hbcore.limit_cycle(forced, 1.0)
+    tv = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                       nonlinearities=[hbcore.Nonlinearity("x**2*v*(1 + eps*sin(phi))", params={"eps": 0.0})])
+    with pytest.raises(hbcore.DeclarationError, match="time-varying"):
+        hbcore.limit_cycle(tv, 1.0)
+    with pytest.raises(ValueError, match="subharmonic"):
+        hbcore.limit_cycle(vdp(1.0), 1.0, hbcore.FourierBasis(5, subharmonic=2))
+    with pytest.raises(ValueError, match="omega"):
+        hbcore.limit_cycle(vdp(1.0), -1.0)
+
+
+def test_time_varying_coefficient_makes_it_forced_again():
+    """The same law written with a load factor (1 + ε sin φ) is a forced system: at ε = 0 and
+    Ω = ω* the forced residual vanishes at the cycle (both paths describe one orbit)."""
+    lc = hbcore.limit_cycle(vdp(1.0), 1.0, hbcore.FourierBasis(30), amplitude=2.0)
+    tv = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                       nonlinearities=[hbcore.Nonlinearity("x**2*v*(1 + eps*sin(phi))", params={"eps": 0.0})])
+    forced = hbcore.solve(tv, lc.omega, hbcore.FourierBasis(30), x0=lc.coefficients)
+    assert forced.success and forced.n_iter == 0
+    assert forced.residual_norms[0] < 1e-11
+    # and the time shift of the cycle is a solution too: the forced problem at ε = 0 is degenerate,
+    # which is why limit_cycle adds the phase condition
+    shifted = hbcore.limitcycle._shift_phase(lc.coefficients, 0.7)
+    assert np.max(np.abs(forced.problem.residual(shifted.ravel(), lc.omega))) < 1e-11
+
+
+def test_no_cycle_is_reported_not_returned():
+    damped = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, nonlinearities=[hbcore.Nonlinearity("x**3")])
+    for amp in (0.1, 1.0, 5.0):
+        sol = hbcore.limit_cycle(damped, 1.0, hbcore.FourierBasis(10), amplitude=amp)
+        assert not sol.success
+        assert sol.status == "EQUILIBRIUM" and "equilibrium" in sol.message
+    # a cycle exists but the start is too small: Newton falls onto the equilibrium -> reported
+    tiny = hbcore.limit_cycle(vdp(1.0), 1.0, hbcore.FourierBasis(10), amplitude=1e-3)
+    assert not tiny.success and tiny.status == "EQUILIBRIUM"
+    # a start far away (ω guess 10x, amplitude 25x) still finds the one cycle
+    far = hbcore.limit_cycle(vdp(1.0), 10.0, hbcore.FourierBasis(10), amplitude=50.0)
+    assert far.success and abs(far.omega - 2 * np.pi / 6.663286859) < 1e-6
+
+
+def test_constraints_compose_an_arclength_corrector():
+    """extend(free_parameter(...), Arclength) is the continuation corrector: on the circle
+    x² + λ² = 1 a step of ds from (1, 0) along (0, 1) lands on the circle at ⟨t, z − z0⟩ = ds."""
+    circle = hbcore.ContinuationProblem(
+        residual=lambda x, lam: np.array([x[0] ** 2 + lam ** 2 - 1.0]),
+        jacobian=lambda x, lam: np.array([[2.0 * x[0]]]),
+        dlam=lambda x, lam: np.array([2.0 * lam]),
+    )
+    ext = extend(free_parameter(circle), Arclength(point=[1.0, 0.0], tangent=[0.0, 1.0], ds=0.3))
+    fun, jac = ext.at(None)
+    res = hbcore.newton(fun, [1.0, 0.3], jac=jac)
+    assert res.success
+    assert abs(res.x[1] - 0.3) < 1e-14 and abs(res.x[0] - np.sqrt(1 - 0.09)) < 1e-12
+    # an equation on λ too: x + λ = 1.2 meets the circle at x = (1.2 + √0.56)/2
+    ext2 = extend(free_parameter(circle), LinearConstraint([1.0, 1.0], value=1.2))
+    fun, jac = ext2.at(None)
+    res = hbcore.newton(fun, [1.0, 0.2], jac=jac, options=hbcore.Newton(ftol=1e-14))
+    x, lam = res.x
+    assert res.success and abs(x - (1.2 + np.sqrt(0.56)) / 2) < 1e-14 and abs(x + lam - 1.2) < 1e-14
