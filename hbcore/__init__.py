@@ -57,6 +57,8 @@ from .limitcycle import (
     hopf_cycle,
     limit_cycle,
 )
+from .switching import CoulombSwitching, SwitchingLaw
+from .orbit import PeriodicOrbit, refine
 
 __version__ = "0.1.0"
 
@@ -130,6 +132,10 @@ __all__ = [
     "resample_coefficients",
     "response_map",
     "simulate",
+    "refine",
+    "PeriodicOrbit",
+    "SwitchingLaw",
+    "CoulombSwitching",
     "solve",
     "solve_condensed",
     "sweep_or_continue",

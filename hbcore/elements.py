@@ -125,6 +125,15 @@ class Element(abc.ABC):
         """The law to use for time integration (default: the element itself)."""
         return self
 
+    def events(self):
+        """Optional: the element's set-valued switching law (:class:`hbcore.switching.SwitchingLaw`).
+
+        Elements that jump when their direction velocity ``wᵀq'`` changes sign return their
+        branches here, so that :func:`hbcore.refine` and :func:`hbcore.floquet` integrate them
+        event by event (Filippov sense) with saltation matrices.  Default ``None``: smooth.
+        """
+        return None
+
     def __repr__(self):
         label = self.name or type(self).__name__
         return f"<{type(self).__name__} {label!r} kappa={self.kappa}>"
@@ -266,6 +275,8 @@ class Nonlinearity(Element):
                         f"`q` Fourier coefficients must have odd length 1 + 2n (layout [q0, sin1, cos1, ...]), got {coef.size}."
                     )
                 q_numeric = ("fourier", coef)
+        # the law before regularisation: its branches drive event-driven integration (events())
+        self._exact_expression = expr if any(expr.has(f) for f in _NONSMOOTH) else None
         if any(expr.has(f) for f in _NONSMOOTH):
             if regularize is None:
                 found = sorted({type(a).__name__ for a in expr.atoms(*_NONSMOOTH)})
@@ -348,6 +359,7 @@ class Nonlinearity(Element):
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new.params = dict(self.params)
+        new._switching = None  # the branches read the parameters: rebuild them for the copy
         for k, val in values.items():
             if k in self._homotopy_params:
                 # regularisation scales must stay positive, as in the constructor
@@ -355,6 +367,23 @@ class Nonlinearity(Element):
             else:
                 new.params[k] = _validate.finite_float(k, val)
         return new
+
+    def events(self):
+        """The switching law of the exact (unregularised) expression, or ``None`` when smooth.
+
+        Raises
+        ------
+        DeclarationError
+            When a ``sign``/``Abs``/``Heaviside`` argument is not ``c·v`` with ``c > 0``.
+        """
+        exact = getattr(self, "_exact_expression", None)
+        if exact is None:
+            return None
+        if getattr(self, "_switching", None) is None:
+            from .switching import SymbolicSwitching
+
+            self._switching = SymbolicSwitching(self, exact)
+        return self._switching
 
     def homotopy(self, factor):
         if not self._homotopy_params:

@@ -38,6 +38,16 @@ class Solution:
         or 1), so ``residual_norms[0]`` is the residual of the initial guess.
     time : float
         Wall time of the solve in seconds.
+    multipliers : ndarray of complex, shape (2·n_dof,) or None
+        Floquet multipliers of the exact orbit (:func:`hbcore.refine`), by decreasing modulus.
+    stable : bool or None
+        Every ``|μ| <= 1 + tol`` (``None`` when not computed).
+    events : tuple of dict or None
+        Switching events of one period of the exact orbit (time, element, kind, from, to).
+    stick_fraction : ndarray, shape (n_switching,) or None
+        Fraction of the period each switching element sticks.
+    orbit : PeriodicOrbit or None
+        The exact orbit (state, monodromy, dense trajectory) behind a refined solution.
     """
 
     omega: float
@@ -52,6 +62,12 @@ class Solution:
     residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     time: float = 0.0
     problem: object = field(default=None, repr=False, compare=False)
+    # periodic-orbit layer (hbcore.refine); None for plain harmonic balance
+    multipliers: np.ndarray = field(default=None, repr=False, compare=False)
+    stable: bool = None
+    events: tuple = field(default=None, repr=False, compare=False)
+    stick_fraction: np.ndarray = field(default=None, repr=False, compare=False)
+    orbit: object = field(default=None, repr=False, compare=False)
 
     @property
     def converged(self):

@@ -142,8 +142,61 @@ class ExactCoulomb(hbcore.Element):
     def time_domain(self):
         return None
 
+    def events(self):
+        """The set-valued law for event-driven integration: ``f± = ±F(τ)``, ``F = r·μs·N₊(τ)``.
+
+        Time breaks are the pulse edges (exact pulse) or the zeros of a clipped series (where
+        ``N₊`` has a kink); the bandwidth is the series' highest harmonic.
+        """
+        if getattr(self, "_switching", None) is None:
+            self._switching = hbcore.CoulombSwitching(
+                self._limit_at, direction=self.direction, breaks=self._breaks, bandwidth=self._bandwidth)
+        return self._switching
+
+    def _limit_at(self, tau, omega):
+        # one instant at a time (the integrator's right-hand side): scalar arithmetic, no arrays
+        phase = omega * tau / self.kappa
+        load = self.sampler.load
+        if isinstance(load, _loads.FourierLoad):
+            d = load.d
+            if load.n_harmonics == 0:
+                val = float(d[0])
+            else:
+                k = np.arange(1, load.n_harmonics + 1) * phase
+                val = float(d[0] + np.dot(d[1::2], np.sin(k)) + np.dot(d[2::2], np.cos(k)))
+            return self.r_mu * (max(val, 0.0) if load.clip else val)
+        return self.r_mu * float(load.value(np.array([phase]))[0])
+
+    def _bandwidth(self, omega):
+        load = self.sampler.load
+        return getattr(load, "n_harmonics", 0) * omega / self.kappa
+
+    def _breaks(self, omega, period):
+        load = self.sampler.load
+        load_period = _TWO_PI * self.kappa / omega
+        n_rep = int(round(period / load_period))
+        if isinstance(load, _loads.RectangularPulse):
+            base = load.edge_times(omega)
+        elif isinstance(load, _loads.FourierLoad) and load.clip and load.n_harmonics:
+            base = _sign_changes(lambda ph: load.raw(ph), 64 * load.n_harmonics) * self.kappa / omega
+        else:
+            base = np.zeros(0)
+        return np.concatenate([base + k * load_period for k in range(n_rep)]) if base.size else base
+
     def __repr__(self):
         return f"<ExactCoulomb r_mu={self.r_mu} penalty={self.penalty} load={self.sampler.load!r}>"
+
+
+def _sign_changes(fun, n):
+    """Phases in [0, 2π) where the periodic ``fun`` changes sign (bracketed on n points, brentq)."""
+    from scipy.optimize import brentq
+
+    phi = _TWO_PI * np.arange(n + 1) / n
+    val = np.asarray(fun(phi), dtype=float)
+    out = []
+    for k in np.nonzero(np.sign(val[:-1]) * np.sign(val[1:]) < 0)[0]:
+        out.append(brentq(lambda p: float(fun(np.array([p]))[0]), phi[k], phi[k + 1], xtol=1e-15))
+    return np.array(out)
 
 
 def velocity_scale_expression():

@@ -1,0 +1,569 @@
+"""Event-driven (Filippov) integration of one period, with the monodromy matrix and saltation.
+
+The system ``M q'' + C q' + K q + Σ_smooth w f(wᵀq, wᵀq', τ) + Σ_switching w_e f_e = p(τ)`` is
+integrated in first-order form ``y = (q, q')``, ``y' = F_m(τ, y)``, where the *mode* ``m`` holds
+one entry per switching element (:class:`hbcore.switching.SwitchingLaw`): ``+1`` / ``−1`` while it
+slips on that branch, ``0`` while it sticks.  With ``W_S`` the directions of the sticking
+elements, the sliding (constrained) dynamics keep ``W_Sᵀq'' = 0`` by the forces
+
+    λ = G⁻¹ W_Sᵀ M⁻¹ r,   G = W_Sᵀ M⁻¹ W_S,   q'' = M⁻¹ (r − W_S λ),
+
+``r`` being everything else (forcing, linear part, smooth and slipping elements).  Events:
+
+* a slipping element reaches ``v_e = wᵀq' = 0``: the stick force ``λ_e`` it would need decides —
+  inside its interval ``[f₋, f₊]`` it sticks, above (below) it slips on ``+`` (``−``);
+* a sticking element's ``λ_e`` reaches an end of its interval: it slips towards that end;
+* a time break of a law (pulse edge): the sticking elements are re-checked.
+
+Perturbations follow ``Φ' = A_m(τ) Φ`` (the variational matrix of :func:`variational_matrix`,
+projected by the constraint while sticking) and jump by the saltation matrix at every switch:
+``S = I + (F⁺ − F⁻) nᵀ / (nᵀF⁻)`` with ``n = (0, w_e)`` for ``v_e = 0`` (a reversal, or the entry
+into stick, where it projects the perturbation onto the surface); ``S = I`` at a stick exit (the
+field is continuous there: the exit is tangential) and at a fixed-time break.
+
+Assumptions (stated in ``docs/refine.md``): no state jumps (no impacts); stick exits are found
+by sign changes at step ends, the step being bounded by the laws' time bandwidth while a contact
+sticks; sticking directions are linearly independent (``G`` invertible); the decision at an event
+treats the switching elements one at a time (the others keep their mode) and then releases any
+sticking element whose force leaves its interval — no linear complementarity problem is solved.
+"""
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .elements import SampleGrid
+from .errors import DeclarationError, HBError
+
+__all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "variational_matrix"]
+
+
+class ZenoError(HBError):
+    """Too many switching events in one period (an accumulation of events, Zeno behaviour)."""
+
+
+def variational_matrix(Minv, stiffness, damping, projector=None):
+    """``A = [[0, I], [−P M⁻¹ K_t, −P M⁻¹ C_t]]`` of the variational equation ``Φ' = AΦ``.
+
+    The one construction of A(τ) in hbcore (time-domain shooting, monodromy along an HB orbit,
+    event-driven refinement).
+
+    Parameters
+    ----------
+    Minv : ndarray, shape (n, n)
+    stiffness, damping : ndarray, shape (n, n) or (m, n, n)
+        Tangent stiffness ``K + Σ w wᵀ ∂f/∂x`` and damping ``C + Σ w wᵀ ∂f/∂x'``, one or a stack.
+    projector : ndarray, shape (n, n), optional
+        ``P = I − M⁻¹W G⁻¹Wᵀ`` while contacts stick (constrained dynamics); default ``I``.
+
+    Returns
+    -------
+    ndarray, shape (2n, 2n) or (m, 2n, 2n)
+    """
+    Kt = np.asarray(stiffness, dtype=float)
+    Ct = np.asarray(damping, dtype=float)
+    n = Minv.shape[0]
+    B = Minv if projector is None else projector @ Minv
+    out = np.zeros(Kt.shape[:-2] + (2 * n, 2 * n))
+    out[..., :n, n:] = np.eye(n)
+    out[..., n:, :n] = -B @ Kt
+    out[..., n:, n:] = -B @ Ct
+    return out
+
+
+class HybridSystem:
+    """First-order Filippov form of a system at one frequency.
+
+    Parameters
+    ----------
+    system : System
+    omega : float
+    subharmonic : int
+
+    Raises
+    ------
+    DeclarationError
+        An element with neither a time-domain law nor declared switching (``events()``), or a
+        switching element without a direction in a multi-DOF system.
+    """
+
+    def __init__(self, system, omega, subharmonic=1):
+        if getattr(system, "is_sparse", False):
+            system = system.dense()
+        self.system = system
+        self.omega = float(omega)
+        self.subharmonic = int(subharmonic)
+        self.period = 2.0 * math.pi * self.subharmonic / self.omega
+        n = self.n = system.n_dof
+        self.M, self.C, self.K = system.mass, system.damping, system.stiffness
+        self.Minv = np.linalg.inv(self.M)
+        self.smooth, self.switching = [], []
+        for i, e in enumerate(system.nonlinearities):
+            sw = e.events()
+            if sw is not None:
+                w = sw.direction if sw.direction is not None else e.direction
+                if w is None:
+                    if n != 1:
+                        raise DeclarationError(
+                            f"nonlinearities[{i}] ({e!r}) declares switching but no direction; a {n}-DOF "
+                            "system needs the direction w of its switching velocity wᵀq'."
+                        )
+                    w = np.ones(1)
+                w = np.asarray(w, dtype=float)
+                if w.shape != (n,) or not np.any(w):
+                    raise DeclarationError(f"nonlinearities[{i}]: switching direction must be a non-zero ({n},) vector.")
+                self.switching.append((sw, w))
+                continue
+            law = e.time_domain()
+            if law is None or law.uses_balance_force:
+                raise DeclarationError(
+                    f"nonlinearities[{i}] ({e!r}) has no time-domain law and declares no switching "
+                    "(Element.events()); the event-driven integrator cannot evaluate it."
+                )
+            w = np.ones(1) if law.direction is None else np.asarray(law.direction, dtype=float)
+            self.smooth.append((law, w))
+        self._modes_cache = {}
+        self._branches_constant = all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
+        self.W = np.stack([w for _, w in self.switching], axis=1) if self.switching else np.zeros((n, 0))
+        self.MW = self.Minv @ self.W
+        f = system.forcing
+        self._sin = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["sin"].items()]
+        self._cos = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["cos"].items()]
+        self._const = np.broadcast_to(np.asarray(f["const"], dtype=float), (n,)).copy()
+        self._w_sin = np.array([wk for wk, _ in self._sin])
+        self._amp_sin = np.stack([np.broadcast_to(a, (n,)) for _, a in self._sin], axis=1) if self._sin else None
+        self._w_cos = np.array([wk for wk, _ in self._cos])
+        self._amp_cos = np.stack([np.broadcast_to(a, (n,)) for _, a in self._cos], axis=1) if self._cos else None
+        T = self.period
+        br = {0.0}
+        for sw, _ in self.switching:
+            for b in np.atleast_1d(sw.time_breaks(self.omega, T)):
+                b = float(b) % T
+                if 1e-12 * T < b < T * (1 - 1e-12):
+                    br.add(b)
+        self.breaks = np.array(sorted(br) + [T])
+        orders = [abs(k) for k, _ in self._sin + self._cos] or [self.omega]
+        top = max(max(orders), max([sw.bandwidth(self.omega) for sw, _ in self.switching] or [0.0]))
+        # While a contact sticks the state barely moves and the solver's steps grow: bound them so
+        # that the exit condition (driven by p(τ) and the limit) is sampled ~16x per its period.
+        self.stick_max_step = min(T / 16, 2 * math.pi / (16 * top)) if top > 0 else T / 16
+
+    # ------------------------------------------------------------------ fields
+    #: The piece ``[b_k, b_{k+1}]`` between time breaks being integrated (set by PeriodFlow).
+    piece = None
+
+    def _law_time(self, t):
+        # Laws that jump at a break are evaluated inside the current piece: the integrator's last
+        # stage sits exactly on the break and must see this piece's value, not the next one's.
+        if self.piece is None:
+            return t
+        a, b = self.piece
+        d = 1e-12 * self.period
+        return min(max(t, a + d), b - d)
+
+    def interval(self, j, x, t):
+        """Stick interval ``(lo, hi)`` of switching element ``j`` at local coordinate ``x``."""
+        return self.switching[j][0].stick_interval(x, self._law_time(t), self.omega)
+
+    def forcing(self, t):
+        """``p(τ)``, shape (n,)."""
+        p = self._const + self._amp_sin @ np.sin(self._w_sin * t) if self._sin else self._const.copy()
+        if self._cos:
+            p = p + self._amp_cos @ np.cos(self._w_cos * t)
+        return p
+
+    def evaluate(self, t, y, modes, jac=False):
+        """Acceleration, stick forces and (optionally) ``A(τ)`` in mode ``modes``.
+
+        Returns
+        -------
+        qdd : ndarray, shape (n,)
+        lam : ndarray, shape (n_switching,)
+            Stick forces of the sticking elements (NaN for the slipping ones).
+        A : ndarray, shape (2n, 2n) or None
+        """
+        n = self.n
+        q, qd = y[:n], y[n:2 * n]
+        r = self.forcing(t) - self.C @ qd - self.K @ q
+        linear = not jac or (not self.smooth and self._branches_constant)
+        Kt = None if linear else self.K.copy()
+        Ct = None if linear else self.C.copy()
+        if self.smooth:
+            grid = SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
+            for law, w in self.smooth:
+                out = law.evaluate(np.array([w @ q]), np.array([w @ qd]), grid)
+                r = r - w * float(np.asarray(out.force).ravel()[0])
+                if jac:
+                    ww = np.outer(w, w)
+                    if out.d_x is not None:
+                        Kt += ww * float(np.asarray(out.d_x).ravel()[0])
+                    if out.d_v is not None:
+                        Ct += ww * float(np.asarray(out.d_v).ravel()[0])
+        tl = self._law_time(t)
+        for j, (sw, w) in enumerate(self.switching):
+            s = modes[j]
+            if s == 0:
+                continue
+            f, fx, fv = sw.branch(s, float(w @ q), float(w @ qd), tl, self.omega)
+            r = r - w * f
+            if jac and (fx or fv):
+                if Kt is None:
+                    Kt, Ct = self.K.copy(), self.C.copy()
+                ww = np.outer(w, w)
+                Kt += ww * fx
+                Ct += ww * fv
+        a0 = self.Minv @ r
+        c = self._mode_data(modes)
+        lam = np.full(len(self.switching), np.nan)
+        if c["stuck"]:
+            ls = c["Ginv_Wt"] @ a0
+            lam[c["stuck"]] = ls
+            qdd = a0 - c["MW"] @ ls
+        else:
+            qdd = a0
+        A = None
+        if jac:
+            A = c["A_lin"] if Kt is None else variational_matrix(self.Minv, Kt, Ct, c["P"])
+        return qdd, lam, A
+
+    _branches_constant = False
+
+    def _mode_data(self, modes):
+        modes = tuple(modes)
+        c = self._modes_cache.get(modes)
+        if c is None:
+            n = self.n
+            stuck = [j for j, s in enumerate(modes) if s == 0]
+            c = {"stuck": stuck, "P": None}
+            if stuck:
+                W, MW = self.W[:, stuck], self.MW[:, stuck]
+                Ginv_Wt = np.linalg.solve(W.T @ MW, W.T)
+                c.update(MW=MW, Ginv_Wt=Ginv_Wt, P=np.eye(n) - MW @ Ginv_Wt)
+            # laws without state dependence (Coulomb: f± = ±F(τ)) leave A constant in a mode
+            c["A_lin"] = variational_matrix(self.Minv, self.K, self.C, c["P"])
+            c["frozen"] = bool(stuck) and np.linalg.matrix_rank(self.W[:, stuck]) == n
+            self._modes_cache[modes] = c
+        return c
+
+    def field(self, t, y, modes):
+        """``F_m(τ, y)``, shape (2n,)."""
+        qdd, _, _ = self.evaluate(t, y, modes)
+        return np.concatenate([y[self.n:2 * self.n], qdd])
+
+    def stick_projector(self, modes):
+        """Saltation of entering stick in ``modes``: ``I − [0; M⁻¹W] G⁻¹ [0, Wᵀ]``, shape (2n, 2n)."""
+        n = self.n
+        S = np.eye(2 * n)
+        stuck = [j for j, s in enumerate(modes) if s == 0]
+        if stuck:
+            W = self.W[:, stuck]
+            MW = self.MW[:, stuck]
+            S[n:, n:] -= MW @ np.linalg.solve(W.T @ MW, W.T)
+        return S
+
+    def decide(self, t, y, modes, j):
+        """New mode of element ``j`` at ``v_j = 0`` (others fixed): 0 (stick) or ±1 (slip)."""
+        trial = list(modes)
+        trial[j] = 0
+        _, lam, _ = self.evaluate(t, y, trial)
+        w = self.switching[j][1]
+        lo, hi = self.interval(j, float(w @ y[: self.n]), t)
+        if lam[j] > hi:
+            return 1
+        if lam[j] < lo:
+            return -1
+        return 0
+
+    def release(self, t, y, modes):
+        """Release sticking elements whose force is outside their interval; returns new modes."""
+        modes = list(modes)
+        for _ in range(len(modes) + 1):
+            _, lam, _ = self.evaluate(t, y, modes)
+            changed = False
+            for j, s in enumerate(modes):
+                if s != 0:
+                    continue
+                w = self.switching[j][1]
+                lo, hi = self.interval(j, float(w @ y[: self.n]), t)
+                slack = 1e-12 * (1.0 + abs(lo) + abs(hi))  # round-off at an exit found by root finding
+                if lam[j] > hi + slack:
+                    modes[j], changed = 1, True
+                elif lam[j] < lo - slack:
+                    modes[j], changed = -1, True
+                if changed:
+                    break
+            if not changed:
+                break
+        return tuple(modes)
+
+    def initial_modes(self, t, y, vtol):
+        """Modes at a state: the sign of each ``v_e``, or the Filippov decision where ``|v_e| <= vtol``."""
+        modes = []
+        n = self.n
+        for sw, w in self.switching:
+            v = float(w @ y[n:2 * n])
+            modes.append(0 if abs(v) <= vtol else (1 if v > 0 else -1))
+        modes = tuple(modes)
+        for j, s in enumerate(modes):
+            if s == 0:
+                modes = modes[:j] + (self.decide(t, y, modes, j),) + modes[j + 1:]
+        return self.release(t, y, modes)
+
+
+class _Segment:
+    __slots__ = ("t0", "t1", "modes", "sol")
+
+    def __init__(self, t0, t1, modes, sol):
+        self.t0, self.t1, self.modes, self.sol = t0, t1, modes, sol
+
+
+class PeriodFlow:
+    """One period of the event-driven flow from a state (the period map and its Jacobian).
+
+    Parameters
+    ----------
+    hybrid : HybridSystem
+    rtol, atol : float
+        ``solve_ivp`` (DOP853) tolerances.
+    max_events : int
+        Switching events allowed per period; more raise :class:`ZenoError`.
+    """
+
+    def __init__(self, hybrid, *, rtol=1e-10, atol=1e-12, max_events=2000, method="DOP853"):
+        self.h = hybrid
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.max_events = int(max_events)
+        self.method = method
+        self.n_fev = 0
+
+    def _events(self, t0, y0, modes):
+        h = self.h
+        n = h.n
+        evs = []
+        for j, (sw, w) in enumerate(h.switching):
+            s = modes[j]
+            if s != 0:
+                start_zero = abs(float(w @ y0[n:2 * n])) <= 1e-12 * (1.0 + float(np.max(np.abs(y0[n:2 * n]))))
+
+                def ev(t, z, s=s, w=w, start_zero=start_zero):
+                    v = s * float(w @ z[n:2 * n])
+                    if start_zero:
+                        # a slip that starts from v = 0 (reversal, stick exit): same roots, positive
+                        # start, so the start itself is not taken for an event
+                        return 1.0 if t <= t0 else v / (t - t0)
+                    return v
+
+                ev.terminal, ev.direction = True, -1
+                evs.append(("v", j, ev))
+            else:
+                for side in (1, -1):
+                    def ev(t, z, j=j, sw=sw, w=w, side=side):
+                        _, lam, _ = h.evaluate(t, z[:2 * n], modes)
+                        lo, hi = h.interval(j, float(w @ z[:n]), t)
+                        return (hi - lam[j]) if side > 0 else (lam[j] - lo)
+
+                    ev.terminal, ev.direction = True, -1
+                    evs.append(("exit", j, ev, side))
+        return evs
+
+    def _integrate(self, t0, t1, y0, Phi0, modes, variational, dense):
+        h = self.h
+        m = 2 * h.n
+
+        if variational:
+            def rhs(t, z):
+                qdd, _, A = h.evaluate(t, z[:m], modes, jac=True)
+                return np.concatenate([z[h.n:m], qdd, (A @ z[m:].reshape(m, m)).ravel()])
+            z0 = np.concatenate([y0, Phi0.ravel()])
+        else:
+            def rhs(t, z):
+                qdd, _, _ = h.evaluate(t, z, modes)
+                return np.concatenate([z[h.n:m], qdd])
+            z0 = y0
+        if t1 - t0 <= 1e-14 * h.period:  # nothing left of this piece
+            return t1, y0, Phi0, None, _Still(y0, m)
+        h.piece = (t0, t1)
+        evs = self._events(t0, y0, modes)
+        if h._mode_data(modes)["frozen"]:
+            return self._frozen(t0, t1, y0, Phi0, evs, variational, m)
+        max_step = h.stick_max_step if any(s == 0 for s in modes) else np.inf
+        sol = solve_ivp(rhs, (t0, t1), z0, method=self.method, rtol=self.rtol, atol=self.atol,
+                        events=[e[2] for e in evs] or None, dense_output=dense, max_step=max_step)
+        self.n_fev += sol.nfev
+        if sol.status == -1:
+            raise RuntimeError(f"solve_ivp failed at τ={sol.t[-1]:.6g}: {sol.message}")
+        hit = None
+        if sol.status == 1:
+            for k, e in enumerate(evs):
+                if sol.t_events[k].size:
+                    te = float(sol.t_events[k][0])
+                    if hit is None or te < hit[0]:
+                        hit = (te, k, sol.y_events[k][0])
+        if hit is None:
+            z = sol.y[:, -1]
+            return float(sol.t[-1]), z[:m].copy(), (z[m:].reshape(m, m) if variational else None), None, sol
+        te, k, z = hit
+        return te, z[:m].copy(), (z[m:].reshape(m, m).copy() if variational else None), evs[k], sol
+
+    def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
+        """Every coordinate locked (sticking directions span the space): the state is constant,
+        ``Φ(τ) = [[I, (τ−τ0)I], [0, I]] Φ0``, and the exits are roots of functions of τ alone,
+        bracketed on a grid of a quarter of the sticking step and polished by ``brentq``."""
+        from scipy.optimize import brentq
+
+        n = self.h.n
+        z = np.asarray(y0, dtype=float)
+        k = max(2, int(math.ceil((t1 - t0) / (self.h.stick_max_step / 4))) + 1)
+        grid = np.linspace(t0, t1, k)
+        hit = None
+        for e in evs:
+            fn = e[2]
+            g = np.array([fn(t, z) for t in grid])
+            self.n_fev += k
+            bad = np.nonzero(g <= 0)[0]
+            if bad.size:
+                i = int(bad[0])
+                if i == 0 or g[i] == 0:
+                    te = grid[i]
+                else:
+                    te = brentq(lambda t: fn(t, z), grid[i - 1], grid[i], xtol=1e-15, rtol=1e-15)
+                if hit is None or te < hit[0]:
+                    hit = (te, e)
+        te, ev = (t1, None) if hit is None else hit
+        Phi = None
+        if variational:
+            U = np.eye(m)
+            U[:n, n:] = (te - t0) * np.eye(n)
+            Phi = U @ Phi0
+        return te, z.copy(), Phi, ev, _Still(z, m)
+
+    def run(self, y0, *, variational=True, record=False, locked=False, vtol=None):
+        """Integrate one period from ``y0`` (at τ = 0).
+
+        Parameters
+        ----------
+        y0 : ndarray, shape (2n,)
+        variational : bool
+            Also integrate ``Φ`` (with saltation).
+        record : bool
+            Keep the dense segments and the event list.
+        locked : bool
+            Every switching element sticks the whole period (no exits): the locked dynamics of a
+            fully stuck orbit.
+        vtol : float, optional
+            ``|v_e| <= vtol`` at τ = 0 counts as on the switching surface.
+
+        Returns
+        -------
+        dict
+            ``y`` (2n,) at τ = T, ``Phi`` (2n, 2n) or None, ``events`` (list of dicts),
+            ``segments``, ``stick_time`` per element, ``modes0``, ``fully_stuck``.
+        """
+        h = self.h
+        m = 2 * h.n
+        T = h.period
+        y = np.array(y0, dtype=float)
+        if vtol is None:
+            vtol = 1e-11 * (1.0 + float(np.max(np.abs(y))))
+        Phi = np.eye(m) if variational else None
+        if locked:
+            modes = (0,) * len(h.switching)
+        else:
+            modes = h.initial_modes(0.0, y, vtol)
+        if any(s == 0 for s in modes):
+            S0 = h.stick_projector(modes)
+            y = S0 @ y if np.any(y[h.n:] != 0) else y  # on the surface (the M-orthogonal projection)
+            Phi = S0 @ Phi if variational else None
+        modes0 = modes
+        events, segments = [], []
+        stick_time = np.zeros(len(h.switching))
+        t = 0.0
+        n_events = 0
+        same_time = 0
+        for b1 in h.breaks[1:]:
+            while t < b1:
+                t_new, y_new, Phi_new, ev, sol = self._integrate(t, b1, y, Phi, modes, variational, record)
+                for j, s in enumerate(modes):
+                    if s == 0:
+                        stick_time[j] += t_new - t
+                if record:
+                    segments.append(_Segment(t, t_new, modes, sol.sol))
+                same_time = same_time + 1 if t_new - t <= 1e-12 * T else 0
+                t, y = t_new, y_new
+                if variational:
+                    Phi = Phi_new
+                if ev is None or locked:
+                    t = b1 if ev is None else t
+                    if locked and ev is not None:
+                        raise RuntimeError("locked integration produced an event")
+                    break
+                n_events += 1
+                if n_events > self.max_events or same_time > 50:
+                    raise ZenoError(
+                        f"more than {self.max_events if n_events > self.max_events else 50} switching events "
+                        f"{'per period' if n_events > self.max_events else 'at one instant'} near τ={t:.6g} "
+                        "(an accumulation of events: Zeno behaviour, or a chattering contact)."
+                    )
+                kind, j = ev[0], ev[1]
+                old = modes
+                if kind == "v":
+                    new_j = h.decide(t, y, modes, j)
+                    if new_j == modes[j]:  # grazing: the velocity touches zero and turns back
+                        new_j = -modes[j] if new_j != 0 else 0
+                    modes = h.release(t, y, modes[:j] + (new_j,) + modes[j + 1:])
+                    if modes[j] == 0:
+                        y = h.stick_projector(modes) @ y  # land exactly on the surface
+                    if variational:
+                        w = h.switching[j][1]
+                        normal = np.concatenate([np.zeros(h.n), w])
+                        S = h.switching[j][0].saltation(h.field(t, y, old), h.field(t, y, modes), normal)
+                        Phi = S @ Phi
+                else:
+                    side = ev[3]
+                    modes = h.release(t, y, modes[:j] + (side,) + modes[j + 1:])
+                    # tangential exit: the field is continuous, S = I
+                events.append({"time": t, "element": j, "kind": _event_kind(old[j], modes[j]),
+                               "from": old[j], "to": modes[j]})
+            # a time break: sticking contacts may have to let go (S = I at a fixed time)
+            if b1 < T and not locked:
+                k = int(np.searchsorted(h.breaks, b1))
+                h.piece = (b1, float(h.breaks[min(k + 1, len(h.breaks) - 1)]))
+                new = h.release(b1, y, modes)
+                if new != modes:
+                    for j in range(len(new)):
+                        if new[j] != modes[j]:
+                            events.append({"time": b1, "element": j, "kind": _event_kind(modes[j], new[j]),
+                                           "from": modes[j], "to": new[j]})
+                    modes = new
+        fully = bool(h.switching) and all(s == 0 for s in modes0) and not events
+        return {"y": y, "Phi": Phi, "events": events, "segments": segments, "stick_time": stick_time,
+                "modes0": modes0, "fully_stuck": fully, "n_events": n_events}
+
+    def sample(self, segments, tau):
+        """States ``y(τ)`` at sorted times ``tau`` from recorded segments, shape (2n, len(tau))."""
+        m = 2 * self.h.n
+        out = np.empty((m, len(tau)))
+        tau = np.asarray(tau, dtype=float)
+        edges = np.array([s.t1 for s in segments])
+        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
+        for k in np.unique(idx):
+            sel = idx == k
+            out[:, sel] = segments[k].sol(tau[sel])[:m]
+        return out
+
+
+class _Still:
+    """Stand-in for an empty segment's solve_ivp result."""
+
+    def __init__(self, y, m):
+        self.sol = lambda t, y=y: np.repeat(np.asarray(y)[:, None], np.size(t), axis=1)
+        self.sol.ts = None
+
+
+def _event_kind(before, after):
+    if after == 0:
+        return "stick"
+    if before == 0:
+        return "stick_exit"
+    return "reversal"

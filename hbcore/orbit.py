@@ -1,0 +1,384 @@
+"""The periodic-orbit layer: shooting on the exact period map, seeded by harmonic balance.
+
+Harmonic balance and shooting are two discretisations of one problem, a ``T``-periodic orbit of
+``M q'' + C q' + K q + Σ f = p(τ)``: HB's unknowns are Fourier coefficients (residual
+:class:`~hbcore.HBProblem`), shooting's the state ``y0 = (q(0), q'(0))`` with the residual
+
+    R(y0) = φ_T(y0) − y0,        ∂R/∂y0 = Φ(T) − I,
+
+``φ_T`` the event-driven period map (:mod:`hbcore.hybrid`) and ``Φ(T)`` its monodromy matrix with
+the saltation matrices of every switch.  Both are solved by :func:`hbcore.newton`, and both feed
+one multiplier computation, :func:`orbit_multipliers` (the eigenvalues of ``Φ(T)``), which the
+registered stability method ``'saltation'`` uses for laws that harmonic balance can only
+approximate.
+
+:func:`refine` turns an HB :class:`~hbcore.Solution` into the exact orbit; a fully stuck orbit
+(every switching element sticks the whole period) is a continuum — the element offsets
+``c_e = w_eᵀq`` are free within an admissible polytope — and the member returned is the one of
+least ``Σ|c_e|`` (``c = 0``, the unloaded position, when admissible), with status
+``'STUCK_CONTINUUM'``; its harmonics ``k >= 1`` are those of every member.
+"""
+
+import logging
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import _validate
+from .errors import HBError
+from .fourier import FourierBasis
+from .hybrid import HybridSystem, PeriodFlow, ZenoError
+from .newton import Newton, newton as _newton
+
+__all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member",
+           "STUCK_STATUS", "STUCK_MESSAGE"]
+
+logger = logging.getLogger(__name__)
+
+#: Status of a fully stuck orbit (a continuum of orbits; one defined member returned).
+STUCK_STATUS = "STUCK_CONTINUUM"
+STUCK_MESSAGE = (
+    "fully stuck orbit: every switching element sticks the whole period, so the orbits form a "
+    "continuum (any admissible constant element offset c_e = w_eᵀq); returned the member of least "
+    "Σ|c_e| (c = 0 when admissible); its harmonics k >= 1 are shared by every member."
+)
+
+
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """An exact periodic orbit found by event-driven shooting.
+
+    Attributes
+    ----------
+    state0 : ndarray, shape (2·n_dof,)
+        ``(q, q')`` at ``τ = 0``.
+    period : float
+    monodromy : ndarray, shape (2·n_dof, 2·n_dof)
+        ``Φ(T)`` with saltation matrices.
+    events : tuple of dict
+        Switching events of one period: ``time``, ``element``, ``kind`` ('stick', 'stick_exit',
+        'reversal'), ``from``/``to`` modes (+1, −1 slip, 0 stick).
+    stick_fraction : ndarray, shape (n_switching,)
+        Fraction of the period each switching element sticks.
+    fully_stuck : bool
+    residual : float
+        ``‖φ_T(y0) − y0‖∞``.
+    """
+
+    state0: np.ndarray
+    period: float
+    monodromy: np.ndarray = field(repr=False)
+    events: tuple = field(default=(), repr=False)
+    stick_fraction: np.ndarray = None
+    fully_stuck: bool = False
+    residual: float = float("nan")
+    segments: list = field(default=None, repr=False, compare=False)
+    flow: object = field(default=None, repr=False, compare=False)
+
+    def states(self, tau):
+        """``y(τ)`` at times ``tau`` in ``[0, T]``, shape (2·n_dof, len(tau))."""
+        return self.flow.sample(self.segments, np.mod(np.asarray(tau, dtype=float), self.period))
+
+    @property
+    def multipliers(self):
+        """Floquet multipliers, sorted by decreasing modulus."""
+        return orbit_multipliers(self.monodromy)
+
+    def mean_square(self):
+        """``(1/T)∫ y(τ)² dτ`` per state component, shape (2·n_dof,): 8-point Gauss-Legendre on
+        every integrator step (the dense output is smooth within a step)."""
+        x, w = np.polynomial.legendre.leggauss(8)
+        total = 0.0
+        for seg in self.segments:
+            ts = getattr(seg.sol, "ts", None)
+            ts = np.array([seg.t0, seg.t1]) if ts is None else np.clip(np.asarray(ts), seg.t0, seg.t1)
+            a, b = ts[:-1], ts[1:]
+            keep = b > a
+            a, b = a[keep], b[keep]
+            if a.size == 0:
+                continue
+            t = (0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]
+            y = np.asarray(seg.sol(t.ravel()))[: self.state0.size]
+            total = total + (y**2 * np.tile(w, a.size) * np.repeat(0.5 * (b - a), x.size)).sum(axis=1)
+        return total / self.period
+
+    @property
+    def rms(self):
+        """RMS of each displacement over one period (mean included), exact to the integrator
+        tolerance (not truncated to a basis), shape (n_dof,)."""
+        n = self.state0.size // 2
+        return np.sqrt(self.mean_square()[:n])
+
+
+def orbit_multipliers(monodromy):
+    """Eigenvalues of a monodromy matrix, sorted by decreasing modulus (ties by argument)."""
+    mu = np.linalg.eigvals(np.asarray(monodromy, dtype=float)).astype(complex)
+    order = np.lexsort((np.angle(mu), -np.round(np.abs(mu), 12)))
+    return mu[order]
+
+
+def shooting_problem(flow):
+    """``(fun, jac)`` of ``R(y0) = φ_T(y0) − y0`` for :func:`hbcore.newton` (shared integration)."""
+    cache = {}
+
+    def run(y0):
+        key = y0.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = flow.run(y0, record=True)
+        return cache[key]
+
+    def fun(y0):
+        try:
+            return run(y0)["y"] - y0
+        except (RuntimeError, FloatingPointError, np.linalg.LinAlgError):
+            return np.full(y0.shape, np.nan)
+
+    def jac(y0):
+        return run(y0)["Phi"] - np.eye(y0.size)
+
+    fun.run = run  # the last period integrated (dense segments, events): the converged orbit
+    return fun, jac
+
+
+def _seed_state(solution):
+    tau = np.array([0.0])
+    n = solution.n_dof
+    q = np.asarray(solution.displacement(tau)).reshape(n)
+    v = np.asarray(solution.velocity(tau)).reshape(n)
+    return np.concatenate([q, v])
+
+
+def _orbit_from_run(flow, y0, out, residual, rec=None):
+    T = flow.h.period
+    if rec is None:
+        rec = flow.run(y0, record=True, locked=out.get("locked", False))
+    return PeriodicOrbit(state0=np.array(y0), period=T, monodromy=rec["Phi"],
+                         events=tuple(rec["events"]), stick_fraction=rec["stick_time"] / T,
+                         fully_stuck=bool(out.get("locked", False) or rec["fully_stuck"]), residual=residual,
+                         segments=rec["segments"], flow=flow)
+
+
+def _coefficients(orbit, basis, omega, n_samples):
+    """Fourier coefficients of the orbit on ``basis`` from ``n_samples`` uniform samples (FFT)."""
+    tau = np.arange(n_samples) * orbit.period / n_samples
+    y = orbit.states(tau)
+    n = y.shape[0] // 2
+    fine = FourierBasis(basis.n_harmonics, basis.subharmonic, n_samples)
+    return fine.to_frequency(y[:n])
+
+
+# ------------------------------------------------------------------------------ stuck orbits
+def stuck_member(hybrid, *, rtol=1e-11, atol=1e-12, tol=1e-10):
+    """The defined member of a fully stuck orbit (rule in the module docstring), or ``None``.
+
+    Every switching element is locked (``w_eᵀq' = 0``); the locked dynamics are integrated for
+    the offsets ``c = 0`` and ``c = e_k`` and the stick forces and interval ends sampled along
+    the orbit, which are affine in ``c`` for a linear remainder (assumption; checked at the
+    result).  The least-``Σ|c|`` admissible ``c`` is a small linear programme.
+
+    Returns
+    -------
+    (ndarray, PeriodFlow) or None
+        ``y0`` of the member and the flow, or ``None`` when no ``c`` keeps every contact stuck.
+    """
+    from scipy.optimize import linprog
+
+    h = hybrid
+    n, m = h.n, len(h.switching)
+    if m == 0:
+        return None
+    flow = PeriodFlow(h, rtol=rtol, atol=atol)
+    W = h.W
+    Cm = np.zeros((2 * m, 2 * n))
+    Cm[:m, :n] = W.T
+    Cm[m:, n:] = W.T
+    _, sv, Vt = np.linalg.svd(Cm)
+    if np.sum(sv > 1e-12 * sv.max()) < 2 * m:
+        raise HBError("the directions of the switching elements are linearly dependent; a fully stuck "
+                      "orbit is then not defined by independent offsets.")
+    Z = Vt[2 * m:].T  # basis of the locked state space
+    pinv = np.linalg.pinv(Cm)
+
+    def member(c):
+        yp = pinv @ np.concatenate([c, np.zeros(m)])
+        if Z.shape[1] == 0:
+            return yp
+        # the locked dynamics are smooth: Newton on the free coordinates, as for any orbit
+        def fun(xi):
+            return Z.T @ (flow.run(yp + Z @ xi, locked=True)["y"] - (yp + Z @ xi))
+
+        def jac(xi):
+            return Z.T @ (flow.run(yp + Z @ xi, locked=True)["Phi"] - np.eye(2 * n)) @ Z
+
+        res = _newton(fun, np.zeros(Z.shape[1]), jac=jac, options=Newton(ftol=tol, max_iter=30))
+        if not res.success:
+            return None
+        return yp + Z @ res.x
+
+    n_s = 256
+    tau = (np.arange(n_s) + 0.5) * h.period / n_s
+
+    def margins(y0):
+        rec = flow.run(y0, locked=True, record=True)
+        ys = flow.sample(rec["segments"], tau)
+        out = np.empty((2 * m, n_s))
+        for k, t in enumerate(tau):
+            h.piece = None
+            _, lam, _ = h.evaluate(t, ys[:, k], (0,) * m)
+            for j in range(m):
+                lo, hi = h.interval(j, float(W[:, j] @ ys[:n, k]), t)
+                out[j, k] = hi - lam[j]
+                out[m + j, k] = lam[j] - lo
+        return out
+
+    base = member(np.zeros(m))
+    if base is None:
+        return None
+    g0 = margins(base)
+    slopes = []
+    for k in range(m):
+        e = np.zeros(m)
+        e[k] = 1.0
+        yk = member(e)
+        if yk is None:
+            return None
+        slopes.append(margins(yk) - g0)
+    # margins(c) ≈ g0 + Σ c_k slope_k >= 0;  min Σ|c| with c = c⁺ − c⁻
+    A = np.stack([s.ravel() for s in slopes], axis=1)
+    A_ub = np.concatenate([-A, A], axis=1)
+    res = linprog(np.ones(2 * m), A_ub=A_ub, b_ub=g0.ravel(), bounds=[(0, None)] * (2 * m), method="highs")
+    if not res.success:
+        return None
+    c = res.x[:m] - res.x[m:]
+    y0 = member(c)
+    if y0 is None:
+        return None
+    scale = 1.0 + float(np.max(np.abs(g0)))
+    if np.min(margins(y0)) < -1e-7 * scale:
+        return None  # not affine in c after all: no defined member by this rule
+    return y0, flow
+
+
+# ------------------------------------------------------------------------------ refine
+def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max_iter=20,
+           max_events=2000, stability_tol=1e-6, executor=None):
+    """The exact periodic orbit by shooting on the event-driven period map, seeded by HB.
+
+    Parameters
+    ----------
+    solution : Solution or FrequencyResponse
+        A converged harmonic-balance solution (its ``problem`` gives the system); a
+        FrequencyResponse is refined point by point.
+    tol : float
+        Newton tolerance on ``‖φ_T(y0) − y0‖∞ / (1 + ‖y0‖∞)``.
+    rtol, atol : float
+        Integrator (DOP853) tolerances.
+    n_harmonics : int, optional
+        Harmonics of the returned coefficients (default: the seed's basis; a finer count gives
+        the orbit's harmonics beyond it, and ``rms`` closer to the orbit's ``PeriodicOrbit.rms``).
+    max_iter : int
+        Newton steps.
+    max_events : int
+        Switching events allowed per period (more: status ``'ZENO'``).
+    stability_tol : float
+        ``stable`` when every ``|μ| <= 1 + stability_tol``.
+    executor : concurrent.futures.Executor, optional
+        For a FrequencyResponse: refine the points in parallel (as in :func:`hbcore.response_map`).
+
+    Returns
+    -------
+    Solution or list of Solution
+        ``coefficients`` of the exact orbit, ``multipliers``, ``stable``, ``events``,
+        ``stick_fraction`` (per switching element) and ``orbit`` (:class:`PeriodicOrbit`).
+        Status ``'CONVERGED'``, ``'STUCK_CONTINUUM'``, ``'ZENO'`` or Newton's failure status.
+
+    Raises
+    ------
+    ValueError
+        For an unconverged seed or a solution without its problem.
+    """
+    from .results import FrequencyResponse, Solution
+
+    if isinstance(solution, FrequencyResponse):
+        points = [solution.solution(i) for i in range(solution.n_points)]
+        kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter,
+                  max_events=max_events, stability_tol=stability_tol)
+        if executor is None:
+            return [refine(s, **kw) if s.success else _failed_seed(s) for s in points]
+        futures = [executor.submit(_refine_or_fail, s, kw) for s in points]
+        return [f.result() for f in futures]
+    if not isinstance(solution, Solution):
+        raise TypeError(f"`solution` must be an hbcore.Solution or FrequencyResponse, got {type(solution).__name__}.")
+    if not solution.success:
+        raise ValueError(
+            f"`solution` did not converge (status {solution.status}: {solution.message}); refine needs a "
+            "converged harmonic-balance seed — re-solve it (more harmonics, a better start) first."
+        )
+    if solution.problem is None:
+        raise ValueError("`solution` carries no problem (system); solve it with hbcore.solve.")
+    tol = _validate.finite_float("tol", tol, minimum=0.0, strict_minimum=True)
+    max_iter = _validate.positive_int("max_iter", max_iter)
+    t_start = time.perf_counter()
+    system = solution.problem.system
+    basis = solution.basis
+    omega = solution.omega
+    H = basis.n_harmonics if n_harmonics is None else _validate.positive_int("n_harmonics", n_harmonics)
+    out_basis = basis if H == basis.n_harmonics else FourierBasis(H, basis.subharmonic)
+    hyb = HybridSystem(system, omega, basis.subharmonic)
+    flow = PeriodFlow(hyb, rtol=rtol, atol=atol, max_events=max_events)
+    y0 = _seed_state(solution)
+    scale = 1.0 + float(np.max(np.abs(y0)))
+    status, message, n_iter, norms = "CONVERGED", "exact periodic orbit found (event-driven shooting)", 0, []
+    orbit = None
+    try:
+        fun, jac = shooting_problem(flow)
+        first = fun.run(y0)
+        if first["fully_stuck"]:
+            found = stuck_member(hyb, rtol=rtol, atol=atol)
+            if found is not None:
+                ys, sflow = found
+                resid = float(np.max(np.abs(sflow.run(ys, locked=True)["y"] - ys)))
+                orbit = _orbit_from_run(sflow, ys, {"locked": True}, resid)
+                status, message = STUCK_STATUS, STUCK_MESSAGE
+                norms = [resid / scale]
+        if orbit is None:
+            res = _newton(lambda y: fun(y) / scale, y0, jac=lambda y: jac(y) / scale,
+                          options=Newton(ftol=tol, max_iter=max_iter, xtol=1e-15))
+            n_iter, norms = res.n_iter, list(res.residual_norms)
+            orbit = _orbit_from_run(flow, res.x, {}, res.residual_norm * scale, rec=fun.run(res.x))
+            if orbit.fully_stuck:
+                found = stuck_member(hyb, rtol=rtol, atol=atol)
+                if found is not None:
+                    ys, sflow = found
+                    orbit = _orbit_from_run(sflow, ys, {"locked": True}, orbit.residual)
+                    status, message = STUCK_STATUS, STUCK_MESSAGE
+            elif not res.success:
+                status = res.status.name
+                message = f"shooting did not converge: {res.message} (|R| = {res.residual_norm:.3e})"
+    except ZenoError as exc:
+        return replace(solution, success=False, status="ZENO", message=str(exc),
+                       time=time.perf_counter() - t_start, n_iter=n_iter)
+    K = max(16 * H, 2048)
+    coef = _coefficients(orbit, out_basis, omega, K)
+    mu = orbit.multipliers
+    converged = status in ("CONVERGED", STUCK_STATUS)
+    from .residual import HBProblem
+
+    return Solution(
+        omega=omega, coefficients=coef, basis=out_basis, success=converged, status=status, message=message,
+        n_iter=int(n_iter), n_fev=int(flow.n_fev), n_jev=int(n_iter), residual_norms=np.asarray(norms, dtype=float),
+        time=time.perf_counter() - t_start,
+        problem=solution.problem if out_basis is basis else HBProblem(system, out_basis),
+        multipliers=mu, stable=bool(np.all(np.abs(mu) <= 1.0 + stability_tol)) if converged else None,
+        events=orbit.events, stick_fraction=orbit.stick_fraction, orbit=orbit,
+    )
+
+
+def _failed_seed(solution):
+    return replace(solution, message=f"not refined: the harmonic-balance seed did not converge ({solution.status})")
+
+
+def _refine_or_fail(solution, kw):
+    return refine(solution, **kw) if solution.success else _failed_seed(solution)

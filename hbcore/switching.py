@@ -1,0 +1,207 @@
+"""Set-valued time-domain laws of switching elements (the element side of the periodic-orbit layer).
+
+An element whose force jumps when its direction velocity ``v = wᵀq'`` changes sign declares a
+:class:`SwitchingLaw` through :meth:`hbcore.Element.events`.  The law is given by its two smooth
+branches and, on the switching surface ``v = 0``, by the Filippov set between them::
+
+    f(x, v, τ) = f₊(x, v, τ)   (v > 0)
+               = f₋(x, v, τ)   (v < 0)
+               ∈ [min(f₋, f₊), max(f₋, f₊)] at (x, 0, τ)   (v = 0: stick / sliding)
+
+Coulomb friction ``F(τ)·sgn(v)`` is ``f± = ±F(τ)``; ``k x + μ sgn(v)`` is ``f± = k x ± μ``; a law
+continuous at ``v = 0`` (``v·|v|``) has ``f₊ = f₋`` there and only changes its derivative.
+The event-driven integrator (:mod:`hbcore.hybrid`) uses these branches: it detects ``v = 0``,
+decides between crossing and stick from the force the stick would need, and computes the
+saltation matrices (:meth:`SwitchingLaw.saltation`).
+
+Two implementations ship: :class:`CoulombSwitching` (a friction limit ``F(τ)`` plus an optional
+smooth part, used by the reference plugin's exact element) and :class:`SymbolicSwitching`, derived
+by :meth:`hbcore.Nonlinearity.events` from a declared law with ``sign``/``Abs``/``Heaviside`` of
+``v`` (the exact expression, before regularisation).
+"""
+
+import abc
+
+import numpy as np
+import sympy
+
+from .errors import DeclarationError
+
+__all__ = ["SwitchingLaw", "CoulombSwitching", "SymbolicSwitching", "filippov_saltation"]
+
+
+def filippov_saltation(f_before, f_after, normal, dh_dt=0.0):
+    """Saltation matrix ``S = I + (F⁺ − F⁻) ∇hᵀ / (∇hᵀF⁻ + ∂h/∂t)`` of a switch on ``h(τ, y) = 0``.
+
+    Parameters
+    ----------
+    f_before, f_after : ndarray, shape (m,)
+        Vector fields just before and after the event.
+    normal : ndarray, shape (m,)
+        ``∇_y h``.
+    dh_dt : float
+        ``∂h/∂τ``.
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+        Maps a perturbation just before the event to the one just after it; equal to ``I`` when
+        the field is continuous (tangential stick exit) or the surface is a fixed time.
+    """
+    f_before = np.asarray(f_before, dtype=float)
+    f_after = np.asarray(f_after, dtype=float)
+    normal = np.asarray(normal, dtype=float)
+    m = f_before.size
+    denom = float(normal @ f_before) + float(dh_dt)
+    jump = f_after - f_before
+    if not np.any(normal) or not np.any(jump):
+        return np.eye(m)
+    if denom == 0.0 or not np.isfinite(denom):
+        raise FloatingPointError("grazing switch: the trajectory is tangent to the switching surface")
+    return np.eye(m) + np.outer(jump, normal) / denom
+
+
+class SwitchingLaw(abc.ABC):
+    """Contract of a switching element's set-valued law (see the module docstring).
+
+    Contract for implementers:
+
+    1. Set ``direction`` (shape (n_dof,), or ``None`` for one degree of freedom): the switching
+       function is ``v = directionᵀq'``.
+    2. Implement :meth:`branch` ``(side, x, v, tau, omega) -> (f, f_x, f_v)``, the smooth branch
+       ``f_side`` (``side`` = +1 or −1) and its partials at one instant (floats).  It is also
+       called at ``v = 0`` for the ends of the stick interval, and off its own side (the smooth
+       extension), so it must be defined for every ``v``.
+    3. Optionally :meth:`time_breaks` (times in one period where the law jumps or kinks in time,
+       e.g. pulse edges) and :meth:`bandwidth` (highest angular frequency of its time
+       dependence; it bounds the step while the element sticks, so that stick exits are found).
+    4. Optionally override :meth:`saltation`, e.g. for a law with a state jump (an impact); the
+       default is the Filippov formula :func:`filippov_saltation`.
+    """
+
+    direction = None
+    #: True when the branches depend on τ only (``∂f/∂x = ∂f/∂v = 0``, e.g. Coulomb ``±F(τ)``).
+    state_independent = False
+
+    @abc.abstractmethod
+    def branch(self, side, x, v, tau, omega):
+        """``(f, ∂f/∂x, ∂f/∂v)`` of the smooth branch ``side`` ∈ {+1, −1} (floats)."""
+
+    def stick_interval(self, x, tau, omega):
+        """``(lo, hi)``: the set of forces at ``v = 0`` (Filippov convex hull of the branches)."""
+        fp = self.branch(1, x, 0.0, tau, omega)[0]
+        fm = self.branch(-1, x, 0.0, tau, omega)[0]
+        return (fm, fp) if fm <= fp else (fp, fm)
+
+    def time_breaks(self, omega, period):
+        """Times in ``[0, period)`` where the law is not smooth in time, shape (k,)."""
+        return np.zeros(0)
+
+    def bandwidth(self, omega):
+        """Highest angular frequency of the law's explicit time dependence (0: none)."""
+        return 0.0
+
+    def saltation(self, f_before, f_after, normal, dh_dt=0.0):
+        """Saltation matrix of a switch of this element (default :func:`filippov_saltation`)."""
+        return filippov_saltation(f_before, f_after, normal, dh_dt)
+
+
+class CoulombSwitching(SwitchingLaw):
+    """``f = F(τ)·sgn(v)`` (+ a smooth part ``g(x, v, τ)``), ``F >= 0`` a friction limit.
+
+    Parameters
+    ----------
+    limit : callable ``limit(tau, omega) -> float``
+        The friction limit ``F(τ)``.
+    direction : array_like or None
+    breaks : callable ``breaks(omega, period) -> ndarray``, optional
+        Non-smooth times of ``F``.
+    bandwidth : callable ``bandwidth(omega) -> float``, optional
+    smooth : callable ``smooth(x, v, tau, omega) -> (g, g_x, g_v)``, optional
+    """
+
+    def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None):
+        if not callable(limit):
+            raise TypeError(f"`limit` must be callable limit(tau, omega), got {type(limit).__name__}.")
+        self.limit = limit
+        self.direction = None if direction is None else np.asarray(direction, dtype=float)
+        self._breaks = breaks
+        self._bandwidth = bandwidth
+        self._smooth = smooth
+        self.state_independent = smooth is None
+
+    def branch(self, side, x, v, tau, omega):
+        F = float(self.limit(tau, omega))
+        if self._smooth is None:
+            return side * F, 0.0, 0.0
+        g, gx, gv = self._smooth(x, v, tau, omega)
+        return g + side * F, gx, gv
+
+    def time_breaks(self, omega, period):
+        return np.zeros(0) if self._breaks is None else np.asarray(self._breaks(omega, period), dtype=float)
+
+    def bandwidth(self, omega):
+        return 0.0 if self._bandwidth is None else float(self._bandwidth(omega))
+
+
+_SIDE_RULES = {
+    sympy.sign: lambda s: (lambda z: sympy.Integer(s)),
+    sympy.Abs: lambda s: (lambda z: s * z),
+    sympy.Heaviside: lambda s: (lambda z, *rest: sympy.Integer(1 if s > 0 else 0)),
+}
+
+
+class SymbolicSwitching(SwitchingLaw):
+    """The branches of a declared law with ``sign``/``Abs``/``Heaviside`` of ``c·v`` (``c > 0``).
+
+    Built by :meth:`hbcore.Nonlinearity.events`; each branch is compiled once like the law itself.
+
+    Parameters
+    ----------
+    element : Nonlinearity
+        Its exact (unregularised) expression, parameters, load factor and direction.
+    """
+
+    def __init__(self, element, exact):
+        from .compile import compile_law
+        from .elements import V
+
+        for atom in exact.atoms(sympy.sign, sympy.Abs, sympy.Heaviside):
+            arg = atom.args[0]
+            c = sympy.simplify(arg / V)
+            if not (c.is_number and c.is_positive):
+                raise DeclarationError(
+                    f"{element!r}: the switching term {atom} is not a function of the direction velocity "
+                    "`v` alone (arguments c·v with c > 0 are supported); event-driven integration "
+                    "switches on v = wᵀq' only."
+                )
+        self._element = element
+        self.direction = element.direction
+        self._branches = {}
+        for side in (1, -1):
+            expr = exact
+            for func, rule in _SIDE_RULES.items():
+                expr = expr.replace(func, rule(side))
+            self._branches[side] = compile_law(expr, tuple(element._symbols[k] for k in element.param_names))
+
+    def branch(self, side, x, v, tau, omega):
+        e = self._element
+        law = self._branches[side]
+        phi = np.mod(omega * tau / e.kappa, 2.0 * np.pi)
+        f, fx, fv, _ = law(np.array([x]), np.array([v]), np.array([phi]), omega,
+                           [e.params[k] for k in e.param_names])
+        out = [float(np.broadcast_to(a, (1,))[0]) for a in (f, fx, fv)]
+        if e._q_numeric is not None:
+            from .elements import SampleGrid
+
+            q = float(e._load_samples(SampleGrid(np.array([tau]), omega, 1, None))[0])
+            out = [a * q for a in out]
+        return tuple(out)
+
+    def time_breaks(self, omega, period):
+        return np.zeros(0)
+
+    def bandwidth(self, omega):
+        e = self._element
+        h = e._load_bandwidth() if (e._compiled.uses_phase or e._q_numeric is not None) else 0
+        return (h or 64) * omega / e.kappa if (e._compiled.uses_phase or e._q_numeric is not None) else 0.0

@@ -1,0 +1,135 @@
+"""hbcore.refine: exact event-driven periodic orbits and their multipliers (issue 10).
+
+The references are independent of the core's shooting: the reference plugin's own stick-slip
+oracle (``hbcore_coulomb_pwm.reference``), Den Hartog's closed form, finite differences of the
+period map, and Hill / monodromy for smooth laws.
+"""
+
+import numpy as np
+import pytest
+
+import hbcore
+from hbcore.hybrid import HybridSystem, PeriodFlow
+
+pwm = pytest.importorskip("hbcore_coulomb_pwm")
+from hbcore_coulomb_pwm import loads, reference as R  # noqa: E402
+from hbcore_coulomb_pwm.model import torsional_oscillator  # noqa: E402
+
+D_VECTOR = loads.FourierLoad([0.6, 0.2, 0.1, 0.3, -0.4])
+
+
+def _refined(load, omega, nh=25, **kw):
+    sol = hbcore.solve(torsional_oscillator(load), omega, hbcore.FourierBasis(nh))
+    assert sol.success, sol.message
+    return sol, hbcore.refine(sol, **kw)
+
+
+@pytest.mark.parametrize("load, omega, sticks", [
+    (0.6, 0.2, True),                       # constant load, long stick
+    (0.6, 0.5, True),
+    (0.6, 1.8, True),
+    (0.3, 1.0, False),                      # pure slip
+    (0.2, 2.0, False),
+    (R.pwm_load(0.6, 0.8), 0.45, True),     # exact pulse
+    (R.pwm_load(0.6, 0.4), 1.0, None),
+    (D_VECTOR, 1.8, None),                  # time-varying d-vector load (the issue's worst case)
+    (D_VECTOR, 0.5, None),
+])
+def test_refined_rms_matches_the_plugin_oracle(load, omega, sticks):
+    ref = R.solve_periodic(omega, load)
+    assert ref.status == 0, ref.message
+    sol, r = _refined(load, omega)
+    assert r.success and r.status == "CONVERGED", r.message
+    assert r.orbit.rms[0] == pytest.approx(ref.theta_rms, rel=1e-6)
+    assert r.rms == pytest.approx(ref.theta_rms, rel=1e-6)  # Nh = 25 coefficients of the exact orbit
+    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-6)
+    if sticks is not None:
+        assert (ref.stick_fraction > 0) == sticks
+    # the exact orbit is much closer than the HB seed it started from
+    assert abs(r.rms / ref.theta_rms - 1) < 1e-2 * max(abs(sol.rms / ref.theta_rms - 1), 1e-4)
+
+
+def _den_hartog_closed_form(r=0.3, omega=0.8):
+    v0 = 1.0 / (1.0 - omega**2)
+    u = np.sin(np.pi / omega) / (omega * (1.0 + np.cos(np.pi / omega)))
+    return float(np.sqrt(v0**2 - (r * u) ** 2))
+
+
+def test_den_hartog_closed_form_through_a_declared_sign_law():
+    law = hbcore.Nonlinearity("r*sign(v)", params={"r": 0.3}, regularize="tanh", eps=1e-2)
+    system = hbcore.System(1.0, 0.0, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[law])
+    sol = hbcore.solve(system, 0.8, hbcore.FourierBasis(15, n_samples=512))
+    assert sol.success
+    r = hbcore.refine(sol, rtol=1e-12, atol=1e-13, tol=1e-12)
+    assert r.success, r.message
+    assert [e["kind"] for e in r.events] == ["reversal", "reversal"]  # continuous motion
+    peaks = [abs(r.orbit.states([e["time"]])[0, 0]) for e in r.events]
+    assert peaks[0] == pytest.approx(_den_hartog_closed_form(), abs=1e-8)
+    assert peaks[1] == pytest.approx(_den_hartog_closed_form(), abs=1e-8)
+
+
+def _fd_period_map(system, omega, y0, h=1e-5):
+    flow = PeriodFlow(HybridSystem(system, omega), rtol=1e-12, atol=1e-13)
+    J = np.zeros((y0.size, y0.size))
+    for j in range(y0.size):
+        e = np.zeros(y0.size)
+        e[j] = h
+        J[:, j] = (flow.run(y0 + e, variational=False)["y"] - flow.run(y0 - e, variational=False)["y"]) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("load, omega", [(0.6, 0.5), (0.6, 1.8), (0.3, 1.0), (R.pwm_load(0.6, 0.8), 0.45),
+                                         (D_VECTOR, 1.8)])
+def test_monodromy_with_saltation_equals_finite_differences(load, omega):
+    system = torsional_oscillator(load)
+    _, r = _refined(load, omega, rtol=1e-12, atol=1e-13, tol=1e-12)
+    J = _fd_period_map(system, omega, r.orbit.state0)
+    assert np.max(np.abs(r.orbit.monodromy - J)) < 1e-6
+    mu_fd = hbcore.orbit.orbit_multipliers(J)
+    assert np.max(np.abs(r.multipliers - mu_fd)) < 1e-6
+    assert r.stable and np.max(np.abs(r.multipliers)) < 1
+
+
+def test_smooth_law_refines_by_plain_shooting_and_agrees_with_hill_and_monodromy():
+    duffing = hbcore.models.load_model("duffing") if hasattr(hbcore.models, "load_model") else None
+    from hbcore.builtin import duffing as make
+
+    system = make()
+    sol = hbcore.solve(system, 1.1, hbcore.FourierBasis(12))
+    r = hbcore.refine(sol, rtol=1e-12, atol=1e-13, tol=1e-12)
+    assert r.success and r.events == ()
+    for method in ("hill", "monodromy"):
+        fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega, method=method)
+        a, b = hbcore.stability.match_multipliers(r.multipliers, fl.multipliers)
+        assert np.max(np.abs(a - b)) < 1e-6, method
+    # a smooth orbit: the HB coefficients themselves converge exponentially to the exact ones
+    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 1e-8
+    del duffing
+
+
+def test_refine_rejects_an_unconverged_seed():
+    sol = hbcore.solve(torsional_oscillator(0.6), 0.5, hbcore.FourierBasis(25), newton=hbcore.Newton(max_iter=1))
+    assert not sol.success
+    with pytest.raises(ValueError, match="did not converge"):
+        hbcore.refine(sol)
+
+
+def test_zeno_accumulation_is_reported_not_looped():
+    sol = hbcore.solve(torsional_oscillator(0.6), 0.5, hbcore.FourierBasis(25))
+    r = hbcore.refine(sol, max_events=2)
+    assert not r.success and r.status == "ZENO"
+    assert "Zeno" in r.message
+
+
+def test_switching_element_without_direction_in_two_dof_is_refused():
+    from hbcore_coulomb_pwm.friction import ExactCoulomb
+
+    with pytest.raises(hbcore.DeclarationError, match="direction"):
+        hbcore.System(np.eye(2), 0.1 * np.eye(2), np.eye(2), forcing={"sin": {1: [1.0, 0.0]}},
+                      nonlinearities=[ExactCoulomb(0.3)])
+
+
+def test_switching_argument_other_than_velocity_is_refused():
+    law = hbcore.Nonlinearity("sign(x)", regularize="tanh", eps=1e-2)
+    with pytest.raises(hbcore.DeclarationError, match="direction velocity"):
+        law.events()
