@@ -18,7 +18,7 @@ from .continuation import (
     continuation,
     sweep_or_continue,
 )
-from .elements import Element, ElementForces, Nonlinearity, SampleGrid
+from .elements import Element, ElementForces, HystereticElement, Nonlinearity, PeriodicMarch, SampleGrid
 from .errors import AliasingWarning, ConvergenceError, DeclarationError, HBError, PluginError
 from .fourier import FourierBasis
 from .hookspecs import hookimpl
@@ -95,6 +95,8 @@ __all__ = [
     "DeclarationError",
     "Element",
     "ElementForces",
+    "HystereticElement",
+    "PeriodicMarch",
     "FourierBasis",
     "FrequencyResponse",
     "HBError",

@@ -261,7 +261,9 @@ class HBProblem:
             else:
                 forces = e.evaluate(xv[0], xv[1], grid)
             f = np.asarray(forces.force, dtype=float)
-            if f.shape != xv[0].shape or not np.isfinite(f).all():
+            # an element with state reports a state that never settles as NaN: let it reach the
+            # residual so that Newton stops with a NONFINITE status instead of an exception
+            if f.shape != xv[0].shape or not (np.isfinite(f).all() or getattr(e, "has_state", False)):
                 raise FloatingPointError(
                     f"element {e!r} returned a force of shape {f.shape} (expected {xv[0].shape}) or non-finite values."
                 )
@@ -294,6 +296,8 @@ class HBProblem:
     def _local_jacobian(self, forces, omega):
         """``P(∂f/∂x) + P(∂f/∂x') Ω D`` (n_coef, n_coef) or None."""
         b = self.basis
+        if forces.has_tangent:  # element with internal state: its full tangent (see the end of the file)
+            return _tangent_block(b, forces, omega)
         parts = [g for g in (forces.d_x, forces.d_v) if g is not None]
         if not parts:
             return None
@@ -465,7 +469,10 @@ class HBProblem:
             w = self._W[i]
             a_loc, xv, forces, _, _ = per[i]
             g = np.zeros(b.n_samples)
-            if forces.d_v is not None:
+            if forces.has_tangent:  # element with internal state: ∂f/∂x' is the full tangent
+                if forces.tangent_v is not None:
+                    g = g + forces.tangent_v @ b.to_time(b.differentiate(a_loc))
+            elif forces.d_v is not None:
                 # ∂x'/∂Ω at fixed coefficients is the velocity of unit frequency.
                 g = g + forces.d_v * b.to_time(b.differentiate(a_loc))
             if forces.d_omega is not None:
@@ -501,3 +508,44 @@ class HBProblem:
     def __repr__(self):
         mode = ", sparse" if self.sparse else ""
         return f"<{type(self).__name__}: {self.system!r} on {self.basis!r}, {self.n_unknowns} unknowns{mode}>"
+
+
+# --------------------------------------------------------------------------------------------
+# Elements with internal state (hbcore.HystereticElement): the consistent-tangent block.
+# Kept apart from the hot path above: the only entry points are one test in `_local_jacobian`
+# and one in `domega`.
+# --------------------------------------------------------------------------------------------
+
+_SYNTHESIS = {}
+
+
+def _synthesis_matrix(basis):
+    """``E`` with ``to_time(a) = E a``, shape (K, n_coef), cached per basis layout."""
+    key = (basis.n_harmonics, basis.subharmonic, basis.n_samples)
+    E = _SYNTHESIS.get(key)
+    if E is None:
+        E = _SYNTHESIS[key] = np.ascontiguousarray(basis.to_time(np.eye(basis.n_coef)).T)
+    return E
+
+
+def _tangent_block(basis, forces, omega):
+    """``∂b/∂a = T G_x E + T G_v E ΩD`` for full sample tangents ``G`` (K, K), dense or sparse.
+
+    ``E`` synthesises samples from coefficients and ``T`` (one real FFT) analyses them, so the
+    block is the exact derivative of the element's force coefficients whatever coupling in time
+    its state introduces; for a diagonal ``G`` it reduces to the product matrix ``P(g)``.
+    """
+    E = _synthesis_matrix(basis)
+    J = None
+    for G, velocity in ((forces.tangent_x, False), (forces.tangent_v, True)):
+        if G is None:
+            continue
+        if np.shape(G) != (basis.n_samples, basis.n_samples):
+            raise FloatingPointError(
+                f"an element tangent has shape {np.shape(G)}; expected ({basis.n_samples}, {basis.n_samples})."
+            )
+        blk = basis.to_frequency(np.asarray(G @ E).T).T
+        if velocity:
+            blk = _times_D(blk, basis.orders, omega)
+        J = blk if J is None else J + blk
+    return J
