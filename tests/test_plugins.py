@@ -127,6 +127,7 @@ def _hbcore_names_used(path):
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "plugins" / "coulomb_pwm" / "hbcore_coulomb_pwm").glob("*.py"))
+                         + sorted((ROOT / "plugins" / "contact" / "hbcore_contact").glob("*.py"))
                          + [ROOT / "examples" / "minimal_plugin" / "hbcore_minimal_plugin.py"], ids=lambda p: p.name)
 def test_plugins_use_only_public_hbcore_names(path):
     used = _hbcore_names_used(path)
