@@ -199,6 +199,20 @@ def _to_solution(problem, omega, res, n_iter, elapsed):
     )
 
 
+def _stuck_or(sol, problem, omega, t0):
+    """A fully stuck orbit (a continuum: singular HB Jacobian) as its defined member, else ``sol``."""
+    from .orbit import STUCK_MESSAGE, STUCK_STATUS, stuck_solution
+
+    found = stuck_solution(problem, omega)
+    if found is None:
+        return sol
+    coef, resid = found
+    norms = np.append(sol.residual_norms, resid)
+    return Solution(omega=sol.omega, coefficients=coef, basis=sol.basis, success=True, status=STUCK_STATUS,
+                    message=STUCK_MESSAGE, n_iter=sol.n_iter, n_fev=sol.n_fev, n_jev=sol.n_jev,
+                    residual_norms=norms, time=time.perf_counter() - t0, problem=problem)
+
+
 def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, throw=False):
     """Periodic steady state of ``system`` at one excitation frequency by harmonic balance.
 
@@ -246,6 +260,8 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
         solver = _Solver(problem, opts)
         res, n_iter, _ = solver.point(omega, [start])
     sol = _to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
+    if res.status.name == "SINGULAR":
+        sol = _stuck_or(sol, problem, omega, t0)
     if throw and not sol.success:
         raise ConvergenceError(f"harmonic balance did not converge at Ω={omega}: {sol.message}", sol)
     return sol

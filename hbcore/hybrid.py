@@ -336,6 +336,7 @@ class PeriodFlow:
         self.max_events = int(max_events)
         self.method = method
         self.n_fev = 0
+        self._locked = False
 
     def _events(self, t0, y0, modes):
         h = self.h
@@ -384,7 +385,7 @@ class PeriodFlow:
         if t1 - t0 <= 1e-14 * h.period:  # nothing left of this piece
             return t1, y0, Phi0, None, _Still(y0, m)
         h.piece = (t0, t1)
-        evs = self._events(t0, y0, modes)
+        evs = [] if self._locked else self._events(t0, y0, modes)
         if h._mode_data(modes)["frozen"]:
             return self._frozen(t0, t1, y0, Phi0, evs, variational, m)
         max_step = h.stick_max_step if any(s == 0 for s in modes) else np.inf
@@ -463,6 +464,7 @@ class PeriodFlow:
         h = self.h
         m = 2 * h.n
         T = h.period
+        self._locked = bool(locked)
         y = np.array(y0, dtype=float)
         if vtol is None:
             vtol = 1e-11 * (1.0 + float(np.max(np.abs(y))))
@@ -493,10 +495,8 @@ class PeriodFlow:
                 t, y = t_new, y_new
                 if variational:
                     Phi = Phi_new
-                if ev is None or locked:
-                    t = b1 if ev is None else t
-                    if locked and ev is not None:
-                        raise RuntimeError("locked integration produced an event")
+                if ev is None:
+                    t = b1
                     break
                 n_events += 1
                 if n_events > self.max_events or same_time > 50:

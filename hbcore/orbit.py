@@ -31,7 +31,7 @@ from .fourier import FourierBasis
 from .hybrid import HybridSystem, PeriodFlow, ZenoError
 from .newton import Newton, newton as _newton
 
-__all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member",
+__all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member", "stuck_solution",
            "STUCK_STATUS", "STUCK_MESSAGE"]
 
 logger = logging.getLogger(__name__)
@@ -218,14 +218,16 @@ def stuck_member(hybrid, *, rtol=1e-11, atol=1e-12, tol=1e-10):
         return yp + Z @ res.x
 
     n_s = 256
-    tau = (np.arange(n_s) + 0.5) * h.period / n_s
+    grid = (np.arange(n_s) + 0.5) * h.period / n_s
 
-    def margins(y0):
-        rec = flow.run(y0, locked=True, record=True)
-        ys = flow.sample(rec["segments"], tau)
-        out = np.empty((2 * m, n_s))
+    def record(y0):
+        return flow.run(y0, locked=True, record=True)["segments"]
+
+    def margins(segs, tau):
+        ys = flow.sample(segs, tau)
+        out = np.empty((2 * m, len(tau)))
+        h.piece = None
         for k, t in enumerate(tau):
-            h.piece = None
             _, lam, _ = h.evaluate(t, ys[:, k], (0,) * m)
             for j in range(m):
                 lo, hi = h.interval(j, float(W[:, j] @ ys[:n, k]), t)
@@ -236,29 +238,90 @@ def stuck_member(hybrid, *, rtol=1e-11, atol=1e-12, tol=1e-10):
     base = member(np.zeros(m))
     if base is None:
         return None
-    g0 = margins(base)
-    slopes = []
+    runs = [record(base)]
     for k in range(m):
         e = np.zeros(m)
         e[k] = 1.0
         yk = member(e)
         if yk is None:
             return None
-        slopes.append(margins(yk) - g0)
-    # margins(c) ≈ g0 + Σ c_k slope_k >= 0;  min Σ|c| with c = c⁺ − c⁻
-    A = np.stack([s.ravel() for s in slopes], axis=1)
-    A_ub = np.concatenate([-A, A], axis=1)
-    res = linprog(np.ones(2 * m), A_ub=A_ub, b_ub=g0.ravel(), bounds=[(0, None)] * (2 * m), method="highs")
-    if not res.success:
+        runs.append(record(yk))
+
+    def lp(tau):
+        # margins(τ; c) ≈ g0(τ) + Σ c_k slope_k(τ) >= 0;  min Σ|c| with c = c⁺ − c⁻
+        g0 = margins(runs[0], tau)
+        A = np.stack([(margins(r, tau) - g0).ravel() for r in runs[1:]], axis=1)
+        res = linprog(np.ones(2 * m), A_ub=np.concatenate([-A, A], axis=1), b_ub=g0.ravel(),
+                      bounds=[(0, None)] * (2 * m), method="highs")
+        return (res.x[:m] - res.x[m:]) if res.success else None, g0
+
+    c, g0 = lp(grid)
+    if c is None:
         return None
-    c = res.x[:m] - res.x[m:]
+    # The binding margins sit at minima between grid points: polish each one's time at the LP
+    # solution (bounded scalar minimisation on the dense orbit) and solve the LP again with them.
+    from scipy.optimize import minimize_scalar
+
+    yc = member(c)
+    if yc is None:
+        return None
+    seg_c = record(yc)
+    gc = margins(seg_c, grid)
+    dt = grid[1] - grid[0]
+    extra = []
+    for row in range(2 * m):
+        k = int(np.argmin(gc[row]))
+        f = lambda t, row=row: float(margins(seg_c, np.array([t]))[row, 0])  # noqa: E731
+        r = minimize_scalar(f, bounds=(max(grid[k] - dt, 0.0), min(grid[k] + dt, h.period)), method="bounded",
+                            options={"xatol": 1e-12 * h.period})
+        extra.append(float(r.x))
+    c, g0 = lp(np.sort(np.concatenate([grid, extra])))
+    if c is None:
+        return None
     y0 = member(c)
     if y0 is None:
         return None
     scale = 1.0 + float(np.max(np.abs(g0)))
-    if np.min(margins(y0)) < -1e-7 * scale:
+    if np.min(margins(record(y0), grid)) < -1e-7 * scale:
         return None  # not affine in c after all: no defined member by this rule
     return y0, flow
+
+
+def stuck_solution(problem, omega, *, ftol=1e-8):
+    """Harmonic balance of a fully stuck orbit: the defined member's coefficients on the basis.
+
+    Called by :func:`hbcore.solve` when Newton meets a singular Jacobian: if every element can
+    be integrated event by event and a fully stuck member exists, its coefficients (harmonics
+    ``k >= 1`` exact, mean by the least-``Σ|c_e|`` rule) are returned with the scaled HB
+    residual there; otherwise ``None``.
+
+    Returns
+    -------
+    (ndarray of shape (n_dof, n_coef), float) or None
+    """
+    from .errors import DeclarationError
+
+    system = getattr(problem, "system", None)
+    if system is None or hasattr(problem, "recover"):
+        return None
+    try:
+        hyb = HybridSystem(system, omega, problem.basis.subharmonic)
+        if not hyb.switching:
+            return None
+        found = stuck_member(hyb)
+    except (DeclarationError, HBError, RuntimeError, np.linalg.LinAlgError, ValueError):
+        return None
+    if found is None:
+        return None
+    y0, flow = found
+    rec = flow.run(y0, locked=True, record=True)
+    orbit = PeriodicOrbit(state0=y0, period=hyb.period, monodromy=rec["Phi"], segments=rec["segments"], flow=flow,
+                          fully_stuck=True)
+    coef = _coefficients(orbit, problem.basis, omega, max(16 * problem.basis.n_harmonics, 2048))
+    resid = float(np.max(np.abs(problem.residual(coef.ravel(), omega)))) / problem.residual_scale
+    if not np.isfinite(resid) or resid > ftol:
+        return None
+    return coef, resid
 
 
 # ------------------------------------------------------------------------------ refine

@@ -133,3 +133,86 @@ def test_switching_argument_other_than_velocity_is_refused():
     law = hbcore.Nonlinearity("sign(x)", regularize="tanh", eps=1e-2)
     with pytest.raises(hbcore.DeclarationError, match="direction velocity"):
         law.events()
+
+
+# ------------------------------------------------------------------------------ n DOF, stuck orbits
+def _driveline(F0, beta):
+    from hbcore_coulomb_pwm.friction import ExactCoulomb
+
+    return hbcore.models.driveline_2dof(
+        F0=F0, beta=beta, friction=lambda lim, w, k: ExactCoulomb(loads.FourierLoad(lim, kappa=k), direction=w))
+
+
+@pytest.mark.parametrize("omega, sticks", [(0.5, True), (1.2, False)])
+def test_two_dof_driveline_refines_to_the_plugin_ndof_reference(omega, sticks):
+    from hbcore_coulomb_pwm.reference_ndof import solve_periodic_ndof
+
+    F0, beta = 0.3, 0.5
+    s = _driveline(F0, beta)
+    sol = hbcore.solve(s, omega, hbcore.FourierBasis(25))
+    assert sol.success
+    ref = solve_periodic_ndof(s, omega, [1.0, -1.0], lambda t: F0 * (1 + beta * np.cos(omega * t)), n_harmonics=25)
+    assert ref.success
+    r = hbcore.refine(sol)
+    assert r.status == "CONVERGED", r.message
+    np.testing.assert_allclose(r.orbit.rms, ref.rms, rtol=1e-7)
+    assert np.max(np.abs(r.coefficients - hbcore.resample_coefficients(ref.coefficients, ref.basis, r.basis))) < 1e-8
+    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-6)
+    assert (ref.stick_fraction > 0) == sticks
+    # the 4x4 monodromy with saltation against finite differences of the period map
+    J = _fd_period_map(s, omega, r.orbit.state0)
+    r2 = hbcore.refine(sol, rtol=1e-12, atol=1e-13, tol=1e-12)
+    assert np.max(np.abs(r2.orbit.monodromy - J)) < 1e-6
+    if sticks:  # a perturbation off the sliding surface is absorbed: one multiplier is 0
+        assert np.min(np.abs(r.multipliers)) < 1e-12
+
+
+@pytest.mark.parametrize("omega", [0.8, 2.2])
+def test_fully_stuck_clutch_is_a_continuum_with_a_defined_member(omega):
+    from hbcore_coulomb_pwm.reference_ndof import solve_periodic_ndof
+
+    F0 = 2.0  # above the lock threshold: the clutch never slips
+    s = _driveline(F0, 0.0)
+    sol = hbcore.solve(s, omega, hbcore.FourierBasis(25))
+    assert sol.success and sol.status == "STUCK_CONTINUUM"
+    assert "continuum" in sol.message and "least" in sol.message
+    ref = solve_periodic_ndof(s, omega, [1.0, -1.0], lambda t: F0 + 0.0 * t, n_harmonics=25)
+    assert ref.success and ref.stick_fraction == 1.0
+    c = hbcore.resample_coefficients(ref.coefficients, ref.basis, sol.basis)
+    # harmonics k >= 1 are shared by every member; the mean follows the rule (c = 0 admissible)
+    assert np.max(np.abs(sol.coefficients[:, 1:] - c[:, 1:])) < 1e-9
+    assert abs(sol.coefficients[0, 0] - sol.coefficients[1, 0]) < 1e-12
+    assert np.max(np.abs(sol.residual_norms[-1])) < 1e-8
+    r = hbcore.refine(sol)
+    assert r.status == "STUCK_CONTINUUM" and r.success
+    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 1e-9
+    mu = np.sort(np.abs(r.multipliers))
+    assert mu[-1] == pytest.approx(1.0, abs=1e-9)  # the continuum direction
+    assert mu[0] < 1e-12                          # off-surface perturbations are absorbed
+
+
+def test_fully_stuck_one_dof_member_is_the_least_offset():
+    # |Tp sin Ωτ − c| <= F for all τ  <=>  |c| <= F − Tp: the rule picks c = 0 -> θ ≡ 0
+    sol = hbcore.solve(torsional_oscillator(1.5), 0.8, hbcore.FourierBasis(10))
+    assert sol.status == "STUCK_CONTINUUM"
+    assert np.max(np.abs(sol.coefficients)) < 1e-12
+    r = hbcore.refine(sol)
+    assert r.status == "STUCK_CONTINUUM"
+    np.testing.assert_allclose(np.sort(np.abs(r.multipliers)), [0.0, 1.0], atol=1e-12)
+
+
+def test_stuck_member_with_offset_forced_away_from_zero():
+    # a constant torque pre-loads the contact: admissible c in [Tc - (F - Tp), ...]; least |c| is
+    # F − Tp − Tc below zero, i.e. the end of the interval closest to 0
+    from hbcore_coulomb_pwm.friction import ExactCoulomb
+
+    Tc, F = 1.0, 1.5
+    s = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 0.3}, "const": Tc}, nonlinearities=[ExactCoulomb(F)])
+    sol = hbcore.solve(s, 0.8, hbcore.FourierBasis(10))
+    assert sol.status == "STUCK_CONTINUUM", sol.message
+    # stick force λ = Tc + 0.3 sin − c, admissible |λ| <= F: c in [Tc + 0.3 − F, Tc − 0.3 + F] = [-0.2, 2.2]
+    assert sol.coefficients[0, 0] == pytest.approx(0.0, abs=1e-9)
+    s2 = s.replace(forcing={"sin": {1: 0.3}, "const": 2.0})
+    sol2 = hbcore.solve(s2, 0.8, hbcore.FourierBasis(10))
+    assert sol2.status == "STUCK_CONTINUUM"
+    assert sol2.coefficients[0, 0] == pytest.approx(2.0 + 0.3 - F, abs=1e-7)
