@@ -59,6 +59,14 @@ from .limitcycle import (
 )
 from .switching import CoulombSwitching, SwitchingLaw
 from .orbit import PeriodicOrbit, refine
+from .torus import (
+    TorusBasis,
+    TorusNonlinearity,
+    TorusResponse,
+    TorusSolution,
+    quasiperiodic_response,
+    solve_quasiperiodic,
+)
 
 __version__ = "0.1.0"
 
@@ -150,4 +158,10 @@ __all__ = [
     "find_hopf",
     "hopf_cycle",
     "limit_cycle",
+    "TorusBasis",
+    "TorusNonlinearity",
+    "TorusResponse",
+    "TorusSolution",
+    "quasiperiodic_response",
+    "solve_quasiperiodic",
 ]

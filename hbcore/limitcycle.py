@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate
+from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
 from .errors import DeclarationError
@@ -292,7 +293,8 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     A = _shift_phase(A, np.arctan2(s1, c1))
     ext = extend(cp, phase)
     fun, jac = ext.at(None)
-    res = _newton(fun, np.append(A.ravel(), omega), jac=jac, options=opts)
+    with single_threaded_blas():
+        res = _newton(fun, np.append(A.ravel(), omega), jac=jac, options=opts)
     a, om = res.x[:-1], float(res.x[-1])
     coef = a.reshape(cp.n_dof, cp.n_coef)
     status, message, success = res.status.name, res.message, res.success

@@ -85,6 +85,11 @@ class HBProblem:
                 )
         for kind in ("sin", "cos"):
             for order in system.forcing[kind]:
+                if isinstance(order, tuple):
+                    raise DeclarationError(
+                        f"forcing {kind} key {order} is a two-frequency (torus) key; solve such a system with "
+                        "hbcore.solve_quasiperiodic(system, (omega1, omega2), basis)."
+                    )
                 n = order * nu
                 if n.denominator != 1 or n > basis.n_freq:
                     raise DeclarationError(

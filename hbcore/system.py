@@ -56,6 +56,17 @@ def _order(value):
     raise TypeError
 
 
+def _torus_key(kind, order):
+    """A two-frequency forcing key ``(k1, k2)``: two integers, not both zero (hbcore.torus)."""
+    if (len(order) != 2 or any(isinstance(k, bool) or not isinstance(k, numbers.Integral) for k in order)
+            or order == (0, 0)):
+        raise DeclarationError(
+            f"`forcing[{kind!r}]` key {order!r}: a two-frequency key must be a pair of integers (k1, k2), "
+            "not both zero (frequency k1·ω1 + k2·ω2; see hbcore.solve_quasiperiodic)."
+        )
+    return (int(order[0]), int(order[1]))
+
+
 @dataclass(frozen=True)
 class System:
     """A mechanical system ``M q'' + C q' + K q + Σ f_nl = p(τ)``.
@@ -68,7 +79,10 @@ class System:
     forcing : dict, optional
         ``{"sin": {order: amplitude}, "cos": {order: amplitude}, "const": amplitude}``; ``order`` is
         the frequency in units of ``Ω`` (``1`` for ``Ω``, ``0.5`` or ``Fraction(1, 2)`` for ``Ω/2``);
-        ``amplitude`` a float or a vector of shape (n_dof,).
+        ``amplitude`` a float or a vector of shape (n_dof,).  A key ``(k1, k2)`` (two integers) is a
+        term at ``k1·ω1 + k2·ω2`` of a two-frequency forcing, solved by
+        :func:`hbcore.solve_quasiperiodic`.  ``None``: no forcing (an autonomous system, see
+        :func:`hbcore.limit_cycle`).
     nonlinearities : sequence of Element, optional
     name : str, optional
 
@@ -130,6 +144,11 @@ class System:
             if not isinstance(terms, dict):
                 raise DeclarationError(f"`forcing[{kind!r}]` must be a dict {{order: amplitude}}, got {terms!r}.")
             for order, amp in terms.items():
+                if isinstance(order, tuple):  # a torus key (k1, k2): frequency k1·ω1 + k2·ω2
+                    k = _torus_key(kind, order)
+                    vec = np.broadcast_to(_validate.finite_array(f"forcing[{kind!r}][{order!r}]", amp), (n,)).astype(float)
+                    out[kind][k] = out[kind].get(k, 0.0) + vec
+                    continue
                 try:
                     k = _order(order)
                 except (TypeError, ValueError):
@@ -179,8 +198,12 @@ class System:
         return replace(self, **changes)
 
     def forcing_orders(self):
-        """All forcing frequencies in units of Ω, sorted."""
-        return sorted(set(self.forcing["sin"]) | set(self.forcing["cos"]))
+        """All forcing frequencies in units of Ω, sorted (torus keys ``(k1, k2)`` excluded)."""
+        return sorted(k for k in set(self.forcing["sin"]) | set(self.forcing["cos"]) if not isinstance(k, tuple))
+
+    def torus_forcing_keys(self):
+        """The forcing keys ``(k1, k2)`` of a two-frequency (quasi-periodic) forcing, sorted."""
+        return sorted(k for k in set(self.forcing["sin"]) | set(self.forcing["cos"]) if isinstance(k, tuple))
 
     def __repr__(self):
         label = f" {self.name!r}" if self.name else ""

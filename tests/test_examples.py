@@ -103,3 +103,12 @@ def test_van_der_pol(run):
     assert res["trivial_multiplier_error"] < 1e-8
     assert res["liouville_error"] < 1e-10
     assert abs(res["hopf_amplitude_ratio"] - 2.0) < 1e-3   # A = 2√μ near the Hopf point
+
+
+def test_two_tone_duffing(run):
+    res, out = run("two_tone_duffing")
+    assert (out / "two_tone_duffing.png").stat().st_size > 10_000
+    assert res["pointwise_error"] < 1e-6            # truncation of N = 8 (measured 1.5e-7)
+    assert res["rms_window_change"] < 1e-6          # the time average is converged
+    assert abs(res["rms_torus"] - res["rms_time"]) < 1e-6
+    assert res["sweep_converged"]
