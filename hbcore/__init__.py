@@ -19,7 +19,8 @@ from .continuation import (
     sweep_or_continue,
 )
 from .elements import Element, ElementForces, HystereticElement, Nonlinearity, PeriodicMarch, SampleGrid
-from .errors import AliasingWarning, ConvergenceError, DeclarationError, HBError, PluginError
+from .errors import (AliasingWarning, ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError,
+                     EvaluationError, HBError, PluginError)
 from .fourier import FourierBasis
 from .hookspecs import hookimpl
 from .newton import Newton, NewtonResult, NewtonStatus, newton
@@ -94,6 +95,9 @@ __all__ = [
     "Hill",
     "FloquetResult",
     "AliasingWarning",
+    "ArgumentError",
+    "ArgumentTypeError",
+    "EvaluationError",
     "Branch",
     "CondensedProblem",
     "Continuation",

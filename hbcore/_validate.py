@@ -1,63 +1,104 @@
 """Boundary validators shared by the public constructors.
 
-Each validator returns the cleaned value or raises ``ValueError``/``TypeError`` with a
-message that quotes the argument name in backticks, repeats the value received and says
-what is allowed.
+Each validator returns the cleaned value or raises :class:`~hbcore.errors.ArgumentError` (a
+``ValueError``) / :class:`~hbcore.errors.ArgumentTypeError` (a ``TypeError``) with a message that
+quotes the argument name in backticks, repeats the value received and says what is allowed.
 """
 
 import numbers
 
 import numpy as np
 
+from .errors import ArgumentError, ArgumentTypeError
+
+#: Largest excitation frequency accepted: ``(nΩ)²`` must stay far from the float range (1.8e308).
+MAX_FREQUENCY = 1e100
+
 
 def positive_int(name, value, *, minimum=1):
     """Return ``value`` as an ``int`` >= ``minimum``; reject bools, floats with a fraction, NaN."""
     if isinstance(value, bool) or not isinstance(value, (numbers.Integral, float, np.floating)):
-        raise TypeError(f"`{name}` must be an integer >= {minimum}, got {value!r}.")
+        raise ArgumentTypeError(f"`{name}` must be an integer >= {minimum}, got {value!r}.")
     if isinstance(value, (float, np.floating)):
         if not np.isfinite(value) or value != int(value):
-            raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}.")
+            raise ArgumentError(f"`{name}` must be an integer >= {minimum}, got {value!r}.")
     value = int(value)
     if value < minimum:
-        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value}.")
+        raise ArgumentError(f"`{name}` must be an integer >= {minimum}, got {value}.")
     return value
 
 
 def finite_float(name, value, *, minimum=None, maximum=None, strict_minimum=False):
     """Return ``value`` as a finite float inside the given bounds."""
+    if isinstance(value, (str, bytes)):  # float("1e3") would parse text; numbers only here
+        raise ArgumentTypeError(f"`{name}` must be a real number, got the string {value!r}.")
     try:
         out = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a real number, got {value!r}.") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ArgumentTypeError(f"`{name}` must be a real number, got {value!r}.") from None
     if not np.isfinite(out):
-        raise ValueError(f"`{name}` must be finite, got {value!r}.")
+        raise ArgumentError(f"`{name}` must be finite, got {value!r}.")
     if minimum is not None:
         if strict_minimum and out <= minimum:
-            raise ValueError(f"`{name}` must be > {minimum}, got {out}.")
+            raise ArgumentError(f"`{name}` must be > {minimum}, got {out}.")
         if not strict_minimum and out < minimum:
-            raise ValueError(f"`{name}` must be >= {minimum}, got {out}.")
+            raise ArgumentError(f"`{name}` must be >= {minimum}, got {out}.")
     if maximum is not None and out > maximum:
-        raise ValueError(f"`{name}` must be <= {maximum}, got {out}.")
+        raise ArgumentError(f"`{name}` must be <= {maximum}, got {out}.")
     return out
 
 
 def finite_array(name, value, *, ndim=None, shape=None):
     """Return ``value`` as a float ndarray, checking finiteness and (optionally) shape."""
+    if value is None or isinstance(value, (str, bytes)):
+        raise ArgumentTypeError(f"`{name}` must be an array of real numbers, got {value!r}.")
+    try:
+        is_complex = np.iscomplexobj(value)
+    except (TypeError, ValueError):  # ragged lists and the like: asarray below says so
+        is_complex = False
+    if is_complex:  # asarray(..., float) would drop the imaginary part silently
+        raise ArgumentTypeError(f"`{name}` must be real, got a complex value {value!r}.")
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be an array of real numbers, got {value!r}.") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ArgumentTypeError(f"`{name}` must be an array of real numbers, got {value!r}.") from None
     if ndim is not None and arr.ndim != ndim:
-        raise ValueError(f"`{name}` must be {ndim}-dimensional, got shape {arr.shape}.")
+        raise ArgumentError(f"`{name}` must be {ndim}-dimensional, got shape {arr.shape}.")
     if shape is not None and arr.shape != tuple(shape):
-        raise ValueError(f"`{name}` must have shape {tuple(shape)}, got {arr.shape}.")
+        raise ArgumentError(f"`{name}` must have shape {tuple(shape)}, got {arr.shape}.")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must contain only finite values, got {value!r}.")
+        raise ArgumentError(f"`{name}` must contain only finite values, got {value!r}.")
     return arr
 
 
 def one_of(name, value, choices):
     """Return ``value`` if it is one of ``choices``, else raise naming the choices."""
-    if value not in choices:
-        raise ValueError(f"`{name}` must be one of {sorted(choices)!r}, got {value!r}.")
+    try:
+        known = value in choices
+    except TypeError:  # unhashable (a list, a dict): certainly not one of the choices
+        known = False
+    if not known:
+        raise ArgumentError(f"`{name}` must be one of {sorted(choices)!r}, got {value!r}.")
     return value
+
+
+def frequency(name, value):
+    """Return ``value`` as an excitation frequency: a finite float with ``0 < Ω <= MAX_FREQUENCY``."""
+    out = finite_float(name, value, minimum=0.0, strict_minimum=True)
+    if out > MAX_FREQUENCY:
+        raise ArgumentError(f"`{name}` must be <= {MAX_FREQUENCY:g} (the dynamic stiffness (nΩ)²M would overflow), got {out!r}.")
+    return out
+
+
+def frequencies(name, values):
+    """Return ``values`` as a non-empty 1-D float array of frequencies ``0 < Ω <= MAX_FREQUENCY``."""
+    if values is None or isinstance(values, (str, bytes)):
+        raise ArgumentTypeError(f"`{name}` must be a 1-D array of frequencies, got {values!r}.")
+    arr = finite_array(name, values, ndim=1)
+    if arr.size == 0:
+        raise ArgumentError(f"`{name}` must contain at least one frequency.")
+    if np.any(arr <= 0):
+        raise ArgumentError(f"`{name}` must be > 0, got min {arr.min()!r}.")
+    if np.any(arr > MAX_FREQUENCY):
+        raise ArgumentError(f"`{name}` must be <= {MAX_FREQUENCY:g} (the dynamic stiffness would overflow), got max {arr.max()!r}.")
+    return arr

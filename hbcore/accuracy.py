@@ -403,9 +403,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     from .results import Solution
 
     _check_adaptive(rtol, safety, subharmonic)
-    omegas = _validate.finite_array("omegas", omegas, ndim=1)
-    if omegas.size == 0 or np.any(omegas <= 0):
-        raise ValueError("`omegas` must be a non-empty array of frequencies > 0.")
+    omegas = _validate.frequencies("omegas", omegas)
     ladder = _ladder(n_min, n_max)
     opts = newton if newton is not None else Newton()
     solvers, last = {}, {}

@@ -23,7 +23,7 @@ import numpy as np
 from . import _validate
 from ._progress import ProgressBar
 from ._threads import single_threaded_blas
-from .errors import ConvergenceError
+from .errors import ArgumentError, ArgumentTypeError, ConvergenceError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
@@ -44,13 +44,13 @@ def _basis(basis):
     if basis is None:
         return FourierBasis(DEFAULT_N_HARMONICS)
     if not isinstance(basis, FourierBasis):
-        raise TypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+        raise ArgumentTypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
     return basis
 
 
 def _check_system(system):
     if not isinstance(system, System):
-        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+        raise ArgumentTypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
 
 
 def resample_coefficients(coefficients, source, target):
@@ -61,7 +61,7 @@ def resample_coefficients(coefficients, source, target):
     """
     c = np.atleast_2d(np.asarray(coefficients, dtype=float))
     if target.subharmonic % source.subharmonic:
-        raise ValueError(
+        raise ArgumentError(
             f"cannot map a ν={source.subharmonic} solution onto a ν={target.subharmonic} basis."
         )
     m = target.subharmonic // source.subharmonic
@@ -101,7 +101,7 @@ def _initial(problem, omega, x0):
         # full coefficients given to a condensed problem: keep the nonlinear coordinates
         return np.asarray(problem.reduce(arr.reshape(problem.system.n_dof, problem.n_coef)), dtype=float).ravel()
     if arr.size != problem.n_unknowns:
-        raise ValueError(
+        raise ArgumentError(
             f"`x0` must have {problem.n_unknowns} entries (n_dof={problem.n_dof} × n_coef={problem.n_coef}), got shape {arr.shape}."
         )
     return arr.ravel()
@@ -248,11 +248,11 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     10.0
     """
     _check_system(system)
-    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    omega = _validate.frequency("omega", omega)
     basis = _basis(basis)
     opts = newton if newton is not None else Newton()
     if not isinstance(opts, Newton):
-        raise TypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
+        raise ArgumentTypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
     t0 = time.perf_counter()
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
@@ -296,11 +296,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     FrequencyResponse
     """
     _check_system(system)
-    omegas = _validate.finite_array("omegas", omegas, ndim=1)
-    if omegas.size == 0:
-        raise ValueError("`omegas` must contain at least one frequency.")
-    if np.any(omegas <= 0):
-        raise ValueError(f"`omegas` must be > 0, got min {omegas.min()}.")
+    omegas = _validate.frequencies("omegas", omegas)
     _validate.one_of("predictor", predictor, {"secant", "none"})
     basis = _basis(basis)
     opts = newton if newton is not None else Newton()

@@ -462,7 +462,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     if parameter != "omega":
         if omega is None:
             raise ValueError(f"`omega` (the fixed excitation frequency) is required when `parameter`={parameter!r}.")
-        omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+        omega = _validate.frequency("omega", omega)
     elif np.any(span <= 0):
         raise ValueError(f"`span` of `parameter`='omega' must be > 0, got {span!r}.")
     if not (isinstance(parameter, str) or callable(parameter)):

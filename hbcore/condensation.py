@@ -283,7 +283,7 @@ def solve_condensed(system, omega, basis, *, x0=None, newton=None, throw=False):
         :class:`CondensedProblem` (its ``element_samples`` take the reduced coordinates
         ``problem.reduce(coefficients)``).  ``residual_norms`` are those of the reduced problem.
     """
-    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    omega = _validate.frequency("omega", omega)
     opts = newton if newton is not None else Newton()
     t0 = time.perf_counter()
     cp = CondensedProblem(system, basis)

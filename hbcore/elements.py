@@ -15,6 +15,7 @@ Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedom
 
 import abc
 import keyword
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ import sympy
 
 from . import _validate
 from ._parse import FUNCTIONS, check_law, parse_law
-from .errors import DeclarationError
+from .errors import DeclarationError, EvaluationError
 
 __all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch"]
 
@@ -335,14 +336,19 @@ def _regularizers(kind, eps):
             sympy.Abs: lambda z: sympy.sqrt(z**2 + eps**2),
             sympy.Heaviside: lambda z, *rest: (1 + z / sympy.sqrt(z**2 + eps**2)) / 2,
         }
-    raise ValueError(f"`regularize` must be one of ['sqrt', 'tanh'] or None, got {kind!r}.")
+    raise DeclarationError(f"`regularize` must be one of ['sqrt', 'tanh'] or None, got {kind!r}.")
+
+
+def _is_number(value):
+    """A real number given as a law (Python or numpy; not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and not isinstance(value, sympy.Basic)
 
 
 def _parse(name, expr, symbols):
     if isinstance(expr, sympy.Basic):
         out = check_law(name, expr)
-    elif isinstance(expr, (int, float)) and not isinstance(expr, bool):
-        out = sympy.Float(expr) if isinstance(expr, float) else sympy.Integer(expr)
+    elif _is_number(expr):
+        out = sympy.Integer(int(expr)) if isinstance(expr, numbers.Integral) else sympy.Float(float(expr))
         out = check_law(name, out, expr)
     elif isinstance(expr, str):
         # Never sympify/parse_expr: they eval the string.  See hbcore/_parse.py.
@@ -431,13 +437,15 @@ class Nonlinearity(Element):
     def __init__(self, expression, *, params=None, q=None, kappa=1, direction=None,
                  regularize=None, eps=None, name=None, _homotopy_params=None):
         self.kappa = _validate.positive_int("kappa", kappa)
+        if name is not None and not isinstance(name, str):
+            raise DeclarationError(f"`name` must be a string or None, got {name!r}.")
         self.name = name
         params, symbols = _declare_params(params)
         expr = _parse("expression", expression, symbols)
         homotopy = list(_homotopy_params or [])
         q_numeric = None
         if q is not None:
-            if isinstance(q, (str, sympy.Basic)) or (isinstance(q, (int, float)) and not isinstance(q, bool)):
+            if isinstance(q, (str, sympy.Basic)) or _is_number(q):
                 expr = expr * _parse("q", q, symbols)
             elif callable(q):
                 q_numeric = ("callable", q)
@@ -514,7 +522,7 @@ class Nonlinearity(Element):
             raise DeclarationError(f"`u` must depend on `x` (and parameters) only, got {u!r}.")
         if ve.has(X) or ve.has(PHI):
             raise DeclarationError(f"`v` must depend on the velocity `v` (and parameters) only, got {v!r}.")
-        symbolic_q = isinstance(q, (str, sympy.Basic)) or (isinstance(q, (int, float)) and not isinstance(q, bool))
+        symbolic_q = isinstance(q, (str, sympy.Basic)) or _is_number(q)
         if symbolic_q:
             qe = _parse("q", q, symbols)
             if qe.has(X) or qe.has(V):
@@ -572,9 +580,7 @@ class Nonlinearity(Element):
         kind, data = self._q_numeric
         phi = grid.load_phase(self.kappa)
         if kind == "callable":
-            qs = np.broadcast_to(np.asarray(data(phi), dtype=float), phi.shape).copy()
-            if not np.all(np.isfinite(qs)):
-                raise DeclarationError("the callable `q` returned non-finite values.")
+            qs = _sample_callable(data, phi)
         else:
             qs = _fourier_eval(data, phi)
         if grid.key is not None:
@@ -588,7 +594,22 @@ class Nonlinearity(Element):
         if qs is not None:
             f, fx, fv, fo = f * qs, fx * qs, fv * qs, fo * qs
         zx, zv, zo = self._compiled.zero
-        return ElementForces(f, None if zx else fx, None if zv else fv, None if zo else fo)
+        outs = (f, None if zx else fx, None if zv else fv, None if zo else fo)
+        if not all(o is None or np.isfinite(o).all() for o in outs):
+            self._raise_nonfinite(outs, x, v, phi, grid)
+        return ElementForces(*outs)
+
+    def _raise_nonfinite(self, outs, x, v, phi, grid):
+        labels = ("the force", "∂f/∂x", "∂f/∂v", "∂f/∂omega")
+        label, out = next((lab, o) for lab, o in zip(labels, outs) if o is not None and not np.isfinite(o).all())
+        j = int(np.flatnonzero(~np.isfinite(np.ravel(out)))[0])
+        at = lambda a: float(np.ravel(np.broadcast_to(a, np.shape(out)))[j])  # noqa: E731
+        raise EvaluationError(
+            f"{self!r}: {label} is {at(out)} at sample {j} (x = {at(x):.6g}, v = {at(v):.6g}, "
+            f"phi = {at(phi):.6g}, omega = {grid.omega:.6g}). The law is undefined or overflows there "
+            "(log, sqrt, a power or a division at a singular point, or a diverging iterate): restrict its "
+            "domain (e.g. log(1 + x**2)), regularise it, or start nearer the solution."
+        )
 
     def parameter_derivative(self, name, x, v, grid):
         """``∂f/∂p`` for the parameter ``name`` at the samples, shape (K,)."""
@@ -629,7 +650,7 @@ class Nonlinearity(Element):
             vals = vals * f
         if self._q_numeric is not None:
             kind, data = self._q_numeric
-            vals = vals * (np.asarray(data(phi), float) if kind == "callable" else _fourier_eval(data, phi))
+            vals = vals * (_sample_callable(data, phi) if kind == "callable" else _fourier_eval(data, phi))
         spec = np.abs(np.fft.rfft(vals)) / n
         significant = np.nonzero(spec > 1e-12 * max(spec.max(), 1e-300))[0]
         top = int(significant.max()) if significant.size else 0
@@ -643,6 +664,28 @@ class Nonlinearity(Element):
         if self._q_numeric is not None:
             extra = f" × q[{self._q_numeric[0]}]"
         return f"<Nonlinearity{label}: {self.expression}{extra}, params={self.params}, kappa={self.kappa}>"
+
+
+def _sample_callable(q, phi):
+    """Samples ``q(phi)`` of a callable load, checked: shape of ``phi``, finite, real."""
+    try:
+        raw = q(phi)
+        qs = np.asarray(raw, dtype=float)
+    except Exception as exc:  # the user's callable: any failure is reported as a declaration error
+        raise DeclarationError(
+            f"the callable `q` ({q!r}) failed on an array of {np.size(phi)} load phases: "
+            f"{type(exc).__name__}: {exc}. It must map a float array phi to an array of the same shape."
+        ) from exc
+    try:
+        qs = np.broadcast_to(qs, np.shape(phi)).copy()
+    except ValueError:
+        raise DeclarationError(
+            f"the callable `q` returned shape {qs.shape} for phases of shape {np.shape(phi)}; "
+            "it must be vectorised (same shape as phi, or a scalar)."
+        ) from None
+    if not np.all(np.isfinite(qs)):
+        raise DeclarationError("the callable `q` returned non-finite values.")
+    return qs
 
 
 def _fourier_eval(coef, phi):

@@ -6,7 +6,10 @@ and what is allowed, so that the message alone tells the user how to fix the cal
 
 __all__ = [
     "HBError",
+    "ArgumentError",
+    "ArgumentTypeError",
     "DeclarationError",
+    "EvaluationError",
     "ConvergenceError",
     "PluginError",
     "AliasingWarning",
@@ -17,8 +20,24 @@ class HBError(Exception):
     """Base class of all hbcore errors."""
 
 
-class DeclarationError(HBError, ValueError):
+class ArgumentError(HBError, ValueError):
+    """An argument has a value outside what is allowed (the message names it, the value and the rule)."""
+
+
+class ArgumentTypeError(HBError, TypeError):
+    """An argument has the wrong type (the message names it, what it got and what is allowed)."""
+
+
+class DeclarationError(ArgumentError):
     """A system, nonlinearity or basis was declared with invalid content."""
+
+
+class EvaluationError(HBError, FloatingPointError):
+    """An element law gave NaN or inf at the samples; the message names the element and the sample.
+
+    A finite declaration can still be undefined at some states (``log(x)`` at ``x = 0``,
+    ``x**0.5`` for ``x < 0``) or overflow on a diverging iterate.
+    """
 
 
 class ConvergenceError(HBError, RuntimeError):

@@ -267,7 +267,7 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     6.663287
     """
     check_autonomous(system)
-    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    omega = _validate.frequency("omega", omega)
     amplitude = _validate.finite_float("amplitude", amplitude, minimum=0.0, strict_minimum=True)
     zero_tol = _validate.finite_float("zero_tol", zero_tol, minimum=0.0)
     basis = FourierBasis(DEFAULT_N_HARMONICS) if basis is None else basis

@@ -192,9 +192,7 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     rows = tuple(rows)
     if not rows:
         raise ValueError("`rows` must contain at least one row value.")
-    omegas = _validate.finite_array("omegas", omegas, ndim=1)
-    if omegas.size == 0 or np.any(omegas <= 0):
-        raise ValueError("`omegas` must be a non-empty array of frequencies > 0.")
+    omegas = _validate.frequencies("omegas", omegas)
     own = False
     if executor is None:
         n_workers = 1

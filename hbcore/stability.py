@@ -621,7 +621,7 @@ def floquet(problem, a, omega, *, method="hill"):
     (True, True)
     """
     m = get_stability_method(method)
-    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+    omega = _validate.frequency("omega", omega)
     a = np.asarray(a, dtype=float).ravel()
     if a.size != problem.n_unknowns:
         raise ValueError(f"`a` must have {problem.n_unknowns} entries, got {a.size}.")

@@ -8,6 +8,7 @@ and any number of nonlinear elements (:mod:`hbcore.elements`).  A 1-DOF system t
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 import numbers
+from collections.abc import Iterable
 
 import numpy as np
 import scipy.sparse
@@ -36,24 +37,97 @@ def _matrix(name, value, n=None):
             arr = arr.reshape(1, 1)
         if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
             raise DeclarationError(f"`{name}` must be a scalar or a square matrix, got shape {arr.shape}.")
+    if arr.shape[0] == 0:
+        raise DeclarationError(f"`{name}` must be at least 1x1 (a system has one DOF or more), got shape {arr.shape}.")
     if n is not None and arr.shape[0] != n:
         raise DeclarationError(f"`{name}` must be {n}x{n} like `mass`, got shape {arr.shape}.")
     return arr
 
 
-def _order(value):
-    """A forcing frequency in units of Ω as an exact fraction (0.5 -> 1/2)."""
+#: A float order is taken at its exact binary value; it is accepted when that value is an integer
+#: or a binary fraction k/2^j with 2^j <= this bound (0.5, 0.25, 1.5), i.e. when the float *is*
+#: the fraction the user typed.  Anything else (1/3, 1.0004) must be given exactly.
+_MAX_FLOAT_ORDER_DENOMINATOR = 1024
+_ORDER_RULE = (
+    "allowed are positive integers, fractions.Fraction(3, 2), sympy.Rational(3, 2), the string '3/2' "
+    "(or '1.5'), or a float that is exactly an integer or a binary fraction such as 0.5"
+)
+
+
+def _order(where, value):
+    """A forcing frequency in units of Ω as an exact ``Fraction``; never rounded.
+
+    ``where`` names the argument in messages (``forcing['cos']``).
+    """
+    def refuse(why):
+        return DeclarationError(f"`{where}` order {value!r} {why}; {_ORDER_RULE}.")
+
     if isinstance(value, bool):
-        raise TypeError
+        raise refuse("is a bool")
     if isinstance(value, Fraction):
-        return value
-    if isinstance(value, numbers.Integral):
-        return Fraction(int(value))
-    if isinstance(value, str):
-        return Fraction(value)
-    if isinstance(value, numbers.Real) and np.isfinite(value):
-        return Fraction(value).limit_denominator(1000)
-    raise TypeError
+        out = value
+    elif isinstance(value, numbers.Integral):  # int, numpy and sympy integers
+        out = Fraction(int(value))
+    elif isinstance(value, numbers.Rational):  # sympy.Rational and other exact rationals
+        out = Fraction(int(value.numerator), int(value.denominator))
+    elif isinstance(value, str):
+        text = value.strip()
+        if len(text) > 40:
+            raise refuse("is too long")
+        try:
+            out = Fraction(text)  # parses '3/2', '1.5', '2' exactly; evaluates nothing
+        except ZeroDivisionError:
+            raise refuse("divides by zero") from None
+        except ValueError:
+            raise refuse("is not a number") from None
+        if out.denominator > 10**12 or abs(out) > 10**12:
+            raise refuse("is out of range")
+    elif isinstance(value, numbers.Real):  # float, numpy floats, sympy Float
+        try:
+            f = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise refuse("is not a real number") from None
+        if not np.isfinite(f):
+            raise refuse("is not finite")
+        out = Fraction(f)  # exact binary value, no rounding
+        if out.denominator > _MAX_FLOAT_ORDER_DENOMINATOR:
+            raise refuse(
+                f"is not exact as a float (its binary value is {out.numerator}/{out.denominator}); "
+                "write the fraction you mean exactly"
+            )
+    else:
+        raise refuse(f"is a {type(value).__name__}, not a number")
+    if out <= 0:
+        raise DeclarationError(f"`{where}` order must be > 0, got {value!r}; use 'const' for a static load.")
+    return out
+
+
+def _amplitude(where, value, n):
+    """A forcing amplitude as a float vector of shape (n,): a scalar only for one DOF."""
+    arr = _validate.finite_array(where, value)
+    if n == 1 and arr.size == 1 and arr.ndim <= 2:
+        return arr.reshape(1).astype(float)
+    if arr.ndim == 0:
+        raise DeclarationError(
+            f"`{where}` is the scalar {float(arr)!r} on a {n}-DOF system; give a vector of shape ({n},) "
+            f"(e.g. [{float(arr)!r}] + [0.0]*{n - 1} to force the first DOF only)."
+        )
+    if arr.shape != (n,):
+        raise DeclarationError(f"`{where}` must have shape ({n},) (one entry per DOF), got shape {arr.shape}.")
+    return arr.astype(float)
+
+
+def _elements(value):
+    """The element list as a tuple; a single Element is accepted and wrapped."""
+    if value is None:
+        return ()
+    if isinstance(value, Element):
+        return (value,)
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
+        raise DeclarationError(
+            f"`nonlinearities` must be a sequence of hbcore.Element objects (or one Element), got {value!r}."
+        )
+    return tuple(value)
 
 
 def _torus_key(kind, order):
@@ -78,12 +152,15 @@ class System:
         kept sparse (CSR; see :attr:`is_sparse`), dense input is stored as ``ndarray``.
     forcing : dict, optional
         ``{"sin": {order: amplitude}, "cos": {order: amplitude}, "const": amplitude}``; ``order`` is
-        the frequency in units of ``Ω`` (``1`` for ``Ω``, ``0.5`` or ``Fraction(1, 2)`` for ``Ω/2``);
-        ``amplitude`` a float or a vector of shape (n_dof,).  A key ``(k1, k2)`` (two integers) is a
-        term at ``k1·ω1 + k2·ω2`` of a two-frequency forcing, solved by
-        :func:`hbcore.solve_quasiperiodic`.  ``None``: no forcing (an autonomous system, see
-        :func:`hbcore.limit_cycle`).
-    nonlinearities : sequence of Element, optional
+        the frequency in units of ``Ω`` and is kept exact, never rounded: an integer, a
+        ``fractions.Fraction`` / ``sympy.Rational``, a string ``"3/2"``, or a float that is exactly
+        an integer or a binary fraction (``0.5`` is ``Ω/2``; ``1/3`` or ``1.0004`` are refused: write
+        ``Fraction(1, 3)``).  It must be a harmonic ``n/ν`` of the basis the system is solved on.
+        ``amplitude`` is a vector of shape (n_dof,); a scalar only for a 1-DOF system.  A key
+        ``(k1, k2)`` (two integers) is a term at ``k1·ω1 + k2·ω2`` of a two-frequency forcing,
+        solved by :func:`hbcore.solve_quasiperiodic`.  ``None``: no forcing (an autonomous system,
+        see :func:`hbcore.limit_cycle`).
+    nonlinearities : sequence of Element, or one Element, optional
     name : str, optional
 
     Examples
@@ -112,7 +189,9 @@ class System:
         object.__setattr__(self, "damping", C)
         object.__setattr__(self, "stiffness", K)
         object.__setattr__(self, "forcing", self._normalise_forcing(self.forcing, n))
-        nls = tuple(self.nonlinearities or ())
+        if self.name is not None and not isinstance(self.name, str):
+            raise DeclarationError(f"`name` must be a string or None, got {self.name!r}.")
+        nls = _elements(self.nonlinearities)
         for i, e in enumerate(nls):
             if not isinstance(e, Element):
                 raise DeclarationError(
@@ -146,21 +225,12 @@ class System:
             for order, amp in terms.items():
                 if isinstance(order, tuple):  # a torus key (k1, k2): frequency k1·ω1 + k2·ω2
                     k = _torus_key(kind, order)
-                    vec = np.broadcast_to(_validate.finite_array(f"forcing[{kind!r}][{order!r}]", amp), (n,)).astype(float)
-                    out[kind][k] = out[kind].get(k, 0.0) + vec
-                    continue
-                try:
-                    k = _order(order)
-                except (TypeError, ValueError):
-                    raise DeclarationError(
-                        f"`forcing[{kind!r}]` order {order!r} must be a positive number (frequency in units of Ω)."
-                    ) from None
-                if k <= 0:
-                    raise DeclarationError(f"`forcing[{kind!r}]` order must be > 0, got {order!r}; use 'const' for a static load.")
-                vec = np.broadcast_to(_validate.finite_array(f"forcing[{kind!r}][{order!r}]", amp), (n,)).astype(float)
+                else:
+                    k = _order(f"forcing[{kind!r}]", order)
+                vec = _amplitude(f"forcing[{kind!r}][{order!r}]", amp, n)
                 out[kind][k] = out[kind].get(k, 0.0) + vec
-        const = forcing.get("const", 0.0)
-        out["const"] = np.broadcast_to(_validate.finite_array("forcing['const']", const), (n,)).astype(float)
+        const = forcing.get("const")
+        out["const"] = np.zeros(n) if const is None else _amplitude("forcing['const']", const, n)
         return out
 
     @property

@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 
 from . import _validate
 from .elements import SampleGrid
-from .errors import DeclarationError
+from .errors import ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
 from .results import TimeSolution
 from .system import System
@@ -49,7 +49,15 @@ class TimeDomainModel:
         self.omega = float(omega)
         self.subharmonic = int(subharmonic)
         self.n = system.n_dof
-        self.Minv = np.linalg.inv(system.mass)
+        M = np.asarray(system.mass, dtype=float)
+        # A singular M (a massless DOF) has no first-order form y' = F(τ, y): refuse it clearly.
+        if np.linalg.matrix_rank(M) < M.shape[0]:
+            raise DeclarationError(
+                f"`system.mass` is singular (rank {np.linalg.matrix_rank(M)} < n_dof = {M.shape[0]}); time "
+                "integration needs an invertible mass matrix. Give every DOF a mass (harmonic balance, "
+                "hbcore.solve, accepts a singular M)."
+            )
+        self.Minv = np.linalg.inv(M)
         self.elements = []
         for i, e in enumerate(system.nonlinearities):
             law = e.time_domain()
@@ -182,12 +190,16 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     TimeSolution
     """
     if not isinstance(system, System):
-        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
-    omega = _validate.finite_float("omega", omega, minimum=0.0, strict_minimum=True)
+        raise ArgumentTypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
+    omega = _validate.frequency("omega", omega)
     subharmonic = _validate.positive_int("subharmonic", subharmonic)
     _validate.one_of("method", method, {"RK45", "DOP853", "Radau", "BDF", "LSODA"})
     _validate.one_of("steady_state", steady_state, {"shooting", "integrate"})
     max_periods = _validate.positive_int("max_periods", max_periods)
+    transient_periods = _validate.positive_int("transient_periods", transient_periods, minimum=0)
+    rtol = _validate.finite_float("rtol", rtol, minimum=0.0, strict_minimum=True)
+    atol = _validate.finite_float("atol", atol, minimum=0.0, strict_minimum=True)
+    tol = _validate.finite_float("tol", tol, minimum=0.0, strict_minimum=True)
     n_harmonics = _validate.positive_int("n_harmonics", n_harmonics)
     if n_points is None:
         n_points = max(2048, 8 * n_harmonics * subharmonic)

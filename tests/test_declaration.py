@@ -143,3 +143,197 @@ def test_repr_summaries():
     assert "cubic" in repr(nl)
     sol = hbcore.solve(s, 1.0, hbcore.FourierBasis(3))
     assert "converged" in repr(sol)
+
+
+# --------------------------------------------------------------------------- forcing orders
+from fractions import Fraction  # noqa: E402
+
+
+@pytest.mark.parametrize(
+    "order,expected",
+    [(1, Fraction(1)), (1.0, Fraction(1)), (np.int64(2), Fraction(2)), (0.5, Fraction(1, 2)),
+     (1.5, Fraction(3, 2)), (Fraction(1, 3), Fraction(1, 3)), (sympy.Rational(2, 3), Fraction(2, 3)),
+     (sympy.Integer(3), Fraction(3)), ("3/2", Fraction(3, 2)), (" 1/3 ", Fraction(1, 3)), ("1.25", Fraction(5, 4))],
+)
+def test_forcing_orders_are_kept_exact(order, expected):
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {order: 1.0}})
+    assert list(s.forcing["cos"]) == [expected]
+    assert isinstance(s.forcing_orders()[0], Fraction)
+
+
+@pytest.mark.parametrize(
+    "order,match",
+    [(1.0004, r"1\.0004 is not exact as a float"), (1 / 3, "not exact as a float"), (np.float64(0.3), "not exact"),
+     ("1/0", "'1/0' divides by zero"), ("abc", "'abc' is not a number"), ("1e1000000", "out of range"),
+     (float("nan"), "not finite"), (float("inf"), "not finite"), (True, "bool"), (None, "NoneType"),
+     (1j, "complex"), (0, "must be > 0"), (-0.5, "must be > 0"), ("-3/2", "must be > 0")],
+)
+def test_inexact_or_bad_forcing_orders_are_refused(order, match):
+    with pytest.raises(hbcore.DeclarationError, match=match) as info:
+        hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {order: 1.0}})
+    assert "`forcing['cos']`" in str(info.value)
+    if "must be > 0" not in match:
+        assert "Fraction(3, 2)" in str(info.value) and "'3/2'" in str(info.value)  # what is allowed
+
+
+def test_exact_order_must_match_the_basis():
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {"1/3": 1.0}})
+    with pytest.raises(hbcore.DeclarationError, match="1/3"):
+        hbcore.solve(s, 1.0, hbcore.FourierBasis(4, subharmonic=2))
+    sol = hbcore.solve(s, 0.9, hbcore.FourierBasis(4, subharmonic=3))
+    # linear: the response is at Ω/3 only, amplitude 1/|1 − w² + 0.1iw| with w = 0.3
+    w = 0.3
+    assert sol.amplitudes[1] == pytest.approx(1 / abs(1 - w**2 + 0.1j * w), rel=1e-12)
+
+
+# --------------------------------------------------------------------------- forcing amplitudes
+TWO = dict(mass=np.eye(2), damping=0.1 * np.eye(2), stiffness=np.eye(2))
+
+
+@pytest.mark.parametrize(
+    "forcing,match",
+    [({"cos": {1: 1.0}}, r"scalar 1\.0 on a 2-DOF system; give a vector of shape \(2,\)"),
+     ({"const": 0.5}, r"`forcing\['const'\]` is the scalar 0\.5 on a 2-DOF"),
+     ({"sin": {1: [1.0, 2.0, 3.0]}}, r"`forcing\['sin'\]\[1\]` must have shape \(2,\) \(one entry per DOF\), got shape \(3,\)"),
+     ({"cos": {1: np.ones((2, 2))}}, r"shape \(2, 2\)"),
+     ({"const": [1.0]}, r"shape \(1,\)"),
+     ({"cos": {1: "1.0"}}, "real numbers"),
+     ({"cos": {1: None}}, "real numbers"),
+     ({"cos": {1: [1 + 1j, 0]}}, "complex")],
+)
+def test_forcing_amplitude_shapes_on_two_dofs(forcing, match):
+    with pytest.raises((hbcore.DeclarationError, hbcore.ArgumentError, hbcore.ArgumentTypeError), match=match):
+        hbcore.System(**TWO, forcing=forcing)
+
+
+def test_forcing_vectors_and_one_dof_scalars_still_work():
+    s = hbcore.System(**TWO, forcing={"cos": {1: [1.0, 0.0]}, "const": [0.0, 0.5]})
+    np.testing.assert_array_equal(s.forcing["const"], [0.0, 0.5])
+    assert set(s.forcing["cos"]) == {1}
+    one = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 2.0}, "const": [0.3]})
+    assert one.forcing["cos"][1].shape == (1,) and one.forcing["const"][0] == 0.3
+
+
+# --------------------------------------------------------------------------- elements list, names
+def test_a_single_element_is_wrapped():
+    nl = hbcore.Nonlinearity("0.1*x**3")
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 0.2}}, nonlinearities=nl)
+    assert s.nonlinearities == (nl,)
+    ref = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 0.2}}, nonlinearities=[nl])
+    b = hbcore.FourierBasis(3)
+    np.testing.assert_array_equal(hbcore.solve(s, 1.1, b).coefficients, hbcore.solve(ref, 1.1, b).coefficients)
+
+
+@pytest.mark.parametrize("bad", [3, "x**3", {"a": 1}, b"x"])
+def test_nonlinearities_must_be_a_sequence_of_elements(bad):
+    with pytest.raises(hbcore.DeclarationError, match="`nonlinearities` must be a sequence"):
+        hbcore.System(1.0, 0.1, 1.0, nonlinearities=bad)
+
+
+@pytest.mark.parametrize("call", [lambda: hbcore.System(1.0, 0.1, 1.0, name=3),
+                                  lambda: hbcore.Nonlinearity("x", name=["a"])])
+def test_names_must_be_strings(call):
+    with pytest.raises(hbcore.DeclarationError, match="`name` must be a string"):
+        call()
+
+
+def test_empty_matrices_are_refused():
+    with pytest.raises(hbcore.DeclarationError, match="at least 1x1"):
+        hbcore.System(np.ones((0, 0)), np.ones((0, 0)), np.ones((0, 0)))
+
+
+@pytest.mark.parametrize("law,value", [(np.float64(2.5), 2.5), (np.int64(3), 3.0), (2, 2.0)])
+def test_numpy_numbers_as_laws(law, value):
+    nl = hbcore.Nonlinearity.product(u="x", q=law)
+    assert nl.evaluate(np.array([2.0]), np.zeros(1), _grid(1)).force[0] == 2.0 * value
+
+
+@pytest.mark.parametrize("value", ["1", b"1", None, [1.0], 1j])
+def test_parameter_values_must_be_real_numbers(value):
+    with pytest.raises(hbcore.DeclarationError, match=r"`params\['k'\]` must be a real number"):
+        hbcore.Nonlinearity("k*x", params={"k": value})
+
+
+# --------------------------------------------------------------------------- non-finite laws
+@pytest.mark.parametrize(
+    "law,label,x_bad",
+    [("log(x)", "the force", 0.0), ("x**0.5", "the force", None), ("1/x", "the force", 0.0),
+     ("(1 + x)**0.5", "∂f/∂x", -1.0)],
+)
+def test_law_undefined_at_a_sample_names_element_output_and_sample(law, label, x_bad):
+    nl = hbcore.Nonlinearity(law, name="probe")
+    x = np.array([1.0, 0.0, -1.0, 2.0])
+    with np.errstate(all="ignore"), pytest.raises(hbcore.EvaluationError) as info:
+        nl.evaluate(x, np.zeros(4), _grid(4))
+    msg = str(info.value)
+    assert "'probe'" in msg and label in msg and "omega = 1" in msg
+    j = int(msg.split("at sample ")[1].split()[0])
+    assert f"x = {x[j]:.6g}" in msg
+    if x_bad is not None:
+        assert x[j] == x_bad
+
+
+def test_solve_with_a_law_undefined_at_the_start_raises_evaluation_error():
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[hbcore.Nonlinearity("log(x)")])
+    with np.errstate(all="ignore"), pytest.raises(hbcore.EvaluationError, match="log"):
+        hbcore.solve(s, 1.0, hbcore.FourierBasis(3))
+    assert issubclass(hbcore.EvaluationError, FloatingPointError)  # what the residual used to raise
+
+
+@pytest.mark.parametrize(
+    "q,match",
+    [(lambda p: 1 / 0, "ZeroDivisionError"), (lambda p: "a", "failed"), (lambda p: np.ones(3), r"returned shape \(3,\)"),
+     (lambda p: p * np.nan, "non-finite")],
+)
+def test_callable_load_failures_are_declaration_errors(q, match):
+    nl = hbcore.Nonlinearity.product(u="x", q=q)
+    with pytest.raises(hbcore.DeclarationError, match=match):
+        nl.evaluate(np.ones(8), np.zeros(8), _grid(8))
+
+
+# --------------------------------------------------------------------------- frequencies, simulate
+@pytest.mark.parametrize("omega", [1e300, 1e160, 2e100])
+def test_huge_frequencies_are_refused_before_overflow(omega):
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    with pytest.raises(hbcore.ArgumentError, match=r"`omega` must be <= 1e\+100"):
+        hbcore.solve(s, omega, hbcore.FourierBasis(3))
+    with pytest.raises(hbcore.ArgumentError, match=r"`omegas` must be <= 1e\+100"):
+        hbcore.frequency_response(s, [1.0, omega], hbcore.FourierBasis(3))
+
+
+@pytest.mark.parametrize("omegas,match", [([np.nan], "finite"), ([np.inf], "finite"), ([-1.0], "> 0"),
+                                          ([], "at least one"), (None, "1-D array"), ("1,2", "1-D array"),
+                                          ([[1.0]], "1-dimensional")])
+def test_bad_frequency_lists(omegas, match):
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    with pytest.raises((hbcore.ArgumentError, hbcore.ArgumentTypeError), match=match):
+        hbcore.frequency_response(s, omegas, hbcore.FourierBasis(3))
+
+
+def test_a_large_but_allowed_frequency_solves_to_the_closed_form():
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    om = 1e40
+    sol = hbcore.solve(s, om, hbcore.FourierBasis(2))
+    assert sol.success
+    assert sol.amplitudes[1] == pytest.approx(1 / abs(1 - om**2 + 0.1j * om), rel=1e-12)
+
+
+@pytest.mark.parametrize("mass", [0.0, np.diag([1.0, 0.0])])
+def test_simulate_refuses_a_singular_mass(mass):
+    n = np.shape(mass)[0] if np.ndim(mass) else 1
+    s = hbcore.System(mass, 0.1 * np.eye(n), np.eye(n), forcing={"cos": {1: np.ones(n)}})
+    with pytest.raises(hbcore.DeclarationError, match=r"`system.mass` is singular .* invertible"):
+        hbcore.simulate(s, 1.0)
+    # harmonic balance accepts it: 0.1 q' + q = cos Ωτ for the massless DOF
+    sol = hbcore.solve(s, 1.0, hbcore.FourierBasis(2))
+    amp = np.atleast_2d(sol.amplitudes)[-1, 1]
+    assert amp == pytest.approx(1 / abs(1 + 0.1j), rel=1e-12)
+
+
+@pytest.mark.parametrize("kw,match", [({"rtol": -1.0}, "`rtol`"), ({"rtol": "a"}, "`rtol`"), ({"atol": 0.0}, "`atol`"),
+                                      ({"tol": np.nan}, "`tol`"), ({"transient_periods": -1}, "`transient_periods`"),
+                                      ({"method": ["RK45"]}, "`method`")])
+def test_simulate_options_are_validated(kw, match):
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    with pytest.raises((hbcore.ArgumentError, hbcore.ArgumentTypeError), match=match):
+        hbcore.simulate(s, 1.0, **kw)
