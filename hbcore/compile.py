@@ -3,9 +3,10 @@
 ``compile_law(f, params)`` differentiates ``f(x, v, phi, omega; params)`` with sympy, checks that
 every derivative is printable (no unevaluated ``Derivative``, ``Subs`` or ``DiracDelta``), and
 lambdifies the tuple ``(f, ∂f/∂x, ∂f/∂v, ∂f/∂Ω)`` in one function with common-subexpression
-elimination.  Outputs are broadcast to the sample shape, since sympy returns scalars for
-constant entries.  Compiled laws are cached by expression, so copies of a law (``with_params``,
-homotopy steps) share the same code.
+elimination, leaving out the partials that vanish identically (:meth:`CompiledLaw.partials`
+returns ``None`` for them and fills only constant entries, for which sympy returns scalars).
+Compiled laws are cached by expression, so copies of a law (``with_params``, homotopy steps)
+share the same code.
 """
 
 import functools
@@ -59,17 +60,33 @@ class CompiledLaw:
         else:
             self.degree = None
         self._args = (_X, _V, _PHI, _OMEGA) + self.param_symbols
-        self._fn = sympy.lambdify(self._args, (expr,) + derivs, modules="numpy", cse=True)
+        outputs = (expr,) + derivs
+        #: Entries that depend on none of x, v, phi: sympy returns scalars for them.
+        self.constant = tuple(not o.has(_X, _V, _PHI) for o in outputs)
+        # Only the entries that are not identically zero are computed (the force always is).
+        self._live = (0,) + tuple(k + 1 for k, z in enumerate(self.zero) if not z)
+        self._fn = sympy.lambdify(self._args, tuple(outputs[k] for k in self._live), modules="numpy", cse=True)
         self._dparam = {}
 
+    def partials(self, x, v, phi, omega, param_values):
+        """``(f, f_x, f_v, f_omega)`` with ``None`` for the partials that vanish identically.
+
+        The hot-path form of :meth:`__call__`: nothing is computed or broadcast for a zero
+        partial; a constant entry becomes a filled array of the shape of ``x``; the others are
+        returned as the lambdified code produced them (arrays of the sample shape, since they
+        depend on ``x``, ``v`` or the array ``phi``).
+        """
+        out = [None, None, None, None]
+        for k, o in zip(self._live, self._fn(x, v, phi, omega, *param_values)):
+            out[k] = np.full(np.shape(x), float(o)) if self.constant[k] else o
+        return out
+
     def __call__(self, x, v, phi, omega, param_values):
-        out = self._fn(x, v, phi, omega, *param_values)
+        """All four outputs, each broadcast to the common shape of ``x``, ``v`` and ``phi``."""
         shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
-        # sympy returns Python scalars for constant entries; broadcast only those.
         return tuple(
-            o if isinstance(o, np.ndarray) and o.shape == shape and o.dtype == float
-            else np.broadcast_to(np.asarray(o, dtype=float), shape)
-            for o in out
+            np.zeros(shape) if o is None else np.broadcast_to(np.asarray(o, dtype=float), shape)
+            for o in self.partials(x, v, phi, omega, param_values)
         )
 
     def dparam(self, name, x, v, phi, omega, param_values):

@@ -231,6 +231,27 @@ class CondensedProblem(HBProblem):
         J[:, ci, :, ci] = np.moveaxis(a, -1, 0)
         return J.reshape(m * nc, m * nc)
 
+    def _linear_matrix(self, omega):
+        return self.linear_jacobian(omega)
+
+    def _harmonic_stiffness(self, w, omega):
+        """``wᵀS_k`` for k = 0..H, (m, H+1) complex: the condensed dynamic stiffness along ``w``."""
+        return np.einsum("d,kde->ek", w, self._harmonics(omega)["S"])
+
+    def _column_factors(self, plan, omega):
+        # S_k is a general complex matrix: real and imaginary parts as separate column factors
+        z = -self._harmonic_stiffness(plan.w, omega)[plan.cols] / plan.wtw
+        re = np.empty((z.shape[0], self.n_coef))
+        im = np.zeros_like(re)
+        re[:, 0] = z[:, 0].real
+        re[:, 1::2] = re[:, 2::2] = z[:, 1:].real
+        im[:, 1::2] = z[:, 1:].imag
+        im[:, 2::2] = -z[:, 1:].imag
+        return re, im, None
+
+    def _stiffness_row_pattern(self, w):
+        return np.ones(self.n_dof, dtype=bool)  # S_k couples every reduced coordinate
+
     def linear_solution(self, omega):
         """Local coordinates of the linear response ``Wᵀ Z⁻¹ P``, flat (m·n_coef,)."""
         return _to_real(self._harmonics(omega)["Ylin"].T).ravel()

@@ -589,15 +589,13 @@ class Nonlinearity(Element):
 
     def evaluate(self, x, v, grid, balance=None):
         phi = grid.load_phase(self.kappa) if self._compiled.uses_phase else 0.0
-        f, fx, fv, fo = self._compiled(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
+        out = self._compiled.partials(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
         qs = self._load_samples(grid)
         if qs is not None:
-            f, fx, fv, fo = f * qs, fx * qs, fv * qs, fo * qs
-        zx, zv, zo = self._compiled.zero
-        outs = (f, None if zx else fx, None if zv else fv, None if zo else fo)
-        if not all(o is None or np.isfinite(o).all() for o in outs):
-            self._raise_nonfinite(outs, x, v, phi, grid)
-        return ElementForces(*outs)
+            out = [None if o is None else o * qs for o in out]
+        if not all(o is None or np.isfinite(o).all() for o in out):
+            self._raise_nonfinite(out, x, v, phi, grid)
+        return ElementForces(*out)
 
     def _raise_nonfinite(self, outs, x, v, phi, grid):
         labels = ("the force", "∂f/∂x", "∂f/∂v", "∂f/∂omega")

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.fft
 
-from . import _validate
+from . import _memory, _validate
 
 __all__ = ["FourierBasis", "default_n_samples"]
 
@@ -47,6 +47,77 @@ def default_n_samples(n_freq):
     powers of two keep the FFTs at their fastest.
     """
     return int(2 ** int(np.ceil(np.log2(4 * n_freq + 2))))
+
+
+def _set_tables(basis, H, K):
+    """Attach the O(H) gather tables of the AFT and of the product matrix to ``basis``."""
+    put = lambda name, value: object.__setattr__(basis, name, value)  # noqa: E731 (frozen dataclass)
+    n = np.arange(1, H + 1)
+    # synthesis: coefficients -> interleaved (re, im) half-spectrum entries 0..H, times K
+    syn_idx = np.zeros(2 * H + 2, dtype=np.intp)
+    syn_scale = np.zeros(2 * H + 2)
+    syn_scale[0] = K
+    syn_idx[2::2], syn_scale[2::2] = 2 * n, 0.5 * K
+    syn_idx[3::2], syn_scale[3::2] = 2 * n - 1, -0.5 * K
+    put("_syn_idx", syn_idx)
+    put("_syn_scale", syn_scale)
+    # analysis: interleaved half-spectrum -> coefficients, divided by K
+    inv = 1.0 / K
+    ana_idx = np.zeros(2 * H + 1, dtype=np.intp)
+    ana_scale = np.full(2 * H + 1, inv)
+    ana_idx[1::2], ana_scale[1::2] = 2 * n + 1, -2.0 * inv
+    ana_idx[2::2], ana_scale[2::2] = 2 * n, 2.0 * inv
+    put("_ana_idx", ana_idx)
+    put("_ana_scale", ana_scale)
+    # Product matrix.  Harmonic m of the full spectrum (0 <= m <= 2H < K) as (re, im) positions
+    # in the interleaved half-spectrum: beyond K/2 by conjugate symmetry G[m] = conj G[K - m].
+    m = np.arange(2 * H + 1)
+    mirrored = m > K // 2
+    src = np.where(mirrored, K - m, m)
+    re, im = 2 * src, 2 * src + 1
+    im_sign = np.where(mirrored, -1.0, 1.0)
+    # Toeplitz entries t_ab[q], q = i - j + H - 1, and Hankel entries h_ab[q], q = i + j - 2
+    # (i, j = 1..H; a, b = 0 for sin, 1 for cos: row kind, column kind).
+    q = np.arange(2 * H - 1)
+    d = np.abs(q - (H - 1))
+    s = np.sign(q - (H - 1)).astype(float)
+    p = q + 2
+    one = np.ones_like(s)
+    t_idx = np.array([[re[d], im[d]], [im[d], re[d]]])
+    t_sgn = np.array([[one, -s * im_sign[d]], [s * im_sign[d], one]])
+    h_idx = np.array([[re[p], im[p]], [im[p], re[p]]])
+    h_sgn = np.array([[-one, -im_sign[p]], [-im_sign[p], one]])
+    # Stored so that a row (i, a) of either part over the columns (j, b), interleaved as in the
+    # layout, is one contiguous run: Toeplitz reversed in q, v_a[2r + b] = t_ab[2H - 2 - r]
+    # (row i starts at 2(H - i) and moves back by 2 per row), Hankel w_a[2q + b] = h_ab[q].
+    v_idx = t_idx[:, :, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    v_sgn = t_sgn[:, :, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    w_idx = h_idx.transpose(0, 2, 1).reshape(2, -1)
+    w_sgn = h_sgn.transpose(0, 2, 1).reshape(2, -1)
+    idx = np.concatenate([v_idx.ravel(), w_idx.ravel()])
+    sgn = np.concatenate([v_sgn.ravel(), w_sgn.ravel()])
+    # first row (mean of the product: G0, then Gr_j on cos_j and -Gi_j on sin_j) and first
+    # column (2·Gr_i on cos_i, -2·Gi_i on sin_i) of the matrix
+    row_idx = np.zeros(2 * H + 1, dtype=np.intp)
+    row_sgn = np.ones(2 * H + 1)
+    row_idx[2::2], row_idx[1::2], row_sgn[1::2] = re[n], im[n], -im_sign[n]
+    col_idx = np.empty(2 * H, dtype=np.intp)
+    col_sgn = np.empty(2 * H)
+    col_idx[1::2], col_sgn[1::2] = re[n], 2.0
+    col_idx[0::2], col_sgn[0::2] = im[n], -2.0 * im_sign[n]
+    put("_pm_idx", np.concatenate([idx.ravel(), row_idx, col_idx]))
+    put("_pm_sgn", np.concatenate([sgn.ravel(), row_sgn, col_sgn]) * inv)
+    # The same with the sin and cos columns of every harmonic swapped (P·Π): the Jacobian
+    # applies the ΩD-type factors of the columns this way, by contiguous column scaling.
+    sw_v_idx = t_idx[:, ::-1, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    sw_v_sgn = t_sgn[:, ::-1, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    sw_w_idx = h_idx[:, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    sw_w_sgn = h_sgn[:, ::-1].transpose(0, 2, 1).reshape(2, -1)
+    swap = np.arange(2 * H + 1)
+    swap[1::2] += 1
+    swap[2::2] -= 1
+    put("_pm_idx_swap", np.concatenate([sw_v_idx.ravel(), sw_w_idx.ravel(), row_idx[swap], col_idx]))
+    put("_pm_sgn_swap", np.concatenate([sw_v_sgn.ravel(), sw_w_sgn.ravel(), row_sgn[swap], col_sgn]) * inv)
 
 
 @dataclass(frozen=True)
@@ -108,14 +179,16 @@ class FourierBasis:
         object.__setattr__(self, "n_samples", k)
         object.__setattr__(self, "auto_samples", auto)
         H = n_freq
+        # ~20 table entries per harmonic (index + value) and a few sample arrays
+        _memory.require(16.0 * (24 * H + 4 * k), f"`n_harmonics` = {nh} (subharmonic {nu}, n_samples {k}): the "
+                        "Fourier basis tables", "use fewer harmonics.")
         n = np.arange(1, H + 1)
         object.__setattr__(self, "_k", n)
         object.__setattr__(self, "_orders", n / nu)
-        # Index tables of the Toeplitz (k - j) and Hankel (k + j) parts of a product matrix,
-        # taken modulo K so that the assembled Jacobian is the exact derivative of the
-        # discrete AFT (aliasing included), not of its continuous idealisation.
-        object.__setattr__(self, "_idx_minus", (n[:, None] - n[None, :]) % k)
-        object.__setattr__(self, "_idx_plus", (n[:, None] + n[None, :]) % k)
+        # Gather tables of the AFT and of the product matrix, all O(H) (never (H, H)): the
+        # Toeplitz (k - j) and Hankel (k + j) parts of a product matrix are strided views of
+        # two short vectors of 2x2 blocks (see :meth:`product_matrix_from_rfft`).
+        _set_tables(self, H, k)
 
     # ------------------------------------------------------------------ layout
     @property
@@ -170,23 +243,28 @@ class FourierBasis:
     def _spectrum(self, a, scale=1.0):
         """Half-spectrum ``X_k = (a_cos - i a_sin)/2`` (times ``scale``), shape (..., K//2 + 1)."""
         a = np.asarray(a, dtype=float)
-        H = self.n_freq
         spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)
         # fill real and imaginary parts through a float view: no complex temporaries
         view = spec.view(float)
-        view[..., 0] = scale * a[..., 0]
-        view[..., 2 : 2 * H + 2 : 2] = (0.5 * scale) * a[..., 2::2]
-        view[..., 3 : 2 * H + 3 : 2] = (-0.5 * scale) * a[..., 1::2]
+        np.multiply(a.take(self._syn_idx, axis=-1), self._syn_scale * (scale / self.n_samples),
+                    out=view[..., : 2 * self.n_freq + 2])
         return spec
 
     def to_time(self, a):
         """Inverse AFT half: coefficients (..., n_coef) -> samples (..., K)."""
-        if np.shape(a)[-1] != self.n_coef:
+        a = np.asarray(a, dtype=float)
+        if a.shape[-1] != self.n_coef:
             raise ValueError(
-                f"`a` must have last dimension n_coef = {self.n_coef}, got shape {np.shape(a)}."
+                f"`a` must have last dimension n_coef = {self.n_coef}, got shape {a.shape}."
             )
-        # the factor K of numpy's normalised inverse is folded into the spectrum
-        return scipy.fft.irfft(self._spectrum(a, self.n_samples), n=self.n_samples, axis=-1)
+        return self._synthesise(a)
+
+    def _synthesise(self, a):
+        """:meth:`to_time` without the checks: ``a`` is a float array (..., n_coef)."""
+        spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)
+        # the factor K of the normalised inverse is folded into the (float view of the) spectrum
+        np.multiply(a.take(self._syn_idx, axis=-1), self._syn_scale, out=spec.view(float)[..., : 2 * self.n_freq + 2])
+        return scipy.fft.irfft(spec, n=self.n_samples, axis=-1)
 
     def to_frequency(self, x):
         """Forward AFT half: samples (..., K) -> coefficients (..., n_coef) of the first H harmonics."""
@@ -195,13 +273,16 @@ class FourierBasis:
             raise ValueError(
                 f"`x` must have last dimension n_samples = {self.n_samples}, got shape {x.shape}."
             )
-        view = scipy.fft.rfft(x, axis=-1).view(float)  # interleaved (re, im)
-        H = self.n_freq
-        inv = 1.0 / self.n_samples
-        out = np.empty(x.shape[:-1] + (self.n_coef,))
-        out[..., 0] = inv * view[..., 0]
-        out[..., 1::2] = (-2.0 * inv) * view[..., 3 : 2 * H + 3 : 2]
-        out[..., 2::2] = (2.0 * inv) * view[..., 2 : 2 * H + 2 : 2]
+        return self.coefficients_from_rfft(scipy.fft.rfft(x, axis=-1).view(float))
+
+    def coefficients_from_rfft(self, spectrum):
+        """Coefficients (..., n_coef) from ``rfft(x)`` of samples, viewed as interleaved floats.
+
+        ``spectrum`` is ``scipy.fft.rfft(x, axis=-1).view(float)``, shape (..., 2·(K//2 + 1)):
+        lets a caller transform forces and partial derivatives in one FFT call.
+        """
+        out = spectrum.take(self._ana_idx, axis=-1)
+        out *= self._ana_scale
         return out
 
     def evaluate(self, a, phase):
@@ -262,27 +343,59 @@ class FourierBasis:
         ndarray, shape (..., n_coef, n_coef)
         """
         g = np.asarray(g, dtype=float)
-        K = self.n_samples
-        # Real FFT, then the full spectrum's real and imaginary parts by conjugate symmetry
-        # (G[K-j] = conj G[j]): real gathers are ~1.5x faster than complex ones (hot path).
-        G = np.fft.rfft(g, axis=-1) / K
-        tail = slice(1, K - G.shape[-1] + 1)
-        Gr = np.concatenate([G.real, G.real[..., tail][..., ::-1]], axis=-1)
-        Gi = np.concatenate([G.imag, -G.imag[..., tail][..., ::-1]], axis=-1)
-        H = self.n_freq
-        Rm, Rp = Gr[..., self._idx_minus], Gr[..., self._idx_plus]
-        Im, Ip = Gi[..., self._idx_minus], Gi[..., self._idx_plus]
-        out = np.empty(g.shape[:-1] + (self.n_coef, self.n_coef))
-        gr, gi = Gr[..., 1 : H + 1], Gi[..., 1 : H + 1]
-        out[..., 0, 0] = Gr[..., 0]
-        out[..., 0, 2::2] = gr
-        out[..., 0, 1::2] = -gi
-        out[..., 2::2, 0] = 2.0 * gr
-        out[..., 1::2, 0] = -2.0 * gi
-        out[..., 2::2, 2::2] = Rm + Rp
-        out[..., 2::2, 1::2] = Im - Ip
-        out[..., 1::2, 2::2] = -(Im + Ip)
-        out[..., 1::2, 1::2] = Rm - Rp
+        if g.shape[-1] != self.n_samples:
+            raise ValueError(
+                f"`g` must have last dimension n_samples = {self.n_samples}, got shape {g.shape}."
+            )
+        spec = scipy.fft.rfft(g, axis=-1).view(float)
+        return self.product_matrix_from_rfft(spec)
+
+    def product_matrix_from_rfft(self, spectrum, out=None, *, swap=False):
+        """:meth:`product_matrix` from ``rfft(g).view(float)`` (see :meth:`coefficients_from_rfft`).
+
+        Parameters
+        ----------
+        spectrum : ndarray, shape (..., 2·(K//2 + 1))
+        out : ndarray, shape (..., n_coef, n_coef), optional
+            C-contiguous float array to write into.
+        swap : bool
+            Return ``P·Π`` instead, ``Π`` the permutation that swaps the sine and cosine
+            columns of every harmonic (the mean column stays): with a column scaling it gives
+            ``P·D`` and the other per-harmonic rotations of the Jacobian without a second pass.
+
+        Returns
+        -------
+        ndarray, shape (..., n_coef, n_coef)
+
+        Notes
+        -----
+        The entries of the Toeplitz part depend on ``i - j`` only and those of the Hankel part
+        on ``i + j`` only: both are gathered into short vectors (``8(2H - 1)`` entries) that
+        strided views read row by row, so the memory is O(H) besides the result.
+        """
+        lead = spectrum.shape[:-1]
+        spec = spectrum.reshape(-1, spectrum.shape[-1])
+        p = spec.shape[0]
+        H, nc = self.n_freq, self.n_coef
+        n_blk = 2 * H - 1
+        # C order matters: the block views below address this buffer by strides
+        idx, sgn = (self._pm_idx_swap, self._pm_sgn_swap) if swap else (self._pm_idx, self._pm_sgn)
+        g = spec.take(idx, axis=1)  # take, not fancy indexing: ~6x faster on 2-D
+        g *= sgn
+        if out is None:
+            out = np.empty(lead + (nc, nc))
+        o = out.reshape(p, nc, nc)
+        L = 2 * n_blk  # length of one v_a or w_a run (see _set_tables)
+        m = 4 * L  # entries of v_0, v_1, w_0, w_1; then the first row, then the first column
+        o[:, 0, :] = g[:, m:m + nc]
+        o[:, 1:, 0] = g[:, m + nc:]
+        it = g.itemsize
+        sp = g.strides[0]
+        shape = (p, H, 2, 2 * H)  # (row harmonic, row kind, columns 1..2H)
+        toeplitz = np.ndarray(shape, float, g, 2 * (H - 1) * it, (sp, -2 * it, L * it, it))
+        hankel = np.ndarray(shape, float, g, 2 * L * it, (sp, 2 * it, L * it, it))
+        block = np.ndarray(shape, float, o, (nc + 1) * it, (nc * nc * it, 2 * nc * it, nc * it, it))
+        np.add(toeplitz, hankel, out=block)
         return out
 
     def rms(self, a, *, include_mean=True):

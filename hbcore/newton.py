@@ -9,12 +9,12 @@ tiny while the residual is still large is reported as stagnation, never as succe
 
 import enum
 import logging
-import time
-import warnings
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.sparse
 import scipy.sparse.linalg
 
@@ -116,19 +116,24 @@ class Newton:
         return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback)
 
 
+_GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
+
+
 def _linear_solve(J, r):
+    """``J⁻¹ r``; raises ``LinAlgError`` for an exactly singular ``J``.
+
+    Dense: LAPACK ``getrf``/``getrs`` directly (the small systems of HB, n ~ 100, are dominated by
+    wrapper overhead: no finiteness scan, no warning filters; a non-finite ``J`` yields a
+    non-finite step, which the caller reports as SINGULAR).
+    """
     if scipy.sparse.issparse(J):
-        dx = scipy.sparse.linalg.spsolve(J.tocsc(), r)
-    else:
-        # LU through scipy rather than numpy.linalg.solve: for the small dense systems of HB
-        # (n ~ 100) numpy's threaded gesv path can be 50x slower on a busy 2-core machine.
-        with warnings.catch_warnings():
-            # a singular J is reported through the status (SINGULAR), not as a warning
-            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-            lu = scipy.linalg.lu_factor(J, check_finite=False)
-        if not np.all(np.isfinite(lu[0])) or np.any(np.diag(lu[0]) == 0):
-            raise np.linalg.LinAlgError("singular Jacobian")
-        dx = scipy.linalg.lu_solve(lu, r, check_finite=False)
+        return scipy.sparse.linalg.spsolve(J.tocsc(), r)
+    lu, piv, info = _GETRF(J)
+    if info != 0:
+        raise np.linalg.LinAlgError("singular Jacobian")
+    dx, info = _GETRS(lu, piv, r)
+    if info != 0:  # pragma: no cover - only for malformed arguments
+        raise np.linalg.LinAlgError(f"getrs failed (info={info})")
     return dx
 
 
@@ -154,13 +159,13 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
     x = np.array(x0, dtype=float, copy=True)
     r = np.asarray(fun(x), dtype=float)
     n_fev, n_jev = 1, 0
-    rn = float(np.max(np.abs(r))) if r.size else 0.0
+    rn = float(np.abs(r).max()) if r.size else 0.0
     norms = [rn]
     steps = []
     status = None
     n_iter = 0
     while True:
-        if not np.isfinite(rn):
+        if not math.isfinite(rn):
             status = NewtonStatus.NONFINITE
             break
         if rn <= opt.ftol:
@@ -176,7 +181,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             status = NewtonStatus.SINGULAR
             break
-        if not np.all(np.isfinite(dx)):
+        if not np.isfinite(dx).all():
             status = NewtonStatus.SINGULAR
             break
         n_iter += 1
@@ -186,7 +191,8 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
         r_new = np.asarray(fun(x_new), dtype=float)
         n_fev += 1
         if opt.line_search:
-            accepted = np.all(np.isfinite(r_new)) and np.dot(r_new, r_new) <= (1 - 1e-4 * step) * r2
+            # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
+            accepted = float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2
             full_x, full_r = x_new, r_new
             k = 0
             while not accepted and k < opt.max_backtracks:
@@ -195,7 +201,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
                 r_try = np.asarray(fun(x_try), dtype=float)
                 n_fev += 1
                 k += 1
-                if np.all(np.isfinite(r_try)) and np.dot(r_try, r_try) <= (1 - 1e-4 * step) * r2:
+                if float(np.dot(r_try, r_try)) <= (1 - 1e-4 * step) * r2:
                     accepted = True
                     x_new, r_new = x_try, r_try
             if not accepted:
@@ -206,14 +212,14 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
                 # halving cannot see past; take it (already evaluated) and go on.
                 step = 1.0
                 x_new, r_new = full_x, full_r
-        sn = float(np.max(np.abs(step * dx)))
+        sn = step * float(np.abs(dx).max())
         steps.append(sn)
         x, r = x_new, r_new
-        rn = float(np.max(np.abs(r))) if r.size else 0.0
+        rn = float(np.abs(r).max()) if r.size else 0.0
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
-        if sn <= opt.xtol * (1.0 + float(np.max(np.abs(x)))) and rn > opt.ftol:
+        if sn <= opt.xtol * (1.0 + float(np.abs(x).max())) and rn > opt.ftol:
             status = NewtonStatus.STAGNATED
             break
     result = NewtonResult(

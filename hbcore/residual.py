@@ -8,19 +8,29 @@ Eq. (6b), generalised to matrices and any number of elements, is
 with ``b_e = AFT[f_e(x_e, x_e', τ)]``, ``x_e = wᵀA`` sampled by an inverse FFT.  Its Jacobian is
 Eq. (7)-(8): the linear dynamic stiffness ``kron(K, I) + Ω kron(C, D) + Ω² kron(M, D²)`` plus, per
 element, ``kron(w wᵀ, P(∂f/∂x) + P(∂f/∂x') Ω D)`` where ``P(g)`` is the Toeplitz-plus-Hankel
-product matrix of the sampled partial ``g`` (:meth:`FourierBasis.product_matrix`, one FFT).
+product matrix of the sampled partial ``g`` (:meth:`FourierBasis.product_matrix`).
 ``∂R/∂Ω`` is Eq. (9).  This is the only module that joins the basis and the element laws.
+
+One assembly serves every element.  An element hands its samples of ``∂f/∂x``, ``∂f/∂x'`` and
+(for ``uses_balance_force``) ``∂f/∂B`` to it through :class:`~hbcore.ElementForces`; the force and
+those partials go through one real FFT together, and each partial enters the Jacobian as
+``P(g)`` times a per-harmonic factor on its columns: ``1`` for ``∂f/∂x``, ``iΩn/ν`` (that is ``ΩD``)
+for ``∂f/∂x'``, and ``−(wᵀZ_k)/wᵀw`` for ``∂f/∂B``, ``Z_k`` the dynamic stiffness of harmonic
+``k`` (the linear part is block-diagonal over the harmonics).  Nothing in the assembly depends on
+which law produced the partials.
 """
 
 import logging
 import warnings
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from .elements import SampleGrid
+from . import _memory
+from .elements import ElementForces, SampleGrid
 from .errors import AliasingWarning, DeclarationError
 from .fourier import FourierBasis
 
@@ -28,13 +38,45 @@ __all__ = ["HBProblem"]
 
 logger = logging.getLogger(__name__)
 
+#: The partials the Jacobian uses, in the order they are stacked for the FFT.
+_PARTIALS = ("d_x", "d_v", "d_balance")
 
-def _times_D(P, orders, scale):
-    """``P @ (scale·D)`` by column operations (D only couples the sin/cos pair of one harmonic)."""
-    out = np.zeros_like(P)
-    out[..., 1::2] = P[..., 2::2] * (orders * scale)
-    out[..., 2::2] = -P[..., 1::2] * (orders * scale)
-    return out
+
+class _Plan:
+    """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
+
+    __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar")
+
+    def __init__(self, index, element, w):
+        self.index = index
+        self.element = element
+        self.w = w
+        self.wtw = float(w @ w)
+        self.support = np.nonzero(w)[0]
+        self.balance = bool(element.uses_balance_force)
+        self.checked = False
+        self.cols = None  # DOFs the balance force couples to (set by the problem)
+        #: the element acts on DOF ``support[0]`` alone with weight ``w[support[0]]``
+        self.scalar = self.support.size == 1
+
+
+class _Evaluation:
+    """Element evaluation at one point: local coefficients, samples, forces and their spectra."""
+
+    __slots__ = ("a_loc", "samples", "forces", "coef", "balance", "spectrum", "kinds")
+
+    def __init__(self, a_loc, samples, forces, coef, balance, spectrum, kinds):
+        self.a_loc = a_loc
+        self.samples = samples  # (2, K): x, x'
+        self.forces = forces
+        self.coef = coef
+        self.balance = balance
+        self.spectrum = spectrum  # rfft(...).view(float) of the partials in `kinds`, (len(kinds), ·)
+        self.kinds = kinds
+
+    def __getitem__(self, i):
+        # legacy tuple access (a_loc, xv, forces, bcoef, balance)
+        return (self.a_loc, self.samples, self.forces, self.coef, self.balance)[i]
 
 
 class HBProblem:
@@ -48,29 +90,42 @@ class HBProblem:
         be transformed exactly, it is enlarged; if the caller set it, an
         :class:`~hbcore.AliasingWarning` says how many samples are needed.
     sparse : bool or None, optional
-        Assemble the Jacobian as a ``scipy.sparse`` CSR matrix.  ``None`` (default): sparse when
-        the system matrices are sparse or there are more than
-        :attr:`SPARSE_THRESHOLD` unknowns with ``n_dof > 1``; a 1-DOF problem is always dense.
-        :meth:`jacobian` then returns CSR unless ``dense=True``.
+        Assemble the Jacobian as a ``scipy.sparse`` CSR matrix.  ``None`` (default): chosen from
+        the sparsity of the assembled Jacobian (linear Kronecker part plus the element blocks),
+        whatever the storage of ``M``, ``C``, ``K``: sparse when it has at least
+        :attr:`SPARSE_MIN_UNKNOWNS` unknowns and at most a fraction :attr:`SPARSE_DENSITY` of
+        non-zeros.  :meth:`jacobian` then returns CSR unless ``dense=True``.
+
+    Raises
+    ------
+    DeclarationError
+        For an inconsistent declaration, or when the dense Jacobian would not fit in memory
+        (the message gives the estimate; see :mod:`hbcore._memory`).
 
     Notes
     -----
     Unknown vectors are flat, shape ``(n_dof * n_coef,)``, dof-major.  ``residual`` caches the
     element evaluations of the last point so that ``jacobian`` and ``domega`` at the same point
-    reuse them (the Newton protocol calls them in that order).
+    reuse them (the Newton protocol calls them in that order); the linear parts are cached for
+    the last frequency.
 
     The linear part is Kronecker-structured, ``kron(K, I) + Ω kron(C, D) + Ω² kron(M, D²)``;
     in sparse mode it costs ``O(nnz(M, C, K)·n_coef)`` memory instead of ``(n_dof·n_coef)²``.
     Each element adds ``s²`` dense ``(n_coef, n_coef)`` blocks, ``s`` the number of non-zeros
-    of its direction.  For large linear parts with few nonlinear coordinates use
-    :class:`hbcore.CondensedProblem` (exact per-harmonic condensation).
+    of its direction (a balance-force element: ``s`` times the DOFs its balance force couples).
+    For large linear parts with few nonlinear coordinates use :class:`hbcore.CondensedProblem`
+    (exact per-harmonic condensation).
 
     Several elements with ``uses_balance_force`` must have mutually orthogonal directions
     (``w_eᵀw_f = 0``): each one's balance force excludes the others (checked).
     """
 
-    #: Above this many unknowns (and ``n_dof > 1``) ``sparse=None`` selects sparse assembly.
+    #: Kept for compatibility: the former size rule of ``sparse=None`` (no longer used).
     SPARSE_THRESHOLD = 1500
+    #: ``sparse=None`` selects sparse assembly from this many unknowns on ...
+    SPARSE_MIN_UNKNOWNS = 400
+    #: ... when at most this fraction of the Jacobian's entries can be non-zero.
+    SPARSE_DENSITY = 0.1
 
     def __init__(self, system, basis, *, sparse=None):
         if not isinstance(basis, FourierBasis):
@@ -118,13 +173,17 @@ class HBProblem:
         self.n_unknowns = self.n_dof * self.n_coef
         self.elements = tuple(system.nonlinearities)
         nc = self.n_coef
-        if sparse is None:
-            sparse = self.n_dof > 1 and (system.is_sparse or self.n_unknowns > self.SPARSE_THRESHOLD)
-        elif not isinstance(sparse, (bool, np.bool_)):
+        if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
             raise TypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
-        self.sparse = bool(sparse)
         self._D = basis.derivative_matrix()
         self._orders = basis.orders
+        W = []
+        for e in self.elements:
+            W.append(np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float))
+        self._requested_sparse = sparse
+        self.sparse = False if sparse is None else bool(sparse)
+        if sparse is None:
+            self.sparse = self._choose_sparse(system, W)
         self._setup_linear(system)
         P = np.zeros((system.n_dof, nc))
         P[:, 0] = system.forcing["const"]
@@ -134,14 +193,46 @@ class HBProblem:
                 P[:, 2 * n + offset] += amp
         self.forcing = P
         self.residual_scale = float(np.max(np.abs(P))) or 1.0
-        W = []
-        for e in self.elements:
-            W.append(np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float))
         self._set_directions(W)
         self._cache_key = None
         self._cache = None
         self._grid = None
         self._lin_cache = None
+        self._coo_cache = None
+
+    # ------------------------------------------------------------------ set-up
+    def _choose_sparse(self, system, W):
+        """Sparse assembly iff the assembled Jacobian is large and sparse enough (class docstring)."""
+        n = self.n_unknowns
+        if n < self.SPARSE_MIN_UNKNOWNS:
+            return False
+        nc = self.n_coef
+        lin = None
+        for m in (system.stiffness, system.damping, system.mass):
+            pat = scipy.sparse.csr_matrix(m) != 0
+            lin = pat if lin is None else (lin + pat)
+        # per DOF pair of the linear part: at most 3 entries per row (I, D and D² patterns)
+        nnz = 3.0 * nc * lin.nnz
+        for e, w in zip(self.elements, W):
+            s = np.count_nonzero(w)
+            cols = s
+            if e.uses_balance_force:
+                coupled = np.asarray(abs(scipy.sparse.csr_matrix(w[None, :]) @ lin).todense()).ravel() != 0
+                coupled[np.nonzero(w)[0]] = True
+                cols = max(int(coupled.sum()), 1) if np.any(coupled) else system.n_dof
+            nnz += float(s) * cols * nc * nc
+        return nnz <= self.SPARSE_DENSITY * float(n) * n
+
+    def _check_dense_memory(self):
+        n = self.n_unknowns
+        # the Kronecker factors K, C, M, the cached linear Jacobian, the Jacobian and its LU
+        _memory.require(
+            6 * 8.0 * n * n,
+            f"`basis` with n_harmonics = {self.basis.n_harmonics} (n_coef = {self.n_coef}) on a system of "
+            f"n_dof = {self.n_dof} gives {n} unknowns; its dense Jacobian ({n}² doubles, 6 copies)",
+            "use fewer harmonics, `sparse=True` for a sparse system, or hbcore.CondensedProblem "
+            "(condense=True) when few DOFs are nonlinear.",
+        )
 
     def _set_directions(self, W):
         self._W = list(W)
@@ -157,6 +248,27 @@ class HBProblem:
                         "non-orthogonal directions; the balance force of one would ignore the other. "
                         "Use orthogonal directions or a regularised law for one of them."
                     )
+        self._plans = [_Plan(i, self.elements[i], self._W[i]) for i in self._order]
+        for p in self._plans:
+            if p.balance:
+                p.cols = self._balance_columns(p)
+
+    def _balance_columns(self, plan):
+        """DOFs whose unknowns enter the balance force along ``plan.w`` (sorted)."""
+        cols = set(plan.support.tolist())
+        cols.update(np.nonzero(self._stiffness_row_pattern(plan.w))[0].tolist())
+        for q in self._plans:
+            if not q.balance and abs(q.w @ plan.w) > 0:
+                cols.update(q.support.tolist())
+        return np.array(sorted(cols), dtype=np.intp)
+
+    def _stiffness_row_pattern(self, w):
+        """Structural non-zeros of ``wᵀK``, ``wᵀC``, ``wᵀM`` combined, shape (n_dof,)."""
+        s = self.system
+        out = np.zeros(self.n_dof, dtype=bool)
+        for m in (s.stiffness, s.damping, s.mass):
+            out |= np.asarray(m.T @ w).ravel() != 0
+        return out
 
     def _setup_linear(self, system):
         """Kronecker factors of the linear Jacobian (dense or CSR)."""
@@ -173,6 +285,7 @@ class HBProblem:
             self._JC = kron(scipy.sparse.csr_matrix(system.damping), Ds, format="csr")
             self._JM = kron(scipy.sparse.csr_matrix(system.mass), Ds @ Ds, format="csr")
         else:
+            self._check_dense_memory()
             eye = np.eye(nc)
             self._JK = np.kron(system.stiffness, eye)
             self._JC = np.kron(system.damping, D)
@@ -191,39 +304,73 @@ class HBProblem:
             self._grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
         return self._grid
 
-    def _dense_linear_jacobian(self, omega):
-        """The dense linear Jacobian at ``omega``, cached: Newton steps at one Ω share it.
+    def _linear_matrix(self, omega):
+        """The linear Jacobian at ``omega`` (dense or CSR), freshly assembled."""
+        return self._JK + omega * self._JC + omega**2 * self._JM
 
-        Internal callers must not modify the returned array (copy first).
+    def _column_factors(self, plan, omega):
+        """Harmonic factors ``−(wᵀZ_k)_{d'}/wᵀw`` of ``∂B/∂a`` on the columns of DOFs ``plan.cols``.
+
+        ``Z_k = K − (kΩ/ν)² M + i(kΩ/ν) C`` is the dynamic stiffness of harmonic ``k``: the linear
+        Jacobian's harmonic-``k`` block of DOFs (d, d') is ``[[Re, −Im], [Im, Re]]`` of
+        ``Z_k[d, d']`` on (sin, cos) rows and columns.
+
+        Returns ``(re, im, beta)``: ``re`` (n_cols, n_coef) scales the columns of ``P(∂f/∂B)``;
+        the imaginary part scales the columns of ``P(∂f/∂B)·Π`` (see
+        :meth:`FourierBasis.product_matrix_from_rfft`), given either as ``im`` (n_cols, n_coef) or,
+        when it is ``beta·Ωn/ν`` as for ``M``, ``C``, ``K`` systems (``beta = −(wᵀC)_{d'}/wᵀw``),
+        as ``beta`` (n_cols,), so that it merges with the ``ΩD`` factor of ``∂f/∂x'``.
+        """
+        s = self.system
+        w = plan.w
+        k, c, m = (np.asarray(mat.T @ w).ravel()[plan.cols] / plan.wtw for mat in (s.stiffness, s.damping, s.mass))
+        sq = np.concatenate([[0.0], np.repeat((omega * self._orders) ** 2, 2)])
+        re = -(k[:, None] - sq[None, :] * m[:, None])
+        return re, None, -c
+
+    def _linear(self, omega):
+        """Linear parts at ``omega``, cached for the last frequency (Newton steps at one Ω share them).
+
+        A dict: ``"J"`` the linear Jacobian (dense or CSR; never modify it), ``"u"`` the column
+        factor of ``ΩD`` on swapped columns, and per balance-force element its
+        :meth:`_column_factors`.
         """
         omega = float(omega)
-        if self._lin_cache is None or self._lin_cache[0] != omega:
-            self._lin_cache = (omega, self._JK + omega * self._JC + omega**2 * self._JM)
-        return self._lin_cache[1]
+        cache = self._lin_cache
+        if cache is not None and cache["omega"] == omega:
+            return cache
+        u = np.zeros(self.n_coef)
+        u[1::2] = omega * self._orders
+        u[2::2] = -u[1::2]
+        cache = {"omega": omega, "J": self._linear_matrix(omega), "u": u}
+        for p in self._plans:
+            if p.balance:
+                cache[p.index] = self._column_factors(p, omega)
+        self._lin_cache = cache
+        return cache
+
+    def _dense_linear_jacobian(self, omega):
+        """The dense linear Jacobian at ``omega``, cached (internal callers must copy before modifying)."""
+        J = self._linear(omega)["J"]
+        return J.toarray() if scipy.sparse.issparse(J) else J
 
     def linear_force(self, A, omega):
         """``K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ``, shape (n_dof, n_coef)."""
-        if not self.sparse and self.n_unknowns <= 2000:
-            # one mat-vec with the cached linear Jacobian beats three derivative passes
-            return (self._dense_linear_jacobian(omega) @ np.ravel(A)).reshape(self.n_dof, self.n_coef)
-        b = self.basis
-        dA = b.differentiate(A)
-        ddA = b.differentiate(dA)
-        s = self.system
-        return s.stiffness @ A + omega * (s.damping @ dA) + omega**2 * (s.mass @ ddA)
+        A = np.asarray(A, dtype=float)
+        return (self._linear(omega)["J"] @ A.ravel()).reshape(self.n_dof, self.n_coef)
 
     def linear_jacobian(self, omega, *, dense=False):
         """``∂R_lin/∂a``, shape (n, n): ndarray, or CSR in sparse mode unless ``dense``."""
-        if not self.sparse:
-            return self._dense_linear_jacobian(omega).copy()
-        J = self._JK + omega * self._JC + omega**2 * self._JM
-        if dense and scipy.sparse.issparse(J):
-            return J.toarray()
-        return J
+        J = self._linear(omega)["J"]
+        if scipy.sparse.issparse(J):
+            return J.toarray() if dense else J.copy()
+        return J.copy()
 
     def _linear_residual(self, A, omega):
         """``R_lin(A, Ω) − P``, shape (n_dof, n_coef)."""
-        return self.linear_force(A, omega) - self.forcing
+        R = self.linear_force(A, omega)
+        R -= self.forcing
+        return R
 
     def _linear_residual_domega(self, A, omega):
         """``∂(R_lin − P)/∂Ω`` at fixed ``A``, shape (n_dof, n_coef)."""
@@ -238,49 +385,103 @@ class HBProblem:
                           **self._init_options())
 
     def _init_options(self):
-        return {"sparse": self.sparse}
+        return {"sparse": self._requested_sparse}
+
+    # ------------------------------------------------------------------ evaluation
+    def _check_forces(self, plan, forces):
+        """Boundary check of an element's output, once per element and problem (not in the loop)."""
+        K = self.basis.n_samples
+        e = plan.element
+        if not isinstance(forces, ElementForces):
+            raise TypeError(f"element {e!r} returned {type(forces).__name__}, expected hbcore.ElementForces.")
+        f = np.asarray(forces.force)
+        if f.shape != (K,):
+            raise DeclarationError(
+                f"element {e!r} returned a force of shape {f.shape}; expected ({K},), one value per sample."
+            )
+        for name in _PARTIALS + ("d_omega",):
+            g = getattr(forces, name)
+            if g is not None and np.shape(g) not in ((), (K,)):
+                raise DeclarationError(
+                    f"element {e!r} returned `{name}` of shape {np.shape(g)}; expected ({K},), a scalar or None."
+                )
+        # Non-finite values are not refused here: they reach the residual and Newton stops with
+        # its NONFINITE status (an element with state reports a state that never settles so).
+        plan.checked = True
 
     def _evaluate(self, a, omega):
         a = np.asarray(a, dtype=float)
         key = (a.tobytes(), float(omega))
         if self._cache_key == key:
             return self._cache
-        A = self.unpack(a)
+        omega = key[1]
+        nd, nc = self.n_dof, self.n_coef
+        A = a.reshape(nd, nc)
         b = self.basis
         grid = self.grid(omega)
         R = self._linear_residual(A, omega)
-        nonbal = np.zeros_like(R)
-        bal = np.zeros_like(R)
+        nonbal = np.zeros_like(R) if self._plans else None
+        bal = None
         per = [None] * len(self.elements)
-        one_dof = self.n_dof == 1
-        for i in self._order:  # elements without balance force first: the others need their sum
-            e = self.elements[i]
-            w = self._W[i]
-            a_loc = A[0] * w[0] if one_dof else w @ A
-            xv = b.to_time(np.stack([a_loc, omega * b.differentiate(a_loc)]))
-            balance = None
-            if e.uses_balance_force:
+        K = b.n_samples
+        scaled = omega * self._orders
+        for p in self._plans:  # elements without balance force first: the others need their sum
+            e = p.element
+            w = p.w
+            rows = np.empty((3 if p.balance else 2, nc))
+            if p.scalar:
+                d = p.support[0]
+                np.multiply(A[d], w[d], out=rows[0])
+            else:
+                rows[0] = w[p.support] @ A[p.support]
+            a_loc = rows[0]
+            # x' coefficients Ω·D·a_loc (D couples the sin/cos pair of each harmonic)
+            rows[1, 0] = 0.0
+            np.multiply(a_loc[2::2], -scaled, out=rows[1, 1::2])
+            np.multiply(a_loc[1::2], scaled, out=rows[1, 2::2])
+            if p.balance:
                 # Force the rest of the system exerts along w: forcing − linear − other elements.
-                balance = b.to_time(-(w @ (R + nonbal)) / self._wtw[i])
-                forces = e.evaluate(xv[0], xv[1], grid, balance=balance)
+                if p.scalar:
+                    d = p.support[0]
+                    np.multiply(R[d] + nonbal[d], -w[d] / p.wtw, out=rows[2])
+                else:
+                    rows[2] = -(w[p.support] @ (R + nonbal)[p.support]) / p.wtw
+            samples = b._synthesise(rows)
+            x, v = samples[0], samples[1]
+            if p.balance:
+                forces = e.evaluate(x, v, grid, balance=samples[2])
             else:
-                forces = e.evaluate(xv[0], xv[1], grid)
-            f = np.asarray(forces.force, dtype=float)
-            # an element with state reports a state that never settles as NaN: let it reach the
-            # residual so that Newton stops with a NONFINITE status instead of an exception
-            if f.shape != xv[0].shape or not (np.isfinite(f).all() or getattr(e, "has_state", False)):
-                raise FloatingPointError(
-                    f"element {e!r} returned a force of shape {f.shape} (expected {xv[0].shape}) or non-finite values."
-                )
-            bcoef = b.to_frequency(f)
-            target = bal if e.uses_balance_force else nonbal
-            if one_dof:
-                target[0] += w[0] * bcoef
+                forces = e.evaluate(x, v, grid)
+            if not p.checked:
+                self._check_forces(p, forces)
+            # the force and the partials the Jacobian needs, transformed by one real FFT
+            # (an element with state gives its full tangent instead of the diagonals d_x, d_v)
+            skip = ("d_x", "d_v") if forces.has_tangent else ()
+            kinds = [k for k in _PARTIALS if getattr(forces, k) is not None and k not in skip
+                     and (p.balance or k != "d_balance")]
+            stack = np.empty((1 + len(kinds), K))
+            stack[0] = forces.force
+            for j, k in enumerate(kinds):
+                stack[1 + j] = getattr(forces, k)
+            spec = scipy.fft.rfft(stack, axis=-1).view(float)
+            bcoef = b.coefficients_from_rfft(spec[0])
+            if p.balance:
+                if bal is None:
+                    bal = np.zeros_like(R)
+                target = bal
             else:
-                target += np.outer(w, bcoef)
-            per[i] = (a_loc, xv, forces, bcoef, balance)
-        R += nonbal
-        R += bal
+                target = nonbal
+            if p.scalar:
+                d = p.support[0]
+                target[d] += w[d] * bcoef
+            else:
+                target[p.support] += np.outer(w[p.support], bcoef)
+            per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef,
+                                       samples[2] if p.balance else None, spec[1:], tuple(kinds))
+        if nonbal is not None:
+            R += nonbal
+        if bal is not None:
+            R += bal
         self._cache_key = key
         self._cache = (A, R, per, grid, None)
         return self._cache
@@ -292,38 +493,89 @@ class HBProblem:
 
     def element_coefficients(self, a, omega):
         """Force coefficients ``b_e`` of every element, list of arrays (n_coef,)."""
-        return [p[3] for p in self._evaluate(a, omega)[2]]
+        return [p.coef for p in self._evaluate(a, omega)[2]]
 
     def element_samples(self, a, omega):
         """Per element: ``(x, v, ElementForces)`` at the AFT samples."""
-        return [(p[1][0], p[1][1], p[2]) for p in self._evaluate(a, omega)[2]]
+        return [(p.samples[0], p.samples[1], p.forces) for p in self._evaluate(a, omega)[2]]
 
-    def _local_jacobian(self, forces, omega):
-        """``P(∂f/∂x) + P(∂f/∂x') Ω D`` (n_coef, n_coef) or None."""
-        b = self.basis
-        if forces.has_tangent:  # element with internal state: its full tangent (see the end of the file)
-            return _tangent_block(b, forces, omega)
-        parts = [g for g in (forces.d_x, forces.d_v) if g is not None]
-        if not parts:
-            return None
-        Ps = b.product_matrix(np.stack(parts))
-        J = np.zeros((self.n_coef, self.n_coef))
-        k = 0
-        if forces.d_x is not None:
-            J += Ps[k]
-            k += 1
-        if forces.d_v is not None:
-            J += _times_D(Ps[k], self._orders, omega)
-        return J
+    def _blocks(self, a, omega):
+        """The element blocks of the Jacobian: a list of ``(row_dof, col_dof, (n_coef, n_coef) block)``.
 
-    def _add_block(self, J, w, w_right, block):
+        Blocks with the same DOF pair are summed by the caller.  Non-balance element ``f``:
+        ``w_d w_d' (P(∂f/∂x) + P(∂f/∂x')·ΩD)``.  Balance element ``e``: its own block plus, through
+        ``∂B/∂a = −(wᵀ⊗I)(J_lin + Σ_f J_f)/wᵀw``, ``P(∂f/∂B)`` times the harmonic factors of the
+        linear part (:meth:`_column_factors`) and times the non-balance blocks along ``w``.
+        A factor ``i·y_k`` on the columns of harmonic ``k`` is a column scaling of ``P·Π``.
+        """
+        A, R, per, grid, _ = self._evaluate(a, omega)
+        lin = self._linear(omega)
+        u = lin["u"]
+        pm = self.basis.product_matrix_from_rfft
         nc = self.n_coef
-        if self.n_dof == 1:
-            J += (w[0] * w_right[0]) * block
-            return
-        for i in np.nonzero(w)[0]:
-            for j in np.nonzero(w_right)[0]:
-                J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += (w[i] * w_right[j]) * block
+        out = []
+        local = []  # (plan, block) of the non-balance elements, for the balance elements
+        for p in self._plans:
+            ev = per[p.index]
+            tangent = ev.forces.has_tangent
+            if not ev.kinds and not tangent:
+                continue
+            S = dict(zip(ev.kinds, ev.spectrum))
+            sx, sv, sb = S.get("d_x"), S.get("d_v"), S.get("d_balance")
+            w, sup = p.w, p.support
+            if not p.balance:
+                if tangent:  # element with internal state: its full tangent (see the end of the file)
+                    Jl = _tangent_block(self.basis, ev.forces, u)
+                else:
+                    Jl = pm(sx) if sx is not None else None
+                    if sv is not None:
+                        Jv = pm(sv, swap=True)
+                        Jv *= u
+                        Jl = Jv if Jl is None else Jl + Jv
+                if Jl is None:
+                    continue
+                local.append((p, Jl))
+                for i in sup:
+                    for j in sup:
+                        out.append((i, j, Jl if (p.scalar and w[i] == 1.0) else (w[i] * w[j]) * Jl))
+                continue
+            re, im, beta = lin[p.index]
+            Pb = pm(sb) if sb is not None else None
+            Px = _tangent_block(self.basis, ev.forces, u) if tangent else (pm(sx) if sx is not None else None)
+            if beta is not None:
+                # ΩD-type factors of ∂f/∂x' and of ∂f/∂B merge: one swapped matrix per column DOF
+                rows = []
+                for c, dof in enumerate(p.cols):
+                    g = beta[c] * sb if (sb is not None and beta[c]) else None
+                    if sv is not None and w[dof]:
+                        g = w[dof] * sv if g is None else g + w[dof] * sv
+                    rows.append(g)
+                present = [g for g in rows if g is not None]
+                Psw = iter(pm(np.stack(present), swap=True)) if present else iter(())
+                swapped = [next(Psw) if g is not None else None for g in rows]
+            else:
+                Pv = pm(sv, swap=True) if sv is not None else None
+                Pbs = pm(sb, swap=True) if sb is not None else None
+            for c, dof in enumerate(p.cols):
+                blk = Pb * re[c] if Pb is not None else np.zeros((nc, nc))
+                if Px is not None and w[dof]:
+                    blk += w[dof] * Px
+                if beta is not None:
+                    if swapped[c] is not None:
+                        blk += swapped[c] * u
+                else:
+                    if Pv is not None and w[dof]:
+                        blk += Pv * (w[dof] * u)
+                    if Pbs is not None:
+                        blk += Pbs * im[c]
+                if Pb is not None:
+                    for q, Jf in local:
+                        coupling = (q.w @ w) * q.w[dof] / p.wtw
+                        if coupling:
+                            blk -= coupling * (Pb @ Jf)
+                for i in sup:
+                    out.append((i, dof, blk if w[i] == 1.0 else w[i] * blk))
+        return out
 
     def jacobian(self, a, omega, *, dense=False):
         """``∂R/∂a`` (Eqs. (7)-(8)), shape (n, n).
@@ -334,74 +586,15 @@ class HBProblem:
         if self.sparse:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
-        A, R, per, grid, _ = self._evaluate(a, omega)
-        J = self.linear_jacobian(omega)
+        blocks = self._blocks(a, omega)
+        J = self._dense_linear_jacobian(omega).copy()
         nc = self.n_coef
-        base = None
-        linear_base = True  # is J still the bare linear Jacobian? (1-DOF fast path below)
-        for i in self._order:
-            e = self.elements[i]
-            w = self._W[i]
-            forces = per[i][2]
-            Pb = None
-            ratio = None  # set when ∂λ/∂x' = ratio·∂λ/∂B (then Jl = ratio·Pb·ΩD)
-            if (e.uses_balance_force and forces.d_x is None and forces.d_v is not None
-                    and forces.d_balance is not None):
-                # DLFT laws have ∂λ/∂x' = εp·∂λ/∂B: share one product matrix when proportional.
-                db = np.asarray(forces.d_balance, dtype=float)
-                j = int(np.argmax(np.abs(db)))
-                ratio = forces.d_v[j] / db[j] if db[j] != 0 else None
-                if ratio is not None and np.array_equal(forces.d_v, ratio * db):
-                    Pb = self.basis.product_matrix(db)
-                    Jl = None if self.n_dof == 1 and linear_base else _times_D(ratio * Pb, self._orders, omega)
-                else:
-                    ratio = None
-                    Jl = self._local_jacobian(forces, omega)
-            else:
-                Jl = self._local_jacobian(forces, omega)
-            if not e.uses_balance_force:
-                if Jl is not None:
-                    self._add_block(J, w, w, Jl)
-                    linear_base = False
-                continue
-            if self.n_dof == 1 and linear_base and forces.d_balance is not None:
-                # 1 DOF, nothing but the linear part in the balance force: P(∂λ/∂B) times the
-                # linear Jacobian k·I + Ωc·D + Ω²m·D² by column operations instead of a dense
-                # product (D couples sin/cos pairs, D² is diagonal) -- the maps' hot path.
-                if Pb is None:
-                    Pb = self.basis.product_matrix(forces.d_balance)
-                s = self.system
-                k, c, m = float(s.stiffness[0, 0]), float(s.damping[0, 0]), float(s.mass[0, 0])
-                d2 = np.zeros(nc)
-                d2[1::2] = d2[2::2] = -self._orders**2
-                g = -(w[0] / self._wtw[i])
-                # _times_D is linear in its scale: the damping column of P·Z and the velocity
-                # term ratio·P·ΩD of a proportional law fold into one pass
-                scale_D = g * omega * c + (w[0] * ratio * omega if ratio is not None else 0.0)
-                rows = Pb * (g * (k + omega**2 * m * d2)) + _times_D(Pb, self._orders, scale_D)
-                if Jl is not None:
-                    rows += w[0] * Jl
-                J += w[0] * rows
-                linear_base = False
-                continue
-            # DLFT-type element: its force depends on the balance force of the rest of the system,
-            # B = -(wᵀ ⊗ I)(R_lin − P + Σ non-balance)/wᵀw, so it couples to every unknown.  B
-            # excludes the other balance elements, so their rows must not enter: use a snapshot.
-            if base is None:
-                n_bal = sum(1 for k in self._order if self.elements[k].uses_balance_force)
-                base = J.copy() if n_bal > 1 else J
-            sup = self._support[i]
-            rows = np.zeros((nc, self.n_unknowns))
-            if forces.d_balance is not None:
-                wJ = sum(w[d] * base[d * nc:(d + 1) * nc, :] for d in sup)
-                if Pb is None:
-                    Pb = self.basis.product_matrix(forces.d_balance)
-                rows -= Pb @ wJ / self._wtw[i]
-            if Jl is not None:
-                for d in sup:
-                    rows[:, d * nc:(d + 1) * nc] += w[d] * Jl
-            for d in sup:
-                J[d * nc:(d + 1) * nc, :] += w[d] * rows
+        if self.n_dof == 1:
+            for _, _, blk in blocks:
+                J += blk
+            return J
+        for i, j, blk in blocks:
+            J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += blk
         return J
 
     def dense_jacobian(self, a, omega):
@@ -409,58 +602,21 @@ class HBProblem:
         return self.jacobian(a, omega, dense=True)
 
     def _sparse_jacobian(self, a, omega):
-        """CSR assembly: linear Kronecker part plus the per-element dense blocks as COO triplets."""
-        A, R, per, grid, _ = self._evaluate(a, omega)
+        """CSR assembly: the linear Kronecker part plus the dense element blocks as COO triplets."""
+        blocks = self._blocks(a, omega)
+        J = self._linear(omega)["J"]
+        if not blocks:
+            return J.copy()
         nc = self.n_coef
-        J = self.linear_jacobian(omega)
-        rr, cc, vv = [], [], []
-        loc = np.arange(nc)
-        bal = []
-        for i in self._order:
-            e = self.elements[i]
-            Jl = self._local_jacobian(per[i][2], omega)
-            if e.uses_balance_force:
-                bal.append((i, Jl))
-                continue
-            if Jl is None:
-                continue
-            w, sup = self._W[i], self._support[i]
-            for p in sup:
-                for q in sup:
-                    rr.append(np.repeat(p * nc + loc, nc))
-                    cc.append(np.tile(q * nc + loc, nc))
-                    vv.append((w[p] * w[q] * Jl).ravel())
-        if rr:
-            J = J + scipy.sparse.csr_matrix(
-                (np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=J.shape)
-        base = J
-        br, bc, bv = [], [], []
-        for i, Jl in bal:
-            w, sup = self._W[i], self._support[i]
-            forces = per[i][2]
-            # Rows of the linear + non-balance Jacobian along w (few non-zero columns: the DOFs
-            # coupled to the support of w), then the dense DLFT rows on those columns only.
-            wJ = None
-            for d in sup:
-                blk = w[d] * base[d * nc:(d + 1) * nc, :]
-                wJ = blk if wJ is None else wJ + blk
-            wJ = wJ.tocsr()  # CSR: `indices` are column indices
-            cols = np.unique(np.concatenate([wJ.indices] + [d * nc + loc for d in sup]))
-            sub = wJ[:, cols].toarray()
-            rows = np.zeros((nc, cols.size))
-            if forces.d_balance is not None:
-                rows -= self.basis.product_matrix(forces.d_balance) @ sub / self._wtw[i]
-            if Jl is not None:
-                for d in sup:
-                    rows[:, np.searchsorted(cols, d * nc + loc)] += w[d] * Jl
-            for d in sup:
-                br.append(np.repeat(d * nc + loc, cols.size))
-                bc.append(np.tile(cols, nc))
-                bv.append((w[d] * rows).ravel())
-        if bal:
-            J = base + scipy.sparse.csr_matrix(
-                (np.concatenate(bv), (np.concatenate(br), np.concatenate(bc))), shape=J.shape)
-        return J.tocsr()
+        pattern = tuple((i, j) for i, j, _ in blocks)
+        if self._coo_cache is None or self._coo_cache[0] != pattern:
+            loc = np.arange(nc)
+            rr = np.concatenate([np.repeat(i * nc + loc, nc) for i, _ in pattern])
+            cc = np.concatenate([np.tile(j * nc + loc, nc) for _, j in pattern])
+            self._coo_cache = (pattern, rr, cc)
+        _, rr, cc = self._coo_cache
+        vals = np.concatenate([blk.ravel() for _, _, blk in blocks])
+        return (J + scipy.sparse.csr_matrix((vals, (rr, cc)), shape=J.shape)).tocsr()
 
     def domega(self, a, omega):
         """``∂R/∂Ω`` (Eq. (9)), flat shape (n,)."""
@@ -469,23 +625,23 @@ class HBProblem:
         dR_lin = self._linear_residual_domega(A, omega)
         nonbal = np.zeros_like(dR_lin)
         bal = np.zeros_like(dR_lin)
-        for i in self._order:  # non-balance elements first: balance ones need their sum
-            e = self.elements[i]
-            w = self._W[i]
-            a_loc, xv, forces, _, _ = per[i]
+        for p in self._plans:  # non-balance elements first: balance ones need their sum
+            w = p.w
+            ev = per[p.index]
+            forces = ev.forces
             g = np.zeros(b.n_samples)
             if forces.has_tangent:  # element with internal state: ∂f/∂x' is the full tangent
                 if forces.tangent_v is not None:
-                    g = g + forces.tangent_v @ b.to_time(b.differentiate(a_loc))
+                    g = g + forces.tangent_v @ b.to_time(b.differentiate(ev.a_loc))
             elif forces.d_v is not None:
                 # ∂x'/∂Ω at fixed coefficients is the velocity of unit frequency.
-                g = g + forces.d_v * b.to_time(b.differentiate(a_loc))
+                g = g + forces.d_v * b.to_time(b.differentiate(ev.a_loc))
             if forces.d_omega is not None:
                 g = g + forces.d_omega
-            if e.uses_balance_force and forces.d_balance is not None:
-                dB = -(w @ (dR_lin + nonbal)) / self._wtw[i]
+            if p.balance and forces.d_balance is not None:
+                dB = -(w @ (dR_lin + nonbal)) / p.wtw
                 g = g + forces.d_balance * b.to_time(dB)
-            target = bal if e.uses_balance_force else nonbal
+            target = bal if p.balance else nonbal
             target += np.outer(w, b.to_frequency(g))
         return (dR_lin + nonbal + bal).ravel()
 
@@ -517,7 +673,7 @@ class HBProblem:
 
 # --------------------------------------------------------------------------------------------
 # Elements with internal state (hbcore.HystereticElement): the consistent-tangent block.
-# Kept apart from the hot path above: the only entry points are one test in `_local_jacobian`
+# Kept apart from the hot path above: the only entry points are one test in `_blocks`
 # and one in `domega`.
 # --------------------------------------------------------------------------------------------
 
@@ -533,12 +689,13 @@ def _synthesis_matrix(basis):
     return E
 
 
-def _tangent_block(basis, forces, omega):
+def _tangent_block(basis, forces, u):
     """``∂b/∂a = T G_x E + T G_v E ΩD`` for full sample tangents ``G`` (K, K), dense or sparse.
 
     ``E`` synthesises samples from coefficients and ``T`` (one real FFT) analyses them, so the
     block is the exact derivative of the element's force coefficients whatever coupling in time
     its state introduces; for a diagonal ``G`` it reduces to the product matrix ``P(g)``.
+    ``u`` is the column factor of ``ΩD`` on sin/cos-swapped columns (``HBProblem._linear``).
     """
     E = _synthesis_matrix(basis)
     J = None
@@ -551,6 +708,9 @@ def _tangent_block(basis, forces, omega):
             )
         blk = basis.to_frequency(np.asarray(G @ E).T).T
         if velocity:
-            blk = _times_D(blk, basis.orders, omega)
+            swap = np.arange(basis.n_coef)
+            swap[1::2] += 1
+            swap[2::2] -= 1
+            blk = blk[:, swap] * u  # blk·ΩD
         J = blk if J is None else J + blk
     return J

@@ -234,7 +234,7 @@ def _check_local(problem, method):
                 "uses the harmonic-balance balance force (a DLFT law: its force depends on the rest of the "
                 "system, so the variational equation of the orbit is not defined by the element alone, and "
                 "the set-valued stick/slip law would need saltation matrices at the switches); compute "
-                "stability on its regularised variant (e.g. friction='regularized' in hbcore_coulomb_pwm)."
+                "stability on a regularised variant of the law (a local f(x, x', τ))."
             )
 
 
