@@ -112,3 +112,13 @@ def test_two_tone_duffing(run):
     assert res["rms_window_change"] < 1e-6          # the time average is converged
     assert abs(res["rms_torus"] - res["rms_time"]) < 1e-6
     assert res["sweep_converged"]
+
+
+def test_mass_on_belt(run):
+    res, out = run("mass_on_belt")
+    assert (out / "mass_on_belt.png").stat().st_size > 10_000
+    assert res["all_converged"]
+    assert max(res["period_rel_error"]) < 1e-3      # exact DLFT, Nh = 40 (measured 4e-4)
+    assert max(res["amplitude_rel_error"]) < 6e-3
+    assert max(res["stick_fraction_error"]) < 0.015
+    assert abs(res["hopf_v"] - res["hopf_closed_form"]) < 1e-9

@@ -1,7 +1,8 @@
 """Reference plugin of hbcore: Coulomb friction under a PWM normal load (the paper's system).
 
 This module holds the hook implementations only; the code lives in :mod:`.friction`,
-:mod:`.loads`, :mod:`.model`, :mod:`.reference` (exact time-domain oracle) and :mod:`.scenes`.
+:mod:`.loads`, :mod:`.model`, :mod:`.reference` (exact time-domain oracle) and :mod:`.scenes`;
+the self-excited belt case in :mod:`.belt`, :mod:`.reference_belt` and :mod:`.belt_scene`.
 It imports nothing but public ``hbcore`` names.
 """
 
@@ -12,9 +13,10 @@ __version__ = "0.1.0"
 
 @hbcore.hookimpl
 def hbcore_register_elements():
-    from . import friction
+    from . import belt, friction
 
-    return {"coulomb_exact": friction.ExactCoulomb, "coulomb_regularized": friction.regularized_coulomb}
+    return {"coulomb_exact": friction.ExactCoulomb, "coulomb_regularized": friction.regularized_coulomb,
+            "belt_exact": belt.ExactBeltFriction, "belt_regularized": belt.regularized_belt_friction}
 
 
 @hbcore.hookimpl
@@ -30,13 +32,13 @@ def hbcore_register_loads():
 
 @hbcore.hookimpl
 def hbcore_register_models():
-    from . import model
+    from . import belt, model
 
-    return {"torsional_coulomb": model.torsional_oscillator}
+    return {"torsional_coulomb": model.torsional_oscillator, "mass_on_belt": belt.belt_oscillator}
 
 
 @hbcore.hookimpl
 def hbcore_register_scenes():
-    from . import scenes
+    from . import belt_scene, scenes
 
-    return {cls.name: cls for cls in scenes.SCENES}
+    return {cls.name: cls for cls in scenes.SCENES + belt_scene.SCENES}
