@@ -180,7 +180,9 @@ class ResponseBranch:
         """Multipliers outside the unit circle per point, shape (m,) (needs stability)."""
         if self.multipliers is None:
             raise ValueError("this branch has no multipliers; pass `stability='hill'` or 'monodromy'.")
-        method = get_stability_method(self.stability_method)
+        # the method instance itself (a custom StabilityMethod need not be registered by name)
+        method = self.context.stability if self.context is not None and self.context.stability is not None \
+            else get_stability_method(self.stability_method)
         return np.array([method.n_unstable(mu) for mu in self.multipliers], dtype=int)
 
     def problem(self, i):
@@ -468,7 +470,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     if not (isinstance(parameter, str) or callable(parameter)):
         raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
     method = None if stability is None else get_stability_method(stability)
-    if method is not None:  # fail before the continuation, not at its first point
+    if method is not None and getattr(method, "local", True):  # fail before the continuation
         _check_local(system, method.name or type(method).__name__)
     options = options if options is not None else PseudoArclength()
     if not isinstance(options, PseudoArclength):

@@ -68,3 +68,10 @@ def hbcore_register_models():
 @hookimpl
 def hbcore_register_scenes():
     return {DuffingScene.name: DuffingScene}
+
+
+@hookimpl
+def hbcore_register_stability_methods():
+    from .stability import Hill, Monodromy, Saltation
+
+    return {m.name: m for m in (Hill, Monodromy, Saltation)}

@@ -57,10 +57,19 @@ def hbcore_register_scenes():
     """
 
 
+@hookspec
+def hbcore_register_stability_methods():
+    """Register Floquet-stability methods: name -> ``hbcore.StabilityMethod`` subclass.
+
+    :return: ``dict[str, type[hbcore.StabilityMethod]]``
+    """
+
+
 #: Registry kind -> the hook that fills it (the plugin manager iterates this table).
 REGISTRY_HOOKS = {
     "elements": "hbcore_register_elements",
     "loads": "hbcore_register_loads",
     "models": "hbcore_register_models",
     "scenes": "hbcore_register_scenes",
+    "stability_methods": "hbcore_register_stability_methods",
 }

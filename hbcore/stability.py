@@ -67,7 +67,7 @@ solutions of dynamical systems. C. R. Mécanique 338, 510-517.
 import abc
 import logging
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
@@ -76,13 +76,15 @@ from scipy.optimize import linear_sum_assignment
 
 from . import _validate
 from .elements import SampleGrid
-from .errors import DeclarationError
+from .errors import DeclarationError, HBError
 
 __all__ = [
     "StabilityMethod",
     "Hill",
     "Monodromy",
+    "Saltation",
     "FloquetResult",
+    "stability_methods",
     "STABILITY_METHODS",
     "get_stability_method",
     "floquet",
@@ -190,6 +192,9 @@ class StabilityMethod(abc.ABC):
 
     name = None
     tol = 1e-6
+    #: Needs local element laws f(x, x', τ) (Hill, monodromy); ``False`` for methods that handle
+    #: set-valued / balance-force elements themselves (saltation).
+    local = True
 
     @abc.abstractmethod
     def multipliers(self, problem, a, omega):
@@ -233,8 +238,9 @@ def _check_local(problem, method):
                 f"`stability`={method!r} needs local element laws f(x, x', τ), but nonlinearities[{i}] ({e!r}) "
                 "uses the harmonic-balance balance force (a DLFT law: its force depends on the rest of the "
                 "system, so the variational equation of the orbit is not defined by the element alone, and "
-                "the set-valued stick/slip law would need saltation matrices at the switches); compute "
-                "stability on a regularised variant of the law (a local f(x, x', τ))."
+                "the set-valued stick/slip law needs saltation matrices at the switches): use "
+                "`stability='saltation'` if the element declares its switching (Element.events()), or a "
+                "regularised variant of the law (a local f(x, x', τ))."
             )
 
 
@@ -568,15 +574,86 @@ class Monodromy(StabilityMethod):
 
 
 # --------------------------------------------------------------------------------------------
+# Saltation (exact non-smooth orbits)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Saltation(StabilityMethod):
+    """Floquet multipliers of the *exact* orbit: event-driven monodromy with saltation matrices.
+
+    The HB solution seeds :func:`hbcore.refine` (shooting on the Filippov period map); the
+    multipliers are the eigenvalues of its monodromy matrix, which carries a saltation matrix at
+    every switch and the constrained (reduced) dynamics during stick (``docs/refine.md``).  The
+    method for laws HB only approximates — set-valued friction, DLFT elements that declare their
+    switching (``Element.events()``); for smooth laws it equals Hill and monodromy.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Integrator tolerances of the shooting.
+    tol : float
+        Stability tolerance on ``|μ|``.
+    """
+
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    tol: float = 1e-6
+    name = "saltation"
+    local = False
+
+    def analyse(self, problem, a, omega):
+        from .orbit import refine  # lazy: the orbit layer sits above the stability stage
+        from .results import Solution
+
+        coef = np.asarray(a, dtype=float).reshape(problem.n_dof, problem.n_coef)
+        seed = Solution(omega=float(omega), coefficients=coef, basis=problem.basis, success=True,
+                        status="CONVERGED", message="seed", problem=problem)
+        r = refine(seed, rtol=self.rtol, atol=self.atol, stability_tol=self.tol)
+        if not r.success:
+            raise HBError(f"saltation: the exact orbit was not found at Ω={omega:g}: {r.message}")
+        out = self._result(problem, omega, np.asarray(r.multipliers, dtype=complex))
+        if r.status != "CONVERGED":
+            out = replace(out, message=r.message)
+        return out
+
+    def multipliers(self, problem, a, omega):
+        return self.analyse(problem, a, omega).multipliers
+
+
+def _switching_only(problem):
+    """True when every element without a local law declares its switching (exact-law systems)."""
+    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
+    nonlocal_ = [e for e in elements if e.uses_balance_force]
+    return bool(nonlocal_) and all(e.events() is not None for e in nonlocal_)
+
+
+# --------------------------------------------------------------------------------------------
 # Registry and drivers
 # --------------------------------------------------------------------------------------------
 
-#: Stability methods by name; plugins may add entries (name -> StabilityMethod subclass).
-STABILITY_METHODS = {"hill": Hill, "monodromy": Monodromy}
+#: Built-in stability methods by name.  The registry proper is the plugin hook
+#: ``hbcore_register_stability_methods`` (hbcore's own plugin registers these three); names
+#: added to this dict still resolve, for code written before the hook.
+STABILITY_METHODS = {"hill": Hill, "monodromy": Monodromy, "saltation": Saltation}
+
+
+def stability_methods(pm=None):
+    """All registered stability methods, ``{name: StabilityMethod subclass}`` (hook + built-ins)."""
+    from .plugins import get_registry  # lazy: plugins import hbcore's own modules
+
+    out = dict(STABILITY_METHODS)
+    try:
+        out.update(get_registry("stability_methods", pm))
+    except HBError:
+        logger.warning("stability methods: plugin registry unavailable; using the built-ins")
+    return out
 
 
 def get_stability_method(spec):
     """A :class:`StabilityMethod` instance from a name, a subclass or an instance.
+
+    Names are looked up in the ``stability_methods`` registry (:func:`stability_methods`).
 
     Raises
     ------
@@ -587,8 +664,13 @@ def get_stability_method(spec):
         return spec
     if isinstance(spec, type) and issubclass(spec, StabilityMethod):
         return spec()
-    if isinstance(spec, str) and spec in STABILITY_METHODS:
-        return STABILITY_METHODS[spec]()
+    if isinstance(spec, str):
+        methods = STABILITY_METHODS if spec in STABILITY_METHODS else stability_methods()
+        if spec in methods:
+            return methods[spec]()
+        raise ValueError(
+            f"`stability` must be one of {sorted(methods)} or a StabilityMethod subclass/instance, got {spec!r}."
+        )
     raise ValueError(
         f"`stability` must be one of {sorted(STABILITY_METHODS)} or a StabilityMethod subclass/instance, "
         f"got {spec!r}."
@@ -621,6 +703,11 @@ def floquet(problem, a, omega, *, method="hill"):
     (True, True)
     """
     m = get_stability_method(method)
+    if getattr(m, "local", True) and _switching_only(problem):
+        # exact set-valued laws have no local variational equation: the exact orbit's monodromy
+        # with saltation matrices is the one defined answer (see Saltation)
+        logger.debug("floquet: %s needs local laws; using 'saltation' for the exact-law elements", m.name)
+        m = Saltation(tol=m.tol)
     omega = _validate.frequency("omega", omega)
     a = np.asarray(a, dtype=float).ravel()
     if a.size != problem.n_unknowns:

@@ -216,3 +216,34 @@ def test_stuck_member_with_offset_forced_away_from_zero():
     sol2 = hbcore.solve(s2, 0.8, hbcore.FourierBasis(10))
     assert sol2.status == "STUCK_CONTINUUM"
     assert sol2.coefficients[0, 0] == pytest.approx(2.0 + 0.3 - F, abs=1e-7)
+
+
+# ------------------------------------------------------------------------------ stability registry
+def test_floquet_on_the_exact_law_goes_through_saltation():
+    sol = hbcore.solve(torsional_oscillator(0.6), 1.8, hbcore.FourierBasis(25))
+    fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega)  # default 'hill' cannot: rerouted
+    assert fl.method == "saltation"
+    r = hbcore.refine(sol)
+    np.testing.assert_allclose(fl.multipliers, r.multipliers, atol=1e-9)
+    assert fl.stable and fl.max_modulus < 1
+
+
+def test_stability_methods_are_a_plugin_registry():
+    reg = hbcore.get_registry("stability_methods")
+    assert {"hill", "monodromy", "saltation"} <= set(reg)
+    assert reg["saltation"] is hbcore.Saltation
+    assert isinstance(hbcore.stability.get_stability_method("saltation"), hbcore.Saltation)
+
+
+def test_continue_response_with_an_unregistered_method_instance():
+    from hbcore.builtin import duffing
+
+    class Hill2(hbcore.Hill):
+        name = "hill_custom"  # not in any registry: only the instance knows it
+
+    br = hbcore.continue_response(duffing(), (0.8, 1.6), hbcore.FourierBasis(5), stability=Hill2())
+    ref = hbcore.continue_response(duffing(), (0.8, 1.6), hbcore.FourierBasis(5), stability="hill")
+    assert br.stability_method == "hill_custom"
+    n = br.n_unstable  # used to fail: the name was looked up in the registry
+    assert n.shape == (br.n_points,) and n.max() >= 1  # the unstable middle branch of the fold
+    assert int(n.max()) == int(ref.n_unstable.max())

@@ -247,10 +247,29 @@ def test_hill_oversample_scales_velocity_partials():
     assert np.max(np.abs(m1 - m8)) < 1e-4
 
 
-def test_exact_dlft_friction_is_rejected_with_a_clear_message():
+class _OpaqueDLFT(hbcore.Element):
+    """A balance-force law that declares no switching (no events()): no stability path exists."""
+
+    uses_balance_force = True
+
+    def evaluate(self, x, v, grid, balance=None):
+        pred = balance + 10.0 * v
+        inside = (np.abs(pred) < 0.8).astype(float)
+        return hbcore.ElementForces(np.clip(pred, -0.8, 0.8), d_v=10.0 * inside, d_balance=inside)
+
+    def time_domain(self):
+        return None
+
+
+def test_exact_dlft_friction_takes_the_saltation_path_and_opaque_laws_are_refused():
     s = friction_system(0.8, friction="exact")
     b = hbcore.FourierBasis(5)
     sol = hbcore.solve(s, 1.2, b, x0=np.zeros(b.n_coef))
+    for method in ("hill", "monodromy"):  # issue 10: the exact element declares its switching
+        fl = floquet(sol.problem, sol.coefficients, 1.2, method=method)
+        assert fl.method == "saltation" and fl.multipliers.shape == (2,)
+    opaque = s.replace(nonlinearities=[_OpaqueDLFT()])
+    sol = hbcore.solve(opaque, 1.2, b, x0=np.zeros(b.n_coef))
     for method in ("hill", "monodromy"):
         with pytest.raises(hbcore.DeclarationError, match=r"balance force.*saltation.*regularised"):
             floquet(sol.problem, sol.coefficients, 1.2, method=method)
