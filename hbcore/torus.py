@@ -768,7 +768,9 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
 
     Exactly one of ``omega1``, ``omega2`` is an array (the swept one), the other a float.
     A point that fails to converge is retried once from the last converged point without the
-    predictor, then recorded as failed (``converged[i] = False``), never as an answer.
+    predictor, then recorded as failed (``converged[i] = False``), never as an answer.  A point
+    where the swept frequency equals the fixed one is not a torus: it is recorded with status
+    ``'EQUAL_FREQUENCIES'`` (solve it with :func:`hbcore.solve`).
 
     Returns
     -------
@@ -783,11 +785,22 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
     prob = QuasiPeriodicProblem(system, basis)
     opts = Newton() if newton is None else newton
     pts = [(w, fixed) if s1 else (fixed, w) for w in swept]
+    _omegas((abs(fixed) + 1.0, fixed))  # the fixed one must be a valid frequency
     for p in pts:
-        _omegas(p)
+        if p[0] != p[1]:
+            _omegas(p)
     coefs, ok, its, res, times, status = [], [], [], [], [], []
     hist = []
     for w in pts:
+        if abs(w[0] - w[1]) <= 1e-12 * max(w):
+            # ω1 = ω2 is one frequency, not a torus: recorded as not solved, never as an answer
+            coefs.append(np.full((prob.n_dof, prob.n_coef), np.nan))
+            ok.append(False)
+            its.append(0)
+            res.append(np.nan)
+            times.append(0.0)
+            status.append("EQUAL_FREQUENCIES")
+            continue
         if len(hist) >= 2:
             (wa, xa), (wb, xb) = hist[-2], hist[-1]
             ia = 0 if s1 else 1

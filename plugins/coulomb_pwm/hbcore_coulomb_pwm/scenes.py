@@ -705,10 +705,24 @@ class FRF(hbcore.Scene):
         "kappa": P(1, "load index κ of load_model=fourier", kind="int", minimum=1),
         "subharmonic": P(None, "response index ν (default κ)", kind="int", minimum=1),
         "validate": P(0, "time-domain validation points (0: none)", kind="int", minimum=0),
+        "load_omega": P(None, "the load's own angular frequency (free-running PWM carrier; quasi-periodic "
+                        "response on the torus). Left out: locked to Ω/κ", minimum=0.0, strict_minimum=True),
+        "torus_harmonics": P([10, 5], "harmonics (N1, N2) of Ω and of the carrier on the torus (load_omega set)",
+                             kind="ints", minimum=1),
     })
 
     def check(self, params):
         _check_omegas(params)
+        if params.get("load_omega") is not None:
+            # a free-running carrier: a quasi-periodic response on the torus (hbcore_coulomb_pwm.carrier)
+            if len(params["torus_harmonics"]) != 2:
+                raise ValueError(f"`torus_harmonics` must be two integers N1,N2, got {params['torus_harmonics']}.")
+            for name in ("tau_g", "validate"):
+                if params[name]:
+                    raise ValueError(f"`{name}` is not available with `load_omega` (the response is quasi-periodic; "
+                                     "the oracle computes periodic orbits).")
+            if params["load_model"] == "fourier" and params["kappa"] != 1:
+                raise ValueError("`kappa` has no meaning with `load_omega`: the load runs at load_omega itself.")
         om = _omegas(params)
         if params["tau_g"] >= TWO_PI / om.max():
             raise ValueError(f"`tau_g` must be in [0, P) for every Ω, i.e. < 2π/Ω_max = {TWO_PI / om.max():.6g}, got {params['tau_g']}.")
@@ -732,6 +746,8 @@ class FRF(hbcore.Scene):
             kw.update(d=params["d"], kappa=params["kappa"])
         p = dict(params, subharmonic=params["subharmonic"] or params["kappa"])
         t0 = time.perf_counter()
+        if params.get("load_omega") is not None:
+            return self._free_carrier(params, omegas, kw, base, t0)
         with hbcore.ProgressBar(2, progress, label=self.name) as bar:
             rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], **kw), method="hbm", d=" ".join(map(str, params["d"])), **base)
             bar.update()
@@ -763,6 +779,25 @@ class FRF(hbcore.Scene):
         ax[0, 0].legend()
         meta = {"method": f"HBM sweep ({params['friction']}, Nh={params['n_harmonics']}), no continuation",
                 "hbm_time_s": t_hbm}
+        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta)
+
+    def _free_carrier(self, params, omegas, kw, base, t0):
+        """``load_omega`` set: the quasi-periodic sweep on the torus (:mod:`.carrier`)."""
+        from .carrier import torus_sweep
+
+        n1, n2 = params["torus_harmonics"]
+        rows = _tag(torus_sweep(build_system(**kw), omegas, params["load_omega"], harmonics=(n1, n2)),
+                    method="hbm_torus", d=" ".join(map(str, params["d"])), **base)
+        fig, ax = _fig()
+        ok = [r for r in rows if r["converged"]]
+        ax[0, 0].plot([r["omega"] for r in ok], [r["theta_rms"] for r in ok], "-", label="HBM on the torus")
+        ax[0, 0].axvline(params["load_omega"], color="0.6", ls=":", lw=1)
+        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms (torus average)",
+                     title=f"carrier at {params['load_omega']:g}, load {params['load']}, α {params['alpha']}")
+        ax[0, 0].legend()
+        meta = {"method": f"quasi-periodic HBM sweep on the torus ({params['friction']}, N = ({n1}, {n2}))",
+                "hbm_time_s": time.perf_counter() - t0,
+                "n_not_converged": sum(1 for r in rows if not r["converged"])}
         return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta)
 
 
