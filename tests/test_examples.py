@@ -122,3 +122,11 @@ def test_mass_on_belt(run):
     assert max(res["amplitude_rel_error"]) < 6e-3
     assert max(res["stick_fraction_error"]) < 0.015
     assert abs(res["hopf_v"] - res["hopf_closed_form"]) < 1e-9
+
+
+def test_pwm_free_carrier(run):
+    res, out = run("pwm_free_carrier")
+    assert (out / "pwm_free_carrier.png").stat().st_size > 10_000
+    assert res["n_converged"] + res["equal_frequency_points"] == res["n_points"]
+    assert res["exact_vs_regularized"] < 0.02        # tanh ε = 1e-3·V vs exact DLFT (measured 4.5e-3)
+    assert res["locked_ratio_error"] < 4e-4          # torus N = (20, 10) vs ν = 2 (measured 1.7e-4)
