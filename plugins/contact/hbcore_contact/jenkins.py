@@ -71,6 +71,8 @@ class AnchorTangent:
             return self.tosparse() @ M
         out = np.zeros(M.shape) if self.diag is None else (self.diag[:, None] * M if M.ndim == 2 else self.diag * M)
         for c, w in zip(self.cols, self.vals):
+            if not w.any():  # the second anchor is unused unless the slider never slips
+                continue
             out += (w[:, None] * M[c]) if M.ndim == 2 else w * M[c]
         return out
 

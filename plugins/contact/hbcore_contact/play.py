@@ -85,39 +85,43 @@ def periodic_play(x, r):
     lower = x - r
     upper = x + r
     # prefix compositions clip(., A_k, B_k) of the per-sample clips (Hillis-Steele scan);
-    # A_k <= B_k always, so each composition is a max then a min
-    A, B = lower.copy(), upper.copy()
+    # A_k <= B_k always, so each composition is a max then a min (A and B stacked: 3 calls a level)
+    AB = np.stack([lower, upper])
     d = 1
     while d < K:
-        nA = np.minimum(np.maximum(A[..., :-d], A[..., d:]), B[..., d:])
-        nB = np.minimum(np.maximum(B[..., :-d], A[..., d:]), B[..., d:])
-        A[..., d:] = nA
-        B[..., d:] = nB
+        t = np.maximum(AB[..., :-d], AB[0, ..., d:])
+        np.minimum(t, AB[1, ..., d:], out=t)
+        AB[..., d:] = t
         d *= 2
+    A, B = AB[0], AB[1]
     AK, BK = A[..., -1:], B[..., -1:]
     slips = (AK >= BK)[..., 0]
+    sl = slips[..., None]
     # slipping somewhere: the period map is the constant A_K, the unique periodic state
     y = np.minimum(np.maximum(AK, A), B)
-    # never slipping: every state in [A_K, B_K] is periodic; take the midpoint
-    y = np.where(slips[..., None], y, 0.5 * (AK + BK))
+    if not np.all(slips):
+        # never slipping: every state in [A_K, B_K] is periodic; take the midpoint
+        y = np.where(sl, y, 0.5 * (AK + BK))
     # y only ever takes bound values (max/min, no arithmetic): equality finds the slip samples
-    at_lower = (y == lower) & slips[..., None]
-    at_upper = (y == upper) & slips[..., None] & ~at_lower
+    at_lower = (y == lower) & sl
+    at_upper = (y == upper) & sl & ~at_lower
     slipping = at_lower | at_upper
     k = np.arange(K)
-    marks = np.where(slipping, k, -1)
-    last = np.maximum.accumulate(marks, axis=-1)
-    wrap = last[..., -1:]  # the last slip of the period carries over the wrap
-    a0 = np.where(last < 0, wrap, last)
-    a0 = np.where(a0 < 0, 0, a0)
+    last = np.maximum.accumulate(np.where(slipping, k, -1), axis=-1)
+    a0 = np.where(last < 0, last[..., -1:], last)  # the last slip of the period carries over the wrap
+    np.maximum(a0, 0, out=a0)
     s0 = np.where(np.take_along_axis(at_lower, a0, axis=-1), 1.0, -1.0)
-    # never slipping: y = (max_j l_j + min_j u_j)/2
-    jl = np.broadcast_to(np.argmax(lower, axis=-1)[..., None], x.shape)
-    ju = np.broadcast_to(np.argmin(upper, axis=-1)[..., None], x.shape)
-    sl = slips[..., None]
-    anchor = np.stack([np.where(sl, a0, jl), np.where(sl, a0, ju)])
-    sign = np.stack([np.where(sl, s0, 1.0), np.broadcast_to(-1.0, x.shape)])
-    w0 = np.where(sl, 1.0, 0.5) * np.ones(x.shape)
+    if np.all(slips):
+        anchor = np.stack([a0, a0])
+        sign = np.stack([s0, -np.ones(x.shape)])
+        w0 = np.ones(x.shape)
+    else:
+        # never slipping: y = (max_j l_j + min_j u_j)/2
+        jl = np.broadcast_to(np.argmax(lower, axis=-1)[..., None], x.shape)
+        ju = np.broadcast_to(np.argmin(upper, axis=-1)[..., None], x.shape)
+        anchor = np.stack([np.where(sl, a0, jl), np.where(sl, a0, ju)])
+        sign = np.stack([np.where(sl, s0, 1.0), np.broadcast_to(-1.0, x.shape)])
+        w0 = np.where(sl, 1.0, 0.5) * np.ones(x.shape)
     return PlayState(y, anchor, sign, np.stack([w0, 1.0 - w0]), slips, slipping)
 
 
