@@ -18,7 +18,7 @@ from .continuation import (
     continuation,
     sweep_or_continue,
 )
-from .elements import Element, ElementForces, HystereticElement, Nonlinearity, PeriodicMarch, SampleGrid
+from .elements import Element, ElementForces, HystereticElement, MultiInputElement, MultiInputForces, Nonlinearity, PeriodicMarch, SampleGrid
 from .errors import (AliasingWarning, ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError,
                      EvaluationError, HBError, PluginError)
 from .fourier import FourierBasis
@@ -110,6 +110,8 @@ __all__ = [
     "Element",
     "ElementForces",
     "HystereticElement",
+    "MultiInputElement",
+    "MultiInputForces",
     "PeriodicMarch",
     "FourierBasis",
     "FrequencyResponse",

@@ -117,6 +117,12 @@ class CondensedProblem(HBProblem):
             self._M, self._C, self._K = (scipy.sparse.csc_matrix(m) for m in (system.mass, system.damping, system.stiffness))
         else:
             self._M, self._C, self._K = system.mass, system.damping, system.stiffness
+        for i, e in enumerate(system.nonlinearities):
+            if getattr(e, "n_inputs", None) is not None and hasattr(e, "evaluate_inputs"):
+                raise DeclarationError(
+                    f"nonlinearities[{i}] ({e!r}) has several inputs; condensation handles one-input elements "
+                    "only: use hbcore.solve / HBProblem (sparse assembly) instead."
+                )
         self.directions = system.nonlinear_directions()
         m = self.directions.shape[1]
         self.n_dof = m

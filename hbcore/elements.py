@@ -26,7 +26,7 @@ from . import _validate
 from ._parse import FUNCTIONS, check_law, parse_law
 from .errors import DeclarationError, EvaluationError
 
-__all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch"]
+__all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch", "MultiInputElement", "MultiInputForces"]
 
 
 @dataclass(frozen=True)
@@ -311,6 +311,102 @@ class HystereticElement(Element):
         tangent_x = Fx + Fs @ ds0[:, :K]
         tangent_v = Fv + Fs @ ds0[:, K:]
         return PeriodicMarch(f, tangent_x, tangent_v, fx_d, fv_d, True, n + 1, mismatch)
+
+
+# --------------------------------------------------------------------------------------------
+# Elements with several inputs
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MultiInputForces:
+    """Forces of an element with ``m`` inputs and their partials at the ``K`` samples.
+
+    Attributes
+    ----------
+    force : ndarray, shape (m, K)
+        ``f_i`` along input ``i`` (the system receives ``W f``).
+    d_x, d_v : ndarray, shape (m, m, K), optional
+        Per-sample partials ``∂f_i/∂x_j``, ``∂f_i/∂x'_j`` (``None``: zero).
+    d_omega : ndarray, shape (m, K), optional
+    tangent_x, tangent_v : optional
+        For inputs with internal state (see :class:`HystereticElement`): the full derivatives of
+        the settled samples, shape (m·K, m·K), component-major (row ``i·K + k``, column
+        ``j·K + l``), as an ndarray, ``scipy.sparse`` matrix or any object with ``shape`` and
+        ``@``.  When given, the Jacobian uses them instead of ``d_x``, ``d_v``.
+    """
+
+    force: np.ndarray
+    d_x: np.ndarray = None
+    d_v: np.ndarray = None
+    d_omega: np.ndarray = None
+    tangent_x: object = None
+    tangent_v: object = None
+
+    @property
+    def has_tangent(self):
+        return self.tangent_x is not None or self.tangent_v is not None
+
+
+class MultiInputElement(Element):
+    """Base class of an element acting on several coordinates together (2-D contact, radial rub).
+
+    Contract for implementers:
+
+    1. Set ``directions``, shape (n_dof, m): column ``i`` is the direction ``w_i`` of input ``i``;
+       the element sees the relative coordinates ``x = Wᵀq`` (m of them) and their velocities,
+       and its force vector ``f`` (m,) acts on the system as ``W f`` (action = reaction).
+       Validate it with :meth:`check_directions`.
+    2. Implement :meth:`evaluate_inputs` ``(X, V, grid) -> MultiInputForces`` with ``X, V`` of
+       shape (m, K), returning the force (m, K) and the partials ``∂f_i/∂x_j``, ``∂f_i/∂x'_j``
+       (m, m, K); vectorise over samples.
+    3. An input with internal state (a slider) returns the full tangents ``tangent_x`` /
+       ``tangent_v`` (m·K, m·K) of its settled periodic state, as :class:`HystereticElement`
+       does for one input; set ``has_state = True`` then (a state that never settles: NaN).
+    4. :meth:`time_domain` returns ``None`` unless the law has a pointwise form; the harmonic-
+       balance core (residual, Jacobian, ``∂R/∂Ω``, Hill and monodromy stability) handles it.
+    """
+
+    directions = None
+    has_state = False
+
+    @property
+    def n_inputs(self):
+        """Number of inputs ``m``."""
+        return int(np.shape(self.directions)[1])
+
+    @staticmethod
+    def check_directions(directions, n_inputs):
+        """``directions`` as a float array of shape (n_dof, n_inputs), or a DeclarationError."""
+        try:
+            W = np.asarray(directions, dtype=float)
+        except (TypeError, ValueError):
+            raise DeclarationError(f"`directions` must be a numeric matrix, got {directions!r}.") from None
+        if W.ndim == 1 and n_inputs == 1:
+            W = W[:, None]
+        if W.ndim != 2 or W.shape[1] != n_inputs:
+            raise DeclarationError(
+                f"`directions` must have shape (n_dof, {n_inputs}) (one column per input), got shape {W.shape}."
+            )
+        if not np.all(np.isfinite(W)):
+            raise DeclarationError("`directions` must contain finite values only.")
+        zero = [i for i in range(n_inputs) if not np.any(W[:, i])]
+        if zero:
+            raise DeclarationError(f"`directions` column(s) {zero} are zero: every input needs a direction.")
+        return W
+
+    def evaluate(self, x, v, grid, balance=None):
+        raise DeclarationError(
+            f"{type(self).__name__} has {self.n_inputs} inputs: call evaluate_inputs(X, V, grid) with X, V of "
+            f"shape ({self.n_inputs}, K)."
+        )
+
+    @abc.abstractmethod
+    def evaluate_inputs(self, X, V, grid):
+        """Forces (m, K) and partials (m, m, K) at the samples; see the class contract."""
+
+    def time_domain(self):
+        return None
 
 
 # --------------------------------------------------------------------------------------------

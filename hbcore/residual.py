@@ -179,6 +179,9 @@ class HBProblem:
         self._orders = basis.orders
         W = []
         for e in self.elements:
+            if _is_multi(e):  # several inputs: their support, for the sparsity estimate only
+                W.append(np.any(np.asarray(e.directions, dtype=float) != 0, axis=1).astype(float))
+                continue
             W.append(np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float))
         self._requested_sparse = sparse
         self.sparse = False if sparse is None else bool(sparse)
@@ -238,7 +241,9 @@ class HBProblem:
         self._W = list(W)
         self._wtw = [float(w @ w) for w in self._W]
         self._support = [np.nonzero(w)[0] for w in self._W]
-        self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
+        self._multi = _multi_setup(self)  # elements with several inputs: their own section below
+        self._order = sorted((i for i in range(len(self.elements)) if i not in self._multi),
+                             key=lambda i: self.elements[i].uses_balance_force)
         bal = [i for i in self._order if self.elements[i].uses_balance_force]
         for x, i in enumerate(bal):
             for j in bal[x + 1:]:
@@ -423,6 +428,8 @@ class HBProblem:
         nonbal = np.zeros_like(R) if self._plans else None
         bal = None
         per = [None] * len(self.elements)
+        if self._multi:  # several-input elements (see the end of the file)
+            R += _multi_residual(self, A, omega, grid, per)
         K = b.n_samples
         scaled = omega * self._orders
         for p in self._plans:  # elements without balance force first: the others need their sum
@@ -575,6 +582,8 @@ class HBProblem:
                             blk -= coupling * (Pb @ Jf)
                 for i in sup:
                     out.append((i, dof, blk if w[i] == 1.0 else w[i] * blk))
+        if self._multi:
+            out.extend(_multi_blocks(self, per, u))
         return out
 
     def jacobian(self, a, omega, *, dense=False):
@@ -623,6 +632,8 @@ class HBProblem:
         A, R, per, grid, _ = self._evaluate(a, omega)
         b = self.basis
         dR_lin = self._linear_residual_domega(A, omega)
+        if self._multi:
+            dR_lin = dR_lin + _multi_domega(self, per, omega)
         nonbal = np.zeros_like(dR_lin)
         bal = np.zeros_like(dR_lin)
         for p in self._plans:  # non-balance elements first: balance ones need their sum
@@ -714,3 +725,143 @@ def _tangent_block(basis, forces, u):
             blk = blk[:, swap] * u  # blk·ΩD
         J = blk if J is None else J + blk
     return J
+
+
+# --------------------------------------------------------------------------------------------
+# Elements with several inputs (hbcore.MultiInputElement): W (n_dof, m), forces (m, K).
+# Entry points: `_is_multi` (set-up), `_multi_residual` (_evaluate), `_multi_blocks` (_blocks,
+# so dense and sparse assembly both get them) and `_multi_domega` (domega).
+# --------------------------------------------------------------------------------------------
+
+
+def _is_multi(element):
+    return getattr(element, "n_inputs", None) is not None and hasattr(element, "evaluate_inputs")
+
+
+def _multi_setup(problem):
+    """Indices of the multi-input elements (their direction matrices checked)."""
+    idx = [i for i, e in enumerate(problem.elements) if _is_multi(e)]
+    for i in idx:
+        W = np.asarray(problem.elements[i].directions, dtype=float)
+        if W.ndim != 2 or W.shape[0] != problem.n_dof:
+            raise DeclarationError(
+                f"nonlinearities[{i}].directions must have shape ({problem.n_dof}, m), got {W.shape}."
+            )
+    if idx and any(e.uses_balance_force for e in problem.elements):
+        raise DeclarationError(
+            "a system with both a balance-force (DLFT) element and an element with several inputs is not "
+            "supported: the balance force would not see the several-input element's Jacobian. Use a "
+            "regularised or stateful law for one of them."
+        )
+    return idx
+
+
+def _multi_residual(problem, A, omega, grid, per):
+    """Σ over multi-input elements of ``W·AFT[f]``, shape (n_dof, n_coef); fills ``per``."""
+    b = problem.basis
+    out = np.zeros_like(A)
+    K = b.n_samples
+    for i in problem._multi:
+        e = problem.elements[i]
+        W = np.asarray(e.directions, dtype=float)
+        a_loc = W.T @ A
+        X = b.to_time(a_loc)
+        V = omega * b.to_time(b.differentiate(a_loc))
+        forces = e.evaluate_inputs(X, V, grid)
+        f = np.asarray(forces.force, dtype=float)
+        if f.shape != X.shape:
+            raise DeclarationError(f"element {e!r} returned a force of shape {f.shape}; expected {X.shape}.")
+        for name in ("d_x", "d_v"):
+            g = getattr(forces, name)
+            if g is not None and np.shape(g) != (W.shape[1], W.shape[1], K):
+                raise DeclarationError(
+                    f"element {e!r} returned `{name}` of shape {np.shape(g)}; expected {(W.shape[1], W.shape[1], K)}."
+                )
+        bcoef = b.to_frequency(f)
+        out += W @ bcoef
+        per[i] = _Evaluation(a_loc, (X, V), forces, bcoef, None, None, ())
+    return out
+
+
+def _swap_times_u(blk, u):
+    """``blk·ΩD`` for blocks (..., n_coef, n_coef): sin/cos-swapped columns times ``u``."""
+    swap = np.arange(blk.shape[-1])
+    swap[1::2] += 1
+    swap[2::2] -= 1
+    return blk[..., swap] * u
+
+
+def _multi_local_jacobian(basis, forces, m, u):
+    """``∂b_i/∂a_j`` of one element, shape (m, m, n_coef, n_coef)."""
+    nc = basis.n_coef
+    K = basis.n_samples
+    J = np.zeros((m, m, nc, nc))
+    if forces.has_tangent:
+        E = _synthesis_matrix(basis)
+        Eb = np.kron(np.eye(m), E)  # (m·K, m·nc)
+        for G, velocity in ((forces.tangent_x, False), (forces.tangent_v, True)):
+            if G is None:
+                continue
+            if np.shape(G) != (m * K, m * K):
+                raise FloatingPointError(f"an element tangent has shape {np.shape(G)}; expected ({m * K}, {m * K}).")
+            GE = np.asarray(G @ Eb).reshape(m, K, m, nc)                    # [i, k, j, c]
+            blk = basis.to_frequency(GE.transpose(0, 2, 3, 1))              # [i, j, c, a]
+            blk = blk.transpose(0, 1, 3, 2)                                 # [i, j, a, c]
+            J += _swap_times_u(blk, u) if velocity else blk
+        return J
+    if forces.d_x is not None:
+        J += basis.product_matrix(np.asarray(forces.d_x, dtype=float))
+    if forces.d_v is not None:
+        J += _swap_times_u(basis.product_matrix(np.asarray(forces.d_v, dtype=float)), u)
+    return J
+
+
+def _multi_blocks(problem, per, u):
+    """``(row_dof, col_dof, block)`` of ``(W ⊗ I) ∂b/∂a (Wᵀ ⊗ I)`` for every multi-input element."""
+    out = []
+    for i in problem._multi:
+        W = np.asarray(problem.elements[i].directions, dtype=float)
+        Jl = _multi_local_jacobian(problem.basis, per[i].forces, W.shape[1], u)
+        sup = np.nonzero(np.any(W != 0, axis=1))[0]
+        blocks = np.einsum("di,ijab,ej->deab", W[sup], Jl, W[sup])
+        for r, d in enumerate(sup):
+            for c, e in enumerate(sup):
+                out.append((int(d), int(e), blocks[r, c]))
+    return out
+
+
+def _multi_domega(problem, per, omega):
+    """``∂R/∂Ω`` of the multi-input elements at fixed coefficients, shape (n_dof, n_coef)."""
+    b = problem.basis
+    out = np.zeros((problem.n_dof, problem.n_coef))
+    for i in problem._multi:
+        W = np.asarray(problem.elements[i].directions, dtype=float)
+        ev = per[i]
+        X = ev.samples[0]
+        forces = ev.forces
+        unit = b.to_time(b.differentiate(ev.a_loc))  # ∂x'/∂Ω at fixed coefficients
+        g = np.zeros_like(X)
+        if forces.has_tangent:
+            if forces.tangent_v is not None:
+                g = g + np.asarray(forces.tangent_v @ unit.ravel()).reshape(X.shape)
+        elif forces.d_v is not None:
+            g = g + np.einsum("ijk,jk->ik", forces.d_v, unit)
+        if forces.d_omega is not None:
+            g = g + forces.d_omega
+        out += W @ b.to_frequency(g)
+    return out
+
+
+def multi_velocity_blocks(problem, a, omega):
+    """``Σ (W ⊗ I) P(∂f/∂x') (Wᵀ ⊗ I)`` of the multi-input elements (Hill's ``J₁`` term), (n, n) or None."""
+    per = problem._evaluate(a, omega)[2]
+    total = None
+    for i in problem._multi:
+        forces = per[i].forces
+        if forces.d_v is None:
+            continue
+        W = np.asarray(problem.elements[i].directions, dtype=float)
+        Pv = problem.basis.product_matrix(np.asarray(forces.d_v, dtype=float))
+        blk = np.einsum("di,ijab,ej->daeb", W, Pv, W).reshape(problem.n_unknowns, problem.n_unknowns)
+        total = blk if total is None else total + blk
+    return total

@@ -151,7 +151,8 @@ class Solution:
         total = 0.0
         for i in idx:
             x, v, forces = samples[i]
-            total += float(np.mean(np.asarray(forces.force) * v)) * self.period
+            # one input: (K,); several inputs: (m, K), summed over the inputs
+            total += float(np.sum(np.mean(np.asarray(forces.force) * v, axis=-1))) * self.period
         return total
 
     def error_estimate(self, **options):

@@ -335,11 +335,17 @@ class Hill(StabilityMethod):
         J1 = np.kron(s.damping, eye) + 2.0 * omega * np.kron(s.mass, D)
         samples = fine.element_samples(a, omega)
         for (x, v, forces), e in zip(samples, fine.elements):
-            if forces.d_v is None:
+            if forces.d_v is None or getattr(e, "n_inputs", None) is not None:
                 continue
             w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
             # The partials live on the fine grid: its basis normalises the FFT by the fine K.
             J1 += np.kron(np.outer(w, w), fine.basis.product_matrix(forces.d_v))
+        if getattr(fine, "_multi", None):  # elements with several inputs: W P(∂f/∂x') Wᵀ
+            from .residual import multi_velocity_blocks
+
+            blk = multi_velocity_blocks(fine, a, omega)
+            if blk is not None:
+                J1 += blk
         J2 = np.kron(s.mass, eye)
         return J, J1, J2
 
@@ -526,6 +532,13 @@ class Monodromy(StabilityMethod):
         Ct = np.broadcast_to(s.damping, (tau.size, n, n)).copy()
         grid = SampleGrid(tau, float(omega), b.subharmonic, None)
         for e in problem.elements:
+            if getattr(e, "n_inputs", None) is not None and hasattr(e, "evaluate_inputs"):
+                W = np.asarray(e.directions, dtype=float)  # several inputs: W (∂f/∂x) Wᵀ per sample
+                mf = e.evaluate_inputs(W.T @ q, W.T @ qd, grid)
+                for part, target in ((mf.d_x, Kt), (mf.d_v, Ct)):
+                    if part is not None:
+                        target += np.einsum("ai,ijk,bj->kab", W, np.asarray(part, dtype=float), W)
+                continue
             w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
             forces = e.evaluate(w @ q, w @ qd, grid)
             ww = np.outer(w, w)

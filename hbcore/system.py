@@ -197,6 +197,13 @@ class System:
                 raise DeclarationError(
                     f"`nonlinearities[{i}]` must be an hbcore.Element (e.g. hbcore.Nonlinearity), got {type(e).__name__}."
                 )
+            if getattr(e, "n_inputs", None) is not None and hasattr(e, "evaluate_inputs"):
+                W = np.shape(e.directions)
+                if len(W) != 2 or W[0] != n:
+                    raise DeclarationError(
+                        f"`nonlinearities[{i}].directions` must have shape ({n}, m) (one column per input), got {W}."
+                    )
+                continue
             w = e.direction
             if w is None and n != 1:
                 raise DeclarationError(
