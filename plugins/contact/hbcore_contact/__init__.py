@@ -2,9 +2,9 @@
 
 Hook implementations only; the laws live in :mod:`.jenkins` (Jenkins, Iwan), :mod:`.gap`
 (unilateral gap, exact and regularised), :mod:`.contact2d` (2-D friction with a normal
-contact, radial rub), the exact periodic play operator in :mod:`.play`, time-domain references
-in :mod:`.reference` and the studies in :mod:`.scenes`.  Imports nothing but public ``hbcore``
-names.  Documentation: ``docs/contact.md``.
+contact, radial rub), the exact periodic play operator in :mod:`.play`, ready-made systems in
+:mod:`.models`, time-domain references in :mod:`.reference` and the studies in :mod:`.scenes`.
+Imports nothing but public ``hbcore`` names.  Documentation: ``docs/contact.md``.
 """
 
 import hbcore
@@ -14,6 +14,27 @@ __version__ = "0.1.0"
 
 @hbcore.hookimpl
 def hbcore_register_elements():
-    from . import jenkins
+    from . import contact2d, gap, jenkins
 
-    return {"jenkins": jenkins.Jenkins, "iwan": jenkins.Iwan}
+    return {
+        "jenkins": jenkins.Jenkins,
+        "iwan": jenkins.Iwan,
+        "unilateral_gap": gap.UnilateralGap,
+        "unilateral_gap_regularized": gap.regularized_gap,
+        "friction_contact_2d": contact2d.FrictionContact2D,
+        "radial_rub": contact2d.RadialRub,
+    }
+
+
+@hbcore.hookimpl
+def hbcore_register_models():
+    from . import models
+
+    return {"two_dof_jenkins": models.two_dof_jenkins}
+
+
+@hbcore.hookimpl
+def hbcore_register_scenes():
+    from . import scenes
+
+    return {cls.name: cls for cls in scenes.SCENES}

@@ -112,7 +112,10 @@ class Jenkins(hbcore.HystereticElement):
     stiffness : float
         Tangential spring ``kt > 0``.
     slip_force : float
-        Slider limit ``Fs = μN >= 0``.
+        Slider limit ``Fs = μN >= 0`` (with ``load``: the friction coefficient ``μ``).
+    load : callable, optional
+        A prescribed normal load ``N(φ)``, ``φ = Ωτ`` (vectorised, >= 0): the limit becomes
+        ``μ·N(φ)``.  Without it the limit is constant.
     direction : array_like, shape (n_dof,), optional
         Relative coordinate ``x = wᵀq`` the element acts on (grounded: a unit vector).
     name : str, optional
@@ -124,19 +127,32 @@ class Jenkins(hbcore.HystereticElement):
     cycle is ``4·Fs·(X − Fs/kt)`` for ``X > Fs/kt``, zero below (:meth:`dissipated_energy`).
     """
 
-    def __init__(self, stiffness, slip_force, *, direction=None, name=None):
+    def __init__(self, stiffness, slip_force, *, load=None, direction=None, name=None):
         self.stiffness = _positive("stiffness", stiffness)
         self.slip_force = _positive("slip_force", slip_force, strict=False)
+        if load is not None and not callable(load):
+            raise hbcore.DeclarationError(f"`load` must be a vectorised callable N(phi) >= 0 or None, got {load!r}.")
+        self.load = load
         self.direction = _direction(direction)
         self.name = name or "jenkins"
 
-    def state(self, x):
+    def limit(self, grid, K):
+        """Slip limit at the samples: ``Fs``, or ``Fs·N(φ)`` with a prescribed normal load ``N``."""
+        if self.load is None:
+            return self.slip_force
+        N = np.broadcast_to(np.asarray(self.load(grid.load_phase(1)), dtype=float), (K,))
+        if not np.all(np.isfinite(N)) or np.any(N < 0):
+            raise hbcore.DeclarationError("the normal load `load(phi)` must be finite and >= 0.")
+        return self.slip_force * N
+
+    def state(self, x, grid=None):
         """The periodic slider state for displacement samples ``x`` (K,): a ``PlayState``."""
-        return periodic_play(x, self.slip_force / self.stiffness)
+        F = self.slip_force if grid is None else self.limit(grid, np.size(x))
+        return periodic_play(x, F / self.stiffness)
 
     def evaluate(self, x, v, grid, balance=None):
         x = np.asarray(x, dtype=float)
-        st = self.state(x)
+        st = self.state(x, grid)
         f = self.stiffness * (x - st.y)
         return hbcore.ElementForces(force=f, d_x=self.stiffness * st.sticking(),
                                     tangent_x=_tangent(self.stiffness, st, x.size))
@@ -179,7 +195,9 @@ class Iwan(hbcore.HystereticElement):
     and, under ``x = X cos τ`` with ``X <= δ_max``, the energy per cycle
     ``W = (2/3)·kt·X³/δ_max`` — cubic in the amplitude (microslip).  With ``n`` sliders the
     backbone is the piecewise-linear interpolation of that parabola at the ``δ_i``'s midpoint
-    grid; ``n = 50`` is within ``1/(8n²)`` relative of it.
+    grid: at ``n = 50`` the backbone is within ``1e-4·Fs`` of the parabola and the periodic loop
+    within ``2e-4·Fs`` of Masing's rule applied to it (about ``0.5·Fs/n²``), the energy per cycle
+    within 2 % for ``X >= 0.1·δ_max`` (below, too few sliders slip: use more).
 
     Parameters
     ----------

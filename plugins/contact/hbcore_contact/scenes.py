@@ -1,0 +1,284 @@
+"""Studies of the contact plugin (``hbcore run contact_jenkins``, ...), one per element family.
+
+Each writes a tidy CSV (one row per solved point, parameters and outputs), a JSON of metadata
+and a PNG.  None is part of the default ``hbcore run`` (that job reproduces the paper).
+"""
+
+import time
+
+import numpy as np
+
+import hbcore
+
+from . import models
+from .contact2d import FrictionContact2D, RadialRub
+from .gap import UnilateralGap, regularized_gap
+from .jenkins import Iwan, Jenkins
+from .reference import jenkins_periodic, rub_periodic
+
+__all__ = ["SCENES", "JenkinsFRF", "IwanMicroslip", "GapFRF", "Contact2DFRF", "RubFRF"]
+
+P = hbcore.Parameter
+
+
+def _fig(ncols=1):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.6 * ncols, 4.0))
+    return fig, fig.subplots(1, ncols, squeeze=False)[0]
+
+
+def _omegas(params):
+    return np.linspace(params["omega_min"], params["omega_max"], params["n_omega"])
+
+
+def _omega_params(lo, hi, n):
+    return {"omega_min": P(lo, "first frequency", minimum=0.0, strict_minimum=True),
+            "omega_max": P(hi, "last frequency", minimum=0.0, strict_minimum=True),
+            "n_omega": P(n, "number of frequencies", kind="int", minimum=2)}
+
+
+class _ContactScene(hbcore.Scene):
+    def check(self, params):
+        if "omega_min" in params and params["omega_max"] <= params["omega_min"]:
+            raise ValueError(f"`omega_max` = {params['omega_max']} must be > `omega_min` = {params['omega_min']}.")
+
+    def versions(self):
+        from . import __version__
+
+        return dict(super().versions(), **{"hbcore-contact": __version__})
+
+
+def _validate_points(omegas, n):
+    idx = np.unique(np.round(np.linspace(0, len(omegas) - 1, min(n, len(omegas)))).astype(int)) if n else []
+    return [float(omegas[i]) for i in idx]
+
+
+class JenkinsFRF(_ContactScene):
+    name = "contact_jenkins"
+    title = "2-DOF system with a Jenkins element: HB sweep vs event-driven time-domain reference"
+    parameters = dict(_omega_params(24.0, 28.0, 134), **{
+        "forcing": P(10.0, "forcing amplitude on DOF 2", minimum=0.0),
+        "kt": P(200.0, "Jenkins spring kt", minimum=0.0, strict_minimum=True),
+        "slip_force": P(5.0, "slider limit μN", minimum=0.0),
+        "n_harmonics": P(7, "harmonics Nh", kind="int", minimum=1),
+        "n_samples": P(1024, "AFT samples", kind="int", minimum=8),
+        "validate": P(3, "time-domain reference points (0: none)", kind="int", minimum=0),
+    })
+
+    def compute(self, params, *, progress=None):
+        system = models.two_dof_jenkins(forcing=params["forcing"], kt=params["kt"], slip_force=params["slip_force"])
+        basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=params["n_samples"])
+        om = _omegas(params)
+        t0 = time.perf_counter()
+        fr = hbcore.frequency_response(system, om, basis)
+        t_hb = time.perf_counter() - t0
+        rows = []
+        for i in range(len(om)):
+            s = fr.solution(i)
+            rows.append(dict(method="hbm", omega=float(s.omega), rms_1=float(s.rms[0]), rms_2=float(s.rms[1]),
+                             converged=bool(s.success), newton_steps=int(s.n_iter),
+                             energy=float(s.dissipated_energy()) if s.success else float("nan"), **params))
+        errors = []
+        el = system.nonlinearities[0]
+        for w in _validate_points(om, params["validate"]):
+            s = hbcore.solve(system, w, basis)
+            p = hbcore.HBProblem(system, s.basis)
+            x, v, forces = p.element_samples(s.coefficients.ravel(), w)[0]
+            stick = np.nonzero(forces.d_x > 0)[0]
+            j = int(stick[stick.size // 2]) if stick.size else 0
+            q = basis.to_time(s.coefficients)[:, j]
+            qd = w * basis.to_time(basis.differentiate(s.coefficients))[:, j]
+            ref = jenkins_periodic(system.mass, system.damping, system.stiffness,
+                                   {"cos": {1: np.array([0.0, params["forcing"]])}}, w, el.direction, el.stiffness,
+                                   el.slip_force, start=(q, qd, forces.force[j]),
+                                   t_start=j * 2 * np.pi / w / basis.n_samples)
+            rr = ref.rms()
+            errors.append(float(np.max(np.abs(s.rms - rr) / rr)))
+            rows.append(dict(method="time_domain", omega=w, rms_1=float(rr[0]), rms_2=float(rr[1]),
+                             converged=bool(ref.success), newton_steps=int(ref.n_newton), energy=float("nan"),
+                             hbm_rel_error=errors[-1], **params))
+        fig, ax = _fig()
+        ax[0].plot(om, fr.rms[:, 0], "-", label="HB DOF 1")
+        td = [r for r in rows if r["method"] == "time_domain"]
+        ax[0].plot([r["omega"] for r in td], [r["rms_1"] for r in td], "o", mfc="none", label="event-driven")
+        ax[0].set(xlabel="Ω", ylabel="rms of DOF 1", title="Jenkins 2-DOF")
+        ax[0].legend()
+        meta = {"method": "HB sweep with the exact periodic Jenkins state and its consistent tangent; "
+                          "event-driven shooting reference", "hbm_time_s": t_hb,
+                "max_rel_error_vs_time_domain": max(errors) if errors else None,
+                "newton_steps_mean": float(np.mean([r["newton_steps"] for r in rows if r["method"] == "hbm"]))}
+        return hbcore.SceneOutput(tables={"contact_jenkins": rows}, figures={"contact_jenkins": fig}, metadata=meta)
+
+
+class IwanMicroslip(_ContactScene):
+    name = "contact_iwan"
+    title = "Iwan model: backbone and energy per cycle vs the closed forms (microslip ∝ X³)"
+    parameters = {
+        "kt": P(100.0, "initial stiffness", minimum=0.0, strict_minimum=True),
+        "slip_force": P(2.0, "macroslip force", minimum=0.0, strict_minimum=True),
+        "n_sliders": P(200, "parallel Jenkins elements", kind="int", minimum=1),
+        "amplitudes": P([0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.0, 1.5], "amplitudes in units of δ_max", kind="floats",
+                        minimum=0.0, strict_minimum=True),
+    }
+
+    def compute(self, params, *, progress=None):
+        el = Iwan(params["kt"], params["slip_force"], n_sliders=params["n_sliders"])
+        tau = 2 * np.pi * np.arange(2048) / 2048
+        rows = []
+        for a in params["amplitudes"]:
+            X = a * el.delta_max
+            W = el.dissipated_energy(X * np.cos(tau))
+            Wc = (2 / 3 * el.stiffness * X**3 / el.delta_max if X <= el.delta_max
+                  else 4 * el.slip_force * (X - 2 * el.delta_max / 3))  # continuous Iwan, macroslip beyond δ_max
+            rows.append(dict(amplitude=X, amplitude_rel=a, energy=W, energy_closed_form=Wc,
+                             backbone=float(el.backbone(np.array([X]))[0]),
+                             backbone_closed_form=float(Iwan.backbone_closed_form(X, el.stiffness, el.slip_force)),
+                             **{k: v for k, v in params.items() if k != "amplitudes"}))
+        small = [r for r in rows if r["amplitude_rel"] <= 0.3]
+        slope = (float(np.polyfit(np.log([r["amplitude"] for r in small]), np.log([r["energy"] for r in small]), 1)[0])
+                 if len(small) >= 2 else None)
+        fig, ax = _fig(2)
+        ax[0].loglog([r["amplitude"] for r in rows], [r["energy"] for r in rows], "o", label="Iwan, n sliders")
+        ax[0].loglog([r["amplitude"] for r in rows], [r["energy_closed_form"] for r in rows], "-", label="closed form")
+        ax[0].set(xlabel="X", ylabel="energy per cycle", title=f"microslip slope {slope:.3f}" if slope else "energy")
+        ax[0].legend()
+        x = np.linspace(0, 1.3, 100) * el.delta_max
+        ax[1].plot(x, el.backbone(x), label="discrete")
+        ax[1].plot(x, Iwan.backbone_closed_form(x, el.stiffness, el.slip_force), "--", label="closed form")
+        ax[1].set(xlabel="x", ylabel="force", title="backbone")
+        ax[1].legend()
+        return hbcore.SceneOutput(tables={"contact_iwan": rows}, figures={"contact_iwan": fig},
+                                  metadata={"method": "exact periodic states of the parallel sliders, exact loop work",
+                                            "microslip_slope": slope})
+
+
+class GapFRF(_ContactScene):
+    name = "contact_gap"
+    title = "Oscillator with a unilateral gap: exact and regularised law, continuation through the folds"
+    parameters = dict({k: v for k, v in _omega_params(5.0, 11.0, 2).items() if k != "n_omega"}, **{
+        "stiffness": P(1000.0, "gap stiffness k", minimum=0.0, strict_minimum=True),
+        "gap": P(10.0, "gap g", minimum=0.0),
+        "k0": P(50.0, "linear stiffness", minimum=0.0, strict_minimum=True),
+        "damping": P(0.5, "viscous damping", minimum=0.0),
+        "forcing": P(60.0, "forcing amplitude", minimum=0.0),
+        "eps": P(0.05, "regularisation ε of the smooth law", minimum=0.0, strict_minimum=True),
+        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1),
+    })
+
+    def compute(self, params, *, progress=None):
+        rows = []
+        branches = {}
+        for law in ("exact", "regularized"):
+            el = (UnilateralGap(params["stiffness"], params["gap"]) if law == "exact"
+                  else regularized_gap(params["stiffness"], params["gap"], eps=params["eps"]))
+            system = hbcore.System(mass=1.0, damping=params["damping"], stiffness=params["k0"],
+                                   forcing={"cos": {1: params["forcing"]}}, nonlinearities=[el])
+            br = hbcore.continue_response(system, (params["omega_min"], params["omega_max"]),
+                                          hbcore.FourierBasis(params["n_harmonics"], n_samples=512))
+            branches[law] = br
+            for w, r in zip(br.omega, np.atleast_2d(br.rms.T).T):
+                rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0]), **params))
+        fig, ax = _fig()
+        for law, br in branches.items():
+            ax[0].plot(br.omega, np.ravel(br.rms), "-" if law == "exact" else "--", label=f"{law} ({len(br.folds)} folds)")
+        ax[0].set(xlabel="Ω", ylabel="rms", title="unilateral gap")
+        ax[0].legend()
+        meta = {"method": "pseudo-arclength continuation", **{f"folds_{k}": [float(p.value) for p in b.folds]
+                                                                for k, b in branches.items()}}
+        return hbcore.SceneOutput(tables={"contact_gap": rows}, figures={"contact_gap": fig}, metadata=meta)
+
+
+class Contact2DFRF(_ContactScene):
+    name = "contact_2d"
+    title = "2-D friction contact: tangential response with the normal load following the normal motion"
+    parameters = dict(_omega_params(0.5, 1.8, 40), **{
+        "kt": P(5.0, "tangential contact stiffness", minimum=0.0, strict_minimum=True),
+        "kn": P(10.0, "normal contact stiffness", minimum=0.0, strict_minimum=True),
+        "mu": P(0.3, "friction coefficient", minimum=0.0),
+        "preload": P(2.0, "static normal force on the normal DOF", minimum=0.0),
+        "normal_forcing": P(1.5, "harmonic normal force amplitude", minimum=0.0),
+        "tangential_forcing": P(0.6, "tangential force amplitude", minimum=0.0),
+        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1),
+    })
+
+    def compute(self, params, *, progress=None):
+        el = FrictionContact2D(np.eye(2), kt=params["kt"], kn=params["kn"], mu=params["mu"], gap=0.0)
+        system = hbcore.System(mass=np.eye(2), damping=np.diag([0.05, 0.1]), stiffness=np.diag([1.0, 4.0]),
+                               forcing={"cos": {1: np.array([params["tangential_forcing"], params["normal_forcing"]])},
+                                        "const": np.array([0.0, params["preload"]])},
+                               nonlinearities=[el])
+        basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=1024)
+        om = _omegas(params)
+        fr = hbcore.frequency_response(system, om, basis)
+        rows = []
+        for i in range(len(om)):
+            s = fr.solution(i)
+            X, V, forces = s.problem.element_samples(s.coefficients.ravel(), s.omega)[0]
+            rows.append(dict(omega=float(s.omega), rms_t=float(s.rms[0]), rms_n=float(s.rms[1]),
+                             min_normal_load=float(forces.force[1].min()),
+                             lift_off_fraction=float(np.mean(forces.force[1] == 0.0)),
+                             converged=bool(s.success), newton_steps=int(s.n_iter), **params))
+        fig, ax = _fig()
+        ax[0].plot(om, fr.rms[:, 0], label="tangential")
+        ax[0].plot(om, fr.rms[:, 1], label="normal")
+        ax[0].set(xlabel="Ω", ylabel="rms", title="2-D friction contact")
+        ax[0].legend()
+        return hbcore.SceneOutput(tables={"contact_2d": rows}, figures={"contact_2d": fig},
+                                  metadata={"method": "HB sweep, exact periodic slider with limit μ·N(τ)"})
+
+
+class RubFRF(_ContactScene):
+    name = "contact_rub"
+    title = "Rotor with a radial clearance (rub on |(dx, dy)|): HB sweep vs time-domain runs"
+    parameters = dict(_omega_params(0.6, 1.4, 33), **{
+        "kn": P(20.0, "contact stiffness", minimum=0.0, strict_minimum=True),
+        "gap": P(0.8, "radial clearance", minimum=0.0, strict_minimum=True),
+        "mu": P(0.1, "friction coefficient", minimum=0.0),
+        "eps": P(0.05, "friction regularisation (velocity scale)", minimum=0.0, strict_minimum=True),
+        "unbalance": P(0.15, "unbalance force amplitude", minimum=0.0),
+        "ky": P(1.4, "stiffness in y (x: 1)", minimum=0.0, strict_minimum=True),
+        "n_harmonics": P(25, "harmonics Nh", kind="int", minimum=1),
+        "validate": P(2, "time-domain reference points (0: none)", kind="int", minimum=0),
+    })
+
+    def compute(self, params, *, progress=None):
+        rub = RadialRub(np.eye(2), kn=params["kn"], gap=params["gap"], mu=params["mu"], eps=params["eps"])
+        u = params["unbalance"]
+        forcing = {"cos": {1: np.array([u, 0.0])}, "sin": {1: np.array([0.0, u])}}
+        system = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.diag([1.0, params["ky"]]),
+                               forcing=forcing, nonlinearities=[rub])
+        basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=1024)
+        om = _omegas(params)
+        fr = hbcore.frequency_response(system, om, basis)
+        rows = []
+        for i in range(len(om)):
+            s = fr.solution(i)
+            r = np.hypot(*s.basis.to_time(s.coefficients))
+            rows.append(dict(method="hbm", omega=float(s.omega), rms_x=float(s.rms[0]), rms_y=float(s.rms[1]),
+                             max_radius=float(r.max()), converged=bool(s.success), **params))
+        errors = []
+        for w in _validate_points(om, params["validate"]):
+            s = hbcore.solve(system, w, basis)
+            q0 = basis.to_time(s.coefficients)[:, 0]
+            v0 = w * basis.to_time(basis.differentiate(s.coefficients))[:, 0]
+            ref = rub_periodic(system.mass, system.damping, system.stiffness, forcing, w, rub.force_on_dofs,
+                               start=(q0, v0), transient_periods=5)
+            rr = ref.rms()
+            errors.append(float(np.max(np.abs(s.rms - rr) / rr)))
+            rows.append(dict(method="time_domain", omega=w, rms_x=float(rr[0]), rms_y=float(rr[1]),
+                             max_radius=float(np.hypot(*ref.q).max()), converged=bool(ref.success),
+                             hbm_rel_error=errors[-1], **params))
+        fig, ax = _fig()
+        ax[0].plot(om, fr.rms[:, 0], label="HB x")
+        ax[0].plot(om, fr.rms[:, 1], label="HB y")
+        td = [r for r in rows if r["method"] == "time_domain"]
+        ax[0].plot([r["omega"] for r in td], [r["rms_x"] for r in td], "o", mfc="none", label="time domain x")
+        ax[0].set(xlabel="Ω", ylabel="rms", title="radial rub")
+        ax[0].legend()
+        return hbcore.SceneOutput(tables={"contact_rub": rows}, figures={"contact_rub": fig},
+                                  metadata={"method": "HB sweep; solve_ivp shooting reference",
+                                            "max_rel_error_vs_time_domain": max(errors) if errors else None})
+
+
+SCENES = (JenkinsFRF, IwanMicroslip, GapFRF, Contact2DFRF, RubFRF)

@@ -1,0 +1,18 @@
+"""examples/contact_friction.py runs (fast mode) and its numbers hold."""
+
+import importlib.util
+import pathlib
+
+EXAMPLE = pathlib.Path(__file__).resolve().parents[3] / "examples" / "contact_friction.py"
+
+
+def test_contact_friction_example(tmp_path):
+    spec = importlib.util.spec_from_file_location("example_contact_friction", EXAMPLE)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    res = mod.main(out_dir=tmp_path, fast=True)
+    assert (tmp_path / "contact_friction.png").stat().st_size > 10_000
+    assert res["energy_vs_closed_form"] < 1e-10
+    assert res["all_converged"] and res["newton_steps_max"] <= 15
+    e7, e31 = res["reference_errors"][24.5]
+    assert e7 < 1e-2 and e31 < e7 / 20          # measured 4.5e-3 and 1.1e-5
