@@ -30,8 +30,8 @@ def positive_int(name, value, *, minimum=1):
 
 def finite_float(name, value, *, minimum=None, maximum=None, strict_minimum=False):
     """Return ``value`` as a finite float inside the given bounds."""
-    if isinstance(value, (str, bytes)):  # float("1e3") would parse text; numbers only here
-        raise ArgumentTypeError(f"`{name}` must be a real number, got the string {value!r}.")
+    if isinstance(value, (str, bytes, bool, np.bool_)):  # float("1e3") would parse text; numbers only
+        raise ArgumentTypeError(f"`{name}` must be a real number, got {value!r}.")
     try:
         out = float(value)
     except (TypeError, ValueError, OverflowError):

@@ -35,6 +35,7 @@ import numpy as np
 import scipy.fft
 
 from . import _memory, _validate
+from .errors import ArgumentError
 
 __all__ = ["FourierBasis", "default_n_samples"]
 
@@ -170,7 +171,7 @@ class FourierBasis:
             k = _validate.positive_int("n_samples", self.n_samples)
             auto = bool(self.auto_samples) if self.auto_samples is not None else False
             if k < 2 * n_freq + 1:
-                raise ValueError(
+                raise ArgumentError(
                     f"`n_samples` must be >= 2*n_harmonics*subharmonic + 1 = {2 * n_freq + 1} "
                     f"to represent {n_freq} harmonics, got {k}."
                 )

@@ -31,8 +31,9 @@ import scipy.sparse.linalg
 
 from . import _memory
 from .elements import ElementForces, SampleGrid
-from .errors import AliasingWarning, DeclarationError
+from .errors import AliasingWarning, ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
+from .system import System
 
 __all__ = ["HBProblem"]
 
@@ -128,8 +129,10 @@ class HBProblem:
     SPARSE_DENSITY = 0.1
 
     def __init__(self, system, basis, *, sparse=None):
+        if not isinstance(system, System):
+            raise ArgumentTypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
         if not isinstance(basis, FourierBasis):
-            raise TypeError(f"`basis` must be an hbcore.FourierBasis, got {type(basis).__name__}.")
+            raise ArgumentTypeError(f"`basis` must be an hbcore.FourierBasis, got {type(basis).__name__}.")
         nu = basis.subharmonic
         for i, e in enumerate(system.nonlinearities):
             kappa = int(getattr(e, "kappa", 1))
@@ -174,7 +177,7 @@ class HBProblem:
         self.elements = tuple(system.nonlinearities)
         nc = self.n_coef
         if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
-            raise TypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
+            raise ArgumentTypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
         self._D = basis.derivative_matrix()
         self._orders = basis.orders
         W = []
