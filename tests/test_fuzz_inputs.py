@@ -19,11 +19,14 @@ import hbcore
 
 FUZZ = settings(max_examples=150, deadline=None)
 
-_weird = st.one_of(
+_not_a_number = st.one_of(
     st.none(), st.booleans(), st.text(max_size=8), st.binary(max_size=4), st.complex_numbers(allow_nan=True),
-    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6),
     st.lists(st.floats(-10, 10), max_size=3), st.just(object()),
 )
+_weird = st.one_of(_not_a_number, st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
+# Sizes stay small: a huge valid basis is the memory guard's business (issue 9 item 5), and
+# allocating it here would only exhaust the machine.
+_weird_size = st.one_of(_not_a_number, st.floats(-3, 9), st.sampled_from([float("nan"), float("inf"), -1e300]))
 _order = st.one_of(
     st.integers(-3, 12), st.floats(allow_nan=True, allow_infinity=True), st.fractions(max_denominator=12),
     st.sampled_from(["3/2", "1/0", "abc", " 1/3 ", "1e400", "2", "-1", "0.25", "nan", "inf", "1/3/4"]),
@@ -130,8 +133,8 @@ def test_fuzz_frequency_lists(omegas):
 
 
 @FUZZ
-@given(nh=st.one_of(st.integers(-3, 8), _weird), nu=st.one_of(st.integers(-1, 4), _weird),
-       ns=st.one_of(st.none(), st.integers(-1, 40), _weird))
+@given(nh=st.one_of(st.integers(-3, 8), _weird_size), nu=st.one_of(st.integers(-1, 4), _weird_size),
+       ns=st.one_of(st.none(), st.integers(-1, 40), _weird_size))
 def test_fuzz_basis_arguments(nh, nu, ns):
     try:
         b = hbcore.FourierBasis(nh, subharmonic=nu, n_samples=ns)
@@ -163,7 +166,7 @@ def test_fuzz_nonlinearity_options(kappa, eps, k, regularize):
 
 @FUZZ
 @given(rtol=st.one_of(st.floats(allow_nan=True, allow_infinity=True), _weird),
-       subharmonic=st.one_of(st.integers(-1, 3), _weird), method=st.one_of(st.sampled_from(["RK45", "x"]), _weird))
+       subharmonic=st.one_of(st.integers(-1, 3), _weird_size), method=st.one_of(st.sampled_from(["RK45", "x"]), _weird))
 def test_fuzz_simulate_options_fail_fast(rtol, subharmonic, method):
     """Bad options are refused before any integration (only valid ones reach solve_ivp)."""
     s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
