@@ -45,6 +45,15 @@ def _hb_error_names_an_argument(exc):
     assert "`" in str(exc), f"the message does not name the argument: {exc}"
 
 
+def _accepted(call):
+    """``call()``'s result, or ``None`` when it raised an hbcore error naming an argument."""
+    try:
+        return call()
+    except Exception as exc:  # noqa: BLE001 - the property is about which class escapes
+        _hb_error_names_an_argument(exc)
+        return None
+
+
 def _exact(order):
     """The exact rational an order denotes (None where it denotes none)."""
     if isinstance(order, (bool, np.bool_)) or order is None:
@@ -83,10 +92,8 @@ def test_fuzz_forcing_orders_with_valid_amplitudes(data, n, kind):
 
 def _check_forcing(n, kind, terms, const):
     forcing = {kind: terms} if const is None else {kind: terms, "const": const}
-    try:
-        s = hbcore.System(np.eye(n), 0.1 * np.eye(n), np.eye(n), forcing=forcing)
-    except Exception as exc:  # noqa: BLE001 - the property is about which class escapes
-        _hb_error_names_an_argument(exc)
+    s = _accepted(lambda: hbcore.System(np.eye(n), 0.1 * np.eye(n), np.eye(n), forcing=forcing))
+    if s is None:
         return
     for order, amp in terms.items():
         key = order if isinstance(order, tuple) else _exact(order)
@@ -107,10 +114,8 @@ _omega = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-
 @given(omega=_omega)
 def test_fuzz_solve_frequency(omega):
     s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
-    try:
-        sol = hbcore.solve(s, omega, hbcore.FourierBasis(2))
-    except Exception as exc:  # noqa: BLE001
-        _hb_error_names_an_argument(exc)
+    sol = _accepted(lambda: hbcore.solve(s, omega, hbcore.FourierBasis(2)))
+    if sol is None:
         return
     w = float(omega)
     assert 0 < w <= 1e100
@@ -123,10 +128,8 @@ def test_fuzz_solve_frequency(omega):
                         st.lists(st.floats(1e-3, 1e3), min_size=1, max_size=3), _weird))
 def test_fuzz_frequency_lists(omegas):
     s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
-    try:
-        fr = hbcore.frequency_response(s, omegas, hbcore.FourierBasis(1))
-    except Exception as exc:  # noqa: BLE001
-        _hb_error_names_an_argument(exc)
+    fr = _accepted(lambda: hbcore.frequency_response(s, omegas, hbcore.FourierBasis(1)))
+    if fr is None:
         return
     w = np.asarray(omegas, dtype=float)
     np.testing.assert_allclose(fr.amplitudes[:, 1], 1 / np.abs(1 - w**2 + 0.1j * w), rtol=1e-9)
@@ -136,10 +139,8 @@ def test_fuzz_frequency_lists(omegas):
 @given(nh=st.one_of(st.integers(-3, 8), _weird_size), nu=st.one_of(st.integers(-1, 4), _weird_size),
        ns=st.one_of(st.none(), st.integers(-1, 40), _weird_size))
 def test_fuzz_basis_arguments(nh, nu, ns):
-    try:
-        b = hbcore.FourierBasis(nh, subharmonic=nu, n_samples=ns)
-    except Exception as exc:  # noqa: BLE001
-        _hb_error_names_an_argument(exc)
+    b = _accepted(lambda: hbcore.FourierBasis(nh, subharmonic=nu, n_samples=ns))
+    if b is None:
         return
     assert b.n_harmonics == int(nh) >= 1 and b.subharmonic == int(nu) >= 1
     assert b.n_samples >= 2 * b.n_harmonics * b.subharmonic + 1
@@ -150,10 +151,8 @@ def test_fuzz_basis_arguments(nh, nu, ns):
        k=st.one_of(st.floats(allow_nan=True, allow_infinity=True), _weird),
        regularize=st.one_of(st.sampled_from(["tanh", "sqrt", None]), _weird))
 def test_fuzz_nonlinearity_options(kappa, eps, k, regularize):
-    try:
-        nl = hbcore.Nonlinearity("k*sign(v)", params={"k": k}, kappa=kappa, regularize=regularize, eps=eps)
-    except Exception as exc:  # noqa: BLE001
-        _hb_error_names_an_argument(exc)
+    nl = _accepted(lambda: hbcore.Nonlinearity("k*sign(v)", params={"k": k}, kappa=kappa, regularize=regularize, eps=eps))
+    if nl is None:
         return
     assert nl.kappa == int(kappa) and regularize in ("tanh", "sqrt")
     e, kk = float(eps), float(k)
