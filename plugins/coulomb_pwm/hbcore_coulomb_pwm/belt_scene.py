@@ -4,11 +4,15 @@ For each belt velocity the limit cycle is found by :func:`hbcore.limit_cycle` (f
 unknown, warm-started from the previous velocity) with the exact DLFT Stribeck law or its
 regularisation, and reported with its period, amplitude ``(max − min)/2`` and stick fraction.
 ``validate`` points are recomputed by the event-driven oracle
-:mod:`hbcore_coulomb_pwm.reference_belt` (``method = time_domain`` rows).
+:mod:`hbcore_coulomb_pwm.reference_belt` (``method = time_domain`` rows; with the PWM load
+``time_domain_pwm`` rows from the locked-cycle oracle, about 3 s per point with 10 load
+harmonics and 30 s with 50).
 
 With ``alpha < 1`` the normal load is the paper's PWM series (peak ``normal``, duty ``alpha``)
 running at ``load_omega``: the system is then forced, and the stick-slip motion locked to the
-carrier is solved by ``hbcore.solve`` at ``load_omega`` (``method = hbm_pwm`` rows).
+carrier is solved by ``hbcore.solve`` at ``load_omega`` (``method = hbm_pwm`` rows).  The
+errors against the oracle are in the metadata (``hbm_vs_time_domain``: ``period``,
+``amplitude``, ``stick_fraction`` and the same with the prefix ``pwm_``).
 """
 
 import time
@@ -19,7 +23,7 @@ import hbcore
 
 from .belt import belt_oscillator
 from .model import make_load
-from .reference_belt import solve_cycle
+from .reference_belt import solve_cycle, solve_locked_cycle
 
 __all__ = ["Belt", "SCENES", "belt_cycles"]
 
@@ -146,20 +150,32 @@ class Belt(hbcore.Scene):
             bar.update()
             if params["alpha"] < 1.0:
                 rows += [dict(r, method="hbm_pwm") for r in _pwm_rows(params, v, rows)]
+                if params["validate"]:
+                    N = make_load("pwm", Q=params["normal"], alpha=params["alpha"],
+                                  load_harmonics=params["load_harmonics"])
+                    for vb in v[idx]:
+                        r = solve_locked_cycle(vb, N, params["load_omega"], zeta=params["zeta"], mu_s=params["mu_s"],
+                                               mu_d=params["mu_d"], v_s=params["v_s"])
+                        rows.append(dict(v_belt=float(vb), period=r.period, omega=params["load_omega"],
+                                         amplitude=r.amplitude, mean=r.mean, rms=r.rms,
+                                         stick_fraction=r.stick_fraction, converged=r.success, status=r.message,
+                                         iterations=r.n_events, time_s=r.time, method="time_domain_pwm"))
                 bar.update()
         for r in rows:
             r.update({k: params[k] for k in keys + ("alpha", "load_omega")})
         errors = {}
-        hb = {r["v_belt"]: r for r in rows if r["method"] == "hbm"}
-        for r in (r for r in rows if r["method"] == "time_domain" and r["converged"]):
-            h = hb.get(r["v_belt"])
-            if h and h["converged"]:
-                for q in ("period", "amplitude", "stick_fraction"):
-                    errors.setdefault(q, []).append(abs(h[q] - r[q]) / (1.0 if q == "stick_fraction" else abs(r[q])))
+        for hm, tm, key in (("hbm", "time_domain", ""), ("hbm_pwm", "time_domain_pwm", "pwm_")):
+            hb = {r["v_belt"]: r for r in rows if r["method"] == hm}
+            for r in (r for r in rows if r["method"] == tm and r["converged"]):
+                h = hb.get(r["v_belt"])
+                if h and h["converged"]:
+                    for q in ("period", "amplitude", "stick_fraction"):
+                        errors.setdefault(key + q, []).append(
+                            abs(h[q] - r[q]) / (1.0 if q == "stick_fraction" else abs(r[q])))
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(1, 3, figsize=(13, 4), squeeze=False)
-        for method, style in (("hbm", "-"), ("time_domain", "o"), ("hbm_pwm", "--")):
+        for method, style in (("hbm", "-"), ("time_domain", "o"), ("hbm_pwm", "--"), ("time_domain_pwm", "s")):
             sel = [r for r in rows if r["method"] == method and r["converged"]]
             if not sel:
                 continue
@@ -167,7 +183,8 @@ class Belt(hbcore.Scene):
             for j, q in enumerate(("amplitude", "period", "stick_fraction")):
                 ax[0, j].plot(vv, [r[q] for r in sel], style, mfc="none",
                               label={"hbm": "HB limit cycle", "time_domain": "event-driven oracle",
-                                     "hbm_pwm": f"HB, PWM α={params['alpha']} at {params['load_omega']:g}"}[method])
+                                     "hbm_pwm": f"HB, PWM α={params['alpha']} at {params['load_omega']:g}",
+                                     "time_domain_pwm": "oracle, PWM (locked)"}[method])
         for j, q in enumerate(("amplitude (max−min)/2", "period", "stick fraction")):
             ax[0, j].set(xlabel="belt velocity v_b", ylabel=q)
         ax[0, 0].legend(fontsize=8)

@@ -71,11 +71,13 @@ def test_hopf_point_of_steady_sliding():
 
 
 def test_belt_scene_small(tmp_path):
-    Belt().run(tmp_path, {"n_v": "3", "v_min": "0.2", "v_max": "0.4", "validate": "2", "n_harmonics": "30",
-                          "alpha": "0.8"}, progress=False)
+    Belt().run(tmp_path, {"n_v": "3", "v_min": "0.2", "v_max": "0.4", "validate": "1", "n_harmonics": "30",
+                          "alpha": "0.8", "load_harmonics": "10"}, progress=False)
     meta = json.load(open(tmp_path / "belt.json"))
-    assert meta["hbm_vs_time_domain"]["period"]["max"] < 2e-3
-    assert meta["hbm_vs_time_domain"]["stick_fraction"]["max"] < 0.03
+    err = meta["hbm_vs_time_domain"]
+    assert err["period"]["max"] < 2e-3 and err["stick_fraction"]["max"] < 0.03
+    # PWM, locked cycle vs the locked-cycle oracle (measured at Nh = 30: amplitude 1.2e-3, stick 2.3e-3)
+    assert err["pwm_amplitude"]["max"] < 4e-3 and err["pwm_stick_fraction"]["max"] < 0.01
     import csv
 
     rows = list(csv.DictReader(open(tmp_path / "belt.csv")))
@@ -83,6 +85,29 @@ def test_belt_scene_small(tmp_path):
     assert len(pwm) == 3 and all(r["converged"] == "True" for r in pwm)
     # locked to the carrier: the period is the PWM period 2π/load_omega
     assert all(abs(float(r["period"]) - 2 * np.pi) < 1e-12 for r in pwm)
+
+
+def test_pwm_load_matches_the_locked_oracle():
+    """PWM normal load (α = 0.8, 10 harmonics) at the carrier 1.0: the stick-slip motion locks onto the
+    carrier; HB (exact law, Nh = 50, hbcore.solve at the carrier frequency) against the event-driven
+    oracle iterated to the locked cycle (measured: amplitude 1.6e-4, rms 8e-5, stick fraction 1.9e-3)."""
+    from hbcore_coulomb_pwm.model import make_load
+    from hbcore_coulomb_pwm.reference_belt import solve_locked_cycle
+
+    N = make_load("pwm", Q=1.0, alpha=0.8, load_harmonics=10)
+    r = solve_locked_cycle(0.3, N, 1.0, tol=1e-8)
+    assert r.success and abs(r.period - 2 * np.pi) < 1e-12
+    sys = belt_oscillator(0.3, N)
+    b = hbcore.FourierBasis(50)
+    x0 = np.zeros(b.n_coef)
+    x0[0], x0[2] = 0.2, 0.3
+    sol = hbcore.solve(sys, 1.0, b, x0=x0, newton=hbcore.Newton(ftol=1e-10, max_iter=100))
+    assert sol.success
+    x = sol.displacement(np.linspace(0.0, sol.period, 4096, endpoint=False))
+    assert abs(0.5 * (x.max() - x.min()) - r.amplitude) / r.amplitude < 1e-3
+    assert abs(sol.rms - r.rms) / r.rms < 5e-4
+    stick = sys.nonlinearities[0].stick_fraction(sol.problem, sol.coefficients.ravel(), sol.omega)
+    assert abs(stick - r.stick_fraction) < 0.01
 
 
 def test_bad_input():
