@@ -20,7 +20,7 @@ from .continuation import (
 )
 from .elements import Element, ElementForces, HystereticElement, MultiInputElement, MultiInputForces, Nonlinearity, PeriodicMarch, SampleGrid
 from .errors import (AliasingWarning, ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError,
-                     EvaluationError, HBError, PluginError)
+                     EvaluationError, HBError, OutputError, PluginError, PluginWarning)
 from .fourier import FourierBasis
 from .hookspecs import hookimpl
 from .newton import Newton, NewtonResult, NewtonStatus, newton
@@ -124,6 +124,8 @@ __all__ = [
     "Nonlinearity",
     "Parameter",
     "PluginError",
+    "PluginWarning",
+    "OutputError",
     "ProgressBar",
     "PseudoArclength",
     "ResponseMap",

@@ -12,6 +12,8 @@ __all__ = [
     "EvaluationError",
     "ConvergenceError",
     "PluginError",
+    "OutputError",
+    "PluginWarning",
     "AliasingWarning",
 ]
 
@@ -50,7 +52,18 @@ class ConvergenceError(HBError, RuntimeError):
 
 
 class PluginError(HBError):
-    """A plugin could not be loaded, or registered a name twice."""
+    """Plugin selection or registry misuse: an unknown name in ``HBCORE_LOAD_PLUGINS``, an unknown registry kind.
+
+    A broken plugin does not raise: it is skipped with a :class:`PluginWarning`.
+    """
+
+
+class OutputError(HBError, ValueError):
+    """An output directory cannot be used: not a directory, not writable, or locked by another run."""
+
+
+class PluginWarning(UserWarning):
+    """A plugin was skipped (failed import, refused registration, bad hook answer, name taken)."""
 
 
 class AliasingWarning(UserWarning):
