@@ -3,15 +3,27 @@
 ``hbcore run`` without a scene runs every scene marked ``default_run`` (with the reference
 plugin installed: the paper reproduction, all figures and the claims table) into
 ``./hbcore-results/``.  Scenes come from the plugin registry (``hbcore_register_scenes``).
+
+Exit status: 0 done; 2 refused input (unknown scene or parameter, a value out of range, an
+unusable or busy ``--out``, an unknown plugin name), with a one-line message and no traceback;
+130 after SIGINT, 143 after SIGTERM.  ``--out`` is checked and locked before any work, and each
+scene's files are published together with a manifest (see :mod:`hbcore.scenes`), so a refused,
+failed or interrupted run publishes nothing partial.  On SIGINT/SIGTERM the worker processes
+of this run (process pools of :func:`hbcore.response_map` and of the scenes) are terminated at
+once (killed if still alive after 1 s), pending work is dropped, and the command exits.
 """
 
 import argparse
 import logging
+import multiprocessing
 import os
+import signal
 import sys
 import time
+import warnings
 
-from . import plugins
+from . import plugins, scenes as _scenes_mod
+from .errors import HBError
 
 logger = logging.getLogger(__name__)
 
@@ -53,6 +65,12 @@ def cmd_plugins(args, out):
         out.write(f"{info['name']}  ({info['distribution']} {info['version']})\n")
         for kind, names in sorted(info["provides"].items()):
             out.write(f"    {kind:9s} {', '.join(names)}\n")
+    failures = plugins.plugin_failures()
+    if failures:
+        out.write(f"skipped plugins ({len(failures)}):\n")
+        for f in failures:
+            where = f"entry point {f.entry_point!r}" if f.entry_point else "no entry point"
+            out.write(f"  {f.plugin}  ({where}) [{f.stage}]: {f.reason}\n")
     return 0
 
 
@@ -74,10 +92,12 @@ def cmd_run(args, out):
     for sc in instances:  # validate everything before computing anything
         sc.resolve(overrides if args.scene else None)
     t0 = time.perf_counter()
-    for sc in instances:
-        res = sc.run(args.out, overrides if args.scene else None, progress=progress)
-        out.write(f"{sc.name}: {res.elapsed:.1f} s -> {', '.join(os.path.basename(f) for f in res.files)}\n")
-    out.write(f"total {time.perf_counter() - t0:.1f} s, results in {os.path.abspath(args.out)}\n")
+    with _scenes_mod._output_lock(args.out, "--out") as out_path:  # checked and locked before any work
+        for sc in instances:
+            res = sc.run(out_path, overrides if args.scene else None, progress=progress)
+            args.published.append(sc.name)
+            out.write(f"{sc.name}: {res.elapsed:.1f} s -> {', '.join(os.path.basename(f) for f in res.files)}\n")
+    out.write(f"total {time.perf_counter() - t0:.1f} s, results in {out_path}\n")
     return 0
 
 
@@ -95,6 +115,73 @@ def build_parser():
     return p
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM received by the ``hbcore`` command (a KeyboardInterrupt: cleanups run)."""
+
+    def __init__(self, signum):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop_workers(timeout=1.0):
+    """Terminate this process's multiprocessing children (pool workers), kill the stubborn ones."""
+    children = multiprocessing.active_children()
+    for p in children:
+        p.terminate()
+    deadline = time.monotonic() + timeout
+    for p in children:
+        p.join(max(deadline - time.monotonic(), 0.0))
+    for p in children:
+        if p.is_alive():
+            p.kill()
+            p.join(0.5)
+    return len(children)
+
+
+class _SignalGuard:
+    """SIGINT/SIGTERM -> stop the workers, then raise :class:`Interrupted` in the main thread."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.pid = os.getpid()
+        self.received = None
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if os.getpid() != self.pid:
+            # A forked worker inherited this handler: behave as the default action (die).
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        if self.received is not None:  # already cancelling: let the cleanup finish
+            return
+        self.received = signum
+        _stop_workers()
+        raise Interrupted(signum)
+
+    def __enter__(self):
+        if threading_main():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        return False
+
+
+def threading_main():
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(f"hbcore: warning: {message}\n")
+
+
 def main(argv=None):
     """Entry point of the ``hbcore`` command; returns the exit status."""
     parser = build_parser()
@@ -103,15 +190,22 @@ def main(argv=None):
         logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     if args.command is None:
         args = parser.parse_args(["run"] + list(argv if argv is not None else sys.argv[1:]))
+    args.published = []
     handlers = {"run": cmd_run, "list": cmd_list, "plugins": cmd_plugins}
-    try:
-        return handlers[args.command](args, sys.stdout)
-    except (ValueError, TypeError) as exc:
-        sys.stderr.write(f"hbcore: error: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("hbcore: interrupted (no partial result files are left)\n")
-        return 130
+    with warnings.catch_warnings(), _SignalGuard():
+        warnings.showwarning = _show_warning
+        try:
+            return handlers[args.command](args, sys.stdout)
+        except (ValueError, TypeError, HBError) as exc:
+            sys.stderr.write(f"hbcore: error: {exc}\n")
+            return 2
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", signal.SIGINT)
+            _stop_workers()
+            done = f"; scenes finished before it stay published: {', '.join(args.published)}" if args.published else ""
+            sys.stderr.write(f"hbcore: interrupted by {signal.Signals(signum).name}: the scene in progress "
+                             f"published nothing{done}\n")
+            return 128 + int(signum)
 
 
 if __name__ == "__main__":

@@ -224,16 +224,46 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
             if isinstance(executor, str):
                 executor = ProcessPoolExecutor(max_workers=max_workers)
                 own = True
+            futures = {}
             try:
-                futures = {executor.submit(_run_row, build, row, omegas, basis, newton, x0): i
-                           for i, row in enumerate(rows)}
+                for i, row in enumerate(rows):
+                    futures[executor.submit(_run_row, build, row, omegas, basis, newton, x0)] = i
                 for fut in as_completed(futures):
                     out[futures[fut]] = fut.result()
                     bar.update()
+            except BaseException:  # KeyboardInterrupt / SIGTERM included: drop the pending rows
+                _cancel(futures, executor if own else None)
+                raise
             finally:
                 if own:
                     executor.shutdown()
     return _assemble(rows, omegas, out, time.perf_counter() - t_start, n_workers)
+
+
+def _cancel(futures, own_pool):
+    """Cancel the rows not started; for a pool created here, also stop its workers now.
+
+    A caller's executor is left running (only its pending futures are cancelled).  Our own
+    pool's workers are terminated rather than waited for: a row can take seconds, and an
+    interrupted map has no use for it.
+    """
+    for fut in futures:
+        fut.cancel()
+    if own_pool is None:
+        return
+    processes = list((getattr(own_pool, "_processes", None) or {}).values())
+    own_pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.perf_counter() + 1.0
+    for p in processes:
+        p.join(max(deadline - time.perf_counter(), 0.0))
+        if p.is_alive():
+            p.kill()
+            p.join(0.5)
+    logger.info("response_map: interrupted; %d pending rows cancelled, %d workers stopped",
+                sum(f.cancelled() for f in futures), len(processes))
 
 
 def _assemble(rows, omegas, out, wall, n_workers):

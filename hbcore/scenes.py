@@ -3,10 +3,28 @@
 A :class:`Scene` declares its parameters (:class:`Parameter`: default, type, bounds, choices),
 computes a :class:`SceneOutput` (tables = lists of row dicts, matplotlib figures, metadata) and
 :meth:`Scene.run` writes them: ``<out>/<table>.csv`` (one row per solved point), ``<out>/<scene>.json``
-(versions, parameters, method, timings, file list) and ``<out>/<figure>.png``.  Every file is written
-atomically (a temporary file in the same directory, then ``os.replace``), so an interrupted run
-never leaves a half-written result.  Scenes are registered through the ``hbcore_register_scenes``
+(versions, parameters, method, timings, file list), ``<out>/<figure>.png`` and
+``<out>/<scene>.manifest.json``.  Scenes are registered through the ``hbcore_register_scenes``
 hook and run by ``hbcore run SCENE --set name=value``.
+
+How a run publishes (so that the files of one scene always come from one run)
+-------------------------------------------------------------------------------
+1. The output directory is checked before any work (:func:`_prepare_out`): it must be a
+   directory, or creatable, and writable; else :class:`~hbcore.OutputError`.
+2. The run takes an exclusive lock on ``<out>/.hbcore.lock`` (``fcntl.flock``; released by the
+   kernel when the process ends, however it ends).  A second writer into the same directory is
+   refused at once with :class:`~hbcore.OutputError` naming the holder, before it computes.
+3. Files are written into a staging directory ``<out>/.staging-<run id>/``, then the manifest
+   (run id, scene, parameters, versions, start/end time, every file with its sha256), then
+   each file is renamed into ``<out>`` with ``os.replace`` (atomic per file), the manifest
+   last, with SIGINT/SIGTERM held back during the renames.  An interrupted run publishes
+   nothing and removes its staging directory; a staging directory left by a killed process
+   is removed by the next run that holds the lock.
+4. Files get the mode ``0666 & ~umask`` (0644 under the usual umask 022), like any file the
+   user creates.
+
+A reader checks that a set of files belongs together by the manifest: ``run_id`` equals the
+JSON's ``run_id`` and every listed sha256 matches.
 
 :func:`response_map` is the study helper behind contour maps: rows of a parameter, each a
 warm-started :func:`~hbcore.frequency_response` sweep, optionally spread over a
@@ -14,17 +32,31 @@ warm-started :func:`~hbcore.frequency_response` sweep, optionally spread over a
 """
 
 import abc
+import contextlib
 import csv
+import datetime
+import hashlib
 import io
 import json
 import math
 import os
 import platform
+import shutil
+import signal
 import tempfile
+import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .errors import OutputError
+
+try:  # POSIX; elsewhere runs are not locked (staging and the manifest still apply)
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
 
 __all__ = [
     "Parameter",
@@ -39,13 +71,33 @@ __all__ = [
 ]
 
 _KINDS = ("float", "int", "str", "bool", "floats", "ints")
+LOCK_NAME = ".hbcore.lock"
+STAGING_PREFIX = ".staging-"
 
 
 # --------------------------------------------------------------------------------------------
 # atomic writers
 # --------------------------------------------------------------------------------------------
+def _umask():
+    """The process umask, read without changing it where the OS allows (Linux ``/proc``)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: swap and restore (not thread-safe, but brief)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path, data):
-    """Write ``data`` (bytes or str) to ``path`` through a temporary file and ``os.replace``."""
+    """Write ``data`` (bytes or str) to ``path`` through a temporary file and ``os.replace``.
+
+    The file gets the mode ``0666 & ~umask`` (as ``open`` would give it), not the 0600 of a
+    temporary file.
+    """
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
@@ -54,6 +106,7 @@ def atomic_write(path, data):
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -65,6 +118,140 @@ def atomic_write(path, data):
             pass
         raise
     return path
+
+
+# --------------------------------------------------------------------------------------------
+# output directories: validation, lock, staged publication
+# --------------------------------------------------------------------------------------------
+def _prepare_out(out_dir, argname="out_dir"):
+    """Check (and create) an output directory before any work; returns its absolute path.
+
+    Raises
+    ------
+    OutputError
+        Naming ``argname``, the value and the reason (empty, a file, not creatable, not
+        writable).
+    """
+    try:
+        text = os.fspath(out_dir)
+    except TypeError:
+        raise OutputError(f"`{argname}` must be a directory path, got {out_dir!r}.") from None
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text.strip():
+        raise OutputError(f"`{argname}` must be a directory path, got {out_dir!r} (empty).")
+    path = os.path.abspath(text)
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise OutputError(f"`{argname}` must be a directory, got {text!r}: it exists and is not a directory.")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"`{argname}` {text!r} cannot be created: {exc.strerror or exc}.") from None
+    try:  # the real test of writability (os.access says yes to root on read-only mounts)
+        fd, probe = tempfile.mkstemp(prefix=".hbcore-probe-", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"`{argname}` {text!r} is not writable: {exc.strerror or exc}.") from None
+    return path
+
+
+_HELD = {}  # abs out dir -> [fd, depth]: locks this process holds (re-entrant per process)
+_HELD_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _output_lock(out_dir, argname="out_dir"):
+    """Hold the exclusive run lock of ``out_dir`` (re-entrant within one process).
+
+    Raises
+    ------
+    OutputError
+        When another process holds it (its pid and start time are named).
+    """
+    path = _prepare_out(out_dir, argname)
+    with _HELD_LOCK:
+        held = _HELD.get(path)
+        if held is not None:
+            held[1] += 1
+    if held is not None:
+        try:
+            yield path
+        finally:
+            with _HELD_LOCK:
+                held[1] -= 1
+        return
+    lock_path = os.path.join(path, LOCK_NAME)
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise OutputError(f"`{argname}` {out_dir!r}: cannot create the lock file {lock_path}: {exc.strerror or exc}.") from None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown process"
+                raise OutputError(
+                    f"`{argname}` {out_dir!r} is in use by another hbcore run ({holder}); wait for it to "
+                    "finish or choose another output directory (two runs never write into one directory)."
+                ) from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()}, since {_utc_now()}\n".encode(), 0)
+            for name in os.listdir(path):  # left by a killed run: we hold the lock, nobody else writes
+                if name.startswith(STAGING_PREFIX):
+                    shutil.rmtree(os.path.join(path, name), ignore_errors=True)
+        with _HELD_LOCK:
+            _HELD[path] = [fd, 1]
+        try:
+            yield path
+        finally:
+            with _HELD_LOCK:
+                del _HELD[path]
+    finally:
+        os.close(fd)  # releases the flock
+
+
+def _utc_now():
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT/SIGTERM back (main thread, POSIX) so a few renames happen all or none."""
+    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if can:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        if can:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _publish(staging, out_dir, names):
+    """Rename ``names`` (manifest last) from ``staging`` into ``out_dir``; returns the paths."""
+    out = []
+    with _signals_held():
+        for name in names:
+            target = os.path.join(out_dir, name)
+            os.replace(os.path.join(staging, name), target)
+            out.append(target)
+        if hasattr(os, "O_DIRECTORY"):
+            dfd = os.open(out_dir, os.O_RDONLY | os.O_DIRECTORY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+    return out
 
 
 def _cell(value):
@@ -181,12 +368,17 @@ class Parameter:
                 raise ValueError(f"`{name}` must be an integer, got {value!r}.")
             num = int(num)
         lo, hi = self.minimum, self.maximum
-        if lo is not None and (num <= lo if self.strict_minimum else num < lo):
-            rel = ">" if self.strict_minimum else ">="
-            raise ValueError(f"`{name}` must be {rel} {lo}" + (f" and <= {hi}" if hi is not None else "") + f", got {value!r}.")
-        if hi is not None and num > hi:
-            raise ValueError(f"`{name}` must be <= {hi}" + (f" and >= {lo}" if lo is not None else "") + f", got {value!r}.")
+        if (lo is not None and (num <= lo if self.strict_minimum else num < lo)) or (hi is not None and num > hi):
+            raise ValueError(f"`{name}` must be {self._range()}, got {value!r}.")
         return num
+
+    def _range(self):
+        lo, hi = self.minimum, self.maximum
+        if lo is not None and hi is not None:
+            return f"in {'(' if self.strict_minimum else '['}{lo}, {hi}]"
+        if lo is not None:
+            return f"{'>' if self.strict_minimum else '>='} {lo}"
+        return f"<= {hi}"
 
     def convert(self, name, value):
         """Parse (strings from the command line) and validate ``value``; returns the clean value."""
@@ -241,7 +433,7 @@ class SceneOutput:
 
 @dataclass(frozen=True)
 class SceneResult:
-    """Outcome of :meth:`Scene.run`: the files written, the resolved parameters, the timings."""
+    """Outcome of :meth:`Scene.run`: the files published (manifest last), the resolved parameters, the timings, the run id."""
 
     scene: str
     out_dir: str
@@ -250,6 +442,8 @@ class SceneResult:
     metadata: dict
     elapsed: float
     output: SceneOutput = field(repr=False, default=None)
+    #: Identifier shared by the scene's JSON and manifest (``uuid4().hex``).
+    run_id: str = ""
 
 
 class Scene(abc.ABC):
@@ -306,29 +500,55 @@ class Scene(abc.ABC):
                 "python": platform.python_version()}
 
     def run(self, out_dir, overrides=None, *, progress=None):
-        """Resolve parameters, compute, and write CSV/JSON/PNG files atomically into ``out_dir``."""
+        """Resolve parameters, compute, and publish the CSV/PNG/JSON files and the manifest into ``out_dir``.
+
+        ``out_dir`` is checked and locked before computing (:class:`~hbcore.OutputError` if it is
+        unusable or another run holds it); the files are staged and renamed into place together
+        (see the module docstring).  An exception or interrupt publishes nothing.
+        """
         params = self.resolve(overrides)
-        t0 = time.perf_counter()
-        output = self.compute(params, progress=progress)
-        elapsed_compute = time.perf_counter() - t0
-        os.makedirs(out_dir, exist_ok=True)
-        files = []
-        for stem, rows in output.tables.items():
-            files.append(write_csv(os.path.join(out_dir, f"{stem}.csv"), rows))
-        for stem, fig in output.figures.items():
-            files.append(write_figure(os.path.join(out_dir, f"{stem}.png"), fig))
-        elapsed = time.perf_counter() - t0
-        meta = {
-            "scene": self.name,
-            "title": self.title,
-            "parameters": params,
-            "versions": self.versions(),
-            "timings": {"compute_s": elapsed_compute, "total_s": elapsed},
-            "files": [os.path.basename(f) for f in files] + [f"{self.name}.json"],
-        }
-        meta.update(output.metadata)
-        files.append(write_json(os.path.join(out_dir, f"{self.name}.json"), meta))
-        return SceneResult(self.name, os.fspath(out_dir), tuple(files), params, meta, elapsed, output)
+        with _output_lock(out_dir) as out_path:
+            run_id = uuid.uuid4().hex
+            started = _utc_now()
+            t0 = time.perf_counter()
+            output = self.compute(params, progress=progress)
+            elapsed_compute = time.perf_counter() - t0
+            staging = tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{run_id[:12]}-", dir=out_path)
+            try:
+                names = []
+                for stem, rows in output.tables.items():
+                    names.append(os.path.basename(write_csv(os.path.join(staging, f"{stem}.csv"), rows)))
+                for stem, fig in output.figures.items():
+                    names.append(os.path.basename(write_figure(os.path.join(staging, f"{stem}.png"), fig)))
+                elapsed = time.perf_counter() - t0
+                meta = {
+                    "scene": self.name,
+                    "title": self.title,
+                    "run_id": run_id,
+                    "parameters": params,
+                    "versions": self.versions(),
+                    "timings": {"compute_s": elapsed_compute, "total_s": elapsed},
+                    "files": names + [f"{self.name}.json"],
+                }
+                meta.update(output.metadata)
+                names.append(os.path.basename(write_json(os.path.join(staging, f"{self.name}.json"), meta)))
+                manifest_name = f"{self.name}.manifest.json"
+                manifest = {
+                    "run_id": run_id,
+                    "scene": self.name,
+                    "parameters": params,
+                    "hbcore_version": self.versions().get("hbcore"),
+                    "started_utc": started,
+                    "finished_utc": _utc_now(),
+                    "pid": os.getpid(),
+                    "files": [{"name": n, "sha256": _sha256(os.path.join(staging, n)),
+                               "bytes": os.path.getsize(os.path.join(staging, n))} for n in names],
+                }
+                write_json(os.path.join(staging, manifest_name), manifest)
+                files = _publish(staging, out_path, names + [manifest_name])
+            finally:
+                shutil.rmtree(staging, ignore_errors=True)
+        return SceneResult(self.name, os.fspath(out_dir), tuple(files), params, meta, elapsed, output, run_id)
 
     def __repr__(self):
         return f"<Scene {self.name!r}: {self.title}>"
