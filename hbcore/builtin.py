@@ -40,10 +40,10 @@ class DuffingScene(Scene):
         "zeta": Parameter(0.05, "viscous damping ratio", minimum=0.0),
         "k3": Parameter(0.1, "cubic stiffness"),
         "force": Parameter(0.18, "forcing amplitude"),
-        "n_harmonics": Parameter(5, "harmonics of the response", kind="int", minimum=1),
+        "n_harmonics": Parameter(5, "harmonics of the response", kind="int", minimum=1, maximum=1000),
         "omega_min": Parameter(0.5, "first frequency", minimum=0.0, strict_minimum=True),
         "omega_max": Parameter(1.5, "last frequency", minimum=0.0, strict_minimum=True),
-        "n_omega": Parameter(41, "number of frequencies", kind="int", minimum=1),
+        "n_omega": Parameter(41, "number of frequencies", kind="int", minimum=1, maximum=10_000),
     }
 
     def compute(self, params, *, progress=None):

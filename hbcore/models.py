@@ -178,7 +178,7 @@ class LinearChain(Model):
 
     name = "linear_chain"
     parameters = {
-        "n_dof": Parameter(5, "number of masses", kind="int", minimum=1),
+        "n_dof": Parameter(5, "number of masses", kind="int", minimum=1, maximum=100_000),
         "mass": Parameter(1.0, "mass of each DOF", minimum=0.0, strict_minimum=True),
         "stiffness": Parameter(1.0, "stiffness of each spring", minimum=0.0, strict_minimum=True),
         "damping": Parameter(0.02, "damper parallel to each spring", minimum=0.0),
@@ -212,7 +212,7 @@ class DuffingChain(Model):
 
     name = "duffing_chain"
     parameters = {
-        "n_dof": Parameter(3, "number of masses", kind="int", minimum=1),
+        "n_dof": Parameter(3, "number of masses", kind="int", minimum=1, maximum=100_000),
         "mass": Parameter(1.0, "mass of each DOF", minimum=0.0, strict_minimum=True),
         "stiffness": Parameter(1.0, "linear stiffness of each spring", minimum=0.0, strict_minimum=True),
         "damping": Parameter(0.02, "damper parallel to each spring", minimum=0.0),

@@ -26,6 +26,13 @@ __all__ = ["SCENES", "build_system", "hbm_sweep", "oracle_points", "Fig2", "Fig3
            "Fig6", "Claims", "Energy", "FRF"]
 
 P = hbcore.Parameter
+# Size bounds of the scene parameters: far above any study here, low enough that a typo such as
+# `--set n_points=1e9` is refused with the allowed range instead of exhausting memory or time.
+MAX_HARMONICS = 1000
+MAX_POINTS = 1_000_000
+MAX_FREQUENCIES = 10_000
+MAX_ROWS = 1000
+MAX_WORKERS = 64
 TWO_PI = 2.0 * math.pi
 
 
@@ -38,10 +45,10 @@ def _common():
         "friction": P("exact", "friction law", kind="str", choices=FRICTION_LAWS),
         "eps": P(DEFAULT_EPS, "relative tanh regularisation (friction=regularized)", minimum=0.0, strict_minimum=True),
         "penalty": P(DEFAULT_PENALTY, "DLFT penalty εp (friction=exact)", minimum=0.0, strict_minimum=True),
-        "n_harmonics": P(25, "harmonics Nh of the HB response", kind="int", minimum=1),
+        "n_harmonics": P(25, "harmonics Nh of the HB response", kind="int", minimum=1, maximum=MAX_HARMONICS),
         "load_model": P("pwm", "normal load: pwm (Eq. 10 series), pwm_exact (rectangular pulse)", kind="str",
                         choices=("pwm", "pwm_exact")),
-        "load_harmonics": P(50, "harmonics of the pwm series", kind="int", minimum=1),
+        "load_harmonics": P(50, "harmonics of the pwm series", kind="int", minimum=1, maximum=MAX_HARMONICS),
     }
 
 
@@ -55,7 +62,7 @@ def _omega_params(lo=0.1, hi=2.0, n=96):
     return {
         "omega_min": P(lo, "first frequency", minimum=0.0, strict_minimum=True),
         "omega_max": P(hi, "last frequency", minimum=0.0, strict_minimum=True),
-        "n_omega": P(n, "number of frequencies", kind="int", minimum=1),
+        "n_omega": P(n, "number of frequencies", kind="int", minimum=1, maximum=MAX_FREQUENCIES),
         "omegas": P(None, "explicit frequencies (comma list; overrides omega_min/max/n)", kind="floats",
                     minimum=0.0, strict_minimum=True),
     }
@@ -236,9 +243,9 @@ class Fig2(_PaperScene):
     title = "Fig. 2: time-varying (d=[0.6 0.2 0.1 0.3 -0.4]) vs time-invariant (d=[0.6]) responses, HBM + time domain"
     parameters = dict(_common(), **_omega_params(0.1, 2.0, 96), **{
         "d": P([0.6, 0.2, 0.1, 0.3, -0.4], "Fourier coefficients of N (layout [N0 sin1 cos1 ...])", kind="floats"),
-        "kappa": P(1, "load index κ (period of N is 2πκ/Ω)", kind="int", minimum=1),
-        "n_validate": P(24, "time-domain validation points", kind="int", minimum=0),
-        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1),
+        "kappa": P(1, "load index κ (period of N is 2πκ/Ω)", kind="int", minimum=1, maximum=100),
+        "n_validate": P(24, "time-domain validation points", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
+        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "omega_load_plot": P(0.5, "Ω of the N(τ) panel", minimum=0.0, strict_minimum=True),
     })
 
@@ -303,8 +310,8 @@ class Fig3(_PaperScene):
         "alpha": P(0.8, "duty ratio α", minimum=0.0, maximum=1.0),
         "tau_g": P(0.0, "delay τg in [0, P)", minimum=0.0),
         "omega": P(0.5, "frequency Ω (P = 2π/Ω)", minimum=0.0, strict_minimum=True),
-        "load_harmonics": P(50, "harmonics of the series", kind="int", minimum=1),
-        "n_points": P(2001, "samples over one period", kind="int", minimum=16),
+        "load_harmonics": P(50, "harmonics of the series", kind="int", minimum=1, maximum=MAX_HARMONICS),
+        "n_points": P(2001, "samples over one period", kind="int", minimum=16, maximum=MAX_POINTS),
     }
 
     def check(self, params):
@@ -349,8 +356,8 @@ class Fig4(_PaperScene):
         "load": P(0.6, "load level r·μs·Q/Tp", minimum=0.0),
         "alphas": P([0.4, 0.8, 1.0], "duty ratios (HBM)", kind="floats", minimum=0.0, maximum=1.0),
         "alpha_validate": P(0.8, "duty ratio validated in the time domain", minimum=0.0, maximum=1.0),
-        "n_validate": P(20, "time-domain validation points", kind="int", minimum=0),
-        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1),
+        "n_validate": P(20, "time-domain validation points", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
+        "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
     })
 
     def check(self, params):
@@ -394,13 +401,13 @@ def _map_params(loads_default):
     # The paper's map resolution (41 α × 200 Ω) at Nh = 50: the benchmarks measure ~1.4 ms per
     # point serially and ~0.8 ms with two processes, so a panel costs ~6-12 s.
     return dict(_common(), **_omega_params(0.1, 2.0, 200), **{
-        "n_harmonics": P(50, "harmonics Nh of the HB response", kind="int", minimum=1),
+        "n_harmonics": P(50, "harmonics Nh of the HB response", kind="int", minimum=1, maximum=MAX_HARMONICS),
         "loads": P(loads_default, "load levels r·μs·Q/Tp (one panel each)", kind="floats", minimum=0.0),
         "alpha_min": P(0.0, "smallest duty ratio", minimum=0.0, maximum=1.0),
         "alpha_max": P(1.0, "largest duty ratio", minimum=0.0, maximum=1.0),
-        "n_alpha": P(41, "duty-ratio rows", kind="int", minimum=1),
+        "n_alpha": P(41, "duty-ratio rows", kind="int", minimum=1, maximum=MAX_ROWS),
         "tau_g": P(0.0, "delay τg (the paper's maps use 0)", minimum=0.0, maximum=0.0),
-        "workers": P(2, "processes for the rows (1: serial)", kind="int", minimum=1),
+        "workers": P(2, "processes for the rows (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
     })
 
 
@@ -515,16 +522,16 @@ class Claims(_PaperScene):
         "load": P(0.6, "load level of Fig. 4 / Fig. 5b", minimum=0.0),
         "band_omega_min": P(0.15, "band search: first Ω", minimum=0.0, strict_minimum=True),
         "band_omega_max": P(0.85, "band search: last Ω", minimum=0.0, strict_minimum=True),
-        "band_n_omega": P(29, "band search: frequencies", kind="int", minimum=3),
+        "band_n_omega": P(29, "band search: frequencies", kind="int", minimum=3, maximum=MAX_FREQUENCIES),
         "omega_ratio": P(0.45, "Ω of the quoted ratio θ(α=1)/θ(α=0.8)", minimum=0.0, strict_minimum=True),
         "omega_quote": P(0.53, "Ω of the quoted θ_rms(α=0.8) under heavy load", minimum=0.0, strict_minimum=True),
         "loads": P([0.1, 0.2, 0.3, 0.4, 0.5, 0.6], "loads of the optimal-α search", kind="floats", minimum=0.0),
         "opt_omega_min": P(0.15, "optimal-α search: first Ω", minimum=0.0, strict_minimum=True),
         "opt_omega_max": P(1.0, "optimal-α search: last Ω", minimum=0.0, strict_minimum=True),
-        "opt_n_omega": P(35, "optimal-α search: frequencies", kind="int", minimum=3),
-        "opt_n_alpha": P(19, "optimal-α search: HBM duty ratios in [0.1, 1]", kind="int", minimum=3),
-        "opt_n_alpha_ref": P(11, "optimal-α refinement in the time domain: α in [0.5, 1]", kind="int", minimum=3),
-        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1),
+        "opt_n_omega": P(35, "optimal-α search: frequencies", kind="int", minimum=3, maximum=MAX_FREQUENCIES),
+        "opt_n_alpha": P(19, "optimal-α search: HBM duty ratios in [0.1, 1]", kind="int", minimum=3, maximum=MAX_ROWS),
+        "opt_n_alpha_ref": P(11, "optimal-α refinement in the time domain: α in [0.5, 1]", kind="int", minimum=3, maximum=MAX_ROWS),
+        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "references": P("exact,series", "time-domain loads: comma list of exact (pulse), series (clipped Eq. 10)",
                         kind="str"),
     })
@@ -653,8 +660,8 @@ class Energy(_PaperScene):
     parameters = dict(_common(), **{
         "load": P(0.6, "load level", minimum=0.0),
         "omegas": P([0.3, 0.45, 0.53, 1.2], "frequencies", kind="floats", minimum=0.0, strict_minimum=True),
-        "n_alpha": P(10, "duty ratios in [0.1, 1]", kind="int", minimum=2),
-        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1),
+        "n_alpha": P(10, "duty ratios in [0.1, 1]", kind="int", minimum=2, maximum=MAX_ROWS),
+        "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "reference": P(True, "also solve in the exact time domain (pulse kind follows load_model)", kind="bool"),
     })
 
@@ -702,13 +709,13 @@ class FRF(hbcore.Scene):
         "tau_g": P(0.0, "delay τg in [0, P) for every Ω (the pulse is on during [τg, τg + αP))", minimum=0.0),
         "load_model": P("pwm", "normal load model", kind="str", choices=LOAD_MODELS),
         "d": P([0.6], "Fourier coefficients of N for load_model=fourier", kind="floats"),
-        "kappa": P(1, "load index κ of load_model=fourier", kind="int", minimum=1),
-        "subharmonic": P(None, "response index ν (default κ)", kind="int", minimum=1),
-        "validate": P(0, "time-domain validation points (0: none)", kind="int", minimum=0),
+        "kappa": P(1, "load index κ of load_model=fourier", kind="int", minimum=1, maximum=100),
+        "subharmonic": P(None, "response index ν (default κ)", kind="int", minimum=1, maximum=100),
+        "validate": P(0, "time-domain validation points (0: none)", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
         "load_omega": P(None, "the load's own angular frequency (free-running PWM carrier; quasi-periodic "
                         "response on the torus). Left out: locked to Ω/κ", minimum=0.0, strict_minimum=True),
         "torus_harmonics": P([10, 5], "harmonics (N1, N2) of Ω and of the carrier on the torus (load_omega set)",
-                             kind="ints", minimum=1),
+                             kind="ints", minimum=1, maximum=MAX_HARMONICS),
     })
 
     def check(self, params):
