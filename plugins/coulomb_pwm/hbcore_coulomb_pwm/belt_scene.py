@@ -99,9 +99,9 @@ class Belt(hbcore.Scene):
     parameters = {
         "v_min": P(0.1, "smallest belt velocity", minimum=0.0, strict_minimum=True),
         "v_max": P(0.5, "largest belt velocity", minimum=0.0, strict_minimum=True),
-        "n_v": P(9, "number of belt velocities", kind="int", minimum=1),
+        "n_v": P(9, "number of belt velocities", kind="int", minimum=1, maximum=10_000),
         "friction": P("exact", "friction law", kind="str", choices=("exact", "regularized")),
-        "n_harmonics": P(40, "harmonics Nh", kind="int", minimum=1),
+        "n_harmonics": P(40, "harmonics Nh", kind="int", minimum=1, maximum=1000),
         "normal": P(1.0, "normal load N (peak of the PWM pulse when alpha < 1)", minimum=0.0, strict_minimum=True),
         "zeta": P(0.05, "viscous damping ratio ζ", minimum=0.0),
         "mu_s": P(0.4, "static friction coefficient μs", minimum=0.0),
@@ -110,11 +110,11 @@ class Belt(hbcore.Scene):
         "eps": P(1e-2, "tanh regularisation (absolute velocity) of friction=regularized", minimum=0.0,
                  strict_minimum=True),
         "penalty": P(10.0, "DLFT penalty εp (friction=exact)", minimum=0.0, strict_minimum=True),
-        "validate": P(3, "oracle points (event-driven integrator, constant load)", kind="int", minimum=0),
+        "validate": P(3, "oracle points (event-driven integrator, constant load)", kind="int", minimum=0, maximum=10_000),
         "alpha": P(1.0, "PWM duty ratio of the normal load (1: constant load, no PWM rows)", minimum=0.0,
                    maximum=1.0),
         "load_omega": P(1.0, "angular frequency of the PWM carrier (alpha < 1)", minimum=0.0, strict_minimum=True),
-        "load_harmonics": P(50, "harmonics of the PWM series", kind="int", minimum=1),
+        "load_harmonics": P(50, "harmonics of the PWM series", kind="int", minimum=1, maximum=1000),
     }
 
     def check(self, params):
