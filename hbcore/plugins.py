@@ -268,7 +268,11 @@ def _kind_ok(kind, obj):
         from .scenes import Scene
 
         return isinstance(obj, type) and issubclass(obj, Scene)
-    return callable(obj)  # elements, loads, models: classes or factories
+    if kind == "stability_methods":
+        from .stability import StabilityMethod
+
+        return isinstance(obj, type) and issubclass(obj, StabilityMethod)
+    return callable(obj)  # elements, loads, models (and kinds added later): classes or factories
 
 
 _EXPECTED = {
@@ -276,6 +280,7 @@ _EXPECTED = {
     "loads": "a load-model factory (callable)",
     "models": "a model factory (callable returning a System)",
     "scenes": "an hbcore.Scene subclass",
+    "stability_methods": "an hbcore.StabilityMethod subclass",
 }
 
 
@@ -298,7 +303,7 @@ def _items(answer, kind, hook_name):
         if not isinstance(name, str) or not name.strip():
             raise _Malformed(f"{hook_name} returned the name {name!r}; names are non-empty strings.")
         if not _kind_ok(kind, obj):
-            raise _Malformed(f"{hook_name} returned {name!r}: {obj!r}; each value must be {_EXPECTED[kind]}.")
+            raise _Malformed(f"{hook_name} returned {name!r}: {obj!r}; each value must be {_EXPECTED.get(kind, 'a class or a callable')}.")
     return items
 
 

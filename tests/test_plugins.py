@@ -83,6 +83,7 @@ def test_list_answers_use_name_attribute():
     ("hbcore_register_loads", 42, "must return a dict name -> object or a list, got int"),
     ("hbcore_register_scenes", {"junk": 42}, r"'junk': 42.*hbcore.Scene subclass"),
     ("hbcore_register_models", {"junk": 42}, r"'junk': 42.*callable"),
+    ("hbcore_register_stability_methods", {"junk": dict}, r"'junk'.*StabilityMethod subclass"),
     ("hbcore_register_elements", {"": len}, "non-empty strings"),
     ("hbcore_register_loads", [42], "without a `name`"),
 ])
