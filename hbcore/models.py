@@ -280,7 +280,7 @@ class Driveline2DOF(Model):
         "Tp": Parameter(1.0, "amplitude of the input torque T_p sin Ωτ"),
         "F0": Parameter(0.3, "mean friction limit μ N0", minimum=0.0),
         "beta": Parameter(0.5, "relative normal-load variation β", minimum=0.0),
-        "kappa": Parameter(1, "load index κ (load period 2πκ/Ω)", kind="int", minimum=1),
+        "kappa": Parameter(1, "load index κ (load period 2πκ/Ω)", kind="int", minimum=1, maximum=100),
         "eps": Parameter(1e-3, "tanh regularisation velocity (friction='tanh')", minimum=0.0, strict_minimum=True),
         "friction": "tanh",
     }

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 import hbcore
@@ -79,14 +80,14 @@ def test_bad_input_is_refused(tmp_path, capsys, argv, message):
 
 def test_every_size_parameter_of_every_scene_is_bounded():
     """Counts of harmonics, points, frequencies, rows, workers: none is unbounded."""
-    pm = plugins.make_plugin_manager(load_entrypoints={"coulomb_pwm"})
+    pm = plugins.make_plugin_manager(load_entrypoints=True)  # every installed plugin's scenes
     sizes = 0
     for name, cls in plugins.get_registry("scenes", pm).items():
         for pname, spec in cls.parameters.items():
-            if spec.kind == "int":
+            if spec.kind in ("int", "ints"):
                 sizes += 1
                 assert spec.maximum is not None, f"scene {name!r}: size parameter {pname!r} has no maximum"
-                assert spec.default is None or spec.default <= spec.maximum
+                assert spec.default is None or max(np.atleast_1d(spec.default)) <= spec.maximum
     assert sizes >= 15
 
 

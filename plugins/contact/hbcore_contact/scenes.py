@@ -35,7 +35,7 @@ def _omegas(params):
 def _omega_params(lo, hi, n):
     return {"omega_min": P(lo, "first frequency", minimum=0.0, strict_minimum=True),
             "omega_max": P(hi, "last frequency", minimum=0.0, strict_minimum=True),
-            "n_omega": P(n, "number of frequencies", kind="int", minimum=2)}
+            "n_omega": P(n, "number of frequencies", kind="int", minimum=2, maximum=10_000)}
 
 
 class _ContactScene(hbcore.Scene):
@@ -61,9 +61,9 @@ class JenkinsFRF(_ContactScene):
         "forcing": P(10.0, "forcing amplitude on DOF 2", minimum=0.0),
         "kt": P(200.0, "Jenkins spring kt", minimum=0.0, strict_minimum=True),
         "slip_force": P(5.0, "slider limit μN", minimum=0.0),
-        "n_harmonics": P(7, "harmonics Nh", kind="int", minimum=1),
-        "n_samples": P(1024, "AFT samples", kind="int", minimum=8),
-        "validate": P(3, "time-domain reference points (0: none)", kind="int", minimum=0),
+        "n_harmonics": P(7, "harmonics Nh", kind="int", minimum=1, maximum=1000),
+        "n_samples": P(1024, "AFT samples", kind="int", minimum=8, maximum=1 << 20),
+        "validate": P(3, "time-domain reference points (0: none)", kind="int", minimum=0, maximum=10_000),
     })
 
     def compute(self, params, *, progress=None):
@@ -117,7 +117,7 @@ class IwanMicroslip(_ContactScene):
     parameters = {
         "kt": P(100.0, "initial stiffness", minimum=0.0, strict_minimum=True),
         "slip_force": P(2.0, "macroslip force", minimum=0.0, strict_minimum=True),
-        "n_sliders": P(200, "parallel Jenkins elements", kind="int", minimum=1),
+        "n_sliders": P(200, "parallel Jenkins elements", kind="int", minimum=1, maximum=10_000),
         "amplitudes": P([0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.0, 1.5], "amplitudes in units of δ_max", kind="floats",
                         minimum=0.0, strict_minimum=True),
     }
@@ -163,7 +163,7 @@ class GapFRF(_ContactScene):
         "damping": P(0.5, "viscous damping", minimum=0.0),
         "forcing": P(60.0, "forcing amplitude", minimum=0.0),
         "eps": P(0.05, "regularisation ε of the smooth law", minimum=0.0, strict_minimum=True),
-        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1),
+        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1, maximum=1000),
     })
 
     def compute(self, params, *, progress=None):
@@ -199,7 +199,7 @@ class Contact2DFRF(_ContactScene):
         "preload": P(2.0, "static normal force on the normal DOF", minimum=0.0),
         "normal_forcing": P(1.5, "harmonic normal force amplitude", minimum=0.0),
         "tangential_forcing": P(0.6, "tangential force amplitude", minimum=0.0),
-        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1),
+        "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1, maximum=1000),
     })
 
     def compute(self, params, *, progress=None):
@@ -238,8 +238,8 @@ class RubFRF(_ContactScene):
         "eps": P(0.05, "friction regularisation (velocity scale)", minimum=0.0, strict_minimum=True),
         "unbalance": P(0.15, "unbalance force amplitude", minimum=0.0),
         "ky": P(1.4, "stiffness in y (x: 1)", minimum=0.0, strict_minimum=True),
-        "n_harmonics": P(25, "harmonics Nh", kind="int", minimum=1),
-        "validate": P(2, "time-domain reference points (0: none)", kind="int", minimum=0),
+        "n_harmonics": P(25, "harmonics Nh", kind="int", minimum=1, maximum=1000),
+        "validate": P(2, "time-domain reference points (0: none)", kind="int", minimum=0, maximum=10_000),
     })
 
     def compute(self, params, *, progress=None):
