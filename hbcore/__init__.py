@@ -45,6 +45,7 @@ from .stability import (
 )
 from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
 from .plot import plot_multipliers, plot_response
+from .steady import SteadyStates, steady_states
 from . import models
 from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
@@ -73,6 +74,9 @@ from .torus import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "steady_states",
+    "SteadyStates",
+    "ResponseSpecialPoint",
     "plot_response",
     "plot_multipliers",
     "solve_adaptive",
@@ -90,7 +94,6 @@ __all__ = [
     "classify_crossing",
     "StabilityMethod",
     "STABILITY_METHODS",
-    "ResponseSpecialPoint",
     "ResponseBranch",
     "Monodromy",
     "Saltation",

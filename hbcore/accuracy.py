@@ -190,14 +190,14 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
     levels = _levels(basis.n_harmonics)
     level_rms = [rms]
     ok = response.converged.copy()
-    from .analysis import _Solver
+    from .sweep import PointSolver
     from .newton import Newton
 
     opts = newton if newton is not None else Newton()
     with single_threaded_blas():
         for n in levels:
             r = np.full_like(rms, np.nan)
-            solver = _Solver(HBProblem(system, basis.with_harmonics(n)), opts)
+            solver = PointSolver(HBProblem(system, basis.with_harmonics(n)), opts)
             for i in range(response.n_points):
                 if not ok[i]:
                     continue
@@ -397,7 +397,8 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     -------
     AdaptiveResponse
     """
-    from .analysis import _Solver, resample_coefficients
+    from .analysis import resample_coefficients
+    from .sweep import PointSolver
     from .newton import Newton
     from .residual import HBProblem
     from .results import Solution
@@ -422,7 +423,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
             sol = None
             for n in ladder:
                 if n not in solvers:
-                    solvers[n] = _Solver(HBProblem(system, FourierBasis(n, subharmonic)), opts)
+                    solvers[n] = PointSolver(HBProblem(system, FourierBasis(n, subharmonic)), opts)
                 solver = solvers[n]
                 prob = solver.problem
                 guesses = []

@@ -1,18 +1,9 @@
 """The facade users call: ``solve`` one frequency, ``frequency_response`` over many.
 
 It wires the stages together: ``System`` + ``FourierBasis`` -> :class:`~hbcore.residual.HBProblem`
--> :func:`~hbcore.newton.newton` -> :mod:`hbcore.results`.  The sweep needs no continuation:
-friction and other damping-like laws do not fold the curve (Section 3 of the paper), so it
-marches Ω with a warm start and a secant predictor, and retries a failed point before it reports
-it as failed (never as an answer):
-
-1. secant prediction from the last two converged points (or the last point alone);
-2. restart from the last converged solution without the predictor;
-3. sub-steps: the interval to the last converged frequency is split into 2, then 4 pieces;
-4. regularisation homotopy: the elements' regularisation (``Element.homotopy``) is enlarged
-   100× and 10× and brought back, each stage warm-starting the next.
-
-Curves that do fold need :mod:`hbcore.continuation`.
+-> :func:`~hbcore.newton.newton` -> :mod:`hbcore.results`.  The point solver (warm start,
+secant predictor, a ladder of retries) and the sweep that follows the curve through folds live
+in :mod:`hbcore.sweep`; all branches with their stability: :func:`hbcore.steady_states`.
 """
 
 import logging
@@ -21,13 +12,12 @@ import time
 import numpy as np
 
 from . import _validate
-from ._progress import ProgressBar
 from ._threads import single_threaded_blas
 from .errors import ArgumentError, ArgumentTypeError, ConvergenceError
 from .fourier import FourierBasis
-from .newton import Newton, newton as _newton
 from .residual import HBProblem
-from .results import FrequencyResponse, Solution
+from .results import Solution
+from .sweep import PointSolver, check_sweep_options, default_newton, sweep, to_solution
 from .system import System
 
 __all__ = ["solve", "frequency_response", "resample_coefficients"]
@@ -84,13 +74,6 @@ def _make_problem(system, basis, condense):
     return HBProblem(system, basis)
 
 
-def _full(problem, x, omega):
-    """Coefficients on all DOFs, shape (n_dof, n_coef), from the solver's unknowns."""
-    if hasattr(problem, "recover"):
-        return problem.recover(x, omega)
-    return problem.unpack(x).copy()
-
-
 def _initial(problem, omega, x0):
     if x0 is None:
         return problem.linear_solution(omega)
@@ -105,98 +88,6 @@ def _initial(problem, omega, x0):
             f"`x0` must have {problem.n_unknowns} entries (n_dof={problem.n_dof} × n_coef={problem.n_coef}), got shape {arr.shape}."
         )
     return arr.ravel()
-
-
-def _newton_at(problem, omega, x0, options):
-    scale = problem.residual_scale
-
-    def fun(a):
-        return problem.residual(a, omega) / scale
-
-    def jac(a):
-        return problem.jacobian(a, omega) / scale
-
-    return _newton(fun, x0, jac=jac, options=options)
-
-
-class _Solver:
-    """Point solver with the fall-back ladder of the module docstring (shared by solve and sweeps)."""
-
-    def __init__(self, problem, options):
-        self.problem = problem
-        self.options = options
-        self._homotopy = {}
-
-    def _homotopy_problem(self, factor):
-        if factor not in self._homotopy:
-            new = [e.homotopy(factor) for e in self.problem.elements]
-            if all(n is None for n in new):
-                self._homotopy[factor] = None
-            else:
-                els = [n if n is not None else e for n, e in zip(new, self.problem.elements)]
-                self._homotopy[factor] = self.problem.with_elements(els)
-        return self._homotopy[factor]
-
-    def point(self, omega, guesses, fallback_omega=None, fallback_x=None):
-        """Solve at ``omega`` trying ``guesses`` then the ladder; returns (NewtonResult, n_iter, retries)."""
-        total = 0
-        best = None
-        tries = 0
-        for g in guesses:
-            res = _newton_at(self.problem, omega, g, self.options)
-            total += res.n_iter
-            if res.success:
-                return res, total, tries
-            best = res if best is None or res.residual_norm < best.residual_norm else best
-            tries += 1
-        if fallback_x is not None and fallback_omega is not None and fallback_omega != omega:
-            for n_sub in (2, 4):
-                x = fallback_x
-                ok = True
-                for om in np.linspace(fallback_omega, omega, n_sub + 1)[1:]:
-                    res = _newton_at(self.problem, om, x, self.options)
-                    total += res.n_iter
-                    if not res.success:
-                        ok = False
-                        break
-                    x = res.x
-                tries += 1
-                if ok:
-                    return res, total, tries
-                best = res if res.residual_norm < best.residual_norm else best
-        start = fallback_x if fallback_x is not None else guesses[0]
-        if self._homotopy_problem(100.0) is not None:
-            x = start
-            for factor in (100.0, 10.0, 3.0):
-                hp = self._homotopy_problem(factor)
-                res = _newton_at(hp, omega, x, self.options)
-                total += res.n_iter
-                if res.success:
-                    x = res.x
-            res = _newton_at(self.problem, omega, x, self.options)
-            total += res.n_iter
-            tries += 1
-            if res.success:
-                return res, total, tries
-            best = res if res.residual_norm < best.residual_norm else best
-        return best, total, tries
-
-
-def _to_solution(problem, omega, res, n_iter, elapsed):
-    return Solution(
-        omega=float(omega),
-        coefficients=_full(problem, res.x, omega),
-        basis=problem.basis,
-        success=bool(res.success),
-        status=res.status.name,
-        message=res.message,
-        n_iter=int(n_iter),
-        n_fev=res.n_fev,
-        n_jev=res.n_jev,
-        residual_norms=res.residual_norms,
-        time=elapsed,
-        problem=problem,
-    )
 
 
 def _stuck_or(sol, problem, omega, t0):
@@ -250,16 +141,13 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     _check_system(system)
     omega = _validate.frequency("omega", omega)
     basis = _basis(basis)
-    opts = newton if newton is not None else Newton()
-    if not isinstance(opts, Newton):
-        raise ArgumentTypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
+    opts = default_newton(newton)
     t0 = time.perf_counter()
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
         start = _initial(problem, omega, x0)
-        solver = _Solver(problem, opts)
-        res, n_iter, _ = solver.point(omega, [start])
-    sol = _to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
+        res, n_iter, _ = PointSolver(problem, opts).point(omega, [start])
+    sol = to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
     if res.status.name == "SINGULAR":
         sol = _stuck_or(sol, problem, omega, t0)
     if throw and not sol.success:
@@ -268,8 +156,13 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
 
 
 def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, predictor="secant",
-                       condense=False, throw=False, progress=False, callback=None):
-    """Frequency response by a warm-started sweep over ``omegas`` (no continuation).
+                       folds="follow", condense=False, throw=False, progress=False, callback=None):
+    """Frequency response by a warm-started sweep over ``omegas`` that follows the curve through folds.
+
+    One state per frequency, the one a quasi-static sweep in the order of ``omegas`` settles on:
+    on a folded curve it stays on its branch up to the fold, then lands on the part of the curve
+    that exists beyond it (the hysteresis jump); the folds passed are located and reported in
+    ``special_points``.  Every branch with its stability: :func:`hbcore.steady_states`.
 
     Parameters
     ----------
@@ -283,6 +176,11 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     newton : Newton, optional
     predictor : {'secant', 'none'}
         Secant extrapolation from the last two converged points, or the last point as is.
+    folds : {'follow', 'ignore'}
+        ``'follow'``: a point that fails, or converges farther from its prediction than the
+        prediction moved (a suspected jump), is reached by pseudo-arclength continuation from
+        the last converged point through the folds on the way (:mod:`hbcore.sweep`).
+        ``'ignore'``: the plain sweep with its retry ladder only.
     condense : bool
         Sweep the condensed problem (nonlinear coordinates only), see :func:`solve`.
     throw : bool
@@ -294,60 +192,27 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     Returns
     -------
     FrequencyResponse
+        Points that did not converge are NaN in ``coefficients`` (so in every measure), their
+        last iterates are in ``raw_coefficients``; one summary warning names them and the fix.
+
+    Examples
+    --------
+    >>> import numpy as np, hbcore
+    >>> duffing = hbcore.System(mass=1.0, damping=0.02, stiffness=1.0, forcing={"cos": {1: 0.2}},
+    ...                         nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    >>> fr = hbcore.frequency_response(duffing, np.linspace(0.5, 2.5, 81), hbcore.FourierBasis(9))
+    >>> bool(fr.success), [round(p.value, 4) for p in fr.folds]
+    (True, [1.8178, 1.1276])
     """
     _check_system(system)
     omegas = _validate.frequencies("omegas", omegas)
-    _validate.one_of("predictor", predictor, {"secant", "none"})
+    check_sweep_options(predictor, folds)
     basis = _basis(basis)
-    opts = newton if newton is not None else Newton()
+    opts = default_newton(newton)
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
-    solver = _Solver(problem, opts)
-    m = omegas.size
-    coefs = np.zeros((m, system.n_dof, problem.n_coef))
-    conv = np.zeros(m, dtype=bool)
-    iters = np.zeros(m, dtype=int)
-    resid = np.zeros(m)
-    times = np.zeros(m)
-    retries = np.zeros(m, dtype=int)
-    status = []
-    history = []  # (omega, x) of converged points
-    with ProgressBar(m, progress, label="frequency_response") as bar, single_threaded_blas():
-        for i, om in enumerate(omegas):
-            t0 = time.perf_counter()
-            guesses = []
-            if not history:
-                guesses.append(_initial(problem, om, x0))
-            else:
-                w1, x1 = history[-1]
-                if predictor == "secant" and len(history) >= 2:
-                    w0, xa = history[-2]
-                    if w1 != w0:
-                        guesses.append(x1 + (x1 - xa) * (om - w1) / (w1 - w0))
-                guesses.append(x1)
-            fb_om, fb_x = history[-1] if history else (None, None)
-            res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
-            times[i] = time.perf_counter() - t0
-            coefs[i] = _full(problem, res.x, om)
-            conv[i] = res.success
-            iters[i] = n_it
-            resid[i] = res.residual_norm
-            retries[i] = n_retry
-            status.append(res.status.name)
-            if res.success:
-                history.append((om, res.x.copy()))
-                history = history[-2:]
-            else:
-                logger.warning("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
-            if callback is not None:
-                callback(i, _to_solution(problem, om, res, n_it, times[i]))
-            bar.update()
-    n_fail = int(m - conv.sum())
-    message = "all points converged" if n_fail == 0 else f"{n_fail} of {m} points did not converge (see `converged`, `status`)"
-    fr = FrequencyResponse(
-        omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
-        residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
-    )
-    if throw and n_fail:
-        raise ConvergenceError(f"frequency_response: {message}", fr)
+    fr = sweep(problem, omegas, x0_guess=lambda om: _initial(problem, om, x0), options=opts,
+               predictor=predictor, folds=folds, progress=progress, callback=callback)
+    if throw and not fr.success:
+        raise ConvergenceError(f"frequency_response: {fr.message}", fr)
     return fr

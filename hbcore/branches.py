@@ -41,12 +41,14 @@ import numpy as np
 from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import resample_coefficients
+from .sweep import PointSolver
 from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
 from .elements import Nonlinearity
 from .errors import ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
+from .results import ResponseSpecialPoint, Solution
 from .stability import Hill, _check_local, get_stability_method
 from .system import System
 
@@ -62,43 +64,6 @@ _RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair
 # --------------------------------------------------------------------------------------------
 # Results
 # --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ResponseSpecialPoint:
-    """A bifurcation (or user test-function zero) on a :class:`ResponseBranch`.
-
-    Attributes
-    ----------
-    kind : str
-        ``'fold'``, ``'branch_point'``, ``'period_doubling'``, ``'neimark_sacker'``, or the name
-        of a user test function.
-    index : int
-        The point lies between branch points ``index`` and ``index + 1``.
-    value : float
-        Parameter value λ.
-    omega : float
-    coefficients : ndarray, shape (n_dof, n_coef)
-    multiplier : complex or None
-        The critical Floquet multiplier at the located point (``None`` without stability).
-    stability_change : bool or None
-        Whether ``stable`` differs between the two bracketing points.
-    located : bool
-        False when the location solve failed (then the point is an interpolation).
-    """
-
-    kind: str
-    index: int
-    value: float
-    omega: float
-    coefficients: np.ndarray = field(repr=False)
-    multiplier: complex = None
-    stability_change: bool = None
-    located: bool = True
-
-    @property
-    def bracket(self):
-        return (self.index, self.index + 1)
 
 
 @dataclass(frozen=True)
@@ -126,6 +91,8 @@ class ResponseBranch:
     newton_iterations : ndarray of int, shape (m,)
     step_kind : ndarray of str, shape (m,)
         ``'start'``, ``'arclength'``, ``'natural'`` or ``'located'`` (see :class:`~hbcore.Branch`).
+    on_grid : ndarray of bool, shape (m,)
+        Points exactly on a requested parameter value (the sweep grid, or an array ``span``).
     status, message, success
         From the continuation (``success`` only when it finished normally).
     stability_method : str or None
@@ -159,6 +126,13 @@ class ResponseBranch:
     time: float = 0.0
     branch: object = field(default=None, repr=False, compare=False)
     context: object = field(default=None, repr=False, compare=False)
+    on_grid: np.ndarray = field(default=None, repr=False)
+
+    def plot(self, ax=None, **options):
+        """Plot the branch (:func:`hbcore.plot_response`): stable solid, unstable dashed, points marked."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, **options)
 
     @property
     def n_points(self):
@@ -397,7 +371,7 @@ def _span(span):
 
 def continue_response(system, span, basis=None, *, parameter="omega", omega=None, x0=None,
                       stability=None, mode="arclength", options=None, newton=None, n_grid=101,
-                      max_points=500, callback=None, test_functions=None, throw=False):
+                      max_points=500, callback=None, test_functions=None, start=None, throw=False):
     """Follow the periodic response of ``system`` in one parameter, folds included.
 
     Parameters
@@ -414,8 +388,11 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         ``'damping_scale'``; or a callable ``λ -> System`` (``∂R/∂λ`` by central differences).
     omega : float, optional
         The fixed excitation frequency, required unless ``parameter == 'omega'``.
-    x0 : array_like, shape (n_dof, n_coef) or (n_dof·n_coef,), optional
-        Start guess at ``span[0]``; default the linear response.
+    x0 : array_like, shape (n_dof, n_coef) or (n_dof·n_coef,), or Solution, optional
+        Start guess at ``span[0]`` (or ``start``); default the linear response.  A Solution on
+        another basis is resampled.  The start is corrected at fixed λ by Newton with the
+        ``newton`` options, then (if that fails) by the retry ladder of
+        :func:`hbcore.frequency_response` (restart, regularisation homotopy).
     stability : None, 'hill', 'monodromy' or a StabilityMethod
         Compute multipliers at every point and locate bifurcations (module docstring).
     mode : {'arclength', 'auto'}
@@ -424,7 +401,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     options : PseudoArclength, optional
         Step control of the arclength part.
     newton : Newton, optional
-        Options of the start correction and of the sweep steps.
+        Options of the start correction and of the sweep steps (default ``Newton()``).
     n_grid : int
         Sweep values when ``mode='auto'`` and ``span`` has two entries.
     max_points : int
@@ -436,12 +413,17 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         located and reported as a :class:`ResponseSpecialPoint` of that name (``multiplier`` is the
         one closest to the unit circle when stability is on).  Reserved names: ``'fold'`` and
         the internal ``'_mult_*'`` tests.
+    start : float, optional
+        Start the branch at λ = ``start`` inside the span and follow it in both directions to
+        the ends of the span (pseudo-arclength; an array ``span`` is then the grid of exact
+        points).  Default: start at ``span[0]``.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` (with the branch as ``.result``) on failure.
 
     Returns
     -------
     ResponseBranch
+        An empty branch with status ``'failed'`` when the start cannot be corrected.
 
     Examples
     --------
@@ -478,16 +460,60 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     newton = newton if newton is not None else Newton()
     test_functions = _user_tests(test_functions)
     family = _Family(system, basis, parameter, omega)
+    if start is not None:
+        start = _validate.finite_float("start", start)
+        if not span.min() <= start <= span.max():
+            raise ValueError(f"`start` must lie in [min(span), max(span)] = [{span.min()}, {span.max()}], got {start}.")
+    lam0 = float(span[0]) if start is None else start
     if x0 is None:
-        x0 = family.problem_at(span[0]).linear_solution(family.omega(span[0]))
+        x0 = family.problem_at(lam0).linear_solution(family.omega(lam0))
         if family.kind == "forcing_scale":
-            x0 = x0 * span[0]
+            x0 = x0 * lam0
+    elif isinstance(x0, Solution):
+        x0 = resample_coefficients(x0.coefficients, x0.basis, family.basis)
     x0 = _validate.finite_array("x0", x0).ravel()
     if x0.size != family.base.n_unknowns:
         raise ValueError(f"`x0` must have {family.base.n_unknowns} entries, got {x0.size}.")
     context = _Context(system, family, method, options, newton, parameter, omega, mode, test_functions)
-    return _run(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points, callback=callback,
-                throw=throw, t0=t0)
+    x_start, message = _correct_start(family, x0, lam0, newton)
+    if x_start is None:
+        out = _empty(context, message, time.perf_counter() - t0)
+        if throw:
+            raise ConvergenceError(f"continue_response failed: {message}", out)
+        logger.warning("continue_response: %s", message)
+        return out
+    return _run(context, x_start, span, mode=mode, n_grid=n_grid, max_points=max_points, callback=callback,
+                throw=throw, t0=t0, both_from=start)
+
+
+def _correct_start(family, x0, lam0, newton):
+    """Correct the start at fixed λ: Newton with the caller's options, then the sweep's retry ladder.
+
+    Returns ``(x, '')`` or ``(None, message)``.  The ladder (:class:`~hbcore.sweep.PointSolver`:
+    restart, regularisation homotopy) applies where the family's residual at λ is that of one
+    HB problem (Ω and element parameters), which is where stiff regularised laws need it.
+    """
+    res = _newton(lambda x: family.residual(x, lam0), x0, jac=lambda x: family.jacobian(x, lam0), options=newton)
+    if res.success:
+        return res.x, ""
+    if family.kind in ("omega", "element", "family"):
+        ladder, _, _ = PointSolver(family.problem_at(lam0), newton).point(family.omega(lam0), [x0])
+        if ladder.success:
+            return ladder.x, ""
+    return None, (f"Newton failed to correct the start point at fixed λ = {lam0:.6g} ({res.message}); "
+                  "pass a converged `x0` (e.g. an hbcore.solve Solution) or `newton=hbcore.Newton(max_iter=...)`.")
+
+
+def _empty(context, message, elapsed):
+    family = context.family
+    n_dof, nc = family.base.n_dof, family.base.n_coef
+    empty = np.zeros(0)
+    return ResponseBranch(
+        parameter=family.name, values=empty, omega=empty, coefficients=np.zeros((0, n_dof, nc)),
+        basis=family.basis, rms=empty, rms_ac=empty, stable=None, multipliers=None, special_points=(),
+        newton_iterations=np.zeros(0, dtype=int), step_kind=np.zeros(0, dtype="<U9"), status="failed",
+        message=message, success=False, time=elapsed, context=context, on_grid=np.zeros(0, dtype=bool),
+    )
 
 
 def _user_tests(test_functions):
@@ -503,15 +529,15 @@ def _user_tests(test_functions):
     return dict(test_functions)
 
 
-def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
+def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None):
     # Every Newton step and eigenproblem below is a small dense LU/eig: single-threaded BLAS
     # (docs/contributing.md: small dense linear algebra runs single-threaded).
     with single_threaded_blas():
         return _run_inner(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points,
-                          callback=callback, throw=throw, t0=t0, start=start)
+                          callback=callback, throw=throw, t0=t0, start=start, both_from=both_from)
 
 
-def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None):
+def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None):
     family, method = context.family, context.stability
     tests = dict(context.test_functions) or None
     record = None
@@ -528,6 +554,11 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
         while cont.status == ContinuationStatus.RUNNING:
             cont.step()
         br = cont.branch()
+    elif both_from is not None:
+        grid = span if span.size > 2 else None
+        br = continuation(family, x0, both_from, options=context.options, direction="both", lam_bounds=(lo, hi),
+                          max_points=max_points, callback=callback, test_functions=tests, record=record,
+                          lam_grid=grid)
     elif mode == "auto":
         lams = span if span.size > 2 else np.linspace(span[0], span[-1], _validate.positive_int("n_grid", n_grid, minimum=2))
         br = sweep_or_continue(family, x0, lams, newton=context.newton, arclength=context.options,
@@ -569,7 +600,7 @@ def _to_response(context, br, stab, elapsed):
         message=br.message, success=br.success,
         stability_method=None if method is None else (method.name or type(method).__name__),
         n_fev=br.n_fev, n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, time=elapsed,
-        branch=br, context=context,
+        branch=br, context=context, on_grid=br.on_grid,
     )
 
 

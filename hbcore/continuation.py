@@ -72,6 +72,7 @@ import enum
 import logging
 import math
 import types
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -339,6 +340,12 @@ class Branch:
     def __len__(self):
         return self.n_points
 
+    def plot(self, ax=None, *, measure="norm", **options):
+        """Plot ``measure`` (``'norm'``, a ``record`` key or ``f(branch)``) against λ, special points marked."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, measure=measure, **options)
+
     @property
     def arclength(self):
         """Cumulative Euclidean chord length of ``(x, λ)`` along the branch, shape ``(m,)``."""
@@ -381,7 +388,10 @@ def _bordered(J, column, row):
 def _solve(A, b):
     if scipy.sparse.issparse(A):
         return scipy.sparse.linalg.spsolve(A.tocsc(), b)
-    return scipy.linalg.solve(A, b, check_finite=False)
+    with warnings.catch_warnings():
+        # near-singular bordered systems are handled by the caller (SVD fall-back, guards)
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+        return scipy.linalg.solve(A, b, check_finite=False)
 
 
 class _LocateError(Exception):
@@ -641,14 +651,33 @@ class Continuation:
     def n_points(self):
         return len(self._arrays["z"])
 
+    @property
+    def special_points(self):
+        """The special points located so far, ordered along the branch (tuple of SpecialPoint)."""
+        return tuple(self._special)
+
+    @property
+    def start_x(self):
+        """The corrected start point ``x`` (shape (n,)), e.g. to start the opposite direction."""
+        return self._start.z[: self._n].copy()
+
+    def point(self, i):
+        """Point ``i`` of the branch so far: ``(x, lam, tangent, kind)`` (negative ``i`` from the end)."""
+        a = self._arrays
+        z = a["z"][i]
+        return z[: self._n].copy(), float(z[self._n]), a["t"][i].copy(), a["kind"][i]
+
     # -- bookkeeping --------------------------------------------------------------------------
 
     def _fail(self, message):
         self.status = ContinuationStatus.FAILED
         self.message = message
-        logger.warning("continuation failed: %s", message)
+        # The drivers (continuation, sweep_or_continue) warn once; a caller stepping by itself
+        # reads the status (a fold crossing inside a sweep may fail by design).
+        logger.info("continuation failed: %s", message)
 
-    def _finish(self, message):
+    def finish(self, message):
+        """Stop a running continuation with status ``'finished'`` and ``message`` (a driver's call)."""
         if self.status == ContinuationStatus.RUNNING:
             self.status = ContinuationStatus.FINISHED
             self.message = message
@@ -671,11 +700,11 @@ class Continuation:
         if self._record is not None:
             self._records.append(dict(self._record(x.copy(), lam)))
         if self._callback is not None and self._callback(len(a["z"]) - 1, x.copy(), lam) is True:
-            self._finish("Stopped by `callback`.")
+            self.finish("Stopped by `callback`.")
 
     def _check_max_points(self):
         if self.n_points >= self._max_points:
-            self._finish(f"Reached `max_points` = {self._max_points}.")
+            self.finish(f"Reached `max_points` = {self._max_points}.")
 
     # -- stepping -----------------------------------------------------------------------------
 
@@ -732,15 +761,40 @@ class Continuation:
         base = self.n_points - 1
         self._accept(b, "arclength", ds)
         if self.status == ContinuationStatus.RUNNING and self._closes_loop(base):
-            self._finish("The branch closed on itself (it returned to the start point).")
+            self.finish("The branch closed on itself (it returned to the start point).")
         return self.status
 
-    def _natural_step(self, lam_target, predictor):
-        """Fixed-λ Newton step to ``lam_target`` from ``predictor`` (used by the sweep driver).
+    def predict(self, lam_target):
+        """Guess of ``x`` at ``lam_target``: the secant through the last two points when both came
+        from fixed-λ steps, else the tangent predictor; shape (n,)."""
+        a = self._arrays
+        n = self._n
+        z1 = a["z"][-1]
+        if len(a["z"]) >= 2 and a["kind"][-1] == "natural":
+            z0 = a["z"][-2]
+            if z1[n] != z0[n]:
+                return z1[:n] + (z1[:n] - z0[:n]) * (lam_target - z1[n]) / (z1[n] - z0[n])
+        t = self._current.t
+        if t[n] == 0.0:
+            return z1[:n].copy()
+        return z1[:n] + t[:n] / t[n] * (lam_target - z1[n])
+
+    def natural_step(self, lam_target, predictor=None):
+        """Fixed-λ Newton step to ``lam_target`` from ``predictor`` (default :meth:`predict`).
 
         Accepted under the same guards as an arclength step (turning angle, correction size)
-        plus: the tangent keeps the sign of dλ/ds.  Returns ``True`` when accepted.
+        plus: the tangent keeps the sign of dλ/ds.  Grid crossings, special points and bounds
+        between the current point and the new one are handled as for :meth:`step`.
+
+        Returns
+        -------
+        bool
+            ``True`` when the step was accepted (the branch gained the point).
         """
+        if self.status != ContinuationStatus.RUNNING:
+            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value!r}.")
+        if predictor is None:
+            predictor = self.predict(lam_target)
         a = self._current
         n = self._n
         res = newton(
@@ -918,7 +972,7 @@ class Continuation:
         self._current = end
         if hit is not None:
             side = "`lam_bounds[1]`" if hit[2] == hi else "`lam_bounds[0]`"
-            self._finish(f"Reached the bound {side} = {hit[2]:.6g}.")
+            self.finish(f"Reached the bound {side} = {hit[2]:.6g}.")
         self._check_max_points()
 
     def _polish(self, p, lam_value, t_ref):
@@ -1043,7 +1097,8 @@ def continuation(
     direction : {+1, -1, 'both'}
         Initial sign of ``dλ/ds``.  ``'both'`` runs ``-1`` and ``+1`` from the start point and
         joins them into one branch ordered along the arclength (the ``-1`` half reversed, its
-        tangents negated; ``max_points`` applies to each half).
+        tangents negated; ``max_points`` applies to each half).  At a bound of ``lam_bounds``
+        only the direction into the interval is run.
     lam_bounds : (float, float)
     max_points : int
     callback : callable ``callback(index, x, lam) -> bool or None``, optional
@@ -1089,18 +1144,23 @@ def continuation(
     if isinstance(direction, str):
         if direction != "both":
             raise ValueError(f"`direction` must be +1, -1 or 'both', got {direction!r}.")
+        lo, hi = _lam_bounds(lam_bounds)
+        if float(lam0) in (lo, hi):  # at a bound only one direction leads into the interval
+            return continuation(problem, x0, lam0, direction=1 if float(lam0) == lo else -1, throw=throw, **kwargs)
         back = Continuation(problem, x0, lam0, direction=-1, **kwargs)
         _run(back)
         if back.n_points == 0:
             branch = back.branch()
         else:
-            fwd = Continuation(problem, back._start.z[:-1], lam0, direction=+1, correct_start=False, **kwargs)
+            fwd = Continuation(problem, back.start_x, lam0, direction=+1, correct_start=False, **kwargs)
             _run(fwd)
             branch = _join(back.branch(), fwd.branch())
     else:
         cont = Continuation(problem, x0, lam0, direction=direction, **kwargs)
         _run(cont)
         branch = cont.branch()
+    if not branch.success:
+        logger.warning("continuation failed: %s", branch.message)
     if throw and not branch.success:
         raise ConvergenceError(f"Continuation failed: {branch.message}", branch)
     return branch
@@ -1259,19 +1319,17 @@ def sweep_or_continue(
     while cont.status == ContinuationStatus.RUNNING:
         if mode == "sweep":
             if i == lams.size - 1:
-                cont._finish("Reached the end of `lams`.")
+                cont.finish("Reached the end of `lams`.")
                 break
             target = float(lams[i + 1])
-            if theta * abs(cont._current.t[n]) < fold_threshold:
+            if theta * abs(cont.tangent[n]) < fold_threshold:
                 mode, reason = "arclength", "fold ahead"
             else:
-                ok = cont._natural_step(target, _sweep_predictor(cont, target))
+                ok = cont.natural_step(target)
                 if not ok:
                     mid = 0.5 * (cont.lam + target)
-                    ok = cont._natural_step(mid, _sweep_predictor(cont, mid))
-                    ok = ok and cont.status == ContinuationStatus.RUNNING and cont._natural_step(
-                        target, _sweep_predictor(cont, target)
-                    )
+                    ok = cont.natural_step(mid)
+                    ok = ok and cont.status == ContinuationStatus.RUNNING and cont.natural_step(target)
                 if ok:
                     i += 1
                     continue
@@ -1279,38 +1337,26 @@ def sweep_or_continue(
             if cont.status != ContinuationStatus.RUNNING:
                 break
             logger.info("sweep: switching to arclength at λ = %.6g (%s)", cont.lam, reason)
-            entry_lam, entry_target, entry_folds = cont.lam, target, len(cont._special)
+            entry_lam, entry_target, entry_folds = cont.lam, target, len(cont.special_points)
         else:
             cont.step()
             if cont.status != ContinuationStatus.RUNNING:
                 break
-            t_lam = theta * cont._current.t[n] * sign
-            folds = sum(1 for p in cont._special[entry_folds:] if p.kind == "fold")
+            t_lam = theta * cont.tangent[n] * sign
+            folds = sum(1 for p in cont.special_points[entry_folds:] if p.kind == "fold")
             progressed = folds > 0 or (cont.lam - entry_target) * sign >= 0
             if t_lam >= fold_threshold and progressed:
                 ahead = np.nonzero((lams - cont.lam) * sign > 1e-13 * (1 + abs(cont.lam)))[0]
                 if ahead.size == 0:
-                    cont._finish("Reached the end of `lams`.")
+                    cont.finish("Reached the end of `lams`.")
                     break
                 i = int(ahead[0]) - 1
                 mode = "sweep"
                 logger.info("sweep: back to the natural sweep at λ = %.6g (from λ = %.6g)", cont.lam, entry_lam)
     branch = cont.branch()
+    if not branch.success:
+        logger.warning("sweep_or_continue failed: %s", branch.message)
     if throw and not branch.success:
         raise ConvergenceError(f"sweep_or_continue failed: {branch.message}", branch)
     return branch
 
-
-def _sweep_predictor(cont, lam_target):
-    """Secant predictor through the last two sweep points, else the tangent predictor."""
-    a = cont._arrays
-    n = cont._n
-    z1 = a["z"][-1]
-    if len(a["z"]) >= 2 and a["kind"][-1] == "natural":
-        z0 = a["z"][-2]
-        if z1[n] != z0[n]:
-            return z1[:n] + (z1[:n] - z0[:n]) * (lam_target - z1[n]) / (z1[n] - z0[n])
-    t = cont._current.t
-    if t[n] == 0.0:
-        return z1[:n].copy()
-    return z1[:n] + t[:n] / t[n] * (lam_target - z1[n])

@@ -1,5 +1,10 @@
 """Stage 10 of the data flow: matplotlib helpers that take an Axes (or make one) and return it.
 
+One convention for every curve (HarmonicBalance.jl's plot recipes are the model): stable parts
+solid, unstable parts dashed (only where stability was computed), folds and bifurcations
+marked, a legend that names the line styles and the markers, mathtext axis labels.  The default
+measure is ``rms`` *with* the mean, as the paper plots θ_rms.
+
 matplotlib is imported lazily inside the functions, so ``import hbcore`` never needs it.
 """
 
@@ -9,6 +14,11 @@ __all__ = ["plot_response", "plot_multipliers"]
 
 _MARKERS = {"fold": ("o", "k"), "branch_point": ("s", "tab:purple"), "period_doubling": ("D", "tab:red"),
             "neimark_sacker": ("^", "tab:green")}
+#: Axis labels of the built-in measures (mathtext).
+MEASURE_LABELS = {"rms": r"$x_\mathrm{rms}$", "rms_ac": r"$x_\mathrm{rms}$ (mean removed)",
+                  "mean": r"$\bar{x}$", "norm": r"$\Vert x \Vert_2$"}
+PARAMETER_LABELS = {"omega": r"$\Omega$", "forcing_scale": r"forcing scale $\lambda$",
+                    "damping_scale": r"damping scale $\lambda$"}
 
 
 def _axes(ax):
@@ -19,58 +29,157 @@ def _axes(ax):
     return ax
 
 
-def plot_response(branch, ax=None, *, measure="rms_ac", dof=0, label=None, color=None, mark_special=True):
-    """Plot a :class:`~hbcore.ResponseBranch`: stable parts solid, unstable dashed, special points marked.
+def _values(curve, measure, dof):
+    y = measure(curve) if callable(measure) else getattr(curve, measure)
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 2:
+        y = y[:, dof]
+    return y
+
+
+def _runs(stable):
+    """(start, end) index pairs of runs of equal stability; neighbouring runs share an end point."""
+    edges = np.nonzero(stable[1:] != stable[:-1])[0] + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [stable.size - 1]])
+    return list(zip(starts, ends))
+
+
+def _draw_curve(ax, x, y, stable, *, color, label, style_legend):
+    """Solid where stable, dashed where not; ``style_legend`` adds the 'stable'/'unstable' entries."""
+    line = None
+    have = stable is not None
+    stable = stable if have else np.ones(x.size, dtype=bool)
+    for k, (a, b) in enumerate(_runs(stable)):
+        style = "-" if stable[a] else "--"
+        kw = {"color": color if line is None else line.get_color()}
+        line, = ax.plot(x[a:b + 1], y[a:b + 1], style, label=label if k == 0 else None, **kw)
+    if have and style_legend:
+        for flag, style, name in ((True, "-", "stable"), (False, "--", "unstable")):
+            if np.any(stable == flag) and name not in _legend_names(ax):
+                ax.plot([], [], style, color="0.3", label=name)
+    return line
+
+
+def _legend_names(ax):
+    return {h.get_label() for h in ax.get_lines()}
+
+
+def _mark(ax, points, y_of):
+    names = _legend_names(ax)
+    for p in points:
+        marker, c = _MARKERS.get(p.kind, ("x", "gray"))
+        name = p.kind.replace("_", " ")
+        ax.plot([p.value], [y_of(p)], marker, color=c, mfc="none", ms=7, mew=1.5,
+                label=name if name not in names else None)
+        names.add(name)
+
+
+def _special_measure(curve, measure, dof, y):
+    """Measure of a special point: from its coefficients for the built-in measures."""
+    def y_of(p):
+        if not callable(measure) and measure in ("rms", "rms_ac", "mean"):
+            c = np.asarray(p.coefficients)
+            if measure == "mean":
+                return float(c[dof, 0])
+            return float(curve.basis.rms(c, include_mean=measure == "rms")[dof])
+        i = min(max(p.index, 0), y.size - 1)  # a user measure is known only at the points
+        return float(np.nanmean(y[i:i + 2]))
+    return y_of
+
+
+def _labels(ax, parameter, measure):
+    ax.set_xlabel(PARAMETER_LABELS.get(parameter, parameter))
+    if isinstance(measure, str):
+        ax.set_ylabel(MEASURE_LABELS.get(measure, measure))
+
+
+def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=None, mark_special=True,
+                  legend=True):
+    """Plot a response curve: stable parts solid, unstable dashed, folds and bifurcations marked.
 
     Parameters
     ----------
-    branch : ResponseBranch
+    curve : ResponseBranch, FrequencyResponse, SteadyStates or Branch
+        A :class:`~hbcore.ResponseBranch` (stability drawn where it was computed); a
+        :class:`~hbcore.FrequencyResponse` (one state per Ω; unconverged points are gaps and
+        the jumps of the sweep thin dotted lines); a :class:`~hbcore.SteadyStates` (every
+        branch); a generic :class:`~hbcore.Branch` (``measure`` defaults to ``'norm'``).
     ax : matplotlib Axes, optional
-    measure : {'rms_ac', 'rms'} or callable ``f(branch) -> ndarray, shape (m,)``
+    measure : {'rms', 'rms_ac', 'mean'} or callable ``f(curve) -> ndarray, shape (m,)``
+        ``'rms'`` includes the mean (the paper's θ_rms).
     dof : int
         Degree of freedom for multi-DOF measures.
     label, color : optional
+        Label and colour of the curve.
     mark_special : bool
+        Mark folds and bifurcations.
+    legend : bool
+        Draw the legend (line styles, markers and ``label``).
 
     Returns
     -------
     matplotlib Axes
     """
     ax = _axes(ax)
-    y = measure(branch) if callable(measure) else getattr(branch, measure)
-    y = np.asarray(y)
-    if y.ndim == 2:
-        y = y[:, dof]
-    x = branch.values
-    stable = branch.stable if branch.stable is not None else np.ones(x.size, dtype=bool)
-    line = None
-    # Split into runs of equal stability; neighbouring runs share their end point.
-    edges = np.nonzero(stable[1:] != stable[:-1])[0] + 1
-    starts = np.concatenate([[0], edges])
-    ends = np.concatenate([edges, [x.size - 1]])
-    for k, (a, b) in enumerate(zip(starts, ends)):
-        style = "-" if stable[a] else "--"
-        kw = {"color": color if line is None else line.get_color()}
-        line, = ax.plot(x[a:b + 1], y[a:b + 1], style, label=label if k == 0 else None, **kw)
-    if mark_special:
-        seen = set()
-        for p in branch.special_points:
-            marker, c = _MARKERS.get(p.kind, ("x", "gray"))
-            if callable(measure):  # a user measure is known only at the points: bracket midpoint
-                value = 0.5 * (y[p.index] + y[min(p.index + 1, y.size - 1)])
-            else:
-                value = float(_measure_at(p, branch, measure, dof)[0])
-            ax.plot([p.value], [value], marker, color=c, mfc="none", ms=7,
-                    label=p.kind.replace("_", " ") if p.kind not in seen else None)
-            seen.add(p.kind)
-    ax.set_xlabel(branch.parameter)
-    ax.set_ylabel(measure if isinstance(measure, str) else "response")
+    # Dispatch on what the curve has (duck typing keeps this module free of imports).
+    if hasattr(curve, "branches") and hasattr(curve, "states_at"):  # SteadyStates
+        for k, br in enumerate(curve.branches):
+            plot_response(br, ax, measure=measure, dof=dof, color=color or f"C{k % 10}",
+                          label=label if k == 0 else None, mark_special=mark_special, legend=False)
+    elif hasattr(curve, "lam") and hasattr(curve, "tangent"):  # generic Branch
+        _plot_branch(curve, ax, measure="norm" if measure == "rms" else measure, label=label, color=color,
+                     mark_special=mark_special)
+    elif not hasattr(curve, "values"):  # FrequencyResponse: one state per Ω
+        _plot_sweep(curve, ax, measure=measure, dof=dof, label=label, color=color, mark_special=mark_special)
+    else:
+        y = _values(curve, measure, dof)
+        _draw_curve(ax, np.asarray(curve.values, dtype=float), y, curve.stable, color=color, label=label,
+                    style_legend=True)
+        if mark_special:
+            _mark(ax, curve.special_points, _special_measure(curve, measure, dof, y))
+        _labels(ax, curve.parameter, measure)
+    if legend and ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
     return ax
 
 
-def _measure_at(p, branch, measure, dof):
-    inc = measure == "rms"
-    return branch.basis.rms(p.coefficients, include_mean=inc)[dof:dof + 1]
+def _plot_sweep(fr, ax, *, measure, dof, label, color, mark_special):
+    y = _values(fr, measure, dof)
+    x = np.asarray(fr.omega, dtype=float)
+    jumped = fr.jumped if fr.jumped is not None else np.zeros(x.size, dtype=bool)
+    cut = np.nonzero(jumped)[0]
+    pieces = np.split(np.arange(x.size), cut)
+    line = None
+    for k, idx in enumerate(pieces):
+        kw = {"color": color if line is None else line.get_color()}
+        line, = ax.plot(x[idx], y[idx], "-", label=label if k == 0 else None, **kw)
+    for i in cut:  # the jump of the sweep: from the last state before it to the one after
+        prev = i - 1
+        ax.plot([x[prev], x[i]], [y[prev], y[i]], ":", color=line.get_color(), lw=0.8)
+    if mark_special:
+        _mark(ax, fr.special_points, _special_measure(fr, measure, dof, y))
+    _labels(ax, "omega", measure)
+
+
+def _plot_branch(br, ax, *, measure, label, color, mark_special):
+    if callable(measure):
+        y = np.asarray(measure(br), dtype=float)
+    elif measure == "norm":
+        y = br.norm
+    else:
+        y = np.asarray(br.record[measure], dtype=float)
+    ax.plot(br.lam, y, "-", color=color, label=label)
+    if mark_special:
+        names = _legend_names(ax)
+        for p in br.special_points:
+            marker, c = _MARKERS.get(p.kind, ("x", "gray"))
+            value = np.linalg.norm(p.x) if measure == "norm" else float(np.mean(y[p.index:p.index + 2]))
+            ax.plot([p.lam], [value], marker, color=c, mfc="none", ms=7, mew=1.5,
+                    label=p.kind if p.kind not in names else None)
+            names.add(p.kind)
+    ax.set_xlabel(r"$\lambda$")
+    ax.set_ylabel(MEASURE_LABELS.get(measure, measure) if isinstance(measure, str) else "")
 
 
 def plot_multipliers(multipliers, ax=None, *, color=None, label=None):
@@ -95,6 +204,6 @@ def plot_multipliers(multipliers, ax=None, *, color=None, label=None):
     ax.plot(mu.real[~inside], mu.imag[~inside], "x", color="tab:red",
             label="unstable" if np.any(~inside) else None)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("Re μ")
-    ax.set_ylabel("Im μ")
+    ax.set_xlabel(r"$\mathrm{Re}\,\mu$")
+    ax.set_ylabel(r"$\mathrm{Im}\,\mu$")
     return ax

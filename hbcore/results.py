@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Solution", "FrequencyResponse", "TimeSolution"]
+__all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,43 @@ def _as_measure(arr):
 
 
 @dataclass(frozen=True)
+class ResponseSpecialPoint:
+    """A fold, a bifurcation or a user test-function zero on a response curve.
+
+    Attributes
+    ----------
+    kind : str
+        ``'fold'``, ``'branch_point'``, ``'period_doubling'``, ``'neimark_sacker'``, or the name
+        of a user test function.
+    index : int
+        The point lies between the curve's points ``index`` and ``index + 1``.
+    value : float
+        Parameter value λ.
+    omega : float
+    coefficients : ndarray, shape (n_dof, n_coef)
+    multiplier : complex or None
+        The critical Floquet multiplier at the located point (``None`` without stability).
+    stability_change : bool or None
+        Whether ``stable`` differs between the two bracketing points.
+    located : bool
+        False when the location solve failed (then the point is an interpolation).
+    """
+
+    kind: str
+    index: int
+    value: float
+    omega: float
+    coefficients: np.ndarray = field(repr=False)
+    multiplier: complex = None
+    stability_change: bool = None
+    located: bool = True
+
+    @property
+    def bracket(self):
+        return (self.index, self.index + 1)
+
+
+@dataclass(frozen=True)
 class FrequencyResponse:
     """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
 
@@ -184,6 +221,8 @@ class FrequencyResponse:
     ----------
     omega : ndarray, shape (m,)
     coefficients : ndarray, shape (m, n_dof, n_coef)
+        NaN at points that did not converge, so every measure (``rms``, ``amplitudes``, ...)
+        is NaN there and a plot leaves a gap instead of drawing an iterate.
     converged : ndarray of bool, shape (m,)
         Alias ``success`` per point; the whole sweep's ``success`` is ``converged.all()``.
     iterations : ndarray of int, shape (m,)
@@ -196,6 +235,13 @@ class FrequencyResponse:
         How many fall-backs (restart, sub-steps, homotopy) each point needed.
     status : tuple of str
     message : str
+    raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
+        The last Newton iterate of every point, converged or not (for diagnosis only).
+    special_points : tuple of ResponseSpecialPoint
+        Folds passed by the sweep (``folds='follow'``), ordered along the sweep.
+    jumped : ndarray of bool, shape (m,), or None
+        Points reached through a fold: the sweep's state jumped to another part of the curve
+        just before them (the hysteresis jump of a quasi-static sweep).
     """
 
     omega: np.ndarray
@@ -209,6 +255,14 @@ class FrequencyResponse:
     status: tuple
     message: str
     problem: object = field(default=None, repr=False, compare=False)
+    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
+    special_points: tuple = ()
+    jumped: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def folds(self):
+        """The special points of kind ``'fold'``."""
+        return tuple(p for p in self.special_points if p.kind == "fold")
 
     @property
     def success(self):
@@ -261,6 +315,12 @@ class FrequencyResponse:
 
     def __len__(self):
         return self.omega.size
+
+    def plot(self, ax=None, **options):
+        """Plot the sweep (:func:`hbcore.plot_response`): gaps where points failed, jumps dotted, folds marked."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, **options)
 
     def error_estimate(self, **options):
         """Per-point truncation-error estimates of ``rms`` (:func:`hbcore.accuracy.estimate_errors`)."""

@@ -249,3 +249,27 @@ def test_user_test_functions_are_validated():
                      ({"x": 1.0}, TypeError), ([lambda *a: 0.0], TypeError)):
         with pytest.raises(err, match="test_functions"):
             hbcore.continue_response(duffing(), (0.5, 2.5), hbcore.FourierBasis(3), test_functions=bad)
+
+
+def quickstart_friction():
+    """The README's friction system with ε = 1e-2 (issue 12: an empty branch before the fix)."""
+    fric = hbcore.Nonlinearity.product(u="1", v="tanh(v/eps)", q="0.6 + 0.2*sin(phi)", params={"eps": 1e-2})
+    return hbcore.System(mass=1.0, damping=0.14, stiffness=1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[fric])
+
+
+def test_continue_response_starts_on_the_quickstart_friction_case():
+    system, basis = quickstart_friction(), hbcore.FourierBasis(20)
+    br = hbcore.continue_response(system, (0.2, 2.0), basis, stability="hill")
+    assert br.success and br.values[0] == 0.2 and br.values[-1] == 2.0
+    for i, om in ((0, 0.2), (-1, 2.0)):  # the ends equal independent fixed-frequency solves
+        sol = hbcore.solve(system, om, basis)
+        assert sol.success and abs(br.rms[i] - sol.rms) < 1e-9 * sol.rms
+    # a Solution is accepted as the start (resampled from another basis), and `newton` reaches
+    # the start correction: 2 iterations cannot correct the linear start, the default can
+    start = hbcore.solve(system, 0.2, hbcore.FourierBasis(30))
+    br2 = hbcore.continue_response(system, (0.2, 0.4), basis, x0=start)
+    assert br2.success and abs(br2.rms[0] - br.rms[0]) < 1e-9
+    short = hbcore.continue_response(system, (0.2, 0.4), basis, newton=hbcore.Newton(max_iter=2))
+    assert not short.success and short.n_points == 0 and "start point" in short.message
+    with pytest.raises(hbcore.ConvergenceError, match="start point"):
+        hbcore.continue_response(system, (0.2, 0.4), basis, newton=hbcore.Newton(max_iter=2), throw=True)

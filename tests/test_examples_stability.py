@@ -29,7 +29,8 @@ def _run(name, tmp_path):
 def test_duffing_continuation(tmp_path):
     out = _run("duffing_continuation", tmp_path)
     folds = out["folds"]
-    assert len(folds) == 2 and 1.0 < folds[1] < folds[0] < 1.5
+    # docs/continuation.md prints 1.26960 and 1.11570 (Nh = 5; Nh = 20 moves them by < 2e-9)
+    assert len(folds) == 2 and abs(folds[0] - 1.26960) < 5e-6 and abs(folds[1] - 1.11570) < 5e-6
     assert all(abs(m - 1.0) < 1e-8 for m in out["fold_multipliers"])  # a multiplier at +1 at a fold
     assert out["liouville_error"] < 1e-10  # Π μ = exp(−cT)
     assert out["hill_vs_monodromy"] < 1e-4  # Nh = 5 at the peak

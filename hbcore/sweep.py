@@ -1,0 +1,372 @@
+"""The point solver and the frequency sweep behind :func:`hbcore.frequency_response`.
+
+A sweep marches Ω with a warm start and a secant predictor.  Each point is solved by
+:class:`PointSolver`, which retries a failed point before it reports it as failed (never as an
+answer):
+
+1. secant prediction from the last two converged points (or the last point alone);
+2. restart from the last converged solution without the predictor;
+3. sub-steps: the interval to the last converged frequency is split into 2, then 4 pieces;
+4. regularisation homotopy: the elements' regularisation (``Element.homotopy``) is enlarged
+   100× and 10× and brought back, each stage warm-starting the next.
+
+Folds
+-----
+A warm start cannot pass a fold: beyond it the branch it follows does not exist.  With
+``folds='follow'`` (the default of :func:`hbcore.frequency_response`) a point that fails, or
+that converged suspiciously far from its secant prediction (a silent jump to another branch:
+the correction is larger than the predictor step, the guard of
+:func:`hbcore.sweep_or_continue`), is reached instead by pseudo-arclength continuation
+(:class:`hbcore.Continuation`) from the last converged point.  The continuation follows the
+curve through its folds and stops where it *first crosses the target frequency moving in the
+sweep direction* (the continuation's ``lam_bounds`` end exactly there).  That is the state a
+quasi-static sweep lands on after a jump (for a hardening Duffing up-sweep: the lower branch
+after the upper fold); the folds passed on the way are located and reported.
+"""
+
+import dataclasses
+import logging
+import math
+import time
+
+import numpy as np
+
+from . import _validate
+from ._progress import ProgressBar
+from ._threads import single_threaded_blas
+from .errors import ArgumentTypeError
+from .continuation import Continuation, ContinuationStatus, PseudoArclength
+from .newton import Newton, newton as _newton
+from .results import FrequencyResponse, ResponseSpecialPoint, Solution
+
+__all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
+
+logger = logging.getLogger(__name__)
+
+
+def full_coefficients(problem, x, omega):
+    """Coefficients on all DOFs, shape (n_dof, n_coef), from the solver's unknowns."""
+    if hasattr(problem, "recover"):
+        return problem.recover(x, omega)
+    return problem.unpack(x).copy()
+
+
+def newton_at(problem, omega, x0, options):
+    """Damped Newton on ``R(x, Ω)/scale = 0`` at fixed ``omega``; a :class:`~hbcore.NewtonResult`."""
+    scale = problem.residual_scale
+
+    def fun(a):
+        return problem.residual(a, omega) / scale
+
+    def jac(a):
+        return problem.jacobian(a, omega) / scale
+
+    return _newton(fun, x0, jac=jac, options=options)
+
+
+def to_solution(problem, omega, res, n_iter, elapsed):
+    """A :class:`~hbcore.Solution` from a Newton result at ``omega``."""
+    return Solution(
+        omega=float(omega),
+        coefficients=full_coefficients(problem, res.x, omega),
+        basis=problem.basis,
+        success=bool(res.success),
+        status=res.status.name,
+        message=res.message,
+        n_iter=int(n_iter),
+        n_fev=res.n_fev,
+        n_jev=res.n_jev,
+        residual_norms=res.residual_norms,
+        time=elapsed,
+        problem=problem,
+    )
+
+
+class PointSolver:
+    """Point solver with the fall-back ladder of the module docstring (shared by solve and sweeps).
+
+    Parameters
+    ----------
+    problem : HBProblem or CondensedProblem
+    options : Newton
+    """
+
+    def __init__(self, problem, options):
+        self.problem = problem
+        self.options = options
+        self._homotopy = {}
+
+    def _homotopy_problem(self, factor):
+        if factor not in self._homotopy:
+            new = [e.homotopy(factor) for e in self.problem.elements]
+            if all(n is None for n in new):
+                self._homotopy[factor] = None
+            else:
+                els = [n if n is not None else e for n, e in zip(new, self.problem.elements)]
+                self._homotopy[factor] = self.problem.with_elements(els)
+        return self._homotopy[factor]
+
+    def point(self, omega, guesses, fallback_omega=None, fallback_x=None):
+        """Solve at ``omega`` trying ``guesses`` then the ladder.
+
+        Returns
+        -------
+        (NewtonResult, int, int)
+            The best result (converged, or the one with the smallest residual), the Newton
+            steps spent in total and the number of fall-backs tried.
+        """
+        total = 0
+        best = None
+        tries = 0
+        for g in guesses:
+            res = newton_at(self.problem, omega, g, self.options)
+            total += res.n_iter
+            if res.success:
+                return res, total, tries
+            best = res if best is None or res.residual_norm < best.residual_norm else best
+            tries += 1
+        if fallback_x is not None and fallback_omega is not None and fallback_omega != omega:
+            for n_sub in (2, 4):
+                x = fallback_x
+                ok = True
+                for om in np.linspace(fallback_omega, omega, n_sub + 1)[1:]:
+                    res = newton_at(self.problem, om, x, self.options)
+                    total += res.n_iter
+                    if not res.success:
+                        ok = False
+                        break
+                    x = res.x
+                tries += 1
+                if ok:
+                    return res, total, tries
+                best = res if res.residual_norm < best.residual_norm else best
+        start = fallback_x if fallback_x is not None else guesses[0]
+        if self._homotopy_problem(100.0) is not None:
+            x = start
+            for factor in (100.0, 10.0, 3.0):
+                hp = self._homotopy_problem(factor)
+                res = newton_at(hp, omega, x, self.options)
+                total += res.n_iter
+                if res.success:
+                    x = res.x
+            res = newton_at(self.problem, omega, x, self.options)
+            total += res.n_iter
+            tries += 1
+            if res.success:
+                return res, total, tries
+            best = res if res.residual_norm < best.residual_norm else best
+        return best, total, tries
+
+
+class OmegaProblem:
+    """``R(x, Ω)/scale`` of one harmonic-balance problem: the continuation protocol in Ω.
+
+    Residuals are divided by the forcing scale, as in :func:`hbcore.solve`.
+    """
+
+    def __init__(self, problem):
+        self.problem = problem
+        self.scale = problem.residual_scale
+
+    def residual(self, x, lam):
+        return self.problem.residual(x, lam) / self.scale
+
+    def jacobian(self, x, lam):
+        return self.problem.jacobian(x, lam) / self.scale
+
+    def dlam(self, x, lam):
+        return self.problem.domega(x, lam) / self.scale
+
+
+#: Budget of one fold crossing.  In the scaled norm a fold spans O(1), steps are at most 0.2 and
+#: at least 1e-6 (a non-smooth law whose kinks make the corrector crawl gives up quickly and
+#: leaves the point to the retry ladder's result).
+_MAX_POINTS = 200
+
+
+@dataclasses.dataclass(frozen=True)
+class _Crossing:
+    x: np.ndarray
+    special_points: tuple
+    n_iter: int
+    branch: object
+
+
+def _cross(problem, history, omega_to, far, newton_options):
+    """Follow the curve from the last converged point to its first forward crossing of ``omega_to``.
+
+    ``history`` holds the last (Ω, x) pairs (one or two); ``far`` is the other end of the
+    swept range.  Returns a :class:`_Crossing` or ``None`` when the curve leaves the range,
+    closes, or a step fails before it gets there.
+    """
+    w1, x1 = history[-1]
+    sign = 1 if omega_to > w1 else -1
+    bounds = (min(far, w1), omega_to) if sign > 0 else (omega_to, max(far, w1))
+    span = max(abs(far - omega_to), abs(omega_to - w1))
+    amp = max(float(np.max(np.abs(x1))), 1e-12)
+    # Unknowns scaled by the response size and Ω by the swept range: a fold then spans O(1)
+    # in both, and one step of the sweep is the natural first arclength step.
+    tangent = None
+    ds = abs(omega_to - w1) / span
+    if len(history) >= 2:
+        w0, x0 = history[-2]
+        tangent = np.append(x1 - x0, w1 - w0) * (1 if (w1 - w0) * sign > 0 else -1)
+        ds = math.hypot(float(np.linalg.norm(x1 - x0)) / amp, (w1 - w0) / span)
+    options = PseudoArclength(
+        ds=min(max(ds, 1e-4), 0.1), ds_min=1e-6, ds_max=0.2, theta=1.0 / span, x_scale=amp,
+        newton=dataclasses.replace(newton_options, max_iter=min(newton_options.max_iter, 12)),
+        max_halvings=8,
+    )
+    try:
+        cont = Continuation(OmegaProblem(problem), x1, w1, options=options, direction=sign,
+                            lam_bounds=bounds, max_points=_MAX_POINTS, tangent=tangent, correct_start=False)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    while cont.status == ContinuationStatus.RUNNING:
+        cont.step()
+    br = cont.branch()
+    if br.status != ContinuationStatus.FINISHED or br.n_points < 2:
+        return None
+    if abs(br.lam[-1] - omega_to) > 1e-12 * (1.0 + abs(omega_to)):
+        return None
+    return _Crossing(br.x[-1].copy(), br.special_points, int(np.sum(br.newton_iterations)), br)
+
+
+def _special(problem, points):
+    n_dof = problem.system.n_dof
+    out = []
+    for p in points:
+        coef = full_coefficients(problem, np.asarray(p.x), p.lam).reshape(n_dof, -1)
+        out.append(ResponseSpecialPoint(kind=p.kind, index=-1, value=float(p.lam), omega=float(p.lam),
+                                        coefficients=coef, located=p.located))
+    return out
+
+
+def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
+          callback=None):
+    """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse."""
+    solver = PointSolver(problem, options)
+    m = omegas.size
+    n_dof = problem.system.n_dof
+    coefs = np.full((m, n_dof, problem.n_coef), np.nan)
+    raw = np.zeros((m, n_dof, problem.n_coef))
+    conv = np.zeros(m, dtype=bool)
+    iters = np.zeros(m, dtype=int)
+    resid = np.zeros(m)
+    times = np.zeros(m)
+    retries = np.zeros(m, dtype=int)
+    jumped = np.zeros(m, dtype=bool)
+    status = []
+    specials = []
+    history = []  # (omega, x) of the last converged points
+    lo, hi = float(omegas.min()), float(omegas.max())
+    with ProgressBar(m, progress, label="frequency_response") as bar, single_threaded_blas():
+        for i, om in enumerate(omegas):
+            om = float(om)
+            t0 = time.perf_counter()
+            guesses = []
+            x_pred = None
+            if not history:
+                guesses.append(x0_guess(om))
+            else:
+                w1, x1 = history[-1]
+                if predictor == "secant" and len(history) >= 2:
+                    w0, xa = history[-2]
+                    if w1 != w0:
+                        x_pred = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
+                        guesses.append(x_pred)
+                guesses.append(x1)
+            fb_om, fb_x = history[-1] if history else (None, None)
+            res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
+            suspect = not res.success or (x_pred is not None and _jump_suspected(res.x, x_pred, history[-1][1]))
+            if folds == "follow" and history and suspect and om != history[-1][0]:
+                far = lo if om > history[-1][0] else hi
+                crossing = _cross(problem, history, om, far, options)
+                if crossing is not None:
+                    polished = newton_at(problem, om, crossing.x, options)
+                    n_it += crossing.n_iter + polished.n_iter
+                    if polished.success:
+                        n_fold = sum(1 for p in crossing.special_points if p.kind == "fold")
+                        if n_fold or not res.success:
+                            jumped[i] = n_fold > 0
+                            res = polished
+                            n_retry += 1
+                        specials.extend((i, p) for p in _special(problem, crossing.special_points))
+                        if n_fold:
+                            logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
+            times[i] = time.perf_counter() - t0
+            raw[i] = full_coefficients(problem, res.x, om)
+            conv[i] = res.success
+            if res.success:
+                coefs[i] = raw[i]
+            iters[i] = n_it
+            resid[i] = res.residual_norm
+            retries[i] = n_retry
+            status.append(res.status.name)
+            if res.success:
+                if jumped[i]:
+                    history = []  # the secant through a jump would point off the new branch
+                history.append((om, res.x.copy()))
+                history = history[-2:]
+            else:
+                logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
+            if callback is not None:
+                callback(i, to_solution(problem, om, res, n_it, times[i]))
+            bar.update()
+    special_points = tuple(dataclasses.replace(p, index=_bracket(omegas, conv, i)) for i, p in specials)
+    n_fail = int(m - conv.sum())
+    folds_found = [p.value for p in special_points if p.kind == "fold"]
+    if n_fail == 0:
+        message = "all points converged"
+    else:
+        message = (f"{n_fail} of {m} points did not converge (NaN in every measure; last iterates in "
+                   f"`raw_coefficients`, reasons in `status`)")
+    if folds_found:
+        message += "; folds at Ω = " + ", ".join(f"{w:.6g}" for w in folds_found)
+    if n_fail:
+        bad = omegas[~conv]
+        hint = ("try a finer Ω grid, more harmonics or `newton=hbcore.Newton(max_iter=...)`; "
+                "`hbcore.steady_states` or `hbcore.continue_response` follow every branch")
+        if folds == "ignore":
+            hint = "pass `folds='follow'` to continue through folds; or " + hint
+        logger.warning("frequency_response: %d of %d points did not converge (Ω in [%.6g, %.6g]); %s.",
+                       n_fail, m, bad.min(), bad.max(), hint)
+    for arr in (coefs, raw, conv, jumped):
+        arr.setflags(write=False)
+    return FrequencyResponse(
+        omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
+        residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
+        raw_coefficients=raw, special_points=special_points, jumped=jumped,
+    )
+
+
+def _bracket(omegas, conv, i):
+    """Index of the converged point before point ``i`` (the fold lies between it and ``i``)."""
+    ok = np.nonzero(conv[:i])[0]
+    return int(ok[-1]) if ok.size else 0
+
+
+def _jump_suspected(x, x_pred, x_last):
+    """A silent jump to another branch? (module docstring)
+
+    The corrector moved farther than the predictor step, and the point moved more than twice as
+    far as the secant predicted: a discontinuity of the curve, not a coarse grid on a smooth one.
+    """
+    step = float(np.linalg.norm(x_pred - x_last))
+    corr = float(np.linalg.norm(x - x_pred))
+    move = float(np.linalg.norm(x - x_last))
+    return corr > max(step, 1e-8 * (1.0 + float(np.linalg.norm(x_last)))) and move > 2.0 * step
+
+
+def check_sweep_options(predictor, folds):
+    """Validate the sweep's option strings (errors name the argument)."""
+    _validate.one_of("predictor", predictor, {"secant", "none"})
+    _validate.one_of("folds", folds, {"follow", "ignore"})
+
+
+def default_newton(newton):
+    """``newton`` or the default :class:`~hbcore.Newton`, type-checked."""
+    opts = newton if newton is not None else Newton()
+    if not isinstance(opts, Newton):
+        raise ArgumentTypeError(f"`newton` must be an hbcore.Newton options object, got {type(opts).__name__}.")
+    return opts
