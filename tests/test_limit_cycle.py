@@ -138,3 +138,22 @@ def test_constraints_compose_an_arclength_corrector():
     res = hbcore.newton(fun, [1.0, 0.2], jac=jac, options=hbcore.Newton(ftol=1e-14))
     x, lam = res.x
     assert res.success and abs(x - (1.2 + np.sqrt(0.56)) / 2) < 1e-14 and abs(x + lam - 1.2) < 1e-14
+
+
+def test_integral_phase_condition_fixes_the_same_cycle():
+    """The integral phase condition (D a_ref)ᵀa = 0 against a time-shifted reference selects the shift
+    of the cycle nearest to it: same period, same orbit, a different time origin."""
+    from hbcore.limitcycle import CycleProblem, _shift_phase, integral_phase
+
+    basis = hbcore.FourierBasis(25)
+    sol = hbcore.limit_cycle(vdp(1.0), 1.0, basis, amplitude=2.0)
+    ref = _shift_phase(sol.coefficients, 0.4)  # the cycle, shifted by 0.4 rad of its first harmonic
+    cp = CycleProblem(vdp(1.0), basis)
+    ext = extend(cp, integral_phase(cp, ref))
+    fun, jac = ext.at(None)
+    start = _shift_phase(ref, 0.15) * 1.05  # a perturbed guess near the reference
+    res = hbcore.newton(fun, np.append(start.ravel(), 0.95 * sol.omega), jac=jac, options=hbcore.Newton(ftol=1e-12))
+    assert res.success
+    assert abs(res.x[-1] - sol.omega) < 1e-11
+    # it is the reference shift itself: the reference is a cycle, and (D a_ref)ᵀ a_ref = 0
+    assert np.max(np.abs(res.x[:-1] - ref.ravel())) < 1e-9
