@@ -157,3 +157,37 @@ def test_integral_phase_condition_fixes_the_same_cycle():
     assert abs(res.x[-1] - sol.omega) < 1e-11
     # it is the reference shift itself: the reference is a cycle, and (D a_ref)ᵀ a_ref = 0
     assert np.max(np.abs(res.x[:-1] - ref.ravel())) < 1e-9
+
+
+def test_two_dof_system_with_two_coexisting_cycles():
+    """2 DOF, negative damping on the first mass: two stable cycles (near each mode).  Each is found
+    from its own frequency guess; DOP853 (rtol 1e-12) started on the HB state (only to pick the
+    basin) runs 5 periods: the spacing of its velocity zero crossings is the HB period, and the
+    state returns to the start after one HB period."""
+    M, C, K = np.eye(2), np.diag([-0.5, 0.05]), np.array([[2.0, -1.0], [-1.0, 1.5]])
+    sys = hbcore.System(mass=M, damping=C, stiffness=K,
+                        nonlinearities=[hbcore.Nonlinearity("0.5*x**2*v", direction=[1.0, 0.0])])
+
+    def f(t, y):
+        q, v = y[:2], y[2:]
+        return np.concatenate([v, -C @ v - K @ q - np.array([0.5 * q[0] ** 2 * v[0], 0.0])])
+
+    def ev(t, y):
+        return y[2]
+
+    ev.direction = -1
+    periods = []
+    for om in (1.0, 1.6):
+        s = hbcore.limit_cycle(sys, om, hbcore.FourierBasis(30), amplitude=1.5)
+        assert s.success and abs(s.coefficients[0, 1]) < 1e-12
+        y0 = np.concatenate([s.displacement(np.zeros(1))[:, 0], s.velocity(np.zeros(1))[:, 0]])
+        r = solve_ivp(f, (0, 5 * s.period), y0, method="DOP853", rtol=1e-12, atol=1e-12, events=ev,
+                      dense_output=True)
+        assert abs(np.diff(r.t_events[0])[-1] - s.period) < 1e-8
+        assert np.max(np.abs(r.sol(s.period) - y0)) < 1e-9
+        assert hbcore.cycle_stability(s).stable
+        periods.append(s.period)
+    assert abs(periods[0] - periods[1]) > 3.0  # two different cycles (7.459 and 3.780)
+    # the default start on the second DOF alone (phase_dof=1) falls onto the equilibrium: reported as such
+    bad = hbcore.limit_cycle(sys, 1.0, hbcore.FourierBasis(30), amplitude=1.5, phase_dof=1)
+    assert not bad.success and bad.status == "EQUILIBRIUM"
