@@ -6,7 +6,9 @@ regularisation, and reported with its period, amplitude ``(max − min)/2`` and 
 ``validate`` points are recomputed by the event-driven oracle
 :mod:`hbcore_coulomb_pwm.reference_belt` (``method = time_domain`` rows; with the PWM load
 ``time_domain_pwm`` rows from the locked-cycle oracle, about 3 s per point with 10 load
-harmonics and 30 s with 50).
+harmonics and 30 s with 50).  The metadata also gives the belt velocity where steady sliding
+loses stability (``hopf_v_belt``, :func:`hbcore.find_hopf` on the regularised law) beside its
+closed form ``vs·ln((μs − μd)N/(2ζ vs))``.
 
 With ``alpha < 1`` the normal load is the paper's PWM series (peak ``normal``, duty ``alpha``)
 running at ``load_omega``: the system is then forced, and the stick-slip motion locked to the
@@ -189,7 +191,19 @@ class Belt(hbcore.Scene):
             ax[0, j].set(xlabel="belt velocity v_b", ylabel=q)
         ax[0, 0].legend(fontsize=8)
         fig.tight_layout()
+        # where steady sliding loses stability: hbcore.find_hopf on the regularised law vs the closed form
+        def family(vb):
+            return belt_oscillator(vb, params["normal"], zeta=params["zeta"], mu_s=params["mu_s"], mu_d=params["mu_d"],
+                                   v_s=params["v_s"], friction="regularized", eps=1e-3)
+
+        hopf = hbcore.find_hopf(family(params["v_min"]), (params["v_min"], max(2.0, 2.0 * params["v_max"])), family)
+        arg = (params["mu_s"] - params["mu_d"]) * params["normal"] / (2.0 * params["zeta"] * params["v_s"]) \
+            if params["zeta"] > 0 else float("inf")
+        for h in hopf:
+            ax[0, 0].axvline(h.lam, color="0.6", ls=":", lw=1)
         meta = {"method": f"hbcore.limit_cycle ({params['friction']}, Nh={params['n_harmonics']}), warm-started in v_b",
+                "hopf_v_belt": [h.lam for h in hopf],
+                "hopf_v_belt_closed_form": params["v_s"] * float(np.log(arg)) if arg > 1.0 else None,
                 "hbm_time_s": t_hbm,
                 "hbm_vs_time_domain": {q: {"max": float(max(e))} for q, e in errors.items()}}
         return hbcore.SceneOutput(tables={"belt": rows}, figures={"belt": fig}, metadata=meta)

@@ -75,6 +75,7 @@ def test_belt_scene_small(tmp_path):
                           "alpha": "0.8", "load_harmonics": "10"}, progress=False)
     meta = json.load(open(tmp_path / "belt.json"))
     err = meta["hbm_vs_time_domain"]
+    assert len(meta["hopf_v_belt"]) == 1 and abs(meta["hopf_v_belt"][0] - meta["hopf_v_belt_closed_form"]) < 1e-9
     assert err["period"]["max"] < 2e-3 and err["stick_fraction"]["max"] < 0.03
     # PWM, locked cycle vs the locked-cycle oracle (measured at Nh = 30: amplitude 1.2e-3, stick 2.3e-3)
     assert err["pwm_amplitude"]["max"] < 4e-3 and err["pwm_stick_fraction"]["max"] < 0.01
