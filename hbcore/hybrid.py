@@ -80,6 +80,10 @@ class HybridSystem:
     system : System
     omega : float
     subharmonic : int
+    laws : {'exact', 'declared'}
+        ``'exact'``: elements that declare switching are integrated by their set-valued law
+        (also a regularised ``sign`` law); ``'declared'``: each element's own time-domain law,
+        switching only where there is none.
 
     Raises
     ------
@@ -88,7 +92,9 @@ class HybridSystem:
         switching element without a direction in a multi-DOF system.
     """
 
-    def __init__(self, system, omega, subharmonic=1):
+    def __init__(self, system, omega, subharmonic=1, *, laws="exact"):
+        if laws not in ("exact", "declared"):
+            raise ValueError(f"`laws` must be 'exact' or 'declared', got {laws!r}.")
         if getattr(system, "is_sparse", False):
             system = system.dense()
         self.system = system
@@ -100,7 +106,11 @@ class HybridSystem:
         self.Minv = np.linalg.inv(self.M)
         self.smooth, self.switching = [], []
         for i, e in enumerate(system.nonlinearities):
-            sw = e.events()
+            td = e.time_domain()
+            # 'exact' (refine): every declared switching is integrated event by event, a regularised
+            # sign law by its exact branches; 'declared' (simulate): the law as declared, switching
+            # only for elements that have no local time-domain law
+            sw = e.events() if (laws == "exact" or td is None or td.uses_balance_force) else None
             if sw is not None:
                 w = sw.direction if sw.direction is not None else e.direction
                 if w is None:
@@ -115,7 +125,7 @@ class HybridSystem:
                     raise DeclarationError(f"nonlinearities[{i}]: switching direction must be a non-zero ({n},) vector.")
                 self.switching.append((sw, w))
                 continue
-            law = e.time_domain()
+            law = td
             if law is None or law.uses_balance_force:
                 raise DeclarationError(
                     f"nonlinearities[{i}] ({e!r}) has no time-domain law and declares no switching "
@@ -382,6 +392,10 @@ class PeriodFlow:
                 qdd, _, _ = h.evaluate(t, z, modes)
                 return np.concatenate([z[h.n:m], qdd])
             z0 = y0
+        jac = None
+        if not variational and self.method in ("Radau", "BDF", "LSODA"):
+            def jac(t, z):  # stiff regularised laws: the implicit methods get A(τ) itself
+                return h.evaluate(t, z, modes, jac=True)[2]
         if t1 - t0 <= 1e-14 * h.period:  # nothing left of this piece
             return t1, y0, Phi0, None, _Still(y0, m)
         h.piece = (t0, t1)
@@ -390,7 +404,8 @@ class PeriodFlow:
             return self._frozen(t0, t1, y0, Phi0, evs, variational, m)
         max_step = h.stick_max_step if any(s == 0 for s in modes) else np.inf
         sol = solve_ivp(rhs, (t0, t1), z0, method=self.method, rtol=self.rtol, atol=self.atol,
-                        events=[e[2] for e in evs] or None, dense_output=dense, max_step=max_step)
+                        events=[e[2] for e in evs] or None, dense_output=dense, max_step=max_step,
+                        **({"jac": jac} if jac is not None else {}))
         self.n_fev += sol.nfev
         if sol.status == -1:
             raise RuntimeError(f"solve_ivp failed at τ={sol.t[-1]:.6g}: {sol.message}")

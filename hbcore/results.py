@@ -358,6 +358,9 @@ class TimeSolution:
     nfev : int
     monodromy : ndarray, shape (2·n_dof, 2·n_dof) or None
         The monodromy matrix when it was requested or used for shooting.
+    multipliers : ndarray of complex, shape (2·n_dof,) or None
+        Floquet multipliers of the final orbit (decreasing modulus); ``status`` is
+        ``'UNSTABLE'`` when one lies outside the unit circle.
     """
 
     omega: float
@@ -376,6 +379,7 @@ class TimeSolution:
     time: float = 0.0
     method: str = ""
     monodromy: np.ndarray = field(default=None, repr=False)
+    multipliers: np.ndarray = field(default=None, repr=False, compare=False)
 
     @property
     def converged(self):

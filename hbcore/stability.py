@@ -77,6 +77,7 @@ from scipy.optimize import linear_sum_assignment
 from . import _validate
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
+from .hybrid import variational_matrix
 
 __all__ = [
     "StabilityMethod",
@@ -546,12 +547,7 @@ class Monodromy(StabilityMethod):
                 Kt += np.asarray(forces.d_x, dtype=float)[:, None, None] * ww
             if forces.d_v is not None:
                 Ct += np.asarray(forces.d_v, dtype=float)[:, None, None] * ww
-        Minv = np.linalg.inv(s.mass)
-        out = np.zeros((tau.size, 2 * n, 2 * n))
-        out[:, :n, n:] = np.eye(n)
-        out[:, n:, :n] = -Minv @ Kt
-        out[:, n:, n:] = -Minv @ Ct
-        return out
+        return variational_matrix(np.linalg.inv(s.mass), Kt, Ct)
 
     def matrix(self, problem, a, omega):
         """The monodromy matrix ``Φ(T)``, shape (2n_dof, 2n_dof)."""

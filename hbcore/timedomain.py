@@ -7,11 +7,18 @@ any HBM result can be checked against Runge-Kutta as in the paper.
 
 Two ways to the steady state:
 
-* ``steady_state='shooting'`` (default): a few transient periods, then Newton on the period map
-  ``y0 -> y(T)`` with the exact monodromy matrix from the variational equations
+* ``steady_state='shooting'`` (default): a few transient periods, then :func:`hbcore.newton` on
+  the period map ``y0 -> y(T)`` of the periodic-orbit layer (:mod:`hbcore.orbit`,
+  :mod:`hbcore.hybrid`) with the exact monodromy matrix from the variational equations
   ``Φ' = A(τ)Φ``; quadratic convergence, a handful of periods even for light damping.
 * ``steady_state='integrate'``: plain period-by-period integration until
   ``max|y(T) − y(0)| <= tol`` (slow when damping is light; the classical approach).
+
+Either way the Floquet multipliers of the orbit found are returned, and an orbit with a
+multiplier outside the unit circle is reported as ``'UNSTABLE'`` — a periodic solution, never
+"the steady state" (shooting converges to unstable orbits as readily as to stable ones).
+Elements without a local time-domain law that declare their switching (``Element.events()``,
+e.g. exact Coulomb friction) are integrated event by event.
 """
 
 import logging
@@ -24,6 +31,9 @@ from . import _validate
 from .elements import SampleGrid
 from .errors import ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
+from .hybrid import HybridSystem, PeriodFlow, variational_matrix
+from .newton import Newton, newton as _newton
+from .orbit import orbit_multipliers, shooting_problem
 from .results import TimeSolution
 from .system import System
 
@@ -119,11 +129,7 @@ class TimeDomainModel:
         q, qd = y[:n], y[n:2 * n]
         s = self.system
         _, kx, kv = self._forces(tau, q, qd, True)
-        A = np.zeros((2 * n, 2 * n))
-        A[:n, n:] = np.eye(n)
-        A[n:, :n] = -self.Minv @ (s.stiffness + kx)
-        A[n:, n:] = -self.Minv @ (s.damping + kv)
-        return A
+        return variational_matrix(self.Minv, s.stiffness + kx, s.damping + kv)
 
     def rhs_variational(self, tau, z):
         """State and variational equations ``Φ' = (∂F/∂y) Φ`` stacked: z = (y, vec Φ)."""
@@ -133,27 +139,9 @@ class TimeDomainModel:
         return np.concatenate([self.rhs(tau, y), (self.jac(tau, y) @ Phi).ravel()])
 
 
-def _one_period(model, y0, t0, method, rtol, atol, variational=False, dense=False):
-    T = model.period
-    m = 2 * model.n
-    if variational:
-        z0 = np.concatenate([y0, np.eye(m).ravel()])
-        sol = solve_ivp(model.rhs_variational, (t0, t0 + T), z0, method=method, rtol=rtol, atol=atol,
-                        dense_output=dense)
-    else:
-        kw = {"jac": model.jac} if method in ("Radau", "BDF", "LSODA") else {}
-        sol = solve_ivp(model.rhs, (t0, t0 + T), y0, method=method, rtol=rtol, atol=atol,
-                        dense_output=dense, **kw)
-    if not sol.success:
-        raise RuntimeError(f"solve_ivp failed: {sol.message}")
-    yT = sol.y[:m, -1]
-    Phi = sol.y[m:, -1].reshape(m, m) if variational else None
-    return yT, Phi, sol
-
-
 def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1e-12, tol=1e-9,
              steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
-             n_harmonics=50, n_points=None, monodromy=False):
+             n_harmonics=50, n_points=None, monodromy=False, stability_tol=1e-6):
     """Periodic steady state by time integration (``scipy.integrate.solve_ivp``).
 
     Parameters
@@ -183,11 +171,16 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     n_points : int, optional
         Samples of the last period (default ``max(2048, 8·n_harmonics·subharmonic)``).
     monodromy : bool
-        Also return the monodromy matrix of the final orbit.
+        Also return the monodromy matrix of the final orbit (its multipliers are always returned).
+    stability_tol : float
+        The orbit is the steady state only when every Floquet ``|μ| <= 1 + stability_tol``.
 
     Returns
     -------
     TimeSolution
+        ``status`` ``'PERIODIC'`` (a stable periodic orbit: the steady state), ``'UNSTABLE'`` (a
+        periodic orbit with a multiplier outside the unit circle — not a steady state, ``success``
+        False), ``'MAX_PERIODS'`` or ``'SINGULAR'``; ``multipliers`` of the final orbit.
     """
     if not isinstance(system, System):
         raise ArgumentTypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
@@ -204,69 +197,68 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     if n_points is None:
         n_points = max(2048, 8 * n_harmonics * subharmonic)
     basis = FourierBasis(n_harmonics, subharmonic, _validate.positive_int("n_points", n_points))
+    stability_tol = _validate.finite_float("stability_tol", stability_tol, minimum=0.0)
     t_start = time.perf_counter()
-    model = TimeDomainModel(system, omega, subharmonic)
-    m = 2 * model.n
+    # the orbit layer: the declared laws, integrated event by event where an element switches
+    flow = PeriodFlow(HybridSystem(system, omega, subharmonic, laws="declared"), rtol=rtol, atol=atol,
+                      method=method)
+    m = 2 * flow.h.n
     y = np.zeros(m) if x0 is None else _validate.finite_array("x0", x0, shape=(m,)).copy()
-    n_periods = 0
-    nfev = 0
-    change = np.inf
+    counter = {"periods": 0}
+
+    def period(y0, **kw):
+        counter["periods"] += 1
+        return flow.run(y0, **kw)
+
     status = "MAX_PERIODS"
-    Phi = None
     if steady_state == "shooting":
         for _ in range(min(transient_periods, max_periods)):
-            yT, _, sol = _one_period(model, y, 0.0, method, rtol, atol)
-            nfev += sol.nfev
-            n_periods += 1
-            change = float(np.max(np.abs(yT - y)))
-            y = yT
-        for _ in range(30):
-            if n_periods >= max_periods:
-                break
-            yT, Phi, sol = _one_period(model, y, 0.0, method, rtol, atol, variational=True)
-            nfev += sol.nfev
-            n_periods += 1
-            g = yT - y
-            change = float(np.max(np.abs(g)))
-            if change <= tol:
-                status = "PERIODIC"
-                break
-            try:
-                dy = np.linalg.solve(Phi - np.eye(m), -g)
-            except np.linalg.LinAlgError:
-                status = "SINGULAR"
-                break
-            # Damp huge steps: shooting from far away can overshoot on non-smooth laws.
-            scale = max(1.0, float(np.max(np.abs(dy))) / (1.0 + float(np.max(np.abs(y)))))
-            y = y + dy / scale
-        if status != "PERIODIC":
-            logger.info("simulate: shooting did not converge (%s); falling back to integration", status)
+            y = period(y, variational=False)["y"]
+        fun, jac = shooting_problem(flow)
+
+        def counted(z):
+            counter["periods"] += 1
+            return fun(z)
+
+        left = max_periods - counter["periods"]
+        if left > 0:
+            res = _newton(counted, y, jac=jac, options=Newton(ftol=tol, xtol=1e-15, max_iter=min(30, left)))
+            if res.success:
+                status, y = "PERIODIC", res.x
+            else:
+                status = "SINGULAR" if res.status.name == "SINGULAR" else status
+                logger.info("simulate: shooting did not converge (%s); falling back to integration", res.status.name)
     if status != "PERIODIC":
-        while n_periods < max_periods:
-            yT, _, sol = _one_period(model, y, 0.0, method, rtol, atol)
-            nfev += sol.nfev
-            n_periods += 1
+        while counter["periods"] < max_periods:
+            yT = period(y, variational=False)["y"]
             change = float(np.max(np.abs(yT - y)))
             y = yT
             if change <= tol:
                 status = "PERIODIC"
                 break
-    yT, Phi_f, sol = _one_period(model, y, 0.0, method, rtol, atol, variational=monodromy, dense=True)
-    nfev += sol.nfev
-    final_change = float(np.max(np.abs(yT - y)))
+    final = period(y, variational=True, record=True)  # the orbit's monodromy: always (multipliers)
+    final_change = float(np.max(np.abs(final["y"] - y)))
     tau = basis.time_samples(omega)
-    ys = sol.sol(tau)
-    x = ys[:model.n]
-    v = ys[model.n:2 * model.n]
-    success = status == "PERIODIC" and final_change <= 10 * tol
-    messages = {
-        True: "periodic steady state found (period-to-period change below `tol`)",
-        False: f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > tol={tol:g}); "
-               "the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).",
-    }
+    ys = flow.sample(final["segments"], tau)
+    n = flow.h.n
+    x, v = ys[:n], ys[n:2 * n]
+    mu = orbit_multipliers(final["Phi"])
+    periodic = status == "PERIODIC" and final_change <= 10 * tol
+    largest = float(np.max(np.abs(mu)))
+    unstable = periodic and largest > 1.0 + stability_tol
+    if unstable:
+        status = "UNSTABLE"
+        message = (f"unstable periodic orbit (largest |μ| = {largest:.6g} > 1): a periodic solution, not the steady "
+                   "state: integration from nearby states leaves it (start elsewhere, or steady_state='integrate').")
+    elif periodic:
+        message = f"stable periodic steady state found (period-to-period change below `tol`, largest |μ| = {largest:.4g})"
+    else:
+        message = (f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > "
+                   f"tol={tol:g}); the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).")
+    success = periodic and not unstable
     return TimeSolution(
         omega=omega, coefficients=basis.to_frequency(x), basis=basis, tau=tau, x=x, v=v, state0=y.copy(),
-        success=success, status="PERIODIC" if success else status, message=messages[success],
-        period_change=final_change, n_periods=n_periods + 1, nfev=nfev, time=time.perf_counter() - t_start,
-        method=method, monodromy=Phi_f if monodromy else None,
+        success=success, status=status if not periodic or unstable else "PERIODIC", message=message,
+        period_change=final_change, n_periods=counter["periods"], nfev=flow.n_fev, time=time.perf_counter() - t_start,
+        method=method, monodromy=final["Phi"] if monodromy else None, multipliers=mu,
     )

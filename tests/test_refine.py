@@ -247,3 +247,34 @@ def test_continue_response_with_an_unregistered_method_instance():
     n = br.n_unstable  # used to fail: the name was looked up in the registry
     assert n.shape == (br.n_points,) and n.max() >= 1  # the unstable middle branch of the fold
     assert int(n.max()) == int(ref.n_unstable.max())
+
+
+# ------------------------------------------------------------------------------ simulate on the orbit layer
+def test_simulate_never_calls_an_unstable_orbit_the_steady_state():
+    from hbcore.builtin import duffing
+
+    s = duffing(zeta=0.01, k3=0.1, force=0.1)  # c = 0.02, F = 0.1, k3 = 0.1 (the case)
+    omega, b = 1.2693, hbcore.FourierBasis(9)
+    x0 = np.zeros(b.n_coef)
+    x0[2] = 1.5
+    mid = hbcore.solve(s, omega, b, x0=x0)  # the middle (unstable) branch of the fold
+    hill = hbcore.floquet(mid.problem, mid.coefficients, omega)
+    assert mid.success and not hill.stable
+    y0 = np.array([mid.displacement([0.0])[0], mid.velocity([0.0])[0]])
+    ts = hbcore.simulate(s, omega, x0=y0, transient_periods=0)
+    assert ts.status == "UNSTABLE" and not ts.success
+    assert "unstable periodic orbit" in ts.message
+    assert ts.rms == pytest.approx(mid.rms, rel=1e-7)
+    assert np.max(np.abs(ts.multipliers)) == pytest.approx(hill.max_modulus, rel=1e-6)  # 1.2967
+    rest = hbcore.simulate(s, omega)  # from rest: the small stable orbit
+    assert rest.status == "PERIODIC" and rest.success
+    assert rest.rms == pytest.approx(0.116, abs=1e-3)
+    assert np.max(np.abs(rest.multipliers)) < 1
+
+
+def test_simulate_integrates_an_exact_coulomb_element_event_by_event():
+    ref = R.solve_periodic(0.5, 0.6)
+    ts = hbcore.simulate(torsional_oscillator(0.6), 0.5, method="DOP853")
+    assert ts.success and ts.status == "PERIODIC"
+    assert ts.rms == pytest.approx(ref.theta_rms, rel=1e-6)
+    assert np.min(np.abs(ts.multipliers)) < 1e-12  # stick absorbs the off-surface perturbation
