@@ -36,11 +36,30 @@ from scipy.integrate import solve_ivp
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
 
-__all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "variational_matrix"]
+__all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "inverse_mass", "variational_matrix"]
 
 
 class ZenoError(HBError):
     """Too many switching events in one period (an accumulation of events, Zeno behaviour)."""
+
+
+def inverse_mass(mass):
+    """``M⁻¹`` for the first-order form; a singular ``M`` (a massless DOF) is refused clearly.
+
+    Raises
+    ------
+    DeclarationError
+        When ``M`` is singular.
+    """
+    M = np.asarray(mass, dtype=float)
+    # A singular M (a massless DOF) has no first-order form y' = F(τ, y): refuse it clearly.
+    if np.linalg.matrix_rank(M) < M.shape[0]:
+        raise DeclarationError(
+            f"`system.mass` is singular (rank {np.linalg.matrix_rank(M)} < n_dof = {M.shape[0]}); time "
+            "integration needs an invertible mass matrix. Give every DOF a mass (harmonic balance, "
+            "hbcore.solve, accepts a singular M)."
+        )
+    return np.linalg.inv(M)
 
 
 def variational_matrix(Minv, stiffness, damping, projector=None):
@@ -103,7 +122,7 @@ class HybridSystem:
         self.period = 2.0 * math.pi * self.subharmonic / self.omega
         n = self.n = system.n_dof
         self.M, self.C, self.K = system.mass, system.damping, system.stiffness
-        self.Minv = np.linalg.inv(self.M)
+        self.Minv = inverse_mass(self.M)
         self.smooth, self.switching = [], []
         for i, e in enumerate(system.nonlinearities):
             td = e.time_domain()
@@ -433,9 +452,10 @@ class PeriodFlow:
         k = max(2, int(math.ceil((t1 - t0) / (self.h.stick_max_step / 4))) + 1)
         grid = np.linspace(t0, t1, k)
         hit = None
-        for e in evs:
+        many = self._margins_on_grid(grid, z, evs)
+        for idx, e in enumerate(evs):
             fn = e[2]
-            g = np.array([fn(t, z) for t in grid])
+            g = many[idx] if many is not None else np.array([fn(t, z) for t in grid])
             self.n_fev += k
             bad = np.nonzero(g <= 0)[0]
             if bad.size:
@@ -453,6 +473,38 @@ class PeriodFlow:
             U[:n, n:] = (te - t0) * np.eye(n)
             Phi = U @ Phi0
         return te, z.copy(), Phi, ev, _Still(z, m)
+
+    def _margins_on_grid(self, grid, z, evs):
+        """Exit margins of a locked state at all grid times in one pass, or ``None`` (then the
+        scalar event functions are sampled): needs no smooth elements, every element sticking."""
+        h = self.h
+        if h.smooth or any(e[0] != "exit" for e in evs):
+            return None
+        n = h.n
+        q = z[:n]
+        p = np.broadcast_to(h._const[:, None], (n, grid.size)).copy()
+        if h._sin:
+            p += h._amp_sin @ np.sin(np.outer(h._w_sin, grid))
+        if h._cos:
+            p += h._amp_cos @ np.cos(np.outer(h._w_cos, grid))
+        r = p - (h.K @ q)[:, None]
+        modes = (0,) * len(h.switching)
+        c = h._mode_data(modes)
+        lam = c["Ginv_Wt"] @ (h.Minv @ r)  # (n_stuck, k), stuck = all elements here
+        d = 1e-12 * h.period
+        a, b = h.piece if h.piece is not None else (grid[0], grid[-1])
+        tl = np.clip(grid, a + d, b - d)
+        out = []
+        cache = {}
+        for e in evs:
+            j, side = e[1], e[3]
+            if j not in cache:
+                sw, w = h.switching[j]
+                cache[j] = sw.stick_intervals(float(w @ q), tl, h.omega)
+            lo, hi = cache[j]
+            row = c["stuck"].index(j)
+            out.append((hi - lam[row]) if side > 0 else (lam[row] - lo))
+        return out
 
     def run(self, y0, *, variational=True, record=False, locked=False, vtol=None):
         """Integrate one period from ``y0`` (at τ = 0).

@@ -31,7 +31,7 @@ from . import _validate
 from .elements import SampleGrid
 from .errors import ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
-from .hybrid import HybridSystem, PeriodFlow, variational_matrix
+from .hybrid import HybridSystem, PeriodFlow, inverse_mass, variational_matrix
 from .newton import Newton, newton as _newton
 from .orbit import orbit_multipliers, shooting_problem
 from .results import TimeSolution
@@ -59,15 +59,7 @@ class TimeDomainModel:
         self.omega = float(omega)
         self.subharmonic = int(subharmonic)
         self.n = system.n_dof
-        M = np.asarray(system.mass, dtype=float)
-        # A singular M (a massless DOF) has no first-order form y' = F(τ, y): refuse it clearly.
-        if np.linalg.matrix_rank(M) < M.shape[0]:
-            raise DeclarationError(
-                f"`system.mass` is singular (rank {np.linalg.matrix_rank(M)} < n_dof = {M.shape[0]}); time "
-                "integration needs an invertible mass matrix. Give every DOF a mass (harmonic balance, "
-                "hbcore.solve, accepts a singular M)."
-            )
-        self.Minv = np.linalg.inv(M)
+        self.Minv = inverse_mass(system.mass)
         self.elements = []
         for i, e in enumerate(system.nonlinearities):
             law = e.time_domain()
