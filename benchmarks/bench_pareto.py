@@ -10,6 +10,8 @@ Settings (one marker per setting on the plot; time = median ms per point, error 
 * HB, regularised tanh friction: ε = 1e-2 … 1e-6 at Nh = 50, and Nh = 20, 100, 200 at ε = 1e-3;
 * HB with the harmonic count chosen per point (``hbcore.adaptive_response``, exact friction,
   rtol = 3e-2 and 1e-2, Nh ≤ 128);
+* HB (exact friction, Nh = 25, one cold point) refined by ``hbcore.refine`` to the exact orbit
+  (event-driven shooting, ``docs/refine.md``): time = HB + refine per point;
 * the paper's explicit Δ⁺ formulation (regularised ε = 1e-3, Nh = 50; benchmarks/bench_core.py);
 * the peer ``harmonicbalance`` 0.2.0 (PyPI, optional extra ``benchmark``; scipy ``root`` with
   its central-difference Jacobian): regularised ε = 1e-2, 1e-3 with the same velocity scale,
@@ -147,6 +149,18 @@ def peer_setting(n_harmonics, eps):
     return run
 
 
+def refine_setting(n_harmonics):
+    """HB at ``n_harmonics`` (cold point) then ``hbcore.refine``: the exact orbit (issue 10)."""
+    def run(case):
+        system = C.build_system(case, friction="exact")
+        sol = hbcore.solve(system, case.omega, hbcore.FourierBasis(n_harmonics))
+        if not sol.success:
+            return float("nan"), False, 1
+        r = hbcore.refine(sol)
+        return float(r.orbit.rms[0]), bool(r.success), 1
+    return run
+
+
 def simulate_setting(eps, steady_state, rtol):
     def run(case):
         system = C.build_system(case, friction="regularized", eps=eps)
@@ -176,6 +190,7 @@ def settings(quick=False):
         S.append(Setting("HB tanh", f"tanh eps=0.001 Nh={nh}", hb_setting("regularized", nh, eps=1e-3)))
     for rtol in ((1e-2,) if quick else (3e-2, 1e-2)):
         S.append(Setting("HB adaptive", f"adaptive exact rtol={rtol:g} Nh<=128", adaptive_setting(rtol, 128)))
+    S.append(Setting("HB + refine", "exact Nh=25 + refine (event-driven shooting)", refine_setting(25)))
     S.append(Setting("explicit Δ⁺", "explicit Δ⁺ tanh eps=0.001 Nh=50", explicit_setting(50, 1e-3)))
     if peer_available():
         for nh, eps in ([(10, 1e-2), (20, 1e-2), (20, 1e-3)] if quick else

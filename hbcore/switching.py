@@ -93,6 +93,11 @@ class SwitchingLaw(abc.ABC):
         fm = self.branch(-1, x, 0.0, tau, omega)[0]
         return (fm, fp) if fm <= fp else (fp, fm)
 
+    def stick_intervals(self, x, tau, omega):
+        """``(lo, hi)`` at many instants ``tau`` (shape (k,)) for a fixed ``x`` (default: a loop)."""
+        pairs = [self.stick_interval(x, float(t), omega) for t in np.asarray(tau, dtype=float)]
+        return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
     def time_breaks(self, omega, period):
         """Times in ``[0, period)`` where the law is not smooth in time, shape (k,)."""
         return np.zeros(0)
@@ -118,9 +123,12 @@ class CoulombSwitching(SwitchingLaw):
         Non-smooth times of ``F``.
     bandwidth : callable ``bandwidth(omega) -> float``, optional
     smooth : callable ``smooth(x, v, tau, omega) -> (g, g_x, g_v)``, optional
+    vectorized : bool
+        ``limit`` also accepts an array of times (then returns an array): the exits of a locked
+        state are then bracketed on a grid in one call.
     """
 
-    def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None):
+    def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None, vectorized=False):
         if not callable(limit):
             raise TypeError(f"`limit` must be callable limit(tau, omega), got {type(limit).__name__}.")
         self.limit = limit
@@ -128,7 +136,14 @@ class CoulombSwitching(SwitchingLaw):
         self._breaks = breaks
         self._bandwidth = bandwidth
         self._smooth = smooth
+        self._vectorized = bool(vectorized)
         self.state_independent = smooth is None
+
+    def stick_intervals(self, x, tau, omega):
+        if not self._vectorized or self._smooth is not None:
+            return super().stick_intervals(x, tau, omega)
+        F = np.asarray(self.limit(np.asarray(tau, dtype=float), omega), dtype=float)
+        return -F, F
 
     def branch(self, side, x, v, tau, omega):
         F = float(self.limit(tau, omega))

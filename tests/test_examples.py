@@ -130,3 +130,13 @@ def test_pwm_free_carrier(run):
     assert res["n_converged"] + res["equal_frequency_points"] == res["n_points"]
     assert res["exact_vs_regularized"] < 0.02        # tanh ε = 1e-3·V vs exact DLFT (measured 4.5e-3)
     assert res["locked_ratio_error"] < 4e-4          # torus N = (20, 10) vs ν = 2 (measured 1.7e-4)
+
+
+def test_refine_exact_friction(run):
+    res, out = run("refine_exact_friction")
+    assert (out / "refine_exact_friction.png").stat().st_size > 10_000
+    assert res["all_converged"] and res["all_stable"] and res["max_mu"] < 1
+    assert res["max_err_refined"] < 1e-6 < res["max_err_hb"]  # exact orbit vs HB's O(1/Nh)
+    assert res["stick_fraction_err"] < 1e-6
+    assert res["stuck_status"] == ("STUCK_CONTINUUM", "STUCK_CONTINUUM")
+    assert res["stuck_max_coefficient"] < 1e-12  # the least-offset member of |sin Ωτ − c| <= 1.5: θ ≡ 0

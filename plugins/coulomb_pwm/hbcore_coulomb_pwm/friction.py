@@ -150,14 +150,18 @@ class ExactCoulomb(hbcore.Element):
         """
         if getattr(self, "_switching", None) is None:
             self._switching = hbcore.CoulombSwitching(
-                self._limit_at, direction=self.direction, breaks=self._breaks, bandwidth=self._bandwidth)
+                self._limit_at, direction=self.direction, breaks=self._breaks, bandwidth=self._bandwidth,
+                vectorized=True)
         return self._switching
 
     def _limit_at(self, tau, omega):
-        # one instant at a time (the integrator's right-hand side): scalar arithmetic, no arrays
-        phase = omega * tau / self.kappa
+        """``F(τ)`` at one instant (a float; the integrator's right-hand side) or at an array of them."""
         load = self.sampler.load
+        if np.ndim(tau):
+            return self.r_mu * np.asarray(load.value(np.asarray(tau, dtype=float) * omega / self.kappa), dtype=float)
+        phase = omega * tau / self.kappa
         if isinstance(load, _loads.FourierLoad):
+            # scalar arithmetic, no temporary arrays beyond the harmonics
             d = load.d
             if load.n_harmonics == 0:
                 val = float(d[0])

@@ -99,17 +99,20 @@ def _basis(params, kappa=1):
     return hbcore.FourierBasis(params["n_harmonics"], params.get("subharmonic", 1) or kappa)
 
 
-def hbm_sweep(params, omegas, *, tau_g=0.0, **system):
+def hbm_sweep(params, omegas, *, tau_g=0.0, refine=False, exact_at=None, **system):
     """Warm-started HB sweep from a zero start (a full-stick start is singular for the DLFT law).
 
     With a delay ``tau_g > 0`` the load phase ``Ω·τg`` changes with Ω, so the system is rebuilt
     per point and each point warm-starts from the previous one.
 
+    ``refine``: every point also gets the exact orbit's columns (:func:`exact_columns`);
+    ``exact_at``: only the points at these frequencies get its stability columns.
+
     Returns
     -------
     list of dict
         Per point: omega, theta_rms, theta_rms_ac, theta_mean, converged, iterations, time_s,
-        energy (Eq. 13, per response period).
+        energy (Eq. 13, per response period) [+ stable, mu_max, theta_rms_exact, ...].
     """
     basis = _basis(params, system.get("kappa", 1))
     rows = []
@@ -123,11 +126,34 @@ def hbm_sweep(params, omegas, *, tau_g=0.0, **system):
             sols.append(s)
             if s.success:
                 x0 = s
+    exact = set(np.round(np.atleast_1d(exact_at), 12)) if exact_at is not None else set()
     for s in sols:
         rows.append(dict(omega=float(s.omega), theta_rms=float(s.rms), theta_rms_ac=float(s.rms_ac),
                          theta_mean=float(s.mean), converged=bool(s.success), iterations=int(s.n_iter),
                          time_s=float(s.time), energy=float(s.dissipated_energy()) if s.success else float("nan")))
+        if refine or round(float(s.omega), 12) in exact:
+            rows[-1].update(exact_columns(s, rms=refine))
     return rows
+
+
+def exact_columns(solution, *, rms=True):
+    """Exact-orbit columns of one HB point (issue 10): ``stable``, ``mu_max`` and ``theta_rms_exact``.
+
+    The HB solution seeds :func:`hbcore.refine` (event-driven shooting on the set-valued law);
+    the multipliers are those of the exact orbit's monodromy with saltation matrices.  An
+    unconverged point, or one whose orbit is not found, gets NaN/None and the refine status.
+    """
+    if not solution.success:
+        return dict(stable=None, mu_max=float("nan"), exact_status="NOT_RUN",
+                    **({"theta_rms_exact": float("nan")} if rms else {}))
+    r = hbcore.refine(solution)
+    ok = r.success
+    out = dict(stable=bool(r.stable) if ok else None,
+               mu_max=float(np.max(np.abs(r.multipliers))) if ok else float("nan"), exact_status=r.status)
+    if rms:
+        out["theta_rms_exact"] = float(r.orbit.rms[0]) if ok else float("nan")
+        out["stick_fraction_exact"] = float(r.stick_fraction[0]) if ok and len(r.stick_fraction) else float("nan")
+    return out
 
 
 def _oracle_load(load, alpha, kind, params, d=None, kappa=1, delay_phase=0.0):
@@ -358,6 +384,8 @@ class Fig4(_PaperScene):
         "alpha_validate": P(0.8, "duty ratio validated in the time domain", minimum=0.0, maximum=1.0),
         "n_validate": P(20, "time-domain validation points", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
         "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
+        "n_stability": P(4, "points per HBM curve with the exact orbit's Floquet stability (0: none)",
+                         kind="int", minimum=0, maximum=MAX_FREQUENCIES),
     })
 
     def check(self, params):
@@ -367,9 +395,11 @@ class Fig4(_PaperScene):
         omegas = _omegas(params)
         base = _base_fields(params, ("omegas", "alphas"))
         rows = []
+        stab_at = _subset(omegas, params["n_stability"])
         with hbcore.ProgressBar(len(params["alphas"]) + 1, progress, label=self.name) as bar:
             for a in params["alphas"]:
-                rows += _tag(hbm_sweep(params, omegas, **_system_kwargs(params, load=params["load"], alpha=a)),
+                rows += _tag(hbm_sweep(params, omegas, exact_at=stab_at,
+                                       **_system_kwargs(params, load=params["load"], alpha=a)),
                              alpha=a, method="hbm", **base)
                 bar.update()
             val = _subset(omegas, params["n_validate"])
@@ -389,8 +419,12 @@ class Fig4(_PaperScene):
         ax[0, 0].plot(o, th, "o", mfc="none", label=f"α = {params['alpha_validate']} (exact time domain)")
         ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"r·μs·Q/Tp = {params['load']}")
         ax[0, 0].legend()
+        stab = [r for r in rows if r.get("stable") is not None]
         meta = {"method": f"HBM ({params['friction']}, Nh={params['n_harmonics']}, load {params['load_model']}) + exact time domain",
-                "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]}}
+                "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
+                "stability": {"method": "saltation (exact orbit, hbcore.refine)", "points": len(stab),
+                              "unstable": sum(1 for r in stab if not r["stable"]),
+                              "max_mu": max((r["mu_max"] for r in stab), default=float("nan"))}}
         return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta)
 
 
@@ -712,6 +746,10 @@ class FRF(hbcore.Scene):
         "kappa": P(1, "load index κ of load_model=fourier", kind="int", minimum=1, maximum=100),
         "subharmonic": P(None, "response index ν (default κ)", kind="int", minimum=1, maximum=100),
         "validate": P(0, "time-domain validation points (0: none)", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
+        "refine": P(False, "refine every point to the exact orbit (event-driven shooting): adds theta_rms_exact, "
+                    "stable, mu_max (largest |Floquet multiplier|)", kind="bool"),
+        "n_stability": P(0, "points with the exact orbit's stability only (stable, mu_max; 0: none)",
+                         kind="int", minimum=0, maximum=MAX_FREQUENCIES),
         "load_omega": P(None, "the load's own angular frequency (free-running PWM carrier; quasi-periodic "
                         "response on the torus). Left out: locked to Ω/κ", minimum=0.0, strict_minimum=True),
         "torus_harmonics": P([10, 5], "harmonics (N1, N2) of Ω and of the carrier on the torus (load_omega set)",
@@ -724,7 +762,7 @@ class FRF(hbcore.Scene):
             # a free-running carrier: a quasi-periodic response on the torus (hbcore_coulomb_pwm.carrier)
             if len(params["torus_harmonics"]) != 2:
                 raise ValueError(f"`torus_harmonics` must be two integers N1,N2, got {params['torus_harmonics']}.")
-            for name in ("tau_g", "validate"):
+            for name in ("tau_g", "validate", "refine", "n_stability"):
                 if params[name]:
                     raise ValueError(f"`{name}` is not available with `load_omega` (the response is quasi-periodic; "
                                      "the oracle computes periodic orbits).")
@@ -756,7 +794,9 @@ class FRF(hbcore.Scene):
         if params.get("load_omega") is not None:
             return self._free_carrier(params, omegas, kw, base, t0)
         with hbcore.ProgressBar(2, progress, label=self.name) as bar:
-            rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], **kw), method="hbm", d=" ".join(map(str, params["d"])), **base)
+            rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], refine=params["refine"],
+                                  exact_at=_subset(omegas, params["n_stability"]), **kw),
+                        method="hbm", d=" ".join(map(str, params["d"])), **base)
             bar.update()
             t_hbm = time.perf_counter() - t0
             if params["validate"]:
