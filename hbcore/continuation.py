@@ -1015,7 +1015,7 @@ class Continuation:
             arr.setflags(write=False)
         return Branch(
             **arrays,
-            special_points=tuple(self._special),
+            special_points=_confirm_folds(arrays["lam"], arrays["x"], self._special),
             status=self.status,
             message=self.message,
             n_steps=self.n_steps,
@@ -1360,3 +1360,54 @@ def sweep_or_continue(
         raise ConvergenceError(f"sweep_or_continue failed: {branch.message}", branch)
     return branch
 
+
+def _confirm_folds(lam, x, specials):
+    """Keep the folds where the branch really turns back in λ (non-smooth laws), one per turn.
+
+    The fold test function ``t_λ`` comes from the tangent, i.e. from ``J`` at one point.  For a
+    piecewise-smooth residual (an exact gap ``k·max(x − g, 0)``, friction) ``J`` jumps whenever
+    an AFT sample crosses a kink, and near a fold, where ``t_λ`` is small, such a jump flips its
+    sign without the curve turning: sign changes come in close pairs (the exact gap reported ~30
+    folds where the curve has one).  The robust evidence of a fold is the branch itself: λ has
+    a local extremum at point ``i`` when the secants ``λ_i − λ_{i−1}`` and ``λ_{i+1} − λ_i``
+    have opposite signs.  Each such turn keeps the located ``t_λ`` zero of the steps next to
+    it that lies furthest in the turning direction; a turn with none is reported at the branch
+    point itself (``data['located_by'] = 'branch extremum'``).  ``t_λ`` zeros not next to a turn
+    are dropped.  For smooth laws every genuine fold is next to its turn, so nothing changes.
+    Other test functions pass through.
+    """
+    lam = np.asarray(lam, dtype=float)
+    folds = [p for p in specials if p.kind == "fold"]
+    if not folds or lam.size < 3:
+        return tuple(specials)
+    d = np.diff(lam)
+    tol = 1e-13 * (1.0 + np.abs(lam[:-1]))
+    sign = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
+    # carry the last non-zero secant direction over flat steps (repeated grid values)
+    last = 0
+    for k in range(sign.size):
+        if sign[k] == 0:
+            sign[k] = last
+        else:
+            last = sign[k]
+    turns = [i for i in range(1, sign.size) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
+    kept = []
+    used = set()
+    for i in turns:
+        up = sign[i - 1] > 0  # a maximum of λ at point i
+        near = [p for p in folds if p.index in (i - 1, i) and id(p) not in used]
+        if near:
+            best = max(near, key=lambda p: p.lam if up else -p.lam)
+            used.add(id(best))
+            kept.append(best)
+        else:
+            kept.append(SpecialPoint("fold", i, float(lam[i]), np.array(x[i], dtype=float), types.MappingProxyType(
+                {"bracket": (i, i + 1), "located": True, "tangent": None, "value": None, "values": None,
+                 "located_by": "branch extremum"})))
+    # the last step: a turn there cannot be seen yet (no point after it); keep its fold
+    kept += [p for p in folds if p.index >= lam.size - 2 and id(p) not in used and p not in kept]
+    dropped = len(folds) - sum(1 for p in kept if p.data.get("located_by") != "branch extremum")
+    if dropped:
+        logger.info("folds: %d sign change(s) of t_λ without a turn of the branch in λ dropped", dropped)
+    others = [p for p in specials if p.kind != "fold"]
+    return tuple(sorted(others + kept, key=lambda p: p.index))
