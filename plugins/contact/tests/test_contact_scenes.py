@@ -51,3 +51,10 @@ def test_contact2d_and_rub_scenes(tmp_path):
     S.RubFRF().run(tmp_path, {"n_omega": "5", "validate": "1", "n_harmonics": "15"}, progress=False)
     meta = json.load(open(tmp_path / "contact_rub.json"))
     assert meta["max_rel_error_vs_time_domain"] < 1e-2
+
+
+def test_gap_scene_reports_the_two_folds_for_both_laws(tmp_path):
+    S.GapFRF().run(tmp_path, {}, progress=False)
+    meta = json.load(open(tmp_path / "contact_gap.json"))
+    assert len(meta["folds_exact"]) == 2 and len(meta["folds_regularized"]) == 2
+    assert np.allclose(sorted(meta["folds_exact"]), sorted(meta["folds_regularized"]), atol=0.05)
