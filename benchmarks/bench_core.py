@@ -13,20 +13,42 @@ same sample count K, so the ratio isolates the residual/Jacobian assembly:
 
 Every figure is the median over ``--repeats`` sweeps (spread = min..max printed).
 
+Two more tables (issue 11), each measured against a baseline in the same process:
+
+* ``--step``: one Newton step of hbcore against the *bare-numpy floor* of the same step (one
+  ``rfft`` and one ``irfft`` of K samples, LU factor and solve of the n × n Jacobian with
+  ``scipy.linalg.lu_factor/lu_solve(check_finite=False)``, two mat-vecs), at Nh = 10 and 50, for
+  the symbolic law tanh(v/1e-3) and the exact (DLFT) friction law.  "step" = the cost of one
+  more Newton iteration (residual + Jacobian + LU solve + loop; difference of two solves that
+  run exactly k and 3k iterations, no line search); "sweep/step" = the 91-point
+  ``frequency_response`` wall time divided by its Newton steps (predictor, convergence checks,
+  result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
+* ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
+  _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200) and cold
+  single solves (Nh = 500, 1000), with the error of θ_rms against the exact oracle: the
+  error-vs-time front; and, if the optional peer ``harmonicbalance`` is installed, its time
+  on its converged windows against hbcore's on the same law, Nh and window.
+
     python benchmarks/bench_core.py            # full table (Nh = 10, 50, 100)
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
+    python benchmarks/bench_core.py --step     # the step-vs-floor table only
+    python benchmarks/bench_core.py --high     # the high-Nh front (and the peer) only
 """
 
 import argparse
 import os
 import platform
 import statistics
+import sys
 import time
 
 import numpy as np
+import scipy.linalg
 
-import hbcore
-from hbcore._threads import single_threaded_blas
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+
+import hbcore  # noqa: E402
+from hbcore._threads import single_threaded_blas  # noqa: E402
 
 
 def pwm_coefficients(Q, alpha, n_harm, tau_g_phase=0.0):
@@ -201,6 +223,188 @@ def run(nhs, repeats, n_omega=91):
     return rows
 
 
+# --------------------------------------------------------------------------------------------
+# One Newton step against the bare-numpy floor (issue 11)
+# --------------------------------------------------------------------------------------------
+
+def floor_step(nh, n_rep=400):
+    """Seconds of the bare-numpy floor of one Newton step at ``Nh`` (default K): see module docstring."""
+    b = hbcore.FourierBasis(nh)
+    K, n = b.n_samples, b.n_coef
+    rng = np.random.default_rng(0)
+    J = rng.standard_normal((n, n)) + n * np.eye(n)
+    r = rng.standard_normal(n)
+    x = rng.standard_normal(K)
+    t0 = time.perf_counter()
+    for _ in range(n_rep):
+        X = np.fft.rfft(x)
+        np.fft.irfft(X, K)
+        lu = scipy.linalg.lu_factor(J, check_finite=False)
+        d = scipy.linalg.lu_solve(lu, r, check_finite=False)
+        J @ d
+        J @ r
+    return (time.perf_counter() - t0) / n_rep
+
+
+def _step_systems():
+    tanh = hbcore.Nonlinearity.product(v="tanh(v/eps)", q="0.6", params={"eps": 1e-3})
+    out = [("tanh(v/1e-3)", hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[tanh]))]
+    try:
+        from hbcore_coulomb_pwm.friction import ExactCoulomb
+    except ImportError:  # plugin not installed: the symbolic law only
+        return out
+    out.append(("exact (DLFT)", hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}},
+                                              nonlinearities=[ExactCoulomb(0.6)])))
+    return out
+
+
+def newton_step(system, nh, omega=0.8, k=10, n_rep=5):
+    """Seconds of one more Newton iteration: (T(3k iterations) − T(k iterations)) / 2k, medians of ``n_rep``."""
+    basis = hbcore.FourierBasis(nh)
+    p = hbcore.HBProblem(system, basis)
+    x0 = hbcore.solve(system, omega, basis).coefficients.ravel() + 1e-3
+    scale = p.residual_scale
+
+    def run(m):
+        # ftol below round-off and xtol = 0: exactly m iterations (each residual, Jacobian, solve)
+        opt = hbcore.Newton(ftol=1e-300, xtol=0.0, max_iter=m, line_search=False)
+        t0 = time.perf_counter()
+        res = hbcore.newton(lambda a: p.residual(a, omega) / scale, x0,
+                            jac=lambda a: p.jacobian(a, omega) / scale, options=opt)
+        dt = time.perf_counter() - t0
+        assert res.n_iter == m, res.status
+        return dt
+
+    long, short = [], []
+    for _ in range(n_rep):
+        short.append(run(k))
+        long.append(run(3 * k))
+    return (statistics.median(long) - statistics.median(short)) / (2 * k)
+
+
+def step_vs_floor(nhs=(10, 50), repeats=5, n_omega=91):
+    omegas = np.linspace(0.2, 2.0, n_omega)
+    rows = []
+    with single_threaded_blas():
+        for nh in nhs:
+            for label, system in _step_systems():
+                fl, st, sw, ms, its = [], [], [], [], []
+                for _ in range(repeats):  # alternate: floor and hbcore see the same machine load
+                    fl.append(floor_step(nh))
+                    st.append(newton_step(system, nh))
+                    t0 = time.perf_counter()
+                    fr = hbcore.frequency_response(system, omegas, hbcore.FourierBasis(nh))
+                    wall = time.perf_counter() - t0
+                    sw.append(wall / fr.iterations.sum())
+                    ms.append(1e3 * wall / n_omega)
+                    its.append(fr.iterations.mean())
+                    assert fr.success
+                f, s_, w = (statistics.median(v) for v in (fl, st, sw))
+                rows.append(dict(law=label, nh=nh, floor_us=1e6 * f, step_us=1e6 * s_, ratio=s_ / f,
+                                 sweep_step_us=1e6 * w, sweep_ratio=w / f, ms_pt=statistics.median(ms),
+                                 ms_min=min(ms), ms_max=max(ms), it_pt=statistics.median(its)))
+    return rows
+
+
+def print_step_table(rows):
+    print("| law | Nh | floor µs | step µs | step/floor | sweep µs/step | sweep/floor | ms/point (min..max) | it/pt |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['law']} | {r['nh']} | {r['floor_us']:.0f} | {r['step_us']:.0f} | **{r['ratio']:.2f}×** | "
+              f"{r['sweep_step_us']:.0f} | {r['sweep_ratio']:.2f}× | {r['ms_pt']:.2f} ({r['ms_min']:.2f}..{r['ms_max']:.2f}) | "
+              f"{r['it_pt']:.2f} |")
+
+
+# --------------------------------------------------------------------------------------------
+# High harmonic counts: the error-vs-time front against the exact oracle, and the peer
+# --------------------------------------------------------------------------------------------
+
+def high_nh(window_nhs=(100, 200), cold_nhs=(500, 1000), repeats=1):
+    import _common as C
+
+    cases = C.cases()
+    ref = {c.name: C.reference(c).theta_rms for c in cases}
+    rows = []
+    with single_threaded_blas():
+        for nh in tuple(window_nhs) + tuple(cold_nhs):
+            basis = hbcore.FourierBasis(nh)
+            times, errs, its, ok = [], [], [], True
+            for c in cases:
+                system = C.build_system(c, "exact")
+                if nh in window_nhs:
+                    om = c.omega + 0.01 * (np.arange(11) - 5)
+                    best = None
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        fr = hbcore.frequency_response(system, om, basis)
+                        dt = (time.perf_counter() - t0) / om.size
+                        best = dt if best is None else min(best, dt)
+                    times.append(best)
+                    rms = fr.rms[om.size // 2]
+                    its.append(fr.iterations.mean())
+                    ok &= bool(fr.success)
+                else:
+                    t0 = time.perf_counter()
+                    sol = hbcore.solve(system, c.omega, basis)
+                    times.append(time.perf_counter() - t0)
+                    rms = sol.rms
+                    its.append(sol.n_iter)
+                    ok &= bool(sol.success)
+                errs.append(abs(rms - ref[c.name]) / ref[c.name])
+            rows.append(dict(nh=nh, mode="11-pt window" if nh in window_nhs else "cold solve",
+                             ms=1e3 * statistics.median(times), ms_max=1e3 * max(times),
+                             max_err=max(errs), median_err=statistics.median(errs),
+                             it=statistics.median(its), ok=ok))
+    return rows
+
+
+def print_high_table(rows):
+    print("| exact friction | per point | ms/point median (max) | it/pt median | max rel. err | median rel. err | all converged |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| Nh = {r['nh']} | {r['mode']} | {r['ms']:.1f} ({r['ms_max']:.1f}) | {r['it']:.1f} | "
+              f"{r['max_err']:.2e} | {r['median_err']:.2e} | {'yes' if r['ok'] else 'no'} |")
+
+
+def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3))):
+    """hbcore vs ``harmonicbalance`` on the peer's converged windows (same law, Nh, window); None if absent."""
+    try:
+        import harmonicbalance  # noqa: F401
+    except ImportError:
+        return None
+    import _common as C
+    import bench_pareto as BP
+
+    rows = []
+    with single_threaded_blas():
+        for nh, eps in settings:
+            peer = BP.peer_setting(nh, eps)
+            ours = BP.hb_setting("regularized", nh, eps=eps)
+            ratios = []
+            for c in C.cases():
+                t0 = time.perf_counter()
+                _, ok, _ = peer(c)
+                t_peer = time.perf_counter() - t0
+                if not ok:
+                    continue
+                t0 = time.perf_counter()
+                ours(c)
+                ratios.append(t_peer / (time.perf_counter() - t0))
+            rows.append(dict(nh=nh, eps=eps, n=len(ratios), median=statistics.median(ratios) if ratios else np.nan,
+                             min=min(ratios) if ratios else np.nan))
+    return rows
+
+
+def print_peer_table(rows):
+    if rows is None:
+        print("peer `harmonicbalance` not installed (pip install harmonicbalance): skipped")
+        return
+    print("| tanh ε | Nh | windows the peer converged | hbcore faster, median | min |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['eps']:g} | {r['nh']} | {r['n']}/8 | {r['median']:.1f}× | {r['min']:.1f}× |")
+
+
 class _HBAdapter:
     def __init__(self, hb):
         self.hb = hb
@@ -217,13 +421,31 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--step", action="store_true", help="only the step-vs-floor table")
+    ap.add_argument("--high", action="store_true", help="only the high-Nh front and the peer")
     args = ap.parse_args(argv)
-    nhs = [10, 50] if args.quick else [10, 50, 100]
     repeats = args.repeats or (3 if args.quick else 5)
+
+    def machine():
+        load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+        return (f"hbcore {hbcore.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
+                f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+
+    print(machine())
+    if args.step or not args.high:
+        print(f"\nOne Newton step vs the bare-numpy floor ({repeats} alternating repeats, medians):\n")
+        print_step_table(step_vs_floor(repeats=repeats))
+    if args.high:
+        print("\nExact friction at high Nh against the exact oracle:\n")
+        print_high_table(high_nh(cold_nhs=(500,) if args.quick else (500, 1000)))
+        print("\nPeer harmonicbalance (same regularised law, Nh and window):\n")
+        print_peer_table(peer_ratio())
+    if args.step or args.high:
+        print(machine())
+        return None
+    nhs = [10, 50] if args.quick else [10, 50, 100]
     rows = run(nhs, repeats)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"hbcore {hbcore.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
-          f"{repeats} repeats, 91-point warm sweep, load average {load:.2f}")
+    print(f"\n{machine()}\n{repeats} repeats, 91-point warm sweep")
     hdr = (f"{'load':<10} {'law':<9} {'Nh':>4} {'K':>4} | {'fft ms/pt':>9} {'(min..max)':>13} {'it/pt':>5} {'conv':>5} | "
            f"{'Δ⁺ ms/pt':>8} {'ratio':>6} | {'Δ⁺(Ω) ms/pt':>11} {'ratio':>6}")
     print(hdr)
@@ -234,6 +456,7 @@ def main(argv=None):
               f"{100 * r['conv']:>4.0f}% | {r['explicit']:>8.3f} {r['ratio']:>5.1f}x | {r['explicit_omega']:>11.3f} "
               f"{r['ratio_omega']:>5.1f}x")
     print("Δ⁺: Δ and its pseudo-inverse built once; Δ⁺(Ω): rebuilt for every Ω as Eq. (5) reads.")
+    print(machine())
     return rows
 
 

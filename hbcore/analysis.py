@@ -13,11 +13,11 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .errors import ArgumentError, ArgumentTypeError, ConvergenceError
+from .errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .residual import HBProblem
 from .results import Solution
-from .sweep import PointSolver, check_sweep_options, default_newton, sweep, to_solution
+from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
 from .system import System
 
 __all__ = ["solve", "frequency_response", "resample_coefficients"]
@@ -74,6 +74,39 @@ def _make_problem(system, basis, condense):
     return HBProblem(system, basis)
 
 
+#: From this many harmonics a cold start (no ``x0``) first solves on a basis with a quarter of them
+#: (recursively) and starts from that solution, zero-padded: at Nh = 200 the exact-friction cold
+#: point drops from 17-36 Newton steps to a few (docs/benchmarks.md, "Cold starts").
+COARSE_START_HARMONICS = 64
+
+
+def _start(problem, omega, x0, options):
+    """``(start, n_iter)``: the start vector and the Newton steps spent to find it.
+
+    Without ``x0`` on a basis of at least :data:`COARSE_START_HARMONICS` harmonics, the solution
+    on ``Nh/4`` harmonics (itself started the same way) zero-padded; else :func:`_initial`.
+    """
+    b = problem.basis
+    if x0 is None and b.n_harmonics >= COARSE_START_HARMONICS and type(problem) in _coarse_types():
+        try:
+            coarse = type(problem)(problem.system, b.with_harmonics(b.n_harmonics // 4))
+        except DeclarationError:  # e.g. a forcing harmonic above the coarse basis
+            coarse = None
+        if coarse is not None:
+            x, n0 = _start(coarse, omega, None, options)
+            res = newton_at(coarse, omega, x, options)
+            if res.success:
+                A = resample_coefficients(coarse.unpack(res.x), coarse.basis, problem.basis)
+                return A.ravel(), n0 + res.n_iter
+    return _initial(problem, omega, x0), 0
+
+
+def _coarse_types():
+    from .condensation import CondensedProblem  # lazy: condensation imports the assembly stage
+
+    return (HBProblem, CondensedProblem)
+
+
 def _initial(problem, omega, x0):
     if x0 is None:
         return problem.linear_solution(omega)
@@ -115,7 +148,9 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     basis : FourierBasis, optional
         Default ``FourierBasis(DEFAULT_N_HARMONICS)`` (20).
     x0 : array_like, shape (n_dof, n_coef), or Solution, optional
-        Start; default the linear response.  A Solution on another basis is resampled.
+        Start; default the linear response (from :data:`COARSE_START_HARMONICS` harmonics on, the
+        solution on a quarter of the harmonics, whose Newton steps ``n_iter`` includes).  A
+        Solution on another basis is resampled.
     newton : Newton, optional
         Solver options; the residual is measured relative to the forcing amplitude.
     condense : bool
@@ -145,8 +180,9 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     t0 = time.perf_counter()
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
-        start = _initial(problem, omega, x0)
+        start, n_start = _start(problem, omega, x0, opts)
         res, n_iter, _ = PointSolver(problem, opts).point(omega, [start])
+        n_iter += n_start
     sol = to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
     if res.status.name == "SINGULAR":
         sol = _stuck_or(sol, problem, omega, t0)
@@ -172,7 +208,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
         warm start follows it).
     basis : FourierBasis, optional
     x0 : array_like or Solution, optional
-        Start of the first point.
+        Start of the first point (default as in :func:`solve`).
     newton : Newton, optional
     predictor : {'secant', 'none'}
         Secant extrapolation from the last two converged points, or the last point as is.
@@ -211,8 +247,17 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     opts = default_newton(newton)
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
-    fr = sweep(problem, omegas, x0_guess=lambda om: _initial(problem, om, x0), options=opts,
+    cold = []  # (Ω, Newton steps of its coarse start) of every cold start the sweep asked for
+
+    def x0_guess(om):
+        x, n = _start(problem, om, x0, opts)
+        cold.append((om, n))
+        return x
+
+    fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
                predictor=predictor, folds=folds, progress=progress, callback=callback)
+    for om, n in cold:  # the coarse-start work belongs to the point it started
+        fr.iterations[np.flatnonzero(omegas == om)[0]] += n
     if throw and not fr.success:
         raise ConvergenceError(f"frequency_response: {fr.message}", fr)
     return fr

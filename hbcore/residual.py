@@ -257,6 +257,7 @@ class HBProblem:
                         "Use orthogonal directions or a regularised law for one of them."
                     )
         self._plans = [_Plan(i, self.elements[i], self._W[i]) for i in self._order]
+        self._n_local = sum(not p.balance for p in self._plans)
         for p in self._plans:
             if p.balance:
                 p.cols = self._balance_columns(p)
@@ -282,6 +283,9 @@ class HBProblem:
         """Kronecker factors of the linear Jacobian (dense or CSR)."""
         nc = self.n_coef
         D = self._D
+        # D² is diagonal, -(n/ν)² on both entries of a pair: no (threaded, on a busy machine slow) matmul
+        D2 = np.zeros(nc)
+        D2[1::2] = D2[2::2] = -self._orders**2
         if not self.sparse and system.is_sparse:
             system = system.dense()
         self.system = system
@@ -291,13 +295,13 @@ class HBProblem:
             kron = scipy.sparse.kron
             self._JK = kron(scipy.sparse.csr_matrix(system.stiffness), eye, format="csr")
             self._JC = kron(scipy.sparse.csr_matrix(system.damping), Ds, format="csr")
-            self._JM = kron(scipy.sparse.csr_matrix(system.mass), Ds @ Ds, format="csr")
+            self._JM = kron(scipy.sparse.csr_matrix(system.mass), scipy.sparse.diags(D2, format="csr"), format="csr")
         else:
             self._check_dense_memory()
             eye = np.eye(nc)
             self._JK = np.kron(system.stiffness, eye)
             self._JC = np.kron(system.damping, D)
-            self._JM = np.kron(system.mass, D @ D)
+            self._JM = np.kron(system.mass, np.diag(D2))
 
     # ------------------------------------------------------------------ helpers
     def unpack(self, a):
@@ -428,7 +432,7 @@ class HBProblem:
         b = self.basis
         grid = self.grid(omega)
         R = self._linear_residual(A, omega)
-        nonbal = np.zeros_like(R) if self._plans else None
+        nonbal = np.zeros_like(R) if self._n_local else None
         bal = None
         per = [None] * len(self.elements)
         if self._multi:  # several-input elements (see the end of the file)
@@ -451,11 +455,12 @@ class HBProblem:
             np.multiply(a_loc[1::2], scaled, out=rows[1, 2::2])
             if p.balance:
                 # Force the rest of the system exerts along w: forcing − linear − other elements.
+                rest = R if nonbal is None else R + nonbal
                 if p.scalar:
                     d = p.support[0]
-                    np.multiply(R[d] + nonbal[d], -w[d] / p.wtw, out=rows[2])
+                    np.multiply(rest[d], -w[d] / p.wtw, out=rows[2])
                 else:
-                    rows[2] = -(w[p.support] @ (R + nonbal)[p.support]) / p.wtw
+                    rows[2] = -(w[p.support] @ rest[p.support]) / p.wtw
             samples = b._synthesise(rows)
             x, v = samples[0], samples[1]
             if p.balance:
@@ -566,20 +571,33 @@ class HBProblem:
             else:
                 Pv = pm(sv, swap=True) if sv is not None else None
                 Pbs = pm(sb, swap=True) if sb is not None else None
+            coupled = [(q, Jf) for q, Jf in local if q.w @ w]
+            # Pb is needed intact for the coupling products: reuse it in place only without them
+            last = len(p.cols) - 1 if not coupled else -1
             for c, dof in enumerate(p.cols):
-                blk = Pb * re[c] if Pb is not None else np.zeros((nc, nc))
+                # in place where the operand is ours and not needed again: these are the
+                # n_coef² passes of the assembly (memory-bound at large Nh)
+                if Pb is None:
+                    blk = np.zeros((nc, nc))
+                elif c == last:
+                    blk = Pb
+                    blk *= re[c]
+                else:
+                    blk = Pb * re[c]
                 if Px is not None and w[dof]:
                     blk += w[dof] * Px
                 if beta is not None:
-                    if swapped[c] is not None:
-                        blk += swapped[c] * u
+                    sw = swapped[c]
+                    if sw is not None:
+                        sw *= u
+                        blk += sw
                 else:
                     if Pv is not None and w[dof]:
                         blk += Pv * (w[dof] * u)
                     if Pbs is not None:
                         blk += Pbs * im[c]
                 if Pb is not None:
-                    for q, Jf in local:
+                    for q, Jf in coupled:
                         coupling = (q.w @ w) * q.w[dof] / p.wtw
                         if coupling:
                             blk -= coupling * (Pb @ Jf)
@@ -599,12 +617,18 @@ class HBProblem:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
         blocks = self._blocks(a, omega)
-        J = self._dense_linear_jacobian(omega).copy()
+        lin = self._dense_linear_jacobian(omega)
         nc = self.n_coef
         if self.n_dof == 1:
-            for _, _, blk in blocks:
+            if not blocks:
+                return lin.copy()
+            # the blocks are fresh arrays: accumulate into the first one (one pass fewer)
+            J = blocks[0][2]
+            J += lin
+            for _, _, blk in blocks[1:]:
                 J += blk
             return J
+        J = lin.copy()
         for i, j, blk in blocks:
             J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += blk
         return J

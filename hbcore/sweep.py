@@ -59,7 +59,8 @@ def newton_at(problem, omega, x0, options):
         return problem.residual(a, omega) / scale
 
     def jac(a):
-        return problem.jacobian(a, omega) / scale
+        J = problem.jacobian(a, omega)
+        return J if scale == 1.0 else J / scale  # x/1.0 is x: skip a pass over a large matrix
 
     return _newton(fun, x0, jac=jac, options=options)
 
