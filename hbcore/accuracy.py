@@ -36,7 +36,12 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
+from .analysis import resample_coefficients, solve
 from .fourier import FourierBasis
+from .newton import Newton
+from .residual import HBProblem
+from .results import Solution, register_estimator
+from .sweep import PointSolver
 
 __all__ = [
     "ErrorEstimate",
@@ -122,7 +127,6 @@ def estimate_error(solution, *, safety=SAFETY, newton=None):
     -------
     ErrorEstimate
     """
-    from .analysis import solve
 
     safety = _validate.finite_float("safety", safety, minimum=0.0, strict_minimum=True)
     if getattr(solution, "problem", None) is None:
@@ -175,7 +179,6 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
         ``value``, ``relative`` and ``rms`` of shape (m,) (for ``n_dof > 1``: of the largest
         RMS over the DOFs).
     """
-    from .residual import HBProblem
 
     safety = _validate.finite_float("safety", safety, minimum=0.0, strict_minimum=True)
     if getattr(response, "problem", None) is None:
@@ -190,8 +193,6 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
     levels = _levels(basis.n_harmonics)
     level_rms = [rms]
     ok = response.converged.copy()
-    from .sweep import PointSolver
-    from .newton import Newton
 
     opts = newton if newton is not None else Newton()
     with single_threaded_blas():
@@ -220,7 +221,6 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
 
 
 def _resampled(response, i, n):
-    from .analysis import resample_coefficients
 
     target = response.basis.with_harmonics(n)
     return resample_coefficients(response.coefficients[i], response.basis, target).ravel()
@@ -319,7 +319,6 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
     -------
     AdaptiveSolution
     """
-    from .analysis import solve
 
     _check_adaptive(rtol, safety, subharmonic)
     ladder = _ladder(n_min, n_max)
@@ -397,11 +396,6 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     -------
     AdaptiveResponse
     """
-    from .analysis import resample_coefficients
-    from .sweep import PointSolver
-    from .newton import Newton
-    from .residual import HBProblem
-    from .results import Solution
 
     _check_adaptive(rtol, safety, subharmonic)
     omegas = _validate.frequencies("omegas", omegas)
@@ -460,3 +454,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     msg = "every point met rtol" if n_bad == 0 else f"{n_bad} of {m} points did not meet rtol or failed (see `status`)"
     return AdaptiveResponse(omegas.copy(), rms, rms_ac, nh.astype(int), est, conv, tuple(status), times, iters,
                             tuple(sols), msg)
+
+
+register_estimator("solution", estimate_error)
+register_estimator("response", estimate_errors)

@@ -49,7 +49,7 @@ from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
 from .results import ResponseSpecialPoint, Solution
-from .stability import Hill, _check_local, get_stability_method
+from .stability import Hill, check_local, get_stability_method
 from .system import System
 
 __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switch_branch"]
@@ -453,7 +453,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
     method = None if stability is None else get_stability_method(stability)
     if method is not None and getattr(method, "local", True):  # fail before the continuation
-        _check_local(system, method.name or type(method).__name__)
+        check_local(system, method.name or type(method).__name__)
     options = options if options is not None else PseudoArclength()
     if not isinstance(options, PseudoArclength):
         raise TypeError(f"`options` must be an hbcore.PseudoArclength, got {type(options).__name__}.")

@@ -17,6 +17,27 @@ import numpy as np
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
 
+#: Error estimators behind ``error_estimate()``, registered by :mod:`hbcore.accuracy` when it is
+#: imported (``import hbcore`` does).  Results sit below the solvers in the data flow, so they
+#: never import them: the dependency points from accuracy to results, not back.
+_ESTIMATORS = {}
+
+
+def register_estimator(kind, function):
+    """Register ``function(result, **options)`` as the ``error_estimate`` of ``kind``
+    (``'solution'`` or ``'response'``)."""
+    if kind not in ("solution", "response"):
+        raise ValueError(f"`kind` must be 'solution' or 'response', got {kind!r}.")
+    _ESTIMATORS[kind] = function
+
+
+def _estimator(kind):
+    try:
+        return _ESTIMATORS[kind]
+    except KeyError:
+        raise RuntimeError("no error estimator registered: import hbcore (hbcore.accuracy registers it).") from None
+
+
 @dataclass(frozen=True)
 class Solution:
     """A periodic steady state found by harmonic balance.
@@ -157,9 +178,7 @@ class Solution:
 
     def error_estimate(self, **options):
         """A-posteriori truncation-error estimate of ``rms`` (:func:`hbcore.accuracy.estimate_error`)."""
-        from .accuracy import estimate_error
-
-        return estimate_error(self, **options)
+        return _estimator("solution")(self, **options)
 
     def __repr__(self):
         state = "converged" if self.success else f"NOT converged ({self.status})"
@@ -324,9 +343,7 @@ class FrequencyResponse:
 
     def error_estimate(self, **options):
         """Per-point truncation-error estimates of ``rms`` (:func:`hbcore.accuracy.estimate_errors`)."""
-        from .accuracy import estimate_errors
-
-        return estimate_errors(self, **options)
+        return _estimator("response")(self, **options)
 
     def __repr__(self):
         n_ok = int(np.sum(self.converged))

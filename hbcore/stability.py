@@ -230,7 +230,7 @@ class StabilityMethod(abc.ABC):
         )
 
 
-def _check_local(problem, method):
+def check_local(problem, method):
     """Raise for a DLFT element; ``problem`` is an HBProblem or a System."""
     elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
     for i, e in enumerate(elements):
@@ -319,7 +319,7 @@ class Hill(StabilityMethod):
 
     def matrices(self, problem, a, omega):
         """``(J, J₁, J₂)`` of the quadratic eigenproblem, each (n, n)."""
-        _check_local(problem, "hill")
+        check_local(problem, "hill")
         factor = self.oversample if self.oversample is not None else 1
         fine = _fine_problem(problem, int(factor))
         a = np.asarray(a, dtype=float).ravel()
@@ -551,7 +551,7 @@ class Monodromy(StabilityMethod):
 
     def matrix(self, problem, a, omega):
         """The monodromy matrix ``Φ(T)``, shape (2n_dof, 2n_dof)."""
-        _check_local(problem, "monodromy")
+        check_local(problem, "monodromy")
         a = np.asarray(a, dtype=float).ravel()
         T = problem.basis.period(omega)
         m = 2 * problem.n_dof
