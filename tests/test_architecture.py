@@ -32,12 +32,82 @@ def _hbcore_imports(path):
     return out
 
 
+def _sources(module):
+    """The file of a module, or every file of a package."""
+    path = HB / module
+    return sorted(path.glob("*.py")) if path.is_dir() else [HB / f"{module}.py"]
+
+
 @pytest.mark.parametrize("module", ["newton", "continuation"])
 def test_generic_solvers_import_nothing_about_harmonic_balance(module):
-    imported = _hbcore_imports(HB / f"{module}.py")
-    assert not imported & (HB_SPECIFIC | {"__init__"}), (
-        f"hbcore/{module}.py must stay generic but imports {sorted(imported & (HB_SPECIFIC | {'__init__'}))}"
-    )
+    files = _sources(module)
+    assert files and all(f.is_file() for f in files)
+    for path in files:
+        imported = _hbcore_imports(path)
+        # (``plot`` is allowed: Branch.plot draws with hbcore.plot, which imports nothing)
+        forbidden = HB_SPECIFIC | {"__init__", "sweep", "steady"}
+        assert not imported & forbidden, f"{path} must stay generic but imports {sorted(imported & forbidden)}"
+
+
+def _module_graph():
+    """Edges module -> hbcore module for every relative import, function-level ones included,
+    and the private names (``_x``) imported from another module."""
+    def name(p):
+        parts = list(p.relative_to(HB).with_suffix("").parts)
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts) or "hbcore"
+
+    modules = {name(p): p for p in HB.rglob("*.py")}
+    graph, private = {}, []
+    for mod, path in modules.items():
+        package = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
+        if mod == "hbcore":
+            package = []
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.ImportFrom) and node.level):
+                continue
+            base = package[:len(package) - (node.level - 1)] + ([node.module] if node.module else [])
+            target = ".".join(base) or "hbcore"
+            for alias in node.names:
+                full = f"{target}.{alias.name}" if target != "hbcore" else alias.name
+                if full in modules:
+                    deps.add(full)
+                    continue
+                deps.add(target)
+                if alias.name.startswith("_") and not alias.name.startswith("__"):
+                    private.append(f"{mod} imports {target}.{alias.name}")
+        graph[mod] = deps - {mod}
+    return graph, private
+
+
+def _cycle_through(graph, start):
+    """A shortest import cycle through ``start`` (package __init__ re-exports ignored), or None."""
+    frontier, seen = [[start]], {start}
+    while frontier:
+        path = frontier.pop(0)
+        for dep in sorted(graph.get(path[-1], ())):
+            if dep == "hbcore" or dep == start.split(".")[0] and "." in start:
+                continue
+            if dep == start:
+                return path + [dep]
+            if dep not in seen:
+                seen.add(dep)
+                frontier.append(path + [dep])
+    return None
+
+
+def test_the_result_and_sweep_layers_have_no_import_cycle():
+    """results -> accuracy -> analysis -> results was one (issue 12): results import no solver."""
+    graph, _ = _module_graph()
+    assert not graph["results"] & {"accuracy", "analysis", "sweep", "steady", "branches", "maps"}
+    for module in ("results", "analysis", "accuracy", "sweep", "steady", "branches", "maps", "plot",
+                   "continuation.stepper", "continuation.drivers", "continuation.events"):
+        assert _cycle_through(graph, module) is None, " -> ".join(_cycle_through(graph, module))
+
+
+def test_no_module_imports_another_modules_private_names():
+    _, private = _module_graph()
+    assert not private, private
 
 
 def test_residual_is_the_only_core_stage_joining_basis_and_laws():

@@ -1,0 +1,258 @@
+"""Results of the generic continuation: :class:`Branch` (struct of arrays) and :class:`SpecialPoint`."""
+
+import logging
+import types
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .options import ContinuationStatus
+
+__all__ = ["Branch", "SpecialPoint", "confirm_folds", "join_halves"]
+
+logger = logging.getLogger("hbcore.continuation")
+
+
+@dataclass(frozen=True, eq=False)
+class SpecialPoint:
+    """A located zero of a test function on a branch.
+
+    Attributes
+    ----------
+    kind : str
+        ``'fold'`` or the name of a user test function.
+    index : int
+        Index of the branch point just before the special point; the special point lies between
+        points ``index`` and ``index + 1`` (also ``data['bracket']``).
+    lam : float
+    x : ndarray, shape (n,)
+    data : mapping
+        ``bracket`` (the two indices), ``located`` (False when the location solve failed: then
+        ``x`` and ``lam`` are a linear interpolation, not a solution), ``tangent`` (shape
+        ``(n + 1,)``), ``value`` (the test function at the located point), ``values`` (the
+        test function at the two bracketing points).
+    """
+
+    kind: str
+    index: int
+    lam: float
+    x: np.ndarray
+    data: object = field(default_factory=dict)
+
+    @property
+    def located(self):
+        return bool(self.data.get("located", False))
+
+    def __repr__(self):
+        return (
+            f"SpecialPoint(kind={self.kind!r}, index={self.index}, lam={self.lam:.12g}, "
+            f"located={self.located})"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Branch:
+    """A computed solution branch as a struct of arrays (``m`` points, ``n`` unknowns).
+
+    Attributes
+    ----------
+    lam : ndarray, shape (m,)
+    x : ndarray, shape (m, n)
+    tangent : ndarray, shape (m, n + 1)
+        Unit tangents (in the scaled norm) oriented along the branch.
+    norm : ndarray, shape (m,)
+        ``‖x‖₂`` per point.
+    newton_iterations : ndarray of int, shape (m,)
+        Newton iterations that produced each point.
+    ds : ndarray, shape (m,)
+        Arclength-parameter distance ``⟨t, z_k − z_{k−1}⟩_W`` to the previous point (0 for
+        the first); for regular steps this is the step length used.
+    on_grid : ndarray of bool, shape (m,)
+        Points that lie exactly on a requested λ value (``lam_grid`` or the ``lams`` of
+        :func:`sweep_or_continue`).
+    step_kind : ndarray of str, shape (m,)
+        How each point was obtained: ``'start'``, ``'arclength'`` (predictor–corrector step),
+        ``'natural'`` (fixed-λ sweep step) or ``'located'`` (inserted at a grid value or bound).
+    special_points : tuple of SpecialPoint
+        Ordered along the branch.
+    status : ContinuationStatus
+    message : str
+    n_steps, n_failed_steps : int
+        Accepted steps and rejected attempts.
+    n_fev, n_jev : int
+        Calls of ``problem.residual`` and ``problem.jacobian``.
+    record : mapping of str to ndarray, shape (m, ...)
+        Per-point values returned by the ``record(x, lam)`` callable.
+    test_values : mapping of str to ndarray, shape (m,)
+        User test functions evaluated at every point.
+    """
+
+    lam: np.ndarray
+    x: np.ndarray
+    tangent: np.ndarray
+    norm: np.ndarray
+    newton_iterations: np.ndarray
+    ds: np.ndarray
+    on_grid: np.ndarray
+    step_kind: np.ndarray
+    special_points: tuple
+    status: ContinuationStatus
+    message: str
+    n_steps: int = 0
+    n_failed_steps: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
+    record: object = field(default_factory=lambda: types.MappingProxyType({}))
+    test_values: object = field(default_factory=lambda: types.MappingProxyType({}))
+
+    @property
+    def success(self):
+        """``True`` only when the continuation finished normally (not ``'failed'``)."""
+        return self.status == ContinuationStatus.FINISHED
+
+    @property
+    def folds(self):
+        """The special points of kind ``'fold'``."""
+        return tuple(p for p in self.special_points if p.kind == "fold")
+
+    @property
+    def n_points(self):
+        return int(self.lam.shape[0])
+
+    def __len__(self):
+        return self.n_points
+
+    def plot(self, ax=None, *, measure="norm", **options):
+        """Plot ``measure`` (``'norm'``, a ``record`` key or ``f(branch)``) against λ, special points marked."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, measure=measure, **options)
+
+    @property
+    def arclength(self):
+        """Cumulative Euclidean chord length of ``(x, λ)`` along the branch, shape ``(m,)``."""
+        z = np.column_stack([self.x, self.lam])
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(z, axis=0), axis=1))])
+
+    def __repr__(self):
+        m = self.n_points
+        n = self.x.shape[1] if self.x.ndim == 2 else 0
+        span = f"[{self.lam.min():.6g}, {self.lam.max():.6g}]" if m else "[]"
+        kinds = {}
+        for p in self.special_points:
+            kinds.setdefault(p.kind, []).append(f"{p.lam:.6g}")
+        sp = "; ".join(f"{k} ×{len(v)} at λ = {', '.join(v)}" for k, v in kinds.items()) or "none"
+        return (
+            f"Branch(n_points={m}, n={n}, lam in {span}, status={self.status.value!r}, "
+            f"success={self.success})\n"
+            f"  special points: {sp}\n"
+            f"  work: {self.n_steps} steps ({self.n_failed_steps} rejected), "
+            f"{self.n_fev} residual / {self.n_jev} Jacobian evaluations\n"
+            f"  {self.message}"
+        )
+
+
+
+def _reversed_specials(back):
+    """Special points of the ``direction=-1`` half, re-indexed for the reversed order."""
+    m = back.n_points
+    out = []
+    for p in reversed(back.special_points):
+        i = m - 2 - p.index
+        data = dict(p.data, bracket=(i, i + 1))
+        if data.get("tangent") is not None:
+            data["tangent"] = -data["tangent"]
+        out.append(SpecialPoint(p.kind, i, p.lam, p.x, types.MappingProxyType(data)))
+    return out
+
+
+def join_halves(back, fwd):
+    """One branch from the ``direction=-1`` and ``+1`` halves that share their first point.
+
+    The ``-1`` half is reversed (its tangents negated), so the result is ordered along the
+    arclength; special points are re-indexed, records and test values joined the same way.
+    """
+    m = back.n_points
+    rev = slice(None, None, -1)
+
+    def cat(a, b):
+        return np.concatenate([a[rev], b[1:]])
+
+    joined = {name: cat(getattr(back, name), getattr(fwd, name))
+              for name in ("lam", "x", "norm", "newton_iterations", "on_grid", "step_kind")}
+    joined["tangent"] = np.concatenate([-back.tangent[rev], fwd.tangent[1:]])
+    # reversed: the distance to the new predecessor
+    joined["ds"] = np.concatenate([[0.0], back.ds[1:][::-1], fwd.ds[1:]])
+    specials = _reversed_specials(back)
+    for p in fwd.special_points:
+        i = p.index + m - 1
+        specials.append(SpecialPoint(p.kind, i, p.lam, p.x, types.MappingProxyType(dict(p.data, bracket=(i, i + 1)))))
+    record = {k: cat(back.record[k], fwd.record[k]) for k in back.record}
+    values = {k: cat(back.test_values[k], fwd.test_values[k]) for k in back.test_values}
+    for arr in [*joined.values(), *record.values(), *values.values()]:
+        arr.setflags(write=False)
+    failed = ContinuationStatus.FAILED in (back.status, fwd.status)
+    return Branch(
+        **joined,
+        special_points=tuple(specials),
+        status=ContinuationStatus.FAILED if failed else ContinuationStatus.FINISHED,
+        message=f"direction -1: {back.message} direction +1: {fwd.message}",
+        n_steps=back.n_steps + fwd.n_steps,
+        n_failed_steps=back.n_failed_steps + fwd.n_failed_steps,
+        n_fev=back.n_fev + fwd.n_fev,
+        n_jev=back.n_jev + fwd.n_jev,
+        record=types.MappingProxyType(record),
+        test_values=types.MappingProxyType(values),
+    )
+
+
+def confirm_folds(lam, x, specials):
+    """Keep the folds where the branch really turns back in λ (non-smooth laws), one per turn.
+
+    The fold test function ``t_λ`` comes from the tangent, i.e. from ``J`` at one point.  For a
+    piecewise-smooth residual (an exact gap ``k·max(x − g, 0)``, friction) ``J`` jumps whenever
+    an AFT sample crosses a kink, and near a fold, where ``t_λ`` is small, such a jump flips its
+    sign without the curve turning: sign changes come in close pairs (the exact gap reported ~30
+    folds where the curve has one).  The robust evidence of a fold is the branch itself: λ has
+    a local extremum at point ``i`` when the secants ``λ_i − λ_{i−1}`` and ``λ_{i+1} − λ_i``
+    have opposite signs.  Each such turn keeps the located ``t_λ`` zero of the steps next to
+    it that lies furthest in the turning direction; a turn with none is reported at the branch
+    point itself (``data['located_by'] = 'branch extremum'``).  ``t_λ`` zeros not next to a turn
+    are dropped.  For smooth laws every genuine fold is next to its turn, so nothing changes.
+    Other test functions pass through.
+    """
+    lam = np.asarray(lam, dtype=float)
+    folds = [p for p in specials if p.kind == "fold"]
+    if not folds or lam.size < 3:
+        return tuple(specials)
+    d = np.diff(lam)
+    tol = 1e-13 * (1.0 + np.abs(lam[:-1]))
+    sign = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
+    # carry the last non-zero secant direction over flat steps (repeated grid values)
+    last = 0
+    for k in range(sign.size):
+        if sign[k] == 0:
+            sign[k] = last
+        else:
+            last = sign[k]
+    turns = [i for i in range(1, sign.size) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
+    kept = []
+    used = set()
+    for i in turns:
+        up = sign[i - 1] > 0  # a maximum of λ at point i
+        near = [p for p in folds if p.index in (i - 1, i) and id(p) not in used]
+        if near:
+            best = max(near, key=lambda p: p.lam if up else -p.lam)
+            used.add(id(best))
+            kept.append(best)
+        else:
+            kept.append(SpecialPoint("fold", i, float(lam[i]), np.array(x[i], dtype=float), types.MappingProxyType(
+                {"bracket": (i, i + 1), "located": True, "tangent": None, "value": None, "values": None,
+                 "located_by": "branch extremum"})))
+    # the last step: a turn there cannot be seen yet (no point after it); keep its fold
+    kept += [p for p in folds if p.index >= lam.size - 2 and id(p) not in used and p not in kept]
+    dropped = len(folds) - sum(1 for p in kept if p.data.get("located_by") != "branch extremum")
+    if dropped:
+        logger.info("folds: %d sign change(s) of t_λ without a turn of the branch in λ dropped", dropped)
+    others = [p for p in specials if p.kind != "fold"]
+    return tuple(sorted(others + kept, key=lambda p: p.index))

@@ -1,0 +1,514 @@
+"""The pseudo-arclength stepper :class:`Continuation` (predictor, corrector, step control).
+
+The maths is in the docstring of :mod:`hbcore.continuation`; the location of special points,
+grid values and bounds inside an accepted step is :mod:`hbcore.continuation.events`.
+
+Stepper protocol
+----------------
+What a driver (:func:`~hbcore.sweep_or_continue`, the fold crossing of
+:func:`hbcore.frequency_response`) may use: ``status``, ``message``, ``x``, ``lam``,
+``tangent``, ``ds``, ``n_points``, ``special_points``, ``start_x``, ``point(i)``, ``step()``,
+``natural_step(lam, predictor=None)``, ``predict(lam)``, ``finish(message)``, ``branch()``.
+Everything else is private.
+"""
+
+import logging
+import math
+import types
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+from .. import _validate
+from ..newton import Newton, newton
+from .branch import Branch, confirm_folds
+from .events import StepEvents
+from .geometry import Point, bordered, solve
+from .options import ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
+
+__all__ = ["Continuation"]
+
+logger = logging.getLogger("hbcore.continuation")
+
+
+class Continuation(StepEvents):
+    """Pseudo-arclength continuation that advances one predictor–corrector step per ``step()``.
+
+    Parameters
+    ----------
+    problem : object
+        Provides ``residual(x, lam)``, ``jacobian(x, lam)`` and ``dlam(x, lam)`` (module
+        docstring), e.g. a :class:`ContinuationProblem`.
+    x0 : array_like, shape (n,)
+        Start guess; corrected at fixed ``lam0`` by Newton unless ``correct_start=False``.
+    lam0 : float
+    options : PseudoArclength, optional
+    direction : {+1, -1}
+        Initial sign of ``dλ/ds``.
+    lam_bounds : (float, float)
+        Stop (status ``'finished'``) at the exact point where the branch leaves this interval.
+    max_points : int
+        Stop after the step in which the branch reaches this many points.
+    callback : callable ``callback(index, x, lam) -> bool or None``, optional
+        Called for every new point; returning ``True`` stops the continuation.
+    test_functions : dict of str to callable ``f(x, lam, tangent, J) -> float``, optional
+        Each sign change between consecutive points is located and recorded as a
+        :class:`SpecialPoint` of that name.  ``tangent`` has shape ``(n + 1,)`` and ``J`` is
+        ``problem.jacobian(x, lam)``.  The name ``'fold'`` is reserved.
+    record : callable ``record(x, lam) -> dict``, optional
+        Per-point values (scalars or fixed-shape arrays) stored in :attr:`Branch.record`.
+    lam_grid : array_like, shape (k,), optional
+        λ values at which exact points are inserted whenever the branch crosses them
+        (flagged ``on_grid``).
+    tangent : array_like, shape (n + 1,), optional
+        Orientation hint for the first tangent (overrides ``direction``).
+    correct_start : bool
+        Correct ``x0`` at fixed λ before starting.
+    start_newton : Newton, optional
+        Options of the fixed-λ start correction (default: ``options.newton``).
+
+    Attributes
+    ----------
+    status : ContinuationStatus
+        ``'running'``, ``'finished'`` or ``'failed'``.
+    message : str
+    x, lam, tangent, ds
+        Current point, its tangent and the next step length.
+    """
+
+    def __init__(
+        self,
+        problem,
+        x0,
+        lam0,
+        *,
+        options=None,
+        direction=+1,
+        lam_bounds=(-np.inf, np.inf),
+        max_points=500,
+        callback=None,
+        test_functions=None,
+        record=None,
+        lam_grid=None,
+        tangent=None,
+        correct_start=True,
+        start_newton=None,
+    ):
+        check_problem(problem)
+        self._problem = problem
+        self._start_newton = self._options_newton(start_newton)
+        self._options = options if options is not None else PseudoArclength()
+        if not isinstance(self._options, PseudoArclength):
+            raise TypeError(f"`options` must be a PseudoArclength, got {self._options!r}.")
+        x0 = _validate.finite_array("x0", x0, ndim=1)
+        lam0 = _validate.finite_float("lam0", lam0)
+        self._n = n = x0.shape[0]
+        self._w = self._options.weights(n)
+        if isinstance(direction, bool) or direction not in (1, -1):
+            raise ValueError(f"`direction` must be +1 or -1, got {direction!r}.")
+        self._direction = int(direction)
+        lo, hi = check_lam_bounds(lam_bounds)
+        if not lo <= lam0 <= hi:
+            raise ValueError(f"`lam0` = {lam0} lies outside `lam_bounds` = ({lo}, {hi}).")
+        self._bounds = (lo, hi)
+        self._max_points = _validate.positive_int("max_points", max_points)
+        if callback is not None and not callable(callback):
+            raise TypeError(f"`callback` must be callable, got {callback!r}.")
+        self._callback = callback
+        self._tests = dict(test_functions or {})
+        for name, f in self._tests.items():
+            if not isinstance(name, str) or name == "fold":
+                raise ValueError(f"`test_functions` keys must be strings other than 'fold', got {name!r}.")
+            if not callable(f):
+                raise TypeError(f"`test_functions[{name!r}]` must be callable, got {f!r}.")
+        if record is not None and not callable(record):
+            raise TypeError(f"`record` must be callable, got {record!r}.")
+        self._record = record
+        if lam_grid is None:
+            self._grid = np.empty(0)
+        else:
+            self._grid = np.sort(_validate.finite_array("lam_grid", lam_grid, ndim=1))
+        self.n_fev = self.n_jev = 0
+        self.n_steps = self.n_failed_steps = 0
+        self._ds = self._options.ds
+        self.status = ContinuationStatus.RUNNING
+        self.message = "Running."
+        self._arrays = {k: [] for k in ("z", "t", "n_iter", "ds", "on_grid", "kind")}
+        self._values = {name: [] for name in self._tests}
+        self._records = []
+        self._special = []
+        self._current = None
+        if self._start_newton is None:
+            self._start_newton = self._options.newton
+
+        n_iter = 0
+        if correct_start:
+            res = self._fixed_newton(x0, lam0, self._start_newton)
+            if not res.success:
+                self._fail(f"Newton failed to correct the start point at fixed λ = {lam0:.6g}: {res.message}")
+                return
+            x0, n_iter = res.x, res.n_iter
+        z0 = np.append(x0, lam0)
+        if tangent is None:
+            t_ref = np.zeros(n + 1)
+            t_ref[n] = self._direction
+        else:
+            t_ref = _validate.finite_array("tangent", tangent, shape=(n + 1,))
+        try:
+            point = self._evaluate(z0, t_ref, n_iter)
+        except np.linalg.LinAlgError as exc:
+            self._fail(f"No tangent at the start point (λ = {lam0:.6g}): {exc}")
+            return
+        self._start = point
+        self._current = point
+        self._append(point, "start", ds=0.0, on_grid=self._is_grid(lam0))
+        self._check_max_points()
+
+    # -- counted problem calls --------------------------------------------------------------
+
+    def _R(self, x, lam):
+        self.n_fev += 1
+        r = np.asarray(self._problem.residual(x, lam), dtype=float)
+        if r.shape != (self._n,):
+            raise ValueError(f"`problem.residual` returned shape {r.shape}, expected ({self._n},).")
+        return r
+
+    def _J(self, x, lam):
+        self.n_jev += 1
+        J = self._problem.jacobian(x, lam)
+        if not scipy.sparse.issparse(J):
+            J = np.asarray(J, dtype=float)
+        if J.shape != (self._n, self._n):
+            raise ValueError(f"`problem.jacobian` returned shape {J.shape}, expected ({self._n}, {self._n}).")
+        return J
+
+    def _dlam(self, x, lam):
+        r = np.asarray(self._problem.dlam(x, lam), dtype=float)
+        if r.shape != (self._n,):
+            raise ValueError(f"`problem.dlam` returned shape {r.shape}, expected ({self._n},).")
+        return r
+
+    # -- geometry -----------------------------------------------------------------------------
+
+    def _inner(self, a, b):
+        return float(np.dot(self._w * a, b))
+
+    def _tangent(self, J, r_lam, t_ref):
+        """Unit tangent from the bordered system, oriented so that ``⟨t_ref, t⟩_W > 0``."""
+        n = self._n
+        rhs = np.zeros(n + 1)
+        rhs[n] = 1.0
+        tau = None
+        try:
+            tau = solve(bordered(J, r_lam, self._w * t_ref), rhs)
+        except (np.linalg.LinAlgError, ValueError, RuntimeError):
+            tau = None
+        if tau is None or not np.all(np.isfinite(tau)) or not np.any(tau):
+            # Border orthogonal to the tangent (or a singular point): fall back to the null
+            # vector of [J, R_λ] and orient it by t_ref, else by the largest component.
+            Jd = J.toarray() if scipy.sparse.issparse(J) else J
+            tau = scipy.linalg.svd(np.column_stack([Jd, r_lam]))[2][-1]
+            sign = self._inner(t_ref, tau)
+            if abs(sign) < 1e-12 * math.sqrt(self._inner(tau, tau)):
+                sign = tau[np.argmax(np.abs(tau))] * self._direction
+            tau = tau if sign > 0 else -tau
+        norm = math.sqrt(self._inner(tau, tau))
+        if not np.isfinite(norm) or norm == 0.0:
+            raise np.linalg.LinAlgError("the bordered tangent system is singular")
+        return tau / norm
+
+    def _evaluate(self, z, t_ref, n_iter):
+        x, lam = z[: self._n], float(z[self._n])
+        J = self._J(x, lam)
+        t = self._tangent(J, self._dlam(x, lam), t_ref)
+        values = {"fold": float(t[self._n])}
+        for name, f in self._tests.items():
+            values[name] = float(f(x, lam, t, J))
+        return Point(np.array(z, dtype=float), t, values, n_iter)
+
+    def _fixed_newton(self, x0, lam, options):
+        """Newton on ``R(x, λ) = 0`` at fixed ``lam`` (start correction, natural steps, polishing)."""
+        return newton(lambda x: self._R(x, lam), x0, jac=lambda x: self._J(x, lam), options=options)
+
+    def _rejection(self, a, b, z_pred, step, *, monotone=False):
+        """Why the step ``a -> b`` from the prediction ``z_pred`` is rejected ('' when accepted).
+
+        The guards of both step kinds: turning angle at most ``max_angle``, correction no larger
+        than the predictor step; for fixed-λ steps (``monotone``) also no turn back in λ.
+        """
+        cos = self._inner(a.t, b.t)
+        dist = math.sqrt(self._inner(b.z - z_pred, b.z - z_pred))
+        if cos < math.cos(self._options.max_angle):
+            return f"turning angle {math.degrees(math.acos(min(cos, 1.0))):.1f}° > `max_angle`"
+        if monotone and (b.t[self._n] * a.t[self._n] <= 0 or self._inner(a.t, b.z - a.z) <= 0):
+            return "the tangent turned back in λ"
+        if dist > step:
+            return f"correction {dist:.3g} larger than the step {step:.3g}"
+        return ""
+
+    def _correct(self, z_base, t_base, sigma, guess):
+        """Newton on ``[R(x, λ); ⟨t_base, z − z_base⟩_W − σ] = 0`` (the composed constraint)."""
+        n = self._n
+        row = self._w * t_base
+
+        def fun(z):
+            return np.append(self._R(z[:n], z[n]), np.dot(row, z - z_base) - sigma)
+
+        def jac(z):
+            J = self._J(z[:n], z[n])
+            return bordered(J, self._dlam(z[:n], z[n]), row)
+
+        return newton(fun, guess, jac=jac, options=self._options.newton)
+
+    # -- public state -------------------------------------------------------------------------
+
+    @property
+    def x(self):
+        return self._current.z[: self._n].copy()
+
+    @property
+    def lam(self):
+        return self._current.lam
+
+    @property
+    def tangent(self):
+        return self._current.t.copy()
+
+    @property
+    def ds(self):
+        return self._ds
+
+    @property
+    def n_points(self):
+        return len(self._arrays["z"])
+
+    @property
+    def special_points(self):
+        """The special points located so far, ordered along the branch (tuple of SpecialPoint)."""
+        return tuple(self._special)
+
+    @property
+    def start_x(self):
+        """The corrected start point ``x`` (shape (n,)), e.g. to start the opposite direction."""
+        return self._start.z[: self._n].copy()
+
+    def point(self, i):
+        """Point ``i`` of the branch so far: ``(x, lam, tangent, kind)`` (negative ``i`` from the end)."""
+        a = self._arrays
+        z = a["z"][i]
+        return z[: self._n].copy(), float(z[self._n]), a["t"][i].copy(), a["kind"][i]
+
+    # -- bookkeeping --------------------------------------------------------------------------
+
+    def _fail(self, message):
+        self.status = ContinuationStatus.FAILED
+        self.message = message
+        # The drivers (continuation, sweep_or_continue) warn once; a caller stepping by itself
+        # reads the status (a fold crossing inside a sweep may fail by design).
+        logger.info("continuation failed: %s", message)
+
+    def finish(self, message):
+        """Stop a running continuation with status ``'finished'`` and ``message`` (a driver's call)."""
+        if self.status == ContinuationStatus.RUNNING:
+            self.status = ContinuationStatus.FINISHED
+            self.message = message
+            logger.info("continuation finished: %s", message)
+
+    def _is_grid(self, lam):
+        return bool(self._grid.size) and bool(np.any(np.abs(self._grid - lam) <= 1e-13 * (1.0 + abs(lam))))
+
+    def _append(self, point, kind, *, ds, on_grid):
+        a = self._arrays
+        a["z"].append(point.z)
+        a["t"].append(point.t)
+        a["n_iter"].append(point.n_iter)
+        a["ds"].append(ds)
+        a["on_grid"].append(on_grid)
+        a["kind"].append(kind)
+        for name in self._tests:
+            self._values[name].append(point.values[name])
+        x, lam = point.z[: self._n], point.lam
+        if self._record is not None:
+            self._records.append(dict(self._record(x.copy(), lam)))
+        if self._callback is not None and self._callback(len(a["z"]) - 1, x.copy(), lam) is True:
+            self.finish("Stopped by `callback`.")
+
+    def _check_max_points(self):
+        if self.n_points >= self._max_points:
+            self.finish(f"Reached `max_points` = {self._max_points}.")
+
+    # -- stepping -----------------------------------------------------------------------------
+
+    def step(self):
+        """Take one predictor–corrector step (with step-size control) and return the status.
+
+        Raises
+        ------
+        RuntimeError
+            If the continuation is no longer running.
+        """
+        if self.status != ContinuationStatus.RUNNING:
+            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value!r}.")
+        opt = self._options
+        a = self._current
+        ds = self._ds
+        for attempt in range(opt.max_halvings + 1):
+            b, res, reason = self._attempt(a, ds)
+            if not reason:
+                break
+            self.n_failed_steps += 1
+            new_ds = ds * opt.shrink
+            logger.debug("step rejected at λ = %.6g with ds = %.3g: %s", a.lam, ds, reason)
+            if new_ds < opt.ds_min or attempt == opt.max_halvings:
+                self._fail(
+                    f"The corrector failed at λ = {a.lam:.6g} after {attempt + 1} attempts down to "
+                    f"ds = {ds:.3g} (`ds_min` = {opt.ds_min}, `max_halvings` = {opt.max_halvings}); "
+                    f"last reason: {reason}"
+                )
+                self._ds = ds
+                return self.status
+            ds = new_ds
+        self.n_steps += 1
+        factor = min(max(opt.target_iterations / max(res.n_iter, 1), opt.shrink), opt.grow)
+        self._ds = min(max(ds * factor, opt.ds_min), opt.ds_max)
+        logger.debug("step %d: λ = %.8g, ds = %.3g, %d Newton iterations", self.n_steps, b.lam, ds, res.n_iter)
+        base = self.n_points - 1
+        self._accept(b, "arclength", ds)
+        if self.status == ContinuationStatus.RUNNING and self._closes_loop(base):
+            self.finish("The branch closed on itself (it returned to the start point).")
+        return self.status
+
+    def _attempt(self, a, ds):
+        """One predictor-corrector attempt of length ``ds``: ``(point, NewtonResult, reason)``."""
+        z_pred = a.z + ds * a.t
+        res = self._correct(a.z, a.t, ds, z_pred)
+        if not res.success:
+            return None, res, res.message
+        try:
+            b = self._evaluate(res.x, a.t, res.n_iter)
+        except np.linalg.LinAlgError as exc:
+            return None, res, f"no tangent at the corrected point ({exc})"
+        return b, res, self._rejection(a, b, z_pred, ds)
+
+    def predict(self, lam_target):
+        """Guess of ``x`` at ``lam_target``: the secant through the last two points when both came
+        from fixed-λ steps, else the tangent predictor; shape (n,)."""
+        a = self._arrays
+        n = self._n
+        z1 = a["z"][-1]
+        if len(a["z"]) >= 2 and a["kind"][-1] == "natural":
+            z0 = a["z"][-2]
+            if z1[n] != z0[n]:
+                return z1[:n] + (z1[:n] - z0[:n]) * (lam_target - z1[n]) / (z1[n] - z0[n])
+        t = self._current.t
+        if t[n] == 0.0:
+            return z1[:n].copy()
+        return z1[:n] + t[:n] / t[n] * (lam_target - z1[n])
+
+    def natural_step(self, lam_target, predictor=None):
+        """Fixed-λ Newton step to ``lam_target`` from ``predictor`` (default :meth:`predict`).
+
+        Accepted under the same guards as an arclength step (turning angle, correction size)
+        plus: the tangent keeps the sign of dλ/ds.  Grid crossings, special points and bounds
+        between the current point and the new one are handled as for :meth:`step`.
+
+        Returns
+        -------
+        bool
+            ``True`` when the step was accepted (the branch gained the point).
+        """
+        if self.status != ContinuationStatus.RUNNING:
+            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value!r}.")
+        if predictor is None:
+            predictor = self.predict(lam_target)
+        a = self._current
+        n = self._n
+        res = self._fixed_newton(predictor, lam_target, self._start_newton)
+        ok, reason = False, res.message
+        if res.success:
+            z_b = np.append(res.x, lam_target)
+            z_pred = np.append(predictor, lam_target)
+            try:
+                b = self._evaluate(z_b, a.t, res.n_iter)
+            except np.linalg.LinAlgError as exc:
+                reason = str(exc)
+            else:
+                sigma = self._inner(a.t, z_b - a.z)
+                step = math.sqrt(self._inner(z_pred - a.z, z_pred - a.z))
+                reason = self._rejection(a, b, z_pred, step, monotone=True)
+                ok = not reason
+        if not ok:
+            self.n_failed_steps += 1
+            logger.debug("natural step to λ = %.6g rejected: %s", lam_target, reason)
+            return False
+        self.n_steps += 1
+        self._accept(b, "natural", sigma)
+        return True
+
+    def _closes_loop(self, base):
+        """Did the last step pass the start point (a closed curve traced once)?"""
+        if base < 2:
+            return False
+        z0 = self._start.z
+        za, zb = self._arrays["z"][base], self._arrays["z"][-1]
+        u = zb - za
+        uu = self._inner(u, u)
+        if uu == 0:
+            return False
+        frac = self._inner(z0 - za, u) / uu
+        if not 0.0 <= frac <= 1.0:
+            return False
+        gap = z0 - (za + frac * u)
+        return math.sqrt(self._inner(gap, gap)) <= 0.25 * math.sqrt(uu) and self._inner(self._start.t, self._current.t) > 0
+
+    # -- events between two accepted points ---------------------------------------------------
+
+    def branch(self):
+        """The branch computed so far, as a :class:`Branch`."""
+        a = self._arrays
+        n = self._n
+        z = np.array(a["z"], dtype=float).reshape(-1, n + 1)
+        x = z[:, :n]
+        record = {}
+        if self._records:
+            for key in self._records[0]:
+                record[key] = np.array([r[key] for r in self._records])
+        arrays = dict(
+            lam=z[:, n].copy(),
+            x=x.copy(),
+            tangent=np.array(a["t"], dtype=float).reshape(-1, n + 1),
+            norm=np.linalg.norm(x, axis=1),
+            newton_iterations=np.array(a["n_iter"], dtype=int),
+            ds=np.array(a["ds"], dtype=float),
+            on_grid=np.array(a["on_grid"], dtype=bool),
+            step_kind=np.array(a["kind"], dtype="<U9"),
+        )
+        values = {k: np.array(v, dtype=float) for k, v in self._values.items()}
+        for arr in [*arrays.values(), *record.values(), *values.values()]:
+            arr.setflags(write=False)
+        return Branch(
+            **arrays,
+            special_points=confirm_folds(arrays["lam"], arrays["x"], self._special),
+            status=self.status,
+            message=self.message,
+            n_steps=self.n_steps,
+            n_failed_steps=self.n_failed_steps,
+            n_fev=self.n_fev,
+            n_jev=self.n_jev,
+            record=types.MappingProxyType(record),
+            test_values=types.MappingProxyType(values),
+        )
+
+    def __repr__(self):
+        return (
+            f"Continuation(status={self.status.value!r}, n_points={self.n_points}, "
+            f"lam={self._current.lam if self.n_points else float('nan'):.6g}, ds={self._ds:.3g})"
+        )
+
+    @staticmethod
+    def _options_newton(value):
+        if value is not None and not isinstance(value, Newton):
+            raise TypeError(f"`start_newton` must be a hbcore.Newton options object, got {value!r}.")
+        return value
+
