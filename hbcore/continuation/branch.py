@@ -124,7 +124,7 @@ class Branch:
 
     def plot(self, ax=None, *, measure="norm", **options):
         """Plot ``measure`` (``'norm'``, a ``record`` key or ``f(branch)``) against λ, special points marked."""
-        from .plot import plot_response
+        from ..plot import plot_response
 
         return plot_response(self, ax, measure=measure, **options)
 
