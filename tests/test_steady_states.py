@@ -87,9 +87,10 @@ def test_stability_classes_match_hill_and_time_domain_monodromy(states):
         x0 = np.array([BASIS.evaluate(a, np.zeros(1))[0, 0], br.omega[i] * BASIS.evaluate(BASIS.differentiate(a), np.zeros(1))[0, 0]])
         sim = hbcore.simulate(system, float(br.omega[i]), steady_state="shooting", transient_periods=0, x0=x0,
                               monodromy=True)
-        assert sim.success and abs(sim.rms - br.rms[i]) < 1e-5 * br.rms[i]  # the same orbit
+        assert sim.period_change < 1e-8 and abs(sim.rms - br.rms[i]) < 1e-5 * br.rms[i]  # the same orbit
         mu = np.linalg.eigvals(sim.monodromy)
         assert bool(np.all(np.abs(mu) < 1.0)) == bool(br.stable[i])
+        assert sim.success == bool(br.stable[i])  # simulate reports an unstable orbit as such
         assert np.sort(np.abs(mu)) == pytest.approx(np.sort(np.abs(br.multipliers[i])), rel=1e-5)
 
 
