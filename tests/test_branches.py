@@ -58,7 +58,7 @@ def test_duffing_passes_both_folds_and_stability_changes_there(duffing_branch):
 def test_duffing_branch_liouville_and_monodromy(duffing_branch):
     br = duffing_branch
     T = 2 * np.pi / br.omega
-    assert np.max(np.abs(np.prod(br.multipliers, axis=1) - np.exp(-C * T))) < 1e-8
+    assert np.max(np.abs(np.prod(br.multipliers, axis=1) - np.exp(-C * T))) < 2e-14  # measured 4.0e-15
     for i in np.linspace(0, br.n_points - 1, 5).astype(int):
         dev, _, _ = hbcore.compare_methods(br.problem(i), br.coefficients[i], br.omega[i])
         assert dev < 2e-6  # Hill truncated at H = 5 near resonance vs the orbit's exact monodromy

@@ -31,15 +31,17 @@ def test_duffing_continuation(tmp_path):
     folds = out["folds"]
     # docs/continuation.md prints 1.26960 and 1.11570 (Nh = 5; Nh = 20 moves them by < 2e-9)
     assert len(folds) == 2 and abs(folds[0] - 1.26960) < 5e-6 and abs(folds[1] - 1.11570) < 5e-6
-    assert all(abs(m - 1.0) < 1e-8 for m in out["fold_multipliers"])  # a multiplier at +1 at a fold
-    assert out["liouville_error"] < 1e-10  # Π μ = exp(−cT)
-    assert out["hill_vs_monodromy"] < 1e-4  # Nh = 5 at the peak
+    # measured (fast=True): |μ − 1| ≤ 3.8e-14 at the folds, Liouville 3.9e-15, Hill vs monodromy 2.4e-6
+    assert all(abs(m - 1.0) < 5e-13 for m in out["fold_multipliers"])  # a multiplier at +1 at a fold
+    assert out["liouville_error"] < 2e-14  # Π μ = exp(−cT)
+    assert out["hill_vs_monodromy"] < 5e-6  # Nh = 5 at the peak
 
 
 def test_mathieu_stability(tmp_path):
     out = _run("mathieu_stability", tmp_path)
-    assert out["max_error_vs_scipy"] < 1e-6  # transition curves vs scipy.special.mathieu_a/b
-    assert out["hill_vs_monodromy"] < 1e-6
+    # measured (fast=True): 3.2e-9 vs scipy, 5.4e-12 between Hill and monodromy
+    assert out["max_error_vs_scipy"] < 1e-8  # transition curves vs scipy.special.mathieu_a/b
+    assert out["hill_vs_monodromy"] < 3e-11
 
 
 def test_meissner(tmp_path):

@@ -104,7 +104,10 @@ def test_bad_arguments_are_rejected():
 
 
 def test_dask_local_cluster_is_identical_to_serial():
-    distributed = pytest.importorskip("distributed")
+    # No importorskip: `distributed` is in the test extra, so the Dask path runs wherever the suite
+    # runs (a missing extra fails here instead of skipping silently).
+    import distributed
+
     basis = hbcore.FourierBasis(5)
     rows = [0.1, 0.3]
     serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)

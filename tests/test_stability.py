@@ -36,13 +36,14 @@ def test_duffing_hill_matches_monodromy_and_liouville(omega):
     sol = hbcore.solve(duffing(), omega, hbcore.FourierBasis(7))
     assert sol.success
     dev, fh, fm = compare_methods(sol.problem, sol.coefficients, omega)
-    assert dev < 1e-8
+    # measured over the four Ω: dev ≤ 7.5e-14, solve_ivp ≤ 1.6e-12, Liouville ≤ 7.8e-16 / 4.9e-15
+    assert dev < 5e-13
     fi = floquet(sol.problem, sol.coefficients, omega, method=Monodromy(integrator="solve_ivp"))
-    assert np.max(np.abs(np.sort_complex(fi.multipliers) - np.sort_complex(fh.multipliers))) < 1e-7
+    assert np.max(np.abs(np.sort_complex(fi.multipliers) - np.sort_complex(fh.multipliers))) < 1e-11
     # Liouville: det Φ(T) = exp(∫ tr A) = exp(−c T) for a force independent of the velocity.
     T = 2 * np.pi / omega
-    assert abs(np.prod(fh.multipliers) - np.exp(-C_DUFF * T)) < 1e-10
-    assert abs(np.prod(fm.multipliers) - np.exp(-C_DUFF * T)) < 1e-12
+    assert abs(np.prod(fh.multipliers) - np.exp(-C_DUFF * T)) < 5e-15
+    assert abs(np.prod(fm.multipliers) - np.exp(-C_DUFF * T)) < 2e-14
 
 
 def _transition(q, n, kind, nu):
@@ -217,9 +218,17 @@ def test_friction_fig4_curves_are_stable_and_hill_matches_monodromy_in_slip(fric
             (dev_peak if 0.93 <= br.omega[i] <= 1.05 else dev_all).append(abs(mod[i] - mono))
         # Around the resonance peak the two methods agree to 3e-3 at Nh = 10 (measured ≤ 1e-3).
         assert max(dev_peak) < 3e-3, (alpha, max(dev_peak))
-        # Elsewhere (stick-slip below, partial sticking above) both carry truncation errors of a few
-        # 1e-2 at Nh = 10 (docs/stability.md: they converge to the time-domain value with Nh).
+        # Elsewhere (stick-slip below, partial sticking above) both carry truncation errors at
+        # Nh = 10 (measured up to 0.088, 0.079, 0.066 for α = 0.4, 0.8, 1.0). That gap is
+        # truncation, not a disagreement: at the worst point it falls below 1e-2 at Nh = 20
+        # (measured 5.4e-4, 3.2e-3, 3.1e-4), by a factor > 20.
         assert max(dev_all) < 0.1, (alpha, max(dev_all))
+        i = [k for k in range(0, br.n_points, 4) if not 0.93 <= br.omega[k] <= 1.05][int(np.argmax(dev_all))]
+        sol = hbcore.solve(friction_system(alpha), br.omega[i], hbcore.FourierBasis(20), x0=None)
+        assert sol.success
+        gap20 = abs(floquet(sol.problem, sol.coefficients, br.omega[i], method="hill").max_modulus
+                    - floquet(sol.problem, sol.coefficients, br.omega[i], method="monodromy").max_modulus)
+        assert gap20 < 1e-2 and gap20 < max(dev_all) / 20, (alpha, br.omega[i], gap20, max(dev_all))
 
 
 @pytest.mark.parametrize("omega, nh_lo, nh_hi, tol", [(0.969, 6, 24, 1e-5), (0.4, 10, 40, 2e-4)])

@@ -183,15 +183,24 @@ def test_load_map_through_the_stick_threshold():
     """load × Ω map through the stick threshold: every point converged or flagged, never wrong."""
     omegas = np.linspace(0.3, 1.8, 16)
     m = hbcore.response_map(build_load_row, [0.2, 0.6, 0.9, 1.2], omegas, hbcore.FourierBasis(20))
+    # below the threshold (N < 1): slip or stick-slip, every point converges (measured) and is right
+    assert m.converged[:3].all()
     for j in (0, 8, 15):
         for i, level in enumerate(m.rows[:3]):
-            if m.converged[i, j]:
-                # Nh = 20: truncation error up to ~6% at N = 0.6 in slip (docs/benchmarks.md)
-                assert abs(m.rms[i, j] - oracle(omegas[j], level)) <= 8e-2 * m.rms[i, j]
-    # above the threshold: θ' ≡ 0 everywhere; never a moving converged answer
+            # Nh = 20: truncation error up to ~6% at N = 0.6 in slip (docs/benchmarks.md)
+            assert abs(m.rms[i, j] - oracle(omegas[j], level)) <= 8e-2 * m.rms[i, j]
+    # above it (N = 1.2 > Tp): θ' ≡ 0 is the answer but the mean θ0 is undetermined, so the
+    # Jacobian is singular: every point must say so (never a converged, moving answer)
+    # Jacobian is singular. Every one of the 16 points is checked: converged with no motion, or
+    # flagged SINGULAR with a message (measured today: all 16 SINGULAR).
     fr = m.responses[3]
     amps = fr.amplitudes[:, 1:].max(axis=1)
-    assert np.all(amps[fr.converged] < 1e-6)
+    for j in range(omegas.size):
+        if fr.converged[j]:
+            assert amps[j] < 1e-6, (omegas[j], amps[j])
+        else:
+            sol = fr.solution(j)
+            assert sol.status == "SINGULAR" and sol.message and np.isnan(m.rms[3, j])
 
 
 @pytest.mark.slow

@@ -31,11 +31,25 @@ def test_dlft_jacobian_matches_finite_differences():
     assert np.all(np.abs(forces.force) <= F + 1e-14)   # the force stays in the friction cone
 
 
-def test_dlft_newton_converges_quadratically_in_a_sweep():
-    fr = hbcore.frequency_response(M.torsional_oscillator(M.make_load("pwm_exact", Q=0.6, alpha=0.8)),
-                                   np.linspace(0.2, 1.5, 27), hbcore.FourierBasis(20), x0=np.zeros(41))
+def test_dlft_newton_converges_faster_than_quadratically_along_a_sweep():
+    """Order of convergence from each point's residual history, warm-started along a sweep.
+
+    The exact DLFT law is piecewise smooth: once Newton has the right stick/slip pattern the last
+    step lands on machine precision, so the order of the last step, p = log r_n / log r_(n-1),
+    is above 2 at every point (measured: 4.2 to 16 on this sweep).
+    """
+    system = M.torsional_oscillator(M.make_load("pwm_exact", Q=0.6, alpha=0.8))
+    basis = hbcore.FourierBasis(20)
+    fr = hbcore.frequency_response(system, np.linspace(0.2, 1.5, 27), basis, x0=np.zeros(41))
     assert fr.success
-    assert np.median(fr.iterations) <= 4
+    orders = []
+    for i, om in enumerate(fr.omega):  # re-solve each point from its predecessor, keeping the history
+        sol = hbcore.solve(system, om, basis, x0=fr.solution(i - 1) if i else np.zeros(41),
+                           newton=hbcore.Newton(ftol=1e-14))
+        r = np.asarray(sol.residual_norms)
+        assert sol.success and r[-1] < 1e-14 and len(r) >= 2 and r[-2] < 1e-1, (om, r)
+        orders.append(np.log(r[-1]) / np.log(r[-2]))
+    assert min(orders) > 3.0, np.round(orders, 2)
 
 
 # Paper cases (load, alpha) at stick-slip (0.2-0.53) and slip (1.0, 1.5) frequencies.
@@ -68,8 +82,9 @@ def test_regularized_law_tends_to_exact_law():
     load = M.make_load("pwm_exact", Q=0.6, alpha=0.8)
     exact = _solve(load, 0.45, 20).rms
     gaps = [abs(_solve(load, 0.45, 20, friction="regularized", eps=eps).rms - exact) for eps in (1.0, 1e-1, 1e-3)]
-    assert gaps[0] > gaps[2] and gaps[1] > gaps[2] * 0 and gaps[2] < 5e-3 * exact
-    assert gaps[0] > 10 * gaps[2]
+    # the gap to the exact (DLFT) law shrinks monotonically with ε (measured relative gaps 0.36, 1.1e-2, 2.3e-3)
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert gaps[2] < 5e-3 * exact and gaps[0] > 10 * gaps[2]
 
 
 def test_penalty_does_not_change_the_answer_beyond_truncation():
