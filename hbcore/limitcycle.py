@@ -636,7 +636,7 @@ def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None
 
 
 def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof=0, options=None,
-                         max_points=200):
+                         max_points=200, direction=None):
     """Follow a limit cycle in ``parameter`` with :func:`hbcore.continuation`.
 
     The problem is ``extend(CycleProblem, sine_phase)`` over ``x = (a, ω)``; folds of the cycle
@@ -649,7 +649,8 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
     start : Solution
         A converged cycle of ``system`` (from :func:`limit_cycle` or :func:`hopf_cycle`).
     span : (float, float)
-        The branch runs from ``lam0`` towards ``span[1]`` and stops where it leaves ``span``.
+        The branch starts at ``lam0`` and stops where it leaves the interval spanned by ``span``
+        (and ``lam0``); folds are passed.
     parameter : str or callable
         A parameter name of the nonlinearities or a callable ``λ -> System``.
     lam0 : float, optional
@@ -657,10 +658,15 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
     phase_dof : int
     options : PseudoArclength, optional
     max_points : int
+    direction : {+1, -1}, optional
+        Initial sign of ``dλ/ds``; default towards ``span[1]``.  From :func:`hopf_cycle` use
+        ``sign(lam − hopf.lam)`` so that the amplitude grows first (a subcritical branch turns at
+        its fold).
 
     Returns
     -------
     CycleBranch
+        ``branch.special_points`` holds the located folds of the cycle branch.
     """
     from .continuation import continuation
 
@@ -675,7 +681,8 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
     A = _shift_phase(start.coefficients, np.arctan2(start.coefficients[phase_dof, 1], start.coefficients[phase_dof, 2]))
     ext = extend(cp, sine_phase(cp, phase_dof))
     br = continuation(ext, np.append(A.ravel(), start.omega), lam0, options=options,
-                      direction=1 if hi >= lam0 else -1, lam_bounds=(min(lo, hi, lam0), max(lo, hi, lam0)),
+                      direction=(1 if hi >= lam0 else -1) if direction is None else direction,
+                      lam_bounds=(min(lo, hi, lam0), max(lo, hi, lam0)),
                       max_points=max_points)
     x = np.asarray(br.x)
     return CycleBranch(lam=np.asarray(br.lam), omega=x[:, -1],

@@ -72,3 +72,31 @@ def test_cycle_continuation_from_hopf_matches_direct_solves():
 def test_bad_parameter_is_named():
     with pytest.raises(ValueError, match="parameter"):
         hbcore.find_hopf(rayleigh(0.0), (-0.5, 0.5), "nope")
+
+
+def test_subcritical_hopf_branch_turns_at_its_fold():
+    """x'' − (μ + x² − x⁴)x' + x = 0: subcritical Hopf at μ = 0; averaging gives μ = −A²/4 + A⁴/8, a fold
+    of cycles at μ = −1/8, A = 1 (measured: −0.124993, 0.99994).  The branch from the Hopf point grows
+    towards μ < 0, turns at the fold (located by the continuation) and continues as the stable large
+    cycle; the small cycles before the fold are unstable."""
+    def family(mu):
+        return hbcore.System(mass=1.0, damping=-mu, stiffness=1.0,
+                             nonlinearities=[hbcore.Nonlinearity("(-x**2 + x**4)*v")])
+
+    (h,) = hbcore.find_hopf(family(0.0), (-0.5, 0.5), family)
+    basis = hbcore.FourierBasis(15)
+    lam, sol = hbcore.hopf_cycle(family(0.0), h, family, amplitude=0.2, basis=basis)
+    assert lam < 0  # subcritical: the small cycle lives where the equilibrium is stable
+    br = hbcore.continue_limit_cycle(family(lam), sol, (-0.5, 0.3), family, lam0=lam, direction=-1,
+                                     options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+    assert br.success and abs(br.lam[-1] - 0.3) < 1e-12
+    folds = [p for p in br.branch.special_points if p.kind == "fold"]
+    assert len(folds) == 1
+    assert abs(folds[0].lam + 0.125) < 1e-4 and abs(np.hypot(folds[0].x[1], folds[0].x[2]) - 1.0) < 1e-3
+
+    def stable(j):
+        s = hbcore.Solution(omega=br.omega[j], coefficients=br.coefficients[j], basis=br.basis, success=True,
+                            status="CONVERGED", message="", problem=hbcore.HBProblem(family(br.lam[j]), br.basis))
+        return hbcore.cycle_stability(s).stable
+
+    assert not stable(1) and stable(len(br) - 1)
