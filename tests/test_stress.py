@@ -42,7 +42,8 @@ def friction(load, law="exact", **kw):
 
 
 # ------------------------------------------------------------------ regularisation ε -> 1e-6
-@pytest.mark.parametrize("eps, omega, converges", [(1e-6, 1.5, True), (1e-6, 0.4, False), (1e-5, 0.4, False), (1e-4, 0.4, True)])
+@pytest.mark.parametrize("eps, omega, converges", [(1e-7, 1.5, True), (1e-7, 0.4, False), (1e-6, 1.5, True),
+                                                    (1e-6, 0.4, False), (1e-5, 0.4, False), (1e-4, 0.4, True)])
 def test_tiny_regularisation(eps, omega, converges):
     sol = hbcore.solve(friction(0.6, "regularized", eps=eps), omega, hbcore.FourierBasis(50))
     ok = check(sol, oracle(omega, 0.6), 2e-2)
@@ -214,3 +215,59 @@ def test_wide_sweep_nh_100_against_oracle(load):
     # measured: N = 0.6 loses the 3 lowest points (Ω < 0.066, long stick phases) at Nh = 100
     assert fr.converged.mean() >= 0.9
     assert {st for st, ok in zip(fr.status, fr.converged) if not ok} <= FAILURES
+
+
+# ------------------------------------------------------------------ extended extremes (issue 9)
+# Each case converges to its closed form / the exact oracle, or stops with a named status and a
+# message; the outcome measured when the test was written is asserted, so a change shows.
+def linear_closed_form(zeta, omega, force):
+    return force / (np.sqrt(2) * abs(1 - omega**2 + 2j * zeta * omega))
+
+
+@pytest.mark.parametrize("zeta, omega, force", [
+    (1e-6, 1.0, 1.0),      # ζ = 1e-6 at resonance: rms = 1/(2ζ√2) ≈ 3.5e5
+    (0.07, 1e-3, 1.0),     # quasi-static
+    (0.07, 100.0, 1.0),    # far above resonance: rms ≈ F/(√2 Ω²)
+    (0.07, 0.8, 1e6),      # forcing 1e6
+])
+def test_linear_extremes_match_the_closed_form(zeta, omega, force):
+    system = hbcore.System(1.0, 2 * zeta, 1.0, forcing={"sin": {1: force}})
+    sol = hbcore.solve(system, omega, hbcore.FourierBasis(3))
+    assert sol.success and check(sol, linear_closed_form(zeta, omega, force), 1e-13)  # measured ≤ 2.2e-16
+
+
+@pytest.mark.parametrize("omega", [0.4, 1.5])
+def test_zeta_1e_6_with_friction(omega):
+    """Nearly undamped: friction is the only dissipation; measured within 1.5e-3 of the oracle (Nh = 50)."""
+    sol = hbcore.solve(friction(0.3, zeta=1e-6), omega, hbcore.FourierBasis(50))
+    assert sol.success and check(sol, oracle(omega, 0.3, zeta=1e-6), 3e-3)
+
+
+def test_forcing_1e6_with_friction():
+    """Tp = 1e6 against a friction limit of 0.6: HB and the oracle agree to 4e-9 (measured)."""
+    sol = hbcore.solve(model.torsional_oscillator(0.6, zeta=ZETA, Tp=1e6), 0.8, hbcore.FourierBasis(50))
+    ref = reference.solve_periodic(0.8, 0.6, zeta=ZETA, tp=1e6)
+    assert ref.status == 0 and sol.success and check(sol, ref.theta_rms, 2e-8)
+
+
+def test_omega_100_with_friction():
+    """Ω = 100, exact law. A cold start (θ ≡ 0: full stick, mean undetermined) is SINGULAR at once,
+    and says so; a warm-started sweep up from Ω = 5 reaches the oracle within Nh = 50 truncation
+    (measured 5.2e-3)."""
+    system = friction(0.3)
+    cold = hbcore.solve(system, 100.0, hbcore.FourierBasis(50))
+    exact = oracle(100.0, 0.3)
+    if not check(cold, exact, 1e-2):
+        assert cold.status == "SINGULAR" and "singular" in cold.message
+    fr = hbcore.frequency_response(system, np.geomspace(5.0, 100.0, 12), hbcore.FourierBasis(50))
+    assert fr.converged.all() and check(fr.solution(11), exact, 1e-2)
+
+
+@pytest.mark.slow
+def test_omega_1e_3_with_friction():
+    """Ω = 1e-3 (period 6283, long sticks; the oracle alone takes ~10 s): converged within the
+    oracle's reach, or a clean status (measured: SINGULAR from the cold start, like Ω = 100)."""
+    sol = hbcore.solve(friction(0.3), 1e-3, hbcore.FourierBasis(50))
+    exact = oracle(1e-3, 0.3)
+    if not check(sol, exact, 2e-2):
+        assert sol.status == "SINGULAR" and sol.message
