@@ -104,3 +104,9 @@ def test_state_that_never_settles_is_a_status_not_a_hang():
                          nonlinearities=[Drifting()])
     sol = hbcore.solve(sys1, 1.0, hbcore.FourierBasis(2, n_samples=16))
     assert not sol.success and sol.status == "NONFINITE"
+
+
+def test_simulate_refuses_an_element_with_state_by_name():
+    el = MarchedJenkins(200.0, 5.0, direction=[1.0, 0.0])
+    with pytest.raises(hbcore.DeclarationError, match=r"MarchedJenkins.*no time-domain law"):
+        hbcore.simulate(_system(el), 25.0)

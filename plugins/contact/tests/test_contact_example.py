@@ -16,3 +16,16 @@ def test_contact_friction_example(tmp_path):
     assert res["all_converged"] and res["newton_steps_max"] <= 15
     e7, e31 = res["reference_errors"][24.5]
     assert e7 < 1e-2 and e31 < e7 / 20          # measured 4.5e-3 and 1.1e-5
+
+
+def test_contact_elements_example(tmp_path):
+    path = EXAMPLE.parent / "contact_elements.py"
+    spec = importlib.util.spec_from_file_location("example_contact_elements", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    res = mod.main(out_dir=tmp_path, fast=True)
+    assert (tmp_path / "contact_elements.png").stat().st_size > 10_000
+    assert abs(res["iwan_slope"] - 3.0) < 0.02
+    assert len(res["gap_folds"]) == 2
+    assert res["contact_vs_prescribed_load"] < 1e-9
+    assert res["rub_vs_time_domain"] < 1e-3

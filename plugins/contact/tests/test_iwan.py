@@ -51,3 +51,25 @@ def test_iwan_tangent_matches_finite_differences():
         e[j] = 1e-9
         fd[:, j] = (el.evaluate(x + e, None, None).force - el.evaluate(x - e, None, None).force) / 2e-9
     assert np.max(np.abs(fd - G)) < 1e-5 * KT
+
+
+def test_iwan_in_a_sweep_converges_with_the_exact_jacobian():
+    import hbcore
+
+    el = Iwan(KT, FS, n_sliders=20)
+    system = hbcore.System(mass=1.0, damping=0.2, stiffness=50.0, forcing={"cos": {1: 3.0}}, nonlinearities=[el])
+    basis = hbcore.FourierBasis(7, n_samples=512)
+    fr = hbcore.frequency_response(system, np.linspace(8.0, 14.0, 25), basis)
+    assert fr.converged.all()
+    steps = np.array([fr.solution(i).n_iter for i in range(25)])
+    assert steps.max() <= 12
+    sol = fr.solution(12)
+    p = hbcore.HBProblem(system, basis)
+    a = sol.coefficients.ravel()
+    J = p.jacobian(a, sol.omega)
+    fd = np.empty_like(J)
+    for j in range(a.size):
+        e = np.zeros(a.size)
+        e[j] = 1e-8
+        fd[:, j] = (p.residual(a + e, sol.omega) - p.residual(a - e, sol.omega)) / 2e-8
+    assert np.max(np.abs(J - fd)) < 1e-5 * np.max(np.abs(J))
