@@ -140,3 +140,13 @@ def test_refine_exact_friction(run):
     assert res["stick_fraction_err"] < 1e-6
     assert res["stuck_status"] == ("STUCK_CONTINUUM", "STUCK_CONTINUUM")
     assert res["stuck_max_coefficient"] < 1e-12  # the least-offset member of |sin Ωτ − c| <= 1.5: θ ≡ 0
+
+
+def test_verified_run(run):
+    res, out = run("verified_run")
+    [skipped] = res["skipped"]
+    assert "'junk_plugin'" in skipped and "'junk': 42" in skipped
+    assert res["files"] == ["duffing.csv", "duffing.json", "duffing.manifest.json"]  # manifest last
+    assert res["verified"] and res["tampered_detected"]
+    assert res["tampered_problems"] == ["duffing.csv does not match the manifest"]
+    assert (out / "duffing.csv").read_text().count("\n") == 12  # header + n_omega = 11 rows, restored
