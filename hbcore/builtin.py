@@ -6,9 +6,9 @@ uses (see ``docs/plugins.md``).
 
 import numpy as np
 
-from .analysis import frequency_response
 from .elements import Nonlinearity
 from .fourier import FourierBasis
+from ._progress import ProgressBar
 from .hookspecs import hookimpl
 from .scenes import Parameter, Scene, SceneOutput
 from .system import System
@@ -32,10 +32,10 @@ def duffing(*, zeta=0.05, k3=0.1, force=0.18):
 
 
 class DuffingScene(Scene):
-    """Frequency response of the Duffing oscillator (a small built-in study)."""
+    """Every steady state of the Duffing oscillator with its stability (a small built-in study)."""
 
     name = "duffing"
-    title = "Duffing oscillator: rms frequency response by a warm-started sweep"
+    title = "Duffing oscillator: all steady states (sweeps up and down, continuation), Hill stability"
     parameters = {
         "zeta": Parameter(0.05, "viscous damping ratio", minimum=0.0),
         "k3": Parameter(0.1, "cubic stiffness"),
@@ -43,16 +43,59 @@ class DuffingScene(Scene):
         "n_harmonics": Parameter(5, "harmonics of the response", kind="int", minimum=1, maximum=1000),
         "omega_min": Parameter(0.5, "first frequency", minimum=0.0, strict_minimum=True),
         "omega_max": Parameter(1.5, "last frequency", minimum=0.0, strict_minimum=True),
-        "n_omega": Parameter(41, "number of frequencies", kind="int", minimum=1, maximum=10_000),
+        "n_omega": Parameter(41, "number of frequencies", kind="int", minimum=2, maximum=10_000),
     }
 
+    COLUMNS = {
+        "duffing": {
+            "omega": ("excitation frequency Ω", "rad per unit time"),
+            "sweep": ("direction of the sweep: up (increasing Ω) or down", "dimensionless"),
+            "x_rms": ("rms of x over one period, mean included (NaN if not converged)", "displacement"),
+            "converged": ("Newton met its tolerance at this point", "boolean"),
+            "iterations": ("Newton steps spent on the point, retries included", "dimensionless"),
+            "jumped": ("the sweep passed a fold just before this point (hysteresis jump)", "boolean"),
+        },
+        "duffing_states": {
+            "branch": ("index of the branch", "dimensionless"),
+            "omega": ("excitation frequency Ω (grid value)", "rad per unit time"),
+            "rms": ("rms of x over one period, mean included", "displacement"),
+            "rms_ac": ("rms of x with the mean removed", "displacement"),
+            "stable": ("every Floquet multiplier (Hill) inside the unit circle", "boolean"),
+            "n_unstable": ("Floquet multipliers outside the unit circle", "dimensionless"),
+            "on_grid": ("the point lies exactly on a grid frequency", "boolean"),
+        },
+    }
+
+    def check(self, params):
+        if params["omega_max"] <= params["omega_min"]:
+            raise ValueError(f"`omega_max` = {params['omega_max']} must be > `omega_min` = {params['omega_min']}.")
+
     def compute(self, params, *, progress=None):
+        from .plot import plot_response
+        from .steady import steady_states
+
         omegas = np.linspace(params["omega_min"], params["omega_max"], params["n_omega"])
-        fr = frequency_response(duffing(zeta=params["zeta"], k3=params["k3"], force=params["force"]),
-                                omegas, FourierBasis(params["n_harmonics"]), progress=progress)
-        rows = [dict(params, omega=float(o), theta_rms=float(r), converged=bool(c), iterations=int(n))
-                for o, r, c, n in zip(fr.omega, fr.rms, fr.converged, fr.iterations)]
-        return SceneOutput(tables={self.name: rows}, metadata={"method": "HBM sweep, no continuation"})
+        system = duffing(zeta=params["zeta"], k3=params["k3"], force=params["force"])
+        with ProgressBar(1, progress, label=self.name) as bar:
+            ss = steady_states(system, omegas, FourierBasis(params["n_harmonics"]))
+            bar.update()
+        rows = []
+        for label, fr in (("up", ss.up), ("down", ss.down)):
+            rows += [dict(omega=float(o), sweep=label, x_rms=float(r), converged=bool(c), iterations=int(n),
+                          jumped=bool(j))
+                     for o, r, c, n, j in zip(fr.omega, fr.rms, fr.converged, fr.iterations, fr.jumped)]
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6.4, 4.2))
+        ax = fig.subplots()
+        plot_response(ss, ax)
+        ax.set_title(rf"$\zeta$ = {params['zeta']}, $k_3$ = {params['k3']}, $F$ = {params['force']}, "
+                     rf"$N_h$ = {params['n_harmonics']}")
+        return SceneOutput(tables={self.name: rows, "duffing_states": ss.table()},
+                           figures={self.name: fig}, columns=self.COLUMNS,
+                           metadata={"method": "hbcore.steady_states: sweeps up and down through folds, "
+                                               "continuation over the grid, Hill stability",
+                                     "folds": list(ss.folds), "status": ss.status, "message": ss.message})
 
 
 @hookimpl

@@ -4,7 +4,8 @@
 plugin installed: the paper reproduction, all figures and the claims table) into
 ``./hbcore-results/``.  Scenes come from the plugin registry (``hbcore_register_scenes``).
 
-Exit status: 0 done; 2 refused input (unknown scene or parameter, a value out of range, an
+Exit status: 0 done; 3 done, but some solved points did not converge (the files are
+published, those rows have ``converged=False``; the last line on stderr names the scenes); 2 refused input (unknown scene or parameter, a value out of range, an
 unusable or busy ``--out``, an unknown plugin name), with a one-line message and no traceback;
 130 after SIGINT, 143 after SIGTERM.  ``--out`` is checked and locked before any work, and each
 scene's files are published together with a manifest (see :mod:`hbcore.scenes`), so a refused,
@@ -92,12 +93,19 @@ def cmd_run(args, out):
     for sc in instances:  # validate everything before computing anything
         sc.resolve(overrides if args.scene else None)
     t0 = time.perf_counter()
+    failed = []
     with _scenes_mod._output_lock(args.out, "--out") as out_path:  # checked and locked before any work
         for sc in instances:
             res = sc.run(out_path, overrides if args.scene else None, progress=progress)
             args.published.append(sc.name)
             out.write(f"{sc.name}: {res.elapsed:.1f} s -> {', '.join(os.path.basename(f) for f in res.files)}\n")
+            counts = res.metadata.get("unconverged_points") or {}
+            if counts.get("failed"):
+                failed.append(f"{sc.name}: {counts['failed']} of {counts['total']} points did not converge")
     out.write(f"total {time.perf_counter() - t0:.1f} s, results in {out_path}\n")
+    if failed:  # said at the end, where it is seen; the files are published (NaN rows flagged)
+        sys.stderr.write("hbcore: " + "; ".join(failed) + " (rows with converged=False; see each scene's JSON)\n")
+        return 3
     return 0
 
 

@@ -424,11 +424,36 @@ class SceneOutput:
         File stem -> matplotlib ``Figure``.
     metadata : dict
         Extra metadata (method, per-part timings, numbers quoted in reports).
+    columns : dict
+        File stem -> {column: (meaning, unit)} for the tables (unit ``'dimensionless'`` where
+        there is none).  :meth:`Scene.run` writes it into the JSON sidecar (``"columns"``), so
+        every CSV column is explained next to the file; columns left out are listed there as
+        ``"undocumented"``.
     """
 
     tables: dict = field(default_factory=dict)
     figures: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
+    columns: dict = field(default_factory=dict)
+
+
+def column_metadata(output):
+    """``{table: {column: {"meaning", "unit"}}}`` for every column of every table of ``output``."""
+    out = {}
+    for stem, rows in output.tables.items():
+        names = []
+        for row in rows:
+            names.extend(k for k in row if k not in names)
+        known = output.columns.get(stem, {})
+        out[stem] = {c: ({"meaning": known[c][0], "unit": known[c][1]} if c in known
+                         else {"meaning": "undocumented", "unit": "undocumented"}) for c in names}
+    return out
+
+
+def unconverged_points(output):
+    """``(failed, total)`` over the table rows that carry a ``converged`` flag."""
+    flags = [row["converged"] for rows in output.tables.values() for row in rows if "converged" in row]
+    return sum(1 for f in flags if not f), len(flags)
 
 
 @dataclass(frozen=True)
@@ -531,6 +556,9 @@ class Scene(abc.ABC):
                     "files": names + [f"{self.name}.json"],
                 }
                 meta.update(output.metadata)
+                meta["columns"] = column_metadata(output)
+                failed, total = unconverged_points(output)
+                meta["unconverged_points"] = {"failed": failed, "total": total}
                 names.append(os.path.basename(write_json(os.path.join(staging, f"{self.name}.json"), meta)))
                 manifest_name = f"{self.name}.manifest.json"
                 manifest = {
