@@ -221,14 +221,10 @@ def _tag(rows, **fields):
     return [dict(fields, **r) for r in rows]
 
 
-def _base_fields(params, exclude=()):
-    return {k: v for k, v in params.items() if k not in exclude and not isinstance(v, list)}
-
-
 def _fig(nrows=1, ncols=1, size=(6.4, 4.2)):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(size[0] * ncols, size[1] * nrows))
+    fig = Figure(figsize=(size[0] * ncols, size[1] * nrows), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)
     return fig, axes
 
@@ -282,7 +278,6 @@ class Fig2(_PaperScene):
 
     def compute(self, params, *, progress=None):
         omegas = _omegas(params)
-        base = _base_fields(params, ("d", "omegas"))
         cases = {"time_varying": params["d"], "time_invariant": [params["d"][0]]}
         rows = []
         kappa = params["kappa"]
@@ -292,11 +287,11 @@ class Fig2(_PaperScene):
                 k = kappa if len(d) > 1 else 1
                 sysk = _system_kwargs(params, load_model="fourier", d=list(d), kappa=k)
                 rows += _tag(hbm_sweep(dict(params, subharmonic=k), omegas, **sysk), case=case, method="hbm",
-                             d=" ".join(map(str, d)), **base)
+                             d=" ".join(map(str, d)))
                 bar.update()
                 if len(val):
                     ref = oracle_many(params, [(val, dict(d=list(d), kappa=k))], params["workers"])[0]
-                    rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)), **base)
+                    rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)))
                 bar.update()
         err = _rel_errors([r for r in rows if r["case"] == "time_varying" and r["method"] == "hbm"],
                           [r for r in rows if r["case"] == "time_varying" and r["method"] == "time_domain"])
@@ -312,17 +307,18 @@ class Fig2(_PaperScene):
             ax[0, 0].plot(o, th, style, ms=4, label=f"{case.replace('_', '-')} (HBM)")
         o, th = _series(rows, case="time_varying", method="time_domain")
         ax[0, 0].plot(o, th, "o", mfc="none", label="time-varying (exact time domain)")
-        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title="(a) frequency responses")
-        ax[0, 0].legend()
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title="(a) frequency responses")
+        ax[0, 0].legend(loc="lower center", bbox_to_anchor=(0.5, 1.1), ncols=2, fontsize="small")
         ax[0, 1].plot(tau, [r["N"] for r in load_rows], label="N(τ) series")
         ax[0, 1].plot(tau, [r["N_clipped"] for r in load_rows], "--", label="N₊ = max(N, 0) (used)")
-        ax[0, 1].set(xlabel="τ", ylabel="N(τ)", title=f"(b) normal load at Ω = {om}")
+        ax[0, 1].set(xlabel=r"$\tau$", ylabel=r"$N(\tau)$", title=f"(b) normal load at Ω = {om}")
         ax[0, 1].legend()
         meta = {"method": f"HBM ({params['friction']} friction, Nh={params['n_harmonics']}) swept without continuation; "
                           "validation: exact event-driven stick-slip integration",
                 "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
                 "load_min": float(min(r["N"] for r in load_rows))}
-        return hbcore.SceneOutput(tables={"fig2": rows, "fig2_load": load_rows}, figures={"fig2": fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={"fig2": rows, "fig2_load": load_rows}, figures={"fig2": fig}, metadata=meta,
+                                  columns=_columns("fig2", "fig2_load"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -364,12 +360,13 @@ class Fig3(_PaperScene):
         ax[0, 0].plot(tau, [r["N_exact"] for r in rows], "k-", lw=1, label="exact pulse")
         ax[0, 0].plot(tau, [r["N_series"] for r in rows], "-", label=f"Eq. (10), {nh} harmonics")
         ax[0, 0].axhline(0, color="grey", lw=0.5)
-        ax[0, 0].set(xlabel="τ", ylabel="N(τ)", title=f"PWM load at Ω={om}, α={a}: overshoot {g.overshoot:.4f}, min {g.undershoot:.4f}")
+        ax[0, 0].set(xlabel=r"$\tau$", ylabel=r"$N(\tau)$", title=f"PWM load at Ω={om}, α={a}: overshoot {g.overshoot:.4f}, min {g.undershoot:.4f}")
         ax[0, 0].legend()
         meta = {"method": "Eq. (10) truncated series vs the exact rectangular pulse",
                 "overshoot": g.overshoot, "negative_excursion": g.undershoot,
                 "relative_overshoot": g.relative_overshoot, "relative_negative_excursion": g.relative_undershoot}
-        return hbcore.SceneOutput(tables={"fig3": rows, "fig3_summary": summary}, figures={"fig3": fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={"fig3": rows, "fig3_summary": summary}, figures={"fig3": fig}, metadata=meta,
+                                  columns=_columns("fig3", "fig3_summary"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -393,39 +390,38 @@ class Fig4(_PaperScene):
 
     def compute(self, params, *, progress=None):
         omegas = _omegas(params)
-        base = _base_fields(params, ("omegas", "alphas"))
         rows = []
         stab_at = _subset(omegas, params["n_stability"])
         with hbcore.ProgressBar(len(params["alphas"]) + 1, progress, label=self.name) as bar:
             for a in params["alphas"]:
                 rows += _tag(hbm_sweep(params, omegas, exact_at=stab_at,
                                        **_system_kwargs(params, load=params["load"], alpha=a)),
-                             alpha=a, method="hbm", **base)
+                             alpha=a, method="hbm")
                 bar.update()
             val = _subset(omegas, params["n_validate"])
             kind = "exact" if params["load_model"] == "pwm_exact" else "series"
             if len(val):
                 ref = oracle_many(params, [(val, dict(load=params["load"], alpha=params["alpha_validate"], kind=kind))],
                                   params["workers"])[0]
-                rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain", **base)
+                rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain")
             bar.update()
         err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
                           [r for r in rows if r["method"] == "time_domain"])
         fig, ax = _fig()
         for a, st in zip(params["alphas"], (":", "--", "-", "-.", "-")):
             o, th = _series(rows, alpha=a, method="hbm")
-            ax[0, 0].plot(o, th, st, label=f"α = {a} (HBM)")
+            ax[0, 0].plot(o, th, st, label=rf"$\alpha$ = {a} (HBM)")
         o, th = _series(rows, method="time_domain")
-        ax[0, 0].plot(o, th, "o", mfc="none", label=f"α = {params['alpha_validate']} (exact time domain)")
-        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"r·μs·Q/Tp = {params['load']}")
-        ax[0, 0].legend()
+        ax[0, 0].plot(o, th, "o", mfc="none", label=rf"$\alpha$ = {params['alpha_validate']} (exact time domain)")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=rf"$r\mu_s Q/T_p$ = {params['load']}")
+        ax[0, 0].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
         stab = [r for r in rows if r.get("stable") is not None]
         meta = {"method": f"HBM ({params['friction']}, Nh={params['n_harmonics']}, load {params['load_model']}) + exact time domain",
                 "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
                 "stability": {"method": "saltation (exact orbit, hbcore.refine)", "points": len(stab),
                               "unstable": sum(1 for r in stab if not r["stable"]),
                               "max_mu": max((r["mu_max"] for r in stab), default=float("nan"))}}
-        return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta, columns=_columns("fig4"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -448,7 +444,6 @@ def _map_params(loads_default):
 def _map_rows(params, progress, label):
     omegas = _omegas(params)
     alphas = np.linspace(params["alpha_min"], params["alpha_max"], params["n_alpha"])
-    base = _base_fields(params, ("omegas", "loads"))
     basis = _basis(params)
     jobs = [dict(_system_kwargs(params, load=L, alpha=float(a))) for L in params["loads"] for a in alphas]
     executor = ProcessPoolExecutor(params["workers"]) if params["workers"] > 1 else None
@@ -460,7 +455,7 @@ def _map_rows(params, progress, label):
     rows = []
     for job, (fr, elapsed) in zip(jobs, results):
         for i in range(len(fr)):
-            rows.append(dict(base, load=job["load"], alpha=job["alpha"], method="hbm", omega=float(fr.omega[i]),
+            rows.append(dict(load=job["load"], alpha=job["alpha"], method="hbm", omega=float(fr.omega[i]),
                              theta_rms=float(fr.rms[i]), theta_rms_ac=float(fr.rms_ac[i]), converged=bool(fr.converged[i]),
                              iterations=int(fr.iterations[i]), time_s=float(fr.times[i])))
     return rows, alphas, omegas
@@ -489,8 +484,8 @@ def _contour(ax, rows, load, alphas, omegas, title):
             Z[ia[round(r["alpha"], 12)], io[round(r["omega"], 12)]] = r["theta_rms"]
     cs = ax.contourf(omegas, alphas, Z, levels=20, cmap="viridis")
     ax.contour(omegas, alphas, Z, levels=20, colors="k", linewidths=0.3)
-    ax.figure.colorbar(cs, ax=ax, label="θ_rms")
-    ax.set(xlabel="Ω", ylabel="α", title=title)
+    ax.figure.colorbar(cs, ax=ax, label=r"$\theta_\mathrm{rms}$")
+    ax.set(xlabel=r"$\Omega$", ylabel=r"$\alpha$", title=title)
 
 
 class Fig5(_PaperScene):
@@ -508,13 +503,14 @@ class Fig5(_PaperScene):
         nrows = int(math.ceil(n / ncols))
         fig, ax = _fig(nrows, ncols, size=(6.0, 4.4))
         for k, L in enumerate(params["loads"]):
-            _contour(ax[k // ncols, k % ncols], rows, L, alphas, omegas, f"({chr(97 + k)}) r·μs·Q/Tp = {L}")
+            _contour(ax[k // ncols, k % ncols], rows, L, alphas, omegas, rf"({chr(97 + k)}) $r\mu_s Q/T_p$ = {L}")
         for k in range(n, nrows * ncols):
             ax[k // ncols, k % ncols].set_visible(False)
         n_fail = sum(not r["converged"] for r in rows)
         meta = {"method": f"HBM map: rows of α, each a warm-started sweep ({params['friction']}, Nh={params['n_harmonics']})",
                 "unconverged_points": n_fail, "points": len(rows)}
-        return hbcore.SceneOutput(tables={self.name: rows}, figures={self.name: fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={self.name: rows}, figures={self.name: fig}, metadata=meta,
+                                  columns=_columns(self.name))
 
 
 class Fig6(Fig5):
@@ -543,6 +539,94 @@ def _bands(omegas, diff):
         out.append((float(lo), float(hi)))
         i = j + 1
     return out
+
+
+#: Meaning and unit of the per-point columns of every table (the JSON sidecar's "columns";
+#: docs/reference_plugin.md).  The model is normalised (Eq. 1: unit inertia and stiffness), so
+#: time, frequency and θ carry the units of the normalisation; constant parameters are in the
+#: JSON's "parameters", not on the rows.
+POINT_COLUMNS = {
+    "omega": ("excitation frequency Ω", "dimensionless (Ω/ω₀)"),
+    "theta_rms": ("rms of θ over one response period, mean included (NaN if not converged)", "rad"),
+    "theta_rms_ac": ("rms of θ with the mean removed", "rad"),
+    "theta_mean": ("mean of θ over one response period", "rad"),
+    "converged": ("the solve met its tolerance (HB: Newton; time domain: periodicity)", "boolean"),
+    "iterations": ("Newton steps (HB) or integrated periods (time domain)", "dimensionless"),
+    "time_s": ("wall time of the point", "s"),
+    "energy": ("friction energy dissipated per response period, Eq. (13)", "dimensionless (normalised)"),
+    "stick_fraction": ("fraction of the period in stick (time domain)", "dimensionless"),
+    "method": ("hbm (harmonic balance), time_domain (exact event-driven oracle) or hbm_torus", "text"),
+    "case": ("which load of the figure: time_varying or time_invariant", "text"),
+    "d": ("Fourier coefficients of the normal load N [N0 sin1 cos1 ...]", "dimensionless (normalised)"),
+    "alpha": ("duty ratio α of the PWM load", "dimensionless"),
+    "load": ("load level r·μs·Q/Tp", "dimensionless"),
+    "reference_load": ("load model of the reference: exact (pulse), series (clipped Eq. 10) or the HB model",
+                       "text"),
+    "part": ("which claim the point belongs to", "text"),
+    "row_id": ("row number, referenced by claims.csv", "dimensionless"),
+    "tau": ("time τ within one load period", "dimensionless (ω₀t)"),
+    "N": ("normal load N(τ) of the series", "dimensionless (normalised)"),
+    "N_clipped": ("N₊ = max(N, 0), the load used", "dimensionless (normalised)"),
+    "N_series": ("Eq. (10) series", "dimensionless (normalised)"),
+    "N_exact": ("exact rectangular pulse", "dimensionless (normalised)"),
+    "quantity": ("which Gibbs number", "text"),
+    "value": ("the number", "dimensionless (normalised)"),
+    "relative_to_Q": ("value divided by the pulse magnitude Q", "dimensionless"),
+    "phase": ("phase Ωτ where it occurs", "rad"),
+    "theta_rms_exact": ("rms of θ of the exact non-smooth orbit (hbcore.refine)", "rad"),
+    "stick_fraction_exact": ("stick fraction of the exact orbit", "dimensionless"),
+    "stable": ("all Floquet multipliers of the exact orbit inside the unit circle", "boolean"),
+    "mu_max": ("largest Floquet multiplier modulus of the exact orbit", "dimensionless"),
+    "exact_status": ("status of the exact-orbit refinement", "text"),
+}
+
+
+def _columns(*stems, **extra):
+    """``columns=`` of a SceneOutput: the point columns for every table stem."""
+    out = {stem: POINT_COLUMNS for stem in stems}
+    out.update(extra)
+    return out
+
+
+#: Verdict thresholds on |deviation| (%): the paper prints two or three digits, read off plots.
+AGREEMENT = ((5.0, "agrees"), (15.0, "roughly agrees"))
+
+
+def _deviation(paper, ours):
+    """Deviation of ours from the paper's value, in % of the paper's value."""
+    return float(100.0 * (ours - paper) / abs(paper)) if np.isfinite(ours) else float("nan")
+
+
+def _band_deviation(paper, bands):
+    """Largest edge difference (% of the paper band's centre) to the closest of our bands."""
+    lo, hi = (float(v) for v in paper.split("-"))
+    if not bands:
+        return float("nan")
+    mid = 0.5 * (lo + hi)
+    best = min(bands, key=lambda b: max(abs(b[0] - lo), abs(b[1] - hi)))
+    return float(100.0 * max(abs(best[0] - lo), abs(best[1] - hi)) / mid)
+
+
+def _verdict(deviation):
+    if not np.isfinite(deviation):
+        return "no value"
+    for limit, word in AGREEMENT:
+        if abs(deviation) <= limit:
+            return word
+    return "differs"
+
+
+#: Columns of claims.csv (also in the JSON sidecar and docs/reference_plugin.md).
+CLAIM_COLUMNS = {
+    "claim": ("the paper's statement", "text"),
+    "method": ("how we computed it: hbm, or time_domain[exact|series] (the event-driven oracle)", "text"),
+    "paper": ("the paper's number", "as quoted"),
+    "ours": ("our number (with the context needed to read it)", "as quoted"),
+    "deviation_pct": ("(ours - paper)/|paper| in %; bands: largest edge difference in % of the band centre",
+                      "percent"),
+    "agreement": ("verdict on |deviation|: agrees <= 5 %, roughly agrees <= 15 %, else differs", "text"),
+    "rows": ("the rows of claims_points.csv the number comes from", "text"),
+}
 
 
 def _fmt_bands(b):
@@ -578,7 +662,6 @@ class Claims(_PaperScene):
 
     def compute(self, params, *, progress=None):
         refs = [r.strip() for r in params["references"].split(",") if r.strip()]
-        base = _base_fields(params, ("loads",))
         L = params["load"]
         band_om = np.linspace(params["band_omega_min"], params["band_omega_max"], params["band_n_omega"])
         pts = []  # every solved point, with a row_id
@@ -586,7 +669,7 @@ class Claims(_PaperScene):
         def add(rows, **fields):
             out = []
             for r in rows:
-                r = dict(base, **fields, **r)
+                r = dict(**fields, **r)
                 r["row_id"] = len(pts)
                 pts.append(r)
                 out.append(r)
@@ -623,20 +706,22 @@ class Claims(_PaperScene):
                     b = _bands(om[sel], (th - th1)[sel])
                     ids = [r["row_id"] for r in res[(method, kind, a)]]
                     claims.append(dict(claim=f"Ω band where α={a} beats α=1 (load {L})", method=label, paper=paper,
-                                       ours=_fmt_bands(b), rows=f"claims_points.csv row_id {ids[0]}-{ids[-1]} vs "
+                                       ours=_fmt_bands(b), deviation_pct=_band_deviation(paper, b), rows=f"claims_points.csv row_id {ids[0]}-{ids[-1]} vs "
                                        f"{r1[0]['row_id']}-{r1[-1]['row_id']}"))
                 for quote_om, a_num, a_den in ((params["omega_ratio"], 1.0, 0.8),):
                     i = int(np.argmin(np.abs(om - quote_om)))
                     num, den = res[(method, kind, a_num)][i], res[(method, kind, a_den)][i]
                     claims.append(dict(claim=f"θ_rms(α=1)/θ_rms(α=0.8) at Ω={quote_om}", method=label, paper="1.5",
                                        ours=f"{num['theta_rms'] / den['theta_rms']:.3f}",
+                                       deviation_pct=_deviation(1.5, num['theta_rms'] / den['theta_rms']),
                                        rows=f"claims_points.csv row_id {num['row_id']}, {den['row_id']}"))
                 i = int(np.argmin(np.abs(om - params["omega_quote"])))
                 r8, r10 = res[(method, kind, 0.8)][i], res[(method, kind, 1.0)][i]
                 claims.append(dict(claim=f"θ_rms(α=0.8) at Ω={params['omega_quote']}, load {L}", method=label, paper="0.591",
-                                   ours=f"{r8['theta_rms']:.3f}", rows=f"claims_points.csv row_id {r8['row_id']}"))
+                                   ours=f"{r8['theta_rms']:.3f}", deviation_pct=_deviation(0.591, r8['theta_rms']), rows=f"claims_points.csv row_id {r8['row_id']}"))
                 claims.append(dict(claim=f"reduction from α=1 at Ω={params['omega_quote']}", method=label, paper="35 %",
                                    ours=f"{100 * (1 - r8['theta_rms'] / r10['theta_rms']):.1f} % (θ(α=1) = {r10['theta_rms']:.3f}; paper implies 0.909)",
+                                   deviation_pct=_deviation(35.0, 100 * (1 - r8['theta_rms'] / r10['theta_rms'])),
                                    rows=f"claims_points.csv row_id {r8['row_id']}, {r10['row_id']}"))
             # 4: α of maximum attenuation per load
             opt_om = np.linspace(params["opt_omega_min"], params["opt_omega_max"], params["opt_n_omega"])
@@ -655,6 +740,7 @@ class Claims(_PaperScene):
                 ref1 = grid[alphas[-1]][io]
                 claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method="hbm", paper="about 0.8",
                                    ours=f"α={alphas[ia]:.3f} at Ω={opt_om[io]:.3f} (θ/θ(α=1) = {ratio[ia, io]:.3f}; α step {alphas[1] - alphas[0]:.3f})",
+                                   deviation_pct=_deviation(0.8, alphas[ia]),
                                    rows=f"claims_points.csv row_id {best['row_id']}, {ref1['row_id']}"))
                 bar.update()
                 om_star = float(opt_om[io])
@@ -668,19 +754,25 @@ class Claims(_PaperScene):
                     claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method=f"time_domain[{kind}]",
                                        paper="about 0.8",
                                        ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
+                                       deviation_pct=_deviation(0.8, alphas_ref[j]),
                                        rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
                     bar.update()
+        for c in claims:
+            c["agreement"] = _verdict(c["deviation_pct"])
         fig, ax = _fig()
+        colours = {a: f"C{k}" for k, a in enumerate(sorted({key[2] for key in res}))}
+        markers = {k: m for k, m in zip(refs, ("o", "s", "^"))}
         for (method, kind, a), rows in res.items():
             if a == 1.0 and method != "hbm" and kind != refs[0]:
                 continue
             o = [r["omega"] for r in rows]
-            st = "-" if method == "hbm" else "o"
-            ax[0, 0].plot(o, [r["theta_rms"] for r in rows], st, ms=3, mfc="none",
-                          label=f"α={a} {method}{'' if kind is None else '[' + kind + ']'}")
-        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"claims: load {L}")
-        ax[0, 0].legend(fontsize=7)
+            style = "-" if method == "hbm" else markers[kind]
+            ax[0, 0].plot(o, [r["theta_rms"] for r in rows], style, ms=4, mfc="none", color=colours[a],
+                          label=rf"$\alpha$={a} {method}{'' if kind is None else '[' + kind + ']'}")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=f"claims: load {L}")
+        ax[0, 0].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
         return hbcore.SceneOutput(tables={"claims": claims, "claims_points": pts}, figures={"claims": fig},
+                                  columns=_columns("claims_points", claims=CLAIM_COLUMNS),
                                   metadata={"method": "HBM sweeps and exact time-domain references; bands by linear "
                                             "interpolation of θ(α) − θ(1) on the frequency grid", "claims": claims})
 
@@ -700,20 +792,19 @@ class Energy(_PaperScene):
     })
 
     def compute(self, params, *, progress=None):
-        base = _base_fields(params, ("omegas",))
         alphas = np.linspace(0.1, 1.0, params["n_alpha"])
         rows = []
         kind = "exact" if params["load_model"] == "pwm_exact" else "series"
         with hbcore.ProgressBar(len(alphas), progress, label=self.name) as bar:
             for a in alphas:
                 rows += _tag(hbm_sweep(params, params["omegas"], **_system_kwargs(params, load=params["load"], alpha=float(a))),
-                             alpha=float(a), method="hbm", **base)
+                             alpha=float(a), method="hbm")
                 bar.update()
             if params["reference"]:
                 refs = oracle_many(params, [(params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind))
                                             for a in alphas], params["workers"])
                 for a, ref in zip(alphas, refs):
-                    rows += _tag(ref, alpha=float(a), method="time_domain", **base)
+                    rows += _tag(ref, alpha=float(a), method="time_domain")
         fig, ax = _fig(1, 2)
         for om in params["omegas"]:
             sel = [r for r in rows if r["omega"] == om and r["method"] == "hbm"]
@@ -722,11 +813,11 @@ class Energy(_PaperScene):
             selr = [r for r in rows if r["omega"] == om and r["method"] == "time_domain"]
             if selr:
                 ax[0, 0].plot([r["alpha"] for r in selr], [r["energy"] for r in selr], "o", mfc="none", color=line.get_color())
-        ax[0, 0].set(xlabel="α", ylabel="E_dissipate per period (Eq. 13)", title="friction dissipation (o: time domain)")
-        ax[0, 1].set(xlabel="α", ylabel="θ_rms", title="response")
+        ax[0, 0].set(xlabel=r"$\alpha$", ylabel=r"$E_\mathrm{dissipated}$ per period (Eq. 13)", title="friction dissipation (o: time domain)")
+        ax[0, 1].set(xlabel=r"$\alpha$", ylabel=r"$\theta_\mathrm{rms}$", title="response")
         ax[0, 0].legend(fontsize=7)
         ax[0, 1].legend(fontsize=7)
-        return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig},
+        return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig}, columns=_columns("energy"),
                                   metadata={"method": "Solution.dissipated_energy (HBM) and the oracle's e_friction"})
 
 
@@ -784,7 +875,6 @@ class FRF(hbcore.Scene):
 
     def compute(self, params, *, progress=None):
         omegas = _omegas(params)
-        base = _base_fields(params, ("omegas", "d"))
         fourier = params["load_model"] == "fourier"
         kw = _system_kwargs(params, load=params["load"], alpha=params["alpha"])
         if fourier:
@@ -792,11 +882,11 @@ class FRF(hbcore.Scene):
         p = dict(params, subharmonic=params["subharmonic"] or params["kappa"])
         t0 = time.perf_counter()
         if params.get("load_omega") is not None:
-            return self._free_carrier(params, omegas, kw, base, t0)
+            return self._free_carrier(params, omegas, kw, t0)
         with hbcore.ProgressBar(2, progress, label=self.name) as bar:
             rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], refine=params["refine"],
                                   exact_at=_subset(omegas, params["n_stability"]), **kw),
-                        method="hbm", d=" ".join(map(str, params["d"])), **base)
+                        method="hbm", d=" ".join(map(str, params["d"])))
             bar.update()
             t_hbm = time.perf_counter() - t0
             if params["validate"]:
@@ -814,7 +904,7 @@ class FRF(hbcore.Scene):
                         ref.append(dict(omega=om, theta_rms=r.theta_rms, theta_rms_ac=r.theta_rms_ac, theta_mean=r.theta_mean,
                                         converged=r.success, iterations=r.n_periods, time_s=r.time, energy=r.e_friction,
                                         stick_fraction=r.stick_fraction))
-                rows += _tag(ref, method="time_domain", d=" ".join(map(str, params["d"])), **base)
+                rows += _tag(ref, method="time_domain", d=" ".join(map(str, params["d"])))
             bar.update()
         fig, ax = _fig()
         o, th = _series(rows, method="hbm")
@@ -822,30 +912,32 @@ class FRF(hbcore.Scene):
         o, th = _series(rows, method="time_domain")
         if len(o):
             ax[0, 0].plot(o, th, "o", mfc="none", label="exact time domain")
-        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms", title=f"{params['load_model']}, load {params['load']}, α {params['alpha']}")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=f"{params['load_model']}, load {params['load']}, α {params['alpha']}")
         ax[0, 0].legend()
         meta = {"method": f"HBM sweep ({params['friction']}, Nh={params['n_harmonics']}), no continuation",
-                "hbm_time_s": t_hbm}
-        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta)
+                "hbm_time_s": t_hbm,
+                "frequencies": {"from": "omegas" if params.get("omegas") else "omega_min, omega_max, n_omega",
+                                "n": int(len(omegas)), "min": float(np.min(omegas)), "max": float(np.max(omegas))}}
+        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta, columns=_columns("frf"))
 
-    def _free_carrier(self, params, omegas, kw, base, t0):
+    def _free_carrier(self, params, omegas, kw, t0):
         """``load_omega`` set: the quasi-periodic sweep on the torus (:mod:`.carrier`)."""
         from .carrier import torus_sweep
 
         n1, n2 = params["torus_harmonics"]
         rows = _tag(torus_sweep(build_system(**kw), omegas, params["load_omega"], harmonics=(n1, n2)),
-                    method="hbm_torus", d=" ".join(map(str, params["d"])), **base)
+                    method="hbm_torus", d=" ".join(map(str, params["d"])))
         fig, ax = _fig()
         ok = [r for r in rows if r["converged"]]
         ax[0, 0].plot([r["omega"] for r in ok], [r["theta_rms"] for r in ok], "-", label="HBM on the torus")
         ax[0, 0].axvline(params["load_omega"], color="0.6", ls=":", lw=1)
-        ax[0, 0].set(xlabel="Ω", ylabel="θ_rms (torus average)",
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (torus average)",
                      title=f"carrier at {params['load_omega']:g}, load {params['load']}, α {params['alpha']}")
         ax[0, 0].legend()
         meta = {"method": f"quasi-periodic HBM sweep on the torus ({params['friction']}, N = ({n1}, {n2}))",
                 "hbm_time_s": time.perf_counter() - t0,
                 "n_not_converged": sum(1 for r in rows if not r["converged"])}
-        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta, columns=_columns("frf"))
 
 
 SCENES = (Fig2, Fig3, Fig4, Fig5, Fig6, Claims, Energy, FRF)

@@ -51,6 +51,16 @@ def test_claims_every_number_traceable(tmp_path):
     claims = _read(tmp_path / "claims.csv")
     points = {r["row_id"]: r for r in _read(tmp_path / "claims_points.csv")}
     assert len(claims) >= 9
+    for c in claims:  # deviation from the paper and the verdict it implies (issue 12)
+        dev = float(c["deviation_pct"])
+        want = ("agrees" if abs(dev) <= 5 else "roughly agrees" if abs(dev) <= 15 else "differs") if dev == dev else "no value"
+        assert c["agreement"] == want
+    quoted = [c for c in claims if c["claim"].startswith("θ_rms(α=0.8) at Ω=")][0]
+    assert float(quoted["deviation_pct"]) == pytest.approx(100 * (float(quoted["ours"]) - 0.591) / 0.591, abs=0.1)
+    meta = json.loads((tmp_path / "claims.json").read_text())
+    for table in ("claims", "claims_points"):  # every column documented in the JSON sidecar
+        assert not [k for k, v in meta["columns"][table].items() if v["meaning"] == "undocumented"]
+    assert "zeta" not in points["0"] and meta["parameters"]["zeta"] == 0.07  # constants in the JSON only
     for c in claims:
         ids = re.findall(r"\d+", c["rows"].split("row_id", 1)[1])
         assert ids and all(i in points for i in ids)
