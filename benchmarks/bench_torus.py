@@ -3,7 +3,8 @@
 Case: Duffing x'' + 0.2x' + x + 0.1x³ = 0.3 cos ω1τ + 0.3 cos ω2τ, ω = (1, √2), on
 ``TorusBasis(10)`` (64 × 64 AFT samples).  Figures (medians over ``--repeats`` runs, min..max):
 
-* ``cold``: ``solve_quasiperiodic`` from the linear start (5 Newton steps);
+* ``cold``: ``solve_quasiperiodic`` without a start: the half box (5 × 5) from the linear
+  response, then the full box from it (Newton steps of both counted);
 * ``warm``: ms per point of a 21-point ``quasiperiodic_response`` sweep in ω1 (the way torus
   points are computed in practice: warm start, secant predictor);
 * baseline in the same process: a 1-D ``hbcore.solve`` with the same number of unknowns

@@ -677,7 +677,9 @@ def solve_quasiperiodic(system, omegas, basis=None, *, x0=None, newton=None):
     basis : TorusBasis, optional
         Default ``TorusBasis((5, 5))``.
     x0 : TorusSolution or array_like, shape (n_dof, n_coef), optional
-        Start (default: the linear response).
+        Start.  Default: the linear response, or, on a basis of at least
+        :data:`COARSE_START_COEFFICIENTS` coefficients, the solution on the half box (its Newton
+        steps are counted in ``n_iter``; if it fails, the linear response).
     newton : Newton, optional
 
     Returns
@@ -691,9 +693,44 @@ def solve_quasiperiodic(system, omegas, basis=None, *, x0=None, newton=None):
     return _solve(prob, w, x0, Newton() if newton is None else newton)
 
 
+#: A cold solve on a basis with at least this many coefficients per DOF first solves on the box
+#: of half the size and starts from that (a 441-coefficient LU is ~8x a 121-coefficient one).
+COARSE_START_COEFFICIENTS = 200
+
+
+def _embed(small, big, A):
+    """Coefficients on basis ``small`` (n_dof, n_coef) placed on the larger box ``big``."""
+    pos = {tuple(k): p for p, k in enumerate(big.k.tolist())}
+    out = np.zeros((A.shape[0], big.n_coef))
+    out[:, 0] = A[:, 0]
+    for p, k in enumerate(small.k.tolist()):
+        q = pos[tuple(k)]
+        out[:, 2 * q + 1], out[:, 2 * q + 2] = A[:, 2 * p + 1], A[:, 2 * p + 2]
+    return out
+
+
+def _coarse_start(prob, w, opts):
+    """Start of a cold solve from the half box (``None`` if it fails); returns (a0, work)."""
+    coarse = getattr(prob, "_coarse", None)
+    if coarse is None:  # built once per problem
+        n1, n2 = prob.basis.n_harmonics
+        small = TorusBasis(((n1 + 1) // 2, (n2 + 1) // 2))
+        coarse = prob._coarse = QuasiPeriodicProblem(prob.system.replace(nonlinearities=prob.elements), small)
+    small = coarse.basis
+    sol = _solve(coarse, w, None, opts)
+    if not sol.success:
+        return None, sol
+    return _embed(small, prob.basis, sol.coefficients).ravel(), sol
+
+
 def _solve(prob, w, x0, opts):
     t0 = time.perf_counter()
-    if x0 is None:
+    coarse = None
+    if x0 is None and prob.basis.n_coef >= COARSE_START_COEFFICIENTS:
+        a0, coarse = _coarse_start(prob, w, opts)
+        if a0 is None:
+            a0 = prob.linear_solution(w)
+    elif x0 is None:
         a0 = prob.linear_solution(w)
     elif isinstance(x0, TorusSolution):
         a0 = np.asarray(x0.coefficients, dtype=float).ravel()
@@ -704,10 +741,12 @@ def _solve(prob, w, x0, opts):
     s = prob.residual_scale
     with single_threaded_blas():
         res = _newton(lambda a: prob.residual(a, w) / s, a0, jac=lambda a: prob.jacobian(a, w) / s, options=opts)
+    extra = (coarse.n_iter, coarse.n_fev, coarse.n_jev) if coarse is not None else (0, 0, 0)
+    # work on the coarse box is counted in the counters; residual_norms is the history on this basis
     return TorusSolution(omegas=w, coefficients=prob.unpack(res.x).copy(), basis=prob.basis, success=res.success,
-                         status=res.status.name, message=res.message, n_iter=res.n_iter, n_fev=res.n_fev,
-                         n_jev=res.n_jev, residual_norms=res.residual_norms, time=time.perf_counter() - t0,
-                         problem=prob)
+                         status=res.status.name, message=res.message, n_iter=res.n_iter + extra[0],
+                         n_fev=res.n_fev + extra[1], n_jev=res.n_jev + extra[2], residual_norms=res.residual_norms,
+                         time=time.perf_counter() - t0, problem=prob)
 
 
 @dataclass(frozen=True)
