@@ -12,7 +12,7 @@ coarser bases.  With ``r_H`` the RMS at ``H`` harmonics and ``H/2``, ``H/4`` the
 a Richardson estimate for an error that decays at least like ``1/H`` (``e_H ≈ |r_H − r_{H/2}|``
 when ``e ∝ 1/H``), taken as an envelope over two level pairs because non-smooth laws (Coulomb
 friction, stick-slip) converge algebraically *and* non-monotonically: one pair may agree by
-accident while the error is still large.  ``s = 2`` is a safety factor.  Calibration against the
+accident while the error is still large.  ``s = 3`` is a safety factor.  Calibration against the
 exact event-driven stick-slip oracle (constant loads 0.1/0.3/0.6 and PWM α = 0.8 at 0.6,
 Ω = 0.3…1.8, exact DLFT friction, Nh = 25/50/100): the estimate is at least 0.57× and typically
 2-5× the true error (``tests/test_accuracy.py`` asserts the bound on a subset; the numbers are
@@ -56,8 +56,10 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: Safety factor ``s`` of the estimate (module docstring).
-SAFETY = 2.0
+#: Safety factor ``s`` of the estimate (module docstring).  3, not the first calibration's 2:
+#: on a wider case set checked against exact orbits (``benchmarks/calibrate_refine_accuracy.py``)
+#: ``s = 2`` fell to 0.49x the true error; ``s = 3`` keeps every ratio >= 0.73.
+SAFETY = 3.0
 
 
 def _envelope(r_fine, r_half, r_quarter, safety):

@@ -30,9 +30,10 @@ def test_estimate_bounds_true_error_of_friction_cases(load, alpha, omega):
     est = sol.error_estimate()
     true = abs(sol.rms - exact)
     assert est.success and est.status == "OK" and est.levels == (50, 25, 12)
-    # never underestimates by more than a factor 2, and stays useful (within 100x)
+    # never underestimates by more than a factor 2, and stays useful (within 150x: the safety
+    # factor 3 of the recalibration against exact orbits, issue 10, is 1.5x the first one's 2)
     assert est.value >= 0.5 * true, (est.value, true)
-    assert est.value <= 100 * max(true, 1e-6 * exact), (est.value, true)
+    assert est.value <= 150 * max(true, 1e-6 * exact), (est.value, true)
     assert est.relative == pytest.approx(est.value / sol.rms)
 
 

@@ -278,3 +278,17 @@ def test_simulate_integrates_an_exact_coulomb_element_event_by_event():
     assert ts.success and ts.status == "PERIODIC"
     assert ts.rms == pytest.approx(ref.theta_rms, rel=1e-6)
     assert np.min(np.abs(ts.multipliers)) < 1e-12  # stick absorbs the off-surface perturbation
+
+
+def test_estimate_error_never_below_two_thirds_of_the_exact_error_on_an_untuned_set():
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "calibrate_refine_accuracy.py"
+    spec = importlib.util.spec_from_file_location("calibrate_refine_accuracy", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rows = mod.study(quick=True, log=lambda *a: None)  # 36 (case, Nh) points, none of the tuning set
+    ratios = np.array([r["ratio"] for r in rows])
+    assert ratios.size >= 30
+    assert ratios.min() >= 2 / 3, sorted(rows, key=lambda r: r["ratio"])[0]
