@@ -177,6 +177,11 @@ class HybridSystem:
         # While a contact sticks the state barely moves and the solver's steps grow: bound them so
         # that the exit condition (driven by p(τ) and the limit) is sampled ~16x per its period.
         self.stick_max_step = min(T / 16, 2 * math.pi / (16 * top)) if top > 0 else T / 16
+        #: no smooth elements and state-independent branches: A(τ) is constant within a mode
+        self.linear_modes = not self.smooth and self._branches_constant
+        #: ... and limits constant between breaks: each segment has a closed form (see _Exponential)
+        self.closed_form = self.linear_modes and all(getattr(sw, "piecewise_constant", False)
+                                                     for sw, _ in self.switching)
 
     # ------------------------------------------------------------------ fields
     #: The piece ``[b_k, b_{k+1}]`` between time breaks being integrated (set by PeriodFlow).
@@ -400,6 +405,18 @@ class PeriodFlow:
     def _integrate(self, t0, t1, y0, Phi0, modes, variational, dense):
         h = self.h
         m = 2 * h.n
+        if h.closed_form and t1 - t0 > 1e-14 * h.period and not h._mode_data(modes)["frozen"]:
+            return self._exponential(t0, t1, y0, Phi0, modes, variational)
+        if variational and h.linear_modes:
+            # A is constant in a mode (linear M, C, K; branches ±F(τ)): Φ = expm(A Δτ) Φ0 exactly,
+            # and only the state is integrated (cheaper steps, step size set by y alone)
+            te, y, _, ev, sol = self._integrate(t0, t1, y0, None, modes, False, dense)
+            if te - t0 <= 0:
+                return te, y, Phi0, ev, sol
+            A = h._mode_data(modes)["A_lin"]
+            from .stability import _expm_batch  # numpy Padé: scipy's expm is slow for 2x2 matrices
+
+            return te, y, _expm_batch((A * (te - t0))[None])[0] @ Phi0, ev, sol
 
         if variational:
             def rhs(t, z):
@@ -440,6 +457,67 @@ class PeriodFlow:
             return float(sol.t[-1]), z[:m].copy(), (z[m:].reshape(m, m) if variational else None), None, sol
         te, k, z = hit
         return te, z[:m].copy(), (z[m:].reshape(m, m).copy() if variational else None), evs[k], sol
+
+    def _exponential(self, t0, t1, y0, Phi0, modes, variational):
+        """Closed-form segment of a linear mode with constant limits: ``z = (y, cos ω_kτ, sin ω_kτ, 1)``
+        obeys ``z' = Â z`` with a constant ``Â``, so ``z(τ) = expm(Â(τ−τ0)) z(τ0)``; events are
+        bracketed on a grid (64 points a period) and polished by ``brentq``; ``Φ`` is the
+        leading block of the same exponential."""
+        from scipy.optimize import brentq
+
+        from .stability import _expm_batch
+
+        h = self.h
+        n, m = h.n, 2 * h.n
+        h.piece = (t0, t1)
+        c = h._mode_data(modes)
+        P = c["P"] if c["P"] is not None else np.eye(n)
+        tm = 0.5 * (t0 + t1)
+        rconst = h._const.copy()
+        for j, (sw, w) in enumerate(h.switching):
+            if modes[j] != 0:
+                rconst = rconst - w * sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
+        freqs = [(wk, a, None) for wk, a in h._sin] + [(wk, None, a) for wk, a in h._cos]
+        size = m + 2 * len(freqs) + 1
+        Ah = np.zeros((size, size))
+        Ah[:m, :m] = c["A_lin"]
+        B = P @ h.Minv
+        for k, (wk, a_sin, a_cos) in enumerate(freqs):
+            ic, is_ = m + 2 * k, m + 2 * k + 1  # (cos ω τ, sin ω τ)' = (−ω sin, ω cos)
+            Ah[ic, is_], Ah[is_, ic] = -wk, wk
+            if a_sin is not None:
+                Ah[n:m, is_] = B @ a_sin
+            if a_cos is not None:
+                Ah[n:m, ic] = B @ a_cos
+        Ah[n:m, size - 1] = B @ rconst
+        z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk, _, _ in freqs] + [[1.0]])
+
+        def states(ts):
+            E = _expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None])
+            return E @ z0  # (k, size)
+
+        evs = [] if self._locked else self._events(t0, y0, modes)
+        k = max(3, int(math.ceil(64 * (t1 - t0) / h.period)) + 1)
+        grid = np.linspace(t0, t1, k)
+        Z = states(grid)
+        hit = None
+        for e in evs:
+            fn = e[2]
+            g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
+            bad = np.nonzero(g[1:] <= 0)[0]
+            if not bad.size:
+                continue
+            i = int(bad[0]) + 1
+            f = lambda t, fn=fn: fn(t, states(np.array([t]))[0][:m])  # noqa: E731
+            te = grid[i] if g[i] == 0 or f(grid[i - 1]) <= 0 else brentq(f, grid[i - 1], grid[i], xtol=1e-15, rtol=1e-15)
+            if hit is None or te < hit[0]:
+                hit = (te, e)
+        te, ev = (t1, None) if hit is None else hit
+        E = _expm_batch(Ah[None] * (te - t0))[0]
+        y = (E @ z0)[:m]
+        Phi = E[:m, :m] @ Phi0 if variational else None
+        self.n_fev += k
+        return te, y, Phi, ev, _Closed(states, t0, te, m)
 
     def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
         """Every coordinate locked (sticking directions span the space): the state is constant,
@@ -618,6 +696,19 @@ class PeriodFlow:
             sel = idx == k
             out[:, sel] = segments[k].sol(tau[sel])[:m]
         return out
+
+
+class _Closed:
+    """Dense output of a closed-form segment (callable like solve_ivp's ``sol``, with ``ts``)."""
+
+    def __init__(self, states, t0, t1, m):
+        self._states, self._m = states, m
+        self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(32 * (t1 - t0) / max(t1 - t0, 1e-300)))))
+        self.sol = self
+
+    def __call__(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self._states(t)[:, : self._m].T
 
 
 class _Still:

@@ -126,9 +126,13 @@ class CoulombSwitching(SwitchingLaw):
     vectorized : bool
         ``limit`` also accepts an array of times (then returns an array): the exits of a locked
         state are then bracketed on a grid in one call.
+    piecewise_constant : bool
+        ``F`` is constant between the ``breaks``: slip and stick segments of a linear system are
+        then integrated in closed form (matrix exponential) instead of by ``solve_ivp``.
     """
 
-    def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None, vectorized=False):
+    def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None, vectorized=False,
+                 piecewise_constant=False):
         if not callable(limit):
             raise TypeError(f"`limit` must be callable limit(tau, omega), got {type(limit).__name__}.")
         self.limit = limit
@@ -138,6 +142,9 @@ class CoulombSwitching(SwitchingLaw):
         self._smooth = smooth
         self._vectorized = bool(vectorized)
         self.state_independent = smooth is None
+        #: the limit is constant between time breaks (constant load, exact pulse): the linear
+        #: dynamics of a mode then have a closed form (hbcore.hybrid's exponential integrator)
+        self.piecewise_constant = bool(piecewise_constant) and smooth is None
 
     def stick_intervals(self, x, tau, omega):
         if not self._vectorized or self._smooth is not None:

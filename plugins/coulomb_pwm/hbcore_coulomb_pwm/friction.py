@@ -151,8 +151,13 @@ class ExactCoulomb(hbcore.Element):
         if getattr(self, "_switching", None) is None:
             self._switching = hbcore.CoulombSwitching(
                 self._limit_at, direction=self.direction, breaks=self._breaks, bandwidth=self._bandwidth,
-                vectorized=True)
+                vectorized=True, piecewise_constant=self._piecewise_constant())
         return self._switching
+
+    def _piecewise_constant(self):
+        load = self.sampler.load
+        return isinstance(load, _loads.RectangularPulse) or (isinstance(load, _loads.FourierLoad)
+                                                             and load.n_harmonics == 0)
 
     def _limit_at(self, tau, omega):
         """``F(τ)`` at one instant (a float; the integrator's right-hand side) or at an array of them."""
