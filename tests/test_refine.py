@@ -292,3 +292,19 @@ def test_estimate_error_never_below_two_thirds_of_the_exact_error_on_an_untuned_
     ratios = np.array([r["ratio"] for r in rows])
     assert ratios.size >= 30
     assert ratios.min() >= 2 / 3, sorted(rows, key=lambda r: r["ratio"])[0]
+
+
+def test_refine_a_frequency_response_serially_and_on_an_executor():
+    from concurrent.futures import ThreadPoolExecutor
+
+    omegas = np.array([0.5, 1.0, 1.5])
+    fr = hbcore.frequency_response(torsional_oscillator(R.pwm_load(0.6, 0.8)), omegas, hbcore.FourierBasis(15),
+                                   x0=np.zeros(31))
+    serial = hbcore.refine(fr)
+    with ThreadPoolExecutor(2) as ex:
+        parallel = hbcore.refine(fr, executor=ex)
+    assert [r.omega for r in serial] == list(omegas)
+    for a, b, om in zip(serial, parallel, omegas):
+        assert a.success and b.success
+        np.testing.assert_allclose(a.coefficients, b.coefficients, atol=1e-12)
+        assert a.orbit.rms[0] == pytest.approx(R.solve_periodic(om, R.pwm_load(0.6, 0.8)).theta_rms, rel=1e-6)
