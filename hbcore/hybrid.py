@@ -36,7 +36,7 @@ from scipy.integrate import solve_ivp
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
 
-__all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "inverse_mass", "variational_matrix"]
+__all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "expm_batch", "inverse_mass", "variational_matrix"]
 
 
 class ZenoError(HBError):
@@ -89,6 +89,40 @@ def variational_matrix(Minv, stiffness, damping, projector=None):
     out[..., n:, :n] = -B @ Kt
     out[..., n:, n:] = -B @ Ct
     return out
+
+
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm_batch(A):
+    """``expm`` of a stack of small matrices, shape (N, m, m), vectorised over the stack.
+
+    Scaling and squaring with the degree-13 Padé approximant (Higham 2005, the algorithm of
+    ``scipy.linalg.expm`` without its lower-degree shortcuts).  ``scipy.linalg.expm`` loops in
+    Python over a stack: for the 1024+ Magnus steps of a stiff law (large ``‖hA‖``) that loop
+    cost ~0.7 s per monodromy matrix, this costs a few ms.
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[-1]
+    norm = np.abs(A).sum(axis=-2).max(axis=-1)  # 1-norm per matrix
+    with np.errstate(divide="ignore"):
+        sq = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
+    A = A / (2.0 ** sq)[:, None, None]
+    b = _PADE13
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for k in range(int(sq.max(initial=0))):
+        sel = sq > k
+        E[sel] = E[sel] @ E[sel]
+    return E
 
 
 class HybridSystem:
@@ -414,9 +448,7 @@ class PeriodFlow:
             if te - t0 <= 0:
                 return te, y, Phi0, ev, sol
             A = h._mode_data(modes)["A_lin"]
-            from .stability import _expm_batch  # numpy Padé: scipy's expm is slow for 2x2 matrices
-
-            return te, y, _expm_batch((A * (te - t0))[None])[0] @ Phi0, ev, sol
+            return te, y, expm_batch((A * (te - t0))[None])[0] @ Phi0, ev, sol  # numpy Padé: fast for 2x2
 
         if variational:
             def rhs(t, z):
@@ -465,8 +497,6 @@ class PeriodFlow:
         leading block of the same exponential."""
         from scipy.optimize import brentq
 
-        from .stability import _expm_batch
-
         h = self.h
         n, m = h.n, 2 * h.n
         h.piece = (t0, t1)
@@ -493,7 +523,7 @@ class PeriodFlow:
         z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk, _, _ in freqs] + [[1.0]])
 
         def states(ts):
-            E = _expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None])
+            E = expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None])
             return E @ z0  # (k, size)
 
         evs = [] if self._locked else self._events(t0, y0, modes)
@@ -513,7 +543,7 @@ class PeriodFlow:
             if hit is None or te < hit[0]:
                 hit = (te, e)
         te, ev = (t1, None) if hit is None else hit
-        E = _expm_batch(Ah[None] * (te - t0))[0]
+        E = expm_batch(Ah[None] * (te - t0))[0]
         y = (E @ z0)[:m]
         Phi = E[:m, :m] @ Phi0 if variational else None
         self.n_fev += k

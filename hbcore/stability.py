@@ -77,7 +77,7 @@ from scipy.optimize import linear_sum_assignment
 from . import _validate
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
-from .hybrid import variational_matrix
+from .hybrid import expm_batch as _expm_batch, variational_matrix
 
 __all__ = [
     "StabilityMethod",
@@ -445,40 +445,6 @@ class Hill(StabilityMethod):
 # --------------------------------------------------------------------------------------------
 # Monodromy
 # --------------------------------------------------------------------------------------------
-
-
-_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
-_THETA13 = 5.371920351148152
-
-
-def _expm_batch(A):
-    """``expm`` of a stack of small matrices, shape (N, m, m), vectorised over the stack.
-
-    Scaling and squaring with the degree-13 Padé approximant (Higham 2005, the algorithm of
-    ``scipy.linalg.expm`` without its lower-degree shortcuts).  ``scipy.linalg.expm`` loops in
-    Python over a stack: for the 1024+ Magnus steps of a stiff law (large ``‖hA‖``) that loop
-    cost ~0.7 s per monodromy matrix, this costs a few ms.
-    """
-    A = np.asarray(A, dtype=float)
-    n = A.shape[-1]
-    norm = np.abs(A).sum(axis=-2).max(axis=-1)  # 1-norm per matrix
-    with np.errstate(divide="ignore"):
-        sq = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
-    A = A / (2.0 ** sq)[:, None, None]
-    b = _PADE13
-    eye = np.eye(n)
-    A2 = A @ A
-    A4 = A2 @ A2
-    A6 = A4 @ A2
-    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
-    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
-    E = np.linalg.solve(V - U, V + U)
-    for k in range(int(sq.max(initial=0))):
-        sel = sq > k
-        E[sel] = E[sel] @ E[sel]
-    return E
 
 
 @dataclass(frozen=True)
