@@ -21,8 +21,8 @@ Two more tables (issue 11), each measured against a baseline in the same process
   the symbolic law tanh(v/1e-3) and the exact (DLFT) friction law.  "step" = the cost of one
   more Newton iteration (residual + Jacobian + LU solve + loop; difference of two solves that
   run exactly k and 3k iterations, no line search); "sweep/step" = the 91-point
-  ``frequency_response`` wall time divided by its Newton steps (predictor, convergence checks,
-  result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
+  ``frequency_response`` wall time (``folds="ignore"``) divided by its Newton steps (predictor,
+  convergence checks, result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
 * ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
   _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200) and cold
   single solves (Nh = 500, 1000), with the error of θ_rms against the exact oracle: the
@@ -282,6 +282,14 @@ def newton_step(system, nh, omega=0.8, k=10, n_rep=5):
     return (statistics.median(long) - statistics.median(short)) / (2 * k)
 
 
+def _plain_sweep(system, omegas, basis):
+    """``frequency_response`` without its fold-following stage (a Newton-step measure, not a fold test)."""
+    try:
+        return hbcore.frequency_response(system, omegas, basis, folds="ignore")
+    except TypeError:  # versions before the fold-following sweep
+        return hbcore.frequency_response(system, omegas, basis)
+
+
 def step_vs_floor(nhs=(10, 50), repeats=5, n_omega=91):
     omegas = np.linspace(0.2, 2.0, n_omega)
     rows = []
@@ -293,7 +301,7 @@ def step_vs_floor(nhs=(10, 50), repeats=5, n_omega=91):
                     fl.append(floor_step(nh))
                     st.append(newton_step(system, nh))
                     t0 = time.perf_counter()
-                    fr = hbcore.frequency_response(system, omegas, hbcore.FourierBasis(nh))
+                    fr = _plain_sweep(system, omegas, hbcore.FourierBasis(nh))
                     wall = time.perf_counter() - t0
                     sw.append(wall / fr.iterations.sum())
                     ms.append(1e3 * wall / n_omega)
