@@ -86,7 +86,8 @@ class Newton:
     ftol : float
         Convergence when ``‖R(x)‖∞ <= ftol``.
     xtol : float
-        Stagnation when ``‖dx‖∞ <= xtol·(1 + ‖x‖∞)`` while the residual is above ``ftol``.
+        Stagnation when ``‖dx‖∞ <= xtol·(1 + ‖x‖∞)`` while the residual is above ``ftol`` (and the
+        step is below half the size of the iterate: tiny-scale solutions are not stagnating).
     max_iter : int
         Cap on Newton steps.
     line_search : bool
@@ -214,12 +215,17 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
                 x_new, r_new = full_x, full_r
         sn = step * float(np.abs(dx).max())
         steps.append(sn)
+        x_scale = float(np.abs(x).max())
         x, r = x_new, r_new
         rn = float(np.abs(r).max()) if r.size else 0.0
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
-        if sn <= opt.xtol * (1.0 + float(np.abs(x).max())) and rn > opt.ftol:
+        # Stagnation: a step below xtol·(1 + |x|) that also left the iterate essentially in
+        # place; a solution at a tiny scale (|x| ~ 1e-45 at Ω ~ 1e22) moves by steps far below
+        # xtol yet of the size of the iterate itself, and is not stagnating.
+        xn = float(np.abs(x).max())
+        if sn <= opt.xtol * (1.0 + xn) and sn <= 0.5 * max(xn, x_scale) and rn > opt.ftol:
             status = NewtonStatus.STAGNATED
             break
     result = NewtonResult(

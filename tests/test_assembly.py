@@ -209,3 +209,16 @@ def test_compiled_law_computes_no_zero_partial():
     np.testing.assert_allclose(f, np.tanh(vs / 3) + 2 * xs, rtol=1e-15)
     # the broadcasting form keeps its contract
     assert [o.shape for o in law(xs, vs, 0.0, 1.0, [])] == [(8,)] * 4
+
+
+def test_newton_does_not_call_a_tiny_scale_solution_stagnated():
+    """Ω = 1.4e22: the answer is ~5e-45; the first step from a warm start of size 2e-28 lands on 0."""
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    b = hbcore.FourierBasis(1)
+    p = hbcore.HBProblem(s, b)
+    w1, w2 = 6.4752574267391e13, 1.3658058726240753e22
+    x1 = hbcore.solve(s, w1, b).coefficients.ravel()
+    r = hbcore.newton(lambda a: p.residual(a, w2), x1, jac=lambda a: p.jacobian(a, w2))
+    assert r.success, r.status
+    np.testing.assert_allclose(r.x[2], -1 / (w2**2 - 1), rtol=1e-12)  # cos amplitude, closed form
+    assert r.n_iter == 2
