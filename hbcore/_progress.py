@@ -32,6 +32,9 @@ class ProgressBar:
         now = time.perf_counter()
         if now - self._last < 0.1 and self.done < self.total:
             return
+        self._draw(now)
+
+    def _draw(self, now):
         self._last = now
         frac = self.done / self.total
         width = 30
@@ -40,6 +43,8 @@ class ProgressBar:
         sys.stderr.flush()
 
     def __enter__(self):
+        if self.enabled:  # drawn at the start, so a long first stage shows that work began
+            self._draw(time.perf_counter())
         return self
 
     def __exit__(self, *exc):

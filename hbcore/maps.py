@@ -144,7 +144,7 @@ def _check_picklable(name, obj):
 
 
 def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=None, newton=None,
-                 x0=None, progress=None):
+                 x0=None, progress=None, label="response_map"):
     """Frequency responses over a second parameter: one warm-started sweep per row.
 
     Parameters
@@ -172,6 +172,8 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
         Start of the first point of every row (default: the linear response).
     progress : bool, None or callable
         Progress over rows (:class:`hbcore.ProgressBar`).
+    label : str
+        Name on the progress bar (a scene passes its own name).
 
     Returns
     -------
@@ -215,7 +217,7 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
             _check_picklable("rows", r)
     t_start = time.perf_counter()
     out = [None] * len(rows)
-    with ProgressBar(len(rows), progress, label="response_map") as bar:
+    with ProgressBar(len(rows), progress, label=label) as bar:
         if executor is None:
             for i, row in enumerate(rows):
                 out[i] = _run_row(build, row, omegas, basis, newton, x0)

@@ -87,7 +87,8 @@ def test_progress_bar_renders_and_can_be_turned_off(monkeypatch):
     last = text.rstrip("\n").split("\r")[-1]
     assert last.startswith("sweep [" + "#" * 30 + "] 4/4")  # a full bar at the end
     frames = [f for f in text.split("\r") if f]
-    assert frames[0].startswith("sweep [" + "#" * 7 + "-" * 23 + "] 1/4")  # first frame: 1/4 drawn
+    # drawn at the start (issue 12), then at most every 0.1 s, and always at the end
+    assert frames[0].startswith("sweep [" + "-" * 30 + "] 0/4")
     # off, and "auto" on a non-terminal stream: nothing written
     err.truncate(0), err.seek(0)
     for enabled in (False, None):

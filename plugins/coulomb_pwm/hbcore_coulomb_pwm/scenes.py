@@ -448,7 +448,7 @@ def _map_rows(params, progress, label):
     jobs = [dict(_system_kwargs(params, load=L, alpha=float(a))) for L in params["loads"] for a in alphas]
     executor = ProcessPoolExecutor(params["workers"]) if params["workers"] > 1 else None
     try:
-        results = response_map(jobs, omegas, basis, executor=executor, progress=progress)
+        results = response_map(jobs, omegas, basis, executor=executor, progress=progress, label=label)
     finally:
         if executor is not None:
             executor.shutdown()
@@ -461,14 +461,14 @@ def _map_rows(params, progress, label):
     return rows, alphas, omegas
 
 
-def response_map(jobs, omegas, basis, *, executor=None, progress=None):
+def response_map(jobs, omegas, basis, *, executor=None, progress=None, label="response_map"):
     """Rows of warm-started sweeps (one per job dict of :func:`build_system` arguments).
 
     A zero start is used for each row (see :func:`hbm_sweep`); ``executor`` spreads rows
     over processes (``concurrent.futures``).
     """
     return hbcore.response_map(_zero_start_build, jobs, omegas, basis, executor=executor, progress=progress,
-                               newton=None)
+                               newton=None, label=label)
 
 
 def _zero_start_build(**kwargs):
@@ -683,15 +683,12 @@ class Claims(_PaperScene):
             om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
             res = {}
             keys = [(m, k, a) for m, k in methods for a in (0.4, 0.8, 1.0)]
-            ref_keys = [key for key in keys if key[0] != "hbm"]
-            ref_rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=k)) for _, k, a in ref_keys],
-                                   params["workers"])
-            for key in keys:
+            for key in keys:  # one bar step per sweep, the time-domain references included
                 method, kind, a = key
                 if method == "hbm":
                     rows = hbm_sweep(params, om_all, **_system_kwargs(params, load=L, alpha=a))
                 else:
-                    rows = ref_rows[ref_keys.index(key)]
+                    rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=kind))], params["workers"])[0]
                 res[key] = add(rows, part="fig4_points", method=method,
                                reference_load=kind or params["load_model"], load=L, alpha=a)
                 bar.update()

@@ -67,3 +67,11 @@ def test_claims_every_number_traceable(tmp_path):
     ratio = [c for c in claims if c["claim"].startswith("θ_rms(α=1)/θ_rms(α=0.8)") and c["method"] == "time_domain[exact]"][0]
     a, b = re.findall(r"\d+", ratio["rows"].split("row_id", 1)[1])
     assert float(ratio["ours"]) == pytest.approx(float(points[a]["theta_rms"]) / float(points[b]["theta_rms"]), abs=1e-3)
+
+
+def test_map_progress_is_drawn_at_start_and_names_the_scene(capsys):
+    params = S.Fig5().resolve({"n_omega": "3", "n_alpha": "2", "n_harmonics": "4", "workers": "1", "loads": "0.6"})
+    S._map_rows(params, True, "fig5")
+    frames = [f for f in capsys.readouterr().err.split("\r") if f]
+    assert frames[0].startswith("fig5 [" + "-" * 30 + "] 0/2")  # named after the scene, drawn at once
+    assert frames[-1].startswith("fig5 [" + "#" * 30 + "] 2/2")
