@@ -2,7 +2,7 @@
 
 1. A plugin whose hook answers junk (``{"junk": 42}`` for scenes) is registered next to the
    built-ins: it is skipped with a ``PluginWarning`` naming it, and everything else works.
-2. The built-in ``duffing`` scene runs into ``out_dir``: its CSV and JSON are published
+2. The built-in ``duffing`` scene runs into ``out_dir``: its CSVs, PNG and JSON are published
    together with ``duffing.manifest.json`` (run id, parameters, sha256 of each file).
 3. :func:`verify` re-reads the directory the way any consumer should: same run id in the JSON
    and the manifest, every hash matching.  Tampering with the CSV is detected.

@@ -146,7 +146,8 @@ def test_verified_run(run):
     res, out = run("verified_run")
     [skipped] = res["skipped"]
     assert "'junk_plugin'" in skipped and "'junk': 42" in skipped
-    assert res["files"] == ["duffing.csv", "duffing.json", "duffing.manifest.json"]  # manifest last
+    # the duffing scene writes its sweeps, its steady states and its figure (issue 12); manifest last
+    assert res["files"] == ["duffing.csv", "duffing_states.csv", "duffing.png", "duffing.json", "duffing.manifest.json"]
     assert res["verified"] and res["tampered_detected"]
     assert res["tampered_problems"] == ["duffing.csv does not match the manifest"]
-    assert (out / "duffing.csv").read_text().count("\n") == 12  # header + n_omega = 11 rows, restored
+    assert (out / "duffing.csv").read_text().count("\n") == 23  # header + 2 sweeps × n_omega = 11 rows, restored
