@@ -15,6 +15,7 @@ Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedom
 
 import abc
 import keyword
+import logging
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -27,6 +28,8 @@ from ._parse import FUNCTIONS, check_law, parse_law
 from .errors import DeclarationError, EvaluationError
 
 __all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch", "MultiInputElement", "MultiInputForces"]
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -684,21 +687,37 @@ class Nonlinearity(Element):
         return qs
 
     def evaluate(self, x, v, grid, balance=None):
+        """Force and partials at the samples.
+
+        Non-finite values raise :class:`~hbcore.EvaluationError` naming the element and the sample,
+        except on the AFT grid of a Newton iteration (``grid.key`` set), where they are returned
+        (the line search backs off; the point ends ``NONFINITE``) and the message is logged once.
+        """
         phi = grid.load_phase(self.kappa) if self._compiled.uses_phase else 0.0
         out = self._compiled.partials(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
         qs = self._load_samples(grid)
         if qs is not None:
             out = [None if o is None else o * qs for o in out]
         if not all(o is None or np.isfinite(o).all() for o in out):
-            self._raise_nonfinite(out, x, v, phi, grid)
+            message = self._nonfinite_message(out, x, v, phi, grid)
+            if grid.key is None:  # time integration, stability: no line search to back off
+                raise EvaluationError(message)
+            # On the AFT grid of a Newton iteration the values are returned: the line search backs
+            # off, and a point that stays non-finite is reported NONFINITE in its result.  Say once
+            # which element and where, since the result's message cannot.
+            if not self._warned_nonfinite:
+                self._warned_nonfinite = True
+                logger.warning("%s (Newton backs off; an unconverged point is reported NONFINITE.)", message)
         return ElementForces(*out)
 
-    def _raise_nonfinite(self, outs, x, v, phi, grid):
+    _warned_nonfinite = False
+
+    def _nonfinite_message(self, outs, x, v, phi, grid):
         labels = ("the force", "∂f/∂x", "∂f/∂v", "∂f/∂omega")
         label, out = next((lab, o) for lab, o in zip(labels, outs) if o is not None and not np.isfinite(o).all())
         j = int(np.flatnonzero(~np.isfinite(np.ravel(out)))[0])
         at = lambda a: float(np.ravel(np.broadcast_to(a, np.shape(out)))[j])  # noqa: E731
-        raise EvaluationError(
+        return (
             f"{self!r}: {label} is {at(out)} at sample {j} (x = {at(x):.6g}, v = {at(v):.6g}, "
             f"phi = {at(phi):.6g}, omega = {grid.omega:.6g}). The law is undefined or overflows there "
             "(log, sqrt, a power or a division at a singular point, or a diverging iterate): restrict its "

@@ -38,7 +38,9 @@ class EvaluationError(HBError, FloatingPointError):
     """An element law gave NaN or inf at the samples; the message names the element and the sample.
 
     A finite declaration can still be undefined at some states (``log(x)`` at ``x = 0``,
-    ``x**0.5`` for ``x < 0``) or overflow on a diverging iterate.
+    ``x**0.5`` for ``x < 0``) or overflow on a diverging iterate.  Raised outside Newton (time
+    integration, stability); inside a harmonic-balance solve the point is reported ``NONFINITE``
+    and the message is logged once instead, so that the line search can back off.
     """
 
 

@@ -29,7 +29,7 @@ from scipy.integrate import solve_ivp
 
 from . import _validate
 from .elements import SampleGrid
-from .errors import ArgumentTypeError, DeclarationError
+from .errors import ArgumentError, ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
 from .hybrid import HybridSystem, PeriodFlow, inverse_mass, variational_matrix
 from .newton import Newton, newton as _newton
@@ -131,6 +131,26 @@ class TimeDomainModel:
         return np.concatenate([self.rhs(tau, y), (self.jac(tau, y) @ Phi).ravel()])
 
 
+#: Most periods of the fastest linear mode one response period may span (the integrator takes
+#: tens of steps per oscillation, so Ω → 0 would otherwise run for hours or for ever).
+MAX_OSCILLATIONS_PER_PERIOD = 1e5
+
+
+def _check_time_scales(model, omega):
+    K = np.asarray(model.K.toarray() if hasattr(model.K, "toarray") else model.K, dtype=float)
+    C = np.asarray(model.C.toarray() if hasattr(model.C, "toarray") else model.C, dtype=float)
+    # Row-sum (Gershgorin) bounds of the fastest rates: cheap, and never below the true ones.
+    rate = max(np.sqrt(np.max(np.sum(np.abs(model.Minv @ K), axis=1))),
+               np.max(np.sum(np.abs(model.Minv @ C), axis=1)))
+    cycles = model.period * rate / (2.0 * np.pi)
+    if cycles > MAX_OSCILLATIONS_PER_PERIOD:
+        raise ArgumentError(
+            f"`omega` = {omega!r} is too slow to integrate: one response period 2πν/Ω = {model.period:.3g} "
+            f"spans about {cycles:.2g} oscillations of the fastest linear mode (allowed: "
+            f"{MAX_OSCILLATIONS_PER_PERIOD:g}). Use harmonic balance (hbcore.solve) at this Ω."
+        )
+
+
 def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1e-12, tol=1e-9,
              steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
              n_harmonics=50, n_points=None, monodromy=False, stability_tol=1e-6):
@@ -194,6 +214,7 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     # the orbit layer: the declared laws, integrated event by event where an element switches
     flow = PeriodFlow(HybridSystem(system, omega, subharmonic, laws="declared"), rtol=rtol, atol=atol,
                       method=method)
+    _check_time_scales(flow.h, omega)
     m = 2 * flow.h.n
     y = np.zeros(m) if x0 is None else _validate.finite_array("x0", x0, shape=(m,)).copy()
     counter = {"periods": 0}

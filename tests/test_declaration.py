@@ -273,11 +273,28 @@ def test_law_undefined_at_a_sample_names_element_output_and_sample(law, label, x
         assert x[j] == x_bad
 
 
-def test_solve_with_a_law_undefined_at_the_start_raises_evaluation_error():
-    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[hbcore.Nonlinearity("log(x)")])
-    with np.errstate(all="ignore"), pytest.raises(hbcore.EvaluationError, match="log"):
-        hbcore.solve(s, 1.0, hbcore.FourierBasis(3))
-    assert issubclass(hbcore.EvaluationError, FloatingPointError)  # what the residual used to raise
+def test_solve_with_a_law_undefined_at_the_start_reports_nonfinite_and_names_the_element(caplog):
+    nl = hbcore.Nonlinearity("log(x)", name="log spring")
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[nl])
+    with np.errstate(all="ignore"), caplog.at_level("WARNING", logger="hbcore.elements"):
+        sol = hbcore.solve(s, 1.0, hbcore.FourierBasis(3))
+    assert not sol.success and sol.status == "NONFINITE"
+    warned = [r.getMessage() for r in caplog.records if "log spring" in r.getMessage()]
+    # the linear start is x = 10 sin(τ): log(0) = -inf at the first sample
+    assert len(warned) == 1 and "the force is -inf at sample 0 (x = 0, v = 10," in warned[0]
+    # time integration has no line search: it raises, with the same diagnosis
+    with np.errstate(all="ignore"), pytest.raises(hbcore.EvaluationError, match="'log spring'"):
+        hbcore.simulate(s, 1.0, max_periods=1)
+    assert issubclass(hbcore.EvaluationError, FloatingPointError)
+
+
+def test_a_law_overflowing_in_the_solve_is_reported_not_raised():
+    """exp(3x) overflows at the linear start (|x| ~ 260): the result says so, the solve does not raise."""
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1e3}}, nonlinearities=[hbcore.Nonlinearity("exp(3*x)")])
+    with np.errstate(all="ignore"):
+        sol = hbcore.solve(s, 1.3, hbcore.FourierBasis(5))
+    assert not sol.success and sol.status == "NONFINITE"
+    assert sol.message == hbcore.NewtonStatus.NONFINITE.value
 
 
 @pytest.mark.parametrize(
@@ -337,3 +354,21 @@ def test_simulate_options_are_validated(kw, match):
     s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
     with pytest.raises((hbcore.ArgumentError, hbcore.ArgumentTypeError), match=match):
         hbcore.simulate(s, 1.0, **kw)
+
+
+@pytest.mark.parametrize("omega", [1e-9, 1e-50, 1e-300])
+def test_simulate_refuses_a_period_of_millions_of_oscillations(omega):
+    s = hbcore.System(1.0, 0.1, 4.0, forcing={"cos": {1: 1.0}})
+    with pytest.raises(hbcore.ArgumentError, match=r"`omega` = .* too slow to integrate") as info:
+        hbcore.simulate(s, omega)
+    # the fastest linear mode is √K/M = 2: the period 2π/Ω spans 2/Ω oscillations
+    reported = float(str(info.value).split("spans about ")[1].split()[0])
+    assert reported == pytest.approx(2.0 / omega, rel=0.05)
+
+
+def test_simulate_at_a_slow_but_allowed_frequency_matches_the_closed_form():
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
+    om = 0.05  # 20 oscillations of the free mode per period: allowed
+    sol = hbcore.simulate(s, om, rtol=1e-9, atol=1e-11, n_harmonics=3)
+    assert sol.success
+    assert sol.amplitudes[1] == pytest.approx(1 / abs(1 - om**2 + 0.1j * om), rel=1e-6)
