@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import hbcore
 
-FUZZ = settings(max_examples=150, deadline=None)
+FUZZ = settings(max_examples=150, deadline=None, derandomize=True)  # the same examples on every run (CI); set derandomize=False to explore
 
 _not_a_number = st.one_of(
     st.none(), st.booleans(), st.text(max_size=8), st.binary(max_size=4), st.complex_numbers(allow_nan=True),

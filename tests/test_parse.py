@@ -224,7 +224,7 @@ def _declare_in(directory, law):
         os.chdir(cwd)
 
 
-_FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+_FUZZ = settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @_FUZZ
@@ -264,9 +264,11 @@ def test_fuzz_valid_laws_match_sympy_exactly(law):
     reference = sympy.parse_expr(law, local_dict=dict(SYMBOLS))  # trusted: built by the strategy
     try:
         got = _parse.parse_law("law", law, SYMBOLS)
-    except hbcore.DeclarationError as exc:
-        # only for a law that really is not finite/real (a division by an exact zero, ...)
-        assert reference.has(sympy.zoo, sympy.nan, sympy.I, sympy.oo), (law, str(exc))
+    except hbcore.DeclarationError:
+        # only for a law that really is not a finite real double expression (a division by an
+        # exact zero, exp(1e-3**-1) = 2e434, ...): the same check refuses sympy's own parse
+        with pytest.raises(hbcore.DeclarationError):
+            _parse.check_law("law", reference)
         return
     assert sympy.srepr(got) == sympy.srepr(reference)
 
