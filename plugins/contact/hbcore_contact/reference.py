@@ -155,6 +155,32 @@ class _JenkinsOrbit:
         return z, None, None, None, mode
 
 
+
+def _shoot(period_map, perturbed_map, z, tol, max_newton):
+    """Newton on ``P(z) − z = 0`` with a forward-difference Jacobian of the period map.
+
+    ``period_map`` gives ``P(z)`` at the iterate, ``perturbed_map`` at the perturbed states.
+    Returns ``(z, converged, max|P(z) − z|, iterations)``; converged when the residual is at most
+    ``tol·(1 + max|z₀|)``.
+    """
+    ok, res, it = False, np.inf, 0
+    scale = 1.0 + np.max(np.abs(z))
+    for it in range(1, max_newton + 1):
+        Pz = period_map(z)
+        r = Pz - z
+        res = float(np.max(np.abs(r)))
+        if res <= tol * scale:
+            ok = True
+            break
+        J = np.empty((z.size, z.size))
+        for j in range(z.size):
+            h = 1e-7 * (1.0 + abs(z[j]))
+            e = np.zeros(z.size)
+            e[j] = h
+            J[:, j] = (perturbed_map(z + e) - Pz) / h
+        z = z - np.linalg.solve(J - np.eye(z.size), r)
+    return z, ok, res, it
+
 def jenkins_periodic(M, C, K, forcing, omega, direction, stiffness, slip_force, *, start, t_start=0.0,
                      n_samples=1024, transient_periods=3, tol=1e-10, max_newton=15, rtol=1e-11, atol=1e-13):
     """Periodic orbit of a linear system with one Jenkins element, by event-driven shooting.
@@ -190,24 +216,9 @@ def jenkins_periodic(M, C, K, forcing, omega, direction, stiffness, slip_force, 
     t0 = float(t_start)
     for _ in range(transient_periods):
         z = orb.run(z, t0, t0 + T)[0]
-    scale = 1.0 + np.max(np.abs(z))
-    ok = False
-    res = np.inf
-    it = 0
-    for it in range(1, max_newton + 1):
-        Pz = orb.run(z, t0, t0 + T, mode=0 if abs(orb.force(z)) < orb.Fs else None)[0]
-        r = Pz - z
-        res = float(np.max(np.abs(r)))
-        if res <= tol * scale:
-            ok = True
-            break
-        J = np.empty((z.size, z.size))
-        for j in range(z.size):
-            h = 1e-7 * (1.0 + abs(z[j]))
-            e = np.zeros(z.size)
-            e[j] = h
-            J[:, j] = (orb.run(z + e, t0, t0 + T)[0] - Pz) / h
-        z = z - np.linalg.solve(J - np.eye(z.size), r)
+    # The unperturbed state may start inside stick (mode 0); perturbed states let the run decide.
+    z, ok, res, it = _shoot(lambda y: orb.run(y, t0, t0 + T, mode=0 if abs(orb.force(y)) < orb.Fs else None)[0],
+                            lambda y: orb.run(y, t0, t0 + T)[0], z, tol, max_newton)
     tau = np.arange(n_samples) * T / n_samples
     shifted = np.where(tau >= t0, tau, tau + T)
     order = np.argsort(shifted)
@@ -255,22 +266,8 @@ def rub_periodic(M, C, K, forcing, omega, force_fn, *, start, n_samples=1024, tr
     z = np.concatenate([np.asarray(start[0], float), np.asarray(start[1], float)])
     for _ in range(transient_periods):
         z = period(z).y[:, -1]
-    ok, res, it = False, np.inf, 0
-    scale = 1.0 + np.max(np.abs(z))
-    for it in range(1, max_newton + 1):
-        Pz = period(z).y[:, -1]
-        r = Pz - z
-        res = float(np.max(np.abs(r)))
-        if res <= tol * scale:
-            ok = True
-            break
-        J = np.empty((z.size, z.size))
-        for j in range(z.size):
-            h = 1e-7 * (1.0 + abs(z[j]))
-            e = np.zeros(z.size)
-            e[j] = h
-            J[:, j] = (period(z + e).y[:, -1] - Pz) / h
-        z = z - np.linalg.solve(J - np.eye(z.size), r)
+    end_state = lambda y: period(y).y[:, -1]  # noqa: E731
+    z, ok, res, it = _shoot(end_state, end_state, z, tol, max_newton)
     tau = np.arange(n_samples) * T / n_samples
     sol = period(z, t_eval=tau)
     q, v = sol.y[:n], sol.y[n:]
