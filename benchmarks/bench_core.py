@@ -33,6 +33,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
     python benchmarks/bench_core.py --step     # the step-vs-floor table only
     python benchmarks/bench_core.py --high     # the high-Nh front (and the peer) only
+    python benchmarks/bench_core.py --folds    # folds='follow' vs 'ignore' on fold-free sweeps
 """
 
 import argparse
@@ -403,6 +404,44 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
     return rows
 
 
+def fold_trigger(repeats=5, n_omega=91):
+    """Cost of ``folds='follow'`` (the default) against ``folds='ignore'`` on fold-free sweeps.
+
+    The 91-point sweeps of ``--step`` (Ω ∈ [0.2, 2]); both variants alternate ``repeats`` times in
+    this process (medians).  A curve without folds should cost what the plain sweep costs: the
+    suspected jumps are checked by bisection and no continuation is started (``crossings``).
+    """
+    omegas = np.linspace(0.2, 2.0, n_omega)
+    rows = []
+    with single_threaded_blas():
+        for nh in (10, 50):
+            for label, system in _step_systems():
+                t = {"follow": [], "ignore": []}
+                out = {}
+                for _ in range(repeats):
+                    for folds in t:
+                        t0 = time.perf_counter()
+                        fr = hbcore.frequency_response(system, omegas, hbcore.FourierBasis(nh), folds=folds)
+                        t[folds].append(1e3 * (time.perf_counter() - t0) / n_omega)
+                        out[folds] = fr
+                f, g = out["follow"], out["ignore"]
+                rows.append(dict(law=label, nh=nh, follow=statistics.median(t["follow"]),
+                                 ignore=statistics.median(t["ignore"]),
+                                 ratio=statistics.median(t["follow"]) / statistics.median(t["ignore"]),
+                                 it_follow=int(f.iterations.sum()), it_ignore=int(g.iterations.sum()),
+                                 crossings=int(f.crossings.sum()), ok=f.success and g.success,
+                                 same=bool(np.allclose(f.coefficients, g.coefficients, rtol=0, atol=1e-8))))
+    return rows
+
+
+def print_fold_table(rows):
+    print("| law | Nh | follow ms/pt | ignore ms/pt | follow/ignore | Newton steps follow / ignore | crossings | same states |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['law']} | {r['nh']} | {r['follow']:.2f} | {r['ignore']:.2f} | **{r['ratio']:.2f}×** | "
+              f"{r['it_follow']} / {r['it_ignore']} | {r['crossings']} | {'yes' if r['same'] else 'no'} |")
+
+
 def print_peer_table(rows):
     if rows is None:
         print("peer `harmonicbalance` not installed (pip install harmonicbalance): skipped")
@@ -431,6 +470,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--step", action="store_true", help="only the step-vs-floor table")
     ap.add_argument("--high", action="store_true", help="only the high-Nh front and the peer")
+    ap.add_argument("--folds", action="store_true", help="only the cost of folds='follow' on fold-free sweeps")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -440,6 +480,11 @@ def main(argv=None):
                 f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
     print(machine())
+    if args.folds:
+        print(f"\nfolds='follow' (default) vs folds='ignore' on fold-free 91-point sweeps ({repeats} alternating repeats, medians):\n")
+        print_fold_table(fold_trigger(repeats=repeats))
+        print(machine())
+        return None
     if args.step or not args.high:
         print(f"\nOne Newton step vs the bare-numpy floor ({repeats} alternating repeats, medians):\n")
         print_step_table(step_vs_floor(repeats=repeats))

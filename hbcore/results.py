@@ -261,6 +261,9 @@ class FrequencyResponse:
     jumped : ndarray of bool, shape (m,), or None
         Points reached through a fold: the sweep's state jumped to another part of the curve
         just before them (the hysteresis jump of a quasi-static sweep).
+    crossings : ndarray of int, shape (m,), or None
+        Pseudo-arclength fold crossings the sweep attempted before each point (``folds='follow'``;
+        their Newton steps are in ``iterations``): zero everywhere on a curve without folds.
     """
 
     omega: np.ndarray
@@ -277,6 +280,7 @@ class FrequencyResponse:
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
     special_points: tuple = ()
     jumped: np.ndarray = field(default=None, repr=False)
+    crossings: np.ndarray = field(default=None, repr=False)
 
     @property
     def folds(self):

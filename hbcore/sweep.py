@@ -22,6 +22,15 @@ curve through its folds and stops where it *first crosses the target frequency m
 sweep direction* (the continuation's ``lam_bounds`` end exactly there).  That is the state a
 quasi-static sweep lands on after a jump (for a hardening Duffing up-sweep: the lower branch
 after the upper fold); the folds passed on the way are located and reported.
+
+A suspected jump of a *converged* point is confirmed before any continuation starts
+(:func:`_confirm_jump`): a jump is a discontinuity, which does not shrink when the step does,
+while a strongly curved but continuous piece of curve (regularised friction near a stick-slip
+transition) becomes a straight line.  The interval is halved up to :data:`JUMP_CHECK_LEVELS`
+times, each midpoint solved by the warm start a finer grid would have used; a midpoint near the
+chord of its interval ends the check (no jump: the point is kept, no continuation).  A fold-free
+curve therefore costs a few extra Newton solves at its suspect points instead of a continuation
+each (``FrequencyResponse.crossings`` counts the continuations a sweep attempted).
 """
 
 import dataclasses
@@ -257,6 +266,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
     times = np.zeros(m)
     retries = np.zeros(m, dtype=int)
     jumped = np.zeros(m, dtype=bool)
+    crossings = np.zeros(m, dtype=int)
     status = []
     specials = []
     history = []  # (omega, x) of the last converged points
@@ -279,9 +289,14 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                 guesses.append(x1)
             fb_om, fb_x = history[-1] if history else (None, None)
             res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
-            suspect = not res.success or (x_pred is not None and _jump_suspected(res.x, x_pred, history[-1][1]))
+            suspect = not res.success
+            if (folds == "follow" and not suspect and x_pred is not None
+                    and _jump_suspected(res.x, x_pred, history[-1][1])):
+                suspect, n_check = _confirm_jump(problem, history, om, res.x, options)
+                n_it += n_check
             if folds == "follow" and history and suspect and om != history[-1][0]:
                 far = lo if om > history[-1][0] else hi
+                crossings[i] += 1
                 crossing = _cross(problem, history, om, far, options)
                 if crossing is not None:
                     polished = newton_at(problem, om, crossing.x, options)
@@ -332,12 +347,12 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             hint = "pass `folds='follow'` to continue through folds; or " + hint
         logger.warning("frequency_response: %d of %d points did not converge (Ω in [%.6g, %.6g]); %s.",
                        n_fail, m, bad.min(), bad.max(), hint)
-    for arr in (coefs, raw, conv, jumped):
+    for arr in (coefs, raw, conv, jumped, crossings):
         arr.setflags(write=False)
     return FrequencyResponse(
         omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
         residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
-        raw_coefficients=raw, special_points=special_points, jumped=jumped,
+        raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
     )
 
 
@@ -357,6 +372,46 @@ def _jump_suspected(x, x_pred, x_last):
     corr = float(np.linalg.norm(x - x_pred))
     move = float(np.linalg.norm(x - x_last))
     return corr > max(step, 1e-8 * (1.0 + float(np.linalg.norm(x_last)))) and move > 2.0 * step
+
+
+#: Halvings of the interval a suspected silent jump is checked on (:func:`_confirm_jump`): a
+#: jump must still be there on an eighth of the sweep step.
+JUMP_CHECK_LEVELS = 3
+#: A midpoint farther than this from its interval's chord, relative to half the chord, keeps the
+#: jump suspected.  A continuous curve ``x0 + a·h + b·h²`` gives at most 0.5 (pure curvature), a
+#: kink at most 1 on one level and 0 inside the half that holds it; a jump stays near 1.
+JUMP_CHORD_RATIO = 0.75
+
+
+def _confirm_jump(problem, history, omega, x, options):
+    """Is the converged ``x`` at ``omega`` across a jump from the last converged point?
+
+    Bisection of the last sweep interval (module docstring): each midpoint is solved from the
+    secant through the two points before it on the old branch's side.  Returns
+    ``(suspected, newton_steps)``: ``True`` when the change stays concentrated in one half on
+    every level (or a midpoint does not converge), ``False`` as soon as a midpoint lies near
+    the chord of its interval.
+    """
+    (w_prev, x_prev), (wa, xa) = (history[-2], history[-1]) if len(history) >= 2 else ((None, None), history[-1])
+    wb, xb = omega, x
+    steps = 0
+    for _ in range(JUMP_CHECK_LEVELS):
+        wm = 0.5 * (wa + wb)
+        start = xa if w_prev is None or w_prev == wa else xa + (xa - x_prev) * (wm - wa) / (wa - w_prev)
+        res = newton_at(problem, wm, start, options)
+        steps += res.n_iter
+        if not res.success:
+            return True, steps
+        half = 0.5 * float(np.linalg.norm(xb - xa))
+        off = float(np.linalg.norm(res.x - 0.5 * (xa + xb)))
+        if off <= JUMP_CHORD_RATIO * max(half, 1e-300):
+            return False, steps
+        # go on in the half that holds most of the change, marching from the old branch's side
+        if np.linalg.norm(res.x - xa) >= np.linalg.norm(xb - res.x):
+            wb, xb = wm, res.x
+        else:
+            (w_prev, x_prev), (wa, xa) = (wa, xa), (wm, res.x)
+    return True, steps
 
 
 def check_sweep_options(predictor, folds):
