@@ -60,7 +60,7 @@ from .limitcycle import (
     hopf_cycle,
     limit_cycle,
 )
-from .switching import CoulombSwitching, SwitchingLaw
+from .switching import CoulombSwitching, StatefulLaw, SwitchingLaw
 from .orbit import PeriodicOrbit, refine
 from .torus import (
     TorusBasis,
@@ -158,6 +158,7 @@ __all__ = [
     "refine",
     "PeriodicOrbit",
     "SwitchingLaw",
+    "StatefulLaw",
     "CoulombSwitching",
     "solve",
     "solve_condensed",

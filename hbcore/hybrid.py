@@ -15,6 +15,15 @@ elements, the sliding (constrained) dynamics keep ``W_Sᵀq'' = 0`` by the force
 * a sticking element's ``λ_e`` reaches an end of its interval: it slips towards that end;
 * a time break of a law (pulse edge): the sticking elements are re-checked.
 
+Elements **with internal state** (:class:`hbcore.switching.StatefulLaw`, e.g. a Jenkins slider)
+extend the state to ``y = (q, q', s)``: each state component is in a mode of its own (slider:
+stick / slip), its force and rate ``s'`` are smooth in a mode, and its guards ``h(x, v, s, τ)``
+(slider: ``|kt(x − y_s)|`` reaching the slip force, the velocity reversing) are terminal events;
+at a guard the law's reset maps the state and the monodromy matrix jumps by
+``S = R_y + (F⁺ − R_y F⁻)∇hᵀ/(∇hᵀF⁻ + ∂h/∂τ)`` (:func:`hbcore.switching.hybrid_saltation`).
+Memoryless elements with several inputs (:class:`hbcore.MultiInputElement`, ``W`` of shape
+(n, m)) act as ``W f(Wᵀq, Wᵀq', τ)`` with the Jacobian blocks ``W (∂f/∂x) Wᵀ``.
+
 Perturbations follow ``Φ' = A_m(τ) Φ`` (the variational matrix of :func:`variational_matrix`,
 projected by the constraint while sticking) and jump by the saltation matrix at every switch:
 ``S = I + (F⁺ − F⁻) nᵀ / (nᵀF⁻)`` with ``n = (0, w_e)`` for ``v_e = 0`` (a reversal, or the entry
@@ -33,8 +42,9 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .elements import SampleGrid
+from .elements import MultiInputElement, SampleGrid
 from .errors import DeclarationError, HBError
+from .switching import StatefulLaw, hybrid_saltation
 
 __all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "expm_batch", "inverse_mass", "variational_matrix"]
 
@@ -157,13 +167,34 @@ class HybridSystem:
         n = self.n = system.n_dof
         self.M, self.C, self.K = system.mass, system.damping, system.stiffness
         self.Minv = inverse_mass(self.M)
-        self.smooth, self.switching = [], []
+        self.smooth, self.switching, self.multi, self.stateful = [], [], [], []
+        n_states = 0
         for i, e in enumerate(system.nonlinearities):
             td = e.time_domain()
+            if isinstance(e, MultiInputElement) and td is None:
+                if e.has_state or e.events() is not None:
+                    raise DeclarationError(
+                        f"nonlinearities[{i}] ({e!r}) has several inputs and internal state; its time-domain "
+                        "(hybrid) law is not supported by the event-driven integrator yet (memoryless "
+                        "several-input elements are)."
+                    )
+                W = MultiInputElement.check_directions(e.directions, e.n_inputs)
+                if W.shape[0] != n:
+                    raise DeclarationError(f"nonlinearities[{i}]: `directions` must have shape ({n}, {e.n_inputs}), "
+                                           f"got {W.shape}.")
+                self.multi.append((e, W))
+                continue
             # 'exact' (refine): every declared switching is integrated event by event, a regularised
             # sign law by its exact branches; 'declared' (simulate): the law as declared, switching
             # only for elements that have no local time-domain law
             sw = e.events() if (laws == "exact" or td is None or td.uses_balance_force) else None
+            if isinstance(sw, StatefulLaw):
+                w = self._direction(i, e, sw)
+                k = int(sw.n_states)
+                sl = slice(2 * n + n_states, 2 * n + n_states + k)
+                self.stateful.append((sw, w, sl))
+                n_states += k
+                continue
             if sw is not None:
                 w = sw.direction if sw.direction is not None else e.direction
                 if w is None:
@@ -180,14 +211,20 @@ class HybridSystem:
                 continue
             law = td
             if law is None or law.uses_balance_force:
+                hint = (" An element with internal state integrates through its hybrid law: return an "
+                        "hbcore.StatefulLaw from events()." if getattr(e, "has_state", False) else "")
                 raise DeclarationError(
                     f"nonlinearities[{i}] ({e!r}) has no time-domain law and declares no switching "
-                    "(Element.events()); the event-driven integrator cannot evaluate it."
+                    "(Element.events()); the event-driven integrator cannot evaluate it." + hint
                 )
             w = np.ones(1) if law.direction is None else np.asarray(law.direction, dtype=float)
             self.smooth.append((law, w))
+        #: state size: (q, q') and the internal states of the stateful elements
+        self.n_states = n_states
+        self.dim = 2 * n + n_states
+        self.n_switching = len(self.switching)
         self._modes_cache = {}
-        self._branches_constant = all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
+        self._branches_constant = not self.multi and not self.stateful and all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
         self.W = np.stack([w for _, w in self.switching], axis=1) if self.switching else np.zeros((n, 0))
         self.MW = self.Minv @ self.W
         f = system.forcing
@@ -212,10 +249,36 @@ class HybridSystem:
         # that the exit condition (driven by p(τ) and the limit) is sampled ~16x per its period.
         self.stick_max_step = min(T / 16, 2 * math.pi / (16 * top)) if top > 0 else T / 16
         #: no smooth elements and state-independent branches: A(τ) is constant within a mode
-        self.linear_modes = not self.smooth and self._branches_constant
+        self.linear_modes = not self.smooth and self._branches_constant and not self.multi and not self.stateful
         #: ... and limits constant between breaks: each segment has a closed form (see _Exponential)
         self.closed_form = self.linear_modes and all(getattr(sw, "piecewise_constant", False)
                                                      for sw, _ in self.switching)
+
+    def _direction(self, i, e, law):
+        w = law.direction if law.direction is not None else e.direction
+        n = self.n
+        if w is None:
+            if n != 1:
+                raise DeclarationError(
+                    f"nonlinearities[{i}] ({e!r}) declares a hybrid law but no direction; a {n}-DOF system "
+                    "needs the direction w of its coordinate wᵀq."
+                )
+            w = np.ones(1)
+        w = np.asarray(w, dtype=float)
+        if w.shape != (n,) or not np.any(w):
+            raise DeclarationError(f"nonlinearities[{i}]: direction must be a non-zero ({n},) vector, got {w!r}.")
+        return w
+
+    def _state_modes(self, modes, k):
+        """Mode tuple of stateful element ``k`` inside the full mode tuple."""
+        sl = self.stateful[k][2]
+        a = self.n_switching + sl.start - 2 * self.n
+        return tuple(modes[a:a + sl.stop - sl.start])
+
+    def _with_state_modes(self, modes, k, new):
+        sl = self.stateful[k][2]
+        a = self.n_switching + sl.start - 2 * self.n
+        return tuple(modes[:a]) + tuple(int(c) for c in new) + tuple(modes[a + sl.stop - sl.start:])
 
     # ------------------------------------------------------------------ fields
     #: The piece ``[b_k, b_{k+1}]`` between time breaks being integrated (set by PeriodFlow).
@@ -257,6 +320,28 @@ class HybridSystem:
         linear = not jac or (not self.smooth and self._branches_constant)
         Kt = None if linear else self.K.copy()
         Ct = None if linear else self.C.copy()
+        Bs = np.zeros((n, self.n_states)) if (jac and self.n_states) else None
+        if self.multi:
+            grid = SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
+            for e, W in self.multi:
+                out = e.evaluate_inputs((W.T @ q)[:, None], (W.T @ qd)[:, None], grid)
+                r = r - W @ np.asarray(out.force, dtype=float)[:, 0]
+                if jac:
+                    if out.d_x is not None:
+                        Kt += W @ np.asarray(out.d_x, dtype=float)[:, :, 0] @ W.T
+                    if out.d_v is not None:
+                        Ct += W @ np.asarray(out.d_v, dtype=float)[:, :, 0] @ W.T
+        if self.stateful:
+            tl0 = self._law_time(t)
+            for k, (law, w, sl) in enumerate(self.stateful):
+                f, fx, fv, fs = law.force(self._state_modes(modes, k), float(w @ q), float(w @ qd), y[sl], tl0,
+                                          self.omega)
+                r = r - w * f
+                if jac:
+                    ww = np.outer(w, w)
+                    Kt += ww * fx
+                    Ct += ww * fv
+                    Bs[:, sl.start - 2 * n:sl.stop - 2 * n] = np.outer(w, np.atleast_1d(fs))
         if self.smooth:
             grid = SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
             for law, w in self.smooth:
@@ -293,7 +378,31 @@ class HybridSystem:
         A = None
         if jac:
             A = c["A_lin"] if Kt is None else variational_matrix(self.Minv, Kt, Ct, c["P"])
+            if self.n_states:
+                Af = np.zeros((self.dim, self.dim))
+                Af[:2 * n, :2 * n] = A
+                B = self.Minv if c["P"] is None else c["P"] @ self.Minv
+                Af[n:2 * n, 2 * n:] = -B @ Bs
+                Af[2 * n:] = self.rates(t, y, modes, jac=True)[1]
+                A = Af
         return qdd, lam, A
+
+    def rates(self, t, y, modes, jac=False):
+        """``s'`` of the stateful elements (n_states,) and, with ``jac``, ``∂s'/∂y`` (n_states, dim)."""
+        n = self.n
+        sd = np.zeros(self.n_states)
+        J = np.zeros((self.n_states, self.dim)) if jac else None
+        q, qd = y[:n], y[n:2 * n]
+        tl = self._law_time(t)
+        for k, (law, w, sl) in enumerate(self.stateful):
+            a, b = sl.start - 2 * n, sl.stop - 2 * n
+            r, rx, rv, rs = law.rate(self._state_modes(modes, k), float(w @ q), float(w @ qd), y[sl], tl, self.omega)
+            sd[a:b] = r
+            if jac:
+                J[a:b, :n] = np.outer(np.atleast_1d(rx), w)
+                J[a:b, n:2 * n] = np.outer(np.atleast_1d(rv), w)
+                J[a:b, sl] = np.atleast_2d(rs)
+        return sd, J
 
     _branches_constant = False
 
@@ -302,7 +411,7 @@ class HybridSystem:
         c = self._modes_cache.get(modes)
         if c is None:
             n = self.n
-            stuck = [j for j, s in enumerate(modes) if s == 0]
+            stuck = [j for j in range(self.n_switching) if modes[j] == 0]
             c = {"stuck": stuck, "P": None}
             if stuck:
                 W, MW = self.W[:, stuck], self.MW[:, stuck]
@@ -310,24 +419,27 @@ class HybridSystem:
                 c.update(MW=MW, Ginv_Wt=Ginv_Wt, P=np.eye(n) - MW @ Ginv_Wt)
             # laws without state dependence (Coulomb: f± = ±F(τ)) leave A constant in a mode
             c["A_lin"] = variational_matrix(self.Minv, self.K, self.C, c["P"])
-            c["frozen"] = bool(stuck) and np.linalg.matrix_rank(self.W[:, stuck]) == n
+            c["frozen"] = (bool(stuck) and not self.n_states and not self.multi
+                           and np.linalg.matrix_rank(self.W[:, stuck]) == n)
             self._modes_cache[modes] = c
         return c
 
     def field(self, t, y, modes):
-        """``F_m(τ, y)``, shape (2n,)."""
+        """``F_m(τ, y)``, shape (dim,) = (2n + n_states,)."""
         qdd, _, _ = self.evaluate(t, y, modes)
+        if self.n_states:
+            return np.concatenate([y[self.n:2 * self.n], qdd, self.rates(t, y, modes)[0]])
         return np.concatenate([y[self.n:2 * self.n], qdd])
 
     def stick_projector(self, modes):
-        """Saltation of entering stick in ``modes``: ``I − [0; M⁻¹W] G⁻¹ [0, Wᵀ]``, shape (2n, 2n)."""
+        """Saltation of entering stick in ``modes``: ``I − [0; M⁻¹W] G⁻¹ [0, Wᵀ]``, shape (dim, dim)."""
         n = self.n
-        S = np.eye(2 * n)
-        stuck = [j for j, s in enumerate(modes) if s == 0]
+        S = np.eye(self.dim)
+        stuck = [j for j in range(self.n_switching) if modes[j] == 0]
         if stuck:
             W = self.W[:, stuck]
             MW = self.MW[:, stuck]
-            S[n:, n:] -= MW @ np.linalg.solve(W.T @ MW, W.T)
+            S[n:2 * n, n:2 * n] -= MW @ np.linalg.solve(W.T @ MW, W.T)
         return S
 
     def decide(self, t, y, modes, j):
@@ -349,8 +461,8 @@ class HybridSystem:
         for _ in range(len(modes) + 1):
             _, lam, _ = self.evaluate(t, y, modes)
             changed = False
-            for j, s in enumerate(modes):
-                if s != 0:
+            for j in range(self.n_switching):
+                if modes[j] != 0:
                     continue
                 w = self.switching[j][1]
                 lo, hi = self.interval(j, float(w @ y[: self.n]), t)
@@ -372,9 +484,13 @@ class HybridSystem:
         for sw, w in self.switching:
             v = float(w @ y[n:2 * n])
             modes.append(0 if abs(v) <= vtol else (1 if v > 0 else -1))
+        tl = self._law_time(t)
+        for law, w, sl in self.stateful:
+            modes.extend(int(c) for c in law.initial_modes(float(w @ y[:n]), float(w @ y[n:2 * n]), y[sl], tl,
+                                                            self.omega))
         modes = tuple(modes)
-        for j, s in enumerate(modes):
-            if s == 0:
+        for j in range(self.n_switching):
+            if modes[j] == 0:
                 modes = modes[:j] + (self.decide(t, y, modes, j),) + modes[j + 1:]
         return self.release(t, y, modes)
 
@@ -434,11 +550,20 @@ class PeriodFlow:
 
                     ev.terminal, ev.direction = True, -1
                     evs.append(("exit", j, ev, side))
+        for k, (law, w, sl) in enumerate(h.stateful):
+            mode = h._state_modes(modes, k)
+            for key, direction in law.guards(mode):
+                def ev(t, z, law=law, w=w, sl=sl, mode=mode, key=key):
+                    return float(law.guard(mode, key, float(w @ z[:n]), float(w @ z[n:2 * n]), z[sl],
+                                           h._law_time(t), h.omega)[0])
+
+                ev.terminal, ev.direction = True, direction
+                evs.append(("guard", k, ev, key))
         return evs
 
     def _integrate(self, t0, t1, y0, Phi0, modes, variational, dense):
         h = self.h
-        m = 2 * h.n
+        m = h.dim
         if h.closed_form and t1 - t0 > 1e-14 * h.period and not h._mode_data(modes)["frozen"]:
             return self._exponential(t0, t1, y0, Phi0, modes, variational)
         if variational and h.linear_modes:
@@ -450,15 +575,22 @@ class PeriodFlow:
             A = h._mode_data(modes)["A_lin"]
             return te, y, expm_batch((A * (te - t0))[None])[0] @ Phi0, ev, sol  # numpy Padé: fast for 2x2
 
+        n2 = 2 * h.n
         if variational:
             def rhs(t, z):
                 qdd, _, A = h.evaluate(t, z[:m], modes, jac=True)
-                return np.concatenate([z[h.n:m], qdd, (A @ z[m:].reshape(m, m)).ravel()])
+                parts = [z[h.n:n2], qdd]
+                if h.n_states:
+                    parts.append(h.rates(t, z[:m], modes)[0])
+                parts.append((A @ z[m:].reshape(m, m)).ravel())
+                return np.concatenate(parts)
             z0 = np.concatenate([y0, Phi0.ravel()])
         else:
             def rhs(t, z):
                 qdd, _, _ = h.evaluate(t, z, modes)
-                return np.concatenate([z[h.n:m], qdd])
+                if h.n_states:
+                    return np.concatenate([z[h.n:n2], qdd, h.rates(t, z, modes)[0]])
+                return np.concatenate([z[h.n:n2], qdd])
             z0 = y0
         jac = None
         if not variational and self.method in ("Radau", "BDF", "LSODA"):
@@ -470,6 +602,7 @@ class PeriodFlow:
         evs = [] if self._locked else self._events(t0, y0, modes)
         if h._mode_data(modes)["frozen"]:
             return self._frozen(t0, t1, y0, Phi0, evs, variational, m)
+        # a sticking contact (or slider) barely moves the state: bound the step so exits are found
         max_step = h.stick_max_step if any(s == 0 for s in modes) else np.inf
         sol = solve_ivp(rhs, (t0, t1), z0, method=self.method, rtol=self.rtol, atol=self.atol,
                         events=[e[2] for e in evs] or None, dense_output=dense, max_step=max_step,
@@ -586,7 +719,7 @@ class PeriodFlow:
         """Exit margins of a locked state at all grid times in one pass, or ``None`` (then the
         scalar event functions are sampled): needs no smooth elements, every element sticking."""
         h = self.h
-        if h.smooth or any(e[0] != "exit" for e in evs):
+        if h.smooth or h.multi or h.stateful or any(e[0] != "exit" for e in evs):
             return None
         n = h.n
         q = z[:n]
@@ -637,7 +770,8 @@ class PeriodFlow:
             ``segments``, ``stick_time`` per element, ``modes0``, ``fully_stuck``.
         """
         h = self.h
-        m = 2 * h.n
+        m = h.dim
+        nsw = h.n_switching
         T = h.period
         self._locked = bool(locked)
         y = np.array(y0, dtype=float)
@@ -648,13 +782,13 @@ class PeriodFlow:
             modes = (0,) * len(h.switching)
         else:
             modes = h.initial_modes(0.0, y, vtol)
-        if any(s == 0 for s in modes):
+        if any(s == 0 for s in modes[:nsw]):
             S0 = h.stick_projector(modes)
             y = S0 @ y if np.any(y[h.n:] != 0) else y  # on the surface (the M-orthogonal projection)
             Phi = S0 @ Phi if variational else None
         modes0 = modes
         events, segments = [], []
-        stick_time = np.zeros(len(h.switching))
+        stick_time = np.zeros(len(modes))  # Filippov elements, then the stateful components
         t = 0.0
         n_events = 0
         same_time = 0
@@ -682,6 +816,19 @@ class PeriodFlow:
                     )
                 kind, j = ev[0], ev[1]
                 old = modes
+                if kind == "guard":
+                    modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, j, ev[3], variational)
+                    events.append(ev_rec)
+                    # guards that sit at zero at this instant and are crossing fire now: a root at a
+                    # segment's start is invisible to the next integration (parallel sliders that
+                    # reverse together)
+                    for _ in range(4 * h.n_states):
+                        due = self._due_guard(t, y, modes)
+                        if due is None:
+                            break
+                        modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, due[0], due[1], variational)
+                        events.append(ev_rec)
+                    continue
                 if kind == "v":
                     new_j = h.decide(t, y, modes, j)
                     if new_j == modes[j]:  # grazing: the velocity touches zero and turns back
@@ -691,7 +838,8 @@ class PeriodFlow:
                         y = h.stick_projector(modes) @ y  # land exactly on the surface
                     if variational:
                         w = h.switching[j][1]
-                        normal = np.concatenate([np.zeros(h.n), w])
+                        normal = np.zeros(m)
+                        normal[h.n:2 * h.n] = w
                         S = h.switching[j][0].saltation(h.field(t, y, old), h.field(t, y, modes), normal)
                         Phi = S @ Phi
                 else:
@@ -711,13 +859,83 @@ class PeriodFlow:
                             events.append({"time": b1, "element": j, "kind": _event_kind(modes[j], new[j]),
                                            "from": modes[j], "to": new[j]})
                     modes = new
-        fully = bool(h.switching) and all(s == 0 for s in modes0) and not events
+        fw = [e for e in events if e["element"] < nsw]
+        fully = bool(h.switching) and all(s == 0 for s in modes0[:nsw]) and not fw
+        # every stateful component sticks the whole period: its state is free (a continuum)
+        state_stuck = bool(h.stateful) and all(s == 0 for s in modes0[nsw:]) and len(fw) == len(events)
+        # state components that stick the whole period (never switch): their values are free
+        switched = {(e["element"], e["component"]) for e in events if e["element"] >= nsw}
+        stuck_states = []
+        for k, (law, w, sl) in enumerate(h.stateful):
+            mode = h._state_modes(modes0, k)
+            stuck_states += [sl.start + i for i in range(len(mode))
+                             if mode[i] == 0 and (nsw + k, i) not in switched]
         return {"y": y, "Phi": Phi, "events": events, "segments": segments, "stick_time": stick_time,
-                "modes0": modes0, "fully_stuck": fully, "n_events": n_events}
+                "modes0": modes0, "fully_stuck": fully, "state_stuck": state_stuck,
+                "stuck_states": np.array(stuck_states, dtype=int), "n_events": n_events}
+
+    def _due_guard(self, t, y, modes):
+        """``(k, key)`` of a stateful guard that is zero at ``(t, y)`` and crossing in its direction
+        in the current mode (``direction·dh/dt > 0`` beyond round-off), or ``None``."""
+        h = self.h
+        n = h.n
+        F = h.field(t, y, modes)
+        tl = h._law_time(t)
+        aq = 1.0 + float(np.max(np.abs(y[:n])))
+        av = 1.0 + float(np.max(np.abs(y[n:2 * n])))
+        aF = 1.0 + float(np.max(np.abs(F)))
+        for k, (law, w, sl) in enumerate(h.stateful):
+            mode = h._state_modes(modes, k)
+            x, v = float(w @ y[:n]), float(w @ y[n:2 * n])
+            for key, direction in law.guards(mode):
+                g, gx, gv, gs, gt = law.guard(mode, key, x, v, y[sl], tl, h.omega)
+                gs = np.atleast_1d(gs)
+                as_ = 1.0 + float(np.max(np.abs(y[sl]))) if gs.size else 1.0
+                scale = abs(gx) * aq + abs(gv) * av + float(np.abs(gs).sum()) * as_
+                if abs(g) > 1e-9 * scale:
+                    continue
+                rate = gx * float(w @ F[:n]) + gv * float(w @ F[n:2 * n]) + float(gs @ F[sl]) + gt
+                rscale = (abs(gx) + abs(gv) + float(np.abs(gs).sum())) * aF
+                if direction == 0 or direction * rate < -1e-9 * rscale:
+                    continue
+                if direction * rate > 1e-9 * rscale:
+                    return k, key
+        return None
+
+    def _guard(self, t, y, Phi, modes, k, key, variational):
+        """Apply guard ``key`` of stateful element ``k`` at ``t``: new modes, reset state, saltation."""
+        h = self.h
+        n, m = h.n, h.dim
+        law, w, sl = h.stateful[k]
+        mode = h._state_modes(modes, k)
+        x, v = float(w @ y[:n]), float(w @ y[n:2 * n])
+        tl = h._law_time(t)
+        new_mode, s_new, Rx, Rv, Rs = law.transition(mode, key, x, v, y[sl], tl, h.omega)
+        y_new = y.copy()
+        y_new[sl] = s_new
+        new_modes = h.release(t, y_new, h._with_state_modes(modes, k, new_mode))
+        if variational:
+            _, hx, hv, hs, ht = law.guard(mode, key, x, v, y[sl], tl, h.omega)
+            grad = np.zeros(m)
+            grad[:n] = hx * w
+            grad[n:2 * n] = hv * w
+            grad[sl] = hs
+            R = np.eye(m)
+            R[sl] = 0.0
+            R[sl, :n] = np.outer(np.atleast_1d(Rx), w)
+            R[sl, n:2 * n] = np.outer(np.atleast_1d(Rv), w)
+            R[sl, sl] = np.atleast_2d(Rs)
+            S = hybrid_saltation(h.field(t, y, modes), h.field(t, y_new, new_modes), grad, ht, R)
+            Phi = S @ Phi
+        comp = [i for i in range(len(mode)) if mode[i] != new_mode[i]]
+        c = comp[0] if comp else 0
+        rec = {"time": t, "element": h.n_switching + k, "component": c, "kind": _event_kind(mode[c], new_mode[c]),
+               "from": mode[c], "to": int(new_mode[c])}
+        return new_modes, y_new, Phi, rec
 
     def sample(self, segments, tau):
-        """States ``y(τ)`` at sorted times ``tau`` from recorded segments, shape (2n, len(tau))."""
-        m = 2 * self.h.n
+        """States ``y(τ)`` at sorted times ``tau`` from recorded segments, shape (dim, len(tau))."""
+        m = self.h.dim
         out = np.empty((m, len(tau)))
         tau = np.asarray(tau, dtype=float)
         edges = np.array([s.t1 for s in segments])

@@ -43,6 +43,12 @@ STUCK_MESSAGE = (
     "continuum (any admissible constant element offset c_e = w_eᵀq); returned the member of least "
     "Σ|c_e| (c = 0 when admissible); its harmonics k >= 1 are shared by every member."
 )
+STATE_STUCK_MESSAGE = (
+    "fully stuck orbit: every slider (internal state of an element with memory) sticks the whole period, "
+    "so every state in an interval is periodic (a continuum); returned the member with the harmonic-"
+    "balance seed's internal state (the element's own rule, e.g. the midpoint of the admissible interval), "
+    "exact for that state; its multiplier 1 is the continuum's neutral direction."
+)
 
 
 @dataclass(frozen=True)
@@ -51,16 +57,17 @@ class PeriodicOrbit:
 
     Attributes
     ----------
-    state0 : ndarray, shape (2·n_dof,)
-        ``(q, q')`` at ``τ = 0``.
+    state0 : ndarray, shape (2·n_dof + n_states,)
+        ``(q, q', s)`` at ``τ = 0`` (``s``: internal states of elements with memory, if any).
     period : float
-    monodromy : ndarray, shape (2·n_dof, 2·n_dof)
+    monodromy : ndarray, shape (dim, dim)
         ``Φ(T)`` with saltation matrices.
     events : tuple of dict
         Switching events of one period: ``time``, ``element``, ``kind`` ('stick', 'stick_exit',
-        'reversal'), ``from``/``to`` modes (+1, −1 slip, 0 stick).
-    stick_fraction : ndarray, shape (n_switching,)
-        Fraction of the period each switching element sticks.
+        'reversal'), ``from``/``to`` modes (+1, −1 slip, 0 stick); a stateful element's events
+        also name the ``component`` (slider) that switched.
+    stick_fraction : ndarray, shape (n_switching + n_states,)
+        Fraction of the period each switching element sticks, then each stateful component.
     fully_stuck : bool
     residual : float
         ``‖φ_T(y0) − y0‖∞``.
@@ -76,8 +83,12 @@ class PeriodicOrbit:
     segments: list = field(default=None, repr=False, compare=False)
     flow: object = field(default=None, repr=False, compare=False)
 
+    @property
+    def n_dof(self):
+        return self.flow.h.n
+
     def states(self, tau):
-        """``y(τ)`` at times ``tau`` in ``[0, T]``, shape (2·n_dof, len(tau))."""
+        """``y(τ)`` at times ``tau`` in ``[0, T]``, shape (dim, len(tau)): ``(q, q', s)``."""
         return self.flow.sample(self.segments, np.mod(np.asarray(tau, dtype=float), self.period))
 
     @property
@@ -99,7 +110,7 @@ class PeriodicOrbit:
             if a.size == 0:
                 continue
             t = (0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]
-            y = np.asarray(seg.sol(t.ravel()))[: self.state0.size]
+            y = np.asarray(seg.sol(t.ravel()))[: 2 * self.n_dof]
             total = total + (y**2 * np.tile(w, a.size) * np.repeat(0.5 * (b - a), x.size)).sum(axis=1)
         return total / self.period
 
@@ -107,8 +118,7 @@ class PeriodicOrbit:
     def rms(self):
         """RMS of each displacement over one period (mean included), exact to the integrator
         tolerance (not truncated to a basis), shape (n_dof,)."""
-        n = self.state0.size // 2
-        return np.sqrt(self.mean_square()[:n])
+        return np.sqrt(self.mean_square()[: self.n_dof])
 
 
 def orbit_multipliers(monodromy):
@@ -119,7 +129,10 @@ def orbit_multipliers(monodromy):
 
 
 def shooting_problem(flow):
-    """``(fun, jac)`` of ``R(y0) = φ_T(y0) − y0`` for :func:`hbcore.newton` (shared integration)."""
+    """``(fun, jac)`` of ``R(y0) = φ_T(y0) − y0`` for :func:`hbcore.newton` (shared integration).
+
+    Internal states that stick the whole period (free within an interval) are held: their rows
+    of the Jacobian are unit rows (see ``jac``)."""
     cache = {}
 
     def run(y0):
@@ -136,18 +149,39 @@ def shooting_problem(flow):
             return np.full(y0.shape, np.nan)
 
     def jac(y0):
-        return run(y0)["Phi"] - np.eye(y0.size)
+        rec = run(y0)
+        J = rec["Phi"] - np.eye(y0.size)
+        # A slider that sticks the whole period keeps its position (s(T) = s(0) for every s in an
+        # interval: a continuum, multiplier 1, a zero row of Φ − I).  Pin it: the unit row makes
+        # the Newton step leave it where it is (its residual is zero), the other unknowns solve.
+        held = rec.get("stuck_states")
+        if held is not None and held.size:
+            J[held] = 0.0
+            J[held, held] = 1.0
+        return J
 
     fun.run = run  # the last period integrated (dense segments, events): the converged orbit
     return fun, jac
 
 
-def _seed_state(solution):
+def _seed_state(solution, hybrid=None):
+    """``(q, q')`` at τ = 0 and, for stateful elements, their settled state from the HB samples."""
     tau = np.array([0.0])
     n = solution.n_dof
     q = np.asarray(solution.displacement(tau)).reshape(n)
     v = np.asarray(solution.velocity(tau)).reshape(n)
-    return np.concatenate([q, v])
+    parts = [q, v]
+    if hybrid is not None and hybrid.stateful:
+        from .elements import SampleGrid
+
+        b = solution.basis
+        coef = np.asarray(solution.coefficients).reshape(n, -1)
+        Q = b.to_time(coef)
+        V = solution.omega * b.to_time(b.differentiate(coef))
+        grid = SampleGrid(b.time_samples(solution.omega), solution.omega, b.subharmonic, (b.n_samples, b.subharmonic))
+        for law, w, sl in hybrid.stateful:
+            parts.append(np.atleast_1d(np.asarray(law.seed(w @ Q, w @ V, grid), dtype=float)))
+    return np.concatenate(parts)
 
 
 def _orbit_from_run(flow, y0, out, residual, rec=None):
@@ -164,7 +198,7 @@ def _coefficients(orbit, basis, omega, n_samples):
     """Fourier coefficients of the orbit on ``basis`` from ``n_samples`` uniform samples (FFT)."""
     tau = np.arange(n_samples) * orbit.period / n_samples
     y = orbit.states(tau)
-    n = y.shape[0] // 2
+    n = orbit.n_dof
     fine = FourierBasis(basis.n_harmonics, basis.subharmonic, n_samples)
     return fine.to_frequency(y[:n])
 
@@ -391,7 +425,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     out_basis = basis if H == basis.n_harmonics else FourierBasis(H, basis.subharmonic)
     hyb = HybridSystem(system, omega, basis.subharmonic)
     flow = PeriodFlow(hyb, rtol=rtol, atol=atol, max_events=max_events)
-    y0 = _seed_state(solution)
+    y0 = _seed_state(solution, hyb)
     scale = 1.0 + float(np.max(np.abs(y0)))
     status, message, n_iter, norms = "CONVERGED", "exact periodic orbit found (event-driven shooting)", 0, []
     orbit = None
@@ -410,7 +444,15 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
             res = _newton(lambda y: fun(y) / scale, y0, jac=lambda y: jac(y) / scale,
                           options=Newton(ftol=tol, max_iter=max_iter, xtol=1e-15))
             n_iter, norms = res.n_iter, list(res.residual_norms)
-            orbit = _orbit_from_run(flow, res.x, {}, res.residual_norm * scale, rec=fun.run(res.x))
+            rec = fun.run(res.x)
+            orbit = _orbit_from_run(flow, res.x, {}, res.residual_norm * scale, rec=rec)
+            held = rec.get("stuck_states", np.zeros(0, dtype=int))
+            if res.success and rec.get("state_stuck") and not hyb.switching:
+                status, message = STUCK_STATUS, STATE_STUCK_MESSAGE
+            elif res.success and held.size:
+                message = (f"exact periodic orbit found (event-driven shooting); {held.size} of {hyb.n_states} "
+                           "internal states (sliders) stick the whole period, so their positions are free in an "
+                           "interval: held at the harmonic-balance seed's (multiplier 1 each)")
             if orbit.fully_stuck:
                 found = stuck_member(hyb, rtol=rtol, atol=atol)
                 if found is not None:

@@ -14,7 +14,12 @@ The event-driven integrator (:mod:`hbcore.hybrid`) uses these branches: it detec
 decides between crossing and stick from the force the stick would need, and computes the
 saltation matrices (:meth:`SwitchingLaw.saltation`).
 
-Two implementations ship: :class:`CoulombSwitching` (a friction limit ``F(τ)`` plus an optional
+Elements with **internal state** (a Jenkins slider's position: its stick/slip switches depend
+on that state, not on ``v = 0`` alone) declare a :class:`StatefulLaw` instead: the hybrid state
+of the integrator gains the element's state ``s``, each of its components is in a mode, and
+guard functions ``h(x, v, s, τ)`` with reset maps define the switches (see its contract).
+
+Two implementations of the Filippov contract ship: :class:`CoulombSwitching` (a friction limit ``F(τ)`` plus an optional
 smooth part, used by the reference plugin's exact element) and :class:`SymbolicSwitching`, derived
 by :meth:`hbcore.Nonlinearity.events` from a declared law with ``sign``/``Abs``/``Heaviside`` of
 ``v`` (the exact expression, before regularisation).
@@ -27,7 +32,8 @@ import sympy
 
 from .errors import DeclarationError
 
-__all__ = ["SwitchingLaw", "CoulombSwitching", "SymbolicSwitching", "filippov_saltation"]
+__all__ = ["SwitchingLaw", "CoulombSwitching", "SymbolicSwitching", "StatefulLaw", "filippov_saltation",
+           "hybrid_saltation"]
 
 
 def filippov_saltation(f_before, f_after, normal, dh_dt=0.0):
@@ -59,6 +65,43 @@ def filippov_saltation(f_before, f_after, normal, dh_dt=0.0):
     if denom == 0.0 or not np.isfinite(denom):
         raise FloatingPointError("grazing switch: the trajectory is tangent to the switching surface")
     return np.eye(m) + np.outer(jump, normal) / denom
+
+
+def hybrid_saltation(f_before, f_after, gradient, dh_dt=0.0, reset=None):
+    """Saltation matrix of a switch on ``h(τ, y) = 0`` followed by a reset ``y⁺ = R(y⁻)``.
+
+    ``S = R_y + (F⁺ − R_y F⁻) ∇hᵀ / (∇hᵀF⁻ + ∂h/∂τ)``, ``R_y = ∂R/∂y`` (``None``: the identity,
+    when :func:`filippov_saltation` is the same formula), ``F⁺`` the new field at ``R(y⁻)``.
+
+    Parameters
+    ----------
+    f_before, f_after : ndarray, shape (m,)
+    gradient : ndarray, shape (m,)
+        ``∇_y h``.
+    dh_dt : float
+    reset : ndarray, shape (m, m), optional
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+
+    Raises
+    ------
+    FloatingPointError
+        A grazing switch (``∇hᵀF⁻ + ∂h/∂τ = 0``): the saltation matrix is not defined.
+    """
+    f_before = np.asarray(f_before, dtype=float)
+    f_after = np.asarray(f_after, dtype=float)
+    g = np.asarray(gradient, dtype=float)
+    m = f_before.size
+    R = np.eye(m) if reset is None else np.asarray(reset, dtype=float)
+    denom = float(g @ f_before) + float(dh_dt)
+    jump = f_after - R @ f_before
+    if not np.any(g) or not np.any(jump):
+        return R.copy()
+    if denom == 0.0 or not np.isfinite(denom):
+        raise FloatingPointError("grazing switch: the trajectory is tangent to the switching surface")
+    return R + np.outer(jump, g) / denom
 
 
 class SwitchingLaw(abc.ABC):
@@ -227,3 +270,77 @@ class SymbolicSwitching(SwitchingLaw):
         e = self._element
         h = e._load_bandwidth() if (e._compiled.uses_phase or e._q_numeric is not None) else 0
         return (h or 64) * omega / e.kappa if (e._compiled.uses_phase or e._q_numeric is not None) else 0.0
+
+
+class StatefulLaw(abc.ABC):
+    """Contract of the hybrid time-domain law of an element with internal state.
+
+    Returned by :meth:`hbcore.Element.events` of an element with memory (a slider); used by
+    :func:`hbcore.refine` (exact orbit, multipliers with saltation) and :func:`hbcore.simulate`.
+    The element acts on ``x = wᵀq`` (``direction`` ``w``, ``None`` for one DOF) and carries a state
+    ``s`` (shape ``(n_states,)``) whose ``n_states`` components are each in a discrete *mode* (an
+    int; a Jenkins slider: 0 stick, +1 / −1 slip).  In a mode the law is smooth::
+
+        f = force(mode, x, v, s, τ),       s' = rate(mode, x, v, s, τ),
+
+    and it leaves the mode when a guard ``h(x, v, s, τ)`` crosses zero in its declared direction;
+    the switch then maps ``s`` by the reset of :meth:`transition`.  The integrator adds ``s`` to
+    the state ``y = (q, q', s)``, locates the guards as terminal events, and multiplies the
+    monodromy matrix by :func:`hybrid_saltation` at every switch.
+
+    Contract for implementers (floats in, floats / 1-D arrays out; ``mode`` is the tuple of the
+    element's component modes):
+
+    1. ``direction`` and ``n_states``.
+    2. :meth:`initial_modes` ``(x, v, s, tau, omega) -> tuple``: the modes at a state (used at
+       τ = 0 and after a reset of the state).
+    3. :meth:`force` ``-> (f, f_x, f_v, f_s)`` with ``f_s`` shape (n_states,).
+    4. :meth:`rate` ``-> (s', s'_x, s'_v, s'_s)``, shapes (n,), (n,), (n,), (n, n).
+    5. :meth:`guards` ``(mode) -> list of (key, direction)``: the guards active in ``mode``;
+       ``direction`` −1 fires when ``h`` falls through zero, +1 when it rises, 0 both.
+       :meth:`guard` ``(mode, key, x, v, s, tau, omega) -> (h, h_x, h_v, h_s, h_t)``.
+    6. :meth:`transition` ``(mode, key, x, v, s, tau, omega) -> (new_mode, s⁺, R_x, R_v, R_s)``:
+       the new modes and state after guard ``key`` fired, with ``∂s⁺/∂x``, ``∂s⁺/∂v`` (n,) and
+       ``∂s⁺/∂s`` (n, n).
+    7. :meth:`seed` ``(x, v, grid) -> s``: the state at ``τ = 0`` of the settled periodic state
+       for one period of samples (a harmonic-balance solution), and :meth:`rest_state` (the state
+       at rest, the start of :func:`hbcore.simulate`).
+    8. A state that is free along the orbit (a slider that sticks the whole period: every
+       position in an interval is periodic) makes the shooting Jacobian singular; the layer then
+       keeps the seed's state (harmonic balance's member of the continuum) and says so.
+    """
+
+    direction = None
+    n_states = 1
+
+    @abc.abstractmethod
+    def initial_modes(self, x, v, s, tau, omega):
+        """Modes of the components at a state (tuple of ints)."""
+
+    @abc.abstractmethod
+    def force(self, mode, x, v, s, tau, omega):
+        """``(f, ∂f/∂x, ∂f/∂v, ∂f/∂s)`` in ``mode``."""
+
+    @abc.abstractmethod
+    def rate(self, mode, x, v, s, tau, omega):
+        """``(s', ∂s'/∂x, ∂s'/∂v, ∂s'/∂s)`` in ``mode``."""
+
+    @abc.abstractmethod
+    def guards(self, mode):
+        """Active guards in ``mode``: list of ``(key, direction)``."""
+
+    @abc.abstractmethod
+    def guard(self, mode, key, x, v, s, tau, omega):
+        """``(h, ∂h/∂x, ∂h/∂v, ∂h/∂s, ∂h/∂τ)`` of guard ``key``."""
+
+    @abc.abstractmethod
+    def transition(self, mode, key, x, v, s, tau, omega):
+        """``(new_mode, s⁺, ∂s⁺/∂x, ∂s⁺/∂v, ∂s⁺/∂s)`` after guard ``key`` fired."""
+
+    @abc.abstractmethod
+    def seed(self, x, v, grid):
+        """The settled periodic state at the first sample of one period of samples (n_states,)."""
+
+    def rest_state(self):
+        """State at rest (default zeros)."""
+        return np.zeros(self.n_states)

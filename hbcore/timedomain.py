@@ -18,7 +18,11 @@ Either way the Floquet multipliers of the orbit found are returned, and an orbit
 multiplier outside the unit circle is reported as ``'UNSTABLE'`` — a periodic solution, never
 "the steady state" (shooting converges to unstable orbits as readily as to stable ones).
 Elements without a local time-domain law that declare their switching (``Element.events()``,
-e.g. exact Coulomb friction) are integrated event by event.
+e.g. exact Coulomb friction) are integrated event by event; so are elements with internal state
+that declare a hybrid law (:class:`hbcore.StatefulLaw`, a Jenkins slider): the state of the
+integration is then ``(q, q', s)``, the sliders' positions ``s`` starting from rest.  Memoryless
+elements with several inputs (:class:`hbcore.MultiInputElement`, radial rub) act as
+``W f(Wᵀq, Wᵀq', τ)``.
 """
 
 import logging
@@ -176,8 +180,9 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
         Cap on integrated periods.
     transient_periods : int
         Plain periods before shooting starts.
-    x0 : array_like, shape (2·n_dof,), optional
-        Initial ``(q, q')``; default zero.
+    x0 : array_like, shape (2·n_dof,) or (2·n_dof + n_states,), optional
+        Initial ``(q, q')`` (default zero), optionally followed by the internal states of the
+        stateful elements (default: each law's ``rest_state()``).
     n_harmonics : int
         Harmonics of the returned ``coefficients``.
     n_points : int, optional
@@ -216,7 +221,14 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
                       method=method)
     _check_time_scales(flow.h, omega)
     m = 2 * flow.h.n
-    y = np.zeros(m) if x0 is None else _validate.finite_array("x0", x0, shape=(m,)).copy()
+    rest = np.concatenate([np.zeros(m)] + [np.asarray(law.rest_state(), dtype=float) for law, _, _ in flow.h.stateful])
+    if x0 is None:
+        y = rest
+    else:
+        shape = (flow.h.dim,) if np.shape(x0) == (flow.h.dim,) and flow.h.dim != m else (m,)
+        y = _validate.finite_array("x0", x0, shape=shape).copy()
+        if y.size == m:
+            y = np.concatenate([y, rest[m:]])
     counter = {"periods": 0}
 
     def period(y0, **kw):
@@ -235,6 +247,8 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
 
         left = max_periods - counter["periods"]
         if left > 0:
+            # stateful elements: a slider stuck the whole period is held where it is (its Jacobian
+            # row is pinned by shooting_problem), as plain integration would leave it
             res = _newton(counted, y, jac=jac, options=Newton(ftol=tol, xtol=1e-15, max_iter=min(30, left)))
             if res.success:
                 status, y = "PERIODIC", res.x

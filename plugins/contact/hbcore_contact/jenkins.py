@@ -157,6 +157,15 @@ class Jenkins(hbcore.HystereticElement):
         return hbcore.ElementForces(force=f, d_x=self.stiffness * st.sticking(),
                                     tangent_x=_tangent(self.stiffness, st, x.size))
 
+    def events(self):
+        """The slider's hybrid law for :func:`hbcore.refine` / :func:`hbcore.simulate` (constant limit
+        only: ``None`` with a prescribed load)."""
+        if self.load is not None:
+            return None
+        from .sliders import SliderLaw
+
+        return SliderLaw([self.stiffness], [self.slip_force], self.direction)
+
     def dissipated_energy(self, x):
         """Exact work ``∮ f dx`` over the period sampled by ``x`` (monotone between samples)."""
         x = np.asarray(x, dtype=float)
@@ -233,6 +242,12 @@ class Iwan(hbcore.HystereticElement):
         f = (self.k_i * (x - st.y)).sum(axis=0)
         d_x = self.k_i * st.sticking().sum(axis=0)
         return hbcore.ElementForces(force=f, d_x=d_x, tangent_x=_tangent(np.full(self.n_sliders, self.k_i), st, x.size))
+
+    def events(self):
+        """The sliders' hybrid law (``n_sliders`` states) for :func:`hbcore.refine` / :func:`hbcore.simulate`."""
+        from .sliders import SliderLaw
+
+        return SliderLaw(np.full(self.n_sliders, self.k_i), self.limits, self.direction)
 
     def backbone(self, x):
         """Force under monotone loading from rest to ``x >= 0`` of this discrete model, shape like x."""
