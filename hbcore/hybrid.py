@@ -189,25 +189,14 @@ class HybridSystem:
             # only for elements that have no local time-domain law
             sw = e.events() if (laws == "exact" or td is None or td.uses_balance_force) else None
             if isinstance(sw, StatefulLaw):
-                w = self._direction(i, e, sw)
+                w = self._direction(i, e, sw, "a hybrid law", "coordinate wᵀq")
                 k = int(sw.n_states)
                 sl = slice(2 * n + n_states, 2 * n + n_states + k)
                 self.stateful.append((sw, w, sl))
                 n_states += k
                 continue
             if sw is not None:
-                w = sw.direction if sw.direction is not None else e.direction
-                if w is None:
-                    if n != 1:
-                        raise DeclarationError(
-                            f"nonlinearities[{i}] ({e!r}) declares switching but no direction; a {n}-DOF "
-                            "system needs the direction w of its switching velocity wᵀq'."
-                        )
-                    w = np.ones(1)
-                w = np.asarray(w, dtype=float)
-                if w.shape != (n,) or not np.any(w):
-                    raise DeclarationError(f"nonlinearities[{i}]: switching direction must be a non-zero ({n},) vector.")
-                self.switching.append((sw, w))
+                self.switching.append((sw, self._direction(i, e, sw, "switching", "switching velocity wᵀq'")))
                 continue
             law = td
             if law is None or law.uses_balance_force:
@@ -254,19 +243,21 @@ class HybridSystem:
         self.closed_form = self.linear_modes and all(getattr(sw, "piecewise_constant", False)
                                                      for sw, _ in self.switching)
 
-    def _direction(self, i, e, law):
+    def _direction(self, i, e, law, what, coordinate):
+        """The direction ``w`` (n,) of an event-driven law (its own, else the element's)."""
         w = law.direction if law.direction is not None else e.direction
         n = self.n
         if w is None:
             if n != 1:
                 raise DeclarationError(
-                    f"nonlinearities[{i}] ({e!r}) declares a hybrid law but no direction; a {n}-DOF system "
-                    "needs the direction w of its coordinate wᵀq."
+                    f"nonlinearities[{i}] ({e!r}) declares {what} but no direction; a {n}-DOF system needs "
+                    f"the direction w of its {coordinate}."
                 )
             w = np.ones(1)
         w = np.asarray(w, dtype=float)
         if w.shape != (n,) or not np.any(w):
-            raise DeclarationError(f"nonlinearities[{i}]: direction must be a non-zero ({n},) vector, got {w!r}.")
+            raise DeclarationError(f"nonlinearities[{i}]: {what} direction must be a non-zero ({n},) vector, "
+                                   f"got {w!r}.")
         return w
 
     def _state_modes(self, modes, k):
