@@ -34,6 +34,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --step     # the step-vs-floor table only
     python benchmarks/bench_core.py --high     # the high-Nh front (and the peer) only
     python benchmarks/bench_core.py --folds    # folds='follow' vs 'ignore' on fold-free sweeps
+    python benchmarks/bench_core.py --dft      # where dense DFT matrices / full product tables pay
 """
 
 import argparse
@@ -324,6 +325,66 @@ def print_step_table(rows):
               f"{r['it_pt']:.2f} |")
 
 
+def _best_us(fn, n=2000, repeats=7):
+    """Best-of-``repeats`` µs per call of ``fn`` (the minimum filters other processes' load)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return 1e6 * best
+
+
+def transform_crossover(dft_nhs=(5, 10, 16, 20, 31, 50, 100), nhs=(10, 20, 30, 40, 50, 100)):
+    """The two size switches of hbcore.fourier, measured: dense DFT vs FFT, full tables vs strided.
+
+    Returns two lists of rows: per Nh (default K) the cost of one synthesis of 3 rows (x, x', the
+    balance force: what a residual does per element) by inverse FFT and by a dense DFT matrix; per Nh the cost of a two-term
+    Jacobian block (``product_matrix_sum``, as for ∂f/∂x and ∂f/∂x') by full gather tables and
+    by the O(H) strided form.
+    """
+    from hbcore import fourier as F
+
+    rng = np.random.default_rng(0)
+    dft = []
+    with single_threaded_blas():
+        for nh in dft_nhs:
+            b = hbcore.FourierBasis(nh)
+            k = b.n_samples
+            rows = rng.standard_normal((3, b.n_coef))
+            syn = F._synthesis_matrix(b.n_freq, k)
+            object.__setattr__(b, "_dense", False)
+            fft = _best_us(lambda: b._synthesise(rows))
+            dense = _best_us(lambda: rows @ syn)
+            dft.append(dict(nh=nh, K=k, fft=fft, dense=dense, chosen="dense" if k <= F.DENSE_DFT_MAX_SAMPLES else "fft"))
+        pm = []
+        for nh in nhs:
+            b = hbcore.FourierBasis(nh)
+            spec = b.half_spectrum(rng.standard_normal((2, b.n_samples)))
+            u = rng.standard_normal(b.n_coef)
+            full = F._full_tables(b, b.n_freq, False), F._full_tables(b, b.n_freq, True)
+            object.__setattr__(b, "_pm_sum_cache", {})
+            object.__setattr__(b, "_pm_full", full)
+            t_full = _best_us(lambda: b.product_matrix_sum(spec, (False, True), (None, u)), n=500)
+            object.__setattr__(b, "_pm_full", None)
+            t_str = _best_us(lambda: b.product_matrix_sum(spec, (False, True), (None, u)), n=500)
+            pm.append(dict(nh=nh, nc=b.n_coef, full=t_full, strided=t_str,
+                           chosen="full" if b.n_coef <= F.PM_TABLE_MAX_COEF else "strided"))
+    return dft, pm
+
+
+def print_crossover(dft, pm):
+    print("| Nh | K | inverse FFT synthesis µs | dense DFT µs | dense/FFT | chosen |")
+    print("|---|---|---|---|---|---|")
+    for r in dft:
+        print(f"| {r['nh']} | {r['K']} | {r['fft']:.1f} | {r['dense']:.1f} | {r['dense'] / r['fft']:.2f} | {r['chosen']} |")
+    print("\n| Nh | n_coef | full tables µs | strided µs | full/strided | chosen |")
+    print("|---|---|---|---|---|---|")
+    for r in pm:
+        print(f"| {r['nh']} | {r['nc']} | {r['full']:.1f} | {r['strided']:.1f} | {r['full'] / r['strided']:.2f} | {r['chosen']} |")
+
+
 # --------------------------------------------------------------------------------------------
 # High harmonic counts: the error-vs-time front against the exact oracle, and the peer
 # --------------------------------------------------------------------------------------------
@@ -471,6 +532,7 @@ def main(argv=None):
     ap.add_argument("--step", action="store_true", help="only the step-vs-floor table")
     ap.add_argument("--high", action="store_true", help="only the high-Nh front and the peer")
     ap.add_argument("--folds", action="store_true", help="only the cost of folds='follow' on fold-free sweeps")
+    ap.add_argument("--dft", action="store_true", help="only the measured size switches of hbcore.fourier")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -483,6 +545,11 @@ def main(argv=None):
     if args.folds:
         print(f"\nfolds='follow' (default) vs folds='ignore' on fold-free 91-point sweeps ({repeats} alternating repeats, medians):\n")
         print_fold_table(fold_trigger(repeats=repeats))
+        print(machine())
+        return None
+    if args.dft:
+        print("\nSize switches of hbcore.fourier (best of 7, µs per call):\n")
+        print_crossover(*transform_crossover())
         print(machine())
         return None
     if args.step or not args.high:

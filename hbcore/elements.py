@@ -16,6 +16,7 @@ Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedom
 import abc
 import keyword
 import logging
+import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -698,7 +699,7 @@ class Nonlinearity(Element):
         qs = self._load_samples(grid)
         if qs is not None:
             out = [None if o is None else o * qs for o in out]
-        if not all(o is None or np.isfinite(o).all() for o in out):
+        if not _all_finite(out):
             message = self._nonfinite_message(out, x, v, phi, grid)
             if grid.key is None:  # time integration, stability: no line search to back off
                 raise EvaluationError(message)
@@ -777,6 +778,21 @@ class Nonlinearity(Element):
         if self._q_numeric is not None:
             extra = f" × q[{self._q_numeric[0]}]"
         return f"<Nonlinearity{label}: {self.expression}{extra}, params={self.params}, kappa={self.kappa}>"
+
+
+def _all_finite(arrays):
+    """Whether every array (``None`` skipped) is finite: one dot product each on the hot path.
+
+    ``v·v`` is NaN or inf when ``v`` holds one; it also overflows for finite ``|v| > 1e154``, so
+    only a non-finite sum is confirmed element by element.
+    """
+    total = 0.0
+    for o in arrays:
+        if o is not None:
+            total += float(np.dot(np.ravel(o), np.ravel(o)))
+    if math.isfinite(total):
+        return True
+    return all(o is None or np.isfinite(o).all() for o in arrays)
 
 
 def _sample_callable(q, phi):

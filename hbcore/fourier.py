@@ -40,6 +40,25 @@ from .errors import ArgumentError
 __all__ = ["FourierBasis", "default_n_samples"]
 
 
+#: Sample counts up to this synthesise samples (``to_time``, the inverse half of the AFT) by a
+#: dense real DFT matrix instead of an inverse FFT (chosen once per basis).  Measured crossover
+#: (``python benchmarks/bench_core.py --dft``: one synthesis of 3 rows, single-threaded BLAS,
+#: 2-core machine): the matmul costs 0.1-0.5x the FFT call at K = 32-128, more than it at
+#: K = 256, where the O(K·H) work outgrows the FFT's fixed ~10 µs per call.  The analysis half
+#: stays a real FFT at every K: it maps constant samples to exact zeros above harmonic 0, so an
+#: exactly singular Jacobian (a fully stuck friction orbit, a continuum of solutions) stays
+#: exactly singular and Newton reports SINGULAR, which :func:`hbcore.solve` relies on.
+DENSE_DFT_MAX_SAMPLES = 128
+
+
+#: Bases with up to this many coefficients per DOF also hold full (n_coef, n_coef) gather tables
+#: of the product matrix (Toeplitz and Hankel part): a Jacobian block is then one gather and a
+#: few contiguous passes, without the ~10 calls and negative-stride adds of the O(H) assembly.
+#: Measured (``bench_core.py --dft``, a two-term block): 0.4x the strided cost at n_coef = 21,
+#: 0.5x at 41, 0.85x at 61, even at 81, 1.2x at 101 and 3.3x at 201.
+PM_TABLE_MAX_COEF = 61
+
+
 def default_n_samples(n_freq):
     """Default AFT sample count for ``n_freq`` harmonics: the smallest power of two >= 4H + 2.
 
@@ -119,6 +138,74 @@ def _set_tables(basis, H, K):
     swap[2::2] -= 1
     put("_pm_idx_swap", np.concatenate([sw_v_idx.ravel(), sw_w_idx.ravel(), row_idx[swap], col_idx]))
     put("_pm_sgn_swap", np.concatenate([sw_v_sgn.ravel(), sw_w_sgn.ravel(), row_sgn[swap], col_sgn]) * inv)
+    dense = K <= DENSE_DFT_MAX_SAMPLES
+    put("_dense", dense)
+    if dense:
+        put("_syn_mat", _synthesis_matrix(H, K))
+    if 2 * H + 1 <= PM_TABLE_MAX_COEF:
+        put("_pm_full", tuple(_full_tables(basis, H, swap) for swap in (False, True)))
+    else:
+        put("_pm_full", None)
+    put("_pm_sum_cache", {})
+
+
+def _synthesis_matrix(H, K):
+    """``E`` (2H+1, K) with ``to_time(a) = a @ E``, for small ``K`` (one matmul instead of an FFT call).
+
+    Phases are reduced modulo K so that every entry is exact to rounding.  Rows: the mean, then
+    sin and cos of harmonic n.
+    """
+    n = np.arange(1, H + 1)
+    phase = (2.0 * np.pi / K) * np.mod(np.outer(n, np.arange(K)), K)
+    syn = np.empty((2 * H + 1, K))
+    syn[0] = 1.0
+    syn[1::2] = np.sin(phase)
+    syn[2::2] = np.cos(phase)
+    return syn
+
+
+def _strided_parts(g, H, nc):
+    """The Toeplitz and Hankel parts of the product-matrix rows 1.. as strided views of ``g``.
+
+    ``g`` (p, len) holds the gathered short vectors of :func:`_set_tables` (any dtype); returns
+    ``(toeplitz, hankel)``, each (p, H, 2, 2H): row harmonic, row kind, columns 1..2H.
+    """
+    L = 2 * (2 * H - 1)
+    it = g.itemsize
+    sp = g.strides[0]
+    shape = (g.shape[0], H, 2, 2 * H)
+    toeplitz = np.ndarray(shape, g.dtype, g, 2 * (H - 1) * it, (sp, -2 * it, L * it, it))
+    hankel = np.ndarray(shape, g.dtype, g, 2 * L * it, (sp, 2 * it, L * it, it))
+    return toeplitz, hankel
+
+
+def _block_view(o, H, nc):
+    """Rows and columns 1.. of the (p, n_coef, n_coef) C-contiguous ``o`` as (p, H, 2, 2H)."""
+    it = o.itemsize
+    return np.ndarray((o.shape[0], H, 2, 2 * H), o.dtype, o, (nc + 1) * it,
+                      (nc * nc * it, 2 * nc * it, nc * it, it))
+
+
+def _full_tables(basis, H, swap):
+    """Full gather tables ``(idx, sgn)``, each (2, n_coef, n_coef): ``P = Σ_part sgn·spectrum[idx]``.
+
+    Built with the same strided views as the O(H) assembly (so the two cannot disagree); the
+    first row and column have one part only (the other has sign 0).
+    """
+    nc = 2 * H + 1
+    m = 8 * (2 * H - 1)
+    tables = []
+    for src, dtype in ((basis._pm_idx_swap if swap else basis._pm_idx, np.intp),
+                       (basis._pm_sgn_swap if swap else basis._pm_sgn, float)):
+        g = np.ascontiguousarray(src, dtype=dtype)[None, :]
+        out = np.zeros((2, nc, nc), dtype=dtype)
+        out[0, 0, :] = g[0, m:m + nc]
+        out[0, 1:, 0] = g[0, m + nc:]
+        toeplitz, hankel = _strided_parts(g, H, nc)
+        _block_view(out[0:1], H, nc)[...] = toeplitz
+        _block_view(out[1:2], H, nc)[...] = hankel
+        tables.append(out)
+    return tuple(tables)
 
 
 @dataclass(frozen=True)
@@ -262,6 +349,8 @@ class FourierBasis:
 
     def _synthesise(self, a):
         """:meth:`to_time` without the checks: ``a`` is a float array (..., n_coef)."""
+        if self._dense:
+            return a @ self._syn_mat
         spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)
         # the factor K of the normalised inverse is folded into the (float view of the) spectrum
         np.multiply(a.take(self._syn_idx, axis=-1), self._syn_scale, out=spec.view(float)[..., : 2 * self.n_freq + 2])
@@ -274,13 +363,21 @@ class FourierBasis:
             raise ValueError(
                 f"`x` must have last dimension n_samples = {self.n_samples}, got shape {x.shape}."
             )
-        return self.coefficients_from_rfft(scipy.fft.rfft(x, axis=-1).view(float))
+        return self.coefficients_from_rfft(self.half_spectrum(x))
+
+    def half_spectrum(self, x):
+        """``rfft(x).view(float)``: the interleaved (re, im) half-spectrum of float samples (..., K).
+
+        The hot-path form (no checks), accepted by :meth:`coefficients_from_rfft` and
+        :meth:`product_matrix_from_rfft`; always a real FFT (see ``DENSE_DFT_MAX_SAMPLES``).
+        """
+        return scipy.fft.rfft(x, axis=-1).view(float)
 
     def coefficients_from_rfft(self, spectrum):
         """Coefficients (..., n_coef) from ``rfft(x)`` of samples, viewed as interleaved floats.
 
-        ``spectrum`` is ``scipy.fft.rfft(x, axis=-1).view(float)``, shape (..., 2·(K//2 + 1)):
-        lets a caller transform forces and partial derivatives in one FFT call.
+        ``spectrum`` is ``scipy.fft.rfft(x, axis=-1).view(float)`` (:meth:`half_spectrum`), shape
+        (..., 2·(K//2 + 1)): lets a caller transform forces and partial derivatives in one call.
         """
         out = spectrum.take(self._ana_idx, axis=-1)
         out *= self._ana_scale
@@ -348,8 +445,7 @@ class FourierBasis:
             raise ValueError(
                 f"`g` must have last dimension n_samples = {self.n_samples}, got shape {g.shape}."
             )
-        spec = scipy.fft.rfft(g, axis=-1).view(float)
-        return self.product_matrix_from_rfft(spec)
+        return self.product_matrix_from_rfft(self.half_spectrum(g))
 
     def product_matrix_from_rfft(self, spectrum, out=None, *, swap=False):
         """:meth:`product_matrix` from ``rfft(g).view(float)`` (see :meth:`coefficients_from_rfft`).
@@ -357,6 +453,7 @@ class FourierBasis:
         Parameters
         ----------
         spectrum : ndarray, shape (..., 2·(K//2 + 1))
+            ``rfft(g).view(float)``, e.g. from :meth:`half_spectrum`.
         out : ndarray, shape (..., n_coef, n_coef), optional
             C-contiguous float array to write into.
         swap : bool
@@ -378,26 +475,76 @@ class FourierBasis:
         spec = spectrum.reshape(-1, spectrum.shape[-1])
         p = spec.shape[0]
         H, nc = self.n_freq, self.n_coef
-        n_blk = 2 * H - 1
-        # C order matters: the block views below address this buffer by strides
-        idx, sgn = (self._pm_idx_swap, self._pm_sgn_swap) if swap else (self._pm_idx, self._pm_sgn)
-        g = spec.take(idx, axis=1)  # take, not fancy indexing: ~6x faster on 2-D
-        g *= sgn
         if out is None:
             out = np.empty(lead + (nc, nc))
         o = out.reshape(p, nc, nc)
-        L = 2 * n_blk  # length of one v_a or w_a run (see _set_tables)
-        m = 4 * L  # entries of v_0, v_1, w_0, w_1; then the first row, then the first column
+        full = self._pm_full
+        if full is not None:  # small n_coef: one gather of both parts (see PM_TABLE_MAX_COEF)
+            idx, sgn = full[bool(swap)]
+            for i in range(p):
+                g = spec[i].take(idx)
+                g *= sgn
+                np.add(g[0], g[1], out=o[i])
+            return out
+        idx, sgn = (self._pm_idx_swap, self._pm_sgn_swap) if swap else (self._pm_idx, self._pm_sgn)
+        g = spec.take(idx, axis=1)  # take, not fancy indexing: ~6x faster on 2-D
+        g *= sgn
+        m = 8 * (2 * H - 1)  # entries of v_0, v_1, w_0, w_1; then the first row, then the first column
         o[:, 0, :] = g[:, m:m + nc]
         o[:, 1:, 0] = g[:, m + nc:]
-        it = g.itemsize
-        sp = g.strides[0]
-        shape = (p, H, 2, 2 * H)  # (row harmonic, row kind, columns 1..2H)
-        toeplitz = np.ndarray(shape, float, g, 2 * (H - 1) * it, (sp, -2 * it, L * it, it))
-        hankel = np.ndarray(shape, float, g, 2 * L * it, (sp, 2 * it, L * it, it))
-        block = np.ndarray(shape, float, o, (nc + 1) * it, (nc * nc * it, 2 * nc * it, nc * it, it))
-        np.add(toeplitz, hankel, out=block)
+        # C order matters: the block views address the buffers by strides
+        toeplitz, hankel = _strided_parts(g, H, nc)
+        np.add(toeplitz, hankel, out=_block_view(o, H, nc))
         return out
+
+    def product_matrix_sum(self, spectra, swap, factors):
+        """``Σ_t P_t(g_t)·diag(c_t)``: a sum of product matrices with column factors, in one call.
+
+        This is the Jacobian block of an element: its partials enter as ``P(∂f/∂x)``,
+        ``P(∂f/∂x')·ΩD`` (that is ``P·Π`` times a column factor), and so on.
+
+        Parameters
+        ----------
+        spectra : ndarray, shape (T, 2·(K//2 + 1))
+            Half-spectra of the sampled ``g_t`` (:meth:`half_spectrum`), C-contiguous.
+        swap : tuple of T bool
+            Per term: ``P·Π`` instead of ``P`` (see :meth:`product_matrix_from_rfft`).
+        factors : sequence of T ndarray (n_coef,) or None
+            Column factors ``c_t``; ``None`` for none.
+
+        Returns
+        -------
+        ndarray, shape (n_coef, n_coef)
+            A new array.
+        """
+        if self._pm_full is None:  # the O(H) strided assembly, term by term
+            out = None
+            for t, sw in enumerate(swap):
+                P = self.product_matrix_from_rfft(spectra[t], swap=sw)
+                if factors[t] is not None:
+                    P *= factors[t]
+                if out is None:
+                    out = P
+                else:
+                    out += P
+            return out
+        key = (tuple(swap), spectra.shape[-1])
+        tables = self._pm_sum_cache.get(key)
+        if tables is None:
+            # one gather for all terms: term t reads its own row of the flattened spectra
+            L = spectra.shape[-1]
+            idx = np.concatenate([self._pm_full[bool(sw)][0] + t * L for t, sw in enumerate(swap)])
+            sgn = np.concatenate([self._pm_full[bool(sw)][1] for sw in swap])
+            tables = self._pm_sum_cache[key] = (idx, sgn)
+        idx, sgn = tables
+        g = spectra.take(idx)  # (2T, n_coef, n_coef): Toeplitz and Hankel part of every term
+        g *= sgn
+        # the same operations in the same order as the strided form: equal to the last bit
+        P = np.add(g[0::2], g[1::2], out=g[0::2])
+        for t, c in enumerate(factors):
+            if c is not None:
+                P[t] *= c
+        return np.add.reduce(P, axis=0) if len(swap) > 1 else P[0]
 
     def rms(self, a, *, include_mean=True):
         """RMS over one response period from the coefficients (Parseval), shape a.shape[:-1]."""

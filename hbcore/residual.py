@@ -41,6 +41,8 @@ logger = logging.getLogger(__name__)
 
 #: The partials the Jacobian uses, in the order they are stacked for the FFT.
 _PARTIALS = ("d_x", "d_v", "d_balance")
+#: Which spectra of a non-balance element enter its Jacobian block as ``P·Π`` (the ∂f/∂x' one).
+_SWAP = {("d_x",): (False,), ("d_v",): (True,), ("d_x", "d_v"): (False, True)}
 
 
 class _Plan:
@@ -198,6 +200,7 @@ class HBProblem:
                 n = int(order * nu)
                 P[:, 2 * n + offset] += amp
         self.forcing = P
+        self._forcing_flat = P.ravel()
         self.residual_scale = float(np.max(np.abs(P))) or 1.0
         self._set_directions(W)
         self._cache_key = None
@@ -380,9 +383,10 @@ class HBProblem:
 
     def _linear_residual(self, A, omega):
         """``R_lin(A, Ω) − P``, shape (n_dof, n_coef)."""
-        R = self.linear_force(A, omega)
-        R -= self.forcing
-        return R
+        # on the flat unknowns: the linear Jacobian is cached per Ω
+        R = self._linear(omega)["J"] @ A.ravel()
+        R -= self._forcing_flat
+        return R.reshape(self.n_dof, self.n_coef)
 
     def _linear_residual_domega(self, A, omega):
         """``∂(R_lin − P)/∂Ω`` at fixed ``A``, shape (n_dof, n_coef)."""
@@ -428,18 +432,18 @@ class HBProblem:
             return self._cache
         omega = key[1]
         nd, nc = self.n_dof, self.n_coef
-        A = a.reshape(nd, nc)
         b = self.basis
-        grid = self.grid(omega)
+        grid = self._grid if (self._grid is not None and self._grid.omega == omega) else self.grid(omega)
+        A = a.reshape(nd, nc)
         R = self._linear_residual(A, omega)
-        nonbal = np.zeros_like(R) if self._n_local else None
         bal = None
         per = [None] * len(self.elements)
         if self._multi:  # several-input elements (see the end of the file)
             R += _multi_residual(self, A, omega, grid, per)
-        K = b.n_samples
         scaled = omega * self._orders
-        for p in self._plans:  # elements without balance force first: the others need their sum
+        # Elements without balance force first, added to R at once: the balance elements need
+        # the force of everything else along their direction (forcing − linear − other elements).
+        for p in self._plans:
             e = p.element
             w = p.w
             rows = np.empty((3 if p.balance else 2, nc))
@@ -454,47 +458,47 @@ class HBProblem:
             np.multiply(a_loc[2::2], -scaled, out=rows[1, 1::2])
             np.multiply(a_loc[1::2], scaled, out=rows[1, 2::2])
             if p.balance:
-                # Force the rest of the system exerts along w: forcing − linear − other elements.
-                rest = R if nonbal is None else R + nonbal
                 if p.scalar:
                     d = p.support[0]
-                    np.multiply(rest[d], -w[d] / p.wtw, out=rows[2])
+                    np.multiply(R[d], -w[d] / p.wtw, out=rows[2])
                 else:
-                    rows[2] = -(w[p.support] @ rest[p.support]) / p.wtw
+                    rows[2] = -(w[p.support] @ R[p.support]) / p.wtw
             samples = b._synthesise(rows)
-            x, v = samples[0], samples[1]
             if p.balance:
-                forces = e.evaluate(x, v, grid, balance=samples[2])
+                forces = e.evaluate(samples[0], samples[1], grid, balance=samples[2])
             else:
-                forces = e.evaluate(x, v, grid)
+                forces = e.evaluate(samples[0], samples[1], grid)
             if not p.checked:
                 self._check_forces(p, forces)
-            # the force and the partials the Jacobian needs, transformed by one real FFT
-            # (an element with state gives its full tangent instead of the diagonals d_x, d_v)
-            skip = ("d_x", "d_v") if forces.has_tangent else ()
-            kinds = [k for k in _PARTIALS if getattr(forces, k) is not None and k not in skip
-                     and (p.balance or k != "d_balance")]
-            stack = np.empty((1 + len(kinds), K))
+            # the force and the partials the Jacobian needs, transformed together (one FFT, or
+            # one dense DFT product for small K); an element with state gives its full tangent
+            # instead of the diagonals d_x, d_v
+            if forces.has_tangent:
+                parts = (("d_balance", forces.d_balance),) if p.balance else ()
+            elif p.balance:
+                parts = (("d_x", forces.d_x), ("d_v", forces.d_v), ("d_balance", forces.d_balance))
+            else:
+                parts = (("d_x", forces.d_x), ("d_v", forces.d_v))
+            parts = [(k, g) for k, g in parts if g is not None]
+            stack = np.empty((1 + len(parts), b.n_samples))
             stack[0] = forces.force
-            for j, k in enumerate(kinds):
-                stack[1 + j] = getattr(forces, k)
-            spec = scipy.fft.rfft(stack, axis=-1).view(float)
+            for j, (_, g) in enumerate(parts, 1):
+                stack[j] = g
+            spec = b.half_spectrum(stack)
             bcoef = b.coefficients_from_rfft(spec[0])
             if p.balance:
                 if bal is None:
                     bal = np.zeros_like(R)
                 target = bal
             else:
-                target = nonbal
+                target = R
             if p.scalar:
                 d = p.support[0]
-                target[d] += w[d] * bcoef
+                target[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
             else:
                 target[p.support] += np.outer(w[p.support], bcoef)
-            per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef,
-                                       samples[2] if p.balance else None, spec[1:], tuple(kinds))
-        if nonbal is not None:
-            R += nonbal
+            per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef, samples[2] if p.balance else None,
+                                       spec[1:], tuple(k for k, _ in parts))
         if bal is not None:
             R += bal
         self._cache_key = key
@@ -526,7 +530,8 @@ class HBProblem:
         A, R, per, grid, _ = self._evaluate(a, omega)
         lin = self._linear(omega)
         u = lin["u"]
-        pm = self.basis.product_matrix_from_rfft
+        b = self.basis
+        psum = b.product_matrix_sum
         nc = self.n_coef
         out = []
         local = []  # (plan, block) of the non-balance elements, for the balance elements
@@ -535,67 +540,50 @@ class HBProblem:
             tangent = ev.forces.has_tangent
             if not ev.kinds and not tangent:
                 continue
-            S = dict(zip(ev.kinds, ev.spectrum))
-            sx, sv, sb = S.get("d_x"), S.get("d_v"), S.get("d_balance")
             w, sup = p.w, p.support
             if not p.balance:
                 if tangent:  # element with internal state: its full tangent (see the end of the file)
-                    Jl = _tangent_block(self.basis, ev.forces, u)
+                    Jl = _tangent_block(b, ev.forces, u)
                 else:
-                    Jl = pm(sx) if sx is not None else None
-                    if sv is not None:
-                        Jv = pm(sv, swap=True)
-                        Jv *= u
-                        Jl = Jv if Jl is None else Jl + Jv
-                if Jl is None:
-                    continue
+                    # P(∂f/∂x) + P(∂f/∂x')·Π·diag(u): the kinds are among d_x, d_v, in this order
+                    swap = _SWAP[ev.kinds]
+                    Jl = psum(ev.spectrum, swap, tuple(u if sw else None for sw in swap))
                 local.append((p, Jl))
                 for i in sup:
                     for j in sup:
                         out.append((i, j, Jl if (p.scalar and w[i] == 1.0) else (w[i] * w[j]) * Jl))
                 continue
+            S = dict(zip(ev.kinds, ev.spectrum))
+            sx, sv, sb = S.get("d_x"), S.get("d_v"), S.get("d_balance")
             re, im, beta = lin[p.index]
-            Pb = pm(sb) if sb is not None else None
-            Px = _tangent_block(self.basis, ev.forces, u) if tangent else (pm(sx) if sx is not None else None)
-            if beta is not None:
-                # ΩD-type factors of ∂f/∂x' and of ∂f/∂B merge: one swapped matrix per column DOF
-                rows = []
-                for c, dof in enumerate(p.cols):
+            Px = _tangent_block(b, ev.forces, u) if tangent else None
+            coupled = [(q, Jf) for q, Jf in local if q.w @ w]
+            Pb = b.product_matrix_from_rfft(sb) if (coupled and sb is not None) else None
+            for c, dof in enumerate(p.cols):
+                # the terms of this column DOF's block: (spectrum, swapped, column factor)
+                terms = []
+                if sb is not None:
+                    terms.append((sb, False, re[c]))
+                if sx is not None and w[dof] and not tangent:
+                    terms.append((w[dof] * sx, False, None))
+                if beta is not None:
+                    # ΩD-type factors of ∂f/∂x' and of ∂f/∂B merge: one swapped term
                     g = beta[c] * sb if (sb is not None and beta[c]) else None
                     if sv is not None and w[dof]:
                         g = w[dof] * sv if g is None else g + w[dof] * sv
-                    rows.append(g)
-                present = [g for g in rows if g is not None]
-                Psw = iter(pm(np.stack(present), swap=True)) if present else iter(())
-                swapped = [next(Psw) if g is not None else None for g in rows]
-            else:
-                Pv = pm(sv, swap=True) if sv is not None else None
-                Pbs = pm(sb, swap=True) if sb is not None else None
-            coupled = [(q, Jf) for q, Jf in local if q.w @ w]
-            # Pb is needed intact for the coupling products: reuse it in place only without them
-            last = len(p.cols) - 1 if not coupled else -1
-            for c, dof in enumerate(p.cols):
-                # in place where the operand is ours and not needed again: these are the
-                # n_coef² passes of the assembly (memory-bound at large Nh)
-                if Pb is None:
-                    blk = np.zeros((nc, nc))
-                elif c == last:
-                    blk = Pb
-                    blk *= re[c]
+                    if g is not None:
+                        terms.append((g, True, u))
                 else:
-                    blk = Pb * re[c]
+                    if sv is not None and w[dof]:
+                        terms.append((w[dof] * sv, True, u))
+                    if sb is not None:
+                        terms.append((sb, True, im[c]))
+                if terms:
+                    blk = psum(np.stack([t[0] for t in terms]), tuple(t[1] for t in terms), [t[2] for t in terms])
+                else:
+                    blk = np.zeros((nc, nc))
                 if Px is not None and w[dof]:
                     blk += w[dof] * Px
-                if beta is not None:
-                    sw = swapped[c]
-                    if sw is not None:
-                        sw *= u
-                        blk += sw
-                else:
-                    if Pv is not None and w[dof]:
-                        blk += Pv * (w[dof] * u)
-                    if Pbs is not None:
-                        blk += Pbs * im[c]
                 if Pb is not None:
                     for q, Jf in coupled:
                         coupling = (q.w @ w) * q.w[dof] / p.wtw

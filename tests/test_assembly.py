@@ -178,8 +178,10 @@ def test_product_matrix_unchanged_by_the_o_h_tables():
         perm = np.arange(b.n_coef)
         perm[1::2] += 1
         perm[2::2] -= 1
+        np.testing.assert_array_equal(b.product_matrix_from_rfft(b.half_spectrum(g), swap=True), P[..., perm])
+        # the full FFT spectrum gives the same matrix (the dense DFT of small K agrees to rounding)
         spec = np.fft.rfft(g, axis=-1).view(float)
-        np.testing.assert_array_equal(b.product_matrix_from_rfft(spec, swap=True), P[..., perm])
+        np.testing.assert_allclose(b.product_matrix_from_rfft(spec, swap=True), P[..., perm], rtol=0, atol=1e-14)
 
 
 def test_memory_guard_names_the_argument_and_the_estimate(monkeypatch):

@@ -111,3 +111,75 @@ def test_parseval_rms():
 def test_bad_basis_names_argument(kwargs, name):
     with pytest.raises((ValueError, TypeError), match=f"`{name}`"):
         hbcore.FourierBasis(**kwargs)
+
+
+# ------------------------------------------------------- transform paths chosen once per basis
+@pytest.mark.parametrize("nh,nu,k", [(10, 1, None), (3, 2, 13), (31, 1, None), (7, 1, 128), (7, 1, 129),
+                                     (50, 1, None)])
+def test_dense_dft_path_agrees_with_the_fft_to_1e13(nh, nu, k):
+    """Small K: samples by a dense real DFT matrix (hbcore.fourier.DENSE_DFT_MAX_SAMPLES), on the
+    documented side of the crossover; against scipy's inverse FFT and the series summed directly."""
+    import scipy.fft
+
+    from hbcore.fourier import DENSE_DFT_MAX_SAMPLES
+
+    b = hbcore.FourierBasis(nh, nu, k)
+    assert b._dense == (b.n_samples <= DENSE_DFT_MAX_SAMPLES)
+    rng = np.random.default_rng(nh + 100 * nu)
+    a = rng.normal(size=(3, b.n_coef))
+    x = b.to_time(a)
+    scale = np.abs(a).sum()
+    np.testing.assert_allclose(x, b.evaluate(a, b.phases()), rtol=0, atol=1e-13 * scale)
+    spec = np.zeros((3, b.n_samples // 2 + 1), dtype=complex)
+    spec[:, 0] = a[:, 0]
+    spec[:, 1:b.n_freq + 1] = 0.5 * (a[:, 2::2] - 1j * a[:, 1::2])
+    fft = scipy.fft.irfft(spec * b.n_samples, n=b.n_samples, axis=-1)
+    np.testing.assert_allclose(x, fft, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(b.to_frequency(x), a, rtol=0, atol=1e-13)
+
+
+def test_analysis_keeps_constant_samples_exact():
+    """The analysis half is an FFT at every K: constant samples have exactly zero harmonics, so
+    a fully stuck friction orbit keeps its exactly singular Jacobian (Newton: SINGULAR, and
+    hbcore.solve returns the defined member of the continuum)."""
+    for nh in (3, 10, 20, 50):
+        b = hbcore.FourierBasis(nh)
+        c = b.to_frequency(np.full(b.n_samples, 0.7))
+        assert c[0] == 0.7 and not np.any(c[1:])
+        assert np.array_equal(b.product_matrix(np.ones(b.n_samples)), np.eye(b.n_coef))
+
+
+def test_dense_and_fft_paths_solve_to_the_same_answer():
+    """A Duffing oscillator, alias-free at both K: the dense-DFT basis (K = 128) and the FFT basis
+    (K = 256) give the same harmonic-balance solution to rounding."""
+    duff = hbcore.Nonlinearity("0.5*x**3")
+    system = hbcore.System(1.0, 0.1, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[duff])
+    small, large = hbcore.FourierBasis(20, n_samples=128), hbcore.FourierBasis(20, n_samples=256)
+    assert small._dense and not large._dense
+    a, b = (hbcore.solve(system, 0.8, basis) for basis in (small, large))
+    assert a.success and b.success
+    np.testing.assert_allclose(a.coefficients, b.coefficients, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("nh,nu,k", [(10, 1, None), (6, 2, 25), (30, 1, None), (31, 1, None), (50, 1, None)])
+def test_product_matrix_sum_against_the_definition(nh, nu, k):
+    """Σ P_t(g_t)·Π^s_t·diag(c_t), by the full gather tables (n_coef <= PM_TABLE_MAX_COEF) or the
+    O(H) strided form above, against columns to_frequency(g·to_time(e_j)) and the explicit sum."""
+    from hbcore.fourier import PM_TABLE_MAX_COEF
+
+    b = hbcore.FourierBasis(nh, nu, k)
+    assert (b._pm_full is not None) == (b.n_coef <= PM_TABLE_MAX_COEF)
+    rng = np.random.default_rng(nh)
+    g = rng.normal(size=(3, b.n_samples))
+    E = np.eye(b.n_coef)
+    P = np.stack([b.to_frequency(gi * b.to_time(E)).T for gi in g])  # the definition
+    np.testing.assert_allclose(b.product_matrix(g), P, rtol=0, atol=1e-14 * np.abs(g).max())
+    perm = np.arange(b.n_coef)
+    perm[1::2] += 1
+    perm[2::2] -= 1
+    c = rng.normal(size=(2, b.n_coef))
+    got = b.product_matrix_sum(b.half_spectrum(g), (False, True, False), (c[0], c[1], None))
+    want = P[0] * c[0] + P[1][:, perm] * c[1] + P[2]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+    one = b.product_matrix_sum(b.half_spectrum(g[1:2]), (True,), (c[1],))
+    np.testing.assert_allclose(one, P[1][:, perm] * c[1], rtol=0, atol=1e-13 * np.abs(want).max())
