@@ -8,6 +8,8 @@ Unilateral gap              f = k·max(x − g, 0)           continuation: one f
      ──▶ ●·······|▓▓▓
 2-D friction contact        N = kn·(x_n − g)₊, slider μ·N(τ)   = the 1-D oscillator with N(τ)
 Radial rub                  kn·(r − g)₊ on r = |(dx, dy)| + friction   vs a time-domain run
+Maxwell (spring + dashpot)  f' = k·x' − (k/c)·f           complex stiffness; Hill = expm(A T)
+     x ─/\/\─[═══|─ ground
 
 Run ``python examples/contact_elements.py [--out-dir DIR] [--fast]``.
 """
@@ -21,6 +23,7 @@ import hbcore
 from hbcore_contact.contact2d import FrictionContact2D, RadialRub
 from hbcore_contact.gap import UnilateralGap
 from hbcore_contact.jenkins import Iwan, Jenkins
+from hbcore_contact.maxwell import Maxwell
 from hbcore_contact.reference import rub_periodic
 
 DEFAULT_OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "output")
@@ -71,8 +74,27 @@ def rub_vs_time_domain(omega=1.05):
     return float(np.max(np.abs(sol.rms - ref.rms()) / ref.rms())), sol, ref
 
 
+def maxwell_hill(omega=1.2):
+    """Maxwell element (k = 0.5 in series with c = 0.3) on x'' + 0.02x' + x = 0.1 cos Ωτ: the HB
+    amplitude against the complex stiffness, Hill's multipliers (with the element's state)
+    against ``expm(A T)`` of the augmented ODE in (x, x', f)."""
+    import scipy.linalg
+
+    el = Maxwell(0.5, 0.3)
+    system = hbcore.System(mass=1.0, damping=0.02, stiffness=1.0, forcing={"cos": {1: 0.1}}, nonlinearities=[el])
+    sol = hbcore.solve(system, omega, hbcore.FourierBasis(5, n_samples=64))
+    X = 0.1 / (1.0 - omega**2 + 1j * omega * 0.02 + el.complex_stiffness(omega))
+    amp = abs(np.hypot(sol.coefficients[0, 1], sol.coefficients[0, 2]) - abs(X))
+    fl = hbcore.floquet(sol.problem, sol.coefficients.ravel(), omega, method="hill")
+    A = np.array([[0.0, 1.0, 0.0], [-1.0, -0.02, -1.0], [0.0, 0.5, -0.5 / 0.3]])
+    mu = np.linalg.eigvals(scipy.linalg.expm(A * 2 * np.pi / omega))
+    gap = max(np.min(np.abs(mu - m)) for m in fl.multipliers)
+    return amp, float(gap)
+
+
 def main(out_dir=None, fast=False):
     out_dir = out_dir or DEFAULT_OUT
+    maxwell_amp, maxwell_mu = maxwell_hill()
     X, W, slope = iwan_slope()
     br = gap_branch(9 if fast else 15)
     dev, s2 = contact_vs_prescribed()
@@ -100,7 +122,8 @@ def main(out_dir=None, fast=False):
     ax[3].legend(fontsize=7)
     hbcore.write_figure(os.path.join(out_dir, "contact_elements.png"), fig)
     return {"iwan_slope": slope, "gap_folds": sorted(float(p.value) for p in br.folds),
-            "contact_vs_prescribed_load": dev, "rub_vs_time_domain": rub_err}
+            "contact_vs_prescribed_load": dev, "rub_vs_time_domain": rub_err,
+            "maxwell_amplitude_vs_closed_form": maxwell_amp, "maxwell_hill_vs_augmented_monodromy": maxwell_mu}
 
 
 if __name__ == "__main__":

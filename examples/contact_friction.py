@@ -14,7 +14,9 @@ Checks returned by :func:`main`:
 
 * the energy dissipated per cycle under ``x = X cos τ`` equals ``4·Fs·(X − Fs/kt)``;
 * the HB sweep (Nh = 7, 1024 samples) converges at every point, with its Newton steps;
-* HB at Nh = 7 and 31 against the event-driven time-domain reference at stick-slip points.
+* HB at Nh = 7 and 31 against the event-driven time-domain reference at stick-slip points;
+* the exact orbit (``hbcore.refine``, the slider's stick/slip switches as events) against the
+  same reference, with its Floquet multipliers, and (full mode) ``hbcore.simulate`` from rest.
 
 Run ``python examples/contact_friction.py [--out-dir DIR] [--fast]``.
 """
@@ -60,13 +62,19 @@ def main(out_dir=None, fast=False):
     fr = hbcore.frequency_response(system, om, hbcore.FourierBasis(7, n_samples=1024))
     steps = np.array([fr.solution(i).n_iter for i in range(len(om))])
     checks = [24.5] if fast else [24.5, 25.0, 25.5]
-    ref_err = {}
+    ref_err, exact_err, exact_mu, sim_err = {}, {}, {}, {}
     for w in checks:
         s7 = hbcore.solve(system, w, hbcore.FourierBasis(7, n_samples=1024))
         s31 = hbcore.solve(system, w, hbcore.FourierBasis(31, n_samples=1024))
         ref = reference_at(system, s7)
         ref_err[w] = (float(np.max(np.abs(s7.rms - ref.rms()) / ref.rms())),
                       float(np.max(np.abs(s31.rms - ref.rms()) / ref.rms())))
+        exact = hbcore.refine(s7)
+        exact_err[w] = float(np.max(np.abs(exact.orbit.rms - ref.rms()) / ref.rms()))
+        exact_mu[w] = float(np.max(np.abs(exact.multipliers)))
+        if not fast:
+            ts = hbcore.simulate(system, w, method="DOP853")
+            sim_err[w] = float(np.max(np.abs(ts.rms - ref.rms()) / ref.rms()))
 
     from matplotlib.figure import Figure
 
@@ -88,6 +96,9 @@ def main(out_dir=None, fast=False):
         "newton_steps_mean": float(steps.mean()),
         "newton_steps_max": int(steps.max()),
         "reference_errors": ref_err,
+        "refine_errors": exact_err,
+        "refine_largest_multiplier": exact_mu,
+        "simulate_errors": sim_err,
     }
 
 

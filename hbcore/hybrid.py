@@ -852,18 +852,16 @@ class PeriodFlow:
                     modes = new
         fw = [e for e in events if e["element"] < nsw]
         fully = bool(h.switching) and all(s == 0 for s in modes0[:nsw]) and not fw
-        # every stateful component sticks the whole period: its state is free (a continuum)
-        state_stuck = bool(h.stateful) and all(s == 0 for s in modes0[nsw:]) and len(fw) == len(events)
-        # state components that stick the whole period (never switch): their values are free
-        switched = {(e["element"], e["component"]) for e in events if e["element"] >= nsw}
-        stuck_states = []
-        for k, (law, w, sl) in enumerate(h.stateful):
-            mode = h._state_modes(modes0, k)
-            stuck_states += [sl.start + i for i in range(len(mode))
-                             if mode[i] == 0 and (nsw + k, i) not in switched]
+        # internal states that are free along the orbit (a slider stuck the whole period): every
+        # nearby value is periodic, δs(T) = δs(0) and nothing else depends on it — a unit row of Φ
+        stuck_states = np.zeros(0, dtype=int)
+        if Phi is not None and h.n_states:
+            rows = Phi[2 * h.n:] - np.eye(m)[2 * h.n:]
+            stuck_states = 2 * h.n + np.nonzero(np.max(np.abs(rows), axis=1) <= 1e-13)[0]
+        state_stuck = bool(h.stateful) and stuck_states.size == h.n_states
         return {"y": y, "Phi": Phi, "events": events, "segments": segments, "stick_time": stick_time,
                 "modes0": modes0, "fully_stuck": fully, "state_stuck": state_stuck,
-                "stuck_states": np.array(stuck_states, dtype=int), "n_events": n_events}
+                "stuck_states": stuck_states, "n_events": n_events}
 
     def _due_guard(self, t, y, modes):
         """``(k, key)`` of a stateful guard that is zero at ``(t, y)`` and crossing in its direction

@@ -42,6 +42,22 @@ selectable by name through :data:`STABILITY_METHODS` or as a :class:`StabilityMe
        Floquet solutions nearly parallel), complete with the remaining candidates of largest
        independence residual among those within one harmonic of the accepted centroids.
 
+    **Elements with memory.**  An element with a full velocity tangent (``tangent_v``, the
+    derivative of its settled periodic force with respect to all velocity samples) adds
+    ``kron(w wᵀ, T G_v E)`` to ``J₁`` instead of ``P(∂f/∂x')``: the element's response to
+    ``e^{sτ}p(τ)`` with its frequency dependence frozen at the harmonics, first order in ``s``
+    (exact for memoryless and rate-independent laws).  An element that also declares a smooth
+    hybrid law (:class:`hbcore.StatefulLaw` with :meth:`~hbcore.StatefulLaw.orbit` and no guards,
+    e.g. a Maxwell element) is linearised **with its internal state** ``σ`` instead, which makes
+    Hill exact for it: ``δf = f_x δx + f_v δx' + f_s δσ``, ``δσ' = g_x δx + g_v δx' + g_s δσ``
+    sampled along the orbit, and the eigenproblem gains the harmonics ``r̂`` of ``δσ``::
+
+        s p̂ = û,   s J₂ û = −J p̂ − J₁ û − F_σ r̂,   s r̂ = G_p p̂ + G_u û + (G_σ − I⊗ΩD) r̂,
+
+    (``J``, ``J₁`` with the element's instantaneous ``f_x``, ``f_v`` in place of its periodic
+    tangent), ``2 n_dof + n_states`` exponents selected by the same rule on the state
+    ``(Δ(0), Δ'(0), δσ(0))``.
+
     Multipliers are ``exp(s T)``; exponents are reported mapped into the strip
     ``|Im s| <= Ω/(2ν)``.  For laws whose AFT is not exact (non-polynomial, sampled or
     discontinuous loads) the partials can be sampled on a finer grid (``oversample``).
@@ -78,6 +94,7 @@ from . import _validate
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
 from .hybrid import expm_batch as _expm_batch, variational_matrix
+from .switching import StatefulLaw
 
 __all__ = [
     "StabilityMethod",
@@ -319,6 +336,9 @@ class Hill(StabilityMethod):
 
     def matrices(self, problem, a, omega):
         """``(J, J₁, J₂)`` of the quadratic eigenproblem, each (n, n)."""
+        return self._matrices(problem, a, omega)[:3]
+
+    def _matrices(self, problem, a, omega):
         check_local(problem, "hill")
         factor = self.oversample if self.oversample is not None else 1
         fine = _fine_problem(problem, int(factor))
@@ -335,12 +355,26 @@ class Hill(StabilityMethod):
         D = b.derivative_matrix()
         J1 = np.kron(s.damping, eye) + 2.0 * omega * np.kron(s.mass, D)
         samples = fine.element_samples(a, omega)
-        for (x, v, forces), e in zip(samples, fine.elements):
-            if forces.d_v is None or getattr(e, "n_inputs", None) is not None:
+        memory = _memory_states(fine, samples, omega)
+        for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
+            if getattr(e, "n_inputs", None) is not None:
                 continue
             w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+            ww = np.outer(w, w)
+            if idx in memory:  # linearised with its state: swap the periodic tangent for f_x, f_v
+                lin = memory[idx]
+                Jx, Jv = _tangent_blocks(fine.basis, forces)
+                PD = omega * D
+                J = J - np.kron(ww, Jx + Jv @ PD) + np.kron(ww, lin["Px"] + lin["Pv"] @ PD)
+                J1 += np.kron(ww, lin["Pv"])
+                continue
+            if forces.tangent_v is not None:  # memory: the full velocity tangent, T G_v E
+                J1 += np.kron(ww, _tangent_blocks(fine.basis, forces)[1])
+                continue
+            if forces.d_v is None:
+                continue
             # The partials live on the fine grid: its basis normalises the FFT by the fine K.
-            J1 += np.kron(np.outer(w, w), fine.basis.product_matrix(forces.d_v))
+            J1 += np.kron(ww, fine.basis.product_matrix(forces.d_v))
         if getattr(fine, "_multi", None):  # elements with several inputs: W P(∂f/∂x') Wᵀ
             from .residual import multi_velocity_blocks
 
@@ -348,11 +382,17 @@ class Hill(StabilityMethod):
             if blk is not None:
                 J1 += blk
         J2 = np.kron(s.mass, eye)
-        return J, J1, J2
+        return J, J1, J2, memory, D
 
     def eigen(self, problem, a, omega):
         """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
-        J, J1, J2 = self.matrices(problem, a, omega)
+        s, P, _ = self._eigen(problem, a, omega)
+        return s, P
+
+    def _eigen(self, problem, a, omega):
+        J, J1, J2, memory, D = self._matrices(problem, a, omega)
+        if memory:
+            return _augmented_eigen(J, J1, J2, memory, D, omega)
         n = J.shape[0]
         Z = np.zeros((n, n))
         I = np.eye(n)
@@ -370,13 +410,13 @@ class Hill(StabilityMethod):
         P = V[:n].T
         norms = np.linalg.norm(P, axis=1)
         P = P / np.where(norms > 0, norms, 1.0)[:, None]
-        return s, P
+        return s, P, None
 
     def analyse(self, problem, a, omega):
-        s, P = self.eigen(problem, a, omega)
+        s, P, R = self._eigen(problem, a, omega)
         b = problem.basis
         n_dof = problem.n_dof
-        m = 2 * n_dof
+        m = 2 * n_dof + (0 if R is None else R.shape[1])
         H = b.n_freq
         Pr = P.reshape(P.shape[0], n_dof, b.n_coef)
         C = _complex_harmonics(Pr, b)  # (2n, n_dof, 2H+1)
@@ -392,11 +432,13 @@ class Hill(StabilityMethod):
         p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
         dp0 = omega * (Pr[:, :, 1::2] @ b.orders)
         states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
+        if R is not None:  # internal states of elements with memory: δσ(0)
+            states = np.concatenate([states, R[:, :, 0] + R[:, :, 2::2].sum(axis=2)], axis=1)
         scale = np.linalg.norm(states, axis=1)
         states = states / np.where(scale > 0, scale, 1.0)[:, None]
         order = np.lexsort((np.abs(cent), spread))
         chosen = []
-        Q = np.zeros((2 * n_dof, 0), dtype=complex)
+        Q = np.zeros((m, 0), dtype=complex)
 
         def residual(j):
             y = states[j]
@@ -440,6 +482,115 @@ class Hill(StabilityMethod):
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
+
+
+def _tangent_blocks(basis, forces):
+    """``(T G_x E, T G_v E)`` (n_coef, n_coef) of one element's forces on ``basis``'s grid: the
+    full tangents when given, else the product matrices of the per-sample partials."""
+    nc = basis.n_coef
+    K = basis.n_samples
+    E = basis.to_time(np.eye(nc)).T  # (K, n_coef): synthesis
+
+    def block(full, diag):
+        if full is not None:
+            return basis.to_frequency(np.asarray(full @ E, dtype=float).T).T
+        if diag is not None:
+            return basis.product_matrix(np.broadcast_to(np.asarray(diag, dtype=float), (K,)))
+        return np.zeros((nc, nc))
+
+    if forces.has_tangent:
+        return block(forces.tangent_x, None), block(forces.tangent_v, None)
+    return block(None, forces.d_x), block(None, forces.d_v)
+
+
+def _memory_states(fine, samples, omega):
+    """Per-sample linearisation of elements with a smooth hybrid law along the orbit.
+
+    Returns ``{element index: dict}`` with the product matrices ``Px``, ``Pv`` (n_coef, n_coef)
+    of ``f_x``, ``f_v``, ``Ps`` (n_s, n_coef, n_coef) of ``f_s``, ``Gx``, ``Gv`` (n_s, ...) of
+    ``g_x``, ``g_v``, ``Gs`` (n_s, n_s, ...) of ``g_s``, and the direction ``w``; elements whose
+    law switches (guards along the orbit) or gives no orbit states are left out (they keep the
+    periodic tangent).
+    """
+    b = fine.basis
+    out = {}
+    for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
+        if not getattr(e, "has_state", False) or getattr(e, "n_inputs", None) is not None:
+            continue
+        law = e.events()
+        if not isinstance(law, StatefulLaw):
+            continue
+        grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
+        orbit = law.orbit(x, v, grid)
+        if orbit is None:
+            continue
+        S, modes = (np.atleast_2d(np.asarray(o)) for o in orbit)
+        K, ns = x.size, int(law.n_states)
+        fx, fv = np.empty(K), np.empty(K)
+        fs = np.empty((ns, K))
+        gx, gv = np.empty((ns, K)), np.empty((ns, K))
+        gs = np.empty((ns, ns, K))
+        switching = False
+        for k in range(K):
+            mode = tuple(int(c) for c in modes[:, k])
+            if law.guards(mode):
+                switching = True
+                break
+            f = law.force(mode, float(x[k]), float(v[k]), S[:, k], float(grid.tau[k]), omega)
+            r = law.rate(mode, float(x[k]), float(v[k]), S[:, k], float(grid.tau[k]), omega)
+            fx[k], fv[k], fs[:, k] = f[1], f[2], f[3]
+            gx[:, k], gv[:, k], gs[:, :, k] = r[1], r[2], np.atleast_2d(r[3])
+        if switching:
+            continue
+        w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+        out[idx] = {"w": w, "Px": b.product_matrix(fx), "Pv": b.product_matrix(fv), "Ps": b.product_matrix(fs),
+                    "Gx": b.product_matrix(gx), "Gv": b.product_matrix(gv), "Gs": b.product_matrix(gs)}
+    return out
+
+
+def _augmented_eigen(J, J1, J2, memory, D, omega):
+    """Hill with the internal states of elements with memory (see the module docstring).
+
+    Returns ``(s, P, R)``: eigenvalues, periodic factors ``p̂`` (k, n) and internal-state factors
+    (k, n_states, n_coef), jointly normalised."""
+    N = J.shape[0]
+    nc = D.shape[0]
+    blocks = list(memory.values())
+    ns = sum(blk["Ps"].shape[0] for blk in blocks)
+    Ns = ns * nc
+    Fr = np.zeros((N, Ns))
+    Gp = np.zeros((Ns, N))
+    Gu = np.zeros((Ns, N))
+    Gs = np.zeros((Ns, Ns))
+    PD = omega * D
+    o = 0
+    for blk in blocks:
+        w = blk["w"]
+        k = blk["Ps"].shape[0]
+        for i in range(k):
+            ri = slice((o + i) * nc, (o + i + 1) * nc)
+            Fr[:, ri] += np.kron(w[:, None], blk["Ps"][i])
+            Gp[ri] += np.kron(w[None, :], blk["Gx"][i] + blk["Gv"][i] @ PD)
+            Gu[ri] += np.kron(w[None, :], blk["Gv"][i])
+            for j in range(k):
+                Gs[ri, (o + j) * nc:(o + j + 1) * nc] += blk["Gs"][i, j]
+            Gs[ri, ri] -= PD
+        o += k
+    J2inv = np.linalg.inv(J2)
+    A = np.zeros((2 * N + Ns, 2 * N + Ns))
+    A[:N, N:2 * N] = np.eye(N)
+    A[N:2 * N, :N] = -J2inv @ J
+    A[N:2 * N, N:2 * N] = -J2inv @ J1
+    A[N:2 * N, 2 * N:] = -J2inv @ Fr
+    A[2 * N:, :N] = Gp
+    A[2 * N:, N:2 * N] = Gu
+    A[2 * N:, 2 * N:] = Gs
+    s, V = np.linalg.eig(A)
+    P = V[:N].T
+    R = V[2 * N:].T
+    norms = np.sqrt(np.linalg.norm(P, axis=1) ** 2 + np.linalg.norm(R, axis=1) ** 2)
+    norms = np.where(norms > 0, norms, 1.0)[:, None]
+    return s, P / norms, (R / norms).reshape(-1, ns, nc)
 
 
 # --------------------------------------------------------------------------------------------

@@ -305,7 +305,9 @@ class StatefulLaw(abc.ABC):
     7. :meth:`seed` ``(x, v, grid) -> s``: the state at ``τ = 0`` of the settled periodic state
        for one period of samples (a harmonic-balance solution), and :meth:`rest_state` (the state
        at rest, the start of :func:`hbcore.simulate`).
-    8. A state that is free along the orbit (a slider that sticks the whole period: every
+    8. Optionally :meth:`orbit` (the state and modes along a period of HB samples): Hill's
+       method then linearises a law without guards with its state (exact Floquet multipliers).
+    9. A state that is free along the orbit (a slider that sticks the whole period: every
        position in an interval is periodic) makes the shooting Jacobian singular; the layer then
        keeps the seed's state (harmonic balance's member of the continuum) and says so.
     """
@@ -344,3 +346,10 @@ class StatefulLaw(abc.ABC):
     def rest_state(self):
         """State at rest (default zeros)."""
         return np.zeros(self.n_states)
+
+    def orbit(self, x, v, grid):
+        """Optional: the settled state and modes along one period of samples, ``(s, modes)`` of
+        shape (n_states, K) each, or ``None`` (default).  With it, a law without guards (a
+        smooth law with memory, e.g. a Maxwell element) is linearised with its state by Hill's
+        method, which is then exact for it (:class:`hbcore.Hill`)."""
+        return None

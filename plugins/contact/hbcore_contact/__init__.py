@@ -1,7 +1,8 @@
 """hbcore plugin: friction and contact elements with memory and with several inputs.
 
-Hook implementations only; the laws live in :mod:`.jenkins` (Jenkins, Iwan), :mod:`.gap`
-(unilateral gap, exact and regularised), :mod:`.contact2d` (2-D friction with a normal
+Hook implementations only; the laws live in :mod:`.jenkins` (Jenkins, Iwan; their hybrid law in
+:mod:`.sliders`), :mod:`.gap` (unilateral gap, exact and regularised), :mod:`.maxwell` (spring
+and dashpot in series), :mod:`.contact2d` (2-D friction with a normal
 contact, radial rub), the exact periodic play operator in :mod:`.play`, ready-made systems in
 :mod:`.models`, time-domain references in :mod:`.reference` and the studies in :mod:`.scenes`.
 Imports nothing but public ``hbcore`` names.  Documentation: ``docs/contact.md``.
@@ -14,7 +15,7 @@ __version__ = "0.1.0"
 
 @hbcore.hookimpl
 def hbcore_register_elements():
-    from . import contact2d, gap, jenkins
+    from . import contact2d, gap, jenkins, maxwell
 
     return {
         "jenkins": jenkins.Jenkins,
@@ -23,6 +24,7 @@ def hbcore_register_elements():
         "unilateral_gap_regularized": gap.regularized_gap,
         "friction_contact_2d": contact2d.FrictionContact2D,
         "radial_rub": contact2d.RadialRub,
+        "maxwell": maxwell.Maxwell,
     }
 
 

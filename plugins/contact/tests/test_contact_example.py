@@ -16,6 +16,8 @@ def test_contact_friction_example(tmp_path):
     assert res["all_converged"] and res["newton_steps_max"] <= 15
     e7, e31 = res["reference_errors"][24.5]
     assert e7 < 1e-2 and e31 < e7 / 20          # measured 4.5e-3 and 1.1e-5
+    assert res["refine_errors"][24.5] < 1e-9      # the exact orbit: measured 7.6e-11
+    assert res["refine_largest_multiplier"][24.5] < 1                # stable (0.769)
 
 
 def test_contact_elements_example(tmp_path):
@@ -29,3 +31,5 @@ def test_contact_elements_example(tmp_path):
     assert len(res["gap_folds"]) == 2
     assert res["contact_vs_prescribed_load"] < 1e-9
     assert res["rub_vs_time_domain"] < 1e-3
+    assert res["maxwell_amplitude_vs_closed_form"] < 1e-14
+    assert res["maxwell_hill_vs_augmented_monodromy"] < 1e-13  # measured 3e-15
