@@ -8,12 +8,18 @@ uses the full velocity tangent ``tangent_v`` frozen at the harmonics (first orde
 exponent), whose selected exponents are those of the element's zero-frequency limit, a dashpot.
 """
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg
 
 import hbcore
 from hbcore_contact.maxwell import Maxwell
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_contact2d import _fd  # noqa: E402
 
 K_EL, C_EL, OMEGA = 0.5, 0.3, 1.2
 
@@ -74,11 +80,7 @@ def test_jacobian_against_finite_differences():
     a = 0.01 * rng.standard_normal(p.n_dof * basis.n_coef)
     J = p.jacobian(a, 25.0)
     J = J.toarray() if hasattr(J, "toarray") else J
-    fd = np.empty_like(J)
-    for j in range(a.size):
-        e = np.zeros(a.size)
-        e[j] = 1e-6
-        fd[:, j] = (p.residual(a + e, 25.0) - p.residual(a - e, 25.0)) / 2e-6
+    fd = _fd(p, a, 25.0, h=1e-6)
     assert np.max(np.abs(J - fd)) < 1e-7 * np.max(np.abs(J))
 
 
