@@ -24,10 +24,11 @@ Two more tables (issue 11), each measured against a baseline in the same process
   ``frequency_response`` wall time (``folds="ignore"``) divided by its Newton steps (predictor,
   convergence checks, result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
 * ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
-  _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200) and cold
-  single solves (Nh = 500, 1000), with the error of θ_rms against the exact oracle: the
-  error-vs-time front; and, if the optional peer ``harmonicbalance`` is installed, its time
-  on its converged windows against hbcore's on the same law, Nh and window.
+  _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200, 500) with
+  the multilevel predictor of ``frequency_response`` (default) and without it, alternating in
+  this process, and cold single solves (Nh = 1000), with the error of θ_rms against the exact
+  oracle: the error-vs-time front; and, if the optional peer ``harmonicbalance`` is installed,
+  its time on its converged windows against hbcore's on the same law, Nh and window.
 
     python benchmarks/bench_core.py            # full table (Nh = 10, 50, 100)
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
@@ -389,7 +390,31 @@ def print_crossover(dft, pm):
 # High harmonic counts: the error-vs-time front against the exact oracle, and the peer
 # --------------------------------------------------------------------------------------------
 
-def high_nh(window_nhs=(100, 200), cold_nhs=(500, 1000), repeats=1):
+def _window_run(system, c, basis, multilevel):
+    om = c.omega + 0.01 * (np.arange(11) - 5)
+    t0 = time.perf_counter()
+    fr = hbcore.frequency_response(system, om, basis, multilevel=multilevel)
+    dt = (time.perf_counter() - t0) / om.size
+    coarse = int(fr.coarse_iterations.sum()) if fr.coarse_iterations is not None else 0
+    return dict(t=dt, rms=fr.rms[om.size // 2], fine=(int(fr.iterations.sum()) - coarse) / om.size,
+                coarse=coarse / om.size, ok=bool(fr.success))
+
+
+def _cold_run(system, c, basis, multilevel):
+    t0 = time.perf_counter()
+    sol = hbcore.solve(system, c.omega, basis)
+    return dict(t=time.perf_counter() - t0, rms=sol.rms, fine=sol.n_iter, coarse=0, ok=bool(sol.success))
+
+
+def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
+    """Exact friction at high Nh on the 8 cases: the front, with and without the multilevel predictor.
+
+    Windows: the 11-point sweeps of bench_pareto (ΔΩ = 0.01, centred on the case), time per point
+    = sweep / 11 (cold first point included); cold: one ``hbcore.solve`` without ``x0`` (its
+    coarse start included).  ``multilevel='auto'`` (the default) and ``False`` alternate per case
+    in this process; "fine"/"coarse" = Newton steps per point on each level (a cold start's
+    coarse-start steps are counted as fine, as ``iterations`` does).
+    """
     import _common as C
 
     cases = C.cases()
@@ -398,42 +423,44 @@ def high_nh(window_nhs=(100, 200), cold_nhs=(500, 1000), repeats=1):
     with single_threaded_blas():
         for nh in tuple(window_nhs) + tuple(cold_nhs):
             basis = hbcore.FourierBasis(nh)
-            times, errs, its, ok = [], [], [], True
+            window = nh in window_nhs
+            modes = ("auto", False) if window else ("auto",)
+            per = {m: [] for m in modes}
             for c in cases:
                 system = C.build_system(c, "exact")
-                if nh in window_nhs:
-                    om = c.omega + 0.01 * (np.arange(11) - 5)
-                    best = None
-                    for _ in range(repeats):
-                        t0 = time.perf_counter()
-                        fr = hbcore.frequency_response(system, om, basis)
-                        dt = (time.perf_counter() - t0) / om.size
-                        best = dt if best is None else min(best, dt)
-                    times.append(best)
-                    rms = fr.rms[om.size // 2]
-                    its.append(fr.iterations.mean())
-                    ok &= bool(fr.success)
-                else:
-                    t0 = time.perf_counter()
-                    sol = hbcore.solve(system, c.omega, basis)
-                    times.append(time.perf_counter() - t0)
-                    rms = sol.rms
-                    its.append(sol.n_iter)
-                    ok &= bool(sol.success)
-                errs.append(abs(rms - ref[c.name]) / ref[c.name])
-            rows.append(dict(nh=nh, mode="11-pt window" if nh in window_nhs else "cold solve",
-                             ms=1e3 * statistics.median(times), ms_max=1e3 * max(times),
-                             max_err=max(errs), median_err=statistics.median(errs),
-                             it=statistics.median(its), ok=ok))
+                for mode in modes:
+                    runs = [(_window_run if window else _cold_run)(system, c, basis, mode) for _ in range(repeats)]
+                    best = min(runs, key=lambda r: r["t"])
+                    best["err"] = abs(best["rms"] - ref[c.name]) / ref[c.name]
+                    per[mode].append(best)
+                    if log is not None:
+                        log(f"  Nh={nh} {c.name} multilevel={mode}: {1e3 * best['t']:.1f} ms/pt, fine {best['fine']:.1f}"
+                            f" coarse {best['coarse']:.1f} steps/pt, err {best['err']:.2e}")
+            for mode in modes:
+                r = per[mode]
+                ts = [x["t"] for x in r]
+                rows.append(dict(nh=nh, mode=("11-pt window" if window else "cold solve"), multilevel=mode,
+                                 ms=1e3 * statistics.median(ts), ms_mean=1e3 * statistics.mean(ts), ms_max=1e3 * max(ts),
+                                 max_err=max(x["err"] for x in r), median_err=statistics.median(x["err"] for x in r),
+                                 fine=statistics.mean(x["fine"] for x in r), coarse=statistics.mean(x["coarse"] for x in r),
+                                 ok=all(x["ok"] for x in r),
+                                 ratio=(statistics.mean(x["t"] for x in per[False]) / statistics.mean(ts)
+                                        if window and mode == "auto" else None)))
     return rows
 
 
 def print_high_table(rows):
-    print("| exact friction | per point | ms/point median (max) | it/pt median | max rel. err | median rel. err | all converged |")
-    print("|---|---|---|---|---|---|---|")
+    print("| exact friction | per point | multilevel | ms/point median / mean (max) | fine steps/pt | coarse steps/pt | "
+          "off ÷ on (mean time) | max rel. err | median rel. err | all converged |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| Nh = {r['nh']} | {r['mode']} | {r['ms']:.1f} ({r['ms_max']:.1f}) | {r['it']:.1f} | "
-              f"{r['max_err']:.2e} | {r['median_err']:.2e} | {'yes' if r['ok'] else 'no'} |")
+        ratio = f"{r['ratio']:.2f}×" if r["ratio"] is not None else ""
+        ml = {"auto": "auto (on)" if r["nh"] >= hbcore.analysis.MULTILEVEL_HARMONICS else "auto (off)", False: "off"}[r["multilevel"]]
+        if r["mode"] == "cold solve":
+            ml = "n/a (coarse start)"
+        print(f"| Nh = {r['nh']} | {r['mode']} | {ml} | {r['ms']:.1f} / {r['ms_mean']:.1f} ({r['ms_max']:.1f}) | "
+              f"{r['fine']:.2f} | {r['coarse']:.2f} | {ratio} | {r['max_err']:.2e} | {r['median_err']:.2e} | "
+              f"{'yes' if r['ok'] else 'no'} |")
 
 
 def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3))):
@@ -557,7 +584,10 @@ def main(argv=None):
         print_step_table(step_vs_floor(repeats=repeats))
     if args.high:
         print("\nExact friction at high Nh against the exact oracle:\n")
-        print_high_table(high_nh(cold_nhs=(500,) if args.quick else (500, 1000)))
+        rows = high_nh(window_nhs=(100, 200) if args.quick else (100, 200, 500),
+                       cold_nhs=(500,) if args.quick else (1000,), log=print)
+        print()
+        print_high_table(rows)
         print("\nPeer harmonicbalance (same regularised law, Nh and window):\n")
         print_peer_table(peer_ratio())
     if args.step or args.high:

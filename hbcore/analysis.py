@@ -191,8 +191,42 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     return sol
 
 
+#: From this many harmonics ``frequency_response(multilevel='auto')`` runs the multilevel predictor
+#: on a quarter of the harmonics: measured neutral at Nh = 100, 1.1-1.2x at 200, 2.1-2.6x at 500
+#: on the exact-friction windows of benchmarks/bench_core.py --high (docs/benchmarks.md, section 5).
+MULTILEVEL_HARMONICS = 128
+
+
+def _coarse_problem(problem, multilevel):
+    """The coarse problem of the multilevel predictor, or ``None`` (see :func:`frequency_response`)."""
+    nh = problem.basis.n_harmonics
+    if multilevel == "auto":
+        n_coarse = nh // 4 if nh >= MULTILEVEL_HARMONICS else None
+    elif multilevel is True:
+        n_coarse = max(nh // 4, 1)
+    elif multilevel is False or multilevel is None:
+        n_coarse = None
+    elif isinstance(multilevel, (int, np.integer)) and 1 <= multilevel < nh:
+        n_coarse = int(multilevel)
+    else:
+        raise ArgumentError(f"`multilevel` must be 'auto', True, False or a harmonic count 1 <= n < {nh} "
+                            f"(the basis has {nh}), got {multilevel!r}.")
+    if n_coarse is None or type(problem) not in _coarse_types():
+        return None
+    try:
+        with single_threaded_blas():
+            return type(problem)(problem.system, problem.basis.with_harmonics(n_coarse))
+    except DeclarationError as exc:  # e.g. a forcing harmonic above the coarse basis
+        if multilevel == "auto":
+            logger.debug("frequency_response: no multilevel predictor (%s)", exc)
+            return None
+        raise ArgumentError(f"`multilevel` = {multilevel!r}: the coarse problem on {n_coarse} harmonics "
+                            f"cannot be built: {exc}") from exc
+
+
 def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, predictor="secant",
-                       folds="follow", condense=False, throw=False, progress=False, callback=None):
+                       folds="follow", multilevel="auto", condense=False, throw=False, progress=False,
+                       callback=None):
     """Frequency response by a warm-started sweep over ``omegas`` that follows the curve through folds.
 
     One state per frequency, the one a quasi-static sweep in the order of ``omegas`` settles on:
@@ -217,6 +251,15 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
         prediction moved (a suspected jump), is reached by pseudo-arclength continuation from
         the last converged point through the folds on the way (:mod:`hbcore.sweep`).
         ``'ignore'``: the plain sweep with its retry ladder only.
+    multilevel : {'auto', True, False} or int
+        Multilevel predictor (:mod:`hbcore.sweep`): every point is also solved on a coarse basis
+        (``True``: a quarter of the harmonics; an int: that many), and the fine Newton starts
+        from the previous fine solution plus the change of the coarse one.  ``'auto'`` (default):
+        on from :data:`MULTILEVEL_HARMONICS` (128) harmonics, where it saves fine steps and time
+        (exact friction, the 8 windows of docs/benchmarks.md: at Nh = 200 fine steps 5.2 -> 4.1
+        a point, 1.1-1.2x faster; at Nh = 500 12.9 -> 6.5, 2.1-2.6x); off below (neutral at
+        Nh = 100: 0.9-1.0x).  The coarse Newton steps are counted in ``iterations`` and,
+        separately, in ``coarse_iterations``.
     condense : bool
         Sweep the condensed problem (nonlinear coordinates only), see :func:`solve`.
     throw : bool
@@ -247,6 +290,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     opts = default_newton(newton)
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
+    coarse = _coarse_problem(problem, multilevel)
     cold = []  # (Ω, Newton steps of its coarse start) of every cold start the sweep asked for
 
     def x0_guess(om):
@@ -255,7 +299,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
         return x
 
     fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
-               predictor=predictor, folds=folds, progress=progress, callback=callback)
+               predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse)
     for om, n in cold:  # the coarse-start work belongs to the point it started
         fr.iterations[np.flatnonzero(omegas == om)[0]] += n
     if throw and not fr.success:

@@ -264,6 +264,9 @@ class FrequencyResponse:
     crossings : ndarray of int, shape (m,), or None
         Pseudo-arclength fold crossings the sweep attempted before each point (``folds='follow'``;
         their Newton steps are in ``iterations``): zero everywhere on a curve without folds.
+    coarse_iterations : ndarray of int, shape (m,), or None
+        Newton steps of the multilevel predictor's coarse level per point (included in
+        ``iterations``); ``None`` when the sweep ran without it.
     """
 
     omega: np.ndarray
@@ -281,6 +284,7 @@ class FrequencyResponse:
     special_points: tuple = ()
     jumped: np.ndarray = field(default=None, repr=False)
     crossings: np.ndarray = field(default=None, repr=False)
+    coarse_iterations: np.ndarray = field(default=None, repr=False)
 
     @property
     def folds(self):

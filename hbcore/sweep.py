@@ -23,6 +23,22 @@ sweep direction* (the continuation's ``lam_bounds`` end exactly there).  That is
 quasi-static sweep lands on after a jump (for a hardening Duffing up-sweep: the lower branch
 after the upper fold); the folds passed on the way are located and reported.
 
+Multilevel predictor
+--------------------
+At high harmonic counts a Newton step costs O(n³) and the fine start decides how many are
+needed.  With a coarse problem (the same system on fewer harmonics, ``frequency_response(...,
+multilevel=)``) every point is first solved on the coarse basis, warm-started along the coarse
+sweep, and the fine Newton starts from ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))`` (``P`` zero-pads the
+harmonics): the previous fine solution moved by the coarse level's change, which carries the
+low harmonics' motion the secant misses where stick-slip transitions move.  Of that start and
+the secant guess the one with the smaller residual is tried first, the other and the previous
+point stay behind it in the retry ladder.  The coarse level runs only after a point that needed
+:data:`MULTILEVEL_MIN_STEPS` fine steps or more (on easy stretches it would cost more than it
+saves) and its Newton steps are counted with the point.  The coarse solution at a sweep
+point is kept only when it is the image of the fine one (within 25 % of its truncation);
+otherwise (the coarse sweep jumped elsewhere, or after a fold crossing) the coarse level is
+re-anchored by a coarse Newton from the fine solution's truncation.
+
 A suspected jump of a *converged* point is confirmed before any continuation starts
 (:func:`_confirm_jump`): a jump is a discontinuity, which does not shrink when the step does,
 while a strongly curved but continuous piece of curve (regularised friction near a stick-slip
@@ -252,10 +268,83 @@ def _special(problem, points):
     return out
 
 
+#: The multilevel predictor runs after a point that needed at least this many fine Newton steps
+#: (stick-slip stretches); on easy stretches (1-2 steps from the secant, e.g. pure slip) the
+#: coarse solve would cost more than it saves.
+MULTILEVEL_MIN_STEPS = 3
+
+
+class _CoarseLevel:
+    """The coarse level of the multilevel predictor (module docstring, "Multilevel predictor").
+
+    It keeps the coarse solutions at the frequencies of the sweep's last converged points, each
+    one checked to be the coarse image of the fine solution there (same branch).
+    """
+
+    def __init__(self, problem, coarse, options):
+        self.coarse = coarse
+        self.options = options
+        self.nf, self.nc = problem.n_coef, coarse.n_coef
+        self.history = []  # (omega, coarse x) at the omegas of the sweep's history
+        self.pending = None  # (omega, coarse x) solved for the point being solved
+        self.steps = 0  # coarse Newton steps so far
+
+    def restrict(self, x):
+        return x.reshape(-1, self.nf)[:, :self.nc].ravel()
+
+    def prolong(self, xc):
+        xc = xc.reshape(-1, self.nc)
+        out = np.zeros((xc.shape[0], self.nf))
+        out[:, :self.nc] = xc
+        return out.ravel()
+
+    def predict(self, history, omega):
+        """Fine start ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))``, or ``None`` (coarse level not aligned or failed)."""
+        self.pending = None
+        if not history or not self.history or self.history[-1][0] != history[-1][0]:
+            return None
+        w1, c1 = self.history[-1]
+        guess = c1
+        if len(self.history) >= 2 and self.history[-2][0] != w1:
+            w0, c0 = self.history[-2]
+            guess = c1 + (c1 - c0) * (omega - w1) / (w1 - w0)
+        res = newton_at(self.coarse, omega, guess, self.options)
+        self.steps += res.n_iter
+        if not res.success:
+            return None
+        self.pending = (omega, res.x)
+        return history[-1][1] + self.prolong(res.x - c1)
+
+    def accept(self, omega, x, restart):
+        """The fine point at ``omega`` converged to ``x``; ``restart``: the sweep's history restarted."""
+        if restart:
+            self.history = []
+        xc = self.pending[1] if self.pending is not None and self.pending[0] == omega else None
+        if xc is None or not self._same_branch(xc, x):
+            # re-anchor on the fine solution: a coarse Newton from its truncation
+            res = newton_at(self.coarse, omega, self.restrict(x), self.options)
+            self.steps += res.n_iter
+            xc = res.x if res.success and self._same_branch(res.x, x) else None
+        if xc is None:
+            self.history = []
+            return
+        self.history = (self.history + [(omega, xc)])[-2:]
+
+    def _same_branch(self, xc, x):
+        """The coarse solution is the image of ``x``: within 25 % of its truncation (truncation
+        changes friction solutions by a few percent from Nh/4 to Nh; another branch by O(1))."""
+        r = self.restrict(x)
+        return float(np.linalg.norm(xc - r)) <= 0.25 * max(float(np.linalg.norm(r)), 1e-300)
+
+
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
-          callback=None):
-    """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse."""
+          callback=None, coarse=None):
+    """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
+
+    ``coarse``: the same problem on fewer harmonics, for the multilevel predictor (or ``None``).
+    """
     solver = PointSolver(problem, options)
+    level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
     m = omegas.size
     n_dof = problem.system.n_dof
     coefs = np.full((m, n_dof, problem.n_coef), np.nan)
@@ -267,6 +356,8 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
     retries = np.zeros(m, dtype=int)
     jumped = np.zeros(m, dtype=bool)
     crossings = np.zeros(m, dtype=int)
+    coarse_iters = np.zeros(m, dtype=int) if level is not None else None
+    last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
     status = []
     specials = []
     history = []  # (omega, x) of the last converged points
@@ -277,15 +368,32 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             t0 = time.perf_counter()
             guesses = []
             x_pred = None
+            steps0 = level.steps if level is not None else 0
+            use_level = False
             if not history:
                 guesses.append(x0_guess(om))
             else:
                 w1, x1 = history[-1]
+                use_level = level is not None and last_fine >= MULTILEVEL_MIN_STEPS
+                if level is not None and not use_level:
+                    level.history = []  # idle on an easy stretch: re-anchored when it is needed
+                x_ml = level.predict(history, om) if use_level else None
+                if x_ml is not None:
+                    x_pred = x_ml
+                    guesses.append(x_ml)
                 if predictor == "secant" and len(history) >= 2:
                     w0, xa = history[-2]
                     if w1 != w0:
-                        x_pred = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
-                        guesses.append(x_pred)
+                        x_sec = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
+                        x_pred = x_sec if x_pred is None else x_pred
+                        guesses.append(x_sec)
+                if x_ml is not None and len(guesses) == 2:
+                    # two predictions: start from the one with the smaller residual (an AFT costs
+                    # little beside the O(n³) steps it may save; on smooth slip pieces the secant wins)
+                    r_ml, r_sec = (float(np.linalg.norm(problem.residual(g, om))) for g in guesses)
+                    if r_sec < r_ml:
+                        guesses.reverse()
+                        x_pred = guesses[0]
                 guesses.append(x1)
             fb_om, fb_x = history[-1] if history else (None, None)
             res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
@@ -310,6 +418,19 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                         specials.extend((i, p) for p in _special(problem, crossing.special_points))
                         if n_fold:
                             logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
+            if res.success:
+                if jumped[i]:
+                    history = []  # the secant through a jump would point off the new branch
+                history.append((om, res.x.copy()))
+                history = history[-2:]
+                if use_level or (level is not None and n_it - (level.steps - steps0) >= MULTILEVEL_MIN_STEPS):
+                    level.accept(om, res.x, restart=bool(jumped[i]))
+            else:
+                logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
+            if level is not None:  # the coarse level's work belongs to the point it served
+                coarse_iters[i] = level.steps - steps0
+                last_fine = n_it
+                n_it += coarse_iters[i]
             times[i] = time.perf_counter() - t0
             raw[i] = full_coefficients(problem, res.x, om)
             conv[i] = res.success
@@ -319,13 +440,6 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             resid[i] = res.residual_norm
             retries[i] = n_retry
             status.append(res.status.name)
-            if res.success:
-                if jumped[i]:
-                    history = []  # the secant through a jump would point off the new branch
-                history.append((om, res.x.copy()))
-                history = history[-2:]
-            else:
-                logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
             if callback is not None:
                 callback(i, to_solution(problem, om, res, n_it, times[i]))
             bar.update()
@@ -347,12 +461,13 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             hint = "pass `folds='follow'` to continue through folds; or " + hint
         logger.warning("frequency_response: %d of %d points did not converge (Ω in [%.6g, %.6g]); %s.",
                        n_fail, m, bad.min(), bad.max(), hint)
-    for arr in (coefs, raw, conv, jumped, crossings):
+    for arr in (coefs, raw, conv, jumped, crossings) + ((coarse_iters,) if level is not None else ()):
         arr.setflags(write=False)
     return FrequencyResponse(
         omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
         residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
         raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
+        coarse_iterations=coarse_iters,
     )
 
 
