@@ -13,7 +13,10 @@ def rayleigh(mu):
 
 def test_hopf_point_is_located():
     (h,) = hbcore.find_hopf(rayleigh(0.0), (-0.5, 0.5), rayleigh)
+    assert isinstance(h, hbcore.HopfPoint)
     assert abs(h.lam) < 1e-12 and abs(h.omega - 1.0) < 1e-12
+    # the cycle is born at the trivial equilibrium along x (the critical eigenvector, real-scaled)
+    assert np.all(h.equilibrium == 0.0) and abs(h.eigenvector[0] - 1.0) < 1e-12
     assert abs(h.direction - 0.5) < 1e-6  # Re s = μ/2
     # a 2-DOF case with a known crossing: damping c1 = λ on the first of two coupled masses,
     # negative damping -0.1 on the second: Hopf where the modal damping vanishes
@@ -53,8 +56,10 @@ def test_cycle_continuation_from_hopf_matches_direct_solves():
     lam, sol = hbcore.hopf_cycle(rayleigh(0.0), h, rayleigh, amplitude=0.2, basis=basis)
     br = hbcore.continue_limit_cycle(rayleigh(lam), sol, (lam, 1.0), rayleigh,
                                      options=hbcore.PseudoArclength(ds=0.05, ds_max=0.2))
+    assert isinstance(br, hbcore.CycleBranch) and isinstance(br.branch, hbcore.Branch)
     assert br.success, br.message
     assert abs(br.lam[-1] - 1.0) < 1e-12
+    assert len(br) == br.lam.size == br.omega.size and np.allclose(br.period, 2 * np.pi / br.omega)
     # the end point is the cycle limit_cycle finds directly at μ = 1
     direct = hbcore.limit_cycle(rayleigh(1.0), 1.0, basis, amplitude=2.0)
     assert abs(br.omega[-1] - direct.omega) < 1e-9

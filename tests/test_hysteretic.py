@@ -68,7 +68,8 @@ def test_march_tangent_matches_finite_differences():
     t = 2 * np.pi * np.arange(K) / K
     x = 0.1 * np.cos(t) + 0.03 * np.sin(2 * t)
     m = el.march_periodic(el.step, [0.0], x, None)
-    assert m.settled
+    assert isinstance(m, hbcore.PeriodicMarch) and m.settled
+    assert m.force.shape == (K,) and m.n_periods >= 2  # a settled state repeats: at least two periods
     h = 1e-7
     fd = np.empty((K, K))
     for j in range(K):

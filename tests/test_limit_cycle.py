@@ -65,7 +65,9 @@ def test_trivial_multiplier_and_liouville():
     expected = np.exp(mu * sol.period * (1.0 - sol.rms ** 2))
     for method in ("hill", "monodromy"):
         st = hbcore.cycle_stability(sol, method=method)
-        assert st.trivial_error < 1e-8
+        assert isinstance(st, hbcore.CycleStability) and st.success
+        assert st.trivial_error < 1e-8 and abs(st.trivial - 1.0) == st.trivial_error
+        assert st.multipliers.shape == (2,)  # the trivial one and the non-trivial one, both kept
         assert st.nontrivial.shape == (1,)
         assert abs(st.nontrivial[0] - expected) < 1e-8 * max(1.0, expected) + 1e-10
         assert st.stable and st.n_unstable == 0

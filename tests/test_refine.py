@@ -40,6 +40,7 @@ def test_refined_rms_matches_the_plugin_oracle(load, omega, sticks):
     assert ref.status == 0, ref.message
     sol, r = _refined(load, omega)
     assert r.success and r.status == "CONVERGED", r.message
+    assert isinstance(r.orbit, hbcore.PeriodicOrbit) and r.orbit.period == pytest.approx(2 * np.pi / omega, rel=1e-15)
     assert r.orbit.rms[0] == pytest.approx(ref.theta_rms, rel=1e-6)
     assert r.rms == pytest.approx(ref.theta_rms, rel=1e-6)  # Nh = 25 coefficients of the exact orbit
     assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-6)
@@ -127,6 +128,29 @@ def test_switching_element_without_direction_in_two_dof_is_refused():
     with pytest.raises(hbcore.DeclarationError, match="direction"):
         hbcore.System(np.eye(2), 0.1 * np.eye(2), np.eye(2), forcing={"sin": {1: [1.0, 0.0]}},
                       nonlinearities=[ExactCoulomb(0.3)])
+
+
+def test_switching_laws_give_the_branches_of_the_declared_law():
+    """The set-valued law an element hands to the event-driven integrator: Coulomb ±F(τ) from the
+    plugin's exact element, the exact branches of a declared sign law (before its tanh), and a
+    user's time-varying CoulombSwitching whose vectorised stick intervals equal the per-instant ones."""
+    law = torsional_oscillator(0.6).nonlinearities[0].events()
+    assert isinstance(law, hbcore.CoulombSwitching) and isinstance(law, hbcore.SwitchingLaw)
+    assert law.state_independent and law.stick_interval(0.1, 0.3, 1.0) == pytest.approx((-0.6, 0.6), rel=1e-15)
+    assert law.branch(-1, 0.1, 0.2, 0.3, 1.0) == pytest.approx((-0.6, 0.0, 0.0))
+    sym = hbcore.Nonlinearity("0.3*sign(v) + 0.2*x", regularize="tanh", eps=1e-2).events()
+    assert isinstance(sym, hbcore.SwitchingLaw) and not isinstance(sym, hbcore.CoulombSwitching)
+    assert sym.branch(1, 0.5, 0.1, 0.0, 1.0) == pytest.approx((0.4, 0.2, 0.0), rel=1e-15)  # 0.2·0.5 + 0.3, ∂x, ∂v
+    assert sym.stick_interval(0.5, 0.0, 1.0) == pytest.approx((-0.2, 0.4), rel=1e-14)  # 0.1 ∓ 0.3
+    user = hbcore.CoulombSwitching(lambda t, w: 0.4 + 0.1 * np.cos(w * t), vectorized=True)
+    tau = np.linspace(0.0, 2 * np.pi, 7)
+    lo, hi = user.stick_intervals(0.0, tau, 1.0)
+    np.testing.assert_allclose(hi, 0.4 + 0.1 * np.cos(tau), rtol=1e-15)
+    np.testing.assert_allclose(lo, -hi, rtol=1e-15)
+    loop = hbcore.SwitchingLaw.stick_intervals(user, 0.0, tau, 1.0)  # the per-instant default
+    np.testing.assert_allclose(loop, (lo, hi), rtol=1e-15)
+    with pytest.raises(TypeError, match="limit"):
+        hbcore.CoulombSwitching(0.3)
 
 
 def test_switching_argument_other_than_velocity_is_refused():

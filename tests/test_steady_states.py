@@ -40,6 +40,7 @@ def _rms_states(ss, omega):
 
 
 def test_duffing_sweeps_converge_everywhere_and_pass_both_folds(states):
+    assert isinstance(states, hbcore.SteadyStates)
     up, down = states.up, states.down
     assert up.success and down.success
     assert not np.any(np.isnan(up.rms)) and not np.any(np.isnan(down.rms))

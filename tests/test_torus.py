@@ -49,7 +49,7 @@ def test_linear_system_is_exact_superposition():
     sys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0,
                         forcing={"cos": {(1, 0): 1.0}, "sin": {(0, 1): 0.5, (1, -1): 0.2}})
     sol = hbcore.solve_quasiperiodic(sys, W, hbcore.TorusBasis((2, 2)))
-    assert sol.success
+    assert isinstance(sol, hbcore.TorusSolution) and sol.success
 
     def H(om):
         return 1.0 / (1.0 - om ** 2 + 0.1j * om)
@@ -123,6 +123,7 @@ def test_phase_spellings_agree():
 def test_sweep_matches_single_solves():
     omegas = np.linspace(0.6, 1.4, 9)
     fr = hbcore.quasiperiodic_response(duffing(), omegas, W[1], hbcore.TorusBasis(5))
+    assert isinstance(fr, hbcore.TorusResponse)
     assert fr.success and fr.omega1.shape == (9,) and np.all(fr.omega2 == W[1])
     one = hbcore.solve_quasiperiodic(duffing(), (omegas[4], W[1]), hbcore.TorusBasis(5))
     assert abs(fr.rms[4] - one.rms) < 1e-9
