@@ -21,7 +21,7 @@ import sympy
 
 from .errors import DeclarationError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "MAX_EXPONENT", "parse_law", "check_law"]
+__all__ = ["X", "V", "PHI", "OMEGA", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "MAX_EXPONENT", "parse_law", "check_law"]
 
 #: Functions a law string may call: name -> (sympy function, number of arguments).
 FUNCTIONS = {
@@ -48,6 +48,10 @@ FUNCTIONS = {
 }
 
 #: Named constants (a declared symbol or parameter of the same name takes precedence).
+#: Symbols of the declaration language: displacement, velocity, load phase, frequency.  They live
+#: here, below both the elements and their switching laws, so that neither imports the other.
+X, V, PHI, OMEGA = sympy.symbols("x v phi omega", real=True)
+
 CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
 
 #: Longest law string accepted, in characters.

@@ -25,7 +25,7 @@ import numpy as np
 import sympy
 
 from . import _validate
-from ._parse import FUNCTIONS, check_law, parse_law
+from ._parse import FUNCTIONS, OMEGA, PHI, V, X, check_law, parse_law
 from .errors import DeclarationError, EvaluationError
 
 __all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch", "MultiInputElement", "MultiInputForces"]
@@ -417,8 +417,7 @@ class MultiInputElement(Element):
 # Symbolic declaration
 # --------------------------------------------------------------------------------------------
 
-#: Symbols of the declaration language: displacement, velocity, load phase, frequency.
-X, V, PHI, OMEGA = sympy.symbols("x v phi omega", real=True)
+#: Symbols of the declaration language (x, v, phi, omega): defined in :mod:`hbcore._parse`.
 _RESERVED = {"x": X, "v": V, "phi": PHI, "omega": OMEGA}
 _NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Heaviside)
 
@@ -672,6 +671,13 @@ class Nonlinearity(Element):
         return self.with_params(**{k: self.params[k] * factor for k in self._homotopy_params})
 
     # ---------------------------------------------------------------- evaluation
+    def _load_at(self, tau, omega):
+        """The load factor ``q`` at arbitrary times ``tau`` (shape of ``atleast_1d(tau)``), or ``None``.
+
+        For the switching branches (:mod:`hbcore.switching`), which must not import this module.
+        """
+        return self._load_samples(SampleGrid(np.atleast_1d(np.asarray(tau, dtype=float)), omega, 1, None))
+
     def _load_samples(self, grid):
         if self._q_numeric is None:
             return None

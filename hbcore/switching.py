@@ -228,8 +228,8 @@ class SymbolicSwitching(SwitchingLaw):
     """
 
     def __init__(self, element, exact):
+        from ._parse import V
         from .compile import compile_law
-        from .elements import V
 
         for atom in exact.atoms(sympy.sign, sympy.Abs, sympy.Heaviside):
             arg = atom.args[0]
@@ -257,9 +257,7 @@ class SymbolicSwitching(SwitchingLaw):
                            [e.params[k] for k in e.param_names])
         out = [float(np.broadcast_to(a, (1,))[0]) for a in (f, fx, fv)]
         if e._q_numeric is not None:
-            from .elements import SampleGrid
-
-            q = float(e._load_samples(SampleGrid(np.array([tau]), omega, 1, None))[0])
+            q = float(e._load_at(tau, omega)[0])
             out = [a * q for a in out]
         return tuple(out)
 

@@ -105,6 +105,64 @@ def test_the_result_and_sweep_layers_have_no_import_cycle():
         assert _cycle_through(graph, module) is None, " -> ".join(_cycle_through(graph, module))
 
 
+def _import_cycles(graph):
+    """Every strongly connected component of more than one module (Tarjan), sorted.
+
+    Edges to the package root ``hbcore`` and from a submodule to its own package (``continuation.x``
+    -> ``continuation``: the package's ``__init__`` only re-exports) are left out; every other edge
+    counts, function-level (lazy) imports included, since a lazy import hides a cycle, not removes it.
+    """
+    def deps(mod):
+        return sorted(d for d in graph.get(mod, ()) if d != "hbcore" and d in graph and not mod.startswith(d + "."))
+
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in deps(v):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for mod in sorted(graph):
+        if mod != "hbcore" and mod not in index:
+            visit(mod)
+    return sorted(out)
+
+
+def test_no_import_cycle_among_hbcore_modules():
+    """Any cycle fails (elements <-> switching and plugins <-> stability were the last two)."""
+    graph, _ = _module_graph()
+    cycles = _import_cycles(graph)
+    assert not cycles, "import cycles: " + "; ".join(
+        " -> ".join(_cycle_through(graph, c[0]) or c) for c in cycles)
+
+
+def test_the_cycle_check_finds_a_planted_cycle():
+    """The check itself can fail: a planted two-module and three-module cycle are both found."""
+    graph, _ = _module_graph()
+    planted = {k: set(v) for k, v in graph.items()}
+    planted["fourier"].add("residual")           # residual -> fourier exists
+    planted["newton"].add("continuation.stepper")  # stepper -> options -> newton exists
+    cycles = _import_cycles(planted)
+    assert any({"fourier", "residual"} <= set(c) for c in cycles), cycles
+    assert any({"newton", "continuation.stepper"} <= set(c) for c in cycles), cycles
+
+
 def test_no_module_imports_another_modules_private_names():
     _, private = _module_graph()
     assert not private, private

@@ -1,0 +1,146 @@
+"""The extension point of the stability stage: :class:`StabilityMethod` and its :class:`FloquetResult`.
+
+Defined below :mod:`hbcore.stability` (the methods) and :mod:`hbcore.plugins` (the registry, which
+checks that a plugin's registration is a :class:`StabilityMethod` subclass), so that neither of
+those imports the other.  Both names are re-exported by :mod:`hbcore.stability` and ``hbcore``.
+"""
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["FloquetResult", "StabilityMethod"]
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FloquetResult:
+    """Floquet multipliers of one periodic solution.
+
+    Attributes
+    ----------
+    multipliers : ndarray of complex, shape (2·n_dof,)
+        Sorted by decreasing modulus (ties by argument).
+    exponents : ndarray of complex, shape (2·n_dof,)
+        ``log(μ)/T`` with ``Im`` in ``(−Ω/(2ν), Ω/(2ν)]`` (same order).
+    period : float
+        ``T = 2πν/Ω``.
+    stable : bool
+        ``method.is_stable(multipliers)``.
+    n_unstable : int
+        Multipliers with ``|μ| > 1 + tol``.
+    method : str
+    centroids : ndarray, shape (2·n_dof,) or None
+        Hill only: spectral centroids of the selected eigenvectors (units of ``Ω/ν``);
+        a centroid far from 0 (near ``H``) means the basis resolves the mode poorly.
+    modes : ndarray of complex, shape (2·n_dof, n_dof, n_coef) or None
+        Hill only: the periodic factors ``p̂`` of the selected exponents (unit norm).
+    raw_exponents : ndarray of complex, shape (2·n_dof,) or None
+        Hill only: the selected eigenvalues ``s`` themselves (not mapped into the strip), so that
+        ``e^{sτ} p(τ)`` with ``p`` from ``modes`` is the Floquet solution.
+    success : bool
+    message : str
+    """
+
+    multipliers: np.ndarray
+    exponents: np.ndarray
+    period: float
+    stable: bool
+    n_unstable: int
+    method: str
+    centroids: np.ndarray = field(default=None, repr=False)
+    modes: np.ndarray = field(default=None, repr=False)
+    raw_exponents: np.ndarray = field(default=None, repr=False)
+    success: bool = True
+    message: str = "multipliers computed"
+
+    @property
+    def critical(self):
+        """The multiplier of largest modulus."""
+        return self.multipliers[0]
+
+    @property
+    def max_modulus(self):
+        return float(np.abs(self.multipliers[0]))
+
+    def __repr__(self):
+        mu = ", ".join(f"{m.real:.4g}{m.imag:+.4g}j" for m in self.multipliers)
+        state = "stable" if self.stable else f"UNSTABLE ({self.n_unstable})"
+        return f"<FloquetResult ({self.method}) {state}: μ = [{mu}], T={self.period:.6g}>"
+
+
+def _sort_multipliers(mu):
+    mu = np.asarray(mu, dtype=complex)
+    order = np.lexsort((np.angle(mu), -np.round(np.abs(mu), 12)))
+    return order
+
+
+def _exponents(mu, period, omega, nu):
+    # log of the multiplier, imaginary part in (−π, π] -> Im s in (−Ω/(2ν), Ω/(2ν)].
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log(mu.astype(complex)) / period
+
+
+# --------------------------------------------------------------------------------------------
+# Extension point
+# --------------------------------------------------------------------------------------------
+
+
+class StabilityMethod(abc.ABC):
+    """Base class of a Floquet-stability method.
+
+    Contract for implementers:
+
+    1. Implement :meth:`multipliers` ``(problem, a, omega) -> ndarray of complex, shape (2·n_dof,)``
+       for an :class:`~hbcore.HBProblem`, flat coefficients ``a`` (n_dof·n_coef,) of a periodic
+       solution at frequency ``omega``; the period is ``problem.basis.period(omega)``.
+    2. Keep :meth:`is_stable` (``max|μ| <= 1 + tol``) or override it, e.g. for an autonomous
+       system whose trivial multiplier 1 must be ignored.
+    3. Be a frozen dataclass whose fields are the method's options, with a class attribute ``name``
+       (the registry key); register it in :data:`STABILITY_METHODS` or pass the class/instance.
+    4. Optionally override :meth:`analyse` to return diagnostics (centroids, modes) in the
+       :class:`FloquetResult`; the default wraps :meth:`multipliers`.
+    """
+
+    name = None
+    tol = 1e-6
+    #: Needs local element laws f(x, x', τ) (Hill, monodromy); ``False`` for methods that handle
+    #: set-valued / balance-force elements themselves (saltation).
+    local = True
+
+    @abc.abstractmethod
+    def multipliers(self, problem, a, omega):
+        """Floquet multipliers, shape (2·n_dof,), complex."""
+
+    def is_stable(self, multipliers):
+        """True when every ``|μ| <= 1 + tol``."""
+        return bool(np.all(np.abs(multipliers) <= 1.0 + self.tol))
+
+    def n_unstable(self, multipliers):
+        return int(np.sum(np.abs(multipliers) > 1.0 + self.tol))
+
+    def analyse(self, problem, a, omega):
+        """A :class:`FloquetResult` (default: from :meth:`multipliers`)."""
+        mu = np.asarray(self.multipliers(problem, a, omega), dtype=complex)
+        return self._result(problem, omega, mu)
+
+    def _result(self, problem, omega, mu, centroids=None, modes=None, raw=None):
+        order = _sort_multipliers(mu)
+        mu = mu[order]
+        T = problem.basis.period(omega)
+        return FloquetResult(
+            multipliers=mu,
+            exponents=_exponents(mu, T, omega, problem.basis.subharmonic),
+            period=T,
+            stable=self.is_stable(mu),
+            n_unstable=self.n_unstable(mu),
+            method=self.name or type(self).__name__,
+            centroids=None if centroids is None else np.asarray(centroids)[order],
+            modes=None if modes is None else np.asarray(modes)[order],
+            raw_exponents=None if raw is None else np.asarray(raw)[order],
+        )
