@@ -1,7 +1,7 @@
 """Studies of the contact plugin (``hbcore run contact_jenkins``, ...), one per element family.
 
-Each writes a tidy CSV (one row per solved point, parameters and outputs), a JSON of metadata
-and a PNG.  None is part of the default ``hbcore run`` (that job reproduces the paper).
+Each writes a tidy CSV (one row per solved point), a JSON of metadata (the parameters, and every
+column's meaning and unit: :data:`COLUMNS`) and a PNG.  None is part of the default ``hbcore run`` (that job reproduces the paper).
 """
 
 import time
@@ -19,6 +19,51 @@ from .reference import jenkins_periodic, rub_periodic
 __all__ = ["SCENES", "JenkinsFRF", "IwanMicroslip", "GapFRF", "Contact2DFRF", "RubFRF"]
 
 P = hbcore.Parameter
+
+_DISP = "displacement (model units)"
+#: Meaning and unit of every CSV column (the JSON sidecar's "columns"; docs/outputs.md).  The
+#: models have no physical units: "model units" are those of the parameters.  Constant
+#: parameters are in the JSON's "parameters", not on the rows.
+_SHARED = {
+    "method": ("hbm (harmonic balance) or time_domain (the plugin's event-driven / solve_ivp reference)", "text"),
+    "omega": ("excitation frequency Ω", "rad per unit time"),
+    "converged": ("the solve met its tolerance (HB: Newton; reference: periodicity)", "boolean"),
+    "newton_steps": ("Newton steps of the point (HB) or shooting iterations (reference)", "dimensionless"),
+    "hbm_rel_error": ("largest relative difference of the HB rms from the reference rms over the DOFs", "dimensionless"),
+}
+COLUMNS = {
+    "contact_jenkins": dict(_SHARED, **{
+        "rms_1": ("rms of DOF 1 over one period, mean included (NaN if not converged)", _DISP),
+        "rms_2": ("rms of DOF 2 over one period, mean included (NaN if not converged)", _DISP),
+        "energy": ("energy dissipated by the Jenkins element per period, Eq. (13) (HB rows only)",
+                   "energy (model units)"),
+    }),
+    "contact_iwan": {
+        "amplitude": ("displacement amplitude X of the imposed x = X cos τ", _DISP),
+        "amplitude_rel": ("X / δ_max (δ_max: displacement at which the last slider slips)", "dimensionless"),
+        "energy": ("energy dissipated per cycle by the Iwan element (exact loop work)", "energy (model units)"),
+        "energy_closed_form": ("energy per cycle of the continuous Iwan model (closed form)", "energy (model units)"),
+        "backbone": ("backbone force at X of the discrete Iwan element", "force (model units)"),
+        "backbone_closed_form": ("backbone force at X of the continuous Iwan model", "force (model units)"),
+    },
+    "contact_gap": {
+        "law": ("exact (piecewise linear gap) or regularized (smooth law of width ε)", "text"),
+        "omega": _SHARED["omega"],
+        "rms": ("rms of the displacement over one period, mean included (continuation point)", _DISP),
+    },
+    "contact_2d": dict(_SHARED, **{
+        "rms_t": ("rms of the tangential DOF, mean included (NaN if not converged)", _DISP),
+        "rms_n": ("rms of the normal DOF, mean included (NaN if not converged)", _DISP),
+        "min_normal_load": ("smallest normal contact force over the period (0 where the contact lifts off)",
+                            "force (model units)"),
+        "lift_off_fraction": ("fraction of the AFT samples with zero normal force (lift-off)", "dimensionless"),
+    }),
+    "contact_rub": dict(_SHARED, **{
+        "rms_x": ("rms of the x displacement, mean included (NaN if not converged)", _DISP),
+        "rms_y": ("rms of the y displacement, mean included (NaN if not converged)", _DISP),
+        "max_radius": ("largest radial displacement |(x, y)| over the period", _DISP),
+    }),
+}
 
 
 def _fig(ncols=1):
@@ -78,7 +123,7 @@ class JenkinsFRF(_ContactScene):
             s = fr.solution(i)
             rows.append(dict(method="hbm", omega=float(s.omega), rms_1=float(s.rms[0]), rms_2=float(s.rms[1]),
                              converged=bool(s.success), newton_steps=int(s.n_iter),
-                             energy=float(s.dissipated_energy()) if s.success else float("nan"), **params))
+                             energy=float(s.dissipated_energy()) if s.success else float("nan")))
         errors = []
         el = system.nonlinearities[0]
         for w in _validate_points(om, params["validate"]):
@@ -97,7 +142,7 @@ class JenkinsFRF(_ContactScene):
             errors.append(float(np.max(np.abs(s.rms - rr) / rr)))
             rows.append(dict(method="time_domain", omega=w, rms_1=float(rr[0]), rms_2=float(rr[1]),
                              converged=bool(ref.success), newton_steps=int(ref.n_newton), energy=float("nan"),
-                             hbm_rel_error=errors[-1], **params))
+                             hbm_rel_error=errors[-1]))
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], "-", label="HB DOF 1")
         td = [r for r in rows if r["method"] == "time_domain"]
@@ -108,7 +153,8 @@ class JenkinsFRF(_ContactScene):
                           "event-driven shooting reference", "hbm_time_s": t_hb,
                 "max_rel_error_vs_time_domain": max(errors) if errors else None,
                 "newton_steps_mean": float(np.mean([r["newton_steps"] for r in rows if r["method"] == "hbm"]))}
-        return hbcore.SceneOutput(tables={"contact_jenkins": rows}, figures={"contact_jenkins": fig}, metadata=meta)
+        return hbcore.SceneOutput(columns={"contact_jenkins": COLUMNS["contact_jenkins"]},
+                                  tables={"contact_jenkins": rows}, figures={"contact_jenkins": fig}, metadata=meta)
 
 
 class IwanMicroslip(_ContactScene):
@@ -133,8 +179,7 @@ class IwanMicroslip(_ContactScene):
                   else 4 * el.slip_force * (X - 2 * el.delta_max / 3))  # continuous Iwan, macroslip beyond δ_max
             rows.append(dict(amplitude=X, amplitude_rel=a, energy=W, energy_closed_form=Wc,
                              backbone=float(el.backbone(np.array([X]))[0]),
-                             backbone_closed_form=float(Iwan.backbone_closed_form(X, el.stiffness, el.slip_force)),
-                             **{k: v for k, v in params.items() if k != "amplitudes"}))
+                             backbone_closed_form=float(Iwan.backbone_closed_form(X, el.stiffness, el.slip_force))))
         small = [r for r in rows if r["amplitude_rel"] <= 0.3]
         slope = (float(np.polyfit(np.log([r["amplitude"] for r in small]), np.log([r["energy"] for r in small]), 1)[0])
                  if len(small) >= 2 else None)
@@ -148,7 +193,8 @@ class IwanMicroslip(_ContactScene):
         ax[1].plot(x, Iwan.backbone_closed_form(x, el.stiffness, el.slip_force), "--", label="closed form")
         ax[1].set(xlabel="x", ylabel="force", title="backbone")
         ax[1].legend()
-        return hbcore.SceneOutput(tables={"contact_iwan": rows}, figures={"contact_iwan": fig},
+        return hbcore.SceneOutput(columns={"contact_iwan": COLUMNS["contact_iwan"]},
+                                  tables={"contact_iwan": rows}, figures={"contact_iwan": fig},
                                   metadata={"method": "exact periodic states of the parallel sliders, exact loop work",
                                             "microslip_slope": slope})
 
@@ -178,7 +224,7 @@ class GapFRF(_ContactScene):
                                           hbcore.FourierBasis(params["n_harmonics"], n_samples=512))
             branches[law] = br
             for w, r in zip(br.omega, np.atleast_2d(br.rms.T).T):
-                rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0]), **params))
+                rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0])))
         fig, ax = _fig()
         for law, br in branches.items():
             ax[0].plot(br.omega, np.ravel(br.rms), "-" if law == "exact" else "--", label=f"{law} ({len(br.folds)} folds)")
@@ -186,7 +232,8 @@ class GapFRF(_ContactScene):
         ax[0].legend()
         meta = {"method": "pseudo-arclength continuation", **{f"folds_{k}": [float(p.value) for p in b.folds]
                                                                 for k, b in branches.items()}}
-        return hbcore.SceneOutput(tables={"contact_gap": rows}, figures={"contact_gap": fig}, metadata=meta)
+        return hbcore.SceneOutput(columns={"contact_gap": COLUMNS["contact_gap"]},
+                                  tables={"contact_gap": rows}, figures={"contact_gap": fig}, metadata=meta)
 
 
 class Contact2DFRF(_ContactScene):
@@ -218,13 +265,14 @@ class Contact2DFRF(_ContactScene):
             rows.append(dict(omega=float(s.omega), rms_t=float(s.rms[0]), rms_n=float(s.rms[1]),
                              min_normal_load=float(forces.force[1].min()),
                              lift_off_fraction=float(np.mean(forces.force[1] == 0.0)),
-                             converged=bool(s.success), newton_steps=int(s.n_iter), **params))
+                             converged=bool(s.success), newton_steps=int(s.n_iter)))
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], label="tangential")
         ax[0].plot(om, fr.rms[:, 1], label="normal")
         ax[0].set(xlabel="Ω", ylabel="rms", title="2-D friction contact")
         ax[0].legend()
-        return hbcore.SceneOutput(tables={"contact_2d": rows}, figures={"contact_2d": fig},
+        return hbcore.SceneOutput(columns={"contact_2d": COLUMNS["contact_2d"]},
+                                  tables={"contact_2d": rows}, figures={"contact_2d": fig},
                                   metadata={"method": "HB sweep, exact periodic slider with limit μ·N(τ)"})
 
 
@@ -256,7 +304,7 @@ class RubFRF(_ContactScene):
             s = fr.solution(i)
             r = np.hypot(*s.basis.to_time(s.coefficients))
             rows.append(dict(method="hbm", omega=float(s.omega), rms_x=float(s.rms[0]), rms_y=float(s.rms[1]),
-                             max_radius=float(r.max()), converged=bool(s.success), **params))
+                             max_radius=float(r.max()), converged=bool(s.success)))
         errors = []
         for w in _validate_points(om, params["validate"]):
             s = hbcore.solve(system, w, basis)
@@ -268,7 +316,7 @@ class RubFRF(_ContactScene):
             errors.append(float(np.max(np.abs(s.rms - rr) / rr)))
             rows.append(dict(method="time_domain", omega=w, rms_x=float(rr[0]), rms_y=float(rr[1]),
                              max_radius=float(np.hypot(*ref.q).max()), converged=bool(ref.success),
-                             hbm_rel_error=errors[-1], **params))
+                             hbm_rel_error=errors[-1]))
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], label="HB x")
         ax[0].plot(om, fr.rms[:, 1], label="HB y")
@@ -276,7 +324,8 @@ class RubFRF(_ContactScene):
         ax[0].plot([r["omega"] for r in td], [r["rms_x"] for r in td], "o", mfc="none", label="time domain x")
         ax[0].set(xlabel="Ω", ylabel="rms", title="radial rub")
         ax[0].legend()
-        return hbcore.SceneOutput(tables={"contact_rub": rows}, figures={"contact_rub": fig},
+        return hbcore.SceneOutput(columns={"contact_rub": COLUMNS["contact_rub"]},
+                                  tables={"contact_rub": rows}, figures={"contact_rub": fig},
                                   metadata={"method": "HB sweep; solve_ivp shooting reference",
                                             "max_rel_error_vs_time_domain": max(errors) if errors else None})
 

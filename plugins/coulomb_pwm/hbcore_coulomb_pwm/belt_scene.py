@@ -31,6 +31,26 @@ __all__ = ["Belt", "SCENES", "belt_cycles"]
 
 P = hbcore.Parameter
 
+#: Meaning and unit of every column of ``belt.csv`` (the JSON sidecar's "columns"; docs/outputs.md).
+#: The model is normalised (unit mass and stiffness, normal load 1 by default).
+BELT_COLUMNS = {
+    "v_belt": ("belt velocity v_b", "dimensionless (normalised)"),
+    "period": ("period of the limit cycle (hbm, time_domain) or of the locked cycle, 2π/load_omega (PWM)",
+               "dimensionless (ω₀t)"),
+    "omega": ("angular frequency of the cycle, 2π/period", "dimensionless (Ω/ω₀)"),
+    "amplitude": ("half the peak-to-peak displacement, (max − min)/2 (NaN if not converged)",
+                  "dimensionless (normalised)"),
+    "mean": ("mean displacement over one period", "dimensionless (normalised)"),
+    "rms": ("rms of the displacement over one period, mean included", "dimensionless (normalised)"),
+    "stick_fraction": ("fraction of the period in stick (NaN for the regularised law)", "dimensionless"),
+    "converged": ("the solve met its tolerance (HB: Newton; oracle: cycle closed)", "boolean"),
+    "status": ("the solver's status (HB) or the oracle's message", "text"),
+    "iterations": ("Newton steps (HB) or switching events of one cycle (oracle)", "dimensionless"),
+    "time_s": ("wall time of the point", "s"),
+    "method": ("hbm (limit cycle), time_domain (event-driven oracle), hbm_pwm / time_domain_pwm "
+               "(PWM normal load at load_omega)", "text"),
+}
+
 
 def _measures(sol, element=None):
     tt = np.linspace(0.0, sol.period, 2048, endpoint=False)
@@ -163,8 +183,7 @@ class Belt(hbcore.Scene):
                                          stick_fraction=r.stick_fraction, converged=r.success, status=r.message,
                                          iterations=r.n_events, time_s=r.time, method="time_domain_pwm"))
                 bar.update()
-        for r in rows:
-            r.update({k: params[k] for k in keys + ("alpha", "load_omega")})
+        # the constant parameters (friction, Nh, load, ...) are in the JSON's "parameters", not on every row
         errors = {}
         for hm, tm, key in (("hbm", "time_domain", ""), ("hbm_pwm", "time_domain_pwm", "pwm_")):
             hb = {r["v_belt"]: r for r in rows if r["method"] == hm}
@@ -206,7 +225,8 @@ class Belt(hbcore.Scene):
                 "hopf_v_belt_closed_form": params["v_s"] * float(np.log(arg)) if arg > 1.0 else None,
                 "hbm_time_s": t_hbm,
                 "hbm_vs_time_domain": {q: {"max": float(max(e))} for q, e in errors.items()}}
-        return hbcore.SceneOutput(tables={"belt": rows}, figures={"belt": fig}, metadata=meta)
+        return hbcore.SceneOutput(tables={"belt": rows}, figures={"belt": fig}, metadata=meta,
+                                  columns={"belt": BELT_COLUMNS})
 
 
 SCENES = (Belt,)

@@ -347,14 +347,15 @@ class Fig3(_PaperScene):
         series = _loads.FourierLoad.pwm(Q, a, beta, nh, clip=False)
         pulse = _loads.RectangularPulse(Q, a, beta)
         tau = np.linspace(0, TWO_PI / om, params["n_points"])
-        rows = [dict(params, tau=float(t), N_series=float(series.raw(t * om)), N_clipped=float(max(series.raw(t * om), 0.0)),
+        # Q, α, τg, Ω and the harmonic count are constants: in the JSON's "parameters", not on every row
+        rows = [dict(tau=float(t), N_series=float(series.raw(t * om)), N_clipped=float(max(series.raw(t * om), 0.0)),
                      N_exact=float(pulse.at_time(t, om))) for t in tau]
         g = _loads.gibbs_extremes(Q, a, beta, nh)
-        summary = [dict(params, quantity="overshoot_max_N_minus_Q", value=g.overshoot, relative_to_Q=g.relative_overshoot,
+        summary = [dict(quantity="overshoot_max_N_minus_Q", value=g.overshoot, relative_to_Q=g.relative_overshoot,
                         phase=g.phase_max),
-                   dict(params, quantity="negative_excursion_min_N", value=g.undershoot, relative_to_Q=g.relative_undershoot,
+                   dict(quantity="negative_excursion_min_N", value=g.undershoot, relative_to_Q=g.relative_undershoot,
                         phase=g.phase_min),
-                   dict(params, quantity="mean_N", value=float(series.d[0]), relative_to_Q=float(series.d[0]) / Q if Q else 0.0,
+                   dict(quantity="mean_N", value=float(series.d[0]), relative_to_Q=float(series.d[0]) / Q if Q else 0.0,
                         phase=float("nan"))]
         fig, ax = _fig()
         ax[0, 0].plot(tau, [r["N_exact"] for r in rows], "k-", lw=1, label="exact pulse")
@@ -462,10 +463,12 @@ def _map_rows(params, progress, label):
 
 
 def response_map(jobs, omegas, basis, *, executor=None, progress=None, label="response_map"):
-    """Rows of warm-started sweeps (one per job dict of :func:`build_system` arguments).
+    """:func:`hbcore.response_map` with this plugin's :func:`build_system` as the row builder.
 
-    A zero start is used for each row (see :func:`hbm_sweep`); ``executor`` spreads rows
-    over processes (``concurrent.futures``).
+    A thin spelling, not a second implementation: ``jobs`` are the rows (dicts of
+    :func:`build_system` arguments), and the result is the same :class:`hbcore.ResponseMap`
+    (iterating it yields ``(FrequencyResponse, seconds)`` per row).  Each row starts as
+    :func:`hbcore.frequency_response` does without ``x0``; ``executor`` spreads rows over processes (``concurrent.futures``).
     """
     return hbcore.response_map(_zero_start_build, jobs, omegas, basis, executor=executor, progress=progress,
                                newton=None, label=label)
@@ -579,6 +582,16 @@ POINT_COLUMNS = {
     "mu_max": ("largest Floquet multiplier modulus of the exact orbit", "dimensionless"),
     "exact_status": ("status of the exact-orbit refinement", "text"),
 }
+
+#: The extra columns of ``frf.csv`` with ``--set load_omega=`` (a free-running carrier: the
+#: quasi-periodic response on the torus, :mod:`.carrier`).  Its measures are torus averages.
+TORUS_COLUMNS = dict(POINT_COLUMNS, **{
+    "status": ("status of the quasi-periodic solve (EQUAL_FREQUENCIES: Ω = load_omega, not a torus)", "text"),
+    "theta_rms": ("rms of θ averaged over the torus, mean included (NaN if not converged)", "rad"),
+    "theta_rms_ac": ("rms of θ averaged over the torus, mean removed", "rad"),
+    "theta_mean": ("mean of θ over the torus", "rad"),
+    "energy": ("not computed on the torus (always NaN)", "dimensionless (normalised)"),
+})
 
 
 def _columns(*stems, **extra):
@@ -924,6 +937,8 @@ class FRF(hbcore.Scene):
         n1, n2 = params["torus_harmonics"]
         rows = _tag(torus_sweep(build_system(**kw), omegas, params["load_omega"], harmonics=(n1, n2)),
                     method="hbm_torus", d=" ".join(map(str, params["d"])))
+        for r in rows:
+            del r["load_omega"]  # a constant: in the JSON's "parameters"
         fig, ax = _fig()
         ok = [r for r in rows if r["converged"]]
         ax[0, 0].plot([r["omega"] for r in ok], [r["theta_rms"] for r in ok], "-", label="HBM on the torus")
@@ -934,7 +949,8 @@ class FRF(hbcore.Scene):
         meta = {"method": f"quasi-periodic HBM sweep on the torus ({params['friction']}, N = ({n1}, {n2}))",
                 "hbm_time_s": time.perf_counter() - t0,
                 "n_not_converged": sum(1 for r in rows if not r["converged"])}
-        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta, columns=_columns("frf"))
+        return hbcore.SceneOutput(tables={"frf": rows}, figures={"frf": fig}, metadata=meta,
+                                  columns={"frf": TORUS_COLUMNS})
 
 
 SCENES = (Fig2, Fig3, Fig4, Fig5, Fig6, Claims, Energy, FRF)
