@@ -26,9 +26,9 @@ How a run publishes (so that the files of one scene always come from one run)
 A reader checks that a set of files belongs together by the manifest: ``run_id`` equals the
 JSON's ``run_id`` and every listed sha256 matches.
 
-:func:`response_map` is the study helper behind contour maps: rows of a parameter, each a
-warm-started :func:`~hbcore.frequency_response` sweep, optionally spread over a
-``concurrent.futures`` executor.
+:func:`response_map` is kept as a spelling of the one :func:`hbcore.response_map` (rows of a
+parameter, each a warm-started :func:`~hbcore.frequency_response` sweep, optionally spread over
+a ``concurrent.futures`` executor), returning the same :class:`~hbcore.ResponseMap`.
 """
 
 import abc
@@ -585,19 +585,15 @@ class Scene(abc.ABC):
 # --------------------------------------------------------------------------------------------
 # maps
 # --------------------------------------------------------------------------------------------
-def response_map(build, rows, omegas, basis=None, *, newton=None, executor=None, progress=None):
-    """Frequency responses for many parameter rows, as ``(FrequencyResponse, seconds)`` pairs.
+def response_map(build, rows, omegas, basis=None, **options):
+    """The one :func:`hbcore.response_map` under its older scene-helper spelling (kept working).
 
-    Kept for the scene helpers; it delegates to :func:`hbcore.maps.response_map` (the public
-    ``hbcore.response_map``, which returns a :class:`~hbcore.ResponseMap`).  ``rows`` are dicts
-    of ``build`` keyword arguments; ``executor`` an optional ``concurrent.futures.Executor``.
-
-    Returns
-    -------
-    list of (FrequencyResponse, float)
-        Per row, its sweep and wall time in seconds, in the order of ``rows``.
+    ``hbcore.scenes.response_map(build, rows, omegas, basis, newton=, executor=, progress=)``
+    is :func:`hbcore.maps.response_map` with the same arguments (every keyword of it is
+    accepted) and returns its :class:`~hbcore.ResponseMap`.  Code written for the former return
+    value, a list of ``(FrequencyResponse, seconds)`` pairs, keeps working: a map iterates,
+    indexes (``m[i]``) and has ``len`` like that list.
     """
-    from .maps import response_map as _response_map
+    from .maps import response_map as _response_map  # lazy: maps run sweeps, scenes only publish files
 
-    return list(_response_map(build, list(rows), omegas, basis, executor=executor, newton=newton,
-                              progress=progress))
+    return _response_map(build, list(rows), omegas, basis, **options)

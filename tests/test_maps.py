@@ -130,3 +130,31 @@ def test_parallel_map_example_runs(tmp_path):
     spec.loader.exec_module(mod)
     m = mod.main(["--out", str(tmp_path / "map.png")])
     assert m.shape == (21, 120) and m.converged.mean() > 0.99 and (tmp_path / "map.png").exists()
+
+
+def test_one_response_map_under_every_spelling():
+    """hbcore.response_map, hbcore.scenes.response_map and the plugin's response_map (issue 12): one
+    implementation, one return type, the same numbers; the scene helper's old list-of-pairs use
+    (iterate, index, len) keeps working on the map."""
+    from hbcore import scenes
+
+    plugin = pytest.importorskip("hbcore_coulomb_pwm.scenes")
+
+    omegas = np.linspace(0.5, 1.6, 5)
+    basis = hbcore.FourierBasis(3)
+    public = hbcore.response_map(duffing_row, [{"c": 0.1}, {"c": 0.2}], omegas, basis)
+    helper = scenes.response_map(duffing_row, [{"c": 0.1}, {"c": 0.2}], omegas, basis)
+    assert type(public) is type(helper) is hbcore.ResponseMap
+    np.testing.assert_array_equal(public.rms, helper.rms)
+    pairs = list(helper)
+    assert len(helper) == 2 and helper[1][0] is pairs[1][0]
+    for (fr, seconds), c in zip(helper, (0.1, 0.2)):
+        ref = hbcore.frequency_response(duffing_row(c), omegas, basis)
+        np.testing.assert_allclose(fr.rms, ref.rms, rtol=1e-12)
+        assert seconds > 0
+    pbasis = hbcore.FourierBasis(4)
+    job = plugin._system_kwargs(plugin.FRF().resolve({"load_harmonics": "8"}), load=0.6, alpha=0.8)
+    pm = plugin.response_map([job], np.array([0.5, 0.9]), pbasis)
+    direct = hbcore.response_map(plugin.build_system, [job], np.array([0.5, 0.9]), pbasis)
+    assert type(pm) is hbcore.ResponseMap
+    np.testing.assert_array_equal(pm.rms, direct.rms)
