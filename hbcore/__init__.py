@@ -8,6 +8,8 @@ The public API is the list below; everything else is private.  Data flow (one mo
 from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
 from .condensation import CondensedProblem, solve_condensed
+from .curves import Curve
+from .status import Status
 from .continuation import (
     Branch,
     Continuation,
@@ -74,6 +76,8 @@ from .torus import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "Status",
+    "Curve",
     "steady_states",
     "SteadyStates",
     "ResponseSpecialPoint",

@@ -36,11 +36,13 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
+from .curves import Curve
 from .analysis import resample_coefficients, solve
 from .fourier import FourierBasis
 from .newton import Newton
 from .residual import HBProblem
 from .results import Solution, register_estimator
+from .status import Status
 from .sweep import PointSolver
 
 __all__ = [
@@ -268,6 +270,9 @@ class AdaptiveSolution:
     message: str
     time: float = 0.0
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
     @property
     def rms(self):
         return self.solution.rms
@@ -347,7 +352,7 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
 
 
 @dataclass(frozen=True)
-class AdaptiveResponse:
+class AdaptiveResponse(Curve):
     """Result of :func:`adaptive_response` (per-point harmonic counts).
 
     Attributes
@@ -360,8 +365,9 @@ class AdaptiveResponse:
         Estimated absolute RMS error.
     converged : ndarray of bool, shape (m,)
         Every level of the point converged *and* the tolerance was met.
-    status : tuple of str
-        Per point, as in :class:`AdaptiveSolution`.
+    status : tuple of Status
+        Per point, as in :class:`AdaptiveSolution` (= ``point_status``).  ``rms`` is NaN where a
+        level failed (``FAILED``); a point that only missed ``rtol`` keeps its numbers.
     times : ndarray, shape (m,)
     iterations : ndarray of int, shape (m,)
         Newton steps over all levels of the point.
@@ -381,9 +387,38 @@ class AdaptiveResponse:
     solutions: tuple = field(repr=False)
     message: str = ""
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
+
     @property
     def success(self):
         return bool(np.all(self.converged))
+
+    # ------------------------------------------------------------ the Curve interface
+    parameter = "omega"
+    special_points = ()
+
+    @property
+    def values(self):
+        """``omega``."""
+        return self.omega
+
+    @property
+    def n_iter(self):
+        """``iterations`` (over all levels of the point)."""
+        return self.iterations
+
+    @property
+    def n_points(self):
+        return int(self.omega.size)
+
+    @property
+    def stable(self):
+        """``None``: no stability is computed."""
+        return None
+
+    def _point_statuses(self):
+        return self.status
 
 
 def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=1, safety=SAFETY,
@@ -445,8 +480,9 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
                     st = "CONVERGED"
                     break
             times[i] = time.perf_counter() - t0
-            rms[i] = float(np.max(np.abs(sol.rms)))
-            rms_ac[i] = float(np.max(np.abs(sol.rms_ac)))
+            if st != "FAILED":  # a failed level's iterate is no answer: NaN, as on every curve
+                rms[i] = float(np.max(np.abs(sol.rms)))
+                rms_ac[i] = float(np.max(np.abs(sol.rms_ac)))
             nh[i] = sol.basis.n_harmonics
             est[i] = e if st != "FAILED" else np.inf
             conv[i] = st == "CONVERGED"

@@ -48,7 +48,9 @@ from .errors import ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
+from .curves import Curve
 from .results import ResponseSpecialPoint, Solution
+from .status import Status
 from .stability import Hill, check_local, get_stability_method
 from .system import System
 
@@ -67,8 +69,12 @@ _RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair
 
 
 @dataclass(frozen=True)
-class ResponseBranch:
+class ResponseBranch(Curve):
     """A response curve as a struct of arrays (``m`` points).
+
+    A :class:`~hbcore.Curve`: every point is converged (``point_status`` all ``CONVERGED``),
+    ``n_iter`` = ``newton_iterations``, ``curve_status`` ``CONVERGED`` when the continuation
+    finished, ``PARTIAL`` when it stopped early with points, ``FAILED`` without.
 
     Attributes
     ----------
@@ -93,7 +99,9 @@ class ResponseBranch:
         ``'start'``, ``'arclength'``, ``'natural'`` or ``'located'`` (see :class:`~hbcore.Branch`).
     on_grid : ndarray of bool, shape (m,)
         Points exactly on a requested parameter value (the sweep grid, or an array ``span``).
-    status, message, success
+    status : Status
+        ``FINISHED`` or ``FAILED`` (of the continuation; compares equal to ``'finished'``).
+    message, success
         From the continuation (``success`` only when it finished normally).
     stability_method : str or None
     n_fev, n_jev, n_steps, n_failed_steps : int
@@ -127,6 +135,23 @@ class ResponseBranch:
     branch: object = field(default=None, repr=False, compare=False)
     context: object = field(default=None, repr=False, compare=False)
     on_grid: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
+    # ------------------------------------------------------------ the Curve interface
+    @property
+    def converged(self):
+        """All ``True``: a continuation keeps converged points only."""
+        return np.ones(self.n_points, dtype=bool)
+
+    @property
+    def n_iter(self):
+        """``newton_iterations``."""
+        return self.newton_iterations
+
+    def _stopped_early(self):
+        return self.status == Status.FAILED
 
     def plot(self, ax=None, **options):
         """Plot the branch (:func:`hbcore.plot_response`): stable solid, unstable dashed, points marked."""
@@ -177,7 +202,7 @@ class ResponseBranch:
             stab = f", {int(np.sum(~self.stable))} unstable points ({self.stability_method})"
         span = f"[{self.values.min():.6g}, {self.values.max():.6g}]" if self.n_points else "[]"
         return (
-            f"<ResponseBranch {self.parameter} in {span}: {self.n_points} points, status={self.status!r}"
+            f"<ResponseBranch {self.parameter} in {span}: {self.n_points} points, status={str(self.status).lower()!r}"
             f"{stab}; special points: {sp}; Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
         )
 

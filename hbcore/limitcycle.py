@@ -36,11 +36,13 @@ from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
+from .curves import Curve
 from .errors import DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
 from .results import Solution
+from .status import Status
 from .system import System
 
 __all__ = [
@@ -543,7 +545,7 @@ def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
 
 
 @dataclass(frozen=True)
-class CycleBranch:
+class CycleBranch(Curve):
     """A branch of limit cycles followed in a parameter.
 
     Attributes
@@ -554,11 +556,15 @@ class CycleBranch:
     coefficients : ndarray, shape (m, n_dof, n_coef)
     basis : FourierBasis
     success : bool
-    status : str
-        ``'finished'`` or ``'failed'`` (of the continuation).
+    status : Status
+        ``FINISHED`` or ``FAILED`` (of the continuation; compares equal to ``'finished'``).
     message : str
     branch : Branch
         The generic continuation result (tangents, step sizes, special points, counters).
+
+    A :class:`~hbcore.Curve`: ``parameter`` ``'lam'`` (the continued parameter), ``values`` =
+    ``lam``, ``omega`` the cycle's frequency, every point converged, ``n_iter`` and
+    ``special_points`` from ``branch``.
     """
 
     lam: np.ndarray
@@ -569,6 +575,46 @@ class CycleBranch:
     status: str
     message: str
     branch: object = field(repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
+    # ------------------------------------------------------------ the Curve interface
+    parameter = "lam"
+    stable = None  # cycle_stability(solution) per point gives it
+
+    @property
+    def values(self):
+        """``lam``."""
+        return self.lam
+
+    @property
+    def rms(self):
+        """rms per point, mean included, (m,) for 1 DOF, (m, n_dof) otherwise."""
+        r = self.basis.rms(self.coefficients, include_mean=True)
+        return r[:, 0] if r.shape[1] == 1 else r
+
+    @property
+    def converged(self):
+        """All ``True``: a continuation keeps converged points only."""
+        return np.ones(self.lam.size, dtype=bool)
+
+    @property
+    def n_iter(self):
+        """Newton steps per point (``branch.newton_iterations``)."""
+        return self.branch.newton_iterations
+
+    @property
+    def special_points(self):
+        """The generic continuation's special points (``branch.special_points``)."""
+        return self.branch.special_points
+
+    @property
+    def n_points(self):
+        return int(self.lam.size)
+
+    def _stopped_early(self):
+        return self.status == Status.FAILED
 
     @property
     def period(self):

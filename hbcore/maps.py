@@ -34,6 +34,8 @@ import numpy as np
 
 from . import _validate
 from ._progress import ProgressBar
+from .curves import Curve
+from .status import Status
 
 __all__ = ["ResponseMap", "response_map"]
 
@@ -41,8 +43,12 @@ logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class ResponseMap:
+class ResponseMap(Curve):
     """A map of frequency responses: one warm-started sweep per row value.
+
+    A :class:`~hbcore.Curve` whose per-point members have shape ``(n_rows, n_omega)``
+    (``converged``, ``point_status``, ``rms``, ``n_iter``); ``values`` = ``omega``;
+    ``table()`` has a ``row`` column; ``plot()`` draws every row's sweep.
 
     Attributes
     ----------
@@ -60,9 +66,9 @@ class ResponseMap:
         Wall time per row (system build included).
     responses : tuple of FrequencyResponse
         The full sweeps (coefficients, status per point); ``problem`` is ``None``.
-    status : str
-        ``'CONVERGED'`` (every point), ``'PARTIAL'`` (some points failed) or ``'FAILED'``
-        (no point converged).
+    status : Status
+        ``CONVERGED`` (every point), ``PARTIAL`` (some points failed) or ``FAILED`` (no point
+        converged); equal to ``curve_status``.
     message : str
     wall_time : float
         Wall time of the whole map (s).
@@ -88,6 +94,55 @@ class ResponseMap:
     message: str = ""
     wall_time: float = 0.0
     n_workers: int = 1
+
+    # --- curves (issue 12): status type and the Curve interface; execution cost is speedstep's ---
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
+    parameter = "omega"
+
+    @property
+    def values(self):
+        """``omega`` (the frequencies of every row)."""
+        return self.omega
+
+    @property
+    def n_iter(self):
+        """``iterations``, shape (n_rows, n_omega)."""
+        return self.iterations
+
+    @property
+    def n_points(self):
+        """Points of the map, ``n_rows · n_omega``."""
+        return int(self.converged.size)
+
+    @property
+    def stable(self):
+        """``None``: the rows' sweeps compute no stability."""
+        return None
+
+    @property
+    def special_points(self):
+        """The folds the rows' sweeps passed, row after row (``responses[i].special_points`` per row)."""
+        return tuple(p for fr in self.responses for p in fr.special_points)
+
+    def _point_statuses(self):
+        return [st for fr in self.responses for st in fr.status]
+
+    def table(self):
+        """One dict per point: ``row`` (the row value), then the columns of :meth:`hbcore.Curve.table`."""
+        rows = []
+        for fr, value in zip(self.responses, self.rows):
+            label = value if isinstance(value, (int, float, str)) else repr(value)
+            rows += [dict({"row": label}, **r) for r in fr.table()]
+        return rows
+
+    def plot(self, ax=None, **options):
+        """Every row's sweep with :func:`hbcore.plot_response`, labelled by its row value."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, **options)
+    # --- end of the curves edit ---
 
     @property
     def success(self):

@@ -70,7 +70,8 @@ def _mark(ax, points, y_of):
     for p in points:
         marker, c = _MARKERS.get(p.kind, ("x", "gray"))
         name = p.kind.replace("_", " ")
-        ax.plot([p.value], [y_of(p)], marker, color=c, mfc="none", ms=7, mew=1.5,
+        x = p.value if hasattr(p, "value") else p.lam  # ResponseSpecialPoint or the generic SpecialPoint
+        ax.plot([x], [y_of(p)], marker, color=c, mfc="none", ms=7, mew=1.5,
                 label=name if name not in names else None)
         names.add(name)
 
@@ -78,7 +79,7 @@ def _mark(ax, points, y_of):
 def _special_measure(curve, measure, dof, y):
     """Measure of a special point: from its coefficients for the built-in measures."""
     def y_of(p):
-        if not callable(measure) and measure in ("rms", "rms_ac", "mean"):
+        if not callable(measure) and measure in ("rms", "rms_ac", "mean") and hasattr(p, "coefficients"):
             c = np.asarray(p.coefficients)
             if measure == "mean":
                 return float(c[dof, 0])
@@ -100,11 +101,14 @@ def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=Non
 
     Parameters
     ----------
-    curve : ResponseBranch, FrequencyResponse, SteadyStates or Branch
-        A :class:`~hbcore.ResponseBranch` (stability drawn where it was computed); a
-        :class:`~hbcore.FrequencyResponse` (one state per Ω; unconverged points are gaps and
-        the jumps of the sweep thin dotted lines); a :class:`~hbcore.SteadyStates` (every
-        branch); a generic :class:`~hbcore.Branch` (``measure`` defaults to ``'norm'``).
+    curve : Curve or SteadyStates
+        Any :class:`~hbcore.Curve`: a :class:`~hbcore.ResponseBranch` (stability drawn where it
+        was computed); a :class:`~hbcore.FrequencyResponse` (one state per Ω; unconverged points
+        are gaps and the jumps of the sweep thin dotted lines); a :class:`~hbcore.ResponseMap`
+        (every row's sweep); a :class:`~hbcore.CycleBranch`, :class:`~hbcore.TorusResponse` or
+        :class:`~hbcore.AdaptiveResponse` (against ``values``, gaps at failed points); a
+        :class:`~hbcore.SteadyStates` (every branch); a generic :class:`~hbcore.Branch`
+        (``measure`` defaults to ``'norm'``).
     ax : matplotlib Axes, optional
     measure : {'rms', 'rms_ac', 'mean'} or callable ``f(curve) -> ndarray, shape (m,)``
         ``'rms'`` includes the mean (the paper's θ_rms).
@@ -130,7 +134,11 @@ def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=Non
     elif hasattr(curve, "lam") and hasattr(curve, "tangent"):  # generic Branch
         _plot_branch(curve, ax, measure="norm" if measure == "rms" else measure, label=label, color=color,
                      mark_special=mark_special)
-    elif not hasattr(curve, "values"):  # FrequencyResponse: one state per Ω
+    elif hasattr(curve, "responses") and hasattr(curve, "rows"):  # ResponseMap: every row's sweep
+        for k, (fr, value) in enumerate(zip(curve.responses, curve.rows)):
+            plot_response(fr, ax, measure=measure, dof=dof, color=f"C{k % 10}", label=f"{label or 'row'} {value}",
+                          mark_special=mark_special, legend=False)
+    elif hasattr(curve, "jumped"):  # FrequencyResponse: one state per Ω
         _plot_sweep(curve, ax, measure=measure, dof=dof, label=label, color=color, mark_special=mark_special)
     else:
         y = _values(curve, measure, dof)

@@ -14,7 +14,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .curves import Curve
+from .status import Status
+
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
+
+
+def _coerce_status(result):
+    """Store ``result.status`` as a :class:`~hbcore.Status` (a name in any case, a NewtonStatus)."""
+    object.__setattr__(result, "status", Status.of(result.status))
 
 
 #: Error estimators behind ``error_estimate()``, registered by :mod:`hbcore.accuracy` when it is
@@ -49,8 +57,10 @@ class Solution:
     basis : FourierBasis
     success : bool
         ``True`` only when Newton met its residual tolerance.  Alias: ``converged``.
-    status : str
-        Name of the :class:`~hbcore.NewtonStatus` (or ``'NOT_RUN'``).
+    status : Status
+        How the solve ended (:class:`~hbcore.Status`: the :class:`~hbcore.NewtonStatus` of the
+        same name, ``NOT_RUN``, or a solver's own outcome such as ``EQUILIBRIUM``); any name
+        passed in is converted, and it compares equal to its name (``status == 'CONVERGED'``).
     message : str
     n_iter : int
         Newton steps.
@@ -89,6 +99,9 @@ class Solution:
     events: tuple = field(default=None, repr=False, compare=False)
     stick_fraction: np.ndarray = field(default=None, repr=False, compare=False)
     orbit: object = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        _coerce_status(self)
 
     @property
     def converged(self):
@@ -233,8 +246,11 @@ class ResponseSpecialPoint:
 
 
 @dataclass(frozen=True)
-class FrequencyResponse:
+class FrequencyResponse(Curve):
     """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
+
+    A :class:`~hbcore.Curve` (``parameter`` ``'omega'``, ``values`` = ``omega``, ``n_iter`` =
+    ``iterations``, ``point_status`` = ``status``, ``curve_status``, ``table``/``to_csv``).
 
     Attributes
     ----------
@@ -252,7 +268,9 @@ class FrequencyResponse:
         Wall time per point (s).
     retries : ndarray of int, shape (m,)
         How many fall-backs (restart, sub-steps, homotopy) each point needed.
-    status : tuple of str
+    status : tuple of Status
+        Per point (names passed in are converted to :class:`~hbcore.Status`); the same as
+        ``point_status``.  The whole sweep's is ``curve_status``.
     message : str
     raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
         The last Newton iterate of every point, converged or not (for diagnosis only).
@@ -285,6 +303,30 @@ class FrequencyResponse:
     jumped: np.ndarray = field(default=None, repr=False)
     crossings: np.ndarray = field(default=None, repr=False)
     coarse_iterations: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
+
+    # ------------------------------------------------------------ the Curve interface
+    parameter = "omega"
+
+    @property
+    def values(self):
+        """``omega`` (the parameter of a frequency sweep)."""
+        return self.omega
+
+    @property
+    def n_iter(self):
+        """``iterations``: Newton steps per point, retries included."""
+        return self.iterations
+
+    @property
+    def stable(self):
+        """``None``: a sweep computes no stability (``steady_states`` and ``continue_response`` do)."""
+        return None
+
+    def _point_statuses(self):
+        return self.status
 
     @property
     def folds(self):
@@ -405,6 +447,10 @@ class TimeSolution:
     method: str = ""
     monodromy: np.ndarray = field(default=None, repr=False)
     multipliers: np.ndarray = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.status:  # '' = not set by the caller
+            _coerce_status(self)
 
     @property
     def converged(self):

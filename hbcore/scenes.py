@@ -33,7 +33,6 @@ a ``concurrent.futures`` executor), returning the same :class:`~hbcore.ResponseM
 
 import abc
 import contextlib
-import csv
 import datetime
 import hashlib
 import io
@@ -51,6 +50,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# the atomic writers live one layer down (the results' to_csv uses them too); their public home is here
+from ._io import atomic_write, write_csv
 from .errors import OutputError
 
 try:  # POSIX; elsewhere runs are not locked (staging and the manifest still apply)
@@ -73,51 +74,6 @@ __all__ = [
 _KINDS = ("float", "int", "str", "bool", "floats", "ints")
 LOCK_NAME = ".hbcore.lock"
 STAGING_PREFIX = ".staging-"
-
-
-# --------------------------------------------------------------------------------------------
-# atomic writers
-# --------------------------------------------------------------------------------------------
-def _umask():
-    """The process umask, read without changing it where the OS allows (Linux ``/proc``)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    mask = os.umask(0o022)  # elsewhere: swap and restore (not thread-safe, but brief)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path, data):
-    """Write ``data`` (bytes or str) to ``path`` through a temporary file and ``os.replace``.
-
-    The file gets the mode ``0666 & ~umask`` (as ``open`` would give it), not the 0600 of a
-    temporary file.
-    """
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            os.fchmod(fh.fileno(), 0o666 & ~_umask())
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:  # KeyboardInterrupt included: never leave the temporary behind
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
 
 
 # --------------------------------------------------------------------------------------------
@@ -252,32 +208,6 @@ def _publish(staging, out_dir, names):
             finally:
                 os.close(dfd)
     return out
-
-
-def _cell(value):
-    if isinstance(value, (bool, np.bool_)):
-        return str(bool(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value)) if math.isfinite(value) else ("nan" if math.isnan(value) else str(float(value)))
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return " ".join(_cell(v) for v in np.ravel(value))
-    return str(value)
-
-
-def write_csv(path, rows, columns=None):
-    """Write a tidy CSV: one dict per row; columns default to the union of keys in first-seen order."""
-    if columns is None:
-        columns = []
-        for row in rows:
-            for key in row:
-                if key not in columns:
-                    columns.append(key)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([_cell(row.get(c, "")) for c in columns])
-    return atomic_write(path, buf.getvalue())
 
 
 def _jsonable(obj):

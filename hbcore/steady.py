@@ -27,6 +27,7 @@ from .analysis import frequency_response
 from .branches import continue_response
 from .fourier import FourierBasis
 from .scenes import write_csv
+from .status import Status, curve_status
 
 __all__ = ["SteadyStates", "steady_states"]
 
@@ -50,9 +51,16 @@ class SteadyStates:
         The sweeps in increasing and decreasing Ω (through folds, so they jump at the ends of
         the hysteresis range).
     stability_method : str or None
-    status : str
-        ``'finished'`` when every branch finished and every sweep point converged, else
-        ``'failed'`` (see ``message``).
+    status : Status
+        ``FINISHED`` when every branch finished and every sweep point converged, else
+        ``FAILED`` (see ``message``); compares equal to ``'finished'``/``'failed'``.
+
+    Notes
+    -----
+    Not a curve but a set of them: its curves are ``branches`` (:class:`~hbcore.ResponseBranch`)
+    and ``up``/``down`` (:class:`~hbcore.FrequencyResponse`), each with the whole
+    :class:`~hbcore.Curve` interface.  Of that interface it has ``curve_status``, ``success``,
+    ``message``, ``special_points``, ``table``/``to_csv``/``to_dataframe`` and ``plot``.
     message : str
     time : float
         Wall time (s).
@@ -67,10 +75,18 @@ class SteadyStates:
     message: str = ""
     time: float = 0.0
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
     @property
     def success(self):
         """``True`` when every branch finished normally and every sweep point converged."""
-        return self.status == "finished"
+        return self.status == Status.FINISHED
+
+    @property
+    def curve_status(self):
+        """``CONVERGED`` (every branch and sweep whole), ``PARTIAL`` or ``FAILED`` (no branch)."""
+        return curve_status([True] * len(self.branches), stopped_early=not self.success)
 
     @property
     def special_points(self):
@@ -162,7 +178,7 @@ class SteadyStates:
         return (f"<SteadyStates: {len(self.branches)} branch(es) over Ω=[{self.omega[0]:.6g}, "
                 f"{self.omega[-1]:.6g}], up to {count.max() if count.size else 0} states "
                 f"({stable.max() if stable.size else 0} stable) at one Ω, several states {span}; "
-                f"folds at {', '.join(f'{w:.6g}' for w in self.folds) or 'none'}; status={self.status!r}>")
+                f"folds at {', '.join(f'{w:.6g}' for w in self.folds) or 'none'}; status={str(self.status).lower()!r}>")
 
 
 def _grid(omegas):

@@ -59,10 +59,12 @@ import sympy
 
 from . import _validate
 from ._threads import single_threaded_blas
+from .curves import Curve
 from .elements import Element, ElementForces, Nonlinearity, SampleGrid
 from .errors import DeclarationError
 from .fourier import default_n_samples
 from .newton import Newton, newton as _newton
+from .status import Status
 from .system import System
 
 __all__ = [
@@ -608,6 +610,9 @@ class TorusSolution:
     time: float = 0.0
     problem: object = field(default=None, repr=False, compare=False)
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
+
     @property
     def rms(self):
         """Torus rms (mean included): float for 1 DOF, (n_dof,) otherwise."""
@@ -750,7 +755,7 @@ def _solve(prob, w, x0, opts):
 
 
 @dataclass(frozen=True)
-class TorusResponse:
+class TorusResponse(Curve):
     """A sweep of quasi-periodic solutions in one frequency with the other fixed.
 
     Attributes
@@ -762,8 +767,15 @@ class TorusResponse:
     iterations : ndarray of int
     residual : ndarray
     times : ndarray
-    status : tuple of str
+    status : tuple of Status
+        Per point (= ``point_status``).
     message : str
+    raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
+        The last Newton iterates, converged or not (for diagnosis); ``coefficients`` are NaN
+        where a point did not converge, so every measure is NaN there.
+
+    A :class:`~hbcore.Curve`: ``parameter`` is the swept frequency (``'omega1'`` or
+    ``'omega2'``), ``values`` and ``omega`` its value per point.
     """
 
     omega1: np.ndarray
@@ -776,10 +788,50 @@ class TorusResponse:
     times: np.ndarray
     status: tuple
     message: str
+    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
 
     @property
     def success(self):
         return bool(np.all(self.converged))
+
+    # ------------------------------------------------------------ the Curve interface
+    special_points = ()
+
+    @property
+    def parameter(self):
+        """The swept frequency: ``'omega2'`` when ``omega1`` is fixed, else ``'omega1'``."""
+        fixed1 = self.omega1.size > 1 and np.all(self.omega1 == self.omega1[0])
+        return "omega2" if fixed1 and not np.all(self.omega2 == self.omega2[0]) else "omega1"
+
+    @property
+    def values(self):
+        """The swept frequency per point."""
+        return self.omega2 if self.parameter == "omega2" else self.omega1
+
+    @property
+    def omega(self):
+        """``values`` (the swept base frequency)."""
+        return self.values
+
+    @property
+    def n_iter(self):
+        """``iterations``."""
+        return self.iterations
+
+    @property
+    def n_points(self):
+        return int(self.omega1.size)
+
+    @property
+    def stable(self):
+        """``None``: no stability is computed on the torus."""
+        return None
+
+    def _point_statuses(self):
+        return self.status
 
     @property
     def rms(self):
@@ -828,12 +880,13 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
     for p in pts:
         if p[0] != p[1]:
             _omegas(p)
-    coefs, ok, its, res, times, status = [], [], [], [], [], []
+    coefs, ok, its, res, times, status, raw = [], [], [], [], [], [], []
     hist = []
     for w in pts:
         if abs(w[0] - w[1]) <= 1e-12 * max(w):
             # ω1 = ω2 is one frequency, not a torus: recorded as not solved, never as an answer
             coefs.append(np.full((prob.n_dof, prob.n_coef), np.nan))
+            raw.append(coefs[-1])
             ok.append(False)
             its.append(0)
             res.append(np.nan)
@@ -856,7 +909,9 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
             n += sol.n_iter
         if sol.success:
             hist.append((w, sol.coefficients.ravel()))
-        coefs.append(sol.coefficients)
+        raw.append(sol.coefficients)
+        # an unconverged iterate is no answer: NaN, so every measure is NaN there (as on every curve)
+        coefs.append(sol.coefficients if sol.success else np.full_like(sol.coefficients, np.nan))
         ok.append(sol.success)
         its.append(n)
         res.append(sol.residual_norms[-1])
@@ -866,5 +921,5 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
     n_bad = int(len(ok) - np.sum(ok))
     return TorusResponse(omega1=arr[:, 0], omega2=arr[:, 1], coefficients=np.array(coefs), basis=prob.basis,
                          converged=np.array(ok), iterations=np.array(its), residual=np.array(res),
-                         times=np.array(times), status=tuple(status),
+                         times=np.array(times), status=tuple(status), raw_coefficients=np.array(raw),
                          message="all points converged" if not n_bad else f"{n_bad} point(s) did not converge")

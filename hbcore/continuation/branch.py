@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..curves import Curve
 from .options import ContinuationStatus
 
 __all__ = ["Branch", "SpecialPoint", "confirm_folds", "join_halves"]
@@ -51,8 +52,12 @@ class SpecialPoint:
 
 
 @dataclass(frozen=True, eq=False)
-class Branch:
+class Branch(Curve):
     """A computed solution branch as a struct of arrays (``m`` points, ``n`` unknowns).
+
+    A :class:`~hbcore.Curve` of the generic kind (no ``omega``/``rms``: the measure is ``norm``
+    and the ``record``): ``parameter`` ``'lam'``, ``values`` = ``lam``, every point converged,
+    ``n_iter`` = ``newton_iterations``, ``stable`` from ``record['stable']`` when recorded.
 
     Attributes
     ----------
@@ -75,7 +80,9 @@ class Branch:
         ``'natural'`` (fixed-λ sweep step) or ``'located'`` (inserted at a grid value or bound).
     special_points : tuple of SpecialPoint
         Ordered along the branch.
-    status : ContinuationStatus
+    status : Status
+        ``RUNNING``, ``FINISHED`` or ``FAILED`` (:class:`~hbcore.ContinuationStatus` is
+        :class:`~hbcore.Status`).
     message : str
     n_steps, n_failed_steps : int
         Accepted steps and rejected attempts.
@@ -110,6 +117,49 @@ class Branch:
         """``True`` only when the continuation finished normally (not ``'failed'``)."""
         return self.status == ContinuationStatus.FINISHED
 
+    # ------------------------------------------------------------ the Curve interface
+    parameter = "lam"
+
+    @property
+    def values(self):
+        """``lam``."""
+        return self.lam
+
+    @property
+    def converged(self):
+        """All ``True``: a continuation keeps converged points only."""
+        return np.ones(self.n_points, dtype=bool)
+
+    @property
+    def n_iter(self):
+        """``newton_iterations``."""
+        return self.newton_iterations
+
+    @property
+    def stable(self):
+        """``record['stable']`` when the caller recorded it, else ``None``."""
+        st = self.record.get("stable") if hasattr(self.record, "get") else None
+        return None if st is None else np.asarray(st, dtype=bool)
+
+    def _stopped_early(self):
+        return self.status == ContinuationStatus.FAILED
+
+    def table(self):
+        """One dict per point: ``lam``, ``norm``, ``step_kind``, ``on_grid``, ``converged``,
+        ``status``, ``n_iter``, ``stable`` (empty when not recorded) and every scalar ``record``."""
+        stable = self.stable
+        scalars = {k: np.asarray(v) for k, v in self.record.items()
+                   if k != "stable" and np.asarray(v).shape == (self.n_points,)}
+        status = self.point_status
+        rows = []
+        for i in range(self.n_points):
+            row = {"lam": float(self.lam[i]), "norm": float(self.norm[i]), "step_kind": str(self.step_kind[i]),
+                   "on_grid": bool(self.on_grid[i]), "converged": True, "status": status[i],
+                   "n_iter": int(self.newton_iterations[i]), "stable": "" if stable is None else bool(stable[i])}
+            row.update({k: v[i].item() for k, v in scalars.items()})
+            rows.append(row)
+        return rows
+
     @property
     def folds(self):
         """The special points of kind ``'fold'``."""
@@ -143,7 +193,7 @@ class Branch:
             kinds.setdefault(p.kind, []).append(f"{p.lam:.6g}")
         sp = "; ".join(f"{k} ×{len(v)} at λ = {', '.join(v)}" for k, v in kinds.items()) or "none"
         return (
-            f"Branch(n_points={m}, n={n}, lam in {span}, status={self.status.value!r}, "
+            f"Branch(n_points={m}, n={n}, lam in {span}, status={self.status.value.lower()!r}, "
             f"success={self.success})\n"
             f"  special points: {sp}\n"
             f"  work: {self.n_steps} steps ({self.n_failed_steps} rejected), "

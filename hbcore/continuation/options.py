@@ -1,6 +1,5 @@
 """Options, problem adapter and status of the generic continuation (no harmonic balance here)."""
 
-import enum
 import math
 from dataclasses import dataclass
 
@@ -8,21 +7,16 @@ import numpy as np
 
 from .. import _validate
 from ..newton import Newton
+from ..status import Status
 
 __all__ = ["ContinuationProblem", "ContinuationStatus", "PseudoArclength", "check_lam_bounds", "check_problem"]
 
 _PROTOCOL = ("residual", "jacobian", "dlam")
 
 
-class ContinuationStatus(str, enum.Enum):
-    """State of a continuation; compares equal to its string value (``status == 'failed'``)."""
-
-    RUNNING = "running"
-    FINISHED = "finished"
-    FAILED = "failed"
-
-    def __str__(self):
-        return self.value
+#: State of a continuation: the one result status, :class:`hbcore.Status` (``RUNNING``,
+#: ``FINISHED``, ``FAILED``; compares equal to its name in any case, ``status == 'failed'``).
+ContinuationStatus = Status
 
 
 # ----------------------------------------------------------------------------------------------

@@ -349,7 +349,7 @@ class Continuation(StepEvents):
             If the continuation is no longer running.
         """
         if self.status != ContinuationStatus.RUNNING:
-            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value!r}.")
+            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value.lower()!r}.")
         opt = self._options
         a = self._current
         ds = self._ds
@@ -419,7 +419,7 @@ class Continuation(StepEvents):
             ``True`` when the step was accepted (the branch gained the point).
         """
         if self.status != ContinuationStatus.RUNNING:
-            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value!r}.")
+            raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value.lower()!r}.")
         if predictor is None:
             predictor = self.predict(lam_target)
         a = self._current
@@ -502,7 +502,7 @@ class Continuation(StepEvents):
 
     def __repr__(self):
         return (
-            f"Continuation(status={self.status.value!r}, n_points={self.n_points}, "
+            f"Continuation(status={self.status.value.lower()!r}, n_points={self.n_points}, "
             f"lam={self._current.lam if self.n_points else float('nan'):.6g}, ds={self._ds:.3g})"
         )
 

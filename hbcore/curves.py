@@ -1,0 +1,151 @@
+"""The interface every curve result shares: :class:`Curve`.
+
+hbcore computes curves several ways — a warm-started sweep (:class:`~hbcore.FrequencyResponse`),
+continuation of harmonic-balance responses (:class:`~hbcore.ResponseBranch`) or of any problem
+(:class:`~hbcore.Branch`), limit cycles (:class:`~hbcore.CycleBranch`), quasi-periodic sweeps
+(:class:`~hbcore.TorusResponse`), sweeps with the harmonic count chosen per point
+(:class:`~hbcore.AdaptiveResponse`) and maps of sweeps (:class:`~hbcore.ResponseMap`).  They keep
+their own fields (the data each method has), and they all read the same way through the members
+below, so code written for one curve works on every other (scipy's one ``OdeResult`` and
+BifurcationKit's one ``ContResult`` are the models).
+
+Members of every curve (``m`` points; a :class:`~hbcore.ResponseMap` has shape
+``(n_rows, n_omega)`` where a curve has ``(m,)``; the generic :class:`~hbcore.Branch` has all but
+``omega``, ``rms`` and ``rms_ac``, being free of harmonic balance):
+
+=================  ==========================================================================
+``parameter``      name of the parameter along the curve (``'omega'`` for frequency sweeps)
+``values``         its value per point, shape (m,)
+``omega``          excitation (or cycle) frequency per point, shape (m,)
+``rms``            rms per point, mean included, (m,) or (m, n_dof); **NaN where the point is
+                   not an answer** (``point_status[i].ok`` is False)
+``rms_ac``         rms with the mean removed, same shape and NaN rule
+``converged``      bool mask, shape (m,)
+``point_status``   :class:`~hbcore.Status` per point (read-only object array)
+``curve_status``   one :class:`~hbcore.Status` for the curve: ``CONVERGED`` (every point),
+                   ``PARTIAL`` (some points, or a continuation stopped early), ``FAILED``
+``success``        ``curve_status is Status.CONVERGED`` (for continuations: finished normally)
+``message``        what happened, in words
+``n_iter``         Newton steps per point (retries included), int array (m,)
+``special_points`` folds, bifurcations, user test-function zeros (empty where none are located)
+``stable``         bool per point, or ``None`` where stability was not computed
+``plot()``         :func:`hbcore.plot_response`: stable solid, unstable dashed, gaps at failures
+``table()``        one dict per point (the columns above); ``to_csv(path)`` writes it atomically,
+                   ``to_dataframe()`` gives it to pandas (optional extra)
+=================  ==========================================================================
+
+``status`` keeps the meaning it had on each type before the interface existed (a contract):
+per point on the sweeps (``FrequencyResponse``, ``TorusResponse``, ``AdaptiveResponse``: a
+tuple of :class:`~hbcore.Status`), for the whole run elsewhere (``'FINISHED'``/``'FAILED'`` of
+a continuation, ``'CONVERGED'``/``'PARTIAL'``/``'FAILED'`` of a map).  ``point_status`` and
+``curve_status`` are the same on every type.
+
+This module is generic (no harmonic balance), so the continuation layer's ``Branch`` uses it too.
+"""
+
+import numpy as np
+
+from .status import Status, curve_status, point_array
+
+__all__ = ["Curve", "Status", "INTERFACE", "RESPONSE_INTERFACE"]
+
+#: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
+#: curve type against these lists).
+INTERFACE = ("parameter", "values", "converged", "point_status", "curve_status", "success", "message", "n_iter",
+             "special_points", "stable", "plot", "table", "to_csv", "to_dataframe", "n_points")
+#: And every response curve (all but the generic ``Branch``, which knows no harmonic balance: its
+#: measure is ``norm`` and its ``record``).
+RESPONSE_INTERFACE = INTERFACE + ("omega", "rms", "rms_ac")
+
+
+class Curve:
+    """Base class of every curve result (the interface is in the module docstring).
+
+    A subclass (a frozen dataclass) provides ``parameter``, ``values``, ``omega``, ``rms``,
+    ``rms_ac``, ``converged``, ``message``, ``n_iter``, ``special_points``, ``stable`` and
+    ``success`` as fields or properties, and either ``_point_statuses()`` (an iterable of
+    statuses, one per point) or its own ``point_status``.  It inherits ``point_status``,
+    ``curve_status``, ``table``, ``to_csv``, ``to_dataframe``, ``plot`` and ``__len__``.
+    """
+
+    #: Continuations that stopped before the end of their span are PARTIAL even if every point
+    #: they have converged; a subclass says so by overriding this.
+    def _stopped_early(self):
+        return False
+
+    def _point_statuses(self):
+        return [Status.CONVERGED if c else Status.FAILED for c in np.ravel(self.converged)]
+
+    @property
+    def point_status(self):
+        """:class:`~hbcore.Status` per point, read-only object array (shape of ``converged``)."""
+        return point_array(self._point_statuses(), np.shape(self.converged))
+
+    @property
+    def curve_status(self):
+        """One :class:`~hbcore.Status` for the curve: ``CONVERGED``, ``PARTIAL`` or ``FAILED``."""
+        return curve_status([s.ok for s in np.ravel(self.point_status)], converged=np.ravel(self.converged),
+                            stopped_early=self._stopped_early())
+
+    def __len__(self):
+        return int(self.n_points)
+
+    # ------------------------------------------------------------------ export
+    def _measure_columns(self, name, values, i):
+        v = np.asarray(values, dtype=float)[i]
+        if np.ndim(v) == 0:
+            return {name: float(v)}
+        return {f"{name}_{k}": float(x) for k, x in enumerate(np.ravel(v))}
+
+    def table(self):
+        """One dict per point: the parameter (when not Ω), ``omega``, ``rms``, ``rms_ac``
+        (one column per DOF for n-DOF measures: ``rms_0``, ...), ``converged``, ``status``,
+        ``n_iter`` and ``stable`` (empty where not computed)."""
+        rows = []
+        stable = self.stable
+        status = self.point_status
+        n_iter = np.asarray(self.n_iter)
+        for i in range(self.n_points):
+            row = {} if self.parameter == "omega" else {self.parameter: float(self.values[i])}
+            row["omega"] = float(self.omega[i])
+            row.update(self._measure_columns("rms", self.rms, i))
+            row.update(self._measure_columns("rms_ac", self.rms_ac, i))
+            row.update(converged=bool(self.converged[i]), status=status[i], n_iter=int(n_iter[i]),
+                       stable="" if stable is None else bool(stable[i]))
+            rows.append(row)
+        return rows
+
+    #: Meaning and unit of the columns of :meth:`table` (docs/outputs.md, "Curve.to_csv").
+    COLUMNS = {
+        "omega": ("excitation frequency Ω (the cycle's frequency for limit cycles)", "rad per unit time"),
+        "rms": ("rms over one response period, mean included (NaN where the point is not an answer)",
+                "displacement"),
+        "rms_ac": ("rms with the mean removed", "displacement"),
+        "converged": ("the point's solve met its tolerance", "boolean"),
+        "status": ("hbcore.Status of the point", "text"),
+        "n_iter": ("Newton steps of the point, retries included", "dimensionless"),
+        "stable": ("all Floquet multipliers inside the unit circle (empty: not computed)", "boolean"),
+    }
+
+    def to_csv(self, path):
+        """Write :meth:`table` to ``path`` atomically (:func:`hbcore.write_csv`); returns the path."""
+        from ._io import write_csv  # the atomic writer (shared with the scenes)
+
+        rows = self.table()
+        write_csv(path, rows, columns=list(rows[0]) if rows else None)
+        return path
+
+    def to_dataframe(self):
+        """:meth:`table` as a :class:`pandas.DataFrame` (needs the optional extra ``hbcore[pandas]``)."""
+        try:
+            import pandas
+        except ImportError:
+            raise ImportError(f"{type(self).__name__}.to_dataframe needs pandas: pip install 'hbcore[pandas]'") from None
+        return pandas.DataFrame(self.table())
+
+    def plot(self, ax=None, **options):
+        """Plot the curve with :func:`hbcore.plot_response` (stable solid, unstable dashed,
+        special points marked, gaps where points are not answers); returns the Axes."""
+        from .plot import plot_response
+
+        return plot_response(self, ax, **options)

@@ -1,0 +1,147 @@
+"""One status type for every result: :class:`Status`.
+
+A solve, a point of a curve, a whole curve, a branch and a map all say how they ended with a
+member of the same enum, so that one comparison reads the same everywhere::
+
+    sol.status == Status.CONVERGED           # one harmonic-balance solve
+    fr.point_status == Status.MAX_ITER       # per point of any curve: an object array of Status
+    br.curve_status is Status.PARTIAL        # a whole curve: did we get all of it?
+
+``Status`` is a ``str`` enum whose values are the upper-case names, and it compares equal to
+its name in any case (``Status.FINISHED == 'finished' == 'FINISHED'``): the spellings results
+used before there was one type (``'CONVERGED'``, ``'PARTIAL'``, the continuation's lower-case
+``'finished'``/``'failed'``) keep working in comparisons.  (Hashing follows the upper-case
+value, so a *set or dict of lower-case strings* does not find a member: compare with ``==``.)
+
+Members, by what they describe:
+
+* how one solve ended: ``CONVERGED`` and Newton's reasons for stopping (``MAX_ITER``,
+  ``STAGNATED``, ``SINGULAR``, ``NONFINITE``, ``LINE_SEARCH``: :class:`hbcore.NewtonStatus`),
+  ``NOT_RUN``; outcomes particular to one solver: ``EQUILIBRIUM`` and ``NEGATIVE_FREQUENCY``
+  (:func:`hbcore.limit_cycle`), ``STUCK_CONTINUUM`` and ``ZENO`` (:func:`hbcore.refine`),
+  ``PERIODIC``, ``UNSTABLE`` and ``MAX_PERIODS`` (:func:`hbcore.simulate`), ``EQUAL_FREQUENCIES``
+  (:func:`hbcore.quasiperiodic_response`), ``TOLERANCE_NOT_MET`` (:func:`hbcore.solve_adaptive`);
+* how a whole curve ended (``curve_status`` of every curve): ``CONVERGED`` (every point),
+  ``PARTIAL`` (some points, or a continuation that stopped early), ``FAILED`` (none);
+* the state of a continuation (``Branch.status``, :class:`hbcore.ContinuationStatus` is this
+  enum): ``RUNNING``, ``FINISHED``, ``FAILED``.
+"""
+
+import enum
+
+__all__ = ["Status"]
+
+
+class Status(str, enum.Enum):
+    """How a solve, a point, a curve, a branch or a map ended (one enum for every result).
+
+    Compares equal to its name in any case (``Status.FAILED == 'failed'``); ``Status.of(x)``
+    converts a name, a :class:`~hbcore.NewtonStatus` or a ``Status``.  ``ok`` says whether the
+    result is an answer (the measures of a point are NaN exactly where it is not).
+    """
+
+    CONVERGED = "CONVERGED"
+    MAX_ITER = "MAX_ITER"
+    STAGNATED = "STAGNATED"
+    SINGULAR = "SINGULAR"
+    NONFINITE = "NONFINITE"
+    LINE_SEARCH = "LINE_SEARCH"
+    NOT_RUN = "NOT_RUN"
+    EQUILIBRIUM = "EQUILIBRIUM"
+    NEGATIVE_FREQUENCY = "NEGATIVE_FREQUENCY"
+    STUCK_CONTINUUM = "STUCK_CONTINUUM"
+    ZENO = "ZENO"
+    PERIODIC = "PERIODIC"
+    UNSTABLE = "UNSTABLE"
+    MAX_PERIODS = "MAX_PERIODS"
+    EQUAL_FREQUENCIES = "EQUAL_FREQUENCIES"
+    TOLERANCE_NOT_MET = "TOLERANCE_NOT_MET"
+    PARTIAL = "PARTIAL"
+    FAILED = "FAILED"
+    RUNNING = "RUNNING"
+    FINISHED = "FINISHED"
+
+    @classmethod
+    def _missing_(cls, value):
+        if isinstance(value, str):
+            member = cls.__members__.get(value.upper())
+            if member is not None:
+                return member
+        return None
+
+    @classmethod
+    def of(cls, value):
+        """``value`` as a :class:`Status`: a member, its name in any case, or an enum member
+        with that name (:class:`~hbcore.NewtonStatus`).
+
+        Raises
+        ------
+        ValueError
+            For anything else, naming the value and the allowed names.
+        """
+        if isinstance(value, cls):
+            return value
+        name = value.name if isinstance(value, enum.Enum) else value
+        if isinstance(name, str):
+            member = cls.__members__.get(name.upper())
+            if member is not None:
+                return member
+        raise ValueError(f"`status` must be one of {', '.join(cls.__members__)} (any case), got {value!r}.")
+
+    @property
+    def ok(self):
+        """``True`` when the result is an answer: converged (also a stuck continuum, a periodic
+        orbit, a point that missed only the accuracy target) or a finished curve."""
+        return self in _OK
+
+    def __eq__(self, other):
+        if isinstance(other, Status):
+            return self is other
+        if isinstance(other, str):
+            return self.value == other.upper()
+        return NotImplemented
+
+    def __ne__(self, other):
+        eq = self.__eq__(other)
+        return eq if eq is NotImplemented else not eq
+
+    def __hash__(self):
+        return hash(self.value)
+
+    def __str__(self):
+        return self.value
+
+    def __format__(self, spec):
+        return format(self.value, spec)
+
+    def __repr__(self):
+        return f"<Status.{self.name}>"
+
+
+_OK = frozenset({Status.CONVERGED, Status.STUCK_CONTINUUM, Status.PERIODIC, Status.TOLERANCE_NOT_MET,
+                 Status.FINISHED})
+
+
+def curve_status(point_ok, *, converged=None, stopped_early=False):
+    """The ``curve_status`` of a curve from its per-point flags: ``CONVERGED`` (every point
+    converged and the run was not cut short), ``FAILED`` (no point is an answer), else
+    ``PARTIAL``.  ``converged`` defaults to ``point_ok`` (they differ where a point is an answer
+    that missed a target, ``TOLERANCE_NOT_MET``)."""
+    point_ok = [bool(f) for f in point_ok]
+    converged = point_ok if converged is None else [bool(f) for f in converged]
+    if not any(point_ok):
+        return Status.FAILED
+    return Status.CONVERGED if all(converged) and not stopped_early else Status.PARTIAL
+
+
+def point_array(statuses, shape=None):
+    """Per-point statuses as a read-only object ndarray of :class:`Status` (``shape`` optional)."""
+    import numpy as np
+
+    flat = [Status.of(s) for s in statuses]
+    arr = np.empty(len(flat), dtype=object)
+    arr[:] = flat
+    if shape is not None:
+        arr = arr.reshape(shape)
+    arr.setflags(write=False)
+    return arr

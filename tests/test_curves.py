@@ -1,0 +1,183 @@
+"""One status type and one curve interface across every curve result (issue 12, item 7).
+
+The same Duffing sweep read through every curve type gives the same rms and status; on every
+curve type the measures are NaN exactly where a point is not an answer; every type has the
+whole interface (and ``table``/``to_csv`` round-trip); old status spellings still compare equal.
+"""
+
+import csv
+
+import numpy as np
+import pytest
+
+import hbcore
+from hbcore.curves import INTERFACE, RESPONSE_INTERFACE
+from hbcore.status import Status
+
+BASIS = hbcore.FourierBasis(9)
+
+
+def duffing(c=0.02, k3=0.1, force=0.2):
+    """x'' + c x' + x + k3 x³ = force cos Ωt (issue 12's sweep at the defaults)."""
+    return hbcore.System(mass=1.0, damping=c, stiffness=1.0, forcing={"cos": {1: force}},
+                         nonlinearities=[hbcore.Nonlinearity("k3*x**3", params={"k3": k3})])
+
+
+def duffing_row(c):
+    return duffing(c=c)
+
+
+def cubic_row(k3):
+    return duffing(k3=k3)
+
+
+#: One state per frequency here (below the lower fold Ω = 1.12758 of the issue's Duffing).
+SINGLE = np.linspace(0.5, 1.05, 12)
+
+
+def _ok(curve):
+    return np.array([s.ok for s in np.ravel(curve.point_status)]).reshape(np.shape(curve.converged))
+
+
+def _check_nan_rule(curve):
+    """Every measure NaN exactly where the point is not an answer (one DOF: rms has the point shape)."""
+    ok = _ok(curve)
+    for name in ("rms", "rms_ac"):
+        y = np.asarray(getattr(curve, name), dtype=float)
+        assert y.shape == ok.shape, (type(curve).__name__, name, y.shape)
+        np.testing.assert_array_equal(np.isnan(y), ~ok, err_msg=f"{type(curve).__name__}.{name}")
+
+
+def _check_interface(curve, tmp_path, members=RESPONSE_INTERFACE):
+    assert isinstance(curve, hbcore.Curve)
+    missing = [m for m in members if not hasattr(curve, m)]
+    assert not missing, f"{type(curve).__name__} lacks {missing}"
+    ps = curve.point_status
+    assert ps.dtype == object and ps.shape == np.shape(curve.converged) and not ps.flags.writeable
+    assert all(isinstance(s, Status) for s in np.ravel(ps))
+    assert isinstance(curve.curve_status, Status)
+    assert curve.success == (curve.curve_status is Status.CONVERGED)
+    assert np.shape(curve.n_iter) == np.shape(curve.converged)
+    assert np.asarray(curve.values).shape[0] == np.shape(curve.converged)[-1]
+    rows = curve.table()
+    assert len(rows) == curve.n_points
+    path = curve.to_csv(tmp_path / f"{type(curve).__name__}.csv")
+    with open(path, newline="") as fh:
+        read = list(csv.DictReader(fh))
+    assert len(read) == curve.n_points and list(read[0]) == list(rows[0])
+    assert [r["status"] for r in read] == [str(s) for s in np.ravel(ps)]
+    return read
+
+
+def test_the_same_sweep_reads_the_same_through_every_curve_type(tmp_path):
+    system = duffing()
+    fr = hbcore.frequency_response(system, SINGLE, BASIS)
+    br = hbcore.continue_response(system, SINGLE, BASIS, mode="auto", stability="hill")
+    grid = br.on_grid
+    mp = hbcore.response_map(duffing_row, [0.02], SINGLE, BASIS)
+    ss = hbcore.steady_states(system, SINGLE, BASIS)
+    ad = hbcore.adaptive_response(system, SINGLE, rtol=1e-9, n_min=4, n_max=32)
+    assert fr.curve_status is br.curve_status is mp.curve_status is ss.curve_status is Status.CONVERGED
+    # the grid points of the continuation are the sweep's states (one state per Ω here)
+    np.testing.assert_allclose(br.values[grid], SINGLE, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(br.rms[grid], fr.rms, rtol=1e-8)
+    np.testing.assert_array_equal(mp.rms[0], fr.rms)              # the map's row *is* the sweep
+    np.testing.assert_array_equal(mp.point_status[0], fr.point_status)
+    np.testing.assert_allclose(ss.up.rms, fr.rms, rtol=1e-10)
+    np.testing.assert_allclose(ss.branches[0].rms[ss.branches[0].on_grid], fr.rms, rtol=1e-8)
+    # harmonics chosen per point to 1e-9 of the rms: the same numbers as Nh = 9 (resolved here)
+    np.testing.assert_allclose(ad.rms, fr.rms, rtol=1e-7)
+    # the generic Branch under the ResponseBranch: same points, norm of the same coefficients
+    np.testing.assert_array_equal(br.branch.values, br.values)
+    np.testing.assert_allclose(br.branch.norm, np.linalg.norm(br.coefficients.reshape(br.n_points, -1), axis=1))
+    for curve in (fr, br, mp, ad):
+        assert all(s is Status.CONVERGED for s in np.ravel(curve.point_status))
+        read = _check_interface(curve, tmp_path)
+        assert all(r["status"] == "CONVERGED" for r in read)
+    _check_interface(br.branch, tmp_path, INTERFACE)
+    # the continuation computed stability: stable everywhere below the fold, in the table too
+    assert br.stable.all() and all(r["stable"] is True for r in br.table())
+    assert fr.stable is None and br.branch.stable is None
+
+
+def test_unconverged_points_are_nan_on_every_curve_type(tmp_path):
+    # the issue's sweep without fold following: 28 points fail past the upper fold
+    fr = hbcore.frequency_response(duffing(), np.linspace(0.5, 2.5, 81), BASIS, folds="ignore")
+    bad = ~_ok(fr)
+    assert bad.sum() >= 20 and fr.curve_status is Status.PARTIAL and not fr.success
+    assert {str(s) for s in np.asarray(fr.point_status)[bad]} <= {"MAX_ITER", "STAGNATED", "LINE_SEARCH", "SINGULAR"}
+    _check_nan_rule(fr)
+    assert np.isfinite(fr.raw_coefficients[bad]).all()  # the iterates are kept apart, for diagnosis
+    # a map with a failing row: one Newton step solves the linear row (k3 = 0) from its linear
+    # start, not the cubic one
+    mp = hbcore.response_map(cubic_row, [0.0, 0.1], np.linspace(0.5, 1.6, 12), BASIS,
+                             newton=hbcore.Newton(max_iter=1))
+    assert mp.curve_status is Status.PARTIAL and mp.status == "PARTIAL"
+    np.testing.assert_array_equal(_ok(mp), np.repeat([[True], [False]], 12, axis=1))
+    _check_nan_rule(mp)
+    # adaptive harmonics: a level that fails leaves NaN; a point that only missed rtol keeps its value
+    ad = hbcore.adaptive_response(duffing(k3=2.0, force=0.5), np.linspace(0.8, 1.8, 6), rtol=1e-3, n_min=2,
+                                  n_max=8, newton=hbcore.Newton(max_iter=3))
+    assert (~_ok(ad)).any(), ad.status
+    _check_nan_rule(ad)
+    # the torus: a point with Ω1 = Ω2 is no torus (EQUAL_FREQUENCIES), failed solves are NaN too
+    tor = duffing(c=0.2).replace(forcing={"cos": {(1, 0): 0.3, (0, 1): 0.3}})
+    tr = hbcore.quasiperiodic_response(tor, np.array([0.8, np.sqrt(2.0), 1.0, 1.2]), np.sqrt(2.0),
+                                       hbcore.TorusBasis(3), newton=hbcore.Newton(max_iter=1))
+    assert tr.status[1] == "EQUAL_FREQUENCIES" and tr.parameter == "omega1"
+    assert (~_ok(tr)).sum() >= 2
+    _check_nan_rule(tr)
+    failed = np.nonzero(~_ok(tr) & (np.arange(4) != 1))[0]
+    assert failed.size and np.isnan(tr.coefficients[~_ok(tr)]).all() and np.isfinite(tr.raw_coefficients[failed]).all()
+    for curve in (fr, mp, ad, tr):
+        _check_interface(curve, tmp_path)
+    # continuations keep converged points only: nothing NaN, everything CONVERGED
+    br = hbcore.continue_response(duffing(), (0.5, 2.5), BASIS)
+    cyc = _van_der_pol_branch()
+    for curve in (br, cyc):
+        assert _ok(curve).all()
+        _check_nan_rule(curve)
+        _check_interface(curve, tmp_path)
+    assert cyc.curve_status is Status.CONVERGED and cyc.parameter == "lam"
+
+
+def _van_der_pol_branch():
+    basis = hbcore.FourierBasis(7)
+    vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                        nonlinearities=[hbcore.Nonlinearity("c*x**2*v", params={"c": 1.0})])
+    start = hbcore.limit_cycle(vdp, 1.0, basis, amplitude=2.0)
+    return hbcore.continue_limit_cycle(vdp, start, (1.0, 2.0), "c")
+
+
+def test_one_status_type_and_the_old_spellings():
+    sol = hbcore.solve(duffing(), 0.7, BASIS)
+    assert sol.status is Status.CONVERGED and sol.status == "CONVERGED" and sol.status == "converged"
+    assert hbcore.ContinuationStatus is Status
+    br = hbcore.continue_response(duffing(), (0.5, 1.0), BASIS)
+    assert br.status is Status.FINISHED and br.status == "finished" and br.branch.status == "FINISHED"
+    assert br.status != "failed" and br.status in ("finished", "x")
+    stuck = hbcore.solve(duffing(), 0.7, BASIS, newton=hbcore.Newton(max_iter=1))
+    assert stuck.status is Status.MAX_ITER and not stuck.success and not stuck.status.ok
+    assert Status.of(hbcore.NewtonStatus.SINGULAR) is Status.SINGULAR and Status("failed") is Status.FAILED
+    with pytest.raises(ValueError, match="`status` must be one of CONVERGED"):
+        Status.of("DONE")
+    with pytest.raises(ValueError, match="`status`"):
+        hbcore.Solution(omega=1.0, coefficients=np.zeros((1, 3)), basis=hbcore.FourierBasis(1), success=True,
+                        status="DONE", message="")
+    assert f"{Status.PARTIAL}" == str(Status.PARTIAL) == "PARTIAL"
+
+
+def test_every_curve_plots_with_gaps_where_points_failed():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fr = hbcore.frequency_response(duffing(), np.linspace(0.5, 2.5, 41), hbcore.FourierBasis(5), folds="ignore")
+    ax = fr.plot()
+    y = np.concatenate([ln.get_ydata() for ln in ax.get_lines() if ln.get_linestyle() == "-"])
+    assert np.isnan(y).sum() == (~fr.converged).sum() > 0  # the failed points are gaps, not iterates
+    mp = hbcore.response_map(duffing_row, [0.02, 0.05], np.linspace(0.5, 1.0, 4), hbcore.FourierBasis(3))
+    ax = mp.plot()
+    assert {ln.get_label() for ln in ax.get_lines()} >= {"row 0.02", "row 0.05"}
+    ax = _van_der_pol_branch().plot()
+    x = ax.get_lines()[0].get_xdata()
+    assert x.min() == pytest.approx(1.0) and x.max() == pytest.approx(2.0)
