@@ -46,7 +46,7 @@ from .stability import (
     floquet,
 )
 from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
-from .plot import plot_multipliers, plot_response
+from .plot import plot_curve, plot_multipliers, plot_response
 from .steady import SteadyStates, steady_states
 from . import models
 from .models import Model, load_model
@@ -82,6 +82,7 @@ __all__ = [
     "SteadyStates",
     "ResponseSpecialPoint",
     "plot_response",
+    "plot_curve",
     "plot_multipliers",
     "solve_adaptive",
     "estimate_errors",

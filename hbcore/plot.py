@@ -10,7 +10,7 @@ matplotlib is imported lazily inside the functions, so ``import hbcore`` never n
 
 import numpy as np
 
-__all__ = ["plot_response", "plot_multipliers"]
+__all__ = ["plot_response", "plot_curve", "plot_multipliers"]
 
 _MARKERS = {"fold": ("o", "k"), "branch_point": ("s", "tab:purple"), "period_doubling": ("D", "tab:red"),
             "neimark_sacker": ("^", "tab:green")}
@@ -188,6 +188,62 @@ def _plot_branch(br, ax, *, measure, label, color, mark_special):
             names.add(p.kind)
     ax.set_xlabel(r"$\lambda$")
     ax.set_ylabel(MEASURE_LABELS.get(measure, measure) if isinstance(measure, str) else "")
+
+
+def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter="omega", measure="rms",
+               legend=True):
+    """Draw one curve given as plain arrays by the conventions of :func:`plot_response`.
+
+    For curves whose stability was computed elsewhere, e.g. by :func:`hbcore.refine` on the
+    exact orbit of each point (the reference plugin's figures): solid where stable, dashed
+    where unstable when every point has a verdict; when only some points have one, the curve is
+    drawn solid and the points are marked (filled ``o`` stable, ``x`` unstable) so the verdict is
+    never extended to points that were not computed.
+
+    Parameters
+    ----------
+    x, y : array_like, shape (m,)
+        Parameter and measure; NaN in ``y`` (an unconverged point) leaves a gap.
+    stable : array_like of bool or None, shape (m,), optional
+        Verdict per point; ``None`` (or NaN) where it was not computed.  ``None``: no stability.
+    ax : matplotlib Axes, optional
+    color, label : optional
+    parameter, measure : str
+        Axis labels (as in :func:`plot_response`).
+    legend : bool
+        Draw the legend (the curve's label, line styles and markers).
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    ax = _axes(ax)
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if stable is None:
+        verdict = np.full(x.size, None, dtype=object)
+    else:
+        verdict = np.array([None if (v is None or (isinstance(v, float) and np.isnan(v))) else bool(v)
+                            for v in stable], dtype=object)
+    known = np.array([v is not None for v in verdict], dtype=bool)
+    finite = np.isfinite(y)
+    if known[finite].all() and known.any():  # a verdict at every point drawn: solid / dashed runs
+        _draw_curve(ax, x, y, np.array([bool(v) if v is not None else True for v in verdict]), color=color,
+                    label=label, style_legend=True)
+    else:
+        line, = ax.plot(x, y, "-", color=color, label=label)
+        names = _legend_names(ax)
+        for flag, marker, name in ((True, "o", "stable"), (False, "x", "unstable")):
+            sel = known & finite & np.array([v is flag for v in verdict], dtype=bool)
+            if sel.any():  # filled: open circles are the time-domain references in the house's figures
+                ax.plot(x[sel], y[sel], marker, color=line.get_color(), ms=5, mew=1.5)
+                if name not in names:  # a neutral legend entry, as for the line styles
+                    ax.plot([], [], marker, color="0.3", ms=5, mew=1.5, label=name)
+                    names.add(name)
+    _labels(ax, parameter, measure)
+    if legend and ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+    return ax
 
 
 def plot_multipliers(multipliers, ax=None, *, color=None, label=None):

@@ -181,3 +181,74 @@ def test_every_curve_plots_with_gaps_where_points_failed():
     ax = _van_der_pol_branch().plot()
     x = ax.get_lines()[0].get_xdata()
     assert x.min() == pytest.approx(1.0) and x.max() == pytest.approx(2.0)
+
+
+def _coverage(fig, line, png, lo=0.2, hi=0.8, dpi=200):
+    """Fraction of 1-px samples along the middle of ``line`` (from ``lo`` to ``hi`` of its length)
+    whose pixel in the saved ``png`` has the line's colour: ~1 for a solid line, well below for dashes."""
+    import matplotlib.colors
+    import matplotlib.image
+
+    img = matplotlib.image.imread(png)[..., :3]
+    h = img.shape[0]
+    # display coordinates at the figure's dpi, scaled to the dpi the PNG was saved with
+    xy = line.get_transform().transform(np.column_stack([line.get_xdata(), line.get_ydata()])) * dpi / fig.dpi
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(lo * s[-1], hi * s[-1], 1.0)
+    px = np.interp(t, s, xy[:, 0])
+    py = np.interp(t, s, xy[:, 1])
+    rgb = np.array(matplotlib.colors.to_rgb(line.get_color()))
+    hits = 0
+    for u, v in zip(px, py):
+        r, c = int(round(h - v)), int(round(u))
+        hits += bool(np.linalg.norm(img[r, c] - rgb) < 0.25)  # the centre-line pixel itself
+    return hits / max(len(t), 1)
+
+
+def test_plot_png_has_dashes_exactly_where_floquet_says_unstable(tmp_path):
+    """The Duffing branch (Hill stability): the dashed lines are the unstable runs and the PNG shows
+    gaps along them; the stable runs are unbroken."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    br = hbcore.continue_response(duffing(), (0.5, 2.5), BASIS, stability="hill")
+    assert (~br.stable).sum() > 10 and br.stable.sum() > 10
+    ax = br.plot()
+    fig = ax.figure
+    png = tmp_path / "branch.png"
+    fig.savefig(png, dpi=200)
+    drawn = [ln for ln in ax.get_lines() if len(ln.get_xdata()) >= 3]
+    dashed = [ln for ln in drawn if ln.get_linestyle() == "--"]
+    solid = [ln for ln in drawn if ln.get_linestyle() == "-"]
+    assert len(dashed) == 1 and len(solid) == 2  # one unstable run between the two stable ones
+    # the dashed run is exactly the unstable points (plus the two points where the class flips)
+    xs = np.asarray(dashed[0].get_xdata())
+    unstable = br.values[~br.stable]
+    assert np.isin(unstable, xs).all() and len(xs) == len(unstable) + 1
+    for ln in solid:
+        assert _coverage(fig, ln, png) > 0.95
+    assert _coverage(fig, dashed[0], png) < 0.8
+    plt.close(fig)
+    # plot_curve, the same convention for stability computed elsewhere (plain arrays)
+    x = np.linspace(0.0, 1.0, 101)
+    flags = (x < 0.3) | (x > 0.7)
+    ax = hbcore.plot_curve(x, np.sin(3 * x), flags, color="C3")
+    png = tmp_path / "curve.png"
+    ax.figure.savefig(png, dpi=200)
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) >= 3]
+    assert [ln.get_linestyle() for ln in lines] == ["-", "--", "-"]
+    assert _coverage(ax.figure, lines[1], png) < 0.8 and _coverage(ax.figure, lines[0], png) > 0.95
+    assert {"stable", "unstable"} <= set(ax.get_legend_handles_labels()[1])
+    plt.close(ax.figure)
+    # a verdict at a few points only: the curve solid, the points marked, nothing extended
+    sparse = np.full(x.size, None, dtype=object)
+    sparse[[10, 50, 90]] = [True, False, True]
+    ax = hbcore.plot_curve(x, np.sin(3 * x), sparse, color="C3")
+    marks = {ln.get_marker(): ln for ln in ax.get_lines() if len(ln.get_xdata()) and ln.get_linestyle() == "None"}
+    np.testing.assert_array_equal(marks["o"].get_xdata(), x[[10, 90]])
+    np.testing.assert_array_equal(marks["x"].get_xdata(), x[[50]])
+    assert not [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and len(ln.get_xdata())]
+    plt.close(ax.figure)

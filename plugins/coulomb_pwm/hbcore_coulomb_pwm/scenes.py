@@ -234,6 +234,16 @@ def _series(rows, key="theta_rms", **match):
     return np.array([r["omega"] for r in sel]), np.array([r[key] for r in sel])
 
 
+def _plot_hbm(ax, rows, *, color, label):
+    """θ_rms(Ω) of HB rows with the exact orbit's stability where it was computed (``stable``
+    column, :func:`exact_columns`): :func:`hbcore.plot_curve` draws it solid/dashed when every
+    point has a verdict (``refine=1``), else marks the computed points (``n_stability``)."""
+    stable = [r.get("stable") for r in rows]
+    hbcore.plot_curve([r["omega"] for r in rows], [r["theta_rms"] for r in rows],
+                      stable if any(v is not None for v in stable) else None, ax, color=color, label=label,
+                      legend=False)
+
+
 def _rel_errors(hbm_rows, ref_rows):
     """max and median relative θ_rms error of HB vs the reference at the reference frequencies."""
     om_h, th_h = np.array([r["omega"] for r in hbm_rows]), np.array([r["theta_rms"] for r in hbm_rows])
@@ -409,9 +419,9 @@ class Fig4(_PaperScene):
         err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
                           [r for r in rows if r["method"] == "time_domain"])
         fig, ax = _fig()
-        for a, st in zip(params["alphas"], (":", "--", "-", "-.", "-")):
-            o, th = _series(rows, alpha=a, method="hbm")
-            ax[0, 0].plot(o, th, st, label=rf"$\alpha$ = {a} (HBM)")
+        for k, a in enumerate(params["alphas"]):  # α by colour: the line style is the stability's
+            _plot_hbm(ax[0, 0], [r for r in rows if r["alpha"] == a and r["method"] == "hbm"], color=f"C{k % 10}",
+                      label=rf"$\alpha$ = {a} (HBM)")
         o, th = _series(rows, method="time_domain")
         ax[0, 0].plot(o, th, "o", mfc="none", label=rf"$\alpha$ = {params['alpha_validate']} (exact time domain)")
         ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=rf"$r\mu_s Q/T_p$ = {params['load']}")
@@ -917,8 +927,7 @@ class FRF(hbcore.Scene):
                 rows += _tag(ref, method="time_domain", d=" ".join(map(str, params["d"])))
             bar.update()
         fig, ax = _fig()
-        o, th = _series(rows, method="hbm")
-        ax[0, 0].plot(o, th, "-", label="HBM")
+        _plot_hbm(ax[0, 0], [r for r in rows if r["method"] == "hbm"], color="C0", label="HBM")
         o, th = _series(rows, method="time_domain")
         if len(o):
             ax[0, 0].plot(o, th, "o", mfc="none", label="exact time domain")

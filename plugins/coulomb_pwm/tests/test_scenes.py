@@ -75,3 +75,33 @@ def test_map_progress_is_drawn_at_start_and_names_the_scene(capsys):
     frames = [f for f in capsys.readouterr().err.split("\r") if f]
     assert frames[0].startswith("fig5 [" + "-" * 30 + "] 0/2")  # named after the scene, drawn at once
     assert frames[-1].startswith("fig5 [" + "#" * 30 + "] 2/2")
+
+
+def test_fig4_and_frf_draw_the_exact_orbit_stability(tmp_path):
+    """fig4 marks the points whose exact-orbit stability was computed (filled o stable, x unstable)
+    at their (Ω, θ_rms) and nowhere else; frf with refine=1 (a verdict everywhere) draws the
+    classes as line styles: solid where every multiplier is inside the unit circle (all here)."""
+    res = S.Fig4().run(tmp_path / "f4", {"n_omega": "8", "n_validate": "0", "workers": "1", "n_harmonics": "8",
+                                         "load_harmonics": "16", "n_stability": "3", "alphas": "0.4,1.0"},
+                       progress=False)
+    rows = _read(tmp_path / "f4" / "fig4.csv")
+    judged = [r for r in rows if r["stable"] in ("True", "False")]
+    assert len(judged) == 6 and all(r["stable"] == "True" for r in judged)  # measured: stable
+    ax = res.output.figures["fig4"].axes[0]
+    marks = [ln for ln in ax.get_lines() if ln.get_marker() == "o" and ln.get_linestyle() == "None"
+             and len(ln.get_xdata()) and ln.get_markerfacecolor() != "none"]
+    drawn = sorted((round(float(x), 9), round(float(y), 9)) for ln in marks for x, y in zip(*ln.get_data()))
+    want = sorted((round(float(r["omega"]), 9), round(float(r["theta_rms"]), 9)) for r in judged)
+    assert drawn == want
+    assert "stable" in ax.get_legend_handles_labels()[1]
+    styles = {ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) > 2 and ln.get_linestyle() != "None"}
+    assert styles == {"-"}  # α is told apart by colour; dashes are kept for instability
+    res = S.FRF().run(tmp_path / "frf", {"n_omega": "5", "n_harmonics": "8", "load_harmonics": "16", "refine": "1"},
+                      progress=False)
+    rows = _read(tmp_path / "frf" / "frf.csv")
+    assert all(r["stable"] == "True" for r in rows)
+    ax = res.output.figures["frf"].axes[0]
+    curve = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 5]
+    assert [ln.get_linestyle() for ln in curve] == ["-"]
+    labels = ax.get_legend_handles_labels()[1]
+    assert "stable" in labels and "unstable" not in labels
