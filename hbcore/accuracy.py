@@ -36,7 +36,7 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .curves import Curve
+from .curves import SweepCurve
 from .analysis import resample_coefficients, solve
 from .fourier import FourierBasis
 from .newton import Newton
@@ -352,7 +352,7 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
 
 
 @dataclass(frozen=True)
-class AdaptiveResponse(Curve):
+class AdaptiveResponse(SweepCurve):
     """Result of :func:`adaptive_response` (per-point harmonic counts).
 
     Attributes
@@ -394,31 +394,11 @@ class AdaptiveResponse(Curve):
     def success(self):
         return bool(np.all(self.converged))
 
-    # ------------------------------------------------------------ the Curve interface
-    parameter = "omega"
-    special_points = ()
-
-    @property
-    def values(self):
-        """``omega``."""
-        return self.omega
-
-    @property
-    def n_iter(self):
-        """``iterations`` (over all levels of the point)."""
-        return self.iterations
+    special_points = ()  # the Curve interface (a SweepCurve); none are located
 
     @property
     def n_points(self):
         return int(self.omega.size)
-
-    @property
-    def stable(self):
-        """``None``: no stability is computed."""
-        return None
-
-    def _point_statuses(self):
-        return self.status
 
 
 def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=1, safety=SAFETY,

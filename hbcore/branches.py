@@ -48,7 +48,7 @@ from .errors import ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
-from .curves import Curve
+from .curves import ContinuationCurve
 from .results import ResponseSpecialPoint, Solution
 from .status import Status
 from .stability import Hill, check_local, get_stability_method
@@ -69,7 +69,7 @@ _RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair
 
 
 @dataclass(frozen=True)
-class ResponseBranch(Curve):
+class ResponseBranch(ContinuationCurve):
     """A response curve as a struct of arrays (``m`` points).
 
     A :class:`~hbcore.Curve`: every point is converged (``point_status`` all ``CONVERGED``),
@@ -138,20 +138,6 @@ class ResponseBranch(Curve):
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status.of(self.status))
-
-    # ------------------------------------------------------------ the Curve interface
-    @property
-    def converged(self):
-        """All ``True``: a continuation keeps converged points only."""
-        return np.ones(self.n_points, dtype=bool)
-
-    @property
-    def n_iter(self):
-        """``newton_iterations``."""
-        return self.newton_iterations
-
-    def _stopped_early(self):
-        return self.status == Status.FAILED
 
     def plot(self, ax=None, **options):
         """Plot the branch (:func:`hbcore.plot_response`): stable solid, unstable dashed, points marked."""

@@ -47,7 +47,7 @@ import numpy as np
 
 from .status import Status, curve_status, point_array
 
-__all__ = ["Curve", "Status", "INTERFACE", "RESPONSE_INTERFACE"]
+__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "Status", "INTERFACE", "RESPONSE_INTERFACE"]
 
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
 #: curve type against these lists).
@@ -149,3 +149,44 @@ class Curve:
         from .plot import plot_response
 
         return plot_response(self, ax, **options)
+
+
+class SweepCurve(Curve):
+    """A :class:`Curve` with one solve per frequency of a grid (the sweeps: ``FrequencyResponse``,
+    ``TorusResponse``, ``AdaptiveResponse``, ``ResponseMap``): ``parameter`` ``'omega'``,
+    ``values`` = ``omega``, ``n_iter`` = ``iterations``, ``point_status`` = the per-point
+    ``status``, no stability (``stable`` is ``None``)."""
+
+    parameter = "omega"
+    stable = None
+
+    @property
+    def values(self):
+        """``omega``."""
+        return self.omega
+
+    @property
+    def n_iter(self):
+        """``iterations``: Newton steps per point, retries included."""
+        return self.iterations
+
+    def _point_statuses(self):
+        return self.status
+
+
+class ContinuationCurve(Curve):
+    """A :class:`Curve` traced by continuation (``Branch``, ``ResponseBranch``): every point it
+    keeps converged, ``n_iter`` = ``newton_iterations``, ``PARTIAL`` when it stopped early."""
+
+    @property
+    def converged(self):
+        """All ``True``: a continuation keeps converged points only."""
+        return np.ones(self.n_points, dtype=bool)
+
+    @property
+    def n_iter(self):
+        """``newton_iterations``."""
+        return self.newton_iterations
+
+    def _stopped_early(self):
+        return self.status == Status.FAILED

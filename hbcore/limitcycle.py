@@ -36,7 +36,7 @@ from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
-from .curves import Curve
+from .curves import ContinuationCurve
 from .errors import DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
@@ -545,7 +545,7 @@ def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
 
 
 @dataclass(frozen=True)
-class CycleBranch(Curve):
+class CycleBranch(ContinuationCurve):
     """A branch of limit cycles followed in a parameter.
 
     Attributes
@@ -595,11 +595,6 @@ class CycleBranch(Curve):
         return r[:, 0] if r.shape[1] == 1 else r
 
     @property
-    def converged(self):
-        """All ``True``: a continuation keeps converged points only."""
-        return np.ones(self.lam.size, dtype=bool)
-
-    @property
     def n_iter(self):
         """Newton steps per point (``branch.newton_iterations``)."""
         return self.branch.newton_iterations
@@ -612,9 +607,6 @@ class CycleBranch(Curve):
     @property
     def n_points(self):
         return int(self.lam.size)
-
-    def _stopped_early(self):
-        return self.status == Status.FAILED
 
     @property
     def period(self):

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import _validate
 from ._progress import ProgressBar
-from .curves import Curve
+from .curves import SweepCurve
 from .status import Status
 
 __all__ = ["ResponseMap", "response_map"]
@@ -43,7 +43,7 @@ logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class ResponseMap(Curve):
+class ResponseMap(SweepCurve):
     """A map of frequency responses: one warm-started sweep per row value.
 
     A :class:`~hbcore.Curve` whose per-point members have shape ``(n_rows, n_omega)``
@@ -99,27 +99,10 @@ class ResponseMap(Curve):
     def __post_init__(self):
         object.__setattr__(self, "status", Status.of(self.status))
 
-    parameter = "omega"
-
-    @property
-    def values(self):
-        """``omega`` (the frequencies of every row)."""
-        return self.omega
-
-    @property
-    def n_iter(self):
-        """``iterations``, shape (n_rows, n_omega)."""
-        return self.iterations
-
     @property
     def n_points(self):
         """Points of the map, ``n_rows · n_omega``."""
         return int(self.converged.size)
-
-    @property
-    def stable(self):
-        """``None``: the rows' sweeps compute no stability."""
-        return None
 
     @property
     def special_points(self):

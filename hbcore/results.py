@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import Curve
+from .curves import SweepCurve
 from .status import Status
 
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
@@ -246,7 +246,7 @@ class ResponseSpecialPoint:
 
 
 @dataclass(frozen=True)
-class FrequencyResponse(Curve):
+class FrequencyResponse(SweepCurve):
     """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
 
     A :class:`~hbcore.Curve` (``parameter`` ``'omega'``, ``values`` = ``omega``, ``n_iter`` =
@@ -306,27 +306,6 @@ class FrequencyResponse(Curve):
 
     def __post_init__(self):
         object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
-
-    # ------------------------------------------------------------ the Curve interface
-    parameter = "omega"
-
-    @property
-    def values(self):
-        """``omega`` (the parameter of a frequency sweep)."""
-        return self.omega
-
-    @property
-    def n_iter(self):
-        """``iterations``: Newton steps per point, retries included."""
-        return self.iterations
-
-    @property
-    def stable(self):
-        """``None``: a sweep computes no stability (``steady_states`` and ``continue_response`` do)."""
-        return None
-
-    def _point_statuses(self):
-        return self.status
 
     @property
     def folds(self):

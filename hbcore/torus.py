@@ -59,7 +59,7 @@ import sympy
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .curves import Curve
+from .curves import SweepCurve
 from .elements import Element, ElementForces, Nonlinearity, SampleGrid
 from .errors import DeclarationError
 from .fourier import default_n_samples
@@ -755,7 +755,7 @@ def _solve(prob, w, x0, opts):
 
 
 @dataclass(frozen=True)
-class TorusResponse(Curve):
+class TorusResponse(SweepCurve):
     """A sweep of quasi-periodic solutions in one frequency with the other fixed.
 
     Attributes
@@ -817,21 +817,8 @@ class TorusResponse(Curve):
         return self.values
 
     @property
-    def n_iter(self):
-        """``iterations``."""
-        return self.iterations
-
-    @property
     def n_points(self):
         return int(self.omega1.size)
-
-    @property
-    def stable(self):
-        """``None``: no stability is computed on the torus."""
-        return None
-
-    def _point_statuses(self):
-        return self.status
 
     @property
     def rms(self):

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..curves import Curve
+from ..curves import ContinuationCurve
 from .options import ContinuationStatus
 
 __all__ = ["Branch", "SpecialPoint", "confirm_folds", "join_halves"]
@@ -52,7 +52,7 @@ class SpecialPoint:
 
 
 @dataclass(frozen=True, eq=False)
-class Branch(Curve):
+class Branch(ContinuationCurve):
     """A computed solution branch as a struct of arrays (``m`` points, ``n`` unknowns).
 
     A :class:`~hbcore.Curve` of the generic kind (no ``omega``/``rms``: the measure is ``norm``
@@ -126,23 +126,10 @@ class Branch(Curve):
         return self.lam
 
     @property
-    def converged(self):
-        """All ``True``: a continuation keeps converged points only."""
-        return np.ones(self.n_points, dtype=bool)
-
-    @property
-    def n_iter(self):
-        """``newton_iterations``."""
-        return self.newton_iterations
-
-    @property
     def stable(self):
         """``record['stable']`` when the caller recorded it, else ``None``."""
         st = self.record.get("stable") if hasattr(self.record, "get") else None
         return None if st is None else np.asarray(st, dtype=bool)
-
-    def _stopped_early(self):
-        return self.status == ContinuationStatus.FAILED
 
     def table(self):
         """One dict per point: ``lam``, ``norm``, ``step_kind``, ``on_grid``, ``converged``,
