@@ -36,6 +36,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --high     # the high-Nh front (and the peer) only
     python benchmarks/bench_core.py --folds    # folds='follow' vs 'ignore' on fold-free sweeps
     python benchmarks/bench_core.py --dft      # where dense DFT matrices / full product tables pay
+    python benchmarks/bench_core.py --peer     # the harmonicbalance peer ratio only
 """
 
 import argparse
@@ -354,10 +355,13 @@ def transform_crossover(dft_nhs=(5, 10, 16, 20, 31, 50, 100), nhs=(10, 20, 30, 4
             b = hbcore.FourierBasis(nh)
             k = b.n_samples
             rows = rng.standard_normal((3, b.n_coef))
-            syn = F._synthesis_matrix(b.n_freq, k)
-            object.__setattr__(b, "_dense", False)
+            if not b._dense:  # the table of the other path, for the measurement
+                object.__setattr__(b, "_syn_mat", F._synthesis_matrix(b.n_freq, k))
+            dense = _best_us(lambda: b._synthesise(rows))
+            object.__setattr__(b, "_dense", not b._dense)
             fft = _best_us(lambda: b._synthesise(rows))
-            dense = _best_us(lambda: rows @ syn)
+            if b._dense:  # the basis chose the FFT: the second run was the dense one
+                fft, dense = dense, fft
             dft.append(dict(nh=nh, K=k, fft=fft, dense=dense, chosen="dense" if k <= F.DENSE_DFT_MAX_SAMPLES else "fft"))
         pm = []
         for nh in nhs:
@@ -369,6 +373,7 @@ def transform_crossover(dft_nhs=(5, 10, 16, 20, 31, 50, 100), nhs=(10, 20, 30, 4
             object.__setattr__(b, "_pm_full", full)
             t_full = _best_us(lambda: b.product_matrix_sum(spec, (False, True), (None, u)), n=500)
             object.__setattr__(b, "_pm_full", None)
+            object.__setattr__(b, "_pm_sum_cache", {})
             t_str = _best_us(lambda: b.product_matrix_sum(spec, (False, True), (None, u)), n=500)
             pm.append(dict(nh=nh, nc=b.n_coef, full=t_full, strided=t_str,
                            chosen="full" if b.n_coef <= F.PM_TABLE_MAX_COEF else "strided"))
@@ -463,8 +468,11 @@ def print_high_table(rows):
               f"{'yes' if r['ok'] else 'no'} |")
 
 
-def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3))):
-    """hbcore vs ``harmonicbalance`` on the peer's converged windows (same law, Nh, window); None if absent."""
+def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3)), repeats=1):
+    """hbcore vs ``harmonicbalance`` on the peer's converged windows (same law, Nh, window); None if absent.
+
+    With ``repeats`` > 1 each side's time is its best of ``repeats`` runs (load spikes filtered).
+    """
     try:
         import harmonicbalance  # noqa: F401
     except ImportError:
@@ -479,14 +487,19 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
             ours = BP.hb_setting("regularized", nh, eps=eps)
             ratios = []
             for c in C.cases():
-                t0 = time.perf_counter()
-                _, ok, _ = peer(c)
-                t_peer = time.perf_counter() - t0
+                t_peer = t_ours = float("inf")
+                for _ in range(repeats):  # alternate: both sides see the same machine load
+                    t0 = time.perf_counter()
+                    _, ok, _ = peer(c)
+                    t_peer = min(t_peer, time.perf_counter() - t0)
+                    if not ok:
+                        break
+                    t0 = time.perf_counter()
+                    ours(c)
+                    t_ours = min(t_ours, time.perf_counter() - t0)
                 if not ok:
                     continue
-                t0 = time.perf_counter()
-                ours(c)
-                ratios.append(t_peer / (time.perf_counter() - t0))
+                ratios.append(t_peer / t_ours)
             rows.append(dict(nh=nh, eps=eps, n=len(ratios), median=statistics.median(ratios) if ratios else np.nan,
                              min=min(ratios) if ratios else np.nan))
     return rows
@@ -560,6 +573,7 @@ def main(argv=None):
     ap.add_argument("--high", action="store_true", help="only the high-Nh front and the peer")
     ap.add_argument("--folds", action="store_true", help="only the cost of folds='follow' on fold-free sweeps")
     ap.add_argument("--dft", action="store_true", help="only the measured size switches of hbcore.fourier")
+    ap.add_argument("--peer", action="store_true", help="only the harmonicbalance peer ratio")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -572,6 +586,11 @@ def main(argv=None):
     if args.folds:
         print(f"\nfolds='follow' (default) vs folds='ignore' on fold-free 91-point sweeps ({repeats} alternating repeats, medians):\n")
         print_fold_table(fold_trigger(repeats=repeats))
+        print(machine())
+        return None
+    if args.peer:
+        print(f"\nPeer harmonicbalance (same regularised law, Nh and window; {repeats} repeats, best):\n")
+        print_peer_table(peer_ratio(repeats=repeats))
         print(machine())
         return None
     if args.dft:

@@ -80,6 +80,44 @@ def run(quick=False, repeats=None, workers=2, use_dask=True, log=print):
     return results, maps, identical, (alphas, omegas), repeats
 
 
+def breakdown(maps, workers):
+    """Where a map's time goes, per mode: points (inside the sweeps), rows (build + sweep), the rest.
+
+    ``points`` = Σ of the per-point times the sweeps measured, ``rows`` = Σ row times (system
+    build, problem set-up, start, sweep), ``rest`` = wall − rows/workers (pool start-up, pickling,
+    result assembly, idle workers at the end).  Newton steps per point and the cost per step
+    come from the same maps.
+    """
+    out = []
+    for label, m in maps.items():
+        n_w = workers if label.startswith("process") else (1 if label == "serial" else workers)
+        pts = float(np.sum(m.times))
+        rows = float(np.sum(m.row_times))
+        out.append(dict(mode=label, wall=m.wall_time, points=pts, rows=rows, rest=m.wall_time - rows / n_w,
+                        it_pt=float(np.mean(m.iterations)), ms_pt=1e3 * pts / m.times.size,
+                        us_step=1e6 * pts / max(int(np.sum(m.iterations)), 1)))
+    return out
+
+
+def row_profile(maps):
+    """Per α row of the serial map: ms per point and Newton steps per point (which rows cost)."""
+    m = maps["serial"]
+    return [dict(alpha=float(a), ms_pt=1e3 * float(np.mean(m.times[i])), it_pt=float(np.mean(m.iterations[i])))
+            for i, a in enumerate(m.rows)]
+
+
+def print_breakdown(maps, workers):
+    print("| mode | wall s | Σ point times s | Σ row times s | rest s | Newton steps/pt | ms/pt in sweeps | µs/step |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in breakdown(maps, workers):
+        print(f"| {r['mode']} | {r['wall']:.2f} | {r['points']:.2f} | {r['rows']:.2f} | {r['rest']:.2f} | "
+              f"{r['it_pt']:.2f} | {r['ms_pt']:.3f} | {r['us_step']:.0f} |")
+    prof = row_profile(maps)
+    pick = prof[:: max(1, len(prof) // 10)]
+    print("\nSerial map, per α row: " + ", ".join(f"α={r['alpha']:.2f}: {r['ms_pt']:.2f} ms/pt, {r['it_pt']:.2f} it/pt"
+                                                for r in pick))
+
+
 def table(results, maps, identical):
     serial = np.median(results["serial"])
     rows = []
@@ -119,6 +157,8 @@ def main(argv=None):
     results, maps, identical, g, repeats = run(args.quick, args.repeats, args.workers, not args.no_dask)
     print(f"\n{len(g[0])} α × {len(g[1])} Ω, {repeats} repeats\n")
     print(table(results, maps, identical))
+    print("\nWhere the time goes (last repeat of each mode):\n")
+    print_breakdown(maps, args.workers)
     print(C.machine_line())
 
 

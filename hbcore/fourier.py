@@ -45,18 +45,19 @@ __all__ = ["FourierBasis", "default_n_samples"]
 #: (``python benchmarks/bench_core.py --dft``: one synthesis of 3 rows, single-threaded BLAS,
 #: 2-core machine): the matmul costs 0.1-0.5x the FFT call at K = 32-128, more than it at
 #: K = 256, where the O(K·H) work outgrows the FFT's fixed ~10 µs per call.  The analysis half
-#: stays a real FFT at every K: it maps constant samples to exact zeros above harmonic 0, so an
-#: exactly singular Jacobian (a fully stuck friction orbit, a continuum of solutions) stays
-#: exactly singular and Newton reports SINGULAR, which :func:`hbcore.solve` relies on.
+#: stays a real FFT at every K: a dense analysis was measured 2-30x less accurate (1e-14-1e-13
+#: against 5e-15), enough to move Hill's transition curves (conditioned like 1/sqrt(eps)) by
+#: 1e-8, and the FFT maps constant samples to exact zeros, so an exactly singular Jacobian (a
+#: fully stuck friction orbit) stays exactly singular and Newton reports SINGULAR.
 DENSE_DFT_MAX_SAMPLES = 128
 
 
 #: Bases with up to this many coefficients per DOF also hold full (n_coef, n_coef) gather tables
 #: of the product matrix (Toeplitz and Hankel part): a Jacobian block is then one gather and a
-#: few contiguous passes, without the ~10 calls and negative-stride adds of the O(H) assembly.
-#: Measured (``bench_core.py --dft``, a two-term block): 0.4x the strided cost at n_coef = 21,
-#: 0.5x at 41, 0.85x at 61, even at 81, 1.2x at 101 and 3.3x at 201.
-PM_TABLE_MAX_COEF = 61
+#: few contiguous passes, without the negative-stride adds of the O(H) assembly.  Measured
+#: (``bench_core.py --dft`` and one-term blocks, 2-core machine): 0.6x the strided cost at
+#: n_coef = 21, 0.7-0.9x at 41, even at 61, 1.3x at 81 and 1.9x at 201.
+PM_TABLE_MAX_COEF = 41
 
 
 def default_n_samples(n_freq):
@@ -152,11 +153,13 @@ def _set_tables(basis, H, K):
 def _synthesis_matrix(H, K):
     """``E`` (2H+1, K) with ``to_time(a) = a @ E``, for small ``K`` (one matmul instead of an FFT call).
 
-    Phases are reduced modulo K so that every entry is exact to rounding.  Rows: the mean, then
-    sin and cos of harmonic n.
+    Rows: the mean, then sin and cos of harmonic n.  The phases are reduced modulo K and the
+    entries computed in extended precision where the platform has it, then rounded: correctly
+    rounded entries keep the synthesis as accurate as the inverse FFT.
     """
     n = np.arange(1, H + 1)
-    phase = (2.0 * np.pi / K) * np.mod(np.outer(n, np.arange(K)), K)
+    m = np.mod(np.outer(n, np.arange(K)), K).astype(np.longdouble)
+    phase = (2 * np.longdouble("3.14159265358979323846264338327950288") / K) * m
     syn = np.empty((2 * H + 1, K))
     syn[0] = 1.0
     syn[1::2] = np.sin(phase)
@@ -369,7 +372,7 @@ class FourierBasis:
         """``rfft(x).view(float)``: the interleaved (re, im) half-spectrum of float samples (..., K).
 
         The hot-path form (no checks), accepted by :meth:`coefficients_from_rfft` and
-        :meth:`product_matrix_from_rfft`; always a real FFT (see ``DENSE_DFT_MAX_SAMPLES``).
+        :meth:`product_matrix_from_rfft`; a real FFT at every K (see ``DENSE_DFT_MAX_SAMPLES``).
         """
         return scipy.fft.rfft(x, axis=-1).view(float)
 
@@ -517,34 +520,40 @@ class FourierBasis:
         ndarray, shape (n_coef, n_coef)
             A new array.
         """
-        if self._pm_full is None:  # the O(H) strided assembly, term by term
-            out = None
-            for t, sw in enumerate(swap):
-                P = self.product_matrix_from_rfft(spectra[t], swap=sw)
-                if factors[t] is not None:
-                    P *= factors[t]
-                if out is None:
-                    out = P
-                else:
-                    out += P
-            return out
-        key = (tuple(swap), spectra.shape[-1])
+        key = (tuple(bool(sw) for sw in swap), spectra.shape[-1])
         tables = self._pm_sum_cache.get(key)
         if tables is None:
             # one gather for all terms: term t reads its own row of the flattened spectra
             L = spectra.shape[-1]
-            idx = np.concatenate([self._pm_full[bool(sw)][0] + t * L for t, sw in enumerate(swap)])
-            sgn = np.concatenate([self._pm_full[bool(sw)][1] for sw in swap])
+            if self._pm_full is not None:
+                parts = [self._pm_full[sw] for sw in key[0]]
+            else:
+                parts = [(self._pm_idx_swap, self._pm_sgn_swap) if sw else (self._pm_idx, self._pm_sgn)
+                         for sw in key[0]]
+            idx = np.stack([ix + t * L for t, (ix, _) in enumerate(parts)])
+            sgn = np.stack([sg for _, sg in parts])
             tables = self._pm_sum_cache[key] = (idx, sgn)
         idx, sgn = tables
-        g = spectra.take(idx)  # (2T, n_coef, n_coef): Toeplitz and Hankel part of every term
+        g = spectra.take(idx)
         g *= sgn
-        # the same operations in the same order as the strided form: equal to the last bit
-        P = np.add(g[0::2], g[1::2], out=g[0::2])
+        T = len(swap)
+        if self._pm_full is not None:
+            # (T, 2, n_coef, n_coef): the Toeplitz and Hankel part of every term, added
+            P = np.add(g[:, 0], g[:, 1], out=g[:, 0])
+        else:
+            # the O(H) strided assembly of all T terms at once (see product_matrix_from_rfft)
+            H, nc = self.n_freq, self.n_coef
+            m = 8 * (2 * H - 1)
+            P = np.empty((T, nc, nc))
+            P[:, 0, :] = g[:, m:m + nc]
+            P[:, 1:, 0] = g[:, m + nc:]
+            toeplitz, hankel = _strided_parts(g, H, nc)
+            np.add(toeplitz, hankel, out=_block_view(P, H, nc))
+        # the same operations in the same order as product matrices summed one by one
         for t, c in enumerate(factors):
             if c is not None:
                 P[t] *= c
-        return np.add.reduce(P, axis=0) if len(swap) > 1 else P[0]
+        return np.add.reduce(P, axis=0) if T > 1 else P[0]
 
     def rms(self, a, *, include_mean=True):
         """RMS over one response period from the coefficients (Parseval), shape a.shape[:-1]."""

@@ -305,6 +305,10 @@ class HBProblem:
             self._JK = np.kron(system.stiffness, eye)
             self._JC = np.kron(system.damping, D)
             self._JM = np.kron(system.mass, np.diag(D2))
+            # At most 3·n_coef non-zeros per DOF pair (I, D and D² patterns): a new frequency
+            # fills them into zeros, and the Jacobian adds them alone, instead of n² passes.
+            self._lin_nz = np.flatnonzero((self._JK != 0) | (self._JC != 0) | (self._JM != 0))
+            self._lin_vals = tuple(m.ravel()[self._lin_nz] for m in (self._JK, self._JC, self._JM))
 
     # ------------------------------------------------------------------ helpers
     def unpack(self, a):
@@ -319,9 +323,20 @@ class HBProblem:
             self._grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
         return self._grid
 
+    _lin_nz = None  # flat indices of the dense linear Jacobian's structural non-zeros (set-up)
+
     def _linear_matrix(self, omega):
         """The linear Jacobian at ``omega`` (dense or CSR), freshly assembled."""
-        return self._JK + omega * self._JC + omega**2 * self._JM
+        if self._lin_nz is None:
+            return self._JK + omega * self._JC + omega**2 * self._JM
+        J = np.zeros((self.n_unknowns, self.n_unknowns))
+        J.ravel()[self._lin_nz] = self._linear_values(omega)
+        return J
+
+    def _linear_values(self, omega):
+        """The dense linear Jacobian's entries at its structural non-zeros ``_lin_nz``."""
+        k, c, m = self._lin_vals
+        return k + omega * c + omega**2 * m
 
     def _column_factors(self, plan, omega):
         """Harmonic factors ``−(wᵀZ_k)_{d'}/wᵀw`` of ``∂B/∂a`` on the columns of DOFs ``plan.cols``.
@@ -358,6 +373,8 @@ class HBProblem:
         u[1::2] = omega * self._orders
         u[2::2] = -u[1::2]
         cache = {"omega": omega, "J": self._linear_matrix(omega), "u": u}
+        if self._lin_nz is not None and not self.sparse:
+            cache["nz"] = (self._lin_nz, self._linear_values(omega))
         for p in self._plans:
             if p.balance:
                 cache[p.index] = self._column_factors(p, omega)
@@ -486,21 +503,23 @@ class HBProblem:
                 stack[j] = g
             spec = b.half_spectrum(stack)
             bcoef = b.coefficients_from_rfft(spec[0])
-            if p.balance:
-                if bal is None:
-                    bal = np.zeros_like(R)
-                target = bal
-            else:
-                target = R
-            if p.scalar:
+            if p.balance:  # added after the loop: the next balance element must not see it
+                bal = [] if bal is None else bal
+                bal.append((p, bcoef))
+            elif p.scalar:
                 d = p.support[0]
-                target[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
+                R[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
             else:
-                target[p.support] += np.outer(w[p.support], bcoef)
+                R[p.support] += np.outer(w[p.support], bcoef)
             per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef, samples[2] if p.balance else None,
                                        spec[1:], tuple(k for k, _ in parts))
-        if bal is not None:
-            R += bal
+        for p, bcoef in bal or ():
+            w = p.w
+            if p.scalar:
+                d = p.support[0]
+                R[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
+            else:
+                R[p.support] += np.outer(w[p.support], bcoef)
         self._cache_key = key
         self._cache = (A, R, per, grid, None)
         return self._cache
@@ -610,9 +629,14 @@ class HBProblem:
         if self.n_dof == 1:
             if not blocks:
                 return lin.copy()
-            # the blocks are fresh arrays: accumulate into the first one (one pass fewer)
+            # the blocks are fresh arrays: accumulate into the first one (one pass fewer), the
+            # linear part by its non-zeros alone when they are known
             J = blocks[0][2]
-            J += lin
+            nz = self._linear(omega).get("nz")
+            if nz is not None and J.flags.c_contiguous:
+                J.ravel()[nz[0]] += nz[1]
+            else:
+                J += lin
             for _, _, blk in blocks[1:]:
                 J += blk
             return J

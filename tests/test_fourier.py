@@ -142,7 +142,7 @@ def test_analysis_keeps_constant_samples_exact():
     """The analysis half is an FFT at every K: constant samples have exactly zero harmonics, so
     a fully stuck friction orbit keeps its exactly singular Jacobian (Newton: SINGULAR, and
     hbcore.solve returns the defined member of the continuum)."""
-    for nh in (3, 10, 20, 50):
+    for nh in (3, 10, 20, 31, 50):
         b = hbcore.FourierBasis(nh)
         c = b.to_frequency(np.full(b.n_samples, 0.7))
         assert c[0] == 0.7 and not np.any(c[1:])
@@ -161,7 +161,7 @@ def test_dense_and_fft_paths_solve_to_the_same_answer():
     np.testing.assert_allclose(a.coefficients, b.coefficients, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("nh,nu,k", [(10, 1, None), (6, 2, 25), (30, 1, None), (31, 1, None), (50, 1, None)])
+@pytest.mark.parametrize("nh,nu,k", [(10, 1, None), (6, 2, 25), (20, 1, None), (21, 1, None), (50, 1, None)])
 def test_product_matrix_sum_against_the_definition(nh, nu, k):
     """Σ P_t(g_t)·Π^s_t·diag(c_t), by the full gather tables (n_coef <= PM_TABLE_MAX_COEF) or the
     O(H) strided form above, against columns to_frequency(g·to_time(e_j)) and the explicit sum."""

@@ -135,7 +135,7 @@ class ExactCoulomb(hbcore.Element):
             )
         F = self.limit(grid)
         pred = balance + self.penalty * v
-        lam = np.clip(pred, -F, F)
+        lam = np.minimum(np.maximum(pred, -F), F)  # np.clip's wrapper costs ~3x on these sizes
         inside = (np.abs(pred) < F).astype(float)
         return hbcore.ElementForces(force=lam, d_v=self.penalty * inside, d_balance=inside)
 
