@@ -26,14 +26,15 @@ Two more tables (issue 11), each measured against a baseline in the same process
 * ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
   _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200, 500) with
   the multilevel predictor of ``frequency_response`` (default) and without it, alternating in
-  this process, and cold single solves (Nh = 1000), with the error of θ_rms against the exact
+  this process, and cold single solves (Nh = 1000) with Newton's default linear solver (the
+  recycled-LU Krylov solve at that size) and with ``linear_solver='lu'``, with the error of θ_rms against the exact
   oracle: the error-vs-time front; and, if the optional peer ``harmonicbalance`` is installed,
   its time on its converged windows against hbcore's on the same law, Nh and window.
 
     python benchmarks/bench_core.py            # full table (Nh = 10, 50, 100)
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
     python benchmarks/bench_core.py --step     # the step-vs-floor table only
-    python benchmarks/bench_core.py --high     # the high-Nh front (and the peer) only
+    python benchmarks/bench_core.py --high [--plot front.png]   # the high-Nh front (and the peer) only
     python benchmarks/bench_core.py --folds    # folds='follow' vs 'ignore' on fold-free sweeps
     python benchmarks/bench_core.py --dft      # where dense DFT matrices / full product tables pay
     python benchmarks/bench_core.py --peer     # the harmonicbalance peer ratio only
@@ -405,19 +406,21 @@ def _window_run(system, c, basis, multilevel):
                 coarse=coarse / om.size, ok=bool(fr.success))
 
 
-def _cold_run(system, c, basis, multilevel):
+def _cold_run(system, c, basis, linear_solver):
     t0 = time.perf_counter()
-    sol = hbcore.solve(system, c.omega, basis)
+    sol = hbcore.solve(system, c.omega, basis, newton=hbcore.Newton(linear_solver=linear_solver))
     return dict(t=time.perf_counter() - t0, rms=sol.rms, fine=sol.n_iter, coarse=0, ok=bool(sol.success))
 
 
 def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
     """Exact friction at high Nh on the 8 cases: the front, with and without the multilevel predictor.
 
+    Windows compare ``multilevel=True`` (Nh/4) with ``False``; ``'auto'`` is the first from
+    ``MULTILEVEL_HARMONICS``.  Cold solves compare Newton's ``linear_solver='auto'`` with ``'lu'``.
+
     Windows: the 11-point sweeps of bench_pareto (ΔΩ = 0.01, centred on the case), time per point
     = sweep / 11 (cold first point included); cold: one ``hbcore.solve`` without ``x0`` (its
-    coarse start included).  ``multilevel='auto'`` (the default) and ``False`` alternate per case
-    in this process; "fine"/"coarse" = Newton steps per point on each level (a cold start's
+    coarse start included).  The two variants alternate per case in this process; "fine"/"coarse" = Newton steps per point on each level (a cold start's
     coarse-start steps are counted as fine, as ``iterations`` does).
     """
     import _common as C
@@ -429,7 +432,8 @@ def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
         for nh in tuple(window_nhs) + tuple(cold_nhs):
             basis = hbcore.FourierBasis(nh)
             window = nh in window_nhs
-            modes = ("auto", False) if window else ("auto",)
+            # windows: multilevel 'auto' vs off; cold solves: Newton's linear solver 'auto' vs 'lu'
+            modes = (True, False) if window else ("auto", "lu")
             per = {m: [] for m in modes}
             for c in cases:
                 system = C.build_system(c, "exact")
@@ -439,7 +443,7 @@ def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
                     best["err"] = abs(best["rms"] - ref[c.name]) / ref[c.name]
                     per[mode].append(best)
                     if log is not None:
-                        log(f"  Nh={nh} {c.name} multilevel={mode}: {1e3 * best['t']:.1f} ms/pt, fine {best['fine']:.1f}"
+                        log(f"  Nh={nh} {c.name} {'multilevel' if window else 'linear_solver'}={mode}: {1e3 * best['t']:.1f} ms/pt, fine {best['fine']:.1f}"
                             f" coarse {best['coarse']:.1f} steps/pt, err {best['err']:.2e}")
             for mode in modes:
                 r = per[mode]
@@ -449,20 +453,24 @@ def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
                                  max_err=max(x["err"] for x in r), median_err=statistics.median(x["err"] for x in r),
                                  fine=statistics.mean(x["fine"] for x in r), coarse=statistics.mean(x["coarse"] for x in r),
                                  ok=all(x["ok"] for x in r),
-                                 ratio=(statistics.mean(x["t"] for x in per[False]) / statistics.mean(ts)
-                                        if window and mode == "auto" else None)))
+                                 ratio=(statistics.mean(x["t"] for x in per[False if window else "lu"])
+                                        / statistics.mean(ts) if mode in (True, "auto") else None),
+                                 default=(mode == "auto" or (mode is True) == (nh >= hbcore.analysis.MULTILEVEL_HARMONICS))))
     return rows
 
 
 def print_high_table(rows):
-    print("| exact friction | per point | multilevel | ms/point median / mean (max) | fine steps/pt | coarse steps/pt | "
-          "off ÷ on (mean time) | max rel. err | median rel. err | all converged |")
+    print("| exact friction | per point | variant | ms/point median / mean (max) | fine steps/pt | coarse steps/pt | "
+          "baseline ÷ default (mean time) | max rel. err | median rel. err | all converged |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = f"{r['ratio']:.2f}×" if r["ratio"] is not None else ""
-        ml = {"auto": "auto (on)" if r["nh"] >= hbcore.analysis.MULTILEVEL_HARMONICS else "auto (off)", False: "off"}[r["multilevel"]]
         if r["mode"] == "cold solve":
-            ml = "n/a (coarse start)"
+            ml = {"auto": "linear_solver auto", "lu": "linear_solver lu"}[r["multilevel"]]
+        else:
+            ml = "multilevel on" if r["multilevel"] else "multilevel off"
+        if r["default"]:
+            ml = f"**{ml} (default)**"
         print(f"| Nh = {r['nh']} | {r['mode']} | {ml} | {r['ms']:.1f} / {r['ms_mean']:.1f} ({r['ms_max']:.1f}) | "
               f"{r['fine']:.2f} | {r['coarse']:.2f} | {ratio} | {r['max_err']:.2e} | {r['median_err']:.2e} | "
               f"{'yes' if r['ok'] else 'no'} |")
@@ -503,6 +511,30 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
             rows.append(dict(nh=nh, eps=eps, n=len(ratios), median=statistics.median(ratios) if ratios else np.nan,
                              min=min(ratios) if ratios else np.nan))
     return rows
+
+
+def plot_high(rows, path):
+    """Error-vs-time front of the default settings (max and median over the 8 cases), written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    best = [r for r in rows if r["default"]]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    t = [r["ms_mean"] for r in best]
+    ax.loglog(t, [r["max_err"] for r in best], "o-", label="max over the 8 cases")
+    ax.loglog(t, [r["median_err"] for r in best], "s--", label="median")
+    for r, x in zip(best, t):
+        ax.annotate(f"Nh={r['nh']}", (x, r["max_err"]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xlabel("ms per point (mean over the cases)")
+    ax.set_ylabel(r"relative error of $\theta_\mathrm{rms}$")
+    ax.set_title("exact friction, high Nh, against the event-driven oracle", fontsize=9)
+    ax.legend(fontsize=8)
+    tmp = f"{path}.tmp.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
 
 
 def fold_trigger(repeats=5, n_omega=91):
@@ -571,6 +603,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--step", action="store_true", help="only the step-vs-floor table")
     ap.add_argument("--high", action="store_true", help="only the high-Nh front and the peer")
+    ap.add_argument("--plot", default=None, help="with --high: write the error-vs-time front PNG here")
     ap.add_argument("--folds", action="store_true", help="only the cost of folds='follow' on fold-free sweeps")
     ap.add_argument("--dft", action="store_true", help="only the measured size switches of hbcore.fourier")
     ap.add_argument("--peer", action="store_true", help="only the harmonicbalance peer ratio")
@@ -607,6 +640,9 @@ def main(argv=None):
                        cold_nhs=(500,) if args.quick else (1000,), log=print)
         print()
         print_high_table(rows)
+        if args.plot:
+            plot_high(rows, args.plot)
+            print(f"front written to {args.plot}")
         print("\nPeer harmonicbalance (same regularised law, Nh and window):\n")
         print_peer_table(peer_ratio())
     if args.step or args.high:

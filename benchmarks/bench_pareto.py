@@ -6,7 +6,9 @@ Error = |θ_rms − θ_rms,exact| / θ_rms,exact, θ_rms,exact from the event-dr
 
 Settings (one marker per setting on the plot; time = median ms per point, error = max over cases):
 
-* HB, exact (DLFT) friction: Nh = 5 … 200 at the default sample count K; K = 128 … 1024 at Nh = 50;
+* HB, exact (DLFT) friction: Nh = 5 … 1000 at the default sample count K (Nh = 500 and 1000
+  timed once: ~2 min of the full run; they use the multilevel predictor and Newton's Krylov
+  solve by default); K = 128 … 1024 at Nh = 50;
 * HB, regularised tanh friction: ε = 1e-2 … 1e-6 at Nh = 50, and Nh = 20, 100, 200 at ε = 1e-3;
 * HB with the harmonic count chosen per point (``hbcore.adaptive_response``, exact friction,
   rtol = 3e-2 and 1e-2, Nh ≤ 128);
@@ -57,6 +59,7 @@ class Setting:
     label: str
     run: object  # run(case) -> (rms or None, converged)
     time_domain: bool = False
+    max_repeats: int = None  # cap on repeats for the costly settings (Nh >= 500: one run)
     results: dict = field(default_factory=dict)  # case.name -> (rel error, [times per point], ok)
 
     def summary(self):
@@ -179,9 +182,9 @@ def oracle_setting(rtol):
 
 def settings(quick=False):
     S = []
-    nhs = (5, 10, 20, 50, 100) if quick else (5, 10, 20, 35, 50, 100, 200)
+    nhs = (5, 10, 20, 50, 100) if quick else (5, 10, 20, 35, 50, 100, 200, 500, 1000)
     for nh in nhs:
-        S.append(Setting("HB exact", f"exact Nh={nh}", hb_setting("exact", nh)))
+        S.append(Setting("HB exact", f"exact Nh={nh}", hb_setting("exact", nh), max_repeats=1 if nh >= 500 else None))
     for K in ((128, 512) if quick else (128, 512, 1024)):
         S.append(Setting("HB exact, K", f"exact Nh=50 K={K}", hb_setting("exact", 50, n_samples=K)))
     for eps in ((1e-2, 1e-3, 1e-4) if quick else (1e-2, 1e-3, 1e-4, 1e-6)):
@@ -216,6 +219,7 @@ def run(quick=False, repeats=None, log=print):
     for s in S:
         for c in (td_cases if s.time_domain else cases):
             reps = 1 if (s.time_domain and quick) else (2 if s.time_domain else repeats)
+            reps = min(reps, s.max_repeats or reps)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 (rms, ok, n_pts), times = C.timed(lambda: s.run(c), reps)

@@ -19,6 +19,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from . import _validate
+from ._krylov import RecycledLU
 from .errors import ConvergenceError
 
 __all__ = ["Newton", "NewtonResult", "NewtonStatus", "newton"]
@@ -97,6 +98,14 @@ class Newton:
         once more only if ``accept_uphill`` (useful for non-smooth laws), else the solve stops.
     accept_uphill : bool
         Take the undamped step when the line search fails instead of stopping.
+    linear_solver : {'auto', 'lu', 'krylov'}
+        How ``J dx = r`` is solved for a dense ``J``.  ``'lu'``: a fresh LU every step.
+        ``'krylov'``: GMRES preconditioned by the LU of an earlier Jacobian, refactorised only
+        when GMRES stalls (:mod:`hbcore._krylov`; the factorisation is kept across solves that
+        share a ``workspace``); on a singular ``J`` it stops with SINGULAR only once it
+        refactorises.  ``'auto'`` (default): ``'krylov'`` from :data:`KRYLOV_MIN_UNKNOWNS`
+        unknowns, where an LU costs more than tens of Krylov iterations, else ``'lu'``.
+        Sparse Jacobians are always solved directly.
     """
 
     ftol: float = 1e-10
@@ -105,8 +114,10 @@ class Newton:
     line_search: bool = True
     max_backtracks: int = 8
     accept_uphill: bool = True
+    linear_solver: str = "auto"
 
     def __post_init__(self):
+        _validate.one_of("linear_solver", self.linear_solver, {"auto", "lu", "krylov"})
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
         _validate.positive_int("max_iter", self.max_iter)
@@ -144,7 +155,27 @@ def _linear_solve(J, r):
     return dx
 
 
-def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
+# --- globalisation / linear-solver choice (issue 11, high Nh): the recycled-LU Krylov solve ----
+#: From this many unknowns ``Newton(linear_solver='auto')`` solves dense steps by GMRES on a
+#: recycled LU: measured on exact friction (docs/benchmarks.md, section 5) no gain at n = 401,
+#: 1.5-2x on cold solves at n = 1001 and 2001.
+KRYLOV_MIN_UNKNOWNS = 800
+
+
+def _step_solver(opt, n, workspace):
+    """The ``J, r -> J⁻¹r`` of one solve: LAPACK LU, or the recycled LU of ``workspace``."""
+    if opt.linear_solver == "lu" or (opt.linear_solver == "auto" and n < KRYLOV_MIN_UNKNOWNS):
+        return _linear_solve
+    ws = workspace if workspace is not None else RecycledLU()
+
+    def solve(J, r):
+        return _linear_solve(J, r) if scipy.sparse.issparse(J) else ws.solve(J, r)
+
+    return solve
+# --- end of the linear-solver choice --------------------------------------------------------
+
+
+def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None):
     """Solve ``fun(x) = 0`` by damped Newton iteration.
 
     Parameters
@@ -157,6 +188,9 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` instead of returning an unconverged result.
     callback : callable ``callback(k, x, residual_norm)``, optional
+    workspace : RecycledLU, optional
+        Factorisation shared by consecutive solves (e.g. the points of a sweep) when
+        ``options.linear_solver`` chooses the Krylov solve; default a fresh one per call.
 
     Returns
     -------
@@ -164,6 +198,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
     """
     opt = options if options is not None else Newton()
     x = np.array(x0, dtype=float, copy=True)
+    linear_solve = _step_solver(opt, x.size, workspace)
     r = np.asarray(fun(x), dtype=float)
     n_fev, n_jev = 1, 0
     rn = _max_abs(r)
@@ -185,7 +220,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None):
         J = jac(x)
         n_jev += 1
         try:
-            dx = _linear_solve(J, r)
+            dx = linear_solve(J, r)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             status = NewtonStatus.SINGULAR
             break

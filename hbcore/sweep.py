@@ -61,6 +61,7 @@ from ._progress import ProgressBar
 from ._threads import single_threaded_blas
 from .errors import ArgumentTypeError
 from .continuation import Continuation, ContinuationStatus, PseudoArclength
+from ._krylov import RecycledLU
 from .newton import Newton, newton as _newton
 from .results import FrequencyResponse, ResponseSpecialPoint, Solution
 
@@ -76,8 +77,12 @@ def full_coefficients(problem, x, omega):
     return problem.unpack(x).copy()
 
 
-def newton_at(problem, omega, x0, options):
-    """Damped Newton on ``R(x, Ω)/scale = 0`` at fixed ``omega``; a :class:`~hbcore.NewtonResult`."""
+def newton_at(problem, omega, x0, options, workspace=None):
+    """Damped Newton on ``R(x, Ω)/scale = 0`` at fixed ``omega``; a :class:`~hbcore.NewtonResult`.
+
+    ``workspace``: a :class:`~hbcore._krylov.RecycledLU` shared by the solves of one sweep level
+    (Newton's Krylov solve reuses its factorisation across points).
+    """
     scale = problem.residual_scale
 
     def fun(a):
@@ -87,7 +92,7 @@ def newton_at(problem, omega, x0, options):
         J = problem.jacobian(a, omega)
         return J if scale == 1.0 else J / scale  # x/1.0 is x: skip a pass over a large matrix
 
-    return _newton(fun, x0, jac=jac, options=options)
+    return _newton(fun, x0, jac=jac, options=options, workspace=workspace)
 
 
 def to_solution(problem, omega, res, n_iter, elapsed):
@@ -121,6 +126,7 @@ class PointSolver:
         self.problem = problem
         self.options = options
         self._homotopy = {}
+        self.workspace = RecycledLU()  # Newton's recycled factorisation, shared by the points
 
     def _homotopy_problem(self, factor):
         if factor not in self._homotopy:
@@ -145,7 +151,7 @@ class PointSolver:
         best = None
         tries = 0
         for g in guesses:
-            res = newton_at(self.problem, omega, g, self.options)
+            res = newton_at(self.problem, omega, g, self.options, self.workspace)
             total += res.n_iter
             if res.success:
                 return res, total, tries
@@ -156,7 +162,7 @@ class PointSolver:
                 x = fallback_x
                 ok = True
                 for om in np.linspace(fallback_omega, omega, n_sub + 1)[1:]:
-                    res = newton_at(self.problem, om, x, self.options)
+                    res = newton_at(self.problem, om, x, self.options, self.workspace)
                     total += res.n_iter
                     if not res.success:
                         ok = False
@@ -175,7 +181,7 @@ class PointSolver:
                 total += res.n_iter
                 if res.success:
                     x = res.x
-            res = newton_at(self.problem, omega, x, self.options)
+            res = newton_at(self.problem, omega, x, self.options, self.workspace)
             total += res.n_iter
             tries += 1
             if res.success:
@@ -288,6 +294,7 @@ class _CoarseLevel:
         self.history = []  # (omega, coarse x) at the omegas of the sweep's history
         self.pending = None  # (omega, coarse x) solved for the point being solved
         self.steps = 0  # coarse Newton steps so far
+        self.workspace = RecycledLU()
 
     def restrict(self, x):
         return x.reshape(-1, self.nf)[:, :self.nc].ravel()
@@ -308,7 +315,7 @@ class _CoarseLevel:
         if len(self.history) >= 2 and self.history[-2][0] != w1:
             w0, c0 = self.history[-2]
             guess = c1 + (c1 - c0) * (omega - w1) / (w1 - w0)
-        res = newton_at(self.coarse, omega, guess, self.options)
+        res = newton_at(self.coarse, omega, guess, self.options, self.workspace)
         self.steps += res.n_iter
         if not res.success:
             return None
@@ -322,7 +329,7 @@ class _CoarseLevel:
         xc = self.pending[1] if self.pending is not None and self.pending[0] == omega else None
         if xc is None or not self._same_branch(xc, x):
             # re-anchor on the fine solution: a coarse Newton from its truncation
-            res = newton_at(self.coarse, omega, self.restrict(x), self.options)
+            res = newton_at(self.coarse, omega, self.restrict(x), self.options, self.workspace)
             self.steps += res.n_iter
             xc = res.x if res.success and self._same_branch(res.x, x) else None
         if xc is None:
@@ -407,7 +414,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                 crossings[i] += 1
                 crossing = _cross(problem, history, om, far, options)
                 if crossing is not None:
-                    polished = newton_at(problem, om, crossing.x, options)
+                    polished = newton_at(problem, om, crossing.x, options, solver.workspace)
                     n_it += crossing.n_iter + polished.n_iter
                     if polished.success:
                         n_fold = sum(1 for p in crossing.special_points if p.kind == "fold")
