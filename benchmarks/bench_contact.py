@@ -5,7 +5,14 @@
 Prints the median (min..max) wall time of the whole sweep and its Newton steps, for the exact
 Jenkins element (consistent tangent) and, in the same process as the baseline, the memoryless
 law with the same backbone, ``5·tanh(40x)``; the ratio is the cost of the memory.  Target of
-the issue: the Jenkins sweep in <= 0.5 s.  The per-sample-diagonal variant (what a custom
+the issue: the Jenkins sweep in <= 0.5 s.
+
+Wall against CPU time: the sweep runs serially in this process (no pool) with BLAS limited to
+one thread (``hbcore._threads``), so on a quiet machine wall = CPU; the column ``CPU / wall`` is
+the share of a core the process got.  Measured: load 0.7 -> wall 0.195 s = CPU 0.195 s (share
+1.00); load 5 -> wall 0.47 s, CPU 0.24 s (share 0.50); load 8 (last session) -> 0.73 / 0.21 s.
+The excess wall time is the wait for a core on the shared 2-core machine, not threads (their CPU
+would count in the process time and make CPU > wall), I/O or a pool.  The per-sample-diagonal variant (what a custom
 element without the consistent tangent gives) is run once with ``--diagonal`` (slow: it does
 not converge, every point runs to the iteration cap and the sweep's retries).
 """
@@ -13,6 +20,7 @@ not converge, every point runs to the iteration cap and the sweep's retries).
 import argparse
 import os
 import sys
+import threading
 import time
 
 import numpy as np
@@ -66,9 +74,12 @@ def main(argv=None):
         med, lo, hi = C.spread(times)
         medians[name] = med
         steps = np.array([fr.solution(i).n_iter for i in range(len(fr.omega))])
-        rows.append([name, C.fmt_ms(med, lo, hi), C.fmt_ms(*C.spread(cpu)), int(fr.converged.sum()), f"{steps.mean():.2f}", int(steps.max())])
-    print(C.markdown_table(["element", "sweep wall time, s: median (min..max)", "CPU time, s", "converged of 134",
-                            "Newton steps mean", "max"], rows))
+        share = float(np.median(np.array(cpu) / np.array(times)))
+        rows.append([name, C.fmt_ms(med, lo, hi), C.fmt_ms(*C.spread(cpu)), f"{share:.2f}", int(fr.converged.sum()),
+                     f"{steps.mean():.2f}", int(steps.max())])
+    print(C.markdown_table(["element", "sweep wall time, s: median (min..max)", "CPU time, s", "CPU / wall",
+                            "converged of 134", "Newton steps mean", "max"], rows))
+    print(f"threads alive: {threading.active_count()}; load average after: {os.getloadavg()[0]:.2f}")
     a, b = list(medians)[:2]
     print(f"ratio {a} / {b}: {medians[a] / medians[b]:.2f}")
     return medians

@@ -37,6 +37,15 @@ COLUMNS = {
         "rms_2": ("rms of DOF 2 over one period, mean included (NaN if not converged)", _DISP),
         "energy": ("energy dissipated by the Jenkins element per period, Eq. (13) (HB rows only)",
                    "energy (model units)"),
+        # refine=1 only: the exact orbit of the HB point (hbcore.refine, stick/slip as events)
+        "rms_1_exact": ("rms of DOF 1 of the exact orbit (refine=1; NaN if not found)", _DISP),
+        "rms_2_exact": ("rms of DOF 2 of the exact orbit (refine=1; NaN if not found)", _DISP),
+        "stable": ("every Floquet |μ| of the exact orbit <= 1 + 1e-6 (refine=1)", "boolean"),
+        "mu_max": ("largest Floquet |μ| of the exact orbit, saltation included (refine=1)", "dimensionless"),
+        "stick_fraction_exact": ("fraction of the period the slider sticks on the exact orbit (refine=1)",
+                                 "dimensionless"),
+        "exact_status": ("status of hbcore.refine: CONVERGED, STUCK_CONTINUUM (slider stuck all period), ... "
+                         "(refine=1)", "text"),
     }),
     "contact_iwan": {
         "amplitude": ("displacement amplitude X of the imposed x = X cos τ", _DISP),
@@ -109,6 +118,9 @@ class JenkinsFRF(_ContactScene):
         "n_harmonics": P(7, "harmonics Nh", kind="int", minimum=1, maximum=1000),
         "n_samples": P(1024, "AFT samples", kind="int", minimum=8, maximum=1 << 20),
         "validate": P(3, "time-domain reference points (0: none)", kind="int", minimum=0, maximum=10_000),
+        "refine": P(False, "refine every point to the exact orbit (hbcore.refine, the slider's stick/slip "
+                    "switches as events): adds rms_1_exact, rms_2_exact, stable, mu_max, stick_fraction_exact, "
+                    "exact_status", kind="bool"),
     })
 
     def compute(self, params, *, progress=None):
@@ -124,6 +136,8 @@ class JenkinsFRF(_ContactScene):
             rows.append(dict(method="hbm", omega=float(s.omega), rms_1=float(s.rms[0]), rms_2=float(s.rms[1]),
                              converged=bool(s.success), newton_steps=int(s.n_iter),
                              energy=float(s.dissipated_energy()) if s.success else float("nan")))
+            if params["refine"]:
+                rows[-1].update(_exact_columns(s))
         errors = []
         el = system.nonlinearities[0]
         for w in _validate_points(om, params["validate"]):
@@ -155,6 +169,20 @@ class JenkinsFRF(_ContactScene):
                 "newton_steps_mean": float(np.mean([r["newton_steps"] for r in rows if r["method"] == "hbm"]))}
         return hbcore.SceneOutput(columns={"contact_jenkins": COLUMNS["contact_jenkins"]},
                                   tables={"contact_jenkins": rows}, figures={"contact_jenkins": fig}, metadata=meta)
+
+
+def _exact_columns(solution):
+    """Columns of the exact orbit of one HB point (``hbcore.refine``); NaN/None where not found."""
+    nan = float("nan")
+    if not solution.success:
+        return dict(rms_1_exact=nan, rms_2_exact=nan, stable=None, mu_max=nan, stick_fraction_exact=nan,
+                    exact_status="NOT_RUN")
+    r = hbcore.refine(solution)
+    ok = r.success
+    rms = r.orbit.rms if ok else [nan, nan]
+    return dict(rms_1_exact=float(rms[0]), rms_2_exact=float(rms[1]), stable=bool(r.stable) if ok else None,
+                mu_max=float(np.max(np.abs(r.multipliers))) if ok else nan,
+                stick_fraction_exact=float(r.stick_fraction[0]) if ok else nan, exact_status=r.status)
 
 
 class IwanMicroslip(_ContactScene):

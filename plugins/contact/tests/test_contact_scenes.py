@@ -33,6 +33,24 @@ def test_jenkins_scene_validates_against_the_reference(tmp_path):
     assert (tmp_path / "contact_jenkins.png").stat().st_size > 5000
 
 
+def test_jenkins_scene_refine_columns(tmp_path):
+    """`hbcore run contact_jenkins --set refine=1`: exact-orbit columns on every HB row."""
+    from hbcore.cli import main
+
+    code = main(["run", "contact_jenkins", "--out", str(tmp_path), "--set", "refine=1", "--set", "n_omega=3",
+                 "--set", "omega_min=24.5", "--set", "omega_max=26.5", "--set", "validate=2", "--no-progress"])
+    assert code == 0
+    rows = _rows(tmp_path / "contact_jenkins.csv")
+    hb = [r for r in rows if r["method"] == "hbm"]
+    td = {float(r["omega"]): r for r in rows if r["method"] == "time_domain"}
+    assert [r["exact_status"] for r in hb] == ["CONVERGED", "CONVERGED", "STUCK_CONTINUUM"]
+    for r in hb:
+        assert r["stable"] == "True" and float(r["mu_max"]) <= 1 + 1e-9
+        if float(r["omega"]) in td:  # the exact orbit is the event-driven reference's
+            ref = td[float(r["omega"])]
+            assert abs(float(r["rms_1_exact"]) - float(ref["rms_1"])) < 1e-9 * float(ref["rms_1"])
+
+
 def test_iwan_scene_microslip_slope(tmp_path):
     S.IwanMicroslip().run(tmp_path, {"amplitudes": "0.05,0.1,0.2,0.3,1.5"}, progress=False)
     meta = json.load(open(tmp_path / "contact_iwan.json"))

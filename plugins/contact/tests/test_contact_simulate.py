@@ -68,3 +68,19 @@ def test_simulate_rub_against_the_reference():
     assert r.max() > rub.gap > r.min()  # intermittent rub
     err = np.max(np.abs(ts.rms - ref.rms()) / ref.rms())
     assert err < 3e-9  # measured 3.4e-10 (HB at Nh = 25: 3.1e-6)
+
+
+def test_time_domain_refuses_what_it_cannot_integrate_by_name():
+    from hbcore_contact.contact2d import FrictionContact2D
+    from hbcore_contact.jenkins import Jenkins
+
+    contact = FrictionContact2D(np.eye(2), kt=10.0, kn=10.0, mu=0.3, gap=-0.1)
+    system = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.eye(2),
+                           forcing={"cos": {1: np.array([0.1, 0.0])}}, nonlinearities=[contact])
+    with pytest.raises(hbcore.DeclarationError, match="FrictionContact2D.*several inputs and internal state"):
+        hbcore.simulate(system, 1.0)
+    loaded = models.two_dof_jenkins(element=Jenkins(200.0, 5.0, load=lambda p: 1 + 0.5 * np.cos(p), direction=[1, 0]))
+    sol = hbcore.solve(loaded, 25.0, hbcore.FourierBasis(7, n_samples=1024))
+    assert sol.success
+    with pytest.raises(hbcore.DeclarationError, match="Jenkins.*StatefulLaw"):
+        hbcore.refine(sol)
