@@ -35,11 +35,8 @@ def test_jenkins_scene_validates_against_the_reference(tmp_path):
 
 def test_jenkins_scene_refine_columns(tmp_path):
     """`hbcore run contact_jenkins --set refine=1`: exact-orbit columns on every HB row."""
-    from hbcore.cli import main
-
-    code = main(["run", "contact_jenkins", "--out", str(tmp_path), "--set", "refine=1", "--set", "n_omega=3",
-                 "--set", "omega_min=24.5", "--set", "omega_max=26.5", "--set", "validate=2", "--no-progress"])
-    assert code == 0
+    S.JenkinsFRF().run(tmp_path, {"refine": "1", "n_omega": "3", "omega_min": "24.5", "omega_max": "26.5",
+                                  "validate": "2"}, progress=False)
     rows = _rows(tmp_path / "contact_jenkins.csv")
     hb = [r for r in rows if r["method"] == "hbm"]
     td = {float(r["omega"]): r for r in rows if r["method"] == "time_domain"}
