@@ -38,6 +38,8 @@ def test_jenkins_scene_refine_columns(tmp_path):
     S.JenkinsFRF().run(tmp_path, {"refine": "1", "n_omega": "3", "omega_min": "24.5", "omega_max": "26.5",
                                   "validate": "2"}, progress=False)
     rows = _rows(tmp_path / "contact_jenkins.csv")
+    meta = json.load(open(tmp_path / "contact_jenkins.json"))
+    assert set(rows[0]) <= set(meta["columns"]["contact_jenkins"])  # every exact column described
     hb = [r for r in rows if r["method"] == "hbm"]
     td = {float(r["omega"]): r for r in rows if r["method"] == "time_domain"}
     assert [r["exact_status"] for r in hb] == ["CONVERGED", "CONVERGED", "STUCK_CONTINUUM"]
