@@ -622,6 +622,22 @@ def _switching_only(problem):
     return bool(nonlocal_) and all(e.events() is not None for e in nonlocal_)
 
 
+def _switching_memory(problem):
+    """True when an element with memory declares a hybrid law that switches (a slider).
+
+    Hill's and the monodromy method's linearisation of such an element (its periodic tangent,
+    or the per-sample stick/slip stiffness) does not describe a decaying perturbation: on the
+    2-DOF Jenkins case at Ω = 24.5 Hill gives max|μ| = 0.861 at every Nh, the exact orbit's
+    saltation-corrected monodromy 0.769 (``docs/stability.md``)."""
+    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
+    for e in elements:
+        if getattr(e, "has_state", False):
+            law = e.events()
+            if isinstance(law, StatefulLaw) and law.switching:
+                return True
+    return False
+
+
 # --------------------------------------------------------------------------------------------
 # Registry and drivers
 # --------------------------------------------------------------------------------------------
@@ -681,7 +697,9 @@ def floquet(problem, a, omega, *, method="hill"):
         Coefficients of a (converged) periodic solution.
     omega : float
     method : str, StabilityMethod subclass or instance
-        ``'hill'`` (default) or ``'monodromy'`` (see the module docstring).
+        ``'hill'`` (default) or ``'monodromy'`` (see the module docstring).  Systems with
+        exact set-valued elements or with sliders (elements with memory whose hybrid law
+        switches, e.g. Jenkins) go to ``'saltation'`` (the exact orbit's multipliers) instead.
 
     Returns
     -------
@@ -697,10 +715,10 @@ def floquet(problem, a, omega, *, method="hill"):
     (True, True)
     """
     m = get_stability_method(method)
-    if getattr(m, "local", True) and _switching_only(problem):
-        # exact set-valued laws have no local variational equation: the exact orbit's monodromy
-        # with saltation matrices is the one defined answer (see Saltation)
-        logger.debug("floquet: %s needs local laws; using 'saltation' for the exact-law elements", m.name)
+    if getattr(m, "local", True) and (_switching_only(problem) or _switching_memory(problem)):
+        # exact set-valued laws and sliders have no local variational equation along the HB
+        # orbit: the exact orbit's monodromy with saltation matrices is the defined answer
+        logger.debug("floquet: %s needs local laws; using 'saltation' for the switching elements", m.name)
         m = Saltation(tol=m.tol)
     omega = _validate.frequency("omega", omega)
     a = np.asarray(a, dtype=float).ravel()

@@ -312,6 +312,10 @@ class StatefulLaw(abc.ABC):
 
     direction = None
     n_states = 1
+    #: The law has guards (modes that switch, a slider): Floquet multipliers of its orbits need
+    #: the saltation matrices (``hbcore.floquet`` routes such systems to ``'saltation'``); a
+    #: smooth law with memory (one mode, no guards, e.g. a Maxwell element) sets ``False``.
+    switching = True
 
     @abc.abstractmethod
     def initial_modes(self, x, v, s, tau, omega):

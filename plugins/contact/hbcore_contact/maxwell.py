@@ -110,6 +110,7 @@ class MaxwellLaw(hbcore.StatefulLaw):
     """``f = σ``, ``σ' = k·x' − (k/c)·σ``: one state, one mode, no guards."""
 
     n_states = 1
+    switching = False
 
     def __init__(self, stiffness, damping, direction=None):
         self.k, self.c = float(stiffness), float(damping)

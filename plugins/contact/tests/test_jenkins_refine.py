@@ -131,3 +131,16 @@ def test_refine_monodromy_is_the_jacobian_of_its_period_map_with_several_sliders
     assert np.max(np.abs(J - r.orbit.monodromy)) < 2e-7 * np.max(np.abs(J))  # measured 2.7e-8
     err = {nh: _rel(s.rms, r.orbit.rms) for nh, s in sols.items()}
     assert err[15] < err[7] / 4 and err[31] < err[15] / 4
+
+
+def test_floquet_of_a_slider_is_the_exact_orbit_s():
+    """`floquet` routes sliders to 'saltation': Hill's periodic tangent does not describe a
+    decaying perturbation of a slider (max|μ| 0.861 at every Nh against the exact 0.769)."""
+    system = models.two_dof_jenkins()
+    sol = hbcore.solve(system, 24.5, BASIS[7])
+    fl = hbcore.floquet(sol.problem, sol.coefficients.ravel(), 24.5, method="hill")
+    exact = hbcore.refine(sol)
+    assert fl.method == "saltation" and fl.multipliers.size == 5
+    assert max(np.min(np.abs(exact.multipliers - m)) for m in fl.multipliers) < 1e-9
+    hill = hbcore.Hill().analyse(sol.problem, sol.coefficients.ravel(), 24.5)
+    assert abs(np.abs(hill.multipliers[0]) - np.abs(exact.multipliers[0])) > 0.05
