@@ -168,20 +168,30 @@ class HybridSystem:
         self.M, self.C, self.K = system.mass, system.damping, system.stiffness
         self.Minv = inverse_mass(self.M)
         self.smooth, self.switching, self.multi, self.stateful = [], [], [], []
+        # per stateful law: True when it takes several inputs (arrays x, v of shape (m,)), False
+        # for one input (floats); its entry in `stateful` holds W of shape (n, m) either way
+        self._law_inputs = []
         n_states = 0
         for i, e in enumerate(system.nonlinearities):
             td = e.time_domain()
             if isinstance(e, MultiInputElement) and td is None:
-                if e.has_state or e.events() is not None:
-                    raise DeclarationError(
-                        f"nonlinearities[{i}] ({e!r}) has several inputs and internal state; its time-domain "
-                        "(hybrid) law is not supported by the event-driven integrator yet (memoryless "
-                        "several-input elements are)."
-                    )
                 W = MultiInputElement.check_directions(e.directions, e.n_inputs)
                 if W.shape[0] != n:
                     raise DeclarationError(f"nonlinearities[{i}]: `directions` must have shape ({n}, {e.n_inputs}), "
                                            f"got {W.shape}.")
+                law = e.events()
+                if isinstance(law, StatefulLaw):  # several inputs with internal state (2-D contact)
+                    k = int(law.n_states)
+                    self.stateful.append((law, W, slice(2 * n + n_states, 2 * n + n_states + k)))
+                    self._law_inputs.append(True)
+                    n_states += k
+                    continue
+                if e.has_state or law is not None:
+                    raise DeclarationError(
+                        f"nonlinearities[{i}] ({e!r}) has several inputs and internal state but no hybrid law "
+                        "(events() returning an hbcore.StatefulLaw); the event-driven integrator cannot "
+                        "evaluate it (memoryless several-input elements need none)."
+                    )
                 self.multi.append((e, W))
                 continue
             # 'exact' (refine): every declared switching is integrated event by event, a regularised
@@ -192,7 +202,8 @@ class HybridSystem:
                 w = self._direction(i, e, sw, "a hybrid law", "coordinate wᵀq")
                 k = int(sw.n_states)
                 sl = slice(2 * n + n_states, 2 * n + n_states + k)
-                self.stateful.append((sw, w, sl))
+                self.stateful.append((sw, w[:, None], sl))
+                self._law_inputs.append(False)
                 n_states += k
                 continue
             if sw is not None:
@@ -260,6 +271,39 @@ class HybridSystem:
                                    f"got {w!r}.")
         return w
 
+    def _local(self, k, y):
+        """``(x, v)`` of stateful law ``k`` at state ``y``: floats (one input) or (m,) arrays."""
+        W = self.stateful[k][1]
+        x, v = W.T @ y[:self.n], W.T @ y[self.n:2 * self.n]
+        return (x, v) if self._law_inputs[k] else (float(x[0]), float(v[0]))
+
+    def law_force(self, k, modes, y, t):
+        """``(f (m,), f_x (m, m), f_v (m, m), f_s (m, n_s))`` of stateful law ``k``."""
+        law, W, sl = self.stateful[k]
+        x, v = self._local(k, y)
+        f, fx, fv, fs = law.force(self._state_modes(modes, k), x, v, y[sl], self._law_time(t), self.omega)
+        m, ns = W.shape[1], sl.stop - sl.start
+        return (np.atleast_1d(np.asarray(f, dtype=float)), np.asarray(fx, dtype=float).reshape(m, m),
+                np.asarray(fv, dtype=float).reshape(m, m), np.asarray(fs, dtype=float).reshape(m, ns))
+
+    def law_rate(self, k, modes, y, t):
+        """``(s' (n_s,), ∂s'/∂x (n_s, m), ∂s'/∂v (n_s, m), ∂s'/∂s (n_s, n_s))`` of stateful law ``k``."""
+        law, W, sl = self.stateful[k]
+        x, v = self._local(k, y)
+        r, rx, rv, rs = law.rate(self._state_modes(modes, k), x, v, y[sl], self._law_time(t), self.omega)
+        m, ns = W.shape[1], sl.stop - sl.start
+        return (np.atleast_1d(np.asarray(r, dtype=float)), np.asarray(rx, dtype=float).reshape(ns, m),
+                np.asarray(rv, dtype=float).reshape(ns, m), np.asarray(rs, dtype=float).reshape(ns, ns))
+
+    def law_guard(self, k, mode, key, y, t):
+        """``(h, ∂h/∂x (m,), ∂h/∂v (m,), ∂h/∂s (n_s,), ∂h/∂τ)`` of guard ``key`` of law ``k``."""
+        law, W, sl = self.stateful[k]
+        x, v = self._local(k, y)
+        h, hx, hv, hs, ht = law.guard(mode, key, x, v, y[sl], self._law_time(t), self.omega)
+        m = W.shape[1]
+        return (float(h), np.asarray(hx, dtype=float).reshape(m), np.asarray(hv, dtype=float).reshape(m),
+                np.atleast_1d(np.asarray(hs, dtype=float)), float(ht))
+
     def _state_modes(self, modes, k):
         """Mode tuple of stateful element ``k`` inside the full mode tuple."""
         sl = self.stateful[k][2]
@@ -322,17 +366,13 @@ class HybridSystem:
                         Kt += W @ np.asarray(out.d_x, dtype=float)[:, :, 0] @ W.T
                     if out.d_v is not None:
                         Ct += W @ np.asarray(out.d_v, dtype=float)[:, :, 0] @ W.T
-        if self.stateful:
-            tl0 = self._law_time(t)
-            for k, (law, w, sl) in enumerate(self.stateful):
-                f, fx, fv, fs = law.force(self._state_modes(modes, k), float(w @ q), float(w @ qd), y[sl], tl0,
-                                          self.omega)
-                r = r - w * f
-                if jac:
-                    ww = np.outer(w, w)
-                    Kt += ww * fx
-                    Ct += ww * fv
-                    Bs[:, sl.start - 2 * n:sl.stop - 2 * n] = np.outer(w, np.atleast_1d(fs))
+        for k, (law, W, sl) in enumerate(self.stateful):
+            f, fx, fv, fs = self.law_force(k, modes, y, t)
+            r = r - W @ f
+            if jac:
+                Kt += W @ fx @ W.T
+                Ct += W @ fv @ W.T
+                Bs[:, sl.start - 2 * n:sl.stop - 2 * n] = W @ fs
         if self.smooth:
             grid = SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
             for law, w in self.smooth:
@@ -383,16 +423,14 @@ class HybridSystem:
         n = self.n
         sd = np.zeros(self.n_states)
         J = np.zeros((self.n_states, self.dim)) if jac else None
-        q, qd = y[:n], y[n:2 * n]
-        tl = self._law_time(t)
-        for k, (law, w, sl) in enumerate(self.stateful):
+        for k, (law, W, sl) in enumerate(self.stateful):
             a, b = sl.start - 2 * n, sl.stop - 2 * n
-            r, rx, rv, rs = law.rate(self._state_modes(modes, k), float(w @ q), float(w @ qd), y[sl], tl, self.omega)
+            r, rx, rv, rs = self.law_rate(k, modes, y, t)
             sd[a:b] = r
             if jac:
-                J[a:b, :n] = np.outer(np.atleast_1d(rx), w)
-                J[a:b, n:2 * n] = np.outer(np.atleast_1d(rv), w)
-                J[a:b, sl] = np.atleast_2d(rs)
+                J[a:b, :n] = rx @ W.T
+                J[a:b, n:2 * n] = rv @ W.T
+                J[a:b, sl] = rs
         return sd, J
 
     _branches_constant = False
@@ -476,9 +514,9 @@ class HybridSystem:
             v = float(w @ y[n:2 * n])
             modes.append(0 if abs(v) <= vtol else (1 if v > 0 else -1))
         tl = self._law_time(t)
-        for law, w, sl in self.stateful:
-            modes.extend(int(c) for c in law.initial_modes(float(w @ y[:n]), float(w @ y[n:2 * n]), y[sl], tl,
-                                                            self.omega))
+        for k, (law, W, sl) in enumerate(self.stateful):
+            x, v = self._local(k, y)
+            modes.extend(int(c) for c in law.initial_modes(x, v, y[sl], tl, self.omega))
         modes = tuple(modes)
         for j in range(self.n_switching):
             if modes[j] == 0:
@@ -541,12 +579,11 @@ class PeriodFlow:
 
                     ev.terminal, ev.direction = True, -1
                     evs.append(("exit", j, ev, side))
-        for k, (law, w, sl) in enumerate(h.stateful):
+        for k, (law, W, sl) in enumerate(h.stateful):
             mode = h._state_modes(modes, k)
             for key, direction in law.guards(mode):
-                def ev(t, z, law=law, w=w, sl=sl, mode=mode, key=key):
-                    return float(law.guard(mode, key, float(w @ z[:n]), float(w @ z[n:2 * n]), z[sl],
-                                           h._law_time(t), h.omega)[0])
+                def ev(t, z, k=k, mode=mode, key=key):
+                    return h.law_guard(k, mode, key, z, t)[0]
 
                 ev.terminal, ev.direction = True, direction
                 evs.append(("guard", k, ev, key))
@@ -869,22 +906,20 @@ class PeriodFlow:
         h = self.h
         n = h.n
         F = h.field(t, y, modes)
-        tl = h._law_time(t)
         aq = 1.0 + float(np.max(np.abs(y[:n])))
         av = 1.0 + float(np.max(np.abs(y[n:2 * n])))
         aF = 1.0 + float(np.max(np.abs(F)))
-        for k, (law, w, sl) in enumerate(h.stateful):
+        for k, (law, W, sl) in enumerate(h.stateful):
             mode = h._state_modes(modes, k)
-            x, v = float(w @ y[:n]), float(w @ y[n:2 * n])
             for key, direction in law.guards(mode):
-                g, gx, gv, gs, gt = law.guard(mode, key, x, v, y[sl], tl, h.omega)
-                gs = np.atleast_1d(gs)
+                g, gx, gv, gs, gt = h.law_guard(k, mode, key, y, t)
+                gx, gv = W @ gx, W @ gv  # gradients in q, q'
                 as_ = 1.0 + float(np.max(np.abs(y[sl]))) if gs.size else 1.0
-                scale = abs(gx) * aq + abs(gv) * av + float(np.abs(gs).sum()) * as_
+                scale = float(np.abs(gx).sum()) * aq + float(np.abs(gv).sum()) * av + float(np.abs(gs).sum()) * as_
                 if abs(g) > 1e-9 * scale:
                     continue
-                rate = gx * float(w @ F[:n]) + gv * float(w @ F[n:2 * n]) + float(gs @ F[sl]) + gt
-                rscale = (abs(gx) + abs(gv) + float(np.abs(gs).sum())) * aF
+                rate = float(gx @ F[:n]) + float(gv @ F[n:2 * n]) + float(gs @ F[sl]) + gt
+                rscale = (float(np.abs(gx).sum()) + float(np.abs(gv).sum()) + float(np.abs(gs).sum())) * aF
                 if direction == 0 or direction * rate < -1e-9 * rscale:
                     continue
                 if direction * rate > 1e-9 * rscale:
@@ -895,25 +930,27 @@ class PeriodFlow:
         """Apply guard ``key`` of stateful element ``k`` at ``t``: new modes, reset state, saltation."""
         h = self.h
         n, m = h.n, h.dim
-        law, w, sl = h.stateful[k]
+        law, W, sl = h.stateful[k]
         mode = h._state_modes(modes, k)
-        x, v = float(w @ y[:n]), float(w @ y[n:2 * n])
-        tl = h._law_time(t)
-        new_mode, s_new, Rx, Rv, Rs = law.transition(mode, key, x, v, y[sl], tl, h.omega)
+        x, v = h._local(k, y)
+        ns, mi = sl.stop - sl.start, W.shape[1]
+        new_mode, s_new, Rx, Rv, Rs = law.transition(mode, key, x, v, y[sl], h._law_time(t), h.omega)
+        Rx = np.asarray(Rx, dtype=float).reshape(ns, mi)
+        Rv = np.asarray(Rv, dtype=float).reshape(ns, mi)
         y_new = y.copy()
         y_new[sl] = s_new
         new_modes = h.release(t, y_new, h._with_state_modes(modes, k, new_mode))
         if variational:
-            _, hx, hv, hs, ht = law.guard(mode, key, x, v, y[sl], tl, h.omega)
+            _, hx, hv, hs, ht = h.law_guard(k, mode, key, y, t)
             grad = np.zeros(m)
-            grad[:n] = hx * w
-            grad[n:2 * n] = hv * w
+            grad[:n] = W @ hx
+            grad[n:2 * n] = W @ hv
             grad[sl] = hs
             R = np.eye(m)
             R[sl] = 0.0
-            R[sl, :n] = np.outer(np.atleast_1d(Rx), w)
-            R[sl, n:2 * n] = np.outer(np.atleast_1d(Rv), w)
-            R[sl, sl] = np.atleast_2d(Rs)
+            R[sl, :n] = Rx @ W.T
+            R[sl, n:2 * n] = Rv @ W.T
+            R[sl, sl] = np.asarray(Rs, dtype=float).reshape(ns, ns)
             S = hybrid_saltation(h.field(t, y, modes), h.field(t, y_new, new_modes), grad, ht, R)
             Phi = S @ Phi
         comp = [i for i in range(len(mode)) if mode[i] != new_mode[i]]

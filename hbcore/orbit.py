@@ -179,8 +179,11 @@ def _seed_state(solution, hybrid=None):
         Q = b.to_time(coef)
         V = solution.omega * b.to_time(b.differentiate(coef))
         grid = SampleGrid(b.time_samples(solution.omega), solution.omega, b.subharmonic, (b.n_samples, b.subharmonic))
-        for law, w, sl in hybrid.stateful:
-            parts.append(np.atleast_1d(np.asarray(law.seed(w @ Q, w @ V, grid), dtype=float)))
+        for k, (law, W, sl) in enumerate(hybrid.stateful):
+            x, v = W.T @ Q, W.T @ V  # (m, K): the law's inputs, one row for a single input
+            if not hybrid._law_inputs[k]:
+                x, v = x[0], v[0]
+            parts.append(np.atleast_1d(np.asarray(law.seed(x, v, grid), dtype=float)))
     return np.concatenate(parts)
 
 

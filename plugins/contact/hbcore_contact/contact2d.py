@@ -38,7 +38,7 @@ import hbcore
 from .jenkins import AnchorTangent, _positive
 from .play import periodic_play
 
-__all__ = ["FrictionContact2D", "RadialRub", "BlockTangent"]
+__all__ = ["FrictionContact2D", "ContactSliderLaw", "RadialRub", "BlockTangent"]
 
 
 class BlockTangent:
@@ -105,6 +105,10 @@ class FrictionContact2D(hbcore.MultiInputElement):
             raise hbcore.DeclarationError(f"`gap` must be a finite number, got {gap!r}.")
         self.name = name or "friction_contact_2d"
 
+    def events(self):
+        """The hybrid law (stick / slip / open, the slider in the state) for refine and simulate."""
+        return ContactSliderLaw(self.kt, self.kn, self.mu, self.gap)
+
     def normal_load(self, xn):
         """``N = kn·(x_n − g)₊`` at the samples."""
         return self.kn * np.maximum(np.asarray(xn, dtype=float) - self.gap, 0.0)
@@ -137,6 +141,98 @@ class FrictionContact2D(hbcore.MultiInputElement):
 
     def __repr__(self):
         return f"<FrictionContact2D kt={self.kt} kn={self.kn} mu={self.mu} gap={self.gap}>"
+
+
+
+class ContactSliderLaw(hbcore.StatefulLaw):
+    """Hybrid law of :class:`FrictionContact2D`: inputs ``(x_t, x_n)``, state the slider ``y``.
+
+    With ``N = kn·(x_n − g)`` while in contact and ``L = μ·N``::
+
+        stick (0):   f = (kt(x_t − y), N),   y' = 0;      L ∓ kt(x_t − y) falls to 0 -> slip ±1
+        slip (±1):   f = (±L, N),  y' = x_t' ∓ μ·kn·x_n'/kt  (keeps kt(x_t − y) = ±L);
+                     ±kt·x_t' − μ·kn·x_n' falls to 0 -> stick, y = x_t ∓ L/kt
+        open (2):    f = (0, 0),   y' = x_t';               x_n − g rises to 0 -> stick, y = x_t
+        (stick, slip) -> open when x_n − g falls to 0 (lift-off), y = x_t.
+
+    The slip-to-stick guard is the rate condition: the stuck spring force would move inside the
+    moving limit.
+    """
+
+    n_states = 1
+
+    def __init__(self, kt, kn, mu, gap):
+        self.kt, self.kn, self.mu, self.gap = float(kt), float(kn), float(mu), float(gap)
+
+    def initial_modes(self, x, v, s, tau, omega):
+        if x[1] <= self.gap:
+            return (2,)
+        f = self.kt * (x[0] - s[0])
+        L = self.mu * self.kn * (x[1] - self.gap)
+        side = 1 if f >= 0 else -1
+        if abs(f) >= L * (1.0 - 1e-10) and side * self.kt * v[0] - self.mu * self.kn * v[1] > 0:
+            return (side,)
+        return (0,)
+
+    def force(self, mode, x, v, s, tau, omega):
+        m = mode[0]
+        kt, kn, mu = self.kt, self.kn, self.mu
+        fx = np.zeros((2, 2))
+        fs = np.zeros((2, 1))
+        if m == 2:
+            return np.zeros(2), fx, np.zeros((2, 2)), fs
+        N = kn * (x[1] - self.gap)
+        fx[1, 1] = kn
+        if m == 0:
+            fx[0, 0] = kt
+            fs[0, 0] = -kt
+            return np.array([kt * (x[0] - s[0]), N]), fx, np.zeros((2, 2)), fs
+        fx[0, 1] = m * mu * kn
+        return np.array([m * mu * N, N]), fx, np.zeros((2, 2)), fs
+
+    def rate(self, mode, x, v, s, tau, omega):
+        m = mode[0]
+        rv = np.zeros((1, 2))
+        if m == 2:
+            rv[0, 0] = 1.0
+        elif m != 0:
+            rv[0] = (1.0, -m * self.mu * self.kn / self.kt)
+        return rv @ np.asarray(v, dtype=float), np.zeros((1, 2)), rv, np.zeros((1, 1))
+
+    def guards(self, mode):
+        m = mode[0]
+        if m == 2:
+            return [(("close",), 1)]
+        if m == 0:
+            return [(("exit", 1), -1), (("exit", -1), -1), (("open",), -1)]
+        return [(("stick", m), -1), (("open",), -1)]
+
+    def guard(self, mode, key, x, v, s, tau, omega):
+        kt, kn, mu = self.kt, self.kn, self.mu
+        if key[0] in ("open", "close"):
+            return x[1] - self.gap, np.array([0.0, 1.0]), np.zeros(2), np.zeros(1), 0.0
+        side = key[1]
+        if key[0] == "exit":
+            h = mu * kn * (x[1] - self.gap) - side * kt * (x[0] - s[0])
+            return h, np.array([-side * kt, mu * kn]), np.zeros(2), np.array([side * kt]), 0.0
+        return side * kt * v[0] - mu * kn * v[1], np.zeros(2), np.array([side * kt, -mu * kn]), np.zeros(1), 0.0
+
+    def transition(self, mode, key, x, v, s, tau, omega):
+        kt, kn, mu = self.kt, self.kn, self.mu
+        zero = np.zeros((1, 2))
+        if key[0] == "exit":
+            return (key[1],), np.array(s, dtype=float), zero, zero, np.eye(1)
+        if key[0] == "stick":
+            side = key[1]
+            y = x[0] - side * mu * kn * (x[1] - self.gap) / kt
+            return (0,), np.array([y]), np.array([[1.0, -side * mu * kn / kt]]), zero, np.zeros((1, 1))
+        # open (lift-off) or close (touch-down): the slider sits at zero spring force
+        return ((2,) if key[0] == "open" else (0,)), np.array([x[0]]), np.array([[1.0, 0.0]]), zero, np.zeros((1, 1))
+
+    def seed(self, x, v, grid):
+        xt, xn = np.asarray(x[0], dtype=float), np.asarray(x[1], dtype=float)
+        N = self.kn * np.maximum(xn - self.gap, 0.0)
+        return np.array([periodic_play(xt, self.mu * N / self.kt).y[0]])
 
 
 class RadialRub(hbcore.MultiInputElement):

@@ -74,10 +74,14 @@ def test_time_domain_refuses_what_it_cannot_integrate_by_name():
     from hbcore_contact.contact2d import FrictionContact2D
     from hbcore_contact.jenkins import Jenkins
 
-    contact = FrictionContact2D(np.eye(2), kt=10.0, kn=10.0, mu=0.3, gap=-0.1)
+    class NoLaw(FrictionContact2D):  # several inputs with a slider, but no hybrid law
+        def events(self):
+            return None
+
+    contact = NoLaw(np.eye(2), kt=10.0, kn=10.0, mu=0.3, gap=-0.1)
     system = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.eye(2),
                            forcing={"cos": {1: np.array([0.1, 0.0])}}, nonlinearities=[contact])
-    with pytest.raises(hbcore.DeclarationError, match="FrictionContact2D.*several inputs and internal state"):
+    with pytest.raises(hbcore.DeclarationError, match="FrictionContact2D.*several inputs and internal state but no hybrid law"):
         hbcore.simulate(system, 1.0)
     loaded = models.two_dof_jenkins(element=Jenkins(200.0, 5.0, load=lambda p: 1 + 0.5 * np.cos(p), direction=[1, 0]))
     sol = hbcore.solve(loaded, 25.0, hbcore.FourierBasis(7, n_samples=1024))
