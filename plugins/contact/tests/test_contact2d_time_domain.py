@@ -14,6 +14,7 @@ import hbcore
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_contact2d import C2, K2, KN, M2, _contact_system  # noqa: E402
+from test_jenkins_refine import fd_period_map  # noqa: E402
 
 
 def _rel(a, b):
@@ -54,12 +55,7 @@ def test_monodromy_is_the_jacobian_of_the_period_map():
     flow, y0 = r.orbit.flow, r.orbit.state0
     assert flow.run(y0)["modes0"] == (0,)
     assert abs(r.orbit.rms[0] - first.orbit.rms[0]) < 1e-9 * first.orbit.rms[0]  # the same orbit
-    J = np.empty((y0.size, y0.size))
-    for j in range(y0.size):
-        h = 1e-6 * (1.0 + abs(y0[j]))
-        e = np.zeros(y0.size)
-        e[j] = h
-        J[:, j] = (flow.run(y0 + e, variational=False)["y"] - flow.run(y0 - e, variational=False)["y"]) / (2 * h)
+    J = fd_period_map(flow, y0)
     assert np.max(np.abs(J - r.orbit.monodromy)) < 2e-7 * np.max(np.abs(J))
 
 

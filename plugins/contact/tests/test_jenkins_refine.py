@@ -92,6 +92,17 @@ def test_fully_stuck_slider_is_a_continuum_with_the_seed_state():
     assert abs(mu[0] - 1.0) < 1e-9 and mu[1] < 1  # neutral: the continuum's direction
 
 
+def fd_period_map(flow, y0, h=1e-6):
+    """Central-difference Jacobian of the core's period map ``flow.run`` at ``y0``."""
+    J = np.empty((y0.size, y0.size))
+    for j in range(y0.size):
+        step = h * (1.0 + abs(y0[j]))
+        e = np.zeros(y0.size)
+        e[j] = step
+        J[:, j] = (flow.run(y0 + e, variational=False)["y"] - flow.run(y0 - e, variational=False)["y"]) / (2 * step)
+    return J
+
+
 def _shifted(system, omega, t_shift):
     """The same system with its forcing advanced by ``t_shift``: its orbit is ``q(τ + t_shift)``."""
     phi = omega * t_shift
@@ -122,12 +133,7 @@ def test_refine_monodromy_is_the_jacobian_of_its_period_map_with_several_sliders
     assert abs(r.orbit.rms[0] - first.orbit.rms[0]) < 2e-10 * first.orbit.rms[0]  # the same orbit (1.8e-11)
     flow, y0 = r.orbit.flow, r.orbit.state0
     assert flow.run(y0)["modes0"] == (0, 0, 0, 0)
-    J = np.empty((y0.size, y0.size))
-    for j in range(y0.size):
-        h = 1e-6 * (1.0 + abs(y0[j]))
-        e = np.zeros(y0.size)
-        e[j] = h
-        J[:, j] = (flow.run(y0 + e, variational=False)["y"] - flow.run(y0 - e, variational=False)["y"]) / (2 * h)
+    J = fd_period_map(flow, y0)
     assert np.max(np.abs(J - r.orbit.monodromy)) < 2e-7 * np.max(np.abs(J))  # measured 2.7e-8
     err = {nh: _rel(s.rms, r.orbit.rms) for nh, s in sols.items()}
     assert err[15] < err[7] / 4 and err[31] < err[15] / 4
