@@ -252,3 +252,23 @@ def test_plot_png_has_dashes_exactly_where_floquet_says_unstable(tmp_path):
     np.testing.assert_array_equal(marks["x"].get_xdata(), x[[50]])
     assert not [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and len(ln.get_xdata())]
     plt.close(ax.figure)
+
+
+def test_the_example_reads_every_curve_the_same_way(tmp_path):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "examples" / "one_curve_interface.py"
+    spec = importlib.util.spec_from_file_location("one_curve_interface", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    res = module.main(out_dir=tmp_path, fast=True)
+    assert res["curve_status"] == {"sweep": "CONVERGED", "branch": "CONVERGED", "map": "CONVERGED",
+                                   "sweep_no_folds": "PARTIAL"}
+    assert res["branch_vs_sweep"] < 1e-8 and res["map_vs_sweep"] == 0.0  # measured 3.8e-11 and 0
+    assert res["lost_points"] == 14 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
+    assert res["unstable_points"] > 10
+    for name, f in res["files"].items():
+        with open(f) as fh:
+            assert sum(1 for _ in fh) == res["n_points"][name] + 1
+    assert pathlib.Path(res["png"]).stat().st_size > 20_000
