@@ -96,8 +96,8 @@ class ErrorEstimate:
     success : bool
         ``False`` when a coarse solve failed or the basis was too small (then ``value`` is
         ``inf`` where it could not be formed: never a silent small number).
-    status : str
-        ``'OK'``, ``'COARSE_FAILED'`` or ``'TOO_FEW_HARMONICS'``.
+    status : Status
+        ``OK``, ``COARSE_FAILED`` or ``TOO_FEW_HARMONICS`` (:class:`~hbcore.Status`).
     message : str
     time : float
         Wall time of the coarse solves (s).
@@ -112,6 +112,9 @@ class ErrorEstimate:
     status: str = "OK"
     message: str = ""
     time: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.of(self.status))
 
 
 def estimate_error(solution, *, safety=SAFETY, newton=None):

@@ -18,7 +18,8 @@ _MARKERS = {"fold": ("o", "k"), "branch_point": ("s", "tab:purple"), "period_dou
 MEASURE_LABELS = {"rms": r"$x_\mathrm{rms}$", "rms_ac": r"$x_\mathrm{rms}$ (mean removed)",
                   "mean": r"$\bar{x}$", "norm": r"$\Vert x \Vert_2$"}
 PARAMETER_LABELS = {"omega": r"$\Omega$", "forcing_scale": r"forcing scale $\lambda$",
-                    "damping_scale": r"damping scale $\lambda$"}
+                    "damping_scale": r"damping scale $\lambda$", "lam": r"$\lambda$",
+                    "omega1": r"$\omega_1$", "omega2": r"$\omega_2$"}
 
 
 def _axes(ax):

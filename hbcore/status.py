@@ -21,6 +21,8 @@ Members, by what they describe:
   (:func:`hbcore.limit_cycle`), ``STUCK_CONTINUUM`` and ``ZENO`` (:func:`hbcore.refine`),
   ``PERIODIC``, ``UNSTABLE`` and ``MAX_PERIODS`` (:func:`hbcore.simulate`), ``EQUAL_FREQUENCIES``
   (:func:`hbcore.quasiperiodic_response`), ``TOLERANCE_NOT_MET`` (:func:`hbcore.solve_adaptive`);
+* how an error estimate ended (:class:`hbcore.ErrorEstimate`): ``OK``, ``COARSE_FAILED``,
+  ``TOO_FEW_HARMONICS``;
 * how a whole curve ended (``curve_status`` of every curve): ``CONVERGED`` (every point),
   ``PARTIAL`` (some points, or a continuation that stopped early), ``FAILED`` (none);
 * the state of a continuation (``Branch.status``, :class:`hbcore.ContinuationStatus` is this
@@ -56,6 +58,9 @@ class Status(str, enum.Enum):
     MAX_PERIODS = "MAX_PERIODS"
     EQUAL_FREQUENCIES = "EQUAL_FREQUENCIES"
     TOLERANCE_NOT_MET = "TOLERANCE_NOT_MET"
+    OK = "OK"
+    COARSE_FAILED = "COARSE_FAILED"
+    TOO_FEW_HARMONICS = "TOO_FEW_HARMONICS"
     PARTIAL = "PARTIAL"
     FAILED = "FAILED"
     RUNNING = "RUNNING"
@@ -91,7 +96,7 @@ class Status(str, enum.Enum):
     @property
     def ok(self):
         """``True`` when the result is an answer: converged (also a stuck continuum, a periodic
-        orbit, a point that missed only the accuracy target) or a finished curve."""
+        orbit, a point that missed only the accuracy target), a finished curve, an estimate formed."""
         return self in _OK
 
     def __eq__(self, other):
@@ -119,7 +124,7 @@ class Status(str, enum.Enum):
 
 
 _OK = frozenset({Status.CONVERGED, Status.STUCK_CONTINUUM, Status.PERIODIC, Status.TOLERANCE_NOT_MET,
-                 Status.FINISHED})
+                 Status.FINISHED, Status.OK})
 
 
 def curve_status(point_ok, *, converged=None, stopped_early=False):

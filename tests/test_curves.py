@@ -165,6 +165,10 @@ def test_one_status_type_and_the_old_spellings():
         hbcore.Solution(omega=1.0, coefficients=np.zeros((1, 3)), basis=hbcore.FourierBasis(1), success=True,
                         status="DONE", message="")
     assert f"{Status.PARTIAL}" == str(Status.PARTIAL) == "PARTIAL"
+    est = hbcore.estimate_error(sol)
+    assert est.status is Status.OK and est.status == "OK" and est.status.ok
+    coarse = hbcore.estimate_error(hbcore.solve(duffing(), 0.7, hbcore.FourierBasis(1)))
+    assert coarse.status is Status.TOO_FEW_HARMONICS and not coarse.status.ok
 
 
 def test_every_curve_plots_with_gaps_where_points_failed():

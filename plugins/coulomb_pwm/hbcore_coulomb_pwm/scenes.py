@@ -423,7 +423,10 @@ class Fig4(_PaperScene):
             _plot_hbm(ax[0, 0], [r for r in rows if r["alpha"] == a and r["method"] == "hbm"], color=f"C{k % 10}",
                       label=rf"$\alpha$ = {a} (HBM)")
         o, th = _series(rows, method="time_domain")
-        ax[0, 0].plot(o, th, "o", mfc="none", label=rf"$\alpha$ = {params['alpha_validate']} (exact time domain)")
+        alphas = list(params["alphas"])  # the reference in the colour of its HBM curve
+        k = alphas.index(params["alpha_validate"]) if params["alpha_validate"] in alphas else len(alphas)
+        ax[0, 0].plot(o, th, "o", mfc="none", color=f"C{k % 10}",
+                      label=rf"$\alpha$ = {params['alpha_validate']} (exact time domain)")
         ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=rf"$r\mu_s Q/T_p$ = {params['load']}")
         ax[0, 0].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
         stab = [r for r in rows if r.get("stable") is not None]

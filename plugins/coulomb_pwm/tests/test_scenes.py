@@ -96,6 +96,12 @@ def test_fig4_and_frf_draw_the_exact_orbit_stability(tmp_path):
     assert "stable" in ax.get_legend_handles_labels()[1]
     styles = {ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) > 2 and ln.get_linestyle() != "None"}
     assert styles == {"-"}  # α is told apart by colour; dashes are kept for instability
+    res = S.Fig4().run(tmp_path / "f4v", {"n_omega": "4", "n_validate": "2", "workers": "1", "n_harmonics": "6",
+                                          "load_harmonics": "12", "n_stability": "0", "alphas": "0.4,0.8"},
+                       progress=False)
+    ax = res.output.figures["fig4"].axes[0]
+    colour = {ln.get_label(): ln.get_color() for ln in ax.get_lines()}
+    assert colour[r"$\alpha$ = 0.8 (exact time domain)"] == colour[r"$\alpha$ = 0.8 (HBM)"] != colour[r"$\alpha$ = 0.4 (HBM)"]
     res = S.FRF().run(tmp_path / "frf", {"n_omega": "5", "n_harmonics": "8", "load_harmonics": "16", "refine": "1"},
                       progress=False)
     rows = _read(tmp_path / "frf" / "frf.csv")
