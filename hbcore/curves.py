@@ -107,7 +107,8 @@ class Curve:
         n_iter = np.asarray(self.n_iter)
         for i in range(self.n_points):
             row = {} if self.parameter == "omega" else {self.parameter: float(self.values[i])}
-            row["omega"] = float(self.omega[i])
+            if self.values is not self.omega or self.parameter == "omega":  # a torus' swept ω is its parameter
+                row["omega"] = float(self.omega[i])
             row.update(self._measure_columns("rms", self.rms, i))
             row.update(self._measure_columns("rms_ac", self.rms_ac, i))
             row.update(converged=bool(self.converged[i]), status=status[i], n_iter=int(n_iter[i]),
