@@ -34,7 +34,7 @@ def main(out_dir=None, fast=False):
     from matplotlib.figure import Figure
 
     out_dir = out_dir or tempfile.mkdtemp(prefix="hbcore_")
-    omegas = np.linspace(0.5, 2.5, 41 if fast else 81)
+    omegas = np.linspace(0.5, 2.5, 21 if fast else 81)
     basis = hbcore.FourierBasis(9)
     curves = {
         "sweep": hbcore.frequency_response(duffing(), omegas, basis),

@@ -101,10 +101,12 @@ def test_the_same_sweep_reads_the_same_through_every_curve_type(tmp_path):
 
 
 def test_unconverged_points_are_nan_on_every_curve_type(tmp_path):
-    # the sweep without fold following: 28 points fail past the upper fold
-    fr = hbcore.frequency_response(duffing(), np.linspace(0.5, 2.5, 81), BASIS, folds="ignore")
+    # the Duffing swept without fold following (Nh = 5, a coarse grid: failures are the
+    # expensive part): every point past the upper fold Ω ≈ 1.82 fails
+    omegas = np.linspace(1.0, 2.2, 13)
+    fr = hbcore.frequency_response(duffing(), omegas, hbcore.FourierBasis(5), folds="ignore")
     bad = ~_ok(fr)
-    assert bad.sum() >= 20 and fr.curve_status is Status.PARTIAL and not fr.success
+    assert np.array_equal(bad, omegas > 1.82) and fr.curve_status is Status.PARTIAL and not fr.success
     assert {str(s) for s in np.asarray(fr.point_status)[bad]} <= {"MAX_ITER", "STAGNATED", "LINE_SEARCH", "SINGULAR"}
     _check_nan_rule(fr)
     assert np.isfinite(fr.raw_coefficients[bad]).all()  # the iterates are kept apart, for diagnosis
@@ -175,7 +177,7 @@ def test_every_curve_plots_with_gaps_where_points_failed():
     import matplotlib
 
     matplotlib.use("Agg")
-    fr = hbcore.frequency_response(duffing(), np.linspace(0.5, 2.5, 41), hbcore.FourierBasis(5), folds="ignore")
+    fr = hbcore.frequency_response(duffing(), np.linspace(1.0, 2.2, 13), hbcore.FourierBasis(5), folds="ignore")
     ax = fr.plot()
     y = np.concatenate([ln.get_ydata() for ln in ax.get_lines() if ln.get_linestyle() == "-"])
     assert np.isnan(y).sum() == (~fr.converged).sum() > 0  # the failed points are gaps, not iterates
@@ -269,8 +271,8 @@ def test_the_example_reads_every_curve_the_same_way(tmp_path):
     res = module.main(out_dir=tmp_path, fast=True)
     assert res["curve_status"] == {"sweep": "CONVERGED", "branch": "CONVERGED", "map": "CONVERGED",
                                    "sweep_no_folds": "PARTIAL"}
-    assert res["branch_vs_sweep"] < 1e-8 and res["map_vs_sweep"] == 0.0  # measured 3.8e-11 and 0
-    assert res["lost_points"] == 14 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
+    assert res["branch_vs_sweep"] < 1e-8 and res["map_vs_sweep"] == 0.0  # measured 6.5e-12 and 0
+    assert res["lost_points"] == 7 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
     assert res["unstable_points"] > 10
     for name, f in res["files"].items():
         with open(f) as fh:
