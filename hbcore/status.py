@@ -42,6 +42,7 @@ class Status(str, enum.Enum):
     result is an answer (the measures of a point are NaN exactly where it is not).
     """
 
+    # every hbcore.NewtonStatus name must be here (Solution converts it; tests/test_curves.py checks)
     CONVERGED = "CONVERGED"
     MAX_ITER = "MAX_ITER"
     STAGNATED = "STAGNATED"

@@ -161,6 +161,8 @@ def test_one_status_type_and_the_old_spellings():
     stuck = hbcore.solve(duffing(), 0.7, BASIS, newton=hbcore.Newton(max_iter=1))
     assert stuck.status is Status.MAX_ITER and not stuck.success and not stuck.status.ok
     assert Status.of(hbcore.NewtonStatus.SINGULAR) is Status.SINGULAR and Status("failed") is Status.FAILED
+    # every Newton outcome has its Status (a NewtonStatus added without one would make Solution refuse it)
+    assert {s.name for s in hbcore.NewtonStatus} <= set(Status.__members__)
     with pytest.raises(ValueError, match="`status` must be one of CONVERGED"):
         Status.of("DONE")
     with pytest.raises(ValueError, match="`status`"):
