@@ -29,7 +29,7 @@ import numpy as np
 import hbcore
 from hbcore_contact import models
 from hbcore_contact.jenkins import Jenkins
-from hbcore_contact.reference import jenkins_periodic
+from hbcore_contact.reference import jenkins_periodic, stick_section
 
 DEFAULT_OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "output")
 
@@ -38,8 +38,7 @@ def reference_at(system, sol):
     """Event-driven periodic orbit, shot from a sticking sample of the HB solution ``sol``."""
     p = hbcore.HBProblem(system, sol.basis)
     x, v, forces = p.element_samples(sol.coefficients.ravel(), sol.omega)[0]
-    stick = np.nonzero(forces.d_x > 0)[0]
-    j = int(stick[stick.size // 2])
+    j = stick_section(forces.d_x > 0)
     b = sol.basis
     q = b.to_time(sol.coefficients)[:, j]
     qd = sol.omega * b.to_time(b.differentiate(sol.coefficients))[:, j]

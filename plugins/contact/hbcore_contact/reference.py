@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["PeriodicOrbit", "jenkins_periodic", "rub_periodic"]
+__all__ = ["PeriodicOrbit", "jenkins_periodic", "rub_periodic", "stick_section"]
 
 
 @dataclass(frozen=True)
@@ -180,6 +180,34 @@ def _shoot(period_map, perturbed_map, z, tol, max_newton):
             J[:, j] = (perturbed_map(z + e) - Pz) / h
         z = z - np.linalg.solve(J - np.eye(z.size), r)
     return z, ok, res, it
+
+def stick_section(sticking):
+    """Index of the middle of the longest run of ``True`` in the cyclic boolean samples ``sticking``.
+
+    The shooting section of :func:`jenkins_periodic` must lie well inside a stick interval (the
+    period map is smooth there); the middle of the list of sticking samples can fall next to a
+    switch when the slider sticks twice a period.  Returns 0 when it never sticks.
+    """
+    s = np.asarray(sticking, dtype=bool)
+    K = s.size
+    if not s.any():
+        return 0
+    if s.all():
+        return K // 2
+    start = int(np.argmin(s))  # a slipping sample: runs do not wrap from here
+    best, best_len, run, run_start = 0, 0, 0, 0
+    for i in range(1, K + 1):
+        k = (start + i) % K
+        if s[k]:
+            if run == 0:
+                run_start = i
+            run += 1
+            if run > best_len:
+                best_len, best = run, run_start
+        else:
+            run = 0
+    return int((start + best + (best_len - 1) // 2) % K)
+
 
 def jenkins_periodic(M, C, K, forcing, omega, direction, stiffness, slip_force, *, start, t_start=0.0,
                      n_samples=1024, transient_periods=3, tol=1e-10, max_newton=15, rtol=1e-11, atol=1e-13):

@@ -14,7 +14,7 @@ from . import models
 from .contact2d import FrictionContact2D, RadialRub
 from .gap import UnilateralGap, regularized_gap
 from .jenkins import Iwan, Jenkins
-from .reference import jenkins_periodic, rub_periodic
+from .reference import jenkins_periodic, rub_periodic, stick_section
 
 __all__ = ["SCENES", "JenkinsFRF", "IwanMicroslip", "GapFRF", "Contact2DFRF", "RubFRF"]
 
@@ -144,8 +144,7 @@ class JenkinsFRF(_ContactScene):
             s = hbcore.solve(system, w, basis)
             p = hbcore.HBProblem(system, s.basis)
             x, v, forces = p.element_samples(s.coefficients.ravel(), w)[0]
-            stick = np.nonzero(forces.d_x > 0)[0]
-            j = int(stick[stick.size // 2]) if stick.size else 0
+            j = stick_section(forces.d_x > 0)
             q = basis.to_time(s.coefficients)[:, j]
             qd = w * basis.to_time(basis.differentiate(s.coefficients))[:, j]
             ref = jenkins_periodic(system.mass, system.damping, system.stiffness,

@@ -12,15 +12,14 @@ import pytest
 
 import hbcore
 from hbcore_contact import models
-from hbcore_contact.reference import jenkins_periodic
+from hbcore_contact.reference import jenkins_periodic, stick_section
 
 
 def _reference(system, sol):
     """The time-domain orbit, shot from a sticking instant of the HB orbit."""
     p = hbcore.HBProblem(system, sol.basis)
     x, v, forces = p.element_samples(sol.coefficients.ravel(), sol.omega)[0]
-    stick = np.nonzero(forces.d_x > 0)[0]
-    j = int(stick[stick.size // 2])
+    j = stick_section(forces.d_x > 0)
     K = sol.basis.n_samples
     q = sol.basis.to_time(sol.coefficients)[:, j]
     qd = sol.omega * sol.basis.to_time(sol.basis.differentiate(sol.coefficients))[:, j]

@@ -150,3 +150,20 @@ def test_floquet_of_a_slider_is_the_exact_orbit_s():
     assert max(np.min(np.abs(exact.multipliers - m)) for m in fl.multipliers) < 1e-9
     hill = hbcore.Hill().analyse(sol.problem, sol.coefficients.ravel(), 24.5)
     assert abs(np.abs(hill.multipliers[0]) - np.abs(exact.multipliers[0])) > 0.05
+
+
+def test_reference_section_inside_the_longest_stick_run():
+    from hbcore_contact.reference import stick_section
+
+    s = np.zeros(20, dtype=bool)
+    s[[18, 19, 0, 1, 2, 3]] = True  # a run wrapping round the period (6 samples)
+    s[8:11] = True                  # and a shorter one
+    assert stick_section(s) in (0, 1)  # the middle of 18, 19, 0, 1, 2, 3
+    assert stick_section(np.zeros(5, dtype=bool)) == 0
+    # Ω = 24: the slider sticks twice a period; from the middle of the list of sticking samples
+    # (next to a switch) the reference's shooting stalled at 5e-5; from the longest run it converges
+    system = models.two_dof_jenkins()
+    sol = hbcore.solve(system, 24.0, BASIS[7])
+    ref = _reference(system, sol)
+    assert ref.n_newton <= 5
+    assert _rel(hbcore.refine(sol).orbit.rms, ref.rms()) < 1e-9
