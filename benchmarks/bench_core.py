@@ -520,7 +520,8 @@ def plot_high(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    best = [r for r in rows if r["default"]]
+    windows = {r["nh"] for r in rows if r["mode"] != "cold solve"}
+    best = [r for r in rows if r["default"] and (r["mode"] != "cold solve" or r["nh"] not in windows)]
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
     t = [r["ms_mean"] for r in best]
     ax.loglog(t, [r["max_err"] for r in best], "o-", label="max over the 8 cases")

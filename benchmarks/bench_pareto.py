@@ -6,9 +6,10 @@ Error = |θ_rms − θ_rms,exact| / θ_rms,exact, θ_rms,exact from the event-dr
 
 Settings (one marker per setting on the plot; time = median ms per point, error = max over cases):
 
-* HB, exact (DLFT) friction: Nh = 5 … 1000 at the default sample count K (Nh = 500 and 1000
-  timed once: ~2 min of the full run; they use the multilevel predictor and Newton's Krylov
-  solve by default); K = 128 … 1024 at Nh = 50;
+* HB, exact (DLFT) friction: Nh = 5 … 500 at the default sample count K (Nh = 500 timed once,
+  ~30 s of the full run, with the multilevel predictor and Newton's Krylov solve of the
+  defaults; Nh = 1000 only as cold solves in bench_core.py --high: warm 11-point windows need
+  50-470 Newton steps a point there, docs/benchmarks.md section 5); K = 128 … 1024 at Nh = 50;
 * HB, regularised tanh friction: ε = 1e-2 … 1e-6 at Nh = 50, and Nh = 20, 100, 200 at ε = 1e-3;
 * HB with the harmonic count chosen per point (``hbcore.adaptive_response``, exact friction,
   rtol = 3e-2 and 1e-2, Nh ≤ 128);
@@ -182,7 +183,7 @@ def oracle_setting(rtol):
 
 def settings(quick=False):
     S = []
-    nhs = (5, 10, 20, 50, 100) if quick else (5, 10, 20, 35, 50, 100, 200, 500, 1000)
+    nhs = (5, 10, 20, 50, 100) if quick else (5, 10, 20, 35, 50, 100, 200, 500)
     for nh in nhs:
         S.append(Setting("HB exact", f"exact Nh={nh}", hb_setting("exact", nh), max_repeats=1 if nh >= 500 else None))
     for K in ((128, 512) if quick else (128, 512, 1024)):

@@ -30,9 +30,11 @@ needed.  With a coarse problem (the same system on fewer harmonics, ``frequency_
 multilevel=)``) every point is first solved on the coarse basis, warm-started along the coarse
 sweep, and the fine Newton starts from ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))`` (``P`` zero-pads the
 harmonics): the previous fine solution moved by the coarse level's change, which carries the
-low harmonics' motion the secant misses where stick-slip transitions move.  Of that start and
-the secant guess the one with the smaller residual is tried first, the other and the previous
-point stay behind it in the retry ladder.  The coarse level runs only after a point that needed
+low harmonics' motion the secant misses where stick-slip transitions move; the padded coarse
+solution ``P x_c(Ω)`` itself is a third candidate (at Nh = 1000 a warm start can be farther
+from the stick/slip set than the coarse solution at the same Ω, as cold starts show).  Of these
+and the secant guess the one with the smallest residual is tried first, the others and the
+previous point stay behind it in the retry ladder.  The coarse level runs only after a point that needed
 :data:`MULTILEVEL_MIN_STEPS` fine steps or more (on easy stretches it would cost more than it
 saves) and its Newton steps are counted with the point.  The coarse solution at a sweep
 point is kept only when it is the image of the fine one (within 25 % of its truncation);
@@ -306,10 +308,11 @@ class _CoarseLevel:
         return out.ravel()
 
     def predict(self, history, omega):
-        """Fine start ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))``, or ``None`` (coarse level not aligned or failed)."""
+        """Fine starts ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))`` and ``P x_c(Ω)``, or ``()`` (coarse level
+        not aligned, or its solve failed)."""
         self.pending = None
         if not history or not self.history or self.history[-1][0] != history[-1][0]:
-            return None
+            return ()
         w1, c1 = self.history[-1]
         guess = c1
         if len(self.history) >= 2 and self.history[-2][0] != w1:
@@ -318,9 +321,9 @@ class _CoarseLevel:
         res = newton_at(self.coarse, omega, guess, self.options, self.workspace)
         self.steps += res.n_iter
         if not res.success:
-            return None
+            return ()
         self.pending = (omega, res.x)
-        return history[-1][1] + self.prolong(res.x - c1)
+        return history[-1][1] + self.prolong(res.x - c1), self.prolong(res.x)
 
     def accept(self, omega, x, restart):
         """The fine point at ``omega`` converged to ``x``; ``restart``: the sweep's history restarted."""
@@ -384,23 +387,18 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                 use_level = level is not None and last_fine >= MULTILEVEL_MIN_STEPS
                 if level is not None and not use_level:
                     level.history = []  # idle on an easy stretch: re-anchored when it is needed
-                x_ml = level.predict(history, om) if use_level else None
-                if x_ml is not None:
-                    x_pred = x_ml
-                    guesses.append(x_ml)
                 if predictor == "secant" and len(history) >= 2:
                     w0, xa = history[-2]
                     if w1 != w0:
-                        x_sec = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
-                        x_pred = x_sec if x_pred is None else x_pred
-                        guesses.append(x_sec)
-                if x_ml is not None and len(guesses) == 2:
-                    # two predictions: start from the one with the smaller residual (an AFT costs
-                    # little beside the O(n³) steps it may save; on smooth slip pieces the secant wins)
-                    r_ml, r_sec = (float(np.linalg.norm(problem.residual(g, om))) for g in guesses)
-                    if r_sec < r_ml:
-                        guesses.reverse()
-                        x_pred = guesses[0]
+                        x_pred = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
+                        guesses.append(x_pred)
+                coarse_starts = level.predict(history, om) if use_level else ()
+                if coarse_starts:
+                    # several predictions: start from the one with the smallest residual (an AFT
+                    # costs little beside the O(n³) steps it may save: on smooth slip pieces the
+                    # secant wins, at stick-slip points the coarse-corrected or padded coarse start)
+                    guesses = sorted(guesses + list(coarse_starts),
+                                     key=lambda g: float(np.linalg.norm(problem.residual(g, om))))
                 guesses.append(x1)
             fb_om, fb_x = history[-1] if history else (None, None)
             res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
