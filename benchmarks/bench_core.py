@@ -23,6 +23,8 @@ Two more tables (issue 11), each measured against a baseline in the same process
   run exactly k and 3k iterations, no line search); "sweep/step" = the 91-point
   ``frequency_response`` wall time (``folds="ignore"``) divided by its Newton steps (predictor,
   convergence checks, result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
+  "CPU" = the same ratio in CPU time (``time.process_time``), which leaves out the time other
+  processes hold the core on a loaded machine (their cache pollution stays in).
 * ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
   _common.py): ms per point of the 11-point windows of bench_pareto (Nh = 100, 200, 500) with
   the multilevel predictor of ``frequency_response`` (default) and without it, alternating in
@@ -232,7 +234,7 @@ def run(nhs, repeats, n_omega=91):
 # One Newton step against the bare-numpy floor (issue 11)
 # --------------------------------------------------------------------------------------------
 
-def floor_step(nh, n_rep=400):
+def floor_step(nh, n_rep=400, clock=time.perf_counter):
     """Seconds of the bare-numpy floor of one Newton step at ``Nh`` (default K): see module docstring."""
     b = hbcore.FourierBasis(nh)
     K, n = b.n_samples, b.n_coef
@@ -240,7 +242,7 @@ def floor_step(nh, n_rep=400):
     J = rng.standard_normal((n, n)) + n * np.eye(n)
     r = rng.standard_normal(n)
     x = rng.standard_normal(K)
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(n_rep):
         X = np.fft.rfft(x)
         np.fft.irfft(X, K)
@@ -248,7 +250,7 @@ def floor_step(nh, n_rep=400):
         d = scipy.linalg.lu_solve(lu, r, check_finite=False)
         J @ d
         J @ r
-    return (time.perf_counter() - t0) / n_rep
+    return (clock() - t0) / n_rep
 
 
 def _step_systems():
@@ -263,7 +265,7 @@ def _step_systems():
     return out
 
 
-def newton_step(system, nh, omega=0.8, k=10, n_rep=5):
+def newton_step(system, nh, omega=0.8, k=10, n_rep=5, clock=time.perf_counter):
     """Seconds of one more Newton iteration: (T(3k iterations) − T(k iterations)) / 2k, medians of ``n_rep``."""
     basis = hbcore.FourierBasis(nh)
     p = hbcore.HBProblem(system, basis)
@@ -273,10 +275,10 @@ def newton_step(system, nh, omega=0.8, k=10, n_rep=5):
     def run(m):
         # ftol below round-off and xtol = 0: exactly m iterations (each residual, Jacobian, solve)
         opt = hbcore.Newton(ftol=1e-300, xtol=0.0, max_iter=m, line_search=False)
-        t0 = time.perf_counter()
+        t0 = clock()
         res = hbcore.newton(lambda a: p.residual(a, omega) / scale, x0,
                             jac=lambda a: p.jacobian(a, omega) / scale, options=opt)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         assert res.n_iter == m, res.status
         return dt
 
@@ -285,6 +287,13 @@ def newton_step(system, nh, omega=0.8, k=10, n_rep=5):
         short.append(run(k))
         long.append(run(3 * k))
     return (statistics.median(long) - statistics.median(short)) / (2 * k)
+
+
+def cpu_step_ratio(system, nh, n_rep=5):
+    """Step and floor in CPU time (``time.process_time``): what other processes' load leaves out."""
+    floor = statistics.median(floor_step(nh, clock=time.process_time) for _ in range(n_rep))
+    step = newton_step(system, nh, n_rep=n_rep, clock=time.process_time)
+    return step, floor
 
 
 def _plain_sweep(system, omegas, basis):
@@ -313,17 +322,21 @@ def step_vs_floor(nhs=(10, 50), repeats=5, n_omega=91):
                     its.append(fr.iterations.mean())
                     assert fr.success
                 f, s_, w = (statistics.median(v) for v in (fl, st, sw))
+                b_step, b_floor = cpu_step_ratio(system, nh)
                 rows.append(dict(law=label, nh=nh, floor_us=1e6 * f, step_us=1e6 * s_, ratio=s_ / f,
+                                 cpu_floor_us=1e6 * b_floor, cpu_step_us=1e6 * b_step, cpu_ratio=b_step / b_floor,
                                  sweep_step_us=1e6 * w, sweep_ratio=w / f, ms_pt=statistics.median(ms),
                                  ms_min=min(ms), ms_max=max(ms), it_pt=statistics.median(its)))
     return rows
 
 
 def print_step_table(rows):
-    print("| law | Nh | floor µs | step µs | step/floor | sweep µs/step | sweep/floor | ms/point (min..max) | it/pt |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| law | Nh | floor µs | step µs | step/floor | CPU floor / step µs | CPU step/floor | sweep µs/step | "
+          "sweep/floor | ms/point (min..max) | it/pt |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['law']} | {r['nh']} | {r['floor_us']:.0f} | {r['step_us']:.0f} | **{r['ratio']:.2f}×** | "
+              f"{r['cpu_floor_us']:.0f} / {r['cpu_step_us']:.0f} | **{r['cpu_ratio']:.2f}×** | "
               f"{r['sweep_step_us']:.0f} | {r['sweep_ratio']:.2f}× | {r['ms_pt']:.2f} ({r['ms_min']:.2f}..{r['ms_max']:.2f}) | "
               f"{r['it_pt']:.2f} |")
 
