@@ -19,7 +19,8 @@ Time samples
 ------------
 One response period is ``T = 2πν/Ω``.  AFT samples it at ``τ_j = jT/K``, ``j = 0..K-1``, i.e. at the
 response phases ``ψ_j = Ωτ_j/ν = 2πj/K``.  ``to_time`` is an inverse real FFT and
-``to_frequency`` a real FFT; no explicit ``Δ`` or pseudo-inverse is formed.
+``to_frequency`` a real FFT (for ``K <= DENSE_DFT_MAX_SAMPLES`` ``to_time`` is one product with a
+dense real DFT matrix, cheaper there than an FFT call); no pseudo-inverse is formed.
 
 Aliasing rule
 -------------
