@@ -192,7 +192,7 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
 
 
 #: From this many harmonics ``frequency_response(multilevel='auto')`` runs the multilevel predictor
-#: on a quarter of the harmonics: measured neutral at Nh = 100, 1.1-1.2x at 200, 2.1-2.6x at 500
+#: on a quarter of the harmonics: measured 0.84-1.02x at Nh = 100, 1.1-1.3x at 200, 2.1-2.8x at 500
 #: on the exact-friction windows of benchmarks/bench_core.py --high (docs/benchmarks.md, section 5).
 MULTILEVEL_HARMONICS = 128
 
@@ -256,9 +256,9 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
         (``True``: a quarter of the harmonics; an int: that many), and the fine Newton starts
         from the previous fine solution plus the change of the coarse one.  ``'auto'`` (default):
         on from :data:`MULTILEVEL_HARMONICS` (128) harmonics, where it saves fine steps and time
-        (exact friction, the 8 windows of docs/benchmarks.md: at Nh = 200 fine steps 5.2 -> 4.1
-        a point, 1.1-1.2x faster; at Nh = 500 12.9 -> 6.5, 2.1-2.6x); off below (neutral at
-        Nh = 100: 0.9-1.0x).  The coarse Newton steps are counted in ``iterations`` and,
+        (exact friction, the 8 windows of docs/benchmarks.md: at Nh = 200 fine steps 5.2 -> 3.6
+        a point, 1.1-1.3x faster; at Nh = 500 12.9 -> 5.2, 2.1-2.8x); off below (neutral to
+        slightly slower at Nh = 100: 0.84-1.02x).  The coarse Newton steps are counted in ``iterations`` and,
         separately, in ``coarse_iterations``.
     condense : bool
         Sweep the condensed problem (nonlinear coordinates only), see :func:`solve`.
