@@ -279,21 +279,23 @@ class HybridSystem:
 
     def law_force(self, k, modes, y, t):
         """``(f (m,), f_x (m, m), f_v (m, m), f_s (m, n_s))`` of stateful law ``k``."""
-        law, W, sl = self.stateful[k]
-        x, v = self._local(k, y)
-        f, fx, fv, fs = law.force(self._state_modes(modes, k), x, v, y[sl], self._law_time(t), self.omega)
-        m, ns = W.shape[1], sl.stop - sl.start
-        return (np.atleast_1d(np.asarray(f, dtype=float)), np.asarray(fx, dtype=float).reshape(m, m),
-                np.asarray(fv, dtype=float).reshape(m, m), np.asarray(fs, dtype=float).reshape(m, ns))
+        return self._law_call(k, "force", modes, y, t)
 
     def law_rate(self, k, modes, y, t):
         """``(s' (n_s,), ∂s'/∂x (n_s, m), ∂s'/∂v (n_s, m), ∂s'/∂s (n_s, n_s))`` of stateful law ``k``."""
+        return self._law_call(k, "rate", modes, y, t)
+
+    def _law_call(self, k, which, modes, y, t):
+        """``law.force`` or ``law.rate`` of stateful law ``k`` with its partials as float arrays
+        of the documented shapes (rows: m for the force, n_s for the rate)."""
         law, W, sl = self.stateful[k]
         x, v = self._local(k, y)
-        r, rx, rv, rs = law.rate(self._state_modes(modes, k), x, v, y[sl], self._law_time(t), self.omega)
+        out, d_x, d_v, d_s = getattr(law, which)(self._state_modes(modes, k), x, v, y[sl], self._law_time(t),
+                                                 self.omega)
         m, ns = W.shape[1], sl.stop - sl.start
-        return (np.atleast_1d(np.asarray(r, dtype=float)), np.asarray(rx, dtype=float).reshape(ns, m),
-                np.asarray(rv, dtype=float).reshape(ns, m), np.asarray(rs, dtype=float).reshape(ns, ns))
+        rows = m if which == "force" else ns
+        return (np.atleast_1d(np.asarray(out, dtype=float)), np.asarray(d_x, dtype=float).reshape(rows, m),
+                np.asarray(d_v, dtype=float).reshape(rows, m), np.asarray(d_s, dtype=float).reshape(rows, ns))
 
     def law_guard(self, k, mode, key, y, t):
         """``(h, ∂h/∂x (m,), ∂h/∂v (m,), ∂h/∂s (n_s,), ∂h/∂τ)`` of guard ``key`` of law ``k``."""
