@@ -58,6 +58,14 @@ INTERFACE = ("parameter", "values", "converged", "point_status", "curve_status",
 RESPONSE_INTERFACE = INTERFACE + ("omega", "rms", "rms_ac")
 
 
+def per_dof(values):
+    """A per-point measure of shape (m, n_dof, ...) without its DOF axis when ``n_dof == 1``.
+
+    Every curve returns (m,) for one degree of freedom and (m, n_dof) otherwise (amplitudes:
+    (m, H+1) and (m, n_dof, H+1))."""
+    return values[:, 0] if values.shape[1] == 1 else values
+
+
 class Curve:
     """Base class of every curve result (the interface is in the module docstring).
 

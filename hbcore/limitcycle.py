@@ -36,7 +36,7 @@ from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
-from .curves import ContinuationCurve
+from .curves import ContinuationCurve, per_dof
 from .errors import DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
@@ -591,8 +591,7 @@ class CycleBranch(ContinuationCurve):
     @property
     def rms(self):
         """rms per point, mean included, (m,) for 1 DOF, (m, n_dof) otherwise."""
-        r = self.basis.rms(self.coefficients, include_mean=True)
-        return r[:, 0] if r.shape[1] == 1 else r
+        return per_dof(self.basis.rms(self.coefficients, include_mean=True))
 
     @property
     def n_iter(self):
@@ -616,14 +615,12 @@ class CycleBranch(ContinuationCurve):
     @property
     def rms_ac(self):
         """AC rms per point, (m,) for 1 DOF, (m, n_dof) otherwise."""
-        r = self.basis.rms(self.coefficients, include_mean=False)
-        return r[:, 0] if r.shape[1] == 1 else r
+        return per_dof(self.basis.rms(self.coefficients, include_mean=False))
 
     @property
     def amplitudes(self):
         """Harmonic amplitudes per point, (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
-        a = self.basis.amplitudes(self.coefficients)
-        return a[:, 0] if a.shape[1] == 1 else a
+        return per_dof(self.basis.amplitudes(self.coefficients))
 
     def __len__(self):
         return self.lam.size

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import SweepCurve
+from .curves import SweepCurve, per_dof
 from .status import Status
 
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
@@ -343,8 +343,7 @@ class FrequencyResponse(SweepCurve):
     @property
     def amplitudes(self):
         """Harmonic amplitudes, shape (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
-        amp = self.basis.amplitudes(self.coefficients)
-        return amp[:, 0] if amp.shape[1] == 1 else amp
+        return per_dof(self.basis.amplitudes(self.coefficients))
 
     def solution(self, i):
         """The :class:`Solution` of point ``i``."""

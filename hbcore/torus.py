@@ -59,7 +59,7 @@ import sympy
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .curves import SweepCurve
+from .curves import SweepCurve, per_dof
 from .elements import Element, ElementForces, Nonlinearity, SampleGrid
 from .errors import DeclarationError
 from .fourier import default_n_samples
@@ -823,19 +823,16 @@ class TorusResponse(SweepCurve):
     @property
     def rms(self):
         """Torus rms per point: (m,) for 1 DOF, (m, n_dof) otherwise."""
-        r = self.basis.rms(self.coefficients)
-        return r[:, 0] if r.shape[1] == 1 else r
+        return per_dof(self.basis.rms(self.coefficients))
 
     @property
     def rms_ac(self):
-        r = self.basis.rms(self.coefficients, include_mean=False)
-        return r[:, 0] if r.shape[1] == 1 else r
+        return per_dof(self.basis.rms(self.coefficients, include_mean=False))
 
     def amplitude(self, k1, k2):
         """Amplitude of the ``(k1, k2)`` component per point."""
         p, _ = self.basis.index(k1, k2)
-        amp = np.hypot(self.coefficients[:, :, 2 * p + 1], self.coefficients[:, :, 2 * p + 2])
-        return amp[:, 0] if amp.shape[1] == 1 else amp
+        return per_dof(np.hypot(self.coefficients[:, :, 2 * p + 1], self.coefficients[:, :, 2 * p + 2]))
 
     def __len__(self):
         return self.omega1.size
