@@ -36,12 +36,11 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .curves import SweepCurve
 from .analysis import resample_coefficients, solve
 from .fourier import FourierBasis
 from .newton import Newton
 from .residual import HBProblem
-from .results import Solution, register_estimator
+from .results import FrequencyResponse, Solution, register_estimator
 from .status import Status
 from .sweep import PointSolver
 
@@ -354,54 +353,11 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
                             tuple(rms_list), status == "CONVERGED", status, msg, time.perf_counter() - t0)
 
 
-@dataclass(frozen=True)
-class AdaptiveResponse(SweepCurve):
-    """Result of :func:`adaptive_response` (per-point harmonic counts).
-
-    Attributes
-    ----------
-    omega : ndarray, shape (m,)
-    rms, rms_ac : ndarray, shape (m,)
-        At the chosen level of every point (first DOF's maximum over DOFs for ``n_dof > 1``).
-    n_harmonics : ndarray of int, shape (m,)
-    estimate : ndarray, shape (m,)
-        Estimated absolute RMS error.
-    converged : ndarray of bool, shape (m,)
-        Every level of the point converged *and* the tolerance was met.
-    status : tuple of Status
-        Per point, as in :class:`AdaptiveSolution` (= ``point_status``).  ``rms`` is NaN where a
-        level failed (``FAILED``); a point that only missed ``rtol`` keeps its numbers.
-    times : ndarray, shape (m,)
-    iterations : ndarray of int, shape (m,)
-        Newton steps over all levels of the point.
-    solutions : tuple of Solution
-    message : str
-    """
-
-    omega: np.ndarray
-    rms: np.ndarray
-    rms_ac: np.ndarray
-    n_harmonics: np.ndarray
-    estimate: np.ndarray
-    converged: np.ndarray
-    status: tuple
-    times: np.ndarray
-    iterations: np.ndarray
-    solutions: tuple = field(repr=False)
-    message: str = ""
-
-    def __post_init__(self):
-        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
-
-    @property
-    def success(self):
-        return bool(np.all(self.converged))
-
-    special_points = ()  # the Curve interface (a SweepCurve); none are located
-
-    @property
-    def n_points(self):
-        return int(self.omega.size)
+#: An adaptive sweep is a :class:`~hbcore.FrequencyResponse` (issue 12: fewer curve types): every
+#: point's solution, zero-padded into the largest basis the sweep used, is the same trigonometric
+#: polynomial, so one struct of arrays holds them; the per-point ``n_harmonics`` and ``estimate``
+#: are its optional fields.  The old name stays for ``isinstance`` and the docs.
+AdaptiveResponse = FrequencyResponse
 
 
 def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=1, safety=SAFETY,
@@ -414,7 +370,16 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
 
     Returns
     -------
-    AdaptiveResponse
+    FrequencyResponse
+        (alias :data:`AdaptiveResponse`) on the largest basis the sweep used, every point's
+        coefficients zero-padded into it (exact: the same trigonometric polynomial), with the
+        per-point ``n_harmonics`` (the level each point stopped at), ``estimate`` (estimated
+        absolute error of the largest rms over the DOFs; ``inf`` where a level failed) and
+        ``solutions`` (each point's :class:`Solution` on its own basis).  ``converged`` is
+        ``True`` where the tolerance was met; ``status`` per point is ``CONVERGED``,
+        ``TOLERANCE_NOT_MET`` (an answer that missed ``rtol``: its numbers are kept) or
+        ``FAILED`` (a level did not converge: NaN in every measure, the iterate in
+        ``raw_coefficients``).
     """
 
     _check_adaptive(rtol, safety, subharmonic)
@@ -423,9 +388,9 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     opts = newton if newton is not None else Newton()
     solvers, last = {}, {}
     m = omegas.size
-    rms, rms_ac, nh, est, times = (np.full(m, np.nan) for _ in range(5))
+    est, times, resid = (np.full(m, np.nan) for _ in range(3))
     conv = np.zeros(m, dtype=bool)
-    iters = np.zeros(m, dtype=int)
+    iters, retries, nh = (np.zeros(m, dtype=int) for _ in range(3))
     status, sols = [], []
     with single_threaded_blas():
         for i, om in enumerate(omegas):
@@ -447,8 +412,9 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
                     guesses.append(resample_coefficients(prev.coefficients, prev.basis, prob.basis).ravel())
                 if not guesses:
                     guesses.append(prob.linear_solution(om))
-                res, n_it, _ = solver.point(om, guesses)
+                res, n_it, n_retry = solver.point(om, guesses)
                 iters[i] += n_it
+                retries[i] += n_retry
                 sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
                                success=bool(res.success), status=res.status.name, message=res.message,
                                n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
@@ -463,18 +429,27 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
                     st = "CONVERGED"
                     break
             times[i] = time.perf_counter() - t0
-            if st != "FAILED":  # a failed level's iterate is no answer: NaN, as on every curve
-                rms[i] = float(np.max(np.abs(sol.rms)))
-                rms_ac[i] = float(np.max(np.abs(sol.rms_ac)))
+            resid[i] = sol.residual_norm
             nh[i] = sol.basis.n_harmonics
             est[i] = e if st != "FAILED" else np.inf
             conv[i] = st == "CONVERGED"
             status.append(st)
             sols.append(sol)
+    # One basis for the whole sweep: the largest one used; zero-padding a point solved on a
+    # smaller one is exact (the same trigonometric polynomial, the same rms by Parseval).
+    top = solvers[int(nh.max())].problem if m else HBProblem(system, FourierBasis(ladder[0], subharmonic))
+    raw = np.array([resample_coefficients(s.coefficients, s.basis, top.basis) for s in sols]).reshape(
+        m, top.n_dof, top.n_coef)
+    answer = np.array([st != "FAILED" for st in status], dtype=bool)
+    coefs = np.where(answer[:, None, None], raw, np.nan)  # a failed level's iterate is no answer: NaN
+    for arr in (coefs, raw, conv, nh, est):
+        arr.setflags(write=False)
     n_bad = int(m - conv.sum())
     msg = "every point met rtol" if n_bad == 0 else f"{n_bad} of {m} points did not meet rtol or failed (see `status`)"
-    return AdaptiveResponse(omegas.copy(), rms, rms_ac, nh.astype(int), est, conv, tuple(status), times, iters,
-                            tuple(sols), msg)
+    return FrequencyResponse(
+        omega=omegas.copy(), coefficients=coefs, basis=top.basis, converged=conv, iterations=iters, residual=resid,
+        times=times, retries=retries, status=tuple(status), message=msg, problem=top, raw_coefficients=raw,
+        n_harmonics=nh, estimate=est, solutions=tuple(sols))
 
 
 register_estimator("solution", estimate_error)

@@ -1,10 +1,10 @@
 """The interface every curve result shares: :class:`Curve`.
 
-hbcore computes curves several ways — a warm-started sweep (:class:`~hbcore.FrequencyResponse`),
-continuation of harmonic-balance responses (:class:`~hbcore.ResponseBranch`) or of any problem
-(:class:`~hbcore.Branch`), limit cycles (:class:`~hbcore.CycleBranch`), quasi-periodic sweeps
-(:class:`~hbcore.TorusResponse`), sweeps with the harmonic count chosen per point
-(:class:`~hbcore.AdaptiveResponse`) and maps of sweeps (:class:`~hbcore.ResponseMap`).  They keep
+hbcore computes curves several ways — a warm-started sweep, with one harmonic count or with the
+count chosen per point (:class:`~hbcore.FrequencyResponse`; ``hbcore.AdaptiveResponse`` is that
+class), continuation of harmonic-balance responses (:class:`~hbcore.ResponseBranch`) or of any
+problem (:class:`~hbcore.Branch`), limit cycles (:class:`~hbcore.CycleBranch`), quasi-periodic
+sweeps (:class:`~hbcore.TorusResponse`) and maps of sweeps (:class:`~hbcore.ResponseMap`).  They keep
 their own fields (the data each method has), and they all read the same way through the members
 below, so code written for one curve works on every other (scipy's one ``OdeResult`` and
 BifurcationKit's one ``ContResult`` are the models).
@@ -35,7 +35,7 @@ Members of every curve (``m`` points; a :class:`~hbcore.ResponseMap` has shape
 =================  ==========================================================================
 
 ``status`` keeps the meaning it had on each type before the interface existed (a contract):
-per point on the sweeps (``FrequencyResponse``, ``TorusResponse``, ``AdaptiveResponse``: a
+per point on the sweeps (``FrequencyResponse``, ``TorusResponse``: a
 tuple of :class:`~hbcore.Status`), for the whole run elsewhere (``'FINISHED'``/``'FAILED'`` of
 a continuation, ``'CONVERGED'``/``'PARTIAL'``/``'FAILED'`` of a map).  ``point_status`` and
 ``curve_status`` are the same on every type.
@@ -162,7 +162,7 @@ class Curve:
 
 class SweepCurve(Curve):
     """A :class:`Curve` with one solve per frequency of a grid (the sweeps: ``FrequencyResponse``,
-    ``TorusResponse``, ``AdaptiveResponse``, ``ResponseMap``): ``parameter`` ``'omega'``,
+    ``TorusResponse``, ``ResponseMap``): ``parameter`` ``'omega'``,
     ``values`` = ``omega``, ``n_iter`` = ``iterations``, ``point_status`` = the per-point
     ``status``, no stability (``stable`` is ``None``)."""
 

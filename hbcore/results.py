@@ -251,15 +251,24 @@ class FrequencyResponse(SweepCurve):
 
     A :class:`~hbcore.Curve` (``parameter`` ``'omega'``, ``values`` = ``omega``, ``n_iter`` =
     ``iterations``, ``point_status`` = ``status``, ``curve_status``, ``table``/``to_csv``).
+    The result of :func:`hbcore.frequency_response` and of :func:`hbcore.adaptive_response`
+    (harmonics chosen per point; ``hbcore.AdaptiveResponse`` is this class): a sweep whose
+    points used different harmonic counts holds them zero-padded into its largest ``basis``,
+    which is exact (the same trigonometric polynomial, the same measures by Parseval).
 
     Attributes
     ----------
     omega : ndarray, shape (m,)
     coefficients : ndarray, shape (m, n_dof, n_coef)
-        NaN at points that did not converge, so every measure (``rms``, ``amplitudes``, ...)
-        is NaN there and a plot leaves a gap instead of drawing an iterate.
+        NaN at points that are not answers (``point_status[i].ok`` False: the solve did not
+        converge), so every measure (``rms``, ``amplitudes``, ...) is NaN there and a plot
+        leaves a gap instead of drawing an iterate.
+    basis : FourierBasis
+        The basis of ``coefficients`` (of an adaptive sweep: the largest level it used).
     converged : ndarray of bool, shape (m,)
-        Alias ``success`` per point; the whole sweep's ``success`` is ``converged.all()``.
+        Alias ``success`` per point; the whole sweep's ``success`` is ``converged.all()``.  Of
+        an adaptive sweep: the point also met ``rtol`` (``TOLERANCE_NOT_MET`` points are
+        answers that missed it, and keep their numbers).
     iterations : ndarray of int, shape (m,)
         Newton steps per point, retries included.
     residual : ndarray, shape (m,)
@@ -285,6 +294,16 @@ class FrequencyResponse(SweepCurve):
     coarse_iterations : ndarray of int, shape (m,), or None
         Newton steps of the multilevel predictor's coarse level per point (included in
         ``iterations``); ``None`` when the sweep ran without it.
+    n_harmonics : ndarray of int, shape (m,)
+        Harmonic count each point was solved with: ``basis.n_harmonics`` everywhere on a plain
+        sweep (the default), the level each point stopped at on an adaptive one.
+    estimate : ndarray, shape (m,), or None
+        Adaptive sweeps: the estimated absolute rms error per point (of the largest rms over the
+        DOFs; ``inf`` where a level failed).  ``None`` on plain sweeps
+        (:meth:`error_estimate` computes one).
+    solutions : tuple of Solution, or None
+        Adaptive sweeps: each point's :class:`Solution` on its own basis (``None`` on plain
+        sweeps; :meth:`solution` gives point ``i`` on ``basis``).
     """
 
     omega: np.ndarray
@@ -303,9 +322,16 @@ class FrequencyResponse(SweepCurve):
     jumped: np.ndarray = field(default=None, repr=False)
     crossings: np.ndarray = field(default=None, repr=False)
     coarse_iterations: np.ndarray = field(default=None, repr=False)
+    n_harmonics: np.ndarray = field(default=None, repr=False)
+    estimate: np.ndarray = field(default=None, repr=False)
+    solutions: tuple = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
+        if self.n_harmonics is None:  # one basis for every point
+            nh = np.full(np.size(self.omega), self.basis.n_harmonics, dtype=int)
+            nh.setflags(write=False)
+            object.__setattr__(self, "n_harmonics", nh)
 
     @property
     def folds(self):
@@ -373,12 +399,16 @@ class FrequencyResponse(SweepCurve):
         """Per-point truncation-error estimates of ``rms`` (:func:`hbcore.accuracy.estimate_errors`)."""
         return _estimator("response")(self, **options)
 
+    def _nh_text(self):
+        lo, hi = (int(np.min(self.n_harmonics)), int(np.max(self.n_harmonics))) if self.omega.size else (0, 0)
+        return f"{hi}" if lo == hi else f"{lo}..{hi} per point"
+
     def __repr__(self):
         n_ok = int(np.sum(self.converged))
         return (
             f"<FrequencyResponse: {self.omega.size} points in Ω=[{self.omega.min():.4g}, {self.omega.max():.4g}], "
             f"{n_ok} converged, median {np.median(self.iterations) if self.omega.size else 0:.0f} Newton steps, "
-            f"{1e3 * np.median(self.times) if self.omega.size else 0:.3g} ms/point, Nh={self.basis.n_harmonics}>"
+            f"{1e3 * np.median(self.times) if self.omega.size else 0:.3g} ms/point, Nh={self._nh_text()}>"
         )
 
 

@@ -143,6 +143,47 @@ def test_unconverged_points_are_nan_on_every_curve_type(tmp_path):
     assert cyc.curve_status is Status.CONVERGED and cyc.parameter == "lam"
 
 
+def test_an_adaptive_sweep_is_a_frequency_response_padded_into_its_largest_basis():
+    """adaptive_response returns a FrequencyResponse (hbcore.AdaptiveResponse is that class): every
+    point zero-padded into the largest level used, which changes no measure (bit for bit here), the
+    per-point levels obey the ladder's stopping rule, and plain sweeps have the same fields."""
+    system = duffing()
+    ad = hbcore.adaptive_response(system, SINGLE, rtol=1e-9, n_min=4, n_max=32)
+    assert hbcore.AdaptiveResponse is hbcore.FrequencyResponse and type(ad) is hbcore.FrequencyResponse
+    assert isinstance(ad, hbcore.AdaptiveResponse) and isinstance(ad, hbcore.Curve)
+    nh = ad.n_harmonics
+    assert set(nh.tolist()) == {16, 32} and ad.basis.n_harmonics == 32 and ad.coefficients.shape == (12, 1, 65)
+    assert "Nh=16..32 per point" in repr(ad)
+    for i, sol in enumerate(ad.solutions):
+        assert sol.basis.n_harmonics == nh[i]
+        # zero-padding: the same coefficients, zeros above the point's level, the same rms exactly
+        n_coef = sol.basis.n_coef
+        np.testing.assert_array_equal(ad.coefficients[i, :, :n_coef], sol.coefficients)
+        assert not ad.coefficients[i, :, n_coef:].any()
+        assert ad.rms[i] == sol.rms and ad.rms_ac[i] == sol.rms_ac
+        assert ad.solution(i).rms == sol.rms and ad.amplitudes[i, :nh[i] + 1].tolist() == list(sol.amplitudes)
+    # independent solves at every level: the rms at the chosen level, and the stopping rule
+    # (estimate of the module docstring from the last three levels <= rtol·rms; the closest call
+    # here is 1.065x the threshold at Ω = 0.8, where the rule climbs to 32)
+    for i, om in enumerate(SINGLE):
+        r = {n: hbcore.solve(system, om, hbcore.FourierBasis(n)).rms for n in (4, 8, 16, 32)}
+        e16 = hbcore.accuracy.SAFETY * max(abs(r[16] - r[8]), 0.5 * abs(r[8] - r[4]))
+        assert nh[i] == (16 if e16 <= 1e-9 * r[16] else 32), (om, e16 / r[16])
+        assert ad.rms[i] == pytest.approx(r[nh[i]], rel=1e-9)
+        assert ad.estimate[i] <= 1e-9 * ad.rms[i]
+    # a plain sweep has the same fields: one level everywhere, no estimates or per-level solutions
+    fr = hbcore.frequency_response(system, SINGLE, BASIS)
+    assert fr.n_harmonics.tolist() == [9] * 12 and fr.estimate is None and fr.solutions is None
+    # multi-DOF: one rms per DOF, as on every sweep (the old AdaptiveResponse kept the largest)
+    chain = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.array([[2.0, -1.0], [-1.0, 2.0]]),
+                          forcing={"cos": {1: [0.3, 0.0]}},
+                          nonlinearities=[hbcore.Nonlinearity("0.5*x**3", direction=[1.0, 0.0])])
+    two = hbcore.adaptive_response(chain, np.linspace(0.6, 1.8, 7), rtol=1e-6, n_min=3, n_max=24)
+    assert two.rms.shape == (7, 2) and len(set(two.n_harmonics.tolist())) == 2
+    for i, sol in enumerate(two.solutions):
+        np.testing.assert_array_equal(two.rms[i], sol.rms)
+
+
 def _van_der_pol_branch():
     basis = hbcore.FourierBasis(7)
     vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
