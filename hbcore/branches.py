@@ -48,7 +48,7 @@ from .errors import ConvergenceError, DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
-from .curves import ContinuationCurve
+from .curves import ContinuationCurve, per_dof
 from .results import ResponseSpecialPoint, Solution
 from .status import Status
 from .stability import Hill, check_local, get_stability_method
@@ -109,6 +109,12 @@ class ResponseBranch(ContinuationCurve):
         Wall time (s).
     branch : Branch
         The generic continuation result (tangents, arclength steps, raw special points).
+    free_frequency : bool
+        ``True`` for a branch of limit cycles (:func:`hbcore.continue_limit_cycle`;
+        ``hbcore.CycleBranch`` is this class): ``omega`` is then an unknown per point, the
+        cycle's frequency, and ``context`` is ``None`` (no ``problem(i)``).
+
+    Also ``lam`` (= ``values``), ``period`` (``2πν/Ω`` per point) and ``amplitudes``.
     """
 
     parameter: str
@@ -135,9 +141,25 @@ class ResponseBranch(ContinuationCurve):
     branch: object = field(default=None, repr=False, compare=False)
     context: object = field(default=None, repr=False, compare=False)
     on_grid: np.ndarray = field(default=None, repr=False)
+    free_frequency: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status.of(self.status))
+
+    @property
+    def lam(self):
+        """``values``: the parameter per point (the generic :class:`~hbcore.Branch`'s name)."""
+        return self.values
+
+    @property
+    def period(self):
+        """Response period ``2πν/Ω`` per point, shape (m,)."""
+        return self.basis.period(self.omega)
+
+    @property
+    def amplitudes(self):
+        """Harmonic amplitudes per point, (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
+        return per_dof(self.basis.amplitudes(self.coefficients))
 
     def plot(self, ax=None, **options):
         """Plot the branch (:func:`hbcore.plot_response`): stable solid, unstable dashed, points marked."""
@@ -172,6 +194,9 @@ class ResponseBranch(ContinuationCurve):
 
     def problem(self, i):
         """The :class:`~hbcore.HBProblem` of point ``i`` (for recomputing residuals, stability)."""
+        if self.context is None:
+            raise ValueError("this branch carries no problem family (a limit-cycle branch); rebuild the system "
+                             "at `lam[i]` and use hbcore.HBProblem(system, branch.basis).")
         return self.context.problem_at(float(self.values[i]))
 
     def solution_vector(self, i):
@@ -187,8 +212,9 @@ class ResponseBranch(ContinuationCurve):
         if self.stable is not None:
             stab = f", {int(np.sum(~self.stable))} unstable points ({self.stability_method})"
         span = f"[{self.values.min():.6g}, {self.values.max():.6g}]" if self.n_points else "[]"
+        what = "limit cycles, " if self.free_frequency else ""
         return (
-            f"<ResponseBranch {self.parameter} in {span}: {self.n_points} points, status={str(self.status).lower()!r}"
+            f"<ResponseBranch {self.parameter} in {span}: {what}{self.n_points} points, status={str(self.status).lower()!r}"
             f"{stab}; special points: {sp}; Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
         )
 

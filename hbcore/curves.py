@@ -2,9 +2,9 @@
 
 hbcore computes curves several ways — a warm-started sweep, with one harmonic count or with the
 count chosen per point (:class:`~hbcore.FrequencyResponse`; ``hbcore.AdaptiveResponse`` is that
-class), continuation of harmonic-balance responses (:class:`~hbcore.ResponseBranch`) or of any
-problem (:class:`~hbcore.Branch`), limit cycles (:class:`~hbcore.CycleBranch`), quasi-periodic
-sweeps (:class:`~hbcore.TorusResponse`) and maps of sweeps (:class:`~hbcore.ResponseMap`).  They keep
+class), continuation of harmonic-balance responses, forced or limit cycles
+(:class:`~hbcore.ResponseBranch`; ``hbcore.CycleBranch`` is that class) or of any problem
+(:class:`~hbcore.Branch`), quasi-periodic sweeps (:class:`~hbcore.TorusResponse`) and maps of sweeps (:class:`~hbcore.ResponseMap`).  They keep
 their own fields (the data each method has), and they all read the same way through the members
 below, so code written for one curve works on every other (scipy's one ``OdeResult`` and
 BifurcationKit's one ``ContResult`` are the models).

@@ -36,12 +36,13 @@ from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
-from .curves import ContinuationCurve, per_dof
+from .branches import ResponseBranch
+from .curves import per_dof
 from .errors import DeclarationError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
-from .results import Solution
+from .results import ResponseSpecialPoint, Solution
 from .status import Status
 from .system import System
 
@@ -544,86 +545,33 @@ def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
     return tuple(out)
 
 
-@dataclass(frozen=True)
-class CycleBranch(ContinuationCurve):
-    """A branch of limit cycles followed in a parameter.
+#: A branch of limit cycles is a :class:`~hbcore.ResponseBranch` (issue 12: fewer curve types):
+#: a response branch whose frequency is an unknown per point (``free_frequency`` is ``True``,
+#: ``omega`` the cycle's frequency).  The old name stays for ``isinstance`` and the docs.
+CycleBranch = ResponseBranch
 
-    Attributes
-    ----------
-    lam : ndarray, shape (m,)
-    omega : ndarray, shape (m,)
-        Frequency of the cycle at each point.
-    coefficients : ndarray, shape (m, n_dof, n_coef)
-    basis : FourierBasis
-    success : bool
-    status : Status
-        ``FINISHED`` or ``FAILED`` (of the continuation; compares equal to ``'finished'``).
-    message : str
-    branch : Branch
-        The generic continuation result (tangents, step sizes, special points, counters).
 
-    A :class:`~hbcore.Curve`: ``parameter`` ``'lam'`` (the continued parameter), ``values`` =
-    ``lam``, ``omega`` the cycle's frequency, every point converged, ``n_iter`` and
-    ``special_points`` from ``branch``.
-    """
-
-    lam: np.ndarray
-    omega: np.ndarray
-    coefficients: np.ndarray
-    basis: object
-    success: bool
-    status: str
-    message: str
-    branch: object = field(repr=False)
-
-    def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
-
-    # ------------------------------------------------------------ the Curve interface
-    parameter = "lam"
-    stable = None  # cycle_stability(solution) per point gives it
-
-    @property
-    def values(self):
-        """``lam``."""
-        return self.lam
-
-    @property
-    def rms(self):
-        """rms per point, mean included, (m,) for 1 DOF, (m, n_dof) otherwise."""
-        return per_dof(self.basis.rms(self.coefficients, include_mean=True))
-
-    @property
-    def n_iter(self):
-        """Newton steps per point (``branch.newton_iterations``)."""
-        return self.branch.newton_iterations
-
-    @property
-    def special_points(self):
-        """The generic continuation's special points (``branch.special_points``)."""
-        return self.branch.special_points
-
-    @property
-    def n_points(self):
-        return int(self.lam.size)
-
-    @property
-    def period(self):
-        """``2π/ω`` per point."""
-        return 2.0 * np.pi / self.omega
-
-    @property
-    def rms_ac(self):
-        """AC rms per point, (m,) for 1 DOF, (m, n_dof) otherwise."""
-        return per_dof(self.basis.rms(self.coefficients, include_mean=False))
-
-    @property
-    def amplitudes(self):
-        """Harmonic amplitudes per point, (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
-        return per_dof(self.basis.amplitudes(self.coefficients))
-
-    def __len__(self):
-        return self.lam.size
+def _cycle_branch(br, cp, parameter, elapsed):
+    """The :class:`~hbcore.ResponseBranch` of a generic continuation over ``x = (a, ω)``."""
+    x = np.asarray(br.x).reshape(br.n_points, -1)
+    coefs = x[:, :-1].reshape(-1, cp.n_dof, cp.n_coef)
+    omega = x[:, -1].copy()
+    rms = per_dof(cp.basis.rms(coefs, include_mean=True))
+    rms_ac = per_dof(cp.basis.rms(coefs, include_mean=False))
+    specials = tuple(
+        ResponseSpecialPoint(kind=p.kind, index=int(p.index), value=float(p.lam), omega=float(p.x[-1]),
+                             coefficients=np.asarray(p.x[:-1], dtype=float).reshape(cp.n_dof, cp.n_coef),
+                             located=p.located, raw=p)
+        for p in br.special_points)
+    for arr in (coefs, omega, rms, rms_ac):
+        arr.setflags(write=False)
+    name = parameter if isinstance(parameter, str) else "family"
+    return ResponseBranch(
+        parameter=name, values=br.lam, omega=omega, coefficients=coefs, basis=cp.basis, rms=rms, rms_ac=rms_ac,
+        stable=None, multipliers=None, special_points=specials, newton_iterations=br.newton_iterations,
+        step_kind=br.step_kind, status=str(br.status), message=br.message, success=bool(br.success),
+        n_fev=br.n_fev, n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, time=elapsed,
+        branch=br, on_grid=br.on_grid, free_frequency=True)
 
 
 def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None, newton=None):
@@ -700,10 +648,18 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
 
     Returns
     -------
-    CycleBranch
-        ``branch.special_points`` holds the located folds of the cycle branch.
+    ResponseBranch
+        (alias :data:`CycleBranch`) with ``free_frequency`` ``True``: ``parameter`` the name of
+        the continued parameter (``'family'`` for a callable), ``values`` (alias ``lam``) its
+        value per point, ``omega`` the cycle's frequency, ``coefficients``, ``rms``,
+        ``amplitudes``, ``period``; ``special_points`` the located folds of the cycle branch
+        (:class:`~hbcore.ResponseSpecialPoint`, with the generic point's ``lam``/``x``/``data``);
+        ``stable`` is ``None`` (:func:`cycle_stability` per point gives it); ``branch`` the
+        generic continuation result.
     """
     from .continuation import continuation
+
+    t0 = time.perf_counter()
 
     if not isinstance(start, Solution) or not start.success:
         raise ValueError("`start` must be a converged hbcore.Solution of a limit cycle.")
@@ -719,7 +675,4 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
                       direction=(1 if hi >= lam0 else -1) if direction is None else direction,
                       lam_bounds=(min(lo, hi, lam0), max(lo, hi, lam0)),
                       max_points=max_points)
-    x = np.asarray(br.x)
-    return CycleBranch(lam=np.asarray(br.lam), omega=x[:, -1],
-                       coefficients=x[:, :-1].reshape(-1, cp.n_dof, cp.n_coef), basis=cp.basis,
-                       success=bool(br.success), status=str(br.status), message=br.message, branch=br)
+    return _cycle_branch(br, cp, parameter, time.perf_counter() - t0)

@@ -104,10 +104,10 @@ def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=Non
     ----------
     curve : Curve or SteadyStates
         Any :class:`~hbcore.Curve`: a :class:`~hbcore.ResponseBranch` (stability drawn where it
-        was computed); a :class:`~hbcore.FrequencyResponse` (one state per Ω; unconverged points
+        was computed; also a branch of limit cycles); a :class:`~hbcore.FrequencyResponse` (one state per Ω; unconverged points
         are gaps and the jumps of the sweep thin dotted lines; also an adaptive sweep); a
-        :class:`~hbcore.ResponseMap` (every row's sweep); a :class:`~hbcore.CycleBranch` or
-        :class:`~hbcore.TorusResponse` (against ``values``, gaps at failed points); a
+        :class:`~hbcore.ResponseMap` (every row's sweep); a :class:`~hbcore.TorusResponse`
+        (against ``values``, gaps at failed points); a
         :class:`~hbcore.SteadyStates` (every branch); a generic :class:`~hbcore.Branch`
         (``measure`` defaults to ``'norm'``).
     ax : matplotlib Axes, optional

@@ -229,6 +229,12 @@ class ResponseSpecialPoint:
         Whether ``stable`` differs between the two bracketing points.
     located : bool
         False when the location solve failed (then the point is an interpolation).
+    raw : SpecialPoint or None
+        The generic continuation's point behind it (continuations; ``None`` on sweeps).
+
+    ``lam`` (= ``value``), ``x`` and ``data`` read as on the generic
+    :class:`~hbcore.SpecialPoint` (``x``: the continuation's unknowns, of a limit cycle with ω
+    last; ``data``: its bracket, tangent and test values, empty without ``raw``).
     """
 
     kind: str
@@ -239,10 +245,26 @@ class ResponseSpecialPoint:
     multiplier: complex = None
     stability_change: bool = None
     located: bool = True
+    raw: object = field(default=None, repr=False, compare=False)
 
     @property
     def bracket(self):
         return (self.index, self.index + 1)
+
+    @property
+    def lam(self):
+        """``value`` (the generic :class:`~hbcore.SpecialPoint`'s name)."""
+        return self.value
+
+    @property
+    def x(self):
+        """The continuation's unknowns at the point (``raw.x``), else the flat ``coefficients``."""
+        return self.raw.x if self.raw is not None else self.coefficients.ravel()
+
+    @property
+    def data(self):
+        """``raw.data`` (bracket, tangent, test values), or an empty mapping."""
+        return self.raw.data if self.raw is not None else {}
 
 
 @dataclass(frozen=True)

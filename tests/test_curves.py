@@ -140,7 +140,7 @@ def test_unconverged_points_are_nan_on_every_curve_type(tmp_path):
         assert _ok(curve).all()
         _check_nan_rule(curve)
         _check_interface(curve, tmp_path)
-    assert cyc.curve_status is Status.CONVERGED and cyc.parameter == "lam"
+    assert cyc.curve_status is Status.CONVERGED and cyc.parameter == "c"
 
 
 def test_an_adaptive_sweep_is_a_frequency_response_padded_into_its_largest_basis():
@@ -182,6 +182,58 @@ def test_an_adaptive_sweep_is_a_frequency_response_padded_into_its_largest_basis
     assert two.rms.shape == (7, 2) and len(set(two.n_harmonics.tolist())) == 2
     for i, sol in enumerate(two.solutions):
         np.testing.assert_array_equal(two.rms[i], sol.rms)
+
+
+def test_a_limit_cycle_branch_is_a_response_branch_whose_frequency_is_free():
+    """continue_limit_cycle returns a ResponseBranch (hbcore.CycleBranch is that class) with the
+    cycle's ω per point.  x'' − (1 − c x²)x' + x: x → x/√c maps the cycles onto each other, so ω is
+    the same for every c and rms·√c is constant: both read through the merged type, against the
+    generic branch underneath and a direct limit_cycle solve."""
+    cyc = _van_der_pol_branch()
+    assert hbcore.CycleBranch is hbcore.ResponseBranch and type(cyc) is hbcore.ResponseBranch
+    assert isinstance(cyc, hbcore.CycleBranch) and cyc.free_frequency and cyc.success
+    br = hbcore.continue_response(duffing(), (0.5, 1.0), BASIS)
+    assert not br.free_frequency
+    # the old CycleBranch attributes, from the generic branch's unknowns x = (a, ω)
+    x = cyc.branch.x
+    np.testing.assert_array_equal(cyc.lam, cyc.branch.lam)
+    np.testing.assert_array_equal(cyc.values, cyc.lam)
+    np.testing.assert_array_equal(cyc.omega, x[:, -1])
+    np.testing.assert_array_equal(cyc.coefficients.reshape(len(cyc), -1), x[:, :-1])
+    np.testing.assert_array_equal(cyc.n_iter, cyc.branch.newton_iterations)
+    np.testing.assert_allclose(cyc.period, 2 * np.pi / cyc.omega, rtol=1e-15)
+    assert cyc.lam[0] == 1.0 and cyc.lam[-1] == pytest.approx(2.0, abs=1e-12) and len(cyc) > 5
+    # the invariants of the scaling: one ω, rms ∝ 1/√c, the direct solve at c = 1
+    direct = hbcore.limit_cycle(hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                                              nonlinearities=[hbcore.Nonlinearity("x**2*v")]), 1.0,
+                                hbcore.FourierBasis(7), amplitude=2.0)
+    assert np.ptp(cyc.omega) < 1e-9 and abs(cyc.omega[0] - direct.omega) < 1e-10
+    np.testing.assert_allclose(cyc.rms * np.sqrt(cyc.lam), direct.rms, rtol=1e-9)
+    np.testing.assert_allclose(cyc.amplitudes[:, 1] * np.sqrt(cyc.lam), direct.amplitudes[1], rtol=1e-9)
+    assert "limit cycles" in repr(cyc)
+    with pytest.raises(ValueError, match="no problem family"):
+        cyc.problem(0)
+
+
+def test_a_cycle_fold_reads_as_a_response_special_point_and_as_the_generic_one():
+    """x'' − (μ + x² − x⁴)x' + x: averaging puts the fold of cycles at μ = −1/8, amplitude 1."""
+    def family(mu):
+        return hbcore.System(mass=1.0, damping=-mu, stiffness=1.0,
+                             nonlinearities=[hbcore.Nonlinearity("(-x**2 + x**4)*v")])
+
+    (h,) = hbcore.find_hopf(family(0.0), (-0.5, 0.5), family)
+    lam, sol = hbcore.hopf_cycle(family(0.0), h, family, amplitude=0.2, basis=hbcore.FourierBasis(15))
+    cyc = hbcore.continue_limit_cycle(family(lam), sol, (-0.5, 0.3), family, lam0=lam, direction=-1,
+                                      options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+    assert cyc.parameter == "family"
+    (fold,) = cyc.folds
+    (raw,) = cyc.branch.special_points
+    assert isinstance(fold, hbcore.ResponseSpecialPoint) and fold.raw is raw and fold.located
+    assert fold.lam == fold.value == raw.lam and fold.x is raw.x and fold.data is raw.data
+    assert fold.omega == raw.x[-1] and fold.index == raw.index
+    np.testing.assert_array_equal(fold.coefficients.ravel(), raw.x[:-1])
+    assert abs(fold.value + 0.125) < 1e-4 and abs(np.hypot(*fold.coefficients[0, 1:3]) - 1.0) < 1e-3
+    assert cyc.values[fold.index] >= fold.value <= cyc.values[fold.index + 1]  # a turning point in λ
 
 
 def _van_der_pol_branch():
