@@ -2,13 +2,16 @@ r"""One Duffing response read through every curve type with the one interface (d
 
     x'' + 0.02 x' + x + 0.1 x³ = 0.2 cos(Ωt),   Nh = 9,   Ω = 0.5 ... 2.5
 
-The same response is computed four ways — a sweep through the folds (``frequency_response``),
-continuation with Hill stability (``continue_response``), a one-row map (``response_map``) and a
-plain sweep that does not follow folds (``folds='ignore'``, which loses the branch) — and every
-result is read with the same members: ``curve_status``, ``point_status``, ``rms`` (NaN where a
-point is not an answer), ``table()``/``to_csv``, ``plot()``.  Checks returned by :func:`main`:
-the curves agree where they are on the same state; the sweep that does not follow folds is
-``PARTIAL`` with NaN exactly at its failed points.
+The same response is computed five ways — a sweep through the folds (``frequency_response``),
+continuation with Hill stability (``continue_response``), a one-row map (``response_map``), a
+sweep with the harmonic count chosen per point (``adaptive_response``, below the lower fold: it
+does not follow folds) and a plain sweep that does not follow folds (``folds='ignore'``, which
+loses the branch) — and every result is read with the same members: ``status`` (how the whole
+run ended), ``curve_status``, ``point_status``, ``rms`` (NaN where a point is not an answer),
+``table()``/``to_csv``, ``plot()``.  The sweeps, adaptive or not, are one type
+(``FrequencyResponse``).  Checks returned by :func:`main`: the curves agree where they are on the
+same state; the sweep that does not follow folds is ``PARTIAL`` with NaN exactly at its failed
+points.
 
 Run ``python examples/one_curve_interface.py [--out-dir DIR] [--fast]``.
 """
@@ -40,11 +43,14 @@ def main(out_dir=None, fast=False):
         "sweep": hbcore.frequency_response(duffing(), omegas, basis),
         "branch": hbcore.continue_response(duffing(), omegas, basis, mode="auto", stability="hill"),
         "map": hbcore.response_map(duffing, [0.02], omegas, basis),
+        "adaptive": hbcore.adaptive_response(duffing(), omegas[omegas < 1.1], rtol=1e-8, n_min=3, n_max=24),
         "sweep_no_folds": hbcore.frequency_response(duffing(), omegas, basis, folds="ignore"),
     }
-    out = {"files": {}, "curve_status": {}, "n_points": {}}
+    out = {"files": {}, "curve_status": {}, "status": {}, "n_points": {}, "types": {}}
     for name, curve in curves.items():  # the same members on every type
+        out["types"][name] = type(curve).__name__
         out["curve_status"][name] = str(curve.curve_status)
+        out["status"][name] = str(curve.status)  # how the whole run ended (FINISHED: a continuation)
         out["n_points"][name] = curve.n_points
         out["files"][name] = curve.to_csv(os.path.join(out_dir, f"{name}.csv"))
     sweep, branch, one_row, lost = (curves[k] for k in ("sweep", "branch", "map", "sweep_no_folds"))
@@ -54,6 +60,9 @@ def main(out_dir=None, fast=False):
     first = branch.rms[branch.on_grid][: below.sum()]
     out["branch_vs_sweep"] = float(np.max(np.abs(first - sweep.rms[below])))
     out["map_vs_sweep"] = float(np.max(np.abs(one_row.rms[0] - sweep.rms)))
+    adaptive = curves["adaptive"]
+    out["adaptive_vs_sweep"] = float(np.max(np.abs(adaptive.rms - sweep.rms[below]) / sweep.rms[below]))
+    out["adaptive_harmonics"] = sorted(set(adaptive.n_harmonics.tolist()))
     ok = np.array([s.ok for s in lost.point_status])
     out["lost_points"] = int((~ok).sum())
     out["nan_exactly_where_failed"] = bool(np.array_equal(np.isnan(lost.rms), ~ok))

@@ -9,7 +9,7 @@ from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
 from .condensation import CondensedProblem, solve_condensed
 from .curves import Curve
-from .status import Status
+from .status import Status, SweepStatus
 from .continuation import (
     Branch,
     Continuation,
@@ -77,6 +77,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Status",
+    "SweepStatus",
     "Curve",
     "steady_states",
     "SteadyStates",

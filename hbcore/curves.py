@@ -34,11 +34,19 @@ Members of every curve (``m`` points; a :class:`~hbcore.ResponseMap` has shape
                    ``to_dataframe()`` gives it to pandas (optional extra)
 =================  ==========================================================================
 
-``status`` keeps the meaning it had on each type before the interface existed (a contract):
-per point on the sweeps (``FrequencyResponse``, ``TorusResponse``: a
-tuple of :class:`~hbcore.Status`), for the whole run elsewhere (``'FINISHED'``/``'FAILED'`` of
-a continuation, ``'CONVERGED'``/``'PARTIAL'``/``'FAILED'`` of a map).  ``point_status`` and
-``curve_status`` are the same on every type.
+``status`` has one meaning on every result: how the whole computation ended.  On a sweep or a
+map it is the curve status (``CONVERGED``/``PARTIAL``/``FAILED``, equal to ``curve_status``); on
+a sweep it is a :class:`~hbcore.SweepStatus`, which also indexes and iterates per point as the
+tuple it was before (existing code keeps working).  On a continuation it is ``FINISHED`` or
+``FAILED`` (of the run: ``curve_status`` is ``PARTIAL`` when it stopped early).
+``point_status`` and ``curve_status`` are the same on every type.
+
+Four curve types remain, because four kinds of data remain (docs/results.md, "Why these four"):
+one state per grid frequency (``FrequencyResponse``, whatever harmonic count each point used),
+a continuation of harmonic-balance states in any parameter, with free or forced frequency
+(``ResponseBranch``), a continuation of any problem (``Branch``: no harmonic balance), and
+states on a 2-torus (``TorusResponse``: a 2-D frequency lattice per point).  ``ResponseMap``
+and :class:`~hbcore.SteadyStates` are sets of curves.
 
 This module is generic (no harmonic balance), so the continuation layer's ``Branch`` uses it too.
 """

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import SweepCurve, per_dof
-from .status import Status
+from .status import Status, SweepStatus
 
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
@@ -299,9 +299,11 @@ class FrequencyResponse(SweepCurve):
         Wall time per point (s).
     retries : ndarray of int, shape (m,)
         How many fall-backs (restart, sub-steps, homotopy) each point needed.
-    status : tuple of Status
-        Per point (names passed in are converted to :class:`~hbcore.Status`); the same as
-        ``point_status``.  The whole sweep's is ``curve_status``.
+    status : SweepStatus
+        How the sweep ended, ``CONVERGED``/``PARTIAL``/``FAILED`` (= ``curve_status``:
+        ``status == 'PARTIAL'``, ``str(status)``), and per point as before: ``status[i]``,
+        iteration and ``len`` give the points' :class:`~hbcore.Status` (= ``point_status``;
+        a sequence of names passed in is converted).
     message : str
     raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
         The last Newton iterate of every point, converged or not (for diagnosis only).
@@ -349,7 +351,7 @@ class FrequencyResponse(SweepCurve):
     solutions: tuple = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
+        object.__setattr__(self, "status", SweepStatus(self.status))
         if self.n_harmonics is None:  # one basis for every point
             nh = np.full(np.size(self.omega), self.basis.n_harmonics, dtype=int)
             nh.setflags(write=False)

@@ -27,11 +27,20 @@ Members, by what they describe:
   ``PARTIAL`` (some points, or a continuation that stopped early), ``FAILED`` (none);
 * the state of a continuation (``Branch.status``, :class:`hbcore.ContinuationStatus` is this
   enum): ``RUNNING``, ``FINISHED``, ``FAILED``.
+
+``status`` has one meaning on every result: **how the whole computation ended**.  A solve: its
+outcome.  A continuation (``Branch``, ``ResponseBranch``, ``SteadyStates``): ``FINISHED`` or
+``FAILED`` (``curve_status`` then says whether the requested curve is whole: ``PARTIAL`` when
+the run stopped early).  A sweep or a map (``FrequencyResponse``, ``TorusResponse``,
+``ResponseMap``): ``CONVERGED``, ``PARTIAL`` or ``FAILED``, equal to ``curve_status``; on a
+sweep the value is a :class:`SweepStatus`, which also indexes and iterates per point as the
+tuple it was before (existing code keeps working).  Per point, on every curve:
+``point_status``.
 """
 
 import enum
 
-__all__ = ["Status"]
+__all__ = ["Status", "SweepStatus"]
 
 
 class Status(str, enum.Enum):
@@ -87,6 +96,8 @@ class Status(str, enum.Enum):
         """
         if isinstance(value, cls):
             return value
+        if isinstance(value, SweepStatus):  # a sweep's status: the sweep's
+            return value.curve
         name = value.name if isinstance(value, enum.Enum) else value
         if isinstance(name, str):
             member = cls.__members__.get(name.upper())
@@ -126,6 +137,66 @@ class Status(str, enum.Enum):
 
 _OK = frozenset({Status.CONVERGED, Status.STUCK_CONTINUUM, Status.PERIODIC, Status.TOLERANCE_NOT_MET,
                  Status.FINISHED, Status.OK})
+
+
+class SweepStatus(tuple):
+    """The ``status`` of a sweep: how the whole sweep ended, readable per point as before.
+
+    It compares, prints and converts as the sweep's :class:`Status` (``CONVERGED`` every point,
+    ``PARTIAL``, ``FAILED`` none: the same as ``curve_status``): ``fr.status == 'PARTIAL'``,
+    ``str(fr.status)``, ``fr.status.ok``, ``Status.of(fr.status)``; and it indexes, iterates and
+    has ``len`` as the tuple of per-point statuses it was before there was one meaning:
+    ``fr.status[i]``, ``set(fr.status)``, ``'MAX_ITER' in fr.status`` (membership is per point).
+    ``point_status`` is the per-point array on every curve.  Equality with a tuple compares the
+    points; ``hash`` is the tuple's.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, statuses=()):
+        return super().__new__(cls, tuple(Status.of(s) for s in statuses))
+
+    @property
+    def curve(self):
+        """The sweep's :class:`Status` (``CONVERGED``, ``PARTIAL`` or ``FAILED``)."""
+        return curve_status([s.ok for s in self], converged=[s is Status.CONVERGED for s in self])
+
+    @property
+    def ok(self):
+        """``curve.ok``: the sweep has every point (``CONVERGED``)."""
+        return self.curve.ok
+
+    @property
+    def name(self):
+        return self.curve.name
+
+    @property
+    def value(self):
+        return self.curve.value
+
+    def __eq__(self, other):
+        if isinstance(other, str):  # a Status or a name: the sweep's
+            return self.curve == other
+        return tuple.__eq__(self, other)
+
+    def __ne__(self, other):
+        eq = self.__eq__(other)
+        return eq if eq is NotImplemented else not eq
+
+    __hash__ = tuple.__hash__
+
+    def __str__(self):
+        return self.curve.value
+
+    def __format__(self, spec):
+        return format(self.curve.value, spec)
+
+    def __repr__(self):
+        counts = {}
+        for s in self:
+            counts[s.name] = counts.get(s.name, 0) + 1
+        parts = ", ".join(f"{n} {k}" for k, n in counts.items())
+        return f"<SweepStatus.{self.curve.name} of {len(self)} points: {parts or 'none'}>"
 
 
 def curve_status(point_ok, *, converged=None, stopped_early=False):

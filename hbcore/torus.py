@@ -64,7 +64,7 @@ from .elements import Element, ElementForces, Nonlinearity, SampleGrid
 from .errors import DeclarationError
 from .fourier import default_n_samples
 from .newton import Newton, newton as _newton
-from .status import Status
+from .status import Status, SweepStatus
 from .system import System
 
 __all__ = [
@@ -767,8 +767,9 @@ class TorusResponse(SweepCurve):
     iterations : ndarray of int
     residual : ndarray
     times : ndarray
-    status : tuple of Status
-        Per point (= ``point_status``).
+    status : SweepStatus
+        How the sweep ended (= ``curve_status``), indexing per point (= ``point_status``)
+        as in :class:`~hbcore.FrequencyResponse`.
     message : str
     raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
         The last Newton iterates, converged or not (for diagnosis); ``coefficients`` are NaN
@@ -791,7 +792,7 @@ class TorusResponse(SweepCurve):
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "status", tuple(Status.of(x) for x in self.status))
+        object.__setattr__(self, "status", SweepStatus(self.status))
 
     @property
     def success(self):

@@ -268,6 +268,42 @@ def test_one_status_type_and_the_old_spellings():
     assert coarse.status is Status.TOO_FEW_HARMONICS and not coarse.status.ok
 
 
+def test_status_means_how_the_whole_run_ended_and_still_reads_per_point_on_sweeps():
+    import pickle
+
+    omegas = np.linspace(1.0, 2.2, 13)
+    fr = hbcore.frequency_response(duffing(), omegas, hbcore.FourierBasis(5), folds="ignore")
+    st = fr.status
+    n_bad = int((~fr.converged).sum())
+    assert n_bad == 4  # every point past the upper fold (Ω ≈ 1.82), as in the NaN test above
+    # the whole sweep's status, equal to curve_status, in every spelling
+    assert isinstance(st, hbcore.SweepStatus) and st.curve is fr.curve_status is Status.PARTIAL
+    assert st == "PARTIAL" and st == "partial" and st == Status.PARTIAL and Status.PARTIAL == st and "partial" == st
+    assert st != "CONVERGED" and not st.ok and str(st) == f"{st}" == st.value == st.name == "PARTIAL"
+    assert Status.of(st) is Status.PARTIAL
+    # ... and the per-point tuple it was: index, iterate, len, membership, tuple equality, hash
+    assert len(st) == 13 and tuple(st) == tuple(fr.point_status) and st == tuple(fr.point_status)
+    assert all(st[i] is fr.point_status[i] for i in range(13)) and st[-1] == "MAX_ITER" and "MAX_ITER" in st
+    assert set(st) == {Status.CONVERGED, Status.MAX_ITER} and hash(st) == hash(tuple(st))
+    assert repr(st) == f"<SweepStatus.PARTIAL of 13 points: {13 - n_bad} CONVERGED, {n_bad} MAX_ITER>"
+    back = pickle.loads(pickle.dumps(st))  # maps send sweeps between processes
+    assert type(back) is hbcore.SweepStatus and back == st and back == "PARTIAL" and back.curve is Status.PARTIAL
+    # every point fails: FAILED; every point converges: CONVERGED
+    mp = hbcore.response_map(cubic_row, [0.0, 0.1], np.linspace(0.5, 1.6, 12), BASIS,
+                             newton=hbcore.Newton(max_iter=1))
+    good, bad = mp.responses
+    assert good.status == "CONVERGED" and good.status.ok and bad.status == "FAILED" and len(bad.status) == 12
+    assert mp.status == "PARTIAL" == mp.curve_status
+    # the others: how the run ended (a continuation FINISHED; its curve_status says whether it is whole)
+    br = hbcore.continue_response(duffing(), (0.5, 1.0), BASIS)
+    sol = hbcore.solve(duffing(), 0.7, BASIS)
+    for result, expected in ((sol, "CONVERGED"), (br, "FINISHED"), (br.branch, "FINISHED"), (mp, "PARTIAL"),
+                             (fr, "PARTIAL"), (good, "CONVERGED")):
+        assert Status.of(result.status) is Status(expected) and str(result.status) == expected
+    for sweep in (fr, good, bad, mp):
+        assert sweep.status == sweep.curve_status
+
+
 def test_every_curve_plots_with_gaps_where_points_failed():
     import matplotlib
 
@@ -365,8 +401,13 @@ def test_the_example_reads_every_curve_the_same_way(tmp_path):
     spec.loader.exec_module(module)
     res = module.main(out_dir=tmp_path, fast=True)
     assert res["curve_status"] == {"sweep": "CONVERGED", "branch": "CONVERGED", "map": "CONVERGED",
-                                   "sweep_no_folds": "PARTIAL"}
+                                   "adaptive": "CONVERGED", "sweep_no_folds": "PARTIAL"}
+    assert res["status"] == dict(res["curve_status"], branch="FINISHED")
+    assert res["types"] == {"sweep": "FrequencyResponse", "branch": "ResponseBranch", "map": "ResponseMap",
+                            "adaptive": "FrequencyResponse", "sweep_no_folds": "FrequencyResponse"}
     assert res["branch_vs_sweep"] < 1e-8 and res["map_vs_sweep"] == 0.0  # measured 6.5e-12 and 0
+    # Nh = 9 resolves Duffing's rms to ~1e-12 here, the adaptive sweep to its rtol 1e-8 (measured 2e-11; levels 12 and 24)
+    assert res["adaptive_vs_sweep"] < 1e-8 and len(res["adaptive_harmonics"]) >= 2
     assert res["lost_points"] == 7 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
     assert res["unstable_points"] > 10
     for name, f in res["files"].items():
