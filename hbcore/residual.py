@@ -45,6 +45,50 @@ _PARTIALS = ("d_x", "d_v", "d_balance")
 _SWAP = {("d_x",): (False,), ("d_v",): (True,), ("d_x", "d_v"): (False, True)}
 
 
+# --- build-time structure of the linear Jacobian (issue 11, high Nh; speedhigh) ----------------
+def _kron_nonzeros(mats, factors, n):
+    """Flat non-zeros of ``Σ_i kron(A_i, B_i)`` (n × n) and each term's values there.
+
+    ``mats``: the (n_dof, n_dof) matrices ``A_i``; ``factors``: the ``B_i``, each an
+    (n_coef, n_coef) matrix (dense or sparse, without duplicate entries) or a vector (a diagonal).  Returns ``(nz, vals)``: ``nz`` the sorted
+    flat indices where some term is non-zero (``np.flatnonzero`` order), ``vals`` one array per
+    term, ``kron(A_i, B_i).ravel()[nz]`` bit for bit.  Built from the non-zeros of the factors:
+    the dense Kronecker products cost O(n²) memory passes (0.3-0.4 s at Nh = 1000, 2001
+    unknowns), this costs O(nnz).
+    """
+    rows, cols, terms = [], [], []
+    for t, (A, B) in enumerate(zip(mats, factors)):
+        A = np.asarray(A.toarray() if scipy.sparse.issparse(A) else A, dtype=float)
+        if scipy.sparse.issparse(B):
+            B = B.tocoo()
+            bi, bj, bv = B.row, B.col, B.data.astype(float)
+        elif np.ndim(B) == 1:
+            B = np.asarray(B, dtype=float)
+            bi = np.flatnonzero(B)
+            bj, bv = bi, B[bi]
+        else:
+            B = np.asarray(B, dtype=float)
+            bi, bj = np.nonzero(B)
+            bv = B[bi, bj]
+        ai, aj = np.nonzero(A)
+        nb = B.shape[0]
+        rows.append((ai[:, None] * nb + bi[None, :]).ravel())
+        cols.append((aj[:, None] * nb + bj[None, :]).ravel())
+        terms.append((A[ai, aj][:, None] * bv[None, :]).ravel())
+    flat = [r * n + c for r, c in zip(rows, cols)]
+    nz = np.unique(np.concatenate(flat))
+    vals = []
+    for f, v in zip(flat, terms):
+        out = np.zeros(nz.size)
+        out[np.searchsorted(nz, f)] = v
+        vals.append(out)
+    keep = np.zeros(nz.size, dtype=bool)
+    for v in vals:
+        keep |= v != 0  # a product that underflowed to zero is no structural non-zero
+    return nz[keep], tuple(v[keep] for v in vals)
+# --- end of the build-time structure ----------------------------------------------------------
+
+
 class _Plan:
     """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
 
@@ -180,7 +224,12 @@ class HBProblem:
         nc = self.n_coef
         if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
             raise ArgumentTypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
-        self._D = basis.derivative_matrix()
+        # D as CSR (build time, issue 11): the dense (n_coef, n_coef) one costs 35 ms at Nh = 1000
+        o = basis.orders
+        self._D = scipy.sparse.csr_matrix(
+            (np.concatenate([-o, o]), (np.concatenate([basis.sin_index, basis.cos_index]),
+                                       np.concatenate([basis.cos_index, basis.sin_index]))),
+            shape=(basis.n_coef, basis.n_coef))
         self._orders = basis.orders
         W = []
         for e in self.elements:
@@ -294,21 +343,16 @@ class HBProblem:
         self.system = system
         if self.sparse:
             eye = scipy.sparse.identity(nc, format="csr")
-            Ds = scipy.sparse.csr_matrix(D)
             kron = scipy.sparse.kron
             self._JK = kron(scipy.sparse.csr_matrix(system.stiffness), eye, format="csr")
-            self._JC = kron(scipy.sparse.csr_matrix(system.damping), Ds, format="csr")
+            self._JC = kron(scipy.sparse.csr_matrix(system.damping), D, format="csr")
             self._JM = kron(scipy.sparse.csr_matrix(system.mass), scipy.sparse.diags(D2, format="csr"), format="csr")
         else:
             self._check_dense_memory()
-            eye = np.eye(nc)
-            self._JK = np.kron(system.stiffness, eye)
-            self._JC = np.kron(system.damping, D)
-            self._JM = np.kron(system.mass, np.diag(D2))
             # At most 3·n_coef non-zeros per DOF pair (I, D and D² patterns): a new frequency
             # fills them into zeros, and the Jacobian adds them alone, instead of n² passes.
-            self._lin_nz = np.flatnonzero((self._JK != 0) | (self._JC != 0) | (self._JM != 0))
-            self._lin_vals = tuple(m.ravel()[self._lin_nz] for m in (self._JK, self._JC, self._JM))
+            self._lin_nz, self._lin_vals = _kron_nonzeros(
+                (system.stiffness, system.damping, system.mass), (np.ones(nc), D, D2), self.n_unknowns)
 
     # ------------------------------------------------------------------ helpers
     def unpack(self, a):
