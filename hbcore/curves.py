@@ -142,6 +142,8 @@ class Curve:
         "status": ("hbcore.Status of the point", "text"),
         "n_iter": ("Newton steps of the point, retries included", "dimensionless"),
         "stable": ("all Floquet multipliers inside the unit circle (empty: not computed)", "boolean"),
+        "n_harmonics": ("adaptive sweeps: harmonic count the point stopped at", "dimensionless"),
+        "estimate": ("adaptive sweeps: estimated absolute rms error (inf where a level failed)", "displacement"),
     }
 
     def to_csv(self, path):

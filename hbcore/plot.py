@@ -19,7 +19,7 @@ MEASURE_LABELS = {"rms": r"$x_\mathrm{rms}$", "rms_ac": r"$x_\mathrm{rms}$ (mean
                   "mean": r"$\bar{x}$", "norm": r"$\Vert x \Vert_2$"}
 PARAMETER_LABELS = {"omega": r"$\Omega$", "forcing_scale": r"forcing scale $\lambda$",
                     "damping_scale": r"damping scale $\lambda$", "lam": r"$\lambda$",
-                    "omega1": r"$\omega_1$", "omega2": r"$\omega_2$"}
+                    "omega1": r"$\omega_1$", "omega2": r"$\omega_2$", "family": r"$\lambda$"}
 
 
 def _axes(ax):

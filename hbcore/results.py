@@ -395,6 +395,15 @@ class FrequencyResponse(SweepCurve):
         """Harmonic amplitudes, shape (m, H+1) for 1 DOF, (m, n_dof, H+1) otherwise."""
         return per_dof(self.basis.amplitudes(self.coefficients))
 
+    def table(self):
+        """One dict per point (:meth:`hbcore.Curve.table`); an adaptive sweep adds its
+        ``n_harmonics`` and ``estimate`` per point."""
+        rows = super().table()
+        if self.estimate is not None:
+            for row, n, e in zip(rows, self.n_harmonics, self.estimate):
+                row.update(n_harmonics=int(n), estimate=float(e))
+        return rows
+
     def solution(self, i):
         """The :class:`Solution` of point ``i``."""
         return Solution(

@@ -174,6 +174,10 @@ def test_an_adaptive_sweep_is_a_frequency_response_padded_into_its_largest_basis
     # a plain sweep has the same fields: one level everywhere, no estimates or per-level solutions
     fr = hbcore.frequency_response(system, SINGLE, BASIS)
     assert fr.n_harmonics.tolist() == [9] * 12 and fr.estimate is None and fr.solutions is None
+    # the export: an adaptive sweep's table carries its levels and estimates, a plain one's does not
+    rows = ad.table()
+    assert [r["n_harmonics"] for r in rows] == nh.tolist() and [r["estimate"] for r in rows] == ad.estimate.tolist()
+    assert "n_harmonics" not in fr.table()[0] and list(fr.table()[0]) == list(rows[0])[:-2]
     # multi-DOF: one rms per DOF, as on every sweep (the old AdaptiveResponse kept the largest)
     chain = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.array([[2.0, -1.0], [-1.0, 2.0]]),
                           forcing={"cos": {1: [0.3, 0.0]}},
