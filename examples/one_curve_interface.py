@@ -4,8 +4,8 @@ r"""One Duffing response read through every curve type with the one interface (d
 
 The same response is computed five ways — a sweep through the folds (``frequency_response``),
 continuation with Hill stability (``continue_response``), a one-row map (``response_map``), a
-sweep with the harmonic count chosen per point (``adaptive_response``, below the lower fold: it
-does not follow folds) and a plain sweep that does not follow folds (``folds='ignore'``, which
+sweep with the harmonic count chosen per point through the folds (``adaptive_response``) and a
+plain sweep that does not follow folds (``folds='ignore'``, which
 loses the branch) — and every result is read with the same members: ``status`` (how the whole
 run ended), ``curve_status``, ``point_status``, ``rms`` (NaN where a point is not an answer),
 ``table()``/``to_csv``, ``plot()``.  The sweeps, adaptive or not, are one type
@@ -43,7 +43,7 @@ def main(out_dir=None, fast=False):
         "sweep": hbcore.frequency_response(duffing(), omegas, basis),
         "branch": hbcore.continue_response(duffing(), omegas, basis, mode="auto", stability="hill"),
         "map": hbcore.response_map(duffing, [0.02], omegas, basis),
-        "adaptive": hbcore.adaptive_response(duffing(), omegas[omegas < 1.1], rtol=1e-8, n_min=3, n_max=24),
+        "adaptive": hbcore.adaptive_response(duffing(), omegas, rtol=1e-8, n_min=3, n_max=48),
         "sweep_no_folds": hbcore.frequency_response(duffing(), omegas, basis, folds="ignore"),
     }
     out = {"files": {}, "curve_status": {}, "status": {}, "n_points": {}, "types": {}}
@@ -61,7 +61,9 @@ def main(out_dir=None, fast=False):
     out["branch_vs_sweep"] = float(np.max(np.abs(first - sweep.rms[below])))
     out["map_vs_sweep"] = float(np.max(np.abs(one_row.rms[0] - sweep.rms)))
     adaptive = curves["adaptive"]
-    out["adaptive_vs_sweep"] = float(np.max(np.abs(adaptive.rms - sweep.rms[below]) / sweep.rms[below]))
+    # the same state at every Ω, the jump past the upper fold at the same point
+    out["adaptive_vs_sweep"] = float(np.max(np.abs(adaptive.rms - sweep.rms) / sweep.rms))
+    out["adaptive_jumps_with_sweep"] = bool(np.array_equal(adaptive.jumped, sweep.jumped) and sweep.jumped.any())
     out["adaptive_harmonics"] = sorted(set(adaptive.n_harmonics.tolist()))
     ok = np.array([s.ok for s in lost.point_status])
     out["lost_points"] = int((~ok).sum())

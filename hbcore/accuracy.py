@@ -28,6 +28,7 @@ n_max`` per frequency point and stop at the first level whose estimate is below
 points climb further.
 """
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ import numpy as np
 
 from . import _validate
 from ._threads import single_threaded_blas
-from .analysis import resample_coefficients, solve
+from .analysis import frequency_response, resample_coefficients, solve
 from .fourier import FourierBasis
 from .newton import Newton
 from .residual import HBProblem
@@ -361,12 +362,19 @@ AdaptiveResponse = FrequencyResponse
 
 
 def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=1, safety=SAFETY,
-                      newton=None):
+                      newton=None, folds="follow"):
     """A warm-started sweep whose harmonic count is chosen per point (see :func:`solve_adaptive`).
 
     Every level keeps its own compiled problem and its own last converged point, so a level is
     warm-started from the previous frequency at the same level when there is one, else from the
     level below (resampled).  Points that meet the tolerance early never pay for the fine levels.
+
+    The lowest level decides which state each frequency is on: with ``folds='follow'`` (default)
+    it is :func:`hbcore.frequency_response` on ``n_min`` harmonics, which follows the curve
+    through folds and lands where a quasi-static sweep lands after one (a hysteresis jump); at
+    a jump the finer levels drop their warm starts (they lie on the part of the curve the sweep
+    left) and start from the level below.  ``folds='ignore'``: every level is a plain
+    warm-started sweep, which loses the curve past a fold (its points then fail).
 
     Returns
     -------
@@ -384,9 +392,15 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
 
     _check_adaptive(rtol, safety, subharmonic)
     omegas = _validate.frequencies("omegas", omegas)
+    if folds not in ("follow", "ignore"):
+        raise ValueError(f"`folds` must be 'follow' or 'ignore', got {folds!r}.")
     ladder = _ladder(n_min, n_max)
     opts = newton if newton is not None else Newton()
     solvers, last = {}, {}
+    base = None
+    if folds == "follow":
+        base = frequency_response(system, omegas, FourierBasis(ladder[0], subharmonic), newton=opts, multilevel=False)
+        solvers[ladder[0]] = PointSolver(base.problem, opts)
     m = omegas.size
     est, times, resid = (np.full(m, np.nan) for _ in range(3))
     conv = np.zeros(m, dtype=bool)
@@ -405,23 +419,25 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
                     solvers[n] = PointSolver(HBProblem(system, FourierBasis(n, subharmonic)), opts)
                 solver = solvers[n]
                 prob = solver.problem
-                guesses = []
-                if n in last:
-                    guesses.append(last[n])
-                if prev is not None:
-                    guesses.append(resample_coefficients(prev.coefficients, prev.basis, prob.basis).ravel())
-                if not guesses:
-                    guesses.append(prob.linear_solution(om))
-                res, n_it, n_retry = solver.point(om, guesses)
-                iters[i] += n_it
-                retries[i] += n_retry
-                sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
-                               success=bool(res.success), status=res.status.name, message=res.message,
-                               n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
-                if not res.success:
+                if base is not None and n == ladder[0]:  # the fold-following sweep's state
+                    if base.jumped[i]:
+                        last.clear()  # the finer levels' last states lie where the sweep left
+                    sol = dataclasses.replace(base.solution(i), coefficients=base.raw_coefficients[i].copy())
+                    iters[i] += int(base.iterations[i])
+                    retries[i] += int(base.retries[i])
+                    x = sol.coefficients.ravel()
+                else:
+                    res, n_it, n_retry = _ladder_point(solver, om, n, last, prev)
+                    iters[i] += n_it
+                    retries[i] += n_retry
+                    sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
+                                   success=bool(res.success), status=res.status.name, message=res.message,
+                                   n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
+                    x = res.x
+                if not sol.success:
                     st = "FAILED"
                     break
-                last[n] = res.x.copy()
+                last[n] = x.copy()
                 prev = sol
                 rms_list.append(float(np.max(np.abs(sol.rms))))
                 e = _estimate_ladder(rms_list, safety)
@@ -446,10 +462,30 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
         arr.setflags(write=False)
     n_bad = int(m - conv.sum())
     msg = "every point met rtol" if n_bad == 0 else f"{n_bad} of {m} points did not meet rtol or failed (see `status`)"
+    sweep = {}
+    if base is not None:  # where the lowest level's sweep jumped, and the folds it passed (on its basis)
+        sweep = dict(jumped=base.jumped, crossings=base.crossings, special_points=tuple(
+            dataclasses.replace(p, coefficients=resample_coefficients(p.coefficients, base.basis, top.basis))
+            for p in base.special_points))
+        if base.folds:
+            msg += "; folds at Ω = " + ", ".join(f"{p.value:.6g}" for p in base.folds) + f" (located at Nh = {ladder[0]})"
     return FrequencyResponse(
         omega=omegas.copy(), coefficients=coefs, basis=top.basis, converged=conv, iterations=iters, residual=resid,
         times=times, retries=retries, status=tuple(status), message=msg, problem=top, raw_coefficients=raw,
-        n_harmonics=nh, estimate=est, solutions=tuple(sols))
+        n_harmonics=nh, estimate=est, solutions=tuple(sols), **sweep)
+
+
+def _ladder_point(solver, omega, n, last, prev):
+    """Level ``n`` at ``omega``: from the level's last point, else the level below (resampled)."""
+    prob = solver.problem
+    guesses = []
+    if n in last:
+        guesses.append(last[n])
+    if prev is not None:
+        guesses.append(resample_coefficients(prev.coefficients, prev.basis, prob.basis).ravel())
+    if not guesses:
+        guesses.append(prob.linear_solution(omega))
+    return solver.point(omega, guesses)
 
 
 register_estimator("solution", estimate_error)

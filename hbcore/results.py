@@ -311,7 +311,8 @@ class FrequencyResponse(SweepCurve):
         Folds passed by the sweep (``folds='follow'``), ordered along the sweep.
     jumped : ndarray of bool, shape (m,), or None
         Points reached through a fold: the sweep's state jumped to another part of the curve
-        just before them (the hysteresis jump of a quasi-static sweep).
+        just before them (the hysteresis jump of a quasi-static sweep).  Of an adaptive sweep: those of its
+        lowest level (whose folds, located at ``n_min`` harmonics, are its ``special_points``).
     crossings : ndarray of int, shape (m,), or None
         Pseudo-arclength fold crossings the sweep attempted before each point (``folds='follow'``;
         their Newton steps are in ``iterations``): zero everywhere on a curve without folds.

@@ -188,6 +188,27 @@ def test_an_adaptive_sweep_is_a_frequency_response_padded_into_its_largest_basis
         np.testing.assert_array_equal(two.rms[i], sol.rms)
 
 
+def test_an_adaptive_sweep_follows_the_curve_through_the_folds():
+    """The issue's Duffing swept up over Ω 0.5-2.5: the lowest level is the fold-following sweep, so
+    every point is an answer on the branch frequency_response (Nh = 9) lands on, the jump past the
+    upper fold included; without it the 7 points past the fold fail, as frequency_response's did."""
+    omegas = np.linspace(0.5, 2.5, 21)
+    ad = hbcore.adaptive_response(duffing(), omegas, rtol=1e-8, n_min=3, n_max=48)
+    fr = hbcore.frequency_response(duffing(), omegas, BASIS)
+    assert ad.status == "CONVERGED" and _ok(ad).all() and sorted(set(ad.n_harmonics.tolist())) == [12, 24, 48]
+    np.testing.assert_allclose(ad.rms, fr.rms, rtol=1e-9)  # measured 2.3e-11: the same state at every Ω
+    assert ad.jumped.tolist() == fr.jumped.tolist() and ad.jumped.sum() == 1 and omegas[ad.jumped][0] == pytest.approx(1.9)
+    # the folds passed, located on the lowest level (Nh = 3: 5.5e-6 from Nh = 9's), on the sweep's basis
+    np.testing.assert_allclose([p.value for p in ad.folds], [p.value for p in fr.folds], rtol=1e-5)
+    assert all(p.coefficients.shape == (1, ad.basis.n_coef) for p in ad.folds) and "located at Nh = 3" in ad.message
+    plain = hbcore.adaptive_response(duffing(), omegas, rtol=1e-8, n_min=3, n_max=48, folds="ignore")
+    lost = ~_ok(plain)
+    assert lost.tolist() == (omegas > 1.82).tolist() and plain.jumped is None
+    assert {str(s) for s in np.asarray(plain.status)[lost]} == {"FAILED"} and np.isnan(plain.rms[lost]).all()
+    with pytest.raises(ValueError, match="`folds` must be 'follow' or 'ignore'"):
+        hbcore.adaptive_response(duffing(), omegas, folds="yes")
+
+
 def test_a_limit_cycle_branch_is_a_response_branch_whose_frequency_is_free():
     """continue_limit_cycle returns a ResponseBranch (hbcore.CycleBranch is that class) with the
     cycle's ω per point.  x'' − (1 − c x²)x' + x: x → x/√c maps the cycles onto each other, so ω is
@@ -410,8 +431,10 @@ def test_the_example_reads_every_curve_the_same_way(tmp_path):
     assert res["types"] == {"sweep": "FrequencyResponse", "branch": "ResponseBranch", "map": "ResponseMap",
                             "adaptive": "FrequencyResponse", "sweep_no_folds": "FrequencyResponse"}
     assert res["branch_vs_sweep"] < 1e-8 and res["map_vs_sweep"] == 0.0  # measured 6.5e-12 and 0
-    # Nh = 9 resolves Duffing's rms to ~1e-12 here, the adaptive sweep to its rtol 1e-8 (measured 2e-11; levels 12 and 24)
-    assert res["adaptive_vs_sweep"] < 1e-8 and len(res["adaptive_harmonics"]) >= 2
+    # Nh = 9 resolves Duffing's rms to ~1e-10 here, the adaptive sweep to its rtol 1e-8 (measured 2.3e-11
+    # at 21 points, 9.5e-11 at 81; levels 12, 24 and 48), on the same branch through the jump
+    assert res["adaptive_vs_sweep"] < 1e-9 and res["adaptive_jumps_with_sweep"]
+    assert len(res["adaptive_harmonics"]) >= 2
     assert res["lost_points"] == 7 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
     assert res["unstable_points"] > 10
     for name, f in res["files"].items():
