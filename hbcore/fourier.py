@@ -61,6 +61,49 @@ DENSE_DFT_MAX_SAMPLES = 128
 PM_TABLE_MAX_COEF = 41
 
 
+def _bare_pocketfft():
+    """``(rfft, irfft)`` on the last axis by scipy's pocketfft kernels, without ``scipy.fft``'s dispatch.
+
+    ``scipy.fft.rfft`` spends ~10 µs a call in its backend dispatch and argument handling before
+    the kernel runs (2-4 µs at the K = 64-256 of a harmonic-balance residual); the kernels
+    themselves are the same, so the results are bit-identical.  ``pypocketfft`` is a private
+    module of scipy: it is used only if it is there and reproduces ``scipy.fft`` exactly on a
+    probe (checked once at import), else the public functions are used.  One thread, as
+    ``scipy.fft`` uses by default.
+    """
+    def public_rfft(x):
+        return scipy.fft.rfft(x, axis=-1)
+
+    def public_irfft(spec, n):
+        return scipy.fft.irfft(spec, n=n, axis=-1)
+
+    try:
+        from scipy.fft._pocketfft import pypocketfft as kernels
+
+        r2c, c2r = kernels.r2c, kernels.c2r
+        axes = (-1,)
+
+        def rfft(x):
+            return r2c(x, axes, True, 0, None, 1)
+
+        def irfft(spec, n):
+            # spec: complex, last axis n // 2 + 1 long (no padding here); inorm 2: divide by n,
+            # the "backward" normalisation of scipy.fft.irfft
+            return c2r(spec, axes, n, False, 2, None, 1)
+
+        probe = np.random.default_rng(0).standard_normal((3, 20))
+        spec = public_rfft(probe)
+        if not (np.array_equal(rfft(probe), spec) and np.array_equal(irfft(spec, 20), public_irfft(spec, 20))):
+            return public_rfft, public_irfft
+    except Exception:  # pragma: no cover - another scipy layout: the public functions
+        return public_rfft, public_irfft
+    return rfft, irfft
+
+
+_RFFT, _IRFFT = _bare_pocketfft()
+_FLOAT = np.dtype(float)
+
+
 def default_n_samples(n_freq):
     """Default AFT sample count for ``n_freq`` harmonics: the smallest power of two >= 4H + 2.
 
@@ -358,7 +401,7 @@ class FourierBasis:
         spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)
         # the factor K of the normalised inverse is folded into the (float view of the) spectrum
         np.multiply(a.take(self._syn_idx, axis=-1), self._syn_scale, out=spec.view(float)[..., : 2 * self.n_freq + 2])
-        return scipy.fft.irfft(spec, n=self.n_samples, axis=-1)
+        return _IRFFT(spec, self.n_samples)
 
     def to_frequency(self, x):
         """Forward AFT half: samples (..., K) -> coefficients (..., n_coef) of the first H harmonics."""
@@ -375,7 +418,9 @@ class FourierBasis:
         The hot-path form (no checks), accepted by :meth:`coefficients_from_rfft` and
         :meth:`product_matrix_from_rfft`; a real FFT at every K (see ``DENSE_DFT_MAX_SAMPLES``).
         """
-        return scipy.fft.rfft(x, axis=-1).view(float)
+        if type(x) is not np.ndarray or x.dtype != _FLOAT or x.ndim == 0:  # the kernel takes float64 arrays only
+            return scipy.fft.rfft(x, axis=-1).view(float)
+        return _RFFT(x).view(float)
 
     def coefficients_from_rfft(self, spectrum):
         """Coefficients (..., n_coef) from ``rfft(x)`` of samples, viewed as interleaved floats.

@@ -183,3 +183,45 @@ def test_product_matrix_sum_against_the_definition(nh, nu, k):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
     one = b.product_matrix_sum(b.half_spectrum(g[1:2]), (True,), (c[1],))
     np.testing.assert_allclose(one, P[1][:, perm] * c[1], rtol=0, atol=1e-13 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("nh,nu,k", [(10, 1, None), (3, 2, 13), (50, 1, None), (40, 1, 250)])
+def test_transforms_equal_scipy_fft_bit_for_bit(nh, nu, k):
+    """The residual's transforms call scipy's pocketfft kernels without ``scipy.fft``'s dispatch
+    (hbcore.fourier._bare_pocketfft): the same kernels, so the same bits as scipy.fft.rfft/irfft,
+    on contiguous, strided and reversed float arrays; other inputs (lists) take the public function."""
+    import scipy.fft
+
+    b = hbcore.FourierBasis(nh, nu, k)
+    rng = np.random.default_rng(nh)
+    x = rng.normal(size=(4, b.n_samples))
+    for arr in (x, x[::2], x[:, ::-1], x[0], np.asfortranarray(x), x[None]):
+        assert np.array_equal(b.half_spectrum(arr), scipy.fft.rfft(arr, axis=-1).view(float))
+    assert np.array_equal(b.half_spectrum(x[0].tolist()), scipy.fft.rfft(x[0]).view(float))
+    a = rng.normal(size=(3, b.n_coef))
+    if not b._dense:  # the synthesis is an inverse real FFT of the scaled half-spectrum
+        spec = np.zeros((3, b.n_samples // 2 + 1), dtype=complex)
+        spec[:, 0] = a[:, 0] * b.n_samples
+        spec[:, 1:b.n_freq + 1] = 0.5 * b.n_samples * (a[:, 2::2] - 1j * a[:, 1::2])
+        assert np.array_equal(b.to_time(a), scipy.fft.irfft(spec, n=b.n_samples, axis=-1))
+
+
+def test_transforms_fall_back_to_scipy_fft(monkeypatch):
+    """Without the private kernels (another scipy layout) the public functions are used."""
+    import builtins
+
+    from hbcore import fourier as F
+
+    real_import = builtins.__import__
+
+    def no_kernels(name, *args, **kwargs):
+        if name.startswith("scipy.fft._pocketfft"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_kernels)
+    rfft, irfft = F._bare_pocketfft()
+    assert rfft.__name__ == "public_rfft" and irfft.__name__ == "public_irfft"
+    x = np.random.default_rng(0).normal(size=(2, 64))
+    np.testing.assert_array_equal(rfft(x), np.fft.rfft(x))
+    np.testing.assert_allclose(irfft(rfft(x), 64), x, rtol=0, atol=1e-15)
