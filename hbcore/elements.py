@@ -66,7 +66,7 @@ class SampleGrid:
         return np.mod(self.omega * np.asarray(self.tau, dtype=float) / kappa, 2.0 * np.pi)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ElementForces:
     """Force of an element and its partial derivatives at the samples, each of shape (K,).
 
@@ -90,6 +90,18 @@ class ElementForces:
     d_balance: np.ndarray = None
     tangent_x: object = None
     tangent_v: object = None
+
+    def __init__(self, force, d_x=None, d_v=None, d_omega=None, d_balance=None, tangent_x=None, tangent_v=None):
+        # Built once per element and residual: the frozen dataclass's generated __init__ (one
+        # object.__setattr__ per field) costs twice these plain instance-dict stores.
+        d = self.__dict__
+        d["force"] = force
+        d["d_x"] = d_x
+        d["d_v"] = d_v
+        d["d_omega"] = d_omega
+        d["d_balance"] = d_balance
+        d["tangent_x"] = tangent_x
+        d["tangent_v"] = tangent_v
 
     @property
     def has_tangent(self):

@@ -564,21 +564,22 @@ class FourierBasis:
         Returns
         -------
         ndarray, shape (n_coef, n_coef)
-            A new array.
+            A new array (C-contiguous; it may be a view of a larger fresh buffer).
         """
-        key = (tuple(bool(sw) for sw in swap), spectra.shape[-1])
-        tables = self._pm_sum_cache.get(key)
+        if type(swap) is not tuple:  # the hot path passes a tuple: the cache key as it is
+            swap = tuple(bool(sw) for sw in swap)
+        L = spectra.shape[-1]
+        tables = self._pm_sum_cache.get((swap, L))
         if tables is None:
             # one gather for all terms: term t reads its own row of the flattened spectra
-            L = spectra.shape[-1]
             if self._pm_full is not None:
-                parts = [self._pm_full[sw] for sw in key[0]]
+                parts = [self._pm_full[bool(sw)] for sw in swap]
             else:
                 parts = [(self._pm_idx_swap, self._pm_sgn_swap) if sw else (self._pm_idx, self._pm_sgn)
-                         for sw in key[0]]
+                         for sw in swap]
             idx = np.stack([ix + t * L for t, (ix, _) in enumerate(parts)])
             sgn = np.stack([sg for _, sg in parts])
-            tables = self._pm_sum_cache[key] = (idx, sgn)
+            tables = self._pm_sum_cache[(swap, L)] = (idx, sgn)
         idx, sgn = tables
         g = spectra.take(idx)
         g *= sgn
@@ -595,11 +596,15 @@ class FourierBasis:
             P[:, 1:, 0] = g[:, m + nc:]
             toeplitz, hankel = _strided_parts(g, H, nc)
             np.add(toeplitz, hankel, out=_block_view(P, H, nc))
-        # the same operations in the same order as product matrices summed one by one
+        # the same operations in the same order as product matrices summed one by one (in place:
+        # the terms are summed in order as add.reduce over the leading axis does)
         for t, c in enumerate(factors):
             if c is not None:
                 P[t] *= c
-        return np.add.reduce(P, axis=0) if T > 1 else P[0]
+        out = P[0]
+        for t in range(1, T):
+            out += P[t]
+        return out
 
     def rms(self, a, *, include_mean=True):
         """RMS over one response period from the coefficients (Parseval), shape a.shape[:-1]."""

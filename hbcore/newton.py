@@ -144,7 +144,7 @@ def _linear_solve(J, r):
     wrapper overhead: no finiteness scan, no warning filters; a non-finite ``J`` yields a
     non-finite step, which the caller reports as SINGULAR).
     """
-    if scipy.sparse.issparse(J):
+    if type(J) is not np.ndarray and scipy.sparse.issparse(J):  # (issparse costs ~1 µs: ndarray first)
         return scipy.sparse.linalg.spsolve(J.tocsc(), r)
     # (Factoring the column-major view J.T and solving transposed would skip the wrapper's
     # transposing copy, ~25 % of getrf at n = 101, but pivots on Jᵀ round differently; measured:

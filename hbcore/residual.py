@@ -92,7 +92,8 @@ def _kron_nonzeros(mats, factors, n):
 class _Plan:
     """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
 
-    __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar")
+    __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar", "d", "wd",
+                 "bscale", "n_rows", "kinds")
 
     def __init__(self, index, element, w):
         self.index = index
@@ -105,6 +106,12 @@ class _Plan:
         self.cols = None  # DOFs the balance force couples to (set by the problem)
         #: the element acts on DOF ``support[0]`` alone with weight ``w[support[0]]``
         self.scalar = self.support.size == 1
+        # hot-path constants of a scalar element: its DOF, weight and balance-force factor
+        self.d = int(self.support[0]) if self.support.size else 0
+        self.wd = w[self.d] if self.support.size else 0.0
+        self.bscale = -self.wd / self.wtw if self.scalar else None
+        self.n_rows = 3 if self.balance else 2  # x, x' (and the balance force B) coefficients
+        self.kinds = {}  # which partials an evaluation returned -> their names (see _evaluate)
 
 
 class _Evaluation:
@@ -254,6 +261,9 @@ class HBProblem:
         self._set_directions(W)
         self._cache_key = None
         self._cache = None
+        self._kcm = {}
+        # response phases times ν: the AFT sample times are these over Ω (FourierBasis.time_samples)
+        self._phases_nu = basis.phases() * basis.subharmonic
         self._grid = None
         self._lin_cache = None
         self._coo_cache = None
@@ -364,7 +374,7 @@ class HBProblem:
         omega = float(omega)
         if self._grid is None or self._grid.omega != omega:
             b = self.basis
-            self._grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))
+            self._grid = SampleGrid(self._phases_nu / omega, omega, b.subharmonic, (b.n_samples, b.subharmonic))
         return self._grid
 
     _lin_nz = None  # flat indices of the dense linear Jacobian's structural non-zeros (set-up)
@@ -395,10 +405,16 @@ class HBProblem:
         when it is ``beta·Ωn/ν`` as for ``M``, ``C``, ``K`` systems (``beta = −(wᵀC)_{d'}/wᵀw``),
         as ``beta`` (n_cols,), so that it merges with the ``ΩD`` factor of ``∂f/∂x'``.
         """
-        s = self.system
-        w = plan.w
-        k, c, m = (np.asarray(mat.T @ w).ravel()[plan.cols] / plan.wtw for mat in (s.stiffness, s.damping, s.mass))
-        sq = np.concatenate([[0.0], np.repeat((omega * self._orders) ** 2, 2)])
+        kcm = self._kcm.get(plan.index)
+        if kcm is None:  # −(wᵀK, wᵀC, wᵀM)/wᵀw on the columns: fixed for the problem
+            s = self.system
+            w = plan.w
+            kcm = self._kcm[plan.index] = tuple(np.asarray(mat.T @ w).ravel()[plan.cols] / plan.wtw
+                                                for mat in (s.stiffness, s.damping, s.mass))
+        k, c, m = kcm
+        sq = np.empty(self.n_coef)
+        sq[0] = 0.0
+        sq[1::2] = sq[2::2] = (omega * self._orders) ** 2
         re = -(k[:, None] - sq[None, :] * m[:, None])
         return re, None, -c
 
@@ -414,9 +430,12 @@ class HBProblem:
         if cache is not None and cache["omega"] == omega:
             return cache
         u = np.zeros(self.n_coef)
-        u[1::2] = omega * self._orders
+        scaled = omega * self._orders
+        u[1::2] = scaled
         u[2::2] = -u[1::2]
-        cache = {"omega": omega, "J": self._linear_matrix(omega), "u": u}
+        cache = {"omega": omega, "J": self._linear_matrix(omega), "u": u, "scaled": (scaled, -scaled),
+                 # column factors of a non-balance block's terms (see _SWAP)
+                 "factors": {sw: tuple(u if x else None for x in sw) for sw in _SWAP.values()}}
         if self._lin_nz is not None and not self.sparse:
             cache["nz"] = (self._lin_nz, self._linear_values(omega))
         for p in self._plans:
@@ -445,7 +464,10 @@ class HBProblem:
     def _linear_residual(self, A, omega):
         """``R_lin(A, Ω) − P``, shape (n_dof, n_coef)."""
         # on the flat unknowns: the linear Jacobian is cached per Ω
-        R = self._linear(omega)["J"] @ A.ravel()
+        lin = self._lin_cache
+        if lin is None or lin["omega"] != omega:
+            lin = self._linear(omega)
+        R = lin["J"] @ A.ravel()
         R -= self._forcing_flat
         return R.reshape(self.n_dof, self.n_coef)
 
@@ -495,73 +517,78 @@ class HBProblem:
         nd, nc = self.n_dof, self.n_coef
         b = self.basis
         grid = self._grid if (self._grid is not None and self._grid.omega == omega) else self.grid(omega)
+        lin = self._lin_cache
+        if lin is None or lin["omega"] != omega:
+            lin = self._linear(omega)
         A = a.reshape(nd, nc)
         R = self._linear_residual(A, omega)
         bal = None
         per = [None] * len(self.elements)
         if self._multi:  # several-input elements (see the end of the file)
             R += _multi_residual(self, A, omega, grid, per)
-        scaled = omega * self._orders
+        scaled, neg_scaled = lin["scaled"]
+        n_samples = b.n_samples
         # Elements without balance force first, added to R at once: the balance elements need
         # the force of everything else along their direction (forcing − linear − other elements).
         for p in self._plans:
-            e = p.element
             w = p.w
-            rows = np.empty((3 if p.balance else 2, nc))
+            rows = np.empty((p.n_rows, nc))
             if p.scalar:
-                d = p.support[0]
-                np.multiply(A[d], w[d], out=rows[0])
+                np.multiply(A[p.d], p.wd, out=rows[0])
             else:
                 rows[0] = w[p.support] @ A[p.support]
             a_loc = rows[0]
             # x' coefficients Ω·D·a_loc (D couples the sin/cos pair of each harmonic)
             rows[1, 0] = 0.0
-            np.multiply(a_loc[2::2], -scaled, out=rows[1, 1::2])
+            np.multiply(a_loc[2::2], neg_scaled, out=rows[1, 1::2])
             np.multiply(a_loc[1::2], scaled, out=rows[1, 2::2])
             if p.balance:
                 if p.scalar:
-                    d = p.support[0]
-                    np.multiply(R[d], -w[d] / p.wtw, out=rows[2])
+                    np.multiply(R[p.d], p.bscale, out=rows[2])
                 else:
                     rows[2] = -(w[p.support] @ R[p.support]) / p.wtw
-            samples = b._synthesise(rows)
-            if p.balance:
-                forces = e.evaluate(samples[0], samples[1], grid, balance=samples[2])
+                samples = b._synthesise(rows)
+                forces = p.element.evaluate(samples[0], samples[1], grid, balance=samples[2])
             else:
-                forces = e.evaluate(samples[0], samples[1], grid)
+                samples = b._synthesise(rows)
+                forces = p.element.evaluate(samples[0], samples[1], grid)
             if not p.checked:
                 self._check_forces(p, forces)
             # the force and the partials the Jacobian needs, transformed together (one FFT, or
             # one dense DFT product for small K); an element with state gives its full tangent
             # instead of the diagonals d_x, d_v
-            if forces.has_tangent:
-                parts = (("d_balance", forces.d_balance),) if p.balance else ()
-            elif p.balance:
-                parts = (("d_x", forces.d_x), ("d_v", forces.d_v), ("d_balance", forces.d_balance))
+            if forces.tangent_x is not None or forces.tangent_v is not None:
+                parts = (None, None, forces.d_balance if p.balance else None)
             else:
-                parts = (("d_x", forces.d_x), ("d_v", forces.d_v))
-            parts = [(k, g) for k, g in parts if g is not None]
-            stack = np.empty((1 + len(parts), b.n_samples))
+                parts = (forces.d_x, forces.d_v, forces.d_balance if p.balance else None)
+            present = (parts[0] is not None, parts[1] is not None, parts[2] is not None)
+            kinds = p.kinds.get(present)
+            if kinds is None:
+                kinds = p.kinds[present] = tuple(k for k, there in zip(_PARTIALS, present) if there)
+            stack = np.empty((1 + len(kinds), n_samples))
             stack[0] = forces.force
-            for j, (_, g) in enumerate(parts, 1):
-                stack[j] = g
+            j = 1
+            for g in parts:
+                if g is not None:
+                    stack[j] = g
+                    j += 1
             spec = b.half_spectrum(stack)
             bcoef = b.coefficients_from_rfft(spec[0])
             if p.balance:  # added after the loop: the next balance element must not see it
                 bal = [] if bal is None else bal
                 bal.append((p, bcoef))
             elif p.scalar:
-                d = p.support[0]
-                R[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
+                d = p.d
+                R[d] += bcoef if p.wd == 1.0 else p.wd * bcoef
             else:
                 R[p.support] += np.outer(w[p.support], bcoef)
             per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef, samples[2] if p.balance else None,
-                                       spec[1:], tuple(k for k, _ in parts))
+                                       spec[1:], kinds)
         for p, bcoef in bal or ():
             w = p.w
             if p.scalar:
-                d = p.support[0]
-                R[d] += bcoef if w[d] == 1.0 else w[d] * bcoef
+                d = p.d
+                R[d] += bcoef if p.wd == 1.0 else p.wd * bcoef
             else:
                 R[p.support] += np.outer(w[p.support], bcoef)
         self._cache_key = key
@@ -610,7 +637,7 @@ class HBProblem:
                 else:
                     # P(∂f/∂x) + P(∂f/∂x')·Π·diag(u): the kinds are among d_x, d_v, in this order
                     swap = _SWAP[ev.kinds]
-                    Jl = psum(ev.spectrum, swap, tuple(u if sw else None for sw in swap))
+                    Jl = psum(ev.spectrum, swap, lin["factors"][swap])
                 local.append((p, Jl))
                 for i in sup:
                     for j in sup:
@@ -620,29 +647,57 @@ class HBProblem:
             sx, sv, sb = S.get("d_x"), S.get("d_v"), S.get("d_balance")
             re, im, beta = lin[p.index]
             Px = _tangent_block(b, ev.forces, u) if tangent else None
-            coupled = [(q, Jf) for q, Jf in local if q.w @ w]
+            coupled = [(q, Jf) for q, Jf in local if q.w @ w] if local else ()
             Pb = b.product_matrix_from_rfft(sb) if (coupled and sb is not None) else None
+            L = ev.spectrum.shape[-1]
             for c, dof in enumerate(p.cols):
-                # the terms of this column DOF's block: (spectrum, swapped, column factor)
-                terms = []
-                if sb is not None:
-                    terms.append((sb, False, re[c]))
-                if sx is not None and w[dof] and not tangent:
-                    terms.append((w[dof] * sx, False, None))
+                # the terms of this column DOF's block, their spectra written into one buffer:
+                # (row, swapped, column factor)
+                wd = w[dof]
+                gx = sx is not None and wd and not tangent
                 if beta is not None:
                     # ΩD-type factors of ∂f/∂x' and of ∂f/∂B merge: one swapped term
-                    g = beta[c] * sb if (sb is not None and beta[c]) else None
-                    if sv is not None and w[dof]:
-                        g = w[dof] * sv if g is None else g + w[dof] * sv
-                    if g is not None:
-                        terms.append((g, True, u))
+                    gb = sb is not None and beta[c]
+                    gv = sv is not None and wd
+                    n_terms = (sb is not None) + bool(gx) + bool(gb or gv)
                 else:
-                    if sv is not None and w[dof]:
-                        terms.append((w[dof] * sv, True, u))
+                    n_terms = (sb is not None) * 2 + bool(gx) + bool(sv is not None and wd)
+                if n_terms:
+                    buf = np.empty((n_terms, L))
+                    swaps, factors = [], []
+                    k = 0
                     if sb is not None:
-                        terms.append((sb, True, im[c]))
-                if terms:
-                    blk = psum(np.stack([t[0] for t in terms]), tuple(t[1] for t in terms), [t[2] for t in terms])
+                        buf[k] = sb
+                        swaps.append(False)
+                        factors.append(re[c])
+                        k += 1
+                    if gx:
+                        np.multiply(sx, wd, out=buf[k])
+                        swaps.append(False)
+                        factors.append(None)
+                        k += 1
+                    if beta is not None:
+                        if gb or gv:
+                            g = buf[k]
+                            if gb:
+                                np.multiply(sb, beta[c], out=g)
+                                if gv:  # g + wd·sv, and wd·sv is sv itself for wd = 1
+                                    np.add(g, sv if wd == 1.0 else wd * sv, out=g)
+                            else:
+                                np.multiply(sv, wd, out=g)
+                            swaps.append(True)
+                            factors.append(u)
+                    else:
+                        if sv is not None and wd:
+                            np.multiply(sv, wd, out=buf[k])
+                            swaps.append(True)
+                            factors.append(u)
+                            k += 1
+                        if sb is not None:
+                            buf[k] = sb
+                            swaps.append(True)
+                            factors.append(im[c])
+                    blk = psum(buf, tuple(swaps), factors)
                 else:
                     blk = np.zeros((nc, nc))
                 if Px is not None and w[dof]:
@@ -668,23 +723,20 @@ class HBProblem:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
         blocks = self._blocks(a, omega)
-        lin = self._dense_linear_jacobian(omega)
         nc = self.n_coef
-        if self.n_dof == 1:
-            if not blocks:
-                return lin.copy()
+        if self.n_dof == 1 and blocks:
             # the blocks are fresh arrays: accumulate into the first one (one pass fewer), the
             # linear part by its non-zeros alone when they are known
             J = blocks[0][2]
-            nz = self._linear(omega).get("nz")
+            nz = self._lin_cache.get("nz")  # _blocks brought the cache to this Ω
             if nz is not None and J.flags.c_contiguous:
                 J.ravel()[nz[0]] += nz[1]
             else:
-                J += lin
+                J += self._dense_linear_jacobian(omega)
             for _, _, blk in blocks[1:]:
                 J += blk
             return J
-        J = lin.copy()
+        J = self._dense_linear_jacobian(omega).copy()
         for i, j, blk in blocks:
             J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += blk
         return J

@@ -224,3 +224,23 @@ def test_newton_does_not_call_a_tiny_scale_solution_stagnated():
     assert r.success, r.status
     np.testing.assert_allclose(r.x[2], -1 / (w2**2 - 1), rtol=1e-12)  # cos amplitude, closed form
     assert r.n_iter == 2
+
+
+def test_element_forces_stays_a_frozen_dataclass():
+    """ElementForces has its own (cheaper) __init__ but the dataclass contract: positional and
+    keyword construction, defaults None, frozen, replace, equality by fields."""
+    import dataclasses
+
+    f = np.arange(3.0)
+    a = hbcore.ElementForces(f, None, 2 * f, d_balance=f)
+    assert [fl.name for fl in dataclasses.fields(a)] == ["force", "d_x", "d_v", "d_omega", "d_balance",
+                                                         "tangent_x", "tangent_v"]
+    assert a.d_x is None and a.d_omega is None and a.tangent_v is None and not a.has_tangent
+    assert np.array_equal(a.d_v, 2 * f) and a.d_balance is f
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.force = f
+    b = dataclasses.replace(a, tangent_x=np.eye(3))
+    assert b.has_tangent and b.d_v is a.d_v
+    assert hbcore.ElementForces(force=1.0) == hbcore.ElementForces(1.0)
+    with pytest.raises(TypeError):
+        hbcore.ElementForces()

@@ -117,6 +117,7 @@ class ExactCoulomb(hbcore.Element):
         self.penalty = penalty
         self.direction = None if direction is None else np.asarray(direction, dtype=float)
         self._cache = {}
+        self._bounds = {}
 
     def limit(self, grid):
         """Friction limit ``F = r·μs·N₊`` at the samples of ``grid``, shape (K,)."""
@@ -133,11 +134,18 @@ class ExactCoulomb(hbcore.Element):
                 "ExactCoulomb needs the balance force (harmonic balance only); integrate in time with "
                 "hbcore_coulomb_pwm.reference.solve_periodic or use friction='regularized'."
             )
-        F = self.limit(grid)
+        bounds = self._bounds.get(grid.key) if grid.key is not None else None
+        if bounds is None:  # (F, −F), cached with F on the AFT grid
+            F = self.limit(grid)
+            bounds = (F, -F)
+            if grid.key is not None:
+                self._bounds[grid.key] = bounds
+        F, neg = bounds
         pred = balance + self.penalty * v
-        lam = np.minimum(np.maximum(pred, -F), F)  # np.clip's wrapper costs ~3x on these sizes
+        lam = np.maximum(pred, neg)  # np.clip's wrapper costs ~3x on these sizes
+        np.minimum(lam, F, out=lam)
         inside = (np.abs(pred) < F).astype(float)
-        return hbcore.ElementForces(force=lam, d_v=self.penalty * inside, d_balance=inside)
+        return hbcore.ElementForces(lam, d_v=self.penalty * inside, d_balance=inside)
 
     def time_domain(self):
         return None

@@ -13,9 +13,12 @@ def _solve(load, omega, nh, **kw):
     return hbcore.solve(M.torsional_oscillator(load, **kw), omega, b, x0=np.zeros(b.n_coef))
 
 
-def test_dlft_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("nh", [6, 25, 50])
+def test_dlft_jacobian_matches_finite_differences(nh):
+    """Nh = 6, 25, 50: full product tables and dense synthesis, strided product matrices (n_coef
+    51 > PM_TABLE_MAX_COEF), and the FFT synthesis (K = 256 > DENSE_DFT_MAX_SAMPLES)."""
     load = M.make_load("pwm_exact", Q=0.6, alpha=0.8)
-    problem = hbcore.HBProblem(M.torsional_oscillator(load), hbcore.FourierBasis(6))
+    problem = hbcore.HBProblem(M.torsional_oscillator(load), hbcore.FourierBasis(nh))
     sol = hbcore.solve(problem.system, 0.45, problem.basis, x0=np.zeros(problem.n_coef))
     rng = np.random.default_rng(0)
     a = sol.coefficients.ravel() + 1e-2 * rng.standard_normal(problem.n_unknowns)  # generic point near stick-slip
