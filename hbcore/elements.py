@@ -712,7 +712,7 @@ class Nonlinearity(Element):
         except on the AFT grid of a Newton iteration (``grid.key`` set), where they are returned
         (the line search backs off; the point ends ``NONFINITE``) and the message is logged once.
         """
-        phi = grid.load_phase(self.kappa) if self._compiled.uses_phase else 0.0
+        phi = self._phases(grid) if self._compiled.uses_phase else 0.0
         out = self._compiled.partials(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
         qs = self._load_samples(grid)
         if qs is not None:
@@ -730,6 +730,20 @@ class Nonlinearity(Element):
         return ElementForces(*out)
 
     _warned_nonfinite = False
+    _phase_cache = None
+
+    def _phases(self, grid):
+        """Load phases of ``grid``; on an AFT grid they depend on its key alone: cached (private)."""
+        if grid.key is None:
+            return grid.load_phase(self.kappa)
+        cache = self._phase_cache
+        if cache is None:
+            cache = self._phase_cache = {}
+        key = (grid.key, self.kappa)
+        phi = cache.get(key)
+        if phi is None:
+            phi = cache[key] = grid.load_phase(self.kappa)
+        return phi
 
     def _nonfinite_message(self, outs, x, v, phi, grid):
         labels = ("the force", "∂f/∂x", "∂f/∂v", "∂f/∂omega")
@@ -807,7 +821,9 @@ def _all_finite(arrays):
     total = 0.0
     for o in arrays:
         if o is not None:
-            total += float(np.dot(np.ravel(o), np.ravel(o)))
+            # ndarray.ravel, not np.ravel: the module-level wrapper costs more than the dot here
+            f = o.ravel() if type(o) is np.ndarray else np.ravel(o)
+            total += float(np.dot(f, f))
     if math.isfinite(total):
         return True
     return all(o is None or np.isfinite(o).all() for o in arrays)

@@ -431,13 +431,21 @@ class HBProblem:
             return cache
         u = np.zeros(self.n_coef)
         scaled = omega * self._orders
+        neg = -scaled
         u[1::2] = scaled
-        u[2::2] = -u[1::2]
-        cache = {"omega": omega, "J": self._linear_matrix(omega), "u": u, "scaled": (scaled, -scaled),
-                 # column factors of a non-balance block's terms (see _SWAP)
-                 "factors": {sw: tuple(u if x else None for x in sw) for sw in _SWAP.values()}}
+        u[2::2] = neg
+        # column factors of a non-balance block's terms (see _SWAP)
+        cache = {"omega": omega, "u": u, "scaled": (scaled, neg),
+                 "factors": {(False,): (None,), (True,): (u,), (False, True): (None, u)}}
         if self._lin_nz is not None and not self.sparse:
-            cache["nz"] = (self._lin_nz, self._linear_values(omega))
+            # the dense linear Jacobian from its structural non-zeros, computed once for both uses
+            vals = self._linear_values(omega)
+            J = np.zeros((self.n_unknowns, self.n_unknowns))
+            J.ravel()[self._lin_nz] = vals
+            cache["J"] = J
+            cache["nz"] = (self._lin_nz, vals)
+        else:
+            cache["J"] = self._linear_matrix(omega)
         for p in self._plans:
             if p.balance:
                 cache[p.index] = self._column_factors(p, omega)
