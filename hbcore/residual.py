@@ -93,7 +93,7 @@ class _Plan:
     """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
 
     __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar", "d", "wd",
-                 "bscale", "n_rows", "kinds")
+                 "bscale", "n_rows", "kinds", "sup_w", "cols_w", "rows_of")
 
     def __init__(self, index, element, w):
         self.index = index
@@ -112,14 +112,19 @@ class _Plan:
         self.bscale = -self.wd / self.wtw if self.scalar else None
         self.n_rows = 3 if self.balance else 2  # x, x' (and the balance force B) coefficients
         self.kinds = {}  # which partials an evaluation returned -> their names (see _evaluate)
+        #: (DOF, weight) pairs of the support (Python ints: the Jacobian loops over them)
+        self.sup_w = tuple((int(i), w[i]) for i in self.support)
+        self.cols_w = ()  # the same for the balance-force columns (set with ``cols``)
+        self.rows_of = {}  # kinds -> rows of d_x, d_v, d_balance in the spectrum (None if absent)
 
 
 class _Evaluation:
     """Element evaluation at one point: local coefficients, samples, forces and their spectra."""
 
-    __slots__ = ("a_loc", "samples", "forces", "coef", "balance", "spectrum", "kinds")
+    __slots__ = ("a_loc", "samples", "forces", "coef", "balance", "spectrum", "kinds", "tangent")
 
-    def __init__(self, a_loc, samples, forces, coef, balance, spectrum, kinds):
+    def __init__(self, a_loc, samples, forces, coef, balance, spectrum, kinds, tangent=False):
+        self.tangent = tangent  # the element gave its full tangent (forces.has_tangent)
         self.a_loc = a_loc
         self.samples = samples  # (2, K): x, x'
         self.forces = forces
@@ -323,6 +328,7 @@ class HBProblem:
         for p in self._plans:
             if p.balance:
                 p.cols = self._balance_columns(p)
+                p.cols_w = tuple((int(d), p.w[d]) for d in p.cols)
 
     def _balance_columns(self, plan):
         """DOFs whose unknowns enter the balance force along ``plan.w`` (sorted)."""
@@ -565,7 +571,8 @@ class HBProblem:
             # the force and the partials the Jacobian needs, transformed together (one FFT, or
             # one dense DFT product for small K); an element with state gives its full tangent
             # instead of the diagonals d_x, d_v
-            if forces.tangent_x is not None or forces.tangent_v is not None:
+            tangent = forces.tangent_x is not None or forces.tangent_v is not None
+            if tangent:
                 parts = (None, None, forces.d_balance if p.balance else None)
             else:
                 parts = (forces.d_x, forces.d_v, forces.d_balance if p.balance else None)
@@ -591,7 +598,7 @@ class HBProblem:
             else:
                 R[p.support] += np.outer(w[p.support], bcoef)
             per[p.index] = _Evaluation(a_loc, samples[:2], forces, bcoef, samples[2] if p.balance else None,
-                                       spec[1:], kinds)
+                                       spec[1:], kinds, tangent)
         for p, bcoef in bal or ():
             w = p.w
             if p.scalar:
@@ -635,10 +642,10 @@ class HBProblem:
         local = []  # (plan, block) of the non-balance elements, for the balance elements
         for p in self._plans:
             ev = per[p.index]
-            tangent = ev.forces.has_tangent
+            tangent = ev.tangent
             if not ev.kinds and not tangent:
                 continue
-            w, sup = p.w, p.support
+            w = p.w
             if not p.balance:
                 if tangent:  # element with internal state: its full tangent (see the end of the file)
                     Jl = _tangent_block(b, ev.forces, u)
@@ -647,21 +654,26 @@ class HBProblem:
                     swap = _SWAP[ev.kinds]
                     Jl = psum(ev.spectrum, swap, lin["factors"][swap])
                 local.append((p, Jl))
-                for i in sup:
-                    for j in sup:
-                        out.append((i, j, Jl if (p.scalar and w[i] == 1.0) else (w[i] * w[j]) * Jl))
+                for i, wi in p.sup_w:
+                    for j, wj in p.sup_w:
+                        out.append((i, j, Jl if (p.scalar and wi == 1.0) else (wi * wj) * Jl))
                 continue
-            S = dict(zip(ev.kinds, ev.spectrum))
-            sx, sv, sb = S.get("d_x"), S.get("d_v"), S.get("d_balance")
+            rows = p.rows_of.get(ev.kinds)
+            if rows is None:
+                rows = p.rows_of[ev.kinds] = tuple(ev.kinds.index(k) if k in ev.kinds else None for k in _PARTIALS)
+            spectrum = ev.spectrum
+            ix, iv, ib = rows
+            sx = None if ix is None else spectrum[ix]
+            sv = None if iv is None else spectrum[iv]
+            sb = None if ib is None else spectrum[ib]
             re, im, beta = lin[p.index]
             Px = _tangent_block(b, ev.forces, u) if tangent else None
             coupled = [(q, Jf) for q, Jf in local if q.w @ w] if local else ()
             Pb = b.product_matrix_from_rfft(sb) if (coupled and sb is not None) else None
-            L = ev.spectrum.shape[-1]
-            for c, dof in enumerate(p.cols):
+            L = spectrum.shape[-1]
+            for c, (dof, wd) in enumerate(p.cols_w):
                 # the terms of this column DOF's block, their spectra written into one buffer:
                 # (row, swapped, column factor)
-                wd = w[dof]
                 gx = sx is not None and wd and not tangent
                 if beta is not None:
                     # ΩD-type factors of ∂f/∂x' and of ∂f/∂B merge: one swapped term
@@ -715,8 +727,8 @@ class HBProblem:
                         coupling = (q.w @ w) * q.w[dof] / p.wtw
                         if coupling:
                             blk -= coupling * (Pb @ Jf)
-                for i in sup:
-                    out.append((i, dof, blk if w[i] == 1.0 else w[i] * blk))
+                for i, wi in p.sup_w:
+                    out.append((i, dof, blk if wi == 1.0 else wi * blk))
         if self._multi:
             out.extend(_multi_blocks(self, per, u))
         return out
