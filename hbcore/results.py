@@ -405,6 +405,13 @@ class FrequencyResponse(SweepCurve):
                 row.update(n_harmonics=int(n), estimate=float(e))
         return rows
 
+    def _point_message(self, i):
+        if self.converged[i]:
+            return "converged"
+        if self.status[i].ok:  # an adaptive point that converged but missed rtol at n_max
+            return f"point {i} converged but did not meet the accuracy target ({self.status[i]})"
+        return f"point {i} did not converge ({self.status[i]})"
+
     def solution(self, i):
         """The :class:`Solution` of point ``i``."""
         return Solution(
@@ -413,7 +420,7 @@ class FrequencyResponse(SweepCurve):
             basis=self.basis,
             success=bool(self.converged[i]),
             status=self.status[i],
-            message="converged" if self.converged[i] else f"point {i} did not converge ({self.status[i]})",
+            message=self._point_message(i),
             n_iter=int(self.iterations[i]),
             residual_norms=np.array([self.residual[i]]),
             time=float(self.times[i]),

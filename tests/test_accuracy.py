@@ -94,6 +94,9 @@ def test_adaptive_response_spends_harmonics_where_needed():
     assert A.n_harmonics.shape == (4,) and set(A.status) <= {"CONVERGED", "TOLERANCE_NOT_MET", "FAILED"}
     assert A.n_harmonics[2] < A.n_harmonics[0] == 64
     assert A.status[1] == "TOLERANCE_NOT_MET" and not A.success
+    # an answer that missed rtol keeps its numbers, and its Solution says what it missed
+    assert np.isfinite(A.rms[1]) and "did not meet the accuracy target" in A.solution(1).message
+    assert A.solution(1).rms == A.solutions[1].rms and A.solution(2).message == "converged"
     # a point that does not meet rtol says so; one that does has an estimate below rtol
     for st, e, r in zip(A.status, A.estimate, A.rms):
         if st == "CONVERGED":
