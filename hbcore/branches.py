@@ -24,7 +24,8 @@ lies inside its bracketing interval by construction.  User ``test_functions`` (n
 reported as special points of their own name.  :func:`switch_branch` starts the
 period-doubled branch (basis index ``2ν``) from a period-doubling point.
 
-Parameters that can be continued: ``'omega'`` (default), any named parameter of the
+The problem itself (``R(a, λ)`` of the system in the continued parameter, and the stability
+record and test functions) is :mod:`hbcore.family`.  Parameters that can be continued: ``'omega'`` (default), any named parameter of the
 nonlinearities (``Nonlinearity.params``; ``∂R/∂p`` from the symbolic ``∂f/∂p``), ``'forcing_scale'``
 (every forcing amplitude times λ), ``'damping_scale'`` (the damping matrix times λ), or a callable
 family ``λ -> System`` (``∂R/∂λ`` by central differences).
@@ -32,8 +33,6 @@ family ``λ -> System`` (``∂R/∂λ`` by central differences).
 
 import logging
 import time
-import types
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,12 +42,11 @@ from ._threads import single_threaded_blas
 from .analysis import resample_coefficients
 from .sweep import PointSolver
 from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
-from .elements import Nonlinearity
-from .errors import ConvergenceError, DeclarationError
+from .errors import ConvergenceError
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
-from .residual import HBProblem
 from .curves import ContinuationCurve, per_dof
+from .family import ResponseFamily, StabilityTests
 from .results import ResponseSpecialPoint, Solution
 from .status import Status
 from .stability import Hill, check_local, get_stability_method
@@ -58,7 +56,6 @@ __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switc
 
 logger = logging.getLogger(__name__)
 
-_BUILTIN = ("omega", "forcing_scale", "damping_scale")
 #: Names of the internal stability test functions (reserved for user ``test_functions``).
 _RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair")
 
@@ -220,120 +217,8 @@ class ResponseBranch(ContinuationCurve):
 
 
 # --------------------------------------------------------------------------------------------
-# The problem protocol for one system family
+# What a branch needs to rebuild its computation (the family itself: hbcore.family)
 # --------------------------------------------------------------------------------------------
-
-
-class _Family:
-    """``R(a, λ)`` of a system family on one basis: the continuation problem protocol.
-
-    Residuals are divided by the forcing scale of the base problem (as in :func:`hbcore.solve`).
-    """
-
-    def __init__(self, system, basis, parameter, omega):
-        self.system = system
-        self.parameter = parameter
-        self.omega_fixed = omega
-        self._cache = OrderedDict()
-        if callable(parameter) and not isinstance(parameter, str):
-            self.kind = "family"
-            self.family = parameter
-            self.name = "family"
-            base_system = None
-        else:
-            self.kind = parameter if parameter in _BUILTIN else "element"
-            self.name = parameter
-            base_system = system
-        if self.kind == "element":
-            owners = [i for i, e in enumerate(system.nonlinearities)
-                      if isinstance(e, Nonlinearity) and parameter in e.params]
-            if not owners:
-                names = sorted({k for e in system.nonlinearities if isinstance(e, Nonlinearity) for k in e.params})
-                raise ValueError(
-                    f"`parameter` must be one of {list(_BUILTIN)}, a parameter of the nonlinearities "
-                    f"{names} or a callable λ -> System, got {parameter!r}."
-                )
-            self.owners = owners
-        self.base = HBProblem(base_system if base_system is not None else system, basis)
-        self.basis = self.base.basis
-        self.scale = self.base.residual_scale
-        if self.kind == "damping_scale":
-            D = self.basis.derivative_matrix()
-            self._CD = np.kron(system.damping, D)
-
-    # -- the system at λ ------------------------------------------------------------------
-    def omega(self, lam):
-        return float(lam) if self.kind == "omega" else float(self.omega_fixed)
-
-    def problem_at(self, lam):
-        """An :class:`HBProblem` of the system at λ (the base problem when λ does not change J)."""
-        if self.kind in ("omega", "forcing_scale"):
-            return self.base
-        key = float(lam)
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
-        if self.kind == "damping_scale":
-            sysl = self.system.replace(damping=key * self.system.damping)
-        elif self.kind == "element":
-            els = list(self.system.nonlinearities)
-            for i in self.owners:
-                els[i] = els[i].with_params(**{self.name: key})
-            sysl = self.system.replace(nonlinearities=tuple(els))
-        else:
-            sysl = self.family(key)
-            if not isinstance(sysl, System):
-                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
-        p = HBProblem(sysl, self.basis)
-        self._cache[key] = p
-        if len(self._cache) > 8:
-            self._cache.popitem(last=False)
-        return p
-
-    # -- protocol -------------------------------------------------------------------------
-    def residual(self, x, lam):
-        om = self.omega(lam)
-        if self.kind == "damping_scale":
-            r = self.base.residual(x, om) + (lam - 1.0) * om * (self._CD @ x)
-        elif self.kind == "forcing_scale":
-            r = self.base.residual(x, om) + (1.0 - lam) * self.base.forcing.ravel()
-        else:
-            r = self.problem_at(lam).residual(x, om)
-        return r / self.scale
-
-    def jacobian(self, x, lam):
-        om = self.omega(lam)
-        if self.kind == "damping_scale":
-            return (self.base.jacobian(x, om) + (lam - 1.0) * om * self._CD) / self.scale
-        if self.kind == "forcing_scale":
-            return self.base.jacobian(x, om) / self.scale
-        return self.problem_at(lam).jacobian(x, om) / self.scale
-
-    def dlam(self, x, lam):
-        om = self.omega(lam)
-        if self.kind == "omega":
-            return self.base.domega(x, om) / self.scale
-        if self.kind == "forcing_scale":
-            return -self.base.forcing.ravel() / self.scale
-        if self.kind == "damping_scale":
-            return om * (self._CD @ x) / self.scale
-        if self.kind == "element":
-            p = self.problem_at(lam)
-            grid = p.grid(om)
-            samples = p.element_samples(x, om)
-            out = np.zeros((p.n_dof, p.n_coef))
-            for i in self.owners:
-                e = p.elements[i]
-                xs, vs, _ = samples[i]
-                g = e.parameter_derivative(self.name, xs, vs, grid)
-                w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
-                out += np.outer(w, p.basis.to_frequency(g))
-            return out.ravel() / self.scale
-        # Callable family: central difference, step relative to λ.
-        h = 1e-6 * max(1.0, abs(lam))
-        rp = self.problem_at(lam + h).residual(x, om)
-        rm = self.problem_at(lam - h).residual(x, om)
-        return (rp - rm) / (2.0 * h) / self.scale
 
 
 class _Context:
@@ -352,44 +237,6 @@ class _Context:
 
     def problem_at(self, lam):
         return self.family.problem_at(lam)
-
-
-class _StabilityTests:
-    """Multipliers per point (cached: record and test functions share one computation)."""
-
-    def __init__(self, family, method):
-        self.family = family
-        self.method = method
-        self._key = None
-        self._value = None
-
-    def result(self, x, lam):
-        key = (np.asarray(x, dtype=float).tobytes(), float(lam))
-        if key != self._key:
-            self._value = self.method.analyse(self.family.problem_at(lam), np.asarray(x, dtype=float),
-                                              self.family.omega(lam))
-            self._key = key
-        return self._value
-
-    def record(self, x, lam):
-        return {"multipliers": self.result(x, lam).multipliers}
-
-    def functions(self):
-        def plus(x, lam, tangent, J):
-            return float(np.prod(self.result(x, lam).multipliers - 1.0).real)
-
-        def minus(x, lam, tangent, J):
-            return float(np.prod(self.result(x, lam).multipliers + 1.0).real)
-
-        def ns(x, lam, tangent, J):
-            mu = self.result(x, lam).multipliers
-            i, j = np.triu_indices(mu.size, 1)
-            return float(np.prod(mu[i] * mu[j] - 1.0).real)
-
-        # μ_i μ_j − 1 over all pairs: a complex pair gives |μ|² − 1, so the product vanishes where
-        # it crosses the unit circle; with one DOF it is det Φ − 1 (valid too: the real
-        # reciprocal pairs it also catches are filtered in _special_points).
-        return {"_mult_plus_one": plus, "_mult_minus_one": minus, "_mult_unit_pair": ns}
 
 
 # --------------------------------------------------------------------------------------------
@@ -496,7 +343,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         raise TypeError(f"`options` must be an hbcore.PseudoArclength, got {type(options).__name__}.")
     newton = newton if newton is not None else Newton()
     test_functions = _user_tests(test_functions)
-    family = _Family(system, basis, parameter, omega)
+    family = ResponseFamily(system, basis, parameter, omega)
     if start is not None:
         start = _validate.finite_float("start", start)
         if not span.min() <= start <= span.max():
@@ -580,7 +427,7 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
     record = None
     stab = None
     if method is not None:
-        stab = _StabilityTests(family, method)
+        stab = StabilityTests(family, method)
         tests = dict(stab.functions(), **(tests or {}))
         record = stab.record
     lo, hi = float(span.min()), float(span.max())
@@ -747,7 +594,7 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
     method = ctx.stability if stability == "same" else (None if stability is None else get_stability_method(stability))
     # The same parameter family on the doubled basis.
     param = fam.family if fam.kind == "family" else fam.parameter
-    fam2 = _Family(ctx.system, b2, param, fam.omega_fixed)
+    fam2 = ResponseFamily(ctx.system, b2, param, fam.omega_fixed)
     a_star = resample_coefficients(point.coefficients, b1, fam2.basis).ravel()
     n = a_star.size
 

@@ -43,7 +43,6 @@ from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .residual import HBProblem
 from .results import ResponseSpecialPoint, Solution
-from .status import Status
 from .system import System
 
 __all__ = [

@@ -77,7 +77,7 @@ def test_parameter_derivative_matches_central_difference(parameter):
     basis = hbcore.FourierBasis(5)
     system = duffing()
     par = (lambda lam: duffing(k3=lam)) if parameter == "family" else parameter
-    fam = hbcore.branches._Family(system, basis, par, 1.3)
+    fam = hbcore.family.ResponseFamily(system, basis, par, 1.3)
     x = hbcore.solve(system, 1.3, basis).coefficients.ravel() * 1.1
     lam, h = 0.7, 1e-6
     fd = (fam.residual(x, lam + h) - fam.residual(x, lam - h)) / (2 * h)

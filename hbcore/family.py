@@ -1,0 +1,176 @@
+"""The continuation problem of a harmonic-balance response in one parameter: :class:`ResponseFamily`.
+
+``R(a, λ) = 0`` of a :class:`~hbcore.System` on one :class:`~hbcore.FourierBasis` in the
+generic problem protocol of :mod:`hbcore.continuation` (``residual``, ``jacobian``, ``dlam``),
+for the parameters :func:`hbcore.continue_response` continues: ``'omega'``, a named parameter of
+the nonlinearities (``∂R/∂p`` from the symbolic ``∂f/∂p``), ``'forcing_scale'`` (every forcing
+amplitude times λ), ``'damping_scale'`` (the damping matrix times λ) or a callable family
+``λ -> System`` (``∂R/∂λ`` by central differences).  :class:`StabilityTests` turns a stability
+method into the per-point record and the three multiplier test functions of
+:mod:`hbcore.branches`.
+"""
+
+from collections import OrderedDict
+
+import numpy as np
+
+from .elements import Nonlinearity
+from .residual import HBProblem
+from .system import System
+
+__all__ = ["PARAMETERS", "ResponseFamily", "StabilityTests"]
+
+#: The built-in continuation parameters (besides the nonlinearities' own and a callable family).
+PARAMETERS = ("omega", "forcing_scale", "damping_scale")
+
+
+
+
+class ResponseFamily:
+    """``R(a, λ)`` of a system family on one basis: the continuation problem protocol.
+
+    Residuals are divided by the forcing scale of the base problem (as in :func:`hbcore.solve`).
+    """
+
+    def __init__(self, system, basis, parameter, omega):
+        self.system = system
+        self.parameter = parameter
+        self.omega_fixed = omega
+        self._cache = OrderedDict()
+        if callable(parameter) and not isinstance(parameter, str):
+            self.kind = "family"
+            self.family = parameter
+            self.name = "family"
+            base_system = None
+        else:
+            self.kind = parameter if parameter in PARAMETERS else "element"
+            self.name = parameter
+            base_system = system
+        if self.kind == "element":
+            owners = [i for i, e in enumerate(system.nonlinearities)
+                      if isinstance(e, Nonlinearity) and parameter in e.params]
+            if not owners:
+                names = sorted({k for e in system.nonlinearities if isinstance(e, Nonlinearity) for k in e.params})
+                raise ValueError(
+                    f"`parameter` must be one of {list(PARAMETERS)}, a parameter of the nonlinearities "
+                    f"{names} or a callable λ -> System, got {parameter!r}."
+                )
+            self.owners = owners
+        self.base = HBProblem(base_system if base_system is not None else system, basis)
+        self.basis = self.base.basis
+        self.scale = self.base.residual_scale
+        if self.kind == "damping_scale":
+            D = self.basis.derivative_matrix()
+            self._CD = np.kron(system.damping, D)
+
+    # -- the system at λ ------------------------------------------------------------------
+    def omega(self, lam):
+        return float(lam) if self.kind == "omega" else float(self.omega_fixed)
+
+    def problem_at(self, lam):
+        """An :class:`HBProblem` of the system at λ (the base problem when λ does not change J)."""
+        if self.kind in ("omega", "forcing_scale"):
+            return self.base
+        key = float(lam)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        if self.kind == "damping_scale":
+            sysl = self.system.replace(damping=key * self.system.damping)
+        elif self.kind == "element":
+            els = list(self.system.nonlinearities)
+            for i in self.owners:
+                els[i] = els[i].with_params(**{self.name: key})
+            sysl = self.system.replace(nonlinearities=tuple(els))
+        else:
+            sysl = self.family(key)
+            if not isinstance(sysl, System):
+                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
+        p = HBProblem(sysl, self.basis)
+        self._cache[key] = p
+        if len(self._cache) > 8:
+            self._cache.popitem(last=False)
+        return p
+
+    # -- protocol -------------------------------------------------------------------------
+    def residual(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "damping_scale":
+            r = self.base.residual(x, om) + (lam - 1.0) * om * (self._CD @ x)
+        elif self.kind == "forcing_scale":
+            r = self.base.residual(x, om) + (1.0 - lam) * self.base.forcing.ravel()
+        else:
+            r = self.problem_at(lam).residual(x, om)
+        return r / self.scale
+
+    def jacobian(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "damping_scale":
+            return (self.base.jacobian(x, om) + (lam - 1.0) * om * self._CD) / self.scale
+        if self.kind == "forcing_scale":
+            return self.base.jacobian(x, om) / self.scale
+        return self.problem_at(lam).jacobian(x, om) / self.scale
+
+    def dlam(self, x, lam):
+        om = self.omega(lam)
+        if self.kind == "omega":
+            return self.base.domega(x, om) / self.scale
+        if self.kind == "forcing_scale":
+            return -self.base.forcing.ravel() / self.scale
+        if self.kind == "damping_scale":
+            return om * (self._CD @ x) / self.scale
+        if self.kind == "element":
+            p = self.problem_at(lam)
+            grid = p.grid(om)
+            samples = p.element_samples(x, om)
+            out = np.zeros((p.n_dof, p.n_coef))
+            for i in self.owners:
+                e = p.elements[i]
+                xs, vs, _ = samples[i]
+                g = e.parameter_derivative(self.name, xs, vs, grid)
+                w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+                out += np.outer(w, p.basis.to_frequency(g))
+            return out.ravel() / self.scale
+        # Callable family: central difference, step relative to λ.
+        h = 1e-6 * max(1.0, abs(lam))
+        rp = self.problem_at(lam + h).residual(x, om)
+        rm = self.problem_at(lam - h).residual(x, om)
+        return (rp - rm) / (2.0 * h) / self.scale
+
+
+class StabilityTests:
+    """Multipliers per point (cached: record and test functions share one computation)."""
+
+    def __init__(self, family, method):
+        self.family = family
+        self.method = method
+        self._key = None
+        self._value = None
+
+    def result(self, x, lam):
+        key = (np.asarray(x, dtype=float).tobytes(), float(lam))
+        if key != self._key:
+            self._value = self.method.analyse(self.family.problem_at(lam), np.asarray(x, dtype=float),
+                                              self.family.omega(lam))
+            self._key = key
+        return self._value
+
+    def record(self, x, lam):
+        return {"multipliers": self.result(x, lam).multipliers}
+
+    def functions(self):
+        def plus(x, lam, tangent, J):
+            return float(np.prod(self.result(x, lam).multipliers - 1.0).real)
+
+        def minus(x, lam, tangent, J):
+            return float(np.prod(self.result(x, lam).multipliers + 1.0).real)
+
+        def ns(x, lam, tangent, J):
+            mu = self.result(x, lam).multipliers
+            i, j = np.triu_indices(mu.size, 1)
+            return float(np.prod(mu[i] * mu[j] - 1.0).real)
+
+        # μ_i μ_j − 1 over all pairs: a complex pair gives |μ|² − 1, so the product vanishes where
+        # it crosses the unit circle; with one DOF it is det Φ − 1 (valid too: the real
+        # reciprocal pairs it also catches are filtered in _special_points).
+        return {"_mult_plus_one": plus, "_mult_minus_one": minus, "_mult_unit_pair": ns}
