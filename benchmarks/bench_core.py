@@ -489,10 +489,22 @@ def print_high_table(rows):
               f"{'yes' if r['ok'] else 'no'} |")
 
 
-def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3)), repeats=1):
+def _hb_window(case, nh, eps):
+    """hbcore on the peer's window: what ``bench_pareto.hb_setting('regularized', nh, eps=eps)`` runs, returning the sweep."""
+    import _common as C
+    import bench_pareto as BP
+
+    system = C.build_system(case, friction="regularized", eps=eps)
+    return hbcore.frequency_response(system, BP._window(case), hbcore.FourierBasis(nh))
+
+
+def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e-3)), repeats=1, per_case=None):
     """hbcore vs ``harmonicbalance`` on the peer's converged windows (same law, Nh, window); None if absent.
 
     With ``repeats`` > 1 each side's time is its best of ``repeats`` runs (load spikes filtered).
+    ``per_case``: a list that receives one dict per (setting, case) the peer converged on, with
+    both times and hbcore's Newton steps on the cold first point and on the 10 warm points
+    (which case is the weak one, and why).
     """
     try:
         import harmonicbalance  # noqa: F401
@@ -505,7 +517,6 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
     with single_threaded_blas():
         for nh, eps in settings:
             peer = BP.peer_setting(nh, eps)
-            ours = BP.hb_setting("regularized", nh, eps=eps)
             ratios = []
             for c in C.cases():
                 t_peer = t_ours = float("inf")
@@ -516,14 +527,28 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
                     if not ok:
                         break
                     t0 = time.perf_counter()
-                    ours(c)
+                    fr = _hb_window(c, nh, eps)
                     t_ours = min(t_ours, time.perf_counter() - t0)
                 if not ok:
                     continue
                 ratios.append(t_peer / t_ours)
+                if per_case is not None:
+                    per_case.append(dict(nh=nh, eps=eps, case=c.name, peer_ms=1e3 * t_peer, ours_ms=1e3 * t_ours,
+                                         ratio=t_peer / t_ours, cold=int(fr.iterations[0]),
+                                         warm=int(fr.iterations[1:].sum()), warm_max=int(fr.iterations[1:].max()),
+                                         ok=bool(fr.success)))
             rows.append(dict(nh=nh, eps=eps, n=len(ratios), median=statistics.median(ratios) if ratios else np.nan,
                              min=min(ratios) if ratios else np.nan))
     return rows
+
+
+def print_peer_cases(cases, worst=8):
+    """The ``worst`` (setting, case) pairs by ratio, with hbcore's Newton steps."""
+    print("| tanh ε | Nh | case | peer ms | hbcore ms | hbcore faster | Newton steps: cold point / 10 warm (max) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in sorted(cases, key=lambda r: r["ratio"])[:worst]:
+        print(f"| {r['eps']:g} | {r['nh']} | {r['case']} | {r['peer_ms']:.1f} | {r['ours_ms']:.1f} | {r['ratio']:.1f}× | "
+              f"{r['cold']} / {r['warm']} ({r['warm_max']}) |")
 
 
 def plot_high(rows, path):
@@ -637,7 +662,12 @@ def main(argv=None):
         return None
     if args.peer:
         print(f"\nPeer harmonicbalance (same regularised law, Nh and window; {repeats} repeats, best):\n")
-        print_peer_table(peer_ratio(repeats=repeats))
+        cases = []
+        rows = peer_ratio(repeats=repeats, per_case=cases)
+        print_peer_table(rows)
+        if rows is not None:
+            print("\nThe weakest windows (hbcore's time includes the system build and the cold first point):\n")
+            print_peer_cases(cases)
         print(machine())
         return None
     if args.dft:

@@ -87,7 +87,7 @@ def _start(problem, omega, x0, options):
     on ``Nh/4`` harmonics (itself started the same way) zero-padded; else :func:`_initial`.
     """
     b = problem.basis
-    if x0 is None and b.n_harmonics >= COARSE_START_HARMONICS and type(problem) in _coarse_types():
+    if _coarse_start(problem, x0):
         try:
             coarse = type(problem)(problem.system, b.with_harmonics(b.n_harmonics // 4))
         except DeclarationError:  # e.g. a forcing harmonic above the coarse basis
@@ -99,6 +99,11 @@ def _start(problem, omega, x0, options):
                 A = resample_coefficients(coarse.unpack(res.x), coarse.basis, problem.basis)
                 return A.ravel(), n0 + res.n_iter
     return _initial(problem, omega, x0), 0
+
+
+def _coarse_start(problem, x0):
+    """Does :func:`_start` begin from the Nh/4 solution (else from ``x0`` or the linear response)?"""
+    return x0 is None and problem.basis.n_harmonics >= COARSE_START_HARMONICS and type(problem) in _coarse_types()
 
 
 def _coarse_types():
@@ -298,8 +303,11 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
         cold.append((om, n))
         return x
 
+    # a cold linear start is solved by the regularisation homotopy (hbcore.sweep, "Cold start");
+    # a start the caller gave, or the padded coarse solution, is used as it is
     fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
-               predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse)
+               predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse,
+               cold_homotopy=x0 is None and not _coarse_start(problem, x0))
     for om, n in cold:  # the coarse-start work belongs to the point it started
         fr.iterations[np.flatnonzero(omegas == om)[0]] += n
     if throw and not fr.success:

@@ -592,7 +592,11 @@ class Nonlinearity(Element):
             raise DeclarationError(
                 f"`regularize`={regularize!r} was given but the expression has no sign/Abs/Heaviside term."
             )
-        if not homotopy and "eps" in params:
+        if not homotopy and "eps" in params and not expr.is_polynomial(symbols["eps"]):
+            # a parameter named eps is taken for a regularisation scale (tanh(v/eps),
+            # sqrt(x**2 + eps**2), ...) only where the law is not a polynomial in it: in
+            # eps*cos(phi)*x it is an amplitude, and scaling it would change the system, not
+            # smooth it (sweeps start cold points by this homotopy, hbcore.sweep)
             homotopy.append("eps")
         self.expression = expr
         self.params = params

@@ -41,6 +41,17 @@ point is kept only when it is the image of the fine one (within 25 % of its trun
 otherwise (the coarse sweep jumped elsewhere, or after a fold crossing) the coarse level is
 re-anchored by a coarse Newton from the fine solution's truncation.
 
+Cold start
+----------
+The first point of a sweep starts from the linear response, far from a stiff regularised law's
+solution (tanh(v/ε) friction: the direct damped Newton needs 30-80 steps and as many line-search
+halvings again).  When the elements declare a regularisation (``Element.homotopy``) and the start
+is that cold linear one, the point is solved along the regularisation homotopy instead:
+:data:`COLD_HOMOTOPY` times the regularisation, each stage warm-starting the next, then the law
+itself (measured on the benchmark sweeps: 0.3-0.5x the Newton work of the direct start where it is
+hard, 2-3 extra steps where the direct start is easy).  Should the path fail, the direct start
+and the ladder follow; the answer is always a converged point of the law itself.
+
 A suspected jump of a *converged* point is confirmed before any continuation starts
 (:func:`_confirm_jump`): a jump is a discontinuity, which does not shrink when the step does,
 while a strongly curved but continuous piece of curve (regularised friction near a stick-slip
@@ -139,6 +150,32 @@ class PointSolver:
                 els = [n if n is not None else e for n, e in zip(new, self.problem.elements)]
                 self._homotopy[factor] = self.problem.with_elements(els)
         return self._homotopy[factor]
+
+    # --- speedmap (issue 11): the cold start of a regularised sweep (module docstring) ---------
+    def cold(self, omega, x0):
+        """Solve the first point of a sweep from the cold start ``x0``; returns as :meth:`point`.
+
+        Along the regularisation homotopy (:data:`COLD_HOMOTOPY`) when the elements have one,
+        else (or when the path fails) :meth:`point` from ``x0``.
+        """
+        if not COLD_HOMOTOPY or self._homotopy_problem(COLD_HOMOTOPY[0]) is None:
+            return self.point(omega, [x0])
+        total = 0
+        x = x0
+        for factor in COLD_HOMOTOPY:
+            res = newton_at(self._homotopy_problem(factor), omega, x, self.options)
+            total += res.n_iter
+            if res.success:  # a failed stage hands on its start: the next one is smoother than the law
+                x = res.x
+        res = newton_at(self.problem, omega, x, self.options, self.workspace)
+        total += res.n_iter
+        if res.success:
+            return res, total, 0
+        best, n_it, tries = self.point(omega, [x0])
+        if not best.success and res.residual_norm < best.residual_norm:
+            best = res
+        return best, total + n_it, tries + 1
+    # --- end of the cold start ---------------------------------------------------------------
 
     def point(self, omega, guesses, fallback_omega=None, fallback_x=None):
         """Solve at ``omega`` trying ``guesses`` then the ladder.
@@ -276,6 +313,13 @@ def _special(problem, points):
     return out
 
 
+#: Regularisation factors of the homotopy that solves a sweep's cold first point (module
+#: docstring, "Cold start"), largest first; the law itself (factor 1) ends the path.  Measured on
+#: tanh friction (bench_core --peer windows and the --step sweeps, Nh 10-50, ε = 1e-2 and 1e-3):
+#: (50, 7) and (30, 5) cost the least total Newton work, (100, 10, 3) ~2 % more.
+COLD_HOMOTOPY = (50.0, 7.0)
+
+
 #: The multilevel predictor runs after a point that needed at least this many fine Newton steps
 #: (stick-slip stretches); on easy stretches (1-2 steps from the secant, e.g. pure slip) the
 #: coarse solve would cost more than it saves.
@@ -348,10 +392,12 @@ class _CoarseLevel:
 
 
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
-          callback=None, coarse=None):
+          callback=None, coarse=None, cold_homotopy=False):
     """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
 
     ``coarse``: the same problem on fewer harmonics, for the multilevel predictor (or ``None``).
+    ``cold_homotopy``: ``x0_guess`` is the cold linear start; a point without a converged
+    predecessor is then solved by :meth:`PointSolver.cold` (module docstring, "Cold start").
     """
     solver = PointSolver(problem, options)
     level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
@@ -401,7 +447,10 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                                      key=lambda g: float(np.linalg.norm(problem.residual(g, om))))
                 guesses.append(x1)
             fb_om, fb_x = history[-1] if history else (None, None)
-            res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
+            if cold_homotopy and not history:
+                res, n_it, n_retry = solver.cold(om, guesses[0])
+            else:
+                res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
             suspect = not res.success
             if (folds == "follow" and not suspect and x_pred is not None
                     and _jump_suspected(res.x, x_pred, history[-1][1])):
