@@ -43,14 +43,15 @@ re-anchored by a coarse Newton from the fine solution's truncation.
 
 Cold start
 ----------
-The first point of a sweep starts from the linear response, far from a stiff regularised law's
-solution (tanh(v/ε) friction: the direct damped Newton needs 30-80 steps and as many line-search
-halvings again).  When the elements declare a regularisation (``Element.homotopy``) and the start
-is that cold linear one, the point is solved along the regularisation homotopy instead:
-:data:`COLD_HOMOTOPY` times the regularisation, each stage warm-starting the next, then the law
-itself (measured on the benchmark sweeps: 0.3-0.5x the Newton work of the direct start where it is
-hard, 2-3 extra steps where the direct start is easy).  Should the path fail, the direct start
-and the ladder follow; the answer is always a converged point of the law itself.
+The first point of a sweep starts from the linear response, which can be far from a stiff
+regularised law's solution (tanh(v/ε) friction: the direct damped Newton needs 30-130 steps and
+as many line-search halvings again).  When the elements declare a regularisation
+(``Element.homotopy``) and the start is that cold linear one, the direct Newton is kept as long as
+each of its steps needs at most :data:`COLD_MAX_HALVINGS` halvings (an easy start converges
+in a few full steps, unchanged); a step that needs more hands the point to the regularisation
+homotopy from the linear start: :data:`COLD_HOMOTOPY` times the regularisation, each stage
+warm-starting the next, then the law itself.  Should that fail, the direct start and the ladder
+follow; the answer is always a converged point of the law itself.
 
 A suspected jump of a *converged* point is confirmed before any continuation starts
 (:func:`_confirm_jump`): a jump is a discontinuity, which does not shrink when the step does,
@@ -155,22 +156,30 @@ class PointSolver:
     def cold(self, omega, x0):
         """Solve the first point of a sweep from the cold start ``x0``; returns as :meth:`point`.
 
-        Along the regularisation homotopy (:data:`COLD_HOMOTOPY`) when the elements have one,
-        else (or when the path fails) :meth:`point` from ``x0``.
+        The direct damped Newton while each of its steps needs at most :data:`COLD_MAX_HALVINGS`
+        line-search halvings; when one needs more, the regularisation homotopy
+        (:data:`COLD_HOMOTOPY`) from ``x0``; should that fail too, :meth:`point` from ``x0``.
+        Without a regularisation: :meth:`point` from ``x0``.
         """
-        if not COLD_HOMOTOPY or self._homotopy_problem(COLD_HOMOTOPY[0]) is None:
+        if not COLD_HOMOTOPY or all(e.homotopy(COLD_HOMOTOPY[0]) is None for e in self.problem.elements):
             return self.point(omega, [x0])
-        total = 0
+        opt = self.options
+        direct = dataclasses.replace(opt, max_backtracks=min(COLD_MAX_HALVINGS, opt.max_backtracks),
+                                     accept_uphill=False)
+        res = newton_at(self.problem, omega, x0, direct, self.workspace)
+        total = res.n_iter
+        if res.success:
+            return res, total, 0
         x = x0
         for factor in COLD_HOMOTOPY:
-            res = newton_at(self._homotopy_problem(factor), omega, x, self.options)
+            res = newton_at(self._homotopy_problem(factor), omega, x, opt)
             total += res.n_iter
             if res.success:  # a failed stage hands on its start: the next one is smoother than the law
                 x = res.x
-        res = newton_at(self.problem, omega, x, self.options, self.workspace)
+        res = newton_at(self.problem, omega, x, opt, self.workspace)
         total += res.n_iter
         if res.success:
-            return res, total, 0
+            return res, total, 1
         best, n_it, tries = self.point(omega, [x0])
         if not best.success and res.residual_norm < best.residual_norm:
             best = res
@@ -313,11 +322,15 @@ def _special(problem, points):
     return out
 
 
-#: Regularisation factors of the homotopy that solves a sweep's cold first point (module
-#: docstring, "Cold start"), largest first; the law itself (factor 1) ends the path.  Measured on
-#: tanh friction (bench_core --peer windows and the --step sweeps, Nh 10-50, ε = 1e-2 and 1e-3):
-#: (50, 7) and (30, 5) cost the least total Newton work, (100, 10, 3) ~2 % more.
+#: Regularisation factors of the homotopy that solves a hard cold first point (module docstring,
+#: "Cold start"), largest first; the law itself (factor 1) ends the path.  Measured on tanh
+#: friction (the 40 bench_core --peer cases and the --step sweep, Nh 10-50, ε = 1e-2 and 1e-3):
+#: (50, 7) and (30, 5) cost the least Newton work, (100, 10, 3) ~2 % more, (10,) or (20,) 5-10 %.
 COLD_HOMOTOPY = (50.0, 7.0)
+#: A cold start whose direct Newton needs more line-search halvings than this in one step goes to
+#: the homotopy (a stiff law far from its solution); 2 measured best (3: +5 %, 4: +10 % Newton
+#: work on the same cases; 0, always the homotopy: +3 %, and 2-3x the steps of an easy direct start).
+COLD_MAX_HALVINGS = 2
 
 
 #: The multilevel predictor runs after a point that needed at least this many fine Newton steps

@@ -36,32 +36,38 @@ def test_the_cold_point_by_homotopy_is_the_direct_solution_with_less_work():
     scale = np.max(np.abs(direct.coefficients[0]))
     assert np.max(np.abs(fr.coefficients[0] - direct.coefficients[0])) <= 1e-10 * scale
     assert np.max(np.abs(fr.coefficients[1] - direct.coefficients[1])) <= 1e-10 * scale
-    assert fr.retries[0] == 0
-    # measured: 30 Newton steps along the homotopy, 80 for the direct start (which fails and is
-    # rescued by the ladder's homotopy after 50 steps)
+    # the direct start needed more than COLD_MAX_HALVINGS halvings in a step: one fall-back
+    assert fr.retries[0] == 1
+    # measured: 32 Newton steps (direct attempt included) against 80 for the direct start, which
+    # fails after 50 steps and is rescued by the ladder's homotopy
     assert fr.iterations[0] <= 0.5 * direct.iterations[0]
 
 
-def test_a_law_without_regularisation_starts_as_before(monkeypatch):
-    # parametric Duffing: its eps is an amplitude, not a regularisation; the first point is the
-    # direct solve, bit for bit, and no homotopy problem exists
+def test_an_easy_cold_start_is_the_direct_newton_bit_for_bit():
+    # at Ω = 1.5 (slip) the direct start converges in a few full steps: kept as it is
+    system = _tanh_friction(eps=1e-2)
+    basis = hbcore.FourierBasis(10)
+    fr = hbcore.frequency_response(system, [1.5, 1.51], basis)
+    linear = hbcore.HBProblem(system, basis).linear_solution(1.5)
+    direct = hbcore.frequency_response(system, [1.5, 1.51], basis, x0=linear)
+    assert fr.success and direct.success
+    assert np.array_equal(fr.coefficients, direct.coefficients)
+    assert np.array_equal(fr.iterations, direct.iterations)
+    assert fr.retries[0] == 0
+
+
+def test_a_law_without_regularisation_starts_as_before():
+    # parametric Duffing: its eps is an amplitude, not a regularisation; no homotopy exists and
+    # the first point is the direct solve, bit for bit
     nl = hbcore.Nonlinearity("eps*cos(phi)*x + gamma*x**3", params={"eps": 0.2, "gamma": 0.1})
+    assert nl.homotopy(sweep_module.COLD_HOMOTOPY[0]) is None
     system = hbcore.System(1.0, 0.05, 1.0, forcing={"cos": {1: 0.1}}, nonlinearities=[nl])
     basis = hbcore.FourierBasis(7)
-    built = []
-    original = sweep_module.PointSolver._homotopy_problem
-
-    def recorded(self, factor):
-        built.append(original(self, factor))
-        return built[-1]
-
-    monkeypatch.setattr(sweep_module.PointSolver, "_homotopy_problem", recorded)
     fr = hbcore.frequency_response(system, [0.9, 0.95], basis)
     sol = hbcore.solve(system, 0.9, basis)
     assert fr.converged[0] and sol.success
     assert np.array_equal(fr.coefficients[0], sol.coefficients)
     assert fr.iterations[0] == sol.n_iter
-    assert built and all(b is None for b in built)
 
 
 def test_a_cold_point_that_does_not_converge_is_reported_not_passed_off():
