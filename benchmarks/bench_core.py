@@ -517,38 +517,41 @@ def peer_ratio(settings=((10, 1e-2), (20, 1e-2), (50, 1e-2), (20, 1e-3), (50, 1e
     with single_threaded_blas():
         for nh, eps in settings:
             peer = BP.peer_setting(nh, eps)
-            ratios = []
+            ratios, cpu_ratios = [], []
             for c in C.cases():
-                t_peer = t_ours = float("inf")
+                t_peer = t_ours = c_peer = c_ours = float("inf")
                 for _ in range(repeats):  # alternate: both sides see the same machine load
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     _, ok, _ = peer(c)
-                    t_peer = min(t_peer, time.perf_counter() - t0)
+                    t_peer, c_peer = min(t_peer, time.perf_counter() - t0), min(c_peer, time.process_time() - c0)
                     if not ok:
                         break
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     fr = _hb_window(c, nh, eps)
-                    t_ours = min(t_ours, time.perf_counter() - t0)
+                    t_ours, c_ours = min(t_ours, time.perf_counter() - t0), min(c_ours, time.process_time() - c0)
                 if not ok:
                     continue
                 ratios.append(t_peer / t_ours)
+                cpu_ratios.append(c_peer / c_ours)
                 if per_case is not None:
                     per_case.append(dict(nh=nh, eps=eps, case=c.name, peer_ms=1e3 * t_peer, ours_ms=1e3 * t_ours,
-                                         ratio=t_peer / t_ours, cold=int(fr.iterations[0]),
+                                         ratio=t_peer / t_ours, cpu_ratio=c_peer / c_ours, cold=int(fr.iterations[0]),
                                          warm=int(fr.iterations[1:].sum()), warm_max=int(fr.iterations[1:].max()),
                                          ok=bool(fr.success)))
             rows.append(dict(nh=nh, eps=eps, n=len(ratios), median=statistics.median(ratios) if ratios else np.nan,
-                             min=min(ratios) if ratios else np.nan))
+                             min=min(ratios) if ratios else np.nan,
+                             cpu_median=statistics.median(cpu_ratios) if cpu_ratios else np.nan,
+                             cpu_min=min(cpu_ratios) if cpu_ratios else np.nan))
     return rows
 
 
 def print_peer_cases(cases, worst=8):
     """The ``worst`` (setting, case) pairs by ratio, with hbcore's Newton steps."""
-    print("| tanh ε | Nh | case | peer ms | hbcore ms | hbcore faster | Newton steps: cold point / 10 warm (max) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| tanh ε | Nh | case | peer ms | hbcore ms | hbcore faster (wall) | (CPU time) | Newton steps: cold point / 10 warm (max) |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in sorted(cases, key=lambda r: r["ratio"])[:worst]:
         print(f"| {r['eps']:g} | {r['nh']} | {r['case']} | {r['peer_ms']:.1f} | {r['ours_ms']:.1f} | {r['ratio']:.1f}× | "
-              f"{r['cold']} / {r['warm']} ({r['warm_max']}) |")
+              f"{r['cpu_ratio']:.1f}× | {r['cold']} / {r['warm']} ({r['warm_max']}) |")
 
 
 def plot_high(rows, path):
@@ -618,10 +621,11 @@ def print_peer_table(rows):
     if rows is None:
         print("peer `harmonicbalance` not installed (pip install harmonicbalance): skipped")
         return
-    print("| tanh ε | Nh | windows the peer converged | hbcore faster, median | min |")
-    print("|---|---|---|---|---|")
+    print("| tanh ε | Nh | windows the peer converged | hbcore faster, median | min | CPU-time ratio, median | min |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['eps']:g} | {r['nh']} | {r['n']}/8 | {r['median']:.1f}× | {r['min']:.1f}× |")
+        print(f"| {r['eps']:g} | {r['nh']} | {r['n']}/8 | {r['median']:.1f}× | {r['min']:.1f}× | "
+              f"{r['cpu_median']:.1f}× | {r['cpu_min']:.1f}× |")
 
 
 class _HBAdapter:

@@ -186,7 +186,12 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
         start, n_start = _start(problem, omega, x0, opts)
-        res, n_iter, _ = PointSolver(problem, opts).point(omega, [start])
+        solver = PointSolver(problem, opts)
+        # the cold linear start is solved as a sweep's first point (hbcore.sweep, "Cold start")
+        if x0 is None and not _coarse_start(problem, x0):
+            res, n_iter, _ = solver.cold(omega, start)
+        else:
+            res, n_iter, _ = solver.point(omega, [start])
         n_iter += n_start
     sol = to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
     if res.status.name == "SINGULAR":

@@ -522,7 +522,9 @@ class Nonlinearity(Element):
     expression : str or sympy.Expr
         The force law.
     params : dict, optional
-        Named parameters and their (finite) values.
+        Named parameters and their (finite) values.  A parameter named ``eps`` is taken for a
+        regularisation scale (scaled by :meth:`homotopy`) when the law is not a polynomial in it
+        (``tanh(v/eps)``, ``sqrt(x**2 + eps**2)``); in ``eps*cos(phi)*x`` it is an amplitude.
     q : str, sympy.Expr, array_like or callable, optional
         A time factor multiplying the law: an expression of ``phi``; Fourier coefficients in the
         layout of Eq. (3a), ``[q0, q1 (sin φ), q2 (cos φ), q3 (sin 2φ), ...]``; or a vectorised

@@ -43,6 +43,16 @@ def test_the_cold_point_by_homotopy_is_the_direct_solution_with_less_work():
     assert fr.iterations[0] <= 0.5 * direct.iterations[0]
 
 
+def test_solve_starts_cold_as_a_sweep_does():
+    system = _tanh_friction()
+    basis = hbcore.FourierBasis(20)
+    sol = hbcore.solve(system, 0.2, basis)
+    fr = hbcore.frequency_response(system, [0.2, 0.22], basis)
+    assert sol.success
+    assert np.array_equal(sol.coefficients, fr.coefficients[0])
+    assert sol.n_iter == fr.iterations[0]
+
+
 def test_an_easy_cold_start_is_the_direct_newton_bit_for_bit():
     # at Ω = 1.5 (slip) the direct start converges in a few full steps: kept as it is
     system = _tanh_friction(eps=1e-2)
