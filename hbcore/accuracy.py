@@ -444,7 +444,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
                 if e <= rtol * max(rms_list[-1], np.finfo(float).tiny):
                     st = "CONVERGED"
                     break
-            times[i] = time.perf_counter() - t0
+            times[i] = time.perf_counter() - t0 + (base.times[i] if base is not None else 0.0)
             resid[i] = sol.residual_norm
             nh[i] = sol.basis.n_harmonics
             est[i] = e if st != "FAILED" else np.inf

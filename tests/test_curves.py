@@ -197,6 +197,9 @@ def test_an_adaptive_sweep_follows_the_curve_through_the_folds():
     fr = hbcore.frequency_response(duffing(), omegas, BASIS)
     assert ad.status == "CONVERGED" and _ok(ad).all() and sorted(set(ad.n_harmonics.tolist())) == [12, 24, 48]
     np.testing.assert_allclose(ad.rms, fr.rms, rtol=1e-9)  # measured 2.3e-11: the same state at every Ω
+    # the lowest level is that sweep on Nh = 3: its steps are in the counts, the finer levels add theirs
+    low = hbcore.frequency_response(duffing(), omegas, hbcore.FourierBasis(3), multilevel=False)
+    assert ad.jumped.tolist() == low.jumped.tolist() and (ad.iterations > low.iterations).all()
     assert ad.jumped.tolist() == fr.jumped.tolist() and ad.jumped.sum() == 1 and omegas[ad.jumped][0] == pytest.approx(1.9)
     # the folds passed, located on the lowest level (Nh = 3: 5.5e-6 from Nh = 9's), on the sweep's basis
     np.testing.assert_allclose([p.value for p in ad.folds], [p.value for p in fr.folds], rtol=1e-5)
