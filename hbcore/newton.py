@@ -20,7 +20,7 @@ import scipy.sparse.linalg
 
 from . import _validate
 from ._krylov import RecycledLU
-from .errors import ConvergenceError
+from .errors import ArgumentError, ArgumentTypeError, ConvergenceError
 
 __all__ = ["Newton", "NewtonResult", "NewtonStatus", "newton"]
 
@@ -93,9 +93,13 @@ class Newton:
         Cap on Newton steps.
     line_search : bool
         Backtrack (halve the step) until ``‖R‖`` decreases (Armijo on ``‖R‖₂``).
-    max_backtracks : int
+    max_backtracks : int or 'auto'
         Halvings allowed per step; when none decreases the residual the full step is taken
         once more only if ``accept_uphill`` (useful for non-smooth laws), else the solve stops.
+        ``'auto'`` (default): :data:`BACKTRACKS` (8) below :data:`DEEP_LINE_SEARCH_UNKNOWNS`
+        unknowns, :data:`DEEP_BACKTRACKS` (30) from there, where a residual evaluation costs a
+        few percent of a step and semi-smooth laws need steps of 2⁻¹⁰ … 2⁻²⁰ (exact friction at
+        1000 harmonics: an uphill full step after 8 halvings undid tens of steps of progress).
     accept_uphill : bool
         Take the undamped step when the line search fails instead of stopping.
     linear_solver : {'auto', 'lu', 'krylov'}
@@ -112,7 +116,7 @@ class Newton:
     xtol: float = 1e-14
     max_iter: int = 50
     line_search: bool = True
-    max_backtracks: int = 8
+    max_backtracks: object = "auto"
     accept_uphill: bool = True
     linear_solver: str = "auto"
 
@@ -121,7 +125,18 @@ class Newton:
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
         _validate.positive_int("max_iter", self.max_iter)
-        _validate.positive_int("max_backtracks", self.max_backtracks, minimum=0)
+        if not (isinstance(self.max_backtracks, str) and self.max_backtracks == "auto"):
+            try:
+                if isinstance(self.max_backtracks, str):
+                    raise ArgumentError("")
+                _validate.positive_int("max_backtracks", self.max_backtracks, minimum=0)
+            except (ArgumentError, ArgumentTypeError) as exc:
+                raise type(exc)(f"`max_backtracks` must be an integer >= 0 or 'auto', "
+                                f"got {self.max_backtracks!r}.") from None
+
+    def backtracks(self, n):
+        """Halvings the line search may take per step on ``n`` unknowns (resolves ``'auto'``)."""
+        return _backtracks(self, n)
 
     def solve(self, fun, x0, *, jac, throw=False, callback=None):
         """Solve ``fun(x) = 0``; see :func:`newton`."""
@@ -179,6 +194,28 @@ def _step_solver(opt, n, workspace):
 # --- end of the linear-solver choice --------------------------------------------------------
 
 
+# --- globalisation (issue 11, high Nh): how deep the Armijo line search may halve ------------
+#: Halvings of ``Newton(max_backtracks='auto')`` below :data:`DEEP_LINE_SEARCH_UNKNOWNS` unknowns.
+BACKTRACKS = 8
+#: ... and from there.  Measured on exact friction at Nh = 1000 (2001 unknowns, docs/benchmarks.md
+#: section 5): the creeping phase of the semi-smooth Newton accepts steps of 2⁻¹⁰ … 2⁻¹⁹; with 8
+#: halvings every such step failed into an uphill full step (residual ×10-15, tens of steps
+#: lost): 49 -> 34 and 143 -> 64 Newton steps on two warm points.  At Nh = 200 and 500 the
+#: search never needs more than 8 halvings there (identical iterates).
+DEEP_BACKTRACKS = 30
+#: From this many unknowns a residual evaluation (FFTs and a sparse linear part) costs a few
+#: percent of a Newton step (a dense O(n²) assembly and an O(n³) factorisation or Krylov solve).
+DEEP_LINE_SEARCH_UNKNOWNS = 800
+
+
+def _backtracks(opt, n):
+    """Halvings allowed per step for ``n`` unknowns (``Newton.max_backtracks``)."""
+    if not isinstance(opt.max_backtracks, str):
+        return int(opt.max_backtracks)
+    return DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
+# --- end of the line-search depth -------------------------------------------------------------
+
+
 def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None):
     """Solve ``fun(x) = 0`` by damped Newton iteration.
 
@@ -203,6 +240,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     opt = options if options is not None else Newton()
     x = np.array(x0, dtype=float, copy=True)
     linear_solve = _step_solver(opt, x.size, workspace)
+    max_backtracks = _backtracks(opt, x.size)
     r = np.asarray(fun(x), dtype=float)
     n_fev, n_jev = 1, 0
     rn = _max_abs(r)
@@ -244,7 +282,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
             accepted = float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2
             full_x, full_r = x_new, r_new
             k = 0
-            while not accepted and k < opt.max_backtracks:
+            while not accepted and k < max_backtracks:
                 step *= 0.5
                 x_try = x + step * dx
                 r_try = np.asarray(fun(x_try), dtype=float)

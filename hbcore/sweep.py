@@ -164,7 +164,7 @@ class PointSolver:
         if not COLD_HOMOTOPY or all(e.homotopy(COLD_HOMOTOPY[0]) is None for e in self.problem.elements):
             return self.point(omega, [x0])
         opt = self.options
-        direct = dataclasses.replace(opt, max_backtracks=min(COLD_MAX_HALVINGS, opt.max_backtracks),
+        direct = dataclasses.replace(opt, max_backtracks=min(COLD_MAX_HALVINGS, opt.backtracks(np.size(x0))),
                                      accept_uphill=False)
         res = newton_at(self.problem, omega, x0, direct, self.workspace)
         total = res.n_iter
