@@ -30,8 +30,11 @@ Two more tables (issue 11), each measured against a baseline in the same process
   the multilevel predictor of ``frequency_response`` (default) and without it, alternating in
   this process, and cold single solves (Nh = 1000) with Newton's default linear solver (the
   recycled-LU Krylov solve at that size) and with ``linear_solver='lu'``, with the error of θ_rms against the exact
-  oracle: the error-vs-time front; and, if the optional peer ``harmonicbalance`` is installed,
-  its time on its converged windows against hbcore's on the same law, Nh and window.
+  oracle: the error-vs-time front; 4-point warm windows at Nh = 1000 on the four stick-slip
+  cases with Newton's ``max_backtracks='auto'`` against the former 8 halvings; the
+  ``HBProblem`` build against the former dense-Kronecker set-up (run in this process); and, if
+  the optional peer ``harmonicbalance`` is installed, its time on its converged windows against
+  hbcore's on the same law, Nh and window.
 
     python benchmarks/bench_core.py            # full table (Nh = 10, 50, 100)
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
@@ -425,11 +428,25 @@ def _cold_run(system, c, basis, linear_solver):
     return dict(t=time.perf_counter() - t0, rms=sol.rms, fine=sol.n_iter, coarse=0, ok=bool(sol.success))
 
 
-def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
+def _warm_run(system, c, basis, backtracks):
+    """A 4-point window ending past the case (ΔΩ = 0.01, cold first point), Newton's line-search depth given."""
+    om = c.omega + 0.01 * (np.arange(4) - 2)
+    t0 = time.perf_counter()
+    fr = hbcore.frequency_response(system, om, basis, newton=hbcore.Newton(max_backtracks=backtracks))
+    dt = (time.perf_counter() - t0) / om.size
+    coarse = int(fr.coarse_iterations.sum()) if fr.coarse_iterations is not None else 0
+    return dict(t=dt, rms=fr.rms[2], fine=(int(fr.iterations.sum()) - coarse) / om.size,
+                coarse=coarse / om.size, ok=bool(fr.success), steps=[int(i) for i in fr.iterations])
+
+
+def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None, warm_nhs=()):
     """Exact friction at high Nh on the 8 cases: the front, with and without the multilevel predictor.
 
     Windows compare ``multilevel=True`` (Nh/4) with ``False``; ``'auto'`` is the first from
     ``MULTILEVEL_HARMONICS``.  Cold solves compare Newton's ``linear_solver='auto'`` with ``'lu'``.
+    ``warm_nhs``: 4-point warm windows (the cold first point and three warm ones, ΔΩ = 0.01, the
+    case at the third) on the four stick-slip cases (Ω = 0.4), Newton's ``max_backtracks='auto'``
+    (30 halvings from 800 unknowns) against the former 8.
 
     Windows: the 11-point sweeps of bench_pareto (ΔΩ = 0.01, centred on the case), time per point
     = sweep / 11 (cold first point included); cold: one ``hbcore.solve`` without ``x0`` (its
@@ -441,34 +458,43 @@ def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None):
     cases = C.cases()
     ref = {c.name: C.reference(c).theta_rms for c in cases}
     rows = []
+    kinds = [(nh, "window") for nh in window_nhs] + [(nh, "cold") for nh in cold_nhs] + [(nh, "warm") for nh in warm_nhs]
     with single_threaded_blas():
-        for nh in tuple(window_nhs) + tuple(cold_nhs):
+        for nh, kind in kinds:
             basis = hbcore.FourierBasis(nh)
-            window = nh in window_nhs
-            # windows: multilevel 'auto' vs off; cold solves: Newton's linear solver 'auto' vs 'lu'
-            modes = (True, False) if window else ("auto", "lu")
+            window = kind == "window"
+            # windows: multilevel 'auto' vs off; cold solves: Newton's linear solver 'auto' vs 'lu';
+            # warm windows: Newton's line-search depth 'auto' vs the former 8 halvings
+            modes = {"window": (True, False), "cold": ("auto", "lu"), "warm": ("auto", 8)}[kind]
+            run = {"window": _window_run, "cold": _cold_run, "warm": _warm_run}[kind]
             per = {m: [] for m in modes}
             for c in cases:
+                if kind == "warm" and c.omega > 1.0:
+                    continue
                 system = C.build_system(c, "exact")
                 for mode in modes:
-                    runs = [(_window_run if window else _cold_run)(system, c, basis, mode) for _ in range(repeats)]
+                    runs = [run(system, c, basis, mode) for _ in range(repeats)]
                     best = min(runs, key=lambda r: r["t"])
                     best["err"] = abs(best["rms"] - ref[c.name]) / ref[c.name]
                     per[mode].append(best)
                     if log is not None:
-                        log(f"  Nh={nh} {c.name} {'multilevel' if window else 'linear_solver'}={mode}: {1e3 * best['t']:.1f} ms/pt, fine {best['fine']:.1f}"
-                            f" coarse {best['coarse']:.1f} steps/pt, err {best['err']:.2e}")
+                        what = {"window": "multilevel", "cold": "linear_solver", "warm": "max_backtracks"}[kind]
+                        log(f"  Nh={nh} {c.name} {what}={mode}: {1e3 * best['t']:.1f} ms/pt, fine {best['fine']:.1f}"
+                            f" coarse {best['coarse']:.1f} steps/pt, err {best['err']:.2e}"
+                            + (f", steps per point {best['steps']}" if "steps" in best else ""))
+            base = {"window": False, "cold": "lu", "warm": 8}[kind]
             for mode in modes:
                 r = per[mode]
                 ts = [x["t"] for x in r]
-                rows.append(dict(nh=nh, mode=("11-pt window" if window else "cold solve"), multilevel=mode,
+                label = {"window": "11-pt window", "cold": "cold solve", "warm": "4-pt warm window"}[kind]
+                rows.append(dict(nh=nh, mode=label, multilevel=mode,
                                  ms=1e3 * statistics.median(ts), ms_mean=1e3 * statistics.mean(ts), ms_max=1e3 * max(ts),
                                  max_err=max(x["err"] for x in r), median_err=statistics.median(x["err"] for x in r),
                                  fine=statistics.mean(x["fine"] for x in r), coarse=statistics.mean(x["coarse"] for x in r),
                                  ok=all(x["ok"] for x in r),
-                                 ratio=(statistics.mean(x["t"] for x in per[False if window else "lu"])
+                                 ratio=(statistics.mean(x["t"] for x in per[base])
                                         / statistics.mean(ts) if mode in (True, "auto") else None),
-                                 default=(mode == "auto" or (mode is True) == (nh >= hbcore.analysis.MULTILEVEL_HARMONICS))))
+                                 default=(mode == "auto" or (window and (mode is True) == (nh >= hbcore.analysis.MULTILEVEL_HARMONICS)))))
     return rows
 
 
@@ -480,6 +506,8 @@ def print_high_table(rows):
         ratio = f"{r['ratio']:.2f}×" if r["ratio"] is not None else ""
         if r["mode"] == "cold solve":
             ml = {"auto": "linear_solver auto", "lu": "linear_solver lu"}[r["multilevel"]]
+        elif r["mode"] == "4-pt warm window":
+            ml = f"max_backtracks {r['multilevel']}"
         else:
             ml = "multilevel on" if r["multilevel"] else "multilevel off"
         if r["default"]:
@@ -487,6 +515,53 @@ def print_high_table(rows):
         print(f"| Nh = {r['nh']} | {r['mode']} | {ml} | {r['ms']:.1f} / {r['ms_mean']:.1f} ({r['ms_max']:.1f}) | "
               f"{r['fine']:.2f} | {r['coarse']:.2f} | {ratio} | {r['max_err']:.2e} | {r['median_err']:.2e} | "
               f"{'yes' if r['ok'] else 'no'} |")
+
+
+def build_cost(nhs=(200, 500, 1000), repeats=5):
+    """HBProblem construction (exact friction, N = 0.1) against the former dense Kronecker set-up.
+
+    The baseline, run in this process: the three ``numpy.kron`` factors of the linear Jacobian
+    and the scan of their non-zeros that ``HBProblem`` did before (build-time code replaced by
+    ``residual._kron_nonzeros``).  Medians of ``repeats``; "first" = the first call of each in
+    a fresh state (fresh pages: what a cold solve pays).
+    """
+    import _common as C
+    from hbcore.residual import HBProblem
+
+    system = C.build_system(C.cases()[0], "exact")
+    rows = []
+    for nh in nhs:
+        basis = hbcore.FourierBasis(nh)
+
+        def old():
+            D = basis.derivative_matrix()
+            D2 = np.zeros(basis.n_coef)
+            D2[1::2] = D2[2::2] = -basis.orders**2
+            s = system.dense() if system.is_sparse else system
+            JK, JC, JM = (np.kron(s.stiffness, np.eye(basis.n_coef)), np.kron(s.damping, D),
+                          np.kron(s.mass, np.diag(D2)))
+            nz = np.flatnonzero((JK != 0) | (JC != 0) | (JM != 0))
+            return nz, tuple(m.ravel()[nz] for m in (JK, JC, JM))
+
+        t_new, t_old = [], []
+        for _ in range(repeats):  # alternate: both see the same load
+            t0 = time.perf_counter()
+            HBProblem(system, basis)
+            t_new.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            old()
+            t_old.append(time.perf_counter() - t0)
+        rows.append(dict(nh=nh, new=1e3 * statistics.median(t_new), old=1e3 * statistics.median(t_old),
+                         new_first=1e3 * t_new[0], old_first=1e3 * t_old[0]))
+    return rows
+
+
+def print_build_table(rows):
+    print("| Nh | HBProblem build ms (first) | former dense-kron set-up alone ms (first) | ratio (median) |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['nh']} | {r['new']:.1f} ({r['new_first']:.1f}) | {r['old']:.1f} ({r['old_first']:.1f}) | "
+              f"{r['old'] / r['new']:.1f}× |")
 
 
 def _hb_window(case, nh, eps):
@@ -561,12 +636,19 @@ def plot_high(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    windows = {r["nh"] for r in rows if r["mode"] != "cold solve"}
-    best = [r for r in rows if r["default"] and (r["mode"] != "cold solve" or r["nh"] not in windows)]
+    windows = {r["nh"] for r in rows if r["mode"] == "11-pt window"}
+    best = [r for r in rows if r["default"] and (r["mode"] == "11-pt window"
+                                                  or (r["mode"] == "cold solve" and r["nh"] not in windows))]
+    warm = [r for r in rows if r["default"] and r["mode"] == "4-pt warm window"]
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
     t = [r["ms_mean"] for r in best]
-    ax.loglog(t, [r["max_err"] for r in best], "o-", label="max over the 8 cases")
+    ax.loglog(t, [r["max_err"] for r in best], "o-", label="max over the 8 cases (Nh = 1000: cold solves)")
     ax.loglog(t, [r["median_err"] for r in best], "s--", label="median")
+    for r in warm:
+        ax.loglog([r["ms_mean"]], [r["max_err"]], "x", ms=9, color="C3",
+                  label=f"Nh = {r['nh']} warm 4-pt windows, 4 stick-slip cases (max)")
+        ax.annotate(f"Nh={r['nh']} warm", (r["ms_mean"], r["max_err"]), textcoords="offset points",
+                    xytext=(-70, -4), fontsize=8)
     for r, x in zip(best, t):
         ax.annotate(f"Nh={r['nh']}", (x, r["max_err"]), textcoords="offset points", xytext=(4, 4), fontsize=8)
     ax.set_xlabel("ms per point (mean over the cases)")
@@ -684,10 +766,15 @@ def main(argv=None):
         print_step_table(step_vs_floor(repeats=repeats))
     if args.high:
         print("\nExact friction at high Nh against the exact oracle:\n")
+        print("HBProblem build against the former dense Kronecker set-up (same process, medians of 5):\n")
+        print_build_table(build_cost())
+        print()
         rows = high_nh(window_nhs=(100, 200) if args.quick else (100, 200, 500),
-                       cold_nhs=(500,) if args.quick else (1000,), log=print)
+                       cold_nhs=(500,) if args.quick else (1000,), log=print,
+                       warm_nhs=() if args.quick else (1000,))
         print()
         print_high_table(rows)
+        print(machine())
         if args.plot:
             plot_high(rows, args.plot)
             print(f"front written to {args.plot}")
