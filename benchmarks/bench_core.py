@@ -329,8 +329,39 @@ def step_vs_floor(nhs=(10, 50), repeats=5, n_omega=91):
                 rows.append(dict(law=label, nh=nh, floor_us=1e6 * f, step_us=1e6 * s_, ratio=s_ / f,
                                  cpu_floor_us=1e6 * b_floor, cpu_step_us=1e6 * b_step, cpu_ratio=b_step / b_floor,
                                  sweep_step_us=1e6 * w, sweep_ratio=w / f, ms_pt=statistics.median(ms),
-                                 ms_min=min(ms), ms_max=max(ms), it_pt=statistics.median(its)))
+                                 ms_min=min(ms), ms_max=max(ms), it_pt=statistics.median(its),
+                                 steps=int(fr.iterations.sum()), rms_sum=float(np.sum(fr.rms)),
+                                 **step_parts(system, nh)))
     return rows
+
+
+def step_parts(system, nh, omega=0.8, n=200, repeats=7):
+    """Where a step goes, CPU µs (best of ``repeats``): a fresh residual, the Jacobian at the same
+    point (the residual's evaluation cached, as Newton calls it) and the LU solve of Newton."""
+    import importlib
+
+    newton_module = importlib.import_module("hbcore.newton")
+    basis = hbcore.FourierBasis(nh)
+    p = hbcore.HBProblem(system, basis)
+    a = hbcore.solve(system, omega, basis).coefficients.ravel() + 1e-3
+
+    def best(fn):
+        out = float("inf")
+        for _ in range(repeats):
+            t0 = time.process_time()
+            for _ in range(n):
+                fn()
+            out = min(out, (time.process_time() - t0) / n)
+        return 1e6 * out
+
+    def fresh_residual():
+        p._cache_key = None  # a new iterate: the whole evaluation
+        p.residual(a, omega)
+
+    r = p.residual(a, omega)
+    J = p.jacobian(a, omega)
+    return dict(res_us=best(fresh_residual), jac_us=best(lambda: p.jacobian(a, omega)),
+                solve_us=best(lambda: newton_module._linear_solve(J, r)))
 
 
 def print_step_table(rows):
@@ -342,6 +373,16 @@ def print_step_table(rows):
               f"{r['cpu_floor_us']:.0f} / {r['cpu_step_us']:.0f} | **{r['cpu_ratio']:.2f}×** | "
               f"{r['sweep_step_us']:.0f} | {r['sweep_ratio']:.2f}× | {r['ms_pt']:.2f} ({r['ms_min']:.2f}..{r['ms_max']:.2f}) | "
               f"{r['it_pt']:.2f} |")
+    if "res_us" not in rows[0]:
+        return
+    print("\nWhere a step goes (CPU µs, best of 7; the step's rest is Newton's loop and the interleaving):"
+          " and the sweeps' identity check\n")
+    print("| law | Nh | residual | Jacobian | LU solve | rest of the CPU step | sweep Newton steps | Σ θ_rms over the sweep |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        rest = r["cpu_step_us"] - r["res_us"] - r["jac_us"] - r["solve_us"]
+        print(f"| {r['law']} | {r['nh']} | {r['res_us']:.1f} | {r['jac_us']:.1f} | {r['solve_us']:.1f} | {rest:.1f} | "
+              f"{r['steps']} | {r['rms_sum']:.12f} |")
 
 
 def _best_us(fn, n=2000, repeats=7):

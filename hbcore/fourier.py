@@ -559,7 +559,9 @@ class FourierBasis:
         swap : tuple of T bool
             Per term: ``P·Π`` instead of ``P`` (see :meth:`product_matrix_from_rfft`).
         factors : sequence of T ndarray (n_coef,) or None
-            Column factors ``c_t``; ``None`` for none.
+            Column factors ``c_t``; ``None`` for none.  An array (n_coef, n_coef) holding ``c_t``
+            in every row gives the same products by numpy's contiguous loop (faster than the
+            broadcast row).
 
         Returns
         -------

@@ -89,6 +89,21 @@ def _kron_nonzeros(mats, factors, n):
 # --- end of the build-time structure ----------------------------------------------------------
 
 
+#: Column factors of Jacobian blocks up to this many coefficients per DOF are stored broadcast
+#: over the rows, (n_coef, n_coef), once per Ω: multiplying a block by a full array takes numpy's
+#: contiguous loop, about half the time of the broadcast row (measured 0.6 vs 1.7 µs at n_coef
+#: = 21, 4.6 vs 9.4 µs at 101, same products); above, the memory (n_coef² per factor) is not worth it.
+FULL_FACTOR_MAX_COEF = 201
+
+
+def _full_factor(c):
+    """Column factors ``c`` (..., n_coef) broadcast to (..., n_coef, n_coef), or ``c`` itself if large."""
+    nc = c.shape[-1]
+    if nc > FULL_FACTOR_MAX_COEF:
+        return c
+    return np.ascontiguousarray(np.broadcast_to(c[..., None, :], c.shape[:-1] + (nc, nc)))
+
+
 class _Plan:
     """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
 
@@ -440,9 +455,10 @@ class HBProblem:
         neg = -scaled
         u[1::2] = scaled
         u[2::2] = neg
+        uf = _full_factor(u)
         # column factors of a non-balance block's terms (see _SWAP)
-        cache = {"omega": omega, "u": u, "scaled": (scaled, neg),
-                 "factors": {(False,): (None,), (True,): (u,), (False, True): (None, u)}}
+        cache = {"omega": omega, "u": u, "scaled": (scaled, neg), "u_full": uf,
+                 "factors": {(False,): (None,), (True,): (uf,), (False, True): (None, uf)}}
         if self._lin_nz is not None and not self.sparse:
             # the dense linear Jacobian from its structural non-zeros, computed once for both uses
             vals = self._linear_values(omega)
@@ -454,7 +470,8 @@ class HBProblem:
             cache["J"] = self._linear_matrix(omega)
         for p in self._plans:
             if p.balance:
-                cache[p.index] = self._column_factors(p, omega)
+                re, im, beta = cache[p.index] = self._column_factors(p, omega)
+                cache[(p.index, "full")] = (_full_factor(re), None if im is None else _full_factor(im))
         self._lin_cache = cache
         return cache
 
@@ -666,7 +683,9 @@ class HBProblem:
             sx = None if ix is None else spectrum[ix]
             sv = None if iv is None else spectrum[iv]
             sb = None if ib is None else spectrum[ib]
-            re, im, beta = lin[p.index]
+            beta = lin[p.index][2]
+            re, im = lin[(p.index, "full")]  # the column factors, broadcast over the rows (see _full_factor)
+            uf = lin["u_full"]
             Px = _tangent_block(b, ev.forces, u) if tangent else None
             coupled = [(q, Jf) for q, Jf in local if q.w @ w] if local else ()
             Pb = b.product_matrix_from_rfft(sb) if (coupled and sb is not None) else None
@@ -706,12 +725,12 @@ class HBProblem:
                             else:
                                 np.multiply(sv, wd, out=g)
                             swaps.append(True)
-                            factors.append(u)
+                            factors.append(uf)
                     else:
                         if sv is not None and wd:
                             np.multiply(sv, wd, out=buf[k])
                             swaps.append(True)
-                            factors.append(u)
+                            factors.append(uf)
                             k += 1
                         if sb is not None:
                             buf[k] = sb

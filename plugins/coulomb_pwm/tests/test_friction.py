@@ -13,10 +13,11 @@ def _solve(load, omega, nh, **kw):
     return hbcore.solve(M.torsional_oscillator(load, **kw), omega, b, x0=np.zeros(b.n_coef))
 
 
-@pytest.mark.parametrize("nh", [6, 25, 50])
+@pytest.mark.parametrize("nh", [6, 25, 50, 101])
 def test_dlft_jacobian_matches_finite_differences(nh):
-    """Nh = 6, 25, 50: full product tables and dense synthesis, strided product matrices (n_coef
-    51 > PM_TABLE_MAX_COEF), and the FFT synthesis (K = 256 > DENSE_DFT_MAX_SAMPLES)."""
+    """Nh = 6, 25, 50, 101: full product tables and dense synthesis, strided product matrices (n_coef
+    51 > PM_TABLE_MAX_COEF), the FFT synthesis (K = 256 > DENSE_DFT_MAX_SAMPLES) and column factors
+    not broadcast to full blocks (n_coef 203 > residual.FULL_FACTOR_MAX_COEF)."""
     load = M.make_load("pwm_exact", Q=0.6, alpha=0.8)
     problem = hbcore.HBProblem(M.torsional_oscillator(load), hbcore.FourierBasis(nh))
     sol = hbcore.solve(problem.system, 0.45, problem.basis, x0=np.zeros(problem.n_coef))
