@@ -23,6 +23,9 @@ Two more tables (issue 11), each measured against a baseline in the same process
   run exactly k and 3k iterations, no line search); "sweep/step" = the 91-point
   ``frequency_response`` wall time (``folds="ignore"``) divided by its Newton steps (predictor,
   convergence checks, result assembly included).  Floor and hbcore alternate ``--repeats`` times: medians.
+  A second table says where a step goes (a fresh residual, the Jacobian, the LU solve; CPU µs,
+  best of 7) and prints the sweeps' Newton steps and Σθ_rms (equal across versions that claim
+  bit-identical results).
   "CPU" = the same ratio in CPU time (``time.process_time``), which leaves out the time other
   processes hold the core on a loaded machine (their cache pollution stays in).
 * ``--high``: exact friction at high harmonic counts on the paper's 8 cases (benchmarks/
