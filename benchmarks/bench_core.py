@@ -349,13 +349,7 @@ def step_parts(system, nh, omega=0.8, n=200, repeats=7):
     a = hbcore.solve(system, omega, basis).coefficients.ravel() + 1e-3
 
     def best(fn):
-        out = float("inf")
-        for _ in range(repeats):
-            t0 = time.process_time()
-            for _ in range(n):
-                fn()
-            out = min(out, (time.process_time() - t0) / n)
-        return 1e6 * out
+        return _best_us(fn, n=n, repeats=repeats, clock=time.process_time)
 
     def fresh_residual():
         p._cache_key = None  # a new iterate: the whole evaluation
@@ -388,14 +382,14 @@ def print_step_table(rows):
               f"{r['steps']} | {r['rms_sum']:.12f} |")
 
 
-def _best_us(fn, n=2000, repeats=7):
+def _best_us(fn, n=2000, repeats=7, clock=time.perf_counter):
     """Best-of-``repeats`` µs per call of ``fn`` (the minimum filters other processes' load)."""
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(n):
             fn()
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (clock() - t0) / n)
     return 1e6 * best
 
 
