@@ -418,7 +418,8 @@ class FourierBasis:
         The hot-path form (no checks), accepted by :meth:`coefficients_from_rfft` and
         :meth:`product_matrix_from_rfft`; a real FFT at every K (see ``DENSE_DFT_MAX_SAMPLES``).
         """
-        if type(x) is not np.ndarray or x.dtype != _FLOAT or x.ndim == 0:  # the kernel takes float64 arrays only
+        if type(x) is not np.ndarray or x.dtype != _FLOAT or x.ndim == 0 or not x.flags.aligned:
+            # the kernel takes aligned native float64 arrays only; scipy.fft converts the rest
             return scipy.fft.rfft(x, axis=-1).view(float)
         return _RFFT(x).view(float)
 

@@ -198,6 +198,11 @@ def test_transforms_equal_scipy_fft_bit_for_bit(nh, nu, k):
     for arr in (x, x[::2], x[:, ::-1], x[0], np.asfortranarray(x), x[None]):
         assert np.array_equal(b.half_spectrum(arr), scipy.fft.rfft(arr, axis=-1).view(float))
     assert np.array_equal(b.half_spectrum(x[0].tolist()), scipy.fft.rfft(x[0]).view(float))
+    raw = np.zeros(8 * b.n_samples + 1, dtype=np.uint8)
+    misaligned = np.frombuffer(raw.data, dtype=float, count=b.n_samples, offset=1)
+    misaligned[...] = x[1]
+    for arr in (misaligned, x[1].astype(">f8")):  # the public function converts these
+        assert np.array_equal(b.half_spectrum(arr), scipy.fft.rfft(x[1]).view(float))
     a = rng.normal(size=(3, b.n_coef))
     if not b._dense:  # the synthesis is an inverse real FFT of the scaled half-spectrum
         spec = np.zeros((3, b.n_samples // 2 + 1), dtype=complex)
