@@ -94,12 +94,15 @@ def _kron_nonzeros(mats, factors, n):
 #: contiguous loop, about half the time of the broadcast row (measured 0.6 vs 1.7 µs at n_coef
 #: = 21, 4.6 vs 9.4 µs at 101, same products); above, the memory (n_coef² per factor) is not worth it.
 FULL_FACTOR_MAX_COEF = 201
+#: ... and at most this many entries in all (a balance force coupling many DOFs has one factor
+#: row per DOF): 4 MB.
+FULL_FACTOR_MAX_ENTRIES = 2**19
 
 
 def _full_factor(c):
     """Column factors ``c`` (..., n_coef) broadcast to (..., n_coef, n_coef), or ``c`` itself if large."""
     nc = c.shape[-1]
-    if nc > FULL_FACTOR_MAX_COEF:
+    if nc > FULL_FACTOR_MAX_COEF or c.size * nc > FULL_FACTOR_MAX_ENTRIES:
         return c
     return np.ascontiguousarray(np.broadcast_to(c[..., None, :], c.shape[:-1] + (nc, nc)))
 

@@ -244,3 +244,18 @@ def test_element_forces_stays_a_frozen_dataclass():
     assert hbcore.ElementForces(force=1.0) == hbcore.ElementForces(1.0)
     with pytest.raises(TypeError):
         hbcore.ElementForces()
+
+
+def test_broadcast_column_factors_are_bounded_in_memory():
+    """Jacobian column factors are kept broadcast over the rows (faster scaling) only while small:
+    never for n_coef > FULL_FACTOR_MAX_COEF or more than FULL_FACTOR_MAX_ENTRIES entries."""
+    from hbcore import residual as R
+
+    small = R._full_factor(np.arange(21.0))
+    assert small.shape == (21, 21) and np.array_equal(small[7], np.arange(21.0))
+    rows = np.ones((3, 21))
+    assert R._full_factor(rows).shape == (3, 21, 21)
+    wide = np.ones(R.FULL_FACTOR_MAX_COEF + 2)
+    assert R._full_factor(wide) is wide
+    many = np.ones((R.FULL_FACTOR_MAX_ENTRIES // 101 ** 2 + 1, 101))  # one factor row per coupled DOF
+    assert R._full_factor(many) is many
