@@ -46,12 +46,12 @@ Cold start
 The first point of a sweep starts from the linear response, which can be far from a stiff
 regularised law's solution (tanh(v/ε) friction: the direct damped Newton needs 30-130 steps and
 as many line-search halvings again).  When the elements declare a regularisation
-(``Element.homotopy``) and the start is that cold linear one, the direct Newton is kept as long as
-each of its steps needs at most :data:`COLD_MAX_HALVINGS` halvings (an easy start converges
-in a few full steps, unchanged); a step that needs more hands the point to the regularisation
-homotopy from the linear start: :data:`COLD_HOMOTOPY` times the regularisation, each stage
-warm-starting the next, then the law itself.  Should that fail, the direct start and the ladder
-follow; the answer is always a converged point of the law itself.
+(``Element.homotopy``) and the start is that cold linear one, one direct Newton step is taken:
+if it needed at most :data:`COLD_FIRST_HALVINGS` halvings the direct Newton goes on (an easy start,
+the iterates of before); otherwise the point is solved along the regularisation homotopy from the
+linear start: :data:`COLD_HOMOTOPY` times the regularisation, each stage warm-starting the next,
+then the law itself.  Should that fail, the direct start and the ladder follow; the answer is
+always a converged point of the law itself.
 
 A suspected jump of a *converged* point is confirmed before any continuation starts
 (:func:`_confirm_jump`): a jump is a discontinuity, which does not shrink when the step does,
@@ -156,20 +156,24 @@ class PointSolver:
     def cold(self, omega, x0):
         """Solve the first point of a sweep from the cold start ``x0``; returns as :meth:`point`.
 
-        The direct damped Newton while each of its steps needs at most :data:`COLD_MAX_HALVINGS`
-        line-search halvings; when one needs more, the regularisation homotopy
-        (:data:`COLD_HOMOTOPY`) from ``x0``; should that fail too, :meth:`point` from ``x0``.
-        Without a regularisation: :meth:`point` from ``x0``.
+        One direct damped-Newton step; when it needed at most :data:`COLD_FIRST_HALVINGS`
+        line-search halvings the direct Newton goes on (the iterates of :meth:`point`), else the
+        regularisation homotopy (:data:`COLD_HOMOTOPY`) from ``x0``; should either fail,
+        :meth:`point` from ``x0``.  Without a regularisation: :meth:`point` from ``x0``.
         """
         if not COLD_HOMOTOPY or all(e.homotopy(COLD_HOMOTOPY[0]) is None for e in self.problem.elements):
             return self.point(omega, [x0])
         opt = self.options
-        direct = dataclasses.replace(opt, max_backtracks=min(COLD_MAX_HALVINGS, opt.backtracks(np.size(x0))),
-                                     accept_uphill=False)
-        res = newton_at(self.problem, omega, x0, direct, self.workspace)
-        total = res.n_iter
-        if res.success:
-            return res, total, 0
+        first = newton_at(self.problem, omega, x0, dataclasses.replace(opt, max_iter=1), self.workspace)
+        total = first.n_iter
+        if first.success:
+            return first, total, 0
+        # n_fev = the start's residual + the full step's + one per halving
+        if first.n_iter == 1 and first.n_fev - 2 <= COLD_FIRST_HALVINGS:
+            res = newton_at(self.problem, omega, first.x, opt, self.workspace)
+            total += res.n_iter
+            if res.success:
+                return res, total, 0
         x = x0
         for factor in COLD_HOMOTOPY:
             res = newton_at(self._homotopy_problem(factor), omega, x, opt)
@@ -327,10 +331,12 @@ def _special(problem, points):
 #: friction (the 40 bench_core --peer cases and the --step sweep, Nh 10-50, ε = 1e-2 and 1e-3):
 #: (50, 7) and (30, 5) cost the least Newton work, (100, 10, 3) ~2 % more, (10,) or (20,) 5-10 %.
 COLD_HOMOTOPY = (50.0, 7.0)
-#: A cold start whose direct Newton needs more line-search halvings than this in one step goes to
-#: the homotopy (a stiff law far from its solution); 2 measured best (3: +5 %, 4: +10 % Newton
-#: work on the same cases; 0, always the homotopy: +3 %, and 2-3x the steps of an easy direct start).
-COLD_MAX_HALVINGS = 2
+#: A cold start whose first direct Newton step needs more line-search halvings than this (a stiff
+#: law far from its solution) goes to the homotopy; otherwise the direct Newton goes on.  Measured
+#: on the same 42 cold starts (Newton work, a halving counted as 0.4 step): 1 costs 895 units,
+#: 0 901, 2 1500 (= the direct start, 1514); stopping the direct Newton at its first step with
+#: more than 2 halvings 893, but 20-45 % dearer on the moderate Nh = 10 peer windows.
+COLD_FIRST_HALVINGS = 1
 
 
 #: The multilevel predictor runs after a point that needed at least this many fine Newton steps

@@ -36,7 +36,7 @@ def test_the_cold_point_by_homotopy_is_the_direct_solution_with_less_work():
     scale = np.max(np.abs(direct.coefficients[0]))
     assert np.max(np.abs(fr.coefficients[0] - direct.coefficients[0])) <= 1e-10 * scale
     assert np.max(np.abs(fr.coefficients[1] - direct.coefficients[1])) <= 1e-10 * scale
-    # the direct start needed more than COLD_MAX_HALVINGS halvings in a step: one fall-back
+    # the first direct step needed more than COLD_FIRST_HALVINGS halvings: one fall-back
     assert fr.retries[0] == 1
     # measured: 32 Newton steps (direct attempt included) against 80 for the direct start, which
     # fails after 50 steps and is rescued by the ladder's homotopy
