@@ -125,18 +125,21 @@ class Newton:
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
         _validate.positive_int("max_iter", self.max_iter)
-        if not (isinstance(self.max_backtracks, str) and self.max_backtracks == "auto"):
+        if isinstance(self.max_backtracks, str):
+            if self.max_backtracks != "auto":
+                raise ArgumentError(f"`max_backtracks` must be an integer >= 0 or 'auto', got {self.max_backtracks!r}.")
+        else:
             try:
-                if isinstance(self.max_backtracks, str):
-                    raise ArgumentError("")
                 _validate.positive_int("max_backtracks", self.max_backtracks, minimum=0)
-            except (ArgumentError, ArgumentTypeError) as exc:
+            except (ArgumentError, ArgumentTypeError) as exc:  # the message names 'auto' too
                 raise type(exc)(f"`max_backtracks` must be an integer >= 0 or 'auto', "
                                 f"got {self.max_backtracks!r}.") from None
 
     def backtracks(self, n):
         """Halvings the line search may take per step on ``n`` unknowns (resolves ``'auto'``)."""
-        return _backtracks(self, n)
+        if not isinstance(self.max_backtracks, str):
+            return int(self.max_backtracks)
+        return DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
 
     def solve(self, fun, x0, *, jac, throw=False, callback=None):
         """Solve ``fun(x) = 0``; see :func:`newton`."""
@@ -206,13 +209,6 @@ DEEP_BACKTRACKS = 30
 #: From this many unknowns a residual evaluation (FFTs and a sparse linear part) costs a few
 #: percent of a Newton step (a dense O(n²) assembly and an O(n³) factorisation or Krylov solve).
 DEEP_LINE_SEARCH_UNKNOWNS = 800
-
-
-def _backtracks(opt, n):
-    """Halvings allowed per step for ``n`` unknowns (``Newton.max_backtracks``)."""
-    if not isinstance(opt.max_backtracks, str):
-        return int(opt.max_backtracks)
-    return DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
 # --- end of the line-search depth -------------------------------------------------------------
 
 
@@ -240,7 +236,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     opt = options if options is not None else Newton()
     x = np.array(x0, dtype=float, copy=True)
     linear_solve = _step_solver(opt, x.size, workspace)
-    max_backtracks = _backtracks(opt, x.size)
+    max_backtracks = opt.backtracks(x.size)
     r = np.asarray(fun(x), dtype=float)
     n_fev, n_jev = 1, 0
     rn = _max_abs(r)
