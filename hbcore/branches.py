@@ -465,10 +465,8 @@ def _to_response(context, br, stab, elapsed):
     n_dof, nc = family.base.n_dof, family.base.n_coef
     coefs = br.x.reshape(m, n_dof, nc)
     omega = br.lam.copy() if family.kind == "omega" else np.full(m, family.omega_fixed)
-    rms = basis.rms(coefs, include_mean=True)
-    rms_ac = basis.rms(coefs, include_mean=False)
-    if n_dof == 1:
-        rms, rms_ac = rms[:, 0], rms_ac[:, 0]
+    rms = per_dof(basis.rms(coefs, include_mean=True))
+    rms_ac = per_dof(basis.rms(coefs, include_mean=False))
     mult = stable = None
     if method is not None and m:
         mult = np.asarray(br.record["multipliers"], dtype=complex)
@@ -478,14 +476,21 @@ def _to_response(context, br, stab, elapsed):
     for arr in (coefs, omega, rms, rms_ac) + ((mult, stable) if mult is not None else ()):
         arr.setflags(write=False)
     return ResponseBranch(
-        parameter=family.name, values=br.lam, omega=omega, coefficients=coefs, basis=basis, rms=rms,
+        parameter=family.name, omega=omega, coefficients=coefs, basis=basis, rms=rms,
         rms_ac=rms_ac, stable=stable, multipliers=mult, special_points=specials,
-        newton_iterations=br.newton_iterations, step_kind=br.step_kind, status=str(br.status),
-        message=br.message, success=br.success,
         stability_method=None if method is None else (method.name or type(method).__name__),
-        n_fev=br.n_fev, n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, time=elapsed,
-        branch=br, context=context, on_grid=br.on_grid,
+        time=elapsed, context=context, **from_branch(br),
     )
+
+
+def from_branch(br):
+    """The fields a :class:`ResponseBranch` takes from its generic continuation ``br`` as they are:
+    ``values``, its counters, status and message, ``branch`` itself (forced responses here, limit
+    cycles in :mod:`hbcore.limitcycle`)."""
+    return dict(values=br.lam, newton_iterations=br.newton_iterations, step_kind=br.step_kind,
+                status=str(br.status), message=br.message, success=bool(br.success), n_fev=br.n_fev,
+                n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, branch=br,
+                on_grid=br.on_grid)
 
 
 def _special_points(br, family, stab, stable, coefs, n_unstable=None):

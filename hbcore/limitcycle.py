@@ -36,7 +36,7 @@ from . import _validate
 from ._threads import single_threaded_blas
 from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
 from .constraints import LinearConstraint, extend
-from .branches import ResponseBranch
+from .branches import ResponseBranch, from_branch
 from .curves import per_dof
 from .errors import DeclarationError
 from .fourier import FourierBasis
@@ -566,11 +566,9 @@ def _cycle_branch(br, cp, parameter, elapsed):
         arr.setflags(write=False)
     name = parameter if isinstance(parameter, str) else "family"
     return ResponseBranch(
-        parameter=name, values=br.lam, omega=omega, coefficients=coefs, basis=cp.basis, rms=rms, rms_ac=rms_ac,
-        stable=None, multipliers=None, special_points=specials, newton_iterations=br.newton_iterations,
-        step_kind=br.step_kind, status=str(br.status), message=br.message, success=bool(br.success),
-        n_fev=br.n_fev, n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, time=elapsed,
-        branch=br, on_grid=br.on_grid, free_frequency=True)
+        parameter=name, omega=omega, coefficients=coefs, basis=cp.basis, rms=rms, rms_ac=rms_ac,
+        stable=None, multipliers=None, special_points=specials, time=elapsed, free_frequency=True,
+        **from_branch(br))
 
 
 def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None, newton=None):
