@@ -46,6 +46,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --folds    # folds='follow' vs 'ignore' on fold-free sweeps
     python benchmarks/bench_core.py --dft      # where dense DFT matrices / full product tables pay
     python benchmarks/bench_core.py --peer     # the harmonicbalance peer ratio only
+    python benchmarks/bench_core.py --lowrank  # Nh = 200 windows: the low-rank Newton step vs a fresh LU
 """
 
 import argparse
@@ -62,6 +63,7 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 import hbcore  # noqa: E402
 from hbcore._threads import single_threaded_blas  # noqa: E402
+from hbcore.newton import LOWRANK_MIN_UNKNOWNS  # noqa: E402
 
 
 def pwm_coefficients(Q, alpha, n_harm, tau_g_phase=0.0):
@@ -536,6 +538,100 @@ def high_nh(window_nhs=(100, 200, 500), cold_nhs=(1000,), repeats=1, log=None, w
     return rows
 
 
+# --- the low-rank Newton step on the Nh = 200 windows (issue 11; lowrank) ----------------------
+class _StepCounter:
+    """Counts full Jacobian assemblies and Woodbury solves (wraps two methods while active)."""
+
+    def __enter__(self):
+        from hbcore import _krylov, residual
+
+        self.full = self.woodbury = self.rank = 0
+        self._saved = (residual.HBProblem.jacobian, _krylov.RecycledLU.solve_updated)
+        jac, upd = self._saved
+
+        def jacobian(problem, a, omega, **kw):
+            self.full += problem.n_unknowns >= self.min_n
+            return jac(problem, a, omega, **kw)
+
+        def solve_updated(ws, U, V, r, ref=None):
+            out = upd(ws, U, V, r, ref=ref)
+            if out is not None:
+                self.woodbury += 1
+                self.rank += U.shape[1]
+            return out
+
+        residual.HBProblem.jacobian = jacobian
+        _krylov.RecycledLU.solve_updated = solve_updated
+        return self
+
+    def __exit__(self, *exc):
+        from hbcore import _krylov, residual
+
+        residual.HBProblem.jacobian, _krylov.RecycledLU.solve_updated = self._saved
+        return False
+
+
+def lowrank_windows(nh=200, repeats=3, log=None):
+    """The 8 11-point windows at ``nh``: Newton's ``linear_solver='auto'`` (the low-rank step) vs ``'lu'``.
+
+    Both with the default multilevel predictor, alternating per case and repeat in this process;
+    ms/point = median over ``repeats`` of sweep time / 11 (cold first point included).  Counted
+    on the fine level (``n >= LOWRANK_MIN_UNKNOWNS``) in the last 'auto' repeat: full Jacobian
+    assemblies (each with an LU) and Woodbury solves per point, mean Woodbury rank; the largest
+    difference of the converged coefficients between the two solvers.
+    """
+    import _common as C
+
+    basis = hbcore.FourierBasis(nh)
+    rows = []
+    with single_threaded_blas():
+        for c in C.cases():
+            system = C.build_system(c, "exact")
+            om = c.omega + 0.01 * (np.arange(11) - 5)
+            t = {"auto": [], "lu": []}
+            out = {}
+            for _ in range(repeats):
+                for mode in ("auto", "lu"):
+                    counter = _StepCounter()
+                    counter.min_n = LOWRANK_MIN_UNKNOWNS
+                    with counter:
+                        t0 = time.perf_counter()
+                        fr = hbcore.frequency_response(system, om, basis, newton=hbcore.Newton(linear_solver=mode))
+                        t[mode].append((time.perf_counter() - t0) / om.size)
+                    out[mode] = (fr, counter)
+            (fa, ca), (fl, _) = out["auto"], out["lu"]
+            coarse = int(fa.coarse_iterations.sum()) if fa.coarse_iterations is not None else 0
+            row = dict(case=c.name, auto=1e3 * statistics.median(t["auto"]), lu=1e3 * statistics.median(t["lu"]),
+                       fine=(int(fa.iterations.sum()) - coarse) / om.size, coarse=coarse / om.size,
+                       full=ca.full / om.size, woodbury=ca.woodbury / om.size,
+                       rank=ca.rank / max(ca.woodbury, 1),
+                       same_steps=bool(np.array_equal(fa.iterations, fl.iterations)),
+                       dev=float(np.abs(fa.coefficients - fl.coefficients).max()),
+                       ok=bool(fa.success and fl.success))
+            rows.append(row)
+            if log is not None:
+                log(f"  Nh={nh} {c.name}: auto {row['auto']:.1f} ms/pt, lu {row['lu']:.1f} ms/pt, "
+                    f"full {row['full']:.2f} + Woodbury {row['woodbury']:.2f} steps/pt (rank {row['rank']:.1f})")
+    return rows
+
+
+def print_lowrank_table(rows, nh=200):
+    print(f"| Nh = {nh} window | auto (low-rank) ms/pt | lu ms/pt | lu ÷ auto | fine steps/pt | coarse steps/pt | "
+          "full J + LU /pt | Woodbury /pt (mean rank) | same steps | max |Δa| | converged |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {r['auto']:.1f} | {r['lu']:.1f} | {r['lu'] / r['auto']:.2f}× | {r['fine']:.2f} | "
+              f"{r['coarse']:.2f} | {r['full']:.2f} | {r['woodbury']:.2f} ({r['rank']:.1f}) | "
+              f"{'yes' if r['same_steps'] else 'no'} | {r['dev']:.1e} | {'yes' if r['ok'] else 'no'} |")
+    a = [r["auto"] for r in rows]
+    b = [r["lu"] for r in rows]
+    print(f"| **all 8** | **{statistics.median(a):.1f} / {statistics.mean(a):.1f} ({max(a):.1f})** | "
+          f"{statistics.median(b):.1f} / {statistics.mean(b):.1f} ({max(b):.1f}) | "
+          f"{statistics.mean(b) / statistics.mean(a):.2f}× (mean) | | | | | | | |")
+    print("(all 8: median / mean (worst window) of the ms/pt column)")
+# --- end of the low-rank windows ----------------------------------------------------------------
+
+
 def print_high_table(rows):
     print("| exact friction | per point | variant | ms/point median / mean (max) | fine steps/pt | coarse steps/pt | "
           "baseline ÷ default (mean time) | max rel. err | median rel. err | all converged |")
@@ -770,6 +866,8 @@ def main(argv=None):
     ap.add_argument("--folds", action="store_true", help="only the cost of folds='follow' on fold-free sweeps")
     ap.add_argument("--dft", action="store_true", help="only the measured size switches of hbcore.fourier")
     ap.add_argument("--peer", action="store_true", help="only the harmonicbalance peer ratio")
+    ap.add_argument("--lowrank", action="store_true",
+                    help="only the Nh = 200 windows: Newton's low-rank step ('auto') against 'lu'")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -792,6 +890,12 @@ def main(argv=None):
         if rows is not None:
             print("\nThe weakest windows (hbcore's time includes the system build and the cold first point):\n")
             print_peer_cases(cases)
+        print(machine())
+        return None
+    if args.lowrank:
+        reps = args.repeats or 3
+        print(f"\nExact friction, Nh = 200 windows: linear_solver 'auto' (low-rank) vs 'lu' ({reps} alternating repeats, medians):\n")
+        print_lowrank_table(lowrank_windows(repeats=reps, log=print))
         print(machine())
         return None
     if args.dft:

@@ -12,6 +12,14 @@ Rule: keep the last factorisation; solve by right-preconditioned GMRES (restart-
 ``max_iter`` iterations, relative residual ``rtol``); when GMRES does not converge, factorise
 the current ``J`` and solve directly; when it needed more than half its budget, factorise at
 the next solve.  Sparse Jacobians are solved directly (``spsolve``) as before.
+
+Low-rank updates (``Newton(linear_solver='lowrank')``): when the caller can say how the
+Jacobian changed since the factorised one, ``J = J₀ + U V`` with ``U`` (n, r), ``V`` (r, n),
+the step is the Woodbury solve ``J⁻¹r = y − Z (I + V Z)⁻¹ V y``, ``y = J₀⁻¹r``, ``Z = J₀⁻¹U``:
+no new assembly and no new factorisation, ``2n²`` flops per new column of ``U`` (kept from one
+update to the next) against ``(2/3)n³`` for an LU.  Every such step is checked by its residual
+``‖J dx − r‖ ≤ WOODBURY_RTOL·‖r‖`` (``J₀`` is kept); a failed check, or a total rank above
+``max_rank``, sends the caller back to a full Jacobian and a fresh factorisation.
 """
 
 import numpy as np
@@ -23,6 +31,11 @@ _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=
 #: Relative residual ``‖J dx − r‖₂ / ‖r‖₂`` of a Krylov solve: far below what Newton's own
 #: convergence test can see (it stops at ``‖R‖∞ <= ftol``), so the iterates are those of Newton.
 RTOL = 1e-11
+
+
+#: Relative residual a Woodbury step must meet (it is checked with the kept ``J₀``); measured
+#: 1e-15 … 1e-13 on exact-friction Jacobians at Nh = 50 … 200.
+WOODBURY_RTOL = 1e-10
 
 
 class RecycledLU:
@@ -40,6 +53,11 @@ class RecycledLU:
     ----------
     n_factor, n_krylov, n_solve : int
         Factorisations, GMRES iterations and solves so far.
+    n_update, n_update_rank, n_update_fail : int
+        Woodbury solves, the columns of ``U`` they added, and the checks that failed.
+    ref : object
+        Caller's tag of the matrix ``J₀ + U V`` the low-rank state holds (the iterate whose
+        Jacobian it is), None when there is none.
     """
 
     def __init__(self, rtol=RTOL, max_iter=None):
@@ -48,6 +66,77 @@ class RecycledLU:
         self._lu = None
         self._stale = False
         self.n_factor = self.n_krylov = self.n_solve = 0
+        self.n_update = self.n_update_rank = self.n_update_fail = 0
+        self._forget()
+
+    # --- low-rank updates (issue 11, high Nh; lowrank) ---------------------------------------
+    def _forget(self):
+        self.ref = None
+        self._J0 = self._U = self._V = self._Z = self._cap = None
+
+    @property
+    def rank(self):
+        """Columns of ``U`` in the held ``J₀ + U V`` (0 after a factorisation)."""
+        return 0 if self._U is None else self._U.shape[1]
+
+    def factor(self, J, ref=None):
+        """Factorise ``J`` (kept as ``J₀``, not copied: do not modify it) and drop the updates."""
+        self._forget()
+        self._factor(J)
+        self._J0 = J
+        self.ref = ref
+        self.n_solve += 1
+
+    def solve_factored(self, r):
+        """``J₀⁻¹ r`` with the factorisation of :meth:`factor`."""
+        return self._apply(r)
+
+    def solve_updated(self, U, V, r, ref=None):
+        """``(J₀ + U_all V_all)⁻¹ r`` after appending ``U`` (n, k), ``V`` (k, n) to the updates.
+
+        Returns None (and forgets the low-rank state) when the capacitance matrix is singular
+        or the solve misses :data:`WOODBURY_RTOL`: the caller then factorises a full Jacobian.
+        """
+        if self._J0 is None:
+            raise RuntimeError("solve_updated needs a factorisation (factor) first")
+        self.n_solve += 1
+        k = U.shape[1]
+        if k:
+            Zn = self._apply(U)
+            if self._U is None:
+                self._U, self._V, self._Z = U, V, Zn
+            else:
+                self._U = np.concatenate([self._U, U], axis=1)
+                self._V = np.concatenate([self._V, V])
+                self._Z = np.concatenate([self._Z, Zn], axis=1)
+            cap = self._V @ self._Z
+            cap.flat[::cap.shape[0] + 1] += 1.0
+            lu, piv, info = _GETRF(cap)
+            self._cap = None if info != 0 else (lu, piv)
+            if self._cap is None:
+                return self._fail()
+        y = self._apply(r)
+        if self._U is not None:
+            t, info = _GETRS(self._cap[0], self._cap[1], self._V @ y)
+            y -= self._Z @ t
+        # the check: J dx − r with the kept J₀ (2n² flops, against 2n² per new column above)
+        res = self._J0 @ y
+        if self._U is not None:
+            res += self._U @ (self._V @ y)
+        res -= r
+        rn = float(np.linalg.norm(res))
+        if not rn <= WOODBURY_RTOL * float(np.linalg.norm(r)):
+            return self._fail()
+        self.n_update += 1
+        self.n_update_rank += k
+        self.ref = ref
+        return y
+
+    def _fail(self):
+        self.n_update_fail += 1
+        self._forget()
+        return None
+    # --- end of the low-rank updates ------------------------------------------------------------
 
     def solve(self, J, r):
         """``J⁻¹ r`` (a new array); raises ``LinAlgError`` when a factorised ``J`` is singular."""
@@ -64,6 +153,7 @@ class RecycledLU:
         return self._apply(r)
 
     def _factor(self, J):
+        self._forget()  # the low-rank state refers to the factorisation being replaced
         lu, piv, info = _GETRF(J)
         self._lu = None
         if info != 0:

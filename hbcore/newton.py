@@ -102,14 +102,19 @@ class Newton:
         1000 harmonics: an uphill full step after 8 halvings undid tens of steps of progress).
     accept_uphill : bool
         Take the undamped step when the line search fails instead of stopping.
-    linear_solver : {'auto', 'lu', 'krylov'}
+    linear_solver : {'auto', 'lu', 'krylov', 'lowrank'}
         How ``J dx = r`` is solved for a dense ``J``.  ``'lu'``: a fresh LU every step.
         ``'krylov'``: GMRES preconditioned by the LU of an earlier Jacobian, refactorised only
         when GMRES stalls (:mod:`hbcore._krylov`; the factorisation is kept across solves that
         share a ``workspace``); on a singular ``J`` it stops with SINGULAR only once it
-        refactorises.  ``'auto'`` (default): ``'krylov'`` from :data:`KRYLOV_MIN_UNKNOWNS`
-        unknowns, where an LU costs more than tens of Krylov iterations, else ``'lu'``.
-        Sparse Jacobians are always solved directly.
+        refactorises.  ``'lowrank'``: when the caller passes ``jac_change`` (the Jacobian's
+        change since an earlier iterate as a low-rank product ``U V``), a Woodbury solve on the
+        LU of that earlier Jacobian, without calling ``jac`` (a full Jacobian and a fresh LU when
+        the change is unknown or its rank exceeds ``n/4``, or the solve fails its residual
+        check); without ``jac_change`` as ``'lu'``.  ``'auto'`` (default): ``'lowrank'`` when
+        ``jac_change`` is given and there are at least :data:`LOWRANK_MIN_UNKNOWNS` unknowns,
+        else ``'krylov'`` from :data:`KRYLOV_MIN_UNKNOWNS` unknowns, where an LU costs more than
+        tens of Krylov iterations, else ``'lu'``.  Sparse Jacobians are always solved directly.
     """
 
     ftol: float = 1e-10
@@ -121,7 +126,7 @@ class Newton:
     linear_solver: str = "auto"
 
     def __post_init__(self):
-        _validate.one_of("linear_solver", self.linear_solver, {"auto", "lu", "krylov"})
+        _validate.one_of("linear_solver", self.linear_solver, {"auto", "lu", "krylov", "lowrank"})
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
         _validate.positive_int("max_iter", self.max_iter)
@@ -141,9 +146,9 @@ class Newton:
             return int(self.max_backtracks)
         return DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
 
-    def solve(self, fun, x0, *, jac, throw=False, callback=None):
+    def solve(self, fun, x0, *, jac, throw=False, callback=None, jac_change=None):
         """Solve ``fun(x) = 0``; see :func:`newton`."""
-        return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback)
+        return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback, jac_change=jac_change)
 
 
 _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
@@ -177,20 +182,56 @@ def _linear_solve(J, r):
     return dx
 
 
-# --- globalisation / linear-solver choice (issue 11, high Nh): the recycled-LU Krylov solve ----
+# --- globalisation / linear-solver choice (issue 11, high Nh): recycled LU, Krylov, Woodbury --
 #: From this many unknowns ``Newton(linear_solver='auto')`` solves dense steps by GMRES on a
 #: recycled LU: measured on exact friction (docs/benchmarks.md, section 5) no gain at n = 401,
 #: 1.5-2x on cold solves at n = 1001 and 2001.
 KRYLOV_MIN_UNKNOWNS = 800
+#: From this many unknowns ``'auto'`` takes the Woodbury step when the caller gives
+#: ``jac_change`` (docs/benchmarks.md, section 5, *Low-rank Newton steps*).
+LOWRANK_MIN_UNKNOWNS = 200
 
 
-def _step_solver(opt, n, workspace):
-    """The ``J, r -> J⁻¹r`` of one solve: LAPACK LU, or the recycled LU of ``workspace``."""
-    if opt.linear_solver == "lu" or (opt.linear_solver == "auto" and n < KRYLOV_MIN_UNKNOWNS):
-        return _linear_solve
+def _lowrank_step(jac, jac_change, ws):
+    """The ``x, r -> J(x)⁻¹r`` of ``'lowrank'``: Woodbury on ``ws`` while ``jac_change`` knows the change."""
+
+    def step(x, r):
+        ref = ws.ref
+        if ref is not None:
+            n = x.size
+            change = jac_change(x, ref, max_rank=max(n // 4 - ws.rank, 0))
+            if change is not None:
+                dx = ws.solve_updated(change[0], change[1], r, ref=x)
+                if dx is not None:
+                    return dx
+        J = jac(x)
+        if scipy.sparse.issparse(J):
+            ws.ref = None
+            return _linear_solve(J, r)
+        ws.factor(J, ref=x)
+        return ws.solve_factored(r)
+
+    return step
+
+
+def _step_solver(opt, n, workspace, jac, jac_change=None):
+    """The ``x, r -> J(x)⁻¹r`` of one solve: LAPACK LU, the recycled LU of ``workspace``, or Woodbury."""
+    kind = opt.linear_solver
+    if kind == "auto":
+        if jac_change is not None and n >= LOWRANK_MIN_UNKNOWNS:
+            kind = "lowrank"
+        else:
+            kind = "krylov" if n >= KRYLOV_MIN_UNKNOWNS else "lu"
+    if kind == "lowrank" and jac_change is None:
+        kind = "lu"
+    if kind == "lu":
+        return lambda x, r: _linear_solve(jac(x), r)
     ws = workspace if workspace is not None else RecycledLU()
+    if kind == "lowrank":
+        return _lowrank_step(jac, jac_change, ws)
 
-    def solve(J, r):
+    def solve(x, r):
+        J = jac(x)
         return _linear_solve(J, r) if scipy.sparse.issparse(J) else ws.solve(J, r)
 
     return solve
@@ -212,7 +253,7 @@ DEEP_LINE_SEARCH_UNKNOWNS = 800
 # --- end of the line-search depth -------------------------------------------------------------
 
 
-def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None):
+def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None):
     """Solve ``fun(x) = 0`` by damped Newton iteration.
 
     Parameters
@@ -227,7 +268,12 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     callback : callable ``callback(k, x, residual_norm)``, optional
     workspace : RecycledLU, optional
         Factorisation shared by consecutive solves (e.g. the points of a sweep) when
-        ``options.linear_solver`` chooses the Krylov solve; default a fresh one per call.
+        ``options.linear_solver`` chooses the Krylov or the low-rank solve; default a fresh one
+        per call.
+    jac_change : callable ``jac_change(x, x_ref, *, max_rank) -> (U, V) or None``, optional
+        ``J(x) − J(x_ref) = U @ V`` (``U`` (n, r), ``V`` (r, n), ``r <= max_rank``), where
+        ``x_ref`` is the last iterate passed to ``jac`` or ``jac_change``; None when unknown.
+        Called after ``fun`` at the same ``x``, instead of ``jac``, by the ``'lowrank'`` solve.
 
     Returns
     -------
@@ -235,7 +281,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     """
     opt = options if options is not None else Newton()
     x = np.array(x0, dtype=float, copy=True)
-    linear_solve = _step_solver(opt, x.size, workspace)
+    linear_step = _step_solver(opt, x.size, workspace, jac, jac_change)
     max_backtracks = opt.backtracks(x.size)
     r = np.asarray(fun(x), dtype=float)
     n_fev, n_jev = 1, 0
@@ -255,10 +301,9 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         if n_iter >= opt.max_iter:
             status = NewtonStatus.MAX_ITER
             break
-        J = jac(x)
-        n_jev += 1
+        n_jev += 1  # the Jacobian at x, assembled or as a low-rank change of an earlier one
         try:
-            dx = linear_solve(J, r)
+            dx = linear_step(x, r)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             status = NewtonStatus.SINGULAR
             break

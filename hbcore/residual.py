@@ -20,6 +20,7 @@ for ``∂f/∂x'``, and ``−(wᵀZ_k)/wᵀw`` for ``∂f/∂B``, ``Z_k`` the dy
 which law produced the partials.
 """
 
+import functools
 import logging
 import warnings
 
@@ -643,7 +644,7 @@ class HBProblem:
         """Per element: ``(x, v, ElementForces)`` at the AFT samples."""
         return [(p.samples[0], p.samples[1], p.forces) for p in self._evaluate(a, omega)[2]]
 
-    def _blocks(self, a, omega):
+    def _blocks(self, a, omega, change=None):
         """The element blocks of the Jacobian: a list of ``(row_dof, col_dof, (n_coef, n_coef) block)``.
 
         Blocks with the same DOF pair are summed by the caller.  Non-balance element ``f``:
@@ -651,6 +652,11 @@ class HBProblem:
         ``∂B/∂a = −(wᵀ⊗I)(J_lin + Σ_f J_f)/wᵀw``, ``P(∂f/∂B)`` times the harmonic factors of the
         linear part (:meth:`_column_factors`) and times the non-balance blocks along ``w``.
         A factor ``i·y_k`` on the columns of harmonic ``k`` is a column scaling of ``P·Π``.
+
+        ``change`` (see :meth:`jacobian_change`): ``{element index: (values (kinds, m), syn)}``,
+        the changes of the partials at ``m`` samples; the same terms are then built in factored
+        form, each block ``ana @ rows``: the list holds ``(element index, row_dof, col_dof,
+        rows (m, n_coef))`` (elements without change are left out).
         """
         A, R, per, grid, _ = self._evaluate(a, omega)
         lin = self._linear(omega)
@@ -659,12 +665,24 @@ class HBProblem:
         psum = b.product_matrix_sum
         nc = self.n_coef
         out = []
+        emit = lambda i, j, blk: out.append((i, j, blk))  # noqa: E731
         local = []  # (plan, block) of the non-balance elements, for the balance elements
         for p in self._plans:
             ev = per[p.index]
             tangent = ev.tangent
             if not ev.kinds and not tangent:
                 continue
+            spectrum = ev.spectrum
+            if change is not None:
+                # factored mode: the partials' changes at a few samples instead of the spectra
+                # (no tangent, coupled or several-input elements here: _change_eligible)
+                if p.index not in change:
+                    continue
+                spectrum, syn = change[p.index]
+                psum = functools.partial(b.product_rows_sum, syn)
+                tag = p.index
+                out_append = out.append
+                emit = lambda i, j, blk: out_append((tag, i, j, blk))  # noqa: E731
             w = p.w
             if not p.balance:
                 if tangent:  # element with internal state: its full tangent (see the end of the file)
@@ -672,16 +690,15 @@ class HBProblem:
                 else:
                     # P(∂f/∂x) + P(∂f/∂x')·Π·diag(u): the kinds are among d_x, d_v, in this order
                     swap = _SWAP[ev.kinds]
-                    Jl = psum(ev.spectrum, swap, lin["factors"][swap])
+                    Jl = psum(spectrum, swap, lin["factors"][swap])
                 local.append((p, Jl))
                 for i, wi in p.sup_w:
                     for j, wj in p.sup_w:
-                        out.append((i, j, Jl if (p.scalar and wi == 1.0) else (wi * wj) * Jl))
+                        emit(i, j, Jl if (p.scalar and wi == 1.0) else (wi * wj) * Jl)
                 continue
             rows = p.rows_of.get(ev.kinds)
             if rows is None:
                 rows = p.rows_of[ev.kinds] = tuple(ev.kinds.index(k) if k in ev.kinds else None for k in _PARTIALS)
-            spectrum = ev.spectrum
             ix, iv, ib = rows
             sx = None if ix is None else spectrum[ix]
             sv = None if iv is None else spectrum[iv]
@@ -741,7 +758,7 @@ class HBProblem:
                             factors.append(im[c])
                     blk = psum(buf, tuple(swaps), factors)
                 else:
-                    blk = np.zeros((nc, nc))
+                    blk = np.zeros((L, nc) if change is not None else (nc, nc))
                 if Px is not None and w[dof]:
                     blk += w[dof] * Px
                 if Pb is not None:
@@ -750,8 +767,8 @@ class HBProblem:
                         if coupling:
                             blk -= coupling * (Pb @ Jf)
                 for i, wi in p.sup_w:
-                    out.append((i, dof, blk if wi == 1.0 else wi * blk))
-        if self._multi:
+                    emit(i, dof, blk if wi == 1.0 else wi * blk)
+        if self._multi and change is None:
             out.extend(_multi_blocks(self, per, u))
         return out
 
@@ -759,12 +776,14 @@ class HBProblem:
         """``∂R/∂a`` (Eqs. (7)-(8)), shape (n, n).
 
         Dense ``ndarray``; in sparse mode (see the class) a CSR matrix unless ``dense=True``
-        (Hill stability and other eigenvalue codes need the dense matrix).
+        (Hill stability and other eigenvalue codes need the dense matrix).  The partials of a
+        dense Jacobian are kept as the reference of :meth:`jacobian_change`.
         """
         if self.sparse:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
         blocks = self._blocks(a, omega)
+        self._jac_ref = self._partials_now()
         nc = self.n_coef
         if self.n_dof == 1 and blocks:
             # the blocks are fresh arrays: accumulate into the first one (one pass fewer), the
@@ -782,6 +801,111 @@ class HBProblem:
         for i, j, blk in blocks:
             J[i * nc:(i + 1) * nc, j * nc:(j + 1) * nc] += blk
         return J
+
+    # --- low-rank Jacobian changes (issue 11, high Nh; lowrank) ---------------------------------
+    # The dense Jacobian is J_lin(Ω) plus element blocks that are linear in the sampled partials
+    # (d_x, d_v, d_balance) at a given Ω.  A semi-smooth law (exact friction: piecewise-constant
+    # partials) changes them only at the samples whose state changed between Newton steps, so
+    # J(a) − J(a_ref) = U V of rank (changed samples) × (rows of the element's direction): the
+    # same blocks built in factored form (FourierBasis.sample_vectors), no new assembly.
+    _jac_ref = None  # (evaluation key, per-element partials) of the last dense Jacobian or change
+
+    def _change_eligible(self):
+        """Elements whose Jacobian blocks the factored mode of :meth:`_blocks` builds."""
+        ok = self.__dict__.get("_change_ok")
+        if ok is None:
+            ok = not self.sparse and not self._multi and not any(
+                p.balance and any(not q.balance and q.w @ p.w for q in self._plans) for p in self._plans)
+            self._change_ok = ok
+        return ok
+
+    def _partials_now(self):
+        """``(key, partials)`` of the cached evaluation, or None when no change can be formed."""
+        if not self._change_eligible():
+            return None
+        per = self._cache[2]
+        parts = []
+        for p in self._plans:
+            ev = per[p.index]
+            if ev.tangent:
+                return None
+            f = ev.forces
+            # copies: an element may hand out a buffer it reuses at the next call
+            parts.append(tuple(None if g is None else np.array(g, dtype=float)
+                               for g in (f.d_x, f.d_v, f.d_balance if p.balance else None)))
+        return self._cache_key, parts
+
+    def jacobian_change(self, a, omega, a_ref, *, max_rank=None):
+        """``J(a) − J(a_ref)`` at one ``omega`` as a low-rank product ``U @ V``, or None.
+
+        ``a_ref`` must be the point of the last :meth:`jacobian` or :meth:`jacobian_change`
+        call at the same ``omega`` (the partials there are kept); then the change comes from the
+        samples where the elements' partials differ (compared sample by sample), in factored
+        form (:meth:`FourierBasis.sample_vectors`), without assembling ``J(a)``.  ``a`` becomes
+        the reference of the next call.
+
+        Parameters
+        ----------
+        a, a_ref : ndarray, shape (n,)
+        omega : float
+        max_rank : int, optional
+            Return None rather than a change of more columns.
+
+        Returns
+        -------
+        (U, V) with U (n, r), V (r, n), or None
+            None when ``a_ref`` is not the kept reference, the problem is sparse, an element
+            gives a full tangent, has several inputs or is coupled to a balance element, the
+            set of partials an element returns changed, or the rank exceeds ``max_rank``.
+        """
+        omega = float(omega)
+        ref = self._jac_ref
+        if ref is None or ref[0] != (np.asarray(a_ref, dtype=float).tobytes(), omega):
+            return None
+        self._evaluate(a, omega)
+        now = self._partials_now()
+        if now is None:
+            return None
+        change = {}
+        K = self.basis.n_samples
+        rank = 0
+        for p, old, new in zip(self._plans, ref[1], now[1]):
+            if any((g is None) != (h is None) for g, h in zip(old, new)):
+                return None
+            pairs = [(np.broadcast_to(g, (K,)), np.broadcast_to(h, (K,))) for g, h in zip(old, new) if g is not None]
+            if not pairs:
+                continue
+            mask = pairs[0][0] != pairs[0][1]
+            for g, h in pairs[1:]:
+                mask |= g != h
+            idx = np.flatnonzero(mask)
+            if not idx.size:
+                continue
+            rank += idx.size * p.support.size
+            if max_rank is not None and rank > max_rank:
+                return None
+            values = np.stack([h[idx] - g[idx] for g, h in pairs])
+            ana, syn = self.basis.sample_vectors(idx)
+            change[p.index] = (values, syn, ana)
+        self._jac_ref = now
+        nc, n = self.n_coef, self.n_unknowns
+        if not change:
+            return np.zeros((n, 0)), np.zeros((0, n))
+        blocks = self._blocks(a, omega, change={k: v[:2] for k, v in change.items()})
+        groups = {}  # (element, row DOF) -> its column block of U and row block of V
+        for e, i, j, rows in blocks:
+            Vb = groups.get((e, i))
+            if Vb is None:
+                Vb = groups[(e, i)] = np.zeros((rows.shape[0], n))
+            Vb[:, j * nc:(j + 1) * nc] += rows
+        U = np.zeros((n, sum(v.shape[0] for v in groups.values())))
+        c = 0
+        for (e, i), Vb in groups.items():
+            m = Vb.shape[0]
+            U[i * nc:(i + 1) * nc, c:c + m] = change[e][2]
+            c += m
+        return U, np.concatenate(list(groups.values()))
+    # --- end of the low-rank Jacobian changes -------------------------------------------------
 
     def dense_jacobian(self, a, omega):
         """``∂R/∂a`` as a dense ndarray, shape (n, n), whatever the assembly mode."""

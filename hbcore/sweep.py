@@ -106,7 +106,14 @@ def newton_at(problem, omega, x0, options, workspace=None):
         J = problem.jacobian(a, omega)
         return J if scale == 1.0 else J / scale  # x/1.0 is x: skip a pass over a large matrix
 
-    return _newton(fun, x0, jac=jac, options=options, workspace=workspace)
+    change = getattr(problem, "jacobian_change", None)
+
+    def jac_change(a, a_ref, *, max_rank=None):  # Newton's low-rank solve (linear_solver, lowrank)
+        uv = change(a, omega, a_ref, max_rank=max_rank)
+        return uv if uv is None or scale == 1.0 else (uv[0], uv[1] / scale)
+
+    return _newton(fun, x0, jac=jac, options=options, workspace=workspace,
+                   jac_change=None if change is None else jac_change)
 
 
 def to_solution(problem, omega, res, n_iter, elapsed):
