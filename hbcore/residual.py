@@ -776,14 +776,16 @@ class HBProblem:
         """``∂R/∂a`` (Eqs. (7)-(8)), shape (n, n).
 
         Dense ``ndarray``; in sparse mode (see the class) a CSR matrix unless ``dense=True``
-        (Hill stability and other eigenvalue codes need the dense matrix).  The partials of a
-        dense Jacobian are kept as the reference of :meth:`jacobian_change`.
+        (Hill stability and other eigenvalue codes need the dense matrix).  Once
+        :meth:`jacobian_change` has been called, the partials of a dense Jacobian are kept as its
+        reference.
         """
         if self.sparse:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
         blocks = self._blocks(a, omega)
-        self._jac_ref = self._partials_now()
+        if self._track_changes:
+            self._jac_ref = self._partials_now()
         nc = self.n_coef
         if self.n_dof == 1 and blocks:
             # the blocks are fresh arrays: accumulate into the first one (one pass fewer), the
@@ -809,6 +811,9 @@ class HBProblem:
     # J(a) − J(a_ref) = U V of rank (changed samples) × (rows of the element's direction): the
     # same blocks built in factored form (FourierBasis.sample_vectors), no new assembly.
     _jac_ref = None  # (evaluation key, per-element partials) of the last dense Jacobian or change
+    #: set by the first jacobian_change call: from then on jacobian() keeps its partials (a copy
+    #: of K samples per partial, ~2 µs; a problem that never asks for changes does not pay it)
+    _track_changes = False
 
     def _change_eligible(self):
         """Elements whose Jacobian blocks the factored mode of :meth:`_blocks` builds."""
@@ -839,7 +844,8 @@ class HBProblem:
         """``J(a) − J(a_ref)`` at one ``omega`` as a low-rank product ``U @ V``, or None.
 
         ``a_ref`` must be the point of the last :meth:`jacobian` or :meth:`jacobian_change`
-        call at the same ``omega`` (the partials there are kept); then the change comes from the
+        call at the same ``omega`` (the partials there are kept from the first call of this
+        method on, which therefore returns None); then the change comes from the
         samples where the elements' partials differ (compared sample by sample), in factored
         form (:meth:`FourierBasis.sample_vectors`), without assembling ``J(a)``.  ``a`` becomes
         the reference of the next call.
@@ -859,6 +865,7 @@ class HBProblem:
             set of partials an element returns changed, or the rank exceeds ``max_rank``.
         """
         omega = float(omega)
+        self._track_changes = True
         ref = self._jac_ref
         if ref is None or ref[0] != (np.asarray(a_ref, dtype=float).tobytes(), omega):
             return None

@@ -153,6 +153,8 @@ def test_bad_linear_solver_names_the_argument_the_value_and_the_choices():
 
 # ----------------------------------------------------------- the problem's changed-sample detection
 def _check_change(p, a, b, omega, rtol=1e-13):
+    # the first call only switches the reference keeping on (nothing to compare with yet)
+    assert p.jacobian_change(a, omega, a) is None
     Ja = p.jacobian(a, omega)
     uv = p.jacobian_change(b, omega, a)
     assert uv is not None
@@ -226,6 +228,7 @@ def test_no_change_is_offered_where_the_factored_form_does_not_apply():
     s = chain.replace(nonlinearities=(law,))
     sp = hbcore.HBProblem(s, hbcore.FourierBasis(3), sparse=True)
     a = sp.linear_solution(0.8)
+    sp.jacobian_change(a, 0.8, a)
     sp.jacobian(a, 0.8)
     assert sp.jacobian_change(a, 0.8, a) is None  # sparse assembly
     # a balance law coupled to a local law along its direction (the B-chain term is not factored)
@@ -233,6 +236,7 @@ def test_no_change_is_offered_where_the_factored_form_does_not_apply():
                       nonlinearities=[Clip(0.6), hbcore.Nonlinearity("0.2*x**3")])
     p = hbcore.HBProblem(s, hbcore.FourierBasis(4))
     a = p.linear_solution(0.5)
+    p.jacobian_change(a, 0.5, a)
     p.jacobian(a, 0.5)
     assert p.jacobian_change(a, 0.5, a) is None
 
@@ -264,6 +268,10 @@ def test_exact_friction_steps_at_one_point_are_woodbury_solves():
     ws = RecycledLU()
     res = newton_at(p, 0.40, x0, hbcore.Newton(), ws)  # 'auto': 201 unknowns, the low-rank step
     lu = newton_at(p, 0.40, x0, hbcore.Newton(linear_solver="lu"))
-    assert res.success and res.n_iter == lu.n_iter >= 3
+    assert res.success and res.n_iter == lu.n_iter >= 4
     assert np.abs(res.x - lu.x).max() < 1e-12
-    assert ws.n_factor == 1 and ws.n_update == res.n_iter - 1 and ws.n_update_fail == 0
+    # the problem keeps references from its first jacobian_change call (step 2) on: steps 1-2
+    # are assembled, the others Woodbury solves
+    assert ws.n_factor == 2 and ws.n_update == res.n_iter - 2 and ws.n_update_fail == 0
+    again = newton_at(p, 0.41, res.x, hbcore.Newton(), ws)  # the next point: one assembly
+    assert again.success and ws.n_factor == 3 and ws.n_update == res.n_iter - 2 + again.n_iter - 1
