@@ -392,8 +392,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
 
     _check_adaptive(rtol, safety, subharmonic)
     omegas = _validate.frequencies("omegas", omegas)
-    if folds not in ("follow", "ignore"):
-        raise ValueError(f"`folds` must be 'follow' or 'ignore', got {folds!r}.")
+    _validate.one_of("folds", folds, {"follow", "ignore"})  # the sweep's own check of the same argument
     ladder = _ladder(n_min, n_max)
     opts = newton if newton is not None else Newton()
     solvers, last = {}, {}

@@ -148,18 +148,29 @@ class SweepStatus(tuple):
     has ``len`` as the tuple of per-point statuses it was before there was one meaning:
     ``fr.status[i]``, ``set(fr.status)``, ``'MAX_ITER' in fr.status`` (membership is per point).
     ``point_status`` is the per-point array on every curve.  Equality with a tuple compares the
-    points; ``hash`` is the tuple's.
+    points; ``hash`` is the tuple's.  Immutable: the sweep's status is computed once, here.
     """
 
-    __slots__ = ()
-
     def __new__(cls, statuses=()):
-        return super().__new__(cls, tuple(Status.of(s) for s in statuses))
+        self = super().__new__(cls, tuple(Status.of(s) for s in statuses))
+        # every comparison, str() and .ok read it: derive it once (the points never change)
+        self.__dict__["_curve"] = curve_status([s.ok for s in self], converged=[s is Status.CONVERGED for s in self])
+        return self
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"SweepStatus is immutable (cannot set {name!r})")
+
+    def __delattr__(self, name):
+        raise AttributeError(f"SweepStatus is immutable (cannot delete {name!r})")
+
+    def __reduce__(self):
+        # rebuilt from the points (the cached curve status is derived, not state)
+        return (SweepStatus, (tuple(self),))
 
     @property
     def curve(self):
         """The sweep's :class:`Status` (``CONVERGED``, ``PARTIAL`` or ``FAILED``)."""
-        return curve_status([s.ok for s in self], converged=[s is Status.CONVERGED for s in self])
+        return self._curve
 
     @property
     def ok(self):

@@ -208,7 +208,7 @@ def test_an_adaptive_sweep_follows_the_curve_through_the_folds():
     lost = ~_ok(plain)
     assert lost.tolist() == (omegas > 1.82).tolist() and plain.jumped is None
     assert {str(s) for s in np.asarray(plain.status)[lost]} == {"FAILED"} and np.isnan(plain.rms[lost]).all()
-    with pytest.raises(ValueError, match="`folds` must be 'follow' or 'ignore'"):
+    with pytest.raises(hbcore.ArgumentError, match=r"`folds` must be one of \[.follow., .ignore.\], got .yes."):
         hbcore.adaptive_response(duffing(), omegas, folds="yes")
 
 
@@ -330,6 +330,29 @@ def test_status_means_how_the_whole_run_ended_and_still_reads_per_point_on_sweep
         assert Status.of(result.status) is Status(expected) and str(result.status) == expected
     for sweep in (fr, good, bad, mp):
         assert sweep.status == sweep.curve_status
+
+
+def test_sweep_status_derives_the_curve_status_once(monkeypatch):
+    import pickle
+
+    from hbcore import status as status_mod
+
+    calls = []
+    real = status_mod.curve_status
+    monkeypatch.setattr(status_mod, "curve_status", lambda *a, **k: calls.append(1) or real(*a, **k))
+    st = hbcore.SweepStatus(["CONVERGED", "MAX_ITER", "converged"])
+    assert calls == [1] and st.curve is Status.PARTIAL
+    for _ in range(3):  # comparisons, str, ok, name: no recomputation
+        assert st == "PARTIAL" and st != Status.FAILED and not st.ok and str(st) == st.name == "PARTIAL"
+    assert calls == [1]
+    back = pickle.loads(pickle.dumps(st))
+    assert calls == [1, 1] and back.curve is Status.PARTIAL and back == st and back.__dict__ == st.__dict__
+    assert hbcore.SweepStatus([]).curve is Status.FAILED and hbcore.SweepStatus(["CONVERGED"]).curve is Status.CONVERGED
+    with pytest.raises(AttributeError, match="immutable"):
+        st._curve = Status.CONVERGED
+    with pytest.raises(AttributeError, match="immutable"):
+        del st._curve
+    assert st.curve is Status.PARTIAL
 
 
 def test_every_curve_plots_with_gaps_where_points_failed():
