@@ -22,7 +22,7 @@ from .continuation import (
 )
 from .elements import Element, ElementForces, HystereticElement, MultiInputElement, MultiInputForces, Nonlinearity, PeriodicMarch, SampleGrid
 from .errors import (AliasingWarning, ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError,
-                     EvaluationError, HBError, OutputError, PluginError, PluginWarning)
+                     EvaluationError, HBError, OutputError, PluginError, PluginWarning, StabilityWarning)
 from .fourier import FourierBasis
 from .hookspecs import hookimpl
 from .newton import Newton, NewtonResult, NewtonStatus, newton
@@ -134,6 +134,7 @@ __all__ = [
     "Parameter",
     "PluginError",
     "PluginWarning",
+    "StabilityWarning",
     "OutputError",
     "ProgressBar",
     "PseudoArclength",

@@ -33,6 +33,7 @@ family ``λ -> System`` (``∂R/∂λ`` by central differences).
 
 import logging
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,14 +43,14 @@ from ._threads import single_threaded_blas
 from .analysis import resample_coefficients
 from .sweep import PointSolver
 from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
-from .errors import ConvergenceError
+from .errors import ConvergenceError, StabilityWarning
 from .fourier import FourierBasis
 from .newton import Newton, newton as _newton
 from .curves import ContinuationCurve, per_dof
 from .family import ResponseFamily, StabilityTests
 from .results import ResponseSpecialPoint, Solution
 from .status import Status
-from .stability import Hill, check_local, get_stability_method
+from .stability import Hill, approximation_note, check_local, get_stability_method
 from .system import System
 
 __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switch_branch"]
@@ -234,6 +235,8 @@ class _Context:
         self.parameter = parameter
         self.omega_fixed = omega
         self.mode = mode
+        # non-empty when the method's multipliers are only approximate here (Hill on a slider)
+        self.stability_note = approximation_note(system, stability)
 
     def problem_at(self, lam):
         return self.family.problem_at(lam)
@@ -414,6 +417,8 @@ def _user_tests(test_functions):
 
 
 def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None):
+    if context.stability_note:  # say so before the run, once; the branch's message repeats it
+        warnings.warn(context.stability_note, StabilityWarning, stacklevel=3)
     # Every Newton step and eigenproblem below is a small dense LU/eig: single-threaded BLAS
     # (docs/contributing.md: small dense linear algebra runs single-threaded).
     with single_threaded_blas():
@@ -475,11 +480,14 @@ def _to_response(context, br, stab, elapsed):
     specials = _special_points(br, family, stab, stable, coefs, n_uns)
     for arr in (coefs, omega, rms, rms_ac) + ((mult, stable) if mult is not None else ()):
         arr.setflags(write=False)
+    fields = from_branch(br)
+    if context.stability_note and mult is not None:
+        fields["message"] = f"{fields['message']}; {context.stability_note}"
     return ResponseBranch(
         parameter=family.name, omega=omega, coefficients=coefs, basis=basis, rms=rms,
         rms_ac=rms_ac, stable=stable, multipliers=mult, special_points=specials,
         stability_method=None if method is None else (method.name or type(method).__name__),
-        time=elapsed, context=context, **from_branch(br),
+        time=elapsed, context=context, **fields,
     )
 
 

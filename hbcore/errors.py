@@ -68,5 +68,9 @@ class PluginWarning(UserWarning):
     """A plugin was skipped (failed import, refused registration, bad hook answer, name taken)."""
 
 
+class StabilityWarning(UserWarning):
+    """Floquet multipliers that are only approximate for this system (Hill or monodromy on a slider)."""
+
+
 class AliasingWarning(UserWarning):
     """The AFT sample count is too small for the declared polynomial nonlinearity."""

@@ -622,6 +622,18 @@ def _switching_only(problem):
     return bool(nonlocal_) and all(e.events() is not None for e in nonlocal_)
 
 
+def _sliders(problem):
+    """Indices of the elements with memory that declare a hybrid law that switches (sliders)."""
+    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
+    out = []
+    for i, e in enumerate(elements):
+        if getattr(e, "has_state", False):
+            law = e.events()
+            if isinstance(law, StatefulLaw) and law.switching:
+                out.append(i)
+    return out
+
+
 def _switching_memory(problem):
     """True when an element with memory declares a hybrid law that switches (a slider).
 
@@ -629,13 +641,40 @@ def _switching_memory(problem):
     or the per-sample stick/slip stiffness) does not describe a decaying perturbation: on the
     2-DOF Jenkins case at Ω = 24.5 Hill gives max|μ| = 0.861 at every Nh, the exact orbit's
     saltation-corrected monodromy 0.769 (``docs/stability.md``)."""
+    return bool(_sliders(problem))
+
+
+def approximation_note(problem, method):
+    """Why ``method``'s multipliers are only approximate for ``problem``, or ``''`` when they are not.
+
+    A local method (Hill, monodromy) is approximate on a system with a slider (see
+    :func:`floquet`, which routes such systems to ``'saltation'``).  Continuation keeps the
+    method it is given and reports the approximation with this text (a
+    :class:`~hbcore.StabilityWarning` and the branch's ``message``).
+
+    Parameters
+    ----------
+    problem : HBProblem or System
+    method : StabilityMethod or None
+
+    Returns
+    -------
+    str
+    """
+    if method is None or not getattr(method, "local", True):
+        return ""
+    idx = _sliders(problem)
+    if not idx:
+        return ""
     elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
-    for e in elements:
-        if getattr(e, "has_state", False):
-            law = e.events()
-            if isinstance(law, StatefulLaw) and law.switching:
-                return True
-    return False
+    which = ", ".join(f"nonlinearities[{i}] ({type(elements[i]).__name__})" for i in idx)
+    name = method.name or type(method).__name__
+    # measured on the contact plugin's 2-DOF Jenkins branch, Ω = 24-28, Nh = 7 (docs/stability.md)
+    return (f"stability={name!r} is approximate on this system: {which} is a slider (memory with a "
+            f"switching law), which {name!r} linearises by its periodic tangent; that does not follow a "
+            "decaying perturbation (2-DOF Jenkins: Hill max|μ| 0.86-0.88 against the exact orbit's "
+            "0.65-1.0), so the stability flags and bifurcations are qualitative; "
+            "stability='saltation' gives the exact orbit's multipliers (~2 s a point)")
 
 
 # --------------------------------------------------------------------------------------------

@@ -70,10 +70,45 @@ def test_sweep_newton_effort_like_a_memoryless_law():
 def test_continuation_and_floquet_run_on_the_jenkins_curve():
     system = models.two_dof_jenkins()
     basis = hbcore.FourierBasis(7, n_samples=1024)
-    br = hbcore.continue_response(system, (24.0, 28.0), basis, stability="hill")
+    with pytest.warns(hbcore.StabilityWarning, match=r"stability='hill' is approximate .*nonlinearities\[0\] \(Jenkins\)"):
+        br = hbcore.continue_response(system, (24.0, 28.0), basis, stability="hill")
+    assert "approximate" in br.message and "stability='saltation'" in br.message
     assert br.omega.min() <= 24.0 + 1e-9 and br.omega.max() >= 28.0 - 1e-9
     fr = hbcore.frequency_response(system, br.omega[::5], basis)
     assert fr.converged.all()
     # the branch is the sweep's curve (no fold here) and every orbit is attracting
     assert np.allclose(np.interp(br.omega[::5], fr.omega, fr.rms[:, 0]), br.rms[::5, 0], rtol=1e-6)
     assert br.stable.all()
+
+
+def test_hill_on_a_slider_says_it_is_approximate_and_a_smooth_law_does_not():
+    """A branch's Hill multipliers on a slider are not the exact orbit's (floquet routes sliders to
+    'saltation'; a branch keeps the cheap method): StabilityWarning and the message say so; the
+    same chain with a smooth memoryless law, or the exact method, gets neither."""
+    import warnings
+
+    from hbcore.stability import approximation_note
+
+    basis = hbcore.FourierBasis(7, n_samples=1024)
+    slider = models.two_dof_jenkins()
+    smooth = models.two_dof_jenkins(element=hbcore.Nonlinearity("5*tanh(40*x)", direction=[1.0, 0.0]))
+    for method in ("hill", "monodromy"):
+        with pytest.warns(hbcore.StabilityWarning, match=f"stability='{method}' is approximate"):
+            br = hbcore.continue_response(slider, (24.4, 24.6), basis, stability=method)
+        assert br.success and br.stable is not None and f"stability='{method}' is approximate" in br.message
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hbcore.StabilityWarning)
+        br = hbcore.continue_response(smooth, (24.4, 24.6), basis, stability="hill")
+        plain = hbcore.continue_response(slider, (24.4, 24.6), basis)  # no stability asked: nothing to say
+    assert br.success and "approximate" not in br.message and "approximate" not in plain.message
+    assert approximation_note(slider, hbcore.Saltation()) == "" and approximation_note(slider, None) == ""
+    assert approximation_note(smooth, hbcore.Hill()) == ""
+    from hbcore_contact.maxwell import Maxwell  # memory without switching: Hill is exact for it
+
+    maxwell = models.two_dof_jenkins(element=Maxwell(200.0, 2.0, direction=[1.0, 0.0]))
+    assert approximation_note(maxwell, hbcore.Hill()) == ""
+    # the note's claim, at one point: Hill's largest multiplier is not the exact orbit's
+    sol = hbcore.solve(slider, 24.5, basis)
+    hill = hbcore.Hill().analyse(sol.problem, sol.coefficients.ravel(), 24.5)
+    exact = hbcore.floquet(sol.problem, sol.coefficients.ravel(), 24.5, method="hill")  # routed: saltation
+    assert exact.method == "saltation" and abs(hill.max_modulus - exact.max_modulus) > 0.05
