@@ -24,10 +24,16 @@ in the serial run too, so that both runs return the same thing.
 """
 
 import logging
+import multiprocessing
+import multiprocessing.connection
 import os
 import pickle
+import signal
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+import traceback
+from collections import deque
+from concurrent.futures import Executor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -198,10 +204,12 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     basis : FourierBasis, optional
         Default ``FourierBasis(DEFAULT_N_HARMONICS)``.
     executor : None, 'process' or concurrent.futures.Executor
-        ``None``: rows run one after the other in this process.  ``'process'``: a
-        :class:`~concurrent.futures.ProcessPoolExecutor` of ``max_workers`` is created and shut
-        down here.  An executor instance (a process pool, a Dask ``client.get_executor()``, ...)
-        is used as is and left running.
+        ``None``: rows run one after the other in this process.  ``'process'``: ``max_workers``
+        worker processes are started and ended here; when the map is interrupted
+        (KeyboardInterrupt, SIGTERM in ``hbcore run``) or a row raises, they are terminated at
+        once (killed after 1 s) and the pending rows dropped.  An executor instance (a process
+        pool, a Dask ``client.get_executor()``, ...) is used as is and left running: only its
+        pending rows are cancelled on an interrupt.
     max_workers : int, optional
         Processes for ``executor='process'`` (default ``os.cpu_count()``, at most ``n_rows``).
     newton : Newton, optional
@@ -233,7 +241,6 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     if not rows:
         raise ValueError("`rows` must contain at least one row value.")
     omegas = _validate.frequencies("omegas", omegas)
-    own = False
     if executor is None:
         n_workers = 1
     elif isinstance(executor, str):
@@ -255,55 +262,196 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
             _check_picklable("rows", r)
     t_start = time.perf_counter()
     out = [None] * len(rows)
+    tasks = [(build, row, omegas, basis, newton, x0) for row in rows]
     with ProgressBar(len(rows), progress, label=label) as bar:
         if executor is None:
-            for i, row in enumerate(rows):
-                out[i] = _run_row(build, row, omegas, basis, newton, x0)
+            for i, args in enumerate(tasks):
+                out[i] = _run_row(*args)
                 bar.update()
+        elif isinstance(executor, str):
+            with _RowPool(max_workers) as pool:
+                for i, result in pool.run(_run_row, tasks):
+                    out[i] = result
+                    bar.update()
         else:
-            if isinstance(executor, str):
-                executor = ProcessPoolExecutor(max_workers=max_workers)
-                own = True
             futures = {}
             try:
-                for i, row in enumerate(rows):
-                    futures[executor.submit(_run_row, build, row, omegas, basis, newton, x0)] = i
+                for i, args in enumerate(tasks):
+                    futures[executor.submit(_run_row, *args)] = i
                 for fut in as_completed(futures):
                     out[futures[fut]] = fut.result()
                     bar.update()
-            except BaseException:  # KeyboardInterrupt / SIGTERM included: drop the pending rows
-                _cancel(futures, executor if own else None)
+            except BaseException:  # KeyboardInterrupt included: the caller's pool keeps running
+                n = sum(fut.cancel() for fut in futures)
+                logger.info("response_map: interrupted; %d pending rows cancelled", n)
                 raise
-            finally:
-                if own:
-                    executor.shutdown()
     return _assemble(rows, omegas, out, time.perf_counter() - t_start, n_workers)
 
 
-def _cancel(futures, own_pool):
-    """Cancel the rows not started; for a pool created here, also stop its workers now.
+def _row_worker(conn, fn, parent_ends=()):
+    """Body of a :class:`_RowPool` worker: run ``fn(*args)`` for every task received, answer each.
 
-    A caller's executor is left running (only its pending futures are cancelled).  Our own
-    pool's workers are terminated rather than waited for: a row can take seconds, and an
-    interrupted map has no use for it.
+    Answers ``(index, True, result)`` or ``(index, False, exception)``; ``None`` or a closed pipe
+    ends the worker.  SIGINT is ignored (a Ctrl-C reaches the whole process group: the parent
+    alone decides, and stops the workers) and SIGTERM kills at once (the parent's ``terminate``).
+    ``parent_ends`` are the parent's ends of the pipes, inherited through fork: closed here so
+    that a parent that dies leaves every worker an end-of-file, hence an exit.
     """
-    for fut in futures:
-        fut.cancel()
-    if own_pool is None:
-        return
-    processes = list((getattr(own_pool, "_processes", None) or {}).values())
-    own_pool.shutdown(wait=False, cancel_futures=True)
-    for p in processes:
-        if p.is_alive():
-            p.terminate()
-    deadline = time.perf_counter() + 1.0
-    for p in processes:
-        p.join(max(deadline - time.perf_counter(), 0.0))
-        if p.is_alive():
-            p.kill()
-            p.join(0.5)
-    logger.info("response_map: interrupted; %d pending rows cancelled, %d workers stopped",
-                sum(f.cancelled() for f in futures), len(processes))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for end in parent_ends:
+        end.close()
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        index, args = task
+        try:
+            answer = (index, True, fn(*args))
+        except Exception as exc:
+            answer = (index, False, _portable(exc))
+        try:
+            conn.send(answer)
+        except Exception as exc:  # the result would not pickle: say so instead of dying
+            conn.send((index, False, _portable(exc)))
+
+
+def _portable(exc):
+    """``exc`` with its formatted traceback attached, or a RuntimeError carrying its text if it will not pickle."""
+    text = "".join(traceback.format_exception(exc))
+    try:
+        pickle.dumps(exc)
+    except Exception:
+        return RuntimeError(f"a map row raised an exception that does not pickle:\n{text}")
+    exc.remote_traceback = text
+    return exc
+
+
+def _died(proc, index):
+    # its pipe can report the end of file a moment before the process can be reaped: wait for
+    # the exit code (the process is gone or going; the caller's close() kills it otherwise)
+    proc.join(1.0)
+    return BrokenProcessPool(f"worker {proc.name} died while running row {index} (exit code {proc.exitcode})")
+
+
+class _RemoteTraceback(Exception):
+    """The traceback of a row's exception in its worker (the ``__cause__`` of the re-raised exception)."""
+
+    def __str__(self):
+        return f"\n{self.args[0]}"
+
+
+class _RowPool:
+    """Worker processes for the rows of one map, driven entirely from the calling thread.
+
+    Why not :class:`~concurrent.futures.ProcessPoolExecutor`: an interrupted map has to stop its
+    workers at once (a row can run for seconds), and that executor (Python < 3.14) has no
+    supported way to do it.  Killing its workers underneath it races with its manager thread,
+    which reacts to the deaths concurrently: on Python 3.11 it sets ``BrokenProcessPool`` on
+    futures the caller may just have cancelled (``InvalidStateError``, CPython gh-107219) and
+    sends shutdown sentinels to workers that may be dead by the time its queue feeder thread
+    writes them (``BrokenPipeError``); either prints a thread traceback.  This pool has no
+    thread at all: each worker has its own pipe, the caller's thread hands out the tasks
+    (a worker gets one only when idle, so sends never block on each other) and waits on the
+    pipes and the process sentinels together.  Whatever interrupts it, :meth:`close` runs in
+    the same thread, so the workers' death cannot race with anything.
+
+    Parameters
+    ----------
+    n_workers : int
+        Processes, started at once (default multiprocessing start method).
+    """
+
+    def __init__(self, n_workers):
+        self._ctx = multiprocessing.get_context()
+        self.n_workers = int(n_workers)
+        self._workers = []  # (process, parent end of its pipe)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close(stop=exc_type is not None)
+        return False
+
+    def _start(self, fn):
+        for _ in range(self.n_workers):
+            parent, child = self._ctx.Pipe(duplex=True)
+            inherited = [c for _, c in self._workers] + [parent] if self._ctx.get_start_method() == "fork" else []
+            proc = self._ctx.Process(target=_row_worker, args=(child, fn, inherited), daemon=True,
+                                     name=f"hbcore-map-worker-{len(self._workers)}")
+            self._workers.append((proc, parent))
+            proc.start()
+            child.close()
+
+    def run(self, fn, tasks):
+        """Yield ``(index, fn(*tasks[index]))`` as the rows finish (any order).
+
+        A row's exception is raised here (the worker's traceback in its ``remote_traceback``);
+        a worker that dies without answering raises
+        :class:`~concurrent.futures.process.BrokenProcessPool`.
+        """
+        self._start(fn)
+        todo = deque(enumerate(tasks))
+        idle = list(self._workers)
+        busy = {}  # parent end -> (process, parent end, index)
+        while todo or busy:
+            while idle and todo:
+                proc, conn = idle.pop()
+                index, args = todo.popleft()
+                conn.send((index, args))
+                busy[conn] = (proc, conn, index)
+            ready = multiprocessing.connection.wait(
+                [c for c in busy] + [p.sentinel for p, _, _ in busy.values()])
+            answered = [c for c in busy if c in ready]
+            for conn in answered:
+                proc, _, index = busy.pop(conn)
+                try:
+                    got, ok, value = conn.recv()
+                except (EOFError, OSError):
+                    raise _died(proc, index) from None
+                if not ok:
+                    text = getattr(value, "remote_traceback", None)
+                    raise value from (_RemoteTraceback(text) if text else None)
+                idle.append((proc, conn))
+                yield got, value
+            for proc, _, index in busy.values():
+                if proc.sentinel in ready:  # died without an answer (an answer sent first was read above)
+                    raise _died(proc, index)
+
+    def close(self, stop=False):
+        """End the workers: ask them to exit (``stop=False``), or terminate them now (``stop=True``).
+
+        Terminated workers still alive after 1 s are killed.  Idempotent.
+        """
+        workers, self._workers = self._workers, []
+        if not workers:
+            return
+        for proc, conn in workers:
+            if stop:
+                if proc.is_alive():
+                    proc.terminate()
+            else:
+                try:
+                    conn.send(None)
+                except OSError:  # already gone: nothing to ask
+                    pass
+        deadline = time.monotonic() + 1.0
+        for proc, _ in workers:
+            proc.join(max(deadline - time.monotonic(), 0.0))
+        stragglers = [proc for proc, _ in workers if proc.is_alive()]
+        for proc in stragglers:
+            proc.kill()
+            proc.join(0.5)
+        for proc, conn in workers:
+            conn.close()
+            if not proc.is_alive():  # a process that survived SIGKILL keeps its handle
+                proc.close()
+        if stop:
+            logger.info("response_map: interrupted; %d workers stopped (%d killed)", len(workers), len(stragglers))
 
 
 def _assemble(rows, omegas, out, wall, n_workers):

@@ -158,3 +158,88 @@ def test_one_response_map_under_every_spelling():
     direct = hbcore.response_map(plugin.build_system, [job], np.array([0.5, 0.9]), pbasis)
     assert type(pm) is hbcore.ResponseMap
     np.testing.assert_array_equal(pm.rms, direct.rms)
+
+
+def _sleep_row(seconds, *_):
+    """A row task that only waits (module level: it is pickled to the workers)."""
+    import time
+
+    time.sleep(seconds)
+    return seconds
+
+
+def _failing_row(kind, *_):
+    import os
+
+    if kind == "raise":
+        raise ZeroDivisionError("row 1 divided by zero")
+    if kind == "die":
+        os._exit(7)
+    return kind
+
+
+def _pool_pids(pool):
+    return [proc.pid for proc, _ in pool._workers]
+
+
+def _gone(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIGALRM and /proc")
+def test_interrupted_pool_stops_its_workers_at_once_without_any_thread():
+    # response_map's own pool runs in the caller's thread alone: no manager or feeder thread
+    # exists to race with the workers' death (Python 3.11's ProcessPoolExecutor manager thread
+    # died with InvalidStateError there, see maps._RowPool).  Interrupted (a signal handler
+    # raising, as in `hbcore run`) while both workers run 30 s rows, it terminates them at once.
+    import signal
+    import threading
+    import time
+
+    from hbcore import maps
+
+    threads_before = threading.active_count()
+    seen = {}
+
+    def interrupt(signum, frame):
+        seen["pids"] = _pool_pids(pool)
+        seen["threads"] = threading.active_count()
+        seen["t0"] = time.monotonic()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 1.0)
+        with pytest.raises(KeyboardInterrupt):
+            with maps._RowPool(2) as pool:
+                for _ in pool.run(_sleep_row, [(30,)] * 5):
+                    pass
+        elapsed = time.monotonic() - seen["t0"]
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert len(seen["pids"]) == 2 and seen["threads"] == threads_before
+    assert all(_gone(pid) for pid in seen["pids"]), seen
+    assert elapsed < 1.5, elapsed  # terminate, not wait for the 30 s rows
+    assert pool._workers == []
+
+
+def test_a_failing_row_raises_its_own_error_and_stops_the_pool():
+    from concurrent.futures.process import BrokenProcessPool
+
+    from hbcore import maps
+
+    with pytest.raises(ZeroDivisionError, match="row 1 divided by zero") as info:
+        with maps._RowPool(2) as pool:
+            dict(pool.run(_failing_row, [("ok",), ("raise",), ("ok",)]))
+    assert "_failing_row" in str(info.value.__cause__)  # the worker's traceback travels along
+    assert pool._workers == []
+    with pytest.raises(BrokenProcessPool, match="died while running row 0 .exit code 7"):
+        with maps._RowPool(1) as pool:
+            dict(pool.run(_failing_row, [("die",), ("ok",)]))
+    with maps._RowPool(3) as pool:  # more workers than rows, every answer in its place
+        assert dict(pool.run(_failing_row, [("a",), ("b",)])) == {0: "a", 1: "b"}

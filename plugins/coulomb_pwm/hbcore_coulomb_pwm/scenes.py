@@ -460,12 +460,11 @@ def _map_rows(params, progress, label):
     alphas = np.linspace(params["alpha_min"], params["alpha_max"], params["n_alpha"])
     basis = _basis(params)
     jobs = [dict(_system_kwargs(params, load=L, alpha=float(a))) for L in params["loads"] for a in alphas]
-    executor = ProcessPoolExecutor(params["workers"]) if params["workers"] > 1 else None
-    try:
-        results = response_map(jobs, omegas, basis, executor=executor, progress=progress, label=label)
-    finally:
-        if executor is not None:
-            executor.shutdown()
+    # hbcore's own pool ('process'): on SIGINT/SIGTERM it stops its workers without a
+    # concurrent.futures manager thread racing with their death (see hbcore.maps._RowPool)
+    executor = "process" if params["workers"] > 1 else None
+    results = response_map(jobs, omegas, basis, executor=executor, max_workers=params["workers"],
+                           progress=progress, label=label)
     rows = []
     for job, (fr, elapsed) in zip(jobs, results):
         for i in range(len(fr)):
@@ -475,16 +474,17 @@ def _map_rows(params, progress, label):
     return rows, alphas, omegas
 
 
-def response_map(jobs, omegas, basis, *, executor=None, progress=None, label="response_map"):
+def response_map(jobs, omegas, basis, *, executor=None, max_workers=None, progress=None, label="response_map"):
     """:func:`hbcore.response_map` with this plugin's :func:`build_system` as the row builder.
 
     A thin spelling, not a second implementation: ``jobs`` are the rows (dicts of
     :func:`build_system` arguments), and the result is the same :class:`hbcore.ResponseMap`
     (iterating it yields ``(FrequencyResponse, seconds)`` per row).  Each row starts as
-    :func:`hbcore.frequency_response` does without ``x0``; ``executor`` spreads rows over processes (``concurrent.futures``).
+    :func:`hbcore.frequency_response` does without ``x0``; ``executor`` (``'process'`` with
+    ``max_workers``, or a ``concurrent.futures`` executor) spreads rows over processes.
     """
-    return hbcore.response_map(_zero_start_build, jobs, omegas, basis, executor=executor, progress=progress,
-                               newton=None, label=label)
+    return hbcore.response_map(_zero_start_build, jobs, omegas, basis, executor=executor, max_workers=max_workers,
+                               progress=progress, newton=None, label=label)
 
 
 def _zero_start_build(**kwargs):
