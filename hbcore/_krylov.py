@@ -72,7 +72,7 @@ class RecycledLU:
     # --- low-rank updates (issue 11, high Nh; lowrank) ---------------------------------------
     def _forget(self):
         self.ref = None
-        self._J0 = self._U = self._V = self._Z = self._cap = None
+        self._J0 = self._U = self._V = self._Z = self._C = self._cap = None
 
     @property
     def rank(self):
@@ -103,15 +103,23 @@ class RecycledLU:
         k = U.shape[1]
         if k:
             Zn = self._apply(U)
+            new = V @ Zn
+            new.flat[::k + 1] += 1.0
             if self._U is None:
-                self._U, self._V, self._Z = U, V, Zn
+                self._U, self._V, self._Z, self._C = U, V, Zn, new
             else:
+                # the capacitance I + V Z grows by a border: O(n·m·k), not O(n·m²)
+                m = self._U.shape[1]
+                C = np.empty((m + k, m + k))
+                C[:m, :m] = self._C
+                C[:m, m:] = self._V @ Zn
+                C[m:, :m] = V @ self._Z
+                C[m:, m:] = new
+                self._C = C
                 self._U = np.concatenate([self._U, U], axis=1)
                 self._V = np.concatenate([self._V, V])
                 self._Z = np.concatenate([self._Z, Zn], axis=1)
-            cap = self._V @ self._Z
-            cap.flat[::cap.shape[0] + 1] += 1.0
-            lu, piv, info = _GETRF(cap)
+            lu, piv, info = _GETRF(self._C)
             self._cap = None if info != 0 else (lu, piv)
             if self._cap is None:
                 return self._fail()

@@ -90,6 +90,13 @@ def _kron_nonzeros(mats, factors, n):
 # --- end of the build-time structure ----------------------------------------------------------
 
 
+#: From this many unknowns the residual applies the dense linear Jacobian by its non-zeros (a CSR
+#: mat-vec, 3 per row and DOF coupling): measured on exact friction, 1 DOF, a dense mat-vec 26 µs
+#: against 4.5 µs at 401 unknowns (27 % of a residual), 1040 µs against 8 µs at 2001 (88 %),
+#: 2.2 against 3.7 µs at 101 (hence dense below).
+LINEAR_CSR_MIN_UNKNOWNS = 200
+
+
 #: Column factors of Jacobian blocks up to this many coefficients per DOF are stored broadcast
 #: over the rows, (n_coef, n_coef), once per Ω: multiplying a block by a full array takes numpy's
 #: contiguous loop, about half the time of the broadcast row (measured 0.6 vs 1.7 µs at n_coef
@@ -470,6 +477,8 @@ class HBProblem:
             J.ravel()[self._lin_nz] = vals
             cache["J"] = J
             cache["nz"] = (self._lin_nz, vals)
+            if self.n_unknowns >= LINEAR_CSR_MIN_UNKNOWNS:
+                cache["Jr"] = self._linear_csr(vals)
         else:
             cache["J"] = self._linear_matrix(omega)
         for p in self._plans:
@@ -479,6 +488,19 @@ class HBProblem:
         self._lin_cache = cache
         return cache
 
+    def _linear_csr(self, vals):
+        """The dense linear Jacobian's non-zeros ``vals`` as CSR (for the residual's mat-vec).
+
+        ``_lin_nz`` is sorted (row-major), so ``vals`` is already in CSR order: only the row
+        pointers and column indices, fixed for the problem, are built (once).
+        """
+        n = self.n_unknowns
+        struct = self.__dict__.get("_lin_csr_struct")
+        if struct is None:
+            nz = self._lin_nz
+            struct = self._lin_csr_struct = (nz % n, np.searchsorted(nz // n, np.arange(n + 1)))
+        return scipy.sparse.csr_matrix((vals, struct[0], struct[1]), shape=(n, n), copy=False)
+
     def _dense_linear_jacobian(self, omega):
         """The dense linear Jacobian at ``omega``, cached (internal callers must copy before modifying)."""
         J = self._linear(omega)["J"]
@@ -487,7 +509,8 @@ class HBProblem:
     def linear_force(self, A, omega):
         """``K A + Ω C A Dᵀ + Ω² M A (D²)ᵀ``, shape (n_dof, n_coef)."""
         A = np.asarray(A, dtype=float)
-        return (self._linear(omega)["J"] @ A.ravel()).reshape(self.n_dof, self.n_coef)
+        lin = self._linear(omega)
+        return (lin.get("Jr", lin["J"]) @ A.ravel()).reshape(self.n_dof, self.n_coef)
 
     def linear_jacobian(self, omega, *, dense=False):
         """``∂R_lin/∂a``, shape (n, n): ndarray, or CSR in sparse mode unless ``dense``."""
@@ -502,7 +525,7 @@ class HBProblem:
         lin = self._lin_cache
         if lin is None or lin["omega"] != omega:
             lin = self._linear(omega)
-        R = lin["J"] @ A.ravel()
+        R = lin.get("Jr", lin["J"]) @ A.ravel()
         R -= self._forcing_flat
         return R.reshape(self.n_dof, self.n_coef)
 
