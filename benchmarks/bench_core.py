@@ -651,6 +651,73 @@ def print_high_table(rows):
               f"{'yes' if r['ok'] else 'no'} |")
 
 
+# --- activeset (issue 11): Newton steps at stick-slip points, the multilevel rule ------------------
+STICK_SLIP_CENTRES = (0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7)
+
+
+def stick_slip_rule(nh=200, centres=STICK_SLIP_CENTRES, repeats=3, log=None):
+    """Fine / coarse Newton steps and time of stick-slip windows: multilevel rule 2 against the former 3.
+
+    The 4 loads of the paper's cases × ``centres`` (11-point windows, ΔΩ = 0.01, cold first point
+    included; exact friction, ``multilevel='auto'``), with ``hbcore.sweep.MULTILEVEL_MIN_STEPS`` = 2
+    (the default) and 3 (the former rule) alternating in this process; steps are deterministic,
+    times the median of ``repeats`` runs.  Returns one dict per rule.
+    """
+    import _common as C
+    from hbcore import sweep as S
+
+    rules = (S.MULTILEVEL_MIN_STEPS, 3)
+    out = {r: dict(rule=r, fine=0, coarse=0, t=0.0, windows=0, ok=True, max_ms=0.0, diff=0.0) for r in rules}
+    basis = hbcore.FourierBasis(nh)
+    default = S.MULTILEVEL_MIN_STEPS
+    try:
+        with single_threaded_blas():
+            for lab, load, alpha in C.LOADS:
+                for w in centres:
+                    system = C.build_system(C.Case(lab, load, alpha, w), "exact")
+                    om = w + 0.01 * (np.arange(11) - 5)
+                    states = {}
+                    for r in rules:
+                        S.MULTILEVEL_MIN_STEPS = r
+                        ts = []
+                        for _ in range(repeats):
+                            t0 = time.perf_counter()
+                            fr = hbcore.frequency_response(system, om, basis)
+                            ts.append(time.perf_counter() - t0)
+                        ci = fr.coarse_iterations if fr.coarse_iterations is not None else 0 * fr.iterations
+                        o = out[r]
+                        o["fine"] += int((fr.iterations - ci).sum())
+                        o["coarse"] += int(ci.sum())
+                        o["t"] += statistics.median(ts)
+                        o["max_ms"] = max(o["max_ms"], 1e3 * statistics.median(ts) / om.size)
+                        o["windows"] += 1
+                        o["ok"] &= bool(fr.success)
+                        states[r] = fr.coefficients
+                        if log is not None:
+                            log(f"  Nh={nh} {lab} Ω={w:g} rule {r}: fine {list(map(int, fr.iterations - ci))}, "
+                                f"{1e3 * statistics.median(ts) / om.size:.1f} ms/pt")
+                    d = float(np.nanmax(np.abs(states[rules[0]] - states[rules[1]])))
+                    out[rules[0]]["diff"] = max(out[rules[0]]["diff"], d)
+    finally:
+        S.MULTILEVEL_MIN_STEPS = default
+    return [out[r] for r in rules]
+
+
+def print_stick_slip_table(rows, nh):
+    base = rows[-1]
+    print(f"| Nh = {nh}, {rows[0]['windows']} windows | fine steps | coarse steps | ms/pt (sum of medians / points) | "
+          "worst window ms/pt | old ÷ new time | max state diff | all converged |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        pts = 11 * r["windows"]
+        label = f"MULTILEVEL_MIN_STEPS = {r['rule']}" + (" (default)" if r is rows[0] else " (former)")
+        ratio = f"{base['t'] / r['t']:.2f}×" if r is rows[0] else ""
+        diff = f"{r['diff']:.1e}" if r is rows[0] else ""
+        print(f"| {label} | {r['fine']} | {r['coarse']} | {1e3 * r['t'] / pts:.1f} | {r['max_ms']:.1f} | {ratio} | {diff} | "
+              f"{'yes' if r['ok'] else 'no'} |")
+# --- end of the activeset part ------------------------------------------------------------------
+
+
 def build_cost(nhs=(200, 500, 1000), repeats=5):
     """HBProblem construction (exact friction, N = 0.1) against the former dense Kronecker set-up.
 
@@ -868,6 +935,8 @@ def main(argv=None):
     ap.add_argument("--peer", action="store_true", help="only the harmonicbalance peer ratio")
     ap.add_argument("--lowrank", action="store_true",
                     help="only the Nh = 200 windows: Newton's low-rank step ('auto') against 'lu'")
+    ap.add_argument("--stick-slip", type=int, default=None, metavar="NH",
+                    help="only the multilevel rule on 28 stick-slip windows at NH harmonics (e.g. 200)")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -877,6 +946,11 @@ def main(argv=None):
                 f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
     print(machine())
+    if args.stick_slip:
+        print(f"\nStick-slip windows, multilevel rule 2 vs 3 ({repeats} alternating repeats, medians):\n")
+        print_stick_slip_table(stick_slip_rule(args.stick_slip, repeats=repeats), args.stick_slip)
+        print(machine())
+        return None
     if args.folds:
         print(f"\nfolds='follow' (default) vs folds='ignore' on fold-free 91-point sweeps ({repeats} alternating repeats, medians):\n")
         print_fold_table(fold_trigger(repeats=repeats))

@@ -347,9 +347,12 @@ COLD_FIRST_HALVINGS = 1
 
 
 #: The multilevel predictor runs after a point that needed at least this many fine Newton steps
-#: (stick-slip stretches); on easy stretches (1-2 steps from the secant, e.g. pure slip) the
-#: coarse solve would cost more than it saves.
-MULTILEVEL_MIN_STEPS = 3
+#: (stick-slip stretches); on easy stretches (1 step from the secant, pure slip) the coarse solve
+#: would cost more than it saves.  Measured (docs/benchmarks.md section 5, *Fewer Newton steps at
+#: stick-slip points*): 2 instead of 3 takes 4.8 % fewer fine steps on 28 stick-slip windows at
+#: Nh = 200 and on 8 at Nh = 500 (a 2-step point is often followed by a 5-11-step one when the
+#: coarse level idles), and costs ~4 more coarse steps (on Nh/4) per 11-point slip window.
+MULTILEVEL_MIN_STEPS = 2
 
 
 class _CoarseLevel:

@@ -72,3 +72,26 @@ def test_multilevel_is_validated(bad):
     system = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}})
     with pytest.raises(ArgumentError, match="`multilevel`"):
         hbcore.frequency_response(system, [0.9, 1.0], hbcore.FourierBasis(9), multilevel=bad)
+
+
+def test_coarse_level_after_two_step_points_saves_fine_steps_on_the_same_states(monkeypatch):
+    """``MULTILEVEL_MIN_STEPS = 2``: the coarse level also serves the point after a 2-step one.
+
+    On the Nh = 200 PWM stick-slip window of docs/benchmarks.md section 5 the former rule (3) let
+    the coarse level idle after 2-step points and the next points took 9, 5 and 11 fine steps
+    (67 in all); with 2 they take 4, 2 and 2 (50).  Same roots: the law is piecewise linear.
+    """
+    import hbcore.sweep as sweep
+
+    _, system = _pwm_case()
+    omegas = 0.4 + 0.01 * (np.arange(11) - 5)
+    basis = hbcore.FourierBasis(200)
+    assert sweep.MULTILEVEL_MIN_STEPS == 2
+    new = hbcore.frequency_response(system, omegas, basis)  # 'auto': on from 128 harmonics
+    monkeypatch.setattr(sweep, "MULTILEVEL_MIN_STEPS", 3)
+    old = hbcore.frequency_response(system, omegas, basis)
+    assert new.success and old.success
+    fine_new = (new.iterations - new.coarse_iterations).sum()
+    fine_old = (old.iterations - old.coarse_iterations).sum()
+    assert fine_new <= 0.85 * fine_old  # measured 50 against 67
+    assert np.abs(new.coefficients - old.coefficients).max() < 1e-12
