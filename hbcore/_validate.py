@@ -71,6 +71,37 @@ def finite_array(name, value, *, ndim=None, shape=None):
     return arr
 
 
+def flag(name, value):
+    """Return ``value`` as a ``bool``; only ``True``/``False`` (numpy bools too) are accepted.
+
+    A string such as ``'no'`` is truthy: taking it as a flag would silently do the opposite.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ArgumentTypeError(f"`{name}` must be True or False, got {value!r}.")
+
+
+def progress(name, value):
+    """Return ``value`` if it is a progress switch: ``True``, ``False``, ``None`` or ``progress(done, total)``."""
+    if value is None or isinstance(value, (bool, np.bool_)) or callable(value):
+        return value
+    raise ArgumentTypeError(f"`{name}` must be True, False, None or a callable progress(done, total), got {value!r}.")
+
+
+def optional_callable(name, value, signature):
+    """Return ``value`` if it is ``None`` or callable; ``signature`` (e.g. ``'callback(i, solution)'``) is quoted."""
+    if value is None or callable(value):
+        return value
+    raise ArgumentTypeError(f"`{name}` must be None or a callable {signature}, got {value!r}.")
+
+
+def executor(name, value):
+    """Return ``value`` if it is ``None`` or an executor (anything with ``submit``)."""
+    if value is None or callable(getattr(value, "submit", None)):
+        return value
+    raise ArgumentTypeError(f"`{name}` must be None or a concurrent.futures.Executor (with submit()), got {value!r}.")
+
+
 def one_of(name, value, choices):
     """Return ``value`` if it is one of ``choices``, else raise naming the choices."""
     try:

@@ -42,6 +42,7 @@ from .fourier import FourierBasis
 from .newton import Newton
 from .residual import HBProblem
 from .results import FrequencyResponse, Solution, register_estimator
+from .errors import ArgumentTypeError
 from .status import Status
 from .sweep import PointSolver
 
@@ -136,6 +137,9 @@ def estimate_error(solution, *, safety=SAFETY, newton=None):
     """
 
     safety = _validate.finite_float("safety", safety, minimum=0.0, strict_minimum=True)
+    if not isinstance(solution, Solution):
+        raise ArgumentTypeError(f"`solution` must be an hbcore.Solution (estimate_errors takes a "
+                                f"FrequencyResponse), got {type(solution).__name__}.")
     if getattr(solution, "problem", None) is None:
         raise ValueError("`solution` carries no problem (system); re-solve it with hbcore.solve.")
     t0 = time.perf_counter()
@@ -188,6 +192,9 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
     """
 
     safety = _validate.finite_float("safety", safety, minimum=0.0, strict_minimum=True)
+    if not isinstance(response, FrequencyResponse):
+        raise ArgumentTypeError(f"`response` must be an hbcore.FrequencyResponse (estimate_error takes a "
+                                f"Solution), got {type(response).__name__}.")
     if getattr(response, "problem", None) is None:
         raise ValueError("`response` carries no problem (system); maps drop it, re-run the row with "
                          "hbcore.frequency_response to estimate its error.")

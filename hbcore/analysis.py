@@ -182,6 +182,8 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     omega = _validate.frequency("omega", omega)
     basis = _basis(basis)
     opts = default_newton(newton)
+    condense = _validate.flag("condense", condense)
+    throw = _validate.flag("throw", throw)
     t0 = time.perf_counter()
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
@@ -298,6 +300,10 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     check_sweep_options(predictor, folds)
     basis = _basis(basis)
     opts = default_newton(newton)
+    condense = _validate.flag("condense", condense)
+    throw = _validate.flag("throw", throw)
+    progress = _validate.progress("progress", progress)
+    callback = _validate.optional_callable("callback", callback, "callback(i, solution)")
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
     coarse = _coarse_problem(problem, multilevel)

@@ -330,14 +330,16 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         basis = FourierBasis(10)
     if not isinstance(basis, FourierBasis):
         raise TypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+    if not (isinstance(parameter, str) or callable(parameter)):  # before `omega`, whose need it decides
+        raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
     if parameter != "omega":
         if omega is None:
             raise ValueError(f"`omega` (the fixed excitation frequency) is required when `parameter`={parameter!r}.")
         omega = _validate.frequency("omega", omega)
     elif np.any(span <= 0):
         raise ValueError(f"`span` of `parameter`='omega' must be > 0, got {span!r}.")
-    if not (isinstance(parameter, str) or callable(parameter)):
-        raise TypeError(f"`parameter` must be a name or a callable λ -> System, got {parameter!r}.")
+    throw = _validate.flag("throw", throw)
+    callback = _validate.optional_callable("callback", callback, "callback(index, x, lam) -> bool or None")
     method = None if stability is None else get_stability_method(stability)
     if method is not None and getattr(method, "local", True):  # fail before the continuation
         check_local(system, method.name or type(method).__name__)

@@ -297,6 +297,8 @@ class FourierBasis:
     def __post_init__(self):
         nh = _validate.positive_int("n_harmonics", self.n_harmonics)
         nu = _validate.positive_int("subharmonic", self.subharmonic)
+        if self.auto_samples is not None:
+            _validate.flag("auto_samples", self.auto_samples)
         n_freq = nh * nu
         if self.n_samples is None:
             k = default_n_samples(n_freq)

@@ -241,6 +241,7 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     if not rows:
         raise ValueError("`rows` must contain at least one row value.")
     omegas = _validate.frequencies("omegas", omegas)
+    progress = _validate.progress("progress", progress)
     if executor is None:
         n_workers = 1
     elif isinstance(executor, str):

@@ -401,6 +401,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     """
     from .results import FrequencyResponse, Solution
 
+    executor = _validate.executor("executor", executor)
     if isinstance(solution, FrequencyResponse):
         points = [solution.solution(i) for i in range(solution.n_points)]
         kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter,

@@ -699,10 +699,11 @@ def stability_methods(pm=None):
     return out
 
 
-def get_stability_method(spec):
+def get_stability_method(spec, name="stability"):
     """A :class:`StabilityMethod` instance from a name, a subclass or an instance.
 
     Names are looked up in the ``stability_methods`` registry (:func:`stability_methods`).
+    ``name`` is the caller's argument, quoted in the error (``floquet`` calls it ``method``).
 
     Raises
     ------
@@ -718,10 +719,10 @@ def get_stability_method(spec):
         if spec in methods:
             return methods[spec]()
         raise ValueError(
-            f"`stability` must be one of {sorted(methods)} or a StabilityMethod subclass/instance, got {spec!r}."
+            f"`{name}` must be one of {sorted(methods)} or a StabilityMethod subclass/instance, got {spec!r}."
         )
     raise ValueError(
-        f"`stability` must be one of {sorted(STABILITY_METHODS)} or a StabilityMethod subclass/instance, "
+        f"`{name}` must be one of {sorted(STABILITY_METHODS)} or a StabilityMethod subclass/instance, "
         f"got {spec!r}."
     )
 
@@ -753,7 +754,7 @@ def floquet(problem, a, omega, *, method="hill"):
     >>> bool(fl.stable), bool(abs(abs(fl.multipliers[0]) - np.exp(-0.05 * fl.period)) < 1e-12)
     (True, True)
     """
-    m = get_stability_method(method)
+    m = get_stability_method(method, name="method")
     if getattr(m, "local", True) and (_switching_only(problem) or _switching_memory(problem)):
         # exact set-valued laws and sliders have no local variational equation along the HB
         # orbit: the exact orbit's monodromy with saltation matrices is the defined answer

@@ -250,6 +250,7 @@ def steady_states(system, omegas, basis=None, *, stability=True, newton=None, op
     """
     t0 = time.perf_counter()
     grid = _grid(omegas)
+    progress = _validate.progress("progress", progress)
     basis = FourierBasis(10) if basis is None else basis
     method = _method(stability)
     max_points = 20 * grid.size + 100 if max_points is None else _validate.positive_int("max_points", max_points)

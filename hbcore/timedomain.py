@@ -215,6 +215,7 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
         n_points = max(2048, 8 * n_harmonics * subharmonic)
     basis = FourierBasis(n_harmonics, subharmonic, _validate.positive_int("n_points", n_points))
     stability_tol = _validate.finite_float("stability_tol", stability_tol, minimum=0.0)
+    monodromy = _validate.flag("monodromy", monodromy)
     t_start = time.perf_counter()
     # the orbit layer: the declared laws, integrated event by event where an element switches
     flow = PeriodFlow(HybridSystem(system, omega, subharmonic, laws="declared"), rtol=rtol, atol=atol,
