@@ -38,6 +38,10 @@ Two more tables (issue 11), each measured against a baseline in the same process
   ``HBProblem`` build against the former dense-Kronecker set-up (run in this process); and, if
   the optional peer ``harmonicbalance`` is installed, its time on its converged windows against
   hbcore's on the same law, Nh and window.
+* ``--lowrank``: the 8 windows at Nh = 200 with Newton's ``linear_solver='auto'`` (the low-rank
+  Woodbury step, from 200 unknowns) against ``'lu'`` (a fresh LU every step), alternating in
+  this process, medians of ``--repeats`` (default 3) in wall and CPU time, with the full
+  assemblies and Woodbury solves a point, the same-steps check and the largest state difference.
 
     python benchmarks/bench_core.py            # full table (Nh = 10, 50, 100)
     python benchmarks/bench_core.py --quick    # Nh = 10, 50 and 3 repeats
@@ -589,19 +593,22 @@ def lowrank_windows(nh=200, repeats=3, log=None):
             system = C.build_system(c, "exact")
             om = c.omega + 0.01 * (np.arange(11) - 5)
             t = {"auto": [], "lu": []}
+            cpu = {"auto": [], "lu": []}
             out = {}
             for _ in range(repeats):
                 for mode in ("auto", "lu"):
                     counter = _StepCounter()
                     counter.min_n = LOWRANK_MIN_UNKNOWNS
                     with counter:
-                        t0 = time.perf_counter()
+                        t0, c0 = time.perf_counter(), time.process_time()
                         fr = hbcore.frequency_response(system, om, basis, newton=hbcore.Newton(linear_solver=mode))
                         t[mode].append((time.perf_counter() - t0) / om.size)
+                        cpu[mode].append((time.process_time() - c0) / om.size)
                     out[mode] = (fr, counter)
             (fa, ca), (fl, _) = out["auto"], out["lu"]
             coarse = int(fa.coarse_iterations.sum()) if fa.coarse_iterations is not None else 0
             row = dict(case=c.name, auto=1e3 * statistics.median(t["auto"]), lu=1e3 * statistics.median(t["lu"]),
+                       auto_cpu=1e3 * statistics.median(cpu["auto"]), lu_cpu=1e3 * statistics.median(cpu["lu"]),
                        fine=(int(fa.iterations.sum()) - coarse) / om.size, coarse=coarse / om.size,
                        full=ca.full / om.size, woodbury=ca.woodbury / om.size,
                        rank=ca.rank / max(ca.woodbury, 1),
@@ -616,19 +623,24 @@ def lowrank_windows(nh=200, repeats=3, log=None):
 
 
 def print_lowrank_table(rows, nh=200):
-    print(f"| Nh = {nh} window | auto (low-rank) ms/pt | lu ms/pt | lu ÷ auto | fine steps/pt | coarse steps/pt | "
-          "full J + LU /pt | Woodbury /pt (mean rank) | same steps | max |Δa| | converged |")
+    print(f"| Nh = {nh} window | auto (low-rank) ms/pt wall (CPU) | lu ms/pt wall (CPU) | lu ÷ auto wall (CPU) | "
+          "fine steps/pt | coarse steps/pt | full J + LU /pt | Woodbury /pt (mean rank) | same steps | max |Δa| | converged |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {r['auto']:.1f} | {r['lu']:.1f} | {r['lu'] / r['auto']:.2f}× | {r['fine']:.2f} | "
+        print(f"| {r['case']} | {r['auto']:.1f} ({r['auto_cpu']:.1f}) | {r['lu']:.1f} ({r['lu_cpu']:.1f}) | "
+              f"{r['lu'] / r['auto']:.2f}× ({r['lu_cpu'] / r['auto_cpu']:.2f}×) | {r['fine']:.2f} | "
               f"{r['coarse']:.2f} | {r['full']:.2f} | {r['woodbury']:.2f} ({r['rank']:.1f}) | "
               f"{'yes' if r['same_steps'] else 'no'} | {r['dev']:.1e} | {'yes' if r['ok'] else 'no'} |")
-    a = [r["auto"] for r in rows]
-    b = [r["lu"] for r in rows]
-    print(f"| **all 8** | **{statistics.median(a):.1f} / {statistics.mean(a):.1f} ({max(a):.1f})** | "
-          f"{statistics.median(b):.1f} / {statistics.mean(b):.1f} ({max(b):.1f}) | "
-          f"{statistics.mean(b) / statistics.mean(a):.2f}× (mean) | | | | | | | |")
-    print("(all 8: median / mean (worst window) of the ms/pt column)")
+
+    def summary(key):
+        v = [r[key] for r in rows]
+        return f"{statistics.median(v):.1f} / {statistics.mean(v):.1f} ({max(v):.1f})", statistics.mean(v)
+
+    (aw, am), (ac, acm) = summary("auto"), summary("auto_cpu")
+    (bw, bm), (bc, bcm) = summary("lu"), summary("lu_cpu")
+    print(f"| **all 8** | **{aw}**, CPU {ac} | {bw}, CPU {bc} | {bm / am:.2f}× ({bcm / acm:.2f}×) (means) | | | | | | | |")
+    print("(all 8: median / mean (worst window) of the ms/pt column; CPU = time.process_time, which leaves out the "
+          "time other processes hold the core)")
 # --- end of the low-rank windows ----------------------------------------------------------------
 
 

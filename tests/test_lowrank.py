@@ -275,3 +275,27 @@ def test_exact_friction_steps_at_one_point_are_woodbury_solves():
     assert ws.n_factor == 2 and ws.n_update == res.n_iter - 2 and ws.n_update_fail == 0
     again = newton_at(p, 0.41, res.x, hbcore.Newton(), ws)  # the next point: one assembly
     assert again.success and ws.n_factor == 3 and ws.n_update == res.n_iter - 2 + again.n_iter - 1
+
+
+# ------------------------------------------------- the residual's linear part by its non-zeros
+@pytest.mark.parametrize("n_dof, nh", [(1, 150), (4, 30)])
+def test_linear_residual_by_csr_matches_the_dense_linear_jacobian(n_dof, nh):
+    """From LINEAR_CSR_MIN_UNKNOWNS the residual applies J_lin as CSR: the same numbers as the dense product."""
+    from hbcore.residual import LINEAR_CSR_MIN_UNKNOWNS
+
+    if n_dof == 1:
+        s = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[Clip(0.6)])
+    else:  # a coupled chain: several non-zeros per row of every DOF block
+        s = hbcore.System(np.diag(1.0 + 0.1 * np.arange(n_dof)), 0.02 * np.eye(n_dof) + 0.01 * np.ones((n_dof, n_dof)),
+                          2.0 * np.eye(n_dof) - 0.5 * (np.eye(n_dof, k=1) + np.eye(n_dof, k=-1)),
+                          forcing={"sin": {1: np.ones(n_dof)}}, nonlinearities=[Clip(0.3, direction=np.eye(n_dof)[0])])
+    p = hbcore.HBProblem(s, hbcore.FourierBasis(nh), sparse=False)
+    assert p.n_unknowns >= LINEAR_CSR_MIN_UNKNOWNS
+    omega = 0.7
+    a = np.random.default_rng(8).standard_normal(p.n_unknowns)
+    dense = p.linear_jacobian(omega) @ a - p.forcing.ravel()
+    R = p._linear_residual(a.reshape(p.n_dof, p.n_coef), omega).ravel()
+    assert "Jr" in p._linear(omega)
+    np.testing.assert_allclose(R, dense, rtol=0, atol=1e-14 * np.abs(dense).max())
+    np.testing.assert_allclose(p.linear_force(a.reshape(p.n_dof, p.n_coef), omega).ravel(), dense + p.forcing.ravel(),
+                               rtol=0, atol=1e-14 * np.abs(dense).max())
