@@ -18,15 +18,18 @@ Jacobian changed since the factorised one, ``J = J₀ + U V`` with ``U`` (n, r),
 the step is the Woodbury solve ``J⁻¹r = y − Z (I + V Z)⁻¹ V y``, ``y = J₀⁻¹r``, ``Z = J₀⁻¹U``:
 no new assembly and no new factorisation, ``2n²`` flops per new column of ``U`` (kept from one
 update to the next) against ``(2/3)n³`` for an LU.  Every such step is checked by its residual
-``‖J dx − r‖ ≤ WOODBURY_RTOL·‖r‖`` (``J₀`` is kept); a failed check, or a total rank above
+``‖J dx − r‖ ≤ WOODBURY_RTOL·‖r‖`` (``J₀ dx`` from the kept factors ``P L U``: ``J₀`` itself is
+not kept); a failed check, or a total rank above
 ``max_rank``, sends the caller back to a full Jacobian and a fresh factorisation.
 """
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.blas
 import scipy.linalg.lapack
 
-_GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
+_GETRF, _GETRS, _LASWP = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs", "laswp"), dtype=np.float64)
+_TRMV, = scipy.linalg.blas.get_blas_funcs(("trmv",), dtype=np.float64)
 
 #: Relative residual ``‖J dx − r‖₂ / ‖r‖₂`` of a Krylov solve: far below what Newton's own
 #: convergence test can see (it stops at ``‖R‖∞ <= ftol``), so the iterates are those of Newton.
@@ -72,7 +75,8 @@ class RecycledLU:
     # --- low-rank updates (issue 11, high Nh; lowrank) ---------------------------------------
     def _forget(self):
         self.ref = None
-        self._J0 = self._U = self._V = self._Z = self._C = self._cap = None
+        self._based = False  # the held LU is the J₀ of the updates (factor), not a Krylov preconditioner
+        self._U = self._V = self._Z = self._C = self._cap = None
 
     @property
     def rank(self):
@@ -80,10 +84,10 @@ class RecycledLU:
         return 0 if self._U is None else self._U.shape[1]
 
     def factor(self, J, ref=None):
-        """Factorise ``J`` (kept as ``J₀``, not copied: do not modify it) and drop the updates."""
+        """Factorise ``J`` (the ``J₀`` of the updates that follow) and drop the updates."""
         self._forget()
         self._factor(J)
-        self._J0 = J
+        self._based = True
         self.ref = ref
         self.n_solve += 1
 
@@ -97,7 +101,7 @@ class RecycledLU:
         Returns None (and forgets the low-rank state) when the capacitance matrix is singular
         or the solve misses :data:`WOODBURY_RTOL`: the caller then factorises a full Jacobian.
         """
-        if self._J0 is None:
+        if not self._based:
             raise RuntimeError("solve_updated needs a factorisation (factor) first")
         self.n_solve += 1
         k = U.shape[1]
@@ -127,8 +131,8 @@ class RecycledLU:
         if self._U is not None:
             t, info = _GETRS(self._cap[0], self._cap[1], self._V @ y)
             y -= self._Z @ t
-        # the check: J dx − r with the kept J₀ (2n² flops, against 2n² per new column above)
-        res = self._J0 @ y
+        # the check: J dx − r with J₀ = P L U from the factors (2n² flops, as a mat-vec)
+        res = self._product(y)
         if self._U is not None:
             res += self._U @ (self._V @ y)
         res -= r
@@ -139,6 +143,13 @@ class RecycledLU:
         self.n_update_rank += k
         self.ref = ref
         return y
+
+    def _product(self, y):
+        """``J₀ y`` from the factors: ``P (L (U y))``."""
+        lu, piv = self._lu
+        z = _TRMV(lu, y, lower=0)
+        z = _TRMV(lu, z, lower=1, diag=1)
+        return _LASWP(z[:, None], piv, inc=-1)[:, 0]
 
     def _fail(self):
         self.n_update_fail += 1
