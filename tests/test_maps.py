@@ -160,10 +160,12 @@ def test_one_response_map_under_every_spelling():
     np.testing.assert_array_equal(pm.rms, direct.rms)
 
 
-def _sleep_row(seconds, *_):
-    """A row task that only waits (module level: it is pickled to the workers)."""
+def _sleep_row(markers, seconds, *_):
+    """A row task that announces its worker in ``markers``, then waits (module level: pickled)."""
+    import os
     import time
 
+    open(os.path.join(markers, str(os.getpid())), "w").close()
     time.sleep(seconds)
     return seconds
 
@@ -191,7 +193,7 @@ def _gone(pid):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIGALRM and /proc")
-def test_interrupted_pool_stops_its_workers_at_once_without_any_thread():
+def test_interrupted_pool_stops_its_workers_at_once_without_any_thread(tmp_path):
     # response_map's own pool runs in the caller's thread alone: no manager or feeder thread
     # exists to race with the workers' death (Python 3.11's ProcessPoolExecutor manager thread
     # died with InvalidStateError there, see maps._RowPool).  Interrupted (a signal handler
@@ -204,8 +206,13 @@ def test_interrupted_pool_stops_its_workers_at_once_without_any_thread():
 
     threads_before = threading.active_count()
     seen = {}
+    deadline = time.monotonic() + 60
 
     def interrupt(signum, frame):
+        # every 0.1 s: interrupt once both workers run a row (however slowly a loaded machine forks)
+        if len(list(tmp_path.iterdir())) < 2 and time.monotonic() < deadline:
+            return
+        signal.setitimer(signal.ITIMER_REAL, 0)
         seen["pids"] = _pool_pids(pool)
         seen["threads"] = threading.active_count()
         seen["t0"] = time.monotonic()
@@ -213,18 +220,19 @@ def test_interrupted_pool_stops_its_workers_at_once_without_any_thread():
 
     previous = signal.signal(signal.SIGALRM, interrupt)
     try:
-        signal.setitimer(signal.ITIMER_REAL, 1.0)
+        signal.setitimer(signal.ITIMER_REAL, 0.1, 0.1)
         with pytest.raises(KeyboardInterrupt):
             with maps._RowPool(2) as pool:
-                for _ in pool.run(_sleep_row, [(30,)] * 5):
+                for _ in pool.run(_sleep_row, [(str(tmp_path), 30)] * 5):
                     pass
         elapsed = time.monotonic() - seen["t0"]
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
-    assert len(seen["pids"]) == 2 and seen["threads"] == threads_before
+    assert sorted(int(p.name) for p in tmp_path.iterdir()) == sorted(seen["pids"]) and len(seen["pids"]) == 2
+    assert seen["threads"] == threads_before
     assert all(_gone(pid) for pid in seen["pids"]), seen
-    assert elapsed < 1.5, elapsed  # terminate, not wait for the 30 s rows
+    assert elapsed < 3.0, elapsed  # terminated (measured 0.02 s at load 2.4), not waited for: the rows take 30 s
     assert pool._workers == []
 
 
