@@ -316,6 +316,10 @@ def test_signal_stops_workers_and_publishes_nothing(tmp_path, sig, code):
     markers = tmp_path / "markers"
     markers.mkdir()
     out = tmp_path / "out"
+    out.mkdir()
+    earlier = out / "slow.csv"  # an earlier run's file of the same scene: the interrupted run leaves it alone
+    earlier.write_text("rms\n0.5\n")
+    before = os.stat(earlier)
     env = subprocess_env(site, HBCORE_LOAD_PLUGINS="slow", HB_MARKERS=str(markers))
     proc = subprocess.Popen([sys.executable, "-m", "hbcore.cli", "run", "slow", "--out", str(out), "--no-progress"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -343,4 +347,6 @@ def test_signal_stops_workers_and_publishes_nothing(tmp_path, sig, code):
     assert f"interrupted by {sig.name}" in err and "Traceback" not in err
     assert elapsed < 3.0, elapsed  # workers are stopped within 1-1.5 s, not waited for
     assert not orphans, f"orphaned processes {orphans}"
-    assert sorted(os.listdir(out)) == [scenes.LOCK_NAME]  # nothing published, no staging left
+    assert sorted(os.listdir(out)) == sorted([scenes.LOCK_NAME, "slow.csv"])  # nothing published, no staging left
+    after = os.stat(earlier)
+    assert earlier.read_text() == "rms\n0.5\n" and (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
