@@ -384,8 +384,8 @@ class _RowPool:
             inherited = [c for _, c in self._workers] + [parent] if self._ctx.get_start_method() == "fork" else []
             proc = self._ctx.Process(target=_row_worker, args=(child, fn, inherited), daemon=True,
                                      name=f"hbcore-map-worker-{len(self._workers)}")
-            self._workers.append((proc, parent))
             proc.start()
+            self._workers.append((proc, parent))  # only started ones: close() joins what it holds
             child.close()
 
     def run(self, fn, tasks):
