@@ -631,12 +631,18 @@ class FourierBasis:
         """
         idx = np.asarray(idx, dtype=np.intp)
         K = self.n_samples
-        # the phase index reduced exactly in integers, as _synthesis_matrix does
-        phase = (2.0 * np.pi / K) * np.mod(np.outer(idx, self._k), K)
+        trig = self.__dict__.get("_sample_trig")
+        if trig is None:  # sin and cos of the K sample phases: a gather instead of m·H sin/cos
+            phase = (2.0 * np.pi / K) * np.arange(K)
+            trig = (np.sin(phase), np.cos(phase))
+            object.__setattr__(self, "_sample_trig", trig)
+        # the phase index k·j reduced exactly in integers, as _synthesis_matrix does
+        m = np.outer(idx, self._k)
+        np.remainder(m, K, out=m)
         syn = np.empty((idx.size, self.n_coef))
         syn[:, 0] = 1.0
-        np.sin(phase, out=syn[:, 1::2])
-        np.cos(phase, out=syn[:, 2::2])
+        syn[:, 1::2] = trig[0].take(m)
+        syn[:, 2::2] = trig[1].take(m)
         ana = syn.T * (2.0 / K)
         ana[0] *= 0.5
         return ana, syn
