@@ -146,9 +146,10 @@ class Newton:
             return int(self.max_backtracks)
         return DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
 
-    def solve(self, fun, x0, *, jac, throw=False, callback=None, jac_change=None):
+    def solve(self, fun, x0, *, jac, throw=False, callback=None, jac_change=None, r0=None):
         """Solve ``fun(x) = 0``; see :func:`newton`."""
-        return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback, jac_change=jac_change)
+        return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback, jac_change=jac_change,
+                      r0=r0)
 
 
 _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
@@ -253,7 +254,8 @@ DEEP_LINE_SEARCH_UNKNOWNS = 800
 # --- end of the line-search depth -------------------------------------------------------------
 
 
-def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None):
+def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None,
+           r0=None):
     """Solve ``fun(x) = 0`` by damped Newton iteration.
 
     Parameters
@@ -274,6 +276,10 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         ``J(x) − J(x_ref) = U @ V`` (``U`` (n, r), ``V`` (r, n), ``r <= max_rank``), where
         ``x_ref`` is the last iterate passed to ``jac`` or ``jac_change``; None when unknown.
         Called after ``fun`` at the same ``x``, instead of ``jac``, by the ``'lowrank'`` solve.
+    r0 : array_like, shape (n,), optional
+        ``fun(x0)``, when the caller has evaluated it already (e.g. to choose among several
+        starts): the iterates are the same, ``fun`` is not called at ``x0`` and ``n_fev`` does
+        not count that evaluation.  ``jac`` (or ``jac_change``) is then called at ``x0`` first.
 
     Returns
     -------
@@ -283,8 +289,15 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     x = np.array(x0, dtype=float, copy=True)
     linear_step = _step_solver(opt, x.size, workspace, jac, jac_change)
     max_backtracks = opt.backtracks(x.size)
-    r = np.asarray(fun(x), dtype=float)
-    n_fev, n_jev = 1, 0
+    if r0 is None:
+        r = np.asarray(fun(x), dtype=float)
+        n_fev = 1
+    else:
+        r = np.asarray(r0, dtype=float)
+        if r.shape != x.shape:
+            raise ArgumentError(f"`r0` must be fun(x0), of the shape of `x0` {x.shape}, got shape {r.shape}.")
+        n_fev = 0
+    n_jev = 0
     rn = _max_abs(r)
     xn = _max_abs(x)
     norms = [rn]

@@ -91,11 +91,12 @@ def full_coefficients(problem, x, omega):
     return problem.unpack(x).copy()
 
 
-def newton_at(problem, omega, x0, options, workspace=None):
+def newton_at(problem, omega, x0, options, workspace=None, r0=None):
     """Damped Newton on ``R(x, Ω)/scale = 0`` at fixed ``omega``; a :class:`~hbcore.NewtonResult`.
 
     ``workspace``: a :class:`~hbcore._krylov.RecycledLU` shared by the solves of one sweep level
-    (Newton's Krylov solve reuses its factorisation across points).
+    (Newton's Krylov solve reuses its factorisation across points).  ``r0``: the scaled residual
+    ``R(x0, Ω)/scale`` when the caller has it (Newton's ``r0``).
     """
     scale = problem.residual_scale
 
@@ -113,7 +114,7 @@ def newton_at(problem, omega, x0, options, workspace=None):
         return uv if uv is None or scale == 1.0 else (uv[0], uv[1] / scale)
 
     return _newton(fun, x0, jac=jac, options=options, workspace=workspace,
-                   jac_change=None if change is None else jac_change)
+                   jac_change=None if change is None else jac_change, r0=r0)
 
 
 def to_solution(problem, omega, res, n_iter, elapsed):
@@ -197,8 +198,11 @@ class PointSolver:
         return best, total + n_it, tries + 1
     # --- end of the cold start ---------------------------------------------------------------
 
-    def point(self, omega, guesses, fallback_omega=None, fallback_x=None):
+    def point(self, omega, guesses, fallback_omega=None, fallback_x=None, residuals=()):
         """Solve at ``omega`` trying ``guesses`` then the ladder.
+
+        ``residuals``: the scaled residuals ``R(g, Ω)/scale`` of the first guesses, when the
+        caller evaluated them already (Newton then starts from them, see :func:`newton_at`).
 
         Returns
         -------
@@ -209,8 +213,9 @@ class PointSolver:
         total = 0
         best = None
         tries = 0
-        for g in guesses:
-            res = newton_at(self.problem, omega, g, self.options, self.workspace)
+        for j, g in enumerate(guesses):
+            r0 = residuals[j] if j < len(residuals) else None
+            res = newton_at(self.problem, omega, g, self.options, self.workspace, r0)
             total += res.n_iter
             if res.success:
                 return res, total, tries
@@ -420,6 +425,39 @@ class _CoarseLevel:
         return float(np.linalg.norm(xc - r)) <= 0.25 * max(float(np.linalg.norm(r)), 1e-300)
 
 
+# --- overhead (issue 11): the multilevel starts' residuals serve Newton's first iterate -------
+def _rank_starts(problem, omega, starts, last_win):
+    """The fine starts sorted by ``‖R(g, Ω)‖₂``, smallest first, with their scaled residuals.
+
+    Several predictions: the one with the smallest residual is tried first (an AFT costs little
+    beside the O(n³) steps it may save: on smooth slip pieces the secant wins, at stick-slip
+    points the coarse-corrected or the padded coarse start).  Their residuals become Newton's
+    ``r0`` (:func:`newton_at`), and the start that won last time (``last_win``: its position
+    counted from the end of ``starts``, where the coarse starts are) is evaluated last: the problem caches its last evaluation, which Newton's first
+    Jacobian then reuses when that start wins again.  The order of the evaluations changes
+    nothing else (the ranking is stable on the positions, as ``sorted`` on the starts was).
+
+    Returns
+    -------
+    (list of ndarray, list of ndarray, int)
+        The starts and their residuals ``R/scale`` in rank order, and the winner's position
+        from the end (-1 the last start).
+    """
+    n = len(starts)
+    last = n + last_win
+    order = [j for j in range(n) if j != last] + ([last] if 0 <= last < n else [])
+    keys = [0.0] * n
+    resid = [None] * n
+    scale = problem.residual_scale
+    for j in order:
+        r = problem.residual(starts[j], omega)
+        keys[j] = float(np.linalg.norm(r))
+        resid[j] = r / scale  # bit for bit newton_at's fun(g)
+    rank = sorted(range(n), key=keys.__getitem__)
+    return [starts[j] for j in rank], [resid[j] for j in rank], rank[0] - n
+# --- end of the multilevel starts' residuals ------------------------------------------------
+
+
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
           callback=None, coarse=None, cold_homotopy=False):
     """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
@@ -443,6 +481,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
     crossings = np.zeros(m, dtype=int)
     coarse_iters = np.zeros(m, dtype=int) if level is not None else None
     last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
+    last_win = -2  # _rank_starts: the start chosen last time (from the end; -2 the coarse-corrected)
     status = []
     specials = []
     history = []  # (omega, x) of the last converged points
@@ -452,6 +491,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             om = float(om)
             t0 = time.perf_counter()
             guesses = []
+            start_residuals = ()
             x_pred = None
             steps0 = level.steps if level is not None else 0
             use_level = False
@@ -469,17 +509,14 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
                         guesses.append(x_pred)
                 coarse_starts = level.predict(history, om) if use_level else ()
                 if coarse_starts:
-                    # several predictions: start from the one with the smallest residual (an AFT
-                    # costs little beside the O(n³) steps it may save: on smooth slip pieces the
-                    # secant wins, at stick-slip points the coarse-corrected or padded coarse start)
-                    guesses = sorted(guesses + list(coarse_starts),
-                                     key=lambda g: float(np.linalg.norm(problem.residual(g, om))))
+                    guesses, start_residuals, last_win = _rank_starts(problem, om, guesses + list(coarse_starts),
+                                                                      last_win)
                 guesses.append(x1)
             fb_om, fb_x = history[-1] if history else (None, None)
             if cold_homotopy and not history:
                 res, n_it, n_retry = solver.cold(om, guesses[0])
             else:
-                res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x)
+                res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x, start_residuals)
             suspect = not res.success
             if (folds == "follow" and not suspect and x_pred is not None
                     and _jump_suspected(res.x, x_pred, history[-1][1])):

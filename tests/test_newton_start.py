@@ -1,0 +1,97 @@
+"""Newton's ``r0=`` (a start whose residual the caller has) and the sweep's multilevel starts.
+
+The multilevel sweep ranks its candidate starts by their residual and hands the residuals to
+Newton: the iterates must be those of Newton evaluating the start itself, bit for bit, with one
+residual evaluation fewer per start so handed over.
+"""
+
+import numpy as np
+import pytest
+
+import hbcore
+from hbcore.errors import ArgumentError
+from hbcore.newton import newton
+
+
+def _arctan_system(x):
+    # atan needs line-search halvings from far starts (the full Newton step overshoots)
+    return np.array([np.arctan(x[0] - 1.0) + 0.1 * x[1] ** 3, x[1] + 0.5 * np.sin(x[0]) - 0.2])
+
+
+def _arctan_jac(x):
+    return np.array([[1.0 / (1.0 + (x[0] - 1.0) ** 2), 0.3 * x[1] ** 2], [0.5 * np.cos(x[0]), 1.0]])
+
+
+def test_r0_gives_the_same_iterates_with_one_evaluation_fewer():
+    x0 = np.array([5.0, 2.0])
+    calls = []
+
+    def fun(x):
+        calls.append(x.copy())
+        return _arctan_system(x)
+
+    plain = newton(fun, x0, jac=_arctan_jac)
+    n_plain = len(calls)
+    calls.clear()
+    given = newton(fun, x0, jac=_arctan_jac, r0=_arctan_system(x0))
+    assert plain.success and given.success and plain.n_iter >= 3
+    assert plain.n_fev > plain.n_iter + 1  # halvings were taken: the line search is exercised
+    assert given.n_fev == plain.n_fev - 1 == len(calls) and n_plain == plain.n_fev
+    assert not any(np.array_equal(c, x0) for c in calls)  # fun never called at the start
+    assert given.n_iter == plain.n_iter and np.array_equal(given.x, plain.x)
+    assert np.array_equal(given.residual_norms, plain.residual_norms)
+    assert np.array_equal(given.step_norms, plain.step_norms)
+
+
+def test_r0_already_converged_start_needs_no_evaluation():
+    x_star = newton(_arctan_system, [2.0, 0.0], jac=_arctan_jac).x
+    res = newton(_arctan_system, x_star, jac=_arctan_jac, r0=_arctan_system(x_star))
+    assert res.success and res.n_iter == 0 and res.n_fev == 0 and res.n_jev == 0
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((2, 1)), 1.0])
+def test_r0_of_the_wrong_shape_is_refused(bad):
+    with pytest.raises(ArgumentError, match=r"`r0` must be fun\(x0\), of the shape of `x0` \(2,\), got shape"):
+        newton(_arctan_system, [2.0, 0.0], jac=_arctan_jac, r0=bad)
+
+
+def test_multilevel_sweep_hands_the_ranked_residuals_to_newton_same_iterates(monkeypatch):
+    """Nh = 200 stick-slip window: every start handed over is ``fun(start)`` bit for bit, and the
+    sweep without the hand-over (Newton evaluating each start) has the same iterates and states."""
+    pytest.importorskip("hbcore_coulomb_pwm")
+    from hbcore_coulomb_pwm import loads, model
+
+    import hbcore.sweep as sweep
+
+    system = model.torsional_oscillator(loads.FourierLoad.pwm(0.6, 0.8, 0.0, 50), zeta=0.07, friction="exact")
+    omegas = 0.4 + 0.01 * (np.arange(11) - 5)
+    basis = hbcore.FourierBasis(200)
+    real = sweep._newton
+
+    def run(hand_over):
+        log = []
+
+        def spy(fun, x0, *, r0=None, **kw):
+            if r0 is not None:
+                assert np.array_equal(r0, fun(np.array(x0, dtype=float)))  # the residual Newton would compute
+            res = real(fun, x0, r0=r0 if hand_over else None, **kw)
+            log.append((r0 is not None, res.n_iter, res.n_fev, res.x))
+            return res
+
+        monkeypatch.setattr(sweep, "_newton", spy)
+        fr = hbcore.frequency_response(system, omegas, basis)  # multilevel 'auto': on from 128 harmonics
+        monkeypatch.setattr(sweep, "_newton", real)
+        return fr, log
+
+    new, log_new = run(True)
+    old, log_old = run(False)
+    assert new.success and new.coarse_iterations.sum() > 0
+    assert np.array_equal(new.iterations, old.iterations)
+    assert np.array_equal(new.coefficients, old.coefficients)
+    assert len(log_new) == len(log_old)
+    handed = 0
+    for (given, it, fev, x), (_, it_o, fev_o, x_o) in zip(log_new, log_old):
+        assert it == it_o and np.array_equal(x, x_o)
+        assert fev == fev_o - given
+        handed += given
+    assert handed >= 6  # the ranked starts Newton was run from (measured 10 on 6 multilevel points)
