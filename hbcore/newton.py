@@ -271,7 +271,9 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     workspace : RecycledLU, optional
         Factorisation shared by consecutive solves (e.g. the points of a sweep) when
         ``options.linear_solver`` chooses the Krylov or the low-rank solve; default a fresh one
-        per call.
+        per call.  Share one only between solves of the same ``fun``/``jac``/``jac_change``
+        family: the low-rank solve updates the factorisation it holds by the changes
+        ``jac_change`` reports (a sweep keeps one per level).
     jac_change : callable ``jac_change(x, x_ref, *, max_rank) -> (U, V) or None``, optional
         ``J(x) − J(x_ref) = U @ V`` (``U`` (n, r), ``V`` (r, n), ``r <= max_rank``), where
         ``x_ref`` is the last iterate passed to ``jac`` or ``jac_change``; None when unknown.
