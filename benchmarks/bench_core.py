@@ -935,6 +935,79 @@ class _HBAdapter:
         return self.hb.jacobian(a, om)
 
 
+# --- overhead (issue 11): Newton's driver loop against a baseline copy of hbcore/newton.py -------
+def _baseline_newton(path):
+    """``newton`` of the ``newton.py`` at ``path`` (e.g. main's), imported inside the hbcore package."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hbcore._newton_baseline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.newton
+
+
+def driver_ab(baseline_path, nhs=(10, 50), k=20, repeats=7):
+    """CPU µs of one Newton step, this tree's ``hbcore.newton`` against the baseline's, alternating.
+
+    The step of :func:`newton_step` (line search off, exactly ``k`` and ``3k`` iterations, the
+    difference over ``2k``), CPU time (``time.process_time``), ``repeats`` pairs in alternating
+    order (a control run with this tree's own newton.py as the baseline shows the noise); the
+    median and the best of each, their ratio, and whether both reach the same iterates bit for bit
+    (a line-searched default-options solve from a perturbed start, and the exactly-``3k`` one).
+    """
+    base = _baseline_newton(baseline_path)
+    rows = []
+    with single_threaded_blas():
+        for nh in nhs:
+            for label, system in _step_systems():
+                basis = hbcore.FourierBasis(nh)
+                p = hbcore.HBProblem(system, basis)
+                omega = 0.8
+                x0 = hbcore.solve(system, omega, basis).coefficients.ravel() + 1e-3
+                scale = p.residual_scale
+
+                def fun(a):
+                    return p.residual(a, omega) / scale
+
+                def jac(a):
+                    return p.jacobian(a, omega) / scale
+
+                def timed(solver, m):
+                    opt = hbcore.Newton(ftol=1e-300, xtol=0.0, max_iter=m, line_search=False)
+                    t0 = time.process_time()
+                    res = solver(fun, x0, jac=jac, options=opt)
+                    return time.process_time() - t0, res
+
+                t = {"new": [], "base": []}
+                pair = (("new", hbcore.newton), ("base", base))
+                for i in range(repeats):
+                    for key, solver in pair if i % 2 == 0 else pair[::-1]:  # ABBA: no order bias
+                        short, _ = timed(solver, k)
+                        long, _ = timed(solver, 3 * k)
+                        t[key].append((long - short) / (2 * k))
+                same = True
+                for start in (x0, 1.5 * x0 + 0.05):
+                    a, b = hbcore.newton(fun, start, jac=jac), base(fun, start, jac=jac)
+                    same &= bool(a.n_iter == b.n_iter and a.n_fev == b.n_fev and np.array_equal(a.x, b.x)
+                                 and np.array_equal(a.residual_norms, b.residual_norms))
+                a, b = timed(hbcore.newton, 3 * k)[1], timed(base, 3 * k)[1]
+                same &= bool(np.array_equal(a.x, b.x) and np.array_equal(a.residual_norms, b.residual_norms))
+                med = {key: 1e6 * statistics.median(v) for key, v in t.items()}
+                best = {key: 1e6 * min(v) for key, v in t.items()}
+                rows.append(dict(law=label, nh=nh, new=med["new"], base=med["base"], new_best=best["new"],
+                                 base_best=best["base"], same=same))
+    return rows
+
+
+def print_driver_table(rows):
+    print("| law | Nh | baseline step µs CPU, median (best) | this tree | baseline ÷ this, median (best) | same iterates |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['law']} | {r['nh']} | {r['base']:.1f} ({r['base_best']:.1f}) | {r['new']:.1f} ({r['new_best']:.1f}) | "
+              f"{r['base'] / r['new']:.3f}× ({r['base_best'] / r['new_best']:.3f}×) | {'yes' if r['same'] else 'NO'} |")
+# --- end of the driver-loop comparison ----------------------------------------------------------
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -949,6 +1022,9 @@ def main(argv=None):
                     help="only the Nh = 200 windows: Newton's low-rank step ('auto') against 'lu'")
     ap.add_argument("--stick-slip", type=int, default=None, metavar="NH",
                     help="only the multilevel rule on 28 stick-slip windows at NH harmonics (e.g. 200)")
+    ap.add_argument("--driver", default=None, metavar="NEWTON_PY",
+                    help="only Newton's driver loop: this tree's step against the newton.py at NEWTON_PY "
+                         "(e.g. a checkout of main), CPU time, alternating")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
 
@@ -958,6 +1034,12 @@ def main(argv=None):
                 f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
     print(machine())
+    if args.driver:
+        reps = args.repeats or 7
+        print(f"\nNewton's driver loop: this tree against {args.driver} ({reps} alternating repeats):\n")
+        print_driver_table(driver_ab(args.driver, repeats=reps))
+        print(machine())
+        return None
     if args.stick_slip:
         print(f"\nStick-slip windows, multilevel rule 2 vs 3 ({repeats} alternating repeats, medians):\n")
         print_stick_slip_table(stick_slip_rule(args.stick_slip, repeats=repeats), args.stick_slip)

@@ -301,7 +301,9 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         n_fev = 0
     n_jev = 0
     rn = _max_abs(r)
-    xn = _max_abs(x)
+    # An upper bound of ‖x‖∞ (exact at x0): the stagnation test computes ‖x‖∞ itself only when
+    # the bound lets it pass (a norm fewer per step; the same decisions, see below).
+    x_bound = _max_abs(x)
     norms = [rn]
     steps = []
     status = None
@@ -326,21 +328,21 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         if not math.isfinite(dx_norm):
             status = NewtonStatus.SINGULAR
             break
-        np.negative(dx, out=dx)
         n_iter += 1
         step = 1.0
-        r2 = float(np.dot(r, r))
-        x_new = x + dx
+        # x − dx (and x − step·dx below) is bit for bit x + (−dx): no negated copy of dx
+        x_new = x - dx
         r_new = np.asarray(fun(x_new), dtype=float)
         n_fev += 1
         if opt.line_search:
+            r2 = float(np.dot(r, r))
             # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
             accepted = float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2
             full_x, full_r = x_new, r_new
             k = 0
             while not accepted and k < max_backtracks:
                 step *= 0.5
-                x_try = x + step * dx
+                x_try = x - step * dx
                 r_try = np.asarray(fun(x_try), dtype=float)
                 n_fev += 1
                 k += 1
@@ -357,7 +359,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
                 x_new, r_new = full_x, full_r
         sn = step * dx_norm
         steps.append(sn)
-        x_scale = xn
+        x_prev = x
         x, r = x_new, r_new
         rn = _max_abs(r)
         norms.append(rn)
@@ -366,10 +368,15 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         # Stagnation: a step below xtol·(1 + |x|) that also left the iterate essentially in
         # place; a solution at a tiny scale (|x| ~ 1e-45 at Ω ~ 1e22) moves by steps far below
         # xtol yet of the size of the iterate itself, and is not stagnating.
-        xn = _max_abs(x)
-        if sn <= opt.xtol * (1.0 + xn) and sn <= 0.5 * max(xn, x_scale) and rn > opt.ftol:
-            status = NewtonStatus.STAGNATED
-            break
+        # |fl(x_i − step·dx_i)| <= (|x_i| + sn)(1 + 2⁻⁵³) (step a power of 2): the bound below
+        # stays >= ‖x‖∞, and fl(xtol·(1 + ·)) is monotone, so a step failing the test on the
+        # bound fails it on ‖x‖∞; only a step passing it pays the two exact norms.
+        x_bound = (x_bound + sn) * (1.0 + 1e-12) + 1e-300
+        if sn <= opt.xtol * (1.0 + x_bound) and rn > opt.ftol:
+            xn = x_bound = _max_abs(x)
+            if sn <= opt.xtol * (1.0 + xn) and sn <= 0.5 * max(xn, _max_abs(x_prev)):
+                status = NewtonStatus.STAGNATED
+                break
     result = NewtonResult(
         x=x,
         success=status.success,

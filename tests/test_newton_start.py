@@ -95,3 +95,95 @@ def test_multilevel_sweep_hands_the_ranked_residuals_to_newton_same_iterates(mon
         assert fev == fev_o - given
         handed += given
     assert handed >= 6  # the ranked starts Newton was run from (measured 10 on 6 multilevel points)
+
+
+def _reference_newton(fun, jac, x0, opt):
+    """The damped Newton of hbcore.newton as first written (every norm, a negated step): the
+    oracle the driver loop's bookkeeping shortcuts must reproduce bit for bit."""
+    from hbcore.newton import NewtonStatus, _linear_solve
+
+    x = np.array(x0, dtype=float)
+    r = fun(x)
+    n_fev, n_iter = 1, 0
+    rn, xn = float(np.max(np.abs(r))), float(np.max(np.abs(x)))
+    norms, steps = [rn], []
+    while True:
+        if not np.isfinite(rn):
+            return x, NewtonStatus.NONFINITE, n_iter, n_fev, norms, steps
+        if rn <= opt.ftol:
+            return x, NewtonStatus.CONVERGED, n_iter, n_fev, norms, steps
+        if n_iter >= opt.max_iter:
+            return x, NewtonStatus.MAX_ITER, n_iter, n_fev, norms, steps
+        try:
+            dx = -_linear_solve(jac(x), r)
+        except np.linalg.LinAlgError:
+            return x, NewtonStatus.SINGULAR, n_iter, n_fev, norms, steps
+        dx_norm = float(np.max(np.abs(dx)))
+        if not np.isfinite(dx_norm):
+            return x, NewtonStatus.SINGULAR, n_iter, n_fev, norms, steps
+        n_iter += 1
+        step, r2 = 1.0, float(np.dot(r, r))
+        x_new = x + dx
+        r_new = fun(x_new)
+        n_fev += 1
+        if opt.line_search:
+            accepted = float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2
+            full = x_new, r_new
+            k = 0
+            while not accepted and k < opt.backtracks(x.size):
+                step *= 0.5
+                x_try = x + step * dx
+                r_try = fun(x_try)
+                n_fev += 1
+                k += 1
+                if float(np.dot(r_try, r_try)) <= (1 - 1e-4 * step) * r2:
+                    accepted, x_new, r_new = True, x_try, r_try
+            if not accepted:
+                if not opt.accept_uphill:
+                    return x, NewtonStatus.LINE_SEARCH, n_iter, n_fev, norms, steps
+                step, (x_new, r_new) = 1.0, full
+        sn = step * dx_norm
+        steps.append(sn)
+        x_scale = xn
+        x, r = x_new, r_new
+        rn = float(np.max(np.abs(r)))
+        norms.append(rn)
+        xn = float(np.max(np.abs(x)))
+        if sn <= opt.xtol * (1.0 + xn) and sn <= 0.5 * max(xn, x_scale) and rn > opt.ftol:
+            return x, NewtonStatus.STAGNATED, n_iter, n_fev, norms, steps
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_driver_loop_reproduces_the_reference_newton_bit_for_bit(seed):
+    """Random smooth and kinked systems, stagnating (large xtol, a double root), converging,
+    capped and line-search-failing solves: the same iterates, statuses and histories (the 60
+    solves hold each of these four statuses, stagnation 12 times or more)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 6))
+    A = rng.standard_normal((n, n)) + 2.0 * np.eye(n)
+    b, c = rng.standard_normal(n), rng.standard_normal(n)
+    kinked, double_root = seed % 3 == 1, seed % 3 == 2
+
+    def fun(x):
+        if double_root:
+            return (A @ x) ** 2
+        return A @ x + 0.8 * np.tanh(3.0 * x) + (0.3 * np.abs(x) if kinked else 0.1 * x ** 3) - b
+
+    def jac(x):
+        if double_root:
+            return 2.0 * (A @ x)[:, None] * A
+        d = 2.4 * (1.0 - np.tanh(3.0 * x) ** 2) + (0.3 * np.sign(x) if kinked else 0.3 * x ** 2)
+        return A + np.diag(d)
+
+    stagnated = 0
+    for opt in (hbcore.Newton(), hbcore.Newton(xtol=1e-3, ftol=1e-30), hbcore.Newton(line_search=False, max_iter=7),
+                hbcore.Newton(accept_uphill=False, max_backtracks=2), hbcore.Newton(xtol=0.0, ftol=1e-300, max_iter=9)):
+        x0 = 3.0 * c
+        x, status, n_iter, n_fev, norms, steps = _reference_newton(fun, jac, x0, opt)
+        res = newton(fun, x0, jac=jac, options=opt)
+        assert res.status is status and res.n_iter == n_iter and res.n_fev == n_fev
+        assert np.array_equal(res.x, x)
+        assert np.array_equal(res.residual_norms, norms) and np.array_equal(res.step_norms, steps)
+        stagnated += status.name == "STAGNATED"
+    if double_root:
+        assert stagnated >= 1  # the linear convergence to a double root stagnates under xtol = 1e-3
