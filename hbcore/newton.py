@@ -130,6 +130,9 @@ class Newton:
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
         _validate.positive_int("max_iter", self.max_iter)
+        # flags: a string such as 'no' is truthy and would silently do the opposite
+        _validate.flag("line_search", self.line_search)
+        _validate.flag("accept_uphill", self.accept_uphill)
         if isinstance(self.max_backtracks, str):
             if self.max_backtracks != "auto":
                 raise ArgumentError(f"`max_backtracks` must be an integer >= 0 or 'auto', got {self.max_backtracks!r}.")

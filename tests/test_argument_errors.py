@@ -25,6 +25,10 @@ def _row(c):
 
 
 CASES = [
+    ("Newton line_search", lambda: hbcore.Newton(line_search="no"),
+     hbcore.ArgumentTypeError, r"`line_search` must be True or False, got 'no'"),
+    ("Newton accept_uphill", lambda: hbcore.Newton(accept_uphill=0),
+     hbcore.ArgumentTypeError, r"`accept_uphill` must be True or False, got 0"),
     ("solve condense", lambda: hbcore.solve(LINEAR, 0.8, BASIS, condense="yes"),
      hbcore.ArgumentTypeError, r"`condense` must be True or False, got 'yes'"),
     ("solve throw", lambda: hbcore.solve(LINEAR, 0.8, BASIS, throw="no"),
