@@ -5,6 +5,10 @@ The public API is the list below; everything else is private.  Data flow (one mo
 ``HBProblem`` (residual, Jacobian) -> ``newton`` -> ``Solution`` / ``FrequencyResponse``.
 """
 
+from . import _moved
+
+_moved.install()  # old module paths (hbcore.sweep, ...) import the moved modules
+
 from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
 from .condensation import CondensedProblem, solve_condensed
@@ -30,9 +34,9 @@ from .plugins import get_plugin_manager, get_registry, make_plugin_manager
 from .residual import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
 from .scenes import Parameter, Scene, SceneOutput, SceneResult, write_csv, write_figure, write_json
-from .maps import ResponseMap, response_map
-from .accuracy import AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error, estimate_errors, solve_adaptive
-from . import accuracy
+from .analysis.maps import ResponseMap, response_map
+from .analysis.accuracy import AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error, estimate_errors, solve_adaptive
+from .analysis import accuracy
 from .system import System
 from .stability import (
     STABILITY_METHODS,
@@ -45,14 +49,14 @@ from .stability import (
     compare_methods,
     floquet,
 )
-from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
+from .analysis.branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
 from .plot import plot_curve, plot_multipliers, plot_response
-from .steady import SteadyStates, steady_states
+from .analysis.steady import SteadyStates, steady_states
 from . import models
 from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
 from . import constraints
-from .limitcycle import (
+from .analysis.limitcycle import (
     CycleBranch,
     CycleStability,
     HopfPoint,
@@ -72,6 +76,8 @@ from .torus import (
     quasiperiodic_response,
     solve_quasiperiodic,
 )
+
+_moved.bind()
 
 __version__ = "0.1.0"
 

@@ -72,7 +72,7 @@ class DuffingScene(Scene):
 
     def compute(self, params, *, progress=None):
         from .plot import plot_response
-        from .steady import steady_states
+        from .analysis.steady import steady_states
 
         omegas = np.linspace(params["omega_min"], params["omega_max"], params["n_omega"])
         system = duffing(zeta=params["zeta"], k3=params["k3"], force=params["force"])

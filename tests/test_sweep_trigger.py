@@ -1,7 +1,7 @@
 """The fold trigger of ``frequency_response(folds='follow')`` (issue 11 regression of issue 12).
 
 A curve without folds must not enter continuation: the suspected silent jumps of a strongly
-curved friction curve are checked by bisection (hbcore/sweep.py, ``_confirm_jump``) and dropped,
+curved friction curve are checked by bisection (hbcore/analysis/sweep.py, ``_confirm_jump``) and dropped,
 while the real jumps of the Duffing sweeps still lead to a crossing through both folds.
 """
 

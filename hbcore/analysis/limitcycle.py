@@ -32,18 +32,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
-from ._threads import single_threaded_blas
-from .analysis import DEFAULT_N_HARMONICS, resample_coefficients
-from .constraints import LinearConstraint, extend
+from .. import _validate
+from .._threads import single_threaded_blas
+from .response import DEFAULT_N_HARMONICS, resample_coefficients
+from ..constraints import LinearConstraint, extend
 from .branches import ResponseBranch, from_branch
-from .curves import per_dof
-from .errors import DeclarationError
-from .fourier import FourierBasis
-from .newton import Newton, newton as _newton
-from .residual import HBProblem
-from .results import ResponseSpecialPoint, Solution
-from .system import System
+from ..curves import per_dof
+from ..errors import DeclarationError
+from ..fourier import FourierBasis
+from ..newton import Newton, newton as _newton
+from ..residual import HBProblem
+from ..results import ResponseSpecialPoint, Solution
+from ..system import System
 
 __all__ = [
     "CycleBranch",
@@ -379,7 +379,7 @@ def cycle_stability(solution, *, method="hill", tol=1e-6):
     -------
     CycleStability
     """
-    from .stability import floquet
+    from ..stability import floquet
 
     if not isinstance(solution, Solution) or solution.problem is None:
         raise TypeError("`solution` must be an hbcore.Solution from hbcore.limit_cycle (it carries its problem).")
@@ -405,7 +405,7 @@ def cycle_stability(solution, *, method="hill", tol=1e-6):
 
 def _static(system, q):
     """Static residual ``K q + Σ w f(wᵀq, 0) − p₀`` and the tangent matrices ``(K_t, C_t)``."""
-    from .elements import SampleGrid
+    from ..elements import SampleGrid
 
     s = system.dense()
     K = np.asarray(s.stiffness, dtype=float)
@@ -584,7 +584,7 @@ def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None
     (float, Solution)
         λ of the cycle and the cycle.
     """
-    from .constraints import free_parameter
+    from ..constraints import free_parameter
 
     if not isinstance(hopf, HopfPoint):
         raise TypeError(f"`hopf` must be a HopfPoint from find_hopf, got {type(hopf).__name__}.")
@@ -654,7 +654,7 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
         ``stable`` is ``None`` (:func:`cycle_stability` per point gives it); ``branch`` the
         generic continuation result.
     """
-    from .continuation import continuation
+    from ..continuation import continuation
 
     t0 = time.perf_counter()
 

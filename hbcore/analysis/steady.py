@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
-from .analysis import frequency_response
+from .. import _validate
+from .response import frequency_response
 from .branches import continue_response
-from .fourier import FourierBasis
-from .scenes import write_csv
-from .status import Status, curve_status
+from ..fourier import FourierBasis
+from ..scenes import write_csv
+from ..status import Status, curve_status
 
 __all__ = ["SteadyStates", "steady_states"]
 
@@ -167,7 +167,7 @@ class SteadyStates:
 
     def plot(self, ax=None, **options):
         """Every branch: stable solid, unstable dashed, folds and bifurcations marked (:func:`hbcore.plot_response`)."""
-        from .plot import plot_response
+        from ..plot import plot_response
 
         return plot_response(self, ax, **options)
 

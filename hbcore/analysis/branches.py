@@ -38,20 +38,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
-from ._threads import single_threaded_blas
-from .analysis import resample_coefficients
+from .. import _validate
+from .._threads import single_threaded_blas
+from .response import resample_coefficients
 from .sweep import PointSolver
-from .continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
-from .errors import ConvergenceError, StabilityWarning
-from .fourier import FourierBasis
-from .newton import Newton, newton as _newton
-from .curves import ContinuationCurve, per_dof
-from .family import ResponseFamily, StabilityTests
-from .results import ResponseSpecialPoint, Solution
-from .status import Status
-from .stability import Hill, approximation_note, check_local, get_stability_method
-from .system import System
+from ..continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
+from ..errors import ConvergenceError, StabilityWarning
+from ..fourier import FourierBasis
+from ..newton import Newton, newton as _newton
+from ..curves import ContinuationCurve, per_dof
+from ..family import ResponseFamily, StabilityTests
+from ..results import ResponseSpecialPoint, Solution
+from ..status import Status
+from ..stability import Hill, approximation_note, check_local, get_stability_method
+from ..system import System
 
 __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switch_branch"]
 
@@ -161,7 +161,7 @@ class ResponseBranch(ContinuationCurve):
 
     def plot(self, ax=None, **options):
         """Plot the branch (:func:`hbcore.plot_response`): stable solid, unstable dashed, points marked."""
-        from .plot import plot_response
+        from ..plot import plot_response
 
         return plot_response(self, ax, **options)
 

@@ -38,10 +38,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import _validate
-from ._progress import ProgressBar
-from .curves import SweepCurve
-from .status import Status
+from .. import _validate
+from .._progress import ProgressBar
+from ..curves import SweepCurve
+from ..status import Status
 
 __all__ = ["ResponseMap", "response_map"]
 
@@ -128,7 +128,7 @@ class ResponseMap(SweepCurve):
 
     def plot(self, ax=None, **options):
         """Every row's sweep with :func:`hbcore.plot_response`, labelled by its row value."""
-        from .plot import plot_response
+        from ..plot import plot_response
 
         return plot_response(self, ax, **options)
     # --- end of the curves edit ---
@@ -166,7 +166,7 @@ class ResponseMap(SweepCurve):
 
 def _run_row(build, row, omegas, basis, newton, x0):
     """One row: build the system and sweep it (module level so that it pickles)."""
-    from .analysis import frequency_response
+    from .response import frequency_response
 
     t0 = time.perf_counter()
     system = build(**row) if isinstance(row, dict) else build(row)

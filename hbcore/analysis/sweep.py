@@ -70,14 +70,14 @@ import time
 
 import numpy as np
 
-from . import _validate
-from ._progress import ProgressBar
-from ._threads import single_threaded_blas
-from .errors import ArgumentTypeError
-from .continuation import Continuation, ContinuationStatus, PseudoArclength
-from ._krylov import RecycledLU
-from .newton import Newton, newton as _newton
-from .results import FrequencyResponse, ResponseSpecialPoint, Solution
+from .. import _validate
+from .._progress import ProgressBar
+from .._threads import single_threaded_blas
+from ..errors import ArgumentTypeError
+from ..continuation import Continuation, ContinuationStatus, PseudoArclength
+from .._krylov import RecycledLU
+from ..newton import Newton, newton as _newton
+from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
 
 __all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
 

@@ -35,15 +35,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
-from ._threads import single_threaded_blas
-from .analysis import frequency_response, resample_coefficients, solve
-from .fourier import FourierBasis
-from .newton import Newton
-from .residual import HBProblem
-from .results import FrequencyResponse, Solution, register_estimator
-from .errors import ArgumentTypeError
-from .status import Status
+from .. import _validate
+from .._threads import single_threaded_blas
+from .response import frequency_response, resample_coefficients, solve
+from ..fourier import FourierBasis
+from ..newton import Newton
+from ..residual import HBProblem
+from ..results import FrequencyResponse, Solution, register_estimator
+from ..errors import ArgumentTypeError
+from ..status import Status
 from .sweep import PointSolver
 
 __all__ = [

@@ -11,14 +11,14 @@ import time
 
 import numpy as np
 
-from . import _validate
-from ._threads import single_threaded_blas
-from .errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
-from .fourier import FourierBasis
-from .residual import HBProblem
-from .results import Solution
+from .. import _validate
+from .._threads import single_threaded_blas
+from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
+from ..fourier import FourierBasis
+from ..residual import HBProblem
+from ..results import Solution
 from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
-from .system import System
+from ..system import System
 
 __all__ = ["solve", "frequency_response", "resample_coefficients"]
 
@@ -68,7 +68,7 @@ def resample_coefficients(coefficients, source, target):
 
 def _make_problem(system, basis, condense):
     if condense:
-        from .condensation import CondensedProblem
+        from ..condensation import CondensedProblem
 
         return CondensedProblem(system, basis)
     return HBProblem(system, basis)
@@ -107,7 +107,7 @@ def _coarse_start(problem, x0):
 
 
 def _coarse_types():
-    from .condensation import CondensedProblem  # lazy: condensation imports the assembly stage
+    from ..condensation import CondensedProblem  # lazy: condensation imports the assembly stage
 
     return (HBProblem, CondensedProblem)
 
@@ -130,7 +130,7 @@ def _initial(problem, omega, x0):
 
 def _stuck_or(sol, problem, omega, t0):
     """A fully stuck orbit (a continuum: singular HB Jacobian) as its defined member, else ``sol``."""
-    from .orbit import STUCK_MESSAGE, STUCK_STATUS, stuck_solution
+    from ..orbit import STUCK_MESSAGE, STUCK_STATUS, stuck_solution
 
     found = stuck_solution(problem, omega)
     if found is None:
