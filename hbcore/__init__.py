@@ -11,7 +11,7 @@ _moved.install()  # old module paths (hbcore.sweep, ...) import the moved module
 
 from ._progress import ProgressBar
 from .analysis import frequency_response, resample_coefficients, solve
-from .condensation import CondensedProblem, solve_condensed
+from .orbit.condensed import CondensedProblem, solve_condensed
 from .curves import Curve
 from .status import Status, SweepStatus
 from .continuation import (
@@ -31,7 +31,7 @@ from .fourier import FourierBasis
 from .hookspecs import hookimpl
 from .newton import Newton, NewtonResult, NewtonStatus, newton
 from .plugins import get_plugin_manager, get_registry, make_plugin_manager
-from .residual import HBProblem
+from .orbit.harmonic import HBProblem
 from .results import FrequencyResponse, Solution, TimeSolution
 from .scenes import Parameter, Scene, SceneOutput, SceneResult, write_csv, write_figure, write_json
 from .analysis.maps import ResponseMap, response_map

@@ -20,6 +20,11 @@ MOVED = {
     "hbcore.accuracy": "hbcore.analysis.accuracy",
     "hbcore.maps": "hbcore.analysis.maps",
     "hbcore.limitcycle": "hbcore.analysis.limitcycle",
+    "hbcore.residual": "hbcore.orbit.harmonic",
+    "hbcore.condensation": "hbcore.orbit.condensed",
+    "hbcore.constraints": "hbcore.orbit.constraints",
+    "hbcore.family": "hbcore.orbit.family",
+    "hbcore.hybrid": "hbcore.orbit.hybrid",
 }
 
 

@@ -92,7 +92,7 @@ from scipy.optimize import linear_sum_assignment
 from . import _validate
 from .elements import SampleGrid
 from .errors import DeclarationError, HBError
-from .hybrid import expm_batch as _expm_batch, variational_matrix
+from .orbit.hybrid import expm_batch as _expm_batch, variational_matrix
 from .switching import StatefulLaw
 # the extension point sits one layer down, where the plugin registry can check against it
 from .stability_method import FloquetResult, StabilityMethod
@@ -143,7 +143,7 @@ def _fine_problem(problem, factor):
         return problem
     per = _FINE.setdefault(problem, {})
     if factor not in per:
-        from .residual import HBProblem  # lazy: keeps the stability stage independent of assembly
+        from .orbit.harmonic import HBProblem  # lazy: keeps the stability stage independent of assembly
 
         b = problem.basis
         per[factor] = HBProblem(problem.system, b.with_samples(factor * b.n_samples))
@@ -244,7 +244,7 @@ class Hill(StabilityMethod):
             # The partials live on the fine grid: its basis normalises the FFT by the fine K.
             J1 += np.kron(ww, fine.basis.product_matrix(forces.d_v))
         if getattr(fine, "_multi", None):  # elements with several inputs: W P(∂f/∂x') Wᵀ
-            from .residual import multi_velocity_blocks
+            from .orbit.harmonic import multi_velocity_blocks
 
             blk = multi_velocity_blocks(fine, a, omega)
             if blk is not None:

@@ -35,7 +35,7 @@ from . import _validate
 from .elements import SampleGrid
 from .errors import ArgumentError, ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
-from .hybrid import HybridSystem, PeriodFlow, inverse_mass, variational_matrix
+from .orbit.hybrid import HybridSystem, PeriodFlow, inverse_mass, variational_matrix
 from .newton import Newton, newton as _newton
 from .orbit import orbit_multipliers, shooting_problem
 from .results import TimeSolution

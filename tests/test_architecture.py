@@ -156,10 +156,10 @@ def test_the_cycle_check_finds_a_planted_cycle():
     """The check itself can fail: a planted two-module and three-module cycle are both found."""
     graph, _ = _module_graph()
     planted = {k: set(v) for k, v in graph.items()}
-    planted["fourier"].add("residual")           # residual -> fourier exists
+    planted["fourier"].add("orbit.harmonic")     # orbit.harmonic -> fourier exists
     planted["newton"].add("continuation.stepper")  # stepper -> options -> newton exists
     cycles = _import_cycles(planted)
-    assert any({"fourier", "residual"} <= set(c) for c in cycles), cycles
+    assert any({"fourier", "orbit.harmonic"} <= set(c) for c in cycles), cycles
     assert any({"newton", "continuation.stepper"} <= set(c) for c in cycles), cycles
 
 

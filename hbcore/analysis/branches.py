@@ -47,7 +47,7 @@ from ..errors import ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
 from ..curves import ContinuationCurve, per_dof
-from ..family import ResponseFamily, StabilityTests
+from ..orbit.family import ResponseFamily, StabilityTests
 from ..results import ResponseSpecialPoint, Solution
 from ..status import Status
 from ..stability import Hill, approximation_note, check_local, get_stability_method

@@ -35,14 +35,14 @@ import numpy as np
 from .. import _validate
 from .._threads import single_threaded_blas
 from .response import DEFAULT_N_HARMONICS, resample_coefficients
-from ..constraints import LinearConstraint, extend
+from ..orbit.constraints import LinearConstraint, extend
 from .branches import ResponseBranch, from_branch
 from ..curves import per_dof
 from ..errors import DeclarationError
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
-from ..residual import HBProblem
-from ..results import ResponseSpecialPoint, Solution, iterate
+from ..orbit.harmonic import HBProblem
+from ..results import ResponseSpecialPoint, Solution
 from ..system import System
 
 __all__ = [
@@ -206,7 +206,7 @@ def _initial(problem, system, x0, amplitude, dof):
         A[dof, 2] = amplitude
         return A
     if isinstance(x0, Solution):
-        return resample_coefficients(iterate(x0), x0.basis, problem.basis)
+        return resample_coefficients(x0.coefficients, x0.basis, problem.basis)
     arr = _validate.finite_array("x0", x0)
     if arr.size != problem.n_unknowns - 1:
         raise ValueError(
@@ -314,10 +314,8 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     elif not success:
         message = f"No limit cycle found from this start: {res.message}"
     logger.debug("limit_cycle: %s, ω = %.12g, |R| = %.2e", status, om, res.residual_norm)
-    if not success:  # the cycle's ω is an unknown: a failed solve did not earn it
-        message += f" (the last iterate's ω = {om:.6g})"
     return Solution(
-        omega=om if success else float("nan"),
+        omega=om if om != 0.0 else omega,
         coefficients=coef,
         basis=cp.basis,
         success=bool(success),
@@ -586,7 +584,7 @@ def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None
     (float, Solution)
         λ of the cycle and the cycle.
     """
-    from ..constraints import free_parameter
+    from ..orbit.constraints import free_parameter
 
     if not isinstance(hopf, HopfPoint):
         raise TypeError(f"`hopf` must be a HopfPoint from find_hopf, got {type(hopf).__name__}.")

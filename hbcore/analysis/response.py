@@ -15,8 +15,8 @@ from .. import _validate
 from .._threads import single_threaded_blas
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
 from ..fourier import FourierBasis
-from ..residual import HBProblem
-from ..results import Solution, iterate
+from ..orbit.harmonic import HBProblem
+from ..results import Solution
 from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
 from ..system import System
 
@@ -68,7 +68,7 @@ def resample_coefficients(coefficients, source, target):
 
 def _make_problem(system, basis, condense):
     if condense:
-        from ..condensation import CondensedProblem
+        from ..orbit.condensed import CondensedProblem
 
         return CondensedProblem(system, basis)
     return HBProblem(system, basis)
@@ -107,7 +107,7 @@ def _coarse_start(problem, x0):
 
 
 def _coarse_types():
-    from ..condensation import CondensedProblem  # lazy: condensation imports the assembly stage
+    from ..orbit.condensed import CondensedProblem  # lazy: condensation imports the assembly stage
 
     return (HBProblem, CondensedProblem)
 
@@ -116,7 +116,7 @@ def _initial(problem, omega, x0):
     if x0 is None:
         return problem.linear_solution(omega)
     if isinstance(x0, Solution):
-        x0 = resample_coefficients(iterate(x0), x0.basis, problem.basis)
+        x0 = resample_coefficients(x0.coefficients, x0.basis, problem.basis)
     arr = _validate.finite_array("x0", x0)
     if hasattr(problem, "reduce") and arr.size == problem.system.n_dof * problem.n_coef:
         # full coefficients given to a condensed problem: keep the nonlinear coordinates

@@ -1,4 +1,4 @@
-"""Event-driven (Filippov) integration of one period, with the monodromy matrix and saltation.
+"""Orbit layer (discretisation): event-driven (Filippov) integration of one period, monodromy, saltation.
 
 The system ``M q'' + C q' + K q + Σ_smooth w f(wᵀq, wᵀq', τ) + Σ_switching w_e f_e = p(τ)`` is
 integrated in first-order form ``y = (q, q')``, ``y' = F_m(τ, y)``, where the *mode* ``m`` holds
@@ -42,9 +42,9 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .elements import MultiInputElement, SampleGrid
-from .errors import DeclarationError, HBError
-from .switching import StatefulLaw, hybrid_saltation
+from ..elements import MultiInputElement, SampleGrid
+from ..errors import DeclarationError, HBError
+from ..switching import StatefulLaw, hybrid_saltation
 
 __all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "expm_batch", "inverse_mass", "variational_matrix"]
 

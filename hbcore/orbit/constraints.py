@@ -1,4 +1,4 @@
-"""Extra equations composed onto a problem: phase conditions, fixed amplitudes, arclength.
+"""Orbit layer (constraints): extra equations composed onto a problem: phase, amplitude, arclength.
 
 A *problem* here is the protocol of :mod:`hbcore.continuation`, with one relaxation: it may be
 rectangular (fewer equations than unknowns, which is what an unknown frequency or a freed
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
-from . import _validate
+from .. import _validate
 
 __all__ = ["Arclength", "Extended", "LinearConstraint", "extend", "free_parameter"]
 

@@ -1,4 +1,4 @@
-"""Stage 4 of the data flow: the harmonic-balance residual and its analytic Jacobian.
+"""Orbit layer (discretisation): the harmonic-balance residual and its analytic Jacobian.
 
 For unknowns ``A`` (shape (n_dof, n_coef), layout of :mod:`hbcore.fourier`) the residual of
 Eq. (6b), generalised to matrices and any number of elements, is
@@ -30,11 +30,11 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from . import _memory
-from .elements import ElementForces, SampleGrid
-from .errors import AliasingWarning, ArgumentTypeError, DeclarationError
-from .fourier import FourierBasis
-from .system import System
+from .. import _memory
+from ..elements import ElementForces, SampleGrid
+from ..errors import AliasingWarning, ArgumentTypeError, DeclarationError
+from ..fourier import FourierBasis
+from ..system import System
 
 __all__ = ["HBProblem"]
 

@@ -1,4 +1,4 @@
-"""The continuation problem of a harmonic-balance response in one parameter: :class:`ResponseFamily`.
+"""Orbit layer: the harmonic-balance problem in one parameter, :class:`ResponseFamily`.
 
 ``R(a, λ) = 0`` of a :class:`~hbcore.System` on one :class:`~hbcore.FourierBasis` in the
 generic problem protocol of :mod:`hbcore.continuation` (``residual``, ``jacobian``, ``dlam``),
@@ -14,9 +14,9 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .elements import Nonlinearity
-from .residual import HBProblem
-from .system import System
+from ..elements import Nonlinearity
+from .harmonic import HBProblem
+from ..system import System
 
 __all__ = ["PARAMETERS", "ResponseFamily", "StabilityTests"]
 

@@ -1,4 +1,4 @@
-"""The periodic-orbit layer: shooting on the exact period map, seeded by harmonic balance.
+"""Orbit layer: the exact orbit by shooting on the period map, seeded by harmonic balance.
 
 Harmonic balance and shooting are two discretisations of one problem, a ``T``-periodic orbit of
 ``M q'' + C q' + K q + Σ f = p(τ)``: HB's unknowns are Fourier coefficients (residual
@@ -25,11 +25,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import _validate
-from .errors import HBError
-from .fourier import FourierBasis
+from .. import _validate
+from ..errors import HBError
+from ..fourier import FourierBasis
 from .hybrid import HybridSystem, PeriodFlow, ZenoError
-from .newton import Newton, newton as _newton
+from ..newton import Newton, newton as _newton
 
 __all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member", "stuck_solution",
            "STUCK_STATUS", "STUCK_MESSAGE"]
@@ -172,7 +172,7 @@ def _seed_state(solution, hybrid=None):
     v = np.asarray(solution.velocity(tau)).reshape(n)
     parts = [q, v]
     if hybrid is not None and hybrid.stateful:
-        from .elements import SampleGrid
+        from ..elements import SampleGrid
 
         b = solution.basis
         coef = np.asarray(solution.coefficients).reshape(n, -1)
@@ -336,7 +336,7 @@ def stuck_solution(problem, omega, *, ftol=1e-8):
     -------
     (ndarray of shape (n_dof, n_coef), float) or None
     """
-    from .errors import DeclarationError
+    from ..errors import DeclarationError
 
     system = getattr(problem, "system", None)
     if system is None or hasattr(problem, "recover"):
@@ -399,7 +399,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     ValueError
         For an unconverged seed or a solution without its problem.
     """
-    from .results import FrequencyResponse, Solution
+    from ..results import FrequencyResponse, Solution
 
     executor = _validate.executor("executor", executor)
     if isinstance(solution, FrequencyResponse):
@@ -473,7 +473,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     coef = _coefficients(orbit, out_basis, omega, K)
     mu = orbit.multipliers
     converged = status in ("CONVERGED", STUCK_STATUS)
-    from .residual import HBProblem
+    from .harmonic import HBProblem
 
     return Solution(
         omega=omega, coefficients=coef, basis=out_basis, success=converged, status=status, message=message,

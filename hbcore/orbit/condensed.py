@@ -1,4 +1,4 @@
-"""Stage 4 (variant): exact condensation of the linear DOFs onto the nonlinear coordinates.
+"""Orbit layer (discretisation, variant of harmonic balance): exact condensation of the linear DOFs.
 
 With constant ``M``, ``C``, ``K`` the linear part of the harmonic-balance residual is
 block-diagonal over the harmonics: harmonic ``k`` (frequency ``ω_k = kΩ/ν``) sees the dynamic
@@ -33,11 +33,11 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from . import _validate
-from .errors import ConvergenceError, DeclarationError
-from .newton import Newton, newton as _newton
-from .residual import HBProblem
-from .results import Solution
+from .. import _validate
+from ..errors import ConvergenceError, DeclarationError
+from ..newton import Newton, newton as _newton
+from .harmonic import HBProblem
+from ..results import Solution
 
 __all__ = ["CondensedProblem", "solve_condensed"]
 
