@@ -25,6 +25,32 @@ def _coerce_status(result):
     object.__setattr__(result, "status", Status.of(result.status))
 
 
+#: What a result that is not an answer says in its repr, after its status.
+NOT_AN_ANSWER = "not an answer: every measure is NaN; the raw iterate is `last_iterate`"
+
+
+def iterate(result):
+    """The coefficients a result ended with: ``coefficients`` of an answer, else ``last_iterate``
+    (a start for another solve; never to be measured)."""
+    return result.coefficients if result.last_iterate is None else result.last_iterate
+
+
+def hold_iterate(result, answer):
+    """Keep the coefficients of a result that is not an answer only as ``last_iterate``.
+
+    A solve that did not converge has no state to measure: its ``coefficients`` become NaN (so
+    every measure derived from them is NaN, as at a failed point of a sweep) and the iterate it
+    stopped at moves to ``last_iterate``, a name that says what it is.  Idempotent (``replace``
+    of a held result keeps both).
+    """
+    if answer:
+        return
+    coef = np.asarray(result.coefficients, dtype=float)
+    if result.last_iterate is None:
+        object.__setattr__(result, "last_iterate", coef)
+    object.__setattr__(result, "coefficients", np.full(coef.shape, np.nan))
+
+
 #: Error estimators behind ``error_estimate()``, registered by :mod:`hbcore.accuracy` when it is
 #: imported (``import hbcore`` does).  Results sit below the solvers in the data flow, so they
 #: never import them: the dependency points from accuracy to results, not back.
@@ -54,6 +80,9 @@ class Solution:
     ----------
     omega : float
     coefficients : ndarray, shape (n_dof, n_coef)
+        NaN when the result is not an answer (``status.ok`` False: the solve did not converge,
+        a limit cycle fell onto the equilibrium, ...), so every measure (``rms``, ``amplitudes``,
+        ``displacement``, ``dissipated_energy()``, ...) is NaN then.
     basis : FourierBasis
     success : bool
         ``True`` only when Newton met its residual tolerance.  Alias: ``converged``.
@@ -79,6 +108,10 @@ class Solution:
         Fraction of the period each switching element sticks.
     orbit : PeriodicOrbit or None
         The exact orbit (state, monodromy, dense trajectory) behind a refined solution.
+    last_iterate : ndarray, shape (n_dof, n_coef), or None
+        Of a result that is not an answer: the iterate the solver stopped at (for diagnosis or
+        as a start, ``solve(..., x0=sol.last_iterate)``; never a steady state).  ``None`` for an
+        answer.
     """
 
     omega: float
@@ -99,9 +132,11 @@ class Solution:
     events: tuple = field(default=None, repr=False, compare=False)
     stick_fraction: np.ndarray = field(default=None, repr=False, compare=False)
     orbit: object = field(default=None, repr=False, compare=False)
+    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         _coerce_status(self)
+        hold_iterate(self, self.status.ok)
 
     @property
     def converged(self):
@@ -180,6 +215,8 @@ class Solution:
         """
         if self.problem is None:
             raise ValueError("this Solution carries no problem; re-solve it with hbcore.solve.")
+        if not self.status.ok:  # no state: no energy (the iterate's would be a number it did not earn)
+            return float("nan")
         samples = self.problem.element_samples(self.coefficients.ravel(), self.omega)
         idx = range(len(samples)) if element is None else [element]
         total = 0.0
@@ -194,7 +231,13 @@ class Solution:
         return _estimator("solution")(self, **options)
 
     def __repr__(self):
-        state = "converged" if self.success else f"NOT converged ({self.status})"
+        if not self.status.ok:
+            return (
+                f"<Solution Ω={self.omega:.6g}: NOT converged ({self.status}) after {self.n_iter} Newton steps, "
+                f"|R|={self.residual_norm:.2e}: {NOT_AN_ANSWER}; Nh={self.basis.n_harmonics}, "
+                f"ν={self.basis.subharmonic}>"
+            )
+        state = "converged" if self.success else f"an answer that missed a target ({self.status})"
         rms = np.atleast_1d(self.rms)
         return (
             f"<Solution Ω={self.omega:.6g}: {state} in {self.n_iter} Newton steps, "
@@ -425,6 +468,7 @@ class FrequencyResponse(SweepCurve):
             residual_norms=np.array([self.residual[i]]),
             time=float(self.times[i]),
             problem=self.problem,
+            last_iterate=None if self.status[i].ok or self.raw_coefficients is None else self.raw_coefficients[i],
         )
 
     def __len__(self):
@@ -458,7 +502,11 @@ class TimeSolution:
     """A periodic steady state found by time integration (:func:`hbcore.simulate`).
 
     The measures have the same meaning and shapes as in :class:`Solution`; ``coefficients``
-    are the Fourier coefficients of the integrated orbit on ``basis``.
+    are the Fourier coefficients of the integrated orbit on ``basis``.  A periodic orbit is an
+    answer (status ``'PERIODIC'``, or ``'UNSTABLE'``: periodic, but not the steady state an
+    integration settles on); otherwise (``'MAX_PERIODS'``, ``'SINGULAR'``) ``x``, ``v`` and
+    ``coefficients`` are NaN, so every measure is, and the last period integrated is kept as
+    ``last_period`` = ``(x, v)`` and ``last_iterate`` (its coefficients).
 
     Attributes
     ----------
@@ -496,10 +544,23 @@ class TimeSolution:
     method: str = ""
     monodromy: np.ndarray = field(default=None, repr=False)
     multipliers: np.ndarray = field(default=None, repr=False, compare=False)
+    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
+    last_period: tuple = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if self.status:  # '' = not set by the caller
             _coerce_status(self)
+        if not self.periodic:
+            if self.last_period is None:
+                object.__setattr__(self, "last_period", (np.asarray(self.x, dtype=float), np.asarray(self.v, dtype=float)))
+            object.__setattr__(self, "x", np.full(np.shape(self.x), np.nan))
+            object.__setattr__(self, "v", np.full(np.shape(self.v), np.nan))
+        hold_iterate(self, self.periodic)
+
+    @property
+    def periodic(self):
+        """Is the result a periodic orbit (an answer: ``success``, or ``status`` ``'PERIODIC'``/``'UNSTABLE'``)?"""
+        return bool(self.success) or self.status in ("PERIODIC", "UNSTABLE")
 
     @property
     def converged(self):
@@ -534,7 +595,11 @@ class TimeSolution:
         return _as_measure(np.max(np.abs(self.x), axis=-1))
 
     def __repr__(self):
-        state = "periodic" if self.success else f"NOT periodic ({self.status})"
+        if not self.periodic:
+            return (f"<TimeSolution Ω={self.omega:.6g} ({self.method}): NOT periodic ({self.status}), "
+                    f"change/period={self.period_change:.2e} after {self.n_periods} periods: {NOT_AN_ANSWER} "
+                    "(and `last_period`)>")
+        state = "periodic" if self.success else f"periodic but {self.status}"
         return (
             f"<TimeSolution Ω={self.omega:.6g} ({self.method}): {state}, change/period={self.period_change:.2e}, "
             f"rms={np.array2string(np.atleast_1d(self.rms), precision=6)}, {self.n_periods} periods>"

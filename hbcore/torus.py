@@ -16,6 +16,7 @@ from ._threads import single_threaded_blas
 from .curves import SweepCurve, per_dof
 from .newton import Newton, newton as _newton
 from .orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
+from .results import NOT_AN_ANSWER, hold_iterate, iterate
 from .status import Status, SweepStatus
 
 __all__ = [
@@ -45,6 +46,9 @@ class TorusSolution:
     residual_norms : ndarray
         Scaled ``‖R‖∞`` history of Newton.
     time : float
+    last_iterate : ndarray, shape (n_dof, n_coef), or None
+        When the solve did not converge: the Newton iterate it stopped at, while
+        ``coefficients`` (and so every measure) are NaN.  ``None`` for an answer.
     """
 
     omegas: tuple
@@ -59,9 +63,11 @@ class TorusSolution:
     residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     time: float = 0.0
     problem: object = field(default=None, repr=False, compare=False)
+    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status.of(self.status))
+        hold_iterate(self, self.status.ok)
 
     @property
     def rms(self):
@@ -101,6 +107,9 @@ class TorusSolution:
         return out[0] if out.shape[0] == 1 else out
 
     def __repr__(self):
+        if not self.status.ok:
+            return (f"<TorusSolution ω=({self.omegas[0]:.6g}, {self.omegas[1]:.6g}): NOT converged ({self.status}) "
+                    f"after {self.n_iter} steps: {NOT_AN_ANSWER}; N={self.basis.n_harmonics}>")
         state = "converged" if self.success else f"NOT converged ({self.status})"
         return (f"<TorusSolution ω=({self.omegas[0]:.6g}, {self.omegas[1]:.6g}): {state} in {self.n_iter} steps, "
                 f"rms={np.array2string(np.atleast_1d(self.rms), precision=6)}, N={self.basis.n_harmonics}>")
@@ -188,7 +197,7 @@ def _solve(prob, w, x0, opts):
     elif x0 is None:
         a0 = prob.linear_solution(w)
     elif isinstance(x0, TorusSolution):
-        a0 = np.asarray(x0.coefficients, dtype=float).ravel()
+        a0 = np.asarray(iterate(x0), dtype=float).ravel()
     else:
         a0 = _validate.finite_array("x0", x0).ravel()
     if a0.size != prob.n_unknowns:
@@ -344,7 +353,7 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
             n += sol.n_iter
         if sol.success:
             hist.append((w, sol.coefficients.ravel()))
-        raw.append(sol.coefficients)
+        raw.append(iterate(sol))
         # an unconverged iterate is no answer: NaN, so every measure is NaN there (as on every curve)
         coefs.append(sol.coefficients if sol.success else np.full_like(sol.coefficients, np.nan))
         ok.append(sol.success)

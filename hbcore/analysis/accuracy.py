@@ -41,7 +41,7 @@ from .response import frequency_response, resample_coefficients, solve
 from ..fourier import FourierBasis
 from ..newton import Newton
 from ..orbit.harmonic import HBProblem
-from ..results import FrequencyResponse, Solution, register_estimator
+from ..results import FrequencyResponse, Solution, iterate, register_estimator
 from ..errors import ArgumentTypeError
 from ..status import Status
 from .sweep import PointSolver
@@ -460,7 +460,7 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     # One basis for the whole sweep: the largest one used; zero-padding a point solved on a
     # smaller one is exact (the same trigonometric polynomial, the same rms by Parseval).
     top = solvers[int(nh.max())].problem if m else HBProblem(system, FourierBasis(ladder[0], subharmonic))
-    raw = np.array([resample_coefficients(s.coefficients, s.basis, top.basis) for s in sols]).reshape(
+    raw = np.array([resample_coefficients(iterate(s), s.basis, top.basis) for s in sols]).reshape(
         m, top.n_dof, top.n_coef)
     answer = np.array([st != "FAILED" for st in status], dtype=bool)
     coefs = np.where(answer[:, None, None], raw, np.nan)  # a failed level's iterate is no answer: NaN

@@ -42,7 +42,7 @@ from ..errors import DeclarationError
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
 from ..orbit.harmonic import HBProblem
-from ..results import ResponseSpecialPoint, Solution
+from ..results import ResponseSpecialPoint, Solution, iterate
 from ..system import System
 
 __all__ = [
@@ -206,7 +206,7 @@ def _initial(problem, system, x0, amplitude, dof):
         A[dof, 2] = amplitude
         return A
     if isinstance(x0, Solution):
-        return resample_coefficients(x0.coefficients, x0.basis, problem.basis)
+        return resample_coefficients(iterate(x0), x0.basis, problem.basis)
     arr = _validate.finite_array("x0", x0)
     if arr.size != problem.n_unknowns - 1:
         raise ValueError(
@@ -314,8 +314,10 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     elif not success:
         message = f"No limit cycle found from this start: {res.message}"
     logger.debug("limit_cycle: %s, ω = %.12g, |R| = %.2e", status, om, res.residual_norm)
+    if not success:  # the cycle's ω is an unknown: a failed solve did not earn it
+        message += f" (the last iterate's ω = {om:.6g})"
     return Solution(
-        omega=om if om != 0.0 else omega,
+        omega=om if success else float("nan"),
         coefficients=coef,
         basis=cp.basis,
         success=bool(success),

@@ -16,7 +16,7 @@ from .._threads import single_threaded_blas
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
 from ..fourier import FourierBasis
 from ..orbit.harmonic import HBProblem
-from ..results import Solution
+from ..results import Solution, iterate
 from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
 from ..system import System
 
@@ -116,7 +116,7 @@ def _initial(problem, omega, x0):
     if x0 is None:
         return problem.linear_solution(omega)
     if isinstance(x0, Solution):
-        x0 = resample_coefficients(x0.coefficients, x0.basis, problem.basis)
+        x0 = resample_coefficients(iterate(x0), x0.basis, problem.basis)
     arr = _validate.finite_array("x0", x0)
     if hasattr(problem, "reduce") and arr.size == problem.system.n_dof * problem.n_coef:
         # full coefficients given to a condensed problem: keep the nonlinear coordinates
