@@ -1,0 +1,247 @@
+"""The analysis drivers of this tree against an older revision: same points, same Newton iterates.
+
+Runs representative curves (sweeps with and without fold following, the cold start, multilevel,
+condensed, continuation in Ω and in a law parameter, the sweep-or-continue driver, steady states
+with stability, adaptive sweeps, a response map, limit cycles, a quasi-periodic
+sweep) in two child processes, one with an older revision's ``hbcore`` (``git archive``, default
+1ea0ec0, main before the drivers moved into ``hbcore/analysis/``), one with this tree, and compares
+every recorded number: the curve's fields and, point by point, each solution's coefficients and
+its Newton residual history (``residual_norms``, one entry per iterate).  Wall-clock fields are
+left out.  Prints per case the largest absolute difference and whether every field is
+bit-identical.
+
+    python benchmarks/compare_drivers.py [--old REV]
+"""
+
+import argparse
+import dataclasses
+import enum
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import warnings
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SKIP = {"time", "times", "problem", "basis", "raw", "orbit", "system", "elapsed", "family", "events", "row_times",
+        "wall_time"}
+
+
+def _plain(value, depth=0):
+    """Numbers, strings and arrays of a result, recursively (dataclasses, tuples, dicts)."""
+    if isinstance(value, enum.Enum):
+        return str(value.value)
+    if isinstance(value, (bool, int, float, complex, str, np.number, np.bool_)) or value is None:
+        return value
+    if isinstance(value, np.ndarray):
+        return value.astype(object) if value.dtype == object else value.copy()
+    if depth > 3:
+        return None
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name), depth + 1) for f in dataclasses.fields(value)
+                if f.name not in SKIP}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v, depth + 1) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v, depth + 1) for k, v in value.items()}
+    return None
+
+
+def _curve(c):
+    out = {"curve": _plain(c)}
+    if hasattr(c, "solution"):
+        pts = []
+        for i in range(len(c.omega) if hasattr(c, "omega") else 0):
+            try:
+                s = c.solution(i)
+            except Exception as exc:  # noqa: BLE001 - a point without a solution is recorded as such
+                pts.append(type(exc).__name__)
+                continue
+            pts.append({"x": np.asarray(s.coefficients), "history": np.asarray(getattr(s, "residual_norms", ())),
+                        "n_iter": getattr(s, "n_iter", None), "status": str(getattr(s, "status", ""))})
+        out["points"] = pts
+    return out
+
+
+def record(path):
+    """Run the cases with whatever ``hbcore`` is on the path; pickle plain values to ``path``."""
+    import hbcore
+    from hbcore_coulomb_pwm import model
+
+    warnings.simplefilter("ignore")
+    duff = hbcore.System(mass=1.0, damping=0.05, stiffness=1.0, forcing={"cos": {1: 0.18}},
+                         nonlinearities=[hbcore.Nonlinearity("k3*x**3", params={"k3": 0.1})])
+    hard = hbcore.System(mass=1.0, damping=0.02, stiffness=1.0, forcing={"cos": {1: 0.5}},
+                         nonlinearities=[hbcore.Nonlinearity("2.0*x**3")])
+    fric = hbcore.System(mass=1.0, damping=0.14, stiffness=1.0, forcing={"sin": {1: 1.0}},
+                         nonlinearities=[hbcore.Nonlinearity.product(u="1", v="tanh(v/eps)", q="0.6 + 0.2*sin(phi)",
+                                                                     params={"eps": 1e-3})])
+    exact = model.torsional_oscillator(0.6, zeta=0.07, friction="exact")
+    chain = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.array([[2.0, -1.0], [-1.0, 2.0]]),
+                          forcing={"cos": {1: [0.3, 0.0]}},
+                          nonlinearities=[hbcore.Nonlinearity("0.5*x**3", direction=[1.0, 0.0])])
+    b7, b9 = hbcore.FourierBasis(7), hbcore.FourierBasis(9)
+    w = np.linspace(0.5, 2.5, 41)
+    out = {}
+    out["sweep follow duffing"] = _curve(hbcore.frequency_response(duff, w, b9))
+    out["sweep down duffing"] = _curve(hbcore.frequency_response(duff, w[::-1], b9))
+    out["sweep ignore duffing"] = _curve(hbcore.frequency_response(duff, w, b9, folds="ignore"))
+    out["sweep hard duffing"] = _curve(hbcore.frequency_response(hard, np.linspace(0.6, 3.0, 25), b7))
+    out["sweep capped newton"] = _curve(hbcore.frequency_response(hard, np.linspace(0.6, 3.0, 13), b7,
+                                                                  newton=hbcore.Newton(max_iter=4)))
+    out["sweep friction"] = _curve(hbcore.frequency_response(fric, np.linspace(0.2, 2.0, 19), hbcore.FourierBasis(20)))
+    out["sweep exact friction"] = _curve(hbcore.frequency_response(exact, np.linspace(0.3, 1.6, 14), hbcore.FourierBasis(16)))
+    out["sweep multilevel"] = _curve(hbcore.frequency_response(exact, np.linspace(0.5, 1.2, 6), hbcore.FourierBasis(32),
+                                                               multilevel=True))
+    out["sweep condensed chain"] = _curve(hbcore.frequency_response(chain, np.linspace(0.6, 1.8, 13), b7, condense=True))
+    out["sweep chain"] = _curve(hbcore.frequency_response(chain, np.linspace(0.6, 1.8, 13), b7))
+    out["solve cold exact"] = {"x": _plain(hbcore.solve(exact, 0.8, hbcore.FourierBasis(64)))}
+    out["continue omega"] = _curve(hbcore.continue_response(duff, (0.5, 2.5), b9, stability="hill"))
+    out["continue auto"] = _curve(hbcore.continue_response(duff, (0.5, 2.5), b9, mode="auto", n_grid=41))
+    out["continue k3"] = _curve(hbcore.continue_response(duff, (0.1, 1.0), b7, parameter="k3", omega=1.2))
+    out["steady duffing"] = _curve(hbcore.steady_states(duff, w, b9))
+    out["steady chain"] = _curve(hbcore.steady_states(chain, np.linspace(0.6, 1.8, 13), b7))
+    for name, kw in {"adaptive duffing": dict(rtol=1e-9, n_min=4, n_max=32),
+                     "adaptive ignore": dict(rtol=1e-9, n_min=4, n_max=32, folds="ignore"),
+                     "adaptive failing": dict(rtol=1e-3, n_min=2, n_max=8, newton=hbcore.Newton(max_iter=3))}.items():
+        system = hard if name == "adaptive failing" else duff
+        out[name] = _curve(hbcore.adaptive_response(system, np.linspace(0.5, 1.9, 12), **kw))
+    out["adaptive exact"] = _curve(hbcore.adaptive_response(exact, np.array([0.4, 0.6, 1.0, 1.5]), rtol=1e-2, n_max=64))
+    out["map"] = {"map": _plain(hbcore.response_map(
+        lambda f: hbcore.System(mass=1.0, damping=0.05, stiffness=1.0, forcing={"cos": {1: f}},
+                                nonlinearities=[hbcore.Nonlinearity("0.1*x**3")]), [0.05, 0.1, 0.18],
+        np.linspace(0.6, 1.8, 13), b7))}
+    from hbcore.continuation import sweep_or_continue
+
+    class Fold:  # R = (x0³ - x0 + λ, x1 - x0²): an S-curve with two folds in λ
+        def residual(self, x, lam):
+            return np.array([x[0] ** 3 - x[0] + lam, x[1] - x[0] ** 2])
+
+        def jacobian(self, x, lam):
+            return np.array([[3 * x[0] ** 2 - 1, 0.0], [-2 * x[0], 1.0]])
+
+        def dlam(self, x, lam):
+            return np.array([1.0, 0.0])
+
+    for name, lams in {"sweep_or_continue S": np.linspace(-1.0, 1.0, 21),
+                       "sweep_or_continue back": np.linspace(1.0, -1.0, 11)}.items():
+        x0 = np.array([-1.3, 1.69]) if lams[0] < 0 else np.array([-1.3, 1.69])
+        out[name] = {"b": _plain(sweep_or_continue(Fold(), x0, lams))}
+    vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                        nonlinearities=[hbcore.Nonlinearity("c*x**2*v", params={"c": 1.0})])
+    lc = hbcore.limit_cycle(vdp, 1.0, b7, amplitude=2.0)
+    out["limit cycle"] = {"lc": _plain(lc)}
+    out["cycles vdp"] = _curve(hbcore.continue_limit_cycle(vdp, lc, (1.0, 2.0), "c"))
+
+    def family(mu):
+        return hbcore.System(mass=1.0, damping=-mu, stiffness=1.0, nonlinearities=[hbcore.Nonlinearity("(-x**2 + x**4)*v")])
+
+    (h,) = hbcore.find_hopf(family(0.0), (-0.5, 0.5), family)
+    lam, sol = hbcore.hopf_cycle(family(0.0), h, family, amplitude=0.2, basis=hbcore.FourierBasis(15))
+    out["hopf"] = {"lam": lam, "sol": _plain(sol)}
+    out["cycles subcritical"] = _curve(hbcore.continue_limit_cycle(
+        family(lam), sol, (-0.5, 0.3), family, lam0=lam, direction=-1, options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1)))
+    tsys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 0.2}},
+                         nonlinearities=[hbcore.Nonlinearity("0.2*x**3")])
+    try:
+        out["torus sweep"] = _curve(hbcore.quasiperiodic_response(tsys, np.linspace(0.7, 1.3, 7), 0.3 * np.sqrt(2),
+                                                                  hbcore.TorusBasis((3, 3))))
+    except TypeError as exc:
+        out["torus sweep"] = repr(exc)
+    with open(path, "wb") as fh:
+        pickle.dump(out, fh)
+
+
+def _child(tree, path):
+    plugins = [os.path.join(tree, "plugins", p) for p in ("coulomb_pwm", "contact")]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([tree, *plugins]), MPLBACKEND="Agg")
+    subprocess.run([sys.executable, os.path.abspath(__file__), "--record", path], env=env, check=True)
+
+
+def _diff(a, b, where, report):
+    """Walk two recorded values; append (where, what) for every difference; return max abs diff."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        m = 0.0
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                report.append((f"{where}.{k}", "only on one side"))
+                continue
+            m = max(m, _diff(a[k], b[k], f"{where}.{k}", report))
+        return m
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            report.append((where, f"length {len(a)} vs {len(b)}"))
+            return np.inf
+        return max([_diff(x, y, f"{where}[{i}]", report) for i, (x, y) in enumerate(zip(a, b))], default=0.0)
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.shape != b.shape:
+            report.append((where, f"shape {a.shape} vs {b.shape}"))
+            return np.inf
+        if a.dtype.kind in "fc" or b.dtype.kind in "fc":
+            a, b = a.astype(complex), b.astype(complex)
+            nan = np.isnan(a) & np.isnan(b)
+            d = np.where(nan, 0.0, np.abs(a - b))
+            d = float(np.nanmax(d)) if d.size else 0.0
+            if not np.array_equal(a, b, equal_nan=True):
+                report.append((where, f"max abs diff {d:.1e}"))
+            return d
+        if not np.array_equal(a, b):
+            report.append((where, "DIFFERENT"))
+            return np.inf
+        return 0.0
+    if isinstance(a, float) and isinstance(b, float):
+        if a != b and not (np.isnan(a) and np.isnan(b)):
+            report.append((where, f"{a!r} vs {b!r}"))
+            return abs(a - b)
+        return 0.0
+    if a != b:
+        report.append((where, f"{a!r} vs {b!r}"))
+        return np.inf if not isinstance(a, (int, float, complex)) else abs(a - b)
+    return 0.0
+
+
+def _count(v):
+    if isinstance(v, dict):
+        return sum(_count(x) for x in v.values())
+    if isinstance(v, list):
+        return sum(_count(x) for x in v)
+    return np.asarray(v).size if isinstance(v, np.ndarray) else 1
+
+
+def main(old):
+    with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
+        archive = subprocess.run(["git", "-C", ROOT, "archive", old, "hbcore", "plugins"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        _child(tmp, os.path.join(tmp, "old.pkl"))
+        _child(ROOT, os.path.join(tmp, "new.pkl"))
+        with open(os.path.join(tmp, "old.pkl"), "rb") as fh:
+            before = pickle.load(fh)
+        with open(os.path.join(tmp, "new.pkl"), "rb") as fh:
+            after = pickle.load(fh)
+    print(f"revision {old} vs this tree ({ROOT})")
+    worst = 0.0
+    for name in before:
+        report = []
+        d = _diff(before[name], after.get(name), name, report)
+        worst = max(worst, d)
+        verdict = "bit-identical" if not report else f"max abs diff {d:.1e}"
+        print(f"{name:<24} {_count(before[name]):>7} numbers  {verdict}")
+        for where, what in report[:8]:
+            print(f"    {where}: {what}")
+    print(f"largest difference over all cases: {worst:.1e}")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", default="1ea0ec0", help="revision to compare against (default 1ea0ec0)")
+    parser.add_argument("--record", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.record:
+        record(args.record)
+    else:
+        main(args.old)
