@@ -42,7 +42,7 @@ def branch(alpha, *, eps, n_harmonics, span=(0.2, 2.0), ds_max=0.5):
     # Zero start (the linear response is a poor guess under strong friction at low Ω).
     start = hbcore.solve(system, span[0], basis, x0=np.zeros(basis.n_coef), throw=True)
     return hbcore.continue_response(system, span, basis, x0=start.coefficients, stability="hill",
-                                    options=hbcore.PseudoArclength(ds_max=ds_max), throw=True)
+                                    arclength=hbcore.PseudoArclength(ds_max=ds_max), throw=True)
 
 
 def convergence_study(alpha, omega, eps_values=(0.05, 0.01, 0.001), nh_values=(6, 12, 24, 48)):

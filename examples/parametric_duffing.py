@@ -34,9 +34,9 @@ def main(out_dir=None, fast=False):
     nh = 3 if fast else 5
     opts = hbcore.PseudoArclength(ds=0.02, ds_max=0.05)
     trivial = hbcore.continue_response(s, (1.7, 2.4), hbcore.FourierBasis(nh), x0=np.zeros(2 * nh + 1),
-                                       stability="hill", options=opts)
+                                       stability="hill", arclength=opts)
     pd = sorted(trivial.points("period_doubling"), key=lambda p: p.value)
-    doubled = hbcore.switch_branch(trivial, pd[0], span=(1.7, 2.4), options=opts)
+    doubled = hbcore.switch_branch(trivial, pd[0], span=(1.7, 2.4), arclength=opts)
     w = doubled.omega / 2
     backbone = np.sqrt(np.maximum(4 / (3 * GAM) * (w**2 - 1 + np.sqrt(EPS**2 / 4 - CP**2 * w**2)), 0))
     amp = np.hypot(doubled.coefficients[:, 0, 1], doubled.coefficients[:, 0, 2])

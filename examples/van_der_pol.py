@@ -104,7 +104,7 @@ def main(out_dir=None, fast=False):
     (h,) = hbcore.find_hopf(rayleigh(0.0), (-0.5, 0.5), rayleigh)
     lam, start = hbcore.hopf_cycle(rayleigh(0.0), h, rayleigh, amplitude=0.1, basis=hbcore.FourierBasis(15))
     br = hbcore.continue_limit_cycle(rayleigh(lam), start, (lam, 1.0), rayleigh,
-                                     options=hbcore.PseudoArclength(ds=0.05, ds_max=0.2))
+                                     arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.2))
     out["hopf_lambda"] = h.lam
     out["hopf_amplitude_ratio"] = float(br.amplitudes[0, 1] / np.sqrt(br.lam[0]))
     mus = np.linspace(0, 1, 100)

@@ -6,6 +6,7 @@ quotes the argument name in backticks, repeats the value received and says what 
 """
 
 import numbers
+import warnings
 
 import numpy as np
 
@@ -133,3 +134,31 @@ def frequencies(name, values):
     if np.any(arr > MAX_FREQUENCY):
         raise ArgumentError(f"`{name}` must be <= {MAX_FREQUENCY:g} (the dynamic stiffness would overflow), got max {arr.max()!r}.")
     return arr
+
+
+def renamed(new_name, new, old_name, old):
+    """The value of a keyword given under its one spelling ``new_name`` or its old ``old_name``.
+
+    The old spelling still works for this release, with a :class:`DeprecationWarning` naming the
+    new one; giving both is an error.  Returns ``new`` when ``old`` is ``None``.
+    """
+    if old is None:
+        return new
+    if new is not None:
+        raise ArgumentError(f"`{old_name}` is the old spelling of `{new_name}`: give `{new_name}` only, got both.")
+    warnings.warn(f"`{old_name}=` is the old spelling of `{new_name}=` (same meaning); use `{new_name}=`.",
+                  DeprecationWarning, stacklevel=3)
+    return old
+
+
+def options(name, value, cls):
+    """``value`` or a default ``cls()`` when ``None``; any other type is refused, naming ``name``.
+
+    The one check of an options keyword (``newton=`` a :class:`~hbcore.Newton`, ``arclength=`` a
+    :class:`~hbcore.PseudoArclength`), so every entry point refuses a wrong one alike.
+    """
+    if value is None:
+        return cls()
+    if not isinstance(value, cls):
+        raise ArgumentTypeError(f"`{name}` must be an hbcore.{cls.__name__} options object, got {value!r}.")
+    return value

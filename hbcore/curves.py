@@ -1,4 +1,4 @@
-"""The interface every curve result shares: :class:`Curve`.
+"""Layer: results.  The interface every curve result shares: :class:`Curve`.
 
 hbcore computes curves several ways — a warm-started sweep, with one harmonic count or with the
 count chosen per point (:class:`~hbcore.FrequencyResponse`; ``hbcore.AdaptiveResponse`` is that

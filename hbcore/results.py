@@ -1,4 +1,4 @@
-"""Stage 9 of the data flow: result objects.
+"""Layer: results.  Result objects.
 
 All results are frozen dataclasses with a status, a message and work counters.  Measures of a
 1-DOF system are scalars (or arrays over the frequency points); for ``n_dof > 1`` they gain a
@@ -118,7 +118,7 @@ class Solution:
     coefficients: np.ndarray
     basis: object
     success: bool
-    status: str
+    status: Status  # a PointStatus
     message: str
     n_iter: int = 0
     n_fev: int = 0
@@ -520,6 +520,7 @@ class TimeSolution:
     n_periods : int
         Periods integrated in total.
     nfev : int
+        Right-hand-side evaluations of the integration (``n_fev``, the spelling of every result).
     monodromy : ndarray, shape (2·n_dof, 2·n_dof) or None
         The monodromy matrix when it was requested or used for shooting.
     multipliers : ndarray of complex, shape (2·n_dof,) or None
@@ -535,7 +536,7 @@ class TimeSolution:
     v: np.ndarray = field(repr=False)
     state0: np.ndarray = field(repr=False)
     success: bool = False
-    status: str = ""
+    status: Status = ""  # a PointStatus ("" until set)
     message: str = ""
     period_change: float = float("nan")
     n_periods: int = 0
@@ -561,6 +562,11 @@ class TimeSolution:
     def periodic(self):
         """Is the result a periodic orbit (an answer: ``success``, or ``status`` ``'PERIODIC'``/``'UNSTABLE'``)?"""
         return bool(self.success) or self.status in ("PERIODIC", "UNSTABLE")
+
+    @property
+    def n_fev(self):
+        """Right-hand-side evaluations (``nfev``; ``n_fev`` is the spelling on every result)."""
+        return self.nfev
 
     @property
     def converged(self):

@@ -1,4 +1,4 @@
-"""One status type for every result: :class:`Status`.
+"""Layer: results.  One status type for every result: :class:`Status`.
 
 A solve, a point of a curve, a whole curve, a branch and a map all say how they ended with a
 member of the same enum, so that one comparison reads the same everywhere::
@@ -28,6 +28,9 @@ Members, by what they describe:
 * the state of a continuation (``Branch.status``, :class:`hbcore.ContinuationStatus` is this
   enum): ``RUNNING``, ``FINISHED``, ``FAILED``.
 
+The two kinds are spelt out: :data:`PointStatus` (how one solve or point ended) and
+:data:`CurveStatus` (how a curve or run ended); their members are the ``Status`` members above.
+
 ``status`` has one meaning on every result: **how the whole computation ended**.  A solve: its
 outcome.  A continuation (``Branch``, ``ResponseBranch``, ``SteadyStates``): ``FINISHED`` or
 ``FAILED`` (``curve_status`` then says whether the requested curve is whole: ``PARTIAL`` when
@@ -40,7 +43,7 @@ tuple it was before (existing code keeps working).  Per point, on every curve:
 
 import enum
 
-__all__ = ["Status", "SweepStatus"]
+__all__ = ["Status", "SweepStatus", "PointStatus", "CurveStatus"]
 
 
 class Status(str, enum.Enum):
@@ -208,6 +211,65 @@ class SweepStatus(tuple):
             counts[s.name] = counts.get(s.name, 0) + 1
         parts = ", ".join(f"{n} {k}" for k, n in counts.items())
         return f"<SweepStatus.{self.curve.name} of {len(self)} points: {parts or 'none'}>"
+
+
+class StatusKind:
+    """The members of :class:`Status` that describe one kind of thing: a point, or a curve.
+
+    ``PointStatus`` holds how one solve (one point of any curve) can end; ``CurveStatus`` how a
+    whole curve or run can end.  Their members *are* :class:`Status` members
+    (``PointStatus.CONVERGED is Status.CONVERGED``), so every comparison of today keeps working;
+    what the kind adds is the vocabulary: ``PointStatus.of(x)`` refuses a curve's state,
+    ``x in CurveStatus`` asks whether ``x`` is one, iteration lists the members.
+    """
+
+    def __init__(self, name, members, doc):
+        self.__name__ = name
+        self.__doc__ = doc
+        self._members = tuple(members)
+
+    def __getattr__(self, name):
+        member = Status.__members__.get(name)
+        if member is not None and member in self._members:
+            return member
+        raise AttributeError(f"{self.__name__} has no member {name!r} (members: {', '.join(m.name for m in self)})")
+
+    def __iter__(self):
+        return iter(self._members)
+
+    def __len__(self):
+        return len(self._members)
+
+    def __contains__(self, value):
+        try:
+            return Status.of(value) in self._members
+        except ValueError:
+            return False
+
+    def of(self, value):
+        """``value`` as a member of this kind (see :meth:`Status.of`), or ``ValueError`` naming it."""
+        member = Status.of(value)
+        if member not in self._members:
+            raise ValueError(f"`status` must be a {self.__name__} ({', '.join(m.name for m in self)}), got {value!r}.")
+        return member
+
+    def __repr__(self):
+        return f"<{self.__name__}: {', '.join(m.name for m in self)}>"
+
+
+#: How one solve, one point of a curve, ended.
+PointStatus = StatusKind("PointStatus", [
+    Status.CONVERGED, Status.MAX_ITER, Status.STAGNATED, Status.SINGULAR, Status.NONFINITE,
+    Status.LINE_SEARCH, Status.NOT_RUN, Status.EQUILIBRIUM, Status.NEGATIVE_FREQUENCY,
+    Status.STUCK_CONTINUUM, Status.ZENO, Status.PERIODIC, Status.UNSTABLE, Status.MAX_PERIODS,
+    Status.EQUAL_FREQUENCIES, Status.TOLERANCE_NOT_MET, Status.OK, Status.COARSE_FAILED,
+    Status.TOO_FEW_HARMONICS, Status.FAILED,
+], "How one solve or one point of a curve ended (a kind of :class:`Status`).")
+
+#: How a whole curve, branch, map or run ended.
+CurveStatus = StatusKind("CurveStatus", [
+    Status.CONVERGED, Status.PARTIAL, Status.FAILED, Status.RUNNING, Status.FINISHED,
+], "How a whole curve, branch, map or run ended (a kind of :class:`Status`).")
 
 
 def curve_status(point_ok, *, converged=None, stopped_early=False):

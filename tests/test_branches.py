@@ -85,7 +85,7 @@ def test_parameter_derivative_matches_central_difference(parameter):
 
 
 def test_named_parameter_and_family_give_the_same_branch():
-    kw = dict(omega=1.3, stability="hill", options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+    kw = dict(omega=1.3, stability="hill", arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
     a = hbcore.continue_response(duffing(0.01), (0.01, 0.3), hbcore.FourierBasis(5), parameter="k3", **kw)
     b = hbcore.continue_response(duffing(0.01), (0.01, 0.3), hbcore.FourierBasis(5),
                                  parameter=lambda k: duffing(k), **kw)
@@ -114,7 +114,7 @@ def parametric(nh):
     s = hbcore.System(mass=1.0, damping=CP, stiffness=1.0, forcing=None, nonlinearities=[nl])
     opts = hbcore.PseudoArclength(ds=0.02, ds_max=0.05)
     br = hbcore.continue_response(s, (1.7, 2.4), hbcore.FourierBasis(nh), x0=np.zeros(2 * nh + 1),
-                                  stability="hill", options=opts)
+                                  stability="hill", arclength=opts)
     return br, opts
 
 
@@ -142,7 +142,7 @@ def test_trivial_solution_loses_stability_by_period_doubling():
 def test_period_doubled_branch_follows_the_backbone(nh, tol):
     br, opts = parametric(3)
     pd = min(br.points("period_doubling"), key=lambda p: p.value)
-    b2 = hbcore.switch_branch(br, pd, span=(1.7, 2.4), n_harmonics=nh, options=opts)
+    b2 = hbcore.switch_branch(br, pd, span=(1.7, 2.4), n_harmonics=nh, arclength=opts)
     assert b2.success and b2.basis.subharmonic == 2
     amp = np.hypot(b2.coefficients[:, 0, 1], b2.coefficients[:, 0, 2])  # harmonic Ω/2
     far = b2.omega > pd.value + 0.02  # away from the sqrt singularity at the PD point

@@ -224,7 +224,7 @@ def test_variable_scaling_resolves_a_fold_in_a_small_parameter():
     problem = ScaledFold()
     theta, x_scale = 100.0, (0.01, 1.0)
     options = PseudoArclength(ds=0.02, ds_max=0.1, theta=theta, x_scale=x_scale)
-    branch = continuation(problem, [0.0, -1.3], -0.01, lam_bounds=(-0.01, 0.01), options=options)
+    branch = continuation(problem, [0.0, -1.3], -0.01, lam_bounds=(-0.01, 0.01), arclength=options)
     assert branch.success and branch.lam[-1] == 0.01
     weights = options.weights(2)
     np.testing.assert_allclose(weights, [1e4, 1.0, 1e4])
@@ -244,7 +244,7 @@ def test_variable_scaling_resolves_a_fold_in_a_small_parameter():
     assert np.max(np.abs(np.diff(branch.lam))) <= longest / theta
     # unscaled, the same options take steps up to ds_max in x2 alone: far fewer points, and the
     # λ-resolution is lost (this is what the scaling is for)
-    plain = continuation(problem, [0.0, -1.3], -0.01, lam_bounds=(-0.01, 0.01), options=PseudoArclength(ds=0.02, ds_max=0.1))
+    plain = continuation(problem, [0.0, -1.3], -0.01, lam_bounds=(-0.01, 0.01), arclength=PseudoArclength(ds=0.02, ds_max=0.1))
     assert plain.n_points < branch.n_points / 2
 
 
@@ -255,7 +255,7 @@ def test_step_grows_by_the_newton_effort_rule_up_to_ds_max():
         lambda x, lam: np.array([x[0] - 2.0 * lam]), lambda x, lam: np.eye(1), lambda x, lam: np.array([-2.0])
     )
     options = PseudoArclength(ds=0.01, ds_max=0.3, grow=2.0)
-    branch = continuation(line, [0.0], 0.0, options=options, max_points=10)
+    branch = continuation(line, [0.0], 0.0, arclength=options, max_points=10)
     assert branch.success and branch.n_points == 10 and "max_points" in branch.message
     expected = [0.0] + [min(0.01 * 2**k, 0.3) for k in range(9)]
     np.testing.assert_allclose(branch.ds, expected, rtol=1e-12)
@@ -395,7 +395,7 @@ def test_bad_options_message_echoes_the_values():
         (lambda: continuation(CIRCLE, [1.0], 0.0, max_points=0), "max_points"),
         (lambda: continuation(object(), [1.0], 0.0), "problem"),
         (lambda: continuation(CIRCLE, [1.0], 0.0, test_functions={"fold": lambda *a: 0.0}), "test_functions"),
-        (lambda: continuation(CIRCLE, [1.0], 0.0, options=PseudoArclength(x_scale=(1.0, 1.0))), "x_scale"),
+        (lambda: continuation(CIRCLE, [1.0], 0.0, arclength=PseudoArclength(x_scale=(1.0, 1.0))), "x_scale"),
         (lambda: sweep_or_continue(CUBIC, [2.0], [0.0, 1.0, 0.5]), "lams"),
         (lambda: sweep_or_continue(CUBIC, [2.0], [0.0]), "lams"),
         (lambda: sweep_or_continue(CUBIC, [2.0], [0.0, 1.0], fold_threshold=1.5), "fold_threshold"),
@@ -434,16 +434,16 @@ def test_branch_that_cannot_be_continued_fails_at_ds_min():
 
     problem = ContinuationProblem(residual, lambda x, lam: np.eye(1), lambda x, lam: np.array([-1.0]))
     options = PseudoArclength(max_halvings=40)
-    branch = continuation(problem, [0.0], 0.0, options=options)
+    branch = continuation(problem, [0.0], 0.0, arclength=options)
     assert branch.status == ContinuationStatus.FAILED and not branch.success
     assert "ds_min" in branch.message
     assert branch.n_failed_steps > 10
     assert 0.5 - 1e-6 <= branch.lam[-1] <= 0.5
     with pytest.raises(ConvergenceError):
-        continuation(problem, [0.0], 0.0, options=options, throw=True)
+        continuation(problem, [0.0], 0.0, arclength=options, throw=True)
     with pytest.raises(ConvergenceError):
         sweep_or_continue(problem, [0.0], np.linspace(0.0, 1.0, 11), arclength=options, throw=True)
-    cont = Continuation(problem, [0.0], 0.0, options=options)
+    cont = Continuation(problem, [0.0], 0.0, arclength=options)
     while cont.status == "running":
         cont.step()
     with pytest.raises(RuntimeError, match="failed"):

@@ -252,7 +252,7 @@ def test_a_cycle_fold_reads_as_a_response_special_point_and_as_the_generic_one()
     (h,) = hbcore.find_hopf(family(0.0), (-0.5, 0.5), family)
     lam, sol = hbcore.hopf_cycle(family(0.0), h, family, amplitude=0.2, basis=hbcore.FourierBasis(15))
     cyc = hbcore.continue_limit_cycle(family(lam), sol, (-0.5, 0.3), family, lam0=lam, direction=-1,
-                                      options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+                                      arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
     assert cyc.parameter == "family"
     (fold,) = cyc.folds
     (raw,) = cyc.branch.special_points

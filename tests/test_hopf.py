@@ -55,7 +55,7 @@ def test_cycle_continuation_from_hopf_matches_direct_solves():
     basis = hbcore.FourierBasis(15)
     lam, sol = hbcore.hopf_cycle(rayleigh(0.0), h, rayleigh, amplitude=0.2, basis=basis)
     br = hbcore.continue_limit_cycle(rayleigh(lam), sol, (lam, 1.0), rayleigh,
-                                     options=hbcore.PseudoArclength(ds=0.05, ds_max=0.2))
+                                     arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.2))
     assert isinstance(br, hbcore.CycleBranch) and isinstance(br.branch, hbcore.Branch)
     assert br.success, br.message
     assert abs(br.lam[-1] - 1.0) < 1e-12
@@ -93,7 +93,7 @@ def test_subcritical_hopf_branch_turns_at_its_fold():
     lam, sol = hbcore.hopf_cycle(family(0.0), h, family, amplitude=0.2, basis=basis)
     assert lam < 0  # subcritical: the small cycle lives where the equilibrium is stable
     br = hbcore.continue_limit_cycle(family(lam), sol, (-0.5, 0.3), family, lam0=lam, direction=-1,
-                                     options=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+                                     arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
     assert br.success and abs(br.lam[-1] - 0.3) < 1e-12
     folds = [p for p in br.branch.special_points if p.kind == "fold"]
     assert len(folds) == 1

@@ -200,7 +200,7 @@ def friction_branches():
         s = friction_system(alpha)
         x0 = hbcore.solve(s, 0.2, b, x0=np.zeros(b.n_coef), throw=True).coefficients
         out[alpha] = hbcore.continue_response(s, (0.2, 2.0), b, x0=x0, stability="hill", throw=True,
-                                              options=hbcore.PseudoArclength(ds_max=1.0))
+                                              arclength=hbcore.PseudoArclength(ds_max=1.0))
     return out
 
 

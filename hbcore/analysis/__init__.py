@@ -1,4 +1,4 @@
-"""Layer: analyses.  The drivers that compose solvers on an orbit problem into answers.
+"""Layer: analysis.  The drivers that compose solvers on an orbit problem into answers.
 
 Everything a user calls to get a point, a curve or a map lives here, one module a driver:
 

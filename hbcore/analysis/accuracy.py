@@ -1,4 +1,4 @@
-"""Accuracy control: a-posteriori truncation-error estimates and an adaptive harmonic count.
+"""Layer: analysis.  Accuracy control: a-posteriori truncation-error estimates and an adaptive harmonic count.
 
 Estimate
 --------
@@ -110,7 +110,7 @@ class ErrorEstimate:
     levels: tuple
     level_rms: tuple = field(repr=False)
     success: bool = True
-    status: str = "OK"
+    status: Status = "OK"  # a PointStatus
     message: str = ""
     time: float = 0.0
 
@@ -276,7 +276,7 @@ class AdaptiveSolution:
     ladder: tuple
     ladder_rms: tuple
     success: bool
-    status: str
+    status: Status  # a PointStatus
     message: str
     time: float = 0.0
 
@@ -361,7 +361,7 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
                             tuple(rms_list), status == "CONVERGED", status, msg, time.perf_counter() - t0)
 
 
-#: An adaptive sweep is a :class:`~hbcore.FrequencyResponse` (issue 12: fewer curve types): every
+#: An adaptive sweep is a :class:`~hbcore.FrequencyResponse`: every
 #: point's solution, zero-padded into the largest basis the sweep used, is the same trigonometric
 #: polynomial, so one struct of arrays holds them; the per-point ``n_harmonics`` and ``estimate``
 #: are its optional fields.  The old name stays for ``isinstance`` and the docs.

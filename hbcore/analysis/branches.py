@@ -1,4 +1,4 @@
-"""Stages 7-8 for harmonic balance: response branches with stability and bifurcations.
+"""Layer: analysis.  Response branches with stability and bifurcations.
 
 :func:`continue_response` turns a :class:`~hbcore.System` and a continuation parameter into the
 generic problem protocol of :mod:`hbcore.continuation` (``residual``, ``jacobian``, ``dlam`` of
@@ -127,7 +127,7 @@ class ResponseBranch(ContinuationCurve):
     special_points: tuple
     newton_iterations: np.ndarray = field(repr=False)
     step_kind: np.ndarray = field(repr=False)
-    status: str
+    status: Status  # a CurveStatus
     message: str
     success: bool
     stability_method: str = None
@@ -256,9 +256,23 @@ def _span(span):
     return arr
 
 
+def stability_method(stability):
+    """The stability method a ``stability=`` keyword asks for, or ``None`` for none.
+
+    ``True`` means ``'hill'`` and ``False``/``None`` none (every entry point alike); a name or a
+    :class:`~hbcore.StabilityMethod` is looked up by :func:`hbcore.stability.get_stability_method`.
+    """
+    if stability is True:
+        stability = "hill"
+    if stability is False or stability is None:
+        return None
+    return get_stability_method(stability)
+
+
 def continue_response(system, span, basis=None, *, parameter="omega", omega=None, x0=None,
-                      stability=None, mode="arclength", options=None, newton=None, n_grid=101,
-                      max_points=500, callback=None, test_functions=None, start=None, throw=False):
+                      stability=None, mode="arclength", arclength=None, newton=None, n_grid=101,
+                      max_points=500, callback=None, test_functions=None, start=None, throw=False,
+                      options=None):
     """Follow the periodic response of ``system`` in one parameter, folds included.
 
     Parameters
@@ -280,12 +294,13 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         another basis is resampled.  The start is corrected at fixed λ by Newton with the
         ``newton`` options, then (if that fails) by the retry ladder of
         :func:`hbcore.frequency_response` (restart, regularisation homotopy).
-    stability : None, 'hill', 'monodromy' or a StabilityMethod
+    stability : None, bool, 'hill', 'monodromy' or a StabilityMethod
         Compute multipliers at every point and locate bifurcations (module docstring).
+        ``True`` means ``'hill'``, ``False`` none (as :func:`hbcore.steady_states`).
     mode : {'arclength', 'auto'}
         Pseudo-arclength throughout, or :func:`~hbcore.sweep_or_continue` (a warm-started sweep
         that switches to arclength only near folds; its docstring states the rule).
-    options : PseudoArclength, optional
+    arclength : PseudoArclength, optional
         Step control of the arclength part.
     newton : Newton, optional
         Options of the start correction and of the sweep steps (default ``Newton()``).
@@ -306,6 +321,8 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         points).  Default: start at ``span[0]``.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` (with the branch as ``.result``) on failure.
+    options : PseudoArclength, optional
+        The old spelling of ``arclength`` (DeprecationWarning).
 
     Returns
     -------
@@ -340,13 +357,12 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         raise ValueError(f"`span` of `parameter`='omega' must be > 0, got {span!r}.")
     throw = _validate.flag("throw", throw)
     callback = _validate.optional_callable("callback", callback, "callback(index, x, lam) -> bool or None")
-    method = None if stability is None else get_stability_method(stability)
+    method = stability_method(stability)
     if method is not None and getattr(method, "local", True):  # fail before the continuation
         check_local(system, method.name or type(method).__name__)
-    options = options if options is not None else PseudoArclength()
-    if not isinstance(options, PseudoArclength):
-        raise TypeError(f"`options` must be an hbcore.PseudoArclength, got {type(options).__name__}.")
-    newton = newton if newton is not None else Newton()
+    options = _validate.options("arclength", _validate.renamed("arclength", arclength, "options", options),
+                                PseudoArclength)
+    newton = _validate.options("newton", newton, Newton)
     test_functions = _user_tests(test_functions)
     family = ResponseFamily(system, basis, parameter, omega)
     if start is not None:
@@ -439,7 +455,7 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
         record = stab.record
     lo, hi = float(span.min()), float(span.max())
     if start is not None:
-        cont = Continuation(family, start["x"], start["lam"], options=context.options, lam_bounds=(lo, hi),
+        cont = Continuation(family, start["x"], start["lam"], arclength=context.options, lam_bounds=(lo, hi),
                             max_points=max_points, callback=callback, test_functions=tests, record=record,
                             tangent=start["tangent"], correct_start=False)
         while cont.status == ContinuationStatus.RUNNING:
@@ -447,7 +463,7 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
         br = cont.branch()
     elif both_from is not None:
         grid = span if span.size > 2 else None
-        br = continuation(family, x0, both_from, options=context.options, direction="both", lam_bounds=(lo, hi),
+        br = continuation(family, x0, both_from, arclength=context.options, direction="both", lam_bounds=(lo, hi),
                           max_points=max_points, callback=callback, test_functions=tests, record=record,
                           lam_grid=grid)
     elif mode == "auto":
@@ -456,7 +472,7 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
                                max_points=max_points, callback=callback, test_functions=tests, record=record)
     else:
         direction = 1 if span[-1] > span[0] else -1
-        br = continuation(family, x0, float(span[0]), options=context.options, direction=direction,
+        br = continuation(family, x0, float(span[0]), arclength=context.options, direction=direction,
                           lam_bounds=(lo, hi), max_points=max_points, callback=callback,
                           test_functions=tests, record=record)
     out = _to_response(context, br, stab, time.perf_counter() - t0)
@@ -549,7 +565,7 @@ def _special_points(br, family, stab, stable, coefs, n_unstable=None):
 
 
 def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e-2, stability="same",
-                  options=None, max_points=500, callback=None, throw=False):
+                  arclength=None, max_points=500, callback=None, throw=False, options=None):
     """Start the period-doubled branch (basis index ``2ν``) at a period-doubling point.
 
     The critical Hill mode ``e^{sτ}p(τ)`` with ``s ≈ iΩ/(2ν)`` is a ``2T``-periodic real
@@ -570,8 +586,8 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
     perturbation : float
         Distance along ``δ`` (unit norm in coefficient space) of the first point.
     stability : 'same', None or a method
-    options, max_points, callback, throw
-        As for :func:`continue_response`.
+    arclength, max_points, callback, throw
+        As for :func:`continue_response` (``options``: the old spelling of ``arclength``).
 
     Returns
     -------
@@ -606,7 +622,7 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
     if span is None:
         span = (float(np.min(branch.values)), float(np.max(branch.values)))
     span = _span(span)
-    method = ctx.stability if stability == "same" else (None if stability is None else get_stability_method(stability))
+    method = ctx.stability if isinstance(stability, str) and stability == "same" else stability_method(stability)
     # The same parameter family on the doubled basis.
     param = fam.family if fam.kind == "family" else fam.parameter
     fam2 = ResponseFamily(ctx.system, b2, param, fam.omega_fixed)
@@ -626,6 +642,9 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
     if not sol.success:
         raise ConvergenceError(f"switch_branch: the first point of the ν={b2.subharmonic} branch did not converge "
                                f"({sol.message}); try a smaller `perturbation`.", sol)
+    options = _validate.renamed("arclength", arclength, "options", options)
+    if options is not None:
+        options = _validate.options("arclength", options, PseudoArclength)
     ctx2 = _Context(ctx.system, fam2, method, options if options is not None else ctx.options, ctx.newton,
                     ctx.parameter, ctx.omega_fixed, "arclength", ctx.test_functions)
     start = {"x": sol.x[:n], "lam": float(sol.x[n]), "tangent": np.append(delta, 0.0)}

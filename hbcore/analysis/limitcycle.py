@@ -1,4 +1,4 @@
-"""Limit cycles of autonomous systems: harmonic balance with the frequency as an unknown.
+"""Layer: analysis.  Limit cycles of autonomous systems: harmonic balance with the frequency as an unknown.
 
 For a system without harmonic forcing, ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq') = p₀``, a
 periodic solution of unknown frequency ``ω`` solves the harmonic-balance equations
@@ -546,7 +546,7 @@ def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
     return tuple(out)
 
 
-#: A branch of limit cycles is a :class:`~hbcore.ResponseBranch` (issue 12: fewer curve types):
+#: A branch of limit cycles is a :class:`~hbcore.ResponseBranch`:
 #: a response branch whose frequency is an unknown per point (``free_frequency`` is ``True``,
 #: ``omega`` the cycle's frequency).  The old name stays for ``isinstance`` and the docs.
 CycleBranch = ResponseBranch
@@ -617,8 +617,8 @@ def hopf_cycle(system, hopf, parameter, *, amplitude, basis=None, phase_dof=None
     return lam, sol
 
 
-def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof=0, options=None,
-                         max_points=200, direction=None):
+def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof=0, arclength=None,
+                         max_points=200, direction=None, options=None):
     """Follow a limit cycle in ``parameter`` with :func:`hbcore.continuation`.
 
     The problem is ``extend(CycleProblem, sine_phase)`` over ``x = (a, ω)``; folds of the cycle
@@ -638,12 +638,14 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
     lam0 : float, optional
         Parameter value of ``start`` (default ``span[0]``).
     phase_dof : int
-    options : PseudoArclength, optional
+    arclength : PseudoArclength, optional
     max_points : int
     direction : {+1, -1}, optional
         Initial sign of ``dλ/ds``; default towards ``span[1]``.  From :func:`hopf_cycle` use
         ``sign(lam − hopf.lam)`` so that the amplitude grows first (a subcritical branch turns at
         its fold).
+    options : PseudoArclength, optional
+        The old spelling of ``arclength`` (DeprecationWarning).
 
     Returns
     -------
@@ -656,9 +658,12 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
         ``stable`` is ``None`` (:func:`cycle_stability` per point gives it); ``branch`` the
         generic continuation result.
     """
-    from ..continuation import continuation
+    from ..continuation import PseudoArclength, continuation
 
     t0 = time.perf_counter()
+    options = _validate.renamed("arclength", arclength, "options", options)
+    if options is not None:
+        options = _validate.options("arclength", options, PseudoArclength)
 
     if not isinstance(start, Solution) or not start.success:
         raise ValueError("`start` must be a converged hbcore.Solution of a limit cycle.")
@@ -670,7 +675,7 @@ def continue_limit_cycle(system, start, span, parameter, *, lam0=None, phase_dof
     cp = CycleProblem(family(lam0), start.basis, parameter=family)
     A = _shift_phase(start.coefficients, np.arctan2(start.coefficients[phase_dof, 1], start.coefficients[phase_dof, 2]))
     ext = extend(cp, sine_phase(cp, phase_dof))
-    br = continuation(ext, np.append(A.ravel(), start.omega), lam0, options=options,
+    br = continuation(ext, np.append(A.ravel(), start.omega), lam0, arclength=options,
                       direction=(1 if hi >= lam0 else -1) if direction is None else direction,
                       lam_bounds=(min(lo, hi, lam0), max(lo, hi, lam0)),
                       max_points=max_points)

@@ -1,4 +1,4 @@
-"""Two-parameter response maps: rows of warm-started sweeps, run serially, in processes or on a cluster.
+"""Layer: analysis.  Two-parameter response maps: rows of warm-started sweeps, run serially, in processes or on a cluster.
 
 A map ``θ_rms(row, Ω)`` (duty ratio × frequency, load × frequency, ...) is a set of independent
 rows; each row is one warm-started :func:`~hbcore.frequency_response` sweep over the same
@@ -96,12 +96,12 @@ class ResponseMap(SweepCurve):
     times: np.ndarray
     row_times: np.ndarray
     responses: tuple = field(repr=False)
-    status: str = "CONVERGED"
+    status: Status = "CONVERGED"  # a CurveStatus
     message: str = ""
     wall_time: float = 0.0
     n_workers: int = 1
 
-    # --- curves (issue 12): status type and the Curve interface; execution cost is speedstep's ---
+    # --- status type and the Curve interface ---
     def __post_init__(self):
         object.__setattr__(self, "status", Status.of(self.status))
 

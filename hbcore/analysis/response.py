@@ -1,4 +1,4 @@
-"""The facade users call: ``solve`` one frequency, ``frequency_response`` over many.
+"""Layer: analysis.  The facade users call: ``solve`` one frequency, ``frequency_response`` over many.
 
 It wires the stages together: ``System`` + ``FourierBasis`` -> :class:`~hbcore.residual.HBProblem`
 -> :func:`~hbcore.newton.newton` -> :mod:`hbcore.results`.  The point solver (warm start,

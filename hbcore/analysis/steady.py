@@ -1,4 +1,4 @@
-"""Every periodic steady state over a frequency range, each point classified stable or unstable.
+"""Layer: analysis.  Every periodic steady state over a frequency range, each point classified stable or unstable.
 
 :func:`steady_states` is the one call of HarmonicBalance.jl's ``get_steady_states``: it combines
 what a sweep finds with what continuation finds.
@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import _validate
 from .response import frequency_response
-from .branches import continue_response
+from .branches import continue_response, stability_method
 from ..fourier import FourierBasis
 from ..scenes import write_csv
 from ..status import Status, curve_status
@@ -71,7 +71,7 @@ class SteadyStates:
     up: object = field(repr=False)
     down: object = field(repr=False)
     stability_method: str = None
-    status: str = "finished"
+    status: Status = "finished"  # a CurveStatus
     message: str = ""
     time: float = 0.0
 
@@ -191,14 +191,6 @@ def _grid(omegas):
     return grid
 
 
-def _method(stability):
-    if stability is True:
-        return "hill"
-    if stability is False or stability is None:
-        return None
-    return stability
-
-
 def _covered(branches, omega, coefficients):
     """Does a branch pass through this state (at its grid frequency)?"""
     a = np.asarray(coefficients).ravel()
@@ -212,8 +204,8 @@ def _covered(branches, omega, coefficients):
     return False
 
 
-def steady_states(system, omegas, basis=None, *, stability=True, newton=None, options=None, max_points=None,
-                  progress=False):
+def steady_states(system, omegas, basis=None, *, stability=True, newton=None, arclength=None, max_points=None,
+                  progress=False, options=None):
     """All periodic steady states of ``system`` over ``omegas``, with stability and bifurcations.
 
     Parameters
@@ -228,12 +220,14 @@ def steady_states(system, omegas, basis=None, *, stability=True, newton=None, op
         ``True`` means ``'hill'``; ``False`` computes no multipliers (e.g. for DLFT laws).
     newton : Newton, optional
         Options of the sweeps and of the fixed-frequency steps.
-    options : PseudoArclength, optional
+    arclength : PseudoArclength, optional
         Step control of the arclength parts.
     max_points : int, optional
         Cap on points per branch; default ``20·k + 100``.
     progress : bool, None or callable
         Progress of the two sweeps (see :func:`hbcore.frequency_response`).
+    options : PseudoArclength, optional
+        The old spelling of ``arclength`` (DeprecationWarning).
 
     Returns
     -------
@@ -252,11 +246,12 @@ def steady_states(system, omegas, basis=None, *, stability=True, newton=None, op
     grid = _grid(omegas)
     progress = _validate.progress("progress", progress)
     basis = FourierBasis(10) if basis is None else basis
-    method = _method(stability)
+    method = stability_method(stability)
+    arclength = _validate.renamed("arclength", arclength, "options", options)
     max_points = 20 * grid.size + 100 if max_points is None else _validate.positive_int("max_points", max_points)
     up = frequency_response(system, grid, basis, newton=newton, progress=progress)
     down = frequency_response(system, grid[::-1], basis, newton=newton, progress=progress)
-    kw = dict(stability=method, newton=newton, options=options, max_points=max_points)
+    kw = dict(stability=method, newton=newton, arclength=arclength, max_points=max_points)
     branches = []
     failures = []
     first = np.nonzero(up.converged)[0]

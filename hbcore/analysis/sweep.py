@@ -1,4 +1,4 @@
-"""The point solver and the frequency sweep behind :func:`hbcore.frequency_response`.
+"""Layer: analysis.  The point solver and the frequency sweep behind :func:`hbcore.frequency_response`.
 
 A sweep marches Ω with a warm start and a secant predictor.  Each point is solved by
 :class:`PointSolver`, which retries a failed point before it reports it as failed (never as an
@@ -160,7 +160,7 @@ class PointSolver:
                 self._homotopy[factor] = self.problem.with_elements(els)
         return self._homotopy[factor]
 
-    # --- speedmap (issue 11): the cold start of a regularised sweep (module docstring) ---------
+    # --- the cold start of a regularised sweep (module docstring) -----------------------------
     def cold(self, omega, x0):
         """Solve the first point of a sweep from the cold start ``x0``; returns as :meth:`point`.
 
@@ -314,7 +314,7 @@ def _cross(problem, history, omega_to, far, newton_options):
         max_halvings=8,
     )
     try:
-        cont = Continuation(OmegaProblem(problem), x1, w1, options=options, direction=sign,
+        cont = Continuation(OmegaProblem(problem), x1, w1, arclength=options, direction=sign,
                             lam_bounds=bounds, max_points=_MAX_POINTS, tangent=tangent, correct_start=False)
     except (ValueError, np.linalg.LinAlgError):
         return None
@@ -425,7 +425,7 @@ class _CoarseLevel:
         return float(np.linalg.norm(xc - r)) <= 0.25 * max(float(np.linalg.norm(r)), 1e-300)
 
 
-# --- overhead (issue 11): the multilevel starts' residuals serve Newton's first iterate -------
+# --- the multilevel starts' residuals serve Newton's first iterate ---------------------------
 def _rank_starts(problem, omega, starts, last_win):
     """The fine starts sorted by ``‖R(g, Ω)‖₂``, smallest first, with their scaled residuals.
 

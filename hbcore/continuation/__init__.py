@@ -1,4 +1,4 @@
-"""Stage 7 of the data flow: generic pseudo-arclength continuation of ``R(x, λ) = 0``.
+"""Layer: solvers.  Generic pseudo-arclength continuation of ``R(x, λ) = 0``.
 
 Input: a *problem* (residual, Jacobian and parameter derivative) and a start point; output: a
 :class:`Branch` (struct-of-arrays, plus special points such as folds).  The package knows nothing

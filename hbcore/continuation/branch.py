@@ -1,4 +1,4 @@
-"""Results of the generic continuation: :class:`Branch` (struct of arrays) and :class:`SpecialPoint`."""
+"""Layer: solvers.  Results of the generic continuation: :class:`Branch` (struct of arrays) and :class:`SpecialPoint`."""
 
 import logging
 import types

@@ -1,4 +1,4 @@
-"""Drivers of the stepper: :func:`continuation` (pseudo-arclength throughout) and
+"""Layer: solvers.  Drivers of the stepper: :func:`continuation` (pseudo-arclength throughout) and
 :func:`sweep_or_continue` (a natural sweep that switches to arclength only near folds).
 
 Both drive :class:`~hbcore.continuation.Continuation` through its public stepper protocol
@@ -26,7 +26,7 @@ def continuation(
     x0,
     lam0,
     *,
-    options=None,
+    arclength=None,
     direction=+1,
     lam_bounds=(-np.inf, np.inf),
     max_points=500,
@@ -35,6 +35,7 @@ def continuation(
     record=None,
     lam_grid=None,
     throw=False,
+    options=None,
 ):
     """Trace the solution curve of ``R(x, λ) = 0`` through ``(x0, lam0)`` by pseudo-arclength.
 
@@ -49,7 +50,7 @@ def continuation(
         ``residual(x, lam)``, ``jacobian(x, lam)``, ``dlam(x, lam)``; see the module docstring.
     x0 : array_like, shape (n,)
     lam0 : float
-    options : PseudoArclength, optional
+    arclength : PseudoArclength, optional
     direction : {+1, -1, 'both'}
         Initial sign of ``dλ/ds``.  ``'both'`` runs ``-1`` and ``+1`` from the start point and
         joins them into one branch ordered along the arclength (the ``-1`` half reversed, its
@@ -65,6 +66,8 @@ def continuation(
     throw : bool
         Raise :class:`~hbcore.errors.ConvergenceError` (with the branch as ``.result``) when the
         continuation fails instead of returning the failed branch.
+    options : PseudoArclength, optional
+        The old spelling of ``arclength`` (DeprecationWarning).
 
     Returns
     -------
@@ -88,8 +91,9 @@ def continuation(
     >>> [round(p.lam, 8) for p in branch.folds]
     [1.0, -1.0]
     """
+    arclength = _validate.renamed("arclength", arclength, "options", options)
     kwargs = dict(
-        options=options,
+        arclength=arclength,
         lam_bounds=lam_bounds,
         max_points=max_points,
         callback=callback,
@@ -204,10 +208,8 @@ def sweep_or_continue(
     steps = np.diff(lams)
     if not (np.all(steps > 0) or np.all(steps < 0)):
         raise ValueError(f"`lams` must be strictly monotone, got {lams!r}.")
-    if not isinstance(newton, Newton):
-        raise TypeError(f"`newton` must be a hbcore.Newton options object, got {newton!r}.")
-    if not isinstance(arclength, PseudoArclength):
-        raise TypeError(f"`arclength` must be a PseudoArclength, got {arclength!r}.")
+    newton = _validate.options("newton", newton, Newton)
+    arclength = _validate.options("arclength", arclength, PseudoArclength)
     fold_threshold = _validate.finite_float("fold_threshold", fold_threshold, minimum=0.0)
     if fold_threshold >= 1.0:
         raise ValueError(f"`fold_threshold` must be < 1, got {fold_threshold}.")
@@ -220,7 +222,7 @@ def sweep_or_continue(
         problem,
         x0,
         float(lams[0]),
-        options=arclength,
+        arclength=arclength,
         direction=sign,
         lam_bounds=(float(lams.min()), float(lams.max())),
         max_points=max_points,

@@ -1,4 +1,4 @@
-"""What happens inside an accepted step: special points, grid values and bounds are located.
+"""Layer: solvers.  What happens inside an accepted step: special points, grid values and bounds are located.
 
 :class:`StepEvents` is the part of :class:`~hbcore.continuation.Continuation` that appends a
 step ``a -> b``.  All locations use one parametrisation of the step, the arclength ``σ`` on the

@@ -1,4 +1,4 @@
-"""Linear algebra and geometry of the stepper: bordered systems, the scaled metric, a point record."""
+"""Layer: solvers.  Linear algebra and geometry of the stepper: bordered systems, the scaled metric, a point record."""
 
 import warnings
 from dataclasses import dataclass

@@ -1,4 +1,4 @@
-"""Options, problem adapter and status of the generic continuation (no harmonic balance here)."""
+"""Layer: solvers.  Options, problem adapter and status of the generic continuation (no harmonic balance here)."""
 
 import math
 from dataclasses import dataclass

@@ -1,4 +1,4 @@
-"""The pseudo-arclength stepper :class:`Continuation` (predictor, corrector, step control).
+"""Layer: solvers.  The pseudo-arclength stepper :class:`Continuation` (predictor, corrector, step control).
 
 The maths is in the docstring of :mod:`hbcore.continuation`; the location of special points,
 grid values and bounds inside an accepted step is :mod:`hbcore.continuation.events`.
@@ -43,7 +43,8 @@ class Continuation(StepEvents):
     x0 : array_like, shape (n,)
         Start guess; corrected at fixed ``lam0`` by Newton unless ``correct_start=False``.
     lam0 : float
-    options : PseudoArclength, optional
+    arclength : PseudoArclength, optional
+        Predictor, corrector and step control (default ``PseudoArclength()``).
     direction : {+1, -1}
         Initial sign of ``dλ/ds``.
     lam_bounds : (float, float)
@@ -66,7 +67,9 @@ class Continuation(StepEvents):
     correct_start : bool
         Correct ``x0`` at fixed λ before starting.
     start_newton : Newton, optional
-        Options of the fixed-λ start correction (default: ``options.newton``).
+        Options of the fixed-λ start correction (default: ``arclength.newton``).
+    options : PseudoArclength, optional
+        The old spelling of ``arclength`` (DeprecationWarning).
 
     Attributes
     ----------
@@ -83,7 +86,7 @@ class Continuation(StepEvents):
         x0,
         lam0,
         *,
-        options=None,
+        arclength=None,
         direction=+1,
         lam_bounds=(-np.inf, np.inf),
         max_points=500,
@@ -94,13 +97,13 @@ class Continuation(StepEvents):
         tangent=None,
         correct_start=True,
         start_newton=None,
+        options=None,
     ):
         check_problem(problem)
         self._problem = problem
         self._start_newton = self._options_newton(start_newton)
-        self._options = options if options is not None else PseudoArclength()
-        if not isinstance(self._options, PseudoArclength):
-            raise TypeError(f"`options` must be a PseudoArclength, got {self._options!r}.")
+        arclength = _validate.renamed("arclength", arclength, "options", options)
+        self._options = _validate.options("arclength", arclength, PseudoArclength)
         x0 = _validate.finite_array("x0", x0, ndim=1)
         lam0 = _validate.finite_float("lam0", lam0)
         self._n = n = x0.shape[0]
