@@ -1,6 +1,7 @@
 """Command line: ``hbcore run [SCENE] [--set name=value ...] [--out DIR]``, ``hbcore list``, ``hbcore plugins``.
 
-``hbcore run`` without a scene runs every scene marked ``default_run`` (with the reference
+Bare ``hbcore`` prints this help and exits 0; ``hbcore run SCENE --help`` lists the scene's
+parameters.  ``hbcore run`` without a scene runs every scene marked ``default_run`` (with the reference
 plugin installed: the paper reproduction, all figures and the claims table) into
 ``./hbcore-results/``.  Scenes come from the plugin registry (``hbcore_register_scenes``).
 
@@ -75,8 +76,24 @@ def cmd_plugins(args, out):
     return 0
 
 
+def scene_help(name, cls):
+    """Text of ``hbcore run SCENE --help``: the scene's title and every parameter with its default."""
+    lines = [f"usage: hbcore run {name} [--set NAME=VALUE ...] [--out DIR] [--no-progress]", "",
+             f"{name}: {cls.title}", "", "parameters (--set NAME=VALUE; kind=default [allowed]  meaning):"]
+    lines += [f"  {pname:16s} {spec.describe()}" for pname, spec in cls.parameters.items()] or ["  (none)"]
+    return "\n".join(lines) + "\n"
+
+
 def cmd_run(args, out):
     scenes = _scenes()
+    if args.help:
+        if args.scene is None:
+            args.run_parser.print_help(out)
+        elif args.scene not in scenes:
+            raise ValueError(f"unknown scene {args.scene!r}; valid scenes: {sorted(scenes)}.")
+        else:
+            out.write(scene_help(args.scene, scenes[args.scene]))
+        return 0
     overrides = _parse_sets(args.set)
     progress = False if args.no_progress else None
     if args.scene is None:
@@ -112,7 +129,10 @@ def cmd_run(args, out):
 def build_parser():
     p = argparse.ArgumentParser(prog="hbcore", description="harmonic balance studies (scenes) from hbcore plugins")
     sub = p.add_subparsers(dest="command")
-    r = sub.add_parser("run", help="run a scene (default: every default-run scene, e.g. the paper reproduction)")
+    # -h is ours: `hbcore run SCENE --help` lists that scene's parameters (argparse's would not)
+    r = sub.add_parser("run", help="run a scene (default: every default-run scene, e.g. the paper reproduction)",
+                       add_help=False)
+    r.add_argument("-h", "--help", action="store_true", help="show this help (with a scene: its parameters) and exit")
     r.add_argument("scene", nargs="?", help="scene name (see `hbcore list`)")
     r.add_argument("--set", action="append", metavar="NAME=VALUE", help="set a scene parameter (repeatable)")
     r.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default ./{DEFAULT_OUT})")
@@ -120,6 +140,7 @@ def build_parser():
     l = sub.add_parser("list", help="list the scenes")
     l.add_argument("-v", "--verbose", action="store_true", help="also list parameters")
     sub.add_parser("plugins", help="list loaded plugins with versions and what they register")
+    p._run_parser = r
     return p
 
 
@@ -196,8 +217,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if os.environ.get("HBCORE_TRACE_PLUGINS", "").strip() not in ("", "0"):
         logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    if args.command is None:
-        args = parser.parse_args(["run"] + list(argv if argv is not None else sys.argv[1:]))
+    if args.command is None:  # bare `hbcore`: say what it does rather than start hours of work
+        parser.print_help(sys.stdout)
+        return 0
+    args.run_parser = parser._run_parser
     args.published = []
     handlers = {"run": cmd_run, "list": cmd_list, "plugins": cmd_plugins}
     with warnings.catch_warnings(), _SignalGuard():

@@ -12,7 +12,8 @@ How a run publishes (so that the files of one scene always come from one run)
 1. The output directory is checked before any work (:func:`_prepare_out`): it must be a
    directory, or creatable, and writable; else :class:`~hbcore.OutputError`.
 2. The run takes an exclusive lock on ``<out>/.hbcore.lock`` (``fcntl.flock``; released by the
-   kernel when the process ends, however it ends).  A second writer into the same directory is
+   kernel when the process ends, however it ends) and removes the file when it ends (a killed
+   run leaves it; the next run takes it over).  A second writer into the same directory is
    refused at once with :class:`~hbcore.OutputError` naming the holder, before it computes.
 3. Files are written into a staging directory ``<out>/.staging-<run id>/``, then the manifest
    (run id, scene, parameters, versions, start/end time, every file with its sha256), then
@@ -138,20 +139,32 @@ def _output_lock(out_dir, argname="out_dir"):
                 held[1] -= 1
         return
     lock_path = os.path.join(path, LOCK_NAME)
-    try:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as exc:
-        raise OutputError(f"`{argname}` {out_dir!r}: cannot create the lock file {lock_path}: {exc.strerror or exc}.") from None
+    while True:
+        try:
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise OutputError(f"`{argname}` {out_dir!r}: cannot create the lock file {lock_path}: {exc.strerror or exc}.") from None
+        if fcntl is None:
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown process"
+            os.close(fd)
+            raise OutputError(
+                f"`{argname}` {out_dir!r} is in use by another hbcore run ({holder}); wait for it to "
+                "finish or choose another output directory (two runs never write into one directory)."
+            ) from None
+        # The holder removes the file when it ends: a lock taken on a file already unlinked (opened
+        # just before that) guards nothing, so take it again on the file now at the path.
+        try:
+            if os.stat(lock_path).st_ino == os.fstat(fd).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
     try:
         if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown process"
-                raise OutputError(
-                    f"`{argname}` {out_dir!r} is in use by another hbcore run ({holder}); wait for it to "
-                    "finish or choose another output directory (two runs never write into one directory)."
-                ) from None
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"pid {os.getpid()}, since {_utc_now()}\n".encode(), 0)
             for name in os.listdir(path):  # left by a killed run: we hold the lock, nobody else writes
@@ -164,6 +177,9 @@ def _output_lock(out_dir, argname="out_dir"):
         finally:
             with _HELD_LOCK:
                 del _HELD[path]
+            if fcntl is not None:  # removed while still held (see above): no lock file is left behind
+                with contextlib.suppress(OSError):
+                    os.unlink(lock_path)
     finally:
         os.close(fd)  # releases the flock
 

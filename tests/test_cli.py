@@ -197,7 +197,52 @@ def test_failed_compute_publishes_nothing_and_keeps_earlier_files(tmp_path, caps
                         "--no-progress"], capsys)
     assert code == 130 and "published nothing" in err
     assert {n: (tmp_path / n).read_bytes() for n in os.listdir(tmp_path) if not n.startswith(".")} == before
-    assert sorted(n for n in os.listdir(tmp_path) if n.startswith(".")) == [scenes.LOCK_NAME]
+    assert not [n for n in os.listdir(tmp_path) if n.startswith(".")]  # no staging and no lock file left
+
+
+def test_the_lock_file_goes_when_the_run_ends(tmp_path, capsys):
+    code, _, err = run(["run", "frf", "--set", "omegas=0.3", "--set", "n_harmonics=4", "--out", str(tmp_path),
+                        "--no-progress"], capsys)
+    assert code == 0, err
+    assert not (tmp_path / scenes.LOCK_NAME).exists()
+    with scenes._output_lock(tmp_path):  # held while the run lasts, re-entrant, removed at the end
+        assert (tmp_path / scenes.LOCK_NAME).exists()
+        with scenes._output_lock(tmp_path):
+            pass
+        assert (tmp_path / scenes.LOCK_NAME).exists()
+    assert not (tmp_path / scenes.LOCK_NAME).exists()
+    stale = tmp_path / scenes.LOCK_NAME  # a killed run's file (no holder) is taken over and removed
+    stale.write_text("pid 1, since long ago\n")
+    with scenes._output_lock(tmp_path):
+        assert f"pid {os.getpid()}" in stale.read_text()
+    assert not stale.exists()
+
+
+def test_bare_hbcore_prints_help_and_exits_0(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hbcore.cli"], env=subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm"),
+                       cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("usage: hbcore") and "run" in r.stdout and "list" in r.stdout
+    assert not os.listdir(tmp_path)  # nothing was run: no ./hbcore-results
+
+
+def test_run_scene_help_lists_its_parameters(tmp_path):
+    env = subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm")
+    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "fig4", "--help"], env=env, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    from hbcore_coulomb_pwm.scenes import Fig4
+
+    lines = r.stdout.splitlines()
+    for name, spec in Fig4.parameters.items():  # every parameter, with its default and range
+        assert any(line.split()[:1] == [name] and spec.describe() in line for line in lines), (name, r.stdout)
+    assert Fig4.title in r.stdout and not os.listdir(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "--help"], env=env, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "usage: hbcore run" in r.stdout and "--set" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "nope", "--help"], env=env, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "valid scenes" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_second_writer_is_refused_while_the_lock_is_held(tmp_path, capsys):
@@ -228,13 +273,13 @@ def test_two_concurrent_runs_never_mix(tmp_path):
     ran one after the other; the CSV and JSON on disk always come from the same run.
     """
     env = subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm")
-    outcomes = []
     for trial in range(2):
         out = tmp_path / f"out{trial}"
+        omegas = (0.3, 0.45)
         procs = [subprocess.Popen([sys.executable, "-m", "hbcore.cli", "run", "frf", "--set", f"omegas={om}",
                                    "--set", "n_harmonics=4", "--out", str(out), "--no-progress"], env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for om in (0.3, 0.45)]
+                 for om in omegas]
         results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
         for p in procs:
             p.stdout.close()
@@ -247,7 +292,10 @@ def test_two_concurrent_runs_never_mix(tmp_path):
         manifest, meta = _check_published(out, "frf")
         rows = list(csv.DictReader(open(out / "frf.csv")))
         assert [float(r["omega"]) for r in rows if r["method"] == "hbm"] == meta["parameters"]["omegas"]
-        outcomes.append(codes)
+        # the files on disk are those of a run that succeeded, never of the refused one
+        succeeded = [[om] for om, (code, _) in zip(omegas, results) if code == 0]
+        assert meta["parameters"]["omegas"] in succeeded, (meta["parameters"], results)
+        assert not (out / scenes.LOCK_NAME).exists()
 
 
 # --------------------------------------------------------------------------------------------
@@ -347,6 +395,6 @@ def test_signal_stops_workers_and_publishes_nothing(tmp_path, sig, code):
     assert f"interrupted by {sig.name}" in err and "Traceback" not in err
     assert elapsed < 3.0, elapsed  # workers are stopped within 1-1.5 s, not waited for
     assert not orphans, f"orphaned processes {orphans}"
-    assert sorted(os.listdir(out)) == sorted([scenes.LOCK_NAME, "slow.csv"])  # nothing published, no staging left
+    assert sorted(os.listdir(out)) == ["slow.csv"]  # nothing published, no staging or lock file left
     after = os.stat(earlier)
     assert earlier.read_text() == "rms\n0.5\n" and (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)

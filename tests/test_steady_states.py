@@ -166,9 +166,15 @@ def test_steady_states_plot_and_exports(states, tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) == sum(states.n_states()[0])
     assert {"branch", "omega", "rms", "stable", "n_unstable"} <= set(rows[0])
-    pandas = pytest.importorskip("pandas")
+    import pandas  # in the test extra: this check never skips
+
     df = states.to_dataframe()
     assert isinstance(df, pandas.DataFrame) and len(df) == sum(b.n_points for b in states.branches)
+    grid = states.to_dataframe(grid_only=True)  # the same numbers as the CSV, column by column
+    assert list(grid.columns) == list(rows[0]) and len(grid) == len(rows)
+    np.testing.assert_array_equal(grid["omega"].to_numpy(), [float(r["omega"]) for r in rows])
+    np.testing.assert_allclose(grid["rms"].to_numpy(), [float(r["rms"]) for r in rows], rtol=1e-12)
+    assert list(grid["stable"]) == [r["stable"] == "True" for r in rows]
 
 
 def test_steady_states_finds_a_branch_the_first_continuation_misses():

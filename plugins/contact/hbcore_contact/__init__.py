@@ -10,7 +10,15 @@ Imports nothing but public ``hbcore`` names.  Documentation: ``docs/contact.md``
 
 import hbcore
 
+from .contact2d import FrictionContact2D, RadialRub
+from .gap import UnilateralGap, regularized_gap
+from .jenkins import Iwan, Jenkins
+from .maxwell import Maxwell
+
 __version__ = "0.1.0"
+
+# the elements, as docs/contact.md spells them (hbcore_contact.Jenkins(...)); the modules stay importable
+__all__ = ["Jenkins", "Iwan", "UnilateralGap", "regularized_gap", "FrictionContact2D", "RadialRub", "Maxwell"]
 
 
 @hbcore.hookimpl
