@@ -1,5 +1,8 @@
 """A-posteriori error estimates against true errors, and the adaptive harmonic count."""
 
+import pathlib
+import re
+
 import numpy as np
 import pytest
 
@@ -22,6 +25,18 @@ def _system(load, alpha):
 CASES = [(0.6, 1.0, 0.4), (0.3, 1.0, 1.2), (0.6, 1.0, 1.5), (0.6, 0.8, 0.9), (0.1, 1.0, 0.6)]
 
 
+def _documented_bounds():
+    """The bounds docs/accuracy.md states for this test: ``(lower, upper)`` factors on the true error."""
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "accuracy.md").read_text(encoding="utf-8")
+    m = re.search(r"asserts `estimate ≥ ([0-9.]+) × true error` \(and `≤ ([0-9.]+) × true`", text)
+    assert m, "docs/accuracy.md no longer states the bounds of test_estimate_bounds_true_error_of_friction_cases"
+    return float(m.group(1)), float(m.group(2))
+
+
+def test_the_documented_bounds_are_the_tested_ones():
+    assert _documented_bounds() == (0.5, 150.0)
+
+
 @pytest.mark.parametrize("load, alpha, omega", CASES)
 def test_estimate_bounds_true_error_of_friction_cases(load, alpha, omega):
     system, N = _system(load, alpha)
@@ -31,9 +46,11 @@ def test_estimate_bounds_true_error_of_friction_cases(load, alpha, omega):
     true = abs(sol.rms - exact)
     assert est.success and est.status == "OK" and est.levels == (50, 25, 12)
     # never underestimates by more than a factor 2, and stays useful (within 150x: the safety
-    # factor 3 of the recalibration against exact orbits, issue 10, is 1.5x the first one's 2)
-    assert est.value >= 0.5 * true, (est.value, true)
-    assert est.value <= 150 * max(true, 1e-6 * exact), (est.value, true)
+    # factor 3 of the recalibration against exact orbits, issue 10, is 1.5x the first one's 2).
+    # Measured ratios est/true on CASES: 3.26, 24.2, 1.49, 1.07, 103 (N = 0.1, Ω = 0.6).
+    lower, upper = _documented_bounds()
+    assert est.value >= lower * true, (est.value, true)
+    assert est.value <= upper * max(true, 1e-6 * exact), (est.value, true)
     assert est.relative == pytest.approx(est.value / sol.rms)
 
 

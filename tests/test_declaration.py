@@ -372,3 +372,27 @@ def test_simulate_at_a_slow_but_allowed_frequency_matches_the_closed_form():
     sol = hbcore.simulate(s, om, rtol=1e-9, atol=1e-11, n_harmonics=3)
     assert sol.success
     assert sol.amplitudes[1] == pytest.approx(1 / abs(1 - om**2 + 0.1j * om), rel=1e-6)
+
+
+@pytest.mark.parametrize("nu, kappa", [(1, 1), (2, 1), (2, 2), (3, 1), (4, 2)])
+def test_aft_load_phase_is_omega_tau_over_kappa_for_every_subharmonic(nu, kappa):
+    """The keyed (AFT) grid's exact rational phases equal Ωτ/κ on the basis' sample times, ν > 1 too.
+
+    The response period is 2πν/Ω: over it the load (period 2πκ/Ω) turns ν/κ times.  Measured
+    agreement 1e-15 (round-off of Ωτ/κ mod 2π): checked at 1e-12.
+    """
+    basis = hbcore.FourierBasis(6, subharmonic=nu)
+    omega = 1.37
+    tau = basis.time_samples(omega)
+    keyed = SampleGrid(tau, omega, nu, (basis.n_samples, nu)).load_phase(kappa)
+    plain = SampleGrid(tau, omega, nu, None).load_phase(kappa)
+    dist = np.abs(np.angle(np.exp(1j * (keyed - plain))))
+    assert np.max(dist) < 1e-12, np.max(dist)
+    # over one response period (K samples and one more step) the load turns nu/kappa times
+    turns = (np.unwrap(keyed)[-1] - keyed[0]) * basis.n_samples / (basis.n_samples - 1) / (2 * np.pi)
+    assert abs(turns - nu / kappa) < 1e-12, turns
+    # an element's load samples on the AFT grid: q(φ) with φ = Ωτ/κ
+    nl = hbcore.Nonlinearity.product(u="x", q="0.6 + 0.2*sin(phi)", kappa=kappa)
+    x = np.ones(basis.n_samples)
+    out = nl.evaluate(x, 0 * x, SampleGrid(tau, omega, nu, (basis.n_samples, nu)))
+    np.testing.assert_allclose(out.force, 0.6 + 0.2 * np.sin(omega * tau / kappa), rtol=0, atol=1e-12)

@@ -41,9 +41,11 @@ def test_refined_rms_matches_the_plugin_oracle(load, omega, sticks):
     sol, r = _refined(load, omega)
     assert r.success and r.status == "CONVERGED", r.message
     assert isinstance(r.orbit, hbcore.PeriodicOrbit) and r.orbit.period == pytest.approx(2 * np.pi / omega, rel=1e-15)
-    assert r.orbit.rms[0] == pytest.approx(ref.theta_rms, rel=1e-6)
+    # measured against the oracle: rms 1e-14 .. 1.0e-11 (d-vector load, Ω = 0.5), stick fraction
+    # 0 .. 1.3e-12; an event time found to 1e-7 instead of 1e-15 moves them to 2.7e-9 and 4.5e-9
+    assert r.orbit.rms[0] == pytest.approx(ref.theta_rms, rel=1e-10)
     assert r.rms == pytest.approx(ref.theta_rms, rel=1e-6)  # Nh = 25 coefficients of the exact orbit
-    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-6)
+    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-11)
     if sticks is not None:
         assert (ref.stick_fraction > 0) == sticks
     # the exact orbit is much closer than the HB seed it started from
@@ -65,8 +67,8 @@ def test_den_hartog_closed_form_through_a_declared_sign_law():
     assert r.success, r.message
     assert [e["kind"] for e in r.events] == ["reversal", "reversal"]  # continuous motion
     peaks = [abs(r.orbit.states([e["time"]])[0, 0]) for e in r.events]
-    assert peaks[0] == pytest.approx(_den_hartog_closed_form(), abs=1e-8)
-    assert peaks[1] == pytest.approx(_den_hartog_closed_form(), abs=1e-8)
+    assert peaks[0] == pytest.approx(_den_hartog_closed_form(), abs=1e-11)  # measured 1.2e-12
+    assert peaks[1] == pytest.approx(_den_hartog_closed_form(), abs=1e-11)
 
 
 def _fd_period_map(system, omega, y0, h=1e-5):
@@ -85,9 +87,12 @@ def test_monodromy_with_saltation_equals_finite_differences(load, omega):
     system = torsional_oscillator(load)
     _, r = _refined(load, omega, rtol=1e-12, atol=1e-13, tol=1e-12)
     J = _fd_period_map(system, omega, r.orbit.state0)
-    assert np.max(np.abs(r.orbit.monodromy - J)) < 1e-6
+    # measured: monodromy 2e-11 .. 2.8e-9 (PWM pulse), multipliers 3e-11 .. 1.4e-9; central
+    # differences with h = 1e-5 of a period map integrated at rtol 1e-12 are good to ~1e-9.  Event
+    # times found to 1e-7 instead of 1e-15 give 4.5e-7 (pure slip, Ω = 1).
+    assert np.max(np.abs(r.orbit.monodromy - J)) < 2e-8
     mu_fd = hbcore.orbit.orbit_multipliers(J)
-    assert np.max(np.abs(r.multipliers - mu_fd)) < 1e-6
+    assert np.max(np.abs(r.multipliers - mu_fd)) < 1e-8
     assert r.stable and np.max(np.abs(r.multipliers)) < 1
 
 
@@ -102,9 +107,9 @@ def test_smooth_law_refines_by_plain_shooting_and_agrees_with_hill_and_monodromy
     for method in ("hill", "monodromy"):
         fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega, method=method)
         a, b = hbcore.stability.match_multipliers(r.multipliers, fl.multipliers)
-        assert np.max(np.abs(a - b)) < 1e-6, method
+        assert np.max(np.abs(a - b)) < 5e-10, method  # measured 1.3e-12 (hill), 4.9e-11 (monodromy)
     # a smooth orbit: the HB coefficients themselves converge exponentially to the exact ones
-    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 1e-8
+    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 1e-11  # measured 1.0e-12
     del duffing
 
 
@@ -179,16 +184,17 @@ def test_two_dof_driveline_refines_to_the_plugin_ndof_reference(omega, sticks):
     assert ref.success
     r = hbcore.refine(sol)
     assert r.status == "CONVERGED", r.message
-    np.testing.assert_allclose(r.orbit.rms, ref.rms, rtol=1e-7)
-    assert np.max(np.abs(r.coefficients - hbcore.resample_coefficients(ref.coefficients, ref.basis, r.basis))) < 1e-8
-    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-6)
+    # measured: rms 1.8e-11 / 3.0e-11, coefficients 7e-11 / 1.1e-10, stick fraction 0 / 2.1e-11
+    np.testing.assert_allclose(r.orbit.rms, ref.rms, rtol=3e-10)
+    assert np.max(np.abs(r.coefficients - hbcore.resample_coefficients(ref.coefficients, ref.basis, r.basis))) < 1e-9
+    assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=2e-10)
     assert (ref.stick_fraction > 0) == sticks
     # the 4x4 monodromy with saltation against finite differences of the period map
     J = _fd_period_map(s, omega, r.orbit.state0)
     r2 = hbcore.refine(sol, rtol=1e-12, atol=1e-13, tol=1e-12)
-    assert np.max(np.abs(r2.orbit.monodromy - J)) < 1e-6
+    assert np.max(np.abs(r2.orbit.monodromy - J)) < 5e-9  # measured 1.4e-10 / 4.8e-10
     if sticks:  # a perturbation off the sliding surface is absorbed: one multiplier is 0
-        assert np.min(np.abs(r.multipliers)) < 1e-12
+        assert np.min(np.abs(r.multipliers)) < 1e-15  # measured 5e-17
 
 
 @pytest.mark.parametrize("omega", [0.8, 2.2])
@@ -204,15 +210,15 @@ def test_fully_stuck_clutch_is_a_continuum_with_a_defined_member(omega):
     assert ref.success and ref.stick_fraction == 1.0
     c = hbcore.resample_coefficients(ref.coefficients, ref.basis, sol.basis)
     # harmonics k >= 1 are shared by every member; the mean follows the rule (c = 0 admissible)
-    assert np.max(np.abs(sol.coefficients[:, 1:] - c[:, 1:])) < 1e-9
-    assert abs(sol.coefficients[0, 0] - sol.coefficients[1, 0]) < 1e-12
+    assert np.max(np.abs(sol.coefficients[:, 1:] - c[:, 1:])) < 1e-11  # measured 5.9e-13 / 1.2e-12
+    assert abs(sol.coefficients[0, 0] - sol.coefficients[1, 0]) < 1e-14  # measured 1.5e-16 / 1.0e-15
     assert np.max(np.abs(sol.residual_norms[-1])) < 1e-8
     r = hbcore.refine(sol)
     assert r.status == "STUCK_CONTINUUM" and r.success
-    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 1e-9
+    assert np.max(np.abs(r.coefficients - sol.coefficients)) < 4e-10  # measured 6.4e-12 / 4.0e-11
     mu = np.sort(np.abs(r.multipliers))
-    assert mu[-1] == pytest.approx(1.0, abs=1e-9)  # the continuum direction
-    assert mu[0] < 1e-12                          # off-surface perturbations are absorbed
+    assert mu[-1] == pytest.approx(1.0, abs=1e-13)  # the continuum direction (measured 1.1e-15 / 8e-15)
+    assert mu[0] < 1e-15                           # off-surface perturbations are absorbed (1e-16)
 
 
 def test_fully_stuck_one_dof_member_is_the_least_offset():
@@ -222,7 +228,7 @@ def test_fully_stuck_one_dof_member_is_the_least_offset():
     assert np.max(np.abs(sol.coefficients)) < 1e-12
     r = hbcore.refine(sol)
     assert r.status == "STUCK_CONTINUUM"
-    np.testing.assert_allclose(np.sort(np.abs(r.multipliers)), [0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(np.sort(np.abs(r.multipliers)), [0.0, 1.0], atol=1e-15)  # measured 2.2e-16
 
 
 def test_stuck_member_with_offset_forced_away_from_zero():
@@ -235,11 +241,11 @@ def test_stuck_member_with_offset_forced_away_from_zero():
     sol = hbcore.solve(s, 0.8, hbcore.FourierBasis(10))
     assert sol.status == "STUCK_CONTINUUM", sol.message
     # stick force λ = Tc + 0.3 sin − c, admissible |λ| <= F: c in [Tc + 0.3 − F, Tc − 0.3 + F] = [-0.2, 2.2]
-    assert sol.coefficients[0, 0] == pytest.approx(0.0, abs=1e-9)
+    assert sol.coefficients[0, 0] == pytest.approx(0.0, abs=1e-12)  # measured 0
     s2 = s.replace(forcing={"sin": {1: 0.3}, "const": 2.0})
     sol2 = hbcore.solve(s2, 0.8, hbcore.FourierBasis(10))
     assert sol2.status == "STUCK_CONTINUUM"
-    assert sol2.coefficients[0, 0] == pytest.approx(2.0 + 0.3 - F, abs=1e-7)
+    assert sol2.coefficients[0, 0] == pytest.approx(2.0 + 0.3 - F, abs=1e-12)  # measured 0
 
 
 # ------------------------------------------------------------------------------ stability registry
@@ -248,7 +254,7 @@ def test_floquet_on_the_exact_law_goes_through_saltation():
     fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega)  # default 'hill' cannot: rerouted
     assert fl.method == "saltation"
     r = hbcore.refine(sol)
-    np.testing.assert_allclose(fl.multipliers, r.multipliers, atol=1e-9)
+    np.testing.assert_allclose(fl.multipliers, r.multipliers, atol=1e-12)  # the same computation: measured 0
     assert fl.stable and fl.max_modulus < 1
 
 
@@ -288,8 +294,8 @@ def test_simulate_never_calls_an_unstable_orbit_the_steady_state():
     ts = hbcore.simulate(s, omega, x0=y0, transient_periods=0)
     assert ts.status == "UNSTABLE" and not ts.success
     assert "unstable periodic orbit" in ts.message
-    assert ts.rms == pytest.approx(mid.rms, rel=1e-7)
-    assert np.max(np.abs(ts.multipliers)) == pytest.approx(hill.max_modulus, rel=1e-6)  # 1.2967
+    assert ts.rms == pytest.approx(mid.rms, rel=1e-12)  # measured 1.0e-13
+    assert np.max(np.abs(ts.multipliers)) == pytest.approx(hill.max_modulus, rel=5e-9)  # 1.2967; measured 5.4e-10
     rest = hbcore.simulate(s, omega)  # from rest: the small stable orbit
     assert rest.status == "PERIODIC" and rest.success
     assert rest.rms == pytest.approx(0.116, abs=1e-3)
@@ -300,8 +306,8 @@ def test_simulate_integrates_an_exact_coulomb_element_event_by_event():
     ref = R.solve_periodic(0.5, 0.6)
     ts = hbcore.simulate(torsional_oscillator(0.6), 0.5, method="DOP853")
     assert ts.success and ts.status == "PERIODIC"
-    assert ts.rms == pytest.approx(ref.theta_rms, rel=1e-6)
-    assert np.min(np.abs(ts.multipliers)) < 1e-12  # stick absorbs the off-surface perturbation
+    assert ts.rms == pytest.approx(ref.theta_rms, rel=3e-9)  # measured 3.0e-10
+    assert np.min(np.abs(ts.multipliers)) < 1e-15  # stick absorbs the off-surface perturbation (1.4e-17)
 
 
 def test_estimate_error_never_below_two_thirds_of_the_exact_error_on_an_untuned_set():
@@ -331,4 +337,5 @@ def test_refine_a_frequency_response_serially_and_on_an_executor():
     for a, b, om in zip(serial, parallel, omegas):
         assert a.success and b.success
         np.testing.assert_allclose(a.coefficients, b.coefficients, atol=1e-12)
-        assert a.orbit.rms[0] == pytest.approx(R.solve_periodic(om, R.pwm_load(0.6, 0.8)).theta_rms, rel=1e-6)
+        # measured 1.2e-13 .. 5.5e-11
+        assert a.orbit.rms[0] == pytest.approx(R.solve_periodic(om, R.pwm_load(0.6, 0.8)).theta_rms, rel=5e-10)

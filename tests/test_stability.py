@@ -64,9 +64,10 @@ def _transition(q, n, kind, nu):
 @pytest.mark.parametrize("nu", [1, 2])
 @pytest.mark.parametrize("q", [0.5, 1.0, 2.0])
 def test_mathieu_transition_curves_match_characteristic_values(q, nu):
+    # measured: at most 2.3e-12 (ν = 1, q = 0.5), 2e-14 with ν = 2
     for n in (1, 2, 3):
-        assert abs(_transition(q, n, "a", nu) - mathieu_a(n, q)) < 1e-6
-        assert abs(_transition(q, n, "b", nu) - mathieu_b(n, q)) < 1e-6
+        assert abs(_transition(q, n, "a", nu) - mathieu_a(n, q)) < 2e-11
+        assert abs(_transition(q, n, "b", nu) - mathieu_b(n, q)) < 2e-11
 
 
 @pytest.mark.parametrize("a, q, nu", [(0.0, 1.0, 1), (1.0, 1.0, 1), (2.0, 1.0, 1), (4.0, 1.0, 1),
@@ -75,7 +76,8 @@ def test_mathieu_hill_matches_monodromy(a, q, nu):
     fh = mathieu_floquet(a, q, nu=nu)
     fm = mathieu_floquet(a, q, nu=nu, method="monodromy")
     m1, m2 = hbcore.stability.match_multipliers(fh.multipliers, fm.multipliers)
-    assert np.max(np.abs(m1 - m2)) < 1e-6 * max(1.0, np.abs(m2).max())
+    # measured 1.1e-12 .. 6.5e-10 (the largest at a = -0.11, an unstable multiplier ~ 30)
+    assert np.max(np.abs(m1 - m2)) < 5e-9 * max(1.0, np.abs(m2).max())
 
 
 @pytest.mark.parametrize("a, q", [(1.0, 0.3), (2.5, 1.0), (4.1, 0.8)])
@@ -86,7 +88,7 @@ def test_damped_mathieu_reduces_to_undamped(a, q):
     damped = mathieu_floquet(a, q, c=c).multipliers
     undamped = mathieu_floquet(a - c**2 / 4, q).multipliers
     m1, m2 = hbcore.stability.match_multipliers(damped, np.exp(-c * np.pi / 2) * undamped)
-    assert np.max(np.abs(m1 - m2)) < 1e-9
+    assert np.max(np.abs(m1 - m2)) < 1e-13  # measured 5.8e-15 .. 1.2e-14
 
 
 def test_damped_first_tongue_width_small_q():
@@ -127,7 +129,7 @@ def meissner_problem(w1, w2, nh, n_samples=None):
 def test_meissner_monodromy_is_exact(w1, w2):
     p = meissner_problem(w1, w2, 4)
     fm = floquet(p, np.zeros(p.n_unknowns), 1.0, method="monodromy")
-    assert abs(np.sum(fm.multipliers).real / 2 - meissner_trace(w1, w2)) < 1e-10
+    assert abs(np.sum(fm.multipliers).real / 2 - meissner_trace(w1, w2)) < 2e-13  # measured 5e-15 .. 2.6e-14
 
 
 def test_meissner_hill_converges_algebraically():
@@ -284,3 +286,21 @@ def test_exact_dlft_friction_takes_the_saltation_path_and_opaque_laws_are_refuse
             floquet(sol.problem, sol.coefficients, 1.2, method=method)
     with pytest.raises(hbcore.DeclarationError, match="nonlinearities\\[0\\]"):
         hbcore.continue_response(s, (1.0, 1.5), b, stability="hill")
+
+
+@pytest.mark.parametrize("method", ["hill", "monodromy"])
+def test_multipliers_on_the_unit_circle_are_stable(method):
+    """The threshold |μ| = 1 itself: a conservative orbit (undamped Mathieu inside a stable region,
+    a = 2.5, q = 0.5: μ = e^{±iθ}) is stable, and the method's test is ``|μ| <= 1 + tol``."""
+    fl = mathieu_floquet(2.5, 0.5, c=0.0, method=method)
+    mod = np.abs(fl.multipliers)
+    assert np.max(np.abs(mod - 1.0)) < 1e-14, mod  # measured 0 (hill), 1.7e-15 (monodromy)
+    assert np.max(np.abs(fl.multipliers.imag)) > 0.1  # a true pair on the circle, not ±1
+    assert fl.stable and fl.n_unstable == 0
+    m = get_stability_method(method)
+    tol = m.tol
+    on = np.array([1.0, -1.0, np.exp(0.3j)])
+    assert m.is_stable(on) and m.n_unstable(on) == 0  # exactly on the circle
+    assert m.is_stable([1.0 + 0.5 * tol, 0.2]) and m.n_unstable([1.0 + 0.5 * tol]) == 0
+    assert m.is_stable([1.0 + tol]) and not m.is_stable([1.0 + 2 * tol])
+    assert m.n_unstable([1.0 + 2 * tol, -(1.0 + 2 * tol), 1.0 - 2 * tol]) == 2
