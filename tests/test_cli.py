@@ -218,31 +218,28 @@ def test_the_lock_file_goes_when_the_run_ends(tmp_path, capsys):
     assert not stale.exists()
 
 
-def test_bare_hbcore_prints_help_and_exits_0(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "hbcore.cli"], env=subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm"),
-                       cwd=tmp_path, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.startswith("usage: hbcore") and "run" in r.stdout and "list" in r.stdout
+def test_bare_hbcore_prints_help_and_exits_0(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run([], capsys)
+    assert code == 0, err
+    assert out.startswith("usage: hbcore") and "run" in out and "list" in out
     assert not os.listdir(tmp_path)  # nothing was run: no ./hbcore-results
 
 
-def test_run_scene_help_lists_its_parameters(tmp_path):
-    env = subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm")
-    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "fig4", "--help"], env=env, cwd=tmp_path,
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
+def test_run_scene_help_lists_its_parameters(tmp_path, capsys, monkeypatch):
     from hbcore_coulomb_pwm.scenes import Fig4
 
-    lines = r.stdout.splitlines()
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(["run", "fig4", "--help"], capsys)
+    assert code == 0, err
+    lines = out.splitlines()
     for name, spec in Fig4.parameters.items():  # every parameter, with its default and range
-        assert any(line.split()[:1] == [name] and spec.describe() in line for line in lines), (name, r.stdout)
-    assert Fig4.title in r.stdout and not os.listdir(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "--help"], env=env, cwd=tmp_path,
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0 and "usage: hbcore run" in r.stdout and "--set" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "nope", "--help"], env=env, cwd=tmp_path,
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "valid scenes" in r.stderr and "Traceback" not in r.stderr
+        assert any(line.split()[:1] == [name] and spec.describe() in line for line in lines), (name, out)
+    assert Fig4.title in out and not os.listdir(tmp_path)
+    code, out, _ = run(["run", "--help"], capsys)
+    assert code == 0 and "usage: hbcore run" in out and "--set" in out
+    code, out, err = run(["run", "nope", "--help"], capsys)
+    assert code == 2 and "valid scenes" in err and "Traceback" not in err
 
 
 def test_second_writer_is_refused_while_the_lock_is_held(tmp_path, capsys):

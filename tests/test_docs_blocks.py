@@ -1,12 +1,13 @@
 """The documentation runs as written.
 
-1. Every ```python block of every page in docs/ and of README.md runs: the blocks of one page in
+1. Every ```python block of every page in docs/ runs (README's example is run and checked by
+   tests/test_analysis.py::test_readme_example_runs): the blocks of one page in
    order, in one namespace (a block may use names an earlier block of the same page defined),
    in a scratch directory (blocks that write files write there).  A block is left out only when
    the line just before its fence is the visible marker ``<!-- not run: REASON -->``; the
    reasons are listed by :func:`test_the_not_run_list_is_short`, and the list stays short.
 2. Every documented dotted name ``hbcore....``, ``hbcore_contact....`` or
-   ``hbcore_coulomb_pwm....`` (prose, inline code and blocks alike) imports as documented: the
+   ``hbcore_coulomb_pwm....`` (prose, inline code and blocks alike, README too) imports as documented: the
    longest importable module prefix, then attribute by attribute.
 
 A failure names the page and the line.
@@ -22,7 +23,8 @@ import pytest
 matplotlib.use("Agg")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PAGES = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+PAGES = sorted((ROOT / "docs").glob("*.md"))
+NAME_PAGES = PAGES + [ROOT / "README.md"]
 _BLOCK = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.S | re.M)
 _NOT_RUN = re.compile(r"<!--\s*not run:\s*(?P<reason>.*?)\s*-->\s*\Z", re.S)
 # a dotted name: not a path (hbcore/x.py), a file (.hbcore.lock), an extra (hbcore[pandas]) or a distribution (hbcore-contact)
@@ -82,9 +84,9 @@ def test_the_not_run_list_is_short():
 
 
 def documented_names():
-    """``{dotted name: [page:line, ...]}`` over every page."""
+    """``{dotted name: [page:line, ...]}`` over every page and README."""
     found = {}
-    for page in PAGES:
+    for page in NAME_PAGES:
         text = page.read_text(encoding="utf-8")
         for i, line in enumerate(text.splitlines(), 1):
             for m in _NAME.finditer(line):
