@@ -159,36 +159,62 @@ class Solution:
         return self.basis.period(self.omega)
 
     @property
+    def _exact(self):
+        """The exact orbit behind a refined answer (its measures are the orbit's), else ``None``."""
+        return self.orbit if self.orbit is not None and self.status.ok else None
+
+    @property
     def rms(self):
-        """RMS over one response period, mean included; float for 1 DOF, (n_dof,) otherwise."""
+        """RMS over one response period, mean included; float for 1 DOF, (n_dof,) otherwise.
+
+        Of a refined solution (``orbit`` set) the exact orbit's, by quadrature over its
+        integrator steps (:meth:`PeriodicOrbit.rms`), not the truncated series' (Parseval)."""
+        if self._exact is not None:
+            return _as_measure(self._exact.rms)
         return _as_measure(self.basis.rms(self.coefficients, include_mean=True))
 
     @property
     def rms_ac(self):
-        """RMS with the mean removed."""
+        """RMS with the mean removed (of a refined solution: the exact orbit's)."""
+        if self._exact is not None:
+            return _as_measure(self._exact.rms_ac)
         return _as_measure(self.basis.rms(self.coefficients, include_mean=False))
 
     @property
     def mean(self):
-        """Mean value ``a0`` over one response period."""
+        """Mean value over one response period: ``a0`` (of a refined solution: the exact orbit's)."""
+        if self._exact is not None:
+            return _as_measure(self._exact.mean())
         return _as_measure(self.coefficients[:, 0])
 
     @property
     def amplitudes(self):
-        """Harmonic amplitudes ``[|a0|, |a_1|, ..., |a_H|]``, shape (H+1,) or (n_dof, H+1)."""
+        """Harmonic amplitudes ``[|a0|, |a_1|, ..., |a_H|]``, shape (H+1,) or (n_dof, H+1) (of a
+        refined solution: the exact orbit's harmonics, its ``coefficients`` being computed by
+        quadrature of the orbit)."""
         amp = self.basis.amplitudes(self.coefficients)
         return amp[0] if amp.shape[0] == 1 else amp
 
     def displacement(self, tau):
-        """``x(τ)`` at times ``tau``: shape (m,) for 1 DOF, (n_dof, m) otherwise."""
-        phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
-        out = self.basis.evaluate(self.coefficients, phase)
+        """``x(τ)`` at times ``tau``: shape (m,) for 1 DOF, (n_dof, m) otherwise (of a refined
+        solution: the exact orbit's dense trajectory, not the series)."""
+        if self._exact is not None:
+            t = np.asarray(tau, dtype=float)
+            out = self._exact.displacement(t.ravel()).reshape((self.n_dof,) + t.shape)
+        else:
+            phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
+            out = self.basis.evaluate(self.coefficients, phase)
         return out[0] if out.shape[0] == 1 else out
 
     def velocity(self, tau):
-        """``x'(τ)`` at times ``tau`` (same shapes as :meth:`displacement`)."""
-        phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
-        out = self.omega * self.basis.evaluate(self.basis.differentiate(self.coefficients), phase)
+        """``x'(τ)`` at times ``tau`` (same shapes as :meth:`displacement`; of a refined solution
+        the exact orbit's)."""
+        if self._exact is not None:
+            t = np.asarray(tau, dtype=float)
+            out = self._exact.velocity(t.ravel()).reshape((self.n_dof,) + t.shape)
+        else:
+            phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
+            out = self.omega * self.basis.evaluate(self.basis.differentiate(self.coefficients), phase)
         return out[0] if out.shape[0] == 1 else out
 
     def acceleration(self, tau):

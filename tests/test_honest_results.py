@@ -34,7 +34,8 @@ def _assert_not_an_answer(sol):
 
 def test_unconverged_solve_measures_nan_and_keeps_its_iterate():
     system = duffing(**SOFT)
-    sol = hbcore.solve(system, OMEGA, BASIS, newton=hbcore.Newton(max_iter=2))
+    # a start of the caller's own goes straight to Newton (no cold-start ladder)
+    sol = hbcore.solve(system, OMEGA, BASIS, x0=np.zeros((1, BASIS.n_coef)), newton=hbcore.Newton(max_iter=2))
     assert sol.status == "MAX_ITER"
     _assert_not_an_answer(sol)
     # the iterate kept is the one Newton stopped at: its residual is the last one recorded
@@ -113,5 +114,47 @@ def test_time_solution_without_a_periodic_orbit_measures_nan():
 
 
 def test_adaptive_solution_that_failed_measures_nan():
-    ad = hbcore.solve_adaptive(duffing(**SOFT), OMEGA, n_min=5, n_max=5, newton=hbcore.Newton(max_iter=2))
+    ad = hbcore.solve_adaptive(duffing(**SOFT), OMEGA, n_min=5, n_max=5, newton=hbcore.Newton(max_iter=2),
+                               x0=np.zeros((1, BASIS.n_coef)))
     assert ad.status == "FAILED" and np.isnan(ad.rms)
+
+
+# ----------------------------------------------------------------- a cold solve that finds the state
+def _shooting_reference_rms():
+    """The exact orbit by my own shooting: 20 periods from rest (DOP853, rtol = atol = 1e-12),
+    then fsolve on the period map; rms by 8-point Gauss-Legendre on 256 panels of the closed
+    period (|φ_T(y0) − y0| = 7e-16 measured)."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import fsolve
+
+    z, k3, F = SOFT["zeta"], SOFT["k3"], SOFT["force"]
+
+    def f(t, y):
+        return [y[1], F * np.cos(OMEGA * t) - 2 * z * y[1] - y[0] - k3 * y[0] ** 3]
+
+    T = 2 * np.pi / OMEGA
+    kw = dict(method="DOP853", rtol=1e-12, atol=1e-12)
+    y = solve_ivp(f, (0, 20 * T), [0.0, 0.0], **kw).y[:, -1]
+    y0 = fsolve(lambda y: solve_ivp(f, (0, T), y, **kw).y[:, -1] - y, y, xtol=1e-13)
+    s = solve_ivp(f, (0, T), y0, dense_output=True, **kw)
+    assert np.max(np.abs(s.y[:, -1] - y0)) < 1e-12
+    x, w = np.polynomial.legendre.leggauss(8)
+    edges = np.linspace(0, T, 257)
+    a, b = edges[:-1], edges[1:]
+    tt = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
+    ww = np.repeat(0.5 * (b - a), 8) * np.tile(w, 256) / T
+    return float(np.sqrt(np.sum(ww * s.sol(tt)[0] ** 2)))
+
+
+def test_cold_solve_ramps_the_forcing_to_the_state_steady_states_finds():
+    """Issue 23: from the linear start plain Newton and the retry ladder end MAX_ITER (|R| 1e2);
+    the forcing ramp (continuation in the load from 2 %) reaches the one state at Ω = 0.95."""
+    system = duffing(**SOFT)
+    sol = hbcore.solve(system, OMEGA, BASIS)
+    assert sol.success and sol.status == "CONVERGED", sol.message
+    ss = hbcore.steady_states(system, np.linspace(0.5, 1.5, 41), BASIS)
+    rows = [r for r in ss.table() if abs(r["omega"] - OMEGA) < 1e-12]
+    assert len(rows) == 1  # one state at Ω = 0.95
+    assert sol.rms == pytest.approx(rows[0]["rms"], abs=1e-10)  # measured 1.4e-12
+    # against the exact orbit: measured 9.8e-11 (the Nh = 5 truncation; Nh = 20 gives 6e-13)
+    assert sol.rms == pytest.approx(_shooting_reference_rms(), abs=1e-9)

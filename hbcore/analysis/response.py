@@ -6,6 +6,7 @@ secant predictor, a ladder of retries) and the sweep that follows the curve thro
 in :mod:`hbcore.sweep`; all branches with their stability: :func:`hbcore.steady_states`.
 """
 
+import dataclasses
 import logging
 import time
 
@@ -142,6 +143,85 @@ def _stuck_or(sol, problem, omega, t0):
                     residual_norms=norms, time=time.perf_counter() - t0, problem=problem)
 
 
+#: First forcing fraction of :func:`_forcing_homotopy`: small enough that the linear response
+#: scaled by it is a converging start (the nonlinear forces are O(s³) of a cubic law there).
+FORCING_HOMOTOPY_START = 0.02
+
+
+class _ForcingProblem:
+    """``R(x, Ω) + (1 − s)·P`` scaled, over ``λ = s``: the forcing ``P`` ramped in (the continuation
+    protocol; :func:`_forcing_homotopy`)."""
+
+    def __init__(self, problem, omega):
+        self.problem, self.omega = problem, omega
+        self.scale = problem.residual_scale
+        self.P = np.asarray(problem.forcing, dtype=float).ravel() / self.scale
+
+    def residual(self, x, s):
+        return self.problem.residual(x, self.omega) / self.scale + (1.0 - s) * self.P
+
+    def jacobian(self, x, s):
+        return self.problem.jacobian(x, self.omega) / self.scale
+
+    def dlam(self, x, s):
+        return -self.P
+
+
+def _forcing_homotopy(problem, omega, options):
+    """A cold point by continuation in the forcing: ``(NewtonResult or None, Newton steps)``.
+
+    The forcing scaled by :data:`FORCING_HOMOTOPY_START` is solved from the scaled linear
+    response, then followed by pseudo-arclength continuation in the scale ``s`` (through its
+    folds) to ``s = 1``, where a last Newton solve polishes it.  The state reached is the one
+    connected to the small-forcing (linear) response: the one a slow ramp-up of the load finds.
+    ``None`` when the problem has no plain forcing vector (a condensed problem) or the path fails.
+    """
+    from ..continuation import Continuation, ContinuationStatus, PseudoArclength
+
+    P = getattr(problem, "forcing", None)
+    if P is None or np.size(P) != problem.n_unknowns or not np.any(P):
+        return None, 0
+    fp = _ForcingProblem(problem, omega)
+    s0 = FORCING_HOMOTOPY_START
+    lin = problem.linear_solution(omega)
+    n_total = 0
+    first = newton_at(_Shifted(fp, s0), omega, s0 * lin, options)
+    n_total += first.n_iter
+    if not first.success:
+        return None, n_total
+    amp = max(float(np.max(np.abs(lin))), 1e-12)
+    cont_opts = PseudoArclength(ds=0.05, ds_min=1e-6, ds_max=0.2, theta=1.0, x_scale=amp, max_halvings=10,
+                                newton=dataclasses.replace(options, max_iter=min(options.max_iter, 12)))
+    try:
+        cont = Continuation(fp, first.x, s0, options=cont_opts, direction=1, lam_bounds=(0.0, 1.0),
+                            max_points=400, correct_start=False)
+    except (ValueError, np.linalg.LinAlgError):
+        return None, n_total
+    while cont.status == ContinuationStatus.RUNNING:
+        cont.step()
+    br = cont.branch()
+    n_total += int(np.sum(br.newton_iterations))
+    if br.n_points < 2 or abs(br.lam[-1] - 1.0) > 1e-10:
+        return None, n_total
+    res = newton_at(problem, omega, br.x[-1], options)
+    return res, n_total + res.n_iter
+
+
+class _Shifted:
+    """The problem at forcing fraction ``s`` (``residual_scale`` 1: the residual is scaled already)."""
+
+    residual_scale = 1.0
+
+    def __init__(self, fp, s):
+        self.fp, self.s = fp, s
+
+    def residual(self, x, omega):
+        return self.fp.residual(x, self.s)
+
+    def jacobian(self, x, omega):
+        return self.fp.jacobian(x, self.s)
+
+
 def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, throw=False):
     """Periodic steady state of ``system`` at one excitation frequency by harmonic balance.
 
@@ -155,7 +235,11 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
     x0 : array_like, shape (n_dof, n_coef), or Solution, optional
         Start; default the linear response (from :data:`COARSE_START_HARMONICS` harmonics on, the
         solution on a quarter of the harmonics, whose Newton steps ``n_iter`` includes).  A
-        Solution on another basis is resampled.
+        Solution on another basis is resampled (an unconverged one: its ``last_iterate``).
+        Without ``x0`` the cold start climbs the ladder of a sweep's first point (direct Newton,
+        the laws' regularisation homotopy, the retry ladder) and, should that fail, ramps the
+        forcing in from 2 % by continuation in its amplitude (through folds) to the full load:
+        the state connected to the small-forcing response (all its Newton steps in ``n_iter``).
     newton : Newton, optional
         Solver options; the residual is measured relative to the forcing amplitude.
     condense : bool
@@ -194,6 +278,13 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
             res, n_iter, _ = solver.cold(omega, start)
         else:
             res, n_iter, _ = solver.point(omega, [start])
+        if x0 is None and not res.success and res.status.name != "SINGULAR":
+            # the last rung of a cold start: the forcing ramped in by continuation (a softening
+            # spring's linear start falls beyond its escape amplitude; the ramp stays on the state)
+            ramp, n_ramp = _forcing_homotopy(problem, omega, opts)
+            n_iter += n_ramp
+            if ramp is not None and ramp.success:
+                res = ramp
         n_iter += n_start
     sol = to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
     if res.status.name == "SINGULAR":

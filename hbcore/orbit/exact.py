@@ -96,11 +96,29 @@ class PeriodicOrbit:
         """Floquet multipliers, sorted by decreasing modulus."""
         return orbit_multipliers(self.monodromy)
 
-    def mean_square(self):
-        """``(1/T)∫ y(τ)² dτ`` per state component, shape (2·n_dof,): 8-point Gauss-Legendre on
-        every integrator step (the dense output is smooth within a step)."""
-        x, w = np.polynomial.legendre.leggauss(8)
-        total = 0.0
+    def quadrature(self):
+        """``(t, w)``: nodes in ``[0, T]`` and weights (summing to 1) of the orbit's mean
+        ``(1/T)∫ g(τ) dτ ≈ Σ w g(t)``: 8-point Gauss-Legendre on every integrator step (the
+        dense output is a polynomial within a step, so the rule is exact to the integrator
+        tolerance: nothing is truncated to a basis)."""
+        t, w, _ = self._nodes()
+        return t, w
+
+    def _nodes(self, n_per_period=0):
+        """``(t, w, y)``: the quadrature's nodes, weights and the states ``(q, q')`` there (cached).
+
+        ``n_per_period``: no sub-interval longer than ``T/n_per_period`` (a harmonic's
+        oscillation within a long step, or a stuck one whose state is constant, needs nodes of
+        its own: 4 sub-intervals per period of the highest harmonic)."""
+        cache = getattr(self, "_quad", None)
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_quad", cache)  # derived from the frozen fields: a cache, not state
+        if n_per_period in cache:
+            return cache[n_per_period]
+        x, gw = np.polynomial.legendre.leggauss(8)
+        m = 2 * self.n_dof
+        ts_all, ws_all, ys_all = [], [], []
         for seg in self.segments:
             ts = getattr(seg.sol, "ts", None)
             ts = np.array([seg.t0, seg.t1]) if ts is None else np.clip(np.asarray(ts), seg.t0, seg.t1)
@@ -109,16 +127,58 @@ class PeriodicOrbit:
             a, b = a[keep], b[keep]
             if a.size == 0:
                 continue
-            t = (0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]
-            y = np.asarray(seg.sol(t.ravel()))[: 2 * self.n_dof]
-            total = total + (y**2 * np.tile(w, a.size) * np.repeat(0.5 * (b - a), x.size)).sum(axis=1)
-        return total / self.period
+            if n_per_period:
+                pieces = np.maximum(1, np.ceil((b - a) * n_per_period / self.period)).astype(int)
+                i = np.repeat(np.arange(a.size), pieces)
+                j = np.arange(i.size) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+                h = (b - a)[i] / pieces[i]
+                a, b = a[i] + j * h, a[i] + (j + 1) * h
+            t = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
+            ts_all.append(t)
+            ws_all.append(np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size) / self.period)
+            ys_all.append(np.asarray(seg.sol(t))[:m].reshape(m, t.size))
+        out = cache[n_per_period] = (np.concatenate(ts_all), np.concatenate(ws_all), np.concatenate(ys_all, axis=1))
+        return out
+
+    def mean_square(self):
+        """``(1/T)∫ y(τ)² dτ`` per state component ``(q, q')``, shape (2·n_dof,) (:meth:`quadrature`)."""
+        _, w, y = self._nodes()
+        return (y**2 * w).sum(axis=1)
+
+    def mean(self):
+        """``(1/T)∫ q(τ) dτ`` per DOF, shape (n_dof,)."""
+        _, w, y = self._nodes()
+        return (y[: self.n_dof] * w).sum(axis=1)
 
     @property
     def rms(self):
         """RMS of each displacement over one period (mean included), exact to the integrator
         tolerance (not truncated to a basis), shape (n_dof,)."""
         return np.sqrt(self.mean_square()[: self.n_dof])
+
+    @property
+    def rms_ac(self):
+        """RMS of each displacement with its mean removed, shape (n_dof,)."""
+        _, w, y = self._nodes()
+        q = y[: self.n_dof]
+        return np.sqrt(((q - (q * w).sum(axis=1, keepdims=True)) ** 2 * w).sum(axis=1))
+
+    def coefficients(self, basis, omega):
+        """The orbit's Fourier coefficients on ``basis`` (layout of :mod:`hbcore.fourier`) by
+        the same quadrature: the exact orbit's harmonics up to ``basis``'s, not aliased samples.
+        Shape (n_dof, basis.n_coef)."""
+        t, w, y = self._nodes(4 * basis.n_freq)
+        E = basis.evaluate(np.eye(basis.n_coef), omega * t / basis.subharmonic)  # (n_coef, N): basis functions
+        norm = (E**2 * w).sum(axis=1)  # 1 for the mean, 1/2 for every sin and cos
+        return (y[: self.n_dof] * w) @ E.T / norm
+
+    def displacement(self, tau):
+        """``q(τ)`` of the exact orbit, shape (n_dof, len(tau))."""
+        return self.states(np.atleast_1d(tau))[: self.n_dof]
+
+    def velocity(self, tau):
+        """``q'(τ)`` of the exact orbit, shape (n_dof, len(tau))."""
+        return self.states(np.atleast_1d(tau))[self.n_dof: 2 * self.n_dof]
 
 
 def orbit_multipliers(monodromy):
@@ -195,15 +255,6 @@ def _orbit_from_run(flow, y0, out, residual, rec=None):
                          events=tuple(rec["events"]), stick_fraction=rec["stick_time"] / T,
                          fully_stuck=bool(out.get("locked", False) or rec["fully_stuck"]), residual=residual,
                          segments=rec["segments"], flow=flow)
-
-
-def _coefficients(orbit, basis, omega, n_samples):
-    """Fourier coefficients of the orbit on ``basis`` from ``n_samples`` uniform samples (FFT)."""
-    tau = np.arange(n_samples) * orbit.period / n_samples
-    y = orbit.states(tau)
-    n = orbit.n_dof
-    fine = FourierBasis(basis.n_harmonics, basis.subharmonic, n_samples)
-    return fine.to_frequency(y[:n])
 
 
 # ------------------------------------------------------------------------------ stuck orbits
@@ -354,7 +405,7 @@ def stuck_solution(problem, omega, *, ftol=1e-8):
     rec = flow.run(y0, locked=True, record=True)
     orbit = PeriodicOrbit(state0=y0, period=hyb.period, monodromy=rec["Phi"], segments=rec["segments"], flow=flow,
                           fully_stuck=True)
-    coef = _coefficients(orbit, problem.basis, omega, max(16 * problem.basis.n_harmonics, 2048))
+    coef = orbit.coefficients(problem.basis, omega)
     resid = float(np.max(np.abs(problem.residual(coef.ravel(), omega)))) / problem.residual_scale
     if not np.isfinite(resid) or resid > ftol:
         return None
@@ -377,7 +428,8 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         Integrator (DOP853) tolerances.
     n_harmonics : int, optional
         Harmonics of the returned coefficients (default: the seed's basis; a finer count gives
-        the orbit's harmonics beyond it, and ``rms`` closer to the orbit's ``PeriodicOrbit.rms``).
+        the orbit's harmonics beyond it).  The other measures do not depend on it: they are the
+        exact orbit's.
     max_iter : int
         Newton steps.
     max_events : int
@@ -390,8 +442,13 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     Returns
     -------
     Solution or list of Solution
-        ``coefficients`` of the exact orbit, ``multipliers``, ``stable``, ``events``,
-        ``stick_fraction`` (per switching element) and ``orbit`` (:class:`PeriodicOrbit`).
+        ``coefficients`` of the exact orbit (its harmonics up to the basis', by quadrature over
+        its integrator steps), ``multipliers``, ``stable``, ``events``, ``stick_fraction`` (per
+        switching element) and ``orbit`` (:class:`PeriodicOrbit`).  Every measure is the exact
+        orbit's: ``rms``, ``rms_ac`` and ``mean`` by quadrature of the orbit (not Parseval over
+        the truncated coefficients), ``displacement``, ``velocity`` and ``time_series`` from its
+        dense trajectory, ``amplitudes`` from its harmonics; ``acceleration`` and
+        ``dissipated_energy()`` are still the series' (harmonic balance's) on the basis.
         Status ``'CONVERGED'``, ``'STUCK_CONTINUUM'``, ``'ZENO'`` or Newton's failure status.
 
     Raises
@@ -469,8 +526,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     except ZenoError as exc:
         return replace(solution, success=False, status="ZENO", message=str(exc),
                        time=time.perf_counter() - t_start, n_iter=n_iter)
-    K = max(16 * H, 2048)
-    coef = _coefficients(orbit, out_basis, omega, K)
+    coef = orbit.coefficients(out_basis, omega)
     mu = orbit.multipliers
     converged = status in ("CONVERGED", STUCK_STATUS)
     from .harmonic import HBProblem
