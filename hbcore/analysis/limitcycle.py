@@ -220,7 +220,7 @@ def _ac_size(A):
     return float(np.max(np.sqrt(0.5 * np.sum(np.asarray(A)[:, 1:] ** 2, axis=-1))))
 
 
-def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=0, newton=None,
+def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=None, phase_dof=0, newton=None,
                 zero_tol=1e-6):
     """The limit cycle of an autonomous ``system`` near frequency ``omega``.
 
@@ -234,11 +234,16 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     basis : FourierBasis, optional
         ``subharmonic`` must be 1 (the unknown ω is the fundamental).  Default ``Nh = 20``.
     x0 : Solution or array_like, shape (n_dof, n_coef), optional
-        Start coefficients; default ``amplitude·cos(ωτ)`` on ``phase_dof`` (plus the static
-        deflection under a constant load).  The start is shifted in time to satisfy the phase
-        condition.
-    amplitude : float
-        Amplitude of the default start.
+        Start coefficients.  The start is shifted in time to satisfy the phase condition.
+    amplitude : float, optional
+        Start from ``amplitude·cos(ωτ)`` on ``phase_dof`` (plus the static deflection under a
+        constant load).  Without ``amplitude`` and ``x0`` the start is found: where the
+        equilibrium is an unstable focus, a short time integration from it along the focus'
+        eigenvector settles onto the cycle (its last period and frequency are the start); then
+        an amplitude ladder (:data:`AMPLITUDE_LADDER`) along the focus' direction at ``omega``.
+        The first start that converges to a cycle is kept (``message`` names it; ``n_iter``
+        counts every start's steps); if every start falls onto the equilibrium, status
+        ``'EQUILIBRIUM'``.
     phase_dof : int
         DOF whose first-harmonic sine coefficient is fixed to zero (the phase condition).
     newton : Newton, optional
@@ -270,7 +275,8 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     """
     check_autonomous(system)
     omega = _validate.frequency("omega", omega)
-    amplitude = _validate.finite_float("amplitude", amplitude, minimum=0.0, strict_minimum=True)
+    if amplitude is not None:
+        amplitude = _validate.finite_float("amplitude", amplitude, minimum=0.0, strict_minimum=True)
     zero_tol = _validate.finite_float("zero_tol", zero_tol, minimum=0.0)
     basis = FourierBasis(DEFAULT_N_HARMONICS) if basis is None else basis
     if not isinstance(basis, FourierBasis):
@@ -285,16 +291,203 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
     t0 = time.perf_counter()
     cp = CycleProblem(system, basis)
     phase = sine_phase(cp, phase_dof)
-    A = _initial(cp, system, x0, amplitude, phase_dof)
-    s1, c1 = A[phase_dof, 1], A[phase_dof, 2]
-    if np.hypot(s1, c1) == 0.0:
-        raise ValueError(
-            f"`x0` has no first harmonic on `phase_dof` = {phase_dof}: the phase condition needs one "
-            "(choose another phase_dof)."
-        )
-    A = _shift_phase(A, np.arctan2(s1, c1))
     ext = extend(cp, phase)
     fun, jac = ext.at(None)
+    if x0 is not None or amplitude is not None:
+        A = _initial(cp, system, x0, 1.0 if amplitude is None else amplitude, phase_dof)
+        s1, c1 = A[phase_dof, 1], A[phase_dof, 2]
+        if np.hypot(s1, c1) == 0.0:
+            raise ValueError(
+                f"`x0` has no first harmonic on `phase_dof` = {phase_dof}: the phase condition needs one "
+                "(choose another phase_dof)."
+            )
+        starts, auto = [(A, omega, "the given start")], False
+    else:
+        starts, auto = _automatic_starts(system, cp, omega, phase_dof, opts), True
+    tried, work = [], [0, 0, 0]
+    out = None
+    for A, om0, label in starts:
+        out = _cycle_from(fun, jac, cp, A, om0, opts, zero_tol, phase_dof)
+        res = out[0]
+        work = [work[0] + res.n_iter, work[1] + res.n_fev, work[2] + res.n_jev]
+        tried.append(f"{label}: {out[1]}")
+        if out[3]:
+            break
+    res, status, message, success, coef, om = out
+    if auto and not success:
+        if any(t.endswith(": EQUILIBRIUM") for t in tried):
+            status = "EQUILIBRIUM"
+            message = ("no limit cycle found: every start fell onto the equilibrium or failed (" + "; ".join(tried)
+                       + "). The equilibrium may be the steady state; try an `amplitude`, an `x0`, another `omega`, or "
+                       "a parameter where the equilibrium is unstable.")
+        else:
+            message = "no limit cycle found from the automatic starts (" + "; ".join(tried) + f"): {message}"
+    elif auto:
+        message = f"{message} (start: {tried[-1].rsplit(':', 1)[0]})"
+    logger.debug("limit_cycle: %s, ω = %.12g, |R| = %.2e", status, om, res.residual_norm)
+    if not success:  # the cycle's ω is an unknown: a failed solve did not earn it
+        message += f" (the last iterate's ω = {om:.6g})"
+    return Solution(
+        omega=om if success else float("nan"),
+        coefficients=coef,
+        basis=cp.basis,
+        success=bool(success),
+        status=status,
+        message=message,
+        n_iter=work[0],
+        n_fev=work[1],
+        n_jev=work[2],
+        residual_norms=res.residual_norms,
+        time=time.perf_counter() - t0,
+        problem=cp.base,
+    )
+
+
+#: Amplitudes of the automatic start's ladder (times the equilibrium's scale, at least 1), tried
+#: in this order after the start from a time integration of the unstable focus.
+AMPLITUDE_LADDER = (1.0, 2.0, 4.0, 0.5, 8.0)
+
+
+def _automatic_starts(system, cp, omega, phase_dof, opts):
+    """The starts of :func:`limit_cycle` without ``amplitude`` or ``x0``, lazily, best first:
+    ``(A, ω, label)``.
+
+    1. The equilibrium's linearisation: where it is an unstable focus, a short time integration
+       from the equilibrium pushed along the focus' eigenvector settles onto the cycle it spirals
+       out to (an attracting cycle); its last period, resampled, is the start (its frequency too).
+    2. An amplitude ladder along the focus' displacement direction (else ``phase_dof``), at
+       ``omega``: a cycle that integration cannot reach (an unstable one) or a system it cannot
+       integrate.
+    """
+    n = cp.n_dof
+    q_eq = np.zeros(n)
+    const = system.forcing["const"]
+    if np.any(const):
+        q_eq = np.linalg.lstsq(np.asarray(system.dense().stiffness, dtype=float), const, rcond=None)[0]
+    direction = np.zeros(n)
+    direction[phase_dof] = 1.0
+    focus = None
+    try:
+        eq = _equilibrium(system, q_eq, Newton(ftol=1e-12, max_iter=30))
+        if eq.success:
+            q_eq = eq.x
+        lam, vec = np.linalg.eig(_linearisation(system, q_eq))
+        unstable = np.flatnonzero(lam.real > 0)
+        if unstable.size:  # a focus (or a node, as van der Pol's from μ = 2 on): integration leaves it
+            k = unstable[np.argmax(np.abs(lam[unstable].imag) + 1e-3 * lam[unstable].real)]  # a focus first
+            focus = (lam[k], vec[:, k])
+            disp = vec[:n, k]
+            if np.max(np.abs(disp)) > 0:
+                direction = np.abs(disp) / float(np.max(np.abs(disp)))
+    except (np.linalg.LinAlgError, ValueError, TypeError, AttributeError) as exc:  # laws _static cannot evaluate
+        logger.debug("limit_cycle: no linearisation for the automatic start (%s)", exc)
+    if focus is not None:
+        start = _integrated_start(system, q_eq, focus, cp.basis, phase_dof, omega)
+        if start is not None:
+            yield start[0], start[1], f"integration from the unstable equilibrium (ω ≈ {start[1]:.4g})"
+    scale = max(1.0, float(np.max(np.abs(q_eq))))
+    for amp in AMPLITUDE_LADDER:
+        A = np.zeros((n, cp.n_coef))
+        A[:, 0] = q_eq
+        A[:, 2] = amp * scale * direction
+        yield A, omega, f"amplitude {amp * scale:g}"
+
+
+def _integrated_start(system, q_eq, focus, basis, dof, omega, *, max_chunks=30):
+    """The cycle an unstable focus spirals out to, by a short integration: ``(A, ω)`` or ``None``.
+
+    From ``q_eq`` pushed along the focus' eigenvector (1e-3 of the equilibrium's scale), chunks
+    of 10 linear periods are integrated (RK45, rtol 1e-7: Newton polishes the start) until two successive periods between
+    upward crossings of ``q_dof = q_eq,dof`` agree to 1e-4 in length and in peak, or the state
+    leaves any bound (no attracting cycle: ``None``).  The last period is resampled onto
+    ``basis``; its length gives ω.
+    """
+    from scipy.integrate import solve_ivp
+
+    from ..elements import SampleGrid
+
+    s = system.dense()
+    M = np.asarray(s.mass, dtype=float)
+    K = np.asarray(s.stiffness, dtype=float)
+    C = np.asarray(s.damping, dtype=float)
+    p0 = system.forcing["const"]
+    Minv = np.linalg.inv(M)
+    W = system.nonlinear_directions()
+    elements = list(system.nonlinearities)
+    grid = SampleGrid(np.zeros(1), 1.0)
+    n = M.shape[0]
+
+    def rhs(t, y):
+        q, v = y[:n], y[n:]
+        f = K @ q + C @ v - p0
+        for e, w in zip(elements, W.T):
+            f = f + w * float(np.asarray(e.evaluate(np.array([w @ q]), np.array([w @ v]), grid).force)[0])
+        return np.concatenate([v, -Minv @ f])
+
+    lam, vec = focus
+    scale = max(1.0, float(np.max(np.abs(q_eq))))
+    y = np.concatenate([q_eq, np.zeros(n)]) + 1e-3 * scale * np.real(vec) / max(float(np.max(np.abs(vec))), 1e-300)
+    # ten periods of the focus' rotation (of the guess ω for a node), and at least ten growth times
+    w = abs(lam.imag) if abs(lam.imag) > 1e-3 * abs(lam) else omega
+    chunk = 10 * max(2 * np.pi / w, 1.0 / lam.real)
+    bound = 1e6 * scale
+
+    def crossing(t, z):
+        return z[dof] - q_eq[dof]
+
+    crossing.direction = 1.0
+
+    def escape(t, z):
+        return bound - np.max(np.abs(z))
+
+    escape.terminal = True
+    t, times, chunks = 0.0, [], []
+
+    def at(ts):  # the integrated states at sorted times ts, from the chunk that holds each
+        out = np.empty((2 * n, ts.size))
+        for t0, t1, f in chunks:
+            sel = (ts >= t0) & (ts <= t1)
+            if np.any(sel):
+                out[:, sel] = f(ts[sel])
+        return out
+
+    def settled():
+        if len(times) < 3:
+            return False
+        a, b, c = times[-3:]
+        if abs((c - b) - (b - a)) > 1e-4 * (c - b):
+            return False
+        p1, p2 = (float(np.max(at(np.linspace(u, w, 64))[dof])) for u, w in ((a, b), (b, c)))
+        return abs(p2 - p1) <= 1e-4 * max(abs(p2 - q_eq[dof]), 1e-300)
+
+    try:
+        for _ in range(max_chunks):
+            sol = solve_ivp(rhs, (t, t + chunk), y, rtol=1e-7, atol=1e-9 * scale, events=(crossing, escape),
+                            dense_output=True)
+            if sol.status != 0 or sol.t_events[1].size:
+                return None  # diverged: no attracting cycle to settle on
+            times += list(sol.t_events[0])
+            chunks.append((sol.t[0], sol.t[-1], sol.sol))
+            t, y = sol.t[-1], sol.y[:, -1]
+            if settled():
+                break
+        if len(times) < 3:
+            return None  # decayed or never oscillated
+        b, c = times[-2], times[-1]
+        T = c - b
+        m = max(256, 4 * basis.n_coef)
+        x = at(b + np.arange(m) * T / m)[:n]
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError, ArithmeticError):
+        return None
+    return FourierBasis(basis.n_harmonics, 1, m).to_frequency(x), 2 * np.pi / T
+
+
+def _cycle_from(fun, jac, cp, A, omega, opts, zero_tol, phase_dof):
+    """Newton on the phase-fixed cycle problem from coefficients ``A`` (shifted to the phase
+    condition) and frequency ``omega``: ``(res, status, message, success, coef, ω)``."""
+    A = np.asarray(A, dtype=float)
+    s1, c1 = A[phase_dof, 1], A[phase_dof, 2]
+    A = _shift_phase(A, np.arctan2(s1, c1))
     with single_threaded_blas():
         res = _newton(fun, np.append(A.ravel(), omega), jac=jac, options=opts)
     a, om = res.x[:-1], float(res.x[-1])
@@ -313,23 +506,7 @@ def limit_cycle(system, omega, basis=None, *, x0=None, amplitude=1.0, phase_dof=
         message = f"Newton converged to ω = {om:.6g} <= 0; start from another `omega`."
     elif not success:
         message = f"No limit cycle found from this start: {res.message}"
-    logger.debug("limit_cycle: %s, ω = %.12g, |R| = %.2e", status, om, res.residual_norm)
-    if not success:  # the cycle's ω is an unknown: a failed solve did not earn it
-        message += f" (the last iterate's ω = {om:.6g})"
-    return Solution(
-        omega=om if success else float("nan"),
-        coefficients=coef,
-        basis=cp.basis,
-        success=bool(success),
-        status=status,
-        message=message,
-        n_iter=res.n_iter,
-        n_fev=res.n_fev,
-        n_jev=res.n_jev,
-        residual_norms=res.residual_norms,
-        time=time.perf_counter() - t0,
-        problem=cp.base,
-    )
+    return res, status, message, success, coef, om
 
 
 @dataclass(frozen=True)
