@@ -279,7 +279,8 @@ def test_one_status_type_and_the_old_spellings():
     br = hbcore.continue_response(duffing(), (0.5, 1.0), BASIS)
     assert br.status is Status.FINISHED and br.status == "finished" and br.branch.status == "FINISHED"
     assert br.status != "failed" and br.status in ("finished", "x")
-    stuck = hbcore.solve(duffing(), 0.7, BASIS, newton=hbcore.Newton(max_iter=1))
+    # from a start of the caller's own (a cold start would climb the ladder and ramp the forcing in)
+    stuck = hbcore.solve(duffing(), 0.7, BASIS, x0=np.zeros((1, BASIS.n_coef)), newton=hbcore.Newton(max_iter=1))
     assert stuck.status is Status.MAX_ITER and not stuck.success and not stuck.status.ok
     assert Status.of(hbcore.NewtonStatus.SINGULAR) is Status.SINGULAR and Status("failed") is Status.FAILED
     # every Newton outcome has its Status (a NewtonStatus added without one would make Solution refuse it)
