@@ -44,6 +44,7 @@ from ..orbit.harmonic import HBProblem
 from ..results import FrequencyResponse, Solution, iterate, register_estimator
 from ..errors import ArgumentTypeError
 from ..status import Status
+from .march import March, PointRecord
 from .sweep import PointSolver
 
 __all__ = [
@@ -400,66 +401,89 @@ def adaptive_response(system, omegas, *, rtol=1e-3, n_min=4, n_max=256, subharmo
     _check_adaptive(rtol, safety, subharmonic)
     omegas = _validate.frequencies("omegas", omegas)
     _validate.one_of("folds", folds, {"follow", "ignore"})  # the sweep's own check of the same argument
-    ladder = _ladder(n_min, n_max)
-    opts = newton if newton is not None else Newton()
-    solvers, last = {}, {}
-    base = None
-    if folds == "follow":
-        base = frequency_response(system, omegas, FourierBasis(ladder[0], subharmonic), newton=opts, multilevel=False)
-        solvers[ladder[0]] = PointSolver(base.problem, opts)
-    m = omegas.size
-    est, times, resid = (np.full(m, np.nan) for _ in range(3))
-    conv = np.zeros(m, dtype=bool)
-    iters, retries, nh = (np.zeros(m, dtype=int) for _ in range(3))
-    status, sols = [], []
-    with single_threaded_blas():
-        for i, om in enumerate(omegas):
-            t0 = time.perf_counter()
-            rms_list = []
-            prev = None
-            st = "TOLERANCE_NOT_MET"
-            e = np.inf
-            sol = None
-            for n in ladder:
-                if n not in solvers:
-                    solvers[n] = PointSolver(HBProblem(system, FourierBasis(n, subharmonic)), opts)
-                solver = solvers[n]
-                prob = solver.problem
-                if base is not None and n == ladder[0]:  # the fold-following sweep's state
-                    if base.jumped[i]:
-                        last.clear()  # the finer levels' last states lie where the sweep left
-                    sol = dataclasses.replace(base.solution(i), coefficients=base.raw_coefficients[i].copy())
-                    iters[i] += int(base.iterations[i])
-                    retries[i] += int(base.retries[i])
-                    x = sol.coefficients.ravel()
-                else:
-                    res, n_it, n_retry = _ladder_point(solver, om, n, last, prev)
-                    iters[i] += n_it
-                    retries[i] += n_retry
-                    sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
-                                   success=bool(res.success), status=res.status.name, message=res.message,
-                                   n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
-                    x = res.x
-                if not sol.success:
-                    st = "FAILED"
-                    break
-                last[n] = x.copy()
-                prev = sol
-                rms_list.append(float(np.max(np.abs(sol.rms))))
-                e = _estimate_ladder(rms_list, safety)
-                if e <= rtol * max(rms_list[-1], np.finfo(float).tiny):
-                    st = "CONVERGED"
-                    break
-            times[i] = time.perf_counter() - t0 + (base.times[i] if base is not None else 0.0)
-            resid[i] = sol.residual_norm
-            nh[i] = sol.basis.n_harmonics
-            est[i] = e if st != "FAILED" else np.inf
-            conv[i] = st == "CONVERGED"
-            status.append(st)
-            sols.append(sol)
+    policy = _LadderPolicy(system, _ladder(n_min, n_max), subharmonic, rtol, safety,
+                           newton if newton is not None else Newton(), folds, omegas)
+    records = March(omegas, policy, label="adaptive_response", single_threaded=True).run()
+    return _adaptive_curve(system, omegas, records, policy)
+
+
+class _LadderPolicy:
+    """One point of an adaptive sweep (the march's policy): the harmonic-count ladder.
+
+    Every level keeps its own compiled problem (``solvers``) and its own last converged point
+    (``last``); with ``folds='follow'`` the lowest level is the fold-following sweep ``base``.
+    """
+
+    def __init__(self, system, ladder, subharmonic, rtol, safety, opts, folds, omegas):
+        self.system, self.ladder, self.subharmonic = system, ladder, subharmonic
+        self.rtol, self.safety, self.opts = rtol, safety, opts
+        self.solvers, self.last = {}, {}
+        self.base = None
+        if folds == "follow":
+            self.base = frequency_response(system, omegas, FourierBasis(ladder[0], subharmonic), newton=opts,
+                                           multilevel=False)
+            self.solvers[ladder[0]] = PointSolver(self.base.problem, opts)
+
+    def _level(self, i, om, n, prev, rec):
+        """Level ``n`` at ``om``: the point's Solution and the solver unknowns."""
+        if n not in self.solvers:
+            self.solvers[n] = PointSolver(HBProblem(self.system, FourierBasis(n, self.subharmonic)), self.opts)
+        solver, base = self.solvers[n], self.base
+        prob = solver.problem
+        if base is not None and n == self.ladder[0]:  # the fold-following sweep's state
+            if base.jumped[i]:
+                self.last.clear()  # the finer levels' last states lie where the sweep left
+            sol = dataclasses.replace(base.solution(i), coefficients=base.raw_coefficients[i].copy())
+            rec.n_iter += int(base.iterations[i])
+            rec.retries += int(base.retries[i])
+            return sol, sol.coefficients.ravel()
+        res, n_it, n_retry = _ladder_point(solver, om, n, self.last, prev)
+        rec.n_iter += n_it
+        rec.retries += n_retry
+        sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
+                       success=bool(res.success), status=res.status.name, message=res.message,
+                       n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
+        return sol, res.x
+
+    def solve(self, march, i, om):
+        rec = PointRecord(value=om, x=None, success=False, status="TOLERANCE_NOT_MET")
+        rms_list = []
+        prev = None
+        e = np.inf
+        sol = None
+        for n in self.ladder:
+            sol, x = self._level(i, om, n, prev, rec)
+            if not sol.success:
+                rec.status = "FAILED"
+                break
+            self.last[n] = x.copy()
+            prev = sol
+            rms_list.append(float(np.max(np.abs(sol.rms))))
+            e = _estimate_ladder(rms_list, self.safety)
+            if e <= self.rtol * max(rms_list[-1], np.finfo(float).tiny):
+                rec.status = "CONVERGED"
+                break
+        rec.success = rec.status == "CONVERGED"
+        rec.data.update(sol=sol, estimate=e if rec.status != "FAILED" else np.inf)
+        return rec
+
+
+def _adaptive_curve(system, omegas, records, policy):
+    """The adaptive sweep's FrequencyResponse from its march's records."""
+    m, base, ladder = omegas.size, policy.base, policy.ladder
+    sols = [r.data["sol"] for r in records]
+    status = [r.status for r in records]
+    times = np.array([r.time + (base.times[i] if base is not None else 0.0) for i, r in enumerate(records)],
+                     dtype=float).reshape(m)
+    resid = np.array([s.residual_norm for s in sols], dtype=float).reshape(m)
+    nh = np.array([s.basis.n_harmonics for s in sols], dtype=int).reshape(m)
+    est = np.array([r.data["estimate"] for r in records], dtype=float).reshape(m)
+    conv = np.array([r.success for r in records], dtype=bool).reshape(m)
+    iters = np.array([r.n_iter for r in records], dtype=int).reshape(m)
+    retries = np.array([r.retries for r in records], dtype=int).reshape(m)
     # One basis for the whole sweep: the largest one used; zero-padding a point solved on a
     # smaller one is exact (the same trigonometric polynomial, the same rms by Parseval).
-    top = solvers[int(nh.max())].problem if m else HBProblem(system, FourierBasis(ladder[0], subharmonic))
+    top = policy.solvers[int(nh.max())].problem if m else HBProblem(system, FourierBasis(ladder[0], policy.subharmonic))
     raw = np.array([resample_coefficients(iterate(s), s.basis, top.basis) for s in sols]).reshape(
         m, top.n_dof, top.n_coef)
     answer = np.array([st != "FAILED" for st in status], dtype=bool)

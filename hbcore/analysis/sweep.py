@@ -66,18 +66,16 @@ each (``FrequencyResponse.crossings`` counts the continuations a sweep attempted
 import dataclasses
 import logging
 import math
-import time
 
 import numpy as np
 
 from .. import _validate
-from .._progress import ProgressBar
-from .._threads import single_threaded_blas
 from ..errors import ArgumentTypeError
 from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 from .._krylov import RecycledLU
 from ..newton import Newton, newton as _newton
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
+from .march import March, PointRecord
 
 __all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
 
@@ -462,108 +460,149 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
           callback=None, coarse=None, cold_homotopy=False):
     """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
 
+    The :class:`~hbcore.analysis.march.March` over ``omegas`` driving :class:`SweepPolicy`.
     ``coarse``: the same problem on fewer harmonics, for the multilevel predictor (or ``None``).
     ``cold_homotopy``: ``x0_guess`` is the cold linear start; a point without a converged
     predecessor is then solved by :meth:`PointSolver.cold` (module docstring, "Cold start").
     """
-    solver = PointSolver(problem, options)
-    level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
+    policy = SweepPolicy(problem, omegas, x0_guess=x0_guess, options=options, predictor=predictor, folds=folds,
+                         coarse=coarse, cold_homotopy=cold_homotopy)
+    user = None
+    if callback is not None:
+        def user(i, rec):
+            callback(i, to_solution(problem, rec.value, rec.data["res"], rec.n_iter, rec.time))
+    records = March(omegas, policy, callback=user, progress=progress, label="frequency_response").run()
+    return _response(problem, omegas, records, policy)
+
+
+class SweepPolicy:
+    """One point of a frequency sweep (the march's policy): warm start, secant predictor, the
+    retry ladder, the multilevel predictor and, with ``folds='follow'``, the fold crossing."""
+
+    def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy):
+        self.problem = problem
+        self.options = options
+        self.predictor = predictor
+        self.folds = folds
+        self.x0_guess = x0_guess
+        self.cold_homotopy = cold_homotopy
+        self.solver = PointSolver(problem, options)
+        self.level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
+        self.last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
+        self.last_win = -2  # _rank_starts: the start chosen last time (from the end; -2 the coarse-corrected)
+        self.specials = []
+        self.lo, self.hi = float(omegas.min()), float(omegas.max())
+
+    def _starts(self, march, om):
+        """The starts of the point at ``om``: (guesses, their residuals, secant guess, coarse used)."""
+        history, level = march.history, self.level
+        guesses, start_residuals, x_pred, use_level = [], (), None, False
+        if not history:
+            guesses.append(self.x0_guess(om))
+            return guesses, start_residuals, x_pred, use_level
+        use_level = level is not None and self.last_fine >= MULTILEVEL_MIN_STEPS
+        if level is not None and not use_level:
+            level.history = []  # idle on an easy stretch: re-anchored when it is needed
+        if self.predictor == "secant":
+            x_pred = march.secant(om)
+            if x_pred is not None:
+                guesses.append(x_pred)
+        coarse_starts = level.predict(history, om) if use_level else ()
+        if coarse_starts:
+            guesses, start_residuals, self.last_win = _rank_starts(self.problem, om, guesses + list(coarse_starts),
+                                                                   self.last_win)
+        guesses.append(march.last[1])
+        return guesses, start_residuals, x_pred, use_level
+
+    def _follow(self, march, i, om, res, n_it, n_retry, rec):
+        """``folds='follow'``: a failed or jumped point reached by continuation through the folds."""
+        history, problem, options = march.history, self.problem, self.options
+        far = self.lo if om > history[-1][0] else self.hi
+        rec.data["crossings"] += 1
+        crossing = _cross(problem, history, om, far, options)
+        if crossing is not None:
+            polished = newton_at(problem, om, crossing.x, options, self.solver.workspace)
+            n_it += crossing.n_iter + polished.n_iter
+            if polished.success:
+                n_fold = sum(1 for p in crossing.special_points if p.kind == "fold")
+                if n_fold or not res.success:
+                    rec.data["jumped"] = n_fold > 0
+                    res = polished
+                    n_retry += 1
+                self.specials.extend((i, p) for p in _special(problem, crossing.special_points))
+                if n_fold:
+                    logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
+        return res, n_it, n_retry
+
+    def solve(self, march, i, om):
+        """Solve the sweep point ``i`` at ``om``; returns its :class:`PointRecord`."""
+        problem, level, history = self.problem, self.level, march.history
+        rec = PointRecord(value=om, x=None, success=False, data=dict(jumped=False, crossings=0, coarse=0))
+        steps0 = level.steps if level is not None else 0
+        guesses, start_residuals, x_pred, use_level = self._starts(march, om)
+        fb_om, fb_x = march.last
+        if self.cold_homotopy and not history:
+            res, n_it, n_retry = self.solver.cold(om, guesses[0])
+        else:
+            res, n_it, n_retry = self.solver.point(om, guesses, fb_om, fb_x, start_residuals)
+        suspect = not res.success
+        if (self.folds == "follow" and not suspect and x_pred is not None
+                and _jump_suspected(res.x, x_pred, history[-1][1])):
+            suspect, n_check = _confirm_jump(problem, history, om, res.x, self.options)
+            n_it += n_check
+        if self.folds == "follow" and history and suspect and om != history[-1][0]:
+            res, n_it, n_retry = self._follow(march, i, om, res, n_it, n_retry, rec)
+        jumped = rec.data["jumped"]
+        if res.success:
+            if jumped:
+                march.forget()  # the secant through a jump would point off the new branch
+            march.accept(om, res.x)
+            if use_level or (level is not None and n_it - (level.steps - steps0) >= MULTILEVEL_MIN_STEPS):
+                level.accept(om, res.x, restart=bool(jumped))
+        else:
+            logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
+        if level is not None:  # the coarse level's work belongs to the point it served
+            rec.data["coarse"] = level.steps - steps0
+            self.last_fine = n_it
+            n_it += rec.data["coarse"]
+        rec.x, rec.success, rec.n_iter, rec.retries, rec.status = res.x, bool(res.success), n_it, n_retry, res.status.name
+        rec.data.update(res=res, raw=full_coefficients(problem, res.x, om), residual=res.residual_norm)
+        return rec
+
+
+def _response(problem, omegas, records, policy):
+    """The FrequencyResponse of a sweep from its march's records."""
     m = omegas.size
     n_dof = problem.system.n_dof
     coefs = np.full((m, n_dof, problem.n_coef), np.nan)
     raw = np.zeros((m, n_dof, problem.n_coef))
-    conv = np.zeros(m, dtype=bool)
-    iters = np.zeros(m, dtype=int)
-    resid = np.zeros(m)
-    times = np.zeros(m)
-    retries = np.zeros(m, dtype=int)
-    jumped = np.zeros(m, dtype=bool)
-    crossings = np.zeros(m, dtype=int)
-    coarse_iters = np.zeros(m, dtype=int) if level is not None else None
-    last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
-    last_win = -2  # _rank_starts: the start chosen last time (from the end; -2 the coarse-corrected)
-    status = []
-    specials = []
-    history = []  # (omega, x) of the last converged points
-    lo, hi = float(omegas.min()), float(omegas.max())
-    with ProgressBar(m, progress, label="frequency_response") as bar, single_threaded_blas():
-        for i, om in enumerate(omegas):
-            om = float(om)
-            t0 = time.perf_counter()
-            guesses = []
-            start_residuals = ()
-            x_pred = None
-            steps0 = level.steps if level is not None else 0
-            use_level = False
-            if not history:
-                guesses.append(x0_guess(om))
-            else:
-                w1, x1 = history[-1]
-                use_level = level is not None and last_fine >= MULTILEVEL_MIN_STEPS
-                if level is not None and not use_level:
-                    level.history = []  # idle on an easy stretch: re-anchored when it is needed
-                if predictor == "secant" and len(history) >= 2:
-                    w0, xa = history[-2]
-                    if w1 != w0:
-                        x_pred = x1 + (x1 - xa) * (om - w1) / (w1 - w0)
-                        guesses.append(x_pred)
-                coarse_starts = level.predict(history, om) if use_level else ()
-                if coarse_starts:
-                    guesses, start_residuals, last_win = _rank_starts(problem, om, guesses + list(coarse_starts),
-                                                                      last_win)
-                guesses.append(x1)
-            fb_om, fb_x = history[-1] if history else (None, None)
-            if cold_homotopy and not history:
-                res, n_it, n_retry = solver.cold(om, guesses[0])
-            else:
-                res, n_it, n_retry = solver.point(om, guesses, fb_om, fb_x, start_residuals)
-            suspect = not res.success
-            if (folds == "follow" and not suspect and x_pred is not None
-                    and _jump_suspected(res.x, x_pred, history[-1][1])):
-                suspect, n_check = _confirm_jump(problem, history, om, res.x, options)
-                n_it += n_check
-            if folds == "follow" and history and suspect and om != history[-1][0]:
-                far = lo if om > history[-1][0] else hi
-                crossings[i] += 1
-                crossing = _cross(problem, history, om, far, options)
-                if crossing is not None:
-                    polished = newton_at(problem, om, crossing.x, options, solver.workspace)
-                    n_it += crossing.n_iter + polished.n_iter
-                    if polished.success:
-                        n_fold = sum(1 for p in crossing.special_points if p.kind == "fold")
-                        if n_fold or not res.success:
-                            jumped[i] = n_fold > 0
-                            res = polished
-                            n_retry += 1
-                        specials.extend((i, p) for p in _special(problem, crossing.special_points))
-                        if n_fold:
-                            logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
-            if res.success:
-                if jumped[i]:
-                    history = []  # the secant through a jump would point off the new branch
-                history.append((om, res.x.copy()))
-                history = history[-2:]
-                if use_level or (level is not None and n_it - (level.steps - steps0) >= MULTILEVEL_MIN_STEPS):
-                    level.accept(om, res.x, restart=bool(jumped[i]))
-            else:
-                logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
-            if level is not None:  # the coarse level's work belongs to the point it served
-                coarse_iters[i] = level.steps - steps0
-                last_fine = n_it
-                n_it += coarse_iters[i]
-            times[i] = time.perf_counter() - t0
-            raw[i] = full_coefficients(problem, res.x, om)
-            conv[i] = res.success
-            if res.success:
-                coefs[i] = raw[i]
-            iters[i] = n_it
-            resid[i] = res.residual_norm
-            retries[i] = n_retry
-            status.append(res.status.name)
-            if callback is not None:
-                callback(i, to_solution(problem, om, res, n_it, times[i]))
-            bar.update()
-    special_points = tuple(dataclasses.replace(p, index=_bracket(omegas, conv, i)) for i, p in specials)
+    for i, r in enumerate(records):
+        raw[i] = r.data["raw"]
+        if r.success:
+            coefs[i] = raw[i]
+    conv = np.array([r.success for r in records], dtype=bool).reshape(m)
+    iters = np.array([r.n_iter for r in records], dtype=int).reshape(m)
+    resid = np.array([r.data["residual"] for r in records], dtype=float).reshape(m)
+    times = np.array([r.time for r in records], dtype=float).reshape(m)
+    retries = np.array([r.retries for r in records], dtype=int).reshape(m)
+    jumped = np.array([r.data["jumped"] for r in records], dtype=bool).reshape(m)
+    crossings = np.array([r.data["crossings"] for r in records], dtype=int).reshape(m)
+    coarse_iters = np.array([r.data["coarse"] for r in records], dtype=int).reshape(m) if policy.level is not None else None
+    special_points = tuple(dataclasses.replace(p, index=_bracket(omegas, conv, i)) for i, p in policy.specials)
+    message = _sweep_message(omegas, conv, special_points, policy.folds)
+    for arr in (coefs, raw, conv, jumped, crossings) + ((coarse_iters,) if coarse_iters is not None else ()):
+        arr.setflags(write=False)
+    return FrequencyResponse(
+        omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
+        residual=resid, times=times, retries=retries, status=tuple(r.status for r in records), message=message,
+        problem=problem, raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
+        coarse_iterations=coarse_iters,
+    )
+
+
+def _sweep_message(omegas, conv, special_points, folds):
+    """The sweep's message (and the one warning that names its unconverged points)."""
+    m = omegas.size
     n_fail = int(m - conv.sum())
     folds_found = [p.value for p in special_points if p.kind == "fold"]
     if n_fail == 0:
@@ -581,14 +620,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
             hint = "pass `folds='follow'` to continue through folds; or " + hint
         logger.warning("frequency_response: %d of %d points did not converge (Ω in [%.6g, %.6g]); %s.",
                        n_fail, m, bad.min(), bad.max(), hint)
-    for arr in (coefs, raw, conv, jumped, crossings) + ((coarse_iters,) if level is not None else ()):
-        arr.setflags(write=False)
-    return FrequencyResponse(
-        omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
-        residual=resid, times=times, retries=retries, status=tuple(status), message=message, problem=problem,
-        raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
-        coarse_iterations=coarse_iters,
-    )
+    return message
 
 
 def _bracket(omegas, conv, i):
