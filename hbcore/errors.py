@@ -15,6 +15,7 @@ __all__ = [
     "OutputError",
     "PluginWarning",
     "AliasingWarning",
+    "StabilityWarning",
 ]
 
 

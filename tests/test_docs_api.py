@@ -1,4 +1,4 @@
-"""Every public name (read from ``hbcore.__all__`` at test time) is documented.
+"""Every public name (read from ``hbcore.__all__`` and ``hbcore.ELSEWHERE`` at test time) is documented.
 
 A name needs a docstring of its own and a heading ``### `name` `` in docs/api.md.  When you add
 a public name, add its entry to docs/api.md; the failure message lists exactly what is missing.
@@ -11,6 +11,7 @@ import re
 import hbcore
 
 API = pathlib.Path(__file__).resolve().parents[1] / "docs" / "api.md"
+PUBLIC = set(hbcore.__all__) | set(hbcore.ELSEWHERE)  # the top level and the sub-namespace names
 
 
 def _documented_names():
@@ -26,18 +27,18 @@ def _own_docstring(obj):
 
 
 def test_every_public_name_has_a_docstring():
-    missing = sorted(n for n in hbcore.__all__ if not _own_docstring(getattr(hbcore, n)))
+    missing = sorted(n for n in PUBLIC if not _own_docstring(getattr(hbcore, n)))
     assert not missing, f"public names without a docstring: {missing}"
 
 
 def test_every_public_name_is_in_api_md():
-    missing = sorted(set(hbcore.__all__) - _documented_names())
+    missing = sorted(PUBLIC - _documented_names())
     assert not missing, (
-        f"names in hbcore.__all__ without a '### `name`' entry in {API}: {missing}. "
+        f"public names without a '### `name`' entry in {API}: {missing}. "
         "Add an entry (signature + one-paragraph summary) for each."
     )
 
 
 def test_api_md_lists_no_stale_names():
-    stale = sorted(_documented_names() - set(hbcore.__all__))
-    assert not stale, f"{API} documents names that are not in hbcore.__all__: {stale}"
+    stale = sorted(_documented_names() - PUBLIC)
+    assert not stale, f"{API} documents names that are neither in hbcore.__all__ nor in hbcore.ELSEWHERE: {stale}"

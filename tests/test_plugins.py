@@ -280,5 +280,5 @@ def _hbcore_names_used(path):
                          + [ROOT / "examples" / "minimal_plugin" / "hbcore_minimal_plugin.py"], ids=lambda p: p.name)
 def test_plugins_use_only_public_hbcore_names(path):
     used = _hbcore_names_used(path)
-    private = sorted(used - set(hbcore.__all__))
+    private = sorted(used - set(hbcore.__all__) - set(hbcore.ELSEWHERE))  # ELSEWHERE: public, in sub-namespaces
     assert not private, f"{path.name} uses non-public hbcore names {private}"

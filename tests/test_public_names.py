@@ -176,3 +176,19 @@ def test_scene_result_names_the_published_run(tmp_path):
     (tmp_path / "a_file").write_text("")
     with pytest.raises(hbcore.OutputError, match=r"`out_dir`.*not a directory"):
         scene.run(tmp_path / "a_file", {"n_omega": "3"})
+
+
+# ------------------------------------------------------------------ the top level and the sub-namespaces
+def test_top_level_is_small_and_every_other_name_has_one_spelling_that_works():
+    assert len(hbcore.__all__) <= 40 and len(set(hbcore.__all__)) == len(hbcore.__all__)
+    assert not set(hbcore.__all__) & set(hbcore.ELSEWHERE)
+    for name, spelling in hbcore.ELSEWHERE.items():
+        obj = hbcore  # the spelling to use, read as written after `import hbcore` alone
+        for part in spelling.split(".")[1:]:
+            obj = getattr(obj, part)
+        # ... reaches the very object the old top-level name still gives
+        assert obj is getattr(hbcore, name), (name, spelling)
+    # the 109 names of the top level before the sub-namespaces, every one still importing from it
+    assert len(set(hbcore.__all__) | set(hbcore.ELSEWHERE)) == 109
+    from hbcore import Hill, NewtonResult, TorusResponse, sweep_or_continue  # noqa: F401
+    assert hbcore.solvers.newton is hbcore.newton and hbcore.Hill is hbcore.stability.Hill

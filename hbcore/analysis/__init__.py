@@ -19,8 +19,20 @@ of the former ``hbcore.analysis`` module are read from :mod:`hbcore.analysis.res
 
 from . import response
 from .response import frequency_response, resample_coefficients, solve
+from .march import March, PointRecord
+from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
+from .steady import SteadyStates, steady_states
+from .maps import ResponseMap, response_map
+from .accuracy import (AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error,
+                       estimate_errors, solve_adaptive)
+from .limitcycle import (CycleBranch, CycleStability, HopfPoint, continue_limit_cycle, cycle_stability, find_hopf,
+                         hopf_cycle, limit_cycle)
 
-__all__ = ["solve", "frequency_response", "resample_coefficients"]
+__all__ = ["solve", "frequency_response", "resample_coefficients", "continue_response", "switch_branch",
+           "steady_states", "response_map", "adaptive_response", "solve_adaptive", "estimate_error",
+           "estimate_errors", "limit_cycle", "continue_limit_cycle", "find_hopf", "hopf_cycle", "cycle_stability",
+           "ResponseBranch", "ResponseSpecialPoint", "SteadyStates", "ResponseMap", "AdaptiveResponse",
+           "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord"]
 
 
 def __getattr__(name):
