@@ -84,7 +84,7 @@ from .analysis.limitcycle import (
 )
 from .switching import CoulombSwitching, StatefulLaw, SwitchingLaw
 from .orbit import PeriodicOrbit, refine
-from .torus import (
+from .analysis.torus import (
     TorusBasis,
     TorusNonlinearity,
     TorusResponse,
@@ -160,9 +160,9 @@ ELSEWHERE = {
     "newton": "hbcore.solvers.newton",
     "NewtonResult": "hbcore.solvers.NewtonResult",
     "NewtonStatus": "hbcore.solvers.NewtonStatus",
-    "CondensedProblem": "hbcore.condensation.CondensedProblem",
-    "solve_condensed": "hbcore.condensation.solve_condensed",
-    "HBProblem": "hbcore.residual.HBProblem",
+    "CondensedProblem": "hbcore.orbit.condensed.CondensedProblem",
+    "solve_condensed": "hbcore.orbit.condensed.solve_condensed",
+    "HBProblem": "hbcore.orbit.harmonic.HBProblem",
     "ElementForces": "hbcore.elements.ElementForces",
     "HystereticElement": "hbcore.elements.HystereticElement",
     "MultiInputElement": "hbcore.elements.MultiInputElement",
@@ -188,12 +188,12 @@ ELSEWHERE = {
     "TimeSolution": "hbcore.results.TimeSolution",
     "resample_coefficients": "hbcore.analysis.resample_coefficients",
     "PeriodicOrbit": "hbcore.orbit.PeriodicOrbit",
-    "constraints": "hbcore.constraints",
+    "constraints": "hbcore.orbit.constraints",
     "CycleBranch": "hbcore.analysis.CycleBranch",
     "CycleStability": "hbcore.analysis.CycleStability",
     "HopfPoint": "hbcore.analysis.HopfPoint",
     "cycle_stability": "hbcore.analysis.cycle_stability",
-    "TorusNonlinearity": "hbcore.torus.TorusNonlinearity",
-    "TorusResponse": "hbcore.torus.TorusResponse",
-    "TorusSolution": "hbcore.torus.TorusSolution",
+    "TorusNonlinearity": "hbcore.orbit.torus.TorusNonlinearity",
+    "TorusResponse": "hbcore.analysis.TorusResponse",
+    "TorusSolution": "hbcore.analysis.TorusSolution",
 }

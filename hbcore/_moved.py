@@ -20,6 +20,7 @@ MOVED = {
     "hbcore.accuracy": "hbcore.analysis.accuracy",
     "hbcore.maps": "hbcore.analysis.maps",
     "hbcore.limitcycle": "hbcore.analysis.limitcycle",
+    "hbcore.torus": "hbcore.analysis.torus",
     "hbcore.residual": "hbcore.orbit.harmonic",
     "hbcore.condensation": "hbcore.orbit.condensed",
     "hbcore.constraints": "hbcore.orbit.constraints",

@@ -10,6 +10,8 @@ Everything a user calls to get a point, a curve or a map lives here, one module 
 ``accuracy``       error estimates and the adaptive harmonic count
 ``maps``           :func:`response_map`: rows of sweeps, serial, in processes or on a cluster
 ``limitcycle``     limit cycles, their continuation, Hopf points and the cycles born there
+``torus``          quasi-periodic solves and the sweep of one base frequency
+``march``          the one steppable march every grid sweep above is a policy of
 =================  ===========================================================================
 
 The layers below (declaration, orbit problems, Newton and continuation) know nothing of these;
@@ -25,6 +27,7 @@ from .steady import SteadyStates, steady_states
 from .maps import ResponseMap, response_map
 from .accuracy import (AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adaptive_response, estimate_error,
                        estimate_errors, solve_adaptive)
+from .torus import TorusResponse, TorusSolution, quasiperiodic_response, solve_quasiperiodic
 from .limitcycle import (CycleBranch, CycleStability, HopfPoint, continue_limit_cycle, cycle_stability, find_hopf,
                          hopf_cycle, limit_cycle)
 
@@ -32,7 +35,8 @@ __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_res
            "steady_states", "response_map", "adaptive_response", "solve_adaptive", "estimate_error",
            "estimate_errors", "limit_cycle", "continue_limit_cycle", "find_hopf", "hopf_cycle", "cycle_stability",
            "ResponseBranch", "ResponseSpecialPoint", "SteadyStates", "ResponseMap", "AdaptiveResponse",
-           "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord"]
+           "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord",
+           "solve_quasiperiodic", "quasiperiodic_response", "TorusSolution", "TorusResponse"]
 
 
 def __getattr__(name):

@@ -1,9 +1,9 @@
-"""Quasi-periodic responses with two base frequencies: the solve and the response march.
+"""Layer: analysis.  Quasi-periodic responses with two base frequencies: the solve and the sweep.
 
-Analysis layer: :func:`solve_quasiperiodic` and :func:`quasiperiodic_response` drive the torus
+:func:`solve_quasiperiodic` and :func:`quasiperiodic_response` drive the torus
 discretisation :class:`hbcore.orbit.torus.QuasiPeriodicProblem` (hyper-time, coefficient layout,
 AFT and laws are described there) with :func:`hbcore.newton`.  The discretisation's names are
-re-exported here (``hbcore.torus.TorusBasis`` ... keep importing).
+re-exported here (``hbcore.torus.TorusBasis`` ... keep importing: ``hbcore.torus`` is this module).
 """
 
 import time
@@ -11,13 +11,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
-from ._threads import single_threaded_blas
-from .curves import SweepCurve, per_dof
-from .newton import Newton, newton as _newton
-from .orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
-from .results import NOT_AN_ANSWER, hold_iterate, iterate
-from .status import Status, SweepStatus
+from .. import _validate
+from .._threads import single_threaded_blas
+from ..curves import SweepCurve, per_dof
+from ..newton import Newton, newton as _newton
+from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
+from ..results import NOT_AN_ANSWER, hold_iterate, iterate
+from ..status import Status, SweepStatus
 
 __all__ = [
     "QuasiPeriodicProblem",
