@@ -151,6 +151,8 @@ def record(path):
                                                                   hbcore.TorusBasis((3, 3))))
     except TypeError as exc:
         out["torus sweep"] = repr(exc)
+    out["torus sweep ω2, equal, capped"] = _curve(hbcore.quasiperiodic_response(
+        tsys, 0.9, np.array([0.5, 0.7, 0.9, 1.1, 1.3]), hbcore.TorusBasis((3, 3)), newton=hbcore.Newton(max_iter=3)))
     with open(path, "wb") as fh:
         pickle.dump(out, fh)
 

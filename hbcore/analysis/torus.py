@@ -18,6 +18,7 @@ from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, hold_iterate, iterate
 from ..status import Status, SweepStatus
+from .march import March, PointRecord
 
 __all__ = [
     "QuasiPeriodicProblem",
@@ -324,46 +325,52 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
     for p in pts:
         if p[0] != p[1]:
             _omegas(p)
-    coefs, ok, its, res, times, status, raw = [], [], [], [], [], [], []
-    hist = []
-    for w in pts:
-        if abs(w[0] - w[1]) <= 1e-12 * max(w):
-            # ω1 = ω2 is one frequency, not a torus: recorded as not solved, never as an answer
-            coefs.append(np.full((prob.n_dof, prob.n_coef), np.nan))
-            raw.append(coefs[-1])
-            ok.append(False)
-            its.append(0)
-            res.append(np.nan)
-            times.append(0.0)
-            status.append("EQUAL_FREQUENCIES")
-            continue
+    policy = _TorusPolicy(prob, pts, 0 if s1 else 1, opts)
+    # no BLAS context around the march: each solve sets its own (_solve)
+    records = March(np.arange(len(pts)), policy, label="quasiperiodic_response", single_threaded=False).run()
+    arr = np.array(pts)
+    ok = [r.success for r in records]
+    n_bad = int(len(ok) - np.sum(ok))
+    return TorusResponse(omega1=arr[:, 0], omega2=arr[:, 1], coefficients=np.array([r.data["coefficients"] for r in records]),
+                         basis=prob.basis, converged=np.array(ok), iterations=np.array([r.n_iter for r in records]),
+                         residual=np.array([r.data["residual"] for r in records]),
+                         times=np.array([r.data["time"] for r in records]), status=tuple(r.status for r in records),
+                         raw_coefficients=np.array([r.data["raw"] for r in records]),
+                         message="all points converged" if not n_bad else f"{n_bad} point(s) did not converge")
+
+
+class _TorusPolicy:
+    """One point of the quasi-periodic sweep (the march's policy; the march walks the point
+    indices, the swept frequency is component ``ia`` of each pair): the secant in the swept
+    frequency through the last two tori, one retry from the last torus."""
+
+    def __init__(self, prob, pts, ia, opts):
+        self.prob, self.pts, self.ia, self.opts = prob, pts, ia, opts
+
+    def _guess(self, hist, w):
+        ia = self.ia
         if len(hist) >= 2:
             (wa, xa), (wb, xb) = hist[-2], hist[-1]
-            ia = 0 if s1 else 1
             t = (w[ia] - wb[ia]) / (wb[ia] - wa[ia]) if wb[ia] != wa[ia] else 0.0
-            guess = xb + t * (xb - xa)
-        elif hist:
-            guess = hist[-1][1]
-        else:
-            guess = None
-        sol = _solve(prob, w, guess, opts)
+            return xb + t * (xb - xa)
+        return hist[-1][1] if hist else None
+
+    def solve(self, march, i, _):
+        prob, w, hist = self.prob, self.pts[i], march.history
+        if abs(w[0] - w[1]) <= 1e-12 * max(w):
+            # ω1 = ω2 is one frequency, not a torus: recorded as not solved, never as an answer
+            nan = np.full((prob.n_dof, prob.n_coef), np.nan)
+            return PointRecord(value=w, x=None, success=False, status="EQUAL_FREQUENCIES",
+                               data=dict(coefficients=nan, raw=nan, residual=np.nan, time=0.0))
+        sol = _solve(prob, w, self._guess(hist, w), self.opts)
         n = sol.n_iter
         if not sol.success and hist:
-            sol = _solve(prob, w, hist[-1][1], opts)
+            sol = _solve(prob, w, hist[-1][1], self.opts)
             n += sol.n_iter
         if sol.success:
-            hist.append((w, sol.coefficients.ravel()))
-        raw.append(iterate(sol))
+            march.accept(w, sol.coefficients.ravel())
         # an unconverged iterate is no answer: NaN, so every measure is NaN there (as on every curve)
-        coefs.append(sol.coefficients if sol.success else np.full_like(sol.coefficients, np.nan))
-        ok.append(sol.success)
-        its.append(n)
-        res.append(sol.residual_norms[-1])
-        times.append(sol.time)
-        status.append(sol.status)
-    arr = np.array(pts)
-    n_bad = int(len(ok) - np.sum(ok))
-    return TorusResponse(omega1=arr[:, 0], omega2=arr[:, 1], coefficients=np.array(coefs), basis=prob.basis,
-                         converged=np.array(ok), iterations=np.array(its), residual=np.array(res),
-                         times=np.array(times), status=tuple(status), raw_coefficients=np.array(raw),
-                         message="all points converged" if not n_bad else f"{n_bad} point(s) did not converge")
+        coefs = sol.coefficients if sol.success else np.full_like(sol.coefficients, np.nan)
+        return PointRecord(value=w, x=sol.coefficients.ravel(), success=sol.success, n_iter=n, status=sol.status,
+                           data=dict(coefficients=coefs, raw=iterate(sol), residual=sol.residual_norms[-1],
+                                     time=sol.time))
