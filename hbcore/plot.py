@@ -12,11 +12,14 @@ import numpy as np
 
 __all__ = ["plot_response", "plot_curve", "plot_multipliers"]
 
-_MARKERS = {"fold": ("o", "k"), "branch_point": ("s", "tab:purple"), "period_doubling": ("D", "tab:red"),
-            "neimark_sacker": ("^", "tab:green")}
-#: Axis labels of the built-in measures (mathtext).
+_MARKERS = {"fold": ("o", "k"), "corner": ("v", "tab:orange"), "branch_point": ("s", "tab:purple"),
+            "period_doubling": ("D", "tab:red"), "neimark_sacker": ("^", "tab:green")}
+#: Axis labels of the built-in measures (mathtext) of a 1-DOF curve; several DOFs name the DOF
+#: (:func:`measure_label`).
 MEASURE_LABELS = {"rms": r"$x_\mathrm{rms}$", "rms_ac": r"$x_\mathrm{rms}$ (mean removed)",
                   "mean": r"$\bar{x}$", "norm": r"$\Vert x \Vert_2$"}
+#: Legend entry of a curve drawn without a stability verdict at its points.
+NOT_JUDGED = "stability not computed"
 PARAMETER_LABELS = {"omega": r"$\Omega$", "forcing_scale": r"forcing scale $\lambda$",
                     "damping_scale": r"damping scale $\lambda$", "lam": r"$\lambda$",
                     "omega1": r"$\omega_1$", "omega2": r"$\omega_2$", "family": r"$\lambda$"}
@@ -90,14 +93,43 @@ def _special_measure(curve, measure, dof, y):
     return y_of
 
 
-def _labels(ax, parameter, measure):
+def measure_label(measure, *, dof=None, symbol=None, unit=None):
+    r"""The axis label of a built-in measure: ``$x_\mathrm{rms}$`` for one DOF, ``$q_{1,\mathrm{rms}}$``
+    for DOF 1 of several (``dof``), ``symbol`` (mathtext without ``$``, e.g. ``r'\theta'``)
+    instead of x/q, and `` (unit)`` when ``unit`` is given."""
+    if measure not in ("rms", "rms_ac", "mean"):
+        text = MEASURE_LABELS.get(measure, measure)
+    else:
+        base = symbol if symbol is not None else ("x" if dof is None else "q")
+        sub = "" if dof is None else f"{dof}"
+        if measure == "mean":
+            text = rf"$\bar{{{base}}}_{{{sub}}}$" if sub else rf"$\bar{{{base}}}$"
+        else:
+            text = rf"${base}_{{{sub},\mathrm{{rms}}}}$" if sub else rf"${base}_\mathrm{{rms}}$"
+            if measure == "rms_ac":
+                text += " (mean removed)"
+    return f"{text} ({unit})" if unit else text
+
+
+def _labels(ax, parameter, measure, *, dof=None, symbol=None, unit=None):
     ax.set_xlabel(PARAMETER_LABELS.get(parameter, parameter))
     if isinstance(measure, str):
-        ax.set_ylabel(MEASURE_LABELS.get(measure, measure))
+        ax.set_ylabel(measure_label(measure, dof=dof, symbol=symbol, unit=unit))
+
+
+def _dof_of(curve, measure, dof):
+    """``dof`` when the curve's measure has several DOFs (the label names it), else ``None``."""
+    if callable(measure) or not isinstance(measure, str) or measure not in ("rms", "rms_ac", "mean"):
+        return None
+    try:
+        y = np.asarray(getattr(curve, measure))
+    except AttributeError:
+        return None
+    return dof if y.ndim == 2 and y.shape[1] > 1 else None
 
 
 def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=None, mark_special=True,
-                  legend=True):
+                  legend=True, symbol=None, unit=None):
     """Plot a response curve: stable parts solid, unstable dashed, folds and bifurcations marked.
 
     Parameters
@@ -118,36 +150,44 @@ def plot_response(curve, ax=None, *, measure="rms", dof=0, label=None, color=Non
     label, color : optional
         Label and colour of the curve.
     mark_special : bool
-        Mark folds and bifurcations.
+        Mark folds, corners and bifurcations.
     legend : bool
-        Draw the legend (line styles, markers and ``label``).
+        Draw the legend (line styles, markers and ``label``; the branches of a
+        :class:`~hbcore.SteadyStates` by number).
+    symbol, unit : str, optional
+        The measured quantity's mathtext symbol (default ``x``, or ``q_d`` naming the DOF of a
+        multi-DOF curve) and unit of the y label (:func:`measure_label`).
 
     Returns
     -------
     matplotlib Axes
     """
     ax = _axes(ax)
+    names = dict(symbol=symbol, unit=unit)
     # Dispatch on what the curve has (duck typing keeps this module free of imports).
     if hasattr(curve, "branches") and hasattr(curve, "states_at"):  # SteadyStates
+        many = len(curve.branches) > 1
         for k, br in enumerate(curve.branches):
+            name = f"{label + ', ' if label else ''}branch {k}" if many else label
             plot_response(br, ax, measure=measure, dof=dof, color=color or f"C{k % 10}",
-                          label=label if k == 0 else None, mark_special=mark_special, legend=False)
+                          label=name, mark_special=mark_special, legend=False, **names)
     elif hasattr(curve, "lam") and hasattr(curve, "tangent"):  # generic Branch
         _plot_branch(curve, ax, measure="norm" if measure == "rms" else measure, label=label, color=color,
                      mark_special=mark_special)
     elif hasattr(curve, "responses") and hasattr(curve, "rows"):  # ResponseMap: every row's sweep
         for k, (fr, value) in enumerate(zip(curve.responses, curve.rows)):
             plot_response(fr, ax, measure=measure, dof=dof, color=f"C{k % 10}", label=f"{label or 'row'} {value}",
-                          mark_special=mark_special, legend=False)
+                          mark_special=mark_special, legend=False, **names)
     elif hasattr(curve, "jumped"):  # FrequencyResponse: one state per Ω
         _plot_sweep(curve, ax, measure=measure, dof=dof, label=label, color=color, mark_special=mark_special)
+        _labels(ax, "omega", measure, dof=_dof_of(curve, measure, dof), **names)
     else:
         y = _values(curve, measure, dof)
         _draw_curve(ax, np.asarray(curve.values, dtype=float), y, curve.stable, color=color, label=label,
                     style_legend=True)
         if mark_special:
             _mark(ax, curve.special_points, _special_measure(curve, measure, dof, y))
-        _labels(ax, curve.parameter, measure)
+        _labels(ax, curve.parameter, measure, dof=_dof_of(curve, measure, dof), **names)
     if legend and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize="small")
     return ax
@@ -168,7 +208,6 @@ def _plot_sweep(fr, ax, *, measure, dof, label, color, mark_special):
         ax.plot([x[prev], x[i]], [y[prev], y[i]], ":", color=line.get_color(), lw=0.8)
     if mark_special:
         _mark(ax, fr.special_points, _special_measure(fr, measure, dof, y))
-    _labels(ax, "omega", measure)
 
 
 def _plot_branch(br, ax, *, measure, label, color, mark_special):
@@ -192,14 +231,14 @@ def _plot_branch(br, ax, *, measure, label, color, mark_special):
 
 
 def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter="omega", measure="rms",
-               legend=True):
+               legend=True, symbol=None, unit=None):
     """Draw one curve given as plain arrays by the conventions of :func:`plot_response`.
 
     For curves whose stability was computed elsewhere, e.g. by :func:`hbcore.refine` on the
     exact orbit of each point (the reference plugin's figures): solid where stable, dashed
     where unstable when every point has a verdict; when only some points have one, the curve is
-    drawn solid and the points are marked (filled ``o`` stable, ``x`` unstable) so the verdict is
-    never extended to points that were not computed.
+    drawn dash-dot (legend: "stability not computed") and the judged points are marked (filled
+    ``o`` stable, ``x`` unstable), so a verdict is never drawn where it was not computed.
 
     Parameters
     ----------
@@ -213,6 +252,8 @@ def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter=
         Axis labels (as in :func:`plot_response`).
     legend : bool
         Draw the legend (the curve's label, line styles and markers).
+    symbol, unit : str, optional
+        Of the y label, as in :func:`plot_response`.
 
     Returns
     -------
@@ -231,9 +272,12 @@ def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter=
     if known[finite].all() and known.any():  # a verdict at every point drawn: solid / dashed runs
         _draw_curve(ax, x, y, np.array([bool(v) if v is not None else True for v in verdict]), color=color,
                     label=label, style_legend=True)
-    else:
-        line, = ax.plot(x, y, "-", color=color, label=label)
+    else:  # no verdict, or some: the line says nothing (dash-dot), the judged points are marked
+        line, = ax.plot(x, y, "-." if known.any() else "-", color=color, label=label)
         names = _legend_names(ax)
+        if known.any() and NOT_JUDGED not in names:
+            ax.plot([], [], "-.", color="0.3", label=NOT_JUDGED)
+            names.add(NOT_JUDGED)
         for flag, marker, name in ((True, "o", "stable"), (False, "x", "unstable")):
             sel = known & finite & np.array([v is flag for v in verdict], dtype=bool)
             if sel.any():  # filled: open circles are the time-domain references in the house's figures
@@ -241,7 +285,7 @@ def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter=
                 if name not in names:  # a neutral legend entry, as for the line styles
                     ax.plot([], [], marker, color="0.3", ms=5, mew=1.5, label=name)
                     names.add(name)
-    _labels(ax, parameter, measure)
+    _labels(ax, parameter, measure, symbol=symbol, unit=unit)
     if legend and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize="small")
     return ax

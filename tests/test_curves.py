@@ -432,7 +432,7 @@ def test_plot_png_has_dashes_exactly_where_floquet_says_unstable(tmp_path):
     assert _coverage(ax.figure, lines[1], png) < 0.8 and _coverage(ax.figure, lines[0], png) > 0.95
     assert {"stable", "unstable"} <= set(ax.get_legend_handles_labels()[1])
     plt.close(ax.figure)
-    # a verdict at a few points only: the curve solid, the points marked, nothing extended
+    # a verdict at a few points only: the curve dash-dot (no verdict), the points marked, nothing extended
     sparse = np.full(x.size, None, dtype=object)
     sparse[[10, 50, 90]] = [True, False, True]
     ax = hbcore.plot_curve(x, np.sin(3 * x), sparse, color="C3")
@@ -440,6 +440,7 @@ def test_plot_png_has_dashes_exactly_where_floquet_says_unstable(tmp_path):
     np.testing.assert_array_equal(marks["o"].get_xdata(), x[[10, 90]])
     np.testing.assert_array_equal(marks["x"].get_xdata(), x[[50]])
     assert not [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and len(ln.get_xdata())]
+    assert [ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) > 3] == ["-."]
     plt.close(ax.figure)
 
 

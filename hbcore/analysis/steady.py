@@ -171,13 +171,46 @@ class SteadyStates:
 
         return plot_response(self, ax, **options)
 
+    def multistable_ranges(self):
+        """The Ω intervals where more than one state coexists, as ``((lo, hi), ...)``.
+
+        Each run of consecutive grid frequencies with more than one state is one interval; an
+        end is moved out to the fold that closes it when one lies between that grid point and
+        its single-state neighbour (where the states meet), else it stays at the grid point (the
+        end of the grid, or an end whose fold was not located).  A run of one grid point with no
+        fold beside it is ``(ω, ω)``.
+        """
+        count, _ = self.n_states()
+        grid = self.omega
+        folds = np.asarray(self.folds, dtype=float)
+        out = []
+        multi = count > 1
+        k = 0
+        while k < grid.size:
+            if not multi[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < grid.size and multi[j + 1]:
+                j += 1
+            lo, hi = float(grid[k]), float(grid[j])
+            if k > 0:
+                inside = folds[(folds >= grid[k - 1]) & (folds <= grid[k])]
+                lo = float(inside.min()) if inside.size else lo
+            if j + 1 < grid.size:
+                inside = folds[(folds >= grid[j]) & (folds <= grid[j + 1])]
+                hi = float(inside.max()) if inside.size else hi
+            out.append((lo, hi))
+            k = j + 1
+        return tuple(out)
+
     def __repr__(self):
         count, stable = self.n_states()
-        multi = self.omega[count > 1]
-        span = f"Ω in [{multi.min():.6g}, {multi.max():.6g}]" if multi.size else "nowhere"
+        ranges = self.multistable_ranges()
+        span = (" ∪ ".join(f"[{a:.6g}, {b:.6g}]" for a, b in ranges) if ranges else "nowhere")
         return (f"<SteadyStates: {len(self.branches)} branch(es) over Ω=[{self.omega[0]:.6g}, "
                 f"{self.omega[-1]:.6g}], up to {count.max() if count.size else 0} states "
-                f"({stable.max() if stable.size else 0} stable) at one Ω, several states {span}; "
+                f"({stable.max() if stable.size else 0} stable) at one Ω, more than one state for Ω in {span}; "
                 f"folds at {', '.join(f'{w:.6g}' for w in self.folds) or 'none'}; status={str(self.status).lower()!r}>")
 
 

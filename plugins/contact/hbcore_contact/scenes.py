@@ -59,6 +59,8 @@ COLUMNS = {
         "law": ("exact (piecewise linear gap) or regularized (smooth law of width ε)", "text"),
         "omega": _SHARED["omega"],
         "rms": ("rms of the displacement over one period, mean included (continuation point)", _DISP),
+        "stable": ("every Floquet multiplier inside the unit circle (exact law: monodromy; regularized: Hill)",
+                   "boolean"),
     },
     "contact_2d": dict(_SHARED, **{
         "rms_t": ("rms of the tangential DOF, mean included (NaN if not converged)", _DISP),
@@ -248,15 +250,22 @@ class GapFRF(_ContactScene):
             system = hbcore.System(mass=1.0, damping=params["damping"], stiffness=params["k0"],
                                    forcing={"cos": {1: params["forcing"]}}, nonlinearities=[el])
             br = hbcore.continue_response(system, (params["omega_min"], params["omega_max"]),
-                                          hbcore.FourierBasis(params["n_harmonics"], n_samples=512))
+                                          hbcore.FourierBasis(params["n_harmonics"], n_samples=512),
+                                          # the exact gap's flow is C¹ (the force is continuous, its slope
+                                          # jumps): the monodromy of the variational equations is exact,
+                                          # while Hill's truncated matrix misjudges points near the kink
+                                          stability="monodromy" if law == "exact" else "hill")
             branches[law] = br
-            for w, r in zip(br.omega, np.atleast_2d(br.rms.T).T):
-                rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0])))
+            for w, r, st in zip(br.omega, np.atleast_2d(br.rms.T).T, br.stable):
+                rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0]), stable=bool(st)))
         fig, ax = _fig()
-        for law, br in branches.items():
-            ax[0].plot(br.omega, np.ravel(br.rms), "-" if law == "exact" else "--", label=f"{law} ({len(br.folds)} folds)")
-        ax[0].set(xlabel="Ω", ylabel="rms", title="unilateral gap")
-        ax[0].legend()
+        # the stability computed: stable solid, unstable (the middle branch between the folds)
+        # dashed, folds marked; the two laws told apart by colour
+        for (law, br), color in zip(branches.items(), ("C0", "C1")):
+            hbcore.plot_response(br, ax[0], color=color, label=f"{law} ({len(br.folds)} folds)", legend=False,
+                                 unit="model units")
+        ax[0].set(title="unilateral gap")
+        ax[0].legend(fontsize="small")
         meta = {"method": "pseudo-arclength continuation", **{f"folds_{k}": [float(p.value) for p in b.folds]
                                                                 for k, b in branches.items()}}
         return hbcore.SceneOutput(columns={"contact_gap": COLUMNS["contact_gap"]},

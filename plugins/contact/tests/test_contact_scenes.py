@@ -75,3 +75,41 @@ def test_gap_scene_reports_the_two_folds_for_both_laws(tmp_path):
     meta = json.load(open(tmp_path / "contact_gap.json"))
     assert len(meta["folds_exact"]) == 2 and len(meta["folds_regularized"]) == 2
     assert np.allclose(sorted(meta["folds_exact"]), sorted(meta["folds_regularized"]), atol=0.05)
+    # the CSV carries the stability it computed (issue 23)
+    with open(tmp_path / "contact_gap.csv") as f:
+        header = f.readline().strip().split(",")
+    assert header == ["law", "omega", "rms", "stable"]
+
+
+def test_gap_scene_draws_the_unstable_middle_branch_dashed_with_fold_markers():
+    """Read back from the figure: per law, the points between the two turning points of the
+    branch (the middle branch) are the unstable ones (measured: all of them but the fold point
+    itself and, for the exact law, its neighbour, where |μ| crosses 1), they are drawn dashed
+    and every other point solid (but the end points a solid and a dashed run share), and a fold
+    marker sits at each fold."""
+    scene = S.GapFRF()
+    out = scene.compute(scene.resolve({}))
+    rows = out.tables["contact_gap"]
+    ax = out.figures["contact_gap"].axes[0]
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 1 and ln.get_linestyle() in ("-", "--")]
+    for law in ("exact", "regularized"):
+        w = np.array([r["omega"] for r in rows if r["law"] == law])
+        y = np.array([r["rms"] for r in rows if r["law"] == law])
+        st = np.array([r["stable"] for r in rows if r["law"] == law])
+        d = np.sign(np.diff(w))
+        turns = np.flatnonzero(d[1:] != d[:-1]) + 1
+        assert turns.size == 2
+        middle = np.zeros(w.size, dtype=bool)
+        middle[turns[0] + 2:turns[1]] = True  # off the folds, where the multiplier crosses 1
+        outside = np.ones(w.size, dtype=bool)
+        outside[turns[0]:turns[1] + 1] = False
+        assert not st[middle].any() and st[outside].all(), (law, np.flatnonzero(~st))
+        for i in np.flatnonzero(middle | outside):
+            if i in (0, w.size - 1) or not st[i - 1] == st[i] == st[i + 1]:
+                continue  # a run ends on the point where the next begins: drawn both ways
+            style = {ln.get_linestyle() for ln in lines if np.any((ln.get_xdata() == w[i]) & (ln.get_ydata() == y[i]))}
+            assert style == ({"--"} if middle[i] else {"-"}), (law, i, style)
+        folds = out.metadata[f"folds_{law}"]
+        marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_marker() == "o" and len(ln.get_xdata()) == 1]
+        assert all(np.min(np.abs(np.array(marks) - f)) < 1e-12 for f in folds)
+    assert "model units" in ax.get_ylabel()

@@ -317,7 +317,7 @@ class Fig2(_PaperScene):
             ax[0, 0].plot(o, th, style, ms=4, label=f"{case.replace('_', '-')} (HBM)")
         o, th = _series(rows, case="time_varying", method="time_domain")
         ax[0, 0].plot(o, th, "o", mfc="none", label="time-varying (exact time domain)")
-        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title="(a) frequency responses")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (rad)", title="(a) frequency responses")
         ax[0, 0].legend(loc="lower center", bbox_to_anchor=(0.5, 1.1), ncols=2, fontsize="small")
         ax[0, 1].plot(tau, [r["N"] for r in load_rows], label="N(τ) series")
         ax[0, 1].plot(tau, [r["N_clipped"] for r in load_rows], "--", label="N₊ = max(N, 0) (used)")
@@ -427,7 +427,7 @@ class Fig4(_PaperScene):
         k = alphas.index(params["alpha_validate"]) if params["alpha_validate"] in alphas else len(alphas)
         ax[0, 0].plot(o, th, "o", mfc="none", color=f"C{k % 10}",
                       label=rf"$\alpha$ = {params['alpha_validate']} (exact time domain)")
-        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=rf"$r\mu_s Q/T_p$ = {params['load']}")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (rad)", title=rf"$r\mu_s Q/T_p$ = {params['load']}")
         ax[0, 0].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
         stab = [r for r in rows if r.get("stable") is not None]
         meta = {"method": f"HBM ({params['friction']}, Nh={params['n_harmonics']}, load {params['load_model']}) + exact time domain",
@@ -500,7 +500,7 @@ def _contour(ax, rows, load, alphas, omegas, title):
             Z[ia[round(r["alpha"], 12)], io[round(r["omega"], 12)]] = r["theta_rms"]
     cs = ax.contourf(omegas, alphas, Z, levels=20, cmap="viridis")
     ax.contour(omegas, alphas, Z, levels=20, colors="k", linewidths=0.3)
-    ax.figure.colorbar(cs, ax=ax, label=r"$\theta_\mathrm{rms}$")
+    ax.figure.colorbar(cs, ax=ax, label=r"$\theta_\mathrm{rms}$ (rad)")
     ax.set(xlabel=r"$\Omega$", ylabel=r"$\alpha$", title=title)
 
 
@@ -792,7 +792,7 @@ class Claims(_PaperScene):
             style = "-" if method == "hbm" else markers[kind]
             ax[0, 0].plot(o, [r["theta_rms"] for r in rows], style, ms=4, mfc="none", color=colours[a],
                           label=rf"$\alpha$={a} {method}{'' if kind is None else '[' + kind + ']'}")
-        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=f"claims: load {L}")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (rad)", title=f"claims: load {L}")
         ax[0, 0].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
         return hbcore.SceneOutput(tables={"claims": claims, "claims_points": pts}, figures={"claims": fig},
                                   columns=_columns("claims_points", claims=CLAIM_COLUMNS),
@@ -837,7 +837,7 @@ class Energy(_PaperScene):
             if selr:
                 ax[0, 0].plot([r["alpha"] for r in selr], [r["energy"] for r in selr], "o", mfc="none", color=line.get_color())
         ax[0, 0].set(xlabel=r"$\alpha$", ylabel=r"$E_\mathrm{dissipated}$ per period (Eq. 13)", title="friction dissipation (o: time domain)")
-        ax[0, 1].set(xlabel=r"$\alpha$", ylabel=r"$\theta_\mathrm{rms}$", title="response")
+        ax[0, 1].set(xlabel=r"$\alpha$", ylabel=r"$\theta_\mathrm{rms}$ (rad)", title="response")
         ax[0, 0].legend(fontsize=7)
         ax[0, 1].legend(fontsize=7)
         return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig}, columns=_columns("energy"),
@@ -934,7 +934,7 @@ class FRF(hbcore.Scene):
         o, th = _series(rows, method="time_domain")
         if len(o):
             ax[0, 0].plot(o, th, "o", mfc="none", label="exact time domain")
-        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$", title=f"{params['load_model']}, load {params['load']}, α {params['alpha']}")
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (rad)", title=f"{params['load_model']}, load {params['load']}, α {params['alpha']}")
         ax[0, 0].legend()
         meta = {"method": f"HBM sweep ({params['friction']}, Nh={params['n_harmonics']}), no continuation",
                 "hbm_time_s": t_hbm,
@@ -955,7 +955,7 @@ class FRF(hbcore.Scene):
         ok = [r for r in rows if r["converged"]]
         ax[0, 0].plot([r["omega"] for r in ok], [r["theta_rms"] for r in ok], "-", label="HBM on the torus")
         ax[0, 0].axvline(params["load_omega"], color="0.6", ls=":", lw=1)
-        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (torus average)",
+        ax[0, 0].set(xlabel=r"$\Omega$", ylabel=r"$\theta_\mathrm{rms}$ (rad, torus average)",
                      title=f"carrier at {params['load_omega']:g}, load {params['load']}, α {params['alpha']}")
         ax[0, 0].legend()
         meta = {"method": f"quasi-periodic HBM sweep on the torus ({params['friction']}, N = ({n1}, {n2}))",

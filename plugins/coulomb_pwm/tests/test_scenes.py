@@ -79,7 +79,7 @@ def test_map_progress_is_drawn_at_start_and_names_the_scene(capsys):
 
 def test_fig4_and_frf_draw_the_exact_orbit_stability(tmp_path):
     """fig4 marks the points whose exact-orbit stability was computed (filled o stable, x unstable)
-    at their (Ω, θ_rms) and nowhere else; frf with refine=1 (a verdict everywhere) draws the
+    at their (Ω, θ_rms) and nowhere else, the curve between them dash-dot (no verdict); frf with refine=1 (a verdict everywhere) draws the
     classes as line styles: solid where every multiplier is inside the unit circle (all here)."""
     res = S.Fig4().run(tmp_path / "f4", {"n_omega": "8", "n_validate": "0", "workers": "1", "n_harmonics": "8",
                                          "load_harmonics": "16", "n_stability": "3", "alphas": "0.4,1.0"},
@@ -95,7 +95,8 @@ def test_fig4_and_frf_draw_the_exact_orbit_stability(tmp_path):
     assert drawn == want
     assert "stable" in ax.get_legend_handles_labels()[1]
     styles = {ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) > 2 and ln.get_linestyle() != "None"}
-    assert styles == {"-"}  # α is told apart by colour; dashes are kept for instability
+    # α is told apart by colour; between the judged points no stability was computed: dash-dot
+    assert styles == {"-."} and "stability not computed" in ax.get_legend_handles_labels()[1]
     res = S.Fig4().run(tmp_path / "f4v", {"n_omega": "4", "n_validate": "2", "workers": "1", "n_harmonics": "6",
                                           "load_harmonics": "12", "n_stability": "0", "alphas": "0.4,0.8"},
                        progress=False)
