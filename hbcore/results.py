@@ -7,7 +7,12 @@ trailing dof axis.  Coefficients always keep the dof axis: shape ``(n_dof, n_coe
 
 RMS convention: ``rms`` is taken over one full response period ``2πν/Ω`` *with* the mean
 (``sqrt(a0² + ½Σ(a_s² + a_c²))``); ``rms_ac`` removes the mean.  Both come from the
-coefficients by Parseval, so they are exact for the truncated series.
+coefficients by Parseval, so they are exact for the truncated series; of a refined
+:class:`Solution` (``orbit`` set, :func:`hbcore.refine`) they are the exact orbit's, by
+quadrature of its trajectory.
+
+A result that is not an answer (``status.ok`` False) measures NaN everywhere and keeps the
+iterate its solver stopped at as ``last_iterate``.
 """
 
 from dataclasses import dataclass, field

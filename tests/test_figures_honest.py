@@ -126,3 +126,19 @@ def test_partial_verdicts_draw_no_stability_between_the_judged_points():
     styles = [(ln.get_linestyle(), list(ln.get_xdata())) for ln in ax.get_lines()
               if len(ln.get_xdata()) > 1 and ln.get_linestyle() != "None"]
     assert styles == [("-", list(x[:5])), ("--", list(x[4:8])), ("-", list(x[7:]))]
+
+
+def test_summary_sees_a_multi_state_range_between_two_grid_points():
+    """The built-in Duffing scene's case: its two folds (1.10016, 1.10338) lie between two grid
+    frequencies 0.025 apart, so no grid Ω has three states; the range is still stated, and the
+    branch itself crosses the midpoint three times (an independent count)."""
+    from hbcore.builtin import duffing
+
+    ss = hbcore.steady_states(duffing(), np.linspace(0.5, 1.5, 41), BASIS)
+    assert np.all(ss.n_states()[0] == 1)
+    (lo, hi), = ss.multistable_ranges()
+    assert (lo, hi) == pytest.approx(ss.folds, abs=0) and hi - lo < 0.025
+    mid = 0.5 * (lo + hi)
+    crossings = sum(int(np.sum(np.diff(np.sign(br.omega - mid)) != 0)) for br in ss.branches)
+    assert crossings == 3
+    assert "up to 3 states at one Ω" in repr(ss) and f"[{lo:.6g}, {hi:.6g}]" in repr(ss)

@@ -146,6 +146,9 @@ def _stuck_or(sol, problem, omega, t0):
 #: First forcing fraction of :func:`_forcing_homotopy`: small enough that the linear response
 #: scaled by it is a converging start (the nonlinear forces are O(s³) of a cubic law there).
 FORCING_HOMOTOPY_START = 0.02
+#: Continuation steps the forcing ramp may take (the ramp spans s in [0.02, 1] in steps of at most
+#: 0.2 in the scaled norm: a few folds fit; a law that makes the corrector crawl gives up).
+_RAMP_POINTS = 100
 
 
 class _ForcingProblem:
@@ -193,8 +196,8 @@ def _forcing_homotopy(problem, omega, options):
     cont_opts = PseudoArclength(ds=0.05, ds_min=1e-6, ds_max=0.2, theta=1.0, x_scale=amp, max_halvings=10,
                                 newton=dataclasses.replace(options, max_iter=min(options.max_iter, 12)))
     try:
-        cont = Continuation(fp, first.x, s0, options=cont_opts, direction=1, lam_bounds=(0.0, 1.0),
-                            max_points=400, correct_start=False)
+        cont = Continuation(fp, first.x, s0, arclength=cont_opts, direction=1, lam_bounds=(0.0, 1.0),
+                            max_points=_RAMP_POINTS, correct_start=False)
     except (ValueError, np.linalg.LinAlgError):
         return None, n_total
     while cont.status == ContinuationStatus.RUNNING:

@@ -171,46 +171,68 @@ class SteadyStates:
 
         return plot_response(self, ax, **options)
 
-    def multistable_ranges(self):
-        """The Ω intervals where more than one state coexists, as ``((lo, hi), ...)``.
+    def _intervals(self):
+        """``(edges, counts)``: the grid's ends and the folds inside it, sorted, and the number of
+        coexisting states on each interval between them (``None`` where it cannot be told).
 
-        Each run of consecutive grid frequencies with more than one state is one interval; an
-        end is moved out to the fold that closes it when one lies between that grid point and
-        its single-state neighbour (where the states meet), else it stays at the grid point (the
-        end of the grid, or an end whose fold was not located).  A run of one grid point with no
-        fold beside it is ``(ω, ω)``.
+        The state count is constant between consecutive folds and changes by two at each (the
+        two states born there lie on the side of the fold its branch's neighbouring points are
+        on).  It is read from the grid frequencies inside an interval; an interval without one
+        (two folds closer than the grid step) takes its neighbour's count changed by its fold.
+        A fold outside the grid is not used (a range then ends at the grid's end).
         """
-        count, _ = self.n_states()
         grid = self.omega
-        folds = np.asarray(self.folds, dtype=float)
-        out = []
-        multi = count > 1
-        k = 0
-        while k < grid.size:
-            if not multi[k]:
-                k += 1
+        count, _ = self.n_states()
+        lo_g, hi_g = float(grid[0]), float(grid[-1])
+        folds = {}
+        for k, p in self.special_points:
+            if p.kind != "fold" or not lo_g < p.value < hi_g:
                 continue
-            j = k
-            while j + 1 < grid.size and multi[j + 1]:
-                j += 1
-            lo, hi = float(grid[k]), float(grid[j])
-            if k > 0:
-                inside = folds[(folds >= grid[k - 1]) & (folds <= grid[k])]
-                lo = float(inside.min()) if inside.size else lo
-            if j + 1 < grid.size:
-                inside = folds[(folds >= grid[j]) & (folds <= grid[j + 1])]
-                hi = float(inside.max()) if inside.size else hi
-            out.append((lo, hi))
-            k = j + 1
+            br = self.branches[k]
+            i = min(max(p.index, 0), br.n_points - 1)
+            near = np.asarray(br.omega[i:i + 2], dtype=float)
+            side = 1 if np.mean(near) > p.value else -1  # the branch turns back: both neighbours on one side
+            key = round(float(p.value), 9)  # the same fold seen from two branches counts once
+            folds.setdefault(key, (float(p.value), side))
+        marks = sorted(folds.values())
+        edges = [lo_g] + [v for v, _ in marks] + [hi_g]
+        n_int = len(edges) - 1
+        counts = [None] * n_int
+        for j in range(n_int):
+            inside = (grid >= edges[j]) & (grid <= edges[j + 1])
+            if np.any(inside):
+                counts[j] = int(np.max(count[inside]))
+        delta = [2 * side for _, side in marks]  # crossing fold j (between intervals j and j + 1) upwards in Ω
+        for _ in range(n_int):  # fill the intervals without a grid point from a neighbour
+            for j in range(n_int):
+                if counts[j] is None:
+                    if j > 0 and counts[j - 1] is not None:
+                        counts[j] = counts[j - 1] + delta[j - 1]
+                    elif j + 1 < n_int and counts[j + 1] is not None:
+                        counts[j] = counts[j + 1] - delta[j]
+        return edges, counts
+
+    def multistable_ranges(self):
+        """The Ω intervals where more than one state coexists, as ``((lo, hi), ...)``, exact to
+        the located folds (:meth:`_intervals`); adjacent intervals of several states are merged."""
+        edges, counts = self._intervals()
+        out = []
+        for j in range(len(counts)):
+            if counts[j] is not None and counts[j] > 1:
+                if out and out[-1][1] == edges[j]:
+                    out[-1] = (out[-1][0], edges[j + 1])
+                else:
+                    out.append((edges[j], edges[j + 1]))
         return tuple(out)
 
     def __repr__(self):
         count, stable = self.n_states()
         ranges = self.multistable_ranges()
+        most = max([int(count.max()) if count.size else 0] + [c for c in self._intervals()[1] if c is not None])
         span = (" ∪ ".join(f"[{a:.6g}, {b:.6g}]" for a, b in ranges) if ranges else "nowhere")
         return (f"<SteadyStates: {len(self.branches)} branch(es) over Ω=[{self.omega[0]:.6g}, "
-                f"{self.omega[-1]:.6g}], up to {count.max() if count.size else 0} states "
-                f"({stable.max() if stable.size else 0} stable) at one Ω, more than one state for Ω in {span}; "
+                f"{self.omega[-1]:.6g}], up to {most} states at one Ω "
+                f"({stable.max() if stable.size else 0} stable at a grid Ω), more than one state for Ω in {span}; "
                 f"folds at {', '.join(f'{w:.6g}' for w in self.folds) or 'none'}; status={str(self.status).lower()!r}>")
 
 
