@@ -11,9 +11,10 @@ Everything a user calls to get a point, a curve or a map lives here, one module 
 ``maps``           :func:`response_map`: rows of sweeps, serial, in processes or on a cluster
 ``limitcycle``     limit cycles, their continuation, Hopf points and the cycles born there
 ``torus``          quasi-periodic solves and the sweep of one base frequency
-``march``          the one steppable march every grid sweep above is a policy of
 =================  ===========================================================================
 
+Every sweep over a grid here is a policy of the one steppable march,
+:class:`hbcore.continuation.march.March` (a solver: it knows nothing of harmonic balance).
 The layers below (declaration, orbit problems, Newton and continuation) know nothing of these;
 results and plots sit above.  ``hbcore.analysis.solve`` etc. keep their old meaning: the names
 of the former ``hbcore.analysis`` module are read from :mod:`hbcore.analysis.response`.
@@ -21,7 +22,7 @@ of the former ``hbcore.analysis`` module are read from :mod:`hbcore.analysis.res
 
 from . import response
 from .response import frequency_response, resample_coefficients, solve
-from .march import March, PointRecord
+from ..continuation.march import March, PointRecord
 from .branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
 from .steady import SteadyStates, steady_states
 from .maps import ResponseMap, response_map

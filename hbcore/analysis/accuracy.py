@@ -44,7 +44,7 @@ from ..orbit.harmonic import HBProblem
 from ..results import FrequencyResponse, Solution, iterate, register_estimator
 from ..errors import ArgumentTypeError
 from ..status import Status
-from .march import March, PointRecord
+from ..continuation.march import March, PointRecord
 from .sweep import PointSolver
 
 __all__ = [

@@ -75,7 +75,7 @@ from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 from .._krylov import RecycledLU
 from ..newton import Newton, newton as _newton
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
-from .march import March, PointRecord
+from ..continuation.march import March, PointRecord
 
 __all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
 
@@ -480,12 +480,8 @@ class SweepPolicy:
     retry ladder, the multilevel predictor and, with ``folds='follow'``, the fold crossing."""
 
     def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy):
-        self.problem = problem
-        self.options = options
-        self.predictor = predictor
-        self.folds = folds
-        self.x0_guess = x0_guess
-        self.cold_homotopy = cold_homotopy
+        self.problem, self.options, self.predictor, self.folds = problem, options, predictor, folds
+        self.x0_guess, self.cold_homotopy = x0_guess, cold_homotopy
         self.solver = PointSolver(problem, options)
         self.level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
         self.last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)

@@ -18,7 +18,7 @@ from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, hold_iterate, iterate
 from ..status import Status, SweepStatus
-from .march import March, PointRecord
+from ..continuation.march import March, PointRecord
 
 __all__ = [
     "QuasiPeriodicProblem",

@@ -73,6 +73,7 @@ branch crosses requested λ values (``lam_grid``) and where it leaves ``lam_boun
 
 from .branch import Branch, SpecialPoint
 from .drivers import continuation, sweep_or_continue
+from .march import March, PointRecord
 from .options import ContinuationProblem, ContinuationStatus, PseudoArclength
 from .stepper import Continuation
 

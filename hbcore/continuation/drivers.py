@@ -14,6 +14,7 @@ from ..errors import ConvergenceError
 from ..newton import Newton
 from .branch import join_halves
 from .options import ContinuationStatus, PseudoArclength, check_lam_bounds
+from .march import March, PointRecord
 from .stepper import Continuation
 
 __all__ = ["continuation", "sweep_or_continue"]
@@ -21,22 +22,8 @@ __all__ = ["continuation", "sweep_or_continue"]
 logger = logging.getLogger("hbcore.continuation")
 
 
-def continuation(
-    problem,
-    x0,
-    lam0,
-    *,
-    arclength=None,
-    direction=+1,
-    lam_bounds=(-np.inf, np.inf),
-    max_points=500,
-    callback=None,
-    test_functions=None,
-    record=None,
-    lam_grid=None,
-    throw=False,
-    options=None,
-):
+def continuation(problem, x0, lam0, *, arclength=None, direction=+1, lam_bounds=(-np.inf, np.inf), max_points=500,
+                 callback=None, test_functions=None, record=None, lam_grid=None, throw=False, options=None):
     """Trace the solution curve of ``R(x, λ) = 0`` through ``(x0, lam0)`` by pseudo-arclength.
 
     The start guess is first corrected at fixed ``lam0`` by Newton; then :meth:`Continuation.step`
@@ -92,15 +79,8 @@ def continuation(
     [1.0, -1.0]
     """
     arclength = _validate.renamed("arclength", arclength, "options", options)
-    kwargs = dict(
-        arclength=arclength,
-        lam_bounds=lam_bounds,
-        max_points=max_points,
-        callback=callback,
-        test_functions=test_functions,
-        record=record,
-        lam_grid=lam_grid,
-    )
+    kwargs = dict(arclength=arclength, lam_bounds=lam_bounds, max_points=max_points, callback=callback,
+                  test_functions=test_functions, record=record, lam_grid=lam_grid)
     if isinstance(direction, str):
         if direction != "both":
             raise ValueError(f"`direction` must be +1, -1 or 'both', got {direction!r}.")
@@ -119,10 +99,65 @@ def continuation(
         cont = Continuation(problem, x0, lam0, direction=direction, **kwargs)
         _run(cont)
         branch = cont.branch()
+    return _report(branch, "continuation", throw, title="Continuation")
+
+
+class _FoldSwitch:
+    """:func:`sweep_or_continue`'s policy of the march: step ``index`` reaches ``lams[index + 1]``
+    by natural steps (rule 2), else switches to arclength mode (rule 3) and steps the
+    continuation until it may return (rule 5); the march then goes on at the first grid value
+    beyond the continuation (:meth:`March.resume_at`), or stops where the curve ended."""
+
+    def __init__(self, cont, lams, sign, fold_threshold, theta, n):
+        self.cont, self.lams, self.sign, self.fold_threshold, self.theta, self.n = (
+            cont, lams, sign, fold_threshold, theta, n)
+
+    def solve(self, march, index, target):
+        cont, running = self.cont, ContinuationStatus.RUNNING
+        if self.theta * abs(cont.tangent[self.n]) < self.fold_threshold:
+            reason = "fold ahead"
+        else:
+            ok = cont.natural_step(target)
+            if not ok:
+                mid = 0.5 * (cont.lam + target)
+                ok = cont.natural_step(mid)
+                ok = ok and cont.status == running and cont.natural_step(target)
+            if ok:
+                return PointRecord(value=cont.lam, x=cont.x, success=True, data={"mode": "natural"})
+            reason = "Newton failed"
+        if cont.status == running:
+            logger.info("sweep: switching to arclength at λ = %.6g (%s)", cont.lam, reason)
+            self._arclength(march, cont.lam, target, len(cont.special_points))
+        if cont.status != running:
+            march.stop()
+        return PointRecord(value=cont.lam, x=cont.x, success=cont.status == running, data={"mode": "arclength"})
+
+    def _arclength(self, march, entry_lam, entry_target, entry_folds):
+        """Arclength steps until the curve moves on in the sweep direction past its obstacle."""
+        cont, lams, sign = self.cont, self.lams, self.sign
+        while True:
+            cont.step()
+            if cont.status != ContinuationStatus.RUNNING:
+                return
+            t_lam = self.theta * cont.tangent[self.n] * sign
+            folds = sum(1 for p in cont.special_points[entry_folds:] if p.kind == "fold")
+            progressed = folds > 0 or (cont.lam - entry_target) * sign >= 0
+            if t_lam >= self.fold_threshold and progressed:
+                ahead = np.nonzero((lams - cont.lam) * sign > 1e-13 * (1 + abs(cont.lam)))[0]
+                if ahead.size == 0:
+                    cont.finish("Reached the end of `lams`.")
+                    return
+                march.resume_at(int(ahead[0]) - 1)
+                logger.info("sweep: back to the natural sweep at λ = %.6g (from λ = %.6g)", cont.lam, entry_lam)
+                return
+
+
+def _report(branch, name, throw, title=None):
+    """Warn of a failed branch (and raise ``ConvergenceError`` with ``throw``); returns it."""
     if not branch.success:
-        logger.warning("continuation failed: %s", branch.message)
-    if throw and not branch.success:
-        raise ConvergenceError(f"Continuation failed: {branch.message}", branch)
+        logger.warning("%s failed: %s", name, branch.message)
+        if throw:
+            raise ConvergenceError(f"{title or name} failed: {branch.message}", branch)
     return branch
 
 
@@ -131,20 +166,8 @@ def _run(cont):
         cont.step()
 
 
-def sweep_or_continue(
-    problem,
-    x0,
-    lams,
-    *,
-    newton=Newton(),
-    arclength=PseudoArclength(),
-    fold_threshold=0.25,
-    max_points=None,
-    callback=None,
-    test_functions=None,
-    record=None,
-    throw=False,
-):
+def sweep_or_continue(problem, x0, lams, *, newton=Newton(), arclength=PseudoArclength(), fold_threshold=0.25,
+                      max_points=None, callback=None, test_functions=None, record=None, throw=False):
     """Natural-parameter sweep over ``lams`` that switches to pseudo-arclength only where needed.
 
     The cheap path (one fixed-λ Newton solve per requested value) is taken wherever it is safe;
@@ -219,64 +242,15 @@ def sweep_or_continue(
     x0 = _validate.finite_array("x0", x0, ndim=1)
 
     cont = Continuation(
-        problem,
-        x0,
-        float(lams[0]),
-        arclength=arclength,
-        direction=sign,
-        lam_bounds=(float(lams.min()), float(lams.max())),
-        max_points=max_points,
-        callback=callback,
-        test_functions=test_functions,
-        record=record,
-        lam_grid=lams,
-        start_newton=newton,
-    )
-    theta, n = arclength.theta, x0.shape[0]
-    i = 0  # index of the last grid value reached by the sweep
-    mode = "sweep"
-    while cont.status == ContinuationStatus.RUNNING:
-        if mode == "sweep":
-            if i == lams.size - 1:
-                cont.finish("Reached the end of `lams`.")
-                break
-            target = float(lams[i + 1])
-            if theta * abs(cont.tangent[n]) < fold_threshold:
-                mode, reason = "arclength", "fold ahead"
-            else:
-                ok = cont.natural_step(target)
-                if not ok:
-                    mid = 0.5 * (cont.lam + target)
-                    ok = cont.natural_step(mid)
-                    ok = ok and cont.status == ContinuationStatus.RUNNING and cont.natural_step(target)
-                if ok:
-                    i += 1
-                    continue
-                mode, reason = "arclength", "Newton failed"
-            if cont.status != ContinuationStatus.RUNNING:
-                break
-            logger.info("sweep: switching to arclength at λ = %.6g (%s)", cont.lam, reason)
-            entry_lam, entry_target, entry_folds = cont.lam, target, len(cont.special_points)
-        else:
-            cont.step()
-            if cont.status != ContinuationStatus.RUNNING:
-                break
-            t_lam = theta * cont.tangent[n] * sign
-            folds = sum(1 for p in cont.special_points[entry_folds:] if p.kind == "fold")
-            progressed = folds > 0 or (cont.lam - entry_target) * sign >= 0
-            if t_lam >= fold_threshold and progressed:
-                ahead = np.nonzero((lams - cont.lam) * sign > 1e-13 * (1 + abs(cont.lam)))[0]
-                if ahead.size == 0:
-                    cont.finish("Reached the end of `lams`.")
-                    break
-                i = int(ahead[0]) - 1
-                mode = "sweep"
-                logger.info("sweep: back to the natural sweep at λ = %.6g (from λ = %.6g)", cont.lam, entry_lam)
-    branch = cont.branch()
-    if not branch.success:
-        logger.warning("sweep_or_continue failed: %s", branch.message)
-    if throw and not branch.success:
-        raise ConvergenceError(f"sweep_or_continue failed: {branch.message}", branch)
-    return branch
+        problem, x0, float(lams[0]), arclength=arclength, direction=sign,
+        lam_bounds=(float(lams.min()), float(lams.max())), max_points=max_points, callback=callback,
+        test_functions=test_functions, record=record, lam_grid=lams, start_newton=newton)
+    if cont.status == ContinuationStatus.RUNNING:
+        # the march over the grid values beyond the start, one value (or an arclength stretch) a step
+        March(lams[1:], _FoldSwitch(cont, lams, sign, fold_threshold, arclength.theta, x0.shape[0]), history=0,
+              label="sweep_or_continue", single_threaded=False).run()
+        if cont.status == ContinuationStatus.RUNNING:
+            cont.finish("Reached the end of `lams`.")
+    return _report(cont.branch(), "sweep_or_continue", throw)
 
 

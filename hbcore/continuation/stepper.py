@@ -80,25 +80,9 @@ class Continuation(StepEvents):
         Current point, its tangent and the next step length.
     """
 
-    def __init__(
-        self,
-        problem,
-        x0,
-        lam0,
-        *,
-        arclength=None,
-        direction=+1,
-        lam_bounds=(-np.inf, np.inf),
-        max_points=500,
-        callback=None,
-        test_functions=None,
-        record=None,
-        lam_grid=None,
-        tangent=None,
-        correct_start=True,
-        start_newton=None,
-        options=None,
-    ):
+    def __init__(self, problem, x0, lam0, *, arclength=None, direction=+1, lam_bounds=(-np.inf, np.inf),
+                 max_points=500, callback=None, test_functions=None, record=None, lam_grid=None, tangent=None,
+                 correct_start=True, start_newton=None, options=None):
         check_problem(problem)
         self._problem = problem
         self._start_newton = self._options_newton(start_newton)

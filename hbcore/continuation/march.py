@@ -1,29 +1,34 @@
-"""Layer: analysis.  One steppable march over the values of a parameter: :class:`March`.
+"""Layer: solvers.  One steppable march over the values of a parameter: :class:`March`.
 
 Every curve entry point that walks a grid of parameter values (the frequency sweep behind
-:func:`hbcore.frequency_response`, the adaptive sweep, the quasi-periodic sweep) is this march
-driving a *point policy*: the march owns what is the same everywhere, the policy what a kind of
-curve solves at one value.
+:func:`hbcore.frequency_response`, the adaptive and the quasi-periodic sweeps, the sweep that
+switches to arclength at folds, :func:`sweep_or_continue`) is this march driving a *point
+policy*: the march owns what is the same everywhere, the policy what a kind of curve solves at
+one value.  Like :class:`Continuation` it knows nothing about harmonic balance.
 
 The march (``init`` / :meth:`March.step` / :attr:`March.done`, like
-:meth:`scipy.integrate.OdeSolver.step` and :meth:`hbcore.Continuation.step`):
+:meth:`scipy.integrate.OdeSolver.step` and :meth:`Continuation.step`):
 
-* walks ``values`` in the order given, one :meth:`~March.step` a value;
+* walks ``values`` in the order given, one :meth:`~March.step` a value (a policy that covers
+  several values in one step, or has to go back, says where to go on: :meth:`~March.resume_at`;
+  one whose curve ended stops the march: :meth:`~March.stop`);
 * keeps the last converged points ``(value, x)`` (:attr:`March.history`) and predicts from them
   (:meth:`March.secant`: the straight line through the last two, in the parameter); a policy
   accepts a converged point with :meth:`March.accept` and forgets the history where the curve
   jumped (:meth:`March.forget`);
 * times each point, calls the caller's ``callback(index, record)``, advances the progress bar,
-  and runs the whole march with single-threaded BLAS (``docs/contributing.md``);
+  and can run the whole march with single-threaded BLAS (``docs/contributing.md``);
 * stores what the policy returns per point in :attr:`March.records`, from which the entry point
   builds its curve.
 
 A policy is any object with ``solve(march, index, value) -> record``; ``record`` is whatever the
-curve needs (a :class:`~hbcore.analysis.march.PointRecord` or a subclass).  Warm starts, the
-retry ladder, fold switching into continuation and the multilevel predictor are the sweep's
-policy (:mod:`hbcore.analysis.sweep`); the harmonic-count ladder is the adaptive sweep's
-(:mod:`hbcore.analysis.accuracy`).  A new curve over a grid (amplitude as the parameter of a
-nonlinear mode, a second parameter of a bifurcation curve) is a new policy.
+curve needs (a :class:`PointRecord` or a subclass).  Warm starts, the retry ladder, fold crossing
+by continuation and the multilevel predictor are the frequency sweep's policy
+(:mod:`hbcore.analysis.sweep`); the harmonic-count ladder is the adaptive sweep's
+(:mod:`hbcore.analysis.accuracy`); natural steps with the switch into arclength mode at folds
+are :func:`sweep_or_continue`'s (:mod:`hbcore.continuation.drivers`).  A new curve over a grid
+(amplitude as the parameter of a nonlinear mode, a second parameter of a bifurcation curve) is a
+new policy.
 """
 
 import contextlib
@@ -88,7 +93,7 @@ class March:
     label : str
         The progress bar's label.
     history : int
-        Converged points kept in :attr:`history` (the secant needs two).
+        Converged points kept in :attr:`history` (the secant needs two; 0 keeps none).
     single_threaded : bool
         Run the march with single-threaded BLAS (small dense solves; ``docs/contributing.md``).
 
@@ -116,12 +121,13 @@ class March:
         self._single = single_threaded
         self._stack = None
         self._bar = None
+        self._next = 0
 
     # ------------------------------------------------------------------ the history
     def accept(self, value, x):
         """Keep the converged point ``(value, x)`` (a copy of ``x``) as the newest of the history."""
         self.history.append((value, x.copy()))
-        self.history = self.history[-self._keep:]
+        self.history = self.history[-self._keep:] if self._keep else []
 
     def forget(self):
         """Drop the history (the curve jumped: a predictor through it points off the new branch)."""
@@ -165,17 +171,27 @@ class March:
             raise RuntimeError("the march is done: every value has been solved")
         i = self.index
         value = float(self.values[i])
+        self._next = i + 1
         t0 = time.perf_counter()
         record = self.policy.solve(self, i, value)
         if hasattr(record, "time"):
             record.time = time.perf_counter() - t0
         self.records.append(record)
-        self.index += 1
+        self.index = self._next
         if self.callback is not None:
             self.callback(i, record)
         if self._bar is not None:
             self._bar.update()
         return record
+
+    def resume_at(self, index):
+        """Make ``index`` the next value to solve (called by a policy during its step: it covered
+        several values, or has to solve an earlier one again)."""
+        self._next = int(index)
+
+    def stop(self):
+        """End the march after the current step (called by a policy whose curve ended)."""
+        self._next = len(self.values)
 
     def run(self):
         """Step to the end (inside the progress bar and the BLAS context); returns the records."""
