@@ -162,7 +162,7 @@ class JenkinsFRF(_ContactScene):
         ax[0].plot(om, fr.rms[:, 0], "-", label="HB DOF 1")
         td = [r for r in rows if r["method"] == "time_domain"]
         ax[0].plot([r["omega"] for r in td], [r["rms_1"] for r in td], "o", mfc="none", label="event-driven")
-        ax[0].set(xlabel="Ω", ylabel="rms of DOF 1", title="Jenkins 2-DOF")
+        ax[0].set(xlabel="Ω", ylabel="rms of DOF 1 (model units)", title="Jenkins 2-DOF")
         ax[0].legend()
         meta = {"method": "HB sweep with the exact periodic Jenkins state and its consistent tangent; "
                           "event-driven shooting reference", "hbm_time_s": t_hb,
@@ -305,7 +305,7 @@ class Contact2DFRF(_ContactScene):
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], label="tangential")
         ax[0].plot(om, fr.rms[:, 1], label="normal")
-        ax[0].set(xlabel="Ω", ylabel="rms", title="2-D friction contact")
+        ax[0].set(xlabel="Ω", ylabel="rms (model units)", title="2-D friction contact")
         ax[0].legend()
         return hbcore.SceneOutput(columns={"contact_2d": COLUMNS["contact_2d"]},
                                   tables={"contact_2d": rows}, figures={"contact_2d": fig},
@@ -358,7 +358,7 @@ class RubFRF(_ContactScene):
         ax[0].plot(om, fr.rms[:, 1], label="HB y")
         td = [r for r in rows if r["method"] == "time_domain"]
         ax[0].plot([r["omega"] for r in td], [r["rms_x"] for r in td], "o", mfc="none", label="time domain x")
-        ax[0].set(xlabel="Ω", ylabel="rms", title="radial rub")
+        ax[0].set(xlabel="Ω", ylabel="rms (model units)", title="radial rub")
         ax[0].legend()
         return hbcore.SceneOutput(columns={"contact_rub": COLUMNS["contact_rub"]},
                                   tables={"contact_rub": rows}, figures={"contact_rub": fig},
