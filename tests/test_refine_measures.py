@@ -77,3 +77,17 @@ def test_refined_trajectory_is_the_exact_orbits(case):
     # and the series itself is the seed-level approximation it always was
     series = r.basis.evaluate(r.coefficients, OMEGA * tau)[0]
     assert np.max(np.abs(series - ref.trajectory(tau)[0])) > 1e-6
+
+
+def test_a_refine_that_does_not_close_shows_no_orbit_measure():
+    """Shooting cut off after one Newton step (measured: scaled |R| 0.29 -> 0.020 > tol): not an answer: every
+    measure NaN, no multipliers, events or stick fractions on the Solution (the iterate's stay on
+    ``orbit`` for diagnosis)."""
+    load = R.pwm_load(0.6, 0.8)
+    sol = hbcore.solve(torsional_oscillator(load), OMEGA, hbcore.FourierBasis(5))
+    r = hbcore.refine(sol, max_iter=1)
+    assert r.status == "MAX_ITER" and not r.success
+    assert np.isnan(r.rms) and np.isnan(r.rms_ac) and np.isnan(r.mean) and np.all(np.isnan(r.amplitudes))
+    assert np.all(np.isnan(r.displacement([0.0, 1.0])))
+    assert r.multipliers is None and r.stable is None and r.events is None and r.stick_fraction is None
+    assert r.orbit is not None and r.last_iterate is not None and "not an answer" in repr(r)

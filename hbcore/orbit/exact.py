@@ -536,8 +536,12 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         n_iter=int(n_iter), n_fev=int(flow.n_fev), n_jev=int(n_iter), residual_norms=np.asarray(norms, dtype=float),
         time=time.perf_counter() - t_start,
         problem=solution.problem if out_basis is basis else HBProblem(system, out_basis),
-        multipliers=mu, stable=bool(np.all(np.abs(mu) <= 1.0 + stability_tol)) if converged else None,
-        events=orbit.events, stick_fraction=orbit.stick_fraction, orbit=orbit,
+        # a shooting that did not close has no orbit to judge: its iterate's multipliers, events and
+        # stick fractions stay on `orbit` (for diagnosis), the Solution shows none of them
+        multipliers=mu if converged else None,
+        stable=bool(np.all(np.abs(mu) <= 1.0 + stability_tol)) if converged else None,
+        events=orbit.events if converged else None, stick_fraction=orbit.stick_fraction if converged else None,
+        orbit=orbit,
     )
 
 
