@@ -181,8 +181,10 @@ def _forcing_homotopy(problem, omega, options):
     """
     from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 
-    P = getattr(problem, "forcing", None)
-    if P is None or np.size(P) != problem.n_unknowns or not np.any(P):
+    if type(problem) is not HBProblem:  # a condensed problem's forcing enters through its reduction
+        return None, 0
+    P = problem.forcing
+    if not np.any(P):
         return None, 0
     fp = _ForcingProblem(problem, omega)
     s0 = FORCING_HOMOTOPY_START
