@@ -22,6 +22,29 @@ def duffing_row(c, k3=0.5):
 
 OMEGAS = np.linspace(0.5, 1.6, 12)
 
+RAN_IN = []  # (row, thread id) of every row built by recording_row (threads share it)
+
+
+def recording_row(c):
+    import threading
+
+    RAN_IN.append((c, threading.get_ident()))
+    return linear_row(c)
+
+
+class CountingExecutor(concurrent.futures.Executor):
+    """A caller's executor that counts the rows submitted to it (and runs them on its own threads)."""
+
+    def __init__(self, inner):
+        self.inner, self.submitted = inner, 0
+
+    def submit(self, fn, *args, **kwargs):
+        self.submitted += 1
+        return self.inner.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait=True, **kwargs):
+        self.inner.shutdown(wait=wait)
+
 
 def test_linear_map_matches_closed_form():
     rows = [0.05, 0.1, 0.3]
@@ -103,6 +126,21 @@ def test_bad_arguments_are_rejected():
         hbcore.response_map(linear_row, [0.1], OMEGAS, executor="process", max_workers=0)
 
 
+def test_a_callers_executor_runs_every_row():
+    """Every row is submitted to the caller's executor, once, and runs there (not in this thread)."""
+    import threading
+
+    rows = [0.05, 0.1, 0.3]
+    RAN_IN.clear()
+    with CountingExecutor(concurrent.futures.ThreadPoolExecutor(2)) as ex:
+        m = hbcore.response_map(recording_row, rows, OMEGAS, hbcore.FourierBasis(2), executor=ex)
+    assert ex.submitted == len(rows)
+    assert sorted(c for c, _ in RAN_IN) == rows
+    assert threading.get_ident() not in {t for _, t in RAN_IN}
+    serial = hbcore.response_map(linear_row, rows, OMEGAS, hbcore.FourierBasis(2))
+    np.testing.assert_array_equal(m.rms, serial.rms)
+
+
 def test_dask_local_cluster_is_identical_to_serial():
     # No importorskip: `distributed` is in the test extra, so the Dask path runs wherever the suite
     # runs (a missing extra fails here instead of skipping silently).
@@ -113,7 +151,9 @@ def test_dask_local_cluster_is_identical_to_serial():
     serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=client.get_executor())
+        ex = CountingExecutor(client.get_executor())
+        m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=ex)
+        assert ex.submitted == len(rows)  # the rows went to the cluster, not a serial loop here
     np.testing.assert_array_equal(m.rms, serial.rms)
     np.testing.assert_array_equal(m.converged, serial.converged)
 

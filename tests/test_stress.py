@@ -2,9 +2,9 @@
 
 The contract checked everywhere (:func:`check`): a result reported as converged is within the
 stated tolerance of an independent reference (the exact event-driven oracle or a closed form);
-otherwise its status is one of the named failure reasons with a message.  Where the outcome is
-known (measured when the test was written) it is asserted too, so a regression in either
-direction shows.
+otherwise its status is one of the named failure reasons with a message.  The outcome measured
+when the test was written is asserted everywhere (``assert check(...)`` or ``... is False``), so a
+regression in either direction shows; tolerances are within 10x of the measured error (comments).
 """
 
 import numpy as np
@@ -72,7 +72,7 @@ def test_zeta_1e_4_with_friction(omega):
 def test_zeta_1e_4_linear_resonance_closed_form():
     system = hbcore.System(1.0, 2e-4, 1.0, forcing={"sin": {1: 1.0}})
     sol = hbcore.solve(system, 1.0, hbcore.FourierBasis(3))
-    assert check(sol, 1.0 / (2e-4 * np.sqrt(2)), 1e-10)
+    assert check(sol, 1.0 / (2e-4 * np.sqrt(2)), 2e-15)  # measured 0
 
 
 def test_zero_damping_at_resonance_fails_cleanly():
@@ -83,16 +83,15 @@ def test_zero_damping_at_resonance_fails_cleanly():
 # ------------------------------------------------------------------ full stick (load >= 1)
 @pytest.mark.parametrize("load", [1.0, 2.0])
 def test_full_stick_is_not_reported_as_a_wrong_answer(load):
-    """θ' ≡ 0 is the answer and θ0 is not unique: HB must not report a moving solution."""
+    """θ' ≡ 0 is the answer and θ0 is not unique: HB reports the continuum (STUCK_CONTINUUM, its
+    least-offset member θ ≡ 0), never a moving solution (measured: amplitudes exactly 0)."""
     sol = hbcore.solve(friction(load), 0.8, hbcore.FourierBasis(20))
-    if sol.success:
-        assert np.max(sol.amplitudes[1:]) < 1e-8
-    else:
-        assert sol.status == "SINGULAR"  # the mean θ0 is undetermined: singular Jacobian
+    assert sol.success and sol.status == "STUCK_CONTINUUM", sol
+    assert np.max(np.abs(sol.amplitudes)) < 1e-15
 
 
 # ------------------------------------------------------------------ frequency range
-@pytest.mark.parametrize("omega, rtol", [(0.05, 1e-3), (5.0, 1e-2)])
+@pytest.mark.parametrize("omega, rtol", [(0.05, 1e-3), (5.0, 1e-2)])  # measured 1.5e-4, 4.2e-3
 def test_frequency_extremes(omega, rtol):
     sol = hbcore.solve(friction(0.3), omega, hbcore.FourierBasis(50))
     assert check(sol, oracle(omega, 0.3), rtol)
@@ -102,13 +101,13 @@ def test_frequency_extremes(omega, rtol):
 def test_alpha_zero_is_the_linear_oscillator():
     sol = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 0.0, 0.0, 50)), 0.8, hbcore.FourierBasis(20))
     exact = 1.0 / (np.sqrt(2) * abs(1 - 0.64 + 2j * ZETA * 0.8))
-    assert check(sol, exact, 1e-12)
+    assert check(sol, exact, 2e-15)  # measured 2.4e-16
 
 
 def test_alpha_one_is_the_constant_load():
     pwm = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 1.0, 0.0, 50)), 0.8, hbcore.FourierBasis(20))
     const = hbcore.solve(friction(0.6), 0.8, hbcore.FourierBasis(20))
-    assert const.success and check(pwm, const.rms, 1e-12)
+    assert const.success and check(pwm, const.rms, 1e-15)  # measured 0 (the same system)
 
 
 # ------------------------------------------------------------------ delay τg at its limits
@@ -117,15 +116,15 @@ def test_delay_limits():
     exact = oracle(1.0, base)
     for phase in (0.0, 2 * np.pi - 1e-9):
         sol = hbcore.solve(friction(loads.FourierLoad.pwm(0.6, 0.8, phase, 50)), 1.0, hbcore.FourierBasis(50))
-        assert check(sol, exact, 1e-3)
+        assert check(sol, exact, 1e-3)  # measured 1.6e-4 (Nh = 50 truncation) at both ends
     with pytest.raises(ValueError, match="delay_phase"):
         loads.FourierLoad.pwm(0.6, 0.8, 2 * np.pi, 50)
 
 
 # ------------------------------------------------------------------ normal load with negative parts
 @pytest.mark.parametrize("load, rtol", [
-    (loads.FourierLoad([0.2, 0.0, 0.5]), 2e-3),                       # clipped: loss of contact
-    (loads.FourierLoad.pwm(0.6, 0.8, 0.0, 50, clip=False), 1e-2),     # raw series: Gibbs undershoot
+    (loads.FourierLoad([0.2, 0.0, 0.5]), 2e-3),                       # clipped: loss of contact (8.5e-4)
+    (loads.FourierLoad.pwm(0.6, 0.8, 0.0, 50, clip=False), 1e-2),     # raw series: Gibbs undershoot (6.0e-3)
 ])
 def test_negative_normal_load(load, rtol):
     sol = hbcore.solve(friction(load), 0.7, hbcore.FourierBasis(50))
@@ -136,7 +135,7 @@ def test_negative_normal_load(load, rtol):
 def test_kappa_2_load_nu_2():
     load = loads.FourierLoad([0.3, 0.0, 0.2], kappa=2)
     sol = hbcore.solve(friction(load), 1.0, hbcore.FourierBasis(30, subharmonic=2))
-    assert check(sol, oracle(1.0, load, nu=2), 1e-3)
+    assert check(sol, oracle(1.0, load, nu=2), 1e-3)  # measured 1.0e-4
 
 
 @pytest.mark.parametrize("nu", [1, 3])
@@ -153,7 +152,7 @@ def test_ill_conditioned_regularised_jacobian():
     sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(50))
     cond = np.linalg.cond(sol.problem.jacobian(sol.coefficients.ravel(), 1.2))
     assert cond > 1e5
-    assert check(sol, oracle(1.2, 0.3), 2e-3)
+    assert check(sol, oracle(1.2, 0.3), 2e-3)  # measured 3.8e-4
 
 
 # ------------------------------------------------------------------ cold starts
@@ -163,7 +162,7 @@ def test_cold_start_far_from_the_answer(scale):
     warm = hbcore.solve(system, 1.2, hbcore.FourierBasis(50))
     x0 = scale * np.random.default_rng(1).standard_normal((1, warm.basis.n_coef))
     sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(50), x0=x0)
-    assert check(sol, warm.rms, 1e-9)
+    assert check(sol, warm.rms, 1e-13)  # measured 0: the same root from every start
 
 
 def test_sweep_from_a_far_start_reports_every_point():
@@ -171,8 +170,9 @@ def test_sweep_from_a_far_start_reports_every_point():
     fr = hbcore.frequency_response(system, np.linspace(0.3, 1.6, 14), hbcore.FourierBasis(50),
                                    x0=1e4 * np.ones((1, 101)))
     assert fr.converged.all()
-    for i in (0, 7, 13):  # Nh = 50 truncation error at N = 0.6 is up to ~2.5% (slip, high Ω)
-        assert check(fr.solution(i), oracle(fr.omega[i], 0.6), 3e-2)
+    # Nh = 50 truncation error at N = 0.6: measured 5.3e-4, 3.2e-4 and 2.9e-2 (slip, high Ω)
+    for i, rtol in ((0, 3e-3), (7, 3e-3), (13, 3e-2)):
+        assert check(fr.solution(i), oracle(fr.omega[i], 0.6), rtol)
 
 
 def build_load_row(level):
@@ -188,20 +188,16 @@ def test_load_map_through_the_stick_threshold():
     assert m.converged[:3].all()
     for j in (0, 8, 15):
         for i, level in enumerate(m.rows[:3]):
-            # Nh = 20: truncation error up to ~6% at N = 0.6 in slip (docs/benchmarks.md)
+            # Nh = 20: truncation error up to ~6% at N = 0.6 in slip (docs/benchmarks.md; measured 6.1e-2)
             assert abs(m.rms[i, j] - oracle(omegas[j], level)) <= 8e-2 * m.rms[i, j]
     # above it (N = 1.2 > Tp): θ' ≡ 0 is the answer but the mean θ0 is undetermined, so the
-    # Jacobian is singular: every point must say so (never a converged, moving answer)
-    # Jacobian is singular. Every one of the 16 points is checked: converged with no motion, or
-    # flagged SINGULAR with a message (measured today: all 16 SINGULAR).
+    # Jacobian is singular: every one of the 16 points says so (measured: all 16 SINGULAR), never
+    # a converged, moving answer
     fr = m.responses[3]
-    amps = fr.amplitudes[:, 1:].max(axis=1)
+    assert not fr.converged.any()
     for j in range(omegas.size):
-        if fr.converged[j]:
-            assert amps[j] < 1e-6, (omegas[j], amps[j])
-        else:
-            sol = fr.solution(j)
-            assert sol.status == "SINGULAR" and sol.message and np.isnan(m.rms[3, j])
+        sol = fr.solution(j)
+        assert sol.status == "SINGULAR" and sol.message and np.isnan(m.rms[3, j])
 
 
 @pytest.mark.slow
@@ -210,10 +206,12 @@ def test_wide_sweep_nh_100_against_oracle(load):
     """Ω from 0.05 to 5 in one warm sweep at Nh = 100, checked against the oracle at 6 points."""
     omegas = np.geomspace(0.05, 5.0, 60)
     fr = hbcore.frequency_response(friction(load), omegas, hbcore.FourierBasis(100))
+    # measured: N = 0.6 loses the 3 lowest points (Ω < 0.066, long stick phases, SINGULAR) at
+    # Nh = 100; the checked points are within 1.2e-5 .. 1.0e-4 (N = 0.1) and 2.8e-4 .. 7.3e-3 (N = 0.6)
+    lost = [0, 1, 2] if load == 0.6 else []
+    assert [i for i in range(omegas.size) if not fr.converged[i]] == lost
     for i in np.linspace(0, omegas.size - 1, 6).astype(int):
-        check(fr.solution(i), oracle(omegas[i], load), 2e-2)
-    # measured: N = 0.6 loses the 3 lowest points (Ω < 0.066, long stick phases) at Nh = 100
-    assert fr.converged.mean() >= 0.9
+        assert check(fr.solution(i), oracle(omegas[i], load), 1e-3 if load == 0.1 else 2e-2) is (i not in lost)
     assert {st for st, ok in zip(fr.status, fr.converged) if not ok} <= FAILURES
 
 
@@ -233,7 +231,7 @@ def linear_closed_form(zeta, omega, force):
 def test_linear_extremes_match_the_closed_form(zeta, omega, force):
     system = hbcore.System(1.0, 2 * zeta, 1.0, forcing={"sin": {1: force}})
     sol = hbcore.solve(system, omega, hbcore.FourierBasis(3))
-    assert sol.success and check(sol, linear_closed_form(zeta, omega, force), 1e-13)  # measured ≤ 2.2e-16
+    assert sol.success and check(sol, linear_closed_form(zeta, omega, force), 2e-15)  # measured ≤ 1.9e-16
 
 
 @pytest.mark.parametrize("omega", [0.4, 1.5])
@@ -257,8 +255,8 @@ def test_omega_100_with_friction():
     system = friction(0.3)
     cold = hbcore.solve(system, 100.0, hbcore.FourierBasis(50))
     exact = oracle(100.0, 0.3)
-    if not check(cold, exact, 1e-2):
-        assert cold.status == "SINGULAR" and "singular" in cold.message
+    assert check(cold, exact, 1e-2) is False  # measured: SINGULAR
+    assert cold.status == "SINGULAR" and "singular" in cold.message
     fr = hbcore.frequency_response(system, np.geomspace(5.0, 100.0, 12), hbcore.FourierBasis(50))
     assert fr.converged.all() and check(fr.solution(11), exact, 1e-2)
 
@@ -269,5 +267,5 @@ def test_omega_1e_3_with_friction():
     oracle's reach, or a clean status (measured: SINGULAR from the cold start, like Ω = 100)."""
     sol = hbcore.solve(friction(0.3), 1e-3, hbcore.FourierBasis(50))
     exact = oracle(1e-3, 0.3)
-    if not check(sol, exact, 2e-2):
-        assert sol.status == "SINGULAR" and sol.message
+    assert check(sol, exact, 2e-2) is False  # measured: SINGULAR
+    assert sol.status == "SINGULAR" and sol.message
