@@ -83,10 +83,10 @@ def flag(name, value):
 
 
 def progress(name, value):
-    """Return ``value`` if it is a progress switch: ``True``, ``False``, ``None`` or ``progress(done, total)``."""
-    if value is None or isinstance(value, (bool, np.bool_)) or callable(value):
+    """Return ``value`` if it is a progress switch: ``True``, ``False``, ``None``, ``'log'`` or ``progress(done, total)``."""
+    if value is None or isinstance(value, (bool, np.bool_)) or callable(value) or (isinstance(value, str) and value == "log"):
         return value
-    raise ArgumentTypeError(f"`{name}` must be True, False, None or a callable progress(done, total), got {value!r}.")
+    raise ArgumentTypeError(f"`{name}` must be True, False, None, 'log' or a callable progress(done, total), got {value!r}.")
 
 
 def optional_callable(name, value, signature):

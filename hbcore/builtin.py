@@ -77,6 +77,7 @@ class DuffingScene(Scene):
         omegas = np.linspace(params["omega_min"], params["omega_max"], params["n_omega"])
         system = duffing(zeta=params["zeta"], k3=params["k3"], force=params["force"])
         with ProgressBar(1, progress, label=self.name) as bar:
+            bar.task(f"steady states: sweeps and continuation over {len(omegas)} Ω")
             ss = steady_states(system, omegas, FourierBasis(params["n_harmonics"]))
             bar.update()
         rows = []

@@ -95,7 +95,8 @@ def cmd_run(args, out):
             out.write(scene_help(args.scene, scenes[args.scene]))
         return 0
     overrides = _parse_sets(args.set)
-    progress = False if args.no_progress else None
+    # off a terminal (a log file, CI): one line per sub-task instead of a redrawn bar
+    progress = False if args.no_progress else (True if sys.stderr.isatty() else "log")
     if args.scene is None:
         names = [n for n, c in scenes.items() if getattr(c, "default_run", False)]
         if not names:

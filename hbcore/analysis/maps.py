@@ -265,6 +265,7 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     out = [None] * len(rows)
     tasks = [(build, row, omegas, basis, newton, x0) for row in rows]
     with ProgressBar(len(rows), progress, label=label) as bar:
+        bar.task(f"{len(rows)} rows × {len(omegas)} Ω" + (f" on {n_workers} workers" if n_workers > 1 else ""))
         if executor is None:
             for i, args in enumerate(tasks):
                 out[i] = _run_row(*args)

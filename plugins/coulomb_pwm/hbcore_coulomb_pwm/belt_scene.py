@@ -155,13 +155,17 @@ class Belt(hbcore.Scene):
         keys = ("friction", "n_harmonics", "normal", "zeta", "mu_s", "mu_d", "v_s", "eps", "penalty")
         kw = {k: params[k] for k in keys}
         t0 = time.perf_counter()
-        n_stage = 2 + (params["alpha"] < 1.0)
-        with hbcore.ProgressBar(n_stage, progress, label=self.name) as bar:
+        idx = np.unique(np.linspace(0, v.size - 1, min(params["validate"], v.size)).round().astype(int)) \
+            if params["validate"] else np.zeros(0, dtype=int)
+        pwm = params["alpha"] < 1.0
+        # units: one HB cycle sweep, one time-domain cycle
+        with hbcore.ProgressBar((1 + len(idx)) * (1 + pwm), progress, label=self.name) as bar:
+            bar.task(f"HBM limit cycles ({len(v)} belt speeds)")
             rows = [dict(r, method="hbm") for r in belt_cycles(v, **kw)]
             bar.update()
             t_hbm = time.perf_counter() - t0
             if params["validate"]:
-                idx = np.unique(np.linspace(0, v.size - 1, min(params["validate"], v.size)).round().astype(int))
+                bar.task(f"time domain: {len(idx)} cycles")
                 for vb in v[idx]:
                     r = solve_cycle(vb, normal=params["normal"], zeta=params["zeta"], mu_s=params["mu_s"],
                                     mu_d=params["mu_d"], v_s=params["v_s"])
@@ -169,10 +173,13 @@ class Belt(hbcore.Scene):
                                      amplitude=r.amplitude, mean=r.mean, rms=r.rms, stick_fraction=r.stick_fraction,
                                      converged=r.success, status=r.message, iterations=r.n_events, time_s=r.time,
                                      method="time_domain"))
-            bar.update()
-            if params["alpha"] < 1.0:
+                    bar.update()
+            if pwm:
+                bar.task(f"HBM under the PWM load ({len(v)} belt speeds)")
                 rows += [dict(r, method="hbm_pwm") for r in _pwm_rows(params, v, rows)]
+                bar.update()
                 if params["validate"]:
+                    bar.task(f"time domain under the PWM load: {len(idx)} cycles")
                     N = make_load("pwm", Q=params["normal"], alpha=params["alpha"],
                                   load_harmonics=params["load_harmonics"])
                     for vb in v[idx]:
@@ -182,7 +189,7 @@ class Belt(hbcore.Scene):
                                          amplitude=r.amplitude, mean=r.mean, rms=r.rms,
                                          stick_fraction=r.stick_fraction, converged=r.success, status=r.message,
                                          iterations=r.n_events, time_s=r.time, method="time_domain_pwm"))
-                bar.update()
+                        bar.update()
         # the constant parameters (friction, Nh, load, ...) are in the JSON's "parameters", not on every row
         errors = {}
         for hm, tm, key in (("hbm", "time_domain", ""), ("hbm_pwm", "time_domain_pwm", "pwm_")):

@@ -11,7 +11,7 @@ Load level: ``load = r·μs·Q/Tp`` as in the paper; ``Q = load·Tp/r_mu``.
 
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
@@ -186,15 +186,26 @@ def _oracle_task(task):
     return oracle_points(params, omegas, **kw)
 
 
-def oracle_many(params, tasks, workers=1):
+def oracle_many(params, tasks, workers=1, bar=None, what=""):
     """Run several :func:`oracle_points` sweeps, ``tasks`` = list of (omegas, kwargs).
 
     With ``workers > 1`` each sweep is cut into contiguous chunks spread over a process pool
     (the exact integrator is the expensive part of the studies: ~1 s a point for a 50-harmonic
-    clipped series, ~0.05 s for the exact pulse).  Returns one row list per task.
+    clipped series, ~0.05 s for the exact pulse).  Returns one row list per task.  ``bar``
+    (an :class:`hbcore.ProgressBar` counting time-domain points) advances as sweeps or chunks end;
+    ``what`` names the sub-task on it.
     """
+    n_points = sum(len(np.atleast_1d(om)) for om, _ in tasks)
+    if bar is not None:
+        bar.task(f"time domain{' ' + what if what else ''}: {n_points} point{'s' if n_points != 1 else ''} in {len(tasks)} "
+                 f"sweep{'s' if len(tasks) != 1 else ''}" + (f" on {workers} processes" if workers > 1 else ""))
     if workers <= 1:
-        return [oracle_points(params, om, **kw) for om, kw in tasks]
+        out = []
+        for om, kw in tasks:
+            out.append(oracle_points(params, om, **kw))
+            if bar is not None:
+                bar.update(len(np.atleast_1d(om)))
+        return out
     chunks, owner = [], []
     for t, (om, kw) in enumerate(tasks):
         om = np.asarray(om, dtype=float)
@@ -202,10 +213,17 @@ def oracle_many(params, tasks, workers=1):
             if len(part):
                 chunks.append((params, part, kw))
                 owner.append(t)
-    out = [[] for _ in tasks]
+    parts = [None] * len(chunks)
     with ProcessPoolExecutor(workers) as ex:
-        for t, rows in zip(owner, ex.map(_oracle_task, chunks)):
-            out[t].extend(rows)
+        futures = {ex.submit(_oracle_task, c): i for i, c in enumerate(chunks)}
+        for fut in as_completed(futures):  # the bar moves as chunks end; the rows keep their order
+            i = futures[fut]
+            parts[i] = fut.result()
+            if bar is not None:
+                bar.update(len(chunks[i][1]))
+    out = [[] for _ in tasks]
+    for t, rows in zip(owner, parts):
+        out[t].extend(rows)
     return out
 
 
@@ -292,17 +310,19 @@ class Fig2(_PaperScene):
         rows = []
         kappa = params["kappa"]
         val = _subset(omegas, params["n_validate"])
-        with hbcore.ProgressBar(4, progress, label=self.name) as bar:
+        # units: one HB sweep, one time-domain point (the references are the slow part)
+        with hbcore.ProgressBar(len(cases) * (1 + len(val)), progress, label=self.name) as bar:
             for case, d in cases.items():
                 k = kappa if len(d) > 1 else 1
                 sysk = _system_kwargs(params, load_model="fourier", d=list(d), kappa=k)
+                bar.task(f"{case} HBM sweep ({len(omegas)} Ω)")
                 rows += _tag(hbm_sweep(dict(params, subharmonic=k), omegas, **sysk), case=case, method="hbm",
                              d=" ".join(map(str, d)))
                 bar.update()
                 if len(val):
-                    ref = oracle_many(params, [(val, dict(d=list(d), kappa=k))], params["workers"])[0]
+                    ref = oracle_many(params, [(val, dict(d=list(d), kappa=k))], params["workers"], bar=bar,
+                                      what=case)[0]
                     rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)))
-                bar.update()
         err = _rel_errors([r for r in rows if r["case"] == "time_varying" and r["method"] == "hbm"],
                           [r for r in rows if r["case"] == "time_varying" and r["method"] == "time_domain"])
         # N(τ) over one load period at Ω = omega_load_plot
@@ -403,19 +423,22 @@ class Fig4(_PaperScene):
         omegas = _omegas(params)
         rows = []
         stab_at = _subset(omegas, params["n_stability"])
-        with hbcore.ProgressBar(len(params["alphas"]) + 1, progress, label=self.name) as bar:
+        val = _subset(omegas, params["n_validate"])
+        # units: one HB sweep, one exact-orbit stability point, one time-domain point
+        total = len(params["alphas"]) * (1 + len(stab_at)) + len(val)
+        with hbcore.ProgressBar(total, progress, label=self.name) as bar:
             for a in params["alphas"]:
+                bar.task(f"α = {a}: HBM sweep ({len(omegas)} Ω)"
+                         + (f", exact-orbit stability at {len(stab_at)} Ω" if len(stab_at) else ""))
                 rows += _tag(hbm_sweep(params, omegas, exact_at=stab_at,
                                        **_system_kwargs(params, load=params["load"], alpha=a)),
                              alpha=a, method="hbm")
-                bar.update()
-            val = _subset(omegas, params["n_validate"])
+                bar.update(1 + len(stab_at))
             kind = "exact" if params["load_model"] == "pwm_exact" else "series"
             if len(val):
                 ref = oracle_many(params, [(val, dict(load=params["load"], alpha=params["alpha_validate"], kind=kind))],
-                                  params["workers"])[0]
+                                  params["workers"], bar=bar, what=f"[{kind}] α = {params['alpha_validate']}")[0]
                 rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain")
-            bar.update()
         err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
                           [r for r in rows if r["method"] == "time_domain"])
         fig, ax = _fig()
@@ -703,21 +726,25 @@ class Claims(_PaperScene):
 
         claims = []
         methods = [("hbm", None)] + [("time_domain", k) for k in refs]
-        n_tasks = len(methods) * 3 + len(params["loads"]) * (1 + len(refs))
-        with hbcore.ProgressBar(n_tasks, progress, label=self.name) as bar:
+        om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
+        # units: one HB sweep, one time-domain point (what takes the time: ~0.05-1 s each)
+        n_units = (3 + 3 * len(refs) * len(om_all)
+                   + len(params["loads"]) * (params["opt_n_alpha"] + len(refs) * params["opt_n_alpha_ref"]))
+        with hbcore.ProgressBar(n_units, progress, label=self.name) as bar:
             # 1-3: bands, ratio, quoted value (all on one frequency grid + the two quoted Ω)
-            om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
             res = {}
             keys = [(m, k, a) for m, k in methods for a in (0.4, 0.8, 1.0)]
-            for key in keys:  # one bar step per sweep, the time-domain references included
+            for key in keys:
                 method, kind, a = key
                 if method == "hbm":
+                    bar.task(f"bands: HBM sweep α = {a} ({len(om_all)} Ω)")
                     rows = hbm_sweep(params, om_all, **_system_kwargs(params, load=L, alpha=a))
+                    bar.update()
                 else:
-                    rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=kind))], params["workers"])[0]
+                    rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=kind))], params["workers"],
+                                       bar=bar, what=f"[{kind}] bands α = {a}")[0]
                 res[key] = add(rows, part="fig4_points", method=method,
                                reference_load=kind or params["load_model"], load=L, alpha=a)
-                bar.update()
             for method, kind in methods:
                 label = method if kind is None else f"{method}[{kind}]"
                 r1 = res[(method, kind, 1.0)]
@@ -752,10 +779,12 @@ class Claims(_PaperScene):
             alphas_ref = np.linspace(0.5, 1.0, params["opt_n_alpha_ref"])
             for Lk in params["loads"]:
                 grid = {}
+                bar.task(f"optimal α, load {Lk}: {len(alphas)} HBM sweeps ({len(opt_om)} Ω)")
                 for a in alphas:
                     grid[a] = add(hbm_sweep(params, opt_om, **_system_kwargs(params, load=Lk, alpha=float(a))),
                                   part="optimal_alpha_hbm", method="hbm", reference_load=params["load_model"], load=Lk,
                                   alpha=float(a))
+                    bar.update()
                 th1 = np.array([r["theta_rms"] for r in grid[alphas[-1]]])
                 ratio = np.array([[r["theta_rms"] for r in grid[a]] for a in alphas]) / th1
                 ia, io = np.unravel_index(np.argmin(ratio), ratio.shape)
@@ -765,11 +794,10 @@ class Claims(_PaperScene):
                                    ours=f"α={alphas[ia]:.3f} at Ω={opt_om[io]:.3f} (θ/θ(α=1) = {ratio[ia, io]:.3f}; α step {alphas[1] - alphas[0]:.3f})",
                                    deviation_pct=_deviation(0.8, alphas[ia]),
                                    rows=f"claims_points.csv row_id {best['row_id']}, {ref1['row_id']}"))
-                bar.update()
                 om_star = float(opt_om[io])
                 for kind in refs:
                     per_alpha = oracle_many(params, [([om_star], dict(load=Lk, alpha=float(a), kind=kind)) for a in alphas_ref],
-                                            params["workers"])
+                                            params["workers"], bar=bar, what=f"[{kind}] optimal α, load {Lk}")
                     rr = [dict(r[0], alpha=float(a)) for r, a in zip(per_alpha, alphas_ref)]
                     rr = add(rr, part="optimal_alpha_time_domain", method="time_domain", reference_load=kind, load=Lk)
                     th = np.array([r["theta_rms"] for r in rr])
@@ -779,7 +807,6 @@ class Claims(_PaperScene):
                                        ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
                                        deviation_pct=_deviation(0.8, alphas_ref[j]),
                                        rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
-                    bar.update()
         for c in claims:
             c["agreement"] = _verdict(c["deviation_pct"])
         fig, ax = _fig()
@@ -818,14 +845,17 @@ class Energy(_PaperScene):
         alphas = np.linspace(0.1, 1.0, params["n_alpha"])
         rows = []
         kind = "exact" if params["load_model"] == "pwm_exact" else "series"
-        with hbcore.ProgressBar(len(alphas), progress, label=self.name) as bar:
+        # units: one HB sweep, one time-domain point (the references take ~all the time)
+        n_ref = len(alphas) * len(params["omegas"]) if params["reference"] else 0
+        with hbcore.ProgressBar(len(alphas) + n_ref, progress, label=self.name) as bar:
+            bar.task(f"HBM sweeps: {len(alphas)} α × {len(params['omegas'])} Ω")
             for a in alphas:
                 rows += _tag(hbm_sweep(params, params["omegas"], **_system_kwargs(params, load=params["load"], alpha=float(a))),
                              alpha=float(a), method="hbm")
                 bar.update()
             if params["reference"]:
                 refs = oracle_many(params, [(params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind))
-                                            for a in alphas], params["workers"])
+                                            for a in alphas], params["workers"], bar=bar, what=f"[{kind}] {len(alphas)} α")
                 for a, ref in zip(alphas, refs):
                     rows += _tag(ref, alpha=float(a), method="time_domain")
         fig, ax = _fig(1, 2)
@@ -906,14 +936,16 @@ class FRF(hbcore.Scene):
         t0 = time.perf_counter()
         if params.get("load_omega") is not None:
             return self._free_carrier(params, omegas, kw, t0)
-        with hbcore.ProgressBar(2, progress, label=self.name) as bar:
+        val = _subset(omegas, params["validate"])
+        with hbcore.ProgressBar(1 + len(val), progress, label=self.name) as bar:
+            bar.task(f"HBM sweep ({len(omegas)} Ω" + (", refined" if params["refine"] else "") + ")")
             rows = _tag(hbm_sweep(p, omegas, tau_g=params["tau_g"], refine=params["refine"],
                                   exact_at=_subset(omegas, params["n_stability"]), **kw),
                         method="hbm", d=" ".join(map(str, params["d"])))
             bar.update()
             t_hbm = time.perf_counter() - t0
             if params["validate"]:
-                val = _subset(omegas, params["validate"])
+                bar.task(f"time domain: {len(val)} points")
                 if params["tau_g"] == 0.0:
                     kind = "exact" if params["load_model"] == "pwm_exact" else "series"
                     ref = oracle_points(params, val, load=params["load"], alpha=params["alpha"], kind=kind,
@@ -928,7 +960,7 @@ class FRF(hbcore.Scene):
                                         converged=r.success, iterations=r.n_periods, time_s=r.time, energy=r.e_friction,
                                         stick_fraction=r.stick_fraction))
                 rows += _tag(ref, method="time_domain", d=" ".join(map(str, params["d"])))
-            bar.update()
+                bar.update(len(val))
         fig, ax = _fig()
         _plot_hbm(ax[0, 0], [r for r in rows if r["method"] == "hbm"], color="C0", label="HBM")
         o, th = _series(rows, method="time_domain")
