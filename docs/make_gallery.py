@@ -44,9 +44,10 @@ def _section(name, scene, figures, params, seconds):
     return lines
 
 
-def main(out_dir=None, only=None, pm=None):
+def main(out_dir=None, only=None, pm=None, settings=None):
     """Run the scenes (``only``: a list of names; ``pm``: a plugin manager, default every
-    installed plugin) and write ``gallery.md``; returns its path."""
+    installed plugin; ``settings``: per-scene overrides replacing :data:`SMALL`'s, e.g. the
+    tiny grids of the default test run) and write ``gallery.md``; returns its path."""
     out_dir = os.path.abspath(out_dir or os.path.dirname(os.path.abspath(__file__)))
     img = os.path.join(out_dir, "img", "gallery")
     os.makedirs(img, exist_ok=True)
@@ -59,7 +60,7 @@ def main(out_dir=None, only=None, pm=None):
              "Regenerate with `python docs/make_gallery.py` (tested by `tests/test_gallery.py`).", ""]
     failed = []
     for name in names:
-        params = SMALL.get(name, {})
+        params = dict((settings or {}).get(name, SMALL.get(name, {})))
         work = tempfile.mkdtemp(prefix=f"hbcore-gallery-{name}-")
         try:
             t0 = time.perf_counter()

@@ -35,9 +35,18 @@ def _pm():
     return plugins.make_plugin_manager(load_entrypoints=True)  # every installed plugin's scenes
 
 
+# the default run draws three scenes on tiny grids (the gallery's own small settings took ~45 s
+# at load 6, mostly frf refining 24 points of the 50-harmonic series load by solve_ivp, 3.6 s a
+# point; the exact pulse has closed-form segments); -m slow runs every scene at the gallery settings
+TINY = {"duffing": {"n_omega": "9", "n_harmonics": "5"}, "fig3": {"n_points": "201"},
+        "frf": {"n_omega": "5", "n_harmonics": "8", "refine": "1", "load_model": "pwm_exact"}}
+
+
 def test_gallery_script_on_a_few_scenes(tmp_path):
-    path = _gallery().main(tmp_path, only=["duffing", "fig3", "frf"], pm=_pm())
+    path = _gallery().main(tmp_path, only=["duffing", "fig3", "frf"], pm=_pm(), settings=TINY)
     _check(path, ["duffing", "fig3", "frf"])
+    text = pathlib.Path(path).read_text()
+    assert "`hbcore run frf --set n_omega=5 --set n_harmonics=8 --set refine=1 --set load_model=pwm_exact`" in text
 
 
 @pytest.mark.slow

@@ -135,3 +135,30 @@ def test_fig4_and_claims_count_the_time_domain_points(tmp_path, capsys):
     assert names[6:] == ["optimal α, load 0.6: 3 HBM sweeps (3 Ω)", "time domain [exact] optimal α, load 0.6: 3 points in 3 sweeps"]
     # 3 HB sweeps + 15 band points + 3 HB sweeps + 3 points: every unit counted, none twice
     assert [int(m["done"]) for m in tasks] == [0, 1, 2, 3, 8, 13, 18, 21] and int(done["done"]) == int(done["total"]) == 24
+
+
+def test_every_registered_scene_draws_a_bar_that_ends_full(tmp_path, capsys):
+    """Each scene of both plugins and hbcore's own, at tiny sizes, with progress='log': its bar
+    names at least one sub-task and closes with done == total (no unit counted twice or missed).
+    The time-domain parts are counted point by point in the tests above (energy, fig4, claims)."""
+    from hbcore_contact import scenes as C
+    from hbcore_coulomb_pwm import scenes as S
+    from hbcore_coulomb_pwm.belt_scene import Belt
+
+    from hbcore.builtin import DuffingScene
+
+    tiny = [
+        (C.JenkinsFRF, {"n_omega": "2", "validate": "0", "refine": "1"}),
+        (C.IwanMicroslip, {"amplitudes": "0.1,0.5", "n_sliders": "20"}),
+        (C.GapFRF, {"n_harmonics": "5"}),
+        (C.Contact2DFRF, {"n_omega": "3", "n_harmonics": "5"}),
+        (C.RubFRF, {"n_omega": "3", "validate": "1", "n_harmonics": "7"}),
+        (S.Fig2, {"n_omega": "3", "n_validate": "0", "workers": "1", "n_harmonics": "6"}),
+        (S.FRF, {"omegas": "0.5,1.2", "validate": "1", "n_harmonics": "6", "load_model": "pwm_exact"}),
+        (Belt, {"n_v": "3", "validate": "0"}),
+        (DuffingScene, {"n_omega": "7"}),
+    ]
+    for cls, params in tiny:
+        cls().run(tmp_path / cls.name, params, progress="log")
+        tasks, done = _parse(capsys.readouterr().err, cls.name)
+        assert tasks and int(done["done"]) == int(done["total"]), (cls.name, tasks, done)

@@ -104,6 +104,15 @@ class _ContactScene(hbcore.Scene):
 
         return dict(super().versions(), **{"hbcore-contact": __version__})
 
+    def compute(self, params, *, progress=None):
+        """Run :meth:`_compute` under a progress bar of :meth:`units` units (``hbcore.ProgressBar``)."""
+        with hbcore.ProgressBar(self.units(params), progress, label=self.name) as bar:
+            return self._compute(params, bar)
+
+    def units(self, params):
+        """Units of work of similar cost: one sweep, continuation or time-domain point each."""
+        return 1
+
 
 def _validate_points(omegas, n):
     idx = np.unique(np.round(np.linspace(0, len(omegas) - 1, min(n, len(omegas)))).astype(int)) if n else []
@@ -125,14 +134,22 @@ class JenkinsFRF(_ContactScene):
                     "exact_status", kind="bool"),
     })
 
-    def compute(self, params, *, progress=None):
+    def units(self, params):
+        n = len(_omegas(params))
+        return 1 + (n if params["refine"] else 0) + len(_validate_points(np.arange(n), params["validate"]))
+
+    def _compute(self, params, bar):
         system = models.two_dof_jenkins(forcing=params["forcing"], kt=params["kt"], slip_force=params["slip_force"])
         basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=params["n_samples"])
         om = _omegas(params)
         t0 = time.perf_counter()
+        bar.task(f"HB sweep ({len(om)} Ω)")
         fr = hbcore.frequency_response(system, om, basis)
+        bar.update()
         t_hb = time.perf_counter() - t0
         rows = []
+        if params["refine"]:
+            bar.task(f"exact orbits (refine) at {len(om)} Ω")
         for i in range(len(om)):
             s = fr.solution(i)
             rows.append(dict(method="hbm", omega=float(s.omega), rms_1=float(s.rms[0]), rms_2=float(s.rms[1]),
@@ -140,8 +157,11 @@ class JenkinsFRF(_ContactScene):
                              energy=float(s.dissipated_energy()) if s.success else float("nan")))
             if params["refine"]:
                 rows[-1].update(_exact_columns(s))
+                bar.update()
         errors = []
         el = system.nonlinearities[0]
+        if params["validate"]:
+            bar.task(f"event-driven references at {len(_validate_points(om, params['validate']))} Ω")
         for w in _validate_points(om, params["validate"]):
             s = hbcore.solve(system, w, basis)
             p = hbcore.HBProblem(system, s.basis)
@@ -158,6 +178,7 @@ class JenkinsFRF(_ContactScene):
             rows.append(dict(method="time_domain", omega=w, rms_1=float(rr[0]), rms_2=float(rr[1]),
                              converged=bool(ref.success), newton_steps=int(ref.n_newton), energy=float("nan"),
                              hbm_rel_error=errors[-1]))
+            bar.update()
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], "-", label="HB DOF 1")
         td = [r for r in rows if r["method"] == "time_domain"]
@@ -197,10 +218,14 @@ class IwanMicroslip(_ContactScene):
                         minimum=0.0, strict_minimum=True),
     }
 
-    def compute(self, params, *, progress=None):
+    def units(self, params):
+        return len(params["amplitudes"])
+
+    def _compute(self, params, bar):
         el = Iwan(params["kt"], params["slip_force"], n_sliders=params["n_sliders"])
         tau = 2 * np.pi * np.arange(2048) / 2048
         rows = []
+        bar.task(f"periodic states of {params['n_sliders']} sliders at {len(params['amplitudes'])} amplitudes")
         for a in params["amplitudes"]:
             X = a * el.delta_max
             W = el.dissipated_energy(X * np.cos(tau))
@@ -209,6 +234,7 @@ class IwanMicroslip(_ContactScene):
             rows.append(dict(amplitude=X, amplitude_rel=a, energy=W, energy_closed_form=Wc,
                              backbone=float(el.backbone(np.array([X]))[0]),
                              backbone_closed_form=float(Iwan.backbone_closed_form(X, el.stiffness, el.slip_force))))
+            bar.update()
         small = [r for r in rows if r["amplitude_rel"] <= 0.3]
         slope = (float(np.polyfit(np.log([r["amplitude"] for r in small]), np.log([r["energy"] for r in small]), 1)[0])
                  if len(small) >= 2 else None)
@@ -241,10 +267,14 @@ class GapFRF(_ContactScene):
         "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1, maximum=1000),
     })
 
-    def compute(self, params, *, progress=None):
+    def units(self, params):
+        return 2
+
+    def _compute(self, params, bar):
         rows = []
         branches = {}
         for law in ("exact", "regularized"):
+            bar.task(f"continuation, {law} law")
             el = (UnilateralGap(params["stiffness"], params["gap"]) if law == "exact"
                   else regularized_gap(params["stiffness"], params["gap"], eps=params["eps"]))
             system = hbcore.System(mass=1.0, damping=params["damping"], stiffness=params["k0"],
@@ -256,6 +286,7 @@ class GapFRF(_ContactScene):
                                           # while Hill's truncated matrix misjudges points near the kink
                                           stability="monodromy" if law == "exact" else "hill")
             branches[law] = br
+            bar.update()
             for w, r, st in zip(br.omega, np.atleast_2d(br.rms.T).T, br.stable):
                 rows.append(dict(law=law, omega=float(w), rms=float(np.ravel(r)[0]), stable=bool(st)))
         fig, ax = _fig()
@@ -285,7 +316,7 @@ class Contact2DFRF(_ContactScene):
         "n_harmonics": P(15, "harmonics Nh", kind="int", minimum=1, maximum=1000),
     })
 
-    def compute(self, params, *, progress=None):
+    def _compute(self, params, bar):
         el = FrictionContact2D(np.eye(2), kt=params["kt"], kn=params["kn"], mu=params["mu"], gap=0.0)
         system = hbcore.System(mass=np.eye(2), damping=np.diag([0.05, 0.1]), stiffness=np.diag([1.0, 4.0]),
                                forcing={"cos": {1: np.array([params["tangential_forcing"], params["normal_forcing"]])},
@@ -293,7 +324,9 @@ class Contact2DFRF(_ContactScene):
                                nonlinearities=[el])
         basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=1024)
         om = _omegas(params)
+        bar.task(f"HB sweep ({len(om)} Ω)")
         fr = hbcore.frequency_response(system, om, basis)
+        bar.update()
         rows = []
         for i in range(len(om)):
             s = fr.solution(i)
@@ -326,7 +359,10 @@ class RubFRF(_ContactScene):
         "validate": P(2, "time-domain reference points (0: none)", kind="int", minimum=0, maximum=10_000),
     })
 
-    def compute(self, params, *, progress=None):
+    def units(self, params):
+        return 1 + len(_validate_points(np.arange(len(_omegas(params))), params["validate"]))
+
+    def _compute(self, params, bar):
         rub = RadialRub(np.eye(2), kn=params["kn"], gap=params["gap"], mu=params["mu"], eps=params["eps"])
         u = params["unbalance"]
         forcing = {"cos": {1: np.array([u, 0.0])}, "sin": {1: np.array([0.0, u])}}
@@ -334,7 +370,9 @@ class RubFRF(_ContactScene):
                                forcing=forcing, nonlinearities=[rub])
         basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=1024)
         om = _omegas(params)
+        bar.task(f"HB sweep ({len(om)} Ω)")
         fr = hbcore.frequency_response(system, om, basis)
+        bar.update()
         rows = []
         for i in range(len(om)):
             s = fr.solution(i)
@@ -342,6 +380,8 @@ class RubFRF(_ContactScene):
             rows.append(dict(method="hbm", omega=float(s.omega), rms_x=float(s.rms[0]), rms_y=float(s.rms[1]),
                              max_radius=float(r.max()), converged=bool(s.success)))
         errors = []
+        if params["validate"]:
+            bar.task(f"time-domain references at {len(_validate_points(om, params['validate']))} Ω")
         for w in _validate_points(om, params["validate"]):
             s = hbcore.solve(system, w, basis)
             q0 = basis.to_time(s.coefficients)[:, 0]
@@ -353,6 +393,7 @@ class RubFRF(_ContactScene):
             rows.append(dict(method="time_domain", omega=w, rms_x=float(rr[0]), rms_y=float(rr[1]),
                              max_radius=float(np.hypot(*ref.q).max()), converged=bool(ref.success),
                              hbm_rel_error=errors[-1]))
+            bar.update()
         fig, ax = _fig()
         ax[0].plot(om, fr.rms[:, 0], label="HB x")
         ax[0].plot(om, fr.rms[:, 1], label="HB y")
