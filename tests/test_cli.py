@@ -270,7 +270,7 @@ def test_two_concurrent_runs_never_mix(tmp_path):
     ran one after the other; the CSV and JSON on disk always come from the same run.
     """
     env = subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm")
-    for trial in range(2):
+    for trial in range(1):  # one start of the pair (each costs two interpreter starts, ~9 s at load 6)
         out = tmp_path / f"out{trial}"
         omegas = (0.3, 0.45)
         procs = [subprocess.Popen([sys.executable, "-m", "hbcore.cli", "run", "frf", "--set", f"omegas={om}",

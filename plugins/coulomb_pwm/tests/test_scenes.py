@@ -24,8 +24,10 @@ def test_fig3_reports_gibbs_numbers(tmp_path):
 
 
 def test_fig4_small_validates_against_the_oracle(tmp_path):
+    # n_stability 0: refining the 50-harmonic series load takes ~3.6 s a point (the stability
+    # columns are tested on the exact pulse: tests/test_refine_surfaces.py, test_fig4_and_frf_...)
     S.Fig4().run(tmp_path, {"n_omega": "5", "omega_min": "0.3", "omega_max": "1.5", "n_validate": "3",
-                            "workers": "1", "n_harmonics": "20"}, progress=False)
+                            "workers": "1", "n_harmonics": "20", "n_stability": "0"}, progress=False)
     meta = json.load(open(tmp_path / "fig4.json"))
     assert meta["hbm_vs_time_domain_rel_error"]["max"] < 0.05
     rows = _read(tmp_path / "fig4.csv")
