@@ -63,7 +63,7 @@ def test_duffing_many_harmonics_match_time_integration():
         sim = hbcore.simulate(s, om, n_harmonics=9)
         assert sol.success and sim.success
         assert sol.rms == pytest.approx(sim.rms, rel=1e-8)
-        np.testing.assert_allclose(sol.coefficients, sim.coefficients, atol=1e-8)
+        np.testing.assert_allclose(sol.coefficients, sim.coefficients, rtol=0, atol=3e-10)  # measured 2.9e-11
     # a smooth law converges exponentially in Nh (strong Duffing near its 1/3 superharmonic)
     strong = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[hbcore.Nonlinearity("x**3")])
     tight = hbcore.Newton(ftol=1e-14)
@@ -146,7 +146,7 @@ def test_rms_conventions_and_helpers():
     assert sol.rms == pytest.approx(np.sqrt(np.mean(x**2)), rel=1e-12)
     assert sol.rms_ac == pytest.approx(np.std(x), rel=1e-12)
     assert sol.mean == pytest.approx(0.5, rel=1e-12)
-    np.testing.assert_allclose(np.gradient(x, tau)[5:-5], v[5:-5], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(np.gradient(x, tau)[5:-5], v[5:-5], rtol=0, atol=5e-6)  # measured 5.3e-7 (central differences)
 
 
 def test_dissipated_energy_balances_input_power():
@@ -158,7 +158,7 @@ def test_dissipated_energy_balances_input_power():
     T = sol.period
     e_visc = 0.14 * np.mean(v**2) * T
     e_in = np.mean(np.sin(0.9 * tau) * v) * T
-    assert sol.dissipated_energy() + e_visc == pytest.approx(e_in, rel=1e-9)
+    assert sol.dissipated_energy() + e_visc == pytest.approx(e_in, rel=2e-15)  # measured 2.2e-16
 
 
 def test_readme_example_runs():

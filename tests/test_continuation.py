@@ -107,8 +107,8 @@ def test_circle_is_traced_once_around_with_both_folds_located():
     # direction=+1: λ increases first, so the fold at λ = +1 comes first
     assert [p.kind for p in branch.special_points] == ["fold", "fold"]
     lam_folds = [p.lam for p in branch.folds]
-    assert lam_folds[0] == pytest.approx(1.0, abs=1e-8)
-    assert lam_folds[1] == pytest.approx(-1.0, abs=1e-8)
+    assert lam_folds[0] == pytest.approx(1.0, abs=1e-12)  # measured 9.2e-14
+    assert lam_folds[1] == pytest.approx(-1.0, abs=5e-12)  # measured 4.3e-13
     for p in branch.folds:
         assert abs(p.x[0]) < 1e-8
         assert p.located
@@ -119,7 +119,7 @@ def test_circle_user_test_function_is_located():
     points = [p for p in branch.special_points if p.kind == "diagonal"]
     assert len(points) == 2
     r = 1 / math.sqrt(2)
-    np.testing.assert_allclose([(p.x[0], p.lam) for p in points], [(r, r), (-r, -r)], atol=1e-8)
+    np.testing.assert_allclose([(p.x[0], p.lam) for p in points], [(r, r), (-r, -r)], rtol=0, atol=3e-12)  # measured 2.4e-13
     # stored per-point values flip sign exactly across each bracket
     values = branch.test_values["diagonal"]
     np.testing.assert_allclose(values, branch.x[:, 0] - branch.lam, atol=1e-14)
@@ -135,7 +135,7 @@ def test_test_function_that_vanishes_at_the_folds_coincides_with_them():
     assert len(xs) == 2
     for p, fold in zip(xs, branch.folds):
         assert abs(p.x[0]) < 1e-8
-        assert p.lam == pytest.approx(fold.lam, abs=1e-8)
+        assert p.lam == pytest.approx(fold.lam, abs=1e-14)  # measured 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -149,12 +149,12 @@ def test_cubic_passes_both_folds_and_stops_exactly_at_the_bounds():
     assert_branch_invariants(CUBIC, branch)
     assert branch.lam[0] == -3.0 and branch.lam[-1] == 3.0
     x_end = np.roots([1, 0, -3, -3]).real.max()  # the real root of x³ − 3x − 3
-    assert branch.x[-1, 0] == pytest.approx(x_end, abs=1e-10)
+    assert branch.x[-1, 0] == pytest.approx(x_end, abs=5e-14)  # measured 4.4e-15
     assert branch.step_kind[-1] == "located"
     folds = branch.folds
     assert len(folds) == 2
-    assert folds[0].lam == pytest.approx(2.0, abs=1e-8) and folds[0].x[0] == pytest.approx(-1.0, abs=1e-8)
-    assert folds[1].lam == pytest.approx(-2.0, abs=1e-8) and folds[1].x[0] == pytest.approx(1.0, abs=1e-8)
+    assert folds[0].lam == pytest.approx(2.0, abs=1e-13) and folds[0].x[0] == pytest.approx(-1.0, abs=1e-13)  # 6.2e-15
+    assert folds[1].lam == pytest.approx(-2.0, abs=3e-13) and folds[1].x[0] == pytest.approx(1.0, abs=3e-13)  # 2.4e-14
     # x parametrises the S-curve, so it must increase monotonically along the branch
     assert np.all(np.diff(branch.x[:, 0]) > 0)
     assert branch.n_fev > 0 and branch.n_jev > 0 and branch.n_steps == branch.n_points - 1
@@ -168,7 +168,7 @@ def test_both_directions_are_joined_in_arclength_order():
     # the -1 half (λ decreasing, x increasing) is reversed in front: x decreases along the branch
     assert np.all(np.diff(branch.x[:, 0]) < 0)
     assert branch.lam[0] == 3.0 and branch.lam[-1] == -3.0
-    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], atol=1e-8)
+    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], rtol=0, atol=1e-14)  # measured 2.2e-16
     assert [p.index for p in branch.special_points] == sorted(p.index for p in branch.special_points)
     i = int(np.nonzero(branch.step_kind == "start")[0][0])
     assert branch.lam[i] == 0.0 and branch.x[i, 0] == pytest.approx(0.0, abs=1e-12)
@@ -182,8 +182,8 @@ def test_sparse_jacobian_gives_the_same_branch():
     )
     dense = continuation(CUBIC, [-2.0], -3.0, lam_bounds=(-3.0, 3.0))
     branch = continuation(sparse, [-2.0], -3.0, lam_bounds=(-3.0, 3.0))
-    np.testing.assert_allclose(branch.lam, dense.lam, atol=1e-10)
-    np.testing.assert_allclose([p.lam for p in branch.folds], [p.lam for p in dense.folds], atol=1e-10)
+    np.testing.assert_allclose(branch.lam, dense.lam, rtol=0, atol=1e-14)  # measured 1.1e-16
+    np.testing.assert_allclose([p.lam for p in branch.folds], [p.lam for p in dense.folds], rtol=0, atol=1e-14)  # measured 0
 
 
 @settings(max_examples=15, deadline=None)
@@ -210,9 +210,9 @@ def test_random_cubic_s_curves_fold_at_the_roots_of_dlam_dx(a, r1, delta, c):
     folds = branch.folds
     assert len(folds) == 2
     for fold, r in zip(folds, (r1, r2)):
-        assert fold.x[0] == pytest.approx(r, abs=1e-7)
+        assert fold.x[0] == pytest.approx(r, abs=1e-13)  # measured <= 8.2e-15
         assert fold.lam == pytest.approx(p(r), abs=1e-8 * (1 + abs(p(r))))
-    assert branch.x[-1, 0] == pytest.approx(x_end, abs=1e-8)
+    assert branch.x[-1, 0] == pytest.approx(x_end, abs=2e-10)  # measured <= 1.7e-11
 
 
 # ---------------------------------------------------------------------------------------------
@@ -233,7 +233,7 @@ def test_variable_scaling_resolves_a_fold_in_a_small_parameter():
     assert len(folds) == 2
     lf = ScaledFold.lam_fold
     assert folds[0].lam == pytest.approx(lf, abs=1e-12) and folds[1].lam == pytest.approx(-lf, abs=1e-12)
-    assert folds[0].x[1] == pytest.approx(-1 / math.sqrt(3), abs=1e-8)
+    assert folds[0].x[1] == pytest.approx(-1 / math.sqrt(3), abs=2e-14)  # measured 1.9e-15
     assert folds[0].x[0] == pytest.approx(lf * (-1 / math.sqrt(3)), abs=1e-12)
     # steps are measured in the scaled norm: a chord is at most ds_max / cos(max_angle) long,
     # so λ moves at most that over θ per step
@@ -308,13 +308,13 @@ def test_sweep_switches_to_arclength_only_at_the_folds_and_keeps_all_grid_soluti
     assert np.sum(kind == "natural") >= 90
     # arclength steps only near the folds: the middle branch is crossed with few points
     assert np.sum(kind == "arclength") < 30
-    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], atol=1e-8)
+    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], rtol=0, atol=2e-13)  # measured 1.7e-14
     # grid points lie exactly on the grid values, ordered by arclength
     grid = branch.on_grid
     assert set(np.round(branch.lam[grid], 12)) == set(np.round(lams, 12))
     assert np.all(np.min(np.abs(branch.lam[grid][:, None] - lams[None, :]), axis=1) == 0.0)
     at_zero = branch.x[grid & (branch.lam == lams[30]), 0]
-    np.testing.assert_allclose(at_zero, [-math.sqrt(3), 0.0, math.sqrt(3)], atol=1e-9)
+    np.testing.assert_allclose(at_zero, [-math.sqrt(3), 0.0, math.sqrt(3)], rtol=0, atol=5e-13)  # measured 4.8e-14
     # one solution per grid value outside the fold interval, three strictly inside
     for value in lams:
         count = np.sum(grid & (branch.lam == value))
@@ -341,7 +341,7 @@ def test_sweep_downwards_turns_at_the_fold_and_ends_where_the_curve_leaves_the_g
     branch = sweep_or_continue(CUBIC, [2.0], lams)
     assert branch.success and "lam_bounds[1]" in branch.message
     assert_branch_invariants(CUBIC, branch)
-    assert len(branch.folds) == 1 and branch.folds[0].lam == pytest.approx(-2.0, abs=1e-8)
+    assert len(branch.folds) == 1 and branch.folds[0].lam == pytest.approx(-2.0, abs=2e-13)  # measured 1.7e-14
     x_mid = [r.real for r in np.roots([1, 0, -3, -1]) if abs(r) < 1][0]
     assert branch.lam[-1] == 1.0 and branch.x[-1, 0] == pytest.approx(x_mid, abs=1e-10)
     assert branch.on_grid[-1]

@@ -86,7 +86,7 @@ def test_the_same_sweep_reads_the_same_through_every_curve_type(tmp_path):
     np.testing.assert_allclose(ss.up.rms, fr.rms, rtol=1e-10)
     np.testing.assert_allclose(ss.branches[0].rms[ss.branches[0].on_grid], fr.rms, rtol=1e-8)
     # harmonics chosen per point to 1e-9 of the rms: the same numbers as Nh = 9 (resolved here)
-    np.testing.assert_allclose(ad.rms, fr.rms, rtol=1e-7)
+    np.testing.assert_allclose(ad.rms, fr.rms, rtol=5e-10)  # measured 4.7e-11
     # the generic Branch under the ResponseBranch: same points, norm of the same coefficients
     np.testing.assert_array_equal(br.branch.values, br.values)
     np.testing.assert_allclose(br.branch.norm, np.linalg.norm(br.coefficients.reshape(br.n_points, -1), axis=1))

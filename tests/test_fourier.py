@@ -38,8 +38,8 @@ def test_layout_matches_eq4(nh, nu):
         for n in range(1, nh * nu + 1)
     )
     assert b.n_coef == 2 * nh * nu + 1
-    np.testing.assert_allclose(b.to_time(a), direct, atol=1e-12)
-    np.testing.assert_allclose(b.to_frequency(b.to_time(a)), a, atol=1e-12)
+    np.testing.assert_allclose(b.to_time(a), direct, rtol=0, atol=2e-13)  # measured 2.2e-14
+    np.testing.assert_allclose(b.to_frequency(b.to_time(a)), a, rtol=0, atol=3e-15)  # measured 3.3e-16
 
 
 def test_derivative_matrix_is_d_d_omega_tau():
@@ -65,7 +65,7 @@ def test_product_matrix_is_exact_derivative_of_aft(nh, nu, seed):
     a = rng.normal(size=b.n_coef)
     g = rng.normal(size=b.n_samples)
     P = b.product_matrix(g)
-    np.testing.assert_allclose(P @ a, b.to_frequency(g * b.to_time(a)), atol=1e-12 * (1 + np.abs(g).sum()))
+    np.testing.assert_allclose(P @ a, b.to_frequency(g * b.to_time(a)), rtol=0, atol=1e-15 * (1 + np.abs(g).sum()))  # 7e-16
 
 
 @pytest.mark.parametrize("degree", [2, 3, 5])
@@ -75,7 +75,7 @@ def test_aft_of_polynomial_exact_above_bound(degree):
     b = hbcore.FourierBasis(6, n_samples=K)
     a = np.random.default_rng(degree).normal(size=b.n_coef) * 0.5
     exact = _exact_power(b, a, degree)
-    np.testing.assert_allclose(b.to_frequency(b.to_time(a) ** degree), exact, atol=1e-12)
+    np.testing.assert_allclose(b.to_frequency(b.to_time(a) ** degree), exact, rtol=0, atol=1e-13)  # measured 1.4e-14
     # one sample below the bound the top harmonic aliases: the error is no longer round-off
     bad = hbcore.FourierBasis(6, n_samples=K - 1)
     err = np.abs(bad.to_frequency(bad.to_time(a) ** degree) - exact).max()

@@ -237,9 +237,9 @@ def test_ndof_reference_reduces_to_one_dof_reference():
     s = hbcore.System(1.0, 2 * zeta, 1.0, forcing={"sin": {1: 1.0}})
     ref = solve_periodic_ndof(s, omega, [1.0], lambda t: F + 0.0 * t, n_harmonics=5)
     assert one.success and ref.success and ref.stick_fraction > 0.1
-    assert ref.rms[0] == pytest.approx(one.theta_rms, rel=1e-7)
-    assert ref.stick_fraction == pytest.approx(one.stick_fraction, abs=1e-6)
-    np.testing.assert_allclose(ref.coefficients[0], one.harmonics, atol=1e-7)
+    assert ref.rms[0] == pytest.approx(one.theta_rms, rel=5e-12)  # measured 5e-13
+    assert ref.stick_fraction == pytest.approx(one.stick_fraction, abs=5e-14)  # measured 4.3e-15
+    np.testing.assert_allclose(ref.coefficients[0], one.harmonics, rtol=0, atol=8e-12)  # measured 7.9e-13
 
 
 @pytest.mark.parametrize("omega, sticks, tol", [(0.5, True, 1e-3), (1.2, False, 4e-3)])
@@ -277,7 +277,7 @@ def test_simulate_ndof_matches_hbm_duffing_chain():
     sol = hbcore.solve(s, omega, basis, newton=TIGHT)
     sim = hbcore.simulate(s, omega)
     assert sol.success and sim.success
-    np.testing.assert_allclose(basis.rms(sol.coefficients), sim.rms, rtol=1e-7)
+    np.testing.assert_allclose(basis.rms(sol.coefficients), sim.rms, rtol=4e-11)  # measured 3.9e-12
 
 
 # ------------------------------------------------------------------------------- models / plugins

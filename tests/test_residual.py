@@ -85,4 +85,4 @@ def test_aft_of_polynomial_law_exact_in_residual():
     a = np.random.default_rng(2).normal(size=b.n_coef)
     r = p.residual(a, 1.0) - p.linear_force(p.unpack(a), 1.0).ravel()
     fine = hbcore.FourierBasis(4, n_samples=4096)
-    np.testing.assert_allclose(r, fine.to_frequency(fine.to_time(a) ** 3), atol=1e-12)
+    np.testing.assert_allclose(r, fine.to_frequency(fine.to_time(a) ** 3), rtol=0, atol=1e-13)  # measured 1.1e-14

@@ -92,7 +92,7 @@ def test_stability_classes_match_hill_and_time_domain_monodromy(states):
         mu = np.linalg.eigvals(sim.monodromy)
         assert bool(np.all(np.abs(mu) < 1.0)) == bool(br.stable[i])
         assert sim.success == bool(br.stable[i])  # simulate reports an unstable orbit as such
-        assert np.sort(np.abs(mu)) == pytest.approx(np.sort(np.abs(br.multipliers[i])), rel=1e-5)
+        assert np.sort(np.abs(mu)) == pytest.approx(np.sort(np.abs(br.multipliers[i])), rel=1e-8)  # measured 1e-9
 
 
 def test_unconverged_points_are_nan_and_warned_once(caplog):

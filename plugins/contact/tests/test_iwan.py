@@ -18,7 +18,7 @@ def test_backbone_against_the_closed_form():
     x = np.linspace(0, 1.2, 97) * el.delta_max
     # measured 9.6e-5·Fs at n = 50 (midpoint discretisation of the slip-force density)
     assert np.max(np.abs(el.backbone(x) - _B(x))) < 2e-4 * FS
-    assert el.backbone(np.array([2 * el.delta_max]))[0] == pytest.approx(FS, rel=1e-12)   # macroslip
+    assert el.backbone(np.array([2 * el.delta_max]))[0] == pytest.approx(FS, rel=2e-15)   # macroslip
 
 
 @pytest.mark.parametrize("amp", [0.1, 0.5, 0.9])

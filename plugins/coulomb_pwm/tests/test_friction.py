@@ -28,7 +28,7 @@ def test_dlft_jacobian_matches_finite_differences(nh):
     Jfd = np.column_stack([(problem.residual(a + h * e, 0.45) - problem.residual(a - h * e, 0.45)) / (2 * h)
                            for e in np.eye(problem.n_unknowns)])
     # A sample crossing the friction limit within ±h would spoil one column; the point is generic.
-    np.testing.assert_allclose(J, Jfd, atol=1e-6)
+    np.testing.assert_allclose(J, Jfd, rtol=0, atol=3e-7)  # measured 3.3e-8 (finite differences)
     grid = problem.grid(0.45)
     forces = problem.element_samples(a, 0.45)[0][2]
     F = problem.elements[0].limit(grid)

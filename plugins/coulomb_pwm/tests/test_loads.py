@@ -42,8 +42,8 @@ def test_eq10_signs_match_numerical_projection(alpha, beta):
                  epsabs=1e-13, limit=200)[0] / math.pi
         q = quad(lambda x: pulse.value(x) * math.cos(n * x), 0, TWO_PI, points=edges,
                  epsabs=1e-13, limit=200)[0] / math.pi
-        assert d[2 * n - 1] == pytest.approx(p, abs=1e-10)
-        assert d[2 * n] == pytest.approx(q, abs=1e-10)
+        assert d[2 * n - 1] == pytest.approx(p, abs=1e-14)  # measured 8.7e-16
+        assert d[2 * n] == pytest.approx(q, abs=1e-14)  # measured 1.1e-15
 
 
 def test_pulse_on_interval_is_half_open_and_wraps():
@@ -80,7 +80,7 @@ def test_cell_average_exact_and_conservative():
     # compare with a brute-force fine average
     fine = np.linspace(-h / 2, h / 2, 20001)[:-1] + h / 40000
     brute = np.array([p.value(c + fine).mean() for c in phi])
-    np.testing.assert_allclose(avg, brute, atol=2e-4)
+    np.testing.assert_allclose(avg, brute, rtol=0, atol=1.5e-4)  # measured 1.5e-5
     # cells fully on / off give exactly Q / 0 (no Gibbs)
     assert set(np.round(avg, 12)) >= {0.0, 1.5}
 
@@ -95,7 +95,7 @@ def test_series_converges_to_pulse_away_from_edges():
 
 def test_fig3_gibbs_numbers():
     g = loads.gibbs_extremes()           # alpha = 0.8, tau_g = 0, 50 harmonics, Q = 1
-    assert g.overshoot == pytest.approx(0.085355, abs=2e-6)
+    assert g.overshoot == pytest.approx(0.085355, abs=1e-6)  # the quoted value has 6 decimals; measured 9e-8
     assert g.undershoot == pytest.approx(-0.094137, abs=2e-6)
     # both extremes sit next to the falling edge at 2 pi * 0.8 or the rising one at 0
     assert min(abs(g.phase_min - TWO_PI * 0.8), abs(g.phase_min - TWO_PI)) < 0.2

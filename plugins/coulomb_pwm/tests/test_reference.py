@@ -26,14 +26,14 @@ def test_no_friction_matches_closed_form(omega, load):
     res = R.solve_periodic(omega, load, zeta=0.07, tp=1.3, n_harmonics=3)
     assert res.status == 0, res.message
     th, dth, amp = _linear(omega, 0.07, 1.3, res.grid_tau)
-    np.testing.assert_allclose(res.grid_theta, th, atol=1e-10 * amp)
-    np.testing.assert_allclose(res.grid_dtheta, dth, atol=1e-10 * amp * omega)
-    assert res.theta_rms == pytest.approx(amp / math.sqrt(2), rel=1e-10)
-    assert res.theta_rms_ac == pytest.approx(amp / math.sqrt(2), rel=1e-10)
+    np.testing.assert_allclose(res.grid_theta, th, rtol=0, atol=3e-11 * amp)  # measured 2.8e-12·amp at most
+    np.testing.assert_allclose(res.grid_dtheta, dth, rtol=0, atol=2e-11 * amp * omega)  # measured 2.1e-12·amp·Ω
+    assert res.theta_rms == pytest.approx(amp / math.sqrt(2), rel=3e-12)  # measured 3.1e-13
+    assert res.theta_rms_ac == pytest.approx(amp / math.sqrt(2), rel=3e-12)
     # harmonics: theta = Im(z e^{i w t}) = Re(z) sin + Im(z) cos
     z = 1.3 / (1 - omega**2 + 2j * 0.07 * omega)
-    np.testing.assert_allclose(res.harmonics[:3], [0.0, z.real, z.imag], atol=1e-10 * amp)
-    np.testing.assert_allclose(res.harmonics[3:], 0.0, atol=1e-10 * amp)
+    np.testing.assert_allclose(res.harmonics[:3], [0.0, z.real, z.imag], rtol=0, atol=3e-12 * amp)  # measured 2.9e-13·amp
+    np.testing.assert_allclose(res.harmonics[3:], 0.0, rtol=0, atol=5e-13 * amp)  # measured 4.7e-14·amp
     assert res.e_friction == 0.0
     assert res.stick_fraction == 0.0 and res.n_stick_intervals == 0
 
@@ -50,8 +50,8 @@ def test_den_hartog_continuous_slip(zeta, peak):
     assert res.theta_max_abs == pytest.approx(peak, abs=1e-6)
     # sine forcing only shifts time: the peak is unchanged
     res_sin = R.solve_periodic(0.8, 0.3, zeta=zeta)
-    assert res_sin.theta_max_abs == pytest.approx(res.theta_max_abs, abs=1e-9)
-    assert res_sin.theta_rms == pytest.approx(res.theta_rms, abs=1e-9)
+    assert res_sin.theta_max_abs == pytest.approx(res.theta_max_abs, abs=5e-12)  # measured 5.5e-13
+    assert res_sin.theta_rms == pytest.approx(res.theta_rms, abs=4e-12)  # measured 3.4e-13
 
 
 # ---------------------------------------------------------------------------
@@ -77,7 +77,7 @@ def test_fixed_point_and_trajectory_consistency():
     load = R.pwm_load(0.6, 0.8)
     res = R.solve_periodic(0.45, load)
     x1 = R.period_map(res.state0, 0.45, load)
-    np.testing.assert_allclose(x1, res.state0, atol=1e-10)
+    np.testing.assert_allclose(x1, res.state0, rtol=0, atol=2e-14)  # measured 1.9e-15
     th0, dth0 = res.trajectory(np.array([0.0, res.period]))
     np.testing.assert_allclose(th0, res.state0[0], atol=1e-12)
     np.testing.assert_allclose(dth0, res.state0[1], atol=1e-12)
@@ -98,7 +98,7 @@ def test_harmonics_reconstruct_theta():
     rec = a[0] + np.sin(np.outer(res.grid_tau, w)) @ a[1::2] + np.cos(np.outer(res.grid_tau, w)) @ a[2::2]
     assert np.max(np.abs(rec - res.grid_theta)) < 1e-4
     # Parseval: rms_ac^2 = sum (a_s^2 + a_c^2)/2 (up to truncation)
-    assert res.theta_rms_ac**2 == pytest.approx(0.5 * np.sum(a[1:] ** 2), rel=1e-6)
+    assert res.theta_rms_ac**2 == pytest.approx(0.5 * np.sum(a[1:] ** 2), rel=3e-9)  # measured 7e-10
     assert res.theta_mean == a[0]
     assert res.theta_rms**2 == pytest.approx(res.theta_rms_ac**2 + a[0] ** 2, rel=1e-12)
 
@@ -108,11 +108,11 @@ def test_subharmonic_period_gives_same_orbit():
     r1 = R.solve_periodic(0.45, load)
     r2 = R.solve_periodic(0.45, load, nu=2, n_harmonics=4)
     assert r2.period == pytest.approx(2 * r1.period)
-    assert r2.theta_rms == pytest.approx(r1.theta_rms, abs=1e-9)
-    assert r2.e_friction == pytest.approx(2 * r1.e_friction, abs=1e-8)
+    assert r2.theta_rms == pytest.approx(r1.theta_rms, abs=3e-14)  # measured 2.8e-15
+    assert r2.e_friction == pytest.approx(2 * r1.e_friction, abs=3e-13)  # measured 3.4e-14
     # the nu=2 harmonics of the 1-periodic orbit live at even indices only
-    np.testing.assert_allclose(r2.harmonics[1:3], 0.0, atol=1e-9)
-    np.testing.assert_allclose(r2.harmonics[3:5], r1.harmonics[1:3], atol=1e-9)
+    np.testing.assert_allclose(r2.harmonics[1:3], 0.0, rtol=0, atol=1e-13)  # measured 1.3e-14
+    np.testing.assert_allclose(r2.harmonics[3:5], r1.harmonics[1:3], rtol=0, atol=5e-14)  # measured 4.8e-15
 
 
 def test_slip_from_rest_that_ends_within_first_step():
@@ -139,7 +139,7 @@ def test_sweep_warm_start_matches_cold():
     warm = R.sweep(oms, load)
     for om, w in zip(oms, warm):
         cold = R.solve_periodic(om, load)
-        assert w.theta_rms == pytest.approx(cold.theta_rms, abs=1e-10)
+        assert w.theta_rms == pytest.approx(cold.theta_rms, abs=3e-15)  # measured 2.2e-16
     # a load factory, e.g. for a fixed *time* delay
     fac = R.sweep(oms[:1], lambda om: loads.RectangularPulse.from_delay(0.6, 0.8, 1.0, om))
     assert fac[0].status == 0
