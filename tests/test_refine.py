@@ -44,7 +44,7 @@ def test_refined_rms_matches_the_plugin_oracle(load, omega, sticks):
     # measured against the oracle: rms 1e-14 .. 1.0e-11 (d-vector load, Ω = 0.5), stick fraction
     # 0 .. 1.3e-12; an event time found to 1e-7 instead of 1e-15 moves them to 2.7e-9 and 4.5e-9
     assert r.orbit.rms[0] == pytest.approx(ref.theta_rms, rel=1e-10)
-    assert r.rms == pytest.approx(ref.theta_rms, rel=1e-6)  # Nh = 25 coefficients of the exact orbit
+    assert r.rms == pytest.approx(ref.theta_rms, rel=1e-10)  # the exact orbit's rms (measured <= 1.0e-11)
     assert r.stick_fraction[0] == pytest.approx(ref.stick_fraction, abs=1e-11)
     if sticks is not None:
         assert (ref.stick_fraction > 0) == sticks
