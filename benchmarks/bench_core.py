@@ -418,9 +418,9 @@ def transform_crossover(dft_nhs=(5, 10, 16, 20, 31, 50, 100), nhs=(10, 20, 30, 4
             rows = rng.standard_normal((3, b.n_coef))
             if not b._dense:  # the table of the other path, for the measurement
                 object.__setattr__(b, "_syn_mat", F._synthesis_matrix(b.n_freq, k))
-            dense = _best_us(lambda: b._synthesise(rows))
+            dense = _best_us(lambda: b.synthesise(rows))
             object.__setattr__(b, "_dense", not b._dense)
-            fft = _best_us(lambda: b._synthesise(rows))
+            fft = _best_us(lambda: b.synthesise(rows))
             if b._dense:  # the basis chose the FFT: the second run was the dense one
                 fft, dense = dense, fft
             dft.append(dict(nh=nh, K=k, fft=fft, dense=dense, chosen="dense" if k <= F.DENSE_DFT_MAX_SAMPLES else "fft"))

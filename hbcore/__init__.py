@@ -83,7 +83,7 @@ from .analysis.limitcycle import (
     limit_cycle,
 )
 from .switching import CoulombSwitching, StatefulLaw, SwitchingLaw
-from .orbit import PeriodicOrbit, refine
+from .orbit import OrbitProblem, PeriodicOrbit, refine
 from .analysis.torus import (
     TorusBasis,
     TorusNonlinearity,
@@ -113,7 +113,7 @@ __all__ = [
     # exact orbits, time domain, stability, plots, models
     "refine", "simulate", "floquet", "plot_response", "load_model",
     # declaration and options
-    "System", "FourierBasis", "Nonlinearity", "Element", "TorusBasis", "Newton", "PseudoArclength",
+    "System", "FourierBasis", "Nonlinearity", "Element", "TorusBasis", "Newton", "PseudoArclength", "OrbitProblem",
     # results
     "Solution", "FrequencyResponse", "ResponseBranch", "SteadyStates", "Curve", "Status",
     # errors, plugins, progress

@@ -26,6 +26,7 @@ MOVED = {
     "hbcore.constraints": "hbcore.orbit.constraints",
     "hbcore.family": "hbcore.orbit.family",
     "hbcore.hybrid": "hbcore.orbit.hybrid",
+    "hbcore.stability_method": "hbcore.stability.method",
 }
 
 

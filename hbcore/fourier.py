@@ -394,10 +394,10 @@ class FourierBasis:
             raise ValueError(
                 f"`a` must have last dimension n_coef = {self.n_coef}, got shape {a.shape}."
             )
-        return self._synthesise(a)
+        return self.synthesise(a)
 
-    def _synthesise(self, a):
-        """:meth:`to_time` without the checks: ``a`` is a float array (..., n_coef)."""
+    def synthesise(self, a):
+        """:meth:`to_time` without the checks, for the assembly's hot path: ``a`` a float array (..., n_coef)."""
         if self._dense:
             return a @ self._syn_mat
         spec = np.zeros(a.shape[:-1] + (self.n_samples // 2 + 1,), dtype=complex)

@@ -269,7 +269,7 @@ def _kind_ok(kind, obj):
 
         return isinstance(obj, type) and issubclass(obj, Scene)
     if kind == "stability_methods":
-        from .stability_method import StabilityMethod
+        from .stability.method import StabilityMethod
 
         return isinstance(obj, type) and issubclass(obj, StabilityMethod)
     return callable(obj)  # elements, loads, models (and kinds added later): classes or factories

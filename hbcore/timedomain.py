@@ -1,4 +1,4 @@
-"""Time-domain validation: the same declared system integrated with ``scipy.integrate.solve_ivp``.
+"""Layer: analysis.  The same declared system integrated with ``scipy.integrate.solve_ivp``.
 
 ``simulate`` integrates ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq', τ) = p(τ)`` until the state
 repeats after one response period ``T = 2πν/Ω``, and reports the same measures as a harmonic
@@ -29,15 +29,14 @@ import logging
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from . import _validate
-from .elements import SampleGrid
 from .errors import ArgumentError, ArgumentTypeError, DeclarationError
 from .fourier import FourierBasis
-from .orbit.hybrid import HybridSystem, PeriodFlow, inverse_mass, variational_matrix
+from .orbit.hybrid import HybridSystem
+from .orbit.shooting import PeriodFlow
 from .newton import Newton, newton as _newton
-from .orbit import orbit_multipliers, shooting_problem
+from .orbit.shooting import orbit_multipliers, shooting_problem
 from .results import TimeSolution
 from .system import System
 
@@ -47,7 +46,12 @@ logger = logging.getLogger(__name__)
 
 
 class TimeDomainModel:
-    """First-order form ``y' = F(τ, y)`` of a system at one frequency, with its Jacobian.
+    """First-order form ``y' = F(τ, y)`` of a smooth system at one frequency, with its Jacobian.
+
+    A thin view of :class:`hbcore.orbit.hybrid.HybridSystem` (``laws='declared'``), the vector
+    field :func:`simulate` integrates, for systems whose elements all have a pointwise
+    time-domain law (no switching, no internal state).  Kept for this release; new code uses
+    the hybrid system (or :func:`simulate`) directly.
 
     Parameters
     ----------
@@ -57,75 +61,31 @@ class TimeDomainModel:
     """
 
     def __init__(self, system, omega, subharmonic=1):
-        if getattr(system, "is_sparse", False):  # first-order form needs dense M⁻¹, C, K
-            system = system.dense()
-        self.system = system
-        self.omega = float(omega)
-        self.subharmonic = int(subharmonic)
+        self.hybrid = HybridSystem(system, omega, subharmonic, laws="declared")
+        if self.hybrid.switching or self.hybrid.stateful:
+            raise DeclarationError(
+                "TimeDomainModel needs pointwise element laws f(x, x', τ); this system has switching or "
+                "stateful elements: use hbcore.simulate (event-driven) instead."
+            )
+        self.system, self.omega, self.subharmonic = self.hybrid.system, float(omega), int(subharmonic)
         self.n = system.n_dof
-        self.Minv = inverse_mass(system.mass)
-        self.elements = []
-        for i, e in enumerate(system.nonlinearities):
-            law = e.time_domain()
-            if law is None or law.uses_balance_force:
-                raise DeclarationError(
-                    f"nonlinearities[{i}] ({e!r}) has no time-domain law (it needs the harmonic-balance "
-                    "balance force); use its regularised variant or the plugin's own reference integrator."
-                )
-            w = np.ones(1) if law.direction is None else np.asarray(law.direction, dtype=float)
-            self.elements.append((law, w))
-        f = system.forcing
-        self._sin = [(float(k), a) for k, a in f["sin"].items()]
-        self._cos = [(float(k), a) for k, a in f["cos"].items()]
-        self._const = f["const"]
 
     @property
     def period(self):
         """Response period ``2πν/Ω``."""
-        return 2.0 * np.pi * self.subharmonic / self.omega
+        return self.hybrid.period
 
     def forcing(self, tau):
         """Forcing vector ``p(τ)``, shape (n_dof,)."""
-        p = self._const.copy()
-        for k, a in self._sin:
-            p = p + a * np.sin(k * self.omega * tau)
-        for k, a in self._cos:
-            p = p + a * np.cos(k * self.omega * tau)
-        return p
-
-    def _forces(self, tau, q, qd, need_jac):
-        n = self.n
-        fsum = np.zeros(n)
-        kx = np.zeros((n, n)) if need_jac else None
-        kv = np.zeros((n, n)) if need_jac else None
-        grid = SampleGrid(np.array([tau]), self.omega, self.subharmonic, None)
-        for law, w in self.elements:
-            out = law.evaluate(np.array([w @ q]), np.array([w @ qd]), grid)
-            fsum += w * float(np.asarray(out.force).ravel()[0])
-            if need_jac:
-                ww = np.outer(w, w)
-                if out.d_x is not None:
-                    kx += ww * float(np.asarray(out.d_x).ravel()[0])
-                if out.d_v is not None:
-                    kv += ww * float(np.asarray(out.d_v).ravel()[0])
-        return fsum, kx, kv
+        return self.hybrid.forcing(tau)
 
     def rhs(self, tau, y):
         """``y' = F(τ, y)`` with ``y = (q, q')``, shape (2·n_dof,)."""
-        n = self.n
-        q, qd = y[:n], y[n:2 * n]
-        s = self.system
-        fnl, _, _ = self._forces(tau, q, qd, False)
-        qdd = self.Minv @ (self.forcing(tau) - s.damping @ qd - s.stiffness @ q - fnl)
-        return np.concatenate([qd, qdd])
+        return self.hybrid.field(tau, np.asarray(y, dtype=float), ())
 
     def jac(self, tau, y):
         """``∂F/∂y``, shape (2n, 2n)."""
-        n = self.n
-        q, qd = y[:n], y[n:2 * n]
-        s = self.system
-        _, kx, kv = self._forces(tau, q, qd, True)
-        return variational_matrix(self.Minv, s.stiffness + kx, s.damping + kv)
+        return self.hybrid.evaluate(tau, np.asarray(y, dtype=float), (), jac=True)[2]
 
     def rhs_variational(self, tau, z):
         """State and variational equations ``Φ' = (∂F/∂y) Φ`` stacked: z = (y, vec Φ)."""

@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import hbcore
-from hbcore.constraints import Arclength, LinearConstraint, extend, free_parameter
+from hbcore.constraints import LinearConstraint, extend, free_parameter
 
 
 def vdp(mu):
@@ -122,14 +122,16 @@ def test_no_cycle_is_reported_not_returned():
 
 
 def test_constraints_compose_an_arclength_corrector():
-    """extend(free_parameter(...), Arclength) is the continuation corrector: on the circle
-    x² + λ² = 1 a step of ds from (1, 0) along (0, 1) lands on the circle at ⟨t, z − z0⟩ = ds."""
+    """extend(free_parameter(...), the arclength hyperplane) is the continuation corrector: on the
+    circle x² + λ² = 1 a step of ds from (1, 0) along (0, 1) lands on the circle at ⟨t, z − z0⟩ = ds
+    (the hyperplane is the LinearConstraint of row t and value ⟨t, z0⟩ + ds)."""
     circle = hbcore.ContinuationProblem(
         residual=lambda x, lam: np.array([x[0] ** 2 + lam ** 2 - 1.0]),
         jacobian=lambda x, lam: np.array([[2.0 * x[0]]]),
         dlam=lambda x, lam: np.array([2.0 * lam]),
     )
-    ext = extend(free_parameter(circle), Arclength(point=[1.0, 0.0], tangent=[0.0, 1.0], ds=0.3))
+    z0, t, ds = np.array([1.0, 0.0]), np.array([0.0, 1.0]), 0.3
+    ext = extend(free_parameter(circle), LinearConstraint(t, value=float(t @ z0) + ds, name="arclength"))
     fun, jac = ext.at(None)
     res = hbcore.newton(fun, [1.0, 0.3], jac=jac)
     assert res.success

@@ -35,7 +35,7 @@ import numpy as np
 from .. import _validate
 from .._threads import single_threaded_blas
 from .response import DEFAULT_N_HARMONICS, resample_coefficients
-from ..orbit.constraints import LinearConstraint, extend
+from ..orbit.constraints import LinearConstraint, UnknownFrequency, extend
 from .branches import ResponseBranch, from_branch
 from ..curves import per_dof
 from ..errors import DeclarationError
@@ -118,8 +118,12 @@ def _family(system, parameter):
     return family
 
 
-class CycleProblem:
+class CycleProblem(UnknownFrequency):
     """``R(a, ω; λ)`` over ``x = (a, ω)``: n equations, n + 1 unknowns (constraints protocol).
+
+    The harmonic-balance problem with its frequency among the unknowns,
+    :class:`hbcore.orbit.constraints.UnknownFrequency`, for a parameter spelt as
+    :func:`limit_cycle` takes it.
 
     Parameters
     ----------
@@ -132,46 +136,20 @@ class CycleProblem:
     """
 
     def __init__(self, system, basis, parameter=None):
-        self.system = system
-        self.parameter = parameter
-        self._family = _family(system, parameter)
-        self.base = HBProblem(system, basis)
-        self.basis = self.base.basis
-        self.n_dof = self.base.n_dof
-        self.n_coef = self.base.n_coef
-        self.n_unknowns = self.base.n_unknowns + 1
-        self.scale = self.base.residual_scale
-        self._cache = {}
+        systems = _family(system, parameter)
+        base = HBProblem(system, basis)
 
-    def problem_at(self, lam):
-        """The :class:`HBProblem` at λ (the base problem when there is no parameter)."""
-        if self._family is None or lam is None:
-            return self.base
-        key = float(lam)
-        if key not in self._cache:
-            sysl = self._family(key)
+        def family(lam):
+            sysl = systems(lam)
             if not isinstance(sysl, System):
                 raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
-            if len(self._cache) > 8:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = HBProblem(sysl, self.basis)
-        return self._cache[key]
+            return HBProblem(sysl, base.basis)
 
-    def residual(self, x, lam):
-        return self.problem_at(lam).residual(x[:-1], x[-1]) / self.scale
+        super().__init__(base, None if systems is None else family)
+        self.parameter = parameter
 
-    def jacobian(self, x, lam):
-        p = self.problem_at(lam)
-        a, om = x[:-1], x[-1]
-        p.residual(a, om)  # the protocol: jacobian and domega reuse this evaluation
-        J = p.jacobian(a, om, dense=True)
-        return np.hstack([J, p.domega(a, om)[:, None]]) / self.scale
-
-    def dlam(self, x, lam):
-        if self._family is None:
-            return np.zeros(self.n_unknowns - 1)
-        h = 1e-6 * max(1.0, abs(lam))
-        return (self.residual(x, lam + h) - self.residual(x, lam - h)) / (2.0 * h)
+    #: The :class:`HBProblem` at λ (old spelling of :meth:`at`).
+    problem_at = UnknownFrequency.at
 
     def __repr__(self):
         return f"<CycleProblem {self.system!r}, {self.n_unknowns} unknowns (a, ω)>"

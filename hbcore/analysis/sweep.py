@@ -74,6 +74,7 @@ from ..errors import ArgumentTypeError
 from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 from .._krylov import RecycledLU
 from ..newton import Newton, newton as _newton
+from ..orbit.family import ResponseFamily
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
 from ..continuation.march import March, PointRecord
 
@@ -252,24 +253,10 @@ class PointSolver:
         return best, total, tries
 
 
-class OmegaProblem:
-    """``R(x, Ω)/scale`` of one harmonic-balance problem: the continuation protocol in Ω.
-
-    Residuals are divided by the forcing scale, as in :func:`hbcore.solve`.
-    """
-
-    def __init__(self, problem):
-        self.problem = problem
-        self.scale = problem.residual_scale
-
-    def residual(self, x, lam):
-        return self.problem.residual(x, lam) / self.scale
-
-    def jacobian(self, x, lam):
-        return self.problem.jacobian(x, lam) / self.scale
-
-    def dlam(self, x, lam):
-        return self.problem.domega(x, lam) / self.scale
+def OmegaProblem(problem):
+    """``R(x, Ω)/scale`` of one harmonic-balance problem, the continuation problem in Ω (old name of
+    :meth:`hbcore.orbit.family.ResponseFamily.in_omega`)."""
+    return ResponseFamily.in_omega(problem)
 
 
 #: Budget of one fold crossing.  In the scaled norm a fold spans O(1), steps are at most 0.2 and

@@ -1,4 +1,4 @@
-"""The orbit layer: periodic-orbit problems (discretisations) and the one element assembly.
+"""Layer: orbit.  Periodic-orbit problems (discretisations) and the one element assembly.
 
 Layers (``docs/architecture.md``): declaration (:mod:`hbcore.system`, :mod:`hbcore.elements`,
 :mod:`hbcore.switching`) -> **orbit** (this package) -> solvers (:mod:`hbcore.newton`,
@@ -6,20 +6,29 @@ Layers (``docs/architecture.md``): declaration (:mod:`hbcore.system`, :mod:`hbco
 
 Modules
 -------
+problem
+    :class:`OrbitProblem`, the contract every discretisation meets.
+assembly
+    The one element dispatch: element kinds (:func:`~.assembly.kind_of`), time-domain forces.
 harmonic
-    :class:`HBProblem`, harmonic balance with AFT (condensation: :mod:`.condensed`).
+    :class:`HBProblem`, harmonic balance with AFT (its parts ``harmonic_linear``, ``harmonic_terms``,
+    ``harmonic_lowrank``; condensation: :mod:`.condensed`).
 torus
     :class:`QuasiPeriodicProblem`, harmonic balance on the torus (two base frequencies).
 hybrid
-    :class:`HybridSystem`, the event-driven (Filippov) vector field, and :class:`PeriodFlow`.
+    :class:`HybridSystem`, the event-driven (Filippov) vector field.
+flow, shooting
+    :class:`PeriodFlow`, one period of the event-driven flow; :class:`ShootingProblem` on it.
 exact
     :func:`refine` and :class:`PeriodicOrbit`: the exact orbit by shooting, seeded by HB.
-constraints, family
-    Extra equations composed onto a problem; a problem family in one parameter.
+constraints, amplitude, family
+    Extra equations composed onto a problem (phase, arclength, an unknown frequency; a fixed
+    amplitude with an unknown damping); a problem family in one parameter.
 """
 
-from .exact import (STUCK_MESSAGE, STUCK_STATUS, PeriodicOrbit, orbit_multipliers, refine, shooting_problem,
-                    stuck_member, stuck_solution)
+from .exact import STUCK_MESSAGE, STUCK_STATUS, PeriodicOrbit, refine, stuck_member, stuck_solution
+from .problem import OrbitProblem
+from .shooting import ShootingProblem, orbit_multipliers, shooting_problem
 
-__all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member", "stuck_solution",
-           "STUCK_STATUS", "STUCK_MESSAGE"]
+__all__ = ["OrbitProblem", "ShootingProblem", "refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem",
+           "stuck_member", "stuck_solution", "STUCK_STATUS", "STUCK_MESSAGE"]

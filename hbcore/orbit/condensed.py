@@ -1,4 +1,4 @@
-"""Orbit layer (discretisation, variant of harmonic balance): exact condensation of the linear DOFs.
+"""Layer: orbit.  Harmonic balance condensed exactly onto the coordinates of the elements.
 
 With constant ``M``, ``C``, ``K`` the linear part of the harmonic-balance residual is
 block-diagonal over the harmonics: harmonic ``k`` (frequency ``ω_k = kΩ/ν``) sees the dynamic
@@ -263,6 +263,10 @@ class CondensedProblem(HBProblem):
         return _to_real(self._harmonics(omega)["Ylin"].T).ravel()
 
     # ------------------------------------------------------------------ recovery
+    def coefficients(self, y, omega):
+        """Coefficients of all DOFs (:meth:`recover`), shape (n_full_dof, n_coef)."""
+        return self.recover(y, omega)
+
     def reduce(self, coefficients):
         """Local coordinates ``Wᵀ A`` of full coefficients (n_full_dof, n_coef), flat (m·n_coef,)."""
         A = np.asarray(coefficients, dtype=float).reshape(self.n_full_dof, self.n_coef)

@@ -1,4 +1,4 @@
-"""Orbit layer (constraints): extra equations composed onto a problem: phase, amplitude, arclength.
+"""Layer: orbit.  Extra equations composed onto a problem: phase, amplitude, arclength.
 
 A *problem* here is the protocol of :mod:`hbcore.continuation`, with one relaxation: it may be
 rectangular (fewer equations than unknowns, which is what an unknown frequency or a freed
@@ -17,21 +17,27 @@ unknowns.  :func:`extend` stacks them::
 and the result is again a problem: :func:`hbcore.newton` solves it at fixed λ
 (:meth:`Extended.at`), :func:`hbcore.continuation` follows it in λ.  :func:`free_parameter`
 turns λ into the last unknown (``z = (x, λ)``), so that an equation *on* λ — a fixed amplitude,
-the arclength hyperplane — is composed the same way.  Neither Newton nor the continuation is
-modified; this module knows nothing about harmonic balance (it imports no HB module).
+the arclength hyperplane (a :class:`LinearConstraint` with the row ``W t``) — is composed the
+same way.  :class:`UnknownFrequency` puts the frequency of an :class:`~hbcore.OrbitProblem`
+among the unknowns (``x = (a, ω)``), λ then being a parameter of the system.  Neither Newton nor
+the continuation is modified; this module knows nothing about harmonic balance (it imports no
+HB module).
 
-Example: a limit cycle is ``extend(R(a, ω), phase)`` with ``x = (a, ω)``; its start from a Hopf
-point is ``extend(free_parameter(...), phase, amplitude)`` with ``z = (a, ω, λ)``.
+Example: a limit cycle is ``extend(UnknownFrequency(R(a, ω)), phase)`` with ``x = (a, ω)``; its
+start from a Hopf point is ``extend(free_parameter(...), phase, amplitude)`` with
+``z = (a, ω, λ)``; an amplitude constraint with an unknown damping is
+:mod:`hbcore.orbit.amplitude`.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
 
 from .. import _validate
+from .problem import OrbitProblem
 
-__all__ = ["Arclength", "Extended", "LinearConstraint", "extend", "free_parameter"]
+__all__ = ["Arclength", "Extended", "LinearConstraint", "UnknownFrequency", "extend", "free_parameter"]
 
 
 def _rows(J):
@@ -75,50 +81,91 @@ class LinearConstraint:
         return np.array([self.lam_coefficient])
 
 
-@dataclass(frozen=True, eq=False)
-class Arclength:
-    """The pseudo-arclength hyperplane ``⟨t, z − z₀⟩_W − ds = 0`` over ``z = (x, λ)``.
+def Arclength(point, tangent, ds, weights=None):
+    """The pseudo-arclength hyperplane ``⟨t, z − z₀⟩_W − ds = 0`` as a :class:`LinearConstraint`.
 
-    To be composed onto :func:`free_parameter` of a problem (``z`` is then its unknown vector).
-    This is the corrector equation of :mod:`hbcore.continuation` written as a constraint.
+    Old spelling kept for this release: the row is ``W t``, the value ``⟨W t, z₀⟩ + ds``.
 
     Parameters
     ----------
-    point : array_like, shape (n + 1,)
-        ``z₀``, the last accepted point.
-    tangent : array_like, shape (n + 1,)
-        ``t``, its unit tangent.
+    point, tangent : array_like, shape (n + 1,)
+        ``z₀`` and its unit tangent ``t``.
     ds : float
-        The step.
     weights : array_like, shape (n + 1,), optional
         Diagonal of ``W`` (default ones).
     """
+    z0 = _validate.finite_array("point", point, ndim=1)
+    t = _validate.finite_array("tangent", tangent, shape=z0.shape)
+    w = np.ones_like(z0) if weights is None else _validate.finite_array("weights", weights, shape=z0.shape)
+    row = w * t
+    return LinearConstraint(row, value=float(row @ z0) + _validate.finite_float("ds", ds), name="arclength")
 
-    point: np.ndarray
-    tangent: np.ndarray
-    ds: float
-    weights: np.ndarray = None
-    name: str = field(default="arclength")
 
-    n_equations = 1
+class UnknownFrequency(OrbitProblem):
+    """``R(a, ω; λ)`` over ``x = (a, ω)``: an orbit problem in ω with ω among the unknowns.
 
-    def __post_init__(self):
-        z0 = _validate.finite_array("point", self.point, ndim=1)
-        t = _validate.finite_array("tangent", self.tangent, shape=z0.shape)
-        w = np.ones_like(z0) if self.weights is None else _validate.finite_array("weights", self.weights, shape=z0.shape)
-        object.__setattr__(self, "point", z0)
-        object.__setattr__(self, "tangent", t)
-        object.__setattr__(self, "weights", w)
-        object.__setattr__(self, "ds", _validate.finite_float("ds", self.ds))
+    ``n`` equations, ``n + 1`` unknowns (the constraints protocol: compose a phase condition).
+    ``λ`` is a parameter of the system: ``family(λ)`` is the orbit problem at ``λ``.
 
-    def residual(self, z, lam=None):
-        return np.array([np.dot(self.weights * self.tangent, z - self.point) - self.ds])
+    Parameters
+    ----------
+    problem : OrbitProblem
+        The problem at the start value of λ; its own parameter is the frequency ω
+        (``residual(a, ω)``, ``dlam(a, ω) = ∂R/∂ω``) and it has ``residual_scale``.
+    family : callable or None
+        ``λ -> OrbitProblem`` on the same unknowns; ``None``: λ changes nothing.  ``∂R/∂λ`` is
+        a central difference (step ``1e-6·max(1, |λ|)``).
+    """
 
-    def jacobian(self, z, lam=None):
-        return (self.weights * self.tangent)[None, :]
+    def __init__(self, problem, family=None):
+        self.base = problem
+        self.family = family
+        self.system = problem.system
+        self.basis = problem.basis
+        self.n_dof = problem.n_dof
+        self.n_coef = problem.n_coef
+        self.n_unknowns = problem.n_unknowns + 1
+        self.scale = problem.residual_scale
+        self._cache = {}
 
-    def dlam(self, z, lam=None):
-        return np.zeros(1)
+    def at(self, lam):
+        """The orbit problem at λ (the base problem when there is no family or ``lam`` is None)."""
+        if self.family is None or lam is None:
+            return self.base
+        key = float(lam)
+        if key not in self._cache:
+            if len(self._cache) > 8:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = self.family(key)
+        return self._cache[key]
+
+    def residual(self, x, lam):
+        """``R(a, ω; λ)/scale``, shape (n,)."""
+        return self.at(lam).residual(x[:-1], x[-1]) / self.scale
+
+    def jacobian(self, x, lam):
+        """``[∂R/∂a, ∂R/∂ω]/scale``, dense, shape (n, n + 1)."""
+        p = self.at(lam)
+        a, om = x[:-1], x[-1]
+        p.residual(a, om)  # the protocol: jacobian and dlam reuse this evaluation
+        J = p.jacobian(a, om, dense=True)
+        return np.hstack([J, p.dlam(a, om)[:, None]]) / self.scale
+
+    def dlam(self, x, lam):
+        """``∂R/∂λ/scale`` (central difference; zeros without a family)."""
+        if self.family is None:
+            return np.zeros(self.n_unknowns - 1)
+        h = 1e-6 * max(1.0, abs(lam))
+        return (self.residual(x, lam + h) - self.residual(x, lam - h)) / (2.0 * h)
+
+    def frequencies(self, x, lam):
+        return self.at(lam).frequencies(x[:-1], x[-1])
+
+    def states(self, x, lam, tau):
+        return self.at(lam).states(x[:-1], x[-1], tau)
+
+    def __repr__(self):
+        return f"<UnknownFrequency {self.system!r}, {self.n_unknowns} unknowns (a, ω)>"
 
 
 class Extended:

@@ -1,4 +1,4 @@
-"""Orbit layer: the exact orbit by shooting on the period map, seeded by harmonic balance.
+"""Layer: orbit.  The exact orbit by shooting on the period map, seeded by harmonic balance.
 
 Harmonic balance and shooting are two discretisations of one problem, a ``T``-periodic orbit of
 ``M q'' + C q' + K q + Σ f = p(τ)``: HB's unknowns are Fourier coefficients (residual
@@ -28,8 +28,9 @@ import numpy as np
 from .. import _validate
 from ..errors import HBError
 from ..fourier import FourierBasis
-from .hybrid import HybridSystem, PeriodFlow, ZenoError
+from .hybrid import HybridSystem, ZenoError
 from ..newton import Newton, newton as _newton
+from .shooting import PeriodFlow, orbit_multipliers, shooting_problem
 
 __all__ = ["refine", "PeriodicOrbit", "orbit_multipliers", "shooting_problem", "stuck_member", "stuck_solution",
            "STUCK_STATUS", "STUCK_MESSAGE"]
@@ -181,49 +182,6 @@ class PeriodicOrbit:
         return self.states(np.atleast_1d(tau))[self.n_dof: 2 * self.n_dof]
 
 
-def orbit_multipliers(monodromy):
-    """Eigenvalues of a monodromy matrix, sorted by decreasing modulus (ties by argument)."""
-    mu = np.linalg.eigvals(np.asarray(monodromy, dtype=float)).astype(complex)
-    order = np.lexsort((np.angle(mu), -np.round(np.abs(mu), 12)))
-    return mu[order]
-
-
-def shooting_problem(flow):
-    """``(fun, jac)`` of ``R(y0) = φ_T(y0) − y0`` for :func:`hbcore.newton` (shared integration).
-
-    Internal states that stick the whole period (free within an interval) are held: their rows
-    of the Jacobian are unit rows (see ``jac``)."""
-    cache = {}
-
-    def run(y0):
-        key = y0.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = flow.run(y0, record=True)
-        return cache[key]
-
-    def fun(y0):
-        try:
-            return run(y0)["y"] - y0
-        except (RuntimeError, FloatingPointError, np.linalg.LinAlgError):
-            return np.full(y0.shape, np.nan)
-
-    def jac(y0):
-        rec = run(y0)
-        J = rec["Phi"] - np.eye(y0.size)
-        # A slider that sticks the whole period keeps its position (s(T) = s(0) for every s in an
-        # interval: a continuum, multiplier 1, a zero row of Φ − I).  Pin it: the unit row makes
-        # the Newton step leave it where it is (its residual is zero), the other unknowns solve.
-        held = rec.get("stuck_states")
-        if held is not None and held.size:
-            J[held] = 0.0
-            J[held, held] = 1.0
-        return J
-
-    fun.run = run  # the last period integrated (dense segments, events): the converged orbit
-    return fun, jac
-
-
 def _seed_state(solution, hybrid=None):
     """``(q, q')`` at τ = 0 and, for stateful elements, their settled state from the HB samples."""
     tau = np.array([0.0])
@@ -241,7 +199,7 @@ def _seed_state(solution, hybrid=None):
         grid = SampleGrid(b.time_samples(solution.omega), solution.omega, b.subharmonic, (b.n_samples, b.subharmonic))
         for k, (law, W, sl) in enumerate(hybrid.stateful):
             x, v = W.T @ Q, W.T @ V  # (m, K): the law's inputs, one row for a single input
-            if not hybrid._law_inputs[k]:
+            if not hybrid.law_inputs[k]:
                 x, v = x[0], v[0]
             parts.append(np.atleast_1d(np.asarray(law.seed(x, v, grid), dtype=float)))
     return np.concatenate(parts)
@@ -258,6 +216,20 @@ def _orbit_from_run(flow, y0, out, residual, rec=None):
 
 
 # ------------------------------------------------------------------------------ stuck orbits
+def _locked_space(W):
+    """``(Z, pinv)``: a basis of the states with ``Wᵀq = c``, ``Wᵀq' = 0`` free of ``c`` (columns),
+    and the pseudo-inverse of ``y -> (Wᵀq, Wᵀq')``, for the directions ``W`` (n, m)."""
+    n, m = W.shape
+    Cm = np.zeros((2 * m, 2 * n))
+    Cm[:m, :n] = W.T
+    Cm[m:, n:] = W.T
+    _, sv, Vt = np.linalg.svd(Cm)
+    if np.sum(sv > 1e-12 * sv.max()) < 2 * m:
+        raise HBError("the directions of the switching elements are linearly dependent; a fully stuck "
+                      "orbit is then not defined by independent offsets.")
+    return Vt[2 * m:].T, np.linalg.pinv(Cm)
+
+
 def stuck_member(hybrid, *, rtol=1e-11, atol=1e-12, tol=1e-10):
     """The defined member of a fully stuck orbit (rule in the module docstring), or ``None``.
 
@@ -279,15 +251,7 @@ def stuck_member(hybrid, *, rtol=1e-11, atol=1e-12, tol=1e-10):
         return None
     flow = PeriodFlow(h, rtol=rtol, atol=atol)
     W = h.W
-    Cm = np.zeros((2 * m, 2 * n))
-    Cm[:m, :n] = W.T
-    Cm[m:, n:] = W.T
-    _, sv, Vt = np.linalg.svd(Cm)
-    if np.sum(sv > 1e-12 * sv.max()) < 2 * m:
-        raise HBError("the directions of the switching elements are linearly dependent; a fully stuck "
-                      "orbit is then not defined by independent offsets.")
-    Z = Vt[2 * m:].T  # basis of the locked state space
-    pinv = np.linalg.pinv(Cm)
+    Z, pinv = _locked_space(W)
 
     def member(c):
         yp = pinv @ np.concatenate([c, np.zeros(m)])

@@ -1,4 +1,4 @@
-"""Orbit layer: the harmonic-balance problem in one parameter, :class:`ResponseFamily`.
+"""Layer: orbit.  The harmonic-balance problem in one parameter, :class:`ResponseFamily`.
 
 ``R(a, λ) = 0`` of a :class:`~hbcore.System` on one :class:`~hbcore.FourierBasis` in the
 generic problem protocol of :mod:`hbcore.continuation` (``residual``, ``jacobian``, ``dlam``),
@@ -16,6 +16,8 @@ import numpy as np
 
 from ..elements import Nonlinearity
 from .harmonic import HBProblem
+from .assembly import direction
+from .problem import OrbitProblem
 from ..system import System
 
 __all__ = ["PARAMETERS", "ResponseFamily", "StabilityTests"]
@@ -26,13 +28,30 @@ PARAMETERS = ("omega", "forcing_scale", "damping_scale")
 
 
 
-class ResponseFamily:
-    """``R(a, λ)`` of a system family on one basis: the continuation problem protocol.
+class ResponseFamily(OrbitProblem):
+    """``R(a, λ)`` of a system family on one basis: an :class:`~hbcore.OrbitProblem` in ``λ``.
 
     Residuals are divided by the forcing scale of the base problem (as in :func:`hbcore.solve`).
+    :meth:`at` (also spelt ``problem_at``) is the harmonic-balance problem of the system at ``λ``;
+    :meth:`in_omega` is the family in Ω of a problem already built (what sweeps continue).
+
+    Parameters
+    ----------
+    system : System
+    basis : FourierBasis
+    parameter : str or callable
+        ``'omega'``, ``'forcing_scale'``, ``'damping_scale'``, a parameter of the
+        nonlinearities, or ``λ -> System``.
+    omega : float or None
+        The fixed frequency (unused for ``'omega'``).
     """
 
-    def __init__(self, system, basis, parameter, omega):
+    @classmethod
+    def in_omega(cls, problem):
+        """The family in Ω of ``problem`` (an :class:`~hbcore.HBProblem`, condensed or not), not rebuilt."""
+        return cls(problem.system, problem.basis, "omega", None, problem=problem)
+
+    def __init__(self, system, basis, parameter, omega, *, problem=None):
         self.system = system
         self.parameter = parameter
         self.omega_fixed = omega
@@ -56,7 +75,8 @@ class ResponseFamily:
                     f"{names} or a callable λ -> System, got {parameter!r}."
                 )
             self.owners = owners
-        self.base = HBProblem(base_system if base_system is not None else system, basis)
+        self.base = problem if problem is not None else HBProblem(base_system if base_system is not None else system, basis)
+        self.n_dof = self.base.n_dof
         self.basis = self.base.basis
         self.scale = self.base.residual_scale
         if self.kind == "damping_scale":
@@ -92,7 +112,15 @@ class ResponseFamily:
             self._cache.popitem(last=False)
         return p
 
+    at = problem_at
+
     # -- protocol -------------------------------------------------------------------------
+    def frequencies(self, x, lam):
+        return self.problem_at(lam).frequencies(x, self.omega(lam))
+
+    def states(self, x, lam, tau):
+        return self.problem_at(lam).states(x, self.omega(lam), tau)
+
     def residual(self, x, lam):
         om = self.omega(lam)
         if self.kind == "damping_scale":
@@ -128,7 +156,7 @@ class ResponseFamily:
                 e = p.elements[i]
                 xs, vs, _ = samples[i]
                 g = e.parameter_derivative(self.name, xs, vs, grid)
-                w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+                w = direction(e)
                 out += np.outer(w, p.basis.to_frequency(g))
             return out.ravel() / self.scale
         # Callable family: central difference, step relative to λ.

@@ -1,4 +1,4 @@
-r"""Orbit layer (discretisation): harmonic balance on the torus for two base frequencies (hyper-time).
+r"""Layer: orbit.  Harmonic balance on the torus for two base frequencies (hyper-time).
 
 The solvers and the response march that use it are :mod:`hbcore.torus`.
 
@@ -51,7 +51,7 @@ periodic solution of period ``2πq/ω1`` (the sub-harmonic basis ``ν = q`` at `
 """
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft
@@ -61,8 +61,10 @@ import sympy
 from .. import _validate
 from ..elements import Element, ElementForces, Nonlinearity, SampleGrid
 from ..errors import DeclarationError
-from ..fourier import default_n_samples
+from ..fourier import FourierBasis, default_n_samples
 from ..system import System
+from .problem import OrbitProblem
+from .assembly import direction, needs_balance
 
 __all__ = ["QuasiPeriodicProblem", "TorusBasis", "TorusGrid", "TorusNonlinearity"]
 
@@ -270,18 +272,14 @@ class TorusBasis:
         return out
 
     def rms(self, a, *, include_mean=True):
-        """RMS over the torus (= the long-time rms of an incommensurate response), by Parseval."""
-        a = np.asarray(a, dtype=float)
-        ac = 0.5 * np.sum(a[..., 1:] ** 2, axis=-1)
-        return np.sqrt(ac + a[..., 0] ** 2) if include_mean else np.sqrt(ac)
+        """RMS over the torus (= the long-time rms of an incommensurate response), by Parseval.
+
+        The layout is the 1-D one, so is the formula (:meth:`hbcore.FourierBasis.rms`)."""
+        return FourierBasis.rms(self, a, include_mean=include_mean)
 
     def amplitudes(self, a):
-        """``[|a0|, |a_k| for k in self.k]``, shape (..., P + 1)."""
-        a = np.asarray(a, dtype=float)
-        out = np.empty(a.shape[:-1] + (self.n_freq + 1,))
-        out[..., 0] = np.abs(a[..., 0])
-        out[..., 1:] = np.hypot(a[..., 1::2], a[..., 2::2])
-        return out
+        """``[|a0|, |a_k| for k in self.k]``, shape (..., P + 1) (:meth:`hbcore.FourierBasis.amplitudes`)."""
+        return FourierBasis.amplitudes(self, a)
 
 
 @dataclass(frozen=True)
@@ -372,7 +370,7 @@ def _torus_forcing(system, basis):
     return P
 
 
-class QuasiPeriodicProblem:
+class QuasiPeriodicProblem(OrbitProblem):
     """Residual, Jacobian and ``∂R/∂ω_i`` of a system on a :class:`TorusBasis`.
 
     ``R(A, ω) = K A + C A D_ωᵀ + M A (D_ω²)ᵀ + Σ_e w_e ⊗ b_e − P``, the 1-D residual of
@@ -394,10 +392,11 @@ class QuasiPeriodicProblem:
         self.elements = tuple(system.nonlinearities)
         self.forcing = _torus_forcing(system, basis)
         self.residual_scale = float(np.max(np.abs(self.forcing))) or 1.0
-        self._W = [np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float) for e in self.elements]
+        self._W = [direction(e) for e in self.elements]
         self._wtw = [float(w @ w) for w in self._W]
-        self._order = sorted(range(len(self.elements)), key=lambda i: self.elements[i].uses_balance_force)
-        if sum(e.uses_balance_force for e in self.elements) > 1:
+        self._balance = [needs_balance(e) for e in self.elements]
+        self._order = sorted(range(len(self.elements)), key=lambda i: self._balance[i])
+        if sum(self._balance) > 1:
             raise DeclarationError("the torus residual supports at most one element with a balance force.")
         self._K = np.asarray(self.system.stiffness, dtype=float)
         self._C = np.asarray(self.system.damping, dtype=float)
@@ -440,7 +439,7 @@ class QuasiPeriodicProblem:
             a_loc = w @ A if self.n_dof > 1 else A[0] * w[0]
             xv = b.to_time(np.stack([a_loc, b.differentiate(a_loc, nu)]))
             balance = None
-            if e.uses_balance_force:
+            if self._balance[i]:
                 balance = b.to_time(-(w @ R) / self._wtw[i])
                 forces = e.evaluate(xv[0], xv[1], grid, balance=balance)
             else:
@@ -501,7 +500,7 @@ class QuasiPeriodicProblem:
                     Jl[:, 1::2] += Pv[:, 2::2] * nu
                     Jl[:, 2::2] -= Pv[:, 1::2] * nu
             sup = np.nonzero(w)[0]
-            if not e.uses_balance_force:
+            if not self._balance[i]:
                 if Jl is not None:
                     for p in sup:
                         for q in sup:
@@ -534,10 +533,30 @@ class QuasiPeriodicProblem:
                 g = g + forces.d_v * b.to_time(b.differentiate(a_loc, ki))
             if forces.d_omega is not None and which == 0:
                 g = g + forces.d_omega
-            if e.uses_balance_force and forces.d_balance is not None:
+            if self._balance[i] and forces.d_balance is not None:
                 g = g + forces.d_balance * b.to_time(-(w @ dR) / self._wtw[i])
             dR = dR + np.outer(w, b.to_frequency(g))
         return dR.ravel()
+
+    # ------------------------------------------------------------------ OrbitProblem
+    #: ``λ`` is the pair ``(ω1, ω2)``; :meth:`dlam` is the derivative in ``ω1``.
+    parameter = "omegas"
+
+    def dlam(self, a, omegas):
+        """``∂R/∂ω1`` at fixed coefficients (:meth:`domega` with ``which=0``), flat (n,)."""
+        return self.domega(a, omegas, 0)
+
+    def frequencies(self, a, omegas):
+        """``(ω1, ω2)``."""
+        return (float(omegas[0]), float(omegas[1]))
+
+    def states(self, a, omegas, tau):
+        """``(q, q')``, each (n_dof, m), along the line ``θ = ωτ`` at the times ``tau`` (m,)."""
+        A = self.unpack(a)
+        b = self.basis
+        tau = np.asarray(tau, dtype=float)
+        t1, t2 = float(omegas[0]) * tau, float(omegas[1]) * tau
+        return b.evaluate(A, t1, t2), b.evaluate(b.differentiate(A, b.orders(omegas)), t1, t2)
 
     def linear_solution(self, omegas):
         """Solution without the elements (a start for Newton), flat (n,).

@@ -1,4 +1,4 @@
-"""Stage 8 of the data flow: Floquet stability of a periodic harmonic-balance solution.
+"""Layer: analysis.  Floquet stability of a periodic orbit; Hill's method (:class:`Hill`).
 
 A periodic solution ``x*(τ)`` of ``M q'' + C q' + K q + Σ w f(wᵀq, wᵀq', τ) = p(τ)`` (period
 ``T = 2πν/Ω``) is perturbed, ``q = x* + Δ``; to first order
@@ -82,52 +82,20 @@ solutions of dynamical systems. C. R. Mécanique 338, 510-517.
 
 import logging
 import weakref
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.integrate import solve_ivp
-from scipy.optimize import linear_sum_assignment
 
-from . import _validate
-from .elements import SampleGrid
-from .errors import DeclarationError, HBError
-from .orbit.hybrid import expm_batch as _expm_batch, variational_matrix
-from .switching import StatefulLaw
-# the extension point sits one layer down, where the plugin registry can check against it
-from .stability_method import FloquetResult, StabilityMethod
+from .. import _validate
+from ..elements import SampleGrid
+from ..orbit.assembly import direction, kind_of
+from ..switching import StatefulLaw
+from .method import StabilityMethod, check_local
 
-__all__ = [
-    "StabilityMethod",
-    "Hill",
-    "Monodromy",
-    "Saltation",
-    "FloquetResult",
-    "stability_methods",
-    "STABILITY_METHODS",
-    "get_stability_method",
-    "floquet",
-    "classify_crossing",
-    "compare_methods",
-    "match_multipliers",
-]
+__all__ = ["Hill"]
 
 logger = logging.getLogger(__name__)
-
-
-def check_local(problem, method):
-    """Raise for a DLFT element; ``problem`` is an HBProblem or a System."""
-    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
-    for i, e in enumerate(elements):
-        if e.uses_balance_force:
-            raise DeclarationError(
-                f"`stability`={method!r} needs local element laws f(x, x', τ), but nonlinearities[{i}] ({e!r}) "
-                "uses the harmonic-balance balance force (a DLFT law: its force depends on the rest of the "
-                "system, so the variational equation of the orbit is not defined by the element alone, and "
-                "the set-valued stick/slip law needs saltation matrices at the switches): use "
-                "`stability='saltation'` if the element declares its switching (Element.events()), or a "
-                "regularised variant of the law (a local f(x, x', τ))."
-            )
 
 
 # --------------------------------------------------------------------------------------------
@@ -143,20 +111,11 @@ def _fine_problem(problem, factor):
         return problem
     per = _FINE.setdefault(problem, {})
     if factor not in per:
-        from .orbit.harmonic import HBProblem  # lazy: keeps the stability stage independent of assembly
+        from ..orbit.harmonic import HBProblem  # lazy: keeps the stability stage independent of assembly
 
         b = problem.basis
         per[factor] = HBProblem(problem.system, b.with_samples(factor * b.n_samples))
     return per[factor]
-
-
-def _exact_aft(problem):
-    """True when every element reports an exact-AFT bound that the basis meets."""
-    for e in problem.elements:
-        r = e.required_samples(problem.basis)
-        if r is None or r > problem.basis.n_samples:
-            return False
-    return True
 
 
 def _complex_harmonics(p, basis):
@@ -207,6 +166,9 @@ class Hill(StabilityMethod):
         return self._matrices(problem, a, omega)[:3]
 
     def _matrices(self, problem, a, omega):
+        if not hasattr(problem, "element_samples"):
+            raise TypeError(f"Hill's method needs a harmonic-balance problem (hbcore.HBProblem: its Jacobian and "
+                            f"Fourier basis), got {type(problem).__name__}; use method='monodromy' on other orbits.")
         check_local(problem, "hill")
         factor = self.oversample if self.oversample is not None else 1
         fine = _fine_problem(problem, int(factor))
@@ -225,9 +187,9 @@ class Hill(StabilityMethod):
         samples = fine.element_samples(a, omega)
         memory = _memory_states(fine, samples, omega)
         for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
-            if getattr(e, "n_inputs", None) is not None:
+            if kind_of(e).multi:
                 continue
-            w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+            w = direction(e)
             ww = np.outer(w, w)
             if idx in memory:  # linearised with its state: swap the periodic tangent for f_x, f_v
                 lin = memory[idx]
@@ -243,8 +205,8 @@ class Hill(StabilityMethod):
                 continue
             # The partials live on the fine grid: its basis normalises the FFT by the fine K.
             J1 += np.kron(ww, fine.basis.product_matrix(forces.d_v))
-        if getattr(fine, "_multi", None):  # elements with several inputs: W P(∂f/∂x') Wᵀ
-            from .orbit.harmonic import multi_velocity_blocks
+        if getattr(fine, "multi_inputs", None):  # elements with several inputs: W P(∂f/∂x') Wᵀ
+            from ..orbit.harmonic_terms import multi_velocity_blocks
 
             blk = multi_velocity_blocks(fine, a, omega)
             if blk is not None:
@@ -410,7 +372,7 @@ def _memory_states(fine, samples, omega):
             gx[:, k], gv[:, k], gs[:, :, k] = r[1], r[2], np.atleast_2d(r[3])
         if switching:
             continue
-        w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
+        w = direction(e)
         out[idx] = {"w": w, "Px": b.product_matrix(fx), "Pv": b.product_matrix(fv), "Ps": b.product_matrix(fs),
                     "Gx": b.product_matrix(gx), "Gv": b.product_matrix(gv), "Gs": b.product_matrix(gs)}
     return out
@@ -459,367 +421,3 @@ def _augmented_eigen(J, J1, J2, memory, D, omega):
     norms = np.sqrt(np.linalg.norm(P, axis=1) ** 2 + np.linalg.norm(R, axis=1) ** 2)
     norms = np.where(norms > 0, norms, 1.0)[:, None]
     return s, P / norms, (R / norms).reshape(-1, ns, nc)
-
-
-# --------------------------------------------------------------------------------------------
-# Monodromy
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Monodromy(StabilityMethod):
-    """Floquet multipliers from the monodromy matrix integrated along the HB orbit.
-
-    Parameters
-    ----------
-    n_steps : int or None
-        Magnus steps per response period; default ``max(1024, 64·H)`` rounded up to a multiple of
-        ``8·ν`` (so that steps end where piecewise-constant loads of period ``2π/Ω·κ`` usually jump:
-        at quarters, halves and eighths of the load period).
-    integrator : {'magnus', 'solve_ivp'}
-        Fourth-order Magnus (default) or adaptive ``scipy.integrate.solve_ivp``.
-    method, rtol, atol : str, float, float
-        Options of ``solve_ivp``.
-    tol : float
-        Stability tolerance on ``|μ|``.
-    """
-
-    n_steps: int = None
-    integrator: str = "magnus"
-    method: str = "DOP853"
-    rtol: float = 1e-11
-    atol: float = 1e-12
-    tol: float = 1e-6
-    name = "monodromy"
-
-    def __post_init__(self):
-        if self.n_steps is not None:
-            _validate.positive_int("n_steps", self.n_steps)
-        _validate.one_of("integrator", self.integrator, {"magnus", "solve_ivp"})
-
-    def _steps(self, basis):
-        if self.n_steps is not None:
-            return int(self.n_steps)
-        base = 8 * basis.subharmonic
-        n = max(1024, 64 * basis.n_freq)
-        return int(-(-n // base) * base)
-
-    def system_matrix(self, problem, a, omega, tau):
-        """``A(τ)`` of the variational equation at times ``tau`` (m,), shape (m, 2n_dof, 2n_dof)."""
-        b = problem.basis
-        s = problem.system
-        n = problem.n_dof
-        A_coef = problem.unpack(a)
-        tau = np.asarray(tau, dtype=float)
-        phase = omega * tau / b.subharmonic
-        q = b.evaluate(A_coef, phase)  # (n_dof, m)
-        qd = omega * b.evaluate(b.differentiate(A_coef), phase)
-        Kt = np.broadcast_to(s.stiffness, (tau.size, n, n)).copy()
-        Ct = np.broadcast_to(s.damping, (tau.size, n, n)).copy()
-        grid = SampleGrid(tau, float(omega), b.subharmonic, None)
-        for e in problem.elements:
-            if getattr(e, "n_inputs", None) is not None and hasattr(e, "evaluate_inputs"):
-                W = np.asarray(e.directions, dtype=float)  # several inputs: W (∂f/∂x) Wᵀ per sample
-                mf = e.evaluate_inputs(W.T @ q, W.T @ qd, grid)
-                for part, target in ((mf.d_x, Kt), (mf.d_v, Ct)):
-                    if part is not None:
-                        target += np.einsum("ai,ijk,bj->kab", W, np.asarray(part, dtype=float), W)
-                continue
-            w = np.ones(1) if e.direction is None else np.asarray(e.direction, dtype=float)
-            forces = e.evaluate(w @ q, w @ qd, grid)
-            ww = np.outer(w, w)
-            if forces.d_x is not None:
-                Kt += np.asarray(forces.d_x, dtype=float)[:, None, None] * ww
-            if forces.d_v is not None:
-                Ct += np.asarray(forces.d_v, dtype=float)[:, None, None] * ww
-        return variational_matrix(np.linalg.inv(s.mass), Kt, Ct)
-
-    def matrix(self, problem, a, omega):
-        """The monodromy matrix ``Φ(T)``, shape (2n_dof, 2n_dof)."""
-        check_local(problem, "monodromy")
-        a = np.asarray(a, dtype=float).ravel()
-        T = problem.basis.period(omega)
-        m = 2 * problem.n_dof
-        if self.integrator == "solve_ivp":
-            def rhs(t, y):
-                A = self.system_matrix(problem, a, omega, np.array([t]))[0]
-                return (A @ y.reshape(m, m)).ravel()
-
-            sol = solve_ivp(rhs, (0.0, T), np.eye(m).ravel(), method=self.method, rtol=self.rtol,
-                            atol=self.atol)
-            if not sol.success:
-                raise RuntimeError(f"monodromy: solve_ivp failed: {sol.message}")
-            return sol.y[:, -1].reshape(m, m)
-        N = self._steps(problem.basis)
-        h = T / N
-        c = np.array([0.5 - np.sqrt(3) / 6, 0.5 + np.sqrt(3) / 6])
-        t0 = np.arange(N) * h
-        A = self.system_matrix(problem, a, omega, (t0[:, None] + c * h).ravel()).reshape(N, 2, m, m)
-        A1, A2 = A[:, 0], A[:, 1]
-        Om = 0.5 * h * (A1 + A2) + (np.sqrt(3) / 12.0) * h**2 * (A2 @ A1 - A1 @ A2)
-        E = _expm_batch(Om)
-        Phi = np.eye(m)
-        for k in range(N):
-            Phi = E[k] @ Phi
-        return Phi
-
-    def multipliers(self, problem, a, omega):
-        return np.linalg.eigvals(self.matrix(problem, a, omega))
-
-
-# --------------------------------------------------------------------------------------------
-# Saltation (exact non-smooth orbits)
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Saltation(StabilityMethod):
-    """Floquet multipliers of the *exact* orbit: event-driven monodromy with saltation matrices.
-
-    The HB solution seeds :func:`hbcore.refine` (shooting on the Filippov period map); the
-    multipliers are the eigenvalues of its monodromy matrix, which carries a saltation matrix at
-    every switch and the constrained (reduced) dynamics during stick (``docs/refine.md``).  The
-    method for laws HB only approximates — set-valued friction, DLFT elements that declare their
-    switching (``Element.events()``); for smooth laws it equals Hill and monodromy.
-
-    Parameters
-    ----------
-    rtol, atol : float
-        Integrator tolerances of the shooting.
-    tol : float
-        Stability tolerance on ``|μ|``.
-    """
-
-    rtol: float = 1e-10
-    atol: float = 1e-12
-    tol: float = 1e-6
-    name = "saltation"
-    local = False
-
-    def analyse(self, problem, a, omega):
-        from .orbit import refine  # lazy: the orbit layer sits above the stability stage
-        from .results import Solution
-
-        coef = np.asarray(a, dtype=float).reshape(problem.n_dof, problem.n_coef)
-        seed = Solution(omega=float(omega), coefficients=coef, basis=problem.basis, success=True,
-                        status="CONVERGED", message="seed", problem=problem)
-        r = refine(seed, rtol=self.rtol, atol=self.atol, stability_tol=self.tol)
-        if not r.success:
-            raise HBError(f"saltation: the exact orbit was not found at Ω={omega:g}: {r.message}")
-        out = self._result(problem, omega, np.asarray(r.multipliers, dtype=complex))
-        if r.status != "CONVERGED":
-            out = replace(out, message=r.message)
-        return out
-
-    def multipliers(self, problem, a, omega):
-        return self.analyse(problem, a, omega).multipliers
-
-
-def _switching_only(problem):
-    """True when every element without a local law declares its switching (exact-law systems)."""
-    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
-    nonlocal_ = [e for e in elements if e.uses_balance_force]
-    return bool(nonlocal_) and all(e.events() is not None for e in nonlocal_)
-
-
-def _sliders(problem):
-    """Indices of the elements with memory that declare a hybrid law that switches (sliders)."""
-    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
-    out = []
-    for i, e in enumerate(elements):
-        if getattr(e, "has_state", False):
-            law = e.events()
-            if isinstance(law, StatefulLaw) and law.switching:
-                out.append(i)
-    return out
-
-
-def _switching_memory(problem):
-    """True when an element with memory declares a hybrid law that switches (a slider).
-
-    Hill's and the monodromy method's linearisation of such an element (its periodic tangent,
-    or the per-sample stick/slip stiffness) does not describe a decaying perturbation: on the
-    2-DOF Jenkins case at Ω = 24.5 Hill gives max|μ| = 0.861 at every Nh, the exact orbit's
-    saltation-corrected monodromy 0.769 (``docs/stability.md``)."""
-    return bool(_sliders(problem))
-
-
-def approximation_note(problem, method):
-    """Why ``method``'s multipliers are only approximate for ``problem``, or ``''`` when they are not.
-
-    A local method (Hill, monodromy) is approximate on a system with a slider (see
-    :func:`floquet`, which routes such systems to ``'saltation'``).  Continuation keeps the
-    method it is given and reports the approximation with this text (a
-    :class:`~hbcore.StabilityWarning` and the branch's ``message``).
-
-    Parameters
-    ----------
-    problem : HBProblem or System
-    method : StabilityMethod or None
-
-    Returns
-    -------
-    str
-    """
-    if method is None or not getattr(method, "local", True):
-        return ""
-    idx = _sliders(problem)
-    if not idx:
-        return ""
-    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
-    which = ", ".join(f"nonlinearities[{i}] ({type(elements[i]).__name__})" for i in idx)
-    name = method.name or type(method).__name__
-    # measured on the contact plugin's 2-DOF Jenkins branch, Ω = 24-28, Nh = 7 (docs/stability.md)
-    return (f"stability={name!r} is approximate on this system: {which} is a slider (memory with a "
-            f"switching law), which {name!r} linearises by its periodic tangent; that does not follow a "
-            "decaying perturbation (2-DOF Jenkins: Hill max|μ| 0.86-0.88 against the exact orbit's "
-            "0.65-1.0), so the stability flags and bifurcations are qualitative; "
-            "stability='saltation' gives the exact orbit's multipliers (~2 s a point)")
-
-
-# --------------------------------------------------------------------------------------------
-# Registry and drivers
-# --------------------------------------------------------------------------------------------
-
-#: Built-in stability methods by name.  The registry proper is the plugin hook
-#: ``hbcore_register_stability_methods`` (hbcore's own plugin registers these three); names
-#: added to this dict still resolve, for code written before the hook.
-STABILITY_METHODS = {"hill": Hill, "monodromy": Monodromy, "saltation": Saltation}
-
-
-def stability_methods(pm=None):
-    """All registered stability methods, ``{name: StabilityMethod subclass}`` (hook + built-ins)."""
-    from .plugins import get_registry  # lazy: plugins import hbcore's own modules
-
-    out = dict(STABILITY_METHODS)
-    try:
-        out.update(get_registry("stability_methods", pm))
-    except HBError:
-        logger.warning("stability methods: plugin registry unavailable; using the built-ins")
-    return out
-
-
-def get_stability_method(spec, name="stability"):
-    """A :class:`StabilityMethod` instance from a name, a subclass or an instance.
-
-    Names are looked up in the ``stability_methods`` registry (:func:`stability_methods`).
-    ``name`` is the caller's argument, quoted in the error (``floquet`` calls it ``method``).
-
-    Raises
-    ------
-    ValueError
-        For an unknown name or another type.
-    """
-    if isinstance(spec, StabilityMethod):
-        return spec
-    if isinstance(spec, type) and issubclass(spec, StabilityMethod):
-        return spec()
-    if isinstance(spec, str):
-        methods = STABILITY_METHODS if spec in STABILITY_METHODS else stability_methods()
-        if spec in methods:
-            return methods[spec]()
-        raise ValueError(
-            f"`{name}` must be one of {sorted(methods)} or a StabilityMethod subclass/instance, got {spec!r}."
-        )
-    raise ValueError(
-        f"`{name}` must be one of {sorted(STABILITY_METHODS)} or a StabilityMethod subclass/instance, "
-        f"got {spec!r}."
-    )
-
-
-def floquet(problem, a, omega, *, method="hill"):
-    """Floquet multipliers of the periodic solution ``a`` of ``problem`` at ``omega``.
-
-    Parameters
-    ----------
-    problem : HBProblem
-    a : array_like, shape (n_dof·n_coef,) or (n_dof, n_coef)
-        Coefficients of a (converged) periodic solution.
-    omega : float
-    method : str, StabilityMethod subclass or instance
-        ``'hill'`` (default) or ``'monodromy'`` (see the module docstring).  Systems with
-        exact set-valued elements or with sliders (elements with memory whose hybrid law
-        switches, e.g. Jenkins) go to ``'saltation'`` (the exact orbit's multipliers) instead.
-
-    Returns
-    -------
-    FloquetResult
-
-    Examples
-    --------
-    >>> import numpy as np, hbcore
-    >>> sys = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 1.0}})
-    >>> sol = hbcore.solve(sys, 0.8, hbcore.FourierBasis(3))
-    >>> fl = hbcore.floquet(sol.problem, sol.coefficients, sol.omega)
-    >>> bool(fl.stable), bool(abs(abs(fl.multipliers[0]) - np.exp(-0.05 * fl.period)) < 1e-12)
-    (True, True)
-    """
-    m = get_stability_method(method, name="method")
-    if getattr(m, "local", True) and (_switching_only(problem) or _switching_memory(problem)):
-        # exact set-valued laws and sliders have no local variational equation along the HB
-        # orbit: the exact orbit's monodromy with saltation matrices is the defined answer
-        logger.debug("floquet: %s needs local laws; using 'saltation' for the switching elements", m.name)
-        m = Saltation(tol=m.tol)
-    omega = _validate.frequency("omega", omega)
-    a = np.asarray(a, dtype=float).ravel()
-    if a.size != problem.n_unknowns:
-        raise ValueError(f"`a` must have {problem.n_unknowns} entries, got {a.size}.")
-    return m.analyse(problem, a, omega)
-
-
-def match_multipliers(mu, ref):
-    """Pair two multiplier sets optimally (min total distance); returns ``(mu[i], ref[j])`` reordered."""
-    mu = np.asarray(mu, dtype=complex)
-    ref = np.asarray(ref, dtype=complex)
-    cost = np.abs(mu[:, None] - ref[None, :])
-    i, j = linear_sum_assignment(cost)
-    return mu[i], ref[j]
-
-
-def compare_methods(problem, a, omega, *, methods=("hill", "monodromy")):
-    """Self-check: the largest distance between the multipliers of two methods at one point.
-
-    Returns
-    -------
-    (float, FloquetResult, FloquetResult)
-        ``max|μ_hill − μ_monodromy|`` after optimal pairing, and both results.
-    """
-    r1 = floquet(problem, a, omega, method=methods[0])
-    r2 = floquet(problem, a, omega, method=methods[1])
-    m1, m2 = match_multipliers(r1.multipliers, r2.multipliers)
-    return float(np.max(np.abs(m1 - m2))), r1, r2
-
-
-def classify_crossing(mu_before, mu_after, *, tol=1e-6):
-    """Name the change of stability between two consecutive multiplier sets.
-
-    The number of multipliers outside the unit circle changes by an odd number when a real
-    multiplier crosses: ``'fold'`` when it crosses at ``+1`` (a saddle-node, or a branch point),
-    ``'period_doubling'`` at ``−1``.  An even change with a complex crossing multiplier is a
-    ``'neimark_sacker'`` (a complex pair crosses).  ``None`` when the count does not change.
-
-    Parameters
-    ----------
-    mu_before, mu_after : array_like of complex, shape (m,)
-
-    Returns
-    -------
-    (str or None, complex)
-        The kind and the crossing multiplier (the one of the more unstable set closest to the
-        unit circle from outside).
-    """
-    a = np.asarray(mu_before, dtype=complex)
-    b = np.asarray(mu_after, dtype=complex)
-    na = int(np.sum(np.abs(a) > 1 + tol))
-    nb = int(np.sum(np.abs(b) > 1 + tol))
-    if na == nb:
-        return None, complex("nan")
-    more = b if nb > na else a
-    out = more[np.abs(more) > 1 + tol]
-    mu = out[np.argmin(np.abs(out))]
-    diff = abs(nb - na)
-    if diff % 2 == 1 or abs(mu.imag) <= 1e-3 * abs(mu):
-        kind = "fold" if mu.real > 0 else "period_doubling"
-    else:
-        kind = "neimark_sacker"
-    return kind, complex(mu)

@@ -1,4 +1,4 @@
-"""The extension point of the stability stage: :class:`StabilityMethod` and its :class:`FloquetResult`.
+"""Layer: analysis.  The extension point of stability: :class:`StabilityMethod`, :class:`FloquetResult`.
 
 Defined below :mod:`hbcore.stability` (the methods) and :mod:`hbcore.plugins` (the registry, which
 checks that a plugin's registration is a :class:`StabilityMethod` subclass), so that neither of
@@ -10,7 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FloquetResult", "StabilityMethod"]
+from ..errors import DeclarationError
+from ..orbit.assembly import needs_balance
+
+__all__ = ["FloquetResult", "StabilityMethod", "check_local"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -144,3 +147,18 @@ class StabilityMethod(abc.ABC):
             modes=None if modes is None else np.asarray(modes)[order],
             raw_exponents=None if raw is None else np.asarray(raw)[order],
         )
+
+
+def check_local(problem, method):
+    """Raise for a DLFT element; ``problem`` is an HBProblem or a System."""
+    elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
+    for i, e in enumerate(elements):
+        if needs_balance(e):
+            raise DeclarationError(
+                f"`stability`={method!r} needs local element laws f(x, x', τ), but nonlinearities[{i}] ({e!r}) "
+                "uses the harmonic-balance balance force (a DLFT law: its force depends on the rest of the "
+                "system, so the variational equation of the orbit is not defined by the element alone, and "
+                "the set-valued stick/slip law needs saltation matrices at the switches): use "
+                "`stability='saltation'` if the element declares its switching (Element.events()), or a "
+                "regularised variant of the law (a local f(x, x', τ))."
+            )

@@ -1,0 +1,539 @@
+"""Layer: orbit.  One period of the event-driven (Filippov) flow, :class:`PeriodFlow`.
+
+The vector field, its modes and events are those of :class:`hbcore.orbit.hybrid.HybridSystem`
+(module docstring there: the sliding dynamics, the saltation matrices, the assumptions);
+:class:`PeriodFlow` integrates it over one period with the variational equations, event by
+event, and is what the shooting problem (:mod:`hbcore.orbit.shooting`) and
+:func:`hbcore.simulate` solve on.
+"""
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..errors import HBError
+from ..switching import hybrid_saltation
+
+__all__ = ["PeriodFlow", "ZenoError", "expm_batch"]
+
+
+class ZenoError(HBError):
+    """Too many switching events in one period (an accumulation of events, Zeno behaviour)."""
+
+
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm_batch(A):
+    """``expm`` of a stack of small matrices, shape (N, m, m), vectorised over the stack.
+
+    Scaling and squaring with the degree-13 Padé approximant (Higham 2005, the algorithm of
+    ``scipy.linalg.expm`` without its lower-degree shortcuts).  ``scipy.linalg.expm`` loops in
+    Python over a stack: for the 1024+ Magnus steps of a stiff law (large ``‖hA‖``) that loop
+    cost ~0.7 s per monodromy matrix, this costs a few ms.
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[-1]
+    norm = np.abs(A).sum(axis=-2).max(axis=-1)  # 1-norm per matrix
+    with np.errstate(divide="ignore"):
+        sq = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
+    A = A / (2.0 ** sq)[:, None, None]
+    b = _PADE13
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for k in range(int(sq.max(initial=0))):
+        sel = sq > k
+        E[sel] = E[sel] @ E[sel]
+    return E
+
+
+class _Segment:
+    __slots__ = ("t0", "t1", "modes", "sol")
+
+    def __init__(self, t0, t1, modes, sol):
+        self.t0, self.t1, self.modes, self.sol = t0, t1, modes, sol
+
+
+class PeriodFlow:
+    """One period of the event-driven flow from a state (the period map and its Jacobian).
+
+    Parameters
+    ----------
+    hybrid : HybridSystem
+    rtol, atol : float
+        ``solve_ivp`` (DOP853) tolerances.
+    max_events : int
+        Switching events allowed per period; more raise :class:`ZenoError`.
+    """
+
+    def __init__(self, hybrid, *, rtol=1e-10, atol=1e-12, max_events=2000, method="DOP853"):
+        self.h = hybrid
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.max_events = int(max_events)
+        self.method = method
+        self.n_fev = 0
+        self._locked = False
+
+    def _events(self, t0, y0, modes):
+        h = self.h
+        n = h.n
+        evs = []
+        for j, (sw, w) in enumerate(h.switching):
+            s = modes[j]
+            if s != 0:
+                start_zero = abs(float(w @ y0[n:2 * n])) <= 1e-12 * (1.0 + float(np.max(np.abs(y0[n:2 * n]))))
+
+                def ev(t, z, s=s, w=w, start_zero=start_zero):
+                    v = s * float(w @ z[n:2 * n])
+                    if start_zero:
+                        # a slip that starts from v = 0 (reversal, stick exit): same roots, positive
+                        # start, so the start itself is not taken for an event
+                        return 1.0 if t <= t0 else v / (t - t0)
+                    return v
+
+                ev.terminal, ev.direction = True, -1
+                evs.append(("v", j, ev))
+            else:
+                for side in (1, -1):
+                    def ev(t, z, j=j, sw=sw, w=w, side=side):
+                        _, lam, _ = h.evaluate(t, z[:2 * n], modes)
+                        lo, hi = h.interval(j, float(w @ z[:n]), t)
+                        return (hi - lam[j]) if side > 0 else (lam[j] - lo)
+
+                    ev.terminal, ev.direction = True, -1
+                    evs.append(("exit", j, ev, side))
+        for k, (law, W, sl) in enumerate(h.stateful):
+            mode = h.state_modes(modes, k)
+            for key, direction in law.guards(mode):
+                def ev(t, z, k=k, mode=mode, key=key):
+                    return h.law_guard(k, mode, key, z, t)[0]
+
+                ev.terminal, ev.direction = True, direction
+                evs.append(("guard", k, ev, key))
+        return evs
+
+    def _integrate(self, t0, t1, y0, Phi0, modes, variational, dense):
+        h = self.h
+        m = h.dim
+        if h.closed_form and t1 - t0 > 1e-14 * h.period and not h.mode_data(modes)["frozen"]:
+            return self._exponential(t0, t1, y0, Phi0, modes, variational)
+        if variational and h.linear_modes:
+            # A is constant in a mode (linear M, C, K; branches ±F(τ)): Φ = expm(A Δτ) Φ0 exactly,
+            # and only the state is integrated (cheaper steps, step size set by y alone)
+            te, y, _, ev, sol = self._integrate(t0, t1, y0, None, modes, False, dense)
+            if te - t0 <= 0:
+                return te, y, Phi0, ev, sol
+            A = h.mode_data(modes)["A_lin"]
+            return te, y, expm_batch((A * (te - t0))[None])[0] @ Phi0, ev, sol  # numpy Padé: fast for 2x2
+
+        n2 = 2 * h.n
+        if variational:
+            def rhs(t, z):
+                qdd, _, A = h.evaluate(t, z[:m], modes, jac=True)
+                parts = [z[h.n:n2], qdd]
+                if h.n_states:
+                    parts.append(h.rates(t, z[:m], modes)[0])
+                parts.append((A @ z[m:].reshape(m, m)).ravel())
+                return np.concatenate(parts)
+            z0 = np.concatenate([y0, Phi0.ravel()])
+        else:
+            def rhs(t, z):
+                qdd, _, _ = h.evaluate(t, z, modes)
+                if h.n_states:
+                    return np.concatenate([z[h.n:n2], qdd, h.rates(t, z, modes)[0]])
+                return np.concatenate([z[h.n:n2], qdd])
+            z0 = y0
+        jac = None
+        if not variational and self.method in ("Radau", "BDF", "LSODA"):
+            def jac(t, z):  # stiff regularised laws: the implicit methods get A(τ) itself
+                return h.evaluate(t, z, modes, jac=True)[2]
+        if t1 - t0 <= 1e-14 * h.period:  # nothing left of this piece
+            return t1, y0, Phi0, None, _Still(y0, m)
+        h.piece = (t0, t1)
+        evs = [] if self._locked else self._events(t0, y0, modes)
+        if h.mode_data(modes)["frozen"]:
+            return self._frozen(t0, t1, y0, Phi0, evs, variational, m)
+        # a sticking contact (or slider) barely moves the state: bound the step so exits are found
+        max_step = h.stick_max_step if any(s == 0 for s in modes) else np.inf
+        sol = solve_ivp(rhs, (t0, t1), z0, method=self.method, rtol=self.rtol, atol=self.atol,
+                        events=[e[2] for e in evs] or None, dense_output=dense, max_step=max_step,
+                        **({"jac": jac} if jac is not None else {}))
+        self.n_fev += sol.nfev
+        if sol.status == -1:
+            raise RuntimeError(f"solve_ivp failed at τ={sol.t[-1]:.6g}: {sol.message}")
+        hit = None
+        if sol.status == 1:
+            for k, e in enumerate(evs):
+                if sol.t_events[k].size:
+                    te = float(sol.t_events[k][0])
+                    if hit is None or te < hit[0]:
+                        hit = (te, k, sol.y_events[k][0])
+        if hit is None:
+            z = sol.y[:, -1]
+            return float(sol.t[-1]), z[:m].copy(), (z[m:].reshape(m, m) if variational else None), None, sol
+        te, k, z = hit
+        return te, z[:m].copy(), (z[m:].reshape(m, m).copy() if variational else None), evs[k], sol
+
+    def _exponential(self, t0, t1, y0, Phi0, modes, variational):
+        """Closed-form segment of a linear mode with constant limits: ``z = (y, cos ω_kτ, sin ω_kτ, 1)``
+        obeys ``z' = Â z`` with a constant ``Â``, so ``z(τ) = expm(Â(τ−τ0)) z(τ0)``; events are
+        bracketed on a grid (64 points a period) and polished by ``brentq``; ``Φ`` is the
+        leading block of the same exponential."""
+        from scipy.optimize import brentq
+
+        h = self.h
+        n, m = h.n, 2 * h.n
+        h.piece = (t0, t1)
+        c = h.mode_data(modes)
+        P = c["P"] if c["P"] is not None else np.eye(n)
+        tm = 0.5 * (t0 + t1)
+        rconst = h.const_force.copy()
+        for j, (sw, w) in enumerate(h.switching):
+            if modes[j] != 0:
+                rconst = rconst - w * sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
+        freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
+        size = m + 2 * len(freqs) + 1
+        Ah = np.zeros((size, size))
+        Ah[:m, :m] = c["A_lin"]
+        B = P @ h.Minv
+        for k, (wk, a_sin, a_cos) in enumerate(freqs):
+            ic, is_ = m + 2 * k, m + 2 * k + 1  # (cos ω τ, sin ω τ)' = (−ω sin, ω cos)
+            Ah[ic, is_], Ah[is_, ic] = -wk, wk
+            if a_sin is not None:
+                Ah[n:m, is_] = B @ a_sin
+            if a_cos is not None:
+                Ah[n:m, ic] = B @ a_cos
+        Ah[n:m, size - 1] = B @ rconst
+        z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk, _, _ in freqs] + [[1.0]])
+
+        def states(ts):
+            E = expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None])
+            return E @ z0  # (k, size)
+
+        evs = [] if self._locked else self._events(t0, y0, modes)
+        k = max(3, int(math.ceil(64 * (t1 - t0) / h.period)) + 1)
+        grid = np.linspace(t0, t1, k)
+        Z = states(grid)
+        hit = None
+        for e in evs:
+            fn = e[2]
+            g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
+            bad = np.nonzero(g[1:] <= 0)[0]
+            if not bad.size:
+                continue
+            i = int(bad[0]) + 1
+            f = lambda t, fn=fn: fn(t, states(np.array([t]))[0][:m])  # noqa: E731
+            te = grid[i] if g[i] == 0 or f(grid[i - 1]) <= 0 else brentq(f, grid[i - 1], grid[i], xtol=1e-15, rtol=1e-15)
+            if hit is None or te < hit[0]:
+                hit = (te, e)
+        te, ev = (t1, None) if hit is None else hit
+        E = expm_batch(Ah[None] * (te - t0))[0]
+        y = (E @ z0)[:m]
+        Phi = E[:m, :m] @ Phi0 if variational else None
+        self.n_fev += k
+        return te, y, Phi, ev, _Closed(states, t0, te, m)
+
+    def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
+        """Every coordinate locked (sticking directions span the space): the state is constant,
+        ``Φ(τ) = [[I, (τ−τ0)I], [0, I]] Φ0``, and the exits are roots of functions of τ alone,
+        bracketed on a grid of a quarter of the sticking step and polished by ``brentq``."""
+        from scipy.optimize import brentq
+
+        n = self.h.n
+        z = np.asarray(y0, dtype=float)
+        k = max(2, int(math.ceil((t1 - t0) / (self.h.stick_max_step / 4))) + 1)
+        grid = np.linspace(t0, t1, k)
+        hit = None
+        many = self._margins_on_grid(grid, z, evs)
+        for idx, e in enumerate(evs):
+            fn = e[2]
+            g = many[idx] if many is not None else np.array([fn(t, z) for t in grid])
+            self.n_fev += k
+            bad = np.nonzero(g <= 0)[0]
+            if bad.size:
+                i = int(bad[0])
+                if i == 0 or g[i] == 0:
+                    te = grid[i]
+                else:
+                    te = brentq(lambda t: fn(t, z), grid[i - 1], grid[i], xtol=1e-15, rtol=1e-15)
+                if hit is None or te < hit[0]:
+                    hit = (te, e)
+        te, ev = (t1, None) if hit is None else hit
+        Phi = None
+        if variational:
+            U = np.eye(m)
+            U[:n, n:] = (te - t0) * np.eye(n)
+            Phi = U @ Phi0
+        return te, z.copy(), Phi, ev, _Still(z, m)
+
+    def _margins_on_grid(self, grid, z, evs):
+        """Exit margins of a locked state at all grid times in one pass, or ``None`` (then the
+        scalar event functions are sampled): needs no smooth elements, every element sticking."""
+        h = self.h
+        if h.smooth or h.multi or h.stateful or any(e[0] != "exit" for e in evs):
+            return None
+        n = h.n
+        q = z[:n]
+        p = np.broadcast_to(h.const_force[:, None], (n, grid.size)).copy()
+        if h.sin_terms:
+            p += h.amp_sin @ np.sin(np.outer(h.w_sin, grid))
+        if h.cos_terms:
+            p += h.amp_cos @ np.cos(np.outer(h.w_cos, grid))
+        r = p - (h.K @ q)[:, None]
+        modes = (0,) * len(h.switching)
+        c = h.mode_data(modes)
+        lam = c["Ginv_Wt"] @ (h.Minv @ r)  # (n_stuck, k), stuck = all elements here
+        d = 1e-12 * h.period
+        a, b = h.piece if h.piece is not None else (grid[0], grid[-1])
+        tl = np.clip(grid, a + d, b - d)
+        out = []
+        cache = {}
+        for e in evs:
+            j, side = e[1], e[3]
+            if j not in cache:
+                sw, w = h.switching[j]
+                cache[j] = sw.stick_intervals(float(w @ q), tl, h.omega)
+            lo, hi = cache[j]
+            row = c["stuck"].index(j)
+            out.append((hi - lam[row]) if side > 0 else (lam[row] - lo))
+        return out
+
+    def run(self, y0, *, variational=True, record=False, locked=False, vtol=None):
+        """Integrate one period from ``y0`` (at τ = 0).
+
+        Parameters
+        ----------
+        y0 : ndarray, shape (2n,)
+        variational : bool
+            Also integrate ``Φ`` (with saltation).
+        record : bool
+            Keep the dense segments and the event list.
+        locked : bool
+            Every switching element sticks the whole period (no exits): the locked dynamics of a
+            fully stuck orbit.
+        vtol : float, optional
+            ``|v_e| <= vtol`` at τ = 0 counts as on the switching surface.
+
+        Returns
+        -------
+        dict
+            ``y`` (2n,) at τ = T, ``Phi`` (2n, 2n) or None, ``events`` (list of dicts),
+            ``segments``, ``stick_time`` per element, ``modes0``, ``fully_stuck``.
+        """
+        h = self.h
+        m = h.dim
+        nsw = h.n_switching
+        T = h.period
+        self._locked = bool(locked)
+        y = np.array(y0, dtype=float)
+        if vtol is None:
+            vtol = 1e-11 * (1.0 + float(np.max(np.abs(y))))
+        Phi = np.eye(m) if variational else None
+        if locked:
+            modes = (0,) * len(h.switching)
+        else:
+            modes = h.initial_modes(0.0, y, vtol)
+        if any(s == 0 for s in modes[:nsw]):
+            S0 = h.stick_projector(modes)
+            y = S0 @ y if np.any(y[h.n:] != 0) else y  # on the surface (the M-orthogonal projection)
+            Phi = S0 @ Phi if variational else None
+        modes0 = modes
+        events, segments = [], []
+        stick_time = np.zeros(len(modes))  # Filippov elements, then the stateful components
+        t = 0.0
+        n_events = 0
+        same_time = 0
+        for b1 in h.breaks[1:]:
+            while t < b1:
+                t_new, y_new, Phi_new, ev, sol = self._integrate(t, b1, y, Phi, modes, variational, record)
+                for j, s in enumerate(modes):
+                    if s == 0:
+                        stick_time[j] += t_new - t
+                if record:
+                    segments.append(_Segment(t, t_new, modes, sol.sol))
+                same_time = same_time + 1 if t_new - t <= 1e-12 * T else 0
+                t, y = t_new, y_new
+                if variational:
+                    Phi = Phi_new
+                if ev is None:
+                    t = b1
+                    break
+                n_events += 1
+                if n_events > self.max_events or same_time > 50:
+                    raise ZenoError(
+                        f"more than {self.max_events if n_events > self.max_events else 50} switching events "
+                        f"{'per period' if n_events > self.max_events else 'at one instant'} near τ={t:.6g} "
+                        "(an accumulation of events: Zeno behaviour, or a chattering contact)."
+                    )
+                kind, j = ev[0], ev[1]
+                old = modes
+                if kind == "guard":
+                    modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, j, ev[3], variational)
+                    events.append(ev_rec)
+                    # guards that sit at zero at this instant and are crossing fire now: a root at a
+                    # segment's start is invisible to the next integration (parallel sliders that
+                    # reverse together)
+                    for _ in range(4 * h.n_states):
+                        due = self._due_guard(t, y, modes)
+                        if due is None:
+                            break
+                        modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, due[0], due[1], variational)
+                        events.append(ev_rec)
+                    continue
+                if kind == "v":
+                    modes, y, Phi = self._velocity_event(t, y, Phi, modes, j, variational)
+                else:
+                    side = ev[3]
+                    modes = h.release(t, y, modes[:j] + (side,) + modes[j + 1:])
+                    # tangential exit: the field is continuous, S = I
+                events.append({"time": t, "element": j, "kind": _event_kind(old[j], modes[j]),
+                               "from": old[j], "to": modes[j]})
+            # a time break: sticking contacts may have to let go (S = I at a fixed time)
+            if b1 < T and not locked:
+                k = int(np.searchsorted(h.breaks, b1))
+                h.piece = (b1, float(h.breaks[min(k + 1, len(h.breaks) - 1)]))
+                new = h.release(b1, y, modes)
+                if new != modes:
+                    for j in range(len(new)):
+                        if new[j] != modes[j]:
+                            events.append({"time": b1, "element": j, "kind": _event_kind(modes[j], new[j]),
+                                           "from": modes[j], "to": new[j]})
+                    modes = new
+        fw = [e for e in events if e["element"] < nsw]
+        fully = bool(h.switching) and all(s == 0 for s in modes0[:nsw]) and not fw
+        # internal states that are free along the orbit (a slider stuck the whole period): every
+        # nearby value is periodic, δs(T) = δs(0) and nothing else depends on it — a unit row of Φ
+        stuck_states = np.zeros(0, dtype=int)
+        if Phi is not None and h.n_states:
+            rows = Phi[2 * h.n:] - np.eye(m)[2 * h.n:]
+            stuck_states = 2 * h.n + np.nonzero(np.max(np.abs(rows), axis=1) <= 1e-13)[0]
+        state_stuck = bool(h.stateful) and stuck_states.size == h.n_states
+        return {"y": y, "Phi": Phi, "events": events, "segments": segments, "stick_time": stick_time,
+                "modes0": modes0, "fully_stuck": fully, "state_stuck": state_stuck,
+                "stuck_states": stuck_states, "n_events": n_events}
+
+    def _velocity_event(self, t, y, Phi, modes, j, variational):
+        """Switching element ``j`` reaches ``v_j = 0``: its new mode, the state, ``Φ`` times the saltation."""
+        h = self.h
+        old = modes
+        new_j = h.decide(t, y, modes, j)
+        if new_j == modes[j]:  # grazing: the velocity touches zero and turns back
+            new_j = -modes[j] if new_j != 0 else 0
+        modes = h.release(t, y, modes[:j] + (new_j,) + modes[j + 1:])
+        if modes[j] == 0:
+            y = h.stick_projector(modes) @ y  # land exactly on the surface
+        if variational:
+            normal = np.zeros(h.dim)
+            normal[h.n:2 * h.n] = h.switching[j][1]
+            S = h.switching[j][0].saltation(h.field(t, y, old), h.field(t, y, modes), normal)
+            Phi = S @ Phi
+        return modes, y, Phi
+
+    def _due_guard(self, t, y, modes):
+        """``(k, key)`` of a stateful guard that is zero at ``(t, y)`` and crossing in its direction
+        in the current mode (``direction·dh/dt > 0`` beyond round-off), or ``None``."""
+        h = self.h
+        n = h.n
+        F = h.field(t, y, modes)
+        aq = 1.0 + float(np.max(np.abs(y[:n])))
+        av = 1.0 + float(np.max(np.abs(y[n:2 * n])))
+        aF = 1.0 + float(np.max(np.abs(F)))
+        for k, (law, W, sl) in enumerate(h.stateful):
+            mode = h.state_modes(modes, k)
+            for key, direction in law.guards(mode):
+                g, gx, gv, gs, gt = h.law_guard(k, mode, key, y, t)
+                gx, gv = W @ gx, W @ gv  # gradients in q, q'
+                as_ = 1.0 + float(np.max(np.abs(y[sl]))) if gs.size else 1.0
+                scale = float(np.abs(gx).sum()) * aq + float(np.abs(gv).sum()) * av + float(np.abs(gs).sum()) * as_
+                if abs(g) > 1e-9 * scale:
+                    continue
+                rate = float(gx @ F[:n]) + float(gv @ F[n:2 * n]) + float(gs @ F[sl]) + gt
+                rscale = (float(np.abs(gx).sum()) + float(np.abs(gv).sum()) + float(np.abs(gs).sum())) * aF
+                if direction == 0 or direction * rate < -1e-9 * rscale:
+                    continue
+                if direction * rate > 1e-9 * rscale:
+                    return k, key
+        return None
+
+    def _guard(self, t, y, Phi, modes, k, key, variational):
+        """Apply guard ``key`` of stateful element ``k`` at ``t``: new modes, reset state, saltation."""
+        h = self.h
+        n, m = h.n, h.dim
+        law, W, sl = h.stateful[k]
+        mode = h.state_modes(modes, k)
+        x, v = h.local_inputs(k, y)
+        ns, mi = sl.stop - sl.start, W.shape[1]
+        new_mode, s_new, Rx, Rv, Rs = law.transition(mode, key, x, v, y[sl], h.law_time(t), h.omega)
+        Rx = np.asarray(Rx, dtype=float).reshape(ns, mi)
+        Rv = np.asarray(Rv, dtype=float).reshape(ns, mi)
+        y_new = y.copy()
+        y_new[sl] = s_new
+        new_modes = h.release(t, y_new, h.with_state_modes(modes, k, new_mode))
+        if variational:
+            _, hx, hv, hs, ht = h.law_guard(k, mode, key, y, t)
+            grad = np.zeros(m)
+            grad[:n] = W @ hx
+            grad[n:2 * n] = W @ hv
+            grad[sl] = hs
+            R = np.eye(m)
+            R[sl] = 0.0
+            R[sl, :n] = Rx @ W.T
+            R[sl, n:2 * n] = Rv @ W.T
+            R[sl, sl] = np.asarray(Rs, dtype=float).reshape(ns, ns)
+            S = hybrid_saltation(h.field(t, y, modes), h.field(t, y_new, new_modes), grad, ht, R)
+            Phi = S @ Phi
+        comp = [i for i in range(len(mode)) if mode[i] != new_mode[i]]
+        c = comp[0] if comp else 0
+        rec = {"time": t, "element": h.n_switching + k, "component": c, "kind": _event_kind(mode[c], new_mode[c]),
+               "from": mode[c], "to": int(new_mode[c])}
+        return new_modes, y_new, Phi, rec
+
+    def sample(self, segments, tau):
+        """States ``y(τ)`` at sorted times ``tau`` from recorded segments, shape (dim, len(tau))."""
+        m = self.h.dim
+        out = np.empty((m, len(tau)))
+        tau = np.asarray(tau, dtype=float)
+        edges = np.array([s.t1 for s in segments])
+        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
+        for k in np.unique(idx):
+            sel = idx == k
+            out[:, sel] = segments[k].sol(tau[sel])[:m]
+        return out
+
+
+class _Closed:
+    """Dense output of a closed-form segment (callable like solve_ivp's ``sol``, with ``ts``)."""
+
+    def __init__(self, states, t0, t1, m):
+        self._states, self._m = states, m
+        self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(32 * (t1 - t0) / max(t1 - t0, 1e-300)))))
+        self.sol = self
+
+    def __call__(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self._states(t)[:, : self._m].T
+
+
+class _Still:
+    """Stand-in for an empty segment's solve_ivp result."""
+
+    def __init__(self, y, m):
+        self.sol = lambda t, y=y: np.repeat(np.asarray(y)[:, None], np.size(t), axis=1)
+        self.sol.ts = None
+
+
+def _event_kind(before, after):
+    if after == 0:
+        return "stick"
+    if before == 0:
+        return "stick_exit"
+    return "reversal"

@@ -1,0 +1,83 @@
+"""A new element written by a plugin (tests/_polynomial_spring.py) works in every discretisation
+through the one element assembly, without a change to any of them: closed form, analytic-vs-FD
+Jacobian, time integration, Floquet by two methods, the torus, the plugin registry."""
+
+import numpy as np
+import pytest
+
+import hbcore
+import _polynomial_spring as plugin
+from _polynomial_spring import PolynomialSpring
+
+K3, K5 = 0.4, 0.1
+
+
+def system(force, damping=0.0):
+    return hbcore.System(1.0, damping, 1.0, forcing={"cos": {1: force}},
+                         nonlinearities=[PolynomialSpring([0.0, 0.0, K3, 0.0, K5])])
+
+
+def symbolic(force, damping=0.0):
+    return hbcore.System(1.0, damping, 1.0, forcing={"cos": {1: force}},
+                         nonlinearities=[hbcore.Nonlinearity(f"{K3}*x**3 + {K5}*x**5")])
+
+
+def test_one_harmonic_is_the_closed_form_backbone_relation():
+    """x'' + x + k3x³ + k5x⁵ = F cos ωτ, x = A cos ωτ: F = A(1 − ω²) + ¾k3A³ + ⅝k5A⁵ (cos⁵ has
+    10/16 cos)."""
+    A, omega = 0.6, 1.3
+    F = A * (1 - omega**2) + 0.75 * K3 * A**3 + 0.625 * K5 * A**5
+    sol = hbcore.solve(system(F), omega, hbcore.FourierBasis(1), x0=np.array([0.0, 0.0, 0.9 * A]))
+    assert sol.success
+    a0, s1, c1 = np.ravel(sol.coefficients)
+    assert abs(c1 - A) < 1e-15 and abs(s1) < 1e-16 and abs(a0) < 1e-16  # measured 1.1e-16, 2.5e-18, 0
+
+
+def test_many_harmonics_agree_with_the_same_law_declared_symbolically():
+    b = hbcore.FourierBasis(9)
+    mine = hbcore.solve(system(0.3, 0.05), 1.4, b)
+    ref = hbcore.solve(symbolic(0.3, 0.05), 1.4, b)
+    assert mine.success and ref.success
+    np.testing.assert_allclose(mine.coefficients, ref.coefficients, atol=1e-15)  # measured 3e-20 (round-off apart)
+
+
+def test_analytic_jacobian_matches_central_differences():
+    p = hbcore.HBProblem(system(0.3, 0.05), hbcore.FourierBasis(5))
+    a = 0.3 * np.random.default_rng(2).standard_normal(p.n_unknowns)
+    J = p.jacobian(a, 1.2, dense=True)
+    h = 1e-6
+    fd = np.column_stack([(p.residual(a + h * e, 1.2) - p.residual(a - h * e, 1.2)) / (2 * h)
+                          for e in np.eye(p.n_unknowns)])
+    np.testing.assert_allclose(J, fd, atol=5e-9)  # measured 8.6e-10
+
+
+def test_time_integration_reaches_the_harmonic_balance_orbit():
+    """simulate() integrates the element's time-domain law (the same object) with solve_ivp."""
+    s = system(0.3, 0.05)
+    sim = hbcore.simulate(s, 1.4)
+    hb = hbcore.solve(s, 1.4, hbcore.FourierBasis(15))
+    assert sim.success and hb.success
+    assert float(np.ravel(sim.rms)[0]) == pytest.approx(float(np.ravel(hb.rms)[0]), rel=1e-10)  # measured 1.3e-11
+
+
+def test_hill_and_monodromy_give_the_same_multipliers():
+    s = system(0.3, 0.05)
+    sol = hbcore.solve(s, 1.4, hbcore.FourierBasis(9))
+    hill = hbcore.floquet(sol.problem, sol.coefficients, 1.4, method="hill")
+    mono = hbcore.floquet(sol.problem, sol.coefficients, 1.4, method="monodromy")
+    np.testing.assert_allclose(np.sort_complex(hill.multipliers), np.sort_complex(mono.multipliers),
+                               atol=2e-12)  # measured 1.7e-13
+
+
+def test_the_torus_sees_it_as_the_symbolic_law():
+    w = (1.0, np.sqrt(2.0))
+    forcing = {"cos": {(1, 0): 0.2, (0, 1): 0.2}}
+    mine = hbcore.solve_quasiperiodic(system(0.0, 0.1).replace(forcing=forcing), w, hbcore.TorusBasis((4, 4)))
+    ref = hbcore.solve_quasiperiodic(symbolic(0.0, 0.1).replace(forcing=forcing), w, hbcore.TorusBasis((4, 4)))
+    assert mine.success and ref.success
+    np.testing.assert_allclose(mine.coefficients, ref.coefficients, atol=1e-15)  # measured 1.1e-16
+
+
+def test_the_plugin_registers_the_element():
+    pm = hbcore.make_plugin_manager(load_entrypoints=False, plugins=[plugin])
+    assert hbcore.get_registry("elements", pm)["polynomial_spring"] is PolynomialSpring
