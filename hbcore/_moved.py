@@ -21,6 +21,7 @@ MOVED = {
     "hbcore.maps": "hbcore.analysis.maps",
     "hbcore.limitcycle": "hbcore.analysis.limitcycle",
     "hbcore.torus": "hbcore.analysis.torus",
+    "hbcore.analysis.march": "hbcore.continuation.march",
     "hbcore.residual": "hbcore.orbit.harmonic",
     "hbcore.condensation": "hbcore.orbit.condensed",
     "hbcore.constraints": "hbcore.orbit.constraints",

@@ -72,3 +72,21 @@ def test_continue_response_accepts_stability_true_as_hill():
     T = 2 * np.pi / br.omega
     assert np.max(np.abs(np.prod(br.multipliers, axis=1) - np.exp(-C * T))) < 5e-14
     assert hbcore.continue_response(DUFFING, (0.8, 1.6), basis, stability=False).multipliers is None
+
+
+def test_old_module_paths_import_the_moved_modules_themselves():
+    import importlib
+
+    from hbcore import _moved
+
+    for old, new in _moved.MOVED.items():
+        module = importlib.import_module(old)
+        # the very module object (a monkeypatch through the old path patches the code that runs),
+        # with its own name and spec (the alias's spec would make reload and pickle look elsewhere)
+        assert module is importlib.import_module(new), old
+        assert module.__name__ == new and module.__spec__.name == new, old
+    import hbcore.sweep as old_sweep
+    from hbcore.analysis import sweep
+
+    assert old_sweep is sweep and hbcore.sweep is sweep
+    assert hbcore.analysis.MULTILEVEL_HARMONICS == hbcore.analysis.response.MULTILEVEL_HARMONICS == 128

@@ -9,7 +9,8 @@ Everything a user calls to get a point, a curve or a map lives here, one module 
 ``steady``         :func:`steady_states`: every steady state over a range, each classified
 ``accuracy``       error estimates and the adaptive harmonic count
 ``maps``           :func:`response_map`: rows of sweeps, serial, in processes or on a cluster
-``limitcycle``     limit cycles, their continuation, Hopf points and the cycles born there
+``limitcycle``     limit cycles, their continuation, the cycles born at Hopf points
+``equilibria``     equilibria of autonomous systems, their linearisation, Hopf points
 ``torus``          quasi-periodic solves and the sweep of one base frequency
 =================  ===========================================================================
 

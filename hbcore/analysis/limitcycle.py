@@ -35,6 +35,9 @@ import numpy as np
 from .. import _validate
 from .._threads import single_threaded_blas
 from .response import DEFAULT_N_HARMONICS, resample_coefficients
+from .equilibria import HopfPoint, check_autonomous, find_hopf  # noqa: F401 (re-exported)
+from .equilibria import critical_eigenvalue as _critical, equilibrium as _equilibrium  # noqa: F401
+from .equilibria import linearisation as _linearisation, parameter_family as _family, static_forces as _static  # noqa: F401
 from ..orbit.constraints import LinearConstraint, UnknownFrequency, extend
 from .branches import ResponseBranch, from_branch
 from ..curves import per_dof
@@ -62,27 +65,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-def check_autonomous(system, caller="limit_cycle"):
-    """Raise when ``system`` depends explicitly on time (it is then a forced system)."""
-    if not isinstance(system, System):
-        raise TypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
-    forced = [f"{kind} {k}·Ω" for kind in ("sin", "cos") for k, amp in system.forcing[kind].items() if np.any(amp)]
-    if forced:
-        raise DeclarationError(
-            f"`system` has harmonic forcing ({', '.join(map(str, forced))}): a forced system has the frequency "
-            f"of its forcing; solve it with hbcore.solve(system, omega). {caller} needs forcing=None "
-            "(a constant load 'const' is allowed)."
-        )
-    for i, e in enumerate(system.nonlinearities):
-        tv = getattr(e, "time_varying", None)
-        if tv is None or tv:
-            what = "depends on the load phase `phi`" if tv else "does not declare `time_varying = False`"
-            raise DeclarationError(
-                f"`nonlinearities[{i}]` ({e!r}) {what}: a time-varying coefficient makes the system forced "
-                f"at the load's frequency (solve it with hbcore.solve); {caller} needs autonomous laws."
-            )
-
-
 def _shift_phase(A, theta):
     """Coefficients of ``q(ψ + nθ)`` per harmonic ``n``: the time shift by ``θ/ω``."""
     A = np.array(A, dtype=float, copy=True)
@@ -93,29 +75,6 @@ def _shift_phase(A, theta):
     A[..., 1::2] = sn * c - cn * s
     A[..., 2::2] = sn * s + cn * c
     return A
-
-
-def _family(system, parameter):
-    """``λ -> System`` for ``parameter`` (None, a Nonlinearity parameter name or a callable)."""
-    if parameter is None:
-        return None
-    if callable(parameter) and not isinstance(parameter, str):
-        return parameter
-    owners = [i for i, e in enumerate(system.nonlinearities) if parameter in getattr(e, "params", {})]
-    if not owners:
-        names = sorted({k for e in system.nonlinearities for k in getattr(e, "params", {})})
-        raise ValueError(
-            f"`parameter` must be a parameter of the nonlinearities {names} or a callable λ -> System, "
-            f"got {parameter!r}."
-        )
-
-    def family(lam):
-        els = list(system.nonlinearities)
-        for i in owners:
-            els[i] = els[i].with_params(**{parameter: lam})
-        return system.replace(nonlinearities=tuple(els))
-
-    return family
 
 
 class CycleProblem(UnknownFrequency):
@@ -553,152 +512,6 @@ def cycle_stability(solution, *, method="hill", tol=1e-6):
     return CycleStability(multipliers=mu, trivial=complex(mu[k]), trivial_error=err, nontrivial=rest,
                           stable=n_unst == 0, n_unstable=n_unst, floquet=fl, success=bool(fl.success),
                           message=msg)
-
-
-# ----------------------------------------------------------------------------------------------
-# equilibria, Hopf points, continuation of cycles
-# ----------------------------------------------------------------------------------------------
-
-
-def _static(system, q):
-    """Static residual ``K q + Σ w f(wᵀq, 0) − p₀`` and the tangent matrices ``(K_t, C_t)``."""
-    from ..elements import SampleGrid
-
-    s = system.dense()
-    K = np.asarray(s.stiffness, dtype=float)
-    C = np.asarray(s.damping, dtype=float)
-    r = K @ q - system.forcing["const"]
-    Kt, Ct = K.copy(), C.copy()
-    grid = SampleGrid(np.zeros(1), 1.0)
-    for e, w in zip(system.nonlinearities, system.nonlinear_directions().T):
-        f = e.evaluate(np.array([w @ q]), np.zeros(1), grid)
-        r = r + w * float(np.asarray(f.force)[0])
-        if f.d_x is not None:
-            Kt += np.outer(w, w) * float(np.asarray(f.d_x)[0])
-        if f.d_v is not None:
-            Ct += np.outer(w, w) * float(np.asarray(f.d_v)[0])
-    return r, Kt, Ct
-
-
-def _equilibrium(system, q0, opts):
-    def fun(q):
-        return _static(system, q)[0]
-
-    def jac(q):
-        return _static(system, q)[1]
-
-    return _newton(fun, q0, jac=jac, options=opts)
-
-
-def _linearisation(system, q):
-    _, Kt, Ct = _static(system, q)
-    M = np.asarray(system.dense().mass, dtype=float)
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kt, -Minv @ Ct]])
-
-
-def _critical(system, q):
-    """Largest real part among the complex eigenvalues of the linearisation, and the eigenpair."""
-    lam, vec = np.linalg.eig(_linearisation(system, q))
-    cplx = np.nonzero(np.abs(lam.imag) > 1e-9 * max(1.0, np.max(np.abs(lam))))[0]
-    if cplx.size == 0:
-        return -np.inf, None, None
-    k = cplx[np.argmax(lam[cplx].real)]
-    return float(lam[k].real), lam[k], vec[:, k]
-
-
-@dataclass(frozen=True)
-class HopfPoint:
-    """A Hopf point on a branch of equilibria.
-
-    Attributes
-    ----------
-    lam : float
-        Parameter value at which a complex pair of eigenvalues of the linearisation crosses the
-        imaginary axis.
-    omega : float
-        ``|Im|`` of that pair: the frequency of the cycle born there.
-    equilibrium : ndarray, shape (n_dof,)
-    eigenvector : ndarray of complex, shape (n_dof,)
-        Displacement part of the critical eigenvector, scaled so that its largest component is 1
-        (real): the cycle starts as ``q* + ε Re(v e^{iωτ})``.
-    direction : float
-        ``d Re(s)/dλ`` at the crossing (its sign says on which side the equilibrium is unstable).
-    """
-
-    lam: float
-    omega: float
-    equilibrium: np.ndarray
-    eigenvector: np.ndarray
-    direction: float
-
-
-def find_hopf(system, span, parameter, *, n_points=41, q0=None, newton=None):
-    """Hopf points of the equilibria of ``system`` for λ in ``span``.
-
-    The equilibrium ``K q + Σ w f(wᵀq, 0) = p₀`` is followed on ``n_points`` values of λ
-    (Newton warm-started from the previous one); a sign change of the largest real part among the
-    complex eigenvalues of the linearisation ``[[0, I], [−M⁻¹K_t, −M⁻¹C_t]]`` brackets a Hopf point,
-    located by Brent's method.
-
-    Parameters
-    ----------
-    system : System
-        Autonomous (see :func:`limit_cycle`).
-    span : (float, float)
-    parameter : str or callable
-        A parameter name of the nonlinearities or a callable ``λ -> System``.
-    n_points : int
-    q0 : array_like, shape (n_dof,), optional
-        Guess of the equilibrium at ``span[0]`` (default zeros).
-    newton : Newton, optional
-
-    Returns
-    -------
-    tuple of HopfPoint
-    """
-    import scipy.optimize
-
-    check_autonomous(system, "find_hopf")
-    family = _family(system, parameter)
-    if family is None:
-        raise ValueError("`parameter` is required (a parameter name or a callable λ -> System).")
-    lo, hi = (_validate.finite_float("span[0]", span[0]), _validate.finite_float("span[1]", span[1]))
-    n_points = _validate.positive_int("n_points", n_points, minimum=2)
-    opts = Newton(ftol=1e-12) if newton is None else newton
-    q = np.zeros(system.n_dof) if q0 is None else _validate.finite_array("q0", q0, shape=(system.n_dof,))
-    lams = np.linspace(lo, hi, n_points)
-    eqs, gs = [], []
-    for lam in lams:
-        res = _equilibrium(family(lam), q, opts)
-        if not res.success:
-            raise RuntimeError(f"the equilibrium could not be followed at λ = {lam:.6g}: {res.message}")
-        q = res.x
-        eqs.append(q)
-        gs.append(_critical(family(lam), q)[0])
-    out = []
-    for k in range(n_points - 1):
-        if not (np.isfinite(gs[k]) and np.isfinite(gs[k + 1])) or gs[k] * gs[k + 1] > 0 or gs[k] == gs[k + 1]:
-            continue
-        if gs[k] == 0.0 and k > 0:  # a crossing exactly on a grid value: counted by interval k-1
-            continue
-
-        def g(lam, k=k):
-            sysl = family(lam)
-            return _critical(sysl, _equilibrium(sysl, eqs[k], opts).x)[0]
-
-        lam_h = scipy.optimize.brentq(g, lams[k], lams[k + 1], xtol=1e-13, rtol=1e-13)
-        sysl = family(lam_h)
-        qh = _equilibrium(sysl, eqs[k], opts).x
-        _, s, vec = _critical(sysl, qh)
-        v = vec[: system.n_dof]
-        v = v / v[np.argmax(np.abs(v))]
-        h = 1e-6 * max(1.0, abs(lam_h))
-        slope = (g(lam_h + h) - g(lam_h - h)) / (2 * h)
-        out.append(HopfPoint(lam=float(lam_h), omega=float(abs(s.imag)), equilibrium=qh,
-                             eigenvector=v if s.imag > 0 else np.conj(v), direction=float(slope)))
-    return tuple(out)
 
 
 #: A branch of limit cycles is a :class:`~hbcore.ResponseBranch`:
