@@ -413,7 +413,7 @@ class FrequencyResponse(SweepCurve):
     residual: np.ndarray
     times: np.ndarray
     retries: np.ndarray
-    status: tuple
+    status: SweepStatus  # per point, compares as the curve status
     message: str
     problem: object = field(default=None, repr=False, compare=False)
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)

@@ -56,7 +56,7 @@ class TorusSolution:
     coefficients: np.ndarray
     basis: object
     success: bool
-    status: str
+    status: Status  # a PointStatus
     message: str
     n_iter: int = 0
     n_fev: int = 0
@@ -247,7 +247,7 @@ class TorusResponse(SweepCurve):
     iterations: np.ndarray
     residual: np.ndarray
     times: np.ndarray
-    status: tuple
+    status: SweepStatus  # per point, compares as the curve status
     message: str
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
 

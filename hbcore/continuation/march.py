@@ -71,7 +71,7 @@ class PointRecord:
     success: bool
     n_iter: int = 0
     retries: int = 0
-    status: str = ""
+    status: str = ""  # a PointStatus name
     time: float = 0.0
     data: dict = field(default_factory=dict)
 
