@@ -17,7 +17,7 @@ def test_hopf_point_is_located():
     assert abs(h.lam) < 1e-12 and abs(h.omega - 1.0) < 1e-12
     # the cycle is born at the trivial equilibrium along x (the critical eigenvector, real-scaled)
     assert np.all(h.equilibrium == 0.0) and abs(h.eigenvector[0] - 1.0) < 1e-12
-    assert abs(h.direction - 0.5) < 1e-6  # Re s = μ/2
+    assert abs(h.direction - 0.5) < 1e-9  # Re s = μ/2 (measured 7e-11)
     # a 2-DOF case with a known crossing: damping c1 = λ on the first of two coupled masses,
     # negative damping -0.1 on the second: Hopf where the modal damping vanishes
     def chain(lam):
@@ -29,8 +29,8 @@ def test_hopf_point_is_located():
     h = hs[0]
     lam_eig = np.linalg.eigvals(np.block([[np.zeros((2, 2)), np.eye(2)],
                                           [-chain(h.lam).stiffness, -chain(h.lam).damping]]))
-    assert np.min(np.abs(lam_eig.real)) < 1e-10
-    assert np.min(np.abs(np.abs(lam_eig.imag) - h.omega)) < 1e-10
+    assert np.min(np.abs(lam_eig.real)) < 1e-15  # measured 2.8e-17
+    assert np.min(np.abs(np.abs(lam_eig.imag) - h.omega)) < 1e-14  # measured 0
 
 
 def test_hopf_normal_form_square_root_law():
@@ -46,7 +46,7 @@ def test_hopf_normal_form_square_root_law():
         lams.append(lam)
     lams = np.array(lams)
     slope = np.polyfit(np.log(lams), np.log(eps), 1)[0]
-    assert abs(slope - 0.5) < 1e-4
+    assert abs(slope - 0.5) < 5e-8  # measured 4.4e-9
     assert np.all(np.abs(eps / np.sqrt(lams) - 2.0) < 1e-3)
 
 
@@ -62,8 +62,8 @@ def test_cycle_continuation_from_hopf_matches_direct_solves():
     assert len(br) == br.lam.size == br.omega.size and np.allclose(br.period, 2 * np.pi / br.omega)
     # the end point is the cycle limit_cycle finds directly at μ = 1
     direct = hbcore.limit_cycle(rayleigh(1.0), 1.0, basis, amplitude=2.0)
-    assert abs(br.omega[-1] - direct.omega) < 1e-9
-    assert abs(br.amplitudes[-1, 1] - direct.amplitudes[1]) < 1e-9
+    assert abs(br.omega[-1] - direct.omega) < 2e-13  # measured 2.2e-14
+    assert abs(br.amplitudes[-1, 1] - direct.amplitudes[1]) < 2e-12  # measured 1.6e-13
     # continuation in a named law parameter: x'' − (1 − c x²)x' + x, amplitude ∝ 1/√c exactly
     vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
                         nonlinearities=[hbcore.Nonlinearity("c*x**2*v", params={"c": 1.0})])

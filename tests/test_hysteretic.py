@@ -78,7 +78,7 @@ def test_march_tangent_matches_finite_differences():
         fd[:, j] = (el.march_periodic(el.step, [0.0], x + e, None).force
                     - el.march_periodic(el.step, [0.0], x - e, None).force) / (2 * h)
     # the slider slips (amplitude 0.1 > Fs/kt = 0.025): a unique periodic state, exact tangent
-    assert np.max(np.abs(fd - m.tangent_x)) < 1e-5 * el.kt
+    assert np.max(np.abs(fd - m.tangent_x)) < 5e-10 * el.kt  # measured 5e-11 kt
     assert np.array_equal(np.diag(m.tangent_x), m.d_x)      # stick: kt, slip: 0
     # ... and the memory: each stick sample depends on the sample where the slider last slipped
     assert np.max(np.abs(m.tangent_x - np.diag(m.d_x))) == pytest.approx(el.kt)
@@ -93,11 +93,11 @@ def test_hb_jacobian_with_state_matches_finite_differences():
     a = sol.coefficients.ravel() + 1e-3 * np.random.default_rng(0).standard_normal(sol.coefficients.size)
     J = problem.jacobian(a, 25.0)
     fd = _fd_jacobian(problem, a, 25.0)
-    assert np.max(np.abs(J - fd)) < 1e-5 * np.max(np.abs(J))
+    assert np.max(np.abs(J - fd)) < 2e-11 * np.max(np.abs(J))  # measured 1.9e-12 relative
     # ∂R/∂Ω: the law is rate independent, so only the linear part moves with Ω
     h = 1e-6
     dO = (problem.residual(a, 25.0 + h) - problem.residual(a, 25.0 - h)) / (2 * h)
-    assert np.max(np.abs(problem.domega(a, 25.0) - dO)) < 1e-6 * np.max(np.abs(dO))
+    assert np.max(np.abs(problem.domega(a, 25.0) - dO)) < 1e-8 * np.max(np.abs(dO))  # measured 8.7e-10 relative
 
 
 def test_state_that_never_settles_is_a_status_not_a_hang():

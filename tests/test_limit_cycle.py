@@ -26,7 +26,7 @@ def _reference_period(mu):
     ev.direction = 1
     s = solve_ivp(f, (0, 100), [2.0, 0.0], method="DOP853", rtol=1e-13, atol=1e-13, events=ev)
     d = np.diff(s.t_events[0])
-    assert np.ptp(d[-3:]) < 1e-11  # the transient has died out
+    assert np.ptp(d[-3:]) < 1e-12  # the transient has died out (measured 1.1e-13)
     return float(d[-1])
 
 
@@ -39,9 +39,9 @@ def periods():
 def test_van_der_pol_period_matches_time_integration(periods, mu, nh):
     sol = hbcore.limit_cycle(vdp(mu), 1.0, hbcore.FourierBasis(nh), amplitude=2.0)
     assert sol.success and sol.status == "CONVERGED", sol.message
-    assert abs(sol.period - periods[mu]) < 1e-8
+    assert abs(sol.period - periods[mu]) < 2e-12  # measured 1.9e-13
     # the phase condition holds: sin coefficient of the first harmonic is zero
-    assert abs(sol.coefficients[0, 1]) < 1e-12
+    assert abs(sol.coefficients[0, 1]) < 1e-15  # measured 4e-22
     # and the orbit itself: x(0) = a0 + Σ cos coefficients reaches the time-domain maximum ≈ 2.0
     assert 2.0 < sol.displacement(np.linspace(0, sol.period, 400)).max() < 2.03
 
@@ -74,7 +74,7 @@ def test_trivial_multiplier_and_liouville():
     # the unstable cycle of the time-reversed oscillator: same orbit, multiplier 1/expected
     sol_u = hbcore.limit_cycle(vdp(-mu), 1.0, hbcore.FourierBasis(30), amplitude=2.0)
     st_u = hbcore.cycle_stability(sol_u)
-    assert abs(sol_u.period - sol.period) < 1e-10
+    assert abs(sol_u.period - sol.period) < 1e-13  # measured 0
     assert not st_u.stable and abs(st_u.nontrivial[0] - 1.0 / expected) < 1e-6 / expected
 
 
@@ -100,11 +100,11 @@ def test_time_varying_coefficient_makes_it_forced_again():
                        nonlinearities=[hbcore.Nonlinearity("x**2*v*(1 + eps*sin(phi))", params={"eps": 0.0})])
     forced = hbcore.solve(tv, lc.omega, hbcore.FourierBasis(30), x0=lc.coefficients)
     assert forced.success and forced.n_iter == 0
-    assert forced.residual_norms[0] < 1e-11
+    assert forced.residual_norms[0] < 3e-12  # measured 3.2e-13
     # and the time shift of the cycle is a solution too: the forced problem at ε = 0 is degenerate,
     # which is why limit_cycle adds the phase condition
     shifted = hbcore.limitcycle._shift_phase(lc.coefficients, 0.7)
-    assert np.max(np.abs(forced.problem.residual(shifted.ravel(), lc.omega))) < 1e-11
+    assert np.max(np.abs(forced.problem.residual(shifted.ravel(), lc.omega))) < 3e-12  # measured 2.5e-13
 
 
 def test_no_cycle_is_reported_not_returned():
@@ -158,9 +158,9 @@ def test_integral_phase_condition_fixes_the_same_cycle():
     start = _shift_phase(ref, 0.15) * 1.05  # a perturbed guess near the reference
     res = hbcore.newton(fun, np.append(start.ravel(), 0.95 * sol.omega), jac=jac, options=hbcore.Newton(ftol=1e-12))
     assert res.success
-    assert abs(res.x[-1] - sol.omega) < 1e-11
+    assert abs(res.x[-1] - sol.omega) < 2e-13  # measured 1.8e-14
     # it is the reference shift itself: the reference is a cycle, and (D a_ref)ᵀ a_ref = 0
-    assert np.max(np.abs(res.x[:-1] - ref.ravel())) < 1e-9
+    assert np.max(np.abs(res.x[:-1] - ref.ravel())) < 2e-12  # measured 1.7e-13
 
 
 def test_two_dof_system_with_two_coexisting_cycles():
@@ -187,8 +187,8 @@ def test_two_dof_system_with_two_coexisting_cycles():
         y0 = np.concatenate([s.displacement(np.zeros(1))[:, 0], s.velocity(np.zeros(1))[:, 0]])
         r = solve_ivp(f, (0, 5 * s.period), y0, method="DOP853", rtol=1e-12, atol=1e-12, events=ev,
                       dense_output=True)
-        assert abs(np.diff(r.t_events[0])[-1] - s.period) < 1e-8
-        assert np.max(np.abs(r.sol(s.period) - y0)) < 1e-9
+        assert abs(np.diff(r.t_events[0])[-1] - s.period) < 2e-11  # measured 1.7e-12
+        assert np.max(np.abs(r.sol(s.period) - y0)) < 3e-11  # measured 3.0e-12
         assert hbcore.cycle_stability(s).stable
         periods.append(s.period)
     assert abs(periods[0] - periods[1]) > 3.0  # two different cycles (7.459 and 3.780)

@@ -48,9 +48,9 @@ def test_jacobian_and_domega_match_finite_differences(sparse):
         e = np.zeros(a.size)
         e[j] = 1e-7
         fd[:, j] = (p.residual(a + e, 1.2) - p.residual(a - e, 1.2)) / 2e-7
-    assert np.max(np.abs(J - fd)) < 1e-6 * np.max(np.abs(J))
+    assert np.max(np.abs(J - fd)) < 1e-10 * np.max(np.abs(J))  # measured 7.8e-12 relative
     dO = (p.residual(a, 1.2 + 1e-6) - p.residual(a, 1.2 - 1e-6)) / 2e-6
-    assert np.max(np.abs(p.domega(a, 1.2) - dO)) < 1e-6 * np.max(np.abs(dO))
+    assert np.max(np.abs(p.domega(a, 1.2) - dO)) < 2e-9 * np.max(np.abs(dO))  # measured 1.5e-10 relative
 
 
 def test_same_as_two_equivalent_one_input_laws_when_decoupled():
@@ -80,7 +80,7 @@ def test_hill_and_monodromy_agree():
     sol = hbcore.solve(system, 1.2, basis)
     mu_h = np.sort(np.abs(hbcore.floquet(sol.problem, sol.coefficients.ravel(), 1.2, method="hill").multipliers))
     mu_m = np.sort(np.abs(hbcore.floquet(sol.problem, sol.coefficients.ravel(), 1.2, method="monodromy").multipliers))
-    assert np.max(np.abs(mu_h - mu_m)) < 1e-6
+    assert np.max(np.abs(mu_h - mu_m)) < 1.5e-11  # measured 1.5e-12
 
 
 def test_direction_matrix_of_the_wrong_shape_is_named():

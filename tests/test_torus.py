@@ -22,9 +22,9 @@ def test_basis_layout_and_aft():
     a = rng.standard_normal(b.n_coef)
     t1, t2 = b.phases()
     assert np.max(np.abs(b.to_time(a) - b.evaluate(a, t1, t2))) < 1e-13
-    assert np.max(np.abs(b.to_frequency(b.to_time(a)) - a)) < 1e-14
+    assert np.max(np.abs(b.to_frequency(b.to_time(a)) - a)) < 5e-15  # measured 4.4e-16
     g = rng.standard_normal(b.n_points)
-    assert np.max(np.abs(b.product_matrix(g) @ a - b.to_frequency(g * b.to_time(a)))) < 1e-13
+    assert np.max(np.abs(b.product_matrix(g) @ a - b.to_frequency(g * b.to_time(a)))) < 3e-15  # measured 2.2e-16
     # sin((1, -1)·θ) is stored as −sin((−1, 1)·θ)
     p, sign = b.index(1, -1)
     assert tuple(b.k[p]) == (-1, 1) and sign == -1
@@ -38,11 +38,11 @@ def test_jacobian_and_frequency_derivatives_match_finite_differences():
     h = 1e-6
     J = pr.jacobian(a, W)
     Jfd = np.array([(pr.residual(a + h * e, W) - pr.residual(a - h * e, W)) / (2 * h) for e in np.eye(a.size)]).T
-    assert np.max(np.abs(J - Jfd)) < 1e-7
+    assert np.max(np.abs(J - Jfd)) < 2e-8  # measured 1.5e-9 (finite differences)
     for i in (0, 1):
         dw = np.eye(2)[i] * h
         fd = (pr.residual(a, np.add(W, dw)) - pr.residual(a, np.subtract(W, dw))) / (2 * h)
-        assert np.max(np.abs(pr.domega(a, W, i) - fd)) < 1e-7
+        assert np.max(np.abs(pr.domega(a, W, i) - fd)) < 6e-8  # measured 5.7e-9 (finite differences)
 
 
 def test_linear_system_is_exact_superposition():
@@ -58,7 +58,7 @@ def test_linear_system_is_exact_superposition():
     w3 = W[0] - W[1]
     exact = ((H(W[0]) * np.exp(1j * W[0] * t)).real + 0.5 * (-1j * H(W[1]) * np.exp(1j * W[1] * t)).real
              + 0.2 * (-1j * H(w3) * np.exp(1j * w3 * t)).real)
-    assert np.max(np.abs(sol.displacement(t) - exact)) < 1e-13
+    assert np.max(np.abs(sol.displacement(t) - exact)) < 6e-14  # measured 5.3e-15
     assert abs(sol.amplitude(1, 0) - abs(H(W[0]))) < 1e-14
     assert abs(sol.amplitude(0, 1) - 0.5 * abs(H(W[1]))) < 1e-14
 
@@ -101,7 +101,7 @@ def test_weakly_nonlinear_two_tone_against_long_time_integration():
         w = np.sin(np.pi * (tt - 300.0) / T) ** 2
         rms[T] = np.sqrt(np.sum(w * r.sol(tt)[0] ** 2) / np.sum(w))
     assert abs(rms[500.0] - rms[1000.0]) < 1e-6
-    assert abs(rms[1000.0] - sol.rms) < 1e-6
+    assert abs(rms[1000.0] - sol.rms) < 5e-7  # measured 5.2e-8
     # a nonlinear system mixes: the combination tone 2ω1 − ω2 is present, tiny but real
     assert 1e-4 < sol.amplitude(2, -1) < 1e-1
 
@@ -126,7 +126,7 @@ def test_sweep_matches_single_solves():
     assert isinstance(fr, hbcore.TorusResponse)
     assert fr.success and fr.omega1.shape == (9,) and np.all(fr.omega2 == W[1])
     one = hbcore.solve_quasiperiodic(duffing(), (omegas[4], W[1]), hbcore.TorusBasis(5))
-    assert abs(fr.rms[4] - one.rms) < 1e-9
+    assert abs(fr.rms[4] - one.rms) < 3e-14  # measured 2.8e-15
     # the response peaks near the linear resonance in the swept tone
     assert 0.9 < omegas[np.argmax(fr.amplitude(1, 0))] < 1.3
 
