@@ -81,3 +81,37 @@ def test_the_torus_sees_it_as_the_symbolic_law():
 def test_the_plugin_registers_the_element():
     pm = hbcore.make_plugin_manager(load_entrypoints=False, plugins=[plugin])
     assert hbcore.get_registry("elements", pm)["polynomial_spring"] is PolynomialSpring
+
+
+def test_a_registered_element_kind_is_what_the_discretisations_branch_on():
+    """A new element kind is one adapter in hbcore/orbit/assembly.py: a law that does not set
+    ``uses_balance_force`` but whose kind, registered by a plugin, takes the balance force is
+    assembled by harmonic balance exactly as the flagged law (residual and Jacobian bit for bit),
+    and the local stability methods refuse it alike."""
+    from hbcore.orbit import assembly
+    from hbcore_coulomb_pwm.friction import ExactCoulomb
+
+    class Unflagged(ExactCoulomb):
+        uses_balance_force = False
+
+    class BalanceByKind(assembly.ElementKind):
+        name, balance = "balance by its kind", True
+
+        @staticmethod
+        def matches(element):
+            return isinstance(element, Unflagged)
+
+    assert assembly.kind_of(Unflagged(0.5)).name == "law"  # before the registration: a plain law
+    assembly.register_kind(BalanceByKind())
+    assert assembly.kind_of(Unflagged(0.5)).balance and assembly.kind_of(ExactCoulomb(0.5)).name == "balance"
+
+    def problem(element):
+        s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[element])
+        return hbcore.HBProblem(s, hbcore.FourierBasis(7))
+
+    flagged, by_kind = problem(ExactCoulomb(0.5)), problem(Unflagged(0.5))
+    a = np.random.default_rng(3).standard_normal(flagged.n_unknowns)
+    assert np.array_equal(flagged.residual(a, 1.1), by_kind.residual(a, 1.1))
+    assert np.array_equal(flagged.jacobian(a, 1.1, dense=True), by_kind.jacobian(a, 1.1, dense=True))
+    with pytest.raises(hbcore.DeclarationError, match="balance force"):
+        hbcore.Monodromy().multipliers(by_kind, a, 1.1)
