@@ -11,10 +11,58 @@ import io
 import math
 import os
 import tempfile
+import unicodedata
 
 import numpy as np
 
-__all__ = ["atomic_write", "write_csv"]
+__all__ = ["atomic_write", "write_csv", "file_stem_problem", "confined_path"]
+
+#: Longest file stem (UTF-8 bytes) a scene, table or figure may have: room for the suffixes
+#: (``.manifest.json``) and the temporary prefix within the usual 255-byte file-name limit.
+MAX_STEM_BYTES = 200
+
+
+def file_stem_problem(name):
+    """Why ``name`` cannot be a file stem inside an output folder (a phrase), or ``None``.
+
+    Refused: non-strings, empty or padded names, path separators, names starting with ``.``
+    (``..``, hidden files such as the run lock), control or format characters, and names
+    longer than :data:`MAX_STEM_BYTES` bytes.  Scene and table names become file names, so a
+    name that passes cannot leave the folder.
+    """
+    if not isinstance(name, str):
+        return f"must be a string, got {type(name).__name__}"
+    if not name or name != name.strip():
+        return "must be a non-empty string without leading or trailing spaces"
+    if "/" in name or "\\" in name or (os.altsep and os.altsep in name) or os.sep in name:
+        return "must not contain a path separator (it names a file inside the output folder)"
+    if name.startswith("."):
+        return "must not start with '.' (no '..', no hidden files)"
+    if any(unicodedata.category(c) in ("Cc", "Cf", "Cs", "Zl", "Zp") for c in name):
+        return "must not contain control or format characters"
+    if len(name.encode("utf-8", "surrogatepass")) > MAX_STEM_BYTES:
+        return f"is longer than {MAX_STEM_BYTES} bytes"
+    return None
+
+
+def confined_path(folder, stem, suffix, what="file name"):
+    """``folder/<stem><suffix>`` after checking that it stays inside ``folder`` (resolved, symlinks too).
+
+    Raises
+    ------
+    OutputError
+        Naming ``what``, the stem and the folder.
+    """
+    from .errors import OutputError
+
+    problem = file_stem_problem(stem)
+    if problem is None:
+        root = os.path.realpath(folder)
+        path = os.path.realpath(os.path.join(root, stem + suffix))
+        if os.path.dirname(path) == root:
+            return path
+        problem = "resolves outside the output folder"
+    raise OutputError(f"{what} {stem!r} {problem}; nothing was written.")
 
 
 def _umask():

@@ -5,10 +5,14 @@ parameters.  ``hbcore run`` without a scene runs every scene marked ``default_ru
 plugin installed: the paper reproduction, all figures and the claims table) into
 ``./hbcore-results/``.  Scenes come from the plugin registry (``hbcore_register_scenes``).
 
-Exit status: 0 done; 3 done, but some solved points did not converge (the files are
-published, those rows have ``converged=False``; the last line on stderr names the scenes); 2 refused input (unknown scene or parameter, a value out of range, an
+Exit status (``docs/outputs.md``, "Exit codes"): 0 done; 3 done, but some solved points did not
+converge (the files are published, those rows have ``converged=False``; the last line on stderr
+names the scenes); 2 refused input (unknown scene or parameter, a value out of range, an
 unusable or busy ``--out``, an unknown plugin name), with a one-line message and no traceback;
-130 after SIGINT, 143 after SIGTERM.  ``--out`` is checked and locked before any work, and each
+4 the results could not be written (disk full, an I/O error: nothing of that scene published,
+earlier files intact), one line; 130 after SIGINT, 143 after SIGTERM.  ``--plugin NAME``
+(repeatable, before or after the command) prefers that plugin's registrations where two plugins
+register one name (``HBCORE_PREFER_PLUGINS``, ``docs/plugins.md``).  ``--out`` is checked and locked before any work, and each
 scene's files are published together with a manifest (see :mod:`hbcore.scenes`), so a refused,
 failed or interrupted run publishes nothing partial.  On SIGINT/SIGTERM the worker processes
 of this run (process pools of :func:`hbcore.response_map` and of the scenes) are terminated at
@@ -25,7 +29,7 @@ import time
 import warnings
 
 from . import plugins, scenes as _scenes_mod
-from .errors import HBError
+from .errors import HBError, PublishError
 
 logger = logging.getLogger(__name__)
 
@@ -53,11 +57,14 @@ def cmd_list(args, out):
     scenes = _scenes()
     origins = plugins.registry_origins("scenes")
     for name, cls in scenes.items():
-        mark = "*" if getattr(cls, "default_run", False) else " "
-        out.write(f"{mark} {name:10s} {cls.title}  [{origins[name]}]\n")
-        if args.verbose:
-            for pname, spec in cls.parameters.items():
-                out.write(f"      {pname:16s} {spec.describe()}\n")
+        try:  # registration checked the metadata; a class whose attributes raise is still said, not fatal
+            mark = "*" if getattr(cls, "default_run", False) else " "
+            lines = [f"{mark} {name:10s} {cls.title}  [{origins[name]}]\n"]
+            if args.verbose:
+                lines += [f"      {pname:16s} {spec.describe()}\n" for pname, spec in cls.parameters.items()]
+        except Exception as exc:  # noqa: BLE001 - a plugin's metadata, whatever is wrong with it
+            lines = [f"? {name:10s} (its metadata cannot be read: {type(exc).__name__}: {exc})  [{origins[name]}]\n"]
+        out.write("".join(lines))
     out.write("(* = part of `hbcore run` without a scene; `hbcore list -v` shows parameters)\n")
     return 0
 
@@ -68,11 +75,14 @@ def cmd_plugins(args, out):
         for kind, names in sorted(info["provides"].items()):
             out.write(f"    {kind:9s} {', '.join(names)}\n")
     failures = plugins.plugin_failures()
-    if failures:
-        out.write(f"skipped plugins ({len(failures)}):\n")
-        for f in failures:
+    for title, group in (("skipped plugins", [f for f in failures if f.item is None]),
+                         ("dropped registrations", [f for f in failures if f.item is not None])):
+        if group:
+            out.write(f"{title} ({len(group)}):\n")
+        for f in group:
             where = f"entry point {f.entry_point!r}" if f.entry_point else "no entry point"
-            out.write(f"  {f.plugin}  ({where}) [{f.stage}]: {f.reason}\n")
+            what = f" {f.item}" if f.item else ""
+            out.write(f"  {f.plugin}{what}  ({where}) [{f.stage}]: {f.reason}\n")
     return 0
 
 
@@ -129,18 +139,23 @@ def cmd_run(args, out):
 
 def build_parser():
     p = argparse.ArgumentParser(prog="hbcore", description="harmonic balance studies (scenes) from hbcore plugins")
+    common = argparse.ArgumentParser(add_help=False)
+    plugin_help = ("prefer this plugin (entry-point or distribution name) where two plugins register one "
+                   "name (repeatable; HBCORE_PREFER_PLUGINS)")
+    p.add_argument("--plugin", action="append", default=[], metavar="NAME", help=plugin_help)
+    common.add_argument("--plugin", action="append", default=argparse.SUPPRESS, metavar="NAME", help=plugin_help)
     sub = p.add_subparsers(dest="command")
     # -h is ours: `hbcore run SCENE --help` lists that scene's parameters (argparse's would not)
-    r = sub.add_parser("run", help="run a scene (default: every default-run scene, e.g. the paper reproduction)",
-                       add_help=False)
+    r = sub.add_parser("run", parents=[common], add_help=False,
+                       help="run a scene (default: every default-run scene, e.g. the paper reproduction)")
     r.add_argument("-h", "--help", action="store_true", help="show this help (with a scene: its parameters) and exit")
     r.add_argument("scene", nargs="?", help="scene name (see `hbcore list`)")
     r.add_argument("--set", action="append", metavar="NAME=VALUE", help="set a scene parameter (repeatable)")
     r.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default ./{DEFAULT_OUT})")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    l = sub.add_parser("list", help="list the scenes")
+    l = sub.add_parser("list", parents=[common], help="list the scenes")
     l.add_argument("-v", "--verbose", action="store_true", help="also list parameters")
-    sub.add_parser("plugins", help="list loaded plugins with versions and what they register")
+    sub.add_parser("plugins", parents=[common], help="list loaded plugins with versions and what they register")
     p._run_parser = r
     return p
 
@@ -223,11 +238,24 @@ def main(argv=None):
         return 0
     args.run_parser = parser._run_parser
     args.published = []
+    if args.plugin:  # for this command and its worker processes (the manager is built later)
+        earlier = os.environ.get("HBCORE_PREFER_PLUGINS", "").strip()
+        os.environ["HBCORE_PREFER_PLUGINS"] = ",".join(args.plugin + ([earlier] if earlier else []))
     handlers = {"run": cmd_run, "list": cmd_list, "plugins": cmd_plugins}
     with warnings.catch_warnings(), _SignalGuard():
         warnings.showwarning = _show_warning
         try:
             return handlers[args.command](args, sys.stdout)
+        except BrokenPipeError:  # `hbcore list | head`: the reader left; say nothing more
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 128 + int(signal.SIGPIPE)
+        except PublishError as exc:
+            sys.stderr.write(f"hbcore: error: {exc}\n")
+            return 4
+        except OSError as exc:  # writing outside a scene's publication (the lock, the folder): still one line
+            where = f" ({exc.filename})" if exc.filename else ""
+            sys.stderr.write(f"hbcore: error: {exc.strerror or exc}{where}; nothing partial was published.\n")
+            return 4
         except (ValueError, TypeError, HBError) as exc:
             sys.stderr.write(f"hbcore: error: {exc}\n")
             return 2

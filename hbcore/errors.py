@@ -13,6 +13,7 @@ __all__ = [
     "ConvergenceError",
     "PluginError",
     "OutputError",
+    "PublishError",
     "PluginWarning",
     "AliasingWarning",
     "StabilityWarning",
@@ -63,6 +64,13 @@ class PluginError(HBError):
 
 class OutputError(HBError, ValueError):
     """An output directory cannot be used: not a directory, not writable, or locked by another run."""
+
+
+class PublishError(OutputError):
+    """Finished results could not be written (disk full, I/O error): nothing of that run was published.
+
+    ``hbcore run`` exits 4 with a one-line message; the files of earlier runs are left intact.
+    """
 
 
 class PluginWarning(UserWarning):

@@ -9,20 +9,35 @@
       unset: load every entry point; ``0`` or empty: load none; ``a,b``: load only the entry
       points (or distributions) with these names.  A name that is neither is an error
       (:class:`~hbcore.PluginError` naming the unknown and the installed names).
+  ``HBCORE_PREFER_PLUGINS``
+      ``a,b``: these plugins (entry-point, distribution or plugin names) are taken first, in
+      this order, so a name they register wins over the same name of any other plugin, the
+      built-ins included (``hbcore --plugin a`` says the same for one command).
   ``HBCORE_TRACE_PLUGINS``
       ``1``: pluggy's hook-call tracing, written to the ``hbcore.plugins`` logger (level INFO;
       the ``hbcore`` command sends it to stderr).
 
+Order and duplicates
+--------------------
+Plugins are taken in a fixed order that does not depend on how entry points lie on disk:
+the preferred plugins (above), then the built-ins (``BUILTIN_PLUGINS``), then the first-party
+distributions (``FIRST_PARTY``, shipped with hbcore), then every other entry point sorted by
+distribution name (then entry-point name), then ``plugins=`` in the order given.  Of two
+registrations of one name the earlier plugin's wins; the later *entry* is dropped (reported
+with both plugins named), never the rest of the later plugin.
+
 Isolation
 ---------
 A plugin that cannot be used is *skipped*, never allowed to break the others: an entry point
-that fails to import, a plugin pluggy refuses (a hook name without a hookspec, a name already
-taken), a registration hook that raises or returns something else than the documented type,
-or a name another plugin registered first.  Each such plugin is reported once, with a
-:class:`~hbcore.PluginWarning` naming the plugin and its entry point, unregistered from the
-manager, and listed by :func:`plugin_failures` (and ``hbcore plugins``).  Plugins are taken in
-registration order (built-ins, entry points, then ``plugins=``), so of two plugins claiming a
-name the later one is skipped.
+that fails to import (any ``BaseException``: a ``sys.exit()`` or a ``KeyboardInterrupt`` the
+plugin raises itself), a plugin pluggy refuses (a hook name without a hookspec, a name already
+taken), a registration hook that raises (again any ``BaseException``) or answers something else
+than a dict or a list.  A user's SIGINT/SIGTERM during loading is not the plugin's fault: it is
+passed on.  One malformed *entry* of an answer (a value of the wrong type, a name with a path
+separator, scene metadata of the wrong type) or a name taken by an earlier plugin drops that
+entry only.  Each such plugin or entry is reported once, with a :class:`~hbcore.PluginWarning`
+naming the plugin and its entry point, and listed by :func:`plugin_failures` (and ``hbcore
+plugins``); a skipped plugin is unregistered from the manager.
 
 Registries (:func:`get_registry`) map a name to a class or callable and remember which plugin
 provided it.  Every registration hook is called once per manager, one plugin at a time through
@@ -33,10 +48,12 @@ Tests build their own manager with :func:`make_plugin_manager` instead of touchi
 one returned by :func:`get_plugin_manager`.
 """
 
+import contextlib
 import importlib
 import importlib.metadata
 import logging
 import os
+import signal
 import threading
 import warnings
 from dataclasses import dataclass
@@ -49,6 +66,7 @@ from .errors import PluginError, PluginWarning
 __all__ = [
     "BUILTIN_PLUGINS",
     "ENTRY_POINT_GROUP",
+    "FIRST_PARTY",
     "PluginFailure",
     "make_plugin_manager",
     "get_plugin_manager",
@@ -63,6 +81,8 @@ logger = logging.getLogger(__name__)
 ENTRY_POINT_GROUP = hookspecs.PROJECT_NAME
 #: hbcore's own plugin modules, registered like any other plugin.
 BUILTIN_PLUGINS = ("hbcore.builtin", "hbcore.models")
+#: Distributions shipped with hbcore (``plugins/``): after the built-ins, before other entry points.
+FIRST_PARTY = ("hbcore-coulomb-pwm", "hbcore-contact")
 
 _LOCK = threading.Lock()
 _STATE_LOCK = threading.RLock()
@@ -71,7 +91,7 @@ _GLOBAL = None
 
 @dataclass(frozen=True)
 class PluginFailure:
-    """A plugin that was skipped, and why.
+    """A plugin that was skipped, or one entry of a plugin that was dropped, and why.
 
     Attributes
     ----------
@@ -81,19 +101,25 @@ class PluginFailure:
         ``"name = value"`` of its entry point; ``None`` for a plugin registered directly.
     stage : {'import', 'register', 'hook', 'result', 'duplicate'}
         Where it failed: importing the entry point, registering with pluggy (unknown hook,
-        name taken), calling a registration hook, the hook's answer, or a name already
-        registered by another plugin.
+        name taken), calling a registration hook, the hook's answer (or one entry of it), or a
+        name already registered by another plugin.
     reason : str
+    item : str or None
+        ``"scene 'frf'"`` when only that entry was dropped (the plugin's other registrations
+        stand); ``None`` when the whole plugin was skipped.
     """
 
     plugin: str
     entry_point: str
     stage: str
     reason: str
+    item: str = None
 
     def __str__(self):
         where = f"entry point {self.entry_point!r} of group {ENTRY_POINT_GROUP!r}" if self.entry_point \
             else "registered directly, no entry point"
+        if self.item is not None:
+            return f"hbcore plugin {self.plugin!r} ({where}): its {self.item} was dropped: {self.reason}"
         return f"hbcore plugin {self.plugin!r} ({where}) was skipped: {self.reason}"
 
 
@@ -129,7 +155,46 @@ def _parse_selection(value):
     return {part.strip() for part in value.split(",") if part.strip()}
 
 
-def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=()):
+def _sort_key(ep):
+    """Entry-point order: first-party distributions first, then by distribution and entry-point name."""
+    dist = _dist_name(ep) or ""
+    first = FIRST_PARTY.index(dist) if dist in FIRST_PARTY else len(FIRST_PARTY)
+    return (first, dist.lower(), dist, ep.name)
+
+
+@contextlib.contextmanager
+def _user_signals():
+    """Note a SIGINT/SIGTERM arriving while plugins load, so that it is told from a plugin's own.
+
+    A plugin that raises ``KeyboardInterrupt`` (or ``SystemExit``) is skipped; the same exception
+    caused by the user's signal is passed on.  The handler in force (Python's, or the
+    ``hbcore`` command's) still runs: it is wrapped, not replaced.
+    """
+    state = {"received": False}
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            prev = signal.getsignal(sig)
+            if callable(prev):
+                def handler(signum, frame, prev=prev):
+                    state["received"] = True
+                    return prev(signum, frame)
+
+                old[sig] = prev
+                signal.signal(sig, handler)
+    try:
+        yield state
+    finally:
+        for sig, prev in old.items():
+            signal.signal(sig, prev)
+
+
+def _plugin_fault(exc, signals):
+    """Is ``exc`` a plugin's own failure (to be reported), not the user's signal or a real exit?"""
+    return not signals["received"] and not isinstance(exc, GeneratorExit)
+
+
+def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=(), prefer=None):
     """Build a new plugin manager; plugins that cannot be used are skipped and reported.
 
     Parameters
@@ -141,6 +206,10 @@ def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=()):
         Register ``BUILTIN_PLUGINS``.
     plugins : iterable of (module or object)
         Extra plugin objects to register (tests); named after ``__name__`` or their type.
+    prefer : sequence of str or None
+        Plugins (entry-point, distribution or plugin names) taken first, in this order: the
+        names they register win over every other plugin's.  ``None``: follow
+        ``HBCORE_PREFER_PLUGINS``.
 
     Returns
     -------
@@ -152,8 +221,8 @@ def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=()):
     ------
     PluginError
         When ``load_entrypoints`` (or ``HBCORE_LOAD_PLUGINS``) names a plugin that is not
-        installed.  A plugin that is installed but broken is skipped with a
-        :class:`~hbcore.PluginWarning` instead.
+        installed, or ``prefer`` (``HBCORE_PREFER_PLUGINS``) one that is not loaded.  A plugin
+        that is installed but broken is skipped with a :class:`~hbcore.PluginWarning` instead.
     """
     if load_entrypoints is None:
         selection = _parse_selection(os.environ.get("HBCORE_LOAD_PLUGINS"))
@@ -166,7 +235,14 @@ def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=()):
         raise PluginError(f"`load_entrypoints` must be None, a bool or a set of names, got {load_entrypoints!r}.")
     else:
         selection, source = set(load_entrypoints), f"`load_entrypoints`={sorted(load_entrypoints)!r}"
-    selected = _selected_entry_points(selection, source) if selection != set() else []
+    if prefer is None:
+        env = os.environ.get("HBCORE_PREFER_PLUGINS", "")
+        prefer, prefer_source = [p.strip() for p in env.split(",") if p.strip()], f"HBCORE_PREFER_PLUGINS={env!r}"
+    elif isinstance(prefer, str):
+        raise PluginError(f"`prefer` must be a sequence of plugin names, got {prefer!r}.")
+    else:
+        prefer, prefer_source = [str(p) for p in prefer], f"`prefer`={list(prefer)!r}"
+    selected = sorted(_selected_entry_points(selection, source) if selection != set() else [], key=_sort_key)
 
     pm = pluggy.PluginManager(hookspecs.PROJECT_NAME)
     pm.add_hookspecs(hookspecs)
@@ -177,33 +253,47 @@ def make_plugin_manager(*, load_entrypoints=None, builtins=True, plugins=()):
         pm.trace.root.setwriter(lambda *msg: logger.info("%s", " ".join(map(str, msg)).strip()))
         pm.enable_tracing()
     version = _hbcore_version()
+    # (name, object or entry point, entry-point label, distribution info): in the documented order
+    candidates = []
     if builtins:
-        for modname in BUILTIN_PLUGINS:
-            if _register(pm, importlib.import_module(modname), modname, None):
-                pm.hbcore_dist_info[modname] = ("hbcore", version)
+        candidates += [(m, importlib.import_module(m), None, ("hbcore", version)) for m in BUILTIN_PLUGINS]
     for ep in selected:
-        label = f"{ep.name} = {ep.value}"
-        if pm.get_plugin(ep.name) is not None or pm.is_blocked(ep.name):
-            continue
-        try:
-            obj = ep.load()
-        except Exception as exc:  # any import failure of a third-party module
-            _fail(pm, ep.name, label, "import", f"importing {ep.value!r} failed: {type(exc).__name__}: {exc}")
-            continue
-        if _register(pm, obj, ep.name, label):
-            dist = getattr(ep, "dist", None)
-            pm.hbcore_dist_info[ep.name] = (dist.metadata["Name"], dist.version) if dist is not None \
-                else (ep.value, "unknown")
+        dist = getattr(ep, "dist", None)
+        info = (dist.metadata["Name"], dist.version) if dist is not None else (ep.value, "unknown")
+        candidates.append((ep.name, ep, f"{ep.name} = {ep.value}", info))
     for obj in plugins:
         name = getattr(obj, "__name__", None) or type(obj).__name__
-        if _register(pm, obj, name, None):
-            pm.hbcore_dist_info.setdefault(name, (name, getattr(obj, "__version__", "unknown")))
-    _state(pm)  # call the registration hooks now: every broken plugin is reported up front
+        candidates.append((name, obj, None, (name, getattr(obj, "__version__", "unknown"))))
+    if prefer:
+        known = {c[0] for c in candidates} | {c[3][0] for c in candidates if c[2] is not None}
+        unknown = [p for p in prefer if p not in known]
+        if unknown:
+            raise PluginError(f"{prefer_source} (`hbcore --plugin`) names plugin(s) {unknown} that are not loaded; loaded plugins: "
+                              f"{sorted(c[0] for c in candidates)} (HBCORE_LOAD_PLUGINS may leave them out).")
+        rank = lambda c: next((i for i, p in enumerate(prefer) if p in (c[0], c[3][0])), len(prefer))  # noqa: E731
+        candidates.sort(key=rank)  # stable: the rest keep the documented order
+    with _user_signals() as signals:
+        for name, obj, label, info in candidates:
+            if label is not None:
+                if pm.get_plugin(name) is not None or pm.is_blocked(name):
+                    continue
+                try:
+                    obj = obj.load()
+                except BaseException as exc:  # SystemExit, a plugin's own KeyboardInterrupt: its failure
+                    if not _plugin_fault(exc, signals):
+                        raise
+                    _fail(pm, name, label, "import", f"importing {obj.value!r} failed: {type(exc).__name__}: {exc}")
+                    continue
+            if _register(pm, obj, name, label):
+                pm.hbcore_dist_info.setdefault(name, info)
+        _state(pm)  # call the registration hooks now: every broken plugin is reported up front
     return pm
 
 
-def _fail(pm, name, entry_point, stage, reason):
-    failure = PluginFailure(name, entry_point, stage, reason)
+def _fail(pm, name, entry_point, stage, reason, item=None):
+    failure = PluginFailure(name, entry_point, stage, reason, item)
+    if failure in pm.hbcore_failures:  # registries recomputed (a plugin added later): said once
+        return failure
     pm.hbcore_failures.append(failure)
     warnings.warn(str(failure), PluginWarning, stacklevel=3)
     logger.debug("%s", failure)
@@ -221,6 +311,9 @@ def _register(pm, obj, name, entry_point):
         return False
     except ValueError as exc:  # duplicate plugin name or object
         _fail(pm, name, entry_point, "register", f"it could not be registered: {exc}")
+        return False
+    except Exception as exc:  # a module __getattr__ that raises while pluggy looks for hooks, ...
+        _fail(pm, name, entry_point, "register", f"pluggy could not read it: {type(exc).__name__}: {exc}")
         return False
     if plugin_name is None:  # blocked
         return False
@@ -262,19 +355,6 @@ class _Malformed(Exception):
     pass
 
 
-def _kind_ok(kind, obj):
-    """Does ``obj`` have the type documented for registry ``kind`` (docs/plugins.md)?"""
-    if kind == "scenes":
-        from .scenes import Scene
-
-        return isinstance(obj, type) and issubclass(obj, Scene)
-    if kind == "stability_methods":
-        from .stability.method import StabilityMethod
-
-        return isinstance(obj, type) and issubclass(obj, StabilityMethod)
-    return callable(obj)  # elements, loads, models (and kinds added later): classes or factories
-
-
 _EXPECTED = {
     "elements": "an Element subclass or a factory",
     "loads": "a load-model factory (callable)",
@@ -284,27 +364,65 @@ _EXPECTED = {
 }
 
 
+def _entry_problem(kind, name, obj):
+    """Why the entry ``name -> obj`` of registry ``kind`` cannot be registered, or ``None``."""
+    from ._io import file_stem_problem
+
+    problem = file_stem_problem(name)
+    if problem is not None:
+        return f"the name {name!r} {problem}"
+    if kind == "scenes":
+        from .scenes import Parameter, Scene
+
+        if not (isinstance(obj, type) and issubclass(obj, Scene)):
+            return f"{obj!r} must be {_EXPECTED[kind]}"
+        stem = getattr(obj, "name", None)
+        problem = file_stem_problem(stem)
+        if problem is not None:  # Scene.name is the stem of its JSON and manifest files
+            return f"its `name` attribute {stem!r} {problem}"
+        title = getattr(obj, "title", None)
+        if not isinstance(title, str):
+            return f"its `title` must be a string, got {title!r}"
+        params = getattr(obj, "parameters", None)
+        if not isinstance(params, dict):
+            return f"its `parameters` must be a dict name -> hbcore.Parameter, got {type(params).__name__}"
+        bad = {k: v for k, v in params.items() if not (isinstance(k, str) and k.isidentifier()) or not isinstance(v, Parameter)}
+        if bad:
+            return f"its `parameters` must map identifiers to hbcore.Parameter, got {str(bad)[:120]}"
+        return None
+    if kind == "stability_methods":
+        from .stability.method import StabilityMethod
+
+        ok = isinstance(obj, type) and issubclass(obj, StabilityMethod)
+    else:
+        ok = callable(obj)  # elements, loads, models (and kinds added later): classes or factories
+    return None if ok else f"{obj!r} must be {_EXPECTED.get(kind, 'a class or a callable')}"
+
+
 def _items(answer, kind, hook_name):
-    """``[(name, obj)]`` of one hook answer, or :class:`_Malformed` saying what is wrong."""
+    """``[(name, obj, problem)]`` of one hook answer (``problem``: why that entry is dropped, or None).
+
+    An answer that is not a dict or a list raises :class:`_Malformed` (the plugin is skipped).
+    """
     if answer is None:
         return []
     if isinstance(answer, dict):
         items = list(answer.items())
     elif isinstance(answer, (list, tuple)):
-        items = []
-        for obj in answer:
-            name = getattr(obj, "name", None) or getattr(obj, "__name__", None)
-            if not isinstance(name, str):
-                raise _Malformed(f"{hook_name} returned {obj!r} without a `name` attribute in its list.")
-            items.append((name, obj))
+        items = [(getattr(obj, "name", None) or getattr(obj, "__name__", None), obj) for obj in answer]
     else:
         raise _Malformed(f"{hook_name} must return a dict name -> object or a list, got {type(answer).__name__}.")
+    out = []
     for name, obj in items:
-        if not isinstance(name, str) or not name.strip():
-            raise _Malformed(f"{hook_name} returned the name {name!r}; names are non-empty strings.")
-        if not _kind_ok(kind, obj):
-            raise _Malformed(f"{hook_name} returned {name!r}: {obj!r}; each value must be {_EXPECTED.get(kind, 'a class or a callable')}.")
-    return items
+        try:
+            problem = _entry_problem(kind, name, obj)
+        except Exception as exc:  # a class whose attributes raise when read
+            problem = f"reading it raised {type(exc).__name__}: {exc}"
+        if problem is not None:
+            what = "an object without a `name` attribute in its list" if name is None else f"{name!r}: {obj!r}"
+            problem = f"{hook_name} returned {what}; {problem}."
+        out.append((name, obj, problem))
+    return out
 
 
 def _state(pm):
@@ -318,31 +436,36 @@ def _state(pm):
             pm.hbcore_failures, pm.hbcore_dist_info, pm.hbcore_entry_points = [], {}, {}
         found = {kind: {} for kind in hookspecs.REGISTRY_HOOKS}
         origin = {kind: {} for kind in hookspecs.REGISTRY_HOOKS}
-        for plugin_name, plugin in list(pm.list_name_plugin()):
-            answers, failure = _answers(pm, plugin_name, plugin)
-            if failure is None:
+        with _user_signals() as signals:
+            for plugin_name, plugin in list(pm.list_name_plugin()):
+                entry_point = pm.hbcore_entry_points.get(plugin_name)
+                answers, failure = _answers(pm, plugin_name, plugin, signals)
+                if failure is not None:
+                    pm.unregister(plugin)
+                    _fail(pm, plugin_name, entry_point, *failure)
+                    continue
                 for kind, items in answers.items():
-                    clash = next((n for n, _ in items if n in found[kind]), None)
-                    if clash is not None:
-                        failure = ("duplicate", f"its {kind[:-1]} name {clash!r} is already registered by plugin "
-                                                f"{origin[kind][clash]!r} (rename one, or leave one out with "
-                                                f"HBCORE_LOAD_PLUGINS).")
-                        break
-            if failure is not None:
-                pm.unregister(plugin)
-                _fail(pm, plugin_name, pm.hbcore_entry_points.get(plugin_name), *failure)
-                continue
-            for kind, items in answers.items():
-                for name, obj in items:
-                    found[kind][name] = obj
-                    origin[kind][name] = plugin_name
+                    for name, obj, problem in items:
+                        item = f"{kind[:-1].replace('_', ' ')} {name!r}"
+                        if isinstance(name, str) and name in found[kind]:
+                            first = origin[kind][name]
+                            _fail(pm, plugin_name, entry_point, "duplicate",
+                                  f"the name {name!r} is already registered by plugin {first!r}, which comes "
+                                  f"first (preferred plugins, built-ins, first-party, then by distribution name); to take "
+                                  f"{plugin_name!r}'s instead, set HBCORE_PREFER_PLUGINS={plugin_name} or run "
+                                  f"`hbcore --plugin {plugin_name} ...`.", item)
+                        elif problem is not None:
+                            _fail(pm, plugin_name, entry_point, "result", problem, item)
+                        else:
+                            found[kind][name] = obj
+                            origin[kind][name] = plugin_name
         registries = {kind: dict(sorted(found[kind].items())) for kind in found}
         key = tuple(name for name, _ in pm.list_name_plugin())
         pm._hbcore_state = (key, registries, origin)
         return registries, origin
 
 
-def _answers(pm, plugin_name, plugin):
+def _answers(pm, plugin_name, plugin, signals):
     """Call every registration hook of one plugin; ``(answers, None)`` or ``(None, (stage, reason))``."""
     others = [p for _, p in pm.list_name_plugin() if p is not plugin]
     answers = {}
@@ -355,7 +478,9 @@ def _answers(pm, plugin_name, plugin):
             # Through pluggy's hook caller, restricted to this plugin: tracing applies, and an
             # exception is this plugin's alone.
             results = pm.subset_hook_caller(hook_name, remove_plugins=others)()
-        except Exception as exc:  # a plugin's bug, whatever it is
+        except BaseException as exc:  # a plugin's bug, whatever it is (sys.exit, its own KeyboardInterrupt)
+            if not _plugin_fault(exc, signals):
+                raise
             return None, ("hook", f"{hook_name}() raised {type(exc).__name__}: {exc}")
         try:
             answers[kind] = [item for answer in results for item in _items(answer, kind, hook_name)]

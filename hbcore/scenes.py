@@ -52,8 +52,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 # the atomic writers live one layer down (the results' to_csv uses them too); their public home is here
-from ._io import atomic_write, write_csv
-from .errors import OutputError
+from ._io import atomic_write, confined_path, write_csv
+from .errors import OutputError, PublishError
 
 try:  # POSIX; elsewhere runs are not locked (staging and the manifest still apply)
     import fcntl
@@ -479,50 +479,68 @@ class Scene(abc.ABC):
         """
         params = self.resolve(overrides)
         with _output_lock(out_dir) as out_path:
+            confined_path(out_path, self.name, ".manifest.json", "scene name")  # before any work
             run_id = uuid.uuid4().hex
             started = _utc_now()
             t0 = time.perf_counter()
             output = self.compute(params, progress=progress)
             elapsed_compute = time.perf_counter() - t0
-            staging = tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{run_id[:12]}-", dir=out_path)
+            for kind, stems in (("table", output.tables), ("figure", output.figures)):
+                for stem in stems:  # every file stays inside the output folder: checked before writing
+                    confined_path(out_path, stem, ".csv" if kind == "table" else ".png",
+                                  f"scene {self.name!r}: {kind} name")
             try:
-                names = []
-                for stem, rows in output.tables.items():
-                    names.append(os.path.basename(write_csv(os.path.join(staging, f"{stem}.csv"), rows)))
-                for stem, fig in output.figures.items():
-                    names.append(os.path.basename(write_figure(os.path.join(staging, f"{stem}.png"), fig)))
-                elapsed = time.perf_counter() - t0
-                meta = {
-                    "scene": self.name,
-                    "title": self.title,
-                    "run_id": run_id,
-                    "parameters": params,
-                    "versions": self.versions(),
-                    "timings": {"compute_s": elapsed_compute, "total_s": elapsed},
-                    "files": names + [f"{self.name}.json"],
-                }
-                meta.update(output.metadata)
-                meta["columns"] = column_metadata(output)
-                failed, total = unconverged_points(output)
-                meta["unconverged_points"] = {"failed": failed, "total": total}
-                names.append(os.path.basename(write_json(os.path.join(staging, f"{self.name}.json"), meta)))
-                manifest_name = f"{self.name}.manifest.json"
-                manifest = {
-                    "run_id": run_id,
-                    "scene": self.name,
-                    "parameters": params,
-                    "hbcore_version": self.versions().get("hbcore"),
-                    "started_utc": started,
-                    "finished_utc": _utc_now(),
-                    "pid": os.getpid(),
-                    "files": [{"name": n, "sha256": _sha256(os.path.join(staging, n)),
-                               "bytes": os.path.getsize(os.path.join(staging, n))} for n in names],
-                }
-                write_json(os.path.join(staging, manifest_name), manifest)
-                files = _publish(staging, out_path, names + [manifest_name])
-            finally:
-                shutil.rmtree(staging, ignore_errors=True)
+                files, meta, elapsed = self._publish_output(out_path, output, params, run_id, started, t0,
+                                                            elapsed_compute)
+            except OSError as exc:  # disk full, I/O error, quota: one line, nothing published
+                raise PublishError(
+                    f"scene {self.name!r}: its results could not be written into {os.fspath(out_dir)!r}: "
+                    f"{exc.strerror or exc}{f' ({exc.filename})' if exc.filename else ''}; nothing of this run "
+                    "was published and earlier files are unchanged."
+                ) from exc
         return SceneResult(self.name, os.fspath(out_dir), tuple(files), params, meta, elapsed, output, run_id)
+
+    def _publish_output(self, out_path, output, params, run_id, started, t0, elapsed_compute):
+        """Stage the files, write the manifest, rename them into ``out_path``; ``(files, meta, elapsed)``."""
+        staging = tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{run_id[:12]}-", dir=out_path)
+        try:
+            names = []
+            for stem, rows in output.tables.items():
+                names.append(os.path.basename(write_csv(os.path.join(staging, f"{stem}.csv"), rows)))
+            for stem, fig in output.figures.items():
+                names.append(os.path.basename(write_figure(os.path.join(staging, f"{stem}.png"), fig)))
+            elapsed = time.perf_counter() - t0
+            meta = {
+                "scene": self.name,
+                "title": self.title,
+                "run_id": run_id,
+                "parameters": params,
+                "versions": self.versions(),
+                "timings": {"compute_s": elapsed_compute, "total_s": elapsed},
+                "files": names + [f"{self.name}.json"],
+            }
+            meta.update(output.metadata)
+            meta["columns"] = column_metadata(output)
+            failed, total = unconverged_points(output)
+            meta["unconverged_points"] = {"failed": failed, "total": total}
+            names.append(os.path.basename(write_json(os.path.join(staging, f"{self.name}.json"), meta)))
+            manifest_name = f"{self.name}.manifest.json"
+            manifest = {
+                "run_id": run_id,
+                "scene": self.name,
+                "parameters": params,
+                "hbcore_version": self.versions().get("hbcore"),
+                "started_utc": started,
+                "finished_utc": _utc_now(),
+                "pid": os.getpid(),
+                "files": [{"name": n, "sha256": _sha256(os.path.join(staging, n)),
+                           "bytes": os.path.getsize(os.path.join(staging, n))} for n in names],
+            }
+            write_json(os.path.join(staging, manifest_name), manifest)
+            files = _publish(staging, out_path, names + [manifest_name])
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return files, meta, elapsed
 
     def __repr__(self):
         return f"<Scene {self.name!r}: {self.title}>"

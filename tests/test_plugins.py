@@ -38,23 +38,23 @@ def test_builtins_are_registered_like_plugins():
     assert isinstance(plugins.get_registry("models", pm)["duffing"](), hbcore.System)
 
 
-def test_duplicate_name_skips_the_later_plugin_and_names_both():
+def test_duplicate_name_drops_only_that_entry_and_names_both():
     a = _plugin("plug_a", hbcore_register_models={"twin": object, "only_a": object})
-    b = _plugin("plug_b", hbcore_register_models={"twin": object, "only_b": object})
-    with pytest.warns(PluginWarning, match=r"'plug_b'.*no entry point.*'twin'.*plug_a") as rec:
+    b = _plugin("plug_b", hbcore_register_models={"twin": dict, "only_b": object})
+    with pytest.warns(PluginWarning, match=r"'plug_b'.*no entry point.*model 'twin' was dropped.*plug_a") as rec:
         pm = plugins.make_plugin_manager(load_entrypoints=False, plugins=[a, b])
     assert len(rec) == 1
     models = plugins.get_registry("models", pm)
-    assert {"twin", "only_a", "duffing"} <= set(models) and "only_b" not in models  # b skipped whole
-    assert plugins.registry_origins("models", pm)["twin"] == "plug_a"
+    assert {"twin", "only_a", "only_b", "duffing"} <= set(models)  # b keeps everything but the clash
+    assert models["twin"] is object and plugins.registry_origins("models", pm)["twin"] == "plug_a"
     [failure] = plugins.plugin_failures(pm)
-    assert (failure.plugin, failure.stage, failure.entry_point) == ("plug_b", "duplicate", None)
-    assert pm.get_plugin("plug_b") is None and pm.get_plugin("plug_a") is a
+    assert (failure.plugin, failure.stage, failure.entry_point, failure.item) == ("plug_b", "duplicate", None, "model 'twin'")
+    assert pm.get_plugin("plug_b") is b and pm.get_plugin("plug_a") is a
 
 
 def test_a_builtin_name_cannot_be_taken_over():
     thief = _plugin("thief", hbcore_register_scenes={"duffing": hbcore.Scene})
-    with pytest.warns(PluginWarning, match=r"'thief'.*'duffing'.*hbcore.builtin"):
+    with pytest.warns(PluginWarning, match=r"'thief'.*scene 'duffing' was dropped.*hbcore.builtin"):
         pm = plugins.make_plugin_manager(load_entrypoints=False, plugins=[thief])
     assert plugins.registry_origins("scenes", pm)["duffing"] == "hbcore.builtin"
 
@@ -79,22 +79,26 @@ def test_list_answers_use_name_attribute():
         plugins.get_registry("nonsense", pm)
 
 
-@pytest.mark.parametrize("hook, answer, message", [
-    ("hbcore_register_loads", 42, "must return a dict name -> object or a list, got int"),
-    ("hbcore_register_scenes", {"junk": 42}, r"'junk': 42.*hbcore.Scene subclass"),
-    ("hbcore_register_models", {"junk": 42}, r"'junk': 42.*callable"),
-    ("hbcore_register_stability_methods", {"junk": dict}, r"'junk'.*StabilityMethod subclass"),
-    ("hbcore_register_elements", {"": len}, "non-empty strings"),
-    ("hbcore_register_loads", [42], "without a `name`"),
+@pytest.mark.parametrize("hook, answer, message, whole", [
+    ("hbcore_register_loads", 42, "must return a dict name -> object or a list, got int", True),
+    ("hbcore_register_scenes", {"junk": 42}, r"'junk': 42.*hbcore.Scene subclass", False),
+    ("hbcore_register_models", {"junk": 42}, r"'junk': 42.*callable", False),
+    ("hbcore_register_stability_methods", {"junk": dict}, r"'junk'.*StabilityMethod subclass", False),
+    ("hbcore_register_elements", {"": len}, "non-empty string", False),
+    ("hbcore_register_loads", [42], "without a `name`", False),
 ])
-def test_malformed_hook_answer_skips_the_plugin(hook, answer, message):
+def test_malformed_hook_answer_is_dropped_and_named(hook, answer, message, whole):
+    """An answer that is not a dict/list skips the plugin; one malformed entry drops that entry only."""
+    class Fine(hbcore.Scene):
+        name, title = "p_bad_ok", "a well-formed scene"
+
     good = _plugin("p_good", hbcore_register_models={"fine": len})
-    bad = _plugin("p_bad", **{hook: answer, "hbcore_register_scenes" if hook != "hbcore_register_scenes"
-                              else "hbcore_register_models": {}})
+    other = "hbcore_register_scenes" if hook != "hbcore_register_scenes" else "hbcore_register_models"
+    bad = _plugin("p_bad", **{hook: answer, other: {"p_bad_ok": Fine if hook != "hbcore_register_scenes" else len}})
     with pytest.warns(PluginWarning, match=r"'p_bad'") as rec:
         pm = plugins.make_plugin_manager(load_entrypoints=False, plugins=[good, bad])
     [failure] = plugins.plugin_failures(pm)
-    assert failure.plugin == "p_bad" and failure.stage == "result"
+    assert failure.plugin == "p_bad" and failure.stage == "result" and (failure.item is None) is whole
     assert __import__("re").search(message, failure.reason), failure.reason
     assert len(rec) == 1
     # everything else works, and repeated queries neither re-warn nor change the answer
@@ -103,7 +107,10 @@ def test_malformed_hook_answer_skips_the_plugin(hook, answer, message):
         for _ in range(2):
             assert plugins.get_registry("models", pm)["fine"] is len
             assert "duffing" in plugins.get_registry("scenes", pm)
-            assert [i["name"] for i in plugins.plugin_info(pm)] == list(plugins.BUILTIN_PLUGINS) + ["p_good"]
+            kept = [] if whole else ["p_bad"]
+            assert [i["name"] for i in plugins.plugin_info(pm)] == list(plugins.BUILTIN_PLUGINS) + ["p_good"] + kept
+            ok = {**plugins.get_registry("scenes", pm), **plugins.get_registry("models", pm)}
+            assert ("p_bad_ok" in ok) is not whole
 
 
 def test_raising_hook_is_reported_with_the_plugin_name():
@@ -157,7 +164,7 @@ def test_entry_point_failures_are_isolated(tmp_path, monkeypatch):
     messages = sorted(str(w.message) for w in rec)
     assert len(messages) == 2
     assert "'broken' (entry point 'broken = hb_broken_mod'" in messages[0] and "no_such_module_anywhere" in messages[0]
-    assert "'junk' (entry point 'junk = hb_junk_mod'" in messages[1] and "{'junk': 42}"[1:-1] in messages[1]
+    assert "'junk' (entry point 'junk = hb_junk_mod'" in messages[1] and "'junk': 42" in messages[1]
     assert {f.plugin: f.stage for f in plugins.plugin_failures(pm)} == {"broken": "import", "junk": "result"}
     scenes = plugins.get_registry("scenes", pm)
     assert "tiny" in scenes and "duffing" in scenes and "junk" not in scenes
@@ -175,8 +182,9 @@ def test_cli_works_around_broken_plugins(tmp_path):
     assert len(warned) == 2 and any("'broken = hb_broken_mod'" in w for w in warned)
     r = subprocess.run([sys.executable, "-m", "hbcore.cli", "plugins"], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
-    assert "good  (hb-good 0.1)" in r.stdout and "skipped plugins (2):" in r.stdout
-    assert "junk  (entry point 'junk = hb_junk_mod') [result]" in r.stdout
+    assert "good  (hb-good 0.1)" in r.stdout and "skipped plugins (1):" in r.stdout
+    assert "dropped registrations (1):" in r.stdout
+    assert "junk scene 'junk'  (entry point 'junk = hb_junk_mod') [result]" in r.stdout
     assert "broken  (entry point 'broken = hb_broken_mod') [import]" in r.stdout
     r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "tiny", "--out", str(tmp_path / "o")], env=env,
                        capture_output=True, text=True, timeout=60)
