@@ -40,3 +40,20 @@ def subprocess_env(*extra_paths, **env):
 
 
 PYTHON = sys.executable
+
+#: A healthy plugin module: one scene ``tiny`` whose table ``tiny.csv`` is ``a\n1\n``.
+TINY_SCENE_PLUGIN = """
+import hbcore
+
+class Tiny(hbcore.Scene):
+    name = "tiny"
+    title = "a scene of a healthy plugin"
+    parameters = {}
+
+    def compute(self, params, *, progress=None):
+        return hbcore.SceneOutput(tables={"tiny": [{"a": 1}]})
+
+@hbcore.hookimpl
+def hbcore_register_scenes():
+    return {"tiny": Tiny}
+"""

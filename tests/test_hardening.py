@@ -22,29 +22,12 @@ from hbcore.errors import OutputError, PluginError, PluginWarning
 
 PublishError = getattr(hbcore.errors, "PublishError", OutputError)  # (so that main's code collects: issue 24)
 
-from _fakedist import fake_distribution, subprocess_env
+from _fakedist import TINY_SCENE_PLUGIN, fake_distribution, subprocess_env
 
 
 def _run_cli(args, env, timeout=60):
     return subprocess.run([sys.executable, "-m", "hbcore.cli", *args], env=env, capture_output=True, text=True,
                           timeout=timeout)
-
-
-_TINY = """
-import hbcore
-
-class Tiny(hbcore.Scene):
-    name = "tiny"
-    title = "a scene of a healthy plugin"
-    parameters = {}
-
-    def compute(self, params, *, progress=None):
-        return hbcore.SceneOutput(tables={"tiny": [{"a": 1}]})
-
-@hbcore.hookimpl
-def hbcore_register_scenes():
-    return {"tiny": Tiny}
-"""
 
 
 # ------------------------------------------------------------------------------------------
@@ -59,7 +42,7 @@ def _exiting_plugins(root):
         def hbcore_register_scenes():
             raise KeyboardInterrupt
     """})
-    fake_distribution(root, "hb-good", {"good": "hb_good_mod"}, {"hb_good_mod": _TINY})
+    fake_distribution(root, "hb-good", {"good": "hb_good_mod"}, {"hb_good_mod": TINY_SCENE_PLUGIN})
     return root
 
 

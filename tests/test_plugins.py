@@ -14,7 +14,7 @@ import hbcore
 from hbcore import plugins
 from hbcore.errors import PluginError, PluginWarning
 
-from _fakedist import fake_distribution, subprocess_env
+from _fakedist import TINY_SCENE_PLUGIN, fake_distribution, subprocess_env
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -138,21 +138,7 @@ def _entry_point_plugins(root):
         def hbcore_register_scenes():
             return {"junk": 42}
     """})
-    fake_distribution(root, "hb-good", {"good": "hb_good_mod"}, {"hb_good_mod": """
-        import hbcore
-
-        class Tiny(hbcore.Scene):
-            name = "tiny"
-            title = "a scene of a healthy plugin"
-            parameters = {}
-
-            def compute(self, params, *, progress=None):
-                return hbcore.SceneOutput(tables={"tiny": [{"a": 1}]})
-
-        @hbcore.hookimpl
-        def hbcore_register_scenes():
-            return {"tiny": Tiny}
-    """})
+    fake_distribution(root, "hb-good", {"good": "hb_good_mod"}, {"hb_good_mod": TINY_SCENE_PLUGIN})
     return root
 
 
