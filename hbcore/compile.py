@@ -7,6 +7,12 @@ elimination, leaving out the partials that vanish identically (:meth:`CompiledLa
 returns ``None`` for them and fills only constant entries, for which sympy returns scalars).
 Compiled laws are cached by expression, so copies of a law (``with_params``, homotopy steps)
 share the same code.
+
+Nothing here expands a law: the polynomial degree in ``x, v`` is read from the expression's
+structure (:func:`_degree_bound`), and sympy's exact ``as_poly`` is asked only when the law has
+at most 100 terms once expanded (the declaration checks refuse any law with a part beyond
+``hbcore._parse.MAX_TERMS``: ``(x + v + 1)**1000`` is refused in milliseconds instead of
+expanding for minutes).
 """
 
 import functools
@@ -14,11 +20,54 @@ import functools
 import numpy as np
 import sympy
 
+from ._parse import _measure
 from .errors import DeclarationError
 
 __all__ = ["CompiledLaw", "compile_law"]
 
 _X, _V, _PHI, _OMEGA = sympy.symbols("x v phi omega", real=True)
+
+# The exact degree (sympy's as_poly, which expands) is asked up to this many expanded terms; beyond,
+# the structural bound (measured: as_poly of (x + v + 1)**40, 861 terms, takes about a second).
+_EXACT_DEGREE_TERMS = 100
+
+
+def _degree_bound(expr, gens=(_X, _V)):
+    """Total degree in ``gens`` read from the structure, or ``None`` when not a polynomial in them.
+
+    An upper bound of the exact degree (equal unless terms cancel on expansion); costs one walk
+    of the expression tree, never an expansion.
+    """
+    if not expr.has(*gens):
+        return 0
+    if expr in gens:
+        return 1
+    if expr.is_Add:
+        degrees = [_degree_bound(a, gens) for a in expr.args]
+        return None if None in degrees else max(degrees)
+    if expr.is_Mul:
+        degrees = [_degree_bound(a, gens) for a in expr.args]
+        return None if None in degrees else sum(degrees)
+    if expr.is_Pow:
+        base, exp = expr.args
+        if exp.has(*gens) or not (exp.is_Integer and exp >= 0):
+            return None
+        d = _degree_bound(base, gens)
+        return None if d is None else d * int(exp)
+    return None  # a function of x or v (sin(x), tanh(v/eps), ...)
+
+
+def _degree(expr):
+    """Total polynomial degree in ``x, v`` (``None`` if not a polynomial in them), without large expansions."""
+    if not (expr.has(_X) or expr.has(_V)):
+        return 0
+    bound = _degree_bound(expr)
+    if bound is None or _measure(expr, {})[1] > _EXACT_DEGREE_TERMS:
+        return bound
+    poly = expr.as_poly(_X, _V)  # exact (terms may cancel); small enough to expand
+    if poly is None or any(c.has(_X) or c.has(_V) for c in poly.coeffs()):
+        return None
+    return poly.total_degree()
 
 
 def _check_printable(label, expr):
@@ -36,7 +85,8 @@ class CompiledLaw:
 
     Each output has the broadcast shape of ``x``, ``v`` and ``phi``.  Attributes: ``expression``,
     ``derivatives`` (the sympy expressions), ``param_symbols``, ``uses_phase``, ``uses_omega``,
-    ``degree`` (total polynomial degree in ``x, v`` or ``None``).
+    ``degree`` (total polynomial degree in ``x, v`` or ``None``; exact up to 100 expanded
+    terms, beyond them an upper bound read from the structure).
     """
 
     def __init__(self, expr, param_symbols):
@@ -50,15 +100,7 @@ class CompiledLaw:
         self.zero = tuple(d == 0 for d in derivs)
         self.uses_phase = expr.has(_PHI)
         self.uses_omega = expr.has(_OMEGA)
-        poly = expr.as_poly(_X, _V) if expr.has(_X) or expr.has(_V) else None
-        if poly is None and not (expr.has(_X) or expr.has(_V)):
-            self.degree = 0
-        elif poly is not None and not any(
-            c.has(_X) or c.has(_V) for c in poly.coeffs()
-        ):
-            self.degree = poly.total_degree()
-        else:
-            self.degree = None
+        self.degree = _degree(expr)
         self._args = (_X, _V, _PHI, _OMEGA) + self.param_symbols
         outputs = (expr,) + derivs
         #: Entries that depend on none of x, v, phi: sympy returns scalars for them.

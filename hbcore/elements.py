@@ -18,6 +18,7 @@ import keyword
 import logging
 import math
 import numbers
+import unicodedata
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -468,8 +469,9 @@ def _parse(name, expr, symbols):
         raise DeclarationError(
             f"`{name}` must be a sympy expression, a string or a number, got {type(expr).__name__}."
         )
-    # Rebind user symbols by name so that `sympy.Symbol('x')` and our real `x` are the same.
-    subs = {s: symbols[s.name] for s in out.free_symbols if s.name in symbols and s != symbols[s.name]}
+    # Rebind user symbols by (NFKC) name so that `sympy.Symbol('x')` and our real `x` are the same.
+    subs = {s: symbols[_nfkc(s.name)] for s in out.free_symbols
+            if _nfkc(s.name) in symbols and s != symbols[_nfkc(s.name)]}
     out = out.xreplace(subs) if subs else out
     unknown = sorted(s.name for s in out.free_symbols if s.name not in symbols)
     if unknown:
@@ -481,21 +483,40 @@ def _parse(name, expr, symbols):
     return out
 
 
+def _nfkc(name):
+    """A name as Python's parser reads it (NFKC): ``'ｋ3'`` and ``'𝐤3'`` are ``'k3'`` in a law string."""
+    return unicodedata.normalize("NFKC", name) if isinstance(name, str) else name
+
+
 def _declare_params(params):
-    """Validate ``params`` and return ``(values, symbols)``: a dict of floats and the symbol table."""
+    """Validate ``params`` and return ``(values, symbols)``: a dict of floats and the symbol table.
+
+    Names are NFKC-normalised once, here, as Python's parser normalises the names of a law
+    string: the check, the messages and the compiled function all use the normalised name, and
+    two keys that normalise alike (``'k'`` and ``'ｋ'``) are refused.
+    """
     if params is None:
         params = {}
     if not isinstance(params, Mapping):
         raise DeclarationError(f"`params` must be a dict {{name: value}}, got {type(params).__name__}.")
     values = {}
-    for key, value in params.items():
+    given = {}
+    for raw, value in params.items():
+        key = _nfkc(raw)
+        if isinstance(key, str) and key in given:
+            raise DeclarationError(
+                f"parameter names {given[key]!r} and {raw!r} in `params` are the same name {key!r} once "
+                "normalised (NFKC, as Python reads identifiers); keep one."
+            )
+        given[key] = raw
         if not isinstance(key, str) or not key.isidentifier() or keyword.iskeyword(key) or key.startswith("__"):
             raise DeclarationError(
                 f"parameter names in `params` must be Python identifiers (not keywords, not dunder), got {key!r}."
             )
         if key in _RESERVED:
+            shown = repr(key) if key == raw else f"{raw!r} (read as {key!r})"
             raise DeclarationError(
-                f"parameter name {key!r} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
+                f"parameter name {shown} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
             )
         if key in FUNCTIONS:
             raise DeclarationError(
@@ -559,7 +580,10 @@ class Nonlinearity(Element):
         q_numeric = None
         if q is not None:
             if isinstance(q, (str, sympy.Basic)) or _is_number(q):
-                expr = expr * _parse("q", q, symbols)
+                qe = _parse("q", q, symbols)
+                if qe.has(X) or qe.has(V):  # as in product(): q is the load factor, a function of phi
+                    raise DeclarationError(f"`q` must depend on the load phase `phi` only, got {q!r}.")
+                expr = expr * qe
             elif callable(q):
                 q_numeric = ("callable", q)
             else:
@@ -580,7 +604,9 @@ class Nonlinearity(Element):
                     "law (e.g. tanh(v/eps)), or use an Element subclass with its own derivatives "
                     "(e.g. an exact friction element from a plugin)."
                 )
-            eps_name = "eps" if "eps" not in params else "eps_reg"
+            # the scale's name is reserved for it: never one of the user's parameters
+            eps_name = next(n for n in ("eps", "eps_reg", *(f"eps_reg{i}" for i in range(2, len(params) + 3)))
+                            if n not in params)
             params[eps_name] = _validate.finite_float("eps", eps, minimum=0.0, strict_minimum=True) if eps is not None else None
             if params[eps_name] is None:
                 raise DeclarationError("`eps` is required with `regularize`, e.g. eps=1e-3.")
@@ -651,6 +677,7 @@ class Nonlinearity(Element):
 
     def with_params(self, **values):
         """A copy with some parameter values changed (the compiled code is shared)."""
+        values = {_nfkc(k): val for k, val in values.items()}  # the names were normalised at declaration
         unknown = sorted(set(values) - set(self.params))
         if unknown:
             raise DeclarationError(f"unknown parameter(s) {unknown}; this law has {sorted(self.params)}.")

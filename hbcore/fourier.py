@@ -40,6 +40,9 @@ from .errors import ArgumentError
 
 __all__ = ["FourierBasis", "default_n_samples"]
 
+# Memory one element's AFT needs per sample during a solve (see FourierBasis.__post_init__).
+_AFT_BYTES_PER_SAMPLE = 400
+
 
 #: Sample counts up to this synthesise samples (``to_time``, the inverse half of the AFT) by a
 #: dense real DFT matrix instead of an inverse FFT (chosen once per basis).  Measured crossover
@@ -316,9 +319,13 @@ class FourierBasis:
         object.__setattr__(self, "n_samples", k)
         object.__setattr__(self, "auto_samples", auto)
         H = n_freq
-        # ~20 table entries per harmonic (index + value) and a few sample arrays
-        _memory.require(16.0 * (24 * H + 4 * k), f"`n_harmonics` = {nh} (subharmonic {nu}, n_samples {k}): the "
-                        "Fourier basis tables", "use fewer harmonics.")
+        # ~20 table entries per harmonic (index + value), and what one element's AFT holds per
+        # sample while a Newton step runs: states, phases, forces and partials, their spectra,
+        # the line search's copies (measured 350-370 bytes per sample, one element, K = 1e6-4e6)
+        _memory.require(16.0 * 24 * H + _AFT_BYTES_PER_SAMPLE * k,
+                        f"`n_harmonics` = {nh}, `n_samples` = {k} (subharmonic {nu}): the Fourier basis "
+                        f"tables and one element's AFT samples ({_AFT_BYTES_PER_SAMPLE} bytes per sample)",
+                        "use fewer harmonics or samples (the default n_samples is enough for smooth laws).")
         n = np.arange(1, H + 1)
         object.__setattr__(self, "_k", n)
         object.__setattr__(self, "_orders", n / nu)

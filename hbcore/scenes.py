@@ -73,6 +73,9 @@ __all__ = [
 ]
 
 _KINDS = ("float", "int", "str", "bool", "floats", "ints")
+#: Default most items of a list parameter (``floats``/``ints``), like the ``maximum=`` of the
+#: scalar size parameters: ``--set omegas=...`` cannot bypass an ``n_omega`` cap.
+MAX_LIST_ITEMS = 10_000
 LOCK_NAME = ".hbcore.lock"
 STAGING_PREFIX = ".staging-"
 
@@ -274,6 +277,8 @@ class Parameter:
         Bounds (each list element is checked too).
     strict_minimum : bool
         ``value > minimum`` instead of ``>=``.
+    max_items : int, optional
+        Most elements of a list (``floats``/``ints``); default :data:`MAX_LIST_ITEMS`.
     """
 
     default: object
@@ -283,6 +288,7 @@ class Parameter:
     minimum: float = None
     maximum: float = None
     strict_minimum: bool = False
+    max_items: int = None
 
     def __post_init__(self):
         if self.kind not in _KINDS:
@@ -337,6 +343,9 @@ class Parameter:
                 parts = list(np.atleast_1d(value))
             if not parts:
                 raise ValueError(f"`{name}` must be a comma-separated list of numbers, got {value!r}.")
+            cap = MAX_LIST_ITEMS if self.max_items is None else self.max_items
+            if len(parts) > cap:
+                raise ValueError(f"`{name}` has {len(parts)} values; at most {cap} are allowed.")
             kind = self.kind[:-1]
             return [self._scalar(name, p, kind) for p in parts]
         return self._scalar(name, value, self.kind)

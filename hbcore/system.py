@@ -226,6 +226,7 @@ class System:
             raise DeclarationError(f"`forcing` has unknown key(s) {unknown}; allowed are ['const', 'cos', 'sin'].")
         out = {"sin": {}, "cos": {}}
         for kind in ("sin", "cos"):
+            given = {}  # normalised key -> the key as given
             terms = forcing.get(kind, {}) or {}
             if not isinstance(terms, dict):
                 raise DeclarationError(f"`forcing[{kind!r}]` must be a dict {{order: amplitude}}, got {terms!r}.")
@@ -235,7 +236,14 @@ class System:
                 else:
                     k = _order(f"forcing[{kind!r}]", order)
                 vec = _amplitude(f"forcing[{kind!r}][{order!r}]", amp, n)
-                out[kind][k] = out[kind].get(k, 0.0) + vec
+                if k in out[kind]:  # 1, "1" and "2/2" are one frequency: say so rather than add them up
+                    raise DeclarationError(
+                        f"`forcing[{kind!r}]` keys {given[k]!r} and {order!r} are the same frequency "
+                        f"{k}{'' if isinstance(k, tuple) else '·Ω'}; give each frequency once (add the amplitudes "
+                        "yourself if that is what you mean)."
+                    )
+                given[k] = order
+                out[kind][k] = vec
         const = forcing.get("const")
         out["const"] = np.zeros(n) if const is None else _amplitude("forcing['const']", const, n)
         return out

@@ -139,8 +139,10 @@ def test_entry_points_are_taken_in_distribution_order_whatever_the_disk_order(tm
         with monkeypatch.context() as m:
             m.syspath_prepend(str(tmp_path / f"{first}{second}" / second))
             m.syspath_prepend(str(tmp_path / f"{first}{second}" / first))
-            with pytest.warns(PluginWarning, match="'zulu'.*scene 'frf' was dropped"):
+            with pytest.warns(PluginWarning) as rec:
                 pm = plugins.make_plugin_manager(load_entrypoints={"zulu", "alpha"})
+        assert sorted(str(w.message).split(": its ")[1].split(" was")[0] for w in rec) == ["scene 'frf'", "scene 'own_scene'"]
+        assert all("'zulu'" in str(w.message).split(":")[0] for w in rec)
         assert [n for n, _ in pm.list_name_plugin()][2:] == ["alpha", "zulu"]
         assert plugins.registry_origins("scenes", pm)["frf"] == "alpha"
 
@@ -198,7 +200,7 @@ def test_table_stems_that_leave_the_folder_write_nothing(tmp_path, stem):
     with pytest.raises(OutputError, match=r"scene 'leaky': table name .* nothing was written"):
         _scene("leaky", tables={"leaky": [{"a": 1}], stem: [{"a": 2}]})().run(out)
     # nothing outside --out, no staging folder left inside, nothing published
-    assert set(tmp_path.rglob("*")) == {tmp_path / "a", tmp_path / "a" / "b", out, out / ".hbcore.lock"}
+    assert set(tmp_path.rglob("*")) - {out / ".hbcore.lock"} == {tmp_path / "a", tmp_path / "a" / "b", out}
     with pytest.raises(OutputError, match=r"scene name '\.\./x' must not contain a path separator"):
         _scene("../x")().run(out)  # a scene used directly, not through the registry: before computing
 
@@ -252,3 +254,177 @@ def test_a_full_disk_ends_with_one_line_and_exit_4(tmp_path, monkeypatch, capsys
     assert err.count("\n") == 1 and err.startswith("hbcore: error: scene 'filled': its results could not be written")
     assert "No space left on device" in err and "earlier files are unchanged" in err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.name != ".hbcore.lock"} == before  # no staging left
+
+
+# ------------------------------------------------------------------------------------------
+# 3. short laws cannot hang the declaration: refused before sympy expands anything
+# ------------------------------------------------------------------------------------------
+@pytest.fixture
+def no_expansion(monkeypatch):
+    """Make any polynomial expansion an error: the audit's laws hung in ``as_poly`` (compile.py)."""
+    import sympy
+
+    def refuse(self, *gens, **args):
+        raise AssertionError(f"as_poly expanded {str(self)[:60]}")
+
+    monkeypatch.setattr(sympy.Expr, "as_poly", refuse)
+
+
+@pytest.mark.parametrize("law", ["(x+v+1)**1000", "(x+1)**1000*(v+1)**1000", "(x+v+1)**300", "(x+v+phi+1)**40",
+                                 "tanh(((omega+v)**7)**300)", "sin(x)*(x+v+1)**1000"])
+def test_the_audits_hanging_laws_are_refused_without_expanding(law, no_expansion):
+    with pytest.raises(hbcore.DeclarationError, match=r"`expression` = .* is too large to declare: a part of it "
+                                                      r"has about .* terms once expanded .* at most 1000"):
+        hbcore.Nonlinearity(law)
+
+
+def test_a_law_too_long_to_differentiate_is_refused_by_its_work():
+    law = "*".join(f"sin(x+{i}*v)" for i in range(1, 40))  # 39 factors: the product rule gives 39 x 39
+    with pytest.raises(hbcore.DeclarationError, match=r"too large to declare: about \d+ units of work .* at most 400"):
+        hbcore.Nonlinearity(law)
+
+
+def test_a_large_polynomial_gets_its_degree_without_expanding(no_expansion):
+    # 990 terms once expanded: above the exact-degree threshold, so the degree is read from the
+    # structure; the AFT sample bound (p + 1)H + 1 follows from it
+    nl = hbcore.Nonlinearity("(x+v+1)**43")
+    assert nl.required_samples(hbcore.FourierBasis(3)) == 44 * 3 + 1
+    x, v = np.array([0.1, -0.2]), np.array([0.05, 0.3])
+    out = nl.evaluate(x, v, hbcore.SampleGrid(np.zeros(2), 1.0))
+    np.testing.assert_allclose(out.force, (x + v + 1) ** 43, rtol=1e-13)
+    np.testing.assert_allclose(out.d_x, 43 * (x + v + 1) ** 42, rtol=1e-13)
+
+
+def test_integers_beyond_the_digit_limit_are_refused():
+    import sympy
+
+    with pytest.raises(hbcore.DeclarationError, match=r"the power '10\*\*999' .* more than 400 digits"):
+        hbcore.Nonlinearity("10**999*10**999*10**999*10**999*10**999")
+    with pytest.raises(hbcore.DeclarationError, match=r"exact numbers are limited to 400 digits \(about 601 digits\)"):
+        hbcore.Nonlinearity("10**300*10**300*x")
+    with pytest.raises(hbcore.DeclarationError, match=r"integers are limited to 400 digits"):
+        hbcore.Nonlinearity("9" * 401 + "*x")
+    with pytest.raises(hbcore.DeclarationError, match=r"number of \d+ digits, which does not fit in double"):
+        hbcore.Nonlinearity(sympy.Integer(10) ** 5000 * sympy.Symbol("x"))
+    assert hbcore.Nonlinearity("2**1000*x/2**999").expression == 2 * hbcore.Nonlinearity("x").expression
+
+
+# ------------------------------------------------------------------------------------------
+# 4. the regularisation's scale never overwrites a parameter of the user
+# ------------------------------------------------------------------------------------------
+def test_a_user_parameter_named_eps_reg_keeps_its_value():
+    nl = hbcore.Nonlinearity("eps_reg*x + eps*x + sign(v)", params={"eps": 0.5, "eps_reg": 2.0},
+                             regularize="tanh", eps=1e-3)
+    assert nl.params["eps"] == 0.5 and nl.params["eps_reg"] == 2.0 and nl.params["eps_reg2"] == 1e-3
+    x, v = np.array([0.3, -0.7]), np.array([2e-4, -5e-4])
+    f = nl.evaluate(x, v, hbcore.SampleGrid(np.zeros(2), 1.0)).force
+    np.testing.assert_allclose(f, 2.5 * x + np.tanh(v / 1e-3), rtol=1e-14)
+    # the homotopy scales the regularisation only, not the user's two parameters
+    h = nl.homotopy(10.0)
+    assert (h.params["eps"], h.params["eps_reg"], h.params["eps_reg2"]) == (0.5, 2.0, pytest.approx(1e-2))
+
+
+# ------------------------------------------------------------------------------------------
+# 5. sympy objects are checked like strings: no undefined function reaches lambdify
+# ------------------------------------------------------------------------------------------
+def test_an_undefined_function_whose_name_is_code_is_refused(tmp_path, monkeypatch):
+    import sympy
+
+    monkeypatch.chdir(tmp_path)
+    phi, x = sympy.Symbol("phi", real=True), sympy.Symbol("x", real=True)
+    code = "(lambda *a: __import__('os').system('touch canary') or 0)"
+    with pytest.raises(hbcore.DeclarationError, match=r"`expression` contains the undefined function .*touch canary"):
+        hbcore.Nonlinearity(sympy.Function(code)(phi) + x**3)
+    with pytest.raises(hbcore.DeclarationError, match=r"`q` contains the undefined function .*touch canary"):
+        hbcore.Nonlinearity.product(u="x", q=sympy.Function(code)(phi))
+    assert not (tmp_path / "canary").exists()
+
+
+@pytest.mark.parametrize("make, named", [
+    (lambda s, x, phi: s.Function("f")(phi) * x, "the undefined function 'f'"),
+    (lambda s, x, phi: s.Integral(x**2, x), "an Integral"),
+    (lambda s, x, phi: s.Derivative(s.Function("g")(x), x), "a Derivative"),
+    (lambda s, x, phi: s.Min(x, 1), "a Min"),
+    (lambda s, x, phi: x + s.Lambda(x, x**2)(phi) * s.zeta(x), "a zeta"),
+])
+def test_sympy_objects_outside_the_law_language_are_refused_by_name(make, named):
+    import sympy
+
+    x, phi = sympy.Symbol("x", real=True), sympy.Symbol("phi", real=True)
+    with pytest.raises(hbcore.DeclarationError, match=f"`expression` contains {named}, which is not part"):
+        hbcore.Nonlinearity(make(sympy, x, phi))
+
+
+# ------------------------------------------------------------------------------------------
+# 8. the smaller cases
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("params, message", [
+    ({"𝐱": 1.0}, r"'𝐱' \(read as 'x'\) in `params` clashes with the reserved symbols"),
+    ({"ｏｍｅｇａ": 1.0}, r"'ｏｍｅｇａ' \(read as 'omega'\) in `params` clashes"),
+    ({"k": 1.0, "ｋ": 2.0}, r"parameter names 'k' and 'ｋ' in `params` are the same name 'k' once normalised"),
+])
+def test_parameter_names_that_normalise_alike_are_refused(params, message):
+    with pytest.raises(hbcore.DeclarationError, match=message):
+        hbcore.Nonlinearity("k*x**3", params=params)
+
+
+def test_a_fullwidth_parameter_name_is_usable_under_its_normalised_name():
+    nl = hbcore.Nonlinearity("ｋ3*x**3", params={"ｋ3": 1.5})
+    assert nl.params == {"k3": 1.5}
+    x = np.array([0.5, -2.0])
+    np.testing.assert_allclose(nl.evaluate(x, 0 * x, hbcore.SampleGrid(np.zeros(2), 1.0)).force, 1.5 * x**3)
+    np.testing.assert_allclose(nl.with_params(ｋ3=3.0).evaluate(x, 0 * x, hbcore.SampleGrid(np.zeros(2), 1.0)).force,
+                               3.0 * x**3)
+
+
+def test_q_may_not_depend_on_the_state_in_the_constructor_either():
+    with pytest.raises(hbcore.DeclarationError, match=r"`q` must depend on the load phase `phi` only, got '1\+x'"):
+        hbcore.Nonlinearity("x", q="1+x")
+    with pytest.raises(hbcore.DeclarationError, match=r"`q` must depend on the load phase"):
+        hbcore.Nonlinearity("x", q="v*cos(phi)")
+    assert str(hbcore.Nonlinearity("x", q="1+cos(phi)").expression) == "x*(cos(phi) + 1)"
+
+
+def test_forcing_keys_of_one_frequency_are_refused_not_summed():
+    with pytest.raises(hbcore.DeclarationError, match=r"`forcing\['cos'\]` keys 1 and '1' are the same frequency 1·Ω"):
+        hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 0.2, "1": 0.3, "2/2": 0.1}})
+    with pytest.raises(hbcore.DeclarationError, match=r"keys '1/2' and 0.5 are the same frequency 1/2·Ω"):
+        hbcore.System(1.0, 0.1, 1.0, forcing={"sin": {"1/2": 0.2, 0.5: 0.3}})
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {"2/2": 0.1, 2: 0.2}})
+    assert {k: float(a[0]) for k, a in s.forcing["cos"].items()} == {1: 0.1, 2: 0.2}
+
+
+def test_list_parameters_are_capped_like_scalars():
+    spec = hbcore.Parameter(None, "frequencies", kind="floats", minimum=0.0, max_items=5)
+    assert spec.convert("omegas", "1,2,3,4,5") == [1.0, 2.0, 3.0, 4.0, 5.0]
+    with pytest.raises(ValueError, match=r"`omegas` has 6 values; at most 5 are allowed"):
+        spec.convert("omegas", "1,2,3,4,5,6")
+    with pytest.raises(ValueError, match=r"`alphas` has 10001 values; at most 10000"):
+        hbcore.Parameter(None, kind="floats").convert("alphas", ",".join(["0.5"] * 10001))
+
+
+def test_the_reference_frf_scene_caps_omegas_like_n_omega():
+    frf = plugins.get_registry("scenes", plugins.make_plugin_manager(load_entrypoints={"coulomb_pwm"}))["frf"]
+    with pytest.raises(ValueError, match=r"`omegas` has 10001 values; at most 10000"):
+        frf().resolve({"omegas": ",".join(["0.5"] * 10001)})
+    with pytest.raises(ValueError, match=r"`n_omega` must be in \[1, 10000\]"):
+        frf().resolve({"n_omega": "10001"})
+
+
+@pytest.mark.parametrize("omegas", [(1.0,), "ab", [[1.0, 2.0], [3.0]], (1.0, 1.0), (1.0, float("nan"))])
+def test_bad_torus_frequencies_are_argument_errors(omegas):
+    s = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {(1, 0): 0.1, (0, 1): 0.1}})
+    with pytest.raises(hbcore.ArgumentError, match=r"`omegas"):
+        hbcore.solve_quasiperiodic(s, omegas)
+
+
+# ------------------------------------------------------------------------------------------
+# 7. the memory guard covers the sample count
+# ------------------------------------------------------------------------------------------
+def test_a_huge_sample_count_is_refused_before_any_allocation(monkeypatch):
+    # 16 GB: on main the basis asked for 6.4 GB at 1e8 samples and passed; the solve then died
+    # at 13.4 GB with a raw MemoryError (measured 350-370 bytes per sample in a solve)
+    monkeypatch.setenv("HBCORE_MAX_MEMORY", "16e9")
+    with pytest.raises(hbcore.DeclarationError, match=r"`n_samples` = 100000000 .* needs about 40 GB, more than the 16 GB"):
+        hbcore.FourierBasis(5, n_samples=10**8)
+    assert hbcore.FourierBasis(5, n_samples=10**6).n_samples == 10**6  # 0.4 GB: fine

@@ -94,7 +94,7 @@ REFUSED = [
     ("sin", "sin", "call it"),
     ("10**10**10", "10**10**10", "exponent"),
     ("x**100000", "x**100000", "exponent"),
-    ("(10**1000)**1000", "(10**1000)**1000", "bits"),
+    ("(10**1000)**1000", "10**1000", "bits"),  # the inner power is already beyond MAX_DIGITS
     ("1e400*x", "1e400", "finite"),
 ]
 

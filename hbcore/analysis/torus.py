@@ -14,6 +14,7 @@ import numpy as np
 from .. import _validate
 from .._threads import single_threaded_blas
 from ..curves import SweepCurve, per_dof
+from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, hold_iterate, iterate
@@ -117,12 +118,16 @@ class TorusSolution:
 
 
 def _omegas(omegas):
-    if np.ndim(omegas) != 1 or len(omegas) != 2:
-        raise ValueError(f"`omegas` must be a pair (omega1, omega2), got {omegas!r}.")
+    try:
+        pair = np.ndim(omegas) == 1 and len(omegas) == 2
+    except (TypeError, ValueError):  # ragged or unsized: not a pair either
+        pair = False
+    if not pair:
+        raise ArgumentError(f"`omegas` must be a pair (omega1, omega2), got {omegas!r}.")
     w1 = _validate.finite_float("omegas[0]", omegas[0], minimum=0.0, strict_minimum=True)
     w2 = _validate.finite_float("omegas[1]", omegas[1], minimum=0.0, strict_minimum=True)
     if abs(w1 - w2) <= 1e-12 * max(w1, w2):
-        raise ValueError(
+        raise ArgumentError(
             f"`omegas` = ({w1}, {w2}): ω1 = ω2 is one frequency, not two; solve the periodic problem with "
             "hbcore.solve(system, omega) instead."
         )

@@ -64,7 +64,7 @@ def _omega_params(lo=0.1, hi=2.0, n=96):
         "omega_max": P(hi, "last frequency", minimum=0.0, strict_minimum=True),
         "n_omega": P(n, "number of frequencies", kind="int", minimum=1, maximum=MAX_FREQUENCIES),
         "omegas": P(None, "explicit frequencies (comma list; overrides omega_min/max/n)", kind="floats",
-                    minimum=0.0, strict_minimum=True),
+                    minimum=0.0, strict_minimum=True, max_items=MAX_FREQUENCIES),
     }
 
 
