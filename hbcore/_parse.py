@@ -21,7 +21,7 @@ import sympy
 
 from .errors import DeclarationError
 
-__all__ = ["X", "V", "PHI", "OMEGA", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "MAX_EXPONENT", "MAX_DIGITS", "MAX_WORK", "MAX_TERMS", "law_work", "parse_law", "check_law"]
+__all__ = ["X", "V", "PHI", "OMEGA", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_DEPTH", "MAX_EXPONENT", "MAX_DIGITS", "MAX_WORK", "MAX_TERMS", "law_size", "law_work", "parse_law", "check_law"]
 
 #: Functions a law string may call: name -> (sympy function, number of arguments).
 FUNCTIONS = {
@@ -73,7 +73,7 @@ _MAX_INT_BITS = int(MAX_DIGITS * 3.3219280948873626) + 1
 #: second (``python benchmarks/bench_declaration.py`` prints the slowest law at this limit);
 #: the laws of the tests, examples and plugins stay below 100.
 MAX_WORK = 400
-#: Most terms any part of a law may have once expanded (:func:`_measure`): ``(x + v + 1)**40``
+#: Most terms any part of a law may have once expanded (:func:`law_size`): ``(x + v + 1)**40``
 #: (861 terms) passes, ``(x + v + 1)**1000`` (501501) is refused.  sympy expands parts of a law
 #: internally (polynomial detection, some assumption queries), which took minutes beyond this.
 MAX_TERMS = 1000
@@ -104,7 +104,7 @@ class _Builder:
         self.text = text
         self.symbols = symbols
         self.unknown = []
-        self.measured = {}  # node -> measures (_measure), shared by the checks of this parse
+        self.measured = {}  # node -> measures (law_size), shared by the checks of this parse
 
     def fail(self, node, what, hint=None):
         piece = ast.get_source_segment(self.text, node) if hasattr(node, "lineno") else None
@@ -369,7 +369,7 @@ def _multinomial(k, n, cap):
     return total
 
 
-def _measure(expr, memo):
+def law_size(expr, memo):
     """``(work, terms)`` of ``expr``: declaration work (:func:`law_work`) and the largest expansion.
 
     ``terms`` is the most terms any subexpression would have once expanded (a sum counts its
@@ -417,12 +417,12 @@ def law_work(expr):
     factors that depend on ``x``, ``v`` or ``omega`` (the product rule gives ``m`` products of
     ``m`` factors).  Never expands anything.
     """
-    return _measure(expr, {})[0]
+    return law_size(expr, {})[0]
 
 
 def _check_size(name, expr, shown, memo):
     """Refuse ``expr`` beyond :data:`MAX_WORK` or :data:`MAX_TERMS` (before sympy works on it)."""
-    work, terms = _measure(expr, memo)
+    work, terms = law_size(expr, memo)
     if terms > MAX_TERMS:
         raise DeclarationError(
             f"`{name}` = {_quote(shown)[:120]} is too large to declare: a part of it has about "

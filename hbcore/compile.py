@@ -20,7 +20,7 @@ import functools
 import numpy as np
 import sympy
 
-from ._parse import _measure
+from ._parse import law_size
 from .errors import DeclarationError
 
 __all__ = ["CompiledLaw", "compile_law"]
@@ -62,7 +62,7 @@ def _degree(expr):
     if not (expr.has(_X) or expr.has(_V)):
         return 0
     bound = _degree_bound(expr)
-    if bound is None or _measure(expr, {})[1] > _EXACT_DEGREE_TERMS:
+    if bound is None or law_size(expr, {})[1] > _EXACT_DEGREE_TERMS:
         return bound
     poly = expr.as_poly(_X, _V)  # exact (terms may cancel); small enough to expand
     if poly is None or any(c.has(_X) or c.has(_V) for c in poly.coeffs()):
