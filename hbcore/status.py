@@ -18,8 +18,8 @@ Members, by what they describe:
 * how one solve ended: ``CONVERGED`` and Newton's reasons for stopping (``MAX_ITER``,
   ``STAGNATED``, ``SINGULAR``, ``NONFINITE``, ``LINE_SEARCH``: :class:`hbcore.NewtonStatus`),
   ``NOT_RUN``; outcomes particular to one solver: ``EQUILIBRIUM`` and ``NEGATIVE_FREQUENCY``
-  (:func:`hbcore.limit_cycle`), ``STUCK_CONTINUUM`` and ``ZENO`` (:func:`hbcore.refine`),
-  ``PERIODIC``, ``UNSTABLE`` and ``MAX_PERIODS`` (:func:`hbcore.simulate`), ``EQUAL_FREQUENCIES``
+  (:func:`hbcore.limit_cycle`), ``STUCK_CONTINUUM``, ``ZENO`` and ``BUDGET`` (:func:`hbcore.refine`),
+  ``PERIODIC``, ``UNSTABLE``, ``MAX_PERIODS`` and ``MAX_TIME`` (:func:`hbcore.simulate`), ``EQUAL_FREQUENCIES``
   (:func:`hbcore.quasiperiodic_response`), ``TOLERANCE_NOT_MET`` (:func:`hbcore.solve_adaptive`);
 * how an error estimate ended (:class:`hbcore.ErrorEstimate`): ``OK``, ``COARSE_FAILED``,
   ``TOO_FEW_HARMONICS``;
@@ -69,6 +69,8 @@ class Status(str, enum.Enum):
     PERIODIC = "PERIODIC"
     UNSTABLE = "UNSTABLE"
     MAX_PERIODS = "MAX_PERIODS"
+    MAX_TIME = "MAX_TIME"
+    BUDGET = "BUDGET"
     EQUAL_FREQUENCIES = "EQUAL_FREQUENCIES"
     TOLERANCE_NOT_MET = "TOLERANCE_NOT_MET"
     OK = "OK"
@@ -262,8 +264,8 @@ PointStatus = StatusKind("PointStatus", [
     Status.CONVERGED, Status.MAX_ITER, Status.STAGNATED, Status.SINGULAR, Status.NONFINITE,
     Status.LINE_SEARCH, Status.NOT_RUN, Status.EQUILIBRIUM, Status.NEGATIVE_FREQUENCY,
     Status.STUCK_CONTINUUM, Status.ZENO, Status.PERIODIC, Status.UNSTABLE, Status.MAX_PERIODS,
-    Status.EQUAL_FREQUENCIES, Status.TOLERANCE_NOT_MET, Status.OK, Status.COARSE_FAILED,
-    Status.TOO_FEW_HARMONICS, Status.FAILED,
+    Status.MAX_TIME, Status.BUDGET, Status.EQUAL_FREQUENCIES, Status.TOLERANCE_NOT_MET, Status.OK,
+    Status.COARSE_FAILED, Status.TOO_FEW_HARMONICS, Status.FAILED,
 ], "How one solve or one point of a curve ended (a kind of :class:`Status`).")
 
 #: How a whole curve, branch, map or run ended.

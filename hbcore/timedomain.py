@@ -115,9 +115,13 @@ def _check_time_scales(model, omega):
         )
 
 
+class _OutOfTime(Exception):
+    """``simulate``'s wall-time budget ran out during shooting (caught there)."""
+
+
 def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1e-12, tol=1e-9,
              steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
-             n_harmonics=50, n_points=None, monodromy=False, stability_tol=1e-6):
+             n_harmonics=50, n_points=None, monodromy=False, stability_tol=1e-6, max_time=None):
     """Periodic steady state by time integration (``scipy.integrate.solve_ivp``).
 
     Parameters
@@ -151,13 +155,17 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
         Also return the monodromy matrix of the final orbit (its multipliers are always returned).
     stability_tol : float
         The orbit is the steady state only when every Floquet ``|μ| <= 1 + stability_tol``.
+    max_time : float or None
+        Wall-time budget in seconds for the search (checked after every integrated piece; the
+        final recorded period is integrated after it); status ``'MAX_TIME'`` when it runs out.
+        ``None`` (default): only ``max_periods`` bounds the work.
 
     Returns
     -------
     TimeSolution
         ``status`` ``'PERIODIC'`` (a stable periodic orbit: the steady state), ``'UNSTABLE'`` (a
         periodic orbit with a multiplier outside the unit circle — not a steady state, ``success``
-        False), ``'MAX_PERIODS'`` or ``'SINGULAR'``; ``multipliers`` of the final orbit.
+        False), ``'MAX_PERIODS'``, ``'MAX_TIME'`` or ``'SINGULAR'``; ``multipliers`` of the final orbit.
     """
     if not isinstance(system, System):
         raise ArgumentTypeError(f"`system` must be an hbcore.System, got {type(system).__name__}.")
@@ -176,6 +184,8 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     basis = FourierBasis(n_harmonics, subharmonic, _validate.positive_int("n_points", n_points))
     stability_tol = _validate.finite_float("stability_tol", stability_tol, minimum=0.0)
     monodromy = _validate.flag("monodromy", monodromy)
+    max_time = None if max_time is None else _validate.finite_float("max_time", max_time, minimum=0.0,
+                                                                     strict_minimum=True)
     t_start = time.perf_counter()
     # the orbit layer: the declared laws, integrated event by event where an element switches
     flow = PeriodFlow(HybridSystem(system, omega, subharmonic, laws="declared"), rtol=rtol, atol=atol,
@@ -197,12 +207,19 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
         return flow.run(y0, **kw)
 
     status = "MAX_PERIODS"
+    deadline = None if max_time is None else time.monotonic() + max_time
+
+    def out_of_time():
+        return deadline is not None and time.monotonic() > deadline
+
     if steady_state == "shooting":
         for _ in range(min(transient_periods, max_periods)):
             y = period(y, variational=False)["y"]
         fun, jac = shooting_problem(flow)
 
         def counted(z):
+            if out_of_time():  # ends the Newton iteration below: its last start is kept
+                raise _OutOfTime
             counter["periods"] += 1
             return fun(z)
 
@@ -210,14 +227,20 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
         if left > 0:
             # stateful elements: a slider stuck the whole period is held where it is (its Jacobian
             # row is pinned by shooting_problem), as plain integration would leave it
-            res = _newton(counted, y, jac=jac, options=Newton(ftol=tol, xtol=1e-15, max_iter=min(30, left)))
-            if res.success:
+            try:
+                res = _newton(counted, y, jac=jac, options=Newton(ftol=tol, xtol=1e-15, max_iter=min(30, left)))
+            except _OutOfTime:
+                res, status = None, "MAX_TIME"
+            if res is not None and res.success:
                 status, y = "PERIODIC", res.x
-            else:
+            elif res is not None:
                 status = "SINGULAR" if res.status.name == "SINGULAR" else status
                 logger.info("simulate: shooting did not converge (%s); falling back to integration", res.status.name)
-    if status != "PERIODIC":
+    if status not in ("PERIODIC", "MAX_TIME"):
         while counter["periods"] < max_periods:
+            if out_of_time():
+                status = "MAX_TIME"
+                break
             yT = period(y, variational=False)["y"]
             change = float(np.max(np.abs(yT - y)))
             y = yT
@@ -240,6 +263,9 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
                    "state: integration from nearby states leaves it (start elsewhere, or steady_state='integrate').")
     elif periodic:
         message = f"stable periodic steady state found (period-to-period change below `tol`, largest |μ| = {largest:.4g})"
+    elif status == "MAX_TIME":
+        message = (f"no periodic steady state within `max_time`={max_time:g} s ({counter['periods']} periods "
+                   f"integrated, last change {final_change:.2e} > tol={tol:g}); raise the budget or start nearer.")
     else:
         message = (f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > "
                    f"tol={tol:g}); the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).")

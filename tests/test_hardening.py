@@ -428,3 +428,34 @@ def test_a_huge_sample_count_is_refused_before_any_allocation(monkeypatch):
     with pytest.raises(hbcore.DeclarationError, match=r"`n_samples` = 100000000 .* needs about 40 GB, more than the 16 GB"):
         hbcore.FourierBasis(5, n_samples=10**8)
     assert hbcore.FourierBasis(5, n_samples=10**6).n_samples == 10**6  # 0.4 GB: fine
+
+
+# ------------------------------------------------------------------------------------------
+# 7. refine and simulate take a budget and end with a status when it runs out
+# ------------------------------------------------------------------------------------------
+def _den_hartog():
+    law = hbcore.Nonlinearity("r*sign(v)", params={"r": 0.3}, regularize="tanh", eps=1e-2)
+    return hbcore.System(1.0, 0.0, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[law])
+
+
+def test_refine_ends_with_budget_when_its_periods_run_out():
+    sol = hbcore.solve(_den_hartog(), 0.8, hbcore.FourierBasis(15, n_samples=512))
+    full = hbcore.refine(sol)
+    assert full.success and full.status == "CONVERGED"
+    used = full.n_iter + 1  # one period per Newton residual at least
+    capped = hbcore.refine(sol, max_periods=2)
+    assert not capped.success and capped.status == "BUDGET"
+    assert "the budget of 2 integrated periods (`max_periods`) ran out" in capped.message and used > 2
+    late = hbcore.refine(sol, max_time=1e-9)
+    assert late.status == "BUDGET" and "wall-time budget (`max_time`) ran out" in late.message
+    with pytest.raises(hbcore.ArgumentError, match="`max_periods`"):
+        hbcore.refine(sol, max_periods=0)
+
+
+def test_simulate_ends_with_max_time_when_its_wall_time_runs_out():
+    s = hbcore.System(1.0, 0.01, 1.0, forcing={"cos": {1: 1.0}})  # lightly damped: many periods to settle
+    r = hbcore.simulate(s, 0.5, steady_state="integrate", max_time=1e-9, n_harmonics=3)
+    assert not r.success and r.status == "MAX_TIME" and "`max_time`=1e-09 s" in r.message
+    assert r.n_periods <= 2  # the first period checks the clock, then the recorded final one
+    ok = hbcore.simulate(s, 0.5, n_harmonics=3, max_time=600)
+    assert ok.success and ok.amplitudes[1] == pytest.approx(1 / abs(1 - 0.25 + 0.005j), rel=1e-7)

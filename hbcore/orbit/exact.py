@@ -28,6 +28,7 @@ import numpy as np
 from .. import _validate
 from ..errors import HBError
 from ..fourier import FourierBasis
+from .flow import BudgetError
 from .hybrid import HybridSystem, ZenoError
 from ..newton import Newton, newton as _newton
 from .shooting import PeriodFlow, orbit_multipliers, shooting_problem
@@ -378,7 +379,7 @@ def stuck_solution(problem, omega, *, ftol=1e-8):
 
 # ------------------------------------------------------------------------------ refine
 def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max_iter=20,
-           max_events=2000, stability_tol=1e-6, executor=None):
+           max_events=2000, stability_tol=1e-6, executor=None, max_periods=500, max_time=None):
     """The exact periodic orbit by shooting on the event-driven period map, seeded by HB.
 
     Parameters
@@ -402,6 +403,12 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         ``stable`` when every ``|μ| <= 1 + stability_tol``.
     executor : concurrent.futures.Executor, optional
         For a FrequencyResponse: refine the points in parallel (as in :func:`hbcore.response_map`).
+    max_periods : int or None
+        Budget of integrated periods (each period-map or Jacobian evaluation integrates one; a
+        converging refinement takes 5-60); beyond it the status is ``'BUDGET'``.  ``None``: no cap.
+    max_time : float or None
+        Wall-time budget in seconds (checked after every integrated piece); ``'BUDGET'`` beyond
+        it.  ``None`` (default): no cap.  A far-off seed used to integrate for many minutes.
 
     Returns
     -------
@@ -413,7 +420,8 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         the truncated coefficients), ``displacement``, ``velocity`` and ``time_series`` from its
         dense trajectory, ``amplitudes`` from its harmonics; ``acceleration`` and
         ``dissipated_energy()`` are still the series' (harmonic balance's) on the basis.
-        Status ``'CONVERGED'``, ``'STUCK_CONTINUUM'``, ``'ZENO'`` or Newton's failure status.
+        Status ``'CONVERGED'``, ``'STUCK_CONTINUUM'``, ``'ZENO'``, ``'BUDGET'`` (``max_periods``
+        or ``max_time`` ran out) or Newton's failure status.
 
     Raises
     ------
@@ -426,7 +434,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     if isinstance(solution, FrequencyResponse):
         points = [solution.solution(i) for i in range(solution.n_points)]
         kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter,
-                  max_events=max_events, stability_tol=stability_tol)
+                  max_events=max_events, stability_tol=stability_tol, max_periods=max_periods, max_time=max_time)
         if executor is None:
             return [refine(s, **kw) if s.success else _failed_seed(s) for s in points]
         futures = [executor.submit(_refine_or_fail, s, kw) for s in points]
@@ -442,6 +450,9 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         raise ValueError("`solution` carries no problem (system); solve it with hbcore.solve.")
     tol = _validate.finite_float("tol", tol, minimum=0.0, strict_minimum=True)
     max_iter = _validate.positive_int("max_iter", max_iter)
+    max_periods = None if max_periods is None else _validate.positive_int("max_periods", max_periods)
+    max_time = None if max_time is None else _validate.finite_float("max_time", max_time, minimum=0.0,
+                                                                     strict_minimum=True)
     t_start = time.perf_counter()
     system = solution.problem.system
     basis = solution.basis
@@ -450,6 +461,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     out_basis = basis if H == basis.n_harmonics else FourierBasis(H, basis.subharmonic)
     hyb = HybridSystem(system, omega, basis.subharmonic)
     flow = PeriodFlow(hyb, rtol=rtol, atol=atol, max_events=max_events)
+    flow.budget = (max_periods, None if max_time is None else time.monotonic() + max_time)
     y0 = _seed_state(solution, hyb)
     scale = 1.0 + float(np.max(np.abs(y0)))
     status, message, n_iter, norms = "CONVERGED", "exact periodic orbit found (event-driven shooting)", 0, []
@@ -489,6 +501,11 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
                 message = f"shooting did not converge: {res.message} (|R| = {res.residual_norm:.3e})"
     except ZenoError as exc:
         return replace(solution, success=False, status="ZENO", message=str(exc),
+                       time=time.perf_counter() - t_start, n_iter=n_iter)
+    except BudgetError as exc:  # a far-off seed: say so rather than integrate for many minutes
+        return replace(solution, success=False, status="BUDGET",
+                       message=f"not refined: {exc} ({flow.n_fev} right-hand-side evaluations); raise the "
+                               "budget or start from a closer harmonic-balance seed",
                        time=time.perf_counter() - t_start, n_iter=n_iter)
     coef = orbit.coefficients(out_basis, omega)
     mu = orbit.multipliers

@@ -8,6 +8,7 @@ event, and is what the shooting problem (:mod:`hbcore.orbit.shooting`) and
 """
 
 import math
+import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -15,11 +16,15 @@ from scipy.integrate import solve_ivp
 from ..errors import HBError
 from ..switching import hybrid_saltation
 
-__all__ = ["PeriodFlow", "ZenoError", "expm_batch"]
+__all__ = ["BudgetError", "PeriodFlow", "ZenoError", "expm_batch"]
 
 
 class ZenoError(HBError):
     """Too many switching events in one period (an accumulation of events, Zeno behaviour)."""
+
+
+class BudgetError(HBError):
+    """A caller's work budget ran out: integrated periods or wall time (:attr:`PeriodFlow.budget`)."""
 
 
 _PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
@@ -82,6 +87,21 @@ class PeriodFlow:
         self.method = method
         self.n_fev = 0
         self._locked = False
+        #: ``(max_periods, deadline)`` (``time.monotonic()`` seconds), either ``None``: the work a
+        #: caller allows (``refine(max_periods=, max_time=)``); :class:`BudgetError` beyond it.
+        self.budget = None
+        self.n_periods = 0
+
+    def _check_budget(self, new_period=False):
+        if self.budget is None:
+            return
+        max_periods, deadline = self.budget
+        if new_period:
+            self.n_periods += 1
+            if max_periods is not None and self.n_periods > max_periods:
+                raise BudgetError(f"the budget of {max_periods} integrated periods (`max_periods`) ran out")
+        if deadline is not None and time.monotonic() > deadline:
+            raise BudgetError(f"the wall-time budget (`max_time`) ran out after {self.n_periods} integrated periods")
 
     def _events(self, t0, y0, modes):
         h = self.h
@@ -333,6 +353,7 @@ class PeriodFlow:
         m = h.dim
         nsw = h.n_switching
         T = h.period
+        self._check_budget(new_period=True)
         self._locked = bool(locked)
         y = np.array(y0, dtype=float)
         if vtol is None:
@@ -355,6 +376,7 @@ class PeriodFlow:
         for b1 in h.breaks[1:]:
             while t < b1:
                 t_new, y_new, Phi_new, ev, sol = self._integrate(t, b1, y, Phi, modes, variational, record)
+                self._check_budget()
                 for j, s in enumerate(modes):
                     if s == 0:
                         stick_time[j] += t_new - t
