@@ -70,6 +70,13 @@ def _degree(expr):
     return poly.total_degree()
 
 
+def _printable(expr):
+    """``expr`` with integers beyond 2**53 as floats: printed as Python ints they overflow numpy's
+    int64 and reach numpy's functions as objects (``tanh(10**300)``: a TypeError at evaluation)."""
+    big = {i: sympy.Float(i) for i in expr.atoms(sympy.Integer) if abs(i) > 2**53}
+    return expr.xreplace(big) if big else expr
+
+
 def _check_printable(label, expr):
     bad = expr.atoms(sympy.Derivative, sympy.Subs, sympy.DiracDelta)
     if bad:
@@ -107,7 +114,8 @@ class CompiledLaw:
         self.constant = tuple(not o.has(_X, _V, _PHI) for o in outputs)
         # Only the entries that are not identically zero are computed (the force always is).
         self._live = (0,) + tuple(k + 1 for k, z in enumerate(self.zero) if not z)
-        self._fn = sympy.lambdify(self._args, tuple(outputs[k] for k in self._live), modules="numpy", cse=True)
+        self._fn = sympy.lambdify(self._args, tuple(_printable(outputs[k]) for k in self._live), modules="numpy",
+                                  cse=True)
         self._dparam = {}
 
     def partials(self, x, v, phi, omega, param_values):
@@ -140,7 +148,7 @@ class CompiledLaw:
                 raise DeclarationError(f"the law has no parameter {name!r}.")
             d = sympy.diff(self.expression, sym)
             _check_printable(f"∂f/∂{name}", d)
-            fn = sympy.lambdify(self._args, d, modules="numpy", cse=True)
+            fn = sympy.lambdify(self._args, _printable(d), modules="numpy", cse=True)
             self._dparam[name] = fn
         shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
         return np.broadcast_to(np.asarray(fn(x, v, phi, omega, *param_values), dtype=float), shape)

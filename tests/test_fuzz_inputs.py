@@ -179,3 +179,33 @@ def test_fuzz_simulate_options_fail_fast(rtol, subharmonic, method):
     with pytest.raises(hbcore.HBError) as info:
         hbcore.simulate(s, 1.0, rtol=rtol, subharmonic=subharmonic, method=method, max_periods=1)
     _hb_error_names_an_argument(info.value)
+
+
+# Law strings of the grammar with hostile parts (high powers of sums, nested powers, long
+# products, huge integers): each declares or is refused with a DeclarationError, never hangs
+# (issue 24: the audit's (x+v+1)**1000 took > 180 s) and never lets another exception out.
+_atom = st.sampled_from(["x", "v", "phi", "omega", "k", "2", "0.5", "10**300", "999999999"])
+_law = st.recursive(
+    _atom,
+    lambda inner: st.one_of(
+        st.tuples(inner, st.sampled_from(["+", "-", "*", "/"]), inner).map(lambda t: f"({t[0]}{t[1]}{t[2]})"),
+        st.tuples(inner, st.sampled_from([2, 3, 40, 300, 1000, -1])).map(lambda t: f"({t[0]})**{t[1]}"),
+        st.tuples(st.sampled_from(["sin", "tanh", "exp", "sqrt", "atan"]), inner).map(lambda t: f"{t[0]}({t[1]})"),
+    ),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(law=_law)
+def test_fuzz_hostile_law_strings(law):
+    nl = _accepted(lambda: hbcore.Nonlinearity(law, params={"k": 1.3}))
+    if nl is None:
+        return
+    x = np.array([0.3, -0.2])
+    try:
+        with np.errstate(all="ignore"):
+            f = nl.evaluate(x, 0.5 * x, hbcore.SampleGrid(np.zeros(2), 1.1)).force
+    except hbcore.EvaluationError:  # sqrt(x) at x < 0: undefined there, said so
+        return
+    assert f.shape == (2,) and np.isfinite(f).all()
