@@ -257,6 +257,29 @@ DEEP_LINE_SEARCH_UNKNOWNS = 800
 # --- end of the line-search depth -------------------------------------------------------------
 
 
+def _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks):
+    """Armijo halving of the step ``dx`` from ``x``: ``(accepted, step, x, r, n_fev)``.
+
+    ``x_new``, ``r_new`` are the full step and its residual (already evaluated).  When no
+    step is accepted the full step is returned with ``step = 1``, for the caller to take or
+    refuse (``accept_uphill``).
+    """
+    r2 = float(np.dot(r, r))
+    step = 1.0
+    # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
+    if float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2:
+        return True, step, x_new, r_new, 0
+    k = 0
+    while k < max_backtracks:
+        step *= 0.5
+        x_try = x - step * dx
+        r_try = np.asarray(fun(x_try), dtype=float)
+        k += 1
+        if float(np.dot(r_try, r_try)) <= (1 - 1e-4 * step) * r2:
+            return True, step, x_try, r_try, k
+    return False, 1.0, x_new, r_new, k
+
+
 def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None,
            r0=None):
     """Solve ``fun(x) = 0`` by damped Newton iteration.
@@ -338,28 +361,14 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         r_new = np.asarray(fun(x_new), dtype=float)
         n_fev += 1
         if opt.line_search:
-            r2 = float(np.dot(r, r))
-            # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
-            accepted = float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2
-            full_x, full_r = x_new, r_new
-            k = 0
-            while not accepted and k < max_backtracks:
-                step *= 0.5
-                x_try = x - step * dx
-                r_try = np.asarray(fun(x_try), dtype=float)
-                n_fev += 1
-                k += 1
-                if float(np.dot(r_try, r_try)) <= (1 - 1e-4 * step) * r2:
-                    accepted = True
-                    x_new, r_new = x_try, r_try
+            accepted, step, x_new, r_new, k = _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks)
+            n_fev += k
             if not accepted:
                 if not opt.accept_uphill:
                     status = NewtonStatus.LINE_SEARCH
                     break
                 # Non-smooth laws: an uphill full step often leaves a kink region the
                 # halving cannot see past; take it (already evaluated) and go on.
-                step = 1.0
-                x_new, r_new = full_x, full_r
         sn = step * dx_norm
         steps.append(sn)
         x_prev = x
