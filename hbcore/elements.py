@@ -707,7 +707,11 @@ class Nonlinearity(Element):
         if getattr(self, "_switching", None) is None:
             from .switching import SymbolicSwitching
 
-            self._switching = SymbolicSwitching(self, exact)
+            numeric_load = self._q_numeric is not None
+            self._switching = SymbolicSwitching(
+                self, exact, tuple(self._symbols[k] for k in self.param_names),
+                load_at=self._load_at if numeric_load else None,
+                bandwidth=self._load_bandwidth if (self._compiled.uses_phase or numeric_load) else None)
         return self._switching
 
     def homotopy(self, factor):

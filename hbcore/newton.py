@@ -175,7 +175,7 @@ def _linear_solve(J, r):
         return scipy.sparse.linalg.spsolve(J.tocsc(), r)
     # (Factoring the column-major view J.T and solving transposed would skip the wrapper's
     # transposing copy, ~25 % of getrf at n = 101, but pivots on Jᵀ round differently; measured:
-    # it moved plugins/contact's Jenkins multipliers vs their finite-difference monodromy from
+    # it moved a 2-DOF Jenkins chain's multipliers vs their finite-difference monodromy from
     # 2e-8 to 5e-7 and changed stiff tanh sweeps' iteration counts, so J is factored as given.)
     lu, piv, info = _GETRF(J)
     if info != 0:

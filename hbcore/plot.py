@@ -235,7 +235,7 @@ def plot_curve(x, y, stable=None, ax=None, *, color=None, label=None, parameter=
     """Draw one curve given as plain arrays by the conventions of :func:`plot_response`.
 
     For curves whose stability was computed elsewhere, e.g. by :func:`hbcore.refine` on the
-    exact orbit of each point (the reference plugin's figures): solid where stable, dashed
+    exact orbit of each point: solid where stable, dashed
     where unstable when every point has a verdict; when only some points have one, the curve is
     drawn dash-dot (legend: "stability not computed") and the judged points are marked (filled
     ``o`` stable, ``x`` unstable), so a verdict is never drawn where it was not computed.

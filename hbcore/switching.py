@@ -20,7 +20,7 @@ of the integrator gains the element's state ``s``, each of its components is in 
 guard functions ``h(x, v, s, τ)`` with reset maps define the switches (see its contract).
 
 Two implementations of the Filippov contract ship: :class:`CoulombSwitching` (a friction limit ``F(τ)`` plus an optional
-smooth part, used by the reference plugin's exact element) and :class:`SymbolicSwitching`, derived
+smooth part, used by exact Coulomb elements) and :class:`SymbolicSwitching`, derived
 by :meth:`hbcore.Nonlinearity.events` from a declared law with ``sign``/``Abs``/``Heaviside`` of
 ``v`` (the exact expression, before regularisation).
 """
@@ -224,10 +224,18 @@ class SymbolicSwitching(SwitchingLaw):
     Parameters
     ----------
     element : Nonlinearity
-        Its exact (unregularised) expression, parameters, load factor and direction.
+        Its parameters, load phase ratio ``kappa`` and direction.
+    exact : sympy.Expr
+        Its exact (unregularised) expression.
+    param_symbols : tuple of sympy.Symbol
+        The symbols of ``element.param_names``, in that order.
+    load_at : callable ``load_at(tau, omega) -> ndarray``, optional
+        The element's numeric load factor ``q`` at times ``tau`` (None: no numeric load).
+    bandwidth : callable ``bandwidth() -> int or None``, optional
+        Harmonics of the load phase in the law (None: the law does not depend on the phase).
     """
 
-    def __init__(self, element, exact):
+    def __init__(self, element, exact, param_symbols, *, load_at=None, bandwidth=None):
         from ._parse import V
         from .compile import compile_law
 
@@ -247,7 +255,9 @@ class SymbolicSwitching(SwitchingLaw):
             expr = exact
             for func, rule in _SIDE_RULES.items():
                 expr = expr.replace(func, rule(side))
-            self._branches[side] = compile_law(expr, tuple(element._symbols[k] for k in element.param_names))
+            self._branches[side] = compile_law(expr, tuple(param_symbols))
+        self._load_at = load_at
+        self._bandwidth = bandwidth
 
     def branch(self, side, x, v, tau, omega):
         e = self._element
@@ -256,8 +266,8 @@ class SymbolicSwitching(SwitchingLaw):
         f, fx, fv, _ = law(np.array([x]), np.array([v]), np.array([phi]), omega,
                            [e.params[k] for k in e.param_names])
         out = [float(np.broadcast_to(a, (1,))[0]) for a in (f, fx, fv)]
-        if e._q_numeric is not None:
-            q = float(e._load_at(tau, omega)[0])
+        if self._load_at is not None:
+            q = float(self._load_at(tau, omega)[0])
             out = [a * q for a in out]
         return tuple(out)
 
@@ -265,9 +275,9 @@ class SymbolicSwitching(SwitchingLaw):
         return np.zeros(0)
 
     def bandwidth(self, omega):
-        e = self._element
-        h = e._load_bandwidth() if (e._compiled.uses_phase or e._q_numeric is not None) else 0
-        return (h or 64) * omega / e.kappa if (e._compiled.uses_phase or e._q_numeric is not None) else 0.0
+        if self._bandwidth is None:
+            return 0.0
+        return (self._bandwidth() or 64) * omega / self._element.kappa
 
 
 class StatefulLaw(abc.ABC):

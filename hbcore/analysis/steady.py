@@ -26,7 +26,7 @@ from .. import _validate
 from .response import frequency_response
 from .branches import continue_response, stability_method
 from ..fourier import FourierBasis
-from ..scenes import write_csv
+from .._io import write_csv
 from ..status import Status, curve_status
 
 __all__ = ["SteadyStates", "steady_states"]
