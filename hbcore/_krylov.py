@@ -1,4 +1,4 @@
-"""Recycled-factorisation Krylov solve for Newton's linear systems (``Newton(linear_solver=...)``).
+"""Layer: foundation.  Recycled-factorisation Krylov solve for Newton's linear systems (``Newton(linear_solver=...)``).
 
 Generic linear algebra (no harmonic balance here).  A Newton step solves ``J dx = r``; with a
 dense LU that costs ``(2/3)n³`` flops every step.  When consecutive Jacobians differ little —

@@ -1,4 +1,4 @@
-"""Old module paths of this release: ``hbcore.sweep`` is ``hbcore.analysis.sweep``, and so on.
+"""Layer: foundation.  Old module paths of this release: ``hbcore.sweep`` is ``hbcore.analysis.sweep``, and so on.
 
 A meta-path finder answers an import of a moved module with the module at its new place (the
 same object, so ``monkeypatch.setattr(hbcore.sweep, ...)`` patches the code that runs).  Files at

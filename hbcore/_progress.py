@@ -1,4 +1,4 @@
-"""A progress bar the caller can turn off: a redrawn bar on a terminal, plain lines in a log."""
+"""Layer: foundation.  A progress bar the caller can turn off: a redrawn bar on a terminal, plain lines in a log."""
 
 import sys
 import time

@@ -1,4 +1,4 @@
-"""Keep BLAS single-threaded inside the HB drivers.
+"""Layer: foundation.  Keep BLAS single-threaded inside the HB drivers.
 
 HB Jacobians are small dense matrices (n ~ 10² – 10³).  A multi-threaded BLAS spends more on
 waking and synchronising its threads than on the factorisation at that size, and on a loaded

@@ -1,4 +1,4 @@
-"""hbcore's own plugin: built-in element laws, a model and a scene, registered like any plugin.
+"""Layer: application.  hbcore's own plugin: built-in element laws, a model and a scene, registered like any plugin.
 
 Listed in :data:`hbcore.plugins.BUILTIN_PLUGINS`; it uses the same hooks a third-party plugin
 uses (see ``docs/plugins.md``).

@@ -1,4 +1,4 @@
-"""Exception and warning types of hbcore, in one place.
+"""Layer: foundation.  Exception and warning types of hbcore, in one place.
 
 Every error raised for bad input names the offending argument, the value received
 and what is allowed, so that the message alone tells the user how to fix the call.

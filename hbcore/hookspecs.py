@@ -1,4 +1,4 @@
-"""Plugin hook specifications of hbcore (pluggy project name ``"hbcore"``).
+"""Layer: foundation.  Plugin hook specifications of hbcore (pluggy project name ``"hbcore"``).
 
 Every hook is ``hbcore_``-prefixed and has one line of purpose.  Registration hooks take no
 arguments and return what a plugin provides, either as a ``dict`` name -> object (canonical) or

@@ -1,4 +1,4 @@
-"""Canonical multi-DOF systems and the whole-model extension point.
+"""Layer: application.  Canonical multi-DOF systems and the whole-model extension point.
 
 Stage 1 helpers: each model builds a :class:`~hbcore.System` (the declaration) from a few named
 parameters.  Plugins that bring whole models (an FE substructure read from a file, a drivetrain)

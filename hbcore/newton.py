@@ -1,4 +1,4 @@
-"""Stage 6 of the data flow: a generic damped Newton solver.
+"""Layer: solvers.  A generic damped Newton solver.
 
 It sees a residual function, its Jacobian and a starting point, nothing else: it knows nothing
 about harmonic balance (an architecture test enforces that this module imports no HB module).

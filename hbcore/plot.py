@@ -1,4 +1,4 @@
-"""Stage 10 of the data flow: matplotlib helpers that take an Axes (or make one) and return it.
+"""Layer: results.  Matplotlib helpers that take an Axes (or make one) and return it.
 
 One convention for every curve (HarmonicBalance.jl's plot recipes are the model): stable parts
 solid, unstable parts dashed (only where stability was computed), folds and bifurcations

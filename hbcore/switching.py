@@ -1,4 +1,4 @@
-"""Set-valued time-domain laws of switching elements (the element side of the periodic-orbit layer).
+"""Layer: declaration.  Set-valued time-domain laws of switching elements (the element side of the periodic-orbit layer).
 
 An element whose force jumps when its direction velocity ``v = wᵀq'`` changes sign declares a
 :class:`SwitchingLaw` through :meth:`hbcore.Element.events`.  The law is given by its two smooth
