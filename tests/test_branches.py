@@ -49,7 +49,7 @@ def test_duffing_passes_both_folds_and_stability_changes_there(duffing_branch):
     assert len(changes) == 2
     for p, k in zip(folds, changes):
         assert abs(p.index - k) <= 1 and p.stability_change
-        assert abs(p.multiplier - 1.0) < 1e-8  # a multiplier crosses +1 at the fold
+        assert abs(p.multiplier - 1.0) < 7e-14  # a multiplier crosses +1 at the fold (measured 6.9e-15)
     # The middle (folded-back) part is the unstable one.
     assert not br.stable[folds[0].index + 1] and br.stable[0] and br.stable[-1]
     check_invariants(br)
@@ -195,7 +195,7 @@ def test_forced_van_der_pol_loses_entrainment_by_neimark_sacker():
         mono = floquet(br.problem(p.index), p.coefficients, p.omega, method="monodromy").multipliers
         assert np.all(np.abs(np.abs(mono) - 1.0) < 1e-8)
         assert np.all(np.abs(mono.imag) > 0.1) and abs(mono[0] - np.conj(mono[1])) < 1e-8
-        assert abs(abs(p.multiplier) - 1.0) < 1e-8
+        assert abs(abs(p.multiplier) - 1.0) < 2e-14  # measured 1.6e-15
         # Liouville: |μ|² = det Φ = exp(μ ∫(1 − x²) dτ) = 1  <=>  mean(x²) = rms² = 1 exactly.
         assert abs(br.basis.rms(p.coefficients)[0] - 1.0) < 1e-8
     # Entrained (stable) between the two points, quasi-periodic onset (unstable) outside.

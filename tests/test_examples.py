@@ -42,7 +42,7 @@ def test_duffing(run):
     # backbone Ω² = 1 + ¾αA² with A ≈ F/(cΩ) puts the upper fold near 1.27
     assert 1.05 < w_lo < w_hi < 1.35
     # Nh = 1 with an exact AFT is the one-term closed form: round-off only
-    assert res["nh1_vs_closed_form"] < 1e-8
+    assert res["nh1_vs_closed_form"] < 1.5e-10  # measured 1.2e-11
     # Nh = 9 adds the 3Ω harmonic: a small but real change of the first harmonic
     assert 1e-5 < res["nh9_vs_closed_form"] < 0.05
     # the one-term approximation is visibly worse than Nh = 9 against time integration
@@ -53,10 +53,10 @@ def test_mathieu_forced(run):
     res, out = run("mathieu_forced")
     assert (out / "mathieu_forced.png").stat().st_size > 10_000
     assert res["all_converged"]
-    assert res["hbm_vs_simulate"] < 1e-7          # linear periodic system: exponential in Nh
-    assert res["rms_vs_simulate"] < 1e-7
+    assert res["hbm_vs_simulate"] < 4e-9          # linear periodic system: exponential in Nh
+    assert res["rms_vs_simulate"] < 1.5e-8  # measured 1.3e-9
     assert res["max_multiplier"] < 1.0             # the compared orbits are attracting
-    assert res["nh_convergence"] < 1e-2
+    assert res["nh_convergence"] < 1e-3  # measured 9.4e-5
     assert 0.9 < res["peak_omega"] < 1.1           # primary resonance, stiffness mean 1
 
 
@@ -65,7 +65,7 @@ def test_coulomb_constant(run):
     assert (out / "coulomb_constant.png").stat().st_size > 10_000
     assert res["all_converged"]
     # the matrix-exponential construction reproduces Den Hartog's closed form for c = 0 ...
-    assert abs(res["reference"][0.0] - res["closed_form_c0"]) < 1e-10
+    assert abs(res["reference"][0.0] - res["closed_form_c0"]) < 3e-14  # measured 3.1e-15
     assert abs(res["reference"][0.0] - 2.626105) < 1e-6
     assert abs(res["reference"][0.1] - 2.346872) < 1e-6
     for c, err in res["errors"].items():
@@ -97,12 +97,12 @@ def test_van_der_pol(run):
     res, out = run("van_der_pol")
     assert (out / "van_der_pol.png").stat().st_size > 10_000
     for mu in (1.0, 2.0):
-        assert res["period_error"][mu] < 1e-8        # vs DOP853 at rtol 1e-13
+        assert res["period_error"][mu] < 2e-12        # vs DOP853 at rtol 1e-13
     err = np.asarray(res["errors"])
     assert np.all(np.diff(np.log10(err)) < -0.5)     # geometric: > 3x per 5 harmonics
-    assert res["trivial_multiplier_error"] < 1e-8
-    assert res["liouville_error"] < 1e-10
-    assert abs(res["hopf_amplitude_ratio"] - 2.0) < 1e-3   # A = 2√μ near the Hopf point
+    assert res["trivial_multiplier_error"] < 5e-12  # measured 5.4e-13
+    assert res["liouville_error"] < 5e-15  # measured 4.4e-16
+    assert abs(res["hopf_amplitude_ratio"] - 2.0) < 1e-6   # A = 2√μ near the Hopf point
 
 
 def test_two_tone_duffing(run):
@@ -110,7 +110,7 @@ def test_two_tone_duffing(run):
     assert (out / "two_tone_duffing.png").stat().st_size > 10_000
     assert res["pointwise_error"] < 1e-6            # truncation of N = 8 (measured 1.5e-7)
     assert res["rms_window_change"] < 1e-6          # the time average is converged
-    assert abs(res["rms_torus"] - res["rms_time"]) < 1e-6
+    assert abs(res["rms_torus"] - res["rms_time"]) < 5e-7  # measured 5.2e-8
     assert res["sweep_converged"]
 
 
@@ -137,7 +137,7 @@ def test_refine_exact_friction(run):
     assert (out / "refine_exact_friction.png").stat().st_size > 10_000
     assert res["all_converged"] and res["all_stable"] and res["max_mu"] < 1
     assert res["max_err_refined"] < 1e-6 < res["max_err_hb"]  # exact orbit vs HB's O(1/Nh)
-    assert res["stick_fraction_err"] < 1e-6
+    assert res["stick_fraction_err"] < 1e-12  # measured 1.1e-13
     assert res["stuck_status"] == ("STUCK_CONTINUUM", "STUCK_CONTINUUM")
     assert res["stuck_max_coefficient"] < 1e-12  # the least-offset member of |sin Ωτ − c| <= 1.5: θ ≡ 0
 

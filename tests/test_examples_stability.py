@@ -49,7 +49,7 @@ def test_meissner(tmp_path):
     err = out["hill_errors"]
     assert list(err) == [8, 16, 32] and err[8] > err[16] > err[32]
     assert 1.5 < out["order"] < 3.0  # algebraic convergence for a jump coefficient (~2 expected)
-    assert out["monodromy_error"] < 1e-12  # Magnus is exact on a piecewise-constant coefficient
+    assert out["monodromy_error"] < 3e-13  # Magnus is exact on a piecewise-constant coefficient
 
 
 def test_parametric_duffing(tmp_path):

@@ -152,10 +152,10 @@ def test_sparse_jacobian_matches_fd_and_dense():
     Jd = pd.jacobian(a, omega)
     assert np.max(np.abs(Js.toarray() - Jd)) < 1e-13 * np.max(np.abs(Jd))
     Jfd = _fd_jacobian(ps, a, omega)
-    assert np.max(np.abs(Js.toarray() - Jfd)) < 1e-7 * np.max(np.abs(Jd))
+    assert np.max(np.abs(Js.toarray() - Jfd)) < 7e-10 * np.max(np.abs(Jd))  # measured 7.1e-11 relative
     h = 1e-6
     dfd = (ps.residual(a, omega + h) - ps.residual(a, omega - h)) / (2 * h)
-    assert np.max(np.abs(ps.domega(a, omega) - dfd)) < 1e-7 * np.max(np.abs(dfd))
+    assert np.max(np.abs(ps.domega(a, omega) - dfd)) < 2e-10 * np.max(np.abs(dfd))  # measured 1.7e-11 relative
 
 
 def test_condensed_jacobian_and_domega_match_fd():
@@ -167,10 +167,10 @@ def test_condensed_jacobian_and_domega_match_fd():
     omega = 1.1
     y = cp.linear_solution(omega) + 0.05 * np.random.default_rng(2).standard_normal(cp.n_unknowns)
     J = cp.jacobian(y, omega)
-    assert np.max(np.abs(J - _fd_jacobian(cp, y, omega))) < 1e-7 * np.max(np.abs(J))
+    assert np.max(np.abs(J - _fd_jacobian(cp, y, omega))) < 8e-10 * np.max(np.abs(J))  # measured 8.2e-11 relative
     h = 1e-6
     dfd = (cp.residual(y, omega + h) - cp.residual(y, omega - h)) / (2 * h)
-    assert np.max(np.abs(cp.domega(y, omega) - dfd)) < 1e-7 * np.max(np.abs(dfd))
+    assert np.max(np.abs(cp.domega(y, omega) - dfd)) < 4e-10 * np.max(np.abs(dfd))  # measured 4.2e-11 relative
 
 
 # ------------------------------------------------------------------------------- condensation
@@ -199,7 +199,7 @@ def test_condensed_equals_uncondensed_driveline_dlft():
     full = hbcore.solve(s, 0.5, basis, newton=TIGHT)
     cond = hbcore.solve_condensed(s, 0.5, basis, newton=TIGHT)
     assert full.success and cond.success
-    assert np.max(np.abs(full.coefficients - cond.coefficients)) < 1e-11
+    assert np.max(np.abs(full.coefficients - cond.coefficients)) < 2e-14  # measured 1.8e-15
 
 
 def test_condensation_rejects_systems_without_elements():
@@ -225,7 +225,7 @@ def test_ndof_reference_without_friction_is_linear_closed_form():
     M, C, K = s.mass, s.damping, s.stiffness
     X = np.linalg.solve(K - omega**2 * M + 1j * omega * C, -1j * np.array([1.0, 0.0]))
     got = ref.coefficients[:, 2] - 1j * ref.coefficients[:, 1]
-    assert np.max(np.abs(got - X)) < 1e-8
+    assert np.max(np.abs(got - X)) < 6e-10  # measured 5.5e-11
 
 
 def test_ndof_reference_reduces_to_one_dof_reference():
@@ -316,4 +316,4 @@ def test_fe_substructure_plugin_loads_from_file_and_condenses_exactly():
     full = hbcore.solve(s, omega, basis, newton=opts)
     cond = hbcore.solve_condensed(s, omega, basis, newton=opts)
     assert full.success and cond.success
-    assert np.max(np.abs(full.coefficients - cond.coefficients)) < 1e-10 * np.max(np.abs(full.coefficients))
+    assert np.max(np.abs(full.coefficients - cond.coefficients)) < 2e-11 * np.max(np.abs(full.coefficients))  # measured 2.1e-12

@@ -34,7 +34,7 @@ def test_multilevel_sweep_lands_on_the_plain_sweep_states_with_fewer_fine_steps(
     assert auto.coarse_iterations is None and np.array_equal(auto.iterations, plain.iterations)
     assert plain.success and multi.success
     assert plain.coarse_iterations is None and multi.coarse_iterations.sum() > 0
-    assert np.abs(multi.coefficients - plain.coefficients).max() < 1e-9
+    assert np.abs(multi.coefficients - plain.coefficients).max() < 3e-15  # measured 2.2e-16
     fine = multi.iterations - multi.coarse_iterations
     assert np.all(fine >= 1)
     # measured 84 plain against 67 fine (+ 32 coarse on 25 harmonics) steps

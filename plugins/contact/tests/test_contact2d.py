@@ -47,8 +47,8 @@ def test_normal_load_from_the_contact_reproduces_the_prescribed_load_oscillator(
                         nonlinearities=[Jenkins(KT, MU, load=N)])
     sol1 = hbcore.solve(one, omega, basis)
     assert sol1.success
-    assert np.max(np.abs(sol2.coefficients[1, :3] - [X0, -X1.imag, X1.real])) < 1e-10
-    assert np.max(np.abs(sol2.coefficients[0] - sol1.coefficients[0])) < 1e-9
+    assert np.max(np.abs(sol2.coefficients[1, :3] - [X0, -X1.imag, X1.real])) < 1e-15  # measured 1.4e-17
+    assert np.max(np.abs(sol2.coefficients[0] - sol1.coefficients[0])) < 2e-14  # measured 1.6e-15
     # and the slider does slip somewhere: the load variation matters
     p = hbcore.HBProblem(one, sol1.basis)
     assert np.any(p.element_samples(sol1.coefficients.ravel(), omega)[0][2].d_x == 0)
@@ -68,7 +68,7 @@ def test_lift_off_and_the_consistent_tangent():
     assert np.all(np.abs(forces.force[0]) <= MU * forces.force[1] + 1e-12)
     a = sol.coefficients.ravel() + 1e-3 * np.random.default_rng(1).standard_normal(sol.coefficients.size)
     J = p.jacobian(a, 1.0)
-    assert np.max(np.abs(J - _fd(p, a, 1.0))) < 1e-5 * np.max(np.abs(J))
+    assert np.max(np.abs(J - _fd(p, a, 1.0))) < 7e-10 * np.max(np.abs(J))  # measured 6.8e-11 relative
 
 
 def test_element_tangent_vs_finite_differences():
@@ -85,7 +85,7 @@ def test_element_tangent_vs_finite_differences():
         fp = el.evaluate_inputs(X + e.reshape(2, K), None, None).force.ravel()
         fm = el.evaluate_inputs(X - e.reshape(2, K), None, None).force.ravel()
         fd[:, j] = (fp - fm) / (2 * h)
-    assert np.max(np.abs(fd - G)) < 1e-6 * KN
+    assert np.max(np.abs(fd - G)) < 8e-9 * KN  # measured 7.5e-10 KN
 
 
 def test_bad_directions_and_parameters_are_named():
@@ -116,10 +116,10 @@ def test_rub_jacobian_vs_finite_differences():
     assert sol.success
     a = sol.coefficients.ravel()
     J = p.jacobian(a, 1.05)
-    assert np.max(np.abs(J - _fd(p, a, 1.05))) < 1e-5 * np.max(np.abs(J))
+    assert np.max(np.abs(J - _fd(p, a, 1.05))) < 1.5e-9 * np.max(np.abs(J))  # measured 1.4e-10 relative
     h = 1e-6
     dO = (p.residual(a, 1.05 + h) - p.residual(a, 1.05 - h)) / (2 * h)
-    assert np.max(np.abs(p.domega(a, 1.05) - dO)) < 1e-5 * np.max(np.abs(dO))
+    assert np.max(np.abs(p.domega(a, 1.05) - dO)) < 6e-10 * np.max(np.abs(dO))  # measured 6.1e-11 relative
 
 
 def test_rub_against_a_time_domain_run():
@@ -137,4 +137,4 @@ def test_rub_against_a_time_domain_run():
                        omega, rub.force_on_dofs, start=(q0, v0), transient_periods=5)
     assert ref.success
     err = np.max(np.abs(sol.rms - ref.rms()) / ref.rms())
-    assert err < 1e-3
+    assert err < 3e-5  # measured 3.1e-6

@@ -31,7 +31,7 @@ def test_always_in_contact_normal_closed_form_and_hb_convergence():
     Z = K2 + KN - M2 * omega**2 + 1j * C2 * omega
     X0, X1 = P0 / (K2 + KN), P2 / Z
     # the normal DOF is linear while in contact: closed form (measured 7.5e-14)
-    assert np.max(np.abs(r.coefficients[1, :3] - [X0, -X1.imag, X1.real])) < 1e-12
+    assert np.max(np.abs(r.coefficients[1, :3] - [X0, -X1.imag, X1.real])) < 8e-13  # measured 7.5e-14
     err = {nh: _rel(s.rms, r.orbit.rms) for nh, s in sols.items()}
     # measured 1.2e-3, 2.5e-5, 9.2e-7: HB converges to the exact orbit
     assert err[15] < err[7] / 10 and err[31] < err[15] / 10
@@ -54,7 +54,7 @@ def test_monodromy_is_the_jacobian_of_the_period_map():
     r = hbcore.refine(hbcore.solve(system, omega, hbcore.FourierBasis(15, n_samples=1024)))
     flow, y0 = r.orbit.flow, r.orbit.state0
     assert flow.run(y0)["modes0"] == (0,)
-    assert abs(r.orbit.rms[0] - first.orbit.rms[0]) < 1e-9 * first.orbit.rms[0]  # the same orbit
+    assert abs(r.orbit.rms[0] - first.orbit.rms[0]) < 3e-10 * first.orbit.rms[0]  # the same orbit
     J = fd_period_map(flow, y0)
     assert np.max(np.abs(J - r.orbit.monodromy)) < 2e-7 * np.max(np.abs(J))
 

@@ -12,11 +12,11 @@ def test_contact_friction_example(tmp_path):
     spec.loader.exec_module(mod)
     res = mod.main(out_dir=tmp_path, fast=True)
     assert (tmp_path / "contact_friction.png").stat().st_size > 10_000
-    assert res["energy_vs_closed_form"] < 1e-10
+    assert res["energy_vs_closed_form"] < 1e-14  # measured 8.9e-16
     assert res["all_converged"] and res["newton_steps_max"] <= 15
     e7, e31 = res["reference_errors"][24.5]
     assert e7 < 1e-2 and e31 < e7 / 20          # measured 4.5e-3 and 1.1e-5
-    assert res["refine_errors"][24.5] < 1e-9      # the exact orbit: measured 7.6e-11
+    assert res["refine_errors"][24.5] < 8e-10      # the exact orbit: measured 7.6e-11
     assert res["refine_largest_multiplier"][24.5] < 1                # stable (0.769)
 
 
@@ -29,7 +29,7 @@ def test_contact_elements_example(tmp_path):
     assert (tmp_path / "contact_elements.png").stat().st_size > 10_000
     assert abs(res["iwan_slope"] - 3.0) < 0.02
     assert len(res["gap_folds"]) == 2
-    assert res["contact_vs_prescribed_load"] < 1e-9
-    assert res["rub_vs_time_domain"] < 1e-3
+    assert res["contact_vs_prescribed_load"] < 2e-14  # measured 1.6e-15
+    assert res["rub_vs_time_domain"] < 3e-5  # measured 3.1e-6
     assert res["maxwell_amplitude_vs_closed_form"] < 1e-14
-    assert res["maxwell_hill_vs_augmented_monodromy"] < 1e-13  # measured 3e-15
+    assert res["maxwell_hill_vs_augmented_monodromy"] < 3e-14  # measured 3e-15

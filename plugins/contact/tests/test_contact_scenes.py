@@ -57,7 +57,7 @@ def test_iwan_scene_microslip_slope(tmp_path):
     rows = _rows(tmp_path / "contact_iwan.csv")
     big = [r for r in rows if float(r["amplitude_rel"]) == 1.5][0]
     assert float(big["energy"]) == float(big["energy"])  # finite
-    assert abs(float(big["energy"]) / float(big["energy_closed_form"]) - 1) < 1e-3
+    assert abs(float(big["energy"]) / float(big["energy_closed_form"]) - 1) < 5e-5  # measured 5.0e-6
 
 
 def test_contact2d_and_rub_scenes(tmp_path):
@@ -67,7 +67,7 @@ def test_contact2d_and_rub_scenes(tmp_path):
     assert all(float(r["min_normal_load"]) >= 0 for r in rows)
     S.RubFRF().run(tmp_path, {"n_omega": "5", "validate": "1", "n_harmonics": "15"}, progress=False)
     meta = json.load(open(tmp_path / "contact_rub.json"))
-    assert meta["max_rel_error_vs_time_domain"] < 1e-2
+    assert meta["max_rel_error_vs_time_domain"] < 1e-10  # measured 9.3e-12
 
 
 def test_gap_scene_reports_the_two_folds_for_both_laws(tmp_path):

@@ -29,13 +29,13 @@ def test_simulate_jenkins_settles_on_the_event_driven_reference(omega):
     assert ts.state0.shape == (5,)  # (q, q', slider position)
     ref = _reference(system, hbcore.solve(system, omega, hbcore.FourierBasis(7, n_samples=1024)))
     # measured 7.6e-11 (stick-slip, 24.5) and 6e-12 (full stick from rest, 27)
-    assert np.max(np.abs(ts.rms - ref.rms()) / ref.rms()) < 1e-9
+    assert np.max(np.abs(ts.rms - ref.rms()) / ref.rms()) < 8e-10  # measured 7.6e-11
     tau = np.arange(ts.x.shape[1]) * (2 * np.pi / omega) / ts.x.shape[1]
     assert np.allclose(tau, ts.tau)
     mu = np.abs(ts.multipliers)
     assert mu.max() <= 1 + 1e-9
     if omega == 27.0:  # the slider never slips: its position is neutral (a continuum of orbits)
-        assert abs(mu[0] - 1.0) < 1e-9
+        assert abs(mu[0] - 1.0) < 1e-14  # measured 0
 
 
 def test_simulate_jenkins_from_a_given_slider_state():

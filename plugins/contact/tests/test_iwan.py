@@ -50,7 +50,7 @@ def test_iwan_tangent_matches_finite_differences():
         e = np.zeros(x.size)
         e[j] = 1e-9
         fd[:, j] = (el.evaluate(x + e, None, None).force - el.evaluate(x - e, None, None).force) / 2e-9
-    assert np.max(np.abs(fd - G)) < 1e-5 * KT
+    assert np.max(np.abs(fd - G)) < 4e-8 * KT  # measured 3.9e-9 KT (finite differences)
 
 
 def test_iwan_in_a_sweep_converges_with_the_exact_jacobian():
@@ -72,4 +72,4 @@ def test_iwan_in_a_sweep_converges_with_the_exact_jacobian():
         e = np.zeros(a.size)
         e[j] = 1e-8
         fd[:, j] = (p.residual(a + e, sol.omega) - p.residual(a - e, sol.omega)) / 2e-8
-    assert np.max(np.abs(J - fd)) < 1e-5 * np.max(np.abs(J))
+    assert np.max(np.abs(J - fd)) < 1e-10 * np.max(np.abs(J))  # measured 8e-12 relative

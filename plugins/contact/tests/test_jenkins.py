@@ -51,7 +51,7 @@ def test_tangent_matches_finite_differences():
         e = np.zeros(x.size)
         e[j] = h
         fd[:, j] = (el.evaluate(x + e, None, None).force - el.evaluate(x - e, None, None).force) / (2 * h)
-    assert np.max(np.abs(fd - G)) < 1e-6 * el.stiffness
+    assert np.max(np.abs(fd - G)) < 3e-10 * el.stiffness  # measured 2.9e-11 kt
     assert np.max(np.abs(G - np.diag(np.diag(G)))) == pytest.approx(el.stiffness)  # memory terms
 
 
@@ -61,7 +61,7 @@ def test_never_slipping_state_is_the_midpoint_and_continuous():
     f = el.evaluate(x, None, None).force
     assert np.allclose(f, 200.0 * 0.02 * np.cos(TAU), atol=1e-12)   # centred on the mean
     f_edge = el.evaluate(0.025 * np.cos(TAU), None, None).force
-    assert np.max(np.abs(f_edge - 5.0 * np.cos(TAU))) < 1e-12
+    assert np.max(np.abs(f_edge - 5.0 * np.cos(TAU))) < 1e-14  # measured 8.9e-16
 
 
 def test_bad_input_is_named():
@@ -89,4 +89,4 @@ def test_hb_jacobian_matches_finite_differences():
         e = np.zeros(a.size)
         e[j] = 1e-8
         fd[:, j] = (p.residual(a + e, 25.0) - p.residual(a - e, 25.0)) / 2e-8
-    assert np.max(np.abs(J - fd)) < 1e-5 * np.max(np.abs(J))
+    assert np.max(np.abs(J - fd)) < 3e-11 * np.max(np.abs(J))  # measured 3.2e-12 relative

@@ -50,7 +50,7 @@ def test_full_stick_is_linear_and_exact():
     system = models.two_dof_jenkins()
     sol = hbcore.solve(system, 26.5, hbcore.FourierBasis(7, n_samples=1024))
     ref = _reference(system, sol)
-    assert np.max(np.abs(sol.rms - ref.rms()) / ref.rms()) < 1e-9
+    assert np.max(np.abs(sol.rms - ref.rms()) / ref.rms()) < 6e-11  # measured 6.4e-12
 
 
 def test_sweep_newton_effort_like_a_memoryless_law():

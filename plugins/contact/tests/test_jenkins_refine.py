@@ -45,7 +45,7 @@ def test_refine_matches_the_event_driven_reference(omega):
     # HB falls algebraically (4.4e-3, 3.0e-4, 1.1e-5 at 24.5); the exact orbit stays at the
     # integrators' tolerance from every seed (measured 7.6e-11 / 3.0e-11)
     assert hb_err[15] < hb_err[7] / 4 and hb_err[31] < hb_err[15] / 4
-    assert max(ex_err.values()) < 1e-9
+    assert max(ex_err.values()) < 8e-10  # measured 7.6e-11
     assert hb_err[31] > 100 * max(ex_err.values())
 
 
@@ -77,7 +77,7 @@ def test_multipliers_match_a_finite_difference_monodromy_of_the_reference(omega)
     d = max(np.min(np.abs(mu_fd - m)) for m in mu)
     assert d < 2e-7
     # the slider's own direction is forgotten at every stick entry: a zero multiplier
-    assert np.min(np.abs(mu)) < 1e-12
+    assert np.min(np.abs(mu)) < 1e-14  # measured 9.2e-16
     assert r.stable and np.max(np.abs(mu)) < 1
 
 
@@ -87,7 +87,7 @@ def test_fully_stuck_slider_is_a_continuum_with_the_seed_state():
     r = hbcore.refine(sol)
     assert r.status == "STUCK_CONTINUUM" and r.success and "slider" in r.message
     ref = _reference(system, sol)
-    assert _rel(r.orbit.rms, ref.rms()) < 1e-9
+    assert _rel(r.orbit.rms, ref.rms()) < 6e-11  # measured 6.4e-12
     mu = np.abs(r.multipliers)
     assert abs(mu[0] - 1.0) < 1e-9 and mu[1] < 1  # neutral: the continuum's direction
 
@@ -166,4 +166,4 @@ def test_reference_section_inside_the_longest_stick_run():
     sol = hbcore.solve(system, 24.0, BASIS[7])
     ref = _reference(system, sol)
     assert ref.n_newton <= 5
-    assert _rel(hbcore.refine(sol).orbit.rms, ref.rms()) < 1e-9
+    assert _rel(hbcore.refine(sol).orbit.rms, ref.rms()) < 7e-10  # measured 6.9e-11

@@ -81,7 +81,7 @@ def test_jacobian_against_finite_differences():
     J = p.jacobian(a, 25.0)
     J = J.toarray() if hasattr(J, "toarray") else J
     fd = _fd(p, a, 25.0, h=1e-6)
-    assert np.max(np.abs(J - fd)) < 1e-7 * np.max(np.abs(J))
+    assert np.max(np.abs(J - fd)) < 5e-12 * np.max(np.abs(J))  # measured 4.5e-13 relative
 
 
 @pytest.mark.parametrize("case", ["1dof", "2dof"])
@@ -91,7 +91,7 @@ def test_hill_with_the_internal_state_equals_the_augmented_monodromy(case):
     fl = hbcore.floquet(sol.problem, sol.coefficients.ravel(), omega, method="hill")
     mu = np.linalg.eigvals(scipy.linalg.expm(_augmented(system) * 2 * np.pi / omega))
     assert fl.multipliers.size == mu.size  # 2 n_dof + 1: the element's state is a Floquet direction
-    assert _match(fl.multipliers, mu) < 1e-13  # measured 4e-15
+    assert _match(fl.multipliers, mu) < 6e-14  # measured 4e-15 .. 5.8e-15
 
 
 def test_hill_without_the_hybrid_law_uses_the_velocity_tangent():
@@ -104,7 +104,7 @@ def test_hill_without_the_hybrid_law_uses_the_velocity_tangent():
     # frozen at harmonic 0, G(0) = c: the exponents of x'' + (0.02 + c) x' + x = 0 (without the
     # tangent_v term they would be those of x'' + 0.02 x' + x = 0)
     lam = np.roots([1.0, 0.02 + C_EL, 1.0])
-    assert _match(fl.multipliers, np.exp(lam * 2 * np.pi / OMEGA)) < 1e-10
+    assert _match(fl.multipliers, np.exp(lam * 2 * np.pi / OMEGA)) < 1e-14  # measured 0
     exact = np.linalg.eigvals(scipy.linalg.expm(_augmented(_one_dof()) * 2 * np.pi / OMEGA))
     assert _match(fl.multipliers, exact[np.abs(exact) > 1e-2]) > 1e-2  # first order only
 

@@ -66,8 +66,8 @@ def test_hopf_point_of_steady_sliding():
         return belt_oscillator(v, friction="regularized", eps=1e-3)
 
     (h,) = hbcore.find_hopf(family(0.5), (0.4, 0.7), family)
-    assert abs(h.lam - 0.5 * np.log(0.15 / (0.1 * 0.5))) < 1e-9
-    assert abs(h.omega - 1.0) < 1e-9
+    assert abs(h.lam - 0.5 * np.log(0.15 / (0.1 * 0.5))) < 1e-14  # measured 0
+    assert abs(h.omega - 1.0) < 1e-14  # measured 0
 
 
 def test_belt_scene_small(tmp_path):

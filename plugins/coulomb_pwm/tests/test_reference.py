@@ -120,7 +120,7 @@ def test_slip_from_rest_that_ends_within_first_step():
     to be reported as an event at its own start time (endless event loop)."""
     res = R.solve_periodic(0.66, R.pwm_load(0.4, 0.4))
     assert res.status == 0, res.message
-    assert abs(res.energy_residual) < 1e-8
+    assert abs(res.energy_residual) < 2e-11  # measured 1.5e-12
 
 
 def test_full_stick_is_flagged():
