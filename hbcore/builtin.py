@@ -12,6 +12,8 @@ from ._progress import ProgressBar
 from .hookspecs import hookimpl
 from .scenes import Parameter, Scene, SceneOutput
 from .system import System
+from .analysis.steady import SteadyStates
+from .curves import Curve
 
 
 def cubic_stiffness(k3=1.0, *, direction=None):
@@ -51,19 +53,12 @@ class DuffingScene(Scene):
             "omega": ("excitation frequency Ω", "rad per unit time"),
             "sweep": ("direction of the sweep: up (increasing Ω) or down", "dimensionless"),
             "x_rms": ("rms of x over one period, mean included (NaN if not converged)", "displacement"),
-            "converged": ("Newton met its tolerance at this point", "boolean"),
-            "iterations": ("Newton steps spent on the point, retries included", "dimensionless"),
+            "converged": Curve.COLUMNS["converged"],  # FrequencyResponse.converged, .iterations
+            "iterations": Curve.COLUMNS["n_iter"],
             "jumped": ("the sweep passed a fold just before this point (hysteresis jump)", "boolean"),
         },
-        "duffing_states": {
-            "branch": ("index of the branch", "dimensionless"),
-            "omega": ("excitation frequency Ω (grid value)", "rad per unit time"),
-            "rms": ("rms of x over one period, mean included", "displacement"),
-            "rms_ac": ("rms of x with the mean removed", "displacement"),
-            "stable": ("every Floquet multiplier (Hill) inside the unit circle", "boolean"),
-            "n_unstable": ("Floquet multipliers outside the unit circle", "dimensionless"),
-            "on_grid": ("the point lies exactly on a grid frequency", "boolean"),
-        },
+        # the table is SteadyStates.table(): its columns are that table's
+        "duffing_states": SteadyStates.COLUMNS,
     }
 
     def check(self, params):

@@ -166,6 +166,30 @@ def _spring_direction(n, j):
     return w
 
 
+def _chain_parameters(*, n_dof, force, stiffness, **laws):
+    """The parameters of a chain model in the order ``--help`` lists them: the chain's, the
+    nonlinear laws' (``laws``, name -> Parameter), then the forcing's."""
+    return {
+        "n_dof": Parameter(n_dof, "number of masses", kind="int", minimum=1, maximum=100_000),
+        "mass": Parameter(1.0, "mass of each DOF", minimum=0.0, strict_minimum=True),
+        "stiffness": Parameter(1.0, stiffness, minimum=0.0, strict_minimum=True),
+        "damping": Parameter(0.02, "damper parallel to each spring", minimum=0.0),
+        **laws,
+        "force": Parameter(force, "forcing amplitude (cos Ωτ)"),
+        "forcing_dof": Parameter(0, "forced DOF", kind="int", minimum=0),
+        "sparse": Parameter(True, "store M, C, K as CSR", kind="bool"),
+    }
+
+
+def _chain_forcing(n_dof, forcing_dof, force):
+    """``forcing=`` of a chain forced by ``force·cos Ωτ`` at DOF ``forcing_dof``."""
+    if forcing_dof >= n_dof:
+        raise DeclarationError(f"`forcing_dof` must be < n_dof = {n_dof}, got {forcing_dof}.")
+    F = np.zeros(n_dof)
+    F[forcing_dof] = force
+    return {"cos": {1: F}}
+
+
 class LinearChain(Model):
     """Linear chain of ``n_dof`` equal masses, fixed at the left, forced at one DOF.
 
@@ -177,23 +201,12 @@ class LinearChain(Model):
     """
 
     name = "linear_chain"
-    parameters = {
-        "n_dof": Parameter(5, "number of masses", kind="int", minimum=1, maximum=100_000),
-        "mass": Parameter(1.0, "mass of each DOF", minimum=0.0, strict_minimum=True),
-        "stiffness": Parameter(1.0, "stiffness of each spring", minimum=0.0, strict_minimum=True),
-        "damping": Parameter(0.02, "damper parallel to each spring", minimum=0.0),
-        "force": Parameter(1.0, "forcing amplitude (cos Ωτ)"),
-        "forcing_dof": Parameter(0, "forced DOF", kind="int", minimum=0),
-        "sparse": Parameter(True, "store M, C, K as CSR", kind="bool"),
-    }
+    parameters = _chain_parameters(n_dof=5, force=1.0, stiffness="stiffness of each spring")
 
     def _build(self, *, n_dof, mass, stiffness, damping, force, forcing_dof, sparse):
         M, C, K = chain_matrices(n_dof, mass=mass, stiffness=stiffness, damping=damping, sparse=sparse)
-        if forcing_dof >= n_dof:
-            raise DeclarationError(f"`forcing_dof` must be < n_dof = {n_dof}, got {forcing_dof}.")
-        F = np.zeros(n_dof)
-        F[forcing_dof] = force
-        return System(M, C, K, forcing={"cos": {1: F}}, name=f"linear_chain_{n_dof}")
+        forcing = _chain_forcing(n_dof, forcing_dof, force)
+        return System(M, C, K, forcing=forcing, name=f"linear_chain_{n_dof}")
 
 
 class DuffingChain(Model):
@@ -211,17 +224,11 @@ class DuffingChain(Model):
     """
 
     name = "duffing_chain"
-    parameters = {
-        "n_dof": Parameter(3, "number of masses", kind="int", minimum=1, maximum=100_000),
-        "mass": Parameter(1.0, "mass of each DOF", minimum=0.0, strict_minimum=True),
-        "stiffness": Parameter(1.0, "linear stiffness of each spring", minimum=0.0, strict_minimum=True),
-        "damping": Parameter(0.02, "damper parallel to each spring", minimum=0.0),
-        "k3": Parameter(0.1, "cubic stiffness of the Duffing springs"),
-        "cubic_springs": Parameter(None, "indices of the Duffing springs (default all)", kind="ints", minimum=0),
-        "force": Parameter(0.1, "forcing amplitude (cos Ωτ)"),
-        "forcing_dof": Parameter(0, "forced DOF", kind="int", minimum=0),
-        "sparse": Parameter(True, "store M, C, K as CSR", kind="bool"),
-    }
+    parameters = _chain_parameters(
+        n_dof=3, force=0.1, stiffness="linear stiffness of each spring",
+        k3=Parameter(0.1, "cubic stiffness of the Duffing springs"),
+        cubic_springs=Parameter(None, "indices of the Duffing springs (default all)", kind="ints", minimum=0),
+    )
 
     def _build(self, *, n_dof, mass, stiffness, damping, k3, cubic_springs, force, forcing_dof, sparse):
         M, C, K = chain_matrices(n_dof, mass=mass, stiffness=stiffness, damping=damping, sparse=sparse)
@@ -232,11 +239,8 @@ class DuffingChain(Model):
                 raise DeclarationError(f"`cubic_springs` entries must be in [0, {n_dof - 1}], got {j}.")
             els.append(Nonlinearity("k3*x**3", params={"k3": k3}, direction=_spring_direction(n_dof, j),
                                     name=f"cubic_spring_{j}"))
-        if forcing_dof >= n_dof:
-            raise DeclarationError(f"`forcing_dof` must be < n_dof = {n_dof}, got {forcing_dof}.")
-        F = np.zeros(n_dof)
-        F[forcing_dof] = force
-        return System(M, C, K, forcing={"cos": {1: F}}, nonlinearities=els, name=f"duffing_chain_{n_dof}")
+        forcing = _chain_forcing(n_dof, forcing_dof, force)
+        return System(M, C, K, forcing=forcing, nonlinearities=els, name=f"duffing_chain_{n_dof}")
 
 
 class Driveline2DOF(Model):

@@ -20,14 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import SweepCurve, per_dof
-from .status import Status, SweepStatus
+from .status import Status, SweepStatus, store_status
 
 __all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
 
-def _coerce_status(result):
-    """Store ``result.status`` as a :class:`~hbcore.Status` (a name in any case, a NewtonStatus)."""
-    object.__setattr__(result, "status", Status.of(result.status))
 
 
 #: What a result that is not an answer says in its repr, after its status.
@@ -140,7 +137,7 @@ class Solution:
     last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        _coerce_status(self)
+        store_status(self)
         hold_iterate(self, self.status.ok)
 
     @property
@@ -581,7 +578,7 @@ class TimeSolution:
 
     def __post_init__(self):
         if self.status:  # '' = not set by the caller
-            _coerce_status(self)
+            store_status(self)
         if not self.periodic:
             if self.last_period is None:
                 object.__setattr__(self, "last_period", (np.asarray(self.x, dtype=float), np.asarray(self.v, dtype=float)))

@@ -297,3 +297,9 @@ def point_array(statuses, shape=None):
         arr = arr.reshape(shape)
     arr.setflags(write=False)
     return arr
+
+
+def store_status(result):
+    """Store a frozen result's ``status`` as a :class:`Status` (from a name in any case or a
+    NewtonStatus): the ``__post_init__`` step every result with a ``status`` field shares."""
+    object.__setattr__(result, "status", Status.of(result.status))

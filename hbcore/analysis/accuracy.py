@@ -43,7 +43,7 @@ from ..newton import Newton
 from ..orbit.harmonic import HBProblem
 from ..results import FrequencyResponse, Solution, iterate, register_estimator
 from ..errors import ArgumentTypeError
-from ..status import Status
+from ..status import Status, store_status
 from ..continuation.march import March, PointRecord
 from .sweep import PointSolver
 
@@ -116,7 +116,7 @@ class ErrorEstimate:
     time: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
 
 
 def estimate_error(solution, *, safety=SAFETY, newton=None):
@@ -282,7 +282,7 @@ class AdaptiveSolution:
     time: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
 
     @property
     def rms(self):

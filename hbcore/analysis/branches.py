@@ -49,7 +49,7 @@ from ..newton import Newton, newton as _newton
 from ..curves import ContinuationCurve, per_dof
 from ..orbit.family import ResponseFamily, StabilityTests
 from ..results import ResponseSpecialPoint, Solution
-from ..status import Status
+from ..status import Status, store_status
 from ..stability import Hill, approximation_note, check_local, get_stability_method
 from ..system import System
 
@@ -142,7 +142,7 @@ class ResponseBranch(ContinuationCurve):
     free_frequency: bool = False
 
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
 
     @property
     def lam(self):

@@ -41,7 +41,7 @@ import numpy as np
 from .. import _validate
 from .._progress import ProgressBar
 from ..curves import SweepCurve
-from ..status import Status
+from ..status import Status, store_status
 
 __all__ = ["ResponseMap", "response_map"]
 
@@ -103,7 +103,7 @@ class ResponseMap(SweepCurve):
 
     # --- status type and the Curve interface ---
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
 
     @property
     def n_points(self):

@@ -25,9 +25,10 @@ import numpy as np
 from .. import _validate
 from .response import frequency_response
 from .branches import continue_response, stability_method
+from ..curves import Curve
 from ..fourier import FourierBasis
 from .._io import write_csv
-from ..status import Status, curve_status
+from ..status import Status, curve_status, store_status
 
 __all__ = ["SteadyStates", "steady_states"]
 
@@ -76,7 +77,7 @@ class SteadyStates:
     time: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
 
     @property
     def success(self):
@@ -144,8 +145,8 @@ class SteadyStates:
     COLUMNS = {
         "branch": ("index of the branch in `branches`", "dimensionless"),
         "omega": ("excitation frequency Ω", "rad per unit time"),
-        "rms": ("rms of the displacement over one response period, mean included", "displacement"),
-        "rms_ac": ("rms of the displacement with the mean removed", "displacement"),
+        "rms": Curve.COLUMNS["rms"],  # the same measures as every curve's
+        "rms_ac": Curve.COLUMNS["rms_ac"],
         "stable": ("all Floquet multipliers inside the unit circle", "boolean"),
         "n_unstable": ("Floquet multipliers outside the unit circle", "dimensionless"),
         "on_grid": ("the point lies exactly on a grid frequency", "boolean"),

@@ -18,7 +18,7 @@ from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, hold_iterate, iterate
-from ..status import Status, SweepStatus
+from ..status import Status, SweepStatus, store_status
 from ..continuation.march import March, PointRecord
 
 __all__ = [
@@ -68,7 +68,7 @@ class TorusSolution:
     last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "status", Status.of(self.status))
+        store_status(self)
         hold_iterate(self, self.status.ok)
 
     @property
