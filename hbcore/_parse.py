@@ -425,8 +425,8 @@ def _check_size(name, expr, shown, memo):
     work, terms = law_size(expr, memo)
     if terms > MAX_TERMS:
         raise DeclarationError(
-            f"`{name}` = {_quote(shown)[:120]} is too large to declare: a part of it has about "
-            f"{'more than ' + str(10 * MAX_TERMS) if terms > 10 * MAX_TERMS else terms} terms once expanded "
+            f"`{name}` = {_quote(shown)[:120]} is too large to declare: a part of it has "
+            f"{'more than ' + str(10 * MAX_TERMS) if terms > 10 * MAX_TERMS else 'about ' + str(terms)} terms once expanded "
             f"(a power of a sum: (a + b + c)**n has (n+1)(n+2)/2), at most {MAX_TERMS}; sympy would take minutes "
             "and gigabytes on it. Lower the exponent or write the law in fewer terms."
         )

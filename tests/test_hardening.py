@@ -274,7 +274,7 @@ def no_expansion(monkeypatch):
                                  "tanh(((omega+v)**7)**300)", "sin(x)*(x+v+1)**1000"])
 def test_the_audits_hanging_laws_are_refused_without_expanding(law, no_expansion):
     with pytest.raises(hbcore.DeclarationError, match=r"`expression` = .* is too large to declare: a part of it "
-                                                      r"has about .* terms once expanded .* at most 1000"):
+                                                      r"has (about|more than) \d+ terms once expanded .* at most 1000"):
         hbcore.Nonlinearity(law)
 
 
