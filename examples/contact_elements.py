@@ -107,9 +107,12 @@ def main(out_dir=None, fast=False):
     ax[0].loglog(X, W, "o-")
     ax[0].set(xlabel="X", ylabel="W per cycle", title=f"Iwan: slope {slope:.3f}")
     ax[1].plot(br.omega, np.ravel(br.rms))
-    for p in br.folds:
-        ax[1].axvline(p.value, ls=":", c="k")
-    ax[1].set(xlabel="Ω", ylabel="rms", title=f"exact gap: {len(br.folds)} folds")
+    # the turns of the branch: its smooth fold and, where the amplitude reaches the gap, the
+    # grazing, a corner of the branch that turns back in Ω (a fold too on a finer step or basis)
+    turns = [p for p in br.branch.special_points if p.kind == "fold" or (p.kind == "corner" and p.data.get("turn"))]
+    for p in turns:
+        ax[1].axvline(p.lam, ls=":", c="k")
+    ax[1].set(xlabel="Ω", ylabel="rms", title=f"exact gap: {len(turns)} turns (folds, grazing)")
     X2, _, f2 = s2.problem.element_samples(s2.coefficients.ravel(), s2.omega)[0]
     ax[2].plot(X2[0], f2.force[0])
     ax[2].set(xlabel="x_t", ylabel="f_t", title="2-D contact: loop under μ·N(τ)")
@@ -122,6 +125,7 @@ def main(out_dir=None, fast=False):
     ax[3].legend(fontsize=7)
     hbcore.write_figure(os.path.join(out_dir, "contact_elements.png"), fig)
     return {"iwan_slope": slope, "gap_folds": sorted(float(p.value) for p in br.folds),
+            "gap_turns": sorted(float(p.lam) for p in turns),
             "contact_vs_prescribed_load": dev, "rub_vs_time_domain": rub_err,
             "maxwell_amplitude_vs_closed_form": maxwell_amp, "maxwell_hill_vs_augmented_monodromy": maxwell_mu}
 

@@ -414,7 +414,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     # a start the caller gave, or the padded coarse solution, is used as it is
     fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
                predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse,
-               cold_homotopy=x0 is None and not _coarse_start(problem, x0))
+               cold_homotopy=x0 is None and not _coarse_start(problem, x0), ramp=_forcing_homotopy)
     for om, n in cold:  # the coarse-start work belongs to the point it started
         fr.iterations[np.flatnonzero(omegas == om)[0]] += n
     if throw and not fr.success:

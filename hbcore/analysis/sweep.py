@@ -21,7 +21,12 @@ the correction is larger than the predictor step, the guard of
 curve through its folds and stops where it *first crosses the target frequency moving in the
 sweep direction* (the continuation's ``lam_bounds`` end exactly there).  That is the state a
 quasi-static sweep lands on after a jump (for a hardening Duffing up-sweep: the lower branch
-after the upper fold); the folds passed on the way are located and reported.
+after the upper fold); the folds passed on the way are located and reported.  A non-smooth
+branch has corners (a contact or a slip that starts): the continuation crosses them
+(:meth:`hbcore.Continuation.step`, the corner test) and reports each as a special point of kind
+``'corner'``; one where the curve turns back in Ω is a jump like a fold.  A point that the
+crossing cannot reach either is tried by a cold start (the first point's ladder) and by the
+forcing ramp of :func:`hbcore.solve` before it is reported as failed.
 
 Multilevel predictor
 --------------------
@@ -313,6 +318,12 @@ def _cross(problem, history, omega_to, far, newton_options):
     return _Crossing(br.x[-1].copy(), br.special_points, int(np.sum(br.newton_iterations)), br)
 
 
+def _turns(point):
+    """A special point of a crossing where the curve turns back in Ω: a fold, or a corner that
+    is one (a kink of a non-smooth branch where it turns: ``data['turn']``)."""
+    return point.kind == "fold" or (point.kind == "corner" and bool(point.data.get("turn")))
+
+
 def _special(problem, points):
     n_dof = problem.system.n_dof
     out = []
@@ -444,16 +455,18 @@ def _rank_starts(problem, omega, starts, last_win):
 
 
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
-          callback=None, coarse=None, cold_homotopy=False):
+          callback=None, coarse=None, cold_homotopy=False, ramp=None):
     """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
 
     The :class:`~hbcore.analysis.march.March` over ``omegas`` driving :class:`SweepPolicy`.
     ``coarse``: the same problem on fewer harmonics, for the multilevel predictor (or ``None``).
     ``cold_homotopy``: ``x0_guess`` is the cold linear start; a point without a converged
     predecessor is then solved by :meth:`PointSolver.cold` (module docstring, "Cold start").
+    ``ramp``: ``ramp(problem, omega, options) -> (NewtonResult or None, Newton steps)``, the last
+    rung of a point that a failed crossing left (:func:`hbcore.solve`'s forcing ramp), or ``None``.
     """
     policy = SweepPolicy(problem, omegas, x0_guess=x0_guess, options=options, predictor=predictor, folds=folds,
-                         coarse=coarse, cold_homotopy=cold_homotopy)
+                         coarse=coarse, cold_homotopy=cold_homotopy, ramp=ramp)
     user = None
     if callback is not None:
         def user(i, rec):
@@ -466,9 +479,9 @@ class SweepPolicy:
     """One point of a frequency sweep (the march's policy): warm start, secant predictor, the
     retry ladder, the multilevel predictor and, with ``folds='follow'``, the fold crossing."""
 
-    def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy):
+    def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy, ramp=None):
         self.problem, self.options, self.predictor, self.folds = problem, options, predictor, folds
-        self.x0_guess, self.cold_homotopy = x0_guess, cold_homotopy
+        self.x0_guess, self.cold_homotopy, self.ramp = x0_guess, cold_homotopy, ramp
         self.solver = PointSolver(problem, options)
         self.level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
         self.last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
@@ -507,7 +520,7 @@ class SweepPolicy:
             polished = newton_at(problem, om, crossing.x, options, self.solver.workspace)
             n_it += crossing.n_iter + polished.n_iter
             if polished.success:
-                n_fold = sum(1 for p in crossing.special_points if p.kind == "fold")
+                n_fold = sum(1 for p in crossing.special_points if _turns(p))
                 if n_fold or not res.success:
                     rec.data["jumped"] = n_fold > 0
                     res = polished
@@ -516,6 +529,27 @@ class SweepPolicy:
                 if n_fold:
                     logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
         return res, n_it, n_retry
+
+    def _restart(self, om, res, n_it, n_retry, rec):
+        """A point the warm starts and the fold crossing could not reach: a cold start at ``om``
+        (the first point's ladder), then the forcing ramped in (:func:`hbcore.solve`'s last rung).
+        The state found is on another branch than the history's (``jumped``; the fold or corner
+        between them was not located)."""
+        x = self.x0_guess(om)
+        if self.cold_homotopy:
+            cold, n, tries = self.solver.cold(om, x)
+        else:
+            cold, n, tries = self.solver.point(om, [x])
+        n_it, n_retry = n_it + n, n_retry + tries + 1
+        if not cold.success and cold.status.name != "SINGULAR" and self.ramp is not None:
+            ramp, n = self.ramp(self.problem, om, self.options)
+            n_it, n_retry = n_it + n, n_retry + 1
+            cold = ramp if ramp is not None else cold
+        if cold.success:
+            rec.data["jumped"] = True
+            logger.info("frequency_response: Ω=%g reached by a cold start after a failed crossing", om)
+            return cold, n_it, n_retry
+        return (cold if cold.residual_norm < res.residual_norm else res), n_it, n_retry
 
     def solve(self, march, i, om):
         """Solve the sweep point ``i`` at ``om``; returns its :class:`PointRecord`."""
@@ -535,6 +569,8 @@ class SweepPolicy:
             n_it += n_check
         if self.folds == "follow" and history and suspect and om != history[-1][0]:
             res, n_it, n_retry = self._follow(march, i, om, res, n_it, n_retry, rec)
+            if not res.success:
+                res, n_it, n_retry = self._restart(om, res, n_it, n_retry, rec)
         jumped = rec.data["jumped"]
         if res.success:
             if jumped:
@@ -595,6 +631,9 @@ def _sweep_message(omegas, conv, special_points, folds):
                    f"`raw_coefficients`, reasons in `status`)")
     if folds_found:
         message += "; folds at Ω = " + ", ".join(f"{w:.6g}" for w in folds_found)
+    corners = [p.value for p in special_points if p.kind == "corner"]
+    if corners:
+        message += "; corners at Ω = " + ", ".join(f"{w:.6g}" for w in corners)
     if n_fail:
         bad = omegas[~conv]
         hint = ("try a finer Ω grid, more harmonics or `newton=hbcore.Newton(max_iter=...)`; "

@@ -21,7 +21,8 @@ class SpecialPoint:
     Attributes
     ----------
     kind : str
-        ``'fold'`` or the name of a user test function.
+        ``'fold'``, ``'corner'`` (a kink of a non-smooth branch the step crossed; ``data['turn']``:
+        the branch turns back in λ there) or the name of a user test function.
     index : int
         Index of the branch point just before the special point; the special point lies between
         points ``index`` and ``index + 1`` (also ``data['bracket']``).
@@ -273,8 +274,12 @@ def confirm_folds(lam, x, specials):
         else:
             last = sign[k]
     turns = [i for i in range(1, sign.size) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
+    # a turn at a corner is the corner's (reported as 'corner', never as a fold)
+    at_corner = {j for p in specials if p.kind == "corner" for j in (p.index, p.index + 1)}
+    turns = [i for i in turns if i not in at_corner]
     kept = []
     used = set()
+    maxima = {}  # id of a kept turn -> it is a maximum of λ (the turns' kinds, for the kink merge)
     for i in turns:
         up = sign[i - 1] > 0  # a maximum of λ at point i
         near = [p for p in folds if p.index in (i - 1, i) and id(p) not in used]
@@ -282,14 +287,76 @@ def confirm_folds(lam, x, specials):
             best = max(near, key=lambda p: p.lam if up else -p.lam)
             used.add(id(best))
             kept.append(best)
+            maxima[id(best)] = up
         else:
             kept.append(SpecialPoint("fold", i, float(lam[i]), np.array(x[i], dtype=float), types.MappingProxyType(
                 {"bracket": (i, i + 1), "located": True, "tangent": None, "value": None, "values": None,
                  "located_by": "branch extremum"})))
+            maxima[id(kept[-1])] = up
     # the last step: a turn there cannot be seen yet (no point after it); keep its fold
     kept += [p for p in folds if p.index >= lam.size - 2 and id(p) not in used and p not in kept]
     dropped = len(folds) - sum(1 for p in kept if p.data.get("located_by") != "branch extremum")
     if dropped:
         logger.info("folds: %d sign change(s) of t_λ without a turn of the branch in λ dropped", dropped)
+    kept = _merge_kink_turns(sorted(kept, key=lambda p: p.index), maxima, lam)
     others = [p for p in specials if p.kind != "fold"]
     return tuple(sorted(others + kept, key=lambda p: p.index))
+
+
+#: Turns of the branch at kinks closer in λ than this fraction of the branch's λ range are a
+#: sampling artefact, dropped in pairs (:func:`_merge_kink_turns`).  Measured on the exact gap
+#: (docs/contact.md; Nh = 15, 512 samples): the pairs span 2e-4 .. 2.2e-3 in Ω of a 6.0 range
+#: (at most 4e-4 of it), its two folds 1.23 apart.
+KINK_TURN_FRACTION = 1e-2
+
+
+def _kink_turn(p):
+    """A turn of the branch at a kink: ``t_λ`` jumps sign there instead of passing zero (the
+    located value is not small beside the bracket's), or no ``t_λ`` zero is next to it."""
+    if p.data.get("located_by") == "branch extremum" or not p.located:
+        return True
+    value, values = p.data.get("value"), p.data.get("values")
+    if value is None or values is None or None in values:
+        return False
+    return abs(value) > 1e-6 * max(abs(values[0]), abs(values[1]))
+
+
+def _merge_kink_turns(turns, maxima, lam):
+    """Drop pairs of consecutive turns at kinks that are closer in λ than
+    :data:`KINK_TURN_FRACTION` of the branch's λ range, smallest pair first.
+
+    An exact non-smooth law sampled by the AFT (a gap, a slider) makes the branch a chain of
+    smooth pieces joined at kinks, each where a sample crosses the switching surface; near a
+    fold, where ``t_λ`` is small, the kinks turn the chain back and forth in λ by tiny amounts,
+    more of them the shorter the step (the exact gap: 2 folds at the default step, 24 at ds =
+    0.005).  Each pair (a maximum and the minimum next to it, or the reverse) removed keeps the
+    outer turns, so a zig-zag up to a fold leaves the one turn at its largest λ.  Smooth folds
+    (a located zero of ``t_λ``) are never dropped.  ``maxima``: ``id(turn) -> True`` for a
+    maximum of λ, ``False`` for a minimum (turns not in it, at the branch's last step, stay).
+    """
+    if len(turns) < 2 or lam.size < 2:
+        return turns
+    delta = KINK_TURN_FRACTION * float(np.max(lam) - np.min(lam))
+    turns = list(turns)
+    while True:
+        kinds = [maxima.get(id(p)) for p in turns]
+        pairs = [(abs(turns[k].lam - turns[k + 1].lam), k) for k in range(len(turns) - 1)
+                 if kinds[k] is not None and kinds[k + 1] is not None and kinds[k] != kinds[k + 1]
+                 and _kink_turn(turns[k]) and _kink_turn(turns[k + 1])]
+        pairs = [pk for pk in pairs if pk[0] < delta]
+        if not pairs:
+            break
+        _, k = min(pairs)
+        # the neighbours of the pair stand for it: each keeps the more extreme of itself and the
+        # dropped turn of its type (a maximum beside a maximum), so the chain's extreme survives
+        for j, dropped in ((k - 1, turns[k + 1]), (k + 2, turns[k])):
+            if 0 <= j < len(turns) and kinds[j] is not None and kinds[j] == maxima[id(dropped)]:
+                turns[j] = _extreme(turns[j], dropped, kinds[j])
+                maxima[id(turns[j])] = kinds[j]
+        del turns[k:k + 2]
+    return turns
+
+
+def _extreme(a, b, maximum):
+    """The turn of ``a`` and ``b`` further in its direction (the larger λ for a maximum)."""
+    return (b if b.lam > a.lam else a) if maximum else (b if b.lam < a.lam else a)

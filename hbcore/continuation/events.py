@@ -20,7 +20,7 @@ import numpy as np
 import scipy.optimize
 
 from .branch import SpecialPoint
-from .geometry import LocateError
+from .geometry import LocateError, Point
 
 __all__ = ["StepEvents"]
 
@@ -59,14 +59,29 @@ class _Step:
         return self.a.z + (sigma / self.sigma_b) * (self.b.z - self.a.z)
 
 
+class _CornerPoint(Point):
+    """A located corner: the point where the tangent switches, and whether λ turns back there."""
+
+    def __init__(self, z, t, values, n_iter, turn):
+        super().__init__(z, t, values, n_iter)
+        self.turn = turn
+
+
 class StepEvents:
     """Mixin of :class:`~hbcore.continuation.Continuation`: :meth:`_accept` appends a step."""
 
-    def _accept(self, b, kind, sigma_b):
-        """Append the step ``current → b``: locate special points, grid crossings and bounds."""
+    def _accept(self, b, kind, sigma_b, corner=False):
+        """Append the step ``current → b``: locate special points, grid crossings and bounds.
+
+        ``corner``: the step crosses a corner of the branch (:meth:`Continuation._corner`); the
+        corner is located and reported as a special point ``'corner'``, never as a fold.
+        """
         step = _Step(self, self._current, b, sigma_b)
         events = self._sign_changes(step)
-        cuts = [0.0] + [e[0] for e in events if e[1] == "fold" and e[3] and 0.0 < e[0] < sigma_b] + [sigma_b]
+        if corner:
+            events = self._corner_event(step, events)
+        cuts = [0.0] + [e[0] for e in events if e[1] in ("fold", "corner") and e[3] and 0.0 < e[0] < sigma_b
+                        and (e[1] == "fold" or e[2].turn)] + [sigma_b]
         pieces = list(zip(cuts[:-1], cuts[1:]))
         end, end_kind, s_end, hit = self._bound_exit(step, pieces, kind)
         if hit is not None:
@@ -95,6 +110,36 @@ class StepEvents:
                 events.append((step.sigma_b * ga / (ga - gb), name, None, False))
         events.sort(key=lambda e: e[0])
         return events
+
+    def _corner_event(self, step, events):
+        """The events of a step across a corner: the corner located where the tangent switches
+        from the incoming piece's to the outgoing one's (Brent on ``⟨t, t_a − t_b⟩``, a sign change
+        at the kink), in place of the fold a turn back in λ there shows (the sign of ``t_λ`` jumps
+        at the kink, it does not pass zero)."""
+        a, b = step.a, step.b
+        turn = bool(a.t[self._n] * b.t[self._n] < 0)
+        dt = a.t - b.t
+
+        def g(p):
+            return self._inner(p.t, dt)
+
+        # a corner that turns back in λ is where λ is extreme: the sign change of t_λ located
+        # there (the grazing of the exact gap: its closed form to 1e-7, the switch of the
+        # tangent 5e-4 off on a sampled kink); else the switch of the tangent
+        turns = [e for e in events if e[1] == "fold" and e[3]] if turn else []
+        if turns:
+            s, _, p, located = turns[0]
+        else:
+            try:
+                s = step.root(g, 0.0, step.sigma_b)
+                p, located = step.at(s), True
+            except _LOCATE_ERRORS as exc:
+                logger.warning("could not locate the corner between λ = %.6g and %.6g: %s", a.lam, b.lam, exc)
+                s, p, located = 0.5 * step.sigma_b, None, False
+        if p is not None:
+            p = _CornerPoint(p.z, p.t, {**p.values, "corner": g(p)}, p.n_iter, turn)
+        others = [e for e in events if e[1] != "fold"]
+        return sorted(others + [(s, "corner", p, located)], key=lambda e: e[0])
 
     def _bound_exit(self, step, pieces, kind):
         """3. ``(end point, its kind, σ_end, bound or None)``: where the step leaves ``lam_bounds``."""
@@ -156,8 +201,10 @@ class StepEvents:
             else:
                 z = step.interpolate(s)
                 x, lam, t, value = z[:n], float(z[n]), None, None
+            values = (a.values.get(name), step.b.values.get(name))
+            extra = {"turn": p.turn} if name == "corner" and located else {}
             data = types.MappingProxyType({"bracket": (idx, idx + 1), "located": located, "tangent": t,
-                                           "value": value, "values": (a.values[name], step.b.values[name])})
+                                           "value": value, "values": values, **extra})
             self._special.append(SpecialPoint(name, idx, float(lam), x, data))
             logger.info("%s between points %d and %d at λ = %.10g", name, idx, idx + 1, lam)
         s_prev = 0.0

@@ -74,7 +74,9 @@ class PseudoArclength:
         Typical size of each component of ``x``; the norm divides ``x`` by it (``> 0``).
     max_angle : float
         Largest turning angle (radians, in ``(0, π/2]``) between consecutive tangents; a step
-        that turns more is rejected and retried shorter.
+        that turns more is rejected and retried shorter; one whose angle stays above it however
+        short the step is across a corner of a non-smooth branch and is accepted (the corner
+        test of :meth:`Continuation.step`; reported as a special point ``'corner'``).
     newton : Newton
         Options of the corrector (and of the start-point correction and of the location of
         special points).

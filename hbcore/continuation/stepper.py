@@ -31,6 +31,16 @@ __all__ = ["Continuation"]
 
 logger = logging.getLogger("hbcore.continuation")
 
+#: Corner test of :meth:`Continuation.step` (:meth:`Continuation._corner`): a step rejected for
+#: its turning angle is across a corner when the angle stayed above ``CORNER_RATIO`` times its
+#: previous value over ``CORNER_HALVINGS`` halvings (a smooth curve halves it each time) and is
+#: at most ``CORNER_MAX_ANGLE`` (beyond, the hyperplane of the step barely meets the new piece).
+#: Measured at the rotor's contact-onset corner (issue 23): 66.0°, 62.2°, 60.6°, 61.0° ... from
+#: ds = 0.1 down to 1e-6; at the Jenkins slip onset 30°.
+CORNER_HALVINGS = 2
+CORNER_RATIO = 0.8
+CORNER_MAX_ANGLE = math.radians(85.0)
+
 
 class Continuation(StepEvents):
     """Pseudo-arclength continuation that advances one predictor–corrector step per ``step()``.
@@ -340,9 +350,14 @@ class Continuation(StepEvents):
         opt = self._options
         a = self._current
         ds = self._ds
+        angles = []  # turning angles of the consecutive rejections for the angle (corner test)
+        corner = False
         for attempt in range(opt.max_halvings + 1):
             b, res, reason = self._attempt(a, ds)
             if not reason:
+                break
+            corner = self._corner(a, b, ds, angles)
+            if corner:
                 break
             self.n_failed_steps += 1
             new_ds = ds * opt.shrink
@@ -361,10 +376,43 @@ class Continuation(StepEvents):
         self._ds = min(max(ds * factor, opt.ds_min), opt.ds_max)
         logger.debug("step %d: λ = %.8g, ds = %.3g, %d Newton iterations", self.n_steps, b.lam, ds, res.n_iter)
         base = self.n_points - 1
-        self._accept(b, "arclength", ds)
+        self._accept(b, "arclength", ds, corner=corner)
         if self.status == ContinuationStatus.RUNNING and self._closes_loop(base):
             self.finish("The branch closed on itself (it returned to the start point).")
         return self.status
+
+    def _corner(self, a, b, ds, angles):
+        """Is the step ``a -> b`` (rejected for its turning angle) across a corner of the branch?
+
+        A kink of a non-smooth branch (a contact or a slip that starts) turns the tangent by the
+        same angle however short the step, where a smooth curve turns by an angle proportional
+        to the step.  After :data:`CORNER_HALVINGS` halvings of the step that each kept at least
+        :data:`CORNER_RATIO` of the previous turning angle (and at most :data:`CORNER_MAX_ANGLE`),
+        the corrected point is accepted with a relaxed test: a correction up to ``ds·(1 + tan θ)``
+        (the hyperplane meets the new piece that far from the prediction).  ``angles`` holds the
+        angles of the consecutive rejections of this step (updated here).
+        """
+        if b is None:
+            angles.clear()
+            return False
+        cos = self._inner(a.t, b.t)
+        angle = math.acos(max(min(cos, 1.0), -1.0))
+        if angle <= self._options.max_angle:
+            angles.clear()  # rejected for another reason
+            return False
+        angles.append(angle)
+        if len(angles) <= CORNER_HALVINGS or angle > CORNER_MAX_ANGLE:
+            return False
+        recent = angles[-CORNER_HALVINGS - 1:]
+        if any(later < CORNER_RATIO * earlier for earlier, later in zip(recent, recent[1:])):
+            return False
+        z_pred = a.z + ds * a.t
+        dist = math.sqrt(self._inner(b.z - z_pred, b.z - z_pred))
+        if dist > ds * (1.0 + math.tan(angle)):
+            return False
+        logger.debug("corner at λ ≈ %.6g: turning angle %.1f° kept over %d halvings", a.lam, math.degrees(angle),
+                     CORNER_HALVINGS)
+        return True
 
     def _attempt(self, a, ds):
         """One predictor-corrector attempt of length ``ds``: ``(point, NewtonResult, reason)``."""

@@ -3,6 +3,9 @@
 import importlib.util
 import pathlib
 
+import numpy as np
+import pytest
+
 EXAMPLE = pathlib.Path(__file__).resolve().parents[3] / "examples" / "contact_friction.py"
 
 
@@ -28,7 +31,10 @@ def test_contact_elements_example(tmp_path):
     res = mod.main(out_dir=tmp_path, fast=True)
     assert (tmp_path / "contact_elements.png").stat().st_size > 10_000
     assert abs(res["iwan_slope"] - 3.0) < 0.02
-    assert len(res["gap_folds"]) == 2
+    # the smooth fold and the grazing (amplitude = gap: (50 − Ω²)² + 0.25Ω² = 36), a corner that
+    # turns at Nh = 9 (a fold at Nh = 15), located at 7.397573 (HB truncation 1.4e-5 off)
+    assert len(res["gap_turns"]) == 2 and len(res["gap_folds"]) >= 1
+    assert res["gap_turns"][0] == pytest.approx(np.sqrt((99.75 + np.sqrt(99.75**2 - 4 * 2464)) / 2), abs=1e-4)
     assert res["contact_vs_prescribed_load"] < 2e-14  # measured 1.6e-15
     assert res["rub_vs_time_domain"] < 3e-5  # measured 3.1e-6
     assert res["maxwell_amplitude_vs_closed_form"] < 1e-14
