@@ -15,7 +15,7 @@ A result that is not an answer (``status.ok`` False) measures NaN everywhere and
 iterate its solver stopped at as ``last_iterate``.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
@@ -74,8 +74,54 @@ def _estimator(kind):
         raise RuntimeError("no error estimator registered: import hbcore (hbcore.accuracy registers it).") from None
 
 
+@dataclass(frozen=True, kw_only=True)
+class PointWork:
+    """What every point result keeps of its solve, keyword-only after the result's own fields.
+
+    Shared by :class:`Solution` and :class:`~hbcore.analysis.TorusSolution` (one definition of
+    the counters, so they are spelt and defaulted alike), with the ``__post_init__`` both need:
+    ``status`` stored as a :class:`~hbcore.Status` and the coefficients of a result that is not
+    an answer held as ``last_iterate`` (:func:`hold_iterate`).
+
+    Attributes
+    ----------
+    n_iter, n_fev, n_jev : int
+        Newton steps, residual and Jacobian evaluations.
+    residual_norms : ndarray
+        ``‖R‖∞/scale`` at the start and after every Newton step.
+    time : float
+        Wall time of the solve in seconds.
+    problem : object or None
+        The problem that was solved.
+    last_iterate : ndarray, shape (n_dof, n_coef), or None
+        Of a result that is not an answer: the iterate the solver stopped at; ``None`` for an answer.
+    """
+
+    n_iter: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
+    residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    time: float = 0.0
+    problem: object = field(default=None, repr=False, compare=False)
+    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        store_status(self)
+        hold_iterate(self, self.status.ok)
+
+    @property
+    def converged(self):
+        """Alias of ``success``."""
+        return self.success
+
+    @property
+    def residual_norm(self):
+        """Final scaled residual norm ``residual_norms[-1]``."""
+        return float(self.residual_norms[-1]) if len(self.residual_norms) else float("nan")
+
+
 @dataclass(frozen=True)
-class Solution:
+class Solution(PointWork):
     """A periodic steady state found by harmonic balance.
 
     Attributes
@@ -122,33 +168,16 @@ class Solution:
     success: bool
     status: Status  # a PointStatus
     message: str
-    n_iter: int = 0
-    n_fev: int = 0
-    n_jev: int = 0
-    residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
-    time: float = 0.0
-    problem: object = field(default=None, repr=False, compare=False)
+    # n_iter, n_fev, n_jev, residual_norms, time, problem, last_iterate: PointWork; everything
+    # after ``message`` is keyword-only (a seventh positional argument was n_iter: it fails now
+    # instead of landing in another field)
+    _: KW_ONLY
     # periodic-orbit layer (hbcore.refine); None for plain harmonic balance
     multipliers: np.ndarray = field(default=None, repr=False, compare=False)
     stable: bool = None
     events: tuple = field(default=None, repr=False, compare=False)
     stick_fraction: np.ndarray = field(default=None, repr=False, compare=False)
     orbit: object = field(default=None, repr=False, compare=False)
-    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
-
-    def __post_init__(self):
-        store_status(self)
-        hold_iterate(self, self.status.ok)
-
-    @property
-    def converged(self):
-        """Alias of ``success``."""
-        return self.success
-
-    @property
-    def residual_norm(self):
-        """Final scaled residual norm ``residual_norms[-1]``."""
-        return float(self.residual_norms[-1]) if len(self.residual_norms) else float("nan")
 
     @property
     def n_dof(self):

@@ -17,8 +17,8 @@ from ..curves import SweepCurve, per_dof
 from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
-from ..results import NOT_AN_ANSWER, hold_iterate, iterate
-from ..status import Status, SweepStatus, store_status
+from ..results import NOT_AN_ANSWER, PointWork, iterate
+from ..status import Status, SweepStatus
 from ..continuation.march import March, PointRecord
 
 __all__ = [
@@ -33,7 +33,7 @@ __all__ = [
 ]
 
 @dataclass(frozen=True)
-class TorusSolution:
+class TorusSolution(PointWork):
     """A quasi-periodic steady state on the torus.
 
     Attributes
@@ -59,17 +59,8 @@ class TorusSolution:
     success: bool
     status: Status  # a PointStatus
     message: str
-    n_iter: int = 0
-    n_fev: int = 0
-    n_jev: int = 0
-    residual_norms: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
-    time: float = 0.0
-    problem: object = field(default=None, repr=False, compare=False)
-    last_iterate: np.ndarray = field(default=None, repr=False, compare=False)
-
-    def __post_init__(self):
-        store_status(self)
-        hold_iterate(self, self.status.ok)
+    # n_iter, n_fev, n_jev, residual_norms, time, problem, last_iterate and the __post_init__
+    # (status coerced, a non-answer's iterate held): PointWork, as on Solution
 
     @property
     def rms(self):
