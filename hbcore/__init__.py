@@ -1,4 +1,4 @@
-"""hbcore: periodic steady states of nonlinear, time-varying vibration systems by harmonic balance.
+"""Layer: application.  hbcore: periodic steady states of nonlinear, time-varying vibration systems by harmonic balance.
 
 The top level (``__all__``, about 40 names) holds the verbs and core types a user needs first; the
 rest lives in sub-namespaces, one a layer (docs/architecture.md):

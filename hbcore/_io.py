@@ -1,4 +1,4 @@
-"""Atomic writers shared by the scenes and the results (``to_csv``): below both, importing neither.
+"""Layer: foundation.  Atomic writers shared by the scenes and the results (``to_csv``): below both, importing neither.
 
 A file is written to a temporary file in the same folder and renamed into place, so an
 interrupted write never leaves half a file or destroys an earlier one; it gets the mode

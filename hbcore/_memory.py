@@ -1,4 +1,4 @@
-"""Size guards: refuse a problem whose arrays would not fit, before allocating them.
+"""Layer: foundation.  Size guards: refuse a problem whose arrays would not fit, before allocating them.
 
 The limit is the available physical memory (``os.sysconf``; on platforms without it, no limit),
 or the smaller ``HBCORE_MAX_MEMORY`` environment value in bytes (``"2e9"``, say).  The check is

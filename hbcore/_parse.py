@@ -1,4 +1,4 @@
-"""Safe parsing of law strings: Python's parser, a whitelist walk, sympy built by constructors.
+"""Layer: foundation.  Safe parsing of law strings: Python's parser, a whitelist walk, sympy built by constructors.
 
 A law string (``"0.1*x**3"``, ``"tanh(v/eps)"``) is parsed with :func:`ast.parse` in ``eval``
 mode, which only builds a syntax tree and runs nothing.  The tree is then walked, and every node

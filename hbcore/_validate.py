@@ -1,4 +1,4 @@
-"""Boundary validators shared by the public constructors.
+"""Layer: foundation.  Boundary validators shared by the public constructors.
 
 Each validator returns the cleaned value or raises :class:`~hbcore.errors.ArgumentError` (a
 ``ValueError``) / :class:`~hbcore.errors.ArgumentTypeError` (a ``TypeError``) with a message that

@@ -1,4 +1,4 @@
-"""Command line: ``hbcore run [SCENE] [--set name=value ...] [--out DIR]``, ``hbcore list``, ``hbcore plugins``.
+"""Layer: application.  Command line: ``hbcore run [SCENE] [--set name=value ...] [--out DIR]``, ``hbcore list``, ``hbcore plugins``.
 
 Bare ``hbcore`` prints this help and exits 0; ``hbcore run SCENE --help`` lists the scene's
 parameters.  ``hbcore run`` without a scene runs every scene marked ``default_run`` (with the reference
@@ -122,7 +122,7 @@ def cmd_run(args, out):
         sc.resolve(overrides if args.scene else None)
     t0 = time.perf_counter()
     failed = []
-    with _scenes_mod._output_lock(args.out, "--out") as out_path:  # checked and locked before any work
+    with _scenes_mod.output_lock(args.out, "--out") as out_path:  # checked and locked before any work
         for sc in instances:
             res = sc.run(out_path, overrides if args.scene else None, progress=progress)
             args.published.append(sc.name)

@@ -1,4 +1,4 @@
-"""Stage 3 of the data flow: compile a symbolic element law to vectorised numpy, once.
+"""Layer: declaration.  Compile a symbolic element law to vectorised numpy, once.
 
 ``compile_law(f, params)`` differentiates ``f(x, v, phi, omega; params)`` with sympy, checks that
 every derivative is printable (no unevaluated ``Derivative``, ``Subs`` or ``DiracDelta``), and

@@ -1,4 +1,4 @@
-"""The plugin manager: built-ins and entry-point plugins, merged into named registries.
+"""Layer: application.  The plugin manager: built-ins and entry-point plugins, merged into named registries.
 
 * ``BUILTIN_PLUGINS`` are modules of hbcore registered exactly like third-party plugins.
 * Third-party plugins are found through the entry-point group ``hbcore``

@@ -1,4 +1,4 @@
-"""Studies ("scenes"): named, parameterised computations that write tidy result files.
+"""Layer: application.  Studies ("scenes"): named, parameterised computations that write tidy result files.
 
 A :class:`Scene` declares its parameters (:class:`Parameter`: default, type, bounds, choices),
 computes a :class:`SceneOutput` (tables = lists of row dicts, matplotlib figures, metadata) and
@@ -121,7 +121,7 @@ _HELD_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
-def _output_lock(out_dir, argname="out_dir"):
+def output_lock(out_dir, argname="out_dir"):
     """Hold the exclusive run lock of ``out_dir`` (re-entrant within one process).
 
     Raises
@@ -487,7 +487,7 @@ class Scene(abc.ABC):
         (see the module docstring).  An exception or interrupt publishes nothing.
         """
         params = self.resolve(overrides)
-        with _output_lock(out_dir) as out_path:
+        with output_lock(out_dir) as out_path:
             confined_path(out_path, self.name, ".manifest.json", "scene name")  # before any work
             run_id = uuid.uuid4().hex
             started = _utc_now()

@@ -1,4 +1,4 @@
-"""Stage 1 of the data flow: the declaration of a system.
+"""Layer: declaration.  The declaration of a system.
 
 ``M q'' + C q' + K q + Σ_e w_e f_e(w_eᵀq, w_eᵀq', τ) = p(τ)``, with ``n_dof`` degrees of freedom,
 constant matrices, harmonic forcing ``p`` in multiples of ``Ω`` (sub-harmonics ``Ω/ν`` included)

@@ -119,6 +119,26 @@ class _OutOfTime(Exception):
     """``simulate``'s wall-time budget ran out during shooting (caught there)."""
 
 
+def _verdict(status, final_change, mu, *, tol, stability_tol, max_time, max_periods, n_periods):
+    """``(status, message, periodic, unstable)`` of a simulation that ended with ``status``."""
+    periodic = status == "PERIODIC" and final_change <= 10 * tol
+    largest = float(np.max(np.abs(mu)))
+    unstable = periodic and largest > 1.0 + stability_tol
+    if unstable:
+        status = "UNSTABLE"
+        message = (f"unstable periodic orbit (largest |μ| = {largest:.6g} > 1): a periodic solution, not the steady "
+                   "state: integration from nearby states leaves it (start elsewhere, or steady_state='integrate').")
+    elif periodic:
+        message = f"stable periodic steady state found (period-to-period change below `tol`, largest |μ| = {largest:.4g})"
+    elif status == "MAX_TIME":
+        message = (f"no periodic steady state within `max_time`={max_time:g} s ({n_periods} periods "
+                   f"integrated, last change {final_change:.2e} > tol={tol:g}); raise the budget or start nearer.")
+    else:
+        message = (f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > "
+                   f"tol={tol:g}); the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).")
+    return status, message, periodic, unstable
+
+
 def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1e-12, tol=1e-9,
              steady_state="shooting", max_periods=2000, transient_periods=3, x0=None,
              n_harmonics=50, n_points=None, monodromy=False, stability_tol=1e-6, max_time=None):
@@ -254,21 +274,9 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
     n = flow.h.n
     x, v = ys[:n], ys[n:2 * n]
     mu = orbit_multipliers(final["Phi"])
-    periodic = status == "PERIODIC" and final_change <= 10 * tol
-    largest = float(np.max(np.abs(mu)))
-    unstable = periodic and largest > 1.0 + stability_tol
-    if unstable:
-        status = "UNSTABLE"
-        message = (f"unstable periodic orbit (largest |μ| = {largest:.6g} > 1): a periodic solution, not the steady "
-                   "state: integration from nearby states leaves it (start elsewhere, or steady_state='integrate').")
-    elif periodic:
-        message = f"stable periodic steady state found (period-to-period change below `tol`, largest |μ| = {largest:.4g})"
-    elif status == "MAX_TIME":
-        message = (f"no periodic steady state within `max_time`={max_time:g} s ({counter['periods']} periods "
-                   f"integrated, last change {final_change:.2e} > tol={tol:g}); raise the budget or start nearer.")
-    else:
-        message = (f"no periodic steady state within `max_periods`={max_periods} (last change {final_change:.2e} > "
-                   f"tol={tol:g}); the response may be quasi-periodic, chaotic or of another period (try `subharmonic`).")
+    status, message, periodic, unstable = _verdict(status, final_change, mu, tol=tol, stability_tol=stability_tol,
+                                                   max_time=max_time, max_periods=max_periods,
+                                                   n_periods=counter["periods"])
     success = periodic and not unstable
     return TimeSolution(
         omega=omega, coefficients=basis.to_frequency(x), basis=basis, tau=tau, x=x, v=v, state0=y.copy(),

@@ -172,13 +172,14 @@ def test_residual_is_the_only_core_stage_joining_basis_and_laws():
     """Stages below the residual do not reach up the pipeline."""
     assert "residual" not in _hbcore_imports(HB / "fourier.py")
     assert not _hbcore_imports(HB / "fourier.py") & {"elements", "compile", "system", "analysis"}
-    assert not _hbcore_imports(HB / "elements.py") & {"residual", "analysis", "fourier"}
+    for path in _sources("elements"):
+        assert not _hbcore_imports(path) & {"residual", "orbit", "analysis", "fourier"}, path
     assert not _hbcore_imports(HB / "compile.py") & {"residual", "analysis", "fourier", "system"}
 
 
 def test_library_does_not_print():
     offenders = []
-    for path in sorted(HB.glob("*.py")):
+    for path in sorted(HB.rglob("*.py")):
         if path.name == "cli.py":  # the command line writes to stdout by design
             continue
         for node in ast.walk(ast.parse(path.read_text())):

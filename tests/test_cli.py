@@ -205,15 +205,15 @@ def test_the_lock_file_goes_when_the_run_ends(tmp_path, capsys):
                         "--no-progress"], capsys)
     assert code == 0, err
     assert not (tmp_path / scenes.LOCK_NAME).exists()
-    with scenes._output_lock(tmp_path):  # held while the run lasts, re-entrant, removed at the end
+    with scenes.output_lock(tmp_path):  # held while the run lasts, re-entrant, removed at the end
         assert (tmp_path / scenes.LOCK_NAME).exists()
-        with scenes._output_lock(tmp_path):
+        with scenes.output_lock(tmp_path):
             pass
         assert (tmp_path / scenes.LOCK_NAME).exists()
     assert not (tmp_path / scenes.LOCK_NAME).exists()
     stale = tmp_path / scenes.LOCK_NAME  # a killed run's file (no holder) is taken over and removed
     stale.write_text("pid 1, since long ago\n")
-    with scenes._output_lock(tmp_path):
+    with scenes.output_lock(tmp_path):
         assert f"pid {os.getpid()}" in stale.read_text()
     assert not stale.exists()
 
@@ -243,7 +243,7 @@ def test_run_scene_help_lists_its_parameters(tmp_path, capsys, monkeypatch):
 
 
 def test_second_writer_is_refused_while_the_lock_is_held(tmp_path, capsys):
-    with scenes._output_lock(tmp_path):
+    with scenes.output_lock(tmp_path):
         r = subprocess.run([sys.executable, "-m", "hbcore.cli", "run", "frf", "--set", "omegas=0.3", "--out",
                             str(tmp_path), "--no-progress"], env=subprocess_env(HBCORE_LOAD_PLUGINS="coulomb_pwm"),
                            capture_output=True, text=True, timeout=60)

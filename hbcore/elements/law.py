@@ -1,429 +1,27 @@
-"""Stage 1 of the data flow: the nonlinear element laws and their extension contract.
+"""Layer: declaration.  :class:`Nonlinearity`, an element law declared symbolically.
 
-An *element* is a force law ``f(x, x', τ)`` acting on one local coordinate ``x = wᵀq`` of the
-system (``w`` its direction vector; for one degree of freedom ``w = [1]``), returning its force
-along ``w``.  Two kinds exist:
-
-* :class:`Nonlinearity` — declared symbolically (sympy or strings), for example the paper's
-  product form ``u(x)·v(x')·q(φ)``; sympy derives the partial derivatives and everything is compiled
-  once to vectorised numpy (see :mod:`hbcore.compile`).
-* any subclass of :class:`Element` — a law evaluated numerically at the AFT samples, for laws
-  that are not products of smooth factors (exact set-valued Coulomb friction, say).
-
-Both are consumed identically by :mod:`hbcore.residual` and :mod:`hbcore.timedomain`.
+Sympy or strings; sympy derives the partial derivatives and the law is compiled once to
+vectorised numpy (:mod:`hbcore.compile`).
 """
 
-import abc
 import keyword
 import logging
 import math
 import numbers
 import unicodedata
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 import sympy
 
-from . import _validate
-from ._parse import FUNCTIONS, OMEGA, PHI, V, X, check_law, parse_law
-from .errors import DeclarationError, EvaluationError
+from .. import _validate
+from .._parse import FUNCTIONS, OMEGA, PHI, V, X, check_law, parse_law
+from ..errors import DeclarationError, EvaluationError
+from .base import Element, ElementForces, SampleGrid
 
-__all__ = ["Element", "ElementForces", "SampleGrid", "Nonlinearity", "HystereticElement", "PeriodicMarch", "MultiInputElement", "MultiInputForces"]
+__all__ = ["Nonlinearity", "RESERVED"]
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SampleGrid:
-    """Times at which an element is evaluated.
-
-    Attributes
-    ----------
-    tau : ndarray, shape (K,)
-        Sample times.
-    omega : float
-        Excitation frequency ``Ω``.
-    subharmonic : int
-        Response index ``ν`` (the response period is ``2πν/Ω``).
-    key : tuple or None
-        For the AFT grid of a basis ``(n_samples, subharmonic)``: the phases of the samples then
-        depend on nothing else, so an element may cache its load samples under this key.
-        ``None`` for arbitrary (time-domain) grids.
-    """
-
-    tau: np.ndarray
-    omega: float
-    subharmonic: int = 1
-    key: tuple = None
-
-    def load_phase(self, kappa=1):
-        """Load phase ``φ = Ωτ/κ`` (mod 2π) of an element whose time dependence has period ``2πκ/Ω``."""
-        if self.key is not None:
-            n_samples, nu = self.key
-            j = np.arange(n_samples)
-            # Exact rational phases of the AFT grid: independent of Ω and free of round-off drift.
-            return 2.0 * np.pi * np.mod(j * nu, n_samples * kappa) / (n_samples * kappa)
-        return np.mod(self.omega * np.asarray(self.tau, dtype=float) / kappa, 2.0 * np.pi)
-
-
-@dataclass(frozen=True, init=False)
-class ElementForces:
-    """Force of an element and its partial derivatives at the samples, each of shape (K,).
-
-    ``None`` means identically zero.  ``d_balance`` is used only by elements with
-    ``uses_balance_force = True`` (see :class:`Element`).
-
-    ``tangent_x`` and ``tangent_v`` (elements with internal state, :class:`HystereticElement`)
-    are the *full* derivatives ``∂f_k/∂x_j`` and ``∂f_k/∂x'_j`` of the settled periodic force
-    samples with respect to all displacement / velocity samples, shape (K, K): an ndarray, a
-    ``scipy.sparse`` matrix or any object with ``shape`` and ``@`` (a product with a (K, n)
-    array), so a structured tangent need not be formed.  When one of them is given, the harmonic-balance Jacobian uses the
-    pair (``None`` in the pair meaning zero) instead of the diagonals ``d_x``, ``d_v``; those
-    still carry the *instantaneous* tangent of the law (what a time integrator or the
-    monodromy matrix needs).
-    """
-
-    force: np.ndarray
-    d_x: np.ndarray = None
-    d_v: np.ndarray = None
-    d_omega: np.ndarray = None
-    d_balance: np.ndarray = None
-    tangent_x: object = None
-    tangent_v: object = None
-
-    def __init__(self, force, d_x=None, d_v=None, d_omega=None, d_balance=None, tangent_x=None, tangent_v=None):
-        # Built once per element and residual: the frozen dataclass's generated __init__ (one
-        # object.__setattr__ per field) costs twice these plain instance-dict stores.
-        d = self.__dict__
-        d["force"] = force
-        d["d_x"] = d_x
-        d["d_v"] = d_v
-        d["d_omega"] = d_omega
-        d["d_balance"] = d_balance
-        d["tangent_x"] = tangent_x
-        d["tangent_v"] = tangent_v
-
-    @property
-    def has_tangent(self):
-        """``True`` when the full sample-to-sample tangent is given (an element with state)."""
-        return self.tangent_x is not None or self.tangent_v is not None
-
-
-class Element(abc.ABC):
-    """Base class of a nonlinear element law evaluated at sample times.
-
-    Contract for implementers:
-
-    1. Implement :meth:`evaluate` ``(x, v, grid, balance=None) -> ElementForces``; ``x`` and ``v``
-       are the local displacement and velocity samples, shape (K,), and ``grid`` a
-       :class:`SampleGrid`.  Return the force and its partials ``∂f/∂x``, ``∂f/∂x'``, ``∂f/∂Ω``
-       (``None`` where zero).  Vectorise over the samples; never loop in Python.
-    2. Set ``kappa`` (class or instance attribute, default 1) to the index of the element's explicit
-       time dependence: its period is ``2πκ/Ω``.  The response index ``ν`` must be a multiple of it.
-    3. Set ``direction`` to the force direction ``w`` (shape (n_dof,)) for multi-DOF systems; ``None``
-       means ``w = [1]``.
-    4. Optionally set ``uses_balance_force = True``: :meth:`evaluate` then also receives ``balance``,
-       the samples of the force the rest of the system exerts along ``w`` at the current iterate
-       (forcing minus linear and other element forces, divided by ``wᵀw``), and may return its
-       derivative ``d_balance``.  This is how a dynamic-Lagrangian (DLFT) law enforces a
-       set-valued constraint exactly.  Such elements cannot be integrated in time by
-       :func:`hbcore.simulate` unless they also accept ``balance=None``.
-    5. Optionally override :meth:`required_samples` (exact-AFT sample bound; ``None`` if unknown),
-       :meth:`homotopy` (a copy with a regularisation scaled by a factor, used by sweeps to
-       retry hard points) and :meth:`time_domain` (a law usable by time integrators).
-    6. Set ``time_varying`` to ``False`` if the law does not depend explicitly on ``τ`` (no load
-       phase), ``True`` if it does.  :func:`hbcore.limit_cycle` (an autonomous system, the
-       frequency unknown) accepts only elements that declare ``False``; ``None`` means undeclared.
-    """
-
-    kappa = 1
-    direction = None
-    uses_balance_force = False
-    name = None
-    time_varying = None
-
-    @abc.abstractmethod
-    def evaluate(self, x, v, grid, balance=None):
-        """Force and partial derivatives at the samples; see the class contract."""
-
-    def required_samples(self, basis):
-        """Smallest AFT sample count for which this law is transformed exactly, or ``None``."""
-        return None
-
-    def homotopy(self, factor):
-        """A copy whose regularisation is ``factor`` times larger, or ``None`` if it has none."""
-        return None
-
-    def time_domain(self):
-        """The law to use for time integration (default: the element itself)."""
-        return self
-
-    def events(self):
-        """Optional: the element's set-valued switching law (:class:`hbcore.switching.SwitchingLaw`).
-
-        Elements that jump when their direction velocity ``wᵀq'`` changes sign return their
-        branches here, so that :func:`hbcore.refine` and :func:`hbcore.floquet` integrate them
-        event by event (Filippov sense) with saltation matrices.  Default ``None``: smooth.
-        """
-        return None
-
-    def __repr__(self):
-        label = self.name or type(self).__name__
-        return f"<{type(self).__name__} {label!r} kappa={self.kappa}>"
-
-
-# --------------------------------------------------------------------------------------------
-# Elements with internal state
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PeriodicMarch:
-    """Outcome of :meth:`HystereticElement.march_periodic`.
-
-    Attributes
-    ----------
-    force : ndarray, shape (K,)
-        Settled periodic force samples (NaN when not ``settled``).
-    tangent_x, tangent_v : ndarray, shape (K, K)
-        ``∂f_k/∂x_j`` and ``∂f_k/∂x'_j`` of the settled periodic samples, the dependence of the
-        periodic initial state on the samples included.
-    d_x, d_v : ndarray, shape (K,)
-        Instantaneous (per-sample) partials of the law.
-    settled : bool
-        The state repeated to ``tol`` after a whole period.
-    n_periods : int
-        Periods marched.
-    mismatch : float
-        ``max|s(T) − s(0)|`` of the last period marched.
-    """
-
-    force: np.ndarray
-    tangent_x: np.ndarray
-    tangent_v: np.ndarray
-    d_x: np.ndarray
-    d_v: np.ndarray
-    settled: bool
-    n_periods: int
-    mismatch: float
-
-
-class HystereticElement(Element):
-    """Base class of an element with internal state (hysteresis: Jenkins, Iwan, Bouc-Wen, ...).
-
-    Its force at a time depends on the history of the local displacement, not only on the
-    current ``x, x', τ``.  Contract for implementers (in addition to :class:`Element`'s):
-
-    1. :meth:`evaluate` receives the samples of **one whole response period in time order** (the
-       AFT grid, or any ordered grid over one period such as the monodromy method's) and returns
-       the force of the **settled periodic state**: the state after the last sample, wrapped
-       round to the first, equals the state the march started from.  How the element finds that
-       state is its own business: an exact periodic return map (a Jenkins slider's state is fixed
-       by any sample where it slips; start the march there) or marching repeated periods until
-       the state repeats (:meth:`march_periodic`, the generic, slower route).
-    2. It returns the **consistent tangent**: ``ElementForces.tangent_x`` / ``tangent_v``, the
-       derivatives of those settled samples with respect to *all* displacement / velocity
-       samples, shape (K, K) (dense or ``scipy.sparse``), including how the periodic initial
-       state moves with the samples.  The harmonic-balance Jacobian is then exact and Newton
-       converges as for a memoryless law.  ``d_x`` / ``d_v`` carry the instantaneous tangent
-       (stick: the spring; slip: zero), used by :class:`hbcore.Monodromy`.
-    3. A state that does not settle is reported, never looped on without bound: return a force
-       of NaN (after logging why); the residual becomes non-finite and the solve ends with
-       status ``NONFINITE`` (``Solution.success`` is ``False``).
-    4. :meth:`time_domain` returns ``None`` by default: the law has no pointwise form
-       ``f(x, x', τ)`` for :func:`hbcore.simulate`; a plugin supplies its own integrator.
-    """
-
-    has_state = True
-    #: Defaults of :meth:`march_periodic`.
-    settle_tol = 1e-12
-    max_periods = 200
-
-    def time_domain(self):
-        return None
-
-    @staticmethod
-    def march_periodic(step, state0, x, v, *, tol=None, max_periods=None):
-        """March a per-sample state update over repeated periods until the state repeats.
-
-        Parameters
-        ----------
-        step : callable ``step(s, k, x_k, v_k) -> (s_new, f_k, S, s_x, s_v, f_s, f_x, f_v)``
-            One sample of the law: the new state ``s_new`` (shape (n_s,)), the force ``f_k`` and
-            the partials ``S = ∂s_new/∂s`` (n_s, n_s), ``s_x, s_v = ∂s_new/∂x_k, ∂s_new/∂x'_k``
-            (n_s,), ``f_s = ∂f_k/∂s`` (n_s,) (``s`` the state *before* the step), ``f_x, f_v``.
-        state0 : array_like, shape (n_s,)
-            Start of the first period.
-        x, v : ndarray, shape (K,)
-            Samples of one period, in time order.
-        tol : float, optional
-            Settled when ``max|s(T) − s(0)| <= tol·(1 + max|s|)`` (default :attr:`settle_tol`).
-        max_periods : int, optional
-            Give up after this many periods (default :attr:`max_periods`).
-
-        Returns
-        -------
-        PeriodicMarch
-            The tangent includes ``∂s(0)/∂(x, x')`` of the periodic state, from the period map's
-            sensitivities: ``(I − Φ_s) ds0 = Φ_x dx + Φ_v dv`` (least squares when the periodic
-            state is not unique, e.g. a slider that never slips).
-
-        Notes
-        -----
-        A Python loop over the samples (``O(n_s K²)`` for the tangent): the generic route for a
-        new law; a production element should find its periodic state exactly and vectorise.
-        """
-        tol = HystereticElement.settle_tol if tol is None else _validate.finite_float("tol", tol, minimum=0.0)
-        max_periods = HystereticElement.max_periods if max_periods is None else _validate.positive_int(
-            "max_periods", max_periods)
-        x = np.asarray(x, dtype=float)
-        v = np.zeros_like(x) if v is None else np.asarray(v, dtype=float)
-        K = x.size
-        s = np.atleast_1d(np.asarray(state0, dtype=float)).copy()
-        n = 0
-        mismatch = np.inf
-        while n < max_periods:
-            start = s.copy()
-            for k in range(K):
-                s = np.atleast_1d(step(s, k, x[k], v[k])[0]).astype(float)
-            n += 1
-            mismatch = float(np.max(np.abs(s - start)))
-            if mismatch <= tol * (1.0 + float(np.max(np.abs(s)))):
-                break
-        settled = mismatch <= tol * (1.0 + float(np.max(np.abs(s))))
-        if not settled:
-            nan = np.full(K, np.nan)
-            return PeriodicMarch(nan, np.full((K, K), np.nan), np.full((K, K), np.nan), nan, nan,
-                                 False, n, mismatch)
-        # One more period from the settled state with forward sensitivities.
-        ns = s.size
-        Phi_s = np.eye(ns)
-        sx = np.zeros((ns, K))
-        sv = np.zeros((ns, K))
-        f = np.empty(K)
-        fx_d = np.empty(K)
-        fv_d = np.empty(K)
-        Fs = np.empty((K, ns))       # ∂f_k/∂s(0)
-        Fx = np.zeros((K, K))        # ∂f_k/∂x_j at fixed s(0)
-        Fv = np.zeros((K, K))
-        for k in range(K):
-            s_new, fk, S, s_x, s_v, f_s, f_x, f_v = step(s, k, x[k], v[k])
-            S = np.atleast_2d(np.asarray(S, dtype=float))
-            f_s = np.atleast_1d(np.asarray(f_s, dtype=float))
-            f[k], fx_d[k], fv_d[k] = fk, f_x, f_v
-            Fs[k] = f_s @ Phi_s
-            Fx[k] = f_s @ sx
-            Fv[k] = f_s @ sv
-            Fx[k, k] += f_x
-            Fv[k, k] += f_v
-            sx = S @ sx
-            sv = S @ sv
-            sx[:, k] += np.atleast_1d(s_x)
-            sv[:, k] += np.atleast_1d(s_v)
-            Phi_s = S @ Phi_s
-            s = np.atleast_1d(np.asarray(s_new, dtype=float))
-        A = np.eye(ns) - Phi_s
-        ds0 = np.linalg.lstsq(A, np.hstack([sx, sv]), rcond=1e-10)[0]
-        tangent_x = Fx + Fs @ ds0[:, :K]
-        tangent_v = Fv + Fs @ ds0[:, K:]
-        return PeriodicMarch(f, tangent_x, tangent_v, fx_d, fv_d, True, n + 1, mismatch)
-
-
-# --------------------------------------------------------------------------------------------
-# Elements with several inputs
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MultiInputForces:
-    """Forces of an element with ``m`` inputs and their partials at the ``K`` samples.
-
-    Attributes
-    ----------
-    force : ndarray, shape (m, K)
-        ``f_i`` along input ``i`` (the system receives ``W f``).
-    d_x, d_v : ndarray, shape (m, m, K), optional
-        Per-sample partials ``∂f_i/∂x_j``, ``∂f_i/∂x'_j`` (``None``: zero).
-    d_omega : ndarray, shape (m, K), optional
-    tangent_x, tangent_v : optional
-        For inputs with internal state (see :class:`HystereticElement`): the full derivatives of
-        the settled samples, shape (m·K, m·K), component-major (row ``i·K + k``, column
-        ``j·K + l``), as an ndarray, ``scipy.sparse`` matrix or any object with ``shape`` and
-        ``@``.  When given, the Jacobian uses them instead of ``d_x``, ``d_v``.
-    """
-
-    force: np.ndarray
-    d_x: np.ndarray = None
-    d_v: np.ndarray = None
-    d_omega: np.ndarray = None
-    tangent_x: object = None
-    tangent_v: object = None
-
-    @property
-    def has_tangent(self):
-        return self.tangent_x is not None or self.tangent_v is not None
-
-
-class MultiInputElement(Element):
-    """Base class of an element acting on several coordinates together (2-D contact, radial rub).
-
-    Contract for implementers:
-
-    1. Set ``directions``, shape (n_dof, m): column ``i`` is the direction ``w_i`` of input ``i``;
-       the element sees the relative coordinates ``x = Wᵀq`` (m of them) and their velocities,
-       and its force vector ``f`` (m,) acts on the system as ``W f`` (action = reaction).
-       Validate it with :meth:`check_directions`.
-    2. Implement :meth:`evaluate_inputs` ``(X, V, grid) -> MultiInputForces`` with ``X, V`` of
-       shape (m, K), returning the force (m, K) and the partials ``∂f_i/∂x_j``, ``∂f_i/∂x'_j``
-       (m, m, K); vectorise over samples.
-    3. An input with internal state (a slider) returns the full tangents ``tangent_x`` /
-       ``tangent_v`` (m·K, m·K) of its settled periodic state, as :class:`HystereticElement`
-       does for one input; set ``has_state = True`` then (a state that never settles: NaN).
-    4. :meth:`time_domain` returns ``None`` unless the law has a pointwise form; the harmonic-
-       balance core (residual, Jacobian, ``∂R/∂Ω``, Hill and monodromy stability) handles it.
-    """
-
-    directions = None
-    has_state = False
-
-    @property
-    def n_inputs(self):
-        """Number of inputs ``m``."""
-        return int(np.shape(self.directions)[1])
-
-    @staticmethod
-    def check_directions(directions, n_inputs):
-        """``directions`` as a float array of shape (n_dof, n_inputs), or a DeclarationError."""
-        try:
-            W = np.asarray(directions, dtype=float)
-        except (TypeError, ValueError):
-            raise DeclarationError(f"`directions` must be a numeric matrix, got {directions!r}.") from None
-        if W.ndim == 1 and n_inputs == 1:
-            W = W[:, None]
-        if W.ndim != 2 or W.shape[1] != n_inputs:
-            raise DeclarationError(
-                f"`directions` must have shape (n_dof, {n_inputs}) (one column per input), got shape {W.shape}."
-            )
-        if not np.all(np.isfinite(W)):
-            raise DeclarationError("`directions` must contain finite values only.")
-        zero = [i for i in range(n_inputs) if not np.any(W[:, i])]
-        if zero:
-            raise DeclarationError(f"`directions` column(s) {zero} are zero: every input needs a direction.")
-        return W
-
-    def evaluate(self, x, v, grid, balance=None):
-        raise DeclarationError(
-            f"{type(self).__name__} has {self.n_inputs} inputs: call evaluate_inputs(X, V, grid) with X, V of "
-            f"shape ({self.n_inputs}, K)."
-        )
-
-    @abc.abstractmethod
-    def evaluate_inputs(self, X, V, grid):
-        """Forces (m, K) and partials (m, m, K) at the samples; see the class contract."""
-
-    def time_domain(self):
-        return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -431,7 +29,8 @@ class MultiInputElement(Element):
 # --------------------------------------------------------------------------------------------
 
 #: Symbols of the declaration language (x, v, phi, omega): defined in :mod:`hbcore._parse`.
-_RESERVED = {"x": X, "v": V, "phi": PHI, "omega": OMEGA}
+RESERVED = {"x": X, "v": V, "phi": PHI, "omega": OMEGA}
+_RESERVED = RESERVED
 _NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Heaviside)
 
 
@@ -635,7 +234,7 @@ class Nonlinearity(Element):
         self.direction = None if direction is None else _validate.finite_array("direction", direction, ndim=1)
         if self.direction is not None and not np.any(self.direction):
             raise DeclarationError("`direction` must not be the zero vector.")
-        from .compile import compile_law  # compile once, at declaration
+        from ..compile import compile_law  # compile once, at declaration
 
         self._compiled = compile_law(self.expression, tuple(symbols[k] for k in self.param_names))
         self._load_cache = {}
@@ -705,7 +304,7 @@ class Nonlinearity(Element):
         if exact is None:
             return None
         if getattr(self, "_switching", None) is None:
-            from .switching import SymbolicSwitching
+            from ..switching import SymbolicSwitching
 
             numeric_load = self._q_numeric is not None
             self._switching = SymbolicSwitching(
