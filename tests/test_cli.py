@@ -395,3 +395,32 @@ def test_signal_stops_workers_and_publishes_nothing(tmp_path, sig, code):
     assert sorted(os.listdir(out)) == ["slow.csv"]  # nothing published, no staging or lock file left
     after = os.stat(earlier)
     assert earlier.read_text() == "rms\n0.5\n" and (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+
+
+class _InterruptingFinder:
+    """A meta-path finder that raises KeyboardInterrupt for one module, as a Ctrl-C during its import."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == self.name:
+            raise KeyboardInterrupt
+        return None
+
+
+def test_the_console_command_ends_an_interrupt_while_importing_with_one_line(monkeypatch, capsys):
+    import hbcore_cli
+
+    monkeypatch.delitem(sys.modules, "hbcore.cli")
+    monkeypatch.setattr(sys, "meta_path", [_InterruptingFinder("hbcore.cli")] + sys.meta_path)
+    assert hbcore_cli.main(["list"]) == 130
+    err = capsys.readouterr().err
+    assert err.splitlines() == ["hbcore: interrupted by SIGINT while starting: nothing was run or published"]
+
+
+def test_the_console_command_runs_the_cli(capsys):
+    import hbcore_cli
+
+    assert hbcore_cli.main(["list"]) == 0
+    assert "duffing" in capsys.readouterr().out
