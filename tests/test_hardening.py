@@ -459,3 +459,32 @@ def test_simulate_ends_with_max_time_when_its_wall_time_runs_out():
     assert r.n_periods <= 2  # the first period checks the clock, then the recorded final one
     ok = hbcore.simulate(s, 0.5, n_harmonics=3, max_time=600)
     assert ok.success and ok.amplitudes[1] == pytest.approx(1 / abs(1 - 0.25 + 0.005j), rel=1e-7)
+
+
+def test_the_memory_guard_counts_every_element_and_dof(monkeypatch):
+    """Issue 24: the basis checks one element's samples; a problem with many elements on many DOFs
+    is refused by its own estimate (400 bytes a sample and element, 32 a sample and DOF)."""
+    import hbcore
+    from hbcore.errors import DeclarationError
+
+    basis = hbcore.FourierBasis(5, n_samples=2**16)
+    one = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"sin": {1: 1.0}},
+                        nonlinearities=[hbcore.Nonlinearity("x**3")])
+    many = one.replace(nonlinearities=tuple(hbcore.Nonlinearity(f"{k + 1}*x**3") for k in range(40)))
+    # 2**16 samples: one element about 26 MB, forty about 1.05 GB; a 0.5 GB cap passes one, refuses forty
+    monkeypatch.setenv("HBCORE_MAX_MEMORY", "5e8")
+    hbcore.HBProblem(one, basis)
+    with pytest.raises(DeclarationError, match=r"n_samples` = 65536 with 40 elements on n_dof = 1"):
+        hbcore.HBProblem(many, basis)
+
+
+def test_the_memory_guard_counts_the_points_of_a_sweep(monkeypatch):
+    """A frequency grid too large to keep is refused before the sweep starts, naming `omegas`."""
+    import hbcore
+    from hbcore.errors import DeclarationError
+
+    system = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"sin": {1: 1.0}})
+    monkeypatch.setenv("HBCORE_MAX_MEMORY", "1e6")  # 1 MB: 1000 points of 21 coefficients is ~0.5 MB
+    hbcore.frequency_response(system, np.linspace(0.5, 1.5, 1000), hbcore.FourierBasis(10))
+    with pytest.raises(DeclarationError, match=r"`omegas` of 4000 frequencies on 1 DOFs"):
+        hbcore.frequency_response(system, np.linspace(0.5, 1.5, 4000), hbcore.FourierBasis(10))

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .. import _validate
+from .. import _memory, _validate
 from .._threads import single_threaded_blas
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, DeclarationError
 from ..fourier import FourierBasis
@@ -402,6 +402,10 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     callback = _validate.optional_callable("callback", callback, "callback(i, solution)")
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
+    # the curve keeps every point's coefficients (converged and raw) and its measures
+    _memory.require(omegas.size * (2 * problem.n_dof * problem.n_coef + 8 * problem.n_dof + 16) * 8.0,
+                    f"`omegas` of {omegas.size} frequencies on {problem.n_dof} DOFs × {problem.n_coef} coefficients",
+                    "sweep fewer frequencies at a time (a map of rows, or several sweeps).")
     coarse = _coarse_problem(problem, multilevel)
     cold = []  # (Ω, Newton steps of its coarse start) of every cold start the sweep asked for
 

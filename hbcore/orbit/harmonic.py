@@ -177,6 +177,7 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
         self.n_coef = basis.n_coef
         self.n_unknowns = self.n_dof * self.n_coef
         self.elements = tuple(system.nonlinearities)
+        self._check_sample_memory()
         nc = self.n_coef
         if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
             raise ArgumentTypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
@@ -239,6 +240,19 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
                 cols = max(int(coupled.sum()), 1) if np.any(coupled) else system.n_dof
             nnz += float(s) * cols * nc * nc
         return nnz <= self.SPARSE_DENSITY * float(n) * n
+
+    #: What one element's AFT holds per sample during a Newton step (as FourierBasis estimates for one)
+    AFT_BYTES_PER_SAMPLE = 400
+
+    def _check_sample_memory(self):
+        # the basis checked one element's samples; every element and every DOF's states count
+        k, n_el = self.basis.n_samples, max(1, len(self.elements))
+        _memory.require(
+            (self.AFT_BYTES_PER_SAMPLE * n_el + 4 * 8.0 * self.n_dof) * k,
+            f"`n_samples` = {k} with {len(self.elements)} elements on n_dof = {self.n_dof}: their AFT samples "
+            f"({self.AFT_BYTES_PER_SAMPLE} bytes a sample and element, 32 a sample and DOF)",
+            "use fewer samples (the default n_samples is enough for smooth laws) or fewer elements.",
+        )
 
     def _check_dense_memory(self):
         n = self.n_unknowns
