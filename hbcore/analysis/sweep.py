@@ -77,11 +77,12 @@ import numpy as np
 from .. import _validate
 from ..errors import ArgumentTypeError
 from ..continuation import Continuation, ContinuationStatus, PseudoArclength
-from .._krylov import RecycledLU
 from ..newton import Newton, newton as _newton
 from ..orbit.family import ResponseFamily
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
+from .._krylov import RecycledLU
 from ..continuation.march import March, PointRecord
+from .multilevel import CoarseLevel, rank_starts
 
 __all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
 
@@ -356,102 +357,6 @@ COLD_FIRST_HALVINGS = 1
 MULTILEVEL_MIN_STEPS = 2
 
 
-class _CoarseLevel:
-    """The coarse level of the multilevel predictor (module docstring, "Multilevel predictor").
-
-    It keeps the coarse solutions at the frequencies of the sweep's last converged points, each
-    one checked to be the coarse image of the fine solution there (same branch).
-    """
-
-    def __init__(self, problem, coarse, options):
-        self.coarse = coarse
-        self.options = options
-        self.nf, self.nc = problem.n_coef, coarse.n_coef
-        self.history = []  # (omega, coarse x) at the omegas of the sweep's history
-        self.pending = None  # (omega, coarse x) solved for the point being solved
-        self.steps = 0  # coarse Newton steps so far
-        self.workspace = RecycledLU()
-
-    def restrict(self, x):
-        return x.reshape(-1, self.nf)[:, :self.nc].ravel()
-
-    def prolong(self, xc):
-        xc = xc.reshape(-1, self.nc)
-        out = np.zeros((xc.shape[0], self.nf))
-        out[:, :self.nc] = xc
-        return out.ravel()
-
-    def predict(self, history, omega):
-        """Fine starts ``x_f(Ω₁) + P(x_c(Ω) − x_c(Ω₁))`` and ``P x_c(Ω)``, or ``()`` (coarse level
-        not aligned, or its solve failed)."""
-        self.pending = None
-        if not history or not self.history or self.history[-1][0] != history[-1][0]:
-            return ()
-        w1, c1 = self.history[-1]
-        guess = c1
-        if len(self.history) >= 2 and self.history[-2][0] != w1:
-            w0, c0 = self.history[-2]
-            guess = c1 + (c1 - c0) * (omega - w1) / (w1 - w0)
-        res = newton_at(self.coarse, omega, guess, self.options, self.workspace)
-        self.steps += res.n_iter
-        if not res.success:
-            return ()
-        self.pending = (omega, res.x)
-        return history[-1][1] + self.prolong(res.x - c1), self.prolong(res.x)
-
-    def accept(self, omega, x, restart):
-        """The fine point at ``omega`` converged to ``x``; ``restart``: the sweep's history restarted."""
-        if restart:
-            self.history = []
-        xc = self.pending[1] if self.pending is not None and self.pending[0] == omega else None
-        if xc is None or not self._same_branch(xc, x):
-            # re-anchor on the fine solution: a coarse Newton from its truncation
-            res = newton_at(self.coarse, omega, self.restrict(x), self.options, self.workspace)
-            self.steps += res.n_iter
-            xc = res.x if res.success and self._same_branch(res.x, x) else None
-        if xc is None:
-            self.history = []
-            return
-        self.history = (self.history + [(omega, xc)])[-2:]
-
-    def _same_branch(self, xc, x):
-        """The coarse solution is the image of ``x``: within 25 % of its truncation (truncation
-        changes friction solutions by a few percent from Nh/4 to Nh; another branch by O(1))."""
-        r = self.restrict(x)
-        return float(np.linalg.norm(xc - r)) <= 0.25 * max(float(np.linalg.norm(r)), 1e-300)
-
-
-# --- the multilevel starts' residuals serve Newton's first iterate ---------------------------
-def _rank_starts(problem, omega, starts, last_win):
-    """The fine starts sorted by ``‖R(g, Ω)‖₂``, smallest first, with their scaled residuals.
-
-    Several predictions: the one with the smallest residual is tried first (an AFT costs little
-    beside the O(n³) steps it may save: on smooth slip pieces the secant wins, at stick-slip
-    points the coarse-corrected or the padded coarse start).  Their residuals become Newton's
-    ``r0`` (:func:`newton_at`), and the start that won last time (``last_win``: its position
-    counted from the end of ``starts``, where the coarse starts are) is evaluated last: the problem caches its last evaluation, which Newton's first
-    Jacobian then reuses when that start wins again.  The order of the evaluations changes
-    nothing else (the ranking is stable on the positions, as ``sorted`` on the starts was).
-
-    Returns
-    -------
-    (list of ndarray, list of ndarray, int)
-        The starts and their residuals ``R/scale`` in rank order, and the winner's position
-        from the end (-1 the last start).
-    """
-    n = len(starts)
-    last = n + last_win
-    order = [j for j in range(n) if j != last] + ([last] if 0 <= last < n else [])
-    keys = [0.0] * n
-    resid = [None] * n
-    scale = problem.residual_scale
-    for j in order:
-        r = problem.residual(starts[j], omega)
-        keys[j] = float(np.linalg.norm(r))
-        resid[j] = r / scale  # bit for bit newton_at's fun(g)
-    rank = sorted(range(n), key=keys.__getitem__)
-    return [starts[j] for j in rank], [resid[j] for j in rank], rank[0] - n
-# --- end of the multilevel starts' residuals ------------------------------------------------
 
 
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
@@ -483,9 +388,9 @@ class SweepPolicy:
         self.problem, self.options, self.predictor, self.folds = problem, options, predictor, folds
         self.x0_guess, self.cold_homotopy, self.ramp = x0_guess, cold_homotopy, ramp
         self.solver = PointSolver(problem, options)
-        self.level = _CoarseLevel(problem, coarse, options) if coarse is not None else None
+        self.level = CoarseLevel(problem, coarse, options, newton_at) if coarse is not None else None
         self.last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
-        self.last_win = -2  # _rank_starts: the start chosen last time (from the end; -2 the coarse-corrected)
+        self.last_win = -2  # rank_starts: the start chosen last time (from the end; -2 the coarse-corrected)
         self.specials = []
         self.lo, self.hi = float(omegas.min()), float(omegas.max())
 
@@ -505,7 +410,7 @@ class SweepPolicy:
                 guesses.append(x_pred)
         coarse_starts = level.predict(history, om) if use_level else ()
         if coarse_starts:
-            guesses, start_residuals, self.last_win = _rank_starts(self.problem, om, guesses + list(coarse_starts),
+            guesses, start_residuals, self.last_win = rank_starts(self.problem, om, guesses + list(coarse_starts),
                                                                    self.last_win)
         guesses.append(march.last[1])
         return guesses, start_residuals, x_pred, use_level
