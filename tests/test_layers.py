@@ -18,6 +18,7 @@ hides a dependency, it does not remove it).  Bottom to top::
 """
 
 import ast
+import functools
 import pathlib
 import re
 
@@ -134,6 +135,16 @@ def test_the_layer_check_finds_a_planted_upward_import(tmp_path):
     assert any("curves (results) imports analysis.sweep" in v for v in _violations(modules))
 
 
+@functools.lru_cache(maxsize=None)
+def _parsed(path):
+    return ast.parse(path.read_text())
+
+
+@functools.lru_cache(maxsize=None)
+def _defined_in(path):
+    return frozenset(_defined_names(_parsed(path)))
+
+
 def _defined_names(tree):
     """Every name a module defines or assigns (functions, classes, attributes it stores)."""
     out = set()
@@ -171,7 +182,7 @@ def _package_private(module, path, modules):
     if package is None:
         return reaches
     siblings = [p for m, p in modules.items() if m.startswith(package + ".") and m != module]
-    inside = set().union(*(_defined_names(ast.parse(p.read_text())) for p in siblings)) if siblings else set()
+    inside = set().union(*(_defined_in(p) for p in siblings)) if siblings else set()
     return [r for r in reaches if r.rsplit(".", 1)[1] not in inside]
 
 
