@@ -378,6 +378,9 @@ def law_size(expr, memo):
     in its assumption queries), so no part may be too large to expand.  ``memo`` maps nodes to
     their measures (shared across the calls of one parse); one walk of the DAG, saturating counts.
     """
+    known = _SIZES.get(expr)
+    if known is not None:  # the same law declared again (a sweep of systems, a map's rows)
+        return known
     gens = (X, V, OMEGA)
     cap = 10 * MAX_TERMS
     stack = [(expr, False)]
@@ -406,7 +409,17 @@ def law_size(expr, memo):
             terms = 1
         memo[node] = (work, terms, max([terms] + [m[2] for m in sub]), dep)
     work, _, largest, _ = memo[expr]
+    if len(_SIZES) >= _SIZES_MAX:
+        _SIZES.clear()
+    _SIZES[expr] = (work, largest)
     return work, largest
+
+
+#: ``law_size`` of the expressions measured so far (sympy expressions hash by structure), so a
+#: law declared again costs a lookup, not a walk: building a System is part of every solve's
+#: cost when a study rebuilds it per point.  Bounded; cleared when full.
+_SIZES = {}
+_SIZES_MAX = 4096
 
 
 def law_work(expr):
