@@ -20,10 +20,11 @@ import os
 import pickle
 import subprocess
 import sys
-import tempfile
 import warnings
 
 import numpy as np
+
+from _revisions import old_and_new
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SKIP = {"time", "times", "problem", "basis", "raw", "orbit", "system", "elapsed", "family", "events", "row_times",
@@ -215,16 +216,7 @@ def _count(v):
 
 
 def main(old):
-    with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
-        archive = subprocess.run(["git", "-C", ROOT, "archive", old, "hbcore", "plugins"],
-                                 check=True, capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        _child(tmp, os.path.join(tmp, "old.pkl"))
-        _child(ROOT, os.path.join(tmp, "new.pkl"))
-        with open(os.path.join(tmp, "old.pkl"), "rb") as fh:
-            before = pickle.load(fh)
-        with open(os.path.join(tmp, "new.pkl"), "rb") as fh:
-            after = pickle.load(fh)
+    before, after = old_and_new(ROOT, old, _child, ["hbcore", "plugins"])
     print(f"revision {old} vs this tree ({ROOT})")
     worst = 0.0
     for name in before:

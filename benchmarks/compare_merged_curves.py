@@ -28,9 +28,10 @@ import os
 import pickle
 import subprocess
 import sys
-import tempfile
 
 import numpy as np
+
+from _revisions import old_and_new
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -110,16 +111,7 @@ def _same(a, b):
 
 
 def main(old):
-    with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
-        archive = subprocess.run(["git", "-C", ROOT, "archive", old, "hbcore", "plugins/coulomb_pwm"],
-                                 check=True, capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        _child(tmp, os.path.join(tmp, "old.pkl"))
-        _child(ROOT, os.path.join(tmp, "new.pkl"))
-        with open(os.path.join(tmp, "old.pkl"), "rb") as fh:
-            before = pickle.load(fh)
-        with open(os.path.join(tmp, "new.pkl"), "rb") as fh:
-            after = pickle.load(fh)
+    before, after = old_and_new(ROOT, old, _child, ["hbcore", "plugins/coulomb_pwm"])
     print(f"old revision {old} vs this tree")
     for name, fields in after.items():
         ref = before[name.replace(" [folds='ignore']", "")]

@@ -1,0 +1,23 @@
+"""Run one recording function on an older revision of the tree and on this one (the compare scripts)."""
+
+import os
+import pickle
+import subprocess
+import tempfile
+
+__all__ = ["old_and_new"]
+
+
+def old_and_new(root, old, child, paths):
+    """``(before, after)``: what ``child(tree, out_pickle)`` recorded on ``paths`` of revision ``old``
+    (a ``git archive`` into a temporary folder) and on the tree at ``root``."""
+    with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
+        archive = subprocess.run(["git", "-C", root, "archive", old, *paths], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        child(tmp, os.path.join(tmp, "old.pkl"))
+        child(root, os.path.join(tmp, "new.pkl"))
+        with open(os.path.join(tmp, "old.pkl"), "rb") as fh:
+            before = pickle.load(fh)
+        with open(os.path.join(tmp, "new.pkl"), "rb") as fh:
+            after = pickle.load(fh)
+    return before, after
