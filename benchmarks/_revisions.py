@@ -21,3 +21,18 @@ def old_and_new(root, old, child, paths):
         with open(os.path.join(tmp, "new.pkl"), "rb") as fh:
             after = pickle.load(fh)
     return before, after
+
+
+def command_line(doc, default_old, record, main, *, what="revision to compare against"):
+    """The scripts' command line: ``--old REV`` (default ``default_old``) runs ``main(REV)``; the hidden
+    ``--record OUT`` (how :func:`old_and_new`'s children are started) runs ``record(OUT)``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--old", default=default_old, help=f"{what} (default {default_old})")
+    parser.add_argument("--record", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.record:
+        record(args.record)
+    else:
+        main(args.old)

@@ -13,7 +13,6 @@ bit-identical.
     python benchmarks/compare_drivers.py [--old REV]
 """
 
-import argparse
 import dataclasses
 import enum
 import os
@@ -24,7 +23,7 @@ import warnings
 
 import numpy as np
 
-from _revisions import old_and_new
+from _revisions import command_line, old_and_new
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SKIP = {"time", "times", "problem", "basis", "raw", "orbit", "system", "elapsed", "family", "events", "row_times",
@@ -231,11 +230,4 @@ def main(old):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--old", default="1ea0ec0", help="revision to compare against (default 1ea0ec0)")
-    parser.add_argument("--record", help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.record:
-        record(args.record)
-    else:
-        main(args.old)
+    command_line(__doc__, "1ea0ec0", record, main)

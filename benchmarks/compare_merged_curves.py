@@ -22,7 +22,6 @@ on the 2-DOF chain, the estimates (differences of nearly equal rms values) withi
 frequency_response's Newton path, a different converged iterate.
 """
 
-import argparse
 import inspect
 import os
 import pickle
@@ -31,7 +30,7 @@ import sys
 
 import numpy as np
 
-from _revisions import old_and_new
+from _revisions import command_line, old_and_new
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -121,11 +120,4 @@ def main(old):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--old", default="6e5f55f", help="revision with the old types (default 6e5f55f)")
-    parser.add_argument("--record", help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.record:
-        record(args.record)
-    else:
-        main(args.old)
+    command_line(__doc__, "6e5f55f", record, main, what="revision with the old types")
