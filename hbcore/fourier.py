@@ -41,8 +41,9 @@ from .errors import ArgumentError
 
 __all__ = ["FourierBasis", "default_n_samples"]
 
-# Memory one element's AFT needs per sample during a solve (see FourierBasis.__post_init__).
-_AFT_BYTES_PER_SAMPLE = 400
+#: Memory one element's AFT needs per sample during a solve (FourierBasis checks one element,
+#: HBProblem every element of its system).
+AFT_BYTES_PER_SAMPLE = 400
 
 
 #: Sample counts up to this synthesise samples (``to_time``, the inverse half of the AFT) by a
@@ -285,9 +286,9 @@ class FourierBasis:
         # ~20 table entries per harmonic (index + value), and what one element's AFT holds per
         # sample while a Newton step runs: states, phases, forces and partials, their spectra,
         # the line search's copies (measured 350-370 bytes per sample, one element, K = 1e6-4e6)
-        _memory.require(16.0 * 24 * H + _AFT_BYTES_PER_SAMPLE * k,
+        _memory.require(16.0 * 24 * H + AFT_BYTES_PER_SAMPLE * k,
                         f"`n_harmonics` = {nh}, `n_samples` = {k} (subharmonic {nu}): the Fourier basis "
-                        f"tables and one element's AFT samples ({_AFT_BYTES_PER_SAMPLE} bytes per sample)",
+                        f"tables and one element's AFT samples ({AFT_BYTES_PER_SAMPLE} bytes per sample)",
                         "use fewer harmonics or samples (the default n_samples is enough for smooth laws).")
         n = np.arange(1, H + 1)
         object.__setattr__(self, "_k", n)

@@ -30,7 +30,6 @@ logger = logging.getLogger(__name__)
 
 #: Symbols of the declaration language (x, v, phi, omega): defined in :mod:`hbcore._parse`.
 RESERVED = {"x": X, "v": V, "phi": PHI, "omega": OMEGA}
-_RESERVED = RESERVED
 _NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Heaviside)
 
 
@@ -112,10 +111,10 @@ def _declare_params(params):
             raise DeclarationError(
                 f"parameter names in `params` must be Python identifiers (not keywords, not dunder), got {key!r}."
             )
-        if key in _RESERVED:
+        if key in RESERVED:
             shown = repr(key) if key == raw else f"{raw!r} (read as {key!r})"
             raise DeclarationError(
-                f"parameter name {shown} in `params` clashes with the reserved symbols {sorted(_RESERVED)}."
+                f"parameter name {shown} in `params` clashes with the reserved symbols {sorted(RESERVED)}."
             )
         if key in FUNCTIONS:
             raise DeclarationError(
@@ -125,7 +124,7 @@ def _declare_params(params):
             values[key] = _validate.finite_float(f"params[{key!r}]", value)
         except (TypeError, ValueError) as exc:
             raise DeclarationError(str(exc)) from None
-    symbols = dict(_RESERVED)
+    symbols = dict(RESERVED)
     symbols.update({k: sympy.Symbol(k, real=True) for k in values})
     return values, symbols
 

@@ -33,7 +33,7 @@ import scipy.sparse.linalg
 from .. import _memory
 from ..elements import ElementForces, SampleGrid
 from ..errors import AliasingWarning, ArgumentTypeError, DeclarationError
-from ..fourier import FourierBasis
+from ..fourier import AFT_BYTES_PER_SAMPLE, FourierBasis
 from ..system import System
 from .problem import OrbitProblem
 from .assembly import direction, kind_of, needs_balance
@@ -241,16 +241,13 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
             nnz += float(s) * cols * nc * nc
         return nnz <= self.SPARSE_DENSITY * float(n) * n
 
-    #: What one element's AFT holds per sample during a Newton step (as FourierBasis estimates for one)
-    AFT_BYTES_PER_SAMPLE = 400
-
     def _check_sample_memory(self):
         # the basis checked one element's samples; every element and every DOF's states count
         k, n_el = self.basis.n_samples, max(1, len(self.elements))
         _memory.require(
-            (self.AFT_BYTES_PER_SAMPLE * n_el + 4 * 8.0 * self.n_dof) * k,
+            (AFT_BYTES_PER_SAMPLE * n_el + 4 * 8.0 * self.n_dof) * k,
             f"`n_samples` = {k} with {len(self.elements)} elements on n_dof = {self.n_dof}: their AFT samples "
-            f"({self.AFT_BYTES_PER_SAMPLE} bytes a sample and element, 32 a sample and DOF)",
+            f"({AFT_BYTES_PER_SAMPLE} bytes a sample and element, 32 a sample and DOF)",
             "use fewer samples (the default n_samples is enough for smooth laws) or fewer elements.",
         )
 
