@@ -82,6 +82,7 @@ from .analysis.limitcycle import (
     hopf_cycle,
     limit_cycle,
 )
+from .analysis.bifurcation import bifurcation_curve
 from .switching import CoulombSwitching, StatefulLaw, SwitchingLaw
 from .orbit import OrbitProblem, PeriodicOrbit, refine
 from .analysis.torus import (
@@ -101,8 +102,7 @@ from . import analysis, elements, errors, plot, plugins, results, scenes, solver
 __version__ = "0.1.0"
 
 #: The top level: the verbs and core types a user needs first.  Reserved for the coming verbs and
-#: the orbit-problem contract (added by their authors): nonlinear_mode, bifurcation_curve,
-#: linear_response, OrbitProblem.
+#: the orbit-problem contract (added by their authors): nonlinear_mode, linear_response.
 __all__ = [
     # one point, curves, maps
     "solve", "frequency_response", "continue_response", "steady_states", "switch_branch", "response_map",
@@ -112,6 +112,8 @@ __all__ = [
     "quasiperiodic_response",
     # exact orbits, time domain, stability, plots, models
     "refine", "simulate", "floquet", "plot_response", "load_model",
+    # bifurcations followed in a second parameter
+    "bifurcation_curve",
     # declaration and options
     "System", "FourierBasis", "Nonlinearity", "Element", "TorusBasis", "Newton", "PseudoArclength", "OrbitProblem",
     # results

@@ -10,10 +10,12 @@ matplotlib is imported lazily inside the functions, so ``import hbcore`` never n
 
 import numpy as np
 
-__all__ = ["plot_response", "plot_curve", "plot_multipliers"]
+__all__ = ["plot_response", "plot_curve", "plot_multipliers", "plot_bifurcation_curve"]
 
 _MARKERS = {"fold": ("o", "k"), "corner": ("v", "tab:orange"), "branch_point": ("s", "tab:purple"),
-            "period_doubling": ("D", "tab:red"), "neimark_sacker": ("^", "tab:green")}
+            "period_doubling": ("D", "tab:red"), "neimark_sacker": ("^", "tab:green"),
+            "cusp": ("^", "k"), "turning_point": ("<", "tab:blue"), "bogdanov_takens": ("*", "tab:red"),
+            "fold_hopf": ("P", "tab:purple")}
 #: Axis labels of the built-in measures (mathtext) of a 1-DOF curve; several DOFs name the DOF
 #: (:func:`measure_label`).
 MEASURE_LABELS = {"rms": r"$x_\mathrm{rms}$", "rms_ac": r"$x_\mathrm{rms}$ (mean removed)",
@@ -315,4 +317,24 @@ def plot_multipliers(multipliers, ax=None, *, color=None, label=None):
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(r"$\mathrm{Re}\,\mu$")
     ax.set_ylabel(r"$\mathrm{Im}\,\mu$")
+    return ax
+
+
+def plot_bifurcation_curve(curve, ax=None, *, label=None, color=None, mark_special=True, legend=True):
+    """Draw a :class:`~hbcore.analysis.BifurcationCurve` in the (λ, Ω) plane, like a bifurcation diagram.
+
+    The curve is one line (its kind the default label); cusps (``^``), turning points and the
+    other codimension-2 points are marked and named in the legend.  Returns the Axes.
+    """
+    ax = _axes(ax)
+    x = np.asarray(curve.values, dtype=float)
+    y = np.asarray(curve.omega, dtype=float)
+    name = label if label is not None else curve.kind.replace("_", " ")
+    ax.plot(x, y, "-", color=color, label=name)
+    if mark_special and curve.special_points:
+        _mark(ax, curve.special_points, lambda p: p.omega)
+    ax.set_xlabel(PARAMETER_LABELS.get(curve.parameter, curve.parameter))
+    ax.set_ylabel(r"$\Omega$")
+    if legend:
+        ax.legend(loc="best", fontsize="small")
     return ax

@@ -469,3 +469,20 @@ def test_the_example_reads_every_curve_the_same_way(tmp_path):
         with open(f) as fh:
             assert sum(1 for _ in fh) == res["n_points"][name] + 1
     assert pathlib.Path(res["png"]).stat().st_size > 20_000
+
+
+def test_a_bifurcation_curve_has_the_whole_interface(tmp_path):
+    """hbcore.bifurcation_curve's BifurcationCurve: a continuation curve (every point converged)
+    with the interface, NaN rule and CSV round trip of every curve, and the orbit of each point."""
+    def forced(force):
+        return duffing(force=force)
+
+    br = hbcore.continue_response(forced(0.2), (0.5, 2.5), BASIS)
+    curve = hbcore.bifurcation_curve(forced, br.folds[0], (0.15, 0.25), lam0=0.2)
+    assert isinstance(curve, hbcore.analysis.BifurcationCurve) and curve.success and len(curve) > 3
+    _check_nan_rule(curve)
+    read = _check_interface(curve, tmp_path)
+    np.testing.assert_allclose([float(r["family"]) for r in read], curve.values, rtol=1e-15)
+    np.testing.assert_allclose([float(r["omega"]) for r in read], curve.omega, rtol=1e-15)
+    for i in (0, len(curve) - 1):
+        assert curve.solution(i).rms == pytest.approx(curve.rms[i], rel=1e-14)

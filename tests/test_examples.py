@@ -151,3 +151,12 @@ def test_verified_run(run):
     assert res["verified"] and res["tampered_detected"]
     assert res["tampered_problems"] == ["duffing.csv does not match the manifest"]
     assert (out / "duffing.csv").read_text().count("\n") == 23  # header + 2 sweeps × n_omega = 11 rows, restored
+
+
+def test_bifurcation_curves(run):
+    res, out = run("bifurcation_curves")
+    assert (out / "bifurcation_curves.png").stat().st_size > 20_000 and res["status"] == "FINISHED"
+    # the folds continue_response locates at F = 0.2, 0.4, 0.8 are the curve's exact points there
+    assert res["sweep_folds_vs_curve"] < 5e-11  # measured 8.5e-12 (the sweeps' location tolerance)
+    # the cusp of tests/test_bifurcation.py (Nh = 9, shooting to 5e-15); Nh = 5 resolves it to 6e-12
+    assert abs(res["cusp_F"] - 0.0937764957) < 1e-10 and abs(res["cusp_omega"] - 1.0901095026) < 1e-10

@@ -12,6 +12,7 @@ Everything a user calls to get a point, a curve or a map lives here, one module 
 ``limitcycle``     limit cycles, their continuation, the cycles born at Hopf points
 ``equilibria``     equilibria of autonomous systems, their linearisation, Hopf points
 ``torus``          quasi-periodic solves and the sweep of one base frequency
+``bifurcation``    :func:`bifurcation_curve`: a special point followed in a second parameter
 =================  ===========================================================================
 
 Every sweep over a grid here is a policy of the one steppable march,
@@ -32,13 +33,15 @@ from .accuracy import (AdaptiveResponse, AdaptiveSolution, ErrorEstimate, adapti
 from .torus import TorusResponse, TorusSolution, quasiperiodic_response, solve_quasiperiodic
 from .limitcycle import (CycleBranch, CycleStability, HopfPoint, continue_limit_cycle, cycle_stability, find_hopf,
                          hopf_cycle, limit_cycle)
+from .bifurcation import BifurcationCurve, bifurcation_curve
 
 __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_response", "switch_branch",
            "steady_states", "response_map", "adaptive_response", "solve_adaptive", "estimate_error",
            "estimate_errors", "limit_cycle", "continue_limit_cycle", "find_hopf", "hopf_cycle", "cycle_stability",
            "ResponseBranch", "ResponseSpecialPoint", "SteadyStates", "ResponseMap", "AdaptiveResponse",
            "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord",
-           "solve_quasiperiodic", "quasiperiodic_response", "TorusSolution", "TorusResponse"]
+           "solve_quasiperiodic", "quasiperiodic_response", "TorusSolution", "TorusResponse",
+           "bifurcation_curve", "BifurcationCurve"]
 
 
 def __getattr__(name):

@@ -1,0 +1,289 @@
+"""Layer: analysis.  Bifurcation curves: a special point followed in a second parameter.
+
+:func:`bifurcation_curve` takes a special point of a branch (a fold, a period doubling, a
+Neimark–Sacker point, a Hopf point of an equilibrium) computed at ``λ = lam0`` and follows it in
+λ: an orbit problem (harmonic balance with Ω among the unknowns, or the static equations of an
+equilibrium) plus **one defining condition**, continued in λ by the generic pseudo-arclength
+:class:`~hbcore.continuation.Continuation` (which knows nothing about harmonic balance).  The
+result is a :class:`BifurcationCurve`, a :class:`~hbcore.Curve` of points in the (λ, Ω) plane
+with the orbit of each (``solution(i)``) and the codimension-2 points located on it.
+
+Extension contract: a new defining condition is one class in one file of this package, a
+:class:`~hbcore.analysis.bifurcation.condition.DefiningCondition` subclass decorated with
+:func:`~hbcore.analysis.bifurcation.condition.register`, plus its import below.  The
+driver routes a start of kind ``start.kind`` (or ``kind=``) to the class registered for it
+(:mod:`hbcore.analysis.bifurcation.condition` gives the contract; :mod:`.fold` is the example).
+"""
+
+import dataclasses
+import logging
+import math
+import time
+
+import numpy as np
+
+from ... import _validate
+from ..._threads import single_threaded_blas
+from ...continuation import Continuation, ContinuationStatus, PseudoArclength
+from ...continuation.branch import join_halves
+from ...curves import per_dof
+from ...errors import ArgumentError, ArgumentTypeError
+from ...newton import Newton, newton as _newton
+from ...fourier import FourierBasis
+from ...results import ResponseSpecialPoint
+from ...system import System
+from ..equilibria import HopfPoint, parameter_family
+from .condition import CONDITIONS, DefiningCondition, Setup, register
+from .curve import BifurcationCurve
+from . import fold  # noqa: F401  (registers its condition)
+
+__all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
+
+logger = logging.getLogger(__name__)
+
+#: Largest residual ‖R‖∞ (scaled as the orbit problem scales it) of a start point at ``lam0``.
+START_RESIDUAL = 1e-6
+#: Largest move of Ω (relative to 1 + |Ω|) of the start when corrected onto the condition.
+START_MOVE = 1e-3
+
+
+def _family(family):
+    """``(λ -> System, name, current value or None)`` of the ``family`` argument."""
+    if isinstance(family, tuple) and len(family) == 2 and isinstance(family[0], System) and isinstance(family[1], str):
+        system, name = family
+        try:
+            systems = parameter_family(system, name)
+        except ValueError as exc:
+            raise ArgumentError(f"`family`: {exc}") from None
+        values = [e.params[name] for e in system.nonlinearities if name in getattr(e, "params", {})]
+        return systems, name, float(values[0])
+    if callable(family) and not isinstance(family, (str, System)):
+        return family, "family", None
+    raise ArgumentTypeError(f"`family` must be a callable λ -> System or a (System, 'law_parameter') pair, "
+                            f"got {family!r}.")
+
+
+def _start_kind(start, kind):
+    if isinstance(start, tuple) and len(start) == 2 and isinstance(start[1], ResponseSpecialPoint):
+        start = start[1]  # a SteadyStates special point: (branch index, point)
+    if kind is None:
+        kind = "hopf" if isinstance(start, HopfPoint) else getattr(start, "kind", None)
+    if kind not in CONDITIONS:
+        raise ArgumentError(f"`start` must be a special point of a kind {sorted(CONDITIONS)} (a ResponseSpecialPoint "
+                            f"of a branch, a HopfPoint of find_hopf), got {kind!r} ({type(start).__name__}).")
+    return start, kind
+
+
+def _corner(start):
+    """Why ``start`` is a corner of a non-smooth branch rather than a fold ('' when it is not)."""
+    if getattr(start, "kind", None) == "corner":
+        return "the start is a corner of a non-smooth branch (a contact or slip onset)"
+    raw = getattr(start, "raw", None)
+    data = getattr(raw, "data", None) or {}
+    if data.get("located_by") == "branch extremum":
+        return ("the start is a turn of the branch at a kink of the non-smooth law (no zero of the tangent's "
+                "λ-component was located there: ∂R/∂a is not singular, the 'fold' is a corner)")
+    return ""
+
+
+def _basis(start, basis):
+    coef = getattr(start, "coefficients", None)
+    if basis is None:
+        if coef is None:
+            return FourierBasis(1)
+        return FourierBasis((np.shape(coef)[-1] - 1) // 2)
+    if not isinstance(basis, FourierBasis):
+        raise ArgumentTypeError(f"`basis` must be an hbcore.FourierBasis or None, got {type(basis).__name__}.")
+    if coef is not None and np.shape(coef)[-1] != basis.n_coef:
+        raise ArgumentError(f"`basis` has {basis.n_coef} coefficients a DOF but `start` has {np.shape(coef)[-1]}: "
+                            "pass the basis of the start's branch.")
+    return basis
+
+
+def _span(span, systems, lam0, current):
+    arr = _validate.finite_array("span", span, ndim=1)
+    if arr.size != 2 or arr[0] == arr[1]:
+        raise ArgumentError(f"`span` must be (start, stop) with start != stop, got {span!r}.")
+    lo, hi = float(arr.min()), float(arr.max())
+    lam0 = (current if current is not None else float(arr[0])) if lam0 is None else _validate.finite_float("lam0", lam0)
+    if not lo <= lam0 <= hi:
+        raise ArgumentError(f"`lam0` = {lam0!r} (λ of the start) must lie in `span` = [{lo}, {hi}].")
+    for lam in (lo, hi):
+        try:
+            sysl = systems(lam)
+        except Exception as exc:  # noqa: BLE001 - the family's own refusal, reported with the value
+            raise ArgumentError(f"`span` leaves the domain of `family`: family({lam!r}) raised "
+                                f"{type(exc).__name__}: {exc}") from None
+        if not isinstance(sysl, System):
+            raise ArgumentTypeError(f"`family` must return an hbcore.System, got {type(sysl).__name__} at λ = {lam!r}.")
+    return lo, hi, lam0
+
+
+def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, parameter=None, arclength=None,
+                      newton=None, max_points=200, grid=None, callback=None):
+    """Follow a bifurcation of a periodic orbit (or a Hopf point of an equilibrium) in λ.
+
+    Parameters
+    ----------
+    family : callable or (System, str)
+        ``λ -> System`` (as :func:`hbcore.continue_limit_cycle` takes), or a system and the name
+        of one of its law parameters (then ``lam0`` defaults to the parameter's value in it).
+    start : ResponseSpecialPoint, (int, ResponseSpecialPoint) or HopfPoint
+        A special point of a :class:`~hbcore.ResponseBranch` in Ω (``'fold'``, ...), of a
+        :class:`~hbcore.SteadyStates` (an item of its ``special_points``), or a Hopf point from
+        :func:`hbcore.find_hopf`, computed for ``family(lam0)``.
+    span : (float, float)
+        The range of λ; the curve is followed from ``lam0`` both ways to its ends.
+    lam0 : float, optional
+        λ of the start (default: the law parameter's value of a pair ``family``, else ``span[0]``).
+    basis : FourierBasis, optional
+        The start branch's basis (default ``FourierBasis(Nh)`` from the start's coefficients).
+    kind : str, optional
+        The defining condition (default the start's ``kind``; one of :data:`CONDITIONS`).
+    parameter : str or callable, optional
+        The start branch's own parameter where it is not Ω (a Hopf point's, as given to
+        :func:`~hbcore.find_hopf`).
+    arclength : PseudoArclength, optional
+        Step control of the continuation in λ.
+    newton : Newton, optional
+        Options of the start correction (default ``Newton(ftol=1e-12, max_iter=30)``).
+    max_points : int
+        Points per direction.
+    grid : array_like, optional
+        λ values at which exact points are inserted wherever the curve crosses them (``on_grid``).
+    callback : callable ``callback(index, z, lam) -> bool or None``, optional
+
+    Returns
+    -------
+    BifurcationCurve
+        Status ``FINISHED`` when both directions reached the ends of ``span``, ``FAILED`` when
+        the curve could not go on (it keeps its points; ``message`` says where and why).
+
+    Raises
+    ------
+    ArgumentError
+        ``start`` is not a bifurcation of the asked kind (not a solution of ``family(lam0)``, or
+        its correction onto the condition moved away), ``family`` does not depend on λ, ``span``
+        leaves the family's domain or does not contain ``lam0``.
+    """
+    t0 = time.perf_counter()
+    systems, name, current = _family(family)
+    start, kind = _start_kind(start, kind)
+    lo, hi, lam0 = _span(span, systems, lam0, current)
+    basis = _basis(start, basis)
+    newton = _validate.options("newton", newton, Newton) if newton is not None else Newton(ftol=1e-12, max_iter=30)
+    arclength = _validate.options("arclength", arclength, PseudoArclength)
+    max_points = _validate.positive_int("max_points", max_points)
+    callback = _validate.optional_callable("callback", callback, "callback(index, z, lam) -> bool or None")
+    grid = None if grid is None else _validate.finite_array("grid", grid, ndim=1)
+    setup = Setup(family=systems, lam0=lam0, start=start, basis=basis, parameter=parameter, newton=newton)
+    condition = CONDITIONS[kind](setup)
+    corner = _corner(start) if kind == "fold" else ""
+    with single_threaded_blas():
+        z0 = _correct_start(condition, lam0, newton, corner)
+        br = _trace(condition, z0, lam0, (lo, hi), arclength, max_points, callback, grid)
+    return _curve(condition, br, name, corner, time.perf_counter() - t0)
+
+
+def _correct_start(condition, lam0, newton, corner):
+    """The start on the condition at λ0 (Newton), after the checks that it is the asked kind."""
+    problem, z0 = condition.problem, condition.z0
+    n_orbit = getattr(problem, "problem", problem)
+    r = np.asarray(n_orbit.residual(z0, lam0), dtype=float)
+    if np.max(np.abs(r)) > START_RESIDUAL:
+        raise ArgumentError(f"`start` is not a solution of family(`lam0` = {lam0!r}): residual {np.max(np.abs(r)):.3g} "
+                            f"> {START_RESIDUAL:g}; pass the λ at which the start was computed.")
+    d = np.asarray(n_orbit.dlam(z0, lam0), dtype=float)
+    if not np.any(d):
+        raise ArgumentError("`family` does not depend on λ: ∂R/∂λ = 0 at the start (family(λ) returns the same "
+                            "system for every λ).")
+    if corner:
+        return None
+    fun = (lambda z: problem.residual(z, lam0))
+    jac = (lambda z: problem.jacobian(z, lam0))
+    res = _newton(fun, z0, jac=jac, options=newton)
+    om0, om1 = condition.read(z0, lam0)[0], condition.read(res.x, lam0)[0] if res.success else math.nan
+    if not res.success or not abs(om1 - om0) <= START_MOVE * (1.0 + abs(om0)):
+        raise ArgumentError(f"`start` is not a {condition.kind} point of family(`lam0` = {lam0!r}): the {condition.kind} "
+                            f"condition could not be met near it ({res.message}; Ω {om0:.6g} -> {om1:.6g}).")
+    condition.accepted(res.x, lam0)
+    return res.x
+
+
+def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
+    """Both directions from ``z0`` (as far as ``bounds`` allow), joined into one Branch."""
+    if z0 is None:
+        return None
+
+    def cb(i, z, lam):
+        condition.accepted(z, lam)
+        return callback(i, z, lam) if callback is not None else None
+
+    tests = condition.test_functions()
+    halves = []
+    for d in (-1, +1):
+        if (d < 0 and lam0 <= bounds[0]) or (d > 0 and lam0 >= bounds[1]):
+            continue
+        condition.accepted(z0, lam0)  # the borders of the start for each half
+        cont = Continuation(condition.problem, z0, lam0, arclength=arclength, direction=d, lam_bounds=bounds,
+                            max_points=max_points, callback=cb, test_functions=tests, lam_grid=grid,
+                            correct_start=False)
+        failure = ""
+        while cont.status == ContinuationStatus.RUNNING:
+            try:
+                cont.step()
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                # the family refused a λ inside the span, or the problem broke down: the curve
+                # ends here with the points it has
+                failure = (f"the continuation stopped at λ = {cont.lam:.6g}: {type(exc).__name__}: {exc}")
+                break
+        halves.append(_failed(cont.branch(), failure) if failure else cont.branch())
+    if len(halves) == 2:
+        return join_halves(*halves)
+    return halves[0]
+
+
+def _failed(branch, message):
+    """``branch`` with status FAILED and ``message`` (a step raised)."""
+    return dataclasses.replace(branch, status=ContinuationStatus.FAILED, message=message)
+
+
+def _curve(condition, br, name, corner, elapsed):
+    """The :class:`BifurcationCurve` of the generic branch ``br`` (``None``: the start was a corner)."""
+    basis = condition.setup.basis
+    if br is None:
+        m, zs, lams = 0, np.zeros((0, condition.z0.size)), np.zeros(0)
+    else:
+        m, zs, lams = br.n_points, np.asarray(br.x), np.asarray(br.lam)
+    read = [condition.read(z, lam) for z, lam in zip(zs, lams)]
+    n_dof = np.shape(condition.read(condition.z0, condition.setup.lam0)[2])[0]
+    coefs = np.array([r[2] for r in read], dtype=float).reshape(m, n_dof, basis.n_coef)
+    omega = np.array([r[0] for r in read], dtype=float)
+    mu = np.array([r[1] for r in read], dtype=float)
+    rms = per_dof(basis.rms(coefs, include_mean=True)) if m else np.zeros(0)
+    rms_ac = per_dof(basis.rms(coefs, include_mean=False)) if m else np.zeros(0)
+    extras = [condition.extra(z, lam) for z, lam in zip(zs, lams)]
+    extra = {k: np.array([e[k] for e in extras]) for k in (extras[0] if extras else {})}
+    specials = []
+    for p in (br.special_points if br is not None else ()):
+        kind = condition.turning() if p.kind == "fold" else p.kind
+        om, _, c = condition.read(np.asarray(p.x), p.lam)
+        specials.append(ResponseSpecialPoint(kind=kind, index=int(p.index), value=float(p.lam), omega=float(om),
+                                             coefficients=np.array(c, dtype=float), located=p.located, raw=p))
+    for arr in (coefs, omega, mu, rms, rms_ac, *extra.values()):
+        arr.setflags(write=False)
+    if br is None:
+        fields = dict(newton_iterations=np.zeros(0, dtype=int), step_kind=np.zeros(0, dtype="<U9"),
+                      on_grid=np.zeros(0, dtype=bool), status="failed", success=False,
+                      message=f"no fold curve: {corner}; a corner has no defining condition to follow")
+    else:
+        message = br.message
+        if any(p.kind == "corner" for p in br.special_points):
+            message += ("; the curve crossed corners of the non-smooth law (special points 'corner': the condition "
+                        "is not smooth there, the points next to them are folds of the discretised problem)")
+        fields = dict(newton_iterations=br.newton_iterations, step_kind=br.step_kind, on_grid=br.on_grid,
+                      status=str(br.status), success=bool(br.success), message=message, n_fev=br.n_fev,
+                      n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps)
+    return BifurcationCurve(kind=condition.kind, parameter=name, values=lams.copy(), omega=omega, mu=mu,
+                            coefficients=coefs, basis=basis, rms=rms, rms_ac=rms_ac, special_points=tuple(specials),
+                            extra=extra, time=elapsed, branch=br, condition=condition, **fields)

@@ -1,0 +1,145 @@
+"""Layer: analysis.  The contract of a defining condition, its registry and what every one is given.
+
+A bifurcation curve is an orbit problem, one defining condition and two free parameters (the
+start branch's own parameter, Ω for forced responses, and λ), continued in λ by the generic
+:class:`hbcore.continuation.Continuation`.  A **defining condition** is one class in one file of
+this package (the extension contract, docs/bifurcations.md):
+
+.. code-block:: python
+
+    from .condition import DefiningCondition, register
+
+    @register
+    class Peak(DefiningCondition):
+        kinds = ("peak",)                  # the start kinds it follows (start.kind, or kind=)
+
+        def build(self, setup):            # -> (problem, z0): the square system in λ and its start
+            ...
+        def read(self, z, lam):            # -> (omega, mu, coefficients (n_dof, n_coef))
+            ...
+
+and one line in ``hbcore/analysis/bifurcation/__init__.py`` that imports the file.  ``problem`` is
+the continuation protocol (``residual``, ``jacobian``, ``dlam`` over the unknowns ``z`` at the
+parameter λ), usually :func:`hbcore.orbit.constraints.extend` of an orbit problem with its
+unknown frequency (:class:`~hbcore.orbit.constraints.UnknownFrequency`, built for the class by
+:meth:`Setup.forced`) and the condition's equations (:class:`hbcore.orbit.singular.Singular` for
+"this matrix is singular").  Optional overrides: :meth:`~DefiningCondition.accepted` (after each
+accepted point: refresh borders), :meth:`~DefiningCondition.test_functions` (codimension-2 test
+functions, reported under their names), :meth:`~DefiningCondition.turning` (the name of a turning
+point of the curve in λ: a cusp on a fold curve), :meth:`~DefiningCondition.solution` (the orbit
+of a point) and :meth:`~DefiningCondition.extra` (per-point arrays kept on the curve, e.g. the
+Neimark–Sacker angle).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import ArgumentError
+from ...orbit.constraints import UnknownFrequency
+from ...orbit.harmonic import HBProblem
+from ...results import Solution
+from ...system import System
+
+__all__ = ["CONDITIONS", "DefiningCondition", "Setup", "register"]
+
+#: kind of start -> the DefiningCondition class that follows it (filled by :func:`register`).
+CONDITIONS = {}
+
+
+def register(cls):
+    """Class decorator: make ``cls`` the condition of every kind in ``cls.kinds``."""
+    for kind in cls.kinds:
+        CONDITIONS[kind] = cls
+    return cls
+
+
+@dataclass
+class Setup:
+    """What the driver hands a condition.
+
+    Attributes
+    ----------
+    family : callable
+        ``λ -> System``.
+    lam0 : float
+        λ of the start point.
+    start : object
+        The start point as given (a ResponseSpecialPoint, a HopfPoint, ...).
+    basis : FourierBasis or None
+    parameter : str or callable or None
+        The start branch's own parameter where it is not Ω (a Hopf point's: a law parameter
+        name, or ``(system, μ) -> System``).
+    newton : Newton
+    """
+
+    family: object
+    lam0: float
+    start: object
+    basis: object
+    parameter: object
+    newton: object
+
+    def system(self, lam):
+        """The system at λ (checked to be an hbcore.System)."""
+        sysl = self.family(float(lam))
+        if not isinstance(sysl, System):
+            raise ArgumentError(f"`family` must return an hbcore.System, got {type(sysl).__name__} at λ = {lam!r}.")
+        return sysl
+
+    def forced(self, basis=None):
+        """``R(a, Ω; λ)`` over ``y = (a, Ω)``: the family's HB problem with Ω among the unknowns."""
+        basis = self.basis if basis is None else basis
+        return UnknownFrequency(HBProblem(self.system(self.lam0), basis),
+                                lambda lam: HBProblem(self.system(lam), basis))
+
+
+class DefiningCondition:
+    """Base class of a defining condition (module docstring: the contract).
+
+    Parameters
+    ----------
+    setup : Setup
+    """
+
+    #: start kinds this condition follows
+    kinds = ()
+    #: the curve's kind (default the first of ``kinds``)
+    name = None
+
+    def __init__(self, setup):
+        self.setup = setup
+        self.kind = self.name or self.kinds[0]
+        self.problem, self.z0 = self.build(setup)
+
+    def build(self, setup):
+        """``(problem, z0)``: the square continuation problem in λ and the start unknowns."""
+        raise NotImplementedError
+
+    def read(self, z, lam):
+        """``(omega, mu, coefficients)`` of the point ``z`` at λ (``mu``: the start branch's
+        parameter, Ω for forced responses)."""
+        raise NotImplementedError
+
+    def accepted(self, z, lam):
+        """Called after each accepted point (borders of a :class:`~hbcore.orbit.singular.Singular`)."""
+
+    def test_functions(self):
+        """``{name: f(z, lam, tangent, J)}``: zeros located and reported under ``name``."""
+        return {}
+
+    def turning(self):
+        """Name of a turning point of the curve in λ."""
+        return "turning_point"
+
+    def extra(self, z, lam):
+        """Per-point scalars kept on the curve (``{name: float}``)."""
+        return {}
+
+    def solution(self, z, lam):
+        """The orbit at point ``z``: a converged :class:`~hbcore.Solution` on the setup's basis."""
+        omega, _, coefficients = self.read(z, lam)
+        basis = self.setup.basis
+        return Solution(omega=float(omega), coefficients=np.array(coefficients), basis=basis, success=True,
+                        status="CONVERGED", message=f"the {self.kind} point at λ = {lam:.12g}",
+                        problem=HBProblem(self.setup.system(lam), basis))
