@@ -68,6 +68,7 @@ from .stability import (
 from .analysis.branches import ResponseBranch, ResponseSpecialPoint, continue_response, switch_branch
 from .plot import plot_curve, plot_multipliers, plot_response
 from .analysis.steady import SteadyStates, steady_states
+from .analysis import linear_response
 from . import models
 from .models import Model, load_model
 from .timedomain import TimeDomainModel, simulate
@@ -102,7 +103,7 @@ from . import analysis, elements, errors, plot, plugins, results, scenes, solver
 __version__ = "0.1.0"
 
 #: The top level: the verbs and core types a user needs first.  Reserved for the coming verbs and
-#: the orbit-problem contract (added by their authors): nonlinear_mode, linear_response.
+#: the orbit-problem contract (added by their authors): nonlinear_mode.
 __all__ = [
     # one point, curves, maps
     "solve", "frequency_response", "continue_response", "steady_states", "switch_branch", "response_map",
@@ -111,7 +112,7 @@ __all__ = [
     "limit_cycle", "continue_limit_cycle", "find_hopf", "hopf_cycle", "solve_quasiperiodic",
     "quasiperiodic_response",
     # exact orbits, time domain, stability, plots, models
-    "refine", "simulate", "floquet", "plot_response", "load_model",
+    "refine", "simulate", "floquet", "linear_response", "plot_response", "load_model",
     # bifurcations followed in a second parameter
     "bifurcation_curve",
     # declaration and options

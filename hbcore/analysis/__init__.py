@@ -2,18 +2,19 @@
 
 Everything a user calls to get a point, a curve or a map lives here, one module a driver:
 
-=================  ===========================================================================
-``response``       :func:`solve` one frequency, :func:`frequency_response` over many
-``sweep``          the point solver (warm start, predictor, retries) and the frequency sweep
-``branches``       :func:`continue_response`, :func:`switch_branch`: branches with stability
-``steady``         :func:`steady_states`: every steady state over a range, each classified
-``accuracy``       error estimates and the adaptive harmonic count
-``maps``           :func:`response_map`: rows of sweeps, serial, in processes or on a cluster
-``limitcycle``     limit cycles, their continuation, the cycles born at Hopf points
-``equilibria``     equilibria of autonomous systems, their linearisation, Hopf points
-``torus``          quasi-periodic solves and the sweep of one base frequency
-``bifurcation``    :func:`bifurcation_curve`: a special point followed in a second parameter
-=================  ===========================================================================
+==================  ==========================================================================
+``response``        :func:`solve` one frequency, :func:`frequency_response` over many
+``sweep``           the point solver (warm start, predictor, retries) and the frequency sweep
+``branches``        :func:`continue_response`, :func:`switch_branch`: branches with stability
+``steady``          :func:`steady_states`: every steady state over a range, each classified
+``accuracy``        error estimates and the adaptive harmonic count
+``maps``            :func:`response_map`: rows of sweeps, serial, in processes or on a cluster
+``limitcycle``      limit cycles, their continuation, the cycles born at Hopf points
+``equilibria``      equilibria of autonomous systems, their linearisation, Hopf points
+``torus``           quasi-periodic solves and the sweep of one base frequency
+``bifurcation``     :func:`bifurcation_curve`: a special point followed in a second parameter
+``linear_response`` :func:`linear_response`: the harmonic transfer function of a steady state
+==================  ==========================================================================
 
 Every sweep over a grid here is a policy of the one steppable march,
 :class:`hbcore.continuation.march.March` (a solver: it knows nothing of harmonic balance).
@@ -34,6 +35,7 @@ from .torus import TorusResponse, TorusSolution, quasiperiodic_response, solve_q
 from .limitcycle import (CycleBranch, CycleStability, HopfPoint, continue_limit_cycle, cycle_stability, find_hopf,
                          hopf_cycle, limit_cycle)
 from .bifurcation import BifurcationCurve, bifurcation_curve
+from .linear_response import LinearResponse, linear_response
 
 __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_response", "switch_branch",
            "steady_states", "response_map", "adaptive_response", "solve_adaptive", "estimate_error",
@@ -41,7 +43,7 @@ __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_res
            "ResponseBranch", "ResponseSpecialPoint", "SteadyStates", "ResponseMap", "AdaptiveResponse",
            "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord",
            "solve_quasiperiodic", "quasiperiodic_response", "TorusSolution", "TorusResponse",
-           "bifurcation_curve", "BifurcationCurve"]
+           "bifurcation_curve", "BifurcationCurve", "linear_response", "LinearResponse"]
 
 
 def __getattr__(name):

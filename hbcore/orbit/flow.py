@@ -91,6 +91,8 @@ class PeriodFlow:
         #: caller allows (``refine(max_periods=, max_time=)``); :class:`BudgetError` beyond it.
         self.budget = None
         self.n_periods = 0
+        #: The saltation matrix of the last event applied (``None`` without the variational equations).
+        self.saltation = None
 
     def _check_budget(self, new_period=False):
         if self.budget is None:
@@ -347,7 +349,9 @@ class PeriodFlow:
         -------
         dict
             ``y`` (2n,) at τ = T, ``Phi`` (2n, 2n) or None, ``events`` (list of dicts),
-            ``segments``, ``stick_time`` per element, ``modes0``, ``fully_stuck``.
+            ``segments``, ``stick_time`` per element, ``modes0``, ``fully_stuck``; with ``record``
+            and ``variational`` also ``jumps``: ``(k, S)`` for every saltation ``S`` applied to
+            ``Φ`` before segment ``k`` (at its start time), in order.
         """
         h = self.h
         m = h.dim
@@ -363,10 +367,12 @@ class PeriodFlow:
             modes = (0,) * len(h.switching)
         else:
             modes = h.initial_modes(0.0, y, vtol)
+        jumps = []  # (index of the next segment, saltation) of every jump of Φ (hbcore.orbit.bloch)
         if any(s == 0 for s in modes[:nsw]):
             S0 = h.stick_projector(modes)
             y = S0 @ y if np.any(y[h.n:] != 0) else y  # on the surface (the M-orthogonal projection)
             Phi = S0 @ Phi if variational else None
+            jumps.append((0, S0))
         modes0 = modes
         events, segments = [], []
         stick_time = np.zeros(len(modes))  # Filippov elements, then the stateful components
@@ -401,6 +407,7 @@ class PeriodFlow:
                 if kind == "guard":
                     modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, j, ev[3], variational)
                     events.append(ev_rec)
+                    jumps.append((len(segments), self.saltation))
                     # guards that sit at zero at this instant and are crossing fire now: a root at a
                     # segment's start is invisible to the next integration (parallel sliders that
                     # reverse together)
@@ -410,9 +417,11 @@ class PeriodFlow:
                             break
                         modes, y, Phi, ev_rec = self._guard(t, y, Phi, modes, due[0], due[1], variational)
                         events.append(ev_rec)
+                        jumps.append((len(segments), self.saltation))
                     continue
                 if kind == "v":
                     modes, y, Phi = self._velocity_event(t, y, Phi, modes, j, variational)
+                    jumps.append((len(segments), self.saltation))
                 else:
                     side = ev[3]
                     modes = h.release(t, y, modes[:j] + (side,) + modes[j + 1:])
@@ -441,7 +450,8 @@ class PeriodFlow:
         state_stuck = bool(h.stateful) and stuck_states.size == h.n_states
         return {"y": y, "Phi": Phi, "events": events, "segments": segments, "stick_time": stick_time,
                 "modes0": modes0, "fully_stuck": fully, "state_stuck": state_stuck,
-                "stuck_states": stuck_states, "n_events": n_events}
+                "stuck_states": stuck_states, "n_events": n_events,
+                "jumps": [(k, S) for k, S in jumps if S is not None] if record else None}
 
     def _velocity_event(self, t, y, Phi, modes, j, variational):
         """Switching element ``j`` reaches ``v_j = 0``: its new mode, the state, ``Φ`` times the saltation."""
@@ -458,6 +468,7 @@ class PeriodFlow:
             normal[h.n:2 * h.n] = h.switching[j][1]
             S = h.switching[j][0].saltation(h.field(t, y, old), h.field(t, y, modes), normal)
             Phi = S @ Phi
+        self.saltation = S if variational else None
         return modes, y, Phi
 
     def _due_guard(self, t, y, modes):
@@ -513,6 +524,7 @@ class PeriodFlow:
             R[sl, sl] = np.asarray(Rs, dtype=float).reshape(ns, ns)
             S = hybrid_saltation(h.field(t, y, modes), h.field(t, y_new, new_modes), grad, ht, R)
             Phi = S @ Phi
+        self.saltation = S if variational else None
         comp = [i for i in range(len(mode)) if mode[i] != new_mode[i]]
         c = comp[0] if comp else 0
         rec = {"time": t, "element": h.n_switching + k, "component": c, "kind": _event_kind(mode[c], new_mode[c]),

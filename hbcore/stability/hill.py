@@ -82,7 +82,7 @@ solutions of dynamical systems. C. R. Mécanique 338, 510-517.
 
 import logging
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -93,7 +93,7 @@ from ..orbit.assembly import direction, kind_of
 from ..switching import StatefulLaw
 from .method import StabilityMethod, check_local
 
-__all__ = ["Hill"]
+__all__ = ["Hill", "HillPencil", "complex_harmonics"]
 
 logger = logging.getLogger(__name__)
 
@@ -127,6 +127,37 @@ def _complex_harmonics(p, basis):
     out[..., H + 1:] = 0.5 * (pc - 1j * ps)
     out[..., :H] = (0.5 * (pc + 1j * ps))[..., ::-1]
     return out
+
+
+def complex_harmonics(p, basis):
+    """Complex harmonics ``P_n``, ``n = −H..H``, of coefficients ``p`` (..., n_coef) in the layout
+    of :mod:`hbcore.fourier` (real or complex entries): ``p(τ) = Σ_n P_n e^{i n ψ}``, ``ψ = Ωτ/ν``.
+    Shape (..., 2H + 1), harmonic ``n`` at index ``H + n``."""
+    return _complex_harmonics(p, basis)
+
+
+@dataclass(frozen=True)
+class HillPencil:
+    """``Z(s) = s² J₂ + s J₁ + J (+ F_σ (sI − G_σ')⁻¹ (G_p + s G_u))`` of one orbit (:meth:`Hill.pencil`).
+
+    ``coupling`` is ``None`` or ``(F_σ, G_p, G_u, G_σ')`` of the internal states of elements with
+    memory (module docstring: ``s r̂ = G_p p̂ + G_u s p̂ + G_σ' r̂`` eliminated).
+    """
+
+    J: np.ndarray = field(repr=False)
+    J1: np.ndarray = field(repr=False)
+    J2: np.ndarray = field(repr=False)
+    coupling: tuple = field(default=None, repr=False)
+
+    def matrix(self, s):
+        """``Z(s)`` for each ``s`` of ``s`` (m,), shape (m, N, N), complex."""
+        s = np.atleast_1d(np.asarray(s, dtype=complex))[:, None, None]
+        Z = s**2 * self.J2 + s * self.J1 + self.J
+        if self.coupling is not None:
+            Fr, Gp, Gu, Gs = self.coupling
+            eye = np.eye(Gs.shape[0])
+            Z = Z + Fr @ np.linalg.solve(s * eye - Gs, Gp + s * Gu)
+        return Z
 
 
 @dataclass(frozen=True)
@@ -213,6 +244,13 @@ class Hill(StabilityMethod):
                 J1 += blk
         J2 = np.kron(s.mass, eye)
         return J, J1, J2, memory, D
+
+    def pencil(self, problem, a, omega):
+        """The Hill pencil ``Z(s) = s² J₂ + s J₁ + J`` of the orbit, with the internal states of
+        elements with memory condensed into it (:class:`HillPencil`): ``Z(s) p̂ = f̂`` is the
+        periodic factor of the response ``e^{sτ} p(τ)`` to the force ``e^{sτ} f(τ)``."""
+        J, J1, J2, memory, D = self._matrices(problem, a, omega)
+        return HillPencil(J, J1, J2, _memory_coupling(J.shape[0], memory, D, omega) if memory else None)
 
     def eigen(self, problem, a, omega):
         """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
@@ -385,6 +423,30 @@ def _augmented_eigen(J, J1, J2, memory, D, omega):
     (k, n_states, n_coef), jointly normalised."""
     N = J.shape[0]
     nc = D.shape[0]
+    ns = sum(blk["Ps"].shape[0] for blk in memory.values())
+    Ns = ns * nc
+    Fr, Gp, Gu, Gs = _memory_coupling(N, memory, D, omega)
+    J2inv = np.linalg.inv(J2)
+    A = np.zeros((2 * N + Ns, 2 * N + Ns))
+    A[:N, N:2 * N] = np.eye(N)
+    A[N:2 * N, :N] = -J2inv @ J
+    A[N:2 * N, N:2 * N] = -J2inv @ J1
+    A[N:2 * N, 2 * N:] = -J2inv @ Fr
+    A[2 * N:, :N] = Gp
+    A[2 * N:, N:2 * N] = Gu
+    A[2 * N:, 2 * N:] = Gs
+    s, V = np.linalg.eig(A)
+    P = V[:N].T
+    R = V[2 * N:].T
+    norms = np.sqrt(np.linalg.norm(P, axis=1) ** 2 + np.linalg.norm(R, axis=1) ** 2)
+    norms = np.where(norms > 0, norms, 1.0)[:, None]
+    return s, P / norms, (R / norms).reshape(-1, ns, nc)
+
+
+def _memory_coupling(N, memory, D, omega):
+    """``(F_σ, G_p, G_u, G_σ − I⊗ΩD)`` of the internal states of elements with memory (module
+    docstring), shapes (N, N_s), (N_s, N), (N_s, N), (N_s, N_s) with ``N_s = n_states·n_coef``."""
+    nc = D.shape[0]
     blocks = list(memory.values())
     ns = sum(blk["Ps"].shape[0] for blk in blocks)
     Ns = ns * nc
@@ -406,18 +468,4 @@ def _augmented_eigen(J, J1, J2, memory, D, omega):
                 Gs[ri, (o + j) * nc:(o + j + 1) * nc] += blk["Gs"][i, j]
             Gs[ri, ri] -= PD
         o += k
-    J2inv = np.linalg.inv(J2)
-    A = np.zeros((2 * N + Ns, 2 * N + Ns))
-    A[:N, N:2 * N] = np.eye(N)
-    A[N:2 * N, :N] = -J2inv @ J
-    A[N:2 * N, N:2 * N] = -J2inv @ J1
-    A[N:2 * N, 2 * N:] = -J2inv @ Fr
-    A[2 * N:, :N] = Gp
-    A[2 * N:, N:2 * N] = Gu
-    A[2 * N:, 2 * N:] = Gs
-    s, V = np.linalg.eig(A)
-    P = V[:N].T
-    R = V[2 * N:].T
-    norms = np.sqrt(np.linalg.norm(P, axis=1) ** 2 + np.linalg.norm(R, axis=1) ** 2)
-    norms = np.where(norms > 0, norms, 1.0)[:, None]
-    return s, P / norms, (R / norms).reshape(-1, ns, nc)
+    return Fr, Gp, Gu, Gs

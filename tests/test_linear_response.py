@@ -1,0 +1,298 @@
+"""hbcore.linear_response: the harmonic transfer function of a periodic steady state (issue 25).
+
+References independent of the code under test: the receptance closed form of a linear
+time-invariant system; time-domain probe injection (scipy solve_ivp of the linearised equation,
+written out here, with the complex probe e^{iΩ_p τ} as a cosine and a sine run, lock-in
+demodulation over whole periods after the transient has decayed); and, for an exact friction
+orbit, an event-driven integration of the nonlinear stick-slip oscillator of this file with a
+tiny probe force.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import hbcore
+from hbcore.analysis.linear_response import LinearResponse
+
+SIDEBANDS = range(-2, 3)
+
+
+# ------------------------------------------------------------------ the time-domain reference
+def _injected(stiffness, damping, probes, omega, *, transient, average, rtol=1e-11, samples=128):
+    """``H_k`` (P, 5) of ``x'' + c x' + k(τ) x = e^{iΩ_p τ}`` by injection: every probe's cosine
+    and sine runs are columns of one solve_ivp; after ``transient`` periods the demodulated
+    response ``e^{−i(Ω_p + kω)τ} z(τ)`` is averaged over ``average`` whole periods."""
+    P = probes.size
+    T = 2 * np.pi / omega
+
+    def rhs(t, y):
+        x, v = y[: 2 * P], y[2 * P:]
+        f = np.concatenate([np.cos(probes * t), np.sin(probes * t)])
+        return np.concatenate([v, f - damping * v - stiffness(t) * x])
+
+    t_avg = T * (transient + np.arange(average * samples) / samples)
+    sol = solve_ivp(rhs, (0.0, t_avg[-1]), np.zeros(4 * P), method="DOP853", rtol=rtol, atol=1e-13, t_eval=t_avg)
+    assert sol.success, sol.message
+    z = sol.y[:P] + 1j * sol.y[P:2 * P]  # the response to e^{iΩ_p τ}: (P, samples)
+    return np.stack([np.mean(np.exp(-1j * np.outer(probes + k * omega, np.ones_like(t_avg)) * t_avg) * z, axis=1)
+                     for k in SIDEBANDS], axis=1)
+
+
+def _hill(resp):
+    return np.stack([resp.transfer(k) for k in SIDEBANDS], axis=1)
+
+
+def _relative(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+# ------------------------------------------------------------------ linear time-invariant: the receptance
+def test_lti_transfer_is_the_receptance_and_the_sidebands_vanish():
+    M = np.diag([1.0, 2.0])
+    C = np.array([[0.3, -0.1], [-0.1, 0.2]])
+    K = np.array([[3.0, -1.0], [-1.0, 2.0]])
+    system = hbcore.System(M, C, K, forcing={"cos": {1: [0.5, 0.0]}})
+    sol = hbcore.solve(system, 1.1, hbcore.FourierBasis(3))
+    probes = np.linspace(0.05, 3.0, 40)
+    for inp in (0, 1):
+        resp = hbcore.linear_response(sol, probes, input=inp, output=1 - inp)
+        assert isinstance(resp, LinearResponse) and resp.success and resp.method == "hill"
+        G = np.linalg.inv(K[None] - probes[:, None, None] ** 2 * M + 1j * probes[:, None, None] * C)
+        for out in (0, 1):
+            # measured 2.5e-15 (relative to the largest entry)
+            assert _relative(resp.transfer(0, out), G[:, out, inp]) < 2e-14
+            for k in (-2, -1, 1, 2, 3):
+                assert np.max(np.abs(resp.transfer(k, out))) < 1e-15
+        np.testing.assert_array_equal(resp.transfer(0), resp.transfer(0, 1 - inp))  # `output` is the default DOF
+
+
+# ------------------------------------------------------------------ a damped Mathieu oscillator
+MATHIEU_OMEGA = 1.3
+
+
+def _mathieu(forced=True):
+    law = hbcore.Nonlinearity("0.4*x*cos(phi)")  # k(τ) = 1 + 0.4 cos Ωτ
+    forcing = {"cos": {1: 0.3}} if forced else {}
+    return hbcore.System(1.0, 0.2, 1.0, forcing=forcing, nonlinearities=[law])
+
+
+def _mathieu_case(probes, forced=True):
+    sol = hbcore.solve(_mathieu(forced), MATHIEU_OMEGA, hbcore.FourierBasis(16))
+    assert sol.success
+    resp = hbcore.linear_response(sol, probes)
+    # Floquet multipliers |μ| = 0.617 per period: 40 periods take the transient to 1e-8
+    ref = _injected(lambda t: 1.0 + 0.4 * np.cos(MATHIEU_OMEGA * t), 0.2, probes, MATHIEU_OMEGA,
+                    transient=40, average=4)
+    return resp, ref
+
+
+@pytest.mark.parametrize("forced", [True, False])
+def test_mathieu_transfer_equals_time_domain_injection(forced):
+    probes = np.linspace(0.05, 3.0, 10) + 0.0123  # none a harmonic of Ω = 1.3
+    resp, ref = _mathieu_case(probes, forced)
+    assert resp.success and resp.spectra.shape == (10, 1, 33)
+    # measured 1.7e-9 relative to max|H| = 4.1 (sidebands k = −2..2; the reference's transient)
+    assert _relative(_hill(resp), ref) < 1e-8
+    assert np.max(np.abs(ref[:, [0, 1, 3, 4]])) > 0.05  # the sidebands are there to be compared
+
+
+@pytest.mark.slow
+def test_mathieu_transfer_equals_injection_at_a_hundred_probes():
+    probes = np.linspace(0.05, 4.0, 100) + 0.00731
+    resp, ref = _mathieu_case(probes)
+    assert _relative(_hill(resp), ref) < 1e-8  # measured 1.8e-9
+
+
+# ------------------------------------------------------------------ a forced Duffing steady state
+def _duffing_case(probes):
+    law = hbcore.Nonlinearity("0.5*x**3")
+    system = hbcore.System(1.0, 0.2, 1.0, forcing={"cos": {1: 0.5}}, nonlinearities=[law])
+    omega = 1.4
+    sol = hbcore.solve(system, omega, hbcore.FourierBasis(15))
+    assert sol.success
+    fl = hbcore.floquet(sol.problem, sol.coefficients, omega)
+    assert fl.stable
+    resp = hbcore.linear_response(sol, probes, sidebands=SIDEBANDS)
+
+    def stiffness(t):  # 1 + 3·0.5·x*(τ)² along the orbit
+        x = np.asarray(sol.displacement(np.atleast_1d(np.mod(t, sol.period)))).ravel()[0]
+        return 1.0 + 1.5 * x**2
+
+    ref = _injected(stiffness, 0.2, probes, omega, transient=50, average=4)
+    return resp, ref
+
+
+def test_duffing_transfer_equals_time_domain_injection():
+    probes = np.linspace(0.1, 3.0, 10) + 0.0171
+    resp, ref = _duffing_case(probes)
+    assert _relative(_hill(resp), ref) < 5e-10  # measured 8.2e-11 relative to max|H| = 4.4
+    # x*² holds the even harmonics only (an odd orbit): the orbit mixes in sidebands ±2, not ±1
+    assert np.max(np.abs(ref[:, 0])) > 0.2
+    assert np.max(np.abs(resp.transfer(1))) + np.max(np.abs(resp.transfer(-1))) < 1e-12
+
+
+@pytest.mark.slow
+def test_duffing_transfer_equals_injection_at_a_hundred_probes():
+    probes = np.linspace(0.05, 4.0, 100) + 0.00317
+    resp, ref = _duffing_case(probes)
+    assert _relative(_hill(resp), ref) < 5e-10  # measured 8.3e-11
+
+
+# ------------------------------------------------------------------ exact orbits: saltation
+def test_exact_path_equals_hill_on_a_smooth_orbit():
+    probes = np.linspace(0.05, 3.0, 12) + 0.0123
+    sol = hbcore.solve(_mathieu(), MATHIEU_OMEGA, hbcore.FourierBasis(16))
+    ref = hbcore.refine(sol)
+    exact = hbcore.linear_response(ref, probes)
+    assert exact.method == "saltation" and exact.success and exact.n_steps >= 1024 and exact.n_fev > 0
+    hill = hbcore.linear_response(ref, probes, method="hill")
+    assert _relative(_hill(exact), _hill(hill)) < 1e-11  # measured 2e-12: two discretisations agree
+
+
+# ------------------------------------------------------------------ exact friction orbit vs event-driven injection
+FRICTION = dict(c=0.1, r=0.5, F=1.0)
+
+
+def _friction_system():
+    law = hbcore.Nonlinearity("r*sign(v)", params={"r": FRICTION["r"]}, regularize="tanh", eps=1e-2)
+    return hbcore.System(1.0, FRICTION["c"], 1.0, forcing={"cos": {1: FRICTION["F"]}}, nonlinearities=[law])
+
+
+def _stick_slip(force, y0, t_end, samples):
+    """``x'' + c x' + x + r sgn(x') = force(τ)`` (Coulomb, stick while ``|force − x| <= r``),
+    event by event with solve_ivp; ``x`` at the times ``samples``."""
+    c, r = FRICTION["c"], FRICTION["r"]
+    t, (x, v) = 0.0, y0
+    net = force(0.0) - x
+    mode = np.sign(v) if abs(v) > 1e-12 else (0 if abs(net) <= r else np.sign(net))
+    out = np.empty(samples.size)
+    while t < t_end:
+        if mode == 0:
+            def rhs(t, y):
+                return [0.0, 0.0]
+
+            events = [lambda t, y: force(t) - y[0] - r, lambda t, y: force(t) - y[0] + r]
+            events[0].direction, events[1].direction = 1, -1
+            max_step = 0.05  # the exit margin is smooth in τ: sampled ~250 times a period
+        else:
+            def rhs(t, y, s=mode):
+                return [y[1], force(t) - c * y[1] - y[0] - s * r]
+
+            events = [lambda t, y: y[1]]
+            events[0].direction = -mode
+            max_step = np.inf
+        for e in events:
+            e.terminal = True
+        sol = solve_ivp(rhs, (t, t_end), [x, v], method="DOP853", rtol=1e-12, atol=1e-14, events=events,
+                        dense_output=True, max_step=max_step)
+        t1 = sol.t[-1]
+        sel = (samples >= t) & (samples <= t1)
+        if sel.any():
+            out[sel] = sol.sol(samples[sel])[0]
+        t, (x, v) = t1, sol.y[:, -1]
+        if sol.status == 1:
+            if mode == 0:
+                mode = 1 if sol.t_events[0].size else -1
+            else:
+                v = 0.0
+                net = force(t) - x
+                mode = 0 if abs(net) <= r else np.sign(net)
+    return out
+
+
+@pytest.mark.parametrize("omega", [0.5, pytest.param(0.7, marks=pytest.mark.slow)])  # stick-slip (19% stick), slip
+def test_exact_friction_orbit_transfer_equals_event_driven_injection(omega):
+    sol = hbcore.solve(_friction_system(), omega, hbcore.FourierBasis(15, n_samples=512))
+    exact = hbcore.refine(sol)
+    assert exact.success
+    probes = np.array([0.31, 1.77])
+    resp = hbcore.linear_response(exact, probes)
+    assert resp.method == "saltation" and resp.success
+    T = 2 * np.pi / omega
+    n_tr, n_avg, per = 8, 1, 2048
+    tau = T * (n_tr + np.arange(n_avg * per) / per)
+    eps = 1e-6
+
+    def run(extra):
+        return _stick_slip(lambda t: FRICTION["F"] * np.cos(omega * t) + extra(t), exact.orbit.state0, tau[-1], tau)
+
+    x0 = run(lambda t: 0.0)
+    worst = 0.0
+    for i, wp in enumerate(probes):
+        z = (run(lambda t: eps * np.cos(wp * t)) - x0 + 1j * (run(lambda t: eps * np.sin(wp * t)) - x0)) / eps
+        ref = np.array([np.mean(np.exp(-1j * (wp + k * omega) * tau) * z) for k in SIDEBANDS])
+        got = np.array([resp.transfer(k)[i] for k in SIDEBANDS])
+        worst = max(worst, float(np.max(np.abs(got - ref)) / np.max(np.abs(ref))))
+    # measured 6.0e-7 (Ω = 0.5, stick-slip) and 1.4e-7 (Ω = 0.7) relative to max|H|: the reference's
+    # own error (probe ε = 1e-6: its second-order effect; δx's kinks at the stick entries sampled
+    # 2048 times a period); the issue asks for 1e-4
+    assert worst < 5e-6, worst
+
+
+# ------------------------------------------------------------------ results: table, CSV, plot, repr
+def test_table_csv_and_plot(tmp_path):
+    sol = hbcore.solve(_mathieu(), MATHIEU_OMEGA, hbcore.FourierBasis(8))
+    probes = np.array([0.4, 0.9, 2.1])
+    resp = hbcore.linear_response(sol, probes, sidebands=(-1, 0, 1))
+    rows = resp.table()
+    assert [r["probe_omega"] for r in rows] == list(probes)
+    assert list(rows[0]) == ["probe_omega"] + [f"{p}_k{k:+d}" for k in (-1, 0, 1) for p in ("abs", "re", "im")]
+    assert rows[1]["abs_k-1"] == pytest.approx(abs(resp.transfer(-1)[1]), rel=1e-15)
+    assert rows[2]["re_k+1"] == resp.transfer(1)[2].real and rows[2]["im_k+0"] == resp.transfer(0)[2].imag
+    np.testing.assert_allclose(resp.frequencies(-1), probes - MATHIEU_OMEGA)
+    path = resp.to_csv(tmp_path / "htf.csv")
+    lines = path.read_text().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("probe_omega,abs_k-1")
+    assert float(lines[2].split(",")[1]) == pytest.approx(abs(resp.transfer(-1)[1]), rel=1e-12)
+    ax = resp.plot()
+    assert len(ax.get_lines()) == 3
+    np.testing.assert_allclose(ax.get_lines()[1].get_ydata(), np.abs(resp.transfer(0)))
+    assert "LinearResponse (hill) OK: 3 probes" in repr(resp)
+    assert resp.n_solves == 3 and resp.time > 0 and resp.status == "OK"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        resp.status = "FAILED"
+
+
+def test_a_probe_on_a_floquet_exponent_is_reported_not_hidden():
+    # undamped LTI: the pencil is singular at Ω_p = 1 (s = ±i is a Floquet exponent)
+    sol = hbcore.solve(hbcore.System(1.0, 0.0, 1.0, forcing={"cos": {1: 0.1}}), 0.7, hbcore.FourierBasis(2))
+    resp = hbcore.linear_response(sol, [0.5, 1.0])
+    assert resp.status == "PARTIAL" and not resp.success and "Ω_p = 1" in resp.message
+    assert resp.transfer(0)[0] == pytest.approx(1 / 0.75, rel=1e-14) and np.isnan(resp.transfer(0)[1])
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.fixture(scope="module")
+def mathieu_solution():
+    return hbcore.solve(_mathieu(), MATHIEU_OMEGA, hbcore.FourierBasis(4))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(probe_omegas=[0.5, 2.6]), r"`probe_omegas\[1\]` = 2.6 is harmonic 2 of the orbit .*ω = 2π/T = 1.3"),
+    (dict(probe_omegas=[1.3 * (1 + 1e-12)]), r"harmonic 1 of the orbit"),
+    (dict(probe_omegas=[0.5, np.nan]), r"`probe_omegas` must contain only finite values"),
+    (dict(probe_omegas=[0.0, 0.5]), r"`probe_omegas` must be > 0"),
+    (dict(probe_omegas=[]), r"at least one frequency"),
+    (dict(probe_omegas=[0.5], input=1), r"`input` must be a DOF index in \[0, 0\] \(the system has 1 DOFs\), got 1"),
+    (dict(probe_omegas=[0.5], output=-1), r"`output` must be a DOF index"),
+    (dict(probe_omegas=[0.5], sidebands=(0, 5)), r"`sidebands` must be integers in \[-4, 4\]"),
+    (dict(probe_omegas=[0.5], method="magic"), r"`method` must be one of \['hill', 'saltation'\], got 'magic'"),
+    (dict(probe_omegas=[0.5], method="saltation"), r"needs a refined solution"),
+])
+def test_bad_input_is_refused_clearly(mathieu_solution, kwargs, match):
+    with pytest.raises(hbcore.errors.ArgumentError, match=match):
+        hbcore.linear_response(mathieu_solution, **kwargs)
+
+
+def test_an_unconverged_solution_and_a_non_solution_are_refused(mathieu_solution):
+    failed = dataclasses.replace(mathieu_solution, success=False, status="MAX_ITER", message="no convergence")
+    with pytest.raises(hbcore.errors.ArgumentError, match=r"`solution` did not converge \(status MAX_ITER"):
+        hbcore.linear_response(failed, [0.5])
+    with pytest.raises(hbcore.errors.ArgumentTypeError, match=r"`solution` must be an hbcore.Solution"):
+        hbcore.linear_response(mathieu_solution.coefficients, [0.5])
+    resp = hbcore.linear_response(mathieu_solution, [0.5])
+    with pytest.raises(hbcore.errors.ArgumentError, match=r"`k` must be an integer sideband in \[-4, 4\]"):
+        resp.transfer(5)
