@@ -21,8 +21,11 @@ flag):
 The zeros are located by the continuation (Brent's method on the arclength), so a special point
 lies inside its bracketing interval by construction.  User ``test_functions`` (name ->
 ``f(x, λ, tangent, J)``, the protocol of :func:`hbcore.continuation`) are located alongside and
-reported as special points of their own name.  :func:`switch_branch` starts the
-period-doubled branch (basis index ``2ν``) from a period-doubling point.
+reported as special points of their own name.  Branch points are also located, with or without
+stability, as the zeros of the bordered determinant ``det [J, R_λ; tᵀ, 0]``, which vanishes at
+branch points and not at folds (:mod:`hbcore.analysis.branchpoint`).  :func:`switch_branch`
+starts the period-doubled branch (basis index ``2ν``) from a period-doubling point and the
+crossing branch from a branch point.
 
 The problem itself (``R(a, λ)`` of the system in the continued parameter, and the stability
 record and test functions) is :mod:`hbcore.family`.  Parameters that can be continued: ``'omega'`` (default), any named parameter of the
@@ -40,10 +43,11 @@ import numpy as np
 
 from .. import _validate
 from .._threads import single_threaded_blas
+from .branchpoint import BorderedTest, branch_point_start, is_zero, period_doubled_start
 from .response import resample_coefficients
 from .sweep import PointSolver
 from ..continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
-from ..errors import ConvergenceError, StabilityWarning
+from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
 from ..curves import ContinuationCurve, per_dof
@@ -58,7 +62,7 @@ __all__ = ["ResponseBranch", "ResponseSpecialPoint", "continue_response", "switc
 logger = logging.getLogger(__name__)
 
 #: Names of the internal stability test functions (reserved for user ``test_functions``).
-_RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair")
+_RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair", "_bordered")
 
 
 # --------------------------------------------------------------------------------------------
@@ -225,8 +229,11 @@ class ResponseBranch(ContinuationCurve):
 class _Context:
     """What :func:`switch_branch` and the branch invariants need to rebuild the computation."""
 
-    def __init__(self, system, family, stability, options, newton, parameter, omega, mode, test_functions=None):
+    def __init__(self, system, family, stability, options, newton, parameter, omega, mode, test_functions=None,
+                 branch_points=None):
         self.test_functions = dict(test_functions or {})
+        # the bordered-determinant test runs when asked, and by default with stability
+        self.branch_points = stability is not None if branch_points is None else bool(branch_points)
         self.system = system
         self.family = family
         self.stability = stability
@@ -272,7 +279,7 @@ def stability_method(stability):
 def continue_response(system, span, basis=None, *, parameter="omega", omega=None, x0=None,
                       stability=None, mode="arclength", arclength=None, newton=None, n_grid=101,
                       max_points=500, callback=None, test_functions=None, start=None, throw=False,
-                      options=None):
+                      branch_points=None, options=None):
     """Follow the periodic response of ``system`` in one parameter, folds included.
 
     Parameters
@@ -314,13 +321,19 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         ``J`` the Jacobian of the residual divided by the forcing scale.  Every sign change is
         located and reported as a :class:`ResponseSpecialPoint` of that name (``multiplier`` is the
         one closest to the unit circle when stability is on).  Reserved names: ``'fold'`` and
-        the internal ``'_mult_*'`` tests.
+        the internal ``'_mult_*'`` and ``'_bordered'`` tests.
     start : float, optional
         Start the branch at λ = ``start`` inside the span and follow it in both directions to
         the ends of the span (pseudo-arclength; an array ``span`` is then the grid of exact
         points).  Default: start at ``span[0]``.
     throw : bool
         Raise :class:`~hbcore.ConvergenceError` (with the branch as ``.result``) on failure.
+    branch_points : bool, optional
+        Locate branch points by the sign changes of the bordered determinant
+        ``det [J, R_λ; tᵀ, 0]`` (:mod:`hbcore.analysis.branchpoint`: zero at a branch point,
+        not at a fold), reported as ``'branch_point'`` (with the critical multiplier when
+        stability is on).  Default: with stability.  A multiplier crossing ``+1`` away from
+        a fold and from such a zero is still reported as ``'branch_point'``.
     options : PseudoArclength, optional
         The old spelling of ``arclength`` (DeprecationWarning).
 
@@ -356,6 +369,8 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     elif np.any(span <= 0):
         raise ValueError(f"`span` of `parameter`='omega' must be > 0, got {span!r}.")
     throw = _validate.flag("throw", throw)
+    if branch_points is not None:
+        branch_points = _validate.flag("branch_points", branch_points)
     callback = _validate.optional_callable("callback", callback, "callback(index, x, lam) -> bool or None")
     method = stability_method(stability)
     if method is not None and getattr(method, "local", True):  # fail before the continuation
@@ -379,7 +394,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     x0 = _validate.finite_array("x0", x0).ravel()
     if x0.size != family.base.n_unknowns:
         raise ValueError(f"`x0` must have {family.base.n_unknowns} entries, got {x0.size}.")
-    context = _Context(system, family, method, options, newton, parameter, omega, mode, test_functions)
+    context = _Context(system, family, method, options, newton, parameter, omega, mode, test_functions, branch_points)
     x_start, message = _correct_start(family, x0, lam0, newton)
     if x_start is None:
         out = _empty(context, message, time.perf_counter() - t0)
@@ -453,6 +468,8 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
         stab = StabilityTests(family, method)
         tests = dict(stab.functions(), **(tests or {}))
         record = stab.record
+    if context.branch_points:
+        tests = dict(tests or {}, _bordered=BorderedTest(family))
     lo, hi = float(span.min()), float(span.max())
     if start is not None:
         cont = Continuation(family, start["x"], start["lam"], arclength=context.options, lam_bounds=(lo, hi),
@@ -522,16 +539,26 @@ def from_branch(br):
 def _special_points(br, family, stab, stable, coefs, n_unstable=None):
     n_dof, nc = family.base.n_dof, family.base.n_coef
     fold_idx = {p.index for p in br.special_points if p.kind == "fold"}
+    # zeros of the bordered determinant (branch points); a sign change at a kink of J is a jump
+    bordered = [p for p in br.special_points if p.kind == "_bordered" and p.located
+                and is_zero(p.data.get("value"), p.data.get("values"))]
+    bordered_idx = {p.index for p in bordered}
     out = []
     for p in br.special_points:
         kind = p.kind
         mu = None
+        if kind == "_bordered":
+            if not any(p is q for q in bordered):
+                logger.info("bordered test: a sign change at λ = %.6g without a zero (a kink of J) dropped", p.lam)
+                continue
+            kind = "branch_point"
         if stab is not None and p.located:
             res = stab.result(p.x, p.lam)
             mu_all = res.multipliers
         if kind == "_mult_plus_one":
-            # Merge with the continuation's fold in the same (or an adjacent) interval.
-            if fold_idx & {p.index - 1, p.index, p.index + 1}:
+            # Merge with the continuation's fold, or with a located branch point, in the same
+            # (or an adjacent) interval.
+            if (fold_idx | bordered_idx) & {p.index - 1, p.index, p.index + 1}:
                 continue
             kind = "branch_point"
         elif kind == "_mult_minus_one":
@@ -558,7 +585,7 @@ def _special_points(br, family, stab, stable, coefs, n_unstable=None):
         out.append(ResponseSpecialPoint(
             kind=kind, index=int(p.index), value=float(p.lam), omega=family.omega(p.lam),
             coefficients=np.asarray(p.x, dtype=float).reshape(n_dof, nc).copy(), multiplier=mu,
-            stability_change=change, located=p.located,
+            stability_change=change, located=p.located, raw=p,
         ))
     out.sort(key=lambda s: (s.index, s.value))
     return tuple(out)
@@ -566,25 +593,33 @@ def _special_points(br, family, stab, stable, coefs, n_unstable=None):
 
 def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e-2, stability="same",
                   arclength=None, max_points=500, callback=None, throw=False, options=None):
-    """Start the period-doubled branch (basis index ``2ν``) at a period-doubling point.
+    """Start the new branch at a period-doubling point or at a branch point.
 
-    The critical Hill mode ``e^{sτ}p(τ)`` with ``s ≈ iΩ/(2ν)`` is a ``2T``-periodic real
+    At a ``'period_doubling'`` point: the period-doubled branch (basis index ``2ν``).  The
+    critical Hill mode ``e^{sτ}p(τ)`` with ``s ≈ iΩ/(2ν)`` is a ``2T``-periodic real
     perturbation ``δ`` on the doubled basis; on that basis the old solution is still a solution
     (it has only even harmonics) and the Jacobian is singular along ``δ`` (a pitchfork).  The first
     point of the new branch solves ``R(a, λ) = 0`` with ``⟨δ, a − a*⟩ = perturbation`` (λ free),
     which excludes the old branch; the continuation then proceeds along ``+δ``.
 
+    At a ``'branch_point'`` (a zero of the bordered determinant, e.g. the symmetry-breaking
+    pitchfork of a symmetric system): the crossing branch on the same basis, along the tangent
+    ``t₂`` the algebraic branching equation gives in the two-dimensional null space of
+    ``[J, R_λ]`` (:mod:`hbcore.analysis.branchpoint`); the first point solves ``R = 0`` on
+    ``⟨t₂, z − z*⟩ = perturbation``.
+
     Parameters
     ----------
     branch : ResponseBranch
     point : ResponseSpecialPoint
-        Of kind ``'period_doubling'``.
+        Of kind ``'period_doubling'`` or ``'branch_point'`` (located).
     span : (float, float), optional
         Parameter bounds of the new branch; default those of ``branch``.
     n_harmonics : int, optional
-        ``Nh`` of the doubled basis; default that of ``branch``.
+        ``Nh`` of the doubled basis; default that of ``branch`` (period doubling only).
     perturbation : float
-        Distance along ``δ`` (unit norm in coefficient space) of the first point.
+        Distance (unit-norm direction) of the first point from ``point``, non-zero; its sign
+        chooses the side at a branch point.
     stability : 'same', None or a method
     arclength, max_points, callback, throw
         As for :func:`continue_response` (``options``: the old spelling of ``arclength``).
@@ -592,61 +627,42 @@ def switch_branch(branch, point, span=None, *, n_harmonics=None, perturbation=1e
     Returns
     -------
     ResponseBranch
-        On the basis ``FourierBasis(n_harmonics, 2ν)``.
+        On the basis ``FourierBasis(n_harmonics, 2ν)`` (period doubling) or the branch's own.
     """
     t0 = time.perf_counter()
-    if not isinstance(point, ResponseSpecialPoint) or point.kind != "period_doubling":
-        raise ValueError(f"`point` must be a ResponseSpecialPoint of kind 'period_doubling', got {point!r}.")
+    if not isinstance(branch, ResponseBranch) or branch.context is None:
+        raise ArgumentTypeError(f"`branch` must be a ResponseBranch of hbcore.continue_response, got {branch!r}.")
+    if not isinstance(point, ResponseSpecialPoint) or point.kind not in ("period_doubling", "branch_point"):
+        raise ArgumentError(f"`point` must be a ResponseSpecialPoint of kind 'period_doubling' or 'branch_point', "
+                            f"got {point!r}.")
+    perturbation = _validate.finite_float("perturbation", perturbation)
+    if perturbation == 0.0:
+        raise ArgumentError("`perturbation` must be non-zero, got 0.0.")
     ctx = branch.context
     fam = ctx.family
-    b1 = fam.basis
-    nh = b1.n_harmonics if n_harmonics is None else _validate.positive_int("n_harmonics", n_harmonics)
-    b2 = FourierBasis(nh, 2 * b1.subharmonic)
-    lam = point.value
-    om = fam.omega(lam)
-    a1 = point.coefficients.ravel()
-    # Critical mode from Hill (whatever method the branch used): the copy closest to -1.
-    hill = Hill()
-    res = hill.analyse(fam.problem_at(lam), a1, om)
-    j = int(np.argmin(np.abs(res.multipliers + 1.0)))
-    mode = res.modes[j]
-    s_im = float(res.raw_exponents[j].imag)
-    half = om / (2 * b1.subharmonic)
-    s_im = half * (2 * np.round((s_im / half - 1) / 2) + 1)  # nearest odd multiple of Ω/(2ν)
-    tau = b2.time_samples(om)
-    phase1 = om * tau / b1.subharmonic
-    z = (b1.evaluate(mode.real, phase1) + 1j * b1.evaluate(mode.imag, phase1)) * np.exp(1j * s_im * tau)
-    rot = np.exp(-0.5j * np.angle(np.sum(z * z)))  # phase that makes the real part largest
-    delta = b2.to_frequency((rot * z).real).ravel()
-    delta /= np.linalg.norm(delta)
+    if point.kind == "branch_point":
+        if n_harmonics is not None:
+            raise ArgumentError(f"`n_harmonics` applies to period doubling only (a branch point's new branch is on "
+                                f"the branch's basis), got {n_harmonics!r}.")
+        if not point.located:
+            raise ArgumentError(f"`point` must be a located branch point (the location failed: {point!r}).")
+        i = min(point.index, branch.n_points - 2)
+        t_old = branch.branch.tangent[i] + branch.branch.tangent[i + 1]
+        x, lam, tangent, _ = branch_point_start(fam, np.append(point.coefficients.ravel(), point.value), t_old,
+                                                perturbation, ctx.newton)
+        fam2 = fam
+    else:
+        nh = fam.basis.n_harmonics if n_harmonics is None else _validate.positive_int("n_harmonics", n_harmonics)
+        fam2, x, lam, tangent = period_doubled_start(fam, ctx.system, point, nh, perturbation, ctx.newton)
     if span is None:
         span = (float(np.min(branch.values)), float(np.max(branch.values)))
     span = _span(span)
     method = ctx.stability if isinstance(stability, str) and stability == "same" else stability_method(stability)
-    # The same parameter family on the doubled basis.
-    param = fam.family if fam.kind == "family" else fam.parameter
-    fam2 = ResponseFamily(ctx.system, b2, param, fam.omega_fixed)
-    a_star = resample_coefficients(point.coefficients, b1, fam2.basis).ravel()
-    n = a_star.size
-
-    def fun(z):
-        return np.append(fam2.residual(z[:n], z[n]), delta @ (z[:n] - a_star) - perturbation)
-
-    def jac(z):
-        J = fam2.jacobian(z[:n], z[n])
-        top = np.column_stack([J, fam2.dlam(z[:n], z[n])])
-        return np.vstack([top, np.append(delta, 0.0)])
-
-    z0 = np.append(a_star + perturbation * delta, lam)
-    sol = _newton(fun, z0, jac=jac, options=ctx.newton)
-    if not sol.success:
-        raise ConvergenceError(f"switch_branch: the first point of the ν={b2.subharmonic} branch did not converge "
-                               f"({sol.message}); try a smaller `perturbation`.", sol)
     options = _validate.renamed("arclength", arclength, "options", options)
     if options is not None:
         options = _validate.options("arclength", options, PseudoArclength)
     ctx2 = _Context(ctx.system, fam2, method, options if options is not None else ctx.options, ctx.newton,
-                    ctx.parameter, ctx.omega_fixed, "arclength", ctx.test_functions)
-    start = {"x": sol.x[:n], "lam": float(sol.x[n]), "tangent": np.append(delta, 0.0)}
-    return _run(ctx2, start["x"], span, mode="arclength", n_grid=2, max_points=max_points, callback=callback,
+                    ctx.parameter, ctx.omega_fixed, "arclength", ctx.test_functions, ctx.branch_points)
+    start = {"x": x, "lam": lam, "tangent": tangent}
+    return _run(ctx2, x, span, mode="arclength", n_grid=2, max_points=max_points, callback=callback,
                 throw=throw, t0=t0, start=start)
