@@ -142,6 +142,20 @@ def test_refine_exact_friction(run):
     assert res["stuck_max_coefficient"] < 1e-12  # the least-offset member of |sin Ωτ − c| <= 1.5: θ ≡ 0
 
 
+def test_linear_response_pwm(run):
+    res, out = run("linear_response_pwm")
+    assert (out / "linear_response_pwm.png").stat().st_size > 10_000
+    assert (out / "linear_response_pwm.csv").read_text().startswith("probe_omega,abs_k-2")
+    assert res["method"] == "saltation" and 0.4 < res["stick_fraction"] < 0.5  # measured 0.453
+    # the stick phases modulate the probe: sidebands ±1 as large as the direct response
+    assert res["max_sideband"][-1] > 0.5 * res["max_sideband"][0] and res["max_sideband"][1] > 0.3
+    # −Ω_p² H_k -> the slip indicator's c_k, the gap falling like 1/Ω_p (measured 3.3e-2, 1.3e-2,
+    # 7.1e-3, 3.7e-3 at Ω_p = 15, 30, 60, 120): 1.26e-2 at Ω_p = 30
+    assert res["high_frequency_gap"] < 0.02
+    # the regularised law cannot stick: its (Hill) linearisation differs visibly (measured 0.113)
+    assert 0.02 < res["regularised_gap"] < 0.3
+
+
 def test_verified_run(run):
     res, out = run("verified_run")
     [skipped] = res["skipped"]

@@ -69,6 +69,25 @@ def test_lti_transfer_is_the_receptance_and_the_sidebands_vanish():
         np.testing.assert_array_equal(resp.transfer(0), resp.transfer(0, 1 - inp))  # `output` is the default DOF
 
 
+def test_an_element_with_memory_enters_with_its_state():
+    """A Maxwell element (spring k in series with a dashpot c) is linear with memory: its
+    receptance has the complex stiffness k·iΩc/(k + iΩc); Hill condenses the element's state
+    into the pencil, the exact path integrates it as a state of the flow."""
+    maxwell = pytest.importorskip("hbcore_contact.maxwell")
+    k, c = 0.5, 0.3
+    system = hbcore.System(1.0, 0.02, 1.0, forcing={"cos": {1: 0.1}}, nonlinearities=[maxwell.Maxwell(k, c)])
+    sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(3))
+    probes = np.linspace(0.1, 3.0, 20) + 0.013
+    G = 1.0 / (1.0 - probes**2 + 0.02j * probes + k * 1j * probes * c / (k + 1j * probes * c))
+    hill = hbcore.linear_response(sol, probes)
+    exact = hbcore.linear_response(hbcore.refine(sol), probes)
+    assert exact.method == "saltation"
+    assert _relative(hill.transfer(0), G) < 2e-15  # measured 2.4e-16
+    assert _relative(exact.transfer(0), G) < 2e-12  # measured 1.8e-13 (Magnus, 1024 steps)
+    for resp in (hill, exact):
+        assert max(np.max(np.abs(resp.transfer(j))) for j in (-2, -1, 1, 2)) < 2e-14
+
+
 # ------------------------------------------------------------------ a damped Mathieu oscillator
 MATHIEU_OMEGA = 1.3
 
