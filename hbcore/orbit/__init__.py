@@ -21,12 +21,16 @@ flow, shooting
     :class:`PeriodFlow`, one period of the event-driven flow; :class:`ShootingProblem` on it.
 exact
     :func:`refine` and :class:`PeriodicOrbit`: the exact orbit by shooting, seeded by HB.
+mode_shooting, exact_mode
+    A nonlinear mode (EPMC) by shooting: ω and ξ unknown, a phase section, the modal amplitude
+    measured on the exact orbit; :func:`refine` of a mode point.
 constraints, amplitude, family
     Extra equations composed onto a problem (phase, arclength, an unknown frequency; a fixed
     amplitude with an unknown damping); a problem family in one parameter.
 """
 
 from .exact import STUCK_MESSAGE, STUCK_STATUS, PeriodicOrbit, refine, stuck_member, stuck_solution
+from . import exact_mode  # noqa: F401  (registers refine of nonlinear-mode points)
 from .problem import OrbitProblem
 from .shooting import ShootingProblem, orbit_multipliers, shooting_problem
 

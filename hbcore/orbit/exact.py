@@ -98,12 +98,13 @@ class PeriodicOrbit:
         """Floquet multipliers, sorted by decreasing modulus."""
         return orbit_multipliers(self.monodromy)
 
-    def quadrature(self):
+    def quadrature(self, n_per_period=0):
         """``(t, w)``: nodes in ``[0, T]`` and weights (summing to 1) of the orbit's mean
         ``(1/T)∫ g(τ) dτ ≈ Σ w g(t)``: 8-point Gauss-Legendre on every integrator step (the
         dense output is a polynomial within a step, so the rule is exact to the integrator
-        tolerance: nothing is truncated to a basis)."""
-        t, w, _ = self._nodes()
+        tolerance: nothing is truncated to a basis).  ``n_per_period``: no sub-interval longer
+        than ``T/n_per_period`` (for a weight that oscillates, such as a harmonic's)."""
+        t, w, _ = self._nodes(int(n_per_period))
         return t, w
 
     def _nodes(self, n_per_period=0):
@@ -183,7 +184,7 @@ class PeriodicOrbit:
         return self.states(np.atleast_1d(tau))[self.n_dof: 2 * self.n_dof]
 
 
-def _seed_state(solution, hybrid=None):
+def seed_state(solution, hybrid=None):
     """``(q, q')`` at τ = 0 and, for stateful elements, their settled state from the HB samples."""
     tau = np.array([0.0])
     n = solution.n_dof
@@ -378,6 +379,28 @@ def stuck_solution(problem, omega, *, ftol=1e-8):
 
 
 # ------------------------------------------------------------------------------ refine
+#: Refinements of other kinds of points, registered by their modules (``'mode'``: a nonlinear-mode
+#: point, :mod:`hbcore.orbit.exact_mode`, which imports this module: a registry, not an import back).
+_REFINERS = {}
+
+
+def register_refiner(kind, function):
+    """Register ``function(solution, **options)`` as the :func:`refine` of points of ``kind`` (``'mode'``)."""
+    if kind != "mode":
+        raise ValueError(f"`kind` must be 'mode', got {kind!r}.")
+    _REFINERS[kind] = function
+
+
+def checked_budget(tol, max_iter, max_periods, max_time):
+    """``(tol, max_iter, max_periods, max_time)`` of :func:`refine`, validated (clear errors)."""
+    tol = _validate.finite_float("tol", tol, minimum=0.0, strict_minimum=True)
+    max_iter = _validate.positive_int("max_iter", max_iter)
+    max_periods = None if max_periods is None else _validate.positive_int("max_periods", max_periods)
+    max_time = None if max_time is None else _validate.finite_float("max_time", max_time, minimum=0.0,
+                                                                     strict_minimum=True)
+    return tol, max_iter, max_periods, max_time
+
+
 def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max_iter=20,
            max_events=2000, stability_tol=1e-6, executor=None, max_periods=500, max_time=None):
     """The exact periodic orbit by shooting on the event-driven period map, seeded by HB.
@@ -413,7 +436,9 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     Returns
     -------
     Solution or list of Solution
-        ``coefficients`` of the exact orbit (its harmonics up to the basis', by quadrature over
+        Of a nonlinear-mode point (a ``ModeSolution`` of :func:`hbcore.nonlinear_mode`): the
+        exact EPMC orbit at the same modal amplitude, ω and ξ unknown
+        (:func:`hbcore.orbit.exact_mode.refine_mode`).  Otherwise ``coefficients`` of the exact orbit (its harmonics up to the basis', by quadrature over
         its integrator steps), ``multipliers``, ``stable``, ``events``, ``stick_fraction`` (per
         switching element) and ``orbit`` (:class:`PeriodicOrbit`).  Every measure is the exact
         orbit's: ``rms``, ``rms_ac`` and ``mean`` by quadrature of the orbit (not Parseval over
@@ -431,16 +456,18 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     from ..results import FrequencyResponse, Solution
 
     executor = _validate.executor("executor", executor)
+    kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter, max_events=max_events,
+              stability_tol=stability_tol, max_periods=max_periods, max_time=max_time)
     if isinstance(solution, FrequencyResponse):
         points = [solution.solution(i) for i in range(solution.n_points)]
-        kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter,
-                  max_events=max_events, stability_tol=stability_tol, max_periods=max_periods, max_time=max_time)
         if executor is None:
             return [refine(s, **kw) if s.success else _failed_seed(s) for s in points]
         futures = [executor.submit(_refine_or_fail, s, kw) for s in points]
         return [f.result() for f in futures]
     if not isinstance(solution, Solution):
         raise TypeError(f"`solution` must be an hbcore.Solution or FrequencyResponse, got {type(solution).__name__}.")
+    if getattr(solution, "free_system", None) is not None and _REFINERS.get("mode") is not None:
+        return _REFINERS["mode"](solution, **kw)  # a nonlinear-mode point: ω and ξ are unknowns too
     if not solution.success:
         raise ValueError(
             f"`solution` did not converge (status {solution.status}: {solution.message}); refine needs a "
@@ -448,11 +475,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         )
     if solution.problem is None:
         raise ValueError("`solution` carries no problem (system); solve it with hbcore.solve.")
-    tol = _validate.finite_float("tol", tol, minimum=0.0, strict_minimum=True)
-    max_iter = _validate.positive_int("max_iter", max_iter)
-    max_periods = None if max_periods is None else _validate.positive_int("max_periods", max_periods)
-    max_time = None if max_time is None else _validate.finite_float("max_time", max_time, minimum=0.0,
-                                                                     strict_minimum=True)
+    tol, max_iter, max_periods, max_time = checked_budget(tol, max_iter, max_periods, max_time)
     t_start = time.perf_counter()
     system = solution.problem.system
     basis = solution.basis
@@ -462,7 +485,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     hyb = HybridSystem(system, omega, basis.subharmonic)
     flow = PeriodFlow(hyb, rtol=rtol, atol=atol, max_events=max_events)
     flow.budget = (max_periods, None if max_time is None else time.monotonic() + max_time)
-    y0 = _seed_state(solution, hyb)
+    y0 = seed_state(solution, hyb)
     scale = 1.0 + float(np.max(np.abs(y0)))
     status, message, n_iter, norms = "CONVERGED", "exact periodic orbit found (event-driven shooting)", 0, []
     orbit = None

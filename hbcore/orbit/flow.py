@@ -62,10 +62,14 @@ def expm_batch(A):
 
 
 class _Segment:
-    __slots__ = ("t0", "t1", "modes", "sol")
+    """A recorded piece ``[t0, t1]`` in one mode: its dense output ``sol`` and ``phi0``, the
+    monodromy matrix at ``t0`` after the saltation there (``None`` without the variational
+    equations), from which :meth:`PeriodFlow.sample_monodromy` continues ``Φ(τ)`` inside it."""
 
-    def __init__(self, t0, t1, modes, sol):
-        self.t0, self.t1, self.modes, self.sol = t0, t1, modes, sol
+    __slots__ = ("t0", "t1", "modes", "sol", "phi0")
+
+    def __init__(self, t0, t1, modes, sol, phi0=None):
+        self.t0, self.t1, self.modes, self.sol, self.phi0 = t0, t1, modes, sol, phi0
 
 
 class PeriodFlow:
@@ -387,7 +391,7 @@ class PeriodFlow:
                     if s == 0:
                         stick_time[j] += t_new - t
                 if record:
-                    segments.append(_Segment(t, t_new, modes, sol.sol))
+                    segments.append(_Segment(t, t_new, modes, sol.sol, Phi))
                 same_time = same_time + 1 if t_new - t <= 1e-12 * T else 0
                 t, y = t_new, y_new
                 if variational:
@@ -541,6 +545,33 @@ class PeriodFlow:
         for k in np.unique(idx):
             sel = idx == k
             out[:, sel] = segments[k].sol(tau[sel])[:m]
+        return out
+
+
+    def sample_monodromy(self, segments, tau):
+        """``Φ(τ)`` (the monodromy from τ = 0, saltations included) at sorted times ``tau``, shape
+        (len(tau), dim, dim), from segments recorded with the variational equations.
+
+        Where the flow integrated ``Φ`` (``solve_ivp`` on the variational system) it is the dense
+        output's; where it did not (a linear mode: closed-form segments, constant ``A``, a locked
+        state) it is ``expm(A_m (τ − t0)) Φ(t0)``, the formula the flow itself applies.
+        """
+        m = self.h.dim
+        tau = np.asarray(tau, dtype=float)
+        out = np.empty((tau.size, m, m))
+        edges = np.array([s.t1 for s in segments])
+        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
+        for k in np.unique(idx):
+            seg = segments[k]
+            if seg.phi0 is None:
+                raise ValueError("the segments were recorded without the variational equations (no Φ).")
+            sel = idx == k
+            z = np.asarray(seg.sol(tau[sel]))
+            if z.shape[0] >= m + m * m:
+                out[sel] = z[m:m + m * m].T.reshape(-1, m, m)
+            else:
+                A = self.h.mode_data(seg.modes)["A_lin"]
+                out[sel] = expm_batch(A[None] * (tau[sel] - seg.t0)[:, None, None]) @ seg.phi0
         return out
 
 
