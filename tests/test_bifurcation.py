@@ -182,3 +182,112 @@ def test_a_curve_that_cannot_go_on_ends_with_a_status_and_keeps_its_points(fold_
     assert "ValueError: no model for 0.8 < F < 0.9" in cut.message and len(cut) > 5
     # the direction −1 reached the end of the span, the direction +1 stopped before the hole
     assert cut.values[0] == pytest.approx(0.3, abs=1e-12) and 0.5 < cut.values[-1] <= 0.8
+
+
+# ---------------------------------------------------------------- period doubling
+def mathieu(q):
+    """x'' + (1 − 2q cos Ωt) x = 0: the trivial orbit loses stability in the tongue at Ω ≈ 2."""
+    return hbcore.System(mass=1.0, damping=0.0, stiffness=1.0, forcing=None,
+                         nonlinearities=[hbcore.Nonlinearity("-2*q*cos(phi)*x", params={"q": q})])
+
+
+def test_period_doubling_curves_of_mathieu_are_the_closed_form_tongue_boundaries():
+    """In Mathieu's form y'' + (a − 2q' cos 2s) y = 0 (s = Ωt/2): a = 4/Ω², q' = 4q/Ω²; the first
+    tongue is bounded by a = mathieu_a(1, q') (below Ω = 2) and a = mathieu_b(1, q') (above)."""
+    from scipy.optimize import brentq
+    from scipy.special import mathieu_a, mathieu_b
+
+    basis = hbcore.FourierBasis(10)
+    br = hbcore.continue_response(mathieu(0.2), (1.5, 2.5), basis, stability="hill")
+    low, high = br.points("period_doubling")
+    for start, closed, bracket in ((low, mathieu_a, (1.0, 2.0)), (high, mathieu_b, (2.0, 3.0))):
+        curve = hbcore.bifurcation_curve((mathieu(0.2), "q"), start, (0.05, 0.4), basis=basis)
+        assert curve.kind == "period_doubling" and curve.success and len(curve) >= 4
+        err = max(abs(om - brentq(lambda w: 4 / w**2 - closed(1, 4 * q / w**2), *bracket, xtol=1e-15))
+                  for q, om in zip(curve.values, curve.omega))
+        # measured 3.0e-11 (ce_1 side: one point at the corrector's tolerance, the others ≤ 6e-14), 4.0e-15 (se_1)
+        assert err < 1e-10, err
+
+
+def test_period_doubling_curve_of_a_forced_duffing_mathieu_orbit_matches_shooting():
+    """x'' + 0.1 x' + (1 − 2q cos Ωt) x + x³ = 0.1 cos Ωt: a forced orbit (not the trivial one)
+    with a multiplier −1 of the monodromy, det(Φ + I) = 0, followed in q."""
+    def system(q):
+        return hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 0.1}},
+                             nonlinearities=[hbcore.Nonlinearity("-2*q*cos(phi)*x", params={"q": q}),
+                                             hbcore.Nonlinearity("x**3")])
+
+    def equations(u, q):
+        y0, om = u[:2], u[2]
+
+        def rhs(t, s):
+            x, v = s[0], s[1]
+            k = 1.0 - 2.0 * q * np.cos(om * t)
+            A = np.array([[0.0, 1.0], [-k - 3.0 * x * x, -0.1]])
+            return np.concatenate([[v, -0.1 * v - k * x - x**3 + 0.1 * np.cos(om * t)],
+                                   (A @ s[2:].reshape(2, 2)).ravel()])
+
+        s = solve_ivp(rhs, (0.0, 2 * np.pi / om), np.concatenate([y0, np.eye(2).ravel()]), method="DOP853",
+                      rtol=1e-12, atol=1e-13)
+        return np.concatenate([s.y[:2, -1] - y0, [np.linalg.det(s.y[2:, -1].reshape(2, 2) + np.eye(2))]])
+
+    basis = hbcore.FourierBasis(12)
+    br = hbcore.continue_response(system(0.3), (1.5, 2.6), basis, stability="hill")
+    curve = hbcore.bifurcation_curve((system(0.3), "q"), br.points("period_doubling")[0], (0.15, 0.5))
+    assert curve.success and not curve.points("fold_flip")
+    assert np.all(curve.rms > 0.02)  # a forced orbit all along
+    for i in (0, len(curve) // 2, len(curve) - 1):
+        om = _solve(lambda u: equations(u, curve.values[i]), _state0(curve.solution(i)) + [curve.omega[i]])[2]
+        assert abs(om - curve.omega[i]) < 2e-11, (curve.values[i], om - curve.omega[i])  # measured ≤ 2.2e-12
+
+
+# ---------------------------------------------------------------- Hopf points of equilibria
+G = 0.5
+_LAWS = (hbcore.Nonlinearity("x**2*v"), hbcore.Nonlinearity("-mu*v", params={"mu": 0.1}),
+         hbcore.Nonlinearity(f"{G}*x**3"))
+
+
+def loaded(p):
+    """x'' + (x² − μ) x' + x + 0.5 x³ = p: a van der Pol oscillator under the static load p (= λ)."""
+    return hbcore.System(mass=1.0, damping=0.0, stiffness=1.0, forcing={"const": p}, nonlinearities=_LAWS)
+
+
+def test_hopf_curve_of_a_loaded_van_der_pol_oscillator_against_the_linearisation():
+    """Each point: the equilibrium q* + 0.5 q*³ = p, and the eigenvalues of the linearisation
+    [[0, 1], [−(1 + 1.5 q*²), −(q*² − μ)]] (written here, numpy's eig) a pair ±iω on the imaginary axis."""
+    (hopf,) = hbcore.find_hopf(loaded(0.5), (-0.5, 1.0), "mu")
+    curve = hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="mu")
+    assert curve.kind == "hopf" and curve.success and curve.values.min() == 0.0 and curve.values.max() == 2.0
+    assert curve.parameter == "family" and not curve.special_points
+    worst = 0.0
+    for p, q, mu, om in zip(curve.values, curve.coefficients[:, 0, 0], curve.mu, curve.omega):
+        assert abs(q + G * q**3 - p) < 1e-9 * (1 + p)
+        eig = np.linalg.eigvals(np.array([[0.0, 1.0], [-(1 + 3 * G * q * q), -(q * q - mu)]]))
+        worst = max(worst, np.max(np.abs(eig.real)), abs(np.max(eig.imag) - abs(om)))
+    assert worst < 5e-10, worst  # measured 5.8e-11 (the corrector's tolerance; the equilibria 9.5e-11)
+    orbit = curve.solution(len(curve) - 1)
+    assert orbit.omega == pytest.approx(abs(curve.omega[-1])) and orbit.coefficients[0, 0] == curve.coefficients[-1, 0, 0]
+
+
+def test_the_hopf_curve_ends_in_a_bogdanov_takens_point_where_the_frequency_vanishes():
+    """x'' + (x² − μ) x' + k x + x³ = 0: the Hopf curve μ = 0, ω = √k meets the double zero at k = 0."""
+    def stiffness(k):
+        return hbcore.System(mass=1.0, damping=0.0, stiffness=k, nonlinearities=_LAWS[:2] + (hbcore.Nonlinearity("x**3"),))
+
+    (hopf,) = hbcore.find_hopf(stiffness(1.0), (-0.5, 0.5), "mu")
+    curve = hbcore.bifurcation_curve(stiffness, hopf, (-1.0, 2.0), lam0=1.0, parameter="mu")
+    (bt,) = curve.points("bogdanov_takens")
+    (turn,) = curve.points("turning_point")  # the curve turns back in k there (onto ω < 0, the conjugate pair)
+    assert abs(bt.value) < 1e-10 and abs(bt.omega) < 1e-10 and abs(turn.value - bt.value) < 1e-10  # measured 1.0e-12
+    np.testing.assert_allclose(np.abs(curve.omega), np.sqrt(np.maximum(curve.values, 0.0)), atol=1e-9)
+    assert np.max(np.abs(curve.mu)) < 1e-10
+
+
+def test_a_hopf_start_needs_its_parameter():
+    (hopf,) = hbcore.find_hopf(loaded(0.5), (-0.5, 1.0), "mu")
+    with pytest.raises(hbcore.ArgumentError, match="`parameter` is required with a Hopf start"):
+        hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5)
+    with pytest.raises(hbcore.ArgumentError, match="`parameter` must be a parameter of the nonlinearities"):
+        hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="nu")
+    with pytest.raises(hbcore.ArgumentError, match=r"`start` is not a solution of family\(`lam0` = 1.0\)"):
+        hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=1.0, parameter="mu")

@@ -8,6 +8,10 @@ equilibrium) plus **one defining condition**, continued in λ by the generic pse
 result is a :class:`BifurcationCurve`, a :class:`~hbcore.Curve` of points in the (λ, Ω) plane
 with the orbit of each (``solution(i)``) and the codimension-2 points located on it.
 
+The conditions, one file each: :mod:`.fold` (``∂R/∂a`` singular; cusps), :mod:`.period_doubling`
+(the odd-harmonic block of the doubled basis singular; fold–flip points), :mod:`.hopf` (``A − iωI``
+of an equilibrium singular; Bogdanov–Takens and fold–Hopf points).
+
 Extension contract: a new defining condition is one class in one file of this package, a
 :class:`~hbcore.analysis.bifurcation.condition.DefiningCondition` subclass decorated with
 :func:`~hbcore.analysis.bifurcation.condition.register`, plus its import below.  The
@@ -35,7 +39,7 @@ from ...system import System
 from ..equilibria import HopfPoint, parameter_family
 from .condition import CONDITIONS, DefiningCondition, Setup, register
 from .curve import BifurcationCurve
-from . import fold  # noqa: F401  (registers its condition)
+from . import fold, hopf, period_doubling  # noqa: F401  (each registers its condition)
 
 __all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
 
@@ -193,7 +197,7 @@ def _correct_start(condition, lam0, newton, corner):
     if np.max(np.abs(r)) > START_RESIDUAL:
         raise ArgumentError(f"`start` is not a solution of family(`lam0` = {lam0!r}): residual {np.max(np.abs(r)):.3g} "
                             f"> {START_RESIDUAL:g}; pass the λ at which the start was computed.")
-    d = np.asarray(n_orbit.dlam(z0, lam0), dtype=float)
+    d = np.asarray(problem.dlam(z0, lam0), dtype=float)  # the condition's too: a trivial orbit has R_λ = 0
     if not np.any(d):
         raise ArgumentError("`family` does not depend on λ: ∂R/∂λ = 0 at the start (family(λ) returns the same "
                             "system for every λ).")

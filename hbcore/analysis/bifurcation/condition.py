@@ -23,25 +23,29 @@ the continuation protocol (``residual``, ``jacobian``, ``dlam`` over the unknown
 parameter λ), usually :func:`hbcore.orbit.constraints.extend` of an orbit problem with its
 unknown frequency (:class:`~hbcore.orbit.constraints.UnknownFrequency`, built for the class by
 :meth:`Setup.forced`) and the condition's equations (:class:`hbcore.orbit.singular.Singular` for
-"this matrix is singular").  Optional overrides: :meth:`~DefiningCondition.accepted` (after each
-accepted point: refresh borders), :meth:`~DefiningCondition.test_functions` (codimension-2 test
-functions, reported under their names), :meth:`~DefiningCondition.turning` (the name of a turning
-point of the curve in λ: a cusp on a fold curve), :meth:`~DefiningCondition.solution` (the orbit
-of a point) and :meth:`~DefiningCondition.extra` (per-point arrays kept on the curve, e.g. the
-Neimark–Sacker angle).
+"this matrix is singular").  On a forced response, subclass :class:`ForcedCondition` instead: it
+builds ``z = (a, Ω)``, the start and ``read``; the class gives only ``condition(setup, z0)``, the
+constraint over ``z`` (:mod:`.fold` is the example, 20 lines).  Optional overrides:
+:meth:`~DefiningCondition.accepted` (after each accepted point: refresh borders; the forced base
+calls the constraint's ``update``), :meth:`~DefiningCondition.test_functions` (codimension-2 test
+functions ``f(z, λ, tangent, J)``, reported under their names), :meth:`~DefiningCondition.turning`
+(the name of a turning point of the curve in λ: a cusp on a fold curve),
+:meth:`~DefiningCondition.solution` (the orbit of a point) and :meth:`~DefiningCondition.extra`
+(per-point values kept on the curve, e.g. the Neimark–Sacker angle).
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from ...errors import ArgumentError
-from ...orbit.constraints import UnknownFrequency
+from ...orbit.constraints import UnknownFrequency, extend
 from ...orbit.harmonic import HBProblem
 from ...results import Solution
 from ...system import System
 
-__all__ = ["CONDITIONS", "DefiningCondition", "Setup", "register"]
+__all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "Setup", "register"]
 
 #: kind of start -> the DefiningCondition class that follows it (filled by :func:`register`).
 CONDITIONS = {}
@@ -80,9 +84,13 @@ class Setup:
     parameter: object
     newton: object
 
+    def __post_init__(self):
+        # the orbit and the condition's problems (another basis) ask for the same λ values
+        self._systems = functools.lru_cache(maxsize=64)(self.family)
+
     def system(self, lam):
         """The system at λ (checked to be an hbcore.System)."""
-        sysl = self.family(float(lam))
+        sysl = self._systems(float(lam))
         if not isinstance(sysl, System):
             raise ArgumentError(f"`family` must return an hbcore.System, got {type(sysl).__name__} at λ = {lam!r}.")
         return sysl
@@ -90,8 +98,10 @@ class Setup:
     def forced(self, basis=None):
         """``R(a, Ω; λ)`` over ``y = (a, Ω)``: the family's HB problem with Ω among the unknowns."""
         basis = self.basis if basis is None else basis
-        return UnknownFrequency(HBProblem(self.system(self.lam0), basis),
-                                lambda lam: HBProblem(self.system(lam), basis))
+        # the λ values of a step come back (λ ± h of ∂/∂λ for R and for the condition, the
+        # located points): keep more problems than UnknownFrequency's own cache of 8
+        problems = functools.lru_cache(maxsize=64)(lambda lam: HBProblem(self.system(lam), basis))
+        return UnknownFrequency(problems(float(self.lam0)), problems)
 
 
 class DefiningCondition:
@@ -143,3 +153,32 @@ class DefiningCondition:
         return Solution(omega=float(omega), coefficients=np.array(coefficients), basis=basis, success=True,
                         status="CONVERGED", message=f"the {self.kind} point at λ = {lam:.12g}",
                         problem=HBProblem(self.setup.system(lam), basis))
+
+
+class ForcedCondition(DefiningCondition):
+    """A condition on a forced periodic response: unknowns ``z = (a, Ω)`` of :meth:`Setup.forced`.
+
+    A subclass implements :meth:`condition` (the constraint stacked under ``R(a, Ω; λ)``, e.g. a
+    :class:`~hbcore.orbit.singular.Singular`, kept as ``self.constraint`` and told every accepted
+    point through its ``update``, if it has one).
+    """
+
+    def build(self, setup):
+        self.orbit = setup.forced()
+        start = setup.start
+        z0 = np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
+        self.constraint = self.condition(setup, z0)
+        return extend(self.orbit, self.constraint), z0
+
+    def condition(self, setup, z0):
+        """The constraint over ``z = (a, Ω)`` (the constraints protocol)."""
+        raise NotImplementedError
+
+    def read(self, z, lam):
+        omega = float(z[-1])
+        return omega, omega, z[:-1].reshape(self.orbit.n_dof, self.orbit.n_coef)
+
+    def accepted(self, z, lam):
+        update = getattr(self.constraint, "update", None)
+        if update is not None:
+            update(z, lam)

@@ -16,34 +16,22 @@ the bordered system of the continuation singular: the curve then stops with its 
 
 import numpy as np
 
-from ...orbit.constraints import extend
 from ...orbit.singular import JacobianBlock, Singular
-from .condition import DefiningCondition, register
+from .condition import ForcedCondition, register
 
 __all__ = ["Fold"]
 
 
 @register
-class Fold(DefiningCondition):
+class Fold(ForcedCondition):
     """Fold (limit point) of a forced periodic response: ``∂R/∂a`` singular."""
 
     kinds = ("fold",)
 
-    def build(self, setup):
-        self.orbit = setup.forced()
+    def condition(self, setup, z0):
         n = self.orbit.n_unknowns - 1
-        start = setup.start
-        z0 = np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
-        self.condition = Singular(JacobianBlock(self.orbit, np.arange(n), np.arange(n)), z0, setup.lam0,
-                                  name="fold: ∂R/∂a singular")
-        return extend(self.orbit, self.condition), z0
-
-    def read(self, z, lam):
-        omega = float(z[-1])
-        return omega, omega, z[:-1].reshape(self.orbit.n_dof, self.orbit.n_coef)
-
-    def accepted(self, z, lam):
-        self.condition.update(z, lam)
+        return Singular(JacobianBlock(self.orbit, np.arange(n), np.arange(n)), z0, setup.lam0,
+                        name="fold: ∂R/∂a singular")
 
     def turning(self):
         return "cusp"

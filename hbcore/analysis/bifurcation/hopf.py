@@ -1,0 +1,136 @@
+"""Layer: analysis.  The Hopf point of an equilibrium followed in λ (:class:`Hopf`).
+
+A Hopf point of :func:`hbcore.find_hopf` was located in the equilibrium's own parameter μ (the
+``parameter=`` of ``bifurcation_curve``, as given to ``find_hopf``); the curve frees μ and
+follows the point in λ.  Unknowns ``z = (q*, μ, ω)``, parameter λ::
+
+    K q* + Σ w f(wᵀq*, 0) − p₀ = 0          (n_dof)   the equilibrium of the system at (λ, μ)
+    Re σ = Im σ = 0                          (2)       A(q*; μ, λ) − iω I singular
+
+with ``A = [[0, I], [−M⁻¹K_t, −M⁻¹C_t]]`` the linearisation (:func:`~hbcore.analysis.equilibria.
+linearisation`) and σ the complex bordered test of :class:`~hbcore.orbit.singular.Singular` (its
+derivatives by central differences: the matrix is of size 2·n_dof).  Codimension-2 points
+reported: ``'bogdanov_takens'`` where ω passes zero (the pair ±iω merges into a double zero;
+the curve turns there in λ), ``'fold_hopf'`` where ``det A`` changes sign away from it (a real
+eigenvalue through zero beside the imaginary pair).
+"""
+
+import functools
+
+import numpy as np
+
+from ...errors import ArgumentError
+from ...fourier import FourierBasis
+from ...orbit.constraints import extend
+from ...orbit.harmonic import HBProblem
+from ...orbit.singular import MatrixFunction, Singular
+from ...results import Solution
+from ..equilibria import linearisation, parameter_family, static_forces
+from .condition import DefiningCondition, register
+from .period_doubling import det_root
+
+__all__ = ["Hopf"]
+
+
+class _Equilibria:
+    """The static equations over ``y = (q, μ, ω)`` at λ (ω unused): ``n_dof`` rows, ``n_dof + 2`` columns."""
+
+    def __init__(self, systems, n_dof):
+        self.systems = systems
+        self.n_dof = n_dof
+
+    def residual(self, y, lam):
+        return static_forces(self.systems(float(lam), float(y[self.n_dof])), y[:self.n_dof])[0]
+
+    def jacobian(self, y, lam):
+        n = self.n_dof
+        _, Kt, _ = static_forces(self.systems(float(lam), float(y[n])), y[:n])
+        h = 1e-6 * max(1.0, abs(y[n]))
+        up, down = y.copy(), y.copy()
+        up[n] += h
+        down[n] -= h
+        dmu = (self.residual(up, lam) - self.residual(down, lam)) / (2 * h)
+        return np.column_stack([Kt, dmu, np.zeros(n)])
+
+    def dlam(self, y, lam):
+        h = 1e-6 * max(1.0, abs(lam))
+        return (self.residual(y, lam + h) - self.residual(y, lam - h)) / (2 * h)
+
+
+class _Shifted(MatrixFunction):
+    """``A(q; μ, λ) − iω I`` over ``y = (q, μ, ω)``."""
+
+    complex = True
+
+    def __init__(self, systems, n_dof):
+        self.systems = systems
+        self.n_dof = n_dof
+
+    def matrix(self, y, lam):
+        n = self.n_dof
+        A = linearisation(self.systems(float(lam), float(y[n])), y[:n])
+        return A - 1j * y[n + 1] * np.eye(2 * n)
+
+
+@register
+class Hopf(DefiningCondition):
+    """Hopf point of an equilibrium: a pair of eigenvalues ``±iω`` of its linearisation."""
+
+    kinds = ("hopf",)
+
+    def build(self, setup):
+        if setup.parameter is None:
+            raise ArgumentError("`parameter` is required with a Hopf start: the parameter find_hopf located it in "
+                                "(a law parameter name or a callable (system, μ) -> System).")
+        self.systems = self._two_parameters(setup)
+        hopf = setup.start
+        self.n_dof = n = np.size(hopf.equilibrium)
+        z0 = np.concatenate([np.asarray(hopf.equilibrium, dtype=float), [hopf.lam, hopf.omega]])
+        self.condition = Singular(_Shifted(self.systems, n), z0, setup.lam0, name="hopf: A − iωI singular")
+        return extend(_Equilibria(self.systems, n), self.condition), z0
+
+    def _two_parameters(self, setup):
+        """``(λ, μ) -> System``: the family at λ with the start branch's parameter set to μ."""
+        param = setup.parameter
+
+        @functools.lru_cache(maxsize=256)  # the differences of a step ask for the same (λ, μ) again
+        def systems(lam, mu):
+            sysl = setup.system(lam)
+            if callable(param) and not isinstance(param, str):
+                return param(sysl, float(mu))
+            return parameter_family(sysl, param)(float(mu))
+
+        if isinstance(param, str):
+            try:  # a name the laws do not have is refused now, not at the first step
+                parameter_family(setup.system(setup.lam0), param)
+            except ValueError as exc:
+                raise ArgumentError(str(exc)) from None
+        return systems
+
+    def read(self, z, lam):
+        n = self.n_dof
+        coefficients = np.zeros((n, 3))
+        coefficients[:, 0] = z[:n]
+        return float(z[n + 1]), float(z[n]), coefficients
+
+    def accepted(self, z, lam):
+        self.condition.update(z, lam)
+
+    def test_functions(self):
+        n = self.n_dof
+
+        def bogdanov_takens(z, lam, tangent, J):
+            return float(z[n + 1])
+
+        def fold_hopf(z, lam, tangent, J):
+            return det_root(linearisation(self.systems(float(lam), float(z[n])), z[:n]))
+
+        return {"bogdanov_takens": bogdanov_takens, "fold_hopf": fold_hopf}
+
+    def solution(self, z, lam):
+        """The equilibrium as an orbit of frequency ω (the cycle of zero amplitude born there)."""
+        omega, mu, coefficients = self.read(z, lam)
+        basis = FourierBasis(1)
+        return Solution(omega=abs(omega) or 1.0, coefficients=coefficients, basis=basis, success=True,
+                        status="CONVERGED", message=f"the equilibrium at the Hopf point λ = {lam:.12g}, μ = {mu:.12g}",
+                        problem=HBProblem(self.systems(float(lam), float(mu)), basis))
