@@ -160,6 +160,47 @@ def test_duffing_transfer_equals_injection_at_a_hundred_probes():
     assert _relative(_hill(resp), ref) < 5e-10  # measured 8.3e-11
 
 
+# ------------------------------------------------------------------ a limit cycle (van der Pol)
+def test_limit_cycle_transfer_equals_injection_with_the_phase_mode_fitted():
+    """x'' − μ(1 − x²)x' + x = 0, μ = 1: the linearisation has the neutral mode x*'(τ) (the
+    multiplier 1), which a time-domain injection keeps for ever; the reference fits it together
+    with the sidebands (least squares over the window), so the comparison is exact."""
+    mu = 1.0
+    system = hbcore.System(1.0, -mu, 1.0, nonlinearities=[hbcore.Nonlinearity("mu*x**2*v", params={"mu": mu})])
+    sol = hbcore.limit_cycle(system, 1.0, hbcore.FourierBasis(40), amplitude=2.0)
+    assert sol.success
+    w, T = sol.omega, sol.period
+    probes = np.array([0.3, 0.77, 1.5, 2.2])
+    resp = hbcore.linear_response(sol, probes)
+    assert resp.fundamental == pytest.approx(w, rel=1e-15)
+    b = sol.basis
+    coef = np.asarray(sol.coefficients)[0]
+    dcoef = w * b.differentiate(coef)
+    P = probes.size
+
+    def rhs(t, y):
+        x, v = y[: 2 * P], y[2 * P:]
+        X, V = b.evaluate(np.stack([coef, dcoef]), [w * t])[:, 0]
+        f = np.concatenate([np.cos(probes * t), np.sin(probes * t)])
+        return np.concatenate([v, f - mu * (X**2 - 1) * v - (1 + 2 * mu * X * V) * x])
+
+    tau = T * (20 + np.arange(4 * 64) / 64)
+    out = solve_ivp(rhs, (0.0, tau[-1]), np.zeros(4 * P), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=tau)
+    z = out.y[:P] + 1j * out.y[P:2 * P]
+    phase_mode = b.evaluate(dcoef, w * tau)
+    K = 25
+    worst = 0.0
+    for i, wp in enumerate(probes):
+        A = np.column_stack([phase_mode] + [np.exp(1j * (wp + k * w) * tau) for k in range(-K, K + 1)])
+        fit = np.linalg.lstsq(A, z[i], rcond=None)[0][1:]
+        ref = np.array([fit[K + k] for k in SIDEBANDS])
+        got = np.array([resp.transfer(k)[i] for k in SIDEBANDS])
+        worst = max(worst, float(np.max(np.abs(got - ref)) / np.max(np.abs(ref))))
+    assert worst < 1e-9, worst  # measured 1.5e-10: the reference's transient after 20 periods (1.3e-11 after 30)
+    # odd orbit: x*² and x*x*' hold even harmonics only, so the odd sidebands vanish
+    assert np.max(np.abs(resp.transfer(1))) < 1e-11 and np.max(np.abs(resp.transfer(2))) > 0.05
+
+
 # ------------------------------------------------------------------ exact orbits: saltation
 def test_exact_path_equals_hill_on_a_smooth_orbit():
     probes = np.linspace(0.05, 3.0, 12) + 0.0123
