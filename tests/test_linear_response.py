@@ -88,6 +88,33 @@ def test_an_element_with_memory_enters_with_its_state():
         assert max(np.max(np.abs(resp.transfer(j))) for j in (-2, -1, 1, 2)) < 2e-14
 
 
+def test_a_stuck_jenkins_slider_is_a_spring_for_the_exact_path_and_refused_by_hill():
+    """A Jenkins element (spring kt, slider Fs) that never slips: the exact orbit's linearisation
+    is the oscillator with the spring kt added; harmonic balance's periodic tangent of the element
+    leaves the stuck slider's offset free (right for stability, wrong for a probe): refused."""
+    jenkins = pytest.importorskip("hbcore_contact.jenkins")
+    kt = 2.0
+    system = hbcore.System(1.0, 0.05, 1.0, forcing={"cos": {1: 0.6}}, nonlinearities=[jenkins.Jenkins(kt, 1.0)])
+    sol = hbcore.solve(system, 1.2, hbcore.FourierBasis(15))
+    exact = hbcore.refine(sol)
+    assert exact.status == "STUCK_CONTINUUM"
+    probes = np.linspace(0.1, 3.0, 8) + 0.013
+    resp = hbcore.linear_response(exact, probes)
+    G = 1.0 / (1.0 + kt - probes**2 + 0.05j * probes)
+    assert resp.method == "saltation" and _relative(resp.transfer(0), G) < 5e-13  # measured 6.5e-14
+    assert np.max(np.abs(resp.transfer(1))) < 1e-14
+    with pytest.raises(hbcore.errors.ArgumentError, match=r"nonlinearities\[0\] \(<Jenkins.*periodic perturbations only"):
+        hbcore.linear_response(sol, probes)
+
+
+def test_a_balance_force_law_is_sent_to_refine():
+    pwm = pytest.importorskip("hbcore_coulomb_pwm.model")
+    load = pwm.make_load("pwm_exact", Q=0.6, alpha=0.5)
+    sol = hbcore.solve(pwm.torsional_oscillator(load), 0.45, hbcore.FourierBasis(10))
+    with pytest.raises(hbcore.errors.ArgumentError, match=r"balance force .* refine the solution"):
+        hbcore.linear_response(sol, [0.5])
+
+
 # ------------------------------------------------------------------ a damped Mathieu oscillator
 MATHIEU_OMEGA = 1.3
 

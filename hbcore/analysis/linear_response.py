@@ -36,6 +36,7 @@ import numpy as np
 from .. import _validate
 from .._io import write_csv
 from ..errors import ArgumentError, ArgumentTypeError
+from ..orbit.assembly import needs_balance
 from ..status import Status, store_status
 
 __all__ = ["LinearResponse", "linear_response", "LINEAR_RESPONSE_METHODS"]
@@ -312,8 +313,22 @@ def _hill(solution, probes, input, oversample):
     from ..stability.hill import Hill, complex_harmonics
 
     problem = solution.problem
+    for i, e in enumerate(problem.elements):
+        if needs_balance(e):
+            raise ArgumentError(
+                f"method 'hill' needs local element laws, but nonlinearities[{i}] ({e!r}) uses the harmonic-balance "
+                "balance force (a DLFT law, set-valued: its linearisation needs the switches); refine the solution "
+                "(hbcore.refine) and take the exact orbit's response (method 'saltation').")
     hill = Hill(oversample=oversample)
     pencil = hill.pencil(problem, np.asarray(solution.coefficients).ravel(), solution.omega)
+    if pencil.periodic_tangent:
+        i = pencil.periodic_tangent[0]
+        raise ArgumentError(
+            f"method 'hill': nonlinearities[{i}] ({problem.elements[i]!r}) is an element with memory whose "
+            "harmonic-balance tangent holds for T-periodic perturbations only (what stability needs); the response "
+            "to a probe at Ω_p is not T-periodic, so that tangent would give a wrong answer (a stuck slider's "
+            "offset is free for a periodic perturbation, not for a probe); refine the solution (hbcore.refine) "
+            "and take the exact orbit's response (method 'saltation').")
     N = pencil.J.shape[0]
     nc = solution.basis.n_coef
     rhs = np.zeros(N, dtype=complex)

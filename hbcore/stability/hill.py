@@ -141,13 +141,16 @@ class HillPencil:
     """``Z(s) = s² J₂ + s J₁ + J (+ F_σ (sI − G_σ')⁻¹ (G_p + s G_u))`` of one orbit (:meth:`Hill.pencil`).
 
     ``coupling`` is ``None`` or ``(F_σ, G_p, G_u, G_σ')`` of the internal states of elements with
-    memory (module docstring: ``s r̂ = G_p p̂ + G_u s p̂ + G_σ' r̂`` eliminated).
+    memory (module docstring: ``s r̂ = G_p p̂ + G_u s p̂ + G_σ' r̂`` eliminated); ``periodic_tangent``
+    the indices of the elements with memory that enter by their periodic tangent instead (exact
+    for ``T``-periodic perturbations, so for the multipliers, but not for a forced ``e^{sτ}``).
     """
 
     J: np.ndarray = field(repr=False)
     J1: np.ndarray = field(repr=False)
     J2: np.ndarray = field(repr=False)
     coupling: tuple = field(default=None, repr=False)
+    periodic_tangent: tuple = ()
 
     def matrix(self, s):
         """``Z(s)`` for each ``s`` of ``s`` (m,), shape (m, N, N), complex."""
@@ -250,7 +253,10 @@ class Hill(StabilityMethod):
         elements with memory condensed into it (:class:`HillPencil`): ``Z(s) p̂ = f̂`` is the
         periodic factor of the response ``e^{sτ} p(τ)`` to the force ``e^{sτ} f(τ)``."""
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
-        return HillPencil(J, J1, J2, _memory_coupling(J.shape[0], memory, D, omega) if memory else None)
+        fine = _fine_problem(problem, int(self.oversample or 1))
+        periodic = tuple(i for i, (_, _, f) in enumerate(fine.element_samples(np.asarray(a, dtype=float).ravel(), omega))
+                         if i not in memory and (f.has_tangent or f.tangent_v is not None))
+        return HillPencil(J, J1, J2, _memory_coupling(J.shape[0], memory, D, omega) if memory else None, periodic)
 
     def eigen(self, problem, a, omega):
         """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
