@@ -248,6 +248,22 @@ def _friction_system():
     return hbcore.System(1.0, FRICTION["c"], 1.0, forcing={"cos": {1: FRICTION["F"]}}, nonlinearities=[law])
 
 
+def _nonlinear_injection(resp, omega, tau, run, amplitude, eps=1e-6):
+    """Largest relative gap of ``resp``'s ``H_k`` to the lock-in of the nonlinear runs
+    ``run(force)`` (``x`` at ``tau``) with the probes ``ε cos``, ``ε sin`` added to ``F cos Ωτ``."""
+    def with_probe(extra):
+        return run(lambda t: amplitude * np.cos(omega * t) + extra(t))
+
+    x0 = with_probe(lambda t: 0.0)
+    worst = 0.0
+    for i, wp in enumerate(resp.probe_omegas):
+        z = (with_probe(lambda t: eps * np.cos(wp * t)) - x0 + 1j * (with_probe(lambda t: eps * np.sin(wp * t)) - x0)) / eps
+        ref = np.array([np.mean(np.exp(-1j * (wp + k * omega) * tau) * z) for k in SIDEBANDS])
+        got = np.array([resp.transfer(k)[i] for k in SIDEBANDS])
+        worst = max(worst, float(np.max(np.abs(got - ref)) / np.max(np.abs(ref))))
+    return worst
+
+
 def _stick_slip(force, y0, t_end, samples):
     """``x'' + c x' + x + r sgn(x') = force(τ)`` (Coulomb, stick while ``|force − x| <= r``),
     event by event with solve_ivp; ``x`` at the times ``samples``."""
@@ -298,21 +314,9 @@ def test_exact_friction_orbit_transfer_equals_event_driven_injection(omega):
     probes = np.array([0.31, 1.77])
     resp = hbcore.linear_response(exact, probes)
     assert resp.method == "saltation" and resp.success
-    T = 2 * np.pi / omega
-    n_tr, n_avg, per = 8, 1, 2048
-    tau = T * (n_tr + np.arange(n_avg * per) / per)
-    eps = 1e-6
-
-    def run(extra):
-        return _stick_slip(lambda t: FRICTION["F"] * np.cos(omega * t) + extra(t), exact.orbit.state0, tau[-1], tau)
-
-    x0 = run(lambda t: 0.0)
-    worst = 0.0
-    for i, wp in enumerate(probes):
-        z = (run(lambda t: eps * np.cos(wp * t)) - x0 + 1j * (run(lambda t: eps * np.sin(wp * t)) - x0)) / eps
-        ref = np.array([np.mean(np.exp(-1j * (wp + k * omega) * tau) * z) for k in SIDEBANDS])
-        got = np.array([resp.transfer(k)[i] for k in SIDEBANDS])
-        worst = max(worst, float(np.max(np.abs(got - ref)) / np.max(np.abs(ref))))
+    tau = 2 * np.pi / omega * (8 + np.arange(2048) / 2048)  # multipliers <= 0.12: transient < 1e-7
+    worst = _nonlinear_injection(resp, omega, tau, lambda force: _stick_slip(force, exact.orbit.state0, tau[-1], tau),
+                                 FRICTION["F"])
     # measured 6.0e-7 (Ω = 0.5, stick-slip) and 1.4e-7 (Ω = 0.7) relative to max|H|: the reference's
     # own error (probe ε = 1e-6: its second-order effect; δx's kinks at the stick entries sampled
     # 2048 times a period); the issue asks for 1e-4
@@ -383,3 +387,60 @@ def test_an_unconverged_solution_and_a_non_solution_are_refused(mathieu_solution
     resp = hbcore.linear_response(mathieu_solution, [0.5])
     with pytest.raises(hbcore.errors.ArgumentError, match=r"`k` must be an integer sideband in \[-4, 4\]"):
         resp.transfer(5)
+
+
+# ------------------------------------------------------------------ a slipping Jenkins element: guards and resets
+JENKINS = dict(c=0.3, kt=2.0, Fs=0.3, F=0.8)
+
+
+def _jenkins_run(force, y0, t_end, samples):
+    """``x'' + c x' + x + kt(x − y) = force(τ)``, slider ``y`` stuck while ``|kt(x − y)| < Fs``,
+    dragged (``y' = x'``) at the limit until ``x'`` reverses: event by event; ``x`` at ``samples``."""
+    c, kt, Fs = JENKINS["c"], JENKINS["kt"], JENKINS["Fs"]
+    t, state = 0.0, np.array(y0, dtype=float)
+    f = kt * (state[0] - state[2])
+    mode = int(np.sign(f)) if abs(f) >= Fs * (1 - 1e-10) and np.sign(f) * state[1] > 0 else 0
+    out = np.empty(samples.size)
+    while t < t_end:
+        if mode == 0:
+            def rhs(t, z):
+                return [z[1], force(t) - c * z[1] - z[0] - kt * (z[0] - z[2]), 0.0]
+
+            events = [lambda t, z: Fs - kt * (z[0] - z[2]), lambda t, z: Fs + kt * (z[0] - z[2])]
+        else:
+            def rhs(t, z, s=mode):
+                return [z[1], force(t) - c * z[1] - z[0] - s * Fs, z[1]]
+
+            events = [lambda t, z, s=mode: s * z[1]]
+        for e in events:
+            e.terminal, e.direction = True, -1
+        sol = solve_ivp(rhs, (t, t_end), state, method="DOP853", rtol=1e-12, atol=1e-14, events=events,
+                        dense_output=True)
+        sel = (samples >= t) & (samples <= sol.t[-1])
+        if sel.any():
+            out[sel] = sol.sol(samples[sel])[0]
+        t, state = sol.t[-1], sol.y[:, -1].copy()
+        if sol.status == 1:
+            if mode == 0:
+                mode = 1 if sol.t_events[0].size else -1
+            else:  # reversal: the slider sticks where the force is at the limit
+                state[2] = state[0] - mode * Fs / kt
+                mode = 0
+    return out
+
+
+def test_exact_jenkins_orbit_transfer_equals_event_driven_injection():
+    jenkins = pytest.importorskip("hbcore_contact.jenkins")
+    omega = 1.2
+    system = hbcore.System(1.0, JENKINS["c"], 1.0, forcing={"cos": {1: JENKINS["F"]}},
+                           nonlinearities=[jenkins.Jenkins(JENKINS["kt"], JENKINS["Fs"])])
+    exact = hbcore.refine(hbcore.solve(system, omega, hbcore.FourierBasis(15)))
+    assert exact.success and {e["kind"] for e in exact.events} >= {"stick", "stick_exit"}
+    probes = np.array([0.41, 1.93])
+    resp = hbcore.linear_response(exact, probes)
+    tau = 2 * np.pi / omega * (15 + np.arange(2048) / 2048)  # multipliers 0.29: the transient is below 1e-8
+    worst = _nonlinear_injection(resp, omega, tau, lambda force: _jenkins_run(force, exact.orbit.state0, tau[-1], tau),
+                                 JENKINS["F"])
+    # measured 1.9e-6 relative to max|H| (the slider sticks and slips twice a period: guards, the
+    # reset at each reversal and their saltation matrices; the reference's ε = 1e-6 bounds it)
+    assert worst < 2e-5, worst
