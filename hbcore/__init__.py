@@ -84,6 +84,7 @@ from .analysis.limitcycle import (
     limit_cycle,
 )
 from .analysis.bifurcation import bifurcation_curve
+from .analysis.modes import nonlinear_mode
 from .switching import CoulombSwitching, StatefulLaw, SwitchingLaw
 from .orbit import OrbitProblem, PeriodicOrbit, refine
 from .analysis.torus import (
@@ -102,8 +103,8 @@ from . import analysis, elements, errors, plot, plugins, results, scenes, solver
 
 __version__ = "0.1.0"
 
-#: The top level: the verbs and core types a user needs first.  Reserved for the coming verbs and
-#: the orbit-problem contract (added by their authors): nonlinear_mode.
+#: The top level: the verbs and core types a user needs first (40 names, the limit: the contract
+#: verbs nonlinear_mode, bifurcation_curve, linear_response and OrbitProblem are in).
 __all__ = [
     # one point, curves, maps
     "solve", "frequency_response", "continue_response", "steady_states", "switch_branch", "response_map",
@@ -111,6 +112,8 @@ __all__ = [
     # self-excited and quasi-periodic
     "limit_cycle", "continue_limit_cycle", "find_hopf", "hopf_cycle", "solve_quasiperiodic",
     "quasiperiodic_response",
+    # nonlinear modes
+    "nonlinear_mode",
     # exact orbits, time domain, stability, plots, models
     "refine", "simulate", "floquet", "linear_response", "plot_response", "load_model",
     # bifurcations followed in a second parameter

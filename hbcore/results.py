@@ -22,9 +22,7 @@ import numpy as np
 from .curves import SweepCurve, per_dof
 from .status import Status, SweepStatus, store_status
 
-__all__ = ["Solution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
-
-
+__all__ = ["Solution", "ModeSolution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
 
 #: What a result that is not an answer says in its repr, after its status.
@@ -301,6 +299,33 @@ class Solution(PointWork):
             f"|R|={self.residual_norm:.2e}, rms={np.array2string(rms, precision=6)}, "
             f"Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
         )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModeSolution(Solution):
+    """A point of a nonlinear mode (:func:`hbcore.nonlinear_mode`): a :class:`Solution` with ``omega``
+    the modal frequency and the HB ``coefficients`` of the orbit; its ``problem`` the
+    :class:`~hbcore.HBProblem` with damping ``C − 2ξωM`` (the orbit is an ordinary periodic orbit of it).
+
+    Attributes (keyword-only): ``damping_ratio`` ξ (0 for a conservative system);
+    ``modal_amplitude`` ``a`` under ``amplitude_definition`` (``'all'``: ``a² = Σ_{n≥1} ψₙᴴMψₙ``,
+    ``'first'``: harmonic 1; :func:`hbcore.orbit.modal.modal_amplitude`); ``mode``, the linear
+    mode the curve started from (by increasing frequency); ``free_system``, the unforced system
+    as given (without ``−2ξωM q'``).
+    """
+
+    damping_ratio: float = float("nan")
+    modal_amplitude: float = float("nan")
+    amplitude_definition: str = "all"
+    mode: int = 0
+    free_system: object = field(default=None, repr=False, compare=False)
+
+    def __repr__(self):
+        head = f"<ModeSolution mode {self.mode}, a={self.modal_amplitude:.6g} ({self.amplitude_definition})"
+        if not self.status.ok:
+            return f"{head}: NOT converged ({self.status}): {NOT_AN_ANSWER}>"
+        return (f"{head}: ω={self.omega:.10g}, ξ={self.damping_ratio:.6g}, {self.n_iter} Newton steps, "
+                f"|R|={self.residual_norm:.2e}, Nh={self.basis.n_harmonics}>")
 
 
 def _as_measure(arr):

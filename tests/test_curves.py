@@ -486,3 +486,16 @@ def test_a_bifurcation_curve_has_the_whole_interface(tmp_path):
     np.testing.assert_allclose([float(r["omega"]) for r in read], curve.omega, rtol=1e-15)
     for i in (0, len(curve) - 1):
         assert curve.solution(i).rms == pytest.approx(curve.rms[i], rel=1e-14)
+
+
+def test_a_nonlinear_mode_reads_as_every_curve(tmp_path):
+    """hbcore.nonlinear_mode's curve (parameter: the modal amplitude) has the whole interface, NaN
+    exactly where a point failed (x'' + 0.02x' + x − x³ has no orbit beyond its separatrix)."""
+    system = hbcore.System(mass=1.0, damping=0.02, stiffness=1.0, nonlinearities=[hbcore.Nonlinearity("-x**3")])
+    mode = hbcore.nonlinear_mode(system, [0.1, 0.5, 1.5, 2.0], hbcore.FourierBasis(5))
+    assert mode.parameter == "amplitude" and mode.curve_status is Status.PARTIAL
+    assert _ok(mode).tolist() == [True, True, False, False]
+    _check_nan_rule(mode)
+    read = _check_interface(mode, tmp_path)
+    assert [r["amplitude"] for r in read] == ["0.1", "0.5", "1.5", "2.0"] and read[2]["damping_ratio"] == "nan"
+    assert isinstance(mode.solution(0), hbcore.results.ModeSolution) and mode.solution(0).omega == mode.omega[0]

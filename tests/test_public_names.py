@@ -191,6 +191,6 @@ def test_top_level_is_small_and_every_other_name_has_one_spelling_that_works():
     # the 109 names of the top level before the sub-namespaces, every one still importing from it
     # + the orbit contract and the verbs added since (their result types live in their sub-namespace)
     assert len((set(hbcore.__all__) | set(hbcore.ELSEWHERE)) - {"OrbitProblem", "bifurcation_curve",
-                                                                "linear_response"}) == 109
+                                                                "linear_response", "nonlinear_mode"}) == 109
     from hbcore import Hill, NewtonResult, TorusResponse, sweep_or_continue  # noqa: F401
     assert hbcore.solvers.newton is hbcore.newton and hbcore.Hill is hbcore.stability.Hill

@@ -14,6 +14,7 @@ Everything a user calls to get a point, a curve or a map lives here, one module 
 ``torus``           quasi-periodic solves and the sweep of one base frequency
 ``bifurcation``     :func:`bifurcation_curve`: a special point followed in a second parameter
 ``linear_response`` :func:`linear_response`: the harmonic transfer function of a steady state
+``modes``           :func:`nonlinear_mode`: nonlinear modes (EPMC) over the modal amplitude
 ==================  ==========================================================================
 
 Every sweep over a grid here is a policy of the one steppable march,
@@ -36,6 +37,9 @@ from .limitcycle import (CycleBranch, CycleStability, HopfPoint, continue_limit_
                          hopf_cycle, limit_cycle)
 from .bifurcation import BifurcationCurve, bifurcation_curve
 from .linear_response import LinearResponse, linear_response
+from .modes import linear_modes, nonlinear_mode
+from ..modal import NonlinearMode
+from ..results import ModeSolution
 
 __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_response", "switch_branch",
            "steady_states", "response_map", "adaptive_response", "solve_adaptive", "estimate_error",
@@ -43,7 +47,8 @@ __all__ = ["solve", "frequency_response", "resample_coefficients", "continue_res
            "ResponseBranch", "ResponseSpecialPoint", "SteadyStates", "ResponseMap", "AdaptiveResponse",
            "AdaptiveSolution", "ErrorEstimate", "CycleBranch", "CycleStability", "HopfPoint", "March", "PointRecord",
            "solve_quasiperiodic", "quasiperiodic_response", "TorusSolution", "TorusResponse",
-           "bifurcation_curve", "BifurcationCurve", "linear_response", "LinearResponse"]
+           "bifurcation_curve", "BifurcationCurve", "linear_response", "LinearResponse",
+           "nonlinear_mode", "linear_modes", "NonlinearMode", "ModeSolution"]
 
 
 def __getattr__(name):

@@ -27,6 +27,9 @@ mode_shooting, exact_mode
 constraints, amplitude, family
     Extra equations composed onto a problem (phase, arclength, an unknown frequency; a fixed
     amplitude with an unknown damping); a problem family in one parameter.
+modal
+    The extended periodic motion concept: a nonlinear mode's equations (unknown ω and modal
+    damping ξ, phase, modal amplitude) and :func:`~.modal.modal_amplitude`.
 """
 
 from .exact import STUCK_MESSAGE, STUCK_STATUS, PeriodicOrbit, refine, stuck_member, stuck_solution

@@ -136,6 +136,11 @@ class Jenkins(hbcore.HystereticElement):
         self.direction = _direction(direction)
         self.name = name or "jenkins"
 
+    @property
+    def time_varying(self):
+        """``True`` only with a prescribed load ``N(φ)`` (limit cycles and nonlinear modes accept the rest)."""
+        return self.load is not None
+
     def limit(self, grid, K):
         """Slip limit at the samples: ``Fs``, or ``Fs·N(φ)`` with a prescribed normal load ``N``."""
         if self.load is None:
@@ -229,6 +234,9 @@ class Iwan(hbcore.HystereticElement):
         self.k_i = self.stiffness / self.n_sliders
         self.direction = _direction(direction)
         self.name = name or "iwan"
+
+    #: A constant slip force: the law does not depend on time (limit cycles and modes accept it).
+    time_varying = False
 
     @property
     def delta_max(self):
