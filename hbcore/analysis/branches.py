@@ -44,6 +44,7 @@ import numpy as np
 from .. import _validate
 from .._threads import single_threaded_blas
 from .branchpoint import BorderedTest, branch_point_start, is_zero, period_doubled_start
+from .peaks import branch_peak
 from .response import resample_coefficients
 from .sweep import PointSolver
 from ..continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
@@ -193,6 +194,17 @@ class ResponseBranch(ContinuationCurve):
         method = self.context.stability if self.context is not None and self.context.stability is not None \
             else get_stability_method(self.stability_method)
         return np.array([method.n_unstable(mu) for mu in self.multipliers], dtype=int)
+
+    def peak(self, measure="rms", *, dof=None, harmonic=None):
+        """The peak of ``measure`` along the branch, located to the Newton tolerance.
+
+        ``measure``: ``'rms'``, ``'rms_ac'`` or ``'amplitude'`` (of ``harmonic``, default 1) of
+        ``dof`` (required for several DOFs).  Returns a ``PeakPoint`` (a
+        :class:`~hbcore.ResponseSpecialPoint` of kind ``'peak'`` with ``measure`` and ``peak``,
+        the measure's value), the ``start`` of a peak curve (:func:`hbcore.bifurcation_curve`);
+        :mod:`hbcore.analysis.peaks` states the condition.
+        """
+        return branch_peak(self, measure, dof=dof, harmonic=harmonic)
 
     def problem(self, i):
         """The :class:`~hbcore.HBProblem` of point ``i`` (for recomputing residuals, stability)."""

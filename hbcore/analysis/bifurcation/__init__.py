@@ -39,7 +39,7 @@ from ...system import System
 from ..equilibria import HopfPoint, parameter_family
 from .condition import CONDITIONS, DefiningCondition, Setup, register
 from .curve import BifurcationCurve
-from . import fold, hopf, period_doubling  # noqa: F401  (each registers its condition)
+from . import fold, hopf, peak, period_doubling  # noqa: F401  (each registers its condition)
 
 __all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
 
