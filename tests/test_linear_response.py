@@ -239,6 +239,20 @@ def test_exact_path_equals_hill_on_a_smooth_orbit():
     assert _relative(_hill(exact), _hill(hill)) < 1e-11  # measured 2e-12: two discretisations agree
 
 
+def test_exact_path_equals_hill_on_every_dof_of_a_two_dof_orbit():
+    M = np.diag([1.0, 0.5])
+    K = np.array([[2.0, -1.0], [-1.0, 1.5]])
+    law = hbcore.Nonlinearity("0.3*x**3", direction=[1.0, -1.0])  # a cubic spring between the masses
+    system = hbcore.System(M, 0.05 * K + 0.02 * M, K, forcing={"cos": {1: [0.2, 0.0]}}, nonlinearities=[law])
+    sol = hbcore.solve(system, 1.1, hbcore.FourierBasis(15))
+    probes = np.linspace(0.1, 3.0, 10) + 0.0123
+    hill = hbcore.linear_response(sol, probes, input=1, output=0)
+    exact = hbcore.linear_response(hbcore.refine(sol), probes, input=1, output=0)
+    assert exact.spectra.shape == hill.spectra.shape == (10, 2, 31)
+    assert _relative(exact.spectra, hill.spectra) < 1e-12  # measured 8.9e-14, both DOFs, k = -15..15
+    assert np.max(np.abs(hill.transfer(-2, 1))) > 5e-4  # the cubic spring mixes in sidebands ±2
+
+
 # ------------------------------------------------------------------ exact friction orbit vs event-driven injection
 FRICTION = dict(c=0.1, r=0.5, F=1.0)
 

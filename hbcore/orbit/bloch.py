@@ -100,9 +100,12 @@ def bloch_response(orbit, force, probe_omegas, n_harmonics, *, n_steps=None):
             t = seg.t0 + hk * np.arange(m + 1)
             h.piece = (seg.t0, seg.t1)
             tg = (t[:-1, None] + _GAUSS * hk).ravel()
-            ys = np.asarray(seg.sol(tg))[:dim]
-            A = np.stack([h.evaluate(float(tt), ys[:, i], seg.modes, jac=True)[2] for i, tt in enumerate(tg)])
-            n_fev += tg.size
+            if h.linear_modes:  # A is constant in a mode (linear M, C, K; branches ±F(τ))
+                A = np.broadcast_to(h.mode_data(seg.modes)["A_lin"], (tg.size, dim, dim))
+            else:
+                ys = np.asarray(seg.sol(tg))[:dim]
+                A = np.stack([h.evaluate(float(tt), ys[:, i], seg.modes, jac=True)[2] for i, tt in enumerate(tg)])
+                n_fev += tg.size
             A1, A2 = A[0::2], A[1::2]
             X = 0.5 * hk * (A1 + A2) + (math.sqrt(3) / 12.0) * hk**2 * (A2 @ A1 - A1 @ A2)
             b = _probe_vector(h, seg.modes, force)
@@ -195,7 +198,7 @@ def _harmonics(times, weights, Phis, psis, dy0, probes, n, H, T):
         demod = np.exp(-1j * np.outer(t, probes))  # (N, P)
         harm = np.exp(-1j * np.outer(t, orders * omega))  # (N, 2H+1)
         z = (w[:, None, None] * q) * demod[:, None, :]  # w_j e^{−iΩ_p t_j} δq(t_j): (N, n, P)
-        out += np.einsum("jdp,jn->pdn", z, harm, optimize=True)
+        out += np.tensordot(z, harm, axes=([0], [0])).transpose(1, 0, 2)
         # Euler–Maclaurin: − h²/12 (f'(b) − f'(a)), f' = e^{−iντ}(δq' − iν δq), ν = Ω_p + nω
         nu = probes[:, None] + orders[None] * omega  # (P, 2H+1)
         for j, sign in ((-1, -1.0), (0, 1.0)):
