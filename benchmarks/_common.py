@@ -65,14 +65,15 @@ def reference(case, **kw):
     return ref.solve_periodic(case.omega, hb_load(case), zeta=ZETA, **kw)
 
 
-def timed(fn, repeats):
-    """Run ``fn()`` ``repeats`` times; returns (last result, list of wall times)."""
+def timed(fn, repeats, clock=time.perf_counter):
+    """Run ``fn()`` ``repeats`` times; returns (last result, list of times by ``clock``: wall
+    times by default, CPU times with ``time.process_time``)."""
     times = []
     out = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         out = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return out, times
 
 

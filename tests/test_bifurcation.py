@@ -134,9 +134,21 @@ def test_a_pair_family_names_the_law_parameter_and_starts_at_its_value():
     br = hbcore.continue_response(system(0.3), (0.5, 3.0), BASIS)
     curve = hbcore.bifurcation_curve((system(0.3), "k3"), br.folds[1], (0.1, 0.5))
     assert curve.parameter == "k3" and curve.success and curve.values.min() == pytest.approx(0.1, abs=1e-12)
-    # the same curve as the callable family
+    # the same curve as the callable family (∂R/∂λ by differences there, analytic ∂f/∂k3 here)
     same = hbcore.bifurcation_curve(system, br.folds[1], (0.1, 0.5), lam0=0.3)
     np.testing.assert_allclose(same.omega, curve.omega, rtol=0, atol=1e-9)
+
+
+def test_forcing_scale_pair_is_the_forcing_amplitude_family(fold_curve):
+    """(system, 'forcing_scale'): every forcing amplitude times λ, with one HB problem for every λ;
+    the Duffing cusp at F = 0.5·λ is the callable family's."""
+    br, curve = fold_curve
+    scaled = hbcore.bifurcation_curve((duffing(0.5), "forcing_scale"), br.folds[0], (0.1, 2.0))
+    assert scaled.parameter == "forcing_scale" and scaled.success
+    (a,), (b,) = scaled.cusps, curve.cusps
+    assert abs(0.5 * a.value - b.value) < 1e-12 and abs(a.omega - b.omega) < 1e-12  # measured 4e-17, 0
+    np.testing.assert_allclose(scaled.solution(3).problem.residual(scaled.coefficients[3].ravel(), scaled.omega[3]),
+                               0.0, atol=1e-10)
 
 
 def test_bad_input_names_the_argument(fold_curve):

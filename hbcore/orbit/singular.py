@@ -107,12 +107,17 @@ class JacobianBlock(MatrixFunction):
         return _dense(self.problem.jacobian(u, lam))
 
     def matrix(self, y, lam):
-        return self._jac(self._u(y), lam)[np.ix_(self.rows, self.cols)]
+        u = self._u(y)
+        J = self._jac(u, lam)
+        self._last = (u.tobytes(), float(lam), J)  # bilinear at the same point reuses it
+        return J[np.ix_(self.rows, self.cols)]
 
     def bilinear(self, y, lam, w, v):
-        """The directional difference of the module docstring (two Jacobians for ``y``, two for λ)."""
+        """The directional difference of the module docstring for ``∂/∂y`` (two Jacobians), a
+        difference in λ for ``∂/∂λ`` (two more, at the λ ± h a family's ``dlam`` builds anyway)."""
         u = self._u(y)
-        J0 = self._jac(u, lam)
+        last = getattr(self, "_last", None)
+        J0 = last[2] if last is not None and last[0] == u.tobytes() and last[1] == float(lam) else self._jac(u, lam)
         m, p = J0.shape
         wt = np.zeros(m, dtype=complex)
         wt[self.rows] = w
@@ -126,8 +131,20 @@ class JacobianBlock(MatrixFunction):
             h = 1e-6 * max(1.0, float(np.linalg.norm(u))) / nrm
             dJ = (self._jac(u + h * part, lam) - self._jac(u - h * part, lam)) / (2 * h)
             grad += unit * (wt.conj() @ dJ)
-        h = 1e-6 * max(1.0, abs(lam))
-        dlam = np.vdot(wt, (self._jac(u, lam + h) - self._jac(u, lam - h)) @ vt) / (2 * h)
+        if getattr(self.problem, "analytic_dlam", False):
+            # ∂²G/∂λ∂u is symmetric too: a directional difference of the analytic ∂G/∂λ
+            dlam = 0.0
+            for part, unit in ((vt.real, 1.0), (vt.imag, 1j)):
+                nrm = float(np.linalg.norm(part))
+                if nrm:
+                    h = 1e-6 * max(1.0, float(np.linalg.norm(u))) / nrm
+                    dG = np.asarray(self.problem.dlam(u + h * part, lam)) - np.asarray(self.problem.dlam(u - h * part, lam))
+                    dlam += unit * np.vdot(wt, dG) / (2 * h)
+        else:
+            # a difference of the Jacobian in λ (a directional one of a ∂G/∂λ that is itself a
+            # difference would cost the cusp's location its accuracy)
+            h = 1e-6 * max(1.0, abs(lam))
+            dlam = np.vdot(wt, (self._jac(u, lam + h) - self._jac(u, lam - h)) @ vt) / (2 * h)
         if self.embed is not None:
             grad = grad @ self.embed
         return grad, dlam
@@ -153,15 +170,14 @@ class Singular:
         self.matrix = matrix
         self.name = name
         self.n_equations = 2 if matrix.complex else 1
+        self._value = self._dvalue = None
         self.update(y0, lam0)
-        self._key = None
-        self._value = None
 
     def update(self, y, lam):
         """Set the borders to the null vectors of ``M(y, λ)`` (after an accepted point)."""
         v, w = null_vectors(self.matrix.matrix(np.asarray(y, dtype=float), float(lam)))
         self.b, self.c = w, v
-        self._key = None
+        self._key = self._dkey = None
 
     def solve(self, y, lam):
         """``(σ, v, w)`` at ``(y, λ)`` (cached on the point)."""
@@ -190,16 +206,22 @@ class Singular:
     def residual(self, y, lam):
         return self._split(self.solve(y, lam)[0])
 
+    def _derivatives(self, y, lam):
+        """``(∂σ/∂y, ∂σ/∂λ)`` (cached on the point: jacobian and dlam come in pairs)."""
+        key = (np.asarray(y, dtype=float).tobytes(), float(lam))
+        if self._dkey != key:
+            _, v, w = self.solve(y, lam)
+            grad, d = self.matrix.bilinear(np.asarray(y, dtype=float), float(lam), w, v)
+            self._dvalue = (-grad, -d)
+            self._dkey = key
+        return self._dvalue
+
     def jacobian(self, y, lam):
-        _, v, w = self.solve(y, lam)
-        grad, _ = self.matrix.bilinear(np.asarray(y, dtype=float), float(lam), w, v)
-        g = -grad
+        g = self._derivatives(y, lam)[0]
         return np.vstack([g.real, g.imag]) if self.n_equations == 2 else g.real[None, :]
 
     def dlam(self, y, lam):
-        _, v, w = self.solve(y, lam)
-        _, d = self.matrix.bilinear(np.asarray(y, dtype=float), float(lam), w, v)
-        return self._split(-d)
+        return self._split(self._derivatives(y, lam)[1])
 
     def __repr__(self):
         return f"<Singular {self.name}>"

@@ -52,19 +52,27 @@ START_MOVE = 1e-3
 
 
 def _family(family):
-    """``(λ -> System, name, current value or None)`` of the ``family`` argument."""
+    """``(λ -> System, name, current value or None, pair or None)`` of the ``family`` argument."""
     if isinstance(family, tuple) and len(family) == 2 and isinstance(family[0], System) and isinstance(family[1], str):
         system, name = family
+        if name == "forcing_scale":  # every forcing amplitude times λ (as continue_response's parameter)
+            return (lambda lam: _scaled_forcing(system, lam)), name, 1.0, family
         try:
             systems = parameter_family(system, name)
         except ValueError as exc:
-            raise ArgumentError(f"`family`: {exc}") from None
+            raise ArgumentError(f"`family`: {exc} (or 'forcing_scale')") from None
         values = [e.params[name] for e in system.nonlinearities if name in getattr(e, "params", {})]
-        return systems, name, float(values[0])
+        return systems, name, float(values[0]), family
     if callable(family) and not isinstance(family, (str, System)):
-        return family, "family", None
+        return family, "family", None, None
     raise ArgumentTypeError(f"`family` must be a callable λ -> System or a (System, 'law_parameter') pair, "
                             f"got {family!r}.")
+
+
+def _scaled_forcing(system, lam):
+    f = system.forcing
+    return system.replace(forcing={"sin": {k: lam * v for k, v in f["sin"].items()},
+                                   "cos": {k: lam * v for k, v in f["cos"].items()}, "const": lam * f["const"]})
 
 
 def _start_kind(start, kind):
@@ -131,7 +139,10 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     ----------
     family : callable or (System, str)
         ``λ -> System`` (as :func:`hbcore.continue_limit_cycle` takes), or a system and the name
-        of one of its law parameters (then ``lam0`` defaults to the parameter's value in it).
+        of one of its law parameters or ``'forcing_scale'`` (every forcing amplitude times λ);
+        then ``lam0`` defaults to the parameter's value in it (1 for ``'forcing_scale'``) and
+        ``∂R/∂λ`` is analytic (:class:`~hbcore.orbit.family.ResponseFamily`), a callable's a
+        central difference.
     start : ResponseSpecialPoint, (int, ResponseSpecialPoint) or HopfPoint
         A special point of a :class:`~hbcore.ResponseBranch` in Ω (``'fold'``, ...), of a
         :class:`~hbcore.SteadyStates` (an item of its ``special_points``), or a Hopf point from
@@ -171,7 +182,7 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
         leaves the family's domain or does not contain ``lam0``.
     """
     t0 = time.perf_counter()
-    systems, name, current = _family(family)
+    systems, name, current, pair = _family(family)
     start, kind = _start_kind(start, kind)
     lo, hi, lam0 = _span(span, systems, lam0, current)
     basis = _basis(start, basis)
@@ -180,7 +191,7 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     max_points = _validate.positive_int("max_points", max_points)
     callback = _validate.optional_callable("callback", callback, "callback(index, z, lam) -> bool or None")
     grid = None if grid is None else _validate.finite_array("grid", grid, ndim=1)
-    setup = Setup(family=systems, lam0=lam0, start=start, basis=basis, parameter=parameter, newton=newton)
+    setup = Setup(family=systems, lam0=lam0, start=start, basis=basis, parameter=parameter, newton=newton, pair=pair)
     condition = CONDITIONS[kind](setup)
     corner = _corner(start) if kind == "fold" else ""
     with single_threaded_blas():

@@ -41,6 +41,7 @@ import numpy as np
 
 from ...errors import ArgumentError
 from ...orbit.constraints import UnknownFrequency, extend
+from ...orbit.family import ResponseFamily
 from ...orbit.harmonic import HBProblem
 from ...results import Solution
 from ...system import System
@@ -75,6 +76,9 @@ class Setup:
         The start branch's own parameter where it is not Ω (a Hopf point's: a law parameter
         name, or ``(system, μ) -> System``).
     newton : Newton
+    pair : (System, str) or None
+        The ``family`` argument when it was a system and a parameter name (then the forced
+        problem's ``∂R/∂λ`` is analytic).
     """
 
     family: object
@@ -83,6 +87,7 @@ class Setup:
     basis: object
     parameter: object
     newton: object
+    pair: object = None
 
     def __post_init__(self):
         # the orbit and the condition's problems (another basis) ask for the same λ values
@@ -98,10 +103,34 @@ class Setup:
     def forced(self, basis=None):
         """``R(a, Ω; λ)`` over ``y = (a, Ω)``: the family's HB problem with Ω among the unknowns."""
         basis = self.basis if basis is None else basis
+        if self.pair is not None:
+            return FamilyFrequency(ResponseFamily(self.pair[0], basis, self.pair[1], 1.0))
         # the λ values of a step come back (λ ± h of ∂/∂λ for R and for the condition, the
         # located points): keep more problems than UnknownFrequency's own cache of 8
         problems = functools.lru_cache(maxsize=64)(lambda lam: HBProblem(self.system(lam), basis))
         return UnknownFrequency(problems(float(self.lam0)), problems)
+
+
+class FamilyFrequency(UnknownFrequency):
+    """``R(a, Ω; λ)`` over ``y = (a, Ω)`` of a :class:`~hbcore.orbit.family.ResponseFamily` in a
+    named parameter: its analytic ``∂R/∂λ`` (a law parameter's ``∂f/∂p``, the forcing itself for
+    ``'forcing_scale'``) at the Ω of each point, and its cache of the problems at λ."""
+
+    #: ``dlam`` is analytic: :class:`~hbcore.orbit.singular.JacobianBlock` may difference it
+    analytic_dlam = True
+
+    def __init__(self, family):
+        super().__init__(family.base, family.problem_at)
+        self.rf = family
+
+    def dlam(self, x, lam):
+        self.rf.omega_fixed = float(x[-1])  # the family's Ω is this point's
+        return self.rf.dlam(x[:-1], lam) * (self.rf.scale / self.scale)
+
+    def residual(self, x, lam):
+        if self.rf.kind == "forcing_scale":  # one problem for every λ
+            return self.rf.base.residual(x[:-1], x[-1]) / self.scale + (1.0 - lam) * self.rf.base.forcing.ravel() / self.scale
+        return super().residual(x, lam)
 
 
 class DefiningCondition:
