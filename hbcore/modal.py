@@ -14,11 +14,31 @@ from .curves import Curve, SweepCurve, per_dof
 from .results import ModeSolution
 from .status import SweepStatus
 
-__all__ = ["NonlinearMode"]
+__all__ = ["NonlinearMode", "ModalResponse"]
+
+
+class _PointCurve(SweepCurve):
+    """What the two curves here share: one solve (or synthesis) a value, ``status`` a
+    :class:`~hbcore.SweepStatus`, ``success`` when every point converged."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", SweepStatus(self.status))
+
+    @property
+    def n_points(self):
+        return int(np.size(self.values))
+
+    @property
+    def success(self):
+        """Every point converged."""
+        return bool(np.all(self.converged))
+
+    def __len__(self):
+        return self.n_points
 
 
 @dataclass(frozen=True)
-class NonlinearMode(SweepCurve):
+class NonlinearMode(_PointCurve):
     """A nonlinear mode over a list of modal amplitudes (:func:`hbcore.nonlinear_mode`).
 
     A :class:`~hbcore.Curve` whose parameter is the modal amplitude ``a`` (``values`` =
@@ -92,8 +112,6 @@ class NonlinearMode(SweepCurve):
 
     parameter = "amplitude"
 
-    def __post_init__(self):
-        object.__setattr__(self, "status", SweepStatus(self.status))
 
     # ------------------------------------------------------------------ the Curve interface
     @property
@@ -102,14 +120,6 @@ class NonlinearMode(SweepCurve):
         ``point_status`` the per-point ``status``)."""
         return self.amplitude
 
-    @property
-    def n_points(self):
-        return int(self.amplitude.size)
-
-    @property
-    def success(self):
-        """Every point converged."""
-        return bool(np.all(self.converged))
 
     @property
     def rms(self):
@@ -161,8 +171,94 @@ class NonlinearMode(SweepCurve):
             damping_ratio=xi, modal_amplitude=float(self.amplitude[i]), amplitude_definition=self.definition,
             mode=int(self.mode), free_system=self.system)
 
-    def __len__(self):
-        return self.n_points
+    # ------------------------------------------------------------------ modal synthesis
+    def forced_response(self, force, omegas=None):
+        """The forced response near resonance synthesised from the mode (single nonlinear mode theory).
+
+        Under ``Re(f̂ e^{iΩτ})`` the response is taken to be the mode's orbit at the amplitude
+        ``a`` (shifted in time) for which
+
+            a² [(ω(a)² − Ω²)² + (2ξ(a)ω(a)Ω)²] = |φ₁(a)ᴴ f̂|²,      φ₁ = ψ₁/a,
+
+        ``ψ₁ = c₁ − i s₁`` the first harmonic of the mode's orbit (``φ₁`` is the mass-normalised
+        linear mode shape at small amplitude).  Solved for ``Ω²`` at each converged point of the
+        mode (``omegas=None``: exact at the mode's amplitudes, both sides of the resonance), or
+        for ``a`` at each Ω of ``omegas`` (cubic splines of ω, ξ, the modal force and the rms in
+        ``log a`` between the mode's points: every root inside the mode's amplitude range, so
+        both branches where the synthesised curve folds).
+
+        Parameters
+        ----------
+        force : array_like, shape (n_dof,)
+            ``f̂``, real or complex: ``f cos Ωτ`` is ``f̂ = f``, ``f sin Ωτ`` is ``f̂ = −1j·f``.
+        omegas : array_like, shape (k,), optional
+            Excitation frequencies.
+
+        Returns
+        -------
+        ModalResponse
+            Points ordered along the resonance curve: below the modal frequency (``Ω < ω(a)``,
+            ``branch`` −1) by increasing ``a``, then above it (``branch`` +1) by decreasing ``a``.
+        """
+        from . import _validate
+        from .errors import ArgumentError
+
+        f = np.asarray(force, dtype=complex).ravel()
+        n_dof = self.coefficients.shape[1]
+        if f.shape != (n_dof,) or not np.all(np.isfinite(f)):
+            raise ArgumentError(f"`force` must be {n_dof} finite numbers (one per DOF), got {force!r}.")
+        ok = np.asarray(self.converged, dtype=bool)
+        if ok.sum() < 2:
+            raise ArgumentError(f"the mode has {int(ok.sum())} converged points; the synthesis needs two.")
+        a, w, xi = self.amplitude[ok], self.omega[ok], self.damping_ratio[ok]
+        A = self.coefficients[ok]
+        psi1 = A[:, :, 2] - 1j * A[:, :, 1]
+        F = np.abs(psi1.conj() @ f) / a
+        rms = np.asarray(self.rms, dtype=float)[ok], np.asarray(self.rms_ac, dtype=float)[ok]
+        if omegas is None:
+            with np.errstate(invalid="ignore"):
+                c = 1.0 - 2.0 * xi**2
+                root = np.sqrt(w**4 * c * c - w**4 + (F / a) ** 2)
+                low, high = w * w * c - root, w * w * c + root
+            parts = []
+            for side, u, order in ((-1, low, slice(None)), (1, high, slice(None, None, -1))):
+                idx = np.arange(a.size)[order]
+                keep = idx[np.isfinite(u[idx]) & (u[idx] > 0)]
+                parts.append((side, keep, np.sqrt(u[keep])))
+            om = np.concatenate([p[2] for p in parts])
+            sel = np.concatenate([p[1] for p in parts])
+            side = np.concatenate([np.full(p[1].size, p[0]) for p in parts])
+            return _modal_response(self, f, om, a[sel], side, F[sel], w[sel], xi[sel], [r[sel] for r in rms],
+                                   exact=True)
+        return self._synthesis_on(f, _validate.frequencies("omegas", omegas), a, w, xi, F, rms)
+
+    def _synthesis_on(self, f, omegas, a, w, xi, F, rms):
+        """:meth:`forced_response` at given Ω: every root ``a`` of the synthesis equation."""
+        import scipy.interpolate
+        import scipy.optimize
+
+        s = np.log(a)
+        spl = [scipy.interpolate.CubicSpline(s, y) for y in (w, xi, F)]
+        spl_rms = [scipy.interpolate.CubicSpline(s, r, axis=0) for r in rms]
+        fine = np.concatenate([np.linspace(s[i], s[i + 1], 9)[:-1] for i in range(s.size - 1)] + [s[-1:]])
+
+        def g(x, Om):
+            ww, zz, ff = (p(x) for p in spl)
+            return np.exp(2 * x) * ((ww * ww - Om * Om) ** 2 + (2 * zz * ww * Om) ** 2) - ff * ff
+
+        pts = []
+        for Om in omegas:
+            gv = g(fine, Om)
+            for k in np.nonzero(np.sign(gv[:-1]) * np.sign(gv[1:]) < 0)[0]:
+                x = scipy.optimize.brentq(g, fine[k], fine[k + 1], args=(Om,), xtol=1e-14, rtol=1e-14)
+                pts.append((Om, x, -1 if Om < spl[0](x) else 1))
+        pts.sort(key=lambda p: (p[2], -p[2] * p[1]))  # below by increasing a, then above by decreasing a
+        om = np.array([p[0] for p in pts])
+        x = np.array([p[1] for p in pts])
+        side = np.array([p[2] for p in pts], dtype=int)
+        vals = [p(x) for p in spl]
+        return _modal_response(self, f, om, np.exp(x), side, vals[2], vals[0], vals[1], [p(x) for p in spl_rms],
+                               exact=False)
 
     # ------------------------------------------------------------------ drawing
     def plot(self, ax=None, *, color=None, label=None, mark_special=True):
@@ -201,3 +297,88 @@ class NonlinearMode(SweepCurve):
         span = f"a=[{self.amplitude.min():.4g}, {self.amplitude.max():.4g}]" if self.n_points else "no points"
         return (f"<NonlinearMode mode {self.mode}: {self.n_points} points in {span}, {n_ok} converged, "
                 f"{len(self.special_points)} special points, Nh={self.basis.n_harmonics}>")
+
+
+def _modal_response(mode, force, omega, amplitude, side, modal_force, w, xi, measures, *, exact):
+    """The :class:`ModalResponse` of :meth:`NonlinearMode.forced_response`'s points."""
+    phase = np.arctan2(2.0 * xi * w * omega, w * w - omega * omega)
+    p = omega.size
+    rms, rms_ac = measures
+    for arr in (omega, amplitude, side, modal_force, phase, rms, rms_ac):
+        arr.setflags(write=False)
+    how = "at the mode's amplitudes" if exact else f"at {p} roots over the given Ω (splines in log a)"
+    return ModalResponse(
+        omega=omega, amplitude=amplitude, branch=side, modal_force=modal_force, phase=phase,
+        modal_frequency=w, damping_ratio=xi, rms=rms, rms_ac=rms_ac, force=force, converged=np.ones(p, dtype=bool),
+        iterations=np.zeros(p, dtype=int), status=["CONVERGED"] * p, mode=mode,
+        message=f"single nonlinear mode synthesis of mode {mode.mode}: {p} points {how}")
+
+
+@dataclass(frozen=True)
+class ModalResponse(_PointCurve):
+    """A forced response synthesised from a nonlinear mode (:meth:`NonlinearMode.forced_response`).
+
+    A :class:`~hbcore.Curve` over the excitation frequency, its points ordered along the resonance
+    curve (an Ω appears twice or three times where the curve folds).
+
+    Attributes
+    ----------
+    omega : ndarray, shape (p,)
+        Excitation frequency Ω per point.
+    amplitude : ndarray, shape (p,)
+        Modal amplitude ``a`` of the response.
+    branch : ndarray of int, shape (p,)
+        −1 below the modal frequency (``Ω < ω(a)``), +1 above.
+    modal_force : ndarray, shape (p,)
+        ``|φ₁(a)ᴴ f̂|``.
+    phase : ndarray, shape (p,)
+        Phase lag θ of the response behind the force, in ``[0, π]``:
+        ``tan θ = 2ξωΩ/(ω² − Ω²)``.
+    modal_frequency, damping_ratio : ndarray, shape (p,)
+        ω(a) and ξ(a) of the mode at the point.
+    rms, rms_ac : ndarray, shape (p,) or (p, n_dof)
+        RMS of the mode's orbit at ``a`` (the synthesised response's), mean included / removed.
+    force : ndarray of complex, shape (n_dof,)
+    mode : NonlinearMode
+    """
+
+    omega: np.ndarray
+    amplitude: np.ndarray
+    branch: np.ndarray
+    modal_force: np.ndarray
+    phase: np.ndarray
+    modal_frequency: np.ndarray
+    damping_ratio: np.ndarray
+    rms: np.ndarray
+    rms_ac: np.ndarray
+    force: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+    status: SweepStatus
+    message: str
+    mode: object = field(default=None, repr=False, compare=False)
+    special_points: tuple = ()
+
+
+
+    def table(self):
+        """:meth:`hbcore.Curve.table` with ``amplitude``, ``branch`` and ``phase``."""
+        rows = super().table()
+        for row, a, b, th in zip(rows, self.amplitude, self.branch, self.phase):
+            row.update(amplitude=float(a), branch=int(b), phase=float(th))
+        return rows
+
+    def plot(self, ax=None, *, measure="amplitude", color=None, label=None):
+        """The synthesised resonance curve, ``amplitude`` (or ``rms``) against Ω, in the curve's order."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots()
+        y = self.amplitude if measure == "amplitude" else np.asarray(self.rms)
+        ax.plot(self.omega, y, color=color, label=label or "modal synthesis")
+        ax.set_xlabel("excitation frequency Ω")
+        ax.set_ylabel("modal amplitude a" if measure == "amplitude" else "rms")
+        return ax
+
+    def __repr__(self):
+        return f"<ModalResponse: {self.n_points} points, {self.message}>"

@@ -499,3 +499,9 @@ def test_a_nonlinear_mode_reads_as_every_curve(tmp_path):
     read = _check_interface(mode, tmp_path)
     assert [r["amplitude"] for r in read] == ["0.1", "0.5", "1.5", "2.0"] and read[2]["damping_ratio"] == "nan"
     assert isinstance(mode.solution(0), hbcore.results.ModeSolution) and mode.solution(0).omega == mode.omega[0]
+    # the forced response synthesised from it: a curve over Ω (the points the mode converged at)
+    syn = mode.forced_response([0.05])
+    assert syn.parameter == "omega" and syn.curve_status is Status.CONVERGED and len(syn) > 2
+    _check_nan_rule(syn)
+    read = _check_interface(syn, tmp_path)
+    assert [float(r["amplitude"]) for r in read] == syn.amplitude.tolist()

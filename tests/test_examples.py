@@ -174,3 +174,18 @@ def test_bifurcation_curves(run):
     assert res["sweep_folds_vs_curve"] < 5e-11  # measured 8.5e-12 (the sweeps' location tolerance)
     # the cusp of tests/test_bifurcation.py (Nh = 9, shooting to 5e-15); Nh = 5 resolves it to 6e-12
     assert abs(res["cusp_F"] - 0.0937764957) < 1e-10 and abs(res["cusp_omega"] - 1.0901095026) < 1e-10
+
+
+def test_modal_synthesis(run):
+    """Single nonlinear mode theory against the full forced response (issue 25)."""
+    res, out = run("modal_synthesis")
+    assert (out / "modal_synthesis.png").stat().st_size > 20_000
+    # Duffing: the synthesised Ω at the forced branch's own amplitudes (a > 0.05), both sides of
+    # the resonance; the remaining difference is the theory's (higher harmonics and their phase)
+    assert res["duffing_points"] > 20 and res["duffing_folds_forced"] == 2
+    assert res["duffing_max_rel_omega_error"] < 1e-3  # measured 2.1e-4 (median 2.6e-5)
+    # the Jenkins chain: one root at every Ω of the sweep; amplitude within a few % near resonance
+    assert res["friction_sweep_status"] == "CONVERGED" and res["friction_all_omegas_answered"]
+    assert res["friction_median_rel_amplitude_error"] < 2e-2  # measured 6.5e-3
+    assert res["friction_max_rel_amplitude_error"] < 0.1  # measured 3.4e-2 (fast), 7.5e-2 (full)
+    assert abs(res["friction_peak_synthesis"] / res["friction_peak_sweep"] - 1) < 5e-2  # measured 1.3e-2

@@ -231,3 +231,38 @@ def test_bad_mode_system_and_options_are_refused():
     unstable = hbcore.System(mass=1.0, damping=0.0, stiffness=-1.0)
     with pytest.raises(hbcore.ArgumentError, match=r"no positive frequency"):
         hbcore.nonlinear_mode(unstable, [0.1])
+
+
+def test_the_synthesis_of_a_linear_mode_is_the_linear_resonance_curve():
+    """x'' + 2ζx' + x = f cos Ωτ: a = f/√((1 − Ω²)² + (2ζΩ)²) exactly, at any Ω and at the mode's amplitudes."""
+    zeta, f = 0.05, 0.3
+    linear = hbcore.System(mass=1.0, damping=2 * zeta, stiffness=1.0)
+    mode = hbcore.nonlinear_mode(linear, np.geomspace(0.1, 4.0, 12), hbcore.FourierBasis(3))
+    omegas = np.linspace(0.5, 1.5, 101)
+    syn = mode.forced_response([f], omegas)
+    exact = f / np.sqrt((1 - syn.omega**2) ** 2 + (2 * zeta * syn.omega) ** 2)
+    inside = (exact > 0.1) & (exact < 4.0)  # the roots inside the mode's amplitude range, one per Ω
+    assert syn.n_points == inside.sum() == (f / np.sqrt((1 - omegas**2) ** 2 + (2 * zeta * omegas) ** 2) > 0.1).sum()
+    np.testing.assert_allclose(syn.amplitude, exact, rtol=2e-14)  # measured 3.1e-15
+    assert (syn.branch == np.where(syn.omega < 1.0, -1, 1)).all() and (np.diff(syn.branch) >= 0).all()
+    np.testing.assert_allclose(syn.phase, np.angle(1 - syn.omega**2 + 2j * zeta * syn.omega), rtol=1e-15)
+    # at the mode's own amplitudes: Ω² = 1 − 2ζ² ± √((f/a)² − 4ζ²(1 − ζ²)), both sides of the peak
+    pts = mode.forced_response(np.array([1j * f]))  # the phase of the force does not matter
+    a = pts.amplitude
+    root = np.sqrt((f / a) ** 2 - 4 * zeta**2 * (1 - zeta**2))
+    np.testing.assert_allclose(pts.omega**2, 1 - 2 * zeta**2 + pts.branch * root, rtol=5e-15)  # 6.7e-16
+    np.testing.assert_allclose(pts.rms, a / np.sqrt(2), rtol=2e-15)
+    with pytest.raises(hbcore.ArgumentError, match=r"`force` must be 1 finite numbers"):
+        mode.forced_response([1.0, 2.0])
+
+
+def test_the_synthesis_of_a_hardening_mode_has_both_branches_between_its_folds():
+    system = duffing(0.5, c=0.01)
+    mode = hbcore.nonlinear_mode(system, np.geomspace(1e-3, 2.0, 80), hbcore.FourierBasis(9))
+    syn = mode.forced_response([0.02], [0.9, 1.2, 1.6])
+    counts = [int((syn.omega == om).sum()) for om in (0.9, 1.2, 1.6)]
+    assert counts == [1, 3, 1]
+    # along the curve: below the mode's frequency by increasing a, then above it by decreasing a
+    low, high = syn.amplitude[syn.branch < 0], syn.amplitude[syn.branch > 0]
+    assert (np.diff(low) > 0).all() and (np.diff(high) < 0).all()
+    assert ((syn.omega < syn.modal_frequency) == (syn.branch < 0)).all()
