@@ -253,6 +253,17 @@ def test_exact_path_equals_hill_on_every_dof_of_a_two_dof_orbit():
     assert np.max(np.abs(hill.transfer(-2, 1))) > 5e-4  # the cubic spring mixes in sidebands ±2
 
 
+def test_the_exact_path_in_chunks_of_probes_is_the_same(monkeypatch):
+    from hbcore.orbit import bloch
+
+    exact = hbcore.refine(hbcore.solve(_friction_system(), 0.5, hbcore.FourierBasis(15, n_samples=512)))
+    probes = np.linspace(0.1, 2.0, 7) + 0.0123
+    whole = hbcore.linear_response(exact, probes)
+    monkeypatch.setattr(bloch, "_BATCH_FLOATS", 5000)  # one probe a chunk
+    parts = hbcore.linear_response(exact, probes)
+    assert _relative(parts.spectra, whole.spectra) < 3e-15  # measured 3e-16: the same arithmetic, other batches
+
+
 # ------------------------------------------------------------------ exact friction orbit vs event-driven injection
 FRICTION = dict(c=0.1, r=0.5, F=1.0)
 

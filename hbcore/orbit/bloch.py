@@ -37,7 +37,8 @@ from .flow import PeriodFlow, expm_batch
 
 __all__ = ["bloch_response"]
 
-#: Float budget of one batch of augmented step exponentials (steps × probes × (dim + 2)²).
+#: Float budget of one batch: augmented step exponentials (steps × probes × (dim + 2)²), and the
+#: forced solutions kept at the nodes (nodes × dim × probes) of one chunk of probes.
 _BATCH_FLOATS = 2_000_000
 
 _GAUSS = np.array([0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6])
@@ -77,21 +78,35 @@ def bloch_response(orbit, force, probe_omegas, n_harmonics, *, n_steps=None):
     H = int(n_harmonics)
     if n_steps is None:
         n_steps = max(1024, 64 * H, int(math.ceil(64 * float(np.max(np.abs(probes))) * T / (2 * math.pi))))
-    step = T / n_steps
+    pieces, Phi, n_eval = _pieces(h, rec, force, T / n_steps)
+    n_nodes = sum(pc["t"].size for pc in pieces)
+    spectra = np.empty((probes.size, n, 2 * H + 1), dtype=complex)
+    chunk = max(1, _BATCH_FLOATS // max(1, n_nodes * dim))  # ψ at every node of a chunk of probes
+    for lo in range(0, probes.size, chunk):
+        spectra[lo:lo + chunk] = _chunk(pieces, rec, Phi, probes[lo:lo + chunk], n, H, T)
+    gap = float(np.max(np.abs(Phi - rec["Phi"]))) if rec["Phi"] is not None else float("nan")
+    return spectra, {"n_steps": n_nodes - len(pieces), "n_fev": flow.n_fev + n_eval, "monodromy_gap": gap}
+
+
+def _pieces(h, rec, force, step):
+    """The probe-independent part, segment by segment of the recorded orbit: nodes ``t``, step
+    ``hk``, Magnus exponents ``X`` and exponentials ``E``, forcing ``β``, the saltations ``S``
+    applied before the segment, and ``Φ`` at the nodes (pre-jump at a segment's end).
+
+    Returns ``(pieces, Φ(T), evaluations of A)``; the saltations after the last segment are in
+    the last piece's ``after``."""
+    T, dim = h.period, h.dim
     jumps = {}
     for k, S in rec["jumps"]:
         jumps.setdefault(k, []).append(S)
-    segments = rec["segments"]
-    Phi = np.eye(dim, dtype=complex)
-    psi = np.zeros((dim, probes.size), dtype=complex)
-    # the nodes of every segment: time, weight pieces, Φ and ψ there (pre-jump at a segment's end)
-    times, weights, Phis, psis, ends = [], [], [], [], []
-    n_fev, taken = flow.n_fev, 0
+    Phi = np.eye(dim)
+    pieces, pending, n_eval = [], [], 0
     saved = h.piece
     try:
-        for k, seg in enumerate(segments):
+        for k, seg in enumerate(rec["segments"]):
             for S in jumps.get(k, ()):
-                Phi, psi = S @ Phi, S @ psi
+                Phi = S @ Phi
+                pending.append(S)
             L = seg.t1 - seg.t0
             if L <= 1e-14 * T:
                 continue
@@ -105,35 +120,52 @@ def bloch_response(orbit, force, probe_omegas, n_harmonics, *, n_steps=None):
             else:
                 ys = np.asarray(seg.sol(tg))[:dim]
                 A = np.stack([h.evaluate(float(tt), ys[:, i], seg.modes, jac=True)[2] for i, tt in enumerate(tg)])
-                n_fev += tg.size
+                n_eval += tg.size
             A1, A2 = A[0::2], A[1::2]
             X = 0.5 * hk * (A1 + A2) + (math.sqrt(3) / 12.0) * hk**2 * (A2 @ A1 - A1 @ A2)
             b = _probe_vector(h, seg.modes, force)
             beta = hk * b + (math.sqrt(3) / 12.0) * hk**2 * ((A2 - A1) @ b)  # (m, dim)
-            E, G = _steps(X, beta, probes, hk)
-            node_phi = np.empty((m + 1, dim, dim), dtype=complex)
-            node_psi = np.empty((m + 1, dim, probes.size), dtype=complex)
-            node_phi[0], node_psi[0] = Phi, psi
-            rot = np.exp(1j * np.outer(t[:-1], probes))  # e^{iΩ_p t_j}, (m, P)
+            E = expm_batch(X)
+            node_phi = np.empty((m + 1, dim, dim))
+            node_phi[0] = Phi
             for j in range(m):
                 Phi = E[j] @ Phi
-                psi = E[j] @ psi + G[j] * rot[j]
-                node_phi[j + 1], node_psi[j + 1] = Phi, psi
-            taken += m
-            times.append(t)
-            weights.append(hk)
-            Phis.append(node_phi)
-            psis.append(node_psi)
-            ends.append(m)
-        for S in jumps.get(len(segments), ()):
-            Phi, psi = S @ Phi, S @ psi
+                node_phi[j + 1] = Phi
+            pieces.append({"t": t, "hk": hk, "X": X, "E": E, "beta": beta, "before": pending, "phi": node_phi,
+                           "after": []})
+            pending = []
     finally:
         h.piece = saved
+    for S in pending + jumps.get(len(rec["segments"]), []):
+        Phi = S @ Phi
+        pieces[-1]["after"].append(S)
+    return pieces, Phi, n_eval
+
+
+def _chunk(pieces, rec, Phi, probes, n, H, T):
+    """``P_n`` (P, n_dof, 2H + 1) of a chunk of probes: ψ along the pieces, the Floquet–Bloch
+    condition, the harmonics."""
+    dim = Phi.shape[0]
+    psi = np.zeros((dim, probes.size), dtype=complex)
+    psis = []
+    for pc in pieces:
+        for S in pc["before"]:
+            psi = S @ psi
+        t, E = pc["t"], pc["E"]
+        G = _increments(pc["X"], pc["beta"], probes, pc["hk"])
+        node_psi = np.empty((t.size, dim, probes.size), dtype=complex)
+        node_psi[0] = psi
+        rot = np.exp(1j * np.outer(t[:-1], probes))  # e^{iΩ_p t_j}, (m, P)
+        for j in range(t.size - 1):
+            psi = E[j] @ psi + G[j] * rot[j]
+            node_psi[j + 1] = psi
+        psis.append(node_psi)
+    for S in pieces[-1]["after"]:
+        psi = S @ psi
     lhs = np.exp(1j * probes * T)[:, None, None] * np.eye(dim) - Phi[None]
     dy0 = np.linalg.solve(lhs, psi.T[:, :, None])[:, :, 0].T  # (dim, P)
-    spectra = _harmonics(times, weights, Phis, psis, dy0, probes, n, H, T)
-    gap = float(np.max(np.abs(Phi - rec["Phi"]))) if rec["Phi"] is not None else float("nan")
-    return spectra, {"n_steps": taken, "n_fev": n_fev, "monodromy_gap": gap}
+    return _harmonics([pc["t"] for pc in pieces], [pc["hk"] for pc in pieces], [pc["phi"] for pc in pieces], psis,
+                      dy0, probes, n, H, T)
 
 
 def _probe_vector(h, modes, force):
@@ -145,9 +177,9 @@ def _probe_vector(h, modes, force):
     return b
 
 
-def _steps(X, beta, probes, hk):
-    """Step exponentials: ``E`` (m, dim, dim) of the homogeneous Magnus exponent ``X`` and ``G``
-    (m, dim, P), the forced increment of one step per unit ``e^{iΩ_p t_j}`` at its start.
+def _increments(X, beta, probes, hk):
+    """``G`` (m, dim, P): the forced increment of one step (Magnus exponent ``X``) per unit
+    ``e^{iΩ_p t_j}`` at its start.
 
     ``G`` is the top-right block of ``exp([[X, β], [0, μ]])``, ``μ = iΩ_p h`` (the state augmented
     by the probe ``e^{iΩ_pτ}``; the forcing is constant in a mode, so the commutator adds
@@ -156,7 +188,6 @@ def _steps(X, beta, probes, hk):
     beyond order 16 under 1e-20); otherwise the exponential of the real augmented matrix (with
     ``(cos, sin)(Ω_pτ)``, ``e^{iΩ_pτ}`` being ``(1, −i)`` in those coordinates)."""
     m, dim = X.shape[0], X.shape[1]
-    E = expm_batch(X)
     mu = 1j * hk * probes
     if float(np.max(np.abs(X).sum(axis=-2))) <= 0.5 and float(np.max(np.abs(mu))) <= 0.5:
         Q = 16
@@ -168,7 +199,7 @@ def _steps(X, beta, probes, hk):
         for a in range(Q + 1):
             c = sum(mu**b / fact[a + b + 1] for b in range(Q + 1 - a))  # (P,)
             G += powers[a][:, :, None] * c[None, None, :]
-        return E, G
+        return G
     P = probes.size
     G = np.empty((m, dim, P), dtype=complex)
     size = dim + 2
@@ -182,7 +213,7 @@ def _steps(X, beta, probes, hk):
         aug[:, :, dim + 1, dim] = hk * w
         Ea = expm_batch(aug.reshape(-1, size, size)).reshape(m, w.size, size, size)
         G[:, :, lo:lo + w.size] = np.moveaxis(Ea[:, :, :dim, dim] - 1j * Ea[:, :, :dim, dim + 1], 1, 2)
-    return E, G
+    return G
 
 
 def _harmonics(times, weights, Phis, psis, dy0, probes, n, H, T):
