@@ -239,6 +239,19 @@ def test_exact_path_equals_hill_on_a_smooth_orbit():
     assert _relative(_hill(exact), _hill(hill)) < 1e-11  # measured 2e-12: two discretisations agree
 
 
+def test_a_subharmonic_orbit_has_its_sidebands_at_multiples_of_omega_over_nu():
+    system = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 0.3}}, nonlinearities=[hbcore.Nonlinearity("0.4*x*cos(phi)")])
+    sol = hbcore.solve(system, 2.2, hbcore.FourierBasis(8, subharmonic=2))  # T = 2π·2/Ω
+    probes = np.array([0.37, 0.8])
+    hill = hbcore.linear_response(sol, probes)
+    assert hill.fundamental == pytest.approx(1.1, rel=1e-15) and hill.n_harmonics == 16
+    np.testing.assert_allclose(hill.frequencies(1), probes + 1.1, rtol=1e-15)
+    exact = hbcore.linear_response(hbcore.refine(sol), probes)
+    assert _relative(exact.spectra, hill.spectra) < 5e-10  # measured 4e-11 (both paths on T = 4π/Ω)
+    with pytest.raises(hbcore.errors.ArgumentError, match=r"= 1.1 is harmonic 1 of the orbit"):
+        hbcore.linear_response(sol, [1.1])  # Ω/ν: a harmonic of the response period
+
+
 def test_exact_path_equals_hill_on_every_dof_of_a_two_dof_orbit():
     M = np.diag([1.0, 0.5])
     K = np.array([[2.0, -1.0], [-1.0, 1.5]])
