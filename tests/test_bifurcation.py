@@ -303,3 +303,63 @@ def test_a_hopf_start_needs_its_parameter():
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="nu")
     with pytest.raises(hbcore.ArgumentError, match=r"`start` is not a solution of family\(`lam0` = 1.0\)"):
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=1.0, parameter="mu")
+
+
+# ---------------------------------------------------------------- Neimark–Sacker
+def test_neimark_sacker_curve_of_a_forced_van_der_pol_oscillator_matches_shooting():
+    """x'' − 0.2(1 − x²)x' + x = F cos Ωt: the entrainment boundary, where the forced orbit's
+    multipliers leave the unit circle as a complex pair.  Shooting: periodicity and det Φ = 1 with
+    |tr Φ| < 2 (for two multipliers: a pair e^{±iθ}); θ from the monodromy's eigenvalues."""
+    eps = 0.2
+
+    def vdp(F):
+        return hbcore.System(mass=1.0, damping=-eps, stiffness=1.0, forcing={"cos": {1: F}},
+                             nonlinearities=[hbcore.Nonlinearity(f"{eps}*x**2*v")])
+
+    def flow(y0, om, F):
+        def rhs(t, s):
+            x, v = s[0], s[1]
+            A = np.array([[0.0, 1.0], [-1.0 - 2 * eps * x * v, eps * (1 - x * x)]])
+            return np.concatenate([[v, eps * (1 - x * x) * v - x + F * np.cos(om * t)], (A @ s[2:].reshape(2, 2)).ravel()])
+
+        s = solve_ivp(rhs, (0.0, 2 * np.pi / om), np.concatenate([y0, np.eye(2).ravel()]), method="DOP853",
+                      rtol=1e-12, atol=1e-13)
+        return s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
+
+    basis = hbcore.FourierBasis(7)
+    br = hbcore.continue_response(vdp(0.3), (0.8, 1.0), basis, stability="hill")
+    curve = hbcore.bifurcation_curve((vdp(0.3), "forcing_scale"), br.points("neimark_sacker")[0], (0.7, 1.6),
+                                     basis=basis)
+    assert curve.kind == "neimark_sacker" and curve.success and curve.parameter == "forcing_scale"
+    for i in (0, len(curve) - 1):
+        F = 0.3 * curve.values[i]
+
+        def equations(u):
+            yT, phi = flow(u[:2], u[2], F)
+            return np.concatenate([yT - u[:2], [np.linalg.det(phi) - 1.0]])
+
+        u = _solve(equations, _state0(curve.solution(i)) + [curve.omega[i]])
+        phi = flow(u[:2], u[2], F)[1]
+        assert abs(np.trace(phi)) < 2.0  # a complex pair, not a real reciprocal one
+        theta = abs(np.angle(np.linalg.eigvals(phi)[0]))
+        assert abs(u[2] - curve.omega[i]) < 5e-12 and abs(theta - abs(curve.extra["theta"][i])) < 5e-11
+        # measured 1.9e-13 / 9.0e-14 in Ω, 5.1e-12 / 7.3e-14 in θ
+
+
+@pytest.mark.slow
+def test_a_neimark_sacker_curve_ends_at_the_one_to_one_resonance():
+    """Followed down in F the same boundary reaches θ = 0 (the pair meets at +1, on the fold
+    curve): a turning point in F, reported as 'resonance_1_1', where the curve ends."""
+    eps = 0.2
+    system = hbcore.System(mass=1.0, damping=-eps, stiffness=1.0, forcing={"cos": {1: 0.3}},
+                           nonlinearities=[hbcore.Nonlinearity(f"{eps}*x**2*v")])
+    basis = hbcore.FourierBasis(3)
+    br = hbcore.continue_response(system, (0.8, 1.0), basis, stability="hill")
+    curve = hbcore.bifurcation_curve((system, "forcing_scale"), br.points("neimark_sacker")[0], (0.3, 1.0),
+                                     basis=basis)
+    (one,) = curve.points("resonance_1_1")
+    assert "1:1 resonance" in curve.message and curve.success
+    (turn,) = curve.points("turning_point")
+    assert abs(turn.value - one.value) < 1e-6  # measured 1.0e-9
+    flips = np.nonzero(np.diff(np.sign(curve.extra["theta"])))[0]
+    assert flips.tolist() == [one.index] and one.index in (0, len(curve) - 2)  # the last step, at one end

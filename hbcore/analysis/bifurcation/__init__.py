@@ -9,7 +9,8 @@ result is a :class:`BifurcationCurve`, a :class:`~hbcore.Curve` of points in the
 with the orbit of each (``solution(i)``) and the codimension-2 points located on it.
 
 The conditions, one file each: :mod:`.fold` (``∂R/∂a`` singular; cusps), :mod:`.period_doubling`
-(the odd-harmonic block of the doubled basis singular; fold–flip points), :mod:`.hopf` (``A − iωI``
+(the odd-harmonic block of the doubled basis singular; fold–flip points), :mod:`.neimark_sacker`
+(Hill's pencil singular at an imaginary exponent; strong resonances), :mod:`.hopf` (``A − iωI``
 of an equilibrium singular; Bogdanov–Takens and fold–Hopf points).
 
 Extension contract: a new defining condition is one class in one file of this package, a
@@ -39,7 +40,7 @@ from ...system import System
 from ..equilibria import HopfPoint, parameter_family
 from .condition import CONDITIONS, DefiningCondition, Setup, register
 from .curve import BifurcationCurve
-from . import fold, hopf, peak, period_doubling  # noqa: F401  (each registers its condition)
+from . import fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
 
 __all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
 
@@ -230,8 +231,14 @@ def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
     if z0 is None:
         return None
 
+    ended = []
+
     def cb(i, z, lam):
         condition.accepted(z, lam)
+        reason = condition.stop(z, lam) if i else ""
+        if reason:
+            ended.append(reason)
+            return True
         return callback(i, z, lam) if callback is not None else None
 
     tests = condition.test_functions()
@@ -252,7 +259,12 @@ def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
                 # ends here with the points it has
                 failure = (f"the continuation stopped at λ = {cont.lam:.6g}: {type(exc).__name__}: {exc}")
                 break
-        halves.append(_failed(cont.branch(), failure) if failure else cont.branch())
+        branch = cont.branch()
+        if failure:
+            branch = _failed(branch, failure)
+        elif ended:  # the condition ended the curve (its message, not the callback's)
+            branch = dataclasses.replace(branch, message=ended.pop())
+        halves.append(branch)
     if len(halves) == 2:
         return join_halves(*halves)
     return halves[0]

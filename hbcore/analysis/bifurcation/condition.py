@@ -167,6 +167,10 @@ class DefiningCondition:
         """``{name: f(z, lam, tangent, J)}``: zeros located and reported under ``name``."""
         return {}
 
+    def stop(self, z, lam):
+        """A reason to end the curve at the accepted point ``z`` ('' to go on)."""
+        return ""
+
     def turning(self):
         """Name of a turning point of the curve in λ."""
         return "turning_point"

@@ -1,0 +1,112 @@
+"""Layer: analysis.  The Neimark–Sacker point of a forced periodic response followed in λ.
+
+A pair of Floquet multipliers ``e^{±iθ}`` on the unit circle: Hill's pencil
+``Z(s) = s² J₂ + s J₁ + J`` of the orbit (:meth:`hbcore.stability.Hill.pencil`) is singular at
+the exponent ``s = iκ``, ``θ = κT``.  Unknowns ``z = (a, Ω, κ)``, parameter λ::
+
+    R(a, Ω; λ) = 0               (n)   harmonic balance of family(λ)
+    Re σ = Im σ = 0              (2)   Z(iκ) singular (the complex bordered test)
+
+``κ`` starts from the critical multiplier at the start point and is kept in ``(0, Ω/(2ν))``
+(one copy of the exponent: the others are shifted by multiples of ``iΩ/ν``); ``curve.extra
+['theta']`` is the angle ``θ = κ·2πν/Ω`` per point.  ``Z`` depends on ``a`` through ``J₁`` as
+well as ``J``, so ``wᴴ(∂Z/∂z)v`` is a central difference of ``wᴴ Z v`` per unknown (one pencil
+per coordinate and side: for a few dozen unknowns).  Codimension-2 points reported:
+``'strong_resonance'`` where θ passes 2π/3 or π/2 (1:3, 1:4; θ → 0 or π end the curve as a
+1:1 or 1:2 resonance, where the pair becomes real).
+"""
+
+import numpy as np
+
+from ...errors import ArgumentError
+from ...orbit.constraints import extend
+from ...orbit.singular import MatrixFunction, Singular
+from ...stability import Hill
+from .condition import ForcedCondition, register
+
+__all__ = ["NeimarkSacker"]
+
+
+class _Padded:
+    """The orbit problem over ``y = (a, Ω)`` seen over ``z = (a, Ω, κ)`` (κ enters no equation of it)."""
+
+    def __init__(self, orbit):
+        self.orbit = orbit
+
+    def residual(self, z, lam):
+        return self.orbit.residual(z[:-1], lam)
+
+    def jacobian(self, z, lam):
+        J = self.orbit.jacobian(z[:-1], lam)
+        return np.hstack([J, np.zeros((J.shape[0], 1))])
+
+    def dlam(self, z, lam):
+        return self.orbit.dlam(z[:-1], lam)
+
+
+class _Pencil(MatrixFunction):
+    """``Z(iκ)`` of the orbit ``a`` at ``(Ω, λ)`` over ``y = (a, Ω, κ)``."""
+
+    complex = True
+
+    def __init__(self, orbit):
+        self.orbit = orbit
+        self.hill = Hill()
+
+    def matrix(self, y, lam):
+        a, omega, kappa = y[:-2], float(y[-2]), float(y[-1])
+        return self.hill.pencil(self.orbit.at(lam), a, omega).matrix(1j * kappa)[0]
+
+
+@register
+class NeimarkSacker(ForcedCondition):
+    """Neimark–Sacker (torus) bifurcation: multipliers ``e^{±iθ}``."""
+
+    kinds = ("neimark_sacker",)
+
+    def build(self, setup):
+        self.orbit = setup.forced()
+        start = setup.start
+        y0 = np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
+        z0 = np.append(y0, self._kappa0(setup, y0))
+        self.constraint = Singular(_Pencil(self.orbit), z0, setup.lam0, name="neimark-sacker: Z(iκ) singular")
+        self._kappa_sign = None
+        return extend(_Padded(self.orbit), self.constraint), z0
+
+    def _kappa0(self, setup, z0):
+        """Im of the critical exponent at the start, on the copy in (0, Ω/(2ν))."""
+        a, omega = z0[:-1], float(z0[-1])
+        res = Hill().analyse(self.orbit.at(setup.lam0), a, omega)
+        mu = np.asarray(res.multipliers)
+        k = int(np.argmin(np.abs(np.abs(mu) - 1.0) + 10.0 * (np.abs(mu.imag) < 1e-6 * np.abs(mu))))
+        if abs(mu[k].imag) < 1e-6 * abs(mu[k]):
+            raise ArgumentError(f"`start` is not a neimark_sacker point: no complex multiplier pair near the unit "
+                                f"circle (multipliers {np.round(mu, 6).tolist()}).")
+        T = self.setup.basis.period(omega)
+        return abs(float(np.angle(mu[k]))) / T
+
+    def read(self, z, lam):
+        omega = float(z[-2])
+        return omega, omega, z[:-2].reshape(self.orbit.n_dof, self.orbit.n_coef)
+
+    def extra(self, z, lam):
+        return {"theta": float(z[-1]) * self.setup.basis.period(float(z[-2]))}
+
+    def test_functions(self):
+        def angle(z):
+            return abs(float(z[-1]) * self.setup.basis.period(float(z[-2])))
+
+        def resonance(target):
+            return lambda z, lam, tangent, J: angle(z) - target
+
+        return {"resonance_1_2": resonance(np.pi), "resonance_1_3": resonance(2 * np.pi / 3),
+                "resonance_1_4": resonance(np.pi / 2), "resonance_1_1": lambda z, lam, tangent, J: float(z[-1])}
+
+    def stop(self, z, lam):
+        """The curve ends where θ passes 0 (the 1:1 resonance): beyond it the pencil's real κ
+        retraces the curve with the conjugate pair."""
+        if self._kappa_sign is None:
+            self._kappa_sign = np.sign(z[-1])
+        if np.sign(z[-1]) != self._kappa_sign:
+            return "the curve reached θ = 0, a 1:1 resonance (the multiplier pair meets at +1): it ends there"
+        return ""
