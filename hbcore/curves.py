@@ -27,6 +27,9 @@ Members of every curve (``m`` points; a :class:`~hbcore.ResponseMap` has shape
 ``success``        ``curve_status is Status.CONVERGED`` (for continuations: finished normally)
 ``message``        what happened, in words
 ``n_iter``         Newton steps per point (retries included), int array (m,)
+``n_fev``          residual evaluations per point (retries, start searches, fold crossings
+                   included: they sum to every residual evaluation of the curve), int (m,)
+``n_jev``          Jacobian evaluations per point, the same way, int (m,)
 ``special_points`` folds, bifurcations, user test-function zeros (empty where none are located)
 ``stable``         bool per point, or ``None`` where stability was not computed
 ``plot()``         :func:`hbcore.plot_response`: stable solid, unstable dashed, gaps at failures
@@ -60,7 +63,7 @@ __all__ = ["Curve", "SweepCurve", "ContinuationCurve", "Status", "INTERFACE", "R
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
 #: curve type against these lists).
 INTERFACE = ("parameter", "values", "converged", "point_status", "curve_status", "success", "message", "n_iter",
-             "special_points", "stable", "plot", "table", "to_csv", "to_dataframe", "n_points")
+             "n_fev", "n_jev", "special_points", "stable", "plot", "table", "to_csv", "to_dataframe", "n_points")
 #: And every response curve (all but the generic ``Branch``, which knows no harmonic balance: its
 #: measure is ``norm`` and its ``record``).
 RESPONSE_INTERFACE = INTERFACE + ("omega", "rms", "rms_ac")
@@ -78,7 +81,7 @@ class Curve:
     """Base class of every curve result (the interface is in the module docstring).
 
     A subclass (a frozen dataclass) provides ``parameter``, ``values``, ``omega``, ``rms``,
-    ``rms_ac``, ``converged``, ``message``, ``n_iter``, ``special_points``, ``stable`` and
+    ``rms_ac``, ``converged``, ``message``, ``n_iter``, ``n_fev``, ``n_jev``, ``special_points``, ``stable`` and
     ``success`` as fields or properties, and either ``_point_statuses()`` (an iterable of
     statuses, one per point) or its own ``point_status``.  It inherits ``point_status``,
     ``curve_status``, ``table``, ``to_csv``, ``to_dataframe``, ``plot`` and ``__len__``.
@@ -206,6 +209,16 @@ class ContinuationCurve(Curve):
     def n_iter(self):
         """``newton_iterations``."""
         return self.newton_iterations
+
+    @property
+    def total_fev(self):
+        """Residual evaluations of the whole run (``n_fev.sum()``; ``n_fev`` is per point)."""
+        return int(np.sum(self.n_fev))
+
+    @property
+    def total_jev(self):
+        """Jacobian evaluations of the whole run (``n_jev.sum()``)."""
+        return int(np.sum(self.n_jev))
 
     def _stopped_early(self):
         return self.status == Status.FAILED

@@ -61,6 +61,8 @@ class NonlinearMode(_PointCurve):
     converged : ndarray of bool, shape (m,)
     iterations : ndarray of int, shape (m,)
         Newton steps per point, sub-steps included.
+    n_fev, n_jev : ndarray of int, shape (m,)
+        Residual and Jacobian evaluations of the point's Newton solves, sub-steps included.
     residual : ndarray, shape (m,)
         Final scaled residual norm per point.
     times : ndarray, shape (m,)
@@ -109,6 +111,8 @@ class NonlinearMode(_PointCurve):
     linear: tuple = (float("nan"), float("nan"))
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
     problem_of: object = field(default=None, repr=False, compare=False)
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
 
     parameter = "amplitude"
 
@@ -359,7 +363,15 @@ class ModalResponse(_PointCurve):
     mode: object = field(default=None, repr=False, compare=False)
     special_points: tuple = ()
 
+    @property
+    def n_fev(self):
+        """Residual evaluations per point: none (a synthesis from the mode; its own work is the mode's)."""
+        return np.zeros_like(self.iterations)
 
+    @property
+    def n_jev(self):
+        """Jacobian evaluations per point: none."""
+        return np.zeros_like(self.iterations)
 
     def table(self):
         """:meth:`hbcore.Curve.table` with ``amplitude``, ``branch`` and ``phase``."""

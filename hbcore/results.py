@@ -417,7 +417,9 @@ class FrequencyResponse(SweepCurve):
         an adaptive sweep: the point also met ``rtol`` (``TOLERANCE_NOT_MET`` points are
         answers that missed it, and keep their numbers).
     iterations : ndarray of int, shape (m,)
-        Newton steps per point, retries included.
+        Newton steps per point, retries included (``n_iter``).
+    n_fev, n_jev : ndarray of int, shape (m,), or None
+        Residual and Jacobian evaluations per point (every one of the sweep on the point it served).
     residual : ndarray, shape (m,)
         Final scaled residual norm per point.
     times : ndarray, shape (m,)
@@ -475,6 +477,8 @@ class FrequencyResponse(SweepCurve):
     n_harmonics: np.ndarray = field(default=None, repr=False)
     estimate: np.ndarray = field(default=None, repr=False)
     solutions: tuple = field(default=None, repr=False, compare=False)
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "status", SweepStatus(self.status))
@@ -547,6 +551,8 @@ class FrequencyResponse(SweepCurve):
             status=self.status[i],
             message=self._point_message(i),
             n_iter=int(self.iterations[i]),
+            n_fev=0 if self.n_fev is None else int(self.n_fev[i]),
+            n_jev=0 if self.n_jev is None else int(self.n_jev[i]),
             residual_norms=np.array([self.residual[i]]),
             time=float(self.times[i]),
             problem=self.problem,

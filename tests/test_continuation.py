@@ -157,7 +157,7 @@ def test_cubic_passes_both_folds_and_stops_exactly_at_the_bounds():
     assert folds[1].lam == pytest.approx(-2.0, abs=3e-13) and folds[1].x[0] == pytest.approx(1.0, abs=3e-13)  # 2.4e-14
     # x parametrises the S-curve, so it must increase monotonically along the branch
     assert np.all(np.diff(branch.x[:, 0]) > 0)
-    assert branch.n_fev > 0 and branch.n_jev > 0 and branch.n_steps == branch.n_points - 1
+    assert branch.total_fev > 0 and branch.total_jev > 0 and branch.n_steps == branch.n_points - 1
     assert "fold ×2" in repr(branch)
 
 

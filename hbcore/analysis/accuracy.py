@@ -434,15 +434,16 @@ class _LadderPolicy:
             if base.jumped[i]:
                 self.last.clear()  # the finer levels' last states lie where the sweep left
             sol = dataclasses.replace(base.solution(i), coefficients=base.raw_coefficients[i].copy())
-            rec.n_iter += int(base.iterations[i])
+            rec.add_work(sol)  # base.solution(i): the sweep's counters of the point
             rec.retries += int(base.retries[i])
             return sol, sol.coefficients.ravel()
-        res, n_it, n_retry = _ladder_point(solver, om, n, self.last, prev)
-        rec.n_iter += n_it
+        res, work, n_retry = _ladder_point(solver, om, n, self.last, prev)
+        rec.add_work(work)
         rec.retries += n_retry
         sol = Solution(omega=float(om), coefficients=prob.unpack(res.x).copy(), basis=prob.basis,
                        success=bool(res.success), status=res.status.name, message=res.message,
-                       n_iter=int(n_it), residual_norms=res.residual_norms, problem=prob)
+                       n_iter=work.n_iter, n_fev=work.n_fev, n_jev=work.n_jev, residual_norms=res.residual_norms,
+                       problem=prob)
         return sol, res.x
 
     def solve(self, march, i, om):
@@ -480,6 +481,8 @@ def _adaptive_curve(system, omegas, records, policy):
     est = np.array([r.data["estimate"] for r in records], dtype=float).reshape(m)
     conv = np.array([r.success for r in records], dtype=bool).reshape(m)
     iters = np.array([r.n_iter for r in records], dtype=int).reshape(m)
+    n_fev = np.array([r.n_fev for r in records], dtype=int).reshape(m)
+    n_jev = np.array([r.n_jev for r in records], dtype=int).reshape(m)
     retries = np.array([r.retries for r in records], dtype=int).reshape(m)
     # One basis for the whole sweep: the largest one used; zero-padding a point solved on a
     # smaller one is exact (the same trigonometric polynomial, the same rms by Parseval).
@@ -502,7 +505,7 @@ def _adaptive_curve(system, omegas, records, policy):
     return FrequencyResponse(
         omega=omegas.copy(), coefficients=coefs, basis=top.basis, converged=conv, iterations=iters, residual=resid,
         times=times, retries=retries, status=tuple(status), message=msg, problem=top, raw_coefficients=raw,
-        n_harmonics=nh, estimate=est, solutions=tuple(sols), **sweep)
+        n_harmonics=nh, estimate=est, solutions=tuple(sols), n_fev=n_fev, n_jev=n_jev, **sweep)
 
 
 def _ladder_point(solver, omega, n, last, prev):

@@ -48,6 +48,7 @@ from .peaks import branch_peak
 from .response import resample_coefficients
 from .sweep import PointSolver
 from ..continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
+from ..continuation.march import Work
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
@@ -107,7 +108,10 @@ class ResponseBranch(ContinuationCurve):
     message, success
         From the continuation (``success`` only when it finished normally).
     stability_method : str or None
-    n_fev, n_jev, n_steps, n_failed_steps : int
+    n_fev, n_jev : ndarray of int, shape (m,)
+        Residual and Jacobian evaluations per point (the continuation's, :class:`~hbcore.Branch`;
+        the start's correction on the first point); ``total_fev``, ``total_jev`` their sums.
+    n_steps, n_failed_steps : int
     time : float
         Wall time (s).
     branch : Branch
@@ -136,8 +140,8 @@ class ResponseBranch(ContinuationCurve):
     message: str
     success: bool
     stability_method: str = None
-    n_fev: int = 0
-    n_jev: int = 0
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
     n_steps: int = 0
     n_failed_steps: int = 0
     time: float = 0.0
@@ -407,7 +411,7 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     if x0.size != family.base.n_unknowns:
         raise ValueError(f"`x0` must have {family.base.n_unknowns} entries, got {x0.size}.")
     context = _Context(system, family, method, options, newton, parameter, omega, mode, test_functions, branch_points)
-    x_start, message = _correct_start(family, x0, lam0, newton)
+    x_start, message, work = _correct_start(family, x0, lam0, newton)
     if x_start is None:
         out = _empty(context, message, time.perf_counter() - t0)
         if throw:
@@ -415,25 +419,29 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
         logger.warning("continue_response: %s", message)
         return out
     return _run(context, x_start, span, mode=mode, n_grid=n_grid, max_points=max_points, callback=callback,
-                throw=throw, t0=t0, both_from=start)
+                throw=throw, t0=t0, both_from=start, start_work=work)
 
 
 def _correct_start(family, x0, lam0, newton):
     """Correct the start at fixed λ: Newton with the caller's options, then the sweep's retry ladder.
 
-    Returns ``(x, '')`` or ``(None, message)``.  The ladder (:class:`~hbcore.sweep.PointSolver`:
+    Returns ``(x, '', work)`` or ``(None, message, work)``, ``work`` the
+    :class:`~hbcore.continuation.march.Work` it spent.  The ladder (:class:`~hbcore.sweep.PointSolver`:
     restart, regularisation homotopy) applies where the family's residual at λ is that of one
     HB problem (Ω and element parameters), which is where stiff regularised laws need it.
     """
-    res = _newton(lambda x: family.residual(x, lam0), x0, jac=lambda x: family.jacobian(x, lam0), options=newton)
+    work = Work()
+    res = work.add(_newton(lambda x: family.residual(x, lam0), x0, jac=lambda x: family.jacobian(x, lam0),
+                           options=newton))
     if res.success:
-        return res.x, ""
+        return res.x, "", work
     if family.kind in ("omega", "element", "family"):
-        ladder, _, _ = PointSolver(family.problem_at(lam0), newton).point(family.omega(lam0), [x0])
+        ladder, w, _ = PointSolver(family.problem_at(lam0), newton).point(family.omega(lam0), [x0])
+        work.add(w)
         if ladder.success:
-            return ladder.x, ""
+            return ladder.x, "", work
     return None, (f"Newton failed to correct the start point at fixed λ = {lam0:.6g} ({res.message}); "
-                  "pass a converged `x0` (e.g. an hbcore.solve Solution) or `newton=hbcore.Newton(max_iter=...)`.")
+                  "pass a converged `x0` (e.g. an hbcore.solve Solution) or `newton=hbcore.Newton(max_iter=...)`."), work
 
 
 def _empty(context, message, elapsed):
@@ -443,7 +451,8 @@ def _empty(context, message, elapsed):
     return ResponseBranch(
         parameter=family.name, values=empty, omega=empty, coefficients=np.zeros((0, n_dof, nc)),
         basis=family.basis, rms=empty, rms_ac=empty, stable=None, multipliers=None, special_points=(),
-        newton_iterations=np.zeros(0, dtype=int), step_kind=np.zeros(0, dtype="<U9"), status="failed",
+        newton_iterations=np.zeros(0, dtype=int), n_fev=np.zeros(0, dtype=int), n_jev=np.zeros(0, dtype=int),
+        step_kind=np.zeros(0, dtype="<U9"), status="failed",
         message=message, success=False, time=elapsed, context=context, on_grid=np.zeros(0, dtype=bool),
     )
 
@@ -461,17 +470,20 @@ def _user_tests(test_functions):
     return dict(test_functions)
 
 
-def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None):
+def _run(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None,
+         start_work=None):
     if context.stability_note:  # say so before the run, once; the branch's message repeats it
         warnings.warn(context.stability_note, StabilityWarning, stacklevel=3)
     # Every Newton step and eigenproblem below is a small dense LU/eig: single-threaded BLAS
     # (docs/contributing.md: small dense linear algebra runs single-threaded).
     with single_threaded_blas():
         return _run_inner(context, x0, span, mode=mode, n_grid=n_grid, max_points=max_points,
-                          callback=callback, throw=throw, t0=t0, start=start, both_from=both_from)
+                          callback=callback, throw=throw, t0=t0, start=start, both_from=both_from,
+                          start_work=start_work)
 
 
-def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None):
+def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, t0, start=None, both_from=None,
+               start_work=None):
     family, method = context.family, context.stability
     tests = dict(context.test_functions) or None
     record = None
@@ -504,13 +516,13 @@ def _run_inner(context, x0, span, *, mode, n_grid, max_points, callback, throw, 
         br = continuation(family, x0, float(span[0]), arclength=context.options, direction=direction,
                           lam_bounds=(lo, hi), max_points=max_points, callback=callback,
                           test_functions=tests, record=record)
-    out = _to_response(context, br, stab, time.perf_counter() - t0)
+    out = _to_response(context, br, stab, time.perf_counter() - t0, start_work)
     if throw and not out.success:
         raise ConvergenceError(f"continue_response failed: {out.message}", out)
     return out
 
 
-def _to_response(context, br, stab, elapsed):
+def _to_response(context, br, stab, elapsed, start_work=None):
     family, method = context.family, context.stability
     basis = family.basis
     m = br.n_points
@@ -527,7 +539,7 @@ def _to_response(context, br, stab, elapsed):
     specials = _special_points(br, family, stab, stable, coefs, n_uns)
     for arr in (coefs, omega, rms, rms_ac) + ((mult, stable) if mult is not None else ()):
         arr.setflags(write=False)
-    fields = from_branch(br)
+    fields = from_branch(br, start_work)
     if context.stability_note and mult is not None:
         fields["message"] = f"{fields['message']}; {context.stability_note}"
     return ResponseBranch(
@@ -538,13 +550,21 @@ def _to_response(context, br, stab, elapsed):
     )
 
 
-def from_branch(br):
+def from_branch(br, start_work=None):
     """The fields a :class:`ResponseBranch` takes from its generic continuation ``br`` as they are:
     ``values``, its counters, status and message, ``branch`` itself (forced responses here, limit
-    cycles in :mod:`hbcore.limitcycle`)."""
+    cycles in :mod:`hbcore.limitcycle`); ``start_work`` (a :class:`~hbcore.continuation.march.Work`,
+    the start's correction before the continuation) is counted on the first point."""
+    n_fev, n_jev = br.n_fev, br.n_jev
+    if start_work is not None and br.n_points:
+        n_fev, n_jev = n_fev.copy(), n_jev.copy()
+        n_fev[0] += start_work.n_fev
+        n_jev[0] += start_work.n_jev
+        n_fev.setflags(write=False)
+        n_jev.setflags(write=False)
     return dict(values=br.lam, newton_iterations=br.newton_iterations, step_kind=br.step_kind,
-                status=str(br.status), message=br.message, success=bool(br.success), n_fev=br.n_fev,
-                n_jev=br.n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, branch=br,
+                status=str(br.status), message=br.message, success=bool(br.success), n_fev=n_fev,
+                n_jev=n_jev, n_steps=br.n_steps, n_failed_steps=br.n_failed_steps, branch=br,
                 on_grid=br.on_grid)
 
 

@@ -118,6 +118,16 @@ class ResponseMap(SweepCurve):
     def _point_statuses(self):
         return [st for fr in self.responses for st in fr.status]
 
+    @property
+    def n_fev(self):
+        """Residual evaluations per point, shape ``(n_rows, n_omega)`` (the rows' sweeps' ``n_fev``)."""
+        return np.stack([fr.n_fev for fr in self.responses]) if self.responses else np.zeros((0, self.omega.size), int)
+
+    @property
+    def n_jev(self):
+        """Jacobian evaluations per point, shape ``(n_rows, n_omega)``."""
+        return np.stack([fr.n_jev for fr in self.responses]) if self.responses else np.zeros((0, self.omega.size), int)
+
     def table(self):
         """One dict per point: ``row`` (the row value), then the columns of :meth:`hbcore.Curve.table`."""
         rows = []

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validate
-from ..continuation.march import March, PointRecord
+from ..continuation.march import March, PointRecord, Work
 from ..errors import ArgumentError, ArgumentTypeError
 from ..fourier import FourierBasis
 from ..modal import NonlinearMode
@@ -153,15 +153,11 @@ class _ModePolicy:
         self.newton = newton
         self.start = start  # (λ, y) of the cold start
         self.tangent = None  # dy/dλ at the last converged point
-        self.work = [0, 0, 0]
+        self.work = Work()  # every Newton solve's counters (a point's: the change over its solve)
 
     def solve_at(self, lam, y0):
         fun, jac = self.ext.at(lam)
-        res = _newton(fun, y0, jac=jac, options=self.newton)
-        self.work[0] += res.n_iter
-        self.work[1] += res.n_fev
-        self.work[2] += res.n_jev
-        return res
+        return self.work.add(_newton(fun, y0, jac=jac, options=self.newton))
 
     def tangent_at(self, y, lam):
         """``dy/dλ`` at a converged point, and ``dω/dλ``."""
@@ -195,6 +191,7 @@ class _ModePolicy:
     def solve(self, march, index, lam):
         last_lam, last_y = march.last
         retries, iters = 0, 0
+        work0 = Work().add(self.work)
         if last_y is None:
             lam0, y0 = self.start
             res = self.solve_at(lam, y0)
@@ -218,8 +215,10 @@ class _ModePolicy:
                 res, it, _ = self._reach(last_lam, last_y, self.tangent, lam, level)
                 iters += it
                 level += 1
+        spent = self.work.since(work0)
         record = PointRecord(value=lam, x=res.x, success=bool(res.success), n_iter=iters, retries=retries,
-                             status=res.status.name, data={"residual": res.residual_norm})
+                             n_fev=spent.n_fev, n_jev=spent.n_jev, status=res.status.name,
+                             data={"residual": res.residual_norm})
         if res.success:
             march.accept(lam, res.x)
             self.tangent = self.tangent_at(res.x, lam)
@@ -401,6 +400,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     return NonlinearMode(
         amplitude=amps, omega=omega, damping_ratio=xi, coefficients=coefs, basis=hb.basis, converged=ok,
         iterations=np.array([r.n_iter for r in records], dtype=int),
+        n_fev=np.array([r.n_fev for r in records], dtype=int), n_jev=np.array([r.n_jev for r in records], dtype=int),
         residual=np.array([r.data["residual"] for r in records]), times=np.array([r.time for r in records]),
         status=statuses, message=msg, definition=definition, mode=mode, system=system, special_points=specials,
         unfolding=unfolding, shares=shares, linear=(float(om_lin[mode]), float(xi_lin[mode])),

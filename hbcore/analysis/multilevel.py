@@ -8,6 +8,7 @@ those coarse solutions along the sweep, :func:`rank_starts` orders the fine star
 import numpy as np
 
 from .._krylov import RecycledLU
+from ..continuation.march import Work
 
 __all__ = ["CoarseLevel", "rank_starts"]
 
@@ -26,8 +27,13 @@ class CoarseLevel:
         self.nf, self.nc = problem.n_coef, coarse.n_coef
         self.history = []  # (omega, coarse x) at the omegas of the sweep's history
         self.pending = None  # (omega, coarse x) solved for the point being solved
-        self.steps = 0  # coarse Newton steps so far
+        self.work = Work()  # the coarse solves' work so far
         self.workspace = RecycledLU()
+
+    @property
+    def steps(self):
+        """Coarse Newton steps so far."""
+        return self.work.n_iter
 
     def restrict(self, x):
         return x.reshape(-1, self.nf)[:, :self.nc].ravel()
@@ -49,8 +55,7 @@ class CoarseLevel:
         if len(self.history) >= 2 and self.history[-2][0] != w1:
             w0, c0 = self.history[-2]
             guess = c1 + (c1 - c0) * (omega - w1) / (w1 - w0)
-        res = self.solve(self.coarse, omega, guess, self.options, self.workspace)
-        self.steps += res.n_iter
+        res = self.work.add(self.solve(self.coarse, omega, guess, self.options, self.workspace))
         if not res.success:
             return ()
         self.pending = (omega, res.x)
@@ -63,8 +68,7 @@ class CoarseLevel:
         xc = self.pending[1] if self.pending is not None and self.pending[0] == omega else None
         if xc is None or not self._same_branch(xc, x):
             # re-anchor on the fine solution: a coarse Newton from its truncation
-            res = self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace)
-            self.steps += res.n_iter
+            res = self.work.add(self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace))
             xc = res.x if res.success and self._same_branch(res.x, x) else None
         if xc is None:
             self.history = []

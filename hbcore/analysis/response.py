@@ -18,6 +18,7 @@ from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, Declara
 from ..fourier import FourierBasis
 from ..orbit.harmonic import HBProblem
 from ..results import Solution, iterate
+from ..continuation.march import Work
 from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
 from ..system import System
 
@@ -82,7 +83,8 @@ COARSE_START_HARMONICS = 64
 
 
 def _start(problem, omega, x0, options):
-    """``(start, n_iter)``: the start vector and the Newton steps spent to find it.
+    """``(start, work)``: the start vector and the work spent to find it (a
+    :class:`~hbcore.continuation.march.Work`).
 
     Without ``x0`` on a basis of at least :data:`COARSE_START_HARMONICS` harmonics, the solution
     on ``Nh/4`` harmonics (itself started the same way) zero-padded; else :func:`_initial`.
@@ -94,12 +96,12 @@ def _start(problem, omega, x0, options):
         except DeclarationError:  # e.g. a forcing harmonic above the coarse basis
             coarse = None
         if coarse is not None:
-            x, n0 = _start(coarse, omega, None, options)
-            res = newton_at(coarse, omega, x, options)
+            x, work = _start(coarse, omega, None, options)
+            res = work.add(newton_at(coarse, omega, x, options))
             if res.success:
                 A = resample_coefficients(coarse.unpack(res.x), coarse.basis, problem.basis)
-                return A.ravel(), n0 + res.n_iter
-    return _initial(problem, omega, x0), 0
+                return A.ravel(), work
+    return _initial(problem, omega, x0), Work()
 
 
 def _coarse_start(problem, x0):
@@ -171,7 +173,8 @@ class _ForcingProblem:
 
 
 def _forcing_homotopy(problem, omega, options):
-    """A cold point by continuation in the forcing: ``(NewtonResult or None, Newton steps)``.
+    """A cold point by continuation in the forcing: ``(NewtonResult or None, work)`` (a
+    :class:`~hbcore.continuation.march.Work`: Newton steps, residual and Jacobian evaluations).
 
     The forcing scaled by :data:`FORCING_HOMOTOPY_START` is solved from the scaled linear
     response, then followed by pseudo-arclength continuation in the scale ``s`` (through its
@@ -181,17 +184,16 @@ def _forcing_homotopy(problem, omega, options):
     """
     from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 
+    n_total = Work()
     if type(problem) is not HBProblem:  # a condensed problem's forcing enters through its reduction
-        return None, 0
+        return None, n_total
     P = problem.forcing
     if not np.any(P):
-        return None, 0
+        return None, n_total
     fp = _ForcingProblem(problem, omega)
     s0 = FORCING_HOMOTOPY_START
     lin = problem.linear_solution(omega)
-    n_total = 0
-    first = newton_at(_Shifted(fp, s0), omega, s0 * lin, options)
-    n_total += first.n_iter
+    first = n_total.add(newton_at(_Shifted(fp, s0), omega, s0 * lin, options))
     if not first.success:
         return None, n_total
     amp = max(float(np.max(np.abs(lin))), 1e-12)
@@ -204,12 +206,11 @@ def _forcing_homotopy(problem, omega, options):
         return None, n_total
     while cont.status == ContinuationStatus.RUNNING:
         cont.step()
-    br = cont.branch()
-    n_total += int(np.sum(br.newton_iterations))
+    br = n_total.add_branch(cont.branch())
     if br.n_points < 2 or abs(br.lam[-1] - 1.0) > 1e-10:
         return None, n_total
-    res = newton_at(problem, omega, br.x[-1], options)
-    return res, n_total + res.n_iter
+    res = n_total.add(newton_at(problem, omega, br.x[-1], options))
+    return res, n_total
 
 
 class _Shifted:
@@ -280,18 +281,18 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
         solver = PointSolver(problem, opts)
         # the cold linear start is solved as a sweep's first point (hbcore.sweep, "Cold start")
         if x0 is None and not _coarse_start(problem, x0):
-            res, n_iter, _ = solver.cold(omega, start)
+            res, work, _ = solver.cold(omega, start)
         else:
-            res, n_iter, _ = solver.point(omega, [start])
+            res, work, _ = solver.point(omega, [start])
         if x0 is None and not res.success and res.status.name != "SINGULAR":
             # the last rung of a cold start: the forcing ramped in by continuation (a softening
             # spring's linear start falls beyond its escape amplitude; the ramp stays on the state)
-            ramp, n_ramp = _forcing_homotopy(problem, omega, opts)
-            n_iter += n_ramp
+            ramp, w = _forcing_homotopy(problem, omega, opts)
+            work.add(w)
             if ramp is not None and ramp.success:
                 res = ramp
-        n_iter += n_start
-    sol = to_solution(problem, omega, res, n_iter, time.perf_counter() - t0)
+        work.add(n_start)
+    sol = to_solution(problem, omega, res, work, time.perf_counter() - t0)
     if res.status.name == "SINGULAR":
         sol = _stuck_or(sol, problem, omega, t0)
     if throw and not sol.success:
@@ -407,7 +408,7 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
                     f"`omegas` of {omegas.size} frequencies on {problem.n_dof} DOFs × {problem.n_coef} coefficients",
                     "sweep fewer frequencies at a time (a map of rows, or several sweeps).")
     coarse = _coarse_problem(problem, multilevel)
-    cold = []  # (Ω, Newton steps of its coarse start) of every cold start the sweep asked for
+    cold = []  # (Ω, the work of its coarse start) of every cold start the sweep asked for
 
     def x0_guess(om):
         x, n = _start(problem, om, x0, opts)
@@ -419,8 +420,11 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
                predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse,
                cold_homotopy=x0 is None and not _coarse_start(problem, x0), ramp=_forcing_homotopy)
-    for om, n in cold:  # the coarse-start work belongs to the point it started
-        fr.iterations[np.flatnonzero(omegas == om)[0]] += n
+    for om, w in cold:  # the coarse-start work belongs to the point it started
+        i = np.flatnonzero(omegas == om)[0]
+        fr.iterations[i] += w.n_iter
+        fr.n_fev[i] += w.n_fev
+        fr.n_jev[i] += w.n_jev
     if throw and not fr.success:
         raise ConvergenceError(f"frequency_response: {fr.message}", fr)
     return fr

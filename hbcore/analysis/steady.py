@@ -90,6 +90,17 @@ class SteadyStates:
         return curve_status([True] * len(self.branches), stopped_early=not self.success)
 
     @property
+    def total_fev(self):
+        """Residual evaluations of the whole computation: its curves' ``n_fev`` summed (each
+        curve counts them per point)."""
+        return sum(int(np.sum(c.n_fev)) for c in (*self.branches, self.up, self.down) if c is not None)
+
+    @property
+    def total_jev(self):
+        """Jacobian evaluations of the whole computation (its curves' ``n_jev`` summed)."""
+        return sum(int(np.sum(c.n_jev)) for c in (*self.branches, self.up, self.down) if c is not None)
+
+    @property
     def special_points(self):
         """Folds and bifurcations of every branch, as ``(branch index, ResponseSpecialPoint)``."""
         return tuple((k, p) for k, br in enumerate(self.branches) for p in br.special_points)

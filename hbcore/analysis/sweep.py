@@ -81,7 +81,7 @@ from ..newton import Newton, newton as _newton
 from ..orbit.family import ResponseFamily
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
 from .._krylov import RecycledLU
-from ..continuation.march import March, PointRecord
+from ..continuation.march import March, PointRecord, Work
 from .multilevel import CoarseLevel, rank_starts
 
 __all__ = ["OmegaProblem", "PointSolver", "full_coefficients", "newton_at", "sweep", "to_solution"]
@@ -122,8 +122,9 @@ def newton_at(problem, omega, x0, options, workspace=None, r0=None):
                    jac_change=None if change is None else jac_change, r0=r0)
 
 
-def to_solution(problem, omega, res, n_iter, elapsed):
-    """A :class:`~hbcore.Solution` from a Newton result at ``omega``."""
+def to_solution(problem, omega, res, work, elapsed):
+    """A :class:`~hbcore.Solution` from a Newton result at ``omega``; ``work`` (a
+    :class:`~hbcore.continuation.march.Work` or a record) the point's counters, retries included."""
     return Solution(
         omega=float(omega),
         coefficients=full_coefficients(problem, res.x, omega),
@@ -131,9 +132,9 @@ def to_solution(problem, omega, res, n_iter, elapsed):
         success=bool(res.success),
         status=res.status.name,
         message=res.message,
-        n_iter=int(n_iter),
-        n_fev=res.n_fev,
-        n_jev=res.n_jev,
+        n_iter=int(work.n_iter),
+        n_fev=int(work.n_fev),
+        n_jev=int(work.n_jev),
         residual_norms=res.residual_norms,
         time=elapsed,
         problem=problem,
@@ -178,29 +179,28 @@ class PointSolver:
             return self.point(omega, [x0])
         opt = self.options
         first = newton_at(self.problem, omega, x0, dataclasses.replace(opt, max_iter=1), self.workspace)
-        total = first.n_iter
+        total = Work()
+        total.add(first)
         if first.success:
             return first, total, 0
         # n_fev = the start's residual + the full step's + one per halving
         if first.n_iter == 1 and first.n_fev - 2 <= COLD_FIRST_HALVINGS:
-            res = newton_at(self.problem, omega, first.x, opt, self.workspace)
-            total += res.n_iter
+            res = total.add(newton_at(self.problem, omega, first.x, opt, self.workspace))
             if res.success:
                 return res, total, 0
         x = x0
         for factor in COLD_HOMOTOPY:
-            res = newton_at(self._homotopy_problem(factor), omega, x, opt)
-            total += res.n_iter
+            res = total.add(newton_at(self._homotopy_problem(factor), omega, x, opt))
             if res.success:  # a failed stage hands on its start: the next one is smoother than the law
                 x = res.x
-        res = newton_at(self.problem, omega, x, opt, self.workspace)
-        total += res.n_iter
+        res = total.add(newton_at(self.problem, omega, x, opt, self.workspace))
         if res.success:
             return res, total, 1
-        best, n_it, tries = self.point(omega, [x0])
+        best, work, tries = self.point(omega, [x0])
         if not best.success and res.residual_norm < best.residual_norm:
             best = res
-        return best, total + n_it, tries + 1
+        total.add(work)
+        return best, total, tries + 1
     # --- end of the cold start ---------------------------------------------------------------
 
     def point(self, omega, guesses, fallback_omega=None, fallback_x=None, residuals=()):
@@ -211,17 +211,17 @@ class PointSolver:
 
         Returns
         -------
-        (NewtonResult, int, int)
-            The best result (converged, or the one with the smallest residual), the Newton
-            steps spent in total and the number of fall-backs tried.
+        (NewtonResult, Work, int)
+            The best result (converged, or the one with the smallest residual), the work spent
+            in total (:class:`~hbcore.continuation.march.Work`: Newton steps, residual and
+            Jacobian evaluations) and the number of fall-backs tried.
         """
-        total = 0
+        total = Work()
         best = None
         tries = 0
         for j, g in enumerate(guesses):
             r0 = residuals[j] if j < len(residuals) else None
-            res = newton_at(self.problem, omega, g, self.options, self.workspace, r0)
-            total += res.n_iter
+            res = total.add(newton_at(self.problem, omega, g, self.options, self.workspace, r0))
             if res.success:
                 return res, total, tries
             best = res if best is None or res.residual_norm < best.residual_norm else best
@@ -231,8 +231,7 @@ class PointSolver:
                 x = fallback_x
                 ok = True
                 for om in np.linspace(fallback_omega, omega, n_sub + 1)[1:]:
-                    res = newton_at(self.problem, om, x, self.options, self.workspace)
-                    total += res.n_iter
+                    res = total.add(newton_at(self.problem, om, x, self.options, self.workspace))
                     if not res.success:
                         ok = False
                         break
@@ -246,12 +245,10 @@ class PointSolver:
             x = start
             for factor in (100.0, 10.0, 3.0):
                 hp = self._homotopy_problem(factor)
-                res = newton_at(hp, omega, x, self.options)
-                total += res.n_iter
+                res = total.add(newton_at(hp, omega, x, self.options))
                 if res.success:
                     x = res.x
-            res = newton_at(self.problem, omega, x, self.options, self.workspace)
-            total += res.n_iter
+            res = total.add(newton_at(self.problem, omega, x, self.options, self.workspace))
             tries += 1
             if res.success:
                 return res, total, tries
@@ -275,12 +272,12 @@ _MAX_POINTS = 200
 class _Crossing:
     x: np.ndarray
     special_points: tuple
-    n_iter: int
     branch: object
 
 
-def _cross(problem, history, omega_to, far, newton_options):
-    """Follow the curve from the last converged point to its first forward crossing of ``omega_to``.
+def _cross(problem, history, omega_to, far, newton_options, work):
+    """Follow the curve from the last converged point to its first forward crossing of ``omega_to``
+    (the continuation's work added to ``work``, a :class:`~hbcore.continuation.march.Work`).
 
     ``history`` holds the last (Ω, x) pairs (one or two); ``far`` is the other end of the
     swept range.  Returns a :class:`_Crossing` or ``None`` when the curve leaves the range,
@@ -311,12 +308,12 @@ def _cross(problem, history, omega_to, far, newton_options):
         return None
     while cont.status == ContinuationStatus.RUNNING:
         cont.step()
-    br = cont.branch()
+    br = work.add_branch(cont.branch())
     if br.status != ContinuationStatus.FINISHED or br.n_points < 2:
         return None
     if abs(br.lam[-1] - omega_to) > 1e-12 * (1.0 + abs(omega_to)):
         return None
-    return _Crossing(br.x[-1].copy(), br.special_points, int(np.sum(br.newton_iterations)), br)
+    return _Crossing(br.x[-1].copy(), br.special_points, br)
 
 
 def _turns(point):
@@ -375,7 +372,7 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
     user = None
     if callback is not None:
         def user(i, rec):
-            callback(i, to_solution(problem, rec.value, rec.data["res"], rec.n_iter, rec.time))
+            callback(i, to_solution(problem, rec.value, rec.data["res"], rec, rec.time))
     records = March(omegas, policy, callback=user, progress=progress, label="frequency_response").run()
     return _response(problem, omegas, records, policy)
 
@@ -394,8 +391,9 @@ class SweepPolicy:
         self.specials = []
         self.lo, self.hi = float(omegas.min()), float(omegas.max())
 
-    def _starts(self, march, om):
-        """The starts of the point at ``om``: (guesses, their residuals, secant guess, coarse used)."""
+    def _starts(self, march, om, work):
+        """The starts of the point at ``om``: (guesses, their residuals, secant guess, coarse used);
+        the residuals evaluated to rank them counted in ``work``."""
         history, level = march.history, self.level
         guesses, start_residuals, x_pred, use_level = [], (), None, False
         if not history:
@@ -412,18 +410,19 @@ class SweepPolicy:
         if coarse_starts:
             guesses, start_residuals, self.last_win = rank_starts(self.problem, om, guesses + list(coarse_starts),
                                                                    self.last_win)
+            work.n_fev += len(guesses)
         guesses.append(march.last[1])
         return guesses, start_residuals, x_pred, use_level
 
-    def _follow(self, march, i, om, res, n_it, n_retry, rec):
-        """``folds='follow'``: a failed or jumped point reached by continuation through the folds."""
+    def _follow(self, march, i, om, res, work, n_retry, rec):
+        """``folds='follow'``: a failed or jumped point reached by continuation through the folds
+        (its work added to ``work``)."""
         history, problem, options = march.history, self.problem, self.options
         far = self.lo if om > history[-1][0] else self.hi
         rec.data["crossings"] += 1
-        crossing = _cross(problem, history, om, far, options)
+        crossing = _cross(problem, history, om, far, options, work)
         if crossing is not None:
-            polished = newton_at(problem, om, crossing.x, options, self.solver.workspace)
-            n_it += crossing.n_iter + polished.n_iter
+            polished = work.add(newton_at(problem, om, crossing.x, options, self.solver.workspace))
             if polished.success:
                 n_fold = sum(1 for p in crossing.special_points if _turns(p))
                 if n_fold or not res.success:
@@ -433,63 +432,70 @@ class SweepPolicy:
                 self.specials.extend((i, p) for p in _special(problem, crossing.special_points))
                 if n_fold:
                     logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
-        return res, n_it, n_retry
+        return res, n_retry
 
-    def _restart(self, om, res, n_it, n_retry, rec):
+    def _restart(self, om, res, work, n_retry, rec):
         """A point the warm starts and the fold crossing could not reach: a cold start at ``om``
         (the first point's ladder), then the forcing ramped in (:func:`hbcore.solve`'s last rung).
         The state found is on another branch than the history's (``jumped``; the fold or corner
-        between them was not located)."""
+        between them was not located; its work added to ``work``)."""
         x = self.x0_guess(om)
         if self.cold_homotopy:
-            cold, n, tries = self.solver.cold(om, x)
+            cold, w, tries = self.solver.cold(om, x)
         else:
-            cold, n, tries = self.solver.point(om, [x])
-        n_it, n_retry = n_it + n, n_retry + tries + 1
+            cold, w, tries = self.solver.point(om, [x])
+        work.add(w)
+        n_retry += tries + 1
         if not cold.success and cold.status.name != "SINGULAR" and self.ramp is not None:
-            ramp, n = self.ramp(self.problem, om, self.options)
-            n_it, n_retry = n_it + n, n_retry + 1
+            ramp, w = self.ramp(self.problem, om, self.options)
+            work.add(w)
+            n_retry += 1
             cold = ramp if ramp is not None else cold
         if cold.success:
             rec.data["jumped"] = True
             logger.info("frequency_response: Ω=%g reached by a cold start after a failed crossing", om)
-            return cold, n_it, n_retry
-        return (cold if cold.residual_norm < res.residual_norm else res), n_it, n_retry
+            return cold, n_retry
+        return (cold if cold.residual_norm < res.residual_norm else res), n_retry
 
     def solve(self, march, i, om):
         """Solve the sweep point ``i`` at ``om``; returns its :class:`PointRecord`."""
         problem, level, history = self.problem, self.level, march.history
         rec = PointRecord(value=om, x=None, success=False, data=dict(jumped=False, crossings=0, coarse=0))
-        steps0 = level.steps if level is not None else 0
-        guesses, start_residuals, x_pred, use_level = self._starts(march, om)
+        coarse0 = dataclasses.replace(level.work) if level is not None else None
+        work = Work()
+        guesses, start_residuals, x_pred, use_level = self._starts(march, om, work)
         fb_om, fb_x = march.last
         if self.cold_homotopy and not history:
-            res, n_it, n_retry = self.solver.cold(om, guesses[0])
+            res, w, n_retry = self.solver.cold(om, guesses[0])
         else:
-            res, n_it, n_retry = self.solver.point(om, guesses, fb_om, fb_x, start_residuals)
+            res, w, n_retry = self.solver.point(om, guesses, fb_om, fb_x, start_residuals)
+        work.add(w)
         suspect = not res.success
         if (self.folds == "follow" and not suspect and x_pred is not None
                 and _jump_suspected(res.x, x_pred, history[-1][1])):
-            suspect, n_check = _confirm_jump(problem, history, om, res.x, self.options)
-            n_it += n_check
+            suspect, w = _confirm_jump(problem, history, om, res.x, self.options)
+            work.add(w)
         if self.folds == "follow" and history and suspect and om != history[-1][0]:
-            res, n_it, n_retry = self._follow(march, i, om, res, n_it, n_retry, rec)
+            res, n_retry = self._follow(march, i, om, res, work, n_retry, rec)
             if not res.success:
-                res, n_it, n_retry = self._restart(om, res, n_it, n_retry, rec)
+                res, n_retry = self._restart(om, res, work, n_retry, rec)
         jumped = rec.data["jumped"]
         if res.success:
             if jumped:
                 march.forget()  # the secant through a jump would point off the new branch
             march.accept(om, res.x)
-            if use_level or (level is not None and n_it - (level.steps - steps0) >= MULTILEVEL_MIN_STEPS):
+            if use_level or (level is not None
+                             and work.n_iter - level.work.since(coarse0).n_iter >= MULTILEVEL_MIN_STEPS):
                 level.accept(om, res.x, restart=bool(jumped))
         else:
             logger.debug("frequency_response: no convergence at Ω=%g (%s)", om, res.status.name)
         if level is not None:  # the coarse level's work belongs to the point it served
-            rec.data["coarse"] = level.steps - steps0
-            self.last_fine = n_it
-            n_it += rec.data["coarse"]
-        rec.x, rec.success, rec.n_iter, rec.retries, rec.status = res.x, bool(res.success), n_it, n_retry, res.status.name
+            coarse = level.work.since(coarse0)
+            rec.data["coarse"] = coarse.n_iter
+            self.last_fine = work.n_iter
+            work.add(coarse)
+        rec.add_work(work)
+        rec.x, rec.success, rec.retries, rec.status = res.x, bool(res.success), n_retry, res.status.name
         rec.data.update(res=res, raw=full_coefficients(problem, res.x, om), residual=res.residual_norm)
         return rec
 
@@ -506,6 +512,8 @@ def _response(problem, omegas, records, policy):
             coefs[i] = raw[i]
     conv = np.array([r.success for r in records], dtype=bool).reshape(m)
     iters = np.array([r.n_iter for r in records], dtype=int).reshape(m)
+    n_fev = np.array([r.n_fev for r in records], dtype=int).reshape(m)
+    n_jev = np.array([r.n_jev for r in records], dtype=int).reshape(m)
     resid = np.array([r.data["residual"] for r in records], dtype=float).reshape(m)
     times = np.array([r.time for r in records], dtype=float).reshape(m)
     retries = np.array([r.retries for r in records], dtype=int).reshape(m)
@@ -520,7 +528,7 @@ def _response(problem, omegas, records, policy):
         omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
         residual=resid, times=times, retries=retries, status=tuple(r.status for r in records), message=message,
         problem=problem, raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
-        coarse_iterations=coarse_iters,
+        coarse_iterations=coarse_iters, n_fev=n_fev, n_jev=n_jev,
     )
 
 
@@ -584,16 +592,16 @@ def _confirm_jump(problem, history, omega, x, options):
     secant through the two points before it on the old branch's side.  Returns
     ``(suspected, newton_steps)``: ``True`` when the change stays concentrated in one half on
     every level (or a midpoint does not converge), ``False`` as soon as a midpoint lies near
-    the chord of its interval.
+    the chord of its interval.  ``newton_steps`` is a :class:`~hbcore.continuation.march.Work`
+    (with the residual and Jacobian evaluations).
     """
     (w_prev, x_prev), (wa, xa) = (history[-2], history[-1]) if len(history) >= 2 else ((None, None), history[-1])
     wb, xb = omega, x
-    steps = 0
+    steps = Work()
     for _ in range(JUMP_CHECK_LEVELS):
         wm = 0.5 * (wa + wb)
         start = xa if w_prev is None or w_prev == wa else xa + (xa - x_prev) * (wm - wa) / (wa - w_prev)
-        res = newton_at(problem, wm, start, options)
-        steps += res.n_iter
+        res = steps.add(newton_at(problem, wm, start, options))
         if not res.success:
             return True, steps
         half = 0.5 * float(np.linalg.norm(xb - xa))

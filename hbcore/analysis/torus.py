@@ -19,7 +19,7 @@ from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, PointWork, iterate
 from ..status import Status, SweepStatus
-from ..continuation.march import March, PointRecord
+from ..continuation.march import March, PointRecord, Work
 
 __all__ = [
     "QuasiPeriodicProblem",
@@ -221,6 +221,9 @@ class TorusResponse(SweepCurve):
     basis : TorusBasis
     converged : ndarray of bool, shape (m,)
     iterations : ndarray of int
+        Newton steps per point, the retry and the coarse start included (``n_iter``).
+    n_fev, n_jev : ndarray of int, shape (m,)
+        Residual and Jacobian evaluations per point, counted the same way.
     residual : ndarray
     times : ndarray
     status : SweepStatus
@@ -246,6 +249,8 @@ class TorusResponse(SweepCurve):
     status: SweepStatus  # per point, compares as the curve status
     message: str
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "status", SweepStatus(self.status))
@@ -329,6 +334,8 @@ def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):
     n_bad = int(len(ok) - np.sum(ok))
     return TorusResponse(omega1=arr[:, 0], omega2=arr[:, 1], coefficients=np.array([r.data["coefficients"] for r in records]),
                          basis=prob.basis, converged=np.array(ok), iterations=np.array([r.n_iter for r in records]),
+                         n_fev=np.array([r.n_fev for r in records], dtype=int),
+                         n_jev=np.array([r.n_jev for r in records], dtype=int),
                          residual=np.array([r.data["residual"] for r in records]),
                          times=np.array([r.data["time"] for r in records]), status=tuple(r.status for r in records),
                          raw_coefficients=np.array([r.data["raw"] for r in records]),
@@ -358,15 +365,15 @@ class _TorusPolicy:
             nan = np.full((prob.n_dof, prob.n_coef), np.nan)
             return PointRecord(value=w, x=None, success=False, status="EQUAL_FREQUENCIES",
                                data=dict(coefficients=nan, raw=nan, residual=np.nan, time=0.0))
-        sol = _solve(prob, w, self._guess(hist, w), self.opts)
-        n = sol.n_iter
+        work = Work()
+        sol = work.add(_solve(prob, w, self._guess(hist, w), self.opts))
         if not sol.success and hist:
-            sol = _solve(prob, w, hist[-1][1], self.opts)
-            n += sol.n_iter
+            sol = work.add(_solve(prob, w, hist[-1][1], self.opts))
         if sol.success:
             march.accept(w, sol.coefficients.ravel())
         # an unconverged iterate is no answer: NaN, so every measure is NaN there (as on every curve)
         coefs = sol.coefficients if sol.success else np.full_like(sol.coefficients, np.nan)
-        return PointRecord(value=w, x=sol.coefficients.ravel(), success=sol.success, n_iter=n, status=sol.status,
+        return PointRecord(value=w, x=sol.coefficients.ravel(), success=sol.success, n_iter=work.n_iter,
+                           n_fev=work.n_fev, n_jev=work.n_jev, status=sol.status,
                            data=dict(coefficients=coefs, raw=iterate(sol), residual=sol.residual_norms[-1],
                                      time=sol.time))

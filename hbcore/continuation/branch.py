@@ -87,8 +87,10 @@ class Branch(ContinuationCurve):
     message : str
     n_steps, n_failed_steps : int
         Accepted steps and rejected attempts.
-    n_fev, n_jev : int
-        Calls of ``problem.residual`` and ``problem.jacobian``.
+    n_fev, n_jev : ndarray of int, shape (m,)
+        Calls of ``problem.residual`` and ``problem.jacobian`` per point: those made since the
+        previous point (rejected steps, halvings, located events included; the evaluations after
+        the last point on it), so they sum to the run's (``total_fev``, ``total_jev``).
     record : mapping of str to ndarray, shape (m, ...)
         Per-point values returned by the ``record(x, lam)`` callable.
     test_values : mapping of str to ndarray, shape (m,)
@@ -100,6 +102,8 @@ class Branch(ContinuationCurve):
     tangent: np.ndarray
     norm: np.ndarray
     newton_iterations: np.ndarray
+    n_fev: np.ndarray
+    n_jev: np.ndarray
     ds: np.ndarray
     on_grid: np.ndarray
     step_kind: np.ndarray
@@ -108,8 +112,6 @@ class Branch(ContinuationCurve):
     message: str
     n_steps: int = 0
     n_failed_steps: int = 0
-    n_fev: int = 0
-    n_jev: int = 0
     record: object = field(default_factory=lambda: types.MappingProxyType({}))
     test_values: object = field(default_factory=lambda: types.MappingProxyType({}))
 
@@ -185,7 +187,7 @@ class Branch(ContinuationCurve):
             f"success={self.success})\n"
             f"  special points: {sp}\n"
             f"  work: {self.n_steps} steps ({self.n_failed_steps} rejected), "
-            f"{self.n_fev} residual / {self.n_jev} Jacobian evaluations\n"
+            f"{self.total_fev} residual / {self.total_jev} Jacobian evaluations\n"
             f"  {self.message}"
         )
 
@@ -218,6 +220,10 @@ def join_halves(back, fwd):
 
     joined = {name: cat(getattr(back, name), getattr(fwd, name))
               for name in ("lam", "x", "norm", "newton_iterations", "on_grid", "step_kind")}
+    for name in ("n_fev", "n_jev"):  # the shared first point: both halves' work on it
+        joined[name] = cat(getattr(back, name), getattr(fwd, name))
+        if fwd.n_points:
+            joined[name][m - 1] += getattr(fwd, name)[0]
     joined["tangent"] = np.concatenate([-back.tangent[rev], fwd.tangent[1:]])
     # reversed: the distance to the new predecessor
     joined["ds"] = np.concatenate([[0.0], back.ds[1:][::-1], fwd.ds[1:]])
@@ -237,8 +243,6 @@ def join_halves(back, fwd):
         message=f"direction -1: {back.message} direction +1: {fwd.message}",
         n_steps=back.n_steps + fwd.n_steps,
         n_failed_steps=back.n_failed_steps + fwd.n_failed_steps,
-        n_fev=back.n_fev + fwd.n_fev,
-        n_jev=back.n_jev + fwd.n_jev,
         record=types.MappingProxyType(record),
         test_values=types.MappingProxyType(values),
     )

@@ -40,7 +40,42 @@ import numpy as np
 from .._progress import ProgressBar
 from .._threads import single_threaded_blas
 
-__all__ = ["March", "PointRecord"]
+__all__ = ["March", "PointRecord", "Work"]
+
+
+@dataclass
+class Work:
+    """The work a point's solve spent so far, retries included (mutable; a policy adds to it).
+
+    Attributes
+    ----------
+    n_iter, n_fev, n_jev : int
+        Newton steps, residual and Jacobian evaluations.
+    """
+
+    n_iter: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
+
+    def add(self, res):
+        """Add the counters of ``res`` (a :class:`~hbcore.NewtonResult`, a :class:`Work`, a
+        solution: anything with ``n_iter``, ``n_fev`` and ``n_jev``); returns ``res``."""
+        self.n_iter += int(res.n_iter)
+        self.n_fev += int(res.n_fev)
+        self.n_jev += int(res.n_jev)
+        return res
+
+    def since(self, earlier):
+        """The work done after ``earlier`` (a copy of this tally taken before), a new :class:`Work`."""
+        return Work(self.n_iter - earlier.n_iter, self.n_fev - earlier.n_fev, self.n_jev - earlier.n_jev)
+
+    def add_branch(self, branch):
+        """Add a continuation's work (a :class:`~hbcore.continuation.Branch`: its Newton steps
+        and every residual and Jacobian evaluation it made); returns ``branch``."""
+        self.n_iter += int(np.sum(branch.newton_iterations))
+        self.n_fev += int(np.sum(branch.n_fev))
+        self.n_jev += int(np.sum(branch.n_jev))
+        return branch
 
 
 @dataclass
@@ -54,8 +89,8 @@ class PointRecord:
     x : ndarray, shape (n,)
         The solver's unknowns at the end of the point's solve (an answer only when ``success``).
     success : bool
-    n_iter : int
-        Newton steps spent on the point, retries included.
+    n_iter, n_fev, n_jev : int
+        Newton steps, residual and Jacobian evaluations spent on the point, retries included.
     retries : int
         Fall-backs tried after the first start.
     status : str
@@ -70,10 +105,19 @@ class PointRecord:
     x: np.ndarray
     success: bool
     n_iter: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
     retries: int = 0
     status: str = ""  # a PointStatus name
     time: float = 0.0
     data: dict = field(default_factory=dict)
+
+    def add_work(self, work):
+        """Add the counters of ``work`` (a :class:`Work`, a result: anything with ``n_iter``,
+        ``n_fev`` and ``n_jev``) to the record's."""
+        self.n_iter += int(work.n_iter)
+        self.n_fev += int(work.n_fev)
+        self.n_jev += int(work.n_jev)
 
 
 class March:

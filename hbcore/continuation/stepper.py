@@ -131,7 +131,8 @@ class Continuation(StepEvents):
         self._ds = self._options.ds
         self.status = ContinuationStatus.RUNNING
         self.message = "Running."
-        self._arrays = {k: [] for k in ("z", "t", "n_iter", "ds", "on_grid", "kind")}
+        self._arrays = {k: [] for k in ("z", "t", "n_iter", "n_fev", "n_jev", "ds", "on_grid", "kind")}
+        self._work_mark = (0, 0)  # (n_fev, n_jev) when the last point was kept: the next one's work starts there
         self._values = {name: [] for name in self._tests}
         self._records = []
         self._special = []
@@ -320,6 +321,11 @@ class Continuation(StepEvents):
         a["z"].append(point.z)
         a["t"].append(point.t)
         a["n_iter"].append(point.n_iter)
+        # every evaluation since the last kept point (rejected attempts, halvings, located
+        # events) counts on this one
+        a["n_fev"].append(self.n_fev - self._work_mark[0])
+        a["n_jev"].append(self.n_jev - self._work_mark[1])
+        self._work_mark = (self.n_fev, self.n_jev)
         a["ds"].append(ds)
         a["on_grid"].append(on_grid)
         a["kind"].append(kind)
@@ -515,6 +521,8 @@ class Continuation(StepEvents):
             tangent=np.array(a["t"], dtype=float).reshape(-1, n + 1),
             norm=np.linalg.norm(x, axis=1),
             newton_iterations=np.array(a["n_iter"], dtype=int),
+            n_fev=self._per_point("n_fev", self.n_fev),
+            n_jev=self._per_point("n_jev", self.n_jev),
             ds=np.array(a["ds"], dtype=float),
             on_grid=np.array(a["on_grid"], dtype=bool),
             step_kind=np.array(a["kind"], dtype="<U9"),
@@ -529,11 +537,17 @@ class Continuation(StepEvents):
             message=self.message,
             n_steps=self.n_steps,
             n_failed_steps=self.n_failed_steps,
-            n_fev=self.n_fev,
-            n_jev=self.n_jev,
             record=types.MappingProxyType(record),
             test_values=types.MappingProxyType(values),
         )
+
+    def _per_point(self, name, total):
+        """The per-point counts of ``name``, the evaluations after the last kept point (steps that
+        failed at the end of the run) on that point: they sum to ``total``."""
+        counts = np.array(self._arrays[name], dtype=int)
+        if counts.size:
+            counts[-1] += total - int(counts.sum())
+        return counts
 
     def __repr__(self):
         return (

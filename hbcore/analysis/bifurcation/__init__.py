@@ -300,7 +300,8 @@ def _curve(condition, br, name, corner, elapsed):
     for arr in (coefs, omega, mu, rms, rms_ac, *extra.values()):
         arr.setflags(write=False)
     if br is None:
-        fields = dict(newton_iterations=np.zeros(0, dtype=int), step_kind=np.zeros(0, dtype="<U9"),
+        fields = dict(newton_iterations=np.zeros(0, dtype=int), n_fev=np.zeros(0, dtype=int),
+                      n_jev=np.zeros(0, dtype=int), step_kind=np.zeros(0, dtype="<U9"),
                       on_grid=np.zeros(0, dtype=bool), status="failed", success=False,
                       message=f"no fold curve: {corner}; a corner has no defining condition to follow")
     else:

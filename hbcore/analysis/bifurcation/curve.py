@@ -46,7 +46,10 @@ class BifurcationCurve(ContinuationCurve):
         stopped early with its points, ``FAILED`` without).
     message : str
     success : bool
-    n_fev, n_jev, n_steps, n_failed_steps : int
+    n_fev, n_jev : ndarray of int, shape (m,)
+        Residual and Jacobian evaluations per point (of the continuation, :class:`~hbcore.Branch`;
+        ``total_fev``, ``total_jev`` their sums).
+    n_steps, n_failed_steps : int
     time : float
     branch : Branch
         The generic continuation result (tangents, raw special points).
@@ -71,8 +74,8 @@ class BifurcationCurve(ContinuationCurve):
     message: str
     success: bool
     extra: dict = field(default_factory=dict, repr=False)
-    n_fev: int = 0
-    n_jev: int = 0
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
     n_steps: int = 0
     n_failed_steps: int = 0
     time: float = 0.0
