@@ -363,3 +363,42 @@ def test_a_neimark_sacker_curve_ends_at_the_one_to_one_resonance():
     assert abs(turn.value - one.value) < 1e-6  # measured 1.0e-9
     flips = np.nonzero(np.diff(np.sign(curve.extra["theta"])))[0]
     assert flips.tolist() == [one.index] and one.index in (0, len(curve) - 2)  # the last step, at one end
+
+
+# ---------------------------------------------------------------- branch points
+def test_branch_point_curve_of_a_symmetric_duffing_pair_matches_shooting():
+    """Two identical Duffing oscillators coupled by a spring, forced alike: on the symmetric
+    orbit x₁ = x₂ = x (x'' + 0.1x' + x + x³ = F cos Ωt) the antisymmetric perturbation obeys
+    δ'' + 0.1δ' + (1.2 + 3x²)δ = 0, and the symmetry breaks (a pitchfork) where it has the
+    multiplier +1.  Shooting: the periodic x and det(Φ_δ − I) = 0, followed in F."""
+    def pair(F):
+        return hbcore.System(mass=np.eye(2), damping=0.1 * np.eye(2), stiffness=np.array([[1.1, -0.1], [-0.1, 1.1]]),
+                             forcing={"cos": {1: [F, F]}},
+                             nonlinearities=[hbcore.Nonlinearity("x**3", direction=[1.0, 0.0]),
+                                             hbcore.Nonlinearity("x**3", direction=[0.0, 1.0])])
+
+    def equations(u, F):
+        y0, om = u[:2], u[2]
+
+        def rhs(t, s):
+            x, v = s[0], s[1]
+            A = np.array([[0.0, 1.0], [-(1.2 + 3 * x * x), -0.1]])
+            return np.concatenate([[v, -0.1 * v - x - x**3 + F * np.cos(om * t)], (A @ s[2:].reshape(2, 2)).ravel()])
+
+        s = solve_ivp(rhs, (0.0, 2 * np.pi / om), np.concatenate([y0, np.eye(2).ravel()]), method="DOP853",
+                      rtol=1e-12, atol=1e-13)
+        return np.concatenate([s.y[:2, -1] - y0, [np.linalg.det(s.y[2:, -1].reshape(2, 2) - np.eye(2))]])
+
+    basis = hbcore.FourierBasis(7)
+    br = hbcore.continue_response(pair(0.5), (0.5, 3.0), basis, stability="hill")
+    start = br.points("branch_point")[0]
+    curve = hbcore.bifurcation_curve((pair(0.5), "forcing_scale"), start, (0.8, 1.2), basis=basis)
+    assert curve.kind == "branch_point" and curve.success and np.max(np.abs(curve.extra["b"])) < 1e-12
+    np.testing.assert_allclose(curve.coefficients[:, 0], curve.coefficients[:, 1], atol=1e-10)  # symmetric orbits
+    for i in (0, len(curve) - 1):
+        s = curve.solution(i)
+        om = _solve(lambda u: equations(u, 0.5 * curve.values[i]), [float(s.displacement(np.array([0.0]))[0, 0]),
+                                                                    float(s.velocity(np.array([0.0]))[0, 0]),
+                                                                    curve.omega[i]])[2]
+        # measured 3.3e-12, 1.3e-10 (Nh = 7; Nh = 5: 3.2e-8, Nh = 9: 8.9e-13: HB's truncation)
+        assert abs(om - curve.omega[i]) < 1e-9, (curve.values[i], om - curve.omega[i])

@@ -10,7 +10,8 @@ with the orbit of each (``solution(i)``) and the codimension-2 points located on
 
 The conditions, one file each: :mod:`.fold` (``∂R/∂a`` singular; cusps), :mod:`.period_doubling`
 (the odd-harmonic block of the doubled basis singular; fold–flip points), :mod:`.neimark_sacker`
-(Hill's pencil singular at an imaginary exponent; strong resonances), :mod:`.hopf` (``A − iωI``
+(Hill's pencil singular at an imaginary exponent; strong resonances), :mod:`.branch_point` (the
+extended system with the left null vector), :mod:`.hopf` (``A − iωI``
 of an equilibrium singular; Bogdanov–Takens and fold–Hopf points).
 
 Extension contract: a new defining condition is one class in one file of this package, a
@@ -40,7 +41,7 @@ from ...system import System
 from ..equilibria import HopfPoint, parameter_family
 from .condition import CONDITIONS, DefiningCondition, Setup, register
 from .curve import BifurcationCurve
-from . import fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
+from . import branch_point, fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
 
 __all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
 
