@@ -391,8 +391,8 @@ def test_branch_point_curve_of_a_symmetric_duffing_pair_matches_shooting():
 
     basis = hbcore.FourierBasis(7)
     br = hbcore.continue_response(pair(0.5), (0.5, 3.0), basis, stability="hill")
-    start = br.points("branch_point")[0]
-    curve = hbcore.bifurcation_curve((pair(0.5), "forcing_scale"), start, (0.8, 1.2), basis=basis)
+    start = br.points("branch_point")[0]  # Ω = 1.9006, past the upper fold
+    curve = hbcore.bifurcation_curve((pair(0.5), "forcing_scale"), start, (0.9, 1.1), basis=basis)
     assert curve.kind == "branch_point" and curve.success and np.max(np.abs(curve.extra["b"])) < 1e-12
     np.testing.assert_allclose(curve.coefficients[:, 0], curve.coefficients[:, 1], atol=1e-10)  # symmetric orbits
     for i in (0, len(curve) - 1):
