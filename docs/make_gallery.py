@@ -32,6 +32,8 @@ SMALL = {
     "belt": {"n_v": "6", "validate": "0"},
     "contact_2d": {"n_omega": "24"},
     "contact_jenkins": {"n_omega": "24", "validate": "0"},
+    "contact_modes": {"n_amplitudes": "30", "n_exact": "5"},
+    "modes": {"n_amplitudes": "20", "n_exact": "4"},
     "contact_rub": {"n_omega": "24", "validate": "0"},
 }
 

@@ -89,6 +89,12 @@ class NonlinearMode(_PointCurve):
         Last iterate of every point, converged or not.
     problem_of : callable ``(damping_ratio, omega) -> OrbitProblem``
         The problem of a point (the damped system ``C − 2ξωM``), set by the analysis layer.
+    exact : tuple of (ModeSolution or None), or None
+        The exact EPMC orbit of each point (``nonlinear_mode(..., refine=True)`` or
+        ``hbcore.refine(curve)``: event-driven shooting at the point's modal amplitude; ``None``
+        where the HB point did not converge), or ``None`` when not refined.  From it:
+        ``omega_exact``, ``damping_ratio_exact``, ``rms_exact`` and harmonic balance's error per
+        point, ``omega_error``, ``damping_ratio_error``, ``rms_error`` (``docs/modes.md``).
     """
 
     amplitude: np.ndarray
@@ -113,6 +119,7 @@ class NonlinearMode(_PointCurve):
     problem_of: object = field(default=None, repr=False, compare=False)
     n_fev: np.ndarray = field(default=None, repr=False)
     n_jev: np.ndarray = field(default=None, repr=False)
+    exact: tuple = field(default=None, repr=False, compare=False)
 
     parameter = "amplitude"
 
@@ -145,19 +152,90 @@ class NonlinearMode(_PointCurve):
         """The special points of kind ``'fold'`` (extrema of ω(a))."""
         return tuple(p for p in self.special_points if p.kind == "fold")
 
+    # ------------------------------------------------------------------ the exact orbits (refined)
+    def _exact_measure(self, get, width=None):
+        """``get(exact point)`` per point, NaN where not refined or not converged."""
+        if self.exact is None:
+            raise AttributeError("the curve is not refined: nonlinear_mode(..., refine=True) or hbcore.refine(curve)")
+        shape = (self.n_points,) if width is None else (self.n_points, width)
+        out = np.full(shape, np.nan)
+        for i, e in enumerate(self.exact):
+            if e is not None and e.success:
+                out[i] = get(e)
+        return out
+
+    @property
+    def exact_converged(self):
+        """Per point: the exact orbit was found (refined curves)."""
+        return np.array([e is not None and bool(e.success) for e in self.exact]) if self.exact is not None else None
+
+    @property
+    def omega_exact(self):
+        """Modal frequency of the exact orbit per point (refined curves; NaN where not found)."""
+        return self._exact_measure(lambda e: e.omega)
+
+    @property
+    def damping_ratio_exact(self):
+        """Modal damping ratio of the exact orbit per point (refined curves)."""
+        return self._exact_measure(lambda e: e.damping_ratio)
+
+    @property
+    def rms_exact(self):
+        """RMS of the exact orbit per point, mean included: (m,) or (m, n_dof) (refined curves)."""
+        n = self.coefficients.shape[1]
+        return per_dof(self._exact_measure(lambda e: np.atleast_1d(e.rms), n))
+
+    @property
+    def omega_error(self):
+        """Harmonic balance's error in ω per point, ``|ω_HB − ω| / ω`` against the exact orbit."""
+        return np.abs(self.omega - self.omega_exact) / np.abs(self.omega_exact)
+
+    @property
+    def damping_ratio_error(self):
+        """Harmonic balance's error in ξ per point, ``|ξ_HB − ξ| / |ξ|`` (``|ξ_HB − ξ|`` where ξ = 0)."""
+        ref = self.damping_ratio_exact
+        diff = np.abs(self.damping_ratio - ref)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(ref != 0, diff / np.abs(ref), diff)
+
+    @property
+    def rms_error(self):
+        """Harmonic balance's error in the rms per point: the largest ``|rms_HB − rms| / rms`` over the DOFs."""
+        hb, ex = np.atleast_1d(self.rms), np.atleast_1d(self.rms_exact)
+        rel = np.abs(hb - ex) / np.abs(ex)
+        return rel if rel.ndim == 1 else np.max(rel, axis=1)
+
     COLUMNS = {
         **Curve.COLUMNS,
         "amplitude": ("modal amplitude a (docs/modes.md: definition 'all' or 'first')", "displacement·√mass"),
         "omega": ("modal frequency ω", "rad per unit time"),
         "damping_ratio": ("modal damping ratio ξ", "dimensionless"),
+        "omega_exact": ("modal frequency of the exact orbit (refined curves: event-driven EPMC shooting)",
+                        "rad per unit time"),
+        "damping_ratio_exact": ("modal damping ratio of the exact orbit (refined curves)", "dimensionless"),
+        "rms_exact": ("rms of the exact orbit, mean included (refined curves)", "displacement"),
+        "omega_error": ("harmonic balance's error |ω − ω_exact| / ω_exact (refined curves)", "dimensionless"),
+        "damping_ratio_error": ("harmonic balance's error |ξ − ξ_exact| / |ξ_exact| (refined curves)",
+                                "dimensionless"),
+        "rms_error": ("harmonic balance's largest relative rms error over the DOFs (refined curves)", "dimensionless"),
+        "exact_status": ("status of the refinement (hbcore.refine of the point; refined curves)", "text"),
     }
 
     def table(self):
         """One dict per point: ``amplitude``, ``omega``, ``damping_ratio``, ``rms``, ``rms_ac``,
-        ``converged``, ``status``, ``n_iter``, ``stable`` (empty)."""
+        ``converged``, ``status``, ``n_iter``, ``stable`` (empty); a refined curve adds
+        ``omega_exact``, ``damping_ratio_exact``, ``rms_exact``, the three errors and ``exact_status``."""
         rows = super().table()
         for row, xi in zip(rows, self.damping_ratio):
             row["damping_ratio"] = float(xi)
+        if self.exact is not None:
+            rms = self.rms_exact
+            for i, row in enumerate(rows):
+                row.update(omega_exact=float(self.omega_exact[i]), damping_ratio_exact=float(self.damping_ratio_exact[i]))
+                row.update(self._measure_columns("rms_exact", rms, i))
+                row.update(omega_error=float(self.omega_error[i]), damping_ratio_error=float(self.damping_ratio_error[i]),
+                           rms_error=float(self.rms_error[i]),
+                           exact_status=str(self.exact[i].status) if self.exact[i] is not None else "NOT_RUN")
         return rows
 
     # ------------------------------------------------------------------ points

@@ -189,3 +189,21 @@ def test_modal_synthesis(run):
     assert res["friction_median_rel_amplitude_error"] < 2e-2  # measured 6.5e-3
     assert res["friction_max_rel_amplitude_error"] < 0.1  # measured 3.4e-2 (fast), 7.5e-2 (full)
     assert abs(res["friction_peak_synthesis"] / res["friction_peak_sweep"] - 1) < 5e-2  # measured 1.3e-2
+
+
+def test_nlvib_friction_mode(run):
+    """NLvib's EXAMPLES/05 (2-DOF chain, tanh dry friction, EPMC): HB, shooting, the ε → 0 limit."""
+    res, out = run("nlvib_friction_mode")
+    assert (out / "nlvib_friction_mode.png").stat().st_size > 10_000
+    assert res["n_shooting"] == 2 and res["n_converged"] >= res["n_points"] - 2
+    # macroslip: the free chain's first mode, ω/ω₀ = 0.954858 (measured 4.4e-6 away at a = 10)
+    assert abs(res["hb_slip_limit"] - res["omega_free"]) < 4e-5
+    # the regularised sign law is the tanh law: the same HB curve to round-off (measured 3.6e-15)
+    assert res["tanh_equals_sign_hb"] < 1e-12
+    # HB (H = 21) against the shooting of the same law: measured ω 1.2e-4, ξ 7.7e-4
+    d_om, d_xi = res["hb_vs_shooting"]
+    assert 1e-7 < d_om < 1.2e-3 and 1e-7 < d_xi < 7.7e-3
+    # the exact Coulomb limit differs from the ε = 0.05 law by O(ε): measured ω 1.1e-5, ξ 6.4e-5
+    d_om, d_xi = res["exact_vs_tanh"]
+    assert 1e-8 < d_om < 1.1e-4 and 1e-8 < d_xi < 6.4e-4
+    assert 2.0 < res["xi_max_percent"] < 6.0  # measured 3.66 % (the friction's peak damping)

@@ -26,6 +26,7 @@ TINY = {
     "contact_gap": {"n_harmonics": "5"},
     "contact_iwan": {"n_sliders": "20", "amplitudes": "0.1,1.5"},
     "contact_jenkins": {"n_omega": "3", "validate": "1", "omega_min": "24.5", "omega_max": "25.5"},
+    "contact_modes": {"n_amplitudes": "3", "n_exact": "1", "a_min": "0.05", "a_max": "2"},
     "contact_rub": {"n_omega": "3", "validate": "1", "n_harmonics": "9"},
     "duffing": {"n_omega": "9"},
     "energy": {"omegas": "0.5", "n_alpha": "2", "workers": "1", "n_harmonics": "6", "load_harmonics": "12"},
@@ -36,6 +37,7 @@ TINY = {
     "fig5": {"n_omega": "3", "n_alpha": "2", "n_harmonics": "4", "workers": "1", "loads": "0.6", "load_harmonics": "8"},
     "fig6": {"n_omega": "3", "n_alpha": "2", "n_harmonics": "4", "workers": "1", "loads": "0.2", "load_harmonics": "8"},
     "frf": {"n_omega": "4", "n_harmonics": "6", "load_harmonics": "12", "validate": "1", "refine": "1"},
+    "modes": {"n_amplitudes": "3", "n_exact": "1", "n_harmonics": "9"},
     "frf:load_omega": {"load_omega": "0.7", "omegas": "0.5,1.0", "torus_harmonics": "4,2"},
 }
 

@@ -35,6 +35,7 @@ from ..errors import ArgumentError, ArgumentTypeError
 from ..fourier import FourierBasis
 from ..modal import NonlinearMode
 from ..newton import Newton, newton as _newton
+from ..orbit.exact_mode import refine_curve
 from ..orbit.harmonic import HBProblem
 from ..orbit.modal import AMPLITUDE_DEFINITIONS, harmonic_shares, mode_problem
 from ..results import ResponseSpecialPoint
@@ -273,7 +274,7 @@ def _special_points(policy, mp, records, shares, mass):
 
 
 def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", newton=None, phase_dof=None,
-                   callback=None, progress=False):
+                   callback=None, progress=False, refine=False):
     """A nonlinear mode of an unforced system by the extended periodic motion concept (EPMC).
 
     Solves ``M q'' + (C − 2ξωM) q' + K q + f(q, q') = p₀`` for periodic ``q`` with the modal
@@ -305,6 +306,12 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
         Called after each point (the march's :class:`~hbcore.analysis.PointRecord`).
     progress : bool or callable
         A progress bar over the amplitudes.
+    refine : bool
+        Also refine every converged point to its exact EPMC orbit (``hbcore.refine`` of the
+        point: event-driven shooting at the same modal amplitude, ω and ξ unknown; for friction
+        and contact laws that harmonic balance only approximates): the curve's ``exact``,
+        ``omega_exact``, ``damping_ratio_exact``, ``rms_exact`` and harmonic balance's error per
+        point (``omega_error``, ``damping_ratio_error``, ``rms_error``); docs/modes.md.
 
     Returns
     -------
@@ -345,6 +352,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     opts = Newton(ftol=1e-12, max_iter=30) if newton is None else _validate.options("newton", newton, Newton)
     callback = _validate.optional_callable("callback", callback, "callback(index, record)")
     progress = _validate.progress("progress", progress)
+    refine = _validate.flag("refine", refine)
 
     hb = HBProblem(system, basis)
     M = np.asarray(system.dense().mass, dtype=float)
@@ -397,7 +405,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     for arr in (amps, omega, xi, coefs, unfolding, shares):
         arr.setflags(write=False)
     logger.debug("nonlinear_mode: %s", msg)
-    return NonlinearMode(
+    curve = NonlinearMode(
         amplitude=amps, omega=omega, damping_ratio=xi, coefficients=coefs, basis=hb.basis, converged=ok,
         iterations=np.array([r.n_iter for r in records], dtype=int),
         n_fev=np.array([r.n_fev for r in records], dtype=int), n_jev=np.array([r.n_jev for r in records], dtype=int),
@@ -405,3 +413,4 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
         status=statuses, message=msg, definition=definition, mode=mode, system=system, special_points=specials,
         unfolding=unfolding, shares=shares, linear=(float(om_lin[mode]), float(xi_lin[mode])),
         raw_coefficients=raw, problem_of=problem_of)
+    return refine_curve(curve) if refine else curve

@@ -107,6 +107,11 @@ class PeriodicOrbit:
         t, w, _ = self._nodes(int(n_per_period))
         return t, w
 
+    def nodes(self, n_per_period=0):
+        """``(t, w, y)``: :meth:`quadrature` and the states ``(q, q')`` at its nodes, ``y`` of shape
+        (2·n_dof, K) (cached: measures and their gradients reuse one sampling)."""
+        return self._nodes(int(n_per_period))
+
     def _nodes(self, n_per_period=0):
         """``(t, w, y)``: the quadrature's nodes, weights and the states ``(q, q')`` there (cached).
 
@@ -380,14 +385,15 @@ def stuck_solution(problem, omega, *, ftol=1e-8):
 
 # ------------------------------------------------------------------------------ refine
 #: Refinements of other kinds of points, registered by their modules (``'mode'``: a nonlinear-mode
-#: point, :mod:`hbcore.orbit.exact_mode`, which imports this module: a registry, not an import back).
+#: point, ``'mode_curve'``: every point of a mode, :mod:`hbcore.orbit.exact_mode`, which imports
+#: this module: a registry, not an import back).
 _REFINERS = {}
 
 
 def register_refiner(kind, function):
     """Register ``function(solution, **options)`` as the :func:`refine` of points of ``kind`` (``'mode'``)."""
-    if kind != "mode":
-        raise ValueError(f"`kind` must be 'mode', got {kind!r}.")
+    if kind not in ("mode", "mode_curve"):
+        raise ValueError(f"`kind` must be 'mode' or 'mode_curve', got {kind!r}.")
     _REFINERS[kind] = function
 
 
@@ -407,9 +413,10 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
 
     Parameters
     ----------
-    solution : Solution or FrequencyResponse
+    solution : Solution, FrequencyResponse, ModeSolution or NonlinearMode
         A converged harmonic-balance solution (its ``problem`` gives the system); a
-        FrequencyResponse is refined point by point.
+        FrequencyResponse is refined point by point; a nonlinear-mode point or curve
+        (:func:`hbcore.nonlinear_mode`) to its exact EPMC orbits.
     tol : float
         Newton tolerance on ``‖φ_T(y0) − y0‖∞ / (1 + ‖y0‖∞)``.
     rtol, atol : float
@@ -436,9 +443,10 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     Returns
     -------
     Solution or list of Solution
-        Of a nonlinear-mode point (a ``ModeSolution`` of :func:`hbcore.nonlinear_mode`): the
-        exact EPMC orbit at the same modal amplitude, ω and ξ unknown
-        (:func:`hbcore.orbit.exact_mode.refine_mode`).  Otherwise ``coefficients`` of the exact orbit (its harmonics up to the basis', by quadrature over
+        Of a nonlinear-mode point (a ``ModeSolution``): the exact EPMC orbit at the same modal
+        amplitude, ω and ξ unknown (:func:`hbcore.orbit.exact_mode.refine_mode`); of a
+        ``NonlinearMode``: the curve with ``exact`` set (:func:`~hbcore.orbit.exact_mode.refine_curve`).
+        Otherwise ``coefficients`` of the exact orbit (its harmonics up to the basis', by quadrature over
         its integrator steps), ``multipliers``, ``stable``, ``events``, ``stick_fraction`` (per
         switching element) and ``orbit`` (:class:`PeriodicOrbit`).  Every measure is the exact
         orbit's: ``rms``, ``rms_ac`` and ``mean`` by quadrature of the orbit (not Parseval over
@@ -453,11 +461,14 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     ValueError
         For an unconverged seed or a solution without its problem.
     """
-    from ..results import FrequencyResponse, Solution
+    from ..modal import NonlinearMode
+    from ..results import FrequencyResponse, ModeSolution, Solution
 
     executor = _validate.executor("executor", executor)
     kw = dict(tol=tol, rtol=rtol, atol=atol, n_harmonics=n_harmonics, max_iter=max_iter, max_events=max_events,
               stability_tol=stability_tol, max_periods=max_periods, max_time=max_time)
+    if isinstance(solution, NonlinearMode):
+        return _REFINERS["mode_curve"](solution, **kw)
     if isinstance(solution, FrequencyResponse):
         points = [solution.solution(i) for i in range(solution.n_points)]
         if executor is None:
@@ -466,7 +477,7 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
         return [f.result() for f in futures]
     if not isinstance(solution, Solution):
         raise TypeError(f"`solution` must be an hbcore.Solution or FrequencyResponse, got {type(solution).__name__}.")
-    if getattr(solution, "free_system", None) is not None and _REFINERS.get("mode") is not None:
+    if isinstance(solution, ModeSolution):
         return _REFINERS["mode"](solution, **kw)  # a nonlinear-mode point: ω and ξ are unknowns too
     if not solution.success:
         raise ValueError(

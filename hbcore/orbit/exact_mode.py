@@ -27,7 +27,7 @@ from .harmonic import HBProblem
 from .mode_shooting import ModeShooting, mode_shooting_problem
 from .shooting import orbit_multipliers
 
-__all__ = ["refine_mode", "section_start"]
+__all__ = ["refine_curve", "refine_mode", "section_start"]
 
 
 def section_start(flow, y0):
@@ -92,7 +92,10 @@ def refine_mode(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None
     basis = solution.basis
     H = basis.n_harmonics if n_harmonics is None else _validate.positive_int("n_harmonics", n_harmonics)
     out_basis = basis if H == basis.n_harmonics else FourierBasis(H, basis.subharmonic)
-    omega0, xi0 = float(solution.omega), float(solution.damping_ratio)
+    # (ω, ξ) and (−ω, −ξ) are the same orbit (time reversed: only ξω enters the equations); the
+    # exact orbit is returned with ω > 0
+    omega0 = abs(float(solution.omega))
+    xi0 = float(solution.damping_ratio) * (1.0 if solution.omega > 0 else -1.0)
     budget = (max_periods, None if max_time is None else time.monotonic() + max_time)
     sh = ModeShooting(free, subharmonic=basis.subharmonic, rtol=rtol, atol=atol, max_events=max_events,
                       budget=budget)
@@ -141,4 +144,20 @@ def refine_mode(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None
     )
 
 
+def refine_curve(curve, **options):
+    """Every converged point of a :class:`~hbcore.modal.NonlinearMode` refined (:func:`refine_mode`).
+
+    Returns
+    -------
+    NonlinearMode
+        The same curve with ``exact`` set: a tuple with the refined ``ModeSolution`` of each
+        converged point (``None`` for the others), from which ``omega_exact``,
+        ``damping_ratio_exact``, ``rms_exact`` and harmonic balance's errors per point follow.
+    """
+    exact = tuple(refine_mode(curve.solution(i), **options) if curve.converged[i] else None
+                  for i in range(curve.n_points))
+    return replace(curve, exact=exact)
+
+
 register_refiner("mode", refine_mode)
+register_refiner("mode_curve", refine_curve)

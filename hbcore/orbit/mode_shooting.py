@@ -79,6 +79,7 @@ class ModeShooting:
         self.n_fev = 0
         self.n_periods = 0
         self._runs = {}
+        self._orbits = {}
 
     # ------------------------------------------------------------------ flows
     def effective_system(self, omega, xi):
@@ -114,18 +115,26 @@ class ModeShooting:
 
     @staticmethod
     def fd_step(omega, c):
-        """Forward-difference step in ``c = 2ξω``: ``1e-6·(ω + |c|)`` (``c/ω = 2ξ`` is O(1) or less;
-        the error is ~1e-6 relative from truncation and ~1e-4·rtol/1e-10 from the integrator)."""
+        """Forward-difference step in ``c = 2ξω``: ``1e-6·(ω + |c|)`` (``c/ω = 2ξ`` is O(1) or less):
+        the truncation error is ~1e-6 relative, the integrator's ~rtol/1e-6 (1e-4 at rtol 1e-10;
+        measured 3e-5 on a Jenkins oscillator): Newton's rate, not the solution, depends on it."""
         return 1e-6 * (abs(omega) + abs(c))
 
     def orbit(self, x):
-        """The recorded period at ``x`` as a :class:`~hbcore.orbit.exact.PeriodicOrbit`."""
-        flow, rec, _ = self._run(x)
-        y0 = np.asarray(x[:self.dim], dtype=float)
-        return PeriodicOrbit(state0=y0.copy(), period=flow.h.period, monodromy=rec["Phi"],
-                             events=tuple(rec["events"]), stick_fraction=rec["stick_time"] / flow.h.period,
-                             fully_stuck=bool(rec["fully_stuck"]),
-                             residual=float(np.max(np.abs(rec["y"] - y0))), segments=rec["segments"], flow=flow)
+        """The recorded period at ``x`` as a :class:`~hbcore.orbit.exact.PeriodicOrbit` (cached: its
+        quadrature serves the amplitude, its gradient and the result)."""
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in self._orbits:
+            if len(self._orbits) > 3:
+                self._orbits.pop(next(iter(self._orbits)))
+            flow, rec, _ = self._run(x)
+            y0 = x[:self.dim]
+            self._orbits[key] = PeriodicOrbit(
+                state0=y0.copy(), period=flow.h.period, monodromy=rec["Phi"], events=tuple(rec["events"]),
+                stick_fraction=rec["stick_time"] / flow.h.period, fully_stuck=bool(rec["fully_stuck"]),
+                residual=float(np.max(np.abs(rec["y"] - y0))), segments=rec["segments"], flow=flow)
+        return self._orbits[key]
 
     # ------------------------------------------------------------------ protocol
     def residual(self, x, lam=None):
@@ -169,8 +178,8 @@ class ModeShooting:
         -------
         t, w : ndarray, shape (K,)
             Nodes and weights of :meth:`PeriodicOrbit.quadrature`.
-        y : ndarray, shape (dim, K)
-            The state at the nodes.
+        y : ndarray, shape (2·n_dof, K)
+            ``(q, q')`` at the nodes.
         D : ndarray, shape (n_dof, K, dim + 2)
             ``∂q(θ/ω)/∂x``: columns ``y0`` (from ``Φ(τ)``), ω, ξ.
         """
@@ -178,9 +187,7 @@ class ModeShooting:
         n, d = self.n_dof, self.dim
         omega, xi = float(x[d]), float(x[d + 1])
         flow, rec, _ = self._run(x)
-        orbit = self.orbit(x)
-        t, w = orbit.quadrature(n_per_period)
-        y = orbit.states(t)
+        t, w, y = self.orbit(x).nodes(n_per_period)
         D = np.empty((n, t.size, d + 2))
         if rec["Phi"] is not None:
             D[:, :, :d] = flow.sample_monodromy(rec["segments"], t)[:, :n, :].transpose(1, 0, 2)
@@ -235,9 +242,8 @@ class ExactModalAmplitude:
 
     def measure(self, x):
         """The modal amplitude of the orbit at ``x``."""
-        orbit = self.shooting.orbit(x)
-        t, w = orbit.quadrature(self._n_per_period())
-        q = orbit.states(t)[:self.shooting.n_dof]
+        t, w, y = self.shooting.orbit(x).nodes(self._n_per_period())
+        q = y[:self.shooting.n_dof]
         return math.sqrt(max(self._parts(t, w, q, float(x[self.shooting.dim]))[1], 0.0))
 
     def residual(self, x, lam=None):

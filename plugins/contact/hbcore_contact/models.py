@@ -29,12 +29,15 @@ def two_dof_jenkins(*, forcing=10.0, kt=200.0, slip_force=5.0, damping=0.002, el
 
     Parameters
     ----------
+    forcing : float or None
+        Amplitude of ``cos Ωτ`` on the heavy mass; ``None``: the free (unforced) chain, whose
+        nonlinear mode :func:`hbcore.nonlinear_mode` computes (scene ``contact_modes``).
     element : hbcore.Element, optional
         Replace the Jenkins element (e.g. by a memoryless law for comparisons).
     """
     prm = TWO_DOF_JENKINS
     K = prm["stiffness"]
     el = element if element is not None else Jenkins(kt, slip_force, direction=[1.0, 0.0])
-    return hbcore.System(mass=prm["mass"], damping=float(damping) * K, stiffness=K,
-                         forcing={"cos": {1: np.array([0.0, float(forcing)])}}, nonlinearities=[el],
-                         name="two_dof_jenkins")
+    force = None if forcing is None else {"cos": {1: np.array([0.0, float(forcing)])}}
+    return hbcore.System(mass=prm["mass"], damping=float(damping) * K, stiffness=K, forcing=force,
+                         nonlinearities=[el], name="two_dof_jenkins")

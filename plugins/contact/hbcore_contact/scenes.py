@@ -16,7 +16,7 @@ from .gap import UnilateralGap, regularized_gap
 from .jenkins import Iwan, Jenkins
 from .reference import jenkins_periodic, rub_periodic, stick_section
 
-__all__ = ["SCENES", "JenkinsFRF", "IwanMicroslip", "GapFRF", "Contact2DFRF", "RubFRF"]
+__all__ = ["SCENES", "JenkinsFRF", "IwanMicroslip", "GapFRF", "Contact2DFRF", "RubFRF", "ContactModes"]
 
 P = hbcore.Parameter
 
@@ -47,6 +47,23 @@ COLUMNS = {
         "exact_status": ("status of hbcore.refine: CONVERGED, STUCK_CONTINUUM (slider stuck all period), ... "
                          "(refine=1)", "text"),
     }),
+    "contact_modes": {
+        "method": ("hbm (harmonic balance, hbcore.nonlinear_mode) or exact (hbcore.refine of the HB point: "
+                   "event-driven EPMC shooting, ω and ξ unknown)", "text"),
+        "amplitude": ("modal amplitude a, a² = Σ_{n≥1} ψₙᴴMψₙ over every harmonic", "displacement·√mass (model units)"),
+        "omega": ("modal frequency ω (NaN if not converged)", "rad per unit time"),
+        "damping_ratio": ("modal damping ratio ξ, the Jenkins element and C together (NaN if not converged)",
+                          "dimensionless"),
+        "rms_1": ("rms of DOF 1 (the light mass, the slider's) over one period (NaN if not converged)", _DISP),
+        "rms_2": ("rms of DOF 2 over one period (NaN if not converged)", _DISP),
+        "converged": ("the solve met its tolerance (HB: Newton; exact: the shooting)", "boolean"),
+        "newton_steps": ("Newton steps of the point (HB, sub-steps included) or of the shooting (exact)",
+                         "dimensionless"),
+        "stick_fraction": ("fraction of the period the slider sticks on the exact orbit (exact rows)", "dimensionless"),
+        "omega_rel_error": ("|ω_HB − ω_exact| / ω_exact at the refined amplitudes (on both rows)", "dimensionless"),
+        "damping_rel_error": ("|ξ_HB − ξ_exact| / ξ_exact at the refined amplitudes (on both rows)", "dimensionless"),
+        "time_s": ("wall time of the point (HB: its share of the march; exact: the refinement)", "s"),
+    },
     "contact_iwan": {
         "amplitude": ("displacement amplitude X of the imposed x = X cos τ", _DISP),
         "amplitude_rel": ("X / δ_max (δ_max: displacement at which the last slider slips)", "dimensionless"),
@@ -407,4 +424,81 @@ class RubFRF(_ContactScene):
                                             "max_rel_error_vs_time_domain": max(errors) if errors else None})
 
 
-SCENES = (JenkinsFRF, IwanMicroslip, GapFRF, Contact2DFRF, RubFRF)
+class ContactModes(_ContactScene):
+    name = "contact_modes"
+    title = ("2-DOF Jenkins chain: nonlinear mode (EPMC) from full stick to macroslip, backbone ω(a) and modal "
+             "damping ξ(a), HB and exact")
+    parameters = {
+        "kt": P(200.0, "Jenkins spring kt", minimum=0.0, strict_minimum=True),
+        "slip_force": P(5.0, "slider limit μN", minimum=0.0, strict_minimum=True),
+        "damping": P(0.002, "stiffness-proportional damping, C = damping·K", minimum=0.0),
+        "a_min": P(1e-2, "smallest modal amplitude", minimum=0.0, strict_minimum=True),
+        "a_max": P(10.0, "largest modal amplitude", minimum=0.0, strict_minimum=True),
+        "n_amplitudes": P(60, "amplitudes (log-spaced)", kind="int", minimum=2, maximum=100_000),
+        "n_harmonics": P(7, "harmonics Nh", kind="int", minimum=1, maximum=1000),
+        "n_samples": P(512, "AFT samples", kind="int", minimum=8, maximum=1 << 20),
+        "n_exact": P(8, "amplitudes refined to the exact orbit (event-driven EPMC shooting)", kind="int", minimum=0,
+                     maximum=100_000),
+    }
+
+    def check(self, params):
+        if params["a_max"] <= params["a_min"]:
+            raise ValueError(f"`a_max` = {params['a_max']} must be > `a_min` = {params['a_min']}.")
+
+    def units(self, params):
+        return 1 + min(params["n_exact"], params["n_amplitudes"])
+
+    def _compute(self, params, bar):
+        system = models.two_dof_jenkins(forcing=None, kt=params["kt"], slip_force=params["slip_force"],
+                                        damping=params["damping"])
+        amps = np.geomspace(params["a_min"], params["a_max"], params["n_amplitudes"])
+        basis = hbcore.FourierBasis(params["n_harmonics"], n_samples=params["n_samples"])
+        bar.task(f"HB mode ({len(amps)} amplitudes)")
+        curve = hbcore.nonlinear_mode(system, amps, basis)
+        bar.update()
+        rows = [dict(method="hbm", amplitude=float(a), omega=float(w), damping_ratio=float(x), rms_1=float(r[0]),
+                     rms_2=float(r[1]), converged=bool(c), newton_steps=int(k), time_s=float(t))
+                for a, w, x, r, c, k, t in zip(amps, curve.omega, curve.damping_ratio, curve.rms, curve.converged,
+                                               curve.iterations, curve.times)]
+        picks = _validate_points(np.arange(len(amps)), params["n_exact"])
+        errors = []
+        for i in (int(p) for p in picks):
+            bar.task(f"exact orbit at a = {amps[i]:.4g}")
+            hb = curve.solution(i)
+            ex = hbcore.refine(hb) if hb.success else None
+            ok = ex is not None and ex.success
+            err = ((abs(hb.omega - ex.omega) / ex.omega, abs(hb.damping_ratio - ex.damping_ratio) / ex.damping_ratio)
+                   if ok else (float("nan"), float("nan")))
+            errors.append(err)
+            rows[i].update(omega_rel_error=err[0], damping_rel_error=err[1])
+            rms = ex.rms if ok else [float("nan")] * 2
+            rows.append(dict(method="exact", amplitude=float(amps[i]), omega=float(ex.omega) if ok else float("nan"),
+                             damping_ratio=float(ex.damping_ratio) if ok else float("nan"), rms_1=float(rms[0]),
+                             rms_2=float(rms[1]), converged=ok, newton_steps=int(ex.n_iter) if ex is not None else 0,
+                             stick_fraction=float(ex.stick_fraction[0]) if ok else float("nan"),
+                             omega_rel_error=err[0], damping_rel_error=err[1],
+                             time_s=float(ex.time) if ex is not None else 0.0))
+            bar.update()
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6.4, 6.0))
+        ax_w, ax_x = fig.subplots(2, 1, sharex=True)
+        curve.plot((ax_w, ax_x), label=f"HB, Nh = {params['n_harmonics']}", mark_special=False)
+        ex_rows = [r for r in rows if r["method"] == "exact"]
+        for ax, key in ((ax_w, "omega"), (ax_x, "damping_ratio")):
+            ax.plot([r["amplitude"] for r in ex_rows], [r[key] for r in ex_rows], "o", color="C3",
+                    label="exact (refine)")
+        ax_w.set_title("2-DOF Jenkins chain: nonlinear mode 0")
+        ax_w.legend(fontsize=8)
+        finite = [e for e in errors if np.isfinite(e[0])]
+        meta = {"method": "EPMC by harmonic balance (hbcore.nonlinear_mode; the exact periodic Jenkins state and "
+                          "its consistent tangent); hbcore.refine of the mode points (event-driven shooting, the "
+                          "slider's stick/slip as events, ω and ξ unknown)", "curve": curve.message,
+                "max_rel_error_hbm": {"omega": max((e[0] for e in finite), default=None),
+                                      "damping_ratio": max((e[1] for e in finite), default=None)},
+                "exact_time_s_mean": float(np.mean([r["time_s"] for r in ex_rows])) if ex_rows else None}
+        return hbcore.SceneOutput(columns={"contact_modes": COLUMNS["contact_modes"]}, tables={"contact_modes": rows},
+                                  figures={"contact_modes": fig}, metadata=meta)
+
+
+SCENES = (JenkinsFRF, IwanMicroslip, GapFRF, Contact2DFRF, RubFRF, ContactModes)

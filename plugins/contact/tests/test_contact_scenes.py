@@ -113,3 +113,23 @@ def test_gap_scene_draws_the_unstable_middle_branch_dashed_with_fold_markers():
         marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_marker() == "o" and len(ln.get_xdata()) == 1]
         assert all(np.min(np.abs(np.array(marks) - f)) < 1e-12 for f in folds)
     assert "model units" in ax.get_ylabel()
+
+
+def test_contact_modes_scene_hb_and_exact(tmp_path):
+    """`hbcore run contact_modes`: the HB backbone and modal damping, refined points beside them."""
+    S.ContactModes().run(tmp_path, {"n_amplitudes": "4", "n_exact": "2", "a_min": "0.05", "a_max": "2"},
+                         progress=False)
+    rows = _rows(tmp_path / "contact_modes.csv")
+    meta = json.load(open(tmp_path / "contact_modes.json"))
+    assert set(rows[0]) <= set(meta["columns"]["contact_modes"])
+    hb = [r for r in rows if r["method"] == "hbm"]
+    ex = [r for r in rows if r["method"] == "exact"]
+    assert len(hb) == 4 and len(ex) == 2 and all(r["converged"] == "True" for r in rows)
+    # a = 0.05: full stick, HB exact (the stuck linear mode); a = 2: macroslip, Nh = 7 off by 1e-4
+    stick, slip = ex
+    assert float(stick["stick_fraction"]) == 1.0 and float(stick["omega_rel_error"]) < 1e-12  # measured 0
+    assert 0 < float(slip["stick_fraction"]) < 0.1
+    assert 1e-6 < float(slip["omega_rel_error"]) < 1e-4  # measured 1.5e-5
+    # the modal damping at macroslip: the Jenkins element adds to C's (ξ = 0.0249 stuck)
+    assert float(slip["damping_ratio"]) > float(stick["damping_ratio"])
+    assert (tmp_path / "contact_modes.png").stat().st_size > 5000

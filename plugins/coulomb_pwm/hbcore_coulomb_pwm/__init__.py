@@ -39,6 +39,6 @@ def hbcore_register_models():
 
 @hbcore.hookimpl
 def hbcore_register_scenes():
-    from . import belt_scene, scenes
+    from . import belt_scene, mode_scene, scenes
 
-    return {cls.name: cls for cls in scenes.SCENES + belt_scene.SCENES}
+    return {cls.name: cls for cls in scenes.SCENES + belt_scene.SCENES + mode_scene.SCENES}

@@ -119,6 +119,12 @@ class ExactCoulomb(hbcore.Element):
         self._cache = {}
         self._bounds = {}
 
+    @property
+    def time_varying(self):
+        """``False`` under a constant load: the law is then autonomous (nonlinear modes, cycles)."""
+        load = self.sampler.load
+        return not (isinstance(load, _loads.FourierLoad) and load.n_harmonics == 0)
+
     def limit(self, grid):
         """Friction limit ``F = r·μs·N₊`` at the samples of ``grid``, shape (K,)."""
         if grid.key is not None and grid.key in self._cache:
