@@ -266,3 +266,35 @@ def test_the_synthesis_of_a_hardening_mode_has_both_branches_between_its_folds()
     low, high = syn.amplitude[syn.branch < 0], syn.amplitude[syn.branch > 0]
     assert (np.diff(low) > 0).all() and (np.diff(high) < 0).all()
     assert ((syn.omega < syn.modal_frequency) == (syn.branch < 0)).all()
+
+
+def test_an_internal_resonance_is_crossed_by_arclength_and_its_turns_are_located():
+    """Two DOFs, linear modes 1 and 3.3: the first mode hardens into 3:1 resonance with the second
+    (3ω ≈ 3.3): its third harmonic grows, the amplitude turns back twice (a tongue) and the
+    backbone goes on above it.  The natural steps cannot pass; the arclength crossing does."""
+    th = np.pi / 6
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    K = R @ np.diag([1.0, 3.3**2]) @ R.T
+    system = hbcore.System(mass=np.eye(2), damping=np.zeros((2, 2)), stiffness=K,
+                           nonlinearities=[hbcore.Nonlinearity("0.5*x**3", direction=[1.0, 0.0])])
+    amps, basis = np.geomspace(0.1, 3.0, 30), hbcore.FourierBasis(7)
+    curve = hbcore.nonlinear_mode(system, amps, basis)
+    assert curve.success and (np.diff(curve.omega) > 0).all()
+    turns = [p for p in curve.special_points if p.kind == "internal_resonance"]
+    assert len(turns) == 2 and all(p.located for p in turns) and not curve.folds
+    third = curve.shares[:, 2]  # harmonic 3's share of a²
+    before, after = turns[0].index, turns[0].index + 1
+    assert third[before] > 0.3 and third[after] < 0.01 and third[:before - 5].max() < 1e-3
+    assert turns[1].value < turns[0].value < curve.amplitude[after]  # up, back down, up again
+    # each turn is a fold of the curve in a: the square EPMC Jacobian is singular there
+    ext = mode_problem(hbcore.HBProblem(system, basis), phase_dof=int(np.argmax(np.abs(R[:, 0]))),
+                       scale=float(np.max(np.diag(K))))
+    for p in turns:
+        y = np.concatenate([p.coefficients.ravel() / p.value, [p.omega, 0.0]])
+        sv = np.linalg.svd(ext.jacobian(y, np.log(p.value)), compute_uv=False)
+        assert sv[-1] / sv[0] < 5e-16  # measured 4.6e-17, 3.8e-17 (a regular point: 2.1e-2)
+        assert np.abs(ext.residual(y, np.log(p.value))).max() < 5e-11  # measured 8.2e-12
+        assert abs(3 * p.omega / 3.3 - 1) < 1e-2  # 3:1 with the (slightly hardened) second mode: 5e-3
+    # without the crossing the march cannot pass the tongue: every point beyond it fails
+    plain = hbcore.nonlinear_mode(system, amps, basis, arclength=False)
+    assert plain.converged[:after].all() and not plain.converged[after:].any()

@@ -13,14 +13,21 @@ amplitudes asked for, a policy of :class:`hbcore.continuation.march.March`:
    times smaller (:data:`START_DECADES`), marched up to the first amplitude.
 2. *Predictor.*  The tangent ``dy/dλ = −E_y⁻¹ E_λ`` at the last converged point (exact, from the
    analytic Jacobian), times the step in ``λ``.
-3. *Corrector.*  Newton at fixed ``a``; a failure is retried in 2, 4, ... 2^:data:`MAX_SUBSTEP_LEVEL`
-   equal sub-steps from the last converged point; a point that still fails is NaN with its
-   Newton status, and the march goes on from the last converged point.
+3. *Corrector.*  Newton at fixed ``a``; a failure, or a step onto another orbit (a harmonic's
+   share of ``a²`` moved by more than :data:`JUMP_SHARE`: near an internal resonance Newton can
+   land on the resonant mode), is retried in 2, 4, ... 2^:data:`MAX_SUBSTEP_LEVEL` equal
+   sub-steps from the last converged point; then *crossed* by pseudo-arclength in ``(y, λ)``
+   (:class:`hbcore.Continuation`, options ``arclength=``) from the last converged point until
+   the curve passes the amplitude going forward (where the amplitude turns back, at an internal
+   resonance, the curve is not a function of ``a``; the march keeps the sheet it reaches last).
+   A point that still fails is NaN with its Newton status (``FAILED`` for a jump), and the
+   march goes on from the last converged point.
 4. *Special points.*  A sign change of ``dω/dλ`` (the tangent's ω entry) between two points is a
    **fold** of ω(a), located by the secant method on ``dω/dλ = 0`` (each iterate a corrected
-   point).  A jump of more than :data:`SHARE_JUMP` in a higher harmonic's share of ``a²``
-   between two points, or a point the sub-steps cannot reach (the amplitude turns back: the
-   curve is not a function of ``a`` there), is an **internal resonance**.
+   point).  A turn of the amplitude found by a crossing (a fold of the continuation in ``λ``,
+   located by it) is an **internal resonance**; so is, where no turn was found, the largest of a
+   run of jumps of more than :data:`SHARE_JUMP` in a higher harmonic's share of ``a²`` between
+   two points, or points the march could not reach.
 """
 
 import logging
@@ -30,6 +37,7 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validate
+from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 from ..continuation.march import March, PointRecord, Work
 from ..errors import ArgumentError, ArgumentTypeError
 from ..fourier import FourierBasis
@@ -54,6 +62,13 @@ START_DECADES = 6
 MAX_SUBSTEP_LEVEL = 4
 #: A change of a higher harmonic's share of ``a²`` above this between two points is an internal resonance.
 SHARE_JUMP = 0.05
+#: A step that moves a harmonic's share of ``a²`` by more than this jumped onto another orbit.
+JUMP_SHARE = 0.25
+#: The crossing's pseudo-arclength options when ``arclength`` is not given.
+DEFAULT_ARCLENGTH = PseudoArclength(ds=0.02, ds_max=0.2)
+#: Continuation steps a crossing may take, and how far below its start (in log a) it may go.
+CROSS_POINTS = 200
+CROSS_BACK = np.log(100.0)
 #: |dω/dλ| below this times ω is taken for zero (rounding noise) when looking for folds.
 FOLD_NOISE = 1e-9
 #: Secant iterations locating a fold of ω(a).
@@ -149,11 +164,15 @@ def _conservative(system):
 class _ModePolicy:
     """The march's point policy (module docstring, rules 2-3): tangent predictor, Newton, sub-steps."""
 
-    def __init__(self, ext, newton, start):
+    def __init__(self, ext, newton, start, arclength, lam_max, mass):
         self.ext = ext
+        self.mass = mass
         self.newton = newton
         self.start = start  # (λ, y) of the cold start
+        self.arclength = arclength  # PseudoArclength of the crossings (rule 3), or None
+        self.lam_max = lam_max
         self.tangent = None  # dy/dλ at the last converged point
+        self.dead_end = None  # λ of the last converged point a crossing failed from
         self.work = Work()  # every Newton solve's counters (a point's: the change over its solve)
 
     def solve_at(self, lam, y0):
@@ -174,7 +193,9 @@ class _ModePolicy:
         return t
 
     def _reach(self, lam_from, y_from, t_from, lam, levels):
-        """From a converged point to ``lam`` in 2**level equal steps: the last NewtonResult and steps."""
+        """From a converged point to ``lam`` in 2**level equal steps: ``(last NewtonResult, steps, ok)``.
+
+        A step that jumped onto another orbit (:meth:`_jumped`) is not ok."""
         n_sub = 2 ** levels
         y, t, lam_k, iters = y_from, t_from, lam_from, 0
         res = None
@@ -184,47 +205,90 @@ class _ModePolicy:
             res = self.solve_at(target, guess)
             iters += res.n_iter
             if not res.success:
-                return res, iters, None
+                return res, iters, False
+            if self._jumped(y, res.x):
+                return res, iters, False
             y, lam_k = res.x, target
             t = self.tangent_at(y, lam_k) if k < n_sub else None
-        return res, iters, y
+        return res, iters, True
+
+    def _jumped(self, y, x):
+        """Did the step from ``y`` land on another orbit?  Its harmonics' shares of ``a²`` moved by
+        more than :data:`JUMP_SHARE` (near an internal resonance Newton can jump onto the resonant
+        mode, whose orbit is another harmonic)."""
+        mp = self.ext.problem
+        M = self.mass
+        s0, s1 = (harmonic_shares(v[:mp.n].reshape(mp.n_dof, mp.n_coef), M) for v in (y, x))
+        return bool(np.nanmax(np.abs(s1 - s0)) > JUMP_SHARE)
 
     def solve(self, march, index, lam):
         last_lam, last_y = march.last
-        retries, iters = 0, 0
+        retries, iters, ok = 0, 0, False
         work0 = Work().add(self.work)
         if last_y is None:
             lam0, y0 = self.start
             res = self.solve_at(lam, y0)
             iters += res.n_iter
-            if not res.success:  # start lower and march up (rule 1)
+            ok = res.success
+            if not ok:  # start lower and march up (rule 1)
                 for k in range(1, START_DECADES + 1):
                     retries += 1
                     low = lam - k * np.log(10.0)
                     r0 = self.solve_at(low, y0)
                     iters += r0.n_iter
                     if r0.success:
-                        res, it, _ = self._reach(low, r0.x, self.tangent_at(r0.x, low), lam, 2 + k)
+                        res, it, ok = self._reach(low, r0.x, self.tangent_at(r0.x, low), lam, 2 + k)
                         iters += it
                         break
         else:
-            res, it, _ = self._reach(last_lam, last_y, self.tangent, lam, 0)
-            iters += it
-            level = 1
-            while not res.success and level <= MAX_SUBSTEP_LEVEL:
-                retries += 1
-                res, it, _ = self._reach(last_lam, last_y, self.tangent, lam, level)
+            level = 0
+            while not ok and level <= MAX_SUBSTEP_LEVEL:
+                retries += level > 0
+                res, it, ok = self._reach(last_lam, last_y, self.tangent, lam, level)
                 iters += it
                 level += 1
+        turns = []
+        if not ok and last_y is not None and self.arclength is not None and self.dead_end != last_lam:
+            retries += 1
+            crossed, turns, it = self._cross(last_lam, last_y, lam)
+            iters += it
+            if crossed is not None:  # corrected at the grid value from the continuation's point
+                res = self.solve_at(lam, crossed)
+                iters += res.n_iter
+                ok = res.success
+            else:  # the curve from there does not come back to larger amplitudes: do not try again
+                self.dead_end = last_lam
+        status = res.status.name if not res.success or ok else "FAILED"  # converged elsewhere: a jump
         spent = self.work.since(work0)
-        record = PointRecord(value=lam, x=res.x, success=bool(res.success), n_iter=iters, retries=retries,
-                             n_fev=spent.n_fev, n_jev=spent.n_jev, status=res.status.name,
-                             data={"residual": res.residual_norm})
-        if res.success:
+        record = PointRecord(value=lam, x=res.x, success=bool(ok), n_iter=iters, retries=retries,
+                             n_fev=spent.n_fev, n_jev=spent.n_jev, status=status,
+                             data={"residual": res.residual_norm, "turns": turns})
+        if ok:
             march.accept(lam, res.x)
             self.tangent = self.tangent_at(res.x, lam)
             record.data["tangent"] = self.tangent
         return record
+
+    def _cross(self, lam_from, y_from, lam):
+        """Pseudo-arclength in ``(y, λ)`` from the last converged point until the curve passes ``lam``
+        going forward (rule 3): ``(y at lam or None, [(λ, y) of each turn of the amplitude], steps)``."""
+        t = np.append(self.tangent, 1.0)
+        cont = Continuation(self.ext, y_from, lam_from, arclength=self.arclength, tangent=t / np.linalg.norm(t),
+                            lam_bounds=(lam_from - CROSS_BACK, max(self.lam_max, lam)), max_points=CROSS_POINTS,
+                            lam_grid=[lam], correct_start=False)
+        seen, n = 1, len(y_from)
+        while cont.status == ContinuationStatus.RUNNING:
+            cont.step()
+            for i in range(seen, cont.n_points):
+                y, l, tan, _ = cont.point(i)
+                if abs(l - lam) <= 1e-12 * max(1.0, abs(lam)) and tan[n] > 0:
+                    turns = [(p.lam, np.asarray(p.x, dtype=float)) for p in cont.special_points if p.kind == "fold"]
+                    branch = self.work.add_branch(cont.branch())
+                    return y, turns, int(np.sum(branch.newton_iterations))
+            seen = cont.n_points
+        logger.info("nonlinear_mode: the crossing to a = %.6g ended: %s", np.exp(lam), cont.message)
+        branch = self.work.add_branch(cont.branch())
+        return None, [], int(np.sum(branch.newton_iterations))
 
 
 def _locate_fold(policy, mp, r0, r1):
@@ -251,30 +315,49 @@ def _locate_fold(policy, mp, r0, r1):
     return best, abs(best[2]) <= 1e-8 * max(1.0, abs(best[1][n]))
 
 
-def _special_points(policy, mp, records, shares, mass):
-    """Folds of ω(a) and internal resonances between consecutive converged records (rule 4)."""
-    out = []
+def _special_points(policy, mp, records, shares):
+    """Folds of ω(a) and internal resonances between consecutive converged records (rule 4),
+    ordered along the curve."""
+    out, jumps = [], []
     ok = [i for i, r in enumerate(records) if r.success]
-    for i, j in zip(ok[:-1], ok[1:]):
+    for k, (i, j) in enumerate(zip(ok[:-1], ok[1:])):
         ri, rj = records[i], records[j]
         gi, gj = ri.data["tangent"][mp.n], rj.data["tangent"][mp.n]
-        # dω/dλ of a linear stretch (a stuck friction element) is rounding noise: no fold there
+        # dω/dλ of a linear stretch (a stuck friction element) is rounding noise: no fold there;
+        # across a turn of the amplitude dω/dλ changes sign anyway
         tol = FOLD_NOISE * max(abs(ri.x[mp.n]), abs(rj.x[mp.n]))
-        if np.isfinite(gi) and np.isfinite(gj) and gi * gj < 0 and min(abs(gi), abs(gj)) > tol:
+        if np.isfinite(gi) and np.isfinite(gj) and gi * gj < 0 and min(abs(gi), abs(gj)) > tol \
+                and not rj.data["turns"]:
             (lam, y, _), located = _locate_fold(policy, mp, ri, rj)
             out.append(ResponseSpecialPoint(kind="fold", index=i, value=float(np.exp(lam)), omega=float(y[mp.n]),
                                             coefficients=mp.coefficients(y, lam), located=bool(located)))
-        jump = np.abs(shares[j, 1:] - shares[i, 1:]) if shares.shape[1] > 1 else np.zeros(1)
-        failed_between = j > i + 1
-        if np.nanmax(jump) > SHARE_JUMP or failed_between:
-            out.append(ResponseSpecialPoint(kind="internal_resonance", index=i, value=float(np.exp(rj.value)),
-                                            omega=float(rj.x[mp.n]), coefficients=mp.coefficients(rj.x, rj.value),
-                                            located=False))
-    return tuple(sorted(out, key=lambda p: p.value))
+        for lam, y in rj.data["turns"]:  # the amplitude turned: located by the continuation
+            out.append(ResponseSpecialPoint(kind="internal_resonance", index=i, value=float(np.exp(lam)),
+                                            omega=float(y[mp.n]), coefficients=mp.coefficients(y, lam)))
+        jump = float(np.nanmax(np.abs(shares[j, 1:] - shares[i, 1:]))) if shares.shape[1] > 1 else 0.0
+        if jump > SHARE_JUMP or j > i + 1:
+            jumps.append((k, i, j, jump))
+    # a run of consecutive jumps is one resonance, at its largest jump (none where the turns located it)
+    runs = []
+    for item in jumps:
+        if runs and item[0] == runs[-1][-1][0] + 1:
+            runs[-1].append(item)
+        else:
+            runs.append([item])
+    for run in runs:
+        if any(records[j].data["turns"] for _, _, j, _ in run) or \
+                (run[-1][0] + 1 < len(ok) - 1 and records[ok[run[-1][0] + 2]].data["turns"]):
+            continue
+        _, i, j, _ = max(run, key=lambda r: r[3])
+        rj = records[j]
+        out.append(ResponseSpecialPoint(kind="internal_resonance", index=i, value=float(np.exp(rj.value)),
+                                        omega=float(rj.x[mp.n]), coefficients=mp.coefficients(rj.x, rj.value),
+                                        located=False))
+    return tuple(sorted(out, key=lambda p: p.index))
 
 
-def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", newton=None, phase_dof=None,
-                   callback=None, progress=False, refine=False):
+def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", newton=None, arclength=None,
+                   phase_dof=None, callback=None, progress=False, refine=False):
     """A nonlinear mode of an unforced system by the extended periodic motion concept (EPMC).
 
     Solves ``M q'' + (C − 2ξωM) q' + K q + f(q, q') = p₀`` for periodic ``q`` with the modal
@@ -299,6 +382,10 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     newton : Newton, optional
         Corrector options (default ``Newton(ftol=1e-12, max_iter=30)``); residuals are scaled
         to the size of the mode shape.
+    arclength : PseudoArclength or False, optional
+        Options of the pseudo-arclength crossing of what the natural steps cannot pass (the
+        amplitude turns back at an internal resonance; default ``PseudoArclength(ds=0.02,
+        ds_max=0.2)``); ``False``: no crossing, such points fail.
     phase_dof : int, optional
         DOF whose first-harmonic sine coefficient is zero (default: the largest entry of the
         linear mode shape).
@@ -350,6 +437,10 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     mode = int(mode)
     definition = _validate.one_of("definition", definition, AMPLITUDE_DEFINITIONS)
     opts = Newton(ftol=1e-12, max_iter=30) if newton is None else _validate.options("newton", newton, Newton)
+    if arclength is False:
+        cross = None
+    else:
+        cross = DEFAULT_ARCLENGTH if arclength is None else _validate.options("arclength", arclength, PseudoArclength)
     callback = _validate.optional_callable("callback", callback, "callback(index, record)")
     progress = _validate.progress("progress", progress)
     refine = _validate.flag("refine", refine)
@@ -377,7 +468,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     lams = np.log(amps)
     psi[:, 0] = q_eq / amps[0]
     start = (lams[0], np.concatenate([psi.ravel(), [om_lin[mode], 0.0 if conservative else xi_lin[mode]]]))
-    policy = _ModePolicy(ext, opts, start)
+    policy = _ModePolicy(ext, opts, start, cross, float(lams[-1]), M)
     records = March(lams, policy, callback=callback, progress=progress, label="nonlinear_mode").run()
 
     m, n = amps.size, mp.n
@@ -390,7 +481,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     unfolding = np.where(ok, Y[:, n + 1], np.nan)
     xi = np.where(ok, 0.0, np.nan) if conservative else unfolding.copy()
     shares = harmonic_shares(coefs, M)
-    specials = _special_points(policy, mp, records, np.nan_to_num(shares), M)
+    specials = _special_points(policy, mp, records, np.nan_to_num(shares))
     statuses = [r.status for r in records]
     n_bad = int(np.sum(~ok))
     msg = (f"{m - n_bad} of {m} amplitudes converged" + (f" ({n_bad} failed: NaN)" if n_bad else "")
