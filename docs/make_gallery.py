@@ -25,6 +25,8 @@ SMALL = {
     "fig4": {"n_omega": "24", "n_validate": "4", "workers": "1", "n_harmonics": "12", "n_stability": "3"},
     "fig5": {"n_omega": "24", "n_alpha": "6", "n_harmonics": "12", "workers": "1"},
     "fig6": {"n_omega": "24", "n_alpha": "6", "n_harmonics": "12", "workers": "1"},
+    "fig5_boundaries": {"n_omega": "24", "n_alpha": "6", "n_harmonics": "12", "workers": "1", "curve_harmonics": "8",
+                        "n_scan": "1", "load_harmonics": "12"},
     "claims": {"band_n_omega": "8", "loads": "0.6", "opt_n_omega": "5", "opt_n_alpha": "4", "opt_n_alpha_ref": "3",
                "references": "exact", "workers": "1", "n_harmonics": "12"},
     "energy": {"n_alpha": "4", "workers": "1", "reference": "false", "n_harmonics": "12"},

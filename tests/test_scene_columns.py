@@ -35,6 +35,8 @@ TINY = {
     "fig4": {"n_omega": "4", "n_validate": "1", "workers": "1", "n_harmonics": "6", "load_harmonics": "12",
              "n_stability": "1", "alphas": "0.8"},
     "fig5": {"n_omega": "3", "n_alpha": "2", "n_harmonics": "4", "workers": "1", "loads": "0.6", "load_harmonics": "8"},
+    "fig5_boundaries": {"n_omega": "4", "n_alpha": "2", "alpha_min": "0.4", "alpha_max": "0.6", "loads": "0.6",
+                        "n_harmonics": "4", "curve_harmonics": "4", "load_harmonics": "8", "workers": "1", "n_scan": "0"},
     "fig6": {"n_omega": "3", "n_alpha": "2", "n_harmonics": "4", "workers": "1", "loads": "0.2", "load_harmonics": "8"},
     "frf": {"n_omega": "4", "n_harmonics": "6", "load_harmonics": "12", "validate": "1", "refine": "1"},
     "modes": {"n_amplitudes": "3", "n_exact": "1", "n_harmonics": "9"},

@@ -2,7 +2,8 @@
 
 This module holds the hook implementations only; the code lives in :mod:`.friction`,
 :mod:`.loads`, :mod:`.model`, :mod:`.reference` (exact time-domain oracle) and :mod:`.scenes`;
-the self-excited belt case in :mod:`.belt`, :mod:`.reference_belt` and :mod:`.belt_scene`.
+the self-excited belt case in :mod:`.belt`, :mod:`.reference_belt` and :mod:`.belt_scene`; the
+fig5 map's curves in :mod:`.boundaries_scene`.
 It imports nothing but public ``hbcore`` names.
 """
 
@@ -39,6 +40,6 @@ def hbcore_register_models():
 
 @hbcore.hookimpl
 def hbcore_register_scenes():
-    from . import belt_scene, mode_scene, scenes
+    from . import belt_scene, boundaries_scene, mode_scene, scenes
 
-    return {cls.name: cls for cls in scenes.SCENES + belt_scene.SCENES + mode_scene.SCENES}
+    return {cls.name: cls for cls in scenes.SCENES + belt_scene.SCENES + mode_scene.SCENES + boundaries_scene.SCENES}
