@@ -5,6 +5,8 @@ equations (solve_ivp, DOP853 at rtol 1e-12; a fold is a Floquet multiplier +1 of
 matrix), and dense sweeps (continue_response) locating the folds at the same λ values.
 """
 
+import csv
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -402,3 +404,75 @@ def test_branch_point_curve_of_a_symmetric_duffing_pair_matches_shooting():
                                                                     curve.omega[i]])[2]
         # measured 3.3e-12, 1.3e-10 (Nh = 7; Nh = 5: 3.2e-8, Nh = 9: 8.9e-13: HB's truncation)
         assert abs(om - curve.omega[i]) < 1e-9, (curve.values[i], om - curve.omega[i])
+
+
+# ---------------------------------------------------------------- non-smooth laws: a contact
+def _rotor(u):
+    """The Jeffcott rotor with a radial clearance of tests/test_corners.py (kn = 10, gap 1, c = 0.05),
+    unbalance u: its whirls are exact on any basis, F(r, Ω) = r²((a(r) − Ω²)² + c²Ω²) − u² = 0 with
+    a(r) = 1 + kn(1 − 1/r)₊; contact starts at r = 1, a corner of the branch."""
+    contact = pytest.importorskip("hbcore_contact")
+    rub = contact.RadialRub(np.eye(2), kn=10.0, gap=1.0)
+    return hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.eye(2),
+                         forcing={"cos": {1: np.array([u, 0.0])}, "sin": {1: np.array([0.0, u])}}, nonlinearities=[rub])
+
+
+def _contact_fold(u):
+    """Ω of the contact branch's fold: w = Ω² with F = 0 and ∂F/∂r = 0, r > 1 (closed form)."""
+    from scipy.optimize import fsolve
+
+    def equations(q):
+        r, w = q
+        a, da = 1.0 + 10.0 * (1.0 - 1.0 / r), 10.0 / r**2
+        return [r * r * ((a - w) ** 2 + 0.0025 * w) - u * u, 2 * r * ((a - w) ** 2 + 0.0025 * w) + 2 * r * r * (a - w) * da]
+
+    r, w = fsolve(equations, [1.2, 2.7], xtol=1e-15)
+    assert r > 1.0
+    return np.sqrt(w)
+
+
+def test_a_fold_curve_of_a_contact_law_is_the_closed_form_and_a_corner_start_is_refused():
+    basis = hbcore.FourierBasis(3)
+    br = hbcore.continue_response(_rotor(0.1), (0.5, 2.5), basis)
+    (fold,) = br.folds  # the contact branch's smooth fold at Ω = 1.6534
+    curve = hbcore.bifurcation_curve(_rotor, fold, (0.08, 0.12), lam0=0.1, basis=basis)
+    assert curve.success and len(curve) > 5
+    err = max(abs(om - _contact_fold(u)) for u, om in zip(curve.values, curve.omega))
+    assert err < 5e-12, err  # measured 5.0e-13
+    # the turn of the branch at the contact onset (Ω = 1.0418) is a corner: no fold to follow
+    corner = [p for p in br.special_points if p.kind == "corner" and p.value > 1.0][0]
+    refused = hbcore.bifurcation_curve(_rotor, corner, (0.08, 0.12), lam0=0.1, basis=basis)
+    assert refused.status == "failed" and len(refused) == 0 and "corner" in refused.message
+    assert refused.curve_status is hbcore.Status.FAILED
+
+
+@pytest.mark.slow
+def test_the_fold_curve_of_a_contact_law_ends_where_the_fold_becomes_the_corner():
+    """Followed down in u the contact branch's fold reaches r = 1 (the onset itself): with t = Ω² − 1,
+    ∂F/∂r = 0 at r = 1 gives t² − (kn − c²)t + c² = 0, u_c = √(t² + c²(1 + t)) = 0.0500068766.
+    The curve ends there with a FAILED status whose message names the corner."""
+    basis = hbcore.FourierBasis(3)
+    br = hbcore.continue_response(_rotor(0.1), (0.5, 2.5), basis)
+    curve = hbcore.bifurcation_curve(_rotor, br.folds[0], (0.04, 0.1), lam0=0.1, basis=basis)
+    b = 10.0 - 0.0025
+    t = (b - np.sqrt(b * b - 0.01)) / 2
+    u_c = np.sqrt(t * t + 0.0025 * (1 + t))
+    assert curve.status == "failed" and curve.curve_status is hbcore.Status.PARTIAL and "corner" in curve.message
+    assert abs(curve.values[-1] - u_c) < 2.5e-8 and abs(curve.omega[-1] - np.sqrt(1 + t)) < 4e-7  # measured 2.5e-9, 4.2e-8
+
+
+def test_refine_gives_the_exact_orbit_of_each_point_and_its_distance_to_the_fold(fold_curve, tmp_path):
+    """refine=True: each point's exact orbit (hbcore.refine, event-driven shooting) at the curve's
+    (F, Ω); at an HB fold of the resolved Duffing its multiplier nearest +1 is within the
+    shooting's own resolution of a fold orbit (its Newton is singular there: ~√tol)."""
+    br, _ = fold_curve
+    curve = hbcore.bifurcation_curve((duffing(0.5), "forcing_scale"), br.folds[0], (0.95, 1.05), refine=True)
+    assert len(curve.refined) == len(curve) >= 3 and all(o.success for o in curve.refined)
+    dist = curve.extra["exact_multiplier"]
+    assert np.all(dist < 1e-4), dist  # measured 1.5e-5 .. 3.2e-5
+    for o, om in zip(curve.refined, curve.omega):
+        assert o.omega == om and o.orbit is not None
+    rows = list(csv.DictReader(open(curve.to_csv(tmp_path / "fold.csv"), newline="")))
+    np.testing.assert_allclose([float(r["exact_multiplier"]) for r in rows], dist, rtol=1e-15)
+    with pytest.raises(hbcore.errors.ArgumentTypeError, match="`refine` must be True or False"):
+        hbcore.bifurcation_curve(duffing, br.folds[0], (0.05, 1.0), lam0=0.5, refine="yes")

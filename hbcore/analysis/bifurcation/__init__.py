@@ -35,6 +35,7 @@ from ...continuation.branch import join_halves
 from ...curves import per_dof
 from ...errors import ArgumentError, ArgumentTypeError
 from ...newton import Newton, newton as _newton
+from ...orbit.exact import refine as exact_orbit
 from ...fourier import FourierBasis
 from ...results import ResponseSpecialPoint
 from ...system import System
@@ -82,6 +83,8 @@ def _start_kind(start, kind):
         start = start[1]  # a SteadyStates special point: (branch index, point)
     if kind is None:
         kind = "hopf" if isinstance(start, HopfPoint) else getattr(start, "kind", None)
+        if kind == "corner":  # a turn at a kink: refused as a fold with the reason (_corner)
+            kind = "fold"
     if kind not in CONDITIONS:
         raise ArgumentError(f"`start` must be a special point of a kind {sorted(CONDITIONS)} (a ResponseSpecialPoint "
                             f"of a branch, a HopfPoint of find_hopf), got {kind!r} ({type(start).__name__}).")
@@ -134,7 +137,7 @@ def _span(span, systems, lam0, current):
 
 
 def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, parameter=None, arclength=None,
-                      newton=None, max_points=200, grid=None, callback=None):
+                      newton=None, max_points=200, grid=None, refine=False, callback=None):
     """Follow a bifurcation of a periodic orbit (or a Hopf point of an equilibrium) in λ.
 
     Parameters
@@ -168,6 +171,10 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
         Points per direction.
     grid : array_like, optional
         λ values at which exact points are inserted wherever the curve crosses them (``on_grid``).
+    refine : bool
+        Refine each point's orbit on the exact law (:func:`hbcore.refine`): ``curve.refined``,
+        and ``curve.extra['exact_multiplier']``, the distance of the exact orbit's multiplier
+        nearest the condition's (+1, −1) to it.
     callback : callable ``callback(index, z, lam) -> bool or None``, optional
 
     Returns
@@ -193,13 +200,31 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     max_points = _validate.positive_int("max_points", max_points)
     callback = _validate.optional_callable("callback", callback, "callback(index, z, lam) -> bool or None")
     grid = None if grid is None else _validate.finite_array("grid", grid, ndim=1)
+    refine = _validate.flag("refine", refine)
+    if refine and kind == "hopf":
+        raise ArgumentError("`refine=True` refines periodic orbits; a Hopf curve's points are equilibria.")
     setup = Setup(family=systems, lam0=lam0, start=start, basis=basis, parameter=parameter, newton=newton, pair=pair)
     condition = CONDITIONS[kind](setup)
     corner = _corner(start) if kind == "fold" else ""
     with single_threaded_blas():
         z0 = _correct_start(condition, lam0, newton, corner)
         br = _trace(condition, z0, lam0, (lo, hi), arclength, max_points, callback, grid)
-    return _curve(condition, br, name, corner, time.perf_counter() - t0)
+    curve = _curve(condition, br, name, corner, time.perf_counter() - t0)
+    return _refined(curve) if refine else curve
+
+
+def _refined(curve):
+    """``curve`` with the exact orbit of every point (:func:`hbcore.refine`) and, where the
+    condition names its multiplier, the exact orbit's distance to it."""
+    orbits = tuple(exact_orbit(curve.solution(i)) for i in range(len(curve)))
+    extra = dict(curve.extra)
+    target = curve.condition.multiplier
+    if target is not None:
+        dist = np.array([np.min(np.abs(np.asarray(o.multipliers) - target)) if o.multipliers is not None else np.nan
+                         for o in orbits])
+        dist.setflags(write=False)
+        extra["exact_multiplier"] = dist
+    return dataclasses.replace(curve, refined=orbits, extra=extra)
 
 
 def _correct_start(condition, lam0, newton, corner):
@@ -261,6 +286,9 @@ def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
                 failure = (f"the continuation stopped at λ = {cont.lam:.6g}: {type(exc).__name__}: {exc}")
                 break
         branch = cont.branch()
+        if branch.status == ContinuationStatus.FAILED and "turning angle" in branch.message:
+            failure = (f"{branch.message}: the curve turns by that angle however short the step, a corner of a "
+                       "non-smooth law (the bifurcation meets a kink of the branch, e.g. a contact onset); it ends there")
         if failure:
             branch = _failed(branch, failure)
         elif ended:  # the condition ended the curve (its message, not the callback's)

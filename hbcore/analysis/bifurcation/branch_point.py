@@ -87,6 +87,7 @@ class BranchPoint(DefiningCondition):
     """Branch point (pitchfork, transcritical) of a forced periodic response."""
 
     kinds = ("branch_point",)
+    multiplier = 1.0
 
     def build(self, setup):
         self.orbit = setup.forced()

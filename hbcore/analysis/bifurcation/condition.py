@@ -145,6 +145,9 @@ class DefiningCondition:
     kinds = ()
     #: the curve's kind (default the first of ``kinds``)
     name = None
+    #: the Floquet multiplier that defines the point (``refine=True`` reports the exact orbit's
+    #: distance to it), or None
+    multiplier = None
 
     def __init__(self, setup):
         self.setup = setup

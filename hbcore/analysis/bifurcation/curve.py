@@ -55,6 +55,8 @@ class BifurcationCurve(ContinuationCurve):
         The generic continuation result (tangents, raw special points).
     condition : DefiningCondition
         What built the curve (:meth:`solution` asks it for the orbit).
+    refined : tuple of Solution or None
+        With ``refine=True``: the exact orbit (:func:`hbcore.refine`) at each point's (λ, Ω).
     """
 
     kind: str
@@ -81,6 +83,7 @@ class BifurcationCurve(ContinuationCurve):
     time: float = 0.0
     branch: object = field(default=None, repr=False, compare=False)
     condition: object = field(default=None, repr=False, compare=False)
+    refined: tuple = field(default=None, repr=False, compare=False)
 
     stable = None
 

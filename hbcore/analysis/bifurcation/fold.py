@@ -27,6 +27,7 @@ class Fold(ForcedCondition):
     """Fold (limit point) of a forced periodic response: ``∂R/∂a`` singular."""
 
     kinds = ("fold",)
+    multiplier = 1.0
 
     def condition(self, setup, z0):
         n = self.orbit.n_unknowns - 1

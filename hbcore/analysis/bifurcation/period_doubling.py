@@ -58,6 +58,7 @@ class PeriodDoubling(ForcedCondition):
     """Period doubling (flip) of a forced periodic response: a multiplier −1."""
 
     kinds = ("period_doubling",)
+    multiplier = -1.0
 
     def condition(self, setup, z0):
         b2, E, odd = doubling(setup.basis, self.orbit.n_dof)
