@@ -326,6 +326,13 @@ class StatefulLaw(abc.ABC):
     #: the saltation matrices (``hbcore.floquet`` routes such systems to ``'saltation'``); a
     #: smooth law with memory (one mode, no guards, e.g. a Maxwell element) sets ``False``.
     switching = True
+    #: In every mode the force, the rate and the guards are affine in ``(x, v, s)`` with constant
+    #: partials, do not depend on ``τ``, and every guard fires falling through zero (a Jenkins
+    #: slider).  With linear ``M, C, K``, harmonic forcing and no other nonlinear element each
+    #: segment between events is then linear time-invariant: :func:`hbcore.refine` and
+    #: :func:`hbcore.simulate` propagate it by its matrix exponential instead of a Runge-Kutta
+    #: integration (``hbcore.orbit.flow``).  ``False`` unless the law declares it.
+    affine = False
 
     @abc.abstractmethod
     def initial_modes(self, x, v, s, tau, omega):

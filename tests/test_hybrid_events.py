@@ -67,7 +67,7 @@ def test_a_start_on_the_surface_slides_the_right_way_closed_form():
     assert first["kind"] == "reversal" and (first["from"], first["to"]) == (-1, 1)
     assert first["time"] == pytest.approx(np.pi / wd, abs=5e-15)  # measured 4.4e-16 (closed-form segments)
     x1 = F - (2.0 - F) * np.exp(-z * np.pi / wd)
-    assert float(flow.sample(out["segments"], [first["time"]])[0, 0]) == pytest.approx(x1, abs=1e-15)  # measured 1.1e-16
+    assert float(flow.sample(out["segments"], [first["time"]])[0, 0]) == pytest.approx(x1, abs=3e-15)  # measured 1.1e-15 (the segment's eigendecomposition; 1.1e-16 by Padé)
 
 
 # ------------------------------------------------------------------ release at a step of the limit

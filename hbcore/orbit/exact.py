@@ -176,7 +176,13 @@ class PeriodicOrbit:
         the same quadrature: the exact orbit's harmonics up to ``basis``'s, not aliased samples.
         Shape (n_dof, basis.n_coef)."""
         t, w, y = self._nodes(4 * basis.n_freq)
-        E = basis.evaluate(np.eye(basis.n_coef), omega * t / basis.subharmonic)  # (n_coef, N): basis functions
+        # the basis functions (n_coef, N) at the nodes: 1, sin kψ, cos kψ (basis.evaluate of the
+        # identity, without its two (n_coef × H) @ (H × N) products)
+        arg = np.outer(np.arange(1, basis.n_freq + 1), omega * t / basis.subharmonic)
+        E = np.empty((basis.n_coef, t.size))
+        E[0] = 1.0
+        E[1::2] = np.sin(arg)
+        E[2::2] = np.cos(arg)
         norm = (E**2 * w).sum(axis=1)  # 1 for the mean, 1/2 for every sin and cos
         return (y[: self.n_dof] * w) @ E.T / norm
 

@@ -15,6 +15,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import HBError
 from ..switching import hybrid_saltation
+from .expm import Propagator, expm_batch
 
 __all__ = ["BudgetError", "PeriodFlow", "ZenoError", "expm_batch"]
 
@@ -25,40 +26,6 @@ class ZenoError(HBError):
 
 class BudgetError(HBError):
     """A caller's work budget ran out: integrated periods or wall time (:attr:`PeriodFlow.budget`)."""
-
-
-_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
-_THETA13 = 5.371920351148152
-
-
-def expm_batch(A):
-    """``expm`` of a stack of small matrices, shape (N, m, m), vectorised over the stack.
-
-    Scaling and squaring with the degree-13 Padé approximant (Higham 2005, the algorithm of
-    ``scipy.linalg.expm`` without its lower-degree shortcuts).  ``scipy.linalg.expm`` loops in
-    Python over a stack: for the 1024+ Magnus steps of a stiff law (large ``‖hA‖``) that loop
-    cost ~0.7 s per monodromy matrix, this costs a few ms.
-    """
-    A = np.asarray(A, dtype=float)
-    n = A.shape[-1]
-    norm = np.abs(A).sum(axis=-2).max(axis=-1)  # 1-norm per matrix
-    with np.errstate(divide="ignore"):
-        sq = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / _THETA13))).astype(int)
-    A = A / (2.0 ** sq)[:, None, None]
-    b = _PADE13
-    eye = np.eye(n)
-    A2 = A @ A
-    A4 = A2 @ A2
-    A6 = A4 @ A2
-    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
-    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
-    E = np.linalg.solve(V - U, V + U)
-    for k in range(int(sq.max(initial=0))):
-        sel = sq > k
-        E[sel] = E[sel] @ E[sel]
-    return E
 
 
 class _Segment:
@@ -97,6 +64,7 @@ class PeriodFlow:
         self.n_periods = 0
         #: The saltation matrix of the last event applied (``None`` without the variational equations).
         self.saltation = None
+        self._propagators = {}  # segment matrix (bytes) -> Propagator
 
     def _check_budget(self, new_period=False):
         if self.budget is None:
@@ -217,7 +185,7 @@ class PeriodFlow:
         from scipy.optimize import brentq
 
         h = self.h
-        n, m = h.n, 2 * h.n
+        n, m = h.n, h.dim
         h.piece = (t0, t1)
         c = h.mode_data(modes)
         P = c["P"] if c["P"] is not None else np.eye(n)
@@ -229,44 +197,83 @@ class PeriodFlow:
         freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
         size = m + 2 * len(freqs) + 1
         Ah = np.zeros((size, size))
-        Ah[:m, :m] = c["A_lin"]
         B = P @ h.Minv
+        if h.affine_states:  # affine sliders: the field is A y + g + the forcing's harmonics
+            zero = np.zeros(m)
+            Ah[:m, :m] = h.evaluate(tm, zero, modes, jac=True)[2]
+            g = h.field(tm, zero, modes)
+            g[n:2 * n] -= h.Minv @ (h.forcing(tm) - h.const_force)
+            Ah[:m, size - 1] = g
+        else:
+            Ah[:m, :m] = c["A_lin"]
         for k, (wk, a_sin, a_cos) in enumerate(freqs):
             ic, is_ = m + 2 * k, m + 2 * k + 1  # (cos ω τ, sin ω τ)' = (−ω sin, ω cos)
             Ah[ic, is_], Ah[is_, ic] = -wk, wk
             if a_sin is not None:
-                Ah[n:m, is_] = B @ a_sin
+                Ah[n:2 * n, is_] = B @ a_sin
             if a_cos is not None:
-                Ah[n:m, ic] = B @ a_cos
-        Ah[n:m, size - 1] = B @ rconst
+                Ah[n:2 * n, ic] = B @ a_cos
+        if not h.affine_states:
+            Ah[n:m, size - 1] = B @ rconst
         z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk, _, _ in freqs] + [[1.0]])
+        # the same segment matrices recur at every Newton step (same modes, same pieces): one
+        # decomposition each
+        key = Ah.tobytes()
+        prop = self._propagators.get(key)
+        if prop is None:
+            if len(self._propagators) > 256:
+                self._propagators.clear()
+            prop = self._propagators[key] = Propagator(Ah)
+
+        orbit = prop.orbit(z0)
 
         def states(ts):
-            E = expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None])
-            return E @ z0  # (k, size)
+            return orbit(np.asarray(ts) - t0)  # (k, size)
 
         evs = [] if self._locked else self._events(t0, y0, modes)
         k = max(3, int(math.ceil(64 * (t1 - t0) / h.period)) + 1)
+        if h.affine_states and prop.w is not None:  # 16 points a period of the segment's fastest mode
+            k = max(k, int(math.ceil(16 * float(np.abs(prop.w.imag).max()) * (t1 - t0) / (2 * math.pi))) + 1)
         grid = np.linspace(t0, t1, k)
         Z = states(grid)
         hit = None
         for e in evs:
             fn = e[2]
-            g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
+            if e[0] == "guard" and h.affine_states:  # an affine guard: its gradient at y0 holds everywhere
+                g0, grad = self._guard_gradient(e, y0, t0, modes)
+                g = g0 + (Z[:, :m] - y0) @ grad
+                fn = lambda t, z, g0=g0, grad=grad: g0 + (z - y0) @ grad  # noqa: E731
+            else:
+                g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
             bad = np.nonzero(g[1:] <= 0)[0]
             if not bad.size:
                 continue
             i = int(bad[0]) + 1
-            f = lambda t, fn=fn: fn(t, states(np.array([t]))[0][:m])  # noqa: E731
+            # a root in the first interval may be a graze (a slip that ends as it starts: the sign of
+            # a velocity of size O(τ³) decides): polished on the Padé form there, as it always was
+            at = states if i > 1 else (lambda ts: expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None]) @ z0)
+            f = lambda t, fn=fn, at=at: fn(t, at(np.array([t]))[0][:m])  # noqa: E731
             te = grid[i] if g[i] == 0 or f(grid[i - 1]) <= 0 else brentq(f, grid[i - 1], grid[i], xtol=1e-15, rtol=1e-15)
             if hit is None or te < hit[0]:
                 hit = (te, e)
         te, ev = (t1, None) if hit is None else hit
-        E = expm_batch(Ah[None] * (te - t0))[0]
+        E = prop.matrix(te - t0)
         y = (E @ z0)[:m]
         Phi = E[:m, :m] @ Phi0 if variational else None
         self.n_fev += k
-        return te, y, Phi, ev, _Closed(states, t0, te, m)
+        return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
+
+    def _guard_gradient(self, e, y, t, modes):
+        """``(h, ∇h)`` of guard event ``e`` of a stateful law at state ``y`` (dim,)."""
+        h = self.h
+        k, key = e[1], e[3]
+        law, W, sl = h.stateful[k]
+        g, gx, gv, gs, _ = h.law_guard(k, h.state_modes(modes, k), key, y, t)
+        grad = np.zeros(h.dim)
+        grad[:h.n] = W @ gx
+        grad[h.n:2 * h.n] = W @ gv
+        grad[sl] = gs
+        return g, grad
 
     def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
         """Every coordinate locked (sticking directions span the space): the state is constant,
@@ -569,8 +576,9 @@ class PeriodFlow:
             z = np.asarray(seg.sol(tau[sel]))
             if z.shape[0] >= m + m * m:
                 out[sel] = z[m:m + m * m].T.reshape(-1, m, m)
-            else:
-                A = self.h.mode_data(seg.modes)["A_lin"]
+            else:  # a closed-form segment of affine sliders carries its (dim, dim) matrix
+                A = getattr(seg.sol, "A", None)
+                A = self.h.mode_data(seg.modes)["A_lin"] if A is None else A
                 out[sel] = expm_batch(A[None] * (tau[sel] - seg.t0)[:, None, None]) @ seg.phi0
         return out
 
@@ -578,8 +586,9 @@ class PeriodFlow:
 class _Closed:
     """Dense output of a closed-form segment (callable like solve_ivp's ``sol``, with ``ts``)."""
 
-    def __init__(self, states, t0, t1, m):
+    def __init__(self, states, t0, t1, m, A=None):
         self._states, self._m = states, m
+        self.A = A  # the segment's matrix when it is not the mode's A_lin (affine sliders)
         self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(32 * (t1 - t0) / max(t1 - t0, 1e-300)))))
         self.sol = self
 

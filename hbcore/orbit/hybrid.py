@@ -215,9 +215,16 @@ class HybridSystem:
         self.stick_max_step = min(T / 16, 2 * math.pi / (16 * top)) if top > 0 else T / 16
         #: no smooth elements and state-independent branches: A(τ) is constant within a mode
         self.linear_modes = not self.smooth and self._branches_constant and not self.multi and not self.stateful
-        #: ... and limits constant between breaks: each segment has a closed form (see _Exponential)
-        self.closed_form = self.linear_modes and all(getattr(sw, "piecewise_constant", False)
-                                                     for sw, _ in self.switching)
+        self.affine_states = self._only_affine_states()
+        #: ... and limits constant between breaks, or only affine sliders: each segment has a closed form
+        self.closed_form = self.affine_states or (self.linear_modes and all(
+            getattr(sw, "piecewise_constant", False) for sw, _ in self.switching))
+
+    def _only_affine_states(self):
+        """The only nonlinear elements are stateful laws affine in every mode (sliders,
+        ``StatefulLaw.affine``): each segment is linear time-invariant in ``(q, q', s)``."""
+        return (bool(self.stateful) and not self.smooth and not self.multi and not self.switching
+                and all(getattr(law, "affine", False) for law, _, _ in self.stateful))
 
     def _direction(self, i, e, law, what, coordinate):
         """The direction ``w`` (n,) of an event-driven law (its own, else the element's)."""

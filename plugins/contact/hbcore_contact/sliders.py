@@ -34,6 +34,9 @@ class SliderLaw(hbcore.StatefulLaw):
     direction : ndarray or None
     """
 
+    #: stick: f = k(x − s), s' = 0; slip: f = ±φ, s' = x'; guards φ ∓ k(x − s) and ±x' falling
+    affine = True
+
     def __init__(self, stiffness, limits, direction=None):
         self.k = np.atleast_1d(np.asarray(stiffness, dtype=float))
         self.F = np.broadcast_to(np.atleast_1d(np.asarray(limits, dtype=float)), self.k.shape).copy()

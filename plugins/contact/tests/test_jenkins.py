@@ -41,6 +41,44 @@ def test_exact_periodic_state_equals_the_settled_march(seed):
     assert np.max(np.abs(st.y - _march(x, r))) == 0.0   # max/min only: bit-identical
 
 
+def _random_input(rng, trial):
+    """Inputs of every kind the single-input road meets: smooth series, plateaus and ties (quantised:
+    reversals at sample points), a load that drops the radius to zero in places, chattering noise."""
+    K = 1024 if trial % 7 == 0 else int(rng.choice([7, 64, 1024]))
+    t = 2 * np.pi * np.arange(K) / K
+    x = sum(rng.normal() / (k + 1) * np.cos(k * t + rng.uniform(0, 6)) for k in range(int(rng.integers(1, 12))))
+    if trial % 5 == 0:
+        x = np.round(x * 8) / 8
+    if trial % 7 == 0:
+        x = rng.normal(size=K)
+    r = rng.uniform(0, 0.7) * np.ptp(x)
+    if trial % 3 == 0:
+        r = r * (1 + 0.5 * np.cos(2 * t + rng.uniform(0, 6)))
+        if trial % 9 == 0:
+            r = np.maximum(r - 0.3 * np.ptp(x), 0.0)
+    return x, np.broadcast_to(r, x.shape)
+
+
+def test_single_input_road_is_bit_identical_to_the_scan_and_the_march():
+    """One input takes the march from the sample of max l (module docstring), a batch the scan:
+    every field of the state the same bit for bit, and y the settled sequential march's."""
+    rng = np.random.default_rng(1)
+    kinds = {"slips": 0, "sticks": 0, "chatters": 0}
+    for trial in range(240):
+        x, r = _random_input(rng, trial)
+        one, batch = play.periodic_play(x, r), play.periodic_play(x[None], r[None])
+        for name in ("y", "anchor", "sign", "weight", "slipping"):
+            a, b = getattr(one, name), getattr(batch, name)
+            b = b[:, 0] if name in ("anchor", "sign", "weight") else b[0]
+            assert a.dtype == b.dtype and np.array_equal(a, b), (trial, name)
+        assert bool(one.slips) == bool(batch.slips[0])
+        if one.slips and x.size <= 64:
+            assert np.array_equal(one.y, _march(x, r, periods=3)), trial
+        reversals = np.count_nonzero(np.diff(one.sign[0][one.slipping]))  # slipping up, then down, ...
+        kinds["chatters" if reversals > play.MAX_REVERSALS else "slips" if one.slips else "sticks"] += 1
+    assert min(kinds.values()) >= 5, kinds  # every road taken (measured: 15 chatter, 167 slip, 58 stick)
+
+
 def test_tangent_matches_finite_differences():
     el = Jenkins(200.0, 5.0)
     x = 0.1 * np.cos(TAU[::16]) + 0.04 * np.sin(2 * TAU[::16] + 0.3)

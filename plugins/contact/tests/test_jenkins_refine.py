@@ -60,7 +60,7 @@ def _reference_monodromy(system, omega, orbit):
     T = 2 * np.pi / omega
     J = np.empty((z0.size, z0.size))
     for j in range(z0.size):
-        h = 1e-6 * (1.0 + abs(z0[j]))
+        h = 1e-5 * (1.0 + abs(z0[j]))
         e = np.zeros(z0.size)
         e[j] = h
         J[:, j] = (orb.run(z0 + e, t0, t0 + T)[0] - orb.run(z0 - e, t0, t0 + T)[0]) / (2 * h)
@@ -73,7 +73,9 @@ def test_multipliers_match_a_finite_difference_monodromy_of_the_reference(omega)
     r = hbcore.refine(hbcore.solve(system, omega, BASIS[7]))
     mu_fd = np.linalg.eigvals(_reference_monodromy(system, omega, r.orbit))
     mu = np.asarray(r.multipliers)
-    # every multiplier has its partner (matched by nearest), measured 2e-8 (FD step 1e-6)
+    # every multiplier has its partner (matched by nearest), measured 6.2e-8 / 3.9e-8 (FD step 1e-5: the
+    # reference's rtol 1e-12 over a step of 1e-6 was a noise of ~1e-6, which moved with the
+    # orbit's last digits)
     d = max(np.min(np.abs(mu_fd - m)) for m in mu)
     assert d < 2e-7
     # the slider's own direction is forgotten at every stick entry: a zero multiplier
@@ -167,3 +169,24 @@ def test_reference_section_inside_the_longest_stick_run():
     ref = _reference(system, sol)
     assert ref.n_newton <= 5
     assert _rel(hbcore.refine(sol).orbit.rms, ref.rms()) < 7e-10  # measured 6.9e-11
+
+
+def test_closed_form_segments_match_the_runge_kutta_integration():
+    """Sliders are affine in each mode (`SliderLaw.affine`): the flow propagates a segment by its
+    matrix exponential.  The same period by DOP853 (the closed form switched off) at rtol 1e-12:
+    the same events, state and monodromy to the integrator's tolerance."""
+    system = models.two_dof_jenkins()
+    r = hbcore.refine(hbcore.solve(system, 24.5, BASIS[7]))
+    flow, y0 = r.orbit.flow, r.orbit.state0
+    assert flow.h.affine_states and flow.h.closed_form
+    closed = flow.run(y0)
+    flow.h.closed_form = False
+    try:
+        rk = type(flow)(flow.h, rtol=1e-12, atol=1e-14).run(y0)
+    finally:
+        flow.h.closed_form = True
+    assert [e["kind"] for e in closed["events"]] == [e["kind"] for e in rk["events"]]
+    dt = max(abs(a["time"] - b["time"]) for a, b in zip(closed["events"], rk["events"]))
+    assert dt < 1.5e-12 * r.orbit.period  # measured 1.5e-13
+    assert np.max(np.abs(closed["y"] - rk["y"])) < 4e-13 * np.max(np.abs(y0))  # measured 3.8e-14
+    assert np.max(np.abs(closed["Phi"] - rk["Phi"])) < 3e-11 * np.max(np.abs(rk["Phi"]))  # measured 3.7e-12
