@@ -236,7 +236,7 @@ class PeriodFlow:
             k = max(k, int(math.ceil(16 * float(np.abs(prop.w.imag).max()) * (t1 - t0) / (2 * math.pi))) + 1)
         grid = np.linspace(t0, t1, k)
         Z = states(grid)
-        hit = None
+        hit, found = None, []
         for e in evs:
             fn = e[2]
             if e[0] == "guard" and h.affine_states:  # an affine guard: its gradient at y0 holds everywhere
@@ -246,9 +246,14 @@ class PeriodFlow:
             else:
                 g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
             bad = np.nonzero(g[1:] <= 0)[0]
-            if not bad.size:
+            if bad.size:
+                found.append((int(bad[0]) + 1, e, fn, g))
+        # a root bracketed in a later grid interval lies strictly after every root of the first
+        # bracketing interval: only those are polished
+        first = min((f[0] for f in found), default=None)
+        for i, e, fn, g in found:
+            if i != first:
                 continue
-            i = int(bad[0]) + 1
             # a root in the first interval may be a graze (a slip that ends as it starts: the sign of
             # a velocity of size O(τ³) decides): polished on the Padé form there, as it always was
             at = states if i > 1 else (lambda ts: expm_batch(Ah[None] * (np.asarray(ts) - t0)[:, None, None]) @ z0)
