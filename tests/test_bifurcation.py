@@ -299,7 +299,7 @@ def test_the_hopf_curve_ends_in_a_bogdanov_takens_point_where_the_frequency_vani
 
 def test_a_hopf_start_needs_its_parameter():
     (hopf,) = hbcore.find_hopf(loaded(0.5), (-0.5, 1.0), "mu")
-    with pytest.raises(hbcore.ArgumentError, match="`parameter` is required with a Hopf start"):
+    with pytest.raises(hbcore.ArgumentError, match="`parameter` is required with this start"):
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5)
     with pytest.raises(hbcore.ArgumentError, match="`parameter` must be a parameter of the nonlinearities"):
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="nu")
@@ -476,3 +476,41 @@ def test_refine_gives_the_exact_orbit_of_each_point_and_its_distance_to_the_fold
     np.testing.assert_allclose([float(r["exact_multiplier"]) for r in rows], dist, rtol=1e-15)
     with pytest.raises(hbcore.errors.ArgumentTypeError, match="`refine` must be True or False"):
         hbcore.bifurcation_curve(duffing, br.folds[0], (0.05, 1.0), lam0=0.5, refine="yes")
+
+
+# ---------------------------------------------------------------- folds of limit cycles
+@pytest.mark.slow
+def test_fold_of_limit_cycles_followed_in_a_second_parameter_matches_shooting():
+    """x'' − (μ + c x² − x⁴) x' + x = 0: the subcritical Hopf's cycles fold near μ = −c²/8
+    (averaging); the fold of the CycleBranch in μ followed in c.  Shooting (x(0) at the maximum,
+    x'(0) = 0): periodicity and the non-trivial multiplier exp(∮(μ + c x² − x⁴) dt) = 1."""
+    def system(c, mu=0.0):
+        return hbcore.System(mass=1.0, damping=0.0, stiffness=1.0, nonlinearities=[
+            hbcore.Nonlinearity("-mu*v", params={"mu": mu}), hbcore.Nonlinearity("-c*x**2*v", params={"c": c}),
+            hbcore.Nonlinearity("x**4*v")])
+
+    def equations(u, c):
+        x0, T, mu = u
+
+        def rhs(t, s):
+            x, v = s[0], s[1]
+            return [v, (mu + c * x * x - x**4) * v - x, mu + c * x * x - x**4]
+
+        s = solve_ivp(rhs, (0.0, T), [x0, 0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-13)
+        return [s.y[0, -1] - x0, s.y[1, -1], s.y[2, -1]]
+
+    basis = hbcore.FourierBasis(9)
+    (hopf,) = hbcore.find_hopf(system(1.0), (-0.5, 0.5), "mu")
+    lam, sol = hbcore.hopf_cycle(system(1.0), hopf, "mu", amplitude=0.2, basis=basis)
+    cycles = hbcore.continue_limit_cycle(system(1.0, lam), sol, (-0.5, 0.3), "mu", lam0=lam, direction=-1,
+                                         arclength=hbcore.PseudoArclength(ds=0.05, ds_max=0.1))
+    (fold,) = cycles.folds
+    curve = hbcore.bifurcation_curve((system(1.0), "c"), fold, (0.9, 1.2), parameter="mu")
+    assert curve.kind == "cycle_fold" and curve.success and curve.parameter == "c"
+    np.testing.assert_allclose(curve.mu, -curve.values**2 / 8, rtol=2e-3)  # averaging, to O(amplitude⁶)
+    for i in (0, len(curve) - 1):
+        s = curve.solution(i)
+        tau = np.linspace(0.0, 2 * np.pi / curve.omega[i], 2001)
+        x = np.ravel(s.displacement(tau))
+        x0, T, mu = _solve(lambda u: equations(u, curve.values[i]), [x.max(), tau[-1], curve.mu[i]])
+        assert abs(mu - curve.mu[i]) < 2e-11 and abs(2 * np.pi / T - curve.omega[i]) < 5e-11  # measured 2.3e-12, 6.2e-12

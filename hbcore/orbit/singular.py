@@ -131,8 +131,9 @@ class JacobianBlock(MatrixFunction):
             h = 1e-6 * max(1.0, float(np.linalg.norm(u))) / nrm
             dJ = (self._jac(u + h * part, lam) - self._jac(u - h * part, lam)) / (2 * h)
             grad += unit * (wt.conj() @ dJ)
-        if getattr(self.problem, "analytic_dlam", False):
-            # ∂²G/∂λ∂u is symmetric too: a directional difference of the analytic ∂G/∂λ
+        if getattr(self.problem, "directional_dlam", False):
+            # ∂²G/∂λ∂u is symmetric too: a directional difference of ∂G/∂λ (the problem says it
+            # is analytic, or cheaper than Jacobians at λ ± h and accurate enough)
             dlam = 0.0
             for part, unit in ((vt.real, 1.0), (vt.imag, 1j)):
                 nrm = float(np.linalg.norm(part))

@@ -11,7 +11,8 @@ with the orbit of each (``solution(i)``) and the codimension-2 points located on
 The conditions, one file each: :mod:`.fold` (``∂R/∂a`` singular; cusps), :mod:`.period_doubling`
 (the odd-harmonic block of the doubled basis singular; fold–flip points), :mod:`.neimark_sacker`
 (Hill's pencil singular at an imaginary exponent; strong resonances), :mod:`.branch_point` (the
-extended system with the left null vector), :mod:`.hopf` (``A − iωI``
+extended system with the left null vector), :mod:`.cycle_fold` (folds of limit cycles: the
+phase-fixed cycle Jacobian singular), :mod:`.hopf` (``A − iωI``
 of an equilibrium singular; Bogdanov–Takens and fold–Hopf points).
 
 Extension contract: a new defining condition is one class in one file of this package, a
@@ -42,7 +43,7 @@ from ...system import System
 from ..equilibria import HopfPoint, parameter_family
 from .condition import CONDITIONS, DefiningCondition, Setup, register
 from .curve import BifurcationCurve
-from . import branch_point, fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
+from . import branch_point, cycle_fold, fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
 
 __all__ = ["BifurcationCurve", "CONDITIONS", "DefiningCondition", "Setup", "bifurcation_curve", "register"]
 
@@ -162,7 +163,9 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
         The defining condition (default the start's ``kind``; one of :data:`CONDITIONS`).
     parameter : str or callable, optional
         The start branch's own parameter where it is not Ω (a Hopf point's, as given to
-        :func:`~hbcore.find_hopf`).
+        :func:`~hbcore.find_hopf`; a CycleBranch's, as given to :func:`~hbcore.continue_limit_cycle`:
+        with it a ``'fold'`` start is a fold of limit cycles): a law parameter name or
+        ``(system, μ) -> System``.
     arclength : PseudoArclength, optional
         Step control of the continuation in λ.
     newton : Newton, optional
@@ -192,7 +195,10 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     """
     t0 = time.perf_counter()
     systems, name, current, pair = _family(family)
+    asked = kind
     start, kind = _start_kind(start, kind)
+    if asked is None and kind == "fold" and parameter is not None:
+        kind = "cycle_fold"  # a fold of a CycleBranch: its own parameter is given
     lo, hi, lam0 = _span(span, systems, lam0, current)
     basis = _basis(start, basis)
     newton = _validate.options("newton", newton, Newton) if newton is not None else Newton(ftol=1e-12, max_iter=30)

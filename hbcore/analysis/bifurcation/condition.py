@@ -45,6 +45,7 @@ from ...orbit.family import ResponseFamily
 from ...orbit.harmonic import HBProblem
 from ...results import Solution
 from ...system import System
+from ..equilibria import parameter_family
 
 __all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "Setup", "register"]
 
@@ -100,6 +101,29 @@ class Setup:
             raise ArgumentError(f"`family` must return an hbcore.System, got {type(sysl).__name__} at λ = {lam!r}.")
         return sysl
 
+    def two_parameters(self):
+        """``(λ, μ) -> System``: the family at λ with the start branch's own parameter (``parameter``:
+        a law parameter name, or ``(system, μ) -> System``) set to μ; cached."""
+        param = self.parameter
+        if param is None:
+            raise ArgumentError("`parameter` is required with this start: the parameter its branch was computed in "
+                                "(as given to find_hopf or continue_limit_cycle: a law parameter name, or a callable "
+                                "(system, μ) -> System).")
+        if isinstance(param, str):
+            try:  # a name the laws do not have is refused now, not at the first step
+                parameter_family(self.system(self.lam0), param)
+            except ValueError as exc:
+                raise ArgumentError(str(exc)) from None
+
+        @functools.lru_cache(maxsize=256)  # the differences of a step ask for the same (λ, μ) again
+        def systems(lam, mu):
+            sysl = self.system(lam)
+            if callable(param) and not isinstance(param, str):
+                return param(sysl, float(mu))
+            return parameter_family(sysl, param)(float(mu))
+
+        return systems
+
     def forced(self, basis=None):
         """``R(a, Ω; λ)`` over ``y = (a, Ω)``: the family's HB problem with Ω among the unknowns."""
         basis = self.basis if basis is None else basis
@@ -117,7 +141,7 @@ class FamilyFrequency(UnknownFrequency):
     ``'forcing_scale'``) at the Ω of each point, and its cache of the problems at λ."""
 
     #: ``dlam`` is analytic: :class:`~hbcore.orbit.singular.JacobianBlock` may difference it
-    analytic_dlam = True
+    directional_dlam = True
 
     def __init__(self, family):
         super().__init__(family.base, family.problem_at)

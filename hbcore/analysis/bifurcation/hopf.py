@@ -15,17 +15,14 @@ the curve turns there in λ), ``'fold_hopf'`` where ``det A`` changes sign away 
 eigenvalue through zero beside the imaginary pair).
 """
 
-import functools
-
 import numpy as np
 
-from ...errors import ArgumentError
 from ...fourier import FourierBasis
 from ...orbit.constraints import extend
 from ...orbit.harmonic import HBProblem
 from ...orbit.singular import MatrixFunction, Singular
 from ...results import Solution
-from ..equilibria import linearisation, parameter_family, static_forces
+from ..equilibria import linearisation, static_forces
 from .condition import DefiningCondition, register
 from .period_doubling import det_root
 
@@ -79,33 +76,12 @@ class Hopf(DefiningCondition):
     kinds = ("hopf",)
 
     def build(self, setup):
-        if setup.parameter is None:
-            raise ArgumentError("`parameter` is required with a Hopf start: the parameter find_hopf located it in "
-                                "(a law parameter name or a callable (system, μ) -> System).")
-        self.systems = self._two_parameters(setup)
+        self.systems = setup.two_parameters()
         hopf = setup.start
         self.n_dof = n = np.size(hopf.equilibrium)
         z0 = np.concatenate([np.asarray(hopf.equilibrium, dtype=float), [hopf.lam, hopf.omega]])
         self.condition = Singular(_Shifted(self.systems, n), z0, setup.lam0, name="hopf: A − iωI singular")
         return extend(_Equilibria(self.systems, n), self.condition), z0
-
-    def _two_parameters(self, setup):
-        """``(λ, μ) -> System``: the family at λ with the start branch's parameter set to μ."""
-        param = setup.parameter
-
-        @functools.lru_cache(maxsize=256)  # the differences of a step ask for the same (λ, μ) again
-        def systems(lam, mu):
-            sysl = setup.system(lam)
-            if callable(param) and not isinstance(param, str):
-                return param(sysl, float(mu))
-            return parameter_family(sysl, param)(float(mu))
-
-        if isinstance(param, str):
-            try:  # a name the laws do not have is refused now, not at the first step
-                parameter_family(setup.system(setup.lam0), param)
-            except ValueError as exc:
-                raise ArgumentError(str(exc)) from None
-        return systems
 
     def read(self, z, lam):
         n = self.n_dof

@@ -1,0 +1,97 @@
+"""Layer: analysis.  The fold of a branch of limit cycles followed in λ (:class:`CycleFold`).
+
+A fold of a :class:`~hbcore.CycleBranch` (``continue_limit_cycle`` in its parameter μ, the
+``parameter=`` of ``bifurcation_curve``) frees μ.  Unknowns ``z = (a, ω, μ)``, parameter λ::
+
+    R(a, ω; λ, μ) = 0          (n)   harmonic balance of the autonomous system at (λ, μ)
+    a_{0,1}^{sin} = 0          (1)   the sine phase of continue_limit_cycle
+    σ = 0                      (1)   ∂[R; phase]/∂(a, ω) singular
+
+the cycle problem's own Jacobian, regular along the branch but at its folds (where the
+non-trivial multiplier passing +1 meets the trivial one), its derivative one directional
+difference of the Jacobian of ``G = [R; phase]`` over ``(a, ω, μ)``
+(:class:`~hbcore.orbit.singular.JacobianBlock`); ``∂R/∂μ`` and ``∂R/∂λ`` are central differences.
+"""
+
+import functools
+
+import numpy as np
+
+from ...orbit.constraints import extend
+from ...orbit.harmonic import HBProblem
+from ...orbit.singular import JacobianBlock, Singular
+from ...results import Solution
+from .condition import DefiningCondition, register
+
+__all__ = ["CycleFold"]
+
+
+class _Cycles:
+    """``G(u; λ) = [R(a, ω; λ, μ)/scale; a_{0,1}^{sin}]`` over ``u = (a, ω, μ)``."""
+
+    #: ∂σ/∂λ by a directional difference of dlam (the problems at λ ± h it builds anyway) rather
+    #: than Jacobians at λ ± h (whose ∂R/∂μ column would build four more); the curve has no
+    #: special point located by its tangent's λ component but its turning points
+    directional_dlam = True
+
+    def __init__(self, systems, basis, n):
+        self.systems, self.basis, self.n = systems, basis, n
+        # a step asks for the same (λ, μ) and (λ ± h, μ), (λ, μ ± h) again
+        self._problem = functools.lru_cache(maxsize=64)(self._build)
+
+    def _build(self, lam, mu):
+        return HBProblem(self.systems(lam, mu), self.basis)
+
+    def _r(self, u, lam, mu=None):
+        p = self._problem(float(lam), float(u[-1] if mu is None else mu))
+        return p.residual(u[:self.n], u[self.n]) / p.residual_scale
+
+    def residual(self, u, lam):
+        return np.append(self._r(u, lam), u[1])
+
+    def jacobian(self, u, lam):
+        n, mu = self.n, float(u[-1])
+        p = self._problem(float(lam), mu)
+        a, om = u[:n], float(u[n])
+        p.residual(a, om)
+        h = 1e-6 * max(1.0, abs(mu))
+        dmu = (self._r(u, lam, mu + h) - self._r(u, lam, mu - h)) / (2 * h)
+        top = np.column_stack([p.jacobian(a, om, dense=True) / p.residual_scale, p.domega(a, om) / p.residual_scale, dmu])
+        phase = np.zeros(n + 2)
+        phase[1] = 1.0
+        return np.vstack([top, phase])
+
+    def dlam(self, u, lam):
+        h = 1e-6 * max(1.0, abs(lam))
+        return np.append((self._r(u, lam + h) - self._r(u, lam - h)) / (2 * h), 0.0)
+
+
+@register
+class CycleFold(DefiningCondition):
+    """Fold of limit cycles: ``∂[R; phase]/∂(a, ω)`` singular."""
+
+    kinds = ("cycle_fold",)
+
+    def build(self, setup):
+        self.systems = setup.two_parameters()
+        start = setup.start
+        self.n_dof, nc = np.shape(start.coefficients)
+        self.n = n = self.n_dof * nc
+        z0 = np.concatenate([np.asarray(start.coefficients, dtype=float).ravel(), [start.omega, start.value]])
+        self.cycles = _Cycles(self.systems, setup.basis, n)
+        self.condition = Singular(JacobianBlock(self.cycles, np.arange(n + 1), np.arange(n + 1)), z0, setup.lam0,
+                                  name="cycle fold: ∂[R; phase]/∂(a, ω) singular")
+        return extend(self.cycles, self.condition), z0
+
+    def read(self, z, lam):
+        return float(z[self.n]), float(z[self.n + 1]), z[:self.n].reshape(self.n_dof, -1)
+
+    def accepted(self, z, lam):
+        self.condition.update(z, lam)
+
+    def solution(self, z, lam):
+        omega, mu, coefficients = self.read(z, lam)
+        basis = self.setup.basis
+        return Solution(omega=omega, coefficients=np.array(coefficients), basis=basis, success=True,
+                        status="CONVERGED", message=f"the fold of cycles at λ = {lam:.12g}, μ = {mu:.12g}",
+                        problem=HBProblem(self.systems(float(lam), float(mu)), basis))
