@@ -180,7 +180,7 @@ class _ModePolicy:
         return self.work.add(_newton(fun, y0, jac=jac, options=self.newton))
 
     def tangent_at(self, y, lam):
-        """``dy/dλ`` at a converged point, and ``dω/dλ``."""
+        """``dy/dλ`` at a converged point (exact: ``−E_y⁻¹ E_λ``; its ω entry is ``dω/dλ``), shape (n + 2,)."""
         mp = self.ext.problem
         J, d_lam = mp.jacobian_and_dlam(y, lam)
         J = J.toarray() if hasattr(J, "toarray") else J
