@@ -1,4 +1,5 @@
-"""Layer: results.  The curve of a nonlinear mode, :class:`NonlinearMode` (its points: :class:`~hbcore.results.ModeSolution`).
+"""Layer: results.  The curve of a nonlinear mode, :class:`NonlinearMode` (its points:
+:class:`~hbcore.results.ModeSolution`), and the forced response synthesised from it, :class:`ModalResponse`.
 
 :func:`hbcore.nonlinear_mode` computes them (the extended periodic motion concept, EPMC:
 :mod:`hbcore.orbit.modal`); the equations, the amplitude definition and the synthesis of forced

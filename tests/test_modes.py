@@ -234,7 +234,8 @@ def test_bad_mode_system_and_options_are_refused():
 
 
 def test_the_synthesis_of_a_linear_mode_is_the_linear_resonance_curve():
-    """x'' + 2ζx' + x = f cos Ωτ: a = f/√((1 − Ω²)² + (2ζΩ)²) exactly, at any Ω and at the mode's amplitudes."""
+    """x'' + 2ζx' + x = f cos Ωτ: a = f/√((1 − Ω²)² + (2ζΩ)²) exactly, at any Ω and at the mode's
+    amplitudes."""
     zeta, f = 0.05, 0.3
     linear = hbcore.System(mass=1.0, damping=2 * zeta, stiffness=1.0)
     mode = hbcore.nonlinear_mode(linear, np.geomspace(0.1, 4.0, 12), hbcore.FourierBasis(3))

@@ -102,7 +102,8 @@ def _check_amplitudes(amplitudes):
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
         raise ArgumentError(
-            f"`amplitudes` must be strictly increasing, got {float(a[k])!r} followed by {float(a[k + 1])!r} at index {k + 1} "
+            f"`amplitudes` must be strictly increasing, got {float(a[k])!r} followed by {float(a[k + 1])!r} "
+            f"at index {k + 1} "
             "(np.geomspace(a_min, a_max, n) gives a good list).")
     return a
 
@@ -180,7 +181,7 @@ class _ModePolicy:
         return self.work.add(_newton(fun, y0, jac=jac, options=self.newton))
 
     def tangent_at(self, y, lam):
-        """``dy/dλ`` at a converged point (exact: ``−E_y⁻¹ E_λ``; its ω entry is ``dω/dλ``), shape (n + 2,)."""
+        """``dy/dλ = −E_y⁻¹ E_λ`` at a converged point, shape (n + 2,) (its ω entry: ``dω/dλ``)."""
         mp = self.ext.problem
         J, d_lam = mp.jacobian_and_dlam(y, lam)
         J = J.toarray() if hasattr(J, "toarray") else J

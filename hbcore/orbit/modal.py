@@ -20,7 +20,8 @@ unknowns and the equations are O(1) at every level:
               [ e_dᵀ Ψ                              ]      (phase: sine of harmonic 1 of DOF d)
               [ Ψᵀ G Ψ − 1                          ]      (modal amplitude, G = M ⊗ diag(harmonics))
 
-Its Jacobian is analytic: ``∂/∂Ψ = (J_R(aΨ, ω) − 2ξω² M⊗D)/s``, ``∂/∂ω = (∂R/∂ω/a − 4ξω (M⊗D)Ψ)/s``,
+Its Jacobian is analytic: ``∂/∂Ψ = (J_R(aΨ, ω) − 2ξω² M⊗D)/s``,
+``∂/∂ω = (∂R/∂ω/a − 4ξω (M⊗D)Ψ)/s``,
 ``∂/∂ξ = −2ω² (M⊗D)Ψ/s``, ``∂/∂λ = (J_R Ψ − R/a)/s`` (the linear part is homogeneous of degree
 one in ``A`` and drops out); the constraints' rows are ``e_d`` and ``2GΨ``.  Nothing here changes
 the harmonic-balance discretisation; the march in ``a`` is :mod:`hbcore.analysis.modes`.
