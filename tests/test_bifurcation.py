@@ -141,6 +141,18 @@ def test_a_pair_family_names_the_law_parameter_and_starts_at_its_value():
     np.testing.assert_allclose(same.omega, curve.omega, rtol=0, atol=1e-9)
 
 
+def test_a_steady_states_special_point_starts_the_same_curve(fold_curve):
+    """An item (branch index, point) of SteadyStates.special_points starts the curve its point does."""
+    br, _ = fold_curve
+    ss = hbcore.steady_states(duffing(0.5), np.linspace(0.5, 3.0, 11), BASIS)
+    item = [x for x in ss.special_points if x[1].kind == "fold"][0]
+    assert isinstance(item, tuple) and item[1].value == pytest.approx(br.folds[0].value, abs=1e-9)
+    from_states = hbcore.bifurcation_curve((duffing(0.5), "forcing_scale"), item, (0.5, 1.5))
+    from_branch = hbcore.bifurcation_curve((duffing(0.5), "forcing_scale"), br.folds[0], (0.5, 1.5))
+    assert from_states.success and len(from_states) == len(from_branch)
+    np.testing.assert_allclose(from_states.omega, from_branch.omega, rtol=0, atol=2e-12)  # measured 2.1e-13
+
+
 def test_forcing_scale_pair_is_the_forcing_amplitude_family(fold_curve):
     """(system, 'forcing_scale'): every forcing amplitude times λ, with one HB problem for every λ;
     the Duffing cusp at F = 0.5·λ is the callable family's."""
