@@ -11,8 +11,7 @@ count:
   14's forcing 10) at Ω = 24.5, 25, 26.
 
 Per point the HB solve is done once (not timed), then ``refine`` is timed (median of
-``--repeats``); reported: the median per case and kind, Newton steps, periods integrated
-(``n_fev`` is the right-hand-side count), and the error of the refined mode against the closed
+``--repeats``, wall and CPU time); reported: the median per case and kind, Newton steps, and the error of the refined mode against the closed
 form (torsional oscillator).  The mode refinement integrates per Newton step one period with the
 variational equations and one without (the forward difference in c = 2ξω), plus one period to
 place the phase section; the forced one a period per step.
@@ -34,12 +33,15 @@ import _common as C  # noqa: E402
 
 
 def _timed(fun, repeats):
-    times, out = [], None
+    """``(result, (wall ms, CPU ms))``: medians over ``repeats`` (CPU time: the process's own, the
+    figure that does not depend on the machine's load)."""
+    wall, cpu, out = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fun()
-        times.append(time.perf_counter() - t0)
-    return out, 1e3 * float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return out, (1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu)))
 
 
 def torsional(repeats, quick):
@@ -87,11 +89,12 @@ def main(argv=None):
     for name, fn in (("torsional oscillator, load 0.3", torsional), ("2-DOF Jenkins chain", jenkins)):
         rows = fn(args.repeats, args.quick)
         print(name)
-        for kind, lab, ms, it, st, err in rows:
+        for kind, lab, (ms, cpu), it, st, err in rows:
             e = "" if err != err else f"  vs closed form {err:.1e}"
-            print(f"  {kind:<6} {lab:<8} refine {ms:8.1f} ms  {it} Newton steps  {st}{e}")
+            print(f"  {kind:<6} {lab:<8} refine {ms:8.1f} ms wall {cpu:7.1f} ms CPU  {it} Newton steps  {st}{e}")
         for kind in ("mode", "forced"):
-            print(f"  median {kind}: {np.median([r[2] for r in rows if r[0] == kind]):.1f} ms")
+            sel = [r[2] for r in rows if r[0] == kind]
+            print(f"  median {kind}: {np.median([t[0] for t in sel]):.1f} ms wall, {np.median([t[1] for t in sel]):.1f} ms CPU")
 
 
 if __name__ == "__main__":

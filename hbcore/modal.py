@@ -188,14 +188,17 @@ class NonlinearMode(_PointCurve):
 
     @property
     def omega_error(self):
-        """Harmonic balance's error in ω per point, ``|ω_HB − ω| / ω`` against the exact orbit."""
-        return np.abs(self.omega - self.omega_exact) / np.abs(self.omega_exact)
+        """Harmonic balance's error in ω per point, ``|ω_HB − ω| / ω`` against the exact orbit.
+
+        A point reported as ``(−ω, −ξ)`` is the same orbit (only ``ξω`` enters the equations, and
+        the coefficients of ``−ω`` describe the same ``q(τ)``): it is compared as ``(ω, ξ)``."""
+        return np.abs(np.abs(self.omega) - self.omega_exact) / np.abs(self.omega_exact)
 
     @property
     def damping_ratio_error(self):
         """Harmonic balance's error in ξ per point, ``|ξ_HB − ξ| / |ξ|`` (``|ξ_HB − ξ|`` where ξ = 0)."""
         ref = self.damping_ratio_exact
-        diff = np.abs(self.damping_ratio - ref)
+        diff = np.abs(self.damping_ratio * np.where(self.omega < 0, -1.0, 1.0) - ref)
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(ref != 0, diff / np.abs(ref), diff)
 

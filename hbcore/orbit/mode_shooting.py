@@ -39,11 +39,10 @@ from .constraints import LinearConstraint, extend
 from .exact import PeriodicOrbit
 from .flow import PeriodFlow
 from .hybrid import HybridSystem
+from .modal import AMPLITUDE_DEFINITIONS  # the definitions of harmonic balance's modes: the same two
 
 __all__ = ["AMPLITUDE_DEFINITIONS", "ExactModalAmplitude", "ModeShooting", "mode_shooting_problem"]
 
-#: The modal amplitude's definitions (module docstring).
-AMPLITUDE_DEFINITIONS = ("all", "first")
 
 
 class ModeShooting:

@@ -153,7 +153,7 @@ def test_harmonic_balance_converges_to_the_exact_mode_at_order_about_three():
 @pytest.mark.slow
 @pytest.mark.parametrize("which", ["1dof", "2dof"])
 def test_convergence_order_study(which):
-    # measured (n_samples 16384, Nh 3..31): 1-DOF ω 2.3-3, ξ 2.9; 2-DOF ω 3.1, ξ 3.4
+    # measured slopes (n_samples 16384, Nh 3..31): 1-DOF ω 3.5, ξ 3.7; 2-DOF ω 3.1, ξ 3.2
     system = one_dof() if which == "1dof" else two_dof()
     amps = np.geomspace(0.05, 1.0, 8) if which == "1dof" else np.geomspace(1e-2, 3.0, 10)
     index = len(amps) - 3
@@ -192,3 +192,39 @@ def test_refine_flag_is_checked():
         hbcore.nonlinear_mode(one_dof(), [0.1, 0.2], refine="yes")
     with pytest.raises(AttributeError, match="not refined"):
         hbcore.nonlinear_mode(one_dof(), [0.1, 0.2], hbcore.FourierBasis(5)).omega_exact
+
+
+def test_first_harmonic_definition_is_met_by_the_exact_orbit():
+    # definition='first': a² = ψ₁ᴴMψ₁ of the exact orbit (its harmonics by quadrature) is the HB point's
+    curve = hbcore.nonlinear_mode(two_dof(), [0.2, 1.0], hbcore.FourierBasis(7, n_samples=512), definition="first")
+    hb = curve.solution(1)
+    exact = hbcore.refine(hb)
+    assert exact.success and exact.amplitude_definition == "first"
+    c = exact.orbit.coefficients(hbcore.FourierBasis(31), exact.omega)  # many harmonics of the exact orbit
+    M = two_dof().mass
+    first = np.sqrt(c[:, 1] @ M @ c[:, 1] + c[:, 2] @ M @ c[:, 2])
+    every = np.sqrt(sum(c[:, k] @ M @ c[:, k] for k in range(1, c.shape[1])))
+    assert abs(first - hb.modal_amplitude) < 3e-14 * hb.modal_amplitude  # measured 3.1e-15
+    assert every > first * (1 + 1e-6)  # the higher harmonics are not counted (measured +1.06e-5)
+
+
+def test_a_mode_refinement_that_runs_out_of_budget_says_so(curve_1dof):
+    exact = hbcore.refine(curve_1dof.solution(9), max_periods=2)
+    assert not exact.success and exact.status == "BUDGET"
+    assert "max_periods" in exact.message
+
+
+def test_a_point_reported_as_minus_omega_is_refined_to_the_same_orbit(curve_1dof):
+    # (−ω, −ξ) with the sine coefficients negated is the same q(τ) and the same C − 2ξωM: the
+    # refinement returns ω > 0 and the same (ω, ξ) as from the point written with ω > 0
+    from dataclasses import replace
+
+    hb = curve_1dof.solution(7)
+    coef = hb.coefficients.copy()
+    coef[:, 1::2] *= -1.0
+    alias = replace(hb, omega=-hb.omega, damping_ratio=-hb.damping_ratio, coefficients=coef)
+    assert np.allclose(alias.displacement(np.linspace(0, 5, 7)), hb.displacement(np.linspace(0, 5, 7)))
+    a, b = hbcore.refine(alias), hbcore.refine(hb)
+    assert a.success and a.omega > 0
+    # both within the refinement tolerance (tol = 1e-10): measured 4e-11 apart
+    assert abs(a.omega - b.omega) < 4e-10 and abs(a.damping_ratio - b.damping_ratio) < 4e-10
