@@ -7,6 +7,7 @@ import pytest
 
 import hbcore
 import _polynomial_spring as plugin
+from hbcore.orbit import assembly
 from _polynomial_spring import PolynomialSpring
 
 K3, K5 = 0.4, 0.1
@@ -115,3 +116,72 @@ def test_a_registered_element_kind_is_what_the_discretisations_branch_on():
     assert np.array_equal(flagged.jacobian(a, 1.1, dense=True), by_kind.jacobian(a, 1.1, dense=True))
     with pytest.raises(hbcore.DeclarationError, match="balance force"):
         hbcore.Monodromy().multipliers(by_kind, a, 1.1)
+
+
+class TabulatedSpring(hbcore.Element):
+    """A plugin's element with a contract of its own: ``spring(x) -> (f, df/dx)`` (a memoryless
+    spring on ``wᵀq``); its ``evaluate`` is not the way in, its kind's adapter is."""
+
+    time_varying = False
+
+    def __init__(self, k3, k5):
+        self.k3, self.k5 = k3, k5
+
+    def spring(self, x):
+        return self.k3 * x**3 + self.k5 * x**5, 3 * self.k3 * x**2 + 5 * self.k5 * x**4
+
+    def evaluate(self, x, v, grid, balance=None):
+        raise AssertionError("a discretisation called the element instead of its kind's adapter")
+
+    def required_samples(self, basis):
+        return basis.required_samples(5)
+
+
+class SpringKind(assembly.ElementKind):
+    """The one adapter the new kind needs (hbcore/orbit/assembly.py's contract)."""
+
+    name = "spring table"
+
+    @staticmethod
+    def matches(element):
+        return isinstance(element, TabulatedSpring)
+
+    def evaluator(self, element):
+        def evaluate(x, v, grid, balance=None):
+            f, df = element.spring(np.asarray(x, dtype=float))
+            return hbcore.ElementForces(f, d_x=df)
+
+        return evaluate
+
+
+@pytest.fixture
+def spring_kind(monkeypatch):
+    monkeypatch.setattr(assembly, "_KINDS", list(assembly._KINDS))  # the registration ends with the test
+    return assembly.register_kind(SpringKind())
+
+
+def test_an_element_kind_is_one_adapter_that_every_discretisation_uses(spring_kind):
+    """Harmonic balance (residual, Jacobian), the torus, the monodromy method and time
+    integration reach the element only through its kind's evaluator: they give the symbolic law's
+    numbers, and the element's own ``evaluate`` (which raises) is never called."""
+    table = hbcore.System(1.0, 0.05, 1.0, forcing={"cos": {1: 0.3}}, nonlinearities=[TabulatedSpring(K3, K5)])
+    ref = symbolic(0.3, 0.05)
+    b = hbcore.FourierBasis(9)
+    p, q = hbcore.HBProblem(table, b), hbcore.HBProblem(ref, b)
+    a = 0.3 * np.random.default_rng(4).standard_normal(p.n_unknowns)
+    np.testing.assert_allclose(p.residual(a, 1.4), q.residual(a, 1.4), rtol=0, atol=1e-15)  # measured 0 (the same samples, the same FFT)
+    np.testing.assert_allclose(p.jacobian(a, 1.4, dense=True), q.jacobian(a, 1.4, dense=True), rtol=0,
+                               atol=1e-14)  # measured 1.8e-15 (x³, x⁵ evaluated apart)
+    sol, sref = hbcore.solve(table, 1.4, b), hbcore.solve(ref, 1.4, b)
+    assert sol.success and abs(sol.coefficients - sref.coefficients).max() < 1e-15  # measured 1e-25 (coefficients ~0.5: round-off)
+    mono = hbcore.floquet(sol.problem, sol.coefficients, 1.4, method="monodromy")
+    hill = hbcore.floquet(sref.problem, sref.coefficients, 1.4, method="hill")
+    np.testing.assert_allclose(np.sort_complex(mono.multipliers), np.sort_complex(hill.multipliers),
+                               atol=2e-12)  # measured 1.7e-13
+    sim = hbcore.simulate(table, 1.4)
+    assert sim.success and float(np.ravel(sim.rms)[0]) == pytest.approx(float(np.ravel(sol.rms)[0]), rel=1e-10)  # measured 1.4e-11
+    w = (1.0, np.sqrt(2.0))
+    forcing = {"cos": {(1, 0): 0.2, (0, 1): 0.2}}
+    tor = hbcore.solve_quasiperiodic(table.replace(forcing=forcing, damping=0.1), w, hbcore.TorusBasis((4, 4)))
+    tref = hbcore.solve_quasiperiodic(ref.replace(forcing=forcing, damping=0.1), w, hbcore.TorusBasis((4, 4)))
+    assert tor.success and abs(tor.coefficients - tref.coefficients).max() < 1e-15  # measured 1.1e-16

@@ -64,23 +64,18 @@ def parameter_family(system, parameter):
 
 
 def static_forces(system, q):
-    """Static residual ``K q + Σ w f(wᵀq, 0) − p₀`` and the tangent matrices ``(K_t, C_t)``."""
+    """Static residual ``K q + Σ w f(wᵀq, 0) − p₀`` and the tangent matrices ``(K_t, C_t)`` (the
+    element forces from the one element assembly, :func:`hbcore.orbit.assembly.sampled_forces`)."""
     from ..elements import SampleGrid
+    from ..orbit.assembly import element_entries, sampled_forces
 
     s = system.dense()
     K = np.asarray(s.stiffness, dtype=float)
     C = np.asarray(s.damping, dtype=float)
-    r = K @ q - system.forcing["const"]
-    Kt, Ct = K.copy(), C.copy()
-    grid = SampleGrid(np.zeros(1), 1.0)
-    for e, w in zip(system.nonlinearities, system.nonlinear_directions().T):
-        f = e.evaluate(np.array([w @ q]), np.zeros(1), grid)
-        r = r + w * float(np.asarray(f.force)[0])
-        if f.d_x is not None:
-            Kt += np.outer(w, w) * float(np.asarray(f.d_x)[0])
-        if f.d_v is not None:
-            Ct += np.outer(w, w) * float(np.asarray(f.d_v)[0])
-    return r, Kt, Ct
+    q = np.asarray(q, dtype=float)
+    f, kx, kv = sampled_forces(element_entries(system.nonlinearities, q.size), q[:, None], np.zeros((q.size, 1)),
+                               SampleGrid(np.zeros(1), 1.0))
+    return K @ q - system.forcing["const"] + f[:, 0], K + kx[0], C + kv[0]
 
 
 def equilibrium(system, q0, opts):

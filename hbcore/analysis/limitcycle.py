@@ -38,6 +38,7 @@ from .response import DEFAULT_N_HARMONICS, resample_coefficients
 from .equilibria import HopfPoint, check_autonomous, find_hopf  # noqa: F401 (re-exported)
 from .equilibria import critical_eigenvalue as _critical, equilibrium as _equilibrium  # noqa: F401
 from .equilibria import linearisation as _linearisation, parameter_family as _family, static_forces as _static  # noqa: F401
+from ..orbit.assembly import element_entries, sampled_forces
 from ..orbit.constraints import LinearConstraint, UnknownFrequency, extend
 from .branches import ResponseBranch, from_branch
 from ..curves import per_dof
@@ -349,16 +350,13 @@ def _integrated_start(system, q_eq, focus, basis, dof, omega, *, max_chunks=30):
     C = np.asarray(s.damping, dtype=float)
     p0 = system.forcing["const"]
     Minv = np.linalg.inv(M)
-    W = system.nonlinear_directions()
-    elements = list(system.nonlinearities)
-    grid = SampleGrid(np.zeros(1), 1.0)
     n = M.shape[0]
+    entries = element_entries(system.nonlinearities, n)  # the one element assembly
+    grid = SampleGrid(np.zeros(1), 1.0)
 
     def rhs(t, y):
         q, v = y[:n], y[n:]
-        f = K @ q + C @ v - p0
-        for e, w in zip(elements, W.T):
-            f = f + w * float(np.asarray(e.evaluate(np.array([w @ q]), np.array([w @ v]), grid).force)[0])
+        f = K @ q + C @ v - p0 + sampled_forces(entries, q[:, None], v[:, None], grid, jac=False)[0][:, 0]
         return np.concatenate([v, -Minv @ f])
 
     lam, vec = focus

@@ -15,22 +15,33 @@ states; none of them reads an element's flags itself.  An element is of one **ki
 ``multi``
     a law on several coordinates ``x = Wᵀq`` at once (:class:`hbcore.MultiInputElement`).
 
-:func:`kind_of` returns the kind's adapter (:class:`ElementKind`); its flags ``balance``,
-``stateful`` and ``multi`` are what the discretisations branch on.  A new kind is one adapter:
-subclass :class:`ElementKind`, say which elements it :meth:`~ElementKind.matches`, and
+:func:`kind_of` returns the kind's adapter (:class:`ElementKind`).  The adapter is the one place
+that turns an element's sampled states into its forces and partials:
+:meth:`ElementKind.evaluator` gives the function ``(x, v, grid[, balance=B]) ->``
+:class:`~hbcore.ElementForces` that harmonic balance (:mod:`hbcore.orbit.harmonic`, its
+several-input terms :mod:`hbcore.orbit.harmonic_terms`), the torus (:mod:`hbcore.orbit.torus`) and
+the time-domain assembly below call; none of them calls an element's own methods.  What a
+discretisation supplies is the states at its samples (and, for the ``balance`` kind, the balance
+force); what it does with the forces and partials (AFT, Toeplitz products, a tangent) is its own.
+The kind's flags ``balance``, ``stateful`` and ``multi`` say which states it needs.  A new kind is
+one adapter: subclass :class:`ElementKind`, say which elements it :meth:`~ElementKind.matches`,
+how they are evaluated (:meth:`~ElementKind.evaluator`, default ``element.evaluate``) and, for the
+time-domain paths, their pointwise law (:meth:`~ElementKind.point_law`), and
 :func:`register_kind` it (it is tried before the built-in ones).  The ``uses_balance_force``
 attribute of :class:`hbcore.Element` keeps working: it is what the ``balance`` kind matches.
 
 :func:`sampled_forces` is the one time-domain assembly: the force vector and its stiffness and
 damping partials ``Σ W (∂f/∂x) Wᵀ`` at any set of states, used by the event-driven vector field
-(:class:`hbcore.orbit.hybrid.HybridSystem`), :func:`hbcore.simulate` and the monodromy method.
+(:class:`hbcore.orbit.hybrid.HybridSystem`), :func:`hbcore.simulate` and the monodromy method;
+its entries come from :func:`pointwise` (a law, its input directions and its kind).
 """
 
 import numpy as np
 
 from ..elements import HystereticElement, MultiInputElement
 
-__all__ = ["ElementKind", "direction", "kind_of", "needs_balance", "register_kind", "sampled_forces"]
+__all__ = ["ElementKind", "direction", "element_entries", "kind_of", "needs_balance", "pointwise", "register_kind",
+           "sampled_forces"]
 
 
 class ElementKind:
@@ -68,9 +79,27 @@ class ElementKind:
         law = element.time_domain()
         return None if law is None or needs_balance(law) else law
 
+    def evaluator(self, element):
+        """The function that turns ``element``'s sampled states into its forces and partials.
+
+        ``f(x, v, grid) -> ElementForces`` with ``x, v`` of shape (n_samples,) (a ``balance`` kind
+        is also given ``balance=`` the balance-force samples; a ``multi`` kind gets ``X, V`` of
+        shape (m, n_samples) and returns :class:`~hbcore.MultiInputForces`).  A discretisation
+        takes it once per problem and calls it on every evaluation (no dispatch on the hot path).
+        """
+        return element.evaluate
+
+    def evaluate(self, element, x, v, grid, balance=None):
+        """``element``'s forces and partials at the sampled states (:meth:`evaluator` called once)."""
+        f = self.evaluator(element)
+        return f(x, v, grid) if balance is None else f(x, v, grid, balance=balance)
+
 
 class _Multi(ElementKind):
     name, multi = "multi", True
+
+    def evaluator(self, element):
+        return element.evaluate_inputs
 
     @staticmethod
     def matches(element):
@@ -125,15 +154,31 @@ def direction(element):
     return np.ones(1) if w is None else np.asarray(w, dtype=float)
 
 
+def pointwise(law, W):
+    """An entry of :func:`sampled_forces`: ``(law, W, its evaluator, several inputs?)``.
+
+    ``law`` has a pointwise form (an element's :meth:`ElementKind.point_law`, or a several-input
+    element), ``W`` its input directions, shape (n, m_in)."""
+    kind = kind_of(law)
+    return law, W, kind.evaluator(law), bool(W.shape[1] > 1 or kind.multi)
+
+
+def element_entries(elements, n_dof):
+    """The :func:`pointwise` entries of ``elements`` themselves on ``n_dof`` coordinates (the
+    monodromy method, the equilibria and the start of a limit cycle evaluate the elements at
+    states of their own)."""
+    return [pointwise(e, kind_of(e).inputs(e, n_dof)) for e in elements]
+
+
 def sampled_forces(entries, q, qd, grid, *, jac=True):
     """Force vector and partials of pointwise laws at ``m`` states.
 
     Parameters
     ----------
-    entries : sequence of (law, W)
-        A law with a pointwise form (:meth:`ElementKind.point_law`) and its input directions
-        ``W``, shape (n, m_in): one column for a one-input law (``law.evaluate``), several for a
-        several-input law (``law.evaluate_inputs``).
+    entries : sequence
+        :func:`pointwise` entries (a law with a pointwise form and its input directions ``W``,
+        shape (n, m_in): one column for a one-input law, several for a several-input law), or
+        plain ``(law, W)`` pairs (their kind looked up on each call).
     q, qd : ndarray, shape (n, m)
         Displacements and velocities.
     grid : SampleGrid
@@ -152,9 +197,10 @@ def sampled_forces(entries, q, qd, grid, *, jac=True):
     f = np.zeros((n, m))
     kx = np.zeros((m, n, n)) if jac else None
     kv = np.zeros((m, n, n)) if jac else None
-    for law, W in entries:
-        if W.shape[1] > 1 or isinstance(law, MultiInputElement):
-            out = law.evaluate_inputs(W.T @ q, W.T @ qd, grid)
+    for entry in entries:
+        law, W, evaluate, multi = entry if len(entry) == 4 else pointwise(*entry)
+        if multi:
+            out = evaluate(W.T @ q, W.T @ qd, grid)
             f += W @ np.asarray(out.force, dtype=float)
             if jac:
                 for part, target in ((out.d_x, kx), (out.d_v, kv)):
@@ -162,7 +208,7 @@ def sampled_forces(entries, q, qd, grid, *, jac=True):
                         target += np.einsum("ai,ijk,bj->kab", W, np.asarray(part, dtype=float), W)
             continue
         w = W[:, 0]
-        out = law.evaluate(w @ q, w @ qd, grid)
+        out = evaluate(w @ q, w @ qd, grid)
         f += np.outer(w, np.broadcast_to(np.asarray(out.force, dtype=float), (m,)))
         if jac:
             ww = np.outer(w, w)

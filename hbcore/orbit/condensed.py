@@ -36,6 +36,7 @@ import scipy.sparse.linalg
 from .. import _validate
 from ..errors import ConvergenceError, DeclarationError
 from ..newton import Newton, newton as _newton
+from .assembly import kind_of
 from .harmonic import HBProblem
 from ..results import Solution
 
@@ -118,7 +119,7 @@ class CondensedProblem(HBProblem):
         else:
             self._M, self._C, self._K = system.mass, system.damping, system.stiffness
         for i, e in enumerate(system.nonlinearities):
-            if getattr(e, "n_inputs", None) is not None and hasattr(e, "evaluate_inputs"):
+            if kind_of(e).multi:
                 raise DeclarationError(
                     f"nonlinearities[{i}] ({e!r}) has several inputs; condensation handles one-input elements "
                     "only: use hbcore.solve / HBProblem (sparse assembly) instead."

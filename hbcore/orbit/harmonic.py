@@ -58,7 +58,7 @@ class _Plan:
     """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
 
     __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar", "d", "wd",
-                 "bscale", "n_rows", "kinds", "sup_w", "cols_w", "rows_of")
+                 "bscale", "n_rows", "kinds", "sup_w", "cols_w", "rows_of", "evaluate")
 
     def __init__(self, index, element, w):
         self.index = index
@@ -66,7 +66,10 @@ class _Plan:
         self.w = w
         self.wtw = float(w @ w)
         self.support = np.nonzero(w)[0]
-        self.balance = needs_balance(element)
+        kind = kind_of(element)
+        self.balance = kind.balance
+        #: the element's sampled states -> its forces and partials (the one element assembly)
+        self.evaluate = kind.evaluator(element)
         self.checked = False
         self.cols = None  # DOFs the balance force couples to (set by the problem)
         #: the element acts on DOF ``support[0]`` alone with weight ``w[support[0]]``
@@ -379,10 +382,10 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
                 else:
                     rows[2] = -(w[p.support] @ R[p.support]) / p.wtw
                 samples = b.synthesise(rows)
-                forces = p.element.evaluate(samples[0], samples[1], grid, balance=samples[2])
+                forces = p.evaluate(samples[0], samples[1], grid, balance=samples[2])
             else:
                 samples = b.synthesise(rows)
-                forces = p.element.evaluate(samples[0], samples[1], grid)
+                forces = p.evaluate(samples[0], samples[1], grid)
             if not p.checked:
                 self._check_forces(p, forces)
             # the force and the partials the Jacobian needs, transformed together (one FFT, or

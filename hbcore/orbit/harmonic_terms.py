@@ -116,7 +116,7 @@ def multi_residual(problem, A, omega, grid, per):
         a_loc = W.T @ A
         X = b.to_time(a_loc)
         V = omega * b.to_time(b.differentiate(a_loc))
-        forces = e.evaluate_inputs(X, V, grid)
+        forces = kind_of(e).evaluate(e, X, V, grid)  # the one element assembly
         f = np.asarray(forces.force, dtype=float)
         if f.shape != X.shape:
             raise DeclarationError(f"element {e!r} returned a force of shape {f.shape}; expected {X.shape}.")

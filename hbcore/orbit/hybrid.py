@@ -44,7 +44,7 @@ import numpy as np
 from ..elements import MultiInputElement, SampleGrid
 from ..errors import DeclarationError
 from ..switching import StatefulLaw
-from .assembly import direction, kind_of, needs_balance, sampled_forces
+from .assembly import direction, kind_of, needs_balance, pointwise, sampled_forces
 from .flow import PeriodFlow, ZenoError, expm_batch
 
 __all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "expm_batch", "inverse_mass", "variational_matrix"]
@@ -187,7 +187,7 @@ class HybridSystem:
         self.dim = 2 * n + n_states
         self.n_switching = len(self.switching)
         #: the pointwise laws (several-input ones, then the smooth ones) for the one assembly
-        self._pointwise = [(e, W) for e, W in self.multi] + [(law, w[:, None]) for law, w in self.smooth]
+        self._pointwise = [pointwise(e, W) for e, W in self.multi] + [pointwise(law, w[:, None]) for law, w in self.smooth]
         self._modes_cache = {}
         self._branches_constant = not self.multi and not self.stateful and all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
         self.W = np.stack([w for _, w in self.switching], axis=1) if self.switching else np.zeros((n, 0))

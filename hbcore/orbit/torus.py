@@ -64,7 +64,7 @@ from ..errors import DeclarationError
 from ..fourier import FourierBasis, default_n_samples
 from ..system import System
 from .problem import OrbitProblem
-from .assembly import direction, needs_balance
+from .assembly import direction, kind_of
 
 __all__ = ["QuasiPeriodicProblem", "TorusBasis", "TorusGrid", "TorusNonlinearity"]
 
@@ -394,7 +394,10 @@ class QuasiPeriodicProblem(OrbitProblem):
         self.residual_scale = float(np.max(np.abs(self.forcing))) or 1.0
         self._W = [direction(e) for e in self.elements]
         self._wtw = [float(w @ w) for w in self._W]
-        self._balance = [needs_balance(e) for e in self.elements]
+        kinds = [kind_of(e) for e in self.elements]
+        self._balance = [k.balance for k in kinds]
+        #: each element's sampled states -> its forces and partials (the one element assembly)
+        self._evaluators = [k.evaluator(e) for k, e in zip(kinds, self.elements)]
         self._order = sorted(range(len(self.elements)), key=lambda i: self._balance[i])
         if sum(self._balance) > 1:
             raise DeclarationError("the torus residual supports at most one element with a balance force.")
@@ -441,9 +444,9 @@ class QuasiPeriodicProblem(OrbitProblem):
             balance = None
             if self._balance[i]:
                 balance = b.to_time(-(w @ R) / self._wtw[i])
-                forces = e.evaluate(xv[0], xv[1], grid, balance=balance)
+                forces = self._evaluators[i](xv[0], xv[1], grid, balance=balance)
             else:
-                forces = e.evaluate(xv[0], xv[1], grid)
+                forces = self._evaluators[i](xv[0], xv[1], grid)
             f = np.asarray(forces.force, dtype=float)
             if f.shape != xv[0].shape or not np.isfinite(f).all():
                 raise FloatingPointError(f"element {e!r} returned a force of shape {f.shape} or non-finite values.")

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from .. import _validate
 from ..elements import SampleGrid
 from ..errors import HBError
-from ..orbit.assembly import kind_of, sampled_forces
+from ..orbit.assembly import element_entries, sampled_forces
 from ..orbit.flow import expm_batch
 from ..orbit.hybrid import variational_matrix
 from .method import StabilityMethod, check_local
@@ -76,7 +76,7 @@ class Monodromy(StabilityMethod):
         s = problem.system
         tau = np.asarray(tau, dtype=float)
         q, qd = problem.states(a, omega, tau)
-        entries = [(e, kind_of(e).inputs(e, s.n_dof)) for e in problem.elements]
+        entries = element_entries(problem.elements, s.n_dof)
         grid = SampleGrid(tau, float(omega), problem.basis.subharmonic, None)
         _, kx, kv = sampled_forces(entries, q, qd, grid)
         return variational_matrix(np.linalg.inv(s.mass), s.stiffness + kx, s.damping + kv)
