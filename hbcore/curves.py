@@ -58,7 +58,8 @@ import numpy as np
 
 from .status import Status, curve_status, point_array
 
-__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "Status", "INTERFACE", "RESPONSE_INTERFACE"]
+__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "Status", "INTERFACE", "RESPONSE_INTERFACE",
+           "SOLUTION_INTERFACE"]
 
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
 #: curve type against these lists).
@@ -67,6 +68,15 @@ INTERFACE = ("parameter", "values", "converged", "point_status", "curve_status",
 #: And every response curve (all but the generic ``Branch``, which knows no harmonic balance: its
 #: measure is ``norm`` and its ``record``).
 RESPONSE_INTERFACE = INTERFACE + ("omega", "rms", "rms_ac")
+#: The members every point result of a steady state has (:class:`~hbcore.Solution` and
+#: :class:`~hbcore.analysis.TorusSolution`; a test checks both): its data, the solve's work
+#: (``PointWork``), the measures and the states, and the optional views, ``None`` where a result
+#: has none (``multipliers``, ``stable``: stability; ``events``, ``stick_fraction``, ``orbit``: a
+#: refined exact orbit; ``period``: a quasi-periodic state has none).
+SOLUTION_INTERFACE = ("omega", "coefficients", "basis", "success", "status", "message", "n_iter", "n_fev",
+                      "n_jev", "residual_norms", "time", "problem", "last_iterate", "converged", "residual_norm",
+                      "n_dof", "period", "rms", "rms_ac", "mean", "amplitudes", "displacement", "velocity",
+                      "acceleration", "time_series", "multipliers", "stable", "events", "stick_fraction", "orbit")
 
 
 def per_dof(values):

@@ -62,6 +62,26 @@ class TorusSolution(PointWork):
     # n_iter, n_fev, n_jev, residual_norms, time, problem, last_iterate and the __post_init__
     # (status coerced, a non-answer's iterate held): PointWork, as on Solution
 
+    # The optional views of hbcore.Solution (curves.SOLUTION_INTERFACE) that a torus has none of:
+    # stability (no Floquet multipliers of a torus here), a refined exact orbit, a period.
+    multipliers = stable = events = stick_fraction = orbit = period = None
+
+    @property
+    def omega(self):
+        """``omegas[0]``, the first frequency ω1 (:class:`~hbcore.Solution`'s ``omega``; the pair is ``omegas``)."""
+        return self.omegas[0]
+
+    @property
+    def n_dof(self):
+        """Number of degrees of freedom."""
+        return self.coefficients.shape[0]
+
+    @property
+    def mean(self):
+        """Mean over the torus (the ``(0, 0)`` coefficient): float for 1 DOF, (n_dof,) otherwise."""
+        m = self.coefficients[:, 0]
+        return float(m[0]) if m.shape == (1,) else m
+
     @property
     def rms(self):
         """Torus rms (mean included): float for 1 DOF, (n_dof,) otherwise."""
@@ -98,6 +118,22 @@ class TorusSolution(PointWork):
         d = self.basis.differentiate(self.coefficients, self.basis.orders(self.omegas))
         out = self.basis.evaluate(d, self.omegas[0] * tau + theta0[0], self.omegas[1] * tau + theta0[1])
         return out[0] if out.shape[0] == 1 else out
+
+    def acceleration(self, tau, theta0=(0.0, 0.0)):
+        """``q''(τ)`` along the same line."""
+        tau = np.asarray(tau, dtype=float)
+        nu = self.basis.orders(self.omegas)
+        d2 = self.basis.differentiate(self.basis.differentiate(self.coefficients, nu), nu)
+        out = self.basis.evaluate(d2, self.omegas[0] * tau + theta0[0], self.omegas[1] * tau + theta0[1])
+        return out[0] if out.shape[0] == 1 else out
+
+    def time_series(self, n_points=512, duration=None):
+        """``(tau, q, q')`` on ``n_points`` equally spaced times over ``duration`` (default one
+        period of the slower frequency, ``2π/min(ω1, ω2)``: a quasi-periodic state never repeats)."""
+        if duration is None:
+            duration = 2.0 * np.pi / min(self.omegas)
+        tau = np.arange(n_points) * float(duration) / n_points
+        return tau, self.displacement(tau), self.velocity(tau)
 
     def __repr__(self):
         if not self.status.ok:
