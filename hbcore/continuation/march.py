@@ -43,7 +43,7 @@ from .._threads import single_threaded_blas
 __all__ = ["March", "PointRecord", "Work"]
 
 
-@dataclass
+@dataclass(slots=True)
 class Work:
     """The work a point's solve spent so far, retries included (mutable; a policy adds to it).
 
@@ -60,9 +60,9 @@ class Work:
     def add(self, res):
         """Add the counters of ``res`` (a :class:`~hbcore.NewtonResult`, a :class:`Work`, a
         solution: anything with ``n_iter``, ``n_fev`` and ``n_jev``); returns ``res``."""
-        self.n_iter += int(res.n_iter)
-        self.n_fev += int(res.n_fev)
-        self.n_jev += int(res.n_jev)
+        self.n_iter += res.n_iter
+        self.n_fev += res.n_fev
+        self.n_jev += res.n_jev
         return res
 
     def since(self, earlier):
