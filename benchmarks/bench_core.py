@@ -51,6 +51,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --dft      # where dense DFT matrices / full product tables pay
     python benchmarks/bench_core.py --peer     # the harmonicbalance peer ratio only
     python benchmarks/bench_core.py --lowrank  # Nh = 200 windows: the low-rank Newton step vs a fresh LU
+    python benchmarks/bench_core.py --drivers  # steady states, Hill, sweep and continuation overheads (issue 22)
 """
 
 import argparse
@@ -1022,6 +1023,9 @@ def main(argv=None):
                     help="only the Nh = 200 windows: Newton's low-rank step ('auto') against 'lu'")
     ap.add_argument("--stick-slip", type=int, default=None, metavar="NH",
                     help="only the multilevel rule on 28 stick-slip windows at NH harmonics (e.g. 200)")
+    ap.add_argument("--drivers", action="store_true",
+                    help="only the drivers' cases (benchmarks/_drivers.py): steady_states vs continuation, Hill vs "
+                         "Newton per point, a sweep's step vs the floor, a continuation point vs its steps")
     ap.add_argument("--driver", default=None, metavar="NEWTON_PY",
                     help="only Newton's driver loop: this tree's step against the newton.py at NEWTON_PY "
                          "(e.g. a checkout of main), CPU time, alternating")
@@ -1034,6 +1038,12 @@ def main(argv=None):
                 f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
     print(machine())
+    if args.drivers:
+        import _drivers
+
+        _drivers.report(floor_step, newton_step, repeats=repeats)
+        print(machine())
+        return None
     if args.driver:
         reps = args.repeats or 7
         print(f"\nNewton's driver loop: this tree against {args.driver} ({reps} alternating repeats):\n")

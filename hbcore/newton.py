@@ -186,6 +186,10 @@ def _linear_solve(J, r):
     return dx
 
 
+#: :func:`_linear_solve` for the other solvers (the continuation's bordered systems).
+linear_solve = _linear_solve
+
+
 # --- globalisation / linear-solver choice (issue 11, high Nh): recycled LU, Krylov, Woodbury --
 #: From this many unknowns ``Newton(linear_solver='auto')`` solves dense steps by GMRES on a
 #: recycled LU: measured on exact friction (docs/benchmarks.md, section 5) no gain at n = 401,

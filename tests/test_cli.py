@@ -320,7 +320,7 @@ class Slow(hbcore.Scene):
 
     def compute(self, params, *, progress=None):
         m = hbcore.response_map(busy_build, [0.1] * params["rows"], np.array([1.0]), hbcore.FourierBasis(1),
-                                executor="process", max_workers=2)
+                                executor="process", max_workers=2, pool="fixed")
         return hbcore.SceneOutput(tables={"slow": [{"rms": float(m.rms[0, 0])}]})
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import hbcore
+from hbcore.analysis import maps
 
 
 def linear_row(c):
@@ -79,12 +80,20 @@ def test_dict_rows_are_keyword_arguments():
     np.testing.assert_allclose(m.rms[0], amp / np.sqrt(2), rtol=1e-9)
 
 
-def test_process_pool_is_identical_to_serial():
+def _free(monkeypatch, n, load=0.0):
+    """Make ``n`` cores free to this process (affinity n, load average ``load``), no break-even."""
+    monkeypatch.setattr(maps.os, "sched_getaffinity", lambda pid: set(range(n)), raising=False)
+    monkeypatch.setattr(maps.os, "getloadavg", lambda: (load, load, load))
+
+
+def test_process_pool_is_identical_to_serial(monkeypatch):
     basis = hbcore.FourierBasis(7)
     rows = [0.05, 0.1, 0.2, 0.4]
     serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)
+    _free(monkeypatch, 2)
+    monkeypatch.setattr(maps, "WORKER_START", 0.0)
     par = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process", max_workers=2)
-    assert par.n_workers == 2
+    assert par.n_workers == 2 and par.schedule.startswith("2 processes (2 of 2 cores free"), par.schedule
     np.testing.assert_array_equal(par.rms, serial.rms)
     np.testing.assert_array_equal(par.converged, serial.converged)
     for a, b in zip(par.responses, serial.responses):
@@ -94,6 +103,35 @@ def test_process_pool_is_identical_to_serial():
         own = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor=ex)
         assert ex.submit(abs, -1).result() == 1
     np.testing.assert_array_equal(own.rms, serial.rms)
+
+
+def test_pool_size_follows_the_free_cores_and_the_break_even(monkeypatch):
+    """The pool takes the cores others leave (affinity less their load) and runs serially where
+    the rows are too short to pay for its workers; the same numbers either way."""
+    rows = [0.05, 0.1, 0.2]
+    basis = hbcore.FourierBasis(3)
+    serial = hbcore.response_map(duffing_row, rows, OMEGAS, basis)
+    _free(monkeypatch, 2, load=2.6)  # 1.6 cores busy elsewhere: 0.4 free, one core at best
+    m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process")
+    assert m.n_workers == 1 and m.schedule == "serial: 1 of 2 cores free (load 2.60)", m.schedule
+    np.testing.assert_array_equal(m.rms, serial.rms)
+    assert maps.plan_pool(8, 8)[0] == 1
+    _free(monkeypatch, 4, load=1.0)  # only this process runs: every core free
+    assert maps.plan_pool(8, 8) == (4, "4 processes (4 of 4 cores free (load 1.00))")
+    assert maps.plan_pool(8, 3)[0] == 3 and maps.plan_pool(2, 8)[0] == 2
+    # 8 rows of 0.01 s save 0.06 s on 4 processes, below twice 4 workers' start: serial
+    n, why = maps.plan_pool(8, 8, row_seconds=0.01)
+    assert n == 1 and "break-even 0.4 s" in why, why
+    assert maps.plan_pool(8, 8, row_seconds=0.1)[0] == 4  # 0.6 s saved
+    fixed = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process", max_workers=2, pool="fixed")
+    assert fixed.n_workers == 2 and fixed.schedule == "2 processes (pool='fixed')"
+    np.testing.assert_array_equal(fixed.rms, serial.rms)
+    with pytest.raises(ValueError, match="pool"):
+        hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process", pool="always")
+    monkeypatch.setattr(maps, "WORKER_START", 60.0)  # rows far shorter than a worker's start
+    m = hbcore.response_map(duffing_row, rows, OMEGAS, basis, executor="process")
+    assert m.n_workers == 1 and "break-even" in m.schedule, m.schedule
+    np.testing.assert_array_equal(m.rms, serial.rms)
 
 
 def test_result_pickles():

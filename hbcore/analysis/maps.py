@@ -6,7 +6,9 @@ frequencies.  Rows are the unit of parallel work: they share nothing, and a warm
 row is what makes a point cheap, so a row is never split.  :func:`response_map` runs them
 
 * in this process (``executor=None``, the default);
-* in a local process pool (``executor='process'``, ``max_workers`` processes);
+* in a local process pool (``executor='process'``, at most ``max_workers`` processes), sized
+  by the cores free to this process and used only where it pays (:func:`plan_pool`; the choice
+  is the result's ``schedule``);
 * through any :class:`concurrent.futures.Executor` the caller owns, e.g. a Dask cluster's
   ``client.get_executor()`` (see ``docs/benchmarks.md``, "Maps on a cluster").
 
@@ -24,6 +26,7 @@ in the serial run too, so that both runs return the same thing.
 """
 
 import logging
+import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -43,9 +46,14 @@ from .._progress import ProgressBar
 from ..curves import SweepCurve
 from ..status import Status, store_status
 
-__all__ = ["ResponseMap", "response_map"]
+__all__ = ["ResponseMap", "plan_pool", "response_map"]
 
 logger = logging.getLogger(__name__)
+
+#: Seconds a pool worker costs before its first row runs (fork, pipe, the answer's way back):
+#: measured 0.04-0.06 s a worker here (2 cores, load 1-10; ``_RowPool(n)`` running n trivial
+#: tasks).  A pool is used only when the rows it takes over save at least twice that.
+WORKER_START = 0.05
 
 
 @dataclass(frozen=True)
@@ -80,6 +88,9 @@ class ResponseMap(SweepCurve):
         Wall time of the whole map (s).
     n_workers : int
         Worker processes used (1 when serial; the executor's size when known, else 0).
+    schedule : str
+        How the rows ran and why (``executor='process'``: the pool size from the free cores,
+        or serial below the break-even; see :func:`plan_pool`).
 
     Notes
     -----
@@ -100,6 +111,7 @@ class ResponseMap(SweepCurve):
     message: str = ""
     wall_time: float = 0.0
     n_workers: int = 1
+    schedule: str = "serial"
 
     # --- status type and the Curve interface ---
     def __post_init__(self):
@@ -197,7 +209,7 @@ def _check_picklable(name, obj):
         ) from None
 
 
-def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=None, newton=None,
+def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=None, pool="auto", newton=None,
                  x0=None, progress=None, label="response_map"):
     """Frequency responses over a second parameter: one warm-started sweep per row.
 
@@ -221,7 +233,13 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
         pool, a Dask ``client.get_executor()``, ...) is used as is and left running: only its
         pending rows are cancelled on an interrupt.
     max_workers : int, optional
-        Processes for ``executor='process'`` (default ``os.cpu_count()``, at most ``n_rows``).
+        At most this many processes for ``executor='process'`` (default: one a row).  The pool
+        takes only the cores free to this process, and only when the rows are long enough to
+        pay for it (:func:`plan_pool`: the first row runs here and its time decides); the
+        result's ``n_workers`` and ``schedule`` say what ran.
+    pool : {'auto', 'fixed'}
+        ``'auto'``: as just said; ``'fixed'``: ``max_workers`` processes (default one a core of
+        the affinity), whatever the load and the rows' length.
     newton : Newton, optional
         Solver options of every point.
     x0 : array_like or Solution, optional
@@ -252,17 +270,21 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
         raise ValueError("`rows` must contain at least one row value.")
     omegas = _validate.frequencies("omegas", omegas)
     progress = _validate.progress("progress", progress)
+    schedule = "serial"
     if executor is None:
         n_workers = 1
     elif isinstance(executor, str):
         if executor != "process":
             raise ValueError(f"`executor` must be None, 'process' or a concurrent.futures.Executor, got {executor!r}.")
+        pool = _validate.one_of("pool", pool, ("auto", "fixed"))
         if max_workers is None:
-            max_workers = os.cpu_count() or 1
-        max_workers = min(_validate.positive_int("max_workers", max_workers), len(rows))
-        n_workers = max_workers
+            cap = len(rows) if pool == "auto" else _cores()
+        else:
+            cap = _validate.positive_int("max_workers", max_workers)
+        n_workers = min(cap, len(rows))
     elif isinstance(executor, Executor) or hasattr(executor, "submit"):
         n_workers = int(getattr(executor, "_max_workers", 0) or 0)
+        schedule = f"the caller's executor ({n_workers or 'unknown'} workers)"
     else:
         raise TypeError(
             f"`executor` must be None, 'process' or a concurrent.futures.Executor, got {type(executor).__name__}."
@@ -275,29 +297,94 @@ def response_map(build, rows, omegas, basis=None, *, executor=None, max_workers=
     out = [None] * len(rows)
     tasks = [(build, row, omegas, basis, newton, x0) for row in rows]
     with ProgressBar(len(rows), progress, label=label) as bar:
-        bar.task(f"{len(rows)} rows × {len(omegas)} Ω" + (f" on {n_workers} workers" if n_workers > 1 else ""))
-        if executor is None:
+        bar.task(f"{len(rows)} rows × {len(omegas)} Ω")
+        if isinstance(executor, str):
+            n_workers, schedule = _pooled(tasks, out, n_workers, bar, fixed=pool == "fixed")
+        elif executor is None:
             for i, args in enumerate(tasks):
                 out[i] = _run_row(*args)
                 bar.update()
-        elif isinstance(executor, str):
-            with _RowPool(max_workers) as pool:
-                for i, result in pool.run(_run_row, tasks):
-                    out[i] = result
-                    bar.update()
         else:
-            futures = {}
-            try:
-                for i, args in enumerate(tasks):
-                    futures[executor.submit(_run_row, *args)] = i
-                for fut in as_completed(futures):
-                    out[futures[fut]] = fut.result()
-                    bar.update()
-            except BaseException:  # KeyboardInterrupt included: the caller's pool keeps running
-                n = sum(fut.cancel() for fut in futures)
-                logger.info("response_map: interrupted; %d pending rows cancelled", n)
-                raise
-    return _assemble(rows, omegas, out, time.perf_counter() - t_start, n_workers)
+            _submitted(executor, tasks, out, bar)
+    return _assemble(rows, omegas, out, time.perf_counter() - t_start, n_workers, schedule)
+
+
+def plan_pool(n_rows, max_workers, row_seconds=None):
+    """Processes for ``n_rows`` rows: ``(n_workers, reason)``; 1 means serial.
+
+    The pool gets the cores free to this process: those of its CPU affinity
+    (``os.sched_getaffinity``) less the load of the others (the 1-minute load average, of which
+    this running process is one), rounded, at least 1; at most ``max_workers`` and ``n_rows``.
+    Given the seconds of one row (``row_seconds``, measured on the first), a pool of ``n`` is
+    taken only when the rows it runs in parallel save at least twice :data:`WORKER_START`
+    per worker: below that break-even a map runs serially.
+    """
+    total = _cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    free = max(1, min(total, int(math.floor(total - max(load - 1.0, 0.0) + 0.5))))
+    n = max(1, min(free, int(max_workers), int(n_rows)))
+    cores = f"{free} of {total} cores free (load {load:.2f})"
+    if n == 1:
+        return 1, f"serial: {cores}" if free == 1 else "serial: one row or max_workers=1"
+    if row_seconds is not None:
+        saved = row_seconds * n_rows * (1.0 - 1.0 / n)
+        if saved < 2.0 * WORKER_START * n:
+            return 1, (f"serial: {n_rows} rows of {row_seconds:.3g} s save {saved:.3g} s on {n} processes, "
+                       f"below the break-even {2.0 * WORKER_START * n:.3g} s ({cores})")
+    return n, f"{n} processes ({cores})"
+
+
+def _cores():
+    """Cores this process may run on (its CPU affinity; ``os.cpu_count()`` where not known)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _pooled(tasks, out, n_workers, bar, fixed=False):
+    """The rows of ``executor='process'``: the first here (its time decides, :func:`plan_pool`),
+    the rest in a pool or here (``fixed``: all in a pool of ``n_workers``).  Returns
+    ``(n_workers, schedule)``."""
+    if fixed:
+        n, reason = n_workers, f"{n_workers} processes (pool='fixed')"
+    else:
+        n, reason = plan_pool(len(tasks), n_workers)
+    first = 0
+    if n > 1 and len(tasks) > 1 and not fixed:
+        out[0] = _run_row(*tasks[0])
+        bar.update()
+        first = 1
+        n, reason = plan_pool(len(tasks) - 1, n, row_seconds=out[0][1])
+    if n == 1:
+        for i in range(first, len(tasks)):
+            out[i] = _run_row(*tasks[i])
+            bar.update()
+        return 1, reason
+    bar.task(f"{len(tasks) - first} rows on {n} workers")
+    with _RowPool(n) as pool:
+        for i, result in pool.run(_run_row, tasks[first:]):
+            out[first + i] = result
+            bar.update()
+    return n, reason
+
+
+def _submitted(executor, tasks, out, bar):
+    """The rows on a caller's executor (left running; pending rows cancelled on an interrupt)."""
+    futures = {}
+    try:
+        for i, args in enumerate(tasks):
+            futures[executor.submit(_run_row, *args)] = i
+        for fut in as_completed(futures):
+            out[futures[fut]] = fut.result()
+            bar.update()
+    except BaseException:  # KeyboardInterrupt included: the caller's pool keeps running
+        n = sum(fut.cancel() for fut in futures)
+        logger.info("response_map: interrupted; %d pending rows cancelled", n)
+        raise
 
 
 def _row_worker(conn, fn, parent_ends=()):
@@ -466,7 +553,7 @@ class _RowPool:
             logger.info("response_map: interrupted; %d workers stopped (%d killed)", len(workers), len(stragglers))
 
 
-def _assemble(rows, omegas, out, wall, n_workers):
+def _assemble(rows, omegas, out, wall, n_workers, schedule="serial"):
     frs = tuple(fr for fr, _ in out)
     conv = np.stack([fr.converged for fr in frs])
     rms = np.stack([np.asarray(fr.rms, dtype=float) for fr in frs])
@@ -488,5 +575,5 @@ def _assemble(rows, omegas, out, wall, n_workers):
         rows=rows, omega=omegas.copy(), rms=rms, rms_ac=rms_ac, converged=conv,
         iterations=np.stack([fr.iterations for fr in frs]), times=np.stack([fr.times for fr in frs]),
         row_times=np.array([t for _, t in out]), responses=frs, status=status, message=message,
-        wall_time=wall, n_workers=n_workers,
+        wall_time=wall, n_workers=n_workers, schedule=schedule,
     )

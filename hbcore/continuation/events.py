@@ -218,5 +218,8 @@ class StepEvents:
         """Re-correct a located point at exactly ``λ = lam_value`` (fixed-λ Newton)."""
         res = self._fixed_newton(p.z[: self._n], lam_value, self._options.newton)
         if not res.success:
+            p.values.compute()  # an appended point: its test values now, where a failure is the location's
             return p
-        return self._evaluate(np.append(res.x, lam_value), t_ref, p.n_iter + res.n_iter)
+        polished = self._evaluate(np.append(res.x, lam_value), t_ref, p.n_iter + res.n_iter)
+        polished.values.compute()
+        return polished

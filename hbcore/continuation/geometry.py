@@ -1,14 +1,15 @@
 """Layer: solvers.  Linear algebra and geometry of the stepper: bordered systems, the scaled metric, a point record."""
 
-import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-__all__ = ["LocateError", "Point", "bordered", "solve"]
+from ..newton import linear_solve
+
+__all__ = ["LocateError", "Point", "TestValues", "bordered", "solve"]
 
 
 def bordered(J, column, row):
@@ -18,21 +19,71 @@ def bordered(J, column, row):
         last = scipy.sparse.csc_matrix(row.reshape(1, -1))
         return scipy.sparse.vstack([scipy.sparse.hstack([J, col]), last], format="csc")
     J = np.asarray(J, dtype=float)
-    return np.vstack([np.column_stack([J, column]), row])
+    n = J.shape[0]
+    out = np.empty((n + 1, n + 1))
+    out[:n, :n] = J
+    out[:n, n] = column
+    out[n] = row
+    return out
 
 
 def solve(A, b):
     """Solve the (dense or sparse) bordered system ``A x = b``."""
     if scipy.sparse.issparse(A):
         return scipy.sparse.linalg.spsolve(A.tocsc(), b)
-    with warnings.catch_warnings():
-        # near-singular bordered systems are handled by the caller (SVD fall-back, guards)
-        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-        return scipy.linalg.solve(A, b, check_finite=False)
+    # LAPACK getrf/getrs as Newton's steps (scipy.linalg.solve's own LU, without its condition
+    # estimate and warning filters: ~10 µs a call at HB sizes); near-singular bordered systems
+    # are handled by the caller (SVD fall-back, guards), an exactly singular one raises
+    return linear_solve(np.asarray(A, dtype=float), np.asarray(b, dtype=float))
 
 
 class LocateError(Exception):
     """A correction inside the location of a special point failed."""
+
+
+class TestValues(Mapping):
+    """The test-function values of a point, each computed the first time it is read.
+
+    A trial point the step control rejects, or a corrected point inside the location of a fold
+    or of a grid value, never needs the values of the other test functions; when those are
+    Floquet multipliers (an eigenproblem a point) they are most of a step's cost.  Every value
+    is the one the eager evaluation gave (same function, same arguments).
+
+    Parameters
+    ----------
+    known : dict
+        Values given now (``'fold'``).
+    tests : dict of str to callable ``f(x, lam, tangent, J)``
+    args : tuple
+        ``(x, lam, tangent, J)`` of the point; released once every value is known.
+    """
+
+    def __init__(self, known, tests, args):
+        self._known = dict(known)
+        self._tests = tests
+        self._args = args if tests else None
+        self._names = (*self._known, *(k for k in tests if k not in self._known))
+
+    def __getitem__(self, name):
+        if name not in self._known:
+            if name not in self._tests:
+                raise KeyError(name)
+            self._known[name] = float(self._tests[name](*self._args))
+            if len(self._known) == len(self._names):
+                self._args = None  # every value known: the Jacobian is no longer held
+        return self._known[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+    def compute(self):
+        """Compute every value now (returns ``self``; raises what a test function raises)."""
+        for name in self._names:
+            self[name]
+        return self
 
 
 @dataclass

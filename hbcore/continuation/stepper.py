@@ -24,7 +24,7 @@ from .. import _validate
 from ..newton import Newton, newton
 from .branch import Branch, confirm_folds
 from .events import StepEvents
-from .geometry import Point, bordered, solve
+from .geometry import Point, TestValues, bordered, solve
 from .options import ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
 
 __all__ = ["Continuation"]
@@ -155,6 +155,7 @@ class Continuation(StepEvents):
             t_ref = _validate.finite_array("tangent", tangent, shape=(n + 1,))
         try:
             point = self._evaluate(z0, t_ref, n_iter)
+            point.values.compute()
         except np.linalg.LinAlgError as exc:
             self._fail(f"No tangent at the start point (λ = {lam0:.6g}): {exc}")
             return
@@ -220,9 +221,8 @@ class Continuation(StepEvents):
         x, lam = z[: self._n], float(z[self._n])
         J = self._J(x, lam)
         t = self._tangent(J, self._dlam(x, lam), t_ref)
-        values = {"fold": float(t[self._n])}
-        for name, f in self._tests.items():
-            values[name] = float(f(x, lam, t, J))
+        # the other test functions run when a value is read (an accepted point reads them all)
+        values = TestValues({"fold": float(t[self._n])}, self._tests, (x, lam, t, J))
         return Point(np.array(z, dtype=float), t, values, n_iter)
 
     def _fixed_newton(self, x0, lam, options):
@@ -428,9 +428,12 @@ class Continuation(StepEvents):
             return None, res, res.message
         try:
             b = self._evaluate(res.x, a.t, res.n_iter)
+            reason = self._rejection(a, b, z_pred, ds)
+            if not reason:
+                b.values.compute()  # a failing test function rejects the step, as a failing tangent
         except np.linalg.LinAlgError as exc:
             return None, res, f"no tangent at the corrected point ({exc})"
-        return b, res, self._rejection(a, b, z_pred, ds)
+        return b, res, reason
 
     def predict(self, lam_target):
         """Guess of ``x`` at ``lam_target``: the secant through the last two points when both came
@@ -472,12 +475,14 @@ class Continuation(StepEvents):
             z_pred = np.append(predictor, lam_target)
             try:
                 b = self._evaluate(z_b, a.t, res.n_iter)
-            except np.linalg.LinAlgError as exc:
-                reason = str(exc)
-            else:
                 sigma = self._inner(a.t, z_b - a.z)
                 step = math.sqrt(self._inner(z_pred - a.z, z_pred - a.z))
                 reason = self._rejection(a, b, z_pred, step, monotone=True)
+                if not reason:
+                    b.values.compute()
+            except np.linalg.LinAlgError as exc:
+                reason = str(exc)
+            else:
                 ok = not reason
         if not ok:
             self.n_failed_steps += 1

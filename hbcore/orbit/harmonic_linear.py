@@ -87,7 +87,9 @@ def full_factor(c):
     nc = c.shape[-1]
     if nc > FULL_FACTOR_MAX_COEF or c.size * nc > FULL_FACTOR_MAX_ENTRIES:
         return c
-    return np.ascontiguousarray(np.broadcast_to(c[..., None, :], c.shape[:-1] + (nc, nc)))
+    out = np.empty(c.shape[:-1] + (nc, nc))
+    out[...] = c[..., None, :]  # (the assignment broadcasts: no broadcast_to view and copy)
+    return out
 
 
 class LinearPart:

@@ -91,6 +91,8 @@ from .. import _validate
 from ..elements import SampleGrid
 from ..orbit.assembly import direction, kind_of
 from ..switching import StatefulLaw
+from ..errors import ArgumentError
+from .hill_nearest import nearest
 from .method import StabilityMethod, check_local
 
 __all__ = ["Hill", "HillPencil", "complex_harmonics"]
@@ -116,6 +118,25 @@ def _fine_problem(problem, factor):
         b = problem.basis
         per[factor] = HBProblem(problem.system, b.with_samples(factor * b.n_samples))
     return per[factor]
+
+
+# kron(C, I), kron(M, D), kron(M, I) and D of a problem (they do not depend on the point).
+_BLOCKS = weakref.WeakKeyDictionary()
+
+
+def _constant_blocks(problem):
+    out = _BLOCKS.get(problem)
+    if out is None:
+        s = problem.system
+        if getattr(s, "is_sparse", False):
+            s = s.dense()
+        eye = np.eye(problem.n_coef)
+        D = problem.basis.derivative_matrix()
+        out = (np.kron(s.damping, eye), np.kron(s.mass, D), np.kron(s.mass, eye), D)
+        for arr in out:
+            arr.setflags(write=False)
+        _BLOCKS[problem] = out
+    return out
 
 
 def _complex_harmonics(p, basis):
@@ -181,15 +202,24 @@ class Hill(StabilityMethod):
         widens by one harmonic at a time only if it holds too few independent ones.
     tol : float
         Stability tolerance on ``|μ|``.
+    spectrum : {'nearest', 'full'}
+        ``'nearest'`` (default): the eigenvalues nearest ``s = 0`` by shift-invert Arnoldi with
+        one LU of the Jacobian (:mod:`hbcore.stability.hill_nearest`), the full spectrum only
+        where the selection cannot be decided on them (the same multipliers to ~7e-14, measured
+        in tests/test_hill_nearest.py, at a tenth of the cost); ``'full'``: every eigenvalue of
+        the companion pencil (the dense solver), as :meth:`eigen`.
     """
 
     oversample: int = None
     independence_tol: float = 1e-2
     window_margin: float = 0.25
     tol: float = 1e-6
+    spectrum: str = "nearest"
     name = "hill"
 
     def __post_init__(self):
+        if self.spectrum not in ("nearest", "full"):
+            raise ArgumentError(f"`spectrum` must be 'nearest' or 'full', got {self.spectrum!r}.")
         if self.oversample is not None:
             _validate.positive_int("oversample", self.oversample)
         _validate.finite_float("independence_tol", self.independence_tol, minimum=0.0, maximum=1.0)
@@ -210,14 +240,8 @@ class Hill(StabilityMethod):
         J = fine.jacobian(a, omega)
         if not isinstance(J, np.ndarray):  # sparse-mode HBProblem: Hill needs the dense matrix
             J = J.toarray()
-        b = problem.basis
-        nc = problem.n_coef
-        s = problem.system
-        if getattr(s, "is_sparse", False):
-            s = s.dense()
-        eye = np.eye(nc)
-        D = b.derivative_matrix()
-        J1 = np.kron(s.damping, eye) + 2.0 * omega * np.kron(s.mass, D)
+        C1, MD, J2, D = _constant_blocks(problem)
+        J1 = C1 + 2.0 * omega * MD
         samples = fine.element_samples(a, omega)
         memory = _memory_states(fine, samples, omega)
         for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
@@ -245,8 +269,7 @@ class Hill(StabilityMethod):
             blk = multi_velocity_blocks(fine, a, omega)
             if blk is not None:
                 J1 += blk
-        J2 = np.kron(s.mass, eye)
-        return J, J1, J2, memory, D
+        return J, J1, J2.copy(), memory, D
 
     def pencil(self, problem, a, omega):
         """The Hill pencil ``Z(s) = s² J₂ + s J₁ + J`` of the orbit, with the internal states of
@@ -265,29 +288,52 @@ class Hill(StabilityMethod):
 
     def _eigen(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
-        if memory:
-            return _augmented_eigen(J, J1, J2, memory, D, omega)
-        n = J.shape[0]
-        Z = np.zeros((n, n))
-        I = np.eye(n)
-        try:
-            # M invertible (the usual case): a standard eigenproblem is faster and better scaled.
-            J2inv = np.linalg.inv(J2)
-            A = np.block([[Z, I], [-J2inv @ J, -J2inv @ J1]])
-            s, V = np.linalg.eig(A)
-        except np.linalg.LinAlgError:
-            A = np.block([[Z, I], [-J, -J1]])
-            B = np.block([[I, Z], [Z, J2]])
-            s, V = scipy.linalg.eig(A, B)
-            keep = np.isfinite(s)
-            s, V = s[keep], V[:, keep]
-        P = V[:n].T
-        norms = np.linalg.norm(P, axis=1)
-        P = P / np.where(norms > 0, norms, 1.0)[:, None]
-        return s, P, None
+        return _dense_eigen(J, J1, J2, memory, D, omega)
 
     def analyse(self, problem, a, omega):
-        s, P, R = self._eigen(problem, a, omega)
+        J, J1, J2, memory, D = self._matrices(problem, a, omega)
+        if self.spectrum == "nearest" and not memory and _NEAREST.try_on(problem):
+            out = self._analyse_nearest(problem, omega, J, J1, J2)
+            _NEAREST.outcome(problem, out is not None)
+            if out is not None:
+                return out
+        s, P, R = _dense_eigen(J, J1, J2, memory, D, omega)
+        chosen, cent, Pr, _ = self._select(problem, omega, s, P, R)
+        T = problem.basis.period(omega)
+        mu = np.exp(s[chosen] * T)
+        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+
+    def _analyse_nearest(self, problem, omega, J, J1, J2):
+        """The selection on the eigenvalues nearest 0 (:mod:`hbcore.stability.hill_nearest`), or
+        ``None`` when the subset cannot decide it: the greedy step must find every exponent in
+        the first window, each chosen eigenvalue converged, nearer 0 than any eigenvalue not
+        yet found and the copy of its exponent with centroid ``|c| <= 1/2`` (the copy of least
+        RMS index, so no copy missing from the subset ranks before it; the good copy of an
+        exponent is not always the one nearest 0: its imaginary part is near the free
+        frequency, e.g. ``±ω₀`` on the lower branch of a Duffing curve), and
+        no two of them about to collide (a nearly defective pair: its Ritz values are accurate to
+        the square root of their residual only, where the dense solver keeps their sum exact)."""
+        n = J.shape[0]
+        m = 2 * problem.n_dof
+        for s, Z, radius in nearest(J, J1, J2, first=8 * m + 8, n_max=n):
+            if s.size < m:
+                continue
+            P = Z[:n].T
+            norms = np.linalg.norm(P, axis=1)
+            P = P / np.where(norms > 0, norms, 1.0)[:, None]
+            chosen, cent, Pr, clean = self._select(problem, omega, s, P, None)
+            decided = (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.max(np.abs(s[chosen])) < radius
+                       and not _clustered(s, chosen, omega / problem.basis.subharmonic))
+            if decided:
+                T = problem.basis.period(omega)
+                mu = np.exp(s[chosen] * T)
+                return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+        return None
+
+    def _select(self, problem, omega, s, P, R):
+        """The selection rule (module docstring) on eigenvalues ``s`` (k,) with periodic factors
+        ``P`` (k, n) and internal-state factors ``R`` (or ``None``): ``(chosen, centroids,
+        factors (k, n_dof, n_coef), clean)``; ``clean`` when step 2 alone filled the first window."""
         b = problem.basis
         n_dof = problem.n_dof
         m = 2 * n_dof + (0 if R is None else R.shape[1])
@@ -330,6 +376,7 @@ class Hill(StabilityMethod):
         # search starts in that window (plus a margin for truncation) and widens only if needed.
         window = 0.5 + self.window_margin
         greedy = True
+        clean = False
         while len(chosen) < m:
             pool = [j for j in order if abs(cent[j]) <= window and j not in chosen]
             if greedy:
@@ -340,6 +387,7 @@ class Hill(StabilityMethod):
                         accept(j)
                 pool = [j for j in pool if j not in chosen]
                 greedy = False
+                clean = len(chosen) == m
             # Step 3: a near-collision; complete with the most independent candidates.
             while len(chosen) < m and pool:
                 j = max(pool, key=residual)
@@ -349,13 +397,71 @@ class Hill(StabilityMethod):
             if window > H + 1:
                 break
             window += 1.0
-        chosen = np.asarray(chosen, dtype=int)
-        T = b.period(omega)
-        mu = np.exp(s[chosen] * T)
-        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+        return np.asarray(chosen, dtype=int), cent, Pr, clean
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
+
+
+class _Hint:
+    """Where the nearest-eigenvalue path keeps failing (a problem whose exponents' good copies lie
+    beyond the Krylov spaces it tries, e.g. a chain with a stiff mode) it is skipped for a while:
+    after ``FAILS`` failures in a row on one problem, the next ``SKIP`` points go straight to the
+    dense solver, then it is tried again.  Only the cost depends on it: both paths give the same
+    multipliers (tests/test_hill_nearest.py)."""
+
+    FAILS, SKIP = 3, 16
+
+    def __init__(self):
+        self._state = weakref.WeakKeyDictionary()  # problem -> [failures in a row, points to skip]
+
+    def try_on(self, problem):
+        st = self._state.setdefault(problem, [0, 0])
+        if st[1] > 0:
+            st[1] -= 1
+            return False
+        return True
+
+    def outcome(self, problem, decided):
+        st = self._state.setdefault(problem, [0, 0])
+        st[0] = 0 if decided else st[0] + 1
+        if st[0] >= self.FAILS:
+            st[:] = [0, self.SKIP]
+
+
+_NEAREST = _Hint()
+
+
+def _clustered(s, chosen, omega_nu):
+    """Is an eigenvalue ``s[chosen]`` within ``1e-3·Ω/ν`` of another of ``s``?  (A shifted copy
+    of another exponent counts: the collision of a multiplier pair at −1 is one of those.)"""
+    d = np.abs(s[chosen][:, None] - s[None, :])
+    d[np.arange(len(chosen)), chosen] = np.inf
+    return float(d.min()) < 1e-3 * omega_nu
+
+
+def _dense_eigen(J, J1, J2, memory, D, omega):
+    """Every eigenvalue of the companion pencil (dense solver): ``(s, P, R)`` as :meth:`Hill._eigen`."""
+    if memory:
+        return _augmented_eigen(J, J1, J2, memory, D, omega)
+    n = J.shape[0]
+    Z = np.zeros((n, n))
+    I = np.eye(n)
+    try:
+        # M invertible (the usual case): a standard eigenproblem is faster and better scaled.
+        J2inv = np.linalg.inv(J2)
+        A = np.block([[Z, I], [-J2inv @ J, -J2inv @ J1]])
+        s, V = np.linalg.eig(A)
+    except np.linalg.LinAlgError:
+        A = np.block([[Z, I], [-J, -J1]])
+        B = np.block([[I, Z], [Z, J2]])
+        s, V = scipy.linalg.eig(A, B)
+        keep = np.isfinite(s)
+        s, V = s[keep], V[:, keep]
+    P = V[:n].T
+    norms = np.linalg.norm(P, axis=1)
+    P = P / np.where(norms > 0, norms, 1.0)[:, None]
+    return s, P, None
 
 
 def _tangent_blocks(basis, forces):
