@@ -458,6 +458,22 @@ def test_a_fold_curve_of_a_contact_law_is_the_closed_form_and_a_corner_start_is_
     assert refused.curve_status is hbcore.Status.FAILED
 
 
+def test_a_fold_located_only_by_the_branch_extremum_is_a_corner():
+    """confirm_folds reports a turn of a non-smooth branch with no located zero of t_λ as a 'fold'
+    'located by branch extremum' (a kink): no fold condition holds there, and the curve says so."""
+    import types
+
+    from hbcore.continuation import SpecialPoint
+
+    sol = hbcore.solve(duffing(0.5), 1.0, BASIS)
+    raw = SpecialPoint("fold", 3, 1.0, sol.coefficients.ravel(), types.MappingProxyType(
+        {"located": True, "located_by": "branch extremum"}))
+    kink = hbcore.ResponseSpecialPoint(kind="fold", index=3, value=1.0, omega=1.0, coefficients=sol.coefficients,
+                                       raw=raw)
+    curve = hbcore.bifurcation_curve(duffing, kink, (0.05, 1.0), lam0=0.5)
+    assert curve.status == "failed" and len(curve) == 0 and "kink of the non-smooth law" in curve.message
+
+
 @pytest.mark.slow
 def test_the_fold_curve_of_a_contact_law_ends_where_the_fold_becomes_the_corner():
     """Followed down in u the contact branch's fold reaches r = 1 (the onset itself): with t = Ω² − 1,
