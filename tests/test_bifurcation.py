@@ -438,7 +438,7 @@ def _contact_fold(u):
         a, da = 1.0 + 10.0 * (1.0 - 1.0 / r), 10.0 / r**2
         return [r * r * ((a - w) ** 2 + 0.0025 * w) - u * u, 2 * r * ((a - w) ** 2 + 0.0025 * w) + 2 * r * r * (a - w) * da]
 
-    r, w = fsolve(equations, [1.2, 2.7], xtol=1e-15)
+    r, w = fsolve(equations, [1.2, 2.7], xtol=1e-12)
     assert r > 1.0
     return np.sqrt(w)
 
@@ -450,7 +450,7 @@ def test_a_fold_curve_of_a_contact_law_is_the_closed_form_and_a_corner_start_is_
     curve = hbcore.bifurcation_curve(_rotor, fold, (0.08, 0.12), lam0=0.1, basis=basis)
     assert curve.success and len(curve) > 5
     err = max(abs(om - _contact_fold(u)) for u, om in zip(curve.values, curve.omega))
-    assert err < 5e-12, err  # measured 5.0e-13
+    assert err < 1e-12, err  # measured 1.2e-13
     # the turn of the branch at the contact onset (Ω = 1.0418) is a corner: no fold to follow
     corner = [p for p in br.special_points if p.kind == "corner" and p.value > 1.0][0]
     refused = hbcore.bifurcation_curve(_rotor, corner, (0.08, 0.12), lam0=0.1, basis=basis)
