@@ -200,14 +200,9 @@ class ResponseBranch(ContinuationCurve):
         return np.array([method.n_unstable(mu) for mu in self.multipliers], dtype=int)
 
     def peak(self, measure="rms", *, dof=None, harmonic=None):
-        """The peak of ``measure`` along the branch, located to the Newton tolerance.
-
-        ``measure``: ``'rms'``, ``'rms_ac'`` or ``'amplitude'`` (of ``harmonic``, default 1) of
-        ``dof`` (required for several DOFs).  Returns a ``PeakPoint`` (a
-        :class:`~hbcore.ResponseSpecialPoint` of kind ``'peak'`` with ``measure`` and ``peak``,
-        the measure's value), the ``start`` of a peak curve (:func:`hbcore.bifurcation_curve`);
-        :mod:`hbcore.analysis.peaks` states the condition.
-        """
+        """The peak of ``measure`` (``'rms'``, ``'rms_ac'``, ``'amplitude'`` of ``harmonic``, default 1)
+        of ``dof`` along the branch, to the Newton tolerance: a ``PeakPoint``, the ``start`` of a peak
+        curve (:func:`hbcore.bifurcation_curve`; :func:`hbcore.analysis.peaks.branch_peak`)."""
         return branch_peak(self, measure, dof=dof, harmonic=harmonic)
 
     def problem(self, i):
@@ -575,6 +570,8 @@ def _special_points(br, family, stab, stable, coefs, n_unstable=None):
     bordered = [p for p in br.special_points if p.kind == "_bordered" and p.located
                 and is_zero(p.data.get("value"), p.data.get("values"))]
     bordered_idx = {p.index for p in bordered}
+    # with the bordered test on, a Π(μ−1) sign change at a corner is J's jump there, no branch point
+    corner_idx = {p.index for p in br.special_points if p.kind == "corner"} if "_bordered" in br.test_values else set()
     out = []
     for p in br.special_points:
         kind = p.kind
@@ -589,8 +586,8 @@ def _special_points(br, family, stab, stable, coefs, n_unstable=None):
             mu_all = res.multipliers
         if kind == "_mult_plus_one":
             # Merge with the continuation's fold, or with a located branch point, in the same
-            # (or an adjacent) interval.
-            if (fold_idx | bordered_idx) & {p.index - 1, p.index, p.index + 1}:
+            # (or an adjacent) interval; drop it at a corner.
+            if (fold_idx | bordered_idx | corner_idx) & {p.index - 1, p.index, p.index + 1}:
                 continue
             kind = "branch_point"
         elif kind == "_mult_minus_one":
