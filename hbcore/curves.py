@@ -79,6 +79,12 @@ SOLUTION_INTERFACE = ("omega", "coefficients", "basis", "success", "status", "me
                       "acceleration", "time_series", "multipliers", "stable", "events", "stick_fraction", "orbit")
 
 
+def as_measure(arr):
+    """A per-DOF measure of one point: a float for one DOF, else the (n_dof,) array."""
+    arr = np.asarray(arr, dtype=float)
+    return float(arr[0]) if arr.shape == (1,) else arr
+
+
 def per_dof(values):
     """A per-point measure of shape (m, n_dof, ...) without its DOF axis when ``n_dof == 1``.
 

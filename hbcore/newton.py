@@ -36,6 +36,8 @@ class NewtonStatus(enum.Enum):
     SINGULAR = "The Jacobian is singular (or not finite) at the current iterate."
     NONFINITE = "The residual became non-finite (NaN or inf)."
     LINE_SEARCH = "The line search found no decrease of the residual after `max_backtracks` halvings."
+    STALLED = ("The residual stopped improving for half of `max_iter` steps (the stall test, `Newton(stall=...)`); "
+               "a retry ladder goes on to its next start.")
 
     @property
     def success(self):
@@ -102,6 +104,13 @@ class Newton:
         1000 harmonics: an uphill full step after 8 halvings undid tens of steps of progress).
     accept_uphill : bool
         Take the undamped step when the line search fails instead of stopping.
+    stall : {'auto', True, False}
+        The stall test: stop (status ``STALLED``) a run whose best residual has not improved
+        for ``max(2·STALL_WINDOW, max_iter // 2)`` steps (it would end at ``max_iter`` anyway
+        but for a jump, which semi-smooth runs make after shorter plateaus).  ``'auto'``
+        (default): on in the retry ladders of :func:`hbcore.solve` and the sweeps, where a
+        stalled start has a next rung to go to; off in a bare :func:`newton` call.  Only plateaus
+        count: a slow rate does not (semi-smooth runs crawl and then converge superlinearly).
     linear_solver : {'auto', 'lu', 'krylov', 'lowrank'}
         How ``J dx = r`` is solved for a dense ``J``.  ``'lu'``: a fresh LU every step.
         ``'krylov'``: GMRES preconditioned by the LU of an earlier Jacobian, refactorised only
@@ -124,8 +133,11 @@ class Newton:
     max_backtracks: object = "auto"
     accept_uphill: bool = True
     linear_solver: str = "auto"
+    stall: object = "auto"
 
     def __post_init__(self):
+        if not (self.stall == "auto" and isinstance(self.stall, str)) and self.stall is not True and self.stall is not False:
+            raise ArgumentError(f"`stall` must be 'auto', True or False, got {self.stall!r}.")
         _validate.one_of("linear_solver", self.linear_solver, {"auto", "lu", "krylov", "lowrank"})
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)
         _validate.finite_float("xtol", self.xtol, minimum=0.0)
@@ -153,6 +165,23 @@ class Newton:
         """Solve ``fun(x) = 0``; see :func:`newton`."""
         return newton(fun, x0, jac=jac, options=self, throw=throw, callback=callback, jac_change=jac_change,
                       r0=r0)
+
+
+#: The stall test (``Newton(stall=)``) stops a run without a new best residual in
+#: ``max(2·STALL_WINDOW, max_iter // 2)`` steps.
+STALL_WINDOW = 10
+
+
+def _stalled(norms, n_iter, opt):
+    """The stall test of :class:`Newton` (``stall``): no new best residual in the last
+    ``max(2·STALL_WINDOW, max_iter // 2)`` steps.
+
+    Only a plateau: semi-smooth runs crawl and then converge superlinearly once the stick/slip
+    set settles (exact friction at Nh = 50 crawled from 1 to 0.03 in 20 steps at the rate of a
+    failing run, then converged at step 30), and plateau before a jump (Nh = 1000: 30 steps at
+    2e-5, converged at step 82 with max_iter 300), so a rate cannot tell them from failures."""
+    plateau = max(2 * STALL_WINDOW, opt.max_iter // 2)
+    return n_iter >= plateau and not min(norms[-plateau:]) < min(norms[:-plateau])
 
 
 _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
@@ -321,6 +350,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     x = np.array(x0, dtype=float, copy=True)
     linear_step = _step_solver(opt, x.size, workspace, jac, jac_change)
     max_backtracks = opt.backtracks(x.size)
+    stall = opt.stall is True
     if r0 is None:
         r = np.asarray(fun(x), dtype=float)
         n_fev = 1
@@ -381,6 +411,9 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
+        if stall and rn > opt.ftol and _stalled(norms, n_iter, opt):
+            status = NewtonStatus.STALLED
+            break
         # Stagnation: a step below xtol·(1 + |x|) that also left the iterate essentially in
         # place; a solution at a tiny scale (|x| ~ 1e-45 at Ω ~ 1e22) moves by steps far below
         # xtol yet of the size of the iterate itself, and is not stagnating.

@@ -19,7 +19,7 @@ from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
-from .curves import SweepCurve, per_dof
+from .curves import SweepCurve, as_measure as _as_measure, per_dof
 from .status import Status, SweepStatus, store_status
 
 __all__ = ["Solution", "ModeSolution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
@@ -228,8 +228,7 @@ class Solution(PointWork):
         """``x(τ)`` at times ``tau``: shape (m,) for 1 DOF, (n_dof, m) otherwise (of a refined
         solution: the exact orbit's dense trajectory, not the series)."""
         if self._exact is not None:
-            t = np.asarray(tau, dtype=float)
-            out = self._exact.displacement(t.ravel()).reshape((self.n_dof,) + t.shape)
+            out = self._exact.displacement(np.ravel(tau).astype(float)).reshape((self.n_dof,) + np.shape(tau))
         else:
             phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
             out = self.basis.evaluate(self.coefficients, phase)
@@ -239,15 +238,18 @@ class Solution(PointWork):
         """``x'(τ)`` at times ``tau`` (same shapes as :meth:`displacement`; of a refined solution
         the exact orbit's)."""
         if self._exact is not None:
-            t = np.asarray(tau, dtype=float)
-            out = self._exact.velocity(t.ravel()).reshape((self.n_dof,) + t.shape)
+            out = self._exact.velocity(np.ravel(tau).astype(float)).reshape((self.n_dof,) + np.shape(tau))
         else:
             phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
             out = self.omega * self.basis.evaluate(self.basis.differentiate(self.coefficients), phase)
         return out[0] if out.shape[0] == 1 else out
 
     def acceleration(self, tau):
-        """``x''(τ)`` at times ``tau`` (same shapes as :meth:`displacement`)."""
+        """``x''(τ)`` at times ``tau`` (same shapes as :meth:`displacement`; of a refined solution
+        the exact orbit's, from its vector field in the mode set of each time)."""
+        if self._exact is not None:
+            out = self._exact.acceleration(np.ravel(tau).astype(float)).reshape((self.n_dof,) + np.shape(tau))
+            return out[0] if out.shape[0] == 1 else out
         phase = self.omega * np.asarray(tau, dtype=float) / self.basis.subharmonic
         out = self.omega**2 * self.basis.evaluate(self.basis.differentiate(self.coefficients, 2), phase)
         return out[0] if out.shape[0] == 1 else out
@@ -262,6 +264,7 @@ class Solution(PointWork):
 
         ``∫₀ᵀ f_e(τ) x_e'(τ) dτ`` evaluated with the element law at the AFT samples (the
         rectangle rule is exact for the trigonometric polynomial ``x'`` against the sampled law).
+        Of a refined solution the exact orbit's (:meth:`hbcore.PeriodicOrbit.dissipated_energy`).
 
         Parameters
         ----------
@@ -272,6 +275,8 @@ class Solution(PointWork):
             raise ValueError("this Solution carries no problem; re-solve it with hbcore.solve.")
         if not self.status.ok:  # no state: no energy (the iterate's would be a number it did not earn)
             return float("nan")
+        if self._exact is not None:
+            return float(np.sum(self._exact.dissipated_energy()[slice(None) if element is None else element]))
         samples = self.problem.element_samples(self.coefficients.ravel(), self.omega)
         idx = range(len(samples)) if element is None else [element]
         total = 0.0
@@ -326,11 +331,6 @@ class ModeSolution(Solution):
             return f"{head}: NOT converged ({self.status}): {NOT_AN_ANSWER}>"
         return (f"{head}: ω={self.omega:.10g}, ξ={self.damping_ratio:.6g}, {self.n_iter} Newton steps, "
                 f"|R|={self.residual_norm:.2e}, Nh={self.basis.n_harmonics}>")
-
-
-def _as_measure(arr):
-    arr = np.asarray(arr, dtype=float)
-    return float(arr[0]) if arr.shape == (1,) else arr
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ value, so a *set or dict of lower-case strings* does not find a member: compare 
 Members, by what they describe:
 
 * how one solve ended: ``CONVERGED`` and Newton's reasons for stopping (``MAX_ITER``,
-  ``STAGNATED``, ``SINGULAR``, ``NONFINITE``, ``LINE_SEARCH``: :class:`hbcore.NewtonStatus`),
+  ``STAGNATED``, ``SINGULAR``, ``NONFINITE``, ``LINE_SEARCH``, ``STALLED``: :class:`hbcore.NewtonStatus`),
   ``NOT_RUN``; outcomes particular to one solver: ``EQUILIBRIUM`` and ``NEGATIVE_FREQUENCY``
   (:func:`hbcore.limit_cycle`), ``STUCK_CONTINUUM``, ``ZENO`` and ``BUDGET`` (:func:`hbcore.refine`),
   ``PERIODIC``, ``UNSTABLE``, ``MAX_PERIODS`` and ``MAX_TIME`` (:func:`hbcore.simulate`), ``EQUAL_FREQUENCIES``
@@ -61,6 +61,7 @@ class Status(str, enum.Enum):
     SINGULAR = "SINGULAR"
     NONFINITE = "NONFINITE"
     LINE_SEARCH = "LINE_SEARCH"
+    STALLED = "STALLED"
     NOT_RUN = "NOT_RUN"
     EQUILIBRIUM = "EQUILIBRIUM"
     NEGATIVE_FREQUENCY = "NEGATIVE_FREQUENCY"
@@ -262,7 +263,7 @@ class StatusKind:
 #: How one solve, one point of a curve, ended.
 PointStatus = StatusKind("PointStatus", [
     Status.CONVERGED, Status.MAX_ITER, Status.STAGNATED, Status.SINGULAR, Status.NONFINITE,
-    Status.LINE_SEARCH, Status.NOT_RUN, Status.EQUILIBRIUM, Status.NEGATIVE_FREQUENCY,
+    Status.LINE_SEARCH, Status.STALLED, Status.NOT_RUN, Status.EQUILIBRIUM, Status.NEGATIVE_FREQUENCY,
     Status.STUCK_CONTINUUM, Status.ZENO, Status.PERIODIC, Status.UNSTABLE, Status.MAX_PERIODS,
     Status.MAX_TIME, Status.BUDGET, Status.EQUAL_FREQUENCIES, Status.TOLERANCE_NOT_MET, Status.OK,
     Status.COARSE_FAILED, Status.TOO_FEW_HARMONICS, Status.FAILED,

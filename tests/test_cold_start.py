@@ -38,9 +38,10 @@ def test_the_cold_point_by_homotopy_is_the_direct_solution_with_less_work():
     assert np.max(np.abs(fr.coefficients[1] - direct.coefficients[1])) <= 1e-10 * scale
     # the first direct step needed more than COLD_FIRST_HALVINGS halvings: one fall-back
     assert fr.retries[0] == 1
-    # measured: 32 Newton steps (direct attempt included) against 80 for the direct start, which
-    # fails after 50 steps and is rescued by the ladder's homotopy
-    assert fr.iterations[0] <= 0.5 * direct.iterations[0]
+    # measured: 32 Newton steps (direct attempt included) against 50 for the direct start, which
+    # the retry ladder's stall test stops once it crawls (it ran to max_iter = 50 before: 80 in
+    # all) and the ladder's homotopy then rescues
+    assert fr.iterations[0] <= 0.75 * direct.iterations[0]
 
 
 def test_solve_starts_cold_as_a_sweep_does():

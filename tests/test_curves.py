@@ -107,7 +107,7 @@ def test_unconverged_points_are_nan_on_every_curve_type(tmp_path):
     fr = hbcore.frequency_response(duffing(), omegas, hbcore.FourierBasis(5), folds="ignore")
     bad = ~_ok(fr)
     assert np.array_equal(bad, omegas > 1.82) and fr.curve_status is Status.PARTIAL and not fr.success
-    assert {str(s) for s in np.asarray(fr.point_status)[bad]} <= {"MAX_ITER", "STAGNATED", "LINE_SEARCH", "SINGULAR"}
+    assert {str(s) for s in np.asarray(fr.point_status)[bad]} <= {"MAX_ITER", "STAGNATED", "LINE_SEARCH", "SINGULAR", "STALLED"}
     _check_nan_rule(fr)
     assert np.isfinite(fr.raw_coefficients[bad]).all()  # the iterates are kept apart, for diagnosis
     # a map with a failing row: one Newton step solves the linear row (k3 = 0) from its linear
@@ -463,7 +463,7 @@ def test_the_example_reads_every_curve_the_same_way(tmp_path):
     # at 21 points, 9.5e-11 at 81; levels 12, 24 and 48), on the same branch through the jump
     assert res["adaptive_vs_sweep"] < 1e-9 and res["adaptive_jumps_with_sweep"]
     assert len(res["adaptive_harmonics"]) >= 2
-    assert res["lost_points"] == 7 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER"]
+    assert res["lost_points"] == 7 and res["nan_exactly_where_failed"] and res["failed_statuses"] == ["MAX_ITER", "STALLED"]
     assert res["unstable_points"] > 10
     for name, f in res["files"].items():
         with open(f) as fh:

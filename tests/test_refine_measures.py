@@ -91,3 +91,67 @@ def test_a_refine_that_does_not_close_shows_no_orbit_measure():
     assert np.all(np.isnan(r.displacement([0.0, 1.0])))
     assert r.multipliers is None and r.stable is None and r.events is None and r.stick_fraction is None
     assert r.orbit is not None and r.last_iterate is not None and "not an answer" in repr(r)
+
+
+def _energy_balance(orbit):
+    """``∫ p·q' − ∫ q'ᵀC q'`` over the exact orbit: what the nonlinear elements must take (the
+    kinetic and potential energy are periodic); independent of the elements' own laws."""
+    h = orbit.flow.h
+    t, w = orbit.quadrature()
+    y = orbit.states(t)
+    n = h.n
+    qd = y[n:2 * n]
+    p = np.stack([h.forcing(tk) for tk in t], axis=1)
+    return orbit.period * float(np.sum(w * (np.sum(p * qd, axis=0) - np.sum(qd * (h.C @ qd), axis=0))))
+
+
+def test_refined_dissipated_energy_is_the_exact_orbits(case):
+    _, refined = case
+    r = refined[25]
+    E = r.dissipated_energy()
+    # measured: 2.2e-16 from the energy balance; HB's own (Nh = 25) is 0.67066, 2 % off
+    assert E == pytest.approx(_energy_balance(r.orbit), abs=1e-12)
+    assert refined[50].dissipated_energy() == pytest.approx(E, abs=1e-12)
+    assert r.dissipated_energy(element=0) == E
+    sol = hbcore.solve(torsional_oscillator(R.pwm_load(0.6, 0.8)), OMEGA, hbcore.FourierBasis(25))
+    assert abs(sol.dissipated_energy() - E) > 1e-3
+
+
+def test_refined_dissipated_energy_of_continuous_slip_is_the_load_times_the_travel():
+    """Den Hartog's continuous slip (constant load F, no stops): the friction takes
+    ``F·∮|θ'| dτ = F·Σ|Δθ|`` between the reversals (measured 1e-15 apart)."""
+    F = 0.3
+    r = hbcore.refine(hbcore.solve(torsional_oscillator(F), 1.5, hbcore.FourierBasis(25)))
+    assert r.success
+    times = sorted(e["time"] for e in r.events)
+    assert len(times) == 2 and all(e["kind"] == "reversal" for e in r.events)
+    q = r.displacement(np.array(times))
+    assert r.dissipated_energy() == pytest.approx(2 * F * abs(q[1] - q[0]), rel=1e-11)
+
+
+def test_refined_dissipated_energy_per_element(case):
+    """A conservative cubic spring beside the friction takes no net energy over the exact orbit,
+    and the two elements' shares add up to the energy balance."""
+    load = R.pwm_load(0.6, 0.8)
+    base = torsional_oscillator(load)
+    cubic = hbcore.Nonlinearity("alpha*x**3", params={"alpha": 0.1}, name="cubic spring")
+    system = base.replace(nonlinearities=tuple(base.nonlinearities) + (cubic,))
+    r = hbcore.refine(hbcore.solve(system, OMEGA, hbcore.FourierBasis(25)))
+    assert r.success, r.message
+    friction, spring = r.dissipated_energy(element=0), r.dissipated_energy(element=1)
+    assert abs(spring) < 1e-11  # measured 1.7e-12 (the integrator tolerance)
+    assert friction + spring == pytest.approx(_energy_balance(r.orbit), abs=1e-10)  # measured 2.1e-11
+    assert friction > 0.1
+
+
+def test_refined_acceleration_is_the_exact_orbits(case):
+    _, refined = case
+    r = refined[25]
+    tau = np.linspace(0.013, r.period - 0.017, 41)
+    a = r.acceleration(tau)
+    eps = 1e-6  # central difference of the exact velocity: measured 3.7e-10 (HB's series: ~1e-1)
+    fd = (r.velocity(tau + eps) - r.velocity(tau - eps)) / (2 * eps)
+    assert np.max(np.abs(a - fd)) < 4e-9
+    stuck = r.velocity(tau) == 0.0
+    assert stuck.any() and np.all(a[stuck] == 0.0)
+    assert r.acceleration(np.array([[0.5, 1.0]])).shape == (1, 2)

@@ -18,7 +18,7 @@ from hbcore_coulomb_pwm import loads, reference  # noqa: E402
 pytestmark = pytest.mark.stress
 
 ZETA = 0.07
-FAILURES = {"MAX_ITER", "STAGNATED", "SINGULAR", "NONFINITE", "LINE_SEARCH"}
+FAILURES = {"MAX_ITER", "STAGNATED", "SINGULAR", "NONFINITE", "LINE_SEARCH", "STALLED"}
 
 
 def check(sol, exact, rtol):

@@ -75,6 +75,24 @@ class CoarseLevel:
             return
         self.history = (self.history + [(omega, xc)])[-2:]
 
+    def anchor(self, history):
+        """The coarse solutions at the frequencies of ``history`` (fine ``(Ω, x)`` pairs), or ``[]``.
+
+        The level's own history where it is aligned, else a coarse Newton from the fine
+        solution's truncation, checked to be its image (what a fold crossing on this level
+        starts from: :meth:`hbcore.analysis.sweep.SweepPolicy._cross_here`)."""
+        known = dict(self.history)
+        out = []
+        for omega, x in history:
+            xc = known.get(omega)
+            if xc is None:
+                res = self.work.add(self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace))
+                if not (res.success and self._same_branch(res.x, x)):
+                    return []
+                xc = res.x
+            out.append((omega, xc))
+        return out
+
     def _same_branch(self, xc, x):
         """The coarse solution is the image of ``x``: within 25 % of its truncation (truncation
         changes friction solutions by a few percent from Nh/4 to Nh; another branch by O(1))."""

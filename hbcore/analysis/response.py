@@ -172,9 +172,14 @@ class _ForcingProblem:
         return -self.P
 
 
-def _forcing_homotopy(problem, omega, options):
+def _forcing_homotopy(problem, omega, options, coarse=None):
     """A cold point by continuation in the forcing: ``(NewtonResult or None, work)`` (a
     :class:`~hbcore.continuation.march.Work`: Newton steps, residual and Jacobian evaluations).
+
+    ``coarse``: the same problem on fewer harmonics (a multilevel sweep's coarse level, or
+    Nh/4 from :data:`MULTILEVEL_HARMONICS` harmonics in :func:`solve`): the ramp runs there and
+    only the last Newton solve on ``problem``, from the padded coarse state (exact friction at
+    Nh = 1000: the ramp on the fine basis cost 70 s of dense steps, on Nh = 250 about 1 s).
 
     The forcing scaled by :data:`FORCING_HOMOTOPY_START` is solved from the scaled linear
     response, then followed by pseudo-arclength continuation in the scale ``s`` (through its
@@ -187,6 +192,12 @@ def _forcing_homotopy(problem, omega, options):
     n_total = Work()
     if type(problem) is not HBProblem:  # a condensed problem's forcing enters through its reduction
         return None, n_total
+    if coarse is not None:
+        res_c, n_total = _forcing_homotopy(coarse, omega, options)
+        if res_c is None or not res_c.success:
+            return None, n_total
+        A = resample_coefficients(coarse.unpack(res_c.x), coarse.basis, problem.basis)
+        return n_total.add(newton_at(problem, omega, A.ravel(), options)), n_total
     P = problem.forcing
     if not np.any(P):
         return None, n_total
@@ -287,7 +298,7 @@ def solve(system, omega, basis=None, *, x0=None, newton=None, condense=False, th
         if x0 is None and not res.success and res.status.name != "SINGULAR":
             # the last rung of a cold start: the forcing ramped in by continuation (a softening
             # spring's linear start falls beyond its escape amplitude; the ramp stays on the state)
-            ramp, w = _forcing_homotopy(problem, omega, opts)
+            ramp, w = _forcing_homotopy(problem, omega, opts, _coarse_problem(problem, "auto"))
             work.add(w)
             if ramp is not None and ramp.success:
                 res = ramp

@@ -152,7 +152,8 @@ class PointSolver:
 
     def __init__(self, problem, options):
         self.problem = problem
-        self.options = options
+        # the stall test ('auto': on here, where a stalled start has a next rung to go to)
+        self.options = dataclasses.replace(options, stall=True) if options.stall == "auto" else options
         self._homotopy = {}
         self.workspace = RecycledLU()  # Newton's recycled factorisation, shared by the points
 
@@ -262,6 +263,11 @@ def OmegaProblem(problem):
     return ResponseFamily.in_omega(problem)
 
 
+#: From this many harmonics a multilevel sweep crosses folds on its coarse level (the folds it
+#: reports are then located on Nh/4 harmonics: 2e-6 off in Ω on a Duffing at 4 of 16 harmonics;
+#: below it the fine crossing locates them on the sweep's own basis).
+COARSE_CROSSING_HARMONICS = 128
+
 #: Budget of one fold crossing.  In the scaled norm a fold spans O(1), steps are at most 0.2 and
 #: at least 1e-6 (a non-smooth law whose kinks make the corrector crawl gives up quickly and
 #: leaves the point to the retry ladder's result).
@@ -322,11 +328,15 @@ def _turns(point):
     return point.kind == "fold" or (point.kind == "corner" and bool(point.data.get("turn")))
 
 
-def _special(problem, points):
+def _special(problem, points, n_coef=None):
+    """The crossing's special points as response points; ``n_coef``: pad a coarse level's
+    coefficients to the sweep's basis (their harmonics above the coarse basis are zero)."""
     n_dof = problem.system.n_dof
     out = []
     for p in points:
         coef = full_coefficients(problem, np.asarray(p.x), p.lam).reshape(n_dof, -1)
+        if n_coef is not None and coef.shape[1] < n_coef:
+            coef = np.pad(coef, ((0, 0), (0, n_coef - coef.shape[1])))
         out.append(ResponseSpecialPoint(kind=p.kind, index=-1, value=float(p.lam), omega=float(p.lam),
                                         coefficients=coef, located=p.located))
     return out
@@ -414,22 +424,50 @@ class SweepPolicy:
         guesses.append(march.last[1])
         return guesses, start_residuals, x_pred, use_level
 
+    def _cross_here(self, history, om, far, work):
+        """The fold crossing to ``om``: ``(crossing, fine starts at om, the problem it ran on)``.
+
+        With a coarse level from :data:`COARSE_CROSSING_HARMONICS` harmonics (a multilevel sweep,
+        Nh >= 128 by default) the crossing runs there and its end, prolonged (moved from the last
+        fine point by the coarse change, and padded), is the fine start: a crossing on the exact
+        friction law at Nh = 1000 took 200 continuation points and 190 s on the fine level without
+        arriving, 39 points and 1.3 s on Nh = 250 (docs/benchmarks.md, section 5).  Its work is
+        the coarse level's (counted with the point); a fine crossing's goes to ``work``.  The fine
+        crossing is the fall-back where the coarse level cannot be anchored."""
+        level = self.level
+        coarse = level is not None and self.problem.basis.n_harmonics >= COARSE_CROSSING_HARMONICS
+        anchored = level.anchor(history[-2:]) if coarse else []
+        if not anchored:
+            crossing = _cross(self.problem, history, om, far, self.options, work)
+            return crossing, (() if crossing is None else (crossing.x,)), self.problem
+        crossing = _cross(level.coarse, anchored, om, far, self.options, level.work)
+        if crossing is None:
+            return None, (), level.coarse
+        moved = history[-1][1] + level.prolong(crossing.x - anchored[-1][1])
+        return crossing, (moved, level.prolong(crossing.x)), level.coarse
+
     def _follow(self, march, i, om, res, work, n_retry, rec):
         """``folds='follow'``: a failed or jumped point reached by continuation through the folds
         (its work added to ``work``)."""
         history, problem, options = march.history, self.problem, self.options
         far = self.lo if om > history[-1][0] else self.hi
         rec.data["crossings"] += 1
-        crossing = _cross(problem, history, om, far, options, work)
+        crossing, starts, ran_on = self._cross_here(history, om, far, work)
         if crossing is not None:
-            polished = work.add(newton_at(problem, om, crossing.x, options, self.solver.workspace))
+            if len(starts) > 1:
+                starts, _, _ = rank_starts(problem, om, list(starts), -1)
+                work.n_fev += len(starts)
+            for start in starts:
+                polished = work.add(newton_at(problem, om, start, options, self.solver.workspace))
+                if polished.success:
+                    break
             if polished.success:
                 n_fold = sum(1 for p in crossing.special_points if _turns(p))
                 if n_fold or not res.success:
                     rec.data["jumped"] = n_fold > 0
                     res = polished
                     n_retry += 1
-                self.specials.extend((i, p) for p in _special(problem, crossing.special_points))
+                self.specials.extend((i, p) for p in _special(ran_on, crossing.special_points, problem.n_coef))
                 if n_fold:
                     logger.info("frequency_response: passed %d fold(s) before Ω=%g", n_fold, om)
         return res, n_retry
@@ -447,7 +485,7 @@ class SweepPolicy:
         work.add(w)
         n_retry += tries + 1
         if not cold.success and cold.status.name != "SINGULAR" and self.ramp is not None:
-            ramp, w = self.ramp(self.problem, om, self.options)
+            ramp, w = self.ramp(self.problem, om, self.options, self.level.coarse if self.level is not None else None)
             work.add(w)
             n_retry += 1
             cold = ramp if ramp is not None else cold

@@ -19,6 +19,7 @@ least ``Σ|c_e|`` (``c = 0``, the unloaded position, when admissible), with stat
 ``'STUCK_CONTINUUM'``; its harmonics ``k >= 1`` are those of every member.
 """
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass, field, replace
@@ -186,6 +187,53 @@ class PeriodicOrbit:
         norm = (E**2 * w).sum(axis=1)  # 1 for the mean, 1/2 for every sin and cos
         return (y[: self.n_dof] * w) @ E.T / norm
 
+    def _segment_states(self, tau):
+        """``(segment, τ, y)`` triples for the times ``tau`` (folded into ``[0, T]``), grouped by
+        the integrator segment (and mode set) each falls in."""
+        tau = np.mod(np.atleast_1d(np.asarray(tau, dtype=float)), self.period)
+        edges = np.array([s.t1 for s in self.segments])
+        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(self.segments) - 1)
+        for k in np.unique(idx):
+            sel = np.flatnonzero(idx == k)
+            seg = self.segments[k]
+            yield seg, sel, tau[sel], np.asarray(seg.sol(tau[sel]))[: self.flow.h.dim]
+
+    def acceleration(self, tau):
+        """``q''(τ)`` of the exact orbit, shape (n_dof, len(tau)): the vector field of the mode
+        set in force at each time (a stuck DOF's acceleration is zero; at a switching instant the
+        segment that starts there)."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        out = np.empty((self.n_dof, tau.size))
+        h = self.flow.h
+        with _laws_at_free_time(h):
+            for seg, sel, t, y in self._segment_states(tau):
+                for j, (tk, yk) in enumerate(zip(t, y.T)):
+                    out[:, sel[j]] = h.evaluate(tk, yk, seg.modes)[0]
+        return out
+
+    def dissipated_energy(self):
+        """``∫₀ᵀ f_e(τ) · v_e(τ) dτ`` per element of the system, shape (n_elements,): the energy
+        each nonlinear element takes from the exact orbit over one period, by the Gauss rule of
+        :meth:`quadrature` on the element's own law in the mode set of each integrator step."""
+        x, gw = np.polynomial.legendre.leggauss(8)
+        h = self.flow.h
+        total = np.zeros(len(h.system.nonlinearities))
+        for seg in self.segments:
+            ts = getattr(seg.sol, "ts", None)
+            ts = np.array([seg.t0, seg.t1]) if ts is None else np.clip(np.asarray(ts), seg.t0, seg.t1)
+            a, b = ts[:-1], ts[1:]
+            keep = b > a
+            a, b = a[keep], b[keep]
+            if a.size == 0:
+                continue
+            t = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
+            w = np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size)
+            y = np.asarray(seg.sol(t))[: h.dim].reshape(h.dim, t.size)
+            with _laws_at_free_time(h):
+                for tk, wk, yk in zip(t, w, y.T):
+                    total += wk * h.element_powers(tk, yk, seg.modes)
+        return total
+
     def displacement(self, tau):
         """``q(τ)`` of the exact orbit, shape (n_dof, len(tau))."""
         return self.states(np.atleast_1d(tau))[: self.n_dof]
@@ -193,6 +241,17 @@ class PeriodicOrbit:
     def velocity(self, tau):
         """``q'(τ)`` of the exact orbit, shape (n_dof, len(tau))."""
         return self.states(np.atleast_1d(tau))[self.n_dof: 2 * self.n_dof]
+
+
+@contextlib.contextmanager
+def _laws_at_free_time(h):
+    """Evaluate ``h``'s laws at the time given: the integration leaves ``h.piece`` at its last
+    piece of a load with breaks, which would clamp every later time into it."""
+    saved, h.piece = h.piece, None
+    try:
+        yield
+    finally:
+        h.piece = saved
 
 
 def seed_state(solution, hybrid=None):

@@ -134,6 +134,8 @@ class HybridSystem:
         # per stateful law: True when it takes several inputs (arrays x, v of shape (m,)), False
         # for one input (floats); its entry in `stateful` holds W of shape (n, m) either way
         self.law_inputs = []
+        # the index in system.nonlinearities of each entry of smooth/switching/multi/stateful
+        self._index = {"smooth": [], "switching": [], "multi": [], "stateful": []}
         n_states = 0
         for i, e in enumerate(system.nonlinearities):
             td = e.time_domain()
@@ -147,6 +149,7 @@ class HybridSystem:
                 if isinstance(law, StatefulLaw):  # several inputs with internal state (2-D contact)
                     k = int(law.n_states)
                     self.stateful.append((law, W, slice(2 * n + n_states, 2 * n + n_states + k)))
+                    self._index["stateful"].append(i)
                     self.law_inputs.append(True)
                     n_states += k
                     continue
@@ -157,6 +160,7 @@ class HybridSystem:
                         "evaluate it (memoryless several-input elements need none)."
                     )
                 self.multi.append((e, W))
+                self._index["multi"].append(i)
                 continue
             # 'exact' (refine): every declared switching is integrated event by event, a regularised
             # sign law by its exact branches; 'declared' (simulate): the law as declared, switching
@@ -167,11 +171,13 @@ class HybridSystem:
                 k = int(sw.n_states)
                 sl = slice(2 * n + n_states, 2 * n + n_states + k)
                 self.stateful.append((sw, w[:, None], sl))
+                self._index["stateful"].append(i)
                 self.law_inputs.append(False)
                 n_states += k
                 continue
             if sw is not None:
                 self.switching.append((sw, self._direction(i, e, sw, "switching", "switching velocity wᵀq'")))
+                self._index["switching"].append(i)
                 continue
             law = kind.point_law(e)
             if law is None:
@@ -182,6 +188,7 @@ class HybridSystem:
                     "(Element.events()); the event-driven integrator cannot evaluate it." + hint
                 )
             self.smooth.append((law, direction(law)))
+            self._index["smooth"].append(i)
         #: state size: (q, q') and the internal states of the stateful elements
         self.n_states = n_states
         self.dim = 2 * n + n_states
@@ -192,14 +199,7 @@ class HybridSystem:
         self._branches_constant = not self.multi and not self.stateful and all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
         self.W = np.stack([w for _, w in self.switching], axis=1) if self.switching else np.zeros((n, 0))
         self.MW = self.Minv @ self.W
-        f = system.forcing
-        self.sin_terms = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["sin"].items()]
-        self.cos_terms = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["cos"].items()]
-        self.const_force = np.broadcast_to(np.asarray(f["const"], dtype=float), (n,)).copy()
-        self.w_sin = np.array([wk for wk, _ in self.sin_terms])
-        self.amp_sin = np.stack([np.broadcast_to(a, (n,)) for _, a in self.sin_terms], axis=1) if self.sin_terms else None
-        self.w_cos = np.array([wk for wk, _ in self.cos_terms])
-        self.amp_cos = np.stack([np.broadcast_to(a, (n,)) for _, a in self.cos_terms], axis=1) if self.cos_terms else None
+        self._set_forcing(system.forcing)
         T = self.period
         br = {0.0}
         for sw, _ in self.switching:
@@ -225,6 +225,17 @@ class HybridSystem:
         ``StatefulLaw.affine``): each segment is linear time-invariant in ``(q, q', s)``."""
         return (bool(self.stateful) and not self.smooth and not self.multi and not self.switching
                 and all(getattr(law, "affine", False) for law, _, _ in self.stateful))
+
+    def _set_forcing(self, f):
+        """The harmonic forcing terms of ``system.forcing`` ``f`` as frequency/amplitude arrays."""
+        n = self.n
+        self.sin_terms = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["sin"].items()]
+        self.cos_terms = [(float(k) * self.omega, np.asarray(a, dtype=float)) for k, a in f["cos"].items()]
+        self.const_force = np.broadcast_to(np.asarray(f["const"], dtype=float), (n,)).copy()
+        self.w_sin = np.array([wk for wk, _ in self.sin_terms])
+        self.amp_sin = np.stack([np.broadcast_to(a, (n,)) for _, a in self.sin_terms], axis=1) if self.sin_terms else None
+        self.w_cos = np.array([wk for wk, _ in self.cos_terms])
+        self.amp_cos = np.stack([np.broadcast_to(a, (n,)) for _, a in self.cos_terms], axis=1) if self.cos_terms else None
 
     def _direction(self, i, e, law, what, coordinate):
         """The direction ``w`` (n,) of an event-driven law (its own, else the element's)."""
@@ -412,6 +423,29 @@ class HybridSystem:
                            and np.linalg.matrix_rank(self.W[:, stuck]) == n)
             self._modes_cache[modes] = c
         return c
+
+    def element_powers(self, t, y, modes):
+        """``f_e · v_e``, the power each element of ``system.nonlinearities`` takes from the motion
+        at ``(τ, y)`` in ``modes``, shape (n_elements,) (what :meth:`hbcore.Solution.dissipated_energy`
+        integrates over an exact orbit).  A sticking switching element takes none: its velocity
+        is zero whatever its stick force."""
+        n = self.n
+        q, qd = y[:n], y[n:2 * n]
+        out = np.zeros(len(self.system.nonlinearities))
+        grid = None
+        for entry, i in zip(self._pointwise, self._index["multi"] + self._index["smooth"]):
+            grid = grid or SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
+            f, _, _ = sampled_forces([entry], q[:, None], qd[:, None], grid, jac=False)
+            out[i] = float(f[:, 0] @ qd)
+        for k, i in enumerate(self._index["stateful"]):
+            f = self.law_force(k, modes, y, t)[0]
+            out[i] = float(f @ (self.stateful[k][1].T @ qd))
+        tl = self.law_time(t)
+        for j, ((sw, w), i) in enumerate(zip(self.switching, self._index["switching"])):
+            if modes[j] != 0:
+                v = float(w @ qd)
+                out[i] = sw.branch(modes[j], float(w @ q), v, tl, self.omega)[0] * v
+        return out
 
     def field(self, t, y, modes):
         """``F_m(τ, y)``, shape (dim,) = (2n + n_states,)."""
