@@ -299,3 +299,26 @@ def test_an_internal_resonance_is_crossed_by_arclength_and_its_turns_are_located
     # without the crossing the march cannot pass the tongue: every point beyond it fails
     plain = hbcore.nonlinear_mode(system, amps, basis, arclength=False)
     assert plain.converged[:after].all() and not plain.converged[after:].any()
+
+
+def test_points_newton_wrote_with_negative_frequency_are_reported_time_reversed():
+    """(ω, ξ) and (−ω, −ξ) with the sine coefficients negated are one orbit; Newton converged onto
+    the second writing on NLvib's friction chain (51 amplitudes: every point).  Reported with
+    ω > 0, they equal the points of a grid on which Newton found the first writing (the shared
+    end amplitude a = 10: measured equal to 1e-12).  Before, 50 of the 51 came out with ω < 0."""
+    import pathlib
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "examples"))
+    import nlvib_friction_mode as ex
+
+    basis = hbcore.FourierBasis(21, n_samples=2**10)
+    fine = hbcore.nonlinear_mode(ex.system("sign"), 10 ** np.linspace(-1.5, 1.0, 51), basis)
+    coarse = hbcore.nonlinear_mode(ex.system("sign"), 10 ** np.linspace(-1.5, 1.0, 14), basis)
+    ok = fine.converged
+    assert ok.sum() >= 49 and np.all(fine.omega[ok] > 0) and np.all(fine.damping_ratio[ok] > 0)
+    assert fine.omega[-1] == pytest.approx(coarse.omega[-1], rel=1e-10)
+    assert fine.damping_ratio[-1] == pytest.approx(coarse.damping_ratio[-1], rel=1e-8)
+    # the same orbit up to the half-period shift the phase condition leaves free (odd harmonics
+    # negated): equal harmonic amplitudes
+    np.testing.assert_allclose(fine.solution(50).amplitudes, coarse.solution(13).amplitudes, atol=1e-10)

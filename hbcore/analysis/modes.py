@@ -265,8 +265,10 @@ class _ModePolicy:
                              n_fev=spent.n_fev, n_jev=spent.n_jev, status=status,
                              data={"residual": res.residual_norm, "turns": turns})
         if ok:
-            march.accept(lam, res.x)
-            self.tangent = self.tangent_at(res.x, lam)
+            x = _time_reversed(res.x, self.ext.problem) if res.x[self.ext.problem.n] < 0 else res.x
+            record.x = x
+            march.accept(lam, x)
+            self.tangent = self.tangent_at(x, lam)
             record.data["tangent"] = self.tangent
         return record
 
@@ -290,6 +292,18 @@ class _ModePolicy:
         logger.info("nonlinear_mode: the crossing to a = %.6g ended: %s", np.exp(lam), cont.message)
         branch = self.work.add_branch(cont.branch())
         return None, [], int(np.sum(branch.newton_iterations))
+
+
+def _time_reversed(y, mp):
+    """The same orbit written with ``(−ω, −ξ)`` turned into ``(ω, ξ)``: only ``ξω`` enters the
+    equations, and ``q(τ)`` in harmonics of ``−ω`` has its sine coefficients negated.  Newton may
+    converge onto either writing (on NLvib's friction chain, 50 of 51 points came out with ω < 0);
+    every point is reported with ω > 0 (exact negations: the residual is the same)."""
+    out = np.array(y, dtype=float, copy=True)
+    psi = out[:mp.n].reshape(mp.n_dof, mp.n_coef)
+    psi[:, 1::2] *= -1.0  # sin(n(−ω)τ) = −sin(nωτ); the phase condition (a sine = 0) still holds
+    out[mp.n:mp.n + 2] *= -1.0
+    return out
 
 
 def _locate_fold(policy, mp, r0, r1):
