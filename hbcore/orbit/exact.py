@@ -125,9 +125,20 @@ class PeriodicOrbit:
             object.__setattr__(self, "_quad", cache)  # derived from the frozen fields: a cache, not state
         if n_per_period in cache:
             return cache[n_per_period]
-        x, gw = np.polynomial.legendre.leggauss(8)
         m = 2 * self.n_dof
         ts_all, ws_all, ys_all = [], [], []
+        for seg, t, w in self._segment_nodes(n_per_period):
+            ts_all.append(t)
+            ws_all.append(w / self.period)
+            ys_all.append(np.asarray(seg.sol(t))[:m].reshape(m, t.size))
+        out = cache[n_per_period] = (np.concatenate(ts_all), np.concatenate(ws_all), np.concatenate(ys_all, axis=1))
+        return out
+
+    def _segment_nodes(self, n_per_period=0):
+        """``(segment, t, w)`` per integrator segment: 8-point Gauss-Legendre nodes on each of its
+        steps and their weights (summing to the segment's length); ``n_per_period`` as in
+        :meth:`_nodes`."""
+        x, gw = np.polynomial.legendre.leggauss(8)
         for seg in self.segments:
             ts = getattr(seg.sol, "ts", None)
             ts = np.array([seg.t0, seg.t1]) if ts is None else np.clip(np.asarray(ts), seg.t0, seg.t1)
@@ -143,11 +154,7 @@ class PeriodicOrbit:
                 h = (b - a)[i] / pieces[i]
                 a, b = a[i] + j * h, a[i] + (j + 1) * h
             t = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
-            ts_all.append(t)
-            ws_all.append(np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size) / self.period)
-            ys_all.append(np.asarray(seg.sol(t))[:m].reshape(m, t.size))
-        out = cache[n_per_period] = (np.concatenate(ts_all), np.concatenate(ws_all), np.concatenate(ys_all, axis=1))
-        return out
+            yield seg, t, np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size)
 
     def mean_square(self):
         """``(1/T)∫ y(τ)² dτ`` per state component ``(q, q')``, shape (2·n_dof,) (:meth:`quadrature`)."""
@@ -215,19 +222,9 @@ class PeriodicOrbit:
         """``∫₀ᵀ f_e(τ) · v_e(τ) dτ`` per element of the system, shape (n_elements,): the energy
         each nonlinear element takes from the exact orbit over one period, by the Gauss rule of
         :meth:`quadrature` on the element's own law in the mode set of each integrator step."""
-        x, gw = np.polynomial.legendre.leggauss(8)
         h = self.flow.h
         total = np.zeros(len(h.system.nonlinearities))
-        for seg in self.segments:
-            ts = getattr(seg.sol, "ts", None)
-            ts = np.array([seg.t0, seg.t1]) if ts is None else np.clip(np.asarray(ts), seg.t0, seg.t1)
-            a, b = ts[:-1], ts[1:]
-            keep = b > a
-            a, b = a[keep], b[keep]
-            if a.size == 0:
-                continue
-            t = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
-            w = np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size)
+        for seg, t, w in self._segment_nodes():
             y = np.asarray(seg.sol(t))[: h.dim].reshape(h.dim, t.size)
             with _laws_at_free_time(h):
                 for tk, wk, yk in zip(t, w, y.T):
