@@ -54,11 +54,13 @@ and :class:`~hbcore.SteadyStates` are sets of curves.
 This module is generic (no harmonic balance), so the continuation layer's ``Branch`` uses it too.
 """
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from .status import Status, curve_status, point_array
 
-__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "Status", "INTERFACE", "RESPONSE_INTERFACE",
+__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "PointCounts", "Status", "INTERFACE", "RESPONSE_INTERFACE",
            "SOLUTION_INTERFACE"]
 
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
@@ -91,6 +93,23 @@ def per_dof(values):
     Every curve returns (m,) for one degree of freedom and (m, n_dof) otherwise (amplitudes:
     (m, H+1) and (m, n_dof, H+1))."""
     return values[:, 0] if values.shape[1] == 1 else values
+
+
+@dataclass(frozen=True, kw_only=True)
+class PointCounts:
+    """The work counters a curve stores per point, keyword-only after the curve's own fields (one
+    definition for every curve that keeps them: the sweeps, the torus sweep, the continuations,
+    the nonlinear modes, the bifurcation curves).
+
+    Attributes
+    ----------
+    n_fev, n_jev : ndarray of int, shape of ``converged``, or None
+        Residual and Jacobian evaluations per point, everything the point cost included
+        (``None``: not counted, a curve built by hand).
+    """
+
+    n_fev: np.ndarray = field(default=None, repr=False)
+    n_jev: np.ndarray = field(default=None, repr=False)
 
 
 class Curve:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import Curve, SweepCurve, per_dof
+from .curves import Curve, PointCounts, SweepCurve, per_dof
 from .results import ModeSolution
 from .status import SweepStatus
 
@@ -39,7 +39,7 @@ class _PointCurve(SweepCurve):
 
 
 @dataclass(frozen=True)
-class NonlinearMode(_PointCurve):
+class NonlinearMode(PointCounts, _PointCurve):
     """A nonlinear mode over a list of modal amplitudes (:func:`hbcore.nonlinear_mode`).
 
     A :class:`~hbcore.Curve` whose parameter is the modal amplitude ``a`` (``values`` =
@@ -118,8 +118,7 @@ class NonlinearMode(_PointCurve):
     linear: tuple = (float("nan"), float("nan"))
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
     problem_of: object = field(default=None, repr=False, compare=False)
-    n_fev: np.ndarray = field(default=None, repr=False)
-    n_jev: np.ndarray = field(default=None, repr=False)
+    # n_fev, n_jev per point: PointCounts
     exact: tuple = field(default=None, repr=False, compare=False)
 
     parameter = "amplitude"

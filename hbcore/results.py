@@ -19,7 +19,7 @@ from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
-from .curves import SweepCurve, as_measure as _as_measure, per_dof
+from .curves import PointCounts, SweepCurve, as_measure as _as_measure, per_dof
 from .status import Status, SweepStatus, store_status
 
 __all__ = ["Solution", "ModeSolution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
@@ -393,7 +393,7 @@ class ResponseSpecialPoint:
 
 
 @dataclass(frozen=True)
-class FrequencyResponse(SweepCurve):
+class FrequencyResponse(PointCounts, SweepCurve):
     """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
 
     A :class:`~hbcore.Curve` (``parameter`` ``'omega'``, ``values`` = ``omega``, ``n_iter`` =
@@ -477,8 +477,7 @@ class FrequencyResponse(SweepCurve):
     n_harmonics: np.ndarray = field(default=None, repr=False)
     estimate: np.ndarray = field(default=None, repr=False)
     solutions: tuple = field(default=None, repr=False, compare=False)
-    n_fev: np.ndarray = field(default=None, repr=False)
-    n_jev: np.ndarray = field(default=None, repr=False)
+    # n_fev, n_jev per point: PointCounts
 
     def __post_init__(self):
         object.__setattr__(self, "status", SweepStatus(self.status))

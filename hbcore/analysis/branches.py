@@ -52,7 +52,7 @@ from ..continuation.march import Work
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
-from ..curves import ContinuationCurve, per_dof
+from ..curves import ContinuationCurve, PointCounts, per_dof
 from ..orbit.family import ResponseFamily, StabilityTests
 from ..results import ResponseSpecialPoint, Solution
 from ..status import Status, store_status
@@ -73,7 +73,7 @@ _RESERVED_TESTS = ("fold", "_mult_plus_one", "_mult_minus_one", "_mult_unit_pair
 
 
 @dataclass(frozen=True)
-class ResponseBranch(ContinuationCurve):
+class ResponseBranch(PointCounts, ContinuationCurve):
     """A response curve as a struct of arrays (``m`` points).
 
     A :class:`~hbcore.Curve`: every point is converged (``point_status`` all ``CONVERGED``),
@@ -140,8 +140,6 @@ class ResponseBranch(ContinuationCurve):
     message: str
     success: bool
     stability_method: str = None
-    n_fev: np.ndarray = field(default=None, repr=False)
-    n_jev: np.ndarray = field(default=None, repr=False)
     n_steps: int = 0
     n_failed_steps: int = 0
     time: float = 0.0

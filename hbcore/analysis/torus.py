@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _validate
 from .._threads import single_threaded_blas
-from ..curves import SweepCurve, per_dof
+from ..curves import PointCounts, SweepCurve, per_dof
 from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
@@ -247,7 +247,7 @@ def _solve(prob, w, x0, opts):
 
 
 @dataclass(frozen=True)
-class TorusResponse(SweepCurve):
+class TorusResponse(PointCounts, SweepCurve):
     """A sweep of quasi-periodic solutions in one frequency with the other fixed.
 
     Attributes
@@ -285,8 +285,7 @@ class TorusResponse(SweepCurve):
     status: SweepStatus  # per point, compares as the curve status
     message: str
     raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
-    n_fev: np.ndarray = field(default=None, repr=False)
-    n_jev: np.ndarray = field(default=None, repr=False)
+    # n_fev, n_jev per point: PointCounts
 
     def __post_init__(self):
         object.__setattr__(self, "status", SweepStatus(self.status))

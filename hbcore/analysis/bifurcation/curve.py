@@ -4,14 +4,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...curves import ContinuationCurve
+from ...curves import ContinuationCurve, PointCounts
 from ...status import Status, store_status
 
 __all__ = ["BifurcationCurve"]
 
 
 @dataclass(frozen=True)
-class BifurcationCurve(ContinuationCurve):
+class BifurcationCurve(PointCounts, ContinuationCurve):
     """A bifurcation followed in a second parameter λ (``m`` points): a :class:`~hbcore.Curve`.
 
     Attributes
@@ -76,8 +76,6 @@ class BifurcationCurve(ContinuationCurve):
     message: str
     success: bool
     extra: dict = field(default_factory=dict, repr=False)
-    n_fev: np.ndarray = field(default=None, repr=False)
-    n_jev: np.ndarray = field(default=None, repr=False)
     n_steps: int = 0
     n_failed_steps: int = 0
     time: float = 0.0
