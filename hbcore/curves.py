@@ -32,6 +32,9 @@ Members of every curve (``m`` points; a :class:`~hbcore.ResponseMap` has shape
 ``n_jev``          Jacobian evaluations per point, the same way, int (m,)
 ``special_points`` folds, bifurcations, user test-function zeros (empty where none are located)
 ``stable``         bool per point, or ``None`` where stability was not computed
+``solution(i)``    the state of point ``i``: a :class:`~hbcore.Solution` (its kind on a torus
+                   sweep, a mode, a map: ``solution(row, j)``; the generic ``Branch`` its
+                   ``BranchPoint`` ``(x, λ)``)
 ``plot()``         :func:`hbcore.plot_response`: stable solid, unstable dashed, gaps at failures
 ``table()``        one dict per point (the columns above); ``to_csv(path)`` writes it atomically,
                    ``to_dataframe()`` gives it to pandas (optional extra)
@@ -66,7 +69,8 @@ __all__ = ["Curve", "SweepCurve", "ContinuationCurve", "PointCounts", "Status", 
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
 #: curve type against these lists).
 INTERFACE = ("parameter", "values", "converged", "point_status", "curve_status", "success", "message", "n_iter",
-             "n_fev", "n_jev", "special_points", "stable", "plot", "table", "to_csv", "to_dataframe", "n_points")
+             "n_fev", "n_jev", "special_points", "stable", "plot", "table", "to_csv", "to_dataframe", "n_points",
+             "solution")
 #: And every response curve (all but the generic ``Branch``, which knows no harmonic balance: its
 #: measure is ``norm`` and its ``record``).
 RESPONSE_INTERFACE = INTERFACE + ("omega", "rms", "rms_ac")
@@ -79,6 +83,16 @@ SOLUTION_INTERFACE = ("omega", "coefficients", "basis", "success", "status", "me
                       "n_jev", "residual_norms", "time", "problem", "last_iterate", "converged", "residual_norm",
                       "n_dof", "period", "rms", "rms_ac", "mean", "amplitudes", "displacement", "velocity",
                       "acceleration", "time_series", "multipliers", "stable", "events", "stick_fraction", "orbit")
+
+
+def point_index(i, n_points):
+    """``i`` as an index of a curve's ``n_points`` points (negative from the end), or an
+    ``IndexError`` naming the value and the range (what every ``curve.solution(i)`` takes)."""
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+        raise TypeError(f"`i` must be an integer point index, got {i!r}.")
+    if not -n_points <= i < n_points:
+        raise IndexError(f"`i` = {i} is outside the curve's {n_points} points (0 .. {n_points - 1}, or negative from the end).")
+    return int(i) % n_points
 
 
 def as_measure(arr):

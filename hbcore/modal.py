@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import Curve, PointCounts, SweepCurve, per_dof
+from .curves import Curve, PointCounts, SweepCurve, per_dof, point_index
 from .results import ModeSolution
 from .status import SweepStatus
 
@@ -453,6 +453,19 @@ class ModalResponse(_PointCurve):
     def n_jev(self):
         """Jacobian evaluations per point: none."""
         return np.zeros_like(self.iterations)
+
+    def solution(self, i):
+        """The mode's :class:`~hbcore.results.ModeSolution` at point ``i``'s amplitude: the orbit the
+        synthesis takes as the response (up to its phase lag ``phase[i]`` behind the force).
+
+        Raises ``ValueError`` for a point between the mode's amplitudes (``omegas`` given to
+        :meth:`NonlinearMode.forced_response`: its orbit would be an interpolation)."""
+        i = point_index(i, self.n_points)
+        hit = np.flatnonzero(self.mode.amplitude == self.amplitude[i])
+        if hit.size == 0:
+            raise ValueError(f"point {i} (a = {self.amplitude[i]:.6g}) lies between the mode's amplitudes; "
+                             "forced_response(force) without `omegas` gives points on them.")
+        return self.mode.solution(int(hit[0]))
 
     def table(self):
         """:meth:`hbcore.Curve.table` with ``amplitude``, ``branch`` and ``phase``."""

@@ -505,3 +505,48 @@ def test_a_nonlinear_mode_reads_as_every_curve(tmp_path):
     _check_nan_rule(syn)
     read = _check_interface(syn, tmp_path)
     assert [float(r["amplitude"]) for r in read] == syn.amplitude.tolist()
+
+
+def test_solution_i_on_every_curve():
+    """``curve.solution(i)`` (a contract name) on every curve type: the point's state, which solves
+    the curve's equations there (measured: HB residuals 2e-17 on the branch, 1e-16 on the cycle,
+    the torus' 3e-13; the generic branch's circle 0.0), with its work and status."""
+    b = hbcore.FourierBasis(5)
+    br = hbcore.continue_response(duffing(), (0.5, 2.5), b, stability=True)
+    s = br.solution(7)
+    assert isinstance(s, hbcore.Solution) and s.success and s.stable == bool(br.stable[7])
+    assert np.max(np.abs(s.problem.residual(s.coefficients.ravel(), s.omega))) < 1e-12
+    assert s.rms == br.rms[7] and s.n_iter == br.newton_iterations[7] and br.solution(-1).omega == br.omega[-1]
+    cyc = _van_der_pol_branch()
+    c = cyc.solution(3)
+    vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0,
+                        nonlinearities=[hbcore.Nonlinearity("c*x**2*v", params={"c": float(cyc.values[3])})])
+    assert c.problem is None and c.omega == cyc.omega[3]
+    assert np.max(np.abs(hbcore.HBProblem(vdp, cyc.basis).residual(c.coefficients.ravel(), c.omega))) < 1e-9
+    mp = hbcore.response_map(lambda k: duffing(k3=k), [0.05, 0.1], np.linspace(0.5, 2.0, 11), b)
+    assert mp.solution(1, 3).rms == mp.rms[1, 3] and mp.solution((1, 3)).omega == mp.solution(14).omega == mp.omega[3]
+    tor = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {(1, 0): 0.3, (0, 1): 0.3}},
+                        nonlinearities=[hbcore.Nonlinearity("k3*x**3", params={"k3": 0.5})])
+    tr = hbcore.quasiperiodic_response(tor, np.linspace(0.8, 1.2, 3), np.sqrt(2), hbcore.TorusBasis((3, 3)))
+    t = tr.solution(2)
+    assert isinstance(t, hbcore.TorusSolution) and t.success and t.omegas == (tr.omega1[2], tr.omega2[2])
+    assert np.array_equal(t.coefficients, tr.coefficients[2]) and t.rms == tr.rms[2]
+
+    class Circle:  # x² + λ² = 1, the generic continuation's own kind of problem
+        def residual(self, x, lam):
+            return np.array([x[0] ** 2 + lam ** 2 - 1.0])
+
+        def jacobian(self, x, lam):
+            return np.array([[2.0 * x[0]]])
+
+        def dlam(self, x, lam):
+            return np.array([2.0 * lam])
+
+    g = hbcore.continuation(Circle(), np.array([1.0]), 0.0, lam_bounds=(-0.5, 0.5))
+    p = g.solution(3)
+    assert p.success and p.lam == g.lam[3] and abs(p.x[0] ** 2 + p.lam ** 2 - 1.0) < 1e-12
+    for curve in (br, cyc, tr, g):
+        with pytest.raises(IndexError, match="outside the curve's"):
+            curve.solution(curve.n_points)
+        with pytest.raises(TypeError, match="integer point index"):
+            curve.solution(1.5)

@@ -253,6 +253,11 @@ def test_the_synthesis_of_a_linear_mode_is_the_linear_resonance_curve():
     root = np.sqrt((f / a) ** 2 - 4 * zeta**2 * (1 - zeta**2))
     np.testing.assert_allclose(pts.omega**2, 1 - 2 * zeta**2 + pts.branch * root, rtol=5e-15)  # 6.7e-16
     np.testing.assert_allclose(pts.rms, a / np.sqrt(2), rtol=2e-15)
+    # solution(i): the mode's point at the response's amplitude; none between the mode's points
+    k = int(np.flatnonzero(mode.amplitude == a[3])[0])
+    assert pts.solution(3).modal_amplitude == mode.solution(k).modal_amplitude == a[3]
+    with pytest.raises(ValueError, match="between the mode's amplitudes"):
+        syn.solution(50)
     with pytest.raises(hbcore.ArgumentError, match=r"`force` must be 1 finite numbers"):
         mode.forced_response([1.0, 2.0])
 

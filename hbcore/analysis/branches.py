@@ -52,7 +52,7 @@ from ..continuation.march import Work
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
-from ..curves import ContinuationCurve, PointCounts, per_dof
+from ..curves import ContinuationCurve, PointCounts, per_dof, point_index as _point_index
 from ..orbit.family import ResponseFamily, StabilityTests
 from ..results import ResponseSpecialPoint, Solution
 from ..status import Status, store_status
@@ -210,6 +210,17 @@ class ResponseBranch(PointCounts, ContinuationCurve):
                              "at `lam[i]` and use hbcore.HBProblem(system, branch.basis).")
         return self.context.problem_at(float(self.values[i]))
 
+    def solution(self, i):
+        """The :class:`~hbcore.Solution` of point ``i`` (converged): ``problem`` the HBProblem at
+        ``values[i]`` (``None`` on a limit-cycle branch: no problem family), ``stable`` the verdict."""
+        i = _point_index(i, self.n_points)
+        return Solution(
+            omega=float(self.omega[i]), coefficients=self.coefficients[i], basis=self.basis, success=True,
+            status=Status.CONVERGED, message=f"point {i} of a continuation in {self.parameter}",
+            n_iter=int(self.newton_iterations[i]), n_fev=0 if self.n_fev is None else int(self.n_fev[i]),
+            n_jev=0 if self.n_jev is None else int(self.n_jev[i]), stable=None if self.stable is None else bool(self.stable[i]),
+            problem=self.problem(i) if self.context is not None else None)
+
     def solution_vector(self, i):
         """Flat coefficients of point ``i``, shape (n_dof·n_coef,)."""
         return self.coefficients[i].ravel().copy()
@@ -219,20 +230,14 @@ class ResponseBranch(PointCounts, ContinuationCurve):
         for p in self.special_points:
             kinds.setdefault(p.kind, []).append(f"{p.value:.6g}")
         sp = "; ".join(f"{k} at {', '.join(v)}" for k, v in kinds.items()) or "none"
-        stab = ""
-        if self.stable is not None:
-            stab = f", {int(np.sum(~self.stable))} unstable points ({self.stability_method})"
+        stab = "" if self.stable is None else f", {int(np.sum(~self.stable))} unstable points ({self.stability_method})"
         span = f"[{self.values.min():.6g}, {self.values.max():.6g}]" if self.n_points else "[]"
         what = "limit cycles, " if self.free_frequency else ""
-        return (
-            f"<ResponseBranch {self.parameter} in {span}: {what}{self.n_points} points, status={str(self.status).lower()!r}"
-            f"{stab}; special points: {sp}; Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>"
-        )
+        return (f"<ResponseBranch {self.parameter} in {span}: {what}{self.n_points} points, status={str(self.status).lower()!r}"
+                f"{stab}; special points: {sp}; Nh={self.basis.n_harmonics}, ν={self.basis.subharmonic}>")
 
 
-# --------------------------------------------------------------------------------------------
-# What a branch needs to rebuild its computation (the family itself: hbcore.family)
-# --------------------------------------------------------------------------------------------
+# ------------ What a branch needs to rebuild its computation (the family itself: hbcore.family)
 
 
 class _Context:
@@ -258,9 +263,7 @@ class _Context:
         return self.family.problem_at(lam)
 
 
-# --------------------------------------------------------------------------------------------
-# Drivers
-# --------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------ Drivers
 
 
 def _span(span):

@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import _validate
 from .._progress import ProgressBar
-from ..curves import SweepCurve
+from ..curves import SweepCurve, point_index
 from ..status import Status, store_status
 
 __all__ = ["ResponseMap", "plan_pool", "response_map"]
@@ -114,6 +114,16 @@ class ResponseMap(SweepCurve):
     schedule: str = "serial"
 
     # --- status type and the Curve interface ---
+    def solution(self, i, j=None):
+        """The :class:`~hbcore.Solution` at row ``i``, frequency ``j`` (``solution((i, j))`` too;
+        a single flat index counts row by row over the ``(n_rows, n_omega)`` grid)."""
+        if j is None:
+            if isinstance(i, tuple) and len(i) == 2:
+                i, j = i
+            else:
+                i, j = divmod(point_index(i, self.converged.size), self.omega.size)
+        return self.responses[point_index(i, len(self.responses))].solution(point_index(j, self.omega.size))
+
     def __post_init__(self):
         store_status(self)
 

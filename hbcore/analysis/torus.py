@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _validate
 from .._threads import single_threaded_blas
-from ..curves import PointCounts, SweepCurve, per_dof
+from ..curves import PointCounts, SweepCurve, per_dof, point_index
 from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
@@ -325,6 +325,20 @@ class TorusResponse(PointCounts, SweepCurve):
     @property
     def rms_ac(self):
         return per_dof(self.basis.rms(self.coefficients, include_mean=False))
+
+    def solution(self, i):
+        """The :class:`TorusSolution` of point ``i`` (NaN coefficients and ``last_iterate`` set
+        where the point did not converge, as :func:`solve_quasiperiodic` returns it)."""
+        i = point_index(i, self.n_points)
+        status = self.point_status[i]
+        raw = None if self.raw_coefficients is None else self.raw_coefficients[i]
+        return TorusSolution(
+            omegas=(float(self.omega1[i]), float(self.omega2[i])), coefficients=self.coefficients[i],
+            basis=self.basis, success=bool(self.converged[i]), status=status,
+            message=f"point {i} of a quasi-periodic sweep: {status.name}", n_iter=int(self.iterations[i]),
+            n_fev=0 if self.n_fev is None else int(self.n_fev[i]), n_jev=0 if self.n_jev is None else int(self.n_jev[i]),
+            residual_norms=np.array([self.residual[i]]), time=float(self.times[i]),
+            last_iterate=None if status.ok else raw)
 
     def amplitude(self, k1, k2):
         """Amplitude of the ``(k1, k2)`` component per point."""

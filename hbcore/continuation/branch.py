@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..curves import ContinuationCurve
+from ..curves import ContinuationCurve, point_index
+from ..status import Status
 from .options import ContinuationStatus
 
-__all__ = ["Branch", "SpecialPoint", "confirm_folds", "join_halves"]
+__all__ = ["Branch", "BranchPoint", "SpecialPoint", "confirm_folds", "join_halves"]
 
 logger = logging.getLogger("hbcore.continuation")
 
@@ -50,6 +51,28 @@ class SpecialPoint:
             f"SpecialPoint(kind={self.kind!r}, index={self.index}, lam={self.lam:.12g}, "
             f"located={self.located})"
         )
+
+
+@dataclass(frozen=True)
+class BranchPoint:
+    """One point of a generic continuation (:meth:`Branch.solution`): converged by construction.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n,)
+    lam : float
+    tangent : ndarray, shape (n + 1,)
+    n_iter, n_fev, n_jev : int
+    """
+
+    x: np.ndarray
+    lam: float
+    tangent: np.ndarray = field(repr=False)
+    n_iter: int = 0
+    n_fev: int = 0
+    n_jev: int = 0
+    success = True
+    status = Status.CONVERGED
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +184,13 @@ class Branch(ContinuationCurve):
 
     def __len__(self):
         return self.n_points
+
+    def solution(self, i):
+        """Point ``i`` as a :class:`BranchPoint` (the generic continuation knows no harmonic
+        balance: its solution is the unknowns ``x`` at ``λ``, with the tangent and the work)."""
+        i = point_index(i, self.n_points)
+        return BranchPoint(x=self.x[i].copy(), lam=float(self.lam[i]), tangent=self.tangent[i].copy(),
+                           n_iter=int(self.newton_iterations[i]), n_fev=int(self.n_fev[i]), n_jev=int(self.n_jev[i]))
 
     def plot(self, ax=None, *, measure="norm", **options):
         """Plot ``measure`` (``'norm'``, a ``record`` key or ``f(branch)``) against λ, special points marked."""
