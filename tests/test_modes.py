@@ -321,7 +321,14 @@ def test_points_newton_wrote_with_negative_frequency_are_reported_time_reversed(
     fine = hbcore.nonlinear_mode(ex.system("sign"), 10 ** np.linspace(-1.5, 1.0, 51), basis)
     coarse = hbcore.nonlinear_mode(ex.system("sign"), 10 ** np.linspace(-1.5, 1.0, 14), basis)
     ok = fine.converged
-    assert ok.sum() >= 49 and np.all(fine.omega[ok] > 0) and np.all(fine.damping_ratio[ok] > 0)
+    assert ok.all() and np.all(fine.omega > 0) and np.all(fine.damping_ratio > 0)
+    # the first amplitude, which the viscous start (tanh's linearisation) does not reach, is filled
+    # in by sub-steps down from the first converged one: the same point down either grid
+    # (measured 2e-13 apart), on the stuck mode's frequency (25.298, the next points' value)
+    assert coarse.converged.all()
+    assert fine.omega[0] == pytest.approx(coarse.omega[0], rel=1e-10)
+    assert fine.damping_ratio[0] == pytest.approx(coarse.damping_ratio[0], rel=1e-7)
+    assert abs(fine.omega[0] - fine.omega[1]) < 1e-3
     assert fine.omega[-1] == pytest.approx(coarse.omega[-1], rel=1e-10)
     assert fine.damping_ratio[-1] == pytest.approx(coarse.damping_ratio[-1], rel=1e-8)
     # the same orbit up to the half-period shift the phase condition leaves free (odd harmonics

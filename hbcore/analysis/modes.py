@@ -294,6 +294,31 @@ class _ModePolicy:
         return None, [], int(np.sum(branch.newton_iterations))
 
 
+def _fill_back(policy, lams, records):
+    """Leading amplitudes the start did not reach, by sub-steps down from the first converged one.
+
+    The start is the linear mode of the linearisation at rest, which for a stiff friction law is
+    a viscous one (tanh(v/ε): ξ ≈ 4 on NLvib's chain) far from the small-amplitude stuck mode;
+    Newton found the curve a few amplitudes up and the march left the first ones NaN."""
+    first = next((k for k, r in enumerate(records) if r.success), None)
+    for j in range(first - 1, -1, -1) if first else ():
+        y = records[j + 1].x
+        tangent = policy.tangent_at(y, lams[j + 1])
+        work0 = Work().add(policy.work)
+        for level in range(MAX_SUBSTEP_LEVEL + 1):
+            res, iters, ok = policy._reach(lams[j + 1], y, tangent, lams[j], level)
+            if ok:
+                break
+        r, spent = records[j], policy.work.since(work0)
+        r.n_iter, r.n_fev, r.n_jev = r.n_iter + iters, r.n_fev + spent.n_fev, r.n_jev + spent.n_jev
+        if not ok:
+            return
+        mp = policy.ext.problem
+        r.x = _time_reversed(res.x, mp) if res.x[mp.n] < 0 else res.x
+        r.success, r.status, r.retries = True, res.status.name, r.retries + 1
+        r.data.update(residual=res.residual_norm, tangent=policy.tangent_at(r.x, lams[j]))
+
+
 def _time_reversed(y, mp):
     """The same orbit written with ``(−ω, −ξ)`` turned into ``(ω, ξ)``: only ``ξω`` enters the
     equations, and ``q(τ)`` in harmonics of ``−ω`` has its sine coefficients negated.  Newton may
@@ -485,6 +510,7 @@ def nonlinear_mode(system, amplitudes, basis=None, *, mode=0, definition="all", 
     start = (lams[0], np.concatenate([psi.ravel(), [om_lin[mode], 0.0 if conservative else xi_lin[mode]]]))
     policy = _ModePolicy(ext, opts, start, cross, float(lams[-1]), M)
     records = March(lams, policy, callback=callback, progress=progress, label="nonlinear_mode").run()
+    _fill_back(policy, lams, records)
 
     m, n = amps.size, mp.n
     ok = np.array([r.success for r in records])
