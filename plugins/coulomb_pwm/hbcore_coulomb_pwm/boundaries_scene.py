@@ -116,6 +116,9 @@ def _curve_rows(load, kind, curves):
 
 class Fig5Boundaries(_PaperScene):
     name = "fig5_boundaries"
+    # beyond the paper: on request (`hbcore run fig5_boundaries`), not part of the default study
+    # (it added 19 s to the main job's 91 s)
+    default_run = False
     title = "Fig. 5 with its curves: stability boundaries, jumps (none) and the resonance ridge over the maps"
     parameters = dict(_map_params([0.1, 0.6]), **{
         "curve_harmonics": P(12, "harmonics Nh of the curves and the scanned rows", kind="int", minimum=1,
