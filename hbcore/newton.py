@@ -136,7 +136,7 @@ class Newton:
     stall: object = "auto"
 
     def __post_init__(self):
-        if not (self.stall == "auto" and isinstance(self.stall, str)) and self.stall is not True and self.stall is not False:
+        if not (self.stall is True or self.stall is False or (isinstance(self.stall, str) and self.stall == "auto")):
             raise ArgumentError(f"`stall` must be 'auto', True or False, got {self.stall!r}.")
         _validate.one_of("linear_solver", self.linear_solver, {"auto", "lu", "krylov", "lowrank"})
         _validate.finite_float("ftol", self.ftol, minimum=0.0, strict_minimum=True)

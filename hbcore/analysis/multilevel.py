@@ -67,9 +67,7 @@ class CoarseLevel:
             self.history = []
         xc = self.pending[1] if self.pending is not None and self.pending[0] == omega else None
         if xc is None or not self._same_branch(xc, x):
-            # re-anchor on the fine solution: a coarse Newton from its truncation
-            res = self.work.add(self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace))
-            xc = res.x if res.success and self._same_branch(res.x, x) else None
+            xc = self._reanchor(omega, x)
         if xc is None:
             self.history = []
             return
@@ -85,13 +83,17 @@ class CoarseLevel:
         out = []
         for omega, x in history:
             xc = known.get(omega)
+            xc = self._reanchor(omega, x) if xc is None else xc
             if xc is None:
-                res = self.work.add(self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace))
-                if not (res.success and self._same_branch(res.x, x)):
-                    return []
-                xc = res.x
+                return []
             out.append((omega, xc))
         return out
+
+    def _reanchor(self, omega, x):
+        """The coarse solution at ``omega`` by a coarse Newton from the fine solution ``x``'s
+        truncation, or ``None`` when it fails or lands on another branch."""
+        res = self.work.add(self.solve(self.coarse, omega, self.restrict(x), self.options, self.workspace))
+        return res.x if res.success and self._same_branch(res.x, x) else None
 
     def _same_branch(self, xc, x):
         """The coarse solution is the image of ``x``: within 25 % of its truncation (truncation

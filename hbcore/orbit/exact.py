@@ -29,7 +29,7 @@ import numpy as np
 from .. import _validate
 from ..errors import HBError
 from ..fourier import FourierBasis
-from .flow import BudgetError
+from .flow import BudgetError, segment_groups
 from .hybrid import HybridSystem, ZenoError
 from ..newton import Newton, newton as _newton
 from .shooting import PeriodFlow, orbit_multipliers, shooting_problem
@@ -198,11 +198,8 @@ class PeriodicOrbit:
         """``(segment, τ, y)`` triples for the times ``tau`` (folded into ``[0, T]``), grouped by
         the integrator segment (and mode set) each falls in."""
         tau = np.mod(np.atleast_1d(np.asarray(tau, dtype=float)), self.period)
-        edges = np.array([s.t1 for s in self.segments])
-        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(self.segments) - 1)
-        for k in np.unique(idx):
-            sel = np.flatnonzero(idx == k)
-            seg = self.segments[k]
+        for seg, mask in segment_groups(self.segments, tau):
+            sel = np.flatnonzero(mask)
             yield seg, sel, tau[sel], np.asarray(seg.sol(tau[sel]))[: self.flow.h.dim]
 
     def acceleration(self, tau):

@@ -552,11 +552,8 @@ class PeriodFlow:
         m = self.h.dim
         out = np.empty((m, len(tau)))
         tau = np.asarray(tau, dtype=float)
-        edges = np.array([s.t1 for s in segments])
-        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
-        for k in np.unique(idx):
-            sel = idx == k
-            out[:, sel] = segments[k].sol(tau[sel])[:m]
+        for seg, sel in segment_groups(segments, tau):
+            out[:, sel] = seg.sol(tau[sel])[:m]
         return out
 
 
@@ -571,13 +568,9 @@ class PeriodFlow:
         m = self.h.dim
         tau = np.asarray(tau, dtype=float)
         out = np.empty((tau.size, m, m))
-        edges = np.array([s.t1 for s in segments])
-        idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
-        for k in np.unique(idx):
-            seg = segments[k]
+        for seg, sel in segment_groups(segments, tau):
             if seg.phi0 is None:
                 raise ValueError("the segments were recorded without the variational equations (no Φ).")
-            sel = idx == k
             z = np.asarray(seg.sol(tau[sel]))
             if z.shape[0] >= m + m * m:
                 out[sel] = z[m:m + m * m].T.reshape(-1, m, m)
@@ -586,6 +579,15 @@ class PeriodFlow:
                 A = self.h.mode_data(seg.modes)["A_lin"] if A is None else A
                 out[sel] = expm_batch(A[None] * (tau[sel] - seg.t0)[:, None, None]) @ seg.phi0
         return out
+
+
+def segment_groups(segments, tau):
+    """``(segment, mask)`` for each recorded segment some of the times ``tau`` fall in (a time on
+    an edge belongs to the segment that starts there; past the last edge, to the last)."""
+    edges = np.array([s.t1 for s in segments])
+    idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
+    for k in np.unique(idx):
+        yield segments[k], idx == k
 
 
 class _Closed:
