@@ -41,7 +41,7 @@ from ...fourier import FourierBasis
 from ...results import ResponseSpecialPoint
 from ...system import System
 from ..equilibria import HopfPoint, parameter_family
-from .condition import CONDITIONS, DefiningCondition, Setup, register
+from .condition import CONDITIONS, DefiningCondition, OutsideDomain, Setup, register
 from .curve import BifurcationCurve
 from . import branch_point, cycle_fold, fold, hopf, neimark_sacker, peak, period_doubling  # noqa: F401  (each registers its condition)
 
@@ -184,7 +184,11 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     -------
     BifurcationCurve
         Status ``FINISHED`` when both directions reached the ends of ``span``, ``FAILED`` when
-        the curve could not go on (it keeps its points; ``message`` says where and why).
+        the curve could not go on (it keeps its points; ``message`` says where and why).  A step
+        whose corrector asks for a value the family refuses (it raises a ValueError or an
+        ArithmeticError for that λ, or for μ) is halved and retried; the curve ends at the edge
+        of the family's domain only when the shortest step still meets the refusal (``FAILED``
+        inside ``span``; ``FINISHED`` when the refused value lies beyond its end).
 
     Raises
     ------
@@ -258,6 +262,43 @@ def _correct_start(condition, lam0, newton, corner):
     return res.x
 
 
+class _Refused(np.linalg.LinAlgError):
+    """A Jacobian or ``∂/∂λ`` the family's refusal left undefined: to the stepper, a failed
+    attempt (the step is halved and retried, as after a singular corrector)."""
+
+
+class _Guarded:
+    """The continuation problem with the family's refusals (:class:`OutsideDomain`) turned into
+    failed evaluations: a NaN residual (Newton stops NONFINITE, or its line search backs off into
+    the domain) and a :class:`_Refused` Jacobian, so that a step whose corrector leaves the
+    family's domain is halved and retried by the continuation's own step control instead of
+    ending the curve.  ``refusal`` is the latest refusal (the driver resets it each step)."""
+
+    def __init__(self, problem):
+        self.problem = problem
+        self.refusal = None
+
+    def residual(self, z, lam):
+        try:
+            return self.problem.residual(z, lam)
+        except OutsideDomain as exc:
+            self.refusal = exc
+            return np.full(np.size(z), np.nan)
+
+    def _derivative(self, name, z, lam):
+        try:
+            return getattr(self.problem, name)(z, lam)
+        except OutsideDomain as exc:
+            self.refusal = exc
+            raise _Refused(str(exc)) from exc
+
+    def jacobian(self, z, lam):
+        return self._derivative("jacobian", z, lam)
+
+    def dlam(self, z, lam):
+        return self._derivative("dlam", z, lam)
+
+
 def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
     """Both directions from ``z0`` (as far as ``bounds`` allow), joined into one Branch."""
     if z0 is None:
@@ -274,27 +315,30 @@ def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
         return callback(i, z, lam) if callback is not None else None
 
     tests = condition.test_functions()
+    problem = _Guarded(condition.problem)
     halves = []
     for d in (-1, +1):
         if (d < 0 and lam0 <= bounds[0]) or (d > 0 and lam0 >= bounds[1]):
             continue
         condition.accepted(z0, lam0)  # the borders of the start for each half
-        cont = Continuation(condition.problem, z0, lam0, arclength=arclength, direction=d, lam_bounds=bounds,
+        cont = Continuation(problem, z0, lam0, arclength=arclength, direction=d, lam_bounds=bounds,
                             max_points=max_points, callback=cb, test_functions=tests, lam_grid=grid,
                             correct_start=False)
         failure = ""
         while cont.status == ContinuationStatus.RUNNING:
+            problem.refusal = None  # a refusal counts when the step that met it failed
             try:
                 cont.step()
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                # the family refused a λ inside the span, or the problem broke down: the curve
-                # ends here with the points it has
+                # the problem broke down: the curve ends here with the points it has
                 failure = (f"the continuation stopped at λ = {cont.lam:.6g}: {type(exc).__name__}: {exc}")
                 break
         branch = cont.branch()
         if branch.status == ContinuationStatus.FAILED and "turning angle" in branch.message:
             failure = (f"{branch.message}: the curve turns by that angle however short the step, a corner of a "
                        "non-smooth law (the bifurcation meets a kink of the branch, e.g. a contact onset); it ends there")
+        elif branch.status == ContinuationStatus.FAILED and not failure and problem.refusal is not None:
+            branch = _domain_edge(branch, problem.refusal, bounds, d, cont.ds)
         if failure:
             branch = _failed(branch, failure)
         elif ended:  # the condition ended the curve (its message, not the callback's)
@@ -303,6 +347,22 @@ def _trace(condition, z0, lam0, bounds, arclength, max_points, callback, grid):
     if len(halves) == 2:
         return join_halves(*halves)
     return halves[0]
+
+
+def _domain_edge(branch, refusal, bounds, direction, ds):
+    """``branch`` that ended because every step down to the shortest (``ds``) met the family's
+    refusal: at the edge of its domain.  Inside ``span`` that edge ends the curve (FAILED, with its
+    points); where the refused λ lies beyond the end of ``span``, the end of the span is the edge
+    of the domain and the curve reached it to within its last step (FINISHED, the distance said)."""
+    lam = float(branch.lam[-1])
+    bound = bounds[1] if direction > 0 else bounds[0]
+    met = (f"{refusal}; every step towards it, halved down to ds = {ds:.3g} (the step control's minimum), "
+           f"met the refusal")
+    if refusal.name == "λ" and (refusal.value - bound) * direction > 0:
+        return dataclasses.replace(branch, status=ContinuationStatus.FINISHED, message=(
+            f"Reached the end of `span` λ = {bound:.12g} to within {abs(lam - bound):.3g} (the last point, "
+            f"λ = {lam:.12g}), where the family's domain ends: {met}."))
+    return _failed(branch, f"the curve reached the edge of the family's domain at λ = {lam:.12g}: {met}.")
 
 
 def _failed(branch, message):

@@ -47,10 +47,28 @@ from ...results import Solution
 from ...system import System
 from ..equilibria import parameter_family
 
-__all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "Setup", "register"]
+__all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "OutsideDomain", "Setup", "register"]
 
 #: kind of start -> the DefiningCondition class that follows it (filled by :func:`register`).
 CONDITIONS = {}
+
+
+class OutsideDomain(ArgumentError):
+    """The family refused a value the curve asked for (``family(λ)``, or the start branch's own
+    parameter μ, raised): the curve's step left the family's domain.
+
+    Attributes
+    ----------
+    name : str
+        ``'λ'`` or ``'μ'``: which value was refused.
+    value : float
+    error : Exception
+        The family's own exception.
+    """
+
+    def __init__(self, name, value, error):
+        super().__init__(f"`family` refused {name} = {value!r}: {type(error).__name__}: {error}")
+        self.name, self.value, self.error = name, float(value), error
 
 
 def register(cls):
@@ -95,8 +113,12 @@ class Setup:
         self._systems = functools.lru_cache(maxsize=64)(self.family)
 
     def system(self, lam):
-        """The system at λ (checked to be an hbcore.System)."""
-        sysl = self._systems(float(lam))
+        """The system at λ (checked to be an hbcore.System); :class:`OutsideDomain` where the
+        family raises (a ValueError or ArithmeticError: its refusal of that λ)."""
+        try:
+            sysl = self._systems(float(lam))
+        except (ValueError, ArithmeticError) as exc:
+            raise OutsideDomain("λ", lam, exc) from exc
         if not isinstance(sysl, System):
             raise ArgumentError(f"`family` must return an hbcore.System, got {type(sysl).__name__} at λ = {lam!r}.")
         return sysl
@@ -118,9 +140,12 @@ class Setup:
         @functools.lru_cache(maxsize=256)  # the differences of a step ask for the same (λ, μ) again
         def systems(lam, mu):
             sysl = self.system(lam)
-            if callable(param) and not isinstance(param, str):
-                return param(sysl, float(mu))
-            return parameter_family(sysl, param)(float(mu))
+            try:
+                if callable(param) and not isinstance(param, str):
+                    return param(sysl, float(mu))
+                return parameter_family(sysl, param)(float(mu))
+            except (ValueError, ArithmeticError) as exc:
+                raise OutsideDomain("μ", mu, exc) from exc
 
         return systems
 
