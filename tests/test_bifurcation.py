@@ -6,6 +6,7 @@ matrix), and dense sweeps (continue_response) locating the folds at the same λ 
 """
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -359,7 +360,7 @@ def test_the_hopf_curve_ends_in_a_bogdanov_takens_point_where_the_frequency_vani
     assert np.max(np.abs(curve.mu)) < 1e-10
 
 
-def test_a_hopf_start_needs_its_parameter():
+def test_a_hopf_start_needs_its_parameter(fold_curve):
     (hopf,) = hbcore.find_hopf(loaded(0.5), (-0.5, 1.0), "mu")
     with pytest.raises(hbcore.ArgumentError, match="`parameter` is required with this start"):
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5)
@@ -367,6 +368,18 @@ def test_a_hopf_start_needs_its_parameter():
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="nu")
     with pytest.raises(hbcore.ArgumentError, match=r"`start` is not a solution of family\(`lam0` = 1.0\)"):
         hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=1.0, parameter="mu")
+    # μ enters the damping only: the equilibrium solves the statics at any μ, the Hopf condition
+    # does not (it is met 0.3 away, at the Hopf point's own μ)
+    with pytest.raises(hbcore.ArgumentError, match=r"`start` is not a hopf point .* is met only away from it "
+                                                   r"\(μ 0.505569 -> 0.205569\)"):
+        hbcore.bifurcation_curve(loaded, dataclasses.replace(hopf, lam=hopf.lam + 0.3), (0.0, 2.0), lam0=0.5,
+                                 parameter="mu")
+    with pytest.raises(hbcore.ArgumentError, match=r"`start` of a 'fold' curve must be a special point of a "
+                                                   r"periodic branch .* got a HopfPoint"):
+        hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter="mu", kind="fold")
+    fold = fold_curve[0].folds[0]
+    with pytest.raises(hbcore.ArgumentError, match="`start` of a 'hopf' curve must be a HopfPoint of find_hopf"):
+        hbcore.bifurcation_curve(duffing, fold, (0.05, 1.0), lam0=0.5, kind="hopf", parameter="mu")
 
 
 # ---------------------------------------------------------------- Neimark–Sacker

@@ -89,6 +89,10 @@ def _start_kind(start, kind):
     if kind not in CONDITIONS:
         raise ArgumentError(f"`start` must be a special point of a kind {sorted(CONDITIONS)} (a ResponseSpecialPoint "
                             f"of a branch, a HopfPoint of find_hopf), got {kind!r} ({type(start).__name__}).")
+    if (kind == "hopf") != isinstance(start, HopfPoint):  # an equilibrium's point, or an orbit's
+        raise ArgumentError(f"`start` of a {kind!r} curve must be " + (
+            f"a HopfPoint of find_hopf, got a {type(start).__name__}." if kind == "hopf" else
+            "a special point of a periodic branch (a HopfPoint starts a 'hopf' curve only), got a HopfPoint."))
     return start, kind
 
 
@@ -254,10 +258,16 @@ def _correct_start(condition, lam0, newton, corner):
     fun = (lambda z: problem.residual(z, lam0))
     jac = (lambda z: problem.jacobian(z, lam0))
     res = _newton(fun, z0, jac=jac, options=newton)
-    om0, om1 = condition.read(z0, lam0)[0], condition.read(res.x, lam0)[0] if res.success else math.nan
-    if not res.success or not abs(om1 - om0) <= START_MOVE * (1.0 + abs(om0)):
+    (om0, mu0, _), (om1, mu1, _) = condition.read(z0, lam0), (condition.read(res.x, lam0) if res.success else
+                                                              (math.nan, math.nan, None))
+    # Ω and the start branch's own parameter μ (a Hopf point's, a cycle fold's) stay put
+    moved = [f"{name} {a:.6g} -> {b:.6g}" for name, a, b in (("Ω", om0, om1), ("μ", mu0, mu1))
+             if not abs(b - a) <= START_MOVE * (1.0 + abs(a))]
+    if not res.success or moved:
+        why = (f"is met only away from it ({'; '.join(moved)})" if res.success else
+               f"could not be met near it ({res.message}; Ω {om0:.6g} -> {om1:.6g})")
         raise ArgumentError(f"`start` is not a {condition.kind} point of family(`lam0` = {lam0!r}): the {condition.kind} "
-                            f"condition could not be met near it ({res.message}; Ω {om0:.6g} -> {om1:.6g}).")
+                            f"condition {why}.")
     condition.accepted(res.x, lam0)
     return res.x
 
