@@ -57,6 +57,21 @@ def test_real_jumps_are_still_crossed(order):
     assert fr.converged[k]
 
 
+def test_a_fold_in_the_crossings_first_step_is_located():
+    """The grid point before the jump lies 2.1e-4 below the upper fold (Ω = 1.715751): the crossing's
+    first step already turns back, so no secant of the crossing shows the turn; the start tangent
+    does.  Both folds, equal to a continuation's (measured 1.4e-11 apart; the first was lost before)."""
+    duffing = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 0.5}},
+                            nonlinearities=[hbcore.Nonlinearity("0.3*x**3")])
+    basis = hbcore.FourierBasis(9)
+    fr = hbcore.frequency_response(duffing, np.linspace(0.5, 3.0, 400), basis)
+    ref = hbcore.continue_response(duffing, (0.5, 3.0), basis)
+    assert fr.success and fr.jumped.sum() == 1 and len(fr.folds) == 2
+    got, want = sorted(p.value for p in fr.folds), sorted(p.value for p in ref.folds)
+    assert np.allclose(got, want, rtol=0, atol=1e-10)
+    assert abs(got[1] - 1.715751) < 1e-6
+
+
 def test_confirm_jump_tells_a_kink_from_a_jump():
     """The bisection on a toy problem: x(Ω) = |Ω − 1| (a kink) against a step at Ω = 1."""
 

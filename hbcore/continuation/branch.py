@@ -278,7 +278,7 @@ def join_halves(back, fwd):
     )
 
 
-def confirm_folds(lam, x, specials):
+def confirm_folds(lam, x, specials, start_direction=0):
     """Keep the folds where the branch really turns back in λ (non-smooth laws), one per turn.
 
     The fold test function ``t_λ`` comes from the tangent, i.e. from ``J`` at one point.  For a
@@ -292,6 +292,11 @@ def confirm_folds(lam, x, specials):
     point itself (``data['located_by'] = 'branch extremum'``).  ``t_λ`` zeros not next to a turn
     are dropped.  For smooth laws every genuine fold is next to its turn, so nothing changes.
     Other test functions pass through.
+
+    ``start_direction`` (the sign of the start tangent's λ component, 0 if unknown) stands for the
+    secant before point 0: a fold in the first step turns the branch before any secant can show it
+    (a sweep's fold crossing starts next to the fold it is called for).  Such a turn keeps only a
+    located ``t_λ`` zero of the first step; none is made up at the start.
     """
     lam = np.asarray(lam, dtype=float)
     folds = [p for p in specials if p.kind == "fold"]
@@ -308,6 +313,9 @@ def confirm_folds(lam, x, specials):
         else:
             last = sign[k]
     turns = [i for i in range(1, sign.size) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
+    first = [p for p in folds if p.index == 0]
+    if start_direction and sign[0] and np.sign(start_direction) != sign[0] and first:
+        turns.insert(0, 0)
     # a turn at a corner is the corner's (reported as 'corner', never as a fold)
     at_corner = {j for p in specials if p.kind == "corner" for j in (p.index, p.index + 1)}
     turns = [i for i in turns if i not in at_corner]
@@ -315,8 +323,8 @@ def confirm_folds(lam, x, specials):
     used = set()
     maxima = {}  # id of a kept turn -> it is a maximum of λ (the turns' kinds, for the kink merge)
     for i in turns:
-        up = sign[i - 1] > 0  # a maximum of λ at point i
-        near = [p for p in folds if p.index in (i - 1, i) and id(p) not in used]
+        up = (sign[i - 1] if i else start_direction) > 0  # a maximum of λ at point i
+        near = [p for p in (first if i == 0 else folds) if p.index in (i - 1, i) and id(p) not in used]
         if near:
             best = max(near, key=lambda p: p.lam if up else -p.lam)
             used.add(id(best))

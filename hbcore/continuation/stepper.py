@@ -537,7 +537,8 @@ class Continuation(StepEvents):
             arr.setflags(write=False)
         return Branch(
             **arrays,
-            special_points=confirm_folds(arrays["lam"], arrays["x"], self._special),
+            special_points=confirm_folds(arrays["lam"], arrays["x"], self._special,
+                                         start_direction=float(np.sign(arrays["tangent"][0, n])) if z.shape[0] else 0),
             status=self.status,
             message=self.message,
             n_steps=self.n_steps,
