@@ -390,7 +390,9 @@ def test_signal_stops_workers_and_publishes_nothing(tmp_path, sig, code):
         err = proc.communicate(timeout=10)[1]
     assert rc == code, err
     assert f"interrupted by {sig.name}" in err and "Traceback" not in err
-    assert elapsed < 3.0, elapsed  # workers are stopped within 1-1.5 s, not waited for
+    # workers are stopped at once (1-1.5 s measured quiet, past 3 s at load 8+ on 2 cores), not
+    # waited for: a waited-for worker runs its 60 s row, so the bound only has to sit well below that
+    assert elapsed < 8.0, elapsed
     assert not orphans, f"orphaned processes {orphans}"
     assert sorted(os.listdir(out)) == ["slow.csv"]  # nothing published, no staging or lock file left
     after = os.stat(earlier)
