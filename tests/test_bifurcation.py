@@ -220,6 +220,19 @@ def test_a_curve_that_cannot_go_on_ends_with_a_status_and_keeps_its_points(fold_
     assert s[-1] < 1e-9 * s[0]
 
 
+def test_a_curve_stopped_as_asked_says_so_per_direction(fold_curve):
+    """max_points and callback end each direction early: FINISHED (nothing went wrong), the
+    message naming why, and the points up to there (4 per direction, the start shared)."""
+    br, _ = fold_curve
+    fam = (duffing(0.5), "forcing_scale")
+    short = hbcore.bifurcation_curve(fam, br.folds[0], (0.2, 2.0), max_points=4)
+    assert short.success and len(short) == 7 and 0.2 < short.values.min() < short.values.max() < 2.0
+    assert short.message.count("Reached `max_points` = 4.") == 2
+    stopped = hbcore.bifurcation_curve(fam, br.folds[0], (0.2, 2.0), callback=lambda i, z, lam: i >= 3)
+    assert stopped.message.count("Stopped by `callback`.") == 2
+    np.testing.assert_array_equal(stopped.omega, short.omega)
+
+
 def _nonnegative(p):
     if p < 0:
         raise hbcore.ArgumentError(f"`p` must be >= 0, got {p!r}")

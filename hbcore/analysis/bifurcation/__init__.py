@@ -187,8 +187,10 @@ def bifurcation_curve(family, start, span, *, lam0=None, basis=None, kind=None, 
     Returns
     -------
     BifurcationCurve
-        Status ``FINISHED`` when both directions reached the ends of ``span``, ``FAILED`` when
-        the curve could not go on (it keeps its points; ``message`` says where and why).  A step
+        Status ``FINISHED`` when both directions reached the ends of ``span`` (or stopped as
+        asked: ``max_points``, ``callback``, the condition's own end such as a Neimark–Sacker
+        curve's 1:1 resonance; ``message`` says which, per direction), ``FAILED`` when the curve
+        could not go on (it keeps its points; ``message`` says where and why).  A step
         whose corrector asks for a value the family refuses (it raises a ValueError or an
         ArithmeticError for that λ, or for μ) is halved and retried; the curve ends at the edge
         of the family's domain only when the shortest step still meets the refusal (``FAILED``
