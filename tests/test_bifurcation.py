@@ -199,7 +199,7 @@ def test_bad_input_names_the_argument(fold_curve):
 def test_a_curve_that_cannot_go_on_ends_with_a_status_and_keeps_its_points(fold_curve):
     """A family with a hole inside the span: each step whose corrector asks for F in the hole is
     halved and retried (the continuation's step control), so the curve ends at the hole's edge,
-    as close as the step control's minimum and the central difference of ∂R/∂λ (1e-6) allow."""
+    as close as the step control's minimum allows (∂R/∂λ one-sided there)."""
     br, _ = fold_curve
 
     def family(F):  # a model with a hole inside the span (its ends are fine)
@@ -209,11 +209,11 @@ def test_a_curve_that_cannot_go_on_ends_with_a_status_and_keeps_its_points(fold_
 
     cut = hbcore.bifurcation_curve(family, br.folds[0], (0.3, 1.0), lam0=0.5)
     assert cut.status == "failed" and not cut.success and cut.curve_status is hbcore.Status.PARTIAL
-    assert "the curve reached the edge of the family's domain at λ = 0.79999" in cut.message
+    assert "the curve reached the edge of the family's domain at λ = 0.7999999" in cut.message
     assert "ValueError: no model for 0.8 < F < 0.9" in cut.message and "halved down to ds" in cut.message
     # the direction −1 reached the end of the span, the direction +1 the hole's edge
     assert cut.values[0] == pytest.approx(0.3, abs=1e-12)
-    assert 0.0 < 0.8 - cut.values[-1] < 2e-6  # measured 1.0e-6 (before: the curve ended at F = 0.7646)
+    assert 0.0 < 0.8 - cut.values[-1] < 2e-8  # measured 1.7e-9 (ds_min 1e-8; before: the curve ended at F = 0.7646)
     assert cut.converged.all()
     last = cut.solution(len(cut) - 1)  # a fold of the system at the last F, as every kept point
     s = np.linalg.svd(last.problem.jacobian(last.coefficients.ravel(), last.omega, dense=True), compute_uv=False)
@@ -233,6 +233,24 @@ def test_a_curve_stopped_as_asked_says_so_per_direction(fold_curve):
     np.testing.assert_array_equal(stopped.omega, short.omega)
 
 
+def test_the_differences_are_one_sided_where_the_family_refuses_one_side():
+    """hbcore.orbit.constraints.difference: central (O(h²)) inside the domain, one-sided (O(h),
+    error ≈ h·f''/2) at its edge, an error where both sides are refused."""
+    from hbcore.orbit.constraints import difference
+
+    def f(t, edge=np.inf):
+        if t > edge:
+            raise ValueError(f"t must be <= {edge}, got {t}")
+        return np.exp(t)
+
+    h = 1e-6
+    assert abs(difference(f, h) - 1.0) < 3e-10  # measured 2.7e-11 (rounding: ε/h)
+    err = difference(lambda t: f(t, 0.0), h) - 1.0
+    assert 4e-7 < -err < 6e-7  # measured 5.0e-7 = h/2: the backward difference
+    with pytest.raises(ValueError, match="t must be <="):
+        difference(lambda t: f(t, -2 * h), h)  # f(0) refused too
+
+
 def _nonnegative(p):
     if p < 0:
         raise hbcore.ArgumentError(f"`p` must be >= 0, got {p!r}")
@@ -242,13 +260,14 @@ def _nonnegative(p):
 def test_a_curve_whose_steps_leave_the_family_domain_halves_them_and_reaches_its_edge():
     """The Hopf curve of the loaded van der Pol oscillator followed down to p = 0, the family
     refusing p < 0: steps that overshoot below 0 are halved and retried; the curve reaches the end
-    of the span (the edge of the domain) to within the central difference of ∂R/∂λ (step 1e-6),
-    status FINISHED, its points on the closed form μ = q*², ω² = 1 + 1.5 q*²."""
+    of the span (the edge of the domain) to within the step control's minimum (ds_min 1e-8; the
+    differences in λ one-sided there), status FINISHED, its points on the closed form μ = q*²,
+    ω² = 1 + 1.5 q*²."""
     (hopf,) = hbcore.find_hopf(loaded(0.5), (-0.5, 1.0), "mu")
     curve = hbcore.bifurcation_curve(_nonnegative, hopf, (0.0, 2.0), lam0=0.5, parameter="mu")
     assert curve.success and curve.values.max() == 2.0
-    assert 0.0 < curve.values.min() < 2e-6  # measured 1.0e-6 (before: FAILED at p = 0.0483)
-    assert "Reached the end of `span` λ = 0 to within 1e-06" in curve.message
+    assert 0.0 < curve.values.min() < 1e-8  # measured 6.1e-10 (before: FAILED at p = 0.0483)
+    assert "Reached the end of `span` λ = 0 to within" in curve.message
     assert "`family` refused λ = -" in curve.message and "`p` must be >= 0" in curve.message
     q = curve.coefficients[:, 0, 0]
     np.testing.assert_allclose(curve.mu, q**2, rtol=0, atol=1e-9)
@@ -269,9 +288,9 @@ def test_a_second_parameter_that_must_stay_positive_ends_the_curve_at_its_edge()
     curve = hbcore.bifurcation_curve(loaded, hopf, (0.0, 2.0), lam0=0.5, parameter=damping)
     assert curve.status == "failed" and curve.curve_status is hbcore.Status.PARTIAL and curve.values.max() == 2.0
     assert "edge of the family's domain" in curve.message and "`family` refused μ = 0.00999" in curve.message
-    assert 0.0 < curve.mu[0] - 0.01 < 2e-6  # measured 1.0e-6: the central difference in μ (step 1e-6)
+    assert 0.0 < curve.mu[0] - 0.01 < 1e-8  # measured 5.6e-10 (ds_min 1e-8; the μ differences one-sided there)
     q = np.sqrt(curve.mu[0])
-    assert abs(curve.values[0] - (q + 0.5 * q**3)) < 1e-9 and abs(curve.values[0] - 0.1005) < 1e-5  # 5.1e-6
+    assert abs(curve.values[0] - (q + 0.5 * q**3)) < 1e-9 and abs(curve.values[0] - 0.1005) < 3e-8  # 2.4e-10, 3.1e-9
 
 
 # ---------------------------------------------------------------- period doubling

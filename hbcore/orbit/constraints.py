@@ -37,7 +37,26 @@ import scipy.sparse
 from .. import _validate
 from .problem import OrbitProblem
 
-__all__ = ["Arclength", "Extended", "LinearConstraint", "UnknownFrequency", "extend", "free_parameter"]
+__all__ = ["Arclength", "Extended", "LinearConstraint", "UnknownFrequency", "difference", "extend", "free_parameter"]
+
+#: What a family raises for a value outside its domain (an ArgumentError is a ValueError).
+REFUSALS = (ValueError, ArithmeticError)
+
+
+def difference(f, h):
+    """``f'(0)`` by the central difference ``(f(h) − f(−h))/2h``; one-sided, ``(f(h) − f(0))/h``
+    or ``(f(0) − f(−h))/h``, where ``f`` refuses one side (raises a ValueError or an
+    ArithmeticError: a family's parameter ``λ ± h`` outside its domain), so that a point at the
+    edge of a domain keeps a derivative (to ``O(h)``).  ``f`` returns an array or a scalar."""
+    try:
+        up = f(h)
+    except REFUSALS:
+        return (f(0.0) - f(-h)) / h
+    try:
+        down = f(-h)
+    except REFUSALS:
+        return (up - f(0.0)) / h
+    return (up - down) / (2.0 * h)
 
 
 def _rows(J):
@@ -152,11 +171,12 @@ class UnknownFrequency(OrbitProblem):
         return np.hstack([J, p.dlam(a, om)[:, None]]) / self.scale
 
     def dlam(self, x, lam):
-        """``∂R/∂λ/scale`` (central difference; zeros without a family)."""
+        """``∂R/∂λ/scale`` (central difference, one-sided at the edge of the family's domain:
+        :func:`difference`; zeros without a family)."""
         if self.family is None:
             return np.zeros(self.n_unknowns - 1)
         h = 1e-6 * max(1.0, abs(lam))
-        return (self.residual(x, lam + h) - self.residual(x, lam - h)) / (2.0 * h)
+        return difference(lambda t: self.residual(x, lam + t), h)
 
     def frequencies(self, x, lam):
         return self.at(lam).frequencies(x[:-1], x[-1])

@@ -30,6 +30,7 @@ import scipy.sparse
 
 from .. import _validate
 from ..errors import ArgumentError
+from .constraints import difference
 
 __all__ = ["MEASURES", "Measure", "PeakCondition"]
 
@@ -181,8 +182,7 @@ class PeakCondition:
     def dlam(self, y, lam):
         y = np.asarray(y, dtype=float)
         _, u, w = self.solve(y, lam)
-        h = 1e-6 * max(1.0, abs(float(lam)))
-        dB = (self._B(y, lam + h) - self._B(y, lam - h)) / (2 * h)
+        dB = difference(lambda t: self._B(y, lam + t), 1e-6 * max(1.0, abs(float(lam))))
         return np.array([-(w @ dB @ u)])
 
     def __repr__(self):

@@ -37,6 +37,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
+from .constraints import difference
+
 __all__ = ["JacobianBlock", "MatrixFunction", "Singular", "null_vectors"]
 
 
@@ -71,12 +73,10 @@ class MatrixFunction:
 
         grad = np.zeros(y.size, dtype=complex)
         for k in range(y.size):
-            h = 1e-6 * max(1.0, abs(y[k]))
             e = np.zeros(y.size)
-            e[k] = h
-            grad[k] = (form(y + e, lam) - form(y - e, lam)) / (2 * h)
-        h = 1e-6 * max(1.0, abs(lam))
-        return grad, (form(y, lam + h) - form(y, lam - h)) / (2 * h)
+            e[k] = 1.0
+            grad[k] = difference(lambda t: form(y + t * e, lam), 1e-6 * max(1.0, abs(y[k])))
+        return grad, difference(lambda t: form(y, lam + t), 1e-6 * max(1.0, abs(lam)))
 
 
 class JacobianBlock(MatrixFunction):
@@ -129,8 +129,7 @@ class JacobianBlock(MatrixFunction):
             if nrm == 0.0:
                 continue
             h = 1e-6 * max(1.0, float(np.linalg.norm(u))) / nrm
-            dJ = (self._jac(u + h * part, lam) - self._jac(u - h * part, lam)) / (2 * h)
-            grad += unit * (wt.conj() @ dJ)
+            grad += unit * (wt.conj() @ difference(lambda t: self._jac(u + t * part, lam), h))
         if getattr(self.problem, "directional_dlam", False):
             # ∂²G/∂λ∂u is symmetric too: a directional difference of ∂G/∂λ (the problem says it
             # is analytic, or cheaper than Jacobians at λ ± h and accurate enough)
@@ -139,13 +138,12 @@ class JacobianBlock(MatrixFunction):
                 nrm = float(np.linalg.norm(part))
                 if nrm:
                     h = 1e-6 * max(1.0, float(np.linalg.norm(u))) / nrm
-                    dG = np.asarray(self.problem.dlam(u + h * part, lam)) - np.asarray(self.problem.dlam(u - h * part, lam))
-                    dlam += unit * np.vdot(wt, dG) / (2 * h)
+                    dG = difference(lambda t: np.asarray(self.problem.dlam(u + t * part, lam)), h)
+                    dlam += unit * np.vdot(wt, dG)
         else:
             # a difference of the Jacobian in λ (a directional one of a ∂G/∂λ that is itself a
             # difference would cost the cusp's location its accuracy)
-            h = 1e-6 * max(1.0, abs(lam))
-            dlam = np.vdot(wt, (self._jac(u, lam + h) - self._jac(u, lam - h)) @ vt) / (2 * h)
+            dlam = np.vdot(wt, difference(lambda t: self._jac(u, lam + t) @ vt, 1e-6 * max(1.0, abs(lam))))
         if self.embed is not None:
             grad = grad @ self.embed
         return grad, dlam

@@ -20,6 +20,8 @@ is the unfolding per point (≈ 0 on a true branch-point curve).
 import numpy as np
 import scipy.linalg
 
+from ...orbit.constraints import difference
+
 from .condition import DefiningCondition, register
 
 __all__ = ["BranchPoint"]
@@ -77,8 +79,7 @@ class _Extended:
 
     def dlam(self, z, lam):
         y, _, psi = self._split(z)
-        h = 1e-6 * max(1.0, abs(lam))
-        dGy = (self.orbit.jacobian(y, lam + h) - self.orbit.jacobian(y, lam - h)) / (2 * h)
+        dGy = difference(lambda t: self.orbit.jacobian(y, lam + t), 1e-6 * max(1.0, abs(lam)))
         return np.concatenate([self.orbit.dlam(y, lam), dGy.T @ psi, [0.0]])
 
 

@@ -17,7 +17,7 @@ import functools
 
 import numpy as np
 
-from ...orbit.constraints import extend
+from ...orbit.constraints import difference, extend
 from ...orbit.harmonic import HBProblem
 from ...orbit.singular import JacobianBlock, Singular
 from ...results import Solution
@@ -54,16 +54,14 @@ class _Cycles:
         p = self._problem(float(lam), mu)
         a, om = u[:n], float(u[n])
         p.residual(a, om)
-        h = 1e-6 * max(1.0, abs(mu))
-        dmu = (self._r(u, lam, mu + h) - self._r(u, lam, mu - h)) / (2 * h)
+        dmu = difference(lambda t: self._r(u, lam, mu + t), 1e-6 * max(1.0, abs(mu)))
         top = np.column_stack([p.jacobian(a, om, dense=True) / p.residual_scale, p.domega(a, om) / p.residual_scale, dmu])
         phase = np.zeros(n + 2)
         phase[1] = 1.0
         return np.vstack([top, phase])
 
     def dlam(self, u, lam):
-        h = 1e-6 * max(1.0, abs(lam))
-        return np.append((self._r(u, lam + h) - self._r(u, lam - h)) / (2 * h), 0.0)
+        return np.append(difference(lambda t: self._r(u, lam + t), 1e-6 * max(1.0, abs(lam))), 0.0)
 
 
 @register

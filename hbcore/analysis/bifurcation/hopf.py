@@ -18,7 +18,7 @@ eigenvalue through zero beside the imaginary pair).
 import numpy as np
 
 from ...fourier import FourierBasis
-from ...orbit.constraints import extend
+from ...orbit.constraints import difference, extend
 from ...orbit.harmonic import HBProblem
 from ...orbit.singular import MatrixFunction, Singular
 from ...results import Solution
@@ -42,16 +42,13 @@ class _Equilibria:
     def jacobian(self, y, lam):
         n = self.n_dof
         _, Kt, _ = static_forces(self.systems(float(lam), float(y[n])), y[:n])
-        h = 1e-6 * max(1.0, abs(y[n]))
-        up, down = y.copy(), y.copy()
-        up[n] += h
-        down[n] -= h
-        dmu = (self.residual(up, lam) - self.residual(down, lam)) / (2 * h)
+        e = np.zeros(y.size)
+        e[n] = 1.0
+        dmu = difference(lambda t: self.residual(y + t * e, lam), 1e-6 * max(1.0, abs(y[n])))
         return np.column_stack([Kt, dmu, np.zeros(n)])
 
     def dlam(self, y, lam):
-        h = 1e-6 * max(1.0, abs(lam))
-        return (self.residual(y, lam + h) - self.residual(y, lam - h)) / (2 * h)
+        return difference(lambda t: self.residual(y, lam + t), 1e-6 * max(1.0, abs(lam)))
 
 
 class _Shifted(MatrixFunction):
