@@ -415,26 +415,32 @@ def test_a_hopf_start_needs_its_parameter(fold_curve):
 
 
 # ---------------------------------------------------------------- Neimark–Sacker
+EPS = 0.2
+
+
+def vdp(F):
+    """x'' − 0.2(1 − x²)x' + x = F cos Ωt: its entrainment boundary is a Neimark–Sacker curve."""
+    return hbcore.System(mass=1.0, damping=-EPS, stiffness=1.0, forcing={"cos": {1: F}},
+                         nonlinearities=[hbcore.Nonlinearity(f"{EPS}*x**2*v")])
+
+
+def _vdp_flow(y0, om, F):
+    """State and monodromy of the forced van der Pol oscillator after one period."""
+    def rhs(t, s):
+        x, v = s[0], s[1]
+        A = np.array([[0.0, 1.0], [-1.0 - 2 * EPS * x * v, EPS * (1 - x * x)]])
+        return np.concatenate([[v, EPS * (1 - x * x) * v - x + F * np.cos(om * t)], (A @ s[2:].reshape(2, 2)).ravel()])
+
+    s = solve_ivp(rhs, (0.0, 2 * np.pi / om), np.concatenate([y0, np.eye(2).ravel()]), method="DOP853",
+                  rtol=1e-12, atol=1e-13)
+    return s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
+
+
 def test_neimark_sacker_curve_of_a_forced_van_der_pol_oscillator_matches_shooting():
-    """x'' − 0.2(1 − x²)x' + x = F cos Ωt: the entrainment boundary, where the forced orbit's
-    multipliers leave the unit circle as a complex pair.  Shooting: periodicity and det Φ = 1 with
-    |tr Φ| < 2 (for two multipliers: a pair e^{±iθ}); θ from the monodromy's eigenvalues."""
-    eps = 0.2
-
-    def vdp(F):
-        return hbcore.System(mass=1.0, damping=-eps, stiffness=1.0, forcing={"cos": {1: F}},
-                             nonlinearities=[hbcore.Nonlinearity(f"{eps}*x**2*v")])
-
-    def flow(y0, om, F):
-        def rhs(t, s):
-            x, v = s[0], s[1]
-            A = np.array([[0.0, 1.0], [-1.0 - 2 * eps * x * v, eps * (1 - x * x)]])
-            return np.concatenate([[v, eps * (1 - x * x) * v - x + F * np.cos(om * t)], (A @ s[2:].reshape(2, 2)).ravel()])
-
-        s = solve_ivp(rhs, (0.0, 2 * np.pi / om), np.concatenate([y0, np.eye(2).ravel()]), method="DOP853",
-                      rtol=1e-12, atol=1e-13)
-        return s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
-
+    """The entrainment boundary, where the forced orbit's multipliers leave the unit circle as a
+    complex pair.  Shooting: periodicity and det Φ = 1 with |tr Φ| < 2 (for two multipliers: a
+    pair e^{±iθ}); θ from the monodromy's eigenvalues."""
+    flow = _vdp_flow
     basis = hbcore.FourierBasis(7)
     br = hbcore.continue_response(vdp(0.3), (0.8, 1.0), basis, stability="hill")
     curve = hbcore.bifurcation_curve((vdp(0.3), "forcing_scale"), br.points("neimark_sacker")[0], (0.7, 1.6),
@@ -455,13 +461,37 @@ def test_neimark_sacker_curve_of_a_forced_van_der_pol_oscillator_matches_shootin
         # measured 1.9e-13 / 9.0e-14 in Ω, 5.1e-12 / 7.3e-14 in θ
 
 
+def test_strong_resonances_on_every_copy_of_the_exponent_match_the_shooting_multipliers():
+    """Followed up in F the forced van der Pol's Neimark–Sacker angle θ grows past π (the pair
+    passes −1 on the unit circle and goes on: κ on the next copy of the exponent): the 1:4, 1:3
+    resonances are passed twice (θ = π/2, 2π/3, then 4π/3, 3π/2) and 1:2 once; at each the
+    periodic orbit found by shooting at the point's (F, Ω) has its multipliers on the unit circle
+    at the angle ±2π/q."""
+    basis = hbcore.FourierBasis(7)
+    br = hbcore.continue_response(vdp(0.3), (0.8, 1.0), basis, stability="hill")
+    curve = hbcore.bifurcation_curve((vdp(0.3), "forcing_scale"), br.points("neimark_sacker")[0], (0.7, 3.25),
+                                     basis=basis)
+    assert curve.success and curve.extra["theta"].max() > 3 * np.pi / 2
+    found = {q: curve.points(f"resonance_1_{q}") for q in (2, 3, 4)}
+    assert [len(found[q]) for q in (2, 3, 4)] == [1, 2, 2] and not curve.points("resonance_1_1")
+    worst = 0.0
+    for q, points in found.items():
+        for p in points:
+            assert p.located
+            sol = hbcore.Solution(omega=p.omega, coefficients=p.coefficients, basis=basis, success=True,
+                                  status="CONVERGED", message="")
+            F = 0.3 * p.value
+            y = _solve(lambda u: _vdp_flow(u, p.omega, F)[0] - u, _state0(sol))
+            mult = np.linalg.eigvals(_vdp_flow(y, p.omega, F)[1])
+            worst = max(worst, np.max(np.abs(np.abs(mult) - 1.0)), np.max(np.abs(np.abs(np.angle(mult)) - 2 * np.pi / q)))
+    assert worst < 5e-10, worst  # measured 5.3e-11 (modulus and angle, over the five points)
+
+
 @pytest.mark.slow
 def test_a_neimark_sacker_curve_ends_at_the_one_to_one_resonance():
     """Followed down in F the same boundary reaches θ = 0 (the pair meets at +1, on the fold
     curve): a turning point in F, reported as 'resonance_1_1', where the curve ends."""
-    eps = 0.2
-    system = hbcore.System(mass=1.0, damping=-eps, stiffness=1.0, forcing={"cos": {1: 0.3}},
-                           nonlinearities=[hbcore.Nonlinearity(f"{eps}*x**2*v")])
+    system = vdp(0.3)
     basis = hbcore.FourierBasis(3)
     br = hbcore.continue_response(system, (0.8, 1.0), basis, stability="hill")
     curve = hbcore.bifurcation_curve((system, "forcing_scale"), br.points("neimark_sacker")[0], (0.3, 1.0),

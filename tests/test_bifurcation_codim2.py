@@ -116,3 +116,4 @@ def test_a_period_doubling_curve_meets_the_fold_curve_at_the_shooting_fold_flip_
         mult = np.asarray(hbcore.floquet(hbcore.HBProblem(pair(0.3 * p.value), basis), p.coefficients, p.omega).multipliers)
         # measured |μ − 1| 5.3e-15 / 7.8e-16, |μ + 1| 8.0e-14 / 1.1e-12
         assert np.min(np.abs(mult - 1.0)) < 5e-14 and np.min(np.abs(mult + 1.0)) < 1e-11
+

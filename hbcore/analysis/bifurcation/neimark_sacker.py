@@ -7,13 +7,18 @@ the exponent ``s = iκ``, ``θ = κT``.  Unknowns ``z = (a, Ω, κ)``, parameter
     R(a, Ω; λ) = 0               (n)   harmonic balance of family(λ)
     Re σ = Im σ = 0              (2)   Z(iκ) singular (the complex bordered test)
 
-``κ`` starts from the critical multiplier at the start point and is kept in ``(0, Ω/(2ν))``
-(one copy of the exponent: the others are shifted by multiples of ``iΩ/ν``); ``curve.extra
-['theta']`` is the angle ``θ = κ·2πν/Ω`` per point.  ``Z`` depends on ``a`` through ``J₁`` as
-well as ``J``, so ``wᴴ(∂Z/∂z)v`` is a central difference of ``wᴴ Z v`` per unknown (one pencil
-per coordinate and side: for a few dozen unknowns).  Codimension-2 points reported:
-``'strong_resonance'`` where θ passes 2π/3 or π/2 (1:3, 1:4; θ → 0 or π end the curve as a
-1:1 or 1:2 resonance, where the pair becomes real).
+``κ`` starts from the critical multiplier at the start point, on the copy in ``(0, Ω/(2ν))``
+(the others are shifted by multiples of ``iΩ/ν``); ``curve.extra['theta']`` is the angle
+``θ = κ·2πν/Ω`` per point.  Along the curve κ may pass ``Ω/(2ν)`` (θ past π: the pair passes
+−1 on the unit circle and goes on, as on the forced van der Pol oscillator, where shooting
+confirms the points beyond) and θ grows past π; the multipliers' angle is θ folded into
+``[0, π]``.  ``Z`` depends on ``a`` through ``J₁`` as well as ``J``, so ``wᴴ(∂Z/∂z)v`` is a
+central difference of ``wᴴ Z v`` per unknown (one pencil per coordinate and side: for a few
+dozen unknowns).  Codimension-2 points reported, on every copy of the exponent: the strong
+resonances ``'resonance_1_4'``, ``'resonance_1_3'``, ``'resonance_1_2'`` where the folded angle
+passes π/2, 2π/3, π, and ``'resonance_1_1'`` where θ passes a multiple of 2π; the curve ends
+where κ changes sign (θ through 0: the pair meets at +1, the curve turns in λ and beyond it
+would retrace itself with the conjugate pair).
 """
 
 import numpy as np
@@ -93,14 +98,21 @@ class NeimarkSacker(ForcedCondition):
         return {"theta": float(z[-1]) * self.setup.basis.period(float(z[-2]))}
 
     def test_functions(self):
-        def angle(z):
-            return abs(float(z[-1]) * self.setup.basis.period(float(z[-2])))
+        """The strong resonances where the multipliers' angle (θ folded into [0, π]: the exponent
+        iκ is one of the copies iκ + i·mΩ/ν) passes 2π/q: each test function vanishes, with a
+        sign change, on every copy, so a curve whose κ moves on past Ω/(2ν) (θ past π: the
+        pair passes −1 and comes back on the unit circle) reports them again.  ``resonance_1_1``
+        (θ ≡ 0) is ``sin(θ/2)``, ``resonance_1_2`` (θ ≡ π) ``cos(θ/2)``, 1:3 and 1:4
+        ``cos θ − cos(2π/q)``."""
+        def theta(z):
+            return float(z[-1]) * self.setup.basis.period(float(z[-2]))
 
         def resonance(target):
-            return lambda z, lam, tangent, J: angle(z) - target
+            return lambda z, lam, tangent, J: float(np.cos(theta(z)) - np.cos(target))
 
-        return {"resonance_1_2": resonance(np.pi), "resonance_1_3": resonance(2 * np.pi / 3),
-                "resonance_1_4": resonance(np.pi / 2), "resonance_1_1": lambda z, lam, tangent, J: float(z[-1])}
+        return {"resonance_1_2": lambda z, lam, tangent, J: float(np.cos(theta(z) / 2)),
+                "resonance_1_3": resonance(2 * np.pi / 3), "resonance_1_4": resonance(np.pi / 2),
+                "resonance_1_1": lambda z, lam, tangent, J: float(np.sin(theta(z) / 2))}
 
     def stop(self, z, lam):
         """The curve ends where θ passes 0 (the 1:1 resonance): beyond it the pencil's real κ
