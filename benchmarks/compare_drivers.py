@@ -3,7 +3,10 @@
 Runs representative curves (sweeps with and without fold following, the cold start, multilevel,
 condensed, continuation in Ω and in a law parameter, the sweep-or-continue driver, steady states
 with stability, adaptive sweeps, a response map, limit cycles, a quasi-periodic
-sweep) in two child processes, one with an older revision's ``hbcore`` (``git archive``, default
+sweep) and exact orbits on the event-driven flow (``refine`` of the Coulomb/PWM reference case,
+the Jenkins chain, the 2-D contact, a state-dependent switching law beside a smooth one, an exact
+nonlinear mode, the saltation linear response, ``simulate``: every orbit's start, monodromy,
+events and element energies) in two child processes, one with an older revision's ``hbcore`` (``git archive``, default
 1ea0ec0, main before the drivers moved into ``hbcore/analysis/``), one with this tree, and compares
 every recorded number: the curve's fields and, point by point, each solution's coefficients and
 its Newton residual history (``residual_norms``, one entry per iterate).  Wall-clock fields are
@@ -63,6 +66,59 @@ def _curve(c):
             pts.append({"x": np.asarray(s.coefficients), "history": np.asarray(getattr(s, "residual_norms", ())),
                         "n_iter": getattr(s, "n_iter", None), "status": str(getattr(s, "status", ""))})
         out["points"] = pts
+    return out
+
+
+def _exact(r):
+    """A refined point: the solution's fields, its orbit's start, monodromy, events, RMS and the
+    energy each element takes (the element powers along the orbit)."""
+    o = r.orbit
+    return {"solution": _plain(r), "state0": np.asarray(o.state0), "monodromy": np.asarray(o.monodromy),
+            "events": _plain([dict(e) for e in r.events]), "rms": np.asarray(o.rms),
+            "energy": np.asarray(o.dissipated_energy())}
+
+
+def _exact_cases():
+    """Exact orbits on the event-driven flow: refine of the Coulomb/PWM reference case (switching
+    laws), of the Jenkins chain and the 2-D contact (stateful laws, one and several inputs), an
+    exact nonlinear mode, the saltation linear response and ``simulate``."""
+    import hbcore
+    from hbcore_contact import models
+    from hbcore_contact.contact2d import FrictionContact2D
+    from hbcore_contact.jenkins import Jenkins
+    from hbcore_coulomb_pwm import loads, reference as R
+    from hbcore_coulomb_pwm.model import torsional_oscillator
+
+    out = {}
+    b25 = hbcore.FourierBasis(25)
+    for label, load in (("pulse", R.pwm_load(0.6, 0.8)), ("N=0.6", 0.6),
+                        ("d-vector", loads.FourierLoad([0.6, 0.2, 0.1, 0.3, -0.4]))):
+        for w in (0.5, 1.5):
+            out[f"refine {label} Ω={w}"] = _exact(hbcore.refine(hbcore.solve(torsional_oscillator(load, zeta=0.07), w, b25)))
+    chain = models.two_dof_jenkins()
+    for w in (25.0, 27.5):
+        out[f"refine jenkins Ω={w}"] = _exact(hbcore.refine(hbcore.solve(chain, w, hbcore.FourierBasis(7, n_samples=1024))))
+    contact = hbcore.System(mass=np.diag([1.0, 1.0]), damping=np.diag([0.05, 0.05]), stiffness=np.diag([1.0, 2.0]),
+                            forcing={"cos": {1: np.array([1.0, 1.5])}, "const": np.array([0.0, 2.0])},
+                            nonlinearities=[FrictionContact2D(np.eye(2), kt=1.0, kn=1.0, mu=0.3, gap=0.0)])
+    out["refine contact 2-D"] = _exact(hbcore.refine(hbcore.solve(contact, 1.0, hbcore.FourierBasis(15, n_samples=1024))))
+    one = hbcore.System(mass=[[1.0]], damping=[[0.01]], stiffness=[[1.0]], nonlinearities=[Jenkins(1.0, 0.2)])
+    mode = hbcore.nonlinear_mode(one, np.geomspace(0.05, 2.0, 10)[4:6], hbcore.FourierBasis(15, n_samples=1024))
+    m = hbcore.refine(mode.solution(1))
+    out["exact mode jenkins"] = {"mode": _plain(m), "state0": np.asarray(m.orbit.state0),
+                                 "monodromy": np.asarray(m.orbit.monodromy)}
+    law = hbcore.Nonlinearity("r*sign(v)", params={"r": 0.5}, regularize="tanh", eps=1e-2)
+    fr = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 1.0}}, nonlinearities=[law])
+    ex = hbcore.refine(hbcore.solve(fr, 0.5, hbcore.FourierBasis(15, n_samples=512)))
+    out["refine sign law"] = _exact(ex)
+    els = [hbcore.Nonlinearity("r*(1 + x**2)*sign(v)", params={"r": 0.3}, regularize="tanh", eps=1e-2,
+                               direction=[1.0, 0.0]), hbcore.Nonlinearity("0.5*x**3", direction=[1.0, -1.0])]
+    mixed = hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.array([[2.0, -1.0], [-1.0, 2.0]]),
+                          forcing={"cos": {1: [1.0, 0.3]}}, nonlinearities=els)  # a state-dependent branch, a smooth law
+    out["refine mixed 2-DOF"] = _exact(hbcore.refine(hbcore.solve(mixed, 0.6, hbcore.FourierBasis(15, n_samples=512))))
+    out["linear response saltation"] = {"r": _plain(hbcore.linear_response(ex, np.array([0.31, 1.77])))}
+    out["simulate jenkins"] = {"r": _plain(hbcore.simulate(chain, 25.0, method="DOP853"))}
+    out["simulate friction"] = {"r": _plain(hbcore.simulate(torsional_oscillator(0.6, zeta=0.07), 0.8))}
     return out
 
 
@@ -153,6 +209,7 @@ def record(path):
         out["torus sweep"] = repr(exc)
     out["torus sweep ω2, equal, capped"] = _curve(hbcore.quasiperiodic_response(
         tsys, 0.9, np.array([0.5, 0.7, 0.9, 1.1, 1.3]), hbcore.TorusBasis((3, 3)), newton=hbcore.Newton(max_iter=3)))
+    out.update(_exact_cases())
     with open(path, "wb") as fh:
         pickle.dump(out, fh)
 

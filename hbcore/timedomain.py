@@ -212,7 +212,7 @@ def simulate(system, omega, *, subharmonic=1, method="LSODA", rtol=1e-10, atol=1
                       method=method)
     _check_time_scales(flow.h, omega)
     m = 2 * flow.h.n
-    rest = np.concatenate([np.zeros(m)] + [np.asarray(law.rest_state(), dtype=float) for law, _, _ in flow.h.stateful])
+    rest = np.concatenate([np.zeros(m)] + [np.asarray(t.law.rest_state(), dtype=float) for t in flow.h.stateful])
     if x0 is None:
         y = rest
     else:

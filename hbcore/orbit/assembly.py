@@ -25,23 +25,52 @@ discretisation supplies is the states at its samples (and, for the ``balance`` k
 force); what it does with the forces and partials (AFT, Toeplitz products, a tangent) is its own.
 The kind's flags ``balance``, ``stateful`` and ``multi`` say which states it needs.  A new kind is
 one adapter: subclass :class:`ElementKind`, say which elements it :meth:`~ElementKind.matches`,
-how they are evaluated (:meth:`~ElementKind.evaluator`, default ``element.evaluate``) and, for the
-time-domain paths, their pointwise law (:meth:`~ElementKind.point_law`), and
+how they are evaluated (:meth:`~ElementKind.evaluator`, default ``element.evaluate``), for the
+time-domain paths their pointwise law (:meth:`~ElementKind.point_law`) and, for the event-driven
+field, their switching or stateful law (:meth:`~ElementKind.events`; below), and
 :func:`register_kind` it (it is tried before the built-in ones).  The ``uses_balance_force``
 attribute of :class:`hbcore.Element` keeps working: it is what the ``balance`` kind matches.
 
-:func:`sampled_forces` is the one time-domain assembly: the force vector and its stiffness and
-damping partials ``Σ W (∂f/∂x) Wᵀ`` at any set of states, used by the event-driven vector field
-(:class:`hbcore.orbit.hybrid.HybridSystem`), :func:`hbcore.simulate` and the monodromy method;
-its entries come from :func:`pointwise` (a law, its input directions and its kind).
+:func:`sampled_forces` is the one time-domain assembly of memoryless laws: the force vector and
+its stiffness and damping partials ``Σ W (∂f/∂x) Wᵀ`` at any set of states, used by the
+event-driven vector field (:class:`hbcore.orbit.hybrid.HybridSystem`), :func:`hbcore.simulate`
+and the monodromy method; its entries come from :func:`pointwise` (a law, its input directions
+and its kind).
+
+**The event-driven field** (refine, simulate, exact modes, the saltation paths) also takes every
+element's forces from here.  :meth:`ElementKind.hybrid_term` turns an element into its *term*
+(:func:`hybrid_terms` for a system's elements), one adapter per way a force depends on the
+orbit's mode:
+
+:class:`PointwiseTerm`
+    a memoryless law ``W f(Wᵀq, Wᵀq', τ)`` (its :func:`pointwise` entry);
+:class:`SwitchingTerm`
+    a :class:`~hbcore.switching.SwitchingLaw` on ``v = wᵀq'``: in slip mode ``±1`` the branch
+    force ``w f_±`` and its partials, nothing while it sticks (mode 0: the stick force is the
+    constraint's);
+:class:`StatefulTerm`
+    a :class:`~hbcore.switching.StatefulLaw` on ``x = Wᵀq`` with a state ``s`` in ``y = (q, q', s)``:
+    its force ``W f`` and partials in ``(q, q', s)``, its rate ``s'`` with ``∂s'/∂y``, its guards.
+
+A mode-dependent term answers ``forces(modes, q, q', y, τ, Ω, jac) -> (F, ∂F/∂q, ∂F/∂q', ∂F/∂s)``
+(or ``None``: no force in this mode) and ``power(...)``; :class:`~hbcore.orbit.hybrid.HybridSystem`
+only composes them (sums the forces, adds the constrained stick dynamics, the events and the
+saltation matrices of :mod:`hbcore.orbit.flow`).  Which law an element integrates by comes from
+its kind, :meth:`ElementKind.events` (default ``element.events()``; :func:`event_law`), so a kind
+that builds an element's switching or stateful law from its data is again one adapter: the
+event-driven field, ``refine`` and the routing of :func:`hbcore.floquet` use it unchanged.  A
+term computes what does not change along the orbit (``w wᵀ``, its slices of the state and the
+mode tuple) once, when the field is built: the field is evaluated at every integrator stage.
 """
 
 import numpy as np
 
 from ..elements import HystereticElement, MultiInputElement
+from ..errors import DeclarationError
+from ..switching import StatefulLaw
 
-__all__ = ["ElementKind", "direction", "element_entries", "kind_of", "needs_balance", "pointwise", "register_kind",
-           "sampled_forces"]
+__all__ = ["ElementKind", "PointwiseTerm", "StatefulTerm", "SwitchingTerm", "direction", "element_entries", "event_law",
+           "hybrid_terms", "kind_of", "needs_balance", "pointwise", "register_kind", "sampled_forces"]
 
 
 class ElementKind:
@@ -94,12 +123,62 @@ class ElementKind:
         f = self.evaluator(element)
         return f(x, v, grid) if balance is None else f(x, v, grid, balance=balance)
 
+    def events(self, element):
+        """The element's event-driven law: a :class:`~hbcore.switching.SwitchingLaw` (branches
+        switching at ``wᵀq' = 0``), a :class:`~hbcore.switching.StatefulLaw` (modes of an internal
+        state) or ``None`` (smooth); default ``element.events()``."""
+        return element.events()
+
+    def hybrid_term(self, element, index, n_dof, *, laws="exact"):
+        """The element's term in the event-driven field (:class:`SwitchingTerm`,
+        :class:`StatefulTerm` or :class:`PointwiseTerm`), ``index`` its place in the system.
+
+        ``laws='exact'`` (refine): every law that :meth:`events` gives is integrated event by event,
+        a regularised ``sign`` law by its exact branches; ``'declared'`` (simulate): the element's
+        own time-domain law, its events only where it has none.
+        """
+        td = element.time_domain()
+        law = self.events(element) if (laws == "exact" or td is None or needs_balance(td)) else None
+        if isinstance(law, StatefulLaw):
+            w = _hybrid_direction(index, element, law, "a hybrid law", "coordinate wᵀq", n_dof)
+            return StatefulTerm(law, w[:, None], index, several=False)
+        if law is not None:
+            return SwitchingTerm(law, _hybrid_direction(index, element, law, "switching", "switching velocity wᵀq'",
+                                                        n_dof), index)
+        point = self.point_law(element)
+        if point is None:
+            hint = (" An element with internal state integrates through its hybrid law: return an "
+                    "hbcore.StatefulLaw from events()." if getattr(element, "has_state", False) else "")
+            raise DeclarationError(
+                f"nonlinearities[{index}] ({element!r}) has no time-domain law and declares no switching "
+                "(Element.events()); the event-driven integrator cannot evaluate it." + hint
+            )
+        return PointwiseTerm(point, direction(point)[:, None], index)
+
 
 class _Multi(ElementKind):
     name, multi = "multi", True
 
     def evaluator(self, element):
         return element.evaluate_inputs
+
+    def hybrid_term(self, element, index, n_dof, *, laws="exact"):
+        if element.time_domain() is not None:
+            return super().hybrid_term(element, index, n_dof, laws=laws)
+        W = MultiInputElement.check_directions(element.directions, element.n_inputs)
+        if W.shape[0] != n_dof:
+            raise DeclarationError(f"nonlinearities[{index}]: `directions` must have shape ({n_dof}, "
+                                   f"{element.n_inputs}), got {W.shape}.")
+        law = self.events(element)
+        if isinstance(law, StatefulLaw):  # several inputs with internal state (2-D contact)
+            return StatefulTerm(law, W, index, several=True)
+        if getattr(element, "has_state", False) or law is not None:
+            raise DeclarationError(
+                f"nonlinearities[{index}] ({element!r}) has several inputs and internal state but no hybrid law "
+                "(events() returning an hbcore.StatefulLaw); the event-driven integrator cannot "
+                "evaluate it (memoryless several-input elements need none)."
+            )
+        return PointwiseTerm(element, W, index, multi=True)
 
     @staticmethod
     def matches(element):
@@ -141,6 +220,12 @@ def kind_of(element):
         if kind.matches(element):
             return kind
     return _LAW
+
+
+def event_law(element):
+    """The event-driven law of ``element`` (its kind's :meth:`ElementKind.events`): a switching
+    law, a stateful law or ``None``."""
+    return kind_of(element).events(element)
 
 
 def needs_balance(element):
@@ -216,3 +301,184 @@ def sampled_forces(entries, q, qd, grid, *, jac=True):
                 if part is not None:
                     target += np.broadcast_to(np.asarray(part, dtype=float), (m,))[:, None, None] * ww
     return f, kx, kv
+
+
+# ------------------------------------------------------------------ the event-driven field
+def _hybrid_direction(index, element, law, what, coordinate, n_dof):
+    """The direction ``w`` (n_dof,) of an event-driven law (its own, else the element's)."""
+    w = law.direction if law.direction is not None else element.direction
+    if w is None:
+        if n_dof != 1:
+            raise DeclarationError(
+                f"nonlinearities[{index}] ({element!r}) declares {what} but no direction; a {n_dof}-DOF system "
+                f"needs the direction w of its {coordinate}."
+            )
+        w = np.ones(1)
+    w = np.asarray(w, dtype=float)
+    if w.shape != (n_dof,) or not np.any(w):
+        raise DeclarationError(f"nonlinearities[{index}]: {what} direction must be a non-zero ({n_dof},) vector, "
+                               f"got {w!r}.")
+    return w
+
+
+class PointwiseTerm:
+    """A memoryless law in the event-driven field, ``W f(Wᵀq, Wᵀq', τ)`` (one :func:`pointwise`
+    entry; its forces come from :func:`sampled_forces`).
+
+    Attributes
+    ----------
+    law, W : the law with a pointwise form and its input directions, shape (n, m_in)
+    multi : bool
+        Several inputs (a several-input element's own law).
+    index : int
+        Its place in ``system.nonlinearities``.
+    """
+
+    role = "pointwise"
+
+    def __init__(self, law, W, index, *, multi=False):
+        self.law, self.W, self.index, self.multi = law, W, int(index), bool(multi)
+        self.entry = pointwise(law, W)
+
+
+class SwitchingTerm:
+    """A switching law (:class:`hbcore.switching.SwitchingLaw`) on ``v = wᵀq'`` in the event-driven
+    field: in slip mode ``±1`` its branch ``w f_±(wᵀq, wᵀq', τ)`` and the partials ``w wᵀ ∂f/∂x``,
+    ``w wᵀ ∂f/∂x'``; while it sticks (mode 0) its force is the constraint's (``hybrid.py``).
+
+    Attributes
+    ----------
+    law, w : the law and its direction, shape (n,)
+    index : int
+        Its place in ``system.nonlinearities``.
+    mode : int
+        Its entry in the mode tuple (set by :meth:`place`).
+    """
+
+    role = "switching"
+
+    def __init__(self, law, w, index):
+        self.law, self.w, self.index = law, w, int(index)
+        self.ww = np.outer(w, w)  # the rank-one partials' pattern, once (the field is evaluated per stage)
+        self.mode = None
+
+    def place(self, mode):
+        """Put the term at entry ``mode`` of the mode tuple."""
+        self.mode = int(mode)
+
+    def forces(self, modes, q, qd, y, tau, omega, jac):
+        """``(F (n,), ∂F/∂q (n, n) or None, ∂F/∂q' or None, None)`` in ``modes``, or ``None`` while it
+        sticks (no partials when the branch has none)."""
+        side = modes[self.mode]
+        if side == 0:
+            return None
+        f, fx, fv = self.law.branch(side, float(self.w @ q), float(self.w @ qd), tau, omega)
+        if jac and (fx or fv):
+            return self.w * f, self.ww * fx, self.ww * fv, None
+        return self.w * f, None, None, None
+
+    def power(self, modes, q, qd, y, tau, omega):
+        """``f v``, the power it takes at ``(q, q')`` (none while it sticks: ``v = 0``)."""
+        side = modes[self.mode]
+        if side == 0:
+            return 0.0
+        v = float(self.w @ qd)
+        return self.law.branch(side, float(self.w @ q), v, tau, omega)[0] * v
+
+
+class StatefulTerm:
+    """A law with internal state (:class:`hbcore.switching.StatefulLaw`) on ``x = Wᵀq`` in the
+    event-driven field: in its modes the force ``W f(x, x', s, τ)`` with the partials ``W f_x Wᵀ``,
+    ``W f_v Wᵀ``, ``W f_s``, and the rate ``s'`` with ``∂s'/∂(q, q', s)``.
+
+    Attributes
+    ----------
+    law, W : the law and its input directions, shape (n, m)
+    several : bool
+        The law takes ``(m,)`` arrays (several inputs); ``False``: floats (one input, ``m = 1``).
+    index : int
+        Its place in ``system.nonlinearities``.
+    n_states : int
+    states, modes : slice
+        Its state in ``y = (q, q', s)`` and its entries in the mode tuple (set by :meth:`place`).
+    """
+
+    role = "stateful"
+
+    def __init__(self, law, W, index, *, several):
+        self.law, self.W, self.index, self.several = law, W, int(index), bool(several)
+        self.n_states = int(law.n_states)
+        self.n, self.m = W.shape
+        self.states = self.modes = self.columns = None
+
+    def place(self, state, mode):
+        """Put the state at ``y[state:state + n_states]`` and the modes at ``modes[mode:...]``."""
+        k = self.n_states
+        self.states, self.modes = slice(state, state + k), slice(mode, mode + k)
+        self.columns = slice(state - 2 * self.n, state - 2 * self.n + k)  # its columns of s alone
+
+    def inputs(self, y):
+        """``(x, v)`` at the state ``y``: floats (one input) or (m,) arrays."""
+        n = self.n
+        x, v = self.W.T @ y[:n], self.W.T @ y[n:2 * n]
+        return (x, v) if self.several else (float(x[0]), float(v[0]))
+
+    def _call(self, which, rows, modes, y, tau, omega):
+        x, v = self.inputs(y)
+        out, d_x, d_v, d_s = which(tuple(modes[self.modes]), x, v, y[self.states], tau, omega)
+        m, ns = self.m, self.n_states
+        return (np.atleast_1d(np.asarray(out, dtype=float)), np.asarray(d_x, dtype=float).reshape(rows, m),
+                np.asarray(d_v, dtype=float).reshape(rows, m), np.asarray(d_s, dtype=float).reshape(rows, ns))
+
+    def force(self, modes, y, tau, omega):
+        """``(f (m,), f_x (m, m), f_v (m, m), f_s (m, n_s))`` of the law in ``modes``."""
+        return self._call(self.law.force, self.m, modes, y, tau, omega)
+
+    def rate(self, modes, y, tau, omega):
+        """``(s' (n_s,), ∂s'/∂x (n_s, m), ∂s'/∂v (n_s, m), ∂s'/∂s (n_s, n_s))`` in ``modes``."""
+        return self._call(self.law.rate, self.n_states, modes, y, tau, omega)
+
+    def forces(self, modes, q, qd, y, tau, omega, jac):
+        """``(F (n,), ∂F/∂q (n, n), ∂F/∂q' (n, n), ∂F/∂s (n, n_s))`` in ``modes`` (partials ``None``
+        without ``jac``)."""
+        f, fx, fv, fs = self.force(modes, y, tau, omega)
+        W = self.W
+        if not jac:
+            return W @ f, None, None, None
+        return W @ f, W @ fx @ W.T, W @ fv @ W.T, W @ fs
+
+    def add_rates(self, sd, J, modes, y, tau, omega):
+        """Write ``s'`` into its rows of ``sd`` (n_states,) and, unless ``J`` is ``None``, ``∂s'/∂y``
+        into its rows of ``J`` (n_states, dim)."""
+        rows, n, W = self.columns, self.n, self.W
+        r, rx, rv, rs = self.rate(modes, y, tau, omega)
+        sd[rows] = r
+        if J is not None:
+            J[rows, :n] = rx @ W.T
+            J[rows, n:2 * n] = rv @ W.T
+            J[rows, self.states] = rs
+
+    def guard(self, mode, key, y, tau, omega):
+        """``(h, ∂h/∂x (m,), ∂h/∂v (m,), ∂h/∂s (n_s,), ∂h/∂τ)`` of guard ``key`` in ``mode``."""
+        x, v = self.inputs(y)
+        h, hx, hv, hs, ht = self.law.guard(mode, key, x, v, y[self.states], tau, omega)
+        m = self.m
+        return (float(h), np.asarray(hx, dtype=float).reshape(m), np.asarray(hv, dtype=float).reshape(m),
+                np.atleast_1d(np.asarray(hs, dtype=float)), float(ht))
+
+    def power(self, modes, q, qd, y, tau, omega):
+        """``f · v``, the power it takes at the state ``y``."""
+        return float(self.force(modes, y, tau, omega)[0] @ (self.W.T @ qd))
+
+    def seed(self, Q, V, grid):
+        """The law's settled state at τ = 0 from one period of samples ``Q, V`` (n, K), (n_states,)."""
+        x, v = self.W.T @ Q, self.W.T @ V  # (m, K): one row for a single input
+        if not self.several:
+            x, v = x[0], v[0]
+        return np.atleast_1d(np.asarray(self.law.seed(x, v, grid), dtype=float))
+
+
+def hybrid_terms(elements, n_dof, *, laws="exact"):
+    """The terms of ``elements`` in the event-driven field: each element's kind's
+    :meth:`ElementKind.hybrid_term`, in the order of ``elements``."""
+    return [kind_of(e).hybrid_term(e, i, n_dof, laws=laws) for i, e in enumerate(elements)]

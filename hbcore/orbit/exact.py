@@ -263,11 +263,7 @@ def seed_state(solution, hybrid=None):
         Q = b.to_time(coef)
         V = solution.omega * b.to_time(b.differentiate(coef))
         grid = SampleGrid(b.time_samples(solution.omega), solution.omega, b.subharmonic, (b.n_samples, b.subharmonic))
-        for k, (law, W, sl) in enumerate(hybrid.stateful):
-            x, v = W.T @ Q, W.T @ V  # (m, K): the law's inputs, one row for a single input
-            if not hybrid.law_inputs[k]:
-                x, v = x[0], v[0]
-            parts.append(np.atleast_1d(np.asarray(law.seed(x, v, grid), dtype=float)))
+        parts.extend(term.seed(Q, V, grid) for term in hybrid.stateful)
     return np.concatenate(parts)
 
 

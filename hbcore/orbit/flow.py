@@ -81,8 +81,8 @@ class PeriodFlow:
         h = self.h
         n = h.n
         evs = []
-        for j, (sw, w) in enumerate(h.switching):
-            s = modes[j]
+        for j, term in enumerate(h.switching):
+            s, w = modes[j], term.w
             if s != 0:
                 start_zero = abs(float(w @ y0[n:2 * n])) <= 1e-12 * (1.0 + float(np.max(np.abs(y0[n:2 * n]))))
 
@@ -98,16 +98,16 @@ class PeriodFlow:
                 evs.append(("v", j, ev))
             else:
                 for side in (1, -1):
-                    def ev(t, z, j=j, sw=sw, w=w, side=side):
+                    def ev(t, z, j=j, w=w, side=side):
                         _, lam, _ = h.evaluate(t, z[:2 * n], modes)
                         lo, hi = h.interval(j, float(w @ z[:n]), t)
                         return (hi - lam[j]) if side > 0 else (lam[j] - lo)
 
                     ev.terminal, ev.direction = True, -1
                     evs.append(("exit", j, ev, side))
-        for k, (law, W, sl) in enumerate(h.stateful):
+        for k, term in enumerate(h.stateful):
             mode = h.state_modes(modes, k)
-            for key, direction in law.guards(mode):
+            for key, direction in term.law.guards(mode):
                 def ev(t, z, k=k, mode=mode, key=key):
                     return h.law_guard(k, mode, key, z, t)[0]
 
@@ -191,9 +191,9 @@ class PeriodFlow:
         P = c["P"] if c["P"] is not None else np.eye(n)
         tm = 0.5 * (t0 + t1)
         rconst = h.const_force.copy()
-        for j, (sw, w) in enumerate(h.switching):
+        for j, term in enumerate(h.switching):
             if modes[j] != 0:
-                rconst = rconst - w * sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
+                rconst = rconst - term.w * term.law.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
         freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
         size = m + 2 * len(freqs) + 1
         Ah = np.zeros((size, size))
@@ -272,7 +272,7 @@ class PeriodFlow:
         """``(h, ∇h)`` of guard event ``e`` of a stateful law at state ``y`` (dim,)."""
         h = self.h
         k, key = e[1], e[3]
-        law, W, sl = h.stateful[k]
+        W, sl = h.stateful[k].W, h.stateful[k].states
         g, gx, gv, gs, _ = h.law_guard(k, h.state_modes(modes, k), key, y, t)
         grad = np.zeros(h.dim)
         grad[:h.n] = W @ gx
@@ -338,8 +338,8 @@ class PeriodFlow:
         for e in evs:
             j, side = e[1], e[3]
             if j not in cache:
-                sw, w = h.switching[j]
-                cache[j] = sw.stick_intervals(float(w @ q), tl, h.omega)
+                term = h.switching[j]
+                cache[j] = term.law.stick_intervals(float(term.w @ q), tl, h.omega)
             lo, hi = cache[j]
             row = c["stuck"].index(j)
             out.append((hi - lam[row]) if side > 0 else (lam[row] - lo))
@@ -481,8 +481,8 @@ class PeriodFlow:
             y = h.stick_projector(modes) @ y  # land exactly on the surface
         if variational:
             normal = np.zeros(h.dim)
-            normal[h.n:2 * h.n] = h.switching[j][1]
-            S = h.switching[j][0].saltation(h.field(t, y, old), h.field(t, y, modes), normal)
+            normal[h.n:2 * h.n] = h.switching[j].w
+            S = h.switching[j].law.saltation(h.field(t, y, old), h.field(t, y, modes), normal)
             Phi = S @ Phi
         self.saltation = S if variational else None
         return modes, y, Phi
@@ -496,9 +496,10 @@ class PeriodFlow:
         aq = 1.0 + float(np.max(np.abs(y[:n])))
         av = 1.0 + float(np.max(np.abs(y[n:2 * n])))
         aF = 1.0 + float(np.max(np.abs(F)))
-        for k, (law, W, sl) in enumerate(h.stateful):
+        for k, term in enumerate(h.stateful):
+            W, sl = term.W, term.states
             mode = h.state_modes(modes, k)
-            for key, direction in law.guards(mode):
+            for key, direction in term.law.guards(mode):
                 g, gx, gv, gs, gt = h.law_guard(k, mode, key, y, t)
                 gx, gv = W @ gx, W @ gv  # gradients in q, q'
                 as_ = 1.0 + float(np.max(np.abs(y[sl]))) if gs.size else 1.0
@@ -517,7 +518,7 @@ class PeriodFlow:
         """Apply guard ``key`` of stateful element ``k`` at ``t``: new modes, reset state, saltation."""
         h = self.h
         n, m = h.n, h.dim
-        law, W, sl = h.stateful[k]
+        law, W, sl = h.stateful[k].law, h.stateful[k].W, h.stateful[k].states
         mode = h.state_modes(modes, k)
         x, v = h.local_inputs(k, y)
         ns, mi = sl.stop - sl.start, W.shape[1]

@@ -24,6 +24,12 @@ at a guard the law's reset maps the state and the monodromy matrix jumps by
 Memoryless elements with several inputs (:class:`hbcore.MultiInputElement`, ``W`` of shape
 (n, m)) act as ``W f(Wᵀq, Wᵀq', τ)`` with the Jacobian blocks ``W (∂f/∂x) Wᵀ``.
 
+Every element's force and partials in a mode come from the one element assembly
+(:mod:`hbcore.orbit.assembly`): each element is a *term* built by its kind
+(:meth:`~hbcore.orbit.assembly.ElementKind.hybrid_term`: memoryless, switching or stateful), and
+:class:`HybridSystem` only composes the terms with the linear part, the constrained stick dynamics
+below and the modes; :mod:`hbcore.orbit.flow` locates the events and applies the saltation.
+
 Perturbations follow ``Φ' = A_m(τ) Φ`` (the variational matrix of :func:`variational_matrix`,
 projected by the constraint while sticking) and jump by the saltation matrix at every switch:
 ``S = I + (F⁺ − F⁻) nᵀ / (nᵀF⁻)`` with ``n = (0, w_e)`` for ``v_e = 0`` (a reversal, or the entry
@@ -41,10 +47,9 @@ import math
 
 import numpy as np
 
-from ..elements import MultiInputElement, SampleGrid
+from ..elements import SampleGrid
 from ..errors import DeclarationError
-from ..switching import StatefulLaw
-from .assembly import direction, kind_of, needs_balance, pointwise, sampled_forces
+from .assembly import hybrid_terms, sampled_forces
 from .flow import PeriodFlow, ZenoError, expm_batch
 
 __all__ = ["HybridSystem", "PeriodFlow", "ZenoError", "expm_batch", "inverse_mass", "variational_matrix"]
@@ -130,86 +135,47 @@ class HybridSystem:
         n = self.n = system.n_dof
         self.M, self.C, self.K = system.mass, system.damping, system.stiffness
         self.Minv = inverse_mass(self.M)
-        self.smooth, self.switching, self.multi, self.stateful = [], [], [], []
-        # per stateful law: True when it takes several inputs (arrays x, v of shape (m,)), False
-        # for one input (floats); its entry in `stateful` holds W of shape (n, m) either way
-        self.law_inputs = []
-        # the index in system.nonlinearities of each entry of smooth/switching/multi/stateful
-        self._index = {"smooth": [], "switching": [], "multi": [], "stateful": []}
+        # the terms of the elements, from the one assembly (each element's kind builds its own)
+        terms = hybrid_terms(system.nonlinearities, n, laws=laws)
+        groups = {"pointwise": [], "switching": [], "stateful": []}
+        for term in terms:
+            groups[term.role].append(term)
+        #: the switching (SwitchingTerm) and stateful (StatefulTerm) terms, in the mode tuple's order
+        self.switching, self.stateful = groups["switching"], groups["stateful"]
+        #: the memoryless terms with several inputs and with one (PointwiseTerm)
+        self.multi = [t for t in groups["pointwise"] if t.multi]
+        self.smooth = [t for t in groups["pointwise"] if not t.multi]
+        self.n_switching = len(self.switching)
         n_states = 0
-        for i, e in enumerate(system.nonlinearities):
-            td = e.time_domain()
-            kind = kind_of(e)
-            if kind.multi and td is None:
-                W = MultiInputElement.check_directions(e.directions, e.n_inputs)
-                if W.shape[0] != n:
-                    raise DeclarationError(f"nonlinearities[{i}]: `directions` must have shape ({n}, {e.n_inputs}), "
-                                           f"got {W.shape}.")
-                law = e.events()
-                if isinstance(law, StatefulLaw):  # several inputs with internal state (2-D contact)
-                    k = int(law.n_states)
-                    self.stateful.append((law, W, slice(2 * n + n_states, 2 * n + n_states + k)))
-                    self._index["stateful"].append(i)
-                    self.law_inputs.append(True)
-                    n_states += k
-                    continue
-                if e.has_state or law is not None:
-                    raise DeclarationError(
-                        f"nonlinearities[{i}] ({e!r}) has several inputs and internal state but no hybrid law "
-                        "(events() returning an hbcore.StatefulLaw); the event-driven integrator cannot "
-                        "evaluate it (memoryless several-input elements need none)."
-                    )
-                self.multi.append((e, W))
-                self._index["multi"].append(i)
-                continue
-            # 'exact' (refine): every declared switching is integrated event by event, a regularised
-            # sign law by its exact branches; 'declared' (simulate): the law as declared, switching
-            # only for elements that have no local time-domain law
-            sw = e.events() if (laws == "exact" or td is None or needs_balance(td)) else None
-            if isinstance(sw, StatefulLaw):
-                w = self._direction(i, e, sw, "a hybrid law", "coordinate wᵀq")
-                k = int(sw.n_states)
-                sl = slice(2 * n + n_states, 2 * n + n_states + k)
-                self.stateful.append((sw, w[:, None], sl))
-                self._index["stateful"].append(i)
-                self.law_inputs.append(False)
-                n_states += k
-                continue
-            if sw is not None:
-                self.switching.append((sw, self._direction(i, e, sw, "switching", "switching velocity wᵀq'")))
-                self._index["switching"].append(i)
-                continue
-            law = kind.point_law(e)
-            if law is None:
-                hint = (" An element with internal state integrates through its hybrid law: return an "
-                        "hbcore.StatefulLaw from events()." if getattr(e, "has_state", False) else "")
-                raise DeclarationError(
-                    f"nonlinearities[{i}] ({e!r}) has no time-domain law and declares no switching "
-                    "(Element.events()); the event-driven integrator cannot evaluate it." + hint
-                )
-            self.smooth.append((law, direction(law)))
-            self._index["smooth"].append(i)
+        for j, term in enumerate(self.switching):
+            term.place(j)
+        for term in self.stateful:
+            term.place(2 * n + n_states, self.n_switching + n_states)
+            n_states += term.n_states
         #: state size: (q, q') and the internal states of the stateful elements
         self.n_states = n_states
         self.dim = 2 * n + n_states
-        self.n_switching = len(self.switching)
         #: the pointwise laws (several-input ones, then the smooth ones) for the one assembly
-        self._pointwise = [pointwise(e, W) for e, W in self.multi] + [pointwise(law, w[:, None]) for law, w in self.smooth]
+        self._pointwise_terms = self.multi + self.smooth
+        self._pointwise = [t.entry for t in self._pointwise_terms]
+        #: the mode-dependent terms, in the order their forces are added
+        self._mode_terms = self.stateful + self.switching
         self._modes_cache = {}
-        self._branches_constant = not self.multi and not self.stateful and all(getattr(sw, "state_independent", False) for sw, _ in self.switching)
-        self.W = np.stack([w for _, w in self.switching], axis=1) if self.switching else np.zeros((n, 0))
+        self._branches_constant = not self.multi and not self.stateful and all(
+            getattr(t.law, "state_independent", False) for t in self.switching)
+        self.W = np.stack([t.w for t in self.switching], axis=1) if self.switching else np.zeros((n, 0))
         self.MW = self.Minv @ self.W
         self._set_forcing(system.forcing)
         T = self.period
         br = {0.0}
-        for sw, _ in self.switching:
-            for b in np.atleast_1d(sw.time_breaks(self.omega, T)):
+        for t in self.switching:
+            for b in np.atleast_1d(t.law.time_breaks(self.omega, T)):
                 b = float(b) % T
                 if 1e-12 * T < b < T * (1 - 1e-12):
                     br.add(b)
         self.breaks = np.array(sorted(br) + [T])
         orders = [abs(k) for k, _ in self.sin_terms + self.cos_terms] or [self.omega]
-        top = max(max(orders), max([sw.bandwidth(self.omega) for sw, _ in self.switching] or [0.0]))
+        top = max(max(orders), max([t.law.bandwidth(self.omega) for t in self.switching] or [0.0]))
         # While a contact sticks the state barely moves and the solver's steps grow: bound them so
         # that the exit condition (driven by p(τ) and the limit) is sampled ~16x per its period.
         self.stick_max_step = min(T / 16, 2 * math.pi / (16 * top)) if top > 0 else T / 16
@@ -218,13 +184,13 @@ class HybridSystem:
         self.affine_states = self._only_affine_states()
         #: ... and limits constant between breaks, or only affine sliders: each segment has a closed form
         self.closed_form = self.affine_states or (self.linear_modes and all(
-            getattr(sw, "piecewise_constant", False) for sw, _ in self.switching))
+            getattr(t.law, "piecewise_constant", False) for t in self.switching))
 
     def _only_affine_states(self):
         """The only nonlinear elements are stateful laws affine in every mode (sliders,
         ``StatefulLaw.affine``): each segment is linear time-invariant in ``(q, q', s)``."""
         return (bool(self.stateful) and not self.smooth and not self.multi and not self.switching
-                and all(getattr(law, "affine", False) for law, _, _ in self.stateful))
+                and all(getattr(t.law, "affine", False) for t in self.stateful))
 
     def _set_forcing(self, f):
         """The harmonic forcing terms of ``system.forcing`` ``f`` as frequency/amplitude arrays."""
@@ -237,68 +203,21 @@ class HybridSystem:
         self.w_cos = np.array([wk for wk, _ in self.cos_terms])
         self.amp_cos = np.stack([np.broadcast_to(a, (n,)) for _, a in self.cos_terms], axis=1) if self.cos_terms else None
 
-    def _direction(self, i, e, law, what, coordinate):
-        """The direction ``w`` (n,) of an event-driven law (its own, else the element's)."""
-        w = law.direction if law.direction is not None else e.direction
-        n = self.n
-        if w is None:
-            if n != 1:
-                raise DeclarationError(
-                    f"nonlinearities[{i}] ({e!r}) declares {what} but no direction; a {n}-DOF system needs "
-                    f"the direction w of its {coordinate}."
-                )
-            w = np.ones(1)
-        w = np.asarray(w, dtype=float)
-        if w.shape != (n,) or not np.any(w):
-            raise DeclarationError(f"nonlinearities[{i}]: {what} direction must be a non-zero ({n},) vector, "
-                                   f"got {w!r}.")
-        return w
-
     def local_inputs(self, k, y):
         """``(x, v)`` of stateful law ``k`` at state ``y``: floats (one input) or (m,) arrays."""
-        W = self.stateful[k][1]
-        x, v = W.T @ y[:self.n], W.T @ y[self.n:2 * self.n]
-        return (x, v) if self.law_inputs[k] else (float(x[0]), float(v[0]))
-
-    def law_force(self, k, modes, y, t):
-        """``(f (m,), f_x (m, m), f_v (m, m), f_s (m, n_s))`` of stateful law ``k``."""
-        return self._law_call(k, "force", modes, y, t)
-
-    def law_rate(self, k, modes, y, t):
-        """``(s' (n_s,), ∂s'/∂x (n_s, m), ∂s'/∂v (n_s, m), ∂s'/∂s (n_s, n_s))`` of stateful law ``k``."""
-        return self._law_call(k, "rate", modes, y, t)
-
-    def _law_call(self, k, which, modes, y, t):
-        """``law.force`` or ``law.rate`` of stateful law ``k`` with its partials as float arrays
-        of the documented shapes (rows: m for the force, n_s for the rate)."""
-        law, W, sl = self.stateful[k]
-        x, v = self.local_inputs(k, y)
-        out, d_x, d_v, d_s = getattr(law, which)(self.state_modes(modes, k), x, v, y[sl], self.law_time(t),
-                                                 self.omega)
-        m, ns = W.shape[1], sl.stop - sl.start
-        rows = m if which == "force" else ns
-        return (np.atleast_1d(np.asarray(out, dtype=float)), np.asarray(d_x, dtype=float).reshape(rows, m),
-                np.asarray(d_v, dtype=float).reshape(rows, m), np.asarray(d_s, dtype=float).reshape(rows, ns))
+        return self.stateful[k].inputs(y)
 
     def law_guard(self, k, mode, key, y, t):
         """``(h, ∂h/∂x (m,), ∂h/∂v (m,), ∂h/∂s (n_s,), ∂h/∂τ)`` of guard ``key`` of law ``k``."""
-        law, W, sl = self.stateful[k]
-        x, v = self.local_inputs(k, y)
-        h, hx, hv, hs, ht = law.guard(mode, key, x, v, y[sl], self.law_time(t), self.omega)
-        m = W.shape[1]
-        return (float(h), np.asarray(hx, dtype=float).reshape(m), np.asarray(hv, dtype=float).reshape(m),
-                np.atleast_1d(np.asarray(hs, dtype=float)), float(ht))
+        return self.stateful[k].guard(mode, key, y, self.law_time(t), self.omega)
 
     def state_modes(self, modes, k):
         """Mode tuple of stateful element ``k`` inside the full mode tuple."""
-        sl = self.stateful[k][2]
-        a = self.n_switching + sl.start - 2 * self.n
-        return tuple(modes[a:a + sl.stop - sl.start])
+        return tuple(modes[self.stateful[k].modes])
 
     def with_state_modes(self, modes, k, new):
-        sl = self.stateful[k][2]
-        a = self.n_switching + sl.start - 2 * self.n
-        return tuple(modes[:a]) + tuple(int(c) for c in new) + tuple(modes[a + sl.stop - sl.start:])
+        sl = self.stateful[k].modes
+        return tuple(modes[:sl.start]) + tuple(int(c) for c in new) + tuple(modes[sl.stop:])
 
     # ------------------------------------------------------------------ fields
     #: The piece ``[b_k, b_{k+1}]`` between time breaks being integrated (set by PeriodFlow).
@@ -315,7 +234,7 @@ class HybridSystem:
 
     def interval(self, j, x, t):
         """Stick interval ``(lo, hi)`` of switching element ``j`` at local coordinate ``x``."""
-        return self.switching[j][0].stick_interval(x, self.law_time(t), self.omega)
+        return self.switching[j].law.stick_interval(x, self.law_time(t), self.omega)
 
     def forcing(self, t):
         """``p(τ)``, shape (n,)."""
@@ -348,26 +267,20 @@ class HybridSystem:
             if jac:
                 Kt += kx[0]
                 Ct += kv[0]
-        for k, (law, W, sl) in enumerate(self.stateful):
-            f, fx, fv, fs = self.law_force(k, modes, y, t)
-            r = r - W @ f
-            if jac:
-                Kt += W @ fx @ W.T
-                Ct += W @ fv @ W.T
-                Bs[:, sl.start - 2 * n:sl.stop - 2 * n] = W @ fs
         tl = self.law_time(t)
-        for j, (sw, w) in enumerate(self.switching):
-            s = modes[j]
-            if s == 0:
+        for term in self._mode_terms:  # the mode-dependent forces and partials, from the assembly
+            out = term.forces(modes, q, qd, y, tl, self.omega, jac)
+            if out is None:
                 continue
-            f, fx, fv = sw.branch(s, float(w @ q), float(w @ qd), tl, self.omega)
-            r = r - w * f
-            if jac and (fx or fv):
+            F, FX, FV, FS = out
+            r = r - F
+            if FX is not None:
                 if Kt is None:
                     Kt, Ct = self.K.copy(), self.C.copy()
-                ww = np.outer(w, w)
-                Kt += ww * fx
-                Ct += ww * fv
+                Kt += FX
+                Ct += FV
+            if FS is not None:
+                Bs[:, term.columns] = FS
         a0 = self.Minv @ r
         c = self.mode_data(modes)
         lam = np.full(len(self.switching), np.nan)
@@ -391,17 +304,11 @@ class HybridSystem:
 
     def rates(self, t, y, modes, jac=False):
         """``s'`` of the stateful elements (n_states,) and, with ``jac``, ``∂s'/∂y`` (n_states, dim)."""
-        n = self.n
         sd = np.zeros(self.n_states)
         J = np.zeros((self.n_states, self.dim)) if jac else None
-        for k, (law, W, sl) in enumerate(self.stateful):
-            a, b = sl.start - 2 * n, sl.stop - 2 * n
-            r, rx, rv, rs = self.law_rate(k, modes, y, t)
-            sd[a:b] = r
-            if jac:
-                J[a:b, :n] = rx @ W.T
-                J[a:b, n:2 * n] = rv @ W.T
-                J[a:b, sl] = rs
+        tl = self.law_time(t)
+        for term in self.stateful:
+            term.add_rates(sd, J, modes, y, tl, self.omega)
         return sd, J
 
     _branches_constant = False
@@ -433,18 +340,13 @@ class HybridSystem:
         q, qd = y[:n], y[n:2 * n]
         out = np.zeros(len(self.system.nonlinearities))
         grid = None
-        for entry, i in zip(self._pointwise, self._index["multi"] + self._index["smooth"]):
+        for term in self._pointwise_terms:
             grid = grid or SampleGrid(np.array([t]), self.omega, self.subharmonic, None)
-            f, _, _ = sampled_forces([entry], q[:, None], qd[:, None], grid, jac=False)
-            out[i] = float(f[:, 0] @ qd)
-        for k, i in enumerate(self._index["stateful"]):
-            f = self.law_force(k, modes, y, t)[0]
-            out[i] = float(f @ (self.stateful[k][1].T @ qd))
+            f, _, _ = sampled_forces([term.entry], q[:, None], qd[:, None], grid, jac=False)
+            out[term.index] = float(f[:, 0] @ qd)
         tl = self.law_time(t)
-        for j, ((sw, w), i) in enumerate(zip(self.switching, self._index["switching"])):
-            if modes[j] != 0:
-                v = float(w @ qd)
-                out[i] = sw.branch(modes[j], float(w @ q), v, tl, self.omega)[0] * v
+        for term in self._mode_terms:
+            out[term.index] = term.power(modes, q, qd, y, tl, self.omega)
         return out
 
     def field(self, t, y, modes):
@@ -470,8 +372,7 @@ class HybridSystem:
         trial = list(modes)
         trial[j] = 0
         _, lam, _ = self.evaluate(t, y, trial)
-        w = self.switching[j][1]
-        lo, hi = self.interval(j, float(w @ y[: self.n]), t)
+        lo, hi = self.interval(j, float(self.switching[j].w @ y[: self.n]), t)
         if lam[j] > hi:
             return 1
         if lam[j] < lo:
@@ -487,8 +388,7 @@ class HybridSystem:
             for j in range(self.n_switching):
                 if modes[j] != 0:
                     continue
-                w = self.switching[j][1]
-                lo, hi = self.interval(j, float(w @ y[: self.n]), t)
+                lo, hi = self.interval(j, float(self.switching[j].w @ y[: self.n]), t)
                 slack = 1e-12 * (1.0 + abs(lo) + abs(hi))  # round-off at an exit found by root finding
                 if lam[j] > hi + slack:
                     modes[j], changed = 1, True
@@ -504,13 +404,13 @@ class HybridSystem:
         """Modes at a state: the sign of each ``v_e``, or the Filippov decision where ``|v_e| <= vtol``."""
         modes = []
         n = self.n
-        for sw, w in self.switching:
-            v = float(w @ y[n:2 * n])
+        for term in self.switching:
+            v = float(term.w @ y[n:2 * n])
             modes.append(0 if abs(v) <= vtol else (1 if v > 0 else -1))
         tl = self.law_time(t)
-        for k, (law, W, sl) in enumerate(self.stateful):
-            x, v = self.local_inputs(k, y)
-            modes.extend(int(c) for c in law.initial_modes(x, v, y[sl], tl, self.omega))
+        for term in self.stateful:
+            x, v = term.inputs(y)
+            modes.extend(int(c) for c in term.law.initial_modes(x, v, y[term.states], tl, self.omega))
         modes = tuple(modes)
         for j in range(self.n_switching):
             if modes[j] == 0:

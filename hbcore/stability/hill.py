@@ -89,7 +89,7 @@ import scipy.linalg
 
 from .. import _validate
 from ..elements import SampleGrid
-from ..orbit.assembly import direction, kind_of
+from ..orbit.assembly import direction, event_law, kind_of
 from ..switching import StatefulLaw
 from ..errors import ArgumentError
 from .hill_nearest import nearest
@@ -497,7 +497,7 @@ def _memory_states(fine, samples, omega):
     for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
         if not getattr(e, "has_state", False) or getattr(e, "n_inputs", None) is not None:
             continue
-        law = e.events()
+        law = event_law(e)
         if not isinstance(law, StatefulLaw):
             continue
         grid = SampleGrid(b.time_samples(omega), omega, b.subharmonic, (b.n_samples, b.subharmonic))

@@ -13,7 +13,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .. import _validate
 from ..errors import HBError
-from ..orbit.assembly import needs_balance
+from ..orbit.assembly import event_law, needs_balance
 from ..switching import StatefulLaw
 from .hill import Hill
 from .method import StabilityMethod
@@ -29,7 +29,7 @@ def _switching_only(problem):
     """True when every element without a local law declares its switching (exact-law systems)."""
     elements = problem.elements if hasattr(problem, "elements") else problem.nonlinearities
     nonlocal_ = [e for e in elements if needs_balance(e)]
-    return bool(nonlocal_) and all(e.events() is not None for e in nonlocal_)
+    return bool(nonlocal_) and all(event_law(e) is not None for e in nonlocal_)
 
 
 def _sliders(problem):
@@ -38,7 +38,7 @@ def _sliders(problem):
     out = []
     for i, e in enumerate(elements):
         if getattr(e, "has_state", False):
-            law = e.events()
+            law = event_law(e)
             if isinstance(law, StatefulLaw) and law.switching:
                 out.append(i)
     return out
