@@ -13,21 +13,26 @@ this package (the extension contract, docs/bifurcations.md):
     class Peak(DefiningCondition):
         kinds = ("peak",)                  # the start kinds it follows (start.kind, or kind=)
 
-        def build(self, setup):            # -> (problem, z0): the square system in λ and its start
+        def unknowns(self, setup):         # -> (base, z0): the orbit problem over z and its start
+            ...
+        def condition(self, setup, z0):    # -> the constraint stacked under it
             ...
         def read(self, z, lam):            # -> (omega, mu, coefficients (n_dof, n_coef))
             ...
 
-and one line in ``hbcore/analysis/bifurcation/__init__.py`` that imports the file.  ``problem`` is
-the continuation protocol (``residual``, ``jacobian``, ``dlam`` over the unknowns ``z`` at the
-parameter λ), usually :func:`hbcore.orbit.constraints.extend` of an orbit problem with its
+and one line in ``hbcore/analysis/bifurcation/__init__.py`` that imports the file.  The curve's
+problem is :meth:`~DefiningCondition.build`'s ``extend(base, constraint)``
+(:func:`hbcore.orbit.constraints.extend`): the continuation protocol (``residual``,
+``jacobian``, ``dlam`` over the unknowns ``z`` at the parameter λ) of an orbit problem with its
 unknown frequency (:class:`~hbcore.orbit.constraints.UnknownFrequency`, built for the class by
 :meth:`Setup.forced`) and the condition's equations (:class:`hbcore.orbit.singular.Singular` for
-"this matrix is singular").  On a forced response, subclass :class:`ForcedCondition` instead: it
-builds ``z = (a, Ω)``, the start and ``read``; the class gives only ``condition(setup, z0)``, the
-constraint over ``z`` (:mod:`.fold` is the example, 20 lines).  Optional overrides:
-:meth:`~DefiningCondition.accepted` (after each accepted point: refresh borders; the forced base
-calls the constraint's ``update``), :meth:`~DefiningCondition.test_functions` (codimension-2 test
+"this matrix is singular"); a condition that is not such a stack overrides ``build(setup) ->
+(problem, z0)`` itself (:mod:`.branch_point`).  On a forced response, subclass
+:class:`ForcedCondition` instead: it gives ``z = (a, Ω)``, the start and ``read``; the class
+gives only ``condition(setup, z0)``, the constraint over ``z`` (:mod:`.fold` is the example, 20
+lines).  Optional overrides: :meth:`~DefiningCondition.accepted` (after each accepted point;
+by default the constraint's ``update``, if it has one: a :class:`~hbcore.orbit.singular.Singular`
+refreshes its borders), :meth:`~DefiningCondition.test_functions` (codimension-2 test
 functions ``f(z, λ, tangent, J)``, reported under their names), :meth:`~DefiningCondition.turning`
 (the name of a turning point of the curve in λ: a cusp on a fold curve),
 :meth:`~DefiningCondition.solution` (the orbit of a point) and :meth:`~DefiningCondition.extra`
@@ -47,7 +52,8 @@ from ...results import Solution
 from ...system import System
 from ..equilibria import parameter_family
 
-__all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "OutsideDomain", "Setup", "register"]
+__all__ = ["CONDITIONS", "DefiningCondition", "ForcedCondition", "OutsideDomain", "TwoParameterCondition", "Setup",
+           "register"]
 
 #: kind of start -> the DefiningCondition class that follows it (filled by :func:`register`).
 CONDITIONS = {}
@@ -204,7 +210,21 @@ class DefiningCondition:
         self.problem, self.z0 = self.build(setup)
 
     def build(self, setup):
-        """``(problem, z0)``: the square continuation problem in λ and the start unknowns."""
+        """``(problem, z0)``: the square continuation problem in λ and the start unknowns.
+
+        ``extend(base, constraint)`` of the :meth:`unknowns` problem and the :meth:`condition`
+        stacked under it (kept as ``self.constraint``); a condition of another form overrides this."""
+        base, z0 = self.unknowns(setup)
+        self.constraint = self.condition(setup, z0)
+        return extend(base, self.constraint), z0
+
+    def unknowns(self, setup):
+        """``(base, z0)``: the problem the condition is stacked under (the continuation protocol
+        over all of ``z``, one row short per condition equation) and the start ``z0``."""
+        raise NotImplementedError
+
+    def condition(self, setup, z0):
+        """The constraint over ``z`` (the constraints protocol), e.g. a :class:`~hbcore.orbit.singular.Singular`."""
         raise NotImplementedError
 
     def read(self, z, lam):
@@ -213,7 +233,11 @@ class DefiningCondition:
         raise NotImplementedError
 
     def accepted(self, z, lam):
-        """Called after each accepted point (borders of a :class:`~hbcore.orbit.singular.Singular`)."""
+        """Called after each accepted point: the constraint's ``update(z, lam)``, if it has one
+        (the borders of a :class:`~hbcore.orbit.singular.Singular`)."""
+        update = getattr(getattr(self, "constraint", None), "update", None)
+        if update is not None:
+            update(z, lam)
 
     def test_functions(self):
         """``{name: f(z, lam, tangent, J)}``: zeros located and reported under ``name``."""
@@ -240,30 +264,41 @@ class DefiningCondition:
                         problem=HBProblem(self.setup.system(lam), basis))
 
 
+class TwoParameterCondition(DefiningCondition):
+    """A condition on a branch computed in its own parameter μ (the ``parameter=`` of
+    ``bifurcation_curve``: a branch of limit cycles, of equilibria), which the curve frees:
+    ``z`` holds μ and ``self.systems(λ, μ)`` is the system at a point (:meth:`Setup.two_parameters`).
+
+    A subclass implements :meth:`branch_unknowns` (in place of ``unknowns``) and ``condition``;
+    the orbit of a point is built on its system at ``(λ, μ)`` (:meth:`point_problem`).
+    """
+
+    def unknowns(self, setup):
+        self.systems = setup.two_parameters()
+        return self.branch_unknowns(setup.start, setup.basis)
+
+    def branch_unknowns(self, start, basis):
+        """``(base, z0)`` of :meth:`~DefiningCondition.unknowns`, from the start point and the basis."""
+        raise NotImplementedError
+
+    def point_problem(self, lam, mu, basis):
+        """The harmonic-balance problem of the point at ``(λ, μ)`` on ``basis``."""
+        return HBProblem(self.systems(float(lam), float(mu)), basis)
+
+
 class ForcedCondition(DefiningCondition):
     """A condition on a forced periodic response: unknowns ``z = (a, Ω)`` of :meth:`Setup.forced`.
 
-    A subclass implements :meth:`condition` (the constraint stacked under ``R(a, Ω; λ)``, e.g. a
-    :class:`~hbcore.orbit.singular.Singular`, kept as ``self.constraint`` and told every accepted
-    point through its ``update``, if it has one).
+    A subclass implements :meth:`~DefiningCondition.condition` (the constraint stacked under
+    ``R(a, Ω; λ)``, e.g. a :class:`~hbcore.orbit.singular.Singular`, kept as ``self.constraint``
+    and told every accepted point through its ``update``, if it has one).
     """
 
-    def build(self, setup):
+    def unknowns(self, setup):
         self.orbit = setup.forced()
         start = setup.start
-        z0 = np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
-        self.constraint = self.condition(setup, z0)
-        return extend(self.orbit, self.constraint), z0
-
-    def condition(self, setup, z0):
-        """The constraint over ``z = (a, Ω)`` (the constraints protocol)."""
-        raise NotImplementedError
+        return self.orbit, np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
 
     def read(self, z, lam):
         omega = float(z[-1])
         return omega, omega, z[:-1].reshape(self.orbit.n_dof, self.orbit.n_coef)
-
-    def accepted(self, z, lam):
-        update = getattr(self.constraint, "update", None)
-        if update is not None:
-            update(z, lam)

@@ -17,11 +17,11 @@ import functools
 
 import numpy as np
 
-from ...orbit.constraints import difference, extend
+from ...orbit.constraints import difference
 from ...orbit.harmonic import HBProblem
 from ...orbit.singular import JacobianBlock, Singular
 from ...results import Solution
-from .condition import DefiningCondition, register
+from .condition import TwoParameterCondition, register
 
 __all__ = ["CycleFold"]
 
@@ -65,31 +65,28 @@ class _Cycles:
 
 
 @register
-class CycleFold(DefiningCondition):
+class CycleFold(TwoParameterCondition):
     """Fold of limit cycles: ``∂[R; phase]/∂(a, ω)`` singular."""
 
     kinds = ("cycle_fold",)
 
-    def build(self, setup):
-        self.systems = setup.two_parameters()
-        start = setup.start
+    def branch_unknowns(self, start, basis):
         self.n_dof, nc = np.shape(start.coefficients)
-        self.n = n = self.n_dof * nc
-        z0 = np.concatenate([np.asarray(start.coefficients, dtype=float).ravel(), [start.omega, start.value]])
-        self.cycles = _Cycles(self.systems, setup.basis, n)
-        self.condition = Singular(JacobianBlock(self.cycles, np.arange(n + 1), np.arange(n + 1)), z0, setup.lam0,
-                                  name="cycle fold: ∂[R; phase]/∂(a, ω) singular")
-        return extend(self.cycles, self.condition), z0
+        self.n = self.n_dof * nc
+        self.cycles = _Cycles(self.systems, basis, self.n)
+        return self.cycles, np.concatenate([np.asarray(start.coefficients, dtype=float).ravel(), [start.omega, start.value]])
+
+    def condition(self, setup, z0):
+        block = np.arange(self.n + 1)
+        return Singular(JacobianBlock(self.cycles, block, block), z0, setup.lam0,
+                        name="cycle fold: ∂[R; phase]/∂(a, ω) singular")
 
     def read(self, z, lam):
         return float(z[self.n]), float(z[self.n + 1]), z[:self.n].reshape(self.n_dof, -1)
-
-    def accepted(self, z, lam):
-        self.condition.update(z, lam)
 
     def solution(self, z, lam):
         omega, mu, coefficients = self.read(z, lam)
         basis = self.setup.basis
         return Solution(omega=omega, coefficients=np.array(coefficients), basis=basis, success=True,
                         status="CONVERGED", message=f"the fold of cycles at λ = {lam:.12g}, μ = {mu:.12g}",
-                        problem=HBProblem(self.systems(float(lam), float(mu)), basis))
+                        problem=self.point_problem(lam, mu, basis))

@@ -18,12 +18,11 @@ eigenvalue through zero beside the imaginary pair).
 import numpy as np
 
 from ...fourier import FourierBasis
-from ...orbit.constraints import difference, extend
-from ...orbit.harmonic import HBProblem
+from ...orbit.constraints import difference
 from ...orbit.singular import MatrixFunction, Singular
 from ...results import Solution
 from ..equilibria import linearisation, static_forces
-from .condition import DefiningCondition, register
+from .condition import TwoParameterCondition, register
 from .period_doubling import det_root
 
 __all__ = ["Hopf"]
@@ -67,27 +66,25 @@ class _Shifted(MatrixFunction):
 
 
 @register
-class Hopf(DefiningCondition):
+class Hopf(TwoParameterCondition):
     """Hopf point of an equilibrium: a pair of eigenvalues ``±iω`` of its linearisation."""
 
     kinds = ("hopf",)
 
-    def build(self, setup):
-        self.systems = setup.two_parameters()
-        hopf = setup.start
-        self.n_dof = n = np.size(hopf.equilibrium)
-        z0 = np.concatenate([np.asarray(hopf.equilibrium, dtype=float), [hopf.lam, hopf.omega]])
-        self.condition = Singular(_Shifted(self.systems, n), z0, setup.lam0, name="hopf: A − iωI singular")
-        return extend(_Equilibria(self.systems, n), self.condition), z0
+    def branch_unknowns(self, start, basis):
+        """``z = (q*, μ, ω)`` from the Hopf point (``basis`` unused: an equilibrium has none)."""
+        self.n_dof = np.size(start.equilibrium)
+        z0 = np.concatenate([np.asarray(start.equilibrium, dtype=float), [start.lam, start.omega]])
+        return _Equilibria(self.systems, self.n_dof), z0
+
+    def condition(self, setup, z0):
+        return Singular(_Shifted(self.systems, self.n_dof), z0, setup.lam0, name="hopf: A − iωI singular")
 
     def read(self, z, lam):
         n = self.n_dof
         coefficients = np.zeros((n, 3))
         coefficients[:, 0] = z[:n]
         return float(z[n + 1]), float(z[n]), coefficients
-
-    def accepted(self, z, lam):
-        self.condition.update(z, lam)
 
     def test_functions(self):
         n = self.n_dof
@@ -106,4 +103,4 @@ class Hopf(DefiningCondition):
         basis = FourierBasis(1)
         return Solution(omega=abs(omega) or 1.0, coefficients=coefficients, basis=basis, success=True,
                         status="CONVERGED", message=f"the equilibrium at the Hopf point λ = {lam:.12g}, μ = {mu:.12g}",
-                        problem=HBProblem(self.systems(float(lam), float(mu)), basis))
+                        problem=self.point_problem(lam, mu, basis))

@@ -24,7 +24,6 @@ would retrace itself with the conjugate pair).
 import numpy as np
 
 from ...errors import ArgumentError
-from ...orbit.constraints import extend
 from ...orbit.singular import MatrixFunction, Singular
 from ...stability import Hill
 from .condition import ForcedCondition, register
@@ -69,14 +68,16 @@ class NeimarkSacker(ForcedCondition):
 
     kinds = ("neimark_sacker",)
 
-    def build(self, setup):
-        self.orbit = setup.forced()
-        start = setup.start
-        y0 = np.append(np.asarray(start.coefficients, dtype=float).ravel(), float(start.omega))
-        z0 = np.append(y0, self._kappa0(setup, y0))
-        self.constraint = Singular(_Pencil(self.orbit), z0, setup.lam0, name="neimark-sacker: Z(iκ) singular")
-        self._kappa_sign = None
-        return extend(_Padded(self.orbit), self.constraint), z0
+    #: the sign of κ along the curve (set at its first accepted point)
+    _kappa_sign = None
+
+    def unknowns(self, setup):
+        """``z = (a, Ω, κ)``: the forced response's unknowns and the critical exponent's Im κ."""
+        orbit, y0 = super().unknowns(setup)
+        return _Padded(orbit), np.append(y0, self._kappa0(setup, y0))
+
+    def condition(self, setup, z0):
+        return Singular(_Pencil(self.orbit), z0, setup.lam0, name="neimark-sacker: Z(iκ) singular")
 
     def _kappa0(self, setup, z0):
         """Im of the critical exponent at the start, on the copy in (0, Ω/(2ν))."""
