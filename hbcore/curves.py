@@ -57,13 +57,14 @@ and :class:`~hbcore.SteadyStates` are sets of curves.
 This module is generic (no harmonic balance), so the continuation layer's ``Branch`` uses it too.
 """
 
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .status import Status, curve_status, point_array
+from .status import Status, SweepStatus, curve_status, point_array
 
-__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "PointCounts", "Status", "INTERFACE", "RESPONSE_INTERFACE",
+__all__ = ["Curve", "SweepCurve", "ContinuationCurve", "PointCounts", "SweepPoints", "Status", "alias", "INTERFACE", "RESPONSE_INTERFACE",
            "SOLUTION_INTERFACE"]
 
 #: The members every curve has, the generic :class:`~hbcore.Branch` included (a test checks every
@@ -83,6 +84,12 @@ SOLUTION_INTERFACE = ("omega", "coefficients", "basis", "success", "status", "me
                       "n_jev", "residual_norms", "time", "problem", "last_iterate", "converged", "residual_norm",
                       "n_dof", "period", "rms", "rms_ac", "mean", "amplitudes", "displacement", "velocity",
                       "acceleration", "time_series", "multipliers", "stable", "events", "stick_fraction", "orbit")
+
+
+def alias(name, doc=None):
+    """A read-only property that reads the attribute ``name``: another spelling of a field (the
+    one every result shares, e.g. ``n_iter`` for ``iterations``, or an older one kept)."""
+    return property(operator.attrgetter(name), doc=doc or f"``{name}``.")
 
 
 def point_index(i, n_points):
@@ -124,6 +131,49 @@ class PointCounts:
 
     n_fev: np.ndarray = field(default=None, repr=False)
     n_jev: np.ndarray = field(default=None, repr=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepPoints(PointCounts):
+    """The per-point record of a curve with one solve a value of a grid, keyword-only (one
+    definition for :class:`~hbcore.FrequencyResponse`, :class:`~hbcore.TorusResponse` and
+    :class:`~hbcore.NonlinearMode`; each puts its own grid fields, and any more, beside them).
+
+    Attributes
+    ----------
+    coefficients : ndarray, shape (m, n_dof, n_coef)
+        NaN at points that are not answers, so every measure is NaN there.
+    basis : object
+        The basis of ``coefficients``.
+    converged : ndarray of bool, shape (m,)
+    iterations : ndarray of int, shape (m,)
+        Newton steps per point, everything the point cost included (``n_iter``).
+    residual : ndarray, shape (m,)
+        Final scaled residual norm per point.
+    times : ndarray, shape (m,)
+        Wall time per point (s).
+    status : SweepStatus
+        How the curve ended (= ``curve_status``) and, indexed, per point (= ``point_status``);
+        a sequence of names passed in is converted.
+    message : str
+    raw_coefficients : ndarray, shape (m, n_dof, n_coef), or None
+        The last Newton iterate of every point, converged or not (for diagnosis).
+    n_fev, n_jev : ndarray of int, shape (m,), or None
+        :class:`PointCounts`.
+    """
+
+    coefficients: np.ndarray
+    basis: object
+    converged: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    times: np.ndarray
+    status: SweepStatus
+    message: str
+    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", SweepStatus(self.status))
 
 
 class Curve:
@@ -226,20 +276,23 @@ class SweepCurve(Curve):
     """A :class:`Curve` with one solve per frequency of a grid (the sweeps: ``FrequencyResponse``,
     ``TorusResponse``, ``ResponseMap``): ``parameter`` ``'omega'``,
     ``values`` = ``omega``, ``n_iter`` = ``iterations``, ``point_status`` = the per-point
-    ``status``, no stability (``stable`` is ``None``)."""
+    ``status``, no stability (``stable`` is ``None``), ``success`` when every point converged."""
 
     parameter = "omega"
     stable = None
 
     @property
-    def values(self):
-        """``omega``."""
-        return self.omega
+    def n_points(self):
+        """Number of grid values."""
+        return int(np.size(self.values))
 
     @property
-    def n_iter(self):
-        """``iterations``: Newton steps per point, retries included."""
-        return self.iterations
+    def success(self):
+        """``True`` when every point converged."""
+        return bool(np.all(self.converged))
+
+    values = alias("omega")
+    n_iter = alias("iterations", "``iterations``: Newton steps per point, retries included.")
 
     def _point_statuses(self):
         return self.status
@@ -254,10 +307,7 @@ class ContinuationCurve(Curve):
         """All ``True``: a continuation keeps converged points only."""
         return np.ones(self.n_points, dtype=bool)
 
-    @property
-    def n_iter(self):
-        """``newton_iterations``."""
-        return self.newton_iterations
+    n_iter = alias("newton_iterations")
 
     @property
     def total_fev(self):

@@ -11,35 +11,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import Curve, PointCounts, SweepCurve, per_dof, point_index
+from .curves import Curve, SweepCurve, SweepPoints, per_dof, point_index
 from .results import ModeSolution
 from .status import SweepStatus
 
 __all__ = ["NonlinearMode", "ModalResponse"]
 
 
-class _PointCurve(SweepCurve):
-    """What the two curves here share: one solve (or synthesis) a value, ``status`` a
-    :class:`~hbcore.SweepStatus`, ``success`` when every point converged."""
-
-    def __post_init__(self):
-        object.__setattr__(self, "status", SweepStatus(self.status))
-
-    @property
-    def n_points(self):
-        return int(np.size(self.values))
-
-    @property
-    def success(self):
-        """Every point converged."""
-        return bool(np.all(self.converged))
-
-    def __len__(self):
-        return self.n_points
-
-
 @dataclass(frozen=True)
-class NonlinearMode(PointCounts, _PointCurve):
+class NonlinearMode(SweepPoints, SweepCurve):
     """A nonlinear mode over a list of modal amplitudes (:func:`hbcore.nonlinear_mode`).
 
     A :class:`~hbcore.Curve` whose parameter is the modal amplitude ``a`` (``values`` =
@@ -101,14 +81,8 @@ class NonlinearMode(PointCounts, _PointCurve):
     amplitude: np.ndarray
     omega: np.ndarray
     damping_ratio: np.ndarray
-    coefficients: np.ndarray
-    basis: object
-    converged: np.ndarray
-    iterations: np.ndarray
-    residual: np.ndarray
-    times: np.ndarray
-    status: SweepStatus
-    message: str
+    # coefficients, basis, converged, iterations, residual, times, status, message,
+    # raw_coefficients, n_fev, n_jev: SweepPoints
     definition: str = "all"
     mode: int = 0
     system: object = field(default=None, repr=False, compare=False)
@@ -116,9 +90,7 @@ class NonlinearMode(PointCounts, _PointCurve):
     unfolding: np.ndarray = field(default=None, repr=False)
     shares: np.ndarray = field(default=None, repr=False)
     linear: tuple = (float("nan"), float("nan"))
-    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
     problem_of: object = field(default=None, repr=False, compare=False)
-    # n_fev, n_jev per point: PointCounts
     exact: tuple = field(default=None, repr=False, compare=False)
 
     parameter = "amplitude"
@@ -400,7 +372,7 @@ def _modal_response(mode, force, omega, amplitude, side, modal_force, w, xi, mea
 
 
 @dataclass(frozen=True)
-class ModalResponse(_PointCurve):
+class ModalResponse(SweepCurve):
     """A forced response synthesised from a nonlinear mode (:meth:`NonlinearMode.forced_response`).
 
     A :class:`~hbcore.Curve` over the excitation frequency, its points ordered along the resonance
@@ -443,6 +415,9 @@ class ModalResponse(_PointCurve):
     message: str
     mode: object = field(default=None, repr=False, compare=False)
     special_points: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", SweepStatus(self.status))
 
     @property
     def n_fev(self):

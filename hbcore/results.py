@@ -19,8 +19,8 @@ from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
-from .curves import PointCounts, SweepCurve, as_measure as _as_measure, per_dof
-from .status import Status, SweepStatus, store_status
+from .curves import SweepCurve, SweepPoints, alias, as_measure as _as_measure, per_dof
+from .status import Status, store_status
 
 __all__ = ["Solution", "ModeSolution", "FrequencyResponse", "ResponseSpecialPoint", "TimeSolution"]
 
@@ -107,10 +107,7 @@ class PointWork:
         store_status(self)
         hold_iterate(self, self.status.ok)
 
-    @property
-    def converged(self):
-        """Alias of ``success``."""
-        return self.success
+    converged = alias("success", "Alias of ``success``.")
 
     @property
     def residual_norm(self):
@@ -376,10 +373,7 @@ class ResponseSpecialPoint:
     def bracket(self):
         return (self.index, self.index + 1)
 
-    @property
-    def lam(self):
-        """``value`` (the generic :class:`~hbcore.SpecialPoint`'s name)."""
-        return self.value
+    lam = alias("value", "``value`` (the generic :class:`~hbcore.SpecialPoint`'s name).")
 
     @property
     def x(self):
@@ -393,7 +387,7 @@ class ResponseSpecialPoint:
 
 
 @dataclass(frozen=True)
-class FrequencyResponse(PointCounts, SweepCurve):
+class FrequencyResponse(SweepPoints, SweepCurve):
     """A frequency sweep: one :class:`Solution`-like record per Ω, stored as arrays.
 
     A :class:`~hbcore.Curve` (``parameter`` ``'omega'``, ``values`` = ``omega``, ``n_iter`` =
@@ -459,17 +453,10 @@ class FrequencyResponse(PointCounts, SweepCurve):
     """
 
     omega: np.ndarray
-    coefficients: np.ndarray
-    basis: object
-    converged: np.ndarray
-    iterations: np.ndarray
-    residual: np.ndarray
-    times: np.ndarray
+    # coefficients, basis, converged, iterations, residual, times, status (per point, compares
+    # as the curve status), message, raw_coefficients, n_fev, n_jev: SweepPoints
     retries: np.ndarray
-    status: SweepStatus  # per point, compares as the curve status
-    message: str
     problem: object = field(default=None, repr=False, compare=False)
-    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
     special_points: tuple = ()
     jumped: np.ndarray = field(default=None, repr=False)
     crossings: np.ndarray = field(default=None, repr=False)
@@ -477,10 +464,9 @@ class FrequencyResponse(PointCounts, SweepCurve):
     n_harmonics: np.ndarray = field(default=None, repr=False)
     estimate: np.ndarray = field(default=None, repr=False)
     solutions: tuple = field(default=None, repr=False, compare=False)
-    # n_fev, n_jev per point: PointCounts
 
     def __post_init__(self):
-        object.__setattr__(self, "status", SweepStatus(self.status))
+        super().__post_init__()
         if self.n_harmonics is None:  # one basis for every point
             nh = np.full(np.size(self.omega), self.basis.n_harmonics, dtype=int)
             nh.setflags(write=False)
@@ -490,16 +476,6 @@ class FrequencyResponse(PointCounts, SweepCurve):
     def folds(self):
         """The special points of kind ``'fold'``."""
         return tuple(p for p in self.special_points if p.kind == "fold")
-
-    @property
-    def success(self):
-        """``True`` when every point converged."""
-        return bool(np.all(self.converged))
-
-    @property
-    def n_points(self):
-        """Number of frequencies."""
-        return self.omega.size
 
     def _measure(self, values):
         return values[..., 0] if values.shape[-1] == 1 else values
@@ -557,9 +533,6 @@ class FrequencyResponse(PointCounts, SweepCurve):
             problem=self.problem,
             last_iterate=None if self.status[i].ok or self.raw_coefficients is None else self.raw_coefficients[i],
         )
-
-    def __len__(self):
-        return self.omega.size
 
     def plot(self, ax=None, **options):
         """Plot the sweep (:func:`hbcore.plot_response`): gaps where points failed, jumps dotted, folds marked."""
@@ -650,15 +623,8 @@ class TimeSolution:
         """Is the result a periodic orbit (an answer: ``success``, or ``status`` ``'PERIODIC'``/``'UNSTABLE'``)?"""
         return bool(self.success) or self.status in ("PERIODIC", "UNSTABLE")
 
-    @property
-    def n_fev(self):
-        """Right-hand-side evaluations (``nfev``; ``n_fev`` is the spelling on every result)."""
-        return self.nfev
-
-    @property
-    def converged(self):
-        """Alias of ``success``."""
-        return self.success
+    n_fev = alias("nfev", "Right-hand-side evaluations (``nfev``; ``n_fev`` is the spelling on every result).")
+    converged = alias("success", "Alias of ``success``.")
 
     @property
     def rms(self):

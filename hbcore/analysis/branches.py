@@ -52,7 +52,7 @@ from ..continuation.march import Work
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
-from ..curves import ContinuationCurve, PointCounts, per_dof, point_index as _point_index
+from ..curves import ContinuationCurve, PointCounts, alias, per_dof, point_index as _point_index
 from ..orbit.family import ResponseFamily, StabilityTests
 from ..results import ResponseSpecialPoint, Solution
 from ..status import Status, store_status
@@ -151,10 +151,7 @@ class ResponseBranch(PointCounts, ContinuationCurve):
     def __post_init__(self):
         store_status(self)
 
-    @property
-    def lam(self):
-        """``values``: the parameter per point (the generic :class:`~hbcore.Branch`'s name)."""
-        return self.values
+    lam = alias("values", "``values``: the parameter per point (the generic :class:`~hbcore.Branch`'s name).")
 
     @property
     def period(self):

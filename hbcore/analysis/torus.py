@@ -7,18 +7,18 @@ re-exported here (``hbcore.torus.TorusBasis`` ... keep importing: ``hbcore.torus
 """
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate
 from .._threads import single_threaded_blas
-from ..curves import PointCounts, SweepCurve, per_dof, point_index
+from ..curves import SweepCurve, SweepPoints, alias, per_dof, point_index
 from ..errors import ArgumentError
 from ..newton import Newton, newton as _newton
 from ..orbit.torus import QuasiPeriodicProblem, TorusBasis, TorusGrid, TorusNonlinearity
 from ..results import NOT_AN_ANSWER, PointWork, iterate
-from ..status import Status, SweepStatus
+from ..status import Status
 from ..continuation.march import March, PointRecord, Work
 
 __all__ = [
@@ -247,7 +247,7 @@ def _solve(prob, w, x0, opts):
 
 
 @dataclass(frozen=True)
-class TorusResponse(PointCounts, SweepCurve):
+class TorusResponse(SweepPoints, SweepCurve):
     """A sweep of quasi-periodic solutions in one frequency with the other fixed.
 
     Attributes
@@ -276,23 +276,8 @@ class TorusResponse(PointCounts, SweepCurve):
 
     omega1: np.ndarray
     omega2: np.ndarray
-    coefficients: np.ndarray
-    basis: object
-    converged: np.ndarray
-    iterations: np.ndarray
-    residual: np.ndarray
-    times: np.ndarray
-    status: SweepStatus  # per point, compares as the curve status
-    message: str
-    raw_coefficients: np.ndarray = field(default=None, repr=False, compare=False)
-    # n_fev, n_jev per point: PointCounts
-
-    def __post_init__(self):
-        object.__setattr__(self, "status", SweepStatus(self.status))
-
-    @property
-    def success(self):
-        return bool(np.all(self.converged))
+    # coefficients, basis, converged, iterations, residual, times, status (per point, compares
+    # as the curve status), message, raw_coefficients, n_fev, n_jev: SweepPoints
 
     # ------------------------------------------------------------ the Curve interface
     special_points = ()
@@ -308,14 +293,7 @@ class TorusResponse(PointCounts, SweepCurve):
         """The swept frequency per point."""
         return self.omega2 if self.parameter == "omega2" else self.omega1
 
-    @property
-    def omega(self):
-        """``values`` (the swept base frequency)."""
-        return self.values
-
-    @property
-    def n_points(self):
-        return int(self.omega1.size)
+    omega = alias("values", "``values`` (the swept base frequency).")
 
     @property
     def rms(self):
@@ -344,9 +322,6 @@ class TorusResponse(PointCounts, SweepCurve):
         """Amplitude of the ``(k1, k2)`` component per point."""
         p, _ = self.basis.index(k1, k2)
         return per_dof(np.hypot(self.coefficients[:, :, 2 * p + 1], self.coefficients[:, :, 2 * p + 2]))
-
-    def __len__(self):
-        return self.omega1.size
 
 
 def quasiperiodic_response(system, omega1, omega2, basis=None, *, newton=None):

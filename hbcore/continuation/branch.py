@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..curves import ContinuationCurve, point_index
+from ..curves import ContinuationCurve, alias, point_index
 from ..status import Status
 from .options import ContinuationStatus
 
@@ -146,10 +146,7 @@ class Branch(ContinuationCurve):
     # ------------------------------------------------------------ the Curve interface
     parameter = "lam"
 
-    @property
-    def values(self):
-        """``lam``."""
-        return self.lam
+    values = alias("lam")
 
     @property
     def stable(self):
