@@ -42,8 +42,9 @@ tuple it was before (existing code keeps working).  Per point, on every curve:
 """
 
 import enum
+from dataclasses import dataclass
 
-__all__ = ["Status", "SweepStatus", "PointStatus", "CurveStatus"]
+__all__ = ["Status", "SweepStatus", "PointStatus", "CurveStatus", "Outcome"]
 
 
 class Status(str, enum.Enum):
@@ -304,3 +305,27 @@ def store_status(result):
     """Store a frozen result's ``status`` as a :class:`Status` (from a name in any case or a
     NewtonStatus): the ``__post_init__`` step every result with a ``status`` field shares."""
     object.__setattr__(result, "status", Status.of(result.status))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Outcome:
+    """How a computation ended, keyword-only after a result's own fields: its ``status`` (stored
+    as a :class:`Status`, :func:`store_status`), ``message`` and wall ``time`` (one definition for
+    the results of the accuracy, steady-state and linear-response analyses).
+
+    Attributes
+    ----------
+    status : Status
+        A name in any case or a member.
+    message : str
+        What happened, in words.
+    time : float
+        Wall time (s).
+    """
+
+    status: Status
+    message: str = ""
+    time: float = 0.0
+
+    def __post_init__(self):
+        store_status(self)

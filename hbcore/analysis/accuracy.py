@@ -43,7 +43,7 @@ from ..newton import Newton
 from ..orbit.harmonic import HBProblem
 from ..results import FrequencyResponse, Solution, iterate, register_estimator
 from ..errors import ArgumentTypeError
-from ..status import Status, store_status
+from ..status import Outcome
 from ..continuation.march import March, PointRecord
 from .sweep import PointSolver
 
@@ -80,7 +80,7 @@ def _levels(n_harmonics):
 
 
 @dataclass(frozen=True)
-class ErrorEstimate:
+class ErrorEstimate(Outcome):
     """An a-posteriori estimate of the truncation error of ``rms``.
 
     Attributes
@@ -111,12 +111,7 @@ class ErrorEstimate:
     levels: tuple
     level_rms: tuple = field(repr=False)
     success: bool = True
-    status: Status = "OK"  # a PointStatus
-    message: str = ""
-    time: float = 0.0
-
-    def __post_init__(self):
-        store_status(self)
+    # status (a PointStatus), message, time: Outcome
 
 
 def estimate_error(solution, *, safety=SAFETY, newton=None):
@@ -149,12 +144,13 @@ def estimate_error(solution, *, safety=SAFETY, newton=None):
     rms = np.asarray(solution.rms, dtype=float)
     if not solution.success:
         return ErrorEstimate(np.inf * np.ones_like(rms), np.inf * np.ones_like(rms), rms, (basis.n_harmonics,),
-                             (rms,), False, "COARSE_FAILED", "the solution itself did not converge", 0.0)
+                             (rms,), False, status="COARSE_FAILED", message="the solution itself did not converge")
     levels = _levels(basis.n_harmonics)
     if not levels:
         return ErrorEstimate(np.inf * np.ones_like(rms), np.inf * np.ones_like(rms), rms, (basis.n_harmonics,),
-                             (rms,), False, "TOO_FEW_HARMONICS",
-                             "Nh = 1 has no coarser level to compare with; use Nh >= 2", time.perf_counter() - t0)
+                             (rms,), False, status="TOO_FEW_HARMONICS",
+                             message="Nh = 1 has no coarser level to compare with; use Nh >= 2",
+                             time=time.perf_counter() - t0)
     level_rms = [rms]
     x0 = solution
     ok = True
@@ -175,8 +171,8 @@ def estimate_error(solution, *, safety=SAFETY, newton=None):
     rel = val / np.maximum(np.abs(rms), np.finfo(float).tiny)
     return ErrorEstimate(_scalar(val), _scalar(rel), _scalar(rms),
                          (basis.n_harmonics,) + tuple(levels[:len(level_rms) - 1]),
-                         tuple(_scalar(r) for r in level_rms), status == "OK", status, msg,
-                         time.perf_counter() - t0)
+                         tuple(_scalar(r) for r in level_rms), status == "OK", status=status, message=msg,
+                         time=time.perf_counter() - t0)
 
 
 def estimate_errors(response, *, safety=SAFETY, newton=None):
@@ -232,7 +228,7 @@ def estimate_errors(response, *, safety=SAFETY, newton=None):
         msg = "estimate from Nh, Nh/2, Nh/4" if n_bad == 0 else f"{n_bad} points have no estimate (inf)"
     rel = val / np.maximum(np.abs(rms), np.finfo(float).tiny)
     return ErrorEstimate(val, rel, rms, (basis.n_harmonics,) + tuple(levels), tuple(level_rms),
-                         status == "OK", status, msg, time.perf_counter() - t0)
+                         status == "OK", status=status, message=msg, time=time.perf_counter() - t0)
 
 
 def _resampled(response, i, n):
@@ -250,7 +246,7 @@ def _scalar(x):
 # adaptive harmonic count
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class AdaptiveSolution:
+class AdaptiveSolution(Outcome):
     """Result of :func:`solve_adaptive`.
 
     Attributes
@@ -277,12 +273,7 @@ class AdaptiveSolution:
     ladder: tuple
     ladder_rms: tuple
     success: bool
-    status: Status  # a PointStatus
-    message: str
-    time: float = 0.0
-
-    def __post_init__(self):
-        store_status(self)
+    # status (a PointStatus), message, time: Outcome
 
     @property
     def rms(self):
@@ -359,7 +350,8 @@ def solve_adaptive(system, omega, *, rtol=1e-3, n_min=4, n_max=256, subharmonic=
             status, msg = "CONVERGED", f"estimate {est:.2e} <= rtol·rms at Nh = {n}"
             break
     return AdaptiveSolution(sol, est if status != "FAILED" else np.inf, sol.basis.n_harmonics, tuple(done),
-                            tuple(rms_list), status == "CONVERGED", status, msg, time.perf_counter() - t0)
+                            tuple(rms_list), status == "CONVERGED", status=status, message=msg,
+                            time=time.perf_counter() - t0)
 
 
 #: An adaptive sweep is a :class:`~hbcore.FrequencyResponse`: every

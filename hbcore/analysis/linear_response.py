@@ -37,7 +37,7 @@ from .. import _validate
 from .._io import write_csv
 from ..errors import ArgumentError, ArgumentTypeError
 from ..orbit.assembly import needs_balance
-from ..status import Status, store_status
+from ..status import Outcome, Status
 
 __all__ = ["LinearResponse", "linear_response", "LINEAR_RESPONSE_METHODS"]
 
@@ -53,7 +53,7 @@ _BATCH_ENTRIES = 4_000_000
 
 
 @dataclass(frozen=True)
-class LinearResponse:
+class LinearResponse(Outcome):
     """The harmonic transfer function of a periodic steady state (:func:`linear_response`).
 
     Attributes
@@ -94,15 +94,10 @@ class LinearResponse:
     output: int = 0
     sidebands: tuple = (0,)
     method: str = "hill"
-    status: Status = "OK"
-    message: str = ""
+    # status, message, time: Outcome
     n_solves: int = 0
     n_steps: int = 0
     n_fev: int = 0
-    time: float = 0.0
-
-    def __post_init__(self):
-        store_status(self)
 
     @property
     def success(self):

@@ -28,7 +28,7 @@ from .branches import continue_response, stability_method
 from ..curves import Curve
 from ..fourier import FourierBasis
 from .._io import write_csv
-from ..status import Status, curve_status, store_status
+from ..status import Outcome, Status, curve_status
 
 __all__ = ["SteadyStates", "steady_states"]
 
@@ -38,7 +38,7 @@ _SAME_STATE = 1e-4
 
 
 @dataclass(frozen=True)
-class SteadyStates:
+class SteadyStates(Outcome):
     """All steady states over a frequency grid: branches with stability, and the two sweeps.
 
     Attributes
@@ -72,12 +72,7 @@ class SteadyStates:
     up: object = field(repr=False)
     down: object = field(repr=False)
     stability_method: str = None
-    status: Status = "finished"  # a CurveStatus
-    message: str = ""
-    time: float = 0.0
-
-    def __post_init__(self):
-        store_status(self)
+    # status (a CurveStatus: FINISHED or FAILED), message, time: Outcome
 
     @property
     def success(self):
