@@ -5,16 +5,23 @@ import pickle
 import subprocess
 import tempfile
 
-__all__ = ["old_and_new"]
+__all__ = ["old_and_new", "extract"]
+
+
+def extract(root, rev, paths, into):
+    """``paths`` of revision ``rev`` of the repository at ``root`` (a ``git archive``) extracted
+    into the folder ``into`` (made if missing); returns ``into``."""
+    os.makedirs(into, exist_ok=True)
+    archive = subprocess.run(["git", "-C", root, "archive", rev, *paths], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", into], input=archive, check=True)
+    return into
 
 
 def old_and_new(root, old, child, paths):
     """``(before, after)``: what ``child(tree, out_pickle)`` recorded on ``paths`` of revision ``old``
     (a ``git archive`` into a temporary folder) and on the tree at ``root``."""
     with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
-        archive = subprocess.run(["git", "-C", root, "archive", old, *paths], check=True, capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        child(tmp, os.path.join(tmp, "old.pkl"))
+        child(extract(root, old, paths, tmp), os.path.join(tmp, "old.pkl"))
         child(root, os.path.join(tmp, "new.pkl"))
         with open(os.path.join(tmp, "old.pkl"), "rb") as fh:
             before = pickle.load(fh)
