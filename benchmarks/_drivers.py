@@ -91,10 +91,23 @@ def steady_vs_continuation(repeats=5):
     return rows
 
 
-def hill_vs_newton(repeats=5):
-    """Per point of the Duffing branch (Nh = 15): Hill (nearest, full) against a warm Newton solve."""
-    system, basis = _duffing(), hbcore.FourierBasis(15)
-    br = hbcore.continue_response(system, (0.5, 2.5), basis)
+def _chain():
+    """A 2-DOF chain, the cubic spring on the first mass (tests/test_hill_nearest.py's case)."""
+    return hbcore.System(mass=np.eye(2), damping=0.05 * np.eye(2), stiffness=np.array([[2.0, -1.0], [-1.0, 2.0]]),
+                         forcing={"cos": {1: [0.3, 0.0]}},
+                         nonlinearities=[hbcore.Nonlinearity("0.5*x**3", direction=[1.0, 0.0])])
+
+
+#: Hill against Newton: (label, system, Ω span, Nh), the branch's points.
+HILL_CASES = (("Duffing", _duffing, (0.5, 2.5), 5), ("Duffing", _duffing, (0.5, 2.5), 15),
+              ("Duffing", _duffing, (0.5, 2.5), 50), ("2-DOF chain", _chain, (0.6, 1.8), 15))
+
+
+def hill_vs_newton(repeats=5, case=HILL_CASES[1]):
+    """Per point of a branch: Hill (nearest, full) against a warm Newton solve (Duffing Nh = 15 by default)."""
+    label, make, span, nh = case
+    system, basis = make(), hbcore.FourierBasis(nh)
+    br = hbcore.continue_response(system, span, basis)
     prob = hbcore.HBProblem(system, basis)
     pts = [(br.coefficients[i].ravel(), float(br.omega[i])) for i in range(br.n_points)]
     scale = prob.residual_scale
@@ -123,9 +136,9 @@ def hill_vs_newton(repeats=5):
             t["nearest"].append(_cpu(lambda: hill_all(fast))[0] / len(pts))
             t["full"].append(_cpu(lambda: hill_all(full))[0] / len(pts))
     med = {k: 1e3 * statistics.median(v) for k, v in t.items()}
-    return dict(points=len(pts), n=prob.n_unknowns, newton_ms=med["newton"], nearest_ms=med["nearest"],
-                full_ms=med["full"], ratio=med["nearest"] / med["newton"], full_ratio=med["full"] / med["newton"],
-                worst=worst)
+    return dict(case=label, nh=nh, points=len(pts), n=prob.n_unknowns, newton_ms=med["newton"],
+                nearest_ms=med["nearest"], full_ms=med["full"], ratio=med["nearest"] / med["newton"],
+                full_ratio=med["full"] / med["newton"], worst=worst)
 
 
 def sweep_step_overhead(floor_step, newton_step, repeats=5, nh=10):
@@ -164,6 +177,19 @@ def continuation_point_vs_steps(newton_step_of, repeats=5, nh=10):
                 point_us=1e6 * per_point, ratio=per_point / (steps_per_point * t_step))
 
 
+def hill_table(repeats=5):
+    """Print the Hill-against-Newton table (``bench_core.py --hill``; part of ``--drivers``)."""
+    print("Hill's multipliers per point against the point's warm Newton solve (Duffing c 0.1, k₃ 0.1, F 0.3 "
+          "on [0.5, 2.5]; the 2-DOF chain on [0.6, 1.8]; CPU ms, medians):\n")
+    print("| case | Nh | unknowns | points | Newton solve | Hill 'nearest' (default) | Hill 'full' (dense) | "
+          "nearest / Newton | full / Newton | largest |Δμ| nearest vs full |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for case in HILL_CASES:
+        h = hill_vs_newton(repeats, case)
+        print(f"| {h['case']} | {h['nh']} | {h['n']} | {h['points']} | {h['newton_ms']:.3f} | {h['nearest_ms']:.3f} | "
+              f"{h['full_ms']:.3f} | **{h['ratio']:.2f}×** | {h['full_ratio']:.2f}× | {h['worst']:.1e} |")
+
+
 def report(floor_step, newton_step, repeats=5):
     """Print the four tables (the step functions are bench_core's, passed in)."""
     print(f"/proc/loadavg: {_loadavg()}\n")
@@ -173,14 +199,8 @@ def report(floor_step, newton_step, repeats=5):
     print("|---|---|---|---|---|")
     for r in steady_vs_continuation(repeats):
         print(f"| {r['case']} | {r['ms']:.1f} | {r['points']} | {r['builds']} | **{r['ratio']:.2f}×** |")
-    h = hill_vs_newton(repeats)
-    print(f"\nHill's multipliers per point against the point's warm Newton solve (Duffing, Nh = 15, "
-          f"{h['n']} unknowns, {h['points']} points, CPU ms, medians):\n")
-    print("| Newton solve | Hill 'nearest' (default) | Hill 'full' (dense) | nearest / Newton | full / Newton | "
-          "largest |Δμ| nearest vs full |")
-    print("|---|---|---|---|---|---|")
-    print(f"| {h['newton_ms']:.3f} | {h['nearest_ms']:.3f} | {h['full_ms']:.3f} | **{h['ratio']:.2f}×** | "
-          f"{h['full_ratio']:.2f}× | {h['worst']:.1e} |")
+    print()
+    hill_table(repeats)
     s = sweep_step_overhead(floor_step, newton_step, repeats)
     print(f"\nWarm sweep per Newton step, everything outside the step included (tanh(v/1e-3), Nh = {s['nh']}, "
           "91 points, CPU µs, medians):\n")

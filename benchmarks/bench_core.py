@@ -52,6 +52,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --peer     # the harmonicbalance peer ratio only
     python benchmarks/bench_core.py --lowrank  # Nh = 200 windows: the low-rank Newton step vs a fresh LU
     python benchmarks/bench_core.py --drivers  # steady states, Hill, sweep and continuation overheads (issue 22)
+    python benchmarks/bench_core.py --hill     # Hill's multipliers against the point's Newton solve only
 """
 
 import argparse
@@ -1026,6 +1027,9 @@ def main(argv=None):
     ap.add_argument("--drivers", action="store_true",
                     help="only the drivers' cases (benchmarks/_drivers.py): steady_states vs continuation, Hill vs "
                          "Newton per point, a sweep's step vs the floor, a continuation point vs its steps")
+    ap.add_argument("--hill", action="store_true",
+                    help="only Hill's multipliers against the point's Newton solve (benchmarks/_drivers.py): Duffing "
+                         "at Nh 5, 15, 50 and a 2-DOF chain")
     ap.add_argument("--driver", default=None, metavar="NEWTON_PY",
                     help="only Newton's driver loop: this tree's step against the newton.py at NEWTON_PY "
                          "(e.g. a checkout of main), CPU time, alternating")
@@ -1042,6 +1046,13 @@ def main(argv=None):
         import _drivers
 
         _drivers.report(floor_step, newton_step, repeats=repeats)
+        print(machine())
+        return None
+    if args.hill:
+        import _drivers
+
+        print()
+        _drivers.hill_table(repeats=repeats)
         print(machine())
         return None
     if args.driver:

@@ -1,8 +1,8 @@
-"""Hill's eigenvalues nearest 0 (shift-invert Arnoldi, the default) against the full dense spectrum.
+"""Hill's best resolved copies refined alone (``spectrum='nearest'``, the default) against the full dense spectrum.
 
-Both spectra go through the same selection rule, so the multipliers must agree to the dense
-solver's rounding wherever the fast path decides; where it cannot (two eigenvalues about to
-collide, an exponent not yet found) it hands over to the dense solver.
+Both go through the same selection rule, so the multipliers must agree to the dense solver's
+rounding wherever the fast path decides; where it cannot (two exponents about to collide, a
+spectrum not resolved, a refinement that does not converge) it hands over to the dense solver.
 """
 
 import numpy as np
@@ -10,7 +10,7 @@ import pytest
 
 import hbcore
 from hbcore.errors import ArgumentError
-from hbcore.stability import Hill, floquet
+from hbcore.stability import Hill, floquet, match_multipliers
 from hbcore.stability import hill, hill_nearest
 
 FAST, FULL = Hill(), Hill(spectrum="full")
@@ -48,15 +48,20 @@ CASES = {
 }
 
 
-#: Points of 12 the fast path decides (measured 6-12 (8, 6, 0, 8, 12), none on the chain: its four exponents'
-#: good copies lie beyond the space of at most n vectors it tries, so the dense solver answers).
-MIN_DECIDED = {"duffing Nh 15": 7, "hard duffing Nh 9": 5, "2-DOF chain Nh 7": 0, "friction tanh Nh 20": 7,
+#: Points of 12 the fast path decides (measured 12, 7, 8, 0, 12): friction tanh(v/1e-2) at Nh = 20 is
+#: never resolved well enough (the copies one harmonic over have backward errors 6e-5-1e-3, and at
+#: Ω = 0.997 a low-index eigenvalue that is a copy of nothing outranks an exponent).
+MIN_DECIDED = {"duffing Nh 15": 11, "hard duffing Nh 9": 6, "2-DOF chain Nh 7": 7, "friction tanh Nh 20": 0,
                "subharmonic nu 3": 11}
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_nearest_gives_the_dense_multipliers(name, monkeypatch):
-    system, span, basis = CASES[name]
+def _gap(fast, full):
+    """Largest distance between two multiplier sets paired optimally (equal moduli sort by rounding)."""
+    a, b = match_multipliers(fast.multipliers, full.multipliers)
+    return float(np.max(np.abs(a - b)))
+
+
+def _counting(monkeypatch):
     decided = []
     nearest = Hill._analyse_nearest
 
@@ -67,35 +72,108 @@ def test_nearest_gives_the_dense_multipliers(name, monkeypatch):
 
     monkeypatch.setattr(Hill, "_analyse_nearest", counting)
     monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)  # try every point
+    return decided
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_nearest_gives_the_dense_multipliers(name, monkeypatch):
+    system, span, basis = CASES[name]
+    decided = _counting(monkeypatch)
     worst = 0.0
     for problem, a, omega in _branch_points(system, span, basis):
         fast, full = FAST.analyse(problem, a, omega), FULL.analyse(problem, a, omega)
-        worst = max(worst, float(np.max(np.abs(fast.multipliers - full.multipliers))))
+        worst = max(worst, _gap(fast, full))
         assert fast.n_unstable == full.n_unstable
-        assert np.allclose(np.abs(fast.centroids), np.abs(full.centroids), atol=1e-9)
-    # measured over the five cases: at most 6.6e-14 (ν = 3; the dense solver's rounding)
+        assert np.allclose(np.sort(np.abs(fast.centroids)), np.sort(np.abs(full.centroids)), atol=1e-9)
+    # measured over the five cases: at most 6.9e-14 (ν = 3; the dense solver's rounding)
     assert worst < 5e-13, worst
     assert sum(decided) >= MIN_DECIDED[name]
 
 
-def test_nearest_finds_the_eigenvalues_nearest_zero():
-    """The Ritz values it reports converged are eigenvalues of the pencil, and every eigenvalue
-    inside the reported radius is among them."""
+def test_refined_copies_are_eigenvalues_of_the_pencil():
+    """Each refined copy is an eigenpair of the full pencil to rounding and one of the dense
+    solver's eigenvalues, with its centroid in |c| <= 1/2."""
     problem, a, omega = _branch_points(*CASES["duffing Nh 15"], n=5)[2]
     J, J1, J2 = FULL.matrices(problem, a, omega)
     s_all, _ = FULL.eigen(problem, a, omega)
-    looks = list(hill_nearest.nearest(J, J1, J2, first=16, n_max=J.shape[0]))
-    assert looks
-    s, Z, radius = looks[-1]
-    inside = np.sort_complex(s_all[np.abs(s_all) < radius])
-    assert inside.size >= 2
-    found = np.array([np.min(np.abs(s - x)) for x in inside])
-    assert np.max(found) < 1e-12 * radius, found  # measured 2e-15
-    n = J.shape[0]
-    for k in range(s.size):  # (s² J₂ + s J₁ + J) p = 0 with p the top half of z
-        p = Z[:n, k]
-        r = (s[k] ** 2 * J2 + s[k] * J1 + J) @ p
-        assert np.linalg.norm(r) < 1e-11 * np.linalg.norm(J) * np.linalg.norm(p)  # measured 1e-15
+    H = problem.basis.n_freq
+    pencil = hill_nearest.Pencil(J, J1, J2)
+    s, P, safe = hill_nearest.good_copies(pencil, FAST._low_starts(problem, omega, J, J1, J2), 1, H, omega)
+    assert s.size == 2 and np.all(safe)
+    for x, p in zip(s, P):
+        assert pencil.backward_error(x, p) < 1e-15  # measured 3e-19
+        assert np.min(np.abs(s_all - x)) < 1e-13 * omega  # measured 8e-15·Ω
+        assert abs(hill_nearest.centroid(hill_nearest.to_harmonics(p.reshape(1, -1), H))) <= 0.5
+
+
+def test_shifted_copy_refines_to_the_good_copy():
+    """A start one harmonic off (the copy s − iΩ, its factor at harmonic +1) ends on the best
+    resolved copy: the selection's, not the one it started nearest."""
+    problem, a, omega = _branch_points(*CASES["duffing Nh 15"], n=5)[1]
+    J, J1, J2 = FULL.matrices(problem, a, omega)
+    full = FULL.analyse(problem, a, omega)
+    H = problem.basis.n_freq
+    j = int(np.argmax(full.raw_exponents.imag))
+    s0, p0 = full.raw_exponents[j], full.modes[j].ravel()
+    C = hill_nearest.to_harmonics(p0.reshape(1, -1), H)
+    start = hill_nearest.from_harmonics(hill_nearest._shift(C, -1), H).ravel()  # P'_n = P_{n-1}
+    s, P, safe = hill_nearest.good_copies(hill_nearest.Pencil(J, J1, J2), [(s0 - 1j * omega, start)], 1, H, omega)
+    assert np.min(np.abs(s - s0)) < 5e-14 * omega  # measured 5e-15·Ω
+
+
+def test_near_period_doubling_the_fast_path_agrees(monkeypatch):
+    """Damped Mathieu near the first instability tongue (multipliers near −1, exponents near the
+    edge of the strip, ±iΩ/2): both copies σ ± iΩ/2 are candidates.  Fast and dense agree on
+    both sides, the fast path deciding where the pair is apart and handing over where it is
+    about to collide."""
+    from scipy.special import mathieu_b
+
+    q, c = 1.0, 0.02
+    b1 = mathieu_b(1, q)
+    decided = _counting(monkeypatch)
+    for da in (-0.3, -0.1, -0.03, -1e-3, 1e-3, 0.03, 0.1, 0.3):
+        s = hbcore.System(mass=1.0, damping=c, stiffness=b1 + da, forcing=None,
+                          nonlinearities=[hbcore.Nonlinearity("-2*q*cos(phi)*x", params={"q": q})])
+        p = hbcore.HBProblem(s, hbcore.FourierBasis(12))
+        x = np.zeros(p.n_unknowns)
+        fast, full = FAST.analyse(p, x, 2.0), FULL.analyse(p, x, 2.0)
+        assert _gap(fast, full) < 2e-12, da  # measured 3.9e-13 (at |μ| = 3.5, beyond the tongue)
+        assert fast.n_unstable == full.n_unstable
+    assert sum(decided) >= 5, decided  # measured 6 of 8
+
+
+def test_at_a_fold_the_fast_path_agrees():
+    """At the located folds of a Duffing branch one multiplier is +1 (the Jacobian singular) and
+    fast and dense agree there and at the branch points around them."""
+    system, span, basis = CASES["duffing Nh 15"]
+    br = hbcore.continue_response(system, span, basis)
+    assert len(br.folds) == 2
+    problem = br.problem(0)
+    for fold in br.folds:
+        a, omega = fold.coefficients.ravel(), float(fold.omega)
+        fast, full = FAST.analyse(problem, a, omega), FULL.analyse(problem, a, omega)
+        assert np.min(np.abs(fast.multipliers - 1.0)) < 1e-10  # the located fold: measured 7e-16
+        assert _gap(fast, full) < 2e-13  # measured 2e-14
+        for i in (fold.index - 1, fold.index, fold.index + 1, fold.index + 2):
+            a, omega = br.coefficients[i].ravel(), float(br.omega[i])
+            assert _gap(FAST.analyse(problem, a, omega), FULL.analyse(problem, a, omega)) < 1e-12
+
+
+def test_unresolved_spectra_go_to_the_dense_solver(monkeypatch):
+    """Without the checks that the copies one harmonic over are eigenpairs too, the fast path
+    would answer on the friction case and get a multiplier wrong (a low-index eigenvalue that is
+    a copy of nothing outranks one exponent, at Ω ≈ 0.997): the checks are what keep it exact."""
+    system, span, basis = CASES["friction tanh Nh 20"]
+    points = _branch_points(system, span, basis)
+    monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)
+    monkeypatch.setattr(hill_nearest, "RESOLVED", np.inf)
+    monkeypatch.setattr(hill_nearest, "EXACT", np.inf)
+    unchecked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
+    assert unchecked > 1e-6  # measured 1.9e-3
+    monkeypatch.undo()
+    monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)
+    checked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
+    assert checked < 1e-12
 
 
 def test_collisions_go_to_the_dense_solver():
@@ -113,16 +191,15 @@ def test_collisions_go_to_the_dense_solver():
     assert np.array_equal(fast.multipliers, full.multipliers)
 
 
-def test_a_singular_jacobian_goes_to_the_dense_solver():
-    """A limit cycle's Jacobian is singular along the phase (the trivial multiplier 1): the
-    shift-invert operator does not exist there, and the dense solver answers."""
+def test_a_limit_cycle_agrees():
+    """A limit cycle's Jacobian is singular along the phase (the trivial multiplier 1): whichever
+    path answers, the multipliers are the dense solver's."""
     vdp = hbcore.System(mass=1.0, damping=-1.0, stiffness=1.0, nonlinearities=[hbcore.Nonlinearity("x**2*v")])
     sol = hbcore.limit_cycle(vdp, 1.0, hbcore.FourierBasis(15), amplitude=2.0)
-    J, J1, J2 = FULL.matrices(sol.problem, sol.coefficients, sol.omega)
-    assert not list(hill_nearest.nearest(J, J1, J2, first=16, n_max=J.shape[0]))
     fast = FAST.analyse(sol.problem, sol.coefficients, sol.omega)
     full = FULL.analyse(sol.problem, sol.coefficients, sol.omega)
-    assert np.array_equal(fast.multipliers, full.multipliers)
+    assert _gap(fast, full) < 1e-12
+    assert np.min(np.abs(full.multipliers - 1.0)) < 1e-8
 
 
 def test_spectrum_is_checked():

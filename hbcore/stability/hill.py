@@ -92,7 +92,7 @@ from ..elements import SampleGrid
 from ..orbit.assembly import direction, event_law, kind_of
 from ..switching import StatefulLaw
 from ..errors import ArgumentError
-from .hill_nearest import nearest
+from .hill_nearest import Pencil, good_copies, low_harmonics, to_harmonics
 from .method import StabilityMethod, check_local
 
 __all__ = ["Hill", "HillPencil", "complex_harmonics"]
@@ -122,6 +122,21 @@ def _fine_problem(problem, factor):
 
 # kron(C, I), kron(M, D), kron(M, I) and D of a problem (they do not depend on the point).
 _BLOCKS = weakref.WeakKeyDictionary()
+# kron(M, I)⁻¹ of a problem (False when M = I; None when M is singular), computed once.
+_J2INV = weakref.WeakKeyDictionary()
+
+
+def _j2_inverse(problem, J2):
+    if problem not in _J2INV:
+        if np.array_equal(J2, np.eye(J2.shape[0])):
+            inv = False
+        else:
+            try:
+                inv = np.linalg.inv(J2)
+            except np.linalg.LinAlgError:
+                inv = None
+        _J2INV[problem] = inv
+    return _J2INV[problem]
 
 
 def _constant_blocks(problem):
@@ -141,13 +156,7 @@ def _constant_blocks(problem):
 
 def _complex_harmonics(p, basis):
     """Complex harmonics ``P_n``, n = −H..H, of real-layout coefficients p (..., n_coef) (complex)."""
-    H = basis.n_freq
-    out = np.zeros(p.shape[:-1] + (2 * H + 1,), dtype=complex)
-    ps, pc = p[..., 1::2], p[..., 2::2]
-    out[..., H] = p[..., 0]
-    out[..., H + 1:] = 0.5 * (pc - 1j * ps)
-    out[..., :H] = (0.5 * (pc + 1j * ps))[..., ::-1]
-    return out
+    return to_harmonics(p, basis.n_freq)
 
 
 def complex_harmonics(p, basis):
@@ -203,11 +212,12 @@ class Hill(StabilityMethod):
     tol : float
         Stability tolerance on ``|μ|``.
     spectrum : {'nearest', 'full'}
-        ``'nearest'`` (default): the eigenvalues nearest ``s = 0`` by shift-invert Arnoldi with
-        one LU of the Jacobian (:mod:`hbcore.stability.hill_nearest`), the full spectrum only
-        where the selection cannot be decided on them (the same multipliers to ~7e-14, measured
-        in tests/test_hill_nearest.py, at a tenth of the cost); ``'full'``: every eigenvalue of
-        the companion pencil (the dense solver), as :meth:`eigen`.
+        ``'nearest'`` (default): only the best resolved copy of each exponent, refined by
+        Newton's method on the pencil from the previous point's or from the pencil truncated to
+        a few harmonics (:mod:`hbcore.stability.hill_nearest`), the full spectrum only where the
+        selection cannot be decided on them (the same multipliers to ~1e-13, measured in
+        tests/test_hill_nearest.py, at 1/2-1/7 of the dense cost at Nh = 15-50);
+        ``'full'``: every eigenvalue of the companion pencil (the dense solver), as :meth:`eigen`.
     """
 
     oversample: int = None
@@ -288,7 +298,7 @@ class Hill(StabilityMethod):
 
     def _eigen(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
-        return _dense_eigen(J, J1, J2, memory, D, omega)
+        return _dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2))
 
     def analyse(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
@@ -297,115 +307,143 @@ class Hill(StabilityMethod):
             _NEAREST.outcome(problem, out is not None)
             if out is not None:
                 return out
-        s, P, R = _dense_eigen(J, J1, J2, memory, D, omega)
+        s, P, R = _dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2))
         chosen, cent, Pr, _ = self._select(problem, omega, s, P, R)
         T = problem.basis.period(omega)
         mu = np.exp(s[chosen] * T)
         return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
 
     def _analyse_nearest(self, problem, omega, J, J1, J2):
-        """The selection on the eigenvalues nearest 0 (:mod:`hbcore.stability.hill_nearest`), or
-        ``None`` when the subset cannot decide it: the greedy step must find every exponent in
-        the first window, each chosen eigenvalue converged, nearer 0 than any eigenvalue not
-        yet found and the copy of its exponent with centroid ``|c| <= 1/2`` (the copy of least
-        RMS index, so no copy missing from the subset ranks before it; the good copy of an
-        exponent is not always the one nearest 0: its imaginary part is near the free
-        frequency, e.g. ``±ω₀`` on the lower branch of a Duffing curve), and
-        no two of them about to collide (a nearly defective pair: its Ritz values are accurate to
-        the square root of their residual only, where the dense solver keeps their sum exact)."""
-        n = J.shape[0]
-        m = 2 * problem.n_dof
-        for s, Z, radius in nearest(J, J1, J2, first=8 * m + 8, n_max=n):
-            if s.size < m:
+        """The selection on the best resolved copy of each exponent only, or ``None`` when that
+        subset cannot decide it.  Starts: the copies refined at the previous point of the same
+        problem (along a branch they move little), else the exponents the rule selects on the
+        pencil truncated to the harmonics ``0..LOW·ν`` (a dense eigenproblem of
+        ``2·n_dof·(2·LOW·ν + 1)``); each is refined on the full pencil
+        (:func:`hbcore.stability.hill_nearest.good_copies`).  Decided when step 2 fills the first
+        window with the refined copies alone, each resolved and with ``|c| <= 1/2`` (then no
+        other copy of its exponent ranks before it), and no two of them about to collide
+        (``|s_i − s_j − ikΩ/ν| < 1e-3·Ω/ν``: a nearly defective pair, whose multipliers the dense
+        solver keeps as their exact sum).  The answer does not depend on the start: only
+        converged eigenpairs of this point's pencil pass."""
+        b = problem.basis
+        n_dof, H = problem.n_dof, b.n_freq
+        m = 2 * n_dof
+        w = omega / b.subharmonic
+        pencil = Pencil(J, J1, J2)
+        warm = _warm_starts(problem, omega, J.shape[0])
+        for starts in ((warm,) if warm else ()) + (None,):
+            if starts is None:
+                starts = self._low_starts(problem, omega, J, J1, J2)
+            out = good_copies(pencil, starts, n_dof, H, w)
+            if out is None or out[0].size < m:
                 continue
-            P = Z[:n].T
-            norms = np.linalg.norm(P, axis=1)
-            P = P / np.where(norms > 0, norms, 1.0)[:, None]
+            s, P, safe = out
             chosen, cent, Pr, clean = self._select(problem, omega, s, P, None)
-            decided = (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.max(np.abs(s[chosen])) < radius
-                       and not _clustered(s, chosen, omega / problem.basis.subharmonic))
-            if decided:
-                T = problem.basis.period(omega)
-                mu = np.exp(s[chosen] * T)
-                return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+            if not (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.all(safe[chosen])) or _collide(s[chosen], w):
+                continue
+            _remember(problem, omega, s[chosen], P[chosen])
+            mu = np.exp(s[chosen] * b.period(omega))
+            return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
         return None
+
+    def _low_starts(self, problem, omega, J, J1, J2):
+        """The exponents the rule selects on the pencil truncated to the harmonics ``0..LOW·ν``,
+        their factors padded to the full basis: a list of ``(s, p (n,))``."""
+        b = problem.basis
+        n_dof, H = problem.n_dof, b.n_freq
+        low = min(H, LOW * b.subharmonic)
+        ix = np.ix_(*(low_harmonics(n_dof, H, low),) * 2)
+        s0, P0, _ = _dense_eigen(J[ix], J1[ix], J2[ix], None, None, omega,
+                                 False if _j2_inverse(problem, J2) is False else None)
+        first = _selection(n_dof, low, b.orders[:low], omega, s0, P0, None, self.independence_tol,
+                           self.window_margin)[0]
+        starts = []
+        for j in first:
+            p = np.zeros((n_dof, 2 * H + 1), dtype=complex)
+            p[:, :2 * low + 1] = P0[j].reshape(n_dof, 2 * low + 1)
+            starts.append((s0[j], p.ravel()))
+        return starts
 
     def _select(self, problem, omega, s, P, R):
         """The selection rule (module docstring) on eigenvalues ``s`` (k,) with periodic factors
         ``P`` (k, n) and internal-state factors ``R`` (or ``None``): ``(chosen, centroids,
         factors (k, n_dof, n_coef), clean)``; ``clean`` when step 2 alone filled the first window."""
         b = problem.basis
-        n_dof = problem.n_dof
-        m = 2 * n_dof + (0 if R is None else R.shape[1])
-        H = b.n_freq
-        Pr = P.reshape(P.shape[0], n_dof, b.n_coef)
-        C = _complex_harmonics(Pr, b)  # (2n, n_dof, 2H+1)
-        w = np.sum(np.abs(C) ** 2, axis=1)
-        idx = np.arange(-H, H + 1)
-        wsum = np.maximum(w.sum(axis=1), 1e-300)
-        cent = (w @ idx) / wsum
-        # RMS harmonic index: among the copies of one exponent it is smallest for the copy with
-        # |c| <= 1/2 (E[(n-k)²] = E[n²] - 2kc + k²), and it ranks wide-band truncation artefacts
-        # last even when their centroid is 0 (every real eigenvector has c = 0 exactly).
-        spread = np.sqrt((w @ idx**2) / wsum)
-        # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0).
-        p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
-        dp0 = omega * (Pr[:, :, 1::2] @ b.orders)
-        states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
-        if R is not None:  # internal states of elements with memory: δσ(0)
-            states = np.concatenate([states, R[:, :, 0] + R[:, :, 2::2].sum(axis=2)], axis=1)
-        scale = np.linalg.norm(states, axis=1)
-        states = states / np.where(scale > 0, scale, 1.0)[:, None]
-        order = np.lexsort((np.abs(cent), spread))
-        chosen = []
-        Q = np.zeros((m, 0), dtype=complex)
-
-        def residual(j):
-            y = states[j]
-            return float(np.linalg.norm(y - Q @ (Q.conj().T @ y))) if Q.shape[1] else float(np.linalg.norm(y))
-
-        def accept(j):
-            nonlocal Q
-            chosen.append(j)
-            y = states[j] - Q @ (Q.conj().T @ states[j]) if Q.shape[1] else states[j]
-            ny = np.linalg.norm(y)
-            if ny > 1e-14:
-                Q = np.concatenate([Q, (y / ny)[:, None]], axis=1)
-
-        # Every exponent has a copy with |c| <= 1/2 (copies' centroids differ by integers), so the
-        # search starts in that window (plus a margin for truncation) and widens only if needed.
-        window = 0.5 + self.window_margin
-        greedy = True
-        clean = False
-        while len(chosen) < m:
-            pool = [j for j in order if abs(cent[j]) <= window and j not in chosen]
-            if greedy:
-                for j in pool:
-                    if len(chosen) == m:
-                        break
-                    if residual(j) > self.independence_tol:
-                        accept(j)
-                pool = [j for j in pool if j not in chosen]
-                greedy = False
-                clean = len(chosen) == m
-            # Step 3: a near-collision; complete with the most independent candidates.
-            while len(chosen) < m and pool:
-                j = max(pool, key=residual)
-                pool.remove(j)
-                accept(j)
-                logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
-            if window > H + 1:
-                break
-            window += 1.0
-        return np.asarray(chosen, dtype=int), cent, Pr, clean
+        return _selection(problem.n_dof, b.n_freq, b.orders, omega, s, P, R, self.independence_tol,
+                          self.window_margin)
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
 
 
+def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin):
+    """:meth:`Hill._select` on a basis of ``H`` pairs of frequencies ``orders`` (H,) (units of Ω)."""
+    m = 2 * n_dof + (0 if R is None else R.shape[1])
+    Pr = P.reshape(P.shape[0], n_dof, 2 * H + 1)
+    C = to_harmonics(Pr, H)  # (2n, n_dof, 2H+1)
+    w = np.sum(np.abs(C) ** 2, axis=1)
+    idx = np.arange(-H, H + 1)
+    wsum = np.maximum(w.sum(axis=1), 1e-300)
+    cent = (w @ idx) / wsum
+    # RMS harmonic index: among the copies of one exponent it is smallest for the copy with
+    # |c| <= 1/2 (E[(n-k)²] = E[n²] - 2kc + k²), and it ranks wide-band truncation artefacts
+    # last even when their centroid is 0 (every real eigenvector has c = 0 exactly).
+    spread = np.sqrt((w @ idx**2) / wsum)
+    # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0).
+    p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
+    dp0 = omega * (Pr[:, :, 1::2] @ orders)
+    states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
+    if R is not None:  # internal states of elements with memory: δσ(0)
+        states = np.concatenate([states, R[:, :, 0] + R[:, :, 2::2].sum(axis=2)], axis=1)
+    scale = np.linalg.norm(states, axis=1)
+    states = states / np.where(scale > 0, scale, 1.0)[:, None]
+    order = np.lexsort((np.abs(cent), spread))
+    chosen = []
+    Q = np.zeros((m, 0), dtype=complex)
+
+    def residual(j):
+        y = states[j]
+        return float(np.linalg.norm(y - Q @ (Q.conj().T @ y))) if Q.shape[1] else float(np.linalg.norm(y))
+
+    def accept(j):
+        nonlocal Q
+        chosen.append(j)
+        y = states[j] - Q @ (Q.conj().T @ states[j]) if Q.shape[1] else states[j]
+        ny = np.linalg.norm(y)
+        if ny > 1e-14:
+            Q = np.concatenate([Q, (y / ny)[:, None]], axis=1)
+
+    # Every exponent has a copy with |c| <= 1/2 (copies' centroids differ by integers), so the
+    # search starts in that window (plus a margin for truncation) and widens only if needed.
+    window = 0.5 + window_margin
+    greedy = True
+    clean = False
+    while len(chosen) < m:
+        pool = [j for j in order if abs(cent[j]) <= window and j not in chosen]
+        if greedy:
+            for j in pool:
+                if len(chosen) == m:
+                    break
+                if residual(j) > independence_tol:
+                    accept(j)
+            pool = [j for j in pool if j not in chosen]
+            greedy = False
+            clean = len(chosen) == m
+        # Step 3: a near-collision; complete with the most independent candidates.
+        while len(chosen) < m and pool:
+            j = max(pool, key=residual)
+            pool.remove(j)
+            accept(j)
+            logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
+        if window > H + 1:
+            break
+        window += 1.0
+    return np.asarray(chosen, dtype=int), cent, Pr, clean
+
+
 class _Hint:
-    """Where the nearest-eigenvalue path keeps failing (a problem whose exponents' good copies lie
-    beyond the Krylov spaces it tries, e.g. a chain with a stiff mode) it is skipped for a while:
+    """Where the fast path keeps failing (a spectrum not resolved well enough for it, e.g. a stiff
+    friction law's) it is skipped for a while:
     after ``FAILS`` failures in a row on one problem, the next ``SKIP`` points go straight to the
     dense solver, then it is tried again.  Only the cost depends on it: both paths give the same
     multipliers (tests/test_hill_nearest.py)."""
@@ -431,28 +469,79 @@ class _Hint:
 
 _NEAREST = _Hint()
 
+#: Harmonics (per ν) of the truncated pencil whose selected exponents start the refinement.
+LOW = 3
 
-def _clustered(s, chosen, omega_nu):
-    """Is an eigenvalue ``s[chosen]`` within ``1e-3·Ω/ν`` of another of ``s``?  (A shifted copy
-    of another exponent counts: the collision of a multiplier pair at −1 is one of those.)"""
-    d = np.abs(s[chosen][:, None] - s[None, :])
-    d[np.arange(len(chosen)), chosen] = np.inf
-    return float(d.min()) < 1e-3 * omega_nu
+# The refined copies (Im s >= 0) of the last two points decided on a problem: the next point's
+# starts, extrapolated linearly in Ω (exponent and factor: a start off by O(ΔΩ²) instead of
+# O(ΔΩ) saves Newton's method one of its three steps).
+_WARM = weakref.WeakKeyDictionary()
 
 
-def _dense_eigen(J, J1, J2, memory, D, omega):
-    """Every eigenvalue of the companion pencil (dense solver): ``(s, P, R)`` as :meth:`Hill._eigen`."""
+def _remember(problem, omega, s, P):
+    keep = []
+    for x, y in zip(s, P):
+        if x.imag < 0:
+            x, y = np.conj(x), np.conj(y)
+        if all(abs(x - k[0]) > 1e-8 * max(abs(x), 1.0) for k in keep):
+            keep.append((x, y))
+    last = _WARM.get(problem)
+    _WARM[problem] = (omega, keep, last[:2] if last else None)
+
+
+def _warm_starts(problem, omega, n):
+    """Starts for :meth:`Hill._analyse_nearest` from the last points decided on ``problem``."""
+    last = _WARM.get(problem)
+    if not last or not last[1] or last[1][0][1].size != n:
+        return None
+    om1, pairs, prev = last
+    if prev is None or prev[0] == om1 or len(prev[1]) != len(pairs):
+        return pairs
+    t = (omega - om1) / (om1 - prev[0])
+    if abs(t) > 2.0:
+        return pairs
+    starts = []
+    for x, y in pairs:
+        x0, y0 = min(prev[1], key=lambda k: abs(k[0] - x))
+        if abs(x - x0) < 0.25 * abs(om1):  # a small move (not a jump to another copy): extrapolated
+            c = np.vdot(y0, y)
+            y0 = y0 * (c / abs(c)) if c != 0 else y0  # the same phase as y
+            x, y = x + t * (x - x0), y + t * (y - y0)
+        starts.append((x, y))
+    return starts
+
+
+def _collide(s, omega_nu):
+    """Are two exponents ``s`` (k,) within ``1e-3·Ω/ν`` of each other, up to a shift ``ikΩ/ν``
+    (two multipliers about to collide: a conjugate pair on the real axis, two real ones)?"""
+    d = s[:, None] - s[None, :]
+    d = d - 1j * omega_nu * np.round(d.imag / omega_nu)
+    d = np.abs(d) + np.diag(np.full(s.size, np.inf))
+    return bool(d.min() < 1e-3 * omega_nu)
+
+
+def _dense_eigen(J, J1, J2, memory, D, omega, J2inv=None):
+    """Every eigenvalue of the companion pencil (dense solver): ``(s, P, R)`` as :meth:`Hill._eigen`.
+    ``J2inv``: ``J₂⁻¹`` if known (``None``: computed; ``False``: ``J₂`` is the identity)."""
     if memory:
         return _augmented_eigen(J, J1, J2, memory, D, omega)
     n = J.shape[0]
-    Z = np.zeros((n, n))
-    I = np.eye(n)
     try:
         # M invertible (the usual case): a standard eigenproblem is faster and better scaled.
-        J2inv = np.linalg.inv(J2)
-        A = np.block([[Z, I], [-J2inv @ J, -J2inv @ J1]])
+        if J2inv is None:
+            J2inv = np.linalg.inv(J2)  # raises for a singular M: the generalised problem below
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        if J2inv is False:  # M = I: J₂⁻¹X is X itself, bit for bit
+            np.negative(J, out=A[n:, :n])
+            np.negative(J1, out=A[n:, n:])
+        else:
+            np.negative(J2inv @ J, out=A[n:, :n])
+            np.negative(J2inv @ J1, out=A[n:, n:])
         s, V = np.linalg.eig(A)
     except np.linalg.LinAlgError:
+        Z = np.zeros((n, n))
+        I = np.eye(n)
         A = np.block([[Z, I], [-J, -J1]])
         B = np.block([[I, Z], [Z, J2]])
         s, V = scipy.linalg.eig(A, B)

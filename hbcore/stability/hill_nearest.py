@@ -1,19 +1,17 @@
-"""Layer: analysis.  The Hill eigenvalues nearest the origin, by shift-invert Arnoldi on the companion pencil.
+"""Layer: analysis.  The best resolved copy of each Floquet exponent, refined on the Hill pencil.
 
 Hill's method needs ``2·n_dof`` of the ``2n`` eigenvalues of the pencil
-``[[0, I], [−J, −J₁]] z = s [[I, 0], [0, J₂]] z`` (:mod:`hbcore.stability.hill`): the best
-resolved copy of each Floquet exponent, whose periodic factor is concentrated at the lowest
-harmonics.  Those copies are the eigenvalues nearest ``s = 0`` (a copy shifted by ``k``
-harmonics lies ``k·Ω/ν`` further away, the truncation artefacts of the edge further still), so a
-Krylov method on the inverse ``(A)⁻¹B`` finds them in a few steps where the general
-eigensolver costs ``O((2n)³)``: 2.2 ms for the ``62 × 62`` pencil of a Duffing point at
-``Nh = 15``, one solve with ``J`` and a dozen mat-vecs here.
-
-The operator is ``(A)⁻¹B (z₁, z₂) = (−J⁻¹(J₁ z₁ + J₂ z₂), z₁)``, with ``J`` the
-harmonic-balance Jacobian: one LU of ``J`` for the whole Krylov space.  :func:`nearest` returns the converged Ritz
-pairs and the radius within which every eigenvalue has been found; the caller
-(:meth:`hbcore.stability.Hill.analyse`) applies its selection rule to them and falls back to
-the full eigenproblem whenever that rule cannot be decided on the subset.
+``Z(s) = s² J₂ + s J₁ + J`` (:mod:`hbcore.stability.hill`): the best resolved copy of each
+Floquet exponent (the copy whose periodic factor has its centroid in ``|c| <= 1/2``), where the
+dense eigensolver computes all ``2n`` at ``O((2n)³)`` (3.4 ms for the ``62 × 62`` companion form
+of a Duffing point at ``Nh = 15``, 19 ms at ``Nh = 50``).  Here each one is refined from an
+approximation by Newton's method on ``Z(s) p = 0`` (:meth:`Pencil.refine`: two or three complex
+LUs of ``Z(s)``, ``n × n``), moved to the best resolved copy ``s + ikΩ/ν`` (``P_n → P_{n+k}``)
+where its centroid says so (:func:`good_copies`), and checked: the copies one harmonic over must
+be eigenpairs too, nearly (:data:`RESOLVED`), else the spectrum may hold eigenvalues that are
+copies of nothing and the subset cannot decide the selection.  The caller
+(:meth:`hbcore.stability.Hill.analyse`) applies its selection rule to the refined copies and
+falls back to the dense solver whenever the rule cannot be decided on them.
 """
 
 import math
@@ -21,94 +19,205 @@ import math
 import numpy as np
 import scipy.linalg
 
-__all__ = ["nearest"]
+__all__ = ["Pencil", "good_copies", "low_harmonics", "to_harmonics", "from_harmonics", "centroid"]
 
-#: Relative residual ``‖Op z − θ z‖ / |θ|`` below which a Ritz pair counts as an eigenpair
-#: (the eigenvalue then agrees with the dense solver's to ~1e-14 relative, measured).
-CONVERGED = 1e-15
+_ZGETRF, _ZGETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.complex128)
 
+#: Newton on ``Z(s) p = 0`` stops at the latest after a step that moved ``s`` by at most
+#: ``STEP·Ω/ν``: it converges quadratically, so that step left ``s`` at the rounding of the solve
+#: (measured: the steps go 1e-5, 1e-9, 1e-17 on a Duffing point).
+STEP = 1e-12
 
-#: Reciprocal condition number of ``J`` below which the dense solver answers: the operator's
-#: rounding, ``ε·κ(J)·‖(A)⁻¹B‖``, moves the eigenvalues away from 0 by ``ε κ |s|/|s_min|``
-#: relative, too much for the dense solver's multipliers to ~1e-13 once ``κ ≳ 1e5`` (at a fold,
-#: or a limit cycle, whose Jacobian is singular along the phase).
-RCOND_MIN = 1e-5
+#: Largest backward error of the copies one harmonic over of a refined copy: beyond it the
+#: spectrum is not resolved well enough for the subset to decide the selection (measured on
+#: the test cases: 1e-16 on Duffing at Nh 15-50, 1e-7-1e-5 at Nh 5-9 and on a 2-DOF chain at
+#: Nh 7, 6e-5-1e-3 on friction tanh(v/1e-2) at Nh 20, where a low-index eigenvalue that is a
+#: copy of nothing outranks one of the exponents).
+RESOLVED = 1e-6
 
-_GETRF, _GETRS, _GECON = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs", "gecon"), dtype=np.float64)
-
-
-def _start(size):
-    """A fixed start vector (the same Krylov space, hence the same answer, every run)."""
-    v = np.cos(np.arange(1, size + 1) * 1.6180339887) + 0.25
-    return v / np.linalg.norm(v)
+#: Backward error ``‖Z(s) p‖ / ((|s|²‖J₂‖ + |s|‖J₁‖ + ‖J‖) ‖p‖)`` of an eigenpair to rounding.
+EXACT = 1e-14
 
 
-def nearest(J, J1, J2, first, n_max, more=8):
-    """Ritz pairs of the pencil nearest ``s = 0``, from Arnoldi on ``(A)⁻¹B``.
+def to_harmonics(p, H):
+    """Complex harmonics ``P_n``, ``n = −H..H``, of coefficients ``p`` (..., 2H + 1) in the layout
+    of :mod:`hbcore.fourier` (real or complex entries); harmonic ``n`` at index ``H + n``."""
+    out = np.empty(p.shape[:-1] + (2 * H + 1,), dtype=complex)
+    ps, pc = p[..., 1::2], p[..., 2::2]
+    out[..., H] = p[..., 0]
+    out[..., H + 1:] = 0.5 * (pc - 1j * ps)
+    out[..., :H] = (0.5 * (pc + 1j * ps))[..., ::-1]
+    return out
+
+
+def from_harmonics(C, H):
+    """The inverse of :func:`to_harmonics`: coefficients (..., 2H + 1), complex."""
+    out = np.empty(C.shape, dtype=complex)
+    pos, neg = C[..., H + 1:], C[..., :H][..., ::-1]
+    out[..., 0] = C[..., H]
+    out[..., 1::2] = 1j * (pos - neg)
+    out[..., 2::2] = pos + neg
+    return out
+
+
+def centroid(C):
+    """Spectral centroid ``Σ n |P_n|² / Σ |P_n|²`` of harmonics ``C`` (n_dof, 2H + 1)."""
+    w = np.sum(C.real ** 2 + C.imag ** 2, axis=0)
+    H = (w.size - 1) // 2
+    return float(w @ np.arange(-H, H + 1)) / max(float(w.sum()), 1e-300)
+
+
+class Pencil:
+    """``Z(s) = s² J₂ + s J₁ + J`` and Newton's method on its eigenpairs (:func:`good_copies`)."""
+
+    def __init__(self, J, J1, J2):
+        self.J, self.J1, self.J2 = J, J1, J2
+        n = J.shape[0]
+        self._stack = np.concatenate([J2, J1, J])  # (3n, n): J₂p, J₁p, Jp in one real product
+        self.norms = np.abs(self._stack).reshape(3, n, n).sum(axis=1).max(axis=1)  # ‖J₂‖₁, ‖J₁‖₁, ‖J‖₁
+
+    def matrix(self, s):
+        return (s * s) * self.J2 + s * self.J1 + self.J
+
+    def _products(self, p):
+        """``(J₂p, J₁p, Jp)`` of complex ``p`` (n,) or (n, k)."""
+        n = p.shape[0]
+        q = self._stack @ np.stack([p.real, p.imag], axis=-1).reshape(n, -1)
+        q = q[:, 0::2] + 1j * q[:, 1::2]
+        if p.ndim == 1:
+            q = q[:, 0]
+        return q[:n], q[n:2 * n], q[2 * n:]
+
+    def backward_error(self, s, p):
+        """``‖Z(s) p‖₁ / ((|s|²‖J₂‖₁ + |s|‖J₁‖₁ + ‖J‖₁) ‖p‖₁)`` of ``s`` (k,) and ``p`` (n, k), or of one pair."""
+        q2, q1, q0 = self._products(p)
+        s = np.asarray(s)
+        a = np.abs(s)
+        scale = (a * a * self.norms[0] + a * self.norms[1] + self.norms[2]) * np.sum(np.abs(p), axis=0)
+        r = (s * s) * q2 + s * q1 + q0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.where(scale > 0, np.sum(np.abs(r), axis=0) / scale, np.inf)
+        return float(out) if out.ndim == 0 else out
+
+    def refine(self, s, p, omega_nu, max_steps=8):
+        """Newton's method (nonlinear inverse iteration, Ruhe 1973) from ``(s, p)``:
+        ``Z(s) y = Z'(s) p``, ``s ← s − 1/(pᴴ y)``, ``p ← y/‖y‖``; ``(s, p)`` converged, or ``None``.
+
+        It stops once the error left, predicted from the quadratic convergence as
+        ``|δ_k|³/|δ_{k−1}|²`` (the steps ``δ`` over ``Ω/ν``), is below 1e-16, or after a step
+        below :data:`STEP`: two or three LUs of ``Z(s)`` from the starts of :meth:`Hill.analyse`."""
+        p = p / math.sqrt(np.vdot(p, p).real)
+        last = None
+        for _ in range(max_steps):
+            lu, piv, info = _ZGETRF(self.matrix(s))
+            if info != 0:
+                return None
+            q2, q1, _ = self._products(p)
+            y, info = _ZGETRS(lu, piv, (2.0 * s) * q2 + q1)
+            py = np.vdot(p, y)
+            if info != 0 or py == 0 or not np.isfinite(py):
+                return None
+            step = 1.0 / py
+            s = s - step
+            p = y / math.sqrt(np.vdot(y, y).real)
+            d = abs(step) / omega_nu
+            if d <= STEP or (last is not None and d < last and d ** 3 <= 1e-16 * last * last):
+                return s, p
+            last = d
+        return None
+
+
+def low_harmonics(n_dof, H, H_low):
+    """Indices (n_dof·(2H_low + 1),) of the harmonics ``0..H_low`` of every dof in the layout of ``H`` pairs."""
+    return (np.arange(n_dof)[:, None] * (2 * H + 1) + np.arange(2 * H_low + 1)[None, :]).ravel()
+
+
+def good_copies(pencil, starts, n_dof, H, omega_nu):
+    """The best resolved copy of each Floquet exponent, refined on the pencil from approximations.
+
+    Each start ``(s, p)`` with ``Im s >= 0`` (the conjugate of a refined copy is one too) goes
+    through Newton's method on the pencil (:meth:`Pencil.refine`); a copy whose centroid ``c``
+    is then beyond ``1/2`` is moved to ``s + ikΩ/ν``, ``P_n → P_{n+k}``, ``k`` its rounded
+    centroid, and refined once more.
 
     Parameters
     ----------
-    J, J1, J2 : ndarray, shape (n, n)
-        The matrices of the quadratic eigenproblem ``(s² J₂ + s J₁ + J) p̂ = 0``.
-    first : int
-        Dimension of the Krylov space at the first look; ``more`` are added before each next.
-    n_max : int
-        Largest dimension (``< 2n``).
+    pencil : Pencil
+    starts : iterable of (complex, ndarray (n,))
+        Approximate eigenpairs (e.g. of the pencil truncated to fewer harmonics, padded).
+    n_dof, H : int
+        Layout of ``p``: n_dof blocks of ``2H + 1`` coefficients.
+    omega_nu : float
+        ``Ω/ν``, the spacing of the copies.
 
     Returns
     -------
-    generator of (s, Z, radius)
-        At each look: the converged eigenvalues ``s`` (k,), their eigenvectors ``Z`` (2n, k)
-        (unit norm, largest component real, as LAPACK's) and the radius ``|s|`` below which no
-        eigenvalue is missing (the nearest unconverged Ritz value; ``inf`` when all converged).
-        Nothing is yielded when ``J`` is singular.
+    (s, P, safe) or None
+        The distinct refined copies and their conjugates ``s`` (k,), periodic factors ``P`` (k, n)
+        (unit norm) and, for each, whether it is resolved (:data:`RESOLVED`; near ``|c| = 1/2``
+        also its neighbour copy to rounding); ``None`` when Newton's method fails on one.
     """
-    n = J.shape[0]
-    lu, piv, info = _GETRF(J)
-    if info != 0:
-        return
-    rcond, info = _GECON(lu, np.linalg.norm(J, 1))
-    if info != 0 or not rcond >= RCOND_MIN:
-        return  # J (nearly) singular: a fold, a limit cycle's phase direction; the dense solver answers
-    # the operator (A)⁻¹B = [[−J⁻¹J₁, −J⁻¹J₂], [I, 0]] formed once: one LU with 2n right-hand sides
-    top, info = _GETRS(lu, piv, np.hstack([J1, J2]))
-    if info != 0 or not np.all(np.isfinite(top)):
-        return
-    top = -top
-    m_max = min(int(n_max), 2 * n - 1)
-    V = np.zeros((m_max + 1, 2 * n))  # the Krylov basis by rows
-    H = np.zeros((m_max + 1, m_max))
-    V[0] = _start(2 * n)
-    j, m = 0, min(int(first), m_max)
-    w = np.empty(2 * n)
-    while True:
-        for j in range(j, m):
-            z = V[j]
-            np.matmul(top, z, out=w[:n])
-            w[n:] = z[:n]
-            Vj = V[:j + 1]
-            c = Vj @ w
-            w -= c @ Vj
-            c2 = Vj @ w  # Gram-Schmidt twice: orthogonal to rounding
-            w -= c2 @ Vj
-            H[:j + 1, j] = c + c2
-            h = math.sqrt(w @ w)
-            H[j + 1, j] = h
-            if not h > 1e-14 * abs(c[-1]):
-                return  # an invariant subspace or a breakdown (nan): leave it to the dense solver
-            np.multiply(w, 1.0 / h, out=V[j + 1])
-        j = m
-        theta, Y = np.linalg.eig(H[:m, :m])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            res = np.abs(H[m, m - 1] * Y[-1]) / np.abs(theta)
-            s = 1.0 / theta
-        ok = np.isfinite(s) & (res <= CONVERGED)
-        radius = float(np.min(np.abs(s[~ok]))) if np.any(~ok) else np.inf
-        Z = V[:m].T @ Y[:, ok]
-        Z /= np.linalg.norm(Z, axis=0)
-        big = Z[np.argmax(np.abs(Z), axis=0), np.arange(Z.shape[1])]
-        Z *= (np.abs(big) / np.where(big != 0, big, 1.0))[None, :]
-        yield s[ok], Z, radius
-        if m >= m_max:
-            return
-        m = min(m + int(more), m_max)
+    done = []
+    for s0, p0 in starts:
+        if s0.imag < 0:
+            continue
+        out = _refine_copy(pencil, s0, p0, n_dof, H, omega_nu)
+        if out is None:
+            return None
+        s1 = out[0]
+        if any(abs(s1 - t) <= 1e-8 * omega_nu or abs(s1 - np.conj(t)) <= 1e-8 * omega_nu for t, _, _ in done):
+            continue
+        done.append(out)
+    s = [d[0] for d in done]
+    P = [d[1] for d in done]
+    safe = [d[2] for d in done]
+    for d in done:
+        if d[0].imag != 0:
+            s.append(np.conj(d[0]))
+            P.append(np.conj(d[1]))
+            safe.append(d[2])
+    return np.asarray(s), np.asarray(P), np.asarray(safe, dtype=bool)
+
+
+def _shift(C, k):
+    """Harmonics ``C`` (n_dof, 2H + 1) of the copy ``s + ikΩ/ν``: ``P'_n = P_{n+k}``, zero beyond the edge."""
+    out = np.zeros_like(C)
+    if k >= 0:
+        out[:, :C.shape[1] - k] = C[:, k:]
+    else:
+        out[:, -k:] = C[:, :k]
+    return out
+
+
+def _refine_copy(pencil, s, p, n_dof, H, omega_nu):
+    """One strip copy ``(s, p)`` to its best resolved copy: ``(s, p, tie-safe)`` or ``None``."""
+    nc = 2 * H + 1
+    for _ in range(2):
+        C = to_harmonics(p.reshape(n_dof, nc), H)
+        c = centroid(C)
+        k = int(round(c))
+        if k:
+            p = from_harmonics(_shift(C, k), H).ravel()
+            s = s + 1j * k * omega_nu
+        out = pencil.refine(s, p, omega_nu)
+        if out is None:
+            return None
+        s, p = out
+        C = to_harmonics(p.reshape(n_dof, nc), H)
+        c = centroid(C)
+        if abs(c) <= 0.5:
+            break
+    else:
+        return None
+    # Resolved: the copies one harmonic over are eigenpairs too, nearly (a poorly resolved
+    # spectrum, e.g. a stiff friction law's, has eigenvalues that are copies of nothing and
+    # may rank before the exponents found here).  The copy on the other side of |c| = 1/2 has
+    # the RMS index² of this one plus 1 − 2|c|; its eigenvector differs from the shifted one by
+    # about its backward error (times a conditioning, taken as 1e3), weighted by up to H² at
+    # the edge, which must not close that gap (an exact tie, c = ±1/2, needs it to rounding).
+    up, down = pencil.backward_error(s + np.array([1j, -1j]) * omega_nu,
+                                     np.stack([from_harmonics(_shift(C, 1), H).ravel(),
+                                               from_harmonics(_shift(C, -1), H).ravel()], axis=1))
+    other = up if c >= 0 else down
+    safe = min(up, down) <= RESOLVED and (other <= EXACT or 1e3 * H * H * other < 1.0 - 2.0 * abs(c))
+    return s, p, safe
