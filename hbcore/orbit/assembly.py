@@ -50,7 +50,8 @@ orbit's mode:
     constraint's);
 :class:`StatefulTerm`
     a :class:`~hbcore.switching.StatefulLaw` on ``x = Wᵀq`` with a state ``s`` in ``y = (q, q', s)``:
-    its force ``W f`` and partials in ``(q, q', s)``, its rate ``s'`` with ``∂s'/∂y``, its guards.
+    its force ``W f`` and partials in ``(q, q', s)``, its rate ``s'`` with ``∂s'/∂y``, its guards
+    with their gradients in ``y`` and its resets with ``∂y⁺/∂y`` (what the saltation matrices need).
 
 A mode-dependent term answers ``forces(modes, q, q', y, τ, Ω, jac) -> (F, ∂F/∂q, ∂F/∂q', ∂F/∂s)``
 (or ``None``: no force in this mode) and ``power(...)``; :class:`~hbcore.orbit.hybrid.HybridSystem`
@@ -465,6 +466,33 @@ class StatefulTerm:
         m = self.m
         return (float(h), np.asarray(hx, dtype=float).reshape(m), np.asarray(hv, dtype=float).reshape(m),
                 np.atleast_1d(np.asarray(hs, dtype=float)), float(ht))
+
+    def guard_gradient(self, mode, key, y, tau, omega, dim):
+        """``(h, ∇h (dim,), ∂h/∂τ)`` of guard ``key`` in ``mode``, the gradient in ``y = (q, q', s)``."""
+        h, hx, hv, hs, ht = self.guard(mode, key, y, tau, omega)
+        n, W = self.n, self.W
+        grad = np.zeros(dim)
+        grad[:n] = W @ hx
+        grad[n:2 * n] = W @ hv
+        grad[self.states] = hs
+        return h, grad, ht
+
+    def reset(self, mode, key, y, tau, omega, *, jac=True):
+        """``(new modes, y⁺ (dim,), ∂y⁺/∂y (dim, dim) or None without jac)`` after guard ``key``
+        fired in ``mode``: the law's transition of its own state, the rest of ``y`` kept."""
+        x, v = self.inputs(y)
+        sl, ns, m, n, W = self.states, self.n_states, self.m, self.n, self.W
+        new_mode, s_new, Rx, Rv, Rs = self.law.transition(mode, key, x, v, y[sl], tau, omega)
+        y_new = y.copy()
+        y_new[sl] = s_new
+        if not jac:
+            return new_mode, y_new, None
+        R = np.eye(y.size)
+        R[sl] = 0.0
+        R[sl, :n] = np.asarray(Rx, dtype=float).reshape(ns, m) @ W.T
+        R[sl, n:2 * n] = np.asarray(Rv, dtype=float).reshape(ns, m) @ W.T
+        R[sl, sl] = np.asarray(Rs, dtype=float).reshape(ns, ns)
+        return new_mode, y_new, R
 
     def power(self, modes, q, qd, y, tau, omega):
         """``f · v``, the power it takes at the state ``y``."""

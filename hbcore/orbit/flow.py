@@ -240,7 +240,7 @@ class PeriodFlow:
         for e in evs:
             fn = e[2]
             if e[0] == "guard" and h.affine_states:  # an affine guard: its gradient at y0 holds everywhere
-                g0, grad = self._guard_gradient(e, y0, t0, modes)
+                g0, grad, _ = h.guard_gradient(e[1], h.state_modes(modes, e[1]), e[3], y0, t0)
                 g = g0 + (Z[:, :m] - y0) @ grad
                 fn = lambda t, z, g0=g0, grad=grad: g0 + (z - y0) @ grad  # noqa: E731
             else:
@@ -267,18 +267,6 @@ class PeriodFlow:
         Phi = E[:m, :m] @ Phi0 if variational else None
         self.n_fev += k
         return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
-
-    def _guard_gradient(self, e, y, t, modes):
-        """``(h, ∇h)`` of guard event ``e`` of a stateful law at state ``y`` (dim,)."""
-        h = self.h
-        k, key = e[1], e[3]
-        W, sl = h.stateful[k].W, h.stateful[k].states
-        g, gx, gv, gs, _ = h.law_guard(k, h.state_modes(modes, k), key, y, t)
-        grad = np.zeros(h.dim)
-        grad[:h.n] = W @ gx
-        grad[h.n:2 * h.n] = W @ gv
-        grad[sl] = gs
-        return g, grad
 
     def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
         """Every coordinate locked (sticking directions span the space): the state is constant,
@@ -497,11 +485,11 @@ class PeriodFlow:
         av = 1.0 + float(np.max(np.abs(y[n:2 * n])))
         aF = 1.0 + float(np.max(np.abs(F)))
         for k, term in enumerate(h.stateful):
-            W, sl = term.W, term.states
+            sl = term.states
             mode = h.state_modes(modes, k)
             for key, direction in term.law.guards(mode):
-                g, gx, gv, gs, gt = h.law_guard(k, mode, key, y, t)
-                gx, gv = W @ gx, W @ gv  # gradients in q, q'
+                g, grad, gt = h.guard_gradient(k, mode, key, y, t)
+                gx, gv, gs = grad[:n], grad[n:2 * n], grad[sl]
                 as_ = 1.0 + float(np.max(np.abs(y[sl]))) if gs.size else 1.0
                 scale = float(np.abs(gx).sum()) * aq + float(np.abs(gv).sum()) * av + float(np.abs(gs).sum()) * as_
                 if abs(g) > 1e-9 * scale:
@@ -517,28 +505,11 @@ class PeriodFlow:
     def _guard(self, t, y, Phi, modes, k, key, variational):
         """Apply guard ``key`` of stateful element ``k`` at ``t``: new modes, reset state, saltation."""
         h = self.h
-        n, m = h.n, h.dim
-        law, W, sl = h.stateful[k].law, h.stateful[k].W, h.stateful[k].states
         mode = h.state_modes(modes, k)
-        x, v = h.local_inputs(k, y)
-        ns, mi = sl.stop - sl.start, W.shape[1]
-        new_mode, s_new, Rx, Rv, Rs = law.transition(mode, key, x, v, y[sl], h.law_time(t), h.omega)
-        Rx = np.asarray(Rx, dtype=float).reshape(ns, mi)
-        Rv = np.asarray(Rv, dtype=float).reshape(ns, mi)
-        y_new = y.copy()
-        y_new[sl] = s_new
+        new_mode, y_new, R = h.reset(k, mode, key, y, t, jac=variational)
         new_modes = h.release(t, y_new, h.with_state_modes(modes, k, new_mode))
         if variational:
-            _, hx, hv, hs, ht = h.law_guard(k, mode, key, y, t)
-            grad = np.zeros(m)
-            grad[:n] = W @ hx
-            grad[n:2 * n] = W @ hv
-            grad[sl] = hs
-            R = np.eye(m)
-            R[sl] = 0.0
-            R[sl, :n] = Rx @ W.T
-            R[sl, n:2 * n] = Rv @ W.T
-            R[sl, sl] = np.asarray(Rs, dtype=float).reshape(ns, ns)
+            _, grad, ht = h.guard_gradient(k, mode, key, y, t)
             S = hybrid_saltation(h.field(t, y, modes), h.field(t, y_new, new_modes), grad, ht, R)
             Phi = S @ Phi
         self.saltation = S if variational else None

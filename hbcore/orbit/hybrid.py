@@ -211,6 +211,14 @@ class HybridSystem:
         """``(h, ∂h/∂x (m,), ∂h/∂v (m,), ∂h/∂s (n_s,), ∂h/∂τ)`` of guard ``key`` of law ``k``."""
         return self.stateful[k].guard(mode, key, y, self.law_time(t), self.omega)
 
+    def guard_gradient(self, k, mode, key, y, t):
+        """``(h, ∇h (dim,), ∂h/∂τ)`` of guard ``key`` of stateful law ``k`` at the state ``y`` (dim,)."""
+        return self.stateful[k].guard_gradient(mode, key, y, self.law_time(t), self.omega, self.dim)
+
+    def reset(self, k, mode, key, y, t, *, jac=True):
+        """``(new law modes, y⁺, ∂y⁺/∂y or None)`` after guard ``key`` of stateful law ``k`` fired."""
+        return self.stateful[k].reset(mode, key, y, self.law_time(t), self.omega, jac=jac)
+
     def state_modes(self, modes, k):
         """Mode tuple of stateful element ``k`` inside the full mode tuple."""
         return tuple(modes[self.stateful[k].modes])
