@@ -194,6 +194,13 @@ def test_bad_input_names_the_argument(fold_curve):
                                           coefficients=hbcore.solve(duffing(0.5), 1.0, BASIS).coefficients)
     with pytest.raises(hbcore.ArgumentError, match="`start` is not a fold point"):
         hbcore.bifurcation_curve(duffing, regular, (0.05, 1.0), lam0=0.5)
+    # a fold is not a bifurcation of the other kinds: each condition refuses it, naming `start`
+    for kind, why in (("period_doubling", "`start` is not a period_doubling point .* could not be met near it"),
+                      ("branch_point", "`start` is not a branch_point point .* could not be met near it"),
+                      ("neimark_sacker", "`start` is not a neimark_sacker point: no complex multiplier pair"),
+                      ("peak", "`start` of a peak curve must be the PeakPoint")):
+        with pytest.raises(hbcore.ArgumentError, match=why):
+            hbcore.bifurcation_curve((duffing(0.5), "forcing_scale"), fold, (0.5, 1.5), kind=kind)
 
 
 def test_a_curve_that_cannot_go_on_ends_with_a_status_and_keeps_its_points(fold_curve):
