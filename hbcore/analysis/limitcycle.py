@@ -45,6 +45,7 @@ from ..curves import per_dof
 from ..errors import DeclarationError
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
+from ..orbit.family import SystemProblems
 from ..orbit.harmonic import HBProblem
 from ..results import ResponseSpecialPoint, Solution, iterate
 from ..system import System
@@ -98,14 +99,9 @@ class CycleProblem(UnknownFrequency):
     def __init__(self, system, basis, parameter=None):
         systems = _family(system, parameter)
         base = HBProblem(system, basis)
-
-        def family(lam):
-            sysl = systems(lam)
-            if not isinstance(sysl, System):
-                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
-            return HBProblem(sysl, base.basis)
-
-        super().__init__(base, None if systems is None else family)
+        # the problems at λ built on the structure of the last one (SystemProblems)
+        family = None if systems is None else SystemProblems(systems, base.basis, size=8, template=base)
+        super().__init__(base, family)
         self.parameter = parameter
 
     #: The :class:`HBProblem` at λ (old spelling of :meth:`at`).

@@ -4,6 +4,7 @@ Sympy or strings; sympy derives the partial derivatives and the law is compiled 
 vectorised numpy (:mod:`hbcore.compile`).
 """
 
+import functools
 import keyword
 import logging
 import math
@@ -55,6 +56,28 @@ def _is_number(value):
 
 
 def _parse(name, expr, symbols):
+    """``expr`` (a string, number or sympy expression) as a checked sympy expression in ``symbols``.
+
+    Memoised on the argument's name, the input (and its type: ``1`` and ``1.0`` are different
+    laws) and the symbol table: a family that declares the same law at every λ (a new load or
+    new parameter values, ``λ -> System``) parses and checks it once (0.45 of 0.59 ms a system on
+    the fig5_boundaries family).  The result is an immutable sympy expression; a refused law
+    raises every time (errors are not memoised).
+    """
+    try:
+        return _parse_memo(name, type(expr), expr, tuple(symbols.items()))
+    except TypeError as exc:  # an unhashable input: refused (or parsed) by the plain path
+        if "unhashable" not in str(exc):
+            raise
+        return _parse_unmemoised(name, expr, symbols)
+
+
+@functools.lru_cache(maxsize=512)
+def _parse_memo(name, kind, expr, symbols):
+    return _parse_unmemoised(name, expr, dict(symbols))
+
+
+def _parse_unmemoised(name, expr, symbols):
     if isinstance(expr, sympy.Basic):
         out = check_law(name, expr)
     elif _is_number(expr):

@@ -12,7 +12,7 @@ assembly
     The one element dispatch: element kinds (:func:`~.assembly.kind_of`), time-domain forces.
 harmonic
     :class:`HBProblem`, harmonic balance with AFT (its parts ``harmonic_linear``, ``harmonic_terms``,
-    ``harmonic_lowrank``; condensation: :mod:`.condensed`).
+    ``harmonic_lowrank``, ``harmonic_build``; condensation: :mod:`.condensed`).
 torus
     :class:`QuasiPeriodicProblem`, harmonic balance on the torus (two base frequencies).
 hybrid

@@ -20,11 +20,75 @@ from .assembly import direction
 from .problem import OrbitProblem
 from ..system import System
 
-__all__ = ["PARAMETERS", "ResponseFamily", "StabilityTests"]
+__all__ = ["PARAMETERS", "REUSE_STRUCTURE", "ResponseFamily", "StabilityTests", "SystemProblems"]
 
 #: The built-in continuation parameters (besides the nonlinearities' own and a callable family).
 PARAMETERS = ("omega", "forcing_scale", "damping_scale")
 
+#: :class:`SystemProblems` builds each problem on the last one's structure
+#: (:meth:`HBProblem.for_system`); ``False`` builds every one from scratch (the same problems,
+#: bit for bit: the reference the tests compare the reuse with).
+REUSE_STRUCTURE = True
+
+
+class SystemProblems:
+    """``λ -> HBProblem``: the harmonic-balance problems of a family of systems on one basis.
+
+    A continuation in λ asks for a problem at every corrector iterate and at ``λ ± h`` of each
+    difference in λ, ~20 new values of λ a point.  Each new problem is built on the structure
+    of the last one (:meth:`HBProblem.for_system`: the basis's derivative matrix and the
+    Kronecker pattern of the linear part are shared where the patterns of ``M``, ``C``, ``K``
+    are the same; the values, forcing and element plans are the system's own) and the last
+    ``size`` are kept.  A family whose structure changes with λ gets problems built from
+    scratch where it changes.  The problems equal ``HBProblem(systems(λ), basis)`` bit for bit.
+
+    Parameters
+    ----------
+    systems : callable
+        ``(*key) -> System``: ``λ -> System``, or ``(λ, μ) -> System`` for two parameters.
+    basis : FourierBasis
+    size : int
+        Problems kept (least recently used dropped first).
+    template : HBProblem or None
+        A problem already built to build the first one on (e.g. a family's base problem).
+
+    Raises
+    ------
+    TypeError
+        When ``systems`` returns something else than an :class:`~hbcore.System`.
+    """
+
+    def __init__(self, systems, basis, *, size=64, template=None):
+        self.systems = systems
+        self.basis = basis
+        self.size = int(size)
+        self._last = template
+        self._cache = OrderedDict()
+
+    def __call__(self, *key):
+        key = tuple(float(k) for k in key)
+        p = self._cache.get(key)
+        if p is not None:
+            self._cache.move_to_end(key)
+            return p
+        sysl = self.systems(*key)
+        if not isinstance(sysl, System):
+            raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
+        p = self.problem(sysl)
+        self._cache[key] = p
+        if len(self._cache) > self.size:
+            self._cache.popitem(last=False)
+        return p
+
+    def problem(self, system):
+        """The problem of ``system`` on the basis (not cached), on the last problem's structure."""
+        last = self._last
+        if REUSE_STRUCTURE and type(last) is HBProblem:  # (a condensed base builds plain problems, as before)
+            p = last.for_system(system, self.basis)
+        else:
+            p = HBProblem(system, self.basis)
+        self._last = p
+        return p
 
 
 
@@ -55,7 +119,6 @@ class ResponseFamily(OrbitProblem):
         self.system = system
         self.parameter = parameter
         self.omega_fixed = omega
-        self._cache = OrderedDict()
         if callable(parameter) and not isinstance(parameter, str):
             self.kind = "family"
             self.family = parameter
@@ -82,6 +145,7 @@ class ResponseFamily(OrbitProblem):
         if self.kind == "damping_scale":
             D = self.basis.derivative_matrix()
             self._CD = np.kron(system.damping, D)
+        self._problems = SystemProblems(self._system_at, self.basis, size=8, template=self.base)
 
     # -- the system at λ ------------------------------------------------------------------
     def omega(self, lam):
@@ -91,26 +155,18 @@ class ResponseFamily(OrbitProblem):
         """An :class:`HBProblem` of the system at λ (the base problem when λ does not change J)."""
         if self.kind in ("omega", "forcing_scale"):
             return self.base
-        key = float(lam)
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
+        return self._problems(lam)
+
+    def _system_at(self, key):
+        """The system at λ = ``key`` (for the problems of :meth:`problem_at`)."""
         if self.kind == "damping_scale":
-            sysl = self.system.replace(damping=key * self.system.damping)
-        elif self.kind == "element":
+            return self.system.replace(damping=key * self.system.damping)
+        if self.kind == "element":
             els = list(self.system.nonlinearities)
             for i in self.owners:
                 els[i] = els[i].with_params(**{self.name: key})
-            sysl = self.system.replace(nonlinearities=tuple(els))
-        else:
-            sysl = self.family(key)
-            if not isinstance(sysl, System):
-                raise TypeError(f"the `parameter` family must return an hbcore.System, got {type(sysl).__name__}.")
-        p = HBProblem(sysl, self.basis)
-        self._cache[key] = p
-        if len(self._cache) > 8:
-            self._cache.popitem(last=False)
-        return p
+            return self.system.replace(nonlinearities=tuple(els))
+        return self.family(key)
 
     at = problem_at
 

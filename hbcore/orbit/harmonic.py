@@ -30,15 +30,15 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from .. import _memory
 from ..elements import ElementForces, SampleGrid
 from ..errors import AliasingWarning, ArgumentTypeError, DeclarationError
-from ..fourier import AFT_BYTES_PER_SAMPLE, FourierBasis
+from ..fourier import FourierBasis
 from ..system import System
 from .problem import OrbitProblem
 from .assembly import direction, kind_of, needs_balance
 from .harmonic_linear import (FULL_FACTOR_MAX_COEF, FULL_FACTOR_MAX_ENTRIES, LINEAR_CSR_MIN_UNKNOWNS,  # noqa: F401
                               SWAP as _SWAP, LinearPart, full_factor, kron_nonzeros)
+from .harmonic_build import Construction
 from .harmonic_lowrank import LowRankChanges
 from .harmonic_terms import (Evaluation, multi_blocks, multi_domega, multi_residual, multi_setup,  # noqa: F401
                              multi_velocity_blocks, tangent_block)
@@ -87,7 +87,7 @@ class _Plan:
 
 
 
-class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
+class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
     """Residual, Jacobian and ``∂R/∂Ω`` of one system on one Fourier basis.
 
     Parameters
@@ -139,33 +139,39 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
         if not isinstance(basis, FourierBasis):
             raise ArgumentTypeError(f"`basis` must be an hbcore.FourierBasis, got {type(basis).__name__}.")
         nu = basis.subharmonic
-        for i, e in enumerate(system.nonlinearities):
-            kappa = int(getattr(e, "kappa", 1))
-            if nu % kappa:
-                raise DeclarationError(
-                    f"`subharmonic` = {nu} must be a multiple of the load index kappa = {kappa} of "
-                    f"nonlinearities[{i}] ({e!r}): the response period must contain whole load periods."
-                )
-        for kind in ("sin", "cos"):
-            for order in system.forcing[kind]:
-                if isinstance(order, tuple):
+        tpl = self._template
+        # built on a problem of the same elements (the same objects) on the same basis: what
+        # depends on the elements and the basis alone is that problem's (for_system)
+        same = (tpl is not None and tpl._given_basis == basis and tpl.n_dof == system.n_dof
+                and len(tpl.elements) == len(system.nonlinearities)
+                and all(a is b for a, b in zip(tpl.elements, system.nonlinearities)))
+        if not same:
+            for i, e in enumerate(system.nonlinearities):
+                kappa = int(getattr(e, "kappa", 1))
+                if nu % kappa:
                     raise DeclarationError(
-                        f"forcing {kind} key {order} is a two-frequency (torus) key; solve such a system with "
-                        "hbcore.solve_quasiperiodic(system, (omega1, omega2), basis)."
+                        f"`subharmonic` = {nu} must be a multiple of the load index kappa = {kappa} of "
+                        f"nonlinearities[{i}] ({e!r}): the response period must contain whole load periods."
                     )
-                n = order * nu
-                if n.denominator != 1 or n > basis.n_freq:
-                    raise DeclarationError(
-                        f"forcing {kind} at {order}·Ω is not among the harmonics n/{nu}·Ω, n = 1..{basis.n_freq}, "
-                        "of the basis; raise `subharmonic` or `n_harmonics`."
-                    )
-        required = [e.required_samples(basis) for e in system.nonlinearities]
-        required = max((r for r in required if r is not None), default=0)
+        # the forcing's columns (checked against the basis); the template's for the same keys
+        keys = tuple((kind, tuple(system.forcing[kind])) for kind in ("sin", "cos"))
+        if tpl is not None and tpl._given_basis == basis and tpl._forcing_keys == keys:
+            slots = tpl._forcing_slots
+        else:
+            slots = self._forcing_columns(system, basis)
+        self._forcing_keys, self._forcing_slots = keys, slots
+        self._given_basis = basis  # before any enlargement: what for_system builds on
+        if same:
+            required = tpl._required
+        else:
+            required = [e.required_samples(basis) for e in system.nonlinearities]
+            required = max((r for r in required if r is not None), default=0)
+        self._required = required
         if required > basis.n_samples:
             if basis.auto_samples:
                 k = int(2 ** int(np.ceil(np.log2(required))))
                 logger.info("enlarging n_samples from %d to %d for exact AFT", basis.n_samples, k)
-                basis = FourierBasis(basis.n_harmonics, basis.subharmonic, k, auto_samples=True)
+                basis = tpl.basis if same else FourierBasis(basis.n_harmonics, basis.subharmonic, k, auto_samples=True)
             else:
                 warnings.warn(
                     f"`n_samples` = {basis.n_samples} is below the aliasing bound {required} of the "
@@ -180,23 +186,33 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
         self.n_coef = basis.n_coef
         self.n_unknowns = self.n_dof * self.n_coef
         self.elements = tuple(system.nonlinearities)
-        self._check_sample_memory()
+        if not same:
+            self._check_sample_memory()
         nc = self.n_coef
         if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
             raise ArgumentTypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
-        # D as CSR (build time): the dense (n_coef, n_coef) one costs 35 ms at Nh = 1000
-        o = basis.orders
-        self._D = scipy.sparse.csr_matrix(
-            (np.concatenate([-o, o]), (np.concatenate([basis.sin_index, basis.cos_index]),
-                                       np.concatenate([basis.cos_index, basis.sin_index]))),
-            shape=(basis.n_coef, basis.n_coef))
+        if tpl is not None and tpl.basis == basis:
+            self._D = tpl._D  # the basis alone defines these (never modified)
+            self._phases_nu = tpl._phases_nu
+        else:
+            # D as CSR (build time): the dense (n_coef, n_coef) one costs 35 ms at Nh = 1000
+            o = basis.orders
+            self._D = scipy.sparse.csr_matrix(
+                (np.concatenate([-o, o]), (np.concatenate([basis.sin_index, basis.cos_index]),
+                                           np.concatenate([basis.cos_index, basis.sin_index]))),
+                shape=(basis.n_coef, basis.n_coef))
+            # response phases times ν: the AFT sample times are these over Ω (FourierBasis.time_samples)
+            self._phases_nu = basis.phases() * basis.subharmonic
         self._orders = basis.orders
-        W = []
-        for e in self.elements:
-            if kind_of(e).multi:  # several inputs: their support, for the sparsity estimate only
-                W.append(np.any(np.asarray(e.directions, dtype=float) != 0, axis=1).astype(float))
-                continue
-            W.append(direction(e))
+        if same:
+            W = tpl._W
+        else:
+            W = []
+            for e in self.elements:
+                if kind_of(e).multi:  # several inputs: their support, for the sparsity estimate only
+                    W.append(np.any(np.asarray(e.directions, dtype=float) != 0, axis=1).astype(float))
+                    continue
+                W.append(direction(e))
         self._requested_sparse = sparse
         self.sparse = False if sparse is None else bool(sparse)
         if sparse is None:
@@ -204,68 +220,28 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
         self._setup_linear(system)
         P = np.zeros((system.n_dof, nc))
         P[:, 0] = system.forcing["const"]
-        for kind, offset in (("sin", -1), ("cos", 0)):
-            for order, amp in system.forcing[kind].items():
-                n = int(order * nu)
-                P[:, 2 * n + offset] += amp
+        for kind, order, col in slots:
+            P[:, col] += system.forcing[kind][order]
         self.forcing = P
         self._forcing_flat = P.ravel()
         self.residual_scale = float(np.max(np.abs(P))) or 1.0
+        self._same_elements = same
         self._set_directions(W)
         self._cache_key = None
         self._cache = None
         self._kcm = {}
-        # response phases times ν: the AFT sample times are these over Ω (FourierBasis.time_samples)
-        self._phases_nu = basis.phases() * basis.subharmonic
         self._grid = None
         self._lin_cache = None
         self._coo_cache = None
 
     # ------------------------------------------------------------------ set-up
-    def _choose_sparse(self, system, W):
-        """Sparse assembly iff the assembled Jacobian is large and sparse enough (class docstring)."""
-        n = self.n_unknowns
-        if n < self.SPARSE_MIN_UNKNOWNS:
-            return False
-        nc = self.n_coef
-        lin = None
-        for m in (system.stiffness, system.damping, system.mass):
-            pat = scipy.sparse.csr_matrix(m) != 0
-            lin = pat if lin is None else (lin + pat)
-        # per DOF pair of the linear part: at most 3 entries per row (I, D and D² patterns)
-        nnz = 3.0 * nc * lin.nnz
-        for e, w in zip(self.elements, W):
-            s = np.count_nonzero(w)
-            cols = s
-            if needs_balance(e):
-                coupled = np.asarray(abs(scipy.sparse.csr_matrix(w[None, :]) @ lin).todense()).ravel() != 0
-                coupled[np.nonzero(w)[0]] = True
-                cols = max(int(coupled.sum()), 1) if np.any(coupled) else system.n_dof
-            nnz += float(s) * cols * nc * nc
-        return nnz <= self.SPARSE_DENSITY * float(n) * n
-
-    def _check_sample_memory(self):
-        # the basis checked one element's samples; every element and every DOF's states count
-        k, n_el = self.basis.n_samples, max(1, len(self.elements))
-        _memory.require(
-            (AFT_BYTES_PER_SAMPLE * n_el + 4 * 8.0 * self.n_dof) * k,
-            f"`n_samples` = {k} with {len(self.elements)} elements on n_dof = {self.n_dof}: their AFT samples "
-            f"({AFT_BYTES_PER_SAMPLE} bytes a sample and element, 32 a sample and DOF)",
-            "use fewer samples (the default n_samples is enough for smooth laws) or fewer elements.",
-        )
-
-    def _check_dense_memory(self):
-        n = self.n_unknowns
-        # the Kronecker factors K, C, M, the cached linear Jacobian, the Jacobian and its LU
-        _memory.require(
-            6 * 8.0 * n * n,
-            f"`basis` with n_harmonics = {self.basis.n_harmonics} (n_coef = {self.n_coef}) on a system of "
-            f"n_dof = {self.n_dof} gives {n} unknowns; its dense Jacobian ({n}² doubles, 6 copies)",
-            "use fewer harmonics, `sparse=True` for a sparse system, or hbcore.CondensedProblem "
-            "(condense=True) when few DOFs are nonlinear.",
-        )
-
     def _set_directions(self, W):
+        tpl = self._template
+        if self.__dict__.get("_same_elements") and not any(p.balance for p in tpl._plans):
+            # the same elements: the same plans (a balance element's columns follow the matrices)
+            for name in ("_W", "_wtw", "_support", "multi_inputs", "_order", "_plans", "_n_local"):
+                setattr(self, name, getattr(tpl, name))
+            return
         self._W = list(W)
         self._wtw = [float(w @ w) for w in self._W]
         self._support = [np.nonzero(w)[0] for w in self._W]
@@ -693,3 +669,7 @@ class HBProblem(LinearPart, LowRankChanges, OrbitProblem):
     def __repr__(self):
         mode = ", sparse" if self.sparse else ""
         return f"<{type(self).__name__}: {self.system!r} on {self.basis!r}, {self.n_unknowns} unknowns{mode}>"
+
+
+# for_system shares structure between HBProblems (a subclass such as CondensedProblem builds its own)
+HBProblem._structure_type = HBProblem

@@ -14,54 +14,90 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 
-__all__ = ["FULL_FACTOR_MAX_COEF", "FULL_FACTOR_MAX_ENTRIES", "LINEAR_CSR_MIN_UNKNOWNS", "LinearPart", "SWAP",
-           "full_factor", "kron_nonzeros"]
+__all__ = ["FULL_FACTOR_MAX_COEF", "FULL_FACTOR_MAX_ENTRIES", "KronStructure", "LINEAR_CSR_MIN_UNKNOWNS",
+           "LinearPart", "SWAP", "full_factor", "kron_nonzeros"]
 
 #: Which spectra of a non-balance element enter its Jacobian block as ``P·Π`` (the ∂f/∂x' one).
 SWAP = {("d_x",): (False,), ("d_v",): (True,), ("d_x", "d_v"): (False, True)}
 
 
 # --- build-time structure of the linear Jacobian ------------------------------------------------
+class KronStructure:
+    """Where ``Σ_i kron(A_i, B_i)`` (n × n) can be non-zero, from the patterns of the ``A_i``.
+
+    ``mats``: the (n_dof, n_dof) matrices ``A_i``; ``factors``: the ``B_i``, each an
+    (n_coef, n_coef) matrix (dense or sparse, without duplicate entries) or a vector (a
+    diagonal).  The structure depends on the non-zero patterns of the ``A_i`` and on the
+    ``B_i`` alone, so a system whose matrices change values but not patterns (the system of a
+    family at another λ) reuses it: :meth:`nonzeros` of its matrices is what
+    :func:`kron_nonzeros` would return for them, bit for bit (the same products, placed the
+    same way).
+    """
+
+    def __init__(self, mats, factors, n):
+        self.n = n
+        self.patterns = tuple(self.pattern(A) for A in mats)
+        self._terms = []  # per term: (rows, cols of A's non-zeros, B's values)
+        flat = []
+        for A, B in zip(mats, factors):
+            A = self._dense(A)
+            if scipy.sparse.issparse(B):
+                B = B.tocoo()
+                bi, bj, bv = B.row, B.col, B.data.astype(float)
+            elif np.ndim(B) == 1:
+                B = np.asarray(B, dtype=float)
+                bi = np.flatnonzero(B)
+                bj, bv = bi, B[bi]
+            else:
+                B = np.asarray(B, dtype=float)
+                bi, bj = np.nonzero(B)
+                bv = B[bi, bj]
+            ai, aj = np.nonzero(A)
+            nb = B.shape[0]
+            rows = (ai[:, None] * nb + bi[None, :]).ravel()
+            cols = (aj[:, None] * nb + bj[None, :]).ravel()
+            flat.append(rows * n + cols)
+            self._terms.append((ai, aj, bv))
+        self.nz = np.unique(np.concatenate(flat))
+        self._slots = tuple(np.searchsorted(self.nz, f) for f in flat)
+
+    @staticmethod
+    def _dense(A):
+        return np.asarray(A.toarray() if scipy.sparse.issparse(A) else A, dtype=float)
+
+    @classmethod
+    def pattern(cls, A):
+        """The structural non-zeros of ``A`` (bool, (n_dof, n_dof)): what the structure depends on."""
+        return cls._dense(A) != 0
+
+    def fits(self, mats):
+        """Whether ``mats`` have the non-zero patterns this structure was built from."""
+        return len(mats) == len(self.patterns) and all(
+            np.array_equal(self.pattern(A), p) for A, p in zip(mats, self.patterns))
+
+    def nonzeros(self, mats):
+        """``(nz, vals)`` of :func:`kron_nonzeros` for matrices ``mats`` of this structure's patterns."""
+        vals = []
+        for A, (ai, aj, bv), slots in zip(mats, self._terms, self._slots):
+            out = np.zeros(self.nz.size)
+            out[slots] = (self._dense(A)[ai, aj][:, None] * bv[None, :]).ravel()
+            vals.append(out)
+        keep = np.zeros(self.nz.size, dtype=bool)
+        for v in vals:
+            keep |= v != 0  # a product that underflowed to zero is no structural non-zero
+        return self.nz[keep], tuple(v[keep] for v in vals)
+
+
 def kron_nonzeros(mats, factors, n):
     """Flat non-zeros of ``Σ_i kron(A_i, B_i)`` (n × n) and each term's values there.
 
-    ``mats``: the (n_dof, n_dof) matrices ``A_i``; ``factors``: the ``B_i``, each an
-    (n_coef, n_coef) matrix (dense or sparse, without duplicate entries) or a vector (a diagonal).  Returns ``(nz, vals)``: ``nz`` the sorted
+    ``mats``, ``factors`` as :class:`KronStructure`'s.  Returns ``(nz, vals)``: ``nz`` the sorted
     flat indices where some term is non-zero (``np.flatnonzero`` order), ``vals`` one array per
     term, ``kron(A_i, B_i).ravel()[nz]`` bit for bit.  Built from the non-zeros of the factors:
     the dense Kronecker products cost O(n²) memory passes (0.3-0.4 s at Nh = 1000, 2001
     unknowns), this costs O(nnz).
     """
-    rows, cols, terms = [], [], []
-    for t, (A, B) in enumerate(zip(mats, factors)):
-        A = np.asarray(A.toarray() if scipy.sparse.issparse(A) else A, dtype=float)
-        if scipy.sparse.issparse(B):
-            B = B.tocoo()
-            bi, bj, bv = B.row, B.col, B.data.astype(float)
-        elif np.ndim(B) == 1:
-            B = np.asarray(B, dtype=float)
-            bi = np.flatnonzero(B)
-            bj, bv = bi, B[bi]
-        else:
-            B = np.asarray(B, dtype=float)
-            bi, bj = np.nonzero(B)
-            bv = B[bi, bj]
-        ai, aj = np.nonzero(A)
-        nb = B.shape[0]
-        rows.append((ai[:, None] * nb + bi[None, :]).ravel())
-        cols.append((aj[:, None] * nb + bj[None, :]).ravel())
-        terms.append((A[ai, aj][:, None] * bv[None, :]).ravel())
-    flat = [r * n + c for r, c in zip(rows, cols)]
-    nz = np.unique(np.concatenate(flat))
-    vals = []
-    for f, v in zip(flat, terms):
-        out = np.zeros(nz.size)
-        out[np.searchsorted(nz, f)] = v
-        vals.append(out)
-    keep = np.zeros(nz.size, dtype=bool)
-    for v in vals:
-        keep |= v != 0  # a product that underflowed to zero is no structural non-zero
-    return nz[keep], tuple(v[keep] for v in vals)
+    return KronStructure(mats, factors, n).nonzeros(mats)
 # --- end of the build-time structure ----------------------------------------------------------
 
 
@@ -95,6 +131,9 @@ def full_factor(c):
 class LinearPart:
     """The linear operator of :class:`~hbcore.orbit.harmonic.HBProblem` (module docstring)."""
 
+    #: the problem whose structure this one is being built on (set during construction only)
+    _template = None
+
     def _stiffness_row_pattern(self, w):
         """Structural non-zeros of ``wᵀK``, ``wᵀC``, ``wᵀM`` combined, shape (n_dof,)."""
         s = self.system
@@ -122,8 +161,24 @@ class LinearPart:
             self._check_dense_memory()
             # At most 3·n_coef non-zeros per DOF pair (I, D and D² patterns): a new frequency
             # fills them into zeros, and the Jacobian adds them alone, instead of n² passes.
-            self._lin_nz, self._lin_vals = kron_nonzeros(
-                (system.stiffness, system.damping, system.mass), (np.ones(nc), D, D2), self.n_unknowns)
+            mats = (system.stiffness, system.damping, system.mass)
+            # a problem built on another's structure (HBProblem.for_system) reuses it when the
+            # patterns of M, C, K and the basis are the same: only the values are new
+            tpl = self._template
+            struct = None if tpl is None else tpl.__dict__.get("_kron_structure")
+            if struct is not None and (struct.n != self.n_unknowns or tpl.basis != self.basis):
+                struct = None
+            if struct is not None and all(np.array_equal(a, b) for a, b in zip(mats, tpl._kron_mats)):
+                # the same matrices (a family in the forcing or the laws): the same non-zeros
+                self._lin_nz, self._lin_vals = tpl._lin_nz, tpl._lin_vals
+            else:
+                if struct is None or not struct.fits(mats):
+                    struct = KronStructure(mats, (np.ones(nc), D, D2), self.n_unknowns)
+                self._lin_nz, self._lin_vals = struct.nonzeros(mats)
+            self._kron_structure, self._kron_mats = struct, mats
+            if (tpl is not None and struct is tpl.__dict__.get("_kron_structure")
+                    and "_lin_csr_struct" in tpl.__dict__ and np.array_equal(self._lin_nz, tpl._lin_nz)):
+                self._lin_csr_struct = tpl._lin_csr_struct  # (row pointers, columns: of _lin_nz alone)
     def _linear_matrix(self, omega):
         """The linear Jacobian at ``omega`` (dense or CSR), freshly assembled."""
         if self._lin_nz is None:

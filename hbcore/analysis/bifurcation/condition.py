@@ -46,7 +46,7 @@ import numpy as np
 
 from ...errors import ArgumentError
 from ...orbit.constraints import UnknownFrequency, extend
-from ...orbit.family import ResponseFamily
+from ...orbit.family import ResponseFamily, SystemProblems
 from ...orbit.harmonic import HBProblem
 from ...results import Solution
 from ...system import System
@@ -161,9 +161,10 @@ class Setup:
         if self.pair is not None:
             return FamilyFrequency(ResponseFamily(self.pair[0], basis, self.pair[1], 1.0))
         # the λ values of a step come back (λ ± h of ∂/∂λ for R and for the condition, the
-        # located points): keep more problems than UnknownFrequency's own cache of 8
-        problems = functools.lru_cache(maxsize=64)(lambda lam: HBProblem(self.system(lam), basis))
-        return UnknownFrequency(problems(float(self.lam0)), problems)
+        # located points): keep more problems than UnknownFrequency's own cache of 8; each new
+        # one is built on the last one's structure
+        problems = SystemProblems(self.system, basis, size=64)
+        return UnknownFrequency(problems(self.lam0), problems)
 
 
 class FamilyFrequency(UnknownFrequency):

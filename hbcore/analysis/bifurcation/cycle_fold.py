@@ -13,11 +13,10 @@ difference of the Jacobian of ``G = [R; phase]`` over ``(a, ω, μ)``
 (:class:`~hbcore.orbit.singular.JacobianBlock`); ``∂R/∂μ`` and ``∂R/∂λ`` are central differences.
 """
 
-import functools
-
 import numpy as np
 
 from ...orbit.constraints import difference
+from ...orbit.family import SystemProblems
 from ...orbit.harmonic import HBProblem
 from ...orbit.singular import JacobianBlock, Singular
 from ...results import Solution
@@ -36,11 +35,9 @@ class _Cycles:
 
     def __init__(self, systems, basis, n):
         self.systems, self.basis, self.n = systems, basis, n
-        # a step asks for the same (λ, μ) and (λ ± h, μ), (λ, μ ± h) again
-        self._problem = functools.lru_cache(maxsize=64)(self._build)
-
-    def _build(self, lam, mu):
-        return HBProblem(self.systems(lam, mu), self.basis)
+        # a step asks for the same (λ, μ) and (λ ± h, μ), (λ, μ ± h) again; each new problem is
+        # built on the last one's structure
+        self._problem = SystemProblems(self.systems, self.basis, size=64)
 
     def _r(self, u, lam, mu=None):
         p = self._problem(float(lam), float(u[-1] if mu is None else mu))

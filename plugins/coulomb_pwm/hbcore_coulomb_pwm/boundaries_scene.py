@@ -13,15 +13,23 @@ Per load panel, three computations:
 3. **The resonance ridge**: the peak of θ_rms along the branch (``ResponseBranch.peak``),
    followed in α by ``hbcore.bifurcation_curve`` (the peak condition, regularised law,
    ``curve_eps``).  The PWM load sampled by the AFT has kinks in α (a sample crossing a pulse
-   edge or a zero of the clipped series), where the curve can stop; it is then restarted
+   edge or a zero of the clipped series), where the curve can stop: a piece that would need a
+   step below ``curve_ds_min`` stops (with the default of the continuation, 1e-8, a piece
+   crawled into a kink: 48 of its 54 points within 1e-5 of α = 0.4939); it is then restarted
    ``restart_step`` further on from a new peak, and drawn piece by piece.
 
 The metadata gives the CPU of the map, of the ridge and of the boundary search (``cpu_map_s``,
-``cpu_ridge_s``, ``cpu_scan_s``: this process's CPU time; the map's with ``workers = 1``, else
-the sum of its points' solve times) and ``cpu_ratio_map_over_ridge``.
+``cpu_ridge_s``, ``cpu_scan_s``: this process's CPU time, the map's with that of its worker
+processes; where the platform cannot tell a child's CPU time and the map ran on workers, the sum
+of its points' solve times, which are wall times) and ``cpu_ratio_map_over_ridge``.
 """
 
 import time
+
+try:
+    import resource
+except ImportError:  # (not on Windows)
+    resource = None
 
 import numpy as np
 
@@ -65,7 +73,7 @@ def ridge(params, load):
     basis = hbcore.FourierBasis(params["curve_harmonics"])
     window = (params["peak_omega_min"], params["peak_omega_max"])
     lo, hi = params["alpha_min"], params["alpha_max"]
-    arclength = hbcore.PseudoArclength(ds=0.02, ds_max=params["curve_ds_max"])
+    arclength = hbcore.PseudoArclength(ds=0.02, ds_min=params["curve_ds_min"], ds_max=params["curve_ds_max"])
     pieces = []
     for direction in (-1, +1):
         a = 0.5 * (lo + hi)
@@ -104,6 +112,14 @@ def boundaries(params, load):
     return curves, found
 
 
+def _cpu():
+    """CPU seconds of this process and of its children that have ended (a map's workers)."""
+    if resource is None:
+        return time.process_time()
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + r.ru_utime + r.ru_stime
+
+
 def _curve_rows(load, kind, curves):
     rows = []
     for k, c in enumerate(curves):
@@ -126,6 +142,9 @@ class Fig5Boundaries(_PaperScene):
         "curve_eps": P(0.05, "relative tanh regularisation of the curves' law (the peak condition needs a smooth law)",
                        minimum=0.0, strict_minimum=True),
         "curve_ds_max": P(0.1, "largest continuation step of the curves", minimum=0.0, strict_minimum=True),
+        "curve_ds_min": P(1e-4, "smallest continuation step of the ridge: a piece that needs a shorter one (at a kink "
+                          "of the sampled load in α) stops there and is restarted `restart_step` further on",
+                          minimum=0.0, strict_minimum=True),
         "peak_omega_min": P(0.5, "first frequency of the branches whose peak starts the ridge", minimum=0.0,
                             strict_minimum=True),
         "peak_omega_max": P(1.6, "last frequency of those branches", minimum=0.0, strict_minimum=True),
@@ -144,9 +163,11 @@ class Fig5Boundaries(_PaperScene):
                                        f"{params['alpha_min']} (the curves follow α).")
 
     def compute(self, params, *, progress=None):
-        c0 = time.process_time()
+        c0 = _cpu()
         rows, alphas, omegas = _map_rows(params, progress, self.name)
-        cpu_map = time.process_time() - c0 if params["workers"] == 1 else float(sum(r["time_s"] for r in rows))
+        # (the points' times are wall times: on a busy machine several times the CPU they took)
+        cpu_map = (_cpu() - c0 if resource is not None or params["workers"] == 1
+                   else float(sum(r["time_s"] for r in rows)))
         curve_rows, found, stopped = [], {}, 0
         panels = []
         cpu_ridge = cpu_scan = 0.0
