@@ -172,10 +172,16 @@ class CoulombSwitching(SwitchingLaw):
     piecewise_constant : bool
         ``F`` is constant between the ``breaks``: slip and stick segments of a linear system are
         then integrated in closed form (matrix exponential) instead of by ``solve_ivp``.
+    harmonics : callable ``harmonics(tau, omega) -> (c0, freqs, a_sin, b_cos)``, optional
+        ``F`` between the ``breaks`` as a trigonometric polynomial: on the piece that contains
+        ``tau``, ``F(σ) = c0 + Σ a_sin[k]·sin(freqs[k]·σ) + b_cos[k]·cos(freqs[k]·σ)`` (floats and
+        three arrays of one length; e.g. a Fourier-series load, or 0 where a clipped series is
+        cut off).  Slip segments of a linear system then have a closed form too (the series
+        enters as harmonic forcing), as with ``piecewise_constant``.
     """
 
     def __init__(self, limit, *, direction=None, breaks=None, bandwidth=None, smooth=None, vectorized=False,
-                 piecewise_constant=False):
+                 piecewise_constant=False, harmonics=None):
         if not callable(limit):
             raise TypeError(f"`limit` must be callable limit(tau, omega), got {type(limit).__name__}.")
         self.limit = limit
@@ -188,6 +194,11 @@ class CoulombSwitching(SwitchingLaw):
         #: the limit is constant between time breaks (constant load, exact pulse): the linear
         #: dynamics of a mode then have a closed form (hbcore.hybrid's exponential integrator)
         self.piecewise_constant = bool(piecewise_constant) and smooth is None
+        if harmonics is not None and not callable(harmonics):
+            raise TypeError(f"`harmonics` must be callable harmonics(tau, omega), got {type(harmonics).__name__}.")
+        self._harmonics = harmonics if smooth is None else None
+        #: the limit is a trigonometric polynomial between time breaks (:meth:`limit_harmonics`)
+        self.piecewise_harmonic = self._harmonics is not None
 
     def stick_intervals(self, x, tau, omega):
         if not self._vectorized or self._smooth is not None:
@@ -207,6 +218,25 @@ class CoulombSwitching(SwitchingLaw):
 
     def bandwidth(self, omega):
         return 0.0 if self._bandwidth is None else float(self._bandwidth(omega))
+
+    def branches_at(self, side, tau, omega):
+        """The branch ``side·F`` at the times ``tau`` (k,) in one call (a ``vectorized`` limit
+        without a smooth part), else ``None``."""
+        if not self._vectorized or self._smooth is not None:
+            return None
+        return side * np.asarray(self.limit(np.asarray(tau, dtype=float), omega), dtype=float)
+
+    def limit_harmonics(self, tau, omega):
+        """``F`` on the piece containing ``tau`` as ``(c0, freqs (k,), a_sin (k,), b_cos (k,))``
+        (``harmonics=``; ``None`` without it).  The branch ``side`` is ``side·F``."""
+        if self._harmonics is None:
+            return None
+        c0, freqs, a, b = self._harmonics(tau, omega)
+        freqs, a, b = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (freqs, a, b))
+        if not freqs.shape == a.shape == b.shape or freqs.ndim != 1:
+            raise ValueError(f"`harmonics` must return (c0, freqs, a_sin, b_cos) with three 1-D arrays of one length, "
+                             f"got shapes {freqs.shape}, {a.shape}, {b.shape}.")
+        return float(c0), freqs, a, b
 
 
 _SIDE_RULES = {

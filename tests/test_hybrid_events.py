@@ -219,3 +219,40 @@ def test_hybrid_saltation_with_a_reset_equals_the_jacobian_of_the_map():
     J = np.column_stack([(reset_map(y0 + eps * e) - reset_map(y0 - eps * e)) / (2 * eps) for e in np.eye(2)])
     np.testing.assert_allclose(S, J, rtol=0, atol=1e-9)
     assert np.max(np.abs(S - S.T)) > 1.0
+
+
+# ------------------------------------------------------------------ a limit given as a series
+class SeriesSwitch(Switch):
+    """``F(τ) = c0 + a·sin(3Ωτ) + b·cos(5Ωτ)`` (> 0), with or without its series (``harmonics=``)."""
+
+    def __init__(self, omega, c0, a, b, series):
+        self.direction = None
+        w = np.array([3.0, 5.0]) * omega
+
+        def limit(t, o):
+            return c0 + a * np.sin(w[0] * t) + b * np.cos(w[1] * t)
+
+        harm = (lambda t, o: (c0, w, np.array([a, 0.0]), np.array([0.0, b]))) if series else None
+        self._law = hbcore.CoulombSwitching(limit, vectorized=True, bandwidth=lambda o: 5.0 * o, harmonics=harm)
+
+
+def test_a_series_limit_in_closed_form_equals_the_integrated_period():
+    """Slip segments under a limit that is a trigonometric polynomial have a closed form (its
+    harmonics enter as forcing states of the segment exponential): one period from the same start
+    equals the DOP853 integration of the same law given pointwise (events, end state, monodromy)."""
+    om = 0.6
+    runs = {}
+    for series in (True, False):
+        system = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}},
+                               nonlinearities=[SeriesSwitch(om, 0.4, 0.15, 0.1, series)])
+        h = HybridSystem(system, om)
+        assert h.closed_form is series
+        flow = PeriodFlow(h, rtol=1e-12, atol=1e-13)
+        runs[series] = flow.run(np.array([0.3, 0.0]), variational=True, record=True)
+    closed, ivp = runs[True], runs[False]
+    assert [(e["kind"], e["from"], e["to"]) for e in closed["events"]] == \
+        [(e["kind"], e["from"], e["to"]) for e in ivp["events"]] and len(closed["events"]) >= 2  # stick-slip
+    for a, b in zip(closed["events"], ivp["events"]):
+        assert a["time"] == pytest.approx(b["time"], abs=3e-12)  # measured 3.0e-13
+    np.testing.assert_allclose(closed["y"], ivp["y"], rtol=0, atol=8e-13)  # measured 7.8e-14
+    np.testing.assert_allclose(closed["Phi"], ivp["Phi"], rtol=0, atol=6e-13)  # measured 6.4e-14

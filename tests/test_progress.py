@@ -106,10 +106,11 @@ def test_hbcore_run_off_a_terminal_logs_sub_tasks_to_a_file_as_they_go(tmp_path)
     text = err_path.read_text()
     assert r.returncode == 0, text
     tasks, done = _parse(text, "energy")
-    assert [m["text"] for m in tasks] == ["HBM sweeps: 2 α × 2 Ω", "time domain [exact] 2 α: 4 points in 2 sweeps"]
-    # units: 2 HB sweeps, then 4 time-domain points
-    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 6), (2, 6)]
-    assert (int(done["done"]), int(done["total"])) == (6, 6)
+    assert [m["text"] for m in tasks] == ["HBM sweeps: 2 α × 2 Ω", "time domain [exact] 2 α: 4 points in 2 sweeps",
+                                          "oracle check of the exact orbits: 4 points"]
+    # units: 2 HB sweeps, then 4 time-domain points, then the oracle at 4 of them (n_oracle 4)
+    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 10), (2, 10), (6, 10)]
+    assert (int(done["done"]), int(done["total"])) == (10, 10)
     elapsed = [float(m["elapsed"]) for m in tasks] + [float(done["elapsed"])]
     assert elapsed == sorted(elapsed) and tasks[1]["eta"] is not None
     assert "\r" not in text  # no redrawn bar in a log
@@ -132,9 +133,11 @@ def test_fig4_and_claims_count_the_time_domain_points(tmp_path, capsys):
     names = [m["text"] for m in tasks]
     assert names[:3] == [f"bands: HBM sweep α = {a} (5 Ω)" for a in (0.4, 0.8, 1.0)]
     assert names[3:6] == [f"time domain [exact] bands α = {a}: 5 points in 1 sweep" for a in (0.4, 0.8, 1.0)]
-    assert names[6:] == ["optimal α, load 0.6: 3 HBM sweeps (3 Ω)", "time domain [exact] optimal α, load 0.6: 3 points in 3 sweeps"]
-    # 3 HB sweeps + 15 band points + 3 HB sweeps + 3 points: every unit counted, none twice
-    assert [int(m["done"]) for m in tasks] == [0, 1, 2, 3, 8, 13, 18, 21] and int(done["done"]) == int(done["total"]) == 24
+    assert names[6:] == ["optimal α, load 0.6: 3 HBM sweeps (3 Ω)", "time domain [exact] optimal α, load 0.6: 3 points in 3 sweeps",
+                         "oracle check of the exact orbits: 4 points"]
+    # 3 HB sweeps + 15 band points + 3 HB sweeps + 3 points + the oracle at the 4 quoted points:
+    # every unit counted, none twice
+    assert [int(m["done"]) for m in tasks] == [0, 1, 2, 3, 8, 13, 18, 21, 24] and int(done["done"]) == int(done["total"]) == 28
 
 
 def test_every_registered_scene_draws_a_bar_that_ends_full(tmp_path, capsys):

@@ -386,6 +386,16 @@ class SwitchingTerm:
         v = float(self.w @ qd)
         return self.law.branch(side, float(self.w @ q), v, tau, omega)[0] * v
 
+    def powers(self, modes, tau, QD, omega):
+        """:meth:`power` at the times ``tau`` (k,) of one mode set, velocities ``QD`` (n, k), in one
+        call of the law's vectorised branch (``branches_at``); ``None`` when it has none."""
+        side = modes[self.mode]
+        if side == 0:
+            return np.zeros(np.size(tau))
+        at = getattr(self.law, "branches_at", None)
+        f = None if at is None else at(side, tau, omega)
+        return None if f is None else f * (self.w @ QD)
+
 
 class StatefulTerm:
     """A law with internal state (:class:`hbcore.switching.StatefulLaw`) on ``x = Wᵀq`` in the

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import _validate
+from .._threads import single_threaded_blas
 from ..errors import HBError
 from ..fourier import FourierBasis
 from .flow import BudgetError, segment_groups
@@ -224,6 +225,10 @@ class PeriodicOrbit:
         for seg, t, w in self._segment_nodes():
             y = np.asarray(seg.sol(t))[: h.dim].reshape(h.dim, t.size)
             with _laws_at_free_time(h):
+                many = h.element_powers_many(t, y, seg.modes)  # the laws' vectorised form, where they have one
+                if many is not None:
+                    total += many @ w
+                    continue
                 for tk, wk, yk in zip(t, w, y.T):
                     total += wk * h.element_powers(tk, yk, seg.modes)
         return total
@@ -542,6 +547,17 @@ def refine(solution, *, tol=1e-10, rtol=1e-10, atol=1e-12, n_harmonics=None, max
     if solution.problem is None:
         raise ValueError("`solution` carries no problem (system); solve it with hbcore.solve.")
     tol, max_iter, max_periods, max_time = checked_budget(tol, max_iter, max_periods, max_time)
+    # the segment exponentials and Newton's solves are small matrices: BLAS threads only cost
+    # (a 103 x 103 inverse took 0.36 s with them at load 9, under 1 ms without)
+    with single_threaded_blas():
+        return _refine_point(solution, tol, rtol, atol, n_harmonics, max_iter, max_events, stability_tol,
+                             max_periods, max_time)
+
+
+def _refine_point(solution, tol, rtol, atol, n_harmonics, max_iter, max_events, stability_tol, max_periods, max_time):
+    """:func:`refine` of one converged harmonic-balance point (arguments checked there)."""
+    from ..results import Solution
+
     t_start = time.perf_counter()
     system = solution.problem.system
     basis = solution.basis

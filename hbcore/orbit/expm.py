@@ -93,7 +93,7 @@ class Propagator:
     zero eigenvalue; it is left out of the decomposition and integrated,
     ``s(τ) = s(0) + a_sᵀ ∫₀^τ z(σ) dσ`` with ``∫₀^τ e^{Aσ} dσ = V τφ₁(Λτ) V⁻¹`` on the rest."""
 
-    __slots__ = ("A", "A2", "w", "V", "Vinv", "keep", "free", "rows")
+    __slots__ = ("A", "A2", "Ak", "w", "V", "Vinv", "keep", "free", "rows")
 
     def __init__(self, A):
         self.A = A
@@ -101,7 +101,7 @@ class Propagator:
         zero = ~np.any(A, axis=0)
         self.free = np.flatnonzero(zero)
         self.keep = np.flatnonzero(~zero)
-        Ak = A[np.ix_(self.keep, self.keep)]
+        Ak = self.Ak = A[np.ix_(self.keep, self.keep)]
         self.rows = A[np.ix_(self.free, self.keep)]
         self.A2 = Ak @ Ak
         if np.all(np.isfinite(A)):
@@ -117,11 +117,15 @@ class Propagator:
         """``expm(A·dτ) z0`` for every ``dτ`` of ``dts`` (k,), shape (k, size)."""
         return self.orbit(z0)(dts)
 
-    def orbit(self, z0):
-        """The function ``dts (k,) -> expm(A·dτ) z0`` (k, size) of one start ``z0``."""
+    def orbit(self, z0, head=None):
+        """The function ``dts (k,) -> expm(A·dτ) z0`` (k, size) of one start ``z0``; with ``head``
+        only its first ``head`` components (k, head)."""
         z0 = np.asarray(z0, dtype=float)
         if self.V is None:
-            return lambda dts: expm_batch(self.A[None] * np.atleast_1d(np.asarray(dts, dtype=float))[:, None, None]) @ z0
+            full = lambda dts: expm_batch(self.A[None] * np.atleast_1d(np.asarray(dts, dtype=float))[:, None, None]) @ z0  # noqa: E731
+            return full if head is None else (lambda dts: full(dts)[:, :head])
+        if head is not None:
+            return self._head(z0, int(head))
         zk = z0[self.keep]
         Ak = self.A[np.ix_(self.keep, self.keep)]
         c, d1, d2, VT = self.Vinv @ zk, Ak @ zk, 0.5 * (self.A2 @ zk), self.V.T
@@ -134,6 +138,31 @@ class Propagator:
             out[:, self.keep] = zk + dts * d1 + (dts * dts) * d2 + ((_phi3(X) * c) @ VT).real
             if free_rows is not None:
                 out[:, self.free] = z0[self.free] + ((dts * _phi1(X) * c) @ free_rows).real
+            return out
+
+        return at
+
+    def _head(self, z0, head):
+        """:meth:`orbit` restricted to the components ``< head`` (the same formula, fewer columns)."""
+        zk = z0[self.keep]
+        ik, jf = np.flatnonzero(self.keep < head), np.flatnonzero(self.free < head)
+        c, d1, d2 = self.Vinv @ zk, self.Ak[ik] @ zk, 0.5 * (self.A2[ik] @ zk)
+        # A is real: its complex eigenpairs come in conjugate pairs whose terms are conjugate,
+        # so each pair is twice the real part of one (half the exponentials)
+        half = self.w.imag >= 0
+        c = np.where(self.w.imag > 0, 2.0, 1.0)[half] * c[half]
+        w = self.w[half]
+        VT = self.V.T[half][:, ik]
+        free_rows = (self.rows[jf] @ self.V[:, half]).T if jf.size else None
+        kh, fh = self.keep[ik], self.free[jf]
+
+        def at(dts):
+            dts = np.atleast_1d(np.asarray(dts, dtype=float))[:, None]
+            X = dts * w
+            out = np.empty((dts.shape[0], head))
+            out[:, kh] = zk[ik] + dts * d1 + (dts * dts) * d2 + ((_phi3(X) * c) @ VT).real
+            if free_rows is not None:
+                out[:, fh] = z0[fh] + ((dts * _phi1(X) * c) @ free_rows).real
             return out
 
         return at

@@ -65,6 +65,9 @@ class PeriodFlow:
         #: The saltation matrix of the last event applied (``None`` without the variational equations).
         self.saltation = None
         self._propagators = {}  # segment matrix (bytes) -> Propagator
+        #: limits given as series (:meth:`hbcore.CoulombSwitching.limit_harmonics`): segment matrices by (modes, piece)
+        self._series_laws = any(getattr(t.law, "piecewise_harmonic", False) for t in hybrid.switching)
+        self._series_segments = {}
 
     def _check_budget(self, new_period=False):
         if self.budget is None:
@@ -119,7 +122,9 @@ class PeriodFlow:
         h = self.h
         m = h.dim
         if h.closed_form and t1 - t0 > 1e-14 * h.period and not h.mode_data(modes)["frozen"]:
-            return self._exponential(t0, t1, y0, Phi0, modes, variational)
+            out = self._exponential(t0, t1, y0, Phi0, modes, variational)
+            if out is not None:
+                return out
         if variational and h.linear_modes:
             # A is constant in a mode (linear M, C, K; branches ±F(τ)): Φ = expm(A Δτ) Φ0 exactly,
             # and only the state is integrated (cheaper steps, step size set by y alone)
@@ -181,51 +186,35 @@ class PeriodFlow:
         """Closed-form segment of a linear mode with constant limits: ``z = (y, cos ω_kτ, sin ω_kτ, 1)``
         obeys ``z' = Â z`` with a constant ``Â``, so ``z(τ) = expm(Â(τ−τ0)) z(τ0)``; events are
         bracketed on a grid (64 points a period) and polished by ``brentq``; ``Φ`` is the
-        leading block of the same exponential."""
+        leading block of the same exponential.  A limit given as a series
+        (:meth:`hbcore.CoulombSwitching.limit_harmonics`) adds its harmonics to the ``ω_k`` (the
+        grid then has 8 points a period of the highest); ``None`` when ``Â`` has no usable
+        eigendecomposition (the caller integrates the segment instead)."""
         from scipy.optimize import brentq
 
         h = self.h
         n, m = h.n, h.dim
         h.piece = (t0, t1)
         c = h.mode_data(modes)
-        P = c["P"] if c["P"] is not None else np.eye(n)
         tm = 0.5 * (t0 + t1)
-        rconst = h.const_force.copy()
-        for j, term in enumerate(h.switching):
-            if modes[j] != 0:
-                rconst = rconst - term.w * term.law.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
-        freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
-        size = m + 2 * len(freqs) + 1
-        Ah = np.zeros((size, size))
-        B = P @ h.Minv
-        if h.affine_states:  # affine sliders: the field is A y + g + the forcing's harmonics
-            zero = np.zeros(m)
-            Ah[:m, :m] = h.evaluate(tm, zero, modes, jac=True)[2]
-            g = h.field(tm, zero, modes)
-            g[n:2 * n] -= h.Minv @ (h.forcing(tm) - h.const_force)
-            Ah[:m, size - 1] = g
-        else:
-            Ah[:m, :m] = c["A_lin"]
-        for k, (wk, a_sin, a_cos) in enumerate(freqs):
-            ic, is_ = m + 2 * k, m + 2 * k + 1  # (cos ω τ, sin ω τ)' = (−ω sin, ω cos)
-            Ah[ic, is_], Ah[is_, ic] = -wk, wk
-            if a_sin is not None:
-                Ah[n:2 * n, is_] = B @ a_sin
-            if a_cos is not None:
-                Ah[n:2 * n, ic] = B @ a_cos
-        if not h.affine_states:
-            Ah[n:m, size - 1] = B @ rconst
-        z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk, _, _ in freqs] + [[1.0]])
-        # the same segment matrices recur at every Newton step (same modes, same pieces): one
-        # decomposition each
-        key = Ah.tobytes()
-        prop = self._propagators.get(key)
-        if prop is None:
-            if len(self._propagators) > 256:
-                self._propagators.clear()
-            prop = self._propagators[key] = Propagator(Ah)
+        # a series limit is one trigonometric polynomial a piece between breaks: its segment matrix
+        # (and propagator) is built once a mode set and piece, not at every segment and Newton step
+        piece = (tuple(modes), int(np.searchsorted(h.breaks, tm))) if self._series_laws else None
+        built = self._series_segments.get(piece) if piece is not None else None
+        if built is None:
+            built = self._segment_matrix(modes, tm, c)
+            if piece is not None:
+                self._series_segments[piece] = built
+        Ah, wks, w_top, series, prop = built
+        z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk in wks] + [[1.0]])
+        if series and prop.V is None:
+            # no eigendecomposition: a Padé exponential of the (size, size) matrix at every grid
+            # time would cost more than integrating the segment
+            return None
 
-        orbit = prop.orbit(z0)
+        # a series limit: only the state rows are evaluated on the grid (the harmonic states are
+        # cos/sin of τ, not needed), on 8 points a period of its highest harmonic
+        orbit = prop.orbit(z0, head=m if series else None)
 
         def states(ts):
             return orbit(np.asarray(ts) - t0)  # (k, size)
@@ -234,6 +223,8 @@ class PeriodFlow:
         k = max(3, int(math.ceil(64 * (t1 - t0) / h.period)) + 1)
         if h.affine_states and prop.w is not None:  # 16 points a period of the segment's fastest mode
             k = max(k, int(math.ceil(16 * float(np.abs(prop.w.imag).max()) * (t1 - t0) / (2 * math.pi))) + 1)
+        if series:
+            k = max(k, int(math.ceil(8 * w_top * (t1 - t0) / (2 * math.pi))) + 1)
         grid = np.linspace(t0, t1, k)
         Z = states(grid)
         hit, found = None, []
@@ -262,11 +253,72 @@ class PeriodFlow:
             if hit is None or te < hit[0]:
                 hit = (te, e)
         te, ev = (t1, None) if hit is None else hit
+        self.n_fev += k
+        if series:
+            # the harmonic states do not act on the state block: its exponential is that of A's
+            # (m, m) block, the state at te the grid formula's; Gauss steps 2 a period of the
+            # highest harmonic for the measures' quadrature (8-point Gauss: 1e-15 of that harmonic)
+            y = states(np.array([te]))[0, :m].copy()
+            Phi = expm_batch((Ah[:m, :m] * (te - t0))[None])[0] @ Phi0 if variational else None
+            steps = max(32, int(math.ceil(2 * w_top * (te - t0) / (2 * math.pi))))
+            return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None, steps)
         E = prop.matrix(te - t0)
         y = (E @ z0)[:m]
         Phi = E[:m, :m] @ Phi0 if variational else None
-        self.n_fev += k
         return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
+
+    def _segment_matrix(self, modes, tm, c):
+        """``(Â, frequencies of its (cos, sin) states, highest of them, a series limit?, Propagator)``
+        of the closed-form segment in ``modes`` at the piece of time ``tm`` (``c``: the mode data)."""
+        h = self.h
+        n, m = h.n, h.dim
+        P = c["P"] if c["P"] is not None else np.eye(n)
+        rconst = h.const_force.copy()
+        series = []  # (freqs, sin amplitudes (k, n), cos amplitudes (k, n)) of slipping limits given as series
+        for j, term in enumerate(h.switching):
+            sw, w = term.law, term.w
+            if modes[j] != 0:
+                lim = sw.limit_harmonics(tm, h.omega) if getattr(sw, "piecewise_harmonic", False) else None
+                if lim is None:
+                    rconst = rconst - w * sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
+                else:  # the branch side·F(τ) with F a series: its constant and its harmonics as forcing
+                    c0, fk, a, b = lim
+                    rconst = rconst - w * (modes[j] * c0)
+                    series.append((fk, -modes[j] * np.outer(a, w), -modes[j] * np.outer(b, w)))
+        freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
+        w_top = 0.0
+        if series:
+            freqs = _merged_terms(freqs, series, n)
+            w_top = max((abs(wk) for wk, _, _ in freqs), default=0.0)
+        size = m + 2 * len(freqs) + 1
+        Ah = np.zeros((size, size))
+        B = P @ h.Minv
+        if h.affine_states:  # affine sliders: the field is A y + g + the forcing's harmonics
+            zero = np.zeros(m)
+            Ah[:m, :m] = h.evaluate(tm, zero, modes, jac=True)[2]
+            g = h.field(tm, zero, modes)
+            g[n:2 * n] -= h.Minv @ (h.forcing(tm) - h.const_force)
+            Ah[:m, size - 1] = g
+        else:
+            Ah[:m, :m] = c["A_lin"]
+        for k, (wk, a_sin, a_cos) in enumerate(freqs):
+            ic, is_ = m + 2 * k, m + 2 * k + 1  # (cos ω τ, sin ω τ)' = (−ω sin, ω cos)
+            Ah[ic, is_], Ah[is_, ic] = -wk, wk
+            if a_sin is not None:
+                Ah[n:2 * n, is_] = B @ a_sin
+            if a_cos is not None:
+                Ah[n:2 * n, ic] = B @ a_cos
+        if not h.affine_states:
+            Ah[n:m, size - 1] = B @ rconst
+        # the same segment matrices recur at every Newton step (same modes, same pieces): one
+        # decomposition each
+        key = Ah.tobytes()
+        prop = self._propagators.get(key)
+        if prop is None:
+            if len(self._propagators) > 256:
+                self._propagators.clear()
+            prop = self._propagators[key] = Propagator(Ah)
+        return Ah, [wk for wk, _, _ in freqs], w_top, bool(series), prop
 
     def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
         """Every coordinate locked (sticking directions span the space): the state is constant,
@@ -553,6 +605,26 @@ class PeriodFlow:
         return out
 
 
+def _merged_terms(freqs, series, n):
+    """The forcing's terms ``(ω, sin amplitude (n,) or None, cos amplitude or None)`` with the
+    limits' series ``(freqs, sin (k, n), cos (k, n))`` added: one term a frequency (one (cos, sin)
+    state pair each), harmonics whose amplitudes are all zero left out."""
+    w = [np.array([float(wk) for wk, _, _ in freqs])]
+    a = [np.array([np.zeros(n) if s is None else np.broadcast_to(s, (n,)) for _, s, _ in freqs]).reshape(-1, n)]
+    b = [np.array([np.zeros(n) if c is None else np.broadcast_to(c, (n,)) for _, _, c in freqs]).reshape(-1, n)]
+    for fk, A, B in series:
+        live = np.any(A != 0, axis=1) | np.any(B != 0, axis=1)
+        w.append(np.asarray(fk, dtype=float)[live])
+        a.append(A[live])
+        b.append(B[live])
+    w, a, b = np.concatenate(w), np.concatenate(a), np.concatenate(b)
+    key, first, inv = np.unique(np.round(w, 12), return_index=True, return_inverse=True)
+    sa, sb = np.zeros((key.size, n)), np.zeros((key.size, n))
+    np.add.at(sa, inv, a)
+    np.add.at(sb, inv, b)
+    return [(float(w[i]), sa[k], sb[k]) for k, i in enumerate(first)]
+
+
 def segment_groups(segments, tau):
     """``(segment, mask)`` for each recorded segment some of the times ``tau`` fall in (a time on
     an edge belongs to the segment that starts there; past the last edge, to the last)."""
@@ -565,10 +637,10 @@ def segment_groups(segments, tau):
 class _Closed:
     """Dense output of a closed-form segment (callable like solve_ivp's ``sol``, with ``ts``)."""
 
-    def __init__(self, states, t0, t1, m, A=None):
+    def __init__(self, states, t0, t1, m, A=None, steps=32):
         self._states, self._m = states, m
         self.A = A  # the segment's matrix when it is not the mode's A_lin (affine sliders)
-        self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(32 * (t1 - t0) / max(t1 - t0, 1e-300)))))
+        self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(steps * (t1 - t0) / max(t1 - t0, 1e-300)))))
         self.sol = self
 
     def __call__(self, t):

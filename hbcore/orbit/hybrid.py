@@ -182,9 +182,9 @@ class HybridSystem:
         #: no smooth elements and state-independent branches: A(τ) is constant within a mode
         self.linear_modes = not self.smooth and self._branches_constant and not self.multi and not self.stateful
         self.affine_states = self._only_affine_states()
-        #: ... and limits constant between breaks, or only affine sliders: each segment has a closed form
+        #: ... and limits constant (or series) between breaks, or only affine sliders: closed-form segments
         self.closed_form = self.affine_states or (self.linear_modes and all(
-            getattr(t.law, "piecewise_constant", False) for t in self.switching))
+            getattr(t.law, "piecewise_constant", False) or getattr(t.law, "piecewise_harmonic", False) for t in self.switching))
 
     def _only_affine_states(self):
         """The only nonlinear elements are stateful laws affine in every mode (sliders,
@@ -355,6 +355,20 @@ class HybridSystem:
         tl = self.law_time(t)
         for term in self._mode_terms:
             out[term.index] = term.power(modes, q, qd, y, tl, self.omega)
+        return out
+
+    def element_powers_many(self, ts, Y, modes):
+        """:meth:`element_powers` at the times ``ts`` (k,) of one mode set, states ``Y`` (dim, k):
+        shape (n_elements, k); ``None`` unless every element is a switching law whose branches
+        take an array of times (:meth:`hbcore.CoulombSwitching.branches_at`)."""
+        if self._pointwise_terms or self.stateful:
+            return None
+        out = np.zeros((len(self.system.nonlinearities), ts.size))
+        for term in self.switching:
+            p = term.powers(modes, ts, Y[self.n:2 * self.n], self.omega)
+            if p is None:
+                return None
+            out[term.index] = p
         return out
 
     def field(self, t, y, modes):

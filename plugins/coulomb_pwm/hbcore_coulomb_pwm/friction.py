@@ -165,8 +165,23 @@ class ExactCoulomb(hbcore.Element):
         if getattr(self, "_switching", None) is None:
             self._switching = hbcore.CoulombSwitching(
                 self._limit_at, direction=self.direction, breaks=self._breaks, bandwidth=self._bandwidth,
-                vectorized=True, piecewise_constant=self._piecewise_constant())
+                vectorized=True, piecewise_constant=self._piecewise_constant(),
+                harmonics=self._limit_harmonics if self._series_load() else None)
         return self._switching
+
+    def _series_load(self):
+        load = self.sampler.load
+        return isinstance(load, _loads.FourierLoad) and load.n_harmonics > 0
+
+    def _limit_harmonics(self, tau, omega):
+        """``F = r·μs·N₊`` on the piece of ``τ`` as a series: the load's own (``N`` > 0 there) or
+        zero (a clipped piece); the pieces are cut at the zeros of ``N`` (:meth:`_breaks`)."""
+        load = self.sampler.load
+        k = np.arange(1, load.n_harmonics + 1)
+        d = np.asarray(load.d, dtype=float)
+        if load.clip and float(load.raw(np.array([omega * tau / self.kappa]))[0]) <= 0.0:
+            return 0.0, k * (omega / self.kappa), np.zeros(k.size), np.zeros(k.size)
+        return self.r_mu * float(d[0]), k * (omega / self.kappa), self.r_mu * d[1::2], self.r_mu * d[2::2]
 
     def _piecewise_constant(self):
         load = self.sampler.load
@@ -201,7 +216,10 @@ class ExactCoulomb(hbcore.Element):
         if isinstance(load, _loads.RectangularPulse):
             base = load.edge_times(omega)
         elif isinstance(load, _loads.FourierLoad) and load.clip and load.n_harmonics:
-            base = _sign_changes(lambda ph: load.raw(ph), 64 * load.n_harmonics) * self.kappa / omega
+            # the zeros in phase do not depend on Ω: found once an element (every refine of a sweep asks)
+            if getattr(self, "_phase_zeros", None) is None:
+                self._phase_zeros = _sign_changes(lambda ph: load.raw(ph), 64 * load.n_harmonics)
+            base = self._phase_zeros * self.kappa / omega
         else:
             base = np.zeros(0)
         return np.concatenate([base + k * load_period for k in range(n_rep)]) if base.size else base

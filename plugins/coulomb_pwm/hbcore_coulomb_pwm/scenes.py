@@ -68,6 +68,15 @@ def _omega_params(lo=0.1, hi=2.0, n=96):
     }
 
 
+def _solver_param(n_oracle=4):
+    return {"reference_solver": P("refine", "exact orbits of the time-domain references: refine (hbcore.refine seeded by "
+                                  "HB; the oracle at n_oracle of them as the independent check) or oracle (the "
+                                  "event-driven integrator at every point: the same numbers, 4x the time)",
+                                  kind="str", choices=("refine", "oracle")),
+            "n_oracle": P(n_oracle, "time-domain points also solved by the oracle as the check of refine's "
+                          "(reference_solver=refine)", kind="int", minimum=0, maximum=MAX_FREQUENCIES)}
+
+
 def _check_omegas(params):
     if not params.get("omegas") and params["omega_max"] < params["omega_min"]:
         raise ValueError(f"`omega_max` = {params['omega_max']} must be >= `omega_min` = {params['omega_min']}.")
@@ -177,32 +186,98 @@ def oracle_points(params, omegas, *, load=0.6, alpha=1.0, kind="series", d=None,
     for r in res:
         rows.append(dict(omega=float(r.omega), theta_rms=float(r.theta_rms), theta_rms_ac=float(r.theta_rms_ac),
                          theta_mean=float(r.theta_mean), converged=bool(r.success), iterations=int(r.n_periods),
-                         time_s=float(r.time), energy=float(r.e_friction), stick_fraction=float(r.stick_fraction)))
+                         time_s=float(r.time), energy=float(r.e_friction), stick_fraction=float(r.stick_fraction),
+                         solver="oracle"))
     return rows
 
 
+def exact_points(params, omegas, *, load=0.6, alpha=1.0, kind="series", d=None, kappa=1):
+    """The exact periodic orbits over ``omegas`` by :func:`hbcore.refine` (event-driven shooting on
+    the set-valued law), seeded by a warm-started HB sweep of the same load; rows as
+    :func:`oracle_points`' (``solver`` = ``'refine'``), the oracle's where the seed or the
+    shooting does not converge (``solver`` = ``'oracle'``).
+
+    The same orbits as the oracle's: θ_rms to 3e-11 (measured on the claims' points), at a
+    quarter (series: slip segments in closed form, the load's harmonics as forcing) to a third
+    (pulse) of its cost.  ``iterations`` are the shooting's Newton steps.
+    """
+    omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
+    if d is not None:
+        system = _system_kwargs(params, load_model="fourier", d=list(d), kappa=kappa, friction="exact")
+    else:
+        system = _system_kwargs(params, load=load, alpha=alpha, load_model="pwm_exact" if kind == "exact" else "pwm",
+                                friction="exact")
+    basis = hbcore.FourierBasis(params["n_harmonics"], kappa)  # the response's period is the load's
+    fr = hbcore.frequency_response(build_system(**system), omegas, basis, x0=np.zeros(basis.n_coef))
+    rows, missing = [], []
+    for i in range(len(fr)):
+        s = fr.solution(i)
+        r = hbcore.refine(s) if s.success else None
+        if r is None or not r.success:
+            missing.append(i)
+            rows.append(None)
+            continue
+        rows.append(dict(omega=float(r.omega), theta_rms=float(r.rms), theta_rms_ac=float(r.rms_ac),
+                         theta_mean=float(r.mean), converged=True, iterations=int(r.n_iter), time_s=float(r.time),
+                         energy=float(r.dissipated_energy()),
+                         stick_fraction=float(r.stick_fraction[0]) if len(r.stick_fraction) else 0.0, solver="refine"))
+    if missing:
+        ref = oracle_points(params, omegas[missing], load=load, alpha=alpha, kind=kind, d=d, kappa=kappa)
+        for i, row in zip(missing, ref):
+            rows[i] = row
+    return rows
+
+
+def oracle_check(params, refined, picks, bar=None):
+    """The oracle at a few of the refined points, the independent check of :func:`exact_points`.
+
+    ``refined``: row lists (of :func:`exact_points`) by key; ``picks``: ``(key, index, kwargs)``,
+    the point ``refined[key][index]`` and the :func:`oracle_points` arguments of its load.
+    Returns ``(rows, summary)``: the oracle's rows (``solver`` = ``'oracle'``) and the largest
+    θ_rms and energy differences, absolute and relative.
+    """
+    rows, d_th, d_e, rel = [], [0.0], [0.0], [0.0]
+    for key, i, kw in picks:
+        mine = refined[key][i]
+        r = oracle_points(params, [mine["omega"]], **kw)[0]
+        rows.append(r)
+        if bar is not None:
+            bar.update()
+        if r["converged"] and mine["solver"] == "refine":
+            d_th.append(abs(mine["theta_rms"] - r["theta_rms"]))
+            d_e.append(abs(mine["energy"] - r["energy"]))
+            rel.append(d_th[-1] / abs(r["theta_rms"]))
+    summary = {"method": "exact orbits by hbcore.refine (seeded by HB); the event-driven oracle at these points",
+               "points": len(rows), "max_abs_theta_rms_difference": max(d_th),
+               "max_rel_theta_rms_difference": max(rel), "max_abs_energy_difference": max(d_e)}
+    return rows, summary
+
+
 def _oracle_task(task):
-    params, omegas, kw = task
-    return oracle_points(params, omegas, **kw)
+    params, omegas, kw, solver = task
+    return (exact_points if solver == "refine" else oracle_points)(params, omegas, **kw)
 
 
-def oracle_many(params, tasks, workers=1, bar=None, what=""):
+def oracle_many(params, tasks, workers=1, bar=None, what="", solver="oracle"):
     """Run several :func:`oracle_points` sweeps, ``tasks`` = list of (omegas, kwargs).
 
     With ``workers > 1`` each sweep is cut into contiguous chunks spread over a process pool
-    (the exact integrator is the expensive part of the studies: ~1 s a point for a 50-harmonic
+    (the exact integrator is the expensive part of the studies: ~0.5 s a point for a 50-harmonic
     clipped series, ~0.05 s for the exact pulse).  Returns one row list per task.  ``bar``
     (an :class:`hbcore.ProgressBar` counting time-domain points) advances as sweeps or chunks end;
-    ``what`` names the sub-task on it.
+    ``what`` names the sub-task on it.  ``solver='refine'``: :func:`exact_points` instead (the
+    same orbits, a quarter of the cost).
     """
+    run = exact_points if solver == "refine" else oracle_points
     n_points = sum(len(np.atleast_1d(om)) for om, _ in tasks)
     if bar is not None:
-        bar.task(f"time domain{' ' + what if what else ''}: {n_points} point{'s' if n_points != 1 else ''} in {len(tasks)} "
+        bar.task(f"time domain{' ' + what if what else ''}: "
+                 f"{n_points} point{'s' if n_points != 1 else ''} in {len(tasks)} "
                  f"sweep{'s' if len(tasks) != 1 else ''}" + (f" on {workers} processes" if workers > 1 else ""))
     if workers <= 1:
         out = []
         for om, kw in tasks:
-            out.append(oracle_points(params, om, **kw))
+            out.append(run(params, om, **kw))
             if bar is not None:
                 bar.update(len(np.atleast_1d(om)))
         return out
@@ -211,7 +286,7 @@ def oracle_many(params, tasks, workers=1, bar=None, what=""):
         om = np.asarray(om, dtype=float)
         for part in np.array_split(om, min(workers, len(om))):
             if len(part):
-                chunks.append((params, part, kw))
+                chunks.append((params, part, kw, solver))
                 owner.append(t)
     parts = [None] * len(chunks)
     with ProcessPoolExecutor(workers) as ex:
@@ -297,7 +372,7 @@ class Fig2(_PaperScene):
         "n_validate": P(24, "time-domain validation points", kind="int", minimum=0, maximum=MAX_FREQUENCIES),
         "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "omega_load_plot": P(0.5, "Ω of the N(τ) panel", minimum=0.0, strict_minimum=True),
-    })
+    }, **_solver_param(2))
 
     def check(self, params):
         _check_omegas(params)
@@ -310,6 +385,7 @@ class Fig2(_PaperScene):
         rows = []
         kappa = params["kappa"]
         val = _subset(omegas, params["n_validate"])
+        checked = {}  # case -> (oracle rows, summary) of the check of refine's orbits
         # units: one HB sweep, one time-domain point (the references are the slow part)
         with hbcore.ProgressBar(len(cases) * (1 + len(val)), progress, label=self.name) as bar:
             for case, d in cases.items():
@@ -320,9 +396,13 @@ class Fig2(_PaperScene):
                              d=" ".join(map(str, d)))
                 bar.update()
                 if len(val):
-                    ref = oracle_many(params, [(val, dict(d=list(d), kappa=k))], params["workers"], bar=bar,
-                                      what=case)[0]
+                    kw = dict(d=list(d), kappa=k)
+                    ref = oracle_many(params, [(val, kw)], params["workers"], bar=bar, what=case,
+                                      solver=params["reference_solver"])[0]
                     rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)))
+                    if params["reference_solver"] == "refine" and params["n_oracle"]:
+                        picks = _subset(np.arange(len(val)), params["n_oracle"]).astype(int)
+                        checked[case] = oracle_check(params, {0: ref}, [(0, int(i), kw) for i in picks])
         err = _rel_errors([r for r in rows if r["case"] == "time_varying" and r["method"] == "hbm"],
                           [r for r in rows if r["case"] == "time_varying" and r["method"] == "time_domain"])
         # N(τ) over one load period at Ω = omega_load_plot
@@ -346,7 +426,8 @@ class Fig2(_PaperScene):
         meta = {"method": f"HBM ({params['friction']} friction, Nh={params['n_harmonics']}) swept without continuation; "
                           "validation: exact event-driven stick-slip integration",
                 "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
-                "load_min": float(min(r["N"] for r in load_rows))}
+                "load_min": float(min(r["N"] for r in load_rows)),
+                "oracle_check": {case: dict(summary, rows=rows) for case, (rows, summary) in checked.items()} or None}
         return hbcore.SceneOutput(tables={"fig2": rows, "fig2_load": load_rows}, figures={"fig2": fig}, metadata=meta,
                                   columns=_columns("fig2", "fig2_load"))
 
@@ -414,7 +495,7 @@ class Fig4(_PaperScene):
         "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "n_stability": P(4, "points per HBM curve with the exact orbit's Floquet stability (0: none)",
                          kind="int", minimum=0, maximum=MAX_FREQUENCIES),
-    })
+    }, **_solver_param())
 
     def check(self, params):
         _check_omegas(params)
@@ -435,10 +516,17 @@ class Fig4(_PaperScene):
                              alpha=a, method="hbm")
                 bar.update(1 + len(stab_at))
             kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+            check = None
             if len(val):
-                ref = oracle_many(params, [(val, dict(load=params["load"], alpha=params["alpha_validate"], kind=kind))],
-                                  params["workers"], bar=bar, what=f"[{kind}] α = {params['alpha_validate']}")[0]
+                solver = params["reference_solver"]
+                kw = dict(load=params["load"], alpha=params["alpha_validate"], kind=kind)
+                ref = oracle_many(params, [(val, kw)], params["workers"], bar=bar,
+                                  what=f"[{kind}] α = {params['alpha_validate']}", solver=solver)[0]
                 rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain")
+                if solver == "refine" and params["n_oracle"]:
+                    picks = _subset(np.arange(len(val)), params["n_oracle"]).astype(int)
+                    checked, check = oracle_check(params, {0: ref}, [(0, int(i), kw) for i in picks])
+                    check["rows"] = checked
         err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
                           [r for r in rows if r["method"] == "time_domain"])
         fig, ax = _fig()
@@ -457,7 +545,8 @@ class Fig4(_PaperScene):
                 "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
                 "stability": {"method": "saltation (exact orbit, hbcore.refine)", "points": len(stab),
                               "unstable": sum(1 for r in stab if not r["stable"]),
-                              "max_mu": max((r["mu_max"] for r in stab), default=float("nan"))}}
+                              "max_mu": max((r["mu_max"] for r in stab), default=float("nan"))},
+                "oracle_check": check}
         return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta, columns=_columns("fig4"))
 
 
@@ -478,7 +567,9 @@ def _map_params(loads_default):
     })
 
 
-def _map_rows(params, progress, label):
+def _map_rows(params, progress, label, info=None):
+    """The map's rows, its α and Ω grids; ``info`` (a dict) gets what the pool chose (``schedule``,
+    ``n_workers``) and the map's wall time."""
     omegas = _omegas(params)
     alphas = np.linspace(params["alpha_min"], params["alpha_max"], params["n_alpha"])
     basis = _basis(params)
@@ -488,6 +579,8 @@ def _map_rows(params, progress, label):
     executor = "process" if params["workers"] > 1 else None
     results = response_map(jobs, omegas, basis, executor=executor, max_workers=params["workers"],
                            progress=progress, label=label)
+    if info is not None:
+        info.update(schedule=results.schedule, n_workers=int(results.n_workers), wall_time_s=float(results.wall_time))
     rows = []
     for job, (fr, elapsed) in zip(jobs, results):
         for i in range(len(fr)):
@@ -536,7 +629,8 @@ class Fig5(_PaperScene):
         _check_omegas(params)
 
     def compute(self, params, *, progress=None):
-        rows, alphas, omegas = _map_rows(params, progress, self.name)
+        pool = {}
+        rows, alphas, omegas = _map_rows(params, progress, self.name, pool)
         n = len(params["loads"])
         ncols = 2 if n > 1 else 1
         nrows = int(math.ceil(n / ncols))
@@ -547,7 +641,7 @@ class Fig5(_PaperScene):
             ax[k // ncols, k % ncols].set_visible(False)
         n_fail = sum(not r["converged"] for r in rows)
         meta = {"method": f"HBM map: rows of α, each a warm-started sweep ({params['friction']}, Nh={params['n_harmonics']})",
-                "unconverged_points": n_fail, "points": len(rows)}
+                "unconverged_points": n_fail, "points": len(rows), "pool": pool}
         return hbcore.SceneOutput(tables={self.name: rows}, figures={self.name: fig}, metadata=meta,
                                   columns=_columns(self.name))
 
@@ -590,11 +684,14 @@ POINT_COLUMNS = {
     "theta_rms_ac": ("rms of θ with the mean removed", "rad"),
     "theta_mean": ("mean of θ over one response period", "rad"),
     "converged": ("the solve met its tolerance (HB: Newton; time domain: periodicity)", "boolean"),
-    "iterations": ("Newton steps (HB) or integrated periods (time domain)", "dimensionless"),
+    "iterations": ("Newton steps (HB, refine) or integrated periods (oracle)", "dimensionless"),
     "time_s": ("wall time of the point", "s"),
     "energy": ("friction energy dissipated per response period, Eq. (13)", "dimensionless (normalised)"),
     "stick_fraction": ("fraction of the period in stick (time domain)", "dimensionless"),
-    "method": ("hbm (harmonic balance), time_domain (exact event-driven oracle) or hbm_torus", "text"),
+    "solver": ("how a time-domain row was computed: refine (hbcore.refine, event-driven shooting seeded by HB) "
+               "or oracle (the plugin's event-driven integrator, reference.py)", "text"),
+    "method": ("hbm (harmonic balance), time_domain (exact event-driven orbit: refine or the oracle, see solver) "
+               "or hbm_torus", "text"),
     "case": ("which load of the figure: time_varying or time_invariant", "text"),
     "d": ("Fourier coefficients of the normal load N [N0 sin1 cos1 ...]", "dimensionless (normalised)"),
     "alpha": ("duty ratio α of the PWM load", "dimensionless"),
@@ -701,7 +798,7 @@ class Claims(_PaperScene):
         "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "references": P("exact,series", "time-domain loads: comma list of exact (pulse), series (clipped Eq. 10)",
                         kind="str"),
-    })
+    }, **_solver_param(8))
 
     def check(self, params):
         refs = [r.strip() for r in params["references"].split(",") if r.strip()]
@@ -728,7 +825,12 @@ class Claims(_PaperScene):
         methods = [("hbm", None)] + [("time_domain", k) for k in refs]
         om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
         # units: one HB sweep, one time-domain point (what takes the time: ~0.05-1 s each)
-        n_units = (3 + 3 * len(refs) * len(om_all)
+        solver = params["reference_solver"]
+        # the oracle checks refine at the quoted points (Ω of the ratio and of the quoted value, α 0.8 and 1)
+        quoted = [(a, int(np.argmin(np.abs(om_all - q)))) for a in (0.8, 1.0)
+                  for q in (params["omega_ratio"], params["omega_quote"])]
+        picks = [(kind, a, i) for a, i in quoted for kind in refs][:params["n_oracle"] if solver == "refine" else 0]
+        n_units = (3 + 3 * len(refs) * len(om_all) + len(picks)
                    + len(params["loads"]) * (params["opt_n_alpha"] + len(refs) * params["opt_n_alpha_ref"]))
         with hbcore.ProgressBar(n_units, progress, label=self.name) as bar:
             # 1-3: bands, ratio, quoted value (all on one frequency grid + the two quoted Ω)
@@ -742,7 +844,7 @@ class Claims(_PaperScene):
                     bar.update()
                 else:
                     rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=kind))], params["workers"],
-                                       bar=bar, what=f"[{kind}] bands α = {a}")[0]
+                                       bar=bar, what=f"[{kind}] bands α = {a}", solver=solver)[0]
                 res[key] = add(rows, part="fig4_points", method=method,
                                reference_load=kind or params["load_model"], load=L, alpha=a)
             for method, kind in methods:
@@ -797,7 +899,8 @@ class Claims(_PaperScene):
                 om_star = float(opt_om[io])
                 for kind in refs:
                     per_alpha = oracle_many(params, [([om_star], dict(load=Lk, alpha=float(a), kind=kind)) for a in alphas_ref],
-                                            params["workers"], bar=bar, what=f"[{kind}] optimal α, load {Lk}")
+                                            params["workers"], bar=bar, what=f"[{kind}] optimal α, load {Lk}",
+                                            solver=solver)
                     rr = [dict(r[0], alpha=float(a)) for r, a in zip(per_alpha, alphas_ref)]
                     rr = add(rr, part="optimal_alpha_time_domain", method="time_domain", reference_load=kind, load=Lk)
                     th = np.array([r["theta_rms"] for r in rr])
@@ -807,6 +910,13 @@ class Claims(_PaperScene):
                                        ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
                                        deviation_pct=_deviation(0.8, alphas_ref[j]),
                                        rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
+            check = None
+            if picks:  # after every other row: the row ids the claims name are those of the oracle run
+                bar.task(f"oracle check of the exact orbits: {len(picks)} points")
+                rows, check = oracle_check(params, res, [(("time_domain", kind, a), i, dict(load=L, alpha=a, kind=kind))
+                                                         for kind, a, i in picks], bar=bar)
+                for (kind, a, _), r in zip(picks, rows):
+                    add([r], part="oracle_check", method="time_domain", reference_load=kind, load=L, alpha=a)
         for c in claims:
             c["agreement"] = _verdict(c["deviation_pct"])
         fig, ax = _fig()
@@ -824,7 +934,8 @@ class Claims(_PaperScene):
         return hbcore.SceneOutput(tables={"claims": claims, "claims_points": pts}, figures={"claims": fig},
                                   columns=_columns("claims_points", claims=CLAIM_COLUMNS),
                                   metadata={"method": "HBM sweeps and exact time-domain references; bands by linear "
-                                            "interpolation of θ(α) − θ(1) on the frequency grid", "claims": claims})
+                                            "interpolation of θ(α) − θ(1) on the frequency grid", "claims": claims,
+                                            "oracle_check": check})
 
 
 # --------------------------------------------------------------------------------------------
@@ -839,7 +950,7 @@ class Energy(_PaperScene):
         "n_alpha": P(10, "duty ratios in [0.1, 1]", kind="int", minimum=2, maximum=MAX_ROWS),
         "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "reference": P(True, "also solve in the exact time domain (pulse kind follows load_model)", kind="bool"),
-    })
+    }, **_solver_param())
 
     def compute(self, params, *, progress=None):
         alphas = np.linspace(0.1, 1.0, params["n_alpha"])
@@ -847,17 +958,28 @@ class Energy(_PaperScene):
         kind = "exact" if params["load_model"] == "pwm_exact" else "series"
         # units: one HB sweep, one time-domain point (the references take ~all the time)
         n_ref = len(alphas) * len(params["omegas"]) if params["reference"] else 0
-        with hbcore.ProgressBar(len(alphas) + n_ref, progress, label=self.name) as bar:
+        solver, n_om = params["reference_solver"], len(params["omegas"])
+        # the oracle also solves a few of refine's points, spread over (α, Ω): the independent check
+        flat = _subset(np.arange(n_ref), params["n_oracle"] if solver == "refine" else 0).astype(int)
+        picks = [(int(i) // n_om, int(i) % n_om) for i in flat]
+        with hbcore.ProgressBar(len(alphas) + n_ref + len(picks), progress, label=self.name) as bar:
             bar.task(f"HBM sweeps: {len(alphas)} α × {len(params['omegas'])} Ω")
             for a in alphas:
                 rows += _tag(hbm_sweep(params, params["omegas"], **_system_kwargs(params, load=params["load"], alpha=float(a))),
                              alpha=float(a), method="hbm")
                 bar.update()
+            check = None
             if params["reference"]:
                 refs = oracle_many(params, [(params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind))
-                                            for a in alphas], params["workers"], bar=bar, what=f"[{kind}] {len(alphas)} α")
+                                            for a in alphas], params["workers"], bar=bar, what=f"[{kind}] {len(alphas)} α",
+                                   solver=solver)
                 for a, ref in zip(alphas, refs):
                     rows += _tag(ref, alpha=float(a), method="time_domain")
+                if picks:
+                    bar.task(f"oracle check of the exact orbits: {len(picks)} points")
+                    checked, check = oracle_check(params, refs, [(ia, j, dict(load=params["load"], alpha=float(alphas[ia]),
+                                                                              kind=kind)) for ia, j in picks], bar=bar)
+                    check["rows"] = [dict(r, alpha=float(alphas[ia])) for r, (ia, _) in zip(checked, picks)]
         fig, ax = _fig(1, 2)
         for om in params["omegas"]:
             sel = [r for r in rows if r["omega"] == om and r["method"] == "hbm"]
@@ -871,7 +993,8 @@ class Energy(_PaperScene):
         ax[0, 0].legend(fontsize=7)
         ax[0, 1].legend(fontsize=7)
         return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig}, columns=_columns("energy"),
-                                  metadata={"method": "Solution.dissipated_energy (HBM) and the oracle's e_friction"})
+                                  metadata={"method": "Solution.dissipated_energy (HBM) and the exact orbit's (hbcore.refine, "
+                                                      "or the oracle's e_friction)", "oracle_check": check})
 
 
 # --------------------------------------------------------------------------------------------

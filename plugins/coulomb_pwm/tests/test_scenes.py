@@ -66,9 +66,27 @@ def test_claims_every_number_traceable(tmp_path):
     for c in claims:
         ids = re.findall(r"\d+", c["rows"].split("row_id", 1)[1])
         assert ids and all(i in points for i in ids)
+    # the exact orbits by refine, checked against the oracle at the quoted points (issue 22)
+    td = [r for r in points.values() if r["method"] == "time_domain"]
+    assert {r["solver"] for r in td if r["part"] != "oracle_check"} == {"refine"}
+    assert [r["solver"] for r in td if r["part"] == "oracle_check"] == ["oracle"] * 4  # Ω 0.45, 0.53 × α 0.8, 1
+    assert meta["oracle_check"]["points"] == 4
+    assert meta["oracle_check"]["max_abs_theta_rms_difference"] < 1e-9  # measured 4e-13
     ratio = [c for c in claims if c["claim"].startswith("θ_rms(α=1)/θ_rms(α=0.8)") and c["method"] == "time_domain[exact]"][0]
     a, b = re.findall(r"\d+", ratio["rows"].split("row_id", 1)[1])
     assert float(ratio["ours"]) == pytest.approx(float(points[a]["theta_rms"]) / float(points[b]["theta_rms"]), abs=1e-3)
+
+
+def test_map_scene_says_what_its_pool_chose(tmp_path):
+    """fig5 reports the schedule its response_map ran (the pool takes only free cores, and only
+    when the rows pay for the workers' start: these 2 rows of 4 points never do)."""
+    S.Fig5().run(tmp_path / "p", {"n_omega": "4", "n_alpha": "2", "n_harmonics": "4", "loads": "0.6"}, progress=False)
+    pool = json.load(open(tmp_path / "p" / "fig5.json"))["pool"]
+    assert pool["n_workers"] == 1 and pool["schedule"].startswith("serial: ")
+    S.Fig5().run(tmp_path / "s", {"n_omega": "4", "n_alpha": "2", "n_harmonics": "4", "loads": "0.6", "workers": "1"},
+                 progress=False)
+    assert json.load(open(tmp_path / "s" / "fig5.json"))["pool"] == dict(pool, schedule="serial", n_workers=1,
+                                                                        wall_time_s=pytest.approx(0, abs=60))
 
 
 def test_map_progress_is_drawn_at_start_and_names_the_scene(capsys):
@@ -114,3 +132,21 @@ def test_fig4_and_frf_draw_the_exact_orbit_stability(tmp_path):
     assert [ln.get_linestyle() for ln in curve] == ["-"]
     labels = ax.get_legend_handles_labels()[1]
     assert "stable" in labels and "unstable" not in labels
+
+
+@pytest.mark.parametrize("kind", ["series", "exact"])
+def test_exact_points_are_the_oracles_orbits(kind):
+    """The references' exact orbits by refine (HB-seeded event-driven shooting; for the 50-harmonic
+    series the slip segments in closed form) equal the plugin's own event-driven oracle: θ_rms,
+    its mean, the stick fraction and the friction energy per period, under heavy load with stick."""
+    params = S.Claims().resolve({})
+    om = [0.3, 0.53]
+    mine = S.exact_points(params, om, load=0.6, alpha=0.8, kind=kind)
+    ref = S.oracle_points(params, om, load=0.6, alpha=0.8, kind=kind)
+    assert [r["solver"] for r in mine] == ["refine", "refine"]
+    for a, b in zip(mine, ref):
+        assert b["stick_fraction"] > 0.2  # stick-slip orbits
+        assert a["theta_rms"] == pytest.approx(b["theta_rms"], rel=0, abs=1e-11)  # measured 8e-13
+        assert a["theta_mean"] == pytest.approx(b["theta_mean"], rel=0, abs=1e-11)
+        assert a["stick_fraction"] == pytest.approx(b["stick_fraction"], rel=0, abs=1e-9)
+        assert a["energy"] == pytest.approx(b["energy"], rel=0, abs=1e-9)
