@@ -72,6 +72,7 @@ def _counting(monkeypatch):
 
     monkeypatch.setattr(Hill, "_analyse_nearest", counting)
     monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)  # try every point
+    monkeypatch.setattr(hill, "DENSE_MAX", 0)  # and every size (the dense solver is cheaper below 21 unknowns)
     return decided
 
 
@@ -165,13 +166,13 @@ def test_unresolved_spectra_go_to_the_dense_solver(monkeypatch):
     a copy of nothing outranks one exponent, at Ω ≈ 0.997): the checks are what keep it exact."""
     system, span, basis = CASES["friction tanh Nh 20"]
     points = _branch_points(system, span, basis)
-    monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)
+    _counting(monkeypatch)
     monkeypatch.setattr(hill_nearest, "RESOLVED", np.inf)
     monkeypatch.setattr(hill_nearest, "EXACT", np.inf)
     unchecked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
     assert unchecked > 1e-6  # measured 1.9e-3
     monkeypatch.undo()
-    monkeypatch.setattr(hill._Hint, "FAILS", 10 ** 9)
+    _counting(monkeypatch)
     checked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
     assert checked < 1e-12
 

@@ -81,6 +81,7 @@ solutions of dynamical systems. C. R. Mécanique 338, 510-517.
 """
 
 import logging
+import math
 import weakref
 from dataclasses import dataclass, field
 
@@ -215,8 +216,9 @@ class Hill(StabilityMethod):
         ``'nearest'`` (default): only the best resolved copy of each exponent, refined by
         Newton's method on the pencil from the previous point's or from the pencil truncated to
         a few harmonics (:mod:`hbcore.stability.hill_nearest`), the full spectrum only where the
-        selection cannot be decided on them (the same multipliers to ~1e-13, measured in
-        tests/test_hill_nearest.py, at 1/2-1/7 of the dense cost at Nh = 15-50);
+        selection cannot be decided on them, and for problems of at most ``DENSE_MAX`` (20)
+        unknowns, where the dense solver is the cheaper (the same multipliers to ~1e-13,
+        measured in tests/test_hill_nearest.py, at 1/2-1/7 of the dense cost at Nh = 15-50);
         ``'full'``: every eigenvalue of the companion pencil (the dense solver), as :meth:`eigen`.
     """
 
@@ -302,7 +304,7 @@ class Hill(StabilityMethod):
 
     def analyse(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
-        if self.spectrum == "nearest" and not memory and _NEAREST.try_on(problem):
+        if self.spectrum == "nearest" and not memory and J.shape[0] > DENSE_MAX and _NEAREST.try_on(problem):
             out = self._analyse_nearest(problem, omega, J, J1, J2)
             _NEAREST.outcome(problem, out is not None)
             if out is not None:
@@ -397,21 +399,23 @@ def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin
         states = np.concatenate([states, R[:, :, 0] + R[:, :, 2::2].sum(axis=2)], axis=1)
     scale = np.linalg.norm(states, axis=1)
     states = states / np.where(scale > 0, scale, 1.0)[:, None]
-    order = np.lexsort((np.abs(cent), spread))
+    order = np.lexsort((np.abs(cent), spread)).tolist()
+    acent = np.abs(cent).tolist()
     chosen = []
-    Q = np.zeros((m, 0), dtype=complex)
+    basis = []  # orthonormal rows spanning the accepted states
 
-    def residual(j):
+    def project_out(j):
         y = states[j]
-        return float(np.linalg.norm(y - Q @ (Q.conj().T @ y))) if Q.shape[1] else float(np.linalg.norm(y))
+        for q in basis:
+            y = y - q * np.vdot(q, y)
+        return y, math.sqrt(np.vdot(y, y).real)
 
-    def accept(j):
-        nonlocal Q
+    def accept(j, y=None, ny=None):
         chosen.append(j)
-        y = states[j] - Q @ (Q.conj().T @ states[j]) if Q.shape[1] else states[j]
-        ny = np.linalg.norm(y)
+        if y is None:
+            y, ny = project_out(j)
         if ny > 1e-14:
-            Q = np.concatenate([Q, (y / ny)[:, None]], axis=1)
+            basis.append(y / ny)
 
     # Every exponent has a copy with |c| <= 1/2 (copies' centroids differ by integers), so the
     # search starts in that window (plus a margin for truncation) and widens only if needed.
@@ -419,19 +423,22 @@ def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin
     greedy = True
     clean = False
     while len(chosen) < m:
-        pool = [j for j in order if abs(cent[j]) <= window and j not in chosen]
+        taken = set(chosen)
+        pool = [j for j in order if acent[j] <= window and j not in taken]
         if greedy:
             for j in pool:
                 if len(chosen) == m:
                     break
-                if residual(j) > independence_tol:
-                    accept(j)
-            pool = [j for j in pool if j not in chosen]
+                y, ny = project_out(j)
+                if ny > independence_tol:
+                    accept(j, y, ny)
+            taken = set(chosen)
+            pool = [j for j in pool if j not in taken]
             greedy = False
             clean = len(chosen) == m
         # Step 3: a near-collision; complete with the most independent candidates.
         while len(chosen) < m and pool:
-            j = max(pool, key=residual)
+            j = max(pool, key=lambda i: project_out(i)[1])
             pool.remove(j)
             accept(j)
             logger.debug("hill: selection completed by step 3 (near-collision of multipliers)")
@@ -471,6 +478,11 @@ _NEAREST = _Hint()
 
 #: Harmonics (per ν) of the truncated pencil whose selected exponents start the refinement.
 LOW = 3
+
+#: Up to this many unknowns the dense solver is the cheaper (measured along the Duffing branch of
+#: ``bench_core.py --hill``, load ~14: 17 unknowns, Nh = 8, dense 0.76 ms a point against 0.99
+#: with the fast path deciding 57 of 58; 23 unknowns, Nh = 11, dense 1.26 against 0.93).
+DENSE_MAX = 20
 
 # The refined copies (Im s >= 0) of the last two points decided on a problem: the next point's
 # starts, extrapolated linearly in Ω (exponent and factor: a start off by O(ΔΩ²) instead of

@@ -28,6 +28,15 @@ _ZGETRF, _ZGETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtyp
 #: (measured: the steps go 1e-5, 1e-9, 1e-17 on a Duffing point).
 STEP = 1e-12
 
+#: Newton's step (over ``Ω/ν``) below which its last LU serves the remaining steps (a chord:
+#: from a start that near, each triangular solve gains about five digits).
+CHORD = 1e-4
+
+#: Residual inverse iteration stops when its correction of the unit eigenvector and its step in
+#: ``s`` (over ``Ω/ν``) are both below this (the eigenvalue then agrees with the dense solver's
+#: to ~1e-14 relative, measured).
+CONVERGED = 1e-13
+
 #: Largest backward error of the copies one harmonic over of a refined copy: beyond it the
 #: spectrum is not resolved well enough for the subset to decide the selection (measured on
 #: the test cases: 1e-16 on Duffing at Nh 15-50, 1e-7-1e-5 at Nh 5-9 and on a 2-DOF chain at
@@ -105,7 +114,12 @@ class Pencil:
 
         It stops once the error left, predicted from the quadratic convergence as
         ``|δ_k|³/|δ_{k−1}|²`` (the steps ``δ`` over ``Ω/ν``), is below 1e-16, or after a step
-        below :data:`STEP`: two or three LUs of ``Z(s)`` from the starts of :meth:`Hill.analyse`."""
+        below :data:`STEP`.  Once a step is below :data:`CHORD` the last LU is kept for the rest:
+        residual inverse iteration (Neumaier 1985), ``s`` the root of the Rayleigh functional
+        ``pᴴ Z(s) p = 0`` nearest the last and ``p ∝ Z(σ)⁻¹ ((σ + s) J₂ + J₁) p`` (``p − Z(σ)⁻¹
+        Z(s) p`` without its cancellation: ``Z(σ) − Z(s) = (σ − s)((σ + s) J₂ + J₁)``), linear at
+        the rate ``|s − σ|``/separation, a triangular solve a step instead of an LU, until the
+        correction of ``p`` and the step of ``s`` are below :data:`CONVERGED`."""
         p = p / math.sqrt(np.vdot(p, p).real)
         last = None
         for _ in range(max_steps):
@@ -118,13 +132,52 @@ class Pencil:
             if info != 0 or py == 0 or not np.isfinite(py):
                 return None
             step = 1.0 / py
-            s = s - step
+            sigma, s = s, s - step
             p = y / math.sqrt(np.vdot(y, y).real)
             d = abs(step) / omega_nu
             if d <= STEP or (last is not None and d < last and d ** 3 <= 1e-16 * last * last):
                 return s, p
             last = d
+            if d <= CHORD:
+                break
+        else:
+            return None
+        change_last = None
+        for _ in range(max_steps):
+            q2, q1, q0 = self._products(p)
+            s_new = _nearest_root(np.vdot(p, q2), np.vdot(p, q1), np.vdot(p, q0), s)
+            if s_new is None:
+                return None
+            y, info = _ZGETRS(lu, piv, (sigma + s_new) * q2 + q1)
+            py = np.vdot(p, y)
+            if info != 0 or py == 0 or not np.isfinite(py):
+                return None
+            y /= py
+            r = y - p
+            change = math.sqrt(np.vdot(r, r).real)
+            p = y / math.sqrt(np.vdot(y, y).real)
+            step = abs(s_new - s) / omega_nu
+            s = s_new
+            if change <= CONVERGED and step <= CONVERGED:
+                return s, p
+            if change_last is not None and change > 0.1 * change_last:
+                return None  # not the fast contraction a start this near should give
+            change_last = change
         return None
+
+
+def _nearest_root(a, b, c, s):
+    """The root of ``a x² + b x + c`` nearest ``s`` (``None`` if there is none)."""
+    if a == 0:
+        return -c / b if b != 0 else None
+    disc = np.sqrt(b * b - 4.0 * a * c)
+    if (b.conjugate() * disc).real < 0:
+        disc = -disc
+    q = -0.5 * (b + disc)
+    if q == 0:
+        return 0j
+    r1, r2 = q / a, c / q
+    return r1 if abs(r1 - s) <= abs(r2 - s) else r2
 
 
 def low_harmonics(n_dof, H, H_low):
