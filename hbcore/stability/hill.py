@@ -218,7 +218,7 @@ class Hill(StabilityMethod):
         a few harmonics (:mod:`hbcore.stability.hill_nearest`), the full spectrum only where the
         selection cannot be decided on them, and for problems of at most ``DENSE_MAX`` (20)
         unknowns, where the dense solver is the cheaper (the same multipliers to ~1e-13,
-        measured in tests/test_hill_nearest.py, at 1/2-1/7 of the dense cost at Nh = 15-50);
+        measured in tests/test_hill_nearest.py, at 1/2-1/11 of the dense cost at Nh = 15-50);
         ``'full'``: every eigenvalue of the companion pencil (the dense solver), as :meth:`eigen`.
     """
 
