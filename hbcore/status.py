@@ -44,7 +44,8 @@ tuple it was before (existing code keeps working).  Per point, on every curve:
 import enum
 from dataclasses import dataclass
 
-__all__ = ["Status", "SweepStatus", "PointStatus", "CurveStatus", "Outcome"]
+__all__ = ["Status", "SweepStatus", "PointStatus", "CurveStatus", "Outcome", "NOT_AN_ANSWER", "iterate",
+           "hold_iterate"]
 
 
 class Status(str, enum.Enum):
@@ -329,3 +330,31 @@ class Outcome:
 
     def __post_init__(self):
         store_status(self)
+
+
+#: What a result that is not an answer says in its repr, after its status.
+NOT_AN_ANSWER = "not an answer: every measure is NaN; the raw iterate is `last_iterate`"
+
+
+def iterate(result):
+    """The coefficients a result ended with: ``coefficients`` of an answer, else ``last_iterate``
+    (a start for another solve; never to be measured)."""
+    return result.coefficients if result.last_iterate is None else result.last_iterate
+
+
+def hold_iterate(result, answer):
+    """Keep the coefficients of a result that is not an answer only as ``last_iterate``.
+
+    A solve that did not converge has no state to measure: its ``coefficients`` become NaN (so
+    every measure derived from them is NaN, as at a failed point of a sweep) and the iterate it
+    stopped at moves to ``last_iterate``, a name that says what it is.  Idempotent (``replace``
+    of a held result keeps both).
+    """
+    if answer:
+        return
+    import numpy as np
+
+    coef = np.asarray(result.coefficients, dtype=float)
+    if result.last_iterate is None:
+        object.__setattr__(result, "last_iterate", coef)
+    object.__setattr__(result, "coefficients", np.full(coef.shape, np.nan))

@@ -37,7 +37,7 @@ from .orbit.hybrid import HybridSystem
 from .orbit.shooting import PeriodFlow
 from .newton import Newton, newton as _newton
 from .orbit.shooting import orbit_multipliers, shooting_problem
-from .results import TimeSolution
+from .time_results import TimeSolution
 from .system import System
 
 __all__ = ["simulate", "TimeDomainModel"]

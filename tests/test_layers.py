@@ -30,7 +30,7 @@ HB = pathlib.Path(__file__).resolve().parents[1] / "hbcore"
 LAYERS = {
     "foundation": {"errors", "_validate", "_memory", "_threads", "_io", "_progress", "_parse", "_krylov",
                    "_moved", "_fft", "hookspecs", "stability_method"},
-    "results": {"status", "curves", "results", "plot", "modal"},
+    "results": {"status", "curves", "results", "time_results", "plot", "modal"},
     "declaration": {"compile", "switching", "elements", "system", "fourier"},
     "solvers": {"newton", "continuation", "solvers"},
     "orbit": {"orbit"},
