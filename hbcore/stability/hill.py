@@ -324,8 +324,8 @@ class Hill(StabilityMethod):
         (:func:`hbcore.stability.hill_nearest.good_copies`).  Decided when step 2 fills the first
         window with the refined copies alone, each resolved and with ``|c| <= 1/2`` (then no
         other copy of its exponent ranks before it), and no two of them about to collide
-        (``|s_i − s_j − ikΩ/ν| < 1e-3·Ω/ν``: a nearly defective pair, whose multipliers the dense
-        solver keeps as their exact sum).  The answer does not depend on the start: only
+        (``|s_i − s_j − ikΩ/ν| < COLLIDE·Ω/ν``: a nearly defective pair, whose multipliers the
+        dense solver keeps as their exact sum and product).  The answer does not depend on the start: only
         converged eigenpairs of this point's pencil pass."""
         b = problem.basis
         n_dof, H = problem.n_dof, b.n_freq
@@ -479,6 +479,13 @@ _NEAREST = _Hint()
 #: Harmonics (per ν) of the truncated pencil whose selected exponents start the refinement.
 LOW = 3
 
+#: Two exponents nearer than this (over Ω/ν, up to a copy's shift) go to the dense solver: an
+#: ill-conditioned pair, each of whose eigenvalues the dense solver and the refinement get to
+#: different last digits (undamped Mathieu, q = 5, 1e-6 below a₀: exponents 0.01·Ω apart,
+#: multipliers 2e-11 apart, the dense product μ₁μ₂ = 1 exact, the refined pair's backward
+#: errors 100× smaller); at 2e-2 the Duffing branches of the tests are still all decided.
+COLLIDE = 2e-2
+
 #: Up to this many unknowns the dense solver is the cheaper (measured along the Duffing branch of
 #: ``bench_core.py --hill``, load ~14: 17 unknowns, Nh = 8, dense 0.76 ms a point against 0.99
 #: with the fast path deciding 57 of 58; 23 unknowns, Nh = 11, dense 1.26 against 0.93).
@@ -524,12 +531,12 @@ def _warm_starts(problem, omega, n):
 
 
 def _collide(s, omega_nu):
-    """Are two exponents ``s`` (k,) within ``1e-3·Ω/ν`` of each other, up to a shift ``ikΩ/ν``
+    """Are two exponents ``s`` (k,) within ``COLLIDE·Ω/ν`` of each other, up to a shift ``ikΩ/ν``
     (two multipliers about to collide: a conjugate pair on the real axis, two real ones)?"""
     d = s[:, None] - s[None, :]
     d = d - 1j * omega_nu * np.round(d.imag / omega_nu)
     d = np.abs(d) + np.diag(np.full(s.size, np.inf))
-    return bool(d.min() < 1e-3 * omega_nu)
+    return bool(d.min() < COLLIDE * omega_nu)
 
 
 def _dense_eigen(J, J1, J2, memory, D, omega, J2inv=None):

@@ -98,7 +98,8 @@ class Pencil:
         return q[:n], q[n:2 * n], q[2 * n:]
 
     def backward_error(self, s, p):
-        """``‖Z(s) p‖₁ / ((|s|²‖J₂‖₁ + |s|‖J₁‖₁ + ‖J‖₁) ‖p‖₁)`` of ``s`` (k,) and ``p`` (n, k), or of one pair."""
+        """``‖Z(s) p‖₁ / ((|s|²‖J₂‖₁ + |s|‖J₁‖₁ + ‖J‖₁) ‖p‖₁)``: of ``s`` (k,) and ``p`` (n, k),
+        or of one pair (a float)."""
         q2, q1, q0 = self._products(p)
         s = np.asarray(s)
         a = np.abs(s)
