@@ -190,6 +190,72 @@ def hill_table(repeats=5):
               f"{h['full_ms']:.3f} | **{h['ratio']:.2f}×** | {h['full_ratio']:.2f}× | {h['worst']:.1e} |")
 
 
+def overheads(floor_step, newton_step, repeats=5):
+    """The two overhead ratios of this tree: ``{'sweep': ..., 'continuation': ...}`` (the rows of
+    :func:`sweep_step_overhead` and :func:`continuation_point_vs_steps`)."""
+
+    def step_of(system, nh):
+        return newton_step(system, nh, n_rep=3, clock=time.process_time)
+
+    return dict(sweep=sweep_step_overhead(floor_step, newton_step, repeats),
+                continuation=continuation_point_vs_steps(step_of, repeats))
+
+
+def overheads_ab(old, rounds=3, repeats=3):
+    """The two overhead ratios of revision ``old`` (``git archive``) and of this tree, ``rounds``
+    child processes each, alternating (old first in odd rounds, this tree first in even ones):
+    ``{'before': [rows], 'after': [rows]}``, one row dict per child."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(here)
+    out = {"before": [], "after": []}
+    with tempfile.TemporaryDirectory(prefix="hbcore_old_") as tmp:
+        archive = subprocess.run(["git", "-C", root, "archive", old, "hbcore", "plugins"], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        trees = [("before", tmp), ("after", root)]
+        for r in range(rounds):
+            for name, tree in (trees if r % 2 == 0 else trees[::-1]):
+                paths = [tree, os.path.join(tree, "plugins", "coulomb_pwm"), os.path.join(tree, "plugins", "contact")]
+                env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths + [here]), MPLBACKEND="Agg")
+                code = ("import json, bench_core, _drivers; "
+                        f"print(json.dumps(_drivers.overheads(bench_core.floor_step, bench_core.newton_step, {repeats})))")
+                run = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
+                out[name].append(json.loads(run.stdout.strip().splitlines()[-1]))
+    return out
+
+
+def print_overheads_ab(old, rounds=3, repeats=3):
+    """The table of :func:`overheads_ab`: medians over the children of each side."""
+    print(f"/proc/loadavg: {_loadavg()}\n")
+    res = overheads_ab(old, rounds, repeats)
+    med = lambda rows, case, key: statistics.median(r[case][key] for r in rows)  # noqa: E731
+    print(f"Around the step, {old} (before) against this tree (after): {rounds} child processes a side, "
+          f"alternating, each the median of {repeats} repeats (CPU time):\n")
+    print("| case | before | after |")
+    print("|---|---|---|")
+    for label, case, key, fmt in (
+            ("floor step, Nh = 10 (µs)", "sweep", "floor_us", "{:.1f}"),
+            ("hbcore step, tanh(v/1e-3) (µs)", "sweep", "step_us", "{:.1f}"),
+            ("warm sweep, 91 points (µs per Newton step)", "sweep", "sweep_us", "{:.1f}"),
+            ("**warm sweep per step / floor**", "sweep", "ratio", "**{:.2f}×**"),
+            ("warm sweep per step / hbcore step", "sweep", "step_ratio", "{:.2f}×"),
+            ("Duffing continuation, Nh = 10 (ms)", "continuation", "ms", "{:.1f}"),
+            ("... its Newton step (µs)", "continuation", "step_us", "{:.1f}"),
+            ("... a point (µs)", "continuation", "point_us", "{:.1f}"),
+            ("**continuation point / its Newton steps**", "continuation", "ratio", "**{:.2f}×**")):
+        print(f"| {label} | {fmt.format(med(res['before'], case, key))} | {fmt.format(med(res['after'], case, key))} |")
+    steps = {k: (res[k][0]["sweep"]["steps"], res[k][0]["continuation"]["points"], res[k][0]["continuation"]["steps"])
+             for k in res}
+    print(f"\n(sweep Newton steps, continuation points and steps: before {steps['before']}, after {steps['after']})")
+    print(f"\n/proc/loadavg: {_loadavg()}")
+
+
 def report(floor_step, newton_step, repeats=5):
     """Print the four tables (the step functions are bench_core's, passed in)."""
     print(f"/proc/loadavg: {_loadavg()}\n")

@@ -53,6 +53,7 @@ Two more tables (issue 11), each measured against a baseline in the same process
     python benchmarks/bench_core.py --lowrank  # Nh = 200 windows: the low-rank Newton step vs a fresh LU
     python benchmarks/bench_core.py --drivers  # steady states, Hill, sweep and continuation overheads (issue 22)
     python benchmarks/bench_core.py --hill     # Hill's multipliers against the point's Newton solve only
+    python benchmarks/bench_core.py --overheads main  # the two around-the-step ratios, main vs this tree
 """
 
 import argparse
@@ -1030,6 +1031,11 @@ def main(argv=None):
     ap.add_argument("--hill", action="store_true",
                     help="only Hill's multipliers against the point's Newton solve (benchmarks/_drivers.py): Duffing "
                          "at Nh 5, 15, 50 and a 2-DOF chain")
+    ap.add_argument("--overheads", default=None, metavar="REV",
+                    help="only the two around-the-step ratios of --drivers (warm sweep per step / floor, continuation "
+                         "point / its steps), revision REV (git archive) against this tree, alternating child "
+                         "processes (--rounds, default 3)")
+    ap.add_argument("--rounds", type=int, default=3, help="child processes a side for --overheads")
     ap.add_argument("--driver", default=None, metavar="NEWTON_PY",
                     help="only Newton's driver loop: this tree's step against the newton.py at NEWTON_PY "
                          "(e.g. a checkout of main), CPU time, alternating")
@@ -1042,6 +1048,11 @@ def main(argv=None):
                 f"{os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
     print(machine())
+    if args.overheads:
+        import _drivers
+
+        _drivers.print_overheads_ab(args.overheads, rounds=args.rounds, repeats=args.repeats or 3)
+        return None
     if args.drivers:
         import _drivers
 

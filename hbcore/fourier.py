@@ -293,6 +293,7 @@ class FourierBasis:
         n = np.arange(1, H + 1)
         object.__setattr__(self, "_k", n)
         object.__setattr__(self, "_orders", n / nu)
+        object.__setattr__(self, "_neg_orders", -self._orders)  # (−o)·a of differentiate, negated once
         # Gather tables of the AFT and of the product matrix, all O(H) (never (H, H)): the
         # Toeplitz (k - j) and Hankel (k + j) parts of a product matrix are strided views of
         # two short vectors of 2x2 blocks (see :meth:`product_matrix_from_rfft`).
@@ -439,13 +440,14 @@ class FourierBasis:
     def differentiate(self, a, order=1):
         """Apply ``D**order`` to coefficients of shape (..., n_coef) without forming ``D``."""
         out = np.asarray(a, dtype=float)
-        o = self.orders
+        o, neg = self._orders, self._neg_orders
         for _ in range(order):
             prev = out
             out = np.empty_like(prev)
             out[..., 0] = 0.0
-            out[..., 1::2] = -o * prev[..., 2::2]
-            out[..., 2::2] = o * prev[..., 1::2]
+            # into the output's strided halves: no temporaries (the products of −o·a and o·a)
+            np.multiply(neg, prev[..., 2::2], out=out[..., 1::2])
+            np.multiply(o, prev[..., 1::2], out=out[..., 2::2])
         return out.copy() if order == 0 else out
 
     def product_matrix(self, g):

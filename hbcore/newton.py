@@ -44,7 +44,7 @@ class NewtonStatus(enum.Enum):
         return self is NewtonStatus.CONVERGED
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class NewtonResult:
     """Outcome of one Newton solve.
 
@@ -74,6 +74,12 @@ class NewtonResult:
     n_jev: int
     residual_norms: np.ndarray = field(repr=False)
     step_norms: np.ndarray = field(repr=False)
+
+    def __init__(self, x, success, status, message, n_iter, n_fev, n_jev, residual_norms, step_norms):
+        # one per Newton solve, several per sweep point: one instance-dict update instead of the
+        # frozen dataclass's object.__setattr__ per field (the same fields, still frozen)
+        self.__dict__.update(x=x, success=success, status=status, message=message, n_iter=n_iter, n_fev=n_fev,
+                             n_jev=n_jev, residual_norms=residual_norms, step_norms=step_norms)
 
     @property
     def residual_norm(self):
@@ -185,7 +191,7 @@ def _stalled(norms, n_iter, opt):
 
 
 _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
-_MAX, _ABS = np.maximum.reduce, np.abs
+_MAX, _ABS, _DOT = np.maximum.reduce, np.abs, np.dot
 
 
 def _max_abs(v):
@@ -290,17 +296,21 @@ DEEP_LINE_SEARCH_UNKNOWNS = 800
 # --- end of the line-search depth -------------------------------------------------------------
 
 
-def _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks):
+def _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks, r2=None, r2_new=None):
     """Armijo halving of the step ``dx`` from ``x``: ``(accepted, step, x, r, n_fev)``.
 
     ``x_new``, ``r_new`` are the full step and its residual (already evaluated).  When no
     step is accepted the full step is returned with ``step = 1``, for the caller to take or
-    refuse (``accept_uphill``).
+    refuse (``accept_uphill``).  ``r2``, ``r2_new``: ``r·r`` and ``r_new·r_new`` when the caller
+    has them.
     """
-    r2 = float(np.dot(r, r))
+    if r2 is None:
+        r2 = float(np.dot(r, r))
     step = 1.0
     # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
-    if float(np.dot(r_new, r_new)) <= (1 - 1e-4 * step) * r2:
+    if r2_new is None:
+        r2_new = float(np.dot(r_new, r_new))
+    if r2_new <= (1 - 1e-4 * step) * r2:
         return True, step, x_new, r_new, 0
     k = 0
     while k < max_backtracks:
@@ -368,14 +378,17 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     steps = []
     status = None
     n_iter = 0
+    ftol, xtol, max_iter, line_search = opt.ftol, opt.xtol, opt.max_iter, opt.line_search
+    plateau = max(2 * STALL_WINDOW, max_iter // 2) if stall else math.inf  # no stall (_stalled) before
+    r2 = None  # r·r of the current iterate once the line search has computed it
     while True:
         if not math.isfinite(rn):
             status = NewtonStatus.NONFINITE
             break
-        if rn <= opt.ftol:
+        if rn <= ftol:
             status = NewtonStatus.CONVERGED
             break
-        if n_iter >= opt.max_iter:
+        if n_iter >= max_iter:
             status = NewtonStatus.MAX_ITER
             break
         n_jev += 1  # the Jacobian at x, assembled or as a low-rank change of an earlier one
@@ -394,15 +407,20 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         x_new = x - dx
         r_new = np.asarray(fun(x_new), dtype=float)
         n_fev += 1
-        if opt.line_search:
-            accepted, step, x_new, r_new, k = _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks)
-            n_fev += k
-            if not accepted:
-                if not opt.accept_uphill:
+        if line_search:
+            r2 = float(_DOT(r, r)) if r2 is None else r2
+            r2_new = float(_DOT(r_new, r_new))
+            if r2_new <= (1 - 1e-4) * r2:  # the full step's Armijo test (the usual case) here
+                r2 = r2_new
+            else:
+                accepted, step, x_new, r_new, k = _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks, r2, r2_new)
+                r2 = r2_new if step == 1.0 else None  # (a halved step's r·r is not kept)
+                n_fev += k
+                # Non-smooth laws: an uphill full step often leaves a kink region the halving
+                # cannot see past; take it (already evaluated) and go on, if accept_uphill.
+                if not accepted and not opt.accept_uphill:
                     status = NewtonStatus.LINE_SEARCH
                     break
-                # Non-smooth laws: an uphill full step often leaves a kink region the
-                # halving cannot see past; take it (already evaluated) and go on.
         sn = step * dx_norm
         steps.append(sn)
         x_prev = x
@@ -411,7 +429,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
-        if stall and rn > opt.ftol and _stalled(norms, n_iter, opt):
+        if n_iter >= plateau and rn > ftol and _stalled(norms, n_iter, opt):
             status = NewtonStatus.STALLED
             break
         # Stagnation: a step below xtol·(1 + |x|) that also left the iterate essentially in
@@ -421,22 +439,13 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         # stays >= ‖x‖∞, and fl(xtol·(1 + ·)) is monotone, so a step failing the test on the
         # bound fails it on ‖x‖∞; only a step passing it pays the two exact norms.
         x_bound = (x_bound + sn) * (1.0 + 1e-12) + 1e-300
-        if sn <= opt.xtol * (1.0 + x_bound) and rn > opt.ftol:
+        if sn <= xtol * (1.0 + x_bound) and rn > ftol:
             xn = x_bound = _max_abs(x)
-            if sn <= opt.xtol * (1.0 + xn) and sn <= 0.5 * max(xn, _max_abs(x_prev)):
+            if sn <= xtol * (1.0 + xn) and sn <= 0.5 * max(xn, _max_abs(x_prev)):
                 status = NewtonStatus.STAGNATED
                 break
-    result = NewtonResult(
-        x=x,
-        success=status.success,
-        status=status,
-        message=status.value,
-        n_iter=n_iter,
-        n_fev=n_fev,
-        n_jev=n_jev,
-        residual_norms=np.asarray(norms),
-        step_norms=np.asarray(steps),
-    )
+    result = NewtonResult(x=x, success=status.success, status=status, message=status.value, n_iter=n_iter,
+                          n_fev=n_fev, n_jev=n_jev, residual_norms=np.asarray(norms), step_norms=np.asarray(steps))
     logger.debug("newton: %s after %d steps, |R| = %.3e", status.name, n_iter, rn)
     if throw and not result.success:
         raise ConvergenceError(f"Newton did not converge: {result.message} (|R| = {rn:.3e})", result)

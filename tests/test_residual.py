@@ -86,3 +86,23 @@ def test_aft_of_polynomial_law_exact_in_residual():
     r = p.residual(a, 1.0) - p.linear_force(p.unpack(a), 1.0).ravel()
     fine = hbcore.FourierBasis(4, n_samples=4096)
     np.testing.assert_allclose(r, fine.to_frequency(fine.to_time(a) ** 3), rtol=0, atol=1e-13)  # measured 1.1e-14
+
+
+def test_one_dof_hot_paths_equal_the_matrix_forms():
+    """The residual's velocity row (one gather of the swapped pairs) and the one-DOF ∂R_lin/∂Ω
+    (two scalars instead of 1×1 matrix products) against the forms they replace."""
+    law = hbcore.Nonlinearity.product(u="1 + 0.3*x**2", v="tanh(v/eps)", q="0.6", params={"eps": 0.05})
+    s = hbcore.System(1.3, 0.17, 2.0, forcing={"sin": {1: 1.0}, "cos": {3: 0.2}}, nonlinearities=[law])
+    b = hbcore.FourierBasis(7)
+    p = hbcore.HBProblem(s, b)
+    a = np.random.default_rng(3).normal(size=p.n_unknowns) * 0.7
+    omega = 1.37
+    A = a.reshape(1, -1)
+    dA = b.differentiate(A)
+    np.testing.assert_array_equal(p._linear_residual_domega(A, omega),
+                                  s.damping @ dA + 2.0 * omega * (s.mass @ b.differentiate(dA)))
+    # the residual by the AFT written out: linear part, forcing, law at x(τ), x'(τ) = Ω·(Da)(τ)
+    x, v = b.to_time(a), omega * b.to_time(b.differentiate(a))
+    f = (1 + 0.3 * x**2) * 0.6 * np.tanh(v / 0.05)
+    r = p.linear_jacobian(omega) @ a - p.forcing.ravel() + b.to_frequency(f)
+    assert np.abs(p.residual(a, omega) - r).max() <= 3e-16 * np.abs(r).max()  # measured 2.6e-17 relative

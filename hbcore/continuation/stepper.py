@@ -203,7 +203,7 @@ class Continuation(StepEvents):
             tau = solve(bordered(J, r_lam, self._w * t_ref), rhs)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             tau = None
-        if tau is None or not np.all(np.isfinite(tau)) or not np.any(tau):
+        if tau is None or not np.isfinite(tau).all() or not tau.any():
             # Border orthogonal to the tangent (or a singular point): fall back to the null
             # vector of [J, R_λ] and orient it by t_ref, else by the largest component.
             Jd = J.toarray() if scipy.sparse.issparse(J) else J
@@ -213,7 +213,7 @@ class Continuation(StepEvents):
                 sign = tau[np.argmax(np.abs(tau))] * self._direction
             tau = tau if sign > 0 else -tau
         norm = math.sqrt(self._inner(tau, tau))
-        if not np.isfinite(norm) or norm == 0.0:
+        if not math.isfinite(norm) or norm == 0.0:
             raise np.linalg.LinAlgError("the bordered tangent system is singular")
         return tau / norm
 
@@ -251,7 +251,10 @@ class Continuation(StepEvents):
         row = self._w * t_base
 
         def fun(z):
-            return np.append(self._R(z[:n], z[n]), np.dot(row, z - z_base) - sigma)
+            out = np.empty(n + 1)  # (np.append's concatenation costs a few µs a call here)
+            out[:n] = self._R(z[:n], z[n])
+            out[n] = np.dot(row, z - z_base) - sigma
+            return out
 
         def jac(z):
             J = self._J(z[:n], z[n])

@@ -370,11 +370,7 @@ class Nonlinearity(Element):
         except on the AFT grid of a Newton iteration (``grid.key`` set), where they are returned
         (the line search backs off; the point ends ``NONFINITE``) and the message is logged once.
         """
-        phi = self._phases(grid) if self._compiled.uses_phase else 0.0
-        out = self._compiled.partials(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
-        qs = self._load_samples(grid)
-        if qs is not None:
-            out = [None if o is None else o * qs for o in out]
+        out, phi = self._outputs(x, v, grid)
         if not _all_finite(out):
             message = self._nonfinite_message(out, x, v, phi, grid)
             if grid.key is None:  # time integration, stability: no line search to back off
@@ -386,6 +382,21 @@ class Nonlinearity(Element):
                 self._warned_nonfinite = True
                 logger.warning("%s (Newton backs off; an unconverged point is reported NONFINITE.)", message)
         return ElementForces(*out)
+
+    def _outputs(self, x, v, grid):
+        """``([f, f_x, f_v, f_Ω], phi)`` at the samples (``None`` for identically zero partials), unchecked."""
+        phi = self._phases(grid) if self._compiled.uses_phase else 0.0
+        out = self._compiled.partials(x, v, phi, grid.omega, [self.params[k] for k in self.param_names])
+        if self._q_numeric is not None:
+            qs = self._load_samples(grid)
+            out = [None if o is None else o * qs for o in out]
+        return out, phi
+
+    def evaluate_unchecked(self, x, v, grid):
+        """:meth:`evaluate` on an AFT grid (``grid.key`` set) without the finiteness check, for an
+        assembly that checks the transformed forces itself and calls :meth:`evaluate` (same values,
+        its warning) when they are not finite: one reduction instead of one per output."""
+        return ElementForces(*self._outputs(x, v, grid)[0])
 
     _warned_nonfinite = False
     _phase_cache = None

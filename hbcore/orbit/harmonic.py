@@ -22,6 +22,7 @@ which law produced the partials.
 
 import functools
 import logging
+import math
 import warnings
 
 import numpy as np
@@ -40,51 +41,28 @@ from .harmonic_linear import (FULL_FACTOR_MAX_COEF, FULL_FACTOR_MAX_ENTRIES, LIN
                               SWAP as _SWAP, LinearPart, full_factor, kron_nonzeros)
 from .harmonic_build import Construction
 from .harmonic_lowrank import LowRankChanges
-from .harmonic_terms import (Evaluation, multi_blocks, multi_domega, multi_residual, multi_setup,  # noqa: F401
-                             multi_velocity_blocks, tangent_block)
+from .harmonic_terms import (ElementPlan, Evaluation, multi_blocks, multi_domega, multi_residual,  # noqa: F401
+                             multi_setup, multi_velocity_blocks, tangent_block)
 
 __all__ = ["HBProblem"]
 
 # old spellings (code written against hbcore.residual): the names that moved to the part modules
-_kron_nonzeros, _full_factor, _Evaluation = kron_nonzeros, full_factor, Evaluation
+_kron_nonzeros, _full_factor, _Evaluation, _Plan = kron_nonzeros, full_factor, Evaluation, ElementPlan
 
 logger = logging.getLogger(__name__)
 
+_SUM = np.add.reduce
+
+def _pair_swap(nc):
+    """Indices swapping the sine and cosine of each harmonic pair: the residual's velocity
+    coefficients are ``a[swap]·lin["vel"]``."""
+    swap = np.arange(nc)
+    swap[1::2], swap[2::2] = swap[2::2].copy(), swap[1::2].copy()
+    return swap
+
+
 #: The partials the Jacobian uses, in the order they are stacked for the FFT.
 _PARTIALS = ("d_x", "d_v", "d_balance")
-
-
-class _Plan:
-    """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
-
-    __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar", "d", "wd",
-                 "bscale", "n_rows", "kinds", "sup_w", "cols_w", "rows_of", "evaluate")
-
-    def __init__(self, index, element, w):
-        self.index = index
-        self.element = element
-        self.w = w
-        self.wtw = float(w @ w)
-        self.support = np.nonzero(w)[0]
-        kind = kind_of(element)
-        self.balance = kind.balance
-        #: the element's sampled states -> its forces and partials (the one element assembly)
-        self.evaluate = kind.evaluator(element)
-        self.checked = False
-        self.cols = None  # DOFs the balance force couples to (set by the problem)
-        #: the element acts on DOF ``support[0]`` alone with weight ``w[support[0]]``
-        self.scalar = self.support.size == 1
-        # hot-path constants of a scalar element: its DOF, weight and balance-force factor
-        self.d = int(self.support[0]) if self.support.size else 0
-        self.wd = w[self.d] if self.support.size else 0.0
-        self.bscale = -self.wd / self.wtw if self.scalar else None
-        self.n_rows = 3 if self.balance else 2  # x, x' (and the balance force B) coefficients
-        self.kinds = {}  # which partials an evaluation returned -> their names (see _evaluate)
-        #: (DOF, weight) pairs of the support (Python ints: the Jacobian loops over them)
-        self.sup_w = tuple((int(i), w[i]) for i in self.support)
-        self.cols_w = ()  # the same for the balance-force columns (set with ``cols``)
-        self.rows_of = {}  # kinds -> rows of d_x, d_v, d_balance in the spectrum (None if absent)
-
 
 
 class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
@@ -191,6 +169,7 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         nc = self.n_coef
         if sparse is not None and not isinstance(sparse, (bool, np.bool_)):
             raise ArgumentTypeError(f"`sparse` must be True, False or None, got {sparse!r}.")
+        self._vel_swap = _pair_swap(nc)
         if tpl is not None and tpl.basis == basis:
             self._D = tpl._D  # the basis alone defines these (never modified)
             self._phases_nu = tpl._phases_nu
@@ -257,7 +236,7 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
                         "non-orthogonal directions; the balance force of one would ignore the other. "
                         "Use orthogonal directions or a regularised law for one of them."
                     )
-        self._plans = [_Plan(i, self.elements[i], self._W[i]) for i in self._order]
+        self._plans = [ElementPlan(i, self.elements[i], self._W[i]) for i in self._order]
         self._n_local = sum(not p.balance for p in self._plans)
         for p in self._plans:
             if p.balance:
@@ -336,22 +315,23 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         per = [None] * len(self.elements)
         if self.multi_inputs:  # several-input elements (see the end of the file)
             R += multi_residual(self, A, omega, grid, per)
-        scaled, neg_scaled = lin["scaled"]
+        vel, swap = lin["vel"], self._vel_swap
         n_samples = b.n_samples
         # Elements without balance force first, added to R at once: the balance elements need
         # the force of everything else along their direction (forcing − linear − other elements).
         for p in self._plans:
             w = p.w
+            unchecked = None
             rows = np.empty((p.n_rows, nc))
             if p.scalar:
                 np.multiply(A[p.d], p.wd, out=rows[0])
             else:
                 rows[0] = w[p.support] @ A[p.support]
             a_loc = rows[0]
-            # x' coefficients Ω·D·a_loc (D couples the sin/cos pair of each harmonic)
+            # x' coefficients Ω·D·a_loc (D couples the sin/cos pair of each harmonic): the sin/cos
+            # swap of a_loc times ±Ωn/ν, in one gather and one product
+            np.multiply(a_loc.take(swap), vel, out=rows[1])
             rows[1, 0] = 0.0
-            np.multiply(a_loc[2::2], neg_scaled, out=rows[1, 1::2])
-            np.multiply(a_loc[1::2], scaled, out=rows[1, 2::2])
             if p.balance:
                 if p.scalar:
                     np.multiply(R[p.d], p.bscale, out=rows[2])
@@ -361,7 +341,11 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
                 forces = p.evaluate(samples[0], samples[1], grid, balance=samples[2])
             else:
                 samples = b.synthesise(rows)
-                forces = p.evaluate(samples[0], samples[1], grid)
+                unchecked = p.unchecked if grid.key is not None else None
+                if unchecked is not None:
+                    forces = unchecked(samples[0], samples[1], grid)
+                else:
+                    forces = p.evaluate(samples[0], samples[1], grid)
             if not p.checked:
                 self._check_forces(p, forces)
             # the force and the partials the Jacobian needs, transformed together (one FFT, or
@@ -384,6 +368,11 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
                     stack[j] = g
                     j += 1
             spec = b.half_spectrum(stack)
+            if unchecked is not None and not (math.isfinite(_SUM(spec.ravel())) and (
+                    forces.d_omega is None or math.isfinite(_SUM(forces.d_omega)))):
+                # the law's own check (its warning, once) on the values just transformed; a
+                # finite overflow of the sum alone is confirmed finite there
+                p.evaluate(samples[0], samples[1], grid)
             bcoef = b.coefficients_from_rfft(spec[0])
             if p.balance:  # added after the loop: the next balance element must not see it
                 bal = [] if bal is None else bal
@@ -625,7 +614,8 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         if self.multi_inputs:
             dR_lin = dR_lin + multi_domega(self, per, omega)
         nonbal = np.zeros_like(dR_lin)
-        bal = np.zeros_like(dR_lin)
+        bal = None
+        one = self.n_dof == 1
         for p in self._plans:  # non-balance elements first: balance ones need their sum
             w = p.w
             ev = per[p.index]
@@ -633,18 +623,27 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
             g = np.zeros(b.n_samples)
             if forces.has_tangent:  # element with internal state: ∂f/∂x' is the full tangent
                 if forces.tangent_v is not None:
-                    g = g + forces.tangent_v @ b.to_time(b.differentiate(ev.a_loc))
+                    g = g + forces.tangent_v @ b.synthesise(b.differentiate(ev.a_loc))
             elif forces.d_v is not None:
                 # ∂x'/∂Ω at fixed coefficients is the velocity of unit frequency.
-                g = g + forces.d_v * b.to_time(b.differentiate(ev.a_loc))
+                g = g + forces.d_v * b.synthesise(b.differentiate(ev.a_loc))
             if forces.d_omega is not None:
                 g = g + forces.d_omega
             if p.balance and forces.d_balance is not None:
                 dB = -(w @ (dR_lin + nonbal)) / p.wtw
                 g = g + forces.d_balance * b.to_time(dB)
+            if p.balance and bal is None:
+                bal = np.zeros_like(dR_lin)
             target = bal if p.balance else nonbal
-            target += np.outer(w, b.to_frequency(g))
-        return (dR_lin + nonbal + bal).ravel()
+            coef = b.coefficients_from_rfft(b.half_spectrum(g))
+            if one:  # np.outer(w, coef) of one row: w₀·coef
+                target[0] += w[0] * coef
+            else:
+                target += np.outer(w, coef)
+        total = dR_lin + nonbal
+        if bal is not None:
+            total += bal
+        return total.ravel()
 
     # ------------------------------------------------------------------ OrbitProblem
     def dlam(self, a, omega):

@@ -141,6 +141,8 @@ class LinearPart:
         for m in (s.stiffness, s.damping, s.mass):
             out |= np.asarray(m.T @ w).ravel() != 0
         return out
+    _cm_scalar = None  # (c, m) of a dense one-DOF system (set-up)
+
     def _setup_linear(self, system):
         """Kronecker factors of the linear Jacobian (dense or CSR)."""
         nc = self.n_coef
@@ -179,6 +181,8 @@ class LinearPart:
             if (tpl is not None and struct is tpl.__dict__.get("_kron_structure")
                     and "_lin_csr_struct" in tpl.__dict__ and np.array_equal(self._lin_nz, tpl._lin_nz)):
                 self._lin_csr_struct = tpl._lin_csr_struct  # (row pointers, columns: of _lin_nz alone)
+            if self.n_dof == 1:  # ∂R_lin/∂Ω by the two scalars (_linear_residual_domega)
+                self._cm_scalar = (float(system.damping[0, 0]), float(system.mass[0, 0]))
     def _linear_matrix(self, omega):
         """The linear Jacobian at ``omega`` (dense or CSR), freshly assembled."""
         if self._lin_nz is None:
@@ -232,8 +236,11 @@ class LinearPart:
         u[1::2] = scaled
         u[2::2] = neg
         uf = full_factor(u)
+        # the velocity factors of the residual's x' row (HBProblem._evaluate): −Ωn/ν on the sines,
+        # +Ωn/ν on the cosines of the swapped coefficients (exact negations of u's)
+        vel = np.negative(u)
         # column factors of a non-balance block's terms (see SWAP)
-        cache = {"omega": omega, "u": u, "scaled": (scaled, neg), "u_full": uf,
+        cache = {"omega": omega, "u": u, "scaled": (scaled, neg), "vel": vel, "u_full": uf,
                  "factors": {(False,): (None,), (True,): (uf,), (False, True): (None, uf)}}
         if self._lin_nz is not None and not self.sparse:
             # the dense linear Jacobian from its structural non-zeros, computed once for both uses
@@ -293,6 +300,16 @@ class LinearPart:
         b = self.basis
         s = self.system
         dA = b.differentiate(A)
+        if self._cm_scalar is not None:
+            # one DOF: the 1×1 products c·dA and m·D²A of the matrix form below, in place (a
+            # continuation asks for ∂R/∂Ω at every corrector step)
+            c, m = self._cm_scalar
+            d2 = b.differentiate(dA)
+            d2 *= m
+            d2 *= 2.0 * omega
+            dA *= c
+            dA += d2
+            return dA
         return s.damping @ dA + 2.0 * omega * (s.mass @ b.differentiate(dA))
     def linear_solution(self, omega):
         """Solution of the linear part alone (elements removed), flat (n,): a start for Newton."""

@@ -1,18 +1,56 @@
 """Layer: orbit.  The HB terms of elements with full tangents or several inputs.
 
-The per-element evaluation record of the HB assembly (:class:`Evaluation`), the consistent-tangent
-block of an element with internal state (:func:`tangent_block`) and the residual, Jacobian and
-``∂R/∂Ω`` terms of elements with several inputs (``multi_*``), kept apart from the hot path of
-:class:`hbcore.orbit.harmonic.HBProblem`, which calls them.
+The per-element constants (:class:`ElementPlan`) and evaluation record (:class:`Evaluation`) of the
+HB assembly, the consistent-tangent block of an element with internal state (:func:`tangent_block`)
+and the residual, Jacobian and ``∂R/∂Ω`` terms of elements with several inputs (``multi_*``), kept
+apart from the hot path of :class:`hbcore.orbit.harmonic.HBProblem`, which calls them.
 """
 
 import numpy as np
 
+from ..elements import Nonlinearity
 from ..errors import DeclarationError
 from .assembly import kind_of, needs_balance
 
-__all__ = ["Evaluation", "multi_blocks", "multi_domega", "multi_residual", "multi_setup", "multi_velocity_blocks",
-           "synthesis_matrix", "tangent_block"]
+__all__ = ["ElementPlan", "Evaluation", "multi_blocks", "multi_domega", "multi_residual", "multi_setup",
+           "multi_velocity_blocks", "synthesis_matrix", "tangent_block"]
+
+
+class ElementPlan:
+    """Per-element constants of the assembly (direction, support, balance flag, first-call check)."""
+
+    __slots__ = ("index", "element", "w", "wtw", "support", "balance", "checked", "cols", "scalar", "d", "wd",
+                 "bscale", "n_rows", "kinds", "sup_w", "cols_w", "rows_of", "evaluate", "unchecked")
+
+    def __init__(self, index, element, w):
+        self.index = index
+        self.element = element
+        self.w = w
+        self.wtw = float(w @ w)
+        self.support = np.nonzero(w)[0]
+        kind = kind_of(element)
+        self.balance = kind.balance
+        #: the element's sampled states -> its forces and partials (the one element assembly)
+        self.evaluate = kind.evaluator(element)
+        #: a symbolic law evaluated as the law kind does (its own ``evaluate``): the residual takes
+        #: the forces unchecked and checks their spectrum once (see ``_evaluate``)
+        self.unchecked = (element.evaluate_unchecked
+                          if (isinstance(element, Nonlinearity) and type(element).evaluate is Nonlinearity.evaluate
+                              and self.evaluate == element.evaluate and not self.balance) else None)
+        self.checked = False
+        self.cols = None  # DOFs the balance force couples to (set by the problem)
+        #: the element acts on DOF ``support[0]`` alone with weight ``w[support[0]]``
+        self.scalar = self.support.size == 1
+        # hot-path constants of a scalar element: its DOF, weight and balance-force factor
+        self.d = int(self.support[0]) if self.support.size else 0
+        self.wd = w[self.d] if self.support.size else 0.0
+        self.bscale = -self.wd / self.wtw if self.scalar else None
+        self.n_rows = 3 if self.balance else 2  # x, x' (and the balance force B) coefficients
+        self.kinds = {}  # which partials an evaluation returned -> their names (see _evaluate)
+        #: (DOF, weight) pairs of the support (Python ints: the Jacobian loops over them)
+        self.sup_w = tuple((int(i), w[i]) for i in self.support)
+        self.cols_w = ()  # the same for the balance-force columns (set with ``cols``)
+        self.rows_of = {}  # kinds -> rows of d_x, d_v, d_balance in the spectrum (None if absent)
 
 
 class Evaluation:
