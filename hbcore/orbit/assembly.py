@@ -452,7 +452,7 @@ class StatefulTerm:
     def forces(self, modes, q, qd, y, tau, omega, jac):
         """``(F (n,), ∂F/∂q (n, n), ∂F/∂q' (n, n), ∂F/∂s (n, n_s))`` in ``modes`` (partials ``None``
         without ``jac``)."""
-        f, fx, fv, fs = self.force(modes, y, tau, omega)
+        f, fx, fv, fs = self._call(self.law.force, self.m, modes, y, tau, omega)
         W = self.W
         if not jac:
             return W @ f, None, None, None
@@ -462,7 +462,7 @@ class StatefulTerm:
         """Write ``s'`` into its rows of ``sd`` (n_states,) and, unless ``J`` is ``None``, ``∂s'/∂y``
         into its rows of ``J`` (n_states, dim)."""
         rows, n, W = self.columns, self.n, self.W
-        r, rx, rv, rs = self.rate(modes, y, tau, omega)
+        r, rx, rv, rs = self._call(self.law.rate, self.n_states, modes, y, tau, omega)
         sd[rows] = r
         if J is not None:
             J[rows, :n] = rx @ W.T
