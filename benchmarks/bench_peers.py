@@ -56,6 +56,8 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # before numpy: one thread for every side (CPU time is summed over threads)
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+# pyHarm records its "kernel state" in ./.pyHarm/context.json unless told where: not in the tree
+os.environ.setdefault("PYHARM_CONTEXT_FILE", os.path.join(os.environ.get("TMPDIR", "/tmp"), "hbcore-bench-pyharm.json"))
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
