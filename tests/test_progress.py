@@ -107,10 +107,10 @@ def test_hbcore_run_off_a_terminal_logs_sub_tasks_to_a_file_as_they_go(tmp_path)
     assert r.returncode == 0, text
     tasks, done = _parse(text, "energy")
     assert [m["text"] for m in tasks] == ["HBM sweeps: 2 α × 2 Ω", "time domain [exact] 2 α: 4 points in 2 sweeps",
-                                          "oracle check of the exact orbits: 4 points"]
-    # units: 2 HB sweeps, then 4 time-domain points, then the oracle at 4 of them (n_oracle 4)
-    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 10), (2, 10), (6, 10)]
-    assert (int(done["done"]), int(done["total"])) == (10, 10)
+                                          "oracle check of the exact orbits: 2 points"]
+    # units: 2 HB sweeps, then 4 time-domain points, then the oracle at 2 of them (n_oracle 2)
+    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 8), (2, 8), (6, 8)]
+    assert (int(done["done"]), int(done["total"])) == (8, 8)
     elapsed = [float(m["elapsed"]) for m in tasks] + [float(done["elapsed"])]
     assert elapsed == sorted(elapsed) and tasks[1]["eta"] is not None
     assert "\r" not in text  # no redrawn bar in a log

@@ -68,7 +68,7 @@ def _omega_params(lo=0.1, hi=2.0, n=96):
     }
 
 
-def _solver_param(n_oracle=4):
+def _solver_param(n_oracle):
     return {"reference_solver": P("refine", "exact orbits of the time-domain references: refine (hbcore.refine seeded by "
                                   "HB; the oracle at n_oracle of them as the independent check) or oracle (the "
                                   "event-driven integrator at every point: the same numbers, 4x the time)",
@@ -495,7 +495,7 @@ class Fig4(_PaperScene):
         "workers": P(2, "processes for the time-domain validation (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "n_stability": P(4, "points per HBM curve with the exact orbit's Floquet stability (0: none)",
                          kind="int", minimum=0, maximum=MAX_FREQUENCIES),
-    }, **_solver_param())
+    }, **_solver_param(2))
 
     def check(self, params):
         _check_omegas(params)
@@ -950,7 +950,7 @@ class Energy(_PaperScene):
         "n_alpha": P(10, "duty ratios in [0.1, 1]", kind="int", minimum=2, maximum=MAX_ROWS),
         "workers": P(2, "processes for the time-domain references (1: serial)", kind="int", minimum=1, maximum=MAX_WORKERS),
         "reference": P(True, "also solve in the exact time domain (pulse kind follows load_model)", kind="bool"),
-    }, **_solver_param())
+    }, **_solver_param(2))
 
     def compute(self, params, *, progress=None):
         alphas = np.linspace(0.1, 1.0, params["n_alpha"])
