@@ -296,31 +296,25 @@ DEEP_LINE_SEARCH_UNKNOWNS = 800
 # --- end of the line-search depth -------------------------------------------------------------
 
 
-def _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks, r2=None, r2_new=None):
-    """Armijo halving of the step ``dx`` from ``x``: ``(accepted, step, x, r, n_fev)``.
+def _backtrack(fun, x, dx, r2, x_new, r_new, r2_new, max_backtracks):
+    """Armijo halving of the step ``dx`` from ``x`` once the full step has failed the test:
+    ``(accepted, step, x, r, r·r, n_fev)``.
 
-    ``x_new``, ``r_new`` are the full step and its residual (already evaluated).  When no
-    step is accepted the full step is returned with ``step = 1``, for the caller to take or
-    refuse (``accept_uphill``).  ``r2``, ``r2_new``: ``r·r`` and ``r_new·r_new`` when the caller
-    has them.
+    ``r2`` is ``r·r`` at ``x``; ``x_new``, ``r_new``, ``r2_new`` the full step, its residual and
+    ``r_new·r_new`` (already evaluated and tested by the caller).  When no step is accepted the
+    full step is returned with ``step = 1``, for the caller to take or refuse (``accept_uphill``).
     """
-    if r2 is None:
-        r2 = float(np.dot(r, r))
     step = 1.0
-    # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
-    if r2_new is None:
-        r2_new = float(np.dot(r_new, r_new))
-    if r2_new <= (1 - 1e-4 * step) * r2:
-        return True, step, x_new, r_new, 0
     k = 0
     while k < max_backtracks:
         step *= 0.5
         x_try = x - step * dx
         r_try = np.asarray(fun(x_try), dtype=float)
         k += 1
-        if float(np.dot(r_try, r_try)) <= (1 - 1e-4 * step) * r2:
-            return True, step, x_try, r_try, k
-    return False, 1.0, x_new, r_new, k
+        r2_try = float(np.dot(r_try, r_try))
+        if r2_try <= (1 - 1e-4 * step) * r2:
+            return True, step, x_try, r_try, r2_try, k
+    return False, 1.0, x_new, r_new, r2_new, k
 
 
 def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None,
@@ -410,11 +404,12 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         if line_search:
             r2 = float(_DOT(r, r)) if r2 is None else r2
             r2_new = float(_DOT(r_new, r_new))
+            # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
             if r2_new <= (1 - 1e-4) * r2:  # the full step's Armijo test (the usual case) here
                 r2 = r2_new
             else:
-                accepted, step, x_new, r_new, k = _backtrack(fun, x, dx, r, x_new, r_new, max_backtracks, r2, r2_new)
-                r2 = r2_new if step == 1.0 else None  # (a halved step's r·r is not kept)
+                accepted, step, x_new, r_new, r2, k = _backtrack(fun, x, dx, r2, x_new, r_new, r2_new,
+                                                                 max_backtracks)
                 n_fev += k
                 # Non-smooth laws: an uphill full step often leaves a kink region the halving
                 # cannot see past; take it (already evaluated) and go on, if accept_uphill.
