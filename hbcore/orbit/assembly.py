@@ -445,10 +445,6 @@ class StatefulTerm:
         """``(f (m,), f_x (m, m), f_v (m, m), f_s (m, n_s))`` of the law in ``modes``."""
         return self._call(self.law.force, self.m, modes, y, tau, omega)
 
-    def rate(self, modes, y, tau, omega):
-        """``(s' (n_s,), ∂s'/∂x (n_s, m), ∂s'/∂v (n_s, m), ∂s'/∂s (n_s, n_s))`` in ``modes``."""
-        return self._call(self.law.rate, self.n_states, modes, y, tau, omega)
-
     def forces(self, modes, q, qd, y, tau, omega, jac):
         """``(F (n,), ∂F/∂q (n, n), ∂F/∂q' (n, n), ∂F/∂s (n, n_s))`` in ``modes`` (partials ``None``
         without ``jac``)."""
