@@ -7,17 +7,14 @@ average before and after are printed.  Each child pays the import (about 2.5 s C
 ``hbcore run`` pays once.  On a shared machine the CPU time is the figure to compare; the wall
 time depends on the cores the others leave (the maps' pool takes only the free ones).
 
-With ``--old``, every CSV both revisions wrote is compared row by row: text columns must be
-equal, numbers are reported by their largest absolute and relative difference (the work counters
-``time_s`` and ``iterations`` and the provenance column ``solver`` left out; the claims' oracle
-check rows, ``part = oracle_check``, are new and counted apart).
+With ``--old``, every CSV and scene JSON both revisions wrote is compared
+(:mod:`compare_main_job`): text must be equal, numbers are reported by their largest absolute and
+relative difference (work counters, timings and provenance left out).
 
     python benchmarks/bench_main_job.py                   # this tree
     python benchmarks/bench_main_job.py --old a623e29     # and the revision before issue 22's main-job work
 """
 
-import csv
-import math
 import os
 import resource
 import subprocess
@@ -25,10 +22,11 @@ import sys
 import tempfile
 import time
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from compare_main_job import compare  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENES = ("fig2", "fig3", "fig4", "fig5", "fig6", "claims", "energy")
-#: columns that are not results: work counters, and where a time-domain row came from
-NOT_RESULTS = {"time_s", "iterations", "solver"}
 
 
 def _load():
@@ -55,44 +53,6 @@ def run_scenes(tree, out, scenes=SCENES, log=print):
     return res
 
 
-def _number(x):
-    try:
-        return float(x)
-    except ValueError:
-        return None
-
-
-def compare_tables(old, new, log=print):
-    """Print, per CSV in both folders, whether its text is equal and its largest number differences."""
-    for name in sorted(f for f in os.listdir(old) if f.endswith(".csv")):
-        if not os.path.exists(os.path.join(new, name)):
-            log(f"  {name}: not written by the new tree")
-            continue
-        with open(os.path.join(old, name)) as fa, open(os.path.join(new, name)) as fb:
-            a, b = list(csv.DictReader(fa)), list(csv.DictReader(fb))
-        checks = sum(r.get("part") == "oracle_check" for r in b)
-        b = [r for r in b if r.get("part") != "oracle_check"]
-        if len(a) != len(b):
-            log(f"  {name}: {len(a)} rows before, {len(b)} after")
-            continue
-        worst, text = {}, set()
-        for ra, rb in zip(a, b):
-            for k, va in ra.items():
-                vb = rb.get(k)
-                if k in NOT_RESULTS or va == vb:
-                    continue
-                fa, fb = _number(va), _number(vb)
-                if fa is None or fb is None:
-                    text.add(k)
-                elif not (math.isnan(fa) and math.isnan(fb)):
-                    d = abs(fa - fb)
-                    w = worst.get(k, (0.0, 0.0))
-                    worst[k] = (max(w[0], d), max(w[1], d / max(abs(fa), 1e-300)))
-        nums = ", ".join(f"{k} {d:.1e} (rel {r:.1e})" for k, (d, r) in sorted(worst.items())) or "all equal"
-        log(f"  {name}: {len(a)} rows; text {'differs in ' + ', '.join(sorted(text)) if text else 'equal'}; "
-            f"numbers: {nums}" + (f"; +{checks} oracle-check rows" if checks else ""))
-
-
 def main(old=None, scenes=SCENES):
     with tempfile.TemporaryDirectory(prefix="hbcore_mainjob_") as tmp:
         runs = {}
@@ -111,8 +71,8 @@ def main(old=None, scenes=SCENES):
         print("| total | " + " | ".join(f"{sum(v[1] for v in r.values()):.1f} | {sum(v[0] for v in r.values()):.1f}"
                                        for r in runs.values()) + " |")
         if old:
-            print("\ntables, old vs new:")
-            compare_tables(os.path.join(tmp, "out_old"), os.path.join(tmp, "out_new"))
+            print("\ntables and JSON, old vs new (benchmarks/compare_main_job.py):")
+            compare(os.path.join(tmp, "out_old"), os.path.join(tmp, "out_new"))
 
 
 if __name__ == "__main__":

@@ -470,6 +470,19 @@ class Scene(abc.ABC):
     def compute(self, params, *, progress=None):
         """Run the study and return a :class:`SceneOutput`."""
 
+    #: ``pool=`` of :meth:`pool` (``'fixed'``: every scene's pool takes its ``max_workers`` whatever
+    #: the load; a class attribute, so that a benchmark or test can set it on ``hbcore.Scene``)
+    pool_policy = "auto"
+
+    def pool(self, max_workers):
+        """Processes for this study's independent tasks: a :class:`~hbcore.analysis.maps.TaskPool`
+        of at most ``max_workers``, sized at its first ``map`` by the cores free to this process
+        as a map's pool is (serial with one core free), one set of workers for every later
+        ``map``.  Use it as a context manager and record its ``schedule`` in the metadata."""
+        from .analysis.maps import TaskPool
+
+        return TaskPool(max_workers, pool=self.pool_policy)
+
     def versions(self):
         """Versions recorded in the metadata (override to add a plugin's version)."""
         import numpy, scipy

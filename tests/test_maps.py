@@ -329,3 +329,59 @@ def test_a_failing_row_raises_its_own_error_and_stops_the_pool():
             dict(pool.run(_failing_row, [("die",), ("ok",)]))
     with maps._RowPool(3) as pool:  # more workers than rows, every answer in its place
         assert dict(pool.run(_failing_row, [("a",), ("b",)])) == {0: "a", 1: "b"}
+
+
+def _pid_and_sweep(c):
+    """A task: this process's id and a Duffing sweep (module level: pickled to the workers)."""
+    import os
+
+    fr = hbcore.frequency_response(duffing_row(c), OMEGAS, hbcore.FourierBasis(5))
+    return os.getpid(), fr.rms
+
+
+def test_task_pool_is_serial_on_a_busy_machine_and_one_set_of_workers_otherwise(monkeypatch):
+    """A study's independent tasks (issue 22): the pool is sized at the first map by the free
+    cores, as a map's, and its workers serve every later map; the answers are the serial ones."""
+    import os
+
+    rows = [(0.05,), (0.1,), (0.2,), (0.4,)]
+    _free(monkeypatch, 2, load=2.6)
+    with maps.TaskPool(2) as pool:
+        serial = pool.map(_pid_and_sweep, rows)
+    assert pool.n_workers == 1 and pool.schedule == "serial: 1 of 2 cores free (load 2.60)", pool.schedule
+    assert {pid for pid, _ in serial} == {os.getpid()}
+    _free(monkeypatch, 2)
+    ticks = []
+
+    class Bar:
+        def update(self, n=1):
+            ticks.append(n)
+
+    with maps.TaskPool(2) as pool:
+        first = pool.map(_pid_and_sweep, rows, bar=Bar(), units=[1, 2, 3, 4])
+        second = pool.map(_pid_and_sweep, rows[::-1])
+        workers = _pool_pids(pool._pool)
+    assert pool.n_workers == 2 and pool.schedule.startswith("2 processes (2 of 2 cores free"), pool.schedule
+    assert sorted(ticks) == [1, 2, 3, 4]
+    pids = {pid for pid, _ in first + second}
+    assert pids <= set(workers) and os.getpid() not in pids and len(workers) == 2  # one start for both maps
+    for (_, a), (_, b) in zip(first + second[::-1], serial + serial):
+        np.testing.assert_array_equal(a, b)
+    assert pool._pool._workers == []  # ended with the block
+    with maps.TaskPool(3, pool="fixed") as pool:
+        assert [v for _, v in pool.map(_pid_and_sweep, rows[:2])][1].tolist() == serial[1][1].tolist()
+    assert pool.schedule == "2 processes (pool='fixed')"
+    with pytest.raises(ValueError, match="units"):
+        maps.TaskPool(1).map(_pid_and_sweep, rows, units=[1])
+    with pytest.raises(ValueError, match="pool"):
+        maps.TaskPool(2, pool="always")
+
+
+def test_task_pool_raises_a_tasks_error_and_restarts_after_it():
+    from hbcore import maps
+
+    with maps.TaskPool(2, pool="fixed") as pool:
+        with pytest.raises(ZeroDivisionError, match="row 1 divided by zero"):
+            pool.map(_failing_row, [("ok",), ("raise",), ("ok",)])
+        assert pool._pool._workers == []  # an unfinished batch ends its workers ...
+        assert pool.map(_failing_row, [("a",), ("b",)]) == ["a", "b"]  # ... and the next starts new ones

@@ -46,7 +46,7 @@ from .._progress import ProgressBar
 from ..curves import SweepCurve, point_index
 from ..status import Status, store_status
 
-__all__ = ["ResponseMap", "plan_pool", "response_map"]
+__all__ = ["ResponseMap", "TaskPool", "plan_pool", "response_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -397,6 +397,90 @@ def _submitted(executor, tasks, out, bar):
         raise
 
 
+class TaskPool:
+    """Independent tasks of one study (a scene's exact orbits, its checks) on the cores free to
+    this process, in one set of workers for the whole study.
+
+    The size is decided at the first :meth:`map`, as a map's (:func:`plan_pool`: the cores of the
+    affinity less the others' load, at most ``max_workers`` and the tasks), and kept: the workers
+    start then and serve every later :meth:`map` (a study whose later tasks depend on earlier
+    answers pays for one start, not one a batch).  With one core free the tasks run here, in
+    order.  Each task runs the same deterministic code on the same inputs wherever it runs, so
+    the answers do not depend on the pool.  Use it as a context manager: leaving it by an
+    exception (an interrupt included) terminates the workers at once (:class:`_RowPool`).
+
+    Parameters
+    ----------
+    max_workers : int
+        At most this many processes (1: always here).
+    pool : {'auto', 'fixed'}
+        ``'auto'``: as just said; ``'fixed'``: ``max_workers`` processes (at most one a task of the
+        first :meth:`map`), whatever the load.
+
+    Attributes
+    ----------
+    n_workers : int or None
+        Processes chosen (1: serial), ``None`` before the first :meth:`map`.
+    schedule : str
+        What ran and why (for the study's metadata).
+    """
+
+    def __init__(self, max_workers, pool="auto"):
+        self.max_workers = _validate.positive_int("max_workers", max_workers)
+        self.fixed = _validate.one_of("pool", pool, ("auto", "fixed")) == "fixed"
+        self.n_workers = None
+        self.schedule = "no tasks"
+        self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close(stop=exc_type is not None)
+        return False
+
+    def map(self, fn, tasks, *, bar=None, units=None):
+        """``[fn(*task) for task in tasks]``, in the workers or here.
+
+        ``fn`` must be picklable (a module-level function), as every task's arguments and answer.
+        ``bar`` (a :class:`~hbcore.ProgressBar`) advances by ``units[i]`` (default 1) as task
+        ``i`` ends, in whatever order they end.
+        """
+        tasks = [tuple(t) for t in tasks]
+        units = [1] * len(tasks) if units is None else list(units)
+        if len(units) != len(tasks):
+            raise ValueError(f"`units` must give one count a task ({len(tasks)}), got {len(units)}.")
+        if self.n_workers is None and tasks:
+            if self.fixed:
+                n = min(self.max_workers, len(tasks))
+                self.n_workers, self.schedule = n, f"{n} processes (pool='fixed')" if n > 1 else "serial: one task"
+            else:
+                self.n_workers, self.schedule = plan_pool(len(tasks), self.max_workers)
+            if self.n_workers > 1:
+                self._pool = _RowPool(self.n_workers)
+        out = [None] * len(tasks)
+        if self._pool is None:
+            for i, args in enumerate(tasks):
+                out[i] = fn(*args)
+                if bar is not None:
+                    bar.update(units[i])
+            return out
+        for i, value in self._pool.run(fn, tasks):
+            out[i] = value
+            if bar is not None:
+                bar.update(units[i])
+        return out
+
+    def close(self, stop=False):
+        """End the workers (``stop``: terminate them now); idempotent."""
+        if self._pool is not None:
+            self._pool.close(stop=stop)
+
+
+def _call(fn, *args):
+    return fn(*args)
+
+
 def _row_worker(conn, fn, parent_ends=()):
     """Body of a :class:`_RowPool` worker: run ``fn(*args)`` for every task received, answer each.
 
@@ -468,10 +552,14 @@ class _RowPool:
     pipes and the process sentinels together.  Whatever interrupts it, :meth:`close` runs in
     the same thread, so the workers' death cannot race with anything.
 
+    The workers start at the first :meth:`run` and serve every later one (a :class:`TaskPool`
+    runs several batches); a batch left unfinished (an exception, an abandoned generator) ends
+    them, and the next :meth:`run` starts new ones.
+
     Parameters
     ----------
     n_workers : int
-        Processes, started at once (default multiprocessing start method).
+        Processes (default multiprocessing start method).
     """
 
     def __init__(self, n_workers):
@@ -503,15 +591,25 @@ class _RowPool:
         a worker that dies without answering raises
         :class:`~concurrent.futures.process.BrokenProcessPool`.
         """
-        self._start(fn)
+        if not self._workers:
+            self._start(_call)
         todo = deque(enumerate(tasks))
         idle = list(self._workers)
         busy = {}  # parent end -> (process, parent end, index)
+        finished = False
+        try:
+            yield from self._serve(fn, todo, idle, busy)
+            finished = True
+        finally:
+            if not finished:  # answers still under way would reach the next batch: end these workers
+                self.close(stop=True)
+
+    def _serve(self, fn, todo, idle, busy):
         while todo or busy:
             while idle and todo:
                 proc, conn = idle.pop()
                 index, args = todo.popleft()
-                conn.send((index, args))
+                conn.send((index, (fn,) + tuple(args)))
                 busy[conn] = (proc, conn, index)
             ready = multiprocessing.connection.wait(
                 [c for c in busy] + [p.sentinel for p, _, _ in busy.values()])

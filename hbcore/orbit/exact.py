@@ -127,18 +127,37 @@ class PeriodicOrbit:
         if n_per_period in cache:
             return cache[n_per_period]
         m = 2 * self.n_dof
-        ts_all, ws_all, ys_all = [], [], []
-        for seg, t, w in self._segment_nodes(n_per_period):
-            ts_all.append(t)
-            ws_all.append(w / self.period)
-            ys_all.append(np.asarray(seg.sol(t))[:m].reshape(m, t.size))
-        out = cache[n_per_period] = (np.concatenate(ts_all), np.concatenate(ws_all), np.concatenate(ys_all, axis=1))
+        parts = self._sampled(n_per_period)
+        out = cache[n_per_period] = (np.concatenate([t for _, t, _, _ in parts]),
+                                     np.concatenate([w for _, _, w, _ in parts]) / self.period,
+                                     np.concatenate([y[:m] for _, _, _, y in parts], axis=1))
         return out
 
-    def _segment_nodes(self, n_per_period=0):
+    def _sampled(self, n_per_period=0):
+        """``[(segment, t, w, y)]``: :meth:`_segment_nodes` with the full states ``y`` (dim, len(t))
+        there (cached: the measures, the energy and the coefficients share one sampling; a node set
+        that splits no step is the one of ``n_per_period = 0``)."""
+        cache = getattr(self, "_parts", None)
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_parts", cache)  # derived from the frozen fields: a cache, not state
+        if n_per_period not in cache:
+            dim = self.flow.h.dim
+            parts, split = [], False
+            for seg, t, w, pieces in self._segment_nodes(n_per_period, pieces=True):
+                split = split or pieces
+                parts.append((seg, t, w, None))
+            if n_per_period and not split:
+                cache[n_per_period] = self._sampled(0)
+            else:
+                cache[n_per_period] = [(seg, t, w, np.asarray(seg.sol(t))[:dim].reshape(dim, t.size))
+                                       for seg, t, w, _ in parts]
+        return cache[n_per_period]
+
+    def _segment_nodes(self, n_per_period=0, pieces=False):
         """``(segment, t, w)`` per integrator segment: 8-point Gauss-Legendre nodes on each of its
         steps and their weights (summing to the segment's length); ``n_per_period`` as in
-        :meth:`_nodes`."""
+        :meth:`_nodes`; ``pieces``: also whether a step of the segment was split (a fourth item)."""
         x, gw = np.polynomial.legendre.leggauss(8)
         for seg in self.segments:
             ts = getattr(seg.sol, "ts", None)
@@ -148,14 +167,18 @@ class PeriodicOrbit:
             a, b = a[keep], b[keep]
             if a.size == 0:
                 continue
+            split = False
             if n_per_period:
-                pieces = np.maximum(1, np.ceil((b - a) * n_per_period / self.period)).astype(int)
-                i = np.repeat(np.arange(a.size), pieces)
-                j = np.arange(i.size) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-                h = (b - a)[i] / pieces[i]
-                a, b = a[i] + j * h, a[i] + (j + 1) * h
+                cut = np.maximum(1, np.ceil((b - a) * n_per_period / self.period)).astype(int)
+                split = bool(np.any(cut > 1))
+                if split:
+                    i = np.repeat(np.arange(a.size), cut)
+                    j = np.arange(i.size) - np.repeat(np.cumsum(cut) - cut, cut)
+                    h = (b - a)[i] / cut[i]
+                    a, b = a[i] + j * h, a[i] + (j + 1) * h
             t = ((0.5 * (b - a))[:, None] * x + (0.5 * (a + b))[:, None]).ravel()
-            yield seg, t, np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size)
+            w = np.repeat(0.5 * (b - a), x.size) * np.tile(gw, a.size)
+            yield (seg, t, w, split) if pieces else (seg, t, w)
 
     def mean_square(self):
         """``(1/T)∫ y(τ)² dτ`` per state component ``(q, q')``, shape (2·n_dof,) (:meth:`quadrature`)."""
@@ -222,8 +245,7 @@ class PeriodicOrbit:
         :meth:`quadrature` on the element's own law in the mode set of each integrator step."""
         h = self.flow.h
         total = np.zeros(len(h.system.nonlinearities))
-        for seg, t, w in self._segment_nodes():
-            y = np.asarray(seg.sol(t))[: h.dim].reshape(h.dim, t.size)
+        for seg, t, w, y in self._sampled():
             with _laws_at_free_time(h):
                 many = h.element_powers_many(t, y, seg.modes)  # the laws' vectorised form, where they have one
                 if many is not None:

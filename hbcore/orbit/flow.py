@@ -68,6 +68,7 @@ class PeriodFlow:
         #: limits given as series (:meth:`hbcore.CoulombSwitching.limit_harmonics`): segment matrices by (modes, piece)
         self._series_laws = any(getattr(t.law, "piecewise_harmonic", False) for t in hybrid.switching)
         self._series_segments = {}
+        self._limit_segments = {}  # (modes, the slipping limits' values on a piece) -> segment matrix data
 
     def _check_budget(self, new_period=False):
         if self.budget is None:
@@ -202,7 +203,7 @@ class PeriodFlow:
         piece = (tuple(modes), int(np.searchsorted(h.breaks, tm))) if self._series_laws else None
         built = self._series_segments.get(piece) if piece is not None else None
         if built is None:
-            built = self._segment_matrix(modes, tm, c)
+            built = self._piece_matrix(modes, tm, c) if piece is not None else self._segment_matrix(modes, tm, c)
             if piece is not None:
                 self._series_segments[piece] = built
         Ah, wks, w_top, series, prop = built
@@ -267,24 +268,59 @@ class PeriodFlow:
         Phi = E[:m, :m] @ Phi0 if variational else None
         return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
 
-    def _segment_matrix(self, modes, tm, c):
+    def _limits(self, modes, tm):
+        """Per switching element: ``None`` (sticking), the series of its slipping limit on the piece
+        of ``tm`` (:meth:`~hbcore.CoulombSwitching.limit_harmonics`) or ``(None, branch force)``."""
+        h = self.h
+        out = []
+        for j, term in enumerate(h.switching):
+            sw = term.law
+            if modes[j] == 0:
+                out.append(None)
+                continue
+            lim = sw.limit_harmonics(tm, h.omega) if getattr(sw, "piecewise_harmonic", False) else None
+            out.append(lim if lim is not None else (None, sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]))
+        return out
+
+    def _piece_matrix(self, modes, tm, c):
+        """:meth:`_segment_matrix` of a piece of a series limit, shared by the pieces whose limits are
+        the same (a clipped load's positive pieces all carry the load's own series, its clipped ones
+        zero: two or three matrices a mode set, not one a piece).  Valid where the segment matrix
+        depends on ``tm`` through the limits alone (no affine sliders)."""
+        if self.h.affine_states:
+            return self._segment_matrix(modes, tm, c)
+        lims = self._limits(modes, tm)
+        key = (tuple(modes),) + tuple(None if lim is None else tuple(
+            v if v is None or isinstance(v, float) else np.asarray(v, dtype=float).tobytes() for v in lim)
+            for lim in lims)
+        built = self._limit_segments.get(key)
+        if built is None:
+            if len(self._limit_segments) > 256:
+                self._limit_segments.clear()
+            built = self._limit_segments[key] = self._segment_matrix(modes, tm, c, lims)
+        return built
+
+    def _segment_matrix(self, modes, tm, c, lims=None):
         """``(Â, frequencies of its (cos, sin) states, highest of them, a series limit?, Propagator)``
-        of the closed-form segment in ``modes`` at the piece of time ``tm`` (``c``: the mode data)."""
+        of the closed-form segment in ``modes`` at the piece of time ``tm`` (``c``: the mode data;
+        ``lims``: :meth:`_limits` there, when known)."""
         h = self.h
         n, m = h.n, h.dim
         P = c["P"] if c["P"] is not None else np.eye(n)
         rconst = h.const_force.copy()
         series = []  # (freqs, sin amplitudes (k, n), cos amplitudes (k, n)) of slipping limits given as series
-        for j, term in enumerate(h.switching):
-            sw, w = term.law, term.w
-            if modes[j] != 0:
-                lim = sw.limit_harmonics(tm, h.omega) if getattr(sw, "piecewise_harmonic", False) else None
-                if lim is None:
-                    rconst = rconst - w * sw.branch(modes[j], 0.0, 0.0, tm, h.omega)[0]
-                else:  # the branch side·F(τ) with F a series: its constant and its harmonics as forcing
-                    c0, fk, a, b = lim
-                    rconst = rconst - w * (modes[j] * c0)
-                    series.append((fk, -modes[j] * np.outer(a, w), -modes[j] * np.outer(b, w)))
+        if lims is None:
+            lims = self._limits(modes, tm)
+        for j, (term, lim) in enumerate(zip(h.switching, lims)):
+            w = term.w
+            if lim is None:  # sticking
+                continue
+            if lim[0] is None:  # a limit constant on the piece: its branch force
+                rconst = rconst - w * lim[1]
+            else:  # the branch side·F(τ) with F a series: its constant and its harmonics as forcing
+                c0, fk, a, b = lim
+                rconst = rconst - w * (modes[j] * c0)
+                series.append((fk, -modes[j] * np.outer(a, w), -modes[j] * np.outer(b, w)))
         freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
         w_top = 0.0
         if series:

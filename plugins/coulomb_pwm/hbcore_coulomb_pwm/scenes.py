@@ -11,7 +11,6 @@ Load level: ``load = r·μs·Q/Tp`` as in the paper; ``Q = load·Tp/r_mu``.
 
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
@@ -145,6 +144,12 @@ def hbm_sweep(params, omegas, *, tau_g=0.0, refine=False, exact_at=None, **syste
     return rows
 
 
+#: Harmonics of the exact orbit's coefficients where a scene uses only its measures (rms, mean,
+#: energy, stick fraction, multipliers: the orbit's own, whatever the count): one, so that they come
+#: from the measures' own quadrature nodes instead of a finer sampling (a fifth of a series refine)
+_UNUSED_HARMONICS = 1
+
+
 def exact_columns(solution, *, rms=True):
     """Exact-orbit columns of one HB point (issue 10): ``stable``, ``mu_max`` and ``theta_rms_exact``.
 
@@ -155,7 +160,7 @@ def exact_columns(solution, *, rms=True):
     if not solution.success:
         return dict(stable=None, mu_max=float("nan"), exact_status="NOT_RUN",
                     **({"theta_rms_exact": float("nan")} if rms else {}))
-    r = hbcore.refine(solution)
+    r = hbcore.refine(solution, n_harmonics=_UNUSED_HARMONICS)
     ok = r.success
     out = dict(stable=bool(r.stable) if ok else None,
                mu_max=float(np.max(np.abs(r.multipliers))) if ok else float("nan"), exact_status=r.status)
@@ -212,7 +217,7 @@ def exact_points(params, omegas, *, load=0.6, alpha=1.0, kind="series", d=None, 
     rows, missing = [], []
     for i in range(len(fr)):
         s = fr.solution(i)
-        r = hbcore.refine(s) if s.success else None
+        r = hbcore.refine(s, n_harmonics=_UNUSED_HARMONICS) if s.success else None
         if r is None or not r.success:
             missing.append(i)
             rows.append(None)
@@ -228,29 +233,71 @@ def exact_points(params, omegas, *, load=0.6, alpha=1.0, kind="series", d=None, 
     return rows
 
 
-def oracle_check(params, refined, picks, bar=None):
-    """The oracle at a few of the refined points, the independent check of :func:`exact_points`.
+def _check_call(params, omega, kw):
+    """The oracle's point at ``omega``, a check of refine's (:func:`check_summary`), as a pool call."""
+    return _first_row, (params, [float(omega)]), kw
 
-    ``refined``: row lists (of :func:`exact_points`) by key; ``picks``: ``(key, index, kwargs)``,
-    the point ``refined[key][index]`` and the :func:`oracle_points` arguments of its load.
-    Returns ``(rows, summary)``: the oracle's rows (``solver`` = ``'oracle'``) and the largest
-    θ_rms and energy differences, absolute and relative.
-    """
-    rows, d_th, d_e, rel = [], [0.0], [0.0], [0.0]
-    for key, i, kw in picks:
-        mine = refined[key][i]
-        r = oracle_points(params, [mine["omega"]], **kw)[0]
-        rows.append(r)
-        if bar is not None:
-            bar.update()
-        if r["converged"] and mine["solver"] == "refine":
-            d_th.append(abs(mine["theta_rms"] - r["theta_rms"]))
-            d_e.append(abs(mine["energy"] - r["energy"]))
+
+def _first_row(params, omegas, **kw):
+    return oracle_points(params, omegas, **kw)[0]
+
+
+def check_summary(mine, theirs):
+    """The oracle at a few of the refined points, the independent check of :func:`exact_points`:
+    refine's rows ``mine`` against the oracle's ``theirs`` (``solver = 'oracle'``) at the same
+    points, the largest θ_rms and energy differences, absolute and relative (the scenes' JSON
+    ``oracle_check``)."""
+    d_th, d_e, rel = [0.0], [0.0], [0.0]
+    for m, r in zip(mine, theirs):
+        if r["converged"] and m["solver"] == "refine":
+            d_th.append(abs(m["theta_rms"] - r["theta_rms"]))
+            d_e.append(abs(m["energy"] - r["energy"]))
             rel.append(d_th[-1] / abs(r["theta_rms"]))
-    summary = {"method": "exact orbits by hbcore.refine (seeded by HB); the event-driven oracle at these points",
-               "points": len(rows), "max_abs_theta_rms_difference": max(d_th),
-               "max_rel_theta_rms_difference": max(rel), "max_abs_energy_difference": max(d_e)}
-    return rows, summary
+    return {"method": "exact orbits by hbcore.refine (seeded by HB); the event-driven oracle at these points",
+            "points": len(theirs), "max_abs_theta_rms_difference": max(d_th),
+            "max_rel_theta_rms_difference": max(rel), "max_abs_energy_difference": max(d_e)}
+
+
+class _Batch:
+    """The calls of one batch on a scene's pool (:meth:`hbcore.Scene.pool`), each with a tag and its
+    progress units (HB sweeps, time-domain points); :meth:`run` gives ``{tag: [answer, ...]}``."""
+
+    def __init__(self):
+        self.calls, self.units, self.tags = [], [], []
+
+    def add(self, tag, fn, *args, units=1, **kw):
+        self.calls.append((fn, args, kw))
+        self.units.append(units)
+        self.tags.append(tag)
+
+    def sweep(self, tag, params, omegas, kw, workers, solver):
+        """A time-domain sweep (:func:`reference_calls`: its chunks, each a row list)."""
+        calls, units = reference_calls(params, omegas, kw, workers, solver)
+        self.calls += calls
+        self.units += units
+        self.tags += [tag] * len(calls)
+
+    def check(self, tag, params, omega, kw):
+        """The oracle's point at ``omega`` (a check of refine's, :func:`check_summary`): one row."""
+        self.calls.append(_check_call(params, omega, kw))
+        self.units.append(1)
+        self.tags.append(tag)
+
+    def run(self, pool, bar=None):
+        out = {}
+        for tag, value in zip(self.tags, _run_calls(pool, self.calls, bar, self.units)):
+            out.setdefault(tag, []).append(value)
+        return out
+
+
+def _joined(parts):
+    """The rows of a sweep's chunks, in order."""
+    return [r for part in parts for r in part]
+
+
+def _alpha_grid(params, omegas, alphas, load):
+    """HB sweeps over ``omegas`` for each duty ratio of ``alphas`` at ``load`` (one pool call)."""
+    return [hbm_sweep(params, omegas, **_system_kwargs(params, load=load, alpha=float(a))) for a in alphas]
 
 
 def _oracle_task(task):
@@ -258,48 +305,32 @@ def _oracle_task(task):
     return (exact_points if solver == "refine" else oracle_points)(params, omegas, **kw)
 
 
-def oracle_many(params, tasks, workers=1, bar=None, what="", solver="oracle"):
-    """Run several :func:`oracle_points` sweeps, ``tasks`` = list of (omegas, kwargs).
+def _call(fn, args, kw):
+    return fn(*args, **kw)
 
-    With ``workers > 1`` each sweep is cut into contiguous chunks spread over a process pool
-    (the exact integrator is the expensive part of the studies: ~0.5 s a point for a 50-harmonic
-    clipped series, ~0.05 s for the exact pulse).  Returns one row list per task.  ``bar``
-    (an :class:`hbcore.ProgressBar` counting time-domain points) advances as sweeps or chunks end;
-    ``what`` names the sub-task on it.  ``solver='refine'``: :func:`exact_points` instead (the
-    same orbits, a quarter of the cost).
-    """
-    run = exact_points if solver == "refine" else oracle_points
-    n_points = sum(len(np.atleast_1d(om)) for om, _ in tasks)
-    if bar is not None:
-        bar.task(f"time domain{' ' + what if what else ''}: "
-                 f"{n_points} point{'s' if n_points != 1 else ''} in {len(tasks)} "
-                 f"sweep{'s' if len(tasks) != 1 else ''}" + (f" on {workers} processes" if workers > 1 else ""))
-    if workers <= 1:
-        out = []
-        for om, kw in tasks:
-            out.append(run(params, om, **kw))
-            if bar is not None:
-                bar.update(len(np.atleast_1d(om)))
-        return out
-    chunks, owner = [], []
-    for t, (om, kw) in enumerate(tasks):
-        om = np.asarray(om, dtype=float)
-        for part in np.array_split(om, min(workers, len(om))):
-            if len(part):
-                chunks.append((params, part, kw, solver))
-                owner.append(t)
-    parts = [None] * len(chunks)
-    with ProcessPoolExecutor(workers) as ex:
-        futures = {ex.submit(_oracle_task, c): i for i, c in enumerate(chunks)}
-        for fut in as_completed(futures):  # the bar moves as chunks end; the rows keep their order
-            i = futures[fut]
-            parts[i] = fut.result()
-            if bar is not None:
-                bar.update(len(chunks[i][1]))
-    out = [[] for _ in tasks]
-    for t, rows in zip(owner, parts):
-        out[t].extend(rows)
+
+def _run_calls(pool, calls, bar=None, units=None):
+    """``[fn(*args, **kw) for fn, args, kw in calls]`` on the scene's pool (here without one)."""
+    if pool is not None:
+        return pool.map(_call, calls, bar=bar, units=units)
+    out = []
+    for k, c in enumerate(calls):
+        out.append(_call(*c))
+        if bar is not None:
+            bar.update(1 if units is None else units[k])
     return out
+
+
+def reference_calls(params, omegas, kw, workers=1, solver="oracle"):
+    """A time-domain sweep over ``omegas`` (:func:`exact_points` for ``solver = 'refine'``, else
+    :func:`oracle_points`; ``kw`` their load arguments) as pool calls and their point counts: with
+    ``workers > 1`` cut into ``min(workers, len(omegas))`` contiguous chunks, each its own
+    warm-started sweep (the cut is part of the answer: a chunk's HB seed starts from zero).  The
+    exact orbits are the expensive part of the studies: ~0.1 s a point of a 50-harmonic clipped
+    series by refine (~0.5 s by the oracle), ~0.02 s for the exact pulse."""
+    om = np.atleast_1d(np.asarray(omegas, dtype=float))
+    parts = [om] if workers <= 1 else [p for p in np.array_split(om, min(workers, len(om))) if len(p)]
+    return [(_oracle_task, ((params, p, kw, solver),), {}) for p in parts], [len(p) for p in parts]
 
 
 def _subset(omegas, n):
@@ -386,23 +417,35 @@ class Fig2(_PaperScene):
         kappa = params["kappa"]
         val = _subset(omegas, params["n_validate"])
         checked = {}  # case -> (oracle rows, summary) of the check of refine's orbits
+        solver = params["reference_solver"]
+        picks = (_subset(np.arange(len(val)), params["n_oracle"]).astype(int)
+                 if len(val) and solver == "refine" and params["n_oracle"] else [])
         # units: one HB sweep, one time-domain point (the references are the slow part)
-        with hbcore.ProgressBar(len(cases) * (1 + len(val)), progress, label=self.name) as bar:
+        with hbcore.ProgressBar(len(cases) * (1 + len(val) + len(picks)), progress, label=self.name) as bar, \
+                self.pool(params["workers"]) as pool:
+            # per case its HB sweep, its references and the oracle's checks of them: one batch on the pool
+            batch, loads = _Batch(), {}
             for case, d in cases.items():
                 k = kappa if len(d) > 1 else 1
-                sysk = _system_kwargs(params, load_model="fourier", d=list(d), kappa=k)
-                bar.task(f"{case} HBM sweep ({len(omegas)} Ω)")
-                rows += _tag(hbm_sweep(dict(params, subharmonic=k), omegas, **sysk), case=case, method="hbm",
-                             d=" ".join(map(str, d)))
-                bar.update()
+                loads[case] = kw = dict(d=list(d), kappa=k)
+                batch.add(("hbm", case), hbm_sweep, dict(params, subharmonic=k), omegas,
+                          **_system_kwargs(params, load_model="fourier", d=list(d), kappa=k))
                 if len(val):
-                    kw = dict(d=list(d), kappa=k)
-                    ref = oracle_many(params, [(val, kw)], params["workers"], bar=bar, what=case,
-                                      solver=params["reference_solver"])[0]
+                    batch.sweep(("ref", case), params, val, kw, params["workers"], solver)
+                for i in picks:
+                    batch.check(("check", case, int(i)), params, val[int(i)], kw)
+            bar.task(f"{len(cases)} HBM sweeps ({len(omegas)} Ω)"
+                     + (f", time domain: {len(val)} points a case" if len(val) else "")
+                     + (f", {len(picks)} oracle checks a case" if len(picks) else ""))
+            done = batch.run(pool, bar)
+            for case, d in cases.items():
+                rows += _tag(done[("hbm", case)][0], case=case, method="hbm", d=" ".join(map(str, d)))
+                if len(val):
+                    ref = _joined(done[("ref", case)])
                     rows += _tag(ref, case=case, method="time_domain", d=" ".join(map(str, d)))
-                    if params["reference_solver"] == "refine" and params["n_oracle"]:
-                        picks = _subset(np.arange(len(val)), params["n_oracle"]).astype(int)
-                        checked[case] = oracle_check(params, {0: ref}, [(0, int(i), kw) for i in picks])
+                    if len(picks):
+                        theirs = [done[("check", case, int(i))][0] for i in picks]
+                        checked[case] = (theirs, check_summary([ref[int(i)] for i in picks], theirs))
         err = _rel_errors([r for r in rows if r["case"] == "time_varying" and r["method"] == "hbm"],
                           [r for r in rows if r["case"] == "time_varying" and r["method"] == "time_domain"])
         # N(τ) over one load period at Ω = omega_load_plot
@@ -427,7 +470,8 @@ class Fig2(_PaperScene):
                           "validation: exact event-driven stick-slip integration",
                 "hbm_vs_time_domain_rel_error": {"max": err[0], "median": err[1]},
                 "load_min": float(min(r["N"] for r in load_rows)),
-                "oracle_check": {case: dict(summary, rows=rows) for case, (rows, summary) in checked.items()} or None}
+                "oracle_check": {case: dict(summary, rows=rows) for case, (rows, summary) in checked.items()} or None,
+                "pool": pool.schedule}
         return hbcore.SceneOutput(tables={"fig2": rows, "fig2_load": load_rows}, figures={"fig2": fig}, metadata=meta,
                                   columns=_columns("fig2", "fig2_load"))
 
@@ -505,27 +549,38 @@ class Fig4(_PaperScene):
         rows = []
         stab_at = _subset(omegas, params["n_stability"])
         val = _subset(omegas, params["n_validate"])
+        kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+        solver = params["reference_solver"]
+        kw = dict(load=params["load"], alpha=params["alpha_validate"], kind=kind)
+        picks = (_subset(np.arange(len(val)), params["n_oracle"]).astype(int)
+                 if len(val) and solver == "refine" and params["n_oracle"] else [])
         # units: one HB sweep, one exact-orbit stability point, one time-domain point
-        total = len(params["alphas"]) * (1 + len(stab_at)) + len(val)
-        with hbcore.ProgressBar(total, progress, label=self.name) as bar:
+        total = len(params["alphas"]) * (1 + len(stab_at)) + len(val) + len(picks)
+        with hbcore.ProgressBar(total, progress, label=self.name) as bar, self.pool(params["workers"]) as pool:
+            # the HB curves (with their exact-orbit stabilities), the references and the oracle's
+            # checks of them: one batch on the pool
+            batch = _Batch()
             for a in params["alphas"]:
-                bar.task(f"α = {a}: HBM sweep ({len(omegas)} Ω)"
-                         + (f", exact-orbit stability at {len(stab_at)} Ω" if len(stab_at) else ""))
-                rows += _tag(hbm_sweep(params, omegas, exact_at=stab_at,
-                                       **_system_kwargs(params, load=params["load"], alpha=a)),
-                             alpha=a, method="hbm")
-                bar.update(1 + len(stab_at))
-            kind = "exact" if params["load_model"] == "pwm_exact" else "series"
+                batch.add(("hbm", a), hbm_sweep, params, omegas, exact_at=stab_at, units=1 + len(stab_at),
+                          **_system_kwargs(params, load=params["load"], alpha=a))
+            if len(val):
+                batch.sweep("ref", params, val, kw, params["workers"], solver)
+            for i in picks:
+                batch.check(("check", int(i)), params, val[int(i)], kw)
+            bar.task(f"{len(params['alphas'])} HBM sweeps ({len(omegas)} Ω"
+                     + (f", exact-orbit stability at {len(stab_at)} Ω" if len(stab_at) else "") + ")"
+                     + (f", time domain [{kind}] α = {params['alpha_validate']}: {len(val)} points" if len(val) else "")
+                     + (f", {len(picks)} oracle checks" if len(picks) else ""))
+            done = batch.run(pool, bar)
+            for a in params["alphas"]:
+                rows += _tag(done[("hbm", a)][0], alpha=a, method="hbm")
             check = None
             if len(val):
-                solver = params["reference_solver"]
-                kw = dict(load=params["load"], alpha=params["alpha_validate"], kind=kind)
-                ref = oracle_many(params, [(val, kw)], params["workers"], bar=bar,
-                                  what=f"[{kind}] α = {params['alpha_validate']}", solver=solver)[0]
+                ref = _joined(done["ref"])
                 rows += _tag(ref, alpha=params["alpha_validate"], method="time_domain")
-                if solver == "refine" and params["n_oracle"]:
-                    picks = _subset(np.arange(len(val)), params["n_oracle"]).astype(int)
-                    checked, check = oracle_check(params, {0: ref}, [(0, int(i), kw) for i in picks])
+                if len(picks):
+                    checked = [done[("check", int(i))][0] for i in picks]
+                    check = check_summary([ref[int(i)] for i in picks], checked)
                     check["rows"] = checked
         err = _rel_errors([r for r in rows if r["method"] == "hbm" and r["alpha"] == params["alpha_validate"]],
                           [r for r in rows if r["method"] == "time_domain"])
@@ -546,7 +601,7 @@ class Fig4(_PaperScene):
                 "stability": {"method": "saltation (exact orbit, hbcore.refine)", "points": len(stab),
                               "unstable": sum(1 for r in stab if not r["stable"]),
                               "max_mu": max((r["mu_max"] for r in stab), default=float("nan"))},
-                "oracle_check": check}
+                "oracle_check": check, "pool": pool.schedule}
         return hbcore.SceneOutput(tables={"fig4": rows}, figures={"fig4": fig}, metadata=meta, columns=_columns("fig4"))
 
 
@@ -824,7 +879,7 @@ class Claims(_PaperScene):
         claims = []
         methods = [("hbm", None)] + [("time_domain", k) for k in refs]
         om_all = np.unique(np.concatenate([band_om, [params["omega_ratio"], params["omega_quote"]]]))
-        # units: one HB sweep, one time-domain point (what takes the time: ~0.05-1 s each)
+        # units: one HB sweep, one time-domain point (what takes the time: ~0.02-0.6 s each)
         solver = params["reference_solver"]
         # the oracle checks refine at the quoted points (Ω of the ratio and of the quoted value, α 0.8 and 1)
         quoted = [(a, int(np.argmin(np.abs(om_all - q)))) for a in (0.8, 1.0)
@@ -832,91 +887,107 @@ class Claims(_PaperScene):
         picks = [(kind, a, i) for a, i in quoted for kind in refs][:params["n_oracle"] if solver == "refine" else 0]
         n_units = (3 + 3 * len(refs) * len(om_all) + len(picks)
                    + len(params["loads"]) * (params["opt_n_alpha"] + len(refs) * params["opt_n_alpha_ref"]))
-        with hbcore.ProgressBar(n_units, progress, label=self.name) as bar:
-            # 1-3: bands, ratio, quoted value (all on one frequency grid + the two quoted Ω)
-            res = {}
-            keys = [(m, k, a) for m, k in methods for a in (0.4, 0.8, 1.0)]
+        keys = [(m, k, a) for m, k in methods for a in (0.4, 0.8, 1.0)]
+        opt_om = np.linspace(params["opt_omega_min"], params["opt_omega_max"], params["opt_n_omega"])
+        alphas = np.linspace(0.1, 1.0, params["opt_n_alpha"])
+        alphas_ref = np.linspace(0.5, 1.0, params["opt_n_alpha_ref"])
+        with hbcore.ProgressBar(n_units, progress, label=self.name) as bar, self.pool(params["workers"]) as pool:
+            # Every point is computed first, on the scene's pool in two batches (the second needs the
+            # optimal-α grids' Ω*), then the rows are numbered and the claims read in the order below.
+            # 1: the bands' HB sweeps and time-domain sweeps (one grid + the two quoted Ω), the
+            # optimal-α HB grids, the oracle's check points
+            batch = _Batch()
             for key in keys:
                 method, kind, a = key
                 if method == "hbm":
-                    bar.task(f"bands: HBM sweep α = {a} ({len(om_all)} Ω)")
-                    rows = hbm_sweep(params, om_all, **_system_kwargs(params, load=L, alpha=a))
-                    bar.update()
+                    batch.add(key, hbm_sweep, params, om_all, **_system_kwargs(params, load=L, alpha=a))
                 else:
-                    rows = oracle_many(params, [(om_all, dict(load=L, alpha=a, kind=kind))], params["workers"],
-                                       bar=bar, what=f"[{kind}] bands α = {a}", solver=solver)[0]
-                res[key] = add(rows, part="fig4_points", method=method,
-                               reference_load=kind or params["load_model"], load=L, alpha=a)
-            for method, kind in methods:
-                label = method if kind is None else f"{method}[{kind}]"
-                r1 = res[(method, kind, 1.0)]
-                th1 = np.array([r["theta_rms"] for r in r1])
-                om = np.array([r["omega"] for r in r1])
-                sel = (om >= params["band_omega_min"]) & (om <= params["band_omega_max"])
-                for a, paper in ((0.4, "0.31-0.52"), (0.8, "0.24-0.65")):
-                    th = np.array([r["theta_rms"] for r in res[(method, kind, a)]])
-                    b = _bands(om[sel], (th - th1)[sel])
-                    ids = [r["row_id"] for r in res[(method, kind, a)]]
-                    claims.append(dict(claim=f"Ω band where α={a} beats α=1 (load {L})", method=label, paper=paper,
-                                       ours=_fmt_bands(b), deviation_pct=_band_deviation(paper, b), rows=f"claims_points.csv row_id {ids[0]}-{ids[-1]} vs "
-                                       f"{r1[0]['row_id']}-{r1[-1]['row_id']}"))
-                for quote_om, a_num, a_den in ((params["omega_ratio"], 1.0, 0.8),):
-                    i = int(np.argmin(np.abs(om - quote_om)))
-                    num, den = res[(method, kind, a_num)][i], res[(method, kind, a_den)][i]
-                    claims.append(dict(claim=f"θ_rms(α=1)/θ_rms(α=0.8) at Ω={quote_om}", method=label, paper="1.5",
-                                       ours=f"{num['theta_rms'] / den['theta_rms']:.3f}",
-                                       deviation_pct=_deviation(1.5, num['theta_rms'] / den['theta_rms']),
-                                       rows=f"claims_points.csv row_id {num['row_id']}, {den['row_id']}"))
-                i = int(np.argmin(np.abs(om - params["omega_quote"])))
-                r8, r10 = res[(method, kind, 0.8)][i], res[(method, kind, 1.0)][i]
-                claims.append(dict(claim=f"θ_rms(α=0.8) at Ω={params['omega_quote']}, load {L}", method=label, paper="0.591",
-                                   ours=f"{r8['theta_rms']:.3f}", deviation_pct=_deviation(0.591, r8['theta_rms']), rows=f"claims_points.csv row_id {r8['row_id']}"))
-                claims.append(dict(claim=f"reduction from α=1 at Ω={params['omega_quote']}", method=label, paper="35 %",
-                                   ours=f"{100 * (1 - r8['theta_rms'] / r10['theta_rms']):.1f} % (θ(α=1) = {r10['theta_rms']:.3f}; paper implies 0.909)",
-                                   deviation_pct=_deviation(35.0, 100 * (1 - r8['theta_rms'] / r10['theta_rms'])),
-                                   rows=f"claims_points.csv row_id {r8['row_id']}, {r10['row_id']}"))
-            # 4: α of maximum attenuation per load
-            opt_om = np.linspace(params["opt_omega_min"], params["opt_omega_max"], params["opt_n_omega"])
-            alphas = np.linspace(0.1, 1.0, params["opt_n_alpha"])
-            alphas_ref = np.linspace(0.5, 1.0, params["opt_n_alpha_ref"])
+                    batch.sweep(key, params, om_all, dict(load=L, alpha=a, kind=kind), params["workers"], solver)
             for Lk in params["loads"]:
-                grid = {}
-                bar.task(f"optimal α, load {Lk}: {len(alphas)} HBM sweeps ({len(opt_om)} Ω)")
-                for a in alphas:
-                    grid[a] = add(hbm_sweep(params, opt_om, **_system_kwargs(params, load=Lk, alpha=float(a))),
-                                  part="optimal_alpha_hbm", method="hbm", reference_load=params["load_model"], load=Lk,
-                                  alpha=float(a))
-                    bar.update()
-                th1 = np.array([r["theta_rms"] for r in grid[alphas[-1]]])
-                ratio = np.array([[r["theta_rms"] for r in grid[a]] for a in alphas]) / th1
-                ia, io = np.unravel_index(np.argmin(ratio), ratio.shape)
-                best = grid[alphas[ia]][io]
-                ref1 = grid[alphas[-1]][io]
-                claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method="hbm", paper="about 0.8",
-                                   ours=f"α={alphas[ia]:.3f} at Ω={opt_om[io]:.3f} (θ/θ(α=1) = {ratio[ia, io]:.3f}; α step {alphas[1] - alphas[0]:.3f})",
-                                   deviation_pct=_deviation(0.8, alphas[ia]),
-                                   rows=f"claims_points.csv row_id {best['row_id']}, {ref1['row_id']}"))
-                om_star = float(opt_om[io])
+                batch.add(("grid", Lk), _alpha_grid, params, opt_om, alphas, Lk, units=len(alphas))
+            for kind, a, i in picks:
+                batch.check(("check", kind, a, i), params, om_all[i], dict(load=L, alpha=a, kind=kind))
+            bar.task(f"{len(keys)} band sweeps ({len(om_all)} Ω), {len(params['loads'])} optimal-α grids "
+                     f"({len(alphas)} α × {len(opt_om)} Ω), {len(picks)} oracle checks")
+            done = batch.run(pool, bar)
+            # 2: the time-domain optimal α at each load's Ω*
+            stars, batch = {}, _Batch()
+            for Lk in params["loads"]:
+                grid = done[("grid", Lk)][0]
+                th1 = np.array([r["theta_rms"] for r in grid[-1]])
+                ratio = np.array([[r["theta_rms"] for r in g] for g in grid]) / th1
+                stars[Lk] = np.unravel_index(np.argmin(ratio), ratio.shape), ratio
                 for kind in refs:
-                    per_alpha = oracle_many(params, [([om_star], dict(load=Lk, alpha=float(a), kind=kind)) for a in alphas_ref],
-                                            params["workers"], bar=bar, what=f"[{kind}] optimal α, load {Lk}",
-                                            solver=solver)
-                    rr = [dict(r[0], alpha=float(a)) for r, a in zip(per_alpha, alphas_ref)]
-                    rr = add(rr, part="optimal_alpha_time_domain", method="time_domain", reference_load=kind, load=Lk)
-                    th = np.array([r["theta_rms"] for r in rr])
-                    j = int(np.nanargmin(th))
-                    claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method=f"time_domain[{kind}]",
-                                       paper="about 0.8",
-                                       ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
-                                       deviation_pct=_deviation(0.8, alphas_ref[j]),
-                                       rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
-            check = None
-            if picks:  # after every other row: the row ids the claims name are those of the oracle run
-                bar.task(f"oracle check of the exact orbits: {len(picks)} points")
-                rows, check = oracle_check(params, res, [(("time_domain", kind, a), i, dict(load=L, alpha=a, kind=kind))
-                                                         for kind, a, i in picks], bar=bar)
-                for (kind, a, _), r in zip(picks, rows):
-                    add([r], part="oracle_check", method="time_domain", reference_load=kind, load=L, alpha=a)
+                    for a in alphas_ref:
+                        batch.sweep((Lk, kind), params, [float(opt_om[stars[Lk][0][1]])],
+                                    dict(load=Lk, alpha=float(a), kind=kind), params["workers"], solver)
+            bar.task(f"time-domain optimal α: {len(batch.calls)} points")
+            done.update(batch.run(pool, bar))
+            schedule = pool.schedule
+        # 1-3: bands, ratio, quoted value (all on one frequency grid + the two quoted Ω)
+        res = {}
+        for key in keys:
+            method, kind, a = key
+            res[key] = add(_joined(done[key]), part="fig4_points", method=method, reference_load=kind or params["load_model"],
+                           load=L, alpha=a)
+        for method, kind in methods:
+            label = method if kind is None else f"{method}[{kind}]"
+            r1 = res[(method, kind, 1.0)]
+            th1 = np.array([r["theta_rms"] for r in r1])
+            om = np.array([r["omega"] for r in r1])
+            sel = (om >= params["band_omega_min"]) & (om <= params["band_omega_max"])
+            for a, paper in ((0.4, "0.31-0.52"), (0.8, "0.24-0.65")):
+                th = np.array([r["theta_rms"] for r in res[(method, kind, a)]])
+                b = _bands(om[sel], (th - th1)[sel])
+                ids = [r["row_id"] for r in res[(method, kind, a)]]
+                claims.append(dict(claim=f"Ω band where α={a} beats α=1 (load {L})", method=label, paper=paper,
+                                   ours=_fmt_bands(b), deviation_pct=_band_deviation(paper, b), rows=f"claims_points.csv row_id {ids[0]}-{ids[-1]} vs "
+                                   f"{r1[0]['row_id']}-{r1[-1]['row_id']}"))
+            for quote_om, a_num, a_den in ((params["omega_ratio"], 1.0, 0.8),):
+                i = int(np.argmin(np.abs(om - quote_om)))
+                num, den = res[(method, kind, a_num)][i], res[(method, kind, a_den)][i]
+                claims.append(dict(claim=f"θ_rms(α=1)/θ_rms(α=0.8) at Ω={quote_om}", method=label, paper="1.5",
+                                   ours=f"{num['theta_rms'] / den['theta_rms']:.3f}",
+                                   deviation_pct=_deviation(1.5, num['theta_rms'] / den['theta_rms']),
+                                   rows=f"claims_points.csv row_id {num['row_id']}, {den['row_id']}"))
+            i = int(np.argmin(np.abs(om - params["omega_quote"])))
+            r8, r10 = res[(method, kind, 0.8)][i], res[(method, kind, 1.0)][i]
+            claims.append(dict(claim=f"θ_rms(α=0.8) at Ω={params['omega_quote']}, load {L}", method=label, paper="0.591",
+                               ours=f"{r8['theta_rms']:.3f}", deviation_pct=_deviation(0.591, r8['theta_rms']), rows=f"claims_points.csv row_id {r8['row_id']}"))
+            claims.append(dict(claim=f"reduction from α=1 at Ω={params['omega_quote']}", method=label, paper="35 %",
+                               ours=f"{100 * (1 - r8['theta_rms'] / r10['theta_rms']):.1f} % (θ(α=1) = {r10['theta_rms']:.3f}; paper implies 0.909)",
+                               deviation_pct=_deviation(35.0, 100 * (1 - r8['theta_rms'] / r10['theta_rms'])),
+                               rows=f"claims_points.csv row_id {r8['row_id']}, {r10['row_id']}"))
+        # 4: α of maximum attenuation per load
+        for Lk in params["loads"]:
+            grid = {}
+            for a, rows in zip(alphas, done[("grid", Lk)][0]):
+                grid[a] = add(rows, part="optimal_alpha_hbm", method="hbm", reference_load=params["load_model"], load=Lk,
+                              alpha=float(a))
+            (ia, io), ratio = stars[Lk]
+            best = grid[alphas[ia]][io]
+            ref1 = grid[alphas[-1]][io]
+            claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method="hbm", paper="about 0.8",
+                               ours=f"α={alphas[ia]:.3f} at Ω={opt_om[io]:.3f} (θ/θ(α=1) = {ratio[ia, io]:.3f}; α step {alphas[1] - alphas[0]:.3f})",
+                               deviation_pct=_deviation(0.8, alphas[ia]),
+                               rows=f"claims_points.csv row_id {best['row_id']}, {ref1['row_id']}"))
+            om_star = float(opt_om[io])
+            for kind in refs:
+                rr = [dict(r[0], alpha=float(a)) for r, a in zip(done[(Lk, kind)], alphas_ref)]
+                rr = add(rr, part="optimal_alpha_time_domain", method="time_domain", reference_load=kind, load=Lk)
+                th = np.array([r["theta_rms"] for r in rr])
+                j = int(np.nanargmin(th))
+                claims.append(dict(claim=f"α of maximum attenuation, load {Lk}", method=f"time_domain[{kind}]",
+                                   paper="about 0.8",
+                                   ours=f"α={alphas_ref[j]:.3f} at Ω={om_star:.3f} (θ/θ(α=1) = {th[j] / th[-1]:.3f}; α step {alphas_ref[1] - alphas_ref[0]:.3f})",
+                                   deviation_pct=_deviation(0.8, alphas_ref[j]),
+                                   rows=f"claims_points.csv row_id {rr[j]['row_id']}, {rr[-1]['row_id']}"))
+        check = None
+        if picks:  # after every other row: the row ids the claims name are those of the oracle run
+            checked = [done[("check", kind, a, i)][0] for kind, a, i in picks]
+            check = check_summary([res[("time_domain", kind, a)][i] for kind, a, i in picks], checked)
+            for (kind, a, _), r in zip(picks, checked):
+                add([r], part="oracle_check", method="time_domain", reference_load=kind, load=L, alpha=a)
         for c in claims:
             c["agreement"] = _verdict(c["deviation_pct"])
         fig, ax = _fig()
@@ -935,7 +1006,7 @@ class Claims(_PaperScene):
                                   columns=_columns("claims_points", claims=CLAIM_COLUMNS),
                                   metadata={"method": "HBM sweeps and exact time-domain references; bands by linear "
                                             "interpolation of θ(α) − θ(1) on the frequency grid", "claims": claims,
-                                            "oracle_check": check})
+                                            "oracle_check": check, "pool": schedule})
 
 
 # --------------------------------------------------------------------------------------------
@@ -962,7 +1033,8 @@ class Energy(_PaperScene):
         # the oracle also solves a few of refine's points, spread over (α, Ω): the independent check
         flat = _subset(np.arange(n_ref), params["n_oracle"] if solver == "refine" else 0).astype(int)
         picks = [(int(i) // n_om, int(i) % n_om) for i in flat]
-        with hbcore.ProgressBar(len(alphas) + n_ref + len(picks), progress, label=self.name) as bar:
+        with hbcore.ProgressBar(len(alphas) + n_ref + len(picks), progress, label=self.name) as bar, \
+                self.pool(params["workers"]) as pool:
             bar.task(f"HBM sweeps: {len(alphas)} α × {len(params['omegas'])} Ω")
             for a in alphas:
                 rows += _tag(hbm_sweep(params, params["omegas"], **_system_kwargs(params, load=params["load"], alpha=float(a))),
@@ -970,15 +1042,22 @@ class Energy(_PaperScene):
                 bar.update()
             check = None
             if params["reference"]:
-                refs = oracle_many(params, [(params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind))
-                                            for a in alphas], params["workers"], bar=bar, what=f"[{kind}] {len(alphas)} α",
-                                   solver=solver)
+                # the references and the oracle's checks of them: one batch on the pool
+                batch = _Batch()
+                for ia, a in enumerate(alphas):
+                    batch.sweep(ia, params, params["omegas"], dict(load=params["load"], alpha=float(a), kind=kind),
+                                params["workers"], solver)
+                for ia, j in picks:
+                    batch.check(("check", ia, j), params, params["omegas"][j],
+                                dict(load=params["load"], alpha=float(alphas[ia]), kind=kind))
+                bar.task(f"time domain [{kind}] {len(alphas)} α: {n_ref} points, {len(picks)} oracle checks")
+                done = batch.run(pool, bar)
+                refs = [_joined(done[ia]) for ia in range(len(alphas))]
                 for a, ref in zip(alphas, refs):
                     rows += _tag(ref, alpha=float(a), method="time_domain")
                 if picks:
-                    bar.task(f"oracle check of the exact orbits: {len(picks)} points")
-                    checked, check = oracle_check(params, refs, [(ia, j, dict(load=params["load"], alpha=float(alphas[ia]),
-                                                                              kind=kind)) for ia, j in picks], bar=bar)
+                    checked = [done[("check", ia, j)][0] for ia, j in picks]
+                    check = check_summary([refs[ia][j] for ia, j in picks], checked)
                     check["rows"] = [dict(r, alpha=float(alphas[ia])) for r, (ia, _) in zip(checked, picks)]
         fig, ax = _fig(1, 2)
         for om in params["omegas"]:
@@ -994,7 +1073,8 @@ class Energy(_PaperScene):
         ax[0, 1].legend(fontsize=7)
         return hbcore.SceneOutput(tables={"energy": rows}, figures={"energy": fig}, columns=_columns("energy"),
                                   metadata={"method": "Solution.dissipated_energy (HBM) and the exact orbit's (hbcore.refine, "
-                                                      "or the oracle's e_friction)", "oracle_check": check})
+                                                      "or the oracle's e_friction)", "oracle_check": check,
+                                            "pool": pool.schedule})
 
 
 # --------------------------------------------------------------------------------------------

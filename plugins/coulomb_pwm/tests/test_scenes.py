@@ -77,6 +77,28 @@ def test_claims_every_number_traceable(tmp_path):
     assert float(ratio["ours"]) == pytest.approx(float(points[a]["theta_rms"]) / float(points[b]["theta_rms"]), abs=1e-3)
 
 
+def test_claims_on_the_scenes_pool_are_the_serial_claims(tmp_path, monkeypatch):
+    # every point on one pool for the scene (two batches), or here when no core is free: the same
+    # files, digit for digit (issue 22); the chunks of a time-domain sweep follow `workers`
+    import hbcore
+
+    small = {"band_n_omega": "6", "loads": "0.3,0.6", "opt_n_omega": "4", "opt_n_alpha": "3",
+             "opt_n_alpha_ref": "3", "workers": "2", "n_harmonics": "10", "references": "exact", "n_oracle": "2"}
+    monkeypatch.setattr(hbcore.Scene, "pool_policy", "fixed")
+    par = S.Claims().run(tmp_path / "pool", small, progress=False)
+    monkeypatch.setattr(hbcore.Scene, "pool_policy", "auto")
+    monkeypatch.setattr("os.getloadavg", lambda: (64.0, 64.0, 64.0))
+    ser = S.Claims().run(tmp_path / "serial", small, progress=False)
+    assert par.metadata["pool"] == "2 processes (pool='fixed')" and ser.metadata["pool"].startswith("serial")
+    for name in ("claims.csv", "claims_points.csv"):
+        a, b = _read(tmp_path / "pool" / name), _read(tmp_path / "serial" / name)
+        assert len(a) == len(b) > 0
+        for ra, rb in zip(a, b):
+            ra.pop("time_s", None), rb.pop("time_s", None)
+            assert ra == rb
+    assert par.metadata["oracle_check"] == ser.metadata["oracle_check"]
+
+
 def test_map_scene_says_what_its_pool_chose(tmp_path):
     """fig5 reports the schedule its response_map ran (the pool takes only free cores, and only
     when the rows pay for the workers' start: these 2 rows of 4 points never do)."""
