@@ -20,7 +20,13 @@ Any object with three methods (duck-typed; plain functions can be wrapped in
 ``x`` is a float ndarray of shape ``(n,)`` and ``lam`` a float.  The continuation calls
 ``jacobian`` (then ``dlam``) right after ``residual`` at the same point whenever it needs both,
 so an implementation may cache the work shared by the three.  A sparse ``jacobian`` is accepted
-(the bordered systems are then assembled with :func:`scipy.sparse.bmat`).
+(the bordered systems are then assembled with :func:`scipy.sparse.bmat`).  Optionally::
+
+    bordered(x, lam, row) -> ndarray (n + 1, n + 1) or None    [[∂R/∂x, ∂R/∂λ], [row]]
+
+fills the dense bordered matrix of the corrector and the tangent in one array (the values
+``jacobian`` and ``dlam`` give, without their separate arrays); ``None`` declines (then they are
+called).  :class:`hbcore.orbit.family.ResponseFamily` has it for the family in Ω.
 
 The maths in one place
 ----------------------

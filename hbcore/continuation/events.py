@@ -14,6 +14,7 @@ In order:
 """
 
 import logging
+import math
 import types
 
 import numpy as np
@@ -98,9 +99,10 @@ class StepEvents:
         """1. ``(σ, name, point or None, located)`` per sign change of a test function, by σ."""
         a, b = step.a, step.b
         events = []
-        for name in ["fold", *self._tests]:
+        for name in ("fold", *self._tests) if self._tests else ("fold",):
             ga, gb = a.values[name], b.values[name]
-            if ga == 0.0 or np.sign(ga) == np.sign(gb) or not np.isfinite(ga * gb):
+            # (the values are floats: the signs compared without numpy's per-call dispatch)
+            if ga == 0.0 or not math.isfinite(ga * gb) or (ga > 0.0) - (ga < 0.0) == (gb > 0.0) - (gb < 0.0):
                 continue
             try:
                 s = step.root(lambda p: p.values[name], 0.0, step.sigma_b)

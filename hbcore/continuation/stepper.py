@@ -102,6 +102,11 @@ class Continuation(StepEvents):
         lam0 = _validate.finite_float("lam0", lam0)
         self._n = n = x0.shape[0]
         self._w = self._options.weights(n)
+        self._e_last = np.zeros(n + 1)  # right-hand side of the tangent's bordered system
+        self._e_last[n] = 1.0
+        self._e_last.setflags(write=False)
+        fused = getattr(problem, "bordered", None)
+        self._fused = fused if callable(fused) else None
         if isinstance(direction, bool) or direction not in (1, -1):
             raise ValueError(f"`direction` must be +1 or -1, got {direction!r}.")
         self._direction = int(direction)
@@ -188,21 +193,44 @@ class Continuation(StepEvents):
             raise ValueError(f"`problem.dlam` returned shape {r.shape}, expected ({self._n},).")
         return r
 
+    def _bordered(self, x, lam, row):
+        """``([[J, R_λ], [row]], J, R_λ)`` at ``(x, λ)`` (one counted Jacobian).
+
+        A problem with the optional ``bordered(x, lam, row)`` (module docstring of
+        :mod:`hbcore.continuation`) fills the dense matrix itself (no separate ``J`` and ``R_λ``
+        arrays copied into it); ``J`` and ``R_λ`` are then views of its blocks.
+        """
+        n = self._n
+        if self._fused is not None:
+            A = self._fused(x, lam, row)
+            if A is not None:
+                self.n_jev += 1
+                if A.shape != (n + 1, n + 1):
+                    raise ValueError(f"`problem.bordered` returned shape {A.shape}, expected ({n + 1}, {n + 1}).")
+                return A, A[:n, :n], A[:n, n]
+        J = self._J(x, lam)
+        r_lam = self._dlam(x, lam)
+        return bordered(J, r_lam, row), J, r_lam
+
     # -- geometry -----------------------------------------------------------------------------
 
     def _inner(self, a, b):
         return float(np.dot(self._w * a, b))
 
-    def _tangent(self, J, r_lam, t_ref):
-        """Unit tangent from the bordered system, oriented so that ``⟨t_ref, t⟩_W > 0``."""
-        n = self._n
-        rhs = np.zeros(n + 1)
-        rhs[n] = 1.0
+    def _tangent(self, A, J, r_lam, t_ref):
+        """Unit tangent from the bordered system ``A = [[J, R_λ], [(W t_ref)ᵀ]]``, oriented so that
+        ``⟨t_ref, t⟩_W > 0``."""
         tau = None
         try:
-            tau = solve(bordered(J, r_lam, self._w * t_ref), rhs)
+            tau = solve(A, self._e_last)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             tau = None
+        if tau is not None:
+            # the usual case in one reduction: a finite, non-zero ⟨τ, τ⟩_W means τ is finite and
+            # not zero (the checks below, passed), and its root is the norm they would take
+            nn = self._inner(tau, tau)
+            if nn > 0.0 and math.isfinite(nn):
+                return tau / math.sqrt(nn)
         if tau is None or not np.isfinite(tau).all() or not tau.any():
             # Border orthogonal to the tangent (or a singular point): fall back to the null
             # vector of [J, R_λ] and orient it by t_ref, else by the largest component.
@@ -219,8 +247,8 @@ class Continuation(StepEvents):
 
     def _evaluate(self, z, t_ref, n_iter):
         x, lam = z[: self._n], float(z[self._n])
-        J = self._J(x, lam)
-        t = self._tangent(J, self._dlam(x, lam), t_ref)
+        A, J, r_lam = self._bordered(x, lam, self._w * t_ref)
+        t = self._tangent(A, J, r_lam, t_ref)
         # the other test functions run when a value is read (an accepted point reads them all)
         values = TestValues({"fold": float(t[self._n])}, self._tests, (x, lam, t, J))
         return Point(np.array(z, dtype=float), t, values, n_iter)
@@ -236,7 +264,8 @@ class Continuation(StepEvents):
         than the predictor step; for fixed-λ steps (``monotone``) also no turn back in λ.
         """
         cos = self._inner(a.t, b.t)
-        dist = math.sqrt(self._inner(b.z - z_pred, b.z - z_pred))
+        d = b.z - z_pred
+        dist = math.sqrt(self._inner(d, d))
         if cos < math.cos(self._options.max_angle):
             return f"turning angle {math.degrees(math.acos(min(cos, 1.0))):.1f}° > `max_angle`"
         if monotone and (b.t[self._n] * a.t[self._n] <= 0 or self._inner(a.t, b.z - a.z) <= 0):
@@ -257,8 +286,7 @@ class Continuation(StepEvents):
             return out
 
         def jac(z):
-            J = self._J(z[:n], z[n])
-            return bordered(J, self._dlam(z[:n], z[n]), row)
+            return self._bordered(z[:n], z[n], row)[0]
 
         return newton(fun, guess, jac=jac, options=self._options.newton)
 

@@ -177,7 +177,13 @@ class ResponseFamily(OrbitProblem):
     def states(self, x, lam, tau):
         return self.problem_at(lam).states(x, self.omega(lam), tau)
 
+    # The three calls below run ~900 times a continuation of 70 points: the family in Ω (what
+    # the sweeps and continue_response continue) goes straight to its base problem, without the
+    # omega()/problem_at() calls (the same arithmetic: Ω = float(λ), the base problem's arrays
+    # divided by the scale).
     def residual(self, x, lam):
+        if self.kind == "omega":
+            return self.base.residual(x, float(lam)) / self.scale
         om = self.omega(lam)
         if self.kind == "damping_scale":
             r = self.base.residual(x, om) + (lam - 1.0) * om * (self._CD @ x)
@@ -188,6 +194,8 @@ class ResponseFamily(OrbitProblem):
         return r / self.scale
 
     def jacobian(self, x, lam):
+        if self.kind == "omega":
+            return self.base.jacobian(x, float(lam)) / self.scale
         om = self.omega(lam)
         if self.kind == "damping_scale":
             return (self.base.jacobian(x, om) + (lam - 1.0) * om * self._CD) / self.scale
@@ -195,10 +203,31 @@ class ResponseFamily(OrbitProblem):
             return self.base.jacobian(x, om) / self.scale
         return self.problem_at(lam).jacobian(x, om) / self.scale
 
+    def bordered(self, x, lam, row):
+        """``[[∂R/∂x, ∂R/∂λ], [row]]`` filled in one dense array, shape (n + 1, n + 1), or ``None``
+        (then the continuation assembles it from :meth:`jacobian` and :meth:`dlam`).
+
+        The optional call of the continuation's problem protocol (:mod:`hbcore.continuation`),
+        for the family in Ω with a dense Jacobian: the scaled blocks are divided into place (the
+        same values as ``jacobian`` and ``dlam``, in the same order: ``J`` first).
+        """
+        if self.kind != "omega" or getattr(self.base, "sparse", False):
+            return None
+        om = float(lam)
+        J = self.base.jacobian(x, om)
+        if type(J) is not np.ndarray:  # not met by HBProblem (dense ndarray unless sparse)
+            J = np.asarray(J, dtype=float)
+        n = J.shape[0]
+        out = np.empty((n + 1, n + 1))
+        np.divide(J, self.scale, out=out[:n, :n])
+        np.divide(self.base.domega(x, om), self.scale, out=out[:n, n])
+        out[n] = row
+        return out
+
     def dlam(self, x, lam):
-        om = self.omega(lam)
         if self.kind == "omega":
-            return self.base.domega(x, om) / self.scale
+            return self.base.domega(x, float(lam)) / self.scale
+        om = self.omega(lam)
         if self.kind == "forcing_scale":
             return -self.base.forcing.ravel() / self.scale
         if self.kind == "damping_scale":
