@@ -93,7 +93,7 @@ class Propagator:
     zero eigenvalue; it is left out of the decomposition and integrated,
     ``s(τ) = s(0) + a_sᵀ ∫₀^τ z(σ) dσ`` with ``∫₀^τ e^{Aσ} dσ = V τφ₁(Λτ) V⁻¹`` on the rest."""
 
-    __slots__ = ("A", "A2", "Ak", "w", "V", "Vinv", "keep", "free", "rows")
+    __slots__ = ("A", "A2", "Ak", "w", "V", "Vinv", "keep", "free", "rows", "_heads")
 
     def __init__(self, A):
         self.A = A
@@ -104,6 +104,7 @@ class Propagator:
         Ak = self.Ak = A[np.ix_(self.keep, self.keep)]
         self.rows = A[np.ix_(self.free, self.keep)]
         self.A2 = Ak @ Ak
+        self._heads = {}
         if np.all(np.isfinite(A)):
             w, V = np.linalg.eig(Ak)
             try:
@@ -142,19 +143,27 @@ class Propagator:
 
         return at
 
+    def _head_data(self, head):
+        """What :meth:`_head` needs of ``A`` alone for the components ``< head`` (cached: a segment
+        matrix serves many segments)."""
+        data = self._heads.get(head)
+        if data is None:
+            ik, jf = np.flatnonzero(self.keep < head), np.flatnonzero(self.free < head)
+            # A is real: its complex eigenpairs come in conjugate pairs whose terms are conjugate,
+            # so each pair is twice the real part of one (half the exponentials)
+            half = self.w.imag >= 0
+            data = self._heads[head] = (
+                ik, self.Ak[ik], self.A2[ik], half, np.where(self.w.imag > 0, 2.0, 1.0)[half], self.w[half],
+                self.V.T[half][:, ik], (self.rows[jf] @ self.V[:, half]).T if jf.size else None, self.keep[ik],
+                self.free[jf])
+        return data
+
     def _head(self, z0, head):
         """:meth:`orbit` restricted to the components ``< head`` (the same formula, fewer columns)."""
         zk = z0[self.keep]
-        ik, jf = np.flatnonzero(self.keep < head), np.flatnonzero(self.free < head)
-        c, d1, d2 = self.Vinv @ zk, self.Ak[ik] @ zk, 0.5 * (self.A2[ik] @ zk)
-        # A is real: its complex eigenpairs come in conjugate pairs whose terms are conjugate,
-        # so each pair is twice the real part of one (half the exponentials)
-        half = self.w.imag >= 0
-        c = np.where(self.w.imag > 0, 2.0, 1.0)[half] * c[half]
-        w = self.w[half]
-        VT = self.V.T[half][:, ik]
-        free_rows = (self.rows[jf] @ self.V[:, half]).T if jf.size else None
-        kh, fh = self.keep[ik], self.free[jf]
+        ik, Ak, A2, half, pair, w, VT, free_rows, kh, fh = self._head_data(head)
+        c, d1, d2 = self.Vinv @ zk, Ak @ zk, 0.5 * (A2 @ zk)
+        c = pair * c[half]
 
         def at(dts):
             dts = np.atleast_1d(np.asarray(dts, dtype=float))[:, None]

@@ -16,6 +16,7 @@ from scipy.integrate import solve_ivp
 from ..errors import HBError
 from ..switching import hybrid_saltation
 from .expm import Propagator, expm_batch
+from .segments import Closed, Segment, Still, event_kind, merged_terms, segment_groups
 
 __all__ = ["BudgetError", "PeriodFlow", "ZenoError", "expm_batch"]
 
@@ -26,17 +27,6 @@ class ZenoError(HBError):
 
 class BudgetError(HBError):
     """A caller's work budget ran out: integrated periods or wall time (:attr:`PeriodFlow.budget`)."""
-
-
-class _Segment:
-    """A recorded piece ``[t0, t1]`` in one mode: its dense output ``sol`` and ``phi0``, the
-    monodromy matrix at ``t0`` after the saltation there (``None`` without the variational
-    equations), from which :meth:`PeriodFlow.sample_monodromy` continues ``Φ(τ)`` inside it."""
-
-    __slots__ = ("t0", "t1", "modes", "sol", "phi0")
-
-    def __init__(self, t0, t1, modes, sol, phi0=None):
-        self.t0, self.t1, self.modes, self.sol, self.phi0 = t0, t1, modes, sol, phi0
 
 
 class PeriodFlow:
@@ -99,6 +89,7 @@ class PeriodFlow:
                     return v
 
                 ev.terminal, ev.direction = True, -1
+                ev.velocity = (s, w, start_zero)  # what _exponential evaluates on a whole grid at once
                 evs.append(("v", j, ev))
             else:
                 for side in (1, -1):
@@ -157,7 +148,7 @@ class PeriodFlow:
             def jac(t, z):  # stiff regularised laws: the implicit methods get A(τ) itself
                 return h.evaluate(t, z, modes, jac=True)[2]
         if t1 - t0 <= 1e-14 * h.period:  # nothing left of this piece
-            return t1, y0, Phi0, None, _Still(y0, m)
+            return t1, y0, Phi0, None, Still(y0, m)
         h.piece = (t0, t1)
         evs = [] if self._locked else self._events(t0, y0, modes)
         if h.mode_data(modes)["frozen"]:
@@ -207,7 +198,11 @@ class PeriodFlow:
             if piece is not None:
                 self._series_segments[piece] = built
         Ah, wks, w_top, series, prop = built
-        z0 = np.concatenate([y0] + [[np.cos(wk * t0), np.sin(wk * t0)] for wk in wks] + [[1.0]])
+        z0 = np.empty(m + 2 * wks.size + 1)  # (y, cos ω_kτ0, sin ω_kτ0 for each k, 1)
+        z0[:m] = y0
+        z0[m:-1:2] = np.cos(wks * t0)
+        z0[m + 1:-1:2] = np.sin(wks * t0)
+        z0[-1] = 1.0
         if series and prop.V is None:
             # no eigendecomposition: a Padé exponential of the (size, size) matrix at every grid
             # time would cost more than integrating the segment
@@ -235,6 +230,15 @@ class PeriodFlow:
                 g0, grad, _ = h.guard_gradient(e[1], h.state_modes(modes, e[1]), e[3], y0, t0)
                 g = g0 + (Z[:, :m] - y0) @ grad
                 fn = lambda t, z, g0=g0, grad=grad: g0 + (z - y0) @ grad  # noqa: E731
+            elif e[0] == "v":
+                # a velocity's sign on the whole grid in one product (the grid only brackets the
+                # roots; each is polished on the scalar function below); 1 DOF: the scalar's digits
+                side, w, start_zero = fn.velocity
+                g = side * (Z[:, n:2 * n] @ w)
+                if start_zero:  # as the scalar function: 1 at the start, v/(τ − τ0) after it
+                    after = grid > t0
+                    g = np.where(after, g, 1.0)
+                    g[after] /= grid[after] - t0
             else:
                 g = np.array([fn(t, z[:m]) for t, z in zip(grid, Z)])
             bad = np.nonzero(g[1:] <= 0)[0]
@@ -262,11 +266,11 @@ class PeriodFlow:
             y = states(np.array([te]))[0, :m].copy()
             Phi = expm_batch((Ah[:m, :m] * (te - t0))[None])[0] @ Phi0 if variational else None
             steps = max(32, int(math.ceil(2 * w_top * (te - t0) / (2 * math.pi))))
-            return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None, steps)
+            return te, y, Phi, ev, Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None, steps)
         E = prop.matrix(te - t0)
         y = (E @ z0)[:m]
         Phi = E[:m, :m] @ Phi0 if variational else None
-        return te, y, Phi, ev, _Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
+        return te, y, Phi, ev, Closed(states, t0, te, m, Ah[:m, :m].copy() if h.affine_states else None)
 
     def _limits(self, modes, tm):
         """Per switching element: ``None`` (sticking), the series of its slipping limit on the piece
@@ -324,7 +328,7 @@ class PeriodFlow:
         freqs = [(wk, a, None) for wk, a in h.sin_terms] + [(wk, None, a) for wk, a in h.cos_terms]
         w_top = 0.0
         if series:
-            freqs = _merged_terms(freqs, series, n)
+            freqs = merged_terms(freqs, series, n)
             w_top = max((abs(wk) for wk, _, _ in freqs), default=0.0)
         size = m + 2 * len(freqs) + 1
         Ah = np.zeros((size, size))
@@ -354,7 +358,7 @@ class PeriodFlow:
             if len(self._propagators) > 256:
                 self._propagators.clear()
             prop = self._propagators[key] = Propagator(Ah)
-        return Ah, [wk for wk, _, _ in freqs], w_top, bool(series), prop
+        return Ah, np.array([float(wk) for wk, _, _ in freqs]), w_top, bool(series), prop
 
     def _frozen(self, t0, t1, y0, Phi0, evs, variational, m):
         """Every coordinate locked (sticking directions span the space): the state is constant,
@@ -387,7 +391,7 @@ class PeriodFlow:
             U = np.eye(m)
             U[:n, n:] = (te - t0) * np.eye(n)
             Phi = U @ Phi0
-        return te, z.copy(), Phi, ev, _Still(z, m)
+        return te, z.copy(), Phi, ev, Still(z, m)
 
     def _margins_on_grid(self, grid, z, evs):
         """Exit margins of a locked state at all grid times in one pass, or ``None`` (then the
@@ -479,7 +483,7 @@ class PeriodFlow:
                     if s == 0:
                         stick_time[j] += t_new - t
                 if record:
-                    segments.append(_Segment(t, t_new, modes, sol.sol, Phi))
+                    segments.append(Segment(t, t_new, modes, sol.sol, Phi))
                 same_time = same_time + 1 if t_new - t <= 1e-12 * T else 0
                 t, y = t_new, y_new
                 if variational:
@@ -518,7 +522,7 @@ class PeriodFlow:
                     side = ev[3]
                     modes = h.release(t, y, modes[:j] + (side,) + modes[j + 1:])
                     # tangential exit: the field is continuous, S = I
-                events.append({"time": t, "element": j, "kind": _event_kind(old[j], modes[j]),
+                events.append({"time": t, "element": j, "kind": event_kind(old[j], modes[j]),
                                "from": old[j], "to": modes[j]})
             # a time break: sticking contacts may have to let go (S = I at a fixed time)
             if b1 < T and not locked:
@@ -528,7 +532,7 @@ class PeriodFlow:
                 if new != modes:
                     for j in range(len(new)):
                         if new[j] != modes[j]:
-                            events.append({"time": b1, "element": j, "kind": _event_kind(modes[j], new[j]),
+                            events.append({"time": b1, "element": j, "kind": event_kind(modes[j], new[j]),
                                            "from": modes[j], "to": new[j]})
                     modes = new
         fw = [e for e in events if e["element"] < nsw]
@@ -603,7 +607,7 @@ class PeriodFlow:
         self.saltation = S if variational else None
         comp = [i for i in range(len(mode)) if mode[i] != new_mode[i]]
         c = comp[0] if comp else 0
-        rec = {"time": t, "element": h.n_switching + k, "component": c, "kind": _event_kind(mode[c], new_mode[c]),
+        rec = {"time": t, "element": h.n_switching + k, "component": c, "kind": event_kind(mode[c], new_mode[c]),
                "from": mode[c], "to": int(new_mode[c])}
         return new_modes, y_new, Phi, rec
 
@@ -639,62 +643,3 @@ class PeriodFlow:
                 A = self.h.mode_data(seg.modes)["A_lin"] if A is None else A
                 out[sel] = expm_batch(A[None] * (tau[sel] - seg.t0)[:, None, None]) @ seg.phi0
         return out
-
-
-def _merged_terms(freqs, series, n):
-    """The forcing's terms ``(ω, sin amplitude (n,) or None, cos amplitude or None)`` with the
-    limits' series ``(freqs, sin (k, n), cos (k, n))`` added: one term a frequency (one (cos, sin)
-    state pair each), harmonics whose amplitudes are all zero left out."""
-    w = [np.array([float(wk) for wk, _, _ in freqs])]
-    a = [np.array([np.zeros(n) if s is None else np.broadcast_to(s, (n,)) for _, s, _ in freqs]).reshape(-1, n)]
-    b = [np.array([np.zeros(n) if c is None else np.broadcast_to(c, (n,)) for _, _, c in freqs]).reshape(-1, n)]
-    for fk, A, B in series:
-        live = np.any(A != 0, axis=1) | np.any(B != 0, axis=1)
-        w.append(np.asarray(fk, dtype=float)[live])
-        a.append(A[live])
-        b.append(B[live])
-    w, a, b = np.concatenate(w), np.concatenate(a), np.concatenate(b)
-    key, first, inv = np.unique(np.round(w, 12), return_index=True, return_inverse=True)
-    sa, sb = np.zeros((key.size, n)), np.zeros((key.size, n))
-    np.add.at(sa, inv, a)
-    np.add.at(sb, inv, b)
-    return [(float(w[i]), sa[k], sb[k]) for k, i in enumerate(first)]
-
-
-def segment_groups(segments, tau):
-    """``(segment, mask)`` for each recorded segment some of the times ``tau`` fall in (a time on
-    an edge belongs to the segment that starts there; past the last edge, to the last)."""
-    edges = np.array([s.t1 for s in segments])
-    idx = np.minimum(np.searchsorted(edges, tau, side="right"), len(segments) - 1)
-    for k in np.unique(idx):
-        yield segments[k], idx == k
-
-
-class _Closed:
-    """Dense output of a closed-form segment (callable like solve_ivp's ``sol``, with ``ts``)."""
-
-    def __init__(self, states, t0, t1, m, A=None, steps=32):
-        self._states, self._m = states, m
-        self.A = A  # the segment's matrix when it is not the mode's A_lin (affine sliders)
-        self.ts = np.linspace(t0, t1, max(3, 1 + int(np.ceil(steps * (t1 - t0) / max(t1 - t0, 1e-300)))))
-        self.sol = self
-
-    def __call__(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        return self._states(t)[:, : self._m].T
-
-
-class _Still:
-    """Stand-in for an empty segment's solve_ivp result."""
-
-    def __init__(self, y, m):
-        self.sol = lambda t, y=y: np.repeat(np.asarray(y)[:, None], np.size(t), axis=1)
-        self.sol.ts = None
-
-
-def _event_kind(before, after):
-    if after == 0:
-        return "stick"
-    if before == 0:
-        return "stick_exit"
-    return "reversal"

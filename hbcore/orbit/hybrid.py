@@ -103,6 +103,15 @@ def variational_matrix(Minv, stiffness, damping, projector=None):
     return out
 
 
+def _zero_limit(law, tau, omega):
+    """The limit of a law given as a series (:meth:`~hbcore.CoulombSwitching.limit_harmonics`) is
+    zero on the piece of ``tau``: a slipping element's force ``side·F`` is zero all along it."""
+    if not getattr(law, "piecewise_harmonic", False):
+        return False
+    c0, _, a, b = law.limit_harmonics(tau, omega)
+    return c0 == 0.0 and not np.any(a) and not np.any(b)
+
+
 class HybridSystem:
     """First-order Filippov form of a system at one frequency.
 
@@ -365,6 +374,8 @@ class HybridSystem:
             return None
         out = np.zeros((len(self.system.nonlinearities), ts.size))
         for term in self.switching:
+            if modes[term.mode] != 0 and ts.size and _zero_limit(term.law, 0.5 * (ts[0] + ts[-1]), self.omega):
+                continue  # slipping where its limit is zero on the whole piece (a clipped load): no force
             p = term.powers(modes, ts, Y[self.n:2 * self.n], self.omega)
             if p is None:
                 return None
@@ -403,6 +414,8 @@ class HybridSystem:
 
     def release(self, t, y, modes):
         """Release sticking elements whose force is outside their interval; returns new modes."""
+        if all(modes[j] != 0 for j in range(self.n_switching)):
+            return tuple(modes)  # nothing sticks: nothing to release (and no field to evaluate)
         modes = list(modes)
         for _ in range(len(modes) + 1):
             _, lam, _ = self.evaluate(t, y, modes)
