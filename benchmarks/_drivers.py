@@ -125,7 +125,21 @@ def hill_vs_newton(repeats=5, case=HILL_CASES[1]):
             prob._cache_key = None  # a new point: Hill evaluates the orbit afresh, as along a branch
             method.analyse(prob, a, om)
 
-    t = {"newton": [], "nearest": [], "full": []}
+    def solve_then_hill():
+        # As along a branch: Hill at the point Newton has just solved, whose evaluation (the
+        # orbit's samples and partials) the problem holds in its cache; each timed apart.
+        tn = th = 0.0
+        for (a0, _), (_, om) in zip(pts[:-1], pts[1:]):
+            t0 = time.process_time()
+            x = hbcore.newton(lambda a: prob.residual(a, om) / scale, a0,
+                              jac=lambda a: prob.jacobian(a, om) / scale).x
+            t1 = time.process_time()
+            fast.analyse(prob, x, om)
+            th += time.process_time() - t1
+            tn += t1 - t0
+        return tn / (len(pts) - 1), th / (len(pts) - 1)
+
+    t = {"newton": [], "nearest": [], "full": [], "after": [], "newton_after": []}
     worst = 0.0
     with single_threaded_blas():
         for a, om in pts:
@@ -135,10 +149,14 @@ def hill_vs_newton(repeats=5, case=HILL_CASES[1]):
             t["newton"].append(_cpu(newton_all)[0] / (len(pts) - 1))
             t["nearest"].append(_cpu(lambda: hill_all(fast))[0] / len(pts))
             t["full"].append(_cpu(lambda: hill_all(full))[0] / len(pts))
+            tn, th = solve_then_hill()
+            t["newton_after"].append(tn)
+            t["after"].append(th)
     med = {k: 1e3 * statistics.median(v) for k, v in t.items()}
     return dict(case=label, nh=nh, points=len(pts), n=prob.n_unknowns, newton_ms=med["newton"],
                 nearest_ms=med["nearest"], full_ms=med["full"], ratio=med["nearest"] / med["newton"],
-                full_ratio=med["full"] / med["newton"], worst=worst)
+                full_ratio=med["full"] / med["newton"], after_ms=med["after"],
+                after_ratio=med["after"] / med["newton_after"], worst=worst)
 
 
 def sweep_step_overhead(floor_step, newton_step, repeats=5, nh=10):
@@ -182,12 +200,17 @@ def hill_table(repeats=5):
     print("Hill's multipliers per point against the point's warm Newton solve (Duffing c 0.1, k₃ 0.1, F 0.3 "
           "on [0.5, 2.5]; the 2-DOF chain on [0.6, 1.8]; CPU ms, medians):\n")
     print("| case | Nh | unknowns | points | Newton solve | Hill 'nearest' (default) | Hill 'full' (dense) | "
-          "nearest / Newton | full / Newton | largest |Δμ| nearest vs full |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "nearest / Newton | full / Newton | Hill at the solved point | / its Newton solve | "
+          "largest |Δμ| nearest vs full |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for case in HILL_CASES:
         h = hill_vs_newton(repeats, case)
         print(f"| {h['case']} | {h['nh']} | {h['n']} | {h['points']} | {h['newton_ms']:.3f} | {h['nearest_ms']:.3f} | "
-              f"{h['full_ms']:.3f} | **{h['ratio']:.2f}×** | {h['full_ratio']:.2f}× | {h['worst']:.1e} |")
+              f"{h['full_ms']:.3f} | {h['ratio']:.2f}× | {h['full_ratio']:.2f}× | {h['after_ms']:.3f} | "
+              f"**{h['after_ratio']:.2f}×** | {h['worst']:.1e} |")
+    print("\n('nearest' and 'full': Hill alone at each branch point, the orbit evaluated afresh (the "
+          "problem's cache cleared); 'at the solved point': right after the point's Newton solve, as along "
+          "a branch, where the problem holds the point's evaluation and Hill's Jacobian is its assembly only.)")
 
 
 def overheads(floor_step, newton_step, repeats=5):

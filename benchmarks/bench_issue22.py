@@ -106,6 +106,8 @@ def hill_rows(repeats):
         rows.append(_row(f"Hill per point, {h['case']} Nh = {h['nh']} ({h['n']} unknowns, {h['points']} points; "
                          f"|Δμ| vs dense {h['worst']:.0e})", f"{h['nearest_ms']:.3f} ms",
                          f"Newton solve {h['newton_ms']:.3f} ms", h["ratio"], "≤ 1×", h["ratio"] <= 1.0))
+        rows.append(_row(f"... at the solved point (the problem's evaluation cached, as along a branch)",
+                         f"{h['after_ms']:.3f} ms", "its Newton solve", h["after_ratio"], "≤ 1×", h["after_ratio"] <= 1.0))
     return rows
 
 

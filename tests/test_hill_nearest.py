@@ -162,16 +162,31 @@ def test_at_a_fold_the_fast_path_agrees():
 
 def test_unresolved_spectra_go_to_the_dense_solver(monkeypatch):
     """Without the checks that the copies one harmonic over are eigenpairs too, the fast path
-    would answer on the friction case and get a multiplier wrong (a low-index eigenvalue that is
-    a copy of nothing outranks one exponent, at Ω ≈ 0.997): the checks are what keep it exact."""
+    would answer on the friction case and get a multiplier wrong: at Ω ≈ 0.997 the two real
+    exponents of lowest RMS index are converged eigenpairs of the pencil, but the rule picks a
+    low-index eigenvalue that is a copy of nothing (−0.998 + 0.630i, in units of Ω) over the
+    second of them (−1.581): the checks are what keep it exact."""
     system, span, basis = CASES["friction tanh Nh 20"]
     points = _branch_points(system, span, basis)
-    _counting(monkeypatch)
+    problem, a, omega = points[9]
+    H = basis.n_freq
+    s_all, P_all = FULL.eigen(problem, a, omega)
+    C = hill_nearest.to_harmonics(P_all.reshape(s_all.size, 1, -1), H)
+    w = np.sum(np.abs(C) ** 2, axis=1)
+    spread = (w @ np.arange(-H, H + 1) ** 2) / w.sum(axis=1)
+    real = [j for j in np.argsort(spread) if s_all[j].imag == 0][:2]
+    pencil = hill_nearest.Pencil(*FULL.matrices(problem, a, omega))
+    starts = [(s_all[j], P_all[j]) for j in real]
+    full = FULL.analyse(problem, a, omega)
     monkeypatch.setattr(hill_nearest, "RESOLVED", np.inf)
     monkeypatch.setattr(hill_nearest, "EXACT", np.inf)
-    unchecked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
-    assert unchecked > 1e-6  # measured 1.9e-3
+    unchecked = hill_nearest.refined_copies(pencil, starts, 1, H, omega)
+    Pr = FAST._decide(problem, omega, unchecked)
+    assert Pr is not None  # decided, without the checks
+    wrong = FAST._result(problem, omega, np.exp(unchecked.s * basis.period(omega)))
+    assert _gap(wrong, full) > 1e-6  # measured 1.9e-3
     monkeypatch.undo()
+    assert not np.any(hill_nearest.refined_copies(pencil, starts, 1, H, omega).safe)
     _counting(monkeypatch)
     checked = max(_gap(FAST.analyse(p, a, om), FULL.analyse(p, a, om)) for p, a, om in points)
     assert checked < 1e-12
@@ -206,3 +221,60 @@ def test_a_limit_cycle_agrees():
 def test_spectrum_is_checked():
     with pytest.raises(ArgumentError, match="spectrum"):
         Hill(spectrum="some")
+
+
+def test_near_pairs_with_orthogonal_states_are_decided(monkeypatch):
+    """Two exponents within COLLIDE·Ω/ν (up to a shift) whose Floquet states are nearly
+    orthogonal (condition number <= COLLIDE_KAPPA) are not a nearly defective pair: the fast
+    path decides them, and its multipliers are the dense solver's (the 2-DOF chain at Nh = 15,
+    the copy of one mode's exponent near the other's conjugate: 4 such points of the branch's 80,
+    measured condition numbers 1.2, gaps 1.8e-14-4.9e-14)."""
+    system, basis = _chain(), hbcore.FourierBasis(15)
+    br = hbcore.continue_response(system, (0.6, 1.8), basis)
+    problem = br.problem(0)
+    decided = _counting(monkeypatch)
+    seen = {}
+    collide = hill_nearest.collide
+
+    def spy(s, omega_nu, states=None):
+        out = collide(s, omega_nu, states)
+        d = s[:, None] - s[None, :]
+        d = np.abs(d - 1j * omega_nu * np.round(d.imag / omega_nu)) + np.diag(np.full(s.size, np.inf))
+        seen["near"] = states is not None and d.min() < hill_nearest.COLLIDE * omega_nu and not out
+        return out
+
+    monkeypatch.setattr(hill, "collide", spy)
+    near = 0
+    for i in range(br.n_points):
+        a, omega = br.coefficients[i].ravel(), float(br.omega[i])
+        seen.clear()
+        fast = FAST.analyse(problem, a, omega)
+        if decided[-1] and seen.get("near"):
+            near += 1
+            assert _gap(fast, FULL.analyse(problem, a, omega)) < 5e-13  # measured <= 4.9e-14
+    assert near >= 2, near
+
+
+def test_an_ill_conditioned_near_pair_goes_to_the_dense_solver(monkeypatch):
+    """Undamped Mathieu, q = 5, 1e-6 below a₀: two real multipliers 1.02 and 0.98 (exponents
+    0.0064·Ω apart, their states' condition number 12.8).  Refined from the dense solver's own
+    eigenpairs they converge, but 1.6e-11 from the dense multipliers (whose product stays det Φ =
+    1 to rounding): the pair is left to the dense solver, and deciding it would be wrong by that."""
+    from scipy.special import mathieu_a
+
+    q = 5.0
+    s = hbcore.System(mass=1.0, damping=0.0, stiffness=mathieu_a(0, q) - 1e-6, forcing=None,
+                      nonlinearities=[hbcore.Nonlinearity("-2*q*cos(phi)*x", params={"q": q})])
+    p = hbcore.HBProblem(s, hbcore.FourierBasis(12))
+    x = np.zeros(p.n_unknowns)
+    fast, full = FAST.analyse(p, x, 2.0), FULL.analyse(p, x, 2.0)
+    assert np.array_equal(fast.multipliers, full.multipliers)
+    assert abs(full.multipliers[0] * full.multipliers[1] - 1.0) < 1e-12  # det Φ = 1, undamped
+    pencil = hill_nearest.Pencil(*FULL.matrices(p, x, 2.0))
+    cp = hill_nearest.refined_copies(pencil, list(zip(full.raw_exponents, full.modes.reshape(2, -1))), 1, 12, 2.0)
+    assert cp is not None and cp.s.size == 2
+    assert FAST._decide(p, 2.0, cp) is None
+    monkeypatch.setattr(hill_nearest, "COLLIDE_KAPPA", np.inf)
+    assert FAST._decide(p, 2.0, cp) is not None
+    wrong = FAST._result(p, 2.0, np.exp(cp.s * p.basis.period(2.0)))
+    assert _gap(wrong, full) > 1e-12  # measured 1.6e-11

@@ -93,7 +93,7 @@ from ..elements import SampleGrid
 from ..orbit.assembly import direction, event_law, kind_of
 from ..switching import StatefulLaw
 from ..errors import ArgumentError
-from .hill_nearest import Pencil, good_copies, low_harmonics, to_harmonics
+from .hill_nearest import Pencil, collide, low_harmonics, refined_copies, remember, to_harmonics, warm_starts
 from .method import StabilityMethod, check_local
 
 __all__ = ["Hill", "HillPencil", "complex_harmonics"]
@@ -120,6 +120,9 @@ def _fine_problem(problem, factor):
         per[factor] = HBProblem(problem.system, b.with_samples(factor * b.n_samples))
     return per[factor]
 
+
+# Problems whose elements check_local has passed (it walks them all; the answer does not change).
+_LOCAL = weakref.WeakKeyDictionary()
 
 # kron(C, I), kron(M, D), kron(M, I) and D of a problem (they do not depend on the point).
 _BLOCKS = weakref.WeakKeyDictionary()
@@ -213,9 +216,9 @@ class Hill(StabilityMethod):
     tol : float
         Stability tolerance on ``|μ|``.
     spectrum : {'nearest', 'full'}
-        ``'nearest'`` (default): only the best resolved copy of each exponent, refined by
-        Newton's method on the pencil from the previous point's or from the pencil truncated to
-        a few harmonics (:mod:`hbcore.stability.hill_nearest`), the full spectrum only where the
+        ``'nearest'`` (default): only the best resolved copy of each exponent, refined on the
+        pencil (residual inverse iteration) from the last points' copies or from the pencil
+        truncated to a few harmonics (:mod:`hbcore.stability.hill_nearest`), the full spectrum only where the
         selection cannot be decided on them, and for problems of at most ``DENSE_MAX`` (20)
         unknowns, where the dense solver is the cheaper (the same multipliers to ~1e-13,
         measured in tests/test_hill_nearest.py, at 1/2-1/11 of the dense cost at Nh = 15-50);
@@ -245,7 +248,9 @@ class Hill(StabilityMethod):
         if not hasattr(problem, "element_samples"):
             raise TypeError(f"Hill's method needs a harmonic-balance problem (hbcore.HBProblem: its Jacobian and "
                             f"Fourier basis), got {type(problem).__name__}; use method='monodromy' on other orbits.")
-        check_local(problem, "hill")
+        if problem not in _LOCAL:
+            check_local(problem, "hill")
+            _LOCAL[problem] = True
         factor = self.oversample if self.oversample is not None else 1
         fine = _fine_problem(problem, int(factor))
         a = np.asarray(a, dtype=float).ravel()
@@ -257,6 +262,8 @@ class Hill(StabilityMethod):
         samples = fine.element_samples(a, omega)
         memory = _memory_states(fine, samples, omega)
         for idx, ((x, v, forces), e) in enumerate(zip(samples, fine.elements)):
+            if getattr(forces, "d_v", None) is None and getattr(forces, "tangent_v", None) is None and idx not in memory:
+                continue  # no velocity partial: nothing to add (checked first: the common case)
             if kind_of(e).multi:
                 continue
             w = direction(e)
@@ -305,7 +312,7 @@ class Hill(StabilityMethod):
     def analyse(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
         if self.spectrum == "nearest" and not memory and J.shape[0] > DENSE_MAX and _NEAREST.try_on(problem):
-            out = self._analyse_nearest(problem, omega, J, J1, J2)
+            out = self._analyse_nearest(problem, a, omega, J, J1, J2)
             _NEAREST.outcome(problem, out is not None)
             if out is not None:
                 return out
@@ -315,38 +322,71 @@ class Hill(StabilityMethod):
         mu = np.exp(s[chosen] * T)
         return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
 
-    def _analyse_nearest(self, problem, omega, J, J1, J2):
+    def _analyse_nearest(self, problem, a, omega, J, J1, J2):
         """The selection on the best resolved copy of each exponent only, or ``None`` when that
-        subset cannot decide it.  Starts: the copies refined at the previous point of the same
-        problem (along a branch they move little), else the exponents the rule selects on the
-        pencil truncated to the harmonics ``0..LOW·ν`` (a dense eigenproblem of
-        ``2·n_dof·(2·LOW·ν + 1)``); each is refined on the full pencil
-        (:func:`hbcore.stability.hill_nearest.good_copies`).  Decided when step 2 fills the first
-        window with the refined copies alone, each resolved and with ``|c| <= 1/2`` (then no
-        other copy of its exponent ranks before it), and no two of them about to collide
-        (``|s_i − s_j − ikΩ/ν| < COLLIDE·Ω/ν``: a nearly defective pair, whose multipliers the
-        dense solver keeps as their exact sum and product).  The answer does not depend on the start: only
-        converged eigenpairs of this point's pencil pass."""
+        subset cannot decide it.  Starts: the copies refined at the last points of the same
+        problem, extrapolated along the branch (:func:`~hbcore.stability.hill_nearest.warm_starts`),
+        else the exponents the rule selects on the pencil truncated to the harmonics ``0..LOW·ν``
+        (a dense eigenproblem of ``2·n_dof·(2·LOW·ν + 1)``); each is refined on the full pencil
+        (:func:`hbcore.stability.hill_nearest.refined_copies`).  Decided when step 2 fills the
+        first window with the refined copies alone, each resolved and with ``|c| <= 1/2`` (then
+        no other copy of its exponent ranks before it), and no two of them about to collide
+        (:func:`~hbcore.stability.hill_nearest.collide`: a nearly defective pair, whose
+        multipliers the dense solver keeps as their exact sum and product).  The answer does not
+        depend on the start: only converged eigenpairs of this point's pencil pass."""
         b = problem.basis
         n_dof, H = problem.n_dof, b.n_freq
         m = 2 * n_dof
         w = omega / b.subharmonic
-        pencil = Pencil(J, J1, J2)
-        warm = _warm_starts(problem, omega, J.shape[0])
+        pencil = Pencil(J, J1, J2, unit_mass=_j2_inverse(problem, J2) is False)
+        z = np.concatenate((np.ravel(a), (omega,)))  # the point, (a, Ω): where the branch is
+        warm = warm_starts(problem, z, J.shape[0])
         for starts in ((warm,) if warm else ()) + (None,):
             if starts is None:
                 starts = self._low_starts(problem, omega, J, J1, J2)
-            out = good_copies(pencil, starts, n_dof, H, w)
-            if out is None or out[0].size < m:
+            cp = refined_copies(pencil, starts, n_dof, H, w)
+            if cp is None or cp.s.size < m:
                 continue
-            s, P, safe = out
-            chosen, cent, Pr, clean = self._select(problem, omega, s, P, None)
-            if not (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.all(safe[chosen])) or _collide(s[chosen], w):
-                continue
-            _remember(problem, omega, s[chosen], P[chosen])
-            mu = np.exp(s[chosen] * b.period(omega))
-            return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+            if cp.s.size == m:
+                Pr = self._decide(problem, omega, cp)
+                if Pr is None:
+                    continue
+                s, cent = cp.s, cp.cent
+            else:
+                chosen, cent, Pr, clean = self._select(problem, omega, cp.s, cp.P, None)
+                if not (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.all(cp.safe[chosen])) \
+                        or collide(cp.s[chosen], w):
+                    continue
+                s, cent, Pr = cp.s[chosen], cent[chosen], Pr[chosen]
+            remember(problem, z, cp.half_s, cp.half_P, w)
+            return self._result(problem, omega, np.exp(s * b.period(omega)), centroids=cent, modes=Pr, raw=s)
         return None
+
+    def _decide(self, problem, omega, cp):
+        """The selection rule on exactly ``2·n_dof`` refined copies ``cp`` (a
+        :class:`~hbcore.stability.hill_nearest.Copies`): their factors (k, n_dof, n_coef) when
+        step 2 alone accepts every one (each resolved, ``|c| <= 1/2``, no collision), else
+        ``None``.  Step 2's walk accepts all of them exactly when each state's residual after
+        projecting out the states before it (in the rule's order) exceeds ``independence_tol``:
+        the diagonal of the Cholesky factor of their Gram matrix."""
+        if np.max(np.abs(cp.cent)) > 0.5 or not cp.safe.all():
+            return None
+        b = problem.basis
+        Pr = cp.P.reshape(cp.s.size, problem.n_dof, b.n_coef)
+        x = Pr @ _state_weights(b, omega)  # (k, n_dof, 2): p(0) and Ω·(D p)(0)
+        p0 = x[:, :, 0]
+        states = np.concatenate([p0, cp.s[:, None] * p0 + x[:, :, 1]], axis=1)
+        states /= np.sqrt(np.sum(states.real ** 2 + states.imag ** 2, axis=1))[:, None]
+        X = states[np.lexsort((np.abs(cp.cent), cp.spread))]
+        try:
+            L = np.linalg.cholesky(X.conj() @ X.T)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.abs(np.diagonal(L)) > self.independence_tol):
+            return None
+        if collide(cp.s, omega / b.subharmonic, states):
+            return None
+        return Pr
 
     def _low_starts(self, problem, omega, J, J1, J2):
         """The exponents the rule selects on the pencil truncated to the harmonics ``0..LOW·ν``,
@@ -376,6 +416,16 @@ class Hill(StabilityMethod):
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
+
+
+def _state_weights(basis, omega):
+    """(n_coef, 2): the coefficients' weights in ``p(0)`` (1 on the mean and the cosines) and in
+    ``Ω (D p)(0)`` (``Ω·order`` on the sines)."""
+    w = np.zeros((basis.n_coef, 2))
+    w[0, 0] = 1.0
+    w[2::2, 0] = 1.0
+    w[1::2, 1] = omega * basis.orders
+    return w
 
 
 def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin):
@@ -479,65 +529,10 @@ _NEAREST = _Hint()
 #: Harmonics (per ν) of the truncated pencil whose selected exponents start the refinement.
 LOW = 3
 
-#: Two exponents nearer than this (over Ω/ν, up to a copy's shift) go to the dense solver: an
-#: ill-conditioned pair, each of whose eigenvalues the dense solver and the refinement get to
-#: different last digits (undamped Mathieu, q = 5, 1e-6 below a₀: exponents 0.01·Ω apart,
-#: multipliers 2e-11 apart, the dense product μ₁μ₂ = 1 exact, the refined pair's backward
-#: errors 100× smaller); at 2e-2 the Duffing branches of the tests are still all decided.
-COLLIDE = 2e-2
-
 #: Up to this many unknowns the dense solver is the cheaper (measured along the Duffing branch of
 #: ``bench_core.py --hill``, load ~14: 17 unknowns, Nh = 8, dense 0.76 ms a point against 0.99
 #: with the fast path deciding 57 of 58; 23 unknowns, Nh = 11, dense 1.26 against 0.93).
 DENSE_MAX = 20
-
-# The refined copies (Im s >= 0) of the last two points decided on a problem: the next point's
-# starts, extrapolated linearly in Ω (exponent and factor: a start off by O(ΔΩ²) instead of
-# O(ΔΩ) saves Newton's method one of its three steps).
-_WARM = weakref.WeakKeyDictionary()
-
-
-def _remember(problem, omega, s, P):
-    keep = []
-    for x, y in zip(s, P):
-        if x.imag < 0:
-            x, y = np.conj(x), np.conj(y)
-        if all(abs(x - k[0]) > 1e-8 * max(abs(x), 1.0) for k in keep):
-            keep.append((x, y))
-    last = _WARM.get(problem)
-    _WARM[problem] = (omega, keep, last[:2] if last else None)
-
-
-def _warm_starts(problem, omega, n):
-    """Starts for :meth:`Hill._analyse_nearest` from the last points decided on ``problem``."""
-    last = _WARM.get(problem)
-    if not last or not last[1] or last[1][0][1].size != n:
-        return None
-    om1, pairs, prev = last
-    if prev is None or prev[0] == om1 or len(prev[1]) != len(pairs):
-        return pairs
-    t = (omega - om1) / (om1 - prev[0])
-    if abs(t) > 2.0:
-        return pairs
-    starts = []
-    for x, y in pairs:
-        x0, y0 = min(prev[1], key=lambda k: abs(k[0] - x))
-        if abs(x - x0) < 0.25 * abs(om1):  # a small move (not a jump to another copy): extrapolated
-            c = np.vdot(y0, y)
-            y0 = y0 * (c / abs(c)) if c != 0 else y0  # the same phase as y
-            x, y = x + t * (x - x0), y + t * (y - y0)
-        starts.append((x, y))
-    return starts
-
-
-def _collide(s, omega_nu):
-    """Are two exponents ``s`` (k,) within ``COLLIDE·Ω/ν`` of each other, up to a shift ``ikΩ/ν``
-    (two multipliers about to collide: a conjugate pair on the real axis, two real ones)?"""
-    d = s[:, None] - s[None, :]
-    d = d - 1j * omega_nu * np.round(d.imag / omega_nu)
-    d = np.abs(d) + np.diag(np.full(s.size, np.inf))
-    return bool(d.min() < COLLIDE * omega_nu)
-
 
 def _dense_eigen(J, J1, J2, memory, D, omega, J2inv=None):
     """Every eigenvalue of the companion pencil (dense solver): ``(s, P, R)`` as :meth:`Hill._eigen`.

@@ -85,8 +85,11 @@ def _sort_multipliers(mu):
 
 def _exponents(mu, period, omega, nu):
     # log of the multiplier, imaginary part in (−π, π] -> Im s in (−Ω/(2ν), Ω/(2ν)].
+    mu = mu.astype(complex, copy=False)
+    if mu.all() and np.isfinite(mu).all():  # (np.errstate costs more than the logarithm here)
+        return np.log(mu) / period
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.log(mu.astype(complex)) / period
+        return np.log(mu) / period
 
 
 # --------------------------------------------------------------------------------------------
