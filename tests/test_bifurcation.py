@@ -53,8 +53,11 @@ def _fold_equations(y0, omega, F):
 
 
 def _solve(equations, guess):
-    u, _, ier, msg = fsolve(equations, guess, xtol=1e-13, full_output=True)
-    assert ier == 1, msg
+    u, info, ier, msg = fsolve(equations, guess, xtol=1e-13, full_output=True)
+    # ier 5 ("not making good progress") is also what fsolve reports at the round-off floor from
+    # some starts: the symmetric pair's end point moved by 1e-15 (a more accurate branch point)
+    # gave ier 5 with max |f| = 1.3e-15 and Ω within 2e-15 of the ier-1 solve
+    assert ier == 1 or np.max(np.abs(info["fvec"])) < 1e-12, msg
     return u
 
 

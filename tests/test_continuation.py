@@ -107,8 +107,9 @@ def test_circle_is_traced_once_around_with_both_folds_located():
     # direction=+1: λ increases first, so the fold at λ = +1 comes first
     assert [p.kind for p in branch.special_points] == ["fold", "fold"]
     lam_folds = [p.lam for p in branch.folds]
-    assert lam_folds[0] == pytest.approx(1.0, abs=1e-12)  # measured 9.2e-14
-    assert lam_folds[1] == pytest.approx(-1.0, abs=5e-12)  # measured 4.3e-13
+    # measured 0 and 0 (Brent on corrections from the straight line, before: 9.2e-14, 4.3e-13)
+    assert lam_folds[0] == pytest.approx(1.0, abs=1e-14)
+    assert lam_folds[1] == pytest.approx(-1.0, abs=1e-14)
     for p in branch.folds:
         assert abs(p.x[0]) < 1e-8
         assert p.located
@@ -119,7 +120,7 @@ def test_circle_user_test_function_is_located():
     points = [p for p in branch.special_points if p.kind == "diagonal"]
     assert len(points) == 2
     r = 1 / math.sqrt(2)
-    np.testing.assert_allclose([(p.x[0], p.lam) for p in points], [(r, r), (-r, -r)], rtol=0, atol=3e-12)  # measured 2.4e-13
+    np.testing.assert_allclose([(p.x[0], p.lam) for p in points], [(r, r), (-r, -r)], rtol=0, atol=1e-14)  # measured 1.1e-16
     # stored per-point values flip sign exactly across each bracket
     values = branch.test_values["diagonal"]
     np.testing.assert_allclose(values, branch.x[:, 0] - branch.lam, atol=1e-14)
@@ -149,12 +150,12 @@ def test_cubic_passes_both_folds_and_stops_exactly_at_the_bounds():
     assert_branch_invariants(CUBIC, branch)
     assert branch.lam[0] == -3.0 and branch.lam[-1] == 3.0
     x_end = np.roots([1, 0, -3, -3]).real.max()  # the real root of x³ − 3x − 3
-    assert branch.x[-1, 0] == pytest.approx(x_end, abs=5e-14)  # measured 4.4e-15
+    assert branch.x[-1, 0] == pytest.approx(x_end, abs=1e-14)  # measured 8.9e-16 (before 4.4e-15)
     assert branch.step_kind[-1] == "located"
     folds = branch.folds
     assert len(folds) == 2
-    assert folds[0].lam == pytest.approx(2.0, abs=1e-13) and folds[0].x[0] == pytest.approx(-1.0, abs=1e-13)  # 6.2e-15
-    assert folds[1].lam == pytest.approx(-2.0, abs=3e-13) and folds[1].x[0] == pytest.approx(1.0, abs=3e-13)  # 2.4e-14
+    assert folds[0].lam == pytest.approx(2.0, abs=1e-14) and folds[0].x[0] == pytest.approx(-1.0, abs=1e-14)  # 0
+    assert folds[1].lam == pytest.approx(-2.0, abs=1e-14) and folds[1].x[0] == pytest.approx(1.0, abs=1e-14)  # 0
     # x parametrises the S-curve, so it must increase monotonically along the branch
     assert np.all(np.diff(branch.x[:, 0]) > 0)
     assert branch.total_fev > 0 and branch.total_jev > 0 and branch.n_steps == branch.n_points - 1
@@ -212,7 +213,7 @@ def test_random_cubic_s_curves_fold_at_the_roots_of_dlam_dx(a, r1, delta, c):
     for fold, r in zip(folds, (r1, r2)):
         assert fold.x[0] == pytest.approx(r, abs=1e-13)  # measured <= 8.2e-15
         assert fold.lam == pytest.approx(p(r), abs=1e-8 * (1 + abs(p(r))))
-    assert branch.x[-1, 0] == pytest.approx(x_end, abs=2e-10)  # measured <= 1.7e-11
+    assert branch.x[-1, 0] == pytest.approx(x_end, abs=1e-13)  # measured <= 8.9e-16 on 30 draws (before 5.3e-11)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -308,7 +309,7 @@ def test_sweep_switches_to_arclength_only_at_the_folds_and_keeps_all_grid_soluti
     assert np.sum(kind == "natural") >= 90
     # arclength steps only near the folds: the middle branch is crossed with few points
     assert np.sum(kind == "arclength") < 30
-    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], rtol=0, atol=2e-13)  # measured 1.7e-14
+    np.testing.assert_allclose(sorted(p.lam for p in branch.folds), [-2.0, 2.0], rtol=0, atol=1e-14)  # measured 0
     # grid points lie exactly on the grid values, ordered by arclength
     grid = branch.on_grid
     assert set(np.round(branch.lam[grid], 12)) == set(np.round(lams, 12))
@@ -323,6 +324,34 @@ def test_sweep_switches_to_arclength_only_at_the_folds_and_keeps_all_grid_soluti
         elif abs(value) < 2.0 - 1e-9:
             assert count == 3
     assert np.all(np.diff(branch.x[:, 0]) > 0)  # ordered along the curve
+
+
+def test_located_grid_points_are_solutions_to_round_off():
+    # the grid values a continuation crosses are one fixed-λ Newton solve from the Hermite
+    # prediction, a step past ftol (events._at_value, _settle): the closed-form roots of
+    # x³ − 3x − λ to round-off, where Brent's corrections and the polish left 9.4e-12 (residual
+    # 2.8e-11); at λ = ±2 the double root is conditioned by √(residual) (1.6e-8 for both)
+    lams = np.linspace(-3.0, 3.0, 61)
+    branch = sweep_or_continue(CUBIC, [-2.0], lams)
+    located = branch.step_kind == "located"
+    assert np.sum(located) == 41
+    errors = []
+    for x, lam in zip(branch.x[located], branch.lam[located]):
+        roots = np.roots([1.0, 0.0, -3.0, -lam])
+        errors.append(np.min(np.abs(roots[np.abs(roots.imag) < 1e-9].real - x[0])) if abs(abs(lam) - 2.0) > 0.15 else 0.0)
+        assert abs(x[0] ** 3 - 3.0 * x[0] - lam) < 2e-15  # measured <= 2.2e-16
+    assert max(errors) < 3e-15  # measured 3.3e-16
+
+
+def test_a_test_function_that_jumps_is_located_at_the_jump():
+    # no zero to interpolate: the location narrows the bracket by bisection and hands it to
+    # Brent (events._Fallback), which ends at the jump (the value there is ±1, not small)
+    branch = continuation(CIRCLE, [1.0], 0.0, test_functions={"jump": lambda x, lam, t, J: 1.0 if lam > 0.3 else -1.0})
+    jumps = [p for p in branch.special_points if p.kind == "jump"]
+    assert len(jumps) == 2 and all(p.located for p in jumps)
+    np.testing.assert_allclose([p.lam for p in jumps], 0.3, rtol=0, atol=1e-14)  # measured 5.6e-17
+    assert sorted(abs(p.data["value"]) for p in jumps) == [1.0, 1.0]
+    assert [p.x[0] > 0 for p in jumps] == [True, False]
 
 
 def test_sweep_without_fold_never_uses_arclength():
@@ -341,9 +370,9 @@ def test_sweep_downwards_turns_at_the_fold_and_ends_where_the_curve_leaves_the_g
     branch = sweep_or_continue(CUBIC, [2.0], lams)
     assert branch.success and "lam_bounds[1]" in branch.message
     assert_branch_invariants(CUBIC, branch)
-    assert len(branch.folds) == 1 and branch.folds[0].lam == pytest.approx(-2.0, abs=2e-13)  # measured 1.7e-14
+    assert len(branch.folds) == 1 and branch.folds[0].lam == pytest.approx(-2.0, abs=1e-14)  # measured 0
     x_mid = [r.real for r in np.roots([1, 0, -3, -1]) if abs(r) < 1][0]
-    assert branch.lam[-1] == 1.0 and branch.x[-1, 0] == pytest.approx(x_mid, abs=1e-10)
+    assert branch.lam[-1] == 1.0 and branch.x[-1, 0] == pytest.approx(x_mid, abs=1e-14)  # measured 0 (before 1.1e-12)
     assert branch.on_grid[-1]
     # grid values below the fold have no solution; those in (−2, 1] have two
     grid = branch.on_grid

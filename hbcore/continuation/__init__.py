@@ -68,13 +68,15 @@ most ``max_halvings`` times and never below ``ds_min``; then the continuation st
 
 *Special points.*  A test function ``g`` is evaluated at every accepted point; a sign change
 between consecutive points brackets a zero.  Folds use ``g = t_λ`` (the λ-component of the
-tangent: it vanishes where the curve turns back in λ).  The zero is located by Brent's method
-(:func:`scipy.optimize.brentq`) on the arclength parameter ``σ`` of the step: each evaluation
-corrects the point on the hyperplane ``⟨t_k, z − z_k⟩_W = σ`` (the same extended Newton system),
-computes its tangent and evaluates ``g``.  This needs no second derivatives of ``R`` and works
-the same for user test functions; at a fold λ is quadratic in ``σ``, so the located λ is
-accurate to roughly the corrector tolerance.  The same routine inserts exact points where the
-branch crosses requested λ values (``lam_grid``) and where it leaves ``lam_bounds``.
+tangent: it vanishes where the curve turns back in λ).  The zero is located on the arclength
+parameter ``σ`` of the step by inverse interpolation of ``g`` (from the zero of the cubic
+Hermite interpolant of ``λ(σ)`` for a fold; Brent's method, :func:`scipy.optimize.brentq`, where
+it stalls or a correction fails): each evaluation corrects the point on the hyperplane
+``⟨t_k, z − z_k⟩_W = σ`` (the same extended Newton system) from the Hermite interpolant of the
+points and tangents already there, computes its tangent and evaluates ``g``.  This needs no
+second derivatives of ``R`` and works the same for user test functions.  Exact points where the
+branch crosses requested λ values (``lam_grid``) or leaves ``lam_bounds`` are one fixed-λ Newton
+solve from the Hermite prediction at the interpolated ``σ`` (Brent on ``λ(σ)`` where that fails).
 """
 
 from .branch import Branch, SpecialPoint

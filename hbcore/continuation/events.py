@@ -3,13 +3,18 @@
 :class:`StepEvents` is the part of :class:`~hbcore.continuation.Continuation` that appends a
 step ``a -> b``.  All locations use one parametrisation of the step, the arclength ``σ`` on the
 hyperplanes ``⟨t_a, z − z_a⟩_W = σ`` (``σ = 0`` at ``a``, ``σ_b`` at ``b``), corrected by the
-same extended Newton system as the corrector, so a located point is a solution by construction.
+same extended Newton system as the corrector (or at fixed λ), so a located point is a solution
+by construction.
 In order:
 
-1. sign changes of the test functions (folds first) are located by Brent's method on ``σ``;
+1. sign changes of the test functions (folds first) are located on ``σ`` by inverse interpolation
+   (:meth:`_Step.locate`; Brent's method where it stalls or a correction fails), each value at a
+   point corrected from the cubic Hermite interpolant of the points and tangents already there;
 2. the step is cut at the located folds into pieces monotone in λ;
 3. the first piece that leaves ``lam_bounds`` ends the branch at the exact bound;
 4. requested λ values crossed by a piece are inserted as exact points (``on_grid``);
+   both are a fixed-λ Newton solve from the Hermite prediction (:meth:`StepEvents._at_value`),
+   Brent on ``λ(σ)`` and a polish where that fails;
 5. everything is appended in arclength order.
 """
 
@@ -21,7 +26,7 @@ import numpy as np
 import scipy.optimize
 
 from .branch import SpecialPoint
-from .geometry import LocateError, Point
+from .geometry import LocateError, Point, solve
 
 __all__ = ["StepEvents"]
 
@@ -31,12 +36,44 @@ logger = logging.getLogger("hbcore.continuation")
 _LOCATE_ERRORS = (LocateError, RuntimeError, ValueError)
 
 
+#: Evaluations :meth:`_Step.locate` makes before it hands the bracket it has narrowed to Brent.
+LOCATE_EVALUATIONS = 8
+_EPS = np.finfo(float).eps
+
+
+class _Fallback(Exception):
+    """:meth:`_Step.locate` did not converge: Brent takes over on the bracket ``(lo, hi)``."""
+
+    def __init__(self, lo, hi):
+        super().__init__(lo, hi)
+        self.lo, self.hi = lo, hi
+
+
+def _hermite(u, h, y0, m0, y1, m1):
+    """The cubic Hermite interpolant at ``u ∈ [0, 1]`` of an interval of length ``h``."""
+    u2 = u * u
+    u3 = u2 * u
+    return ((2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (3 * u2 - 2 * u3) * y1
+            + (u3 - u2) * h * m1)
+
+
+def _quadratic_root(c2, c1, c0):
+    """The root in ``(0, 1)`` of ``c2 u² + c1 u + c0`` whose values at 0 and 1 differ in sign."""
+    if c2 == 0.0:
+        return -c0 / c1
+    disc = math.sqrt(max(c1 * c1 - 4.0 * c2 * c0, 0.0))
+    q = -0.5 * (c1 + math.copysign(disc, c1))  # (the cancellation-free pair of roots)
+    roots = [r for r in ((q / c2) if c2 else math.inf, (c0 / q) if q else math.inf) if 0.0 < r < 1.0]
+    return roots[0] if roots else 0.5
+
+
 class _Step:
     """The accepted step ``a -> b`` as a function of its arclength ``σ`` (cached corrections)."""
 
     def __init__(self, cont, a, b, sigma_b):
         self.cont, self.a, self.b, self.sigma_b = cont, a, b, sigma_b
         self._cache = {0.0: a, sigma_b: b}
+        self._slopes = {}  # id(point) -> dz/dσ there (its tangent over ⟨t_a, t⟩_W)
 
     def at(self, sigma):
         """The corrected point at ``σ`` (raises :class:`LocateError` when the correction fails)."""
@@ -55,6 +92,113 @@ class _Step:
         """``σ`` in ``[s0, s1]`` where ``fun(point(σ)) = 0`` (Brent)."""
         xtol = max(1e-13 * abs(s1 - s0), 1e-300)
         return scipy.optimize.brentq(lambda s: fun(self.at(s)), s0, s1, xtol=xtol, maxiter=200)
+
+    # -- interpolation on the cached corrections ----------------------------------------------
+    def slope(self, p):
+        """``dz/dσ`` at the cached point ``p``: its tangent scaled to ``⟨t_a, dz/dσ⟩_W = 1``."""
+        m = self._slopes.get(id(p))
+        if m is None:
+            m = self._slopes[id(p)] = p.t / self.cont._inner(self.a.t, p.t)
+        return m
+
+    def bracket(self, sigma):
+        """The cached points next to ``σ`` on either side: ``(σ0, p0, σ1, p1)``, ``σ0 <= σ <= σ1``."""
+        keys = sorted(self._cache)
+        lo = max((k for k in keys if k <= sigma), default=keys[0])
+        hi = min((k for k in keys if k >= sigma and k != lo), default=keys[-1])
+        return lo, self._cache[lo], hi, self._cache[hi]
+
+    def predict(self, sigma):
+        """``z`` at ``σ`` by the cubic Hermite interpolant of the cached points next to it and their
+        tangents (error ``O(h⁴)`` in their distance ``h``, where the straight line is ``O(h²)``); it
+        lies on the hyperplane of ``σ`` (the interpolant reproduces ``⟨t_a, z − z_a⟩_W``, linear)."""
+        s0, p0, s1, p1 = self.bracket(sigma)
+        h = s1 - s0
+        if h == 0.0:
+            return p0.z + (sigma - s0) * self.slope(p0)
+        return _hermite((sigma - s0) / h, h, p0.z, self.slope(p0), p1.z, self.slope(p1))
+
+    def lam_slope(self, p):
+        """``dλ/dσ`` at the cached point ``p``."""
+        return float(self.slope(p)[-1])
+
+    # -- location of a zero ---------------------------------------------------------------------
+    def converged_at(self, sigma):
+        """The corrected point at ``σ`` from the Hermite prediction, at least one Newton step
+        from it (the point is as converged as a corrector's; raises :class:`LocateError`)."""
+        p = self._cache.get(sigma)
+        if p is not None:
+            return p
+        a = self.a
+        res = self.cont._correct(a.z, a.t, sigma, self.predict(sigma), min_steps=1)
+        if not res.success:
+            raise LocateError(res.message)
+        p = self.cont._evaluate(res.x, a.t, res.n_iter)
+        self._cache[sigma] = p
+        return p
+
+    def fold_guess(self, s0, s1):
+        """Where ``dλ/dσ`` of the cubic Hermite interpolant of ``λ(σ)`` on ``[s0, s1]`` vanishes."""
+        p0, p1 = self._cache[s0], self._cache[s1]
+        h = s1 - s0
+        m0, m1 = self.lam_slope(p0), self.lam_slope(p1)
+        d = (p0.lam - p1.lam) / h
+        return s0 + h * _quadratic_root(6.0 * d + 3.0 * (m0 + m1), -6.0 * d - 4.0 * m0 - 2.0 * m1, m0)
+
+    def locate(self, fun, s0, s1, g0, g1, guess=None):
+        """``σ`` in ``[s0, s1]`` (cached ends, ``fun`` of opposite signs ``g0``, ``g1`` there) where
+        ``fun(point(σ))`` vanishes, to Brent's tolerance (:meth:`root`).
+
+        Inverse quadratic interpolation through the last three values (the secant through two),
+        from ``guess`` (default the secant of the ends), each value at a point corrected from the
+        Hermite prediction (:meth:`converged_at`: one or two Newton steps, where the corrections
+        from the straight line between the ends took two or three); a step outside the bracket,
+        or two that did not halve it, bisects.  Converged when the next step is below the
+        tolerance (the last point is returned: the step estimates its distance to the zero) or
+        the bracket is narrower than it.  Raises :class:`_Fallback` with the bracket after
+        :data:`LOCATE_EVALUATIONS` values (a zero at a jump of ``fun``: Brent goes on from there)
+        or when a correction fails.
+        """
+        xtol = max(1e-13 * abs(s1 - s0), 1e-300)
+        lo, glo, hi, ghi = s0, g0, s1, g1
+        pts = [(s0, g0), (s1, g1)]
+        s = guess if guess is not None else s0 + (s1 - s0) * g0 / (g0 - g1)
+        width = hi - lo
+        slow = 0
+        for _ in range(LOCATE_EVALUATIONS):
+            if not lo < s < hi or slow >= 2:
+                s, slow = 0.5 * (lo + hi), 0
+            try:
+                g = fun(self.converged_at(s))
+            except _LOCATE_ERRORS:
+                # (a correction failed, e.g. next to a branch point, where the corrector's matrix is
+                # singular: Brent's corrections from the straight line go on in the bracket)
+                raise _Fallback(lo, hi) from None
+            if g == 0.0:
+                return s
+            if (g > 0.0) == (glo > 0.0):
+                lo, glo = s, g
+            else:
+                hi, ghi = s, g
+            tol = xtol + 4.0 * _EPS * abs(s)
+            if hi - lo <= tol:
+                return lo if abs(glo) < abs(ghi) else hi
+            slow = slow + 1 if hi - lo > 0.5 * width else 0
+            if slow == 0:
+                width = hi - lo
+            pts.append((s, g))
+            (sa, ga), (sb, gb), (sc, gc) = pts[-3:]
+            if ga != gb and gb != gc and ga != gc:  # inverse quadratic interpolation
+                step = (sa * gb * gc / ((ga - gb) * (ga - gc)) + sb * ga * gc / ((gb - ga) * (gb - gc))
+                        + sc * ga * gb / ((gc - ga) * (gc - gb))) - sc
+            elif gb != gc:
+                step = -gc * (sc - sb) / (gc - gb)
+            else:
+                step = math.inf
+            if abs(step) <= 0.5 * tol:
+                return s
+            s = sc + step
+        raise _Fallback(lo, hi)
 
     def interpolate(self, sigma):
         return self.a.z + (sigma / self.sigma_b) * (self.b.z - self.a.z)
@@ -105,7 +249,12 @@ class StepEvents:
             if ga == 0.0 or not math.isfinite(ga * gb) or (ga > 0.0) - (ga < 0.0) == (gb > 0.0) - (gb < 0.0):
                 continue
             try:
-                s = step.root(lambda p: p.values[name], 0.0, step.sigma_b)
+                fun = lambda p: p.values[name]  # noqa: E731 - (called at once, in this iteration)
+                try:
+                    s = step.locate(fun, 0.0, step.sigma_b, ga, gb,
+                                    guess=step.fold_guess(0.0, step.sigma_b) if name == "fold" else None)
+                except _Fallback as fb:
+                    s = step.root(fun, fb.lo, fb.hi)
                 events.append((s, name, step.at(s), True))
             except _LOCATE_ERRORS as exc:
                 logger.warning("could not locate %r between λ = %.6g and %.6g: %s", name, a.lam, b.lam, exc)
@@ -151,6 +300,9 @@ class StepEvents:
             bound = hi if lam1 > hi else lo if lam1 < lo else None
             if bound is None:
                 continue
+            direct = self._at_value(step, bound, s0, s1)
+            if direct is not None:
+                return direct[1], "located", direct[0], bound
             try:
                 s_end = step.root(lambda p: p.lam - bound, s0, s1)
                 return self._polish(step.at(s_end), bound, step.a.t), "located", s_end, bound
@@ -176,6 +328,10 @@ class StepEvents:
             vals = self._grid[mask] if l1 >= l0 else self._grid[mask][::-1]
             for value in vals:
                 if s1 == s_end and self._is_grid(end.lam) and abs(value - end.lam) <= 1e-13 * (1 + abs(value)):
+                    continue
+                direct = self._at_value(step, value, s0, s1)
+                if direct is not None:
+                    inserts.append(direct)
                     continue
                 try:
                     s = step.root(lambda p: p.lam - value, s0, s1)
@@ -215,6 +371,72 @@ class StepEvents:
             s_prev = s
         self._append(end, end_kind, ds=s_end - s_prev, on_grid=self._is_grid(end.lam))
         self._current = end
+
+    def _at_value(self, step, value, s0, s1):
+        """``(σ, point)`` of the solution at ``λ = value`` on the piece ``[s0, s1]`` of the step
+        (monotone in λ, both ends cached), or ``None`` (then Brent on ``λ(σ) − value`` and the
+        polish of :meth:`_polish` locate it).
+
+        One fixed-λ Newton solve from the cubic Hermite prediction at the ``σ`` where the
+        Hermite interpolant of ``λ(σ)`` takes the value (the point Brent's corrections on ``σ``
+        and the fixed-λ polish reach: a converged solution at exactly ``λ = value``), kept when
+        it lies on the piece and near the prediction (else it may be on another branch).
+        """
+        p0, p1 = step._cache.get(s0), step._cache.get(s1)
+        h = s1 - s0
+        if p0 is None or p1 is None or h <= 0.0:
+            return None
+        l0, l1 = p0.lam, p1.lam
+        if l1 == l0:
+            return None
+        m0, m1 = h * step.lam_slope(p0), h * step.lam_slope(p1)
+        u = min(max((value - l0) / (l1 - l0), 0.0), 1.0)
+        for _ in range(8):  # Newton on the (monotone) cubic in u ∈ [0, 1]
+            f = _hermite(u, 1.0, l0, m0, l1, m1) - value
+            df = (6 * u * u - 6 * u) * (l0 - l1) + (3 * u * u - 4 * u + 1) * m0 + (3 * u * u - 2 * u) * m1
+            if df == 0.0 or not math.isfinite(f / df):
+                break
+            u_new = min(max(u - f / df, 0.0), 1.0)
+            if u_new == u:
+                break
+            u = u_new
+        a, n = step.a, self._n
+        guess = step.predict(s0 + u * h)
+        try:
+            res = self._fixed_newton(guess[:n], value, self._options.newton)
+            if not res.success:
+                return None
+            x, n_iter = self._settle(res.x, value, res.n_iter)
+            z = np.append(x, value)
+            sigma = self._inner(a.t, z - a.z)
+            d = z - guess
+            if not s0 - 1e-8 * h <= sigma <= s1 + 1e-8 * h or math.sqrt(self._inner(d, d)) > 0.5 * h:
+                return None
+            p = self._evaluate(z, a.t, n_iter)
+            p.values.compute()
+        except (np.linalg.LinAlgError, *_LOCATE_ERRORS):
+            return None
+        step._cache.setdefault(sigma, p)
+        return sigma, p
+
+    def _settle(self, x, lam, n_iter):
+        """One more Newton step at fixed λ from the converged ``x``: ``(x, n_iter)``.
+
+        Newton stops at the first iterate below ``ftol``, which from a close prediction may be
+        one quadratic step short of the round-off level (x³ − 3x − 3: 5e-14 off the root where the
+        point Brent's corrections and the polish reached is 4e-15 off); the step is kept when it
+        does not raise the residual.
+        """
+        r = self._R(x, lam)
+        try:
+            dx = solve(self._J(x, lam), r)
+        except (np.linalg.LinAlgError, ValueError, RuntimeError):
+            return x, n_iter
+        x1 = x - dx
+        r1 = self._R(x1, lam)
+        if float(np.max(np.abs(r1))) <= float(np.max(np.abs(r))):
+            return x1, n_iter + 1
+        return x, n_iter
 
     def _polish(self, p, lam_value, t_ref):
         """Re-correct a located point at exactly ``λ = lam_value`` (fixed-λ Newton)."""

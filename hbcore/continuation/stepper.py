@@ -274,8 +274,15 @@ class Continuation(StepEvents):
             return f"correction {dist:.3g} larger than the step {step:.3g}"
         return ""
 
-    def _correct(self, z_base, t_base, sigma, guess):
-        """Newton on ``[R(x, λ); ⟨t_base, z − z_base⟩_W − σ] = 0`` (the composed constraint)."""
+    def _correct(self, z_base, t_base, sigma, guess, min_steps=0):
+        """Newton on ``[R(x, λ); ⟨t_base, z − z_base⟩_W − σ] = 0`` (the composed constraint).
+
+        ``min_steps=1``: at least one Newton step, also from a ``guess`` whose residual is below
+        ``ftol`` already (a prediction that close is taken one quadratic step further, to a point
+        as converged as a corrector's, where Newton would stop at once; the step is kept when it
+        does not raise the residual); the result then has ``x``, ``success``, ``message`` and
+        ``n_iter`` (the forced step included).
+        """
         n = self._n
         row = self._w * t_base
 
@@ -288,7 +295,25 @@ class Continuation(StepEvents):
         def jac(z):
             return self._bordered(z[:n], z[n], row)[0]
 
-        return newton(fun, guess, jac=jac, options=self._options.newton)
+        options = self._options.newton
+        if not min_steps:
+            return newton(fun, guess, jac=jac, options=options)
+        r0 = fun(guess)
+        if float(np.max(np.abs(r0))) <= options.ftol:
+            try:
+                dx = solve(jac(guess), r0)
+            except (np.linalg.LinAlgError, ValueError, RuntimeError):
+                dx = None
+            if dx is not None and np.isfinite(dx).all():
+                z1 = guess - dx
+                r1 = fun(z1)
+                # kept when it does not raise the residual (a nearly singular corrector, next to a
+                # branch point, may step far along its null vector)
+                if float(np.max(np.abs(r1))) <= float(np.max(np.abs(r0))):
+                    res = newton(fun, z1, jac=jac, options=options, r0=r1)
+                    return types.SimpleNamespace(x=res.x, success=res.success, message=res.message,
+                                                 n_iter=res.n_iter + 1)
+        return newton(fun, guess, jac=jac, options=options, r0=r0)
 
     # -- public state -------------------------------------------------------------------------
 
