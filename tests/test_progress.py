@@ -106,10 +106,9 @@ def test_hbcore_run_off_a_terminal_logs_sub_tasks_to_a_file_as_they_go(tmp_path)
     text = err_path.read_text()
     assert r.returncode == 0, text
     tasks, done = _parse(text, "energy")
-    assert [m["text"] for m in tasks] == ["HBM sweeps: 2 α × 2 Ω", "time domain [exact] 2 α: 4 points in 2 sweeps",
-                                          "oracle check of the exact orbits: 2 points"]
-    # units: 2 HB sweeps, then 4 time-domain points, then the oracle at 2 of them (n_oracle 2)
-    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 8), (2, 8), (6, 8)]
+    assert [m["text"] for m in tasks] == ["HBM sweeps: 2 α × 2 Ω", "time domain [exact] 2 α: 4 points, 2 oracle checks"]
+    # units: 2 HB sweeps, then one batch of 4 time-domain points and the oracle at 2 of them (n_oracle 2)
+    assert [(int(m["done"]), int(m["total"])) for m in tasks] == [(0, 8), (2, 8)]
     assert (int(done["done"]), int(done["total"])) == (8, 8)
     elapsed = [float(m["elapsed"]) for m in tasks] + [float(done["elapsed"])]
     assert elapsed == sorted(elapsed) and tasks[1]["eta"] is not None
@@ -122,22 +121,21 @@ def test_fig4_and_claims_count_the_time_domain_points(tmp_path, capsys):
     S.Fig4().run(tmp_path / "f4", {"n_omega": "3", "alphas": "0.4,0.8", "n_validate": "2", "n_stability": "1",
                                    "workers": "2", "load_model": "pwm_exact", "n_harmonics": "10"}, progress="log")
     tasks, done = _parse(capsys.readouterr().err, "fig4")
-    assert [m["text"] for m in tasks] == [
-        "α = 0.4: HBM sweep (3 Ω), exact-orbit stability at 1 Ω", "α = 0.8: HBM sweep (3 Ω), exact-orbit stability at 1 Ω",
-        "time domain [exact] α = 0.8: 2 points in 1 sweep on 2 processes"]
-    assert [int(m["done"]) for m in tasks] == [0, 2, 4] and int(done["done"]) == int(done["total"]) == 6
+    # one batch on the scene's pool: 2 HB sweeps, 2 time-domain points, the oracle at 2 of them;
+    # every unit counted, none twice
+    assert [(m["text"], int(m["done"])) for m in tasks] == [
+        ("2 HBM sweeps (3 Ω, exact-orbit stability at 1 Ω), time domain [exact] α = 0.8: 2 points, 2 oracle checks", 0)]
+    assert int(done["done"]) == int(done["total"]) == 8
     S.Claims().run(tmp_path / "cl", {"loads": "0.6", "band_n_omega": "3", "opt_n_omega": "3", "opt_n_alpha": "3",
                                      "opt_n_alpha_ref": "3", "references": "exact", "load_model": "pwm_exact",
                                      "n_harmonics": "10", "workers": "1"}, progress="log")
     tasks, done = _parse(capsys.readouterr().err, "claims")
-    names = [m["text"] for m in tasks]
-    assert names[:3] == [f"bands: HBM sweep α = {a} (5 Ω)" for a in (0.4, 0.8, 1.0)]
-    assert names[3:6] == [f"time domain [exact] bands α = {a}: 5 points in 1 sweep" for a in (0.4, 0.8, 1.0)]
-    assert names[6:] == ["optimal α, load 0.6: 3 HBM sweeps (3 Ω)", "time domain [exact] optimal α, load 0.6: 3 points in 3 sweeps",
-                         "oracle check of the exact orbits: 4 points"]
-    # 3 HB sweeps + 15 band points + 3 HB sweeps + 3 points + the oracle at the 4 quoted points:
-    # every unit counted, none twice
-    assert [int(m["done"]) for m in tasks] == [0, 1, 2, 3, 8, 13, 18, 21, 24] and int(done["done"]) == int(done["total"]) == 28
+    # batch 1: 3 HB band sweeps + 3 time-domain band sweeps (15 points) + 3 optimal-α HB sweeps + the
+    # oracle at the 4 quoted points (25 units); batch 2: the 3 time-domain points at the optimal α
+    assert [(m["text"], int(m["done"])) for m in tasks] == [
+        ("6 band sweeps (5 Ω), 1 optimal-α grids (3 α × 3 Ω), 4 oracle checks", 0),
+        ("time-domain optimal α: 3 points", 25)]
+    assert int(done["done"]) == int(done["total"]) == 28
 
 
 def test_every_registered_scene_draws_a_bar_that_ends_full(tmp_path, capsys):
