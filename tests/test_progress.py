@@ -133,7 +133,7 @@ def test_fig4_and_claims_count_the_time_domain_points(tmp_path, capsys):
     # batch 1: 3 HB band sweeps + 3 time-domain band sweeps (15 points) + 3 optimal-α HB sweeps + the
     # oracle at the 4 quoted points (25 units); batch 2: the 3 time-domain points at the optimal α
     assert [(m["text"], int(m["done"])) for m in tasks] == [
-        ("6 band sweeps (5 Ω), 1 optimal-α grids (3 α × 3 Ω), 4 oracle checks", 0),
+        ("6 band sweeps (5 Ω), optimal-α HBM grids at 1 load (3 α × 3 Ω), 4 oracle checks", 0),
         ("time-domain optimal α: 3 points", 25)]
     assert int(done["done"]) == int(done["total"]) == 28
 

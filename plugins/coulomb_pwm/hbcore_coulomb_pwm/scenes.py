@@ -907,8 +907,9 @@ class Claims(_PaperScene):
                 batch.add(("grid", Lk), _alpha_grid, params, opt_om, alphas, Lk, units=len(alphas))
             for kind, a, i in picks:
                 batch.check(("check", kind, a, i), params, om_all[i], dict(load=L, alpha=a, kind=kind))
-            bar.task(f"{len(keys)} band sweeps ({len(om_all)} Ω), {len(params['loads'])} optimal-α grids "
-                     f"({len(alphas)} α × {len(opt_om)} Ω), {len(picks)} oracle checks")
+            n_loads = len(params["loads"])
+            bar.task(f"{len(keys)} band sweeps ({len(om_all)} Ω), optimal-α HBM grids at {n_loads} "
+                     f"load{'s' if n_loads != 1 else ''} ({len(alphas)} α × {len(opt_om)} Ω), {len(picks)} oracle checks")
             done = batch.run(pool, bar)
             # 2: the time-domain optimal α at each load's Ω*
             stars, batch = {}, _Batch()
