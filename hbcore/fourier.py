@@ -377,6 +377,29 @@ class FourierBasis:
         np.multiply(a.take(self._syn_idx, axis=-1), self._syn_scale, out=spec.view(float)[..., : 2 * self.n_freq + 2])
         return _IRFFT(spec, self.n_samples)
 
+    @property
+    def dense_synthesis(self):
+        """The dense real DFT matrix ``E`` (n_coef, K) of :meth:`synthesise`, ``a @ E``, or ``None``.
+
+        Set for ``K <= DENSE_DFT_MAX_SAMPLES``, where the synthesis is that one product; larger
+        bases synthesise by an inverse FFT.  Never modify it.
+        """
+        return self._syn_mat if self._dense else None
+
+    def analysis_matrix(self):
+        """:meth:`coefficients_from_rfft` as a matrix ``T`` (2·(K//2 + 1), n_coef): ``spectrum @ T``.
+
+        Column ``j`` holds the one scale of the half-spectrum entry coefficient ``j`` gathers, so
+        the product computes the same products as the gather-and-scale (for finite spectra).
+        Built once per basis; never modify it.
+        """
+        T = self.__dict__.get("_ana_matrix")
+        if T is None:
+            T = np.zeros((2 * (self.n_samples // 2 + 1), self.n_coef))
+            T[self._ana_idx, np.arange(self.n_coef)] = self._ana_scale
+            object.__setattr__(self, "_ana_matrix", T)
+        return T
+
     def to_frequency(self, x):
         """Forward AFT half: samples (..., K) -> coefficients (..., n_coef) of the first H harmonics."""
         x = np.asarray(x, dtype=float)

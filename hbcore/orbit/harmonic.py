@@ -40,6 +40,7 @@ from .assembly import direction, kind_of, needs_balance
 from .harmonic_linear import (FULL_FACTOR_MAX_COEF, FULL_FACTOR_MAX_ENTRIES, LINEAR_CSR_MIN_UNKNOWNS,  # noqa: F401
                               SWAP as _SWAP, LinearPart, full_factor, kron_nonzeros)
 from .harmonic_build import Construction
+from .harmonic_fast import ScalarKernel
 from .harmonic_lowrank import LowRankChanges
 from .harmonic_terms import (ElementPlan, Evaluation, multi_blocks, multi_domega, multi_residual,  # noqa: F401
                              multi_setup, multi_velocity_blocks, tangent_block)
@@ -206,12 +207,12 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         self.residual_scale = float(np.max(np.abs(P))) or 1.0
         self._same_elements = same
         self._set_directions(W)
-        self._cache_key = None
-        self._cache = None
+        self._cache_key = self._cache = None
         self._kcm = {}
         self._grid = None
         self._lin_cache = None
         self._coo_cache = None
+        self._fast = ScalarKernel.build(self) if type(self) is HBProblem else None  # (subclasses: their own way)
 
     # ------------------------------------------------------------------ set-up
     def _set_directions(self, W):
@@ -297,11 +298,21 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         # its NONFINITE status (an element with state reports a state that never settles so).
         plan.checked = True
 
+    _fast = None  # the problem's ScalarKernel (the common case, chosen once), or None: the general path
+
+    def _cached(self, a, key):
+        """The evaluation cache at ``key``: the last evaluation's, or the kernel's (its records on demand)."""
+        if self._cache_key != key:
+            self._fast.run(a, key)
+        if self._cache is None:
+            self._cache = self._fast.records()
+        return self._cache
+
     def _evaluate(self, a, omega):
         a = np.asarray(a, dtype=float)
         key = (a.tobytes(), float(omega))
-        if self._cache_key == key:
-            return self._cache
+        if self._cache_key == key or self._fast is not None:
+            return self._cached(a, key)
         omega = key[1]
         nd, nc = self.n_dof, self.n_coef
         b = self.basis
@@ -398,6 +409,8 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
     # ------------------------------------------------------------------ protocol
     def residual(self, a, omega):
         """``R(a, Ω)``, flat shape (n_dof·n_coef,)."""
+        if self._fast is not None:
+            return self._fast.residual(a, omega)
         return self._evaluate(a, omega)[1].ravel()
 
     def element_coefficients(self, a, omega):
@@ -560,6 +573,8 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
         :meth:`jacobian_change` has been called, the partials of a dense Jacobian are kept as its
         reference.
         """
+        if self._fast is not None and not self._track_changes:
+            return self._fast.jacobian(a, omega)
         if self.sparse:
             J = self._sparse_jacobian(a, omega)
             return J.toarray() if dense else J
@@ -608,6 +623,8 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
 
     def domega(self, a, omega):
         """``∂R/∂Ω`` (Eq. (9)), flat shape (n,)."""
+        if self._fast is not None:
+            return self._fast.domega(a, omega)
         A, R, per, grid, _ = self._evaluate(a, omega)
         b = self.basis
         dR_lin = self._linear_residual_domega(A, omega)

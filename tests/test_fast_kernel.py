@@ -1,0 +1,168 @@
+"""The evaluation kernel of the common case (hbcore/orbit/harmonic_fast.py) against the general path.
+
+``HBProblem`` evaluates dense problems of one-DOF symbolic laws by :class:`ScalarKernel`; the
+general assembly stays for everything else.  Both are run here on the same points: the kernel
+does the same numpy operations in the same order, so residual, Jacobian, ``∂R/∂Ω`` and the
+evaluation records agree exactly (measured: bit-identical on every case below, Nh 3-60).  The
+kernel's Jacobian and ``∂R/∂Ω`` are also checked against central differences of its residual.
+"""
+
+import logging
+
+import numpy as np
+import pytest
+
+import hbcore
+from hbcore.elements import ElementForces
+
+
+def _systems():
+    duffing = hbcore.System(1.0, 0.05, 1.0, forcing={"cos": {1: 0.18}},
+                            nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    friction = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[
+        hbcore.Nonlinearity.product(v="tanh(v/eps)", q="0.6 + 0.2*sin(phi)", params={"eps": 1e-2})])
+    # two laws on one DOF (shared samples), a sampled Fourier load, a ∂f/∂Ω, a constant ∂f/∂x
+    # and a law without x or x' dependence (no Jacobian block)
+    mixed = hbcore.System(1.0, 0.05, 1.3, forcing={"sin": {1: 1.0}}, nonlinearities=[
+        hbcore.Nonlinearity("0.1*x**3 + 0.05*x*v + 0.01*omega*x"),
+        hbcore.Nonlinearity.product(v="tanh(v/eps)", q=[0.6, 0.1, 0.2], params={"eps": 1e-2}),
+        hbcore.Nonlinearity("0.3*x + 0.1*cos(phi)"),
+        hbcore.Nonlinearity("0.2*sin(phi)")])
+    M = np.diag([1.0, 2.0])
+    K = np.array([[2.0, -1.0], [-1.0, 1.5]])
+    two_dof = hbcore.System(M, 0.02 * K + 0.01 * M, K, forcing={"cos": {1: [0.3, 0.1]}}, nonlinearities=[
+        hbcore.Nonlinearity("0.5*x**3", direction=[0.0, 2.0]),
+        hbcore.Nonlinearity("0.2*tanh(v/0.01) + cos(phi)*x", direction=[1.0, 0.0])])
+    return {"duffing": duffing, "friction": friction, "mixed": mixed, "two_dof": two_dof}
+
+
+SYSTEMS = _systems()
+
+
+def _pair(system, basis):
+    fast = hbcore.HBProblem(system, basis)
+    general = hbcore.HBProblem(system, basis)
+    general._fast = None  # the general assembly on the same problem
+    assert fast._fast is not None
+    return fast, general
+
+
+@pytest.mark.parametrize("name", sorted(SYSTEMS))
+@pytest.mark.parametrize("nh, nu", [(3, 1), (10, 1), (4, 2), (60, 1)])
+def test_kernel_equals_general_path(name, nh, nu):
+    basis = hbcore.FourierBasis(nh, nu)
+    fast, general = _pair(SYSTEMS[name], basis)
+    rng = np.random.default_rng(3)
+    for i in range(4):
+        a = 0.3 * rng.standard_normal(fast.n_unknowns)
+        omega = 0.7 + 0.2 * i
+        for method in ("residual", "jacobian", "domega"):
+            # measured: bit-identical (the same operations in the same order)
+            np.testing.assert_array_equal(getattr(fast, method)(a, omega), getattr(general, method)(a, omega))
+        # the records built on demand are the general path's
+        for e, g in zip(fast.evaluations(a, omega), general.evaluations(a, omega)):
+            assert e.kinds == g.kinds
+            for field in ("a_loc", "samples", "coef", "spectrum"):
+                np.testing.assert_array_equal(getattr(e, field), getattr(g, field))
+            for field in ("force", "d_x", "d_v", "d_omega"):
+                x, y = getattr(e.forces, field), getattr(g.forces, field)
+                assert (x is None) == (y is None)
+                if x is not None:
+                    np.testing.assert_array_equal(x, y)
+        # an evaluation by the general entry points, then the kernel's at the same point
+        np.testing.assert_array_equal(fast.element_coefficients(a, omega + 0.01)[0],
+                                      general.element_coefficients(a, omega + 0.01)[0])
+        np.testing.assert_array_equal(fast.jacobian(a, omega + 0.01), general.jacobian(a, omega + 0.01))
+
+
+@pytest.mark.parametrize("name", sorted(SYSTEMS))
+def test_kernel_jacobian_and_domega_match_finite_differences(name):
+    p = hbcore.HBProblem(SYSTEMS[name], hbcore.FourierBasis(8))
+    assert p._fast is not None
+    rng = np.random.default_rng(5)
+    a = 0.4 * rng.standard_normal(p.n_unknowns)
+    omega = 0.9
+    J = p.jacobian(a, omega)
+    n = p.n_unknowns
+
+    def central(f, h):
+        return (f(h) - f(-h)) / (2 * h)
+
+    def richardson(f, h=1e-5):  # O(h⁴): the steep tanh(v/1e-2) needs it to resolve ~1e-11
+        return (4 * central(f, h / 2) - central(f, h)) / 3
+
+    fd = np.column_stack([richardson(lambda h, j=j: p.residual(a + h * np.eye(n)[j], omega)) for j in range(n)])
+    # measured 1.6e-11 to 2.2e-11 of the largest entry
+    assert np.max(np.abs(fd - J)) < 2e-10 * np.max(np.abs(J))
+    dR = p.domega(a, omega)
+    fd_om = richardson(lambda h: p.residual(a, omega + h))
+    # measured 1.0e-11 to 2.2e-11 of the largest entry
+    assert np.max(np.abs(fd_om - dR)) < 2e-10 * np.max(np.abs(dR))
+
+
+class _Cubic(hbcore.Element):
+    """A user element with its own evaluate: the general path."""
+
+    def evaluate(self, x, v, grid, balance=None):
+        return ElementForces(0.1 * x**3, d_x=0.3 * x**2)
+
+
+class _Logged(hbcore.Nonlinearity):
+    """A symbolic law whose evaluate is overridden: the general path (it must see every call)."""
+
+    calls = 0
+
+    def evaluate(self, x, v, grid, balance=None):
+        type(self).calls += 1
+        return super().evaluate(x, v, grid, balance)
+
+
+def test_kernel_chosen_only_for_what_it_covers():
+    basis = hbcore.FourierBasis(5)
+    assert hbcore.HBProblem(SYSTEMS["duffing"], basis)._fast is not None
+    assert hbcore.HBProblem(SYSTEMS["duffing"], basis, sparse=True)._fast is None
+    user = SYSTEMS["duffing"].replace(nonlinearities=(_Cubic(),))
+    assert hbcore.HBProblem(user, basis)._fast is None
+    logged = hbcore.HBProblem(SYSTEMS["duffing"].replace(nonlinearities=(_Logged("0.1*x**3"),)), basis)
+    assert logged._fast is None
+    logged.residual(np.full(basis.n_coef, 0.1), 1.0)
+    assert _Logged.calls == 1
+    # a law on two DOFs at once (a direction with two non-zeros): the general path
+    M = np.eye(2)
+    spread = hbcore.System(M, 0.1 * M, M, forcing={"cos": {1: [0.3, 0.1]}},
+                           nonlinearities=[hbcore.Nonlinearity("0.5*x**3", direction=[1.0, -1.0])])
+    assert hbcore.HBProblem(spread, basis)._fast is None
+    # and the user element's answers are the kernel's for the same law
+    a = 0.3 * np.random.default_rng(0).standard_normal(basis.n_coef)
+    np.testing.assert_array_equal(hbcore.HBProblem(user, basis).residual(a, 1.1),
+                                  hbcore.HBProblem(SYSTEMS["duffing"], basis).residual(a, 1.1))
+
+
+def test_kernel_nonfinite_values_warn_once_and_reach_the_residual(caplog):
+    law = hbcore.Nonlinearity("sqrt(x + 0.5)")
+    system = hbcore.System(1.0, 0.1, 1.0, forcing={"cos": {1: 0.5}}, nonlinearities=[law])
+    p = hbcore.HBProblem(system, hbcore.FourierBasis(4))
+    assert p._fast is not None
+    a = np.zeros(p.n_unknowns)
+    a[2] = 2.0  # x dips below -0.5: the law is undefined there
+    with caplog.at_level(logging.WARNING, logger="hbcore"), np.errstate(invalid="ignore"):
+        r1 = p.residual(a, 1.0)
+        a[2] = 3.0
+        r2 = p.residual(a, 1.0)
+    assert not np.all(np.isfinite(r1)) and not np.all(np.isfinite(r2))
+    warned = [r for r in caplog.records if "sqrt" in r.getMessage() and "NONFINITE" in r.getMessage()]
+    assert len(warned) == 1
+    a[2] = 0.2
+    assert np.all(np.isfinite(p.residual(a, 1.0)))
+
+
+def test_kernel_evaluations_follow_the_point_not_the_callers_array():
+    p = hbcore.HBProblem(SYSTEMS["friction"], hbcore.FourierBasis(6))
+    general = hbcore.HBProblem(SYSTEMS["friction"], hbcore.FourierBasis(6))
+    general._fast = None
+    a = 0.2 * np.random.default_rng(1).standard_normal(p.n_unknowns)
+    kept = a.copy()
+    p.residual(a, 0.8)
+    a += 1.0  # the caller reuses its array: ∂R/∂Ω at the cached point is that of `kept`
+    np.testing.assert_array_equal(p.domega(kept, 0.8), general.domega(kept, 0.8))
+    np.testing.assert_array_equal(p.jacobian(kept, 0.8), general.jacobian(kept, 0.8))
