@@ -278,3 +278,30 @@ def test_an_ill_conditioned_near_pair_goes_to_the_dense_solver(monkeypatch):
     assert FAST._decide(p, 2.0, cp) is not None
     wrong = FAST._result(p, 2.0, np.exp(cp.s * p.basis.period(2.0)))
     assert _gap(wrong, full) > 1e-12  # measured 1.6e-11
+
+
+def test_along_a_branch_one_lu_a_copy(monkeypatch):
+    """Along a branch each copy starts from the last points' copies extrapolated along it, and
+    one LU of Z(σ) serves its refinement at most points: on the Duffing branch at Nh = 15
+    (58 points) 1.31 complex and 0.88 real LUs a point (a complex pair needs one refinement, two
+    real exponents two, in real arithmetic), 1.51 per refinement (Newton's method took 3.2
+    complex LUs a point)."""
+    system, span, basis = CASES["duffing Nh 15"]
+    br = hbcore.continue_response(system, span, basis)
+    problem = br.problem(0)
+    count = {"complex": 0, "real": 0, "refine": 0}
+
+    def counted(f, key):
+        def call(*args, **kw):
+            count[key] += 1
+            return f(*args, **kw)
+        return call
+
+    monkeypatch.setattr(hill_nearest, "_ZGETRF", counted(hill_nearest._ZGETRF, "complex"))
+    monkeypatch.setattr(hill_nearest, "_DGETRF", counted(hill_nearest._DGETRF, "real"))
+    monkeypatch.setattr(hill_nearest.Pencil, "refine", counted(hill_nearest.Pencil.refine, "refine"))
+    for i in range(br.n_points):
+        FAST.analyse(problem, br.coefficients[i].ravel(), float(br.omega[i]))
+    n = br.n_points
+    assert count["complex"] / n < 1.6 and count["real"] / n < 1.1  # measured 1.31, 0.88
+    assert (count["complex"] + count["real"]) / count["refine"] < 1.7  # measured 1.51

@@ -242,7 +242,8 @@ class Hill(StabilityMethod):
 
     def matrices(self, problem, a, omega):
         """``(J, J₁, J₂)`` of the quadratic eigenproblem, each (n, n)."""
-        return self._matrices(problem, a, omega)[:3]
+        J, J1, J2 = self._matrices(problem, a, omega)[:3]
+        return J, J1, J2.copy()
 
     def _matrices(self, problem, a, omega):
         if not hasattr(problem, "element_samples"):
@@ -288,7 +289,7 @@ class Hill(StabilityMethod):
             blk = multi_velocity_blocks(fine, a, omega)
             if blk is not None:
                 J1 += blk
-        return J, J1, J2.copy(), memory, D
+        return J, J1, J2, memory, D  # J2: the problem's read-only kron(M, I) (copied by the public calls)
 
     def pencil(self, problem, a, omega):
         """The Hill pencil ``Z(s) = s² J₂ + s J₁ + J`` of the orbit, with the internal states of
@@ -298,7 +299,7 @@ class Hill(StabilityMethod):
         fine = _fine_problem(problem, int(self.oversample or 1))
         periodic = tuple(i for i, (_, _, f) in enumerate(fine.element_samples(np.asarray(a, dtype=float).ravel(), omega))
                          if i not in memory and (f.has_tangent or f.tangent_v is not None))
-        return HillPencil(J, J1, J2, _memory_coupling(J.shape[0], memory, D, omega) if memory else None, periodic)
+        return HillPencil(J, J1, J2.copy(), _memory_coupling(J.shape[0], memory, D, omega) if memory else None, periodic)
 
     def eigen(self, problem, a, omega):
         """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
@@ -352,13 +353,16 @@ class Hill(StabilityMethod):
                 if Pr is None:
                     continue
                 s, cent = cp.s, cp.cent
+                half_s, half_P = cp.half_s, cp.half_P
             else:
                 chosen, cent, Pr, clean = self._select(problem, omega, cp.s, cp.P, None)
                 if not (clean and np.max(np.abs(cent[chosen])) <= 0.5 and np.all(cp.safe[chosen])) \
                         or collide(cp.s[chosen], w):
                     continue
                 s, cent, Pr = cp.s[chosen], cent[chosen], Pr[chosen]
-            remember(problem, z, cp.half_s, cp.half_P, w)
+                up = s.imag >= 0  # the next point's starts: the chosen copies only
+                half_s, half_P = s[up], cp.P[chosen][up]
+            remember(problem, z, half_s, half_P, w)
             return self._result(problem, omega, np.exp(s * b.period(omega)), centroids=cent, modes=Pr, raw=s)
         return None
 

@@ -37,6 +37,10 @@ CHORD = 1e-2
 #: A step that contracts the correction by less than this moves ``σ`` to the current ``s`` too.
 RATE = 1e-2
 
+#: A start whose exponent is within this (over Ω/ν) of the real axis is refined in real
+#: arithmetic: a real exponent (a complex exponent's real iteration turns complex by itself).
+REAL = 1e-12
+
 #: The iteration stops once the correction left, ``change²/last`` at the measured rate, is
 #: below this (the factor is then at rounding, and ``s`` is taken from it).
 PREDICTED = 1e-16
@@ -94,7 +98,8 @@ class Pencil:
         self.J, self.J1, self.J2 = J, J1, J2
         self.n = n = J.shape[0]
         self.unit_mass = bool(unit_mass)
-        self._stack = np.concatenate([J2, J1, J])  # (3n, n): J₂p, J₁p, Jp in one real product
+        # J₂p, J₁p, Jp in one real product ((3n, n); (2n, n) without J₂ = I)
+        self._stack = np.concatenate([J1, J] if self.unit_mass else [J2, J1, J])
         self._norms = None
 
     @property
@@ -102,7 +107,8 @@ class Pencil:
         """``(‖J₂‖₁, ‖J₁‖₁, ‖J‖₁)`` (computed when first read)."""
         if self._norms is None:
             n = self.n
-            self._norms = np.abs(self._stack).reshape(3, n, n).sum(axis=1).max(axis=1)
+            nrm = np.abs(self._stack).reshape(-1, n, n).sum(axis=1).max(axis=1)
+            self._norms = np.concatenate([[1.0], nrm]) if self.unit_mass else nrm
         return self._norms
 
     def matrix(self, s):
@@ -118,11 +124,13 @@ class Pencil:
         """``[J₂p; J₁p; Jp]`` (3n,) or (3n, k) of ``p`` (n,) or (n, k), real or complex (one real
         product: a complex ``p`` enters as its real and imaginary parts side by side)."""
         if not np.iscomplexobj(p):
-            return self._stack @ p
-        p = np.ascontiguousarray(p)
-        q = self._stack @ p.view(np.float64).reshape(self.n, -1)
-        q = q.view(np.complex128)
-        return q[:, 0] if p.ndim == 1 else q
+            q = self._stack @ p
+        else:
+            p = np.ascontiguousarray(p)
+            q = (self._stack @ p.view(np.float64).reshape(self.n, -1)).view(np.complex128)
+            if p.ndim == 1:
+                q = q[:, 0]
+        return np.concatenate([p, q]) if self.unit_mass else q
 
     def _products(self, p):
         """``(J₂p, J₁p, Jp)`` of ``p`` (n,) or (n, k)."""
@@ -139,8 +147,12 @@ class Pencil:
         nrm = self.norms
         scale = (a * a * nrm[0] + a * nrm[1] + nrm[2]) * np.sum(np.abs(p), axis=0)
         r = (s * s) * q2 + s * q1 + q0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = np.where(scale > 0, np.sum(np.abs(r), axis=0) / scale, np.inf)
+        num = np.sum(np.abs(r), axis=0)
+        if np.all(scale > 0):  # (np.errstate costs more than the division)
+            out = num / scale
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out = np.where(scale > 0, num / scale, np.inf)
         return float(out) if out.ndim == 0 else out
 
     def refine(self, s, p, omega_nu, max_steps=12):
@@ -157,7 +169,12 @@ class Pencil:
         exponent) stays in real arithmetic, an LU a quarter of the complex one's cost."""
         n = self.n
         real = isinstance(s, float) or (getattr(s, "imag", 0.0) == 0 and (not np.iscomplexobj(p) or not p.imag.any()))
-        stack = self._stack
+        if not real and abs(s.imag) <= REAL * omega_nu:
+            # a start on the real axis up to rounding (a real exponent carried as complex): its
+            # factor turned real (by the phase of its largest entry), the iteration real
+            k = int(np.argmax(np.abs(p)))
+            p, s, real = (p * (abs(p[k]) / p[k])).real, s.real, True
+        stack, unit = self._stack, self.unit_mass
         if real:
             s = float(s.real if hasattr(s, "real") else s)
             p = np.array(p.real if np.iscomplexobj(p) else p, dtype=float)
@@ -182,13 +199,19 @@ class Pencil:
                     return None
             pc = p if real else p.conj()
             q = (stack @ p) if real else (stack @ p.view(np.float64).reshape(n, 2)).view(np.complex128)
-            q = q.reshape(3, n)  # J₂p, J₁p, Jp
-            s_new = _nearest_root(*(q @ pc).tolist(), s)
+            if unit:  # J₂ = I: pᴴJ₂p = |p|², J₂p = p
+                q = q.reshape(2, n)
+                s_new = _nearest_root(pp, *(q @ pc).tolist(), s)
+                q2, q1 = p, q[0]
+            else:
+                q = q.reshape(3, n)  # J₂p, J₁p, Jp
+                s_new = _nearest_root(*(q @ pc).tolist(), s)
+                q2, q1 = q[0], q[1]
             if s_new is None:
                 return None
             if real and isinstance(s_new, complex):  # the exponent is not real: on in complex arithmetic
                 return self.refine(s_new, p.astype(complex), omega_nu, max_steps)
-            y, info = getrs(lu, piv, (sigma + s_new) * q[0] + q[1], overwrite_b=True)
+            y, info = getrs(lu, piv, (sigma + s_new) * q2 + q1, overwrite_b=True)
             py = pc @ y
             py = float(py) if real else complex(py)
             if info != 0 or py == 0 or not cmath.isfinite(py):
@@ -206,7 +229,8 @@ class Pencil:
                 p = p / math.sqrt(pp)
                 pc = p if real else p.conj()
                 q = (stack @ p) if real else (stack @ p.view(np.float64).reshape(n, 2)).view(np.complex128)
-                s = _nearest_root(*(q.reshape(3, n) @ pc).tolist(), s)
+                coef = (q.reshape(-1, n) @ pc).tolist()
+                s = _nearest_root(*([1.0] + coef if unit else coef), s)
                 if s is None or (real and isinstance(s, complex)):
                     return None
                 return s, p
@@ -279,13 +303,17 @@ def refined_copies(pencil, starts, n_dof, H, omega_nu):
     nc = 2 * H + 1
     s_list, p_list = [], []
     for s0, p0 in starts:
-        if s0.imag < 0:
+        if s0.imag < -REAL * omega_nu:  # (a real exponent may carry an imaginary part of rounding)
             continue
         out = pencil.refine(s0, p0, omega_nu)
         if out is None:
             return None
-        s_list.append(out[0])
-        p_list.append(out[1])
+        s1, p1 = out
+        if isinstance(s1, complex) and abs(s1.imag) <= REAL * omega_nu:  # a real exponent, refined complex
+            k = int(np.argmax(np.abs(p1)))
+            s1, p1 = s1.real, (p1 * (abs(p1[k]) / p1[k])).real
+        s_list.append(s1)
+        p_list.append(p1)
     if not s_list:
         return None
     s = np.array(s_list, dtype=complex)
@@ -497,8 +525,8 @@ def collide(s, omega_nu, states=None):
     Floquet states ``states`` (k, k) (rows, unit norm; ``None``: not known) that are not
     orthogonal enough for it not to matter (condition number above :data:`COLLIDE_KAPPA`)?"""
     d = s[:, None] - s[None, :]
-    d = d - 1j * omega_nu * np.round(d.imag / omega_nu)
-    d = np.abs(d) + np.diag(np.full(s.size, np.inf))
+    d = np.abs(d - 1j * omega_nu * np.round(d.imag / omega_nu))
+    d.ravel()[::s.size + 1] = np.inf
     if not d.min() < COLLIDE * omega_nu:
         return False
     if states is None or states.shape[0] != states.shape[1]:

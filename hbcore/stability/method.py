@@ -79,7 +79,7 @@ class FloquetResult:
 
 def _sort_multipliers(mu):
     mu = np.asarray(mu, dtype=complex)
-    order = np.lexsort((np.angle(mu), -np.round(np.abs(mu), 12)))
+    order = np.lexsort((np.arctan2(mu.imag, mu.real), -np.round(np.abs(mu), 12)))  # (np.angle's own arctan2)
     return order
 
 
