@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.blas
 import scipy.linalg.lapack
 import scipy.sparse
 import scipy.sparse.linalg
@@ -173,6 +174,9 @@ class Newton:
                       r0=r0)
 
 
+_CONVERGED = NewtonStatus.CONVERGED
+_MESSAGE = {s: s.value for s in NewtonStatus}  # (an enum's .value is a property: a dict read is cheaper)
+
 #: The stall test (``Newton(stall=)``) stops a run without a new best residual in
 #: ``max(2·STALL_WINDOW, max_iter // 2)`` steps.
 STALL_WINDOW = 10
@@ -191,12 +195,47 @@ def _stalled(norms, n_iter, opt):
 
 
 _GETRF, _GETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
-_MAX, _ABS, _DOT = np.maximum.reduce, np.abs, np.dot
+_MAX, _ABS = np.maximum.reduce, np.abs
+# BLAS level 1 through f2py: ~1 600 instructions a call where a numpy reduction costs ~8 000
+# (callgrind, n = 21); used only where the value cannot move an iterate (see _norm_finite)
+_IDAMAX = scipy.linalg.blas.idamax
+_FDOT = scipy.linalg.blas.ddot
+_F64 = np.dtype(np.float64)
 
 
 def _max_abs(v):
     """``‖v‖∞`` (NaN if ``v`` holds one): the ufunc reduction, ~3x cheaper than ``np.abs(v).max()`` on HB sizes."""
     return float(_MAX(_ABS(v))) if v.size else 0.0
+
+
+def _norm_finite(v, v2):
+    """``‖v‖∞`` as :func:`_max_abs` gives it, for a float64 ``v`` whose ``v·v`` is ``v2``.
+
+    A finite ``v2`` proves every entry finite; then the entry BLAS ``idamax`` picks is one of
+    largest modulus, whose modulus is the maximum exactly (no rounding in a max).  A non-finite
+    ``v2`` (a NaN or an infinity in ``v``, or a finite ``v`` whose squares overflow) takes the
+    ufunc reduction, which propagates the NaN.
+    """
+    if v2 <= _FLOAT_MAX and v.ndim == 1 and v.size:  # NaN and inf fail the comparison
+        return abs(float(v[_IDAMAX(v)]))
+    return _max_abs(v)
+
+
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+def _inf_norm(v):
+    """``‖v‖∞`` as :func:`_max_abs` gives it (NaN for a non-finite ``v``), by BLAS for a
+    non-empty flat float64 ``v``: ``v·v`` by BLAS ``ddot`` decides finiteness only (its value
+    moves no iterate), then :func:`_norm_finite`."""
+    if v.ndim == 1 and v.dtype is _F64 and v.size:
+        return _norm_finite(v, _FDOT(v, v))
+    return _max_abs(v)
+
+
+def _as_float(r):
+    """``np.asarray(r, dtype=float)`` without the call when ``r`` already is a float64 ndarray."""
+    return r if type(r) is np.ndarray and r.dtype is _F64 else np.asarray(r, dtype=float)
 
 
 def _linear_solve(J, r):
@@ -309,9 +348,9 @@ def _backtrack(fun, x, dx, r2, x_new, r_new, r2_new, max_backtracks):
     while k < max_backtracks:
         step *= 0.5
         x_try = x - step * dx
-        r_try = np.asarray(fun(x_try), dtype=float)
+        r_try = _as_float(fun(x_try))
         k += 1
-        r2_try = float(np.dot(r_try, r_try))
+        r2_try = float(r_try.dot(r_try))
         if r2_try <= (1 - 1e-4 * step) * r2:
             return True, step, x_try, r_try, r2_try, k
     return False, 1.0, x_new, r_new, r2_new, k
@@ -351,30 +390,33 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     NewtonResult
     """
     opt = options if options is not None else Newton()
-    x = np.array(x0, dtype=float, copy=True)
+    # a private copy of the start: a float64 array's own copy is np.array(x0, dtype=float, copy=True)
+    x = x0.copy(order="K") if type(x0) is np.ndarray and x0.dtype is _F64 else np.array(x0, dtype=float, copy=True)
     linear_step = _step_solver(opt, x.size, workspace, jac, jac_change)
     max_backtracks = opt.backtracks(x.size)
     stall = opt.stall is True
     if r0 is None:
-        r = np.asarray(fun(x), dtype=float)
+        r = _as_float(fun(x))
         n_fev = 1
     else:
-        r = np.asarray(r0, dtype=float)
+        r = _as_float(r0)
         if r.shape != x.shape:
             raise ArgumentError(f"`r0` must be fun(x0), of the shape of `x0` {x.shape}, got shape {r.shape}.")
         n_fev = 0
     n_jev = 0
-    rn = _max_abs(r)
+    ftol, xtol, max_iter, line_search = opt.ftol, opt.xtol, opt.max_iter, opt.line_search
+    # r·r of the current iterate (the Armijo test's) computed first: its finiteness gives ‖r‖∞ by
+    # one BLAS call (_norm_finite); r.dot is np.dot's computation without its dispatch layer
+    r2 = float(r.dot(r)) if line_search else None
+    rn = _norm_finite(r, r2) if line_search else _max_abs(r)
     # An upper bound of ‖x‖∞ (exact at x0): the stagnation test computes ‖x‖∞ itself only when
     # the bound lets it pass (a norm fewer per step; the same decisions, see below).
-    x_bound = _max_abs(x)
+    x_bound = _inf_norm(x)
     norms = [rn]
     steps = []
     status = None
     n_iter = 0
-    ftol, xtol, max_iter, line_search = opt.ftol, opt.xtol, opt.max_iter, opt.line_search
     plateau = max(2 * STALL_WINDOW, max_iter // 2) if stall else math.inf  # no stall (_stalled) before
-    r2 = None  # r·r of the current iterate once the line search has computed it
     while True:
         if not math.isfinite(rn):
             status = NewtonStatus.NONFINITE
@@ -391,7 +433,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             status = NewtonStatus.SINGULAR
             break
-        dx_norm = _max_abs(dx)  # NaN propagates through the max: one pass checks finiteness too
+        dx_norm = _inf_norm(dx)  # NaN for a non-finite step: one pass checks finiteness too
         if not math.isfinite(dx_norm):
             status = NewtonStatus.SINGULAR
             break
@@ -399,11 +441,10 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         step = 1.0
         # x − dx (and x − step·dx below) is bit for bit x + (−dx): no negated copy of dx
         x_new = x - dx
-        r_new = np.asarray(fun(x_new), dtype=float)
+        r_new = _as_float(fun(x_new))
         n_fev += 1
         if line_search:
-            r2 = float(_DOT(r, r)) if r2 is None else r2
-            r2_new = float(_DOT(r_new, r_new))
+            r2_new = float(r_new.dot(r_new))
             # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
             if r2_new <= (1 - 1e-4) * r2:  # the full step's Armijo test (the usual case) here
                 r2 = r2_new
@@ -420,7 +461,8 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
         steps.append(sn)
         x_prev = x
         x, r = x_new, r_new
-        rn = _max_abs(r)
+        # with the line search r2 is r·r of the accepted iterate (full step, halving or uphill)
+        rn = _norm_finite(r, r2) if line_search else _max_abs(r)
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
@@ -439,7 +481,7 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
             if sn <= xtol * (1.0 + xn) and sn <= 0.5 * max(xn, _max_abs(x_prev)):
                 status = NewtonStatus.STAGNATED
                 break
-    result = NewtonResult(x=x, success=status.success, status=status, message=status.value, n_iter=n_iter,
+    result = NewtonResult(x=x, success=status is _CONVERGED, status=status, message=_MESSAGE[status], n_iter=n_iter,
                           n_fev=n_fev, n_jev=n_jev, residual_norms=np.asarray(norms), step_norms=np.asarray(steps))
     logger.debug("newton: %s after %d steps, |R| = %.3e", status.name, n_iter, rn)
     if throw and not result.success:

@@ -104,9 +104,13 @@ def newton_at(problem, omega, x0, options, workspace=None, r0=None):
     ``R(x0, Ω)/scale`` when the caller has it (Newton's ``r0``).
     """
     scale = problem.residual_scale
-
-    def fun(a):
-        return problem.residual(a, omega) / scale
+    residual = problem.residual
+    if scale == 1.0:  # x/1.0 is x bit for bit: no pass and no new array per residual
+        def fun(a):
+            return residual(a, omega)
+    else:
+        def fun(a):
+            return residual(a, omega) / scale
 
     def jac(a):
         J = problem.jacobian(a, omega)
@@ -608,10 +612,16 @@ def _jump_suspected(x, x_pred, x_last):
     The corrector moved farther than the predictor step, and the point moved more than twice as
     far as the secant predicted: a discontinuity of the curve, not a coarse grid on a smooth one.
     """
-    step = float(np.linalg.norm(x_pred - x_last))
-    corr = float(np.linalg.norm(x - x_pred))
-    move = float(np.linalg.norm(x - x_last))
-    return corr > max(step, 1e-8 * (1.0 + float(np.linalg.norm(x_last)))) and move > 2.0 * step
+    step = _norm2(x_pred - x_last)
+    corr = _norm2(x - x_pred)
+    move = _norm2(x - x_last)
+    return corr > max(step, 1e-8 * (1.0 + _norm2(x_last))) and move > 2.0 * step
+
+
+def _norm2(v):
+    """``float(np.linalg.norm(v))`` of a flat float vector, bit for bit: numpy's norm is
+    ``sqrt(v.dot(v))`` there, without its Python-level dispatch (once a point, four norms)."""
+    return math.sqrt(float(v.dot(v)))
 
 
 #: Halvings of the interval a suspected silent jump is checked on (:func:`_confirm_jump`): a
