@@ -74,10 +74,11 @@ class ScalarKernel:
         self.dvec_swapped = dvec[self.swap]
         self.one = self.n_dof == 1
         self.state = None
-        # coefficients_from_rfft as a matrix (2·(K//2 + 1), n_coef): column j holds the scale
-        # of the half-spectrum entry coefficient j gathers
-        self.analysis = b.analysis_matrix()
         self.synthesis = b.dense_synthesis  # (n_coef, K), or None: an inverse FFT
+        # coefficients_from_rfft as one product (FourierBasis.analysis_matrix) where the synthesis
+        # is one (small K): its O(K·H) products outgrow the gather-and-scale beyond (Nh 200, K 1024:
+        # 0.4 M against 401)
+        self.analysis = None if self.synthesis is None else b.analysis_matrix()
         self.lin = None
         # u = Ω·ou, the column factor of ΩD on swapped columns (HBProblem._linear: +Ωn/ν on the
         # sines, −Ωn/ν on the cosines); −ou with 0 on the mean gives the x' row factors
@@ -205,7 +206,7 @@ class ScalarKernel:
                 p.evaluate(samples[0], samples[1], grid)
             # the force's coefficients: FourierBasis.coefficients_from_rfft as one product with
             # its gather-and-scale matrix (one non-zero a column: the same products)
-            bcoef = spec[0].dot(ana)
+            bcoef = spec[0].dot(ana) if ana is not None else b.coefficients_from_rfft(spec[0])
             if one:
                 R += bcoef if wd == 1.0 else wd * bcoef
             else:
@@ -309,7 +310,9 @@ class ScalarKernel:
                 g = fv * (da.dot(E) if E is not None else b.synthesise(da))
             if fo is not None:
                 g = fo if g is None else g + fo
-            coef = b.half_spectrum(np.asarray(g, dtype=float)).dot(self.analysis)
+            spectrum = b.half_spectrum(np.asarray(g, dtype=float))
+            ana = self.analysis
+            coef = spectrum.dot(ana) if ana is not None else b.coefficients_from_rfft(spectrum)
             if p.wd != 1.0 or not self.one:
                 coef = p.wd * coef  # (HBProblem.domega multiplies by the weight; by 1.0 it is exact)
             if nonbal is None:
