@@ -126,17 +126,19 @@ def hill_vs_newton(repeats=5, case=HILL_CASES[1]):
             method.analyse(prob, a, om)
 
     def solve_then_hill():
-        # As along a branch: Hill at the point Newton has just solved, whose evaluation (the
-        # orbit's samples and partials) the problem holds in its cache; each timed apart.
+        # As along a branch: Hill at the branch's point with its evaluation (the orbit's samples
+        # and partials) in the problem's cache, as the continuation leaves it (the residual there,
+        # untimed; Newton in Ω from the previous point may land on another branch near a fold);
+        # each timed apart.
         tn = th = 0.0
-        for (a0, _), (_, om) in zip(pts[:-1], pts[1:]):
+        for (a0, _), (a1, om) in zip(pts[:-1], pts[1:]):
             t0 = time.process_time()
-            x = hbcore.newton(lambda a: prob.residual(a, om) / scale, a0,
-                              jac=lambda a: prob.jacobian(a, om) / scale).x
+            hbcore.newton(lambda a: prob.residual(a, om) / scale, a0, jac=lambda a: prob.jacobian(a, om) / scale)
+            tn += time.process_time() - t0
+            prob.residual(a1, om)
             t1 = time.process_time()
-            fast.analyse(prob, x, om)
+            fast.analyse(prob, a1, om)
             th += time.process_time() - t1
-            tn += t1 - t0
         return tn / (len(pts) - 1), th / (len(pts) - 1)
 
     t = {"newton": [], "nearest": [], "full": [], "after": [], "newton_after": []}
