@@ -102,11 +102,14 @@ class Continuation(StepEvents):
         lam0 = _validate.finite_float("lam0", lam0)
         self._n = n = x0.shape[0]
         self._w = self._options.weights(n)
+        # the default metric is the identity: W·a is a itself, bit for bit (no product then)
+        self._unit_w = bool(np.all(self._w == 1.0))
         self._e_last = np.zeros(n + 1)  # right-hand side of the tangent's bordered system
         self._e_last[n] = 1.0
         self._e_last.setflags(write=False)
         fused = getattr(problem, "bordered", None)
         self._fused = fused if callable(fused) else None
+        self._bordered_shape = (n + 1, n + 1)
         if isinstance(direction, bool) or direction not in (1, -1):
             raise ValueError(f"`direction` must be +1 or -1, got {direction!r}.")
         self._direction = int(direction)
@@ -198,16 +201,15 @@ class Continuation(StepEvents):
 
         A problem with the optional ``bordered(x, lam, row)`` (module docstring of
         :mod:`hbcore.continuation`) fills the dense matrix itself (no separate ``J`` and ``R_λ``
-        arrays copied into it); ``J`` and ``R_λ`` are then views of its blocks.
+        arrays copied into it); ``J`` and ``R_λ`` are then ``None``: the blocks of ``A``.
         """
-        n = self._n
         if self._fused is not None:
             A = self._fused(x, lam, row)
             if A is not None:
                 self.n_jev += 1
-                if A.shape != (n + 1, n + 1):
-                    raise ValueError(f"`problem.bordered` returned shape {A.shape}, expected ({n + 1}, {n + 1}).")
-                return A, A[:n, :n], A[:n, n]
+                if A.shape != self._bordered_shape:
+                    raise ValueError(f"`problem.bordered` returned shape {A.shape}, expected {self._bordered_shape}.")
+                return A, None, None
         J = self._J(x, lam)
         r_lam = self._dlam(x, lam)
         return bordered(J, r_lam, row), J, r_lam
@@ -215,7 +217,13 @@ class Continuation(StepEvents):
     # -- geometry -----------------------------------------------------------------------------
 
     def _inner(self, a, b):
+        if self._unit_w:
+            return float(np.dot(a, b))
         return float(np.dot(self._w * a, b))
+
+    def _weighted(self, t):
+        """``W t`` (``t`` itself, not copied, for the identity metric: it is only read)."""
+        return t if self._unit_w else self._w * t
 
     def _tangent(self, A, J, r_lam, t_ref):
         """Unit tangent from the bordered system ``A = [[J, R_λ], [(W t_ref)ᵀ]]``, oriented so that
@@ -234,6 +242,8 @@ class Continuation(StepEvents):
         if tau is None or not np.isfinite(tau).all() or not tau.any():
             # Border orthogonal to the tangent (or a singular point): fall back to the null
             # vector of [J, R_λ] and orient it by t_ref, else by the largest component.
+            if J is None:  # (a bordered matrix the problem filled: its blocks)
+                J, r_lam = A[:self._n, :self._n], A[:self._n, self._n]
             Jd = J.toarray() if scipy.sparse.issparse(J) else J
             tau = scipy.linalg.svd(np.column_stack([Jd, r_lam]))[2][-1]
             sign = self._inner(t_ref, tau)
@@ -247,11 +257,14 @@ class Continuation(StepEvents):
 
     def _evaluate(self, z, t_ref, n_iter):
         x, lam = z[: self._n], float(z[self._n])
-        A, J, r_lam = self._bordered(x, lam, self._w * t_ref)
+        A, J, r_lam = self._bordered(x, lam, self._weighted(t_ref))
         t = self._tangent(A, J, r_lam, t_ref)
+        if J is None and self._tests:
+            J = A[:self._n, :self._n]
         # the other test functions run when a value is read (an accepted point reads them all)
         values = TestValues({"fold": float(t[self._n])}, self._tests, (x, lam, t, J))
-        return Point(np.array(z, dtype=float), t, values, n_iter)
+        # (z is a fresh array of the caller's, a Newton iterate or an np.append: kept, not copied)
+        return Point(z, t, values, n_iter)
 
     def _fixed_newton(self, x0, lam, options):
         """Newton on ``R(x, λ) = 0`` at fixed ``lam`` (start correction, natural steps, polishing)."""
@@ -284,7 +297,7 @@ class Continuation(StepEvents):
         ``n_iter`` (the forced step included).
         """
         n = self._n
-        row = self._w * t_base
+        row = self._weighted(t_base)
 
         def fun(z):
             out = np.empty(n + 1)  # (np.append's concatenation costs a few µs a call here)
