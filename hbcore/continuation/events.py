@@ -26,7 +26,7 @@ import numpy as np
 import scipy.optimize
 
 from .branch import SpecialPoint
-from .geometry import LocateError, Point, solve
+from .geometry import LocateError, Point, settling_step
 
 __all__ = ["StepEvents"]
 
@@ -424,19 +424,10 @@ class StepEvents:
 
         Newton stops at the first iterate below ``ftol``, which from a close prediction may be
         one quadratic step short of the round-off level (x³ − 3x − 3: 5e-14 off the root where the
-        point Brent's corrections and the polish reached is 4e-15 off); the step is kept when it
-        does not raise the residual.
+        point Brent's corrections and the polish reached is 4e-15 off): :func:`settling_step`.
         """
-        r = self._R(x, lam)
-        try:
-            dx = solve(self._J(x, lam), r)
-        except (np.linalg.LinAlgError, ValueError, RuntimeError):
-            return x, n_iter
-        x1 = x - dx
-        r1 = self._R(x1, lam)
-        if float(np.max(np.abs(r1))) <= float(np.max(np.abs(r))):
-            return x1, n_iter + 1
-        return x, n_iter
+        settled = settling_step(lambda y: self._R(y, lam), lambda y: self._J(y, lam), x, self._R(x, lam))
+        return (x, n_iter) if settled is None else (settled[0], n_iter + 1)
 
     def _polish(self, p, lam_value, t_ref):
         """Re-correct a located point at exactly ``λ = lam_value`` (fixed-λ Newton)."""

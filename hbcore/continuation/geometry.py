@@ -9,7 +9,7 @@ import scipy.sparse.linalg
 
 from ..newton import linear_solve
 
-__all__ = ["LocateError", "Point", "TestValues", "bordered", "solve"]
+__all__ = ["LocateError", "Point", "TestValues", "bordered", "settling_step", "solve"]
 
 
 def bordered(J, column, row):
@@ -35,6 +35,28 @@ def solve(A, b):
     # estimate and warning filters: ~10 µs a call at HB sizes); near-singular bordered systems
     # are handled by the caller (SVD fall-back, guards), an exactly singular one raises
     return linear_solve(np.asarray(A, dtype=float), np.asarray(b, dtype=float))
+
+
+def settling_step(fun, jac, z, r):
+    """One more Newton step from ``z``, whose residual is ``r``: ``(z1, fun(z1))``, or ``None``.
+
+    Newton stops at the first iterate below ``ftol``, which from a close prediction may be one
+    quadratic step short of the round-off level; the step is kept only when it does not raise
+    ``‖r‖∞`` (next to a branch point a nearly singular matrix may step far along its null
+    vector).  ``None`` when the solve fails or gives a non-finite step (``fun`` is then not
+    called) or the residual grows.
+    """
+    try:
+        dx = solve(jac(z), r)
+    except (np.linalg.LinAlgError, ValueError, RuntimeError):
+        return None
+    if not np.isfinite(dx).all():
+        return None
+    z1 = z - dx
+    r1 = fun(z1)
+    if float(np.max(np.abs(r1))) <= float(np.max(np.abs(r))):
+        return z1, r1
+    return None
 
 
 class LocateError(Exception):

@@ -24,7 +24,7 @@ from .. import _validate
 from ..newton import Newton, newton
 from .branch import Branch, confirm_folds
 from .events import StepEvents
-from .geometry import Point, TestValues, bordered, solve
+from .geometry import Point, TestValues, bordered, settling_step, solve
 from .options import ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
 
 __all__ = ["Continuation"]
@@ -313,19 +313,10 @@ class Continuation(StepEvents):
             return newton(fun, guess, jac=jac, options=options)
         r0 = fun(guess)
         if float(np.max(np.abs(r0))) <= options.ftol:
-            try:
-                dx = solve(jac(guess), r0)
-            except (np.linalg.LinAlgError, ValueError, RuntimeError):
-                dx = None
-            if dx is not None and np.isfinite(dx).all():
-                z1 = guess - dx
-                r1 = fun(z1)
-                # kept when it does not raise the residual (a nearly singular corrector, next to a
-                # branch point, may step far along its null vector)
-                if float(np.max(np.abs(r1))) <= float(np.max(np.abs(r0))):
-                    res = newton(fun, z1, jac=jac, options=options, r0=r1)
-                    return types.SimpleNamespace(x=res.x, success=res.success, message=res.message,
-                                                 n_iter=res.n_iter + 1)
+            settled = settling_step(fun, jac, guess, r0)
+            if settled is not None:
+                res = newton(fun, settled[0], jac=jac, options=options, r0=settled[1])
+                return types.SimpleNamespace(x=res.x, success=res.success, message=res.message, n_iter=res.n_iter + 1)
         return newton(fun, guess, jac=jac, options=options, r0=r0)
 
     # -- public state -------------------------------------------------------------------------
