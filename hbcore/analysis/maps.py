@@ -459,13 +459,9 @@ class TaskPool:
             if self.n_workers > 1:
                 self._pool = _RowPool(self.n_workers)
         out = [None] * len(tasks)
-        if self._pool is None:
-            for i, args in enumerate(tasks):
-                out[i] = fn(*args)
-                if bar is not None:
-                    bar.update(units[i])
-            return out
-        for i, value in self._pool.run(fn, tasks):
+        # (index, answer) as each task ends: here in order, or in whatever order the workers answer
+        done = ((i, fn(*args)) for i, args in enumerate(tasks)) if self._pool is None else self._pool.run(fn, tasks)
+        for i, value in done:
             out[i] = value
             if bar is not None:
                 bar.update(units[i])
