@@ -284,8 +284,10 @@ class _Batch:
         self.tags.append(tag)
 
     def run(self, pool, bar=None):
+        """The batch on ``pool`` (the scene's, :meth:`hbcore.Scene.pool`: serial when it runs
+        here), ``bar`` advanced by each call's units."""
         out = {}
-        for tag, value in zip(self.tags, _run_calls(pool, self.calls, bar, self.units)):
+        for tag, value in zip(self.tags, pool.map(_call, self.calls, bar=bar, units=self.units)):
             out.setdefault(tag, []).append(value)
         return out
 
@@ -307,18 +309,6 @@ def _oracle_task(task):
 
 def _call(fn, args, kw):
     return fn(*args, **kw)
-
-
-def _run_calls(pool, calls, bar=None, units=None):
-    """``[fn(*args, **kw) for fn, args, kw in calls]`` on the scene's pool (here without one)."""
-    if pool is not None:
-        return pool.map(_call, calls, bar=bar, units=units)
-    out = []
-    for k, c in enumerate(calls):
-        out.append(_call(*c))
-        if bar is not None:
-            bar.update(1 if units is None else units[k])
-    return out
 
 
 def reference_calls(params, omegas, kw, workers=1, solver="oracle"):
