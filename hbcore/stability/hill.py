@@ -93,7 +93,8 @@ from ..elements import SampleGrid
 from ..orbit.assembly import direction, event_law, kind_of
 from ..switching import StatefulLaw
 from ..errors import ArgumentError
-from .hill_nearest import Pencil, collide, low_harmonics, refined_copies, remember, to_harmonics, warm_starts
+from .hill_nearest import (Pencil, cholesky_diagonal_above, collide, low_harmonics, near_pair, refined_copies, remember,
+                           state_weights, to_harmonics, warm_starts)
 from .method import StabilityMethod, check_local
 
 __all__ = ["Hill", "HillPencil", "complex_harmonics"]
@@ -372,24 +373,27 @@ class Hill(StabilityMethod):
         step 2 alone accepts every one (each resolved, ``|c| <= 1/2``, no collision), else
         ``None``.  Step 2's walk accepts all of them exactly when each state's residual after
         projecting out the states before it (in the rule's order) exceeds ``independence_tol``:
-        the diagonal of the Cholesky factor of their Gram matrix."""
-        if np.max(np.abs(cp.cent)) > 0.5 or not cp.safe.all():
+        the diagonal of the Cholesky factor of their Gram matrix (a few scalars: in Python)."""
+        s, safe, cent, spread = cp.lists
+        if not all(safe) or max(abs(c) for c in cent) > 0.5:
             return None
         b = problem.basis
-        Pr = cp.P.reshape(cp.s.size, problem.n_dof, b.n_coef)
-        x = Pr @ _state_weights(b, omega)  # (k, n_dof, 2): p(0) and Ω·(D p)(0)
+        k = len(s)
+        Pr = cp.P.reshape(k, problem.n_dof, b.n_coef)
+        x = Pr.dot(state_weights(b))  # (k, n_dof, 2): p(0) and (D p)(0)/Ω
         p0 = x[:, :, 0]
-        states = np.concatenate([p0, cp.s[:, None] * p0 + x[:, :, 1]], axis=1)
-        states /= np.sqrt(np.sum(states.real ** 2 + states.imag ** 2, axis=1))[:, None]
-        X = states[np.lexsort((np.abs(cp.cent), cp.spread))]
-        try:
-            L = np.linalg.cholesky(X.conj() @ X.T)
-        except np.linalg.LinAlgError:
+        states = np.concatenate([p0, cp.s[:, None] * p0 + omega * x[:, :, 1]], axis=1)
+        G = states.conj().dot(states.T).tolist()  # the Gram matrix of the states, unnormalised
+        order = sorted(range(k), key=lambda j: (spread[j], abs(cent[j])))  # (np.lexsort's order: stable)
+        scale = [1.0 / math.sqrt(G[j][j].real) if G[j][j].real > 0 else math.inf for j in order]
+        if not cholesky_diagonal_above([[G[i][j] * si * sj for j, sj in zip(order, scale)]
+                                         for i, si in zip(order, scale)], self.independence_tol):
             return None
-        if not np.all(np.abs(np.diagonal(L)) > self.independence_tol):
-            return None
-        if collide(cp.s, omega / b.subharmonic, states):
-            return None
+        w = omega / b.subharmonic
+        if near_pair(s, w):
+            norms = np.sqrt(np.sum(states.real ** 2 + states.imag ** 2, axis=1))
+            if collide(cp.s, w, states / norms[:, None]):
+                return None
         return Pr
 
     def _low_starts(self, problem, omega, J, J1, J2):
@@ -420,16 +424,6 @@ class Hill(StabilityMethod):
 
     def multipliers(self, problem, a, omega):
         return self.analyse(problem, a, omega).multipliers
-
-
-def _state_weights(basis, omega):
-    """(n_coef, 2): the coefficients' weights in ``p(0)`` (1 on the mean and the cosines) and in
-    ``Ω (D p)(0)`` (``Ω·order`` on the sines)."""
-    w = np.zeros((basis.n_coef, 2))
-    w[0, 0] = 1.0
-    w[2::2, 0] = 1.0
-    w[1::2, 1] = omega * basis.orders
-    return w
 
 
 def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin):

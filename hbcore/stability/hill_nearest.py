@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg
 
 __all__ = ["Pencil", "good_copies", "refined_copies", "low_harmonics", "to_harmonics", "from_harmonics", "centroid",
-           "remember", "warm_starts", "collide"]
+           "remember", "warm_starts", "collide", "near_pair", "state_weights", "cholesky_diagonal_above"]
 
 _ZGETRF, _ZGETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.complex128)
 _DGETRF, _DGETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
@@ -100,60 +100,83 @@ class Pencil:
         self.unit_mass = bool(unit_mass)
         # J₂p, J₁p, Jp in one real product ((3n, n); (2n, n) without J₂ = I)
         self._stack = np.concatenate([J1, J] if self.unit_mass else [J2, J1, J])
+        self._cstack = None
         self._norms = None
 
     @property
+    def complex_stack(self):
+        """The stacked products' matrix as complex (``ndarray.dot`` of a complex vector is then one
+        BLAS call, where the real matrix on the vector's real view takes a (n, 2) product and views)."""
+        if self._cstack is None:
+            self._cstack = self._stack.astype(complex)
+        return self._cstack
+
+    @property
     def norms(self):
-        """``(‖J₂‖₁, ‖J₁‖₁, ‖J‖₁)`` (computed when first read)."""
+        """``(‖J₂‖₁, ‖J₁‖₁, ‖J‖₁)``, floats (computed when first read)."""
         if self._norms is None:
             n = self.n
-            nrm = np.abs(self._stack).reshape(-1, n, n).sum(axis=1).max(axis=1)
-            self._norms = np.concatenate([[1.0], nrm]) if self.unit_mass else nrm
+            nrm = np.abs(self._stack).reshape(-1, n, n).sum(axis=1).max(axis=1).tolist()
+            self._norms = tuple([1.0] + nrm if self.unit_mass else nrm)
         return self._norms
 
     def matrix(self, s):
-        """``Z(s)``, (n, n): real for a real ``s`` (a Python or numpy float), else complex."""
+        """``Z(s)``, (n, n): real for a real ``s`` (a Python or numpy float), else complex (from
+        the complex stack's views: no real-to-complex casts)."""
+        n = self.n
+        if isinstance(s, complex) or np.iscomplexobj(s):
+            cs = self.complex_stack
+            J1, J = (cs[:n], cs[n:]) if self.unit_mass else (cs[n:2 * n], cs[2 * n:])
+            J2 = None if self.unit_mass else cs[:n]
+        else:
+            J1, J, J2 = self.J1, self.J, self.J2
+        Z = J1 * s
+        Z += J
         if self.unit_mass:
-            Z = s * self.J1
-            Z += self.J
-            Z.ravel()[::self.n + 1] += s * s
-            return Z
-        return (s * s) * self.J2 + s * self.J1 + self.J
+            d = Z.ravel()[::n + 1]
+            d += s * s
+        else:
+            Z += J2 * (s * s)
+        return Z
 
     def products(self, p):
-        """``[J₂p; J₁p; Jp]`` (3n,) or (3n, k) of ``p`` (n,) or (n, k), real or complex (one real
-        product: a complex ``p`` enters as its real and imaginary parts side by side)."""
-        if not np.iscomplexobj(p):
-            q = self._stack @ p
-        else:
-            p = np.ascontiguousarray(p)
-            q = (self._stack @ p.view(np.float64).reshape(self.n, -1)).view(np.complex128)
-            if p.ndim == 1:
-                q = q[:, 0]
+        """``[J₂p; J₁p; Jp]`` (3n,) or (3n, k) of ``p`` (n,) or (n, k), real or complex."""
+        q = (self.complex_stack if np.iscomplexobj(p) else self._stack).dot(p)
         return np.concatenate([p, q]) if self.unit_mass else q
-
-    def _products(self, p):
-        """``(J₂p, J₁p, Jp)`` of ``p`` (n,) or (n, k)."""
-        q = self.products(p)
-        n = self.n
-        return q[:n], q[n:2 * n], q[2 * n:]
 
     def backward_error(self, s, p):
         """``‖Z(s) p‖₁ / ((|s|²‖J₂‖₁ + |s|‖J₁‖₁ + ‖J‖₁) ‖p‖₁)``: of ``s`` (k,) and ``p`` (n, k),
         or of one pair (a float)."""
-        q2, q1, q0 = self._products(p)
-        s = np.asarray(s)
-        a = np.abs(s)
-        nrm = self.norms
-        scale = (a * a * nrm[0] + a * nrm[1] + nrm[2]) * np.sum(np.abs(p), axis=0)
-        r = (s * s) * q2 + s * q1 + q0
-        num = np.sum(np.abs(r), axis=0)
-        if np.all(scale > 0):  # (np.errstate costs more than the division)
-            out = num / scale
+        one = np.ndim(p) == 1
+        out = self.backward_errors(np.ravel(np.asarray(s, dtype=complex)).tolist(),
+                                   np.asarray(p, dtype=complex).reshape(self.n, -1))
+        return out[0] if one else np.array(out)
+
+    def backward_errors(self, s, p):
+        """:meth:`backward_error` of the pairs ``s`` (a list of k complex) and ``p`` (n, k) complex,
+        a list of k floats: ``Z(s) p`` as ``(s J₂p + J₁p) s + Jp``, the norms' sums as lists."""
+        n = self.n
+        q = self.complex_stack.dot(p)
+        sv = np.array(s, dtype=complex)
+        if self.unit_mass:
+            r = p * sv
+            r += q[:n]
+            r *= sv
+            r += q[n:]
         else:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                out = np.where(scale > 0, num / scale, np.inf)
-        return float(out) if out.ndim == 0 else out
+            r = q[:n] * sv
+            r += q[n:2 * n]
+            r *= sv
+            r += q[2 * n:]
+        num = np.abs(r).sum(axis=0).tolist()
+        den = np.abs(p).sum(axis=0).tolist()
+        n2, n1, n0 = self.norms
+        out = []
+        for sj, rj, pj in zip(s, num, den):
+            a = abs(sj)
+            scale = (a * a * n2 + a * n1 + n0) * pj
+            out.append(rj / scale if scale > 0 else math.inf)
+        return out
 
     def refine(self, s, p, omega_nu, max_steps=12):
         """Residual inverse iteration (Neumaier 1985) from ``(s, p)``: ``(s, p)`` converged, or ``None``.
@@ -174,15 +197,15 @@ class Pencil:
             # factor turned real (by the phase of its largest entry), the iteration real
             k = int(np.argmax(np.abs(p)))
             p, s, real = (p * (abs(p[k]) / p[k])).real, s.real, True
-        stack, unit = self._stack, self.unit_mass
+        unit = self.unit_mass
         if real:
             s = float(s.real if hasattr(s, "real") else s)
             p = np.array(p.real if np.iscomplexobj(p) else p, dtype=float)
-            getrf, getrs = _DGETRF, _DGETRS
+            getrf, getrs, stack = _DGETRF, _DGETRS, self._stack
         else:
             s = complex(s)
             p = np.array(p, dtype=complex)
-            getrf, getrs = _ZGETRF, _ZGETRS
+            getrf, getrs, stack = _ZGETRF, _ZGETRS, self.complex_stack
         p /= math.sqrt(np.vdot(p, p).real)
         pp = 1.0  # |p|²: p is kept at pᴴ(y − p) = 0, so |y|² = |p|² + |y − p|² (no norm computed)
         lu = None
@@ -198,27 +221,28 @@ class Pencil:
                 if info != 0:
                     return None
             pc = p if real else p.conj()
-            q = (stack @ p) if real else (stack @ p.view(np.float64).reshape(n, 2)).view(np.complex128)
+            q = stack.dot(p)  # [J₂p;] J₁p; Jp
             if unit:  # J₂ = I: pᴴJ₂p = |p|², J₂p = p
-                q = q.reshape(2, n)
-                s_new = _nearest_root(pp, *(q @ pc).tolist(), s)
-                q2, q1 = p, q[0]
+                b, c = q.reshape(2, n).dot(pc).tolist()
+                s_new = _nearest_root(pp, b, c, s)
+                rhs = p * (sigma + s_new) if s_new is not None else None
             else:
-                q = q.reshape(3, n)  # J₂p, J₁p, Jp
-                s_new = _nearest_root(*(q @ pc).tolist(), s)
-                q2, q1 = q[0], q[1]
+                a2, b, c = q.reshape(3, n).dot(pc).tolist()
+                s_new = _nearest_root(a2, b, c, s)
+                rhs = q[:n] * (sigma + s_new) if s_new is not None else None
             if s_new is None:
                 return None
             if real and isinstance(s_new, complex):  # the exponent is not real: on in complex arithmetic
                 return self.refine(s_new, p.astype(complex), omega_nu, max_steps)
-            y, info = getrs(lu, piv, (sigma + s_new) * q2 + q1, overwrite_b=True)
-            py = pc @ y
+            rhs += q[n:2 * n] if not unit else q[:n]  # ((σ + s) J₂ + J₁) p
+            y, info = getrs(lu, piv, rhs, overwrite_b=True)
+            py = pc.dot(y)
             py = float(py) if real else complex(py)
             if info != 0 or py == 0 or not cmath.isfinite(py):
                 return None
             y *= pp / py  # pᴴ(y − p) = 0: y is p plus its correction
             r = y - p
-            rr = float((r @ r) if real else (r.conj() @ r).real)
+            rr = float(np.vdot(r, r).real)
             change = math.sqrt(rr / pp)
             step = abs(s_new - s) / omega_nu
             p, s, pp = y, s_new, pp + rr
@@ -228,8 +252,7 @@ class Pencil:
                 # the error left, change²/last at this rate, is at rounding: s from the last p
                 p = p / math.sqrt(pp)
                 pc = p if real else p.conj()
-                q = (stack @ p) if real else (stack @ p.view(np.float64).reshape(n, 2)).view(np.complex128)
-                coef = (q.reshape(-1, n) @ pc).tolist()
+                coef = stack.dot(p).reshape(-1, n).dot(pc).tolist()
                 s = _nearest_root(*([1.0] + coef if unit else coef), s)
                 if s is None or (real and isinstance(s, complex)):
                     return None
@@ -293,15 +316,16 @@ def good_copies(pencil, starts, n_dof, H, omega_nu):
 class Copies:
     """The refined copies of :func:`refined_copies`: the distinct ones with ``Im s >= 0``
     (``half``: ``s`` (h,), ``P`` (h, n)) and, with their conjugates, ``s`` (k,), ``P`` (k, n),
-    ``safe`` (k,), centroids ``cent`` and RMS harmonic indices ``spread`` (k,)."""
+    ``safe`` (k,), centroids ``cent`` and RMS harmonic indices ``spread`` (k,); ``lists``: ``s``,
+    ``safe``, ``cent`` and ``spread`` as Python lists (the selection's few scalars)."""
 
-    __slots__ = ("s", "P", "safe", "cent", "spread", "half_s", "half_P")
+    __slots__ = ("s", "P", "safe", "cent", "spread", "half_s", "half_P", "lists")
 
 
 def refined_copies(pencil, starts, n_dof, H, omega_nu):
     """:func:`good_copies` with the copies' centroids and spreads (a :class:`Copies`), or ``None``."""
     nc = 2 * H + 1
-    s_list, p_list = [], []
+    s, p_list = [], []
     for s0, p0 in starts:
         if s0.imag < -REAL * omega_nu:  # (a real exponent may carry an imaginary part of rounding)
             continue
@@ -312,37 +336,41 @@ def refined_copies(pencil, starts, n_dof, H, omega_nu):
         if isinstance(s1, complex) and abs(s1.imag) <= REAL * omega_nu:  # a real exponent, refined complex
             k = int(np.argmax(np.abs(p1)))
             s1, p1 = s1.real, (p1 * (abs(p1[k]) / p1[k])).real
-        s_list.append(s1)
+        s.append(s1)
         p_list.append(p1)
-    if not s_list:
+    if not s:
         return None
-    s = np.array(s_list, dtype=complex)
     P = np.array(p_list, dtype=complex)
     lay = _layout(H)
-    cent, spread = _weights(P.reshape(-1, n_dof, nc), lay)
-    for j in np.flatnonzero(np.abs(cent) > 0.5):  # off the best resolved copy: moved there
-        C = to_harmonics(P[j].reshape(n_dof, nc), H)
-        moved = _to_good_copy(pencil, s[j], C, n_dof, H, omega_nu, cent[j])
-        if moved is None:
-            return None
-        s[j], P[j] = moved
-        cj, sj = _weights(P[j].reshape(1, n_dof, nc), lay)
-        cent[j], spread[j] = cj[0], sj[0]
+    cent, spread = _weights(P, n_dof, lay)
+    for j, c in enumerate(cent):
+        if abs(c) > 0.5:  # off the best resolved copy: moved there
+            C = to_harmonics(P[j].reshape(n_dof, nc), H)
+            moved = _to_good_copy(pencil, s[j], C, n_dof, H, omega_nu, c)
+            if moved is None:
+                return None
+            s[j], P[j] = moved
+            cj, sj = _weights(P[j:j + 1], n_dof, lay)
+            cent[j], spread[j] = cj[0], sj[0]
     keep = _distinct(s, omega_nu)
     if keep is not None:
-        s, P, cent, spread = s[keep], P[keep], cent[keep], spread[keep]
+        s, P = [s[j] for j in keep], P[keep]
+        cent, spread = [cent[j] for j in keep], [spread[j] for j in keep]
     safe = _resolved(pencil, s, P.reshape(-1, n_dof, nc), cent, H, omega_nu, lay)
     out = Copies()
-    out.half_s, out.half_P = s, P
-    cx = s.imag != 0
-    if cx.any():
-        out.s = np.concatenate([s, s[cx].conj()])
+    out.half_s, out.half_P = np.array(s, dtype=complex), P
+    cx = [j for j, x in enumerate(s) if x.imag != 0]
+    if cx:
+        s = s + [s[j].conjugate() for j in cx]
+        safe = safe + [safe[j] for j in cx]
+        cent = cent + [-cent[j] for j in cx]
+        spread = spread + [spread[j] for j in cx]
+        out.s = np.array(s, dtype=complex)
         out.P = np.concatenate([P, P[cx].conj()])
-        out.safe = np.concatenate([safe, safe[cx]])
-        out.cent = np.concatenate([cent, -cent[cx]])
-        out.spread = np.concatenate([spread, spread[cx]])
     else:
-        out.s, out.P, out.safe, out.cent, out.spread = s, P, safe, cent, spread
+        out.s, out.P = out.half_s, P
+    out.safe, out.cent, out.spread = np.array(safe), np.array(cent), np.array(spread)
+    out.lists = (s, safe, cent, spread)
     return out
 
 
@@ -350,10 +378,11 @@ _LAYOUTS = {}
 
 
 def _layout(H):
-    """Per ``H``: the weights of ``Σ|P_n|²`` and ``Σ n²|P_n|²`` on the squared coefficients
-    (nc, 2), the harmonic numbers ``1..H`` and the maps of coefficients to those of the copies
-    one harmonic up and down, side by side (nc, 2·nc) (``p @ M``: the linear map of
-    :func:`to_harmonics`, :func:`_shift` and :func:`from_harmonics`)."""
+    """Per ``H``: the weights of ``Σ|P_n|²`` and ``Σ n²|P_n|²`` on the squares of the
+    interleaved real and imaginary parts of one dof's coefficients (2·nc, 2), the harmonic numbers
+    ``1..H`` and the maps of coefficients to those of the copies one harmonic up and down, side by
+    side (nc, 2·nc) (``p @ M``: the linear map of :func:`to_harmonics`, :func:`_shift` and
+    :func:`from_harmonics`)."""
     out = _LAYOUTS.get(H)
     if out is None:
         nc = 2 * H + 1
@@ -365,30 +394,42 @@ def _layout(H):
         w[2::2, 1] = n2
         C = to_harmonics(np.eye(nc), H)
         M = np.concatenate([from_harmonics(_shift(C, 1), H), from_harmonics(_shift(C, -1), H)], axis=1)
-        out = _LAYOUTS[H] = (w, np.arange(1.0, H + 1), M)
+        out = _LAYOUTS[H] = (np.repeat(w, 2, axis=0), np.arange(1.0, H + 1), M)
     return out
 
 
-def _weights(P, lay):
-    """Centroids and RMS harmonic indices (h,) of factors ``P`` (h, n_dof, nc), from the
-    coefficients directly: ``|P_n|² + |P_{−n}|² = (|a_n|² + |b_n|²)/2`` and ``|P_n|² − |P_{−n}|²
-    = Re a_n Im b_n − Im a_n Re b_n`` (``a_n``, ``b_n`` the cosine and sine coefficients)."""
+def _weights(P, n_dof, lay):
+    """Centroids and RMS harmonic indices (lists of h floats) of factors ``P`` (h, n_dof·nc), from
+    the coefficients directly: ``|P_n|² + |P_{−n}|² = (|a_n|² + |b_n|²)/2`` and ``|P_n|² −
+    |P_{−n}|² = Im(conj(a_n) b_n)`` (``a_n``, ``b_n`` the cosine and sine coefficients)."""
     w, n, _ = lay
-    A = (P.real ** 2 + P.imag ** 2).sum(axis=1) @ w  # (h, 2): Σ|P_n|², Σ n²|P_n|²
-    cos, sin = P[..., 2::2], P[..., 1::2]
-    X = (cos.real * sin.imag - cos.imag * sin.real).sum(axis=1) @ n
-    total = np.maximum(A[:, 0], 1e-300)
-    return X / total, np.sqrt(A[:, 1] / total)
+    h = P.shape[0]
+    nc = w.shape[0] // 2
+    v = P.view(np.float64)
+    A = (v * v).reshape(h * n_dof, 2 * nc).dot(w).tolist()  # per (copy, dof): Σ|P_n|², Σ n²|P_n|²
+    P3 = P.reshape(h * n_dof, nc)
+    X = (P3[:, 2::2].conj() * P3[:, 1::2]).dot(n).imag.tolist()
+    cent, spread = [], []
+    for j in range(h):
+        rows = range(j * n_dof, (j + 1) * n_dof)
+        a0 = sum(A[i][0] for i in rows) if n_dof > 1 else A[j][0]
+        a1 = sum(A[i][1] for i in rows) if n_dof > 1 else A[j][1]
+        x = sum(X[i] for i in rows) if n_dof > 1 else X[j]
+        total = max(a0, 1e-300)
+        cent.append(x / total)
+        spread.append(math.sqrt(a1 / total))
+    return cent, spread
 
 
 def _distinct(s, omega_nu):
-    """Indices of the copies ``s`` (h,) to keep (``None``: all): a copy within ``1e-8·Ω/ν`` of an
-    earlier one or of its conjugate is the same exponent."""
-    if s.size < 2:
+    """Indices of the copies ``s`` (a list of h) to keep (``None``: all): a copy within
+    ``1e-8·Ω/ν`` of an earlier one or of its conjugate is the same exponent."""
+    if len(s) < 2:
         return None
-    d = np.minimum(np.abs(s[:, None] - s[None, :]), np.abs(s[:, None] - s[None, :].conj()))
-    dup = np.tril(d <= 1e-8 * omega_nu, -1).any(axis=1)
-    return None if not dup.any() else np.flatnonzero(~dup)
+    tol = 1e-8 * omega_nu
+    keep = [i for i, x in enumerate(s)
+            if not any(min(abs(x - y), abs(x - y.conjugate())) <= tol for y in s[:i])]
+    return None if len(keep) == len(s) else keep
 
 
 def _shift(C, k):
@@ -420,7 +461,8 @@ def _to_good_copy(pencil, s, C, n_dof, H, omega_nu, c):
 
 
 def _resolved(pencil, s, P, cent, H, omega_nu, lay=None):
-    """Is each refined copy ``s`` (h,) with factor ``P`` (h, n_dof, 2H + 1) resolved?  (h,) bool.
+    """Is each refined copy ``s`` (a list of h) with factor ``P`` (h, n_dof, 2H + 1) and centroid
+    ``cent`` (a list) resolved?  A list of h bools.
 
     Resolved: the copies one harmonic over are eigenpairs too, nearly (a poorly resolved
     spectrum, e.g. a stiff friction law's, has eigenvalues that are copies of nothing and may
@@ -430,12 +472,16 @@ def _resolved(pencil, s, P, cent, H, omega_nu, lay=None):
     the edge, which must not close that gap (an exact tie, ``c = ±1/2``, needs it to rounding)."""
     h, n_dof, nc = P.shape
     M = (lay or _layout(H))[2]
-    V = (P.reshape(h * n_dof, nc) @ M).reshape(h, n_dof, 2, nc)
+    V = P.reshape(h * n_dof, nc).dot(M).reshape(h, n_dof, 2, nc)
     vec = V.transpose(1, 3, 2, 0).reshape(n_dof * nc, 2 * h)  # (n, 2h): the copies up, then down
-    err = pencil.backward_error(np.concatenate([s + 1j * omega_nu, s - 1j * omega_nu]), vec)
-    up, down = err[:h], err[h:]
-    other = np.where(cent >= 0, up, down)
-    return (np.minimum(up, down) <= RESOLVED) & ((other <= EXACT) | (1e3 * H * H * other < 1.0 - 2.0 * np.abs(cent)))
+    shift = 1j * omega_nu
+    err = pencil.backward_errors([x + shift for x in s] + [x - shift for x in s], vec)
+    safe = []
+    for j in range(h):
+        up, down = err[j], err[h + j]
+        other = up if cent[j] >= 0 else down
+        safe.append(min(up, down) <= RESOLVED and (other <= EXACT or 1e3 * H * H * other < 1.0 - 2.0 * abs(cent[j])))
+    return safe
 
 
 # --------------------------------------------------------------------------------------------
@@ -461,27 +507,27 @@ def remember(problem, z, s, P, omega_nu):
     P = np.array(P, dtype=complex)
     if hist:
         _, s1, P1 = hist[-1]
-        order = _match(s1, s, omega_nu) if s1.size == s.size else None
+        order = _match(s1.tolist(), s.tolist(), omega_nu) if s1.size == s.size else None
         if order is None:
             hist = []
         else:
-            s, P = s[order], P[order]
-            c = np.sum(P1.conj() * P, axis=1)
-            c = np.where(c != 0, c, 1.0)
-            P *= (c.conj() / np.abs(c))[:, None]
+            if order != list(range(s.size)):
+                s, P = s[order], P[order]
+            c = (P1.conj() * P).sum(axis=1).tolist()
+            P *= np.array([x.conjugate() / abs(x) if x != 0 else 1.0 for x in c])[:, None]
     hist = list(hist or ())
-    if hist and np.array_equal(hist[-1][0], z):
+    if hist and (hist[-1][0] == z).all():
         hist.pop()  # the same point again
     hist = (hist + [(z, s, P)])[-3:]
     _WARM[problem] = hist
 
 
 def _match(s1, s, omega_nu):
-    """The order of ``s`` pairing each with the nearest of ``s1`` (``None`` when not one to one or
-    a pair is more than :data:`JUMP`·Ω/ν apart)."""
-    d = np.abs(s1[:, None] - s[None, :])
-    order = np.argmin(d, axis=1)
-    if len(set(order.tolist())) != s.size or np.max(d[np.arange(s.size), order]) > JUMP * omega_nu:
+    """The order of ``s`` (a list) pairing each with the nearest of ``s1`` (a list of as many):
+    a list, ``None`` when not one to one or a pair is more than :data:`JUMP`·Ω/ν apart."""
+    idx = range(len(s))
+    order = [min(idx, key=lambda j: abs(x - s[j])) for x in s1]  # (the first of equals, as np.argmin)
+    if len(set(order)) != len(s) or max(abs(x - s[j]) for x, j in zip(s1, order)) > JUMP * omega_nu:
         return None
     return order
 
@@ -499,12 +545,16 @@ def warm_starts(problem, z, n):
         return list(zip(s2, P2))
     z1, s1, P1 = hist[-2]
     e = z2 - z1
-    ee = float(e @ e)
+    ee = float(e.dot(e))
     d = z - z2
-    t = float(d @ e) / ee if ee > 0 else 0.0
-    if not (0.0 < t <= 2.0) or float(d @ d) - t * t * ee > 0.25 * t * t * ee:
+    t = float(d.dot(e)) / ee if ee > 0 else 0.0
+    if not (0.0 < t <= 2.0) or float(d.dot(d)) - t * t * ee > 0.25 * t * t * ee:
         return list(zip(s2, P2))
-    r0 = math.sqrt(float((hist[0][0] - z1) @ (hist[0][0] - z1)) / ee) if len(hist) == 3 else 0.0
+    if len(hist) == 3:
+        e0 = hist[0][0] - z1
+        r0 = math.sqrt(float(e0.dot(e0)) / ee)
+    else:
+        r0 = 0.0
     if r0 > 1e-3:
         z0, s0, P0 = hist[0]
         t0 = -1.0 - r0  # the nodes at t0 < -1 < 0
@@ -519,15 +569,57 @@ def warm_starts(problem, z, n):
     return list(zip(s, P))
 
 
+def near_pair(s, omega_nu):
+    """Are two exponents of ``s`` (a list of k) within ``COLLIDE·Ω/ν`` of each other, up to a
+    shift ``ikΩ/ν``?  (The first test of :func:`collide`, on a few scalars.)"""
+    lim = COLLIDE * omega_nu
+    for i, x in enumerate(s):
+        for y in s[:i]:
+            d = x - y
+            k = d.imag / omega_nu
+            if math.isfinite(k) and abs(d - 1j * omega_nu * round(k)) < lim:
+                return True
+    return False
+
+
+def state_weights(basis):
+    """(n_coef, 2), read-only, one per basis: the coefficients' weights in ``p(0)`` (1 on the mean
+    and the cosines) and in ``(D p)(0)``, ``Ω (D p)(0)`` over ``Ω`` (the order on the sines)."""
+    w = _STATE_WEIGHTS.get(basis)
+    if w is None:
+        w = np.zeros((basis.n_coef, 2))
+        w[0, 0] = 1.0
+        w[2::2, 0] = 1.0
+        w[1::2, 1] = basis.orders
+        w.setflags(write=False)
+        _STATE_WEIGHTS[basis] = w
+    return w
+
+
+_STATE_WEIGHTS = weakref.WeakKeyDictionary()
+
+
+def cholesky_diagonal_above(G, tol):
+    """Is every diagonal entry of the Cholesky factor of the Hermitian ``G`` (a list of k rows,
+    positive definite or not) above ``tol`` in modulus?  (k is ``2·n_dof``: in Python.)"""
+    k = len(G)
+    L = [[0j] * k for _ in range(k)]
+    for j in range(k):
+        d = G[j][j].real - sum((L[j][m] * L[j][m].conjugate()).real for m in range(j))
+        if not d > tol * tol:
+            return False
+        L[j][j] = ljj = math.sqrt(d)
+        for i in range(j + 1, k):
+            L[i][j] = (G[i][j] - sum(L[i][m] * L[j][m].conjugate() for m in range(j))) / ljj
+    return True
+
+
 def collide(s, omega_nu, states=None):
     """Are two exponents ``s`` (k,) within ``COLLIDE·Ω/ν`` of each other, up to a shift ``ikΩ/ν``
     (two multipliers about to collide: a conjugate pair on the real axis, two real ones), with
     Floquet states ``states`` (k, k) (rows, unit norm; ``None``: not known) that are not
     orthogonal enough for it not to matter (condition number above :data:`COLLIDE_KAPPA`)?"""
-    d = s[:, None] - s[None, :]
-    d = np.abs(d - 1j * omega_nu * np.round(d.imag / omega_nu))
-    d.ravel()[::s.size + 1] = np.inf
-    if not d.min() < COLLIDE * omega_nu:
+    if not near_pair(np.asarray(s).tolist(), omega_nu):
         return False
     if states is None or states.shape[0] != states.shape[1]:
         return True

@@ -6,6 +6,7 @@ those imports the other.  Both names are re-exported by :mod:`hbcore.stability` 
 """
 
 import abc
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -136,19 +137,43 @@ class StabilityMethod(abc.ABC):
         return self._result(problem, omega, mu)
 
     def _result(self, problem, omega, mu, centroids=None, modes=None, raw=None):
-        order = _sort_multipliers(mu)
-        mu = mu[order]
+        mu = np.asarray(mu, dtype=complex)
         T = problem.basis.period(omega)
+        mod = np.abs(mu).tolist()
+        cls = type(self)
+        if (all(map(math.isfinite, mod)) and cls.is_stable is StabilityMethod.is_stable
+                and cls.n_unstable is StabilityMethod.n_unstable):
+            # a few finite multipliers: _sort_multipliers' order (np.round(x, 12) is rint(x·1e12)/1e12,
+            # Python's round is half-even too), the base class's tests on the moduli, in Python
+            z = mu.tolist()
+            order = sorted(range(len(z)), key=lambda j: (-(round(mod[j] * 1e12) / 1e12), math.atan2(z[j].imag, z[j].real)))
+            lim = 1.0 + self.tol
+            unstable = sum(m > lim for m in mod)
+            stable = all(m <= lim for m in mod)
+            if order != list(range(len(z))):
+                mu = mu[order]
+            else:
+                order = None
+            exponents = np.log(mu) / T if all(mod) else _exponents(mu, T, omega, problem.basis.subharmonic)
+        else:
+            order = _sort_multipliers(mu)
+            mu = mu[order]
+            exponents = _exponents(mu, T, omega, problem.basis.subharmonic)
+            stable, unstable = self.is_stable(mu), self.n_unstable(mu)
+
+        def ordered(x):
+            return None if x is None else (np.asarray(x) if order is None else np.asarray(x)[order])
+
         return FloquetResult(
             multipliers=mu,
-            exponents=_exponents(mu, T, omega, problem.basis.subharmonic),
+            exponents=exponents,
             period=T,
-            stable=self.is_stable(mu),
-            n_unstable=self.n_unstable(mu),
+            stable=bool(stable),
+            n_unstable=int(unstable),
             method=self.name or type(self).__name__,
-            centroids=None if centroids is None else np.asarray(centroids)[order],
-            modes=None if modes is None else np.asarray(modes)[order],
-            raw_exponents=None if raw is None else np.asarray(raw)[order],
+            centroids=ordered(centroids),
+            modes=ordered(modes),
+            raw_exponents=ordered(raw),
         )
 
 
