@@ -49,6 +49,12 @@ class _Fallback(Exception):
         self.lo, self.hi = lo, hi
 
 
+def _changes_sign(ga, gb):
+    """Does a test function change sign from ``ga`` to ``gb`` (finite, ``ga`` not zero)?"""
+    # (the values are floats: the signs compared without numpy's per-call dispatch)
+    return not (ga == 0.0 or not math.isfinite(ga * gb) or (ga > 0.0) - (ga < 0.0) == (gb > 0.0) - (gb < 0.0))
+
+
 def _hermite(u, h, y0, m0, y1, m1):
     """The cubic Hermite interpolant at ``u ∈ [0, 1]`` of an interval of length ``h``."""
     u2 = u * u
@@ -221,7 +227,17 @@ class StepEvents:
         ``corner``: the step crosses a corner of the branch (:meth:`Continuation._corner`); the
         corner is located and reported as a special point ``'corner'``, never as a fold.
         """
-        step = _Step(self, self._current, b, sigma_b)
+        a = self._current
+        if not (corner or self._tests or self._grid.size) and not _changes_sign(a.values["fold"], b.values["fold"]):
+            lo, hi = self._bounds
+            if lo <= b.lam <= hi:
+                # the usual step: no event, no grid value, inside the bounds (what the steps
+                # below come to then: the step's end appended, its arclength the step)
+                self._append(b, kind, ds=sigma_b, on_grid=False)
+                self._current = b
+                self._check_max_points()
+                return
+        step = _Step(self, a, b, sigma_b)
         events = self._sign_changes(step)
         if corner:
             events = self._corner_event(step, events)
@@ -245,8 +261,7 @@ class StepEvents:
         events = []
         for name in ("fold", *self._tests) if self._tests else ("fold",):
             ga, gb = a.values[name], b.values[name]
-            # (the values are floats: the signs compared without numpy's per-call dispatch)
-            if ga == 0.0 or not math.isfinite(ga * gb) or (ga > 0.0) - (ga < 0.0) == (gb > 0.0) - (gb < 0.0):
+            if not _changes_sign(ga, gb):
                 continue
             try:
                 fun = lambda p: p.values[name]  # noqa: E731 - (called at once, in this iteration)

@@ -9,7 +9,7 @@ import scipy.sparse.linalg
 
 from ..newton import linear_solve
 
-__all__ = ["LocateError", "Point", "TestValues", "bordered", "settling_step", "solve"]
+__all__ = ["KnownValues", "LocateError", "Point", "TestValues", "bordered", "settling_step", "solve"]
 
 
 def bordered(J, column, row):
@@ -105,6 +105,16 @@ class TestValues(Mapping):
         """Compute every value now (returns ``self``; raises what a test function raises)."""
         for name in self._names:
             self[name]
+        return self
+
+
+class KnownValues(dict):
+    """The test-function values of a point when all are known at once (the fold's alone): a
+    dict with :meth:`TestValues.compute`."""
+
+    __slots__ = ()
+
+    def compute(self):
         return self
 
 

@@ -21,15 +21,17 @@ import scipy.linalg
 import scipy.sparse
 
 from .. import _validate
-from ..newton import Newton, newton
+from ..newton import Newton, linear_solve, newton
 from .branch import Branch, confirm_folds
 from .events import StepEvents
-from .geometry import Point, TestValues, bordered, settling_step, solve
+from .geometry import KnownValues, Point, TestValues, bordered, settling_step, solve
 from .options import ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
 
 __all__ = ["Continuation"]
 
 logger = logging.getLogger("hbcore.continuation")
+
+_F64 = np.dtype(np.float64)
 
 #: Corner test of :meth:`Continuation.step` (:meth:`Continuation._corner`): a step rejected for
 #: its turning angle is across a corner when the angle stayed above ``CORNER_RATIO`` times its
@@ -101,6 +103,8 @@ class Continuation(StepEvents):
         x0 = _validate.finite_array("x0", x0, ndim=1)
         lam0 = _validate.finite_float("lam0", lam0)
         self._n = n = x0.shape[0]
+        self._shape = (n,)
+        self._residual = problem.residual
         self._w = self._options.weights(n)
         # the default metric is the identity: W·a is a itself, bit for bit (no product then)
         self._unit_w = bool(np.all(self._w == 1.0))
@@ -176,8 +180,15 @@ class Continuation(StepEvents):
 
     def _R(self, x, lam):
         self.n_fev += 1
-        r = np.asarray(self._problem.residual(x, lam), dtype=float)
-        if r.shape != (self._n,):
+        r = self._residual(x, lam)
+        # (a float64 ndarray of the right shape, the usual answer, is what np.asarray returns as is)
+        if type(r) is not np.ndarray or r.dtype is not _F64 or r.shape != self._shape:
+            r = self._checked_residual(r)
+        return r
+
+    def _checked_residual(self, r):
+        r = np.asarray(r, dtype=float)
+        if r.shape != self._shape:
             raise ValueError(f"`problem.residual` returned shape {r.shape}, expected ({self._n},).")
         return r
 
@@ -228,9 +239,10 @@ class Continuation(StepEvents):
     def _tangent(self, A, J, r_lam, t_ref):
         """Unit tangent from the bordered system ``A = [[J, R_λ], [(W t_ref)ᵀ]]``, oriented so that
         ``⟨t_ref, t⟩_W > 0``."""
-        tau = None
         try:
-            tau = solve(A, self._e_last)
+            # (a dense matrix straight to LAPACK: geometry.solve's route for it)
+            dense = type(A) is np.ndarray and A.dtype is _F64
+            tau = linear_solve(A, self._e_last) if dense else solve(A, self._e_last)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             tau = None
         if tau is not None:
@@ -259,7 +271,9 @@ class Continuation(StepEvents):
         x, lam = z[: self._n], float(z[self._n])
         A, J, r_lam = self._bordered(x, lam, self._weighted(t_ref))
         t = self._tangent(A, J, r_lam, t_ref)
-        if J is None and self._tests:
+        if not self._tests:
+            return Point(z, t, KnownValues(fold=float(t[self._n])), n_iter)
+        if J is None:
             J = A[:self._n, :self._n]
         # the other test functions run when a value is read (an accepted point reads them all)
         values = TestValues({"fold": float(t[self._n])}, self._tests, (x, lam, t, J))
@@ -298,15 +312,19 @@ class Continuation(StepEvents):
         """
         n = self._n
         row = self._weighted(t_base)
+        R = self._R
+        dot = row.dot  # (np.dot's computation for two flat float arrays, without its dispatch)
 
         def fun(z):
             out = np.empty(n + 1)  # (np.append's concatenation costs a few µs a call here)
-            out[:n] = self._R(z[:n], z[n])
-            out[n] = np.dot(row, z - z_base) - sigma
+            out[:n] = R(z[:n], z[n])
+            out[n] = dot(z - z_base) - sigma
             return out
 
+        bordered = self._bordered
+
         def jac(z):
-            return self._bordered(z[:n], z[n], row)[0]
+            return bordered(z[:n], z[n], row)[0]
 
         options = self._options.newton
         if not min_steps:
