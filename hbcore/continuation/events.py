@@ -63,14 +63,10 @@ def _hermite(u, h, y0, m0, y1, m1):
             + (u3 - u2) * h * m1)
 
 
-def _quadratic_root(c2, c1, c0):
-    """The root in ``(0, 1)`` of ``c2 u² + c1 u + c0`` whose values at 0 and 1 differ in sign."""
-    if c2 == 0.0:
-        return -c0 / c1
-    disc = math.sqrt(max(c1 * c1 - 4.0 * c2 * c0, 0.0))
-    q = -0.5 * (c1 + math.copysign(disc, c1))  # (the cancellation-free pair of roots)
-    roots = [r for r in ((q / c2) if c2 else math.inf, (c0 / q) if q else math.inf) if 0.0 < r < 1.0]
-    return roots[0] if roots else 0.5
+def _hermite_slope(u, y0, m0, y1, m1):
+    """``d/du`` of the cubic Hermite interpolant on ``u ∈ [0, 1]`` (:func:`_hermite` with ``h = 1``:
+    ``m0``, ``m1`` the end slopes times the interval's length)."""
+    return (6 * u * u - 6 * u) * (y0 - y1) + (3 * u * u - 4 * u + 1) * m0 + (3 * u * u - 2 * u) * m1
 
 
 class _Step:
@@ -144,12 +140,15 @@ class _Step:
         return p
 
     def fold_guess(self, s0, s1):
-        """Where ``dλ/dσ`` of the cubic Hermite interpolant of ``λ(σ)`` on ``[s0, s1]`` vanishes."""
+        """Where ``dλ/dσ`` of the cubic Hermite interpolant of ``λ(σ)`` on ``[s0, s1]`` vanishes
+        (``None`` when it does not change sign there)."""
         p0, p1 = self._cache[s0], self._cache[s1]
         h = s1 - s0
-        m0, m1 = self.lam_slope(p0), self.lam_slope(p1)
-        d = (p0.lam - p1.lam) / h
-        return s0 + h * _quadratic_root(6.0 * d + 3.0 * (m0 + m1), -6.0 * d - 4.0 * m0 - 2.0 * m1, m0)
+        args = (p0.lam, h * self.lam_slope(p0), p1.lam, h * self.lam_slope(p1))
+        try:
+            return s0 + h * scipy.optimize.brentq(_hermite_slope, 0.0, 1.0, args=args, xtol=1e-15, rtol=4 * _EPS)
+        except ValueError:
+            return None
 
     def locate(self, fun, s0, s1, g0, g1, guess=None):
         """``σ`` in ``[s0, s1]`` (cached ends, ``fun`` of opposite signs ``g0``, ``g1`` there) where
@@ -201,7 +200,7 @@ class _Step:
                 step = -gc * (sc - sb) / (gc - gb)
             else:
                 step = math.inf
-            if abs(step) <= 0.5 * tol:
+            if abs(step) <= tol:  # (the distance to the zero it estimates within Brent's tolerance)
                 return s
             s = sc + step
         raise _Fallback(lo, hi)
@@ -408,7 +407,7 @@ class StepEvents:
         u = min(max((value - l0) / (l1 - l0), 0.0), 1.0)
         for _ in range(8):  # Newton on the (monotone) cubic in u ∈ [0, 1]
             f = _hermite(u, 1.0, l0, m0, l1, m1) - value
-            df = (6 * u * u - 6 * u) * (l0 - l1) + (3 * u * u - 4 * u + 1) * m0 + (3 * u * u - 2 * u) * m1
+            df = _hermite_slope(u, l0, m0, l1, m1)
             if df == 0.0 or not math.isfinite(f / df):
                 break
             u_new = min(max(u - f / df, 0.0), 1.0)
