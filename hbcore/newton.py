@@ -175,6 +175,7 @@ class Newton:
 
 
 _CONVERGED = NewtonStatus.CONVERGED
+_DEFAULT_OPTIONS = Newton()  # (frozen: one instance serves every call without options)
 _MESSAGE = {s: s.value for s in NewtonStatus}  # (an enum's .value is a property: a dict read is cheaper)
 
 #: The stall test (``Newton(stall=)``) stops a run without a new best residual in
@@ -238,6 +239,23 @@ def _as_float(r):
     return r if type(r) is np.ndarray and r.dtype is _F64 else np.asarray(r, dtype=float)
 
 
+def _self_dot(r):
+    """``r·r`` of a float64 ``r`` (the Armijo test's), as ``float(r.dot(r))`` gives it.
+
+    A contiguous flat ``r``: BLAS ``ddot`` through f2py, the kernel ``ndarray.dot`` calls
+    (numpy's 1-D product is ``cblas_ddot``; bit for bit the same on 6 100 random vectors of
+    1-10 001 entries, every length's remainder), without numpy's dispatch (~1 300 instead of
+    ~3 800 instructions at n = 21) and without its "overflow encountered in dot" warning when
+    the squares overflow (r·r is then inf, which the callers read as non-finite).  A strided
+    ``r`` (BLAS with a stride sums in another order than on a copy), an empty one (f2py refuses
+    it) or another shape: numpy's product, its overflow warning silenced (not the hot path).
+    """
+    if r.ndim == 1 and r.size and r.flags.c_contiguous:
+        return _FDOT(r, r)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(r.dot(r))
+
+
 def _linear_solve(J, r):
     """``J⁻¹ r``; raises ``LinAlgError`` for an exactly singular ``J``.
 
@@ -262,6 +280,8 @@ def _linear_solve(J, r):
 
 #: :func:`_linear_solve` for the other solvers (the continuation's bordered systems).
 linear_solve = _linear_solve
+#: :func:`_self_dot` (``v·v`` by BLAS, numpy's product bit for bit) for the drivers' norms.
+self_dot = _self_dot
 
 
 # --- globalisation / linear-solver choice (issue 11, high Nh): recycled LU, Krylov, Woodbury --
@@ -297,7 +317,8 @@ def _lowrank_step(jac, jac_change, ws):
 
 
 def _step_solver(opt, n, workspace, jac, jac_change=None):
-    """The ``x, r -> J(x)⁻¹r`` of one solve: LAPACK LU, the recycled LU of ``workspace``, or Woodbury."""
+    """The ``x, r -> J(x)⁻¹r`` of one solve: the recycled LU of ``workspace`` or Woodbury; ``None``
+    for a fresh LAPACK LU a step (:func:`_linear_solve`, which :func:`newton` runs inline)."""
     kind = opt.linear_solver
     if kind == "auto":
         if jac_change is not None and n >= LOWRANK_MIN_UNKNOWNS:
@@ -307,7 +328,7 @@ def _step_solver(opt, n, workspace, jac, jac_change=None):
     if kind == "lowrank" and jac_change is None:
         kind = "lu"
     if kind == "lu":
-        return lambda x, r: _linear_solve(jac(x), r)
+        return None  # newton's loop solves J(x) dx = r by LAPACK itself (_linear_solve inline)
     ws = workspace if workspace is not None else RecycledLU()
     if kind == "lowrank":
         return _lowrank_step(jac, jac_change, ws)
@@ -350,10 +371,47 @@ def _backtrack(fun, x, dx, r2, x_new, r_new, r2_new, max_backtracks):
         x_try = x - step * dx
         r_try = _as_float(fun(x_try))
         k += 1
-        r2_try = float(r_try.dot(r_try))
+        r2_try = _self_dot(r_try)
         if r2_try <= (1 - 1e-4 * step) * r2:
             return True, step, x_try, r_try, r2_try, k
     return False, 1.0, x_new, r_new, r2_new, k
+
+
+# Stagnation (the test at the end of newton's step): a step below ``xtol·(1 + ‖x‖∞)`` that also
+# left the iterate essentially in place; a solution at a tiny scale (|x| ~ 1e-45 at Ω ~ 1e22)
+# moves by steps far below xtol yet of the size of the iterate itself, and is not stagnating.
+# |fl(x_i − step·dx_i)| <= (|x_i| + sn)(1 + 2⁻⁵³) (step a power of 2): the bound newton carries
+# stays >= ‖x‖∞, and fl(xtol·(1 + ·)) is monotone, so a step failing the test on the bound fails
+# it on ‖x‖∞; only a step passing it pays the two exact norms.
+
+
+def _prepare(fun, x0, jac, opt, workspace, jac_change, r0):
+    """:func:`newton`'s set-up: ``(x, r, n_fev, linear_step, max_backtracks, plateau)``.
+
+    ``x`` a private float64 copy of ``x0``; ``r = fun(x)`` (or ``r0``, checked) as float64;
+    ``linear_step`` ``None`` for a fresh LU a step (newton's loop runs it inline: the choice of
+    :func:`_step_solver` for small dense problems, without its call), else the solver of
+    :func:`_step_solver`; the line search's halvings (:meth:`Newton.backtracks`); the stall test's
+    plateau (``inf``: no stall test, :func:`_stalled`).
+    """
+    # a private copy of the start: a float64 array's own copy is np.array(x0, dtype=float, copy=True)
+    x = x0.copy(order="K") if type(x0) is np.ndarray and x0.dtype is _F64 else np.array(x0, dtype=float, copy=True)
+    n = x.size
+    kind = opt.linear_solver
+    linear_step = (None if kind == "lu" or (kind == "auto" and jac_change is None and n < KRYLOV_MIN_UNKNOWNS)
+                   else _step_solver(opt, n, workspace, jac, jac_change))
+    max_backtracks = opt.max_backtracks
+    if isinstance(max_backtracks, str):  # 'auto'
+        max_backtracks = DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
+    else:
+        max_backtracks = int(max_backtracks)
+    r = fun(x) if r0 is None else r0
+    if type(r) is not np.ndarray or r.dtype is not _F64:
+        r = np.asarray(r, dtype=float)
+    if r0 is not None and r.shape != x.shape:
+        raise ArgumentError(f"`r0` must be fun(x0), of the shape of `x0` {x.shape}, got shape {r.shape}.")
+    plateau = max(2 * STALL_WINDOW, opt.max_iter // 2) if opt.stall is True else math.inf
+    return x, r, 1 if r0 is None else 0, linear_step, max_backtracks, plateau
 
 
 def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=None, jac_change=None,
@@ -389,62 +447,68 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     -------
     NewtonResult
     """
-    opt = options if options is not None else Newton()
-    # a private copy of the start: a float64 array's own copy is np.array(x0, dtype=float, copy=True)
-    x = x0.copy(order="K") if type(x0) is np.ndarray and x0.dtype is _F64 else np.array(x0, dtype=float, copy=True)
-    linear_step = _step_solver(opt, x.size, workspace, jac, jac_change)
-    max_backtracks = opt.backtracks(x.size)
-    stall = opt.stall is True
-    if r0 is None:
-        r = _as_float(fun(x))
-        n_fev = 1
-    else:
-        r = _as_float(r0)
-        if r.shape != x.shape:
-            raise ArgumentError(f"`r0` must be fun(x0), of the shape of `x0` {x.shape}, got shape {r.shape}.")
-        n_fev = 0
+    opt = options if options is not None else _DEFAULT_OPTIONS
+    x, r, n_fev, linear_step, max_backtracks, plateau = _prepare(fun, x0, jac, opt, workspace, jac_change, r0)
     n_jev = 0
     ftol, xtol, max_iter, line_search = opt.ftol, opt.xtol, opt.max_iter, opt.line_search
     # r·r of the current iterate (the Armijo test's) computed first: its finiteness gives ‖r‖∞ by
-    # one BLAS call (_norm_finite); r.dot is np.dot's computation without its dispatch layer
-    r2 = float(r.dot(r)) if line_search else None
-    rn = _norm_finite(r, r2) if line_search else _max_abs(r)
+    # one BLAS call (_norm_finite, here and below inline: a finite r·r proves r finite, and the
+    # entry idamax picks has the largest modulus)
+    r2 = _self_dot(r) if line_search else None
+    rn = abs(r.item(_IDAMAX(r))) if line_search and r2 <= _FLOAT_MAX and r.ndim == 1 and r.size else _max_abs(r)
     # An upper bound of ‖x‖∞ (exact at x0): the stagnation test computes ‖x‖∞ itself only when
-    # the bound lets it pass (a norm fewer per step; the same decisions, see below).
+    # the bound lets it pass (a norm fewer per step; the same decisions: the comment above _prepare).
     x_bound = _inf_norm(x)
     norms = [rn]
     steps = []
-    status = None
     n_iter = 0
-    plateau = max(2 * STALL_WINDOW, max_iter // 2) if stall else math.inf  # no stall (_stalled) before
     while True:
+        if rn <= ftol:  # (a NaN fails it and is reported below)
+            status = _CONVERGED
+            break
         if not math.isfinite(rn):
             status = NewtonStatus.NONFINITE
-            break
-        if rn <= ftol:
-            status = NewtonStatus.CONVERGED
             break
         if n_iter >= max_iter:
             status = NewtonStatus.MAX_ITER
             break
         n_jev += 1  # the Jacobian at x, assembled or as a low-rank change of an earlier one
         try:
-            dx = linear_step(x, r)
+            if linear_step is None:  # _linear_solve(jac(x), r) without its frame
+                J = jac(x)
+                if type(J) is not np.ndarray:
+                    dx = _linear_solve(J, r)
+                else:
+                    lu, piv, info = _GETRF(J)
+                    if info != 0:
+                        status = NewtonStatus.SINGULAR
+                        break
+                    dx, info = _GETRS(lu, piv, r)
+                    if info != 0:  # pragma: no cover - only for malformed arguments
+                        raise np.linalg.LinAlgError(f"getrs failed (info={info})")
+            else:
+                dx = linear_step(x, r)
         except (np.linalg.LinAlgError, ValueError, RuntimeError):
             status = NewtonStatus.SINGULAR
             break
-        dx_norm = _inf_norm(dx)  # NaN for a non-finite step: one pass checks finiteness too
-        if not math.isfinite(dx_norm):
-            status = NewtonStatus.SINGULAR
-            break
+        # ‖dx‖∞ (_inf_norm inline): NaN for a non-finite step, so one pass checks finiteness too
+        if dx.ndim == 1 and dx.dtype is _F64 and dx.size and _FDOT(dx, dx) <= _FLOAT_MAX:
+            dx_norm = abs(dx.item(_IDAMAX(dx)))
+        else:
+            dx_norm = _max_abs(dx)
+            if not math.isfinite(dx_norm):
+                status = NewtonStatus.SINGULAR
+                break
         n_iter += 1
         step = 1.0
         # x − dx (and x − step·dx below) is bit for bit x + (−dx): no negated copy of dx
         x_new = x - dx
-        r_new = _as_float(fun(x_new))
+        r_new = fun(x_new)
+        if type(r_new) is not np.ndarray or r_new.dtype is not _F64:
+            r_new = np.asarray(r_new, dtype=float)
         n_fev += 1
         if line_search:
-            r2_new = float(r_new.dot(r_new))
+            r2_new = _self_dot(r_new)
             # a non-finite residual fails the comparison (NaN) or exceeds any bound (inf)
             if r2_new <= (1 - 1e-4) * r2:  # the full step's Armijo test (the usual case) here
                 r2 = r2_new
@@ -457,24 +521,18 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
                 if not accepted and not opt.accept_uphill:
                     status = NewtonStatus.LINE_SEARCH
                     break
+        x_prev, x, r = x, x_new, r_new
+        # with the line search r2 is r·r of the accepted iterate (full step, halving or uphill)
+        rn = abs(r.item(_IDAMAX(r))) if line_search and r2 <= _FLOAT_MAX and r.ndim == 1 and r.size else _max_abs(r)
         sn = step * dx_norm
         steps.append(sn)
-        x_prev = x
-        x, r = x_new, r_new
-        # with the line search r2 is r·r of the accepted iterate (full step, halving or uphill)
-        rn = _norm_finite(r, r2) if line_search else _max_abs(r)
         norms.append(rn)
         if callback is not None:
             callback(n_iter, x, rn)
         if n_iter >= plateau and rn > ftol and _stalled(norms, n_iter, opt):
             status = NewtonStatus.STALLED
             break
-        # Stagnation: a step below xtol·(1 + |x|) that also left the iterate essentially in
-        # place; a solution at a tiny scale (|x| ~ 1e-45 at Ω ~ 1e22) moves by steps far below
-        # xtol yet of the size of the iterate itself, and is not stagnating.
-        # |fl(x_i − step·dx_i)| <= (|x_i| + sn)(1 + 2⁻⁵³) (step a power of 2): the bound below
-        # stays >= ‖x‖∞, and fl(xtol·(1 + ·)) is monotone, so a step failing the test on the
-        # bound fails it on ‖x‖∞; only a step passing it pays the two exact norms.
+        # stagnation (the comment above _prepare): the bound first, the exact norms when it passes
         x_bound = (x_bound + sn) * (1.0 + 1e-12) + 1e-300
         if sn <= xtol * (1.0 + x_bound) and rn > ftol:
             xn = x_bound = _max_abs(x)

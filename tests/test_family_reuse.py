@@ -74,6 +74,18 @@ def test_for_system_is_the_problem_built_from_scratch(elements):
         template = built
 
 
+@pytest.mark.parametrize("elements", [(CUBIC, TANH), (CUBIC, BAL)], ids=["laws", "balance"])
+def test_with_elements_is_the_problem_built_from_scratch(elements):
+    """The homotopy problems of a sweep's cold start (``with_elements``, on the problem's structure)."""
+    basis = hbcore.FourierBasis(5)
+    p = HBProblem(two_dof(0.2, elements), basis)
+    for factor in (50.0, 7.0):
+        laws = [e.homotopy(factor) or e for e in p.elements]
+        q = p.with_elements(laws)
+        _same_problem(q, HBProblem(p.system.replace(nonlinearities=tuple(laws)), p.basis), 2)
+        assert q._kron_structure is p._kron_structure and q.elements == tuple(laws)
+
+
 def test_a_change_of_structure_builds_the_problem_again():
     basis = hbcore.FourierBasis(4)
     # k12 = λ: the coupling is a structural zero at λ = 0 and not elsewhere

@@ -5,6 +5,8 @@ Newton: the iterates must be those of Newton evaluating the start itself, bit fo
 residual evaluation fewer per start so handed over.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -193,19 +195,27 @@ def test_inf_norms_by_blas_equal_the_ufunc_maximum_and_keep_nan_and_overflow():
     """‖v‖∞ from BLAS idamax where v·v proves v finite (newton._norm_finite) is the ufunc
     maximum exactly; a NaN, an infinity or squares that overflow (1e200: v·v = inf) take the
     ufunc, so a NaN still reads NaN and a huge finite residual its true size."""
-    from hbcore.newton import _max_abs, _norm_finite
+    from hbcore.newton import _max_abs, _norm_finite, _self_dot
 
     rng = np.random.default_rng(5)
     cases = [rng.standard_normal(n) * 10.0 ** rng.integers(-150, 150, n) for n in (1, 2, 7, 21, 101, 1001)]
     cases += [np.zeros(4), np.array([-3.0, 3.0]), np.array([1.0, np.nan, 2.0]), np.array([1.0, -np.inf]),
               np.array([1e200, -3e200, 2.0]), np.arange(12.0)[::3], np.empty(0)]
     for v in cases:
-        got, want = _norm_finite(v, float(np.dot(v, v))), _max_abs(v)
+        with np.errstate(over="ignore", invalid="ignore"):
+            v2 = float(np.dot(v, v))
+        # r·r as Newton forms it (BLAS ddot on a contiguous v, numpy's product on a strided or
+        # empty one): numpy's product bit for bit, inf where the squares overflow, NaN for a NaN
+        assert _self_dot(v) == v2 or (np.isnan(v2) and np.isnan(_self_dot(v))), (v, v2)
+        got, want = _norm_finite(v, v2), _max_abs(v)
         assert got == want or (np.isnan(got) and np.isnan(want)), (v, got, want)
-    # through Newton: a residual of 3e200 (whose r·r overflows) is reported as it is, a NaN as NONFINITE
-    res = newton(lambda x: np.array([3e200 * (1.0 + x[0] ** 2), 1.0]), np.zeros(2),
-                 jac=lambda x: np.eye(2), options=hbcore.Newton(max_iter=1))
-    assert res.residual_norms[0] == 3e200
+    # through Newton: a residual of 3e200 (whose r·r overflows) is reported as it is, without
+    # numpy's "overflow encountered in dot" warning; a NaN as NONFINITE
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = newton(lambda x: np.array([3e200 + 0.0 * x[0], 1.0]), np.zeros(2),
+                     jac=lambda x: np.eye(2), options=hbcore.Newton(max_iter=1))
+    assert res.residual_norms[0] == 3e200 and res.n_iter == 1
     res = newton(lambda x: np.array([np.nan, 1.0]), np.zeros(2), jac=lambda x: np.eye(2))
     assert res.status.name == "NONFINITE" and np.isnan(res.residual_norms[0])
     # a Jacobian with a NaN gives a NaN step: SINGULAR, as the ufunc maximum decided it

@@ -77,7 +77,7 @@ import numpy as np
 from .. import _validate
 from ..errors import ArgumentTypeError
 from ..continuation import Continuation, ContinuationStatus, PseudoArclength
-from ..newton import Newton, newton as _newton
+from ..newton import Newton, NewtonStatus, newton as _newton, self_dot
 from ..orbit.family import ResponseFamily
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
 from .._krylov import RecycledLU
@@ -104,17 +104,19 @@ def newton_at(problem, omega, x0, options, workspace=None, r0=None):
     ``R(x0, Ω)/scale`` when the caller has it (Newton's ``r0``).
     """
     scale = problem.residual_scale
-    residual = problem.residual
-    if scale == 1.0:  # x/1.0 is x bit for bit: no pass and no new array per residual
+    residual, jacobian = problem.residual, problem.jacobian
+    if scale == 1.0:  # x/1.0 is x bit for bit: no pass and no new array per residual or Jacobian
         def fun(a):
             return residual(a, omega)
+
+        def jac(a):
+            return jacobian(a, omega)
     else:
         def fun(a):
             return residual(a, omega) / scale
 
-    def jac(a):
-        J = problem.jacobian(a, omega)
-        return J if scale == 1.0 else J / scale  # x/1.0 is x: skip a pass over a large matrix
+        def jac(a):
+            return jacobian(a, omega) / scale
 
     change = getattr(problem, "jacobian_change", None)
 
@@ -537,8 +539,10 @@ class SweepPolicy:
             self.last_fine = work.n_iter
             work.add(coarse)
         rec.add_work(work)
-        rec.x, rec.success, rec.retries, rec.status = res.x, bool(res.success), n_retry, res.status.name
-        rec.data.update(res=res, raw=full_coefficients(problem, res.x, om), residual=res.residual_norm)
+        rec.x, rec.success, rec.retries, rec.status = res.x, bool(res.success), n_retry, _STATUS_NAME[res.status]
+        # (the point's coefficients, ``full_coefficients`` of ``rec.x``, are gathered by _response)
+        data = rec.data
+        data["res"], data["residual"] = res, res.residual_norm
         return rec
 
 
@@ -546,13 +550,16 @@ def _response(problem, omegas, records, policy):
     """The FrequencyResponse of a sweep from its march's records."""
     m = omegas.size
     n_dof = problem.system.n_dof
-    coefs = np.full((m, n_dof, problem.n_coef), np.nan)
-    raw = np.zeros((m, n_dof, problem.n_coef))
-    for i, r in enumerate(records):
-        raw[i] = r.data["raw"]
-        if r.success:
-            coefs[i] = raw[i]
+    shape = (m, n_dof, problem.n_coef)
+    if hasattr(problem, "recover"):  # a condensed problem: every DOF recovered at the point's Ω
+        raw = np.zeros(shape)
+        for i, r in enumerate(records):
+            raw[i] = problem.recover(r.x, r.value)
+    else:  # full_coefficients of every point (its unknowns as they are), in one copy
+        raw = np.array([r.x for r in records], dtype=float).reshape(shape)
     conv = np.array([r.success for r in records], dtype=bool).reshape(m)
+    coefs = np.full(shape, np.nan)
+    coefs[conv] = raw[conv]
     iters = np.array([r.n_iter for r in records], dtype=int).reshape(m)
     n_fev = np.array([r.n_fev for r in records], dtype=int).reshape(m)
     n_jev = np.array([r.n_jev for r in records], dtype=int).reshape(m)
@@ -572,6 +579,11 @@ def _response(problem, omegas, records, policy):
         problem=problem, raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
         coarse_iterations=coarse_iters, n_fev=n_fev, n_jev=n_jev,
     )
+
+
+#: The :class:`~hbcore.NewtonStatus` names a point record keeps (``enum`` members' ``name`` is a
+#: Python-level property: a dict read a point instead).
+_STATUS_NAME = {s: s.name for s in NewtonStatus}
 
 
 def _sweep_message(omegas, conv, special_points, folds):
@@ -620,8 +632,9 @@ def _jump_suspected(x, x_pred, x_last):
 
 def _norm2(v):
     """``float(np.linalg.norm(v))`` of a flat float vector, bit for bit: numpy's norm is
-    ``sqrt(v.dot(v))`` there, without its Python-level dispatch (once a point, four norms)."""
-    return math.sqrt(float(v.dot(v)))
+    ``sqrt(v.dot(v))`` there, without its Python-level dispatch (once a point, four norms);
+    ``v·v`` by Newton's BLAS product (:data:`hbcore.newton.self_dot`, numpy's bit for bit)."""
+    return math.sqrt(self_dot(v))
 
 
 #: Halvings of the interval a suspected silent jump is checked on (:func:`_confirm_jump`): a

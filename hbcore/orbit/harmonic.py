@@ -269,9 +269,13 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
     _lin_nz = None  # flat indices of the dense linear Jacobian's structural non-zeros (set-up)
 
     def with_elements(self, elements):
-        """A problem on the same basis with other element laws (for homotopies)."""
-        return type(self)(self.system.replace(nonlinearities=tuple(elements)), self.basis,
-                          **self._init_options())
+        """A problem on the same basis with other element laws (for homotopies).
+
+        Built on this problem's structure (:meth:`for_system`: the same matrices, forcing and
+        basis, so the linear set-up is this one's), bit for bit the problem
+        ``type(self)(system, self.basis, ...)`` builds from scratch.
+        """
+        return self.for_system(self.system.replace(nonlinearities=tuple(elements)), self.basis)
 
     def _init_options(self):
         return {"sparse": self._requested_sparse}
