@@ -301,15 +301,16 @@ def confirm_folds(lam, x, specials, start_direction=0):
         return tuple(specials)
     d = np.diff(lam)
     tol = 1e-13 * (1.0 + np.abs(lam[:-1]))
-    sign = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
+    # (a list of ints: the loops below read it entry by entry, without numpy scalars)
+    sign = np.where(d > tol, 1, np.where(d < -tol, -1, 0)).tolist()
     # carry the last non-zero secant direction over flat steps (repeated grid values)
     last = 0
-    for k in range(sign.size):
+    for k in range(len(sign)):
         if sign[k] == 0:
             sign[k] = last
         else:
             last = sign[k]
-    turns = [i for i in range(1, sign.size) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
+    turns = [i for i in range(1, len(sign)) if sign[i - 1] and sign[i] and sign[i - 1] != sign[i]]
     first = [p for p in folds if p.index == 0]
     if start_direction and sign[0] and np.sign(start_direction) != sign[0] and first:
         turns.insert(0, 0)

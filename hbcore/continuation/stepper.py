@@ -228,9 +228,10 @@ class Continuation(StepEvents):
     # -- geometry -----------------------------------------------------------------------------
 
     def _inner(self, a, b):
+        # (ndarray.dot is np.dot's product of two flat float arrays without its dispatch)
         if self._unit_w:
-            return float(np.dot(a, b))
-        return float(np.dot(self._w * a, b))
+            return float(a.dot(b))
+        return float((self._w * a).dot(b))
 
     def _weighted(self, t):
         """``W t`` (``t`` itself, not copied, for the identity metric: it is only read)."""
@@ -458,7 +459,8 @@ class Continuation(StepEvents):
         self.n_steps += 1
         factor = min(max(opt.target_iterations / max(res.n_iter, 1), opt.shrink), opt.grow)
         self._ds = min(max(ds * factor, opt.ds_min), opt.ds_max)
-        logger.debug("step %d: λ = %.8g, ds = %.3g, %d Newton iterations", self.n_steps, b.lam, ds, res.n_iter)
+        if logger.isEnabledFor(logging.DEBUG):  # (a debug call costs ten times its test)
+            logger.debug("step %d: λ = %.8g, ds = %.3g, %d Newton iterations", self.n_steps, b.lam, ds, res.n_iter)
         base = self.n_points - 1
         self._accept(b, "arclength", ds, corner=corner)
         if self.status == ContinuationStatus.RUNNING and self._closes_loop(base):
