@@ -42,8 +42,11 @@ RATE = 1e-2
 REAL = 1e-12
 
 #: The iteration stops once the correction left, ``change²/last`` at the measured rate, is
-#: below this (the factor is then at rounding, and ``s`` is taken from it).
-PREDICTED = 1e-16
+#: below this (the factor is then at rounding, and ``s`` is taken from it).  1e-15 rather than
+#: 1e-16 spares the step that only confirms it: along bench_core --hill's Duffing branch at Nh 15
+#: 344 triangular solves instead of 363, on the 2-DOF chain 784 instead of 835, the multipliers
+#: within 1.7e-14 of those at 1e-16 and as close to the dense solver's (3.6e-14, 7.2e-14).
+PREDICTED = 1e-15
 
 #: Residual inverse iteration stops when its correction of the unit eigenvector and its step in
 #: ``s`` (over ``Ω/ν``) are both below this (the eigenvalue then agrees with the dense solver's
