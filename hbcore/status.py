@@ -131,7 +131,7 @@ class Status(str, enum.Enum):
         return eq if eq is NotImplemented else not eq
 
     def __hash__(self):
-        return hash(self.value)
+        return hash(self._value_)  # (the value itself: .value is a Python-level enum property)
 
     def __str__(self):
         return self.value
@@ -161,8 +161,10 @@ class SweepStatus(tuple):
 
     def __new__(cls, statuses=()):
         self = super().__new__(cls, tuple(Status.of(s) for s in statuses))
-        # every comparison, str() and .ok read it: derive it once (the points never change)
-        self.__dict__["_curve"] = curve_status([s.ok for s in self], converged=[s is Status.CONVERGED for s in self])
+        # every comparison, str() and .ok read it: derive it once (the points never change);
+        # (s in _OK is Status.ok without its property call, once a point of a sweep)
+        converged = Status.CONVERGED
+        self.__dict__["_curve"] = curve_status([s in _OK for s in self], converged=[s is converged for s in self])
         return self
 
     def __setattr__(self, name, value):

@@ -80,6 +80,7 @@ from ..continuation import Continuation, ContinuationStatus, PseudoArclength
 from ..newton import Newton, NewtonStatus, newton as _newton, self_dot
 from ..orbit.family import ResponseFamily
 from ..results import FrequencyResponse, ResponseSpecialPoint, Solution
+from ..status import Status
 from .._krylov import RecycledLU
 from ..continuation.march import March, PointRecord, Work
 from .multilevel import CoarseLevel, rank_starts
@@ -575,15 +576,23 @@ def _response(problem, omegas, records, policy):
         arr.setflags(write=False)
     return FrequencyResponse(
         omega=omegas.copy(), coefficients=coefs, basis=problem.basis, converged=conv, iterations=iters,
-        residual=resid, times=times, retries=retries, status=tuple(r.status for r in records), message=message,
+        residual=resid, times=times, retries=retries, status=tuple(_point_status(r.status) for r in records),
+        message=message,
         problem=problem, raw_coefficients=raw, special_points=special_points, jumped=jumped, crossings=crossings,
         coarse_iterations=coarse_iters, n_fev=n_fev, n_jev=n_jev,
     )
 
 
 #: The :class:`~hbcore.NewtonStatus` names a point record keeps (``enum`` members' ``name`` is a
-#: Python-level property: a dict read a point instead).
+#: Python-level property: a dict read a point instead), and the :class:`~hbcore.Status` of each.
 _STATUS_NAME = {s: s.name for s in NewtonStatus}
+_POINT_STATUS = {s.name: Status.of(s.name) for s in NewtonStatus}
+
+
+def _point_status(name):
+    """``Status.of(name)`` of a record's status name, by a dict read for Newton's."""
+    status = _POINT_STATUS.get(name)
+    return Status.of(name) if status is None else status
 
 
 def _sweep_message(omegas, conv, special_points, folds):
