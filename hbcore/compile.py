@@ -19,6 +19,7 @@ import functools
 
 import numpy as np
 import sympy
+from sympy.printing.numpy import NumPyPrinter
 
 from ._parse import law_size
 from .errors import DeclarationError
@@ -77,6 +78,30 @@ def _printable(expr):
     return expr.xreplace(big) if big else expr
 
 
+class _Printer(NumPyPrinter):
+    """numpy code with ``s**3`` and ``s**4`` of a symbol as products, ``(s*s*s)``.
+
+    numpy's ``power`` by a scalar 3 or 4 calls ``pow`` per sample (about 4x a multiply pass at
+    64 samples, callgrind); ``s**2`` is numpy's ``square`` already.  Only plain symbols (the
+    arguments and the common subexpressions ``x0, x1, ...`` of ``cse=True``): a compound base
+    would be evaluated once per factor.  The product differs from ``pow`` by rounding (within
+    2 ulp).
+    """
+
+    def _print_Pow(self, expr, rational=False):
+        base, exp = expr.args
+        if exp.is_Integer and 3 <= exp <= 4 and base.is_Symbol:
+            return "(" + "*".join([self._print(base)] * int(exp)) + ")"
+        return super()._print_Pow(expr, rational=rational)
+
+
+def _lambdify(args, expr, printer=None):
+    """``sympy.lambdify`` to numpy with common-subexpression elimination (and ``printer``)."""
+    if printer is None:
+        return sympy.lambdify(args, expr, modules="numpy", cse=True)
+    return sympy.lambdify(args, expr, modules="numpy", cse=True, printer=printer)
+
+
 def _check_printable(label, expr):
     bad = expr.atoms(sympy.Derivative, sympy.Subs, sympy.DiracDelta)
     if bad:
@@ -112,11 +137,25 @@ class CompiledLaw:
         outputs = (expr,) + derivs
         #: Entries that depend on none of x, v, phi: sympy returns scalars for them.
         self.constant = tuple(not o.has(_X, _V, _PHI) for o in outputs)
-        # Only the entries that are not identically zero are computed (the force always is).
-        self._live = (0,) + tuple(k + 1 for k, z in enumerate(self.zero) if not z)
-        self._fn = sympy.lambdify(self._args, tuple(_printable(outputs[k]) for k in self._live), modules="numpy",
-                                  cse=True)
+        #: The outputs computed (0 the force, 1-3 the partials): those not identically zero.
+        self.live = self._live = (0,) + tuple(k + 1 for k, z in enumerate(self.zero) if not z)
+        self._outputs = tuple(_printable(outputs[k]) for k in self._live)
+        self._fn = _lambdify(self._args, self._outputs)
+        self._code = None
         self._dparam = {}
+
+    @property
+    def code(self):
+        """``code(x, v, phi, omega, *param_values)`` -> the ``live`` outputs, for the small-problem kernel.
+
+        The same expressions compiled with :class:`_Printer` (``x**3`` as ``(x*x*x)``: within
+        2 ulp of the ``pow`` the other paths take), on first use; a constant entry is a scalar
+        (see :meth:`partials`).  The time integrators, the general assembly and
+        :meth:`partials` keep the ``pow`` code.
+        """
+        if self._code is None:
+            self._code = _lambdify(self._args, self._outputs, _Printer)
+        return self._code
 
     def partials(self, x, v, phi, omega, param_values):
         """``(f, f_x, f_v, f_omega)`` with ``None`` for the partials that vanish identically.
@@ -148,7 +187,7 @@ class CompiledLaw:
                 raise DeclarationError(f"the law has no parameter {name!r}.")
             d = sympy.diff(self.expression, sym)
             _check_printable(f"∂f/∂{name}", d)
-            fn = sympy.lambdify(self._args, _printable(d), modules="numpy", cse=True)
+            fn = _lambdify(self._args, _printable(d))  # (the pow code, as partials)
             self._dparam[name] = fn
         shape = np.broadcast_shapes(np.shape(x), np.shape(v), np.shape(phi))
         return np.broadcast_to(np.asarray(fn(x, v, phi, omega, *param_values), dtype=float), shape)

@@ -38,6 +38,7 @@ import scipy.fft
 from . import _memory, _validate
 from ._fft import bare_pocketfft
 from .errors import ArgumentError
+from .fourier_lowrank import LowRankProducts
 
 __all__ = ["FourierBasis", "default_n_samples"]
 
@@ -51,10 +52,12 @@ AFT_BYTES_PER_SAMPLE = 400
 #: (``python benchmarks/bench_core.py --dft``: one synthesis of 3 rows, single-threaded BLAS,
 #: 2-core machine): the matmul costs 0.1-0.5x the FFT call at K = 32-128, more than it at
 #: K = 256, where the O(K·H) work outgrows the FFT's fixed ~10 µs per call.  The analysis half
-#: stays a real FFT at every K: a dense analysis was measured 2-30x less accurate (1e-14-1e-13
-#: against 5e-15), enough to move Hill's transition curves (conditioned like 1/sqrt(eps)) by
-#: 1e-8, and the FFT maps constant samples to exact zeros, so an exactly singular Jacobian (a
-#: fully stuck friction orbit) stays exactly singular and Newton reports SINGULAR.
+#: (``to_frequency``, the product matrices) stays a real FFT at every K: the FFT maps constant
+#: samples to exact zeros, so an exactly singular Jacobian (a fully stuck friction orbit) stays
+#: exactly singular and Newton reports SINGULAR.  (A dense analysis from rounded synthesis rows
+#: was measured 2-30x less accurate, 1e-14-1e-13 against 5e-15; the correctly rounded
+#: :attr:`FourierBasis.dense_analysis` is as accurate as the FFT, and the small-problem kernel
+#: takes the force coefficients by it.)
 DENSE_DFT_MAX_SAMPLES = 128
 
 
@@ -161,21 +164,24 @@ def _set_tables(basis, H, K):
     put("_pm_sum_cache", {})
 
 
-def _synthesis_matrix(H, K):
+def _synthesis_matrix(H, K, scale=None):
     """``E`` (2H+1, K) with ``to_time(a) = a @ E``, for small ``K`` (one matmul instead of an FFT call).
 
     Rows: the mean, then sin and cos of harmonic n.  The phases are reduced modulo K and the
     entries computed in extended precision where the platform has it, then rounded: correctly
-    rounded entries keep the synthesis as accurate as the inverse FFT.
+    rounded entries keep the synthesis as accurate as the inverse FFT.  ``scale`` (2H+1,), given
+    as exact numbers, multiplies the rows before the rounding (the analysis matrix: 1/K, 2/K).
     """
     n = np.arange(1, H + 1)
     m = np.mod(np.outer(n, np.arange(K)), K).astype(np.longdouble)
     phase = (2 * np.longdouble("3.14159265358979323846264338327950288") / K) * m
-    syn = np.empty((2 * H + 1, K))
+    syn = np.empty((2 * H + 1, K), dtype=np.longdouble)
     syn[0] = 1.0
     syn[1::2] = np.sin(phase)
     syn[2::2] = np.cos(phase)
-    return syn
+    if scale is not None:
+        syn *= np.asarray(scale, dtype=np.longdouble)[:, None]
+    return syn.astype(float)
 
 
 def _strided_parts(g, H, nc):
@@ -223,7 +229,7 @@ def _full_tables(basis, H, swap):
 
 
 @dataclass(frozen=True)
-class FourierBasis:
+class FourierBasis(LowRankProducts):
     """Truncated Fourier basis with sub-harmonic index (see the module docstring for the layout).
 
     Parameters
@@ -400,6 +406,27 @@ class FourierBasis:
             object.__setattr__(self, "_ana_matrix", T)
         return T
 
+    @property
+    def dense_analysis(self):
+        """The dense real DFT matrix ``T`` (K, n_coef) of :meth:`to_frequency`, ``x @ T``, or ``None``.
+
+        Set where :attr:`dense_synthesis` is (``K <= DENSE_DFT_MAX_SAMPLES``): the mean ``1/K``,
+        ``(2/K)·sin`` and ``(2/K)·cos`` of each harmonic at the sample phases, correctly rounded
+        (as the synthesis).  Its products are as accurate as the FFT's (measured, random forces
+        at K = 32-128: 7e-17 to 1.3e-16 of max|x| against 4e-17 to 7e-17), but constant samples
+        give harmonics of rounding size instead of exact zeros: the product matrices of the
+        Jacobian stay on the FFT.  Built once per basis; never modify it.
+        """
+        if not self._dense:
+            return None
+        T = self.__dict__.get("_ana_dense")
+        if T is None:
+            K = self.n_samples
+            scale = [1.0 / np.longdouble(K)] + [2.0 / np.longdouble(K)] * (2 * self.n_freq)
+            T = np.ascontiguousarray(_synthesis_matrix(self.n_freq, K, scale).T)
+            object.__setattr__(self, "_ana_dense", T)
+        return T
+
     def to_frequency(self, x):
         """Forward AFT half: samples (..., K) -> coefficients (..., n_coef) of the first H harmonics."""
         x = np.asarray(x, dtype=float)
@@ -545,6 +572,16 @@ class FourierBasis:
         np.add(toeplitz, hankel, out=_block_view(o, H, nc))
         return out
 
+    def product_tables(self, swap=False):
+        """The full gather tables ``(idx, sgn)`` of :meth:`product_matrix_from_rfft`, or ``None``.
+
+        Each (2, n_coef, n_coef): ``P = sgn[0]·spectrum[idx[0]] + sgn[1]·spectrum[idx[1]]`` (the
+        Toeplitz and the Hankel part; ``P·Π`` with ``swap``).  Held for ``n_coef <=
+        PM_TABLE_MAX_COEF`` only (``None`` beyond); never modify them.
+        """
+        full = self._pm_full
+        return None if full is None else full[bool(swap)]
+
     def product_matrix_sum(self, spectra, swap, factors):
         """``Σ_t P_t(g_t)·diag(c_t)``: a sum of product matrices with column factors, in one call.
 
@@ -607,74 +644,6 @@ class FourierBasis:
             out += P[t]
         return out
 
-    # --- low-rank product matrices (issue 11, high Nh; lowrank) ---------------------------------
-    def sample_vectors(self, idx):
-        """Synthesis rows and analysis columns of the samples ``idx``: ``P(g)`` in factored form.
-
-        ``P(g) = Σ_j ana[:, j] g_j syn[j]`` over all samples (``K > 2H``: the AFT of the first
-        ``H`` harmonics is exact), so a ``g`` that is non-zero only at ``idx`` gives
-        ``P(g) = ana @ (g[idx, None] * syn)``: rank ``len(idx)``.
-
-        Parameters
-        ----------
-        idx : array_like of int, shape (m,)
-
-        Returns
-        -------
-        ana : ndarray, shape (n_coef, m)
-        syn : ndarray, shape (m, n_coef)
-            ``to_time(a)[idx] = syn @ a``.
-        """
-        idx = np.asarray(idx, dtype=np.intp)
-        K = self.n_samples
-        trig = self.__dict__.get("_sample_trig")
-        if trig is None:  # sin and cos of the K sample phases: a gather instead of m·H sin/cos
-            phase = (2.0 * np.pi / K) * np.arange(K)
-            trig = (np.sin(phase), np.cos(phase))
-            object.__setattr__(self, "_sample_trig", trig)
-        # the phase index k·j reduced exactly in integers, as _synthesis_matrix does
-        m = np.outer(idx, self._k)
-        np.remainder(m, K, out=m)
-        syn = np.empty((idx.size, self.n_coef))
-        syn[:, 0] = 1.0
-        syn[:, 1::2] = trig[0].take(m)
-        syn[:, 2::2] = trig[1].take(m)
-        ana = syn.T * (2.0 / K)
-        ana[0] *= 0.5
-        return ana, syn
-
-    def product_rows_sum(self, syn, values, swap, factors):
-        """The right factor of :meth:`product_matrix_sum` for partials non-zero at a few samples.
-
-        With ``ana, syn = sample_vectors(idx)`` and ``values[t]`` the values of ``g_t`` at
-        ``idx``, ``Σ_t P_t(g_t)·diag(c_t) = ana @ product_rows_sum(syn, values, swap, factors)``.
-
-        Parameters
-        ----------
-        syn : ndarray, shape (m, n_coef)
-        values : ndarray, shape (T, m)
-        swap, factors
-            As in :meth:`product_matrix_sum` (an (n_coef, n_coef) factor holds ``c_t`` in
-            every row; its first row is used).
-
-        Returns
-        -------
-        ndarray, shape (m, n_coef)
-        """
-        swapped = None
-        out = np.zeros(syn.shape)
-        for t, (sw, c) in enumerate(zip(swap, factors)):
-            if sw and swapped is None:
-                swapped = np.empty_like(syn)  # syn·Π: the sin and cos columns of each harmonic swapped
-                swapped[:, 0] = syn[:, 0]
-                swapped[:, 1::2] = syn[:, 2::2]
-                swapped[:, 2::2] = syn[:, 1::2]
-            term = (swapped if sw else syn) * values[t][:, None]
-            if c is not None:
-                term *= c[0] if np.ndim(c) == 2 else c
-            out += term
-        return out
-    # --- end of the low-rank product matrices -------------------------------------------------
 
     def rms(self, a, *, include_mean=True):
         """RMS over one response period from the coefficients (Parseval), shape a.shape[:-1]."""

@@ -1,10 +1,13 @@
 """The evaluation kernel of the common case (hbcore/orbit/harmonic_fast.py) against the general path.
 
 ``HBProblem`` evaluates dense problems of one-DOF symbolic laws by :class:`ScalarKernel`; the
-general assembly stays for everything else.  Both are run here on the same points: the kernel
-does the same numpy operations in the same order, so residual, Jacobian, ``∂R/∂Ω`` and the
-evaluation records agree exactly (measured: bit-identical on every case below, Nh 3-60).  The
-kernel's Jacobian and ``∂R/∂Ω`` are also checked against central differences of its residual.
+general assembly stays for everything else.  Both are run here on the same points.  On an FFT
+basis (here Nh 60, K 256) the kernel does the same numpy operations in the same order: residual,
+Jacobian, ``∂R/∂Ω`` and the evaluation records agree exactly.  On a dense-DFT basis (K <= 128)
+:class:`DenseKernel` takes the same sums by other products (one matrix a frequency, the dense
+analysis matrix): they agree to rounding, relative to the largest entry (measured maxima on
+the cases below beside each tolerance).  The kernel's Jacobian and ``∂R/∂Ω`` are also checked
+against central differences of its residual.
 """
 
 import logging
@@ -14,6 +17,31 @@ import pytest
 
 import hbcore
 from hbcore.elements import ElementForces
+from hbcore.orbit.harmonic_fast import DenseKernel
+
+# DenseKernel against the general path: max |difference| / max |entry| (measured on the cases below)
+ROUNDING = {"residual": 5e-15,   # measured 5.1e-16
+            # P(∂f/∂x') of tanh(v/1e-2): the partial amplifies the rounding of x' (measured 2.1e-14;
+            # 2.1e-15 at the other points)
+            "jacobian": 2e-13,
+            "domega": 3e-15,     # measured 3.2e-16
+            "a_loc": 0.0,        # measured 0 (the same products)
+            "samples": 4e-15,    # measured 3.6e-16
+            "coef": 5e-15,       # measured 5.3e-16
+            # the partials' spectra: ∂f/∂x' of tanh(v/1e-2) amplifies the samples' rounding by
+            # |v|/eps (measured 4.6e-13)
+            "spectrum": 5e-12}
+
+
+def _close(fast, x, y, what):
+    """Exact on the FFT path; within ``ROUNDING[what]`` of the largest entry on the dense one."""
+    if not isinstance(fast._fast, DenseKernel):
+        np.testing.assert_array_equal(x, y)
+        return
+    x, y = np.asarray(x), np.asarray(y)
+    assert x.shape == y.shape
+    if y.size:
+        assert np.max(np.abs(x - y)) <= ROUNDING[what] * np.max(np.abs(y))
 
 
 def _systems():
@@ -57,22 +85,22 @@ def test_kernel_equals_general_path(name, nh, nu):
         a = 0.3 * rng.standard_normal(fast.n_unknowns)
         omega = 0.7 + 0.2 * i
         for method in ("residual", "jacobian", "domega"):
-            # measured: bit-identical (the same operations in the same order)
-            np.testing.assert_array_equal(getattr(fast, method)(a, omega), getattr(general, method)(a, omega))
+            _close(fast, getattr(fast, method)(a, omega), getattr(general, method)(a, omega), method)
         # the records built on demand are the general path's
         for e, g in zip(fast.evaluations(a, omega), general.evaluations(a, omega)):
             assert e.kinds == g.kinds
             for field in ("a_loc", "samples", "coef", "spectrum"):
-                np.testing.assert_array_equal(getattr(e, field), getattr(g, field))
+                _close(fast, getattr(e, field), getattr(g, field), field)
             for field in ("force", "d_x", "d_v", "d_omega"):
                 x, y = getattr(e.forces, field), getattr(g.forces, field)
                 assert (x is None) == (y is None)
                 if x is not None:
-                    np.testing.assert_array_equal(x, y)
+                    # the law at samples within rounding (∂f/∂x' as the spectra: its steepness)
+                    _close(fast, x, y, "spectrum")
         # an evaluation by the general entry points, then the kernel's at the same point
-        np.testing.assert_array_equal(fast.element_coefficients(a, omega + 0.01)[0],
-                                      general.element_coefficients(a, omega + 0.01)[0])
-        np.testing.assert_array_equal(fast.jacobian(a, omega + 0.01), general.jacobian(a, omega + 0.01))
+        _close(fast, fast.element_coefficients(a, omega + 0.01)[0], general.element_coefficients(a, omega + 0.01)[0],
+               "coef")
+        _close(fast, fast.jacobian(a, omega + 0.01), general.jacobian(a, omega + 0.01), "jacobian")
 
 
 @pytest.mark.parametrize("name", sorted(SYSTEMS))
@@ -134,8 +162,8 @@ def test_kernel_chosen_only_for_what_it_covers():
     assert hbcore.HBProblem(spread, basis)._fast is None
     # and the user element's answers are the kernel's for the same law
     a = 0.3 * np.random.default_rng(0).standard_normal(basis.n_coef)
-    np.testing.assert_array_equal(hbcore.HBProblem(user, basis).residual(a, 1.1),
-                                  hbcore.HBProblem(SYSTEMS["duffing"], basis).residual(a, 1.1))
+    kernel = hbcore.HBProblem(SYSTEMS["duffing"], basis)
+    _close(kernel, kernel.residual(a, 1.1), hbcore.HBProblem(user, basis).residual(a, 1.1), "residual")
 
 
 def test_kernel_nonfinite_values_warn_once_and_reach_the_residual(caplog):
@@ -164,5 +192,5 @@ def test_kernel_evaluations_follow_the_point_not_the_callers_array():
     kept = a.copy()
     p.residual(a, 0.8)
     a += 1.0  # the caller reuses its array: ∂R/∂Ω at the cached point is that of `kept`
-    np.testing.assert_array_equal(p.domega(kept, 0.8), general.domega(kept, 0.8))
-    np.testing.assert_array_equal(p.jacobian(kept, 0.8), general.jacobian(kept, 0.8))
+    _close(p, p.domega(kept, 0.8), general.domega(kept, 0.8), "domega")
+    _close(p, p.jacobian(kept, 0.8), general.jacobian(kept, 0.8), "jacobian")

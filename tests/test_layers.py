@@ -31,7 +31,7 @@ LAYERS = {
     "foundation": {"errors", "_validate", "_memory", "_threads", "_io", "_progress", "_parse", "_krylov",
                    "_moved", "_fft", "hookspecs", "stability_method"},
     "results": {"status", "curves", "results", "time_results", "plot", "modal"},
-    "declaration": {"compile", "switching", "elements", "system", "fourier"},
+    "declaration": {"compile", "switching", "elements", "system", "fourier", "fourier_lowrank"},
     "solvers": {"newton", "continuation", "solvers"},
     "orbit": {"orbit"},
     "analysis": {"analysis", "stability", "torus", "timedomain"},

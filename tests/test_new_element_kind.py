@@ -169,7 +169,9 @@ def test_an_element_kind_is_one_adapter_that_every_discretisation_uses(spring_ki
     b = hbcore.FourierBasis(9)
     p, q = hbcore.HBProblem(table, b), hbcore.HBProblem(ref, b)
     a = 0.3 * np.random.default_rng(4).standard_normal(p.n_unknowns)
-    np.testing.assert_allclose(p.residual(a, 1.4), q.residual(a, 1.4), rtol=0, atol=1e-15)  # measured 0 (the same samples, the same FFT)
+    # measured 1.1e-15 of entries up to 82 (the symbolic law on the small-problem kernel: its dense
+    # analysis and synthesis products against the general path's FFT)
+    np.testing.assert_allclose(p.residual(a, 1.4), q.residual(a, 1.4), rtol=0, atol=1e-14)
     np.testing.assert_allclose(p.jacobian(a, 1.4, dense=True), q.jacobian(a, 1.4, dense=True), rtol=0,
                                atol=1e-14)  # measured 1.8e-15 (x³, x⁵ evaluated apart)
     sol, sref = hbcore.solve(table, 1.4, b), hbcore.solve(ref, 1.4, b)

@@ -294,7 +294,9 @@ def test_simulate_never_calls_an_unstable_orbit_the_steady_state():
     ts = hbcore.simulate(s, omega, x0=y0, transient_periods=0)
     assert ts.status == "UNSTABLE" and not ts.success
     assert "unstable periodic orbit" in ts.message
-    assert ts.rms == pytest.approx(mid.rms, rel=1e-12)  # measured 1.0e-13
+    # the start's rounding grows by the multiplier 1.297 a period along the unstable orbit:
+    # measured 1.0e-13 (cf79047), 1.5e-11 (the small-problem kernel's HB point, 1e-16 apart)
+    assert ts.rms == pytest.approx(mid.rms, rel=1e-10)
     assert np.max(np.abs(ts.multipliers)) == pytest.approx(hill.max_modulus, rel=5e-9)  # 1.2967; measured 5.4e-10
     rest = hbcore.simulate(s, omega)  # from rest: the small stable orbit
     assert rest.status == "PERIODIC" and rest.success

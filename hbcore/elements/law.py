@@ -392,6 +392,29 @@ class Nonlinearity(Element):
             out = [None if o is None else o * qs for o in out]
         return out, phi
 
+    def partials_function(self):
+        """``fn(x, v, grid) -> [f, f_x, f_v, f_Ω]`` (``None`` for identically zero partials) on AFT grids.
+
+        The values of :meth:`evaluate_unchecked` without the :class:`~hbcore.ElementForces`
+        record and its nested calls, for an assembly that evaluates one law many times a second
+        (``hbcore.orbit.harmonic_fast``).  A law without load phase, sampled load or constant
+        entries calls its compiled code directly; any other law goes through
+        :meth:`evaluate_unchecked`'s own steps.
+        """
+        c = self._compiled
+        if (type(self)._outputs is not Nonlinearity._outputs or c.uses_phase or self._q_numeric is not None
+                or any(c.constant[k] for k in c.live)):
+            return lambda x, v, grid: self._outputs(x, v, grid)[0]
+        fn, live, names = c.code, c.live, self.param_names
+
+        def partials(x, v, grid):
+            params = self.params
+            out = [None, None, None, None]
+            for k, o in zip(live, fn(x, v, 0.0, grid.omega, *[params[k] for k in names])):
+                out[k] = o
+            return out
+        return partials
+
     def evaluate_unchecked(self, x, v, grid):
         """:meth:`evaluate` on an AFT grid (``grid.key`` set) without the finiteness check, for an
         assembly that checks the transformed forces itself and calls :meth:`evaluate` (same values,

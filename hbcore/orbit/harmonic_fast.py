@@ -6,11 +6,12 @@ residual, the Jacobian and ``∂R/∂Ω`` are a few numpy calls each, and at sma
 unknowns) the Python around the calls (the general assembly's per-element dispatch, the
 :class:`~hbcore.ElementForces` and :class:`~hbcore.orbit.harmonic_terms.Evaluation` records, the
 all-zero ``∂R/∂Ω`` terms) cost more than the arithmetic.  :class:`ScalarKernel` is chosen once,
-at construction (:meth:`ScalarKernel.build`), and evaluates those problems with the same numpy
-operations in the same order as the general path (the same values bit for bit, up to the sign of
-a zero: tested); the records are built only when something asks for them (``evaluations``,
-``element_samples``, low-rank changes, Hill stability).  Everything it does not cover stays
-with the general path.
+at construction (:meth:`ScalarKernel.build`); the records are built only when something asks
+for them (``evaluations``, ``element_samples``, low-rank changes, Hill stability).  On an FFT
+basis it does the general path's numpy operations in the same order (the same values bit for
+bit, up to the sign of a zero: tested); on a dense-DFT basis (``K <= 128``) with a dense linear
+Jacobian, :class:`DenseKernel` takes the same sums by fewer, larger products (equal to rounding:
+tested).  Everything else stays with the general path.
 """
 
 import math
@@ -22,7 +23,7 @@ from ..elements import ElementForces, Nonlinearity
 from .harmonic_linear import LINEAR_CSR_MIN_UNKNOWNS, SWAP, full_factor
 from .harmonic_terms import Evaluation
 
-__all__ = ["ScalarKernel"]
+__all__ = ["DenseKernel", "ScalarKernel"]
 
 _SUM = np.add.reduce
 _RFFT = bare_pocketfft()[0]  # FourierBasis.half_spectrum's kernel, without its argument checks
@@ -55,6 +56,9 @@ class ScalarKernel:
         """The kernel of ``problem``, or ``None`` when the general path must evaluate it."""
         if problem.sparse or problem.multi_inputs or not all(_plain_law(p) for p in problem._plans):
             return None
+        if (problem.basis.dense_synthesis is not None and problem._lin_nz is not None
+                and problem.n_unknowns < LINEAR_CSR_MIN_UNKNOWNS):
+            return DenseKernel(problem)
         return cls(problem)
 
     def __init__(self, problem):
@@ -135,13 +139,16 @@ class ScalarKernel:
             self.lin = lin[:4] + (factors,)
         return factors
 
+    def _grid(self, omega):
+        """The problem's AFT grid at ``omega`` (kept by the problem for the last Ω)."""
+        grid = self.problem._grid
+        return grid if grid is not None and grid.omega == omega else self.problem.grid(omega)
+
     def run(self, a, key):
         """Evaluate at ``a`` (float ndarray (n,)) and ``key = (a.tobytes(), Ω)``; sets the problem's cache key."""
         pb = self.problem
         omega = key[1]
-        grid = pb._grid
-        if grid is None or grid.omega != omega:
-            grid = pb.grid(omega)
+        grid = self._grid(omega)
         lin = self._lin(omega)
         nc = self.n_coef
         one = self.one
@@ -324,3 +331,251 @@ class ScalarKernel:
             else:
                 nonbal[p.d * nc:(p.d + 1) * nc] += coef
         return dR if nonbal is None else dR + nonbal
+
+
+
+
+class DenseKernel(ScalarKernel):
+    """:class:`ScalarKernel` of a small problem (dense DFT basis, dense linear Jacobian): one product a point.
+
+    At ``Nh = 10`` (21 unknowns, 64 samples) a numpy call costs more than its arithmetic, so
+    everything linear in the unknowns is one product ``M·a``, ``M`` kept for the last ``Ω``: it
+    stacks the linear Jacobian ``J(Ω) = K + ΩC + Ω²M``, ``∂J/∂Ω = C + 2ΩM`` and, per (DOF,
+    weight) of the elements, the synthesis of ``x``, of ``x'`` at ``Ω`` and of ``x'`` at unit
+    frequency.  The laws are called through :meth:`~hbcore.Nonlinearity.partials_function`, the
+    force coefficients are one product with the dense analysis matrix
+    (:attr:`~hbcore.FourierBasis.dense_analysis`).  The partials are transformed by the FFT when
+    a Jacobian asks (their product matrices keep the FFT's exact zeros for constant samples):
+    ``∂f/∂x'`` times ``Ω`` into the FFT, the column factors of ``D`` folded into the gather
+    table's signs, one gather into a kept buffer.  ``∂R/∂Ω`` is the linear part from ``M·a``
+    plus the elements' ``∂f/∂x'·x'(Ω = 1) (+ ∂f/∂Ω)``, from the samples already there.
+
+    The values are the general path's up to rounding (the same sums, other products and
+    another order; tests/test_fast_kernel.py states the measured difference).
+    """
+
+    __slots__ = ("M", "omega", "w", "lin_vals", "lin_idx", "v_views", "ana_T", "out", "laws", "rows",
+                 "jplans", "uf", "full_tables")
+
+    def __init__(self, problem):
+        super().__init__(problem)
+        n, nc, K = problem.n_unknowns, self.n_coef, self.n_samples
+        E = self.synthesis
+        # x' at unit frequency: (D·a)·E = a·Ev0 with Ev0[j] = dvec[swap j]·E[swap j]
+        Ev0 = (self.dvec[:, None] * E)[self.swap]
+        groups = []  # the distinct (DOF, weight) of the elements: one set of samples each
+        self.rows = []
+        for p in self.plans:
+            if (p.d, p.wd) not in groups:
+                groups.append((p.d, p.wd))
+            self.rows.append(2 * n + 3 * K * groups.index((p.d, p.wd)))
+        # rows: J (n), ∂J/∂Ω (n), then per group x, x'(Ω), x'(Ω = 1) (K each)
+        self.M = M = np.zeros((2 * n + 3 * K * len(groups), n))
+        self.v_views = []
+        for g, (d, wd) in enumerate(groups):
+            r = 2 * n + 3 * K * g
+            cols = slice(d * nc, (d + 1) * nc)
+            M[r:r + K, cols] = (E * wd).T
+            M[r + 2 * K:r + 3 * K, cols] = (Ev0 * wd).T
+            self.v_views.append((M[r + 2 * K:r + 3 * K], M[r + K:r + 2 * K]))
+        self.omega = None
+        # J and ∂J/∂Ω at the linear Jacobian's structural non-zeros, one product with (1, Ω, Ω²):
+        # rows (k, c, m) give k + Ωc + Ω²m, rows (c, 2m, 0) give c + 2Ωm
+        nz = problem._lin_nz
+        k, c, m = problem._lin_vals
+        self.lin_idx = np.concatenate([nz, nz + n * n])
+        self.lin_vals = np.concatenate([np.stack([k, c, m], axis=1), np.stack([c, 2.0 * m, np.zeros_like(m)], axis=1)])
+        self.w = np.ones(3)
+        self.ana_T = self.basis.dense_analysis
+        self.out = self.uf = None
+        self.laws = [p.element.partials_function() for p in self.plans]
+        self.jplans = [None] * len(self.plans)  # per element: its Jacobian's gather (on the first Jacobian)
+        full = (self.basis.product_tables(False), self.basis.product_tables(True))
+        self.full_tables = None if full[0] is None else full
+
+    # ------------------------------------------------------------------ evaluation
+    def _at_omega(self, omega):
+        """Fill ``M`` for ``omega``."""
+        w = self.w
+        w[1] = omega
+        w[2] = omega * omega
+        self.M.ravel().put(self.lin_idx, self.lin_vals.dot(w))
+        for v0, v in self.v_views:
+            np.multiply(v0, omega, out=v)
+        self.omega = omega
+        self.uf = None
+
+    def run(self, a, key):
+        """Evaluate at ``a`` (float ndarray (n,)) and ``key = (a.tobytes(), Ω)``; sets the problem's cache key."""
+        pb = self.problem
+        omega = key[1]
+        grid = self._grid(omega)
+        if self.omega != omega:
+            self._at_omega(omega)
+        K2 = 2 * self.n_samples
+        out = self.M.dot(a)
+        R = out[:pb.n_unknowns]
+        R -= pb._forcing_flat
+        T = self.ana_T
+        state = []
+        for p, r, law in zip(self.plans, self.rows, self.laws):
+            samples = out[r:r + K2].reshape(2, -1)
+            if not p.checked:
+                pb._check_forces(p, p.unchecked(samples[0], samples[1], grid))
+            parts = law(samples[0], samples[1], grid)
+            bcoef = parts[0].dot(T)
+            if self.one:
+                R += bcoef if p.wd == 1.0 else p.wd * bcoef
+            else:
+                d = p.d * self.n_coef
+                R[d:d + self.n_coef] += bcoef if p.wd == 1.0 else p.wd * bcoef
+            state.append((p, r, samples, parts, bcoef))
+        if not math.isfinite(R.dot(R)):
+            # the law's own check (its warning, once); a sum of squares beyond 1e308 is
+            # confirmed finite there
+            for p, r, samples, parts, bcoef in state:
+                p.evaluate(samples[0], samples[1], grid)
+        self.state, self.R, self.grid, self.out = state, R, grid, out
+        pb._cache_key = key
+        pb._cache = None  # the records, on demand (records())
+
+    def _kinds(self, p, parts):
+        present = (parts[1] is not None, parts[2] is not None, False)
+        kinds = p.kinds.get(present)
+        if kinds is None:
+            kinds = p.kinds[present] = tuple(k for k, there in zip(_PARTIALS, present) if there)
+        return kinds
+
+    def records(self):
+        """The problem's evaluation cache ``(A, R, per, grid, None)`` of the last :meth:`run`."""
+        pb = self.problem
+        per = [None] * len(pb.elements)
+        A = np.frombuffer(pb._cache_key[0], dtype=float).reshape(self.n_dof, self.n_coef)  # (read-only, as cached)
+        K = self.n_samples
+        for p, r, samples, parts, bcoef in self.state:
+            kinds = self._kinds(p, parts)
+            stack = np.empty((len(kinds), K))
+            for j, g in enumerate(g for g in parts[1:3] if g is not None):
+                stack[j] = g  # (a scalar partial broadcasts into its row)
+            per[p.index] = Evaluation(np.multiply(A[p.d], p.wd), samples.copy(), ElementForces(*parts), bcoef, None,
+                                      self.basis.half_spectrum(stack), kinds, False)
+        return (A, self.R.reshape(self.n_dof, self.n_coef), per, self.grid, None)
+
+    # ------------------------------------------------------------------ protocol
+    def _jplan(self, i, p, kinds):
+        """Element ``i``'s Jacobian gather ``[kinds, idx, sgn, Ω, sgn at Ω]``.
+
+        ``idx`` and ``sgn`` (T, 2, n_coef, n_coef) read the full product tables of the terms'
+        spectra (T, L) flattened; the swapped (``∂f/∂x'``) term's ``sgn`` carries the column
+        factors ``u/Ω`` of ``ΩD``, its ``Ω`` the last one (kept for the last Ω)."""
+        swap = SWAP[kinds]
+        full = self.full_tables
+        L = 2 * (self.n_samples // 2 + 1)
+        idx = np.stack([full[sw][0] + t * L for t, sw in enumerate(swap)])
+        sgn = np.stack([full[sw][1] * self.full_ou if sw else full[sw][1] for sw in swap])
+        jp = self.jplans[i] = [kinds, idx, sgn, None, None]
+        return jp
+
+    def _block(self, i, p, parts, omega):
+        """``w_d²·(P(∂f/∂x) + P(∂f/∂x')·ΩD)`` of element ``i``, a fresh array, or ``None`` without partials."""
+        jp = self.jplans[i]
+        kinds = jp[0] if jp is not None else self._kinds(p, parts)
+        if jp is None or jp[0] != kinds:
+            if not kinds:
+                return None
+            if self.full_tables is None:  # n_coef beyond PM_TABLE_MAX_COEF: the strided assembly
+                return self._strided_block(p, kinds, parts, omega)
+            jp = self._jplan(i, p, kinds)
+        fx, fv = parts[1], parts[2]
+        if jp[3] != omega:
+            if fv is None:
+                jp[4] = jp[2]
+            else:
+                jp[4] = jp[2] * omega if fx is None else np.concatenate((jp[2][:1], jp[2][1:] * omega))
+            jp[3] = omega
+        if fx is None or fv is None:
+            spec = _RFFT(fv if fx is None else fx)
+        else:
+            stack = np.empty((2, self.n_samples))
+            stack[0] = fx
+            stack[1] = fv
+            spec = _RFFT(stack)
+        flat = spec.view(float).ravel()
+        if not math.isfinite(flat.dot(flat)):
+            r, K = self.rows[i], self.n_samples
+            p.evaluate(self.out[r:r + K], self.out[r + K:r + 2 * K], self.grid)  # the law's warning, once
+        g = flat.take(jp[1])  # (T, 2, n_coef, n_coef): the Toeplitz and Hankel part of each term
+        g *= jp[4]
+        blk = g[0, 0]
+        blk += g[0, 1]
+        if len(kinds) == 2:
+            blk += g[1, 0]
+            blk += g[1, 1]
+        return blk if p.wd == 1.0 else (p.wd * p.wd) * blk
+
+    def _strided_block(self, p, kinds, parts, omega):
+        swap = SWAP[kinds]
+        if self.uf is None:
+            self.uf = self.full_ou * omega
+        stack = np.empty((len(kinds), self.n_samples))
+        for j, g in enumerate(g for g in parts[1:3] if g is not None):
+            stack[j] = g
+        blk = self.basis.product_matrix_sum(_RFFT(stack).view(float), swap, tuple(self.uf if sw else None for sw in swap))
+        return blk if p.wd == 1.0 else (p.wd * p.wd) * blk
+
+    def jacobian(self, a, omega):
+        omega = self._at(a, omega)
+        n = self.problem.n_unknowns
+        Jlin = self.M[:n]
+        J = None
+        nc = self.n_coef
+        for i, (p, r, samples, parts, bcoef) in enumerate(self.state):
+            blk = self._block(i, p, parts, omega)
+            if blk is None:
+                continue
+            if self.one:
+                if J is None:
+                    J = blk  # fresh: the linear part is added into it
+                    J += Jlin
+                else:
+                    J += blk
+            else:
+                if J is None:
+                    J = Jlin.copy()
+                J[p.d * nc:(p.d + 1) * nc, p.d * nc:(p.d + 1) * nc] += blk
+        return Jlin.copy() if J is None else J
+
+    def domega(self, a, omega):
+        self._at(a, omega)
+        n = self.problem.n_unknowns
+        K = self.n_samples
+        nc = self.n_coef
+        out = self.out
+        dR = None
+        T = self.ana_T
+        for p, r, samples, parts, bcoef in self.state:
+            fv, fo = parts[2], parts[3]
+            if fv is None and fo is None:
+                continue  # its ∂b/∂Ω is the transform of zeros: exact zeros
+            if fv is not None:
+                g = fv * out[r + 2 * K:r + 3 * K]  # ∂f/∂x' · ∂x'/∂Ω (x' at unit frequency)
+                if fo is not None:
+                    g += fo
+            else:
+                g = np.asarray(fo, dtype=float)
+            if fo is not None and not math.isfinite(_SUM(fo)):
+                p.evaluate(samples[0], samples[1], self.grid)  # the law's warning, once
+            coef = g.dot(T)
+            if p.wd != 1.0:
+                coef *= p.wd
+            if self.one:
+                if dR is None:
+                    dR = coef
+                    dR += out[n:2 * n]
+                else:
+                    dR += coef
+            else:
+                if dR is None:
+                    dR = out[n:2 * n].copy()
+                dR[p.d * nc:(p.d + 1) * nc] += coef
+        return out[n:2 * n].copy() if dR is None else dR
