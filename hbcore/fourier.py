@@ -30,6 +30,7 @@ The DFT of ``K`` samples folds frequency ``m`` onto ``|m - jK|``, so the first `
 exact iff ``K > (p + 1)H + H_q``.  ``K >= 2H + 1`` is needed to represent the basis at all.
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,7 +157,7 @@ def _set_tables(basis, H, K):
     dense = K <= DENSE_DFT_MAX_SAMPLES
     put("_dense", dense)
     if dense:
-        put("_syn_mat", _synthesis_matrix(H, K))
+        put("_syn_mat", _shared_matrix(H, K, False))
     if 2 * H + 1 <= PM_TABLE_MAX_COEF:
         put("_pm_full", tuple(_full_tables(basis, H, swap) for swap in (False, True)))
     else:
@@ -182,6 +183,21 @@ def _synthesis_matrix(H, K, scale=None):
     if scale is not None:
         syn *= np.asarray(scale, dtype=np.longdouble)[:, None]
     return syn.astype(float)
+
+
+@functools.lru_cache(maxsize=32)
+def _shared_matrix(H, K, analysis):
+    """:func:`_synthesis_matrix` (``analysis``: scaled by 1/K, 2/K and transposed, (K, 2H+1)) of
+    ``(H, K)``, built once per process and read-only: every basis of that size shares it (a sweep
+    or continuation builds its basis and problems per call; the longdouble sines cost ~0.2 ms a
+    matrix at K = 64, a tenth of a Nh = 10 continuation's problem set-up)."""
+    if analysis:
+        scale = [1.0 / np.longdouble(K)] + [2.0 / np.longdouble(K)] * (2 * H)
+        M = np.ascontiguousarray(_synthesis_matrix(H, K, scale).T)
+    else:
+        M = _synthesis_matrix(H, K)
+    M.setflags(write=False)
+    return M
 
 
 def _strided_parts(g, H, nc):
@@ -421,9 +437,7 @@ class FourierBasis(LowRankProducts):
             return None
         T = self.__dict__.get("_ana_dense")
         if T is None:
-            K = self.n_samples
-            scale = [1.0 / np.longdouble(K)] + [2.0 / np.longdouble(K)] * (2 * self.n_freq)
-            T = np.ascontiguousarray(_synthesis_matrix(self.n_freq, K, scale).T)
+            T = _shared_matrix(self.n_freq, self.n_samples, True)
             object.__setattr__(self, "_ana_dense", T)
         return T
 
