@@ -11,7 +11,10 @@ events and element energies) in two child processes, one with an older revision'
 every recorded number: the curve's fields and, point by point, each solution's coefficients and
 its Newton residual history (``residual_norms``, one entry per iterate).  Wall-clock fields are
 left out.  Prints per case the largest absolute difference and whether every field is
-bit-identical.
+bit-identical; then, over every curve's solution points, the largest coefficient difference of
+the converged points and whether their iteration counts are the same (issue 22's rule: within
+1e-12 or the same Newton iterates), apart from the last iterates of the points that did not
+converge (not answers: any reordering of floating-point work moves them).
 
     python benchmarks/compare_drivers.py [--old REV]
 """
@@ -271,6 +274,39 @@ def _count(v):
     return np.asarray(v).size if isinstance(v, np.ndarray) else 1
 
 
+def _points_summary(before, after):
+    """Issue 22's rule on the recorded solution points of every curve: ``(converged, unconverged)``.
+
+    ``converged``: ``(count, largest coefficient difference, [(case, index, old, new) of iteration
+    counts or residual-history lengths that differ])`` over points CONVERGED on the old side (a
+    point converged there and not here counts as an infinite difference); ``unconverged``: the
+    count of the others (their last iterates are not answers, and any reordering of
+    floating-point work moves them: their differences are in the per-case lines).
+    """
+    n_ok = n_bad = 0
+    d_ok = d_bad = 0.0
+    counts = []
+    for name, rec in before.items():
+        new = after.get(name)
+        if not isinstance(rec, dict) or not isinstance(new, dict) or "points" not in rec:
+            continue
+        for i, (p, q) in enumerate(zip(rec["points"], new.get("points", []))):
+            if not (isinstance(p, dict) and isinstance(q, dict)):
+                continue
+            if p["status"] != "CONVERGED":
+                n_bad += 1
+                continue
+            x, y = np.asarray(p["x"]), np.asarray(q["x"])
+            if x.shape != y.shape or q["status"] != "CONVERGED":
+                d = np.inf
+            else:  # a NaN on one side only is a difference (np.max of NaN would hide it)
+                d = 0.0 if np.array_equal(x, y, equal_nan=True) else float(np.nan_to_num(np.max(np.abs(x - y)), nan=np.inf))
+            n_ok, d_ok = n_ok + 1, max(d_ok, d)
+            if p["n_iter"] != q["n_iter"] or len(p["history"]) != len(q["history"]):
+                counts.append((name, i, p["n_iter"], q["n_iter"]))
+    return (n_ok, d_ok, counts), n_bad
+
+
 def main(old):
     before, after = old_and_new(ROOT, old, _child, ["hbcore", "plugins"])
     print(f"revision {old} vs this tree ({ROOT})")
@@ -284,6 +320,12 @@ def main(old):
         for where, what in report[:8]:
             print(f"    {where}: {what}")
     print(f"largest difference over all cases: {worst:.1e}")
+    (n_ok, d_ok, counts), n_bad = _points_summary(before, after)
+    print(f"converged points: {n_ok}, largest coefficient difference {d_ok:.1e}, "
+          f"{len(counts)} with another iteration count{': ' + str(counts[:5]) if counts else ''}")
+    print(f"points that did not converge (not answers; their differences are in the lines above): {n_bad}")
+    met = d_ok <= 1e-12 and not counts
+    print(f"converged points within 1e-12 with the same iteration counts (issue 22's rule): {'yes' if met else 'NO'}")
 
 
 if __name__ == "__main__":
