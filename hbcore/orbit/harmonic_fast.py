@@ -39,6 +39,24 @@ def _plain_law(plan):
             and t.evaluate_unchecked is Nonlinearity.evaluate_unchecked)
 
 
+def _kinds(p, fx, fv):
+    """The names of the partials present (``fx``, ``fv`` not ``None``) of plan ``p``, cached on the plan."""
+    present = (fx is not None, fv is not None, False)
+    kinds = p.kinds.get(present)
+    if kinds is None:
+        kinds = p.kinds[present] = tuple(k for k, there in zip(_PARTIALS, present) if there)
+    return kinds
+
+
+def _partial_rows(parts, K):
+    """The present partials of ``parts = [f, f_x, f_v, f_Ω]`` as rows (T, K); a scalar broadcasts into its row."""
+    present = [g for g in parts[1:3] if g is not None]
+    stack = np.empty((len(present), K))
+    for j, g in enumerate(present):
+        stack[j] = g
+    return stack
+
+
 class ScalarKernel:
     """Residual, Jacobian and ``∂R/∂Ω`` of a dense problem of one-DOF symbolic laws (module docstring).
 
@@ -184,10 +202,7 @@ class ScalarKernel:
             if not p.checked:
                 pb._check_forces(p, forces)
             f, fx, fv, fo = forces.force, forces.d_x, forces.d_v, forces.d_omega
-            present = (fx is not None, fv is not None, False)
-            kinds = p.kinds.get(present)
-            if kinds is None:
-                kinds = p.kinds[present] = tuple(k for k, there in zip(_PARTIALS, present) if there)
+            kinds = _kinds(p, fx, fv)
             parts = [f]
             if fx is not None:
                 parts.append(fx)
@@ -333,8 +348,6 @@ class ScalarKernel:
         return dR if nonbal is None else dR + nonbal
 
 
-
-
 class DenseKernel(ScalarKernel):
     """:class:`ScalarKernel` of a small problem (dense DFT basis, dense linear Jacobian): one product a point.
 
@@ -439,13 +452,6 @@ class DenseKernel(ScalarKernel):
         pb._cache_key = key
         pb._cache = None  # the records, on demand (records())
 
-    def _kinds(self, p, parts):
-        present = (parts[1] is not None, parts[2] is not None, False)
-        kinds = p.kinds.get(present)
-        if kinds is None:
-            kinds = p.kinds[present] = tuple(k for k, there in zip(_PARTIALS, present) if there)
-        return kinds
-
     def records(self):
         """The problem's evaluation cache ``(A, R, per, grid, None)`` of the last :meth:`run`."""
         pb = self.problem
@@ -453,12 +459,9 @@ class DenseKernel(ScalarKernel):
         A = np.frombuffer(pb._cache_key[0], dtype=float).reshape(self.n_dof, self.n_coef)  # (read-only, as cached)
         K = self.n_samples
         for p, r, samples, parts, bcoef in self.state:
-            kinds = self._kinds(p, parts)
-            stack = np.empty((len(kinds), K))
-            for j, g in enumerate(g for g in parts[1:3] if g is not None):
-                stack[j] = g  # (a scalar partial broadcasts into its row)
+            spectra = self.basis.half_spectrum(_partial_rows(parts, K))
             per[p.index] = Evaluation(np.multiply(A[p.d], p.wd), samples.copy(), ElementForces(*parts), bcoef, None,
-                                      self.basis.half_spectrum(stack), kinds, False)
+                                      spectra, _kinds(p, parts[1], parts[2]), False)
         return (A, self.R.reshape(self.n_dof, self.n_coef), per, self.grid, None)
 
     # ------------------------------------------------------------------ protocol
@@ -479,7 +482,7 @@ class DenseKernel(ScalarKernel):
     def _block(self, i, p, parts, omega):
         """``w_d²·(P(∂f/∂x) + P(∂f/∂x')·ΩD)`` of element ``i``, a fresh array, or ``None`` without partials."""
         jp = self.jplans[i]
-        kinds = jp[0] if jp is not None else self._kinds(p, parts)
+        kinds = jp[0] if jp is not None else _kinds(p, parts[1], parts[2])
         if jp is None or jp[0] != kinds:
             if not kinds:
                 return None
@@ -517,10 +520,8 @@ class DenseKernel(ScalarKernel):
         swap = SWAP[kinds]
         if self.uf is None:
             self.uf = self.full_ou * omega
-        stack = np.empty((len(kinds), self.n_samples))
-        for j, g in enumerate(g for g in parts[1:3] if g is not None):
-            stack[j] = g
-        blk = self.basis.product_matrix_sum(_RFFT(stack).view(float), swap, tuple(self.uf if sw else None for sw in swap))
+        blk = self.basis.product_matrix_sum(_RFFT(_partial_rows(parts, self.n_samples)).view(float), swap,
+                                            tuple(self.uf if sw else None for sw in swap))
         return blk if p.wd == 1.0 else (p.wd * p.wd) * blk
 
     def jacobian(self, a, omega):
