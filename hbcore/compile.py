@@ -95,6 +95,40 @@ class _Printer(NumPyPrinter):
         return super()._print_Pow(expr, rational=rational)
 
 
+class _KernelPrinter(_Printer):
+    """:class:`_Printer` with floats printed to round trip (``repr``): the kernel's code has the
+    law's parameters substituted as numbers (sympy's own printing keeps 15 digits)."""
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+
+def _shared_squares(exprs):
+    """``sympy.cse`` of ``exprs`` with the square of a symbol shared by its higher integer powers.
+
+    A law and its ``∂f/∂x`` often hold ``x**3`` and ``x**2`` (Duffing): with ``s = x**2``
+    computed once, ``x**3`` is ``s*x``, one product instead of two (the same product
+    ``(x*x)*x`` the ``(x*x*x)`` of :class:`_Printer` takes).
+    """
+    exprs = list(exprs)
+    powers = {}
+    for e in exprs:
+        for pw in e.atoms(sympy.Pow):
+            if pw.base.is_Symbol and pw.exp.is_Integer and pw.exp >= 2:
+                powers.setdefault(pw.base, set()).add(int(pw.exp))
+    first = []
+    for base in sorted(powers, key=str):
+        exps = powers[base]
+        if 2 not in exps or len(exps) < 2:
+            continue
+        sq = sympy.Dummy(f"{base}2")
+        table = {base**n: sq**(n // 2) * base**(n % 2) for n in exps}
+        exprs = [e.xreplace(table) for e in exprs]
+        first.append((sq, base**2))
+    reps, red = sympy.cse(exprs)
+    return first + reps, red
+
+
 def _lambdify(args, expr, printer=None):
     """``sympy.lambdify`` to numpy with common-subexpression elimination (and ``printer``)."""
     if printer is None:
@@ -142,6 +176,7 @@ class CompiledLaw:
         self._outputs = tuple(_printable(outputs[k]) for k in self._live)
         self._fn = _lambdify(self._args, self._outputs)
         self._code = None
+        self._kernel = {}
         self._dparam = {}
 
     @property
@@ -156,6 +191,42 @@ class CompiledLaw:
         if self._code is None:
             self._code = _lambdify(self._args, self._outputs, _Printer)
         return self._code
+
+    def kernel_code(self, param_values):
+        """``(fn, factors)`` of the small-problem kernel for these parameter values, or ``None``.
+
+        ``fn(x, w, omega)`` returns the ``live`` outputs (see :meth:`partials`) at samples ``x``
+        and ``w = x'/Ω`` (the velocity at unit frequency: ``v = Ω·w``), each divided by its
+        numeric factor ``factors[i]``: output ``i`` is ``factors[i]·fn(...)[i]``.  The parameters
+        are substituted as numbers (printed to round trip) and the factors pulled out of the
+        expressions, so the kernel folds them into its constant matrices instead of a product
+        a sample; the square of ``x`` or ``v`` is shared by their higher powers
+        (:func:`_shared_squares`).  The values are those of :meth:`partials` to rounding.
+        ``None`` for a law with load phase or with a live entry constant at these values (the
+        kernel's other path).  Built on first use per parameter tuple.
+        """
+        key = tuple(float(p) for p in param_values)
+        if key in self._kernel:
+            return self._kernel[key]
+        if self.uses_phase or any(self.constant[k] for k in self._live):
+            self._kernel[key] = None
+            return None
+        subs = {s: sympy.Float(p) for s, p in zip(self.param_symbols, key)}
+        subs[_V] = _OMEGA * _V
+        factors, exprs = [], []
+        for o in self._outputs:
+            o = o.xreplace(subs)
+            if not o.has(_X, _V):  # constant at these parameter values (``0*x**3``): a scalar
+                self._kernel[key] = None
+                return None
+            c, g = sympy.factor_terms(o).as_coeff_Mul()
+            if c == 1 or not c.is_Number or not g.has(_X, _V, _OMEGA):
+                c, g = sympy.Integer(1), o
+            factors.append(float(c))
+            exprs.append(g)
+        fn = sympy.lambdify((_X, _V, _OMEGA), exprs, modules="numpy", cse=_shared_squares, printer=_KernelPrinter)
+        out = self._kernel[key] = (fn, tuple(factors))
+        return out
 
     def partials(self, x, v, phi, omega, param_values):
         """``(f, f_x, f_v, f_omega)`` with ``None`` for the partials that vanish identically.

@@ -61,7 +61,11 @@ def _systems():
     two_dof = hbcore.System(M, 0.02 * K + 0.01 * M, K, forcing={"cos": {1: [0.3, 0.1]}}, nonlinearities=[
         hbcore.Nonlinearity("0.5*x**3", direction=[0.0, 2.0]),
         hbcore.Nonlinearity("0.2*tanh(v/0.01) + cos(phi)*x", direction=[1.0, 0.0])])
-    return {"duffing": duffing, "friction": friction, "mixed": mixed, "two_dof": two_dof}
+    # the benchmarks' friction law: a time-invariant tanh, called through its kernel code (x' = Ω·w inside)
+    tanh = hbcore.System(1.0, 0.14, 1.0, forcing={"sin": {1: 1.0}}, nonlinearities=[
+        hbcore.Nonlinearity.product(v="tanh(v/eps)", q="0.6", params={"eps": 1e-2}),
+        hbcore.Nonlinearity("x**4 - 0.3*x**2*v + 2.5*v**3")])
+    return {"duffing": duffing, "friction": friction, "mixed": mixed, "two_dof": two_dof, "tanh": tanh}
 
 
 SYSTEMS = _systems()
@@ -126,6 +130,26 @@ def test_kernel_jacobian_and_domega_match_finite_differences(name):
     fd_om = richardson(lambda h: p.residual(a, omega + h))
     # measured 1.0e-11 to 2.2e-11 of the largest entry
     assert np.max(np.abs(fd_om - dR)) < 2e-10 * np.max(np.abs(dR))
+
+
+@pytest.mark.parametrize("law, factors", [
+    (hbcore.Nonlinearity("0.1*x**3"), (0.1, 0.3)),
+    (hbcore.Nonlinearity("0.1*x**3 + 0.05*x*v + 0.01*omega*x"), (1.0, 1.0, 0.05, 0.01)),
+    (hbcore.Nonlinearity.product(v="tanh(v/eps)", q="0.6", params={"eps": 1e-2}), (0.6, 60.0)),
+    (hbcore.Nonlinearity("x**4 - 0.3*x**2*v + 2.5*v**3"), (1.0, 1.0, 1.0))])
+def test_kernel_code_is_the_law_with_its_factors_pulled_out(law, factors):
+    fn, live, fac = law.kernel_code()
+    np.testing.assert_allclose(fac, factors, rtol=1e-15)
+    rng = np.random.default_rng(0)
+    x, w, omega = rng.standard_normal(64), 0.3 * rng.standard_normal(64), 1.3
+    ref = law._compiled.partials(x, omega * w, 0.0, omega, [law.params[k] for k in law.param_names])
+    for g, k, c in zip(fn(x, w, omega), live, fac):
+        # the same expressions to rounding: measured 0 to 1.8e-16 of the largest value
+        assert np.max(np.abs(c * g - ref[k])) <= 2e-15 * np.max(np.abs(ref[k]))
+    # a law with load phase or a constant partial keeps the other path
+    assert hbcore.Nonlinearity("0.3*x + 0.1*cos(phi)").kernel_code() is None
+    assert hbcore.Nonlinearity("0.3*x + v**3").kernel_code() is None
+    assert hbcore.Nonlinearity("k*x**3", params={"k": 0.0}).kernel_code() is None
 
 
 class _Cubic(hbcore.Element):

@@ -415,6 +415,23 @@ class Nonlinearity(Element):
             return out
         return partials
 
+    def kernel_code(self):
+        """``(fn, live, factors)`` for the small-problem kernel, or ``None`` (then :meth:`partials_function`).
+
+        ``fn(x, w, omega)`` at the position samples ``x`` and the velocity samples at unit
+        frequency ``w = x'/Ω`` returns the live outputs (``live``: 0 the force, 1-3 ``∂f/∂x``,
+        ``∂f/∂x'``, ``∂f/∂Ω``), output ``live[i]`` being ``factors[i]·fn(...)[i]``
+        (:meth:`~hbcore.compile.CompiledLaw.kernel_code`).  For the laws whose
+        :meth:`partials_function` calls the compiled code directly (no load phase, sampled load
+        or constant entries); the values are theirs to rounding.
+        """
+        c = self._compiled
+        if (type(self)._outputs is not Nonlinearity._outputs or self._q_numeric is not None
+                or type(self).evaluate_unchecked is not Nonlinearity.evaluate_unchecked):
+            return None
+        code = c.kernel_code([self.params[k] for k in self.param_names])
+        return None if code is None else (code[0], c.live, code[1])
+
     def evaluate_unchecked(self, x, v, grid):
         """:meth:`evaluate` on an AFT grid (``grid.key`` set) without the finiteness check, for an
         assembly that checks the transformed forces itself and calls :meth:`evaluate` (same values,

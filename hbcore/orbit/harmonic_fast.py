@@ -351,46 +351,51 @@ class ScalarKernel:
 class DenseKernel(ScalarKernel):
     """:class:`ScalarKernel` of a small problem (dense DFT basis, dense linear Jacobian): one product a point.
 
-    At ``Nh = 10`` (21 unknowns, 64 samples) a numpy call costs more than its arithmetic, so
-    everything linear in the unknowns is one product ``M·a``, ``M`` kept for the last ``Ω``: it
-    stacks the linear Jacobian ``J(Ω) = K + ΩC + Ω²M``, ``∂J/∂Ω = C + 2ΩM`` and, per (DOF,
-    weight) of the elements, the synthesis of ``x``, of ``x'`` at ``Ω`` and of ``x'`` at unit
-    frequency.  The laws are called through :meth:`~hbcore.Nonlinearity.partials_function`, the
-    force coefficients are one product with the dense analysis matrix
-    (:attr:`~hbcore.FourierBasis.dense_analysis`).  The partials are transformed by the FFT when
-    a Jacobian asks (their product matrices keep the FFT's exact zeros for constant samples):
-    ``∂f/∂x'`` times ``Ω`` into the FFT, the column factors of ``D`` folded into the gather
-    table's signs, one gather into a kept buffer.  ``∂R/∂Ω`` is the linear part from ``M·a``
-    plus the elements' ``∂f/∂x'·x'(Ω = 1) (+ ∂f/∂Ω)``, from the samples already there.
+    At ``Nh = 10`` (21 unknowns, 64 samples) a numpy call costs more than its arithmetic, so the
+    kernel is built to make few of them.  Everything linear in the unknowns is one product
+    ``M·a``, ``M`` kept for the last ``Ω``: it stacks the linear Jacobian ``J(Ω) = K + ΩC + Ω²M``,
+    ``∂J/∂Ω = C + 2ΩM`` and, per (DOF, weight) of the elements, the synthesis of ``x`` and of
+    ``w = x'/Ω`` (the velocity at unit frequency: nothing in ``M`` but ``J`` changes with
+    ``Ω``).  A law is called through :meth:`~hbcore.Nonlinearity.kernel_code` where it has one:
+    its parameters substituted, ``x' = Ω·w`` inside the code, each output's numeric factor
+    folded into the constant matrix that takes it (the force's into the dense analysis matrix
+    :attr:`~hbcore.FourierBasis.dense_analysis`, the partials' into the Jacobian's gather
+    signs), so ``0.1·x³`` and ``0.3·x²`` cost two products a sample; other laws go through
+    :meth:`~hbcore.Nonlinearity.partials_function`.  No sample grid is built unless a law or a
+    record needs it.  A Jacobian takes the partials' spectra by the FFT (their product matrices
+    keep the FFT's exact zeros for constant samples; the dense DFT's rounding there moved a
+    continuation's step count), the finiteness check on the FFT's mean (a sample's inf or NaN
+    reaches it), the product matrices by one gather of the full product tables, the column
+    factors of ``ΩD`` and the outputs' factors and weights folded into the gather's signs (kept
+    for the last ``Ω``).  ``∂R/∂Ω`` is the
+    linear part from ``M·a`` plus the elements' ``∂f/∂x'·w (+ ∂f/∂Ω)``, from the samples
+    already there.
 
     The values are the general path's up to rounding (the same sums, other products and
     another order; tests/test_fast_kernel.py states the measured difference).
     """
 
-    __slots__ = ("M", "omega", "w", "lin_vals", "lin_idx", "v_views", "ana_T", "out", "laws", "rows",
-                 "jplans", "uf", "full_tables")
+    __slots__ = ("M", "omega", "w", "lin_vals", "lin_idx", "ana_T", "out", "progs", "jplans", "uf",
+                 "full_tables", "n")
 
     def __init__(self, problem):
         super().__init__(problem)
         n, nc, K = problem.n_unknowns, self.n_coef, self.n_samples
+        self.n = n
         E = self.synthesis
         # x' at unit frequency: (D·a)·E = a·Ev0 with Ev0[j] = dvec[swap j]·E[swap j]
         Ev0 = (self.dvec[:, None] * E)[self.swap]
         groups = []  # the distinct (DOF, weight) of the elements: one set of samples each
-        self.rows = []
         for p in self.plans:
             if (p.d, p.wd) not in groups:
                 groups.append((p.d, p.wd))
-            self.rows.append(2 * n + 3 * K * groups.index((p.d, p.wd)))
-        # rows: J (n), ∂J/∂Ω (n), then per group x, x'(Ω), x'(Ω = 1) (K each)
-        self.M = M = np.zeros((2 * n + 3 * K * len(groups), n))
-        self.v_views = []
+        # rows: J (n), ∂J/∂Ω (n), then per group x, w = x'/Ω (K each)
+        self.M = M = np.zeros((2 * n + 2 * K * len(groups), n))
         for g, (d, wd) in enumerate(groups):
-            r = 2 * n + 3 * K * g
+            r = 2 * n + 2 * K * g
             cols = slice(d * nc, (d + 1) * nc)
             M[r:r + K, cols] = (E * wd).T
-            M[r + 2 * K:r + 3 * K, cols] = (Ev0 * wd).T
-            self.v_views.append((M[r + 2 * K:r + 3 * K], M[r + K:r + 2 * K]))
+            M[r + K:r + 2 * K, cols] = (Ev0 * wd).T
         self.omega = None
         # J and ∂J/∂Ω at the linear Jacobian's structural non-zeros, one product with (1, Ω, Ω²):
         # rows (k, c, m) give k + Ωc + Ω²m, rows (c, 2m, 0) give c + 2Ωm
@@ -399,97 +404,143 @@ class DenseKernel(ScalarKernel):
         self.lin_idx = np.concatenate([nz, nz + n * n])
         self.lin_vals = np.concatenate([np.stack([k, c, m], axis=1), np.stack([c, 2.0 * m, np.zeros_like(m)], axis=1)])
         self.w = np.ones(3)
-        self.ana_T = self.basis.dense_analysis
+        T = self.ana_T = self.basis.dense_analysis
         self.out = self.uf = None
-        self.laws = [p.element.partials_function() for p in self.plans]
-        self.jplans = [None] * len(self.plans)  # per element: its Jacobian's gather (on the first Jacobian)
+        # per element: (plan, first sample row, code, direct, positions of (f, f_x, f_v, f_Ω) in the
+        # code's outputs, analysis matrix of the force, factors c_k·w_d of the outputs, DOF offset,
+        # analysis matrices of ∂f/∂x'·w and ∂f/∂Ω for ∂R/∂Ω)
+        progs = []
+        for p in self.plans:
+            r = 2 * n + 2 * K * groups.index((p.d, p.wd))
+            kc = p.element.kernel_code()
+            if kc is None:
+                code, direct, pos, c = p.element.partials_function(), False, (0, 1, 2, 3), [1.0] * 4
+            else:
+                code, live, fac = kc
+                direct, pos, c = True, [None] * 4, [1.0] * 4
+                for j, kk in enumerate(live):
+                    pos[kk], c[kk] = j, fac[j]
+            cw = [ck * p.wd for ck in c]
+            scaled = [T if f == 1.0 else T * f for f in cw]
+            progs.append((p, r, code, direct, tuple(pos), scaled[0], tuple(c), p.d * nc, scaled[2], scaled[3]))
+        self.progs = tuple(progs)
+        self.jplans = [None] * len(progs)  # per element: its Jacobian's gather (on the first Jacobian)
         full = (self.basis.product_tables(False), self.basis.product_tables(True))
         self.full_tables = None if full[0] is None else full
 
     # ------------------------------------------------------------------ evaluation
     def _at_omega(self, omega):
-        """Fill ``M`` for ``omega``."""
+        """Fill the ``Ω`` rows of ``M`` (``J`` and ``∂J/∂Ω``) for ``omega``."""
         w = self.w
         w[1] = omega
         w[2] = omega * omega
-        self.M.ravel().put(self.lin_idx, self.lin_vals.dot(w))
-        for v0, v in self.v_views:
-            np.multiply(v0, omega, out=v)
+        self.M.ravel()[self.lin_idx] = self.lin_vals.dot(w)
         self.omega = omega
         self.uf = None
+
+    def _samples(self, prog, omega):
+        """The element's samples ``(x, x')`` of the last evaluation (``x'`` fresh)."""
+        r, K = prog[1], self.n_samples
+        return self.out[r:r + K], self.out[r + K:r + 2 * K] * omega
+
+    def _warn(self, progs, omega):
+        """The laws' own checks (each warns once) on the samples of the last evaluation."""
+        grid = self._grid(omega)
+        for prog in progs:
+            prog[0].evaluate(*self._samples(prog, omega), grid)
 
     def run(self, a, key):
         """Evaluate at ``a`` (float ndarray (n,)) and ``key = (a.tobytes(), Ω)``; sets the problem's cache key."""
         pb = self.problem
         omega = key[1]
-        grid = self._grid(omega)
         if self.omega != omega:
             self._at_omega(omega)
-        K2 = 2 * self.n_samples
-        out = self.M.dot(a)
-        R = out[:pb.n_unknowns]
+        out = self.out = self.M.dot(a)
+        R = out[:self.n]
         R -= pb._forcing_flat
-        T = self.ana_T
+        K = self.n_samples
+        one = self.one
         state = []
-        for p, r, law in zip(self.plans, self.rows, self.laws):
-            samples = out[r:r + K2].reshape(2, -1)
+        for prog in self.progs:
+            p, r = prog[0], prog[1]
+            x = out[r:r + K]
+            w = out[r + K:r + 2 * K]
             if not p.checked:
-                pb._check_forces(p, p.unchecked(samples[0], samples[1], grid))
-            parts = law(samples[0], samples[1], grid)
-            bcoef = parts[0].dot(T)
-            if self.one:
-                R += bcoef if p.wd == 1.0 else p.wd * bcoef
+                pb._check_forces(p, p.unchecked(x, w * omega, self._grid(omega)))
+            parts = prog[2](x, w, omega) if prog[3] else prog[2](x, w * omega, self._grid(omega))
+            bcoef = parts[0].dot(prog[5])  # (the force's factor and weight are in the matrix)
+            if one:
+                R += bcoef
             else:
-                d = p.d * self.n_coef
-                R[d:d + self.n_coef] += bcoef if p.wd == 1.0 else p.wd * bcoef
-            state.append((p, r, samples, parts, bcoef))
+                d = prog[7]
+                R[d:d + self.n_coef] += bcoef
+            state.append(parts)
         if not math.isfinite(R.dot(R)):
-            # the law's own check (its warning, once); a sum of squares beyond 1e308 is
+            # the laws' own check (their warning, once); a sum of squares beyond 1e308 is
             # confirmed finite there
-            for p, r, samples, parts, bcoef in state:
-                p.evaluate(samples[0], samples[1], grid)
-        self.state, self.R, self.grid, self.out = state, R, grid, out
+            self._warn(self.progs, omega)
+        self.state, self.R = state, R
         pb._cache_key = key
         pb._cache = None  # the records, on demand (records())
+
+    def _partials(self, prog, parts):
+        """``[f, f_x, f_v, f_Ω]`` of the law (``None`` where absent), the factors applied."""
+        full = [None] * 4
+        for k, (j, c) in enumerate(zip(prog[4], prog[6])):
+            g = None if j is None else parts[j]
+            if g is not None:
+                full[k] = g if c == 1.0 else c * g
+        return full
 
     def records(self):
         """The problem's evaluation cache ``(A, R, per, grid, None)`` of the last :meth:`run`."""
         pb = self.problem
         per = [None] * len(pb.elements)
         A = np.frombuffer(pb._cache_key[0], dtype=float).reshape(self.n_dof, self.n_coef)  # (read-only, as cached)
+        omega = pb._cache_key[1]
         K = self.n_samples
-        for p, r, samples, parts, bcoef in self.state:
-            spectra = self.basis.half_spectrum(_partial_rows(parts, K))
-            per[p.index] = Evaluation(np.multiply(A[p.d], p.wd), samples.copy(), ElementForces(*parts), bcoef, None,
-                                      spectra, _kinds(p, parts[1], parts[2]), False)
-        return (A, self.R.reshape(self.n_dof, self.n_coef), per, self.grid, None)
+        for prog, parts in zip(self.progs, self.state):
+            p = prog[0]
+            full = self._partials(prog, parts)
+            samples = np.stack(self._samples(prog, omega))
+            spectra = self.basis.half_spectrum(_partial_rows(full, K))
+            per[p.index] = Evaluation(np.multiply(A[p.d], p.wd), samples, ElementForces(*full), full[0].dot(self.ana_T),
+                                      None, spectra, _kinds(p, full[1], full[2]), False)
+        return (A, self.R.reshape(self.n_dof, self.n_coef), per, self._grid(omega), None)
 
     # ------------------------------------------------------------------ protocol
-    def _jplan(self, i, p, kinds):
-        """Element ``i``'s Jacobian gather ``[kinds, idx, sgn, Ω, sgn at Ω]``.
+    def _jplan(self, i, prog, kinds):
+        """Element ``i``'s Jacobian gather ``[kinds, idx, sgn, Ω, sgn at Ω, buffer]``.
 
         ``idx`` and ``sgn`` (T, 2, n_coef, n_coef) read the full product tables of the terms'
-        spectra (T, L) flattened; the swapped (``∂f/∂x'``) term's ``sgn`` carries the column
-        factors ``u/Ω`` of ``ΩD``, its ``Ω`` the last one (kept for the last Ω)."""
-        swap = SWAP[kinds]
+        half-spectra (T, L) flattened; ``sgn`` carries the
+        factors ``c·w_d²`` of the outputs and, on the swapped (``∂f/∂x'``) term, the column
+        factors ``u/Ω`` of ``ΩD``; ``sgn at Ω`` the last ``Ω`` (kept for the last Ω)."""
         full = self.full_tables
         L = 2 * (self.n_samples // 2 + 1)
-        idx = np.stack([full[sw][0] + t * L for t, sw in enumerate(swap)])
-        sgn = np.stack([full[sw][1] * self.full_ou if sw else full[sw][1] for sw in swap])
-        jp = self.jplans[i] = [kinds, idx, sgn, None, None]
+        wd2 = prog[0].wd * prog[0].wd
+        c = prog[6]
+        terms = [sw for sw, there in zip((False, True), kinds) if there]
+        idx = np.stack([full[sw][0] + t * L for t, sw in enumerate(terms)])
+        sgn = np.stack([full[sw][1] * (self.full_ou * (c[2] * wd2)) if sw else full[sw][1] * (c[1] * wd2)
+                        for sw in terms])
+        buf = np.empty((2, self.n_samples)) if len(terms) == 2 else None
+        jp = self.jplans[i] = [kinds, idx, sgn, None, None, buf]
         return jp
 
-    def _block(self, i, p, parts, omega):
+    def _block(self, i, prog, parts, omega):
         """``w_d²·(P(∂f/∂x) + P(∂f/∂x')·ΩD)`` of element ``i``, a fresh array, or ``None`` without partials."""
+        pos = prog[4]
+        fx = None if pos[1] is None else parts[pos[1]]
+        fv = None if pos[2] is None else parts[pos[2]]
+        kinds = (fx is not None, fv is not None)
         jp = self.jplans[i]
-        kinds = jp[0] if jp is not None else _kinds(p, parts[1], parts[2])
         if jp is None or jp[0] != kinds:
-            if not kinds:
+            if not (kinds[0] or kinds[1]):
                 return None
             if self.full_tables is None:  # n_coef beyond PM_TABLE_MAX_COEF: the strided assembly
-                return self._strided_block(p, kinds, parts, omega)
-            jp = self._jplan(i, p, kinds)
-        fx, fv = parts[1], parts[2]
+                return self._strided_block(prog, parts, omega)
+            jp = self._jplan(i, prog, kinds)
         if jp[3] != omega:
             if fv is None:
                 jp[4] = jp[2]
@@ -498,40 +549,43 @@ class DenseKernel(ScalarKernel):
             jp[3] = omega
         if fx is None or fv is None:
             spec = _RFFT(fv if fx is None else fx)
+            ok = math.isfinite(spec[0].real)  # the samples' sum: not finite if a sample is not
         else:
-            stack = np.empty((2, self.n_samples))
+            stack = jp[5]
             stack[0] = fx
             stack[1] = fv
             spec = _RFFT(stack)
-        flat = spec.view(float).ravel()
-        if not math.isfinite(flat.dot(flat)):
-            r, K = self.rows[i], self.n_samples
-            p.evaluate(self.out[r:r + K], self.out[r + K:r + 2 * K], self.grid)  # the law's warning, once
-        g = flat.take(jp[1])  # (T, 2, n_coef, n_coef): the Toeplitz and Hankel part of each term
+            ok = math.isfinite(spec[0, 0].real + spec[1, 0].real)
+        if not ok:
+            self._warn((prog,), omega)  # the law's warning, once
+        src = spec.view(float)
+        g = src.take(jp[1])  # (T, 2, n_coef, n_coef): the Toeplitz and Hankel part of each term
         g *= jp[4]
         blk = g[0, 0]
         blk += g[0, 1]
-        if len(kinds) == 2:
+        if len(g) == 2:
             blk += g[1, 0]
             blk += g[1, 1]
-        return blk if p.wd == 1.0 else (p.wd * p.wd) * blk
+        return blk
 
-    def _strided_block(self, p, kinds, parts, omega):
+    def _strided_block(self, prog, parts, omega):
+        full = self._partials(prog, parts)
+        kinds = tuple(k for k, g in zip(_PARTIALS, full[1:3]) if g is not None)
         swap = SWAP[kinds]
         if self.uf is None:
             self.uf = self.full_ou * omega
-        blk = self.basis.product_matrix_sum(_RFFT(_partial_rows(parts, self.n_samples)).view(float), swap,
+        blk = self.basis.product_matrix_sum(_RFFT(_partial_rows(full, self.n_samples)).view(float), swap,
                                             tuple(self.uf if sw else None for sw in swap))
-        return blk if p.wd == 1.0 else (p.wd * p.wd) * blk
+        wd = prog[0].wd
+        return blk if wd == 1.0 else (wd * wd) * blk
 
     def jacobian(self, a, omega):
         omega = self._at(a, omega)
-        n = self.problem.n_unknowns
-        Jlin = self.M[:n]
+        Jlin = self.M[:self.n]
         J = None
         nc = self.n_coef
-        for i, (p, r, samples, parts, bcoef) in enumerate(self.state):
-            blk = self._block(i, p, parts, omega)
+        for i, (prog, parts) in enumerate(zip(self.progs, self.state)):
+            blk = self._block(i, prog, parts, omega)
             if blk is None:
                 continue
             if self.one:
@@ -543,32 +597,36 @@ class DenseKernel(ScalarKernel):
             else:
                 if J is None:
                     J = Jlin.copy()
-                J[p.d * nc:(p.d + 1) * nc, p.d * nc:(p.d + 1) * nc] += blk
+                d = prog[7]
+                J[d:d + nc, d:d + nc] += blk
         return Jlin.copy() if J is None else J
 
     def domega(self, a, omega):
-        self._at(a, omega)
-        n = self.problem.n_unknowns
+        omega = self._at(a, omega)
+        n = self.n
         K = self.n_samples
         nc = self.n_coef
         out = self.out
         dR = None
-        T = self.ana_T
-        for p, r, samples, parts, bcoef in self.state:
-            fv, fo = parts[2], parts[3]
+        for prog, parts in zip(self.progs, self.state):
+            pos = prog[4]
+            fv = None if pos[2] is None else parts[pos[2]]
+            fo = None if pos[3] is None else parts[pos[3]]
             if fv is None and fo is None:
                 continue  # its ∂b/∂Ω is the transform of zeros: exact zeros
+            coef = None
             if fv is not None:
-                g = fv * out[r + 2 * K:r + 3 * K]  # ∂f/∂x' · ∂x'/∂Ω (x' at unit frequency)
-                if fo is not None:
-                    g += fo
-            else:
-                g = np.asarray(fo, dtype=float)
-            if fo is not None and not math.isfinite(_SUM(fo)):
-                p.evaluate(samples[0], samples[1], self.grid)  # the law's warning, once
-            coef = g.dot(T)
-            if p.wd != 1.0:
-                coef *= p.wd
+                r = prog[1]
+                # ∂f/∂x' · ∂x'/∂Ω (the velocity at unit frequency), its factor and weight in the matrix
+                coef = (fv * out[r + K:r + 2 * K]).dot(prog[8])
+            if fo is not None:
+                if not math.isfinite(_SUM(fo)):
+                    self._warn((prog,), omega)  # the law's warning, once
+                co = np.asarray(fo, dtype=float).dot(prog[9])
+                if coef is None:
+                    coef = co
+                else:
+                    coef += co
             if self.one:
                 if dR is None:
                     dR = coef
@@ -578,5 +636,6 @@ class DenseKernel(ScalarKernel):
             else:
                 if dR is None:
                     dR = out[n:2 * n].copy()
-                dR[p.d * nc:(p.d + 1) * nc] += coef
+                d = prog[7]
+                dR[d:d + nc] += coef
         return out[n:2 * n].copy() if dR is None else dR
