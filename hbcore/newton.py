@@ -539,9 +539,11 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
             if sn <= xtol * (1.0 + xn) and sn <= 0.5 * max(xn, _max_abs(x_prev)):
                 status = NewtonStatus.STAGNATED
                 break
-    result = NewtonResult(x=x, success=status is _CONVERGED, status=status, message=_MESSAGE[status], n_iter=n_iter,
-                          n_fev=n_fev, n_jev=n_jev, residual_norms=np.asarray(norms), step_norms=np.asarray(steps))
-    logger.debug("newton: %s after %d steps, |R| = %.3e", status.name, n_iter, rn)
+    # (positional: a keyword call of a class builds a dict of its arguments first)
+    result = NewtonResult(x, status is _CONVERGED, status, _MESSAGE[status], n_iter, n_fev, n_jev, np.asarray(norms),
+                          np.asarray(steps))
+    if logger.isEnabledFor(logging.DEBUG):  # (status.name, an enum property, only when it is logged)
+        logger.debug("newton: %s after %d steps, |R| = %.3e", status.name, n_iter, rn)
     if throw and not result.success:
         raise ConvergenceError(f"Newton did not converge: {result.message} (|R| = {rn:.3e})", result)
     return result

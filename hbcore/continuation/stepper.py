@@ -32,6 +32,8 @@ __all__ = ["Continuation"]
 logger = logging.getLogger("hbcore.continuation")
 
 _F64 = np.dtype(np.float64)
+# (the status is always one of the members: an identity test, where == runs Status.__eq__ in Python)
+_RUNNING = ContinuationStatus.RUNNING
 
 #: Corner test of :meth:`Continuation.step` (:meth:`Continuation._corner`): a step rejected for
 #: its turning angle is across a corner when the angle stayed above ``CORNER_RATIO`` times its
@@ -108,6 +110,8 @@ class Continuation(StepEvents):
         self._w = self._options.weights(n)
         # the default metric is the identity: W·a is a itself, bit for bit (no product then)
         self._unit_w = bool(np.all(self._w == 1.0))
+        self._theta2 = float(self._w[n])  # θ², the metric's λ weight
+        self._cos_max = math.cos(self._options.max_angle)  # the turning-angle guard's bound on ⟨t_a, t_b⟩_W
         self._e_last = np.zeros(n + 1)  # right-hand side of the tangent's bordered system
         self._e_last[n] = 1.0
         self._e_last.setflags(write=False)
@@ -294,7 +298,7 @@ class Continuation(StepEvents):
         cos = self._inner(a.t, b.t)
         d = b.z - z_pred
         dist = math.sqrt(self._inner(d, d))
-        if cos < math.cos(self._options.max_angle):
+        if cos < self._cos_max:
             return f"turning angle {math.degrees(math.acos(min(cos, 1.0))):.1f}° > `max_angle`"
         if monotone and (b.t[self._n] * a.t[self._n] <= 0 or self._inner(a.t, b.z - a.z) <= 0):
             return "the tangent turned back in λ"
@@ -387,7 +391,7 @@ class Continuation(StepEvents):
 
     def finish(self, message):
         """Stop a running continuation with status ``'finished'`` and ``message`` (a driver's call)."""
-        if self.status == ContinuationStatus.RUNNING:
+        if self.status is _RUNNING:
             self.status = ContinuationStatus.FINISHED
             self.message = message
             logger.info("continuation finished: %s", message)
@@ -430,7 +434,7 @@ class Continuation(StepEvents):
         RuntimeError
             If the continuation is no longer running.
         """
-        if self.status != ContinuationStatus.RUNNING:
+        if self.status is not _RUNNING:
             raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value.lower()!r}.")
         opt = self._options
         a = self._current
@@ -463,7 +467,7 @@ class Continuation(StepEvents):
             logger.debug("step %d: λ = %.8g, ds = %.3g, %d Newton iterations", self.n_steps, b.lam, ds, res.n_iter)
         base = self.n_points - 1
         self._accept(b, "arclength", ds, corner=corner)
-        if self.status == ContinuationStatus.RUNNING and self._closes_loop(base):
+        if self.status is _RUNNING and self._closes_loop(base):
             self.finish("The branch closed on itself (it returned to the start point).")
         return self.status
 
@@ -542,7 +546,7 @@ class Continuation(StepEvents):
         bool
             ``True`` when the step was accepted (the branch gained the point).
         """
-        if self.status != ContinuationStatus.RUNNING:
+        if self.status is not _RUNNING:
             raise RuntimeError(f"Attempt to step a continuation whose status is {self.status.value.lower()!r}.")
         if predictor is None:
             predictor = self.predict(lam_target)
@@ -581,6 +585,12 @@ class Continuation(StepEvents):
         u = zb - za
         uu = self._inner(u, u)
         if uu == 0:
+            return False
+        # A pass needs ‖z0 − za‖_W <= (frac + 1/4)‖u‖_W <= 1.25‖u‖_W, and ‖z0 − za‖_W >= θ|λ0 − λa|:
+        # a start farther in λ alone (the usual step) is decided without the projection (the
+        # factor 2 > 1.25² leaves the rounding of both sides far behind: the same answers)
+        dlam = z0[self._n] - za[self._n]
+        if self._theta2 * dlam * dlam > 2.0 * uu:
             return False
         frac = self._inner(z0 - za, u) / uu
         if not 0.0 <= frac <= 1.0:
