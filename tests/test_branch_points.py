@@ -163,3 +163,28 @@ def test_bad_input(symmetric_branch):
                       coefficients=fold.coefficients, located=True)
     with pytest.raises(ArgumentError, match="not a branch point of the problem"):
         hbcore.switch_branch(br, fake)
+
+
+def test_bordered_test_is_the_determinant_of_the_stacked_matrix():
+    """BorderedTest fills one kept (n+1)² array in place (issue 22): the value is the one of the
+    matrix np.vstack([np.column_stack([J, R_λ]), t]) stacks, bit for bit, at points of other
+    sizes too, and rescaled by the first point's |det|."""
+    from hbcore.analysis.branchpoint import BorderedTest
+
+    rng = np.random.default_rng(3)
+
+    class Family:
+        def __init__(self):
+            self.r = None
+
+        def dlam(self, x, lam):
+            return self.r
+
+    fam = Family()
+    test = BorderedTest(fam)
+    ref = None
+    for n in (5, 5, 8, 5):
+        J, fam.r, t = rng.normal(size=(n, n)), rng.normal(size=n), rng.normal(size=n + 1)
+        sign, logdet = np.linalg.slogdet(np.vstack([np.column_stack([J, fam.r]), t]))
+        ref = logdet if ref is None else ref
+        assert test(None, 0.0, t, J) == float(sign * np.exp(logdet - ref))

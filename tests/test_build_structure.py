@@ -55,3 +55,38 @@ def test_kron_nonzeros_matches_flatnonzero_bit_for_bit():
         np.testing.assert_array_equal(v, f.ravel()[nz_ref])
     # at most 3 entries a row per DOF pair (I, D, D² patterns): the structure is really sparse
     assert nz.size <= 3 * 9 * nc
+
+
+def test_problems_of_equal_bases_share_their_structure_and_equal_a_fresh_build():
+    """The derivative matrix and the Kronecker structure are built once per (basis, patterns) and
+    shared read-only (issue 22): a second problem on an equal basis and other matrix values of the
+    same patterns is the problem built with empty caches, bit for bit."""
+    from hbcore.orbit import harmonic, harmonic_linear
+
+    rng = np.random.default_rng(7)
+    n_dof = 3
+
+    def system(seed):
+        r = np.random.default_rng(seed)
+        K = 2.0 * np.eye(n_dof) + 0.3 * r.normal(size=(n_dof, n_dof))
+        K[0, -1] = 0.0  # a structural zero: the pattern is part of the structure's key
+        return hbcore.System(mass=np.eye(n_dof), damping=0.05 * np.eye(n_dof), stiffness=K,
+                             forcing={"cos": {1: np.ones(n_dof)}},
+                             nonlinearities=[hbcore.Nonlinearity("0.3*x**3", direction=[1.0, 0.0, 0.0])])
+
+    first = HBProblem(system(1), hbcore.FourierBasis(6))
+    second = HBProblem(system(2), hbcore.FourierBasis(6))
+    assert second._D is first._D and second._kron_structure is first._kron_structure
+    harmonic.basis_operators.cache_clear()
+    harmonic_linear._STRUCTURES.clear()
+    fresh = HBProblem(system(2), hbcore.FourierBasis(6))
+    assert fresh._D is not first._D and fresh._kron_structure is not first._kron_structure
+    a = 0.1 * rng.normal(size=second.n_unknowns)
+    for omega in (0.7, 1.3):
+        assert np.array_equal(second.residual(a, omega), fresh.residual(a, omega))
+        assert np.array_equal(second.jacobian(a, omega), fresh.jacobian(a, omega))
+        assert np.array_equal(second.domega(a, omega), fresh.domega(a, omega))
+    assert np.array_equal(second._lin_nz, fresh._lin_nz)
+    # ... and the shared structure is the Kronecker form (the reference above)
+    assert np.allclose(second.jacobian(np.zeros(second.n_unknowns), 1.3),
+                       _kron_reference(second.system, second.basis, 1.3), rtol=0, atol=1e-13)

@@ -32,6 +32,7 @@ the new branch solves ``R = 0`` on the hyperplane ``⟨t₂, z − z*⟩ = ε``.
 """
 
 import logging
+import math
 
 import numpy as np
 import scipy.linalg
@@ -104,15 +105,24 @@ class BorderedTest:
     def __init__(self, family):
         self.family = family
         self._ref = None
+        self._A = None  # the dense bordered matrix, filled in place at each point
 
     def __call__(self, x, lam, tangent, J):
         r_lam = np.asarray(self.family.dlam(x, lam), dtype=float)
         if scipy.sparse.issparse(J):
             A = scipy.sparse.bmat([[J, r_lam.reshape(-1, 1)], [tangent.reshape(1, -1), None]], format="csc")
         else:
-            A = np.vstack([np.column_stack([J, r_lam]), tangent])
+            # the entries np.vstack([np.column_stack([J, R_λ]), t]) stacks, written into one kept
+            # array (the same matrix: the same determinant; two stacking calls fewer a point)
+            n = r_lam.size
+            A = self._A
+            if A is None or A.shape[0] != n + 1:
+                A = self._A = np.empty((n + 1, n + 1))
+            A[:n, :n] = J
+            A[:n, n] = r_lam
+            A[n] = tangent
         sign, logdet = _signed_logdet(A)
-        if sign == 0 or not np.isfinite(logdet):
+        if sign == 0 or not math.isfinite(logdet):
             return 0.0
         if self._ref is None:
             self._ref = logdet

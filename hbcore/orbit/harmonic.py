@@ -39,7 +39,7 @@ from .problem import OrbitProblem
 from .assembly import direction, kind_of, needs_balance
 from .harmonic_linear import (FULL_FACTOR_MAX_COEF, FULL_FACTOR_MAX_ENTRIES, LINEAR_CSR_MIN_UNKNOWNS,  # noqa: F401
                               SWAP as _SWAP, LinearPart, full_factor, kron_nonzeros)
-from .harmonic_build import Construction
+from .harmonic_build import Construction, basis_operators
 from .harmonic_fast import ScalarKernel
 from .harmonic_lowrank import LowRankChanges
 from .harmonic_terms import (ElementPlan, Evaluation, multi_blocks, multi_domega, multi_residual,  # noqa: F401
@@ -175,14 +175,7 @@ class HBProblem(Construction, LinearPart, LowRankChanges, OrbitProblem):
             self._D = tpl._D  # the basis alone defines these (never modified)
             self._phases_nu = tpl._phases_nu
         else:
-            # D as CSR (build time): the dense (n_coef, n_coef) one costs 35 ms at Nh = 1000
-            o = basis.orders
-            self._D = scipy.sparse.csr_matrix(
-                (np.concatenate([-o, o]), (np.concatenate([basis.sin_index, basis.cos_index]),
-                                           np.concatenate([basis.cos_index, basis.sin_index]))),
-                shape=(basis.n_coef, basis.n_coef))
-            # response phases times ν: the AFT sample times are these over Ω (FourierBasis.time_samples)
-            self._phases_nu = basis.phases() * basis.subharmonic
+            self._D, self._phases_nu = basis_operators(basis)
         self._orders = basis.orders
         if same:
             W = tpl._W

@@ -7,6 +7,8 @@ another system built on this one's structure (what the problems of a family ``λ
 are built by, :class:`hbcore.orbit.family.SystemProblems`).
 """
 
+import functools
+
 import numpy as np
 import scipy.sparse
 
@@ -15,7 +17,28 @@ from ..errors import DeclarationError
 from ..fourier import AFT_BYTES_PER_SAMPLE
 from .assembly import needs_balance
 
-__all__ = ["Construction"]
+__all__ = ["Construction", "basis_operators"]
+
+
+@functools.lru_cache(maxsize=32)
+def basis_operators(basis):
+    """``(D, phases·ν)`` of ``basis``, built once per process and shared read-only by every
+    problem on an equal basis (a sweep or a continuation builds its problems per call).
+
+    ``D`` is the derivative matrix as CSR (the dense (n_coef, n_coef) one costs 35 ms at
+    Nh = 1000; scipy's CSR constructor ~55 µs at any size, a fifth of a problem's set-up at
+    Nh = 10), ``phases·ν`` the response phases times ν (the AFT sample times are these over Ω,
+    :meth:`FourierBasis.time_samples`).  Both depend on the basis's harmonics, sub-harmonic index
+    and sample count, which its equality compares.
+    """
+    o = basis.orders
+    D = scipy.sparse.csr_matrix(
+        (np.concatenate([-o, o]), (np.concatenate([basis.sin_index, basis.cos_index]),
+                                   np.concatenate([basis.cos_index, basis.sin_index]))),
+        shape=(basis.n_coef, basis.n_coef))
+    phases_nu = basis.phases() * basis.subharmonic
+    phases_nu.setflags(write=False)
+    return D, phases_nu
 
 
 class Construction:

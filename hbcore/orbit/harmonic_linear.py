@@ -88,6 +88,28 @@ class KronStructure:
         return self.nz[keep], tuple(v[keep] for v in vals)
 
 
+#: The :class:`KronStructure` of the linear Jacobian per (basis, non-zero patterns of M, C, K):
+#: a sweep or continuation builds its problems per call (~65 µs a structure at Nh = 10-15, most of
+#: it scipy's COO view of ``D``); the structure depends on the patterns and the basis alone.
+_STRUCTURES = {}
+_STRUCTURES_KEPT = 8
+
+
+def _kron_structure(basis, mats, D, D2, n):
+    """The :class:`KronStructure` of ``kron(K, I) + Ω kron(C, D) + Ω² kron(M, D²)`` on ``basis``
+    (``D``, ``D2`` its derivative matrix and the diagonal of ``D²``) for the patterns of ``mats``,
+    shared by the problems of equal bases and patterns (read-only)."""
+    patterns = tuple(KronStructure.pattern(A) for A in mats)
+    key = (basis, n) + tuple((p.shape, p.tobytes()) for p in patterns)
+    struct = _STRUCTURES.get(key)
+    if struct is None:
+        struct = KronStructure(mats, (np.ones(D2.size), D, D2), n)
+        if len(_STRUCTURES) >= _STRUCTURES_KEPT:
+            _STRUCTURES.pop(next(iter(_STRUCTURES)))  # the oldest
+        _STRUCTURES[key] = struct
+    return struct
+
+
 def kron_nonzeros(mats, factors, n):
     """Flat non-zeros of ``Σ_i kron(A_i, B_i)`` (n × n) and each term's values there.
 
@@ -175,7 +197,7 @@ class LinearPart:
                 self._lin_nz, self._lin_vals = tpl._lin_nz, tpl._lin_vals
             else:
                 if struct is None or not struct.fits(mats):
-                    struct = KronStructure(mats, (np.ones(nc), D, D2), self.n_unknowns)
+                    struct = _kron_structure(self.basis, mats, D, D2, self.n_unknowns)
                 self._lin_nz, self._lin_vals = struct.nonzeros(mats)
             self._kron_structure, self._kron_mats = struct, mats
             if (tpl is not None and struct is tpl.__dict__.get("_kron_structure")
