@@ -186,3 +186,20 @@ def test_steady_states_finds_a_branch_the_first_continuation_misses():
     count, stable = ss.n_states()
     lo_fold = ss.folds[0]
     assert np.all((count == 3) == (grid > lo_fold)) and np.all(stable == np.where(count == 3, 2, 1))
+
+
+def test_steady_sweeps_skip_the_substeps_and_keep_their_states():
+    """steady_states sweeps one problem up and down and sends a point its warm starts cannot
+    reach to the fold crossing at once (issue 22): every state equals frequency_response's bit
+    for bit, with fewer Newton steps where the up-sweep passes the upper fold (measured at this
+    case: 336 -> 192 at that point, 544 -> 400 over the up-sweep)."""
+    ss = hbcore.steady_states(duffing(), OMEGAS, BASIS, stability=False)
+    for fr, grid in ((ss.up, OMEGAS), (ss.down, OMEGAS[::-1])):
+        plain = hbcore.frequency_response(duffing(), grid, BASIS)
+        assert np.array_equal(fr.converged, plain.converged) and fr.converged.all()
+        assert np.array_equal(fr.coefficients, plain.coefficients)
+        assert np.all(fr.iterations <= plain.iterations)
+    plain_up = hbcore.frequency_response(duffing(), OMEGAS, BASIS)
+    fold = int(np.argmax(plain_up.crossings))
+    assert plain_up.crossings[fold] == 1 and ss.up.iterations[fold] < plain_up.iterations[fold]
+    assert int(np.sum(ss.up.iterations)) < int(np.sum(plain_up.iterations))

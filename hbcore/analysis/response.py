@@ -22,7 +22,7 @@ from ..continuation.march import Work
 from .sweep import PointSolver, check_sweep_options, default_newton, newton_at, sweep, to_solution
 from ..system import System
 
-__all__ = ["solve", "frequency_response", "resample_coefficients"]
+__all__ = ["solve", "frequency_response", "resample_coefficients", "sweep_problem"]
 
 logger = logging.getLogger(__name__)
 
@@ -414,6 +414,34 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     callback = _validate.optional_callable("callback", callback, "callback(i, solution)")
     with single_threaded_blas():
         problem = _make_problem(system, basis, condense)
+    fr = sweep_problem(problem, omegas, x0=x0, options=opts, predictor=predictor, folds=folds,
+                       multilevel=multilevel, progress=progress, callback=callback)
+    if throw and not fr.success:
+        raise ConvergenceError(f"frequency_response: {fr.message}", fr)
+    return fr
+
+
+def sweep_problem_for(system, basis):
+    """The problem :func:`frequency_response` sweeps (``condense=False``): ``system`` and ``basis``
+    checked as there, built with single-threaded BLAS; for :func:`sweep_problem`."""
+    _check_system(system)
+    basis = _basis(basis)
+    with single_threaded_blas():
+        return _make_problem(system, basis, False)
+
+
+def sweep_problem(problem, omegas, *, x0, options, predictor, folds, multilevel, progress, callback,
+                  substeps=True):
+    """:func:`frequency_response` on a problem built already (the caller's arguments validated).
+
+    A caller that sweeps one system on one basis several times (:func:`hbcore.steady_states`:
+    up and down) builds its problem once: a sweep leaves nothing behind in the problem but its
+    evaluation caches, which hold values, not state (the same sweep gives the same points on a
+    fresh problem and on a used one, bit for bit).  ``substeps``: the retry ladder's sub-steps
+    between the last converged frequency and the point (:class:`~hbcore.analysis.sweep.PointSolver`);
+    ``False`` sends a point the warm starts cannot reach to the fold crossing at once.
+    """
+    opts = options
     # the curve keeps every point's coefficients (converged and raw) and its measures
     _memory.require(omegas.size * (2 * problem.n_dof * problem.n_coef + 8 * problem.n_dof + 16) * 8.0,
                     f"`omegas` of {omegas.size} frequencies on {problem.n_dof} DOFs × {problem.n_coef} coefficients",
@@ -430,12 +458,11 @@ def frequency_response(system, omegas, basis=None, *, x0=None, newton=None, pred
     # a start the caller gave, or the padded coarse solution, is used as it is
     fr = sweep(problem, omegas, x0_guess=x0_guess, options=opts,
                predictor=predictor, folds=folds, progress=progress, callback=callback, coarse=coarse,
-               cold_homotopy=x0 is None and not _coarse_start(problem, x0), ramp=_forcing_homotopy)
+               cold_homotopy=x0 is None and not _coarse_start(problem, x0), ramp=_forcing_homotopy,
+               substeps=substeps)
     for om, w in cold:  # the coarse-start work belongs to the point it started
         i = np.flatnonzero(omegas == om)[0]
         fr.iterations[i] += w.n_iter
         fr.n_fev[i] += w.n_fev
         fr.n_jev[i] += w.n_jev
-    if throw and not fr.success:
-        raise ConvergenceError(f"frequency_response: {fr.message}", fr)
     return fr

@@ -5,7 +5,10 @@ what a sweep finds with what continuation finds.
 
 1. Sweeps up and down (:func:`hbcore.frequency_response`, through folds): the states a slow
    frequency sweep settles on, one per frequency and direction.  On a hysteresis curve the two
-   sweeps end on different branches over the multi-valued range.
+   sweeps end on different branches over the multi-valued range.  Both sweep one problem, and a
+   point their warm starts cannot reach goes to the fold crossing at once (the sweep's
+   sub-steps from the last converged point stall beyond a fold, and step 2 continues the
+   branch anyway: ``substeps=False`` of :func:`~hbcore.analysis.response.sweep_problem`).
 2. Continuation (:func:`hbcore.continue_response`, ``mode='auto'``) from the first converged
    state of the up-sweep over the whole grid: the connected curve through all its folds,
    including the unstable parts a sweep never sees, with exact points on every grid frequency.
@@ -23,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate
-from .response import frequency_response
+from .response import sweep_problem, sweep_problem_for
+from .sweep import default_newton
 from .branches import continue_response, stability_method
 from ..curves import Curve
 from ..fourier import FourierBasis
@@ -311,8 +315,11 @@ def steady_states(system, omegas, basis=None, *, stability=True, newton=None, ar
     method = stability_method(stability)
     arclength = _validate.renamed("arclength", arclength, "options", options)
     max_points = 20 * grid.size + 100 if max_points is None else _validate.positive_int("max_points", max_points)
-    up = frequency_response(system, grid, basis, newton=newton, progress=progress)
-    down = frequency_response(system, grid[::-1], basis, newton=newton, progress=progress)
+    problem = sweep_problem_for(system, basis)
+    sweep = dict(x0=None, options=default_newton(newton), predictor="secant", folds="follow", multilevel="auto",
+                 progress=progress, callback=None, substeps=False)
+    up = sweep_problem(problem, _validate.frequencies("omegas", grid), **sweep)
+    down = sweep_problem(problem, _validate.frequencies("omegas", grid[::-1]), **sweep)
     kw = dict(stability=method, newton=newton, arclength=arclength, max_points=max_points)
     branches = []
     failures = []

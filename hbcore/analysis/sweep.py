@@ -211,11 +211,12 @@ class PointSolver:
         return best, total, tries + 1
     # --- end of the cold start ---------------------------------------------------------------
 
-    def point(self, omega, guesses, fallback_omega=None, fallback_x=None, residuals=()):
+    def point(self, omega, guesses, fallback_omega=None, fallback_x=None, residuals=(), *, substeps=True):
         """Solve at ``omega`` trying ``guesses`` then the ladder.
 
         ``residuals``: the scaled residuals ``R(g, Ω)/scale`` of the first guesses, when the
         caller evaluated them already (Newton then starts from them, see :func:`newton_at`).
+        ``substeps=False`` leaves out the sub-steps from ``fallback_x`` (not the homotopy).
 
         Returns
         -------
@@ -234,7 +235,7 @@ class PointSolver:
                 return res, total, tries
             best = res if best is None or res.residual_norm < best.residual_norm else best
             tries += 1
-        if fallback_x is not None and fallback_omega is not None and fallback_omega != omega:
+        if substeps and fallback_x is not None and fallback_omega is not None and fallback_omega != omega:
             for n_sub in (2, 4):
                 x = fallback_x
                 ok = True
@@ -361,7 +362,6 @@ COLD_HOMOTOPY = (50.0, 7.0)
 #: more than 2 halvings 893, but 20-45 % dearer on the moderate Nh = 10 peer windows.
 COLD_FIRST_HALVINGS = 1
 
-
 #: The multilevel predictor runs after a point that needed at least this many fine Newton steps
 #: (stick-slip stretches); on easy stretches (1 step from the secant, pure slip) the coarse solve
 #: would cost more than it saves.  Measured (docs/benchmarks.md section 5, *Fewer Newton steps at
@@ -371,10 +371,8 @@ COLD_FIRST_HALVINGS = 1
 MULTILEVEL_MIN_STEPS = 2
 
 
-
-
 def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="follow", progress=False,
-          callback=None, coarse=None, cold_homotopy=False, ramp=None):
+          callback=None, coarse=None, cold_homotopy=False, ramp=None, substeps=True):
     """Sweep ``problem`` over ``omegas`` (validated by the caller); returns a FrequencyResponse.
 
     The :class:`~hbcore.analysis.march.March` over ``omegas`` driving :class:`SweepPolicy`.
@@ -383,9 +381,10 @@ def sweep(problem, omegas, *, x0_guess, options, predictor="secant", folds="foll
     predecessor is then solved by :meth:`PointSolver.cold` (module docstring, "Cold start").
     ``ramp``: ``ramp(problem, omega, options) -> (NewtonResult or None, Newton steps)``, the last
     rung of a point that a failed crossing left (:func:`hbcore.solve`'s forcing ramp), or ``None``.
+    ``substeps=False``: no sub-steps in the ladder (:meth:`PointSolver.point`; hbcore.steady_states).
     """
     policy = SweepPolicy(problem, omegas, x0_guess=x0_guess, options=options, predictor=predictor, folds=folds,
-                         coarse=coarse, cold_homotopy=cold_homotopy, ramp=ramp)
+                         coarse=coarse, cold_homotopy=cold_homotopy, ramp=ramp, substeps=substeps)
     user = None
     if callback is not None:
         def user(i, rec):
@@ -398,9 +397,10 @@ class SweepPolicy:
     """One point of a frequency sweep (the march's policy): warm start, secant predictor, the
     retry ladder, the multilevel predictor and, with ``folds='follow'``, the fold crossing."""
 
-    def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy, ramp=None):
+    def __init__(self, problem, omegas, *, x0_guess, options, predictor, folds, coarse, cold_homotopy, ramp=None,
+                 substeps=True):
         self.problem, self.options, self.predictor, self.folds = problem, options, predictor, folds
-        self.x0_guess, self.cold_homotopy, self.ramp = x0_guess, cold_homotopy, ramp
+        self.x0_guess, self.cold_homotopy, self.ramp, self.substeps = x0_guess, cold_homotopy, ramp, substeps
         self.solver = PointSolver(problem, options)
         self.level = CoarseLevel(problem, coarse, options, newton_at) if coarse is not None else None
         self.last_fine = MULTILEVEL_MIN_STEPS  # fine Newton steps of the last point (the first is cold)
@@ -513,7 +513,7 @@ class SweepPolicy:
         if self.cold_homotopy and not history:
             res, w, n_retry = self.solver.cold(om, guesses[0])
         else:
-            res, w, n_retry = self.solver.point(om, guesses, fb_om, fb_x, start_residuals)
+            res, w, n_retry = self.solver.point(om, guesses, fb_om, fb_x, start_residuals, substeps=self.substeps)
         work.add(w)
         suspect = not res.success
         if (self.folds == "follow" and not suspect and x_pred is not None
