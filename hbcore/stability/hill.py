@@ -86,14 +86,14 @@ import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from .. import _validate
 from ..elements import SampleGrid
 from ..orbit.assembly import direction, event_law, kind_of
 from ..switching import StatefulLaw
 from ..errors import ArgumentError
-from .hill_nearest import (Pencil, cholesky_diagonal_above, collide, low_harmonics, near_pair, refined_copies, remember,
+from .hill_dense import dense_eigen, memory_coupling, unit_rows
+from .hill_nearest import (Pencil, centroids, cholesky_diagonal_above, collide, low_harmonics, near_pair, refined_copies, remember,
                            state_weights, to_harmonics, warm_starts)
 from .method import StabilityMethod, check_local
 
@@ -300,7 +300,7 @@ class Hill(StabilityMethod):
         fine = _fine_problem(problem, int(self.oversample or 1))
         periodic = tuple(i for i, (_, _, f) in enumerate(fine.element_samples(np.asarray(a, dtype=float).ravel(), omega))
                          if i not in memory and (f.has_tangent or f.tangent_v is not None))
-        return HillPencil(J, J1, J2.copy(), _memory_coupling(J.shape[0], memory, D, omega) if memory else None, periodic)
+        return HillPencil(J, J1, J2.copy(), memory_coupling(J.shape[0], memory, D, omega) if memory else None, periodic)
 
     def eigen(self, problem, a, omega):
         """All Hill eigenvalues ``s`` (2n,) and periodic factors ``p̂`` (2n, n) (unselected)."""
@@ -309,7 +309,7 @@ class Hill(StabilityMethod):
 
     def _eigen(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
-        return _dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2))
+        return dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2))
 
     def analyse(self, problem, a, omega):
         J, J1, J2, memory, D = self._matrices(problem, a, omega)
@@ -318,11 +318,13 @@ class Hill(StabilityMethod):
             _NEAREST.outcome(problem, out is not None)
             if out is not None:
                 return out
-        s, P, R = _dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2))
+        s, P, R = dense_eigen(J, J1, J2, memory, D, omega, _j2_inverse(problem, J2), normalise=False)
         chosen, cent, Pr, _ = self._select(problem, omega, s, P, R)
         T = problem.basis.period(omega)
         mu = np.exp(s[chosen] * T)
-        return self._result(problem, omega, mu, centroids=cent[chosen], modes=Pr[chosen], raw=s[chosen])
+        # the chosen factors scaled to unit norm (R, when present, came jointly normalised with P)
+        modes = Pr[chosen] if R is not None else unit_rows(P[chosen]).reshape(-1, *Pr.shape[1:])
+        return self._result(problem, omega, mu, centroids=cent[chosen], modes=modes, raw=s[chosen])
 
     def _analyse_nearest(self, problem, a, omega, J, J1, J2):
         """The selection on the best resolved copy of each exponent only, or ``None`` when that
@@ -403,7 +405,7 @@ class Hill(StabilityMethod):
         n_dof, H = problem.n_dof, b.n_freq
         low = min(H, LOW * b.subharmonic)
         ix = np.ix_(*(low_harmonics(n_dof, H, low),) * 2)
-        s0, P0, _ = _dense_eigen(J[ix], J1[ix], J2[ix], None, None, omega,
+        s0, P0, _ = dense_eigen(J[ix], J1[ix], J2[ix], None, None, omega,
                                  False if _j2_inverse(problem, J2) is False else None)
         first = _selection(n_dof, low, b.orders[:low], omega, s0, P0, None, self.independence_tol,
                            self.window_margin)[0]
@@ -429,26 +431,25 @@ class Hill(StabilityMethod):
 def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin):
     """:meth:`Hill._select` on a basis of ``H`` pairs of frequencies ``orders`` (H,) (units of Ω)."""
     m = 2 * n_dof + (0 if R is None else R.shape[1])
-    Pr = P.reshape(P.shape[0], n_dof, 2 * H + 1)
-    C = to_harmonics(Pr, H)  # (2n, n_dof, 2H+1)
-    w = np.sum(np.abs(C) ** 2, axis=1)
-    idx = np.arange(-H, H + 1)
-    wsum = np.maximum(w.sum(axis=1), 1e-300)
-    cent = (w @ idx) / wsum
-    # RMS harmonic index: among the copies of one exponent it is smallest for the copy with
-    # |c| <= 1/2 (E[(n-k)²] = E[n²] - 2kc + k²), and it ranks wide-band truncation artefacts
-    # last even when their centroid is 0 (every real eigenvector has c = 0 exactly).
-    spread = np.sqrt((w @ idx**2) / wsum)
-    # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0).
-    p0 = Pr[:, :, 0] + Pr[:, :, 2::2].sum(axis=2)
-    dp0 = omega * (Pr[:, :, 1::2] @ orders)
-    states = np.concatenate([p0, s[:, None] * p0 + dp0], axis=1)
+    k = P.shape[0]
+    Pr = P.reshape(k, n_dof, 2 * H + 1)
+    # Spectral centroid c and RMS harmonic index of each factor, from its coefficients directly
+    # (hill_nearest.centroids).  The RMS index: among the copies of one exponent it is smallest
+    # for the copy with |c| <= 1/2 (E[(n-k)²] = E[n²] - 2kc + k²), and it ranks wide-band
+    # truncation artefacts last even when their centroid is 0 (every real eigenvector has c = 0 exactly).
+    cent, spread = centroids(Pr, H)
+    # Floquet state at τ = 0: Δ(0) = p(0), Δ'(0) = s p(0) + Ω D p(0), by one product.
+    x = Pr.dot(_state_map(H, orders))  # (k, n_dof, 2): p(0) and (D p)(0)/Ω
+    p0 = x[:, :, 0]
+    states = np.concatenate([p0, s[:, None] * p0 + omega * x[:, :, 1]], axis=1)
     if R is not None:  # internal states of elements with memory: δσ(0)
         states = np.concatenate([states, R[:, :, 0] + R[:, :, 2::2].sum(axis=2)], axis=1)
-    scale = np.linalg.norm(states, axis=1)
+    v = states.view(np.float64)
+    scale = np.sqrt((v * v).sum(axis=1))
     states = states / np.where(scale > 0, scale, 1.0)[:, None]
-    order = np.lexsort((np.abs(cent), spread)).tolist()
-    acent = np.abs(cent).tolist()
+    acent = np.abs(cent)
+    order = np.lexsort((acent, spread)).tolist()
+    acent = acent.tolist()
     chosen = []
     basis = []  # orthonormal rows spanning the accepted states
 
@@ -496,6 +497,24 @@ def _selection(n_dof, H, orders, omega, s, P, R, independence_tol, window_margin
     return np.asarray(chosen, dtype=int), cent, Pr, clean
 
 
+_STATE_MAPS = {}
+
+
+def _state_map(H, orders):
+    """(2H + 1, 2), read-only, per (H, orders): the coefficients' weights in ``p(0)`` (1 on the
+    mean and the cosines) and in ``(D p)(0)`` over Ω (the order on the sines)."""
+    key = (H, np.asarray(orders, dtype=float).tobytes())
+    W = _STATE_MAPS.get(key)
+    if W is None:
+        W = np.zeros((2 * H + 1, 2))
+        W[0, 0] = 1.0
+        W[2::2, 0] = 1.0
+        W[1::2, 1] = orders
+        W.setflags(write=False)
+        _STATE_MAPS[key] = W
+    return W
+
+
 class _Hint:
     """Where the fast path keeps failing (a spectrum not resolved well enough for it, e.g. a stiff
     friction law's) it is skipped for a while:
@@ -531,39 +550,6 @@ LOW = 3
 #: ``bench_core.py --hill``, load ~14: 17 unknowns, Nh = 8, dense 0.76 ms a point against 0.99
 #: with the fast path deciding 57 of 58; 23 unknowns, Nh = 11, dense 1.26 against 0.93).
 DENSE_MAX = 20
-
-def _dense_eigen(J, J1, J2, memory, D, omega, J2inv=None):
-    """Every eigenvalue of the companion pencil (dense solver): ``(s, P, R)`` as :meth:`Hill._eigen`.
-    ``J2inv``: ``J₂⁻¹`` if known (``None``: computed; ``False``: ``J₂`` is the identity)."""
-    if memory:
-        return _augmented_eigen(J, J1, J2, memory, D, omega)
-    n = J.shape[0]
-    try:
-        # M invertible (the usual case): a standard eigenproblem is faster and better scaled.
-        if J2inv is None:
-            J2inv = np.linalg.inv(J2)  # raises for a singular M: the generalised problem below
-        A = np.zeros((2 * n, 2 * n))
-        A[:n, n:] = np.eye(n)
-        if J2inv is False:  # M = I: J₂⁻¹X is X itself, bit for bit
-            np.negative(J, out=A[n:, :n])
-            np.negative(J1, out=A[n:, n:])
-        else:
-            np.negative(J2inv @ J, out=A[n:, :n])
-            np.negative(J2inv @ J1, out=A[n:, n:])
-        s, V = np.linalg.eig(A)
-    except np.linalg.LinAlgError:
-        Z = np.zeros((n, n))
-        I = np.eye(n)
-        A = np.block([[Z, I], [-J, -J1]])
-        B = np.block([[I, Z], [Z, J2]])
-        s, V = scipy.linalg.eig(A, B)
-        keep = np.isfinite(s)
-        s, V = s[keep], V[:, keep]
-    P = V[:n].T
-    norms = np.linalg.norm(P, axis=1)
-    P = P / np.where(norms > 0, norms, 1.0)[:, None]
-    return s, P, None
-
 
 def _tangent_blocks(basis, forces):
     """``(T G_x E, T G_v E)`` (n_coef, n_coef) of one element's forces on ``basis``'s grid: the
@@ -627,58 +613,3 @@ def _memory_states(fine, samples, omega):
         out[idx] = {"w": w, "Px": b.product_matrix(fx), "Pv": b.product_matrix(fv), "Ps": b.product_matrix(fs),
                     "Gx": b.product_matrix(gx), "Gv": b.product_matrix(gv), "Gs": b.product_matrix(gs)}
     return out
-
-
-def _augmented_eigen(J, J1, J2, memory, D, omega):
-    """Hill with the internal states of elements with memory (see the module docstring).
-
-    Returns ``(s, P, R)``: eigenvalues, periodic factors ``p̂`` (k, n) and internal-state factors
-    (k, n_states, n_coef), jointly normalised."""
-    N = J.shape[0]
-    nc = D.shape[0]
-    ns = sum(blk["Ps"].shape[0] for blk in memory.values())
-    Ns = ns * nc
-    Fr, Gp, Gu, Gs = _memory_coupling(N, memory, D, omega)
-    J2inv = np.linalg.inv(J2)
-    A = np.zeros((2 * N + Ns, 2 * N + Ns))
-    A[:N, N:2 * N] = np.eye(N)
-    A[N:2 * N, :N] = -J2inv @ J
-    A[N:2 * N, N:2 * N] = -J2inv @ J1
-    A[N:2 * N, 2 * N:] = -J2inv @ Fr
-    A[2 * N:, :N] = Gp
-    A[2 * N:, N:2 * N] = Gu
-    A[2 * N:, 2 * N:] = Gs
-    s, V = np.linalg.eig(A)
-    P = V[:N].T
-    R = V[2 * N:].T
-    norms = np.sqrt(np.linalg.norm(P, axis=1) ** 2 + np.linalg.norm(R, axis=1) ** 2)
-    norms = np.where(norms > 0, norms, 1.0)[:, None]
-    return s, P / norms, (R / norms).reshape(-1, ns, nc)
-
-
-def _memory_coupling(N, memory, D, omega):
-    """``(F_σ, G_p, G_u, G_σ − I⊗ΩD)`` of the internal states of elements with memory (module
-    docstring), shapes (N, N_s), (N_s, N), (N_s, N), (N_s, N_s) with ``N_s = n_states·n_coef``."""
-    nc = D.shape[0]
-    blocks = list(memory.values())
-    ns = sum(blk["Ps"].shape[0] for blk in blocks)
-    Ns = ns * nc
-    Fr = np.zeros((N, Ns))
-    Gp = np.zeros((Ns, N))
-    Gu = np.zeros((Ns, N))
-    Gs = np.zeros((Ns, Ns))
-    PD = omega * D
-    o = 0
-    for blk in blocks:
-        w = blk["w"]
-        k = blk["Ps"].shape[0]
-        for i in range(k):
-            ri = slice((o + i) * nc, (o + i + 1) * nc)
-            Fr[:, ri] += np.kron(w[:, None], blk["Ps"][i])
-            Gp[ri] += np.kron(w[None, :], blk["Gx"][i] + blk["Gv"][i] @ PD)
-            Gu[ri] += np.kron(w[None, :], blk["Gv"][i])
-            for j in range(k):
-                Gs[ri, (o + j) * nc:(o + j + 1) * nc] += blk["Gs"][i, j]
-            Gs[ri, ri] -= PD
-        o += k
-    return Fr, Gp, Gu, Gs

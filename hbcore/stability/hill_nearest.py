@@ -24,7 +24,7 @@ import weakref
 import numpy as np
 import scipy.linalg
 
-__all__ = ["Pencil", "good_copies", "refined_copies", "low_harmonics", "to_harmonics", "from_harmonics", "centroid",
+__all__ = ["Pencil", "centroids", "good_copies", "refined_copies", "low_harmonics", "to_harmonics", "from_harmonics", "centroid",
            "remember", "warm_starts", "collide", "near_pair", "state_weights", "cholesky_diagonal_above"]
 
 _ZGETRF, _ZGETRS = scipy.linalg.lapack.get_lapack_funcs(("getrf", "getrs"), dtype=np.complex128)
@@ -161,18 +161,20 @@ class Pencil:
         n = self.n
         q = self.complex_stack.dot(p)
         sv = np.array(s, dtype=complex)
+        rp = np.empty((2,) + p.shape, dtype=complex)  # Z(s)p and p: their 1-norms by one abs and sum
+        r = rp[0]
         if self.unit_mass:
-            r = p * sv
+            np.multiply(p, sv, out=r)
             r += q[:n]
             r *= sv
             r += q[n:]
         else:
-            r = q[:n] * sv
+            np.multiply(q[:n], sv, out=r)
             r += q[n:2 * n]
             r *= sv
             r += q[2 * n:]
-        num = np.abs(r).sum(axis=0).tolist()
-        den = np.abs(p).sum(axis=0).tolist()
+        rp[1] = p
+        num, den = np.abs(rp).sum(axis=1).tolist()
         n2, n1, n0 = self.norms
         out = []
         for sj, rj, pj in zip(s, num, den):
@@ -214,6 +216,11 @@ class Pencil:
         lu = None
         last = None
         factored = 0
+        # the products [J₂p;] J₁p; Jp of each step into one buffer, read through fixed views
+        k = 2 if unit else 3
+        qbuf = np.empty(k * n, dtype=stack.dtype)
+        q2 = qbuf.reshape(k, n)
+        q1 = qbuf[:n] if unit else qbuf[n:2 * n]  # J₁p
         for _ in range(max_steps):
             if lu is None:
                 if factored == 4:
@@ -224,20 +231,20 @@ class Pencil:
                 if info != 0:
                     return None
             pc = p if real else p.conj()
-            q = stack.dot(p)  # [J₂p;] J₁p; Jp
+            stack.dot(p, out=qbuf)
             if unit:  # J₂ = I: pᴴJ₂p = |p|², J₂p = p
-                b, c = q.reshape(2, n).dot(pc).tolist()
+                b, c = q2.dot(pc).tolist()
                 s_new = _nearest_root(pp, b, c, s)
                 rhs = p * (sigma + s_new) if s_new is not None else None
             else:
-                a2, b, c = q.reshape(3, n).dot(pc).tolist()
+                a2, b, c = q2.dot(pc).tolist()
                 s_new = _nearest_root(a2, b, c, s)
-                rhs = q[:n] * (sigma + s_new) if s_new is not None else None
+                rhs = qbuf[:n] * (sigma + s_new) if s_new is not None else None
             if s_new is None:
                 return None
             if real and isinstance(s_new, complex):  # the exponent is not real: on in complex arithmetic
                 return self.refine(s_new, p.astype(complex), omega_nu, max_steps)
-            rhs += q[n:2 * n] if not unit else q[:n]  # ((σ + s) J₂ + J₁) p
+            rhs += q1  # ((σ + s) J₂ + J₁) p
             y, info = getrs(lu, piv, rhs, overwrite_b=True)
             py = pc.dot(y)
             py = float(py) if real else complex(py)
@@ -255,7 +262,8 @@ class Pencil:
                 # the error left, change²/last at this rate, is at rounding: s from the last p
                 p = p / math.sqrt(pp)
                 pc = p if real else p.conj()
-                coef = stack.dot(p).reshape(-1, n).dot(pc).tolist()
+                stack.dot(p, out=qbuf)
+                coef = q2.dot(pc).tolist()
                 s = _nearest_root(*([1.0] + coef if unit else coef), s)
                 if s is None or (real and isinstance(s, complex)):
                     return None
@@ -424,6 +432,23 @@ def _weights(P, n_dof, lay):
     return cent, spread
 
 
+def centroids(P, H):
+    """Spectral centroids ``Σ n |P_n|² / Σ |P_n|²`` and RMS harmonic indices ``sqrt(Σ n² |P_n|² /
+    Σ |P_n|²)`` (two arrays (k,)) of factors ``P`` (k, n_dof, 2H + 1), from the coefficients as
+    :func:`_weights` (many factors: no per-factor Python)."""
+    w, n, _ = _layout(H)
+    k, n_dof, nc = P.shape
+    v = np.ascontiguousarray(P, dtype=complex).view(np.float64)
+    A = (v * v).reshape(k * n_dof, 2 * nc).dot(w)  # per (factor, dof): Σ|P_n|², Σ n²|P_n|²
+    P3 = v.view(complex).reshape(k * n_dof, nc)
+    X = (P3[:, 2::2].conj() * P3[:, 1::2]).dot(n).imag
+    if n_dof > 1:
+        A = A.reshape(k, n_dof, 2).sum(axis=1)
+        X = X.reshape(k, n_dof).sum(axis=1)
+    total = np.maximum(A[:, 0], 1e-300)
+    return X / total, np.sqrt(A[:, 1] / total)
+
+
 def _distinct(s, omega_nu):
     """Indices of the copies ``s`` (a list of h) to keep (``None``: all): a copy within
     ``1e-8·Ω/ν`` of an earlier one or of its conjugate is the same exponent."""
@@ -516,10 +541,14 @@ def remember(problem, z, s, P, omega_nu):
         else:
             if order != list(range(s.size)):
                 s, P = s[order], P[order]
-            c = (P1.conj() * P).sum(axis=1).tolist()
-            P *= np.array([x.conjugate() / abs(x) if x != 0 else 1.0 for x in c])[:, None]
+            # each factor in the phase of the previous point's: P₁ᴴP per copy (a few rows: one
+            # vdot each), the unit phase of its conjugate applied row by row
+            for x, y in zip(P1, P):
+                c = complex(np.vdot(x, y))
+                if c != 0:
+                    y *= c.conjugate() / abs(c)
     hist = list(hist or ())
-    if hist and (hist[-1][0] == z).all():
+    if hist and np.array_equal(hist[-1][0], z):
         hist.pop()  # the same point again
     hist = (hist + [(z, s, P)])[-3:]
     _WARM[problem] = hist
@@ -539,36 +568,37 @@ def warm_starts(problem, z, n):
     """Starts ``[(s, p (n,)), ...]`` for the refinement from the last points decided on
     ``problem`` (``None``: none kept): their copies extrapolated to ``z = (a, Ω)`` along the chord of
     the last two (quadratically when three are kept), or the last point's copies where the point
-    is not near that chord's line or beyond twice its length."""
+    is not near that chord's line or beyond twice its length.
+
+    The geometry is read from the Gram matrix of the kept points' offsets from ``z`` (one
+    product: they are all of the size of a step, so their differences lose nothing to
+    cancellation), and the copies are extrapolated by one product with the weights."""
     hist = _WARM.get(problem)
     if not hist or hist[-1][2].shape[1] != n:
         return None
     z2, s2, P2 = hist[-1]
     if len(hist) < 2:
-        return list(zip(s2, P2))
-    z1, s1, P1 = hist[-2]
-    e = z2 - z1
-    ee = float(e.dot(e))
-    d = z - z2
-    t = float(d.dot(e)) / ee if ee > 0 else 0.0
-    if not (0.0 < t <= 2.0) or float(d.dot(d)) - t * t * ee > 0.25 * t * t * ee:
-        return list(zip(s2, P2))
-    if len(hist) == 3:
-        e0 = hist[0][0] - z1
-        r0 = math.sqrt(float(e0.dot(e0)) / ee)
-    else:
-        r0 = 0.0
+        return list(zip(s2.tolist(), P2))
+    k = len(hist)
+    Dz = np.array([h[0] for h in hist])
+    Dz -= z  # rows z_j − z, oldest first
+    G = Dz.dot(Dz.T).tolist()
+    g22, g21, g11 = G[-1][-1], G[-1][-2], G[-2][-2]
+    ee = g22 - 2.0 * g21 + g11  # |z2 − z1|²
+    t = (g21 - g22) / ee if ee > 0 else 0.0  # (z − z2)·(z2 − z1) / |z2 − z1|²
+    if not (0.0 < t <= 2.0) or g22 - t * t * ee > 0.25 * t * t * ee:
+        return list(zip(s2.tolist(), P2))
+    r0 = math.sqrt(max(G[0][0] - 2.0 * G[0][1] + g11, 0.0) / ee) if k == 3 else 0.0  # |z0 − z1| / |z2 − z1|
     if r0 > 1e-3:
-        z0, s0, P0 = hist[0]
         t0 = -1.0 - r0  # the nodes at t0 < -1 < 0
-        l0 = t * (t + 1.0) / (t0 * (t0 + 1.0))
-        l1 = t * (t - t0) / (1.0 + t0)
-        l2 = (t + 1.0) * (t - t0) / -t0
-        s = l0 * s0 + l1 * s1 + l2 * s2
-        P = l0 * P0 + l1 * P1 + l2 * P2
+        lw = [t * (t + 1.0) / (t0 * (t0 + 1.0)), t * (t - t0) / (1.0 + t0), (t + 1.0) * (t - t0) / -t0]
+        rows = hist
     else:
-        s = s2 + t * (s2 - s1)
-        P = P2 + t * (P2 - P1)
+        lw = [-t, 1.0 + t]
+        rows = hist[-2:]
+    lw = np.array(lw)
+    s = lw.dot(np.array([h[1] for h in rows])).tolist()
+    P = lw.dot(np.array([h[2] for h in rows]).reshape(len(rows), -1)).reshape(P2.shape)
     return list(zip(s, P))
 
 
