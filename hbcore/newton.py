@@ -282,6 +282,12 @@ def _linear_solve(J, r):
 linear_solve = _linear_solve
 #: :func:`_self_dot` (``v·v`` by BLAS, numpy's product bit for bit) for the drivers' norms.
 self_dot = _self_dot
+#: ``a·b`` of two flat, contiguous, non-empty float64 vectors by BLAS ``ddot`` (a float): the
+#: product ``a.dot(b)`` computes, bit for bit (as :func:`_self_dot`; 40 000 random pairs of
+#: 1-2 001 entries), ~1 900 instead of ~4 000 instructions a call.  A strided vector is copied
+#: by f2py first (numpy's strided product may sum in another order): callers pass their own
+#: fresh vectors only.
+ddot = _FDOT
 
 
 # --- globalisation / linear-solver choice (issue 11, high Nh): recycled LU, Krylov, Woodbury --
@@ -382,7 +388,9 @@ def _backtrack(fun, x, dx, r2, x_new, r_new, r2_new, max_backtracks):
 # moves by steps far below xtol yet of the size of the iterate itself, and is not stagnating.
 # |fl(x_i − step·dx_i)| <= (|x_i| + sn)(1 + 2⁻⁵³) (step a power of 2): the bound newton carries
 # stays >= ‖x‖∞, and fl(xtol·(1 + ·)) is monotone, so a step failing the test on the bound fails
-# it on ‖x‖∞; only a step passing it pays the two exact norms.
+# it on ‖x‖∞; only a step passing it pays the two exact norms.  At x0 the bound is ‖x‖₂ (one BLAS
+# call where ‖x‖∞ takes two): its last-bit rounding below ‖x‖∞ is covered by the (1 + 1e-12) growth
+# at the first step, and NaN and inf propagate as in ‖x‖∞.
 
 
 def _prepare(fun, x0, jac, opt, workspace, jac_change, r0):
@@ -456,9 +464,8 @@ def newton(fun, x0, *, jac, options=None, throw=False, callback=None, workspace=
     # entry idamax picks has the largest modulus)
     r2 = _self_dot(r) if line_search else None
     rn = abs(r.item(_IDAMAX(r))) if line_search and r2 <= _FLOAT_MAX and r.ndim == 1 and r.size else _max_abs(r)
-    # An upper bound of ‖x‖∞ (exact at x0): the stagnation test computes ‖x‖∞ itself only when
-    # the bound lets it pass (a norm fewer per step; the same decisions: the comment above _prepare).
-    x_bound = _inf_norm(x)
+    # An upper bound of ‖x‖∞ (at x0 ‖x‖₂ by one BLAS call: the comment above _prepare)
+    x_bound = math.sqrt(_FDOT(x, x)) if x.ndim == 1 and x.size else _max_abs(x)
     norms = [rn]
     steps = []
     n_iter = 0

@@ -221,3 +221,19 @@ def test_inf_norms_by_blas_equal_the_ufunc_maximum_and_keep_nan_and_overflow():
     # a Jacobian with a NaN gives a NaN step: SINGULAR, as the ufunc maximum decided it
     res = newton(lambda x: x - 1.0, np.zeros(2), jac=lambda x: np.array([[1.0, 0.0], [np.nan, 1.0]]))
     assert res.status.name == "SINGULAR"
+
+
+def test_ddot_is_numpys_product_bit_for_bit():
+    """newton.ddot (BLAS ddot through f2py), which the continuation's inner products and its
+    corrector's arclength equation use, is ``a.dot(b)`` bit for bit on flat contiguous vectors
+    (any difference would move every continuation point): random vectors of 1-2 001 entries
+    over 20 decades, and the sum-of-squares case."""
+    from hbcore.newton import ddot
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 5, 8, 13, 21, 22, 23, 64, 101, 257, 1001, 2001):
+        for _ in range(30):
+            a = rng.standard_normal(n) * 10.0 ** rng.uniform(-10, 10)
+            b = rng.standard_normal(n)
+            assert ddot(a, b) == a.dot(b) and ddot(a, a) == a.dot(a), n
+            assert type(ddot(a, b)) is float

@@ -48,6 +48,7 @@ from .response import resample_coefficients
 from .sweep import PointSolver
 from ..continuation import PseudoArclength, continuation, sweep_or_continue, Continuation, ContinuationStatus
 from ..continuation.march import Work
+from ..continuation.options import ARCLENGTH_DEFAULT
 from ..errors import ArgumentError, ArgumentTypeError, ConvergenceError, StabilityWarning
 from ..fourier import FourierBasis
 from ..newton import Newton, newton as _newton
@@ -215,8 +216,8 @@ def continue_response(system, span, basis=None, *, parameter="omega", omega=None
     method = stability_method(stability)
     if method is not None and getattr(method, "local", True):  # fail before the continuation
         check_local(system, method.name or type(method).__name__)
-    options = _validate.options("arclength", _validate.renamed("arclength", arclength, "options", options),
-                                PseudoArclength)
+    options = _validate.renamed("arclength", arclength, "options", options)
+    options = ARCLENGTH_DEFAULT if options is None else _validate.options("arclength", options, PseudoArclength)
     newton = _validate.options("newton", newton, Newton)
     test_functions = _user_tests(test_functions)
     family = ResponseFamily(system, basis, parameter, omega)

@@ -118,7 +118,7 @@ class KnownValues(dict):
         return self
 
 
-@dataclass
+@dataclass(slots=True)
 class Point:
     """An accepted or trial point: ``z = (x, λ)``, unit tangent, test-function values, Newton steps."""
 

@@ -125,6 +125,10 @@ class PseudoArclength:
 
     def weights(self, n):
         """Diagonal of the metric ``W``: ``(1/x_scale², θ²)``, shape ``(n + 1,)``."""
+        if type(self.x_scale) is float:  # (one scale, the usual case: the same numbers without np.append)
+            w = np.full(n + 1, 1.0 / (self.x_scale * self.x_scale))
+            w[n] = self.theta**2
+            return w
         scale = np.asarray(self.x_scale, dtype=float)
         if scale.ndim == 0:
             scale = np.full(n, float(scale))
@@ -134,6 +138,10 @@ class PseudoArclength:
             )
         return np.append(1.0 / scale**2, self.theta**2)
 
+
+#: ``PseudoArclength()``, the options of a call without any (frozen: one instance serves every
+#: call; a construction validates every field, ~50 µs)
+ARCLENGTH_DEFAULT = PseudoArclength()
 
 
 def check_problem(problem):

@@ -21,11 +21,11 @@ import scipy.linalg
 import scipy.sparse
 
 from .. import _validate
-from ..newton import Newton, linear_solve, newton
+from ..newton import Newton, ddot, linear_solve, newton
 from .branch import Branch, confirm_folds
 from .events import StepEvents
 from .geometry import KnownValues, Point, TestValues, bordered, settling_step, solve
-from .options import ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
+from .options import ARCLENGTH_DEFAULT, ContinuationStatus, PseudoArclength, check_problem, check_lam_bounds
 
 __all__ = ["Continuation"]
 
@@ -101,7 +101,8 @@ class Continuation(StepEvents):
         self._problem = problem
         self._start_newton = self._options_newton(start_newton)
         arclength = _validate.renamed("arclength", arclength, "options", options)
-        self._options = _validate.options("arclength", arclength, PseudoArclength)
+        self._options = (ARCLENGTH_DEFAULT if arclength is None
+                         else _validate.options("arclength", arclength, PseudoArclength))
         x0 = _validate.finite_array("x0", x0, ndim=1)
         lam0 = _validate.finite_float("lam0", lam0)
         self._n = n = x0.shape[0]
@@ -168,7 +169,8 @@ class Continuation(StepEvents):
             t_ref = np.zeros(n + 1)
             t_ref[n] = self._direction
         else:
-            t_ref = _validate.finite_array("tangent", tangent, shape=(n + 1,))
+            # (contiguous: _inner's BLAS product reads the stepper's vectors as numpy's does)
+            t_ref = np.ascontiguousarray(_validate.finite_array("tangent", tangent, shape=(n + 1,)))
         try:
             point = self._evaluate(z0, t_ref, n_iter)
             point.values.compute()
@@ -232,10 +234,11 @@ class Continuation(StepEvents):
     # -- geometry -----------------------------------------------------------------------------
 
     def _inner(self, a, b):
-        # (ndarray.dot is np.dot's product of two flat float arrays without its dispatch)
+        # a, b: the stepper's own flat contiguous float vectors (tangents, points and their
+        # differences): BLAS ddot, ndarray.dot's product bit for bit (newton.ddot) at a third of its cost
         if self._unit_w:
-            return float(a.dot(b))
-        return float((self._w * a).dot(b))
+            return ddot(a, b)
+        return ddot(self._w * a, b)
 
     def _weighted(self, t):
         """``W t`` (``t`` itself, not copied, for the identity metric: it is only read)."""
@@ -277,7 +280,7 @@ class Continuation(StepEvents):
         A, J, r_lam = self._bordered(x, lam, self._weighted(t_ref))
         t = self._tangent(A, J, r_lam, t_ref)
         if not self._tests:
-            return Point(z, t, KnownValues(fold=float(t[self._n])), n_iter)
+            return Point(z, t, KnownValues(fold=t.item(self._n)), n_iter)
         if J is None:
             J = A[:self._n, :self._n]
         # the other test functions run when a value is read (an accepted point reads them all)
@@ -315,21 +318,31 @@ class Continuation(StepEvents):
         does not raise the residual); the result then has ``x``, ``success``, ``message`` and
         ``n_iter`` (the forced step included).
         """
-        n = self._n
+        n, shape = self._n, self._shape
         row = self._weighted(t_base)
-        R = self._R
-        dot = row.dot  # (np.dot's computation for two flat float arrays, without its dispatch)
+        residual, bordered, fused, b_shape = self._residual, self._bordered, self._fused, self._bordered_shape
 
+        # Both run on every Newton iterate: the counted calls of _R and _bordered inline (a frame
+        # fewer each), the problem's own fill called directly.
         def fun(z):
+            self.n_fev += 1
+            r = residual(z[:n], z[n])
+            if type(r) is not np.ndarray or r.dtype is not _F64 or r.shape != shape:
+                r = self._checked_residual(r)
             out = np.empty(n + 1)  # (np.append's concatenation costs a few µs a call here)
-            out[:n] = R(z[:n], z[n])
-            out[n] = dot(z - z_base) - sigma
+            out[:n] = r
+            out[n] = ddot(row, z - z_base) - sigma
             return out
 
-        bordered = self._bordered
-
         def jac(z):
-            return bordered(z[:n], z[n], row)[0]
+            x, lam = z[:n], z[n]
+            if fused is not None:
+                A = fused(x, lam, row)
+                if A is not None and A.shape == b_shape:
+                    self.n_jev += 1
+                    return A
+            # (declined, or a wrong shape: _bordered asks again, then assembles or says why)
+            return bordered(x, lam, row)[0]
 
         options = self._options.newton
         if not min_steps:
@@ -414,10 +427,9 @@ class Continuation(StepEvents):
         a["kind"].append(kind)
         for name in self._tests:
             self._values[name].append(point.values[name])
-        x, lam = point.z[: self._n], point.lam
         if self._record is not None:
-            self._records.append(dict(self._record(x.copy(), lam)))
-        if self._callback is not None and self._callback(len(a["z"]) - 1, x.copy(), lam) is True:
+            self._records.append(dict(self._record(point.z[: self._n].copy(), point.lam)))
+        if self._callback is not None and self._callback(len(a["z"]) - 1, point.z[: self._n].copy(), point.lam) is True:
             self.finish("Stopped by `callback`.")
 
     def _check_max_points(self):

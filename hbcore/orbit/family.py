@@ -146,6 +146,8 @@ class ResponseFamily(OrbitProblem):
             D = self.basis.derivative_matrix()
             self._CD = np.kron(system.damping, D)
         self._problems = SystemProblems(self._system_at, self.basis, size=8, template=self.base)
+        # bordered() fills the family in Ω of a dense problem (its assembly mode is fixed at construction)
+        self._fills = self.kind == "omega" and not getattr(self.base, "sparse", False)
 
     # -- the system at λ ------------------------------------------------------------------
     def omega(self, lam):
@@ -211,7 +213,7 @@ class ResponseFamily(OrbitProblem):
         for the family in Ω with a dense Jacobian: the blocks copied in and divided by the scale in place (the
         same values as ``jacobian`` and ``dlam``, in the same order: ``J`` first).
         """
-        if self.kind != "omega" or getattr(self.base, "sparse", False):
+        if not self._fills:
             return None
         om = float(lam)
         J = self.base.jacobian(x, om)
