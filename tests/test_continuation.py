@@ -477,3 +477,23 @@ def test_branch_that_cannot_be_continued_fails_at_ds_min():
         cont.step()
     with pytest.raises(RuntimeError, match="failed"):
         cont.step()
+
+
+def test_forced_corrector_step_is_a_newton_result_with_the_step_in_its_history():
+    """The corrector's ``min_steps=1`` (the location of folds and grid values) takes one Newton
+    step from a guess already below ``ftol`` and reports it as a NewtonResult: on the circle,
+    1e-11 off at λ = 0.6 (‖R‖∞ = 2·0.8·1e-11), the step lands at round-off (quadratic: ~1e-22
+    in exact arithmetic), 1e-11 long, counted in n_iter, n_fev and n_jev."""
+    from hbcore.newton import NewtonResult
+
+    cont = Continuation(CIRCLE, [0.8], 0.6)
+    guess = np.array([0.8 + 1e-11, 0.6])
+    t = np.array([0.0, 1.0])  # the hyperplane λ = 0.6 through the guess
+    res = cont._correct(guess, t, 0.0, guess, min_steps=1)
+    assert isinstance(res, NewtonResult) and res.success
+    assert res.n_iter == 1 and res.n_fev == 2 and res.n_jev == 1
+    assert res.residual_norms.shape == (2,) and res.step_norms.shape == (1,)
+    assert res.residual_norms[0] == pytest.approx(1.6e-11, rel=5e-5)  # measured 1.60000901e-11 (+1e-22, 0.8 + 1e-11 rounded)
+    assert res.residual_norms[1] <= 2e-16  # measured 0 (the round-off of 0.8² + 0.6² − 1 is at most 1.1e-16)
+    assert res.step_norms[0] == pytest.approx(1e-11, rel=1e-6)  # measured 1.00000008e-11
+    assert abs(res.x[0] - 0.8) <= 2e-16 and res.x[1] == 0.6

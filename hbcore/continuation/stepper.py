@@ -21,7 +21,7 @@ import scipy.linalg
 import scipy.sparse
 
 from .. import _validate
-from ..newton import Newton, ddot, linear_solve, newton
+from ..newton import Newton, NewtonResult, ddot, linear_solve, newton
 from .branch import Branch, confirm_folds
 from .events import StepEvents
 from .geometry import KnownValues, Point, TestValues, bordered, settling_step, solve
@@ -315,8 +315,8 @@ class Continuation(StepEvents):
         ``min_steps=1``: at least one Newton step, also from a ``guess`` whose residual is below
         ``ftol`` already (a prediction that close is taken one quadratic step further, to a point
         as converged as a corrector's, where Newton would stop at once; the step is kept when it
-        does not raise the residual); the result then has ``x``, ``success``, ``message`` and
-        ``n_iter`` (the forced step included).
+        does not raise the residual); the result is then a :class:`~hbcore.NewtonResult` with the
+        forced step in its counters and histories.
         """
         n, shape = self._n, self._shape
         row = self._weighted(t_base)
@@ -352,7 +352,10 @@ class Continuation(StepEvents):
             settled = settling_step(fun, jac, guess, r0)
             if settled is not None:
                 res = newton(fun, settled[0], jac=jac, options=options, r0=settled[1])
-                return types.SimpleNamespace(x=res.x, success=res.success, message=res.message, n_iter=res.n_iter + 1)
+                # the forced step first: fun at the guess and at its end, one Jacobian
+                return NewtonResult(res.x, res.success, res.status, res.message, res.n_iter + 1, res.n_fev + 2,
+                                    res.n_jev + 1, np.concatenate(([float(np.max(np.abs(r0)))], res.residual_norms)),
+                                    np.concatenate(([float(np.max(np.abs(settled[0] - guess)))], res.step_norms)))
         return newton(fun, guess, jac=jac, options=options, r0=r0)
 
     # -- public state -------------------------------------------------------------------------
