@@ -376,7 +376,7 @@ class DenseKernel(ScalarKernel):
     """
 
     __slots__ = ("M", "omega", "w", "lin_vals", "lin_idx", "ana_T", "out", "progs", "jplans", "uf",
-                 "full_tables", "n")
+                 "full_tables", "n", "dom_progs")
 
     def __init__(self, problem):
         super().__init__(problem)
@@ -424,6 +424,9 @@ class DenseKernel(ScalarKernel):
             scaled = [T if f == 1.0 else T * f for f in cw]
             progs.append((p, r, code, direct, tuple(pos), scaled[0], tuple(c), p.d * nc, scaled[2], scaled[3]))
         self.progs = tuple(progs)
+        # the elements whose ∂f/∂x' or ∂f/∂Ω may be there (∂R/∂Ω loops over them alone)
+        self.dom_progs = tuple(i for i, pr in enumerate(progs) if not pr[3] or pr[4][2] is not None
+                               or pr[4][3] is not None)
         self.jplans = [None] * len(progs)  # per element: its Jacobian's gather (on the first Jacobian)
         full = (self.basis.product_tables(False), self.basis.product_tables(True))
         self.full_tables = None if full[0] is None else full
@@ -483,6 +486,15 @@ class DenseKernel(ScalarKernel):
         pb._cache_key = key
         pb._cache = None  # the records, on demand (records())
 
+    def residual(self, a, omega):
+        # (ScalarKernel.residual with its _at inline: this call runs a few hundred times a continuation)
+        if type(a) is not np.ndarray or a.dtype != _FLOAT:
+            a = np.asarray(a, dtype=float)
+        key = (a.tobytes(), float(omega))
+        if self.problem._cache_key != key:
+            self.run(a, key)
+        return self.R
+
     def _partials(self, prog, parts):
         """``[f, f_x, f_v, f_Ω]`` of the law (``None`` where absent), the factors applied."""
         full = [None] * 4
@@ -512,7 +524,7 @@ class DenseKernel(ScalarKernel):
     def _jplan(self, i, prog, kinds):
         """Element ``i``'s Jacobian gather ``[kinds, idx, sgn, Ω, sgn at Ω, buffer]``.
 
-        ``idx`` and ``sgn`` (T, 2, n_coef, n_coef) read the full product tables of the terms'
+        ``idx`` and ``sgn`` (2T, n_coef, n_coef), the Toeplitz and Hankel part of each term, read the full product tables of the terms'
         half-spectra (T, L) flattened; ``sgn`` carries the
         factors ``c·w_d²`` of the outputs and, on the swapped (``∂f/∂x'``) term, the column
         factors ``u/Ω`` of ``ΩD``; ``sgn at Ω`` the last ``Ω`` (kept for the last Ω)."""
@@ -521,9 +533,9 @@ class DenseKernel(ScalarKernel):
         wd2 = prog[0].wd * prog[0].wd
         c = prog[6]
         terms = [sw for sw, there in zip((False, True), kinds) if there]
-        idx = np.stack([full[sw][0] + t * L for t, sw in enumerate(terms)])
-        sgn = np.stack([full[sw][1] * (self.full_ou * (c[2] * wd2)) if sw else full[sw][1] * (c[1] * wd2)
-                        for sw in terms])
+        idx = np.concatenate([full[sw][0] + t * L for t, sw in enumerate(terms)])
+        sgn = np.concatenate([full[sw][1] * (self.full_ou * (c[2] * wd2)) if sw else full[sw][1] * (c[1] * wd2)
+                              for sw in terms])
         buf = np.empty((2, self.n_samples)) if len(terms) == 2 else None
         jp = self.jplans[i] = [kinds, idx, sgn, None, None, buf]
         return jp
@@ -531,8 +543,9 @@ class DenseKernel(ScalarKernel):
     def _block(self, i, prog, parts, omega):
         """``w_d²·(P(∂f/∂x) + P(∂f/∂x')·ΩD)`` of element ``i``, a fresh array, or ``None`` without partials."""
         pos = prog[4]
-        fx = None if pos[1] is None else parts[pos[1]]
-        fv = None if pos[2] is None else parts[pos[2]]
+        px, pv = pos[1], pos[2]
+        fx = None if px is None else parts[px]
+        fv = None if pv is None else parts[pv]
         kinds = (fx is not None, fv is not None)
         jp = self.jplans[i]
         if jp is None or jp[0] != kinds:
@@ -545,27 +558,26 @@ class DenseKernel(ScalarKernel):
             if fv is None:
                 jp[4] = jp[2]
             else:
-                jp[4] = jp[2] * omega if fx is None else np.concatenate((jp[2][:1], jp[2][1:] * omega))
+                jp[4] = jp[2] * omega if fx is None else np.concatenate((jp[2][:2], jp[2][2:] * omega))
             jp[3] = omega
         if fx is None or fv is None:
-            spec = _RFFT(fv if fx is None else fx)
-            ok = math.isfinite(spec[0].real)  # the samples' sum: not finite if a sample is not
+            src = _RFFT(fv if fx is None else fx).view(float)
+            ok = math.isfinite(src[0])  # the samples' sum: not finite if a sample is not
         else:
             stack = jp[5]
             stack[0] = fx
             stack[1] = fv
-            spec = _RFFT(stack)
-            ok = math.isfinite(spec[0, 0].real + spec[1, 0].real)
+            src = _RFFT(stack).view(float)
+            ok = math.isfinite(src[0, 0] + src[1, 0])
         if not ok:
             self._warn((prog,), omega)  # the law's warning, once
-        src = spec.view(float)
-        g = src.take(jp[1])  # (T, 2, n_coef, n_coef): the Toeplitz and Hankel part of each term
+        g = src.take(jp[1])  # (2T, n_coef, n_coef): the Toeplitz and Hankel part of each term
         g *= jp[4]
-        blk = g[0, 0]
-        blk += g[0, 1]
-        if len(g) == 2:
-            blk += g[1, 0]
-            blk += g[1, 1]
+        blk = g[0]
+        blk += g[1]
+        if len(g) == 4:
+            blk += g[2]
+            blk += g[3]
         return blk
 
     def _strided_block(self, prog, parts, omega):
@@ -582,6 +594,12 @@ class DenseKernel(ScalarKernel):
     def jacobian(self, a, omega):
         omega = self._at(a, omega)
         Jlin = self.M[:self.n]
+        if self.one and len(self.progs) == 1:  # (the common case without the loop's frame)
+            J = self._block(0, self.progs[0], self.state[0], omega)
+            if J is None:
+                return Jlin.copy()
+            J += Jlin  # (the block is fresh)
+            return J
         J = None
         nc = self.n_coef
         for i, (prog, parts) in enumerate(zip(self.progs, self.state)):
@@ -608,7 +626,8 @@ class DenseKernel(ScalarKernel):
         nc = self.n_coef
         out = self.out
         dR = None
-        for prog, parts in zip(self.progs, self.state):
+        for i in self.dom_progs:
+            prog, parts = self.progs[i], self.state[i]
             pos = prog[4]
             fv = None if pos[2] is None else parts[pos[2]]
             fo = None if pos[3] is None else parts[pos[3]]
