@@ -30,6 +30,17 @@ def test_eig_is_numpys_eig_bit_for_bit():
         assert np.array_equal(s, s0.astype(complex)) and np.array_equal(V, V0.astype(complex))
 
 
+def test_eig_without_numpys_private_ufunc_is_the_public_function(monkeypatch):
+    """The private ufunc is taken only when its probe answers as numpy.linalg.eig; without it
+    (a numpy that drops or changes it) _eig is the public function, real results included."""
+    if hill_dense._private_eig() is None:  # pragma: no cover - this numpy's private eig differs
+        pytest.skip("numpy's private eig ufunc differs here: the public path is the only one")
+    monkeypatch.setattr(hill_dense, "_umath_linalg", None)
+    M = np.diag([1.0, 2.0, 3.0])
+    s, V = hill_dense._eig(M)
+    assert s.dtype == float and np.array_equal(s, [1.0, 2.0, 3.0]) and np.array_equal(V, np.eye(3))
+
+
 def test_eig_of_a_non_finite_matrix_raises_as_numpy():
     M = np.eye(3)
     M[1, 2] = np.nan

@@ -69,10 +69,27 @@ def _companion_template(n):
     return A
 
 
-try:  # the generalised ufunc behind numpy.linalg.eig (the same LAPACK geev and results)
-    from numpy.linalg import _umath_linalg
-except ImportError:  # pragma: no cover - a numpy without it: the public function
-    _umath_linalg = None
+def _private_eig():
+    """The generalised ufunc behind ``numpy.linalg.eig`` (the same LAPACK geev and results) when
+    it answers as the public function on a probe, else ``None``.
+
+    The module is private to numpy: a numpy that drops, renames or re-signs it keeps the public
+    path instead of failing here or answering otherwise.
+    """
+    try:
+        from numpy.linalg import _umath_linalg as private
+
+        A = np.array([[0.0, 1.0], [-2.0, -0.1]])  # a complex pair: both return complex arrays
+        w, v = private.eig(A, signature="d->DD")
+        W, V = np.linalg.eig(A)
+        if np.array_equal(w, W) and np.array_equal(v, V):
+            return private
+    except Exception:  # noqa: BLE001 - any failure of a private API means: use the public one
+        pass
+    return None  # pragma: no cover - a numpy whose private eig differs
+
+
+_umath_linalg = _private_eig()
 
 
 def _raise_nonconvergence(err, flag):
