@@ -90,3 +90,31 @@ def test_problems_of_equal_bases_share_their_structure_and_equal_a_fresh_build()
     # ... and the shared structure is the Kronecker form (the reference above)
     assert np.allclose(second.jacobian(np.zeros(second.n_unknowns), 1.3),
                        _kron_reference(second.system, second.basis, 1.3), rtol=0, atol=1e-13)
+
+
+def test_problems_built_in_threads_share_the_structures_and_equal_serial_builds():
+    """Problems built concurrently in threads, on more patterns than the structure cache keeps (its
+    eviction runs while other threads read it), have the linear Jacobians of serial builds, bit for
+    bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hbcore.orbit import harmonic_linear
+
+    n_dof = 3
+    cases = [(seed, zero) for seed in range(3) for zero in range(n_dof * n_dof)]  # 27 > 8 kept
+
+    def build(case):
+        seed, zero = case
+        K = 2.0 * np.eye(n_dof) + 0.3 * np.random.default_rng(seed).normal(size=(n_dof, n_dof))
+        K.flat[zero] = 0.0 if zero % (n_dof + 1) else K.flat[zero]  # off-diagonal zeros: other patterns
+        system = hbcore.System(mass=np.eye(n_dof), damping=0.05 * np.eye(n_dof), stiffness=K,
+                               forcing={"cos": {1: np.ones(n_dof)}})
+        return HBProblem(system, hbcore.FourierBasis(4)).jacobian(np.zeros(n_dof * 9), 1.1)
+
+    serial = [build(c) for c in cases]
+    harmonic_linear._STRUCTURES.clear()
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        threaded = list(pool.map(build, cases * 4))
+    assert len(harmonic_linear._STRUCTURES) <= harmonic_linear._STRUCTURES_KEPT
+    for i, J in enumerate(threaded):
+        assert np.array_equal(J, serial[i % len(cases)])

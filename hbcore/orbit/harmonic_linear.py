@@ -6,6 +6,7 @@ values and column factors per Ω, its action on coefficients (dense, CSR or spar
 derivative in Ω and the linear solution.  A mixin: the state it uses is the problem's.
 """
 
+import threading
 import warnings
 
 import numpy as np
@@ -93,6 +94,7 @@ class KronStructure:
 #: it scipy's COO view of ``D``); the structure depends on the patterns and the basis alone.
 _STRUCTURES = {}
 _STRUCTURES_KEPT = 8
+_STRUCTURES_LOCK = threading.Lock()
 
 
 def _kron_structure(basis, mats, D, D2, n):
@@ -101,12 +103,13 @@ def _kron_structure(basis, mats, D, D2, n):
     shared by the problems of equal bases and patterns (read-only)."""
     patterns = tuple(KronStructure.pattern(A) for A in mats)
     key = (basis, n) + tuple((p.shape, p.tobytes()) for p in patterns)
-    struct = _STRUCTURES.get(key)
-    if struct is None:
-        struct = KronStructure(mats, (np.ones(D2.size), D, D2), n)
-        if len(_STRUCTURES) >= _STRUCTURES_KEPT:
-            _STRUCTURES.pop(next(iter(_STRUCTURES)))  # the oldest
-        _STRUCTURES[key] = struct
+    with _STRUCTURES_LOCK:  # problems built in threads: the eviction reads and pops the dict
+        struct = _STRUCTURES.get(key)
+        if struct is None:
+            struct = KronStructure(mats, (np.ones(D2.size), D, D2), n)
+            if len(_STRUCTURES) >= _STRUCTURES_KEPT:
+                _STRUCTURES.pop(next(iter(_STRUCTURES)))  # the oldest
+            _STRUCTURES[key] = struct
     return struct
 
 
