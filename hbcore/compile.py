@@ -16,6 +16,7 @@ expanding for minutes).
 """
 
 import functools
+import threading
 
 import numpy as np
 import sympy
@@ -146,6 +147,11 @@ def _check_printable(label, expr):
         )
 
 
+#: Kernel codes (:meth:`CompiledLaw.kernel_code`) kept per compiled law, the last parameter tuples.
+KERNEL_CODES_KEPT = 16
+_KERNEL_LOCK = threading.Lock()
+
+
 class CompiledLaw:
     """A compiled law: ``law(x, v, phi, omega, param_values) -> (f, f_x, f_v, f_omega)``.
 
@@ -203,13 +209,24 @@ class CompiledLaw:
         a sample; the square of ``x`` or ``v`` is shared by their higher powers
         (:func:`_shared_squares`).  The values are those of :meth:`partials` to rounding.
         ``None`` for a law with load phase or with a live entry constant at these values (the
-        kernel's other path).  Built on first use per parameter tuple.
+        kernel's other path).  Built on first use per parameter tuple; the last
+        :data:`KERNEL_CODES_KEPT` tuples are kept (the law is shared by every element of its
+        expression, and a map over a law parameter makes a new tuple at every point).
         """
         key = tuple(float(p) for p in param_values)
-        if key in self._kernel:
-            return self._kernel[key]
+        with _KERNEL_LOCK:
+            if key in self._kernel:
+                return self._kernel[key]
+        out = self._kernel_code(key)
+        with _KERNEL_LOCK:  # elements built in threads: the eviction reads and pops the dict
+            if key not in self._kernel and len(self._kernel) >= KERNEL_CODES_KEPT:
+                self._kernel.pop(next(iter(self._kernel)))  # the oldest
+            self._kernel[key] = out
+        return out
+
+    def _kernel_code(self, key):
+        """:meth:`kernel_code` for the parameter tuple ``key``, built."""
         if self.uses_phase or any(self.constant[k] for k in self._live):
-            self._kernel[key] = None
             return None
         subs = {s: sympy.Float(p) for s, p in zip(self.param_symbols, key)}
         subs[_V] = _OMEGA * _V
@@ -217,7 +234,6 @@ class CompiledLaw:
         for o in self._outputs:
             o = o.xreplace(subs)
             if not o.has(_X, _V):  # constant at these parameter values (``0*x**3``): a scalar
-                self._kernel[key] = None
                 return None
             c, g = sympy.factor_terms(o).as_coeff_Mul()
             if c == 1 or not c.is_Number or not g.has(_X, _V, _OMEGA):
@@ -225,8 +241,7 @@ class CompiledLaw:
             factors.append(float(c))
             exprs.append(g)
         fn = sympy.lambdify((_X, _V, _OMEGA), exprs, modules="numpy", cse=_shared_squares, printer=_KernelPrinter)
-        out = self._kernel[key] = (fn, tuple(factors))
-        return out
+        return fn, tuple(factors)
 
     def partials(self, x, v, phi, omega, param_values):
         """``(f, f_x, f_v, f_omega)`` with ``None`` for the partials that vanish identically.

@@ -152,6 +152,24 @@ def test_kernel_code_is_the_law_with_its_factors_pulled_out(law, factors):
     assert hbcore.Nonlinearity("k*x**3", params={"k": 0.0}).kernel_code() is None
 
 
+def test_kernel_codes_of_a_parameter_map_are_kept_to_a_bound():
+    """A compiled law is shared by every element of its expression: a map over its parameter makes
+    a new kernel code at every value, and the law keeps the last KERNEL_CODES_KEPT of them; each
+    code, new or evicted and rebuilt, is the law at its own value (the factor is k·3 of 3k·x²)."""
+    from hbcore import compile as hbcompile
+
+    values = np.linspace(0.05, 0.5, 3 * hbcompile.KERNEL_CODES_KEPT)
+    x = np.linspace(-1.0, 1.0, 7)
+    law = None
+    for k in list(values) + [values[0]]:  # the first value again, after its eviction
+        law = hbcore.Nonlinearity("k*x**3", params={"k": float(k)})
+        fn, live, fac = law.kernel_code()
+        out = dict(zip(live, (c * g for g, c in zip(fn(x, 0 * x, 1.0), fac))))
+        # measured 0 over the 48 values (a rounding apart would be <= 1.7e-16 here)
+        assert np.max(np.abs(out[0] - k * x**3)) <= 1e-15 and np.max(np.abs(out[1] - 3 * k * x**2)) <= 1e-15
+    assert len(law._compiled._kernel) == hbcompile.KERNEL_CODES_KEPT
+
+
 class _Cubic(hbcore.Element):
     """A user element with its own evaluate: the general path."""
 
