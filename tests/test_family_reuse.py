@@ -9,6 +9,8 @@ that vanishes, an element added) makes the build start over; and a bifurcation c
 response and a limit-cycle branch in a callable family are the same with the reuse on and off.
 """
 
+import types
+
 import numpy as np
 import pytest
 
@@ -246,3 +248,50 @@ def test_a_law_declared_again_is_parsed_once(monkeypatch):
     for _ in range(2):  # a refused law is refused every time (errors are not kept)
         with pytest.raises(hbcore.DeclarationError, match="unknown"):
             hbcore.Nonlinearity("x*undeclared_fam")
+
+
+def test_stability_tests_keep_the_last_points_and_analyse_each_once():
+    """StabilityTests keeps the last KEPT points' multipliers (least recently used out): a point
+    visited again after others is not analysed again; one evicted is."""
+    from hbcore.orbit.family import StabilityTests
+
+    class Counting:
+        calls = []
+
+        def analyse(self, problem, x, omega):
+            self.calls.append(float(x[0]))
+            return types.SimpleNamespace(multipliers=np.array([x[0], 1.0 / (1.0 + x[0])]))
+
+    family = types.SimpleNamespace(problem_at=lambda lam: None, omega=lambda lam: lam)
+    stab = StabilityTests(family, Counting())
+    points = [np.array([float(k), 0.0]) for k in range(StabilityTests.KEPT + 1)]
+    for p in points[:3] + [points[0], points[1]] + points[3:StabilityTests.KEPT]:
+        stab.result(p, 1.0)
+    assert Counting.calls == [float(k) for k in range(StabilityTests.KEPT)]  # the revisits are cached
+    stab.result(points[0], 1.0)  # used last: kept
+    stab.result(points[StabilityTests.KEPT], 1.0)  # one more point: the least recently used (2) goes
+    stab.result(points[2], 1.0)
+    assert Counting.calls[StabilityTests.KEPT:] == [float(StabilityTests.KEPT), 2.0]
+    assert stab.n_analyses == len(Counting.calls)
+    assert stab.record(points[2], 1.0)["multipliers"][1] == 1.0 / 3.0
+
+
+def test_steady_states_analyse_a_point_again_only_across_continuations(monkeypatch):
+    """With the last points kept, steady_states' Hill analyses repeat a point only where separate
+    continuations (each its own StabilityTests) meet: measured 114 analyses of 111 points at
+    Nh = 7 (128 of 111 with one point kept)."""
+    from hbcore.stability import Hill
+
+    seen = []
+    analyse = Hill.analyse
+
+    def counted(self, problem, x, omega):
+        seen.append((np.asarray(x, dtype=float).tobytes(), float(omega)))
+        return analyse(self, problem, x, omega)
+
+    monkeypatch.setattr(Hill, "analyse", counted)
+    system = hbcore.System(mass=1.0, damping=0.1, stiffness=1.0, forcing={"cos": {1: 0.3}},
+                           nonlinearities=[hbcore.Nonlinearity("0.1*x**3")])
+    hbcore.steady_states(system, np.linspace(0.5, 2.5, 46), hbcore.FourierBasis(7))
+    assert len(set(seen)) >= 46
+    assert len(seen) - len(set(seen)) <= 3

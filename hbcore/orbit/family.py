@@ -10,6 +10,7 @@ method into the per-point record and the three multiplier test functions of
 :mod:`hbcore.branches`.
 """
 
+import functools
 from collections import OrderedDict
 
 import numpy as np
@@ -259,21 +260,34 @@ class ResponseFamily(OrbitProblem):
 
 
 class StabilityTests:
-    """Multipliers per point (cached: record and test functions share one computation)."""
+    """Multipliers per point (cached: record and test functions share one computation).
+
+    The last :attr:`KEPT` points are kept, not one: event location and the record go back to a
+    point after visiting another (17 of 119 analyses along ``steady_states``' Duffing row were
+    repeats with a single key).
+    """
+
+    KEPT = 8
 
     def __init__(self, family, method):
         self.family = family
         self.method = method
-        self._key = None
-        self._value = None
+        self._results = OrderedDict()
+        self.n_analyses = 0
 
     def result(self, x, lam):
-        key = (np.asarray(x, dtype=float).tobytes(), float(lam))
-        if key != self._key:
-            self._value = self.method.analyse(self.family.problem_at(lam), np.asarray(x, dtype=float),
-                                              self.family.omega(lam))
-            self._key = key
-        return self._value
+        x = np.asarray(x, dtype=float)
+        key = (x.tobytes(), float(lam))
+        value = self._results.get(key)
+        if value is None:
+            value = self.method.analyse(self.family.problem_at(lam), x, self.family.omega(lam))
+            self.n_analyses += 1
+            if len(self._results) >= self.KEPT:
+                self._results.popitem(last=False)  # the least recently used
+            self._results[key] = value
+        else:
+            self._results.move_to_end(key)
+        return value
 
     def record(self, x, lam):
         return {"multipliers": self.result(x, lam).multipliers}
@@ -287,10 +301,19 @@ class StabilityTests:
 
         def ns(x, lam, tangent, J):
             mu = self.result(x, lam).multipliers
-            i, j = np.triu_indices(mu.size, 1)
+            i, j = _pairs(mu.size)
             return float(np.prod(mu[i] * mu[j] - 1.0).real)
 
         # μ_i μ_j − 1 over all pairs: a complex pair gives |μ|² − 1, so the product vanishes where
         # it crosses the unit circle; with one DOF it is det Φ − 1 (valid too: the real
         # reciprocal pairs it also catches are filtered in _special_points).
         return {"_mult_plus_one": plus, "_mult_minus_one": minus, "_mult_unit_pair": ns}
+
+
+@functools.lru_cache(maxsize=16)
+def _pairs(n):
+    """``np.triu_indices(n, 1)``, read-only: the index pairs ``i < j`` of ``n`` multipliers."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
