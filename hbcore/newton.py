@@ -408,11 +408,7 @@ def _prepare(fun, x0, jac, opt, workspace, jac_change, r0):
     kind = opt.linear_solver
     linear_step = (None if kind == "lu" or (kind == "auto" and jac_change is None and n < KRYLOV_MIN_UNKNOWNS)
                    else _step_solver(opt, n, workspace, jac, jac_change))
-    max_backtracks = opt.max_backtracks
-    if isinstance(max_backtracks, str):  # 'auto'
-        max_backtracks = DEEP_BACKTRACKS if n >= DEEP_LINE_SEARCH_UNKNOWNS else BACKTRACKS
-    else:
-        max_backtracks = int(max_backtracks)
+    max_backtracks = opt.backtracks(n)
     r = fun(x) if r0 is None else r0
     if type(r) is not np.ndarray or r.dtype is not _F64:
         r = np.asarray(r, dtype=float)

@@ -318,31 +318,18 @@ class Continuation(StepEvents):
         does not raise the residual); the result is then a :class:`~hbcore.NewtonResult` with the
         forced step in its counters and histories.
         """
-        n, shape = self._n, self._shape
+        n = self._n
         row = self._weighted(t_base)
-        residual, bordered, fused, b_shape = self._residual, self._bordered, self._fused, self._bordered_shape
+        R, bordered = self._R, self._bordered
 
-        # Both run on every Newton iterate: the counted calls of _R and _bordered inline (a frame
-        # fewer each), the problem's own fill called directly.
         def fun(z):
-            self.n_fev += 1
-            r = residual(z[:n], z[n])
-            if type(r) is not np.ndarray or r.dtype is not _F64 or r.shape != shape:
-                r = self._checked_residual(r)
             out = np.empty(n + 1)  # (np.append's concatenation costs a few µs a call here)
-            out[:n] = r
+            out[:n] = R(z[:n], z[n])
             out[n] = ddot(row, z - z_base) - sigma
             return out
 
         def jac(z):
-            x, lam = z[:n], z[n]
-            if fused is not None:
-                A = fused(x, lam, row)
-                if A is not None and A.shape == b_shape:
-                    self.n_jev += 1
-                    return A
-            # (declined, or a wrong shape: _bordered asks again, then assembles or says why)
-            return bordered(x, lam, row)[0]
+            return bordered(z[:n], z[n], row)[0]
 
         options = self._options.newton
         if not min_steps:
